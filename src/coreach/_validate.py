@@ -1,0 +1,92 @@
+"""Argument validation shared by every module (internal)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach.exceptions import ConfigurationError, InvalidInputError, NonFiniteError, ShapeError
+
+__all__ = ["as_array", "as_quaternion", "check_positive", "check_range", "check_finite_scalar"]
+
+
+def as_array(
+    field: str,
+    value: ArrayLike,
+    shape: tuple[int | None, ...] | None = None,
+    *,
+    finite: bool = True,
+) -> NDArray[np.float64]:
+    """Convert ``value`` to a float64 array and check its shape and finiteness.
+
+    Args:
+        field: Name used in the error message.
+        value: Anything ``np.asarray`` accepts.
+        shape: Expected shape; ``None`` entries match any length.
+        finite: Refuse NaN and infinity.
+
+    Raises:
+        ShapeError: Wrong number of dimensions or wrong length.
+        NonFiniteError: NaN or infinity present while ``finite`` is true.
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(field, value, "a numeric array") from exc
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(
+            want is None or have == want for have, want in zip(arr.shape, shape)
+        )
+        if not ok:
+            spec = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+            raise ShapeError(field, arr, f"shape {spec}, got shape {arr.shape}")
+    if finite and not np.isfinite(arr).all():
+        raise NonFiniteError(field, arr, "finite values (no NaN or inf)")
+    return arr
+
+
+def as_quaternion(field: str, value: ArrayLike, *, batch: bool = False) -> NDArray[np.float64]:
+    """Validate a unit quaternion (w, x, y, z), or a batch (n, 4), and normalise it.
+
+    Raises:
+        InvalidInputError: Norm below 1e-9 (a zero quaternion has no orientation).
+    """
+    arr = as_array(field, value, (None, 4) if batch else (4,))
+    norms = np.linalg.norm(arr, axis=-1, keepdims=True)
+    if np.any(norms < 1e-9):
+        raise InvalidInputError(field, arr, "a non-zero quaternion (w, x, y, z)")
+    return arr / norms
+
+
+def check_finite_scalar(field: str, value: Any) -> float:
+    """Return ``value`` as a finite float, or raise :class:`NonFiniteError`."""
+    try:
+        out = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(field, value, "a real number") from exc
+    if not math.isfinite(out):
+        raise NonFiniteError(field, value, "a finite number")
+    return out
+
+
+def check_positive(field: str, value: Any, *, config: bool = True) -> float:
+    """Return ``value`` as a float if finite and > 0."""
+    out = check_finite_scalar(field, value)
+    if out <= 0.0:
+        cls = ConfigurationError if config else InvalidInputError
+        raise cls(field, value, "a finite number > 0")
+    return out
+
+
+def check_range(
+    field: str, value: Any, low: float, high: float, *, config: bool = True
+) -> float:
+    """Return ``value`` as a float if finite and in the closed interval [low, high]."""
+    out = check_finite_scalar(field, value)
+    if not (low <= out <= high):
+        cls = ConfigurationError if config else InvalidInputError
+        raise cls(field, value, f"a number in [{low}, {high}]")
+    return out

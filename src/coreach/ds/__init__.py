@@ -1,0 +1,1 @@
+"""Dynamical systems: LPV systems, the virtual object, coordination and stability."""

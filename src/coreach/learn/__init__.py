@@ -1,0 +1,1 @@
+"""Learning LPV dynamical systems from demonstrations."""

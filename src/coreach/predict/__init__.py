@@ -1,0 +1,1 @@
+"""Object motion models, measurement hygiene and trackers."""

@@ -1,0 +1,1 @@
+"""Arm models, kinematics, MJCF assets and inverse kinematics."""

@@ -1,0 +1,1 @@
+"""MuJoCo world, simulated objects, motion capture, scenarios and metrics."""

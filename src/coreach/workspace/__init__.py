@@ -1,0 +1,1 @@
+"""Reachable-workspace models and the feasible intercept search."""
