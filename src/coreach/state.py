@@ -1,0 +1,123 @@
+"""Plain state containers shared by prediction, intercept search and the planner.
+
+All quantities are in the world frame and SI units; quaternions are (w, x, y, z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array, as_quaternion, check_finite_scalar
+from coreach.exceptions import ShapeError
+
+__all__ = ["ObjectState", "PredictedPath", "make_path"]
+
+Array = NDArray[np.float64]
+
+
+def _zeros3() -> Array:
+    return np.zeros(3)
+
+
+@dataclass(frozen=True)
+class ObjectState:
+    """Pose and motion of a rigid object at one instant, validated on construction.
+
+    Attributes:
+        position: Origin of the object frame [m], shape (3,).
+        orientation: Object frame orientation, unit quaternion (w, x, y, z); normalised here.
+        velocity: Linear velocity of the object-frame origin [m/s].
+        acceleration: Linear acceleration [m/s^2] (gravity for a thrown object).
+        angular_velocity: Angular velocity in the world frame [rad/s].
+        angular_acceleration: Angular acceleration in the world frame [rad/s^2].
+        time: Time stamp [s].
+    """
+
+    position: Array
+    orientation: Array = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    velocity: Array = field(default_factory=_zeros3)
+    acceleration: Array = field(default_factory=_zeros3)
+    angular_velocity: Array = field(default_factory=_zeros3)
+    angular_acceleration: Array = field(default_factory=_zeros3)
+    time: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("position", "velocity", "acceleration", "angular_velocity", "angular_acceleration"):
+            arr = as_array(name, getattr(self, name), (3,))
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        q = as_quaternion("orientation", self.orientation)
+        q.setflags(write=False)
+        object.__setattr__(self, "orientation", q)
+        object.__setattr__(self, "time", check_finite_scalar("time", self.time))
+
+
+@dataclass(frozen=True)
+class PredictedPath:
+    """A predicted object trajectory sampled at increasing times.
+
+    Attributes:
+        times: Absolute times [s], shape (m,), strictly increasing.
+        positions: Object-frame origin [m], shape (m, 3).
+        orientations: Object orientation (w, x, y, z), shape (m, 4), sign-consistent along the path.
+        velocities: Linear velocity [m/s], shape (m, 3).
+        position_std: One-sigma position uncertainty [m], shape (m, 3); zeros if unknown.
+    """
+
+    times: Array
+    positions: Array
+    orientations: Array
+    velocities: Array
+    position_std: Array
+
+    def __post_init__(self) -> None:
+        times = as_array("times", self.times, (None,))
+        m = times.shape[0]
+        if m < 1:
+            raise ShapeError("times", times, "at least one sample")
+        if m > 1 and np.any(np.diff(times) <= 0.0):
+            raise ShapeError("times", times, "strictly increasing times")
+        object.__setattr__(self, "times", times)
+        object.__setattr__(self, "positions", as_array("positions", self.positions, (m, 3)))
+        object.__setattr__(
+            self, "orientations", as_quaternion("orientations", self.orientations, batch=True)
+        )
+        if self.orientations.shape[0] != m:
+            raise ShapeError("orientations", self.orientations, f"shape ({m}, 4)")
+        object.__setattr__(self, "velocities", as_array("velocities", self.velocities, (m, 3)))
+        object.__setattr__(self, "position_std", as_array("position_std", self.position_std, (m, 3)))
+
+    def __len__(self) -> int:
+        return int(self.times.shape[0])
+
+    def state_at(self, index: int) -> ObjectState:
+        """The sample ``index`` as an :class:`ObjectState` (acceleration unknown: zero)."""
+        return ObjectState(
+            position=self.positions[index],
+            orientation=self.orientations[index],
+            velocity=self.velocities[index],
+            time=float(self.times[index]),
+        )
+
+
+def make_path(
+    times: ArrayLike,
+    positions: ArrayLike,
+    orientations: ArrayLike | None = None,
+    velocities: ArrayLike | None = None,
+    position_std: ArrayLike | None = None,
+) -> PredictedPath:
+    """Build a :class:`PredictedPath`, filling unknown fields (identity, finite differences, 0)."""
+    t = np.asarray(times, dtype=np.float64)
+    p = np.asarray(positions, dtype=np.float64)
+    m = t.shape[0]
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (m, 1)) if orientations is None else orientations
+    if velocities is None:
+        v = np.gradient(p, t, axis=0) if m > 1 else np.zeros((m, 3))
+    else:
+        v = velocities
+    std = np.zeros((m, 3)) if position_std is None else position_std
+    return PredictedPath(t, p, np.asarray(q, dtype=np.float64), np.asarray(v, dtype=np.float64), np.asarray(std, dtype=np.float64))
