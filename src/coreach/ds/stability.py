@@ -1,0 +1,194 @@
+"""Stability certificate of Theorem 1 (paper Eq. 7), by linear matrix inequalities.
+
+Theorem 1 holds if there are ``P_V > 0`` and ``P_R_j > 0`` with
+
+    P_V A_k + A_k^T P_V < -Q_V      for every mixture component k (one common P_V),
+    P_R_j A_R_j + A_R_j^T P_R_j < -Q_R_j   for every arm j.
+
+The problems decouple: one semidefinite program for the virtual object (shared by all A_k) and
+one per distinct arm matrix. Each is posed as: maximise the margin ``t`` subject to
+``I <= P <= kappa I`` and ``P A + A^T P <= -t I``; the system is certified when ``t > 0``
+(then ``Q = t I``). Normalising ``P >= I`` makes ``t`` comparable across matrices, and the upper
+bound ``kappa`` keeps the problem bounded. The solution is re-checked with eigenvalues in numpy,
+so a solver's tolerance never certifies a matrix that fails.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array, check_positive
+from coreach.exceptions import CertificateError, ShapeError, UnstableSystemError
+
+__all__ = ["LyapunovResult", "StabilityCertificate", "solve_common_lyapunov", "certify"]
+
+_log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+_SOLVERS = ("CLARABEL", "SCS")
+
+
+@dataclass(frozen=True)
+class LyapunovResult:
+    """Common quadratic Lyapunov function of a set of matrices.
+
+    Attributes:
+        P: The Lyapunov matrix (n, n), with ``I <= P <= kappa I``.
+        margin: ``t``: largest eigenvalue of every ``P A + A^T P`` is at most ``-margin``
+            (verified in numpy, not only by the solver).
+        certified: ``margin > 0``.
+        solver: Name of the solver that produced ``P``.
+    """
+
+    P: Array
+    margin: float
+    certified: bool
+    solver: str
+
+
+@dataclass(frozen=True)
+class StabilityCertificate:
+    """Result of :func:`certify` (paper Eq. 7).
+
+    Attributes:
+        P_V: Common Lyapunov matrix of the virtual-object components A_k.
+        P_R: Lyapunov matrices of the arms, shape (n_arms, n, n).
+        margin_V: Verified margin of the virtual object (``Q_V = margin_V I``).
+        margins_R: Verified margins of the arms, shape (n_arms,).
+    """
+
+    P_V: Array
+    P_R: Array
+    margin_V: float
+    margins_R: Array
+
+    @property
+    def certified(self) -> bool:
+        """Every LMI of Eq. 7 holds with a positive margin."""
+        return self.margin_V > 0.0 and bool(np.all(self.margins_R > 0.0))
+
+
+def _verified_margin(P: Array, matrices: Array) -> float:
+    worst = -np.inf
+    for A in matrices:
+        L = P @ A + A.T @ P
+        worst = max(worst, float(np.linalg.eigvalsh(0.5 * (L + L.T)).max()))
+    return -worst
+
+
+def solve_common_lyapunov(matrices: ArrayLike, *, kappa: float = 1e4) -> LyapunovResult:
+    """Find one ``P`` that makes every matrix in ``matrices`` (K, n, n) strictly dissipative.
+
+    Args:
+        matrices: The ``A_k``, shape (K, n, n) or (n, n).
+        kappa: Upper bound on the condition number of ``P``.
+
+    Raises:
+        CertificateError: No solver produced a usable answer.
+    """
+    import cvxpy as cp  # imported here: cvxpy loads slowly and only construction needs it
+
+    mats = np.asarray(matrices, dtype=np.float64)
+    if mats.ndim == 2:
+        mats = mats[None]
+    n = mats.shape[1]
+    kappa = check_positive("kappa", kappa)
+    # Scaling the matrices does not change feasibility; it keeps the margin well scaled for the
+    # solver when gains are large (stiffness of thousands).
+    scale = max(1.0, float(np.abs(mats).max()))
+    P = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    eye = np.eye(n)
+    cons = [P >> eye, P << kappa * eye]
+    for A in mats / scale:
+        cons.append(P @ A + A.T @ P << -t * eye)
+    problem = cp.Problem(cp.Maximize(t), cons + [t <= 1e3])
+    last_error: Exception | None = None
+    for solver in _SOLVERS:
+        try:
+            problem.solve(solver=solver)
+        except Exception as exc:  # solver failures come in many types; try the next one
+            last_error = exc
+            _log.debug("LMI solver %s failed: %s", solver, exc)
+            continue
+        if P.value is None:
+            continue
+        P_val = 0.5 * (P.value + P.value.T)
+        margin = _verified_margin(P_val, mats)
+        return LyapunovResult(P=P_val, margin=margin, certified=margin > 0.0, solver=solver)
+    raise CertificateError(
+        f"no LMI solver ({', '.join(_SOLVERS)}) returned a solution"
+        + (f": {last_error}" if last_error else f" (status {problem.status})")
+    )
+
+
+def _check_hurwitz(name: str, A: Array) -> None:
+    eig = np.linalg.eigvals(A)
+    worst = float(eig.real.max())
+    if worst >= 0.0:
+        raise UnstableSystemError(
+            name, f"eigenvalue with real part {worst:.4g} >= 0 (a stable matrix has all < 0)"
+        )
+
+
+def certify(A_k: ArrayLike, A_R: ArrayLike, *, kappa: float = 1e4) -> StabilityCertificate:
+    """Solve the LMIs of Theorem 1 (Eq. 7) for the VO components and the arm matrices.
+
+    Args:
+        A_k: Virtual-object components, shape (K, n, n) (or (n, n) for K = 1).
+        A_R: Arm matrices, shape (n_arms, n, n) (or (n, n) for one arm).
+        kappa: Condition-number bound on the Lyapunov matrices.
+
+    Returns:
+        The certificate, with ``P_V``, ``P_R`` and the verified margins.
+
+    Raises:
+        UnstableSystemError: Naming the first failing matrix (``"A_k[i]"``, ``"A_R[j]"``, or
+            ``"A_k"`` when each component is stable but they share no Lyapunov function).
+        ShapeError: Wrong shapes.
+    """
+    Ak = np.asarray(A_k, dtype=np.float64)
+    if Ak.ndim == 2:
+        Ak = Ak[None]
+    Ak = as_array("A_k", Ak, (None, None, None))
+    n = Ak.shape[1]
+    if Ak.shape[2] != n:
+        raise ShapeError("A_k", Ak, "square matrices, shape (K, n, n)")
+    AR = np.asarray(A_R, dtype=np.float64)
+    if AR.ndim == 2:
+        AR = AR[None]
+    AR = as_array("A_R", AR, (None, n, n))
+
+    for i, A in enumerate(Ak):
+        _check_hurwitz(f"A_k[{i}]", A)
+    for j, A in enumerate(AR):
+        _check_hurwitz(f"A_R[{j}]", A)
+
+    vo = solve_common_lyapunov(Ak, kappa=kappa)
+    if not vo.certified:
+        raise UnstableSystemError(
+            "A_k",
+            f"every component is Hurwitz but no common P_V exists within condition number "
+            f"{kappa:g} (best margin {vo.margin:.3g})",
+        )
+    P_R = np.empty_like(AR)
+    margins = np.empty(AR.shape[0])
+    solved: dict[bytes, LyapunovResult] = {}
+    for j, A in enumerate(AR):
+        key = A.tobytes()
+        if key not in solved:
+            solved[key] = solve_common_lyapunov(A, kappa=kappa)
+        res = solved[key]
+        if not res.certified:
+            raise UnstableSystemError(
+                f"A_R[{j}]", f"no P_R within condition number {kappa:g} (margin {res.margin:.3g})"
+            )
+        P_R[j] = res.P
+        margins[j] = res.margin
+    _log.info("Eq. 7 certified: margin_V=%.3g, min margin_R=%.3g", vo.margin, margins.min())
+    return StabilityCertificate(P_V=vo.P, P_R=P_R, margin_V=vo.margin, margins_R=margins)
