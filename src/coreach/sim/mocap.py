@@ -1,0 +1,138 @@
+"""Motion-capture model: frame rate, noise, latency and occlusion dropouts, seeded.
+
+The world feeds the true object pose at every physics step (:meth:`MotionCapture.observe`);
+frames are captured at exact multiples of 1 / rate_hz by interpolating between the two physics
+steps around the frame time, corrupted with Gaussian noise, and delivered ``latency_s`` later
+(:meth:`MotionCapture.deliver`) with their capture time stamp, as an optical system does.
+Occlusions follow a two-state Markov chain: each visible frame starts an occlusion with
+probability ``dropout_probability``; an occlusion lasts a duration drawn uniformly in
+``dropout_duration_s``. No sample is delivered during an occlusion.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._validate import check_positive, check_range
+from coreach.exceptions import ConfigurationError
+from coreach.so3 import quat_exp, quat_multiply, quat_normalize, quat_slerp
+
+__all__ = ["MocapConfig", "MocapSample", "MotionCapture"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MocapConfig:
+    """Motion-capture parameters.
+
+    Attributes:
+        rate_hz: Frame rate [Hz] (Optitrack PrimeX 41: 240 Hz).
+        noise_position_m: Standard deviation of the position noise per axis [m] (1 mm).
+        noise_orientation_rad: Standard deviation of the orientation noise per axis [rad].
+        latency_s: Delay between capture and delivery [s] (4 ms).
+        dropout_probability: Chance that a visible frame starts an occlusion.
+        dropout_duration_s: Range (low, high) of an occlusion's length [s].
+    """
+
+    rate_hz: float = 240.0
+    noise_position_m: float = 0.001
+    noise_orientation_rad: float = 0.005
+    latency_s: float = 0.004
+    dropout_probability: float = 0.01
+    dropout_duration_s: tuple[float, float] = (0.01, 0.04)
+
+    def __post_init__(self) -> None:
+        check_range("mocap.rate_hz", self.rate_hz, 1.0, 10000.0)
+        check_range("mocap.noise_position_m", self.noise_position_m, 0.0, 0.1)
+        check_range("mocap.noise_orientation_rad", self.noise_orientation_rad, 0.0, 0.5)
+        check_range("mocap.latency_s", self.latency_s, 0.0, 1.0)
+        check_range("mocap.dropout_probability", self.dropout_probability, 0.0, 1.0)
+        lo, hi = self.dropout_duration_s
+        if not (0.0 <= lo <= hi <= 10.0):
+            raise ConfigurationError("mocap.dropout_duration_s", self.dropout_duration_s, "0 <= low <= high <= 10 [s]")
+
+
+@dataclass(frozen=True)
+class MocapSample:
+    """One delivered frame.
+
+    Attributes:
+        time: Capture time stamp [s].
+        position: Measured position [m], world frame.
+        orientation: Measured orientation (w, x, y, z).
+        delivered_at: Time the sample became available [s].
+    """
+
+    time: float
+    position: Array
+    orientation: Array
+    delivered_at: float
+
+
+class MotionCapture:
+    """Seeded motion-capture stream of one rigid body.
+
+    Args:
+        config: Rate, noise, latency and dropout parameters.
+        seed: Seed of the noise and the occlusions.
+    """
+
+    def __init__(self, config: MocapConfig | None = None, seed: int = 0) -> None:
+        self.config = config or MocapConfig()
+        self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x30CA]))
+        self._period = 1.0 / self.config.rate_hz
+        self._next_frame = 0
+        self._prev: tuple[float, Array, Array] | None = None
+        self._pending: deque[MocapSample] = deque()
+        self._occluded_until = -np.inf
+        self.frames_captured = 0
+        self.frames_dropped = 0
+
+    def observe(self, t: float, position: Array, orientation: Array) -> None:
+        """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t]."""
+        p = np.asarray(position, dtype=np.float64)
+        q = np.asarray(orientation, dtype=np.float64)
+        if self._prev is None:
+            self._prev = (t, p.copy(), q.copy())
+            while self._next_frame * self._period < t - 1e-12:
+                self._next_frame += 1
+            if abs(self._next_frame * self._period - t) <= 1e-12:
+                self._capture(t, p, q)
+                self._next_frame += 1
+            return
+        t0, p0, q0 = self._prev
+        while True:
+            tf = self._next_frame * self._period
+            if tf > t + 1e-12:
+                break
+            a = 0.0 if t <= t0 else (tf - t0) / (t - t0)
+            self._capture(tf, p0 + a * (p - p0), quat_slerp(q0, q, a))
+            self._next_frame += 1
+        self._prev = (t, p.copy(), q.copy())
+
+    def _capture(self, tf: float, p: Array, q: Array) -> None:
+        cfg = self.config
+        self.frames_captured += 1
+        noise_p = self._rng.normal(0.0, 1.0, 3) * cfg.noise_position_m
+        noise_q = self._rng.normal(0.0, 1.0, 3) * cfg.noise_orientation_rad
+        if tf < self._occluded_until:
+            self.frames_dropped += 1
+            return
+        if self._rng.uniform() < cfg.dropout_probability:
+            self._occluded_until = tf + self._rng.uniform(*cfg.dropout_duration_s)
+            self.frames_dropped += 1
+            return
+        q_meas = quat_normalize(quat_multiply(quat_exp(noise_q), q))
+        self._pending.append(MocapSample(tf, p + noise_p, q_meas, tf + cfg.latency_s))
+
+    def deliver(self, t: float) -> list[MocapSample]:
+        """Samples whose delivery time is <= ``t`` [s], oldest first (each is delivered once)."""
+        out: list[MocapSample] = []
+        while self._pending and self._pending[0].delivered_at <= t + 1e-12:
+            out.append(self._pending.popleft())
+        return out
