@@ -1,0 +1,48 @@
+"""Motion-capture model: rate, latency, noise level, dropouts, determinism."""
+
+import numpy as np
+import pytest
+
+from coreach.exceptions import ConfigurationError
+from coreach.sim.mocap import MocapConfig, MotionCapture
+
+
+def _run(mc: MotionCapture, duration: float = 2.0, speed: float = 3.0):
+    out = []
+    for k in range(int(duration * 1000) + 1):
+        t = k * 1e-3
+        mc.observe(t, np.array([speed * t, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+        out += mc.deliver(t)
+    return out
+
+
+def test_frames_at_240_hz_delivered_after_latency_with_1mm_noise():
+    mc = MotionCapture(MocapConfig(dropout_probability=0.0), seed=0)
+    samples = _run(mc)
+    times = np.array([s.time for s in samples])
+    assert np.allclose(np.diff(times), 1 / 240, atol=1e-9)
+    delays = np.array([s.delivered_at - s.time for s in samples])
+    assert np.allclose(delays, 0.004)
+    # Frame times fall between physics steps: the true pose is interpolated, so only noise remains.
+    err = np.array([s.position - [3.0 * s.time, 0.0, 1.0] for s in samples])
+    assert err.std() == pytest.approx(0.001, rel=0.1)
+    assert abs(err.mean()) < 2e-4
+
+
+def test_occlusions_drop_frames_and_runs_are_reproducible():
+    cfg = MocapConfig(dropout_probability=0.05, dropout_duration_s=(0.02, 0.05))
+    a = _run(MotionCapture(cfg, seed=7))
+    b = _run(MotionCapture(cfg, seed=7))
+    c = _run(MotionCapture(cfg, seed=8))
+    assert [s.time for s in a] == [s.time for s in b]
+    assert np.array_equal(a[10].position, b[10].position)
+    assert [s.time for s in a] != [s.time for s in c]
+    gaps = np.diff([s.time for s in a])
+    assert len(a) < 0.95 * 481 and gaps.max() >= 0.02
+
+
+def test_bad_configuration_is_refused_naming_the_field():
+    with pytest.raises(ConfigurationError, match="mocap.latency_s"):
+        MocapConfig(latency_s=-0.001)
+    with pytest.raises(ConfigurationError, match="mocap.dropout_duration_s"):
+        MocapConfig(dropout_duration_s=(0.05, 0.01))

@@ -1,0 +1,54 @@
+"""Scenario TOML: defaults, overrides, and errors naming the key (and line and column)."""
+
+import pytest
+
+from coreach.exceptions import ConfigurationError
+from coreach.sim.config import load_scenario_config
+
+
+def _load(tmp_path, text: str):
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    return load_scenario_config(path)
+
+
+def test_overrides_are_read_and_the_rest_keeps_defaults(tmp_path):
+    cfg = _load(
+        tmp_path,
+        '[object]\nkind = "box"\nsize = [0.2, 0.5, 0.2]\n'
+        "reaching_points = [[0, 0.25, 0, 1, 0, 0, 0], [0, -0.25, 0, 1, 0, 0, 0]]\n"
+        "[control]\nrate_hz = 250.0\n[mocap]\nnoise_position_m = 0.005\n[person]\nstart_x = [1.0, 1.2]\n"
+        "[planner]\ngamma0 = 0.3\n",
+    )
+    assert cfg.object["kind"] == "box" and cfg.object["size"] == [0.2, 0.5, 0.2]
+    assert cfg.control.rate_hz == 250.0 and cfg.control.physics_hz == 1000.0
+    assert cfg.mocap.noise_position_m == 0.005 and cfg.mocap.rate_hz == 240.0
+    assert cfg.person.start_x == (1.0, 1.2)
+    assert cfg.planner == {"gamma0": 0.3}
+
+
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ("[control]\nrate_hz = -5.0\n", "control.rate_hz"),
+        ("[control]\nphysics_hz = 700.0\n", "control.physics_hz"),
+        ("[control]\nik = 'magic'\n", "control.ik"),
+        ("[mocap]\nlatency = 0.1\n", "mocap.latency"),
+        ("[person]\nspeed_max = 0.1\n", "person.speed_max"),
+        ("[object]\nkind = 'sphere'\n", "object.kind"),
+        ("[object]\nkind = 'box'\nlength = 2.0\n", "object.length"),
+        ("[object]\nreaching_points = [[0, 0, 0]]\n", "object.reaching_points"),
+        ("[object]\nreaching_points = [[0, 0, 0, 0, 0, 0, 0]]\n", "object.reaching_points"),
+        ("[cell]\nfile = 'missing.toml'\n", "cell.file"),
+        ("[robots]\nn = 2\n", "robots"),
+    ],
+)
+def test_bad_value_or_unknown_key_is_refused_naming_the_key(tmp_path, text, key):
+    with pytest.raises(ConfigurationError) as info:
+        _load(tmp_path, text)
+    assert key in info.value.field
+
+
+def test_toml_syntax_error_names_line_and_column(tmp_path):
+    with pytest.raises(ConfigurationError, match=r"line 3, column 6"):
+        _load(tmp_path, "[control]\nrate_hz = 500.0\nik = mink\n")
