@@ -1,0 +1,189 @@
+"""Ground-truth position reachability by numeric inverse kinematics (offline, for evaluation).
+
+A point is *reachable* by an arm if some joint vector within the joint limits puts the end
+effector (the frame returned by the forward kinematics) within ``tolerance`` of it. We decide it
+with damped-least-squares (Levenberg-Marquardt) position IK, run from several starts per point:
+
+1. ``n_nearest`` starts from the joint vectors of the nearest forward-kinematics samples (a
+   k-d tree over a reference set of FK samples): if a point is reachable, a near sample usually
+   sits in the same IK basin, so this is what makes the check sound in practice;
+2. ``n_random`` starts drawn uniformly within the joint limits.
+
+Each iteration: ``dq = J^T (J J^T + lambda^2 I)^-1 e`` with the position error ``e`` and the
+position Jacobian ``J`` (3 x 7) by forward differences of the same FK callable, the step norm
+clipped to ``max_step`` [rad], the result clipped to the joint limits. A point counts as reachable
+as soon as one start converges; unreachable if none does within ``max_iterations``. Orientation is
+free and self-collision is ignored (the workspace model has the same semantics).
+
+The check can only err one way: a "reachable" verdict comes with a joint vector that proves it;
+"unreachable" may be wrong if every start stalls, which makes measured precision a lower bound.
+Everything is vectorised over points and starts; only converged rows leave the active batch.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+from coreach._validate import as_array, check_positive
+from coreach.exceptions import ConfigurationError, ShapeError
+
+__all__ = ["IKCheckConfig", "ik_reachable", "precision_recall"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+ForwardKinematics = Callable[[Array], tuple[Array, Array]]
+
+
+@dataclass(frozen=True)
+class IKCheckConfig:
+    """Settings of the numeric IK feasibility check.
+
+    Attributes:
+        tolerance: Position error [m] under which a point counts as reached.
+        damping: Damping ``lambda`` [m] of the least-squares step.
+        max_step: Largest joint step per iteration [rad] (norm over joints).
+        max_iterations: Iterations per start.
+        n_nearest: Starts seeded from the nearest FK reference samples.
+        n_random: Starts drawn uniformly within the joint limits.
+        fd_step: Forward-difference step for the Jacobian [rad].
+    """
+
+    tolerance: float = 2e-3
+    damping: float = 0.05
+    max_step: float = 0.5
+    max_iterations: int = 60
+    n_nearest: int = 4
+    n_random: int = 4
+    fd_step: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name in ("tolerance", "damping", "max_step", "fd_step"):
+            check_positive(name, getattr(self, name))
+        if int(self.max_iterations) < 1:
+            raise ConfigurationError("max_iterations", self.max_iterations, "an integer >= 1")
+        if int(self.n_nearest) < 0 or int(self.n_random) < 0:
+            raise ConfigurationError(
+                "n_nearest/n_random", (self.n_nearest, self.n_random), "integers >= 0"
+            )
+        if int(self.n_nearest) + int(self.n_random) < 1:
+            raise ConfigurationError(
+                "n_nearest/n_random", (self.n_nearest, self.n_random), "at least one start"
+            )
+
+
+def _position_jacobian(fk: ForwardKinematics, q: Array, p: Array, h: float) -> Array:
+    """Forward-difference position Jacobian (B, 3, 7) of ``fk`` at ``q`` (B, 7)."""
+    b, dof = q.shape
+    q_pert = np.repeat(q[:, None, :], dof, axis=1)
+    q_pert[:, np.arange(dof), np.arange(dof)] += h
+    p_pert, _ = fk(q_pert.reshape(b * dof, dof))
+    return ((p_pert.reshape(b, dof, 3) - p[:, None, :]) / h).transpose(0, 2, 1)
+
+
+def ik_reachable(
+    fk: ForwardKinematics,
+    joint_lower: ArrayLike,
+    joint_upper: ArrayLike,
+    p_in_base: ArrayLike,
+    *,
+    q_reference: ArrayLike | None = None,
+    p_reference_in_base: ArrayLike | None = None,
+    config: IKCheckConfig | None = None,
+    seed: int = 0,
+) -> tuple[NDArray[np.bool_], Array]:
+    """Decide for each point whether the arm can put its end effector there.
+
+    Args:
+        fk: Forward kinematics ``fk(q (N, dof)) -> (p_ee_in_base (N, 3), R (N, 3, 3))``.
+        joint_lower: Lower joint limits [rad], shape (dof,).
+        joint_upper: Upper joint limits [rad], shape (dof,).
+        p_in_base: Query points in the arm base frame [m], shape (m, 3).
+        q_reference: Joint vectors (r, dof) of FK reference samples used to seed the starts;
+            drawn here (``20000`` uniform samples) if omitted.
+        p_reference_in_base: Their end-effector positions (r, 3); computed if omitted.
+        config: IK settings.
+        seed: Seed of the random starts and of the reference samples.
+
+    Returns:
+        ``(reachable (m,) bool, residual (m,) [m])``: the verdict and the smallest position
+        error any start reached.
+    """
+    cfg = config or IKCheckConfig()
+    lower = as_array("joint_lower", joint_lower, (None,))
+    upper = as_array("joint_upper", joint_upper, lower.shape)
+    if np.any(upper <= lower):
+        raise ConfigurationError("joint_upper", upper, "every upper limit > the lower limit")
+    dof = lower.shape[0]
+    points = as_array("p_in_base", p_in_base, (None, 3))
+    m = points.shape[0]
+    rng = np.random.default_rng(seed)
+    if q_reference is None:
+        q_ref = rng.uniform(lower, upper, size=(20000, dof))
+        p_ref = None
+    else:
+        q_ref = as_array("q_reference", q_reference, (None, dof))
+        p_ref = p_reference_in_base
+    p_ref = fk(q_ref)[0] if p_ref is None else as_array("p_reference_in_base", p_ref, (q_ref.shape[0], 3))
+    if p_ref.shape[0] != q_ref.shape[0]:
+        raise ShapeError("p_reference_in_base", p_ref, f"{q_ref.shape[0]} rows like q_reference")
+
+    starts = []
+    if cfg.n_nearest > 0:
+        k = min(int(cfg.n_nearest), q_ref.shape[0])
+        _, idx = cKDTree(p_ref).query(points, k=k)
+        starts.append(q_ref[np.asarray(idx).reshape(m, k)])
+    if cfg.n_random > 0:
+        starts.append(rng.uniform(lower, upper, size=(m, int(cfg.n_random), dof)))
+    q = np.concatenate(starts, axis=1)  # (m, s, dof)
+    s = q.shape[1]
+    q = q.reshape(m * s, dof)
+    target = np.repeat(points, s, axis=0)
+    owner = np.repeat(np.arange(m), s)
+
+    reachable = np.zeros(m, dtype=bool)
+    residual = np.full(m, np.inf)
+    active = np.arange(m * s)
+    lam2 = cfg.damping**2
+    eye3 = np.eye(3)
+    for _ in range(int(cfg.max_iterations) + 1):
+        p, _ = fk(q[active])
+        err = target[active] - p
+        dist = np.linalg.norm(err, axis=1)
+        np.minimum.at(residual, owner[active], dist)
+        reachable[owner[active[dist <= cfg.tolerance]]] = True
+        keep = ~reachable[owner[active]]
+        active, p, err = active[keep], p[keep], err[keep]
+        if active.size == 0:
+            break
+        jac = _position_jacobian(fk, q[active], p, cfg.fd_step)
+        jjt = jac @ jac.transpose(0, 2, 1) + lam2 * eye3
+        dq = (jac.transpose(0, 2, 1) @ np.linalg.solve(jjt, err[:, :, None]))[:, :, 0]
+        norm = np.linalg.norm(dq, axis=1, keepdims=True)
+        dq *= np.minimum(1.0, cfg.max_step / np.maximum(norm, 1e-12))
+        q[active] = np.clip(q[active] + dq, lower, upper)
+    logger.debug("IK check: %d of %d points reachable", int(reachable.sum()), m)
+    return reachable, residual
+
+
+def precision_recall(
+    predicted: ArrayLike, truth: ArrayLike
+) -> tuple[float, float]:
+    """Precision (predicted reachable and truly reachable / predicted reachable) and recall
+    (predicted reachable and truly reachable / truly reachable); NaN when a denominator is 0."""
+    pred = np.asarray(predicted, dtype=bool)
+    true = np.asarray(truth, dtype=bool)
+    if pred.shape != true.shape:
+        raise ShapeError("predicted", pred, f"shape {true.shape} like truth")
+    tp = float(np.sum(pred & true))
+    n_pred = float(np.sum(pred))
+    n_true = float(np.sum(true))
+    precision = tp / n_pred if n_pred > 0 else float("nan")
+    recall = tp / n_true if n_true > 0 else float("nan")
+    return precision, recall

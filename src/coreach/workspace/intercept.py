@@ -1,0 +1,496 @@
+"""Feasible intercept search along a predicted object path (paper Fig. 2, block A).
+
+Given a predicted object path, the arms' reachable-workspace models, the reaching points (rigid
+poses in the object frame) and the current end-effector positions, :class:`InterceptPlanner`
+chooses the intercept: a time ``T*`` on the path, the object pose there, and which reaching point
+each arm takes.
+
+Candidate frames are the path samples with ``now <= t <= now + horizon``. For frame ``k`` and an
+assignment ``a`` (``a[j]`` = reaching point of arm ``j``), with target ``x_j = p_O(t_k) + R_O(t_k)
+p_reach[a[j]]``, the pair is *feasible* when for every arm ``j``:
+
+- workspace: ``workspace_j.score(x_j) >= min_score`` (log-likelihood margin, see
+  :mod:`coreach.workspace.reachability`);
+- timing: ``||x_j - p_ee_j|| / max_ee_speed_j + reaction_time <= t_k - now`` (a straight-line
+  bound at the arm's top end-effector speed).
+
+Its score is the smallest workspace score over the arms (how deep inside the worst arm is).
+
+Selection (the paper's re-planning rule, with a reset):
+
+1. No previous feasible intercept, or its time has passed: the *earliest* feasible frame.
+2. Otherwise, among the feasible frames, the one whose object position is *nearest the previous
+   intercept position* (the paper's rule); it is then refined by projecting the previous intercept
+   onto the path segments next to that frame (time, position and orientation interpolated
+   linearly), so the intercept follows the prediction continuously instead of hopping between
+   samples. If even that nearest frame is farther than ``hysteresis_distance`` from the previous
+   intercept, the prediction has changed too much to call it the same intercept and rule 1
+   applies.
+3. Assignment at the chosen frame: the feasible assignment with the best score; the previous
+   assignment is kept while it is feasible and within ``assignment_margin`` of the best.
+
+"No feasible intercept" is a normal status. Its result still carries finite values: the previous
+intercept if one is still ahead, else the frame with the best workspace score, so a caller may keep
+moving towards it; it never replaces the remembered previous intercept.
+"""
+
+from __future__ import annotations
+
+import enum
+import itertools
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array, as_quaternion, check_finite_scalar, check_positive
+from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
+from coreach.state import PredictedPath
+from coreach.workspace.reachability import ReachabilityModel, quadratic_features
+
+__all__ = ["InterceptConfig", "InterceptStatus", "InterceptResult", "InterceptPlanner"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+_MAX_ASSIGNMENTS = 720
+
+
+@dataclass(frozen=True)
+class InterceptConfig:
+    """Settings of the intercept search.
+
+    Attributes:
+        horizon: How far ahead of ``now`` candidate frames are taken [s].
+        reaction_time: Time an arm needs before it moves at full speed (latency, acceleration)
+            [s], added to every travel-time bound.
+        min_score: Workspace score margin a target needs to count as reachable (log-likelihood
+            units; 0 is the model's own threshold, > 0 keeps targets off the boundary).
+        hysteresis_distance: Largest distance [m] between the previous intercept and the nearest
+            feasible frame for which that frame is kept (rule 2); ``math.inf`` is the paper's
+            rule without reset, 0 disables hysteresis (always the earliest frame).
+        assignment_margin: Score advantage (log-likelihood units) another assignment needs to
+            replace the previous one.
+        permute_assignments: Try every injective assignment of arms to reaching points (for
+            symmetric objects); otherwise arm ``j`` takes reaching point ``j``.
+        refine: Interpolate between path samples when following the previous intercept.
+    """
+
+    horizon: float = 1.0
+    reaction_time: float = 0.05
+    min_score: float = 0.0
+    hysteresis_distance: float = 0.2
+    assignment_margin: float = 1.0
+    permute_assignments: bool = False
+    refine: bool = True
+
+    def __post_init__(self) -> None:
+        check_positive("horizon", self.horizon)
+        for name in ("reaction_time", "hysteresis_distance", "assignment_margin"):
+            value = getattr(self, name)
+            try:
+                number = float(value)
+            except (TypeError, ValueError) as exc:
+                raise ConfigurationError(name, value, "a number >= 0") from exc
+            if math.isnan(number) or number < 0.0 or (math.isinf(number) and name == "reaction_time"):
+                raise ConfigurationError(name, value, "a number >= 0" + (" (finite)" if name == "reaction_time" else ""))
+        try:
+            check_finite_scalar("min_score", self.min_score)
+        except InvalidInputError as exc:
+            raise ConfigurationError("min_score", self.min_score, "a finite number") from exc
+        for name in ("permute_assignments", "refine"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigurationError(name, getattr(self, name), "a bool")
+
+
+class InterceptStatus(enum.Enum):
+    """Outcome of one intercept search."""
+
+    FEASIBLE = "feasible"
+    NO_FEASIBLE_INTERCEPT = "no_feasible_intercept"
+
+
+@dataclass(frozen=True)
+class InterceptResult:
+    """The chosen intercept (world frame).
+
+    Attributes:
+        status: :class:`InterceptStatus`.
+        t_intercept: Absolute intercept time T* [s].
+        p_object_in_world: Object position at T* [m], shape (3,) (the intercept point).
+        q_object_in_world: Object orientation at T* (w, x, y, z), shape (4,).
+        p_targets_in_world: Target end-effector position of each arm [m], shape (n, 3).
+        q_targets_in_world: Target end-effector orientation of each arm, shape (n, 4).
+        assignment: Reaching-point index of each arm, shape (n,).
+        score: Smallest workspace score over the arms at the targets (>= ``min_score`` when
+            feasible).
+        time_slack: Per arm, ``T* - now`` minus the travel-time bound [s], shape (n,).
+        rule: ``"earliest"``, ``"nearest_previous"``, ``"previous"`` (infeasible, previous kept)
+            or ``"best_score"`` (infeasible, best-effort frame).
+    """
+
+    status: InterceptStatus
+    t_intercept: float
+    p_object_in_world: Array
+    q_object_in_world: Array
+    p_targets_in_world: Array
+    q_targets_in_world: Array
+    assignment: NDArray[np.int64]
+    score: float
+    time_slack: Array
+    rule: str
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the status is FEASIBLE."""
+        return self.status is InterceptStatus.FEASIBLE
+
+
+def _rotation_basis(p_in_object: Array) -> Array:
+    """Matrix B (16, 3r) with ``vec(R(q) p_i) = vec(q q^T) @ B`` for unit quaternions q.
+
+    R(q) is quadratic in q, so rotating r fixed vectors by m quaternions is one (m, 16) x (16, 3r)
+    product of the flattened outer products ``q q^T``.
+    """
+    r = p_in_object.shape[0]
+    eye = np.eye(4)
+    basis = np.empty((16, 3 * r))
+    for a in range(4):
+        for b in range(4):
+            # Symmetric bilinear form F(e_a, e_b) of the quadratic form Q(q) = R(q).
+            F = 0.5 * (
+                _quat_to_matrix_unnormalised(eye[a] + eye[b])
+                - _quat_to_matrix_unnormalised(eye[a])
+                - _quat_to_matrix_unnormalised(eye[b])
+            ) if a != b else _quat_to_matrix_unnormalised(eye[a])
+            basis[4 * a + b] = (p_in_object @ F.T).reshape(3 * r)
+    return basis
+
+
+def _quat_to_matrix_unnormalised(q: Array) -> Array:
+    """Homogeneous quadratic form of the rotation matrix (equals R(q) for unit q)."""
+    w, x, y, z = q
+    return np.array(
+        [
+            [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z],
+        ]
+    )
+
+
+def _quat_to_matrix(q: Array) -> Array:
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    R = np.empty((q.shape[0], 3, 3))
+    R[:, 0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    R[:, 0, 1] = 2.0 * (x * y - w * z)
+    R[:, 0, 2] = 2.0 * (x * z + w * y)
+    R[:, 1, 0] = 2.0 * (x * y + w * z)
+    R[:, 1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    R[:, 1, 2] = 2.0 * (y * z - w * x)
+    R[:, 2, 0] = 2.0 * (x * z - w * y)
+    R[:, 2, 1] = 2.0 * (y * z + w * x)
+    R[:, 2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    return R
+
+
+def _quat_multiply(a: Array, b: Array) -> Array:
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        (
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ),
+        axis=-1,
+    )
+
+
+@dataclass(frozen=True)
+class _Previous:
+    t: float
+    p_object: Array
+    assignment_index: int
+
+
+class InterceptPlanner:
+    """Chooses and maintains the feasible intercept of n arms on a moving object.
+
+    Args:
+        workspaces: One :class:`ReachabilityModel` per arm (world-frame scoring).
+        p_reach_in_object: Reaching-point positions in the object frame [m], shape (r, 3),
+            ``r >= n`` (``r == n`` unless ``permute_assignments``).
+        q_reach_in_object: Reaching-point orientations in the object frame, shape (r, 4).
+        max_ee_speed: Top end-effector speed of each arm [m/s], shape (n,).
+        config: Search settings.
+
+    Raises:
+        ConfigurationError, ShapeError: Inconsistent sizes or bad values.
+    """
+
+    def __init__(
+        self,
+        workspaces: Sequence[ReachabilityModel],
+        p_reach_in_object: ArrayLike,
+        q_reach_in_object: ArrayLike,
+        max_ee_speed: ArrayLike,
+        config: InterceptConfig | None = None,
+    ) -> None:
+        self.config = InterceptConfig() if config is None else config
+        if not isinstance(self.config, InterceptConfig):
+            raise ConfigurationError("config", config, "an InterceptConfig")
+        models = list(workspaces)
+        if not models or not all(isinstance(m, ReachabilityModel) for m in models):
+            raise ConfigurationError("workspaces", workspaces, "a non-empty sequence of ReachabilityModel")
+        n = len(models)
+        p_reach = as_array("p_reach_in_object", p_reach_in_object, (None, 3))
+        r = p_reach.shape[0]
+        q_reach = as_quaternion("q_reach_in_object", q_reach_in_object, batch=True)
+        if q_reach.shape[0] != r:
+            raise ShapeError("q_reach_in_object", q_reach, f"shape ({r}, 4) like p_reach_in_object")
+        speed = as_array("max_ee_speed", max_ee_speed, (n,))
+        if np.any(speed <= 0.0):
+            raise ConfigurationError("max_ee_speed", speed, "speeds > 0 [m/s]")
+        if self.config.permute_assignments:
+            if r < n:
+                raise ConfigurationError("p_reach_in_object", p_reach, f"at least {n} reaching points")
+            if math.perm(r, n) > _MAX_ASSIGNMENTS:
+                raise ConfigurationError(
+                    "permute_assignments", (n, r), f"at most {_MAX_ASSIGNMENTS} assignments (r!/(r-n)!)"
+                )
+            perms = np.array(list(itertools.permutations(range(r), n)), dtype=np.int64)
+        else:
+            if r != n:
+                raise ShapeError("p_reach_in_object", p_reach, f"{n} reaching points, one per arm")
+            perms = np.arange(n, dtype=np.int64)[None, :]
+        self.workspaces = tuple(models)
+        self.n_arms = n
+        self.p_reach_in_object = p_reach
+        self.q_reach_in_object = q_reach
+        self.max_ee_speed = speed
+        self.assignments = perms  # (A, n)
+        self._inv_speed = 1.0 / speed
+        self._rot_basis = _rotation_basis(p_reach)
+        # All arms' mixtures stacked: one matrix product scores every arm on shared points.
+        self._W_all = np.vstack([ws.feature_weights for ws in models])
+        sizes = np.array([ws.n_components for ws in models])
+        self._seg_start = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+        self._seg_sizes = sizes
+        self._thresholds = np.array([ws.threshold for ws in models])
+        self._arm_index = np.arange(n)
+        self._previous: _Previous | None = None
+        self.rejected_inputs = 0
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget the previous intercept (the next re-plan takes the earliest feasible frame)."""
+        self._previous = None
+
+    @property
+    def previous_intercept(self) -> tuple[float, Array, NDArray[np.int64]] | None:
+        """``(t, p_object_in_world, assignment)`` of the remembered intercept, or None."""
+        if self._previous is None:
+            return None
+        prev = self._previous
+        return prev.t, prev.p_object.copy(), self.assignments[prev.assignment_index].copy()
+
+    # ------------------------------------------------------------------ search
+    def replan(self, path: PredictedPath, now: float, p_ee_in_world: ArrayLike) -> InterceptResult:
+        """Search the intercept on ``path`` at time ``now`` [s] from end effectors (n, 3) [m].
+
+        Never raises for a bad measurement: non-finite ``now`` or positions give a
+        NO_FEASIBLE_INTERCEPT result (counted in ``rejected_inputs`` and logged).
+
+        Raises:
+            ShapeError: ``p_ee_in_world`` is not shaped (n, 3) (a programming error).
+        """
+        cfg = self.config
+        n = self.n_arms
+        p_ee = np.asarray(p_ee_in_world, dtype=np.float64)
+        if p_ee.shape != (n, 3):
+            raise ShapeError("p_ee_in_world", p_ee, f"shape ({n}, 3)")
+        now = float(now)
+        if not (math.isfinite(now) and np.isfinite(p_ee).all()):
+            self.rejected_inputs += 1
+            logger.warning("intercept re-plan skipped: non-finite now or end-effector position")
+            return self._infeasible(path, None, None, p_ee, now)
+
+        times = path.times
+        lo = int(np.searchsorted(times, now, side="left"))
+        hi = int(np.searchsorted(times, now + cfg.horizon, side="right"))
+        if hi <= lo:
+            return self._infeasible(path, None, None, p_ee, now)
+        t = times[lo:hi]
+        p_obj = path.positions[lo:hi]
+        q_obj = path.orientations[lo:hi]
+        m = t.shape[0]
+        r = self.p_reach_in_object.shape[0]
+        # Reaching points in the world at each frame: (m, r, 3).
+        qq = (q_obj[:, :, None] * q_obj[:, None, :]).reshape(m, 16)
+        x = (qq @ self._rot_basis).reshape(m, r, 3)
+        x += p_obj[:, None, :]
+        # score[j, k, i]: workspace score of arm j at reaching point i of frame k.
+        score = self._scores(x.reshape(m * r, 3)).reshape(n, m, r)
+        diff = x[None, :, :, :] - p_ee[:, None, None, :]
+        dist = np.sqrt(np.einsum("jmrd,jmrd->jmr", diff, diff))  # (n, m, r)
+        slack = (t - now)[None, :, None] - cfg.reaction_time - dist * self._inv_speed[:, None, None]
+
+        perms = self.assignments  # (A, n)
+        arm = self._arm_index[None, :]
+        s_a = score[arm, :, perms]  # (A, n, m)
+        sl_a = slack[arm, :, perms]
+        ok = ((s_a >= cfg.min_score) & (sl_a >= 0.0)).all(axis=1)  # (A, m)
+        worst = s_a.min(axis=1)  # (A, m)
+        frame_ok = ok.any(axis=0)
+        if not frame_ok.any():
+            return self._infeasible(path, worst, (t, p_obj, q_obj), p_ee, now)
+
+        prev = self._previous
+        if prev is not None and prev.t < now:
+            prev = None
+        rule = "earliest"
+        k = int(np.argmax(frame_ok))
+        if prev is not None and cfg.hysteresis_distance > 0.0:
+            d2 = np.einsum("mi,mi->m", p_obj - prev.p_object, p_obj - prev.p_object)
+            d2 = np.where(frame_ok, d2, np.inf)
+            k_near = int(np.argmin(d2))
+            if d2[k_near] <= cfg.hysteresis_distance**2:
+                k, rule = k_near, "nearest_previous"
+
+        feasible_here = ok[:, k]
+        scores_here = np.where(feasible_here, worst[:, k], -np.inf)
+        a = int(np.argmax(scores_here))
+        if (
+            prev is not None
+            and feasible_here[prev.assignment_index]
+            and scores_here[prev.assignment_index] >= scores_here[a] - cfg.assignment_margin
+        ):
+            a = prev.assignment_index
+
+        t_star, p_star, q_star = float(t[k]), p_obj[k], q_obj[k]
+        if rule == "nearest_previous" and cfg.refine and prev is not None:
+            refined = self._refine(prev.p_object, k, a, ok, t, p_obj, q_obj)
+            if refined is not None:
+                t_star, p_star, q_star = refined
+        result = self._make_result(InterceptStatus.FEASIBLE, t_star, p_star, q_star, a, p_ee, now, rule)
+        if rule == "nearest_previous" and (
+            result.score < cfg.min_score or np.any(result.time_slack < 0.0)
+        ):
+            # The interpolated pose fell just outside; the sample itself is feasible.
+            result = self._make_result(
+                InterceptStatus.FEASIBLE, float(t[k]), p_obj[k], q_obj[k], a, p_ee, now, rule
+            )
+        self._previous = _Previous(result.t_intercept, result.p_object_in_world.copy(), a)
+        return result
+
+    def _scores(self, points: Array) -> Array:
+        """Workspace score of every arm at every point: (n, P) for points (P, 3)."""
+        log_comp = self._W_all @ quadratic_features(points)  # (sum K, P)
+        top = np.maximum.reduceat(log_comp, self._seg_start, axis=0)  # (n, P)
+        log_comp -= np.repeat(top, self._seg_sizes, axis=0)
+        np.exp(log_comp, out=log_comp)
+        total = np.add.reduceat(log_comp, self._seg_start, axis=0)
+        return top + np.log(total) - self._thresholds[:, None]
+
+    def _refine(
+        self,
+        p_prev: Array,
+        k: int,
+        a: int,
+        ok: NDArray[np.bool_],
+        t: Array,
+        p_obj: Array,
+        q_obj: Array,
+    ) -> tuple[float, Array, Array] | None:
+        """Project ``p_prev`` onto the feasible path segments next to frame ``k``."""
+        best: tuple[float, float, int, int] | None = None
+        for k0, k1 in ((k - 1, k), (k, k + 1)):
+            if k0 < 0 or k1 >= t.shape[0] or not (ok[a, k0] and ok[a, k1]):
+                continue
+            seg = p_obj[k1] - p_obj[k0]
+            length2 = float(seg @ seg)
+            if length2 <= 1e-18:
+                continue
+            s = min(1.0, max(0.0, float((p_prev - p_obj[k0]) @ seg) / length2))
+            gap = p_obj[k0] + s * seg - p_prev
+            d2 = float(gap @ gap)
+            if best is None or d2 < best[0]:
+                best = (d2, s, k0, k1)
+        if best is None:
+            return None
+        _, s, k0, k1 = best
+        q1 = q_obj[k1] if float(q_obj[k0] @ q_obj[k1]) >= 0.0 else -q_obj[k1]
+        q = (1.0 - s) * q_obj[k0] + s * q1
+        q = q / np.linalg.norm(q)
+        return (
+            float((1.0 - s) * t[k0] + s * t[k1]),
+            (1.0 - s) * p_obj[k0] + s * p_obj[k1],
+            q,
+        )
+
+    def _make_result(
+        self,
+        status: InterceptStatus,
+        t_star: float,
+        p_star: Array,
+        q_star: Array,
+        a: int,
+        p_ee: Array,
+        now: float,
+        rule: str,
+    ) -> InterceptResult:
+        assignment = self.assignments[a]
+        R = _quat_to_matrix(q_star[None, :])[0]
+        p_targets = p_star + self.p_reach_in_object[assignment] @ R.T
+        q_targets = _quat_multiply(q_star[None, :], self.q_reach_in_object[assignment])
+        q_targets /= np.linalg.norm(q_targets, axis=1, keepdims=True)
+        scores = self._scores(p_targets)[self._arm_index, self._arm_index]
+        if np.isfinite(p_ee).all() and math.isfinite(now):
+            travel = np.linalg.norm(p_targets - p_ee, axis=1) * self._inv_speed
+            slack = (t_star - now) - self.config.reaction_time - travel
+        else:
+            slack = np.full(self.n_arms, -np.inf)
+        return InterceptResult(
+            status=status,
+            t_intercept=float(t_star),
+            p_object_in_world=np.array(p_star, dtype=np.float64),
+            q_object_in_world=np.array(q_star, dtype=np.float64),
+            p_targets_in_world=p_targets,
+            q_targets_in_world=q_targets,
+            assignment=assignment.copy(),
+            score=float(scores.min()),
+            time_slack=slack,
+            rule=rule,
+        )
+
+    def _infeasible(
+        self,
+        path: PredictedPath,
+        worst: Array | None,
+        frames: tuple[Array, Array, Array] | None,
+        p_ee: Array,
+        now: float,
+    ) -> InterceptResult:
+        status = InterceptStatus.NO_FEASIBLE_INTERCEPT
+        prev = self._previous
+        if prev is not None and math.isfinite(now) and prev.t >= now:
+            # Keep the remembered pose; the orientation comes from the nearest path sample.
+            i = int(np.clip(np.searchsorted(path.times, prev.t), 0, len(path) - 1))
+            return self._make_result(
+                status, prev.t, prev.p_object, path.orientations[i], prev.assignment_index, p_ee, now, "previous"
+            )
+        if worst is not None and frames is not None:
+            t, p_obj, q_obj = frames
+            a, k = np.unravel_index(int(np.argmax(worst)), worst.shape)
+            return self._make_result(status, float(t[k]), p_obj[k], q_obj[k], int(a), p_ee, now, "best_score")
+        # Nothing inside the horizon: report the path sample closest to now.
+        i = int(np.argmin(np.abs(path.times - now))) if math.isfinite(now) else 0
+        return self._make_result(
+            status, float(path.times[i]), path.positions[i], path.orientations[i], 0, p_ee, now, "best_score"
+        )
