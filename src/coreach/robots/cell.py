@@ -1,0 +1,321 @@
+"""Runtime view of a compiled cell: addresses, end-effector poses, servo and hand commands.
+
+Usage::
+
+    cell = Cell.build(CellConfig.default(), extra_worldbody_xml=my_objects)
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)                         # home configuration, servos holding it
+    p_ee, q_ee = cell.ee_pose(data)          # (n, 3) [m], (n, 4) (w, x, y, z), world frame
+    cell.set_joint_targets(data, q_des, qd_des)
+    cell.set_hand(data, 1.0)                 # close every hand
+    mujoco.mj_step(cell.model, data)
+
+Arm j everywhere is ``config.arms[j]``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array
+from coreach.exceptions import ConfigurationError
+from coreach.robots.arm_model import N_JOINTS, ArmModel
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.mjcf import FINGER_TRAVEL, build_cell_xml, collision_geom_names
+
+__all__ = ["ArmHandles", "Cell"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ArmHandles:
+    """MuJoCo indices of one arm in a compiled model.
+
+    Attributes:
+        name: Arm name (MuJoCo name prefix).
+        model: Its kinematic model.
+        qpos_adr: Addresses of the 7 joint angles in ``data.qpos``.
+        dof_adr: Addresses of the 7 joint speeds in ``data.qvel``.
+        pos_actuators: Ids of the 7 position servos (ctrl = q_des [rad]).
+        vel_actuators: Ids of the 7 velocity servos (ctrl = qd_des [rad/s]), or empty.
+        hand_actuator: Id of the finger servo, or -1 (kinematic model).
+        finger_qpos_adr: Address of the left finger slide joint, or -1.
+        ee_site: Id of the ``<name>/ee`` site.
+        ee_site_name: ``"<name>/ee"``.
+        base_body: Id of the ``<name>/base`` body.
+        geom_ids: Collision geoms of the moving links and the hand.
+        body_ids: Every body of the arm (base to fingers).
+    """
+
+    name: str
+    model: ArmModel
+    qpos_adr: NDArray[np.int64]
+    dof_adr: NDArray[np.int64]
+    pos_actuators: NDArray[np.int64]
+    vel_actuators: NDArray[np.int64]
+    hand_actuator: int
+    finger_qpos_adr: int
+    ee_site: int
+    ee_site_name: str
+    base_body: int
+    geom_ids: NDArray[np.int64]
+    body_ids: NDArray[np.int64]
+
+
+def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, required: bool = True) -> int:
+    idx = mujoco.mj_name2id(model, kind, name)
+    if idx < 0 and required:
+        raise ConfigurationError("model", name, f"a MuJoCo {kind.name} named {name!r} in the model")
+    return int(idx)
+
+
+class Cell:
+    """A compiled cell and the per-arm indices into it.
+
+    Args:
+        model: A model compiled from :func:`coreach.robots.mjcf.build_cell_xml` of ``config``
+            (with or without extras, or ``kinematic_only``).
+        config: The cell description it was built from.
+    """
+
+    def __init__(self, model: mujoco.MjModel, config: CellConfig) -> None:
+        self.model = model
+        self.config = config
+        arms = []
+        J = mujoco.mjtObj.mjOBJ_JOINT
+        A = mujoco.mjtObj.mjOBJ_ACTUATOR
+        for arm in config.arms:
+            p = arm.name
+            joints = [_id(model, J, f"{p}/joint{k + 1}") for k in range(N_JOINTS)]
+            pos_act = [_id(model, A, f"{p}/pos{k + 1}", False) for k in range(N_JOINTS)]
+            vel_act = [_id(model, A, f"{p}/vel{k + 1}", False) for k in range(N_JOINTS)]
+            finger = _id(model, J, f"{p}/finger_left", False)
+            geoms = [_id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in collision_geom_names(arm)]
+            base = _id(model, mujoco.mjtObj.mjOBJ_BODY, f"{p}/base")
+            bodies = [b for b in range(model.nbody) if self._is_under(model, b, base)]
+            arms.append(
+                ArmHandles(
+                    name=p,
+                    model=arm.model,
+                    qpos_adr=np.array([model.jnt_qposadr[j] for j in joints]),
+                    dof_adr=np.array([model.jnt_dofadr[j] for j in joints]),
+                    pos_actuators=np.array([a for a in pos_act if a >= 0], dtype=np.int64),
+                    vel_actuators=np.array([a for a in vel_act if a >= 0], dtype=np.int64),
+                    hand_actuator=_id(model, A, f"{p}/hand", False),
+                    finger_qpos_adr=int(model.jnt_qposadr[finger]) if finger >= 0 else -1,
+                    ee_site=_id(model, mujoco.mjtObj.mjOBJ_SITE, f"{p}/ee"),
+                    ee_site_name=f"{p}/ee",
+                    base_body=base,
+                    geom_ids=np.array(geoms, dtype=np.int64),
+                    body_ids=np.array(bodies, dtype=np.int64),
+                )
+            )
+        self.arms: tuple[ArmHandles, ...] = tuple(arms)
+        self.qpos_adr: NDArray[np.int64] = np.stack([a.qpos_adr for a in arms])
+        self.dof_adr: NDArray[np.int64] = np.stack([a.dof_adr for a in arms])
+        self.ee_site_ids: NDArray[np.int64] = np.array([a.ee_site for a in arms])
+        self.lower: Array = np.stack([a.model.lower for a in arms])
+        self.upper: Array = np.stack([a.model.upper for a in arms])
+        self.speed_limits: Array = np.stack([a.model.speed_limits for a in arms])
+        self.table_geom: int = _id(model, mujoco.mjtObj.mjOBJ_GEOM, "table", False)
+        self._has_servos = all(len(a.pos_actuators) == N_JOINTS for a in arms)
+        self._has_vel = all(len(a.vel_actuators) == N_JOINTS for a in arms)
+        self._arm_pairs = [
+            (int(g1), int(g2))
+            for a, b in itertools.combinations(arms, 2)
+            for g1 in a.geom_ids
+            for g2 in b.geom_ids
+        ]
+        self._arm_body_owner = np.full(model.nbody, -1)
+        for j, a in enumerate(arms):
+            self._arm_body_owner[a.body_ids] = j
+        self._vel6 = np.zeros(6)
+        self._pos_act_all = np.concatenate([a.pos_actuators for a in arms])
+        self._vel_act_all = np.concatenate([a.vel_actuators for a in arms])
+        self._dof_all = self.dof_adr.ravel()
+        self._acc_full = np.zeros(model.nv)
+        self._tau_full = np.zeros(model.nv)
+        self._ff_active = False
+        self._fromto = np.zeros(6)
+
+    @staticmethod
+    def _is_under(model: mujoco.MjModel, body: int, root: int) -> bool:
+        while body > 0:
+            if body == root:
+                return True
+            body = int(model.body_parentid[body])
+        return False
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def build(
+        cls,
+        config: CellConfig,
+        extra_worldbody_xml: str = "",
+        extra_xml: str = "",
+        *,
+        kinematic_only: bool = False,
+    ) -> Cell:
+        """Generate the MJCF of ``config`` (plus extras), compile it and index it."""
+        xml = build_cell_xml(
+            config, extra_worldbody_xml, extra_xml, kinematic_only=kinematic_only
+        )
+        model = mujoco.MjModel.from_xml_string(xml)
+        return cls(model, config)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def n_arms(self) -> int:
+        return len(self.arms)
+
+    @property
+    def ee_site_names(self) -> tuple[str, ...]:
+        return tuple(a.ee_site_name for a in self.arms)
+
+    def q(self, data: mujoco.MjData) -> Array:
+        """Joint angles (n_arms, 7) [rad]."""
+        return data.qpos[self.qpos_adr]
+
+    def qd(self, data: mujoco.MjData) -> Array:
+        """Joint speeds (n_arms, 7) [rad/s]."""
+        return data.qvel[self.dof_adr]
+
+    def set_q(self, data: mujoco.MjData, q: ArrayLike, qd: ArrayLike | None = None) -> None:
+        """Write joint angles (and speeds, default 0) and run forward kinematics."""
+        data.qpos[self.qpos_adr] = np.asarray(q, dtype=np.float64)
+        data.qvel[self.dof_adr] = 0.0 if qd is None else np.asarray(qd, dtype=np.float64)
+        mujoco.mj_kinematics(self.model, data)
+        mujoco.mj_comPos(self.model, data)
+
+    def reset(self, data: mujoco.MjData, q: ArrayLike | None = None) -> None:
+        """Put every arm at ``q`` (default: home) at rest, servos holding it, hands open.
+
+        Only the arm joints and actuators are touched; the rest of ``data`` is left as is.
+        """
+        q_arr = self.config.q_home if q is None else as_array("q", q, (self.n_arms, N_JOINTS))
+        data.qpos[self.qpos_adr] = q_arr
+        data.qvel[self.dof_adr] = 0.0
+        for a in self.arms:
+            if a.finger_qpos_adr >= 0:
+                data.qpos[a.finger_qpos_adr : a.finger_qpos_adr + 2] = 0.0
+        if self._has_servos:
+            self.set_joint_targets(data, q_arr)
+            self.set_hand(data, 0.0)
+        mujoco.mj_forward(self.model, data)
+
+    def ee_pose(self, data: mujoco.MjData) -> tuple[Array, Array]:
+        """Grasp-point poses from the current kinematics of ``data``.
+
+        Returns:
+            ``(p_ee_in_world (n, 3) [m], q_ee_in_world (n, 4) (w, x, y, z))``.
+        """
+        p = data.site_xpos[self.ee_site_ids].copy()
+        mats = data.site_xmat[self.ee_site_ids]
+        quat = np.empty((self.n_arms, 4))
+        for j in range(self.n_arms):
+            mujoco.mju_mat2Quat(quat[j], mats[j])
+        return p, quat
+
+    def ee_velocity(self, data: mujoco.MjData) -> tuple[Array, Array]:
+        """Grasp-point velocities, world frame.
+
+        Returns:
+            ``(v (n, 3) [m/s], omega (n, 3) [rad/s])``.
+        """
+        v = np.empty((self.n_arms, 3))
+        w = np.empty((self.n_arms, 3))
+        for j, sid in enumerate(self.ee_site_ids):
+            mujoco.mj_objectVelocity(
+                self.model, data, mujoco.mjtObj.mjOBJ_SITE, int(sid), self._vel6, 0
+            )
+            w[j] = self._vel6[:3]
+            v[j] = self._vel6[3:]
+        return v, w
+
+    # ------------------------------------------------------------------ commands
+    def set_joint_targets(
+        self,
+        data: mujoco.MjData,
+        q_des: ArrayLike,
+        qd_des: ArrayLike | None = None,
+        qdd_des: ArrayLike | None = None,
+    ) -> None:
+        """Joint impedance set-points: torque = kp (q_des - q) + kv (qd_des - qd) [+ M qdd_des].
+
+        Args:
+            q_des: Desired joint angles (n_arms, 7) [rad] (clipped to the limits by MuJoCo).
+            qd_des: Desired joint speeds (n_arms, 7) [rad/s]; default 0 (pure damping).
+            qdd_des: Optional desired joint accelerations (n_arms, 7) [rad/s^2]: adds the
+                inertial feed-forward torque ``M(q) qdd_des`` through ``data.qfrc_applied`` on the
+                arm joints (other entries of ``qfrc_applied`` are left alone). Without it the
+                servo lags by about ``M qdd / kp`` at high accelerations. Call it after the
+                state of ``data`` is current (``mj_step`` leaves ``qM`` up to date).
+        """
+        if not self._has_servos:
+            raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
+        q_des = np.asarray(q_des, dtype=np.float64)
+        data.ctrl[self._pos_act_all] = q_des.ravel()
+        if self._has_vel:
+            data.ctrl[self._vel_act_all] = 0.0 if qd_des is None else np.asarray(qd_des).ravel()
+        dofs = self._dof_all
+        if qdd_des is None:
+            if self._ff_active:
+                data.qfrc_applied[dofs] = 0.0
+                self._ff_active = False
+            return
+        self._acc_full[:] = 0.0
+        self._acc_full[dofs] = np.asarray(qdd_des, dtype=np.float64).ravel()
+        mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
+        data.qfrc_applied[dofs] = self._tau_full[dofs]
+        self._ff_active = True
+
+    def set_hand(self, data: mujoco.MjData, closure: float | ArrayLike) -> None:
+        """Command the hands: 0 = open, 1 = closed (scalar for all, or (n_arms,))."""
+        c = np.broadcast_to(np.clip(np.asarray(closure, dtype=np.float64), 0.0, 1.0), (self.n_arms,))
+        for j, a in enumerate(self.arms):
+            if a.hand_actuator >= 0:
+                data.ctrl[a.hand_actuator] = c[j] * FINGER_TRAVEL
+
+    def hand_closure(self, data: mujoco.MjData) -> Array:
+        """Measured finger travel as a fraction of full closure (n_arms,) in [0, 1]."""
+        out = np.zeros(self.n_arms)
+        for j, a in enumerate(self.arms):
+            if a.finger_qpos_adr >= 0:
+                out[j] = data.qpos[a.finger_qpos_adr] / FINGER_TRAVEL
+        return out
+
+    # ------------------------------------------------------------------ monitoring
+    def min_arm_distance(self, data: mujoco.MjData, distmax: float = 1.0) -> float:
+        """Smallest distance between collision geoms of different arms [m] (capped at
+        ``distmax``; negative = penetration). Uses the current kinematics of ``data``."""
+        best = distmax
+        for g1, g2 in self._arm_pairs:
+            d = mujoco.mj_geomDistance(self.model, data, g1, g2, distmax, self._fromto)
+            if d < best:
+                best = d
+        return float(best)
+
+    def arm_arm_contacts(self, data: mujoco.MjData) -> int:
+        """Number of active contacts between two different arms (after ``mj_step``/forward)."""
+        count = 0
+        owner = self._arm_body_owner
+        for i in range(data.ncon):
+            c = data.contact[i]
+            b1 = owner[self.model.geom_bodyid[c.geom1]]
+            b2 = owner[self.model.geom_bodyid[c.geom2]]
+            if b1 >= 0 and b2 >= 0 and b1 != b2:
+                count += 1
+        return count
+
+    def arm_index_of_body(self, body_id: int) -> int:
+        """Index of the arm owning ``body_id``, or -1."""
+        return int(self._arm_body_owner[body_id])

@@ -1,0 +1,392 @@
+"""Cell description: which arms stand where, the table, the simulation rate (pure Python).
+
+A cell is read from TOML (see ``assets/default_cell.toml`` and docs/robots.md)::
+
+    [cell]
+    timestep = 0.001          # physics step [s]
+
+    [table]                   # optional; omit or set enabled = false for none
+    center = [0.0, 0.0]       # x, y of the top surface centre [m]
+    top_z = 0.0               # height of the top surface [m]
+    size = [0.6, 1.8]         # extent along x, y [m]
+    floor_z = -0.8            # floor plane height [m]
+
+    [[arm]]
+    name = "iiwa"             # unique; prefixes every MuJoCo name of this arm ("iiwa/...")
+    model = "lbr_iiwa_14_r820"
+    position = [0.0, 0.5, 0.0]   # base origin in the world frame [m]
+    yaw_deg = 0.0             # rotation of the base about world z; 0 = facing +x
+    q_home = [...]            # optional, 7 joint angles [rad]; default: the model's home
+    stiffness = [...]         # optional joint stiffness (7,) [N m/rad]
+    damping = [...]           # optional joint damping (7,) [N m s/rad]
+
+Errors name the key path (``arm[1].model``) and, when read from a file, its line.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.exceptions import ConfigurationError
+from coreach.robots.arm_model import ARM_MODELS, N_JOINTS, ArmModel, arm_model_by_name
+
+__all__ = [
+    "DEFAULT_STIFFNESS",
+    "DEFAULT_DAMPING",
+    "ArmPlacement",
+    "TableConfig",
+    "CellConfig",
+    "default_cell_path",
+]
+
+Array = NDArray[np.float64]
+
+#: Joint stiffness of the impedance-like position servo, per model [N m/rad]. Stiff enough to
+#: track the IK at 3-4 m/s hand speed, soft enough that a push of tens of newtons visibly moves
+#: the arm (paper experiment 1).
+DEFAULT_STIFFNESS: dict[str, tuple[float, ...]] = {
+    "lbr_iiwa_14_r820": (3000.0, 3000.0, 1500.0, 1500.0, 600.0, 300.0, 150.0),
+    "lwr_4_plus": (2500.0, 2500.0, 1200.0, 1200.0, 500.0, 250.0, 120.0),
+}
+#: Joint damping of the servo [N m s/rad] (acts on the velocity error to the commanded qd).
+DEFAULT_DAMPING: dict[str, tuple[float, ...]] = {
+    "lbr_iiwa_14_r820": (120.0, 120.0, 60.0, 60.0, 20.0, 10.0, 5.0),
+    "lwr_4_plus": (90.0, 90.0, 45.0, 45.0, 15.0, 8.0, 4.0),
+}
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def _vector(key: str, value: Any, length: int) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(key, value, f"a list of {length} numbers") from exc
+    if arr.shape != (length,) or not np.isfinite(arr).all():
+        raise ConfigurationError(key, value, f"a list of {length} finite numbers")
+    return tuple(float(v) for v in arr)
+
+
+def _yaw_quat(yaw: float) -> Array:
+    return np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
+
+
+@dataclass(frozen=True)
+class ArmPlacement:
+    """One arm of the cell.
+
+    Attributes:
+        name: Unique identifier, prefix of every MuJoCo name of this arm (``"<name>/joint1"``).
+        model: The arm's kinematics and limits.
+        p_base_in_world: Base origin (3,) [m].
+        yaw: Rotation of the base about world z [rad]; 0 means the arm's front (base +x) is
+            world +x. Arms are mounted upright.
+        q_home: Home configuration (7,) [rad].
+        stiffness: Joint servo stiffness (7,) [N m/rad].
+        damping: Joint servo damping (7,) [N m s/rad].
+    """
+
+    name: str
+    model: ArmModel
+    p_base_in_world: tuple[float, ...]
+    yaw: float = 0.0
+    q_home: tuple[float, ...] | None = None
+    stiffness: tuple[float, ...] | None = None
+    damping: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME_RE.match(self.name):
+            raise ConfigurationError(
+                "name", self.name, "an identifier: a letter then letters, digits or _"
+            )
+        if not isinstance(self.model, ArmModel):
+            raise ConfigurationError("model", self.model, f"an ArmModel or one of {sorted(ARM_MODELS)}")
+        object.__setattr__(self, "p_base_in_world", _vector("position", self.p_base_in_world, 3))
+        if not isinstance(self.yaw, (int, float)) or not math.isfinite(self.yaw):
+            raise ConfigurationError("yaw", self.yaw, "a finite angle [rad]")
+        object.__setattr__(self, "yaw", float(self.yaw))
+        home = self.model.q_home if self.q_home is None else _vector("q_home", self.q_home, N_JOINTS)
+        if not self.model.within_limits(np.array(home)):
+            raise ConfigurationError("q_home", home, "7 angles within the model's joint limits")
+        object.__setattr__(self, "q_home", home)
+        for key, table in (("stiffness", DEFAULT_STIFFNESS), ("damping", DEFAULT_DAMPING)):
+            value = getattr(self, key)
+            if value is None:
+                value = table.get(self.model.name, table["lbr_iiwa_14_r820"])
+            value = _vector(key, value, N_JOINTS)
+            if min(value) <= 0.0:
+                raise ConfigurationError(key, value, "7 numbers > 0")
+            object.__setattr__(self, key, value)
+
+    @property
+    def R_base_in_world(self) -> Array:
+        """Rotation (3, 3) of the base frame in the world frame."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+    @property
+    def q_base_in_world(self) -> Array:
+        """Orientation quaternion (w, x, y, z) of the base frame in the world frame."""
+        return _yaw_quat(self.yaw)
+
+    def fk_world(self, q: Any) -> tuple[Array, Array]:
+        """Grasp-point pose in the world frame from joint angles (..., 7) [rad] (numpy FK)."""
+        p_in_base, R_in_base = self.model.fk(q)
+        R_b = self.R_base_in_world
+        return p_in_base @ R_b.T + np.array(self.p_base_in_world), R_b @ R_in_base
+
+
+@dataclass(frozen=True)
+class TableConfig:
+    """A box-shaped table (or pedestal) whose top carries the arm bases, and a floor plane.
+
+    Attributes:
+        enabled: Whether to add the table body.
+        center: Centre of the top surface in x, y (2,) [m].
+        top_z: Height of the top surface [m].
+        size: Extent along world x and y (2,) [m].
+        floor_z: Height of the floor plane [m]; the table reaches down to it.
+    """
+
+    enabled: bool = True
+    center: tuple[float, ...] = (0.0, 0.0)
+    top_z: float = 0.0
+    size: tuple[float, ...] = (0.6, 1.8)
+    floor_z: float = -0.8
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ConfigurationError("enabled", self.enabled, "true or false")
+        object.__setattr__(self, "center", _vector("center", self.center, 2))
+        size = _vector("size", self.size, 2)
+        if min(size) <= 0.0:
+            raise ConfigurationError("size", size, "two extents > 0 [m]")
+        object.__setattr__(self, "size", size)
+        for key in ("top_z", "floor_z"):
+            value = getattr(self, key)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigurationError(key, value, "a finite height [m]")
+            object.__setattr__(self, key, float(value))
+        if self.floor_z >= self.top_z:
+            raise ConfigurationError("floor_z", self.floor_z, f"a height below top_z = {self.top_z}")
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """The whole cell: arms, table and physics time step.
+
+    Attributes:
+        arms: The arms, in order; arm j is index j everywhere ((n_arms, ...) arrays, log columns).
+        table: Table and floor.
+        timestep: Physics time step [s].
+    """
+
+    arms: tuple[ArmPlacement, ...]
+    table: TableConfig = field(default_factory=TableConfig)
+    timestep: float = 0.001
+
+    def __post_init__(self) -> None:
+        arms = tuple(self.arms)
+        if not arms:
+            raise ConfigurationError("arm", arms, "at least one [[arm]] entry")
+        names = [a.name for a in arms]
+        if len(set(names)) != len(names):
+            raise ConfigurationError("arm.name", names, "unique arm names")
+        object.__setattr__(self, "arms", arms)
+        if (
+            not isinstance(self.timestep, (int, float))
+            or not math.isfinite(self.timestep)
+            or not 1e-5 <= self.timestep <= 0.01
+        ):
+            raise ConfigurationError("timestep", self.timestep, "a step in [1e-5, 0.01] s")
+        object.__setattr__(self, "timestep", float(self.timestep))
+
+    @property
+    def n_arms(self) -> int:
+        return len(self.arms)
+
+    @property
+    def arm_names(self) -> tuple[str, ...]:
+        return tuple(a.name for a in self.arms)
+
+    @property
+    def q_home(self) -> Array:
+        """Home configurations (n_arms, 7) [rad]."""
+        return np.array([a.q_home for a in self.arms])
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def default(cls) -> CellConfig:
+        """The paper's cell, read from the packaged ``default_cell.toml``."""
+        return cls.from_toml(default_cell_path())
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> CellConfig:
+        """Read a cell from a TOML file.
+
+        Raises:
+            ConfigurationError: Unreadable file, TOML syntax error, unknown or invalid key. The
+                message names the key path and the line where it was found.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigurationError("path", str(path), f"a readable TOML file ({exc})") from exc
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigurationError(str(path), "TOML syntax", f"valid TOML: {exc}") from exc
+        return cls.from_dict(data, source=str(path), text=text)
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], *, source: str = "<dict>", text: str | None = None
+    ) -> CellConfig:
+        """Build a cell from the parsed TOML mapping (sections ``cell``, ``table``, ``arm``).
+
+        Args:
+            data: Mapping as produced by :func:`tomllib.loads`.
+            source: File name used in error messages.
+            text: The TOML text, used to report line numbers.
+        """
+        locate = _Locator(text, source)
+        unknown = set(data) - {"cell", "table", "arm"}
+        if unknown:
+            key = sorted(unknown)[0]
+            raise ConfigurationError(locate(key), key, "one of the sections cell, table, [[arm]]")
+        cell = data.get("cell", {})
+        table_data = data.get("table", {})
+        arms_data = data.get("arm", [])
+        if not isinstance(cell, Mapping):
+            raise ConfigurationError(locate("cell"), cell, "a [cell] table")
+        if not isinstance(table_data, Mapping):
+            raise ConfigurationError(locate("table"), table_data, "a [table] table")
+        if not isinstance(arms_data, Sequence) or isinstance(arms_data, (str, bytes)):
+            raise ConfigurationError(locate("arm"), arms_data, "an array of [[arm]] tables")
+
+        _check_keys(cell, {"timestep"}, "cell", locate)
+        _check_keys(table_data, {"enabled", "center", "top_z", "size", "floor_z"}, "table", locate)
+        try:
+            table = TableConfig(**table_data)
+        except ConfigurationError as exc:
+            raise ConfigurationError(locate(f"table.{exc.field}"), exc.value, exc.expected) from exc
+
+        arms: list[ArmPlacement] = []
+        allowed = {"name", "model", "position", "yaw_deg", "q_home", "stiffness", "damping"}
+        for j, arm in enumerate(arms_data):
+            where = f"arm[{j}]"
+            if not isinstance(arm, Mapping):
+                raise ConfigurationError(locate(where), arm, "an [[arm]] table")
+            _check_keys(arm, allowed, where, locate)
+            for required in ("model", "position"):
+                if required not in arm:
+                    raise ConfigurationError(locate(where), dict(arm), f"a '{required}' key")
+            try:
+                model = arm_model_by_name(arm["model"])
+            except ConfigurationError as exc:
+                raise ConfigurationError(locate(f"{where}.model"), exc.value, exc.expected) from exc
+            yaw_deg = arm.get("yaw_deg", 0.0)
+            if not isinstance(yaw_deg, (int, float)) or isinstance(yaw_deg, bool):
+                raise ConfigurationError(locate(f"{where}.yaw_deg"), yaw_deg, "an angle [deg]")
+            try:
+                arms.append(
+                    ArmPlacement(
+                        name=arm.get("name", f"arm{j}"),
+                        model=model,
+                        p_base_in_world=arm["position"],
+                        yaw=math.radians(yaw_deg),
+                        q_home=arm.get("q_home"),
+                        stiffness=arm.get("stiffness"),
+                        damping=arm.get("damping"),
+                    )
+                )
+            except ConfigurationError as exc:
+                key = {"yaw": "yaw_deg"}.get(exc.field, exc.field)
+                raise ConfigurationError(locate(f"{where}.{key}"), exc.value, exc.expected) from exc
+        try:
+            return cls(arms=tuple(arms), table=table, **dict(cell))
+        except ConfigurationError as exc:
+            key = "cell.timestep" if exc.field == "timestep" else exc.field
+            raise ConfigurationError(locate(key), exc.value, exc.expected) from exc
+
+
+def default_cell_path() -> Path:
+    """Path of the packaged default cell (the paper's dual-arm cell)."""
+    return Path(str(resources.files("coreach.robots").joinpath("assets/default_cell.toml")))
+
+
+def _check_keys(
+    table: Mapping[str, Any], allowed: set[str], where: str, locate: _Locator
+) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ConfigurationError(
+                locate(f"{where}.{key}"), table[key], f"one of the keys {sorted(allowed)}"
+            )
+
+
+class _Locator:
+    """Turn a key path such as ``arm[1].model`` into ``file:line: arm[1].model``.
+
+    tomllib reports no positions for valid documents, so the line is found by scanning the text
+    for the section header and then the ``key =`` line inside it.
+    """
+
+    _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.]+)\s*\]\]?")
+    _KEY = re.compile(r"^\s*([A-Za-z0-9_]+)\s*=")
+
+    def __init__(self, text: str | None, source: str) -> None:
+        self._lines = text.splitlines() if text is not None else []
+        self._source = source
+
+    def __call__(self, key_path: str) -> str:
+        line = self._find(key_path)
+        prefix = f"{self._source}:{line}" if line else self._source
+        return f"{prefix}: {key_path}"
+
+    def _find(self, key_path: str) -> int | None:
+        if not self._lines:
+            return None
+        m = re.match(r"^([A-Za-z0-9_]+)(?:\[(\d+)\])?(?:\.(.+))?$", key_path)
+        if not m:
+            return None
+        section, index, key = m.group(1), m.group(2), m.group(3)
+        occurrence = int(index) if index is not None else 0
+        seen = -1
+        start = None
+        for i, line in enumerate(self._lines):
+            h = self._HEADER.match(line)
+            if h and h.group(2) == section:
+                seen += 1
+                if seen == occurrence:
+                    start = i
+                    break
+        if start is None:
+            # A top-level key (no section).
+            for i, line in enumerate(self._lines):
+                if self._HEADER.match(line):
+                    break
+                k = self._KEY.match(line)
+                if k and k.group(1) == section:
+                    return i + 1
+            return None
+        if key is None:
+            return start + 1
+        for i in range(start + 1, len(self._lines)):
+            if self._HEADER.match(self._lines[i]):
+                break
+            k = self._KEY.match(self._lines[i])
+            if k and k.group(1) == key:
+                return i + 1
+        return start + 1

@@ -1,0 +1,90 @@
+"""Tests of the compiled-cell runtime (coreach.robots.cell): poses, servos, hands, monitoring."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from coreach.robots.cell import Cell
+from coreach.robots.cell_config import CellConfig
+from coreach.so3 import quat_to_matrix
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return Cell.build(CellConfig.default())
+
+
+def test_ee_pose_matches_numpy_fk(cell: Cell) -> None:
+    data = mujoco.MjData(cell.model)
+    rng = np.random.default_rng(5)
+    q = np.stack([a.model.sample_configurations(1, rng)[0] for a in cell.config.arms])
+    cell.set_q(data, q)
+    p, quat = cell.ee_pose(data)
+    for j, arm in enumerate(cell.config.arms):
+        p_ref, R_ref = arm.fk_world(q[j])
+        np.testing.assert_allclose(p[j], p_ref, atol=1e-12)
+        np.testing.assert_allclose(quat_to_matrix(quat[j]), R_ref, atol=1e-9)
+    np.testing.assert_array_equal(cell.q(data), q)
+
+
+def test_home_is_held_still_under_gravity(cell: Cell) -> None:
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    p0, _ = cell.ee_pose(data)
+    for _ in range(1000):
+        mujoco.mj_step(cell.model, data)
+    p1, _ = cell.ee_pose(data)
+    assert np.linalg.norm(p1 - p0, axis=1).max() < 1e-4
+    assert cell.arm_arm_contacts(data) == 0
+    assert cell.min_arm_distance(data) > 0.3
+
+
+def test_servo_tracks_a_joint_trajectory_and_velocity_is_reported(cell: Cell) -> None:
+    data = mujoco.MjData(cell.model)
+    q0 = cell.config.q_home.copy()
+    q0[:, 3] = -1.2
+    cell.reset(data, q0)
+    worst = 0.0
+    w, amp = 2 * np.pi * 0.5, 0.3
+    for i in range(1500):
+        t = (i + 1) * cell.model.opt.timestep
+        q_des = q0 + amp * np.sin(w * t)
+        qd_des = np.full_like(q0, amp * w * np.cos(w * t))
+        qdd_des = np.full_like(q0, -amp * w * w * np.sin(w * t))
+        cell.set_joint_targets(data, q_des, qd_des, qdd_des)
+        mujoco.mj_step(cell.model, data)
+        if i > 200:
+            worst = max(worst, np.abs(cell.q(data) - q_des).max())
+    assert worst < 0.01  # rad, at 0.94 rad/s joint speed
+    mujoco.mj_forward(cell.model, data)
+    v, _ = cell.ee_velocity(data)
+    J_v = []
+    for j, arm in enumerate(cell.config.arms):
+        J = arm.model.jacobian(cell.q(data)[j])
+        J_v.append(arm.R_base_in_world @ (J[:3] @ cell.qd(data)[j]))
+    np.testing.assert_allclose(v, np.array(J_v), atol=1e-9)
+
+
+def test_hands_close_and_open(cell: Cell) -> None:
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    np.testing.assert_allclose(cell.hand_closure(data), 0.0)
+    cell.set_hand(data, [1.0, 0.0])
+    for _ in range(300):
+        mujoco.mj_step(cell.model, data)
+    closure = cell.hand_closure(data)
+    assert closure[0] > 0.95 and closure[1] < 0.05
+    right = data.qpos[cell.model.joint("iiwa/finger_right").qposadr[0]]
+    assert right == pytest.approx(data.qpos[cell.arms[0].finger_qpos_adr], abs=1e-3)
+
+
+def test_arm_contact_and_distance_detect_colliding_arms(cell: Cell) -> None:
+    data = mujoco.MjData(cell.model)
+    q = cell.config.q_home.copy()
+    q[0, 0], q[1, 0] = -1.3, 1.3  # swing both arms inwards into each other
+    cell.set_q(data, q)
+    mujoco.mj_forward(cell.model, data)
+    assert cell.min_arm_distance(data) < 0.0
+    assert cell.arm_arm_contacts(data) > 0
