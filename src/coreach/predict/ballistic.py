@@ -1,0 +1,429 @@
+"""Ballistic flight model: gravity known, optional quadratic air drag, fitted over a window.
+
+Model (world frame, object-frame origin = centre of mass):
+
+    p_dot = v,    v_dot = g - k |v| v                                     (B1)
+
+with ``g`` the known gravity vector [m/s^2] and ``k = rho C_d A / (2 m)`` [1/m] the drag
+coefficient per unit mass (0 for a dense object; about 0.1 for a table-tennis ball). The fit
+parameters are the position and velocity at the reference time ``t_ref`` (the newest sample, so
+the prediction starts from the best-known state), plus ``k`` when it is estimated.
+
+Without drag (B1) integrates in closed form, ``p(t) = p + v tau + g tau^2 / 2`` with
+``tau = t - t_ref``; the weighted least-squares fit of ``(p, v)`` then has a 2x2 normal matrix
+shared by the three axes (B2). Keeping ``g`` fixed instead of fitting it removes the parameter
+that dominates early extrapolation error (NOTES section 4: 5-30x worse early).
+
+With drag, (B1) is integrated numerically (RK4 on a coarse grid, step <= ``max_step_s``, with
+quintic Hermite dense output at the sample times: the drag time scale ``1 / (k |v|)`` is seconds,
+so steps of up to 0.1 s, shrunk as ``k |v|`` grows, stay within a few micrometres) and the parameters are found by
+Gauss-Newton (B3). Position enters linearly (drag does not depend on position), so only the
+velocity and ``k`` columns of the Jacobian need finite differences, computed in one batched
+integration. ``k`` may be known (fixed) or estimated with a Gaussian prior (MAP), clipped >= 0.
+
+The measurement noise is estimated from the residuals, pooled with the configured prior noise
+(``noise_prior_dof`` pseudo-observations), and propagates to a one-sigma position uncertainty
+of the prediction through the parameter covariance.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array, check_positive, check_range
+from coreach.exceptions import ConfigurationError, InvalidInputError
+
+__all__ = ["DRAG_MODES", "BallisticConfig", "BallisticFit", "fit_ballistic", "propagate_flight"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+DRAG_MODES = ("none", "known", "estimate")
+"""``none``: k = 0; ``known``: k = ``drag_coefficient``; ``estimate``: MAP estimate of k."""
+
+
+@dataclass(frozen=True)
+class BallisticConfig:
+    """Ballistic fit settings.
+
+    Attributes:
+        gravity: Gravity vector in the world frame [m/s^2], fixed, never fitted.
+        drag: One of :data:`DRAG_MODES`.
+        drag_coefficient: k [1/m]: the value used by ``known``, the prior mean for ``estimate``.
+        drag_prior_std: Prior standard deviation of k for ``estimate`` [1/m].
+        window_s: Only samples this recent enter the fit [s].
+        min_samples: Fewest samples for a fit.
+        noise_std: Prior measurement noise per axis [m].
+        noise_prior_dof: Weight of ``noise_std`` against the residuals, in observations.
+        half_life_s: Optional exponential forgetting: a sample this old has weight 1/2 [s].
+        max_step_s: Largest integration step of the drag model [s].
+        iterations: Gauss-Newton iterations of the drag fit (stops earlier on convergence).
+    """
+
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    drag: str = "none"
+    drag_coefficient: float = 0.0
+    drag_prior_std: float = 0.05
+    window_s: float = 1.0
+    min_samples: int = 3
+    noise_std: float = 0.001
+    noise_prior_dof: float = 10.0
+    half_life_s: float | None = None
+    max_step_s: float = 0.1
+    iterations: int = 5
+
+    def __post_init__(self) -> None:
+        g = as_array("ballistic.gravity", self.gravity, (3,))
+        object.__setattr__(self, "gravity", tuple(float(x) for x in g))
+        if self.drag not in DRAG_MODES:
+            raise ConfigurationError("ballistic.drag", self.drag, f"one of {DRAG_MODES}")
+        check_range("ballistic.drag_coefficient", self.drag_coefficient, 0.0, 10.0)
+        check_positive("ballistic.drag_prior_std", self.drag_prior_std)
+        check_positive("ballistic.window_s", self.window_s)
+        if not isinstance(self.min_samples, (int, np.integer)) or isinstance(self.min_samples, bool) or self.min_samples < 3:
+            raise ConfigurationError("ballistic.min_samples", self.min_samples, "an integer >= 3")
+        check_positive("ballistic.noise_std", self.noise_std)
+        check_range("ballistic.noise_prior_dof", self.noise_prior_dof, 0.0, 1e6)
+        if self.half_life_s is not None:
+            check_positive("ballistic.half_life_s", self.half_life_s)
+        check_range("ballistic.max_step_s", self.max_step_s, 1e-4, 0.2)
+        if not isinstance(self.iterations, (int, np.integer)) or isinstance(self.iterations, bool) or self.iterations < 1:
+            raise ConfigurationError("ballistic.iterations", self.iterations, "an integer >= 1")
+
+    @property
+    def gravity_vector(self) -> Array:
+        """Gravity as an array [m/s^2]."""
+        return np.array(self.gravity)
+
+
+def _drag_acceleration(v: Array, k: Array, g: Array) -> Array:
+    speed = np.sqrt((v * v).sum(axis=-1))
+    return g - (k * speed)[..., None] * v
+
+
+_STEP_DRAG_PRODUCT = 0.06
+"""RK4 step bound h * k * |v| (dimensionless): keeps the roll-out within ~2 um of the exact
+flight for k |v| up to 4 /s (checked against an adaptive 1e-12 integrator in the tests)."""
+
+
+def propagate_flight(
+    v0: Array,
+    k: Array,
+    gravity: Array,
+    taus: Array,
+    max_step_s: float,
+    need_velocity: bool = True,
+) -> tuple[Array, Array | None]:
+    """Integrate (B1) from the origin for a batch of initial velocities, both ways in time.
+
+    Args:
+        v0: Velocities at tau = 0 [m/s], (B, 3).
+        k: Drag coefficients [1/m], (B,).
+        gravity: Gravity [m/s^2], (3,).
+        taus: Times relative to the start [s], (m,), any order and sign.
+        max_step_s: Largest RK4 step [s]; the step also shrinks as ``k |v|`` grows.
+        need_velocity: Also interpolate the velocities (otherwise None is returned for them).
+
+    Returns:
+        Displacements (B, m, 3) [m] and velocities (B, m, 3) [m/s] at ``taus``.
+    """
+    v0 = np.asarray(v0, dtype=np.float64)
+    k = np.asarray(k, dtype=np.float64)
+    taus = np.asarray(taus, dtype=np.float64)
+    n_batch = v0.shape[0]
+    disp = np.zeros((n_batch, taus.shape[0], 3))
+    vel = np.repeat(v0[:, None, :], taus.shape[0], axis=1) if need_velocity else None
+    speed0 = np.sqrt((v0 * v0).sum(axis=-1))
+    g_norm = float(np.linalg.norm(gravity))
+    for sign in (-1.0, 1.0):
+        mask = taus < 0.0 if sign < 0.0 else taus > 0.0
+        if not mask.any():
+            continue
+        tau = np.abs(taus[mask])
+        span = float(tau.max())
+        # Bound of k |v| over the span: the speed grows at most by |g| per second.
+        rate = float(np.max(k * (speed0 + g_norm * span))) if n_batch else 0.0
+        step = max_step_s if rate <= 0.0 else min(max_step_s, _STEP_DRAG_PRODUCT / rate)
+        n = max(1, math.ceil(span / step - 1e-9))
+        h = sign * span / n
+        p_nodes = np.empty((n + 1, n_batch, 3))
+        v_nodes = np.empty((n + 1, n_batch, 3))
+        a_nodes = np.empty((n + 1, n_batch, 3))
+        p = np.zeros((n_batch, 3))
+        v = v0.copy()
+        a = _drag_acceleration(v, k, gravity)
+        p_nodes[0], v_nodes[0], a_nodes[0] = p, v, a
+        for j in range(n):
+            v2 = v + 0.5 * h * a
+            a2 = _drag_acceleration(v2, k, gravity)
+            v3 = v + 0.5 * h * a2
+            a3 = _drag_acceleration(v3, k, gravity)
+            v4 = v + h * a3
+            a4 = _drag_acceleration(v4, k, gravity)
+            p = p + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v = v + (h / 6.0) * (a + 2.0 * a2 + 2.0 * a3 + a4)
+            a = _drag_acceleration(v, k, gravity)
+            p_nodes[j + 1], v_nodes[j + 1], a_nodes[j + 1] = p, v, a
+        x = tau / abs(h)
+        idx = np.clip(np.floor(x).astype(int), 0, n - 1)
+        s = (x - idx)[None, :, None]
+        s2, s3 = s * s, s * s * s
+        s4, s5 = s3 * s, s3 * s * s
+        p0, p1 = p_nodes[idx].transpose(1, 0, 2), p_nodes[idx + 1].transpose(1, 0, 2)
+        w0, w1 = v_nodes[idx].transpose(1, 0, 2), v_nodes[idx + 1].transpose(1, 0, 2)
+        b0, b1 = a_nodes[idx].transpose(1, 0, 2), a_nodes[idx + 1].transpose(1, 0, 2)
+        # Quintic Hermite on (p, v, a) for positions, cubic Hermite on (v, a) for velocities.
+        pos = (
+            (1 - 10 * s3 + 15 * s4 - 6 * s5) * p0
+            + (s - 6 * s3 + 8 * s4 - 3 * s5) * h * w0
+            + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * h * h * b0
+            + (0.5 * s3 - s4 + 0.5 * s5) * h * h * b1
+            + (-4 * s3 + 7 * s4 - 3 * s5) * h * w1
+            + (10 * s3 - 15 * s4 + 6 * s5) * p1
+        )
+        disp[:, mask, :] = pos
+        if vel is not None:
+            vel[:, mask, :] = (
+                (2 * s3 - 3 * s2 + 1) * w0
+                + (s3 - 2 * s2 + s) * h * b0
+                + (-2 * s3 + 3 * s2) * w1
+                + (s3 - s2) * h * b1
+            )
+    return disp, vel
+
+
+@dataclass(frozen=True)
+class BallisticFit:
+    """A fitted flight: state at ``t_ref`` plus what is needed to roll it out.
+
+    Attributes:
+        t_ref: Reference time [s] (newest sample of the fit).
+        position: Position at ``t_ref`` [m], (3,).
+        velocity: Velocity at ``t_ref`` [m/s], (3,).
+        drag_coefficient: k used or estimated [1/m].
+        gravity: Gravity [m/s^2], (3,).
+        covariance: Covariance of (p, v[, k]) [SI], (6, 6) or (7, 7).
+        noise_std: Estimated measurement noise per axis [m].
+        rms_residual: Root-mean-square 3D residual of the fit [m].
+        n_samples: Samples used.
+        max_step_s: Integration step bound of the roll-out [s].
+    """
+
+    t_ref: float
+    position: Array
+    velocity: Array
+    drag_coefficient: float
+    gravity: Array
+    covariance: Array
+    noise_std: float
+    rms_residual: float
+    n_samples: int
+    max_step_s: float = 0.1
+
+    @property
+    def has_drag(self) -> bool:
+        """True if the roll-out integrates drag."""
+        return self.drag_coefficient > 0.0
+
+    def _rollout(
+        self, times: Array, v0: Array, k: Array, need_velocity: bool = True
+    ) -> tuple[Array, Array | None]:
+        taus = np.asarray(times, dtype=np.float64) - self.t_ref
+        if not np.any(k > 0.0):
+            d = v0[:, None, :] * taus[None, :, None] + 0.5 * self.gravity * (taus**2)[None, :, None]
+            v = v0[:, None, :] + self.gravity * taus[None, :, None]
+            return d, v
+        return propagate_flight(v0, k, self.gravity, taus, self.max_step_s, need_velocity)
+
+    def positions_velocities(self, times: ArrayLike) -> tuple[Array, Array]:
+        """Predicted positions (m, 3) [m] and velocities (m, 3) [m/s] at absolute ``times`` [s]."""
+        t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        d, v = self._rollout(t, self.velocity[None, :], np.array([self.drag_coefficient]))
+        assert v is not None
+        return self.position + d[0], v[0]
+
+    def acceleration(self, velocity: ArrayLike) -> Array:
+        """Acceleration (B1) at the given velocity/velocities [m/s^2]."""
+        v = np.asarray(velocity, dtype=np.float64)
+        return _drag_acceleration(v, np.asarray(self.drag_coefficient), self.gravity)
+
+    def position_std(self, times: ArrayLike) -> Array:
+        """One-sigma position uncertainty per axis at ``times`` [m], (m, 3)."""
+        t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        taus = t - self.t_ref
+        cov = self.covariance
+        if not self.has_drag and cov.shape[0] == 6:
+            # Linear in (p, v): J = [I, tau I].
+            var = np.empty((t.shape[0], 3))
+            for a in range(3):
+                var[:, a] = cov[a, a] + 2.0 * taus * cov[a, 3 + a] + taus**2 * cov[3 + a, 3 + a]
+            return np.sqrt(np.maximum(var, 0.0))
+        jac = self._jacobian(t, cov.shape[0])
+        var = np.einsum("mai,ij,maj->ma", jac, cov, jac)
+        return np.sqrt(np.maximum(var, 0.0))
+
+    def _jacobian(self, times: Array, n_par: int) -> Array:
+        """d p(times) / d (p, v[, k]), (m, 3, n_par), by batched finite differences."""
+        v0, k0 = self.velocity, self.drag_coefficient
+        eps_v, eps_k = 1e-4, 1e-4
+        batch_v = [v0] + [v0 + eps_v * np.eye(3)[i] for i in range(3)]
+        batch_k = [k0] * 4
+        if n_par == 7:
+            batch_v.append(v0)
+            batch_k.append(k0 + eps_k)
+        d, _ = self._rollout(times, np.array(batch_v), np.array(batch_k), need_velocity=False)
+        m = times.shape[0]
+        jac = np.zeros((m, 3, n_par))
+        jac[:, :, :3] = np.eye(3)
+        for i in range(3):
+            jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
+        if n_par == 7:
+            jac[:, :, 6] = (d[4] - d[0]) / eps_k
+        return jac
+
+
+def _weights(times: Array, t_ref: float, half_life_s: float | None) -> Array:
+    if half_life_s is None:
+        return np.ones_like(times)
+    return np.exp2(-(t_ref - times) / half_life_s)
+
+
+def _pooled_sigma2(ssr: float, dof: int, config: BallisticConfig) -> float:
+    """Residual variance pooled with the prior noise, as if from ``noise_prior_dof`` samples."""
+    num = ssr + config.noise_prior_dof * config.noise_std**2
+    den = max(dof, 0) + config.noise_prior_dof
+    return num / den if den > 0 else config.noise_std**2
+
+
+def fit_ballistic(
+    times: ArrayLike,
+    positions: ArrayLike,
+    config: BallisticConfig | None = None,
+    initial: BallisticFit | None = None,
+) -> BallisticFit:
+    """Fit (B1) to position samples by weighted least squares (B2) or Gauss-Newton (B3).
+
+    Args:
+        times: Sample times [s], (N,), increasing; N >= ``config.min_samples``.
+        positions: Measured positions [m], (N, 3).
+        config: Fit settings (default :class:`BallisticConfig`).
+        initial: A previous fit to warm-start the drag Gauss-Newton from.
+
+    Raises:
+        ShapeError, NonFiniteError: Malformed arrays.
+        InvalidInputError: Fewer samples than ``config.min_samples`` or a zero time span.
+    """
+    cfg = config if config is not None else BallisticConfig()
+    t = as_array("times", times, (None,))
+    y = as_array("positions", positions, (t.shape[0], 3))
+    n = t.shape[0]
+    if n < cfg.min_samples:
+        raise InvalidInputError("times", t, f"at least {cfg.min_samples} samples")
+    t_ref = float(t[-1])
+    tau = t - t_ref
+    if float(tau[0]) >= 0.0:
+        raise InvalidInputError("times", t, "samples spanning a non-zero time interval")
+    g = cfg.gravity_vector
+    w = _weights(t, t_ref, cfg.half_life_s)
+    k_fixed = cfg.drag_coefficient if cfg.drag == "known" else 0.0
+    # Closed form (B2): also the starting point of the drag fit.
+    y_free = y - 0.5 * g * (tau**2)[:, None]
+    s0, s1, s2 = float(w.sum()), float(w @ tau), float(w @ tau**2)
+    normal = np.array([[s0, s1], [s1, s2]])
+    rhs = np.stack((w @ y_free, (w * tau) @ y_free))  # (2, 3)
+    sol = np.linalg.solve(normal, rhs)
+    p, v = sol[0], sol[1]
+    if cfg.drag == "none" or (cfg.drag == "known" and k_fixed == 0.0):
+        resid = y_free - p - np.outer(tau, v)
+        ssr = float(w @ np.sum(resid**2, axis=1))
+        sigma2 = _pooled_sigma2(ssr, 3 * n - 6, cfg)
+        c2 = np.linalg.inv(normal) * sigma2
+        cov = np.zeros((6, 6))
+        for a in range(3):
+            cov[a, a], cov[a, 3 + a], cov[3 + a, a], cov[3 + a, 3 + a] = c2[0, 0], c2[0, 1], c2[1, 0], c2[1, 1]
+        return BallisticFit(
+            t_ref, p, v, 0.0, g, cov, math.sqrt(sigma2),
+            math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), n, cfg.max_step_s,
+        )
+    return _fit_with_drag(t, y, w, tau, p, v, cfg, initial)
+
+
+def _fit_with_drag(
+    t: Array,
+    y: Array,
+    w: Array,
+    tau: Array,
+    p: Array,
+    v: Array,
+    cfg: BallisticConfig,
+    initial: BallisticFit | None,
+) -> BallisticFit:
+    estimate = cfg.drag == "estimate"
+    k = float(cfg.drag_coefficient)
+    t_ref = float(t[-1])
+    g = cfg.gravity_vector
+    if initial is not None and np.isfinite(initial.velocity).all():
+        p_init, v_init = initial.positions_velocities([t_ref])
+        p, v = p_init[0], v_init[0]
+        if estimate:
+            k = float(initial.drag_coefficient)
+    n_par = 7 if estimate else 6
+    eps_v, eps_k = 1e-4, 1e-4
+    # Prior on k, in the same units as the data term (residuals scaled by the prior noise).
+    prior_weight = (cfg.noise_std / cfg.drag_prior_std) ** 2
+    hess = np.eye(n_par)
+    resid = np.zeros_like(y)
+    for _ in range(cfg.iterations):
+        batch_v = [v] + [v + eps_v * np.eye(3)[i] for i in range(3)]
+        batch_k = [k] * 4
+        if estimate:
+            batch_v.append(v)
+            batch_k.append(k + eps_k)
+        with np.errstate(all="ignore"):
+            d, _ = propagate_flight(
+                np.array(batch_v), np.array(batch_k), g, tau, cfg.max_step_s, need_velocity=False
+            )
+        if not np.isfinite(d).all():
+            # Backwards in time drag is anti-drag: (B1) blows up after 1 / (k |v|). Only an
+            # absurd k gets there; fall back to the drag-free fit rather than return NaN.
+            logger.warning("drag roll-out diverged (k=%.3g): using the drag-free fit", k)
+            return fit_ballistic(t, y, replace(cfg, drag="none"))
+        resid = y - p - d[0]
+        jac = np.zeros((t.shape[0], 3, n_par))
+        jac[:, :, :3] = np.eye(3)
+        for i in range(3):
+            jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
+        if estimate:
+            jac[:, :, 6] = (d[4] - d[0]) / eps_k
+        hess = np.einsum("n,nai,naj->ij", w, jac, jac)
+        grad = np.einsum("n,nai,na->i", w, jac, resid)
+        if estimate:
+            hess[6, 6] += prior_weight
+            grad[6] += prior_weight * (cfg.drag_coefficient - k)
+        step = np.linalg.solve(hess, grad)
+        if estimate and k + float(step[6]) < 0.0:
+            step = step * (k / max(-float(step[6]), 1e-300))
+        p = p + step[:3]
+        v = v + step[3:6]
+        if estimate:
+            k = max(0.0, k + float(step[6]))
+        # The residual after the step, to first order (saves one roll-out per fit).
+        resid = resid - jac @ step
+        # (B1) is nearly linear in v and k over a window: after a step below 1 mm/s (or
+        # 1e-3 /m) the next one would move the prediction by well under a micrometre.
+        converged = float(np.max(np.abs(step[3:6]))) < 1e-3 and (not estimate or abs(step[6]) < 1e-3)
+        if converged:
+            break
+    ssr = float(w @ np.sum(resid**2, axis=1))
+    sigma2 = _pooled_sigma2(ssr, 3 * t.shape[0] - n_par, cfg)
+    cov = np.linalg.inv(hess) * sigma2
+    return BallisticFit(
+        t_ref, p, v, k, g, cov, math.sqrt(sigma2),
+        math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), t.shape[0], cfg.max_step_s,
+    )

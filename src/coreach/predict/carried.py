@@ -1,0 +1,150 @@
+"""Carried-object model: constant velocity with white-noise acceleration (a Kalman filter).
+
+A person carrying a box walks at 0.5-1 m/s, sways sideways and bobs up and down at the step
+frequency (about 2 Hz), and stops and starts at will: nothing a fitted trajectory can capture.
+The honest model is "keeps its current velocity, up to an unknown acceleration": per axis, state
+``x = [p, v]``, process
+
+    x(t + dt) = F x(t) + w,  F = [[1, dt], [0, 1]],
+    Q = s_a [[dt^3 / 3, dt^2 / 2], [dt^2 / 2, dt]]                        (C1)
+
+with ``s_a`` [m^2/s^3] the spectral density of the acceleration, and measurement ``y = p + n``,
+``n ~ N(0, sigma^2)`` (C2). All three axes share ``F``, ``Q`` and the measurement times, so they
+share one 2x2 covariance: the filter costs a handful of scalar operations per sample.
+
+The prediction over a horizon comes with its covariance (C1 rolled forward without updates),
+reported as a one-sigma position band: it grows like ``sqrt(s_a tau^3 / 3)``, which is what the
+intercept search needs to know about a walking person. The default ``s_a`` = 1.5 m^2/s^3 is
+tuned on swaying walks (0.5-1 m/s, +-3 cm sway at 1 Hz, +-2 cm bob at 2 Hz, stops): the band
+then covers the truth about 70 % of the time over 0.1-0.5 s horizons (tests/test_carried.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import check_positive
+
+__all__ = ["CarriedConfig", "ConstantVelocityFilter"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CarriedConfig:
+    """Settings of the constant-velocity filter.
+
+    Attributes:
+        acceleration_psd: Spectral density ``s_a`` of the unknown acceleration [m^2/s^3].
+        noise_std: Measurement noise per axis [m].
+        initial_velocity_std: Prior velocity uncertainty at track start [m/s].
+        max_velocity_std: Cap of the velocity uncertainty while unobserved [m/s] (a person
+            does not reach 10 m/s, however long the occlusion).
+    """
+
+    acceleration_psd: float = 1.5
+    noise_std: float = 0.001
+    initial_velocity_std: float = 1.0
+    max_velocity_std: float = 3.0
+
+    def __post_init__(self) -> None:
+        check_positive("carried.acceleration_psd", self.acceleration_psd)
+        check_positive("carried.noise_std", self.noise_std)
+        check_positive("carried.initial_velocity_std", self.initial_velocity_std)
+        check_positive("carried.max_velocity_std", self.max_velocity_std)
+
+
+class ConstantVelocityFilter:
+    """Kalman filter of (C1)-(C2), three axes with a shared covariance."""
+
+    def __init__(self, config: CarriedConfig | None = None) -> None:
+        self.config = config if config is not None else CarriedConfig()
+        self._t: float | None = None
+        self._x = np.zeros((2, 3))
+        self._P = np.eye(2)
+
+    @property
+    def initialized(self) -> bool:
+        """True once a sample has been absorbed."""
+        return self._t is not None
+
+    @property
+    def time(self) -> float | None:
+        """Time of the newest absorbed sample [s]."""
+        return self._t
+
+    @property
+    def position(self) -> Array:
+        """Filtered position at :attr:`time` [m]."""
+        return self._x[0].copy()
+
+    @property
+    def velocity(self) -> Array:
+        """Filtered velocity at :attr:`time` [m/s]."""
+        return self._x[1].copy()
+
+    def reset(self, t: float, p_in_world: Array) -> None:
+        """Start a new track at ``p_in_world`` with zero velocity (uncertain, see config)."""
+        cfg = self.config
+        self._t = float(t)
+        self._x = np.vstack((np.asarray(p_in_world, dtype=np.float64), np.zeros(3)))
+        self._P = np.diag([cfg.noise_std**2, cfg.initial_velocity_std**2])
+
+    def _propagate(self, P: Array, dt: float) -> Array:
+        s = self.config.acceleration_psd
+        # F P F^T + Q written out for the 2x2 case: this runs at every sample.
+        p00, p01, p11 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+        n00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + s * dt**3 / 3.0
+        n01 = p01 + dt * p11 + s * dt * dt / 2.0
+        n11 = p11 + s * dt
+        cap = self.config.max_velocity_std**2
+        if n11 > cap:
+            # Shrink the velocity row/column together so the matrix stays positive definite.
+            scale = math.sqrt(cap / n11)
+            n01 *= scale
+            n11 *= scale * scale
+        return np.array([[n00, n01], [n01, n11]])
+
+    def update(self, t: float, p_in_world: Array) -> None:
+        """Absorb a (clean) position sample taken at ``t`` [s] (later than the last one)."""
+        if self._t is None:
+            self.reset(t, p_in_world)
+            return
+        dt = float(t) - self._t
+        if dt <= 0.0:
+            return
+        P = self._propagate(self._P, dt)
+        s = P[0, 0] + self.config.noise_std**2
+        k0, k1 = P[0, 0] / s, P[1, 0] / s
+        x = self._x
+        p_pred = x[0] + dt * x[1]
+        innovation = np.asarray(p_in_world, dtype=np.float64) - p_pred
+        self._x = np.stack((p_pred + k0 * innovation, x[1] + k1 * innovation))
+        self._P = np.array(
+            [
+                [P[0, 0] - k0 * P[0, 0], P[0, 1] - k0 * P[0, 1]],
+                [P[0, 1] - k0 * P[0, 1], P[1, 1] - k1 * P[0, 1]],
+            ]
+        )
+        self._t = float(t)
+
+    def predict(self, times: ArrayLike) -> tuple[Array, Array, Array]:
+        """Positions (m, 3) [m], velocities (m, 3) [m/s] and position std (m, 3) [m] at ``times``.
+
+        Times before the newest sample are extrapolated backwards with the same model.
+        """
+        t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        t0 = self._t if self._t is not None else 0.0
+        tau = t - t0
+        pos = self._x[0] + np.outer(tau, self._x[1])
+        vel = np.broadcast_to(self._x[1], pos.shape).copy()
+        P = self._P
+        s = self.config.acceleration_psd
+        at = np.abs(tau)
+        var = P[0, 0] + 2.0 * tau * P[0, 1] + tau**2 * P[1, 1] + s * at**3 / 3.0
+        std = np.sqrt(np.maximum(var, 0.0))
+        return pos, vel, np.repeat(std[:, None], 3, axis=1)

@@ -1,0 +1,308 @@
+"""Measurement hygiene: gate raw pose samples before any motion model sees them.
+
+A motion-capture stream at 240 Hz carries every kind of glitch: NaN or missing poses while a
+marker is occluded, repeated or out-of-order time stamps from the network, a marker swap that
+makes the rigid body jump by centimetres for a few frames, and the sign ambiguity of quaternions
+(q and -q are the same rotation, but a fit over a window sees a jump of 2). The
+:class:`MeasurementFilter` turns that stream into clean samples: each bad sample is rejected (or
+repaired, for sign flips), counted in :class:`MeasurementCounters` and logged. It never raises
+for a bad sample; a bad :class:`MeasurementFilterConfig` raises at construction.
+
+Rules, in the order applied:
+
+1. ``p`` or ``q`` missing (``None``) -> ``missing``.
+2. Not shaped (3,) / (4,), or not numeric -> ``malformed``; a quaternion with norm outside
+   [0.5, 2] is ``malformed`` too (a unit quaternion with noise is near 1; anything else is not a
+   pose). In-range quaternions are renormalised.
+3. NaN or infinity anywhere (time, position or quaternion) -> ``non_finite``.
+4. ``t`` within ``duplicate_tolerance_s`` of the last accepted time -> ``duplicate``; earlier
+   -> ``out_of_order``.
+5. Quaternion sign: flipped to agree with the last accepted one (``dot >= 0``), counted as
+   ``sign_flips_repaired`` (the sample is still accepted).
+6. Jump gate (a marker swap): with an expected pose from the current motion model, the position
+   must lie within ``jump_tolerance_m + n_sigma * |std| + max_acceleration * dt^2 / 2`` of the
+   expected position and the orientation within ``angle_tolerance_rad +
+   max_angular_speed * dt`` of the expected one; without a model yet, within
+   ``jump_tolerance_m + max_speed * dt`` of the last accepted position. Failing -> ``jump``.
+   After ``max_consecutive_jumps`` jumps in a row the filter concludes the model, not the
+   sensor, is wrong (the object was caught, put down or re-thrown): it accepts the sample,
+   flags it as a track reset and counts ``track_resets``.
+7. A time gap above ``gap_s`` since the last accepted sample is counted as an ``occlusion``
+   (informational: the sample is accepted; the tracker's prediction bridged the gap).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._validate import check_positive, check_range
+from coreach.exceptions import ConfigurationError
+
+__all__ = ["MeasurementFilterConfig", "MeasurementCounters", "CleanSample", "MeasurementFilter"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MeasurementFilterConfig:
+    """Thresholds of the measurement gate.
+
+    Attributes:
+        jump_tolerance_m: Position deviation always tolerated [m] (several noise sigmas, below
+            the distance between two markers of a rigid body).
+        n_sigma: Multiple of the model's one-sigma prediction uncertainty added to the tolerance.
+        max_acceleration: Acceleration the motion model may have missed [m/s^2] (a hand
+            changing direction); widens the gate as ``a dt^2 / 2`` over gaps.
+        max_speed: Fastest plausible object [m/s], used before a model exists.
+        angle_tolerance_rad: Orientation deviation always tolerated [rad].
+        max_angular_speed: Fastest plausible spin [rad/s]; widens the orientation gate over gaps.
+        max_consecutive_jumps: Jumps in a row after which the track is re-initialised.
+        duplicate_tolerance_s: Time stamps closer than this to the last one are duplicates [s].
+        gap_s: A gap longer than this is counted as an occlusion [s].
+    """
+
+    jump_tolerance_m: float = 0.03
+    n_sigma: float = 5.0
+    max_acceleration: float = 30.0
+    max_speed: float = 30.0
+    angle_tolerance_rad: float = 0.35
+    max_angular_speed: float = 60.0
+    max_consecutive_jumps: int = 24
+    duplicate_tolerance_s: float = 1e-6
+    gap_s: float = 0.02
+
+    def __post_init__(self) -> None:
+        check_positive("filter.jump_tolerance_m", self.jump_tolerance_m)
+        check_range("filter.n_sigma", self.n_sigma, 0.0, 100.0)
+        check_range("filter.max_acceleration", self.max_acceleration, 0.0, 1e4)
+        check_positive("filter.max_speed", self.max_speed)
+        check_range("filter.angle_tolerance_rad", self.angle_tolerance_rad, 1e-6, math.pi)
+        check_positive("filter.max_angular_speed", self.max_angular_speed)
+        if isinstance(self.max_consecutive_jumps, bool) or not isinstance(
+            self.max_consecutive_jumps, (int, np.integer)
+        ) or self.max_consecutive_jumps < 1:
+            raise ConfigurationError(
+                "filter.max_consecutive_jumps", self.max_consecutive_jumps, "an integer >= 1"
+            )
+        check_range("filter.duplicate_tolerance_s", self.duplicate_tolerance_s, 0.0, 1.0)
+        check_positive("filter.gap_s", self.gap_s)
+
+
+@dataclass
+class MeasurementCounters:
+    """How many samples fell in each category since construction (mutable tallies).
+
+    ``accepted`` includes repaired samples and track resets; every other rejection category is
+    exclusive, so ``received == accepted + missing + malformed + non_finite + duplicate +
+    out_of_order + jump``.
+    """
+
+    received: int = 0
+    accepted: int = 0
+    missing: int = 0
+    malformed: int = 0
+    non_finite: int = 0
+    duplicate: int = 0
+    out_of_order: int = 0
+    jump: int = 0
+    sign_flips_repaired: int = 0
+    track_resets: int = 0
+    occlusions: int = 0
+
+    @property
+    def rejected(self) -> int:
+        """Samples not passed to the motion model."""
+        return self.received - self.accepted
+
+    def snapshot(self) -> MeasurementCounters:
+        """An independent copy (the filter keeps counting in its own instance)."""
+        return MeasurementCounters(**{f.name: getattr(self, f.name) for f in fields(self)})
+
+    def as_dict(self) -> dict[str, int]:
+        """Plain dictionary, e.g. for JSON output."""
+        return {f.name: int(getattr(self, f.name)) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class CleanSample:
+    """A sample that passed the gate.
+
+    Attributes:
+        time: Time stamp [s].
+        position: Object-frame origin in the world [m], (3,).
+        orientation: Unit quaternion (w, x, y, z), sign-aligned with the previous sample.
+        reset: True if the motion model must be re-initialised from this sample.
+        gap: True if it ends an occlusion longer than ``gap_s``.
+    """
+
+    time: float
+    position: Array
+    orientation: Array
+    reset: bool = False
+    gap: bool = False
+
+
+def _as_vector(value: Any, size: int) -> Array | None:
+    """Return ``value`` as a float array of shape (size,), or None if it is not one."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if arr.shape != (size,):
+        return None
+    return arr
+
+
+class MeasurementFilter:
+    """Stateful gate for a stream of ``(t, p_in_world, q_in_world)`` samples."""
+
+    def __init__(self, config: MeasurementFilterConfig | None = None) -> None:
+        self.config = config if config is not None else MeasurementFilterConfig()
+        if not isinstance(self.config, MeasurementFilterConfig):
+            raise ConfigurationError("filter", config, "a MeasurementFilterConfig")
+        self._counters = MeasurementCounters()
+        self._t_last: float | None = None
+        self._p_last: Array | None = None
+        self._q_last: Array | None = None
+        self._jumps_in_row = 0
+
+    @property
+    def counters(self) -> MeasurementCounters:
+        """A snapshot of the tallies."""
+        return self._counters.snapshot()
+
+    @property
+    def last_time(self) -> float | None:
+        """Time stamp of the last accepted sample [s], None before the first."""
+        return self._t_last
+
+    def reset(self) -> None:
+        """Forget the last accepted sample (the counters are kept)."""
+        self._t_last = None
+        self._p_last = None
+        self._q_last = None
+        self._jumps_in_row = 0
+
+    def _reject(self, category: str, detail: str) -> None:
+        count = getattr(self._counters, category) + 1
+        setattr(self._counters, category, count)
+        # One warning per category on the first occurrence and at each power of ten; the rest
+        # at debug level, so a 240 Hz glitch storm cannot flood the log.
+        if count in (1, 10, 100, 1000) or count % 10000 == 0:
+            logger.warning("measurement rejected (%s, %d so far): %s", category, count, detail)
+        else:
+            logger.debug("measurement rejected (%s): %s", category, detail)
+
+    def check(
+        self,
+        t: Any,
+        p_in_world: Any,
+        q_in_world: Any,
+        p_expected: Array | None = None,
+        q_expected: Array | None = None,
+        std_expected: Array | None = None,
+    ) -> CleanSample | None:
+        """Gate one sample; return it cleaned, or None if rejected (never raises for bad data).
+
+        Args:
+            t: Time stamp [s].
+            p_in_world: Measured position [m], (3,).
+            q_in_world: Measured orientation (w, x, y, z), (4,).
+            p_expected: The motion model's predicted position at ``t`` [m], if it has one.
+            q_expected: The predicted orientation at ``t``, if any.
+            std_expected: One-sigma uncertainty of ``p_expected`` [m], (3,), if known.
+        """
+        c = self._counters
+        c.received += 1
+        if p_in_world is None or q_in_world is None or t is None:
+            self._reject("missing", f"t={t!r}: position or orientation is None")
+            return None
+        p = _as_vector(p_in_world, 3)
+        q = _as_vector(q_in_world, 4)
+        try:
+            tf = float(t)
+        except (TypeError, ValueError):
+            self._reject("malformed", f"time stamp {t!r} is not a number")
+            return None
+        if p is None or q is None:
+            self._reject("malformed", f"t={t!r}: expected p shape (3,) and q shape (4,)")
+            return None
+        if not (math.isfinite(tf) and np.isfinite(p).all() and np.isfinite(q).all()):
+            self._reject("non_finite", f"t={tf!r}: NaN or inf in the sample")
+            return None
+        norm = float(np.linalg.norm(q))
+        if not 0.5 <= norm <= 2.0:
+            self._reject("malformed", f"t={tf:.6f}: quaternion norm {norm:.3g} is not near 1")
+            return None
+        q = q / norm
+        gap = False
+        if self._t_last is not None:
+            dt = tf - self._t_last
+            if abs(dt) <= self.config.duplicate_tolerance_s:
+                self._reject("duplicate", f"t={tf:.6f} repeats the last time stamp")
+                return None
+            if dt < 0.0:
+                self._reject("out_of_order", f"t={tf:.6f} is {-dt * 1e3:.3f} ms before the last")
+                return None
+            assert self._q_last is not None and self._p_last is not None
+            if float(np.dot(q, self._q_last)) < 0.0:
+                q = -q
+                c.sign_flips_repaired += 1
+                logger.debug("quaternion sign flip repaired at t=%.6f", tf)
+            if not self._within_gate(dt, p, q, p_expected, q_expected, std_expected):
+                self._jumps_in_row += 1
+                if self._jumps_in_row < self.config.max_consecutive_jumps:
+                    self._reject("jump", f"t={tf:.6f}: pose jumps beyond the gate")
+                    return None
+                c.track_resets += 1
+                logger.warning(
+                    "%d jumps in a row at t=%.6f: re-initialising the track from this sample",
+                    self._jumps_in_row, tf,
+                )
+                self._accept(tf, p, q)
+                return CleanSample(tf, p, q, reset=True, gap=False)
+            if dt > self.config.gap_s:
+                gap = True
+                c.occlusions += 1
+                logger.debug("gap of %.1f ms bridged at t=%.6f", dt * 1e3, tf)
+        self._accept(tf, p, q)
+        return CleanSample(tf, p, q, reset=False, gap=gap)
+
+    def _accept(self, t: float, p: Array, q: Array) -> None:
+        self._counters.accepted += 1
+        self._t_last = t
+        self._p_last = p
+        self._q_last = q
+        self._jumps_in_row = 0
+
+    def _within_gate(
+        self,
+        dt: float,
+        p: Array,
+        q: Array,
+        p_expected: Array | None,
+        q_expected: Array | None,
+        std_expected: Array | None,
+    ) -> bool:
+        cfg = self.config
+        assert self._p_last is not None and self._q_last is not None
+        if p_expected is not None and np.isfinite(p_expected).all():
+            tol = cfg.jump_tolerance_m + 0.5 * cfg.max_acceleration * dt * dt
+            if std_expected is not None and np.isfinite(std_expected).all():
+                tol += cfg.n_sigma * float(np.linalg.norm(std_expected))
+            if float(np.linalg.norm(p - p_expected)) > tol:
+                return False
+        elif float(np.linalg.norm(p - self._p_last)) > cfg.jump_tolerance_m + cfg.max_speed * dt:
+            return False
+        q_ref = q_expected if q_expected is not None and np.isfinite(q_expected).all() else self._q_last
+        angle_tol = min(cfg.angle_tolerance_rad + cfg.max_angular_speed * dt, math.pi)
+        # Geodesic angle 2 acos|q . q_ref| <= tol, without the arccos.
+        return abs(float(q @ q_ref)) >= math.cos(0.5 * angle_tol)

@@ -1,0 +1,140 @@
+"""Which motion model explains the object: carried (by a person) or in free flight.
+
+Rule (automatic choice, documented in docs/prediction.md): over the most recent ``window_s`` of
+samples, fit a free quadratic per axis, ``p(t) = c + b tau + a tau^2 / 2``, and compare the fitted
+acceleration ``a`` with gravity ``g``:
+
+- the test is *decisive* only when the acceleration is well determined,
+  ``sigma_a < decisive_sigma`` (``sigma_a`` from the fit residuals; with 5 mm noise at 240 Hz a
+  0.15 s window gives about 1 m/s^2);
+- it *passes* when ``|a - g| < acceleration_tolerance`` (default |g| / 2: closer to free fall
+  than to rest). A person's hand never accelerates at g straight down for 0.15 s unless it
+  lets go; a thrown object always does (drag adds at most a few m/s^2 for light objects).
+
+``confirmations`` decisive passes in a row switch the model to ballistic, with the flight taken
+to start at the beginning of the first passing window (the fit then uses only free-flight
+samples, none of the throwing hand's); as many decisive failures in a row switch back to carried
+(the object was caught or hit something). Indecisive tests leave the model as it is.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._validate import check_positive
+from coreach.exceptions import ConfigurationError
+
+__all__ = ["MODELS", "ModelChoiceConfig", "FlightDetector", "fit_acceleration"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+MODELS = ("auto", "ballistic", "carried")
+"""``auto``: :class:`FlightDetector` decides; ``ballistic`` / ``carried``: fixed per scenario."""
+
+
+@dataclass(frozen=True)
+class ModelChoiceConfig:
+    """Settings of the automatic model choice.
+
+    Attributes:
+        window_s: Length of the tested window [s].
+        min_samples: Fewest samples in the window for a test.
+        acceleration_tolerance: Largest ``|a - g|`` of a free flight [m/s^2].
+        decisive_sigma: Largest one-sigma acceleration uncertainty of a decisive test [m/s^2].
+        confirmations: Decisive results in a row needed to switch.
+        test_every: Test every this many samples (a test costs a small least-squares fit).
+    """
+
+    window_s: float = 0.15
+    min_samples: int = 12
+    acceleration_tolerance: float = 4.9
+    decisive_sigma: float = 1.6
+    confirmations: int = 3
+    test_every: int = 2
+
+    def __post_init__(self) -> None:
+        check_positive("choice.window_s", self.window_s)
+        for name in ("min_samples", "confirmations", "test_every"):
+            value = getattr(self, name)
+            low = 4 if name == "min_samples" else 1
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ConfigurationError(f"choice.{name}", value, f"an integer >= {low}")
+        check_positive("choice.acceleration_tolerance", self.acceleration_tolerance)
+        check_positive("choice.decisive_sigma", self.decisive_sigma)
+
+
+def fit_acceleration(times: Array, positions: Array) -> tuple[Array, float]:
+    """Free quadratic fit: acceleration (3,) [m/s^2] and its one-sigma per axis [m/s^2]."""
+    tau = times - times[-1]
+    design = np.stack((np.ones_like(tau), tau, 0.5 * tau**2), axis=1)
+    try:
+        inv = np.linalg.inv(design.T @ design)
+    except np.linalg.LinAlgError:
+        return np.full(3, np.nan), math.inf
+    coef = inv @ (design.T @ positions)
+    resid = positions - design @ coef
+    dof = max(3 * (times.shape[0] - 3), 1)
+    sigma2 = float(np.sum(resid**2)) / dof
+    return coef[2], math.sqrt(sigma2 * max(float(inv[2, 2]), 0.0))
+
+
+class FlightDetector:
+    """Stateful automatic choice between the carried and ballistic models."""
+
+    def __init__(self, config: ModelChoiceConfig | None = None, gravity: Array | None = None) -> None:
+        self.config = config if config is not None else ModelChoiceConfig()
+        self.gravity = np.array([0.0, 0.0, -9.81]) if gravity is None else np.asarray(gravity, dtype=np.float64)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the carried model, no pending decision."""
+        self.model = "carried"
+        self.flight_start: float | None = None
+        self._streak = 0
+        self._first_pass_start: float | None = None
+        self._calls = 0
+
+    def update(self, times: Array, positions: Array) -> str:
+        """Test the newest window of ``times`` (N,) / ``positions`` (N, 3); return the model."""
+        cfg = self.config
+        self._calls += 1
+        if self._calls % cfg.test_every:
+            return self.model
+        if times.shape[0] < cfg.min_samples or times[-1] - times[0] < 0.5 * cfg.window_s:
+            return self.model
+        accel, sigma = fit_acceleration(times, positions)
+        if not (np.isfinite(accel).all() and sigma < cfg.decisive_sigma):
+            return self.model
+        free = float(np.linalg.norm(accel - self.gravity)) < cfg.acceleration_tolerance
+        wants_switch = free if self.model == "carried" else not free
+        if not wants_switch:
+            self._streak = 0
+            self._first_pass_start = None
+            return self.model
+        if self._streak == 0:
+            self._first_pass_start = float(times[0])
+        self._streak += 1
+        if self._streak >= cfg.confirmations:
+            self._streak = 0
+            if self.model == "carried":
+                self.model = "ballistic"
+                self.flight_start = self._first_pass_start
+                logger.info(
+                    "free flight detected at t=%.4f (a=%s m/s^2): ballistic model from t=%.4f",
+                    float(times[-1]), np.array2string(accel, precision=2), self.flight_start,
+                )
+            else:
+                self.model = "carried"
+                self.flight_start = None
+                logger.info(
+                    "flight ended at t=%.4f (a=%s m/s^2): carried model",
+                    float(times[-1]), np.array2string(accel, precision=2),
+                )
+        return self.model
