@@ -1,0 +1,166 @@
+"""The simulated world: the robot cell (``coreach.robots``) plus the object, a carrier and grasps.
+
+Added to the cell's MJCF:
+
+- ``object``: the rod or the box as a free body (:mod:`coreach.sim.objects`);
+- ``carrier``: a mocap body (the person's hands, or a fixture for a static object) welded to the
+  object by the equality ``carry`` while it is active; releasing it leaves the object to physics;
+- ``grasp{j}``: one weld per arm between its hand and the object, off until the hands close.
+  A grasp is the simulation's stand-in for finger friction: it is switched on only for a hand
+  whose grasp point is within the grasp radius of its reaching point at the moment the hands
+  close, and it holds the object where it is then (no snapping).
+
+Physics runs at the cell's time step (1 kHz by default); forces on the object (quadratic drag)
+and on the arms (a push) are applied through ``xfrc_applied`` at every physics step.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.robots.cell import Cell
+from coreach.robots.cell_config import CellConfig
+from coreach.sim.objects import BoxSpec, ObjectSpec, RodSpec, quadratic_drag_force
+from coreach.so3 import quat_conjugate, quat_multiply, quat_rotate
+
+__all__ = ["SimWorld"]
+
+_log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+
+class SimWorld:
+    """MuJoCo model and data of one run.
+
+    Args:
+        cell_config: Arms and table.
+        obj: The object description.
+    """
+
+    def __init__(self, cell_config: CellConfig, obj: ObjectSpec) -> None:
+        self.obj = obj
+        n = cell_config.n_arms
+        bodies = obj.body_xml("object") + '<body name="carrier" mocap="true" pos="0 0 -10"/>'
+        welds = ['<weld name="carry" body1="carrier" body2="object" relpose="0 0 0 1 0 0 0" solref="0.01 1"/>']
+        welds += [
+            f'<weld name="grasp{j}" body1="{arm.name}/hand" body2="object" active="false" solref="0.01 1"/>'
+            for j, arm in enumerate(cell_config.arms)
+        ]
+        self.cell = Cell.build(cell_config, bodies, "<equality>" + "".join(welds) + "</equality>")
+        self.model = self.cell.model
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.n_arms = n
+        self.dt = float(m.opt.timestep)
+        self._obj_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        jnt = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
+        self._obj_qpos = int(m.jnt_qposadr[jnt])
+        self._obj_dof = int(m.jnt_dofadr[jnt])
+        carrier = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "carrier")
+        self._mocap_id = int(m.body_mocapid[carrier])
+        self._carry_eq = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "carry")
+        self._grasp_eq = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"grasp{j}") for j in range(n)]
+        self._hand_body = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in cell_config.arms]
+        self._ee_body = [int(m.site_bodyid[s]) for s in self.cell.ee_site_ids]
+        self._reach_sites = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"object_reach{i}") for i in range(len(obj.reaching_points))
+        ]
+        self.push_force = np.zeros((n, 3))
+        self.drag_enabled = isinstance(obj, RodSpec) and obj.drag_coefficient > 0.0
+        self.t = 0.0
+
+    # ------------------------------------------------------------------ set-up
+    def reset(self, q_arms: Array, p_object: Array, q_object: Array, carried: bool, v_object: Array | None = None, w_object: Array | None = None) -> None:
+        """Arms at ``q_arms`` at rest, the object at the given pose, carried (welded to the carrier) or free."""
+        mujoco.mj_resetData(self.model, self.data)
+        d = self.data
+        d.qpos[self._obj_qpos : self._obj_qpos + 3] = p_object
+        d.qpos[self._obj_qpos + 3 : self._obj_qpos + 7] = q_object
+        d.qvel[self._obj_dof : self._obj_dof + 3] = 0.0 if v_object is None else v_object
+        d.qvel[self._obj_dof + 3 : self._obj_dof + 6] = 0.0 if w_object is None else quat_rotate(quat_conjugate(q_object), w_object)
+        self.set_carrier(p_object, q_object)
+        d.eq_active[self._carry_eq] = 1 if carried else 0
+        for e in self._grasp_eq:
+            d.eq_active[e] = 0
+        self.cell.reset(d, q_arms)
+        self.push_force[:] = 0.0
+        self.t = 0.0
+
+    # ------------------------------------------------------------------ object
+    def set_carrier(self, p: Array, q: Array) -> None:
+        """Pose of the carrier mocap body (the person's hands or a fixture)."""
+        self.data.mocap_pos[self._mocap_id] = p
+        self.data.mocap_quat[self._mocap_id] = q
+
+    def release(self) -> None:
+        """The carrier lets go of the object."""
+        self.data.eq_active[self._carry_eq] = 0
+
+    @property
+    def carried(self) -> bool:
+        return bool(self.data.eq_active[self._carry_eq])
+
+    def object_pose(self) -> tuple[Array, Array]:
+        """True object position [m] and orientation (w, x, y, z), world frame."""
+        a = self._obj_qpos
+        return self.data.qpos[a : a + 3].copy(), self.data.qpos[a + 3 : a + 7].copy()
+
+    def object_velocity(self) -> tuple[Array, Array]:
+        """True linear [m/s] and angular [rad/s] velocity, world frame."""
+        a = self._obj_dof
+        _, q = self.object_pose()
+        return self.data.qvel[a : a + 3].copy(), quat_rotate(q, self.data.qvel[a + 3 : a + 6])
+
+    def reaching_points(self) -> tuple[Array, Array]:
+        """True reaching-point poses in the world: (r, 3) [m] and (r, 4)."""
+        p, q = self.object_pose()
+        rp = self.obj.reaching_points
+        return p + quat_rotate(q, rp[:, :3]), quat_multiply(q, rp[:, 3:])
+
+    # ------------------------------------------------------------------ grasp
+    def grasp(self, arms: list[int]) -> None:
+        """Weld the listed arms' hands to the object at their current relative pose."""
+        m, d = self.model, self.data
+        p_obj, q_obj = self.object_pose()
+        for j in arms:
+            b = self._hand_body[j]
+            p_hand = d.xpos[b]
+            q_hand = d.xquat[b]
+            q_hand_inv = quat_conjugate(q_hand)
+            # eq_data of a weld: anchor (3), relpose position (3), relpose quaternion (4), torquescale.
+            e = self._grasp_eq[j]
+            m.eq_data[e, 0:3] = 0.0
+            m.eq_data[e, 3:6] = quat_rotate(q_hand_inv, p_obj - p_hand)
+            m.eq_data[e, 6:10] = quat_multiply(q_hand_inv, q_obj)
+            m.eq_data[e, 10] = 1.0
+            d.eq_active[e] = 1
+
+    def grasped(self) -> Array:
+        """Which arms hold the object (n_arms,) bool."""
+        return np.array([bool(self.data.eq_active[e]) for e in self._grasp_eq])
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, n_steps: int = 1) -> None:
+        """Advance physics by ``n_steps`` time steps, applying drag and the push at each."""
+        m, d = self.model, self.data
+        xfrc = d.xfrc_applied
+        pushing = bool(np.any(self.push_force))
+        for j, b in enumerate(self._ee_body):
+            xfrc[b, :3] = self.push_force[j] if pushing else 0.0
+        for _ in range(n_steps):
+            if self.drag_enabled and not self.carried:
+                v, _ = self.object_velocity()
+                _, q = self.object_pose()
+                xfrc[self._obj_body, :3] = quadratic_drag_force(self.obj, v, q)  # type: ignore[arg-type]
+            mujoco.mj_step(m, d)
+            self.t += self.dt
+
+    def set_push(self, arm: int, force: Array) -> None:
+        """External force [N] on arm ``arm``'s grasp-point body (world frame), until changed."""
+        self.push_force[:] = 0.0
+        self.push_force[arm] = force
