@@ -106,6 +106,7 @@ class ReachabilityModel:
         bic_components: Candidate numbers of components tried when learning (may be empty).
         bic_values: Their BIC values (same length).
         threshold_quantile: Quantile of the training log-likelihoods that set ``threshold``.
+        name: Free label, e.g. the arm model it was learned for.
     """
 
     weights: Array
@@ -116,6 +117,7 @@ class ReachabilityModel:
     bic_components: Array = field(default_factory=lambda: np.zeros(0))
     bic_values: Array = field(default_factory=lambda: np.zeros(0))
     threshold_quantile: float = float("nan")
+    name: str = ""
 
     def __post_init__(self) -> None:
         w = as_array("weights", self.weights, (None,))
@@ -135,15 +137,17 @@ class ReachabilityModel:
             raise InvalidInputError("threshold", self.threshold, "a finite log-likelihood")
         bic_k = as_array("bic_components", self.bic_components, (None,))
         bic_v = as_array("bic_values", self.bic_values, bic_k.shape)
-        for name, arr in (
+        for attr, arr in (
             ("weights", w), ("means_in_base", mu), ("precisions_cholesky_in_base", L),
             ("T_base_to_world", T), ("bic_components", bic_k), ("bic_values", bic_v),
         ):
             arr = arr.copy()
             arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, attr, arr)
         object.__setattr__(self, "threshold", th)
         object.__setattr__(self, "threshold_quantile", float(self.threshold_quantile))
+        if not isinstance(self.name, str):
+            raise InvalidInputError("name", self.name, "a string")
 
         # Expand the quadratic form in world coordinates so that a batch of points costs one
         # (m, 10) x (10, K) product: with P_k = R L_k L_k^T R^T and c_k = R mu_k + t,
@@ -177,6 +181,7 @@ class ReachabilityModel:
         threshold_quantile: float = 0.05,
         balance_voxel: float | None = 0.1,
         max_iter: int = 200,
+        name: str = "",
     ) -> ReachabilityModel:
         """Learn the model of one arm from forward kinematics (see the module docstring).
 
@@ -191,6 +196,7 @@ class ReachabilityModel:
             threshold_quantile: Quantile of the training log-likelihoods used as threshold.
             balance_voxel: Cube size [m] of the Cartesian balancing, or None for raw samples.
             max_iter: EM iterations per fit.
+            name: Label stored with the model.
 
         Raises:
             ConfigurationError: Bad limits, sample count, candidates or quantile.
@@ -242,6 +248,7 @@ class ReachabilityModel:
             bic_components=np.asarray(cands, dtype=np.float64),
             bic_values=np.asarray(bics),
             threshold_quantile=quantile,
+            name=name,
         )
         threshold = float(np.quantile(model.log_likelihood(x), quantile))
         logger.info(
@@ -256,7 +263,7 @@ class ReachabilityModel:
             name: getattr(self, name)
             for name in (
                 "weights", "means_in_base", "precisions_cholesky_in_base", "threshold",
-                "T_base_to_world", "bic_components", "bic_values", "threshold_quantile",
+                "T_base_to_world", "bic_components", "bic_values", "threshold_quantile", "name",
             )
         }
         unknown = set(changes) - set(fields)
@@ -316,6 +323,7 @@ class ReachabilityModel:
             bic_components=self.bic_components,
             bic_values=self.bic_values,
             threshold_quantile=np.array(self.threshold_quantile),
+            name=np.array(self.name),
         )
 
     @classmethod
@@ -343,5 +351,6 @@ class ReachabilityModel:
                 bic_components=data["bic_components"] if "bic_components" in keys else np.zeros(0),
                 bic_values=data["bic_values"] if "bic_values" in keys else np.zeros(0),
                 threshold_quantile=float(data["threshold_quantile"]) if "threshold_quantile" in keys else float("nan"),
+                name=str(data["name"]) if "name" in keys else "",
             )
 
