@@ -40,7 +40,14 @@ from coreach.sim.mocap import MotionCapture
 from coreach.sim.objects import BoxSpec, ObjectSpec, RodSpec
 from coreach.sim.person import Person
 from coreach.sim.trajectory_file import ObjectTrajectory, load_trajectory_csv
-from coreach.so3 import quat_angle, quat_from_axis_angle, quat_from_matrix, quat_multiply, quat_rotate
+from coreach.so3 import (
+    quat_align_sign,
+    quat_from_axis_angle,
+    quat_from_matrix,
+    quat_integrate,
+    quat_multiply,
+    quat_slerp,
+)
 from coreach.state import ObjectState
 
 __all__ = ["SCENARIOS", "run_scenario", "RunResult"]
@@ -54,14 +61,22 @@ SCENARIOS = ("perturb", "handover", "throw")
 GRASP_RADIUS = 0.02
 """The paper's trigger and success radius [m]."""
 
+COMPLIANCE_TAU_S = 0.15
+"""Time constant [s] with which the controller's reference yields to the measured arm pose."""
+
 # Reaching-point orientations: the grasp frame's z axis is the approach direction, x points down.
 _Q_FACE_PLUS_X = quat_from_matrix(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
 _Q_FACE_MINUS_Y = quat_from_matrix(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]]))
 _Q_FACE_PLUS_Y = quat_from_matrix(np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]]))
 
 
+# The home grasp orientations of the default cell: approach along +x, turned 15 deg outwards.
+_Q_HOME_PLUS_Y = quat_from_matrix(np.array([[0.0, 0.25, 0.97], [0.0, 0.97, -0.25], [-1.0, 0.0, 0.0]]))
+_Q_HOME_MINUS_Y = quat_from_matrix(np.array([[0.0, -0.25, 0.97], [0.0, 0.97, 0.25], [-1.0, 0.0, 0.0]]))
+
+
 def _default_rod() -> RodSpec:
-    pts = np.array([[0.0, 0.4, 0.0, *_Q_FACE_PLUS_X], [0.0, -0.4, 0.0, *_Q_FACE_PLUS_X]])
+    pts = np.array([[0.0, 0.4, 0.0, *_Q_HOME_PLUS_Y], [0.0, -0.4, 0.0, *_Q_HOME_MINUS_Y]])
     return RodSpec(reaching_points=pts)
 
 
@@ -198,6 +213,8 @@ class _Loop:
         self.planner_started_at: float | None = None
         self.last_intercept = None
         self._have_sample = False
+        self._p_ref: Array | None = None
+        self._q_ref: Array | None = None
 
     # -- estimation -------------------------------------------------------------------------
     def feed_mocap(self, t: float) -> bool:
@@ -260,8 +277,17 @@ class _Loop:
         inp.arm_velocity[:] = v_ee
         inp.arm_angular_velocity[:] = w_ee
         out = self.planner.update(inp, self.dt)
+        # Reference of the low-level controller: the planner's desired velocity integrated, with a
+        # leak towards the measured pose (time constant COMPLIANCE_TAU_S) so that a pushed arm
+        # gives way instead of being held by a stale reference (joint-impedance behaviour).
+        if self._p_ref is None:
+            self._p_ref, self._q_ref = p_ee.copy(), q_ee.copy()
+        leak = self.dt / COMPLIANCE_TAU_S
+        self._p_ref += out.velocity_next * self.dt + leak * (p_ee - self._p_ref)
+        q_ref = quat_integrate(self._q_ref, out.angular_velocity_next, self.dt)
+        self._q_ref = quat_slerp(q_ref, quat_align_sign(q_ee, q_ref), leak)
         t1 = time.perf_counter()
-        q_cmd, qd_cmd = self.ik.solve(data, out.position_next, out.orientation_next, self.dt)
+        q_cmd, qd_cmd = self.ik.solve(data, self._p_ref, self._q_ref, self.dt)
         t2 = time.perf_counter()
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1

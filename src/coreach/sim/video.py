@@ -62,6 +62,7 @@ class VideoRecorder:
         if not self._frames:
             raise RuntimeError("no frame was captured")
         ffmpeg = shutil.which("ffmpeg")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.path.suffix.lower() != ".gif" and ffmpeg:
             h, w, _ = self._frames[0].shape
             cmd = [
@@ -74,6 +75,7 @@ class VideoRecorder:
         from PIL import Image
 
         out = self.path.with_suffix(".gif")
+        out.parent.mkdir(parents=True, exist_ok=True)
         if self.path.suffix.lower() != ".gif":
             _log.warning("ffmpeg not found: writing an animated GIF to %s instead of %s", out, self.path)
         images = [Image.fromarray(f) for f in self._frames]
