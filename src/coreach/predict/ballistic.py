@@ -108,7 +108,7 @@ def _drag_acceleration(v: Array, k: Array, g: Array) -> Array:
 
 
 _STEP_DRAG_PRODUCT = 0.06
-"""RK4 step bound h * k * |v| (dimensionless): keeps the roll-out within ~2 um of the exact
+"""RK4 step bound h * k * |v| (dimensionless): keeps a 1.5 s roll-out within ~10 um of the exact
 flight for k |v| up to 4 /s (checked against an adaptive 1e-12 integrator in the tests)."""
 
 

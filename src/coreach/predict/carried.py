@@ -14,9 +14,9 @@ share one 2x2 covariance: the filter costs a handful of scalar operations per sa
 
 The prediction over a horizon comes with its covariance (C1 rolled forward without updates),
 reported as a one-sigma position band: it grows like ``sqrt(s_a tau^3 / 3)``, which is what the
-intercept search needs to know about a walking person. The default ``s_a`` = 1.5 m^2/s^3 is
+intercept search needs to know about a walking person. The default ``s_a`` = 0.2 m^2/s^3 is
 tuned on swaying walks (0.5-1 m/s, +-3 cm sway at 1 Hz, +-2 cm bob at 2 Hz, stops): the band
-then covers the truth about 70 % of the time over 0.1-0.5 s horizons (tests/test_carried.py).
+then covers the truth 70-80 % of the time per axis over 0.05-0.5 s horizons (tests/test_predict_carried.py).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class CarriedConfig:
             does not reach 10 m/s, however long the occlusion).
     """
 
-    acceleration_psd: float = 1.5
+    acceleration_psd: float = 0.2
     noise_std: float = 0.001
     initial_velocity_std: float = 1.0
     max_velocity_std: float = 3.0

@@ -7,9 +7,11 @@ acceleration ``a`` with gravity ``g``:
 - the test is *decisive* only when the acceleration is well determined,
   ``sigma_a < decisive_sigma`` (``sigma_a`` from the fit residuals; with 5 mm noise at 240 Hz a
   0.15 s window gives about 1 m/s^2);
-- it *passes* when ``|a - g| < acceleration_tolerance`` (default |g| / 2: closer to free fall
-  than to rest). A person's hand never accelerates at g straight down for 0.15 s unless it
-  lets go; a thrown object always does (drag adds at most a few m/s^2 for light objects).
+- it *passes* when ``|a - g| < acceleration_tolerance`` (default 3.5 m/s^2). A person's hand
+  never accelerates at g straight down for 0.15 s unless it lets go (the vertical bob of a
+  carried box peaks near 3-4 m/s^2, so its ``|a - g|`` stays near 6, and above 4 in seeded
+  walks with 5 mm noise); a thrown object always
+  does, up to noise (about 1 m/s^2 with 5 mm noise) and drag (1-2 m/s^2 for a light rod).
 
 ``confirmations`` decisive passes in a row switch the model to ballistic, with the flight taken
 to start at the beginning of the first passing window (the fit then uses only free-flight
@@ -54,8 +56,8 @@ class ModelChoiceConfig:
 
     window_s: float = 0.15
     min_samples: int = 12
-    acceleration_tolerance: float = 4.9
-    decisive_sigma: float = 1.6
+    acceleration_tolerance: float = 3.5
+    decisive_sigma: float = 1.2
     confirmations: int = 3
     test_every: int = 2
 

@@ -1,0 +1,169 @@
+"""Ballistic fit: exactness, the drag roll-out, and prediction error on noisy synthetic throws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from coreach.exceptions import InvalidInputError
+from coreach.predict.ballistic import BallisticConfig, fit_ballistic, propagate_flight
+from coreach.predict.synthetic import observe, random_throw, simulate_throw
+
+G = np.array([0.0, 0.0, -9.81])
+RATE = 240.0
+T_CATCH = 0.75
+
+
+def _errors(noise: float, observed: float, cfg: BallisticConfig, k_true: float = 0.0, n: int = 50, seed: int = 7):
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, observed + 1e-9, 1.0 / RATE)
+    out = []
+    for _ in range(n):
+        throw, _ = random_throw(rng, drag_coefficient=k_true)
+        p, _ = observe(simulate_throw(t, throw), rng, noise)
+        fit = fit_ballistic(t, p, cfg)
+        truth = simulate_throw([T_CATCH], throw).positions[0]
+        out.append(np.linalg.norm(fit.positions_velocities([T_CATCH])[0][0] - truth))
+    return np.array(out)
+
+
+@pytest.mark.parametrize(
+    ("field", "kwargs"),
+    [
+        ("ballistic.gravity", {"gravity": (0.0, -9.81)}),
+        ("ballistic.drag", {"drag": "linear"}),
+        ("ballistic.drag_coefficient", {"drag_coefficient": -0.1}),
+        ("ballistic.window_s", {"window_s": 0.0}),
+        ("ballistic.min_samples", {"min_samples": 2}),
+        ("ballistic.noise_std", {"noise_std": 0.0}),
+        ("ballistic.half_life_s", {"half_life_s": -1.0}),
+        ("ballistic.iterations", {"iterations": 0}),
+    ],
+)
+def test_bad_config_names_the_field(field: str, kwargs: dict) -> None:
+    with pytest.raises(InvalidInputError) as info:
+        BallisticConfig(**kwargs)
+    assert info.value.field == field
+
+
+def test_too_few_samples_is_an_input_error() -> None:
+    with pytest.raises(InvalidInputError) as info:
+        fit_ballistic([0.0, 0.1], np.zeros((2, 3)))
+    assert info.value.field == "times"
+
+
+def test_noise_free_parabola_is_recovered_exactly() -> None:
+    t = np.linspace(0.0, 0.2, 49)
+    p0, v0 = np.array([2.5, 0.1, 1.5]), np.array([-3.0, 0.2, 3.0])
+    p = p0 + np.outer(t, v0) + 0.5 * np.outer(t**2, G)
+    fit = fit_ballistic(t, p)
+    np.testing.assert_allclose(fit.velocity, v0 + G * t[-1], atol=1e-9)
+    pos, vel = fit.positions_velocities([0.7])
+    np.testing.assert_allclose(pos[0], p0 + 0.7 * v0 + 0.5 * 0.49 * G, atol=1e-9)
+    np.testing.assert_allclose(fit.acceleration(vel[0]), G, atol=1e-12)
+
+
+@pytest.mark.parametrize("k", [0.05, 0.2, 0.5])
+def test_drag_rollout_matches_an_adaptive_integrator(k: float) -> None:
+    v0 = np.array([-6.0, 0.3, 4.0])
+    taus = np.linspace(-0.15, 1.5, 166)  # backwards, (B1) blows up after 1 / (k |v|)
+
+    def rhs(_t: float, x: np.ndarray) -> np.ndarray:
+        return np.r_[x[3:], G - k * np.linalg.norm(x[3:]) * x[3:]]
+
+    disp, vel = propagate_flight(v0[None, :], np.array([k]), G, taus, max_step_s=0.1)
+    for span in (taus[taus >= 0.0], taus[taus < 0.0][::-1]):
+        ref = solve_ivp(rhs, (0.0, span[-1]), np.r_[0.0, 0.0, 0.0, v0], t_eval=span, rtol=1e-12, atol=1e-12)
+        idx = np.searchsorted(taus, span)
+        assert np.abs(disp[0, idx] - ref.y[:3].T).max() < 1e-5
+        assert np.abs(vel[0, idx] - ref.y[3:].T).max() < 1e-5 * np.abs(ref.y[3:]).max()
+
+
+def test_drag_rollout_without_drag_is_the_parabola() -> None:
+    v0 = np.array([[1.0, -2.0, 5.0]])
+    taus = np.linspace(-0.4, 1.0, 57)
+    disp, vel = propagate_flight(v0, np.array([0.0]), G, taus, 0.1)
+    np.testing.assert_allclose(disp[0], np.outer(taus, v0[0]) + 0.5 * np.outer(taus**2, G), atol=1e-12)
+    np.testing.assert_allclose(vel[0], v0[0] + np.outer(taus, G), atol=1e-12)
+
+
+def test_matches_plain_least_squares_with_gravity_known() -> None:
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    throw, _ = random_throw(rng)
+    p, _ = observe(simulate_throw(t, throw), rng, 0.005)
+    fit = fit_ballistic(t, p)
+    design = np.stack((np.ones_like(t), t - t[-1]), axis=1)
+    sol, *_ = np.linalg.lstsq(design, p - 0.5 * np.outer((t - t[-1]) ** 2, G), rcond=None)
+    np.testing.assert_allclose(fit.position, sol[0], atol=1e-12)
+    np.testing.assert_allclose(fit.velocity, sol[1], atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    ("noise", "observed", "limit_cm"),
+    [(0.001, 0.3, 0.2), (0.005, 0.3, 0.9), (0.001, 0.1, 1.0)],
+)
+def test_prediction_error_at_the_catch_time(noise: float, observed: float, limit_cm: float) -> None:
+    # Expected medians (NOTES section 4): 0.13 cm, 0.65 cm and 0.75 cm.
+    errors = _errors(noise, observed, BallisticConfig(noise_std=noise))
+    assert np.median(errors) * 100 < limit_cm
+
+
+def test_uncertainty_band_is_calibrated() -> None:
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    inside = []
+    for _ in range(60):
+        throw, _ = random_throw(rng)
+        p, _ = observe(simulate_throw(t, throw), rng, 0.002)
+        fit = fit_ballistic(t, p, BallisticConfig(noise_std=0.002))
+        err = np.abs(fit.positions_velocities([T_CATCH])[0][0] - simulate_throw([T_CATCH], throw).positions[0])
+        inside.extend(err <= fit.position_std([T_CATCH])[0])
+    assert 0.55 < np.mean(inside) < 0.8
+    assert abs(fit.noise_std - 0.002) < 0.0004
+
+
+def test_drag_aware_fit_beats_the_drag_unaware_one_on_a_light_object() -> None:
+    k = 0.1  # a light 1.5 m rod: k = rho C_d A / 2m with 100 g, 1 cm diameter
+    free = _errors(0.001, 0.3, BallisticConfig(), k_true=k, n=30)
+    known = _errors(0.001, 0.3, BallisticConfig(drag="known", drag_coefficient=k), k_true=k, n=30)
+    estimated = _errors(
+        0.001, 0.3, BallisticConfig(drag="estimate", drag_coefficient=0.05, drag_prior_std=0.1), k_true=k, n=30
+    )
+    assert np.median(free) > 0.05  # several cm of bias without drag
+    assert np.median(known) < 0.002
+    assert np.median(estimated) < 0.012
+    assert np.median(estimated) < 0.2 * np.median(free)
+
+
+def test_estimated_drag_is_close_to_the_truth() -> None:
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    ks = []
+    for _ in range(20):
+        throw, _ = random_throw(rng, drag_coefficient=0.1)
+        p, _ = observe(simulate_throw(t, throw), rng, 0.001)
+        ks.append(fit_ballistic(t, p, BallisticConfig(drag="estimate", drag_coefficient=0.05)).drag_coefficient)
+    assert abs(np.median(ks) - 0.1) < 0.03
+
+
+def test_warm_start_gives_the_same_fit() -> None:
+    rng = np.random.default_rng(8)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    throw, _ = random_throw(rng, drag_coefficient=0.1)
+    p, _ = observe(simulate_throw(t, throw), rng, 0.001)
+    cfg = BallisticConfig(drag="estimate", drag_coefficient=0.05)
+    cold = fit_ballistic(t, p, cfg)
+    warm = fit_ballistic(t, p, cfg, initial=fit_ballistic(t[:-3], p[:-3], cfg))
+    np.testing.assert_allclose(warm.positions_velocities([T_CATCH])[0], cold.positions_velocities([T_CATCH])[0], atol=2e-5)
+
+
+def test_absurd_drag_falls_back_instead_of_returning_nan() -> None:
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 0.5, 1.0 / RATE)
+    throw, _ = random_throw(rng)
+    p, _ = observe(simulate_throw(t, throw), rng, 0.001)
+    fit = fit_ballistic(t, p, BallisticConfig(drag="known", drag_coefficient=9.0))
+    assert np.isfinite(fit.positions_velocities([T_CATCH])[0]).all()
+    assert np.isfinite(fit.position_std([T_CATCH])).all()

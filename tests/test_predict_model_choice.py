@@ -1,0 +1,93 @@
+"""Automatic model choice: a release is detected quickly, a walk never looks like a flight."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coreach.exceptions import InvalidInputError
+from coreach.predict.model_choice import FlightDetector, ModelChoiceConfig, fit_acceleration
+from coreach.predict.synthetic import observe, random_throw, simulate_throw, simulate_walk
+
+RATE = 240.0
+
+
+def _run(detector: FlightDetector, t: np.ndarray, p: np.ndarray, window: float = 0.15) -> list[str]:
+    models = []
+    for k in range(t.shape[0]):
+        lo = np.searchsorted(t, t[k] - window)
+        models.append(detector.update(t[lo : k + 1], p[lo : k + 1]))
+    return models
+
+
+@pytest.mark.parametrize(
+    ("field", "kwargs"),
+    [
+        ("choice.window_s", {"window_s": 0.0}),
+        ("choice.min_samples", {"min_samples": 3}),
+        ("choice.confirmations", {"confirmations": 0}),
+        ("choice.test_every", {"test_every": 0}),
+        ("choice.acceleration_tolerance", {"acceleration_tolerance": -1.0}),
+    ],
+)
+def test_bad_config_names_the_field(field: str, kwargs: dict) -> None:
+    with pytest.raises(InvalidInputError) as info:
+        ModelChoiceConfig(**kwargs)
+    assert info.value.field == field
+
+
+def test_fitted_acceleration_of_a_parabola_is_gravity() -> None:
+    t = np.linspace(0.0, 0.15, 37)
+    p = np.outer(t, [1.0, 2.0, 3.0]) + 0.5 * np.outer(t**2, [0.0, 0.0, -9.81])
+    accel, sigma = fit_acceleration(t, p)
+    np.testing.assert_allclose(accel, [0.0, 0.0, -9.81], atol=1e-8)
+    assert sigma < 1e-6
+
+
+@pytest.mark.parametrize("noise", [0.001, 0.005])
+def test_release_is_detected_within_a_quarter_second(noise: float) -> None:
+    rng = np.random.default_rng(2)
+    delays, starts = [], []
+    for _ in range(10):
+        # 0.5 s carried by a hand (walk model), then released into free flight.
+        t_hold = np.arange(-0.5, 0.0, 1.0 / RATE)
+        walk = simulate_walk(t_hold, rng, speed=0.5, start=(2.8, 0.0, 1.3))
+        throw, _ = random_throw(rng)
+        t_fly = np.arange(0.0, 0.6, 1.0 / RATE)
+        fly = simulate_throw(t_fly, throw)
+        t = np.concatenate((t_hold, t_fly))
+        positions = np.concatenate((walk.positions - walk.positions[-1] + throw.p0, fly.positions))
+        p = positions + rng.normal(0.0, noise, positions.shape)
+        det = FlightDetector()
+        models = _run(det, t, p)
+        first = next(i for i, m in enumerate(models) if m == "ballistic")
+        assert all(m == "carried" for m in models[: len(t_hold)])
+        delays.append(t[first])
+        starts.append(det.flight_start)
+    assert max(delays) < 0.25
+    assert max(abs(s) for s in starts) < 0.03
+
+
+def test_a_swaying_walk_never_looks_ballistic() -> None:
+    rng = np.random.default_rng(6)
+    for _ in range(3):
+        t = np.arange(0.0, 8.0, 1.0 / RATE)
+        walk = simulate_walk(t, rng)
+        p, _ = observe(walk, rng, 0.005)
+        assert set(_run(FlightDetector(), t, p)) == {"carried"}
+
+
+def test_a_catch_switches_back_to_carried() -> None:
+    rng = np.random.default_rng(1)
+    throw, _ = random_throw(rng)
+    t_fly = np.arange(0.0, 0.5, 1.0 / RATE)
+    fly = simulate_throw(t_fly, throw)
+    t_held = np.arange(0.5, 1.0, 1.0 / RATE)
+    t = np.concatenate((t_fly, t_held))
+    positions = np.concatenate((fly.positions, np.repeat(fly.positions[-1:], t_held.shape[0], axis=0)))
+    det = FlightDetector()
+    models = _run(det, t, positions + rng.normal(0, 0.001, positions.shape))
+    assert "ballistic" in models[: t_fly.shape[0]]
+    back = next(i for i in range(t_fly.shape[0], t.shape[0]) if models[i] == "carried")
+    assert t[back] - 0.5 < 0.1
+    assert det.flight_start is None
