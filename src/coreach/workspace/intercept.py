@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coreach._validate import as_array, as_quaternion, check_finite_scalar, check_positive
+from coreach._validate import as_array, as_quaternion, check_finite_scalar
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 from coreach.state import PredictedPath
 from coreach.workspace.reachability import ReachabilityModel, quadratic_features
@@ -89,15 +89,10 @@ class InterceptConfig:
     refine: bool = True
 
     def __post_init__(self) -> None:
-        check_positive("horizon", self.horizon)
-        for name in ("reaction_time", "hysteresis_distance", "assignment_margin"):
-            value = getattr(self, name)
-            try:
-                number = float(value)
-            except (TypeError, ValueError) as exc:
-                raise ConfigurationError(name, value, "a number >= 0") from exc
-            if math.isnan(number) or number < 0.0 or (math.isinf(number) and name == "reaction_time"):
-                raise ConfigurationError(name, value, "a number >= 0" + (" (finite)" if name == "reaction_time" else ""))
+        _config_number("horizon", self.horizon, positive=True)
+        _config_number("reaction_time", self.reaction_time)
+        _config_number("hysteresis_distance", self.hysteresis_distance, allow_inf=True)
+        _config_number("assignment_margin", self.assignment_margin, allow_inf=True)
         try:
             check_finite_scalar("min_score", self.min_score)
         except InvalidInputError as exc:
@@ -105,6 +100,18 @@ class InterceptConfig:
         for name in ("permute_assignments", "refine"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigurationError(name, getattr(self, name), "a bool")
+
+
+def _config_number(name: str, value: object, *, positive: bool = False, allow_inf: bool = False) -> float:
+    """``value`` as a float >= 0 (> 0 if ``positive``; inf only if ``allow_inf``)."""
+    expected = ("a number > 0" if positive else "a number >= 0") + ("" if allow_inf else " (finite)")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(name, value, expected) from exc
+    if math.isnan(number) or number < 0.0 or (positive and number == 0.0) or (math.isinf(number) and not allow_inf):
+        raise ConfigurationError(name, value, expected)
+    return number
 
 
 class InterceptStatus(enum.Enum):
@@ -373,16 +380,17 @@ class InterceptPlanner:
         ):
             a = prev.assignment_index
 
-        t_star, p_star, q_star = float(t[k]), p_obj[k], q_obj[k]
+        result = None
         if rule == "nearest_previous" and cfg.refine and prev is not None:
-            refined = self._refine(prev.p_object, k, a, ok, t, p_obj, q_obj)
-            if refined is not None:
-                t_star, p_star, q_star = refined
-        result = self._make_result(InterceptStatus.FEASIBLE, t_star, p_star, q_star, a, p_ee, now, rule)
-        if rule == "nearest_previous" and (
-            result.score < cfg.min_score or np.any(result.time_slack < 0.0)
-        ):
-            # The interpolated pose fell just outside; the sample itself is feasible.
+            # Interpolated poses nearest the previous intercept, nearest first; the first that
+            # passes the workspace and timing checks wins (it may lie just outside a sample
+            # that is itself infeasible, e.g. where the path enters the workspace).
+            for t_c, p_c, q_c in self._refine(prev.p_object, k, t, p_obj, q_obj):
+                candidate = self._make_result(InterceptStatus.FEASIBLE, t_c, p_c, q_c, a, p_ee, now, rule)
+                if candidate.score >= cfg.min_score and np.all(candidate.time_slack >= 0.0):
+                    result = candidate
+                    break
+        if result is None:
             result = self._make_result(
                 InterceptStatus.FEASIBLE, float(t[k]), p_obj[k], q_obj[k], a, p_ee, now, rule
             )
@@ -399,40 +407,27 @@ class InterceptPlanner:
         return top + np.log(total) - self._thresholds[:, None]
 
     def _refine(
-        self,
-        p_prev: Array,
-        k: int,
-        a: int,
-        ok: NDArray[np.bool_],
-        t: Array,
-        p_obj: Array,
-        q_obj: Array,
-    ) -> tuple[float, Array, Array] | None:
-        """Project ``p_prev`` onto the feasible path segments next to frame ``k``."""
-        best: tuple[float, float, int, int] | None = None
+        self, p_prev: Array, k: int, t: Array, p_obj: Array, q_obj: Array
+    ) -> list[tuple[float, Array, Array]]:
+        """Projections of ``p_prev`` onto the path segments next to frame ``k``, nearest first."""
+        found: list[tuple[float, float, Array, Array]] = []
         for k0, k1 in ((k - 1, k), (k, k + 1)):
-            if k0 < 0 or k1 >= t.shape[0] or not (ok[a, k0] and ok[a, k1]):
+            if k0 < 0 or k1 >= t.shape[0]:
                 continue
             seg = p_obj[k1] - p_obj[k0]
             length2 = float(seg @ seg)
             if length2 <= 1e-18:
                 continue
             s = min(1.0, max(0.0, float((p_prev - p_obj[k0]) @ seg) / length2))
-            gap = p_obj[k0] + s * seg - p_prev
-            d2 = float(gap @ gap)
-            if best is None or d2 < best[0]:
-                best = (d2, s, k0, k1)
-        if best is None:
-            return None
-        _, s, k0, k1 = best
-        q1 = q_obj[k1] if float(q_obj[k0] @ q_obj[k1]) >= 0.0 else -q_obj[k1]
-        q = (1.0 - s) * q_obj[k0] + s * q1
-        q = q / np.linalg.norm(q)
-        return (
-            float((1.0 - s) * t[k0] + s * t[k1]),
-            (1.0 - s) * p_obj[k0] + s * p_obj[k1],
-            q,
-        )
+            if (k0 == k and s <= 0.0) or (k1 == k and s >= 1.0):
+                continue  # the sample itself: the caller's fallback
+            p = p_obj[k0] + s * seg
+            gap = p - p_prev
+            q1 = q_obj[k1] if float(q_obj[k0] @ q_obj[k1]) >= 0.0 else -q_obj[k1]
+            q = (1.0 - s) * q_obj[k0] + s * q1
+            found.append((float(gap @ gap), float((1.0 - s) * t[k0] + s * t[k1]), p, q / np.linalg.norm(q)))
+        found.sort(key=lambda item: item[0])
+        return [(t_c, p_c, q_c) for _, t_c, p_c, q_c in found]
 
     def _make_result(
         self,

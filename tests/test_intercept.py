@@ -1,0 +1,314 @@
+"""Tests of the feasible intercept search (coreach.workspace.intercept)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coreach.exceptions import ConfigurationError, ShapeError
+from coreach.state import PredictedPath, make_path
+from coreach.workspace.intercept import (
+    InterceptConfig,
+    InterceptPlanner,
+    InterceptResult,
+    InterceptStatus,
+)
+from coreach.workspace.models import default_workspace
+from coreach.workspace.reachability import ReachabilityModel
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+# A rod thrown from 3 m towards two iiwa arms side by side (bases at y = -+0.45 m, facing +x).
+P0 = np.array([3.0, 0.0, 0.9])
+V0 = np.array([-5.0, 0.0, 3.0])
+P_REACH = np.array([[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]])
+Q_REACH = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+P_EE = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
+SPEED = np.array([1.0, 1.0])
+
+
+def _base(y: float) -> np.ndarray:
+    T = np.eye(4)
+    T[1, 3] = y
+    return T
+
+
+@pytest.fixture(scope="module")
+def workspaces() -> list[ReachabilityModel]:
+    return [default_workspace("lbr_iiwa_14_r820", _base(-0.45)), default_workspace("lbr_iiwa_14_r820", _base(0.45))]
+
+
+def ballistic_path(
+    now: float,
+    p: np.ndarray,
+    v: np.ndarray,
+    dt: float = 1.0 / 240.0,
+    horizon: float = 1.0,
+    phase: float = 0.0,
+    orientation: np.ndarray | None = None,
+) -> PredictedPath:
+    s = phase + np.arange(0.0, horizon, dt)
+    q = None if orientation is None else np.tile(orientation, (s.size, 1))
+    return make_path(now + s, p + v * s[:, None] + 0.5 * GRAVITY * s[:, None] ** 2, q)
+
+
+def true_state(t: float) -> tuple[np.ndarray, np.ndarray]:
+    return P0 + V0 * t + 0.5 * GRAVITY * t * t, V0 + GRAVITY * t
+
+
+def planner(workspaces: list[ReachabilityModel], **cfg: object) -> InterceptPlanner:
+    config = InterceptConfig(reaction_time=0.05, **cfg)  # type: ignore[arg-type]
+    return InterceptPlanner(workspaces, P_REACH, Q_REACH, SPEED, config)
+
+
+def _feasible_frames(
+    workspaces: list[ReachabilityModel], path: PredictedPath, now: float, p_ee: np.ndarray, cfg: InterceptConfig
+) -> np.ndarray:
+    """Brute-force reference: is each path sample feasible for the identity assignment?"""
+    ok = np.zeros(len(path), dtype=bool)
+    for k in range(len(path)):
+        t = path.times[k]
+        if not (now <= t <= now + cfg.horizon):
+            continue
+        targets = path.positions[k] + P_REACH  # identity orientation along the test throws
+        inside = all(ws.score(targets[j : j + 1])[0] >= cfg.min_score for j, ws in enumerate(workspaces))
+        travel = np.linalg.norm(targets - p_ee, axis=1) / SPEED + cfg.reaction_time
+        ok[k] = inside and bool(np.all(travel <= t - now))
+    return ok
+
+
+def test_intercept_lies_inside_every_arm_workspace_and_is_reachable_in_time(
+    workspaces: list[ReachabilityModel],
+) -> None:
+    pl = planner(workspaces)
+    path = ballistic_path(0.0, P0, V0)
+    result = pl.replan(path, 0.0, P_EE)
+    assert isinstance(result, InterceptResult)
+    assert result.status is InterceptStatus.FEASIBLE and result.feasible
+    for j, ws in enumerate(workspaces):
+        assert ws.contains(result.p_targets_in_world[j : j + 1])[0]
+    assert result.score >= 0.0
+    assert np.all(result.time_slack >= 0.0)
+    travel = np.linalg.norm(result.p_targets_in_world - P_EE, axis=1) / SPEED + 0.05
+    assert np.all(travel <= result.t_intercept + 1e-12)
+    # The intercept is on the predicted path and the targets are the rigid reaching points.
+    k = int(np.argmin(np.abs(path.times - result.t_intercept)))
+    np.testing.assert_allclose(result.p_object_in_world, path.positions[k])
+    np.testing.assert_allclose(result.p_targets_in_world, result.p_object_in_world + P_REACH[result.assignment])
+    np.testing.assert_allclose(result.q_targets_in_world, Q_REACH[result.assignment])
+    np.testing.assert_array_equal(result.assignment, [0, 1])
+    assert result.rule == "earliest"
+
+
+def test_first_plan_is_the_earliest_feasible_frame(workspaces: list[ReachabilityModel]) -> None:
+    pl = planner(workspaces)
+    path = ballistic_path(0.0, P0, V0)
+    result = pl.replan(path, 0.0, P_EE)
+    ok = _feasible_frames(workspaces, path, 0.0, P_EE, pl.config)
+    first = int(np.argmax(ok))
+    assert ok.any()
+    assert result.t_intercept == pytest.approx(path.times[first])
+    # The object is still out of reach (or out of time) before it.
+    assert not ok[:first].any()
+    assert 0.3 < result.t_intercept < 0.8
+
+
+def test_rotated_object_targets_follow_its_orientation(workspaces: list[ReachabilityModel]) -> None:
+    # Object yawed by 90 degrees about z: reaching points swing from the y axis onto the x axis.
+    q_yaw = np.array([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)])
+    pl = InterceptPlanner(workspaces, [[0.0, -0.05, 0.0], [0.0, 0.05, 0.0]], Q_REACH, 3.0 * SPEED, InterceptConfig())
+    result = pl.replan(ballistic_path(0.0, P0, V0, orientation=q_yaw), 0.0, P_EE)
+    assert result.feasible
+    offsets = result.p_targets_in_world - result.p_object_in_world
+    np.testing.assert_allclose(offsets, [[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(np.abs(result.q_object_in_world), np.abs(q_yaw), atol=1e-12)
+
+
+def _replay(
+    pl: InterceptPlanner, dt: float, seed: int, steps: int = 60
+) -> tuple[np.ndarray, list[InterceptResult]]:
+    """Re-plan at 240 Hz on noisy predictions of the same throw; the arms move to their targets."""
+    rng = np.random.default_rng(seed)
+    p_ee = P_EE.copy()
+    positions, results = [], []
+    for i in range(steps):
+        now = i / 240.0
+        p, v = true_state(now)
+        # Prediction error at ~0.5 s ahead about 0.5 cm per axis (a tracker with 1-5 mm noise),
+        # on a grid whose phase changes every re-plan.
+        path = ballistic_path(
+            now, p + rng.normal(0.0, 0.002, 3), v + rng.normal(0.0, 0.008, 3), dt=dt, phase=rng.uniform(0.0, dt)
+        )
+        result = pl.replan(path, now, p_ee)
+        assert result.feasible
+        positions.append(result.p_object_in_world)
+        results.append(result)
+        step = result.p_targets_in_world - p_ee
+        dist = np.linalg.norm(step, axis=1, keepdims=True)
+        p_ee = p_ee + step / np.maximum(dist, 1e-12) * np.minimum(dist, SPEED[:, None] / 240.0)
+    return np.array(positions), results
+
+
+@pytest.mark.parametrize("dt", [1.0 / 240.0, 0.02], ids=["240Hz-path", "50Hz-path"])
+def test_hysteresis_keeps_the_intercept_still_under_noise(workspaces: list[ReachabilityModel], dt: float) -> None:
+    held, results = _replay(planner(workspaces), dt, seed=1)
+    spread = float(np.linalg.norm(held - held[0], axis=1).max())
+    assert spread < 0.03
+    assert {r.rule for r in results[1:]} == {"nearest_previous"}
+    assert all(np.array_equal(r.assignment, [0, 1]) for r in results)
+    if dt > 0.01:
+        # Without hysteresis the earliest frame hops along the coarse grid: several times more.
+        earliest, _ = _replay(planner(workspaces, hysteresis_distance=0.0), dt, seed=1)
+        spread_earliest = float(np.linalg.norm(earliest - earliest[0], axis=1).max())
+        assert spread_earliest > 2.0 * spread
+
+
+def test_a_changed_prediction_resets_to_the_earliest_frame(workspaces: list[ReachabilityModel]) -> None:
+    pl = planner(workspaces, hysteresis_distance=0.1)
+    first = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
+    # A very different throw (lower, slower): nothing near the previous intercept.
+    other = ballistic_path(0.0, P0 + [0.0, 0.0, -0.4], V0 * [0.8, 1.0, 1.2])
+    second = pl.replan(other, 0.0, P_EE)
+    assert second.feasible and second.rule == "earliest"
+    assert np.linalg.norm(second.p_object_in_world - first.p_object_in_world) > 0.1
+    pl.reset()
+    assert pl.previous_intercept is None
+    assert pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE).rule == "earliest"
+
+
+def test_object_out_of_reach_gives_no_feasible_intercept(workspaces: list[ReachabilityModel]) -> None:
+    pl = planner(workspaces)
+    far = ballistic_path(0.0, P0 + [0.0, 4.0, 0.0], V0)
+    result = pl.replan(far, 0.0, P_EE)
+    assert result.status is InterceptStatus.NO_FEASIBLE_INTERCEPT and not result.feasible
+    assert result.score < 0.0
+    for arr in (result.p_object_in_world, result.q_object_in_world, result.p_targets_in_world):
+        assert np.isfinite(arr).all()
+    assert pl.previous_intercept is None
+
+
+def test_arms_too_slow_give_no_feasible_intercept_and_keep_the_previous(
+    workspaces: list[ReachabilityModel],
+) -> None:
+    pl = planner(workspaces)
+    good = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
+    far_ee = P_EE + [[-1.5, -1.0, 0.0], [-1.5, 1.0, 0.0]]
+    result = pl.replan(ballistic_path(0.0, P0, V0), 0.0, far_ee)
+    assert result.status is InterceptStatus.NO_FEASIBLE_INTERCEPT
+    assert result.rule == "previous"
+    np.testing.assert_allclose(result.p_object_in_world, good.p_object_in_world)
+    assert np.any(result.time_slack < 0.0)
+    t_prev, p_prev, _ = pl.previous_intercept  # type: ignore[misc]
+    assert t_prev == good.t_intercept
+    np.testing.assert_allclose(p_prev, good.p_object_in_world)
+
+
+def test_path_in_the_past_or_bad_measurements_do_not_raise(workspaces: list[ReachabilityModel]) -> None:
+    pl = planner(workspaces)
+    path = ballistic_path(0.0, P0, V0)
+    assert pl.replan(path, 5.0, P_EE).status is InterceptStatus.NO_FEASIBLE_INTERCEPT
+    bad = P_EE.copy()
+    bad[0, 1] = np.nan
+    result = pl.replan(path, 0.0, bad)
+    assert result.status is InterceptStatus.NO_FEASIBLE_INTERCEPT
+    assert np.isfinite(result.p_targets_in_world).all()
+    assert pl.rejected_inputs == 1
+    assert pl.replan(path, float("nan"), P_EE).status is InterceptStatus.NO_FEASIBLE_INTERCEPT
+    assert pl.rejected_inputs == 2
+    with pytest.raises(ShapeError):
+        pl.replan(path, 0.0, P_EE[:1])
+
+
+def test_symmetric_object_is_taken_with_swapped_arms(workspaces: list[ReachabilityModel]) -> None:
+    # Rod yawed by 180 degrees: reaching point 0 is now on the +y side, in front of arm 1.
+    q_flip = np.array([0.0, 0.0, 0.0, 1.0])
+    path = ballistic_path(0.0, P0, V0, orientation=q_flip)
+    p_reach = np.array([[0.0, -0.35, 0.0], [0.0, 0.35, 0.0]])
+    cfg = InterceptConfig(reaction_time=0.05, permute_assignments=True)
+    swapped = InterceptPlanner(workspaces, p_reach, Q_REACH, SPEED, cfg).replan(path, 0.0, P_EE)
+    assert swapped.feasible
+    np.testing.assert_array_equal(swapped.assignment, [1, 0])
+    # Each arm takes the reaching point on its own side.
+    assert swapped.p_targets_in_world[0, 1] < 0.0 < swapped.p_targets_in_world[1, 1]
+    fixed = InterceptPlanner(workspaces, p_reach, Q_REACH, SPEED, InterceptConfig(reaction_time=0.05))
+    crossed = fixed.replan(path, 0.0, P_EE)
+    # Crossing over is later, or impossible.
+    assert (not crossed.feasible) or crossed.t_intercept > swapped.t_intercept
+
+
+def test_assignment_is_kept_within_the_margin(workspaces: list[ReachabilityModel]) -> None:
+    # Reaching points on the symmetry axis: both assignments score the same.
+    p_reach = np.array([[0.0, 0.0, 0.03], [0.0, 0.0, -0.03]])
+    cfg = InterceptConfig(reaction_time=0.05, permute_assignments=True, assignment_margin=5.0)
+    pl = InterceptPlanner(workspaces, p_reach, Q_REACH, SPEED, cfg)
+    first = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
+    for i in range(1, 10):
+        now = i / 240.0
+        p, v = true_state(now)
+        result = pl.replan(ballistic_path(now, p, v), now, P_EE)
+        np.testing.assert_array_equal(result.assignment, first.assignment)
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    horizon=st.floats(0.2, 1.5),
+    reaction=st.floats(0.0, 0.2),
+    speed=st.floats(0.3, 3.0),
+    lateral=st.floats(-0.3, 0.3),
+)
+def test_any_feasible_result_satisfies_its_constraints(
+    workspaces: list[ReachabilityModel], horizon: float, reaction: float, speed: float, lateral: float
+) -> None:
+    cfg = InterceptConfig(horizon=horizon, reaction_time=reaction)
+    pl = InterceptPlanner(workspaces, P_REACH, Q_REACH, [speed, speed], cfg)
+    result = pl.replan(ballistic_path(0.0, P0 + [0.0, lateral, 0.0], V0), 0.0, P_EE)
+    if result.feasible:
+        assert 0.0 <= result.t_intercept <= horizon
+        assert all(ws.contains(result.p_targets_in_world[j : j + 1])[0] for j, ws in enumerate(workspaces))
+        travel = np.linalg.norm(result.p_targets_in_world - P_EE, axis=1) / speed + reaction
+        assert np.all(travel <= result.t_intercept + 1e-9)
+    else:
+        assert result.status is InterceptStatus.NO_FEASIBLE_INTERCEPT
+    assert np.isfinite(result.p_targets_in_world).all()
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(horizon=0.0),
+        dict(horizon=float("nan")),
+        dict(reaction_time=-0.1),
+        dict(reaction_time=float("inf")),
+        dict(hysteresis_distance=-1.0),
+        dict(assignment_margin=float("nan")),
+        dict(min_score=float("inf")),
+        dict(permute_assignments="yes"),
+    ],
+)
+def test_bad_configuration_raises(kwargs: dict) -> None:
+    with pytest.raises(ConfigurationError):
+        InterceptConfig(**kwargs)
+
+
+def test_bad_planner_arguments_raise(workspaces: list[ReachabilityModel]) -> None:
+    with pytest.raises(ConfigurationError, match="workspaces"):
+        InterceptPlanner([], P_REACH, Q_REACH, SPEED)
+    with pytest.raises(ShapeError, match="p_reach_in_object"):
+        InterceptPlanner(workspaces, P_REACH[:1], Q_REACH[:1], SPEED)
+    with pytest.raises(ShapeError, match="q_reach_in_object"):
+        InterceptPlanner(workspaces, P_REACH, Q_REACH[:1], SPEED)
+    with pytest.raises(ConfigurationError, match="max_ee_speed"):
+        InterceptPlanner(workspaces, P_REACH, Q_REACH, [1.0, 0.0])
+    with pytest.raises(ShapeError, match="max_ee_speed"):
+        InterceptPlanner(workspaces, P_REACH, Q_REACH, [1.0])
+    with pytest.raises(ConfigurationError, match="config"):
+        InterceptPlanner(workspaces, P_REACH, Q_REACH, SPEED, config={"horizon": 1.0})  # type: ignore[arg-type]
+    many = np.zeros((9, 3))
+    with pytest.raises(ConfigurationError, match="permute_assignments"):
+        InterceptPlanner(
+            [workspaces[0]] * 4, many, np.tile([1.0, 0, 0, 0], (9, 1)), np.ones(4),
+            InterceptConfig(permute_assignments=True),
+        )
