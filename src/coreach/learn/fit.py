@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cvxpy as cp
 import numpy as np
@@ -38,7 +38,7 @@ from coreach.learn.demos import Demonstrations
 from coreach.learn.lyapunov import estimate_lyapunov, lyapunov_violations
 from coreach.learn.model import LPVDSModel
 
-__all__ = ["LearnConfig", "LearnResult", "fit_lpv_ds", "fit_vertices"]
+__all__ = ["LearnConfig", "LearnResult", "fit_lpv_ds", "fit_linear_ds", "fit_vertices"]
 
 logger = logging.getLogger(__name__)
 
@@ -257,3 +257,13 @@ def fit_lpv_ds(demos: Demonstrations, config: LearnConfig | None = None) -> Lear
         eps=eps,
         train_s=elapsed,
     )
+
+
+def fit_linear_ds(demos: Demonstrations, config: LearnConfig | None = None) -> LearnResult:
+    """One stable linear DS ``x_dot = A (x - x*)``: :func:`fit_lpv_ds` with K = 1.
+
+    The same P and margin apply, so this is the exact one-component special case of the LPV-DS
+    (``theta = 1`` everywhere); the LASA benchmark uses it as its linear baseline.
+    """
+    base = config or LearnConfig()
+    return fit_lpv_ds(demos, replace(base, n_components=1, max_components=1))
