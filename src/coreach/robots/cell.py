@@ -99,7 +99,11 @@ class Cell:
             pos_act = [_id(model, A, f"{p}/pos{k + 1}", False) for k in range(N_JOINTS)]
             vel_act = [_id(model, A, f"{p}/vel{k + 1}", False) for k in range(N_JOINTS)]
             finger = _id(model, J, f"{p}/finger_left", False)
-            geoms = [_id(model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in collision_geom_names(arm)]
+            kinematic = _id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{p}/hand_col", False) >= 0
+            geoms = [
+                _id(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+                for g in collision_geom_names(arm, kinematic_only=kinematic)
+            ]
             base = _id(model, mujoco.mjtObj.mjOBJ_BODY, f"{p}/base")
             bodies = [b for b in range(model.nbody) if self._is_under(model, b, base)]
             arms.append(

@@ -67,6 +67,7 @@ _FINGER_KP = 2000.0
 _PALM_HALF = (0.035, 0.06, 0.015)
 _FINGER_HALF = (0.012, 0.008, 0.0475)
 _FINGER_Z = 0.03
+_HAND_ENVELOPE_RADIUS = 0.066
 
 
 def arm_contype(index: int) -> int:
@@ -92,17 +93,17 @@ def _cylinder_inertia(mass: float, radius: float, length: float) -> tuple[float,
     return i_xx, i_xx, 0.5 * mass * radius**2
 
 
-def collision_geom_names(arm: ArmPlacement) -> list[str]:
+def collision_geom_names(arm: ArmPlacement, *, kinematic_only: bool = False) -> list[str]:
     """Names of the collision geoms of the moving part of ``arm`` (links 2-7 and the hand).
 
-    Link 1 is left out: it stands on the table, and turns about its own axis only.
+    Link 1 is left out: it stands on the table, and turns about its own axis only. In the
+    kinematic (IK) model the hand is one enveloping capsule ``<arm>/hand_col`` instead of the
+    palm and finger boxes: distances between flat parallel faces have jumping witness points,
+    which makes a linearised collision constraint creep; capsules are smooth.
     """
     p = arm.name
-    return [f"{p}/link{k}_col" for k in range(2, N_JOINTS + 1)] + [
-        f"{p}/palm",
-        f"{p}/finger_left",
-        f"{p}/finger_right",
-    ]
+    hand = [f"{p}/hand_col"] if kinematic_only else [f"{p}/palm", f"{p}/finger_left", f"{p}/finger_right"]
+    return [f"{p}/link{k}_col" for k in range(2, N_JOINTS + 1)] + hand
 
 
 def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False) -> str:
@@ -163,10 +164,18 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
     )
     out.append(f'<site name="{p}/flange" size="0.008" rgba="0 1 0 1"/>')
     out.append(f'<site name="{p}/ee" pos="{_f(m.tool_offset)}" size="0.012" rgba="1 0 0 1"/>')
+    # In the IK model the palm and fingers are visual only and a capsule envelops the open
+    # hand (fingertips included).
+    box_col = 'contype="0" conaffinity="0"' if kinematic_only else col
     out.append(
         f'<geom name="{p}/palm" type="box" size="{px} {py} {pz}" pos="0 0 {pz}" '
-        f'rgba="0.3 0.3 0.3 1" mass="0" {col}/>'
+        f'rgba="0.3 0.3 0.3 1" mass="0" {box_col}/>'
     )
+    if kinematic_only:
+        out.append(
+            f'<geom name="{p}/hand_col" type="capsule" fromto="0 0 0.03 0 0 0.11" '
+            f'size="{_HAND_ENVELOPE_RADIUS}" mass="0" rgba="0.3 0.3 0.3 0.2" {col}/>'
+        )
     for side, sign in (("left", 1.0), ("right", -1.0)):
         out.append(
             f'<body name="{p}/finger_{side}" pos="0 {sign * y_open:.6g} {_FINGER_Z}" gravcomp="1">'
@@ -182,7 +191,7 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
         out.append(
             f'<geom name="{p}/finger_{side}" type="box" size="{fx} {fy} {fz}" pos="0 0 {fz:.6g}" '
             f'rgba="0.15 0.15 0.15 1" mass="0" friction="1.5 0.02 0.001" condim="4" '
-            f'solref="0.004 1" solimp="0.95 0.99 0.001" {col}/>'
+            f'solref="0.004 1" solimp="0.95 0.99 0.001" {box_col}/>'
         )
         out.append("</body>")
     out.append("</body>")  # hand

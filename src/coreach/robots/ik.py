@@ -1,0 +1,545 @@
+"""Inverse kinematics for every arm of the cell in one QP, with mink (solver daqp).
+
+Each control tick the planner gives, per arm, the end-effector pose wanted at the next tick.
+:class:`MultiArmIK` turns them into the next joint configuration of all arms at once:
+
+* one mink ``FrameTask`` per arm on its ``<arm>/ee`` site (position and orientation);
+* a ``PostureTask`` towards the home configuration, with a small cost, to settle the redundancy
+  (7 joints, 6 task dimensions) smoothly;
+* limits: ``ConfigurationLimit`` (joint ranges, with a margin), ``VelocityLimit`` (the datasheet
+  joint speed limits, scaled by ``IKConfig.speed_scale``), and ``CollisionAvoidanceLimit`` between
+  the links and hands of different arms and between every arm and the table. This last one goes
+  beyond the paper, which only keeps the end-effectors apart.
+
+The QP is built by mink on a separate, kinematics-only MuJoCo model of the cell (arms, hands,
+table; no objects), so its size is 7 n_arms whatever the simulation contains.
+
+Modes (:class:`IKMode`):
+
+* ``TRACK``: one differential-IK step per tick, ``dq`` bounded by ``qd_max dt``: the arm moves as
+  fast as its joints allow towards the target and never violates a limit.
+* ``PERFECT``: the paper's assumption of perfect low-level tracking. The IK is iterated (joint
+  ranges only; no speed or collision limits) until the end-effector sits on the target pose (or
+  as close as the joint ranges allow), and the simulation is expected to place the arm there
+  kinematically (write ``q_next`` into ``qpos``). ``qd`` is then the finite difference and may
+  exceed the speed limits; :attr:`IKResult.speed_ratio` tells by how much.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+import daqp
+import mink
+from mink.limits.collision_avoidance_limit import (
+    compute_contact_normal_jacobian as _contact_normal_jacobian,
+)
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array
+from coreach.exceptions import ConfigurationError
+from coreach.robots.arm_model import N_JOINTS
+from coreach.robots.cell import Cell
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.mjcf import collision_geom_names
+
+__all__ = ["IKMode", "IKStatus", "IKConfig", "IKResult", "MultiArmIK"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+
+class IKMode(enum.Enum):
+    """How :meth:`MultiArmIK.solve` maps targets to joints (see the module docstring)."""
+
+    TRACK = "track"
+    PERFECT = "perfect"
+
+
+class IKStatus(enum.Enum):
+    """Outcome of one :meth:`MultiArmIK.solve` call."""
+
+    OK = "ok"
+    #: The QP with collision avoidance failed; the step was solved without it.
+    COLLISION_LIMIT_DROPPED = "collision_limit_dropped"
+    #: No QP could be solved or a target was not finite: the arms hold ``q_current``.
+    HELD = "held"
+
+
+@dataclass(frozen=True)
+class IKConfig:
+    """Weights and margins of the IK problem.
+
+    Attributes:
+        mode: ``IKMode.TRACK`` (default) or ``IKMode.PERFECT``.
+        position_cost: FrameTask weight on the position error [1/m].
+        orientation_cost: FrameTask weight on the orientation error [1/rad]; 0.2 makes 1 cm
+            cost as much as about 3 deg.
+        posture_cost: Weight of the pull towards ``q_posture`` (home) [1/rad]; small, it only
+            resolves the redundancy.
+        lm_damping: Levenberg-Marquardt damping added to the QP Hessian (mink ``damping``).
+        speed_scale: Fraction of the datasheet joint speed limits the IK may use, in (0, 1].
+        limit_margin: Distance kept from the joint range ends [rad].
+        avoid_collisions: Add the arm-arm and arm-table collision avoidance limit.
+        collision_min_distance: Distance kept between the collision geoms of different arms, and
+            between arms and the table [m].
+        collision_detection_distance: Distance below which a geom pair enters the QP [m].
+        collision_gain: mink gain in (0, 1] of the collision limit (how fast geoms may approach).
+        perfect_iterations: Maximum IK iterations per tick in ``PERFECT`` mode.
+        perfect_tolerance: ``PERFECT`` stops when every arm is within this position error [m]
+            and ten times this orientation error [rad].
+    """
+
+    mode: IKMode = IKMode.TRACK
+    position_cost: float = 1.0
+    orientation_cost: float = 0.2
+    posture_cost: float = 1e-3
+    lm_damping: float = 1e-6
+    speed_scale: float = 1.0
+    limit_margin: float = 0.02
+    avoid_collisions: bool = True
+    collision_min_distance: float = 0.04
+    collision_detection_distance: float = 0.15
+    collision_gain: float = 0.5
+    perfect_iterations: int = 30
+    perfect_tolerance: float = 1e-5
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.mode, IKMode):
+            try:
+                object.__setattr__(self, "mode", IKMode(self.mode))
+            except ValueError:
+                raise ConfigurationError("mode", self.mode, "'track' or 'perfect'") from None
+        for key in ("position_cost", "orientation_cost", "posture_cost", "lm_damping"):
+            value = getattr(self, key)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise ConfigurationError(key, value, "a finite number >= 0")
+        if self.position_cost <= 0:
+            raise ConfigurationError("position_cost", self.position_cost, "a number > 0")
+        ranges = {
+            "speed_scale": (1e-3, 1.0),
+            "limit_margin": (0.0, 0.5),
+            "collision_min_distance": (0.0, 0.5),
+            "collision_detection_distance": (0.0, 2.0),
+            "collision_gain": (1e-3, 1.0),
+            "perfect_tolerance": (1e-9, 1e-2),
+        }
+        for key, (lo, hi) in ranges.items():
+            value = getattr(self, key)
+            if not isinstance(value, (int, float)) or not (lo <= value <= hi):
+                raise ConfigurationError(key, value, f"a number in [{lo}, {hi}]")
+        if self.collision_detection_distance <= self.collision_min_distance:
+            raise ConfigurationError(
+                "collision_detection_distance",
+                self.collision_detection_distance,
+                f"a distance above collision_min_distance = {self.collision_min_distance}",
+            )
+        if not isinstance(self.perfect_iterations, int) or not 1 <= self.perfect_iterations <= 500:
+            raise ConfigurationError("perfect_iterations", self.perfect_iterations, "an int in [1, 500]")
+        if not isinstance(self.avoid_collisions, bool):
+            raise ConfigurationError("avoid_collisions", self.avoid_collisions, "true or false")
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Output of :meth:`MultiArmIK.solve`.
+
+    Attributes:
+        q_next: Joint configuration for the next tick (n_arms, 7) [rad], within the joint ranges.
+        qd: Joint speeds to get there, ``(q_next - q_current) / dt`` (n_arms, 7) [rad/s].
+        status: :class:`IKStatus`.
+        position_error: Distance from the reached end-effector position (at ``q_next``) to its
+            target (n_arms,) [m].
+        orientation_error: Angle between the reached and target orientations (n_arms,) [rad].
+        position_error, orientation_error are ``inf`` when the arms were held.
+        speed_ratio: Largest ``|qd| / qd_max`` over all joints (<= speed_scale in TRACK mode).
+        iterations: QP solves performed.
+        solve_time: Wall time of the call [s].
+    """
+
+    q_next: Array
+    qd: Array
+    status: IKStatus
+    position_error: Array
+    orientation_error: Array
+    speed_ratio: float
+    iterations: int
+    solve_time: float
+
+
+class MultiArmIK:
+    """Joint-space commands for all arms from their end-effector targets, in one QP.
+
+    Args:
+        cell: The cell description (:class:`CellConfig`) or a compiled :class:`Cell` of it; the
+            IK builds its own kinematics-only model from it.
+        config: Weights, margins and mode.
+        q_posture: Posture target (n_arms, 7) [rad]; default: the cell's home.
+    """
+
+    def __init__(
+        self,
+        cell: CellConfig | Cell,
+        config: IKConfig | None = None,
+        q_posture: ArrayLike | None = None,
+    ) -> None:
+        cell_config = cell.config if isinstance(cell, Cell) else cell
+        if not isinstance(cell_config, CellConfig):
+            raise ConfigurationError("cell", cell, "a CellConfig or a Cell")
+        self.config = config if config is not None else IKConfig()
+        self.cell_config = cell_config
+        self.kin = Cell.build(cell_config, kinematic_only=True)
+        model = self.kin.model
+        self.model = model
+        self.n_arms = cell_config.n_arms
+        self._qadr = self.kin.qpos_adr
+        self._dadr = self.kin.dof_adr
+        self.configuration = mink.Configuration(model)
+        self._q_full = np.zeros(model.nq)
+        q_post = cell_config.q_home if q_posture is None else as_array(
+            "q_posture", q_posture, (self.n_arms, N_JOINTS)
+        )
+        self.q_posture = np.array(q_post)
+
+        cfg = self.config
+        self.frame_tasks = [
+            mink.FrameTask(
+                frame_name=name,
+                frame_type="site",
+                position_cost=cfg.position_cost,
+                orientation_cost=cfg.orientation_cost,
+                gain=1.0,
+            )
+            for name in self.kin.ee_site_names
+        ]
+        self.posture_task = mink.PostureTask(model, cost=cfg.posture_cost) if cfg.posture_cost > 0 else None
+        if self.posture_task is not None:
+            q0 = np.zeros(model.nq)
+            q0[self._qadr] = self.q_posture
+            self.posture_task.set_target(q0)
+        self._tasks: list[mink.Task] = list(self.frame_tasks)
+        if self.posture_task is not None:
+            self._tasks.append(self.posture_task)
+
+        self.configuration_limit = mink.ConfigurationLimit(
+            model, gain=0.95, min_distance_from_limits=cfg.limit_margin
+        )
+        speeds = {}
+        for arm in cell_config.arms:
+            for k in range(N_JOINTS):
+                speeds[f"{arm.name}/joint{k + 1}"] = cfg.speed_scale * arm.model.qd_max[k]
+        self.velocity_limit = mink.VelocityLimit(model, speeds)
+        self.collision_limit: mink.CollisionAvoidanceLimit | None = None
+        pairs = self._collision_pairs(cell_config)
+        if cfg.avoid_collisions and pairs:
+            self.collision_limit = mink.CollisionAvoidanceLimit(
+                model,
+                geom_pairs=pairs,
+                gain=cfg.collision_gain,
+                minimum_distance_from_collisions=cfg.collision_min_distance,
+                collision_detection_distance=cfg.collision_detection_distance,
+            )
+        # The IK model has only the arm joints, so mink's full-size limit vectors are ours.
+        self._nv = model.nv
+        self._q_lo = np.array(self.configuration_limit.lower)
+        self._q_hi = np.array(self.configuration_limit.upper)
+        self._v_max = np.zeros(model.nv)
+        self._v_max[self.velocity_limit.indices] = self.velocity_limit.limit
+        self._no_rows = np.zeros((0, model.nv))
+        self._no_pairs = np.zeros(0, dtype=np.int64)
+        self._active_pairs = self._no_pairs
+        self._fromto = np.zeros(6)
+        self._normal = np.zeros(3)
+        self._jac1 = np.zeros((3, model.nv))
+        self._jac2 = np.zeros((3, model.nv))
+        self._active_dist = np.zeros(0)
+        # Largest separating displacement demanded per step from a pair inside the clearance.
+        self._max_push = 0.002
+        self._site_ids = self.kin.ee_site_ids
+        self._hand_ids = np.array([model.body(f"{a.name}/hand").id for a in cell_config.arms])
+        self._lower = self.kin.lower
+        self._upper = self.kin.upper
+        self._speed = self.kin.speed_limits
+        self.n_held = 0
+        self.n_collision_dropped = 0
+
+    @staticmethod
+    def _collision_pairs(cell_config: CellConfig) -> list[tuple[list[str], list[str]]]:
+        geoms = [collision_geom_names(a, kinematic_only=True) for a in cell_config.arms]
+        pairs: list[tuple[list[str], list[str]]] = []
+        for i in range(len(geoms)):
+            for j in range(i + 1, len(geoms)):
+                pairs.append((geoms[i], geoms[j]))
+        if cell_config.table.enabled:
+            for g in geoms:
+                pairs.append((g, ["table"]))
+        return pairs
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def mode(self) -> IKMode:
+        return self.config.mode
+
+    def _set_q(self, q: Array) -> None:
+        self._q_full[self._qadr] = q
+        self.configuration.update(self._q_full)
+
+    def fk(self, q: ArrayLike) -> tuple[Array, Array]:
+        """End-effector poses at joint angles ``q`` (n_arms, 7): ``(p (n, 3), quat (n, 4))``,
+        world frame, computed with the IK's MuJoCo model."""
+        self._set_q(np.asarray(q, dtype=np.float64))
+        return self.kin.ee_pose(self.configuration.data)
+
+    def set_posture(self, q_posture: ArrayLike) -> None:
+        """Change the posture target (n_arms, 7) [rad]."""
+        self.q_posture = as_array("q_posture", q_posture, (self.n_arms, N_JOINTS)).copy()
+        if self.posture_task is not None:
+            q0 = np.zeros(self.model.nq)
+            q0[self._qadr] = self.q_posture
+            self.posture_task.set_target(q0)
+
+    def _errors(self, p_target: Array, q_target: Array) -> tuple[Array, Array]:
+        """Position [m] and orientation [rad] errors of the ee sites at the current q."""
+        data = self.configuration.data
+        ids = self._site_ids
+        pos_err = np.sqrt(np.sum((data.site_xpos[ids] - p_target) ** 2, axis=1))
+        # The ee site has the orientation of its hand body, whose quaternion MuJoCo keeps.
+        dots = np.abs(np.einsum("ij,ij->i", data.xquat[self._hand_ids], q_target))
+        return pos_err, 2.0 * np.arccos(np.minimum(dots, 1.0))
+
+    def _step(self, dt: float, *, speed: bool, collisions: bool) -> Array | None:
+        """One differential-IK QP: returns the joint step ``dq`` (nv,) [rad] or None.
+
+        The objective is mink's (stacked weighted task residuals, Levenberg-Marquardt damping).
+        The joint range and speed limits are merged into simple bounds on ``dq`` and the
+        collision rows passed as general constraints, so that daqp sees the smallest problem;
+        calling it directly skips qpsolvers' conversion layer (about a third of the time).
+        """
+        conf = self.configuration
+        rows_W = []
+        rows_e = []
+        mu = self.config.lm_damping
+        for task in self._tasks:
+            W, e, mu_task = task.compute_qp_residual(conf)
+            rows_W.append(W)
+            rows_e.append(e)
+            mu += mu_task
+        W = np.vstack(rows_W)
+        H = W.T @ W
+        H.flat[:: self._nv + 1] += mu
+        c = -(np.concatenate(rows_e) @ W)
+
+        q = conf.data.qpos
+        gain = self.configuration_limit.gain
+        lb = gain * (self._q_lo - q)
+        ub = gain * (self._q_hi - q)
+        if speed:
+            step = self._v_max * dt
+            np.maximum(lb, -step, out=lb)
+            np.minimum(ub, step, out=ub)
+        # Outside the margin band the range bound asks for more than the speed allows: keep
+        # the box non-empty, moving back at the allowed speed.
+        np.minimum(lb, ub, out=lb)
+        A = self._no_rows
+        upper = ub
+        lower = lb
+        self._active_pairs = self._no_pairs
+        if collisions and self.collision_limit is not None:
+            G_c, h_c = self._collision_rows()
+            if h_c.size:
+                A = G_c
+                upper = np.concatenate([ub, h_c])
+                lower = np.concatenate([lb, np.full(h_c.size, -1e30)])
+        x, _, exitflag, _ = daqp.solve(H, c, A, upper, lower)
+        if exitflag < 1 or not math.isfinite(float(np.sum(x))):
+            return None
+        # daqp meets the bounds to its primal tolerance (1e-6): project so that the joint
+        # ranges and speed limits hold exactly.
+        return np.clip(x, lb, ub)
+
+    def _collision_rows(self) -> tuple[Array, Array]:
+        """Rows ``G dq <= h`` of the collision limit, one per geom pair within the detection
+        distance, and remember those pairs and their distances for the step check.
+
+        Same geometry as mink's ``CollisionAvoidanceLimit.compute_qp_inequalities`` (its pairs,
+        broadphase and contact-normal Jacobian) with two changes: the bound is a displacement,
+        ``gain (d - d_min)`` [m] per step (mink divides by dt, a speed, which with a 2 ms tick
+        makes it 500 times too loose), and below ``d_min`` the bound turns negative, pushing the
+        geoms apart again instead of only forbidding further approach.
+        """
+        limit = self.collision_limit
+        assert limit is not None
+        model, data = self.model, self.configuration.data
+        ids = limit.geom_id_pairs
+        dmax = limit.collision_detection_distance
+        dmin = limit.minimum_distance_from_collisions
+        gain = limit.gain
+        survivors = getattr(limit, "_broadphase_survivors", None)
+        candidates = survivors(data) if survivors is not None else range(len(ids))
+        rows, bounds, pairs, dists = [], [], [], []
+        fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
+        for k in candidates:
+            g1, g2 = ids[k]
+            d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, fromto)
+            if d >= dmax - 1e-12:
+                continue
+            row = _contact_normal_jacobian(model, data, g1, g2, fromto, normal, jac1, jac2)
+            if d >= 0.0:
+                rows.append(-row)
+                bounds.append(max(gain * (d - dmin), -self._max_push))
+            else:
+                # Penetrating: the witness points swap sides, so does the normal.
+                rows.append(row)
+                bounds.append(-self._max_push)
+            pairs.append(k)
+            dists.append(d)
+        self._active_pairs = np.array(pairs, dtype=np.int64)
+        self._active_dist = np.array(dists)
+        if not rows:
+            return self._no_rows, np.zeros(0)
+        return np.array(rows), np.array(bounds)
+
+    def _pair_distances(self, pairs: NDArray[np.int64]) -> Array:
+        assert self.collision_limit is not None
+        model, data = self.model, self.configuration.data
+        ids = self.collision_limit.geom_id_pairs
+        dmax = self.config.collision_detection_distance
+        return np.array(
+            [mujoco.mj_geomDistance(model, data, *ids[k], dmax, self._fromto) for k in pairs]
+        )
+
+    def _apply_step_keeping_clearance(self, dq: Array) -> None:
+        """Take the step ``dq``, halving it while a geom pair near contact ends up closer than
+        both the clearance and its distance before the step.
+
+        The collision rows are linearised at one witness point per pair; with nearly parallel
+        capsules a rotation can close the gap elsewhere, so the real distances are checked.
+        """
+        pairs = self._active_pairs
+        if pairs.size == 0:
+            # Hinge joints only: integrating the tangent step is an addition.
+            self._q_full += dq
+            self.configuration.update(self._q_full)
+            return
+        d_before = self._active_dist
+        floor = np.minimum(d_before, self.config.collision_min_distance) - 1e-4
+        q_start = self._q_full.copy()
+        for _ in range(4):
+            self._q_full[:] = q_start + dq
+            self.configuration.update(self._q_full)
+            if np.all(self._pair_distances(pairs) >= floor):
+                return
+            dq = 0.5 * dq
+        self._q_full[:] = q_start
+        self.configuration.update(self._q_full)
+
+    # ------------------------------------------------------------------ main entry
+    def solve(
+        self,
+        q_current: ArrayLike,
+        p_target: ArrayLike,
+        q_target: ArrayLike,
+        dt: float,
+    ) -> IKResult:
+        """Joint configuration reaching the target end-effector poses at the next tick.
+
+        Args:
+            q_current: Joint angles now (n_arms, 7) [rad]. Pass the previous ``q_next`` (the
+                commanded state) for smooth tracking, or the measured angles to re-synchronise
+                the IK with the real arm. Values outside the ranges are clipped first.
+            p_target: Target grasp-point positions (n_arms, 3) [m], world frame.
+            q_target: Target orientations (n_arms, 4) (w, x, y, z), world frame.
+            dt: Time to the next tick [s] (the speed limits allow ``qd_max dt`` per step).
+
+        Returns:
+            :class:`IKResult`. Never raises for bad targets inside the loop: a non-finite
+            target or an unsolvable QP makes the arms hold ``q_current`` (status ``HELD``).
+        """
+        t0 = time.perf_counter()
+        n = self.n_arms
+        q_now = np.asarray(q_current, dtype=np.float64).reshape(n, N_JOINTS)
+        if not math.isfinite(float(q_now.sum())):
+            raise ConfigurationError("q_current", q_now, "finite joint angles (n_arms, 7)")
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ConfigurationError("dt", dt, "a time step > 0 [s]")
+        q_now = np.clip(q_now, self._lower, self._upper)
+        p_t = np.asarray(p_target, dtype=np.float64).reshape(n, 3)
+        q_t = np.asarray(q_target, dtype=np.float64).reshape(n, 4)
+        norms = np.sqrt(np.einsum("ij,ij->i", q_t, q_t))[:, None]
+        if not (math.isfinite(float(p_t.sum() + q_t.sum())) and norms.min() > 1e-9):
+            self.n_held += 1
+            logger.warning("IK: non-finite or zero target rejected; holding the arms")
+            return self._held(q_now, t0)
+        q_t = q_t / norms
+        for task, p, q in zip(self.frame_tasks, p_t, q_t):
+            task.set_target(mink.SE3(np.concatenate([q, p])))
+        self._set_q(q_now)
+
+        status = IKStatus.OK
+        iterations = 0
+        if self.config.mode is IKMode.TRACK:
+            dq = self._step(dt, speed=True, collisions=True)
+            iterations = 1
+            if dq is None and self.collision_limit is not None:
+                dq = self._step(dt, speed=True, collisions=False)
+                iterations = 2
+                status = IKStatus.COLLISION_LIMIT_DROPPED
+                self.n_collision_dropped += 1
+                logger.warning("IK: collision-avoidance QP infeasible; solved without it")
+            if dq is None:
+                self.n_held += 1
+                logger.warning("IK: QP failed; holding the arms")
+                return self._held(q_now, t0)
+            self._apply_step_keeping_clearance(dq)
+        else:
+            tol = self.config.perfect_tolerance
+            for _ in range(self.config.perfect_iterations):
+                # Unit step: each iteration is a full Gauss-Newton step towards the target.
+                dq = self._step(1.0, speed=False, collisions=False)
+                iterations += 1
+                if dq is None:
+                    break
+                self._q_full += dq
+                self.configuration.update(self._q_full)
+                pos_err, ang_err = self._errors(p_t, q_t)
+                if pos_err.max() < tol and ang_err.max() < 10.0 * tol:
+                    break
+        q_next = self._q_full[self._qadr].copy()
+        pos_err, ang_err = self._errors(p_t, q_t)
+        qd = (q_next - q_now) / dt
+        return IKResult(
+            q_next=q_next,
+            qd=qd,
+            status=status,
+            position_error=pos_err,
+            orientation_error=ang_err,
+            speed_ratio=float(np.max(np.abs(qd) / self._speed)),
+            iterations=iterations,
+            solve_time=time.perf_counter() - t0,
+        )
+
+    def _held(self, q_now: Array, t0: float) -> IKResult:
+        n = self.n_arms
+        return IKResult(
+            q_next=q_now.copy(),
+            qd=np.zeros((n, N_JOINTS)),
+            status=IKStatus.HELD,
+            position_error=np.full(n, np.inf),
+            orientation_error=np.full(n, np.inf),
+            speed_ratio=0.0,
+            iterations=0,
+            solve_time=time.perf_counter() - t0,
+        )
+
+    def min_arm_distance(self, q: ArrayLike) -> float:
+        """Smallest distance between collision geoms of different arms at ``q`` [m]."""
+        self._set_q(np.asarray(q, dtype=np.float64))
+        return self.kin.min_arm_distance(self.configuration.data)
+
