@@ -166,6 +166,21 @@ def test_hysteresis_keeps_the_intercept_still_under_noise(workspaces: list[Reach
         assert spread_earliest > 2.0 * spread
 
 
+def test_resampled_search_lands_on_its_grid_near_the_native_search(workspaces: list[ReachabilityModel]) -> None:
+    now = 0.013
+    p, v = true_state(now)
+    path = ballistic_path(now, p, v)
+    native = planner(workspaces).replan(path, now, P_EE)
+    coarse = planner(workspaces, time_step=0.01).replan(path, now, P_EE)
+    assert native.feasible and coarse.feasible
+    steps = (coarse.t_intercept - now) / 0.01
+    assert steps == pytest.approx(round(steps), abs=1e-9)
+    # Earliest on a 10 ms grid: at most one grid step after the 240 Hz answer.
+    assert native.t_intercept - 1.0 / 240.0 <= coarse.t_intercept <= native.t_intercept + 0.01 + 1e-9
+    expected, _ = true_state(coarse.t_intercept)
+    np.testing.assert_allclose(coarse.p_object_in_world, expected, atol=2e-3)
+
+
 def test_a_changed_prediction_resets_to_the_earliest_frame(workspaces: list[ReachabilityModel]) -> None:
     pl = planner(workspaces, hysteresis_distance=0.1)
     first = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
@@ -286,6 +301,8 @@ def test_any_feasible_result_satisfies_its_constraints(
         dict(assignment_margin=float("nan")),
         dict(min_score=float("inf")),
         dict(permute_assignments="yes"),
+        dict(time_step=0.0),
+        dict(time_step=2.0),
     ],
 )
 def test_bad_configuration_raises(kwargs: dict) -> None:

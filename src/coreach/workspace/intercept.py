@@ -5,7 +5,8 @@ poses in the object frame) and the current end-effector positions, :class:`Inter
 chooses the intercept: a time ``T*`` on the path, the object pose there, and which reaching point
 each arm takes.
 
-Candidate frames are the path samples with ``now <= t <= now + horizon``. For frame ``k`` and an
+Candidate frames are the path samples with ``now <= t <= now + horizon`` (or the path resampled
+every ``time_step`` from ``now``). For frame ``k`` and an
 assignment ``a`` (``a[j]`` = reaching point of arm ``j``), with target ``x_j = p_O(t_k) + R_O(t_k)
 p_reach[a[j]]``, the pair is *feasible* when for every arm ``j``:
 
@@ -66,6 +67,9 @@ class InterceptConfig:
 
     Attributes:
         horizon: How far ahead of ``now`` candidate frames are taken [s].
+        time_step: Resample the path at this step [s] from ``now`` (linear interpolation of
+            positions, normalised linear interpolation of orientations) before the search; None
+            searches the path's own samples. A coarser step bounds the cost of a re-plan.
         reaction_time: Time an arm needs before it moves at full speed (latency, acceleration)
             [s], added to every travel-time bound.
         min_score: Workspace score margin a target needs to count as reachable (log-likelihood
@@ -81,6 +85,7 @@ class InterceptConfig:
     """
 
     horizon: float = 1.0
+    time_step: float | None = None
     reaction_time: float = 0.05
     min_score: float = 0.0
     hysteresis_distance: float = 0.2
@@ -90,6 +95,10 @@ class InterceptConfig:
 
     def __post_init__(self) -> None:
         _config_number("horizon", self.horizon, positive=True)
+        if self.time_step is not None:
+            step = _config_number("time_step", self.time_step, positive=True)
+            if step > self.horizon:
+                raise ConfigurationError("time_step", self.time_step, f"a step <= horizon ({self.horizon} s)")
         _config_number("reaction_time", self.reaction_time)
         _config_number("hysteresis_distance", self.hysteresis_distance, allow_inf=True)
         _config_number("assignment_margin", self.assignment_margin, allow_inf=True)
@@ -219,6 +228,31 @@ def _quat_multiply(a: Array, b: Array) -> Array:
     )
 
 
+def _resample(
+    path: PredictedPath, now: float, horizon: float, step: float
+) -> tuple[Array, Array, Array] | None:
+    """Path poses at ``now, now + step, ...`` within the horizon and the path's time span."""
+    times = path.times
+    start = max(now, float(times[0]))
+    stop = min(now + horizon, float(times[-1]))
+    if stop < start:
+        return None
+    first = math.ceil((start - now) / step - 1e-9)
+    t = now + step * np.arange(first, math.floor((stop - now) / step + 1e-9) + 1)
+    if t.size == 0:
+        return None
+    if times.size == 1:
+        return t, np.repeat(path.positions, t.size, axis=0), np.repeat(path.orientations, t.size, axis=0)
+    i1 = np.clip(np.searchsorted(times, t, side="right"), 1, times.size - 1)
+    i0 = i1 - 1
+    w = ((t - times[i0]) / (times[i1] - times[i0]))[:, None]
+    p = (1.0 - w) * path.positions[i0] + w * path.positions[i1]
+    q0, q1 = path.orientations[i0], path.orientations[i1]
+    q1 = np.where(np.einsum("mi,mi->m", q0, q1)[:, None] < 0.0, -q1, q1)
+    q = (1.0 - w) * q0 + w * q1
+    return t, p, q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
 @dataclass(frozen=True)
 class _Previous:
     t: float
@@ -284,11 +318,20 @@ class InterceptPlanner:
         self.assignments = perms  # (A, n)
         self._inv_speed = 1.0 / speed
         self._rot_basis = _rotation_basis(p_reach)
-        # All arms' mixtures stacked: one matrix product scores every arm on shared points.
-        self._W_all = np.vstack([ws.feature_weights for ws in models])
-        sizes = np.array([ws.n_components for ws in models])
-        self._seg_start = np.concatenate(([0], np.cumsum(sizes)[:-1]))
-        self._seg_sizes = sizes
+        # All arms' mixtures stacked, padded to a common K with zero-weight components (log
+        # weight -1e300): one matrix product and axis-1 reductions score every arm at once.
+        k_max = max(ws.n_components for ws in models)
+        W_all = np.zeros((n, k_max, 10))
+        W_all[:, :, 9] = -1e300
+        for j, ws in enumerate(models):
+            W_all[j, : ws.n_components] = ws.feature_weights
+        self._W_all = W_all.reshape(n * k_max, 10)
+        self._k_max = k_max
+        # Right-multiplication matrices: q * q_reach_i = M_i @ q, for the target orientations.
+        eye = np.eye(4)
+        self._q_right = np.stack(
+            [np.stack([_quat_multiply(eye[c], q_i) for c in range(4)], axis=1) for q_i in q_reach]
+        )  # (r, 4, 4)
         self._thresholds = np.array([ws.threshold for ws in models])
         self._arm_index = np.arange(n)
         self._previous: _Previous | None = None
@@ -329,49 +372,60 @@ class InterceptPlanner:
             return self._infeasible(path, None, None, p_ee, now)
 
         times = path.times
-        lo = int(np.searchsorted(times, now, side="left"))
-        hi = int(np.searchsorted(times, now + cfg.horizon, side="right"))
-        if hi <= lo:
-            return self._infeasible(path, None, None, p_ee, now)
-        t = times[lo:hi]
-        p_obj = path.positions[lo:hi]
-        q_obj = path.orientations[lo:hi]
+        if cfg.time_step is None:
+            lo = int(np.searchsorted(times, now, side="left"))
+            hi = int(np.searchsorted(times, now + cfg.horizon, side="right"))
+            if hi <= lo:
+                return self._infeasible(path, None, None, p_ee, now)
+            t = times[lo:hi]
+            p_obj = path.positions[lo:hi]
+            q_obj = path.orientations[lo:hi]
+        else:
+            frames = _resample(path, now, cfg.horizon, cfg.time_step)
+            if frames is None:
+                return self._infeasible(path, None, None, p_ee, now)
+            t, p_obj, q_obj = frames
         m = t.shape[0]
         r = self.p_reach_in_object.shape[0]
         # Reaching points in the world at each frame: (m, r, 3).
         qq = (q_obj[:, :, None] * q_obj[:, None, :]).reshape(m, 16)
         x = (qq @ self._rot_basis).reshape(m, r, 3)
         x += p_obj[:, None, :]
-        # score[j, k, i]: workspace score of arm j at reaching point i of frame k.
-        score = self._scores(x.reshape(m * r, 3)).reshape(n, m, r)
         diff = x[None, :, :, :] - p_ee[:, None, None, :]
         dist = np.sqrt(np.einsum("jmrd,jmrd->jmr", diff, diff))  # (n, m, r)
         slack = (t - now)[None, :, None] - cfg.reaction_time - dist * self._inv_speed[:, None, None]
-
         perms = self.assignments  # (A, n)
         arm = self._arm_index[None, :]
-        s_a = score[arm, :, perms]  # (A, n, m)
-        sl_a = slack[arm, :, perms]
-        ok = ((s_a >= cfg.min_score) & (sl_a >= 0.0)).all(axis=1)  # (A, m)
-        worst = s_a.min(axis=1)  # (A, m)
+        time_ok = (slack[arm, :, perms] >= 0.0).all(axis=1)  # (A, m)
+        # Only frames some assignment reaches in time need the (costlier) workspace scores.
+        idx = np.flatnonzero(time_ok.any(axis=0))
+        if idx.size == 0:
+            return self._infeasible(path, self._worst_scores(x), (t, p_obj, q_obj), p_ee, now)
+        mc = idx.size
+        # score[j, c, i]: workspace score of arm j at reaching point i of candidate frame c.
+        score = self._scores(x[idx].reshape(mc * r, 3)).reshape(n, mc, r)
+        s_a = score[arm, :, perms]  # (A, n, mc)
+        ok = (s_a >= cfg.min_score).all(axis=1) & time_ok[:, idx]  # (A, mc)
+        worst = s_a.min(axis=1)  # (A, mc)
         frame_ok = ok.any(axis=0)
         if not frame_ok.any():
-            return self._infeasible(path, worst, (t, p_obj, q_obj), p_ee, now)
+            return self._infeasible(path, self._worst_scores(x), (t, p_obj, q_obj), p_ee, now)
 
         prev = self._previous
         if prev is not None and prev.t < now:
             prev = None
         rule = "earliest"
-        k = int(np.argmax(frame_ok))
+        c = int(np.argmax(frame_ok))
         if prev is not None and cfg.hysteresis_distance > 0.0:
-            d2 = np.einsum("mi,mi->m", p_obj - prev.p_object, p_obj - prev.p_object)
-            d2 = np.where(frame_ok, d2, np.inf)
-            k_near = int(np.argmin(d2))
-            if d2[k_near] <= cfg.hysteresis_distance**2:
-                k, rule = k_near, "nearest_previous"
+            gap = p_obj[idx] - prev.p_object
+            d2 = np.where(frame_ok, np.einsum("mi,mi->m", gap, gap), np.inf)
+            c_near = int(np.argmin(d2))
+            if d2[c_near] <= cfg.hysteresis_distance**2:
+                c, rule = c_near, "nearest_previous"
+        k = int(idx[c])
 
-        feasible_here = ok[:, k]
-        scores_here = np.where(feasible_here, worst[:, k], -np.inf)
+        feasible_here = ok[:, c]
+        scores_here = np.where(feasible_here, worst[:, c], -np.inf)
         a = int(np.argmax(scores_here))
         if (
             prev is not None
@@ -397,13 +451,19 @@ class InterceptPlanner:
         self._previous = _Previous(result.t_intercept, result.p_object_in_world.copy(), a)
         return result
 
+    def _worst_scores(self, x: Array) -> Array:
+        """Smallest workspace score over the arms, per assignment and frame: (A, m)."""
+        m, r, _ = x.shape
+        score = self._scores(x.reshape(m * r, 3)).reshape(self.n_arms, m, r)
+        return score[self._arm_index[None, :], :, self.assignments].min(axis=1)
+
     def _scores(self, points: Array) -> Array:
         """Workspace score of every arm at every point: (n, P) for points (P, 3)."""
-        log_comp = self._W_all @ quadratic_features(points)  # (sum K, P)
-        top = np.maximum.reduceat(log_comp, self._seg_start, axis=0)  # (n, P)
-        log_comp -= np.repeat(top, self._seg_sizes, axis=0)
+        log_comp = (self._W_all @ quadratic_features(points)).reshape(self.n_arms, self._k_max, -1)
+        top = log_comp.max(axis=1)  # (n, P)
+        log_comp -= top[:, None, :]
         np.exp(log_comp, out=log_comp)
-        total = np.add.reduceat(log_comp, self._seg_start, axis=0)
+        total = log_comp.sum(axis=1)
         return top + np.log(total) - self._thresholds[:, None]
 
     def _refine(
@@ -441,13 +501,14 @@ class InterceptPlanner:
         rule: str,
     ) -> InterceptResult:
         assignment = self.assignments[a]
-        R = _quat_to_matrix(q_star[None, :])[0]
-        p_targets = p_star + self.p_reach_in_object[assignment] @ R.T
-        q_targets = _quat_multiply(q_star[None, :], self.q_reach_in_object[assignment])
-        q_targets /= np.linalg.norm(q_targets, axis=1, keepdims=True)
+        q_star = q_star / math.sqrt(float(q_star @ q_star))
+        rotated = (np.outer(q_star, q_star).reshape(16) @ self._rot_basis).reshape(-1, 3)
+        p_targets = p_star + rotated[assignment]
+        q_targets = self._q_right[assignment] @ q_star
         scores = self._scores(p_targets)[self._arm_index, self._arm_index]
         if np.isfinite(p_ee).all() and math.isfinite(now):
-            travel = np.linalg.norm(p_targets - p_ee, axis=1) * self._inv_speed
+            gap = p_targets - p_ee
+            travel = np.sqrt(np.einsum("jd,jd->j", gap, gap)) * self._inv_speed
             slack = (t_star - now) - self.config.reaction_time - travel
         else:
             slack = np.full(self.n_arms, -np.inf)

@@ -1,0 +1,167 @@
+"""Workspace model accuracy and intercept re-plan cost.
+
+Accuracy: for each built-in KUKA arm, the shipped workspace model (or one learned here with
+``--learn``) against numeric IK (coreach.workspace.ground_truth) on held-out points drawn
+uniformly in a ball of 1.15 x reach around the shoulder: precision, recall, and the same for
+other threshold quantiles (re-thresholding the same mixture).
+
+Re-plan cost: one ``InterceptPlanner.replan`` for two iiwa arms over a 1 s horizon sampled at
+240 Hz (241 frames), timed over many calls; the peer is scoring the same points with
+scikit-learn's ``GaussianMixture.score_samples`` (the scoring step alone).
+
+Usage: python benchmarks/bench_workspace.py [--json] [--points N] [--calls N] [--learn]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from sklearn.mixture import GaussianMixture
+
+from coreach.robots.arm_model import ARM_MODELS
+from coreach.state import make_path
+from coreach.workspace.ground_truth import ik_reachable, precision_recall
+from coreach.workspace.intercept import InterceptConfig, InterceptPlanner
+from coreach.workspace.models import default_workspace, learn_arm_workspace
+
+
+def ball_points(n: int, radius: float, center: np.ndarray, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return center + d * (radius * rng.uniform(0.0, 1.0, n) ** (1.0 / 3.0))[:, None]
+
+
+def accuracy(n_points: int, learn: bool) -> list[dict]:
+    rows = []
+    for name, arm in ARM_MODELS.items():
+        t0 = time.perf_counter()
+        model = learn_arm_workspace(arm) if learn else default_workspace(arm)
+        t_learn = time.perf_counter() - t0
+        pts = ball_points(n_points, 1.15 * arm.reach, np.array([0.0, 0.0, arm.d1]), seed=101)
+        t0 = time.perf_counter()
+        truth, _ = ik_reachable(arm.fk, arm.lower, arm.upper, pts, seed=102)
+        t_ik = time.perf_counter() - t0
+        log_lik = model.log_likelihood(pts)
+        precision, recall = precision_recall(log_lik >= model.threshold, truth)
+        # Other thresholds on the same mixture: quantiles of the model's own FK samples.
+        q = arm.sample_configurations(20000, np.random.default_rng(103))
+        fk_ll = model.log_likelihood(arm.fk(q)[0])
+        sweep = {}
+        for quantile in (0.01, 0.02, 0.05, 0.1):
+            th = float(np.quantile(fk_ll, quantile))
+            p_q, r_q = precision_recall(log_lik >= th, truth)
+            sweep[str(quantile)] = {"precision": round(p_q, 4), "recall": round(r_q, 4)}
+        rows.append(
+            {
+                "arm": name,
+                "n_components": model.n_components,
+                "threshold_quantile": model.threshold_quantile,
+                "held_out_points": n_points,
+                "reachable_fraction": round(float(truth.mean()), 4),
+                "precision": round(precision, 4),
+                "recall": round(recall, 4),
+                "raw_fk_threshold_sweep": sweep,
+                "learn_or_load_s": round(t_learn, 3),
+                "ik_check_s": round(t_ik, 3),
+            }
+        )
+    return rows
+
+
+def replan_timing(n_calls: int) -> dict:
+    def base(y: float) -> np.ndarray:
+        T = np.eye(4)
+        T[1, 3] = y
+        return T
+
+    workspaces = [default_workspace("lbr_iiwa_14_r820", base(-0.45)), default_workspace("lbr_iiwa_14_r820", base(0.45))]
+    g = np.array([0.0, 0.0, -9.81])
+    p0, v0 = np.array([3.0, 0.0, 0.9]), np.array([-5.0, 0.0, 3.0])
+    p_ee = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 1.0, 241)
+    paths = []
+    for _ in range(32):
+        p = p0 + rng.normal(0.0, 0.003, 3)
+        v = v0 + rng.normal(0.0, 0.02, 3)
+        paths.append(make_path(s, p + v * s[:, None] + 0.5 * g * s[:, None] ** 2))
+    results = {}
+    for label, permute in (("identity", False), ("permuted", True)):
+        planner = InterceptPlanner(
+            workspaces, [[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]], [[1.0, 0.0, 0.0, 0.0]] * 2, [1.0, 1.0],
+            InterceptConfig(reaction_time=0.05, permute_assignments=permute),
+        )
+        for path in paths[:4]:
+            planner.replan(path, 0.0, p_ee)  # warm-up
+        times = np.empty(n_calls)
+        feasible = 0
+        for i in range(n_calls):
+            path = paths[i % len(paths)]
+            t0 = time.perf_counter()
+            result = planner.replan(path, 0.0, p_ee)
+            times[i] = time.perf_counter() - t0
+            feasible += int(result.feasible)
+        results[label] = {
+            "replan_us_median": round(float(np.median(times)) * 1e6, 1),
+            "replan_us_p99": round(float(np.percentile(times, 99)) * 1e6, 1),
+            "feasible_fraction": feasible / n_calls,
+        }
+    # Peer: scikit-learn scoring of the same points (4 reaching points x arms per frame).
+    model = workspaces[0]
+    gmm = GaussianMixture(n_components=model.n_components, covariance_type="full")
+    gmm.weights_, gmm.means_ = model.weights, model.means_in_base
+    gmm.precisions_cholesky_ = model.precisions_cholesky_in_base
+    pts = np.repeat(paths[0].positions, 2, axis=0)
+    peer, ours = np.empty(200), np.empty(200)
+    for i in range(200):
+        t0 = time.perf_counter()
+        for _ in workspaces:
+            gmm.score_samples(pts)
+        peer[i] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for ws in workspaces:
+            ws.score_unchecked(pts)
+        ours[i] = time.perf_counter() - t0
+    results["frames"] = int(s.size)
+    results["scoring_us_median_numpy"] = round(float(np.median(ours)) * 1e6, 1)
+    results["scoring_us_median_sklearn_peer"] = round(float(np.median(peer)) * 1e6, 1)
+    results["scoring_speedup_vs_sklearn"] = round(float(np.median(peer) / np.median(ours)), 2)
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--points", type=int, default=2000, help="held-out points per arm")
+    parser.add_argument("--calls", type=int, default=3000, help="timed re-plans")
+    parser.add_argument("--learn", action="store_true", help="learn the models instead of loading them")
+    args = parser.parse_args()
+    report = {"accuracy": accuracy(args.points, args.learn), "replan": replan_timing(args.calls)}
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return
+    for row in report["accuracy"]:
+        print(
+            f"{row['arm']:18s} K={row['n_components']:2d} precision {row['precision']:.3f} "
+            f"recall {row['recall']:.3f} ({row['held_out_points']} held-out points, "
+            f"{100 * row['reachable_fraction']:.1f}% reachable)"
+        )
+    rp = report["replan"]
+    for label in ("identity", "permuted"):
+        print(
+            f"replan, 2 arms, 1 s horizon ({rp['frames']} frames), {label} assignment: "
+            f"median {rp[label]['replan_us_median']:.0f} us, p99 {rp[label]['replan_us_p99']:.0f} us"
+        )
+    print(
+        f"scoring {2 * rp['frames']} points x 2 arms: numpy {rp['scoring_us_median_numpy']:.0f} us, "
+        f"sklearn {rp['scoring_us_median_sklearn_peer']:.0f} us "
+        f"({rp['scoring_speedup_vs_sklearn']:.1f}x)"
+    )
+
+
+if __name__ == "__main__":
+    main()
