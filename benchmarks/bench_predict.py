@@ -1,0 +1,280 @@
+"""Prediction benchmark: catch-time error of the object tracker, drag, and intercept re-plan cost.
+
+1. Drag-free throws (the paper's cell: released about 2.5 m from the robots, caught 0.75 s later),
+   observed at 240 Hz with 1 mm and 5 mm noise for 0.1 / 0.2 / 0.3 s: median 3D error of the
+   predicted position at the catch time over ``--throws`` seeded throws. Ours: the full
+   :class:`~coreach.predict.tracker.ObjectTracker` (gate, window, fit, fed sample by sample),
+   with the model fixed to ballistic and also in automatic mode. Peers measured on the same
+   samples: plain least squares with gravity known (``numpy.linalg.lstsq``, the NOTES baseline)
+   and least squares fitting gravity too.
+2. Drag: the same throws of a light object (k = 0.1 /m, a 100 g, 1.5 m x 1 cm rod) predicted by a
+   drag-unaware fit, a fit with k known and a fit estimating k (prior 0.05 +- 0.1 /m), all
+   :func:`~coreach.predict.ballistic.fit_ballistic` on the observed samples (what the tracker
+   computes at predict time).
+3. Re-plan cost: one :meth:`coreach.workspace.intercept.InterceptPlanner.replan` for the two arms
+   of the default cell (bases at y = +-0.5 m), reaching points +-0.4 m along a 1.5 m rod thrown
+   from 2.5 m (0.56 s flight), path predicted by the tracker over a 1 s horizon at 240 Hz
+   (241 frames), re-planned at every measurement from 0.1 s into the flight. The tracker's own
+   update and predict costs are timed in the same loop. Each re-plan is also run on two deep
+   copies of the planner (identical state and input); the reported cost is the minimum of the
+   three, which removes preemption by other processes on a shared machine, and the single-shot
+   figures are reported beside it.
+
+    python benchmarks/bench_predict.py [--json] [--throws N]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import copy  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from coreach.predict.ballistic import BallisticConfig, fit_ballistic  # noqa: E402
+from coreach.predict.carried import CarriedConfig  # noqa: E402
+from coreach.predict.synthetic import ThrowParameters, observe, random_throw, simulate_throw  # noqa: E402
+from coreach.predict.tracker import ObjectTracker, TrackerConfig  # noqa: E402
+
+RATE_HZ = 240.0
+T_CATCH = 0.75
+NOISES_MM = (1.0, 5.0)
+OBSERVED_S = (0.1, 0.2, 0.3)
+DRAG_K = 0.1
+G = np.array([0.0, 0.0, -9.81])
+REPEATS = 2
+
+
+def _lstsq_gravity_known(t: np.ndarray, p: np.ndarray, t_eval: float) -> np.ndarray:
+    design = np.stack((np.ones_like(t), t), axis=1)
+    sol, *_ = np.linalg.lstsq(design, p - 0.5 * np.outer(t**2, G), rcond=None)
+    return sol[0] + sol[1] * t_eval + 0.5 * G * t_eval**2
+
+
+def _lstsq_gravity_fitted(t: np.ndarray, p: np.ndarray, t_eval: float) -> np.ndarray:
+    design = np.stack((np.ones_like(t), t, 0.5 * t**2), axis=1)
+    sol, *_ = np.linalg.lstsq(design, p, rcond=None)
+    return sol[0] + sol[1] * t_eval + 0.5 * sol[2] * t_eval**2
+
+
+def _tracker_prediction(config: TrackerConfig, t: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    tracker = ObjectTracker(config)
+    for k in range(t.shape[0]):
+        tracker.update(t[k], p[k], q[k])
+    return tracker.predict([T_CATCH]).positions[0]
+
+
+def _throws(n: int, seed: int, k: float) -> list[ThrowParameters]:
+    rng = np.random.default_rng(seed)
+    return [random_throw(rng, flight_time_s=T_CATCH, drag_coefficient=k)[0] for _ in range(n)]
+
+
+def accuracy(n_throws: int) -> dict:
+    rows: dict[str, list] = {
+        "noise_mm": [], "observed_s": [], "median_error_cm": [], "auto_median_error_cm": [],
+        "baseline_lstsq_gravity_known_cm": [], "baseline_lstsq_gravity_fitted_cm": [],
+        "ratio_to_baseline": [],
+    }
+    throws = _throws(n_throws, 1, 0.0)
+    for noise_mm in NOISES_MM:
+        sigma = noise_mm * 1e-3
+        cfg_b = TrackerConfig(model="ballistic", ballistic=BallisticConfig(noise_std=sigma), carried=CarriedConfig(noise_std=sigma))
+        cfg_a = TrackerConfig(model="auto", ballistic=BallisticConfig(noise_std=sigma), carried=CarriedConfig(noise_std=sigma))
+        for observed in OBSERVED_S:
+            rng = np.random.default_rng(100 + int(noise_mm * 10) + int(observed * 1000))
+            t = np.arange(0.0, observed + 1e-9, 1.0 / RATE_HZ)
+            ours, auto, known, fitted = [], [], [], []
+            for throw in throws:
+                p, q = observe(simulate_throw(t, throw), rng, sigma)
+                truth = simulate_throw([T_CATCH], throw).positions[0]
+                ours.append(np.linalg.norm(_tracker_prediction(cfg_b, t, p, q) - truth))
+                auto.append(np.linalg.norm(_tracker_prediction(cfg_a, t, p, q) - truth))
+                known.append(np.linalg.norm(_lstsq_gravity_known(t, p, T_CATCH) - truth))
+                fitted.append(np.linalg.norm(_lstsq_gravity_fitted(t, p, T_CATCH) - truth))
+            rows["noise_mm"].append(noise_mm)
+            rows["observed_s"].append(observed)
+            rows["median_error_cm"].append(round(100 * float(np.median(ours)), 4))
+            rows["auto_median_error_cm"].append(round(100 * float(np.median(auto)), 4))
+            rows["baseline_lstsq_gravity_known_cm"].append(round(100 * float(np.median(known)), 4))
+            rows["baseline_lstsq_gravity_fitted_cm"].append(round(100 * float(np.median(fitted)), 4))
+            rows["ratio_to_baseline"].append(round(float(np.median(ours) / np.median(known)), 4))
+    return rows
+
+
+def drag(n_throws: int) -> dict:
+    out: dict[str, list | float] = {
+        "drag_coefficient_per_m": DRAG_K, "noise_mm": [], "observed_s": [],
+        "drag_unaware_cm": [], "drag_known_cm": [], "drag_estimated_cm": [], "estimated_k_median": [],
+    }
+    throws = _throws(n_throws, 2, DRAG_K)
+    for noise_mm in NOISES_MM:
+        sigma = noise_mm * 1e-3
+        configs = {
+            "drag_unaware_cm": BallisticConfig(noise_std=sigma),
+            "drag_known_cm": BallisticConfig(noise_std=sigma, drag="known", drag_coefficient=DRAG_K),
+            "drag_estimated_cm": BallisticConfig(noise_std=sigma, drag="estimate", drag_coefficient=0.05, drag_prior_std=0.1),
+        }
+        for observed in OBSERVED_S:
+            rng = np.random.default_rng(200 + int(noise_mm * 10) + int(observed * 1000))
+            t = np.arange(0.0, observed + 1e-9, 1.0 / RATE_HZ)
+            errors: dict[str, list[float]] = {key: [] for key in configs}
+            ks = []
+            for throw in throws:
+                p, _ = observe(simulate_throw(t, throw), rng, sigma)
+                truth = simulate_throw([T_CATCH], throw).positions[0]
+                for key, cfg in configs.items():
+                    fit = fit_ballistic(t, p, cfg)
+                    errors[key].append(np.linalg.norm(fit.positions_velocities([T_CATCH])[0][0] - truth))
+                    if key == "drag_estimated_cm":
+                        ks.append(fit.drag_coefficient)
+            out["noise_mm"].append(noise_mm)  # type: ignore[union-attr]
+            out["observed_s"].append(observed)  # type: ignore[union-attr]
+            for key in configs:
+                out[key].append(round(100 * float(np.median(errors[key])), 4))  # type: ignore[union-attr]
+            out["estimated_k_median"].append(round(float(np.median(ks)), 4))  # type: ignore[union-attr]
+    return out
+
+
+def _percentiles(samples_ns: list[int]) -> tuple[float, float]:
+    arr = np.array(samples_ns, dtype=np.float64) / 1e3
+    return round(float(np.median(arr)), 2), round(float(np.percentile(arr, 99)), 2)
+
+
+def replan_cost(n_throws: int = 20) -> dict:
+    try:
+        from coreach.robots.cell_config import CellConfig
+        from coreach.workspace.intercept import InterceptConfig, InterceptPlanner
+        from coreach.workspace.models import default_workspace
+    except ImportError as exc:
+        return {"replan_us_median": None, "replan_us_p99": None, "replan_missing": f"{type(exc).__name__}: {exc}"}
+    cell = CellConfig.default()
+    workspaces, p_ee = [], []
+    for arm in cell.arms:
+        T = np.eye(4)
+        T[:3, :3] = arm.R_base_in_world
+        T[:3, 3] = arm.p_base_in_world
+        workspaces.append(default_workspace(arm.model, T))
+        p_ee.append(arm.fk_world(np.array(arm.q_home))[0])
+    p_ee_in_world = np.array(p_ee)
+    # The rod's long axis is object +y; reaching points 0.4 m either side of its centre.
+    p_reach = np.array([[0.0, 0.4, 0.0], [0.0, -0.4, 0.0]])
+    q_reach = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    rng = np.random.default_rng(3)
+    flight = 0.56
+    horizon = np.linspace(0.0, 1.0, 241)
+    replan_ns, single_ns, update_ns, predict_ns = [], [], [], []
+    feasible = total = 0
+    for _ in range(n_throws):
+        p0 = np.array([2.5, rng.uniform(-0.1, 0.1), rng.uniform(0.45, 0.65)])
+        p_catch = np.array([rng.uniform(0.45, 0.6), rng.uniform(-0.05, 0.05), rng.uniform(0.3, 0.45)])
+        v0 = (p_catch - p0) / flight - 0.5 * G * flight
+        omega = np.array([rng.uniform(-1.0, 1.0), 0.0, rng.uniform(-1.0, 1.0)])
+        throw = ThrowParameters(p0, v0, np.array([1.0, 0.0, 0.0, 0.0]), omega)
+        t = np.arange(0.0, flight, 1.0 / RATE_HZ)
+        p, q = observe(simulate_throw(t, throw), rng, 0.001)
+        tracker = ObjectTracker(TrackerConfig(model="ballistic"))
+        planner = InterceptPlanner(workspaces, p_reach, q_reach, np.full(2, 2.0), InterceptConfig(horizon=1.0))
+        for k in range(t.shape[0]):
+            a = time.perf_counter_ns()
+            tracker.update(t[k], p[k], q[k])
+            b = time.perf_counter_ns()
+            update_ns.append(b - a)
+            if t[k] < 0.1:
+                continue
+            a = time.perf_counter_ns()
+            path = tracker.predict(t[k] + horizon)
+            b = time.perf_counter_ns()
+            predict_ns.append(b - a)
+            # Same call on identical copies of the planner (it keeps the previous intercept):
+            # the minimum of the repeats is the call's cost without preemption by the other
+            # processes on a shared machine; the first, single-shot timing is kept too.
+            repeats = []
+            for _ in range(REPEATS):
+                twin = copy.deepcopy(planner)
+                a = time.perf_counter_ns()
+                twin.replan(path, float(t[k]), p_ee_in_world)
+                repeats.append(time.perf_counter_ns() - a)
+            a = time.perf_counter_ns()
+            result = planner.replan(path, float(t[k]), p_ee_in_world)
+            single_ns.append(time.perf_counter_ns() - a)
+            replan_ns.append(min(repeats + [single_ns[-1]]))
+            total += 1
+            feasible += bool(result.feasible)
+    r_med, r_p99 = _percentiles(replan_ns)
+    s_med, s_p99 = _percentiles(single_ns)
+    u_med, u_p99 = _percentiles(update_ns)
+    p_med, p_p99 = _percentiles(predict_ns)
+    return {
+        "replan_us_median": r_med,
+        "replan_us_p99": r_p99,
+        "replan_timing": f"min of {REPEATS + 1} identical calls per re-plan",
+        "replan_us_median_single_shot": s_med,
+        "replan_us_p99_single_shot": s_p99,
+        "replan_count": total,
+        "replan_frames": int(horizon.shape[0]),
+        "replan_feasible_fraction": round(feasible / max(total, 1), 4),
+        "tracker_update_us_median": u_med,
+        "tracker_update_us_p99": u_p99,
+        "tracker_predict_us_median": p_med,
+        "tracker_predict_us_p99": p_p99,
+        "frame_budget_us": round(1e6 / RATE_HZ, 1),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--throws", type=int, default=200, help="throws per cell (>= 200 for the report)")
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    result: dict = {"rate_hz": RATE_HZ, "catch_time_s": T_CATCH, "n_throws": args.throws}
+    result.update(accuracy(args.throws))
+    result["drag"] = drag(args.throws)
+    result.update(replan_cost())
+    result["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"Catch-time prediction error, median over {args.throws} throws, {RATE_HZ:.0f} Hz, catch at {T_CATCH} s")
+    print(f"{'noise':>6} {'obs':>5} {'ours':>8} {'auto':>8} {'LS g known':>11} {'LS g fit':>9} {'ratio':>6}")
+    for i in range(len(result["noise_mm"])):
+        print(
+            f"{result['noise_mm'][i]:>4.0f}mm {result['observed_s'][i]:>4.1f}s {result['median_error_cm'][i]:>6.3f}cm "
+            f"{result['auto_median_error_cm'][i]:>6.3f}cm {result['baseline_lstsq_gravity_known_cm'][i]:>9.3f}cm "
+            f"{result['baseline_lstsq_gravity_fitted_cm'][i]:>7.3f}cm {result['ratio_to_baseline'][i]:>6.3f}"
+        )
+    d = result["drag"]
+    print(f"\nLight object, k = {d['drag_coefficient_per_m']} /m")
+    print(f"{'noise':>6} {'obs':>5} {'no drag':>9} {'k known':>9} {'k estim.':>9} {'k med':>6}")
+    for i in range(len(d["noise_mm"])):
+        print(
+            f"{d['noise_mm'][i]:>4.0f}mm {d['observed_s'][i]:>4.1f}s {d['drag_unaware_cm'][i]:>7.3f}cm "
+            f"{d['drag_known_cm'][i]:>7.3f}cm {d['drag_estimated_cm'][i]:>7.3f}cm {d['estimated_k_median'][i]:>6.3f}"
+        )
+    if result.get("replan_us_median") is None:
+        print(f"\nre-plan: not measured ({result.get('replan_missing')})")
+    else:
+        print(
+            f"\nre-plan, 2 arms, {result['replan_frames']} frames over 1 s: median {result['replan_us_median']} us, "
+            f"p99 {result['replan_us_p99']} us ({result['replan_timing']}; single shot median "
+            f"{result['replan_us_median_single_shot']} us, p99 {result['replan_us_p99_single_shot']} us; "
+            f"{result['replan_count']} re-plans, "
+            f"{100 * result['replan_feasible_fraction']:.0f} % feasible; frame budget {result['frame_budget_us']} us)"
+        )
+        print(
+            f"tracker: update median {result['tracker_update_us_median']} us (p99 {result['tracker_update_us_p99']}), "
+            f"predict 241 frames median {result['tracker_predict_us_median']} us (p99 {result['tracker_predict_us_p99']})"
+        )
+    print(f"wall time {result['wall_time_s']} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
