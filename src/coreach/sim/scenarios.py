@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -61,8 +62,8 @@ SCENARIOS = ("perturb", "handover", "throw")
 GRASP_RADIUS = 0.02
 """The paper's trigger and success radius [m]."""
 
-COMPLIANCE_TAU_S = 0.15
-"""Time constant [s] with which the controller's reference yields to the measured arm pose."""
+COMPLIANCE_TAU_S = 0.1
+"""Time constant [s] with which the arm state fed to the planner yields to the measured pose."""
 
 # Reaching-point orientations: the grasp frame's z axis is the approach direction, x points down.
 _Q_FACE_PLUS_X = quat_from_matrix(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
@@ -214,6 +215,7 @@ class _Loop:
         self.last_intercept = None
         self._have_sample = False
         self._p_ref: Array | None = None
+        self._perfect_state: tuple[Array, Array] | None = None
         self._q_ref: Array | None = None
 
     # -- estimation -------------------------------------------------------------------------
@@ -270,29 +272,33 @@ class _Loop:
             self.inp = self.planner.make_input()
             self.planner_started_at = t
         t0 = time.perf_counter()
-        inp = self.inp
-        inp.set_object(state)
-        inp.arm_position[:] = p_ee
-        inp.arm_orientation[:] = q_ee
-        inp.arm_velocity[:] = v_ee
-        inp.arm_angular_velocity[:] = w_ee
-        out = self.planner.update(inp, self.dt)
-        # Reference of the low-level controller: the planner's desired velocity integrated, with a
-        # leak towards the measured pose (time constant COMPLIANCE_TAU_S) so that a pushed arm
-        # gives way instead of being held by a stale reference (joint-impedance behaviour).
+        # The arm state the planner sees: the controller's reference (the last command), pulled
+        # towards the measurement with time constant COMPLIANCE_TAU_S. While the servos track,
+        # this is the measured state up to their lag; when an arm is pushed, the reference yields
+        # to the measured displacement, the VO moves with it (Eq. 2) and so does the other arm.
         if self._p_ref is None:
             self._p_ref, self._q_ref = p_ee.copy(), q_ee.copy()
-        leak = self.dt / COMPLIANCE_TAU_S
-        self._p_ref += out.velocity_next * self.dt + leak * (p_ee - self._p_ref)
-        q_ref = quat_integrate(self._q_ref, out.angular_velocity_next, self.dt)
-        self._q_ref = quat_slerp(q_ref, quat_align_sign(q_ee, q_ref), leak)
+            self._v_ref, self._w_ref = v_ee.copy(), w_ee.copy()
+        leak = 0.0 if self.ik.perfect else self.dt / COMPLIANCE_TAU_S
+        inp = self.inp
+        inp.set_object(state)
+        inp.arm_position[:] = self._p_ref + leak * (p_ee - self._p_ref)
+        inp.arm_orientation[:] = quat_slerp(self._q_ref, quat_align_sign(q_ee, self._q_ref), leak)
+        inp.arm_velocity[:] = self._v_ref + leak * (v_ee - self._v_ref)
+        inp.arm_angular_velocity[:] = self._w_ref + leak * (w_ee - self._w_ref)
+        out = self.planner.update(inp, self.dt)
+        self._p_ref[:] = out.position_next
+        self._q_ref[:] = out.orientation_next
+        self._v_ref[:] = out.velocity_next
+        self._w_ref[:] = out.angular_velocity_next
         t1 = time.perf_counter()
-        q_cmd, qd_cmd = self.ik.solve(data, self._p_ref, self._q_ref, self.dt)
+        q_cmd, qd_cmd = self.ik.solve(data, out.position_next, out.orientation_next, self.dt)
         t2 = time.perf_counter()
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1
         if self.ik.perfect:
             cell.set_q(data, q_cmd, qd_cmd)
+            self._perfect_state = (q_cmd, qd_cmd)
         cell.set_joint_targets(data, q_cmd, qd_cmd)
 
     def hold(self) -> None:
@@ -308,6 +314,10 @@ class _Loop:
             world.step(1)
             p, q = world.object_pose()
             self.mocap.observe(world.t, p, q)
+        if self._perfect_state is not None:
+            # Perfect tracking: the arms are exactly where the IK put them, moving at its speed.
+            self.cell.set_q(world.data, *self._perfect_state)
+            mujoco.mj_forward(self.cell.model, world.data)
         self.timers.physics += time.perf_counter() - t0
 
     def record(self, t: float, tick: int) -> None:
@@ -482,7 +492,7 @@ def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, 
     azimuth = rng.uniform(-np.pi, np.pi)
     direction = np.array([math.cos(azimuth), math.sin(azimuth), rng.uniform(-0.3, 0.3)])
     direction /= np.linalg.norm(direction)
-    force = rng.uniform(30.0, 50.0) * direction
+    force = rng.uniform(60.0, 90.0) * direction
     t_push, push_len = 1.0, 0.5
     duration = cfg.control.duration_s or (t_push + push_len + 1.0)
     loop = _Loop("perturb", seed, cfg, obj, "static")
