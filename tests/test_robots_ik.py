@@ -29,7 +29,7 @@ def _reachable_targets(ik: MultiArmIK, cfg: CellConfig, rng: np.random.Generator
     """Poses of a random configuration near home that keeps the arms well apart."""
     while True:
         q = cfg.q_home + rng.uniform(-0.4, 0.4, size=cfg.q_home.shape)
-        q = np.clip(q, ik._lower + 0.05, ik._upper - 0.05)
+        q = np.clip(q, ik.lower + 0.05, ik.upper - 0.05)
         if ik.min_arm_distance(q) > 0.15:
             p, quat = ik.fk(q)
             return p, quat
@@ -76,12 +76,12 @@ def test_limits_are_never_violated(seed: int) -> None:
     # Targets anywhere in a 2 m box, most unreachable or colliding; random orientations.
     p = rng.uniform([-0.5, -1.0, -0.6], [1.5, 1.0, 1.4], size=(2, 3))
     quat = rng.normal(size=(2, 4))
-    q = np.clip(cfg.q_home + rng.uniform(-0.3, 0.3, size=(2, 7)), ik._lower, ik._upper)
+    q = np.clip(cfg.q_home + rng.uniform(-0.3, 0.3, size=(2, 7)), ik.lower, ik.upper)
     for _ in range(40):
         res = ik.solve(q, p, quat, DT)
         assert np.all(np.isfinite(res.q_next))
-        assert np.all(res.q_next >= ik._lower) and np.all(res.q_next <= ik._upper)
-        assert np.all(np.abs(res.q_next - q) <= ik._speed * DT * (1 + 1e-9))
+        assert np.all(res.q_next >= ik.lower) and np.all(res.q_next <= ik.upper)
+        assert np.all(np.abs(res.q_next - q) <= ik.speed_limits * DT * (1 + 1e-9))
         assert res.speed_ratio <= 1.0 + 1e-9
         q = res.q_next
 

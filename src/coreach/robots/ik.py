@@ -11,8 +11,13 @@ Each control tick the planner gives, per arm, the end-effector pose wanted at th
   the links and hands of different arms and between every arm and the table. This last one goes
   beyond the paper, which only keeps the end-effectors apart.
 
-The QP is built by mink on a separate, kinematics-only MuJoCo model of the cell (arms, hands,
-table; no objects), so its size is 7 n_arms whatever the simulation contains.
+The problem lives on a separate, kinematics-only MuJoCo model of the cell (arms, hands as
+capsule envelopes, table; no objects), so its size is 7 n_arms whatever the simulation contains.
+The objective comes from the mink tasks (their weighted residuals, as ``mink.build_ik`` stacks
+them); the joint-range and speed limits, read from the mink limits, become simple bounds on the
+step; the collision rows use the mink limit's pairs, broadphase and contact-normal Jacobian with a
+corrected bound (see :meth:`MultiArmIK._collision_rows`); daqp solves the QP directly. This keeps
+one solve near 0.15-0.2 ms for two arms, about ten MuJoCo physics steps of the same cell.
 
 Modes (:class:`IKMode`):
 
@@ -158,7 +163,7 @@ class IKResult:
         position_error: Distance from the reached end-effector position (at ``q_next``) to its
             target (n_arms,) [m].
         orientation_error: Angle between the reached and target orientations (n_arms,) [rad].
-        position_error, orientation_error are ``inf`` when the arms were held.
+            Both errors are ``inf`` when the arms were held on a non-finite target.
         speed_ratio: Largest ``|qd| / qd_max`` over all joints (<= speed_scale in TRACK mode).
         iterations: QP solves performed.
         solve_time: Wall time of the call [s].
@@ -224,9 +229,9 @@ class MultiArmIK:
             q0 = np.zeros(model.nq)
             q0[self._qadr] = self.q_posture
             self.posture_task.set_target(q0)
-        self._tasks: list[mink.Task] = list(self.frame_tasks)
-        if self.posture_task is not None:
-            self._tasks.append(self.posture_task)
+        self._posture_w2 = (self.config.posture_cost * self.posture_task.gain) ** 2 if self.posture_task else 0.0
+        self._posture_q = np.zeros(model.nq)
+        self._posture_q[self._qadr] = self.q_posture
 
         self.configuration_limit = mink.ConfigurationLimit(
             model, gain=0.95, min_distance_from_limits=cfg.limit_margin
@@ -246,6 +251,8 @@ class MultiArmIK:
                 minimum_distance_from_collisions=cfg.collision_min_distance,
                 collision_detection_distance=cfg.collision_detection_distance,
             )
+        if self.collision_limit is not None:
+            self._init_broadphase()
         # The IK model has only the arm joints, so mink's full-size limit vectors are ours.
         self._nv = model.nv
         self._q_lo = np.array(self.configuration_limit.lower)
@@ -287,6 +294,21 @@ class MultiArmIK:
     def mode(self) -> IKMode:
         return self.config.mode
 
+    @property
+    def lower(self) -> Array:
+        """Lower joint limits (n_arms, 7) [rad]."""
+        return self._lower.copy()
+
+    @property
+    def upper(self) -> Array:
+        """Upper joint limits (n_arms, 7) [rad]."""
+        return self._upper.copy()
+
+    @property
+    def speed_limits(self) -> Array:
+        """Datasheet joint speed limits (n_arms, 7) [rad/s] (the IK uses ``speed_scale`` of them)."""
+        return self._speed.copy()
+
     def _set_q(self, q: Array) -> None:
         self._q_full[self._qadr] = q
         self.configuration.update(self._q_full)
@@ -300,10 +322,9 @@ class MultiArmIK:
     def set_posture(self, q_posture: ArrayLike) -> None:
         """Change the posture target (n_arms, 7) [rad]."""
         self.q_posture = as_array("q_posture", q_posture, (self.n_arms, N_JOINTS)).copy()
+        self._posture_q[self._qadr] = self.q_posture
         if self.posture_task is not None:
-            q0 = np.zeros(self.model.nq)
-            q0[self._qadr] = self.q_posture
-            self.posture_task.set_target(q0)
+            self.posture_task.set_target(self._posture_q.copy())
 
     def _errors(self, p_target: Array, q_target: Array) -> tuple[Array, Array]:
         """Position [m] and orientation [rad] errors of the ee sites at the current q."""
@@ -326,17 +347,24 @@ class MultiArmIK:
         rows_W = []
         rows_e = []
         mu = self.config.lm_damping
-        for task in self._tasks:
+        for task in self.frame_tasks:
             W, e, mu_task = task.compute_qp_residual(conf)
             rows_W.append(W)
             rows_e.append(e)
             mu += mu_task
         W = np.vstack(rows_W)
         H = W.T @ W
-        H.flat[:: self._nv + 1] += mu
         c = -(np.concatenate(rows_e) @ W)
-
         q = conf.data.qpos
+        if self.posture_task is not None:
+            # The posture residual is cost (q - q_posture) with an identity Jacobian: add it in
+            # closed form (what mink's PostureTask contributes for hinge joints, without the
+            # dense identity products).
+            w2 = self._posture_w2
+            H.flat[:: self._nv + 1] += w2
+            c += w2 * (q - self._posture_q)
+        H.flat[:: self._nv + 1] += mu
+
         gain = self.configuration_limit.gain
         lb = gain * (self._q_lo - q)
         ub = gain * (self._q_hi - q)
@@ -381,8 +409,7 @@ class MultiArmIK:
         dmax = limit.collision_detection_distance
         dmin = limit.minimum_distance_from_collisions
         gain = limit.gain
-        survivors = getattr(limit, "_broadphase_survivors", None)
-        candidates = survivors(data) if survivors is not None else range(len(ids))
+        candidates = self._broadphase(data)
         rows, bounds, pairs, dists = [], [], [], []
         fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
         for k in candidates:
@@ -405,6 +432,49 @@ class MultiArmIK:
         if not rows:
             return self._no_rows, np.zeros(0)
         return np.array(rows), np.array(bounds)
+
+    def _init_broadphase(self) -> None:
+        """Precompute the pair arrays of :meth:`_broadphase`."""
+        limit = self.collision_limit
+        assert limit is not None
+        model = self.model
+        pairs = np.array(limit.geom_id_pairs, dtype=np.int64).reshape(-1, 2)
+        table = self.kin.table_geom
+        is_table = (pairs[:, 0] == table) | (pairs[:, 1] == table)
+        self._bp_arm = np.flatnonzero(~is_table)
+        self._bp_g1 = pairs[self._bp_arm, 0]
+        self._bp_g2 = pairs[self._bp_arm, 1]
+        rbound = model.geom_rbound
+        self._bp_rsum = rbound[self._bp_g1] + rbound[self._bp_g2]
+        self._bp_table = np.flatnonzero(is_table)
+        other = np.where(pairs[:, 0] == table, pairs[:, 1], pairs[:, 0])[self._bp_table]
+        self._bp_other = other
+        self._bp_rother = rbound[other]
+        if table >= 0:
+            half = model.geom_size[table]
+            centre = self.configuration.data.geom_xpos[table].copy()  # static body
+            self._table_lo = centre - half
+            self._table_hi = centre + half
+        self._bp_margin = limit.collision_detection_distance
+
+    def _broadphase(self, data: mujoco.MjData) -> NDArray[np.int64]:
+        """Indices of the geom pairs that may be within the detection distance.
+
+        Arm-arm pairs use bounding spheres, as mink does. Arm-table pairs test the geom's
+        bounding sphere against the table's axis-aligned box: mink's sphere test with the
+        table's large bounding sphere would let every arm geom through at every tick.
+        """
+        xpos = data.geom_xpos
+        margin = self._bp_margin
+        diff = xpos[self._bp_g1] - xpos[self._bp_g2]
+        bound = self._bp_rsum + margin
+        near = self._bp_arm[np.einsum("ij,ij->i", diff, diff) <= bound * bound]
+        if self._bp_table.size == 0:
+            return near
+        centre = xpos[self._bp_other]
+        reach = (self._bp_rother + margin)[:, None]
+        overlap = np.all((centre + reach >= self._table_lo) & (centre - reach <= self._table_hi), axis=1)
+        return np.concatenate([near, self._bp_table[overlap]])
 
     def _pair_distances(self, pairs: NDArray[np.int64]) -> Array:
         assert self.collision_limit is not None
