@@ -72,7 +72,13 @@ def accuracy(n_points: int, learn: bool) -> list[dict]:
     return rows
 
 
-def replan_timing(n_calls: int) -> dict:
+def replan_timing(n_calls: int, repeats: int = 3) -> dict:
+    """Re-plans along simulated throws at 240 Hz (noisy predictions, arms moving to the target).
+
+    Each re-plan is timed ``repeats`` times from the same planner state; the minimum removes
+    preemption by other processes on a shared machine (single-shot figures reported too).
+    """
+
     def base(y: float) -> np.ndarray:
         T = np.eye(4)
         T[1, 3] = y
@@ -80,36 +86,50 @@ def replan_timing(n_calls: int) -> dict:
 
     workspaces = [default_workspace("lbr_iiwa_14_r820", base(-0.45)), default_workspace("lbr_iiwa_14_r820", base(0.45))]
     g = np.array([0.0, 0.0, -9.81])
-    p0, v0 = np.array([3.0, 0.0, 0.9]), np.array([-5.0, 0.0, 3.0])
-    p_ee = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
-    rng = np.random.default_rng(0)
     s = np.linspace(0.0, 1.0, 241)
-    paths = []
-    for _ in range(32):
-        p = p0 + rng.normal(0.0, 0.003, 3)
-        v = v0 + rng.normal(0.0, 0.02, 3)
-        paths.append(make_path(s, p + v * s[:, None] + 0.5 * g * s[:, None] ** 2))
-    results = {}
+    results: dict = {}
     for label, permute in (("identity", False), ("permuted", True)):
+        rng = np.random.default_rng(0)
         planner = InterceptPlanner(
             workspaces, [[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]], [[1.0, 0.0, 0.0, 0.0]] * 2, [1.0, 1.0],
             InterceptConfig(reaction_time=0.05, permute_assignments=permute),
         )
-        for path in paths[:4]:
-            planner.replan(path, 0.0, p_ee)  # warm-up
-        times = np.empty(n_calls)
+        best, single = [], []
         feasible = 0
-        for i in range(n_calls):
-            path = paths[i % len(paths)]
-            t0 = time.perf_counter()
-            result = planner.replan(path, 0.0, p_ee)
-            times[i] = time.perf_counter() - t0
-            feasible += int(result.feasible)
+        while len(best) < n_calls:
+            planner.reset()
+            p0 = np.array([3.0, rng.uniform(-0.2, 0.2), rng.uniform(0.8, 1.0)])
+            v0 = np.array([rng.uniform(-5.5, -4.5), rng.uniform(-0.2, 0.2), rng.uniform(2.6, 3.1)])
+            p_ee = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
+            for i in range(96):  # 0.4 s of flight
+                now = i / 240.0
+                p = p0 + v0 * now + 0.5 * g * now**2 + rng.normal(0.0, 0.002, 3)
+                v = v0 + g * now + rng.normal(0.0, 0.01, 3)
+                path = make_path(now + s, p + v * s[:, None] + 0.5 * g * s[:, None] ** 2)
+                saved = planner._previous
+                runs = []
+                for _ in range(repeats):
+                    planner._previous = saved
+                    t0 = time.perf_counter()
+                    result = planner.replan(path, now, p_ee)
+                    runs.append(time.perf_counter() - t0)
+                single.append(runs[0])
+                best.append(min(runs))
+                feasible += int(result.feasible)
+                if result.feasible:
+                    step = result.p_targets_in_world - p_ee
+                    dist = np.linalg.norm(step, axis=1, keepdims=True)
+                    p_ee = p_ee + step / np.maximum(dist, 1e-12) * np.minimum(dist, 1.0 / 240.0)
+        best_us, single_us = np.array(best) * 1e6, np.array(single) * 1e6
         results[label] = {
-            "replan_us_median": round(float(np.median(times)) * 1e6, 1),
-            "replan_us_p99": round(float(np.percentile(times, 99)) * 1e6, 1),
-            "feasible_fraction": feasible / n_calls,
+            "replan_us_median": round(float(np.median(best_us)), 1),
+            "replan_us_p99": round(float(np.percentile(best_us, 99)), 1),
+            "replan_us_median_single_shot": round(float(np.median(single_us)), 1),
+            "replan_us_p99_single_shot": round(float(np.percentile(single_us, 99)), 1),
+            "replan_count": len(best),
+            "feasible_fraction": round(feasible / len(best), 3),
         }
+    paths = [make_path(s, np.array([3.0, 0.0, 0.9]) + np.array([-5.0, 0.0, 3.0]) * s[:, None] + 0.5 * g * s[:, None] ** 2)]
     # Peer: scikit-learn scoring of the same points (4 reaching points x arms per frame).
     model = workspaces[0]
     gmm = GaussianMixture(n_components=model.n_components, covariance_type="full")
@@ -137,7 +157,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--points", type=int, default=2000, help="held-out points per arm")
-    parser.add_argument("--calls", type=int, default=3000, help="timed re-plans")
+    parser.add_argument("--calls", type=int, default=2000, help="timed re-plans per variant")
     parser.add_argument("--learn", action="store_true", help="learn the models instead of loading them")
     args = parser.parse_args()
     report = {"accuracy": accuracy(args.points, args.learn), "replan": replan_timing(args.calls)}
@@ -154,7 +174,10 @@ def main() -> None:
     for label in ("identity", "permuted"):
         print(
             f"replan, 2 arms, 1 s horizon ({rp['frames']} frames), {label} assignment: "
-            f"median {rp[label]['replan_us_median']:.0f} us, p99 {rp[label]['replan_us_p99']:.0f} us"
+            f"median {rp[label]['replan_us_median']:.0f} us, p99 {rp[label]['replan_us_p99']:.0f} us "
+            f"(min of 3; single shot: median {rp[label]['replan_us_median_single_shot']:.0f} us, "
+            f"p99 {rp[label]['replan_us_p99_single_shot']:.0f} us; {rp[label]['replan_count']} re-plans, "
+            f"{100 * rp[label]['feasible_fraction']:.0f}% feasible)"
         )
     print(
         f"scoring {2 * rp['frames']} points x 2 arms: numpy {rp['scoring_us_median_numpy']:.0f} us, "
