@@ -153,3 +153,22 @@ def test_config_validation() -> None:
         IKConfig(collision_min_distance=0.1, collision_detection_distance=0.05)
     with pytest.raises(ConfigurationError, match="position_cost"):
         IKConfig(position_cost=0.0)
+
+
+def test_arms_inside_the_clearance_are_pushed_back_out(cfg: CellConfig) -> None:
+    ik = MultiArmIK(cfg)
+    q = cfg.q_home.copy()
+    _, quat = ik.fk(q)
+    p = np.array([[0.55, 0.0, 0.5], [0.55, 0.0, 0.5]])
+    q, _ = _run(ik, q, p, quat, 600)
+    start = ik.min_arm_distance(q)
+    assert 0.03 < start < 0.05
+    wider = MultiArmIK(cfg, IKConfig(collision_min_distance=0.08))
+    distances = []
+    for _ in range(300):
+        res = wider.solve(q, p, quat, DT)
+        assert res.status is IKStatus.OK
+        q = res.q_next
+        distances.append(wider.min_arm_distance(q))
+    assert min(distances) >= start - 1e-4
+    assert distances[-1] > 0.075

@@ -386,6 +386,11 @@ class MultiArmIK:
                 upper = np.concatenate([ub, h_c])
                 lower = np.concatenate([lb, np.full(h_c.size, -1e30)])
         x, _, exitflag, _ = daqp.solve(H, c, A, upper, lower)
+        if exitflag < 1 and A.shape[0] and np.any(upper[self._nv :] < 0.0):
+            # Pushing a pair back out of the clearance conflicts with the joint bounds: only
+            # forbid further approach (dq = 0 is then feasible whenever q is inside its range).
+            upper[self._nv :] = np.maximum(upper[self._nv :], 0.0)
+            x, _, exitflag, _ = daqp.solve(H, c, A, upper, lower)
         if exitflag < 1 or not math.isfinite(float(np.sum(x))):
             return None
         # daqp meets the bounds to its primal tolerance (1e-6): project so that the joint
