@@ -1,0 +1,78 @@
+"""The coordination parameter gamma (paper Eq. 8).
+
+``gamma_dot = rate * (1 - gamma) / (||xi_O|| + epsilon)``, with ``xi_O`` the object position in
+the intercept frame. gamma moves the virtual object's attractor from the predicted intercept point
+(gamma = 0) to the real object (gamma = 1) as the object approaches.
+
+Integration is exact for a distance frozen over the tick:
+``1 - gamma(t + dt) = (1 - gamma(t)) exp(-rate dt / (||xi_O|| + epsilon))``, so gamma never leaves
+[0, 1], never decreases and never overshoots 1 whatever the time step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from coreach._validate import check_positive, check_range
+
+__all__ = ["CoordinationConfig", "Coordination"]
+
+
+@dataclass(frozen=True)
+class CoordinationConfig:
+    """Parameters of Eq. (8).
+
+    Attributes:
+        gamma0: Initial value gamma(0) in [0, 1] (0 in the paper, 0.5 for the thrown rod).
+        epsilon: Distance regulariser epsilon [m] > 0; small values make gamma jump to 1 only
+            very close to the intercept point.
+        rate: Dimensionless gain on Eq. (8) (1 reproduces the paper); > 0.
+    """
+
+    gamma0: float = 0.0
+    epsilon: float = 0.05
+    rate: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "gamma0", check_range("gamma0", self.gamma0, 0.0, 1.0))
+        object.__setattr__(self, "epsilon", check_positive("epsilon", self.epsilon))
+        object.__setattr__(self, "rate", check_positive("rate", self.rate))
+
+
+class Coordination:
+    """State of the coordination parameter and its first two time derivatives."""
+
+    __slots__ = ("config", "gamma", "gamma_dot", "gamma_ddot")
+
+    def __init__(self, config: CoordinationConfig | None = None) -> None:
+        self.config = config or CoordinationConfig()
+        self.gamma = self.config.gamma0
+        self.gamma_dot = 0.0
+        self.gamma_ddot = 0.0
+
+    def reset(self, gamma: float | None = None) -> None:
+        """Restart from ``gamma`` (default gamma(0))."""
+        self.gamma = self.config.gamma0 if gamma is None else check_range("gamma", gamma, 0.0, 1.0)
+        self.gamma_dot = 0.0
+        self.gamma_ddot = 0.0
+
+    def evaluate(self, distance: float, distance_rate: float) -> None:
+        """Set ``gamma_dot`` and ``gamma_ddot`` from Eq. (8) at the current gamma.
+
+        Args:
+            distance: ``||xi_O||`` [m], the object's distance to the intercept point.
+            distance_rate: Its time derivative [m/s].
+        """
+        cfg = self.config
+        inv = 1.0 / (distance + cfg.epsilon)
+        one_minus = 1.0 - self.gamma
+        self.gamma_dot = cfg.rate * one_minus * inv
+        # d/dt of rate (1-g)/(r+eps), differentiated analytically so the VO feed-forward needs
+        # no finite differences.
+        self.gamma_ddot = -cfg.rate * inv * (self.gamma_dot + one_minus * distance_rate * inv)
+
+    def advance(self, distance: float, dt: float) -> None:
+        """Integrate Eq. (8) exactly over ``dt`` [s] with ``distance`` [m] frozen."""
+        cfg = self.config
+        self.gamma = 1.0 - (1.0 - self.gamma) * math.exp(-cfg.rate * dt / (distance + cfg.epsilon))

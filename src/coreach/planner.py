@@ -1,0 +1,671 @@
+"""The planner facade: the virtual-object DS (paper Eq. 1-3, 7, 8) behind one control-loop call.
+
+Typical loop (Ruckig style: one input object filled in place, one output object read back)::
+
+    planner = Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q))
+    planner.reset(object_state, p_ee_in_world, q_ee_in_world)
+    inp = planner.make_input()
+    while running:
+        inp.object_position[:] = ...; inp.arm_position[:] = ...   # measured, world frame
+        out = planner.update(inp, dt)
+        send(out.position_next, out.orientation_next, out.velocity_next, ...)
+
+Every quantity is in the world frame, SI units, quaternions (w, x, y, z). The planner itself
+integrates in the intercept frame (see :mod:`coreach.ds.intercept_frame`); call
+:meth:`Planner.set_intercept` whenever the intercept point is re-planned.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array, as_quaternion, check_positive
+from coreach.ds.coordination import Coordination, CoordinationConfig
+from coreach.ds.intercept_frame import InterceptFrame
+from coreach.ds.lpv import LPVSystem, spring_damper_matrix
+from coreach.ds.stability import StabilityCertificate, certify
+from coreach.ds.virtual_object import _CONJ, VirtualObject, _qexp, _qmul
+from coreach.exceptions import (
+    ConfigurationError,
+    InvalidInputError,
+    NonFiniteError,
+    ShapeError,
+    UnstableSystemError,
+)
+from coreach.so3 import (
+    quat_conjugate,
+    quat_exp,
+    quat_log,
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+    quat_to_matrix,
+)
+from coreach.state import ObjectState
+
+__all__ = ["PlannerConfig", "PlannerInput", "PlannerOutput", "PlannerStatus", "Planner"]
+
+_log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+_OBJ_FIELDS = (
+    ("object_position", 3),
+    ("object_orientation", 4),
+    ("object_velocity", 3),
+    ("object_acceleration", 3),
+    ("object_angular_velocity", 3),
+    ("object_angular_acceleration", 3),
+)
+_ARM_FIELDS = (
+    ("arm_position", 3),
+    ("_unused", 3),
+    ("arm_velocity", 3),
+    ("arm_angular_velocity", 3),
+    ("arm_acceleration", 3),
+    ("arm_angular_acceleration", 3),
+    ("arm_orientation", 4),
+)
+_OBJ_SIZE = sum(n for _, n in _OBJ_FIELDS)
+_ARM_SIZE = sum(n for _, n in _ARM_FIELDS)
+
+
+def _arm_matrices(name: str, value: ArrayLike | None, stiffness: ArrayLike, damping: ArrayLike | None, n: int) -> Array:
+    if value is not None:
+        A = np.asarray(value, dtype=np.float64)
+        if A.ndim == 2:
+            A = np.broadcast_to(A, (n, 6, 6))
+        return as_array(name, A, (n, 6, 6)).copy()
+    k = np.broadcast_to(as_array(f"{name} stiffness", stiffness), (n,))
+    c = 2.0 * np.sqrt(np.abs(k)) if damping is None else np.broadcast_to(as_array(f"{name} damping", damping), (n,))
+    return np.stack([spring_damper_matrix(k[j], c[j]) for j in range(n)])
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Configuration of the virtual-object planner, validated on construction.
+
+    Attributes:
+        p_reach_in_object: Reaching point of each arm in the object frame [m], (n_arms, 3).
+        q_reach_in_object: Desired end-effector orientation at each reaching point, in the object
+            frame (n_arms, 4); identity by default.
+        vo_dynamics: LPV system of the VO translation (6x6 vertices, Eq. 1); default: a
+            critically damped spring-damper of stiffness ``vo_stiffness``.
+        vo_stiffness: [1/s^2] of the default VO translation dynamics.
+        vo_rotation_stiffness: [1/s^2] of the VO orientation channel (critically damped).
+        arm_stiffness: [1/s^2] of the arm matrices A_R_j (scalar or one per arm), critically
+            damped unless ``arm_damping`` is given [1/s].
+        arm_matrices: Explicit A_R_j (n_arms, 6, 6) or one (6, 6) for all; overrides stiffness.
+        arm_rotation_stiffness: [1/s^2] of the arms' orientation channel.
+        coordination: gamma of Eq. (8).
+        frame_time_constant: Time constant [s] of each of the three lags that move the intercept
+            frame to a re-planned intercept point.
+        max_dt: Largest accepted time step [s].
+        max_linear_speed: Optional bound [m/s] on the commanded end-effector speed.
+        max_angular_speed: Optional bound [rad/s] on the commanded angular speed.
+        acceleration_filter_tau: Time constant [s] of the low-pass filter on arm accelerations
+            estimated from measured velocities (used when the input does not carry them).
+        kappa: Condition-number bound of the Lyapunov matrices in the Eq. 7 certificate.
+    """
+
+    p_reach_in_object: Array
+    q_reach_in_object: Array | None = None
+    vo_dynamics: LPVSystem | None = None
+    vo_stiffness: float = 100.0
+    vo_rotation_stiffness: float = 100.0
+    arm_stiffness: float | ArrayLike = 400.0
+    arm_damping: float | ArrayLike | None = None
+    arm_matrices: ArrayLike | None = None
+    arm_rotation_stiffness: float | ArrayLike = 400.0
+    coordination: CoordinationConfig = field(default_factory=CoordinationConfig)
+    frame_time_constant: float = 0.02
+    max_dt: float = 0.1
+    max_linear_speed: float | None = None
+    max_angular_speed: float | None = None
+    acceleration_filter_tau: float = 0.0
+    kappa: float = 1e4
+
+    def __post_init__(self) -> None:
+        p = as_array("p_reach_in_object", self.p_reach_in_object, (None, 3))
+        n = p.shape[0]
+        if n < 1:
+            raise ConfigurationError("p_reach_in_object", p, "at least one reaching point (n_arms >= 1)")
+        object.__setattr__(self, "p_reach_in_object", p)
+        if self.q_reach_in_object is None:
+            q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        else:
+            q = as_quaternion("q_reach_in_object", self.q_reach_in_object, batch=True)
+            if q.shape[0] != n:
+                raise ShapeError("q_reach_in_object", q, f"shape ({n}, 4), one per reaching point")
+        object.__setattr__(self, "q_reach_in_object", q)
+        if self.vo_dynamics is not None:
+            if not isinstance(self.vo_dynamics, LPVSystem) or self.vo_dynamics.dim != 6:
+                raise ConfigurationError(
+                    "vo_dynamics", self.vo_dynamics, "an LPVSystem with 6x6 vertices on [xi; xi_dot]"
+                )
+        for name in ("vo_stiffness", "vo_rotation_stiffness", "frame_time_constant", "max_dt", "kappa"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name in ("max_linear_speed", "max_angular_speed"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        tau = float(self.acceleration_filter_tau)
+        if not (math.isfinite(tau) and tau >= 0.0):
+            raise ConfigurationError("acceleration_filter_tau", tau, "a finite number >= 0 [s]")
+        if not isinstance(self.coordination, CoordinationConfig):
+            raise ConfigurationError("coordination", self.coordination, "a CoordinationConfig")
+
+    @property
+    def n_arms(self) -> int:
+        """Number of arms (= reaching points) K_R."""
+        return int(self.p_reach_in_object.shape[0])
+
+
+def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
+    """Rotate ``v`` by the unit quaternion ``q`` (plain floats, for the control path)."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return (
+        vx + w * tx + (y * tz - z * ty),
+        vy + w * ty + (z * tx - x * tz),
+        vz + w * tz + (x * ty - y * tx),
+    )
+
+
+class PlannerStatus(enum.Enum):
+    """Outcome of one :meth:`Planner.update`."""
+
+    OK = "ok"
+    LIMITED = "limited"  #: a command was scaled down to ``max_linear_speed``/``max_angular_speed``
+    HOLD = "hold"  #: numerical failure: the command holds the measured pose, nothing non-finite
+
+
+class PlannerInput:
+    """Measured state for one tick, all arrays views into one buffer (checked in one pass).
+
+    Object fields (world frame): ``object_position`` [m], ``object_orientation`` (w, x, y, z),
+    ``object_velocity`` [m/s], ``object_acceleration`` [m/s^2], ``object_angular_velocity``
+    [rad/s], ``object_angular_acceleration`` [rad/s^2]. Arm fields, shape (n_arms, .):
+    ``arm_position``, ``arm_orientation``, ``arm_velocity``, ``arm_angular_velocity`` and, when
+    ``arm_acceleration_measured`` is true, ``arm_acceleration`` and ``arm_angular_acceleration``
+    (otherwise the planner differentiates the measured velocities).
+    """
+
+    def __init__(self, n_arms: int) -> None:
+        self.n_arms = n_arms
+        self._buf = np.zeros(_OBJ_SIZE + n_arms * _ARM_SIZE)
+        self._buf[3] = 1.0
+        off = 0
+        for name, size in _OBJ_FIELDS:
+            setattr(self, name, self._buf[off : off + size])
+            off += size
+        arms = self._buf[_OBJ_SIZE:].reshape(n_arms, _ARM_SIZE)
+        self._arms = arms
+        col = 0
+        for name, size in _ARM_FIELDS:
+            setattr(self, name, arms[:, col : col + size])
+            col += size
+        self.arm_orientation[:, 0] = 1.0
+        self.arm_acceleration_measured = False
+
+    object_position: Array
+    object_orientation: Array
+    object_velocity: Array
+    object_acceleration: Array
+    object_angular_velocity: Array
+    object_angular_acceleration: Array
+    arm_position: Array
+    arm_orientation: Array
+    arm_velocity: Array
+    arm_angular_velocity: Array
+    arm_acceleration: Array
+    arm_angular_acceleration: Array
+
+    def set_object(self, state: ObjectState) -> None:
+        """Copy an :class:`ObjectState` into the object fields."""
+        self.object_position[:] = state.position
+        self.object_orientation[:] = state.orientation
+        self.object_velocity[:] = state.velocity
+        self.object_acceleration[:] = state.acceleration
+        self.object_angular_velocity[:] = state.angular_velocity
+        self.object_angular_acceleration[:] = state.angular_acceleration
+
+    def first_bad_field(self) -> tuple[str, Array] | None:
+        """Name and value of the first field holding NaN or inf (None when all finite)."""
+        for name, _ in _OBJ_FIELDS + _ARM_FIELDS:
+            if name.startswith("_"):
+                continue
+            value = getattr(self, name)
+            if not np.isfinite(value).all():
+                return name, np.array(value)
+        return None
+
+
+class PlannerOutput:
+    """Commands and internal states of one tick (arrays overwritten in place at every tick).
+
+    Attributes:
+        status: :class:`PlannerStatus`.
+        time: Planner time [s] at the end of the tick.
+        gamma, gamma_dot: Coordination parameter (Eq. 8) and its rate [1/s].
+        position_next: Desired end-effector positions at the end of the tick (n, 3) [m].
+        orientation_next: Desired end-effector orientations at the end of the tick (n, 4).
+        velocity_next: Desired linear velocities at the end of the tick (n, 3) [m/s].
+        angular_velocity_next: Desired angular velocities (n, 3) [rad/s].
+        acceleration: Desired linear acceleration over the tick (n, 3) [m/s^2] (Eq. 3),
+            ``(velocity_next - measured velocity) / dt``, computed on access.
+        angular_acceleration: Desired angular acceleration over the tick (n, 3) [rad/s^2].
+        virtual_position / virtual_orientation: Virtual reaching points (n, 3) / (n, 4).
+        virtual_velocity: Their linear velocities (n, 3) [m/s].
+        vo_position / vo_velocity / vo_orientation / vo_angular_velocity: the VO origin (the
+            reaching-point centroid) and its rates.
+        intercept_position / intercept_orientation: The (smoothed) intercept frame.
+        target_position: The VO attractor ``(1 - gamma) c + gamma xi_O`` [m].
+    """
+
+    def __init__(self, n_arms: int) -> None:
+        self.status = PlannerStatus.OK
+        self.time = 0.0
+        self.gamma = 0.0
+        self.gamma_dot = 0.0
+        # Commands [q (4 n) | [p, -r, v, w] (12 n)] in one buffer: one reduction checks them all.
+        self._buf = np.zeros(16 * n_arms)
+        self._virt_buf = np.zeros(16 * n_arms)
+        self._buf.reshape(n_arms * 4, 4)[: n_arms, 0] = 1.0
+        self._v_meas = np.zeros((n_arms, 6))  # measured [v, w] of the tick (view set by the planner)
+        self._dt = 1.0
+        self._n = n_arms
+        self._bind()
+        self.virtual_orientation[:, 0] = 1.0
+        self.vo_position = np.zeros(3)
+        self.vo_velocity = np.zeros(3)
+        self.vo_angular_velocity = np.zeros(3)
+        self.intercept_position = np.zeros(3)
+        self.intercept_orientation = np.array([1.0, 0.0, 0.0, 0.0])
+        self._target: list[float] = [0.0] * 3
+        self._vo_q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+
+    @property
+    def acceleration(self) -> Array:
+        """Desired linear acceleration over the tick (n, 3) [m/s^2] (Eq. 3), computed on access."""
+        return (self._cmd[:, 6:9] - self._v_meas[:, 0:3]) / self._dt
+
+    @property
+    def angular_acceleration(self) -> Array:
+        """Desired angular acceleration over the tick (n, 3) [rad/s^2], computed on access."""
+        return (self._cmd[:, 9:12] - self._v_meas[:, 3:6]) / self._dt
+
+    @property
+    def target_position(self) -> Array:
+        """The VO attractor ``(1 - gamma) c + gamma xi_O`` [m] of this tick."""
+        return np.array(self._target[0:3])
+
+    @property
+    def vo_orientation(self) -> Array:
+        """VO orientation (w, x, y, z) at the end of the tick."""
+        return np.array(self._vo_q)
+
+    def _bind(self) -> None:
+        n = self._n
+        self._q_flat = self._buf[: 4 * n]
+        self._cmd_flat = self._buf[4 * n :]
+        self._cmd = self._cmd_flat.reshape(n, 12)
+        self._vq_flat = self._virt_buf[: 4 * n]
+        self._virt_flat = self._virt_buf[4 * n :]
+        self._virt = self._virt_flat.reshape(n, 12)
+        self.orientation_next = self._q_flat.reshape(n, 4)
+        self.virtual_orientation = self._vq_flat.reshape(n, 4)
+        self.position_next = self._cmd[:, 0:3]
+        self.velocity_next = self._cmd[:, 6:9]
+        self.angular_velocity_next = self._cmd[:, 9:12]
+        self.virtual_position = self._virt[:, 0:3]
+        self.virtual_velocity = self._virt[:, 6:9]
+
+    def copy(self) -> "PlannerOutput":
+        """A snapshot that later ticks do not overwrite."""
+        out = PlannerOutput.__new__(PlannerOutput)
+        for key, value in vars(self).items():
+            if isinstance(value, np.ndarray):
+                value = value.copy()
+            elif isinstance(value, list):
+                value = list(value)
+            setattr(out, key, value)
+        out._bind()
+        return out
+
+
+class Planner:
+    """Virtual-object coordination of ``n_arms`` end-effectors towards a moving object.
+
+    Construction builds the matrices, certifies Theorem 1 (Eq. 7) and checks that the implicit
+    step is contractive at every LPV vertex; it raises :class:`UnstableSystemError` naming the
+    failing matrix otherwise.
+    """
+
+    def __init__(self, config: PlannerConfig) -> None:
+        if not isinstance(config, PlannerConfig):
+            raise ConfigurationError("config", config, "a PlannerConfig")
+        self.config = config
+        n = config.n_arms
+        self.n_arms = n
+        dyn = config.vo_dynamics or LPVSystem.spring_damper(config.vo_stiffness)
+        A_rot = spring_damper_matrix(config.vo_rotation_stiffness, 2.0 * math.sqrt(config.vo_rotation_stiffness))
+        A_R = _arm_matrices("arm_matrices", config.arm_matrices, config.arm_stiffness, config.arm_damping, n)
+        A_R_rot = _arm_matrices("arm_rotation", None, config.arm_rotation_stiffness, None, n)
+        # Eq. 7 for translation (LPV vertices and arms) and for the orientation channel.
+        self.certificate: StabilityCertificate = certify(dyn.A, A_R, kappa=config.kappa)
+        certify(A_rot, A_R_rot, kappa=config.kappa)
+        centroid = config.p_reach_in_object.mean(axis=0)
+        self._centroid_in_object = centroid
+        self._centroid_tuple = tuple(centroid.tolist())
+        self._has_centroid_offset = bool(np.abs(centroid).max() > 1e-12)
+        self._vo = VirtualObject(
+            dyn, A_rot, A_R, A_R_rot, config.p_reach_in_object - centroid, config.q_reach_in_object
+        )
+        for k, M in enumerate(self._vo.vertex_matrices()):
+            worst = float(np.linalg.eigvals(M).real.max())
+            if worst >= 0.0:
+                raise UnstableSystemError(
+                    f"(A_k[{k}] + sum_j A_R[j]) / (K_R + 1)",
+                    f"eigenvalue real part {worst:.4g} >= 0: the implicit step would not contract",
+                )
+        self._coord = Coordination(config.coordination)
+        self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
+        self._input = PlannerInput(n)
+        self.output = PlannerOutput(n)
+        # Views on the VO state: always current, free to read.
+        self.output.vo_position = self._vo.x[0:3]
+        self.output.vo_velocity = self._vo.x[6:9]
+        self.output.vo_angular_velocity = self._vo.x[9:12]
+        self._arms = np.zeros((n, _ARM_SIZE))
+        self._limited = config.max_linear_speed is not None or config.max_angular_speed is not None
+        self._prev_v = np.zeros((n, 6))
+        self._acc_est = np.zeros((n, 6))
+        self._have_prev = False
+        self._time = 0.0
+        self._ready = False
+
+    # ------------------------------------------------------------------ set-up
+    def make_input(self) -> PlannerInput:
+        """A fresh input object sized for this planner."""
+        return PlannerInput(self.n_arms)
+
+    def reset(
+        self,
+        object_state: ObjectState,
+        arm_position: ArrayLike,
+        arm_orientation: ArrayLike,
+        intercept_position: ArrayLike | None = None,
+        intercept_orientation: ArrayLike | None = None,
+    ) -> None:
+        """Start a new reach.
+
+        The VO is placed where its virtual reaching points best fit the current end-effector
+        poses (least squares: mean orientation, then mean position), at rest, so the first
+        commands do not jerk the arms.
+
+        Args:
+            object_state: Current object state (world frame).
+            arm_position: End-effector positions (n_arms, 3) [m].
+            arm_orientation: End-effector orientations (n_arms, 4).
+            intercept_position: Object-frame origin at the predicted intercept [m]; default: the
+                object's current position.
+            intercept_orientation: Object orientation at the intercept; default: current.
+        """
+        n = self.n_arms
+        if not isinstance(object_state, ObjectState):
+            raise InvalidInputError("object_state", object_state, "an ObjectState")
+        p_arm = as_array("arm_position", arm_position, (n, 3))
+        q_arm = as_quaternion("arm_orientation", arm_orientation, batch=True)
+        if q_arm.shape[0] != n:
+            raise ShapeError("arm_orientation", q_arm, f"shape ({n}, 4)")
+        p_int = object_state.position if intercept_position is None else as_array("intercept_position", intercept_position, (3,))
+        q_int = object_state.orientation if intercept_orientation is None else as_quaternion("intercept_orientation", intercept_orientation)
+        # VO orientation that best maps the reaching orientations onto the arms (sign-aligned mean).
+        cands = quat_multiply(q_arm, quat_conjugate(self.config.q_reach_in_object))
+        cands = np.where((cands @ cands[0])[:, None] < 0.0, -cands, cands)
+        q_vo = quat_normalize(cands.sum(axis=0))
+        r = self.config.p_reach_in_object - self._centroid_in_object
+        p_vo = (p_arm - r @ quat_to_matrix(q_vo).T).mean(axis=0)
+        self._vo.reset(p_vo, q_vo, np.zeros(3), np.zeros(3))
+        self._frame.reset(self._frame_origin(p_int, q_int), q_int)
+        self._coord.reset()
+        self._have_prev = False
+        self._acc_est[:] = 0.0
+        self._time = object_state.time
+        self._input.set_object(object_state)
+        self._ready = True
+        out = self.output
+        out._vo_q = tuple(q_vo.tolist())
+        out.gamma = self._coord.gamma
+        out.intercept_position[:] = self._frame.origin
+        out.intercept_orientation[:] = self._frame.orientation
+        pv, qv = self._vo.virtual_points()
+        out.virtual_position[:] = pv
+        out.virtual_orientation[:] = qv
+
+    def _frame_origin(self, p_object: Array, q_object: Array) -> Array:
+        if not self._has_centroid_offset:
+            return np.array(p_object, dtype=np.float64)
+        return p_object + quat_rotate(q_object, self._centroid_in_object)
+
+    def set_intercept(self, p_object_in_world: ArrayLike, q_object_in_world: ArrayLike) -> None:
+        """Re-plan: the object-frame pose at the new predicted intercept (world frame).
+
+        The intercept frame moves there smoothly (three cascaded lags of
+        ``frame_time_constant``), so the commands stay continuous.
+        """
+        p = as_array("p_object_in_world", p_object_in_world, (3,))
+        q = as_quaternion("q_object_in_world", q_object_in_world)
+        self._frame.set_target(self._frame_origin(p, q), q)
+
+    @property
+    def gamma(self) -> float:
+        """Current coordination parameter (Eq. 8)."""
+        return self._coord.gamma
+
+    @property
+    def vo_position(self) -> Array:
+        """VO origin (reaching-point centroid) in the world [m]."""
+        return self._vo.x[0:3].copy()
+
+    @property
+    def vo_orientation(self) -> Array:
+        """VO orientation in the world."""
+        return np.array(self._vo.q)
+
+    # ------------------------------------------------------------------ control loop
+    def step(
+        self,
+        dt: float,
+        object_state: ObjectState,
+        arm_position: ArrayLike,
+        arm_orientation: ArrayLike,
+        arm_velocity: ArrayLike | None = None,
+        arm_angular_velocity: ArrayLike | None = None,
+    ) -> PlannerOutput:
+        """Convenience form of :meth:`update` taking plain arrays (validated, a little slower)."""
+        n = self.n_arms
+        inp = self._input
+        if not isinstance(object_state, ObjectState):
+            raise InvalidInputError("object_state", object_state, "an ObjectState")
+        inp.set_object(object_state)
+        inp.arm_position[:] = as_array("arm_position", arm_position, (n, 3), finite=False)
+        inp.arm_orientation[:] = as_array("arm_orientation", arm_orientation, (n, 4), finite=False)
+        inp.arm_velocity[:] = 0.0 if arm_velocity is None else as_array("arm_velocity", arm_velocity, (n, 3), finite=False)
+        inp.arm_angular_velocity[:] = (
+            0.0 if arm_angular_velocity is None else as_array("arm_angular_velocity", arm_angular_velocity, (n, 3), finite=False)
+        )
+        inp.arm_acceleration_measured = False
+        return self.update(inp, dt)
+
+    def update(self, inp: PlannerInput, dt: float) -> PlannerOutput:
+        """One control tick: integrate Eq. (8), (1) and (3) over ``dt`` [s].
+
+        Raises:
+            InvalidInputError: ``dt`` not in (0, max_dt], wrong input size, or a zero quaternion.
+            NonFiniteError: NaN or inf in any input field (named in the message).
+        """
+        if not self._ready:
+            raise InvalidInputError("planner", "not reset", "a call to reset() before update()")
+        if not (0.0 < dt <= self.config.max_dt):
+            raise InvalidInputError("dt", dt, f"a time step in (0, {self.config.max_dt}] [s]")
+        if inp.n_arms != self.n_arms:
+            raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
+        # One reduction checks every field: a NaN or inf anywhere makes the sum non-finite.
+        if not math.isfinite(float(inp._buf.sum())):
+            bad = inp.first_bad_field()
+            if bad is None:
+                raise InvalidInputError("inp", "overflow", "magnitudes below 1e300")
+            raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
+        arms = inp._arms
+        # Unit, conjugated arm quaternions as plain floats; a zero quaternion is refused.
+        q_arm_conj: list[float] = []
+        for j, (a, b, c, d) in enumerate(arms[:, 18:22].tolist()):
+            n2 = a * a + b * b + c * c + d * d
+            if n2 < 1e-18:
+                raise InvalidInputError(f"arm_orientation[{j}]", np.array((a, b, c, d)), "a non-zero quaternion (w, x, y, z)")
+            s = 1.0 / math.sqrt(n2)
+            q_arm_conj += (a * s, -b * s, -c * s, -d * s)
+        measured = inp.arm_acceleration_measured
+        if not measured and self.config.acceleration_filter_tau > 0.0:
+            arms = self._filtered_arms(arms, dt)
+            measured = True
+
+        frame = self._frame
+        moved = frame.advance(dt)
+        (cx, cy, cz, cvx, cvy, cvz, cax, cay, caz, iw, ix, iy, iz,
+         iwx, iwy, iwz, iax, iay, iaz) = frame.values
+        (px, py, pz, qw, qx, qy, qz, vx, vy, vz, ax, ay, az,
+         wx, wy, wz, alx, aly, alz) = inp._buf[:_OBJ_SIZE].tolist()
+        nqo = qw * qw + qx * qx + qy * qy + qz * qz
+        if nqo < 1e-18:
+            raise InvalidInputError("object_orientation", np.array((qw, qx, qy, qz)), "a non-zero quaternion (w, x, y, z)")
+        inv = 1.0 / math.sqrt(nqo)
+        qw, qx, qy, qz = qw * inv, qx * inv, qy * inv, qz * inv
+        if self._has_centroid_offset:
+            # The VO origin is the reaching-point centroid: move the object point there.
+            ox, oy, oz = _rotate((qw, qx, qy, qz), self._centroid_tuple)
+            tx, ty, tz = wy * oz - wz * oy, wz * ox - wx * oz, wx * oy - wy * ox
+            px, py, pz = px + ox, py + oy, pz + oz
+            vx, vy, vz = vx + tx, vy + ty, vz + tz
+            ax += aly * oz - alz * oy + wy * tz - wz * ty
+            ay += alz * ox - alx * oz + wz * tx - wx * tz
+            az += alx * oy - aly * ox + wx * ty - wy * tx
+
+        # Eq. (8) and the attractor x_Og = c + [gamma xi_O, ...], written in the world frame.
+        xx, xy, xz = px - cx, py - cy, pz - cz
+        dx, dy, dz = vx - cvx, vy - cvy, vz - cvz
+        ddx, ddy, ddz = ax - cax, ay - cay, az - caz
+        dist = math.sqrt(xx * xx + xy * xy + xz * xz)
+        dist_rate = (xx * dx + xy * dy + xz * dz) / dist if dist > 1e-12 else 0.0
+        coord = self._coord
+        coord.evaluate(dist, dist_rate)
+        g, gd, gdd = coord.gamma, coord.gamma_dot, coord.gamma_ddot
+        gd2 = 2.0 * gd
+        tvx = cvx + g * dx + gd * xx
+        tvy = cvy + g * dy + gd * xy
+        tvz = cvz + g * dz + gd * xz
+        # Orientation attractor: slerp(q_I, q_O, gamma); rates to first order in the slerp angle.
+        ew, ex, ey, ez = _qmul((qw, qx, qy, qz), (iw, -ix, -iy, -iz))
+        if ew < 0.0:
+            ew, ex, ey, ez = -ew, -ex, -ey, -ez
+        sn = math.sqrt(ex * ex + ey * ey + ez * ez)
+        ang = 2.0 * math.atan2(sn, ew)
+        k = ang / sn if sn > 1e-12 else 2.0
+        lx, ly, lz = k * ex, k * ey, k * ez
+        q_target = _qmul(_qexp(g * lx, g * ly, g * lz), (iw, ix, iy, iz))
+        twx = iwx + g * (wx - iwx) + gd * lx
+        twy = iwy + g * (wy - iwy) + gd * ly
+        twz = iwz + g * (wz - iwz) + gd * lz
+        target = [
+            cx + g * xx, cy + g * xy, cz + g * xz, 0.0, 0.0, 0.0, tvx, tvy, tvz, twx, twy, twz,
+            tvx, tvy, tvz, twx, twy, twz,
+            cax + g * ddx + gd2 * dx + gdd * xx,
+            cay + g * ddy + gd2 * dy + gdd * xy,
+            caz + g * ddz + gd2 * dz + gdd * xz,
+            iax + g * (alx - iax) + gd2 * (wx - iwx) + gdd * lx,
+            iay + g * (aly - iay) + gd2 * (wy - iwy) + gdd * ly,
+            iaz + g * (alz - iaz) + gd2 * (wz - iwz) + gdd * lz,
+        ]
+
+        out = self.output
+        self._vo.step(dt, target, q_target, arms, q_arm_conj, measured, out._cmd_flat, out._q_flat, out._virt_flat, out._vq_flat)
+        coord.advance(dist, dt)
+        self._time += dt
+
+        status = PlannerStatus.OK
+        if self._limited:
+            status = self._limit(out, arms, dt)
+        out._v_meas = self._vo.measured_rates
+        out._dt = dt
+        # The accelerations are finite whenever the velocities are (dt > 0): two sums suffice.
+        if not math.isfinite(float(out._buf.sum())):
+            status = self._hold(out, arms, np.array(q_arm_conj).reshape(-1, 4) * _CONJ)
+        out.status = status
+        out.time = self._time
+        out.gamma = coord.gamma
+        out.gamma_dot = gd
+        out._target = target
+        out._vo_q = self._vo.q
+        if moved:
+            out.intercept_position[:] = frame.origin
+            out.intercept_orientation[:] = frame.orientation
+        return out
+
+    def _filtered_arms(self, arms: Array, dt: float) -> Array:
+        """Copy of ``arms`` with accelerations from low-passed differences of the velocities."""
+        own = self._arms
+        own[:] = arms
+        v_meas = arms[:, 6:12]
+        if not self._have_prev:
+            self._prev_v[:] = v_meas
+            self._have_prev = True
+        raw = (v_meas - self._prev_v) / dt
+        tau = self.config.acceleration_filter_tau
+        self._acc_est += (raw - self._acc_est) * (dt / (dt + tau))
+        own[:, 12:18] = self._acc_est
+        self._prev_v[:] = v_meas
+        return own
+
+    def _limit(self, out: PlannerOutput, arms: Array, dt: float) -> PlannerStatus:
+        """Scale commanded speeds down to the configured bounds, keeping poses consistent."""
+        status = PlannerStatus.OK
+        for attr, limit in (
+            ("velocity_next", self.config.max_linear_speed),
+            ("angular_velocity_next", self.config.max_angular_speed),
+        ):
+            if limit is None:
+                continue
+            vel = getattr(out, attr)
+            speed = np.linalg.norm(vel, axis=1)
+            over = speed > limit
+            if not over.any():
+                continue
+            status = PlannerStatus.LIMITED
+            vel[over] *= (limit / speed[over])[:, None]
+            # Keep the pose target consistent with the scaled velocity.
+            if attr == "velocity_next":
+                out.position_next[over] = arms[over, 0:3] + dt * vel[over]
+            else:
+                q_now = arms[over, 18:22] / np.linalg.norm(arms[over, 18:22], axis=1, keepdims=True)
+                out.orientation_next[over] = quat_multiply(quat_exp(dt * vel[over]), q_now)
+        return status
+
+    def _hold(self, out: PlannerOutput, arms: Array, q_arm: Array) -> PlannerStatus:
+        _log.error("planner produced a non-finite command; holding the measured pose")
+        out._cmd[:] = 0.0
+        out._cmd[:, 0:3] = arms[:, 0:3]
+        out.orientation_next[:] = q_arm
+        out._v_meas = out._cmd[:, 6:12].copy()
+        out._virt[:] = 0.0
+        out._virt[:, 0:3] = arms[:, 0:3]
+        return PlannerStatus.HOLD
