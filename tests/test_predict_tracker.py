@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from coreach.exceptions import InvalidInputError
 from coreach.predict.ballistic import BallisticConfig
@@ -228,3 +230,36 @@ def test_long_stream_keeps_a_bounded_window() -> None:
         tracker.update(ti, np.array([0.1 * ti, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]))
     assert len(tracker._buffer) <= tracker._buffer._cap
     np.testing.assert_allclose(tracker.state().velocity, [0.1, 0.0, 0.0], atol=1e-3)
+
+
+_event = st.sampled_from(["good", "good", "good", "nan", "none", "jump", "back", "dup", "flip", "gap"])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(_event, min_size=1, max_size=120), st.sampled_from(["auto", "ballistic", "carried"]), st.integers(0, 2**16))
+def test_any_glitch_sequence_never_raises_and_predictions_stay_finite(events: list, model: str, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    throw, _ = random_throw(rng)
+    tracker = ObjectTracker(_config(model=model))
+    t = 0.0
+    for event in events:
+        t += 1.0 / RATE if event != "gap" else 0.05
+        truth = simulate_throw([t], throw)
+        p, q = truth.positions[0] + rng.normal(0, 0.001, 3), truth.orientations[0]
+        sample = {
+            "nan": (t, [math.nan, 0.0, 0.0], q),
+            "none": (t, None, q),
+            "jump": (t, p + [0.0, 0.1, 0.0], q),
+            "back": (t - 0.5 / RATE, p, q),
+            "dup": (t - 1.0 / RATE, p, q),
+            "flip": (t, p, -q),
+        }.get(event, (t, p, q))
+        tracker.update(*sample)
+    c = tracker.counters
+    assert c.received == len(events)
+    assert c.accepted + c.missing + c.malformed + c.non_finite + c.duplicate + c.out_of_order + c.jump == c.received
+    if tracker.ready:
+        path = tracker.predict(t + np.linspace(0.0, 0.5, 11))
+        for arr in (path.positions, path.orientations, path.velocities, path.position_std):
+            assert np.isfinite(arr).all()
+        assert np.isfinite(tracker.state().acceleration).all()
