@@ -65,7 +65,12 @@ def planner(workspaces: list[ReachabilityModel], **cfg: object) -> InterceptPlan
 
 
 def _feasible_frames(
-    workspaces: list[ReachabilityModel], path: PredictedPath, now: float, p_ee: np.ndarray, cfg: InterceptConfig
+    workspaces: list[ReachabilityModel],
+    path: PredictedPath,
+    now: float,
+    p_ee: np.ndarray,
+    cfg: InterceptConfig,
+    speed: np.ndarray = SPEED,
 ) -> np.ndarray:
     """Brute-force reference: is each path sample feasible for the identity assignment?"""
     ok = np.zeros(len(path), dtype=bool)
@@ -75,7 +80,7 @@ def _feasible_frames(
             continue
         targets = path.positions[k] + P_REACH  # identity orientation along the test throws
         inside = all(ws.score(targets[j : j + 1])[0] >= cfg.min_score for j, ws in enumerate(workspaces))
-        travel = np.linalg.norm(targets - p_ee, axis=1) / SPEED + cfg.reaction_time
+        travel = np.linalg.norm(targets - p_ee, axis=1) / speed + cfg.reaction_time
         ok[k] = inside and bool(np.all(travel <= t - now))
     return ok
 
@@ -114,6 +119,20 @@ def test_first_plan_is_the_earliest_feasible_frame(workspaces: list[Reachability
     # The object is still out of reach (or out of time) before it.
     assert not ok[:first].any()
     assert 0.3 < result.t_intercept < 0.8
+
+
+@settings(max_examples=12, deadline=None)
+@given(lateral=st.floats(-0.3, 0.3), vz=st.floats(2.0, 3.5), speed=st.floats(0.5, 2.0))
+def test_earliest_feasible_matches_brute_force(
+    workspaces: list[ReachabilityModel], lateral: float, vz: float, speed: float
+) -> None:
+    path = ballistic_path(0.0, P0 + [0.0, lateral, 0.0], V0 * [1.0, 1.0, 0.0] + [0.0, 0.0, vz])
+    pl = InterceptPlanner(workspaces, P_REACH, Q_REACH, [speed, speed], InterceptConfig(reaction_time=0.05))
+    result = pl.replan(path, 0.0, P_EE)
+    ok = _feasible_frames(workspaces, path, 0.0, P_EE, pl.config, np.array([speed, speed]))
+    assert result.feasible == bool(ok.any())
+    if ok.any():
+        assert result.t_intercept == pytest.approx(path.times[int(np.argmax(ok))])
 
 
 def test_rotated_object_targets_follow_its_orientation(workspaces: list[ReachabilityModel]) -> None:
