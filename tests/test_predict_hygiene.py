@@ -186,3 +186,10 @@ def test_garbage_never_raises_and_counters_add_up(samples: list) -> None:
     c = f.counters
     assert c.received == len(samples)
     assert c.accepted + _rejection_total(c) == c.received
+
+
+def test_a_rejected_sample_is_not_counted_as_a_repaired_flip() -> None:
+    f = MeasurementFilter()
+    f.check(0.0, np.zeros(3), Q0)
+    assert f.check(DT, np.array([1.0, 0.0, 0.0]), -Q0) is None
+    assert (f.counters.jump, f.counters.sign_flips_repaired) == (1, 0)

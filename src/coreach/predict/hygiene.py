@@ -253,10 +253,9 @@ class MeasurementFilter:
                 self._reject("out_of_order", f"t={tf:.6f} is {-dt * 1e3:.3f} ms before the last")
                 return None
             assert self._q_last is not None and self._p_last is not None
-            if float(np.dot(q, self._q_last)) < 0.0:
+            flipped = float(np.dot(q, self._q_last)) < 0.0
+            if flipped:
                 q = -q
-                c.sign_flips_repaired += 1
-                logger.debug("quaternion sign flip repaired at t=%.6f", tf)
             if not self._within_gate(dt, p, q, p_expected, q_expected, std_expected):
                 self._jumps_in_row += 1
                 if self._jumps_in_row < self.config.max_consecutive_jumps:
@@ -269,6 +268,9 @@ class MeasurementFilter:
                 )
                 self._accept(tf, p, q)
                 return CleanSample(tf, p, q, reset=True, gap=False)
+            if flipped:
+                c.sign_flips_repaired += 1
+                logger.debug("quaternion sign flip repaired at t=%.6f", tf)
             if dt > self.config.gap_s:
                 gap = True
                 c.occlusions += 1
