@@ -273,6 +273,44 @@ def test_symmetric_object_is_taken_with_swapped_arms(workspaces: list[Reachabili
     assert (not crossed.feasible) or crossed.t_intercept > swapped.t_intercept
 
 
+def test_two_arms_pick_two_of_four_box_edges(workspaces: list[ReachabilityModel]) -> None:
+    # A box carried towards the arms: four edge midpoints, each arm takes the nearest side one.
+    p_reach = np.array([[0.2, 0.0, 0.0], [0.0, 0.3, 0.0], [-0.2, 0.0, 0.0], [0.0, -0.3, 0.0]])
+    q_reach = np.tile([1.0, 0.0, 0.0, 0.0], (4, 1))
+    cfg = InterceptConfig(horizon=3.0, reaction_time=0.05, permute_assignments=True)
+    pl = InterceptPlanner(workspaces, p_reach, q_reach, SPEED, cfg)
+    assert pl.assignments.shape == (12, 2)
+    t = np.linspace(0.0, 3.0, 121)
+    walk = make_path(t, np.c_[2.0 - 0.5 * t, np.zeros_like(t), np.full_like(t, 0.8)])
+    result = pl.replan(walk, 0.0, P_EE)
+    assert result.feasible
+    assert len(set(result.assignment.tolist())) == 2
+    # The documented choice: the feasible assignment whose worst arm is deepest inside.
+    x = result.p_object_in_world + p_reach
+    best = max(
+        min(workspaces[j].score(x[a[j] : a[j] + 1])[0] for j in range(2))
+        for a in pl.assignments
+        if all(
+            np.linalg.norm(x[a[j]] - P_EE[j]) / SPEED[j] + 0.05 <= result.t_intercept for j in range(2)
+        )
+    )
+    assert result.score == pytest.approx(best)
+
+
+def test_three_arms(workspaces: list[ReachabilityModel]) -> None:
+    T = np.eye(4)
+    T[:3, 3] = [-0.3, 0.0, 0.0]
+    third = workspaces[0].replace(T_base_to_world=T)
+    p_reach = np.array([[0.0, -0.25, 0.0], [0.0, 0.25, 0.0], [-0.1, 0.0, 0.0]])
+    q_reach = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    p_ee = np.vstack([P_EE, [[0.0, 0.0, 0.9]]])
+    pl = InterceptPlanner([*workspaces, third], p_reach, q_reach, np.ones(3), InterceptConfig(reaction_time=0.05))
+    result = pl.replan(ballistic_path(0.0, P0, V0), 0.0, p_ee)
+    assert result.feasible and result.p_targets_in_world.shape == (3, 3)
+    for j, ws in enumerate([*workspaces, third]):
+        assert ws.contains(result.p_targets_in_world[j : j + 1])[0]
+
+
 def test_assignment_is_kept_within_the_margin(workspaces: list[ReachabilityModel]) -> None:
     # Reaching points on the symmetry axis: both assignments score the same.
     p_reach = np.array([[0.0, 0.0, 0.03], [0.0, 0.0, -0.03]])
