@@ -206,12 +206,13 @@ def test_carried_box_gets_an_uncertainty_band() -> None:
     np.testing.assert_allclose(path.orientations[0], path.orientations[-1])
 
 
-def test_caught_object_returns_to_the_carried_model() -> None:
+@pytest.mark.parametrize("model", ["auto", "ballistic"])
+def test_caught_object_returns_to_the_carried_model(model: str) -> None:
     rng = np.random.default_rng(7)
     throw, _ = random_throw(rng)
     t_fly = np.arange(0.0, 0.5, 1.0 / RATE)
     fly = simulate_throw(t_fly, throw)
-    tracker = ObjectTracker(_config())
+    tracker = ObjectTracker(_config(model=model))
     p, q = observe(fly, rng, 0.001)
     for k in range(t_fly.shape[0]):
         tracker.update(t_fly[k], p[k], q[k])
@@ -221,6 +222,7 @@ def test_caught_object_returns_to_the_carried_model() -> None:
         tracker.update(ti, hold + rng.normal(0, 0.001, 3), q[-1])
     assert tracker.model == "carried"
     assert np.linalg.norm(tracker.state().position - hold) < 0.02
+    assert np.linalg.norm(tracker.state().velocity) < 0.2
 
 
 def test_long_stream_keeps_a_bounded_window() -> None:

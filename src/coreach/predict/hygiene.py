@@ -75,7 +75,7 @@ class MeasurementFilterConfig:
     max_speed: float = 30.0
     angle_tolerance_rad: float = 0.35
     max_angular_speed: float = 60.0
-    max_consecutive_jumps: int = 24
+    max_consecutive_jumps: int = 12
     duplicate_tolerance_s: float = 1e-6
     gap_s: float = 0.02
 

@@ -95,10 +95,18 @@ class FlightDetector:
         self.gravity = np.array([0.0, 0.0, -9.81]) if gravity is None else np.asarray(gravity, dtype=np.float64)
         self.reset()
 
-    def reset(self) -> None:
-        """Back to the carried model, no pending decision."""
-        self.model = "carried"
-        self.flight_start: float | None = None
+    def reset(self, model: str = "carried", flight_start: float | None = None) -> None:
+        """Start over in ``model`` (``"carried"`` or ``"ballistic"``), no pending decision.
+
+        Args:
+            model: The model to assume until the test decides otherwise.
+            flight_start: For ``"ballistic"``: when the flight began [s] (None: unknown, the
+                whole window is free flight).
+        """
+        if model not in ("carried", "ballistic"):
+            raise ConfigurationError("model", model, "'carried' or 'ballistic'")
+        self.model = model
+        self.flight_start: float | None = flight_start if model == "ballistic" else None
         self._streak = 0
         self._first_pass_start: float | None = None
         self._calls = 0

@@ -5,11 +5,15 @@
 1. :class:`~coreach.predict.hygiene.MeasurementFilter` gates each ``(t, p, q)`` sample against
    the current model's prediction (marker swaps), repairs quaternion signs, counts and logs
    every rejected sample. :meth:`ObjectTracker.update` never raises for a bad sample.
-2. The model: ``ballistic`` (:func:`~coreach.predict.ballistic.fit_ballistic` over the recent
-   window, and only over the free-flight part of it in ``auto`` mode), ``carried``
-   (:class:`~coreach.predict.carried.ConstantVelocityFilter`), or ``auto``
-   (:class:`~coreach.predict.model_choice.FlightDetector` switches between them). The carried
-   filter always runs, so falling back to it is immediate.
+2. The model: ballistic (:func:`~coreach.predict.ballistic.fit_ballistic` over the recent
+   window, only over its free-flight part once a release was detected) or carried
+   (:class:`~coreach.predict.carried.ConstantVelocityFilter`). ``TrackerConfig.model``:
+   ``"carried"`` always uses the carried model; ``"auto"`` starts carried and lets
+   :class:`~coreach.predict.model_choice.FlightDetector` switch; ``"ballistic"`` is ``auto``
+   starting in free flight (a thrown object from its first sample): when the flight ends
+   (caught, landed; the flight test fails or the gate resets the track) it falls back to the
+   carried model, and a new flight is detected as in ``auto``. The carried filter always runs,
+   so falling back to it is immediate.
 3. Orientation: :func:`~coreach.predict.spin.fit_spin` over ``spin_window_s``; a flying object's
    orientation is rolled out with its angular velocity, a carried one's is held (a person turns
    a box unpredictably) unless ``carried_spin`` is set.
@@ -149,6 +153,8 @@ class ObjectTracker:
         self._filter = MeasurementFilter(cfg.filter)
         self._carried = ConstantVelocityFilter(cfg.carried)
         self._detector = FlightDetector(cfg.choice, cfg.ballistic.gravity_vector)
+        if cfg.model == "ballistic":
+            self._detector.reset("ballistic")
         window = max(cfg.ballistic.window_s, cfg.choice.window_s, cfg.spin_window_s)
         self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 1.5)) + 8)
         self._n_accepted = 0
@@ -178,11 +184,13 @@ class ObjectTracker:
         if sample is None:
             return False
         if sample.reset:
-            self._restart()
+            # The object did something the model cannot explain (caught, re-thrown): whatever
+            # the configuration, the new track starts as carried and the flight test decides.
+            self._restart("carried")
         self._buffer.append(sample.time, sample.position, sample.orientation)
         self._n_accepted += 1
         self._carried.update(sample.time, sample.position)
-        if self.config.model == "auto":
+        if self.config.model != "carried":
             before = self._detector.model
             times, positions, _ = self._buffer.since(sample.time - self.config.choice.window_s)
             if self._detector.update(times, positions) != before:
@@ -190,14 +198,14 @@ class ObjectTracker:
         return True
 
     def reset(self) -> None:
-        """Forget the track (counters are kept)."""
+        """Forget the track (counters are kept); start again in the configured model."""
         self._filter.reset()
-        self._restart()
+        self._restart("ballistic" if self.config.model == "ballistic" else "carried")
 
-    def _restart(self) -> None:
+    def _restart(self, initial: str = "carried") -> None:
         self._buffer.clear()
         self._carried = ConstantVelocityFilter(self.config.carried)
-        self._detector.reset()
+        self._detector.reset(initial)
         self._fit = None
         self._spin = None
         self._fit_at = self._spin_at = -1
@@ -213,14 +221,14 @@ class ObjectTracker:
         """The model in use now: ``"ballistic"`` or ``"carried"``."""
         if self.config.model == "carried":
             return "carried"
-        if self.config.model == "ballistic" or self._detector.model == "ballistic":
+        if self._detector.model == "ballistic":
             return "ballistic" if self._ballistic_samples()[0].shape[0] >= self.config.ballistic.min_samples else "carried"
         return "carried"
 
     @property
     def flight_start(self) -> float | None:
-        """Start of the detected free flight [s] (``auto`` mode), else None."""
-        return self._detector.flight_start if self.config.model == "auto" else None
+        """Start of the detected free flight [s]; None if unknown or not in flight."""
+        return self._detector.flight_start
 
     @property
     def counters(self) -> MeasurementCounters:
@@ -230,7 +238,7 @@ class ObjectTracker:
     def _ballistic_samples(self) -> tuple[Array, Array, Array]:
         t_last = self._buffer.last()[0]
         start = t_last - self.config.ballistic.window_s
-        if self.config.model == "auto" and self._detector.flight_start is not None:
+        if self._detector.flight_start is not None:
             start = max(start, self._detector.flight_start)
         return self._buffer.since(start)
 
