@@ -84,22 +84,29 @@ def replan_timing(n_calls: int, repeats: int = 3) -> dict:
         T[1, 3] = y
         return T
 
-    workspaces = [default_workspace("lbr_iiwa_14_r820", base(-0.45)), default_workspace("lbr_iiwa_14_r820", base(0.45))]
+    iiwa = "lbr_iiwa_14_r820"
+    workspaces = [default_workspace(iiwa, base(-0.45)), default_workspace(iiwa, base(0.45))]
     g = np.array([0.0, 0.0, -9.81])
     s = np.linspace(0.0, 1.0, 241)
     results: dict = {}
     for label, permute in (("identity", False), ("permuted", True)):
         rng = np.random.default_rng(0)
         planner = InterceptPlanner(
-            workspaces, [[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]], [[1.0, 0.0, 0.0, 0.0]] * 2, [1.0, 1.0],
+            workspaces,
+            [[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]],
+            [[1.0, 0.0, 0.0, 0.0]] * 2,
+            [1.0, 1.0],
             InterceptConfig(reaction_time=0.05, permute_assignments=permute),
         )
         best, single = [], []
         feasible = 0
         while len(best) < n_calls:
             planner.reset()
+            # Throws from 3 m aimed at a point in front of the arms, 0.55-0.7 s of flight.
             p0 = np.array([3.0, rng.uniform(-0.2, 0.2), rng.uniform(0.8, 1.0)])
-            v0 = np.array([rng.uniform(-5.5, -4.5), rng.uniform(-0.2, 0.2), rng.uniform(2.6, 3.1)])
+            p_aim = np.array([rng.uniform(0.45, 0.65), rng.uniform(-0.05, 0.05), rng.uniform(0.7, 1.0)])
+            flight = rng.uniform(0.55, 0.7)
+            v0 = (p_aim - p0) / flight - 0.5 * g * flight
             p_ee = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
             for i in range(96):  # 0.4 s of flight
                 now = i / 240.0
@@ -129,7 +136,8 @@ def replan_timing(n_calls: int, repeats: int = 3) -> dict:
             "replan_count": len(best),
             "feasible_fraction": round(feasible / len(best), 3),
         }
-    paths = [make_path(s, np.array([3.0, 0.0, 0.9]) + np.array([-5.0, 0.0, 3.0]) * s[:, None] + 0.5 * g * s[:, None] ** 2)]
+    p_line = np.array([3.0, 0.0, 0.9]) + np.array([-5.0, 0.0, 3.0]) * s[:, None]
+    paths = [make_path(s, p_line + 0.5 * g * s[:, None] ** 2)]
     # Peer: scikit-learn scoring of the same points (4 reaching points x arms per frame).
     model = workspaces[0]
     gmm = GaussianMixture(n_components=model.n_components, covariance_type="full")
@@ -158,7 +166,9 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--points", type=int, default=2000, help="held-out points per arm")
     parser.add_argument("--calls", type=int, default=2000, help="timed re-plans per variant")
-    parser.add_argument("--learn", action="store_true", help="learn the models instead of loading them")
+    parser.add_argument(
+        "--learn", action="store_true", help="learn the models instead of loading them"
+    )
     args = parser.parse_args()
     report = {"accuracy": accuracy(args.points, args.learn), "replan": replan_timing(args.calls)}
     if args.json:
@@ -172,15 +182,17 @@ def main() -> None:
         )
     rp = report["replan"]
     for label in ("identity", "permuted"):
+        row = rp[label]
         print(
             f"replan, 2 arms, 1 s horizon ({rp['frames']} frames), {label} assignment: "
-            f"median {rp[label]['replan_us_median']:.0f} us, p99 {rp[label]['replan_us_p99']:.0f} us "
-            f"(min of 3; single shot: median {rp[label]['replan_us_median_single_shot']:.0f} us, "
-            f"p99 {rp[label]['replan_us_p99_single_shot']:.0f} us; {rp[label]['replan_count']} re-plans, "
-            f"{100 * rp[label]['feasible_fraction']:.0f}% feasible)"
+            f"median {row['replan_us_median']:.0f} us, p99 {row['replan_us_p99']:.0f} us "
+            f"(min of 3; single shot: median {row['replan_us_median_single_shot']:.0f} us, "
+            f"p99 {row['replan_us_p99_single_shot']:.0f} us; {row['replan_count']} re-plans, "
+            f"{100 * row['feasible_fraction']:.0f}% feasible)"
         )
     print(
-        f"scoring {2 * rp['frames']} points x 2 arms: numpy {rp['scoring_us_median_numpy']:.0f} us, "
+        f"scoring {2 * rp['frames']} points x 2 arms: "
+        f"numpy {rp['scoring_us_median_numpy']:.0f} us, "
         f"sklearn {rp['scoring_us_median_sklearn_peer']:.0f} us "
         f"({rp['scoring_speedup_vs_sklearn']:.1f}x)"
     )

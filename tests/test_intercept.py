@@ -28,6 +28,8 @@ P_REACH = np.array([[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]])
 Q_REACH = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 P_EE = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
 SPEED = np.array([1.0, 1.0])
+IIWA = "lbr_iiwa_14_r820"
+Models = list[ReachabilityModel]
 
 
 def _base(y: float) -> np.ndarray:
@@ -38,7 +40,7 @@ def _base(y: float) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def workspaces() -> list[ReachabilityModel]:
-    return [default_workspace("lbr_iiwa_14_r820", _base(-0.45)), default_workspace("lbr_iiwa_14_r820", _base(0.45))]
+    return [default_workspace(IIWA, _base(-0.45)), default_workspace(IIWA, _base(0.45))]
 
 
 def ballistic_path(
@@ -59,13 +61,13 @@ def true_state(t: float) -> tuple[np.ndarray, np.ndarray]:
     return P0 + V0 * t + 0.5 * GRAVITY * t * t, V0 + GRAVITY * t
 
 
-def planner(workspaces: list[ReachabilityModel], **cfg: object) -> InterceptPlanner:
+def planner(workspaces: Models, **cfg: object) -> InterceptPlanner:
     config = InterceptConfig(reaction_time=0.05, **cfg)  # type: ignore[arg-type]
     return InterceptPlanner(workspaces, P_REACH, Q_REACH, SPEED, config)
 
 
 def _feasible_frames(
-    workspaces: list[ReachabilityModel],
+    workspaces: Models,
     path: PredictedPath,
     now: float,
     p_ee: np.ndarray,
@@ -79,14 +81,15 @@ def _feasible_frames(
         if not (now <= t <= now + cfg.horizon):
             continue
         targets = path.positions[k] + P_REACH  # identity orientation along the test throws
-        inside = all(ws.score(targets[j : j + 1])[0] >= cfg.min_score for j, ws in enumerate(workspaces))
+        scores = [ws.score(targets[j : j + 1])[0] for j, ws in enumerate(workspaces)]
+        inside = min(scores) >= cfg.min_score
         travel = np.linalg.norm(targets - p_ee, axis=1) / speed + cfg.reaction_time
         ok[k] = inside and bool(np.all(travel <= t - now))
     return ok
 
 
 def test_intercept_lies_inside_every_arm_workspace_and_is_reachable_in_time(
-    workspaces: list[ReachabilityModel],
+    workspaces: Models,
 ) -> None:
     pl = planner(workspaces)
     path = ballistic_path(0.0, P0, V0)
@@ -102,13 +105,14 @@ def test_intercept_lies_inside_every_arm_workspace_and_is_reachable_in_time(
     # The intercept is on the predicted path and the targets are the rigid reaching points.
     k = int(np.argmin(np.abs(path.times - result.t_intercept)))
     np.testing.assert_allclose(result.p_object_in_world, path.positions[k])
-    np.testing.assert_allclose(result.p_targets_in_world, result.p_object_in_world + P_REACH[result.assignment])
+    expected = result.p_object_in_world + P_REACH[result.assignment]
+    np.testing.assert_allclose(result.p_targets_in_world, expected)
     np.testing.assert_allclose(result.q_targets_in_world, Q_REACH[result.assignment])
     np.testing.assert_array_equal(result.assignment, [0, 1])
     assert result.rule == "earliest"
 
 
-def test_first_plan_is_the_earliest_feasible_frame(workspaces: list[ReachabilityModel]) -> None:
+def test_first_plan_is_the_earliest_feasible_frame(workspaces: Models) -> None:
     pl = planner(workspaces)
     path = ballistic_path(0.0, P0, V0)
     result = pl.replan(path, 0.0, P_EE)
@@ -124,10 +128,11 @@ def test_first_plan_is_the_earliest_feasible_frame(workspaces: list[Reachability
 @settings(max_examples=12, deadline=None)
 @given(lateral=st.floats(-0.3, 0.3), vz=st.floats(2.0, 3.5), speed=st.floats(0.5, 2.0))
 def test_earliest_feasible_matches_brute_force(
-    workspaces: list[ReachabilityModel], lateral: float, vz: float, speed: float
+    workspaces: Models, lateral: float, vz: float, speed: float
 ) -> None:
     path = ballistic_path(0.0, P0 + [0.0, lateral, 0.0], V0 * [1.0, 1.0, 0.0] + [0.0, 0.0, vz])
-    pl = InterceptPlanner(workspaces, P_REACH, Q_REACH, [speed, speed], InterceptConfig(reaction_time=0.05))
+    cfg = InterceptConfig(reaction_time=0.05)
+    pl = InterceptPlanner(workspaces, P_REACH, Q_REACH, [speed, speed], cfg)
     result = pl.replan(path, 0.0, P_EE)
     ok = _feasible_frames(workspaces, path, 0.0, P_EE, pl.config, np.array([speed, speed]))
     assert result.feasible == bool(ok.any())
@@ -135,10 +140,11 @@ def test_earliest_feasible_matches_brute_force(
         assert result.t_intercept == pytest.approx(path.times[int(np.argmax(ok))])
 
 
-def test_rotated_object_targets_follow_its_orientation(workspaces: list[ReachabilityModel]) -> None:
+def test_rotated_object_targets_follow_its_orientation(workspaces: Models) -> None:
     # Object yawed by 90 degrees about z: reaching points swing from the y axis onto the x axis.
     q_yaw = np.array([math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)])
-    pl = InterceptPlanner(workspaces, [[0.0, -0.05, 0.0], [0.0, 0.05, 0.0]], Q_REACH, 3.0 * SPEED, InterceptConfig())
+    p_reach = [[0.0, -0.05, 0.0], [0.0, 0.05, 0.0]]
+    pl = InterceptPlanner(workspaces, p_reach, Q_REACH, 3.0 * SPEED, InterceptConfig())
     result = pl.replan(ballistic_path(0.0, P0, V0, orientation=q_yaw), 0.0, P_EE)
     assert result.feasible
     offsets = result.p_targets_in_world - result.p_object_in_world
@@ -159,7 +165,11 @@ def _replay(
         # Prediction error at ~0.5 s ahead about 0.5 cm per axis (a tracker with 1-5 mm noise),
         # on a grid whose phase changes every re-plan.
         path = ballistic_path(
-            now, p + rng.normal(0.0, 0.002, 3), v + rng.normal(0.0, 0.008, 3), dt=dt, phase=rng.uniform(0.0, dt)
+            now,
+            p + rng.normal(0.0, 0.002, 3),
+            v + rng.normal(0.0, 0.008, 3),
+            dt=dt,
+            phase=rng.uniform(0.0, dt),
         )
         result = pl.replan(path, now, p_ee)
         assert result.feasible
@@ -172,7 +182,7 @@ def _replay(
 
 
 @pytest.mark.parametrize("dt", [1.0 / 240.0, 0.02], ids=["240Hz-path", "50Hz-path"])
-def test_hysteresis_keeps_the_intercept_still_under_noise(workspaces: list[ReachabilityModel], dt: float) -> None:
+def test_hysteresis_keeps_the_intercept_still_under_noise(workspaces: Models, dt: float) -> None:
     held, results = _replay(planner(workspaces), dt, seed=1)
     spread = float(np.linalg.norm(held - held[0], axis=1).max())
     assert spread < 0.03
@@ -185,7 +195,7 @@ def test_hysteresis_keeps_the_intercept_still_under_noise(workspaces: list[Reach
         assert spread_earliest > 2.0 * spread
 
 
-def test_resampled_search_lands_on_its_grid_near_the_native_search(workspaces: list[ReachabilityModel]) -> None:
+def test_resampled_search_lands_on_its_grid_near_the_native_search(workspaces: Models) -> None:
     now = 0.013
     p, v = true_state(now)
     path = ballistic_path(now, p, v)
@@ -195,12 +205,13 @@ def test_resampled_search_lands_on_its_grid_near_the_native_search(workspaces: l
     steps = (coarse.t_intercept - now) / 0.01
     assert steps == pytest.approx(round(steps), abs=1e-9)
     # Earliest on a 10 ms grid: at most one grid step after the 240 Hz answer.
-    assert native.t_intercept - 1.0 / 240.0 <= coarse.t_intercept <= native.t_intercept + 0.01 + 1e-9
+    assert coarse.t_intercept >= native.t_intercept - 1.0 / 240.0
+    assert coarse.t_intercept <= native.t_intercept + 0.01 + 1e-9
     expected, _ = true_state(coarse.t_intercept)
     np.testing.assert_allclose(coarse.p_object_in_world, expected, atol=2e-3)
 
 
-def test_a_changed_prediction_resets_to_the_earliest_frame(workspaces: list[ReachabilityModel]) -> None:
+def test_a_changed_prediction_resets_to_the_earliest_frame(workspaces: Models) -> None:
     pl = planner(workspaces, hysteresis_distance=0.1)
     first = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
     # A very different throw (lower, slower): nothing near the previous intercept.
@@ -213,7 +224,7 @@ def test_a_changed_prediction_resets_to_the_earliest_frame(workspaces: list[Reac
     assert pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE).rule == "earliest"
 
 
-def test_object_out_of_reach_gives_no_feasible_intercept(workspaces: list[ReachabilityModel]) -> None:
+def test_object_out_of_reach_gives_no_feasible_intercept(workspaces: Models) -> None:
     pl = planner(workspaces)
     far = ballistic_path(0.0, P0 + [0.0, 4.0, 0.0], V0)
     result = pl.replan(far, 0.0, P_EE)
@@ -225,7 +236,7 @@ def test_object_out_of_reach_gives_no_feasible_intercept(workspaces: list[Reacha
 
 
 def test_arms_too_slow_give_no_feasible_intercept_and_keep_the_previous(
-    workspaces: list[ReachabilityModel],
+    workspaces: Models,
 ) -> None:
     pl = planner(workspaces)
     good = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
@@ -240,7 +251,7 @@ def test_arms_too_slow_give_no_feasible_intercept_and_keep_the_previous(
     np.testing.assert_allclose(p_prev, good.p_object_in_world)
 
 
-def test_path_in_the_past_or_bad_measurements_do_not_raise(workspaces: list[ReachabilityModel]) -> None:
+def test_path_in_the_past_or_bad_measurements_do_not_raise(workspaces: Models) -> None:
     pl = planner(workspaces)
     path = ballistic_path(0.0, P0, V0)
     assert pl.replan(path, 5.0, P_EE).status is InterceptStatus.NO_FEASIBLE_INTERCEPT
@@ -256,7 +267,7 @@ def test_path_in_the_past_or_bad_measurements_do_not_raise(workspaces: list[Reac
         pl.replan(path, 0.0, P_EE[:1])
 
 
-def test_symmetric_object_is_taken_with_swapped_arms(workspaces: list[ReachabilityModel]) -> None:
+def test_symmetric_object_is_taken_with_swapped_arms(workspaces: Models) -> None:
     # Rod yawed by 180 degrees: reaching point 0 is now on the +y side, in front of arm 1.
     q_flip = np.array([0.0, 0.0, 0.0, 1.0])
     path = ballistic_path(0.0, P0, V0, orientation=q_flip)
@@ -267,13 +278,14 @@ def test_symmetric_object_is_taken_with_swapped_arms(workspaces: list[Reachabili
     np.testing.assert_array_equal(swapped.assignment, [1, 0])
     # Each arm takes the reaching point on its own side.
     assert swapped.p_targets_in_world[0, 1] < 0.0 < swapped.p_targets_in_world[1, 1]
-    fixed = InterceptPlanner(workspaces, p_reach, Q_REACH, SPEED, InterceptConfig(reaction_time=0.05))
+    cfg_fixed = InterceptConfig(reaction_time=0.05)
+    fixed = InterceptPlanner(workspaces, p_reach, Q_REACH, SPEED, cfg_fixed)
     crossed = fixed.replan(path, 0.0, P_EE)
     # Crossing over is later, or impossible.
     assert (not crossed.feasible) or crossed.t_intercept > swapped.t_intercept
 
 
-def test_two_arms_pick_two_of_four_box_edges(workspaces: list[ReachabilityModel]) -> None:
+def test_two_arms_pick_two_of_four_box_edges(workspaces: Models) -> None:
     # A box carried towards the arms: four edge midpoints, each arm takes the nearest side one.
     p_reach = np.array([[0.2, 0.0, 0.0], [0.0, 0.3, 0.0], [-0.2, 0.0, 0.0], [0.0, -0.3, 0.0]])
     q_reach = np.tile([1.0, 0.0, 0.0, 0.0], (4, 1))
@@ -291,27 +303,29 @@ def test_two_arms_pick_two_of_four_box_edges(workspaces: list[ReachabilityModel]
         min(workspaces[j].score(x[a[j] : a[j] + 1])[0] for j in range(2))
         for a in pl.assignments
         if all(
-            np.linalg.norm(x[a[j]] - P_EE[j]) / SPEED[j] + 0.05 <= result.t_intercept for j in range(2)
+            np.linalg.norm(x[a[j]] - P_EE[j]) / SPEED[j] + 0.05 <= result.t_intercept
+            for j in range(2)
         )
     )
     assert result.score == pytest.approx(best)
 
 
-def test_three_arms(workspaces: list[ReachabilityModel]) -> None:
+def test_three_arms(workspaces: Models) -> None:
     T = np.eye(4)
     T[:3, 3] = [-0.3, 0.0, 0.0]
     third = workspaces[0].replace(T_base_to_world=T)
     p_reach = np.array([[0.0, -0.25, 0.0], [0.0, 0.25, 0.0], [-0.1, 0.0, 0.0]])
     q_reach = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
     p_ee = np.vstack([P_EE, [[0.0, 0.0, 0.9]]])
-    pl = InterceptPlanner([*workspaces, third], p_reach, q_reach, np.ones(3), InterceptConfig(reaction_time=0.05))
+    cfg = InterceptConfig(reaction_time=0.05)
+    pl = InterceptPlanner([*workspaces, third], p_reach, q_reach, np.ones(3), cfg)
     result = pl.replan(ballistic_path(0.0, P0, V0), 0.0, p_ee)
     assert result.feasible and result.p_targets_in_world.shape == (3, 3)
     for j, ws in enumerate([*workspaces, third]):
         assert ws.contains(result.p_targets_in_world[j : j + 1])[0]
 
 
-def test_assignment_is_kept_within_the_margin(workspaces: list[ReachabilityModel]) -> None:
+def test_assignment_is_kept_within_the_margin(workspaces: Models) -> None:
     # Reaching points on the symmetry axis: both assignments score the same.
     p_reach = np.array([[0.0, 0.0, 0.03], [0.0, 0.0, -0.03]])
     cfg = InterceptConfig(reaction_time=0.05, permute_assignments=True, assignment_margin=5.0)
@@ -332,14 +346,19 @@ def test_assignment_is_kept_within_the_margin(workspaces: list[ReachabilityModel
     lateral=st.floats(-0.3, 0.3),
 )
 def test_any_feasible_result_satisfies_its_constraints(
-    workspaces: list[ReachabilityModel], horizon: float, reaction: float, speed: float, lateral: float
+    workspaces: Models,
+    horizon: float,
+    reaction: float,
+    speed: float,
+    lateral: float,
 ) -> None:
     cfg = InterceptConfig(horizon=horizon, reaction_time=reaction)
     pl = InterceptPlanner(workspaces, P_REACH, Q_REACH, [speed, speed], cfg)
     result = pl.replan(ballistic_path(0.0, P0 + [0.0, lateral, 0.0], V0), 0.0, P_EE)
     if result.feasible:
         assert 0.0 <= result.t_intercept <= horizon
-        assert all(ws.contains(result.p_targets_in_world[j : j + 1])[0] for j, ws in enumerate(workspaces))
+        targets = result.p_targets_in_world
+        assert all(ws.contains(targets[j : j + 1])[0] for j, ws in enumerate(workspaces))
         travel = np.linalg.norm(result.p_targets_in_world - P_EE, axis=1) / speed + reaction
         assert np.all(travel <= result.t_intercept + 1e-9)
     else:
@@ -367,7 +386,7 @@ def test_bad_configuration_raises(kwargs: dict) -> None:
         InterceptConfig(**kwargs)
 
 
-def test_bad_planner_arguments_raise(workspaces: list[ReachabilityModel]) -> None:
+def test_bad_planner_arguments_raise(workspaces: Models) -> None:
     with pytest.raises(ConfigurationError, match="workspaces"):
         InterceptPlanner([], P_REACH, Q_REACH, SPEED)
     with pytest.raises(ShapeError, match="p_reach_in_object"):
@@ -379,7 +398,8 @@ def test_bad_planner_arguments_raise(workspaces: list[ReachabilityModel]) -> Non
     with pytest.raises(ShapeError, match="max_ee_speed"):
         InterceptPlanner(workspaces, P_REACH, Q_REACH, [1.0])
     with pytest.raises(ConfigurationError, match="config"):
-        InterceptPlanner(workspaces, P_REACH, Q_REACH, SPEED, config={"horizon": 1.0})  # type: ignore[arg-type]
+        bad_config = {"horizon": 1.0}
+        InterceptPlanner(workspaces, P_REACH, Q_REACH, SPEED, bad_config)  # type: ignore[arg-type]
     many = np.zeros((9, 3))
     with pytest.raises(ConfigurationError, match="permute_assignments"):
         InterceptPlanner(

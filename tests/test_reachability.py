@@ -93,7 +93,8 @@ def test_ik_check_confirms_forward_kinematics_samples(arm: ArmModel) -> None:
     reachable, _ = ik_reachable(arm.fk, arm.lower, arm.upper, p, seed=2)
     assert reachable.all()
     beyond = ball_points(50, 0.1, np.zeros(3), seed=5)
-    beyond = np.array([0.0, 0.0, arm.d1]) + (arm.reach + 0.05) * beyond / np.linalg.norm(beyond, axis=1, keepdims=True)
+    beyond /= np.linalg.norm(beyond, axis=1, keepdims=True)
+    beyond = np.array([0.0, 0.0, arm.d1]) + (arm.reach + 0.05) * beyond
     assert not ik_reachable(arm.fk, arm.lower, arm.upper, beyond, seed=2)[0].any()
 
 
@@ -111,13 +112,16 @@ def test_shipped_kuka_models_precision_and_recall(arm: ArmModel) -> None:
     assert recall >= 0.8, (precision, recall)
 
 
-def test_score_equals_scikit_learn_log_likelihood_minus_threshold(toy_model: ReachabilityModel) -> None:
+def test_score_equals_scikit_learn_log_likelihood_minus_threshold(
+    toy_model: ReachabilityModel,
+) -> None:
     gmm = GaussianMixture(n_components=toy_model.n_components, covariance_type="full")
     gmm.weights_ = toy_model.weights
     gmm.means_ = toy_model.means_in_base
     gmm.precisions_cholesky_ = toy_model.precisions_cholesky_in_base
     pts = ball_points(500, 1.5, np.zeros(3), seed=6)
-    np.testing.assert_allclose(toy_model.score(pts), gmm.score_samples(pts) - toy_model.threshold, atol=1e-9)
+    expected = gmm.score_samples(pts) - toy_model.threshold
+    np.testing.assert_allclose(toy_model.score(pts), expected, atol=1e-9)
     np.testing.assert_array_equal(toy_model.contains(pts), toy_model.score(pts) >= 0.0)
 
 
@@ -143,7 +147,9 @@ def test_placing_the_base_moves_the_workspace_rigidly(
     )
 
 
-def test_save_and_load_round_trip_without_pickle(tmp_path: Path, toy_model: ReachabilityModel) -> None:
+def test_save_and_load_round_trip_without_pickle(
+    tmp_path: Path, toy_model: ReachabilityModel
+) -> None:
     T = np.eye(4)
     T[:3, 3] = [0.1, -0.4, 0.0]
     model = toy_model.replace(T_base_to_world=T, name="toy")

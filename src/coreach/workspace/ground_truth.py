@@ -130,7 +130,10 @@ def ik_reachable(
     else:
         q_ref = as_array("q_reference", q_reference, (None, dof))
         p_ref = p_reference_in_base
-    p_ref = fk(q_ref)[0] if p_ref is None else as_array("p_reference_in_base", p_ref, (q_ref.shape[0], 3))
+    if p_ref is None:
+        p_ref = fk(q_ref)[0]
+    else:
+        p_ref = as_array("p_reference_in_base", p_ref, (q_ref.shape[0], 3))
     if p_ref.shape[0] != q_ref.shape[0]:
         raise ShapeError("p_reference_in_base", p_ref, f"{q_ref.shape[0]} rows like q_reference")
 

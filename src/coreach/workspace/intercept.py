@@ -98,7 +98,9 @@ class InterceptConfig:
         if self.time_step is not None:
             step = _config_number("time_step", self.time_step, positive=True)
             if step > self.horizon:
-                raise ConfigurationError("time_step", self.time_step, f"a step <= horizon ({self.horizon} s)")
+                raise ConfigurationError(
+                    "time_step", self.time_step, f"a step <= horizon ({self.horizon} s)"
+                )
         _config_number("reaction_time", self.reaction_time)
         _config_number("hysteresis_distance", self.hysteresis_distance, allow_inf=True)
         _config_number("assignment_margin", self.assignment_margin, allow_inf=True)
@@ -111,14 +113,18 @@ class InterceptConfig:
                 raise ConfigurationError(name, getattr(self, name), "a bool")
 
 
-def _config_number(name: str, value: object, *, positive: bool = False, allow_inf: bool = False) -> float:
+def _config_number(
+    name: str, value: object, *, positive: bool = False, allow_inf: bool = False
+) -> float:
     """``value`` as a float >= 0 (> 0 if ``positive``; inf only if ``allow_inf``)."""
-    expected = ("a number > 0" if positive else "a number >= 0") + ("" if allow_inf else " (finite)")
+    expected = "a number > 0" if positive else "a number >= 0"
+    expected += "" if allow_inf else " (finite)"
     try:
         number = float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError) as exc:
         raise ConfigurationError(name, value, expected) from exc
-    if math.isnan(number) or number < 0.0 or (positive and number == 0.0) or (math.isinf(number) and not allow_inf):
+    bad_inf = math.isinf(number) and not allow_inf
+    if math.isnan(number) or number < 0.0 or (positive and number == 0.0) or bad_inf:
         raise ConfigurationError(name, value, expected)
     return number
 
@@ -242,7 +248,8 @@ def _resample(
     if t.size == 0:
         return None
     if times.size == 1:
-        return t, np.repeat(path.positions, t.size, axis=0), np.repeat(path.orientations, t.size, axis=0)
+        p_one = np.repeat(path.positions, t.size, axis=0)
+        return t, p_one, np.repeat(path.orientations, t.size, axis=0)
     i1 = np.clip(np.searchsorted(times, t, side="right"), 1, times.size - 1)
     i0 = i1 - 1
     w = ((t - times[i0]) / (times[i1] - times[i0]))[:, None]
@@ -288,7 +295,9 @@ class InterceptPlanner:
             raise ConfigurationError("config", config, "an InterceptConfig")
         models = list(workspaces)
         if not models or not all(isinstance(m, ReachabilityModel) for m in models):
-            raise ConfigurationError("workspaces", workspaces, "a non-empty sequence of ReachabilityModel")
+            raise ConfigurationError(
+                "workspaces", workspaces, "a non-empty sequence of ReachabilityModel"
+            )
         n = len(models)
         p_reach = as_array("p_reach_in_object", p_reach_in_object, (None, 3))
         r = p_reach.shape[0]
@@ -300,10 +309,14 @@ class InterceptPlanner:
             raise ConfigurationError("max_ee_speed", speed, "speeds > 0 [m/s]")
         if self.config.permute_assignments:
             if r < n:
-                raise ConfigurationError("p_reach_in_object", p_reach, f"at least {n} reaching points")
+                raise ConfigurationError(
+                    "p_reach_in_object", p_reach, f"at least {n} reaching points"
+                )
             if math.perm(r, n) > _MAX_ASSIGNMENTS:
                 raise ConfigurationError(
-                    "permute_assignments", (n, r), f"at most {_MAX_ASSIGNMENTS} assignments (r!/(r-n)!)"
+                    "permute_assignments",
+                    (n, r),
+                    f"at most {_MAX_ASSIGNMENTS} assignments (r!/(r-n)!)",
                 )
             perms = np.array(list(itertools.permutations(range(r), n)), dtype=np.int64)
         else:
@@ -440,7 +453,9 @@ class InterceptPlanner:
             # passes the workspace and timing checks wins (it may lie just outside a sample
             # that is itself infeasible, e.g. where the path enters the workspace).
             for t_c, p_c, q_c in self._refine(prev.p_object, k, t, p_obj, q_obj):
-                candidate = self._make_result(InterceptStatus.FEASIBLE, t_c, p_c, q_c, a, p_ee, now, rule)
+                candidate = self._make_result(
+                    InterceptStatus.FEASIBLE, t_c, p_c, q_c, a, p_ee, now, rule
+                )
                 if candidate.score >= cfg.min_score and np.all(candidate.time_slack >= 0.0):
                     result = candidate
                     break
@@ -485,7 +500,8 @@ class InterceptPlanner:
             gap = p - p_prev
             q1 = q_obj[k1] if float(q_obj[k0] @ q_obj[k1]) >= 0.0 else -q_obj[k1]
             q = (1.0 - s) * q_obj[k0] + s * q1
-            found.append((float(gap @ gap), float((1.0 - s) * t[k0] + s * t[k1]), p, q / np.linalg.norm(q)))
+            t_s = float((1.0 - s) * t[k0] + s * t[k1])
+            found.append((float(gap @ gap), t_s, p, q / np.linalg.norm(q)))
         found.sort(key=lambda item: item[0])
         return [(t_c, p_c, q_c) for _, t_c, p_c, q_c in found]
 
@@ -539,14 +555,18 @@ class InterceptPlanner:
             # Keep the remembered pose; the orientation comes from the nearest path sample.
             i = int(np.clip(np.searchsorted(path.times, prev.t), 0, len(path) - 1))
             return self._make_result(
-                status, prev.t, prev.p_object, path.orientations[i], prev.assignment_index, p_ee, now, "previous"
+                status, prev.t, prev.p_object, path.orientations[i], prev.assignment_index,
+                p_ee, now, "previous",
             )
         if worst is not None and frames is not None:
             t, p_obj, q_obj = frames
             a, k = np.unravel_index(int(np.argmax(worst)), worst.shape)
-            return self._make_result(status, float(t[k]), p_obj[k], q_obj[k], int(a), p_ee, now, "best_score")
+            return self._make_result(
+                status, float(t[k]), p_obj[k], q_obj[k], int(a), p_ee, now, "best_score"
+            )
         # Nothing inside the horizon: report the path sample closest to now.
         i = int(np.argmin(np.abs(path.times - now))) if math.isfinite(now) else 0
         return self._make_result(
-            status, float(path.times[i]), path.positions[i], path.orientations[i], 0, p_ee, now, "best_score"
+            status, float(path.times[i]), path.positions[i], path.orientations[i], 0,
+            p_ee, now, "best_score",
         )

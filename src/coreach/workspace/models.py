@@ -34,7 +34,12 @@ def learn_arm_workspace(
 ) -> ReachabilityModel:
     """Learn the workspace of the grasp point of ``arm`` (see :meth:`ReachabilityModel.learn`)."""
     return ReachabilityModel.learn(
-        arm.fk, arm.lower, arm.upper, T_base_to_world, name=arm.name, **learn_options  # type: ignore[arg-type]
+        arm.fk,
+        arm.lower,
+        arm.upper,
+        T_base_to_world,
+        name=arm.name,
+        **learn_options,  # type: ignore[arg-type]
     )
 
 
@@ -60,7 +65,8 @@ def _rebuild() -> None:
     for name, arm in ARM_MODELS.items():
         model = learn_arm_workspace(arm)
         model.save(asset_path(name))
-        print(f"{name}: K={model.n_components} threshold={model.threshold:.4f} -> {asset_path(name)}")
+        print(f"{name}: K={model.n_components} threshold={model.threshold:.4f}")
+        print(f"  -> {asset_path(name)}")
 
 
 if __name__ == "__main__":

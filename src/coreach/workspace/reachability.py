@@ -39,7 +39,12 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
 
-__all__ = ["ReachabilityModel", "DEFAULT_COMPONENT_CANDIDATES", "balance_samples", "quadratic_features"]
+__all__ = [
+    "ReachabilityModel",
+    "DEFAULT_COMPONENT_CANDIDATES",
+    "balance_samples",
+    "quadratic_features",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -54,8 +59,11 @@ _LOG_2PI = math.log(2.0 * math.pi)
 def _check_transform(field_name: str, value: ArrayLike) -> Array:
     T = as_array(field_name, value, (4, 4))
     R = T[:3, :3]
-    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
-        raise InvalidInputError(field_name, T, "a rigid transform (orthonormal rotation, last row 0 0 0 1)")
+    rigid = np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]) and np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+    if not rigid:
+        raise InvalidInputError(
+            field_name, T, "a rigid transform (orthonormal rotation, last row 0 0 0 1)"
+        )
     if np.linalg.det(R) < 0.0:
         raise InvalidInputError(field_name, T, "a proper rotation (determinant +1)")
     return T
@@ -207,7 +215,11 @@ class ReachabilityModel:
         upper = as_array("joint_upper", joint_upper, lower.shape)
         if lower.shape[0] < 1 or np.any(upper <= lower):
             raise ConfigurationError("joint_upper", upper, "every upper limit > the lower limit")
-        T = np.eye(4) if T_base_to_world is None else _check_transform("T_base_to_world", T_base_to_world)
+        T = (
+            np.eye(4)
+            if T_base_to_world is None
+            else _check_transform("T_base_to_world", T_base_to_world)
+        )
         n = int(n_samples)
         if n < 100:
             raise ConfigurationError("n_samples", n_samples, "an integer >= 100")
@@ -258,7 +270,7 @@ class ReachabilityModel:
         return model.replace(threshold=threshold, T_base_to_world=T)
 
     def replace(self, **changes: object) -> ReachabilityModel:
-        """A copy with some fields changed (e.g. ``T_base_to_world`` for a second, identical arm)."""
+        """A copy with some fields changed (e.g. ``T_base_to_world`` for a second arm)."""
         fields = {
             name: getattr(self, name)
             for name in (
@@ -268,7 +280,9 @@ class ReachabilityModel:
         }
         unknown = set(changes) - set(fields)
         if unknown:
-            raise InvalidInputError("changes", sorted(unknown), f"field names among {sorted(fields)}")
+            raise InvalidInputError(
+                "changes", sorted(unknown), f"field names among {sorted(fields)}"
+            )
         fields.update(changes)
         return ReachabilityModel(**fields)  # type: ignore[arg-type]
 
@@ -350,7 +364,11 @@ class ReachabilityModel:
                 T_base_to_world=data["T_base_to_world"],
                 bic_components=data["bic_components"] if "bic_components" in keys else np.zeros(0),
                 bic_values=data["bic_values"] if "bic_values" in keys else np.zeros(0),
-                threshold_quantile=float(data["threshold_quantile"]) if "threshold_quantile" in keys else float("nan"),
+                threshold_quantile=(
+                    float(data["threshold_quantile"])
+                    if "threshold_quantile" in keys
+                    else float("nan")
+                ),
                 name=str(data["name"]) if "name" in keys else "",
             )
 
