@@ -91,3 +91,20 @@ def test_a_catch_switches_back_to_carried() -> None:
     back = next(i for i in range(t_fly.shape[0], t.shape[0]) if models[i] == "carried")
     assert t[back] - 0.5 < 0.1
     assert det.flight_start is None
+
+
+def test_exit_tolerance_below_entry_is_a_config_error() -> None:
+    with pytest.raises(InvalidInputError) as info:
+        ModelChoiceConfig(acceleration_tolerance=4.0, exit_tolerance=3.0)
+    assert info.value.field == "choice.exit_tolerance"
+
+
+def test_noise_never_ends_a_flight() -> None:
+    rng = np.random.default_rng(9)
+    t = np.arange(0.0, 0.75, 1.0 / RATE)
+    for _ in range(60):
+        throw, _ = random_throw(rng, drag_coefficient=0.1)
+        p, _ = observe(simulate_throw(t, throw), rng, 0.005)
+        det = FlightDetector()
+        det.reset("ballistic")
+        assert set(_run(det, t, p)) == {"ballistic"}

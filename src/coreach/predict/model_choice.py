@@ -10,13 +10,14 @@ acceleration ``a`` with gravity ``g``:
 - it *passes* when ``|a - g| < acceleration_tolerance`` (default 3.5 m/s^2). A person's hand
   never accelerates at g straight down for 0.15 s unless it lets go (the vertical bob of a
   carried box peaks near 3-4 m/s^2, so its ``|a - g|`` stays near 6, and above 4 in seeded
-  walks with 5 mm noise); a thrown object always
-  does, up to noise (about 1 m/s^2 with 5 mm noise) and drag (1-2 m/s^2 for a light rod).
+  walks with 5 mm noise); a thrown object always does, up to noise (about 1 m/s^2 with 5 mm noise) and drag (1-2 m/s^2 for a light rod).
 
 ``confirmations`` decisive passes in a row switch the model to ballistic, with the flight taken
 to start at the beginning of the first passing window (the fit then uses only free-flight
-samples, none of the throwing hand's); as many decisive failures in a row switch back to carried
-(the object was caught or hit something). Indecisive tests leave the model as it is.
+samples, none of the throwing hand's). Leaving takes as many decisive tests in a row with
+``|a - g| > exit_tolerance`` (default 7 m/s^2, twice the entry tolerance, so that noise alone
+never ends a flight: the object was caught, is held, or hit something). Indecisive tests leave
+the model as it is.
 """
 
 from __future__ import annotations
@@ -48,7 +49,9 @@ class ModelChoiceConfig:
     Attributes:
         window_s: Length of the tested window [s].
         min_samples: Fewest samples in the window for a test.
-        acceleration_tolerance: Largest ``|a - g|`` of a free flight [m/s^2].
+        acceleration_tolerance: Largest ``|a - g|`` to enter the ballistic model [m/s^2].
+        exit_tolerance: Smallest ``|a - g|`` to leave it [m/s^2]; larger than the entry
+            tolerance so that noise cannot end a flight (a catch or a held object is at 10+).
         decisive_sigma: Largest one-sigma acceleration uncertainty of a decisive test [m/s^2].
         confirmations: Decisive results in a row needed to switch.
         test_every: Test every this many samples (a test costs a small least-squares fit).
@@ -57,6 +60,7 @@ class ModelChoiceConfig:
     window_s: float = 0.15
     min_samples: int = 12
     acceleration_tolerance: float = 3.5
+    exit_tolerance: float = 7.0
     decisive_sigma: float = 1.2
     confirmations: int = 3
     test_every: int = 2
@@ -69,6 +73,12 @@ class ModelChoiceConfig:
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
                 raise ConfigurationError(f"choice.{name}", value, f"an integer >= {low}")
         check_positive("choice.acceleration_tolerance", self.acceleration_tolerance)
+        check_positive("choice.exit_tolerance", self.exit_tolerance)
+        if self.exit_tolerance < self.acceleration_tolerance:
+            raise ConfigurationError(
+                "choice.exit_tolerance", self.exit_tolerance,
+                f">= choice.acceleration_tolerance ({self.acceleration_tolerance})",
+            )
         check_positive("choice.decisive_sigma", self.decisive_sigma)
 
 
@@ -122,8 +132,11 @@ class FlightDetector:
         accel, sigma = fit_acceleration(times, positions)
         if not (np.isfinite(accel).all() and sigma < cfg.decisive_sigma):
             return self.model
-        free = float(np.linalg.norm(accel - self.gravity)) < cfg.acceleration_tolerance
-        wants_switch = free if self.model == "carried" else not free
+        deviation = float(np.linalg.norm(accel - self.gravity))
+        if self.model == "carried":
+            wants_switch = deviation < cfg.acceleration_tolerance
+        else:
+            wants_switch = deviation > cfg.exit_tolerance
         if not wants_switch:
             self._streak = 0
             self._first_pass_start = None
