@@ -7,6 +7,7 @@ from coreach.workspace.intercept import (
     InterceptResult,
     InterceptStatus,
 )
+from coreach.workspace.models import default_workspace, learn_arm_workspace
 from coreach.workspace.reachability import ReachabilityModel
 
 __all__ = [
@@ -16,6 +17,8 @@ __all__ = [
     "InterceptResult",
     "InterceptStatus",
     "ReachabilityModel",
+    "default_workspace",
     "ik_reachable",
+    "learn_arm_workspace",
     "precision_recall",
 ]

@@ -136,7 +136,7 @@ class InterceptStatus(enum.Enum):
     NO_FEASIBLE_INTERCEPT = "no_feasible_intercept"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class InterceptResult:
     """The chosen intercept (world frame).
 
@@ -260,7 +260,7 @@ def _resample(
     return t, p, q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _Previous:
     t: float
     p_object: Array

@@ -99,7 +99,7 @@ def quadratic_features(p: Array) -> Array:
     return features
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ReachabilityModel:
     """Gaussian-mixture model of the positions an arm's end effector can reach.
 
