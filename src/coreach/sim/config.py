@@ -19,6 +19,10 @@ refused, naming the key, so a typo never silently keeps a default. Example::
     [planner]                         # forwarded to coreach.planner.PlannerConfig
     gamma0 = 0.5
 
+    [intercept]                       # forwarded to coreach.workspace.InterceptConfig
+    min_score = 1.0
+    max_ee_speed = 2.0                # [m/s], per-arm top speed of the travel-time bound
+
     [control]
     rate_hz = 500.0
     physics_hz = 1000.0
@@ -66,14 +70,19 @@ class ControlConfig:
         ik: ``"mink"`` (multi-arm IK, joint position actuators) or ``"perfect"`` (the arms are
             placed exactly at the planner's command, for comparison).
         duration_s: Override of the scenario length [s]; None keeps the scenario's own.
+        feedforward: Add the inertial feed-forward torque M(q) qdd of the commanded joint
+            acceleration to the joint servos.
     """
 
     rate_hz: float = 500.0
     physics_hz: float = 1000.0
     ik: str = "mink"
     duration_s: float | None = None
+    feedforward: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.feedforward, bool):
+            raise ConfigurationError("control.feedforward", self.feedforward, "true or false")
         check_range("control.rate_hz", self.rate_hz, 10.0, 5000.0)
         check_range("control.physics_hz", self.physics_hz, 100.0, 20000.0)
         ratio = self.physics_hz / self.rate_hz
@@ -93,6 +102,8 @@ class ScenarioConfig:
         object: Object table as read (kind, reaching points, geometry); None keeps the scenario's.
         cell_file: Path of a cell TOML (``coreach.robots``); None: the default two-arm cell.
         planner: Keyword overrides for ``coreach.planner.PlannerConfig``.
+        intercept: Keyword overrides for ``coreach.workspace.InterceptConfig`` (plus
+            ``max_ee_speed`` [m/s]).
         control: Rates and controller.
         mocap: Motion-capture model.
         person: Walking model (handover).
@@ -102,6 +113,7 @@ class ScenarioConfig:
     object: dict[str, Any] | None = None
     cell_file: Path | None = None
     planner: dict[str, Any] = field(default_factory=dict)
+    intercept: dict[str, Any] = field(default_factory=dict)
     control: ControlConfig = field(default_factory=ControlConfig)
     mocap: MocapConfig = field(default_factory=MocapConfig)
     person: PersonConfig = field(default_factory=PersonConfig)
@@ -162,7 +174,7 @@ def parse_scenario_config(doc: dict[str, Any], base_dir: Path | None = None, sou
             key, e.g. ``control.rate_hz``.
     """
     where = f"{source}: " if source else ""
-    known = {"object", "cell", "planner", "control", "mocap", "person"}
+    known = {"object", "cell", "planner", "intercept", "control", "mocap", "person"}
     for key in doc:
         if key not in known:
             raise ConfigurationError(f"{where}{key}", doc[key], f"one of the tables {sorted(known)}")
@@ -185,6 +197,7 @@ def parse_scenario_config(doc: dict[str, Any], base_dir: Path | None = None, sou
         object=obj,
         cell_file=cell_file,
         planner=dict(_table(doc, "planner", where)),
+        intercept=dict(_table(doc, "intercept", where)),
         control=_dataclass_from(ControlConfig, control_table, "control", where),
         mocap=_dataclass_from(MocapConfig, _table(doc, "mocap", where), "mocap", where),
         person=_dataclass_from(PersonConfig, _table(doc, "person", where), "person", where),

@@ -4,18 +4,14 @@ Each adapter is the single place where the loop meets another package's API:
 
 - :class:`Estimator`: motion-capture samples -> :class:`coreach.state.ObjectState` and a
   :class:`coreach.state.PredictedPath` (``coreach.predict.ObjectTracker``);
-- :func:`learn_workspaces`: one ``coreach.workspace.ReachabilityModel`` per arm, learned from the
-  robot layer's forward kinematics and cached on disk (plain ``.npz``, no pickle);
+- :func:`learn_workspaces`: one ``coreach.workspace.ReachabilityModel`` per arm;
 - :class:`JointTargets`: the planner's desired end-effector poses -> joint position and speed
   set-points (``coreach.robots.ik.MultiArmIK``).
 """
 
 from __future__ import annotations
 
-import hashlib
 import logging
-import os
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -23,53 +19,27 @@ from numpy.typing import NDArray
 
 from coreach.robots.cell import Cell
 
-__all__ = ["learn_workspaces", "JointTargets", "cache_dir"]
+__all__ = ["learn_workspaces", "JointTargets"]
 
 _log = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 
 
-def cache_dir() -> Path:
-    """Directory of learned artefacts: ``$COREACH_CACHE`` or ``~/.cache/coreach``."""
-    root = os.environ.get("COREACH_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "coreach")
-    path = Path(root)
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+def learn_workspaces(cell: Cell) -> list:
+    """One reachability model per arm of ``cell``, placed at its base (world frame).
 
-
-_WORKSPACE_MEMO: dict[str, object] = {}
-
-
-def learn_workspaces(cell: Cell, n_samples: int = 20000, seed: int = 0) -> list:
-    """One reachability model per arm of ``cell`` (world frame), learned once and cached."""
-    from coreach.workspace.reachability import ReachabilityModel
+    The shipped models of the built-in arms are loaded; other arms are learned
+    (``coreach.workspace.models.default_workspace``).
+    """
+    from coreach.workspace.models import default_workspace
 
     models = []
     for placement in cell.config.arms:
         T = np.eye(4)
         T[:3, :3] = placement.R_base_in_world
         T[:3, 3] = placement.p_base_in_world
-        key_src = f"{placement.model!r}|{n_samples}|{seed}".encode()
-        key = hashlib.sha1(key_src).hexdigest()[:16]
-        if key in _WORKSPACE_MEMO:
-            base_model = _WORKSPACE_MEMO[key]
-        else:
-            path = cache_dir() / f"workspace_{placement.model.name}_{key}.npz"
-            base_model = None
-            if path.is_file():
-                try:
-                    base_model = ReachabilityModel.load(path)
-                except Exception as exc:  # a corrupt cache is re-learned, not fatal
-                    _log.warning("re-learning workspace cache %s: %s", path, exc)
-            if base_model is None:
-                _log.info("learning the reachable workspace of %s (%d samples)", placement.model.name, n_samples)
-                base_model = ReachabilityModel.learn(
-                    placement.model.fk, placement.model.lower, placement.model.upper, n_samples=n_samples, seed=seed
-                )
-                base_model.save(path)
-            _WORKSPACE_MEMO[key] = base_model
-        models.append(base_model.replace(T_base_to_world=T))  # type: ignore[attr-defined]
+        models.append(default_workspace(placement.model, T))
     return models
 
 

@@ -156,6 +156,29 @@ def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float):
     )
 
 
+INTERCEPT_DEFAULTS: dict[str, Any] = {"min_score": 1.0, "max_ee_speed": 2.0}
+"""Intercept-search defaults of the experiments: targets kept off the workspace boundary."""
+
+
+def _make_intercept(cfg: ScenarioConfig, workspaces: list, obj: ObjectSpec):
+    from coreach.workspace.intercept import InterceptConfig, InterceptPlanner
+
+    kw = dict(INTERCEPT_DEFAULTS)
+    kw.update(cfg.intercept)
+    speed = kw.pop("max_ee_speed")
+    names = {f.name for f in dataclasses.fields(InterceptConfig)}
+    for key in kw:
+        if key not in names:
+            raise ConfigurationError(f"intercept.{key}", kw[key], f"one of the keys {sorted(names | {'max_ee_speed'})}")
+    try:
+        icfg = InterceptConfig(**kw)
+        speeds = np.broadcast_to(np.asarray(speed, dtype=np.float64), (len(workspaces),)).copy()
+    except (ValueError, TypeError) as exc:
+        raise ConfigurationError("intercept", cfg.intercept, f"valid InterceptConfig values ({exc})") from exc
+    rp = obj.reaching_points
+    return InterceptPlanner(workspaces, rp[:, :3], rp[:, 3:], speeds, icfg)
+
+
 def _make_tracker(kind: str):
     from coreach.predict import ObjectTracker, TrackerConfig
 
@@ -197,12 +220,7 @@ class _Loop:
         self.obj = obj
         self.intercept = None
         if motion_kind != "static":
-            from coreach.workspace.intercept import InterceptPlanner
-
-            speed = np.full(self.n, 2.0)
-            self.intercept = InterceptPlanner(
-                learn_workspaces(self.cell), obj.reaching_points[:, :3], obj.reaching_points[:, 3:], speed
-            )
+            self.intercept = _make_intercept(cfg, learn_workspaces(self.cell), obj)
         self.log = RunLog(self.n)
         self.timers = _Timers()
         self.rejected = 0
@@ -216,6 +234,9 @@ class _Loop:
         self._have_sample = False
         self._p_ref: Array | None = None
         self._perfect_state: tuple[Array, Array] | None = None
+        self._qd_prev: Array | None = None
+        # Joint configuration held once the hands have closed (the reach is over).
+        self.hold_q: Array | None = None
         self._q_ref: Array | None = None
 
     # -- estimation -------------------------------------------------------------------------
@@ -299,11 +320,18 @@ class _Loop:
         if self.ik.perfect:
             cell.set_q(data, q_cmd, qd_cmd)
             self._perfect_state = (q_cmd, qd_cmd)
-        cell.set_joint_targets(data, q_cmd, qd_cmd)
+        # Inertial feed-forward M(q) qdd of the commanded joint acceleration: without it the
+        # servos lag by about M qdd / kp, centimetres at the hand speeds of a catch.
+        qdd = None if self._qd_prev is None or self.ik.perfect or not self.cfg.control.feedforward else (qd_cmd - self._qd_prev) / self.dt
+        self._qd_prev = qd_cmd
+        cell.set_joint_targets(data, q_cmd, qd_cmd, qdd)
 
     def hold(self) -> None:
-        """Before the planner starts: servos hold the current configuration."""
-        self.cell.set_joint_targets(self.world.data, self.cell.q(self.world.data))
+        """Before the planner starts, or once the object is held: the servos hold a configuration."""
+        if self.hold_q is None:
+            self.cell.set_joint_targets(self.world.data, self.cell.q(self.world.data))
+        else:
+            self.cell.set_joint_targets(self.world.data, self.hold_q)
 
     def physics(self, t_end: float, true_pose: Callable[[float], tuple[Array, Array]] | None) -> None:
         t0 = time.perf_counter()
@@ -454,6 +482,7 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
                 state["frozen"] = world.object_pose()
                 person.hold_still(t)
                 world.grasp(list(range(loop.n)))
+                loop.hold_q = loop.cell.q(world.data).copy()
                 loop.cell.set_hand(world.data, 1.0)
         elif state["released_at"] is None and t >= state["closed_at"] + cfg.person.release_delay_s:
             state["released_at"] = t
@@ -582,7 +611,9 @@ def _closed_loop(
             loop.replan(t, loop.cell.ee_pose(world.data)[0])
         state = loop.object_estimate(t)
         ready = state is not None and (loop.intercept is None or loop.last_intercept is not None)
-        if ready or loop.planner is not None:
+        if loop.hold_q is not None:
+            loop.hold()
+        elif ready or loop.planner is not None:
             if state is not None:
                 loop.control(t, state, gamma0)
         else:
