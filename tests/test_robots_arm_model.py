@@ -82,7 +82,7 @@ def test_home_is_bent_in_front_and_within_limits(model: ArmModel) -> None:
     assert R[:, 2] @ np.array([1.0, 0.0, 0.0]) > 0.99  # approach direction along +x
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**31 - 1), which=st.sampled_from([0, 1]))
 def test_jacobian_matches_finite_differences(seed: int, which: int) -> None:
     model = MODELS[which]

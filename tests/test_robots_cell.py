@@ -88,3 +88,23 @@ def test_arm_contact_and_distance_detect_colliding_arms(cell: Cell) -> None:
     mujoco.mj_forward(cell.model, data)
     assert cell.min_arm_distance(data) < 0.0
     assert cell.arm_arm_contacts(data) > 0
+
+
+def test_servo_speed_limit_bounds_a_large_step(cell: Cell) -> None:
+    target = cell.config.q_home + np.array([0.5, -0.4, 0.5, 0.5, 0.6, 0.5, 0.6])
+    worst = {}
+    for limit in (True, False):
+        data = mujoco.MjData(cell.model)
+        cell.reset(data)
+        ratio = 0.0
+        for k in range(1500):
+            if k % 2 == 0:  # a 500 Hz control tick
+                cell.set_joint_targets(data, target, limit_speed=limit)
+            mujoco.mj_step(cell.model, data)
+            ratio = max(ratio, float((np.abs(cell.qd(data)) / cell.speed_limits).max()))
+        np.testing.assert_allclose(cell.q(data), target, atol=1e-5)
+        worst[limit] = ratio
+    # Joint coupling lets a joint exceed its commanded speed a little; without the limit the
+    # spring alone drives joints to several times their rating.
+    assert worst[True] < 1.25
+    assert worst[False] > 3.0

@@ -67,26 +67,37 @@ def test_perfect_mode_lands_on_target_in_one_call(cfg: CellConfig) -> None:
     assert res.speed_ratio > 1.0
 
 
-@settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**31 - 1))
-def test_limits_are_never_violated(seed: int) -> None:
-    ik = _IK_FOR_HYPOTHESIS
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**31 - 1), accel=st.booleans())
+def test_limits_are_never_violated(seed: int, accel: bool) -> None:
+    ik = _IK_ACCEL if accel else _IK_FOR_HYPOTHESIS
+    ik.reset()
     cfg = ik.cell_config
     rng = np.random.default_rng(seed)
     # Targets anywhere in a 2 m box, most unreachable or colliding; random orientations.
     p = rng.uniform([-0.5, -1.0, -0.6], [1.5, 1.0, 1.4], size=(2, 3))
     quat = rng.normal(size=(2, 4))
     q = np.clip(cfg.q_home + rng.uniform(-0.3, 0.3, size=(2, 7)), ik.lower, ik.upper)
-    for _ in range(40):
+    qd_prev = None
+    for _ in range(60):
         res = ik.solve(q, p, quat, DT)
         assert np.all(np.isfinite(res.q_next))
         assert np.all(res.q_next >= ik.lower) and np.all(res.q_next <= ik.upper)
         assert np.all(np.abs(res.q_next - q) <= ik.speed_limits * DT * (1 + 1e-9))
         assert res.speed_ratio <= 1.0 + 1e-9
+        if accel and qd_prev is not None and res.iterations == 1:
+            # Accelerations stay within qd_max / accel_time unless braking before a joint
+            # range end or a collision (iterations > 1: the limit was lifted) needs more.
+            near_end = (res.q_next - ik.lower < 0.05) | (ik.upper - res.q_next < 0.05)
+            a_max = ik.config.speed_scale * ik.speed_limits / ik.config.accel_time
+            jump = np.abs(res.qd - qd_prev) / (a_max * DT)
+            assert np.all(jump[~near_end] <= 1.0 + 1e-6)
+        qd_prev = res.qd
         q = res.q_next
 
 
-_IK_FOR_HYPOTHESIS = MultiArmIK(CellConfig.default())
+_IK_FOR_HYPOTHESIS = MultiArmIK(CellConfig.default(), IKConfig(accel_time=0.0, speed_scale=1.0))
+_IK_ACCEL = MultiArmIK(CellConfig.default(), IKConfig(accel_time=0.1))
 
 
 def test_arms_are_kept_apart_when_targets_coincide(cfg: CellConfig) -> None:

@@ -146,6 +146,11 @@ class Cell:
         self._pos_act_all = np.concatenate([a.pos_actuators for a in arms])
         self._vel_act_all = np.concatenate([a.vel_actuators for a in arms])
         self._dof_all = self.dof_adr.ravel()
+        self._qpos_all = self.qpos_adr.ravel()
+        self._qd_max_all = self.speed_limits.ravel()
+        self._kp_over_kv = np.concatenate(
+            [np.array(a.stiffness) / np.array(a.damping) for a in config.arms]
+        )
         self._acc_full = np.zeros(model.nv)
         self._tau_full = np.zeros(model.nv)
         self._ff_active = False
@@ -252,8 +257,18 @@ class Cell:
         q_des: ArrayLike,
         qd_des: ArrayLike | None = None,
         qdd_des: ArrayLike | None = None,
+        *,
+        limit_speed: bool = True,
     ) -> None:
         """Joint impedance set-points: torque = kp (q_des - q) + kv (qd_des - qd) [+ M qdd_des].
+
+        Written as ``kv (u - qd)`` with ``u = qd_des + (kp / kv) (q_des - q)``, the servo is a
+        velocity loop on the speed ``u``; with ``limit_speed`` (default) ``u`` is clipped to the
+        joint speed limits, as the KUKA joint controllers do, so that catching up a tracking
+        lag or recovering from a push never drives a joint beyond its rated speed. For errors
+        below ``(kv / kp) (qd_max - |qd_des|)`` (a few hundredths of a radian) nothing changes.
+        The position actuator then receives ``q + (kv / kp) (clip(u) - qd_des)``, computed from
+        the joint angles in ``data`` now: call this every control tick.
 
         Args:
             q_des: Desired joint angles (n_arms, 7) [rad] (clipped to the limits by MuJoCo).
@@ -266,10 +281,16 @@ class Cell:
         """
         if not self._has_servos:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
-        q_des = np.asarray(q_des, dtype=np.float64)
-        data.ctrl[self._pos_act_all] = q_des.ravel()
+        q_des = np.asarray(q_des, dtype=np.float64).ravel()
+        qd_ref = np.zeros_like(q_des) if qd_des is None else np.asarray(qd_des, dtype=np.float64).ravel()
+        if limit_speed and self._has_vel:
+            q = data.qpos[self._qpos_all]
+            u = qd_ref + self._kp_over_kv * (q_des - q)
+            np.clip(u, -self._qd_max_all, self._qd_max_all, out=u)
+            q_des = q + (u - qd_ref) / self._kp_over_kv
+        data.ctrl[self._pos_act_all] = q_des
         if self._has_vel:
-            data.ctrl[self._vel_act_all] = 0.0 if qd_des is None else np.asarray(qd_des).ravel()
+            data.ctrl[self._vel_act_all] = qd_ref
         dofs = self._dof_all
         if qdd_des is None:
             if self._ff_active:

@@ -91,6 +91,10 @@ class IKConfig:
             resolves the redundancy.
         lm_damping: Levenberg-Marquardt damping added to the QP Hessian (mink ``damping``).
         speed_scale: Fraction of the datasheet joint speed limits the IK may use, in (0, 1].
+        accel_time: Time for a joint to go from rest to its speed limit [s]; it sets the joint
+            acceleration limit ``speed_scale qd_max / accel_time`` applied between successive
+            ``qd`` in TRACK mode (0 disables). Without it a speed-saturated QP switches joint
+            speeds from tick to tick and the servos overshoot the speed limits.
         limit_margin: Distance kept from the joint range ends [rad].
         avoid_collisions: Add the arm-arm and arm-table collision avoidance limit.
         collision_min_distance: Distance kept between the collision geoms of different arms, and
@@ -107,7 +111,8 @@ class IKConfig:
     orientation_cost: float = 0.2
     posture_cost: float = 1e-3
     lm_damping: float = 1e-6
-    speed_scale: float = 1.0
+    speed_scale: float = 0.9
+    accel_time: float = 0.05
     limit_margin: float = 0.02
     avoid_collisions: bool = True
     collision_min_distance: float = 0.04
@@ -130,6 +135,7 @@ class IKConfig:
             raise ConfigurationError("position_cost", self.position_cost, "a number > 0")
         ranges = {
             "speed_scale": (1e-3, 1.0),
+            "accel_time": (0.0, 2.0),
             "limit_margin": (0.0, 0.5),
             "collision_min_distance": (0.0, 0.5),
             "collision_detection_distance": (0.0, 2.0),
@@ -257,6 +263,8 @@ class MultiArmIK:
         self._nv = model.nv
         self._q_lo = np.array(self.configuration_limit.lower)
         self._q_hi = np.array(self.configuration_limit.upper)
+        self._q_min_true = np.array(model.jnt_range[:, 0])
+        self._q_max_true = np.array(model.jnt_range[:, 1])
         self._v_max = np.zeros(model.nv)
         self._v_max[self.velocity_limit.indices] = self.velocity_limit.limit
         self._no_rows = np.zeros((0, model.nv))
@@ -274,6 +282,11 @@ class MultiArmIK:
         self._lower = self.kin.lower
         self._upper = self.kin.upper
         self._speed = self.kin.speed_limits
+        self._a_max = np.zeros(model.nv)
+        if cfg.accel_time > 0.0:
+            self._a_max = self._v_max / cfg.accel_time
+        self._last_q_next: Array | None = None
+        self._last_qd: Array | None = None
         self.n_held = 0
         self.n_collision_dropped = 0
 
@@ -335,7 +348,9 @@ class MultiArmIK:
         dots = np.abs(np.einsum("ij,ij->i", data.xquat[self._hand_ids], q_target))
         return pos_err, 2.0 * np.arccos(np.minimum(dots, 1.0))
 
-    def _step(self, dt: float, *, speed: bool, collisions: bool) -> Array | None:
+    def _step(
+        self, dt: float, *, speed: bool, collisions: bool, qd_prev: Array | None = None
+    ) -> Array | None:
         """One differential-IK QP: returns the joint step ``dq`` (nv,) [rad] or None.
 
         The objective is mink's (stacked weighted task residuals, Levenberg-Marquardt damping).
@@ -365,16 +380,7 @@ class MultiArmIK:
             c += w2 * (q - self._posture_q)
         H.flat[:: self._nv + 1] += mu
 
-        gain = self.configuration_limit.gain
-        lb = gain * (self._q_lo - q)
-        ub = gain * (self._q_hi - q)
-        if speed:
-            step = self._v_max * dt
-            np.maximum(lb, -step, out=lb)
-            np.minimum(ub, step, out=ub)
-        # Outside the margin band the range bound asks for more than the speed allows: keep
-        # the box non-empty, moving back at the allowed speed.
-        np.minimum(lb, ub, out=lb)
+        lb, ub = self._step_bounds(q, dt if speed else None, qd_prev)
         A = self._no_rows
         upper = ub
         lower = lb
@@ -396,6 +402,46 @@ class MultiArmIK:
         # daqp meets the bounds to its primal tolerance (1e-6): project so that the joint
         # ranges and speed limits hold exactly.
         return np.clip(x, lb, ub)
+
+    def _step_bounds(
+        self, q: Array, dt: float | None, qd_prev: Array | None
+    ) -> tuple[Array, Array]:
+        """Bounds on the joint step ``dq`` from the joint ranges, speeds and accelerations.
+
+        Three boxes: the ranges shrunk by ``limit_margin`` (mink's ConfigurationLimit, gain
+        0.95), the true ranges, and the speed box (``qd_max dt``, narrowed around the previous
+        speed by the acceleration limit). The speed box is intersected with the first range
+        box that it meets; if it meets neither (braking harder than the acceleration limit
+        allows), the step is the point of the true range nearest to it: joint ranges always
+        hold, then speeds, then accelerations.
+        """
+        gain = self.configuration_limit.gain
+        lb = gain * (self._q_lo - q)
+        ub = gain * (self._q_hi - q)
+        if dt is None:
+            return lb, ub
+        step = self._v_max * dt
+        s_lo = -step
+        s_hi = step.copy()
+        if qd_prev is not None:
+            centre = qd_prev * dt
+            reach = self._a_max * dt * dt
+            s_lo = np.maximum(s_lo, centre - reach)
+            s_hi = np.minimum(s_hi, centre + reach)
+        lo1 = np.maximum(lb, s_lo)
+        hi1 = np.minimum(ub, s_hi)
+        bad = lo1 > hi1
+        if not np.any(bad):
+            return lo1, hi1
+        h_lo = self._q_min_true - q
+        h_hi = self._q_max_true - q
+        lo2 = np.maximum(h_lo, s_lo)
+        hi2 = np.minimum(h_hi, s_hi)
+        ok2 = lo2 <= hi2
+        nearest = np.where(s_hi < h_lo, h_lo, h_hi)
+        lo1[bad] = np.where(ok2, lo2, nearest)[bad]
+        hi1[bad] = np.where(ok2, hi2, nearest)[bad]
+        return lo1, hi1
 
     def _collision_rows(self) -> tuple[Array, Array]:
         """Rows ``G dq <= h`` of the collision limit, one per geom pair within the detection
@@ -522,6 +568,7 @@ class MultiArmIK:
         p_target: ArrayLike,
         q_target: ArrayLike,
         dt: float,
+        qd_current: ArrayLike | None = None,
     ) -> IKResult:
         """Joint configuration reaching the target end-effector poses at the next tick.
 
@@ -532,6 +579,10 @@ class MultiArmIK:
             p_target: Target grasp-point positions (n_arms, 3) [m], world frame.
             q_target: Target orientations (n_arms, 4) (w, x, y, z), world frame.
             dt: Time to the next tick [s] (the speed limits allow ``qd_max dt`` per step).
+            qd_current: Joint speeds now (n_arms, 7) [rad/s], the reference of the acceleration
+                limit. Default: the previous call's ``qd`` when ``q_current`` is exactly its
+                ``q_next`` (the commanded state is being chained), else no acceleration limit
+                this tick.
 
         Returns:
             :class:`IKResult`. Never raises for bad targets inside the loop: a non-finite
@@ -560,11 +611,17 @@ class MultiArmIK:
         status = IKStatus.OK
         iterations = 0
         if self.config.mode is IKMode.TRACK:
-            dq = self._step(dt, speed=True, collisions=True)
+            qd_prev = self._acceleration_reference(q_now, qd_current)
+            dq = self._step(dt, speed=True, collisions=True, qd_prev=qd_prev)
             iterations = 1
+            if dq is None and qd_prev is not None:
+                # Stopping short of a collision may need more than the acceleration limit:
+                # clearance comes first.
+                dq = self._step(dt, speed=True, collisions=True)
+                iterations += 1
             if dq is None and self.collision_limit is not None:
-                dq = self._step(dt, speed=True, collisions=False)
-                iterations = 2
+                dq = self._step(dt, speed=True, collisions=False, qd_prev=qd_prev)
+                iterations += 1
                 status = IKStatus.COLLISION_LIMIT_DROPPED
                 self.n_collision_dropped += 1
                 logger.warning("IK: collision-avoidance QP infeasible; solved without it")
@@ -589,6 +646,8 @@ class MultiArmIK:
         q_next = self._q_full[self._qadr].copy()
         pos_err, ang_err = self._errors(p_t, q_t)
         qd = (q_next - q_now) / dt
+        self._last_q_next = q_next.copy()
+        self._last_qd = qd.copy()
         return IKResult(
             q_next=q_next,
             qd=qd,
@@ -600,7 +659,30 @@ class MultiArmIK:
             solve_time=time.perf_counter() - t0,
         )
 
+    def _acceleration_reference(self, q_now: Array, qd_current: ArrayLike | None) -> Array | None:
+        """Previous joint speeds (nv,) for the acceleration limit, or None (no limit)."""
+        if self.config.accel_time <= 0.0:
+            return None
+        if qd_current is not None:
+            qd = np.asarray(qd_current, dtype=np.float64).reshape(self.n_arms, N_JOINTS)
+            if not math.isfinite(float(qd.sum())):
+                return None
+        elif self._last_q_next is not None and np.array_equal(q_now, self._last_q_next):
+            qd = self._last_qd
+        else:
+            return None
+        out = np.zeros(self._nv)
+        out[self._dadr] = qd
+        return out
+
+    def reset(self) -> None:
+        """Forget the previous command (the next call has no acceleration reference)."""
+        self._last_q_next = None
+        self._last_qd = None
+
     def _held(self, q_now: Array, t0: float) -> IKResult:
+        self._last_q_next = q_now.copy()
+        self._last_qd = np.zeros_like(q_now)
         n = self.n_arms
         return IKResult(
             q_next=q_now.copy(),
