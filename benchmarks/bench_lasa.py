@@ -25,6 +25,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+import warnings  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -53,11 +54,13 @@ def bench_shape(name: str, config: LearnConfig) -> dict:
     lpv = fit_lpv_ds(demos, config)
     model = lpv.model
     lmi_first = solve_common_lyapunov(model.A)
-    lmi_second = solve_common_lyapunov(model.second_order().A)
+    lmi_second = solve_common_lyapunov(model.second_order().A, kappa=1e4)
     out = {"name": name, **_scores(evaluate(model.velocity, demos), lpv.train_s, demos)}
     out.update(
         n_components=model.n_components,
         certified=bool(model.certified and lmi_first.certified and lmi_second.certified),
+        second_order_gain=model.second_order_gain,
+        second_order_min_gain=model.minimum_gain(),
         lyapunov_margin_min=float(model.lyapunov_margins().min()),
         lmi_margin_first_order=lmi_first.margin,
         lmi_margin_second_order=lmi_second.margin,
@@ -102,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON document")
     parser.add_argument("--shapes", nargs="+", metavar="NAME", help="subset of shapes (default all)")
     args = parser.parse_args(argv)
+    # cvxpy warns on "optimal_inaccurate" LMI solutions; the margins are re-verified in numpy.
+    warnings.simplefilter("ignore", UserWarning)
     config = LearnConfig()
     names = args.shapes or lasa_names()
     start = time.perf_counter()

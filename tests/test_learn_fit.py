@@ -125,3 +125,24 @@ def test_two_sample_demo_too_small() -> None:
 def test_config_validated(field: str, value) -> None:
     with pytest.raises(ConfigurationError, match=field):
         LearnConfig(**{field: value})
+
+
+def test_second_order_form_certified_at_configured_gain(sshape) -> None:
+    _, result = sshape
+    model = result.model
+    assert model.second_order_gain == 20.0
+    assert model.minimum_gain() <= 0.8 * 20.0 + 1e-6
+    system = model.second_order()
+    assert np.allclose(system.A[:, 2:, :2], 20.0 * model.A)
+    p2 = model.second_order_lyapunov()
+    for a in system.A:
+        assert np.linalg.eigvalsh(p2 @ a + a.T @ p2).max() < 0.0
+    # The planner's own LMI check (condition bound 1e4) accepts it too.
+    assert solve_common_lyapunov(system.A, kappa=1e4).certified
+
+
+def test_first_order_only_fit_has_no_gain_constraint() -> None:
+    demos = load_lasa("Angle")
+    free = fit_lpv_ds(demos, LearnConfig(second_order_gain=None)).model
+    assert free.second_order_gain is None
+    assert np.isclose(free.second_order().A[0, 2, 0] / free.A[0, 0, 0], 2.0 * free.minimum_gain())

@@ -34,6 +34,17 @@ def test_save_load_round_trip(tmp_path, suffix: str) -> None:
     assert np.array_equal(back.theta(x), model.theta(x))
     assert np.array_equal(back.P, model.P) and back.name == "toy"
     assert back.certified
+    assert back.second_order_gain is None
+
+
+@pytest.mark.parametrize("suffix", [".json", ".npz"])
+def test_round_trip_keeps_second_order_gain(tmp_path, suffix: str) -> None:
+    m = _model()
+    gain = 2.0 * m.minimum_gain()
+    with_gain = LPVDSModel(m.attractor, m.A, m.scheduler, m.P, "g", second_order_gain=gain)
+    back = LPVDSModel.load(with_gain.save(tmp_path / f"g{suffix}"))
+    assert back.second_order_gain == gain
+    assert np.array_equal(back.second_order().A, with_gain.second_order().A)
 
 
 def test_npz_has_no_object_arrays(tmp_path) -> None:

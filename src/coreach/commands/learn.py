@@ -49,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-components", type=int, default=8, metavar="K", help="largest K of the BIC search (default 8)")
     p.add_argument("--direction-weight", type=float, default=0.0, metavar="W",
                    help="weight of velocity directions in the clustering (default 0: positions only)")
+    p.add_argument("--gain", type=float, default=20.0, metavar="C",
+                   help="velocity-tracking gain [1/s] the second-order form is certified for "
+                   "(default 20; 0 = first-order fit only)")
     p.add_argument("--attractor", type=float, nargs="+", metavar="X", help="attractor coordinates (d numbers)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the mixture initialisation")
     p.set_defaults(func=run)
@@ -74,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
             n_components=args.components,
             direction_weight=args.direction_weight,
             seed=args.seed,
+            second_order_gain=args.gain if args.gain and args.gain > 0.0 else None,
         )
         result = fit_lpv_ds(demos, config)
     except CertificateError as exc:
@@ -93,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
         "lyapunov_margin_min": float(model.lyapunov_margins().min()),
         "eps": result.eps,
         "lyapunov_violations_in_data": result.lyapunov_violations,
+        "second_order_gain": model.second_order_gain,
         "second_order_min_gain": model.minimum_gain(),
         "rmse": scores.rmse,
         "dtw": scores.dtw,

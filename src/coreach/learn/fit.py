@@ -56,11 +56,18 @@ class LearnConfig:
             the default: on LASA it gave lower DTW, since theta sees positions only anyway).
         max_samples: Samples kept (evenly in time) for the mixture and P; the vertex fit uses all.
         lyapunov_margin: Hinge margin of the P problem (dimensionless, in (0, 1)).
-        condition_limit: Largest condition number of P (>= 1).
+        condition_limit: Largest condition number of P (>= 1); the default 20 keeps the
+            second-order certificate within the planner's LMI condition bound (1e4).
         stability_margin: ``eps`` of Eq. 7 as a fraction of the data's rate (> 0).
         regularization: Ridge weight ``lambda`` on the vertices (>= 0).
         solver: cvxpy solver, ``"CLARABEL"`` or ``"SCS"``.
         seed: Seed of the mixture initialisation.
+        second_order_gain: Velocity-tracking gain ``c`` [1/s] of the second-order form (default
+            20, a 50 ms velocity lag), or ``None`` (first-order fit only). When set, every vertex also satisfies ``c Q_k > 2 A_k^T P A_k``
+            (``Q_k = -(P A_k + A_k^T P)``), so the second-order vertices at this gain share the
+            analytic Lyapunov matrix of :mod:`coreach.learn.second_order` and the minimum gain
+            stays below ``c`` (the fit enforces it at ``0.8 c`` for a strict margin). Use it for models meant for the virtual object: it bounds the
+            condition number the planner's LMI check needs (about ``c^2 cond(P)``).
     """
 
     max_components: int = 8
@@ -68,11 +75,12 @@ class LearnConfig:
     direction_weight: float = 0.0
     max_samples: int = 1500
     lyapunov_margin: float = 0.05
-    condition_limit: float = 100.0
+    condition_limit: float = 20.0
     stability_margin: float = 0.05
     regularization: float = 1e-6
     solver: str = "CLARABEL"
     seed: int = 0
+    second_order_gain: float | None = 20.0
 
     def __post_init__(self) -> None:
         if int(self.max_components) != self.max_components or self.max_components < 1:
@@ -92,6 +100,8 @@ class LearnConfig:
         check_positive("stability_margin", self.stability_margin)
         if not (np.isfinite(self.regularization) and self.regularization >= 0.0):
             raise ConfigurationError("regularization", self.regularization, "a number >= 0")
+        if self.second_order_gain is not None:
+            check_positive("second_order_gain", self.second_order_gain)
         if self.solver not in ("CLARABEL", "SCS"):
             raise ConfigurationError("solver", self.solver, "'CLARABEL' or 'SCS'")
 
@@ -122,6 +132,9 @@ class LearnResult:
     train_s: float
 
 
+_GAIN_HEADROOM = 0.8
+
+
 def _subsample(n: int, limit: int) -> Array:
     return np.unique(np.linspace(0, n - 1, min(n, limit)).round().astype(int))
 
@@ -135,6 +148,7 @@ def fit_vertices(
     *,
     regularization: float = 1e-6,
     solver: str = "CLARABEL",
+    second_order_gain: float | None = None,
 ) -> Array:
     """Vertex matrices A (K, d, d) minimising the velocity error under Eq. 7 with fixed P.
 
@@ -144,6 +158,8 @@ def fit_vertices(
         theta: Scheduling weights at the samples, shape (N, K).
         P: Shared Lyapunov matrix (d, d).
         eps: Margin of ``P A_k + A_k^T P <= -eps I`` [1/s].
+        second_order_gain: ``c`` [1/s]; adds ``[[c Q_k, A_k^T P], [P A_k, P / 2]] > 0`` (the
+            Schur complement of ``c Q_k - 2 A_k^T P A_k > 0``), linear in A_k.
 
     Raises:
         CertificateError: The solver failed.
@@ -166,6 +182,12 @@ def fit_vertices(
         a_j = w[j * d : (j + 1) * d, :].T
         m = P @ a_j
         constraints.append(m + m.T << -eps * eye)
+        if second_order_gain is not None:
+            q = -(m + m.T)
+            block = cp.bmat([[second_order_gain * q, m.T], [m, 0.5 * P]])
+            # A small strict margin, scaled to the smaller diagonal block, keeps c_min < c.
+            delta = 1e-3 * min(0.5 * float(np.linalg.eigvalsh(P).min()), eps * second_order_gain)
+            constraints.append(block >> delta * np.eye(2 * d))
     problem = cp.Problem(cp.Minimize(objective), constraints)
     try:
         problem.solve(solver=solver)
@@ -234,13 +256,24 @@ def fit_lpv_ds(demos: Demonstrations, config: LearnConfig | None = None) -> Lear
     rate = float(np.median(speed[ok] / dist[ok])) if np.any(ok) else 1.0
     eps = config.stability_margin * max(rate, 1e-9) / d
     theta = mixture.scheduler.theta(pos)
+    # Constraining at 0.8 c leaves the second-order form at c a strict margin (c_min <= 0.8 c).
+    gain_fit = None if config.second_order_gain is None else _GAIN_HEADROOM * config.second_order_gain
     A = fit_vertices(
-        pos, vel, theta, P, eps, regularization=config.regularization, solver=config.solver
+        pos, vel, theta, P, eps, regularization=config.regularization, solver=config.solver,
+        second_order_gain=gain_fit,
     )
     A = _repair(A, P, eps)
-    model = LPVDSModel(demos.attractor, A, mixture.scheduler, P, demos.name)
+    model = LPVDSModel(
+        demos.attractor, A, mixture.scheduler, P, demos.name,
+        second_order_gain=config.second_order_gain,
+    )
     if not model.certified:
         raise CertificateError(f"fitted vertices fail Eq. 7: margins {model.lyapunov_margins()}")
+    if config.second_order_gain is not None and model.minimum_gain() >= config.second_order_gain:
+        raise CertificateError(
+            f"second-order gain {config.second_order_gain:g} below the certified minimum "
+            f"{model.minimum_gain():.4g} after fitting (solver tolerance)"
+        )
     pred = np.einsum("nk,kij,nj->ni", theta, A, pos)
     rmse = float(np.sqrt(np.mean(np.sum((pred - vel) ** 2, axis=1))))
     elapsed = time.perf_counter() - start

@@ -49,6 +49,8 @@ class LPVDSModel:
         scheduler: Mixture on the error ``e = x - x*`` (dimension d, K components).
         P: Shared Lyapunov matrix (d, d), symmetric positive definite (trace 1 when learned).
         name: Free label.
+        second_order_gain: Default gain ``c`` [1/s] of :meth:`second_order` (the one the fit was
+            constrained for), or ``None`` for ``2 * minimum_gain()``.
     """
 
     attractor: Array
@@ -56,6 +58,7 @@ class LPVDSModel:
     scheduler: GaussianScheduler
     P: Array
     name: str = ""
+    second_order_gain: float | None = None
 
     def __post_init__(self) -> None:
         a = as_array("A", self.A, (None, None, None))
@@ -77,6 +80,12 @@ class LPVDSModel:
         object.__setattr__(self, "A", a)
         object.__setattr__(self, "attractor", attractor)
         object.__setattr__(self, "P", 0.5 * (p + p.T))
+        gain = self.second_order_gain
+        if gain is not None:
+            gain = float(gain)
+            if not (np.isfinite(gain) and gain > 0.0):
+                raise ConfigurationError("second_order_gain", gain, "None or a finite gain > 0 [1/s]")
+            object.__setattr__(self, "second_order_gain", gain)
 
     @property
     def dim(self) -> int:
@@ -138,21 +147,25 @@ class LPVDSModel:
         """``LPVSystem`` on ``[e; e_dot]`` (2d states), vertices ``[[0, I], [c A_k, -c I]]``.
 
         Args:
-            gain: ``c`` [1/s]; default ``2 * minimum_gain()``. Must exceed ``minimum_gain()``.
+            gain: ``c`` [1/s]; default ``second_order_gain`` if set, else
+                ``2 * minimum_gain()``. Must exceed ``minimum_gain()``.
 
         Raises:
             ConfigurationError: ``gain`` at or below the certified minimum.
         """
         c_min = self.minimum_gain()
-        c = 2.0 * c_min if gain is None else float(gain)
+        c = self._default_gain(c_min) if gain is None else float(gain)
         if not np.isfinite(c) or c <= c_min:
             raise ConfigurationError("gain", gain, f"a tracking gain > {c_min:.4g} [1/s]")
         return LPVSystem(second_order_vertices(self.A, c), self.scheduler)
 
     def second_order_lyapunov(self, gain: float | None = None) -> Array:
         """The analytic common Lyapunov matrix of :meth:`second_order` for the same gain."""
-        c = 2.0 * self.minimum_gain() if gain is None else float(gain)
+        c = self._default_gain(self.minimum_gain()) if gain is None else float(gain)
         return second_order_lyapunov(self.P, c)
+
+    def _default_gain(self, c_min: float) -> float:
+        return self.second_order_gain if self.second_order_gain is not None else 2.0 * c_min
 
     # -- files ---------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -167,6 +180,7 @@ class LPVDSModel:
             "priors": self.scheduler.priors.tolist(),
             "means": self.scheduler.means.tolist(),
             "covariances": self.scheduler.covariances.tolist(),
+            "second_order_gain": self.second_order_gain,
         }
 
     @classmethod
@@ -186,7 +200,11 @@ class LPVDSModel:
             raise ConfigurationError("model", missing, f"all of the keys {_ARRAYS}")
         arrays = {k: np.asarray(data[k], dtype=np.float64) for k in _ARRAYS}
         scheduler = GaussianScheduler(arrays["priors"], arrays["means"], arrays["covariances"])
-        return cls(arrays["attractor"], arrays["A"], scheduler, arrays["P"], str(data.get("name", "")))
+        gain = data.get("second_order_gain")
+        gain = None if gain is None or not np.isfinite(float(gain)) else float(gain)
+        return cls(
+            arrays["attractor"], arrays["A"], scheduler, arrays["P"], str(data.get("name", "")), gain
+        )
 
     def save(self, path: str | Path) -> Path:
         """Write to ``path`` as JSON (``.json``) or NPZ (``.npz``); returns the path."""
@@ -201,6 +219,10 @@ class LPVDSModel:
                 format=np.array(data["format"]),
                 version=np.array(FORMAT_VERSION),
                 name=np.array(self.name),
+                # NaN stands for "no gain": NPZ has no null.
+                second_order_gain=np.array(
+                    np.nan if self.second_order_gain is None else self.second_order_gain
+                ),
                 **{k: np.asarray(data[k], dtype=np.float64) for k in _ARRAYS},
             )
         else:
