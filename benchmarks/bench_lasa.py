@@ -4,7 +4,8 @@ For every shape (30, 7 demonstrations each) the three models are trained on all 
 scored on them (:mod:`coreach.learn.evaluate`): velocity RMSE [mm/s], mean DTW distance [mm] of
 the reproductions started at the demonstrations' first points, whether all 7 reproductions reach
 the attractor (within 1% of their start distance after 3x the demonstration duration), and the
-training wall time [s]. The LPV-DS certificate is checked twice: with its own P (eigenvalues of
+training wall time [s]. The second-order form the virtual object uses (gain 20 1/s) is rolled out
+from rest at the same points and must converge too. The LPV-DS certificate is checked twice: with its own P (eigenvalues of
 every P A_k + A_k^T P) and by the project's independent LMI search
 (:func:`coreach.ds.stability.solve_common_lyapunov`), also on the second-order vertices.
 
@@ -30,7 +31,7 @@ import warnings  # noqa: E402
 import numpy as np  # noqa: E402
 
 from coreach.ds.stability import solve_common_lyapunov  # noqa: E402
-from coreach.learn.evaluate import Evaluation, evaluate  # noqa: E402
+from coreach.learn.evaluate import Evaluation, evaluate, second_order_converged  # noqa: E402
 from coreach.learn.fit import LearnConfig, fit_linear_ds, fit_lpv_ds  # noqa: E402
 from coreach.learn.gmr import fit_gmr  # noqa: E402
 from coreach.learn.lasa import lasa_names, load_lasa  # noqa: E402
@@ -61,6 +62,7 @@ def bench_shape(name: str, config: LearnConfig) -> dict:
         certified=bool(model.certified and lmi_first.certified and lmi_second.certified),
         second_order_gain=model.second_order_gain,
         second_order_min_gain=model.minimum_gain(),
+        second_order_converged=second_order_converged(model.second_order(), demos) == demos.n_trajectories,
         lyapunov_margin_min=float(model.lyapunov_margins().min()),
         lmi_margin_first_order=lmi_first.margin,
         lmi_margin_second_order=lmi_second.margin,
@@ -91,6 +93,7 @@ def summarise(shapes: list[dict]) -> dict:
         "shapes": len(shapes),
         "certified": sum(s["certified"] for s in shapes),
         "all_reproductions_converged": sum(s["converged"] for s in shapes),
+        "second_order_all_converged": sum(s["second_order_converged"] for s in shapes),
         "beats_linear_rmse": sum(s["rmse"] < s["linear"]["rmse"] for s in shapes),
         "linear_all_converged": sum(s["linear"]["converged"] for s in shapes),
         "gmr_all_converged": sum(s["gmr"]["converged"] for s in shapes),

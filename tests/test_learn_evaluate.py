@@ -58,3 +58,18 @@ def test_scores_of_exact_field() -> None:
     assert ev.dtw < 1e-3
     stuck = evaluate(lambda x: np.zeros_like(x), demos)
     assert not stuck.converged and stuck.n_converged == 0 and stuck.dtw > 0.1
+
+
+def test_second_order_roll_outs_of_spring_damper() -> None:
+    from coreach.ds.lpv import LPVSystem
+    from coreach.learn.evaluate import lpv_field, second_order_converged
+
+    t = np.linspace(0.0, 2.0, 200)
+    pos = [np.column_stack([np.exp(-2 * t), np.zeros(200)]), np.column_stack([np.zeros(200), 2 * np.exp(-2 * t)])]
+    demos = Demonstrations.from_arrays(pos, [t, t], attractor=np.zeros(2))
+    good = LPVSystem.spring_damper(25.0, dim=2)
+    assert second_order_converged(good, demos) == 2
+    undamped = LPVSystem(np.block([[np.zeros((2, 2)), np.eye(2)], [-25.0 * np.eye(2), np.zeros((2, 2))]])[None])
+    assert second_order_converged(undamped, demos) == 0
+    x = np.array([[1.0, 0.0, 0.0, 0.0]])
+    assert np.allclose(lpv_field(good)(x), x @ good.A[0].T)

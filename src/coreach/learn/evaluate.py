@@ -18,9 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach.ds.lpv import LPVSystem
 from coreach.learn.demos import Demonstrations
 
-__all__ = ["Evaluation", "simulate", "dtw_distance", "evaluate"]
+__all__ = ["Evaluation", "simulate", "dtw_distance", "evaluate", "lpv_field", "second_order_converged"]
 
 Array = NDArray[np.float64]
 VectorField = Callable[[Array], Array]
@@ -127,3 +128,31 @@ def evaluate(
         n_converged=n_conv,
         reproductions=tuple(reproductions),
     )
+
+
+def lpv_field(system: LPVSystem) -> VectorField:
+    """Batched ``x -> A(theta(x)) x`` of an :class:`LPVSystem` (states (m, n))."""
+
+    def field(x: Array) -> Array:
+        if system.scheduler is None:
+            return x @ system.A[0].T
+        theta = system.scheduler.theta(x[:, : system.scheduler.dim])
+        return np.einsum("mk,kij,mj->mi", theta, system.A, x)
+
+    return field
+
+
+def second_order_converged(
+    system: LPVSystem, demos: Demonstrations, *, horizon: float = 3.0, tolerance: float = 0.01
+) -> int:
+    """How many second-order roll-outs ``[e; e_dot]``, started at rest at each demonstration's
+    first point, end within ``tolerance`` of their start distance after ``horizon`` durations."""
+    d = demos.dim
+    e0 = np.array([t.positions[0] for t in demos.trajectories]) - demos.attractor
+    x0 = np.hstack([e0, np.zeros_like(e0)])
+    dt = float(np.mean([t.duration / (len(t.times) - 1) for t in demos.trajectories]))
+    steps = int(np.ceil(horizon * max(t.duration for t in demos.trajectories) / dt))
+    with np.errstate(all="ignore"):
+        end = simulate(lpv_field(system), x0, dt, steps)[-1, :, :d]
+    dist = np.linalg.norm(end, axis=1)
+    return int(np.sum(np.isfinite(dist) & (dist <= tolerance * np.linalg.norm(e0, axis=1))))
