@@ -265,3 +265,15 @@ def test_any_glitch_sequence_never_raises_and_predictions_stay_finite(events: li
         for arr in (path.positions, path.orientations, path.velocities, path.position_std):
             assert np.isfinite(arr).all()
         assert np.isfinite(tracker.state().acceleration).all()
+
+
+def test_far_past_query_with_drag_stays_finite() -> None:
+    rng = np.random.default_rng(8)
+    throw, _ = random_throw(rng, drag_coefficient=0.5)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    p, q = observe(simulate_throw(t, throw), rng, 0.001)
+    tracker = ObjectTracker(_config(drag="known", drag_coefficient=0.5))
+    for k in range(t.shape[0]):
+        tracker.update(t[k], p[k], q[k])
+    path = tracker.predict(np.array([-5.0, -1.0, 0.5]))
+    assert np.isfinite(path.positions).all() and np.isfinite(path.position_std).all()

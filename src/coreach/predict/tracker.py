@@ -295,8 +295,14 @@ class ObjectTracker:
         """Positions, velocities, accelerations and position std at ``times``."""
         fit = self.ballistic_fit()
         if fit is not None:
-            pos, vel = fit.positions_velocities(times)
-            return pos, vel, fit.acceleration(vel), fit.position_std(times)
+            with np.errstate(all="ignore"):
+                pos, vel = fit.positions_velocities(times)
+                acc, std = fit.acceleration(vel), fit.position_std(times)
+            # Backwards in time a drag roll-out blows up after 1 / (k |v|) s: a query that far
+            # in the past gets the carried model's answer rather than NaN.
+            if np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(std).all():
+                return pos, vel, acc, std
+            logger.debug("ballistic roll-out not finite at the requested times: carried model used")
         pos, vel, std = self._carried.predict(times)
         return pos, vel, np.zeros_like(pos), std
 
