@@ -138,21 +138,28 @@ class KinematicArms:
             raise ConfigurationError("lag", self.lag, "a time constant >= 0 [s]")
 
     def track(self, out: PlannerOutput, dt: float, push_velocity: Array | None = None) -> None:
-        """Move by one tick towards the command; ``push_velocity`` (n, 3) [m/s] is an external push."""
+        """Move by one tick towards the command; ``push_velocity`` (n, 3) [m/s] is an external push.
+
+        Perfect tracking reaches the commanded state (pose and velocities) exactly; with a lag the
+        pose follows a first-order lag and the velocities are the finite differences.
+        """
         p_old = self.position.copy()
         q_old = self.orientation.copy()
         if self.lag == 0.0:
             self.position[:] = out.position_next
             self.orientation[:] = out.orientation_next
+            self.velocity[:] = out.velocity_next
+            self.angular_velocity[:] = out.angular_velocity_next
         else:
             a = 1.0 - math.exp(-dt / self.lag)
             self.position += a * (out.position_next - self.position)
             rel = quat_log(quat_multiply(out.orientation_next, quat_conjugate(self.orientation)))
             self.orientation[:] = quat_multiply(quat_exp(a * rel), self.orientation)
+            self.velocity[:] = (self.position - p_old) / dt
+            self.angular_velocity[:] = quat_log(quat_multiply(self.orientation, quat_conjugate(q_old))) / dt
         if push_velocity is not None:
             self.position += dt * push_velocity
-        self.velocity[:] = (self.position - p_old) / dt
-        self.angular_velocity[:] = quat_log(quat_multiply(self.orientation, quat_conjugate(q_old))) / dt
+            self.velocity += push_velocity
 
 
 @dataclass(frozen=True)
@@ -163,7 +170,7 @@ class ClosedLoopResult:
         t: Times [s] (m,).
         gamma: Coordination parameter (m,).
         object_position / object_orientation: True object pose (m, 3) / (m, 4).
-        vo_position / vo_target: VO origin and its attractor (m, 3).
+        vo_position / vo_target: VO origin and its attractor at the start of each tick (m, 3).
         arm_position / arm_orientation: End-effectors (m, n, 3) / (m, n, 4).
         arm_velocity: (m, n, 3).
         virtual_position / virtual_orientation: Virtual reaching points (m, n, 3) / (m, n, 4).
@@ -261,6 +268,7 @@ def run_closed_loop(
         inp.arm_orientation[:] = arms.orientation
         inp.arm_velocity[:] = arms.velocity
         inp.arm_angular_velocity[:] = arms.angular_velocity
+        vo_start = planner.vo_position
         out = planner.update(inp, dt)
         arms.track(out, dt, None if push is None else push(t))
         s_next = motion.state(t + dt)
@@ -269,8 +277,8 @@ def run_closed_loop(
         rec["gamma"].append(out.gamma)
         rec["object_position"].append(s_next.position)
         rec["object_orientation"].append(s_next.orientation)
-        rec["vo_position"].append(out.vo_position.copy())
-        rec["vo_target"].append(out.target_position.copy())
+        rec["vo_position"].append(vo_start)
+        rec["vo_target"].append(out.target_position)
         rec["arm_position"].append(arms.position.copy())
         rec["arm_orientation"].append(arms.orientation.copy())
         rec["arm_velocity"].append(arms.velocity.copy())

@@ -25,12 +25,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coreach._validate import as_array, as_quaternion, check_positive
+from coreach._validate import as_array, as_quaternion, check_positive, check_range
 from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify
-from coreach.ds.virtual_object import _CONJ, VirtualObject, _qexp, _qmul
+from coreach.ds.virtual_object import VirtualObject, _qexp, _qmul
 from coreach.exceptions import (
     ConfigurationError,
     InvalidInputError,
@@ -65,11 +65,9 @@ _OBJ_FIELDS = (
 )
 _ARM_FIELDS = (
     ("arm_position", 3),
-    ("_unused", 3),
+    ("_chart_slot", 3),
     ("arm_velocity", 3),
     ("arm_angular_velocity", 3),
-    ("arm_acceleration", 3),
-    ("arm_angular_acceleration", 3),
     ("arm_orientation", 4),
 )
 _OBJ_SIZE = sum(n for _, n in _OBJ_FIELDS)
@@ -109,9 +107,10 @@ class PlannerConfig:
         max_dt: Largest accepted time step [s].
         max_linear_speed: Optional bound [m/s] on the commanded end-effector speed.
         max_angular_speed: Optional bound [rad/s] on the commanded angular speed.
-        acceleration_filter_tau: Time constant [s] of the low-pass filter on arm accelerations
-            estimated from measured velocities (used when the input does not carry them).
         kappa: Condition-number bound of the Lyapunov matrices in the Eq. 7 certificate.
+        deviation_gain: Gain ``c`` with which a measured arm deviation moves the VO (see
+            :mod:`coreach.ds.virtual_object`, Eq. 1'); default ``1 / (n_arms + 1)``, the
+            paper's normalisation; at most ``1 / n_arms``.
     """
 
     p_reach_in_object: Array
@@ -128,8 +127,8 @@ class PlannerConfig:
     max_dt: float = 0.1
     max_linear_speed: float | None = None
     max_angular_speed: float | None = None
-    acceleration_filter_tau: float = 0.0
     kappa: float = 1e4
+    deviation_gain: float | None = None
 
     def __post_init__(self) -> None:
         p = as_array("p_reach_in_object", self.p_reach_in_object, (None, 3))
@@ -154,9 +153,12 @@ class PlannerConfig:
         for name in ("max_linear_speed", "max_angular_speed"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        tau = float(self.acceleration_filter_tau)
-        if not (math.isfinite(tau) and tau >= 0.0):
-            raise ConfigurationError("acceleration_filter_tau", tau, "a finite number >= 0 [s]")
+        if self.deviation_gain is None:
+            object.__setattr__(self, "deviation_gain", 1.0 / (n + 1))
+        else:
+            object.__setattr__(
+                self, "deviation_gain", check_range("deviation_gain", self.deviation_gain, 1e-9, 1.0 / n)
+            )
         if not isinstance(self.coordination, CoordinationConfig):
             raise ConfigurationError("coordination", self.coordination, "a CoordinationConfig")
 
@@ -193,10 +195,9 @@ class PlannerInput:
 
     Object fields (world frame): ``object_position`` [m], ``object_orientation`` (w, x, y, z),
     ``object_velocity`` [m/s], ``object_acceleration`` [m/s^2], ``object_angular_velocity``
-    [rad/s], ``object_angular_acceleration`` [rad/s^2]. Arm fields, shape (n_arms, .):
-    ``arm_position``, ``arm_orientation``, ``arm_velocity``, ``arm_angular_velocity`` and, when
-    ``arm_acceleration_measured`` is true, ``arm_acceleration`` and ``arm_angular_acceleration``
-    (otherwise the planner differentiates the measured velocities).
+    [rad/s], ``object_angular_acceleration`` [rad/s^2]. Arm fields, shape (n_arms, .), the
+    measured end-effector states: ``arm_position`` [m], ``arm_orientation`` (w, x, y, z),
+    ``arm_velocity`` [m/s], ``arm_angular_velocity`` [rad/s].
     """
 
     def __init__(self, n_arms: int) -> None:
@@ -214,7 +215,6 @@ class PlannerInput:
             setattr(self, name, arms[:, col : col + size])
             col += size
         self.arm_orientation[:, 0] = 1.0
-        self.arm_acceleration_measured = False
 
     object_position: Array
     object_orientation: Array
@@ -226,8 +226,6 @@ class PlannerInput:
     arm_orientation: Array
     arm_velocity: Array
     arm_angular_velocity: Array
-    arm_acceleration: Array
-    arm_angular_acceleration: Array
 
     def set_object(self, state: ObjectState) -> None:
         """Copy an :class:`ObjectState` into the object fields."""
@@ -345,8 +343,8 @@ class PlannerOutput:
 class Planner:
     """Virtual-object coordination of ``n_arms`` end-effectors towards a moving object.
 
-    Construction builds the matrices, certifies Theorem 1 (Eq. 7) and checks that the implicit
-    step is contractive at every LPV vertex; it raises :class:`UnstableSystemError` naming the
+    Construction builds the matrices and certifies Theorem 1 (Eq. 7) for both channels, which also
+    makes every implicit step contractive; it raises :class:`UnstableSystemError` naming the
     failing matrix otherwise.
     """
 
@@ -368,15 +366,9 @@ class Planner:
         self._centroid_tuple = tuple(centroid.tolist())
         self._has_centroid_offset = bool(np.abs(centroid).max() > 1e-12)
         self._vo = VirtualObject(
-            dyn, A_rot, A_R, A_R_rot, config.p_reach_in_object - centroid, config.q_reach_in_object
+            dyn, A_rot, A_R, A_R_rot, config.p_reach_in_object - centroid, config.q_reach_in_object,
+            config.deviation_gain,
         )
-        for k, M in enumerate(self._vo.vertex_matrices()):
-            worst = float(np.linalg.eigvals(M).real.max())
-            if worst >= 0.0:
-                raise UnstableSystemError(
-                    f"(A_k[{k}] + sum_j A_R[j]) / (K_R + 1)",
-                    f"eigenvalue real part {worst:.4g} >= 0: the implicit step would not contract",
-                )
         self._coord = Coordination(config.coordination)
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._input = PlannerInput(n)
@@ -385,11 +377,7 @@ class Planner:
         self.output.vo_position = self._vo.x[0:3]
         self.output.vo_velocity = self._vo.x[6:9]
         self.output.vo_angular_velocity = self._vo.x[9:12]
-        self._arms = np.zeros((n, _ARM_SIZE))
         self._limited = config.max_linear_speed is not None or config.max_angular_speed is not None
-        self._prev_v = np.zeros((n, 6))
-        self._acc_est = np.zeros((n, 6))
-        self._have_prev = False
         self._time = 0.0
         self._ready = False
 
@@ -438,8 +426,6 @@ class Planner:
         self._vo.reset(p_vo, q_vo, np.zeros(3), np.zeros(3))
         self._frame.reset(self._frame_origin(p_int, q_int), q_int)
         self._coord.reset()
-        self._have_prev = False
-        self._acc_est[:] = 0.0
         self._time = object_state.time
         self._input.set_object(object_state)
         self._ready = True
@@ -504,7 +490,6 @@ class Planner:
         inp.arm_angular_velocity[:] = (
             0.0 if arm_angular_velocity is None else as_array("arm_angular_velocity", arm_angular_velocity, (n, 3), finite=False)
         )
-        inp.arm_acceleration_measured = False
         return self.update(inp, dt)
 
     def update(self, inp: PlannerInput, dt: float) -> PlannerOutput:
@@ -527,18 +512,16 @@ class Planner:
                 raise InvalidInputError("inp", "overflow", "magnitudes below 1e300")
             raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
         arms = inp._arms
-        # Unit, conjugated arm quaternions as plain floats; a zero quaternion is refused.
-        q_arm_conj: list[float] = []
-        for j, (a, b, c, d) in enumerate(arms[:, 18:22].tolist()):
+        if arms[:, 3:6].any():
+            arms[:, 3:6] = 0.0  # the chart slot is internal; keep it zero whatever was written
+        # Unit arm quaternions as plain floats; a zero quaternion is refused.
+        q_arm: list[float] = []
+        for j, (a, b, c, d) in enumerate(arms[:, 12:16].tolist()):
             n2 = a * a + b * b + c * c + d * d
             if n2 < 1e-18:
                 raise InvalidInputError(f"arm_orientation[{j}]", np.array((a, b, c, d)), "a non-zero quaternion (w, x, y, z)")
             s = 1.0 / math.sqrt(n2)
-            q_arm_conj += (a * s, -b * s, -c * s, -d * s)
-        measured = inp.arm_acceleration_measured
-        if not measured and self.config.acceleration_filter_tau > 0.0:
-            arms = self._filtered_arms(arms, dt)
-            measured = True
+            q_arm += (a * s, b * s, c * s, d * s)
 
         frame = self._frame
         moved = frame.advance(dt)
@@ -598,18 +581,20 @@ class Planner:
         ]
 
         out = self.output
-        self._vo.step(dt, target, q_target, arms, q_arm_conj, measured, out._cmd_flat, out._q_flat, out._virt_flat, out._vq_flat)
+        self._vo.step(dt, target, q_target, arms, q_arm, out._cmd_flat, out._q_flat, out._virt_flat, out._vq_flat)
         coord.advance(dist, dt)
         self._time += dt
 
         status = PlannerStatus.OK
         if self._limited:
             status = self._limit(out, arms, dt)
-        out._v_meas = self._vo.measured_rates
+            if status is PlannerStatus.LIMITED:
+                self._vo.remember(out._cmd_flat, out._q_flat)
+        out._v_meas = arms[:, 6:12].copy()
         out._dt = dt
         # The accelerations are finite whenever the velocities are (dt > 0): two sums suffice.
         if not math.isfinite(float(out._buf.sum())):
-            status = self._hold(out, arms, np.array(q_arm_conj).reshape(-1, 4) * _CONJ)
+            status = self._hold(out, arms, np.array(q_arm).reshape(-1, 4))
         out.status = status
         out.time = self._time
         out.gamma = coord.gamma
@@ -620,21 +605,6 @@ class Planner:
             out.intercept_position[:] = frame.origin
             out.intercept_orientation[:] = frame.orientation
         return out
-
-    def _filtered_arms(self, arms: Array, dt: float) -> Array:
-        """Copy of ``arms`` with accelerations from low-passed differences of the velocities."""
-        own = self._arms
-        own[:] = arms
-        v_meas = arms[:, 6:12]
-        if not self._have_prev:
-            self._prev_v[:] = v_meas
-            self._have_prev = True
-        raw = (v_meas - self._prev_v) / dt
-        tau = self.config.acceleration_filter_tau
-        self._acc_est += (raw - self._acc_est) * (dt / (dt + tau))
-        own[:, 12:18] = self._acc_est
-        self._prev_v[:] = v_meas
-        return own
 
     def _limit(self, out: PlannerOutput, arms: Array, dt: float) -> PlannerStatus:
         """Scale commanded speeds down to the configured bounds, keeping poses consistent."""
@@ -656,7 +626,7 @@ class Planner:
             if attr == "velocity_next":
                 out.position_next[over] = arms[over, 0:3] + dt * vel[over]
             else:
-                q_now = arms[over, 18:22] / np.linalg.norm(arms[over, 18:22], axis=1, keepdims=True)
+                q_now = arms[over, 12:16] / np.linalg.norm(arms[over, 12:16], axis=1, keepdims=True)
                 out.orientation_next[over] = quat_multiply(quat_exp(dt * vel[over]), q_now)
         return status
 

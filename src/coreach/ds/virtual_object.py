@@ -5,35 +5,53 @@ State layout. Every body carries a 12-vector ``[p, r, v, w]``: position [m], rot
 matrices on ``[p; v]``; orientation uses 6x6 matrices of the same form on ``[r; w]``. Both are
 embedded in one 12x12 matrix, so one matrix product serves both channels of every arm.
 
-Orientation errors use the chart ``r = 2 sgn(w) vec(q_err)`` of the error quaternion (its vector
-part, on the short arc): equal to the rotation vector to first order, bijective on the
-hemisphere ``w > 0`` with inverse ``q = (sqrt(1 - |r/2|^2), r/2)``. The error therefore obeys the
-same linear DS as the position error, and the classical quaternion-feedback argument gives
-convergence from any orientation but the antipodal one.
+Orientation errors use ``r = 2 sgn(w) vec(q_err)``, twice the vector part of the error quaternion
+on the short arc (equal to the rotation vector to first order; the error of classical
+quaternion-feedback control, which converges from any orientation but the antipodal one).
+Orientations are advanced by integrating angular velocities exactly (``q+ = exp(w dt) q``), so a
+commanded orientation always agrees with the commanded angular velocity.
 
-Eq. (1), for the VO error ``E_V = x_V - x_Og`` and arm errors ``e_j = x_V_j - x_R_j``::
+Eq. (1)-(3). With ``E_V = x_V - x_Og`` and ``e_j = x_V_j - x_R_j``::
 
-    x_V_dot = (x_Og_dot + A(theta) E_V + sum_j (x_R_j_dot + A_R_j e_j)) / (K_R + 1)   (1, 2)
-    x_R_j_dot(desired) = x_V_j_dot - A_R_j e_j                                          (3)
+    x_V_dot = (x_Og_dot + A(theta) E_V + sum_j U_j) / (K_R + 1)            (1)
+    U_j = x_R_j_dot + A_R_j e_j                 (MEASURED arm rate)        (2)
+    x_R_j_dot(desired) = x_V_j_dot - A_R_j e_j                             (3)
 
-``x_R_j_dot`` is the MEASURED arm rate: when an arm is pushed off its command, ``e_j`` and
-``x_R_j_dot`` move the VO, and through it every other arm. Eq. (1) is covariant under
-translations of the frame, so it is evaluated with world coordinates: the intercept frame enters
-only through the attractor ``x_Og`` that the planner builds, and re-planning never re-expresses
-the VO state.
+(1)-(2) contain an algebraic loop: an arm that follows (3) has ``x_R_j_dot`` made of
+``x_V_dot`` itself. Writing the measured rate as the desired one plus the arm's measured
+deviation, ``x_R_j_dot = x_R_j_dot(desired) + D_j``, gives ``U_j = x_V_j_dot + D_j`` and, with
+the reaching points centred on the VO origin (so the offsets' rates sum to zero), exactly::
+
+    x_V_dot = x_Og_dot + A(theta) E_V + c sum_j D_j                         (1')
+
+with ``c = 1`` in continuous time. In discrete time the resolution matters: evaluating (2) with
+the rate measured one tick earlier puts a delay in the loop that slows the VO and makes it
+overshoot more as K_R grows (we measured the VO error 0.7 s into a 1 m reach grow from 1.5 cm
+with one arm to 17 cm with four, against 0.8 cm for the undelayed DS); (1') has no delay, so a
+VO with tracking arms follows its own DS whatever K_R. ``D_j`` is measured as the arm's state
+minus the state it was commanded to reach at this tick, over ``dt``. A deviation measured at one
+tick is only known after the VO has moved, so it is fed back with the gain ``c``: the paper's
+normalisation ``1 / (K_R + 1)`` by default, and at most ``1 / K_R``, the largest gain for which
+arms that are all blocked at once (``D_j = -x_R_j_dot(desired)``) still give a monotone,
+non-oscillating VO. A pushed arm has ``D_j`` equal to the push: the VO moves with it, and through
+Eq. (3) every other arm, with no master arm (the paper's first experiment); a blocked arm slows
+the VO for all.
 
 Orientation and gamma: the VO orientation is attracted to ``slerp(q_I, q_O, gamma)``, from the
 predicted object orientation at the intercept ``q_I`` (gamma = 0) to the real object orientation
 ``q_O`` (gamma = 1), as the position is attracted to ``gamma xi_O``.
 
-Integrator: linearly implicit (Rosenbrock-Euler). With the measured arm terms held over the
-tick, Eq. (1) is affine in the VO state with matrix ``M = (A(theta) + sum_j A_R_j) / (K_R + 1)``;
-the step ``x+ = x + dt (I - dt M)^-1 (f + dt df/dt)`` has amplification ``(I - dt M)^-1``, whose
-eigenvalues ``1 / (1 - dt lambda)`` lie inside the unit circle for every ``dt > 0`` when ``M`` is
-Hurwitz (checked at construction for every vertex). The ``df/dt`` term (the attractor and the
-arms moving during the tick) removes the lag a plain implicit step has on a moving target. Eq.
-(3) is advanced on the error, ``e+ = (I - dt A_R_j)^-1 e``, stable for every ``dt`` when
-``A_R_j`` is Hurwitz (Eq. 7). No step size makes either diverge.
+Frames: Eq. (1) is covariant under translations of the frame, so it is evaluated in world
+coordinates; the intercept frame enters only through the attractor ``x_Og`` (built by the
+planner), and re-planning never re-expresses the VO state.
+
+Integrator: linearly implicit (Rosenbrock-Euler) on (1'),
+``x+ = x + dt (I - dt A)^-1 (f + dt df/dt)``, with ``df/dt = -A x_Og_dot`` (the attractor moving
+during the tick, which removes the lag of a plain implicit step). Its amplification
+``(I - dt A)^-1`` has eigenvalues ``1 / (1 - dt lambda)`` inside the unit circle for every
+``dt > 0`` when ``A`` is Hurwitz, which Eq. (7) guarantees for every vertex ``A_k``. Eq. (3) is
+advanced on the error, ``e+ = (I - dt A_R_j)^-1 e``, stable for every ``dt`` under the same
+certificate. No step size makes either diverge; large steps only add numerical damping.
 """
 
 from __future__ import annotations
@@ -45,21 +63,14 @@ from numpy.typing import NDArray
 
 from coreach.ds.lpv import LPVSystem
 
-__all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT"]
+__all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT", "ARM_ROW"]
 
 Array = NDArray[np.float64]
 
-#: Columns of one arm row in the measured-state buffer (22 values): the 12-state
-#: ``[p, (unused), v, w]`` followed by the rates ``a, alpha`` and the orientation ``q``.
-ARM_LAYOUT = {
-    "p": slice(0, 3),
-    "v": slice(6, 9),
-    "w": slice(9, 12),
-    "a": slice(12, 15),
-    "alpha": slice(15, 18),
-    "q": slice(18, 22),
-}
-ARM_ROW = 22
+#: Columns of one arm row in the measured-state buffer: the 12-state ``[p, (chart slot), v, w]``
+#: followed by the orientation ``q`` (16 values).
+ARM_LAYOUT = {"p": slice(0, 3), "v": slice(6, 9), "w": slice(9, 12), "q": slice(12, 16)}
+ARM_ROW = 16
 
 # Index and sign tables: left_matrix(a) @ b == a * b and right_matrix(b) @ a == a * b.
 _L_IDX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
@@ -153,6 +164,7 @@ def _offset_matrix(r: Array) -> Array:
             K[j, k, 3 * k : 3 * k + 3] = r[j]  # p: R r
             K[j, 6 + k, 9 + 3 * k : 9 + 3 * k + 3] = r[j]  # v: [w]x R r
         K[j, :, 18:30] = np.eye(12)
+        K[j, 3:6, 21:24] = 0.0  # the rotation slot of a 12-state holds a chart, never a sum
     return K.reshape(12 * n, 30)
 
 
@@ -165,26 +177,23 @@ def _block_diag_stack(blocks: Array) -> Array:
 
 
 class VirtualObject:
-    """Integrates Eq. (1)-(3) for ``n_arms`` arms; inputs are trusted (the planner validates).
+    """Integrates Eq. (1')-(3) for ``n_arms`` arms; inputs are trusted (the planner validates).
 
     The hot path is shaped for numpy's call overhead: with 12-vectors the cost is the number of
-    numpy calls, not the arithmetic. The linear part of Eq. (1) with its implicit step is one
-    precomputed matrix applied to the stacked vector ``z = [E_V, x_Og_dot, arm rates..., e_j...]``;
-    the virtual reaching points of every arm are one product with a precomputed offset matrix;
-    products with the fixed reaching-point orientations are block-diagonal products; the few
-    per-arm scalar operations (quaternion charts) are plain Python floats.
-
-    When the arm accelerations are not measured, the arm-rate block of ``z`` holds the current
-    and previous measured velocities, and the finite difference ``(v - v_prev) / dt`` is folded
-    into the step matrix, which costs nothing at run time.
+    numpy calls, not the arithmetic. The implicit step of Eq. (1') is one precomputed matrix
+    applied to ``z = [E_V, x_Og_dot, sum_j (x_R_j - x_R_j(commanded))]``; the virtual reaching
+    points of every arm are one product with a precomputed offset matrix; the per-arm quaternion
+    algebra is plain Python floats.
 
     Args:
         dynamics: LPV system of the VO translation, 6x6 vertices on ``[xi; xi_dot]`` (Eq. 1).
         rotation: 6x6 matrix of the VO orientation channel on ``[r; w]``.
         A_R: Arm translation matrices (n_arms, 6, 6) (Eq. 2-3).
         A_R_rot: Arm orientation matrices (n_arms, 6, 6).
-        r_in_object: Reaching points relative to the VO origin, object frame (n_arms, 3) [m].
+        r_in_object: Reaching points relative to the VO origin, object frame (n_arms, 3) [m];
+            they must sum to zero (the VO origin is their centroid).
         q_in_object: Reaching-point orientations in the object frame (n_arms, 4).
+        deviation_gain: ``c`` of Eq. (1'), in (0, 1 / n_arms].
     """
 
     def __init__(
@@ -195,48 +204,37 @@ class VirtualObject:
         A_R_rot: Array,
         r_in_object: Array,
         q_in_object: Array,
+        deviation_gain: float,
     ) -> None:
         self.dynamics = dynamics
+        self.deviation_gain = float(deviation_gain)
         self.n_arms = n = int(A_R.shape[0])
         self._A_rot = np.asarray(rotation, dtype=np.float64)
         self._A_R = embed(A_R, A_R_rot)  # (n, 12, 12)
-        self._sum_A_R = self._A_R.sum(axis=0)
         self._r = np.ascontiguousarray(r_in_object, dtype=np.float64)
         q_in_object = np.asarray(q_in_object, dtype=np.float64)
         self._K = _offset_matrix(self._r)
-        self._right_q = right_matrix(q_in_object)  # q_V * q_j = R(q_j) q_V
-        self._right_q_stack = self._right_q.reshape(4 * n, 4)
-        self._right_q_bd = _block_diag_stack(self._right_q)
-        self._left_q_bd = _block_diag_stack(left_matrix(q_in_object))
-        self._inv_count = 1.0 / (n + 1)
+        self._right_q_stack = right_matrix(q_in_object).reshape(4 * n, 4)  # q_V * q_j = R(q_j) q_V
         self._single = dynamics.n_components == 1
         self._cache_dt = -1.0
         self._eye12 = np.eye(12)
-        self._SW_meas = np.zeros((12, 24 + 24 * n))
-        self._SW_fd = np.zeros((12, 24 + 24 * n))
+        self._SW = np.zeros((12, 36))
         self._G_bd = np.eye(12 * n)
-        # z = [E_V (12), x_Og_dot (12), arm rates (12 n), e_j (12 n)]; e is a view into z.
-        self._z = np.zeros(24 + 24 * n)
-        self._zarm = self._z[24 : 24 + 12 * n].reshape(n, 12)
-        self._e_flat = self._z[24 + 12 * n :]
+        self._z = np.zeros(36)
+        self._e_flat = np.zeros(12 * n)
         self._e = self._e_flat.reshape(n, 12)
-        #: Measured [v, w] of the arms at the current tick (a view into z, read-only use).
-        self.measured_rates = self._zarm[:, 0:6]
-        self._bx = np.zeros(30)
-        self._xv_flat = np.zeros(12 * n)
-        self._xv = self._xv_flat.reshape(n, 12)
-        self._qv_list: list[list[float]] = []
         self._en_flat = np.zeros(12 * n)
-        self._en = self._en_flat.reshape(n, 12)
-        self._qv_flat = np.zeros(4 * n)
-        self._have_prev = False
-        self._qv_list = self._right_q[:, :, 0].tolist()
+        self._bx = np.zeros(30)
+        self._cmd_sum = np.zeros(12)
+        self._q_cmd: list[float] = []
+        self._qv_list: list[list[float]] = []
+        self._fresh = True
         self.x = np.zeros(12)  # VO state in the world: [p, (0), v, w]
         self.q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
     def vertex_matrices(self) -> Array:
-        """Closed-loop matrices ``M_k`` of the implicit step, one per vertex (K, 12, 12)."""
-        return (embed(self.dynamics.A, self._A_rot) + self._sum_A_R) * self._inv_count
+        """Matrices ``A_k`` of the implicit step on the 12-state, one per vertex (K, 12, 12)."""
+        return embed(self.dynamics.A, self._A_rot)
 
     def reset(self, p_in_world: Array, q_in_world: Array, v_in_world: Array, w_in_world: Array) -> None:
         """Place the VO (its origin: the reaching-point centroid) with the given rates."""
@@ -246,36 +244,29 @@ class VirtualObject:
         self.x[9:12] = w_in_world
         q = np.asarray(q_in_world, dtype=np.float64)
         self.q = tuple(float(c) for c in q / np.linalg.norm(q))  # type: ignore[assignment]
-        self._have_prev = False
         self._qv_list = (self._right_q_stack @ np.array(self.q)).reshape(self.n_arms, 4).tolist()
+        self._fresh = True
 
-    def _step_matrices(self, A_V: Array, dt: float) -> tuple[Array, Array]:
-        """``dt S W`` for measured and for differentiated arm accelerations.
+    def remember(self, cmd: Array, q_cmd: Array) -> None:
+        """Record the commands actually sent (after any limiting), to measure the deviations."""
+        self._cmd_sum = cmd.reshape(self.n_arms, 12).sum(axis=0)
+        self._q_cmd = q_cmd.reshape(-1).tolist()
 
-        ``S = (I - dt M)^-1 / (K_R + 1)`` and ``f + dt df/dt = A_V E_V + (I - dt A_V) x_Og_dot +
-        sum_j [(I - dt A_R_j) x_R_j_dot + A_R_j e_j]``, linear in ``z``. With differentiated
-        accelerations the arm block of ``z`` is ``[v, w, v_prev, w_prev]`` and the columns of
-        ``(I - dt A_R_j)`` acting on ``[a, alpha]`` are spread over both velocity pairs.
-        """
+    def _step_matrix(self, A_V: Array, dt: float) -> Array:
+        """``dt S [A_V, I - dt A_V, c I / dt]`` with ``S = (I - dt A_V)^-1``: the step of Eq. (1')."""
         eye = self._eye12
-        S = np.linalg.inv(eye - dt * (A_V + self._sum_A_R) * self._inv_count) * (self._inv_count * dt)
-        # x_R_dot = [v, w, a, alpha]: columns 0:6 act on velocities, 6:12 on accelerations.
-        C = [eye - dt * A for A in self._A_R]
-        fd = []
-        for Cj in C:
-            Fj = np.zeros((12, 12))
-            Fj[:, 0:6] = Cj[:, 0:6] + Cj[:, 6:12] / dt
-            Fj[:, 6:12] = -Cj[:, 6:12] / dt
-            fd.append(Fj)
-        head = [A_V, eye - dt * A_V]
-        tail = list(self._A_R)
-        return S @ np.hstack(head + C + tail), S @ np.hstack(head + fd + tail)
+        S = np.linalg.inv(eye - dt * A_V) * dt
+        return S @ np.hstack((A_V, eye - dt * A_V, (self.deviation_gain / dt) * eye))
 
     def _refresh(self, dt: float) -> None:
         self._cache_dt = dt
-        self._G_bd = _block_diag_stack(np.linalg.inv(self._eye12 - dt * self._A_R))
+        blocks = np.linalg.inv(self._eye12 - dt * self._A_R)
+        G = np.zeros((12 * self.n_arms, 12 * self.n_arms))
+        for j, Gj in enumerate(blocks):
+            G[12 * j : 12 * j + 12, 12 * j : 12 * j + 12] = Gj
+        self._G_bd = G
         if self._single:
-            self._SW_meas, self._SW_fd = self._step_matrices(embed(self.dynamics.A[0], self._A_rot), dt)
+            self._SW = self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt)
 
     def virtual_points(self) -> tuple[Array, Array]:
         """World positions (n, 3) and orientations (n, 4) of the virtual reaching points."""
@@ -290,8 +281,7 @@ class VirtualObject:
         target_and_rate: list[float],
         q_target: tuple[float, float, float, float],
         arms: Array,
-        q_arm_conj: list[float],
-        accelerations_measured: bool,
+        q_arm: list[float],
         out: Array,
         out_q: Array,
         out_virtual: Array,
@@ -304,11 +294,9 @@ class VirtualObject:
             target_and_rate: Attractor ``x_Og`` in the world ``[p, 0, v, w]`` followed by its
                 derivative ``[v, w, a, alpha]`` (24 floats).
             q_target: Attractor orientation.
-            arms: Measured arm rows (n, 22) in :data:`ARM_LAYOUT`.
-            q_arm_conj: Conjugated unit arm orientations, flattened (4 n floats).
-            accelerations_measured: Use the acceleration columns of ``arms``; otherwise
-                differentiate the measured velocities.
-            out: (12 n,) receives the commanded next arm states ``[p, -r, v, w]``.
+            arms: Measured arm rows (n, 16) in :data:`ARM_LAYOUT` (chart slot zero).
+            q_arm: Unit arm orientations, flattened (4 n floats).
+            out: (12 n,) receives the commanded next arm states ``[p, (chart), v, w]``.
             out_q: (4 n,) receives the commanded next orientations.
             out_virtual: (12 n,) receives the next virtual reaching-point states.
             out_virtual_q: (4 n,) receives their orientations.
@@ -322,28 +310,45 @@ class VirtualObject:
         e = self._e
         bx = self._bx
         xl = x.tolist()
+        arm_x = arms[:, 0:12]
+        if self._fresh:
+            # No command yet: the arms are where they were meant to be.
+            self._cmd_sum = arm_x.sum(axis=0)
+            self._q_cmd = list(q_arm)
+            self._fresh = False
 
         # Arm errors e_j = x_V_j - x_R_j (Eq. 2-3), both channels, all arms at once.
         bx[:] = _frame_values(qv, (xl[9], xl[10], xl[11])) + xl
-        np.dot(self._K, bx, out=self._xv_flat)
-        np.subtract(self._xv, arms[:, 0:12], out=e)
-        # q_V_j * conj(q_R_j), the rotation from each arm to its virtual point, in the chart.
+        np.dot(self._K, bx, out=self._e_flat)
+        e -= arm_x
+        # Per arm: chart of q_V_j * conj(q_R) (error) and of q_R * conj(q_cmd) (deviation);
         # q_V_j = q_V * q_j is the virtual orientation left by the previous step.
-        chart: list[float] = []
+        chart: list[tuple[float, float, float]] = []
+        dev_x = dev_y = dev_z = 0.0
+        q_cmd = self._q_cmd
         for j, (vw, vx, vy, vz) in enumerate(self._qv_list):
-            aw, ax, ay, az = q_arm_conj[4 * j : 4 * j + 4]
-            w = vw * aw - vx * ax - vy * ay - vz * az
+            k = 4 * j
+            rw, rx, ry, rz = q_arm[k], q_arm[k + 1], q_arm[k + 2], q_arm[k + 3]
+            # q_V_j * conj(q_R)
+            w = vw * rw + vx * rx + vy * ry + vz * rz
             s = 2.0 if w >= 0.0 else -2.0
             chart.append(
                 (
-                    s * (vw * ax + vx * aw + vy * az - vz * ay),
-                    s * (vw * ay - vx * az + vy * aw + vz * ax),
-                    s * (vw * az + vx * ay - vy * ax + vz * aw),
+                    s * (-vw * rx + vx * rw - vy * rz + vz * ry),
+                    s * (-vw * ry + vx * rz + vy * rw - vz * rx),
+                    s * (-vw * rz - vx * ry + vy * rx + vz * rw),
                 )
             )
+            # q_R * conj(q_cmd)
+            cw, cx, cy, cz = q_cmd[k], q_cmd[k + 1], q_cmd[k + 2], q_cmd[k + 3]
+            w = rw * cw + rx * cx + ry * cy + rz * cz
+            s = 2.0 if w >= 0.0 else -2.0
+            dev_x += s * (-rw * cx + rx * cw - ry * cz + rz * cy)
+            dev_y += s * (-rw * cy + rx * cz + ry * cw - rz * cx)
+            dev_z += s * (-rw * cz - rx * cy + ry * cx + rz * cw)
         e[:, 3:6] = chart
 
-        # z = [E_V, x_Og_dot, arm rates, e]; E_V = x_V - x_Og with the orientation in the chart.
+        # z = [E_V, x_Og_dot, sum_j (x_R_j - x_R_j(commanded))], E_V in the orientation chart.
         ew, ex, ey, ez = _qmul(qv, (q_target[0], -q_target[1], -q_target[2], -q_target[3]))
         s = 2.0 if ew >= 0.0 else -2.0
         t = target_and_rate
@@ -351,26 +356,18 @@ class VirtualObject:
             xl[0] - t[0], xl[1] - t[1], xl[2] - t[2], s * ex, s * ey, s * ez,
             xl[6] - t[6], xl[7] - t[7], xl[8] - t[8], xl[9] - t[9], xl[10] - t[10], xl[11] - t[11],
         ] + t[12:24]
-        zarm = self._zarm
-        if accelerations_measured:
-            zarm[:] = arms[:, 6:18]
-        else:
-            if self._have_prev:
-                zarm[:, 6:12] = zarm[:, 0:6]
-                zarm[:, 0:6] = arms[:, 6:12]
-            else:
-                zarm[:, 0:6] = arms[:, 6:12]
-                zarm[:, 6:12] = zarm[:, 0:6]
-                self._have_prev = True
+        dev = z[24:36]
+        np.subtract(arm_x.sum(axis=0), self._cmd_sum, out=dev)
+        dev[3:6] = (dev_x, dev_y, dev_z)
         if self._single:
-            SW = self._SW_meas if accelerations_measured else self._SW_fd
+            SW = self._SW
         else:
-            pair = self._step_matrices(embed(self.dynamics.matrix(z[_TRANS]), self._A_rot), dt)
-            SW = pair[0] if accelerations_measured else pair[1]
-        dx = SW @ z  # dt * x_V_dot
+            SW = self._step_matrix(embed(self.dynamics.matrix(z[_TRANS]), self._A_rot), dt)
+        dx = SW @ z  # dt * x_V_dot, Eq. (1') with the linearly implicit step
 
         rx, ry, rz = dx[3:6].tolist()
         x += dx
+        x[3:6] = 0.0
         qn = _qmul(_qexp(rx, ry, rz), qv)
         inv = 1.0 / math.sqrt(qn[0] ** 2 + qn[1] ** 2 + qn[2] ** 2 + qn[3] ** 2)
         qn = (qn[0] * inv, qn[1] * inv, qn[2] * inv, qn[3] * inv)
@@ -384,12 +381,11 @@ class VirtualObject:
         np.subtract(out_virtual, self._en_flat, out=out)
         np.dot(self._right_q_stack, np.array(qn), out=out_virtual_q)
         self._qv_list = out_virtual_q.reshape(n, 4).tolist()
-        # Inverse chart delta = (sqrt(1 - |h|^2), h), h = -e_r+/2; command = (delta * q_V) * q_j.
-        rot = []
-        for hx, hy, hz in out.reshape(n, 12)[:, 3:6].tolist():
-            hx *= 0.5
-            hy *= 0.5
-            hz *= 0.5
-            hw = 1.0 - hx * hx - hy * hy - hz * hz
-            rot += _qmul((math.sqrt(hw) if hw > 0.0 else 0.0, hx, hy, hz), qn)
-        np.dot(self._right_q_bd, np.array(rot), out=out_q)
+        # Orientation command: the arm turns at its commanded angular velocity over the tick.
+        rot: list[float] = []
+        for j, (cx, cy, cz) in enumerate(out.reshape(n, 12)[:, 9:12].tolist()):
+            k = 4 * j
+            rot += _qmul(_qexp(cx * dt, cy * dt, cz * dt), (q_arm[k], q_arm[k + 1], q_arm[k + 2], q_arm[k + 3]))
+        out_q[:] = rot
+        self._q_cmd = rot
+        self._cmd_sum = out.reshape(n, 12).sum(axis=0)
