@@ -235,6 +235,9 @@ class MultiArmIK:
             q0 = np.zeros(model.nq)
             q0[self._qadr] = self.q_posture
             self.posture_task.set_target(q0)
+        for task in self.frame_tasks:
+            task.set_target(mink.SE3.identity())
+        self._targets = [task.transform_target_to_world.wxyz_xyz for task in self.frame_tasks]
         self._posture_w2 = (self.config.posture_cost * self.posture_task.gain) ** 2 if self.posture_task else 0.0
         self._posture_q = np.zeros(model.nq)
         self._posture_q[self._qadr] = self.q_posture
@@ -263,11 +266,16 @@ class MultiArmIK:
         self._nv = model.nv
         self._q_lo = np.array(self.configuration_limit.lower)
         self._q_hi = np.array(self.configuration_limit.upper)
+        self._gain = self.configuration_limit.gain
+        self._gain_q_lo = self._gain * np.array(self.configuration_limit.lower)
+        self._gain_q_hi = self._gain * np.array(self.configuration_limit.upper)
         self._q_min_true = np.array(model.jnt_range[:, 0])
         self._q_max_true = np.array(model.jnt_range[:, 1])
         self._v_max = np.zeros(model.nv)
         self._v_max[self.velocity_limit.indices] = self.velocity_limit.limit
         self._no_rows = np.zeros((0, model.nv))
+        self._W = np.zeros((6 * self.n_arms, model.nv))
+        self._e = np.zeros(6 * self.n_arms)
         self._no_pairs = np.zeros(0, dtype=np.int64)
         self._active_pairs = self._no_pairs
         self._fromto = np.zeros(6)
@@ -342,8 +350,8 @@ class MultiArmIK:
     def _errors(self, p_target: Array, q_target: Array) -> tuple[Array, Array]:
         """Position [m] and orientation [rad] errors of the ee sites at the current q."""
         data = self.configuration.data
-        ids = self._site_ids
-        pos_err = np.sqrt(np.sum((data.site_xpos[ids] - p_target) ** 2, axis=1))
+        d = data.site_xpos[self._site_ids] - p_target
+        pos_err = np.sqrt(np.einsum("ij,ij->i", d, d))
         # The ee site has the orientation of its hand body, whose quaternion MuJoCo keeps.
         dots = np.abs(np.einsum("ij,ij->i", data.xquat[self._hand_ids], q_target))
         return pos_err, 2.0 * np.arccos(np.minimum(dots, 1.0))
@@ -359,17 +367,16 @@ class MultiArmIK:
         calling it directly skips qpsolvers' conversion layer (about a third of the time).
         """
         conf = self.configuration
-        rows_W = []
-        rows_e = []
+        W = self._W
+        e = self._e
         mu = self.config.lm_damping
-        for task in self.frame_tasks:
-            W, e, mu_task = task.compute_qp_residual(conf)
-            rows_W.append(W)
-            rows_e.append(e)
-            mu += mu_task
-        W = np.vstack(rows_W)
+        for j, task in enumerate(self.frame_tasks):
+            W_j, e_j, mu_j = task.compute_qp_residual(conf)
+            W[6 * j : 6 * j + 6] = W_j
+            e[6 * j : 6 * j + 6] = e_j
+            mu += mu_j
         H = W.T @ W
-        c = -(np.concatenate(rows_e) @ W)
+        c = -(e @ W)
         q = conf.data.qpos
         if self.posture_task is not None:
             # The posture residual is cost (q - q_posture) with an identity Jacobian: add it in
@@ -415,33 +422,33 @@ class MultiArmIK:
         allows), the step is the point of the true range nearest to it: joint ranges always
         hold, then speeds, then accelerations.
         """
-        gain = self.configuration_limit.gain
-        lb = gain * (self._q_lo - q)
-        ub = gain * (self._q_hi - q)
+        lb = self._gain_q_lo - self._gain * q
+        ub = self._gain_q_hi - self._gain * q
         if dt is None:
             return lb, ub
         step = self._v_max * dt
-        s_lo = -step
-        s_hi = step.copy()
-        if qd_prev is not None:
+        if qd_prev is None:
+            s_lo = -step
+            s_hi = step
+        else:
             centre = qd_prev * dt
-            reach = self._a_max * dt * dt
-            s_lo = np.maximum(s_lo, centre - reach)
-            s_hi = np.minimum(s_hi, centre + reach)
-        lo1 = np.maximum(lb, s_lo)
-        hi1 = np.minimum(ub, s_hi)
-        bad = lo1 > hi1
-        if not np.any(bad):
-            return lo1, hi1
+            reach = self._a_max * (dt * dt)
+            s_lo = np.maximum(centre - reach, -step)
+            s_hi = np.minimum(centre + reach, step)
+        np.maximum(lb, s_lo, out=lb)
+        np.minimum(ub, s_hi, out=ub)
+        bad = lb > ub
+        if not bad.any():
+            return lb, ub
         h_lo = self._q_min_true - q
         h_hi = self._q_max_true - q
         lo2 = np.maximum(h_lo, s_lo)
         hi2 = np.minimum(h_hi, s_hi)
         ok2 = lo2 <= hi2
         nearest = np.where(s_hi < h_lo, h_lo, h_hi)
-        lo1[bad] = np.where(ok2, lo2, nearest)[bad]
-        hi1[bad] = np.where(ok2, hi2, nearest)[bad]
-        return lo1, hi1
+        lb[bad] = np.where(ok2, lo2, nearest)[bad]
+        ub[bad] = np.where(ok2, hi2, nearest)[bad]
+        return lb, ub
 
     def _collision_rows(self) -> tuple[Array, Array]:
         """Rows ``G dq <= h`` of the collision limit, one per geom pair within the detection
@@ -506,7 +513,10 @@ class MultiArmIK:
             centre = self.configuration.data.geom_xpos[table].copy()  # static body
             self._table_lo = centre - half
             self._table_hi = centre + half
-        self._bp_margin = limit.collision_detection_distance
+        margin = limit.collision_detection_distance
+        self._bp_bound2 = (self._bp_rsum + margin) ** 2
+        self._bp_reach = self._bp_rother + margin
+        self._bp_zmax = (self._table_hi[2] if table >= 0 else 0.0) + self._bp_reach
 
     def _broadphase(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the geom pairs that may be within the detection distance.
@@ -516,16 +526,19 @@ class MultiArmIK:
         table's large bounding sphere would let every arm geom through at every tick.
         """
         xpos = data.geom_xpos
-        margin = self._bp_margin
         diff = xpos[self._bp_g1] - xpos[self._bp_g2]
-        bound = self._bp_rsum + margin
-        near = self._bp_arm[np.einsum("ij,ij->i", diff, diff) <= bound * bound]
+        near = self._bp_arm[np.einsum("ij,ij->i", diff, diff) <= self._bp_bound2]
         if self._bp_table.size == 0:
             return near
-        centre = xpos[self._bp_other]
-        reach = (self._bp_rother + margin)[:, None]
-        overlap = np.all((centre + reach >= self._table_lo) & (centre - reach <= self._table_hi), axis=1)
-        return np.concatenate([near, self._bp_table[overlap]])
+        # Only the top face matters for arms mounted on the table: a geom whose bounding
+        # sphere stays above it (plus the detection distance) cannot be near.
+        low = xpos[self._bp_other, 2] <= self._bp_zmax
+        if not low.any():
+            return near
+        centre = xpos[self._bp_other[low]]
+        reach = self._bp_reach[low, None]
+        inside = np.all((centre + reach >= self._table_lo) & (centre - reach <= self._table_hi), axis=1)
+        return np.concatenate([near, self._bp_table[low][inside]])
 
     def _pair_distances(self, pairs: NDArray[np.int64]) -> Array:
         assert self.collision_limit is not None
@@ -604,8 +617,10 @@ class MultiArmIK:
             logger.warning("IK: non-finite or zero target rejected; holding the arms")
             return self._held(q_now, t0)
         q_t = q_t / norms
-        for task, p, q in zip(self.frame_tasks, p_t, q_t):
-            task.set_target(mink.SE3(np.concatenate([q, p])))
+        # Write the targets into the tasks' own SE3 buffers (set_target would copy twice).
+        for j, target in enumerate(self._targets):
+            target[:4] = q_t[j]
+            target[4:] = p_t[j]
         self._set_q(q_now)
 
         status = IKStatus.OK
