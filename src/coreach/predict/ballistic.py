@@ -335,18 +335,18 @@ def fit_ballistic(
     # Closed form (B2): also the starting point of the drag fit.
     y_free = y - 0.5 * g * (tau**2)[:, None]
     s0, s1, s2 = float(w.sum()), float(w @ tau), float(w @ tau**2)
-    normal = np.array([[s0, s1], [s1, s2]])
-    rhs = np.stack((w @ y_free, (w * tau) @ y_free))  # (2, 3)
-    sol = np.linalg.solve(normal, rhs)
-    p, v = sol[0], sol[1]
+    # The 2x2 normal matrix [[s0, s1], [s1, s2]] inverted in closed form (det > 0 for two or
+    # more distinct times); this runs at every frame.
+    det = s0 * s2 - s1 * s1
+    b0, b1 = w @ y_free, (w * tau) @ y_free
+    p = (s2 * b0 - s1 * b1) / det
+    v = (s0 * b1 - s1 * b0) / det
     if cfg.drag == "none" or (cfg.drag == "known" and k_fixed == 0.0):
         resid = y_free - p - np.outer(tau, v)
         ssr = float(w @ np.sum(resid**2, axis=1))
         sigma2 = _pooled_sigma2(ssr, 3 * n - 6, cfg)
-        c2 = np.linalg.inv(normal) * sigma2
-        cov = np.zeros((6, 6))
-        for a in range(3):
-            cov[a, a], cov[a, 3 + a], cov[3 + a, a], cov[3 + a, 3 + a] = c2[0, 0], c2[0, 1], c2[1, 0], c2[1, 1]
+        eye = np.eye(3)
+        cov = np.block([[eye * (s2 / det), eye * (-s1 / det)], [eye * (-s1 / det), eye * (s0 / det)]]) * sigma2
         return BallisticFit(
             t_ref, p, v, 0.0, g, cov, math.sqrt(sigma2),
             math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), n, cfg.max_step_s,

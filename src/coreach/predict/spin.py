@@ -15,6 +15,7 @@ normal matrix as the drag-free ballistic fit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +58,28 @@ class SpinFit:
         return q
 
 
+def _exp_times(rotvec: Array, q: Array) -> Array:
+    """``normalize(exp(rotvec) * q)`` for a single rotation, in scalar arithmetic.
+
+    Equivalent to ``quat_multiply(quat_exp(rotvec), q)``; the vectorised helpers spend tens of
+    microseconds on array overhead for one quaternion, and this runs at every frame.
+    """
+    rx, ry, rz = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+    scale = 0.5 - angle * angle / 48.0 if angle < 1e-8 else math.sin(0.5 * angle) / angle
+    aw, ax, ay, az = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
+    bw, bx, by, bz = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    out = np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+    return out / np.linalg.norm(out)
+
+
 def fit_spin(
     times: ArrayLike,
     orientations: ArrayLike,
@@ -91,16 +114,15 @@ def fit_spin(
     track = np.vstack((np.zeros(3), np.cumsum(increments, axis=0)))
     tau = t - ref
     s0, s1, s2 = float(w.sum()), float(w @ tau), float(w @ tau**2)
-    normal = np.array([[s0, s1], [s1, s2]])
     det = s0 * s2 - s1 * s1
     if det <= 1e-300:
         return SpinFit(ref, q[-1].copy(), np.zeros(3), np.full(3, np.inf), 0.0)
-    rhs = np.stack((w @ track, (w * tau) @ track))
-    sol = np.linalg.solve(normal, rhs)
-    r_ref, omega = sol[0], sol[1]
+    b0, b1 = w @ track, (w * tau) @ track
+    r_ref = (s2 * b0 - s1 * b1) / det
+    omega = (s0 * b1 - s1 * b0) / det
     resid = track - r_ref - np.outer(tau, omega)
     dof = max(3 * n - 6, 1)
     sigma2 = float(w @ np.sum(resid**2, axis=1)) / dof
     omega_std = np.full(3, np.sqrt(sigma2 * s0 / det))
-    q_ref = quat_normalize(quat_multiply(quat_exp(r_ref), q[0]))
+    q_ref = _exp_times(r_ref, q[0])
     return SpinFit(ref, q_ref, omega, omega_std, float(np.sqrt(np.mean(np.sum(resid**2, axis=1)))))
