@@ -43,11 +43,15 @@ def test_datasheet_figures() -> None:
     np.testing.assert_allclose(
         np.degrees(LBR_IIWA_14_R820.upper), [170, 120, 170, 120, 170, 120, 175]
     )
-    np.testing.assert_allclose(np.degrees(LWR_4_PLUS.lower), [-170, -120, -170, -120, -170, -120, -170])
+    np.testing.assert_allclose(
+        np.degrees(LWR_4_PLUS.lower), [-170, -120, -170, -120, -170, -120, -170]
+    )
     np.testing.assert_allclose(
         np.degrees(LBR_IIWA_14_R820.speed_limits), [85, 85, 100, 75, 130, 135, 135]
     )
-    np.testing.assert_allclose(np.degrees(LWR_4_PLUS.speed_limits), [110, 110, 128, 128, 204, 184, 184])
+    np.testing.assert_allclose(
+        np.degrees(LWR_4_PLUS.speed_limits), [110, 110, 128, 128, 204, 184, 184]
+    )
     assert set(ARM_MODELS) == {"lbr_iiwa_14_r820", "lwr_4_plus"}
     assert arm_model_by_name("lwr_4_plus") is LWR_4_PLUS
 
@@ -108,7 +112,8 @@ def test_fk_and_jacobian_are_vectorised() -> None:
     J = LWR_4_PLUS.jacobian(q)
     assert p.shape == (500, 3) and R.shape == (500, 3, 3) and J.shape == (500, 6, 7)
     np.testing.assert_allclose(LWR_4_PLUS.jacobian(q[17]), J[17], atol=1e-14)
-    np.testing.assert_allclose(np.einsum("nij,nkj->nik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    RRt = np.einsum("nij,nkj->nik", R, R)
+    np.testing.assert_allclose(RRt, np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
     # Distance shoulder -> grasp point never exceeds the stretched reach.
     shoulder = np.array([0.0, 0.0, LWR_4_PLUS.d1])
     assert np.linalg.norm(p - shoulder, axis=1).max() <= LWR_4_PLUS.reach + 1e-12
@@ -126,7 +131,14 @@ def test_limits_helpers() -> None:
 
 def test_invalid_models_are_refused_with_field_names() -> None:
     base = dict(
-        name="x", d1=0.3, d3=0.4, d5=0.4, d7=0.1, q_min=[-1.0] * 7, q_max=[1.0] * 7, qd_max=[1.0] * 7
+        name="x",
+        d1=0.3,
+        d3=0.4,
+        d5=0.4,
+        d7=0.1,
+        q_min=[-1.0] * 7,
+        q_max=[1.0] * 7,
+        qd_max=[1.0] * 7,
     )
     ArmModel(**base)
     with pytest.raises(ConfigurationError, match="d3"):

@@ -68,7 +68,10 @@ def test_toml_with_any_arms_and_yaw(tmp_path: Path) -> None:
     [
         (GOOD.replace('model = "lwr_4_plus"', 'model = "ur5"'), ":7: arm[0].model"),
         (GOOD.replace("yaw_deg = 90", "yaw_deg = 90\ncolour = 3"), ":15: arm[1].colour"),
-        (GOOD.replace("position = [0.2, 0.5, 0.1]", "position = [0.2, 0.5]"), ":13: arm[1].position"),
+        (
+            GOOD.replace("position = [0.2, 0.5, 0.1]", "position = [0.2, 0.5]"),
+            ":13: arm[1].position",
+        ),
         (GOOD.replace("timestep = 0.002", "timestep = 0.5"), ":3: cell.timestep"),
         (GOOD.replace('name = "right"', 'name = "left"'), "arm.name"),
         (GOOD.replace('name = "right"', 'name = "9x"'), ":11: arm[1].name"),
@@ -86,7 +89,9 @@ def test_bad_files_are_refused_naming_key_and_line(tmp_path: Path, text: str, ne
 
 
 def test_q_home_outside_limits_is_refused(tmp_path: Path) -> None:
-    text = GOOD.replace('position = [0.0, -0.5, 0.0]', 'position = [0.0, -0.5, 0.0]\nq_home = [3, 0, 0, 0, 0, 0, 0]')
+    text = GOOD.replace(
+        "position = [0.0, -0.5, 0.0]", "position = [0.0, -0.5, 0.0]\nq_home = [3, 0, 0, 0, 0, 0, 0]"
+    )
     with pytest.raises(ConfigurationError, match=r":9: arm\[0\].q_home"):
         CellConfig.from_toml(_write(tmp_path, text))
 

@@ -69,7 +69,10 @@ def test_arms_collide_with_each_other_and_objects_but_not_themselves(cell_model)
 
 def test_extra_worldbody_and_kinematic_model() -> None:
     cfg = CellConfig.default()
-    extra = '<body name="rod" pos="1 0 0.5"><freejoint/><geom type="capsule" size="0.005 0.75"/></body>'
+    extra = (
+        '<body name="rod" pos="1 0 0.5"><freejoint/>'
+        '<geom type="capsule" size="0.005 0.75"/></body>'
+    )
     model = mujoco.MjModel.from_xml_string(build_cell_xml(cfg, extra))
     assert model.body("rod").id > 0 and model.nq == 14 + 4 + 7
     kin = mujoco.MjModel.from_xml_string(build_cell_xml(cfg, extra, kinematic_only=True))
@@ -80,7 +83,9 @@ def test_extra_worldbody_and_kinematic_model() -> None:
 
 def test_any_number_of_arms() -> None:
     arms = tuple(
-        ArmPlacement(name=f"a{j}", model=(LBR_IIWA_14_R820, LWR_4_PLUS)[j % 2], p_base_in_world=(0, y, 0))
+        ArmPlacement(
+            name=f"a{j}", model=(LBR_IIWA_14_R820, LWR_4_PLUS)[j % 2], p_base_in_world=(0, y, 0)
+        )
         for j, y in enumerate((-1.2, 0.0, 1.2))
     )
     model = mujoco.MjModel.from_xml_string(build_cell_xml(CellConfig(arms=arms)))

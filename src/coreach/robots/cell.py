@@ -282,7 +282,10 @@ class Cell:
         if not self._has_servos:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
         q_des = np.asarray(q_des, dtype=np.float64).ravel()
-        qd_ref = np.zeros_like(q_des) if qd_des is None else np.asarray(qd_des, dtype=np.float64).ravel()
+        if qd_des is None:
+            qd_ref = np.zeros_like(q_des)
+        else:
+            qd_ref = np.asarray(qd_des, dtype=np.float64).ravel()
         if limit_speed and self._has_vel:
             q = data.qpos[self._qpos_all]
             u = qd_ref + self._kp_over_kv * (q_des - q)
@@ -305,7 +308,8 @@ class Cell:
 
     def set_hand(self, data: mujoco.MjData, closure: float | ArrayLike) -> None:
         """Command the hands: 0 = open, 1 = closed (scalar for all, or (n_arms,))."""
-        c = np.broadcast_to(np.clip(np.asarray(closure, dtype=np.float64), 0.0, 1.0), (self.n_arms,))
+        c = np.clip(np.asarray(closure, dtype=np.float64), 0.0, 1.0)
+        c = np.broadcast_to(c, (self.n_arms,))
         for j, a in enumerate(self.arms):
             if a.hand_actuator >= 0:
                 data.ctrl[a.hand_actuator] = c[j] * FINGER_TRAVEL

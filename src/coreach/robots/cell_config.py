@@ -110,12 +110,16 @@ class ArmPlacement:
                 "name", self.name, "an identifier: a letter then letters, digits or _"
             )
         if not isinstance(self.model, ArmModel):
-            raise ConfigurationError("model", self.model, f"an ArmModel or one of {sorted(ARM_MODELS)}")
+            raise ConfigurationError(
+                "model", self.model, f"an ArmModel or one of {sorted(ARM_MODELS)}"
+            )
         object.__setattr__(self, "p_base_in_world", _vector("position", self.p_base_in_world, 3))
         if not isinstance(self.yaw, (int, float)) or not math.isfinite(self.yaw):
             raise ConfigurationError("yaw", self.yaw, "a finite angle [rad]")
         object.__setattr__(self, "yaw", float(self.yaw))
-        home = self.model.q_home if self.q_home is None else _vector("q_home", self.q_home, N_JOINTS)
+        home = self.model.q_home
+        if self.q_home is not None:
+            home = _vector("q_home", self.q_home, N_JOINTS)
         if not self.model.within_limits(np.array(home)):
             raise ConfigurationError("q_home", home, "7 angles within the model's joint limits")
         object.__setattr__(self, "q_home", home)
@@ -178,7 +182,9 @@ class TableConfig:
                 raise ConfigurationError(key, value, "a finite height [m]")
             object.__setattr__(self, key, float(value))
         if self.floor_z >= self.top_z:
-            raise ConfigurationError("floor_z", self.floor_z, f"a height below top_z = {self.top_z}")
+            raise ConfigurationError(
+                "floor_z", self.floor_z, f"a height below top_z = {self.top_z}"
+            )
 
 
 @dataclass(frozen=True)

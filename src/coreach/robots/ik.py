@@ -153,7 +153,9 @@ class IKConfig:
                 f"a distance above collision_min_distance = {self.collision_min_distance}",
             )
         if not isinstance(self.perfect_iterations, int) or not 1 <= self.perfect_iterations <= 500:
-            raise ConfigurationError("perfect_iterations", self.perfect_iterations, "an int in [1, 500]")
+            raise ConfigurationError(
+                "perfect_iterations", self.perfect_iterations, "an int in [1, 500]"
+            )
         if not isinstance(self.avoid_collisions, bool):
             raise ConfigurationError("avoid_collisions", self.avoid_collisions, "true or false")
 
@@ -230,7 +232,9 @@ class MultiArmIK:
             )
             for name in self.kin.ee_site_names
         ]
-        self.posture_task = mink.PostureTask(model, cost=cfg.posture_cost) if cfg.posture_cost > 0 else None
+        self.posture_task: mink.PostureTask | None = None
+        if cfg.posture_cost > 0:
+            self.posture_task = mink.PostureTask(model, cost=cfg.posture_cost)
         if self.posture_task is not None:
             q0 = np.zeros(model.nq)
             q0[self._qadr] = self.q_posture
@@ -238,7 +242,9 @@ class MultiArmIK:
         for task in self.frame_tasks:
             task.set_target(mink.SE3.identity())
         self._targets = [task.transform_target_to_world.wxyz_xyz for task in self.frame_tasks]
-        self._posture_w2 = (self.config.posture_cost * self.posture_task.gain) ** 2 if self.posture_task else 0.0
+        self._posture_w2 = 0.0
+        if self.posture_task is not None:
+            self._posture_w2 = (cfg.posture_cost * self.posture_task.gain) ** 2
         self._posture_q = np.zeros(model.nq)
         self._posture_q[self._qadr] = self.q_posture
 
@@ -327,7 +333,7 @@ class MultiArmIK:
 
     @property
     def speed_limits(self) -> Array:
-        """Datasheet joint speed limits (n_arms, 7) [rad/s] (the IK uses ``speed_scale`` of them)."""
+        """Datasheet joint speed limits (n_arms, 7) [rad/s]; the IK uses ``speed_scale`` of them."""
         return self._speed.copy()
 
     def _set_q(self, q: Array) -> None:
@@ -537,7 +543,9 @@ class MultiArmIK:
             return near
         centre = xpos[self._bp_other[low]]
         reach = self._bp_reach[low, None]
-        inside = np.all((centre + reach >= self._table_lo) & (centre - reach <= self._table_hi), axis=1)
+        inside = np.all(
+            (centre + reach >= self._table_lo) & (centre - reach <= self._table_hi), axis=1
+        )
         return np.concatenate([near, self._bp_table[low][inside]])
 
     def _pair_distances(self, pairs: NDArray[np.int64]) -> Array:

@@ -29,7 +29,6 @@ conaffinity = 1. The links carry gravity compensation (``gravcomp``), as the KUK
 
 from __future__ import annotations
 
-import math
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -102,7 +101,10 @@ def collision_geom_names(arm: ArmPlacement, *, kinematic_only: bool = False) -> 
     which makes a linearised collision constraint creep; capsules are smooth.
     """
     p = arm.name
-    hand = [f"{p}/hand_col"] if kinematic_only else [f"{p}/palm", f"{p}/finger_left", f"{p}/finger_right"]
+    if kinematic_only:
+        hand = [f"{p}/hand_col"]
+    else:
+        hand = [f"{p}/palm", f"{p}/finger_left", f"{p}/finger_right"]
     return [f"{p}/link{k}_col" for k in range(2, N_JOINTS + 1)] + hand
 
 
