@@ -56,7 +56,8 @@ class TrackerConfig:
 
     Attributes:
         model: One of :data:`~coreach.predict.model_choice.MODELS`.
-        rate_hz: Nominal measurement rate [Hz] (sizes the sample buffer).
+        rate_hz: Nominal measurement rate [Hz]. It sizes the sample buffer (twice the longest
+            window at this rate): a stream more than twice as fast keeps a shorter window.
         ballistic: Ballistic fit settings.
         carried: Carried-object filter settings.
         choice: Automatic model-choice settings (``model="auto"``).
@@ -156,7 +157,7 @@ class ObjectTracker:
         if cfg.model == "ballistic":
             self._detector.reset("ballistic")
         window = max(cfg.ballistic.window_s, cfg.choice.window_s, cfg.spin_window_s)
-        self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 1.5)) + 8)
+        self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 2.0)) + 8)
         self._n_accepted = 0
         self._fit: BallisticFit | None = None
         self._fit_at = -1
