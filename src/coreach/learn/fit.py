@@ -22,8 +22,10 @@ convex and solved to global optimality.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import cvxpy as cp
@@ -223,6 +225,20 @@ def _check_demos(demos: Demonstrations) -> tuple[Array, Array]:
     return pos, vel
 
 
+@contextlib.contextmanager
+def _single_threaded() -> Iterator[None]:
+    """Run BLAS/OpenMP on one thread: every matrix here is tiny (d x d, K d x K d), and on a
+    loaded machine thread pools made the mixture fit 6-15x slower (measured). threadpoolctl is a
+    requirement of scikit-learn; without it nothing changes."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - always installed with scikit-learn
+        yield
+        return
+    with threadpool_limits(limits=1):
+        yield
+
+
 def fit_lpv_ds(demos: Demonstrations, config: LearnConfig | None = None) -> LearnResult:
     """Learn a certified LPV-DS from demonstrations (see the module docstring).
 
@@ -230,7 +246,11 @@ def fit_lpv_ds(demos: Demonstrations, config: LearnConfig | None = None) -> Lear
         InvalidInputError: Degenerate demonstrations (too few distinct points, no motion).
         CertificateError: A solver failed or the result could not be certified.
     """
-    config = config or LearnConfig()
+    with _single_threaded():
+        return _fit(demos, config or LearnConfig())
+
+
+def _fit(demos: Demonstrations, config: LearnConfig) -> LearnResult:
     start = time.perf_counter()
     pos, vel = _check_demos(demos)
     d = pos.shape[1]

@@ -57,6 +57,13 @@ def fit_gmr(
     demos: Demonstrations, *, max_components: int = 8, max_samples: int = 1500, seed: int = 0
 ) -> GMRModel:
     """Fit the unconstrained GMR baseline, K in ``1..max_components`` by BIC."""
+    from coreach.learn.fit import _single_threaded
+
+    with _single_threaded():
+        return _fit_gmr(demos, max_components, max_samples, seed)
+
+
+def _fit_gmr(demos: Demonstrations, max_components: int, max_samples: int, seed: int) -> GMRModel:
     start = time.perf_counter()
     pos, vel = demos.stacked()
     d = pos.shape[1]
