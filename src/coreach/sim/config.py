@@ -23,6 +23,9 @@ refused, naming the key, so a typo never silently keeps a default. Example::
     min_score = 1.0
     max_ee_speed = 2.0                # [m/s], per-arm top speed of the travel-time bound
 
+    [ik]                              # forwarded to coreach.robots.ik.IKConfig
+    orientation_cost = 0.2
+
     [control]
     rate_hz = 500.0
     physics_hz = 1000.0
@@ -104,6 +107,7 @@ class ScenarioConfig:
         planner: Keyword overrides for ``coreach.planner.PlannerConfig``.
         intercept: Keyword overrides for ``coreach.workspace.InterceptConfig`` (plus
             ``max_ee_speed`` [m/s]).
+        ik: Keyword overrides for ``coreach.robots.ik.IKConfig`` (weights, margins).
         control: Rates and controller.
         mocap: Motion-capture model.
         person: Walking model (handover).
@@ -114,6 +118,7 @@ class ScenarioConfig:
     cell_file: Path | None = None
     planner: dict[str, Any] = field(default_factory=dict)
     intercept: dict[str, Any] = field(default_factory=dict)
+    ik: dict[str, Any] = field(default_factory=dict)
     control: ControlConfig = field(default_factory=ControlConfig)
     mocap: MocapConfig = field(default_factory=MocapConfig)
     person: PersonConfig = field(default_factory=PersonConfig)
@@ -174,7 +179,7 @@ def parse_scenario_config(doc: dict[str, Any], base_dir: Path | None = None, sou
             key, e.g. ``control.rate_hz``.
     """
     where = f"{source}: " if source else ""
-    known = {"object", "cell", "planner", "intercept", "control", "mocap", "person"}
+    known = {"object", "cell", "planner", "intercept", "ik", "control", "mocap", "person"}
     for key in doc:
         if key not in known:
             raise ConfigurationError(f"{where}{key}", doc[key], f"one of the tables {sorted(known)}")
@@ -198,6 +203,7 @@ def parse_scenario_config(doc: dict[str, Any], base_dir: Path | None = None, sou
         cell_file=cell_file,
         planner=dict(_table(doc, "planner", where)),
         intercept=dict(_table(doc, "intercept", where)),
+        ik=dict(_table(doc, "ik", where)),
         control=_dataclass_from(ControlConfig, control_table, "control", where),
         mocap=_dataclass_from(MocapConfig, _table(doc, "mocap", where), "mocap", where),
         person=_dataclass_from(PersonConfig, _table(doc, "person", where), "person", where),

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach._validate import check_positive, check_range
+from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
-from coreach.so3 import quat_exp, quat_multiply, quat_normalize, quat_slerp
+from coreach.so3 import quat_align_sign, quat_exp, quat_multiply, quat_normalize
 
 __all__ = ["MocapConfig", "MocapSample", "MotionCapture"]
 
@@ -95,8 +95,8 @@ class MotionCapture:
 
     def observe(self, t: float, position: Array, orientation: Array) -> None:
         """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t]."""
-        p = np.asarray(position, dtype=np.float64)
-        q = np.asarray(orientation, dtype=np.float64)
+        p = np.array(position, dtype=np.float64)
+        q = np.array(orientation, dtype=np.float64)
         if self._prev is None:
             self._prev = (t, p.copy(), q.copy())
             while self._next_frame * self._period < t - 1e-12:
@@ -111,9 +111,11 @@ class MotionCapture:
             if tf > t + 1e-12:
                 break
             a = 0.0 if t <= t0 else (tf - t0) / (t - t0)
-            self._capture(tf, p0 + a * (p - p0), quat_slerp(q0, q, a))
+            # Between two physics steps (1 ms) a normalised linear blend equals slerp to 1e-6.
+            qa = q0 + a * (quat_align_sign(q, q0) - q0)
+            self._capture(tf, p0 + a * (p - p0), qa / np.linalg.norm(qa))
             self._next_frame += 1
-        self._prev = (t, p.copy(), q.copy())
+        self._prev = (t, p, q)
 
     def _capture(self, tf: float, p: Array, q: Array) -> None:
         cfg = self.config

@@ -55,15 +55,16 @@ class JointTargets:
         cell: The compiled cell.
         perfect: Perfect-tracking mode (``IKMode.PERFECT``): the solution is iterated to the
             target and the caller writes it straight into the joint state.
+        options: Other ``IKConfig`` fields (weights, margins).
     """
 
-    def __init__(self, cell: Cell, perfect: bool = False) -> None:
+    def __init__(self, cell: Cell, perfect: bool = False, options: dict | None = None) -> None:
         from coreach.robots.ik import IKConfig, IKMode, MultiArmIK
 
         self.cell = cell
         self.perfect = perfect
         mode = IKMode.PERFECT if perfect else IKMode.TRACK
-        self.solver = MultiArmIK(cell.config, IKConfig(mode=mode))
+        self.solver = MultiArmIK(cell.config, IKConfig(mode=mode, **(options or {})))
         self.backend = f"mink-{mode.value}"
         self._q_cmd: Array | None = None
 
@@ -71,9 +72,16 @@ class JointTargets:
         """Forget the previous command (the next solve starts from the measured angles)."""
         self._q_cmd = None
 
-    def solve(self, data: mujoco.MjData, p_des: Array, q_des: Array, dt: float) -> tuple[Array, Array]:
-        """Joint angles and speeds (n, 7) moving each grasp point to ``(p_des, q_des)`` in ``dt``."""
+    def solve(self, data: mujoco.MjData, p_des: Array, q_des: Array, dt: float) -> tuple[Array, Array, Array, Array]:
+        """Joint set-points towards ``(p_des, q_des)`` in ``dt``, and the poses they reach.
+
+        Returns:
+            ``(q_next (n, 7) [rad], qd (n, 7) [rad/s], p_cmd (n, 3) [m], q_cmd (n, 4))``: the
+            commanded joints and the end-effector poses at them, which fall short of the target
+            when a joint speed or range limit binds.
+        """
         q_start = self.cell.q(data) if self._q_cmd is None or self.perfect else self._q_cmd
         res = self.solver.solve(q_start, p_des, q_des, dt)
         self._q_cmd = res.q_next
-        return res.q_next, res.qd
+        p_cmd, q_cmd = self.solver.fk(res.q_next)
+        return res.q_next, res.qd, p_cmd, q_cmd

@@ -43,6 +43,8 @@ from coreach.sim.person import Person
 from coreach.sim.trajectory_file import ObjectTrajectory, load_trajectory_csv
 from coreach.so3 import (
     quat_align_sign,
+    quat_conjugate,
+    quat_log,
     quat_from_axis_angle,
     quat_from_matrix,
     quat_integrate,
@@ -61,6 +63,9 @@ SCENARIOS = ("perturb", "handover", "throw")
 
 GRASP_RADIUS = 0.02
 """The paper's trigger and success radius [m]."""
+
+PREDICTION_TIMES = np.arange(1, 81) * 0.01
+"""Look-ahead times [s] of the predicted path handed to the intercept search (0.8 s at 10 ms; the search interpolates between samples)."""
 
 COMPLIANCE_TAU_S = 0.1
 """Time constant [s] with which the arm state fed to the planner yields to the measured pose."""
@@ -142,8 +147,9 @@ def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float):
     kw = dict(cfg.planner)
     coord = dict(kw.pop("coordination", {}))
     coord.setdefault("gamma0", kw.pop("gamma0", gamma0))
-    if "epsilon" in kw:
-        coord.setdefault("epsilon", kw.pop("epsilon"))
+    for key in ("epsilon", "rate"):
+        if key in kw:
+            coord.setdefault(key, kw.pop(key))
     names = {f.name for f in dataclasses.fields(PlannerConfig)}
     for key in kw:
         if key not in names or key in ("p_reach_in_object", "q_reach_in_object", "vo_dynamics"):
@@ -155,6 +161,9 @@ def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float):
         )
     )
 
+
+IK_DEFAULTS: dict[str, Any] = {}
+"""``IKConfig`` overrides of the experiments (the ``[ik]`` table adds to them)."""
 
 INTERCEPT_DEFAULTS: dict[str, Any] = {"min_score": 1.0, "max_ee_speed": 2.0}
 """Intercept-search defaults of the experiments: targets kept off the workspace boundary."""
@@ -215,7 +224,7 @@ class _Loop:
         self.dt = 1.0 / cfg.control.rate_hz
         self.mocap = MotionCapture(cfg.mocap, seed=seed)
         self.tracker = _make_tracker(motion_kind)
-        self.ik = JointTargets(self.cell, perfect=cfg.control.ik == "perfect")
+        self.ik = JointTargets(self.cell, perfect=cfg.control.ik == "perfect", options=dict(IK_DEFAULTS, **cfg.ik))
         self.motion_kind = motion_kind
         self.obj = obj
         self.intercept = None
@@ -232,6 +241,7 @@ class _Loop:
         self.planner_started_at: float | None = None
         self.last_intercept = None
         self._have_sample = False
+        self._state: ObjectState | None = None
         self._p_ref: Array | None = None
         self._perfect_state: tuple[Array, Array] | None = None
         self._qd_prev: Array | None = None
@@ -251,14 +261,34 @@ class _Loop:
         self.timers.estimation += time.perf_counter() - t0
         return bool(samples)
 
-    def object_estimate(self, t: float) -> ObjectState | None:
-        if not self._have_sample:
+    def object_estimate(self, t: float, fresh: bool) -> ObjectState | None:
+        """The tracker's state at ``t``: queried at each new frame, propagated in between.
+
+        Between two frames (about two ticks) the state is advanced with the tracker's own
+        acceleration and angular velocity, which is what its model would return, for a fraction
+        of the cost of a query.
+        """
+        if not self._have_sample or not self.tracker.ready:
             return None
-        if not self.tracker.ready:
-            return None
-        state = self.tracker.state(t)
-        if state is None or not np.isfinite(state.position).all():
-            return None
+        t0 = time.perf_counter()
+        if fresh or self._state is None:
+            state = self.tracker.state(t)
+            if state is None or not np.isfinite(state.position).all():
+                self.timers.estimation += time.perf_counter() - t0
+                return None
+            self._state = state
+        else:
+            s0 = self._state
+            h = t - s0.time
+            state = ObjectState(
+                position=s0.position + h * s0.velocity + 0.5 * h * h * s0.acceleration,
+                orientation=quat_integrate(s0.orientation, s0.angular_velocity, h),
+                velocity=s0.velocity + h * s0.acceleration,
+                acceleration=s0.acceleration,
+                angular_velocity=s0.angular_velocity,
+                time=t,
+            )
+        self.timers.estimation += time.perf_counter() - t0
         return state
 
     def replan(self, t: float, p_ee: Array) -> None:
@@ -267,7 +297,7 @@ class _Loop:
         t0 = time.perf_counter()
         if not self.tracker.ready:
             return
-        horizon = t + np.arange(1, 251) * 0.004
+        horizon = t + PREDICTION_TIMES
         path = self.tracker.predict(horizon)
         result = self.intercept.replan(path, t, p_ee)
         self.timers.estimation += time.perf_counter() - t0
@@ -304,17 +334,22 @@ class _Loop:
         inp = self.inp
         inp.set_object(state)
         inp.arm_position[:] = self._p_ref + leak * (p_ee - self._p_ref)
-        inp.arm_orientation[:] = quat_slerp(self._q_ref, quat_align_sign(q_ee, self._q_ref), leak)
+        # A normalised linear blend: the leak per tick is 2 %, where it equals slerp to 1e-4.
+        q_blend = self._q_ref + leak * (quat_align_sign(q_ee, self._q_ref) - self._q_ref)
+        inp.arm_orientation[:] = q_blend / np.linalg.norm(q_blend, axis=1, keepdims=True)
         inp.arm_velocity[:] = self._v_ref + leak * (v_ee - self._v_ref)
         inp.arm_angular_velocity[:] = self._w_ref + leak * (w_ee - self._w_ref)
         out = self.planner.update(inp, self.dt)
-        self._p_ref[:] = out.position_next
-        self._q_ref[:] = out.orientation_next
-        self._v_ref[:] = out.velocity_next
-        self._w_ref[:] = out.angular_velocity_next
         t1 = time.perf_counter()
-        q_cmd, qd_cmd = self.ik.solve(data, out.position_next, out.orientation_next, self.dt)
+        q_cmd, qd_cmd, p_cmd, quat_cmd = self.ik.solve(data, out.position_next, out.orientation_next, self.dt)
         t2 = time.perf_counter()
+        # The reference is the pose the IK commands, not the planner's wish: when a joint speed
+        # limit binds, the planner sees that arm fall behind and the VO slows for every arm (Eq. 2).
+        quat_cmd = quat_align_sign(quat_cmd, self._q_ref)
+        self._v_ref[:] = (p_cmd - inp.arm_position) / self.dt
+        self._w_ref[:] = quat_log(quat_multiply(quat_cmd, quat_conjugate(inp.arm_orientation))) / self.dt
+        self._p_ref[:] = p_cmd
+        self._q_ref[:] = quat_cmd
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1
         if self.ik.perfect:
@@ -352,7 +387,7 @@ class _Loop:
         cell, data = self.cell, self.world.data
         p_ee, q_ee = cell.ee_pose(data)
         p_obj, q_obj = self.world.object_pose()
-        p_t, _ = self.world.reaching_points()
+        p_t = self.world.reaching_point_positions()
         if self.planner is not None:
             out = self.planner.output
             gamma, vo, virt = out.gamma, out.vo_position, out.virtual_position
@@ -607,9 +642,10 @@ def _closed_loop(
     t = 0.0
     for tick in range(n_ticks):
         t = tick * loop.dt
-        if loop.feed_mocap(t):
+        fresh = loop.feed_mocap(t)
+        if fresh:
             loop.replan(t, loop.cell.ee_pose(world.data)[0])
-        state = loop.object_estimate(t)
+        state = loop.object_estimate(t, fresh)
         ready = state is not None and (loop.intercept is None or loop.last_intercept is not None)
         if loop.hold_q is not None:
             loop.hold()

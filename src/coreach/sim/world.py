@@ -67,9 +67,9 @@ class SimWorld:
         self._grasp_eq = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"grasp{j}") for j in range(n)]
         self._hand_body = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in cell_config.arms]
         self._ee_body = [int(m.site_bodyid[s]) for s in self.cell.ee_site_ids]
-        self._reach_sites = [
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"object_reach{i}") for i in range(len(obj.reaching_points))
-        ]
+        self._reach_sites = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"object_reach{i}") for i in range(len(obj.reaching_points))]
+        )
         self.push_force = np.zeros((n, 3))
         self.drag_enabled = isinstance(obj, RodSpec) and obj.drag_coefficient > 0.0
         self.t = 0.0
@@ -121,6 +121,10 @@ class SimWorld:
         p, q = self.object_pose()
         rp = self.obj.reaching_points
         return p + quat_rotate(q, rp[:, :3]), quat_multiply(q, rp[:, 3:])
+
+    def reaching_point_positions(self) -> Array:
+        """True reaching-point positions (r, 3) [m] from the object's sites (current kinematics)."""
+        return self.data.site_xpos[self._reach_sites]
 
     # ------------------------------------------------------------------ grasp
     def grasp(self, arms: list[int]) -> None:

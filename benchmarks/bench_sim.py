@@ -1,0 +1,84 @@
+"""Speed of the full closed loop of ``throw``: realtime factor and the time split.
+
+Usage: python benchmarks/bench_sim.py [--json] [--seeds N]
+Physics at 1 kHz (MuJoCo), planner and IK at the control rate (500 Hz), motion capture at 240 Hz
+with the tracker and an intercept re-plan at every frame. The loop runs single-threaded in this
+process; the peer measured in the same process is the bare MuJoCo step of the same model, so the
+ratio ``loop_tick_over_physics_step`` is less sensitive to the load of the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+# One core: no BLAS threads competing with the loop.
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+
+import mujoco  # noqa: E402
+
+from coreach.sim.scenarios import run_scenario  # noqa: E402
+
+
+def _physics_peer() -> float:
+    from coreach.robots.cell_config import CellConfig
+    from coreach.sim.objects import RodSpec
+    from coreach.sim.world import SimWorld
+
+    cell = CellConfig.default()
+    world = SimWorld(cell, RodSpec())
+    world.reset(cell.q_home, np.array([2.5, 0.0, 0.4]), np.array([1.0, 0, 0, 0]), carried=False)
+    n = 2000
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(world.model, world.data)
+    return (time.perf_counter() - t0) / n
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--seeds", type=int, default=5, help="throw seeds to time (default 5)")
+    args = parser.parse_args()
+    run_scenario("throw", seed=0)  # warm-up: imports, model compilation, caches
+    step = _physics_peer()
+    rows = [run_scenario("throw", seed=s) for s in range(args.seeds)]
+    sim = sum(r["sim_time_s"] for r in rows)
+    wall = sum(r["wall_time_s"] for r in rows)
+    split = {k: sum(r["time_split_s"][k] for r in rows) for k in ("physics", "ik", "planner", "estimation")}
+    ticks = sim * 500.0
+    result = {
+        "scenario": "throw",
+        "seeds": args.seeds,
+        "sim_time_s": sim,
+        "wall_time_s": wall,
+        "realtime_factor": sim / wall,
+        "realtime_factor_per_seed": [r["realtime_factor"] for r in rows],
+        "time_split_s": split,
+        "time_split_fraction": {k: v / wall for k, v in split.items()},
+        "other_s": wall - sum(split.values()),
+        "per_tick_us": {k: 1e6 * v / ticks for k, v in split.items()},
+        "loop_tick_us": 1e6 * wall / ticks,
+        "mj_step_us": 1e6 * step,
+        "loop_tick_over_physics_step": (wall / ticks) / step,
+        "control_rate_hz": 500.0,
+        "physics_rate_hz": 1000.0,
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"throw x{args.seeds}: {sim:.2f} s simulated in {wall:.2f} s: realtime factor {sim / wall:.2f}")
+        for k, v in split.items():
+            print(f"  {k:10s} {v:7.3f} s  {100 * v / wall:5.1f} %  {1e6 * v / ticks:7.1f} us/tick")
+        print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

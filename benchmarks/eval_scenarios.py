@@ -1,0 +1,86 @@
+"""Success rates of the three simulated experiments over seeds.
+
+Usage: python benchmarks/eval_scenarios.py [--json] [--throw N] [--handover N] [--perturb N]
+Defaults: 50 throw seeds, 20 handover seeds, 10 perturb seeds (seeds 0..N-1). Prints, per
+experiment, ``n``, ``success_rate`` and medians of the summary figures; with --json one JSON object
+with keys ``throw``, ``handover``, ``perturb``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from coreach.sim.scenarios import run_scenario
+
+
+def _median(values: list) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.median(vals)) if vals else None
+
+
+def evaluate(name: str, n: int) -> dict:
+    """Run seeds 0..n-1 of ``name`` and aggregate their summaries."""
+    runs = []
+    for seed in range(n):
+        s = run_scenario(name, seed=seed)
+        runs.append(s)
+        print(f"{name} seed {seed}: success={s['success']}", file=sys.stderr, flush=True)
+    out = {
+        "n": n,
+        "success_rate": float(np.mean([r["success"] for r in runs])) if runs else None,
+        "failed_seeds": [r["seed"] for r in runs if not r["success"]],
+        "median_position_error_m": _median([max(a["position_error_m"] for a in r["arms"]) for r in runs]),
+        "median_orientation_error_deg": _median([max(a["orientation_error_deg"] for a in r["arms"]) for r in runs]),
+        "median_relative_speed_mps": _median([float(np.mean([a["relative_speed_mps"] for a in r["arms"]])) for r in runs]),
+        "median_arrival_spread_s": _median([r["arrival_spread_s"] for r in runs]),
+        "runs_without_arrival": sum(r["arrival_spread_s"] is None for r in runs),
+        "median_t_intercept_s": _median([r["t_intercept"] for r in runs]),
+        "min_arm_distance_m": min(r["min_arm_distance_m"] for r in runs),
+        "arm_arm_contacts": int(sum(r["arm_arm_contacts"] for r in runs)),
+        "median_max_joint_speed_ratio": _median([r["max_joint_speed_ratio"] for r in runs]),
+        "max_joint_speed_ratio": max(r["max_joint_speed_ratio"] for r in runs),
+        "joint_limit_violations": int(sum(r["joint_limit_violations"] for r in runs)),
+        "median_rejected_samples": _median([r["rejected_samples"] for r in runs]),
+        "median_realtime_factor": _median([r["realtime_factor"] for r in runs]),
+    }
+    if name == "perturb":
+        out["median_sync_error_m"] = _median([r["sync_error_m"] for r in runs])
+        out["max_sync_error_m"] = max(r["sync_error_m"] for r in runs)
+        out["median_pushed_arm_displacement_m"] = _median([max(r["push_displacement_m"]) for r in runs])
+        out["median_recovery_time_s"] = _median([r["recovery_time_s"] for r in runs])
+        out["max_recovery_time_s"] = max((r["recovery_time_s"] for r in runs if r["recovery_time_s"] is not None), default=None)
+        out["runs_not_recovered"] = sum(r["recovery_time_s"] is None for r in runs)
+    if name == "handover":
+        out["median_box_drop_m"] = _median([r["box_drop_m"] for r in runs])
+        out["median_t_hands_closed_s"] = _median([r["t_hands_closed"] for r in runs])
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--throw", type=int, default=50, metavar="N", help="throw seeds (default 50)")
+    parser.add_argument("--handover", type=int, default=20, metavar="N", help="handover seeds (default 20)")
+    parser.add_argument("--perturb", type=int, default=10, metavar="N", help="perturb seeds (default 10)")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    result = {name: evaluate(name, getattr(args, name)) for name in ("throw", "handover", "perturb")}
+    result["wall_time_s"] = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for name in ("throw", "handover", "perturb"):
+            r = result[name]
+            print(f"{name:9s} n={r['n']:3d} success={r['success_rate']:.2f} "
+                  f"err={r['median_position_error_m']} spread={r['median_arrival_spread_s']} "
+                  f"rtf={r['median_realtime_factor']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
