@@ -300,7 +300,17 @@ class MultiArmIK:
         if cfg.accel_time > 0.0:
             self._a_max = self._v_max / cfg.accel_time
         self._last_q_next: Array | None = None
-        self._last_qd: Array | None = None
+        self._last_q_next_flat: Array | None = None
+        self._last_qd_flat: Array | None = None
+        # The kinematic model holds the arm joints only, arm after arm, one dof per qpos.
+        if not (
+            np.array_equal(self._qadr.ravel(), np.arange(model.nq))
+            and np.array_equal(self._dadr.ravel(), np.arange(model.nv))
+        ):
+            raise ConfigurationError("cell", cell_config.arm_names, "a kinematic arm-only model")
+        self._lower_flat = self._lower.ravel().copy()
+        self._upper_flat = self._upper.ravel().copy()
+        self._inv_speed_flat = 1.0 / self._speed.ravel()
         self.n_held = 0
         self.n_collision_dropped = 0
 
@@ -611,30 +621,34 @@ class MultiArmIK:
         """
         t0 = time.perf_counter()
         n = self.n_arms
-        q_now = np.asarray(q_current, dtype=np.float64).reshape(n, N_JOINTS)
-        if not math.isfinite(float(q_now.sum())):
-            raise ConfigurationError("q_current", q_now, "finite joint angles (n_arms, 7)")
+        q_in = np.asarray(q_current, dtype=np.float64)
+        if q_in.size != self._nv or not math.isfinite(float(q_in.sum())):
+            raise ConfigurationError("q_current", q_in, f"finite joint angles ({n}, 7)")
         if not (math.isfinite(dt) and dt > 0.0):
             raise ConfigurationError("dt", dt, "a time step > 0 [s]")
-        q_now = np.clip(q_now, self._lower, self._upper)
+        # The IK model holds only the arm joints, arm after arm: q flattens to qpos.
+        q_flat = np.minimum(np.maximum(q_in.reshape(-1), self._lower_flat), self._upper_flat)
         p_t = np.asarray(p_target, dtype=np.float64).reshape(n, 3)
         q_t = np.asarray(q_target, dtype=np.float64).reshape(n, 4)
-        norms = np.sqrt(np.einsum("ij,ij->i", q_t, q_t))[:, None]
+        norms = np.sqrt(np.einsum("ij,ij->i", q_t, q_t))
         if not (math.isfinite(float(p_t.sum() + q_t.sum())) and norms.min() > 1e-9):
             self.n_held += 1
             logger.warning("IK: non-finite or zero target rejected; holding the arms")
-            return self._held(q_now, t0)
-        q_t = q_t / norms
+            return self._held(q_flat.reshape(n, N_JOINTS), t0)
+        q_t = q_t / norms[:, None]
         # Write the targets into the tasks' own SE3 buffers (set_target would copy twice).
         for j, target in enumerate(self._targets):
             target[:4] = q_t[j]
             target[4:] = p_t[j]
-        self._set_q(q_now)
+        qd_prev = None
+        if self.config.mode is IKMode.TRACK:
+            qd_prev = self._acceleration_reference(q_in, q_flat, qd_current)
+        self._q_full[:] = q_flat
+        self.configuration.update(self._q_full)
 
         status = IKStatus.OK
         iterations = 0
         if self.config.mode is IKMode.TRACK:
-            qd_prev = self._acceleration_reference(q_now, qd_current)
             dq = self._step(dt, speed=True, collisions=True, qd_prev=qd_prev)
             iterations = 1
             if dq is None and qd_prev is not None:
@@ -651,7 +665,7 @@ class MultiArmIK:
             if dq is None:
                 self.n_held += 1
                 logger.warning("IK: QP failed; holding the arms")
-                return self._held(q_now, t0)
+                return self._held(q_flat.reshape(n, N_JOINTS), t0)
             self._apply_step_keeping_clearance(dq)
         else:
             tol = self.config.perfect_tolerance
@@ -666,49 +680,55 @@ class MultiArmIK:
                 pos_err, ang_err = self._errors(p_t, q_t)
                 if pos_err.max() < tol and ang_err.max() < 10.0 * tol:
                     break
-        q_next = self._q_full[self._qadr].copy()
+        q_next_flat = self._q_full.copy()
         pos_err, ang_err = self._errors(p_t, q_t)
-        qd = (q_next - q_now) / dt
-        self._last_q_next = q_next.copy()
-        self._last_qd = qd.copy()
+        qd_flat = (q_next_flat - q_flat) / dt
+        q_next = q_next_flat.reshape(n, N_JOINTS)
+        self._last_q_next = q_next
+        self._last_q_next_flat = q_next_flat.copy()
+        self._last_qd_flat = qd_flat
         return IKResult(
             q_next=q_next,
-            qd=qd,
+            qd=qd_flat.reshape(n, N_JOINTS).copy(),
             status=status,
             position_error=pos_err,
             orientation_error=ang_err,
-            speed_ratio=float(np.max(np.abs(qd) / self._speed)),
+            speed_ratio=float(np.max(np.abs(qd_flat) * self._inv_speed_flat)),
             iterations=iterations,
             solve_time=time.perf_counter() - t0,
         )
 
-    def _acceleration_reference(self, q_now: Array, qd_current: ArrayLike | None) -> Array | None:
+    def _acceleration_reference(
+        self, q_in: Array, q_flat: Array, qd_current: ArrayLike | None
+    ) -> Array | None:
         """Previous joint speeds (nv,) for the acceleration limit, or None (no limit)."""
         if self.config.accel_time <= 0.0:
             return None
         if qd_current is not None:
-            qd = np.asarray(qd_current, dtype=np.float64).reshape(self.n_arms, N_JOINTS)
-            if not math.isfinite(float(qd.sum())):
+            qd = np.asarray(qd_current, dtype=np.float64).reshape(-1)
+            if qd.size != self._nv or not math.isfinite(float(qd.sum())):
                 return None
-        elif self._last_q_next is not None and np.array_equal(q_now, self._last_q_next):
-            qd = self._last_qd
-        else:
+            return qd
+        last = self._last_q_next_flat
+        if last is None:
             return None
-        out = np.zeros(self._nv)
-        out[self._dadr] = qd
-        return out
+        if np.array_equal(q_flat, last):
+            return self._last_qd_flat
+        return None
 
     def reset(self) -> None:
         """Forget the previous command (the next call has no acceleration reference)."""
         self._last_q_next = None
-        self._last_qd = None
+        self._last_q_next_flat = None
+        self._last_qd_flat = None
 
     def _held(self, q_now: Array, t0: float) -> IKResult:
         self._last_q_next = q_now.copy()
-        self._last_qd = np.zeros_like(q_now)
+        self._last_q_next_flat = q_now.reshape(-1).copy()
+        self._last_qd_flat = np.zeros(self._nv)
         n = self.n_arms
         return IKResult(
-            q_next=q_now.copy(),
+            q_next=self._last_q_next,
             qd=np.zeros((n, N_JOINTS)),
             status=IKStatus.HELD,
             position_error=np.full(n, np.inf),
