@@ -15,6 +15,9 @@ Three convex or classical steps, in order:
    of size K d, so the problem size does not grow with the number of samples.
    ``eps = stability_margin * r / d`` where ``r`` is the median of ``||v|| / ||e||`` [1/s], which
    makes the guaranteed decay rate of ``V = e^T P e`` a fixed fraction of the data's own rate.
+   With ``second_order_gain = c`` each vertex also satisfies the LMI
+   ``[[0.8 c Q_k, A_k^T P], [P A_k, P / 2]] > 0`` (``Q_k = -(P A_k + A_k^T P)``), so that the
+   second-order form at gain c is certified too (:mod:`coreach.learn.second_order`).
 
 Fitting P and the A_k jointly would be bilinear (non-convex); learning P first keeps each problem
 convex and solved to global optimality.
@@ -34,7 +37,6 @@ from numpy.typing import NDArray
 
 from coreach._validate import check_positive
 from coreach.exceptions import CertificateError, ConfigurationError, InvalidInputError
-from coreach.ds.lpv import GaussianScheduler
 from coreach.learn.clustering import fit_mixture
 from coreach.learn.demos import Demonstrations
 from coreach.learn.lyapunov import estimate_lyapunov, lyapunov_violations
