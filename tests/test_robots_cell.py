@@ -108,3 +108,26 @@ def test_servo_speed_limit_bounds_a_large_step(cell: Cell) -> None:
     # spring alone drives joints to several times their rating.
     assert worst[True] < 1.25
     assert worst[False] > 3.0
+
+
+def test_a_closed_hand_holds_a_bar_against_gravity() -> None:
+    cfg = CellConfig.default()
+    arm = cfg.arms[0]
+    p, R = arm.fk_world(arm.q_home)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, R.ravel())
+    bar = (
+        f'<body name="bar" pos="{p[0]} {p[1]} {p[2]}" quat="{quat[0]} {quat[1]} {quat[2]} '
+        f'{quat[3]}"><freejoint/><geom type="box" size="0.15 0.02 0.02" mass="1.5"/></body>'
+    )
+    cell = Cell.build(cfg, bar)
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    cell.set_hand(data, [1.0, 0.0])
+    for _ in range(1500):
+        mujoco.mj_step(cell.model, data)
+    bar_pos = data.xpos[cell.model.body("bar").id]
+    p_ee, _ = cell.ee_pose(data)
+    # The 4 cm bar is clamped (fingers stopped at about 60 % travel), not dropped.
+    assert 0.5 < cell.hand_closure(data)[0] < 0.7
+    assert np.linalg.norm(bar_pos - p_ee[0]) < 0.01
