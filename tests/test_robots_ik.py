@@ -183,3 +183,22 @@ def test_arms_inside_the_clearance_are_pushed_back_out(cfg: CellConfig) -> None:
         distances.append(wider.min_arm_distance(q))
     assert min(distances) >= start - 1e-4
     assert distances[-1] > 0.075
+
+
+def test_three_arms_without_table_in_one_problem() -> None:
+    from coreach.robots.arm_model import LBR_IIWA_14_R820, LWR_4_PLUS
+    from coreach.robots.cell_config import ArmPlacement, TableConfig
+
+    arms = tuple(
+        ArmPlacement(
+            name=f"a{j}", model=(LBR_IIWA_14_R820, LWR_4_PLUS)[j % 2], p_base_in_world=(0, y, 0)
+        )
+        for j, y in enumerate((-1.0, 0.0, 1.0))
+    )
+    cfg = CellConfig(arms=arms, table=TableConfig(enabled=False))
+    ik = MultiArmIK(cfg)
+    assert ik.model.nv == 21
+    q = cfg.q_home.copy()
+    p, quat = ik.fk(q)
+    q, res = _run(ik, q, p + np.array([0.1, 0.05, -0.05]), quat, 300)
+    assert res.status is IKStatus.OK and res.position_error.max() < 1e-3
