@@ -138,10 +138,14 @@ class KinematicArms:
             raise ConfigurationError("lag", self.lag, "a time constant >= 0 [s]")
 
     def track(self, out: PlannerOutput, dt: float, push_velocity: Array | None = None) -> None:
-        """Move by one tick towards the command; ``push_velocity`` (n, 3) [m/s] is an external push.
+        """Move by one tick towards the command.
 
         Perfect tracking reaches the commanded state (pose and velocities) exactly; with a lag the
         pose follows a first-order lag and the velocities are the finite differences.
+
+        Args:
+            push_velocity: (n, 3) [m/s]; a row with any non-zero entry is an arm held and moved
+                by hand at that velocity (the paper's perturbation): it ignores its command.
         """
         p_old = self.position.copy()
         q_old = self.orientation.copy()
@@ -158,8 +162,11 @@ class KinematicArms:
             self.velocity[:] = (self.position - p_old) / dt
             self.angular_velocity[:] = quat_log(quat_multiply(self.orientation, quat_conjugate(q_old))) / dt
         if push_velocity is not None:
-            self.position += dt * push_velocity
-            self.velocity += push_velocity
+            held = np.any(push_velocity != 0.0, axis=1)
+            self.position[held] = p_old[held] + dt * push_velocity[held]
+            self.velocity[held] = push_velocity[held]
+            self.orientation[held] = q_old[held]
+            self.angular_velocity[held] = 0.0
 
 
 @dataclass(frozen=True)
@@ -171,6 +178,7 @@ class ClosedLoopResult:
         gamma: Coordination parameter (m,).
         object_position / object_orientation: True object pose (m, 3) / (m, 4).
         vo_position / vo_target: VO origin and its attractor at the start of each tick (m, 3).
+        vo_velocity / vo_target_velocity: Their velocities (m, 3) (Eq. 6).
         arm_position / arm_orientation: End-effectors (m, n, 3) / (m, n, 4).
         arm_velocity: (m, n, 3).
         virtual_position / virtual_orientation: Virtual reaching points (m, n, 3) / (m, n, 4).
@@ -185,6 +193,8 @@ class ClosedLoopResult:
     object_orientation: Array
     vo_position: Array
     vo_target: Array
+    vo_velocity: Array
+    vo_target_velocity: Array
     arm_position: Array
     arm_orientation: Array
     arm_velocity: Array
@@ -269,6 +279,7 @@ def run_closed_loop(
         inp.arm_velocity[:] = arms.velocity
         inp.arm_angular_velocity[:] = arms.angular_velocity
         vo_start = planner.vo_position
+        vo_v_start = planner.output.vo_velocity.copy()
         out = planner.update(inp, dt)
         arms.track(out, dt, None if push is None else push(t))
         s_next = motion.state(t + dt)
@@ -279,6 +290,8 @@ def run_closed_loop(
         rec["object_orientation"].append(s_next.orientation)
         rec["vo_position"].append(vo_start)
         rec["vo_target"].append(out.target_position)
+        rec["vo_velocity"].append(vo_v_start)
+        rec["vo_target_velocity"].append(out.target_velocity)
         rec["arm_position"].append(arms.position.copy())
         rec["arm_orientation"].append(arms.orientation.copy())
         rec["arm_velocity"].append(arms.velocity.copy())

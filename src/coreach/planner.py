@@ -288,7 +288,7 @@ class PlannerOutput:
         self.vo_angular_velocity = np.zeros(3)
         self.intercept_position = np.zeros(3)
         self.intercept_orientation = np.array([1.0, 0.0, 0.0, 0.0])
-        self._target: list[float] = [0.0] * 3
+        self._target: list[float] = [0.0] * 12
         self._vo_q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
 
     @property
@@ -305,6 +305,11 @@ class PlannerOutput:
     def target_position(self) -> Array:
         """The VO attractor ``(1 - gamma) c + gamma xi_O`` [m] of this tick."""
         return np.array(self._target[0:3])
+
+    @property
+    def target_velocity(self) -> Array:
+        """Velocity of the VO attractor ``gamma xi_O_dot + gamma_dot xi_O`` (+ frame) [m/s]."""
+        return np.array(self._target[6:9])
 
     @property
     def vo_orientation(self) -> Array:
@@ -464,6 +469,11 @@ class Planner:
         return self._vo.x[0:3].copy()
 
     @property
+    def target_velocity(self) -> Array:
+        """Velocity of the VO attractor ``gamma xi_O_dot + gamma_dot xi_O`` (+ frame) [m/s]."""
+        return np.array(self._target[6:9])
+
+    @property
     def vo_orientation(self) -> Array:
         """VO orientation in the world."""
         return np.array(self._vo.q)
@@ -525,8 +535,8 @@ class Planner:
 
         frame = self._frame
         moved = frame.advance(dt)
-        (cx, cy, cz, cvx, cvy, cvz, cax, cay, caz, iw, ix, iy, iz,
-         iwx, iwy, iwz, iax, iay, iaz) = frame.values
+        cx, cy, cz = frame.values[0:3]
+        iw, ix, iy, iz = frame.values[9:13]
         (px, py, pz, qw, qx, qy, qz, vx, vy, vz, ax, ay, az,
          wx, wy, wz, alx, aly, alz) = inp._buf[:_OBJ_SIZE].tolist()
         nqo = qw * qw + qx * qx + qy * qy + qz * qz
@@ -544,19 +554,20 @@ class Planner:
             ay += alz * ox - alx * oz + wz * tx - wx * tz
             az += alx * oy - aly * ox + wx * ty - wy * tx
 
-        # Eq. (8) and the attractor x_Og = c + [gamma xi_O, ...], written in the world frame.
+        # Eq. (8) and the attractor x_Og = c + [gamma xi_O; gamma xi_O_dot + gamma_dot xi_O], in
+        # the world. The frame is an attractor, not a trajectory to copy: its own motion after a
+        # re-plan is not fed forward (that would make the arms copy the re-planning motion at
+        # accelerations of order shift / tau^2); the VO's DS absorbs the smooth frame motion.
         xx, xy, xz = px - cx, py - cy, pz - cz
-        dx, dy, dz = vx - cvx, vy - cvy, vz - cvz
-        ddx, ddy, ddz = ax - cax, ay - cay, az - caz
         dist = math.sqrt(xx * xx + xy * xy + xz * xz)
-        dist_rate = (xx * dx + xy * dy + xz * dz) / dist if dist > 1e-12 else 0.0
+        dist_rate = (xx * vx + xy * vy + xz * vz) / dist if dist > 1e-12 else 0.0
         coord = self._coord
         coord.evaluate(dist, dist_rate)
         g, gd, gdd = coord.gamma, coord.gamma_dot, coord.gamma_ddot
         gd2 = 2.0 * gd
-        tvx = cvx + g * dx + gd * xx
-        tvy = cvy + g * dy + gd * xy
-        tvz = cvz + g * dz + gd * xz
+        tvx = g * vx + gd * xx
+        tvy = g * vy + gd * xy
+        tvz = g * vz + gd * xz
         # Orientation attractor: slerp(q_I, q_O, gamma); rates to first order in the slerp angle.
         ew, ex, ey, ez = _qmul((qw, qx, qy, qz), (iw, -ix, -iy, -iz))
         if ew < 0.0:
@@ -566,18 +577,18 @@ class Planner:
         k = ang / sn if sn > 1e-12 else 2.0
         lx, ly, lz = k * ex, k * ey, k * ez
         q_target = _qmul(_qexp(g * lx, g * ly, g * lz), (iw, ix, iy, iz))
-        twx = iwx + g * (wx - iwx) + gd * lx
-        twy = iwy + g * (wy - iwy) + gd * ly
-        twz = iwz + g * (wz - iwz) + gd * lz
+        twx = g * wx + gd * lx
+        twy = g * wy + gd * ly
+        twz = g * wz + gd * lz
         target = [
             cx + g * xx, cy + g * xy, cz + g * xz, 0.0, 0.0, 0.0, tvx, tvy, tvz, twx, twy, twz,
             tvx, tvy, tvz, twx, twy, twz,
-            cax + g * ddx + gd2 * dx + gdd * xx,
-            cay + g * ddy + gd2 * dy + gdd * xy,
-            caz + g * ddz + gd2 * dz + gdd * xz,
-            iax + g * (alx - iax) + gd2 * (wx - iwx) + gdd * lx,
-            iay + g * (aly - iay) + gd2 * (wy - iwy) + gdd * ly,
-            iaz + g * (alz - iaz) + gd2 * (wz - iwz) + gdd * lz,
+            g * ax + gd2 * vx + gdd * xx,
+            g * ay + gd2 * vy + gdd * xy,
+            g * az + gd2 * vz + gdd * xz,
+            g * alx + gd2 * wx + gdd * lx,
+            g * aly + gd2 * wy + gdd * ly,
+            g * alz + gd2 * wz + gdd * lz,
         ]
 
         out = self.output

@@ -27,7 +27,9 @@ class CoordinationConfig:
         gamma0: Initial value gamma(0) in [0, 1] (0 in the paper, 0.5 for the thrown rod).
         epsilon: Distance regulariser epsilon [m] > 0; small values make gamma jump to 1 only
             very close to the intercept point.
-        rate: Dimensionless gain on Eq. (8) (1 reproduces the paper); > 0.
+        rate: Dimensionless gain on Eq. (8) (1 reproduces the paper); >= 0. With 0, gamma stays
+            at gamma0: 0 keeps the VO on the intercept point (arms coordinated with each other
+            only), 1 makes it track the object (the paper's two limiting cases).
     """
 
     gamma0: float = 0.0
@@ -37,7 +39,7 @@ class CoordinationConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "gamma0", check_range("gamma0", self.gamma0, 0.0, 1.0))
         object.__setattr__(self, "epsilon", check_positive("epsilon", self.epsilon))
-        object.__setattr__(self, "rate", check_positive("rate", self.rate))
+        object.__setattr__(self, "rate", check_range("rate", self.rate, 0.0, 1e6))
 
 
 class Coordination:

@@ -16,6 +16,7 @@ so a solver's tolerance never certifies a matrix that fails.
 from __future__ import annotations
 
 import logging
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -111,7 +112,10 @@ def solve_common_lyapunov(matrices: ArrayLike, *, kappa: float = 1e4) -> Lyapuno
     last_error: Exception | None = None
     for solver in _SOLVERS:
         try:
-            problem.solve(solver=solver)
+            # Accuracy warnings are moot: the answer is re-verified with eigenvalues below.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                problem.solve(solver=solver)
         except Exception as exc:  # solver failures come in many types; try the next one
             last_error = exc
             _log.debug("LMI solver %s failed: %s", solver, exc)

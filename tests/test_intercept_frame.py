@@ -1,0 +1,35 @@
+"""Smooth motion of the intercept frame when the intercept point is re-planned."""
+
+import numpy as np
+
+from coreach.ds.intercept_frame import InterceptFrame
+from coreach.so3 import quat_angle, quat_exp
+
+
+def test_frame_reaches_a_new_target_without_overshoot() -> None:
+    f = InterceptFrame(0.02, np.zeros(3), np.array([1.0, 0, 0, 0]))
+    q_new = quat_exp(np.array([0.0, 0.0, 0.5]))
+    f.set_target(np.array([0.1, 0.0, 0.0]), q_new)
+    xs, vs, acc = [], [], []
+    for _ in range(500):
+        f.advance(0.001)
+        xs.append(f.origin[0])
+        vs.append(f.velocity[0])
+        acc.append(f.acceleration[0])
+    xs, vs, acc = map(np.array, (xs, vs, acc))
+    assert abs(xs[-1] - 0.1) < 1e-6 and np.all(xs <= 0.1 + 1e-12)
+    assert np.all(np.diff(xs) >= -1e-12)  # monotone: no overshoot
+    assert quat_angle(f.orientation, q_new) < 1e-5
+    # C^2: the origin's acceleration has no jump (three cascaded lags).
+    assert np.abs(np.diff(acc)).max() < 0.2 * np.abs(acc).max()
+    # Its velocity is the derivative of its position.
+    assert np.allclose(np.gradient(xs, 0.001)[5:-5], vs[5:-5], atol=0.05 * np.abs(vs).max())
+
+
+def test_frame_settles_and_stops_costing() -> None:
+    f = InterceptFrame(0.01, np.ones(3), np.array([1.0, 0, 0, 0]))
+    assert f.advance(0.001) is False
+    f.set_target(np.zeros(3), np.array([1.0, 0, 0, 0]))
+    moved = [f.advance(0.005) for _ in range(400)]
+    assert moved[0] and not moved[-1]
+    assert np.allclose(f.origin, 0.0) and np.allclose(f.velocity, 0.0)

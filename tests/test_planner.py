@@ -1,0 +1,367 @@
+"""The planner facade: the paper's claims (Theorem 1, gamma, synchrony, perturbation), with numbers.
+
+All runs are kinematic (``coreach.harness``): the arms track the planner's commands perfectly
+unless a test says otherwise, the object is observed perfectly.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coreach import (
+    ConfigurationError,
+    InvalidInputError,
+    NonFiniteError,
+    ShapeError,
+    UnstableSystemError,
+)
+from coreach.ds.coordination import CoordinationConfig
+from coreach.ds.lpv import spring_damper_matrix
+from coreach.harness import (
+    BallisticObject,
+    ConstantVelocityObject,
+    KinematicArms,
+    StaticObject,
+    run_closed_loop,
+)
+from coreach.planner import Planner, PlannerConfig, PlannerStatus
+from coreach.so3 import quat_angle, quat_from_axis_angle
+from coreach.state import ObjectState
+
+DT = 0.002
+
+
+def reaching_points(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """n reaching points on a 0.3 m circle around the object, each hand turned with it."""
+    ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    p = np.c_[np.full(n, 0.1), 0.3 * np.cos(ang), 0.3 * np.sin(ang)]
+    q = np.array([quat_from_axis_angle([1.0, 0.0, 0.0], a) for a in ang])
+    return p, q
+
+
+def start_arms(n: int, seed: int = 0) -> KinematicArms:
+    rng = np.random.default_rng(seed)
+    pos = np.c_[np.full(n, 0.2), np.linspace(-0.5, 0.5, n), 0.45 + 0.1 * rng.random(n)]
+    return KinematicArms(position=pos, orientation=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)))
+
+
+MOTIONS = {
+    "static": StaticObject([0.7, 0.0, 0.6], quat_from_axis_angle([0, 0, 1], 0.4)),
+    "constant_velocity": ConstantVelocityObject(
+        [2.0, 0.1, 0.8], [-0.6, 0.0, 0.05], quat_from_axis_angle([0, 1, 0], 0.2), [0.0, 0.0, 0.3]
+    ),
+    "ballistic": BallisticObject.through(
+        [2.5, 0.0, 1.0], [0.6, 0.0, 0.7], 0.56, angular_velocity=[0.0, 0.0, 1.0]
+    ),
+}
+
+
+@pytest.mark.parametrize("n_arms", [1, 2, 3, 4])
+@pytest.mark.parametrize("motion", sorted(MOTIONS))
+def test_theorem1_convergence(n_arms: int, motion: str) -> None:
+    """Eq. (4)-(6) with gamma from Eq. (8): arms -> virtual points, VO -> gamma xi_O."""
+    p, q = reaching_points(n_arms)
+    obj = MOTIONS[motion]
+    planner = Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q))
+    s_int = obj.state(0.5)
+    res = run_closed_loop(
+        planner, obj, start_arms(n_arms), 2.0, DT,
+        intercept_position=s_int.position, intercept_orientation=s_int.orientation,
+    )
+    track = res.tracking_error()
+    vo_err = np.linalg.norm(res.vo_position - res.vo_target, axis=1)
+    vo_vel_err = np.linalg.norm(res.vo_velocity - res.vo_target_velocity, axis=1)
+    orient = quat_angle(res.arm_orientation, res.virtual_orientation)
+    # Eq. (4): every end-effector on its virtual reaching point, position and orientation.
+    assert track[-1].max() < 1e-6
+    assert orient[-1].max() < 1e-5
+    # Eq. (5)-(6): the VO on the coordinated attractor; it only ever shrinks after the start.
+    assert vo_err[-1] < 2.5e-3 and vo_err[-1] < 0.05 * vo_err[:50].max()
+    assert vo_vel_err[-1] < 0.1 * vo_vel_err.max()
+    # Eq. (8): gamma rises monotonically inside [0, 1].
+    assert np.all(np.diff(res.gamma) >= 0.0) and 0.0 <= res.gamma.min() and res.gamma.max() <= 1.0
+    if motion != "ballistic":
+        assert res.gamma[-1] > 0.99
+        # With gamma -> 1 the arms reach the real reaching points, turned as the object is.
+        assert res.reach_error()[-1].max() < 2e-3
+        assert quat_angle(res.arm_orientation[-1], res.reach_orientation[-1]).max() < 1e-2
+
+
+def test_gamma_zero_converges_to_the_intercept_point() -> None:
+    p, q = reaching_points(2)
+    intercept = np.array([0.6, 0.1, 0.7])
+    cfg = PlannerConfig(p_reach_in_object=p, coordination=CoordinationConfig(gamma0=0.0, rate=0.0))
+    obj = ConstantVelocityObject([2.5, 0.0, 1.0], [-0.5, 0.0, 0.0])
+    res = run_closed_loop(Planner(cfg), obj, start_arms(2), 2.0, DT, intercept_position=intercept)
+    # The VO sits on the predicted intercept point whatever the real object does.
+    assert np.linalg.norm(res.vo_position[-1] - (intercept + p.mean(axis=0))) < 1e-3
+    assert res.tracking_error()[-1].max() < 1e-6
+    assert np.all(res.gamma == 0.0)
+
+
+def test_gamma_one_tracks_the_object() -> None:
+    p, q = reaching_points(2)
+    cfg = PlannerConfig(p_reach_in_object=p, q_reach_in_object=q, coordination=CoordinationConfig(gamma0=1.0, rate=0.0))
+    obj = ConstantVelocityObject([1.2, 0.0, 0.7], [-0.3, 0.1, 0.0], angular_velocity=[0.2, 0.0, 0.0])
+    res = run_closed_loop(Planner(cfg), obj, start_arms(2), 2.0, DT, intercept_position=[0.5, 0.0, 0.5])
+    err = res.reach_error()
+    assert err[-1].max() < 1e-3
+    # ... and moves with it: end-effector velocities equal the reaching points' velocities.
+    assert np.abs(res.arm_velocity[-1] - res.reach_velocity[-1]).max() < 1e-2
+
+
+def test_arms_arrive_in_synchrony() -> None:
+    """Arms starting at different distances reach their points at the same instant."""
+    p, _ = reaching_points(2)
+    cfg = PlannerConfig(p_reach_in_object=p)
+    arms = KinematicArms(
+        position=np.array([[0.2, 0.5, 0.4], [0.35, -0.2, 0.55]]), orientation=np.tile([1.0, 0, 0, 0], (2, 1))
+    )
+    obj = ConstantVelocityObject([2.0, 0.0, 0.8], [-0.8, 0.0, 0.0])
+    res = run_closed_loop(Planner(cfg), obj, arms, 3.0, DT, intercept_position=[0.8, 0.0, 0.8])
+    start = np.linalg.norm(res.arm_position[0] - res.reach_position[0], axis=1)
+    assert abs(start[0] - start[1]) > 0.05  # really different starting distances
+    arrival = res.arrival_times(0.02)
+    assert np.all(np.isfinite(arrival))
+    assert arrival.max() - arrival.min() <= 2 * DT
+
+
+@pytest.mark.parametrize("n_arms", [2, 3])
+def test_pushed_arm_drags_the_others_and_all_reconverge(n_arms: int) -> None:
+    """The paper's first experiment: one arm held and moved by hand, no master arm."""
+    p, q = reaching_points(n_arms)
+    obj = StaticObject([0.6, 0.0, 0.6])
+    cfg = PlannerConfig(p_reach_in_object=p, q_reach_in_object=q, coordination=CoordinationConfig(gamma0=1.0, rate=0.0))
+    s = obj.state(0.0)
+    from coreach.harness import reaching_points as real_points
+
+    planner = Planner(cfg)
+    p0, q0, _ = real_points(planner, s)
+    arms = KinematicArms(position=p0, orientation=q0)
+    push = np.zeros((n_arms, 3))
+    push[0] = [0.0, 0.0, 0.3]  # 0.3 m/s upwards for 0.3 s: 9 cm
+    res = run_closed_loop(planner, obj, arms, 1.5, DT, push=lambda t: push if 0.2 <= t < 0.5 else None)
+    k0, k1 = int(0.2 / DT), int(0.5 / DT)
+    moved = np.linalg.norm(res.arm_position[k1] - res.arm_position[k0], axis=1)
+    vo_moved = np.linalg.norm(res.vo_position[k1] - res.vo_position[k0])
+    assert abs(moved[0] - 0.09) < 2e-3
+    # The VO and every other arm move with the pushed one, in the push direction.
+    assert vo_moved > 0.3 * moved[0]
+    for j in range(1, n_arms):
+        assert moved[j] > 0.3 * moved[0]
+        assert res.arm_position[k1, j, 2] - res.arm_position[k0, j, 2] > 0.0
+    # After the push all re-converge: within 1 cm 0.5 s after it ends, within 1 mm at the end.
+    err = res.reach_error()
+    assert err[int(1.0 / DT)].max() < 0.01
+    assert err[-1].max() < 1e-3
+
+
+def test_blocked_arms_keep_the_planner_bounded() -> None:
+    """Arms that do not move at all (e.g. e-stopped) never make the VO or the commands diverge."""
+    p, _ = reaching_points(3)
+    planner = Planner(PlannerConfig(p_reach_in_object=p))
+    s = ObjectState([1.5, 0.0, 0.8], velocity=[-0.5, 0, 0])
+    arms_p = np.array([[0.3, 0.3, 0.5], [0.3, 0.0, 0.5], [0.3, -0.3, 0.5]])
+    planner.reset(s, arms_p, np.tile([1.0, 0, 0, 0], (3, 1)), intercept_position=[0.6, 0, 0.7])
+    inp = planner.make_input()
+    inp.set_object(s)
+    inp.arm_position[:] = arms_p
+    speeds = []
+    for _ in range(3000):
+        out = planner.update(inp, 0.001)
+        speeds.append(np.linalg.norm(out.velocity_next, axis=1).max())
+    assert np.all(np.isfinite(speeds)) and max(speeds) < 1.0
+    assert np.linalg.norm(out.vo_position - arms_p.mean(axis=0)) < 1.5
+
+
+def test_replanning_moves_the_frame_without_command_jumps() -> None:
+    p, _ = reaching_points(2)
+    obj = ConstantVelocityObject([2.0, 0.0, 0.8], [-0.8, 0.0, 0.0])
+
+    def run(tau: float) -> np.ndarray:
+        planner = Planner(PlannerConfig(p_reach_in_object=p, frame_time_constant=tau))
+        arms = start_arms(2)
+        new = (np.array([0.8, 0.15, 0.9]), np.array([1.0, 0, 0, 0]))
+        res = run_closed_loop(
+            planner, obj, arms, 1.0, 0.001,
+            intercept=lambda t: new if abs(t - 0.6) < 1e-9 else None,
+            intercept_position=[0.8, 0.0, 0.8],
+        )
+        return np.linalg.norm(np.diff(res.command_acceleration[:, 0], axis=0), axis=1)
+
+    smooth, abrupt = run(0.02), run(1e-4)
+    k = 600
+    # With the default smoothing the commanded acceleration changes by < 0.2 m/s^2 per tick at
+    # the re-plan (a 15 cm move of the intercept point); an unsmoothed frame jumps by metres/s^2.
+    assert smooth[k - 5 : k + 100].max() < 0.2
+    assert abrupt[k - 5 : k + 100].max() > 5.0
+
+
+def test_variable_and_large_time_steps_are_stable() -> None:
+    p, q = reaching_points(2)
+    obj = StaticObject([0.7, 0.0, 0.6])
+    rng = np.random.default_rng(3)
+    planner = Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q))
+    arms = start_arms(2)
+    s = obj.state(0.0)
+    planner.reset(s, arms.position, arms.orientation)
+    inp = planner.make_input()
+    t = 0.0
+    while t < 3.0:
+        dt = float(rng.uniform(0.0005, 0.05))
+        inp.set_object(obj.state(t))
+        inp.arm_position[:] = arms.position
+        inp.arm_orientation[:] = arms.orientation
+        inp.arm_velocity[:] = arms.velocity
+        inp.arm_angular_velocity[:] = arms.angular_velocity
+        out = planner.update(inp, dt)
+        arms.track(out, dt)
+        t += dt
+    from coreach.harness import reaching_points as real_points
+
+    p_goal, _, _ = real_points(planner, s)
+    assert np.linalg.norm(arms.position - p_goal, axis=1).max() < 1e-3
+    # The largest allowed step (0.1 s, ten times the DS time constant) still converges.
+    planner.reset(s, start_arms(2).position, start_arms(2).orientation)
+    arms = start_arms(2)
+    for _ in range(60):
+        out = planner.step(0.1, s, arms.position, arms.orientation, arms.velocity, arms.angular_velocity)
+        arms.track(out, 0.1)
+    assert np.linalg.norm(arms.position - p_goal, axis=1).max() < 1e-3
+
+
+def test_eight_arms() -> None:
+    p, q = reaching_points(8)
+    res = run_closed_loop(
+        Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q)),
+        StaticObject([0.8, 0.0, 0.8]), start_arms(8), 2.0, DT,
+    )
+    assert res.reach_error()[-1].max() < 1e-3
+
+
+def test_speed_limit_is_respected_and_reported() -> None:
+    p, _ = reaching_points(2)
+    planner = Planner(PlannerConfig(p_reach_in_object=p, max_linear_speed=0.4))
+    arms = start_arms(2)
+    obj = StaticObject([1.2, 0.0, 0.8])
+    s = obj.state(0.0)
+    planner.reset(s, arms.position, arms.orientation)
+    statuses, speeds = [], []
+    for _ in range(2000):
+        out = planner.step(DT, s, arms.position, arms.orientation, arms.velocity, arms.angular_velocity)
+        statuses.append(out.status)
+        speeds.append(np.linalg.norm(out.velocity_next, axis=1).max())
+        arms.track(out, DT)
+    assert max(speeds) <= 0.4 + 1e-9
+    assert PlannerStatus.LIMITED in statuses and statuses[-1] is PlannerStatus.OK
+    from coreach.harness import reaching_points as real_points
+
+    assert np.linalg.norm(arms.position - real_points(planner, s)[0], axis=1).max() < 1e-3
+
+
+# ---------------------------------------------------------------------------------- refusals
+def _ready_planner(n: int = 2) -> tuple[Planner, object]:
+    p, _ = reaching_points(n)
+    planner = Planner(PlannerConfig(p_reach_in_object=p))
+    s = ObjectState([1.0, 0.0, 0.5])
+    planner.reset(s, p + [0.5, 0.0, 0.5], np.tile([1.0, 0, 0, 0], (n, 1)))
+    inp = planner.make_input()
+    inp.set_object(s)
+    inp.arm_position[:] = p + [0.5, 0.0, 0.5]
+    return planner, inp
+
+
+def test_unstable_matrices_are_refused_at_construction() -> None:
+    p, _ = reaching_points(2)
+    bad = spring_damper_matrix(400.0, 40.0)
+    bad[3, 0] = +50.0  # positive position feedback on x
+    with pytest.raises(UnstableSystemError, match=r"A_R\[1\]"):
+        Planner(PlannerConfig(p_reach_in_object=p, arm_matrices=np.stack([spring_damper_matrix(400, 40), bad])))
+    from coreach.ds.lpv import LPVSystem
+
+    vo = spring_damper_matrix(100.0, 20.0)
+    vo[5, 5] = 1.0
+    with pytest.raises(UnstableSystemError, match=r"A_k\[0\]"):
+        Planner(PlannerConfig(p_reach_in_object=p, vo_dynamics=LPVSystem(vo)))
+
+
+@pytest.mark.parametrize(
+    "field", ["object_position", "object_orientation", "object_velocity", "object_acceleration",
+              "arm_position", "arm_orientation", "arm_velocity", "arm_angular_velocity"],
+)
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_inputs_are_refused_by_name(field: str, bad: float) -> None:
+    planner, inp = _ready_planner()
+    arr = getattr(inp, field)
+    arr[(-1,) * arr.ndim] = bad
+    with pytest.raises(NonFiniteError, match=field):
+        planner.update(inp, DT)
+
+
+def test_zero_quaternions_bad_dt_and_shapes_are_refused() -> None:
+    planner, inp = _ready_planner()
+    inp.arm_orientation[1] = 0.0
+    with pytest.raises(InvalidInputError, match=r"arm_orientation\[1\]"):
+        planner.update(inp, DT)
+    inp.arm_orientation[1] = [1.0, 0, 0, 0]
+    inp.object_orientation[:] = 0.0
+    with pytest.raises(InvalidInputError, match="object_orientation"):
+        planner.update(inp, DT)
+    inp.object_orientation[:] = [1.0, 0, 0, 0]
+    for dt in (0.0, -1e-3, 0.5, float("nan")):
+        with pytest.raises(InvalidInputError, match="dt"):
+            planner.update(inp, dt)
+    with pytest.raises(ShapeError, match="arm_position"):
+        planner.step(DT, ObjectState([1.0, 0, 0]), np.zeros((3, 3)), np.tile([1.0, 0, 0, 0], (3, 1)))
+    with pytest.raises(ShapeError, match="inp"):
+        planner.update(Planner(PlannerConfig(p_reach_in_object=np.zeros((3, 3)) + [[0, 0.1, 0], [0, -0.1, 0], [0, 0, 0]])).make_input(), DT)
+    with pytest.raises(InvalidInputError, match="reset"):
+        Planner(PlannerConfig(p_reach_in_object=np.zeros((1, 3)))).update(inp, DT)
+
+
+def test_bad_configuration_is_refused_by_name() -> None:
+    with pytest.raises(ShapeError, match="p_reach_in_object"):
+        PlannerConfig(p_reach_in_object=np.zeros((2, 2)))
+    with pytest.raises(ShapeError, match="q_reach_in_object"):
+        PlannerConfig(p_reach_in_object=np.zeros((2, 3)), q_reach_in_object=np.tile([1.0, 0, 0, 0], (3, 1)))
+    with pytest.raises(InvalidInputError, match="q_reach_in_object"):
+        PlannerConfig(p_reach_in_object=np.zeros((1, 3)), q_reach_in_object=np.zeros((1, 4)))
+    with pytest.raises(ConfigurationError, match="frame_time_constant"):
+        PlannerConfig(p_reach_in_object=np.zeros((1, 3)), frame_time_constant=0.0)
+    with pytest.raises(ConfigurationError, match="deviation_gain"):
+        PlannerConfig(p_reach_in_object=np.zeros((2, 3)), deviation_gain=0.9)
+    with pytest.raises(NonFiniteError, match="p_reach_in_object"):
+        PlannerConfig(p_reach_in_object=np.full((1, 3), np.nan))
+
+
+finite = st.floats(-5.0, 5.0, allow_nan=False)
+quat = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 1e-3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(finite, min_size=9, max_size=9),
+    quat,
+    st.lists(st.lists(finite, min_size=9, max_size=9), min_size=2, max_size=2),
+    st.lists(quat, min_size=2, max_size=2),
+    st.floats(1e-4, 0.1),
+)
+def test_any_finite_input_gives_a_finite_unit_command(obj, q_obj, arms, q_arms, dt) -> None:
+    planner, inp = _ready_planner()
+    inp.object_position[:] = obj[0:3]
+    inp.object_velocity[:] = obj[3:6]
+    inp.object_acceleration[:] = obj[6:9]
+    inp.object_orientation[:] = q_obj
+    for j in range(2):
+        inp.arm_position[j] = arms[j][0:3]
+        inp.arm_velocity[j] = arms[j][3:6]
+        inp.arm_angular_velocity[j] = arms[j][6:9]
+        inp.arm_orientation[j] = q_arms[j]
+    for _ in range(3):
+        out = planner.update(inp, dt)
+        assert out.status is not PlannerStatus.HOLD
+        for a in (out.position_next, out.velocity_next, out.angular_velocity_next, out.orientation_next, out.acceleration):
+            assert np.all(np.isfinite(a))
+        assert np.allclose(np.linalg.norm(out.orientation_next, axis=1), 1.0)
+        assert 0.0 <= out.gamma <= 1.0

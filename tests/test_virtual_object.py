@@ -1,0 +1,37 @@
+"""Building blocks of the VO hot path: quaternion product matrices, embedding, offsets."""
+
+import numpy as np
+
+from coreach.ds.lpv import LPVSystem, spring_damper_matrix
+from coreach.ds.virtual_object import VirtualObject, embed, left_matrix, right_matrix
+from coreach.so3 import quat_multiply, quat_normalize
+
+
+def test_product_matrices() -> None:
+    rng = np.random.default_rng(0)
+    a, b = quat_normalize(rng.normal(size=(2, 5, 4)))
+    ab = quat_multiply(a, b)
+    assert np.allclose(np.einsum("nij,nj->ni", left_matrix(a), b), ab)
+    assert np.allclose(np.einsum("nij,nj->ni", right_matrix(b), a), ab)
+
+
+def test_embedding_keeps_channels_apart() -> None:
+    At = spring_damper_matrix(100.0, 20.0)
+    Ar = spring_damper_matrix(400.0, 40.0)
+    A = embed(At, Ar)
+    x = np.arange(12.0)
+    y = A @ x
+    assert np.allclose(y[[0, 1, 2, 6, 7, 8]], At @ x[[0, 1, 2, 6, 7, 8]])
+    assert np.allclose(y[[3, 4, 5, 9, 10, 11]], Ar @ x[[3, 4, 5, 9, 10, 11]])
+
+
+def test_virtual_points_follow_the_vo_pose() -> None:
+    r = np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    A = spring_damper_matrix(100.0, 20.0)
+    vo = VirtualObject(LPVSystem(A), A, np.stack([A, A]), np.stack([A, A]), r, q, 1 / 3)
+    quarter = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])  # 90 deg about z
+    vo.reset(np.array([1.0, 2.0, 3.0]), quarter, np.zeros(3), np.zeros(3))
+    p, qv = vo.virtual_points()
+    assert np.allclose(p, [[0.7, 2.0, 3.0], [1.3, 2.0, 3.0]])
+    assert np.allclose(np.abs(qv @ quarter), 1.0)
