@@ -46,7 +46,8 @@ def test_track_mode_converges_to_reachable_targets(ik: MultiArmIK, cfg: CellConf
     rng = np.random.default_rng(2)
     for _ in range(4):
         p, quat = _reachable_targets(ik, cfg, rng)
-        q, res = _run(ik, cfg.q_home.copy(), p, quat, 1000)
+        ik.reset()
+        q, res = _run(ik, cfg.q_home.copy(), p, quat, 500)
         assert res.status is IKStatus.OK
         assert res.position_error.max() < 1e-3
         assert np.degrees(res.orientation_error).max() < 1.0
@@ -86,12 +87,14 @@ def test_limits_are_never_violated(seed: int, accel: bool) -> None:
         assert np.all(np.abs(res.q_next - q) <= ik.speed_limits * DT * (1 + 1e-9))
         assert res.speed_ratio <= 1.0 + 1e-9
         if accel and qd_prev is not None and res.iterations == 1:
-            # Accelerations stay within qd_max / accel_time unless braking before a joint
-            # range end or a collision (iterations > 1: the limit was lifted) needs more.
+            # Joints speed up by at most qd_max / accel_time (slowing down is free) unless
+            # braking before a joint range end or a collision (iterations > 1: the limit was
+            # lifted) needs more.
             near_end = (res.q_next - ik.lower < 0.05) | (ik.upper - res.q_next < 0.05)
-            a_max = ik.config.speed_scale * ik.speed_limits / ik.config.accel_time
-            jump = np.abs(res.qd - qd_prev) / (a_max * DT)
-            assert np.all(jump[~near_end] <= 1.0 + 1e-6)
+            a_step = ik.config.speed_scale * ik.speed_limits / ik.config.accel_time * DT
+            above = res.qd - (np.maximum(qd_prev, 0.0) + a_step)
+            below = (np.minimum(qd_prev, 0.0) - a_step) - res.qd
+            assert np.all(above[~near_end] <= 1e-9) and np.all(below[~near_end] <= 1e-9)
         qd_prev = res.qd
         q = res.q_next
 
@@ -202,3 +205,19 @@ def test_three_arms_without_table_in_one_problem() -> None:
     p, quat = ik.fk(q)
     q, res = _run(ik, q, p + np.array([0.1, 0.05, -0.05]), quat, 300)
     assert res.status is IKStatus.OK and res.position_error.max() < 1e-3
+
+
+def test_a_step_target_is_reached_quickly_without_ringing(cfg: CellConfig) -> None:
+    ik = MultiArmIK(cfg)  # default: acceleration limit on
+    q = cfg.q_home.copy()
+    p, quat = ik.fk(q)
+    target = p + np.array([0.1, 0.05, -0.05])  # 12 cm away
+    errors = []
+    for _ in range(300):
+        res = ik.solve(q, target, quat, DT)
+        q = res.q_next
+        errors.append(res.position_error.max())
+    errors = np.array(errors)
+    first = int(np.argmax(errors < 1e-3))
+    assert errors[first] < 1e-3 and first * DT < 0.3
+    assert errors[first:].max() < 2e-3

@@ -91,10 +91,11 @@ class IKConfig:
             resolves the redundancy.
         lm_damping: Levenberg-Marquardt damping added to the QP Hessian (mink ``damping``).
         speed_scale: Fraction of the datasheet joint speed limits the IK may use, in (0, 1].
-        accel_time: Time for a joint to go from rest to its speed limit [s]; it sets the joint
-            acceleration limit ``speed_scale qd_max / accel_time`` applied between successive
-            ``qd`` in TRACK mode (0 disables). Without it a speed-saturated QP switches joint
-            speeds from tick to tick and the servos overshoot the speed limits.
+        accel_time: Time for a joint to go from rest to its speed limit [s]; it sets the limit
+            ``speed_scale qd_max / accel_time`` on how fast a joint may speed up between
+            successive ``qd`` in TRACK mode (slowing down is free; 0 disables). Without it a
+            speed-saturated QP switches joint speeds on from tick to tick and the servos
+            overshoot the speed limits.
         limit_margin: Distance kept from the joint range ends [rad].
         avoid_collisions: Add the arm-arm and arm-table collision avoidance limit.
         collision_min_distance: Distance kept between the collision geoms of different arms, and
@@ -447,10 +448,13 @@ class MultiArmIK:
             s_lo = -step
             s_hi = step
         else:
-            centre = qd_prev * dt
+            # Speeding up is limited, slowing down is not: a joint may brake to rest at once,
+            # then start the other way at the limited rate. A symmetric limit makes the
+            # dead-beat IK overshoot a target it cannot brake for, and ring.
+            prev = qd_prev * dt
             reach = self._a_max * (dt * dt)
-            s_lo = np.maximum(centre - reach, -step)
-            s_hi = np.minimum(centre + reach, step)
+            s_lo = np.maximum(np.minimum(prev, 0.0) - reach, -step)
+            s_hi = np.minimum(np.maximum(prev, 0.0) + reach, step)
         np.maximum(lb, s_lo, out=lb)
         np.minimum(ub, s_hi, out=ub)
         bad = lb > ub
