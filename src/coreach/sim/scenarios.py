@@ -140,11 +140,12 @@ class _Timers:
         self.estimation = 0.0
 
 
-def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float):
+def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float, scenario: str):
     from coreach.ds.coordination import CoordinationConfig
     from coreach.planner import Planner, PlannerConfig
 
-    kw = dict(cfg.planner)
+    kw = dict(PLANNER_DEFAULTS.get(scenario, {}))
+    kw.update(cfg.planner)
     coord = dict(kw.pop("coordination", {}))
     coord.setdefault("gamma0", kw.pop("gamma0", gamma0))
     for key in ("epsilon", "rate"):
@@ -162,11 +163,36 @@ def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float):
     )
 
 
-IK_DEFAULTS: dict[str, Any] = {}
-"""``IKConfig`` overrides of the experiments (the ``[ik]`` table adds to them)."""
+# Per-experiment defaults; the [planner], [intercept] and [ik] tables of a config override them.
+PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
+    # The rod arrives at 3-4 m/s: stiff VO and arm dynamics (critically damped, 30 and 50 rad/s),
+    # a fast intercept frame, a command speed bound that keeps the arms off full extension while
+    # gamma(0) = 0.5 pulls the VO towards the incoming rod, and epsilon = 0.5 m (Eq. 8).
+    "throw": {
+        "vo_stiffness": 900.0,
+        "arm_stiffness": 2500.0,
+        "vo_rotation_stiffness": 900.0,
+        "arm_rotation_stiffness": 2500.0,
+        "frame_time_constant": 0.005,
+        "epsilon": 0.5,
+        "max_linear_speed": 1.5,
+    },
+    "handover": {},
+    "perturb": {},
+}
+"""``PlannerConfig`` (and ``gamma0``/``epsilon``/``rate`` of Eq. 8) defaults per experiment."""
 
-INTERCEPT_DEFAULTS: dict[str, Any] = {"min_score": 1.0, "max_ee_speed": 2.0}
-"""Intercept-search defaults of the experiments: targets kept off the workspace boundary."""
+IK_DEFAULTS: dict[str, dict[str, Any]] = {
+    # Orientation weighted like position (1 rad ~ 1 m): the rod's yaw staggers the two grasp
+    # points along x, so an orientation lag is a position miss of centimetres.
+    "throw": {"orientation_cost": 1.0},
+    "handover": {},
+    "perturb": {},
+}
+"""``IKConfig`` overrides per experiment."""
+
+INTERCEPT_DEFAULTS: dict[str, Any] = {"min_score": 0.5, "max_ee_speed": 2.0}
+"""Intercept-search defaults: targets kept a little inside the workspace boundary."""
 
 
 def _make_intercept(cfg: ScenarioConfig, workspaces: list, obj: ObjectSpec):
@@ -224,7 +250,7 @@ class _Loop:
         self.dt = 1.0 / cfg.control.rate_hz
         self.mocap = MotionCapture(cfg.mocap, seed=seed)
         self.tracker = _make_tracker(motion_kind)
-        self.ik = JointTargets(self.cell, perfect=cfg.control.ik == "perfect", options=dict(IK_DEFAULTS, **cfg.ik))
+        self.ik = JointTargets(self.cell, perfect=cfg.control.ik == "perfect", options=dict(IK_DEFAULTS.get(name, {}), **cfg.ik))
         self.motion_kind = motion_kind
         self.obj = obj
         self.intercept = None
@@ -313,7 +339,7 @@ class _Loop:
         v_ee, w_ee = cell.ee_velocity(data)
         if self.planner is None:
             if self._planner_proto is None:
-                self._planner_proto = _make_planner(self.cfg, self.obj, gamma0)
+                self._planner_proto = _make_planner(self.cfg, self.obj, gamma0, self.name)
             self.planner = self._planner_proto
             if self.last_intercept is not None:
                 p_i, q_i = self.last_intercept.p_object_in_world, self.last_intercept.q_object_in_world
@@ -468,9 +494,9 @@ def _throw_motion(seed: int) -> dict[str, Any]:
     flight = rng.uniform(0.52, 0.6)
     g = np.array([0.0, 0.0, -9.81])
     v0 = (aim - p0 - 0.5 * g * flight**2) / flight
-    yaw = rng.uniform(-0.15, 0.15)
+    yaw = rng.uniform(-0.08, 0.08)
     q0 = quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), yaw)
-    w0 = np.array([0.0, 0.0, rng.uniform(-0.4, 0.4)])
+    w0 = np.array([0.0, 0.0, rng.uniform(-0.2, 0.2)])
     return {"p0": p0, "v0": v0, "q0": q0, "w0": w0, "aim": aim, "flight": flight}
 
 
@@ -631,7 +657,7 @@ def _closed_loop(
     loop.mocap.observe(0.0, p, q)
     n_ticks = int(math.ceil(duration / loop.dt - 1e-9))
     if loop._planner_proto is None:
-        loop._planner_proto = _make_planner(loop.cfg, loop.obj, gamma0)
+        loop._planner_proto = _make_planner(loop.cfg, loop.obj, gamma0, loop.name)
     recorder = None
     if video is not None:
         from coreach.sim.video import VideoRecorder
