@@ -39,12 +39,15 @@ from coreach.learn.lasa import lasa_names, load_lasa  # noqa: E402
 
 def _scores(ev: Evaluation, train_s: float, demos) -> dict:
     final = [float(np.linalg.norm(r[-1] - demos.attractor)) for r in ev.reproductions]
+    start = [float(np.linalg.norm(t.positions[0] - demos.attractor)) for t in demos.trajectories]
+    rel = [f / s for f, s in zip(final, start)]
     return {
         "rmse": ev.rmse,
         "dtw": ev.dtw,
         "converged": ev.converged,
         "n_converged": ev.n_converged,
         "final_dist_max": max(final) if all(np.isfinite(final)) else float("inf"),
+        "final_dist_rel_max": max(rel) if all(np.isfinite(rel)) else float("inf"),
         "train_s": train_s,
     }
 
@@ -98,6 +101,12 @@ def summarise(shapes: list[dict]) -> dict:
         "linear_all_converged": sum(s["linear"]["converged"] for s in shapes),
         "gmr_all_converged": sum(s["gmr"]["converged"] for s in shapes),
         "gmr_failed_shapes": sum(not s["gmr"]["converged"] for s in shapes),
+        # Of those: stopped at a spurious equilibrium near the attractor (within half the start
+        # distance) or left towards elsewhere.
+        "gmr_stalled_near_attractor": sum(
+            (not s["gmr"]["converged"]) and s["gmr"]["final_dist_rel_max"] <= 0.5 for s in shapes
+        ),
+        "gmr_diverged": sum(s["gmr"]["final_dist_rel_max"] > 0.5 for s in shapes),
         "max_train_s": max(s["train_s"] for s in shapes),
     }
     return {"median": median, "counts": counts}
