@@ -7,9 +7,10 @@ Each control tick the planner gives, per arm, the end-effector pose wanted at th
 * a ``PostureTask`` towards the home configuration, with a small cost, to settle the redundancy
   (7 joints, 6 task dimensions) smoothly;
 * limits: ``ConfigurationLimit`` (joint ranges, with a margin), ``VelocityLimit`` (the datasheet
-  joint speed limits, scaled by ``IKConfig.speed_scale``), and ``CollisionAvoidanceLimit`` between
-  the links and hands of different arms and between every arm and the table. This last one goes
-  beyond the paper, which only keeps the end-effectors apart.
+  joint speed limits, scaled by ``IKConfig.speed_scale``), a limit on how fast joints speed up
+  (``IKConfig.accel_time``), and ``CollisionAvoidanceLimit`` between the links and hands of
+  different arms and between every arm and the table. This last one goes beyond the paper,
+  which only keeps the end-effectors apart.
 
 The problem lives on a separate, kinematics-only MuJoCo model of the cell (arms, hands as
 capsule envelopes, table; no objects), so its size is 7 n_arms whatever the simulation contains.
@@ -17,7 +18,7 @@ The objective comes from the mink tasks (their weighted residuals, as ``mink.bui
 them); the joint-range and speed limits, read from the mink limits, become simple bounds on the
 step; the collision rows use the mink limit's pairs, broadphase and contact-normal Jacobian with a
 corrected bound (see :meth:`MultiArmIK._collision_rows`); daqp solves the QP directly. This keeps
-one solve near 0.15-0.2 ms for two arms, about ten MuJoCo physics steps of the same cell.
+one solve near 0.13-0.2 ms for two arms, about nine MuJoCo physics steps of the same cell.
 
 Modes (:class:`IKMode`):
 
@@ -40,11 +41,11 @@ from dataclasses import dataclass
 
 import daqp
 import mink
+import mujoco
+import numpy as np
 from mink.limits.collision_avoidance_limit import (
     compute_contact_normal_jacobian as _contact_normal_jacobian,
 )
-import mujoco
-import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array
@@ -233,21 +234,17 @@ class MultiArmIK:
             )
             for name in self.kin.ee_site_names
         ]
-        self.posture_task: mink.PostureTask | None = None
-        if cfg.posture_cost > 0:
-            self.posture_task = mink.PostureTask(model, cost=cfg.posture_cost)
-        if self.posture_task is not None:
-            q0 = np.zeros(model.nq)
-            q0[self._qadr] = self.q_posture
-            self.posture_task.set_target(q0)
         for task in self.frame_tasks:
             task.set_target(mink.SE3.identity())
         self._targets = [task.transform_target_to_world.wxyz_xyz for task in self.frame_tasks]
-        self._posture_w2 = 0.0
-        if self.posture_task is not None:
-            self._posture_w2 = (cfg.posture_cost * self.posture_task.gain) ** 2
         self._posture_q = np.zeros(model.nq)
         self._posture_q[self._qadr] = self.q_posture
+        self.posture_task: mink.PostureTask | None = None
+        self._posture_w2 = 0.0
+        if cfg.posture_cost > 0:
+            self.posture_task = mink.PostureTask(model, cost=cfg.posture_cost)
+            self.posture_task.set_target(self._posture_q.copy())
+            self._posture_w2 = (cfg.posture_cost * self.posture_task.gain) ** 2
 
         self.configuration_limit = mink.ConfigurationLimit(
             model, gain=0.95, min_distance_from_limits=cfg.limit_margin
@@ -271,8 +268,6 @@ class MultiArmIK:
             self._init_broadphase()
         # The IK model has only the arm joints, so mink's full-size limit vectors are ours.
         self._nv = model.nv
-        self._q_lo = np.array(self.configuration_limit.lower)
-        self._q_hi = np.array(self.configuration_limit.upper)
         self._gain = self.configuration_limit.gain
         self._gain_q_lo = self._gain * np.array(self.configuration_limit.lower)
         self._gain_q_hi = self._gain * np.array(self.configuration_limit.upper)
