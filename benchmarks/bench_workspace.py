@@ -3,7 +3,9 @@
 Accuracy: for each built-in KUKA arm, the shipped workspace model (or one learned here with
 ``--learn``) against numeric IK (coreach.workspace.ground_truth) on held-out points drawn
 uniformly in a ball of 1.15 x reach around the shoulder: precision, recall, and the same for
-other threshold quantiles (re-thresholding the same mixture).
+other threshold quantiles (re-thresholding the same mixture). Then hand *poses* (points in a ball
+of 1 x reach, approach axes uniform on the sphere, IK with the axis): the shipped wrist-centre
+model scored at the implied wrist centre against the position-only model.
 
 Re-plan cost: one ``InterceptPlanner.replan`` for two iiwa arms over a 1 s horizon sampled at
 240 Hz (241 frames), timed over many calls; the peer is scoring the same points with
@@ -25,7 +27,14 @@ from coreach.robots.arm_model import ARM_MODELS
 from coreach.state import make_path
 from coreach.workspace.ground_truth import ik_reachable, precision_recall
 from coreach.workspace.intercept import InterceptConfig, InterceptPlanner
-from coreach.workspace.models import default_workspace, learn_arm_workspace
+from coreach.workspace.models import default_workspace, learn_arm_workspace, wrist_in_ee
+
+
+DESCRIPTION = {
+    "identity": "identity assignment",
+    "permuted": "2 assignments",
+    "wrist": "wrist-centre models",
+}
 
 
 def ball_points(n: int, radius: float, center: np.ndarray, seed: int) -> np.ndarray:
@@ -55,6 +64,17 @@ def accuracy(n_points: int, learn: bool) -> list[dict]:
             th = float(np.quantile(fk_ll, quantile))
             p_q, r_q = precision_recall(log_lik >= th, truth)
             sweep[str(quantile)] = {"precision": round(p_q, 4), "recall": round(r_q, 4)}
+        # Hand poses: points uniform in a ball of 1 x reach, approach axes uniform on the sphere.
+        wrist_model = default_workspace(arm, point="wrist")
+        p_pose = ball_points(n_points, arm.reach, np.array([0.0, 0.0, arm.d1]), seed=104)
+        axes = ball_points(n_points, 1.0, np.zeros(3), seed=105)
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        pose_truth, _ = ik_reachable(
+            arm.fk, arm.lower, arm.upper, p_pose, axis_in_base=axes, seed=106
+        )
+        wrist_points = p_pose + wrist_in_ee(arm)[2] * axes
+        p_w, r_w = precision_recall(wrist_model.contains(wrist_points), pose_truth)
+        p_e, r_e = precision_recall(model.contains(p_pose), pose_truth)
         rows.append(
             {
                 "arm": name,
@@ -65,6 +85,11 @@ def accuracy(n_points: int, learn: bool) -> list[dict]:
                 "precision": round(precision, 4),
                 "recall": round(recall, 4),
                 "raw_fk_threshold_sweep": sweep,
+                "pose_reachable_fraction": round(float(pose_truth.mean()), 4),
+                "pose_wrist_model_precision": round(p_w, 4),
+                "pose_wrist_model_recall": round(r_w, 4),
+                "pose_position_model_precision": round(p_e, 4),
+                "pose_position_model_recall": round(r_e, 4),
                 "learn_or_load_s": round(t_learn, 3),
                 "ik_check_s": round(t_ik, 3),
             }
@@ -88,15 +113,22 @@ def replan_timing(n_calls: int, repeats: int = 3) -> dict:
     workspaces = [default_workspace(iiwa, base(-0.45)), default_workspace(iiwa, base(0.45))]
     g = np.array([0.0, 0.0, -9.81])
     s = np.linspace(0.0, 1.0, 241)
+    wrists = [default_workspace(iiwa, base(-0.45), point="wrist"),
+              default_workspace(iiwa, base(0.45), point="wrist")]
+    p_wrist = np.tile(wrist_in_ee(ARM_MODELS[iiwa]), (2, 1))
+    # Hand approach axis (ee z) along +x, towards the thrower.
+    q_forward = [[np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0]] * 2
     results: dict = {}
-    for label, permute in (("identity", False), ("permuted", True)):
+    for label in ("identity", "permuted", "wrist"):
         rng = np.random.default_rng(0)
+        wrist = label == "wrist"
         planner = InterceptPlanner(
-            workspaces,
+            wrists if wrist else workspaces,
             [[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]],
-            [[1.0, 0.0, 0.0, 0.0]] * 2,
+            q_forward if wrist else [[1.0, 0.0, 0.0, 0.0]] * 2,
             [1.0, 1.0],
-            InterceptConfig(reaction_time=0.05, permute_assignments=permute),
+            InterceptConfig(reaction_time=0.05, permute_assignments=label == "permuted"),
+            p_wrist_in_ee=p_wrist if wrist else None,
         )
         best, single = [], []
         feasible = 0
@@ -104,7 +136,9 @@ def replan_timing(n_calls: int, repeats: int = 3) -> dict:
             planner.reset()
             # Throws from 3 m aimed at a point in front of the arms, 0.55-0.7 s of flight.
             p0 = np.array([3.0, rng.uniform(-0.2, 0.2), rng.uniform(0.8, 1.0)])
-            p_aim = np.array([rng.uniform(0.45, 0.65), rng.uniform(-0.05, 0.05), rng.uniform(0.7, 1.0)])
+            p_aim = np.array(
+                [rng.uniform(0.45, 0.65), rng.uniform(-0.05, 0.05), rng.uniform(0.7, 1.0)]
+            )
             flight = rng.uniform(0.55, 0.7)
             v0 = (p_aim - p0) / flight - 0.5 * g * flight
             p_ee = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
@@ -180,11 +214,18 @@ def main() -> None:
             f"recall {row['recall']:.3f} ({row['held_out_points']} held-out points, "
             f"{100 * row['reachable_fraction']:.1f}% reachable)"
         )
+        print(
+            f"{'':18s} hand poses (point + approach axis): wrist-centre model precision "
+            f"{row['pose_wrist_model_precision']:.3f} recall {row['pose_wrist_model_recall']:.3f}; "
+            f"position-only model {row['pose_position_model_precision']:.3f} / "
+            f"{row['pose_position_model_recall']:.3f} "
+            f"({100 * row['pose_reachable_fraction']:.1f}% reachable)"
+        )
     rp = report["replan"]
-    for label in ("identity", "permuted"):
+    for label in ("identity", "permuted", "wrist"):
         row = rp[label]
         print(
-            f"replan, 2 arms, 1 s horizon ({rp['frames']} frames), {label} assignment: "
+            f"replan, 2 arms, 1 s horizon ({rp['frames']} frames), {DESCRIPTION[label]}: "
             f"median {row['replan_us_median']:.0f} us, p99 {row['replan_us_p99']:.0f} us "
             f"(min of 3; single shot: median {row['replan_us_median_single_shot']:.0f} us, "
             f"p99 {row['replan_us_p99_single_shot']:.0f} us; {row['replan_count']} re-plans, "

@@ -17,7 +17,9 @@ from coreach.workspace.intercept import (
     InterceptResult,
     InterceptStatus,
 )
-from coreach.workspace.models import default_workspace
+from coreach.robots.arm_model import LBR_IIWA_14_R820
+from coreach.so3 import quat_to_matrix
+from coreach.workspace.models import default_workspace, wrist_in_ee
 from coreach.workspace.reachability import ReachabilityModel
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -336,6 +338,44 @@ def test_assignment_is_kept_within_the_margin(workspaces: Models) -> None:
         p, v = true_state(now)
         result = pl.replan(ballistic_path(now, p, v), now, P_EE)
         np.testing.assert_array_equal(result.assignment, first.assignment)
+
+
+def test_wrist_centre_models_make_the_search_orientation_aware(workspaces: Models) -> None:
+    arm = LBR_IIWA_14_R820
+    wrists = [default_workspace(IIWA, _base(-0.45), point="wrist"),
+              default_workspace(IIWA, _base(0.45), point="wrist")]
+    p_wrist = np.tile(wrist_in_ee(arm), (2, 1))
+    c, s_ = math.cos(math.pi / 4), math.sin(math.pi / 4)
+    forward = np.tile([c, 0.0, s_, 0.0], (2, 1))  # hand approach axis (ee z) along +x
+    backward = np.tile([c, 0.0, -s_, 0.0], (2, 1))  # along -x: the wrist ends up beyond the hand
+    path = ballistic_path(0.0, P0, V0)
+    cfg = InterceptConfig(reaction_time=0.05)
+    fast = 3.0 * SPEED  # so that the workspace, not the travel time, decides
+
+    def plan(q_reach: np.ndarray, wrist: bool) -> InterceptResult:
+        if wrist:
+            pl = InterceptPlanner(wrists, P_REACH, q_reach, fast, cfg, p_wrist_in_ee=p_wrist)
+        else:
+            pl = InterceptPlanner(workspaces, P_REACH, q_reach, fast, cfg)
+        return pl.replan(path, 0.0, P_EE)
+
+    good = plan(forward, wrist=True)
+    assert good.feasible
+    R = quat_to_matrix(good.q_targets_in_world)
+    np.testing.assert_allclose(R[:, :, 2], [[1.0, 0.0, 0.0]] * 2, atol=1e-12)
+    wrist_points = good.p_targets_in_world + np.einsum("jab,jb->ja", R, p_wrist)
+    for j, ws in enumerate(wrists):
+        assert ws.contains(wrist_points[j : j + 1])[0]
+    bad = plan(backward, wrist=True)
+    # Reaching back towards the own base needs the object much closer, if at all.
+    assert (not bad.feasible) or bad.t_intercept > good.t_intercept + 0.02
+    # The position-only search cannot tell the two orientations apart.
+    assert plan(forward, wrist=False).t_intercept == plan(backward, wrist=False).t_intercept
+
+
+def test_wrist_offsets_must_match_the_arms(workspaces: Models) -> None:
+    with pytest.raises(ShapeError, match="p_wrist_in_ee"):
+        InterceptPlanner(workspaces, P_REACH, Q_REACH, SPEED, p_wrist_in_ee=np.zeros((3, 3)))
 
 
 @settings(max_examples=20, deadline=None)

@@ -13,7 +13,7 @@ from sklearn.mixture import GaussianMixture
 from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.robots.arm_model import LBR_IIWA_14_R820, LWR_4_PLUS, ArmModel
 from coreach.workspace.ground_truth import IKCheckConfig, ik_reachable, precision_recall
-from coreach.workspace.models import asset_path, default_workspace
+from coreach.workspace.models import asset_path, default_workspace, wrist_in_ee
 from coreach.workspace.reachability import ReachabilityModel
 
 # A toy arm whose reachable set is known in closed form: yaw, elevation in [-pi/2, pi/2] and an
@@ -110,6 +110,42 @@ def test_shipped_kuka_models_precision_and_recall(arm: ArmModel) -> None:
     precision, recall = precision_recall(model.contains(pts), truth)
     assert precision >= 0.95, (precision, recall)
     assert recall >= 0.8, (precision, recall)
+
+
+def test_ik_check_with_an_approach_axis() -> None:
+    arm = LBR_IIWA_14_R820
+    q = arm.sample_configurations(150, np.random.default_rng(8))
+    p, R = arm.fk(q)
+    reachable, _ = ik_reachable(arm.fk, arm.lower, arm.upper, p, axis_in_base=R[:, :, 2], seed=3)
+    assert reachable.all()
+    # Nearly stretched, above the shoulder: the hand must point outwards, never back.
+    shoulder = np.array([0.0, 0.0, arm.d1])
+    up = ball_points(40, 1.0, np.zeros(3), seed=9)
+    up[:, 2] = np.abs(up[:, 2]) + 0.3
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    far = shoulder + 0.97 * arm.reach * up
+    outwards, _ = ik_reachable(arm.fk, arm.lower, arm.upper, far, axis_in_base=up, seed=4)
+    backwards, _ = ik_reachable(arm.fk, arm.lower, arm.upper, far, axis_in_base=-up, seed=4)
+    assert outwards.mean() >= 0.9
+    assert not backwards.any()
+
+
+def test_wrist_model_predicts_reachability_with_orientation() -> None:
+    """Hand poses (point, approach axis) uniform in a ball x sphere, IK truth with the axis: the
+    wrist-centre model scored at the implied wrist centre is far more precise than the
+    position-only model, which ignores the orientation."""
+    arm = LBR_IIWA_14_R820
+    wrist_model = default_workspace(arm, point="wrist")
+    ee_model = default_workspace(arm)
+    pts = ball_points(500, arm.reach, np.array([0.0, 0.0, arm.d1]), seed=31)
+    axes = ball_points(500, 1.0, np.zeros(3), seed=32)
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    truth, _ = ik_reachable(arm.fk, arm.lower, arm.upper, pts, axis_in_base=axes, seed=33)
+    wrist_points = pts + wrist_in_ee(arm)[2] * axes  # the offset is along the ee z axis
+    precision, recall = precision_recall(wrist_model.contains(wrist_points), truth)
+    assert precision >= 0.8 and recall >= 0.8, (precision, recall)
+    precision_ee, _ = precision_recall(ee_model.contains(pts), truth)
+    assert precision_ee < precision - 0.3
 
 
 def test_score_equals_scikit_learn_log_likelihood_minus_threshold(

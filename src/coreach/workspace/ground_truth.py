@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from coreach._validate import as_array, check_positive
-from coreach.exceptions import ConfigurationError, ShapeError
+from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 
 __all__ = ["IKCheckConfig", "ik_reachable", "precision_recall"]
 
@@ -53,6 +53,9 @@ class IKCheckConfig:
         n_nearest: Starts seeded from the nearest FK reference samples.
         n_random: Starts drawn uniformly within the joint limits.
         fd_step: Forward-difference step for the Jacobian [rad].
+        axis_tolerance: Largest angle [rad] between the reached and the wanted approach axis
+            (only when axes are given).
+        axis_weight: Length [m] that one unit of axis error counts as in the residual.
     """
 
     tolerance: float = 2e-3
@@ -62,9 +65,12 @@ class IKCheckConfig:
     n_nearest: int = 4
     n_random: int = 4
     fd_step: float = 1e-6
+    axis_tolerance: float = 0.05
+    axis_weight: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("tolerance", "damping", "max_step", "fd_step"):
+        names = ("tolerance", "damping", "max_step", "fd_step", "axis_tolerance", "axis_weight")
+        for name in names:
             check_positive(name, getattr(self, name))
         if int(self.max_iterations) < 1:
             raise ConfigurationError("max_iterations", self.max_iterations, "an integer >= 1")
@@ -78,13 +84,23 @@ class IKCheckConfig:
             )
 
 
-def _position_jacobian(fk: ForwardKinematics, q: Array, p: Array, h: float) -> Array:
-    """Forward-difference position Jacobian (B, 3, 7) of ``fk`` at ``q`` (B, 7)."""
+def _task(fk: ForwardKinematics, q: Array, weight: float | None) -> Array:
+    """Task vector: the position (B, 3), or position and ``weight`` x approach axis (B, 6)."""
+    p, R = fk(q)
+    if weight is None:
+        return np.asarray(p)
+    return np.concatenate((p, weight * R[:, :, 2]), axis=1)
+
+
+def _task_jacobian(
+    fk: ForwardKinematics, q: Array, x: Array, h: float, weight: float | None
+) -> Array:
+    """Forward-difference Jacobian (B, d, dof) of :func:`_task` at ``q`` (B, dof)."""
     b, dof = q.shape
     q_pert = np.repeat(q[:, None, :], dof, axis=1)
     q_pert[:, np.arange(dof), np.arange(dof)] += h
-    p_pert, _ = fk(q_pert.reshape(b * dof, dof))
-    return ((p_pert.reshape(b, dof, 3) - p[:, None, :]) / h).transpose(0, 2, 1)
+    x_pert = _task(fk, q_pert.reshape(b * dof, dof), weight)
+    return ((x_pert.reshape(b, dof, -1) - x[:, None, :]) / h).transpose(0, 2, 1)
 
 
 def ik_reachable(
@@ -95,6 +111,7 @@ def ik_reachable(
     *,
     q_reference: ArrayLike | None = None,
     p_reference_in_base: ArrayLike | None = None,
+    axis_in_base: ArrayLike | None = None,
     config: IKCheckConfig | None = None,
     seed: int = 0,
 ) -> tuple[NDArray[np.bool_], Array]:
@@ -108,6 +125,10 @@ def ik_reachable(
         q_reference: Joint vectors (r, dof) of FK reference samples used to seed the starts;
             drawn here (``20000`` uniform samples) if omitted.
         p_reference_in_base: Their end-effector positions (r, 3); computed if omitted.
+        axis_in_base: Optional wanted approach axes (the z axis of the end-effector frame),
+            unit vectors (m, 3): a point then counts as reachable only with that axis, within
+            ``axis_tolerance``. The residual stacks ``axis_weight`` x the axis difference under
+            the position error.
         config: IK settings.
         seed: Seed of the random starts and of the reference samples.
 
@@ -130,43 +151,58 @@ def ik_reachable(
     else:
         q_ref = as_array("q_reference", q_reference, (None, dof))
         p_ref = p_reference_in_base
-    if p_ref is None:
-        p_ref = fk(q_ref)[0]
+    weight: float | None = None
+    target = points
+    if axis_in_base is not None:
+        axes = as_array("axis_in_base", axis_in_base, (m, 3))
+        norms = np.linalg.norm(axes, axis=1, keepdims=True)
+        if np.any(norms < 1e-9):
+            raise InvalidInputError("axis_in_base", axes, "non-zero approach axes")
+        weight = float(cfg.axis_weight)
+        target = np.concatenate((points, weight * axes / norms), axis=1)
+    if p_ref is None or weight is not None:
+        x_ref = _task(fk, q_ref, weight)
     else:
-        p_ref = as_array("p_reference_in_base", p_ref, (q_ref.shape[0], 3))
-    if p_ref.shape[0] != q_ref.shape[0]:
-        raise ShapeError("p_reference_in_base", p_ref, f"{q_ref.shape[0]} rows like q_reference")
+        x_ref = as_array("p_reference_in_base", p_ref, (q_ref.shape[0], 3))
+    if x_ref.shape[0] != q_ref.shape[0]:
+        raise ShapeError("p_reference_in_base", x_ref, f"{q_ref.shape[0]} rows like q_reference")
+    # Cosine bound of the axis test, written as a bound on the weighted axis difference.
+    axis_gap = weight * 2.0 * np.sin(0.5 * cfg.axis_tolerance) if weight is not None else 0.0
 
     starts = []
     if cfg.n_nearest > 0:
         k = min(int(cfg.n_nearest), q_ref.shape[0])
-        _, idx = cKDTree(p_ref).query(points, k=k)
+        _, idx = cKDTree(x_ref).query(target, k=k)
         starts.append(q_ref[np.asarray(idx).reshape(m, k)])
     if cfg.n_random > 0:
         starts.append(rng.uniform(lower, upper, size=(m, int(cfg.n_random), dof)))
     q = np.concatenate(starts, axis=1)  # (m, s, dof)
     s = q.shape[1]
     q = q.reshape(m * s, dof)
-    target = np.repeat(points, s, axis=0)
+    target = np.repeat(target, s, axis=0)
     owner = np.repeat(np.arange(m), s)
+    d = target.shape[1]
 
     reachable = np.zeros(m, dtype=bool)
     residual = np.full(m, np.inf)
     active = np.arange(m * s)
     lam2 = cfg.damping**2
-    eye3 = np.eye(3)
+    eye = np.eye(d)
     for _ in range(int(cfg.max_iterations) + 1):
-        p, _ = fk(q[active])
-        err = target[active] - p
-        dist = np.linalg.norm(err, axis=1)
+        x = _task(fk, q[active], weight)
+        err = target[active] - x
+        dist = np.linalg.norm(err[:, :3], axis=1)
         np.minimum.at(residual, owner[active], dist)
-        reachable[owner[active[dist <= cfg.tolerance]]] = True
+        hit = dist <= cfg.tolerance
+        if weight is not None:
+            hit &= np.linalg.norm(err[:, 3:], axis=1) <= axis_gap
+        reachable[owner[active[hit]]] = True
         keep = ~reachable[owner[active]]
-        active, p, err = active[keep], p[keep], err[keep]
+        active, x, err = active[keep], x[keep], err[keep]
         if active.size == 0:
             break
-        jac = _position_jacobian(fk, q[active], p, cfg.fd_step)
-        jjt = jac @ jac.transpose(0, 2, 1) + lam2 * eye3
+        jac = _task_jacobian(fk, q[active], x, cfg.fd_step, weight)
+        jjt = jac @ jac.transpose(0, 2, 1) + lam2 * eye
         dq = (jac.transpose(0, 2, 1) @ np.linalg.solve(jjt, err[:, :, None]))[:, :, 0]
         norm = np.linalg.norm(dq, axis=1, keepdims=True)
         dq *= np.minimum(1.0, cfg.max_step / np.maximum(norm, 1e-12))

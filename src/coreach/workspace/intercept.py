@@ -11,7 +11,8 @@ assignment ``a`` (``a[j]`` = reaching point of arm ``j``), with target ``x_j = p
 p_reach[a[j]]``, the pair is *feasible* when for every arm ``j``:
 
 - workspace: ``workspace_j.score(x_j) >= min_score`` (log-likelihood margin, see
-  :mod:`coreach.workspace.reachability`);
+  :mod:`coreach.workspace.reachability`); with ``p_wrist_in_ee`` the wrist-centre model is
+  scored at ``x_j + R_j p_wrist_in_ee[j]`` instead, ``R_j`` the target orientation;
 - timing: ``||x_j - p_ee_j|| / max_ee_speed_j + reaction_time <= t_k - now`` (a straight-line
   bound at the arm's top end-effector speed).
 
@@ -148,8 +149,8 @@ class InterceptResult:
         p_targets_in_world: Target end-effector position of each arm [m], shape (n, 3).
         q_targets_in_world: Target end-effector orientation of each arm, shape (n, 4).
         assignment: Reaching-point index of each arm, shape (n,).
-        score: Smallest workspace score over the arms at the targets (>= ``min_score`` when
-            feasible).
+        score: Smallest workspace score over the arms at the targets (at the implied wrist
+            centres with ``p_wrist_in_ee``); >= ``min_score`` when feasible.
         time_slack: Per arm, ``T* - now`` minus the travel-time bound [s], shape (n,).
         rule: ``"earliest"``, ``"nearest_previous"``, ``"previous"`` (infeasible, previous kept)
             or ``"best_score"`` (infeasible, best-effort frame).
@@ -277,6 +278,12 @@ class InterceptPlanner:
         q_reach_in_object: Reaching-point orientations in the object frame, shape (r, 4).
         max_ee_speed: Top end-effector speed of each arm [m/s], shape (n,).
         config: Search settings.
+        p_wrist_in_ee: Optional wrist centre of each arm in its end-effector frame [m], shape
+            (n, 3). When given, ``workspaces`` are wrist-centre models (see
+            :func:`coreach.workspace.models.learn_arm_workspace` with ``point="wrist"``) and
+            each arm is checked at the wrist centre its target pose implies, which makes the
+            test depend on the reaching orientation (approach direction), not only on the
+            position.
 
     Raises:
         ConfigurationError, ShapeError: Inconsistent sizes or bad values.
@@ -289,6 +296,8 @@ class InterceptPlanner:
         q_reach_in_object: ArrayLike,
         max_ee_speed: ArrayLike,
         config: InterceptConfig | None = None,
+        *,
+        p_wrist_in_ee: ArrayLike | None = None,
     ) -> None:
         self.config = InterceptConfig() if config is None else config
         if not isinstance(self.config, InterceptConfig):
@@ -331,6 +340,16 @@ class InterceptPlanner:
         self.assignments = perms  # (A, n)
         self._inv_speed = 1.0 / speed
         self._rot_basis = _rotation_basis(p_reach)
+        self.p_wrist_in_ee: Array | None = None
+        self._wrist_basis: Array | None = None
+        if p_wrist_in_ee is not None:
+            wrist = as_array("p_wrist_in_ee", p_wrist_in_ee, (n, 3))
+            # Wrist centre of arm j at reaching point i, in the object frame:
+            # p_reach_i + R(q_reach_i) p_wrist_j, rotated per frame like the reaching points.
+            R_reach = _quat_to_matrix(q_reach)
+            offsets = p_reach[None, :, :] + np.einsum("rab,jb->jra", R_reach, wrist)
+            self.p_wrist_in_ee = wrist
+            self._wrist_basis = _rotation_basis(offsets.reshape(n * r, 3))
         # All arms' mixtures stacked, padded to a common K with zero-weight components (log
         # weight -1e300): one matrix product and axis-1 reductions score every arm at once.
         k_max = max(ws.n_components for ws in models)
@@ -413,16 +432,17 @@ class InterceptPlanner:
         # Only frames some assignment reaches in time need the (costlier) workspace scores.
         idx = np.flatnonzero(time_ok.any(axis=0))
         if idx.size == 0:
-            return self._infeasible(path, self._worst_scores(x), (t, p_obj, q_obj), p_ee, now)
-        mc = idx.size
+            worst_all = self._worst_scores(self._frame_scores(qq, p_obj, x, np.arange(m)))
+            return self._infeasible(path, worst_all, (t, p_obj, q_obj), p_ee, now)
         # score[j, c, i]: workspace score of arm j at reaching point i of candidate frame c.
-        score = self._scores(x[idx].reshape(mc * r, 3)).reshape(n, mc, r)
+        score = self._frame_scores(qq, p_obj, x, idx)
         s_a = score[arm, :, perms]  # (A, n, mc)
         ok = (s_a >= cfg.min_score).all(axis=1) & time_ok[:, idx]  # (A, mc)
         worst = s_a.min(axis=1)  # (A, mc)
         frame_ok = ok.any(axis=0)
         if not frame_ok.any():
-            return self._infeasible(path, self._worst_scores(x), (t, p_obj, q_obj), p_ee, now)
+            worst_all = self._worst_scores(self._frame_scores(qq, p_obj, x, np.arange(m)))
+            return self._infeasible(path, worst_all, (t, p_obj, q_obj), p_ee, now)
 
         prev = self._previous
         if prev is not None and prev.t < now:
@@ -466,10 +486,23 @@ class InterceptPlanner:
         self._previous = _Previous(result.t_intercept, result.p_object_in_world.copy(), a)
         return result
 
-    def _worst_scores(self, x: Array) -> Array:
+    def _frame_scores(self, qq: Array, p_obj: Array, x: Array, idx: NDArray[np.intp]) -> Array:
+        """Workspace scores (n, c, r) of every arm at every reaching point of frames ``idx``.
+
+        ``qq``: flattened quaternion outer products (m, 16); ``x``: reaching points (m, r, 3).
+        """
+        n, c, r = self.n_arms, idx.size, x.shape[1]
+        if self._wrist_basis is None:
+            return self._scores(x[idx].reshape(c * r, 3)).reshape(n, c, r)
+        wrist = (qq[idx] @ self._wrist_basis).reshape(c, n, r, 3)
+        wrist += p_obj[idx][:, None, None, :]
+        out = np.empty((n, c, r))
+        for j, ws in enumerate(self.workspaces):
+            out[j] = ws.score_unchecked(wrist[:, j].reshape(c * r, 3)).reshape(c, r)
+        return out
+
+    def _worst_scores(self, score: Array) -> Array:
         """Smallest workspace score over the arms, per assignment and frame: (A, m)."""
-        m, r, _ = x.shape
-        score = self._scores(x.reshape(m * r, 3)).reshape(self.n_arms, m, r)
         return score[self._arm_index[None, :], :, self.assignments].min(axis=1)
 
     def _scores(self, points: Array) -> Array:
@@ -521,7 +554,11 @@ class InterceptPlanner:
         rotated = (np.outer(q_star, q_star).reshape(16) @ self._rot_basis).reshape(-1, 3)
         p_targets = p_star + rotated[assignment]
         q_targets = self._q_right[assignment] @ q_star
-        scores = self._scores(p_targets)[self._arm_index, self._arm_index]
+        checked = p_targets
+        if self.p_wrist_in_ee is not None:
+            R_targets = _quat_to_matrix(q_targets)
+            checked = p_targets + np.einsum("jab,jb->ja", R_targets, self.p_wrist_in_ee)
+        scores = self._scores(checked)[self._arm_index, self._arm_index]
         if np.isfinite(p_ee).all() and math.isfinite(now):
             gap = p_targets - p_ee
             travel = np.sqrt(np.einsum("jd,jd->j", gap, gap)) * self._inv_speed
