@@ -143,6 +143,9 @@ class Cell:
         for j, a in enumerate(arms):
             self._arm_body_owner[a.body_ids] = j
         self._vel6 = np.zeros(6)
+        self._hand_bodies = np.array(
+            [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in config.arms]
+        )
         self._pos_act_all = np.concatenate([a.pos_actuators for a in arms])
         self._vel_act_all = np.concatenate([a.vel_actuators for a in arms])
         self._dof_all = self.dof_adr.ravel()
@@ -227,11 +230,10 @@ class Cell:
         Returns:
             ``(p_ee_in_world (n, 3) [m], q_ee_in_world (n, 4) (w, x, y, z))``.
         """
-        p = data.site_xpos[self.ee_site_ids].copy()
-        mats = data.site_xmat[self.ee_site_ids]
-        quat = np.empty((self.n_arms, 4))
-        for j in range(self.n_arms):
-            mujoco.mju_mat2Quat(quat[j], mats[j])
+        p = data.site_xpos[self.ee_site_ids]
+        # The ee site carries its hand body's orientation (no site rotation), and MuJoCo keeps
+        # body quaternions: no matrix-to-quaternion conversion needed.
+        quat = data.xquat[self._hand_bodies]
         return p, quat
 
     def ee_velocity(self, data: mujoco.MjData) -> tuple[Array, Array]:
