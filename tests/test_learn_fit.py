@@ -146,3 +146,25 @@ def test_first_order_only_fit_has_no_gain_constraint() -> None:
     free = fit_lpv_ds(demos, LearnConfig(second_order_gain=None)).model
     assert free.second_order_gain is None
     assert np.isclose(free.second_order().A[0, 2, 0] / free.A[0, 0, 0], 2.0 * free.minimum_gain())
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2**16), d=st.integers(2, 3))
+def test_random_curved_demonstrations_certified_and_converge(seed: int, d: int) -> None:
+    """Demonstrations from random stable systems (some moving away from the target first)."""
+    from scipy.linalg import expm
+
+    rng = np.random.default_rng(seed)
+    b = rng.normal(size=(d, d))
+    a_true = b - b.T - (0.3 + rng.random()) * np.eye(d) - 0.2 * (b @ b.T)
+    t = np.linspace(0.0, 6.0, 150)
+    starts = rng.normal(size=(3, d))
+    pos = [np.stack([expm(a_true * s) @ x0 for s in t]) for x0 in starts]
+    demos = Demonstrations.from_arrays(pos, [t] * 3, [p @ a_true.T for p in pos], attractor=np.zeros(d))
+    result = fit_lpv_ds(demos)
+    model = result.model
+    assert model.certified and model.minimum_gain() < model.second_order_gain
+    for a in model.A:
+        assert np.linalg.eigvals(a).real.max() < 0.0
+    scores = evaluate(model.velocity, demos, horizon=4.0)
+    assert scores.converged
