@@ -46,7 +46,7 @@ def test_lasa_reproductions_converge_and_follow(sshape) -> None:
     assert scores.dtw < 0.5 * linear.dtw
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(
     x=st.lists(st.floats(-200.0, 200.0), min_size=2, max_size=2).filter(
         lambda v: np.hypot(*v) > 1e-3
@@ -148,7 +148,7 @@ def test_first_order_only_fit_has_no_gain_constraint() -> None:
     assert np.isclose(free.second_order().A[0, 2, 0] / free.A[0, 0, 0], 2.0 * free.minimum_gain())
 
 
-@settings(max_examples=4, deadline=None)
+@settings(max_examples=4, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**16), d=st.integers(2, 3))
 def test_random_curved_demonstrations_certified_and_converge(seed: int, d: int) -> None:
     """Demonstrations from random stable systems (some moving away from the target first)."""

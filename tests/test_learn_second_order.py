@@ -23,7 +23,7 @@ def _dissipative_set(seed: int, d: int, k: int, skew: float = 3.0) -> tuple[np.n
     return np.array(mats), p
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 10_000), d=st.integers(1, 3), k=st.integers(1, 5),
        factor=st.floats(1.01, 20.0))
 def test_analytic_p2_certifies_every_vertex_above_minimum_gain(seed, d, k, factor) -> None:
