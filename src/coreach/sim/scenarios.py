@@ -166,15 +166,17 @@ def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float, scenario:
 # Per-experiment defaults; the [planner], [intercept] and [ik] tables of a config override them.
 PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
     # The rod arrives at 3-4 m/s: stiff VO and arm dynamics (critically damped, 30 and 50 rad/s),
-    # a fast intercept frame, a command speed bound that keeps the arms off full extension while
-    # gamma(0) = 0.5 pulls the VO towards the incoming rod, and epsilon = 0.5 m (Eq. 8).
+    # a fast intercept frame, and a command speed bound that keeps the arms off full extension
+    # while gamma(0) = 0.5 pulls the VO towards the incoming rod. epsilon = 2 m (Eq. 8) keeps
+    # gamma near 0.6 at the catch: the VO then meets the rod at the intercept point, where
+    # (1 - gamma) xi_O vanishes, rather than chasing it at the arms' speed limit.
     "throw": {
         "vo_stiffness": 900.0,
         "arm_stiffness": 2500.0,
         "vo_rotation_stiffness": 900.0,
         "arm_rotation_stiffness": 2500.0,
         "frame_time_constant": 0.005,
-        "epsilon": 0.5,
+        "epsilon": 2.0,
         "max_linear_speed": 1.5,
     },
     "handover": {},
@@ -422,7 +424,8 @@ class _Loop:
         self.log.append(t, gamma, p_obj, q_obj, vo, p_ee, q_ee, p_t, virt, cell.q(data), cell.qd(data))
         self.arm_contacts += cell.arm_arm_contacts(data)
         if tick % 10 == 0:
-            self.min_arm_distance = min(self.min_arm_distance, cell.min_arm_distance(data, 0.5))
+            # Every 10th tick (50 Hz): enough to see an approach, a tenth of the cost.
+            self.min_arm_distance = min(self.min_arm_distance, cell.min_arm_distance(data, 2.0))
 
     # -- summary ----------------------------------------------------------------------------
     def base_summary(self, i_int: int, success: bool, wall: float, sim_time: float) -> dict[str, Any]:
