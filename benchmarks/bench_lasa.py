@@ -4,9 +4,9 @@ For every shape (30, 7 demonstrations each) the three models are trained on all 
 scored on them (:mod:`coreach.learn.evaluate`): velocity RMSE [mm/s], mean DTW distance [mm] of
 the reproductions started at the demonstrations' first points, whether all 7 reproductions reach
 the attractor (within 1% of their start distance after 3x the demonstration duration), and the
-training wall time [s]. The second-order form the virtual object uses (gain 20 1/s) is rolled out
-from rest at the same points and must converge too. The LPV-DS certificate is checked twice: with its own P (eigenvalues of
-every P A_k + A_k^T P) and by the project's independent LMI search
+training wall time [s]. The second-order form the virtual object uses (gain 20 1/s) is rolled
+out from rest at the same points and must converge too. The LPV-DS certificate is checked twice:
+with its own P (eigenvalues of every P A_k + A_k^T P) and by the project's independent LMI search
 (:func:`coreach.ds.stability.solve_common_lyapunov`), also on the second-order vertices.
 
     python benchmarks/bench_lasa.py [--json] [--shapes NAME ...]
@@ -65,7 +65,9 @@ def bench_shape(name: str, config: LearnConfig) -> dict:
         certified=bool(model.certified and lmi_first.certified and lmi_second.certified),
         second_order_gain=model.second_order_gain,
         second_order_min_gain=model.minimum_gain(),
-        second_order_converged=second_order_converged(model.second_order(), demos) == demos.n_trajectories,
+        second_order_converged=(
+            second_order_converged(model.second_order(), demos) == demos.n_trajectories
+        ),
         lyapunov_margin_min=float(model.lyapunov_margins().min()),
         lmi_margin_first_order=lmi_first.margin,
         lmi_margin_second_order=lmi_second.margin,
@@ -73,7 +75,10 @@ def bench_shape(name: str, config: LearnConfig) -> dict:
     )
     lin = fit_linear_ds(demos, config)
     out["linear"] = _scores(evaluate(lin.model.velocity, demos), lin.train_s, demos)
-    gmr = fit_gmr(demos, max_components=config.max_components, max_samples=config.max_samples, seed=config.seed)
+    gmr = fit_gmr(
+        demos, max_components=config.max_components, max_samples=config.max_samples,
+        seed=config.seed,
+    )
     out["gmr"] = _scores(evaluate(gmr.velocity, demos), gmr.train_s, demos)
     out["gmr"]["n_components"] = gmr.scheduler.n_components
     return out
@@ -115,7 +120,9 @@ def summarise(shapes: list[dict]) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON document")
-    parser.add_argument("--shapes", nargs="+", metavar="NAME", help="subset of shapes (default all)")
+    parser.add_argument(
+        "--shapes", nargs="+", metavar="NAME", help="subset of shapes (default all)"
+    )
     args = parser.parse_args(argv)
     # cvxpy warns on "optimal_inaccurate" LMI solutions; the margins are re-verified in numpy.
     warnings.simplefilter("ignore", UserWarning)
@@ -132,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"LPV rmse {row['rmse']:6.2f} dtw {row['dtw']:6.2f} conv {row['n_converged']}/7 "
                 f"{row['train_s']:5.2f}s | linear rmse {row['linear']['rmse']:6.2f} dtw "
                 f"{row['linear']['dtw']:6.2f} conv {row['linear']['n_converged']}/7 | GMR rmse "
-                f"{row['gmr']['rmse']:6.2f} dtw {row['gmr']['dtw']:7.2f} conv {row['gmr']['n_converged']}/7",
+                f"{row['gmr']['rmse']:6.2f} dtw {row['gmr']['dtw']:7.2f} "
+                f"conv {row['gmr']['n_converged']}/7",
                 flush=True,
             )
     summary = summarise(shapes)
@@ -143,10 +151,12 @@ def main(argv: list[str] | None = None) -> int:
     else:
         m, c = summary["median"], summary["counts"]
         print(
-            f"\nmedian LPV-DS: rmse {m['rmse']:.2f} mm/s, dtw {m['dtw']:.2f} mm, train {m['train_s']:.2f} s"
+            f"\nmedian LPV-DS: rmse {m['rmse']:.2f} mm/s, dtw {m['dtw']:.2f} mm, "
+            f"train {m['train_s']:.2f} s"
             f"\nmedian linear: rmse {m['linear']['rmse']:.2f}, dtw {m['linear']['dtw']:.2f}"
             f"\nmedian GMR:    rmse {m['gmr']['rmse']:.2f}, dtw {m['gmr']['dtw']:.2f}"
-            f"\nratios: LPV/linear rmse {m['rmse_ratio_to_linear']:.2f}, LPV/GMR dtw {m['dtw_ratio_to_gmr']:.2f}"
+            f"\nratios: LPV/linear rmse {m['rmse_ratio_to_linear']:.2f}, "
+            f"LPV/GMR dtw {m['dtw_ratio_to_gmr']:.2f}"
             f"\ncounts: {json.dumps(c)}\nwall {result['wall_s']:.1f} s"
         )
     return 0

@@ -26,7 +26,7 @@ def test_bic_selects_number_of_separated_clusters() -> None:
 
 
 def test_direction_features_split_opposite_motions() -> None:
-    """Two overlapping passes in opposite directions: one cluster on positions, two with directions."""
+    """Two overlapping passes in opposite directions, clustered with and without directions."""
     rng = np.random.default_rng(1)
     x = np.linspace(1.0, 3.0, 300)
     pos = np.column_stack([np.r_[x, x], rng.normal(0.0, 0.02, 600)])

@@ -50,7 +50,10 @@ def test_file_round_trip(tmp_path, suffix: str) -> None:
 
 def test_csv_without_velocities_and_unsorted_rows(tmp_path) -> None:
     path = tmp_path / "d.csv"
-    rows = ["demo,t,x,y", "0,0.2,0.5,0.0", "0,0.0,1.0,0.0", "1,0.0,0.0,1.0", "0,0.1,0.8,0.0", "1,0.1,0.0,0.7"]
+    rows = [
+        "demo,t,x,y", "0,0.2,0.5,0.0", "0,0.0,1.0,0.0", "1,0.0,0.0,1.0", "0,0.1,0.8,0.0",
+        "1,0.1,0.0,0.7",
+    ]
     path.write_text("\n".join(rows) + "\n")
     demos = load_demonstrations(path)
     assert demos.n_trajectories == 2

@@ -50,7 +50,8 @@ def test_diverging_roll_out_is_flagged_not_raised() -> None:
 def test_scores_of_exact_field() -> None:
     a = np.array([[-2.0, 1.0], [-1.0, -2.0]])
     t = np.linspace(0.0, 4.0, 400)
-    pos = [np.stack([expm(a * s) @ x0 for s in t]) for x0 in (np.array([1.0, 1.0]), np.array([-1.0, 0.5]))]
+    starts = (np.array([1.0, 1.0]), np.array([-1.0, 0.5]))
+    pos = [np.stack([expm(a * s) @ x0 for s in t]) for x0 in starts]
     demos = Demonstrations.from_arrays(pos, [t, t], [p @ a.T for p in pos], attractor=np.zeros(2))
     ev = evaluate(lambda x: x @ a.T, demos)
     assert ev.rmse < 1e-12
@@ -65,11 +66,13 @@ def test_second_order_roll_outs_of_spring_damper() -> None:
     from coreach.learn.evaluate import lpv_field, second_order_converged
 
     t = np.linspace(0.0, 2.0, 200)
-    pos = [np.column_stack([np.exp(-2 * t), np.zeros(200)]), np.column_stack([np.zeros(200), 2 * np.exp(-2 * t)])]
+    decay = np.exp(-2 * t)
+    pos = [np.column_stack([decay, 0 * t]), np.column_stack([0 * t, 2 * decay])]
     demos = Demonstrations.from_arrays(pos, [t, t], attractor=np.zeros(2))
     good = LPVSystem.spring_damper(25.0, dim=2)
     assert second_order_converged(good, demos) == 2
-    undamped = LPVSystem(np.block([[np.zeros((2, 2)), np.eye(2)], [-25.0 * np.eye(2), np.zeros((2, 2))]])[None])
+    zero, eye = np.zeros((2, 2)), np.eye(2)
+    undamped = LPVSystem(np.block([[zero, eye], [-25.0 * eye, zero]])[None])
     assert second_order_converged(undamped, demos) == 0
     x = np.array([[1.0, 0.0, 0.0, 0.0]])
     assert np.allclose(lpv_field(good)(x), x @ good.A[0].T)

@@ -160,7 +160,8 @@ def test_random_curved_demonstrations_certified_and_converge(seed: int, d: int) 
     t = np.linspace(0.0, 6.0, 150)
     starts = rng.normal(size=(3, d))
     pos = [np.stack([expm(a_true * s) @ x0 for s in t]) for x0 in starts]
-    demos = Demonstrations.from_arrays(pos, [t] * 3, [p @ a_true.T for p in pos], attractor=np.zeros(d))
+    vel = [p @ a_true.T for p in pos]
+    demos = Demonstrations.from_arrays(pos, [t] * 3, vel, attractor=np.zeros(d))
     result = fit_lpv_ds(demos)
     model = result.model
     assert model.certified and model.minimum_gain() < model.second_order_gain

@@ -112,7 +112,8 @@ def test_second_order_certified_above_minimum_gain_only() -> None:
     p2_low = m.second_order_lyapunov(0.95 * c_min)
     from coreach.learn.second_order import second_order_vertices
 
-    worst = max(np.linalg.eigvalsh(p2_low @ a + a.T @ p2_low).max() for a in second_order_vertices(m.A, 0.95 * c_min))
+    low = second_order_vertices(m.A, 0.95 * c_min)
+    worst = max(np.linalg.eigvalsh(p2_low @ a + a.T @ p2_low).max() for a in low)
     assert worst > 0.0
 
 

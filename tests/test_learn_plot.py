@@ -17,7 +17,9 @@ def _demos(d: int) -> Demonstrations:
 
 
 def test_writes_png(tmp_path) -> None:
-    path = plot_streamlines(lambda x: -x, _demos(2), tmp_path / "f.png", reproductions=[np.zeros((3, 2))])
+    path = plot_streamlines(
+        lambda x: -x, _demos(2), tmp_path / "f.png", reproductions=[np.zeros((3, 2))]
+    )
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -89,7 +89,8 @@ def test_learned_vo_follows_learned_streamlines(learned) -> None:
         res = run_closed_loop(planner, StaticObject(_TARGET), _arms_at(start), duration=2.0, dt=dt)
         paths[name] = res.vo_position
     x0 = np.r_[start - _TARGET, 0.0, 0.0, 0.0][None]
-    ref = simulate(lpv_field(model.second_order()), x0, dt, len(paths["learned"]) - 1)[:, 0, :3] + _TARGET
+    steps = len(paths["learned"]) - 1
+    ref = simulate(lpv_field(model.second_order()), x0, dt, steps)[:, 0, :3] + _TARGET
     learned_dev = np.linalg.norm(paths["learned"] - ref, axis=1).max()
     default_dev = np.linalg.norm(paths["default"] - ref, axis=1).max()
     assert learned_dev < 0.01

@@ -41,19 +41,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("demos", nargs="?", type=Path, metavar="DEMOS", help="CSV or NPZ demonstrations")
-    src.add_argument("--lasa", metavar="NAME", help="a LASA handwriting shape ('list' prints the names)")
+    src.add_argument(
+        "demos", nargs="?", type=Path, metavar="DEMOS", help="CSV or NPZ demonstrations"
+    )
+    src.add_argument(
+        "--lasa", metavar="NAME", help="a LASA handwriting shape ('list' prints the names)"
+    )
     p.add_argument("--out", type=Path, metavar="MODEL", help="write the model (.json or .npz)")
-    p.add_argument("--figure", type=Path, metavar="FILE.png", help="streamlines over the demonstrations (2-D only)")
-    p.add_argument("--components", type=int, metavar="K", help="fixed number of components (default: BIC)")
-    p.add_argument("--max-components", type=int, default=8, metavar="K", help="largest K of the BIC search (default 8)")
+    p.add_argument(
+        "--figure", type=Path, metavar="FILE.png",
+        help="streamlines over the demonstrations (2-D only)",
+    )
+    p.add_argument(
+        "--components", type=int, metavar="K", help="fixed number of components (default: BIC)"
+    )
+    p.add_argument(
+        "--max-components", type=int, default=8, metavar="K",
+        help="largest K of the BIC search (default 8)",
+    )
     p.add_argument("--direction-weight", type=float, default=0.0, metavar="W",
-                   help="weight of velocity directions in the clustering (default 0: positions only)")
+                   help="weight of velocity directions in the clustering "
+                   "(default 0: positions only)")
     p.add_argument("--gain", type=float, default=20.0, metavar="C",
                    help="velocity-tracking gain [1/s] the second-order form is certified for "
                    "(default 20; 0 = first-order fit only)")
-    p.add_argument("--attractor", type=float, nargs="+", metavar="X", help="attractor coordinates (d numbers)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the mixture initialisation")
+    p.add_argument(
+        "--attractor", type=float, nargs="+", metavar="X", help="attractor coordinates (d numbers)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, metavar="N", help="seed of the mixture initialisation"
+    )
     p.set_defaults(func=run)
 
 

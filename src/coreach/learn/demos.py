@@ -121,7 +121,9 @@ class Demonstrations:
         scale = float(np.abs(positions - attractor).max())
         if scale <= 1e-12 * max(1.0, float(np.abs(attractor).max())):
             raise InvalidInputError(
-                "positions", positions, "trajectories that move: all points coincide with the attractor"
+                "positions",
+                positions,
+                "trajectories that move: all points coincide with the attractor"
             )
         object.__setattr__(self, "trajectories", trajs)
         object.__setattr__(self, "attractor", attractor)
@@ -145,7 +147,9 @@ class Demonstrations:
         else:
             time_list = [np.asarray(t, dtype=np.float64) for t in times]
         if len(time_list) != len(pos_list):
-            raise ShapeError("times", len(time_list), f"{len(pos_list)} time arrays, one per trajectory")
+            raise ShapeError(
+                "times", len(time_list), f"{len(pos_list)} time arrays, one per trajectory"
+            )
         vel_list: list[Array | None]
         if velocities is None:
             vel_list = [None] * len(pos_list)
@@ -244,7 +248,8 @@ def _read_npz(path: Path) -> Demonstrations:
         times = arrays["times"]
         if times.ndim == 1:
             times = np.broadcast_to(times, pos.shape[:2])
-        return Demonstrations.from_arrays(list(pos), list(times), None if vel is None else list(vel), name=path.stem)
+        vel_list = None if vel is None else list(vel)
+        return Demonstrations.from_arrays(list(pos), list(times), vel_list, name=path.stem)
     if pos.ndim == 2 and "demo" in arrays:
         return _split_flat(arrays["demo"], arrays["times"], pos, vel, path.stem)
     raise ConfigurationError(
@@ -270,7 +275,9 @@ def load_demonstrations(path: str | Path) -> Demonstrations:
         demos = _read_npz(path)
     else:
         raise ConfigurationError("DEMOS", str(path), "a file ending in .csv or .npz")
-    logger.info("read %d trajectories of dimension %d from %s", demos.n_trajectories, demos.dim, path)
+    logger.info(
+        "read %d trajectories of dimension %d from %s", demos.n_trajectories, demos.dim, path
+    )
     return demos
 
 

@@ -3,9 +3,10 @@
 * Velocity RMSE: ``sqrt(mean_i ||f(x_i) - v_i||^2)`` over every demonstration sample.
 * Reproduction: the DS integrated (classical Runge-Kutta 4) from each demonstration's first
   point, at the demonstration's mean time step, for ``horizon`` times the demonstration duration.
-* DTW distance: dynamic time warping between a reproduction and its demonstration, Euclidean
-  point cost, divided by the demonstration's number of samples (so it reads as a mean distance in
-  the data's length unit; both curves are subsampled to at most ``dtw_points`` points).
+* DTW distance: dynamic time warping between a demonstration and the first two demonstration
+  durations of its reproduction, Euclidean point cost, divided by the demonstration's number of
+  samples (so it reads as a mean distance in the data's length unit; both curves are subsampled
+  alike, to about ``dtw_points`` points for the demonstration).
 * Converged: the reproduction ends within ``tolerance`` times the start distance of the attractor,
   and stays finite.
 """
@@ -21,7 +22,14 @@ from numpy.typing import NDArray
 from coreach.ds.lpv import LPVSystem
 from coreach.learn.demos import Demonstrations
 
-__all__ = ["Evaluation", "simulate", "dtw_distance", "evaluate", "lpv_field", "second_order_converged"]
+__all__ = [
+    "Evaluation",
+    "simulate",
+    "dtw_distance",
+    "evaluate",
+    "lpv_field",
+    "second_order_converged",
+]
 
 Array = NDArray[np.float64]
 VectorField = Callable[[Array], Array]
@@ -70,8 +78,9 @@ def simulate(field: VectorField, x0: Array, dt: float, steps: int) -> Array:
 def dtw_distance(a: Array, b: Array) -> float:
     """Dynamic-time-warping cost between curves ``a`` (n, d) and ``b`` (m, d), Euclidean cost.
 
-    Each row of the cost table is computed at once: with ``t_j = c_ij + min(D[i-1, j-1], D[i-1, j])``
-    the recursion ``D[i, j] = min(t_j, c_ij + D[i, j-1])`` is a min-plus prefix scan,
+    Each row of the cost table is computed at once: with
+    ``t_j = c_ij + min(D[i-1, j-1], D[i-1, j])`` the recursion
+    ``D[i, j] = min(t_j, c_ij + D[i, j-1])`` is a min-plus prefix scan,
     ``D[i, :] = S + cummin(t - S)`` with ``S`` the running sum of ``c_i``.
     """
     if not (np.isfinite(a).all() and np.isfinite(b).all()):
@@ -120,7 +129,8 @@ def evaluate(
         # Compare the demonstration with the reproduction over the same duration (plus the time it
         # takes the DS to settle), subsampled alike.
         stride = max(1, demo_n // dtw_points)
-        dtws.append(dtw_distance(traj.positions[::stride], roll[: 2 * demo_n : stride]) / len(traj.positions[::stride]))
+        demo_sub = traj.positions[::stride]
+        dtws.append(dtw_distance(demo_sub, roll[: 2 * demo_n : stride]) / len(demo_sub))
     return Evaluation(
         rmse=rmse,
         dtw=float(np.mean(dtws)),

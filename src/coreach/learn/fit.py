@@ -67,11 +67,12 @@ class LearnConfig:
         solver: cvxpy solver, ``"CLARABEL"`` or ``"SCS"``.
         seed: Seed of the mixture initialisation.
         second_order_gain: Velocity-tracking gain ``c`` [1/s] of the second-order form (default
-            20, a 50 ms velocity lag), or ``None`` (first-order fit only). When set, every vertex also satisfies ``c Q_k > 2 A_k^T P A_k``
-            (``Q_k = -(P A_k + A_k^T P)``), so the second-order vertices at this gain share the
-            analytic Lyapunov matrix of :mod:`coreach.learn.second_order` and the minimum gain
-            stays below ``c`` (the fit enforces it at ``0.8 c`` for a strict margin). Use it for models meant for the virtual object: it bounds the
-            condition number the planner's LMI check needs (about ``c^2 cond(P)``).
+            20, a 50 ms velocity lag), or ``None`` (first-order fit only). When set, every vertex
+            also satisfies ``c Q_k > 2 A_k^T P A_k`` (``Q_k = -(P A_k + A_k^T P)``), so the
+            second-order vertices at this gain share the analytic Lyapunov matrix of
+            :mod:`coreach.learn.second_order` and the minimum gain stays below ``c`` (the fit
+            enforces it at ``0.8 c`` for a strict margin). It also bounds the condition number
+            the planner's LMI check needs (about ``c^2 cond(P)``).
     """
 
     max_components: int = 8
@@ -221,7 +222,9 @@ def _check_demos(demos: Demonstrations) -> tuple[Array, Array]:
     dist = np.linalg.norm(pos, axis=1)
     moving = dist > 1e-9 * max(dist.max(), 1e-300)
     if np.unique(np.round(pos[moving] / dist.max(), 9), axis=0).shape[0] < 2:
-        raise InvalidInputError("positions", pos, "at least 2 distinct points away from the attractor")
+        raise InvalidInputError(
+            "positions", pos, "at least 2 distinct points away from the attractor"
+        )
     if not np.any(np.linalg.norm(vel, axis=1) > 0.0):
         raise InvalidInputError("velocities", vel, "motion: every velocity is zero")
     return pos, vel
@@ -279,7 +282,8 @@ def _fit(demos: Demonstrations, config: LearnConfig) -> LearnResult:
     eps = config.stability_margin * max(rate, 1e-9) / d
     theta = mixture.scheduler.theta(pos)
     # Constraining at 0.8 c leaves the second-order form at c a strict margin (c_min <= 0.8 c).
-    gain_fit = None if config.second_order_gain is None else _GAIN_HEADROOM * config.second_order_gain
+    gain = config.second_order_gain
+    gain_fit = None if gain is None else _GAIN_HEADROOM * gain
     A = fit_vertices(
         pos, vel, theta, P, eps, regularization=config.regularization, solver=config.solver,
         second_order_gain=gain_fit,
@@ -300,7 +304,8 @@ def _fit(demos: Demonstrations, config: LearnConfig) -> LearnResult:
     rmse = float(np.sqrt(np.mean(np.sum((pred - vel) ** 2, axis=1))))
     elapsed = time.perf_counter() - start
     logger.info(
-        "LPV-DS %s: K=%d, rmse=%.4g, eps=%.3g, %.2f s", demos.name, model.n_components, rmse, eps, elapsed
+        "LPV-DS %s: K=%d, rmse=%.4g, eps=%.3g, %.2f s",
+        demos.name, model.n_components, rmse, eps, elapsed,
     )
     return LearnResult(
         model=model,

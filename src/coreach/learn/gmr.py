@@ -90,5 +90,6 @@ def _fit_gmr(demos: Demonstrations, max_components: int, max_samples: int, seed:
     s_ve = covs[:, d:, :d]
     gains = np.stack([np.linalg.solve(s_ee[k].T, s_ve[k].T).T for k in range(best.n_components)])
     offsets = means[:, d:] - np.einsum("kij,kj->ki", gains, means[:, :d])
-    sched = GaussianScheduler(best.weights_, means[:, :d], 0.5 * (s_ee + np.transpose(s_ee, (0, 2, 1))))
+    s_ee = 0.5 * (s_ee + np.transpose(s_ee, (0, 2, 1)))
+    sched = GaussianScheduler(best.weights_, means[:, :d], s_ee)
     return GMRModel(demos.attractor, sched, offsets, gains, time.perf_counter() - start)

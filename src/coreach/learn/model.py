@@ -1,9 +1,9 @@
 """A learned LPV dynamical system: evaluation, certificate, first/second-order forms, files.
 
-``f(x) = A(theta(e)) e`` with ``e = x - x*`` the error to the attractor ``x*`` (so ``b_k = -A_k x*``),
-``A(theta) = sum_k theta_k A_k`` and ``theta`` the GMR posterior of a Gaussian mixture on ``e``
-(paper Eq. 1). The certificate is the shared Lyapunov matrix ``P`` of Eq. 7:
-``P A_k + A_k^T P <= -eps I`` for every k, ``P > 0``.
+``f(x) = A(theta(e)) e`` with ``e = x - x*`` the error to the attractor ``x*``
+(so ``b_k = -A_k x*``), ``A(theta) = sum_k theta_k A_k`` and ``theta`` the GMR posterior of a
+Gaussian mixture on ``e`` (paper Eq. 1). The certificate is the shared Lyapunov matrix ``P`` of
+Eq. 7: ``P A_k + A_k^T P <= -eps I`` for every k, ``P > 0``.
 
 Files hold plain arrays only: NPZ (read with ``allow_pickle=False``) or JSON, chosen by suffix.
 """
@@ -84,7 +84,9 @@ class LPVDSModel:
         if gain is not None:
             gain = float(gain)
             if not (np.isfinite(gain) and gain > 0.0):
-                raise ConfigurationError("second_order_gain", gain, "None or a finite gain > 0 [1/s]")
+                raise ConfigurationError(
+                    "second_order_gain", gain, "None or a finite gain > 0 [1/s]"
+                )
             object.__setattr__(self, "second_order_gain", gain)
 
     @property
@@ -203,7 +205,12 @@ class LPVDSModel:
         gain = data.get("second_order_gain")
         gain = None if gain is None or not np.isfinite(float(gain)) else float(gain)
         return cls(
-            arrays["attractor"], arrays["A"], scheduler, arrays["P"], str(data.get("name", "")), gain
+            arrays["attractor"],
+            arrays["A"],
+            scheduler,
+            arrays["P"],
+            str(data.get("name", "")),
+            gain,
         )
 
     def save(self, path: str | Path) -> Path:

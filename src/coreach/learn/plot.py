@@ -43,7 +43,9 @@ def plot_streamlines(
         ConfigurationError: Demonstrations not 2-D.
     """
     if demos.dim != 2:
-        raise ConfigurationError("demos.dim", demos.dim, "2-D demonstrations for a streamline figure")
+        raise ConfigurationError(
+            "demos.dim", demos.dim, "2-D demonstrations for a streamline figure"
+        )
     import matplotlib
 
     matplotlib.use("Agg")
@@ -61,11 +63,14 @@ def plot_streamlines(
     ax.streamplot(xs, ys, vel[..., 0], vel[..., 1], color=speed, cmap="Blues", density=1.4,
                   linewidth=0.7, arrowsize=0.7)
     for i, traj in enumerate(demos.trajectories):
-        ax.plot(traj.positions[:, 0], traj.positions[:, 1], "k-", lw=1.2, label="demonstrations" if i == 0 else None)
+        label = "demonstrations" if i == 0 else None
+        ax.plot(traj.positions[:, 0], traj.positions[:, 1], "k-", lw=1.2, label=label)
     for i, roll in enumerate(reproductions):
         ok = np.isfinite(roll).all(axis=1)
         ax.plot(roll[ok, 0], roll[ok, 1], "r--", lw=1.0, label="reproductions" if i == 0 else None)
-    ax.plot(*demos.attractor, marker="*", ms=14, color="gold", mec="k", ls="none", label="attractor")
+    ax.plot(
+        *demos.attractor, marker="*", ms=14, color="gold", mec="k", ls="none", label="attractor"
+    )
     ax.set_xlim(xs[0], xs[-1])
     ax.set_ylim(ys[0], ys[-1])
     ax.set_aspect("equal")
