@@ -269,20 +269,22 @@ class PlannerOutput:
         target_position: The VO attractor ``(1 - gamma) c + gamma xi_O`` [m].
     """
 
-    def __init__(self, n_arms: int) -> None:
+    def __init__(self, n_arms: int, virtual_states: Array | None = None) -> None:
         self.status = PlannerStatus.OK
         self.time = 0.0
         self.gamma = 0.0
         self.gamma_dot = 0.0
-        # Commands [q (4 n) | [p, -r, v, w] (12 n)] in one buffer: one reduction checks them all.
-        self._buf = np.zeros(16 * n_arms)
-        self._virt_buf = np.zeros(16 * n_arms)
-        self._buf.reshape(n_arms * 4, 4)[: n_arms, 0] = 1.0
+        # Commands [q (4 n) | virtual q (4 n) | [p, -r, v, w] (12 n)] in one buffer: one
+        # reduction checks them all, one assignment writes both orientation blocks.
+        self._buf = np.zeros(20 * n_arms)
+        # The virtual reaching-point states may be the planner's own buffer (no copy per tick);
+        # the public views on it are read-only.
+        self._virt_flat = np.zeros(12 * n_arms) if virtual_states is None else virtual_states
+        self._buf.reshape(n_arms * 5, 4)[: 2 * n_arms, 0] = 1.0
         self._v_meas = np.zeros((n_arms, 6))  # measured [v, w] of the tick (view set by the planner)
         self._dt = 1.0
         self._n = n_arms
         self._bind()
-        self.virtual_orientation[:, 0] = 1.0
         self.vo_position = np.zeros(3)
         self.vo_velocity = np.zeros(3)
         self.vo_angular_velocity = np.zeros(3)
@@ -319,25 +321,30 @@ class PlannerOutput:
     def _bind(self) -> None:
         n = self._n
         self._q_flat = self._buf[: 4 * n]
-        self._cmd_flat = self._buf[4 * n :]
+        self._qq_flat = self._buf[: 8 * n]
+        self._vq_flat = self._buf[4 * n : 8 * n]
+        self._cmd_flat = self._buf[8 * n :]
         self._cmd = self._cmd_flat.reshape(n, 12)
-        self._vq_flat = self._virt_buf[: 4 * n]
-        self._virt_flat = self._virt_buf[4 * n :]
         self._virt = self._virt_flat.reshape(n, 12)
-        self.orientation_next = self._q_flat.reshape(n, 4)
-        self.virtual_orientation = self._vq_flat.reshape(n, 4)
-        self.position_next = self._cmd[:, 0:3]
-        self.velocity_next = self._cmd[:, 6:9]
-        self.angular_velocity_next = self._cmd[:, 9:12]
-        self.virtual_position = self._virt[:, 0:3]
-        self.virtual_velocity = self._virt[:, 6:9]
+        views = {
+            "orientation_next": self._q_flat.reshape(n, 4),
+            "virtual_orientation": self._vq_flat.reshape(n, 4),
+            "position_next": self._cmd[:, 0:3],
+            "velocity_next": self._cmd[:, 6:9],
+            "angular_velocity_next": self._cmd[:, 9:12],
+            "virtual_position": self._virt[:, 0:3],
+            "virtual_velocity": self._virt[:, 6:9],
+        }
+        for name, view in views.items():
+            view.flags.writeable = False  # outputs are read, never written, by the caller
+            setattr(self, name, view)
 
     def copy(self) -> "PlannerOutput":
         """A snapshot that later ticks do not overwrite."""
         out = PlannerOutput.__new__(PlannerOutput)
         for key, value in vars(self).items():
             if isinstance(value, np.ndarray):
-                value = value.copy()
+                value = np.array(value)  # a writeable copy
             elif isinstance(value, list):
                 value = list(value)
             setattr(out, key, value)
@@ -377,7 +384,7 @@ class Planner:
         self._coord = Coordination(config.coordination)
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._input = PlannerInput(n)
-        self.output = PlannerOutput(n)
+        self.output = PlannerOutput(n, self._vo.virtual_states)
         # Views on the VO state: always current, free to read.
         self.output.vo_position = self._vo.x[0:3]
         self.output.vo_velocity = self._vo.x[6:9]
@@ -439,9 +446,7 @@ class Planner:
         out.gamma = self._coord.gamma
         out.intercept_position[:] = self._frame.origin
         out.intercept_orientation[:] = self._frame.orientation
-        pv, qv = self._vo.virtual_points()
-        out.virtual_position[:] = pv
-        out.virtual_orientation[:] = qv
+        out._vq_flat[:] = self._vo.virtual_points()[1].reshape(-1)
 
     def _frame_origin(self, p_object: Array, q_object: Array) -> Array:
         if not self._has_centroid_offset:
@@ -522,19 +527,8 @@ class Planner:
                 raise InvalidInputError("inp", "overflow", "magnitudes below 1e300")
             raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
         arms = inp._arms
-        if arms[:, 3:6].any():
-            arms[:, 3:6] = 0.0  # the chart slot is internal; keep it zero whatever was written
-        # Unit arm quaternions as plain floats; a zero quaternion is refused.
-        q_arm: list[float] = []
-        for j, (a, b, c, d) in enumerate(arms[:, 12:16].tolist()):
-            n2 = a * a + b * b + c * c + d * d
-            if n2 < 1e-18:
-                raise InvalidInputError(f"arm_orientation[{j}]", np.array((a, b, c, d)), "a non-zero quaternion (w, x, y, z)")
-            s = 1.0 / math.sqrt(n2)
-            q_arm += (a * s, b * s, c * s, d * s)
-
         frame = self._frame
-        moved = frame.advance(dt)
+        moved = False if frame._settled else frame.advance(dt)
         cx, cy, cz = frame.values[0:3]
         iw, ix, iy, iz = frame.values[9:13]
         (px, py, pz, qw, qx, qy, qz, vx, vy, vz, ax, ay, az,
@@ -592,7 +586,7 @@ class Planner:
         ]
 
         out = self.output
-        self._vo.step(dt, target, q_target, arms, q_arm, out._cmd_flat, out._q_flat, out._virt_flat, out._vq_flat)
+        self._vo.step(dt, target, q_target, arms, out._cmd_flat, out._qq_flat)
         coord.advance(dist, dt)
         self._time += dt
 
@@ -600,12 +594,13 @@ class Planner:
         if self._limited:
             status = self._limit(out, arms, dt)
             if status is PlannerStatus.LIMITED:
-                self._vo.remember(out._cmd_flat, out._q_flat)
-        out._v_meas = arms[:, 6:12].copy()
+                self._vo.remember(out._cmd_flat)
+        np.copyto(out._v_meas, arms[:, 6:12])
         out._dt = dt
         # The accelerations are finite whenever the velocities are (dt > 0): two sums suffice.
         if not math.isfinite(float(out._buf.sum())):
-            status = self._hold(out, arms, np.array(q_arm).reshape(-1, 4))
+            q_arm = arms[:, 12:16]
+            status = self._hold(out, arms, q_arm / np.linalg.norm(q_arm, axis=1, keepdims=True))
         out.status = status
         out.time = self._time
         out.gamma = coord.gamma
@@ -620,13 +615,13 @@ class Planner:
     def _limit(self, out: PlannerOutput, arms: Array, dt: float) -> PlannerStatus:
         """Scale commanded speeds down to the configured bounds, keeping poses consistent."""
         status = PlannerStatus.OK
-        for attr, limit in (
-            ("velocity_next", self.config.max_linear_speed),
-            ("angular_velocity_next", self.config.max_angular_speed),
+        for cols, limit in (
+            (slice(6, 9), self.config.max_linear_speed),
+            (slice(9, 12), self.config.max_angular_speed),
         ):
             if limit is None:
                 continue
-            vel = getattr(out, attr)
+            vel = out._cmd[:, cols]
             speed = np.linalg.norm(vel, axis=1)
             over = speed > limit
             if not over.any():
@@ -634,19 +629,17 @@ class Planner:
             status = PlannerStatus.LIMITED
             vel[over] *= (limit / speed[over])[:, None]
             # Keep the pose target consistent with the scaled velocity.
-            if attr == "velocity_next":
-                out.position_next[over] = arms[over, 0:3] + dt * vel[over]
+            if cols.start == 6:
+                out._cmd[over, 0:3] = arms[over, 0:3] + dt * vel[over]
             else:
                 q_now = arms[over, 12:16] / np.linalg.norm(arms[over, 12:16], axis=1, keepdims=True)
-                out.orientation_next[over] = quat_multiply(quat_exp(dt * vel[over]), q_now)
+                out._q_flat.reshape(-1, 4)[over] = quat_multiply(quat_exp(dt * vel[over]), q_now)
         return status
 
     def _hold(self, out: PlannerOutput, arms: Array, q_arm: Array) -> PlannerStatus:
         _log.error("planner produced a non-finite command; holding the measured pose")
         out._cmd[:] = 0.0
         out._cmd[:, 0:3] = arms[:, 0:3]
-        out.orientation_next[:] = q_arm
+        out._q_flat[:] = q_arm.reshape(-1)
         out._v_meas = out._cmd[:, 6:12].copy()
-        out._virt[:] = 0.0
-        out._virt[:, 0:3] = arms[:, 0:3]
         return PlannerStatus.HOLD

@@ -62,6 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.ds.lpv import LPVSystem
+from coreach.exceptions import InvalidInputError
 
 __all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT", "ARM_ROW"]
 
@@ -181,7 +182,7 @@ class VirtualObject:
 
     The hot path is shaped for numpy's call overhead: with 12-vectors the cost is the number of
     numpy calls, not the arithmetic. The implicit step of Eq. (1') is one precomputed matrix
-    applied to ``z = [E_V, x_Og_dot, sum_j (x_R_j - x_R_j(commanded))]``; the virtual reaching
+    applied to ``z = [E_V, x_Og_dot, e_j..., e_j predicted...]``; the virtual reaching
     points of every arm are one product with a precomputed offset matrix; the per-arm quaternion
     algebra is plain Python floats.
 
@@ -215,18 +216,22 @@ class VirtualObject:
         q_in_object = np.asarray(q_in_object, dtype=np.float64)
         self._K = _offset_matrix(self._r)
         self._right_q_stack = right_matrix(q_in_object).reshape(4 * n, 4)  # q_V * q_j = R(q_j) q_V
+        self._q_in_object = [tuple(q) for q in q_in_object.tolist()]
         self._single = dynamics.n_components == 1
         self._cache_dt = -1.0
         self._eye12 = np.eye(12)
-        self._SW = np.zeros((12, 36))
+        self._SW = np.zeros((12, 24 + 24 * n))
         self._G_bd = np.eye(12 * n)
-        self._z = np.zeros(36)
-        self._e_flat = np.zeros(12 * n)
+        # z = [E_V (12), x_Og_dot (12), e_j (12 n), e_j predicted one tick ago (12 n)].
+        self._z = np.zeros(24 + 24 * n)
+        self._e_flat = self._z[24 : 24 + 12 * n]
         self._e = self._e_flat.reshape(n, 12)
-        self._en_flat = np.zeros(12 * n)
+        self._ep_flat = self._z[24 + 12 * n :]
         self._bx = np.zeros(30)
-        self._cmd_sum = np.zeros(12)
-        self._q_cmd: list[float] = []
+        #: Virtual reaching-point states at the current pose, (12 n,); shared with the output.
+        self.virtual_states = np.zeros(12 * n)
+        self._xv_flat = self.virtual_states
+        self._xv = self._xv_flat.reshape(n, 12)
         self._qv_list: list[list[float]] = []
         self._fresh = True
         self.x = np.zeros(12)  # VO state in the world: [p, (0), v, w]
@@ -245,18 +250,28 @@ class VirtualObject:
         q = np.asarray(q_in_world, dtype=np.float64)
         self.q = tuple(float(c) for c in q / np.linalg.norm(q))  # type: ignore[assignment]
         self._qv_list = (self._right_q_stack @ np.array(self.q)).reshape(self.n_arms, 4).tolist()
+        xl = self.x.tolist()
+        self._bx[:] = _frame_values(self.q, (xl[9], xl[10], xl[11])) + xl
+        np.dot(self._K, self._bx, out=self._xv_flat)
         self._fresh = True
 
-    def remember(self, cmd: Array, q_cmd: Array) -> None:
+    def remember(self, cmd: Array) -> None:
         """Record the commands actually sent (after any limiting), to measure the deviations."""
-        self._cmd_sum = cmd.reshape(self.n_arms, 12).sum(axis=0)
-        self._q_cmd = q_cmd.reshape(-1).tolist()
+        np.subtract(self._xv_flat, cmd, out=self._ep_flat)
 
     def _step_matrix(self, A_V: Array, dt: float) -> Array:
-        """``dt S [A_V, I - dt A_V, c I / dt]`` with ``S = (I - dt A_V)^-1``: the step of Eq. (1')."""
+        """``dt S [A_V, I - dt A_V, -c/dt [I..I], c/dt [I..I]]``, ``S = (I - dt A_V)^-1``.
+
+        The measured deviations need no sums at run time: the commanded state of arm j is
+        ``x_V_j(t) - e_j(predicted)`` and the offsets sum to zero, so
+        ``sum_j (x_R_j - x_R_j(commanded)) = sum_j (e_j(predicted) - e_j)``, a fixed linear map of
+        the two error blocks of ``z``.
+        """
         eye = self._eye12
         S = np.linalg.inv(eye - dt * A_V) * dt
-        return S @ np.hstack((A_V, eye - dt * A_V, (self.deviation_gain / dt) * eye))
+        g = self.deviation_gain / dt
+        ones = np.tile(eye, (1, self.n_arms))
+        return S @ np.hstack((A_V, eye - dt * A_V, -g * ones, g * ones))
 
     def _refresh(self, dt: float) -> None:
         self._cache_dt = dt
@@ -281,11 +296,8 @@ class VirtualObject:
         target_and_rate: list[float],
         q_target: tuple[float, float, float, float],
         arms: Array,
-        q_arm: list[float],
         out: Array,
         out_q: Array,
-        out_virtual: Array,
-        out_virtual_q: Array,
     ) -> None:
         """Advance the VO by ``dt`` [s] and write the arm commands.
 
@@ -294,12 +306,14 @@ class VirtualObject:
             target_and_rate: Attractor ``x_Og`` in the world ``[p, 0, v, w]`` followed by its
                 derivative ``[v, w, a, alpha]`` (24 floats).
             q_target: Attractor orientation.
-            arms: Measured arm rows (n, 16) in :data:`ARM_LAYOUT` (chart slot zero).
-            q_arm: Unit arm orientations, flattened (4 n floats).
+            arms: Measured arm rows (n, 16) in :data:`ARM_LAYOUT` (the chart slot is ignored).
             out: (12 n,) receives the commanded next arm states ``[p, (chart), v, w]``.
-            out_q: (4 n,) receives the commanded next orientations.
-            out_virtual: (12 n,) receives the next virtual reaching-point states.
-            out_virtual_q: (4 n,) receives their orientations.
+            out_q: (8 n,) receives the commanded next orientations (4 n) followed by the
+                next virtual orientations (4 n); the next virtual states are in
+                :attr:`virtual_states`.
+
+        Raises:
+            InvalidInputError: An arm orientation is a zero quaternion (named by index).
         """
         if dt != self._cache_dt:
             self._refresh(dt)
@@ -311,27 +325,24 @@ class VirtualObject:
         bx = self._bx
         xl = x.tolist()
         arm_x = arms[:, 0:12]
-        if self._fresh:
-            # No command yet: the arms are where they were meant to be.
-            self._cmd_sum = arm_x.sum(axis=0)
-            self._q_cmd = list(q_arm)
-            self._fresh = False
 
-        # Arm errors e_j = x_V_j - x_R_j (Eq. 2-3), both channels, all arms at once.
-        bx[:] = _frame_values(qv, (xl[9], xl[10], xl[11])) + xl
-        np.dot(self._K, bx, out=self._e_flat)
-        e -= arm_x
-        # Per arm: chart of q_V_j * conj(q_R) (error) and of q_R * conj(q_cmd) (deviation);
-        # q_V_j = q_V * q_j is the virtual orientation left by the previous step.
+        # Arm errors e_j = x_V_j - x_R_j (Eq. 2-3), both channels, all arms at once; the virtual
+        # states at the current pose were computed at the end of the previous step.
+        np.subtract(self._xv, arm_x, out=e)
+        # Orientation errors: chart of q_V_j * conj(q_R), with q_V_j = q_V * q_j the virtual
+        # orientation left by the previous step.
         chart: list[tuple[float, float, float]] = []
-        dev_x = dev_y = dev_z = 0.0
-        q_cmd = self._q_cmd
-        for j, (vw, vx, vy, vz) in enumerate(self._qv_list):
-            k = 4 * j
-            rw, rx, ry, rz = q_arm[k], q_arm[k + 1], q_arm[k + 2], q_arm[k + 3]
-            # q_V_j * conj(q_R)
-            w = vw * rw + vx * rx + vy * ry + vz * rz
-            s = 2.0 if w >= 0.0 else -2.0
+        q_arm: list[tuple[float, float, float, float]] = []
+        for j, (rw, rx, ry, rz) in enumerate(arms[:, 12:16].tolist()):
+            n2 = rw * rw + rx * rx + ry * ry + rz * rz
+            if n2 < 1e-18:
+                raise InvalidInputError(f"arm_orientation[{j}]", np.array((rw, rx, ry, rz)), "a non-zero quaternion (w, x, y, z)")
+            if n2 != 1.0:
+                inv = 1.0 / math.sqrt(n2)
+                rw, rx, ry, rz = rw * inv, rx * inv, ry * inv, rz * inv
+            q_arm.append((rw, rx, ry, rz))
+            vw, vx, vy, vz = self._qv_list[j]
+            s = 2.0 if vw * rw + vx * rx + vy * ry + vz * rz >= 0.0 else -2.0
             chart.append(
                 (
                     s * (-vw * rx + vx * rw - vy * rz + vz * ry),
@@ -339,16 +350,13 @@ class VirtualObject:
                     s * (-vw * rz - vx * ry + vy * rx + vz * rw),
                 )
             )
-            # q_R * conj(q_cmd)
-            cw, cx, cy, cz = q_cmd[k], q_cmd[k + 1], q_cmd[k + 2], q_cmd[k + 3]
-            w = rw * cw + rx * cx + ry * cy + rz * cz
-            s = 2.0 if w >= 0.0 else -2.0
-            dev_x += s * (-rw * cx + rx * cw - ry * cz + rz * cy)
-            dev_y += s * (-rw * cy + rx * cz + ry * cw - rz * cx)
-            dev_z += s * (-rw * cz - rx * cy + ry * cx + rz * cw)
         e[:, 3:6] = chart
+        if self._fresh:
+            # No command yet: the arms are where they were meant to be (no deviation).
+            self._ep_flat[:] = self._e_flat
+            self._fresh = False
 
-        # z = [E_V, x_Og_dot, sum_j (x_R_j - x_R_j(commanded))], E_V in the orientation chart.
+        # z = [E_V, x_Og_dot, e, e predicted], E_V with the orientation in the same chart.
         ew, ex, ey, ez = _qmul(qv, (q_target[0], -q_target[1], -q_target[2], -q_target[3]))
         s = 2.0 if ew >= 0.0 else -2.0
         t = target_and_rate
@@ -356,36 +364,72 @@ class VirtualObject:
             xl[0] - t[0], xl[1] - t[1], xl[2] - t[2], s * ex, s * ey, s * ez,
             xl[6] - t[6], xl[7] - t[7], xl[8] - t[8], xl[9] - t[9], xl[10] - t[10], xl[11] - t[11],
         ] + t[12:24]
-        dev = z[24:36]
-        np.subtract(arm_x.sum(axis=0), self._cmd_sum, out=dev)
-        dev[3:6] = (dev_x, dev_y, dev_z)
         if self._single:
             SW = self._SW
         else:
             SW = self._step_matrix(embed(self.dynamics.matrix(z[_TRANS]), self._A_rot), dt)
         dx = SW @ z  # dt * x_V_dot, Eq. (1') with the linearly implicit step
 
-        rx, ry, rz = dx[3:6].tolist()
-        x += dx
-        x[3:6] = 0.0
-        qn = _qmul(_qexp(rx, ry, rz), qv)
-        inv = 1.0 / math.sqrt(qn[0] ** 2 + qn[1] ** 2 + qn[2] ** 2 + qn[3] ** 2)
-        qn = (qn[0] * inv, qn[1] * inv, qn[2] * inv, qn[3] * inv)
+        d = dx.tolist()
+        rx, ry, rz = d[3], d[4], d[5]
+        xl = [
+            xl[0] + d[0], xl[1] + d[1], xl[2] + d[2], 0.0, 0.0, 0.0,
+            xl[6] + d[6], xl[7] + d[7], xl[8] + d[8], xl[9] + d[9], xl[10] + d[10], xl[11] + d[11],
+        ]
+        x[:] = xl
+        # q_V <- exp(r) q_V, renormalised (the exponential inlined: this is the hot path).
+        angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if angle < 1e-9:
+            aw, sa = 1.0, 0.5
+        else:
+            aw, sa = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+        ax, ay, az = sa * rx, sa * ry, sa * rz
+        bw, bx_, by, bz = qv
+        nw = aw * bw - ax * bx_ - ay * by - az * bz
+        nx = aw * bx_ + ax * bw + ay * bz - az * by
+        ny = aw * by - ax * bz + ay * bw + az * bx_
+        nz = aw * bz + ax * by - ay * bx_ + az * bw
+        inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+        qn = (nw * inv, nx * inv, ny * inv, nz * inv)
         self.q = qn
-        xl = x.tolist()
 
         # Eq. (3), implicit on the error: e+ = (I - dt A_R)^-1 e; command = x_V_j(t+dt) - e+.
+        # e+ is also next tick's predicted error, so it is written straight into z.
         bx[:] = _frame_values(qn, (xl[9], xl[10], xl[11])) + xl
-        np.dot(self._K, bx, out=out_virtual)
-        np.dot(self._G_bd, self._e_flat, out=self._en_flat)
-        np.subtract(out_virtual, self._en_flat, out=out)
-        np.dot(self._right_q_stack, np.array(qn), out=out_virtual_q)
-        self._qv_list = out_virtual_q.reshape(n, 4).tolist()
-        # Orientation command: the arm turns at its commanded angular velocity over the tick.
+        np.dot(self._K, bx, out=self._xv_flat)
+        np.dot(self._G_bd, self._e_flat, out=self._ep_flat)
+        np.subtract(self._xv_flat, self._ep_flat, out=out)
+        # Orientation command: the arm turns at its commanded angular velocity over the tick,
+        # q_cmd = exp(w_cmd dt) q_R (inlined).
+        # The virtual orientations q_V * q_j are formed in the same loop.
         rot: list[float] = []
+        qv_list: list[list[float]] = []
+        qw, qx, qy, qz = qn
         for j, (cx, cy, cz) in enumerate(out.reshape(n, 12)[:, 9:12].tolist()):
-            k = 4 * j
-            rot += _qmul(_qexp(cx * dt, cy * dt, cz * dt), (q_arm[k], q_arm[k + 1], q_arm[k + 2], q_arm[k + 3]))
+            jw, jx, jy, jz = self._q_in_object[j]
+            qv_list.append([
+                qw * jw - qx * jx - qy * jy - qz * jz,
+                qw * jx + qx * jw + qy * jz - qz * jy,
+                qw * jy - qx * jz + qy * jw + qz * jx,
+                qw * jz + qx * jy - qy * jx + qz * jw,
+            ])
+            cx *= dt
+            cy *= dt
+            cz *= dt
+            angle = math.sqrt(cx * cx + cy * cy + cz * cz)
+            if angle < 1e-9:
+                aw, sa = 1.0, 0.5
+            else:
+                aw, sa = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+            ax, ay, az = sa * cx, sa * cy, sa * cz
+            bw, bx_, by, bz = q_arm[j]
+            rot += (
+                aw * bw - ax * bx_ - ay * by - az * bz,
+                aw * bx_ + ax * bw + ay * bz - az * by,
+                aw * by - ax * bz + ay * bw + az * bx_,
+                aw * bz + ax * by - ay * bx_ + az * bw,
+            )
+        self._qv_list = qv_list
+        for qj in qv_list:
+            rot += qj
         out_q[:] = rot
-        self._q_cmd = rot
-        self._cmd_sum = out.reshape(n, 12).sum(axis=0)

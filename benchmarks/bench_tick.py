@@ -1,0 +1,147 @@
+"""Cost of one planner control tick against one Ruckig update, measured in the same process.
+
+A tick is ``Planner.update``: the coordination parameter (Eq. 8), the virtual object (Eq. 1) and
+every arm's DS (Eq. 2-3) with orientation, no inverse kinematics. The peer is one Ruckig update
+of 14 degrees of freedom (two 7-DOF arms) whose target moves every cycle. Each configuration
+runs in blocks of consecutive ticks, as in a control loop, and the blocks of all configurations
+alternate round-robin, so that whatever else the machine does loads every configuration alike;
+the ratio is the figure to compare across machines, the absolute times are this machine's.
+
+    python benchmarks/bench_tick.py [--json] [--iterations N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+from coreach.harness import ConstantVelocityObject, KinematicArms, reaching_points
+from coreach.planner import Planner, PlannerConfig
+from coreach.so3 import quat_from_axis_angle
+
+ARMS = (1, 2, 4, 8)
+DT = 0.001
+
+
+def _ruckig():
+    from ruckig import InputParameter, OutputParameter, Ruckig
+
+    otg = Ruckig(14, DT)
+    inp = InputParameter(14)
+    out = OutputParameter(14)
+    inp.current_position = [0.0] * 14
+    inp.current_velocity = [0.0] * 14
+    inp.current_acceleration = [0.0] * 14
+    # Joint limits of the KUKA arms (NOTES section 3, rad/s), generous accelerations and jerks.
+    vmax = np.deg2rad([85, 85, 100, 75, 130, 135, 135, 110, 110, 128, 128, 204, 184, 184])
+    inp.max_velocity = vmax.tolist()
+    inp.max_acceleration = [10.0] * 14
+    inp.max_jerk = [200.0] * 14
+    amp = np.linspace(0.2, 1.0, 14)
+
+    def step(k: int) -> None:
+        t = k * DT
+        inp.target_position = (amp * np.sin(0.5 * t)).tolist()
+        inp.target_velocity = (0.1 * amp * np.cos(0.5 * t)).tolist()
+        t0 = time.perf_counter()
+        otg.update(inp, out)
+        elapsed = time.perf_counter() - t0
+        out.pass_to_input(inp)
+        return elapsed
+
+    return step
+
+
+def _planner(n: int):
+    ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    p = np.c_[np.full(n, 0.1), 0.3 * np.cos(ang), 0.3 * np.sin(ang)]
+    q = np.array([quat_from_axis_angle([1.0, 0.0, 0.0], a) for a in ang])
+    planner = Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q))
+    obj = ConstantVelocityObject([2.0, 0.1, 0.8], [-0.6, 0.0, 0.05], angular_velocity=[0.0, 0.0, 0.3])
+    arms = KinematicArms(
+        position=np.c_[np.full(n, 0.2), np.linspace(-0.5, 0.5, n), np.full(n, 0.5)],
+        orientation=np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+    )
+    planner.reset(obj.state(0.0), arms.position, arms.orientation, intercept_position=[0.7, 0.0, 0.7])
+    inp = planner.make_input()
+
+    def step(k: int, replan: bool = False) -> float:
+        t = k * DT
+        s = obj.state(t)
+        inp.set_object(s)
+        inp.arm_position[:] = arms.position
+        inp.arm_orientation[:] = arms.orientation
+        inp.arm_velocity[:] = arms.velocity
+        inp.arm_angular_velocity[:] = arms.angular_velocity
+        if replan:
+            planner.set_intercept(np.array([0.7, 0.01 * np.sin(t), 0.7]), np.array([1.0, 0, 0, 0]))
+        t0 = time.perf_counter()
+        out = planner.update(inp, DT)
+        elapsed = time.perf_counter() - t0
+        arms.track(out, DT)
+        if k % 3000 == 2999:  # keep the reach going: restart from the start pose
+            planner.reset(obj.state(0.0), arms.position, arms.orientation, intercept_position=[0.7, 0.0, 0.7])
+        return elapsed
+
+    return step
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--iterations", type=int, default=6000, help="ticks per configuration")
+    args = parser.parse_args()
+    ruckig_step = _ruckig()
+    planners = {n: _planner(n) for n in ARMS}
+    replan_dual = _planner(2)
+    runners = {"ruckig": lambda k: ruckig_step(k), "replan2": lambda k: replan_dual(k, replan=True)}
+    for n in ARMS:
+        runners[str(n)] = planners[n]
+    times: dict[str, list[float]] = {key: [] for key in runners}
+    counters = {key: 0 for key in runners}
+    block = 250
+    for _ in range(2):  # warm-up round, discarded
+        for key, run in runners.items():
+            for _ in range(block):
+                run(counters[key])
+                counters[key] += 1
+    for _ in range(max(1, args.iterations // block)):
+        for key, run in runners.items():
+            for _ in range(block):
+                times[key].append(run(counters[key]))
+                counters[key] += 1
+    us = {key: np.asarray(v) * 1e6 for key, v in times.items()}
+    med = {key: float(np.median(v)) for key, v in us.items()}
+    p99 = {key: float(np.percentile(v, 99)) for key, v in us.items()}
+    result = {
+        "arms": list(ARMS),
+        "tick_us_median": [round(med[str(n)], 2) for n in ARMS],
+        "tick_us_p99": [round(p99[str(n)], 2) for n in ARMS],
+        "ruckig_14dof_us_median": round(med["ruckig"], 2),
+        "ruckig_14dof_us_p99": round(p99["ruckig"], 2),
+        "ratio_dual_vs_ruckig": round(med["2"] / med["ruckig"], 3),
+        "ratio_vs_one_arm": [round(med[str(n)] / med["1"], 3) for n in ARMS],
+        "dual_with_replan_every_tick_us_median": round(med["replan2"], 2),
+        "iterations": args.iterations,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
+    if args.json:
+        print(json.dumps(result))
+        return
+    print(f"Ruckig 14-DOF update: median {med['ruckig']:.1f} us, p99 {p99['ruckig']:.1f} us")
+    for n in ARMS:
+        print(
+            f"planner tick, {n} arm(s): median {med[str(n)]:.1f} us, p99 {p99[str(n)]:.1f} us, "
+            f"{med[str(n)] / med['ruckig']:.2f} x Ruckig, {med[str(n)] / med['1']:.2f} x one arm"
+        )
+    print(f"dual-arm tick with a re-plan every tick: median {med['replan2']:.1f} us")
+    print(f"ratio dual / Ruckig: {result['ratio_dual_vs_ruckig']}")
+
+
+if __name__ == "__main__":
+    main()
