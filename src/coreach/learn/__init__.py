@@ -7,7 +7,8 @@ JSON or NPZ. See ``docs/learning.md``.
 """
 
 from coreach.learn.demos import Demonstrations, Trajectory, load_demonstrations, save_demonstrations
-from coreach.learn.fit import LearnConfig, LearnResult, fit_lpv_ds
+from coreach.learn.fit import LearnConfig, LearnResult, fit_linear_ds, fit_lpv_ds
+from coreach.learn.lasa import lasa_names, load_lasa
 from coreach.learn.model import LPVDSModel
 
 __all__ = [
@@ -16,7 +17,10 @@ __all__ = [
     "LearnConfig",
     "LearnResult",
     "Trajectory",
+    "fit_linear_ds",
     "fit_lpv_ds",
+    "lasa_names",
     "load_demonstrations",
+    "load_lasa",
     "save_demonstrations",
 ]
