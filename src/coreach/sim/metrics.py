@@ -24,6 +24,7 @@ __all__ = [
     "max_joint_speed_ratio",
     "joint_limit_violations",
     "sync_error",
+    "formation_error",
     "recovery_time",
 ]
 
@@ -101,7 +102,7 @@ def joint_limit_violations(q: Array, q_min: Array, q_max: Array, tolerance: floa
 
 
 def sync_error(p_ee: Array, reference_offset: Array, window: Array) -> float:
-    """Largest change of the arms' relative placement during ``window`` [m].
+    """Largest change of the arms' relative position vectors during ``window`` [m], world frame.
 
     For every pair (0, j) the vector p_ee[j] - p_ee[0] is compared with its value
     ``reference_offset[j]`` (the placement before the push); the worst norm over the window.
@@ -111,6 +112,28 @@ def sync_error(p_ee: Array, reference_offset: Array, window: Array) -> float:
         return 0.0
     rel = sel - sel[:, :1]
     return float(np.max(np.linalg.norm(rel - reference_offset[None], axis=-1)))
+
+
+def formation_error(p_ee: Array, reference: Array, window: Array) -> float:
+    """Largest departure of the arms from a rigid formation during ``window`` [m].
+
+    At each tick the end-effector positions (n_arms, 3) are fitted to ``reference`` (their
+    placement before the push) by the best rigid motion (Kabsch); the error is the largest
+    residual distance of an arm. Moving or turning the whole formation costs nothing: only a
+    change of the arms' placement relative to each other counts.
+    """
+    sel = p_ee[window]
+    if sel.shape[0] == 0:
+        return 0.0
+    ref = np.asarray(reference) - np.mean(reference, axis=0)
+    worst = 0.0
+    for p in sel:
+        cur = p - p.mean(axis=0)
+        u, _, vt = np.linalg.svd(cur.T @ ref)
+        d = np.sign(np.linalg.det(u @ vt))
+        R = u @ np.diag([1.0, 1.0, d]) @ vt
+        worst = max(worst, float(np.max(np.linalg.norm(cur - ref @ R.T, axis=1))))
+    return worst
 
 
 def recovery_time(t: Array, distances: Array, t_end: float, radius: float = 0.01) -> float | None:
