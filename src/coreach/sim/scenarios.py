@@ -182,7 +182,15 @@ PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
         "epsilon": 2.0,
         "max_linear_speed": 1.5,
     },
-    "handover": {},
+    # The VO follows the estimated object state [position; velocity]; its velocity noise of a
+    # few cm/s offsets the VO by (damping / stiffness) v = 2 v / sqrt(stiffness): stiffer gains
+    # keep that offset at a few millimetres, below the 2 cm trigger.
+    "handover": {
+        "vo_stiffness": 400.0,
+        "arm_stiffness": 900.0,
+        "vo_rotation_stiffness": 400.0,
+        "arm_rotation_stiffness": 900.0,
+    },
     # Stiffer than the defaults so that the arms are back within 1 cm well inside 0.5 s.
     "perturb": {
         "vo_stiffness": 400.0,
@@ -557,7 +565,7 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
         """Hands close on the trigger; the person lets go; the run ends after the hold."""
         if state["closed_at"] is None:
             p_ee, _ = loop.cell.ee_pose(world.data)
-            p_t, _ = world.reaching_points()
+            p_t = world.reaching_point_positions()
             if loop.planner is not None and np.all(np.linalg.norm(p_ee - p_t, axis=1) <= GRASP_RADIUS):
                 state["closed_at"] = t
                 state["frozen"] = world.object_pose()
