@@ -52,3 +52,17 @@ def test_bad_value_or_unknown_key_is_refused_naming_the_key(tmp_path, text, key)
 def test_toml_syntax_error_names_line_and_column(tmp_path):
     with pytest.raises(ConfigurationError, match=r"line 3, column 6"):
         _load(tmp_path, "[control]\nrate_hz = 500.0\nik = mink\n")
+
+
+def test_intercept_and_ik_tables_are_forwarded(tmp_path):
+    cfg = _load(tmp_path, "[intercept]\nmin_score = 0.2\nmax_ee_speed = 1.5\n[ik]\norientation_cost = 0.5\n")
+    assert cfg.intercept == {"min_score": 0.2, "max_ee_speed": 1.5}
+    assert cfg.ik == {"orientation_cost": 0.5}
+
+
+def test_unknown_planner_key_is_refused_when_the_run_builds_the_planner(tmp_path):
+    from coreach.sim.scenarios import run_scenario
+
+    cfg = _load(tmp_path, "[planner]\nstifness = 3.0\n")
+    with pytest.raises(ConfigurationError, match="planner.stifness"):
+        run_scenario("throw", config=cfg)

@@ -1,0 +1,115 @@
+"""The three experiments in closed loop (MuJoCo, mink IK, tracker, intercept search, planner).
+
+Each runs once with the default seed, as short as the experiment allows; together about 10 s.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from coreach.cli import main
+from coreach.sim.config import ScenarioConfig
+from coreach.sim.log import log_columns, read_log
+from coreach.sim.person import PersonConfig
+from coreach.sim.scenarios import run_scenario
+
+SUMMARY_KEYS = {
+    "scenario", "seed", "success", "t_intercept", "arms", "arrival_spread_s", "min_arm_distance_m",
+    "max_joint_speed_ratio", "joint_limit_violations", "rejected_samples",
+    "reaching_points_in_object", "wall_time_s", "realtime_factor",
+}
+
+
+@pytest.fixture(scope="module")
+def throw_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("throw")
+    return run_scenario("throw", seed=0, out_dir=out), out
+
+
+def test_throw_every_hand_within_2cm_at_one_instant(throw_run):
+    s, _ = throw_run
+    assert s["success"]
+    for arm in s["arms"]:
+        assert arm["position_error_m"] <= 0.02
+        # The rod passes at 3-4 m/s; the hands move with it but cannot match it.
+        assert 1.0 < arm["relative_speed_mps"] < 5.0
+    assert 0.4 < s["t_intercept"] < 0.7
+    assert s["arrival_spread_s"] is not None and s["arrival_spread_s"] <= 0.02
+    assert s["joint_limit_violations"] == 0
+    assert s["arm_arm_contacts"] == 0 and s["min_arm_distance_m"] > 0.04
+
+
+def test_throw_writes_summary_log_and_figures(throw_run):
+    s, out = throw_run
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert [a["model"] for a in summary["arms"]] == ["lbr_iiwa_14_r820", "lwr_4_plus"]
+    assert {"model", "position_error_m", "orientation_error_deg", "relative_speed_mps"} <= set(summary["arms"][0])
+    assert np.array(summary["reaching_points_in_object"]).shape == (2, 7)
+    log = read_log(out / "log.csv")
+    assert list(log) == log_columns(2)
+    t = log["t"]
+    assert np.allclose(np.diff(t), 0.002)
+    assert all(np.isfinite(log[c]).all() for c in log if not (c == "gamma" or c.startswith(("vo_", "arm0_virtual", "arm1_virtual"))))
+    for name in ("paths_3d.png", "distances.png", "gamma.png", "joint_speeds.png"):
+        assert (out / name).stat().st_size > 10_000
+
+
+def test_handover_hands_close_and_hold_the_box_after_the_person_lets_go():
+    # A person starting 1.1-1.3 m away: the same walk, a shorter run.
+    cfg = ScenarioConfig(person=PersonConfig(start_x=(1.1, 1.3)))
+    s = run_scenario("handover", seed=0, config=cfg)
+    assert s["success"]
+    assert s["t_hands_closed"] is not None and s["t_released"] > s["t_hands_closed"]
+    assert all(a["position_error_m"] <= 0.02 for a in s["arms"])
+    assert abs(s["box_drop_m"]) < 0.01
+    assert s["joint_limit_violations"] == 0 and s["arm_arm_contacts"] == 0
+
+
+def test_perturb_the_other_arm_follows_and_both_reconverge():
+    s = run_scenario("perturb", seed=0)
+    assert s["success"] and s["converged_before_push"]
+    pushed = s["pushed_arm"]
+    # The pair moves as one: the formation changes by far less than the pushed arm moves.
+    assert s["push_displacement_m"][pushed] > 0.03
+    assert s["sync_error_m"] < 0.3 * s["push_displacement_m"][pushed]
+    assert s["push_displacement_m"][1 - pushed] > 0.5 * s["push_displacement_m"][pushed]
+    assert s["recovery_time_s"] is not None and s["recovery_time_s"] <= 0.5
+
+
+def test_cli_refuses_a_bad_config_naming_the_key(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[control]\nrate_hz = 'fast'\n")
+    assert main(["run", "throw", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "control.rate_hz" in err
+
+
+def test_cli_refuses_a_bad_trajectory_naming_line_and_column(tmp_path, capsys):
+    bad = tmp_path / "traj.csv"
+    bad.write_text("t,px,py,pz,qw,qx,qy,qz\n0,2.5,0,0.4,1,0,0,0\n0.01,2.46,zero,0.42,1,0,0,0\n")
+    assert main(["run", "throw", "--object-trajectory", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "line 3" in err and "'py'" in err
+
+
+def test_a_recorded_throw_replays_through_motion_capture(tmp_path):
+    # A ballistic path sampled irregularly (5-15 ms), as a user's recording would be.
+    from coreach.so3 import quat_integrate
+    from coreach.sim.scenarios import _throw_motion
+
+    m = _throw_motion(3)
+    rng = np.random.default_rng(1)
+    t = np.cumsum(rng.uniform(0.005, 0.015, 80))
+    t = np.concatenate([[0.0], t[t < 0.8]])
+    g = np.array([0.0, 0.0, -9.81])
+    rows = ["t,px,py,pz,qw,qx,qy,qz"]
+    for ti in t:
+        p = m["p0"] + m["v0"] * ti + 0.5 * g * ti * ti
+        rows.append(",".join(f"{v:.6f}" for v in [ti, *p, *quat_integrate(m["q0"], m["w0"], ti)]))
+    path = tmp_path / "throw.csv"
+    path.write_text("\n".join(rows) + "\n")
+    s = run_scenario("throw", seed=3, object_trajectory=path)
+    assert s["success"]
+    assert all(a["position_error_m"] <= 0.02 for a in s["arms"])
