@@ -93,7 +93,7 @@ def _planner(n: int):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--iterations", type=int, default=6000, help="ticks per configuration")
+    parser.add_argument("--iterations", type=int, default=10000, help="ticks per configuration")
     args = parser.parse_args()
     ruckig_step = _ruckig()
     planners = {n: _planner(n) for n in ARMS}
@@ -117,13 +117,17 @@ def main() -> None:
     us = {key: np.asarray(v) * 1e6 for key, v in times.items()}
     med = {key: float(np.median(v)) for key, v in us.items()}
     p99 = {key: float(np.percentile(v, 99)) for key, v in us.items()}
+    # Paired ratios: block medians of the same round, so a load burst hits both sides alike.
+    rounds = {key: np.median(v[: (len(v) // block) * block].reshape(-1, block), axis=1) for key, v in us.items()}
+    paired = rounds["2"] / rounds["ruckig"]
     result = {
         "arms": list(ARMS),
         "tick_us_median": [round(med[str(n)], 2) for n in ARMS],
         "tick_us_p99": [round(p99[str(n)], 2) for n in ARMS],
         "ruckig_14dof_us_median": round(med["ruckig"], 2),
         "ruckig_14dof_us_p99": round(p99["ruckig"], 2),
-        "ratio_dual_vs_ruckig": round(med["2"] / med["ruckig"], 3),
+        "ratio_dual_vs_ruckig": round(float(np.median(paired)), 3),
+        "ratio_dual_vs_ruckig_rounds_iqr": [round(float(q), 3) for q in np.percentile(paired, [25, 75])],
         "ratio_vs_one_arm": [round(med[str(n)] / med["1"], 3) for n in ARMS],
         "dual_with_replan_every_tick_us_median": round(med["replan2"], 2),
         "iterations": args.iterations,
@@ -140,7 +144,10 @@ def main() -> None:
             f"{med[str(n)] / med['ruckig']:.2f} x Ruckig, {med[str(n)] / med['1']:.2f} x one arm"
         )
     print(f"dual-arm tick with a re-plan every tick: median {med['replan2']:.1f} us")
-    print(f"ratio dual / Ruckig: {result['ratio_dual_vs_ruckig']}")
+    print(
+        f"ratio dual / Ruckig (median of paired rounds): {result['ratio_dual_vs_ruckig']} "
+        f"(interquartile {result['ratio_dual_vs_ruckig_rounds_iqr']})"
+    )
 
 
 if __name__ == "__main__":

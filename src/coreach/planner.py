@@ -71,6 +71,8 @@ _ARM_FIELDS = (
     ("arm_orientation", 4),
 )
 _OBJ_SIZE = sum(n for _, n in _OBJ_FIELDS)
+#: Largest accepted input magnitude (m, m/s, m/s^2, rad/s): larger values are corrupt data.
+_MAX_INPUT = 1e6
 _ARM_SIZE = sum(n for _, n in _ARM_FIELDS)
 
 
@@ -269,19 +271,21 @@ class PlannerOutput:
         target_position: The VO attractor ``(1 - gamma) c + gamma xi_O`` [m].
     """
 
-    def __init__(self, n_arms: int, virtual_states: Array | None = None) -> None:
+    def __init__(self, n_arms: int, virtual_states: Array | None = None, commands: Array | None = None) -> None:
         self.status = PlannerStatus.OK
         self.time = 0.0
         self.gamma = 0.0
         self.gamma_dot = 0.0
-        # Commands [q (4 n) | virtual q (4 n) | [p, -r, v, w] (12 n)] in one buffer: one
-        # reduction checks them all, one assignment writes both orientation blocks.
-        self._buf = np.zeros(20 * n_arms)
+        # Orientations [q (4 n) | virtual q (4 n)] in one buffer: one assignment writes both.
+        # The commanded states and the virtual states may be the planner's own buffers (no copy
+        # per tick); the public views on them are read-only.
+        self._buf = np.zeros(8 * n_arms)
+        self._cmd_flat = np.zeros(12 * n_arms) if commands is None else commands
         # The virtual reaching-point states may be the planner's own buffer (no copy per tick);
         # the public views on it are read-only.
         self._virt_flat = np.zeros(12 * n_arms) if virtual_states is None else virtual_states
-        self._buf.reshape(n_arms * 5, 4)[: 2 * n_arms, 0] = 1.0
-        self._v_meas = np.zeros((n_arms, 6))  # measured [v, w] of the tick (view set by the planner)
+        self._buf.reshape(n_arms * 2, 4)[:, 0] = 1.0
+        self._values: list[float] = [0.0] * (_OBJ_SIZE + _ARM_SIZE * n_arms)  # the tick's inputs
         self._dt = 1.0
         self._n = n_arms
         self._bind()
@@ -296,12 +300,15 @@ class PlannerOutput:
     @property
     def acceleration(self) -> Array:
         """Desired linear acceleration over the tick (n, 3) [m/s^2] (Eq. 3), computed on access."""
-        return (self._cmd[:, 6:9] - self._v_meas[:, 0:3]) / self._dt
+        return (self._cmd[:, 6:9] - self._measured()[:, 6:9]) / self._dt
 
     @property
     def angular_acceleration(self) -> Array:
         """Desired angular acceleration over the tick (n, 3) [rad/s^2], computed on access."""
-        return (self._cmd[:, 9:12] - self._v_meas[:, 3:6]) / self._dt
+        return (self._cmd[:, 9:12] - self._measured()[:, 9:12]) / self._dt
+
+    def _measured(self) -> Array:
+        return np.array(self._values[_OBJ_SIZE:]).reshape(self._n, _ARM_SIZE)
 
     @property
     def target_position(self) -> Array:
@@ -321,9 +328,8 @@ class PlannerOutput:
     def _bind(self) -> None:
         n = self._n
         self._q_flat = self._buf[: 4 * n]
-        self._qq_flat = self._buf[: 8 * n]
+        self._qq_flat = self._buf
         self._vq_flat = self._buf[4 * n : 8 * n]
-        self._cmd_flat = self._buf[8 * n :]
         self._cmd = self._cmd_flat.reshape(n, 12)
         self._virt = self._virt_flat.reshape(n, 12)
         views = {
@@ -384,7 +390,7 @@ class Planner:
         self._coord = Coordination(config.coordination)
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._input = PlannerInput(n)
-        self.output = PlannerOutput(n, self._vo.virtual_states)
+        self.output = PlannerOutput(n, self._vo.virtual_states, self._vo.commands)
         # Views on the VO state: always current, free to read.
         self.output.vo_position = self._vo.x[0:3]
         self.output.vo_velocity = self._vo.x[6:9]
@@ -429,13 +435,7 @@ class Planner:
             raise ShapeError("arm_orientation", q_arm, f"shape ({n}, 4)")
         p_int = object_state.position if intercept_position is None else as_array("intercept_position", intercept_position, (3,))
         q_int = object_state.orientation if intercept_orientation is None else as_quaternion("intercept_orientation", intercept_orientation)
-        # VO orientation that best maps the reaching orientations onto the arms (sign-aligned mean).
-        cands = quat_multiply(q_arm, quat_conjugate(self.config.q_reach_in_object))
-        cands = np.where((cands @ cands[0])[:, None] < 0.0, -cands, cands)
-        q_vo = quat_normalize(cands.sum(axis=0))
-        r = self.config.p_reach_in_object - self._centroid_in_object
-        p_vo = (p_arm - r @ quat_to_matrix(q_vo).T).mean(axis=0)
-        self._vo.reset(p_vo, q_vo, np.zeros(3), np.zeros(3))
+        p_vo, q_vo = self._place_vo(p_arm, q_arm)
         self._frame.reset(self._frame_origin(p_int, q_int), q_int)
         self._coord.reset()
         self._time = object_state.time
@@ -447,6 +447,17 @@ class Planner:
         out.intercept_position[:] = self._frame.origin
         out.intercept_orientation[:] = self._frame.orientation
         out._vq_flat[:] = self._vo.virtual_points()[1].reshape(-1)
+
+    def _place_vo(self, p_arm: Array, q_arm: Array) -> tuple[Array, Array]:
+        """Put the VO at rest where its virtual points best fit the end-effector poses."""
+        # Orientation: sign-aligned mean of the VO orientations each arm implies; then position.
+        cands = quat_multiply(q_arm, quat_conjugate(self.config.q_reach_in_object))
+        cands = np.where((cands @ cands[0])[:, None] < 0.0, -cands, cands)
+        q_vo = quat_normalize(cands.sum(axis=0))
+        r = self.config.p_reach_in_object - self._centroid_in_object
+        p_vo = (p_arm - r @ quat_to_matrix(q_vo).T).mean(axis=0)
+        self._vo.reset(p_vo, q_vo, np.zeros(3), np.zeros(3))
+        return p_vo, q_vo
 
     def _frame_origin(self, p_object: Array, q_object: Array) -> Array:
         if not self._has_centroid_offset:
@@ -520,11 +531,13 @@ class Planner:
             raise InvalidInputError("dt", dt, f"a time step in (0, {self.config.max_dt}] [s]")
         if inp.n_arms != self.n_arms:
             raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
-        # One reduction checks every field: a NaN or inf anywhere makes the sum non-finite.
-        if not math.isfinite(float(inp._buf.sum())):
+        # One pass checks every field: a NaN or inf anywhere makes the sum non-finite, and the
+        # magnitude bound makes an overflow inside the tick impossible.
+        values = inp._buf.tolist()
+        if not (math.isfinite(sum(values)) and -_MAX_INPUT <= min(values) and max(values) <= _MAX_INPUT):
             bad = inp.first_bad_field()
             if bad is None:
-                raise InvalidInputError("inp", "overflow", "magnitudes below 1e300")
+                raise InvalidInputError("inp", max(map(abs, values)), f"magnitudes below {_MAX_INPUT:g}")
             raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
         arms = inp._arms
         frame = self._frame
@@ -532,7 +545,7 @@ class Planner:
         cx, cy, cz = frame.values[0:3]
         iw, ix, iy, iz = frame.values[9:13]
         (px, py, pz, qw, qx, qy, qz, vx, vy, vz, ax, ay, az,
-         wx, wy, wz, alx, aly, alz) = inp._buf[:_OBJ_SIZE].tolist()
+         wx, wy, wz, alx, aly, alz) = values[:_OBJ_SIZE]
         nqo = qw * qw + qx * qx + qy * qy + qz * qz
         if nqo < 1e-18:
             raise InvalidInputError("object_orientation", np.array((qw, qx, qy, qz)), "a non-zero quaternion (w, x, y, z)")
@@ -586,7 +599,7 @@ class Planner:
         ]
 
         out = self.output
-        self._vo.step(dt, target, q_target, arms, out._cmd_flat, out._qq_flat)
+        d = self._vo.step(dt, target, q_target, arms, arms[:, 12:16].tolist(), out._qq_flat)
         coord.advance(dist, dt)
         self._time += dt
 
@@ -595,10 +608,10 @@ class Planner:
             status = self._limit(out, arms, dt)
             if status is PlannerStatus.LIMITED:
                 self._vo.remember(out._cmd_flat)
-        np.copyto(out._v_meas, arms[:, 6:12])
+        out._values = values
         out._dt = dt
-        # The accelerations are finite whenever the velocities are (dt > 0): two sums suffice.
-        if not math.isfinite(float(out._buf.sum())):
+        # Bounded finite inputs give finite commands unless the VO step itself failed.
+        if not math.isfinite(sum(d)):
             q_arm = arms[:, 12:16]
             status = self._hold(out, arms, q_arm / np.linalg.norm(q_arm, axis=1, keepdims=True))
         out.status = status
@@ -641,5 +654,6 @@ class Planner:
         out._cmd[:] = 0.0
         out._cmd[:, 0:3] = arms[:, 0:3]
         out._q_flat[:] = q_arm.reshape(-1)
-        out._v_meas = out._cmd[:, 6:12].copy()
+        # Re-seat the VO on the arms so that the next tick starts from a finite state.
+        self._place_vo(arms[:, 0:3].copy(), q_arm)
         return PlannerStatus.HOLD

@@ -222,19 +222,28 @@ class VirtualObject:
         self._eye12 = np.eye(12)
         self._SW = np.zeros((12, 24 + 24 * n))
         self._G_bd = np.eye(12 * n)
-        # z = [E_V (12), x_Og_dot (12), e_j (12 n), e_j predicted one tick ago (12 n)].
+        # z = [E_V (12), x_Og_dot (12), e_j predicted one tick ago (12 n), e_j (12 n)].
         self._z = np.zeros(24 + 24 * n)
-        self._e_flat = self._z[24 : 24 + 12 * n]
+        self._ep_flat = self._z[24 : 24 + 12 * n]
+        self._e_flat = self._z[24 + 12 * n :]
         self._e = self._e_flat.reshape(n, 12)
-        self._ep_flat = self._z[24 + 12 * n :]
-        self._bx = np.zeros(30)
+        # bxe = [R (9), [w]x R (9), x_V (12), e_j (12 n)]: the VO state lives in bx's tail, so
+        # writing bx for the offset product also stores the state; e follows for one product.
+        self._bxe = np.zeros(30 + 12 * n)
+        self._bx = self._bxe[:30]
+        # [x_V_j (12 n) | commands (12 n)] in one buffer, so one product writes both.
+        self._xv_cmd = np.zeros(24 * n)
         #: Virtual reaching-point states at the current pose, (12 n,); shared with the output.
-        self.virtual_states = np.zeros(12 * n)
+        self.virtual_states = self._xv_cmd[: 12 * n]
+        #: The commanded next arm states ``[p, (chart), v, w]``, (12 n,); shared with the output.
+        self.commands = self._xv_cmd[12 * n :]
         self._xv_flat = self.virtual_states
+        self._KG = np.zeros((24 * n, 30 + 12 * n))
         self._xv = self._xv_flat.reshape(n, 12)
         self._qv_list: list[list[float]] = []
         self._fresh = True
-        self.x = np.zeros(12)  # VO state in the world: [p, (0), v, w]
+        self.x = self._bx[18:30]  # VO state in the world: [p, (0), v, w]
+        self._xl: list[float] = [0.0] * 12
         self.q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
 
     def vertex_matrices(self) -> Array:
@@ -251,6 +260,7 @@ class VirtualObject:
         self.q = tuple(float(c) for c in q / np.linalg.norm(q))  # type: ignore[assignment]
         self._qv_list = (self._right_q_stack @ np.array(self.q)).reshape(self.n_arms, 4).tolist()
         xl = self.x.tolist()
+        self._xl = xl
         self._bx[:] = _frame_values(self.q, (xl[9], xl[10], xl[11])) + xl
         np.dot(self._K, self._bx, out=self._xv_flat)
         self._fresh = True
@@ -271,15 +281,23 @@ class VirtualObject:
         S = np.linalg.inv(eye - dt * A_V) * dt
         g = self.deviation_gain / dt
         ones = np.tile(eye, (1, self.n_arms))
-        return S @ np.hstack((A_V, eye - dt * A_V, -g * ones, g * ones))
+        return S @ np.hstack((A_V, eye - dt * A_V, g * ones, -g * ones))
 
     def _refresh(self, dt: float) -> None:
         self._cache_dt = dt
+        m = 12 * self.n_arms
         blocks = np.linalg.inv(self._eye12 - dt * self._A_R)
-        G = np.zeros((12 * self.n_arms, 12 * self.n_arms))
+        G = np.zeros((m, m))
         for j, Gj in enumerate(blocks):
             G[12 * j : 12 * j + 12, 12 * j : 12 * j + 12] = Gj
         self._G_bd = G
+        # [x_V_j; command] = [[K, 0], [K, -G]] @ [bx; e]: the command of Eq. (3) is
+        # x_V_j(t + dt) - e+, with e+ = G e.
+        KG = np.zeros((2 * m, 30 + m))
+        KG[:m, :30] = self._K
+        KG[m:, :30] = self._K
+        KG[m:, 30:] = -G
+        self._KG = KG
         if self._single:
             self._SW = self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt)
 
@@ -296,9 +314,9 @@ class VirtualObject:
         target_and_rate: list[float],
         q_target: tuple[float, float, float, float],
         arms: Array,
-        out: Array,
+        q_arms: list[list[float]],
         out_q: Array,
-    ) -> None:
+    ) -> list[float]:
         """Advance the VO by ``dt`` [s] and write the arm commands.
 
         Args:
@@ -307,13 +325,16 @@ class VirtualObject:
                 derivative ``[v, w, a, alpha]`` (24 floats).
             q_target: Attractor orientation.
             arms: Measured arm rows (n, 16) in :data:`ARM_LAYOUT` (the chart slot is ignored).
-            out: (12 n,) receives the commanded next arm states ``[p, (chart), v, w]``.
+            q_arms: The arm orientations as plain floats (n lists of 4, not necessarily unit).
             out_q: (8 n,) receives the commanded next orientations (4 n) followed by the
-                next virtual orientations (4 n); the next virtual states are in
-                :attr:`virtual_states`.
+                next virtual orientations (4 n); the commanded next states ``[p, (chart), v,
+                w]`` are in :attr:`commands`, the next virtual states in :attr:`virtual_states`.
 
         Raises:
             InvalidInputError: An arm orientation is a zero quaternion (named by index).
+
+        Returns:
+            ``dt * x_V_dot`` as plain floats (the caller checks it is finite).
         """
         if dt != self._cache_dt:
             self._refresh(dt)
@@ -323,7 +344,7 @@ class VirtualObject:
         z = self._z
         e = self._e
         bx = self._bx
-        xl = x.tolist()
+        xl = self._xl
         arm_x = arms[:, 0:12]
 
         # Arm errors e_j = x_V_j - x_R_j (Eq. 2-3), both channels, all arms at once; the virtual
@@ -333,7 +354,7 @@ class VirtualObject:
         # orientation left by the previous step.
         chart: list[tuple[float, float, float]] = []
         q_arm: list[tuple[float, float, float, float]] = []
-        for j, (rw, rx, ry, rz) in enumerate(arms[:, 12:16].tolist()):
+        for j, (rw, rx, ry, rz) in enumerate(q_arms):
             n2 = rw * rw + rx * rx + ry * ry + rz * rz
             if n2 < 1e-18:
                 raise InvalidInputError(f"arm_orientation[{j}]", np.array((rw, rx, ry, rz)), "a non-zero quaternion (w, x, y, z)")
@@ -376,7 +397,7 @@ class VirtualObject:
             xl[0] + d[0], xl[1] + d[1], xl[2] + d[2], 0.0, 0.0, 0.0,
             xl[6] + d[6], xl[7] + d[7], xl[8] + d[8], xl[9] + d[9], xl[10] + d[10], xl[11] + d[11],
         ]
-        x[:] = xl
+        self._xl = xl
         # q_V <- exp(r) q_V, renormalised (the exponential inlined: this is the hot path).
         angle = math.sqrt(rx * rx + ry * ry + rz * rz)
         if angle < 1e-9:
@@ -395,10 +416,12 @@ class VirtualObject:
 
         # Eq. (3), implicit on the error: e+ = (I - dt A_R)^-1 e; command = x_V_j(t+dt) - e+.
         # e+ is also next tick's predicted error, so it is written straight into z.
-        bx[:] = _frame_values(qn, (xl[9], xl[10], xl[11])) + xl
-        np.dot(self._K, bx, out=self._xv_flat)
+        bxe = self._bxe
+        bxe[:30] = _frame_values(qn, (xl[9], xl[10], xl[11])) + xl
+        bxe[30:] = self._e_flat
+        np.dot(self._KG, bxe, out=self._xv_cmd)
         np.dot(self._G_bd, self._e_flat, out=self._ep_flat)
-        np.subtract(self._xv_flat, self._ep_flat, out=out)
+        out = self.commands
         # Orientation command: the arm turns at its commanded angular velocity over the tick,
         # q_cmd = exp(w_cmd dt) q_R (inlined).
         # The virtual orientations q_V * q_j are formed in the same loop.
@@ -433,3 +456,4 @@ class VirtualObject:
         for qj in qv_list:
             rot += qj
         out_q[:] = rot
+        return d
