@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from coreach.harness import ConstantVelocityObject, KinematicArms, reaching_points
+from coreach.harness import ConstantVelocityObject, KinematicArms
 from coreach.planner import Planner, PlannerConfig
 from coreach.so3 import quat_from_axis_angle
 

@@ -17,7 +17,7 @@ def test_stable_set_is_certified_and_verified() -> None:
     for A in A_k:
         L = cert.P_V @ A + A.T @ cert.P_V
         assert np.linalg.eigvalsh(L).max() <= -cert.margin_V + 1e-6
-    for P, A in zip(cert.P_R, A_R):
+    for P, A in zip(cert.P_R, A_R, strict=False):
         assert np.linalg.eigvalsh(P).min() >= 1.0 - 1e-6
         assert np.linalg.eigvalsh(P @ A + A.T @ P).max() < 0
 

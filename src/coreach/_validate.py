@@ -38,7 +38,7 @@ def as_array(
         raise InvalidInputError(field, value, "a numeric array") from exc
     if shape is not None:
         ok = arr.ndim == len(shape) and all(
-            want is None or have == want for have, want in zip(arr.shape, shape)
+            want is None or have == want for have, want in zip(arr.shape, shape, strict=False)
         )
         if not ok:
             spec = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._validate import as_array, as_quaternion, check_positive
 from coreach.exceptions import ConfigurationError
 from coreach.planner import Planner, PlannerOutput
-from coreach.so3 import quat_exp, quat_integrate, quat_log, quat_multiply, quat_conjugate
+from coreach.so3 import quat_exp, quat_log, quat_multiply, quat_conjugate
 from coreach.state import ObjectState
 
 __all__ = [
@@ -261,7 +261,6 @@ def run_closed_loop(
         intercept_position / intercept_orientation: Initial intercept (object-frame pose).
     """
     steps = int(round(duration / dt))
-    n = planner.n_arms
     s0 = motion.state(0.0)
     planner.reset(s0, arms.position, arms.orientation, intercept_position, intercept_orientation)
     inp = planner.make_input()

@@ -36,12 +36,10 @@ from coreach.exceptions import (
     InvalidInputError,
     NonFiniteError,
     ShapeError,
-    UnstableSystemError,
 )
 from coreach.so3 import (
     quat_conjugate,
     quat_exp,
-    quat_log,
     quat_multiply,
     quat_normalize,
     quat_rotate,

@@ -339,11 +339,9 @@ class VirtualObject:
         if dt != self._cache_dt:
             self._refresh(dt)
         n = self.n_arms
-        x = self.x
         qv = self.q
         z = self._z
         e = self._e
-        bx = self._bx
         xl = self._xl
         arm_x = arms[:, 0:12]
 
