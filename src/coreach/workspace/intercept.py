@@ -50,6 +50,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array, as_quaternion, check_finite_scalar
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
+from coreach.so3 import quat_multiply, quat_to_matrix
 from coreach.state import PredictedPath
 from coreach.workspace.reachability import ReachabilityModel, quadratic_features
 
@@ -206,35 +207,6 @@ def _quat_to_matrix_unnormalised(q: Array) -> Array:
     )
 
 
-def _quat_to_matrix(q: Array) -> Array:
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    R = np.empty((q.shape[0], 3, 3))
-    R[:, 0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[:, 0, 1] = 2.0 * (x * y - w * z)
-    R[:, 0, 2] = 2.0 * (x * z + w * y)
-    R[:, 1, 0] = 2.0 * (x * y + w * z)
-    R[:, 1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[:, 1, 2] = 2.0 * (y * z - w * x)
-    R[:, 2, 0] = 2.0 * (x * z - w * y)
-    R[:, 2, 1] = 2.0 * (y * z + w * x)
-    R[:, 2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return R
-
-
-def _quat_multiply(a: Array, b: Array) -> Array:
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        (
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ),
-        axis=-1,
-    )
-
-
 def _resample(
     path: PredictedPath, now: float, horizon: float, step: float
 ) -> tuple[Array, Array, Array] | None:
@@ -346,7 +318,7 @@ class InterceptPlanner:
             wrist = as_array("p_wrist_in_ee", p_wrist_in_ee, (n, 3))
             # Wrist centre of arm j at reaching point i, in the object frame:
             # p_reach_i + R(q_reach_i) p_wrist_j, rotated per frame like the reaching points.
-            R_reach = _quat_to_matrix(q_reach)
+            R_reach = quat_to_matrix(q_reach)
             offsets = p_reach[None, :, :] + np.einsum("rab,jb->jra", R_reach, wrist)
             self.p_wrist_in_ee = wrist
             self._wrist_basis = _rotation_basis(offsets.reshape(n * r, 3))
@@ -362,7 +334,7 @@ class InterceptPlanner:
         # Right-multiplication matrices: q * q_reach_i = M_i @ q, for the target orientations.
         eye = np.eye(4)
         self._q_right = np.stack(
-            [np.stack([_quat_multiply(eye[c], q_i) for c in range(4)], axis=1) for q_i in q_reach]
+            [np.stack([quat_multiply(eye[c], q_i) for c in range(4)], axis=1) for q_i in q_reach]
         )  # (r, 4, 4)
         self._thresholds = np.array([ws.threshold for ws in models])
         self._arm_index = np.arange(n)
@@ -556,7 +528,7 @@ class InterceptPlanner:
         q_targets = self._q_right[assignment] @ q_star
         checked = p_targets
         if self.p_wrist_in_ee is not None:
-            R_targets = _quat_to_matrix(q_targets)
+            R_targets = quat_to_matrix(q_targets)
             checked = p_targets + np.einsum("jab,jb->ja", R_targets, self.p_wrist_in_ee)
         scores = self._scores(checked)[self._arm_index, self._arm_index]
         if np.isfinite(p_ee).all() and math.isfinite(now):
