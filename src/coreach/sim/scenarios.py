@@ -193,10 +193,10 @@ PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
     },
     # Stiffer than the defaults so that the arms are back within 1 cm well inside 0.5 s.
     "perturb": {
-        "vo_stiffness": 400.0,
-        "arm_stiffness": 900.0,
-        "vo_rotation_stiffness": 400.0,
-        "arm_rotation_stiffness": 900.0,
+        "vo_stiffness": 600.0,
+        "arm_stiffness": 1600.0,
+        "vo_rotation_stiffness": 600.0,
+        "arm_rotation_stiffness": 1600.0,
     },
 }
 """``PlannerConfig`` (and ``gamma0``/``epsilon``/``rate`` of Eq. 8) defaults per experiment."""
