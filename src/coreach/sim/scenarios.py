@@ -168,16 +168,16 @@ def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float, scenario:
 
 # Per-experiment defaults; the [planner], [intercept] and [ik] tables of a config override them.
 PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
-    # The rod arrives at 3-4 m/s: stiff VO and arm dynamics (critically damped, 30 and 50 rad/s),
+    # The rod arrives at 3-4 m/s: stiff VO and arm dynamics (critically damped, 30 and 60 rad/s),
     # a fast intercept frame, and a command speed bound that keeps the arms off full extension
     # while gamma(0) = 0.5 pulls the VO towards the incoming rod. epsilon = 2 m (Eq. 8) keeps
     # gamma near 0.6 at the catch: the VO then meets the rod at the intercept point, where
     # (1 - gamma) xi_O vanishes, rather than chasing it at the arms' speed limit.
     "throw": {
         "vo_stiffness": 900.0,
-        "arm_stiffness": 2500.0,
+        "arm_stiffness": 3600.0,
         "vo_rotation_stiffness": 900.0,
-        "arm_rotation_stiffness": 2500.0,
+        "arm_rotation_stiffness": 3600.0,
         "frame_time_constant": 0.005,
         "epsilon": 2.0,
         "max_linear_speed": 1.5,
