@@ -365,3 +365,16 @@ def test_any_finite_input_gives_a_finite_unit_command(obj, q_obj, arms, q_arms, 
             assert np.all(np.isfinite(a))
         assert np.allclose(np.linalg.norm(out.orientation_next, axis=1), 1.0)
         assert 0.0 <= out.gamma <= 1.0
+
+
+def test_lagging_arms_still_converge_together() -> None:
+    """A velocity servo that responds 4 ms late: the planner sees it and still converges."""
+    p, _ = reaching_points(2)
+    arms = KinematicArms(
+        position=np.array([[0.2, 0.5, 0.4], [0.35, -0.2, 0.55]]),
+        orientation=np.tile([1.0, 0, 0, 0], (2, 1)), lag=0.004,
+    )
+    res = run_closed_loop(Planner(PlannerConfig(p_reach_in_object=p)), StaticObject([0.8, 0.0, 0.7]), arms, 3.0, DT)
+    arrival = res.arrival_times(0.02)
+    assert res.reach_error()[-1].max() < 1e-3
+    assert arrival.max() - arrival.min() < 0.03

@@ -140,8 +140,10 @@ class KinematicArms:
     def track(self, out: PlannerOutput, dt: float, push_velocity: Array | None = None) -> None:
         """Move by one tick towards the command.
 
-        Perfect tracking reaches the commanded state (pose and velocities) exactly; with a lag the
-        pose follows a first-order lag and the velocities are the finite differences.
+        Perfect tracking reaches the commanded state (pose and velocities) exactly. With a lag,
+        the velocities follow the commanded ones through a first-order lag of time constant
+        ``lag`` (a velocity-controlled arm whose servo responds late) and the pose integrates
+        them, so the arm falls behind its commands and the planner sees it.
 
         Args:
             push_velocity: (n, 3) [m/s]; a row with any non-zero entry is an arm held and moved
@@ -156,11 +158,12 @@ class KinematicArms:
             self.angular_velocity[:] = out.angular_velocity_next
         else:
             a = 1.0 - math.exp(-dt / self.lag)
-            self.position += a * (out.position_next - self.position)
-            rel = quat_log(quat_multiply(out.orientation_next, quat_conjugate(self.orientation)))
-            self.orientation[:] = quat_multiply(quat_exp(a * rel), self.orientation)
-            self.velocity[:] = (self.position - p_old) / dt
-            self.angular_velocity[:] = quat_log(quat_multiply(self.orientation, quat_conjugate(q_old))) / dt
+            v_new = self.velocity + a * (out.velocity_next - self.velocity)
+            w_new = self.angular_velocity + a * (out.angular_velocity_next - self.angular_velocity)
+            self.position += 0.5 * dt * (self.velocity + v_new)
+            self.orientation[:] = quat_multiply(quat_exp(0.5 * dt * (self.angular_velocity + w_new)), self.orientation)
+            self.velocity[:] = v_new
+            self.angular_velocity[:] = w_new
         if push_velocity is not None:
             held = np.any(push_velocity != 0.0, axis=1)
             self.position[held] = p_old[held] + dt * push_velocity[held]
