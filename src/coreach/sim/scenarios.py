@@ -135,6 +135,19 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+@dataclass
+class _PropagatedState:
+    """The fields of an :class:`ObjectState` advanced from a validated one (no re-validation)."""
+
+    position: Array
+    orientation: Array
+    velocity: Array
+    acceleration: Array
+    angular_velocity: Array
+    angular_acceleration: Array
+    time: float
+
+
 class _Timers:
     def __init__(self) -> None:
         self.physics = 0.0
@@ -308,7 +321,7 @@ class _Loop:
         self.timers.estimation += time.perf_counter() - t0
         return bool(samples)
 
-    def object_estimate(self, t: float, fresh: bool) -> ObjectState | None:
+    def object_estimate(self, t: float, fresh: bool) -> ObjectState | _PropagatedState | None:
         """The tracker's state at ``t``: queried at each new frame, propagated in between.
 
         Between two frames (about two ticks) the state is advanced with the tracker's own
@@ -327,13 +340,15 @@ class _Loop:
         else:
             s0 = self._state
             h = t - s0.time
-            state = ObjectState(
-                position=s0.position + h * s0.velocity + 0.5 * h * h * s0.acceleration,
-                orientation=quat_integrate(s0.orientation, s0.angular_velocity, h),
-                velocity=s0.velocity + h * s0.acceleration,
-                acceleration=s0.acceleration,
-                angular_velocity=s0.angular_velocity,
-                time=t,
+            # Unvalidated: every field derives from a validated state (the tick's hot path).
+            state = _PropagatedState(
+                s0.position + h * s0.velocity + 0.5 * h * h * s0.acceleration,
+                quat_integrate(s0.orientation, s0.angular_velocity, h),
+                s0.velocity + h * s0.acceleration,
+                s0.acceleration,
+                s0.angular_velocity,
+                s0.angular_acceleration,
+                t,
             )
         self.timers.estimation += time.perf_counter() - t0
         return state
@@ -366,6 +381,11 @@ class _Loop:
                 p_i, q_i = self.last_intercept.p_object_in_world, self.last_intercept.q_object_in_world
             else:
                 p_i, q_i = state.position, state.orientation
+            if not isinstance(state, ObjectState):
+                state = ObjectState(
+                    state.position, state.orientation, state.velocity, state.acceleration,
+                    state.angular_velocity, state.angular_acceleration, state.time,
+                )
             self.planner.reset(state, p_ee, q_ee, p_i, q_i)
             self.inp = self.planner.make_input()
             self.planner_started_at = t
@@ -428,8 +448,8 @@ class _Loop:
             if true_pose is not None:
                 world.set_carrier(*true_pose(world.t + world.dt))
             world.step(1)
-            p, q = world.object_pose()
-            self.mocap.observe(world.t, p, q)
+            pose = world.object_qpos()
+            self.mocap.observe(world.t, pose[:3], pose[3:])
         if self._perfect_state is not None:
             # Perfect tracking: the arms are exactly where the IK put them, moving at its speed.
             self.cell.set_q(world.data, *self._perfect_state)
@@ -624,7 +644,7 @@ def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, 
         if t_push <= t < t_push + push_len:
             world.set_push(pushed % loop.n, force)
         else:
-            world.push_force[:] = 0.0
+            world.clear_push()
         return t >= duration
 
     result = _closed_loop(loop, duration, 0.0, true_pose, progress, video, events=events)
@@ -701,9 +721,9 @@ def _closed_loop(
     for tick in range(n_ticks):
         t = tick * loop.dt
         fresh = loop.feed_mocap(t)
+        state = loop.object_estimate(t, fresh)
         if fresh:
             loop.replan(t, loop.cell.ee_pose(world.data)[0])
-        state = loop.object_estimate(t, fresh)
         ready = state is not None and (loop.intercept is None or loop.last_intercept is not None)
         if loop.hold_q is not None:
             loop.hold()

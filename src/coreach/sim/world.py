@@ -150,21 +150,30 @@ class SimWorld:
 
     # ------------------------------------------------------------------ stepping
     def step(self, n_steps: int = 1) -> None:
-        """Advance physics by ``n_steps`` time steps, applying drag and the push at each."""
+        """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays)."""
         m, d = self.model, self.data
-        xfrc = d.xfrc_applied
-        pushing = bool(np.any(self.push_force))
-        for j, b in enumerate(self._ee_body):
-            xfrc[b, :3] = self.push_force[j] if pushing else 0.0
+        drag = self.drag_enabled and not self.carried
         for _ in range(n_steps):
-            if self.drag_enabled and not self.carried:
+            if drag:
                 v, _ = self.object_velocity()
                 _, q = self.object_pose()
-                xfrc[self._obj_body, :3] = quadratic_drag_force(self.obj, v, q)  # type: ignore[arg-type]
+                d.xfrc_applied[self._obj_body, :3] = quadratic_drag_force(self.obj, v, q)  # type: ignore[arg-type]
             mujoco.mj_step(m, d)
             self.t += self.dt
 
+    def object_qpos(self) -> Array:
+        """View of the object's 7 free-joint coordinates (position, quaternion) in ``qpos``."""
+        return self.data.qpos[self._obj_qpos : self._obj_qpos + 7]
+
     def set_push(self, arm: int, force: Array) -> None:
         """External force [N] on arm ``arm``'s grasp-point body (world frame), until changed."""
-        self.push_force[:] = 0.0
+        self.clear_push()
         self.push_force[arm] = force
+        self.data.xfrc_applied[self._ee_body[arm], :3] = force
+
+    def clear_push(self) -> None:
+        """Remove the push."""
+        if np.any(self.push_force):
+            self.push_force[:] = 0.0
+            for b in self._ee_body:
+                self.data.xfrc_applied[b, :3] = 0.0
