@@ -1,1 +1,5 @@
-"""MuJoCo world, simulated objects, motion capture, scenarios and metrics."""
+"""Simulation of the paper's experiments: MuJoCo world, objects, person, motion capture, metrics.
+
+Entry point: :func:`coreach.sim.scenarios.run_scenario` (``coreach run`` on the command line);
+see docs/scenarios.md. Submodules are imported explicitly: this package pulls in no simulator.
+"""

@@ -49,11 +49,10 @@ from coreach.so3 import (
     quat_from_matrix,
     quat_integrate,
     quat_multiply,
-    quat_slerp,
 )
 from coreach.state import ObjectState
 
-__all__ = ["SCENARIOS", "run_scenario", "RunResult"]
+__all__ = ["SCENARIOS", "run_scenario", "write_outputs", "RunResult"]
 
 _log = logging.getLogger(__name__)
 
@@ -498,8 +497,8 @@ class _Loop:
             }
             for j, a in enumerate(self.cell.arms)
         ]
-        rejected = int(getattr(getattr(self.tracker, "counters", None), "rejected", 0) or 0)
-        rejected += self.mocap.frames_dropped * 0  # dropouts are missing frames, not rejections
+        # Dropped frames (occlusions) are missing, not rejected: they are counted separately.
+        rejected = int(self.tracker.counters.rejected)
         return {
             "scenario": self.name,
             "seed": int(self.seed),

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import CellConfig
-from coreach.sim.objects import BoxSpec, ObjectSpec, RodSpec, quadratic_drag_force
+from coreach.sim.objects import ObjectSpec, RodSpec, quadratic_drag_force
 from coreach.so3 import quat_conjugate, quat_multiply, quat_rotate
 
 __all__ = ["SimWorld"]
