@@ -220,26 +220,31 @@ class VirtualObject:
         self._single = dynamics.n_components == 1
         self._cache_dt = -1.0
         self._eye12 = np.eye(12)
-        self._SW = np.zeros((12, 24 + 24 * n))
-        self._G_bd = np.eye(12 * n)
-        # z = [E_V (12), x_Og_dot (12), e_j predicted one tick ago (12 n), e_j (12 n)].
-        self._z = np.zeros(24 + 24 * n)
-        self._ep_flat = self._z[24 : 24 + 12 * n]
-        self._e_flat = self._z[24 + 12 * n :]
+        self._SW = np.zeros((12, 36 + 12 * n))
+        m = 12 * n
+        # One work buffer, so that every product reads and writes contiguous blocks:
+        #   [x_V_j (12 n) | commands (12 n) | w (12) | E_V (12) | x_Og_dot (12) | e_j (12 n)]
+        # The offset product writes the first three blocks; the VO step reads the last four (z).
+        # w = sum_j (x_V - x_R_j(commanded)) = sum_j e_j(predicted), so that the arms' measured
+        # deviation sum_j (x_R_j - x_R_j(commanded)) = w - sum_j e_j needs no run-time sum.
+        self._work = np.zeros(2 * m + 36 + m)
+        self._xv_cmd = self._work[: 2 * m + 12]
+        self._z = self._work[2 * m :]
+        self._w = self._work[2 * m : 2 * m + 12]
+        self._zhead = self._work[2 * m + 12 : 2 * m + 36]
+        self._e_flat = self._work[2 * m + 36 :]
         self._e = self._e_flat.reshape(n, 12)
+        #: Virtual reaching-point states at the current pose, (12 n,); shared with the output.
+        self.virtual_states = self._work[:m]
+        #: The commanded next arm states ``[p, (chart), v, w]``, (12 n,); shared with the output.
+        self.commands = self._work[m : 2 * m]
+        self._xv_flat = self.virtual_states
+        self._xv = self._xv_flat.reshape(n, 12)
+        self._KG = np.zeros((2 * m + 12, 30 + m))
         # bxe = [R (9), [w]x R (9), x_V (12), e_j (12 n)]: the VO state lives in bx's tail, so
         # writing bx for the offset product also stores the state; e follows for one product.
-        self._bxe = np.zeros(30 + 12 * n)
+        self._bxe = np.zeros(30 + m)
         self._bx = self._bxe[:30]
-        # [x_V_j (12 n) | commands (12 n)] in one buffer, so one product writes both.
-        self._xv_cmd = np.zeros(24 * n)
-        #: Virtual reaching-point states at the current pose, (12 n,); shared with the output.
-        self.virtual_states = self._xv_cmd[: 12 * n]
-        #: The commanded next arm states ``[p, (chart), v, w]``, (12 n,); shared with the output.
-        self.commands = self._xv_cmd[12 * n :]
-        self._xv_flat = self.virtual_states
-        self._KG = np.zeros((24 * n, 30 + 12 * n))
-        self._xv = self._xv_flat.reshape(n, 12)
         self._qv_list: list[list[float]] = []
         self._fresh = True
         self.x = self._bx[18:30]  # VO state in the world: [p, (0), v, w]
@@ -267,21 +272,21 @@ class VirtualObject:
 
     def remember(self, cmd: Array) -> None:
         """Record the commands actually sent (after any limiting), to measure the deviations."""
-        np.subtract(self._xv_flat, cmd, out=self._ep_flat)
+        self._w[:] = (self._xv_flat - cmd).reshape(self.n_arms, 12).sum(axis=0)
 
     def _step_matrix(self, A_V: Array, dt: float) -> Array:
-        """``dt S [A_V, I - dt A_V, -c/dt [I..I], c/dt [I..I]]``, ``S = (I - dt A_V)^-1``.
+        """``dt S [c/dt I, A_V, I - dt A_V, -c/dt [I..I]]`` on ``z = [w, E_V, x_Og_dot, e]``.
 
-        The measured deviations need no sums at run time: the commanded state of arm j is
-        ``x_V_j(t) - e_j(predicted)`` and the offsets sum to zero, so
-        ``sum_j (x_R_j - x_R_j(commanded)) = sum_j (e_j(predicted) - e_j)``, a fixed linear map of
-        the two error blocks of ``z``.
+        ``S = (I - dt A_V)^-1``. The measured deviations need no sums at run time: the
+        commanded state of arm j is ``x_V_j(t) - e_j(predicted)`` and the offsets sum to zero, so
+        ``sum_j (x_R_j - x_R_j(commanded)) = w - sum_j e_j`` with ``w = sum_j e_j(predicted)``,
+        which the previous step's offset product already wrote.
         """
         eye = self._eye12
         S = np.linalg.inv(eye - dt * A_V) * dt
         g = self.deviation_gain / dt
         ones = np.tile(eye, (1, self.n_arms))
-        return S @ np.hstack((A_V, eye - dt * A_V, g * ones, -g * ones))
+        return S @ np.hstack((g * eye, A_V, eye - dt * A_V, -g * ones))
 
     def _refresh(self, dt: float) -> None:
         self._cache_dt = dt
@@ -293,10 +298,11 @@ class VirtualObject:
         self._G_bd = G
         # [x_V_j; command] = [[K, 0], [K, -G]] @ [bx; e]: the command of Eq. (3) is
         # x_V_j(t + dt) - e+, with e+ = G e.
-        KG = np.zeros((2 * m, 30 + m))
+        KG = np.zeros((2 * m + 12, 30 + m))
         KG[:m, :30] = self._K
-        KG[m:, :30] = self._K
-        KG[m:, 30:] = -G
+        KG[m : 2 * m, :30] = self._K
+        KG[m : 2 * m, 30:] = -G
+        KG[2 * m :, 30:] = np.tile(self._eye12, (1, self.n_arms)) @ G  # w = sum_j (G e)_j
         self._KG = KG
         if self._single:
             self._SW = self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt)
@@ -372,21 +378,21 @@ class VirtualObject:
         e[:, 3:6] = chart
         if self._fresh:
             # No command yet: the arms are where they were meant to be (no deviation).
-            self._ep_flat[:] = self._e_flat
+            self._w[:] = e.sum(axis=0)
             self._fresh = False
 
-        # z = [E_V, x_Og_dot, e, e predicted], E_V with the orientation in the same chart.
+        # z = [w, E_V, x_Og_dot, e], E_V with the orientation in the same chart.
         ew, ex, ey, ez = _qmul(qv, (q_target[0], -q_target[1], -q_target[2], -q_target[3]))
         s = 2.0 if ew >= 0.0 else -2.0
         t = target_and_rate
-        z[0:24] = [
+        self._zhead[:] = [
             xl[0] - t[0], xl[1] - t[1], xl[2] - t[2], s * ex, s * ey, s * ez,
             xl[6] - t[6], xl[7] - t[7], xl[8] - t[8], xl[9] - t[9], xl[10] - t[10], xl[11] - t[11],
         ] + t[12:24]
         if self._single:
             SW = self._SW
         else:
-            SW = self._step_matrix(embed(self.dynamics.matrix(z[_TRANS]), self._A_rot), dt)
+            SW = self._step_matrix(embed(self.dynamics.matrix(self._zhead[_TRANS]), self._A_rot), dt)
         dx = SW @ z  # dt * x_V_dot, Eq. (1') with the linearly implicit step
 
         d = dx.tolist()
@@ -413,12 +419,11 @@ class VirtualObject:
         self.q = qn
 
         # Eq. (3), implicit on the error: e+ = (I - dt A_R)^-1 e; command = x_V_j(t+dt) - e+.
-        # e+ is also next tick's predicted error, so it is written straight into z.
+        # The same product writes next tick's w.
         bxe = self._bxe
         bxe[:30] = _frame_values(qn, (xl[9], xl[10], xl[11])) + xl
         bxe[30:] = self._e_flat
         np.dot(self._KG, bxe, out=self._xv_cmd)
-        np.dot(self._G_bd, self._e_flat, out=self._ep_flat)
         out = self.commands
         # Orientation command: the arm turns at its commanded angular velocity over the tick,
         # q_cmd = exp(w_cmd dt) q_R (inlined).
