@@ -53,8 +53,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute the experiment; returns 0 on success, 1 if it failed, 2 on a bad input."""
-    if args.video is not None:
-        os.environ.setdefault("MUJOCO_GL", "egl")
+    if args.video is not None and not os.environ.get("MUJOCO_GL"):
+        # MuJoCo reads the variable when it is imported, which has not happened yet here.
+        os.environ["MUJOCO_GL"] = "egl"
     from coreach.exceptions import CoreachError
     from coreach.sim.scenarios import run_scenario
 
@@ -71,6 +72,16 @@ def run(args: argparse.Namespace) -> int:
         )
     except CoreachError as exc:
         print(f"coreach run: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:
+        if args.video is None or "OpenGL" not in str(exc):
+            raise
+        backend = os.environ.get("MUJOCO_GL")
+        print(
+            f"coreach run: error: offscreen rendering failed with MUJOCO_GL={backend!r} ({exc}); "
+            "use MUJOCO_GL=egl or MUJOCO_GL=osmesa (docs/scenarios.md)",
+            file=sys.stderr,
+        )
         return 2
     print(json.dumps(summary, indent=2))
     print(f"outputs in {out}/ (summary.json, log.csv, paths_3d.png, distances.png, gamma.png, joint_speeds.png)")
