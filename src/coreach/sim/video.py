@@ -40,11 +40,16 @@ class VideoRecorder:
         self.path = Path(path)
         self.fps = float(fps)
         self._renderer = mujoco.Renderer(model, height, width)
-        self._camera = mujoco.MjvCamera()
-        self._camera.lookat[:] = (0.7, 0.0, 0.35)
-        self._camera.distance = 3.0
-        self._camera.azimuth = 210.0
-        self._camera.elevation = -20.0
+        # The cell's "overview" camera when the model has one, else a free camera from the side.
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "overview") >= 0:
+            self._camera: object = "overview"
+        else:
+            cam = mujoco.MjvCamera()
+            cam.lookat[:] = (0.6, 0.0, 0.3)
+            cam.distance = 3.0
+            cam.azimuth = 135.0
+            cam.elevation = -20.0
+            self._camera = cam
         self._frames: list[np.ndarray] = []
         self._next_t = 0.0
 
