@@ -58,7 +58,7 @@ def _ruckig():
 
 def _planner(n: int):
     ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
-    p = np.c_[np.full(n, 0.1), 0.3 * np.cos(ang), 0.3 * np.sin(ang)]
+    p = np.c_[np.zeros(n), 0.3 * np.cos(ang), 0.3 * np.sin(ang)]  # symmetric grasp points
     q = np.array([quat_from_axis_angle([1.0, 0.0, 0.0], a) for a in ang])
     planner = Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q))
     obj = ConstantVelocityObject([2.0, 0.1, 0.8], [-0.6, 0.0, 0.05], angular_velocity=[0.0, 0.0, 0.3])

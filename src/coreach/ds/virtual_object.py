@@ -119,6 +119,18 @@ def _qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
     return (math.cos(0.5 * angle), s * x, s * y, s * z)
 
 
+def _half_angle(angle2: float) -> tuple[float, float]:
+    """``cos(a / 2)`` and ``sin(a / 2) / a`` from ``a^2``, for ``exp`` of a rotation vector.
+
+    Per-tick rotations are small; below 0.01 rad the Taylor series (error < 1e-15) avoids the
+    square root and the trigonometric calls.
+    """
+    if angle2 < 1e-4:
+        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
+    angle = math.sqrt(angle2)
+    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+
+
 def _frame_values(q: tuple[float, ...], w: tuple[float, ...]) -> list[float]:
     """``R`` (row-major, 9) and ``[w]x R`` (9) of the unit quaternion ``q``, angular velocity ``w``."""
     qw, qx, qy, qz = q
@@ -362,7 +374,7 @@ class VirtualObject:
             n2 = rw * rw + rx * rx + ry * ry + rz * rz
             if n2 < 1e-18:
                 raise InvalidInputError(f"arm_orientation[{j}]", np.array((rw, rx, ry, rz)), "a non-zero quaternion (w, x, y, z)")
-            if n2 != 1.0:
+            if abs(n2 - 1.0) > 1e-12:
                 inv = 1.0 / math.sqrt(n2)
                 rw, rx, ry, rz = rw * inv, rx * inv, ry * inv, rz * inv
             q_arm.append((rw, rx, ry, rz))
@@ -403,11 +415,7 @@ class VirtualObject:
         ]
         self._xl = xl
         # q_V <- exp(r) q_V, renormalised (the exponential inlined: this is the hot path).
-        angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if angle < 1e-9:
-            aw, sa = 1.0, 0.5
-        else:
-            aw, sa = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+        aw, sa = _half_angle(rx * rx + ry * ry + rz * rz)
         ax, ay, az = sa * rx, sa * ry, sa * rz
         bw, bx_, by, bz = qv
         nw = aw * bw - ax * bx_ - ay * by - az * bz
@@ -442,11 +450,7 @@ class VirtualObject:
             cx *= dt
             cy *= dt
             cz *= dt
-            angle = math.sqrt(cx * cx + cy * cy + cz * cz)
-            if angle < 1e-9:
-                aw, sa = 1.0, 0.5
-            else:
-                aw, sa = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+            aw, sa = _half_angle(cx * cx + cy * cy + cz * cz)
             ax, ay, az = sa * cx, sa * cy, sa * cz
             bw, bx_, by, bz = q_arm[j]
             rot += (
