@@ -98,14 +98,15 @@ def kinematic_throw(seed: int = 0) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the demo; 0 when the interception succeeded, 1 otherwise, 2 on a bad input."""
+    """Run the demo and print what happened; 0 once it ran (success or not), 2 on a bad input."""
     from coreach.exceptions import CoreachError
 
     try:
         if args.kinematic:
             summary = kinematic_throw(args.seed)
             print(json.dumps(summary, indent=2))
-            return 0 if summary["success"] else 1
+            print(f"\ninterception {'succeeded' if summary['success'] else 'FAILED'}")
+            return 0
         from coreach.sim.scenarios import run_scenario
 
         summary = run_scenario("throw", seed=args.seed, out_dir=args.out, progress=sys.stderr.isatty())
@@ -113,5 +114,6 @@ def run(args: argparse.Namespace) -> int:
         print(f"coreach demo: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(summary, indent=2, default=str))
-    print(f"\nsummary, log and figures written to {args.out.resolve()}")
-    return 0 if summary.get("success") else 1
+    verdict = "succeeded" if summary.get("success") else "FAILED"
+    print(f"\ninterception {verdict}; summary, log and figures written to {args.out.resolve()}")
+    return 0
