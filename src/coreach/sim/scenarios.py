@@ -43,8 +43,6 @@ from coreach.sim.person import Person
 from coreach.sim.trajectory_file import ObjectTrajectory, load_trajectory_csv
 from coreach.so3 import (
     quat_align_sign,
-    quat_conjugate,
-    quat_log,
     quat_from_axis_angle,
     quat_from_matrix,
     quat_integrate,
@@ -413,7 +411,11 @@ class _Loop:
         # limit binds, the planner sees that arm fall behind and the VO slows for every arm (Eq. 2).
         quat_cmd = quat_align_sign(quat_cmd, self._q_ref)
         self._v_ref[:] = (p_cmd - inp.arm_position) / self.dt
-        self._w_ref[:] = quat_log(quat_multiply(quat_cmd, quat_conjugate(inp.arm_orientation))) / self.dt
+        # Angular velocity of the step: 2 vec(q_cmd conj(q_in)) / dt (exact to O(angle^3); the
+        # rotation per tick is below 0.02 rad).
+        q0 = inp.arm_orientation
+        vec = q0[:, :1] * quat_cmd[:, 1:] - quat_cmd[:, :1] * q0[:, 1:] - np.cross(quat_cmd[:, 1:], q0[:, 1:])
+        self._w_ref[:] = (2.0 / self.dt) * vec
         self._p_ref[:] = p_cmd
         self._q_ref[:] = quat_cmd
         self.timers.planner += t1 - t0
