@@ -53,6 +53,11 @@ def main() -> int:
     wall = sum(r["wall_time_s"] for r in rows)
     split = {k: sum(r["time_split_s"][k] for r in rows) for k in ("physics", "ik", "planner", "estimation")}
     ticks = sim * 500.0
+    frames = sum(r["estimation_split_s"]["mocap_frames"] for r in rows)
+    per_frame = {
+        k: 1e6 * sum(r["estimation_split_s"][k] for r in rows) / max(frames, 1)
+        for k in ("tracker_update", "tracker_state", "tracker_predict", "intercept_replan")
+    }
     result = {
         "scenario": "throw",
         "seeds": args.seeds,
@@ -65,6 +70,7 @@ def main() -> int:
         "other_s": wall - sum(split.values()),
         "per_tick_us": {k: 1e6 * v / ticks for k, v in split.items()},
         "loop_tick_us": 1e6 * wall / ticks,
+        "estimation_per_frame_us": per_frame,
         "mj_step_us": 1e6 * step,
         "loop_tick_over_physics_step": (wall / ticks) / step,
         "control_rate_hz": 500.0,
@@ -77,6 +83,7 @@ def main() -> int:
         for k, v in split.items():
             print(f"  {k:10s} {v:7.3f} s  {100 * v / wall:5.1f} %  {1e6 * v / ticks:7.1f} us/tick")
         print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps")
+        print("  per motion-capture frame: " + ", ".join(f"{k} {v:.0f} us" for k, v in per_frame.items()))
     return 0
 
 

@@ -151,6 +151,12 @@ class _Timers:
         self.ik = 0.0
         self.planner = 0.0
         self.estimation = 0.0
+        # Parts of `estimation`: tracker update, state and prediction; intercept search.
+        self.tracker_update = 0.0
+        self.tracker_state = 0.0
+        self.tracker_predict = 0.0
+        self.intercept = 0.0
+        self.frames = 0
 
 
 def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float, scenario: str):
@@ -315,7 +321,10 @@ class _Loop:
             self.tracker.update(s.time, s.position, s.orientation)
         if samples:
             self._have_sample = True
-        self.timers.estimation += time.perf_counter() - t0
+            self.timers.frames += len(samples)
+        dt_wall = time.perf_counter() - t0
+        self.timers.estimation += dt_wall
+        self.timers.tracker_update += dt_wall
         return bool(samples)
 
     def object_estimate(self, t: float, fresh: bool) -> ObjectState | _PropagatedState | None:
@@ -330,6 +339,7 @@ class _Loop:
         t0 = time.perf_counter()
         if fresh or self._state is None:
             state = self.tracker.state(t)
+            self.timers.tracker_state += time.perf_counter() - t0
             if state is None or not np.isfinite(state.position).all():
                 self.timers.estimation += time.perf_counter() - t0
                 return None
@@ -358,8 +368,12 @@ class _Loop:
             return
         horizon = t + PREDICTION_TIMES
         path = self.tracker.predict(horizon)
+        t1 = time.perf_counter()
         result = self.intercept.replan(path, t, p_ee)
-        self.timers.estimation += time.perf_counter() - t0
+        t2 = time.perf_counter()
+        self.timers.estimation += t2 - t0
+        self.timers.tracker_predict += t1 - t0
+        self.timers.intercept += t2 - t1
         if result.feasible:
             self.last_intercept = result
             if self.planner is not None:
@@ -524,6 +538,13 @@ class _Loop:
                 "ik": self.timers.ik,
                 "planner": self.timers.planner,
                 "estimation": self.timers.estimation,
+            },
+            "estimation_split_s": {
+                "tracker_update": self.timers.tracker_update,
+                "tracker_state": self.timers.tracker_state,
+                "tracker_predict": self.timers.tracker_predict,
+                "intercept_replan": self.timers.intercept,
+                "mocap_frames": self.timers.frames,
             },
         }
 
