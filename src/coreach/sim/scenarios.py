@@ -217,14 +217,16 @@ PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 """``PlannerConfig`` (and ``gamma0``/``epsilon``/``rate`` of Eq. 8) defaults per experiment."""
 
-IK_DEFAULTS: dict[str, dict[str, Any]] = {
+_IK_COMMON: dict[str, Any] = {
     # Orientation weighted like position (1 rad ~ 1 m): a grasp frame turned away from its
     # reaching point drags the VO (Eq. 2) and, through the object's rotation, every other arm's
     # position (the rod's yaw staggers its grasp points along x).
-    "throw": {"orientation_cost": 1.0},
-    "handover": {"orientation_cost": 1.0},
-    "perturb": {"orientation_cost": 1.0},
+    "orientation_cost": 1.0,
+    # Commands at most 80 % of the datasheet joint speeds: the servos overshoot a commanded speed
+    # by up to 10 %, and the measured speed must stay within the limit.
+    "speed_scale": 0.8,
 }
+IK_DEFAULTS: dict[str, dict[str, Any]] = {name: dict(_IK_COMMON) for name in ("throw", "handover", "perturb")}
 """``IKConfig`` overrides per experiment."""
 
 INTERCEPT_DEFAULTS: dict[str, Any] = {"min_score": 0.5, "max_ee_speed": 2.0}
