@@ -51,7 +51,10 @@ def evaluate(name: str, n: int) -> dict:
     if name == "perturb":
         out["median_sync_error_m"] = _median([r["sync_error_m"] for r in runs])
         out["max_sync_error_m"] = max(r["sync_error_m"] for r in runs)
-        out["median_pushed_arm_displacement_m"] = _median([max(r["push_displacement_m"]) for r in runs])
+        out["median_pushed_arm_displacement_m"] = _median([r["push_displacement_m"][r["pushed_arm"]] for r in runs])
+        out["median_other_arm_displacement_m"] = _median(
+            [max(d for j, d in enumerate(r["push_displacement_m"]) if j != r["pushed_arm"]) for r in runs]
+        )
         out["median_recovery_time_s"] = _median([r["recovery_time_s"] for r in runs])
         out["max_recovery_time_s"] = max((r["recovery_time_s"] for r in runs if r["recovery_time_s"] is not None), default=None)
         out["runs_not_recovered"] = sum(r["recovery_time_s"] is None for r in runs)
