@@ -437,7 +437,10 @@ class _Loop:
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1
         if self.ik.perfect:
-            cell.set_q(data, q_cmd, qd_cmd)
+            # Kinematic arms: placed at the IK solution, at rest for the physics (an IK jump
+            # between redundant solutions would otherwise be a joint speed the integrator cannot
+            # take); the planner's arm state and the log use the commanded speeds.
+            cell.set_q(data, q_cmd)
             self._perfect_state = (q_cmd, qd_cmd)
         # Inertial feed-forward M(q) qdd of the commanded joint acceleration (control.feedforward):
         # without it the servos lag by about M qdd / kp. qdd is the difference of two IK speeds,
@@ -468,8 +471,8 @@ class _Loop:
             pose = world.object_qpos()
             self.mocap.observe(world.t, pose[:3], pose[3:])
         if self._perfect_state is not None:
-            # Perfect tracking: the arms are exactly where the IK put them, moving at its speed.
-            self.cell.set_q(world.data, *self._perfect_state)
+            # Perfect tracking: the arms are exactly where the IK put them.
+            self.cell.set_q(world.data, self._perfect_state[0])
             mujoco.mj_forward(self.cell.model, world.data)
         self.timers.physics += time.perf_counter() - t0
 
@@ -483,7 +486,8 @@ class _Loop:
             gamma, vo, virt = out.gamma, out.vo_position, out.virtual_position
         else:
             gamma, vo, virt = float("nan"), np.full(3, np.nan), np.full((self.n, 3), np.nan)
-        self.log.append(t, gamma, p_obj, q_obj, vo, p_ee, q_ee, p_t, virt, cell.q(data), cell.qd(data))
+        qd = cell.qd(data) if self._perfect_state is None else self._perfect_state[1]
+        self.log.append(t, gamma, p_obj, q_obj, vo, p_ee, q_ee, p_t, virt, cell.q(data), qd)
         self.arm_contacts += cell.arm_arm_contacts(data)
         if tick % 10 == 0:
             # Every 10th tick (50 Hz): enough to see an approach, a tenth of the cost.
@@ -616,6 +620,7 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
                 person.hold_still(t)
                 world.grasp(list(range(loop.n)))
                 loop.hold_q = loop.cell.q(world.data).copy()
+                loop._perfect_state = None  # from now on the servos hold the arms, also in "perfect"
                 loop.cell.set_hand(world.data, 1.0)
         elif state["released_at"] is None and t >= state["closed_at"] + cfg.person.release_delay_s:
             state["released_at"] = t
@@ -636,7 +641,7 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
     s["t_hands_closed"] = state["closed_at"]
     s["t_released"] = state["released_at"]
     s["box_drop_m"] = drop
-    s["success"] = held
+    s["success"] = held and not s["physics_unstable"]
     if state["closed_at"] is not None:
         i = int(np.searchsorted(result.log.column("t"), state["closed_at"]))
         i = min(i, len(result.log) - 1)
@@ -695,7 +700,10 @@ def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, 
     s["push_displacement_m"] = [float(v) for v in moved]
     converged = bool(np.all(dist[i0] <= 0.01))
     s["converged_before_push"] = converged
-    s["success"] = bool(converged and recovery is not None and recovery <= 0.5 and sync <= 0.05 and s["joint_limit_violations"] == 0)
+    s["success"] = bool(
+        converged and recovery is not None and recovery <= 0.5 and sync <= 0.05
+        and s["joint_limit_violations"] == 0 and not s["physics_unstable"]
+    )
     _fill_interception(loop, s, i0)
     result.t_intercept = float(t[i0])
     return result
@@ -771,7 +779,10 @@ def _closed_loop(
     start = int(np.searchsorted(log.column("t"), loop.planner_started_at)) if loop.planner_started_at is not None else 0
     i_rel, success = metrics.interception_index(dist[start:], GRASP_RADIUS)
     i_int = start + i_rel
-    summary = loop.base_summary(i_int, success, wall, sim_time)
+    # MuJoCo resets the state when the integration blows up: such a run proves nothing.
+    unstable = int(world.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > 0
+    summary = loop.base_summary(i_int, success and not unstable, wall, sim_time)
+    summary["physics_unstable"] = unstable
     summary["planner_started_s"] = loop.planner_started_at
     if recorder is not None:
         summary["video"] = str(recorder.close())
