@@ -36,8 +36,10 @@ def test_throw_every_hand_within_2cm_at_one_instant(throw_run):
         assert 1.0 < arm["relative_speed_mps"] < 5.0
     assert 0.4 < s["t_intercept"] < 0.7
     assert s["arrival_spread_s"] is not None and s["arrival_spread_s"] <= 0.02
-    assert s["joint_limit_violations"] == 0
+    # Measured joint motion (not only the IK's commands) within the datasheet limits.
+    assert s["joint_limit_violations"] == 0 and s["max_joint_speed_ratio"] <= 1.0
     assert s["arm_arm_contacts"] == 0 and s["min_arm_distance_m"] > 0.04
+    assert not s["physics_unstable"]
 
 
 def test_throw_writes_summary_log_and_figures(throw_run):
