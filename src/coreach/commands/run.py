@@ -20,6 +20,8 @@ outputs written into --out DIR:
 
 --video needs an offscreen OpenGL back-end: MUJOCO_GL=egl (set by default here) or osmesa.
 Without ffmpeg on the PATH an animated GIF is written instead of the MP4.
+
+exit status: 0 the experiment succeeded, 1 it ran and failed, 2 bad input.
 """
 
 
@@ -38,7 +40,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--config", type=Path, metavar="FILE.toml",
         help="scenario TOML: [object] reaching points and geometry, [cell] file, [planner] gains, "
-        "[control] rates and IK mode, [mocap], [person] (docs/scenarios.md)",
+        "[intercept] search, [ik] weights, [control] rates and IK mode, [mocap], [person] "
+        "(docs/scenarios.md)",
     )
     p.add_argument(
         "--object-trajectory", type=Path, metavar="FILE.csv",
