@@ -35,91 +35,93 @@ class InterceptFrame:
         origin, velocity, acceleration: Frame origin in the world [m, m/s, m/s^2].
         orientation: Reference orientation (w, x, y, z) of the object at the intercept.
         angular_velocity, angular_acceleration: Its rates in the world [rad/s, rad/s^2].
+        values: The same 22 numbers as plain floats, in that order (for the control path).
     """
 
-    __slots__ = (
-        "tau",
-        "_chain",
-        "_target_p",
-        "_target_q",
-        "origin",
-        "velocity",
-        "acceleration",
-        "orientation",
-        "angular_velocity",
-        "angular_acceleration",
-        "_settled",
-        "values",
-    )
+    __slots__ = ("tau", "_chain", "_target_p", "_target_q", "_settled", "values")
 
     def __init__(self, tau: float, p_in_world: Array, q_in_world: Array) -> None:
         self.tau = float(tau)
-        # Rows: the three lag stages; columns 0-2 origin [m], 3-5 rotation vector relative to
-        # the target orientation [rad].
-        self._chain = np.zeros((3, 6))
-        self._target_p = np.zeros(3)
-        self._target_q = np.array([1.0, 0.0, 0.0, 0.0])
+        # The three lag stages as plain floats, 6 per stage: origin [m] and rotation vector
+        # relative to the target orientation [rad]. Floats, not arrays: this runs every tick
+        # while a re-planned frame moves, and 18 numbers cost less in Python than in numpy.
+        self._chain: list[float] = [0.0] * 18
+        self._target_p: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._target_q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
         self.reset(p_in_world, q_in_world)
 
     def reset(self, p_in_world: Array, q_in_world: Array) -> None:
         """Place the frame at ``p_in_world`` / ``q_in_world`` at rest (no smoothing)."""
-        self._target_p = np.array(p_in_world, dtype=np.float64)
-        self._target_q = np.array(q_in_world, dtype=np.float64)
-        self._chain[:, :3] = self._target_p
-        self._chain[:, 3:] = 0.0
-        self.origin = self._target_p.copy()
-        self.velocity = np.zeros(3)
-        self.acceleration = np.zeros(3)
-        self.orientation = self._target_q.copy()
-        self.angular_velocity = np.zeros(3)
-        self.angular_acceleration = np.zeros(3)
+        px, py, pz = (float(c) for c in p_in_world)
+        qw, qx, qy, qz = (float(c) for c in q_in_world)
+        self._target_p = (px, py, pz)
+        self._target_q = (qw, qx, qy, qz)
+        self._chain = [px, py, pz, 0.0, 0.0, 0.0] * 3
         self._settled = True
-        self._pack()
+        self.values = (px, py, pz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, qw, qx, qy, qz) + (0.0,) * 6
 
-    def _pack(self) -> None:
-        # Plain floats for the control path: origin, velocity, acceleration, orientation,
-        # angular velocity, angular acceleration (22 values).
-        self.values = tuple(
-            np.concatenate(
-                (self.origin, self.velocity, self.acceleration, self.orientation,
-                 self.angular_velocity, self.angular_acceleration)
-            ).tolist()
-        )
+    def _array(self, a: int, b: int) -> Array:
+        return np.array(self.values[a:b])
+
+    origin = property(lambda self: self._array(0, 3), doc="Frame origin in the world [m].")
+    velocity = property(lambda self: self._array(3, 6), doc="Origin velocity [m/s].")
+    acceleration = property(lambda self: self._array(6, 9), doc="Origin acceleration [m/s^2].")
+    orientation = property(lambda self: self._array(9, 13), doc="Reference orientation (w, x, y, z).")
+    angular_velocity = property(lambda self: self._array(13, 16), doc="Its angular velocity [rad/s].")
+    angular_acceleration = property(lambda self: self._array(16, 19), doc="Its angular acceleration [rad/s^2].")
 
     def set_target(self, p_in_world: Array, q_in_world: Array) -> None:
         """Move the target of the frame; the frame itself moves smoothly towards it."""
         q_new = np.asarray(q_in_world, dtype=np.float64)
-        if np.dot(q_new, self._target_q) < 0.0:
+        q_old = np.array(self._target_q)
+        if np.dot(q_new, q_old) < 0.0:
             q_new = -q_new
         # Re-express the rotation stages relative to the new target, so the chain is continuous.
-        q_stages = quat_multiply(quat_exp(self._chain[:, 3:]), self._target_q)
-        self._chain[:, 3:] = quat_log(quat_multiply(q_stages, quat_conjugate(q_new)))
-        self._target_p = np.array(p_in_world, dtype=np.float64)
-        self._target_q = q_new
+        chain = np.array(self._chain).reshape(3, 6)
+        q_stages = quat_multiply(quat_exp(chain[:, 3:]), q_old)
+        chain[:, 3:] = quat_log(quat_multiply(q_stages, quat_conjugate(q_new)))
+        self._chain = chain.reshape(-1).tolist()
+        self._target_p = tuple(float(c) for c in p_in_world)  # type: ignore[assignment]
+        self._target_q = tuple(float(c) for c in q_new)  # type: ignore[assignment]
         self._settled = False
 
     def advance(self, dt: float) -> bool:
         """Advance the lag cascade by ``dt`` [s]; return whether the frame moved."""
         if self._settled:
             return False
-        chain = self._chain
-        alpha = math.exp(-dt / self.tau)
-        inputs = np.empty((3, 6))
-        inputs[0, :3] = self._target_p
-        inputs[0, 3:] = 0.0
-        inputs[1:] = chain[:2]
-        chain += (inputs - chain) * (1.0 - alpha)
-        inv_tau = 1.0 / self.tau
-        self.origin = chain[2, :3].copy()
-        self.velocity = (chain[1, :3] - chain[2, :3]) * inv_tau
-        self.acceleration = (chain[0, :3] - 2.0 * chain[1, :3] + chain[2, :3]) * inv_tau**2
-        # Small-angle rates of the rotation cascade: exact when the stages share an axis.
-        self.orientation = quat_multiply(quat_exp(chain[2, 3:]), self._target_q)
-        self.angular_velocity = (chain[1, 3:] - chain[2, 3:]) * inv_tau
-        self.angular_acceleration = (chain[0, 3:] - 2.0 * chain[1, 3:] + chain[2, 3:]) * inv_tau**2
-        spread = np.abs(chain[:, :3] - self._target_p).max() + np.abs(chain[:, 3:]).max()
-        if spread < 1e-9:
-            self.reset(self._target_p, self._target_q)
+        a = 1.0 - math.exp(-dt / self.tau)
+        c = self._chain
+        tp = self._target_p
+        # Stage 0 follows the target (rotation 0 relative to it), stage 1 stage 0, stage 2 stage 1.
+        inputs = [tp[0], tp[1], tp[2], 0.0, 0.0, 0.0] + c[0:12]
+        c = [ci + (ui - ci) * a for ci, ui in zip(c, inputs, strict=True)]
+        self._chain = c
+        k1 = 1.0 / self.tau
+        k2 = k1 * k1
+        rx, ry, rz = c[15], c[16], c[17]
+        # Orientation of the last stage: exp(r) * target; rates to first order in the stages.
+        angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if angle < 1e-12:
+            hw, hs = 1.0, 0.5
         else:
-            self._pack()
+            hw, hs = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+        ex, ey, ez = hs * rx, hs * ry, hs * rz
+        bw, bx, by, bz = self._target_q
+        self.values = (
+            c[12], c[13], c[14],
+            (c[6] - c[12]) * k1, (c[7] - c[13]) * k1, (c[8] - c[14]) * k1,
+            (c[0] - 2.0 * c[6] + c[12]) * k2, (c[1] - 2.0 * c[7] + c[13]) * k2, (c[2] - 2.0 * c[8] + c[14]) * k2,
+            hw * bw - ex * bx - ey * by - ez * bz,
+            hw * bx + ex * bw + ey * bz - ez * by,
+            hw * by - ex * bz + ey * bw + ez * bx,
+            hw * bz + ex * by - ey * bx + ez * bw,
+            (c[9] - c[15]) * k1, (c[10] - c[16]) * k1, (c[11] - c[17]) * k1,
+            (c[3] - 2.0 * c[9] + c[15]) * k2, (c[4] - 2.0 * c[10] + c[16]) * k2, (c[5] - 2.0 * c[11] + c[17]) * k2,
+        )
+        spread = max(
+            max(abs(c[i] - tp[i % 6]) for i in (0, 1, 2, 6, 7, 8, 12, 13, 14)),
+            max(abs(c[i]) for i in (3, 4, 5, 9, 10, 11, 15, 16, 17)),
+        )
+        if spread < 1e-9:
+            self.reset(tp, self._target_q)
         return True
