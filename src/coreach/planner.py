@@ -626,25 +626,28 @@ class Planner:
     def _limit(self, out: PlannerOutput, arms: Array, dt: float) -> PlannerStatus:
         """Scale commanded speeds down to the configured bounds, keeping poses consistent."""
         status = PlannerStatus.OK
-        for cols, limit in (
-            (slice(6, 9), self.config.max_linear_speed),
-            (slice(9, 12), self.config.max_angular_speed),
-        ):
-            if limit is None:
-                continue
-            vel = out._cmd[:, cols]
-            speed = np.linalg.norm(vel, axis=1)
-            over = speed > limit
-            if not over.any():
-                continue
-            status = PlannerStatus.LIMITED
-            vel[over] *= (limit / speed[over])[:, None]
-            # Keep the pose target consistent with the scaled velocity.
-            if cols.start == 6:
-                out._cmd[over, 0:3] = arms[over, 0:3] + dt * vel[over]
-            else:
-                q_now = arms[over, 12:16] / np.linalg.norm(arms[over, 12:16], axis=1, keepdims=True)
-                out._q_flat.reshape(-1, 4)[over] = quat_multiply(quat_exp(dt * vel[over]), q_now)
+        lin, ang = self.config.max_linear_speed, self.config.max_angular_speed
+        cmd = out._cmd
+        q_out = out._q_flat.reshape(-1, 4)
+        for j, (vx, vy, vz, wx, wy, wz) in enumerate(cmd[:, 6:12].tolist()):
+            if lin is not None:
+                speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+                if speed > lin:
+                    f = lin / speed
+                    vx, vy, vz = vx * f, vy * f, vz * f
+                    px, py, pz = arms[j, 0:3].tolist()
+                    cmd[j, 0:3] = (px + dt * vx, py + dt * vy, pz + dt * vz)
+                    cmd[j, 6:9] = (vx, vy, vz)
+                    status = PlannerStatus.LIMITED
+            if ang is not None:
+                speed = math.sqrt(wx * wx + wy * wy + wz * wz)
+                if speed > ang:
+                    f = ang / speed
+                    w = np.array((wx * f, wy * f, wz * f))
+                    cmd[j, 9:12] = w
+                    q_now = arms[j, 12:16] / np.linalg.norm(arms[j, 12:16])
+                    q_out[j] = quat_multiply(quat_exp(dt * w), q_now)
+                    status = PlannerStatus.LIMITED
         return status
 
     def _hold(self, out: PlannerOutput, arms: Array, q_arm: Array) -> PlannerStatus:
