@@ -116,9 +116,12 @@ def _rebuild() -> None:
         for point in POINTS:
             model = learn_arm_workspace(arm, point=point)
             model.save(asset_path(name, point))
-            print(f"{name} ({point}): K={model.n_components} threshold={model.threshold:.4f}")
-            print(f"  -> {asset_path(name, point)}")
+            logger.info(
+                "%s (%s): K=%d threshold=%.4f -> %s",
+                name, point, model.n_components, model.threshold, asset_path(name, point),
+            )
 
 
 if __name__ == "__main__":
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
     _rebuild()
