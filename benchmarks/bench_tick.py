@@ -117,7 +117,7 @@ def main() -> None:
     us = {key: np.asarray(v) * 1e6 for key, v in times.items()}
     med = {key: float(np.median(v)) for key, v in us.items()}
     p99 = {key: float(np.percentile(v, 99)) for key, v in us.items()}
-    # Paired ratios: block medians of the same round, so a load burst hits both sides alike.
+    # Ratios of block medians within a round: shows how much the load moved the figure.
     rounds = {key: np.median(v[: (len(v) // block) * block].reshape(-1, block), axis=1) for key, v in us.items()}
     paired = rounds["2"] / rounds["ruckig"]
     result = {
@@ -126,8 +126,8 @@ def main() -> None:
         "tick_us_p99": [round(p99[str(n)], 2) for n in ARMS],
         "ruckig_14dof_us_median": round(med["ruckig"], 2),
         "ruckig_14dof_us_p99": round(p99["ruckig"], 2),
-        "ratio_dual_vs_ruckig": round(float(np.median(paired)), 3),
-        "ratio_dual_vs_ruckig_rounds_iqr": [round(float(q), 3) for q in np.percentile(paired, [25, 75])],
+        "ratio_dual_vs_ruckig": round(med["2"] / med["ruckig"], 3),
+        "ratio_dual_vs_ruckig_paired_rounds": [round(float(q), 3) for q in np.percentile(paired, [25, 50, 75])],
         "ratio_vs_one_arm": [round(med[str(n)] / med["1"], 3) for n in ARMS],
         "dual_with_replan_every_tick_us_median": round(med["replan2"], 2),
         "iterations": args.iterations,
@@ -145,8 +145,8 @@ def main() -> None:
         )
     print(f"dual-arm tick with a re-plan every tick: median {med['replan2']:.1f} us")
     print(
-        f"ratio dual / Ruckig (median of paired rounds): {result['ratio_dual_vs_ruckig']} "
-        f"(interquartile {result['ratio_dual_vs_ruckig_rounds_iqr']})"
+        f"ratio dual / Ruckig: {result['ratio_dual_vs_ruckig']} (per round of blocks: quartiles "
+        f"{result['ratio_dual_vs_ruckig_paired_rounds']})"
     )
 
 
