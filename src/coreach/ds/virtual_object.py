@@ -235,28 +235,29 @@ class VirtualObject:
         self._SW = np.zeros((12, 36 + 12 * n))
         m = 12 * n
         # One work buffer, so that every product reads and writes contiguous blocks:
-        #   [x_V_j (12 n) | commands (12 n) | w (12) | E_V (12) | x_Og_dot (12) | e_j (12 n)]
-        # The offset product writes the first three blocks; the VO step reads the last four (z).
-        # w = sum_j (x_V - x_R_j(commanded)) = sum_j e_j(predicted), so that the arms' measured
-        # deviation sum_j (x_R_j - x_R_j(commanded)) = w - sum_j e_j needs no run-time sum.
-        self._work = np.zeros(2 * m + 36 + m)
+        #   [x_V_j (m) | commands (m) | w (12) | E_V (12) | x_Og_dot (12) | e_j (m) | bx (30)]
+        # with m = 12 n. The offset product reads [e, bx] and writes [x_V_j, commands, w]; the
+        # VO step reads z = [w, E_V, x_Og_dot, e]. bx = [R (9), [w]x R (9), x_V (12)] ends with
+        # the VO state itself. w = sum_j (x_V - x_R_j(commanded)) = sum_j e_j(predicted), so the
+        # arms' measured deviation sum_j (x_R_j - x_R_j(commanded)) = w - sum_j e_j needs no
+        # run-time sum.
+        self._work = np.zeros(3 * m + 66)
         self._xv_cmd = self._work[: 2 * m + 12]
-        self._z = self._work[2 * m :]
+        self._z = self._work[2 * m : 3 * m + 36]
         self._w = self._work[2 * m : 2 * m + 12]
         self._zhead = self._work[2 * m + 12 : 2 * m + 36]
-        self._e_flat = self._work[2 * m + 36 :]
+        self._e_flat = self._work[2 * m + 36 : 3 * m + 36]
         self._e = self._e_flat.reshape(n, 12)
+        self._ebx = self._work[2 * m + 36 :]
+        self._bx = self._work[3 * m + 36 :]
         #: Virtual reaching-point states at the current pose, (12 n,); shared with the output.
         self.virtual_states = self._work[:m]
         #: The commanded next arm states ``[p, (chart), v, w]``, (12 n,); shared with the output.
         self.commands = self._work[m : 2 * m]
+        self._cmd_w = self.commands.reshape(n, 12)[:, 9:12]
         self._xv_flat = self.virtual_states
         self._xv = self._xv_flat.reshape(n, 12)
-        self._KG = np.zeros((2 * m + 12, 30 + m))
-        # bxe = [R (9), [w]x R (9), x_V (12), e_j (12 n)]: the VO state lives in bx's tail, so
-        # writing bx for the offset product also stores the state; e follows for one product.
-        self._bxe = np.zeros(30 + m)
-        self._bx = self._bxe[:30]
+        self._KG = np.zeros((2 * m + 12, m + 30))
         self._qv_list: list[list[float]] = []
         self._fresh = True
         self.x = self._bx[18:30]  # VO state in the world: [p, (0), v, w]
@@ -310,11 +311,12 @@ class VirtualObject:
         self._G_bd = G
         # [x_V_j; command] = [[K, 0], [K, -G]] @ [bx; e]: the command of Eq. (3) is
         # x_V_j(t + dt) - e+, with e+ = G e.
-        KG = np.zeros((2 * m + 12, 30 + m))
-        KG[:m, :30] = self._K
-        KG[m : 2 * m, :30] = self._K
-        KG[m : 2 * m, 30:] = -G
-        KG[2 * m :, 30:] = np.tile(self._eye12, (1, self.n_arms)) @ G  # w = sum_j (G e)_j
+        # Columns: [e (m) | bx (30)], the order of the work buffer.
+        KG = np.zeros((2 * m + 12, m + 30))
+        KG[:m, m:] = self._K
+        KG[m : 2 * m, m:] = self._K
+        KG[m : 2 * m, :m] = -G
+        KG[2 * m :, :m] = np.tile(self._eye12, (1, self.n_arms)) @ G  # w = sum_j (G e)_j
         self._KG = KG
         if self._single:
             self._SW = self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt)
@@ -428,10 +430,8 @@ class VirtualObject:
 
         # Eq. (3), implicit on the error: e+ = (I - dt A_R)^-1 e; command = x_V_j(t+dt) - e+.
         # The same product writes next tick's w.
-        bxe = self._bxe
-        bxe[:30] = _frame_values(qn, (xl[9], xl[10], xl[11])) + xl
-        bxe[30:] = self._e_flat
-        np.dot(self._KG, bxe, out=self._xv_cmd)
+        self._bx[:] = _frame_values(qn, (xl[9], xl[10], xl[11])) + xl
+        np.dot(self._KG, self._ebx, out=self._xv_cmd)
         out = self.commands
         # Orientation command: the arm turns at its commanded angular velocity over the tick,
         # q_cmd = exp(w_cmd dt) q_R (inlined).
@@ -439,7 +439,7 @@ class VirtualObject:
         rot: list[float] = []
         qv_list: list[list[float]] = []
         qw, qx, qy, qz = qn
-        for j, (cx, cy, cz) in enumerate(out.reshape(n, 12)[:, 9:12].tolist()):
+        for j, (cx, cy, cz) in enumerate(self._cmd_w.tolist()):
             jw, jx, jy, jz = self._q_in_object[j]
             qv_list.append([
                 qw * jw - qx * jx - qy * jy - qz * jz,
