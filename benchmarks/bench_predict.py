@@ -212,11 +212,13 @@ def replan_cost(n_throws: int = 20) -> dict:
     u_med, u_p99 = _percentiles(update_ns)
     p_med, p_p99 = _percentiles(predict_ns)
     return {
-        "replan_us_median": r_med,
-        "replan_us_p99": r_p99,
-        "replan_timing": f"min of {REPEATS + 1} identical calls per re-plan",
-        "replan_us_median_single_shot": s_med,
-        "replan_us_p99_single_shot": s_p99,
+        # The headline figures are single calls, as a control loop makes them; the minimum over
+        # repeated identical calls (what the call costs without preemption) is reported beside.
+        "replan_us_median": s_med,
+        "replan_us_p99": s_p99,
+        "replan_timing": "single call per re-plan",
+        "replan_us_median_min_of_repeats": r_med,
+        "replan_us_p99_min_of_repeats": r_p99,
         "replan_count": total,
         "replan_frames": int(horizon.shape[0]),
         "replan_feasible_fraction": round(feasible / max(total, 1), 4),
@@ -263,8 +265,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(
             f"\nre-plan, 2 arms, {result['replan_frames']} frames over 1 s: median {result['replan_us_median']} us, "
-            f"p99 {result['replan_us_p99']} us ({result['replan_timing']}; single shot median "
-            f"{result['replan_us_median_single_shot']} us, p99 {result['replan_us_p99_single_shot']} us; "
+            f"p99 {result['replan_us_p99']} us ({result['replan_timing']}; min of {REPEATS + 1} repeats: median "
+            f"{result['replan_us_median_min_of_repeats']} us, p99 {result['replan_us_p99_min_of_repeats']} us; "
             f"{result['replan_count']} re-plans, "
             f"{100 * result['replan_feasible_fraction']:.0f} % feasible; frame budget {result['frame_budget_us']} us)"
         )
