@@ -41,12 +41,16 @@ def _ruckig():
     inp.max_velocity = vmax.tolist()
     inp.max_acceleration = [10.0] * 14
     inp.max_jerk = [200.0] * 14
-    amp = np.linspace(0.2, 1.0, 14)
+    # The target moves on a sinusoid of 2 rad/s (amplitudes 0.1-0.5 rad, at most 1 rad/s, under
+    # every joint's speed limit), its velocity the true derivative: Ruckig re-plans a full
+    # time-optimal trajectory to it every cycle, as it would to track a moving intercept.
+    amp = np.linspace(0.1, 0.5, 14)
+    omega = 2.0
 
-    def step(k: int) -> None:
+    def step(k: int) -> float:
         t = k * DT
-        inp.target_position = (amp * np.sin(0.5 * t)).tolist()
-        inp.target_velocity = (0.1 * amp * np.cos(0.5 * t)).tolist()
+        inp.target_position = (amp * np.sin(omega * t)).tolist()
+        inp.target_velocity = (omega * amp * np.cos(omega * t)).tolist()
         t0 = time.perf_counter()
         otg.update(inp, out)
         elapsed = time.perf_counter() - t0

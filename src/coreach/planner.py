@@ -30,7 +30,7 @@ from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify
-from coreach.ds.virtual_object import VirtualObject, _qexp, _qmul
+from coreach.ds.virtual_object import VirtualObject, _half_angle, _qmul
 from coreach.exceptions import (
     ConfigurationError,
     InvalidInputError,
@@ -567,8 +567,7 @@ class Planner:
         dist = math.sqrt(xx * xx + xy * xy + xz * xz)
         dist_rate = (xx * vx + xy * vy + xz * vz) / dist if dist > 1e-12 else 0.0
         coord = self._coord
-        coord.evaluate(dist, dist_rate)
-        g, gd, gdd = coord.gamma, coord.gamma_dot, coord.gamma_ddot
+        g, gd, gdd = coord.evaluate(dist, dist_rate)
         gd2 = 2.0 * gd
         tvx = g * vx + gd * xx
         tvy = g * vy + gd * xy
@@ -581,7 +580,15 @@ class Planner:
         ang = 2.0 * math.atan2(sn, ew)
         k = ang / sn if sn > 1e-12 else 2.0
         lx, ly, lz = k * ex, k * ey, k * ez
-        q_target = _qmul(_qexp(g * lx, g * ly, g * lz), (iw, ix, iy, iz))
+        # q_target = exp(g l) q_I (inlined: the hot path).
+        hw, hs = _half_angle(g * g * (lx * lx + ly * ly + lz * lz))
+        hx, hy, hz = hs * g * lx, hs * g * ly, hs * g * lz
+        q_target = (
+            hw * iw - hx * ix - hy * iy - hz * iz,
+            hw * ix + hx * iw + hy * iz - hz * iy,
+            hw * iy - hx * iz + hy * iw + hz * ix,
+            hw * iz + hx * iy - hy * ix + hz * iw,
+        )
         twx = g * wx + gd * lx
         twy = g * wy + gd * ly
         twz = g * wz + gd * lz

@@ -45,10 +45,12 @@ class CoordinationConfig:
 class Coordination:
     """State of the coordination parameter and its first two time derivatives."""
 
-    __slots__ = ("config", "gamma", "gamma_dot", "gamma_ddot")
+    __slots__ = ("config", "gamma", "gamma_dot", "gamma_ddot", "_rate", "_eps")
 
     def __init__(self, config: CoordinationConfig | None = None) -> None:
         self.config = config or CoordinationConfig()
+        self._rate = float(self.config.rate)
+        self._eps = float(self.config.epsilon)
         self.gamma = self.config.gamma0
         self.gamma_dot = 0.0
         self.gamma_ddot = 0.0
@@ -59,22 +61,27 @@ class Coordination:
         self.gamma_dot = 0.0
         self.gamma_ddot = 0.0
 
-    def evaluate(self, distance: float, distance_rate: float) -> None:
+    def evaluate(self, distance: float, distance_rate: float) -> tuple[float, float, float]:
         """Set ``gamma_dot`` and ``gamma_ddot`` from Eq. (8) at the current gamma.
 
         Args:
             distance: ``||xi_O||`` [m], the object's distance to the intercept point.
             distance_rate: Its time derivative [m/s].
+
+        Returns:
+            ``(gamma, gamma_dot, gamma_ddot)``.
         """
-        cfg = self.config
-        inv = 1.0 / (distance + cfg.epsilon)
+        rate = self._rate
+        inv = 1.0 / (distance + self._eps)
         one_minus = 1.0 - self.gamma
-        self.gamma_dot = cfg.rate * one_minus * inv
+        gd = rate * one_minus * inv
         # d/dt of rate (1-g)/(r+eps), differentiated analytically so the VO feed-forward needs
         # no finite differences.
-        self.gamma_ddot = -cfg.rate * inv * (self.gamma_dot + one_minus * distance_rate * inv)
+        gdd = -rate * inv * (gd + one_minus * distance_rate * inv)
+        self.gamma_dot = gd
+        self.gamma_ddot = gdd
+        return self.gamma, gd, gdd
 
     def advance(self, distance: float, dt: float) -> None:
         """Integrate Eq. (8) exactly over ``dt`` [s] with ``distance`` [m] frozen."""
-        cfg = self.config
-        self.gamma = 1.0 - (1.0 - self.gamma) * math.exp(-cfg.rate * dt / (distance + cfg.epsilon))
+        self.gamma = 1.0 - (1.0 - self.gamma) * math.exp(-self._rate * dt / (distance + self._eps))

@@ -258,6 +258,7 @@ class VirtualObject:
         self._xv_flat = self.virtual_states
         self._xv = self._xv_flat.reshape(n, 12)
         self._KG = np.zeros((2 * m + 12, m + 30))
+        self._dx = np.zeros(12)
         self._qv_list: list[list[float]] = []
         self._fresh = True
         self.x = self._bx[18:30]  # VO state in the world: [p, (0), v, w]
@@ -402,14 +403,14 @@ class VirtualObject:
         self._zhead[:] = [
             xl[0] - t[0], xl[1] - t[1], xl[2] - t[2], s * ex, s * ey, s * ez,
             xl[6] - t[6], xl[7] - t[7], xl[8] - t[8], xl[9] - t[9], xl[10] - t[10], xl[11] - t[11],
-        ] + t[12:24]
+            t[12], t[13], t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[22], t[23],
+        ]
         if self._single:
             SW = self._SW
         else:
             SW = self._step_matrix(embed(self.dynamics.matrix(self._zhead[_TRANS]), self._A_rot), dt)
-        dx = SW @ z  # dt * x_V_dot, Eq. (1') with the linearly implicit step
-
-        d = dx.tolist()
+        np.dot(SW, z, out=self._dx)  # dt * x_V_dot, Eq. (1') with the linearly implicit step
+        d = self._dx.tolist()
         rx, ry, rz = d[3], d[4], d[5]
         xl = [
             xl[0] + d[0], xl[1] + d[1], xl[2] + d[2], 0.0, 0.0, 0.0,
