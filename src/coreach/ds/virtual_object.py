@@ -181,14 +181,6 @@ def _offset_matrix(r: Array) -> Array:
     return K.reshape(12 * n, 30)
 
 
-def _block_diag_stack(blocks: Array) -> Array:
-    n, a, b = blocks.shape
-    out = np.zeros((n * a, n * b))
-    for j in range(n):
-        out[j * a : (j + 1) * a, j * b : (j + 1) * b] = blocks[j]
-    return out
-
-
 class VirtualObject:
     """Integrates Eq. (1')-(3) for ``n_arms`` arms; inputs are trusted (the planner validates).
 
@@ -309,7 +301,6 @@ class VirtualObject:
         G = np.zeros((m, m))
         for j, Gj in enumerate(blocks):
             G[12 * j : 12 * j + 12, 12 * j : 12 * j + 12] = Gj
-        self._G_bd = G
         # [x_V_j; command] = [[K, 0], [K, -G]] @ [bx; e]: the command of Eq. (3) is
         # x_V_j(t + dt) - e+, with e+ = G e.
         # Columns: [e (m) | bx (30)], the order of the work buffer.
