@@ -185,10 +185,10 @@ class VirtualObject:
     """Integrates Eq. (1')-(3) for ``n_arms`` arms; inputs are trusted (the planner validates).
 
     The hot path is shaped for numpy's call overhead: with 12-vectors the cost is the number of
-    numpy calls, not the arithmetic. The implicit step of Eq. (1') is one precomputed matrix
-    applied to ``z = [E_V, x_Og_dot, e_j..., e_j predicted...]``; the virtual reaching
-    points of every arm are one product with a precomputed offset matrix; the per-arm quaternion
-    algebra is plain Python floats.
+    numpy calls, not the arithmetic. Two precomputed products per tick: the implicit step of
+    Eq. (1') applied to ``z = [w, E_V, x_Og_dot, e_j...]``, and one product that gives the
+    virtual reaching points, the commands of Eq. (3) and the next tick's deviation reference
+    ``w``. The per-arm quaternion algebra is plain Python floats.
 
     Args:
         dynamics: LPV system of the VO translation, 6x6 vertices on ``[xi; xi_dot]`` (Eq. 1).
