@@ -19,7 +19,8 @@ outputs written into --out DIR:
   paths_3d.png, distances.png, gamma.png, joint_speeds.png
 
 --video needs an offscreen OpenGL back-end: MUJOCO_GL=egl (set by default here) or osmesa.
-Without ffmpeg on the PATH an animated GIF is written instead of the MP4.
+The MP4 needs ffmpeg: on the PATH, or the one of the imageio-ffmpeg package
+(pip install coreach[video]); without it an animated GIF is written instead.
 
 exit status: 0 the experiment succeeded, 1 it ran and failed, 2 bad input.
 """

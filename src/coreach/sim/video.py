@@ -4,9 +4,11 @@ Needs an OpenGL back-end without a display: set ``MUJOCO_GL=egl`` (GPU or Mesa E
 project machines) or ``MUJOCO_GL=osmesa`` (software; needs libOSMesa) before MuJoCo is imported.
 ``coreach run --video`` sets ``MUJOCO_GL=egl`` when the variable is unset.
 
-Encoding: an ``.mp4`` is written by piping raw frames to ``ffmpeg`` (libx264) when ``ffmpeg`` is on
-the PATH. Without ffmpeg, or for a ``.gif`` path, an animated GIF is written with Pillow instead
-(next to the requested path, suffix ``.gif``), and a warning says so.
+Encoding: an ``.mp4`` is written by piping raw frames to ``ffmpeg`` (libx264): the one on the
+PATH, or else the binary that the ``imageio-ffmpeg`` package ships (``pip install
+coreach[video]``, part of the development set-up). Without either, or for a ``.gif`` path, an
+animated GIF is written with Pillow instead (next to the requested path, suffix ``.gif``), and a
+warning says so.
 """
 
 from __future__ import annotations
@@ -21,6 +23,21 @@ import numpy as np
 __all__ = ["VideoRecorder"]
 
 _log = logging.getLogger(__name__)
+
+
+def _ffmpeg() -> str | None:
+    """Path of an ffmpeg executable: the PATH's, else imageio-ffmpeg's bundled one, else None."""
+    found = shutil.which("ffmpeg")
+    if found:
+        return found
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    try:
+        return str(imageio_ffmpeg.get_ffmpeg_exe())
+    except RuntimeError:  # the package is there but its binary is not
+        return None
 
 
 class VideoRecorder:
@@ -66,7 +83,7 @@ class VideoRecorder:
         self._renderer.close()
         if not self._frames:
             raise RuntimeError("no frame was captured")
-        ffmpeg = shutil.which("ffmpeg")
+        ffmpeg = _ffmpeg()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if self.path.suffix.lower() != ".gif" and ffmpeg:
             h, w, _ = self._frames[0].shape
