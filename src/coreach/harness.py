@@ -8,6 +8,7 @@ The tests, the demo and the benchmarks use it; the MuJoCo simulation lives in :m
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -17,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._validate import as_array, as_quaternion, check_positive
 from coreach.exceptions import ConfigurationError
 from coreach.planner import Planner, PlannerOutput
-from coreach.so3 import quat_exp, quat_log, quat_multiply, quat_conjugate
+from coreach.so3 import quat_exp, quat_multiply, quat_rotate
 from coreach.state import ObjectState
 
 __all__ = [
@@ -34,11 +35,17 @@ Array = NDArray[np.float64]
 GRAVITY = np.array([0.0, 0.0, -9.81])
 
 
-class ObjectMotion:
+class ObjectMotion(ABC):
     """An analytic object trajectory: ``state(t)`` gives the true :class:`ObjectState`."""
 
-    def state(self, t: float) -> ObjectState:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def state(self, t: float) -> ObjectState:
+        """The true object state at time ``t`` [s]."""
+
+
+def _spun(orientation0: ArrayLike, angular_velocity: Array, t: float) -> Array:
+    """Orientation after spinning at a constant world-frame ``angular_velocity`` for ``t`` [s]."""
+    return quat_multiply(quat_exp(angular_velocity * t), np.asarray(orientation0, float))
 
 
 @dataclass(frozen=True)
@@ -65,7 +72,7 @@ class ConstantVelocityObject(ObjectMotion):
         p0 = np.asarray(self.position0, float)
         v = np.asarray(self.velocity, float)
         w = np.asarray(self.angular_velocity, float)
-        q = quat_multiply(quat_exp(w * t), np.asarray(self.orientation0, float))
+        q = _spun(self.orientation0, w, t)
         return ObjectState(position=p0 + v * t, orientation=q, velocity=v, angular_velocity=w, time=t)
 
 
@@ -84,7 +91,7 @@ class BallisticObject(ObjectMotion):
         v0 = np.asarray(self.velocity0, float)
         g = np.asarray(self.gravity, float)
         w = np.asarray(self.angular_velocity, float)
-        q = quat_multiply(quat_exp(w * t), np.asarray(self.orientation0, float))
+        q = _spun(self.orientation0, w, t)
         return ObjectState(
             position=p0 + v0 * t + 0.5 * g * t * t,
             orientation=q,
@@ -230,8 +237,6 @@ class ClosedLoopResult:
 def reaching_points(planner: Planner, state: ObjectState) -> tuple[Array, Array, Array]:
     """World positions, orientations and velocities of the object's real reaching points."""
     cfg = planner.config
-    from coreach.so3 import quat_rotate
-
     r = quat_rotate(state.orientation, cfg.p_reach_in_object)
     p = state.position + r
     q = quat_multiply(state.orientation, cfg.q_reach_in_object)

@@ -30,7 +30,7 @@ from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify
-from coreach.ds.virtual_object import VirtualObject, _half_angle, _qmul
+from coreach.ds.virtual_object import ARM_LAYOUT, VirtualObject, _half_angle, _qmul
 from coreach.exceptions import (
     ConfigurationError,
     InvalidInputError,
@@ -61,13 +61,8 @@ _OBJ_FIELDS = (
     ("object_angular_velocity", 3),
     ("object_angular_acceleration", 3),
 )
-_ARM_FIELDS = (
-    ("arm_position", 3),
-    ("_chart_slot", 3),
-    ("arm_velocity", 3),
-    ("arm_angular_velocity", 3),
-    ("arm_orientation", 4),
-)
+# The arm fields follow the virtual object's row layout (the chart slot is internal).
+_ARM_FIELDS = tuple(("_chart_slot" if name == "chart" else f"arm_{name}", size) for name, size in ARM_LAYOUT)
 _OBJ_SIZE = sum(n for _, n in _OBJ_FIELDS)
 #: Largest accepted input magnitude (m, m/s, m/s^2, rad/s): larger values are corrupt data.
 _MAX_INPUT = 1e6
@@ -166,6 +161,11 @@ class PlannerConfig:
     def n_arms(self) -> int:
         """Number of arms (= reaching points) K_R."""
         return int(self.p_reach_in_object.shape[0])
+
+
+def _require_state(object_state: object) -> None:
+    if not isinstance(object_state, ObjectState):
+        raise InvalidInputError("object_state", object_state, "an ObjectState")
 
 
 def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
@@ -394,6 +394,9 @@ class Planner:
         self.output.vo_velocity = self._vo.x[6:9]
         self.output.vo_angular_velocity = self._vo.x[9:12]
         self._limited = config.max_linear_speed is not None or config.max_angular_speed is not None
+        # Where each arm's quaternion sits in the flattened input (read once per tick).
+        q_col = sum(size for _, size in _ARM_FIELDS[: [f for f, _ in _ARM_FIELDS].index("arm_orientation")])
+        self._q_offsets = [_OBJ_SIZE + _ARM_SIZE * j + q_col for j in range(n)]
         self._time = 0.0
         self._ready = False
 
@@ -425,8 +428,7 @@ class Planner:
             intercept_orientation: Object orientation at the intercept; default: current.
         """
         n = self.n_arms
-        if not isinstance(object_state, ObjectState):
-            raise InvalidInputError("object_state", object_state, "an ObjectState")
+        _require_state(object_state)
         p_arm = as_array("arm_position", arm_position, (n, 3))
         q_arm = as_quaternion("arm_orientation", arm_orientation, batch=True)
         if q_arm.shape[0] != n:
@@ -483,11 +485,6 @@ class Planner:
         return self._vo.x[0:3].copy()
 
     @property
-    def target_velocity(self) -> Array:
-        """Velocity of the VO attractor ``gamma xi_O_dot + gamma_dot xi_O`` (+ frame) [m/s]."""
-        return np.array(self._target[6:9])
-
-    @property
     def vo_orientation(self) -> Array:
         """VO orientation in the world."""
         return np.array(self._vo.q)
@@ -505,8 +502,7 @@ class Planner:
         """Convenience form of :meth:`update` taking plain arrays (validated, a little slower)."""
         n = self.n_arms
         inp = self._input
-        if not isinstance(object_state, ObjectState):
-            raise InvalidInputError("object_state", object_state, "an ObjectState")
+        _require_state(object_state)
         inp.set_object(object_state)
         inp.arm_position[:] = as_array("arm_position", arm_position, (n, 3), finite=False)
         inp.arm_orientation[:] = as_array("arm_orientation", arm_orientation, (n, 4), finite=False)
@@ -604,7 +600,8 @@ class Planner:
         ]
 
         out = self.output
-        d = self._vo.step(dt, target, q_target, arms, arms[:, 12:16].tolist(), out._qq_flat)
+        q_arms = [values[k : k + 4] for k in self._q_offsets]
+        d = self._vo.step(dt, target, q_target, arms, q_arms, out._qq_flat)
         coord.advance(dist, dt)
         self._time += dt
 

@@ -64,20 +64,18 @@ from numpy.typing import NDArray
 from coreach.ds.lpv import LPVSystem
 from coreach.exceptions import InvalidInputError
 
-__all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT", "ARM_ROW"]
+__all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT"]
 
 Array = NDArray[np.float64]
 
-#: Columns of one arm row in the measured-state buffer: the 12-state ``[p, (chart slot), v, w]``
-#: followed by the orientation ``q`` (16 values).
-ARM_LAYOUT = {"p": slice(0, 3), "v": slice(6, 9), "w": slice(9, 12), "q": slice(12, 16)}
-ARM_ROW = 16
+#: One arm row of the measured-state buffer, in order: the 12-state ``[p, (chart slot), v, w]``
+#: then the orientation ``q``. The planner's input buffer is built from this table.
+ARM_LAYOUT = (("position", 3), ("chart", 3), ("velocity", 3), ("angular_velocity", 3), ("orientation", 4))
 
 # Index and sign tables: left_matrix(a) @ b == a * b and right_matrix(b) @ a == a * b.
 _L_IDX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
 _L_SGN = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=float)
 _R_SGN = np.array([[1, -1, -1, -1], [1, 1, 1, -1], [1, -1, 1, 1], [1, 1, -1, 1]], dtype=float)
-_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 _TRANS = np.array([0, 1, 2, 6, 7, 8])
 _ROT = np.array([3, 4, 5, 9, 10, 11])
 
@@ -111,14 +109,6 @@ def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, flo
     )
 
 
-def _qexp(x: float, y: float, z: float) -> tuple[float, float, float, float]:
-    angle = math.sqrt(x * x + y * y + z * z)
-    if angle < 1e-9:
-        return (1.0, 0.5 * x, 0.5 * y, 0.5 * z)
-    s = math.sin(0.5 * angle) / angle
-    return (math.cos(0.5 * angle), s * x, s * y, s * z)
-
-
 def _half_angle(angle2: float) -> tuple[float, float]:
     """``cos(a / 2)`` and ``sin(a / 2) / a`` from ``a^2``, for ``exp`` of a rotation vector.
 
@@ -150,18 +140,6 @@ def _frame_values(q: tuple[float, ...], w: tuple[float, ...]) -> list[float]:
         wz * r00 - wx * r20, wz * r01 - wx * r21, wz * r02 - wx * r22,
         wx * r10 - wy * r00, wx * r11 - wy * r01, wx * r12 - wy * r02,
     ]
-
-
-def _left_list(q: tuple[float, ...]) -> list[float]:
-    """Row-major ``L(q)`` as 16 floats."""
-    w, x, y, z = q
-    return [w, -x, -y, -z, x, w, -z, y, y, z, w, -x, z, -y, x, w]
-
-
-def _right_list(q: tuple[float, ...]) -> list[float]:
-    """Row-major ``R(q)`` as 16 floats."""
-    w, x, y, z = q
-    return [w, -x, -y, -z, x, w, z, -y, y, -z, w, x, z, y, -x, w]
 
 
 def _offset_matrix(r: Array) -> Array:
@@ -315,10 +293,8 @@ class VirtualObject:
 
     def virtual_points(self) -> tuple[Array, Array]:
         """World positions (n, 3) and orientations (n, 4) of the virtual reaching points."""
-        xl = self.x.tolist()
-        bx = np.array(_frame_values(self.q, (xl[9], xl[10], xl[11])) + xl)
-        xv = (self._K @ bx).reshape(self.n_arms, 12)
-        return xv[:, 0:3].copy(), (self._right_q_stack @ np.array(self.q)).reshape(self.n_arms, 4)
+        # Both are kept current by reset() and step(); nothing to recompute.
+        return self._xv[:, 0:3].copy(), np.array(self._qv_list)
 
     def step(
         self,
@@ -350,7 +326,6 @@ class VirtualObject:
         """
         if dt != self._cache_dt:
             self._refresh(dt)
-        n = self.n_arms
         qv = self.q
         z = self._z
         e = self._e
@@ -424,7 +399,6 @@ class VirtualObject:
         # The same product writes next tick's w.
         self._bx[:] = _frame_values(qn, (xl[9], xl[10], xl[11])) + xl
         np.dot(self._KG, self._ebx, out=self._xv_cmd)
-        out = self.commands
         # Orientation command: the arm turns at its commanded angular velocity over the tick,
         # q_cmd = exp(w_cmd dt) q_R (inlined).
         # The virtual orientations q_V * q_j are formed in the same loop.
