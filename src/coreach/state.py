@@ -54,6 +54,33 @@ class ObjectState:
         object.__setattr__(self, "orientation", q)
         object.__setattr__(self, "time", check_finite_scalar("time", self.time))
 
+    @classmethod
+    def from_trusted(
+        cls,
+        position: Array,
+        orientation: Array,
+        velocity: Array,
+        acceleration: Array,
+        angular_velocity: Array,
+        angular_acceleration: Array,
+        time: float,
+    ) -> ObjectState:
+        """Wrap arrays a caller has already checked, skipping validation (estimator hot paths).
+
+        The caller guarantees float64 arrays of shape (3,) (and (4,) for a unit quaternion), all
+        finite; they are taken over (made read-only), not copied.
+        """
+        obj = object.__new__(cls)
+        for name, value in (
+            ("position", position), ("orientation", orientation), ("velocity", velocity),
+            ("acceleration", acceleration), ("angular_velocity", angular_velocity),
+            ("angular_acceleration", angular_acceleration),
+        ):
+            value.setflags(write=False)
+            object.__setattr__(obj, name, value)
+        object.__setattr__(obj, "time", float(time))
+        return obj
+
 
 @dataclass(frozen=True)
 class PredictedPath:
@@ -89,6 +116,23 @@ class PredictedPath:
             raise ShapeError("orientations", self.orientations, f"shape ({m}, 4)")
         object.__setattr__(self, "velocities", as_array("velocities", self.velocities, (m, 3)))
         object.__setattr__(self, "position_std", as_array("position_std", self.position_std, (m, 3)))
+
+    @classmethod
+    def from_trusted(
+        cls, times: Array, positions: Array, orientations: Array, velocities: Array, position_std: Array
+    ) -> PredictedPath:
+        """Wrap arrays a caller has already checked, skipping validation (estimator hot paths).
+
+        The caller guarantees float64 arrays of consistent shapes, strictly increasing finite
+        times, finite values and unit quaternions.
+        """
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "times", times)
+        object.__setattr__(obj, "positions", positions)
+        object.__setattr__(obj, "orientations", orientations)
+        object.__setattr__(obj, "velocities", velocities)
+        object.__setattr__(obj, "position_std", position_std)
+        return obj
 
     def __len__(self) -> int:
         return int(self.times.shape[0])

@@ -37,8 +37,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
+from coreach.predict.moments import window_line_fit
 
-__all__ = ["DRAG_MODES", "BallisticConfig", "BallisticFit", "fit_ballistic", "propagate_flight"]
+__all__ = [
+    "DRAG_MODES", "BallisticConfig", "BallisticFit", "fit_ballistic", "fit_ballistic_from_sums", "propagate_flight",
+    "uses_closed_form",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -260,9 +264,10 @@ class BallisticFit:
         cov = self.covariance
         if not self.has_drag and cov.shape[0] == 6:
             # Linear in (p, v): J = [I, tau I].
-            var = np.empty((t.shape[0], 3))
-            for a in range(3):
-                var[:, a] = cov[a, a] + 2.0 * taus * cov[a, 3 + a] + taus**2 * cov[3 + a, 3 + a]
+            d = np.diagonal(cov)
+            c_pv = np.diagonal(cov, offset=3)
+            tc = taus[:, None]
+            var = d[:3] + tc * (2.0 * c_pv + tc * d[3:])
             return np.sqrt(np.maximum(var, 0.0))
         jac = self._jacobian(t, cov.shape[0])
         var = np.einsum("mai,ij,maj->ma", jac, cov, jac)
@@ -352,6 +357,50 @@ def fit_ballistic(
             math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), n, cfg.max_step_s,
         )
     return _fit_with_drag(t, y, w, tau, p, v, cfg, initial)
+
+
+def uses_closed_form(config: BallisticConfig) -> bool:
+    """True if ``config`` fits by (B2): no drag and uniform weights (no forgetting)."""
+    no_drag = config.drag == "none" or (config.drag == "known" and config.drag_coefficient == 0.0)
+    return no_drag and config.half_life_s is None
+
+
+def fit_ballistic_from_sums(t_ref: float, s_ref: float, sums: list[float], config: BallisticConfig) -> BallisticFit:
+    """The (B2) fit of a window from its running sums (:mod:`coreach.predict.moments`).
+
+    Equal to :func:`fit_ballistic` on the window's samples, up to round-off, when
+    :func:`uses_closed_form` holds, at a cost independent of the window's length.
+
+    Args:
+        t_ref: Time of the newest sample of the window [s].
+        s_ref: The same time relative to the sums' origin [s].
+        sums: Window sums of :func:`coreach.predict.moments.features`.
+        config: Fit settings (``min_samples``, noise prior, gravity).
+
+    Raises:
+        InvalidInputError: Fewer than ``config.min_samples`` samples.
+        numpy.linalg.LinAlgError: The window spans no time.
+    """
+    n = int(round(sums[0]))
+    if n < config.min_samples:
+        raise InvalidInputError("times", n, f"at least {config.min_samples} samples")
+    line = window_line_fit(sums, 3, s_ref)
+    if line is None:
+        raise np.linalg.LinAlgError("ballistic window spans no time")
+    s0, s1, s2, z_ref, slope, ssr = line
+    det = s0 * s2 - s1 * s1
+    g = config.gravity_vector
+    h = 0.5 * s_ref * s_ref
+    # z = p - g s^2 / 2 is a line in s: back to the position and velocity at t_ref.
+    p = np.array([z_ref[0] + g[0] * h, z_ref[1] + g[1] * h, z_ref[2] + g[2] * h])
+    v = np.array([slope[0] + g[0] * s_ref, slope[1] + g[1] * s_ref, slope[2] + g[2] * s_ref])
+    sigma2 = _pooled_sigma2(ssr, 3 * n - 6, config)
+    cov = np.zeros((6, 6))
+    i = np.arange(3)
+    cov[i, i] = sigma2 * s2 / det
+    cov[i, i + 3] = cov[i + 3, i] = -sigma2 * s1 / det
+    cov[i + 3, i + 3] = sigma2 * s0 / det
+    return BallisticFit(t_ref, p, v, 0.0, g, cov, math.sqrt(sigma2), math.sqrt(ssr / n), n, config.max_step_s)
 
 
 def _fit_with_drag(

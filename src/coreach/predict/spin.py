@@ -23,9 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array
 from coreach.exceptions import InvalidInputError
+from coreach.predict.moments import window_line_fit
 from coreach.so3 import quat_conjugate, quat_exp, quat_log, quat_multiply, quat_normalize
 
-__all__ = ["SpinFit", "fit_spin"]
+__all__ = ["SpinFit", "fit_spin", "fit_spin_from_sums"]
 
 Array = NDArray[np.float64]
 
@@ -56,6 +57,11 @@ class SpinFit:
         q = quat_normalize(q)
         # exp() of a growing rotation vector is continuous in (w, x, y, z): no sign jumps.
         return q
+
+
+    def orientation_at(self, t: float) -> Array:
+        """Predicted orientation at one absolute time ``t`` [s], (4,) (scalar arithmetic)."""
+        return _exp_times((t - self.t_ref) * self.angular_velocity, self.orientation)
 
 
 def _exp_times(rotvec: Array, q: Array) -> Array:
@@ -126,3 +132,33 @@ def fit_spin(
     omega_std = np.full(3, np.sqrt(sigma2 * s0 / det))
     q_ref = _exp_times(r_ref, q[0])
     return SpinFit(ref, q_ref, omega, omega_std, float(np.sqrt(np.mean(np.sum(resid**2, axis=1)))))
+
+
+def fit_spin_from_sums(
+    t_ref: float, s_ref: float, sums: list[float], q_first: Array, r_first: Array
+) -> SpinFit:
+    """The (S1) fit of a window from its running sums (:mod:`coreach.predict.moments`).
+
+    Equal to :func:`fit_spin` (unit weights, reference at the newest sample) on the window's
+    samples, up to round-off, at a cost independent of the window's length.
+
+    Args:
+        t_ref: Time of the newest sample of the window [s].
+        s_ref: The same time relative to the sums' origin [s].
+        sums: Window sums of :func:`coreach.predict.moments.features`.
+        q_first: Orientation of the window's first sample (w, x, y, z).
+        r_first: The rotation track at the window's first sample [rad], (3,).
+    """
+    n = int(round(sums[0]))
+    line = window_line_fit(sums, 10, s_ref) if n > 1 else None
+    if line is None:
+        # One sample, or no time spanned: the batch fit's answer for those windows.
+        q = np.asarray(q_first, dtype=np.float64)
+        return SpinFit(t_ref, q / np.linalg.norm(q), np.zeros(3), np.full(3, np.inf), 0.0)
+    s0, s1, s2, r_ref, omega, ssr = line
+    det = s0 * s2 - s1 * s1
+    sigma2 = ssr / max(3 * n - 6, 1)
+    # The track is relative to the first sample of the track, the batch fit's to the window's.
+    rel = np.array(r_ref) - r_first
+    q_ref = _exp_times(rel, q_first / np.linalg.norm(q_first))
+    return SpinFit(t_ref, q_ref, np.array(omega), np.full(3, math.sqrt(sigma2 * s0 / det)), math.sqrt(ssr / n))

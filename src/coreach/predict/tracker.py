@@ -35,11 +35,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
-from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic
+from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, fit_ballistic_from_sums, uses_closed_form
 from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
 from coreach.predict.hygiene import MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
 from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig
-from coreach.predict.spin import SpinFit, fit_spin
+from coreach.predict.moments import WindowMoments, features
+from coreach.predict.spin import SpinFit, fit_spin_from_sums
 from coreach.so3 import quat_rotate
 from coreach.state import ObjectState, PredictedPath
 
@@ -100,16 +101,42 @@ class TrackerConfig:
             raise ConfigurationError("tracker.gate_refit_samples", self.gate_refit_samples, "an integer >= 1")
 
 
-class _PoseBuffer:
-    """Append-only window of accepted samples; old samples fall off the front."""
+def _relative_rotvec(q: tuple[float, ...], q_prev: tuple[float, ...]) -> tuple[float, float, float]:
+    """``log(q q_prev^-1)`` on the short way round, in scalar arithmetic (once per sample)."""
+    aw, ax, ay, az = q
+    bw, bx, by, bz = q_prev[0], -q_prev[1], -q_prev[2], -q_prev[3]
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    scale = 2.0 / max(w, 1e-12) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
+    return x * scale, y * scale, z * scale
 
-    def __init__(self, capacity: int) -> None:
+
+class _PoseBuffer:
+    """Append-only window of accepted samples; old samples fall off the front.
+
+    Next to the samples it keeps the unwrapped rotation-vector track (S1) and the prefix sums of
+    :mod:`coreach.predict.moments`, so that the drag-free ballistic fit and the spin fit of any
+    window cost the same few microseconds whatever its length.
+    """
+
+    def __init__(self, capacity: int, gravity: Array) -> None:
         self._cap = capacity
         self._t = np.empty(2 * capacity)
         self._p = np.empty((2 * capacity, 3))
         self._q = np.empty((2 * capacity, 4))
+        self._r = np.empty((2 * capacity, 3))
+        self._moments = WindowMoments(2 * capacity)
+        self._g = tuple(float(x) for x in gravity)
+        self._origin = 0.0
         self._start = 0
         self._end = 0
+        self._last_q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+        self._last_r: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def clear(self) -> None:
         self._start = self._end = 0
@@ -117,26 +144,81 @@ class _PoseBuffer:
     def __len__(self) -> int:
         return self._end - self._start
 
+    def _features(self, t: float, p: tuple[float, ...], r: tuple[float, float, float]) -> list[float]:
+        s = t - self._origin
+        h = 0.5 * s * s
+        gx, gy, gz = self._g
+        return features(s, (p[0] - gx * h, p[1] - gy * h, p[2] - gz * h), r)
+
+    def _compact(self) -> None:
+        keep = min(len(self), self._cap - 1)
+        src = slice(self._end - keep, self._end)
+        self._t[:keep] = self._t[src]
+        self._p[:keep] = self._p[src]
+        self._q[:keep] = self._q[src]
+        self._r[:keep] = self._r[src]
+        self._start, self._end = 0, keep
+        # New origin at the oldest kept sample: the sums stay small (see moments).
+        self._origin = float(self._t[0]) if keep else 0.0
+        if keep:
+            s = self._t[:keep] - self._origin
+            z = self._p[:keep] - np.outer(0.5 * s * s, self._g)
+            r = self._r[:keep]
+            rows = np.column_stack(
+                (np.ones(keep), s, s * s, z, s[:, None] * z, (z * z).sum(axis=1),
+                 r, s[:, None] * r, (r * r).sum(axis=1))
+            )
+            self._moments.rebuild(rows)
+
     def append(self, t: float, p: Array, q: Array) -> None:
         if self._end == self._t.shape[0]:
-            keep = min(len(self), self._cap - 1)
-            src = slice(self._end - keep, self._end)
-            self._t[:keep] = self._t[src]
-            self._p[:keep] = self._p[src]
-            self._q[:keep] = self._q[src]
-            self._start, self._end = 0, keep
+            self._compact()
         elif len(self) >= self._cap:
             self._start += 1
-        self._t[self._end] = t
-        self._p[self._end] = p
-        self._q[self._end] = q
-        self._end += 1
+        qw, qx, qy, qz = (float(x) for x in q)
+        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qn = (qw / norm, qx / norm, qy / norm, qz / norm)
+        if self._end == self._start:
+            # A new track: its origin and its rotation track start here.
+            r: tuple[float, float, float] = (0.0, 0.0, 0.0)
+            if self._end == 0:
+                self._origin = float(t)
+        else:
+            dx, dy, dz = _relative_rotvec(qn, self._last_q)
+            lx, ly, lz = self._last_r
+            r = (lx + dx, ly + dy, lz + dz)
+        e = self._end
+        self._t[e] = t
+        self._p[e] = p
+        self._q[e] = q
+        self._r[e] = r
+        self._moments.set_row(e, self._features(float(t), (float(p[0]), float(p[1]), float(p[2])), r))
+        self._last_q, self._last_r = qn, r
+        self._end = e + 1
+
+    def index_since(self, t_start: float) -> int:
+        """Storage index of the first sample with time >= ``t_start``."""
+        times = self._t[self._start : self._end]
+        return self._start + int(np.searchsorted(times, t_start, side="left"))
+
+    def count_since(self, t_start: float) -> int:
+        """Number of samples with time >= ``t_start``."""
+        return self._end - self.index_since(t_start)
 
     def since(self, t_start: float) -> tuple[Array, Array, Array]:
         """Views of the samples with time >= ``t_start``."""
-        times = self._t[self._start : self._end]
-        i = self._start + int(np.searchsorted(times, t_start, side="left"))
+        i = self.index_since(t_start)
         return self._t[i : self._end], self._p[i : self._end], self._q[i : self._end]
+
+    def window(self, t_start: float) -> tuple[int, float, list[float]]:
+        """Samples since ``t_start``: their count, the newest one's ``s`` and the window sums."""
+        i = self.index_since(t_start)
+        return self._end - i, float(self._t[self._end - 1]) - self._origin, self._moments.sums(i, self._end)
+
+    def first_since(self, t_start: float) -> tuple[Array, Array]:
+        """Orientation and rotation-track value of the first sample since ``t_start``."""
+        i = self.index_since(t_start)
+        return self._q[i], self._r[i]
 
     def last(self) -> tuple[float, Array, Array]:
         i = self._end - 1
@@ -157,12 +239,13 @@ class ObjectTracker:
         if cfg.model == "ballistic":
             self._detector.reset("ballistic")
         window = max(cfg.ballistic.window_s, cfg.choice.window_s, cfg.spin_window_s)
-        self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 2.0)) + 8)
+        self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 2.0)) + 8, cfg.ballistic.gravity_vector)
         self._n_accepted = 0
         self._fit: BallisticFit | None = None
         self._fit_at = -1
         self._spin: SpinFit | None = None
         self._spin_at = -1
+        self._closed_form = uses_closed_form(cfg.ballistic)
 
     # ----------------------------------------------------------------------------- inputs
     def update(self, t: Any, p_in_world: Any, q_in_world: Any) -> bool:
@@ -223,7 +306,7 @@ class ObjectTracker:
         if self.config.model == "carried":
             return "carried"
         if self._detector.model == "ballistic":
-            return "ballistic" if self._ballistic_samples()[0].shape[0] >= self.config.ballistic.min_samples else "carried"
+            return "ballistic" if self._buffer.count_since(self._ballistic_start()) >= self.config.ballistic.min_samples else "carried"
         return "carried"
 
     @property
@@ -236,23 +319,36 @@ class ObjectTracker:
         """Tallies of accepted, repaired and rejected samples."""
         return self._filter.counters
 
-    def _ballistic_samples(self) -> tuple[Array, Array, Array]:
-        t_last = self._buffer.last()[0]
-        start = t_last - self.config.ballistic.window_s
+    def _ballistic_start(self) -> float:
+        start = self._buffer.last()[0] - self.config.ballistic.window_s
         if self._detector.flight_start is not None:
             start = max(start, self._detector.flight_start)
-        return self._buffer.since(start)
+        return start
+
+    def _ballistic_samples(self) -> tuple[Array, Array, Array]:
+        return self._buffer.since(self._ballistic_start())
 
     def ballistic_fit(self) -> BallisticFit | None:
         """The current ballistic fit (refitted if new samples arrived), None if not in flight."""
-        if not self.ready or self.model != "ballistic":
+        if not self.ready:
+            return None
+        return self._fit_for(self.model)
+
+    def _fit_for(self, model: str) -> BallisticFit | None:
+        if model != "ballistic":
             return None
         if self._fit is None or self._fit_at != self._n_accepted:
-            times, positions, _ = self._ballistic_samples()
+            cfg = self.config.ballistic
+            t_last = self._buffer.last()[0]
             try:
-                self._fit = fit_ballistic(times, positions, self.config.ballistic, initial=self._fit)
+                if self._closed_form:
+                    _, s_ref, sums = self._buffer.window(self._ballistic_start())
+                    self._fit = fit_ballistic_from_sums(t_last, s_ref, sums, cfg)
+                else:
+                    times, positions, _ = self._ballistic_samples()
+                    self._fit = fit_ballistic(times, positions, cfg, initial=self._fit)
             except np.linalg.LinAlgError:
-                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", times[-1])
+                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
             self._fit_at = self._n_accepted
         return self._fit
 
@@ -260,13 +356,17 @@ class ObjectTracker:
         """The current angular-velocity fit, None before the first sample."""
         if not self.ready:
             return None
+        return self._spin_for(self.model)
+
+    def _spin_for(self, model: str) -> SpinFit:
         if self._spin is None or self._spin_at != self._n_accepted:
             t_last = self._buffer.last()[0]
             start = t_last - self.config.spin_window_s
-            if self.model == "ballistic" and self.flight_start is not None:
+            if model == "ballistic" and self.flight_start is not None:
                 start = max(start, self.flight_start)
-            times, _, quats = self._buffer.since(start)
-            self._spin = fit_spin(times, quats)
+            _, s_ref, sums = self._buffer.window(start)
+            q_first, r_first = self._buffer.first_since(start)
+            self._spin = fit_spin_from_sums(t_last, s_ref, sums, q_first, r_first)
             self._spin_at = self._n_accepted
         return self._spin
 
@@ -285,20 +385,25 @@ class ObjectTracker:
         if not self.ready:
             raise InvalidInputError("tracker", "no accepted sample", "at least one accepted measurement first")
 
-    def _orientations(self, times: Array) -> Array:
-        spin = self.spin_fit()
-        assert spin is not None
-        if self.model == "ballistic" or self.config.carried_spin:
-            return spin.orientations(times)
-        return np.tile(self._buffer.last()[2], (times.shape[0], 1))
+    def _orientations(self, times: Array, model: str) -> Array:
+        if model == "ballistic" or self.config.carried_spin:
+            return self._spin_for(model).orientations(times)
+        return np.tile(self._held_orientation(), (times.shape[0], 1))
 
-    def _motion(self, times: Array) -> tuple[Array, Array, Array, Array]:
+    def _held_orientation(self) -> Array:
+        q = self._buffer.last()[2]
+        return q / math.sqrt(float(q @ q))
+
+    def _motion(self, times: Array, fit: BallisticFit | None) -> tuple[Array, Array, Array, Array]:
         """Positions, velocities, accelerations and position std at ``times``."""
-        fit = self.ballistic_fit()
         if fit is not None:
-            with np.errstate(all="ignore"):
+            if fit.has_drag:
+                with np.errstate(all="ignore"):
+                    pos, vel = fit.positions_velocities(times)
+                    acc, std = fit.acceleration(vel), fit.position_std(times)
+            else:
                 pos, vel = fit.positions_velocities(times)
-                acc, std = fit.acceleration(vel), fit.position_std(times)
+                acc, std = np.broadcast_to(fit.gravity, pos.shape).copy(), fit.position_std(times)
             # Backwards in time a drag roll-out blows up after 1 / (k |v|) s: a query that far
             # in the past gets the carried model's answer rather than NaN.
             if np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(std).all():
@@ -320,19 +425,27 @@ class ObjectTracker:
         t_eval = self._buffer.last()[0] if t is None else float(t)
         if not math.isfinite(t_eval):
             raise InvalidInputError("t", t, "a finite time [s]")
-        times = np.array([t_eval])
-        pos, vel, acc, _ = self._motion(times)
-        spin = self.spin_fit()
-        assert spin is not None
-        omega = spin.angular_velocity if (self.model == "ballistic" or self.config.carried_spin) else np.zeros(3)
-        return ObjectState(
-            position=pos[0],
-            orientation=self._orientations(times)[0],
-            velocity=vel[0],
-            acceleration=acc[0],
-            angular_velocity=omega,
-            time=t_eval,
-        )
+        model = self.model
+        fit = self._fit_for(model)
+        spin = self._spin_for(model)
+        if fit is not None and not fit.has_drag:
+            # Closed form of (B1) without drag: a few array operations, no roll-out.
+            tau = t_eval - fit.t_ref
+            pos = fit.position + tau * fit.velocity + (0.5 * tau * tau) * fit.gravity
+            vel = fit.velocity + tau * fit.gravity
+            acc = fit.gravity.copy()
+        else:
+            p, v, a, _ = self._motion(np.array([t_eval]), fit)
+            pos, vel, acc = p[0], v[0], a[0]
+        if model == "ballistic" or self.config.carried_spin:
+            q, omega = spin.orientation_at(t_eval), spin.angular_velocity.copy()
+        else:
+            q, omega = self._held_orientation(), np.zeros(3)
+        total = float(pos.sum() + vel.sum() + acc.sum() + q.sum() + omega.sum())
+        if math.isfinite(total):
+            # Every field is computed here from validated samples: no second validation.
+            return ObjectState.from_trusted(pos, q, vel, acc, omega, np.zeros(3), t_eval)
+        return ObjectState(position=pos, orientation=q, velocity=vel, acceleration=acc, angular_velocity=omega, time=t_eval)
 
     def predict(self, times: ArrayLike) -> PredictedPath:
         """Predicted poses at increasing absolute ``times`` [s] (any, including past ones).
@@ -342,8 +455,12 @@ class ObjectTracker:
         """
         self._require_ready()
         t = as_array("times", times, (None,))
-        pos, vel, _, std = self._motion(t)
-        return PredictedPath(t, pos, self._orientations(t), vel, std)
+        model = self.model
+        pos, vel, _, std = self._motion(t, self._fit_for(model))
+        ori = self._orientations(t, model)
+        if t.shape[0] > 0 and (t.shape[0] == 1 or bool((t[1:] > t[:-1]).all())) and np.isfinite(ori).all():
+            return PredictedPath.from_trusted(t, pos, ori, vel, std)
+        return PredictedPath(t, pos, ori, vel, std)
 
     def predict_points(self, times: ArrayLike, p_points_in_object: ArrayLike) -> Array:
         """World positions of object-fixed points at ``times``: (len(times), n, 3) [m].
