@@ -446,3 +446,36 @@ def test_bad_planner_arguments_raise(workspaces: Models) -> None:
             [workspaces[0]] * 4, many, np.tile([1.0, 0, 0, 0], (9, 1)), np.ones(4),
             InterceptConfig(permute_assignments=True),
         )
+
+
+def test_without_best_effort_an_infeasible_search_reports_the_sample_nearest_now(
+    workspaces: Models,
+) -> None:
+    far = ballistic_path(0.0, P0 + [0.0, 4.0, 0.0], V0)
+    full = planner(workspaces).replan(far, 0.0, P_EE)
+    quick = planner(workspaces).replan(far, 0.0, P_EE, best_effort=False)
+    assert not full.feasible and not quick.feasible
+    assert full.rule == quick.rule == "best_score"
+    # The full pass looks for the deepest frame; the quick one reports the first sample.
+    assert quick.t_intercept == pytest.approx(far.times[0])
+    assert full.score >= quick.score
+    for arr in (quick.p_object_in_world, quick.q_object_in_world, quick.p_targets_in_world):
+        assert np.isfinite(arr).all()
+
+
+def test_following_the_previous_intercept_picks_the_nearest_feasible_frame(workspaces: Models) -> None:
+    """Rule 2 scores only the frames near the previous intercept: its pick must be the one a
+    brute-force search over every feasible frame makes."""
+    pl = planner(workspaces, refine=False)
+    rng = np.random.default_rng(4)
+    previous = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
+    for i in range(1, 25):
+        now = i / 240.0
+        p, v = true_state(now)
+        path = ballistic_path(now, p + rng.normal(0.0, 0.003, 3), v + rng.normal(0.0, 0.01, 3))
+        result = pl.replan(path, now, P_EE)
+        ok = _feasible_frames(workspaces, path, now, P_EE, pl.config)
+        d = np.where(ok, np.linalg.norm(path.positions - previous.p_object_in_world, axis=1), np.inf)
+        assert result.feasible and result.rule == "nearest_previous"
+        assert result.t_intercept == pytest.approx(path.times[int(np.argmin(d))])
+        previous = result

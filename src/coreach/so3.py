@@ -3,15 +3,19 @@
 All functions accept arrays shaped (..., 4) for quaternions and (..., 3) for rotation vectors
 [rad] and angular velocities [rad/s]. Rotation vectors are expressed in the world frame unless a
 name says otherwise. No validation happens here: this module sits on the control path; validate
-at the boundary with :func:`coreach._validate.as_quaternion`.
+at the boundary with :func:`coreach._validate.as_quaternion`. One exception:
+:func:`quat_exp_times` takes a single quaternion, in scalar arithmetic, for per-sample hot paths.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "quat_exp_times",
     "quat_identity",
     "quat_normalize",
     "quat_conjugate",
@@ -192,3 +196,23 @@ def quat_integrate(q: Array, omega_in_world: Array, dt: float) -> Array:
     accumulates into a non-unit quaternion.
     """
     return quat_normalize(quat_multiply(quat_exp(np.asarray(omega_in_world) * dt), q))
+
+
+def quat_exp_times(rotvec: Array | tuple[float, float, float], q: Array | tuple[float, ...]) -> Array:
+    """``normalize(exp(rotvec) * q)`` for ONE rotation vector [rad] and ONE quaternion, (4,).
+
+    Scalar arithmetic: on a single quaternion the vectorised helpers spend ten times as long on
+    array overhead, and estimators and control loops call this at every sample or tick.
+    ``quat_integrate(q, omega, dt) == quat_exp_times(omega * dt, q)``.
+    """
+    rx, ry, rz = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+    scale = 0.5 - angle * angle / 48.0 if angle < 1e-8 else math.sin(0.5 * angle) / angle
+    aw, ax, ay, az = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
+    bw, bx, by, bz = float(q[0]), float(q[1]), float(q[2]), float(q[3])
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return np.array([w * inv, x * inv, y * inv, z * inv])

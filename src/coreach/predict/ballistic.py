@@ -252,6 +252,18 @@ class BallisticFit:
         assert v is not None
         return self.position + d[0], v[0]
 
+    def position_and_std_at(self, t: float) -> tuple[Array, Array]:
+        """Predicted position (3,) [m] and its one-sigma per axis (3,) [m] at one time ``t`` [s]."""
+        if self.has_drag or self.covariance.shape[0] != 6:
+            p, _ = self.positions_velocities([t])
+            return p[0], self.position_std([t])[0]
+        tau = t - self.t_ref
+        cov = self.covariance
+        d = np.diagonal(cov)
+        var = d[:3] + tau * (2.0 * np.diagonal(cov, offset=3) + tau * d[3:])
+        p = self.position + tau * self.velocity + (0.5 * tau * tau) * self.gravity
+        return p, np.sqrt(np.maximum(var, 0.0))
+
     def acceleration(self, velocity: ArrayLike) -> Array:
         """Acceleration (B1) at the given velocity/velocities [m/s^2]."""
         v = np.asarray(velocity, dtype=np.float64)

@@ -123,7 +123,10 @@ class ConstantVelocityFilter:
         x = self._x
         p_pred = x[0] + dt * x[1]
         innovation = np.asarray(p_in_world, dtype=np.float64) - p_pred
-        self._x = np.stack((p_pred + k0 * innovation, x[1] + k1 * innovation))
+        x_new = np.empty((2, 3))
+        np.add(p_pred, k0 * innovation, out=x_new[0])
+        np.add(x[1], k1 * innovation, out=x_new[1])
+        self._x = x_new
         self._P = np.array(
             [
                 [P[0, 0] - k0 * P[0, 0], P[0, 1] - k0 * P[0, 1]],

@@ -235,10 +235,11 @@ class MeasurementFilter:
         if p is None or q is None:
             self._reject("malformed", f"t={t!r}: expected p shape (3,) and q shape (4,)")
             return None
-        if not (math.isfinite(tf) and np.isfinite(p).all() and np.isfinite(q).all()):
+        # A sum is finite only if every term is (inf - inf is NaN): one check for seven values.
+        if not (math.isfinite(tf) and math.isfinite(float(p.sum()) + float(q.sum()))):
             self._reject("non_finite", f"t={tf!r}: NaN or inf in the sample")
             return None
-        norm = float(np.linalg.norm(q))
+        norm = math.sqrt(float(q @ q))
         if not 0.5 <= norm <= 2.0:
             self._reject("malformed", f"t={tf:.6f}: quaternion norm {norm:.3g} is not near 1")
             return None
@@ -296,14 +297,17 @@ class MeasurementFilter:
     ) -> bool:
         cfg = self.config
         assert self._p_last is not None and self._q_last is not None
-        if p_expected is not None and np.isfinite(p_expected).all():
+        if p_expected is not None and math.isfinite(float(p_expected.sum())):
             tol = cfg.jump_tolerance_m + 0.5 * cfg.max_acceleration * dt * dt
-            if std_expected is not None and np.isfinite(std_expected).all():
-                tol += cfg.n_sigma * float(np.linalg.norm(std_expected))
-            if float(np.linalg.norm(p - p_expected)) > tol:
+            if std_expected is not None and math.isfinite(float(std_expected.sum())):
+                tol += cfg.n_sigma * math.sqrt(float(std_expected @ std_expected))
+            e = p - p_expected
+            if math.sqrt(float(e @ e)) > tol:
                 return False
-        elif float(np.linalg.norm(p - self._p_last)) > cfg.jump_tolerance_m + cfg.max_speed * dt:
-            return False
+        else:
+            e = p - self._p_last
+            if math.sqrt(float(e @ e)) > cfg.jump_tolerance_m + cfg.max_speed * dt:
+                return False
         q_ref = q_expected if q_expected is not None and np.isfinite(q_expected).all() else self._q_last
         angle_tol = min(cfg.angle_tolerance_rad + cfg.max_angular_speed * dt, math.pi)
         # Geodesic angle 2 acos|q . q_ref| <= tol, without the arccos.

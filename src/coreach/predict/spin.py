@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._validate import as_array
 from coreach.exceptions import InvalidInputError
 from coreach.predict.moments import window_line_fit
-from coreach.so3 import quat_conjugate, quat_exp, quat_log, quat_multiply, quat_normalize
+from coreach.so3 import quat_conjugate, quat_exp, quat_exp_times, quat_log, quat_multiply, quat_normalize
 
 __all__ = ["SpinFit", "fit_spin", "fit_spin_from_sums"]
 
@@ -52,38 +52,26 @@ class SpinFit:
     def orientations(self, times: ArrayLike) -> Array:
         """Predicted orientations at absolute ``times`` [s], (m, 4), sign-consistent."""
         t = np.atleast_1d(np.asarray(times, dtype=np.float64))
-        rotvec = np.outer(t - self.t_ref, self.angular_velocity)
+        w = self.angular_velocity
+        rate = math.sqrt(float(w @ w))
+        if rate > 1e-9:
+            # exp(tau omega) * q_ref = cos(rate tau / 2) q_ref + sin(rate tau / 2) (0, u) * q_ref
+            # with u = omega / rate: two outer products instead of an exp and a product per time.
+            half = (0.5 * rate) * (t - self.t_ref)
+            ux, uy, uz = (w / rate).tolist()
+            bw, bx, by, bz = self.orientation.tolist()
+            uq = np.array([-ux * bx - uy * by - uz * bz, ux * bw + uy * bz - uz * by,
+                           -ux * bz + uy * bw + uz * bx, ux * by - uy * bx + uz * bw])
+            return np.outer(np.cos(half), self.orientation) + np.outer(np.sin(half), uq)
+        rotvec = np.outer(t - self.t_ref, w)
         q = quat_multiply(quat_exp(rotvec), np.broadcast_to(self.orientation, (t.shape[0], 4)))
-        q = quat_normalize(q)
         # exp() of a growing rotation vector is continuous in (w, x, y, z): no sign jumps.
-        return q
+        return quat_normalize(q)
 
 
     def orientation_at(self, t: float) -> Array:
         """Predicted orientation at one absolute time ``t`` [s], (4,) (scalar arithmetic)."""
-        return _exp_times((t - self.t_ref) * self.angular_velocity, self.orientation)
-
-
-def _exp_times(rotvec: Array, q: Array) -> Array:
-    """``normalize(exp(rotvec) * q)`` for a single rotation, in scalar arithmetic.
-
-    Equivalent to ``quat_multiply(quat_exp(rotvec), q)``; the vectorised helpers spend tens of
-    microseconds on array overhead for one quaternion, and this runs at every frame.
-    """
-    rx, ry, rz = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    scale = 0.5 - angle * angle / 48.0 if angle < 1e-8 else math.sin(0.5 * angle) / angle
-    aw, ax, ay, az = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
-    bw, bx, by, bz = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    out = np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-    return out / np.linalg.norm(out)
+        return quat_exp_times((t - self.t_ref) * self.angular_velocity, self.orientation)
 
 
 def fit_spin(
@@ -130,7 +118,7 @@ def fit_spin(
     dof = max(3 * n - 6, 1)
     sigma2 = float(w @ np.sum(resid**2, axis=1)) / dof
     omega_std = np.full(3, np.sqrt(sigma2 * s0 / det))
-    q_ref = _exp_times(r_ref, q[0])
+    q_ref = quat_exp_times(r_ref, q[0])
     return SpinFit(ref, q_ref, omega, omega_std, float(np.sqrt(np.mean(np.sum(resid**2, axis=1)))))
 
 
@@ -160,5 +148,5 @@ def fit_spin_from_sums(
     sigma2 = ssr / max(3 * n - 6, 1)
     # The track is relative to the first sample of the track, the batch fit's to the window's.
     rel = np.array(r_ref) - r_first
-    q_ref = _exp_times(rel, q_first / np.linalg.norm(q_first))
+    q_ref = quat_exp_times(rel, q_first / np.linalg.norm(q_first))
     return SpinFit(t_ref, q_ref, np.array(omega), np.full(3, math.sqrt(sigma2 * s0 / det)), math.sqrt(ssr / n))

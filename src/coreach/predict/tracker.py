@@ -375,8 +375,7 @@ class ObjectTracker:
             stale = self._fit is None or self._n_accepted - self._fit_at >= self.config.gate_refit_samples
             fit = self.ballistic_fit() if stale else self._fit
             if fit is not None:
-                p, _ = fit.positions_velocities([t])
-                return p[0], fit.position_std([t])[0]
+                return fit.position_and_std_at(t)
         p, _, std = self._carried.predict([t])
         return p[0], std[0]
 

@@ -11,6 +11,7 @@ probability ``dropout_probability``; an occlusion lasts a duration drawn uniform
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -19,7 +20,7 @@ from numpy.typing import NDArray
 
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
-from coreach.so3 import quat_align_sign, quat_exp, quat_multiply, quat_normalize
+from coreach.so3 import quat_exp_times
 
 __all__ = ["MocapConfig", "MocapSample", "MotionCapture"]
 
@@ -87,18 +88,22 @@ class MotionCapture:
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x30CA]))
         self._period = 1.0 / self.config.rate_hz
         self._next_frame = 0
-        self._prev: tuple[float, Array, Array] | None = None
+        self._prev: tuple[float, tuple[float, ...], tuple[float, ...]] | None = None
         self._pending: deque[MocapSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
         self.frames_dropped = 0
 
     def observe(self, t: float, position: Array, orientation: Array) -> None:
-        """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t]."""
-        p = np.array(position, dtype=np.float64)
-        q = np.array(orientation, dtype=np.float64)
+        """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t].
+
+        Called at every physics step, mostly between frames: the pose is kept as plain floats
+        and the blending is scalar arithmetic (no small-array overhead).
+        """
+        p = (float(position[0]), float(position[1]), float(position[2]))
+        q = (float(orientation[0]), float(orientation[1]), float(orientation[2]), float(orientation[3]))
         if self._prev is None:
-            self._prev = (t, p.copy(), q.copy())
+            self._prev = (t, p, q)
             while self._next_frame * self._period < t - 1e-12:
                 self._next_frame += 1
             if abs(self._next_frame * self._period - t) <= 1e-12:
@@ -112,14 +117,19 @@ class MotionCapture:
                 break
             a = 0.0 if t <= t0 else (tf - t0) / (t - t0)
             # Between two physics steps (1 ms) a normalised linear blend equals slerp to 1e-6.
-            qa = q0 + a * (quat_align_sign(q, q0) - q0)
-            self._capture(tf, p0 + a * (p - p0), qa / np.linalg.norm(qa))
+            sign = -1.0 if q[0] * q0[0] + q[1] * q0[1] + q[2] * q0[2] + q[3] * q0[3] < 0.0 else 1.0
+            qa = [b + a * (sign * c - b) for b, c in zip(q0, q, strict=True)]
+            norm = math.sqrt(qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2] + qa[3] * qa[3])
+            pa = (p0[0] + a * (p[0] - p0[0]), p0[1] + a * (p[1] - p0[1]), p0[2] + a * (p[2] - p0[2]))
+            self._capture(tf, pa, (qa[0] / norm, qa[1] / norm, qa[2] / norm, qa[3] / norm))
             self._next_frame += 1
         self._prev = (t, p, q)
 
-    def _capture(self, tf: float, p: Array, q: Array) -> None:
+    def _capture(self, tf: float, p: tuple[float, ...], q: tuple[float, ...]) -> None:
         cfg = self.config
         self.frames_captured += 1
+        # The draws happen for every frame, dropped or not, so a seed gives the same noise
+        # sequence whatever the occlusions.
         noise_p = self._rng.normal(0.0, 1.0, 3) * cfg.noise_position_m
         noise_q = self._rng.normal(0.0, 1.0, 3) * cfg.noise_orientation_rad
         if tf < self._occluded_until:
@@ -129,8 +139,8 @@ class MotionCapture:
             self._occluded_until = tf + self._rng.uniform(*cfg.dropout_duration_s)
             self.frames_dropped += 1
             return
-        q_meas = quat_normalize(quat_multiply(quat_exp(noise_q), q))
-        self._pending.append(MocapSample(tf, p + noise_p, q_meas, tf + cfg.latency_s))
+        qm = quat_exp_times(noise_q, q)
+        self._pending.append(MocapSample(tf, np.array(p) + noise_p, qm, tf + cfg.latency_s))
 
     def deliver(self, t: float) -> list[MocapSample]:
         """Samples whose delivery time is <= ``t`` [s], oldest first (each is delivered once)."""

@@ -42,10 +42,9 @@ from coreach.sim.objects import BoxSpec, ObjectSpec, RodSpec
 from coreach.sim.person import Person
 from coreach.sim.trajectory_file import ObjectTrajectory, load_trajectory_csv
 from coreach.so3 import (
-    quat_align_sign,
+    quat_exp_times,
     quat_from_axis_angle,
     quat_from_matrix,
-    quat_integrate,
     quat_multiply,
 )
 from coreach.state import ObjectState
@@ -143,6 +142,18 @@ class _PropagatedState:
     angular_velocity: Array
     angular_acceleration: Array
     time: float
+
+
+def _aligned(q: Array, reference: Array) -> Array:
+    """``q`` (n, 4) with each row's sign flipped where its dot with ``reference`` is negative."""
+    return q * np.where((q * reference).sum(axis=1) < 0.0, -1.0, 1.0)[:, None]
+
+
+def _cross(a: Array, b: Array) -> Array:
+    """Row-wise cross product of (n, 3) arrays (``np.cross`` costs several times more on small ones)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=1)
 
 
 class _Timers:
@@ -352,7 +363,7 @@ class _Loop:
             # Unvalidated: every field derives from a validated state (the tick's hot path).
             state = _PropagatedState(
                 s0.position + h * s0.velocity + 0.5 * h * h * s0.acceleration,
-                quat_integrate(s0.orientation, s0.angular_velocity, h),
+                quat_exp_times(h * s0.angular_velocity, s0.orientation),
                 s0.velocity + h * s0.acceleration,
                 s0.acceleration,
                 s0.angular_velocity,
@@ -371,7 +382,8 @@ class _Loop:
         horizon = t + PREDICTION_TIMES
         path = self.tracker.predict(horizon)
         t1 = time.perf_counter()
-        result = self.intercept.replan(path, t, p_ee)
+        # Only a feasible result is acted on: no best-effort scoring pass when there is none.
+        result = self.intercept.replan(path, t, p_ee, best_effort=False)
         t2 = time.perf_counter()
         self.timers.estimation += t2 - t0
         self.timers.tracker_predict += t1 - t0
@@ -415,8 +427,8 @@ class _Loop:
         inp.set_object(state)
         inp.arm_position[:] = self._p_ref + leak * (p_ee - self._p_ref)
         # A normalised linear blend: the leak per tick is 2 %, where it equals slerp to 1e-4.
-        q_blend = self._q_ref + leak * (quat_align_sign(q_ee, self._q_ref) - self._q_ref)
-        inp.arm_orientation[:] = q_blend / np.linalg.norm(q_blend, axis=1, keepdims=True)
+        q_blend = self._q_ref + leak * (_aligned(q_ee, self._q_ref) - self._q_ref)
+        inp.arm_orientation[:] = q_blend / np.sqrt((q_blend * q_blend).sum(axis=1))[:, None]
         inp.arm_velocity[:] = self._v_ref + leak * (v_ee - self._v_ref)
         inp.arm_angular_velocity[:] = self._w_ref + leak * (w_ee - self._w_ref)
         out = self.planner.update(inp, self.dt)
@@ -425,12 +437,12 @@ class _Loop:
         t2 = time.perf_counter()
         # The reference is the pose the IK commands, not the planner's wish: when a joint speed
         # limit binds, the planner sees that arm fall behind and the VO slows for every arm (Eq. 2).
-        quat_cmd = quat_align_sign(quat_cmd, self._q_ref)
+        quat_cmd = _aligned(quat_cmd, self._q_ref)
         self._v_ref[:] = (p_cmd - inp.arm_position) / self.dt
         # Angular velocity of the step: 2 vec(q_cmd conj(q_in)) / dt (exact to O(angle^3); the
         # rotation per tick is below 0.02 rad).
         q0 = inp.arm_orientation
-        vec = q0[:, :1] * quat_cmd[:, 1:] - quat_cmd[:, :1] * q0[:, 1:] - np.cross(quat_cmd[:, 1:], q0[:, 1:])
+        vec = q0[:, :1] * quat_cmd[:, 1:] - quat_cmd[:, :1] * q0[:, 1:] - _cross(quat_cmd[:, 1:], q0[:, 1:])
         self._w_ref[:] = (2.0 / self.dt) * vec
         self._p_ref[:] = p_cmd
         self._q_ref[:] = quat_cmd

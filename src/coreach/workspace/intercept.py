@@ -42,7 +42,7 @@ import enum
 import itertools
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -338,6 +338,7 @@ class InterceptPlanner:
         )  # (r, 4, 4)
         self._thresholds = np.array([ws.threshold for ws in models])
         self._arm_index = np.arange(n)
+        self._own_points_only = not self.config.permute_assignments
         self._previous: _Previous | None = None
         self.rejected_inputs = 0
 
@@ -355,11 +356,22 @@ class InterceptPlanner:
         return prev.t, prev.p_object.copy(), self.assignments[prev.assignment_index].copy()
 
     # ------------------------------------------------------------------ search
-    def replan(self, path: PredictedPath, now: float, p_ee_in_world: ArrayLike) -> InterceptResult:
+    def replan(
+        self, path: PredictedPath, now: float, p_ee_in_world: ArrayLike, *, best_effort: bool = True
+    ) -> InterceptResult:
         """Search the intercept on ``path`` at time ``now`` [s] from end effectors (n, 3) [m].
 
         Never raises for a bad measurement: non-finite ``now`` or positions give a
         NO_FEASIBLE_INTERCEPT result (counted in ``rejected_inputs`` and logged).
+
+        Args:
+            path: Predicted object path.
+            now: Current time [s].
+            p_ee_in_world: End-effector positions [m], (n, 3).
+            best_effort: When no frame is feasible and no previous intercept is ahead, score
+                every frame to report the best-scoring one (a full scoring pass). False reports
+                the path sample nearest ``now`` instead, for callers that only act on feasible
+                results (a control loop re-planning at every frame).
 
         Raises:
             ShapeError: ``p_ee_in_world`` is not shaped (n, 3) (a programming error).
@@ -402,31 +414,36 @@ class InterceptPlanner:
         arm = self._arm_index[None, :]
         time_ok = (slack[arm, :, perms] >= 0.0).all(axis=1)  # (A, m)
         # Only frames some assignment reaches in time need the (costlier) workspace scores.
-        idx = np.flatnonzero(time_ok.any(axis=0))
-        if idx.size == 0:
-            worst_all = self._worst_scores(self._frame_scores(qq, p_obj, x, np.arange(m)))
-            return self._infeasible(path, worst_all, (t, p_obj, q_obj), p_ee, now)
-        # score[j, c, i]: workspace score of arm j at reaching point i of candidate frame c.
-        score = self._frame_scores(qq, p_obj, x, idx)
-        s_a = score[arm, :, perms]  # (A, n, mc)
-        ok = (s_a >= cfg.min_score).all(axis=1) & time_ok[:, idx]  # (A, mc)
-        worst = s_a.min(axis=1)  # (A, mc)
-        frame_ok = ok.any(axis=0)
-        if not frame_ok.any():
-            worst_all = self._worst_scores(self._frame_scores(qq, p_obj, x, np.arange(m)))
-            return self._infeasible(path, worst_all, (t, p_obj, q_obj), p_ee, now)
-
+        reachable = time_ok.any(axis=0)
+        frames = (t, p_obj, q_obj)
         prev = self._previous
         if prev is not None and prev.t < now:
             prev = None
-        rule = "earliest"
-        c = int(np.argmax(frame_ok))
+        search = None
         if prev is not None and cfg.hysteresis_distance > 0.0:
-            gap = p_obj[idx] - prev.p_object
-            d2 = np.where(frame_ok, np.einsum("mi,mi->m", gap, gap), np.inf)
-            c_near = int(np.argmin(d2))
-            if d2[c_near] <= cfg.hysteresis_distance**2:
-                c, rule = c_near, "nearest_previous"
+            # Rule 2 can only pick a frame within the hysteresis distance of the previous
+            # intercept: score those first (a few frames); only if none is feasible does rule 1
+            # need the scores of every frame. The choice is the same as scoring all of them.
+            gap = p_obj - prev.p_object
+            d2_all = np.einsum("mi,mi->m", gap, gap)
+            near = np.flatnonzero(reachable & (d2_all <= cfg.hysteresis_distance**2))
+            if near.size:
+                search = self._feasible_frames(qq, p_obj, x, near, time_ok)
+                if search is not None:
+                    idx, ok, worst, frame_ok = search
+                    c = int(np.argmin(np.where(frame_ok, d2_all[idx], np.inf)))
+                    rule = "nearest_previous"
+        if search is None:
+            idx = np.flatnonzero(reachable)
+            search = self._feasible_frames(qq, p_obj, x, idx, time_ok) if idx.size else None
+            if search is None:
+                def worst_all() -> Array:
+                    return self._worst_scores(self._frame_scores(qq, p_obj, x, np.arange(m)))
+
+                return self._infeasible(path, worst_all if best_effort else None, frames, p_ee, now)
+            idx, ok, worst, frame_ok = search
+            c = int(np.argmax(frame_ok))
+            rule = "earliest"
         k = int(idx[c])
 
         feasible_here = ok[:, c]
@@ -458,12 +475,34 @@ class InterceptPlanner:
         self._previous = _Previous(result.t_intercept, result.p_object_in_world.copy(), a)
         return result
 
+    def _feasible_frames(
+        self, qq: Array, p_obj: Array, x: Array, idx: NDArray[np.intp], time_ok: Array
+    ) -> tuple[NDArray[np.intp], Array, Array, Array] | None:
+        """Feasibility of frames ``idx``: ``(idx, ok (A, c), worst (A, c), frame_ok (c,))``.
+
+        None when no assignment is feasible at any of them.
+        """
+        # score[j, c, i]: workspace score of arm j at reaching point i of candidate frame c.
+        score = self._frame_scores(qq, p_obj, x, idx)
+        s_a = score[self._arm_index[None, :], :, self.assignments]  # (A, n, c)
+        ok = (s_a >= self.config.min_score).all(axis=1) & time_ok[:, idx]  # (A, c)
+        frame_ok = ok.any(axis=0)
+        if not frame_ok.any():
+            return None
+        return idx, ok, s_a.min(axis=1), frame_ok
+
     def _frame_scores(self, qq: Array, p_obj: Array, x: Array, idx: NDArray[np.intp]) -> Array:
         """Workspace scores (n, c, r) of every arm at every reaching point of frames ``idx``.
 
         ``qq``: flattened quaternion outer products (m, 16); ``x``: reaching points (m, r, 3).
         """
         n, c, r = self.n_arms, idx.size, x.shape[1]
+        if self._wrist_basis is None and self._own_points_only:
+            # Arm j only ever takes reaching point j: score n c points instead of n c r (the
+            # other entries are never read).
+            out = np.full((n, c, r), -np.inf)
+            out[self._arm_index, :, self._arm_index] = self._own_scores(x[idx])
+            return out
         if self._wrist_basis is None:
             return self._scores(x[idx].reshape(c * r, 3)).reshape(n, c, r)
         wrist = (qq[idx] @ self._wrist_basis).reshape(c, n, r, 3)
@@ -476,6 +515,17 @@ class InterceptPlanner:
     def _worst_scores(self, score: Array) -> Array:
         """Smallest workspace score over the arms, per assignment and frame: (A, m)."""
         return score[self._arm_index[None, :], :, self.assignments].min(axis=1)
+
+    def _own_scores(self, x: Array) -> Array:
+        """Score of arm j at reaching point j of every frame: (n, c) for x (c, r, 3)."""
+        n, k = self.n_arms, self._k_max
+        feats = quadratic_features(x[:, :n].transpose(1, 0, 2).reshape(-1, 3)).reshape(10, n, -1)
+        # (n, K, 10) @ (n, 10, c): each arm's mixture on its own points only.
+        log_comp = np.matmul(self._W_all.reshape(n, k, 10), feats.transpose(1, 0, 2))
+        top = log_comp.max(axis=1)
+        log_comp -= top[:, None, :]
+        np.exp(log_comp, out=log_comp)
+        return top + np.log(log_comp.sum(axis=1)) - self._thresholds[:, None]
 
     def _scores(self, points: Array) -> Array:
         """Workspace score of every arm at every point: (n, P) for points (P, 3)."""
@@ -530,7 +580,10 @@ class InterceptPlanner:
         if self.p_wrist_in_ee is not None:
             R_targets = quat_to_matrix(q_targets)
             checked = p_targets + np.einsum("jab,jb->ja", R_targets, self.p_wrist_in_ee)
-        scores = self._scores(checked)[self._arm_index, self._arm_index]
+        if self._own_points_only and self.p_wrist_in_ee is None:
+            scores = self._own_scores(checked[None])[:, 0]
+        else:
+            scores = self._scores(checked)[self._arm_index, self._arm_index]
         if np.isfinite(p_ee).all() and math.isfinite(now):
             gap = p_targets - p_ee
             travel = np.sqrt(np.einsum("jd,jd->j", gap, gap)) * self._inv_speed
@@ -553,11 +606,12 @@ class InterceptPlanner:
     def _infeasible(
         self,
         path: PredictedPath,
-        worst: Array | None,
+        worst: Callable[[], Array] | None,
         frames: tuple[Array, Array, Array] | None,
         p_ee: Array,
         now: float,
     ) -> InterceptResult:
+        """The NO_FEASIBLE_INTERCEPT result; ``worst`` computes the (A, m) scores when needed."""
         status = InterceptStatus.NO_FEASIBLE_INTERCEPT
         prev = self._previous
         if prev is not None and math.isfinite(now) and prev.t >= now:
@@ -569,7 +623,8 @@ class InterceptPlanner:
             )
         if worst is not None and frames is not None:
             t, p_obj, q_obj = frames
-            a, k = np.unravel_index(int(np.argmax(worst)), worst.shape)
+            scores = worst()
+            a, k = np.unravel_index(int(np.argmax(scores)), scores.shape)
             return self._make_result(
                 status, float(t[k]), p_obj[k], q_obj[k], int(a), p_ee, now, "best_score"
             )
