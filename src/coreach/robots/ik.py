@@ -38,6 +38,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from functools import cached_property
 
 import daqp
 import mink
@@ -170,23 +171,46 @@ class IKResult:
         q_next: Joint configuration for the next tick (n_arms, 7) [rad], within the joint ranges.
         qd: Joint speeds to get there, ``(q_next - q_current) / dt`` (n_arms, 7) [rad/s].
         status: :class:`IKStatus`.
-        position_error: Distance from the reached end-effector position (at ``q_next``) to its
-            target (n_arms,) [m].
-        orientation_error: Angle between the reached and target orientations (n_arms,) [rad].
-            Both errors are ``inf`` when the arms were held on a non-finite target.
         speed_ratio: Largest ``|qd| / qd_max`` over all joints (<= speed_scale in TRACK mode).
         iterations: QP solves performed.
         solve_time: Wall time of the call [s].
+        position_reached: End-effector (grasp-point) positions at ``q_next`` (n_arms, 3) [m],
+            world frame: what :meth:`MultiArmIK.fk` of ``q_next`` returns, without a second
+            forward-kinematics pass.
+        orientation_reached: End-effector orientations at ``q_next`` (n_arms, 4) (w, x, y, z),
+            world frame.
+        position_target: The target positions the IK used (n_arms, 3) [m].
+        orientation_target: The target orientations the IK used, normalised (n_arms, 4).
     """
 
     q_next: Array
     qd: Array
     status: IKStatus
-    position_error: Array
-    orientation_error: Array
     speed_ratio: float
     iterations: int
     solve_time: float
+    position_reached: Array
+    orientation_reached: Array
+    position_target: Array
+    orientation_target: Array
+
+    @cached_property
+    def position_error(self) -> Array:
+        """Distance from the reached end-effector position (at ``q_next``) to its target
+        (n_arms,) [m]; ``inf`` when the arms were held (status ``HELD``)."""
+        if self.status is IKStatus.HELD:
+            return np.full(self.q_next.shape[0], np.inf)
+        d = self.position_reached - self.position_target
+        return np.sqrt(np.einsum("ij,ij->i", d, d))
+
+    @cached_property
+    def orientation_error(self) -> Array:
+        """Angle between the reached and target orientations (n_arms,) [rad]; ``inf`` when
+        the arms were held."""
+        if self.status is IKStatus.HELD:
+            return np.full(self.q_next.shape[0], np.inf)
+        dots = np.abs(np.einsum("ij,ij->i", self.orientation_reached, self.orientation_target))
+        return 2.0 * np.arccos(np.minimum(dots, 1.0))
 
 
 class MultiArmIK:
@@ -234,9 +258,12 @@ class MultiArmIK:
             )
             for name in self.kin.ee_site_names
         ]
-        for task in self.frame_tasks:
-            task.set_target(mink.SE3.identity())
-        self._targets = [task.transform_target_to_world.wxyz_xyz for task in self.frame_tasks]
+        # Each task's target is an SE3 whose wxyz_xyz is row j of one buffer, so that solve()
+        # writes all targets at once.
+        self._targets = np.tile(mink.SE3.identity().wxyz_xyz, (self.n_arms, 1))
+        for j, task in enumerate(self.frame_tasks):
+            task.set_target(mink.SE3(wxyz_xyz=self._targets[j]))
+            task.transform_target_to_world = mink.SE3(wxyz_xyz=self._targets[j])
         self._posture_q = np.zeros(model.nq)
         self._posture_q[self._qadr] = self.q_posture
         self.posture_task: mink.PostureTask | None = None
@@ -295,7 +322,6 @@ class MultiArmIK:
         self._a_max = np.zeros(model.nv)
         if cfg.accel_time > 0.0:
             self._a_max = self._v_max / cfg.accel_time
-        self._last_q_next: Array | None = None
         self._last_q_next_flat: Array | None = None
         self._last_qd_flat: Array | None = None
         # The kinematic model holds the arm joints only, arm after arm, one dof per qpos.
@@ -307,6 +333,21 @@ class MultiArmIK:
         self._lower_flat = self._lower.ravel().copy()
         self._upper_flat = self._upper.ravel().copy()
         self._inv_speed_flat = 1.0 / self._speed.ravel()
+        # Per-tick work buffers and constants of the hot path (see solve()).
+        self._data = self.configuration.data
+        # A view of the configuration's qpos: the data always holds the forward kinematics of
+        # this qpos (every write below runs them), so an unchanged q needs no new pass.
+        self._qpos = self._data.qpos
+        self._neq = int(model.neq)
+        self._rows = [slice(6 * j, 6 * j + 6) for j in range(self.n_arms)]
+        self._task_rows = list(zip(self.frame_tasks, self._rows))
+        self._H = np.zeros((model.nv, model.nv))
+        self._H_diag = self._H.reshape(-1)[:: model.nv + 1]
+        self._bounds_dt = math.nan
+        self._step_hi = np.zeros(model.nv)
+        self._step_lo = np.zeros(model.nv)
+        self._reach = np.zeros(model.nv)
+        self._no_bounds = np.zeros(0)
         self.n_held = 0
         self.n_collision_dropped = 0
 
@@ -342,13 +383,30 @@ class MultiArmIK:
         """Datasheet joint speed limits (n_arms, 7) [rad/s]; the IK uses ``speed_scale`` of them."""
         return self._speed.copy()
 
+    def _forward(self) -> None:
+        """Forward kinematics of ``self._q_full`` into the configuration's data.
+
+        The same passes as mink's ``Configuration.update`` (frame poses, ``mj_comPos`` for the
+        Jacobians, the constraints if the model had equalities), called directly.
+        """
+        self._qpos[:] = self._q_full
+        mujoco.mj_kinematics(self.model, self._data)
+        mujoco.mj_comPos(self.model, self._data)
+        if self._neq:
+            mujoco.mj_makeConstraint(self.model, self._data)
+
     def _set_q(self, q: Array) -> None:
         self._q_full[self._qadr] = q
-        self.configuration.update(self._q_full)
+        if not (self._qpos == self._q_full).all():
+            self._forward()
 
     def fk(self, q: ArrayLike) -> tuple[Array, Array]:
         """End-effector poses at joint angles ``q`` (n_arms, 7): ``(p (n, 3), quat (n, 4))``,
-        world frame, computed with the IK's MuJoCo model."""
+        world frame, computed with the IK's MuJoCo model.
+
+        The result of :meth:`solve` already carries them for its ``q_next``
+        (:attr:`IKResult.position_reached`, :attr:`IKResult.orientation_reached`).
+        """
         self._set_q(np.asarray(q, dtype=np.float64))
         return self.kin.ee_pose(self.configuration.data)
 
@@ -359,14 +417,26 @@ class MultiArmIK:
         if self.posture_task is not None:
             self.posture_task.set_target(self._posture_q.copy())
 
+    def _reached(self) -> tuple[Array, Array]:
+        """End-effector poses at the current q: positions (n, 3) [m], quaternions (n, 4)."""
+        data = self._data
+        # The ee site has the orientation of its hand body, whose quaternion MuJoCo keeps.
+        return data.site_xpos[self._site_ids], data.xquat[self._hand_ids]
+
+    @staticmethod
+    def _errors_of(
+        p: Array, quat: Array, p_target: Array, q_target: Array
+    ) -> tuple[Array, Array]:
+        """Position [m] and orientation [rad] errors of poses ``(p, quat)`` to their targets."""
+        d = p - p_target
+        pos_err = np.sqrt(np.einsum("ij,ij->i", d, d))
+        dots = np.abs(np.einsum("ij,ij->i", quat, q_target))
+        return pos_err, 2.0 * np.arccos(np.minimum(dots, 1.0))
+
     def _errors(self, p_target: Array, q_target: Array) -> tuple[Array, Array]:
         """Position [m] and orientation [rad] errors of the ee sites at the current q."""
-        data = self.configuration.data
-        d = data.site_xpos[self._site_ids] - p_target
-        pos_err = np.sqrt(np.einsum("ij,ij->i", d, d))
-        # The ee site has the orientation of its hand body, whose quaternion MuJoCo keeps.
-        dots = np.abs(np.einsum("ij,ij->i", data.xquat[self._hand_ids], q_target))
-        return pos_err, 2.0 * np.arccos(np.minimum(dots, 1.0))
+        p, quat = self._reached()
+        return self._errors_of(p, quat, p_target, q_target)
 
     def _step(
         self, dt: float, *, speed: bool, collisions: bool, qd_prev: Array | None = None
@@ -382,45 +452,50 @@ class MultiArmIK:
         W = self._W
         e = self._e
         mu = self.config.lm_damping
-        for j, task in enumerate(self.frame_tasks):
+        for task, rows in self._task_rows:
             W_j, e_j, mu_j = task.compute_qp_residual(conf)
-            W[6 * j : 6 * j + 6] = W_j
-            e[6 * j : 6 * j + 6] = e_j
+            W[rows] = W_j
+            e[rows] = e_j
             mu += mu_j
-        H = W.T @ W
-        c = -(e @ W)
-        q = conf.data.qpos
+        H = self._H
+        np.matmul(W.T, W, out=H)
+        c = e @ W
+        np.negative(c, out=c)
+        q = self._qpos
+        diag = self._H_diag
         if self.posture_task is not None:
             # The posture residual is cost (q - q_posture) with an identity Jacobian: add it in
             # closed form (what mink's PostureTask contributes for hinge joints, without the
             # dense identity products).
             w2 = self._posture_w2
-            H.flat[:: self._nv + 1] += w2
+            diag += w2
             c += w2 * (q - self._posture_q)
-        H.flat[:: self._nv + 1] += mu
+        diag += mu
 
         lb, ub = self._step_bounds(q, dt if speed else None, qd_prev)
-        A = self._no_rows
-        upper = ub
-        lower = lb
         self._active_pairs = self._no_pairs
         if collisions and self.collision_limit is not None:
             G_c, h_c = self._collision_rows()
-            if h_c.size:
-                A = G_c
-                upper = np.concatenate([ub, h_c])
-                lower = np.concatenate([lb, np.full(h_c.size, -1e30)])
-        x, _, exitflag, _ = daqp.solve(H, c, A, upper, lower)
-        if exitflag < 1 and A.shape[0] and np.any(upper[self._nv :] < 0.0):
-            # Pushing a pair back out of the clearance conflicts with the joint bounds: only
-            # forbid further approach (dq = 0 is then feasible whenever q is inside its range).
-            upper[self._nv :] = np.maximum(upper[self._nv :], 0.0)
+        else:
+            G_c, h_c = self._no_rows, self._no_bounds
+        if h_c.size:
+            A = G_c
+            upper = np.concatenate([ub, h_c])
+            lower = np.concatenate([lb, np.full(h_c.size, -1e30)])
             x, _, exitflag, _ = daqp.solve(H, c, A, upper, lower)
-        if exitflag < 1 or not math.isfinite(float(np.sum(x))):
+            if exitflag < 1 and np.any(upper[self._nv :] < 0.0):
+                # Pushing a pair back out of the clearance conflicts with the joint bounds:
+                # only forbid further approach (dq = 0 is then feasible whenever q is inside
+                # its range).
+                upper[self._nv :] = np.maximum(upper[self._nv :], 0.0)
+                x, _, exitflag, _ = daqp.solve(H, c, A, upper, lower)
+        else:
+            x, _, exitflag, _ = daqp.solve(H, c, self._no_rows, ub, lb)
+        if exitflag < 1 or not math.isfinite(float(x.sum())):
             return None
         # daqp meets the bounds to its primal tolerance (1e-6): project so that the joint
-        # ranges and speed limits hold exactly.
-        return np.clip(x, lb, ub)
+        # ranges and speed limits hold exactly (np.clip's definition, without its wrapper).
+        return np.minimum(np.maximum(x, lb), ub)
 
     def _step_bounds(
         self, q: Array, dt: float | None, qd_prev: Array | None
@@ -434,22 +509,31 @@ class MultiArmIK:
         allows), the step is the point of the true range nearest to it: joint ranges always
         hold, then speeds, then accelerations.
         """
-        lb = self._gain_q_lo - self._gain * q
-        ub = self._gain_q_hi - self._gain * q
+        gq = self._gain * q
+        lb = self._gain_q_lo - gq
+        ub = self._gain_q_hi - gq
         if dt is None:
             return lb, ub
-        step = self._v_max * dt
+        if dt != self._bounds_dt:
+            # The speed box depends on dt only: constant over a run at a fixed control rate.
+            np.multiply(self._v_max, dt, out=self._step_hi)
+            np.negative(self._step_hi, out=self._step_lo)
+            np.multiply(self._a_max, dt * dt, out=self._reach)
+            self._bounds_dt = dt
         if qd_prev is None:
-            s_lo = -step
-            s_hi = step
+            s_lo = self._step_lo
+            s_hi = self._step_hi
         else:
             # Speeding up is limited, slowing down is not: a joint may brake to rest at once,
             # then start the other way at the limited rate. A symmetric limit makes the
             # dead-beat IK overshoot a target it cannot brake for, and ring.
             prev = qd_prev * dt
-            reach = self._a_max * (dt * dt)
-            s_lo = np.maximum(np.minimum(prev, 0.0) - reach, -step)
-            s_hi = np.minimum(np.maximum(prev, 0.0) + reach, step)
+            s_lo = np.minimum(prev, 0.0)
+            s_lo -= self._reach
+            np.maximum(s_lo, self._step_lo, out=s_lo)
+            s_hi = np.maximum(prev, 0.0, out=prev)
+            s_hi += self._reach
+            np.minimum(s_hi, self._step_hi, out=s_hi)
         np.maximum(lb, s_lo, out=lb)
         np.minimum(ub, s_hi, out=ub)
         bad = lb > ub
@@ -483,6 +567,10 @@ class MultiArmIK:
         dmin = limit.minimum_distance_from_collisions
         gain = limit.gain
         candidates = self._broadphase(data)
+        if candidates.size == 0:
+            # The usual case: every pair is far (the broadphase says so), no row, no distance.
+            self._active_pairs = self._no_pairs
+            return self._no_rows, self._no_bounds
         rows, bounds, pairs, dists = [], [], [], []
         fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
         for k in candidates:
@@ -530,8 +618,30 @@ class MultiArmIK:
             self._table_hi = centre + half
         margin = limit.collision_detection_distance
         self._bp_bound2 = (self._bp_rsum + margin) ** 2
+        self._bp_bound = self._bp_rsum + margin
         self._bp_reach = self._bp_rother + margin
         self._bp_zmax = (self._table_hi[2] if table >= 0 else 0.0) + self._bp_reach
+        # Skipping the broadphase while the arms stay far (see _broadphase): a geom centre
+        # moves by at most R sum_k |dq_k| when the joints move by dq, R bounding the distance
+        # from any joint axis to any geom centre of the same arm whatever the configuration.
+        # Along the serial chain that distance is at most the sum of the offsets of the bodies
+        # below the first moving one, plus the joint and geom offsets (triangle inequality);
+        # 10 % on top.
+        reach = []
+        weld = model.body_weldid
+        for arm in self.kin.arms:
+            bodies = arm.body_ids[weld[arm.body_ids] != 0]
+            below = bodies[weld[model.body_parentid[bodies]] != 0]
+            chain = float(np.linalg.norm(model.body_pos[below], axis=1).sum())
+            joints = np.flatnonzero(np.isin(model.jnt_bodyid, bodies))
+            jnt = float(np.linalg.norm(model.jnt_pos[joints], axis=1).max()) if joints.size else 0.0
+            geoms = np.flatnonzero(np.isin(model.geom_bodyid, bodies))
+            geo = float(np.linalg.norm(model.geom_pos[geoms], axis=1).max()) if geoms.size else 0.0
+            reach.append(chain + jnt + geo)
+        self._bp_R = 1.1 * max(reach)
+        self._bp_q_ref = np.zeros(model.nq)
+        self._bp_slack = -math.inf
+        self._bp_dq = np.zeros(model.nq)
 
     def _broadphase(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the geom pairs that may be within the detection distance.
@@ -539,23 +649,46 @@ class MultiArmIK:
         Arm-arm pairs use bounding spheres, as mink does. Arm-table pairs test the geom's
         bounding sphere against the table's axis-aligned box: mink's sphere test with the
         table's large bounding sphere would let every arm geom through at every tick.
+
+        When no pair passed at the last full test, its smallest margin (``_bp_slack`` [m]) is
+        kept with the configuration it was computed at: as long as the geoms cannot have moved
+        by that margin since (``R |q - q_ref|_1``, see :meth:`_init_broadphase`), no pair can
+        pass now and the test is skipped; the answer is the same, empty.
         """
+        q = self._qpos
+        dq = self._bp_dq
+        np.subtract(q, self._bp_q_ref, out=dq)
+        np.abs(dq, out=dq)
+        if self._bp_R * float(dq.sum()) < self._bp_slack:
+            return self._no_pairs
         xpos = data.geom_xpos
         diff = xpos[self._bp_g1] - xpos[self._bp_g2]
-        near = self._bp_arm[np.einsum("ij,ij->i", diff, diff) <= self._bp_bound2]
-        if self._bp_table.size == 0:
-            return near
-        # Only the top face matters for arms mounted on the table: a geom whose bounding
-        # sphere stays above it (plus the detection distance) cannot be near.
-        low = xpos[self._bp_other, 2] <= self._bp_zmax
-        if not low.any():
-            return near
-        centre = xpos[self._bp_other[low]]
-        reach = self._bp_reach[low, None]
-        inside = np.all(
-            (centre + reach >= self._table_lo) & (centre - reach <= self._table_hi), axis=1
-        )
-        return np.concatenate([near, self._bp_table[low][inside]])
+        d2 = np.einsum("ij,ij->i", diff, diff)
+        near = self._bp_arm[d2 <= self._bp_bound2]
+        # Margin of the arm pairs: each geom of a pair may move, hence half the gap.
+        slack = 0.5 * float(np.min(np.sqrt(d2) - self._bp_bound)) if d2.size else math.inf
+        if self._bp_table.size:
+            # Only the top face matters for arms mounted on the table: a geom whose bounding
+            # sphere stays above it (plus the detection distance) cannot be near.
+            z = xpos[self._bp_other, 2]
+            low = z <= self._bp_zmax
+            if low.any():
+                centre = xpos[self._bp_other[low]]
+                reach = self._bp_reach[low, None]
+                inside = np.all(
+                    (centre + reach >= self._table_lo) & (centre - reach <= self._table_hi),
+                    axis=1,
+                )
+                near = np.concatenate([near, self._bp_table[low][inside]])
+                slack = -math.inf
+            else:
+                slack = min(slack, float(np.min(z - self._bp_zmax)))
+        if near.size:
+            slack = -math.inf
+        # A little below the computed margin, so that round-off never decides.
+        self._bp_slack = slack - 1e-6
+        self._bp_q_ref[:] = q
+        return near
 
     def _pair_distances(self, pairs: NDArray[np.int64]) -> Array:
         assert self.collision_limit is not None
@@ -577,19 +710,19 @@ class MultiArmIK:
         if pairs.size == 0:
             # Hinge joints only: integrating the tangent step is an addition.
             self._q_full += dq
-            self.configuration.update(self._q_full)
+            self._forward()
             return
         d_before = self._active_dist
         floor = np.minimum(d_before, self.config.collision_min_distance) - 1e-4
         q_start = self._q_full.copy()
         for _ in range(4):
             self._q_full[:] = q_start + dq
-            self.configuration.update(self._q_full)
+            self._forward()
             if np.all(self._pair_distances(pairs) >= floor):
                 return
             dq = 0.5 * dq
         self._q_full[:] = q_start
-        self.configuration.update(self._q_full)
+        self._forward()
 
     # ------------------------------------------------------------------ main entry
     def solve(
@@ -633,21 +766,24 @@ class MultiArmIK:
         if not (math.isfinite(float(p_t.sum() + q_t.sum())) and norms.min() > 1e-9):
             self.n_held += 1
             logger.warning("IK: non-finite or zero target rejected; holding the arms")
-            return self._held(q_flat.reshape(n, N_JOINTS), t0)
-        q_t = q_t / norms[:, None]
-        # Write the targets into the tasks' own SE3 buffers (set_target would copy twice).
-        for j, target in enumerate(self._targets):
-            target[:4] = q_t[j]
-            target[4:] = p_t[j]
-        qd_prev = None
-        if self.config.mode is IKMode.TRACK:
-            qd_prev = self._acceleration_reference(q_in, q_flat, qd_current)
+            return self._held(q_flat, t0, p_t.copy(), q_t.copy())
+        # The tasks' SE3 targets are rows of one (n, 7) buffer (see __init__): one write each.
+        targets = self._targets
+        np.divide(q_t, norms[:, None], out=targets[:, :4])
+        targets[:, 4:] = p_t
+        p_t = targets[:, 4:].copy()
+        q_t = targets[:, :4].copy()
+        track = self.config.mode is IKMode.TRACK
+        qd_prev = self._acceleration_reference(q_in, q_flat, qd_current) if track else None
         self._q_full[:] = q_flat
-        self.configuration.update(self._q_full)
+        if not (self._qpos == q_flat).all():
+            # When the commanded state is chained, the data already sits at q (the previous
+            # call left its kinematics at q_next).
+            self._forward()
 
         status = IKStatus.OK
         iterations = 0
-        if self.config.mode is IKMode.TRACK:
+        if track:
             dq = self._step(dt, speed=True, collisions=True, qd_prev=qd_prev)
             iterations = 1
             if dq is None and qd_prev is not None:
@@ -664,7 +800,7 @@ class MultiArmIK:
             if dq is None:
                 self.n_held += 1
                 logger.warning("IK: QP failed; holding the arms")
-                return self._held(q_flat.reshape(n, N_JOINTS), t0)
+                return self._held(q_flat, t0, p_t, q_t)
             self._apply_step_keeping_clearance(dq)
         else:
             tol = self.config.perfect_tolerance
@@ -675,26 +811,29 @@ class MultiArmIK:
                 if dq is None:
                     break
                 self._q_full += dq
-                self.configuration.update(self._q_full)
+                self._forward()
                 pos_err, ang_err = self._errors(p_t, q_t)
                 if pos_err.max() < tol and ang_err.max() < 10.0 * tol:
                     break
         q_next_flat = self._q_full.copy()
-        pos_err, ang_err = self._errors(p_t, q_t)
-        qd_flat = (q_next_flat - q_flat) / dt
-        q_next = q_next_flat.reshape(n, N_JOINTS)
-        self._last_q_next = q_next
+        p_reached, quat_reached = self._reached()
+        qd_flat = q_next_flat - q_flat
+        qd_flat /= dt
         self._last_q_next_flat = q_next_flat.copy()
         self._last_qd_flat = qd_flat
+        speed_ratio = np.abs(qd_flat)
+        speed_ratio *= self._inv_speed_flat
         return IKResult(
-            q_next=q_next,
+            q_next=q_next_flat.reshape(n, N_JOINTS),
             qd=qd_flat.reshape(n, N_JOINTS).copy(),
             status=status,
-            position_error=pos_err,
-            orientation_error=ang_err,
-            speed_ratio=float(np.max(np.abs(qd_flat) * self._inv_speed_flat)),
+            speed_ratio=float(speed_ratio.max()),
             iterations=iterations,
             solve_time=time.perf_counter() - t0,
+            position_reached=p_reached,
+            orientation_reached=quat_reached,
+            position_target=p_t,
+            orientation_target=q_t,
         )
 
     def _acceleration_reference(
@@ -711,34 +850,37 @@ class MultiArmIK:
         last = self._last_q_next_flat
         if last is None:
             return None
-        if np.array_equal(q_flat, last):
+        if (q_flat == last).all():
             return self._last_qd_flat
         return None
 
     def reset(self) -> None:
         """Forget the previous command (the next call has no acceleration reference)."""
-        self._last_q_next = None
         self._last_q_next_flat = None
         self._last_qd_flat = None
 
-    def _held(self, q_now: Array, t0: float) -> IKResult:
-        self._last_q_next = q_now.copy()
-        self._last_q_next_flat = q_now.reshape(-1).copy()
+    def _held(self, q_flat: Array, t0: float, p_t: Array, q_t: Array) -> IKResult:
+        self._q_full[:] = q_flat
+        if not (self._qpos == q_flat).all():
+            self._forward()
+        p_reached, quat_reached = self._reached()
+        self._last_q_next_flat = q_flat.copy()
         self._last_qd_flat = np.zeros(self._nv)
         n = self.n_arms
         return IKResult(
-            q_next=self._last_q_next,
+            q_next=q_flat.reshape(n, N_JOINTS).copy(),
             qd=np.zeros((n, N_JOINTS)),
             status=IKStatus.HELD,
-            position_error=np.full(n, np.inf),
-            orientation_error=np.full(n, np.inf),
             speed_ratio=0.0,
             iterations=0,
             solve_time=time.perf_counter() - t0,
+            position_reached=p_reached,
+            orientation_reached=quat_reached,
+            position_target=p_t,
+            orientation_target=q_t,
         )
 
     def min_arm_distance(self, q: ArrayLike) -> float:
         """Smallest distance between collision geoms of different arms at ``q`` [m]."""
         self._set_q(np.asarray(q, dtype=np.float64))
         return self.kin.min_arm_distance(self.configuration.data)
-

@@ -83,5 +83,5 @@ class JointTargets:
         q_start = self.cell.q(data) if self._q_cmd is None or self.perfect else self._q_cmd
         res = self.solver.solve(q_start, p_des, q_des, dt)
         self._q_cmd = res.q_next
-        p_cmd, q_cmd = self.solver.fk(res.q_next)
-        return res.q_next, res.qd, p_cmd, q_cmd
+        # The IK's forward kinematics at q_next come with the result (no second FK pass).
+        return res.q_next, res.qd, res.position_reached, res.orientation_reached
