@@ -21,7 +21,6 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach.so3 import quat_exp, quat_log, quat_multiply, quat_conjugate
 
 __all__ = ["InterceptFrame"]
 
@@ -72,17 +71,35 @@ class InterceptFrame:
 
     def set_target(self, p_in_world: Array, q_in_world: Array) -> None:
         """Move the target of the frame; the frame itself moves smoothly towards it."""
-        q_new = np.asarray(q_in_world, dtype=np.float64)
-        q_old = np.array(self._target_q)
-        if np.dot(q_new, q_old) < 0.0:
-            q_new = -q_new
-        # Re-express the rotation stages relative to the new target, so the chain is continuous.
-        chain = np.array(self._chain).reshape(3, 6)
-        q_stages = quat_multiply(quat_exp(chain[:, 3:]), q_old)
-        chain[:, 3:] = quat_log(quat_multiply(q_stages, quat_conjugate(q_new)))
-        self._chain = chain.reshape(-1).tolist()
-        self._target_p = tuple(float(c) for c in p_in_world)  # type: ignore[assignment]
-        self._target_q = tuple(float(c) for c in q_new)  # type: ignore[assignment]
+        nw, nx, ny, nz = (float(c) for c in q_in_world)
+        ow, ox, oy, oz = self._target_q
+        if nw * ow + nx * ox + ny * oy + nz * oz < 0.0:
+            nw, nx, ny, nz = -nw, -nx, -ny, -nz
+        # Re-express the rotation stages relative to the new target, so the chain is continuous:
+        # r_i <- log(exp(r_i) q_old q_new^-1). Scalar arithmetic: this runs at every re-plan.
+        chain = self._chain
+        for i in (3, 9, 15):
+            rx, ry, rz = chain[i], chain[i + 1], chain[i + 2]
+            angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+            hs = 0.5 - angle * angle / 48.0 if angle < 1e-8 else math.sin(0.5 * angle) / angle
+            aw, ax, ay, az = math.cos(0.5 * angle), hs * rx, hs * ry, hs * rz
+            # s = exp(r) q_old
+            sw = aw * ow - ax * ox - ay * oy - az * oz
+            sx = aw * ox + ax * ow + ay * oz - az * oy
+            sy = aw * oy - ax * oz + ay * ow + az * ox
+            sz = aw * oz + ax * oy - ay * ox + az * ow
+            # e = s conj(q_new)
+            ew = sw * nw + sx * nx + sy * ny + sz * nz
+            ex = -sw * nx + sx * nw - sy * nz + sz * ny
+            ey = -sw * ny + sx * nz + sy * nw - sz * nx
+            ez = -sw * nz - sx * ny + sy * nx + sz * nw
+            if ew < 0.0:
+                ew, ex, ey, ez = -ew, -ex, -ey, -ez
+            sn = math.sqrt(ex * ex + ey * ey + ez * ez)
+            k = 2.0 / max(ew, 1e-12) if sn < 1e-8 else 2.0 * math.atan2(sn, ew) / sn
+            chain[i], chain[i + 1], chain[i + 2] = k * ex, k * ey, k * ez
+        self._target_p = (float(p_in_world[0]), float(p_in_world[1]), float(p_in_world[2]))
+        self._target_q = (nw, nx, ny, nz)
         self._settled = False
 
     def advance(self, dt: float) -> bool:

@@ -401,17 +401,21 @@ def fit_ballistic_from_sums(t_ref: float, s_ref: float, sums: list[float], confi
         raise np.linalg.LinAlgError("ballistic window spans no time")
     s0, s1, s2, z_ref, slope, ssr = line
     det = s0 * s2 - s1 * s1
-    g = config.gravity_vector
+    gx, gy, gz = config.gravity
     h = 0.5 * s_ref * s_ref
     # z = p - g s^2 / 2 is a line in s: back to the position and velocity at t_ref.
-    p = np.array([z_ref[0] + g[0] * h, z_ref[1] + g[1] * h, z_ref[2] + g[2] * h])
-    v = np.array([slope[0] + g[0] * s_ref, slope[1] + g[1] * s_ref, slope[2] + g[2] * s_ref])
+    p = np.array([z_ref[0] + gx * h, z_ref[1] + gy * h, z_ref[2] + gz * h])
+    v = np.array([slope[0] + gx * s_ref, slope[1] + gy * s_ref, slope[2] + gz * s_ref])
     sigma2 = _pooled_sigma2(ssr, 3 * n - 6, config)
-    cov = np.zeros((6, 6))
-    i = np.arange(3)
-    cov[i, i] = sigma2 * s2 / det
-    cov[i, i + 3] = cov[i + 3, i] = -sigma2 * s1 / det
-    cov[i + 3, i + 3] = sigma2 * s0 / det
+    a, b, c = sigma2 * s2 / det, -sigma2 * s1 / det, sigma2 * s0 / det
+    # The (B2) covariance: the 2x2 inverse normal matrix times sigma^2 on each axis.
+    cov = np.array(
+        [
+            [a, 0.0, 0.0, b, 0.0, 0.0], [0.0, a, 0.0, 0.0, b, 0.0], [0.0, 0.0, a, 0.0, 0.0, b],
+            [b, 0.0, 0.0, c, 0.0, 0.0], [0.0, b, 0.0, 0.0, c, 0.0], [0.0, 0.0, b, 0.0, 0.0, c],
+        ]
+    )
+    g = np.array((gx, gy, gz))
     return BallisticFit(t_ref, p, v, 0.0, g, cov, math.sqrt(sigma2), math.sqrt(ssr / n), n, config.max_step_s)
 
 

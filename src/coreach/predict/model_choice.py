@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,13 +124,25 @@ class FlightDetector:
 
     def update(self, times: Array, positions: Array) -> str:
         """Test the newest window of ``times`` (N,) / ``positions`` (N, 3); return the model."""
+        return self.update_with(
+            times.shape[0], float(times[0]), float(times[-1]), lambda: fit_acceleration(times, positions)
+        )
+
+    def update_with(
+        self, n_samples: int, t_first: float, t_last: float, fit: Callable[[], tuple[Array, float]]
+    ) -> str:
+        """:meth:`update` for a window given by its size and span [s] and a deferred fit.
+
+        ``fit()`` returns what :func:`fit_acceleration` returns for the window; it is called
+        only on the samples where a test is due (a tracker computes it from running sums).
+        """
         cfg = self.config
         self._calls += 1
         if self._calls % cfg.test_every:
             return self.model
-        if times.shape[0] < cfg.min_samples or times[-1] - times[0] < 0.5 * cfg.window_s:
+        if n_samples < cfg.min_samples or t_last - t_first < 0.5 * cfg.window_s:
             return self.model
-        accel, sigma = fit_acceleration(times, positions)
+        accel, sigma = fit()
         if not (np.isfinite(accel).all() and sigma < cfg.decisive_sigma):
             return self.model
         deviation = float(np.linalg.norm(accel - self.gravity))
@@ -142,7 +155,7 @@ class FlightDetector:
             self._first_pass_start = None
             return self.model
         if self._streak == 0:
-            self._first_pass_start = float(times[0])
+            self._first_pass_start = t_first
         self._streak += 1
         if self._streak >= cfg.confirmations:
             self._streak = 0
@@ -151,13 +164,13 @@ class FlightDetector:
                 self.flight_start = self._first_pass_start
                 logger.info(
                     "free flight detected at t=%.4f (a=%s m/s^2): ballistic model from t=%.4f",
-                    float(times[-1]), np.array2string(accel, precision=2), self.flight_start,
+                    t_last, np.array2string(accel, precision=2), self.flight_start,
                 )
             else:
                 self.model = "carried"
                 self.flight_start = None
                 logger.info(
                     "flight ended at t=%.4f (a=%s m/s^2): carried model",
-                    float(times[-1]), np.array2string(accel, precision=2),
+                    t_last, np.array2string(accel, precision=2),
                 )
         return self.model

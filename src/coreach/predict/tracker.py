@@ -39,7 +39,7 @@ from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballist
 from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
 from coreach.predict.hygiene import MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
 from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig
-from coreach.predict.moments import WindowMoments, features
+from coreach.predict.moments import WindowMoments, feature_rows, features, window_quadratic_fit
 from coreach.predict.spin import SpinFit, fit_spin_from_sums
 from coreach.so3 import quat_rotate
 from coreach.state import ObjectState, PredictedPath
@@ -144,6 +144,10 @@ class _PoseBuffer:
     def __len__(self) -> int:
         return self._end - self._start
 
+    def count_from(self, index: int) -> int:
+        """Number of samples from storage ``index`` to the newest."""
+        return self._end - index
+
     def _features(self, t: float, p: tuple[float, ...], r: tuple[float, float, float]) -> list[float]:
         s = t - self._origin
         h = 0.5 * s * s
@@ -163,12 +167,7 @@ class _PoseBuffer:
         if keep:
             s = self._t[:keep] - self._origin
             z = self._p[:keep] - np.outer(0.5 * s * s, self._g)
-            r = self._r[:keep]
-            rows = np.column_stack(
-                (np.ones(keep), s, s * s, z, s[:, None] * z, (z * z).sum(axis=1),
-                 r, s[:, None] * r, (r * r).sum(axis=1))
-            )
-            self._moments.rebuild(rows)
+            self._moments.rebuild(feature_rows(s, z, self._r[:keep]))
 
     def append(self, t: float, p: Array, q: Array) -> None:
         if self._end == self._t.shape[0]:
@@ -210,6 +209,14 @@ class _PoseBuffer:
         i = self.index_since(t_start)
         return self._t[i : self._end], self._p[i : self._end], self._q[i : self._end]
 
+    def time_at(self, index: int) -> float:
+        """Time stamp of the sample stored at ``index`` [s]."""
+        return float(self._t[index])
+
+    def sums_from(self, index: int) -> tuple[float, list[float]]:
+        """The newest sample's ``s`` and the window sums from storage ``index`` to the newest."""
+        return float(self._t[self._end - 1]) - self._origin, self._moments.sums(index, self._end)
+
     def window(self, t_start: float) -> tuple[int, float, list[float]]:
         """Samples since ``t_start``: their count, the newest one's ``s`` and the window sums."""
         i = self.index_since(t_start)
@@ -246,6 +253,7 @@ class ObjectTracker:
         self._spin: SpinFit | None = None
         self._spin_at = -1
         self._closed_form = uses_closed_form(cfg.ballistic)
+        self._gravity = cfg.ballistic.gravity_vector
 
     # ----------------------------------------------------------------------------- inputs
     def update(self, t: Any, p_in_world: Any, q_in_world: Any) -> bool:
@@ -276,8 +284,19 @@ class ObjectTracker:
         self._carried.update(sample.time, sample.position)
         if self.config.model != "carried":
             before = self._detector.model
-            times, positions, _ = self._buffer.since(sample.time - self.config.choice.window_s)
-            if self._detector.update(times, positions) != before:
+            buf = self._buffer
+            i = buf.index_since(sample.time - self.config.choice.window_s)
+            g = self._gravity
+
+            def flight_test() -> tuple[Array, float]:
+                s_ref, sums = buf.sums_from(i)
+                fit = window_quadratic_fit(sums, s_ref)
+                if fit is None:
+                    return np.full(3, np.nan), math.inf
+                # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g.
+                return np.array(fit[0]) + g, fit[1]
+
+            if self._detector.update_with(buf.count_from(i), buf.time_at(i), sample.time, flight_test) != before:
                 self._fit = None
         return True
 
