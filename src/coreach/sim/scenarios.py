@@ -144,16 +144,42 @@ class _PropagatedState:
     time: float
 
 
-def _aligned(q: Array, reference: Array) -> Array:
-    """``q`` (n, 4) with each row's sign flipped where its dot with ``reference`` is negative."""
-    return q * np.where((q * reference).sum(axis=1) < 0.0, -1.0, 1.0)[:, None]
+def _blend_quaternions(q_ref: list[list[float]], q_meas: list[list[float]], leak: float) -> list[list[float]]:
+    """Per arm: ``q_ref`` moved by the fraction ``leak`` towards ``q_meas`` (sign-aligned), unit.
+
+    A normalised linear blend, in scalar arithmetic (a few quaternions per control tick).
+    """
+    out = []
+    for (aw, ax, ay, az), (bw, bx, by, bz) in zip(q_ref, q_meas, strict=True):
+        if aw * bw + ax * bx + ay * by + az * bz < 0.0:
+            bw, bx, by, bz = -bw, -bx, -by, -bz
+        w, x, y, z = aw + leak * (bw - aw), ax + leak * (bx - ax), ay + leak * (by - ay), az + leak * (bz - az)
+        inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        out.append([w * inv, x * inv, y * inv, z * inv])
+    return out
 
 
-def _cross(a: Array, b: Array) -> Array:
-    """Row-wise cross product of (n, 3) arrays (``np.cross`` costs several times more on small ones)."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=1)
+def _step_rotation(
+    q_from: list[list[float]], q_to: list[list[float]], q_ref: list[list[float]], dt: float
+) -> tuple[list[list[float]], list[list[float]]]:
+    """Per arm: ``q_to`` sign-aligned with ``q_ref``, and the angular velocity from ``q_from``.
+
+    The angular velocity is ``2 vec(q_to conj(q_from)) / dt``, exact to O(angle^3) (the rotation
+    per tick is below 0.02 rad).
+    """
+    aligned, omega = [], []
+    k = 2.0 / dt
+    for (fw, fx, fy, fz), (tw, tx, ty, tz), (rw, rx, ry, rz) in zip(q_from, q_to, q_ref, strict=True):
+        if tw * rw + tx * rx + ty * ry + tz * rz < 0.0:
+            tw, tx, ty, tz = -tw, -tx, -ty, -tz
+        aligned.append([tw, tx, ty, tz])
+        # vec(q_to conj(q_from)) = f_w t_v - t_w f_v - t_v x f_v
+        omega.append([
+            k * (fw * tx - tw * fx - (ty * fz - tz * fy)),
+            k * (fw * ty - tw * fy - (tz * fx - tx * fz)),
+            k * (fw * tz - tw * fz - (tx * fy - ty * fx)),
+        ])
+    return aligned, omega
 
 
 class _Timers:
@@ -427,8 +453,7 @@ class _Loop:
         inp.set_object(state)
         inp.arm_position[:] = self._p_ref + leak * (p_ee - self._p_ref)
         # A normalised linear blend: the leak per tick is 2 %, where it equals slerp to 1e-4.
-        q_blend = self._q_ref + leak * (_aligned(q_ee, self._q_ref) - self._q_ref)
-        inp.arm_orientation[:] = q_blend / np.sqrt((q_blend * q_blend).sum(axis=1))[:, None]
+        inp.arm_orientation[:] = _blend_quaternions(self._q_ref.tolist(), q_ee.tolist(), leak)
         inp.arm_velocity[:] = self._v_ref + leak * (v_ee - self._v_ref)
         inp.arm_angular_velocity[:] = self._w_ref + leak * (w_ee - self._w_ref)
         out = self.planner.update(inp, self.dt)
@@ -437,15 +462,11 @@ class _Loop:
         t2 = time.perf_counter()
         # The reference is the pose the IK commands, not the planner's wish: when a joint speed
         # limit binds, the planner sees that arm fall behind and the VO slows for every arm (Eq. 2).
-        quat_cmd = _aligned(quat_cmd, self._q_ref)
         self._v_ref[:] = (p_cmd - inp.arm_position) / self.dt
-        # Angular velocity of the step: 2 vec(q_cmd conj(q_in)) / dt (exact to O(angle^3); the
-        # rotation per tick is below 0.02 rad).
-        q0 = inp.arm_orientation
-        vec = q0[:, :1] * quat_cmd[:, 1:] - quat_cmd[:, :1] * q0[:, 1:] - _cross(quat_cmd[:, 1:], q0[:, 1:])
-        self._w_ref[:] = (2.0 / self.dt) * vec
+        q_next, w_step = _step_rotation(inp.arm_orientation.tolist(), quat_cmd.tolist(), self._q_ref.tolist(), self.dt)
+        self._w_ref[:] = w_step
         self._p_ref[:] = p_cmd
-        self._q_ref[:] = quat_cmd
+        self._q_ref[:] = q_next
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1
         if self.ik.perfect:
