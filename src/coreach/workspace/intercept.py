@@ -382,7 +382,7 @@ class InterceptPlanner:
         if p_ee.shape != (n, 3):
             raise ShapeError("p_ee_in_world", p_ee, f"shape ({n}, 3)")
         now = float(now)
-        if not (math.isfinite(now) and np.isfinite(p_ee).all()):
+        if not (math.isfinite(now) and math.isfinite(float(p_ee.sum()))):
             self.rejected_inputs += 1
             logger.warning("intercept re-plan skipped: non-finite now or end-effector position")
             return self._infeasible(path, None, None, p_ee, now)
@@ -407,12 +407,18 @@ class InterceptPlanner:
         qq = (q_obj[:, :, None] * q_obj[:, None, :]).reshape(m, 16)
         x = (qq @ self._rot_basis).reshape(m, r, 3)
         x += p_obj[:, None, :]
-        diff = x[None, :, :, :] - p_ee[:, None, None, :]
-        dist = np.sqrt(np.einsum("jmrd,jmrd->jmr", diff, diff))  # (n, m, r)
-        slack = (t - now)[None, :, None] - cfg.reaction_time - dist * self._inv_speed[:, None, None]
-        perms = self.assignments  # (A, n)
-        arm = self._arm_index[None, :]
-        time_ok = (slack[arm, :, perms] >= 0.0).all(axis=1)  # (A, m)
+        if self._own_points_only:
+            # Arm j to reaching point j only: (m, n) distances, one assignment.
+            diff = x[:, :n] - p_ee[None]
+            dist = np.sqrt(np.einsum("mjd,mjd->mj", diff, diff))
+            slack = (t - (now + cfg.reaction_time))[:, None] - dist * self._inv_speed
+            time_ok = (slack >= 0.0).all(axis=1)[None, :]  # (1, m)
+        else:
+            diff = x[None, :, :, :] - p_ee[:, None, None, :]
+            dist = np.sqrt(np.einsum("jmrd,jmrd->jmr", diff, diff))  # (n, m, r)
+            slack = (t - now)[None, :, None] - cfg.reaction_time - dist * self._inv_speed[:, None, None]
+            perms = self.assignments  # (A, n)
+            time_ok = (slack[self._arm_index[None, :], :, perms] >= 0.0).all(axis=1)  # (A, m)
         # Only frames some assignment reaches in time need the (costlier) workspace scores.
         reachable = time_ok.any(axis=0)
         frames = (t, p_obj, q_obj)
