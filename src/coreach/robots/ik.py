@@ -171,7 +171,6 @@ class IKResult:
         q_next: Joint configuration for the next tick (n_arms, 7) [rad], within the joint ranges.
         qd: Joint speeds to get there, ``(q_next - q_current) / dt`` (n_arms, 7) [rad/s].
         status: :class:`IKStatus`.
-        speed_ratio: Largest ``|qd| / qd_max`` over all joints (<= speed_scale in TRACK mode).
         iterations: QP solves performed.
         solve_time: Wall time of the call [s].
         position_reached: End-effector (grasp-point) positions at ``q_next`` (n_arms, 3) [m],
@@ -181,18 +180,26 @@ class IKResult:
             world frame.
         position_target: The target positions the IK used (n_arms, 3) [m].
         orientation_target: The target orientations the IK used, normalised (n_arms, 4).
+        inv_speed_limits: ``1 / qd_max`` (n_arms, 7) [s/rad], for :attr:`speed_ratio`.
+
+    ``position_error``, ``orientation_error`` and ``speed_ratio`` are computed when first read.
     """
 
     q_next: Array
     qd: Array
     status: IKStatus
-    speed_ratio: float
+    inv_speed_limits: Array
     iterations: int
     solve_time: float
     position_reached: Array
     orientation_reached: Array
     position_target: Array
     orientation_target: Array
+
+    @cached_property
+    def speed_ratio(self) -> float:
+        """Largest ``|qd| / qd_max`` over all joints (<= speed_scale in TRACK mode)."""
+        return float(np.max(np.abs(self.qd) * self.inv_speed_limits))
 
     @cached_property
     def position_error(self) -> Array:
@@ -333,6 +340,7 @@ class MultiArmIK:
         self._lower_flat = self._lower.ravel().copy()
         self._upper_flat = self._upper.ravel().copy()
         self._inv_speed_flat = 1.0 / self._speed.ravel()
+        self._inv_speed = self._inv_speed_flat.reshape(self.n_arms, N_JOINTS)
         # Per-tick work buffers and constants of the hot path (see solve()).
         self._data = self.configuration.data
         # A view of the configuration's qpos: the data always holds the forward kinematics of
@@ -344,9 +352,11 @@ class MultiArmIK:
         self._H = np.zeros((model.nv, model.nv))
         self._H_diag = self._H.reshape(-1)[:: model.nv + 1]
         self._bounds_dt = math.nan
-        self._step_hi = np.zeros(model.nv)
         self._step_lo = np.zeros(model.nv)
         self._reach = np.zeros(model.nv)
+        self._sign_dt = np.zeros((2, 1))
+        self._sign_gain = np.array([[-self._gain], [self._gain]])
+        self._bounds_k = np.stack([self._gain_q_lo, -self._gain_q_hi])
         self._no_bounds = np.zeros(0)
         self.n_held = 0
         self.n_collision_dropped = 0
@@ -509,36 +519,41 @@ class MultiArmIK:
         allows), the step is the point of the true range nearest to it: joint ranges always
         hold, then speeds, then accelerations.
         """
-        gq = self._gain * q
-        lb = self._gain_q_lo - gq
-        ub = self._gain_q_hi - gq
         if dt is None:
-            return lb, ub
+            gq = self._gain * q
+            return self._gain_q_lo - gq, self._gain_q_hi - gq
         if dt != self._bounds_dt:
             # The speed box depends on dt only: constant over a run at a fixed control rate.
-            np.multiply(self._v_max, dt, out=self._step_hi)
-            np.negative(self._step_hi, out=self._step_lo)
+            np.multiply(self._v_max, -dt, out=self._step_lo)
             np.multiply(self._a_max, dt * dt, out=self._reach)
+            self._sign_dt[0] = dt
+            self._sign_dt[1] = -dt
             self._bounds_dt = dt
+        # Lower bounds and negated upper bounds stacked in one (2, nv) array, so that each
+        # operation below serves both sides (negation is exact: the values are those of the
+        # two-sided formulas).
+        L = np.multiply(q, self._sign_gain)
+        L += self._bounds_k
         if qd_prev is None:
-            s_lo = self._step_lo
-            s_hi = self._step_hi
+            S = self._step_lo
         else:
             # Speeding up is limited, slowing down is not: a joint may brake to rest at once,
             # then start the other way at the limited rate. A symmetric limit makes the
             # dead-beat IK overshoot a target it cannot brake for, and ring.
-            prev = qd_prev * dt
-            s_lo = np.minimum(prev, 0.0)
-            s_lo -= self._reach
-            np.maximum(s_lo, self._step_lo, out=s_lo)
-            s_hi = np.maximum(prev, 0.0, out=prev)
-            s_hi += self._reach
-            np.minimum(s_hi, self._step_hi, out=s_hi)
-        np.maximum(lb, s_lo, out=lb)
-        np.minimum(ub, s_hi, out=ub)
+            S = np.multiply(qd_prev, self._sign_dt)
+            np.minimum(S, 0.0, out=S)
+            S -= self._reach
+            np.maximum(S, self._step_lo, out=S)
+        np.maximum(L, S, out=L)
+        lb = L[0]
+        ub = np.negative(L[1])
         bad = lb > ub
         if not bad.any():
             return lb, ub
+        if qd_prev is None:
+            s_lo, s_hi = self._step_lo, -self._step_lo
+        else:
+            s_lo, s_hi = S[0], -S[1]
         h_lo = self._q_min_true - q
         h_hi = self._q_max_true - q
         lo2 = np.maximum(h_lo, s_lo)
@@ -621,27 +636,32 @@ class MultiArmIK:
         self._bp_bound = self._bp_rsum + margin
         self._bp_reach = self._bp_rother + margin
         self._bp_zmax = (self._table_hi[2] if table >= 0 else 0.0) + self._bp_reach
-        # Skipping the broadphase while the arms stay far (see _broadphase): a geom centre
-        # moves by at most R sum_k |dq_k| when the joints move by dq, R bounding the distance
-        # from any joint axis to any geom centre of the same arm whatever the configuration.
-        # Along the serial chain that distance is at most the sum of the offsets of the bodies
-        # below the first moving one, plus the joint and geom offsets (triangle inequality);
-        # 10 % on top.
-        reach = []
-        weld = model.body_weldid
-        for arm in self.kin.arms:
-            bodies = arm.body_ids[weld[arm.body_ids] != 0]
-            below = bodies[weld[model.body_parentid[bodies]] != 0]
-            chain = float(np.linalg.norm(model.body_pos[below], axis=1).sum())
-            joints = np.flatnonzero(np.isin(model.jnt_bodyid, bodies))
-            jnt = float(np.linalg.norm(model.jnt_pos[joints], axis=1).max()) if joints.size else 0.0
-            geoms = np.flatnonzero(np.isin(model.geom_bodyid, bodies))
-            geo = float(np.linalg.norm(model.geom_pos[geoms], axis=1).max()) if geoms.size else 0.0
-            reach.append(chain + jnt + geo)
-        self._bp_R = 1.1 * max(reach)
+        # Skipping the broadphase while the arms stay far (see _broadphase): when the joints
+        # move by dq, geom g's centre moves by at most R_g sum_k |dq_k|, R_g bounding the
+        # distance from any joint axis above g to g's centre whatever the configuration.
+        # Along the serial chain that distance is at most the joint's offset plus the offsets
+        # of the bodies below it down to g's, plus g's own offset (triangle inequality); 10 %
+        # on top.
+        reach = np.array([self._geom_reach(g) for g in range(model.ngeom)])
+        self._bp_inv_pair = 1.0 / (reach[self._bp_g1] + reach[self._bp_g2])
+        self._bp_inv_other = 1.0 / reach[self._bp_other]
         self._bp_q_ref = np.zeros(model.nq)
         self._bp_slack = -math.inf
         self._bp_dq = np.zeros(model.nq)
+
+    def _geom_reach(self, geom: int) -> float:
+        """Bound R_g [m] on the distance from any joint axis moving geom ``geom`` to its centre
+        (see :meth:`_init_broadphase`); a tiny positive number for a static geom."""
+        model = self.model
+        body = int(model.geom_bodyid[geom])
+        acc = float(np.linalg.norm(model.geom_pos[geom]))
+        best = 0.0
+        while body > 0:
+            for j in range(model.body_jntadr[body], model.body_jntadr[body] + model.body_jntnum[body]):
+                best = max(best, acc + float(np.linalg.norm(model.jnt_pos[j])))
+            acc += float(np.linalg.norm(model.body_pos[body]))
+            body = int(model.body_parentid[body])
+        return 1.1 * best if best > 0.0 else 1e-9
 
     def _broadphase(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the geom pairs that may be within the detection distance.
@@ -651,22 +671,26 @@ class MultiArmIK:
         table's large bounding sphere would let every arm geom through at every tick.
 
         When no pair passed at the last full test, its smallest margin (``_bp_slack`` [m]) is
-        kept with the configuration it was computed at: as long as the geoms cannot have moved
-        by that margin since (``R |q - q_ref|_1``, see :meth:`_init_broadphase`), no pair can
-        pass now and the test is skipped; the answer is the same, empty.
+        kept, as the joint motion ``|q - q_ref|_1`` [rad] that could close it, with the
+        configuration it was computed at (see :meth:`_init_broadphase`): while the joints have
+        moved less than that, no pair can pass and the test is skipped; the answer is the same,
+        empty.
         """
         q = self._qpos
         dq = self._bp_dq
         np.subtract(q, self._bp_q_ref, out=dq)
         np.abs(dq, out=dq)
-        if self._bp_R * float(dq.sum()) < self._bp_slack:
+        if float(dq.sum()) < self._bp_slack:
             return self._no_pairs
         xpos = data.geom_xpos
         diff = xpos[self._bp_g1] - xpos[self._bp_g2]
         d2 = np.einsum("ij,ij->i", diff, diff)
         near = self._bp_arm[d2 <= self._bp_bound2]
-        # Margin of the arm pairs: each geom of a pair may move, hence half the gap.
-        slack = 0.5 * float(np.min(np.sqrt(d2) - self._bp_bound)) if d2.size else math.inf
+        # The joint motion |dq|_1 [rad] that could close the smallest gap: both geoms of a
+        # pair may move towards each other, by R_g1 + R_g2 per radian at most.
+        slack = math.inf
+        if d2.size:
+            slack = float(np.min((np.sqrt(d2) - self._bp_bound) * self._bp_inv_pair))
         if self._bp_table.size:
             # Only the top face matters for arms mounted on the table: a geom whose bounding
             # sphere stays above it (plus the detection distance) cannot be near.
@@ -682,11 +706,11 @@ class MultiArmIK:
                 near = np.concatenate([near, self._bp_table[low][inside]])
                 slack = -math.inf
             else:
-                slack = min(slack, float(np.min(z - self._bp_zmax)))
+                slack = min(slack, float(np.min((z - self._bp_zmax) * self._bp_inv_other)))
         if near.size:
             slack = -math.inf
         # A little below the computed margin, so that round-off never decides.
-        self._bp_slack = slack - 1e-6
+        self._bp_slack = slack - 1e-6 if slack > 1e-6 else -math.inf
         self._bp_q_ref[:] = q
         return near
 
@@ -760,6 +784,55 @@ class MultiArmIK:
             raise ConfigurationError("dt", dt, "a time step > 0 [s]")
         # The IK model holds only the arm joints, arm after arm: q flattens to qpos.
         q_flat = np.minimum(np.maximum(q_in.reshape(-1), self._lower_flat), self._upper_flat)
+        track = self.config.mode is IKMode.TRACK
+        qd_prev = self._acceleration_reference(q_in, q_flat, qd_current) if track else None
+        self._q_full[:] = q_flat
+        if self._qpos.tobytes() != q_flat.tobytes():
+            # When the commanded state is chained, the data already sits at q (the previous
+            # call left its kinematics at q_next); identical bytes are identical values.
+            self._forward()
+        return self._solve_from(q_flat, qd_prev, p_target, q_target, dt, t0)
+
+    def solve_chained(self, p_target: ArrayLike, q_target: ArrayLike, dt: float) -> IKResult:
+        """The next tick of a chained command: ``solve(previous.q_next, p_target, q_target,
+        dt)`` with the same result, for less work.
+
+        The previous call's ``q_next`` is known to be finite and inside the ranges, its speeds
+        are the acceleration reference and the IK model already holds its kinematics, so none of
+        that is checked or recomputed (when the model was moved since, by :meth:`fk` or
+        :meth:`min_arm_distance`, the full :meth:`solve` runs instead).
+
+        Raises:
+            ConfigurationError: No previous call to continue from, or ``dt`` is not > 0.
+        """
+        t0 = time.perf_counter()
+        last = self._last_q_next_flat
+        if last is None:
+            raise ConfigurationError("q_current", None, "a previous solve() to continue from")
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ConfigurationError("dt", dt, "a time step > 0 [s]")
+        q_flat = np.minimum(np.maximum(last, self._lower_flat), self._upper_flat)
+        last_bytes = last.tobytes()
+        if (
+            self.config.mode is not IKMode.TRACK
+            or q_flat.tobytes() != last_bytes
+            or self._qpos.tobytes() != last_bytes
+        ):
+            return self.solve(last.reshape(self.n_arms, N_JOINTS), p_target, q_target, dt)
+        qd_prev = self._last_qd_flat if self.config.accel_time > 0.0 else None
+        return self._solve_from(q_flat, qd_prev, p_target, q_target, dt, t0)
+
+    def _solve_from(
+        self,
+        q_flat: Array,
+        qd_prev: Array | None,
+        p_target: ArrayLike,
+        q_target: ArrayLike,
+        dt: float,
+        t0: float,
+    ) -> IKResult:
+        """:meth:`solve` once the IK model sits at ``q_flat`` (== ``_q_full``)."""
+        n = self.n_arms
         p_t = np.asarray(p_target, dtype=np.float64).reshape(n, 3)
         q_t = np.asarray(q_target, dtype=np.float64).reshape(n, 4)
         norms = np.sqrt(np.einsum("ij,ij->i", q_t, q_t))
@@ -771,15 +844,10 @@ class MultiArmIK:
         targets = self._targets
         np.divide(q_t, norms[:, None], out=targets[:, :4])
         targets[:, 4:] = p_t
-        p_t = targets[:, 4:].copy()
-        q_t = targets[:, :4].copy()
+        used = targets.copy()
+        p_t = used[:, 4:]
+        q_t = used[:, :4]
         track = self.config.mode is IKMode.TRACK
-        qd_prev = self._acceleration_reference(q_in, q_flat, qd_current) if track else None
-        self._q_full[:] = q_flat
-        if not (self._qpos == q_flat).all():
-            # When the commanded state is chained, the data already sits at q (the previous
-            # call left its kinematics at q_next).
-            self._forward()
 
         status = IKStatus.OK
         iterations = 0
@@ -821,13 +889,11 @@ class MultiArmIK:
         qd_flat /= dt
         self._last_q_next_flat = q_next_flat.copy()
         self._last_qd_flat = qd_flat
-        speed_ratio = np.abs(qd_flat)
-        speed_ratio *= self._inv_speed_flat
         return IKResult(
             q_next=q_next_flat.reshape(n, N_JOINTS),
             qd=qd_flat.reshape(n, N_JOINTS).copy(),
             status=status,
-            speed_ratio=float(speed_ratio.max()),
+            inv_speed_limits=self._inv_speed,
             iterations=iterations,
             solve_time=time.perf_counter() - t0,
             position_reached=p_reached,
@@ -850,7 +916,8 @@ class MultiArmIK:
         last = self._last_q_next_flat
         if last is None:
             return None
-        if (q_flat == last).all():
+        # Comparing the bytes first is several times cheaper than the element-wise test.
+        if q_flat.tobytes() == last.tobytes() or (q_flat == last).all():
             return self._last_qd_flat
         return None
 
@@ -871,7 +938,7 @@ class MultiArmIK:
             q_next=q_flat.reshape(n, N_JOINTS).copy(),
             qd=np.zeros((n, N_JOINTS)),
             status=IKStatus.HELD,
-            speed_ratio=0.0,
+            inv_speed_limits=self._inv_speed,
             iterations=0,
             solve_time=time.perf_counter() - t0,
             position_reached=p_reached,

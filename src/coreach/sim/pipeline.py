@@ -80,8 +80,11 @@ class JointTargets:
             commanded joints and the end-effector poses at them, which fall short of the target
             when a joint speed or range limit binds.
         """
-        q_start = self.cell.q(data) if self._q_cmd is None or self.perfect else self._q_cmd
-        res = self.solver.solve(q_start, p_des, q_des, dt)
+        if self._q_cmd is None or self.perfect:
+            res = self.solver.solve(self.cell.q(data), p_des, q_des, dt)
+        else:
+            # Chained from the previous command: the same result as solve(self._q_cmd, ...).
+            res = self.solver.solve_chained(p_des, q_des, dt)
         self._q_cmd = res.q_next
         # The IK's forward kinematics at q_next come with the result (no second FK pass).
         return res.q_next, res.qd, res.position_reached, res.orientation_reached
