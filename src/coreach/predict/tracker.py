@@ -248,6 +248,8 @@ class ObjectTracker:
         window = max(cfg.ballistic.window_s, cfg.choice.window_s, cfg.spin_window_s)
         self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 2.0)) + 8, cfg.ballistic.gravity_vector)
         self._n_accepted = 0
+        self._model_key: tuple | None = None
+        self._model = "carried"
         self._fit: BallisticFit | None = None
         self._fit_at = -1
         self._spin: SpinFit | None = None
@@ -324,9 +326,15 @@ class ObjectTracker:
         """The model in use now: ``"ballistic"`` or ``"carried"``."""
         if self.config.model == "carried":
             return "carried"
-        if self._detector.model == "ballistic":
-            return "ballistic" if self._buffer.count_since(self._ballistic_start()) >= self.config.ballistic.min_samples else "carried"
-        return "carried"
+        det = self._detector
+        # Asked several times per sample (gate, state, prediction): computed once per change.
+        key = (self._n_accepted, len(self._buffer), det.model, det.flight_start)
+        if self._model_key != key:
+            ballistic = det.model == "ballistic" and (
+                self._buffer.count_since(self._ballistic_start()) >= self.config.ballistic.min_samples
+            )
+            self._model_key, self._model = key, "ballistic" if ballistic else "carried"
+        return self._model
 
     @property
     def flight_start(self) -> float | None:
@@ -474,7 +482,20 @@ class ObjectTracker:
         self._require_ready()
         t = as_array("times", times, (None,))
         model = self.model
-        pos, vel, _, std = self._motion(t, self._fit_for(model))
+        fit = self._fit_for(model)
+        if fit is not None and not fit.has_drag and fit.covariance.shape[0] == 6:
+            # Closed form of (B1) without drag (the fields _motion gives, in fewer operations).
+            tau = t - fit.t_ref
+            tc = tau[:, None]
+            vel = fit.velocity + tc * fit.gravity
+            pos = fit.position + tc * (fit.velocity + (0.5 * tc) * fit.gravity)
+            cov = fit.covariance
+            d = np.diagonal(cov)
+            std = np.sqrt(np.maximum(d[:3] + tc * (2.0 * np.diagonal(cov, offset=3) + tc * d[3:]), 0.0))
+            if not math.isfinite(float(pos.sum()) + float(vel.sum()) + float(std.sum())):
+                pos, vel, _, std = self._motion(t, None)
+        else:
+            pos, vel, _, std = self._motion(t, fit)
         ori = self._orientations(t, model)
         if t.shape[0] > 0 and (t.shape[0] == 1 or bool((t[1:] > t[:-1]).all())) and np.isfinite(ori).all():
             return PredictedPath.from_trusted(t, pos, ori, vel, std)
