@@ -2,9 +2,11 @@
 
 Usage: python benchmarks/bench_sim.py [--json] [--seeds N]
 Physics at 1 kHz (MuJoCo), planner and IK at the control rate (500 Hz), motion capture at 240 Hz
-with the tracker and an intercept re-plan at every frame. The loop runs single-threaded in this
-process; the peer measured in the same process is the bare MuJoCo step of the same model, so the
-ratio ``loop_tick_over_physics_step`` is less sensitive to the load of the machine.
+with the tracker at every frame and the intercept search at every second frame (the default
+``control.replan_every = 2``); the same seeds are also timed with a search at every frame
+(``replan_every_frame``). The loop runs single-threaded in this process; the peer measured in the
+same process is the bare MuJoCo step of the same model, so the ratio
+``loop_tick_over_physics_step`` is less sensitive to the load of the machine.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import mujoco  # noqa: E402
 
+from coreach.sim.config import ControlConfig, ScenarioConfig  # noqa: E402
 from coreach.sim.scenarios import run_scenario  # noqa: E402
 
 
@@ -49,14 +52,24 @@ def main() -> int:
     run_scenario("throw", seed=0)  # warm-up: imports, model compilation, caches
     step = _physics_peer()
     rows = [run_scenario("throw", seed=s) for s in range(args.seeds)]
+    every = ScenarioConfig(control=ControlConfig(replan_every=1))
+    rows_every = [run_scenario("throw", seed=s, config=every) for s in range(args.seeds)]
+    sim_every = sum(r["sim_time_s"] for r in rows_every)
+    wall_every = sum(r["wall_time_s"] for r in rows_every)
     sim = sum(r["sim_time_s"] for r in rows)
     wall = sum(r["wall_time_s"] for r in rows)
     split = {k: sum(r["time_split_s"][k] for r in rows) for k in ("physics", "ik", "planner", "estimation")}
     ticks = sim * 500.0
     frames = sum(r["estimation_split_s"]["mocap_frames"] for r in rows)
+    replans = sum(r["estimation_split_s"]["replans"] for r in rows)
     per_frame = {
         k: 1e6 * sum(r["estimation_split_s"][k] for r in rows) / max(frames, 1)
-        for k in ("tracker_update", "tracker_state", "tracker_predict", "intercept_replan")
+        for k in ("tracker_update", "tracker_state")
+    }
+    # The prediction handed to the search and the search itself run once per re-plan.
+    per_replan = {
+        k: 1e6 * sum(r["estimation_split_s"][k] for r in rows) / max(replans, 1)
+        for k in ("tracker_predict", "intercept_replan")
     }
     result = {
         "scenario": "throw",
@@ -71,6 +84,15 @@ def main() -> int:
         "per_tick_us": {k: 1e6 * v / ticks for k, v in split.items()},
         "loop_tick_us": 1e6 * wall / ticks,
         "estimation_per_frame_us": per_frame,
+        "estimation_per_replan_us": per_replan,
+        "mocap_frames": frames,
+        "replans": replans,
+        "replan_every_frame": {
+            "realtime_factor": sim_every / wall_every,
+            "loop_tick_us": 1e6 * wall_every / (sim_every * 500.0),
+            "success": [bool(r["success"]) for r in rows_every],
+        },
+        "success": [bool(r["success"]) for r in rows],
         "mj_step_us": 1e6 * step,
         "loop_tick_over_physics_step": (wall / ticks) / step,
         "control_rate_hz": 500.0,
@@ -84,6 +106,8 @@ def main() -> int:
             print(f"  {k:10s} {v:7.3f} s  {100 * v / wall:5.1f} %  {1e6 * v / ticks:7.1f} us/tick")
         print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps")
         print("  per motion-capture frame: " + ", ".join(f"{k} {v:.0f} us" for k, v in per_frame.items()))
+        print(f"  per re-plan ({replans} for {frames} frames): " + ", ".join(f"{k} {v:.0f} us" for k, v in per_replan.items()))
+        print(f"  intercept search at every frame: realtime factor {sim_every / wall_every:.2f}")
     return 0
 
 

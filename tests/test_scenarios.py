@@ -42,6 +42,18 @@ def test_throw_every_hand_within_2cm_at_one_instant(throw_run):
     assert not s["physics_unstable"]
 
 
+def test_throw_searches_the_intercept_at_the_configured_frame_rate(throw_run):
+    """Default: every second frame once an intercept exists; with replan_every = 1, every frame."""
+    from coreach.sim.config import ControlConfig
+
+    s, _ = throw_run
+    split = s["estimation_split_s"]
+    assert 0.45 * split["mocap_frames"] <= split["replans"] <= 0.55 * split["mocap_frames"] + 2
+    every = run_scenario("throw", seed=0, config=ScenarioConfig(control=ControlConfig(replan_every=1)))
+    assert every["estimation_split_s"]["replans"] == every["estimation_split_s"]["mocap_frames"]
+    assert every["success"]
+
+
 def test_throw_writes_summary_log_and_figures(throw_run):
     s, out = throw_run
     summary = json.loads((out / "summary.json").read_text())

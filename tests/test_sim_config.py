@@ -33,6 +33,8 @@ def test_overrides_are_read_and_the_rest_keeps_defaults(tmp_path):
         ("[control]\nrate_hz = -5.0\n", "control.rate_hz"),
         ("[control]\nphysics_hz = 700.0\n", "control.physics_hz"),
         ("[control]\nik = 'magic'\n", "control.ik"),
+        ("[control]\nreplan_every = 0\n", "control.replan_every"),
+        ("[control]\nreplan_every = 1.5\n", "control.replan_every"),
         ("[mocap]\nlatency = 0.1\n", "mocap.latency"),
         ("[person]\nspeed_max = 0.1\n", "person.speed_max"),
         ("[object]\nkind = 'sphere'\n", "object.kind"),

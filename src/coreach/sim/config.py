@@ -75,6 +75,11 @@ class ControlConfig:
         duration_s: Override of the scenario length [s]; None keeps the scenario's own.
         feedforward: Add the inertial feed-forward torque M(q) qdd of the commanded joint
             acceleration to the joint servos.
+        replan_every: Run the intercept search on every N-th motion-capture frame (the
+            tracker takes every frame; until the first feasible intercept, every frame is
+            searched). 2 (120 Hz at 240 Hz) is the default: the intercept frame's smoothing
+            (three 5 ms lags in the throw) is longer than the gap, and the throw success and
+            errors are the same as with 1 (docs/scenarios.md).
     """
 
     rate_hz: float = 500.0
@@ -82,10 +87,13 @@ class ControlConfig:
     ik: str = "mink"
     duration_s: float | None = None
     feedforward: bool = True
+    replan_every: int = 2
 
     def __post_init__(self) -> None:
         if not isinstance(self.feedforward, bool):
             raise ConfigurationError("control.feedforward", self.feedforward, "true or false")
+        if isinstance(self.replan_every, bool) or not isinstance(self.replan_every, int) or not 1 <= self.replan_every <= 100:
+            raise ConfigurationError("control.replan_every", self.replan_every, "an integer in [1, 100] (motion-capture frames)")
         check_range("control.rate_hz", self.rate_hz, 10.0, 5000.0)
         check_range("control.physics_hz", self.physics_hz, 100.0, 20000.0)
         ratio = self.physics_hz / self.rate_hz

@@ -194,6 +194,7 @@ class _Timers:
         self.tracker_predict = 0.0
         self.intercept = 0.0
         self.frames = 0
+        self.replans = 0
 
 
 def _make_planner(cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float, scenario: str):
@@ -342,6 +343,7 @@ class _Loop:
         self.planner_started_at: float | None = None
         self.last_intercept = None
         self._have_sample = False
+        self._frames_since_replan = 0
         self._state: ObjectState | None = None
         self._p_ref: Array | None = None
         self._perfect_state: tuple[Array, Array] | None = None
@@ -399,6 +401,14 @@ class _Loop:
         self.timers.estimation += time.perf_counter() - t0
         return state
 
+    def replan_due(self) -> bool:
+        """At a new frame: is an intercept search due (``control.replan_every``)?"""
+        self._frames_since_replan += 1
+        if self.last_intercept is None or self._frames_since_replan >= self.cfg.control.replan_every:
+            self._frames_since_replan = 0
+            return True
+        return False
+
     def replan(self, t: float, p_ee: Array) -> None:
         if self.intercept is None:
             return
@@ -414,6 +424,7 @@ class _Loop:
         self.timers.estimation += t2 - t0
         self.timers.tracker_predict += t1 - t0
         self.timers.intercept += t2 - t1
+        self.timers.replans += 1
         if result.feasible:
             self.last_intercept = result
             if self.planner is not None:
@@ -584,6 +595,7 @@ class _Loop:
                 "tracker_predict": self.timers.tracker_predict,
                 "intercept_replan": self.timers.intercept,
                 "mocap_frames": self.timers.frames,
+                "replans": self.timers.replans,
             },
         }
 
@@ -787,7 +799,7 @@ def _closed_loop(
         t = tick * loop.dt
         fresh = loop.feed_mocap(t)
         state = loop.object_estimate(t, fresh)
-        if fresh:
+        if fresh and loop.replan_due():
             loop.replan(t, loop.cell.ee_pose(world.data)[0])
         ready = state is not None and (loop.intercept is None or loop.last_intercept is not None)
         if loop.hold_q is not None:
