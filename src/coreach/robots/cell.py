@@ -142,7 +142,6 @@ class Cell:
         self._arm_body_owner = np.full(model.nbody, -1)
         for j, a in enumerate(arms):
             self._arm_body_owner[a.body_ids] = j
-        self._vel6 = np.zeros(6)
         self._hand_bodies = np.array(
             [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in config.arms]
         )
@@ -158,6 +157,15 @@ class Cell:
         self._tau_full = np.zeros(model.nv)
         self._ff_active = False
         self._fromto = np.zeros(6)
+        self._neg_qd_max_all = -self._qd_max_all
+        self._zero_qd = np.zeros(self._qd_max_all.size)
+        self._site_ids = [int(s) for s in self.ee_site_ids]
+        # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
+        pairs = np.array(self._arm_pairs, dtype=np.int64).reshape(-1, 2)
+        self._pair_g1 = pairs[:, 0]
+        self._pair_g2 = pairs[:, 1]
+        self._pair_rsum = model.geom_rbound[self._pair_g1] + model.geom_rbound[self._pair_g2]
+        self._geom_owner = self._arm_body_owner[model.geom_bodyid]
 
     @staticmethod
     def _is_under(model: mujoco.MjModel, body: int, root: int) -> bool:
@@ -242,15 +250,13 @@ class Cell:
         Returns:
             ``(v (n, 3) [m/s], omega (n, 3) [rad/s])``.
         """
-        v = np.empty((self.n_arms, 3))
-        w = np.empty((self.n_arms, 3))
-        for j, sid in enumerate(self.ee_site_ids):
-            mujoco.mj_objectVelocity(
-                self.model, data, mujoco.mjtObj.mjOBJ_SITE, int(sid), self._vel6, 0
-            )
-            w[j] = self._vel6[:3]
-            v[j] = self._vel6[3:]
-        return v, w
+        # mj_objectVelocity writes [omega, v] straight into the rows of one fresh array.
+        vel = np.empty((self.n_arms, 6))
+        model = self.model
+        site = mujoco.mjtObj.mjOBJ_SITE
+        for j, sid in enumerate(self._site_ids):
+            mujoco.mj_objectVelocity(model, data, site, sid, vel[j], 0)
+        return vel[:, 3:], vel[:, :3]
 
     # ------------------------------------------------------------------ commands
     def set_joint_targets(
@@ -285,14 +291,21 @@ class Cell:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
         q_des = np.asarray(q_des, dtype=np.float64).ravel()
         if qd_des is None:
-            qd_ref = np.zeros_like(q_des)
+            qd_ref = self._zero_qd
         else:
             qd_ref = np.asarray(qd_des, dtype=np.float64).ravel()
         if limit_speed and self._has_vel:
             q = data.qpos[self._qpos_all]
-            u = qd_ref + self._kp_over_kv * (q_des - q)
-            np.clip(u, -self._qd_max_all, self._qd_max_all, out=u)
-            q_des = q + (u - qd_ref) / self._kp_over_kv
+            u = q_des - q
+            u *= self._kp_over_kv
+            u += qd_ref
+            # np.clip's definition (maximum, then minimum), without its Python wrapper.
+            np.maximum(u, self._neg_qd_max_all, out=u)
+            np.minimum(u, self._qd_max_all, out=u)
+            u -= qd_ref
+            u /= self._kp_over_kv
+            u += q
+            q_des = u
         data.ctrl[self._pos_act_all] = q_des
         if self._has_vel:
             data.ctrl[self._vel_act_all] = qd_ref
@@ -302,7 +315,7 @@ class Cell:
                 data.qfrc_applied[dofs] = 0.0
                 self._ff_active = False
             return
-        self._acc_full[:] = 0.0
+        # Only the arm entries of _acc_full are ever written: the others stay zero.
         self._acc_full[dofs] = np.asarray(qdd_des, dtype=np.float64).ravel()
         mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
         data.qfrc_applied[dofs] = self._tau_full[dofs]
@@ -329,23 +342,34 @@ class Cell:
         """Smallest distance between collision geoms of different arms [m] (capped at
         ``distmax``; negative = penetration). Uses the current kinematics of ``data``."""
         best = distmax
-        for g1, g2 in self._arm_pairs:
-            d = mujoco.mj_geomDistance(self.model, data, g1, g2, distmax, self._fromto)
+        if not self._arm_pairs:
+            return float(best)
+        # A pair cannot be closer than its bounding spheres allow: pairs are measured nearest
+        # bound first, and the rest skipped once that bound exceeds the best distance found
+        # (with 1 um to spare for the distance routine's tolerance). Same result as measuring
+        # every pair.
+        xpos = data.geom_xpos
+        diff = xpos[self._pair_g1] - xpos[self._pair_g2]
+        bound = np.sqrt(np.einsum("ij,ij->i", diff, diff)) - self._pair_rsum
+        order = np.argsort(bound)
+        model, fromto = self.model, self._fromto
+        g1s, g2s = self._pair_g1, self._pair_g2
+        for k, lower in zip(order.tolist(), bound[order].tolist()):
+            if lower > best + 1e-6:
+                break
+            d = mujoco.mj_geomDistance(model, data, int(g1s[k]), int(g2s[k]), distmax, fromto)
             if d < best:
                 best = d
         return float(best)
 
     def arm_arm_contacts(self, data: mujoco.MjData) -> int:
         """Number of active contacts between two different arms (after ``mj_step``/forward)."""
-        count = 0
-        owner = self._arm_body_owner
-        for i in range(data.ncon):
-            c = data.contact[i]
-            b1 = owner[self.model.geom_bodyid[c.geom1]]
-            b2 = owner[self.model.geom_bodyid[c.geom2]]
-            if b1 >= 0 and b2 >= 0 and b1 != b2:
-                count += 1
-        return count
+        if data.ncon == 0:
+            return 0
+        owner = self._geom_owner[data.contact.geom]
+        a1 = owner[:, 0]
+        a2 = owner[:, 1]
+        return int(np.count_nonzero((a1 >= 0) & (a2 >= 0) & (a1 != a2)))
 
     def arm_index_of_body(self, body_id: int) -> int:
         """Index of the arm owning ``body_id``, or -1."""

@@ -310,8 +310,6 @@ class MultiArmIK:
         self._v_max = np.zeros(model.nv)
         self._v_max[self.velocity_limit.indices] = self.velocity_limit.limit
         self._no_rows = np.zeros((0, model.nv))
-        self._W = np.zeros((6 * self.n_arms, model.nv))
-        self._e = np.zeros(6 * self.n_arms)
         self._no_pairs = np.zeros(0, dtype=np.int64)
         self._active_pairs = self._no_pairs
         self._fromto = np.zeros(6)
@@ -347,8 +345,6 @@ class MultiArmIK:
         # this qpos (every write below runs them), so an unchanged q needs no new pass.
         self._qpos = self._data.qpos
         self._neq = int(model.neq)
-        self._rows = [slice(6 * j, 6 * j + 6) for j in range(self.n_arms)]
-        self._task_rows = list(zip(self.frame_tasks, self._rows))
         self._H = np.zeros((model.nv, model.nv))
         self._H_diag = self._H.reshape(-1)[:: model.nv + 1]
         self._bounds_dt = math.nan
@@ -459,18 +455,21 @@ class MultiArmIK:
         calling it directly skips qpsolvers' conversion layer (about a third of the time).
         """
         conf = self.configuration
-        W = self._W
-        e = self._e
         mu = self.config.lm_damping
-        for task, rows in self._task_rows:
+        jacobians = []
+        errors = []
+        for task in self.frame_tasks:
             W_j, e_j, mu_j = task.compute_qp_residual(conf)
-            W[rows] = W_j
-            e[rows] = e_j
+            jacobians.append(W_j)
+            errors.append(e_j)
             mu += mu_j
+        # Stacked as mink.build_ik does: H = W^T W, c = -e^T W (negating e first is exact).
+        W = np.concatenate(jacobians)
+        e = np.concatenate(errors)
         H = self._H
         np.matmul(W.T, W, out=H)
+        np.negative(e, out=e)
         c = e @ W
-        np.negative(c, out=c)
         q = self._qpos
         diag = self._H_diag
         if self.posture_task is not None:
@@ -835,14 +834,18 @@ class MultiArmIK:
         n = self.n_arms
         p_t = np.asarray(p_target, dtype=np.float64).reshape(n, 3)
         q_t = np.asarray(q_target, dtype=np.float64).reshape(n, 4)
-        norms = np.sqrt(np.einsum("ij,ij->i", q_t, q_t))
-        if not (math.isfinite(float(p_t.sum() + q_t.sum())) and norms.min() > 1e-9):
+        n2 = np.einsum("ij,ij->i", q_t, q_t)
+        # Squared norms are finite exactly when the entries are (targets beyond 1e150 m are
+        # refused too); plain floats are cheaper than array reductions for a few arms.
+        n2_list = n2.tolist()
+        pp = float(np.einsum("ij,ij->", p_t, p_t))
+        if not (math.isfinite(pp) and math.isfinite(sum(n2_list)) and min(n2_list) > 1e-18):
             self.n_held += 1
             logger.warning("IK: non-finite or zero target rejected; holding the arms")
             return self._held(q_flat, t0, p_t.copy(), q_t.copy())
         # The tasks' SE3 targets are rows of one (n, 7) buffer (see __init__): one write each.
         targets = self._targets
-        np.divide(q_t, norms[:, None], out=targets[:, :4])
+        np.divide(q_t, np.sqrt(n2)[:, None], out=targets[:, :4])
         targets[:, 4:] = p_t
         used = targets.copy()
         p_t = used[:, 4:]
