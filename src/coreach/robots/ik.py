@@ -47,6 +47,11 @@ import numpy as np
 from mink.limits.collision_avoidance_limit import (
     compute_contact_normal_jacobian as _contact_normal_jacobian,
 )
+
+try:  # mink's compiled SE(3) kernels, which its FrameTask uses when they are built.
+    from mink.lie import _lie_ops_c as _mink_se3
+except ImportError:  # pragma: no cover - mink without its native extension
+    _mink_se3 = None
 from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array
@@ -345,6 +350,11 @@ class MultiArmIK:
         # this qpos (every write below runs them), so an unchanged q needs no new pass.
         self._qpos = self._data.qpos
         self._neq = int(model.neq)
+        self._track = cfg.mode is IKMode.TRACK
+        self._accel = cfg.accel_time > 0.0
+        self._jac6 = [np.zeros((6, model.nv)) for _ in range(self.n_arms)]
+        self._site_list = [int(i) for i in self._site_ids]
+        self._direct_residuals = self._check_direct_residuals()
         self._H = np.zeros((model.nv, model.nv))
         self._H_diag = self._H.reshape(-1)[:: model.nv + 1]
         self._bounds_dt = math.nan
@@ -444,6 +454,61 @@ class MultiArmIK:
         p, quat = self._reached()
         return self._errors_of(p, quat, p_target, q_target)
 
+    def _frame_residual(self, j: int, task: mink.FrameTask) -> tuple[Array, Array, float]:
+        """``task.compute_qp_residual(self.configuration)`` for arm ``j``'s FrameTask, computed
+        with the same calls in the same order (mink's ``FrameTask._error_and_jacobian`` and
+        ``Task._weighted_residual`` with its compiled SE(3) kernels), minus mink's per-call
+        frame-name resolution and dispatch, which cost more than the arithmetic in a 2 ms
+        loop. Used only when :meth:`_check_direct_residuals` found it equal to mink's, bit for
+        bit; the task (frame, target, costs, gain) stays mink's.
+        """
+        se3 = _mink_se3
+        data = self._data
+        sid = self._site_list[j]
+        jac = self._jac6[j]
+        mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], sid)
+        xmat = data.site_xmat[sid]
+        frame = se3.xmat_xpos_to_wxyz_xyz(xmat, data.site_xpos[sid])
+        jac_body = se3.se3_rotation_adjoint_from_xmat(xmat) @ jac
+        target = task.transform_target_to_world.wxyz_xyz
+        error = se3.se3_rminus(target, frame)
+        jacobian = -se3.se3_jlog(se3.se3_inverse_multiply(target, frame)) @ jac_body
+        weighted_error = task.cost * (-task.gain * error)
+        weighted_jacobian = task.cost[:, None] * jacobian
+        mu = task.lm_damping * float(weighted_error @ weighted_error)
+        return weighted_jacobian, weighted_error, mu
+
+    def _check_direct_residuals(self) -> bool:
+        """Whether :meth:`_frame_residual` reproduces mink's ``compute_qp_residual`` exactly
+        (checked once, at a seeded random configuration and target per arm); if not, or if
+        mink has no compiled kernels, the IK calls mink's method."""
+        if _mink_se3 is None:
+            return False
+        rng = np.random.default_rng(7)
+        saved_q = self._q_full.copy()
+        saved_targets = self._targets.copy()
+        try:
+            self._q_full[:] = rng.uniform(self.kin.lower.ravel(), self.kin.upper.ravel())
+            self._forward()
+            self._targets[:, :4] = rng.normal(size=(self.n_arms, 4))
+            self._targets[:, :4] /= np.linalg.norm(self._targets[:, :4], axis=1, keepdims=True)
+            self._targets[:, 4:] = rng.normal(scale=0.5, size=(self.n_arms, 3))
+            for j, task in enumerate(self.frame_tasks):
+                theirs = task.compute_qp_residual(self.configuration)
+                ours = self._frame_residual(j, task)
+                if not (
+                    np.array_equal(theirs[0], ours[0])
+                    and np.array_equal(theirs[1], ours[1])
+                    and theirs[2] == ours[2]
+                ):
+                    logger.info("IK: mink's FrameTask residual is computed by mink")
+                    return False
+            return True
+        finally:
+            self._targets[:] = saved_targets
+            self._q_full[:] = saved_q
+            self._forward()
+
     def _step(
         self, dt: float, *, speed: bool, collisions: bool, qd_prev: Array | None = None
     ) -> Array | None:
@@ -458,8 +523,12 @@ class MultiArmIK:
         mu = self.config.lm_damping
         jacobians = []
         errors = []
-        for task in self.frame_tasks:
-            W_j, e_j, mu_j = task.compute_qp_residual(conf)
+        residual = self._frame_residual if self._direct_residuals else None
+        for j, task in enumerate(self.frame_tasks):
+            if residual is None:
+                W_j, e_j, mu_j = task.compute_qp_residual(conf)
+            else:
+                W_j, e_j, mu_j = residual(j, task)
             jacobians.append(W_j)
             errors.append(e_j)
             mu += mu_j
@@ -783,8 +852,7 @@ class MultiArmIK:
             raise ConfigurationError("dt", dt, "a time step > 0 [s]")
         # The IK model holds only the arm joints, arm after arm: q flattens to qpos.
         q_flat = np.minimum(np.maximum(q_in.reshape(-1), self._lower_flat), self._upper_flat)
-        track = self.config.mode is IKMode.TRACK
-        qd_prev = self._acceleration_reference(q_in, q_flat, qd_current) if track else None
+        qd_prev = self._acceleration_reference(q_in, q_flat, qd_current) if self._track else None
         self._q_full[:] = q_flat
         if self._qpos.tobytes() != q_flat.tobytes():
             # When the commanded state is chained, the data already sits at q (the previous
@@ -813,12 +881,12 @@ class MultiArmIK:
         q_flat = np.minimum(np.maximum(last, self._lower_flat), self._upper_flat)
         last_bytes = last.tobytes()
         if (
-            self.config.mode is not IKMode.TRACK
+            not self._track
             or q_flat.tobytes() != last_bytes
             or self._qpos.tobytes() != last_bytes
         ):
             return self.solve(last.reshape(self.n_arms, N_JOINTS), p_target, q_target, dt)
-        qd_prev = self._last_qd_flat if self.config.accel_time > 0.0 else None
+        qd_prev = self._last_qd_flat if self._accel else None
         return self._solve_from(q_flat, qd_prev, p_target, q_target, dt, t0)
 
     def _solve_from(
@@ -850,11 +918,10 @@ class MultiArmIK:
         used = targets.copy()
         p_t = used[:, 4:]
         q_t = used[:, :4]
-        track = self.config.mode is IKMode.TRACK
 
         status = IKStatus.OK
         iterations = 0
-        if track:
+        if self._track:
             dq = self._step(dt, speed=True, collisions=True, qd_prev=qd_prev)
             iterations = 1
             if dq is None and qd_prev is not None:
