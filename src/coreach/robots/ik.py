@@ -352,8 +352,13 @@ class MultiArmIK:
         self._neq = int(model.neq)
         self._track = cfg.mode is IKMode.TRACK
         self._accel = cfg.accel_time > 0.0
-        self._jac6 = [np.zeros((6, model.nv)) for _ in range(self.n_arms)]
+        self._jac_all = np.zeros((self.n_arms, 6, model.nv))
         self._site_list = [int(i) for i in self._site_ids]
+        self._task_cost = np.array([t.cost for t in self.frame_tasks])
+        self._neg_task_cost_col = -self._task_cost[:, :, None]
+        self._task_gain = np.array([[t.gain] for t in self.frame_tasks])
+        damping = np.array([t.lm_damping for t in self.frame_tasks])
+        self._task_lm_damping = damping if np.any(damping) else None
         self._direct_residuals = self._check_direct_residuals()
         self._H = np.zeros((model.nv, model.nv))
         self._H_diag = self._H.reshape(-1)[:: model.nv + 1]
@@ -454,32 +459,46 @@ class MultiArmIK:
         p, quat = self._reached()
         return self._errors_of(p, quat, p_target, q_target)
 
-    def _frame_residual(self, j: int, task: mink.FrameTask) -> tuple[Array, Array, float]:
-        """``task.compute_qp_residual(self.configuration)`` for arm ``j``'s FrameTask, computed
-        with the same calls in the same order (mink's ``FrameTask._error_and_jacobian`` and
-        ``Task._weighted_residual`` with its compiled SE(3) kernels), minus mink's per-call
-        frame-name resolution and dispatch, which cost more than the arithmetic in a 2 ms
-        loop. Used only when :meth:`_check_direct_residuals` found it equal to mink's, bit for
-        bit; the task (frame, target, costs, gain) stays mink's.
+    def _frame_residuals(self) -> tuple[Array, Array, float]:
+        """Every arm's ``task.compute_qp_residual(self.configuration)``, stacked as
+        ``mink.build_ik`` stacks them: ``(W (6 n, nv), e (6 n,), sum of mu)``.
+
+        The same arithmetic in the same order as mink's ``FrameTask._error_and_jacobian`` and
+        ``Task._weighted_residual`` with its compiled SE(3) kernels, done for all arms at once
+        and without mink's per-call frame-name resolution and dispatch, which cost more than
+        the arithmetic in a 2 ms loop. Used only when :meth:`_check_direct_residuals` found it
+        equal to mink's, bit for bit; the tasks (frames, targets, costs, gains) stay mink's.
         """
         se3 = _mink_se3
-        data = self._data
-        sid = self._site_list[j]
-        jac = self._jac6[j]
-        mujoco.mj_jacSite(self.model, data, jac[:3], jac[3:], sid)
-        xmat = data.site_xmat[sid]
-        frame = se3.xmat_xpos_to_wxyz_xyz(xmat, data.site_xpos[sid])
-        jac_body = se3.se3_rotation_adjoint_from_xmat(xmat) @ jac
-        target = task.transform_target_to_world.wxyz_xyz
-        error = se3.se3_rminus(target, frame)
-        jacobian = -se3.se3_jlog(se3.se3_inverse_multiply(target, frame)) @ jac_body
-        weighted_error = task.cost * (-task.gain * error)
-        weighted_jacobian = task.cost[:, None] * jacobian
-        mu = task.lm_damping * float(weighted_error @ weighted_error)
-        return weighted_jacobian, weighted_error, mu
+        model, data = self.model, self._data
+        site_xmat, site_xpos = data.site_xmat, data.site_xpos
+        jac = self._jac_all
+        adjoints = []
+        jlogs = []
+        errors = []
+        for j, sid in enumerate(self._site_list):
+            mujoco.mj_jacSite(model, data, jac[j, :3], jac[j, 3:], sid)
+            xmat = site_xmat[sid]
+            frame = se3.xmat_xpos_to_wxyz_xyz(xmat, site_xpos[sid])
+            target = self._targets[j]
+            adjoints.append(se3.se3_rotation_adjoint_from_xmat(xmat))
+            errors.append(se3.se3_rminus(target, frame))
+            jlogs.append(se3.se3_jlog(se3.se3_inverse_multiply(target, frame)))
+        # mink: jacobian = -jlog(T_tb) @ (A_fw @ J_site); W = cost J; e = cost (-gain error).
+        # The signs are folded into the last factor (negation is exact): W = (jlog @ A J)
+        # (-cost), and the negated error -e = cost (gain error) is returned, ready for c.
+        jacobian = np.array(jlogs) @ (np.array(adjoints) @ jac)
+        jacobian *= self._neg_task_cost_col
+        neg_error = np.array(errors)
+        neg_error *= self._task_gain
+        neg_error *= self._task_cost
+        mu = 0.0
+        if self._task_lm_damping is not None:
+            mu = float(np.dot(self._task_lm_damping, np.einsum("ij,ij->i", neg_error, neg_error)))
+        return jacobian.reshape(-1, self._nv), neg_error.reshape(-1), mu
 
     def _check_direct_residuals(self) -> bool:
-        """Whether :meth:`_frame_residual` reproduces mink's ``compute_qp_residual`` exactly
+        """Whether :meth:`_frame_residuals` reproduces mink's ``compute_qp_residual`` exactly
         (checked once, at a seeded random configuration and target per arm); if not, or if
         mink has no compiled kernels, the IK calls mink's method."""
         if _mink_se3 is None:
@@ -493,17 +512,18 @@ class MultiArmIK:
             self._targets[:, :4] = rng.normal(size=(self.n_arms, 4))
             self._targets[:, :4] /= np.linalg.norm(self._targets[:, :4], axis=1, keepdims=True)
             self._targets[:, 4:] = rng.normal(scale=0.5, size=(self.n_arms, 3))
+            W, neg_e, mu = self._frame_residuals()
+            mu_theirs = 0.0
             for j, task in enumerate(self.frame_tasks):
                 theirs = task.compute_qp_residual(self.configuration)
-                ours = self._frame_residual(j, task)
+                mu_theirs += theirs[2]
                 if not (
-                    np.array_equal(theirs[0], ours[0])
-                    and np.array_equal(theirs[1], ours[1])
-                    and theirs[2] == ours[2]
+                    np.array_equal(theirs[0], W[6 * j : 6 * j + 6])
+                    and np.array_equal(-theirs[1], neg_e[6 * j : 6 * j + 6])
                 ):
-                    logger.info("IK: mink's FrameTask residual is computed by mink")
+                    logger.info("IK: mink's FrameTask residuals are computed by mink")
                     return False
-            return True
+            return mu == mu_theirs
         finally:
             self._targets[:] = saved_targets
             self._q_full[:] = saved_q
@@ -521,24 +541,25 @@ class MultiArmIK:
         """
         conf = self.configuration
         mu = self.config.lm_damping
-        jacobians = []
-        errors = []
-        residual = self._frame_residual if self._direct_residuals else None
-        for j, task in enumerate(self.frame_tasks):
-            if residual is None:
+        if self._direct_residuals:
+            W, neg_e, mu_tasks = self._frame_residuals()
+            mu += mu_tasks
+        else:
+            jacobians = []
+            errors = []
+            for task in self.frame_tasks:
                 W_j, e_j, mu_j = task.compute_qp_residual(conf)
-            else:
-                W_j, e_j, mu_j = residual(j, task)
-            jacobians.append(W_j)
-            errors.append(e_j)
-            mu += mu_j
-        # Stacked as mink.build_ik does: H = W^T W, c = -e^T W (negating e first is exact).
-        W = np.concatenate(jacobians)
-        e = np.concatenate(errors)
+                jacobians.append(W_j)
+                errors.append(e_j)
+                mu += mu_j
+            # Stacked as mink.build_ik does.
+            W = np.concatenate(jacobians)
+            neg_e = np.concatenate(errors)
+            np.negative(neg_e, out=neg_e)
+        # H = W^T W, c = -e^T W (negating e first is exact).
         H = self._H
         np.matmul(W.T, W, out=H)
-        np.negative(e, out=e)
-        c = e @ W
+        c = neg_e @ W
         q = self._qpos
         diag = self._H_diag
         if self.posture_task is not None:
