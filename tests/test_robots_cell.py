@@ -131,3 +131,44 @@ def test_a_closed_hand_holds_a_bar_against_gravity() -> None:
     # The 4 cm bar is clamped (fingers stopped at about 60 % travel), not dropped.
     assert 0.5 < cell.hand_closure(data)[0] < 0.7
     assert np.linalg.norm(bar_pos - p_ee[0]) < 0.01
+
+
+def test_monitoring_shortcuts_equal_the_plain_computations(cell: Cell) -> None:
+    """min_arm_distance (pruned by bounding spheres), arm_arm_contacts (vectorised) and
+    ee_velocity against their one-pair / one-contact / one-site definitions."""
+    model = cell.model
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(5)
+    fromto = np.zeros(6)
+    contacts_seen = 0
+    for k in range(60):
+        spread = 1.3 if k % 2 else 0.5
+        q = np.clip(cell.config.q_home + rng.normal(0.0, spread, (2, 7)), cell.lower, cell.upper)
+        cell.set_q(data, q, rng.normal(0.0, 1.0, (2, 7)))
+        mujoco.mj_forward(model, data)
+        brute = min(
+            [2.0]
+            + [
+                mujoco.mj_geomDistance(model, data, int(g1), int(g2), 2.0, fromto)
+                for g1 in cell.arms[0].geom_ids
+                for g2 in cell.arms[1].geom_ids
+            ]
+        )
+        assert cell.min_arm_distance(data, 2.0) == brute
+        owner = [cell.arm_index_of_body(int(b)) for b in model.geom_bodyid]
+        expected = sum(
+            1
+            for i in range(data.ncon)
+            if owner[data.contact[i].geom1] >= 0
+            and owner[data.contact[i].geom2] >= 0
+            and owner[data.contact[i].geom1] != owner[data.contact[i].geom2]
+        )
+        assert cell.arm_arm_contacts(data) == expected
+        contacts_seen += expected > 0
+        v, w = cell.ee_velocity(data)
+        for j, sid in enumerate(cell.ee_site_ids):
+            vel = np.zeros(6)
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, int(sid), vel, 0)
+            np.testing.assert_array_equal(w[j], vel[:3])
+            np.testing.assert_array_equal(v[j], vel[3:])
+    assert contacts_seen > 0  # some random configurations do collide

@@ -221,3 +221,89 @@ def test_a_step_target_is_reached_quickly_without_ringing(cfg: CellConfig) -> No
     first = int(np.argmax(errors < 1e-3))
     assert errors[first] < 1e-3 and first * DT < 0.3
     assert errors[first:].max() < 2e-3
+
+
+# ---------------------------------------------------------------------------------------------
+# The per-tick shortcuts give the results of the plain computation, bit for bit.
+# ---------------------------------------------------------------------------------------------
+def _approach_sequence(ik: MultiArmIK, cfg: CellConfig, ticks: int, seed: int):
+    """Targets drifting from a random reachable pose towards one shared point between the
+    arms, so that the collision rows, the broadphase and the clearance check all take part."""
+    rng = np.random.default_rng(seed)
+    p0, quat = _reachable_targets(ik, cfg, rng)
+    meet = np.array([0.55, 0.0, 0.45])
+    for k in range(ticks):
+        a = min(1.0, k / (0.6 * ticks))
+        yield (1.0 - a) * p0 + a * meet, quat
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_chained_solve_equals_solve_from_the_previous_q_next(cfg: CellConfig, seed: int) -> None:
+    plain, chained, reference = MultiArmIK(cfg), MultiArmIK(cfg), MultiArmIK(cfg)
+    q = cfg.q_home.copy()
+    res_c = None
+    statuses = set()
+    ticks_with_rows = 0
+    for p, quat in _approach_sequence(reference, cfg, 400, seed):
+        res_p = plain.solve(q, p, quat, DT)
+        ticks_with_rows += plain._active_pairs.size > 0
+        res_c = chained.solve(q, p, quat, DT) if res_c is None else chained.solve_chained(p, quat, DT)
+        statuses.add(res_p.status)
+        np.testing.assert_array_equal(res_c.q_next, res_p.q_next)
+        np.testing.assert_array_equal(res_c.qd, res_p.qd)
+        assert res_c.status is res_p.status
+        assert res_c.speed_ratio == res_p.speed_ratio
+        # The reached pose that comes with the result is the IK's FK of q_next.
+        p_fk, quat_fk = reference.fk(res_p.q_next)
+        np.testing.assert_array_equal(res_p.position_reached, p_fk)
+        np.testing.assert_array_equal(res_p.orientation_reached, quat_fk)
+        q = res_p.q_next
+    assert IKStatus.OK in statuses
+    # The arms were driven within the detection distance: the collision rows took part.
+    assert ticks_with_rows > 20
+    # After fk() moved the IK model elsewhere, solve_chained falls back to the full solve.
+    chained.fk(cfg.q_home)
+    r1 = chained.solve_chained(p, quat, DT)
+    r2 = plain.solve(q, p, quat, DT)
+    np.testing.assert_array_equal(r1.q_next, r2.q_next)
+
+
+def test_solve_chained_needs_a_previous_call(cfg: CellConfig) -> None:
+    ik = MultiArmIK(cfg)
+    _, quat = ik.fk(cfg.q_home)
+    with pytest.raises(ConfigurationError):
+        ik.solve_chained(np.zeros((2, 3)), quat, DT)
+
+
+def test_broadphase_skip_gives_the_full_test_s_answer(cfg: CellConfig) -> None:
+    ik = MultiArmIK(cfg)
+    q = cfg.q_home.copy()
+    skipped = 0
+    near = 0
+    for p, quat in _approach_sequence(ik, cfg, 400, 2):
+        q = ik.solve(q, p, quat, DT).q_next
+        data = ik.configuration.data
+        slack_before = ik._bp_slack
+        fast = ik._broadphase(data)
+        skipped += ik._bp_slack == slack_before and fast.size == 0
+        ik._bp_slack = -np.inf  # force the full test
+        full = ik._broadphase(data)
+        np.testing.assert_array_equal(fast, full)
+        near += full.size > 0
+    assert skipped > 50 and near > 10  # both branches were exercised
+
+
+def test_direct_frame_residuals_equal_mink_s(cfg: CellConfig) -> None:
+    ik = MultiArmIK(cfg)
+    assert ik._direct_residuals  # mink's compiled SE(3) kernels are installed
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(ik.lower, ik.upper)
+        p, quat = _reachable_targets(ik, cfg, rng)
+        ik.solve(q, p, quat, DT)  # sets the targets; the model moves to q_next
+        W, neg_e, mu = ik._frame_residuals()
+        for j, task in enumerate(ik.frame_tasks):
+            W_j, e_j, mu_j = task.compute_qp_residual(ik.configuration)
+            np.testing.assert_array_equal(W[6 * j : 6 * j + 6], W_j)
+            np.testing.assert_array_equal(neg_e[6 * j : 6 * j + 6], -e_j)
+            assert mu_j == 0.0 and mu == 0.0
