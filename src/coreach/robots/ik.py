@@ -354,6 +354,18 @@ class MultiArmIK:
         self._accel = cfg.accel_time > 0.0
         self._jac_all = np.zeros((self.n_arms, 6, model.nv))
         self._site_list = [int(i) for i in self._site_ids]
+        data = self._data
+        self._residual_views = [
+            (
+                sid,
+                self._jac_all[j, :3],
+                self._jac_all[j, 3:],
+                data.site_xmat[sid],
+                data.site_xpos[sid],
+                self._targets[j],
+            )
+            for j, sid in enumerate(self._site_list)
+        ]
         self._task_cost = np.array([t.cost for t in self.frame_tasks])
         self._neg_task_cost_col = -self._task_cost[:, :, None]
         self._task_gain = np.array([[t.gain] for t in self.frame_tasks])
@@ -471,23 +483,21 @@ class MultiArmIK:
         """
         se3 = _mink_se3
         model, data = self.model, self._data
-        site_xmat, site_xpos = data.site_xmat, data.site_xpos
-        jac = self._jac_all
+        jac_site = mujoco.mj_jacSite
         adjoints = []
         jlogs = []
         errors = []
-        for j, sid in enumerate(self._site_list):
-            mujoco.mj_jacSite(model, data, jac[j, :3], jac[j, 3:], sid)
-            xmat = site_xmat[sid]
-            frame = se3.xmat_xpos_to_wxyz_xyz(xmat, site_xpos[sid])
-            target = self._targets[j]
+        # Views into the data and the buffers, made once (see __init__).
+        for sid, jacp, jacr, xmat, xpos, target in self._residual_views:
+            jac_site(model, data, jacp, jacr, sid)
+            frame = se3.xmat_xpos_to_wxyz_xyz(xmat, xpos)
             adjoints.append(se3.se3_rotation_adjoint_from_xmat(xmat))
             errors.append(se3.se3_rminus(target, frame))
             jlogs.append(se3.se3_jlog(se3.se3_inverse_multiply(target, frame)))
         # mink: jacobian = -jlog(T_tb) @ (A_fw @ J_site); W = cost J; e = cost (-gain error).
         # The signs are folded into the last factor (negation is exact): W = (jlog @ A J)
         # (-cost), and the negated error -e = cost (gain error) is returned, ready for c.
-        jacobian = np.array(jlogs) @ (np.array(adjoints) @ jac)
+        jacobian = np.array(jlogs) @ (np.array(adjoints) @ self._jac_all)
         jacobian *= self._neg_task_cost_col
         neg_error = np.array(errors)
         neg_error *= self._task_gain
@@ -663,18 +673,19 @@ class MultiArmIK:
         makes it 500 times too loose), and below ``d_min`` the bound turns negative, pushing the
         geoms apart again instead of only forbidding further approach.
         """
-        limit = self.collision_limit
-        assert limit is not None
-        model, data = self.model, self.configuration.data
-        ids = limit.geom_id_pairs
-        dmax = limit.collision_detection_distance
-        dmin = limit.minimum_distance_from_collisions
-        gain = limit.gain
+        data = self._data
         candidates = self._broadphase(data)
         if candidates.size == 0:
             # The usual case: every pair is far (the broadphase says so), no row, no distance.
             self._active_pairs = self._no_pairs
             return self._no_rows, self._no_bounds
+        limit = self.collision_limit
+        assert limit is not None
+        model = self.model
+        ids = limit.geom_id_pairs
+        dmax = limit.collision_detection_distance
+        dmin = limit.minimum_distance_from_collisions
+        gain = limit.gain
         rows, bounds, pairs, dists = [], [], [], []
         fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
         for k in candidates:
@@ -980,17 +991,18 @@ class MultiArmIK:
         qd_flat /= dt
         self._last_q_next_flat = q_next_flat.copy()
         self._last_qd_flat = qd_flat
+        # Positional, in field order (the result is built at every tick).
         return IKResult(
-            q_next=q_next_flat.reshape(n, N_JOINTS),
-            qd=qd_flat.reshape(n, N_JOINTS).copy(),
-            status=status,
-            inv_speed_limits=self._inv_speed,
-            iterations=iterations,
-            solve_time=time.perf_counter() - t0,
-            position_reached=p_reached,
-            orientation_reached=quat_reached,
-            position_target=p_t,
-            orientation_target=q_t,
+            q_next_flat.reshape(n, N_JOINTS),
+            qd_flat.reshape(n, N_JOINTS).copy(),
+            status,
+            self._inv_speed,
+            iterations,
+            time.perf_counter() - t0,
+            p_reached,
+            quat_reached,
+            p_t,
+            q_t,
         )
 
     def _acceleration_reference(
