@@ -583,10 +583,15 @@ class MultiArmIK:
 
         lb, ub = self._step_bounds(q, dt if speed else None, qd_prev)
         self._active_pairs = self._no_pairs
+        G_c, h_c = self._no_rows, self._no_bounds
         if collisions and self.collision_limit is not None:
-            G_c, h_c = self._collision_rows()
-        else:
-            G_c, h_c = self._no_rows, self._no_bounds
+            # _broadphase's skip test, done here first: at most ticks it decides, and two
+            # calls fewer matter at this rate.
+            moved = self._bp_dq
+            np.subtract(q, self._bp_q_ref, out=moved)
+            np.abs(moved, out=moved)
+            if not float(moved.sum()) < self._bp_slack:
+                G_c, h_c = self._collision_rows()
         if h_c.size:
             A = G_c
             upper = np.concatenate([ub, h_c])
@@ -971,7 +976,12 @@ class MultiArmIK:
                 self.n_held += 1
                 logger.warning("IK: QP failed; holding the arms")
                 return self._held(q_flat, t0, p_t, q_t)
-            self._apply_step_keeping_clearance(dq)
+            if self._active_pairs.size:
+                self._apply_step_keeping_clearance(dq)
+            else:
+                # No pair near: hinge joints only, integrating the tangent step is an addition.
+                self._q_full += dq
+                self._forward()
         else:
             tol = self.config.perfect_tolerance
             for _ in range(self.config.perfect_iterations):
@@ -986,7 +996,9 @@ class MultiArmIK:
                 if pos_err.max() < tol and ang_err.max() < 10.0 * tol:
                     break
         q_next_flat = self._q_full.copy()
-        p_reached, quat_reached = self._reached()
+        # The ee site carries its hand body's orientation (see _reached).
+        p_reached = self._data.site_xpos[self._site_ids]
+        quat_reached = self._data.xquat[self._hand_ids]
         qd_flat = q_next_flat - q_flat
         qd_flat /= dt
         self._last_q_next_flat = q_next_flat.copy()
