@@ -17,8 +17,18 @@ capsule envelopes, table; no objects), so its size is 7 n_arms whatever the simu
 The objective comes from the mink tasks (their weighted residuals, as ``mink.build_ik`` stacks
 them); the joint-range and speed limits, read from the mink limits, become simple bounds on the
 step; the collision rows use the mink limit's pairs, broadphase and contact-normal Jacobian with a
-corrected bound (see :meth:`MultiArmIK._collision_rows`); daqp solves the QP directly. This keeps
-one solve near 0.13-0.2 ms for two arms, about nine MuJoCo physics steps of the same cell.
+corrected bound (see :meth:`MultiArmIK._collision_rows`); daqp solves the QP directly.
+
+What one control tick costs (the closed loop calls this 500 times a second), and why it is
+cheap: forward kinematics run once per tick, after the step (the next tick starts from them when
+the command is chained, and the reached pose is returned with the result, so no separate FK
+pass); :meth:`MultiArmIK.solve_chained` skips re-checking a ``q_current`` that is the previous
+``q_next``; the FrameTask residuals of all arms are computed in one pass with mink's own SE(3)
+kernels (checked bit-equal to ``FrameTask.compute_qp_residual`` when the IK is built, else mink's
+method is called); the collision broadphase is skipped while the joints provably cannot have
+closed the smallest margin found by the last full test; errors and the speed ratio of the result
+are computed when read. The results are those of the plain computation, bit for bit: about
+0.06-0.1 ms per tick for two arms in isolation, 0.11-0.12 ms inside the simulated loop.
 
 Modes (:class:`IKMode`):
 
