@@ -148,7 +148,7 @@ class _PoseBuffer:
         """Number of samples from storage ``index`` to the newest."""
         return self._end - index
 
-    def _features(self, t: float, p: tuple[float, ...], r: tuple[float, float, float]) -> list[float]:
+    def _features(self, t: float, p: list[float], r: tuple[float, float, float]) -> list[float]:
         s = t - self._origin
         h = 0.5 * s * s
         gx, gy, gz = self._g
@@ -174,7 +174,7 @@ class _PoseBuffer:
             self._compact()
         elif len(self) >= self._cap:
             self._start += 1
-        qw, qx, qy, qz = (float(x) for x in q)
+        qw, qx, qy, qz = q.tolist()
         norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         qn = (qw / norm, qx / norm, qy / norm, qz / norm)
         if self._end == self._start:
@@ -191,7 +191,7 @@ class _PoseBuffer:
         self._p[e] = p
         self._q[e] = q
         self._r[e] = r
-        self._moments.set_row(e, self._features(float(t), (float(p[0]), float(p[1]), float(p[2])), r))
+        self._moments.set_row(e, self._features(float(t), p.tolist(), r))
         self._last_q, self._last_r = qn, r
         self._end = e + 1
 

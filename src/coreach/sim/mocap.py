@@ -100,8 +100,8 @@ class MotionCapture:
         Called at every physics step, mostly between frames: the pose is kept as plain floats
         and the blending is scalar arithmetic (no small-array overhead).
         """
-        p = (float(position[0]), float(position[1]), float(position[2]))
-        q = (float(orientation[0]), float(orientation[1]), float(orientation[2]), float(orientation[3]))
+        p = tuple(np.asarray(position, dtype=np.float64).tolist())
+        q = tuple(np.asarray(orientation, dtype=np.float64).tolist())
         if self._prev is None:
             self._prev = (t, p, q)
             while self._next_frame * self._period < t - 1e-12:
