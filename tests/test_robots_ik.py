@@ -247,7 +247,10 @@ def test_chained_solve_equals_solve_from_the_previous_q_next(cfg: CellConfig, se
     for p, quat in _approach_sequence(reference, cfg, 400, seed):
         res_p = plain.solve(q, p, quat, DT)
         ticks_with_rows += plain._active_pairs.size > 0
-        res_c = chained.solve(q, p, quat, DT) if res_c is None else chained.solve_chained(p, quat, DT)
+        if res_c is None:
+            res_c = chained.solve(q, p, quat, DT)
+        else:
+            res_c = chained.solve_chained(p, quat, DT)
         statuses.add(res_p.status)
         np.testing.assert_array_equal(res_c.q_next, res_p.q_next)
         np.testing.assert_array_equal(res_c.qd, res_p.qd)

@@ -772,7 +772,8 @@ class MultiArmIK:
         acc = float(np.linalg.norm(model.geom_pos[geom]))
         best = 0.0
         while body > 0:
-            for j in range(model.body_jntadr[body], model.body_jntadr[body] + model.body_jntnum[body]):
+            first = int(model.body_jntadr[body])
+            for j in range(first, first + int(model.body_jntnum[body])):
                 best = max(best, acc + float(np.linalg.norm(model.jnt_pos[j])))
             acc += float(np.linalg.norm(model.body_pos[body]))
             body = int(model.body_parentid[body])
