@@ -79,17 +79,12 @@ class RunLog:
         row = self._data[self._n]
         row[0] = t
         row[1] = gamma
-        row[2:5] = p_obj
-        row[5:9] = q_obj
-        row[9:12] = p_vo
-        nj = self.n_joints
-        arm = row[12:].reshape(self.n_arms, self._per_arm)
-        arm[:, 0:3] = p_ee
-        arm[:, 3:7] = q_ee
-        arm[:, 7:10] = p_target
-        arm[:, 10:13] = p_virtual
-        arm[:, 13 : 13 + nj] = q_joints
-        arm[:, 13 + nj : 13 + 2 * nj] = qd_joints
+        # Two concatenations instead of eleven slice copies: this runs at every control tick.
+        np.concatenate((p_obj, q_obj, p_vo), out=row[2:12])
+        np.concatenate(
+            (p_ee, q_ee, p_target, p_virtual, q_joints, qd_joints), axis=1,
+            out=row[12:].reshape(self.n_arms, self._per_arm),
+        )
         self._n += 1
 
     @property
