@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,7 +89,8 @@ class MotionCapture:
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x30CA]))
         self._period = 1.0 / self.config.rate_hz
         self._next_frame = 0
-        self._prev: tuple[float, tuple[float, ...], tuple[float, ...]] | None = None
+        # The last observed pose: plain floats after a frame, array copies between frames.
+        self._prev: tuple[float, Any, Any] | None = None
         self._pending: deque[MocapSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
@@ -97,9 +99,12 @@ class MotionCapture:
     def observe(self, t: float, position: Array, orientation: Array) -> None:
         """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t].
 
-        Called at every physics step, mostly between frames: the pose is kept as plain floats
-        and the blending is scalar arithmetic (no small-array overhead).
+        Called at every physics step, mostly between frames: such a step only keeps a copy of
+        the pose (the frame after it interpolates from it); the blending is scalar arithmetic.
         """
+        if self._prev is not None and self._next_frame * self._period > t + 1e-12:
+            self._prev = (t, np.array(position, dtype=np.float64), np.array(orientation, dtype=np.float64))
+            return
         p = tuple(np.asarray(position, dtype=np.float64).tolist())
         q = tuple(np.asarray(orientation, dtype=np.float64).tolist())
         if self._prev is None:
@@ -110,7 +115,9 @@ class MotionCapture:
                 self._capture(t, p, q)
                 self._next_frame += 1
             return
-        t0, p0, q0 = self._prev
+        t0, p0_raw, q0_raw = self._prev
+        p0 = tuple(p0_raw.tolist()) if isinstance(p0_raw, np.ndarray) else p0_raw
+        q0 = tuple(q0_raw.tolist()) if isinstance(q0_raw, np.ndarray) else q0_raw
         while True:
             tf = self._next_frame * self._period
             if tf > t + 1e-12:
