@@ -64,6 +64,11 @@ except ImportError:  # pragma: no cover - mink without its native extension
     _mink_se3 = None
 from numpy.typing import ArrayLike, NDArray
 
+try:  # np.clip's ufunc, ``minimum(maximum(x, lo), hi)``, without np.clip's Python wrapper.
+    from numpy._core.umath import clip as _clip
+except ImportError:  # pragma: no cover - numpy < 2
+    from numpy.core.umath import clip as _clip
+
 from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import N_JOINTS
@@ -379,6 +384,10 @@ class MultiArmIK:
         self._task_cost = np.array([t.cost for t in self.frame_tasks])
         self._neg_task_cost_col = -self._task_cost[:, :, None]
         self._task_gain = np.array([[t.gain] for t in self.frame_tasks])
+        # A gain of 1 multiplies exactly: the product is skipped then.
+        self._unit_gain = bool(np.all(self._task_gain == 1.0))
+        self._AJ = np.zeros((self.n_arms, 6, model.nv))
+        self._W = np.zeros((self.n_arms, 6, model.nv))
         damping = np.array([t.lm_damping for t in self.frame_tasks])
         self._task_lm_damping = damping if np.any(damping) else None
         self._direct_residuals = self._check_direct_residuals()
@@ -387,6 +396,8 @@ class MultiArmIK:
         self._bounds_dt = math.nan
         self._step_lo = np.zeros(model.nv)
         self._reach = np.zeros(model.nv)
+        self._neg_reach = np.zeros(model.nv)
+        self._clip_speed = False
         self._sign_dt = np.zeros((2, 1))
         self._sign_gain = np.array([[-self._gain], [self._gain]])
         self._bounds_k = np.stack([self._gain_q_lo, -self._gain_q_hi])
@@ -507,10 +518,15 @@ class MultiArmIK:
         # mink: jacobian = -jlog(T_tb) @ (A_fw @ J_site); W = cost J; e = cost (-gain error).
         # The signs are folded into the last factor (negation is exact): W = (jlog @ A J)
         # (-cost), and the negated error -e = cost (gain error) is returned, ready for c.
-        jacobian = np.array(jlogs) @ (np.array(adjoints) @ self._jac_all)
+        # Into buffers made once: W lives until the step's QP is built (see _step).
+        jacobian = np.matmul(
+            np.array(jlogs), np.matmul(np.array(adjoints), self._jac_all, out=self._AJ),
+            out=self._W,
+        )
         jacobian *= self._neg_task_cost_col
         neg_error = np.array(errors)
-        neg_error *= self._task_gain
+        if not self._unit_gain:
+            neg_error *= self._task_gain
         neg_error *= self._task_cost
         mu = 0.0
         if self._task_lm_damping is not None:
@@ -619,7 +635,7 @@ class MultiArmIK:
             return None
         # daqp meets the bounds to its primal tolerance (1e-6): project so that the joint
         # ranges and speed limits hold exactly (np.clip's definition, without its wrapper).
-        return np.minimum(np.maximum(x, lb), ub)
+        return _clip(x, lb, ub)
 
     def _step_bounds(
         self, q: Array, dt: float | None, qd_prev: Array | None
@@ -640,6 +656,10 @@ class MultiArmIK:
             # The speed box depends on dt only: constant over a run at a fixed control rate.
             np.multiply(self._v_max, -dt, out=self._step_lo)
             np.multiply(self._a_max, dt * dt, out=self._reach)
+            np.negative(self._reach, out=self._neg_reach)
+            # The speed box may be clipped in one call when -qd_max dt <= -a_max dt^2, i.e. dt
+            # at most accel_time (see below).
+            self._clip_speed = bool(np.all(self._step_lo <= self._neg_reach))
             self._sign_dt[0] = dt
             self._sign_dt[1] = -dt
             self._bounds_dt = dt
@@ -655,9 +675,15 @@ class MultiArmIK:
             # then start the other way at the limited rate. A symmetric limit makes the
             # dead-beat IK overshoot a target it cannot brake for, and ring.
             S = np.multiply(qd_prev, self._sign_dt)
-            np.minimum(S, 0.0, out=S)
-            S -= self._reach
-            np.maximum(S, self._step_lo, out=S)
+            if self._clip_speed:
+                # min(y, 0) - r == min(y - r, -r) exactly (rounding is monotone), and with
+                # lo <= -r, max(min(., -r), lo) == clip(., lo, -r): one call for three.
+                S -= self._reach
+                _clip(S, self._step_lo, self._neg_reach, out=S)
+            else:
+                np.minimum(S, 0.0, out=S)
+                S -= self._reach
+                np.maximum(S, self._step_lo, out=S)
         np.maximum(L, S, out=L)
         lb = L[0]
         ub = np.negative(L[1])
@@ -899,7 +925,7 @@ class MultiArmIK:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ConfigurationError("dt", dt, "a time step > 0 [s]")
         # The IK model holds only the arm joints, arm after arm: q flattens to qpos.
-        q_flat = np.minimum(np.maximum(q_in.reshape(-1), self._lower_flat), self._upper_flat)
+        q_flat = _clip(q_in.reshape(-1), self._lower_flat, self._upper_flat)
         qd_prev = self._acceleration_reference(q_in, q_flat, qd_current) if self._track else None
         self._q_full[:] = q_flat
         if self._qpos.tobytes() != q_flat.tobytes():
@@ -926,7 +952,7 @@ class MultiArmIK:
             raise ConfigurationError("q_current", None, "a previous solve() to continue from")
         if not (math.isfinite(dt) and dt > 0.0):
             raise ConfigurationError("dt", dt, "a time step > 0 [s]")
-        q_flat = np.minimum(np.maximum(last, self._lower_flat), self._upper_flat)
+        q_flat = _clip(last, self._lower_flat, self._upper_flat)
         last_bytes = last.tobytes()
         if (
             not self._track
@@ -950,20 +976,27 @@ class MultiArmIK:
         n = self.n_arms
         p_t = np.asarray(p_target, dtype=np.float64).reshape(n, 3)
         q_t = np.asarray(q_target, dtype=np.float64).reshape(n, 4)
-        n2 = np.einsum("ij,ij->i", q_t, q_t)
-        # Squared norms are finite exactly when the entries are (targets beyond 1e150 m are
-        # refused too); plain floats are cheaper than array reductions for a few arms.
-        n2_list = n2.tolist()
-        pp = float(np.einsum("ij,ij->", p_t, p_t))
-        if not (math.isfinite(pp) and math.isfinite(sum(n2_list)) and min(n2_list) > 1e-18):
+        # Plain floats: for a few arms they are cheaper than array operations. The squared
+        # norm is summed as numpy's einsum("ij,ij->i") sums four terms, (w2 + y2) + (x2 + z2),
+        # which keeps the normalised targets those of the array code, bit for bit.
+        p_rows = p_t.tolist()
+        rows = []
+        valid = True
+        for (w, x, y, z), p in zip(q_t.tolist(), p_rows):
+            n2 = (w * w + y * y) + (x * x + z * z)
+            # hypot is finite exactly when the entries are; targets beyond 1e150 m are refused.
+            if not (math.isfinite(n2) and n2 > 1e-18 and math.hypot(*p) < 1e150):
+                valid = False
+                break
+            s = math.sqrt(n2)
+            rows.append([w / s, x / s, y / s, z / s, *p])
+        if not valid:
             self.n_held += 1
             logger.warning("IK: non-finite or zero target rejected; holding the arms")
             return self._held(q_flat, t0, p_t.copy(), q_t.copy())
-        # The tasks' SE3 targets are rows of one (n, 7) buffer (see __init__): one write each.
-        targets = self._targets
-        np.divide(q_t, np.sqrt(n2)[:, None], out=targets[:, :4])
-        targets[:, 4:] = p_t
-        used = targets.copy()
+        # The tasks' SE3 targets are rows of one (n, 7) buffer (see __init__): one write.
+        used = np.array(rows)
+        self._targets[:] = used
         p_t = used[:, 4:]
         q_t = used[:, :4]
 
@@ -1008,8 +1041,9 @@ class MultiArmIK:
                     break
         q_next_flat = self._q_full.copy()
         # The ee site carries its hand body's orientation (see _reached).
-        p_reached = self._data.site_xpos[self._site_ids]
-        quat_reached = self._data.xquat[self._hand_ids]
+        # take() copies like fancy indexing, through a cheaper call.
+        p_reached = self._data.site_xpos.take(self._site_ids, axis=0)
+        quat_reached = self._data.xquat.take(self._hand_ids, axis=0)
         qd_flat = q_next_flat - q_flat
         qd_flat /= dt
         self._last_q_next_flat = q_next_flat.copy()
