@@ -68,6 +68,9 @@ try:  # np.clip's ufunc, ``minimum(maximum(x, lo), hi)``, without np.clip's Pyth
     from numpy._core.umath import clip as _clip
 except ImportError:  # pragma: no cover - numpy < 2
     from numpy.core.umath import clip as _clip
+# What ndarray.sum() and .any() call, without their Python-level wrappers.
+_sum = np.add.reduce
+_any = np.logical_or.reduce
 
 from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
@@ -616,7 +619,7 @@ class MultiArmIK:
             moved = self._bp_dq
             np.subtract(q, self._bp_q_ref, out=moved)
             np.abs(moved, out=moved)
-            if not float(moved.sum()) < self._bp_slack:
+            if not float(_sum(moved)) < self._bp_slack:
                 G_c, h_c = self._collision_rows()
         if h_c.size:
             A = G_c
@@ -631,7 +634,7 @@ class MultiArmIK:
                 x, _, exitflag, _ = daqp.solve(H, c, A, upper, lower)
         else:
             x, _, exitflag, _ = daqp.solve(H, c, self._no_rows, ub, lb)
-        if exitflag < 1 or not math.isfinite(float(x.sum())):
+        if exitflag < 1 or not math.isfinite(float(_sum(x))):
             return None
         # daqp meets the bounds to its primal tolerance (1e-6): project so that the joint
         # ranges and speed limits hold exactly (np.clip's definition, without its wrapper).
@@ -688,7 +691,7 @@ class MultiArmIK:
         lb = L[0]
         ub = np.negative(L[1])
         bad = lb > ub
-        if not bad.any():
+        if not _any(bad):
             return lb, ub
         if qd_prev is None:
             s_lo, s_hi = self._step_lo, -self._step_lo
@@ -822,7 +825,7 @@ class MultiArmIK:
         dq = self._bp_dq
         np.subtract(q, self._bp_q_ref, out=dq)
         np.abs(dq, out=dq)
-        if float(dq.sum()) < self._bp_slack:
+        if float(_sum(dq)) < self._bp_slack:
             return self._no_pairs
         xpos = data.geom_xpos
         diff = xpos[self._bp_g1] - xpos[self._bp_g2]
