@@ -8,6 +8,7 @@ import pytest
 
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import CellConfig
+from coreach.robots.mjcf import FINGER_TRAVEL
 from coreach.so3 import quat_to_matrix
 
 
@@ -78,6 +79,17 @@ def test_hands_close_and_open(cell: Cell) -> None:
     assert closure[0] > 0.95 and closure[1] < 0.05
     right = data.qpos[cell.model.joint("iiwa/finger_right").qposadr[0]]
     assert right == pytest.approx(data.qpos[cell.arms[0].finger_qpos_adr], abs=1e-3)
+    # Each finger has its own servo: the open arm's right finger stays open too.
+    assert abs(data.qpos[cell.model.joint("lwr/finger_right").qposadr[0]]) < 1e-3
+    cell.set_hand(data, 1.0)  # one command closes both fingers of every hand
+    for _ in range(300):
+        mujoco.mj_step(cell.model, data)
+    fingers = [
+        cell.model.joint(f"{a.name}/finger_{side}").qposadr[0]
+        for a in cell.config.arms
+        for side in ("left", "right")
+    ]
+    np.testing.assert_allclose(data.qpos[fingers] / FINGER_TRAVEL, 1.0, atol=0.02)
 
 
 def test_arm_contact_and_distance_detect_colliding_arms(cell: Cell) -> None:

@@ -49,7 +49,7 @@ def test_joint_limits_masses_and_speed_limits_recorded(cell_model) -> None:
     # Datasheet: the iiwa 14 weighs about 30 kg, the LWR 4+ about 16 kg (moving part a bit less).
     assert 18.0 < model.body("iiwa/link1").subtreemass[0] < 32.0
     assert 10.0 < model.body("lwr/link1").subtreemass[0] < 18.0
-    assert model.nu == 2 * 15
+    assert model.nu == 2 * 16
 
 
 def test_arms_collide_with_each_other_and_objects_but_not_themselves(cell_model) -> None:
@@ -90,3 +90,32 @@ def test_any_number_of_arms() -> None:
     )
     model = mujoco.MjModel.from_xml_string(build_cell_xml(CellConfig(arms=arms)))
     assert model.njnt == 3 * 9
+
+
+def test_open_hands_add_no_constraint_row_while_the_arms_move() -> None:
+    from coreach.robots.cell import Cell
+    from coreach.robots.mjcf import FINGER_OPEN_CLEARANCE
+
+    cell = Cell.build(CellConfig.default())
+    assert cell.model.neq == 0  # the fingers are not coupled by an equality
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    q_home = cell.config.q_home
+    rows = 0
+    lowest = 0.0
+    fingers = [
+        cell.model.joint(f"{a.name}/finger_{side}").qposadr[0]
+        for a in cell.config.arms
+        for side in ("left", "right")
+    ]
+    for k in range(1000):
+        if k % 2 == 0:  # 500 Hz control tick: every joint swings 0.4 rad at 1.5 Hz
+            t = k * cell.model.opt.timestep
+            cell.set_joint_targets(data, q_home + 0.4 * np.sin(2 * np.pi * 1.5 * t))
+        mujoco.mj_step(cell.model, data)
+        rows = max(rows, data.nefc)
+        lowest = min(lowest, float(data.qpos[fingers].min()))
+    assert rows == 0
+    # The servos hold the open fingers clear of the end of their range (about 4.6 mm beyond
+    # their open position at worst, with this motion the speed limits clip).
+    assert -0.6 * FINGER_OPEN_CLEARANCE < lowest <= 0.0

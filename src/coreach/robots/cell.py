@@ -47,13 +47,15 @@ class ArmHandles:
         dof_adr: Addresses of the 7 joint speeds in ``data.qvel``.
         pos_actuators: Ids of the 7 position servos (ctrl = q_des [rad]).
         vel_actuators: Ids of the 7 velocity servos (ctrl = qd_des [rad/s]), or empty.
-        hand_actuator: Id of the finger servo, or -1 (kinematic model).
+        hand_actuator: Id of the left finger's servo ``<name>/hand``, or -1 (kinematic model).
         finger_qpos_adr: Address of the left finger slide joint, or -1.
         ee_site: Id of the ``<name>/ee`` site.
         ee_site_name: ``"<name>/ee"``.
         base_body: Id of the ``<name>/base`` body.
         geom_ids: Collision geoms of the moving links and the hand.
         body_ids: Every body of the arm (base to fingers).
+        hand_right_actuator: Id of the right finger's servo ``<name>/hand_right``, or -1
+            (kinematic model).
     """
 
     name: str
@@ -69,6 +71,7 @@ class ArmHandles:
     base_body: int
     geom_ids: NDArray[np.int64]
     body_ids: NDArray[np.int64]
+    hand_right_actuator: int = -1
 
 
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, required: bool = True) -> int:
@@ -121,6 +124,7 @@ class Cell:
                     base_body=base,
                     geom_ids=np.array(geoms, dtype=np.int64),
                     body_ids=np.array(bodies, dtype=np.int64),
+                    hand_right_actuator=_id(model, A, f"{p}/hand_right", False),
                 )
             )
         self.arms: tuple[ArmHandles, ...] = tuple(arms)
@@ -166,6 +170,15 @@ class Cell:
         self._pair_g2 = pairs[:, 1]
         self._pair_rsum = model.geom_rbound[self._pair_g1] + model.geom_rbound[self._pair_g2]
         self._geom_owner = self._arm_body_owner[model.geom_bodyid]
+        # Finger servos of every arm that has a hand, with the arm each belongs to.
+        servos = [
+            (j, act)
+            for j, a in enumerate(arms)
+            for act in (a.hand_actuator, a.hand_right_actuator)
+            if act >= 0
+        ]
+        self._hand_servo_arm = np.array([j for j, _ in servos], dtype=np.int64)
+        self._hand_servo_act = np.array([act for _, act in servos], dtype=np.int64)
 
     @staticmethod
     def _is_under(model: mujoco.MjModel, body: int, root: int) -> bool:
@@ -322,20 +335,25 @@ class Cell:
         self._ff_active = True
 
     def set_hand(self, data: mujoco.MjData, closure: float | ArrayLike) -> None:
-        """Command the hands: 0 = open, 1 = closed (scalar for all, or (n_arms,))."""
+        """Command the hands: 0 = open, 1 = closed (scalar for all, or (n_arms,)).
+
+        Both finger servos of a hand (``<arm>/hand``, ``<arm>/hand_right``) get the same
+        set-point, ``closure * FINGER_TRAVEL`` [m].
+        """
         c = np.clip(np.asarray(closure, dtype=np.float64), 0.0, 1.0)
         c = np.broadcast_to(c, (self.n_arms,))
-        for j, a in enumerate(self.arms):
-            if a.hand_actuator >= 0:
-                data.ctrl[a.hand_actuator] = c[j] * FINGER_TRAVEL
+        if self._hand_servo_act.size:
+            data.ctrl[self._hand_servo_act] = c[self._hand_servo_arm] * FINGER_TRAVEL
 
     def hand_closure(self, data: mujoco.MjData) -> Array:
-        """Measured finger travel as a fraction of full closure (n_arms,) in [0, 1]."""
+        """Measured travel of the left finger as a fraction of full closure (n_arms,) in [0, 1]
+        (a finger held open may sit slightly beyond 0, into ``FINGER_OPEN_CLEARANCE``: that
+        reads 0)."""
         out = np.zeros(self.n_arms)
         for j, a in enumerate(self.arms):
             if a.finger_qpos_adr >= 0:
                 out[j] = data.qpos[a.finger_qpos_adr] / FINGER_TRAVEL
-        return out
+        return np.clip(out, 0.0, 1.0)
 
     # ------------------------------------------------------------------ monitoring
     def min_arm_distance(self, data: mujoco.MjData, distmax: float = 1.0) -> float:

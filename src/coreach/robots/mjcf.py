@@ -9,7 +9,8 @@ Names (``<arm>`` is :attr:`ArmPlacement.name`, e.g. ``iiwa``):
 * bodies ``<arm>/base``, ``<arm>/link1`` .. ``<arm>/link7``, ``<arm>/hand``,
   ``<arm>/finger_left``, ``<arm>/finger_right``; the static ``table`` body;
 * joints ``<arm>/joint1`` .. ``<arm>/joint7`` (hinge), ``<arm>/finger_left``,
-  ``<arm>/finger_right`` (slide, 0 = open, :data:`FINGER_TRAVEL` = closed);
+  ``<arm>/finger_right`` (slide, 0 = open, :data:`FINGER_TRAVEL` = closed; the range starts
+  :data:`FINGER_OPEN_CLEARANCE` below 0 so that an open finger never rests on its limit);
 * sites ``<arm>/ee`` (grasp point, ``tool_offset`` from the flange), ``<arm>/flange``,
   ``<arm>/base``;
 * collision geoms ``<arm>/link1_col`` .. ``<arm>/link7_col`` (capsules), ``<arm>/palm``,
@@ -18,13 +19,19 @@ Names (``<arm>`` is :attr:`ArmPlacement.name`, e.g. ``iiwa``):
 * actuators ``<arm>/pos1`` .. ``<arm>/pos7`` (position servo, kp = stiffness, ctrl = q_des [rad]),
   ``<arm>/vel1`` .. ``<arm>/vel7`` (velocity servo, kv = damping, ctrl = qd_des [rad/s]) so that the
   joint torque is ``kp (q_des - q) + kv (qd_des - qd)`` (joint impedance), clamped to the
-  model's torque limits; ``<arm>/hand`` (finger position servo, ctrl in [0, FINGER_TRAVEL] m);
+  model's torque limits; ``<arm>/hand`` and ``<arm>/hand_right`` (position servos of the left
+  and the right finger, ctrl in [0, FINGER_TRAVEL] m; :meth:`Cell.set_hand` gives both the same
+  command);
 * custom data ``<arm>/qd_max`` (numeric, 7 joint speed limits [rad/s]) and ``<arm>/model``
   (text, the :attr:`ArmModel.name`).
 
 Contacts: each arm has its own contype bit, so an arm never collides with itself but collides
 with the other arms, the table, the floor and any object added with the default contype = 1,
 conaffinity = 1. The links carry gravity compensation (``gravcomp``), as the KUKA controllers do.
+
+No constraint couples the fingers (each has its own servo) and an open finger sits clear of its
+joint limit: with the hands open and nothing in contact the model has no active constraint row,
+and MuJoCo's constraint solver has nothing to do at each step.
 """
 
 from __future__ import annotations
@@ -39,6 +46,7 @@ from coreach.robots.cell_config import ArmPlacement, CellConfig
 __all__ = [
     "FINGER_TRAVEL",
     "FINGER_OPEN_GAP",
+    "FINGER_OPEN_CLEARANCE",
     "TORQUE_LIMITS",
     "ENV_CONTYPE",
     "arm_contype",
@@ -51,6 +59,9 @@ __all__ = [
 FINGER_TRAVEL = 0.046
 #: Gap between the finger pads when open [m].
 FINGER_OPEN_GAP = 0.094
+#: How far each finger may open beyond its open position (0) [m]: the servo holding it open
+#: then never presses it against its joint limit (an active limit row at every step).
+FINGER_OPEN_CLEARANCE = 0.01
 #: Joint torque limits [N m] per model (datasheet figures); the servo output is clamped to them.
 TORQUE_LIMITS: dict[str, tuple[float, ...]] = {
     "lbr_iiwa_14_r820": (320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0),
@@ -188,7 +199,8 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
         if not kinematic_only:
             out.append(
                 f'<joint name="{p}/finger_{side}" type="slide" axis="0 {-sign:g} 0" '
-                f'range="0 {FINGER_TRAVEL}" limited="true" damping="5" armature="0.01"/>'
+                f'range="{-FINGER_OPEN_CLEARANCE} {FINGER_TRAVEL}" limited="true" damping="5" '
+                'armature="0.01"/>'
             )
         out.append(
             f'<geom name="{p}/finger_{side}" type="box" size="{fx} {fy} {fz}" pos="0 0 {fz:.6g}" '
@@ -217,10 +229,12 @@ def _actuators_xml(arm: ArmPlacement) -> str:
             f'<velocity name="{p}/vel{k + 1}" joint="{p}/joint{k + 1}" kv="{arm.damping[k]:.6g}" '
             f'ctrlrange="{-lim:.6g} {lim:.6g}"/>'
         )
-    lines.append(
-        f'<position name="{p}/hand" joint="{p}/finger_left" kp="{_FINGER_KP}" '
-        f'ctrlrange="0 {FINGER_TRAVEL}" forcerange="{-_FINGER_FORCE} {_FINGER_FORCE}"/>'
-    )
+    # One servo per finger (no coupling constraint): both get the hand command.
+    for name, joint in (("hand", "finger_left"), ("hand_right", "finger_right")):
+        lines.append(
+            f'<position name="{p}/{name}" joint="{p}/{joint}" kp="{_FINGER_KP}" '
+            f'ctrlrange="0 {FINGER_TRAVEL}" forcerange="{-_FINGER_FORCE} {_FINGER_FORCE}"/>'
+        )
     return "\n".join(lines)
 
 
@@ -300,15 +314,6 @@ def build_cell_xml(
     if excludes:
         parts.append("<contact>" + "".join(excludes) + "</contact>")
     if not kinematic_only:
-        parts.append(
-            "<equality>"
-            + "".join(
-                f'<joint name="{a.name}/finger_coupling" joint1="{a.name}/finger_right" '
-                f'joint2="{a.name}/finger_left" polycoef="0 1 0 0 0" solref="0.005 1"/>'
-                for a in cell.arms
-            )
-            + "</equality>"
-        )
         parts.append("<actuator>" + "\n".join(_actuators_xml(a) for a in cell.arms) + "</actuator>")
     parts.append(
         "<custom>"
