@@ -153,6 +153,12 @@ def test_bad_targets_hold_the_arms(ik: MultiArmIK, cfg: CellConfig) -> None:
     assert np.all(res.qd == 0.0)
     res = ik.solve(q, p, np.zeros((2, 4)), DT)
     assert res.status is IKStatus.HELD
+    far = p.copy()
+    far[0, 0] = 1e200  # [m], refused like a non-finite target
+    assert ik.solve(q, far, quat, DT).status is IKStatus.HELD
+    quat_inf = quat.copy()
+    quat_inf[1, 3] = np.inf
+    assert ik.solve(q, p, quat_inf, DT).status is IKStatus.HELD
     with pytest.raises(ConfigurationError, match="dt"):
         ik.solve(q, p, quat, 0.0)
 
@@ -310,3 +316,27 @@ def test_direct_frame_residuals_equal_mink_s(cfg: CellConfig) -> None:
             np.testing.assert_array_equal(W[6 * j : 6 * j + 6], W_j)
             np.testing.assert_array_equal(neg_e[6 * j : 6 * j + 6], -e_j)
             assert mu_j == 0.0 and mu == 0.0
+
+
+def test_result_is_a_frozen_ikresult_with_normalised_targets(
+    ik: MultiArmIK, cfg: CellConfig
+) -> None:
+    import dataclasses
+
+    from coreach.robots.ik import IKResult
+
+    q = cfg.q_home.copy()
+    p, quat = ik.fk(q)
+    scaled = quat * np.array([[3.0], [0.25]])  # not unit: the IK normalises them
+    res = ik.solve(q, p + 0.01, scaled, DT)
+    assert isinstance(res, IKResult) and res.status is IKStatus.OK
+    np.testing.assert_allclose(res.orientation_target, quat, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(res.position_target, p + 0.01)
+    # The same fields as the dataclass constructor gives, and just as frozen.
+    copy = dataclasses.replace(res)
+    for field in dataclasses.fields(IKResult):
+        a, b = getattr(res, field.name), getattr(copy, field.name)
+        assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.status = IKStatus.HELD  # type: ignore[misc]
+    assert res.speed_ratio == copy.speed_ratio > 0.0

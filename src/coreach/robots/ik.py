@@ -71,6 +71,7 @@ except ImportError:  # pragma: no cover - numpy < 2
 # What ndarray.sum() and .any() call, without their Python-level wrappers.
 _sum = np.add.reduce
 _any = np.logical_or.reduce
+_min = np.minimum.reduce
 
 from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
@@ -241,6 +242,36 @@ class IKResult:
             return np.full(self.q_next.shape[0], np.inf)
         dots = np.abs(np.einsum("ij,ij->i", self.orientation_reached, self.orientation_target))
         return 2.0 * np.arccos(np.minimum(dots, 1.0))
+
+
+def _new_result(
+    q_next: Array,
+    qd: Array,
+    status: IKStatus,
+    inv_speed_limits: Array,
+    iterations: int,
+    solve_time: float,
+    position_reached: Array,
+    orientation_reached: Array,
+    position_target: Array,
+    orientation_target: Array,
+) -> IKResult:
+    """``IKResult(...)`` with the same fields, built at every tick: the frozen dataclass's
+    ``__init__`` sets each field through ``object.__setattr__``, which costs more than the
+    instance dictionary written directly (IKResult has no ``__post_init__`` to skip)."""
+    result = object.__new__(IKResult)
+    fields = result.__dict__
+    fields["q_next"] = q_next
+    fields["qd"] = qd
+    fields["status"] = status
+    fields["inv_speed_limits"] = inv_speed_limits
+    fields["iterations"] = iterations
+    fields["solve_time"] = solve_time
+    fields["position_reached"] = position_reached
+    fields["orientation_reached"] = orientation_reached
+    fields["position_target"] = position_target
+    fields["orientation_target"] = orientation_target
+    return result
 
 
 class MultiArmIK:
@@ -718,7 +749,8 @@ class MultiArmIK:
         geoms apart again instead of only forbidding further approach.
         """
         data = self._data
-        candidates = self._broadphase(data)
+        # Called by _step only once the broadphase's skip test has failed.
+        candidates = self._broadphase(data, tested=True)
         if candidates.size == 0:
             # The usual case: every pair is far (the broadphase says so), no row, no distance.
             self._active_pairs = self._no_pairs
@@ -808,7 +840,7 @@ class MultiArmIK:
             body = int(model.body_parentid[body])
         return 1.1 * best if best > 0.0 else 1e-9
 
-    def _broadphase(self, data: mujoco.MjData) -> NDArray[np.int64]:
+    def _broadphase(self, data: mujoco.MjData, *, tested: bool = False) -> NDArray[np.int64]:
         """Indices of the geom pairs that may be within the detection distance.
 
         Arm-arm pairs use bounding spheres, as mink does. Arm-table pairs test the geom's
@@ -819,29 +851,31 @@ class MultiArmIK:
         kept, as the joint motion ``|q - q_ref|_1`` [rad] that could close it, with the
         configuration it was computed at (see :meth:`_init_broadphase`): while the joints have
         moved less than that, no pair can pass and the test is skipped; the answer is the same,
-        empty.
+        empty. ``tested``: the caller has just made that test, and it failed.
         """
         q = self._qpos
-        dq = self._bp_dq
-        np.subtract(q, self._bp_q_ref, out=dq)
-        np.abs(dq, out=dq)
-        if float(_sum(dq)) < self._bp_slack:
-            return self._no_pairs
+        if not tested:
+            dq = self._bp_dq
+            np.subtract(q, self._bp_q_ref, out=dq)
+            np.abs(dq, out=dq)
+            if float(_sum(dq)) < self._bp_slack:
+                return self._no_pairs
         xpos = data.geom_xpos
-        diff = xpos[self._bp_g1] - xpos[self._bp_g2]
+        # take() gathers like fancy indexing, through a cheaper call.
+        diff = xpos.take(self._bp_g1, axis=0) - xpos.take(self._bp_g2, axis=0)
         d2 = np.einsum("ij,ij->i", diff, diff)
         near = self._bp_arm[d2 <= self._bp_bound2]
         # The joint motion |dq|_1 [rad] that could close the smallest gap: both geoms of a
         # pair may move towards each other, by R_g1 + R_g2 per radian at most.
         slack = math.inf
         if d2.size:
-            slack = float(np.min((np.sqrt(d2) - self._bp_bound) * self._bp_inv_pair))
+            slack = float(_min((np.sqrt(d2) - self._bp_bound) * self._bp_inv_pair))
         if self._bp_table.size:
             # Only the top face matters for arms mounted on the table: a geom whose bounding
             # sphere stays above it (plus the detection distance) cannot be near.
-            z = xpos[self._bp_other, 2]
+            z = xpos[:, 2].take(self._bp_other)
             low = z <= self._bp_zmax
-            if low.any():
+            if _any(low):
                 centre = xpos[self._bp_other[low]]
                 reach = self._bp_reach[low, None]
                 inside = np.all(
@@ -851,7 +885,7 @@ class MultiArmIK:
                 near = np.concatenate([near, self._bp_table[low][inside]])
                 slack = -math.inf
             else:
-                slack = min(slack, float(np.min((z - self._bp_zmax) * self._bp_inv_other)))
+                slack = min(slack, float(_min((z - self._bp_zmax) * self._bp_inv_other)))
         if near.size:
             slack = -math.inf
         # A little below the computed margin, so that round-off never decides.
@@ -1051,8 +1085,7 @@ class MultiArmIK:
         qd_flat /= dt
         self._last_q_next_flat = q_next_flat.copy()
         self._last_qd_flat = qd_flat
-        # Positional, in field order (the result is built at every tick).
-        return IKResult(
+        return _new_result(
             q_next_flat.reshape(n, N_JOINTS),
             qd_flat.reshape(n, N_JOINTS).copy(),
             status,
