@@ -416,7 +416,11 @@ class MultiArmIK:
             for j, sid in enumerate(self._site_list)
         ]
         self._task_cost = np.array([t.cost for t in self.frame_tasks])
-        self._neg_task_cost_col = -self._task_cost[:, :, None]
+        # -cost of each task row repeated along the columns: an in-place product with an
+        # array of the same shape is cheaper than a broadcast one (same products).
+        self._neg_task_cost_col = np.ascontiguousarray(
+            np.broadcast_to(-self._task_cost[:, :, None], (self.n_arms, 6, model.nv))
+        )
         self._task_gain = np.array([[t.gain] for t in self.frame_tasks])
         # A gain of 1 multiplies exactly: the product is skipped then.
         self._unit_gain = bool(np.all(self._task_gain == 1.0))
