@@ -292,9 +292,10 @@ def test_broadphase_skip_gives_the_full_test_s_answer(cfg: CellConfig) -> None:
     for p, quat in _approach_sequence(ik, cfg, 400, 2):
         q = ik.solve(q, p, quat, DT).q_next
         data = ik.configuration.data
-        slack_before = ik._bp_slack
+        q_ref_before = ik._bp_q_ref.copy()
         fast = ik._broadphase(data)
-        skipped += ik._bp_slack == slack_before and fast.size == 0
+        # A full test re-anchors the skip bound at the current q.
+        skipped += np.array_equal(ik._bp_q_ref, q_ref_before) and fast.size == 0
         ik._bp_slack = -np.inf  # force the full test
         full = ik._broadphase(data)
         np.testing.assert_array_equal(fast, full)
@@ -340,3 +341,28 @@ def test_result_is_a_frozen_ikresult_with_normalised_targets(
     with pytest.raises(dataclasses.FrozenInstanceError):
         res.status = IKStatus.HELD  # type: ignore[misc]
     assert res.speed_ratio == copy.speed_ratio > 0.0
+
+
+def test_broadphase_skip_bound_holds_for_the_largest_allowed_joint_motion(
+    cfg: CellConfig,
+) -> None:
+    ik = MultiArmIK(cfg)
+    data = ik.configuration.data
+    rng = np.random.default_rng(5)
+    lo, hi = cfg.q_home - 0.8, cfg.q_home + 0.8
+    checked = 0
+    for _ in range(300):
+        q = np.clip(rng.uniform(lo, hi), ik.lower, ik.upper)
+        ik._set_q(q)
+        ik._bp_slack = -np.inf
+        if ik._broadphase(data).size or ik._bp_slack != 1.0:
+            continue  # something is near: no skip bound at this q
+        w = ik._bp_w.copy()
+        # A joint motion as large as the skip test lets through, in a random direction.
+        dq = rng.normal(size=q.shape)
+        dq *= 0.999 / float(np.abs(dq).ravel() @ w)
+        ik._set_q(q + dq)
+        ik._bp_slack = -np.inf
+        assert ik._broadphase(data).size == 0
+        checked += 1
+    assert checked > 100

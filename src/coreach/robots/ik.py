@@ -654,7 +654,7 @@ class MultiArmIK:
             moved = self._bp_dq
             np.subtract(q, self._bp_q_ref, out=moved)
             np.abs(moved, out=moved)
-            if not float(_sum(moved)) < self._bp_slack:
+            if not float(np.dot(moved, self._bp_w)) < self._bp_slack:
                 G_c, h_c = self._collision_rows()
         if h_c.size:
             A = G_c
@@ -817,32 +817,36 @@ class MultiArmIK:
         self._bp_reach = self._bp_rother + margin
         self._bp_zmax = (self._table_hi[2] if table >= 0 else 0.0) + self._bp_reach
         # Skipping the broadphase while the arms stay far (see _broadphase): when the joints
-        # move by dq, geom g's centre moves by at most R_g sum_k |dq_k|, R_g bounding the
-        # distance from any joint axis above g to g's centre whatever the configuration.
-        # Along the serial chain that distance is at most the joint's offset plus the offsets
-        # of the bodies below it down to g's, plus g's own offset (triangle inequality); 10 %
-        # on top.
+        # move by dq, geom g's centre moves by at most sum_k R_gk |dq_k|, R_gk bounding the
+        # distance from joint k's axis to g's centre whatever the configuration (0 when joint
+        # k does not move g). Along the serial chain that distance is at most the joint's
+        # offset plus the offsets of the bodies below it down to g's, plus g's own offset
+        # (triangle inequality); 10 % on top. A pair closes by at most sum_k (R_1k + R_2k)
+        # |dq_k|, a geom comes down to the table by at most sum_k R_gk |dq_k|.
         reach = np.array([self._geom_reach(g) for g in range(model.ngeom)])
-        self._bp_inv_pair = 1.0 / (reach[self._bp_g1] + reach[self._bp_g2])
-        self._bp_inv_other = 1.0 / reach[self._bp_other]
+        self._bp_close_pair = reach[self._bp_g1] + reach[self._bp_g2]
+        self._bp_close_other = reach[self._bp_other]
         self._bp_q_ref = np.zeros(model.nq)
+        # The skip test is |q - q_ref| . _bp_w < _bp_slack (1, or -inf: no skip).
+        self._bp_w = np.zeros(model.nv)
         self._bp_slack = -math.inf
         self._bp_dq = np.zeros(model.nq)
 
-    def _geom_reach(self, geom: int) -> float:
-        """Bound R_g [m] on the distance from any joint axis moving geom ``geom`` to its centre
-        (see :meth:`_init_broadphase`); a tiny positive number for a static geom."""
+    def _geom_reach(self, geom: int) -> Array:
+        """Bounds R_gk [m] on the distance from joint k's axis to the centre of geom ``geom``
+        (nv,), 0 for the joints that do not move it (see :meth:`_init_broadphase`)."""
         model = self.model
+        out = np.zeros(model.nv)
         body = int(model.geom_bodyid[geom])
         acc = float(np.linalg.norm(model.geom_pos[geom]))
-        best = 0.0
         while body > 0:
             first = int(model.body_jntadr[body])
             for j in range(first, first + int(model.body_jntnum[body])):
-                best = max(best, acc + float(np.linalg.norm(model.jnt_pos[j])))
+                dof = int(model.jnt_dofadr[j])
+                out[dof] = 1.1 * (acc + float(np.linalg.norm(model.jnt_pos[j])))
             acc += float(np.linalg.norm(model.body_pos[body]))
             body = int(model.body_parentid[body])
-        return 1.1 * best if best > 0.0 else 1e-9
+        return out
 
     def _broadphase(self, data: mujoco.MjData, *, tested: bool = False) -> NDArray[np.int64]:
         """Indices of the geom pairs that may be within the detection distance.
@@ -851,29 +855,38 @@ class MultiArmIK:
         bounding sphere against the table's axis-aligned box: mink's sphere test with the
         table's large bounding sphere would let every arm geom through at every tick.
 
-        When no pair passed at the last full test, its smallest margin (``_bp_slack`` [m]) is
-        kept, as the joint motion ``|q - q_ref|_1`` [rad] that could close it, with the
-        configuration it was computed at (see :meth:`_init_broadphase`): while the joints have
-        moved less than that, no pair can pass and the test is skipped; the answer is the same,
-        empty. ``tested``: the caller has just made that test, and it failed.
+        When no pair passed at the last full test, the margins m_p [m] of all pairs are kept
+        as joint weights ``w_k = max_p C_pk / m_p`` [1/rad] (C_pk [m]: how much pair p may
+        close per radian of joint k, see :meth:`_init_broadphase`), with the configuration
+        ``q_ref`` they were computed at: while ``|q - q_ref| . w < 1``, no pair can have
+        closed its margin and the test is skipped; the answer is the same, empty. ``tested``:
+        the caller has just made that test, and it failed.
         """
         q = self._qpos
         if not tested:
             dq = self._bp_dq
             np.subtract(q, self._bp_q_ref, out=dq)
             np.abs(dq, out=dq)
-            if float(_sum(dq)) < self._bp_slack:
+            if float(np.dot(dq, self._bp_w)) < self._bp_slack:
                 return self._no_pairs
         xpos = data.geom_xpos
         # take() gathers like fancy indexing, through a cheaper call.
         diff = xpos.take(self._bp_g1, axis=0) - xpos.take(self._bp_g2, axis=0)
         d2 = np.einsum("ij,ij->i", diff, diff)
         near = self._bp_arm[d2 <= self._bp_bound2]
-        # The joint motion |dq|_1 [rad] that could close the smallest gap: both geoms of a
-        # pair may move towards each other, by R_g1 + R_g2 per radian at most.
-        slack = math.inf
-        if d2.size:
-            slack = float(_min((np.sqrt(d2) - self._bp_bound) * self._bp_inv_pair))
+        # Each pair's margin, a little less so that round-off never decides (see the skip
+        # test above), and the joint weights it sets.
+        skip = near.size == 0
+        w = self._bp_w
+        if skip and d2.size:
+            margin = np.sqrt(d2) - self._bp_bound
+            margin -= 1e-6
+            if _min(margin) > 0.0:
+                np.maximum.reduce(self._bp_close_pair / margin[:, None], axis=0, out=w)
+            else:
+                skip = False
+        elif skip:
+            w[:] = 0.0
         if self._bp_table.size:
             # Only the top face matters for arms mounted on the table: a geom whose bounding
             # sphere stays above it (plus the detection distance) cannot be near.
@@ -887,13 +900,17 @@ class MultiArmIK:
                     axis=1,
                 )
                 near = np.concatenate([near, self._bp_table[low][inside]])
-                slack = -math.inf
-            else:
-                slack = min(slack, float(_min((z - self._bp_zmax) * self._bp_inv_other)))
-        if near.size:
-            slack = -math.inf
-        # A little below the computed margin, so that round-off never decides.
-        self._bp_slack = slack - 1e-6 if slack > 1e-6 else -math.inf
+                skip = False
+            elif skip:
+                margin = z - self._bp_zmax
+                margin -= 1e-6
+                if _min(margin) > 0.0:
+                    np.maximum(
+                        w, np.maximum.reduce(self._bp_close_other / margin[:, None], axis=0), out=w
+                    )
+                else:
+                    skip = False
+        self._bp_slack = 1.0 if skip and near.size == 0 else -math.inf
         self._bp_q_ref[:] = q
         return near
 
