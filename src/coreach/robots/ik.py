@@ -424,8 +424,6 @@ class MultiArmIK:
         self._task_gain = np.array([[t.gain] for t in self.frame_tasks])
         # A gain of 1 multiplies exactly: the product is skipped then.
         self._unit_gain = bool(np.all(self._task_gain == 1.0))
-        self._AJ = np.zeros((self.n_arms, 6, model.nv))
-        self._W = np.zeros((self.n_arms, 6, model.nv))
         damping = np.array([t.lm_damping for t in self.frame_tasks])
         self._task_lm_damping = damping if np.any(damping) else None
         self._direct_residuals = self._check_direct_residuals()
@@ -556,11 +554,7 @@ class MultiArmIK:
         # mink: jacobian = -jlog(T_tb) @ (A_fw @ J_site); W = cost J; e = cost (-gain error).
         # The signs are folded into the last factor (negation is exact): W = (jlog @ A J)
         # (-cost), and the negated error -e = cost (gain error) is returned, ready for c.
-        # Into buffers made once: W lives until the step's QP is built (see _step).
-        jacobian = np.matmul(
-            np.array(jlogs), np.matmul(np.array(adjoints), self._jac_all, out=self._AJ),
-            out=self._W,
-        )
+        jacobian = np.array(jlogs) @ (np.array(adjoints) @ self._jac_all)
         jacobian *= self._neg_task_cost_col
         neg_error = np.array(errors)
         if not self._unit_gain:
