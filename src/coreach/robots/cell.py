@@ -251,10 +251,11 @@ class Cell:
         Returns:
             ``(p_ee_in_world (n, 3) [m], q_ee_in_world (n, 4) (w, x, y, z))``.
         """
-        p = data.site_xpos[self.ee_site_ids]
+        # take() gathers rows like fancy indexing (a copy), through a cheaper call.
+        p = data.site_xpos.take(self.ee_site_ids, axis=0)
         # The ee site carries its hand body's orientation (no site rotation), and MuJoCo keeps
         # body quaternions: no matrix-to-quaternion conversion needed.
-        quat = data.xquat[self._hand_bodies]
+        quat = data.xquat.take(self._hand_bodies, axis=0)
         return p, quat
 
     def ee_velocity(self, data: mujoco.MjData) -> tuple[Array, Array]:
@@ -367,7 +368,7 @@ class Cell:
         # (with 1 um to spare for the distance routine's tolerance). Same result as measuring
         # every pair.
         xpos = data.geom_xpos
-        diff = xpos[self._pair_g1] - xpos[self._pair_g2]
+        diff = xpos.take(self._pair_g1, axis=0) - xpos.take(self._pair_g2, axis=0)
         bound = np.sqrt(np.einsum("ij,ij->i", diff, diff)) - self._pair_rsum
         order = np.argsort(bound)
         model, fromto = self.model, self._fromto
