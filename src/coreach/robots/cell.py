@@ -29,6 +29,11 @@ from coreach.robots.arm_model import N_JOINTS, ArmModel
 from coreach.robots.cell_config import CellConfig
 from coreach.robots.mjcf import FINGER_TRAVEL, build_cell_xml, collision_geom_names
 
+try:  # np.clip's ufunc, ``minimum(maximum(x, lo), hi)``, without np.clip's Python wrapper.
+    from numpy._core.umath import clip as _clip
+except ImportError:  # pragma: no cover - numpy < 2
+    from numpy.core.umath import clip as _clip
+
 __all__ = ["ArmHandles", "Cell"]
 
 logger = logging.getLogger(__name__)
@@ -149,12 +154,19 @@ class Cell:
         self._hand_bodies = np.array(
             [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in config.arms]
         )
+        # The servo arrays of set_joint_targets, shaped (n_arms, 7) like its arguments so that
+        # these need no conversion or reshaping.
+        n = len(arms)
         self._pos_act_all = np.concatenate([a.pos_actuators for a in arms])
         self._vel_act_all = np.concatenate([a.vel_actuators for a in arms])
-        self._dof_all = self.dof_adr.ravel()
-        self._qpos_all = self.qpos_adr.ravel()
-        self._qd_max_all = self.speed_limits.ravel()
-        self._kp_over_kv = np.concatenate(
+        if self._has_servos:
+            self._pos_act_all = self._pos_act_all.reshape(n, N_JOINTS)
+        if self._has_vel:
+            self._vel_act_all = self._vel_act_all.reshape(n, N_JOINTS)
+        self._dof_all = self.dof_adr
+        self._qpos_all = self.qpos_adr
+        self._qd_max_all = self.speed_limits
+        self._kp_over_kv = np.stack(
             [np.array(a.stiffness) / np.array(a.damping) for a in config.arms]
         )
         self._acc_full = np.zeros(model.nv)
@@ -162,7 +174,7 @@ class Cell:
         self._ff_active = False
         self._fromto = np.zeros(6)
         self._neg_qd_max_all = -self._qd_max_all
-        self._zero_qd = np.zeros(self._qd_max_all.size)
+        self._zero_qd = np.zeros((n, N_JOINTS))
         self._site_ids = [int(s) for s in self.ee_site_ids]
         # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
         pairs = np.array(self._arm_pairs, dtype=np.int64).reshape(-1, 2)
@@ -303,19 +315,15 @@ class Cell:
         """
         if not self._has_servos:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
-        q_des = np.asarray(q_des, dtype=np.float64).ravel()
-        if qd_des is None:
-            qd_ref = self._zero_qd
-        else:
-            qd_ref = np.asarray(qd_des, dtype=np.float64).ravel()
+        # Arrays or nested lists (n_arms, 7): numpy's operations below take either as they are.
+        qd_ref = self._zero_qd if qd_des is None else qd_des
         if limit_speed and self._has_vel:
             q = data.qpos[self._qpos_all]
             u = q_des - q
             u *= self._kp_over_kv
             u += qd_ref
-            # np.clip's definition (maximum, then minimum), without its Python wrapper.
-            np.maximum(u, self._neg_qd_max_all, out=u)
-            np.minimum(u, self._qd_max_all, out=u)
+            # np.clip's ufunc (maximum, then minimum), without its Python wrapper.
+            _clip(u, self._neg_qd_max_all, self._qd_max_all, out=u)
             u -= qd_ref
             u /= self._kp_over_kv
             u += q
@@ -330,7 +338,7 @@ class Cell:
                 self._ff_active = False
             return
         # Only the arm entries of _acc_full are ever written: the others stay zero.
-        self._acc_full[dofs] = np.asarray(qdd_des, dtype=np.float64).ravel()
+        self._acc_full[dofs] = qdd_des
         mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
         data.qfrc_applied[dofs] = self._tau_full[dofs]
         self._ff_active = True
