@@ -26,9 +26,11 @@ pass); :meth:`MultiArmIK.solve_chained` skips re-checking a ``q_current`` that i
 ``q_next``; the FrameTask residuals of all arms are computed in one pass with mink's own SE(3)
 kernels (checked bit-equal to ``FrameTask.compute_qp_residual`` when the IK is built, else mink's
 method is called); the collision broadphase is skipped while the joints provably cannot have
-closed the smallest margin found by the last full test; errors and the speed ratio of the result
-are computed when read. The results are those of the plain computation, bit for bit: about
-0.06-0.1 ms per tick for two arms in isolation, 0.11-0.12 ms inside the simulated loop.
+closed any pair's margin found by the last full test (a bound per joint and pair); the targets
+are normalised and checked in scalar arithmetic; errors and the speed ratio of the result are
+computed when read. The results are those of the plain computation, bit for bit: about 0.055 ms
+per tick for two arms in isolation (recorded ``throw`` runs), 0.09 ms inside the simulated loop
+(cache-cold).
 
 Modes (:class:`IKMode`):
 
