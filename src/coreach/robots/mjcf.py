@@ -44,13 +44,13 @@ from coreach.robots.arm_model import N_JOINTS, ArmModel
 from coreach.robots.cell_config import ArmPlacement, CellConfig
 
 __all__ = [
-    "FINGER_TRAVEL",
-    "FINGER_OPEN_GAP",
-    "FINGER_OPEN_CLEARANCE",
-    "TORQUE_LIMITS",
     "ENV_CONTYPE",
-    "arm_contype",
+    "FINGER_OPEN_CLEARANCE",
+    "FINGER_OPEN_GAP",
+    "FINGER_TRAVEL",
+    "TORQUE_LIMITS",
     "arm_body_xml",
+    "arm_contype",
     "build_cell_xml",
     "collision_geom_names",
 ]
