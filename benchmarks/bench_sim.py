@@ -51,9 +51,12 @@ def main() -> int:
     args = parser.parse_args()
     run_scenario("throw", seed=0)  # warm-up: imports, model compilation, caches
     step = _physics_peer()
-    rows = [run_scenario("throw", seed=s) for s in range(args.seeds)]
     every = ScenarioConfig(control=ControlConfig(replan_every=1))
-    rows_every = [run_scenario("throw", seed=s, config=every) for s in range(args.seeds)]
+    rows, rows_every = [], []
+    for s in range(args.seeds):
+        # Alternated, so that a drift of the machine's speed hits both alike.
+        rows.append(run_scenario("throw", seed=s))
+        rows_every.append(run_scenario("throw", seed=s, config=every))
     sim_every = sum(r["sim_time_s"] for r in rows_every)
     wall_every = sum(r["wall_time_s"] for r in rows_every)
     sim = sum(r["sim_time_s"] for r in rows)
