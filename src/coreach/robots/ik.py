@@ -59,12 +59,19 @@ import numpy as np
 from mink.limits.collision_avoidance_limit import (
     compute_contact_normal_jacobian as _contact_normal_jacobian,
 )
+from numpy.typing import ArrayLike, NDArray
 
 try:  # mink's compiled SE(3) kernels, which its FrameTask uses when they are built.
     from mink.lie import _lie_ops_c as _mink_se3
 except ImportError:  # pragma: no cover - mink without its native extension
     _mink_se3 = None
-from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array
+from coreach.exceptions import ConfigurationError
+from coreach.robots.arm_model import N_JOINTS
+from coreach.robots.cell import Cell
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.mjcf import collision_geom_names
 
 try:  # np.clip's ufunc, ``minimum(maximum(x, lo), hi)``, without np.clip's Python wrapper.
     from numpy._core.umath import clip as _clip
@@ -74,13 +81,6 @@ except ImportError:  # pragma: no cover - numpy < 2
 _sum = np.add.reduce
 _any = np.logical_or.reduce
 _min = np.minimum.reduce
-
-from coreach._validate import as_array
-from coreach.exceptions import ConfigurationError
-from coreach.robots.arm_model import N_JOINTS
-from coreach.robots.cell import Cell
-from coreach.robots.cell_config import CellConfig
-from coreach.robots.mjcf import collision_geom_names
 
 __all__ = ["IKMode", "IKStatus", "IKConfig", "IKResult", "MultiArmIK"]
 
