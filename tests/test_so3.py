@@ -1,7 +1,7 @@
 """Quaternion helpers: against scipy's rotations, and their algebraic invariants."""
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
@@ -75,3 +75,21 @@ def test_align_sign_and_integrate() -> None:
     q1 = quat_integrate(np.array([1.0, 0, 0, 0]), w, 0.5)
     assert np.allclose(quat_log(q1), [0.0, 0.0, 1.0])
     assert abs(np.linalg.norm(q1) - 1.0) < 1e-15
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    a=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
+    b=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4),
+    r=st.lists(st.floats(-4.0, 4.0), min_size=3, max_size=3),
+)
+def test_single_quaternion_helpers_equal_the_vectorised_ones(a, b, r):
+    from coreach.so3 import quat_exp_one, quat_exp_times, quat_log_one, quat_multiply_one
+
+    qa, qb, rv = np.array(a), np.array(b), np.array(r)
+    assume(np.linalg.norm(qa) > 1e-3 and np.linalg.norm(qb) > 1e-3)
+    qa, qb = qa / np.linalg.norm(qa), qb / np.linalg.norm(qb)
+    np.testing.assert_allclose(quat_multiply_one(tuple(qa), tuple(qb)), quat_multiply(qa, qb), atol=1e-14)
+    np.testing.assert_allclose(quat_exp_one(*r), quat_exp(rv), atol=1e-14)
+    np.testing.assert_allclose(quat_log_one(tuple(qa)), quat_log(qa), atol=1e-12)
+    np.testing.assert_allclose(quat_exp_times(rv, qb), quat_multiply(quat_exp(rv), qb), atol=1e-14)

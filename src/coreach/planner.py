@@ -30,7 +30,7 @@ from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify
-from coreach.ds.virtual_object import ARM_LAYOUT, VirtualObject, _half_angle, _qmul
+from coreach.ds.virtual_object import ARM_LAYOUT, VirtualObject
 from coreach.exceptions import (
     ConfigurationError,
     InvalidInputError,
@@ -38,9 +38,12 @@ from coreach.exceptions import (
     ShapeError,
 )
 from coreach.so3 import (
+    half_angle_terms,
     quat_conjugate,
     quat_exp,
+    quat_log_one,
     quat_multiply,
+    quat_multiply_one,
     quat_normalize,
     quat_rotate,
     quat_to_matrix,
@@ -569,15 +572,9 @@ class Planner:
         tvy = g * vy + gd * xy
         tvz = g * vz + gd * xz
         # Orientation attractor: slerp(q_I, q_O, gamma); rates to first order in the slerp angle.
-        ew, ex, ey, ez = _qmul((qw, qx, qy, qz), (iw, -ix, -iy, -iz))
-        if ew < 0.0:
-            ew, ex, ey, ez = -ew, -ex, -ey, -ez
-        sn = math.sqrt(ex * ex + ey * ey + ez * ez)
-        ang = 2.0 * math.atan2(sn, ew)
-        k = ang / sn if sn > 1e-12 else 2.0
-        lx, ly, lz = k * ex, k * ey, k * ez
+        lx, ly, lz = quat_log_one(quat_multiply_one((qw, qx, qy, qz), (iw, -ix, -iy, -iz)))
         # q_target = exp(g l) q_I (inlined: the hot path).
-        hw, hs = _half_angle(g * g * (lx * lx + ly * ly + lz * lz))
+        hw, hs = half_angle_terms(g * g * (lx * lx + ly * ly + lz * lz))
         hx, hy, hz = hs * g * lx, hs * g * ly, hs * g * lz
         q_target = (
             hw * iw - hx * ix - hy * iy - hz * iz,

@@ -3,8 +3,9 @@
 All functions accept arrays shaped (..., 4) for quaternions and (..., 3) for rotation vectors
 [rad] and angular velocities [rad/s]. Rotation vectors are expressed in the world frame unless a
 name says otherwise. No validation happens here: this module sits on the control path; validate
-at the boundary with :func:`coreach._validate.as_quaternion`. One exception:
-:func:`quat_exp_times` takes a single quaternion, in scalar arithmetic, for per-sample hot paths.
+at the boundary with :func:`coreach._validate.as_quaternion`. The ``*_one`` functions,
+:func:`half_angle_terms` and :func:`quat_exp_times` are the exception: one quaternion at a time,
+in plain floats, for the per-tick and per-sample hot paths.
 """
 
 from __future__ import annotations
@@ -15,7 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "half_angle_terms",
+    "quat_exp_one",
     "quat_exp_times",
+    "quat_log_one",
+    "quat_multiply_one",
     "quat_identity",
     "quat_normalize",
     "quat_conjugate",
@@ -198,6 +203,51 @@ def quat_integrate(q: Array, omega_in_world: Array, dt: float) -> Array:
     return quat_normalize(quat_multiply(quat_exp(np.asarray(omega_in_world) * dt), q))
 
 
+# --------------------------------------------------------------------------------------------
+# One quaternion at a time, in plain floats: on a single quaternion the vectorised functions
+# above spend ten times as long on array overhead, and control ticks and estimators call these
+# at every tick or sample.
+# --------------------------------------------------------------------------------------------
+def quat_multiply_one(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Hamilton product ``a * b`` of two quaternions given as 4 floats."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def half_angle_terms(angle2: float) -> tuple[float, float]:
+    """``cos(a / 2)`` and ``sin(a / 2) / a`` from ``a^2``: ``exp(r) = (c, s r)`` for ``|r| = a``.
+
+    Per-tick rotations are small; below 0.01 rad the Taylor series (error < 1e-15) avoids the
+    square root and the trigonometric calls.
+    """
+    if angle2 < 1e-4:
+        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
+    angle = math.sqrt(angle2)
+    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+
+
+def quat_exp_one(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
+    """Quaternion of the rotation vector ``(rx, ry, rz)`` [rad]."""
+    c, s = half_angle_terms(rx * rx + ry * ry + rz * rz)
+    return c, s * rx, s * ry, s * rz
+
+
+def quat_log_one(q: tuple[float, ...]) -> tuple[float, float, float]:
+    """Rotation vector [rad] of the quaternion ``q`` (4 floats), on the short way round."""
+    w, x, y, z = q
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 / max(w, 1e-12) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
+    return k * x, k * y, k * z
+
+
 def quat_exp_times(rotvec: Array | tuple[float, float, float], q: Array | tuple[float, ...]) -> Array:
     """``normalize(exp(rotvec) * q)`` for ONE rotation vector [rad] and ONE quaternion, (4,).
 
@@ -205,14 +255,9 @@ def quat_exp_times(rotvec: Array | tuple[float, float, float], q: Array | tuple[
     array overhead, and estimators and control loops call this at every sample or tick.
     ``quat_integrate(q, omega, dt) == quat_exp_times(omega * dt, q)``.
     """
-    rx, ry, rz = float(rotvec[0]), float(rotvec[1]), float(rotvec[2])
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    scale = 0.5 - angle * angle / 48.0 if angle < 1e-8 else math.sin(0.5 * angle) / angle
-    aw, ax, ay, az = math.cos(0.5 * angle), rx * scale, ry * scale, rz * scale
-    bw, bx, by, bz = float(q[0]), float(q[1]), float(q[2]), float(q[3])
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
+    w, x, y, z = quat_multiply_one(
+        quat_exp_one(float(rotvec[0]), float(rotvec[1]), float(rotvec[2])),
+        (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+    )
     inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
     return np.array([w * inv, x * inv, y * inv, z * inv])

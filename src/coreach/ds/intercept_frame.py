@@ -21,6 +21,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach.so3 import quat_exp_one, quat_log_one, quat_multiply_one
+
 
 __all__ = ["InterceptFrame"]
 
@@ -78,26 +80,10 @@ class InterceptFrame:
         # Re-express the rotation stages relative to the new target, so the chain is continuous:
         # r_i <- log(exp(r_i) q_old q_new^-1). Scalar arithmetic: this runs at every re-plan.
         chain = self._chain
+        old, new_conj = self._target_q, (nw, -nx, -ny, -nz)
         for i in (3, 9, 15):
-            rx, ry, rz = chain[i], chain[i + 1], chain[i + 2]
-            angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-            hs = 0.5 - angle * angle / 48.0 if angle < 1e-8 else math.sin(0.5 * angle) / angle
-            aw, ax, ay, az = math.cos(0.5 * angle), hs * rx, hs * ry, hs * rz
-            # s = exp(r) q_old
-            sw = aw * ow - ax * ox - ay * oy - az * oz
-            sx = aw * ox + ax * ow + ay * oz - az * oy
-            sy = aw * oy - ax * oz + ay * ow + az * ox
-            sz = aw * oz + ax * oy - ay * ox + az * ow
-            # e = s conj(q_new)
-            ew = sw * nw + sx * nx + sy * ny + sz * nz
-            ex = -sw * nx + sx * nw - sy * nz + sz * ny
-            ey = -sw * ny + sx * nz + sy * nw - sz * nx
-            ez = -sw * nz - sx * ny + sy * nx + sz * nw
-            if ew < 0.0:
-                ew, ex, ey, ez = -ew, -ex, -ey, -ez
-            sn = math.sqrt(ex * ex + ey * ey + ez * ez)
-            k = 2.0 / max(ew, 1e-12) if sn < 1e-8 else 2.0 * math.atan2(sn, ew) / sn
-            chain[i], chain[i + 1], chain[i + 2] = k * ex, k * ey, k * ez
+            stage = quat_multiply_one(quat_exp_one(chain[i], chain[i + 1], chain[i + 2]), old)
+            chain[i : i + 3] = quat_log_one(quat_multiply_one(stage, new_conj))
         self._target_p = (float(p_in_world[0]), float(p_in_world[1]), float(p_in_world[2]))
         self._target_q = (nw, nx, ny, nz)
         self._settled = False
@@ -117,21 +103,11 @@ class InterceptFrame:
         k2 = k1 * k1
         rx, ry, rz = c[15], c[16], c[17]
         # Orientation of the last stage: exp(r) * target; rates to first order in the stages.
-        angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if angle < 1e-12:
-            hw, hs = 1.0, 0.5
-        else:
-            hw, hs = math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
-        ex, ey, ez = hs * rx, hs * ry, hs * rz
-        bw, bx, by, bz = self._target_q
         self.values = (
             c[12], c[13], c[14],
             (c[6] - c[12]) * k1, (c[7] - c[13]) * k1, (c[8] - c[14]) * k1,
             (c[0] - 2.0 * c[6] + c[12]) * k2, (c[1] - 2.0 * c[7] + c[13]) * k2, (c[2] - 2.0 * c[8] + c[14]) * k2,
-            hw * bw - ex * bx - ey * by - ez * bz,
-            hw * bx + ex * bw + ey * bz - ez * by,
-            hw * by - ex * bz + ey * bw + ez * bx,
-            hw * bz + ex * by - ey * bx + ez * bw,
+            *quat_multiply_one(quat_exp_one(rx, ry, rz), self._target_q),
             (c[9] - c[15]) * k1, (c[10] - c[16]) * k1, (c[11] - c[17]) * k1,
             (c[3] - 2.0 * c[9] + c[15]) * k2, (c[4] - 2.0 * c[10] + c[16]) * k2, (c[5] - 2.0 * c[11] + c[17]) * k2,
         )

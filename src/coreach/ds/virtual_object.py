@@ -63,6 +63,7 @@ from numpy.typing import NDArray
 
 from coreach.ds.lpv import LPVSystem
 from coreach.exceptions import InvalidInputError
+from coreach.so3 import half_angle_terms, quat_multiply_one
 
 __all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT"]
 
@@ -96,29 +97,6 @@ def embed(A_trans: Array, A_rot: Array) -> Array:
     out[..., _TRANS[:, None], _TRANS] = A_trans
     out[..., _ROT[:, None], _ROT] = A_rot
     return out
-
-
-def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-def _half_angle(angle2: float) -> tuple[float, float]:
-    """``cos(a / 2)`` and ``sin(a / 2) / a`` from ``a^2``, for ``exp`` of a rotation vector.
-
-    Per-tick rotations are small; below 0.01 rad the Taylor series (error < 1e-15) avoids the
-    square root and the trigonometric calls.
-    """
-    if angle2 < 1e-4:
-        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
-    angle = math.sqrt(angle2)
-    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
 
 
 def _frame_values(q: tuple[float, ...], w: tuple[float, ...]) -> list[float]:
@@ -363,7 +341,7 @@ class VirtualObject:
             self._fresh = False
 
         # z = [w, E_V, x_Og_dot, e], E_V with the orientation in the same chart.
-        ew, ex, ey, ez = _qmul(qv, (q_target[0], -q_target[1], -q_target[2], -q_target[3]))
+        ew, ex, ey, ez = quat_multiply_one(qv, (q_target[0], -q_target[1], -q_target[2], -q_target[3]))
         s = 2.0 if ew >= 0.0 else -2.0
         t = target_and_rate
         self._zhead[:] = [
@@ -384,7 +362,7 @@ class VirtualObject:
         ]
         self._xl = xl
         # q_V <- exp(r) q_V, renormalised (the exponential inlined: this is the hot path).
-        aw, sa = _half_angle(rx * rx + ry * ry + rz * rz)
+        aw, sa = half_angle_terms(rx * rx + ry * ry + rz * rz)
         ax, ay, az = sa * rx, sa * ry, sa * rz
         bw, bx_, by, bz = qv
         nw = aw * bw - ax * bx_ - ay * by - az * bz
@@ -416,7 +394,7 @@ class VirtualObject:
             cx *= dt
             cy *= dt
             cz *= dt
-            aw, sa = _half_angle(cx * cx + cy * cy + cz * cz)
+            aw, sa = half_angle_terms(cx * cx + cy * cy + cz * cz)
             ax, ay, az = sa * cx, sa * cy, sa * cz
             bw, bx_, by, bz = q_arm[j]
             rot += (

@@ -248,21 +248,29 @@ class BallisticFit:
     def positions_velocities(self, times: ArrayLike) -> tuple[Array, Array]:
         """Predicted positions (m, 3) [m] and velocities (m, 3) [m/s] at absolute ``times`` [s]."""
         t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        if not self.has_drag:
+            # (B1) without drag in closed form: p + tau v + tau^2 g / 2.
+            tc = (t - self.t_ref)[:, None]
+            return self.position + tc * (self.velocity + (0.5 * tc) * self.gravity), self.velocity + tc * self.gravity
         d, v = self._rollout(t, self.velocity[None, :], np.array([self.drag_coefficient]))
         assert v is not None
         return self.position + d[0], v[0]
 
-    def position_and_std_at(self, t: float) -> tuple[Array, Array]:
-        """Predicted position (3,) [m] and its one-sigma per axis (3,) [m] at one time ``t`` [s]."""
+    def predict_one(self, t: float, need_std: bool = True) -> tuple[Array, Array, Array, Array | None]:
+        """Position [m], velocity [m/s], acceleration [m/s^2] and position std [m] (None unless
+        ``need_std``), each (3,), at one time ``t`` [s] (a tracker's state and measurement
+        gate: no (1, 3) arrays)."""
         if self.has_drag or self.covariance.shape[0] != 6:
-            p, _ = self.positions_velocities([t])
-            return p[0], self.position_std([t])[0]
+            p, v = self.positions_velocities([t])
+            return p[0], v[0], self.acceleration(v[0]), self.position_std([t])[0] if need_std else None
         tau = t - self.t_ref
-        cov = self.covariance
-        d = np.diagonal(cov)
-        var = d[:3] + tau * (2.0 * np.diagonal(cov, offset=3) + tau * d[3:])
         p = self.position + tau * self.velocity + (0.5 * tau * tau) * self.gravity
-        return p, np.sqrt(np.maximum(var, 0.0))
+        std = None
+        if need_std:
+            cov = self.covariance
+            d = np.diagonal(cov)
+            std = np.sqrt(np.maximum(d[:3] + tau * (2.0 * np.diagonal(cov, offset=3) + tau * d[3:]), 0.0))
+        return p, self.velocity + tau * self.gravity, self.gravity.copy(), std
 
     def acceleration(self, velocity: ArrayLike) -> Array:
         """Acceleration (B1) at the given velocity/velocities [m/s^2]."""

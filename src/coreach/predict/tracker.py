@@ -25,6 +25,7 @@ handling: the prediction runs from the last accepted sample to any requested tim
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from dataclasses import dataclass, field
@@ -41,12 +42,14 @@ from coreach.predict.hygiene import MeasurementCounters, MeasurementFilter, Meas
 from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig
 from coreach.predict.moments import WindowMoments, feature_rows, features, window_quadratic_fit
 from coreach.predict.spin import SpinFit, fit_spin_from_sums
-from coreach.so3 import quat_rotate
+from coreach.so3 import quat_log_one, quat_multiply_one, quat_rotate
 from coreach.state import ObjectState, PredictedPath
 
 __all__ = ["TrackerConfig", "ObjectTracker"]
 
 logger = logging.getLogger(__name__)
+
+_NO_CONTEXT = contextlib.nullcontext()
 
 Array = NDArray[np.float64]
 
@@ -99,21 +102,6 @@ class TrackerConfig:
             or self.gate_refit_samples < 1
         ):
             raise ConfigurationError("tracker.gate_refit_samples", self.gate_refit_samples, "an integer >= 1")
-
-
-def _relative_rotvec(q: tuple[float, ...], q_prev: tuple[float, ...]) -> tuple[float, float, float]:
-    """``log(q q_prev^-1)`` on the short way round, in scalar arithmetic (once per sample)."""
-    aw, ax, ay, az = q
-    bw, bx, by, bz = q_prev[0], -q_prev[1], -q_prev[2], -q_prev[3]
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    s = math.sqrt(x * x + y * y + z * z)
-    scale = 2.0 / max(w, 1e-12) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
-    return x * scale, y * scale, z * scale
 
 
 class _PoseBuffer:
@@ -183,7 +171,9 @@ class _PoseBuffer:
             if self._end == 0:
                 self._origin = float(t)
         else:
-            dx, dy, dz = _relative_rotvec(qn, self._last_q)
+            pw, px, py, pz = self._last_q
+            # The increment log(q q_prev^-1) of the unwrapped track (S1).
+            dx, dy, dz = quat_log_one(quat_multiply_one(qn, (pw, -px, -py, -pz)))
             lx, ly, lz = self._last_r
             r = (lx + dx, ly + dy, lz + dz)
         e = self._end
@@ -217,15 +207,9 @@ class _PoseBuffer:
         """The newest sample's ``s`` and the window sums from storage ``index`` to the newest."""
         return float(self._t[self._end - 1]) - self._origin, self._moments.sums(index, self._end)
 
-    def window(self, t_start: float) -> tuple[int, float, list[float]]:
-        """Samples since ``t_start``: their count, the newest one's ``s`` and the window sums."""
-        i = self.index_since(t_start)
-        return self._end - i, float(self._t[self._end - 1]) - self._origin, self._moments.sums(i, self._end)
-
-    def first_since(self, t_start: float) -> tuple[Array, Array]:
-        """Orientation and rotation-track value of the first sample since ``t_start``."""
-        i = self.index_since(t_start)
-        return self._q[i], self._r[i]
+    def rotation_at(self, index: int) -> tuple[Array, Array]:
+        """Orientation and rotation-track value of the sample stored at ``index``."""
+        return self._q[index], self._r[index]
 
     def last(self) -> tuple[float, Array, Array]:
         i = self._end - 1
@@ -369,7 +353,7 @@ class ObjectTracker:
             t_last = self._buffer.last()[0]
             try:
                 if self._closed_form:
-                    _, s_ref, sums = self._buffer.window(self._ballistic_start())
+                    s_ref, sums = self._buffer.sums_from(self._buffer.index_since(self._ballistic_start()))
                     self._fit = fit_ballistic_from_sums(t_last, s_ref, sums, cfg)
                 else:
                     times, positions, _ = self._ballistic_samples()
@@ -391,8 +375,9 @@ class ObjectTracker:
             start = t_last - self.config.spin_window_s
             if model == "ballistic" and self.flight_start is not None:
                 start = max(start, self.flight_start)
-            _, s_ref, sums = self._buffer.window(start)
-            q_first, r_first = self._buffer.first_since(start)
+            i = self._buffer.index_since(start)
+            s_ref, sums = self._buffer.sums_from(i)
+            q_first, r_first = self._buffer.rotation_at(i)
             self._spin = fit_spin_from_sums(t_last, s_ref, sums, q_first, r_first)
             self._spin_at = self._n_accepted
         return self._spin
@@ -402,7 +387,9 @@ class ObjectTracker:
             stale = self._fit is None or self._n_accepted - self._fit_at >= self.config.gate_refit_samples
             fit = self.ballistic_fit() if stale else self._fit
             if fit is not None:
-                return fit.position_and_std_at(t)
+                p, _, _, std = fit.predict_one(t)
+                assert std is not None
+                return p, std
         p, _, std = self._carried.predict([t])
         return p[0], std[0]
 
@@ -420,23 +407,20 @@ class ObjectTracker:
         q = self._buffer.last()[2]
         return q / math.sqrt(float(q @ q))
 
-    def _motion(self, times: Array, fit: BallisticFit | None) -> tuple[Array, Array, Array, Array]:
-        """Positions, velocities, accelerations and position std at ``times``."""
+    def _motion(self, times: Array, fit: BallisticFit | None) -> tuple[Array, Array, Array]:
+        """Positions, velocities and position std at ``times``."""
         if fit is not None:
-            if fit.has_drag:
-                with np.errstate(all="ignore"):
-                    pos, vel = fit.positions_velocities(times)
-                    acc, std = fit.acceleration(vel), fit.position_std(times)
-            else:
+            # Drag roll-outs may overflow backwards in time (handled below); drag-free cannot.
+            with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
                 pos, vel = fit.positions_velocities(times)
-                acc, std = np.broadcast_to(fit.gravity, pos.shape).copy(), fit.position_std(times)
+                std = fit.position_std(times)
             # Backwards in time a drag roll-out blows up after 1 / (k |v|) s: a query that far
-            # in the past gets the carried model's answer rather than NaN.
-            if np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(std).all():
-                return pos, vel, acc, std
+            # in the past gets the carried model's answer rather than NaN. (A sum is finite only
+            # if every term is.)
+            if math.isfinite(float(pos.sum()) + float(vel.sum()) + float(std.sum())):
+                return pos, vel, std
             logger.debug("ballistic roll-out not finite at the requested times: carried model used")
-        pos, vel, std = self._carried.predict(times)
-        return pos, vel, np.zeros_like(pos), std
+        return self._carried.predict(times)
 
     def state(self, t: float | None = None) -> ObjectState:
         """Estimated state at ``t`` [s] (default: the newest sample's time).
@@ -454,21 +438,23 @@ class ObjectTracker:
         model = self.model
         fit = self._fit_for(model)
         spin = self._spin_for(model)
-        if fit is not None and not fit.has_drag:
-            # Closed form of (B1) without drag: a few array operations, no roll-out.
-            tau = t_eval - fit.t_ref
-            pos = fit.position + tau * fit.velocity + (0.5 * tau * tau) * fit.gravity
-            vel = fit.velocity + tau * fit.gravity
-            acc = fit.gravity.copy()
-        else:
-            p, v, a, _ = self._motion(np.array([t_eval]), fit)
-            pos, vel, acc = p[0], v[0], a[0]
+        if fit is not None:
+            if fit.has_drag:
+                with np.errstate(all="ignore"):
+                    pos, vel, acc, _ = fit.predict_one(t_eval, need_std=False)
+            else:
+                pos, vel, acc, _ = fit.predict_one(t_eval, need_std=False)
+            if not math.isfinite(float(pos.sum()) + float(vel.sum()) + float(acc.sum())):
+                logger.debug("ballistic roll-out not finite at t=%.4f: carried model used", t_eval)
+                fit = None
+        if fit is None:
+            p, v, _ = self._carried.predict([t_eval])
+            pos, vel, acc = p[0], v[0], np.zeros(3)
         if model == "ballistic" or self.config.carried_spin:
             q, omega = spin.orientation_at(t_eval), spin.angular_velocity.copy()
         else:
             q, omega = self._held_orientation(), np.zeros(3)
-        total = float(pos.sum() + vel.sum() + acc.sum() + q.sum() + omega.sum())
-        if math.isfinite(total):
+        if math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum())):
             # Every field is computed here from validated samples: no second validation.
             return ObjectState.from_trusted(pos, q, vel, acc, omega, np.zeros(3), t_eval)
         return ObjectState(position=pos, orientation=q, velocity=vel, acceleration=acc, angular_velocity=omega, time=t_eval)
@@ -482,20 +468,7 @@ class ObjectTracker:
         self._require_ready()
         t = as_array("times", times, (None,))
         model = self.model
-        fit = self._fit_for(model)
-        if fit is not None and not fit.has_drag and fit.covariance.shape[0] == 6:
-            # Closed form of (B1) without drag (the fields _motion gives, in fewer operations).
-            tau = t - fit.t_ref
-            tc = tau[:, None]
-            vel = fit.velocity + tc * fit.gravity
-            pos = fit.position + tc * (fit.velocity + (0.5 * tc) * fit.gravity)
-            cov = fit.covariance
-            d = np.diagonal(cov)
-            std = np.sqrt(np.maximum(d[:3] + tc * (2.0 * np.diagonal(cov, offset=3) + tc * d[3:]), 0.0))
-            if not math.isfinite(float(pos.sum()) + float(vel.sum()) + float(std.sum())):
-                pos, vel, _, std = self._motion(t, None)
-        else:
-            pos, vel, _, std = self._motion(t, fit)
+        pos, vel, std = self._motion(t, self._fit_for(model))
         ori = self._orientations(t, model)
         if t.shape[0] > 0 and (t.shape[0] == 1 or bool((t[1:] > t[:-1]).all())) and np.isfinite(ori).all():
             return PredictedPath.from_trusted(t, pos, ori, vel, std)

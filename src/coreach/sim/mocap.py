@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -89,8 +88,8 @@ class MotionCapture:
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x30CA]))
         self._period = 1.0 / self.config.rate_hz
         self._next_frame = 0
-        # The last observed pose: plain floats after a frame, array copies between frames.
-        self._prev: tuple[float, Any, Any] | None = None
+        # The last observed pose (t, position copy, orientation copy).
+        self._prev: tuple[float, Array, Array] | None = None
         self._pending: deque[MocapSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
@@ -100,24 +99,23 @@ class MotionCapture:
         """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t].
 
         Called at every physics step, mostly between frames: such a step only keeps a copy of
-        the pose (the frame after it interpolates from it); the blending is scalar arithmetic.
+        the pose (the next frame interpolates from it); the blending is scalar arithmetic.
         """
-        if self._prev is not None and self._next_frame * self._period > t + 1e-12:
-            self._prev = (t, np.array(position, dtype=np.float64), np.array(orientation, dtype=np.float64))
+        prev = self._prev
+        self._prev = (t, np.array(position, dtype=np.float64), np.array(orientation, dtype=np.float64))
+        if prev is not None and self._next_frame * self._period > t + 1e-12:
             return
-        p = tuple(np.asarray(position, dtype=np.float64).tolist())
-        q = tuple(np.asarray(orientation, dtype=np.float64).tolist())
-        if self._prev is None:
-            self._prev = (t, p, q)
+        p = tuple(self._prev[1].tolist())
+        q = tuple(self._prev[2].tolist())
+        if prev is None:
             while self._next_frame * self._period < t - 1e-12:
                 self._next_frame += 1
             if abs(self._next_frame * self._period - t) <= 1e-12:
                 self._capture(t, p, q)
                 self._next_frame += 1
             return
-        t0, p0_raw, q0_raw = self._prev
-        p0 = tuple(p0_raw.tolist()) if isinstance(p0_raw, np.ndarray) else p0_raw
-        q0 = tuple(q0_raw.tolist()) if isinstance(q0_raw, np.ndarray) else q0_raw
+        t0 = prev[0]
+        p0, q0 = tuple(prev[1].tolist()), tuple(prev[2].tolist())
         while True:
             tf = self._next_frame * self._period
             if tf > t + 1e-12:
@@ -130,7 +128,6 @@ class MotionCapture:
             pa = (p0[0] + a * (p[0] - p0[0]), p0[1] + a * (p[1] - p0[1]), p0[2] + a * (p[2] - p0[2]))
             self._capture(tf, pa, (qa[0] / norm, qa[1] / norm, qa[2] / norm, qa[3] / norm))
             self._next_frame += 1
-        self._prev = (t, p, q)
 
     def _capture(self, tf: float, p: tuple[float, ...], q: tuple[float, ...]) -> None:
         cfg = self.config

@@ -46,6 +46,7 @@ from coreach.so3 import (
     quat_from_axis_angle,
     quat_from_matrix,
     quat_multiply,
+    quat_multiply_one,
 )
 from coreach.state import ObjectState
 
@@ -173,12 +174,8 @@ def _step_rotation(
         if tw * rw + tx * rx + ty * ry + tz * rz < 0.0:
             tw, tx, ty, tz = -tw, -tx, -ty, -tz
         aligned.append([tw, tx, ty, tz])
-        # vec(q_to conj(q_from)) = f_w t_v - t_w f_v - t_v x f_v
-        omega.append([
-            k * (fw * tx - tw * fx - (ty * fz - tz * fy)),
-            k * (fw * ty - tw * fy - (tz * fx - tx * fz)),
-            k * (fw * tz - tw * fz - (tx * fy - ty * fx)),
-        ])
+        _, vx, vy, vz = quat_multiply_one((tw, tx, ty, tz), (fw, -fx, -fy, -fz))
+        omega.append([k * vx, k * vy, k * vz])
     return aligned, omega
 
 

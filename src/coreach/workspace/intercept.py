@@ -527,20 +527,19 @@ class InterceptPlanner:
         n, k = self.n_arms, self._k_max
         feats = quadratic_features(x[:, :n].transpose(1, 0, 2).reshape(-1, 3)).reshape(10, n, -1)
         # (n, K, 10) @ (n, 10, c): each arm's mixture on its own points only.
-        log_comp = np.matmul(self._W_all.reshape(n, k, 10), feats.transpose(1, 0, 2))
-        top = log_comp.max(axis=1)
-        log_comp -= top[:, None, :]
-        np.exp(log_comp, out=log_comp)
-        return top + np.log(log_comp.sum(axis=1)) - self._thresholds[:, None]
+        return self._mixture_scores(np.matmul(self._W_all.reshape(n, k, 10), feats.transpose(1, 0, 2)))
 
     def _scores(self, points: Array) -> Array:
         """Workspace score of every arm at every point: (n, P) for points (P, 3)."""
-        log_comp = (self._W_all @ quadratic_features(points)).reshape(self.n_arms, self._k_max, -1)
+        return self._mixture_scores((self._W_all @ quadratic_features(points)).reshape(self.n_arms, self._k_max, -1))
+
+    def _mixture_scores(self, log_comp: Array) -> Array:
+        """Scores (n, P) from the component log-densities (n, K, P) (overwritten): log-sum-exp
+        over the components minus each arm's threshold."""
         top = log_comp.max(axis=1)  # (n, P)
         log_comp -= top[:, None, :]
         np.exp(log_comp, out=log_comp)
-        total = log_comp.sum(axis=1)
-        return top + np.log(total) - self._thresholds[:, None]
+        return top + np.log(log_comp.sum(axis=1)) - self._thresholds[:, None]
 
     def _refine(
         self, p_prev: Array, k: int, t: Array, p_obj: Array, q_obj: Array
