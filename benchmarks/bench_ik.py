@@ -1,0 +1,158 @@
+"""Cost of one IK tick (``MultiArmIK.solve_chained``), two arms of the default cell.
+
+Usage: python benchmarks/bench_ik.py [--json] [--ticks N] [--rounds R] [--old PATH]
+
+The workload is a fixed, seeded sequence of end-effector targets: a smooth joint-space sweep of
+both arms (reachable targets, moving), then both hands driven towards one shared point between
+the arms, so that the collision rows take part. Each implementation is timed on the same targets
+with the scenario defaults of ``IKConfig`` (orientation cost 1, speed scale 0.8), chained from
+its previous command as the closed loop does. The peer measured in the same process is a bare
+``mujoco.mj_step`` of the simulated cell (arms, hands, table), so the ratio
+``ik_tick_over_physics_step`` is less sensitive to the load of the machine than the absolute
+figure.
+
+``--old PATH`` also times another implementation of the module (a file defining ``IKConfig`` and
+``MultiArmIK`` with the same interface, e.g. a copy of an earlier ``coreach/robots/ik.py`` kept
+outside the repository), alternated round by round with the current one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import platform
+import sys
+import time
+from types import ModuleType
+
+import numpy as np
+
+# One core: no BLAS threads competing with the loop.
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+
+import mujoco  # noqa: E402
+
+from coreach.robots.cell import Cell  # noqa: E402
+from coreach.robots.cell_config import CellConfig  # noqa: E402
+
+DT = 0.002  # [s], the 500 Hz control tick
+OPTIONS = {"orientation_cost": 1.0, "speed_scale": 0.8}  # the scenarios' IKConfig overrides
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _load(path: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location("coreach_ik_under_test", path)
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"--old: cannot import {path}")
+    module = importlib.util.module_from_spec(spec)
+    # dataclasses look their module up by name while the class is built.
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _targets(module: ModuleType, cfg: CellConfig, ticks: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Half a joint-space sweep around home, half an approach to one shared point."""
+    ik = module.MultiArmIK(cfg, module.IKConfig(**OPTIONS))
+    rng = np.random.default_rng(0)
+    amp = rng.uniform(0.2, 0.4, size=cfg.q_home.shape)
+    phase = rng.uniform(0.0, 2.0 * np.pi, size=cfg.q_home.shape)
+    out = []
+    half = ticks // 2
+    for k in range(half):
+        q = cfg.q_home + amp * np.sin(2.0 * np.pi * 0.5 * k * DT + phase)
+        q = np.clip(q, ik.lower + 0.05, ik.upper - 0.05)
+        out.append(ik.fk(q))
+    p0, quat = out[-1]
+    meet = np.array([0.55, 0.0, 0.45])
+    for k in range(ticks - half):
+        a = min(1.0, k / (0.6 * (ticks - half)))
+        out.append(((1.0 - a) * p0 + a * meet, quat))
+    return out
+
+
+def _time_ik(module: ModuleType, cfg: CellConfig, targets) -> float:
+    """Mean wall time of one chained solve over the sequence [s]."""
+    ik = module.MultiArmIK(cfg, module.IKConfig(**OPTIONS))
+    p, quat = targets[0]
+    ik.solve(cfg.q_home, p, quat, DT)
+    t0 = time.perf_counter()
+    for p, quat in targets[1:]:
+        ik.solve_chained(p, quat, DT)
+    return (time.perf_counter() - t0) / (len(targets) - 1)
+
+
+def _physics_peer(cfg: CellConfig, n: int = 3000) -> float:
+    cell = Cell.build(cfg)
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(cell.model, data)
+    return (time.perf_counter() - t0) / n
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--ticks", type=int, default=2000, help="ticks per round (default 2000)")
+    parser.add_argument("--rounds", type=int, default=3, help="alternated rounds (default 3)")
+    parser.add_argument("--old", default=None, help="file of another ik module to compare")
+    args = parser.parse_args()
+    import coreach.robots.ik as current
+
+    cfg = CellConfig.default()
+    modules = {"current": current}
+    if args.old:
+        modules["old"] = _load(args.old)
+    targets = _targets(current, cfg, args.ticks)
+    times: dict[str, list[float]] = {name: [] for name in modules}
+    steps = []
+    for _ in range(args.rounds):
+        # Alternated, so that a drift of the machine's speed hits all alike.
+        steps.append(_physics_peer(cfg))
+        for name, module in modules.items():
+            times[name].append(_time_ik(module, cfg, targets))
+    step = float(np.median(steps))
+    result: dict = {
+        "cpu": _cpu_model(),
+        "ticks": args.ticks,
+        "rounds": args.rounds,
+        "mj_step_us": 1e6 * step,
+    }
+    for name, ts in times.items():
+        t = float(np.median(ts))
+        result[name] = {
+            "us_per_solve": 1e6 * t,
+            "us_per_solve_rounds": [1e6 * x for x in ts],
+            "ik_tick_over_physics_step": t / step,
+        }
+    if "old" in result:
+        result["current_over_old"] = result["current"]["us_per_solve"] / result["old"]["us_per_solve"]
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"CPU: {result['cpu']}; mj_step {result['mj_step_us']:.1f} us")
+        for name in times:
+            r = result[name]
+            print(f"  {name:8s} {r['us_per_solve']:7.1f} us/solve = {r['ik_tick_over_physics_step']:.1f} mj_steps")
+        if "old" in result:
+            print(f"  current / old: {result['current_over_old']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
