@@ -12,6 +12,10 @@ from coreach.exceptions import ConfigurationError, InvalidInputError, NonFiniteE
 
 __all__ = ["as_array", "as_quaternion", "check_positive", "check_range", "check_finite_scalar"]
 
+# Array kinds converted to float64: bool, signed/unsigned integers, floats, and objects
+# (Fraction, Decimal, mixed lists), whose conversion is checked element by element.
+_REAL_KINDS = frozenset("biufO")
+
 
 def as_array(
     field: str,
@@ -32,10 +36,18 @@ def as_array(
         ShapeError: Wrong number of dimensions or wrong length.
         NonFiniteError: NaN or infinity present while ``finite`` is true.
     """
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(field, value, "a numeric array") from exc
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        arr = value
+    else:
+        try:
+            raw = np.asarray(value)
+            # Complex, text and other kinds would be cast silently (imaginary part dropped,
+            # "1.5" parsed): a wrong type is a programming error, refused like any other.
+            if raw.dtype.kind not in _REAL_KINDS:
+                raise TypeError(f"dtype {raw.dtype}")
+            arr = raw.astype(np.float64, copy=False)
+        except (TypeError, ValueError, ArithmeticError) as exc:
+            raise InvalidInputError(field, value, "a real numeric array") from exc
     if shape is not None:
         ok = arr.ndim == len(shape) and all(
             want is None or have == want for have, want in zip(arr.shape, shape, strict=False)
@@ -62,10 +74,17 @@ def as_quaternion(field: str, value: ArrayLike, *, batch: bool = False) -> NDArr
 
 
 def check_finite_scalar(field: str, value: Any) -> float:
-    """Return ``value`` as a finite float, or raise :class:`NonFiniteError`."""
+    """Return ``value`` as a finite float, or raise :class:`NonFiniteError`.
+
+    bool and text are refused (:class:`InvalidInputError`) although ``float()`` takes them:
+    ``True`` or ``"1.5"`` for a number is a programming error, and a complex number would lose
+    its imaginary part.
+    """
+    if isinstance(value, (bool, np.bool_, str, bytes, complex, np.complexfloating)):
+        raise InvalidInputError(field, value, "a real number")
     try:
         out = float(value)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, ArithmeticError) as exc:
         raise InvalidInputError(field, value, "a real number") from exc
     if not math.isfinite(out):
         raise NonFiniteError(field, value, "a finite number")

@@ -20,7 +20,9 @@ from __future__ import annotations
 import enum
 import logging
 import math
+import numbers
 from dataclasses import dataclass, field
+from decimal import Decimal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -72,6 +74,24 @@ _MAX_INPUT = 1e6
 _ARM_SIZE = sum(n for _, n in _ARM_FIELDS)
 
 
+def _as_dt(dt: object, low: float, high: float) -> float:
+    """``dt`` as a float in [low, high] [s], or :class:`InvalidInputError` naming ``dt``.
+
+    Any real number is accepted (int, numpy scalars, :class:`~fractions.Fraction`,
+    :class:`~decimal.Decimal`); bool, str, complex, arrays and None are programming errors.
+    """
+    expected = f"a time step in [{low:g}, {high:g}] [s] (a real number)"
+    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, (numbers.Real, Decimal)):
+        raise InvalidInputError("dt", dt, expected)
+    try:
+        value = float(dt)
+    except (TypeError, ValueError, ArithmeticError) as exc:  # Decimal("sNaN"), huge Fraction
+        raise InvalidInputError("dt", dt, expected) from exc
+    if not (low <= value <= high):
+        raise InvalidInputError("dt", dt, expected)
+    return value
+
+
 def _arm_matrices(name: str, value: ArrayLike | None, stiffness: ArrayLike, damping: ArrayLike | None, n: int) -> Array:
     if value is not None:
         A = np.asarray(value, dtype=np.float64)
@@ -103,6 +123,11 @@ class PlannerConfig:
         frame_time_constant: Time constant [s] of each of the three lags that move the intercept
             frame to a re-planned intercept point.
         max_dt: Largest accepted time step [s].
+        min_dt: Smallest accepted time step [s]; a shorter one is a clock fault (the commanded
+            acceleration ``dv / dt`` would overflow).
+        workspace_bound: Largest distance [m] from the world origin of an intercept point
+            (:meth:`Planner.set_intercept`, :meth:`Planner.reset`): a point farther away is
+            corrupt data, not a target, and is refused.
         max_linear_speed: Optional bound [m/s] on the commanded end-effector speed.
         max_angular_speed: Optional bound [rad/s] on the commanded angular speed.
         kappa: Condition-number bound of the Lyapunov matrices in the Eq. 7 certificate.
@@ -123,6 +148,8 @@ class PlannerConfig:
     coordination: CoordinationConfig = field(default_factory=CoordinationConfig)
     frame_time_constant: float = 0.02
     max_dt: float = 0.1
+    min_dt: float = 1e-6
+    workspace_bound: float = 1e3
     max_linear_speed: float | None = None
     max_angular_speed: float | None = None
     kappa: float = 1e4
@@ -146,8 +173,13 @@ class PlannerConfig:
                 raise ConfigurationError(
                     "vo_dynamics", self.vo_dynamics, "an LPVSystem with 6x6 vertices on [xi; xi_dot]"
                 )
-        for name in ("vo_stiffness", "vo_rotation_stiffness", "frame_time_constant", "max_dt", "kappa"):
+        for name in (
+            "vo_stiffness", "vo_rotation_stiffness", "frame_time_constant", "max_dt", "min_dt", "kappa",
+            "workspace_bound",
+        ):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        if self.min_dt > self.max_dt:
+            raise ConfigurationError("min_dt", self.min_dt, f"a step <= max_dt ({self.max_dt} s)")
         for name in ("max_linear_speed", "max_angular_speed"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, check_positive(name, getattr(self, name)))
@@ -248,6 +280,15 @@ class PlannerInput:
             if not np.isfinite(value).all():
                 return name, np.array(value)
         return None
+
+    def _first_large_field(self, bound: float) -> tuple[str, Array]:
+        """Name and value of the first field with a magnitude above ``bound``."""
+        for name, _ in _OBJ_FIELDS + _ARM_FIELDS:
+            value = getattr(self, name) if not name.startswith("_") else None
+            if value is not None and np.abs(value).max() > bound:
+                return name, np.array(value)
+        # Only the internal chart slot is left: a caller wrote into the buffer directly.
+        return "inp", np.array(self._buf)
 
 
 class PlannerOutput:
@@ -433,11 +474,17 @@ class Planner:
         n = self.n_arms
         _require_state(object_state)
         p_arm = as_array("arm_position", arm_position, (n, 3))
+        if np.abs(p_arm).max() > _MAX_INPUT:
+            raise InvalidInputError("arm_position", p_arm, f"magnitudes <= {_MAX_INPUT:g} [m]")
         q_arm = as_quaternion("arm_orientation", arm_orientation, batch=True)
         if q_arm.shape[0] != n:
             raise ShapeError("arm_orientation", q_arm, f"shape ({n}, 4)")
-        p_int = object_state.position if intercept_position is None else as_array("intercept_position", intercept_position, (3,))
+        if intercept_position is None:
+            p_int = self._check_bound("object_state.position", object_state.position)
+        else:
+            p_int = self._check_bound("intercept_position", as_array("intercept_position", intercept_position, (3,)))
         q_int = object_state.orientation if intercept_orientation is None else as_quaternion("intercept_orientation", intercept_orientation)
+        # Validation is complete: from here on the planner changes.
         p_vo, q_vo = self._place_vo(p_arm, q_arm)
         self._frame.reset(self._frame_origin(p_int, q_int), q_int)
         self._coord.reset()
@@ -472,10 +519,22 @@ class Planner:
 
         The intercept frame moves there smoothly (three cascaded lags of
         ``frame_time_constant``), so the commands stay continuous.
+
+        Raises:
+            InvalidInputError: ``p_object_in_world`` farther than ``config.workspace_bound``
+                from the world origin, not finite or not shaped (3,); a zero quaternion. The
+                planner is then unchanged.
         """
-        p = as_array("p_object_in_world", p_object_in_world, (3,))
+        p = self._check_bound("p_object_in_world", as_array("p_object_in_world", p_object_in_world, (3,)))
         q = as_quaternion("q_object_in_world", q_object_in_world)
         self._frame.set_target(self._frame_origin(p, q), q)
+
+    def _check_bound(self, name: str, p: Array) -> Array:
+        """``p`` if within ``workspace_bound`` [m] of the world origin, else InvalidInputError."""
+        bound = self.config.workspace_bound
+        if not math.hypot(*p.tolist()) <= bound:  # hypot: no overflow for huge p
+            raise InvalidInputError(name, p, f"a point within {bound:g} m of the world origin (workspace_bound)")
+        return p
 
     @property
     def gamma(self) -> float:
@@ -518,14 +577,24 @@ class Planner:
     def update(self, inp: PlannerInput, dt: float) -> PlannerOutput:
         """One control tick: integrate Eq. (8), (1) and (3) over ``dt`` [s].
 
+        Every check runs before any state changes: a call that raises leaves the planner exactly
+        as it was (the next ticks give the same outputs as if the call had never been made).
+
         Raises:
-            InvalidInputError: ``dt`` not in (0, max_dt], wrong input size, or a zero quaternion.
+            InvalidInputError: ``inp`` not a :class:`PlannerInput` of this planner's size, ``dt``
+                not a real number in [min_dt, max_dt], a field above 1e6 in magnitude, or a zero
+                quaternion (each named in the message).
             NonFiniteError: NaN or inf in any input field (named in the message).
         """
         if not self._ready:
             raise InvalidInputError("planner", "not reset", "a call to reset() before update()")
-        if not (0.0 < dt <= self.config.max_dt):
-            raise InvalidInputError("dt", dt, f"a time step in (0, {self.config.max_dt}] [s]")
+        cfg = self.config
+        if type(dt) is not float:
+            dt = _as_dt(dt, cfg.min_dt, cfg.max_dt)
+        elif not (cfg.min_dt <= dt <= cfg.max_dt):
+            raise InvalidInputError("dt", dt, f"a time step in [{cfg.min_dt:g}, {cfg.max_dt:g}] [s]")
+        if not isinstance(inp, PlannerInput):
+            raise InvalidInputError("inp", inp, "a PlannerInput (from Planner.make_input())")
         if inp.n_arms != self.n_arms:
             raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
         # One pass checks every field: a NaN or inf anywhere makes the sum non-finite, and the
@@ -534,8 +603,20 @@ class Planner:
         if not (math.isfinite(sum(values)) and -_MAX_INPUT <= min(values) and max(values) <= _MAX_INPUT):
             bad = inp.first_bad_field()
             if bad is None:
-                raise InvalidInputError("inp", max(map(abs, values)), f"magnitudes below {_MAX_INPUT:g}")
+                name, value = inp._first_large_field(_MAX_INPUT)
+                raise InvalidInputError(name, value, f"magnitudes <= {_MAX_INPUT:g}")
             raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
+        qw, qx, qy, qz = values[3:7]
+        nqo = qw * qw + qx * qx + qy * qy + qz * qz
+        if nqo < 1e-18:
+            raise InvalidInputError("object_orientation", np.array((qw, qx, qy, qz)), "a non-zero quaternion (w, x, y, z)")
+        q_arms = [values[k : k + 4] for k in self._q_offsets]
+        for j, (rw, rx, ry, rz) in enumerate(q_arms):
+            if rw * rw + rx * rx + ry * ry + rz * rz < 1e-18:
+                raise InvalidInputError(
+                    f"arm_orientation[{j}]", np.array((rw, rx, ry, rz)), "a non-zero quaternion (w, x, y, z)"
+                )
+        # All checks passed: from here on the tick changes state.
         arms = inp._arms
         frame = self._frame
         moved = False if frame._settled else frame.advance(dt)
@@ -543,9 +624,6 @@ class Planner:
         iw, ix, iy, iz = frame.values[9:13]
         (px, py, pz, qw, qx, qy, qz, vx, vy, vz, ax, ay, az,
          wx, wy, wz, alx, aly, alz) = values[:_OBJ_SIZE]
-        nqo = qw * qw + qx * qx + qy * qy + qz * qz
-        if nqo < 1e-18:
-            raise InvalidInputError("object_orientation", np.array((qw, qx, qy, qz)), "a non-zero quaternion (w, x, y, z)")
         inv = 1.0 / math.sqrt(nqo)
         qw, qx, qy, qz = qw * inv, qx * inv, qy * inv, qz * inv
         if self._has_centroid_offset:
@@ -597,7 +675,6 @@ class Planner:
         ]
 
         out = self.output
-        q_arms = [values[k : k + 4] for k in self._q_offsets]
         d = self._vo.step(dt, target, q_target, arms, q_arms, out._qq_flat)
         coord.advance(dist, dt)
         self._time += dt
