@@ -99,3 +99,34 @@ def test_q_home_outside_limits_is_refused(tmp_path: Path) -> None:
 def test_missing_file_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigurationError, match="readable"):
         CellConfig.from_toml(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        ("position = [0.2, 0.5, 0.1]", "position = [0.2, true, 0.1]", ":13: arm[1].position"),
+        ("position = [0.2, 0.5, 0.1]", 'position = ["0.2", 0.5, 0.1]', ":13: arm[1].position"),
+        ("timestep = 0.002", 'timestep = "fast"', ":3: cell.timestep"),
+    ],
+)
+def test_wrongly_typed_values_are_refused(tmp_path: Path, old: str, new: str, needle: str) -> None:
+    assert old in GOOD
+    with pytest.raises(ConfigurationError) as info:
+        CellConfig.from_toml(_write(tmp_path, GOOD.replace(old, new)))
+    assert needle in str(info.value)
+
+
+def test_table_height_true_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigurationError, match="table.top_z"):
+        CellConfig.from_toml(_write(tmp_path, GOOD + "\n[table]\ntop_z = true\n"))
+
+
+def test_toml_syntax_error_names_line_and_column(tmp_path: Path) -> None:
+    with pytest.raises(ConfigurationError, match=r"line 3, column \d+"):
+        CellConfig.from_toml(_write(tmp_path, GOOD.replace("timestep = 0.002", "timestep = ")))
+
+
+def test_utf8_byte_order_mark_is_accepted(tmp_path: Path) -> None:
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + GOOD.encode())
+    assert CellConfig.from_toml(path).n_arms == CellConfig.from_toml(_write(tmp_path, GOOD)).n_arms

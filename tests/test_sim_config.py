@@ -62,9 +62,97 @@ def test_intercept_and_ik_tables_are_forwarded(tmp_path):
     assert cfg.ik == {"orientation_cost": 0.5}
 
 
-def test_unknown_planner_key_is_refused_when_the_run_builds_the_planner(tmp_path):
-    from coreach.sim.scenarios import run_scenario
+def test_unknown_planner_key_is_refused_when_the_file_is_read(tmp_path):
+    with pytest.raises(ConfigurationError, match=r"scenario.toml:2: planner.stifness"):
+        _load(tmp_path, "[planner]\nstifness = 3.0\n")
 
-    cfg = _load(tmp_path, "[planner]\nstifness = 3.0\n")
-    with pytest.raises(ConfigurationError, match="planner.stifness"):
-        run_scenario("throw", config=cfg)
+
+# A wrongly typed value in every table: the message names the file, the line and table.key.
+@pytest.mark.parametrize(
+    "text, where",
+    [
+        ("[control]\nduration_s = '2'\n", ":2: control.duration_s"),
+        ("[control]\nrate_hz = true\n", ":2: control.rate_hz"),
+        ("[mocap]\nrate_hz = 'fast'\n", ":2: mocap.rate_hz"),
+        ("[person]\nstart_x = 1.0\n", ":2: person.start_x"),
+        ("[object]\nlength = 'long'\n", ":2: object.length"),
+        ("[object]\nkind = 'box'\nsize = [1, 2]\n", ":3: object.size"),
+        ("[planner]\ncoordination = 3\n", ":2: planner.coordination"),
+        ("[planner]\nvo_stiffness = '900'\n", ":2: planner.vo_stiffness"),
+        ("[planner]\nmax_linear_speed = true\n", ":2: planner.max_linear_speed"),
+        ("[planner]\ngamma0 = 2\n", ":2: planner.gamma0"),
+        ("[planner]\narm_stiffness = [900, 900, 900]\n", ":2: planner.arm_stiffness"),
+        ("[planner]\n\n[planner.coordination]\nepsilon = 'a'\n", ":4: planner.coordination.epsilon"),
+        ("[planner]\ncoordination = {rate = -1.0}\n", ":2: planner.coordination.rate"),
+        ("[planner]\ncoordination = {speed = 1.0}\n", ":2: planner.coordination.speed"),
+        ("[planner]\nrate = 1.0\ncoordination = {rate = 2.0}\n", ":2: planner.rate"),
+        ("[intercept]\nrefine = 1\n", ":2: intercept.refine"),
+        ("[intercept]\nhorizon = -1.0\n", ":2: intercept.horizon"),
+        ("[intercept]\nmax_ee_speed = 'fast'\n", ":2: intercept.max_ee_speed"),
+        ("[intercept]\nmax_ee_speed = [1.0, 2.0, 3.0]\n", ":2: intercept.max_ee_speed"),
+        ("[intercept]\nmin_scor = 1.0\n", ":2: intercept.min_scor"),
+        ("[ik]\nspeed_scale = 'x'\n", ":2: ik.speed_scale"),
+        ("[ik]\navoid_collisions = 0\n", ":2: ik.avoid_collisions"),
+        ("[ik]\nmode = 'perfect'\n", ":2: ik.mode"),  # the mode is [control] ik
+        ("[cell]\nfile = 3\n", ":2: cell.file"),
+        ("control = 3\n", ":1: control"),
+    ],
+)
+def test_wrong_type_in_any_table_names_file_line_and_key(tmp_path, text, where):
+    with pytest.raises(ConfigurationError) as info:
+        _load(tmp_path, text)
+    message = str(info.value)
+    assert f"scenario.toml{where}" in message
+    assert "\n" not in message
+
+
+def test_planner_tables_are_checked_without_building_a_planner(tmp_path, monkeypatch):
+    import coreach.planner
+
+    def no_planner(*args, **kwargs):
+        raise AssertionError("a Planner (and its certificate) was built while reading a file")
+
+    monkeypatch.setattr(coreach.planner.Planner, "__init__", no_planner)
+    cfg = _load(
+        tmp_path,
+        "[planner]\nvo_stiffness = 900.0\narm_stiffness = [3600.0, 3000.0]\nepsilon = 2.0\n"
+        "[planner.coordination]\ngamma0 = 0.5\n[intercept]\nmax_ee_speed = [2.0, 1.5]\n[ik]\nspeed_scale = 0.7\n",
+    )
+    assert cfg.planner == {"vo_stiffness": 900.0, "arm_stiffness": [3600.0, 3000.0], "epsilon": 2.0, "coordination": {"gamma0": 0.5}}
+    with pytest.raises(ConfigurationError, match="planner.kappa"):
+        _load(tmp_path, "[planner]\nkappa = -1.0\n")
+
+
+def test_per_arm_planner_values_follow_the_object_reaching_points(tmp_path):
+    three = "reaching_points = [[0, 0.5, 0, 1, 0, 0, 0], [0, 0, 0, 1, 0, 0, 0], [0, -0.5, 0, 1, 0, 0, 0]]\n"
+    with pytest.raises(ConfigurationError, match="planner.arm_stiffness"):
+        _load(tmp_path, "[object]\n" + three + "[planner]\narm_stiffness = [1.0, 2.0]\n")
+
+
+def test_a_cell_with_another_number_of_arms_than_reaching_points_is_refused(tmp_path):
+    (tmp_path / "one.toml").write_text('[[arm]]\nmodel = "lbr_iiwa_14_r820"\nposition = [0.0, 0.5, 0.0]\n')
+    with pytest.raises(ConfigurationError, match=r"object.reaching_points.*1 arms"):
+        _load(tmp_path, "[cell]\nfile = 'one.toml'\n")
+
+
+def test_a_bad_cell_file_is_refused_naming_the_cell_file_and_key(tmp_path):
+    (tmp_path / "cell.toml").write_text('[[arm]]\nmodel = "lbr_iiwa_14_r820"\nposition = "here"\n')
+    with pytest.raises(ConfigurationError) as info:
+        _load(tmp_path, "[cell]\nfile = 'cell.toml'\n")
+    assert f"{tmp_path / 'cell.toml'}:3: arm[0].position" in str(info.value)
+    assert "scenario.toml" not in str(info.value)
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf[control]\nrate_hz = 250.0\n")
+    assert load_scenario_config(path).control.rate_hz == 250.0
+
+
+@pytest.mark.parametrize("content", [None, b"\xff\xfe[control]\n"])
+def test_a_missing_or_undecodable_file_is_refused_naming_it(tmp_path, content):
+    path = tmp_path / "nope.toml"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(ConfigurationError, match="nope.toml"):
+        load_scenario_config(path)

@@ -68,6 +68,8 @@ _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
 def _vector(key: str, value: Any, length: int) -> tuple[float, ...]:
+    if isinstance(value, (list, tuple)) and any(isinstance(v, (bool, str)) for v in value):
+        raise ConfigurationError(key, value, f"a list of {length} numbers")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -178,7 +180,7 @@ class TableConfig:
         object.__setattr__(self, "size", size)
         for key in ("top_z", "floor_z"):
             value = getattr(self, key)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ConfigurationError(key, value, "a finite height [m]")
             object.__setattr__(self, key, float(value))
         if self.floor_z >= self.top_z:
@@ -246,13 +248,16 @@ class CellConfig:
         """
         path = Path(path)
         try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ConfigurationError("path", str(path), f"a readable TOML file ({exc})") from exc
+            # utf-8-sig: a byte-order mark (an editor's "UTF-8 with BOM") is accepted.
+            text = path.read_text(encoding="utf-8-sig")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigurationError(str(path), str(exc), "a readable UTF-8 cell TOML file") from exc
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigurationError(str(path), "TOML syntax", f"valid TOML: {exc}") from exc
+            match = re.search(r"at line (\d+), column (\d+)", str(exc))
+            where = f"{path}, line {match.group(1)}, column {match.group(2)}" if match else str(path)
+            raise ConfigurationError(where, str(exc), "valid TOML") from exc
         return cls.from_dict(data, source=str(path), text=text)
 
     @classmethod
@@ -369,15 +374,15 @@ class _Locator:
             return None
         section, index, key = m.group(1), m.group(2), m.group(3)
         occurrence = int(index) if index is not None else 0
-        seen = -1
-        start = None
-        for i, line in enumerate(self._lines):
-            h = self._HEADER.match(line)
-            if h and h.group(2) == section:
-                seen += 1
-                if seen == occurrence:
-                    start = i
-                    break
+        if key is not None and "." in key:
+            # "planner.coordination.rate": in a [planner.coordination] table if there is one,
+            # else on the "coordination = {...}" line of [planner].
+            head, last = key.rsplit(".", 1)
+            sub = self._header_line(f"{section}.{head}", 0)
+            if sub is not None:
+                return self._key_line(sub, last)
+            key = key.split(".", 1)[0]
+        start = self._header_line(section, occurrence)
         if start is None:
             # A top-level key (no section).
             for i, line in enumerate(self._lines):
@@ -387,8 +392,21 @@ class _Locator:
                 if k and k.group(1) == section:
                     return i + 1
             return None
-        if key is None:
-            return start + 1
+        return start + 1 if key is None else self._key_line(start, key)
+
+    def _header_line(self, section: str, occurrence: int) -> int | None:
+        """0-based line of the ``occurrence``-th ``[section]`` / ``[[section]]`` header."""
+        seen = -1
+        for i, line in enumerate(self._lines):
+            h = self._HEADER.match(line)
+            if h and h.group(2) == section:
+                seen += 1
+                if seen == occurrence:
+                    return i
+        return None
+
+    def _key_line(self, start: int, key: str) -> int:
+        """1-based line of ``key =`` in the table whose header is on line ``start`` (0-based)."""
         for i in range(start + 1, len(self._lines)):
             if self._HEADER.match(self._lines[i]):
                 break
