@@ -1,0 +1,271 @@
+"""coreach's own ``mink.Limit`` subclasses: collision clearance per step, joint acceleration.
+
+Both produce rows ``G dq <= h`` on the joint displacement ``dq`` of one tick [rad], as every mink
+limit does, and are passed to ``mink.solve_ik`` next to mink's ``ConfigurationLimit`` and
+``VelocityLimit``.
+
+Why :class:`ClearanceLimit` and not ``mink.CollisionAvoidanceLimit``: mink 1.3 bounds each
+pair's row by ``gain (d - d_min) / dt``. The row multiplies the displacement ``dq``, not a speed,
+so the bound should be ``gain (d - d_min)`` [m]: with mink's, at a 2 ms tick a pair may close 500
+times more than its gap in one step, and arms driven towards each other go through the clearance
+(``tests/test_ik_limits.py`` shows both). :class:`ClearanceLimit` keeps mink's pair selection and
+its contact-normal rows and corrects the bound; below ``d_min`` the bound turns negative (up to
+``max_push`` per step), which pushes the geoms apart again instead of only forbidding further
+approach.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import mink
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach.exceptions import ConfigurationError
+
+__all__ = ["AccelerationLimit", "ClearanceLimit"]
+
+Array = NDArray[np.float64]
+GeomPairs = Sequence[tuple[Sequence[int | str], Sequence[int | str]]]
+
+
+class ClearanceLimit(mink.Limit):
+    r"""Collision avoidance between geom pairs, bounded per step.
+
+    For every pair within ``detection_distance`` (distance ``d``, witness points ``p_1`` on the
+    first geom and ``p_2`` on the second, unit normal ``n`` from ``p_1`` to ``p_2``), one row
+
+    .. math::
+
+        -n^T \left(J_2(p_2) - J_1(p_1)\right) \Delta q \le
+        \max\left(\text{gain}\,(d - d_{min}),\ -\text{max\_push}\right)
+
+    (for penetrating geoms, ``d < 0``, the witness points swap sides and so do the row's sign
+    and the bound, ``-max_push``). ``J_i`` is the translational Jacobian of the point on its
+    body. The bound is a displacement [m], whatever the tick ``dt``: a pair closes by at most a
+    fraction ``gain`` of its remaining gap per step, so it approaches ``d_min`` geometrically and
+    never crosses it to first order.
+
+    Args:
+        model: MuJoCo model.
+        geom_pairs: Pairs of geom groups, as ``mink.CollisionAvoidanceLimit`` takes them; the
+            geom pairs are selected by mink (no pair within one body or weld, none between a
+            parent and a child body, contype/conaffinity respected).
+        gain: Fraction in (0, 1] of the gap ``d - d_min`` a pair may close per step.
+        minimum_distance: ``d_min`` [m] kept between the geoms of a pair.
+        detection_distance: Pairs farther apart than this [m] get no row.
+        max_push: Largest separating displacement [m] demanded per step from a pair inside
+            ``d_min`` (``push = False`` turns it off: no further approach only).
+
+    Attributes:
+        geom_id_pairs: (n_pairs, 2) geom ids, sorted.
+        push: Whether pairs inside ``d_min`` are pushed apart (see ``max_push``).
+        active_pairs: Indices into ``geom_id_pairs`` of the rows of the last
+            :meth:`compute_qp_inequalities` call.
+        active_distances: Their distances [m].
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        geom_pairs: GeomPairs,
+        gain: float = 0.5,
+        minimum_distance: float = 0.04,
+        detection_distance: float = 0.15,
+        max_push: float = 0.002,
+    ) -> None:
+        if not 0.0 < gain <= 1.0:
+            raise ConfigurationError("gain", gain, "a number in (0, 1]")
+        if not detection_distance > minimum_distance:
+            raise ConfigurationError(
+                "detection_distance", detection_distance, f"a distance above {minimum_distance}"
+            )
+        if not max_push >= 0.0:
+            raise ConfigurationError("max_push", max_push, "a distance >= 0 [m]")
+        self.model = model
+        self.gain = float(gain)
+        self.minimum_distance = float(minimum_distance)
+        self.detection_distance = float(detection_distance)
+        self.max_push = float(max_push)
+        self.push = True
+        selected = mink.CollisionAvoidanceLimit(model, geom_pairs).geom_id_pairs
+        self.geom_id_pairs: NDArray[np.int64] = np.array(
+            sorted(selected), dtype=np.int64
+        ).reshape(-1, 2)
+        self.active_pairs: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self.active_distances: Array = np.zeros(0)
+        self._fromto = np.zeros(6)
+        self._normal = np.zeros(3)
+        self._jac1 = np.zeros((3, model.nv))
+        self._jac2 = np.zeros((3, model.nv))
+        # Row buffers, one row per pair at most, and each pair's geoms and bodies as ints.
+        self._G = np.zeros((len(self.geom_id_pairs), model.nv))
+        self._h = np.zeros(len(self.geom_id_pairs))
+        self._pair_list = [
+            (int(g1), int(g2), int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2]))
+            for g1, g2 in self.geom_id_pairs
+        ]
+        self._init_broadphase()
+
+    def _init_broadphase(self) -> None:
+        """Split the pairs for the broadphase: bounding sphere against bounding sphere, or, for
+        a box fixed to the world (a table), the other geom's bounding sphere against the box.
+        A sphere test with a table's large bounding sphere would let every pair through."""
+        model = self.model
+        g1, g2 = self.geom_id_pairs[:, 0], self.geom_id_pairs[:, 1]
+        fixed_box = (model.geom_type == mujoco.mjtGeom.mjGEOM_BOX) & (
+            model.body_weldid[model.geom_bodyid] == 0
+        )
+        rbound = model.geom_rbound
+        box1 = fixed_box[g1] & ~fixed_box[g2] & (rbound[g2] > 0)
+        box2 = fixed_box[g2] & ~fixed_box[g1] & (rbound[g1] > 0)
+        is_box = box1 | box2
+        spheres = ~is_box & (rbound[g1] > 0) & (rbound[g2] > 0)
+        self._keep = np.flatnonzero(~is_box & ~spheres)
+        self._sphere = np.flatnonzero(spheres)
+        self._sphere_g1 = g1[self._sphere]
+        self._sphere_g2 = g2[self._sphere]
+        reach = rbound[self._sphere_g1] + rbound[self._sphere_g2] + self.detection_distance
+        self._sphere_reach2 = reach**2
+        # A box fixed to the world never moves: its frame is computed once.
+        box = np.flatnonzero(is_box)
+        box_geom = np.where(box1, g1, g2)[box]
+        other = np.where(box1, g2, g1)[box]
+        data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, data)
+        self._boxes = []
+        for geom in np.unique(box_geom).tolist():
+            mine = box_geom == geom
+            self._boxes.append(
+                (
+                    box[mine],
+                    other[mine],
+                    data.geom_xpos[geom].copy(),
+                    data.geom_xmat[geom].reshape(3, 3).copy(),
+                    model.geom_size[geom].copy(),
+                    (rbound[other[mine]] + self.detection_distance) ** 2,
+                )
+            )
+
+    def candidates(self, data: mujoco.MjData) -> NDArray[np.int64]:
+        """Indices of the pairs whose bounding volumes are within the detection distance (the
+        others cannot be; same answer as measuring every pair, for less work)."""
+        xpos = data.geom_xpos
+        found = [self._keep]
+        if self._sphere.size:
+            diff = xpos.take(self._sphere_g1, axis=0) - xpos.take(self._sphere_g2, axis=0)
+            near = np.einsum("ij,ij->i", diff, diff) <= self._sphere_reach2
+            found.append(self._sphere[near])
+        for pairs, other, centre, rot, half, reach2 in self._boxes:
+            # The other geom's centre in the box frame, and how far outside the box it is.
+            local = (xpos.take(other, axis=0) - centre) @ rot
+            outside = np.abs(local) - half
+            np.maximum(outside, 0.0, out=outside)
+            found.append(pairs[np.einsum("ij,ij->i", outside, outside) <= reach2])
+        return np.concatenate(found)
+
+    def distances(self, data: mujoco.MjData, pairs: NDArray[np.int64]) -> Array:
+        """Distances [m] of the pairs ``pairs`` (indices into ``geom_id_pairs``), capped at the
+        detection distance."""
+        model, fromto, dmax = self.model, self._fromto, self.detection_distance
+        return np.array(
+            [
+                mujoco.mj_geomDistance(model, data, *self._pair_list[k][:2], dmax, fromto)
+                for k in pairs.tolist()
+            ]
+        )
+
+    def compute_qp_inequalities(
+        self, configuration: mink.Configuration, dt: float
+    ) -> mink.Constraint:
+        """Rows ``G dq <= h`` of the pairs within the detection distance (see the class).
+
+        ``dt`` [s] is not used: the bound is a displacement per step (the correction of mink's
+        ``gain (d - d_min) / dt``).
+        """
+        del dt  # The point of this limit: the bound does not scale with 1 / dt.
+        model, data = self.model, configuration.data
+        fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
+        dmax, dmin, gain = self.detection_distance, self.minimum_distance, self.gain
+        floor = -self.max_push if self.push else 0.0
+        G, h = self._G, self._h
+        pairs, dists = [], []
+        for k in self.candidates(data).tolist():
+            g1, g2, b1, b2 = self._pair_list[k]
+            d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, fromto)
+            if d >= dmax - 1e-12:
+                continue
+            normal[:] = fromto[3:] - fromto[:3]
+            mujoco.mju_normalize3(normal)
+            mujoco.mj_jac(model, data, jac1, None, fromto[:3], b1)
+            mujoco.mj_jac(model, data, jac2, None, fromto[3:], b2)
+            jac2 -= jac1
+            row = G[len(pairs)]
+            np.dot(normal, jac2, out=row)
+            if d >= 0.0:
+                np.negative(row, out=row)
+                h[len(pairs)] = max(gain * (d - dmin), floor)
+            else:
+                # Penetrating: the witness points swap sides, so does the normal.
+                h[len(pairs)] = floor
+            pairs.append(k)
+            dists.append(d)
+        m = len(pairs)
+        self.active_pairs = np.array(pairs, dtype=np.int64)
+        self.active_distances = np.array(dists)
+        if m == 0:
+            return mink.Constraint()
+        return mink.Constraint(G=G[:m].copy(), h=h[:m].copy())
+
+
+class AccelerationLimit(mink.Limit):
+    r"""How fast joints may speed up from one tick to the next; slowing down is free.
+
+    With the reference speeds ``qd_prev`` [rad/s] of the previous tick and the acceleration
+    limits ``a_max`` [rad/s^2], the rows are
+
+    .. math::
+
+        \min(\dot q_{prev}, 0)\,dt - a_{max} dt^2 \le \Delta q \le
+        \max(\dot q_{prev}, 0)\,dt + a_{max} dt^2,
+
+    a box that always contains ``dq = 0`` (a joint may brake to rest at once, then start the
+    other way at the limited rate). A symmetric limit makes a dead-beat IK overshoot a target it
+    cannot brake for, and ring. No rows while no reference is set.
+
+    Args:
+        model: MuJoCo model.
+        accelerations: Joint name -> ``a_max`` [rad/s^2] (hinge joints).
+    """
+
+    def __init__(self, model: mujoco.MjModel, accelerations: Mapping[str, float]) -> None:
+        indices, limits = [], []
+        for name, a_max in accelerations.items():
+            value = float(a_max)
+            if not value > 0.0:
+                raise ConfigurationError(f"accelerations[{name!r}]", a_max, "a number > 0")
+            indices.append(int(model.jnt_dofadr[model.joint(name).id]))
+            limits.append(value)
+        self.indices: NDArray[np.int64] = np.array(indices, dtype=np.int64)
+        self.limit: Array = np.array(limits)
+        projection = np.eye(model.nv)[self.indices]
+        self._G = np.vstack([projection, -projection])
+        self.reference: Array | None = None
+
+    def set_reference(self, qd: ArrayLike | None) -> None:
+        """The joint speeds of the previous tick (nv,) [rad/s], or None (no limit)."""
+        self.reference = None if qd is None else np.array(qd, dtype=np.float64).reshape(-1)
+
+    def compute_qp_inequalities(
+        self, configuration: mink.Configuration, dt: float
+    ) -> mink.Constraint:
+        del configuration  # Depends on the previous speeds only.
+        if self.reference is None or self.indices.size == 0:
+            return mink.Constraint()
+        qd = self.reference[self.indices]
+        reach = self.limit * dt * dt
+        upper = np.maximum(qd, 0.0) * dt + reach
+        neg_lower = reach - np.minimum(qd, 0.0) * dt
+        return mink.Constraint(G=self._G, h=np.concatenate([upper, neg_lower]))

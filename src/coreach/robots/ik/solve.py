@@ -1,0 +1,445 @@
+"""One IK problem for all arms of the cell per control tick, solved by ``mink.solve_ik`` (daqp).
+
+Each tick the planner gives, per arm, the end-effector pose wanted at the next tick.
+:class:`MultiArmIK` turns them into the next joint configuration of all arms at once, on a
+separate kinematics-only MuJoCo model of the cell (arms, hands as capsule envelopes, table; no
+objects), so the problem size is the number of arm joints whatever the simulation contains:
+
+* objective (:mod:`.tasks`): one mink ``FrameTask`` per arm and a ``PostureTask`` towards home;
+* limits: mink's ``ConfigurationLimit`` (joint ranges less a margin) and ``VelocityLimit``
+  (``speed_scale`` of the datasheet speeds), and coreach's :class:`.AccelerationLimit` and
+  :class:`.ClearanceLimit` (arm-arm and arm-table collision avoidance with the bound per step;
+  see :mod:`.limits` for why not mink's ``CollisionAvoidanceLimit``).
+
+When the QP is infeasible the limits are relaxed step by step (:meth:`MultiArmIK._ladder`); the
+arms are held only if none of the relaxed problems can be solved.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import mink
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from coreach._validate import as_array
+from coreach.exceptions import ConfigurationError
+from coreach.robots.cell import Cell
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.mjcf import collision_geom_names
+
+from .config import IKConfig, IKMode
+from .limits import AccelerationLimit, ClearanceLimit
+from .result import IKResult, IKStatus
+from .tasks import ArmTasks, normalised_targets
+
+__all__ = ["MultiArmIK", "SOLVER", "cell_collision_pairs"]
+
+logger = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+#: The QP solver ``mink.solve_ik`` is called with (through qpsolvers).
+SOLVER = "daqp"
+#: ``ConfigurationLimit`` gain: a joint may cover 95 % of its remaining range per step.
+RANGE_GAIN = 0.95
+
+
+def cell_collision_pairs(cell_config: CellConfig) -> list[tuple[list[str], list[str]]]:
+    """Geom groups of the kinematic model to keep apart: every arm with every other arm, and
+    every arm with the table (if the cell has one)."""
+    geoms = [collision_geom_names(a, kinematic_only=True) for a in cell_config.arms]
+    pairs = [(geoms[i], geoms[j]) for i in range(len(geoms)) for j in range(i + 1, len(geoms))]
+    if cell_config.table.enabled:
+        pairs += [(g, ["table"]) for g in geoms]
+    return pairs
+
+
+class MultiArmIK:
+    """Joint-space commands for all arms from their end-effector targets, in one QP.
+
+    Args:
+        cell: The cell description (:class:`CellConfig`) or a compiled :class:`Cell` of it; the
+            IK builds its own kinematics-only model from it.
+        config: Weights, margins and mode.
+        q_posture: Posture target (n_arms, n_joints) [rad]; default: the cell's home.
+
+    Attributes:
+        configuration: The ``mink.Configuration`` of the kinematic model (after a call, at the
+            returned ``q_next``).
+        tasks: The :class:`.ArmTasks` (frame tasks and posture task).
+        configuration_limit, velocity_limit: mink's joint range and speed limits.
+        acceleration_limit: :class:`.AccelerationLimit`, or None (``accel_time = 0``).
+        collision_limit: :class:`.ClearanceLimit`, or None (``avoid_collisions`` off or
+            nothing to keep apart).
+        n_held, n_collision_dropped: Counters of degraded ticks.
+    """
+
+    def __init__(
+        self,
+        cell: CellConfig | Cell,
+        config: IKConfig | None = None,
+        q_posture: ArrayLike | None = None,
+    ) -> None:
+        cell_config = cell.config if isinstance(cell, Cell) else cell
+        if not isinstance(cell_config, CellConfig):
+            raise ConfigurationError("cell", cell, "a CellConfig or a Cell")
+        if config is not None and not isinstance(config, IKConfig):
+            raise ConfigurationError("config", config, "an IKConfig")
+        self.config = config if config is not None else IKConfig()
+        cfg = self.config
+        self.cell_config = cell_config
+        self.kin = Cell.build(cell_config, kinematic_only=True)
+        model = self.kin.model
+        self.model = model
+        self.n_arms = cell_config.n_arms
+        self._qadr = self.kin.qpos_adr
+        self._dadr = self.kin.dof_adr
+        self._shape = self._qadr.shape
+        self.configuration = mink.Configuration(model)
+        self._q_full = self.configuration.q
+        q_post = cell_config.q_home if q_posture is None else q_posture
+        self.q_posture = as_array("q_posture", q_post, self._shape).copy()
+        self._lower = self.kin.lower
+        self._upper = self.kin.upper
+        self._speed = self.kin.speed_limits
+        self._inv_speed = 1.0 / self._speed
+
+        self.tasks = ArmTasks(model, self.kin.ee_site_names, cfg, self._full(self.q_posture))
+        self.configuration_limit = mink.ConfigurationLimit(
+            model, gain=RANGE_GAIN, min_distance_from_limits=cfg.limit_margin
+        )
+        # The true ranges: the fallback when q starts inside the margin.
+        self.range_limit = mink.ConfigurationLimit(model, gain=RANGE_GAIN)
+        names = self._joint_names()
+        v_max = cfg.speed_scale * self._speed
+        self.velocity_limit = mink.VelocityLimit(
+            model, {name: v for name, v in zip(names, v_max.ravel().tolist())}
+        )
+        # The speed box on q_next - q [rad] per unit dt, for the final projection.
+        self._v_max = v_max
+        self.acceleration_limit: AccelerationLimit | None = None
+        if cfg.accel_time > 0.0:
+            self.acceleration_limit = AccelerationLimit(
+                model,
+                {name: v / cfg.accel_time for name, v in zip(names, v_max.ravel().tolist())},
+            )
+        self.collision_limit: ClearanceLimit | None = None
+        pairs = cell_collision_pairs(cell_config)
+        if cfg.avoid_collisions and pairs:
+            self.collision_limit = ClearanceLimit(
+                model,
+                pairs,
+                gain=cfg.collision_gain,
+                minimum_distance=cfg.collision_min_distance,
+                detection_distance=cfg.collision_detection_distance,
+            )
+        self._last_q_next: Array | None = None
+        self._last_qd: Array | None = None
+        self.n_held = 0
+        self.n_collision_dropped = 0
+
+    # ------------------------------------------------------------------ helpers
+    def _joint_names(self) -> list[str]:
+        """Names of the arm joints, in the order of ``q.ravel()``."""
+        by_dof = {int(self.model.jnt_dofadr[j]): j for j in range(self.model.njnt)}
+        return [self.model.joint(by_dof[int(d)]).name for d in self._dadr.ravel()]
+
+    def _full(self, q: Array) -> Array:
+        """The configuration vector (nq,) with the arm joints at ``q`` (n_arms, n_joints)."""
+        full = self._q_full.copy()
+        full[self._qadr] = q
+        return full
+
+    def _move_to(self, q: Array) -> None:
+        """Forward kinematics of the IK model at ``q`` (n_arms, n_joints), if not there yet."""
+        if not np.array_equal(self.configuration.data.qpos[self._qadr], q):
+            self.configuration.update(self._full(q))
+
+    @property
+    def mode(self) -> IKMode:
+        return self.config.mode
+
+    @property
+    def lower(self) -> Array:
+        """Lower joint limits (n_arms, n_joints) [rad]."""
+        return self._lower.copy()
+
+    @property
+    def upper(self) -> Array:
+        """Upper joint limits (n_arms, n_joints) [rad]."""
+        return self._upper.copy()
+
+    @property
+    def speed_limits(self) -> Array:
+        """Datasheet joint speed limits (n_arms, n_joints) [rad/s]; the IK uses ``speed_scale``
+        of them."""
+        return self._speed.copy()
+
+    def fk(self, q: ArrayLike) -> tuple[Array, Array]:
+        """End-effector poses at joint angles ``q`` (n_arms, n_joints): ``(p (n, 3) [m], quat
+        (n, 4))``, world frame, computed with the IK's MuJoCo model."""
+        self._move_to(np.asarray(q, dtype=np.float64).reshape(self._shape))
+        return self.kin.ee_pose(self.configuration.data)
+
+    def min_arm_distance(self, q: ArrayLike) -> float:
+        """Smallest distance between collision geoms of different arms at ``q`` [m]."""
+        self._move_to(np.asarray(q, dtype=np.float64).reshape(self._shape))
+        return self.kin.min_arm_distance(self.configuration.data)
+
+    def set_posture(self, q_posture: ArrayLike) -> None:
+        """Change the posture target (n_arms, n_joints) [rad]."""
+        self.q_posture = as_array("q_posture", q_posture, self._shape).copy()
+        self.tasks.set_posture(self._full(self.q_posture))
+
+    def reset(self) -> None:
+        """Forget the previous command (the next call has no acceleration reference)."""
+        self._last_q_next = None
+        self._last_qd = None
+
+    # ------------------------------------------------------------------ main entry
+    def solve(
+        self,
+        q_current: ArrayLike,
+        p_target: ArrayLike,
+        q_target: ArrayLike,
+        dt: float,
+        qd_current: ArrayLike | None = None,
+    ) -> IKResult:
+        """Joint configuration reaching the target end-effector poses at the next tick.
+
+        Args:
+            q_current: Joint angles now (n_arms, n_joints) [rad]. Pass the previous ``q_next``
+                (the commanded state) for smooth tracking, or the measured angles to
+                re-synchronise the IK with the real arm. Values outside the ranges are clipped.
+            p_target: Target grasp-point positions (n_arms, 3) [m], world frame.
+            q_target: Target orientations (n_arms, 4) (w, x, y, z), world frame.
+            dt: Time to the next tick [s] (the speed limits allow ``qd_max dt`` per step).
+            qd_current: Joint speeds now (n_arms, n_joints) [rad/s], the reference of the
+                acceleration limit. Default: the previous call's ``qd`` when ``q_current`` is
+                its ``q_next`` (the commanded state is being chained), else no acceleration
+                limit this tick.
+
+        Returns:
+            :class:`IKResult`. Never raises for bad targets inside the loop: a non-finite
+            target or an unsolvable QP makes the arms hold ``q_current`` (status ``HELD``).
+
+        Raises:
+            ConfigurationError: ``q_current`` is not finite or not (n_arms, n_joints), or ``dt``
+                is not > 0.
+        """
+        t0 = time.perf_counter()
+        q_in = np.asarray(q_current, dtype=np.float64)
+        if q_in.size != self._qadr.size or not np.all(np.isfinite(q_in)):
+            raise ConfigurationError("q_current", q_in, f"finite joint angles {self._shape}")
+        self._check_dt(dt)
+        q = np.clip(q_in.reshape(self._shape), self._lower, self._upper)
+        qd_prev = None
+        if self.acceleration_limit is not None and self.mode is IKMode.TRACK:
+            if qd_current is not None:
+                qd = np.asarray(qd_current, dtype=np.float64)
+                if qd.size == q.size and np.all(np.isfinite(qd)):
+                    qd_prev = qd.reshape(self._shape)
+            elif self._last_q_next is not None and np.array_equal(q, self._last_q_next):
+                qd_prev = self._last_qd
+        return self._solve_from(q, qd_prev, p_target, q_target, dt, t0)
+
+    def solve_chained(self, p_target: ArrayLike, q_target: ArrayLike, dt: float) -> IKResult:
+        """The next tick of a chained command: ``solve(previous.q_next, p_target, q_target,
+        dt)``, without re-checking a ``q_current`` the IK made itself.
+
+        Raises:
+            ConfigurationError: No previous call to continue from, or ``dt`` is not > 0.
+        """
+        t0 = time.perf_counter()
+        if self._last_q_next is None:
+            raise ConfigurationError("q_current", None, "a previous solve() to continue from")
+        self._check_dt(dt)
+        qd_prev = self._last_qd if self.acceleration_limit is not None else None
+        if self.mode is not IKMode.TRACK:
+            qd_prev = None
+        return self._solve_from(self._last_q_next, qd_prev, p_target, q_target, dt, t0)
+
+    @staticmethod
+    def _check_dt(dt: float) -> None:
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0.0):
+            raise ConfigurationError("dt", dt, "a time step > 0 [s]")
+
+    def _solve_from(
+        self,
+        q: Array,
+        qd_prev: Array | None,
+        p_target: ArrayLike,
+        q_target: ArrayLike,
+        dt: float,
+        t0: float,
+    ) -> IKResult:
+        """:meth:`solve` from the joint angles ``q`` (inside the ranges)."""
+        self._move_to(q)
+        p_t, q_t, ok = normalised_targets(p_target, q_target, self.n_arms)
+        if not ok:
+            logger.warning("IK: non-finite or zero target rejected; holding the arms")
+            return self._held(q, t0, p_t, q_t, 0)
+        self.tasks.set_targets(p_t, q_t)
+        if self.mode is IKMode.TRACK:
+            q_next, status, iterations = self._track_step(q, qd_prev, dt)
+            if q_next is None:
+                logger.warning("IK: no QP could be solved; holding the arms")
+                return self._held(q, t0, p_t, q_t, iterations)
+        else:
+            q_next, status, iterations = self._perfect(p_t, q_t)
+        p_reached, quat_reached = self.kin.ee_pose(self.configuration.data)
+        qd = (q_next - q) / dt
+        self._last_q_next = q_next
+        self._last_qd = qd
+        return IKResult(
+            q_next=q_next.copy(),
+            qd=qd.copy(),
+            status=status,
+            inv_speed_limits=self._inv_speed,
+            iterations=iterations,
+            solve_time=time.perf_counter() - t0,
+            position_reached=p_reached,
+            orientation_reached=quat_reached,
+            position_target=p_t,
+            orientation_target=q_t,
+        )
+
+    def _ladder(self, accelerate: bool) -> list[tuple[list[mink.Limit], bool, IKStatus]]:
+        """The problems tried in turn, each more relaxed than the one before: ``(limits, push,
+        status)``.
+
+        1. every limit: ranges less the margin, speeds, accelerations, clearance with pairs
+           inside ``d_min`` pushed apart;
+        2. no acceleration limit, and pairs inside ``d_min`` only kept from closing (stopping
+           short of a collision comes before smooth speeds);
+        3. the true joint ranges instead of the margin (a joint that starts inside the margin
+           may not be able to leave it within its speed limit);
+        4. no collision limit (``COLLISION_LIMIT_DROPPED``).
+        """
+        ranges, speeds = self.configuration_limit, self.velocity_limit
+        clear = [self.collision_limit] if self.collision_limit is not None else []
+        first: list[mink.Limit] = [ranges, speeds]
+        if accelerate and self.acceleration_limit is not None:
+            first.append(self.acceleration_limit)
+        ladder = [(first + clear, True, IKStatus.OK)]
+        ladder.append(([ranges, speeds, *clear], False, IKStatus.OK))
+        ladder.append(([self.range_limit, speeds, *clear], False, IKStatus.OK))
+        if clear:
+            ladder.append(([self.range_limit, speeds], False, IKStatus.COLLISION_LIMIT_DROPPED))
+        return ladder
+
+    def _solve_qp(self, limits: list[mink.Limit], dt: float) -> Array | None:
+        """``mink.solve_ik`` of the tasks under ``limits``: the joint step (nv,) [rad], or None
+        when the QP has no solution."""
+        try:
+            v = mink.solve_ik(
+                self.configuration,
+                self.tasks.tasks,
+                dt,
+                SOLVER,
+                damping=self.config.lm_damping,
+                limits=limits,
+            )
+        except mink.NoSolutionFound:
+            return None
+        dq = v * dt
+        return dq if np.all(np.isfinite(dq)) else None
+
+    def _track_step(
+        self, q: Array, qd_prev: Array | None, dt: float
+    ) -> tuple[Array | None, IKStatus, int]:
+        """One differential-IK step from ``q``: ``(q_next or None, status, QP solves)``."""
+        if self.acceleration_limit is not None:
+            self.acceleration_limit.set_reference(
+                None if qd_prev is None else self._full_dof(qd_prev)
+            )
+        iterations = 0
+        for limits, push, status in self._ladder(qd_prev is not None):
+            if self.collision_limit is not None:
+                self.collision_limit.push = push
+            iterations += 1
+            dq = self._solve_qp(limits, dt)
+            if dq is None:
+                continue
+            if status is IKStatus.COLLISION_LIMIT_DROPPED:
+                self.n_collision_dropped += 1
+                logger.warning("IK: collision-avoidance QP infeasible; solved without it")
+            # daqp meets the bounds to its primal tolerance (1e-6): the command itself keeps
+            # the speed limits and joint ranges exactly.
+            step = np.clip(dq[self._dadr], -self._v_max * dt, self._v_max * dt)
+            checked = self.collision_limit is not None and self.collision_limit in limits
+            return self._apply_step(q, step, checked), status, iterations
+        self.n_held += 1
+        return None, IKStatus.HELD, iterations
+
+    def _full_dof(self, qd: Array) -> Array:
+        """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints)."""
+        full = np.zeros(self.model.nv)
+        full[self._dadr] = qd
+        return full
+
+    def _apply_step(self, q: Array, step: Array, checked: bool) -> Array:
+        """Take the step (hinge joints: an addition), halving it while a geom pair that had a
+        collision row ends up closer than both the clearance and its distance before the step.
+
+        The rows are linearised at one witness point per pair; with nearly parallel capsules a
+        rotation can close the gap elsewhere, so the real distances are checked.
+        """
+        limit = self.collision_limit
+        pairs = limit.active_pairs if (checked and limit is not None) else np.zeros(0, int)
+        if limit is None or pairs.size == 0:
+            q_next = np.clip(q + step, self._lower, self._upper)
+            self.configuration.update(self._full(q_next))
+            return q_next
+        floor = np.minimum(limit.active_distances, limit.minimum_distance) - 1e-4
+        for _ in range(4):
+            q_next = np.clip(q + step, self._lower, self._upper)
+            self.configuration.update(self._full(q_next))
+            if np.all(limit.distances(self.configuration.data, pairs) >= floor):
+                return q_next
+            step = 0.5 * step
+        self.configuration.update(self._full(q))
+        return q.copy()
+
+    def _perfect(self, p_t: Array, q_t: Array) -> tuple[Array, IKStatus, int]:
+        """Full Gauss-Newton steps (unit dt, joint ranges only) until every arm is within
+        ``perfect_tolerance`` of its target, or ``perfect_iterations`` are spent."""
+        cfg = self.config
+        iterations = 0
+        data = self.configuration.data
+        for _ in range(cfg.perfect_iterations):
+            iterations += 1
+            dq = self._solve_qp([self.configuration_limit], 1.0)
+            if dq is None:
+                break
+            q_next = np.clip(data.qpos[self._qadr] + dq[self._dadr], self._lower, self._upper)
+            self.configuration.update(self._full(q_next))
+            p, quat = self.kin.ee_pose(data)
+            if self.tasks.converged(p, quat, p_t, q_t, cfg.perfect_tolerance):
+                break
+        return data.qpos[self._qadr].copy(), IKStatus.OK, iterations
+
+    def _held(self, q: Array, t0: float, p_t: Array, q_t: Array, iterations: int) -> IKResult:
+        """The arms hold ``q``: zero speed, counted in ``n_held`` by the caller's path."""
+        if iterations == 0:
+            self.n_held += 1
+        self._move_to(q)
+        p_reached, quat_reached = self.kin.ee_pose(self.configuration.data)
+        self._last_q_next = q.copy()
+        self._last_qd = np.zeros(self._shape)
+        return IKResult(
+            q_next=q.copy(),
+            qd=np.zeros(self._shape),
+            status=IKStatus.HELD,
+            inv_speed_limits=self._inv_speed,
+            iterations=iterations,
+            solve_time=time.perf_counter() - t0,
+            position_reached=p_reached,
+            orientation_reached=quat_reached,
+            position_target=p_t,
+            orientation_target=q_t,
+        )
