@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+from decimal import Decimal
+from fractions import Fraction
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coreach.exceptions import ConfigurationError, ShapeError
+from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 from coreach.state import PredictedPath, make_path
 from coreach.workspace.intercept import (
     InterceptConfig,
@@ -479,3 +481,111 @@ def test_following_the_previous_intercept_picks_the_nearest_feasible_frame(works
         assert result.feasible and result.rule == "nearest_previous"
         assert result.t_intercept == pytest.approx(path.times[int(np.argmin(d))])
         previous = result
+
+
+# ------------------------------------------------------------------ hostile input (issue 14)
+def _all_finite(result: InterceptResult) -> bool:
+    arrays = (result.p_object_in_world, result.q_object_in_world, result.p_targets_in_world,
+              result.q_targets_in_world)
+    return all(np.isfinite(a).all() for a in arrays) and math.isfinite(result.t_intercept) and (
+        math.isfinite(result.score)
+    )
+
+
+def _trusted(path: PredictedPath, **replace: np.ndarray) -> PredictedPath:
+    fields = {name: np.array(getattr(path, name)) for name in
+              ("times", "positions", "orientations", "velocities", "position_std")}
+    fields.update(replace)
+    return PredictedPath.from_trusted(**fields)
+
+
+@pytest.mark.parametrize("time_step", [None, 0.02])
+@pytest.mark.parametrize("fault", ["zero_quaternions", "one_zero_quaternion", "nan_position", "huge_position",
+                                   "time_order", "nan_time"])
+def test_a_corrupt_trusted_path_is_rejected_with_finite_values(
+    workspaces: Models, fault: str, time_step: float | None
+) -> None:
+    path = ballistic_path(0.0, P0, V0)
+    m = len(path)
+    q, p, t = np.array(path.orientations), np.array(path.positions), np.array(path.times)
+    if fault == "zero_quaternions":
+        q[:] = 0.0
+    elif fault == "one_zero_quaternion":
+        q[m // 3] = 0.0
+    elif fault == "nan_position":
+        p[m // 2, 1] = np.nan
+    elif fault == "huge_position":
+        p[m // 2, 1] = 1e200
+    elif fault == "time_order":
+        t[5], t[6] = t[6], t[5]
+    else:
+        t[4] = np.nan
+    bad = _trusted(path, orientations=q, positions=p, times=t)
+    pl = planner(workspaces, time_step=time_step)
+    twin = planner(workspaces, time_step=time_step)
+    first, first_twin = pl.replan(path, 0.0, P_EE), twin.replan(path, 0.0, P_EE)
+    result = pl.replan(bad, 0.01, P_EE)
+    assert result.status is InterceptStatus.NO_FEASIBLE_INTERCEPT and result.rule == "rejected"
+    assert _all_finite(result) and np.isfinite(result.time_slack).all()
+    assert pl.rejected_inputs == 1
+    # The remembered intercept is kept (it is still ahead) and nothing else changed.
+    np.testing.assert_array_equal(result.p_object_in_world, first.p_object_in_world)
+    a, b = pl.replan(path, 0.02, P_EE), twin.replan(path, 0.02, P_EE)
+    assert a.rule == b.rule and a.t_intercept == b.t_intercept
+    np.testing.assert_array_equal(a.p_targets_in_world, b.p_targets_in_world)
+    assert first.feasible and first_twin.feasible
+
+
+def test_a_corrupt_path_without_a_previous_intercept_reports_the_end_effectors(workspaces: Models) -> None:
+    path = ballistic_path(0.0, P0, V0)
+    bad = _trusted(path, orientations=np.zeros((len(path), 4)))
+    result = planner(workspaces).replan(bad, 0.0, P_EE)
+    assert result.rule == "rejected" and not result.feasible and _all_finite(result)
+    np.testing.assert_allclose(result.p_object_in_world, P_EE.mean(axis=0))
+
+
+def test_the_best_effort_result_never_carries_nan(workspaces: Models) -> None:
+    """No frame feasible, no previous intercept: the best-scoring frame, finite everywhere."""
+    far = ballistic_path(0.0, P0 + [0.0, 4.0, 0.0], V0)
+    for time_step in (None, 0.01):
+        result = planner(workspaces, time_step=time_step).replan(far, 0.0, P_EE)
+        assert result.rule == "best_score" and _all_finite(result)
+        assert np.isfinite(result.time_slack).all()
+
+
+@pytest.mark.parametrize("now", [None, "0.0", [0.0], 1j, np.zeros(2), True])
+def test_a_now_that_is_not_a_real_number_is_refused_by_name(workspaces: Models, now: object) -> None:
+    with pytest.raises(InvalidInputError, match="^now: "):
+        planner(workspaces).replan(ballistic_path(0.0, P0, V0), now, P_EE)  # type: ignore[arg-type]
+
+
+def test_bad_types_of_path_and_end_effectors_are_refused_by_name(workspaces: Models) -> None:
+    pl = planner(workspaces)
+    path = ballistic_path(0.0, P0, V0)
+    with pytest.raises(InvalidInputError, match="^path: "):
+        pl.replan(None, 0.0, P_EE)  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="^p_ee_in_world: "):
+        pl.replan(path, 0.0, [["a", "b", "c"], ["d", "e", "f"]])
+    with pytest.raises(InvalidInputError, match="^p_ee_in_world: "):
+        pl.replan(path, 0.0, P_EE + 1j)
+
+
+@pytest.mark.parametrize("p_ee", [np.full((2, 3), 1e200), np.full((2, 3), np.inf), np.full((2, 3), np.nan)])
+@pytest.mark.parametrize("now", [0.0, np.nan, np.inf])
+def test_bad_measurements_give_a_finite_rejected_result(workspaces: Models, p_ee: np.ndarray, now: float) -> None:
+    import warnings
+
+    pl = planner(workspaces)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow either
+        result = pl.replan(ballistic_path(0.0, P0, V0), now, p_ee)
+    assert result.rule == "rejected" and _all_finite(result) and pl.rejected_inputs == 1
+    assert pl.previous_intercept is None
+
+
+def test_real_number_types_of_now_are_accepted(workspaces: Models) -> None:
+    path = ballistic_path(0.0, P0, V0)
+    ref = planner(workspaces).replan(path, 0.0, P_EE)
+    for now in (0, np.float32(0.0), Fraction(0), Decimal("0")):
+        result = planner(workspaces).replan(path, now, P_EE)  # type: ignore[arg-type]
+        assert result.t_intercept == ref.t_intercept

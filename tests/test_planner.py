@@ -4,6 +4,9 @@ All runs are kinematic (``coreach.harness``): the arms track the planner's comma
 unless a test says otherwise, the object is observed perfectly.
 """
 
+from decimal import Decimal
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -378,3 +381,122 @@ def test_lagging_arms_still_converge_together() -> None:
     arrival = res.arrival_times(0.02)
     assert res.reach_error()[-1].max() < 1e-3
     assert arrival.max() - arrival.min() < 0.03
+
+
+# ------------------------------------------------------------------ hostile input (issue 14)
+def _outputs(out) -> np.ndarray:
+    """Every number a caller reads from one tick, flattened (for bit-equality of twins)."""
+    parts = [out.position_next, out.orientation_next, out.velocity_next, out.angular_velocity_next,
+             out.acceleration, out.angular_acceleration, out.virtual_position, out.virtual_orientation,
+             out.virtual_velocity, out.vo_position, out.vo_velocity, out.vo_orientation,
+             out.vo_angular_velocity, out.intercept_position, out.intercept_orientation, out.target_position,
+             out.target_velocity, np.array([out.time, out.gamma, out.gamma_dot])]
+    return np.concatenate([np.ravel(p) for p in parts])
+
+
+def test_rejected_zero_quaternion_does_not_move_the_intercept_frame() -> None:
+    """Finding 1's reproducer: a refused tick during a re-plan leaves no trace."""
+    planner, inp = _ready_planner()
+    twin, twin_inp = _ready_planner()
+    for p in (planner, twin):
+        p.set_intercept([0.9, 0.0, 0.7], [1.0, 0, 0, 0])
+    inp.object_orientation[:] = 0.0
+    with pytest.raises(InvalidInputError, match="object_orientation"):
+        planner.update(inp, 0.1)
+    inp.object_orientation[:] = [1.0, 0, 0, 0]
+    inp.arm_orientation[0] = 1e-10
+    with pytest.raises(InvalidInputError, match=r"arm_orientation\[0\]"):
+        planner.update(inp, 0.1)
+    inp.arm_orientation[0] = [1.0, 0, 0, 0]
+    for _ in range(5):
+        a, b = _outputs(planner.update(inp, 0.01)), _outputs(twin.update(twin_inp, 0.01))
+        assert np.array_equal(a, b)
+    assert planner.output.intercept_position[0] != 1.0  # the frame did move, in both
+
+
+@pytest.mark.parametrize(
+    "dt", [None, "0.01", [0.002], 0.002 + 0j, np.array([0.002, 0.002]), np.array(0.002), True, 5e-324,
+           float("inf"), float("-inf"), 1e-300, Decimal("sNaN"), Fraction(10**400, 1)],
+    ids=repr,
+)
+def test_every_bad_dt_is_refused_by_name_and_changes_nothing(dt: object) -> None:
+    planner, inp = _ready_planner()
+    twin, twin_inp = _ready_planner()
+    for p in (planner, twin):
+        p.set_intercept([0.9, 0.0, 0.7], [1.0, 0, 0, 0])
+    with pytest.raises(InvalidInputError, match="^dt: "):
+        planner.update(inp, dt)  # type: ignore[arg-type]
+    for _ in range(3):
+        assert np.array_equal(_outputs(planner.update(inp, DT)), _outputs(twin.update(twin_inp, DT)))
+
+
+@pytest.mark.parametrize("dt", [Fraction(1, 500), Decimal("0.002"), np.float32(0.002), np.float64(0.002)], ids=repr)
+def test_real_number_dt_of_any_type_is_a_float(dt: object) -> None:
+    planner, inp = _ready_planner()
+    twin, twin_inp = _ready_planner()
+    for p in (planner, twin):
+        p.set_intercept([0.9, 0.0, 0.7], [1.0, 0, 0, 0])
+    out = planner.update(inp, dt)  # type: ignore[arg-type]
+    assert type(out.time) is float
+    assert np.allclose(_outputs(out), _outputs(twin.update(twin_inp, float(dt))), rtol=1e-6, atol=1e-9)
+    assert np.all(np.isfinite(out.acceleration))
+
+
+def test_an_integer_dt_is_accepted() -> None:
+    planner, inp = _ready_planner()
+    planner = Planner(PlannerConfig(p_reach_in_object=reaching_points(2)[0], max_dt=2.0))
+    s = ObjectState([1.0, 0.0, 0.5])
+    planner.reset(s, inp.arm_position.copy(), np.tile([1.0, 0, 0, 0], (2, 1)))
+    assert np.all(np.isfinite(planner.update(inp, 1).acceleration))
+
+
+def test_update_refuses_what_is_not_a_planner_input() -> None:
+    planner, _ = _ready_planner()
+    for bad in (None, object(), np.zeros(40)):
+        with pytest.raises(InvalidInputError, match="^inp: "):
+            planner.update(bad, DT)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("field", ["object_position", "object_velocity", "arm_velocity", "arm_angular_velocity"])
+def test_a_huge_input_is_refused_by_its_field_name(field: str) -> None:
+    planner, inp = _ready_planner()
+    arr = getattr(inp, field)
+    arr[(-1,) * arr.ndim] = 1e30
+    with pytest.raises(InvalidInputError, match=f"^{field}: "):
+        planner.update(inp, DT)
+
+
+def test_the_smallest_accepted_dt_gives_finite_accelerations() -> None:
+    planner, inp = _ready_planner()
+    planner.set_intercept([0.9, 0.0, 0.7], [1.0, 0, 0, 0])
+    inp.object_velocity[:] = [-1e3, 0.0, 0.0]
+    out = planner.update(inp, planner.config.min_dt)
+    assert out.status is not PlannerStatus.HOLD
+    assert np.all(np.isfinite(out.acceleration)) and np.all(np.isfinite(out.angular_acceleration))
+
+
+@pytest.mark.parametrize("p", [[1e30, 0.0, 0.7], [0.0, 0.0, 1.001e3], [np.nan, 0, 0], [1e200, 1e200, 1e200]])
+def test_set_intercept_refuses_points_beyond_the_workspace_bound(p: list[float]) -> None:
+    planner, inp = _ready_planner()
+    twin, twin_inp = _ready_planner()
+    with pytest.raises(InvalidInputError, match="p_object_in_world"):
+        planner.set_intercept(p, [1.0, 0, 0, 0])
+    with pytest.raises(InvalidInputError, match="q_object_in_world"):
+        planner.set_intercept([0.9, 0.0, 0.7], [0.0, 0, 0, 0])
+    for _ in range(3):
+        assert np.array_equal(_outputs(planner.update(inp, DT)), _outputs(twin.update(twin_inp, DT)))
+    planner.set_intercept([0.0, 0.0, 0.999e3], [1.0, 0, 0, 0])  # inside the bound: accepted
+    with pytest.raises(InvalidInputError, match="intercept_position"):
+        planner.reset(ObjectState([1.0, 0.0, 0.5]), inp.arm_position.copy(), inp.arm_orientation.copy(), [2e3, 0, 0])
+    with pytest.raises(InvalidInputError, match="object_state.position"):
+        planner.reset(ObjectState([2e3, 0.0, 0.5]), inp.arm_position.copy(), inp.arm_orientation.copy())
+
+
+def test_workspace_bound_and_min_dt_are_configurable_and_validated() -> None:
+    p = reaching_points(2)[0]
+    planner = Planner(PlannerConfig(p_reach_in_object=p, workspace_bound=5e3))
+    planner.set_intercept([4e3, 0.0, 0.0], [1.0, 0, 0, 0])
+    with pytest.raises(ConfigurationError, match="min_dt"):
+        PlannerConfig(p_reach_in_object=p, min_dt=0.2)
+    with pytest.raises(ConfigurationError, match="workspace_bound"):
+        PlannerConfig(p_reach_in_object=p, workspace_bound=0.0)

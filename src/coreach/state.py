@@ -46,7 +46,7 @@ class ObjectState:
 
     def __post_init__(self) -> None:
         for name in ("position", "velocity", "acceleration", "angular_velocity", "angular_acceleration"):
-            arr = as_array(name, getattr(self, name), (3,))
+            arr = np.array(as_array(name, getattr(self, name), (3,)))  # a copy: the caller's stays writeable
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
         q = as_quaternion("orientation", self.orientation)
@@ -105,33 +105,39 @@ class PredictedPath:
         m = times.shape[0]
         if m < 1:
             raise ShapeError("times", times, "at least one sample")
-        if m > 1 and np.any(np.diff(times) <= 0.0):
+        if m > 1 and not np.all(np.diff(times) > 0.0):
             raise ShapeError("times", times, "strictly increasing times")
-        object.__setattr__(self, "times", times)
-        object.__setattr__(self, "positions", as_array("positions", self.positions, (m, 3)))
-        object.__setattr__(
-            self, "orientations", as_quaternion("orientations", self.orientations, batch=True)
-        )
-        if self.orientations.shape[0] != m:
-            raise ShapeError("orientations", self.orientations, f"shape ({m}, 4)")
-        object.__setattr__(self, "velocities", as_array("velocities", self.velocities, (m, 3)))
-        object.__setattr__(self, "position_std", as_array("position_std", self.position_std, (m, 3)))
+        fields = {
+            "times": times,
+            "positions": as_array("positions", self.positions, (m, 3)),
+            "orientations": as_quaternion("orientations", self.orientations, batch=True),
+            "velocities": as_array("velocities", self.velocities, (m, 3)),
+            "position_std": as_array("position_std", self.position_std, (m, 3)),
+        }
+        if fields["orientations"].shape[0] != m:
+            raise ShapeError("orientations", fields["orientations"], f"shape ({m}, 4)")
+        _keep(self, fields)
 
     @classmethod
     def from_trusted(
         cls, times: Array, positions: Array, orientations: Array, velocities: Array, position_std: Array
     ) -> PredictedPath:
-        """Wrap arrays a caller has already checked, skipping validation (estimator hot paths).
+        """Wrap arrays a caller has already checked, skipping the value checks (estimator hot paths).
 
         The caller guarantees float64 arrays of consistent shapes, strictly increasing finite
-        times, finite values and unit quaternions.
+        times, finite values and unit quaternions. The arrays are copied (a caller may reuse its
+        buffers) and the copies made read-only.
+
+        Raises:
+            ShapeError: No sample (an empty path has no pose to report).
         """
+        if np.ndim(times) != 1 or np.shape(times)[0] < 1:
+            raise ShapeError("times", np.asarray(times), "at least one sample, shape (m,)")
         obj = object.__new__(cls)
-        object.__setattr__(obj, "times", times)
-        object.__setattr__(obj, "positions", positions)
-        object.__setattr__(obj, "orientations", orientations)
-        object.__setattr__(obj, "velocities", velocities)
-        object.__setattr__(obj, "position_std", position_std)
+        _keep(obj, {
+            "times": times, "positions": positions, "orientations": orientations,
+            "velocities": velocities, "position_std": position_std,
+        })
         return obj
 
     def __len__(self) -> int:
@@ -147,6 +153,14 @@ class PredictedPath:
         )
 
 
+def _keep(path: PredictedPath, fields: dict[str, Array]) -> None:
+    """Store read-only copies: writing to the caller's arrays later cannot change the path."""
+    for name, value in fields.items():
+        arr = np.array(value, dtype=np.float64)
+        arr.setflags(write=False)
+        object.__setattr__(path, name, arr)
+
+
 def make_path(
     times: ArrayLike,
     positions: ArrayLike,
@@ -154,14 +168,26 @@ def make_path(
     velocities: ArrayLike | None = None,
     position_std: ArrayLike | None = None,
 ) -> PredictedPath:
-    """Build a :class:`PredictedPath`, filling unknown fields (identity, finite differences, 0)."""
-    t = np.asarray(times, dtype=np.float64)
-    p = np.asarray(positions, dtype=np.float64)
+    """Build a :class:`PredictedPath`, filling unknown fields (identity, finite differences, 0).
+
+    Raises:
+        ShapeError, NonFiniteError, InvalidInputError: As :class:`PredictedPath`; ``times`` must
+            be one-dimensional with at least one sample.
+    """
+    t = as_array("times", times, (None,))
     m = t.shape[0]
+    if m < 1:
+        raise ShapeError("times", t, "at least one sample")
+    p = as_array("positions", positions, (m, 3))
     q = np.tile([1.0, 0.0, 0.0, 0.0], (m, 1)) if orientations is None else orientations
     if velocities is None:
-        v = np.gradient(p, t, axis=0) if m > 1 else np.zeros((m, 3))
+        if m > 1:
+            if not np.all(np.diff(t) > 0.0):
+                raise ShapeError("times", t, "strictly increasing times")
+            v = np.gradient(p, t, axis=0)
+        else:
+            v = np.zeros((m, 3))
     else:
         v = velocities
     std = np.zeros((m, 3)) if position_std is None else position_std
-    return PredictedPath(t, p, np.asarray(q, dtype=np.float64), np.asarray(v, dtype=np.float64), np.asarray(std, dtype=np.float64))
+    return PredictedPath(t, p, q, v, std)

@@ -34,6 +34,14 @@ Selection (the paper's re-planning rule, with a reset):
 "No feasible intercept" is a normal status. Its result still carries finite values: the previous
 intercept if one is still ahead, else the frame with the best workspace score, so a caller may keep
 moving towards it; it never replaces the remembered previous intercept.
+
+A bad measurement (a non-finite ``now``, end-effector positions that are not finite or beyond
+:data:`MAX_POSITION`, a path holding NaN, zero quaternions, positions beyond
+:data:`MAX_POSITION` or non-increasing times) is refused without raising: the result is
+NO_FEASIBLE_INTERCEPT with finite poses, the planner's memory is unchanged, and
+``rejected_inputs`` counts it. Wrong types (a ``now`` that is not a real number, an object that is
+not a :class:`~coreach.state.PredictedPath`, a wrongly shaped array) are programming errors and
+raise :class:`~coreach.exceptions.InvalidInputError`.
 """
 
 from __future__ import annotations
@@ -42,8 +50,10 @@ import enum
 import itertools
 import logging
 import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from decimal import Decimal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -54,13 +64,16 @@ from coreach.so3 import quat_multiply, quat_to_matrix
 from coreach.state import PredictedPath
 from coreach.workspace.reachability import ReachabilityModel, quadratic_features
 
-__all__ = ["InterceptConfig", "InterceptStatus", "InterceptResult", "InterceptPlanner"]
+__all__ = ["InterceptConfig", "InterceptStatus", "InterceptResult", "InterceptPlanner", "MAX_POSITION"]
 
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 
 _MAX_ASSIGNMENTS = 720
+#: Largest accepted coordinate [m] of a path position or an end-effector position: beyond it a
+#: value is corrupt data (and its squares would approach overflow in the distance tests).
+MAX_POSITION = 1e6
 
 
 @dataclass(frozen=True)
@@ -121,9 +134,11 @@ def _config_number(
     """``value`` as a float >= 0 (> 0 if ``positive``; inf only if ``allow_inf``)."""
     expected = "a number > 0" if positive else "a number >= 0"
     expected += "" if allow_inf else " (finite)"
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ConfigurationError(name, value, expected)
     try:
         number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, ArithmeticError) as exc:
         raise ConfigurationError(name, value, expected) from exc
     bad_inf = math.isinf(number) and not allow_inf
     if math.isnan(number) or number < 0.0 or (positive and number == 0.0) or bad_inf:
@@ -153,8 +168,11 @@ class InterceptResult:
         score: Smallest workspace score over the arms at the targets (at the implied wrist
             centres with ``p_wrist_in_ee``); >= ``min_score`` when feasible.
         time_slack: Per arm, ``T* - now`` minus the travel-time bound [s], shape (n,).
-        rule: ``"earliest"``, ``"nearest_previous"``, ``"previous"`` (infeasible, previous kept)
-            or ``"best_score"`` (infeasible, best-effort frame).
+        rule: ``"earliest"``, ``"nearest_previous"``, ``"previous"`` (infeasible, previous kept),
+            ``"best_score"`` (infeasible, best-effort frame) or ``"rejected"`` (a bad path or end
+            effector position: the poses are those of the previous intercept if it is still
+            ahead, else the object at the end effectors' centroid, identity orientation).
+            ``time_slack`` is ``-inf`` when ``now`` was not finite (no travel time to compare).
     """
 
     status: InterceptStatus
@@ -237,6 +255,7 @@ def _resample(
 class _Previous:
     t: float
     p_object: Array
+    q_object: Array
     assignment_index: int
 
 
@@ -361,8 +380,10 @@ class InterceptPlanner:
     ) -> InterceptResult:
         """Search the intercept on ``path`` at time ``now`` [s] from end effectors (n, 3) [m].
 
-        Never raises for a bad measurement: non-finite ``now`` or positions give a
-        NO_FEASIBLE_INTERCEPT result (counted in ``rejected_inputs`` and logged).
+        Never raises for a bad measurement: a non-finite ``now``, end-effector positions that
+        are not finite or beyond :data:`MAX_POSITION`, or a path with unusable values give a
+        NO_FEASIBLE_INTERCEPT result with rule ``"rejected"`` and finite poses (counted in
+        ``rejected_inputs`` and logged); the remembered previous intercept is unchanged.
 
         Args:
             path: Predicted object path.
@@ -374,18 +395,27 @@ class InterceptPlanner:
                 results (a control loop re-planning at every frame).
 
         Raises:
+            InvalidInputError: ``path`` is not a :class:`PredictedPath`, ``now`` is not a real
+                number, or ``p_ee_in_world`` is not a numeric array (programming errors).
             ShapeError: ``p_ee_in_world`` is not shaped (n, 3) (a programming error).
         """
         cfg = self.config
         n = self.n_arms
-        p_ee = np.asarray(p_ee_in_world, dtype=np.float64)
-        if p_ee.shape != (n, 3):
-            raise ShapeError("p_ee_in_world", p_ee, f"shape ({n}, 3)")
-        now = float(now)
-        if not (math.isfinite(now) and math.isfinite(float(p_ee.sum()))):
-            self.rejected_inputs += 1
-            logger.warning("intercept re-plan skipped: non-finite now or end-effector position")
-            return self._infeasible(path, None, None, p_ee, now)
+        if not isinstance(path, PredictedPath):
+            raise InvalidInputError("path", path, "a PredictedPath")
+        p_ee = as_array("p_ee_in_world", p_ee_in_world, (n, 3), finite=False)
+        if type(now) is not float:
+            if isinstance(now, (bool, np.bool_)) or not isinstance(now, (numbers.Real, Decimal)):
+                raise InvalidInputError("now", now, "a real number [s]")
+            try:
+                now = float(now)
+            except (TypeError, ValueError, ArithmeticError) as exc:
+                raise InvalidInputError("now", now, "a real number [s]") from exc
+        if not (math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION):
+            return self._rejected(p_ee, now, "non-finite now or end-effector position beyond MAX_POSITION")
+        problem = _path_problem(path)
+        if problem is not None:
+            return self._rejected(p_ee, now, problem)
 
         times = path.times
         if cfg.time_step is None:
@@ -478,7 +508,9 @@ class InterceptPlanner:
             result = self._make_result(
                 InterceptStatus.FEASIBLE, float(t[k]), p_obj[k], q_obj[k], a, p_ee, now, rule
             )
-        self._previous = _Previous(result.t_intercept, result.p_object_in_world.copy(), a)
+        self._previous = _Previous(
+            result.t_intercept, result.p_object_in_world.copy(), result.q_object_in_world.copy(), a
+        )
         return result
 
     def _feasible_frames(
@@ -589,7 +621,7 @@ class InterceptPlanner:
             scores = self._own_scores(checked[None])[:, 0]
         else:
             scores = self._scores(checked)[self._arm_index, self._arm_index]
-        if np.isfinite(p_ee).all() and math.isfinite(now):
+        if math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION:  # False for NaN
             gap = p_targets - p_ee
             travel = np.sqrt(np.einsum("jd,jd->j", gap, gap)) * self._inv_speed
             slack = (t_star - now) - self.config.reaction_time - travel
@@ -629,6 +661,8 @@ class InterceptPlanner:
         if worst is not None and frames is not None:
             t, p_obj, q_obj = frames
             scores = worst()
+            # argmax would pick a NaN (none is expected from a checked path: belt and braces).
+            scores = np.where(np.isnan(scores), -np.inf, scores)
             a, k = np.unravel_index(int(np.argmax(scores)), scores.shape)
             return self._make_result(
                 status, float(t[k]), p_obj[k], q_obj[k], int(a), p_ee, now, "best_score"
@@ -639,3 +673,42 @@ class InterceptPlanner:
             status, float(path.times[i]), path.positions[i], path.orientations[i], 0,
             p_ee, now, "best_score",
         )
+
+    def _rejected(self, p_ee: Array, now: float, why: str) -> InterceptResult:
+        """NO_FEASIBLE_INTERCEPT for a bad measurement, with finite poses; memory unchanged."""
+        self.rejected_inputs += 1
+        logger.warning("intercept re-plan rejected: %s", why)
+        status = InterceptStatus.NO_FEASIBLE_INTERCEPT
+        prev = self._previous
+        if prev is not None and math.isfinite(now) and prev.t >= now:
+            return self._make_result(
+                status, prev.t, prev.p_object, prev.q_object, prev.assignment_index, p_ee, now, "rejected"
+            )
+        usable = bool(np.isfinite(p_ee).all()) and float(np.abs(p_ee).max()) <= MAX_POSITION
+        p_star = p_ee.mean(axis=0) if usable else np.zeros(3)
+        t_star = now if math.isfinite(now) else 0.0
+        return self._make_result(
+            status, t_star, p_star, np.array([1.0, 0.0, 0.0, 0.0]), 0, p_ee, now, "rejected"
+        )
+
+
+def _path_problem(path: PredictedPath) -> str | None:
+    """Why ``path`` cannot be searched (NaN, zero quaternion, huge position, time order), or None.
+
+    :class:`PredictedPath` checks all of this on construction; a path built with
+    :meth:`PredictedPath.from_trusted` is only as good as its producer, so every re-plan checks
+    again (a few vectorised passes, cheap next to the search).
+    """
+    times, pos, ori = path.times, path.positions, path.orientations
+    m = times.shape[0]
+    if m < 1 or pos.shape != (m, 3) or ori.shape != (m, 4):
+        return f"path arrays of inconsistent shapes {times.shape}, {pos.shape}, {ori.shape}"
+    if not (math.isfinite(float(times.sum())) and math.isfinite(float(ori.sum()))):
+        return "non-finite path times or orientations"
+    if not float(np.abs(pos).max()) <= MAX_POSITION:  # also false for NaN
+        return "path positions not finite or beyond MAX_POSITION"
+    if m > 1 and not bool((times[1:] > times[:-1]).all()):
+        return "path times not strictly increasing"
+    if float(np.einsum("mi,mi->m", ori, ori).min()) < 1e-18:
+        return "a zero quaternion in the path orientations"
+    return None
