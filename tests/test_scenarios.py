@@ -127,3 +127,69 @@ def test_a_recorded_throw_replays_through_motion_capture(tmp_path):
     s = run_scenario("throw", seed=3, object_trajectory=path)
     assert s["success"]
     assert all(a["position_error_m"] <= 0.02 for a in s["arms"])
+
+
+def _rod_throw_with_drag_and_spin(seed: int) -> "ObjectTrajectory":
+    """A thrown rod with quadratic drag and spin, sampled at 240 Hz: not what the sim makes."""
+    from coreach.sim.scenarios import _throw_motion
+    from coreach.sim.trajectory_file import ObjectTrajectory
+    from coreach.so3 import quat_integrate
+
+    m = _throw_motion(seed)
+    dt = 1.0 / 240.0
+    p, v, q = m["p0"].copy(), m["v0"] * 1.03, m["q0"].copy()
+    w = np.array([0.0, 1.5, m["w0"][2] + 0.5])
+    times, ps, qs = [], [], []
+    for k in range(int(0.8 / dt)):
+        times.append(k * dt)
+        ps.append(p.copy())
+        qs.append(q.copy())
+        for _ in range(10):  # fine integration between samples
+            a = np.array([0.0, 0.0, -9.81]) - 0.05 * np.linalg.norm(v) * v
+            v = v + a * dt / 10
+            p = p + v * dt / 10
+            q = quat_integrate(q, w, dt / 10)
+    return ObjectTrajectory(np.array(times), np.array(ps), np.array(qs))
+
+
+def _walk_towards_the_cell() -> "ObjectTrajectory":
+    from coreach.sim.trajectory_file import ObjectTrajectory
+    from coreach.so3 import quat_from_axis_angle
+
+    t = np.arange(0.0, 6.0, 0.01)
+    x = 1.25 - 0.55 * np.clip(t / 3.0, 0.0, 1.0) ** 2 * (3 - 2 * np.clip(t / 3.0, 0.0, 1.0))
+    p = np.stack([x, 0.02 * np.sin(2.0 * t), 0.55 + 0.01 * np.sin(6.0 * t)], axis=1)
+    q = np.array([quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), 0.05 * np.sin(1.5 * ti)) for ti in t])
+    return ObjectTrajectory(t, p, q)
+
+
+def _fixture_drifting() -> "ObjectTrajectory":
+    from coreach.sim.trajectory_file import ObjectTrajectory
+
+    t = np.array([0.0, 1.0, 2.5])
+    p = np.array([[0.66, 0.0, 0.6], [0.66, 0.0, 0.6], [0.68, 0.01, 0.61]])
+    return ObjectTrajectory(t, p, np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))
+
+
+@pytest.mark.parametrize(
+    "scenario, make", [("throw", _rod_throw_with_drag_and_spin), ("handover", _walk_towards_the_cell), ("perturb", _fixture_drifting)]
+)
+def test_a_replayed_path_moves_the_object_exactly(tmp_path, scenario, make):
+    """The simulated object (log obj_* columns) is the file's interpolated path at every tick."""
+    from coreach.so3 import quat_angle
+
+    traj = make(4) if scenario == "throw" else make()
+    s = run_scenario(scenario, seed=4, object_trajectory=traj, out_dir=tmp_path)
+    log = read_log(tmp_path / "log.csv")
+    t = log["t"]
+    p_log = np.stack([log[f"obj_p{a}"] for a in "xyz"], axis=1)
+    q_log = np.stack([log[f"obj_q{a}"] for a in "wxyz"], axis=1)
+    until = s.get("t_hands_closed") or np.inf  # once the hands close, the box follows them
+    rows = np.flatnonzero(t < until)
+    assert rows.size > 100
+    for i in rows:
+        p_file, q_file = traj.pose(float(t[i]))
+        assert np.linalg.norm(p_log[i] - p_file) <= 1e-3, (i, t[i])
+        assert float(quat_angle(q_log[i], q_file)) <= 1e-3
+    if scenario == "handover":
+        assert s["success"] and s["t_hands_closed"] is not None

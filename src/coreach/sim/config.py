@@ -280,6 +280,11 @@ class ControlConfig:
             searched). 2 (120 Hz at 240 Hz) is the default: the intercept frame's smoothing
             (three 5 ms lags in the throw) is longer than the gap, and the throw success and
             errors are the same as with 1 (docs/scenarios.md).
+        arm_state_time_constant: Time constant [s] of :class:`coreach.ArmStateFilter`, which
+            gives the planner the commanded arm state pulled towards the measured one; 0 feeds
+            the measured state unchanged (docs/core.md, "Measured arm states").
+        command_delay_s: Extra servo lag [s]: joint commands reach the servos this much later
+            (a multiple of the control period), for studies of a slower robot interface.
     """
 
     rate_hz: float = 500.0
@@ -288,6 +293,8 @@ class ControlConfig:
     duration_s: float | None = None
     feedforward: bool = True
     replan_every: int = 2
+    arm_state_time_constant: float = 0.1
+    command_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.feedforward, bool):
@@ -303,6 +310,8 @@ class ControlConfig:
             raise ConfigurationError("control.ik", self.ik, "'mink' or 'perfect'")
         if self.duration_s is not None:
             check_range("control.duration_s", self.duration_s, 0.01, 600.0)
+        check_range("control.arm_state_time_constant", self.arm_state_time_constant, 0.0, 10.0)
+        check_range("control.command_delay_s", self.command_delay_s, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -460,8 +469,10 @@ def load_scenario_config(path: str | Path) -> ScenarioConfig:
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigurationError(str(path), str(exc), "a readable UTF-8 TOML file") from exc
+    except OSError as exc:
+        raise ConfigurationError(str(path), exc.strerror or str(exc), "a readable TOML file") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigurationError(str(path), str(exc), "a UTF-8 TOML file") from exc
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

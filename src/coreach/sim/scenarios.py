@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from collections import deque
 import sys
 import time
 from dataclasses import dataclass
@@ -32,25 +33,28 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach.arm_state import ArmStateFilter
 from coreach.exceptions import ConfigurationError
 from coreach.robots.cell_config import CellConfig
 from coreach.sim import metrics
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.log import RunLog
 from coreach.sim.mocap import MotionCapture
+from coreach.sim.motion import PrescribedMotion
 from coreach.sim.objects import BoxSpec, ObjectSpec, RodSpec
 from coreach.sim.person import Person
 from coreach.sim.trajectory_file import ObjectTrajectory, load_trajectory_csv
 from coreach.so3 import (
+    quat_conjugate,
     quat_exp_times,
     quat_from_axis_angle,
     quat_from_matrix,
+    quat_log,
     quat_multiply,
-    quat_multiply_one,
 )
 from coreach.state import ObjectState
 
-__all__ = ["SCENARIOS", "run_scenario", "write_outputs", "RunResult"]
+__all__ = ["SCENARIOS", "RunResult", "export_object_path", "run_scenario", "write_outputs"]
 
 _log = logging.getLogger(__name__)
 
@@ -64,11 +68,16 @@ GRASP_RADIUS = 0.02
 FEEDFORWARD_TAU_S = 0.0
 """Time constant [s] of the low-pass filter on the commanded joint acceleration."""
 
+PERTURB_MAX_SYNC_RATIO = 0.2
+"""Largest ``sync_ratio`` of a successful perturb run: the other hands keep their place relative
+to the pushed hand within 20 % of its displacement."""
+
+PERTURB_RECOVERY_S = 0.5
+"""A successful perturb run has every hand back within 1 cm of its reaching point this long [s]
+after the push ends."""
+
 PREDICTION_TIMES = np.arange(1, 81) * 0.01
 """Look-ahead times [s] of the predicted path handed to the intercept search (0.8 s at 10 ms; the search interpolates between samples)."""
-
-COMPLIANCE_TAU_S = 0.1
-"""Time constant [s] with which the arm state fed to the planner yields to the measured pose."""
 
 # Reaching-point orientations: the grasp frame's z axis is the approach direction, x points down.
 _Q_FACE_PLUS_X = quat_from_matrix(np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]))
@@ -143,40 +152,6 @@ class _PropagatedState:
     angular_velocity: Array
     angular_acceleration: Array
     time: float
-
-
-def _blend_quaternions(q_ref: list[list[float]], q_meas: list[list[float]], leak: float) -> list[list[float]]:
-    """Per arm: ``q_ref`` moved by the fraction ``leak`` towards ``q_meas`` (sign-aligned), unit.
-
-    A normalised linear blend, in scalar arithmetic (a few quaternions per control tick).
-    """
-    out = []
-    for (aw, ax, ay, az), (bw, bx, by, bz) in zip(q_ref, q_meas, strict=True):
-        if aw * bw + ax * bx + ay * by + az * bz < 0.0:
-            bw, bx, by, bz = -bw, -bx, -by, -bz
-        w, x, y, z = aw + leak * (bw - aw), ax + leak * (bx - ax), ay + leak * (by - ay), az + leak * (bz - az)
-        inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-        out.append([w * inv, x * inv, y * inv, z * inv])
-    return out
-
-
-def _step_rotation(
-    q_from: list[list[float]], q_to: list[list[float]], q_ref: list[list[float]], dt: float
-) -> tuple[list[list[float]], list[list[float]]]:
-    """Per arm: ``q_to`` sign-aligned with ``q_ref``, and the angular velocity from ``q_from``.
-
-    The angular velocity is ``2 vec(q_to conj(q_from)) / dt``, exact to O(angle^3) (the rotation
-    per tick is below 0.02 rad).
-    """
-    aligned, omega = [], []
-    k = 2.0 / dt
-    for (fw, fx, fy, fz), (tw, tx, ty, tz), (rw, rx, ry, rz) in zip(q_from, q_to, q_ref, strict=True):
-        if tw * rw + tx * rx + ty * ry + tz * rz < 0.0:
-            tw, tx, ty, tz = -tw, -tx, -ty, -tz
-        aligned.append([tw, tx, ty, tz])
-        _, vx, vy, vz = quat_multiply_one((tw, tx, ty, tz), (fw, -fx, -fy, -fz))
-        omega.append([k * vx, k * vy, k * vz])
-    return aligned, omega
 
 
 class _Timers:
@@ -330,6 +305,9 @@ class _Loop:
         if motion_kind != "static":
             self.intercept = _make_intercept(cfg, learn_workspaces(self.cell), obj)
         self.log = RunLog(self.n)
+        self.arm_filter = ArmStateFilter(0.0 if self.ik.perfect else cfg.control.arm_state_time_constant)
+        self._delay_ticks = int(round(cfg.control.command_delay_s * cfg.control.rate_hz))
+        self._delayed: deque[tuple[Array, Array, Array | None]] = deque()
         self.timers = _Timers()
         self.rejected = 0
         self.min_arm_distance = math.inf
@@ -342,13 +320,12 @@ class _Loop:
         self._have_sample = False
         self._frames_since_replan = 0
         self._state: ObjectState | None = None
-        self._p_ref: Array | None = None
         self._perfect_state: tuple[Array, Array] | None = None
+        self._perfect_velocity: tuple[Array, Array] | None = None
         self._qd_prev: Array | None = None
         self._qdd: Array | None = None
         # Joint configuration held once the hands have closed (the reach is over).
         self.hold_q: Array | None = None
-        self._q_ref: Array | None = None
 
     # -- estimation -------------------------------------------------------------------------
     def feed_mocap(self, t: float) -> bool:
@@ -431,7 +408,10 @@ class _Loop:
     def control(self, t: float, state: ObjectState, gamma0: float) -> None:
         cell, data = self.cell, self.world.data
         p_ee, q_ee = cell.ee_pose(data)
-        v_ee, w_ee = cell.ee_velocity(data)
+        if self._perfect_velocity is not None:
+            v_ee, w_ee = self._perfect_velocity
+        else:
+            v_ee, w_ee = cell.ee_velocity(data)
         if self.planner is None:
             if self._planner_proto is None:
                 self._planner_proto = _make_planner(self.cfg, self.obj, gamma0, self.name)
@@ -449,32 +429,20 @@ class _Loop:
             self.inp = self.planner.make_input()
             self.planner_started_at = t
         t0 = time.perf_counter()
-        # The arm state the planner sees: the controller's reference (the last command), pulled
-        # towards the measurement with time constant COMPLIANCE_TAU_S. While the servos track,
-        # this is the measured state up to their lag; when an arm is pushed, the reference yields
-        # to the measured displacement, the VO moves with it (Eq. 2) and so does the other arm.
-        if self._p_ref is None:
-            self._p_ref, self._q_ref = p_ee.copy(), q_ee.copy()
-            self._v_ref, self._w_ref = v_ee.copy(), w_ee.copy()
-        leak = 0.0 if self.ik.perfect else self.dt / COMPLIANCE_TAU_S
+        # The planner sees the arms as a robot reports them: joint encoders through forward
+        # kinematics (Eq. 1-2 feed these measured states back into the VO).
         inp = self.inp
         inp.set_object(state)
-        inp.arm_position[:] = self._p_ref + leak * (p_ee - self._p_ref)
-        # A normalised linear blend: the leak per tick is 2 %, where it equals slerp to 1e-4.
-        inp.arm_orientation[:] = _blend_quaternions(self._q_ref.tolist(), q_ee.tolist(), leak)
-        inp.arm_velocity[:] = self._v_ref + leak * (v_ee - self._v_ref)
-        inp.arm_angular_velocity[:] = self._w_ref + leak * (w_ee - self._w_ref)
+        p_arm, q_arm, v_arm, w_arm = self.arm_filter(p_ee, q_ee, v_ee, w_ee, self.dt)
+        inp.arm_position[:] = p_arm
+        inp.arm_orientation[:] = q_arm
+        inp.arm_velocity[:] = v_arm
+        inp.arm_angular_velocity[:] = w_arm
         out = self.planner.update(inp, self.dt)
         t1 = time.perf_counter()
         q_cmd, qd_cmd, p_cmd, quat_cmd = self.ik.solve(data, out.position_next, out.orientation_next, self.dt)
+        self.arm_filter.commanded(p_cmd, quat_cmd, self.dt)
         t2 = time.perf_counter()
-        # The reference is the pose the IK commands, not the planner's wish: when a joint speed
-        # limit binds, the planner sees that arm fall behind and the VO slows for every arm (Eq. 2).
-        self._v_ref[:] = (p_cmd - inp.arm_position) / self.dt
-        q_next, w_step = _step_rotation(inp.arm_orientation.tolist(), quat_cmd.tolist(), self._q_ref.tolist(), self.dt)
-        self._w_ref[:] = w_step
-        self._p_ref[:] = p_cmd
-        self._q_ref[:] = q_next
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1
         if self.ik.perfect:
@@ -483,6 +451,11 @@ class _Loop:
             # take); the planner's arm state and the log use the commanded speeds.
             cell.set_q(data, q_cmd)
             self._perfect_state = (q_cmd, qd_cmd)
+            # The arms left at rest: their velocity is the commanded motion over the tick.
+            self._perfect_velocity = (
+                (p_cmd - p_ee) / self.dt,
+                quat_log(quat_multiply(quat_cmd, quat_conjugate(q_ee))) / self.dt,
+            )
         # Inertial feed-forward M(q) qdd of the commanded joint acceleration (control.feedforward):
         # without it the servos lag by about M qdd / kp. qdd is the difference of two IK speeds,
         # low-passed (FEEDFORWARD_TAU_S) so that its tick-to-tick noise does not become a torque.
@@ -493,7 +466,15 @@ class _Loop:
             self._qdd = raw * a + (1.0 - a) * (self._qdd if self._qdd is not None else raw)
             qdd = self._qdd
         self._qd_prev = qd_cmd
-        cell.set_joint_targets(data, q_cmd, qd_cmd, qdd)
+        if self._delay_ticks == 0:
+            cell.set_joint_targets(data, q_cmd, qd_cmd, qdd)
+            return
+        # control.command_delay_s: the servos get the command of delay_ticks ticks ago.
+        self._delayed.append((q_cmd, qd_cmd, qdd))
+        if len(self._delayed) > self._delay_ticks:
+            cell.set_joint_targets(data, *self._delayed.popleft())
+        else:
+            self.hold()
 
     def hold(self) -> None:
         """Before the planner starts, or once the object is held: the servos hold a configuration."""
@@ -502,12 +483,11 @@ class _Loop:
         else:
             self.cell.set_joint_targets(self.world.data, self.hold_q)
 
-    def physics(self, t_end: float, true_pose: Callable[[float], tuple[Array, Array]] | None) -> None:
+    def physics(self) -> None:
+        """Advance physics one control period; the motion capture sees every physics step."""
         t0 = time.perf_counter()
         world = self.world
         for _ in range(self.substeps):
-            if true_pose is not None:
-                world.set_carrier(*true_pose(world.t + world.dt))
             world.step(1)
             pose = world.object_qpos()
             self.mocap.observe(world.t, pose[:3], pose[3:])
@@ -515,6 +495,10 @@ class _Loop:
             # Perfect tracking: the arms are exactly where the IK put them.
             self.cell.set_q(world.data, self._perfect_state[0])
             mujoco.mj_forward(self.cell.model, world.data)
+        else:
+            # What the encoders read now, through forward kinematics (not the state at the start
+            # of the last physics step, which is what mj_step leaves in the derived quantities).
+            world.refresh_kinematics()
         self.timers.physics += time.perf_counter() - t0
 
     def record(self, t: float, tick: int) -> None:
@@ -626,12 +610,12 @@ def _run_throw(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, pr
     world = loop.world
     if traj is None:
         world.reset(loop.cell.config.q_home, motion["p0"], motion["q0"], carried=False, v_object=motion["v0"], w_object=motion["w0"])
-        true_pose = None
+        replay = None
     else:
         p, q = traj.pose(0.0)
-        world.reset(loop.cell.config.q_home, p, q, carried=True)
-        true_pose = traj.pose
-    return _closed_loop(loop, duration, 0.5, true_pose, progress, video, events=None)
+        world.reset(loop.cell.config.q_home, p, q, carried=False)
+        replay = PrescribedMotion(traj.pose)
+    return _closed_loop(loop, duration, 0.5, replay, progress, video, events=None)
 
 
 def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:
@@ -641,15 +625,10 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
     world = loop.world
     pose = traj.pose if traj is not None else person.pose
     p, q = pose(0.0)
-    world.reset(loop.cell.config.q_home, p, q, carried=True)
-    state: dict[str, Any] = {"closed_at": None, "released_at": None, "frozen": None}
+    world.reset(loop.cell.config.q_home, p, q, carried=False)
+    state: dict[str, Any] = {"closed_at": None, "released_at": None}
     hold_after = 1.0
     limit = cfg.control.duration_s or 12.0
-
-    def carrier_pose(t: float) -> tuple[Array, Array]:
-        if state["frozen"] is not None:
-            return state["frozen"]
-        return pose(t)
 
     def events(t: float) -> bool:
         """Hands close on the trigger; the person lets go; the run ends after the hold."""
@@ -658,11 +637,14 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
             p_t = world.reaching_point_positions()
             if loop.planner is not None and np.all(np.linalg.norm(p_ee - p_t, axis=1) <= GRASP_RADIUS):
                 state["closed_at"] = t
-                state["frozen"] = world.object_pose()
+                # From here the path (file or walk) no longer applies: the person holds the box
+                # still where it is, then lets go and the hands hold it.
                 person.hold_still(t)
+                world.stop_driving(hold=True)
                 world.grasp(list(range(loop.n)))
                 loop.hold_q = loop.cell.q(world.data).copy()
                 loop._perfect_state = None  # from now on the servos hold the arms, also in "perfect"
+                loop._perfect_velocity = None
                 loop.cell.set_hand(world.data, 1.0)
         elif state["released_at"] is None and t >= state["closed_at"] + cfg.person.release_delay_s:
             state["released_at"] = t
@@ -672,7 +654,7 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
             return True
         return t >= limit
 
-    result = _closed_loop(loop, limit, 0.0, carrier_pose, progress, video, events=events)
+    result = _closed_loop(loop, limit, 0.0, PrescribedMotion(pose), progress, video, events=events)
     s = result.summary
     held = False
     drop = None
@@ -708,8 +690,8 @@ def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, 
     world = loop.world
     if traj is not None:
         p_obj, q_obj = traj.pose(0.0)
-    world.reset(loop.cell.config.q_home, p_obj, q_obj, carried=True)
-    true_pose = traj.pose if traj is not None else (lambda t: (p_obj, q_obj))
+    world.reset(loop.cell.config.q_home, p_obj, q_obj, carried=False)
+    fixture = PrescribedMotion(traj.pose if traj is not None else (lambda t: (p_obj, q_obj)))
 
     def events(t: float) -> bool:
         if t_push <= t < t_push + push_len:
@@ -718,23 +700,23 @@ def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, 
             world.clear_push()
         return t >= duration
 
-    result = _closed_loop(loop, duration, 0.0, true_pose, progress, video, events=events)
+    result = _closed_loop(loop, duration, 0.0, fixture, progress, video, events=events)
     log = result.log
     t = log.column("t")
     p_ee = log.arm_block("ee_p")
     dist = metrics.reach_distances(p_ee, log.arm_block("target_p"))
     i0 = min(int(np.searchsorted(t, t_push)), len(t) - 1)
     window = (t >= t_push) & (t < t_push + push_len)
-    ref = p_ee[i0] - p_ee[i0, :1]
-    # Synchrony: do the arms keep their placement relative to each other while one is pushed?
-    # A rigid motion of the pair (the VO carrying both) is synchrony, not an error.
-    sync = metrics.formation_error(p_ee, p_ee[i0], window)
-    offset_change = metrics.sync_error(p_ee, ref, window)
+    # Synchrony: does every hand keep its place relative to the pushed hand (world frame, no
+    # fitted rotation) while that hand is pushed? A common translation of all hands is synchrony.
+    k = pushed % loop.n
+    sync_error = metrics.sync_error(p_ee, k, i0, window)
+    ratio = metrics.sync_ratio(p_ee, k, i0, window)
     moved = np.max(np.linalg.norm(p_ee[window] - p_ee[i0][None], axis=-1), axis=0)
     recovery = metrics.recovery_time(t, dist, t_push + push_len, radius=0.01)
     s = result.summary
-    s["sync_error_m"] = sync
-    s["relative_offset_change_m"] = offset_change
+    s["sync_error_m"] = sync_error
+    s["sync_ratio"] = ratio
     s["recovery_time_s"] = recovery
     s["pushed_arm"] = pushed % loop.n
     s["push_force_n"] = [float(v) for v in force]
@@ -743,7 +725,8 @@ def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, 
     converged = bool(np.all(dist[i0] <= 0.01))
     s["converged_before_push"] = converged
     s["success"] = bool(
-        converged and recovery is not None and recovery <= 0.5 and sync <= 0.05
+        converged and recovery is not None and recovery <= PERTURB_RECOVERY_S
+        and ratio is not None and ratio <= PERTURB_MAX_SYNC_RATIO
         and s["joint_limit_violations"] == 0 and not s["physics_unstable"]
     )
     _fill_interception(loop, s, i0)
@@ -772,13 +755,15 @@ def _closed_loop(
     loop: _Loop,
     duration: float,
     gamma0: float,
-    true_pose: Callable[[float], tuple[Array, Array]] | None,
+    motion: PrescribedMotion | None,
     progress: bool,
     video: Any,
     events: Callable[[float], bool] | None,
 ) -> RunResult:
     world = loop.world
     prog = _Progress(progress, duration, loop.name)
+    if motion is not None:
+        world.drive(motion)
     p, q = world.object_pose()
     loop.mocap.observe(0.0, p, q)
     n_ticks = int(math.ceil(duration / loop.dt - 1e-9))
@@ -811,7 +796,7 @@ def _closed_loop(
             recorder.maybe_capture(t, world.data)
         if events is not None and events(t):
             break
-        loop.physics(t + loop.dt, true_pose)
+        loop.physics()
         prog(t)
     wall = time.perf_counter() - wall0
     prog.done()
@@ -848,6 +833,7 @@ def run_scenario(
     out_dir: str | Path | None = None,
     video: str | Path | None = None,
     progress: bool = False,
+    export_trajectory: str | Path | None = None,
 ) -> dict[str, Any]:
     """Run one experiment and return its summary (the content of summary.json).
 
@@ -859,6 +845,8 @@ def run_scenario(
         out_dir: If given: summary.json, log.csv and the PNG figures are written there.
         video: If given: an offscreen video of the run (see :mod:`coreach.sim.video`).
         progress: Progress bar on stderr.
+        export_trajectory: If given: the true object path of the run (one row per control
+            tick), written in the replay format, so that ``object_trajectory=`` replays it.
 
     Raises:
         ConfigurationError: Unknown scenario, invalid configuration or trajectory file.
@@ -879,7 +867,19 @@ def run_scenario(
     result = _RUNNERS[name](seed, cfg, traj, progress, Path(video) if video is not None else None)
     if out_dir is not None:
         write_outputs(result, out_dir)
+    if export_trajectory is not None:
+        export_object_path(result.log, export_trajectory)
     return result.summary
+
+
+def export_object_path(log: RunLog, path: str | Path) -> Path:
+    """Write the logged true object path (``obj_*`` columns) as a replayable trajectory CSV."""
+    from coreach.sim.trajectory_file import write_trajectory_csv
+
+    p = np.stack([log.column(f"obj_p{a}") for a in "xyz"], axis=1)
+    q = np.stack([log.column(f"obj_q{a}") for a in "wxyz"], axis=1)
+    write_trajectory_csv(path, log.column("t"), p, q)
+    return Path(path)
 
 
 def write_outputs(result: RunResult, out_dir: str | Path) -> list[Path]:

@@ -3,12 +3,16 @@
 Added to the cell's MJCF:
 
 - ``object``: the rod or the box as a free body (:mod:`coreach.sim.objects`);
-- ``carrier``: a mocap body (the person's hands, or a fixture for a static object) welded to the
-  object by the equality ``carry`` while it is active; releasing it leaves the object to physics;
+- ``carrier``: a mocap body welded to the object by the equality ``carry`` while it is active
+  (a person holding still, once the hands have closed); releasing it leaves the object to physics;
 - ``grasp{j}``: one weld per arm between its hand and the object, off until the hands close.
   A grasp is the simulation's stand-in for finger friction: it is switched on only for a hand
   whose grasp point is within the grasp radius of its reaching point at the moment the hands
   close, and it holds the object where it is then (no snapping).
+
+A prescribed motion (:class:`coreach.sim.motion.PrescribedMotion`: a recorded path, the person's
+walk, a fixture) moves the object kinematically: :meth:`SimWorld.drive` sets its free joint to the
+path's pose and velocity at every physics step, exactly, with no weld in between.
 
 Physics runs at the cell's time step (1 kHz by default); forces on the object (quadratic drag)
 and on the arms (a push) are applied through ``xfrc_applied`` at every physics step.
@@ -24,6 +28,7 @@ from numpy.typing import NDArray
 
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import CellConfig
+from coreach.sim.motion import PrescribedMotion
 from coreach.sim.objects import ObjectSpec, RodSpec, quadratic_drag_force
 from coreach.so3 import quat_conjugate, quat_multiply, quat_rotate
 
@@ -72,6 +77,7 @@ class SimWorld:
         )
         self.push_force = np.zeros((n, 3))
         self.drag_enabled = isinstance(obj, RodSpec) and obj.drag_coefficient > 0.0
+        self.motion: PrescribedMotion | None = None
         self.t = 0.0
 
     # ------------------------------------------------------------------ set-up
@@ -89,6 +95,7 @@ class SimWorld:
             d.eq_active[e] = 0
         self.cell.reset(d, q_arms)
         self.push_force[:] = 0.0
+        self.motion = None
         self.t = 0.0
 
     # ------------------------------------------------------------------ object
@@ -96,6 +103,29 @@ class SimWorld:
         """Pose of the carrier mocap body (the person's hands or a fixture)."""
         self.data.mocap_pos[self._mocap_id] = p
         self.data.mocap_quat[self._mocap_id] = q
+
+    def drive(self, motion: PrescribedMotion) -> None:
+        """Move the object kinematically along ``motion`` from now on (carry weld off)."""
+        self.motion = motion
+        self.data.eq_active[self._carry_eq] = 0
+        self._apply_motion()
+
+    def stop_driving(self, hold: bool) -> None:
+        """End the prescribed motion; with ``hold`` the carrier holds the object where it is."""
+        self.motion = None
+        if hold:
+            p, q = self.object_pose()
+            self.set_carrier(p, q)
+            self.data.eq_active[self._carry_eq] = 1
+
+    def _apply_motion(self) -> None:
+        p, q, v, w = self.motion.state(self.t)  # type: ignore[union-attr]
+        d, a, b = self.data, self._obj_qpos, self._obj_dof
+        d.qpos[a : a + 3] = p
+        d.qpos[a + 3 : a + 7] = q
+        d.qvel[b : b + 3] = v
+        # The free joint's angular velocity is in the body frame.
+        d.qvel[b + 3 : b + 6] = quat_rotate(quat_conjugate(q), w)
 
     def release(self) -> None:
         """The carrier lets go of the object."""
@@ -152,7 +182,7 @@ class SimWorld:
     def step(self, n_steps: int = 1) -> None:
         """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays)."""
         m, d = self.model, self.data
-        drag = self.drag_enabled and not self.carried
+        drag = self.drag_enabled and not self.carried and self.motion is None
         for _ in range(n_steps):
             if drag:
                 v, _ = self.object_velocity()
@@ -160,6 +190,19 @@ class SimWorld:
                 d.xfrc_applied[self._obj_body, :3] = quadratic_drag_force(self.obj, v, q)  # type: ignore[arg-type]
             mujoco.mj_step(m, d)
             self.t += self.dt
+            if self.motion is not None:
+                self._apply_motion()
+
+    def refresh_kinematics(self) -> None:
+        """Positions and velocities of every body and site from the current joint state.
+
+        ``mj_step`` leaves them at the start of its step; a controller reading encoders and
+        computing forward kinematics sees the state at the end of it.
+        """
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
 
     def object_qpos(self) -> Array:
         """View of the object's 7 free-joint coordinates (position, quaternion) in ``qpos``."""
