@@ -262,10 +262,17 @@ class AccelerationLimit(mink.Limit):
         self, configuration: mink.Configuration, dt: float
     ) -> mink.Constraint:
         del configuration  # Depends on the previous speeds only.
-        if self.reference is None or self.indices.size == 0:
+        box = self.bounds(dt)
+        if box is None:
             return mink.Constraint()
+        lower, upper = box
+        return mink.Constraint(G=self._G, h=np.concatenate([upper, -lower]))
+
+    def bounds(self, dt: float) -> tuple[Array, Array] | None:
+        """The box ``(lower, upper)`` on the displacement of the limited dofs [rad] (see the
+        class), or None while no reference is set."""
+        if self.reference is None or self.indices.size == 0:
+            return None
         qd = self.reference[self.indices]
         reach = self.limit * dt * dt
-        upper = np.maximum(qd, 0.0) * dt + reach
-        neg_lower = reach - np.minimum(qd, 0.0) * dt
-        return mink.Constraint(G=self._G, h=np.concatenate([upper, neg_lower]))
+        return np.minimum(qd, 0.0) * dt - reach, np.maximum(qd, 0.0) * dt + reach

@@ -368,8 +368,13 @@ class MultiArmIK:
             if status is IKStatus.COLLISION_LIMIT_DROPPED:
                 self.n_collision_dropped += 1
                 logger.warning("IK: collision-avoidance QP infeasible; solved without it")
-            # daqp meets the bounds to its primal tolerance (1e-6): the command itself keeps
-            # the speed limits and joint ranges exactly.
+            # daqp meets the constraints to its primal tolerance (1e-6 rad): the command keeps
+            # the speed and acceleration boxes exactly (and, in _apply_step, the joint ranges).
+            if self.acceleration_limit is not None and self.acceleration_limit in limits:
+                box = self.acceleration_limit.bounds(dt)
+                assert box is not None  # The reference is set whenever the limit is used.
+                accel = self.acceleration_limit.indices
+                dq[accel] = np.clip(dq[accel], *box)
             step = np.clip(dq[self._dadr], -self._v_max * dt, self._v_max * dt)
             checked = self.collision_limit is not None and self.collision_limit in limits
             return self._apply_step(q, step, checked), status, iterations
