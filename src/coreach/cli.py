@@ -2,6 +2,9 @@
 
 Each sub-command lives in ``coreach.commands.<name>`` and exposes ``register(subparsers)``, which
 adds its parser and sets ``func`` (taking the parsed namespace, returning an exit code).
+
+Exit codes: 0 success, 1 the experiment ran and failed, 2 a bad argument or input file, reported
+as one line on stderr (``coreach.commands.arguments``), argparse's own errors included.
 """
 
 from __future__ import annotations
@@ -11,15 +14,27 @@ import importlib
 import logging
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 __all__ = ["main", "build_parser"]
 
 _COMMANDS = ("demo", "run", "learn")
 
 
+class _OneLineErrors(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr and exit code 2.
+
+    Sub-command parsers are of the same class (``add_subparsers`` uses the parent's class).
+    """
+
+    def error(self, message: str) -> NoReturn:
+        text = " ".join(message.split("\n"))
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the top-level parser with every available sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineErrors(
         prog="coreach",
         description="Coordinated multi-arm reaching for moving objects (virtual-object DS).",
     )
@@ -39,7 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``coreach`` script; returns the process exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, already reported)
+        return exc.code if isinstance(exc.code, int) else 2
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "func", None):

@@ -4,6 +4,10 @@ By default this is the paper's third experiment in MuJoCo (``coreach run throw``
 default seed): it prints the summary and where the figures were written. ``--kinematic`` runs
 the planner alone on an analytic throw with ideal arms, with no simulator, and prints what
 happened.
+
+Its default output directory, ``runs/demo-throw``, is the demo's own and is replaced on every
+run (``make demo`` runs again and again); an ``--out`` directory given explicitly follows the
+``coreach run`` rule: a previous run there is kept unless ``--overwrite`` is given.
 """
 
 from __future__ import annotations
@@ -15,7 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["register", "run", "kinematic_throw"]
+from coreach.commands.arguments import check_output_dir, report, seed
+
+__all__ = ["register", "run", "kinematic_throw", "DEFAULT_OUT"]
+
+DEFAULT_OUT = Path("runs/demo-throw")
+"""The demo's own output directory, replaced on every run."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -25,8 +34,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the thrown-rod interception (MuJoCo), or --kinematic for the planner alone",
         description="Run the main job: two KUKA arms intercept a rod thrown from 2.5 m.",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the throw (default 0)")
-    p.add_argument("--out", type=Path, default=Path("runs/demo-throw"), metavar="DIR", help="output directory")
+    p.add_argument("--seed", type=seed, default=0, metavar="N", help="seed of the throw, an integer >= 0 (default 0)")
+    p.add_argument(
+        "--out", type=Path, default=None, metavar="DIR",
+        help=f"output directory (default {DEFAULT_OUT}, replaced on every run)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace a previous run in an --out DIR")
     p.add_argument(
         "--kinematic", action="store_true",
         help="no simulator: the planner with ideal arms on an analytic throw (prints a summary)",
@@ -101,19 +114,20 @@ def run(args: argparse.Namespace) -> int:
     """Run the demo and print what happened; 0 once it ran (success or not), 2 on a bad input."""
     from coreach.exceptions import CoreachError
 
+    out = DEFAULT_OUT if args.out is None else args.out
     try:
         if args.kinematic:
             summary = kinematic_throw(args.seed)
             print(json.dumps(summary, indent=2))
             print(f"\ninterception {'succeeded' if summary['success'] else 'FAILED'}")
             return 0
+        check_output_dir("--out", out, overwrite=args.overwrite or args.out is None)
         from coreach.sim.scenarios import run_scenario
 
-        summary = run_scenario("throw", seed=args.seed, out_dir=args.out, progress=sys.stderr.isatty())
+        summary = run_scenario("throw", seed=args.seed, out_dir=out, progress=sys.stderr.isatty())
     except CoreachError as exc:
-        print(f"coreach demo: {exc}", file=sys.stderr)
-        return 2
+        return report("demo", exc)
     print(json.dumps(summary, indent=2, default=str))
     verdict = "succeeded" if summary.get("success") else "FAILED"
-    print(f"\ninterception {verdict}; summary, log and figures written to {args.out.resolve()}")
+    print(f"\ninterception {verdict}; summary, log and figures written to {out.resolve()}")
     return 0

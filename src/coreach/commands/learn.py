@@ -7,6 +7,8 @@ import json
 import sys
 from pathlib import Path
 
+from coreach.commands.arguments import check_input_file, check_output_file, report, seed
+
 __all__ = ["register", "run"]
 
 _EPILOG = """\
@@ -69,14 +71,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--attractor", type=float, nargs="+", metavar="X", help="attractor coordinates (d numbers)"
     )
     p.add_argument(
-        "--seed", type=int, default=0, metavar="N", help="seed of the mixture initialisation"
+        "--seed", type=seed, default=0, metavar="N",
+        help="seed of the mixture initialisation, an integer >= 0 (default 0)",
     )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Fit and report; returns 0 on success, 2 on bad input, 1 if certification failed."""
-    from coreach.exceptions import CertificateError, CoreachError, InvalidInputError
+    from coreach.exceptions import CertificateError, ConfigurationError, CoreachError
     from coreach.learn.demos import Demonstrations, load_demonstrations
     from coreach.learn.evaluate import evaluate
     from coreach.learn.fit import LearnConfig, fit_lpv_ds
@@ -86,6 +89,15 @@ def run(args: argparse.Namespace) -> int:
         if args.lasa == "list":
             print("\n".join(lasa_names()))
             return 0
+        # Outputs are checked before the fit (seconds to minutes); an existing file is replaced.
+        if args.out is not None:
+            check_output_file("--out", args.out, overwrite=True)
+            if args.out.suffix.lower() not in (".json", ".npz"):
+                raise ConfigurationError("--out", str(args.out), "a model file ending in .json or .npz")
+        if args.figure is not None:
+            check_output_file("--figure", args.figure, overwrite=True)
+        if args.demos is not None:
+            check_input_file("DEMOS", args.demos)
         demos = load_lasa(args.lasa) if args.lasa else load_demonstrations(args.demos)
         if args.attractor is not None:
             demos = Demonstrations(demos.trajectories, attractor=args.attractor, name=demos.name)
@@ -100,9 +112,8 @@ def run(args: argparse.Namespace) -> int:
     except CertificateError as exc:
         print(f"coreach learn: not certified: {exc}", file=sys.stderr)
         return 1
-    except (InvalidInputError, CoreachError) as exc:
-        print(f"coreach learn: error: {exc}", file=sys.stderr)
-        return 2
+    except CoreachError as exc:
+        return report("learn", exc)
     model = result.model
     scores = evaluate(model.velocity, demos)
     summary = {

@@ -185,13 +185,16 @@ class Demonstrations:
 
 
 def _read_csv(path: Path) -> Demonstrations:
-    with path.open(newline="") as handle:
+    # utf-8-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark.
+    with path.open(newline="", encoding="utf-8-sig") as handle:
         reader = csv.reader(handle)
         try:
             header = [h.strip() for h in next(reader)]
+            rows = [row for row in reader if row and any(c.strip() for c in row)]
         except StopIteration:
             raise ConfigurationError(str(path), "empty file", "a CSV header row") from None
-        rows = [row for row in reader if row and any(c.strip() for c in row)]
+        except UnicodeDecodeError as exc:
+            raise ConfigurationError(str(path), str(exc), "a UTF-8 CSV file") from None
     axes = [a for a in _AXES if a in header]
     required = {"demo", "t", "x"}
     if not required <= set(header) or axes != list(_AXES[: len(axes)]):

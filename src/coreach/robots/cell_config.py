@@ -250,8 +250,10 @@ class CellConfig:
         try:
             # utf-8-sig: a byte-order mark (an editor's "UTF-8 with BOM") is accepted.
             text = path.read_text(encoding="utf-8-sig")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigurationError(str(path), str(exc), "a readable UTF-8 cell TOML file") from exc
+        except OSError as exc:
+            raise ConfigurationError(str(path), exc.strerror or str(exc), "a readable cell TOML file") from exc
+        except UnicodeDecodeError as exc:
+            raise ConfigurationError(str(path), str(exc), "a UTF-8 cell TOML file") from exc
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

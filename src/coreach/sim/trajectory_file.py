@@ -3,8 +3,12 @@
 File format: a header line with exactly these eight column names (in this order), then one row
 per sample; world frame, SI units, quaternions (w, x, y, z), t = 0 at the start of the run.
 Spacing may be irregular; times must increase strictly. Blank lines and lines starting with ``#``
-are ignored. Between samples the position is interpolated linearly and the orientation by slerp;
-before the first and after the last sample the end poses are held.
+are ignored, and so is a UTF-8 byte-order mark (a spreadsheet's "CSV UTF-8"). Between samples the
+position is interpolated linearly and the orientation by slerp; before the first and after the
+last sample the end poses are held.
+
+:func:`write_trajectory_csv` writes the same format (``coreach run --export-trajectory``), every
+number with the digits that read back to the same float, so a written path loads unchanged.
 """
 
 from __future__ import annotations
@@ -14,12 +18,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from coreach.exceptions import ConfigurationError
+from coreach._validate import as_array
+from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.so3 import quat_align_sign, quat_slerp
 
-__all__ = ["TRAJECTORY_COLUMNS", "TrajectoryFileError", "ObjectTrajectory", "load_trajectory_csv"]
+__all__ = [
+    "TRAJECTORY_COLUMNS",
+    "TrajectoryFileError",
+    "ObjectTrajectory",
+    "load_trajectory_csv",
+    "write_trajectory_csv",
+]
 
 Array = NDArray[np.float64]
 
@@ -33,7 +44,7 @@ class TrajectoryFileError(ConfigurationError):
         self.path = path
         self.line = line
         self.column = column
-        where = f"{path}, line {line}" + (f", column {column!r}" if column else "")
+        where = path + (f", line {line}" if line else "") + (f", column {column!r}" if column else "")
         super().__init__(where, value, expected)
 
 
@@ -91,9 +102,11 @@ def load_trajectory_csv(path: str | Path) -> ObjectTrajectory:
     """
     name = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        text = Path(path).read_text(encoding="utf-8-sig")
     except OSError as exc:
-        raise TrajectoryFileError(name, 0, None, str(exc), "a readable CSV file") from exc
+        raise TrajectoryFileError(name, 0, None, exc.strerror or str(exc), "a readable CSV file") from exc
+    except UnicodeDecodeError as exc:
+        raise TrajectoryFileError(name, 0, None, str(exc), "a UTF-8 CSV file") from exc
     rows: list[tuple[int, list[str]]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
@@ -145,3 +158,62 @@ def load_trajectory_csv(path: str | Path) -> ObjectTrajectory:
     for i in range(1, len(q)):
         q[i] = quat_align_sign(q[i], q[i - 1])
     return ObjectTrajectory(times=data[:, 0].copy(), positions=data[:, 1:4].copy(), orientations=q)
+
+
+def write_trajectory_csv(
+    path: str | Path,
+    times: ArrayLike,
+    positions: ArrayLike,
+    orientations: ArrayLike,
+    comment: str | None = None,
+) -> Path:
+    """Write an object path in the format :func:`load_trajectory_csv` reads.
+
+    Every value is written as the shortest decimal that reads back to the same float, so
+    ``load_trajectory_csv(write_trajectory_csv(p, t, x, q))`` returns ``t`` and ``x`` bit for bit
+    and ``q`` up to its normalisation (a few 1e-16 for unit quaternions) and, where consecutive
+    quaternions have opposite signs, the loader's sign alignment.
+
+    Args:
+        path: The CSV file to write (its directory must exist; an existing file is replaced).
+        times: Sample times [s] (m,), >= 0 and strictly increasing, t = 0 at the start of the run.
+        positions: Positions [m] (m, 3), world frame.
+        orientations: Quaternions (w, x, y, z) (m, 4), non-zero.
+        comment: Optional text written as ``#`` lines before the header (ignored when read).
+
+    Returns:
+        The path written.
+
+    Raises:
+        ShapeError: Wrong shapes or no sample.
+        NonFiniteError: NaN or infinity.
+        InvalidInputError: Negative or non-increasing times, a zero quaternion, or a comment line
+            that would not read back as a comment.
+    """
+    t = as_array("times", times, (None,))
+    m = t.shape[0]
+    if m < 1:
+        raise InvalidInputError("times", t, "at least one sample")
+    p = as_array("positions", positions, (m, 3))
+    q = as_array("orientations", orientations, (m, 4))
+    if t[0] < 0.0:
+        raise InvalidInputError("times[0]", float(t[0]), "a time >= 0 [s]")
+    steps = np.diff(t)
+    if np.any(steps <= 0.0):
+        k = int(np.argmax(steps <= 0.0)) + 1
+        raise InvalidInputError(f"times[{k}]", float(t[k]), f"a time greater than times[{k - 1}] = {t[k - 1]!r}")
+    norms = np.linalg.norm(q, axis=1)
+    if np.any(norms < 1e-9):
+        k = int(np.argmax(norms < 1e-9))
+        raise InvalidInputError(f"orientations[{k}]", q[k], "a non-zero quaternion (w, x, y, z)")
+    lines = []
+    if comment is not None:
+        if "\r" in comment:
+            raise InvalidInputError("comment", comment, "text without carriage returns")
+        lines += [f"# {line}" for line in comment.split("\n")]
+    lines.append(",".join(TRAJECTORY_COLUMNS))
+    # repr of a Python float is the shortest string that float() reads back exactly.
+    lines += [",".join(map(repr, row)) for row in np.column_stack([t, p, q]).tolist()]
+    out = Path(path)
+    out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return out
