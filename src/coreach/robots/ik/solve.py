@@ -137,6 +137,8 @@ class MultiArmIK:
                 minimum_distance=cfg.collision_min_distance,
                 detection_distance=cfg.collision_detection_distance,
             )
+        # The relaxation ladders, with and without an acceleration reference (see _ladder).
+        self._ladders = {accelerate: self._ladder(accelerate) for accelerate in (True, False)}
         self._last_q_next: Array | None = None
         self._last_qd: Array | None = None
         self.n_held = 0
@@ -358,7 +360,7 @@ class MultiArmIK:
                 None if qd_prev is None else self._full_dof(qd_prev)
             )
         iterations = 0
-        for limits, push, status in self._ladder(qd_prev is not None):
+        for limits, push, status in self._ladders[qd_prev is not None]:
             if self.collision_limit is not None:
                 self.collision_limit.push = push
             iterations += 1

@@ -21,7 +21,7 @@ __all__ = ["ArmTasks", "normalised_targets"]
 
 Array = NDArray[np.float64]
 
-#: Targets farther than this from the origin [m] are refused like non-finite ones.
+#: Targets with a coordinate beyond this [m] are refused like non-finite ones.
 MAX_TARGET_DISTANCE = 1e150
 
 
@@ -29,20 +29,17 @@ def normalised_targets(
     p_target: ArrayLike, q_target: ArrayLike, n_arms: int
 ) -> tuple[Array, Array, bool]:
     """Target positions (n, 3) [m] and unit quaternions (n, 4) (w, x, y, z), and whether they are
-    usable: every entry finite, every quaternion of non-zero norm, every position within
+    usable: every entry finite, every quaternion of non-zero norm, every coordinate within
     :data:`MAX_TARGET_DISTANCE`. Unusable targets are returned as given (copies)."""
     p = np.array(p_target, dtype=np.float64).reshape(n_arms, 3)
     quat = np.array(q_target, dtype=np.float64).reshape(n_arms, 4)
-    with np.errstate(over="ignore", invalid="ignore"):
-        norms = np.linalg.norm(quat, axis=1)
-        ok = bool(
-            np.all(np.isfinite(p))
-            and np.all(np.isfinite(quat))
-            and np.all(norms > 1e-9)
-            and np.all(np.linalg.norm(p, axis=1) < MAX_TARGET_DISTANCE)
-        )
+    # einsum raises no floating-point warning on overflow: a huge quaternion gives inf, refused.
+    norm2 = np.einsum("ij,ij->i", quat, quat)
+    # NaN fails every comparison, so these tests refuse non-finite entries too.
+    ok = bool(norm2.min() > 1e-18) and math.isfinite(norm2.sum())
+    ok = ok and bool(np.abs(p).max() < MAX_TARGET_DISTANCE)
     if ok:
-        quat /= norms[:, None]
+        quat /= np.sqrt(norm2)[:, None]
     return p, quat, ok
 
 
