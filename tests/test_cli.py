@@ -288,3 +288,26 @@ def test_the_process_exits_2_without_a_traceback(tmp_path, args, toml, needle):
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and needle in proc.stderr
     assert proc.stdout == "" and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "argv, toml, unloaded",
+    [
+        (["run", "throw", "--seed", "-1"], None, "mujoco"),
+        (["run", "throw", "--config", "s.toml"], "[planner]\ncoordination = 3\n", "mujoco"),
+        (["run", "throw", "--config", "s.toml"], "[object]\nmass = 'heavy'\n", "mujoco"),
+        (["learn", "nope.csv"], None, "coreach.learn.fit"),
+    ],
+)
+def test_bad_input_is_refused_before_the_simulator_or_solver_is_loaded(tmp_path, argv, toml, unloaded):
+    # A fresh interpreter: what the command imported before refusing is what it loaded for it.
+    if toml is not None:
+        (tmp_path / "s.toml").write_text(toml)
+    code = (
+        "import sys\nfrom coreach.cli import main\n"
+        f"rc = main({argv + ['--out', 'out'] if argv[0] == 'run' else argv!r})\n"
+        f"print(rc, {unloaded!r} in sys.modules)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.stdout.split() == ["2", "False"], proc.stderr
+    assert not (tmp_path / "out").exists()

@@ -80,16 +80,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Fit and report; returns 0 on success, 2 on bad input, 1 if certification failed."""
     from coreach.exceptions import CertificateError, ConfigurationError, CoreachError
-    from coreach.learn.demos import Demonstrations, load_demonstrations
-    from coreach.learn.evaluate import evaluate
-    from coreach.learn.fit import LearnConfig, fit_lpv_ds
-    from coreach.learn.lasa import lasa_names, load_lasa
 
     try:
-        if args.lasa == "list":
-            print("\n".join(lasa_names()))
-            return 0
-        # Outputs are checked before the fit (seconds to minutes); an existing file is replaced.
+        # Paths first: importing coreach.learn loads the solver stack (seconds). Outputs are
+        # checked before the fit (seconds to minutes); an existing file is replaced.
         if args.out is not None:
             check_output_file("--out", args.out, overwrite=True)
             if args.out.suffix.lower() not in (".json", ".npz"):
@@ -98,9 +92,17 @@ def run(args: argparse.Namespace) -> int:
             check_output_file("--figure", args.figure, overwrite=True)
         if args.demos is not None:
             check_input_file("DEMOS", args.demos)
+        from coreach.learn.demos import Demonstrations, load_demonstrations
+        from coreach.learn.lasa import lasa_names, load_lasa
+
+        if args.lasa == "list":
+            print("\n".join(lasa_names()))
+            return 0
         demos = load_lasa(args.lasa) if args.lasa else load_demonstrations(args.demos)
         if args.attractor is not None:
             demos = Demonstrations(demos.trajectories, attractor=args.attractor, name=demos.name)
+        from coreach.learn.fit import LearnConfig, fit_lpv_ds
+
         config = LearnConfig(
             max_components=args.max_components,
             n_components=args.components,
@@ -114,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     except CoreachError as exc:
         return report("learn", exc)
+    from coreach.learn.evaluate import evaluate
+
     model = result.model
     scores = evaluate(model.velocity, demos)
     summary = {
