@@ -156,3 +156,43 @@ def test_a_missing_or_undecodable_file_is_refused_naming_it(tmp_path, content):
         path.write_bytes(content)
     with pytest.raises(ConfigurationError, match="nope.toml"):
         load_scenario_config(path)
+
+
+def _settable_fields():
+    """(table, key, annotation) of every key a scenario TOML may set."""
+    import dataclasses
+
+    from coreach.ds.coordination import CoordinationConfig
+    from coreach.planner import PlannerConfig
+    from coreach.robots.ik import IKConfig
+    from coreach.sim.config import ControlConfig
+    from coreach.sim.mocap import MocapConfig
+    from coreach.sim.objects import RodSpec
+    from coreach.sim.person import PersonConfig
+    from coreach.workspace.intercept import InterceptConfig
+
+    skip = {
+        "planner": {"p_reach_in_object", "q_reach_in_object", "vo_dynamics", "coordination"},
+        "ik": {"mode"},
+        "object": {"reaching_points"},  # its own row check (tested above)
+    }
+    tables = {
+        "control": ControlConfig, "mocap": MocapConfig, "person": PersonConfig, "object": RodSpec,
+        "planner": PlannerConfig, "planner.coordination": CoordinationConfig,
+        "intercept": InterceptConfig, "ik": IKConfig,
+    }
+    for table, cls in tables.items():
+        for f in dataclasses.fields(cls):
+            if f.name not in skip.get(table, set()):
+                yield table, f.name, str(f.type)
+
+
+@pytest.mark.parametrize("table, key, annotation", list(_settable_fields()))
+def test_every_settable_key_refuses_a_value_of_the_wrong_type(tmp_path, table, key, annotation):
+    # A string where a number, list or bool is expected; a bool where anything else is.
+    wrong = "true" if annotation in ("str", "IKMode") else "'text'"
+    if annotation == "bool":
+        wrong = "1"
+    with pytest.raises(ConfigurationError) as info:
+        _load(tmp_path, f"[{table}]\n{key} = {wrong}\n")
+    assert f"scenario.toml:2: {table}.{key}" in str(info.value)
