@@ -172,7 +172,8 @@ class InterceptResult:
             ``"best_score"`` (infeasible, best-effort frame) or ``"rejected"`` (a bad path or end
             effector position: the poses are those of the previous intercept if it is still
             ahead, else the object at the end effectors' centroid, identity orientation).
-            ``time_slack`` is ``-inf`` when ``now`` was not finite (no travel time to compare).
+            ``time_slack`` is ``-inf`` when ``now`` or the end-effector positions were not
+            usable (no travel time to compare).
     """
 
     status: InterceptStatus
