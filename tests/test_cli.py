@@ -311,3 +311,19 @@ def test_bad_input_is_refused_before_the_simulator_or_solver_is_loaded(tmp_path,
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert proc.stdout.split() == ["2", "False"], proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_video_targets_are_checked_up_front(tmp_path, capsys, monkeypatch):
+    _no_simulation(monkeypatch)
+    out = tmp_path / "out"
+    (tmp_path / "old.mp4").write_bytes(b"")
+    _refused(capsys, ["run", "throw", "--out", str(out), "--video", str(tmp_path / "old.mp4")], "--video", "--overwrite")
+    _refused(capsys, ["run", "throw", "--out", str(out), "--video", str(tmp_path)], "--video", "not a directory")
+    _refused(capsys, ["run", "throw", "--out", str(out), "--video", str(tmp_path / "old.mp4" / "v.mp4")], "--video", "is a file")
+    assert not out.exists()
+
+
+def test_a_video_inside_the_new_output_directory_is_accepted(tmp_path, fake_run):
+    out = tmp_path / "out"
+    assert main(["run", "throw", "--out", str(out), "--video", str(out / "throw.mp4")]) == 0
+    assert fake_run[0]["video"] == out / "throw.mp4"

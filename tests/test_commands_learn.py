@@ -58,3 +58,19 @@ def test_help_documents_formats(capsys) -> None:
         assert exc.code == 0
     text = capsys.readouterr().out
     assert "demo,t,x,y[,z][,vx,vy[,vz]]" in text and "positions (n_demos, N, d)" in text
+
+
+def test_bad_output_paths_are_refused_before_the_fit(tmp_path, capsys) -> None:
+    demos = tmp_path / "demos.csv"
+    _write_demos(demos)
+    for argv, needle in [
+        (["--out", str(tmp_path / "model.txt")], ".json or .npz"),
+        (["--out", str(tmp_path)], "not a directory"),
+        (["--out", str(tmp_path / "none" / "m.json")], "existing directory"),
+        (["--figure", str(tmp_path / "none" / "f.png")], "--figure"),
+        (["--seed", "-2"], "--seed"),
+    ]:
+        assert main(["learn", str(demos), *argv]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+        assert capsys.readouterr().out == ""
