@@ -1,0 +1,80 @@
+"""Argument types and path checks shared by the sub-commands (coreach.commands.arguments)."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from coreach.commands.arguments import (
+    MAX_SEED,
+    check_input_file,
+    check_output_dir,
+    check_output_file,
+    report,
+    seed,
+)
+from coreach.exceptions import ConfigurationError
+
+
+@given(st.integers(0, MAX_SEED))
+def test_every_seed_in_range_is_read_back(value):
+    assert seed(str(value)) == value
+
+
+@given(st.one_of(st.integers(max_value=-1), st.integers(min_value=MAX_SEED + 1)))
+def test_seeds_out_of_range_are_refused(value):
+    with pytest.raises(argparse.ArgumentTypeError, match=r"expected an integer in \[0, "):
+        seed(str(value))
+
+
+@pytest.mark.parametrize("text", ["1.5", "abc", "", "1e3", "0x10", "nan"])
+def test_non_integer_seeds_are_refused(text):
+    with pytest.raises(argparse.ArgumentTypeError, match=repr(text)):
+        seed(text)
+
+
+def test_output_directory_rules(tmp_path):
+    check_output_dir("--out", tmp_path / "new" / "deeper", overwrite=False)  # created later
+    check_output_dir("--out", tmp_path, overwrite=False)  # exists, no previous run
+    (tmp_path / "summary.json").write_text("{}")
+    with pytest.raises(ConfigurationError, match="--overwrite") as info:
+        check_output_dir("--out", tmp_path, overwrite=False)
+    assert info.value.field == "--out"
+    check_output_dir("--out", tmp_path, overwrite=True)
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ConfigurationError, match="not an existing file"):
+        check_output_dir("--out", tmp_path / "file", overwrite=True)
+    with pytest.raises(ConfigurationError, match="is a file"):
+        check_output_dir("--out", tmp_path / "file" / "sub", overwrite=True)
+
+
+def test_output_file_rules(tmp_path):
+    check_output_file("--x", tmp_path / "a.csv", overwrite=False)
+    with pytest.raises(ConfigurationError, match="existing directory"):
+        check_output_file("--x", tmp_path / "no" / "a.csv", overwrite=False)
+    check_output_file("--x", tmp_path / "no" / "a.csv", overwrite=False, parent_must_exist=False)
+    (tmp_path / "a.csv").write_text("")
+    with pytest.raises(ConfigurationError, match="--overwrite"):
+        check_output_file("--x", tmp_path / "a.csv", overwrite=False)
+    check_output_file("--x", tmp_path / "a.csv", overwrite=True)
+    with pytest.raises(ConfigurationError, match="not a directory"):
+        check_output_file("--x", tmp_path, overwrite=True)
+
+
+def test_input_file_rules(tmp_path):
+    with pytest.raises(ConfigurationError, match="there is none") as info:
+        check_input_file("--config", tmp_path / "none.toml")
+    assert info.value.field == "--config"
+    with pytest.raises(ConfigurationError, match="not a directory"):
+        check_input_file("--config", tmp_path)
+    (tmp_path / "a.toml").write_text("")
+    check_input_file("--config", tmp_path / "a.toml")
+
+
+def test_report_writes_one_line_and_returns_2(capsys):
+    assert report("run", ConfigurationError("f.toml:3: a.b", "x\ny", "a number")) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("coreach run: error: f.toml:3: a.b: got ") and err.count("\n") == 1
