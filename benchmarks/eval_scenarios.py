@@ -18,6 +18,18 @@ import numpy as np
 from coreach.sim.scenarios import run_scenario
 
 
+def _cpu_model() -> str:
+    try:
+        for line in open("/proc/cpuinfo", encoding="utf-8"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
 def _median(values: list) -> float | None:
     vals = [v for v in values if v is not None]
     return float(np.median(vals)) if vals else None
@@ -51,6 +63,11 @@ def evaluate(name: str, n: int) -> dict:
     if name == "perturb":
         out["median_sync_error_m"] = _median([r["sync_error_m"] for r in runs])
         out["max_sync_error_m"] = max(r["sync_error_m"] for r in runs)
+        # None: the push did not move the pushed hand (counted as a failed run, not a ratio).
+        ratios = [r["sync_ratio"] for r in runs]
+        out["median_sync_ratio"] = _median(ratios)
+        out["max_sync_ratio"] = max((v for v in ratios if v is not None), default=None)
+        out["runs_without_sync_ratio"] = sum(v is None for v in ratios)
         out["median_pushed_arm_displacement_m"] = _median([r["push_displacement_m"][r["pushed_arm"]] for r in runs])
         out["median_other_arm_displacement_m"] = _median(
             [max(d for j, d in enumerate(r["push_displacement_m"]) if j != r["pushed_arm"]) for r in runs]
@@ -74,6 +91,7 @@ def main() -> int:
     t0 = time.perf_counter()
     result = {name: evaluate(name, getattr(args, name)) for name in ("throw", "handover", "perturb")}
     result["wall_time_s"] = time.perf_counter() - t0
+    result["cpu_model"] = _cpu_model()
     if args.json:
         print(json.dumps(result, indent=2))
     else:

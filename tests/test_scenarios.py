@@ -193,3 +193,14 @@ def test_a_replayed_path_moves_the_object_exactly(tmp_path, scenario, make):
         assert float(quat_angle(q_log[i], q_file)) <= 1e-3
     if scenario == "handover":
         assert s["success"] and s["t_hands_closed"] is not None
+
+
+def test_simulated_throws_exported_and_replayed_succeed_like_the_simulated_ones(tmp_path):
+    """Round trip of seeds 0-49: ``export_trajectory`` writes the path that ``object_trajectory`` replays."""
+    simulated = replayed = 0
+    for seed in range(50):
+        path = tmp_path / f"throw-{seed}.csv"
+        simulated += run_scenario("throw", seed=seed, export_trajectory=path)["success"]
+        replayed += run_scenario("throw", seed=seed, object_trajectory=path)["success"]
+    assert simulated >= 45
+    assert replayed >= 45
