@@ -64,8 +64,8 @@ def test_noise_free_parabola_is_recovered_exactly() -> None:
     np.testing.assert_allclose(fit.acceleration(vel[0]), G, atol=1e-12)
 
 
-@pytest.mark.parametrize("k", [0.05, 0.2, 0.5])
-def test_drag_rollout_matches_an_adaptive_integrator(k: float) -> None:
+@pytest.mark.parametrize(("k", "tol"), [(0.05, 1e-5), (0.2, 1e-5), (0.5, 2e-4)])
+def test_drag_rollout_matches_an_adaptive_integrator(k: float, tol: float) -> None:
     v0 = np.array([-6.0, 0.3, 4.0])
     taus = np.linspace(-0.15, 1.5, 166)  # backwards, (B1) blows up after 1 / (k |v|)
 
@@ -76,8 +76,9 @@ def test_drag_rollout_matches_an_adaptive_integrator(k: float) -> None:
     for span in (taus[taus >= 0.0], taus[taus < 0.0][::-1]):
         ref = solve_ivp(rhs, (0.0, span[-1]), np.r_[0.0, 0.0, 0.0, v0], t_eval=span, rtol=1e-12, atol=1e-12)
         idx = np.searchsorted(taus, span)
-        assert np.abs(disp[0, idx] - ref.y[:3].T).max() < 1e-5
-        assert np.abs(vel[0, idx] - ref.y[3:].T).max() < 1e-5 * np.abs(ref.y[3:]).max()
+        # k = 0.5 (k |v| = 3.6 /s) needs more than the step cap over 1.5 s: stretched steps.
+        assert np.abs(disp[0, idx] - ref.y[:3].T).max() < tol
+        assert np.abs(vel[0, idx] - ref.y[3:].T).max() < tol * np.abs(ref.y[3:]).max()
 
 
 def test_drag_rollout_without_drag_is_the_parabola() -> None:
@@ -167,3 +168,27 @@ def test_absurd_drag_falls_back_instead_of_returning_nan() -> None:
     fit = fit_ballistic(t, p, BallisticConfig(drag="known", drag_coefficient=9.0))
     assert np.isfinite(fit.positions_velocities([T_CATCH])[0]).all()
     assert np.isfinite(fit.position_std([T_CATCH])).all()
+
+
+@pytest.mark.parametrize("k", [0.009, 0.1, 1.0, 10.0])
+@pytest.mark.parametrize("span", [30.0, 3600.0, 1e6, -3600.0])
+def test_rollout_cost_is_bounded_whatever_the_span(monkeypatch: pytest.MonkeyPatch, k: float, span: float) -> None:
+    # Issue 14: the step count grew as the square of the gap (1 h late: MemoryError).
+    import coreach.predict.ballistic as ballistic
+
+    calls = []
+    real = ballistic._drag_acceleration
+    monkeypatch.setattr(ballistic, "_drag_acceleration", lambda v, kk, g: calls.append(1) or real(v, kk, g))
+    v0 = np.array([[1.0, -6.0, 4.0]] * 5)
+    disp, vel = propagate_flight(v0, np.full(5, k), G, np.array([-0.01, 0.5, span]), 0.1)
+    # Two directions, at most _MAX_STEPS RK4 steps (4 evaluations each) plus the first node.
+    assert len(calls) <= 2 * (4 * ballistic._MAX_STEPS + 1)
+    assert vel is not None
+    if span > 0:
+        # Forward, past the horizon: straight on at the terminal velocity sqrt(g / k).
+        assert np.isfinite(disp[:, 1:]).all() and np.isfinite(vel[:, 1:]).all()
+        np.testing.assert_allclose(vel[0, -1], [0.0, 0.0, -np.sqrt(9.81 / k)], atol=0.05 * np.sqrt(9.81 / k))
+    else:
+        # Backwards, drag is anti-drag: no finite answer an hour back (NaN, never an error).
+        assert np.isnan(disp[0, -1]).all()
+        assert np.isfinite(disp[:, 1]).all()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coreach.exceptions import InvalidInputError
-from coreach.predict.hygiene import MeasurementFilter, MeasurementFilterConfig
+from coreach.predict.hygiene import REJECTIONS, MeasurementFilter, MeasurementFilterConfig
 
 Q0 = np.array([1.0, 0.0, 0.0, 0.0])
 DT = 1.0 / 240.0
@@ -24,7 +25,7 @@ def _feed_clean(f: MeasurementFilter, n: int, t0: float = 0.0) -> float:
 
 
 def _rejection_total(c) -> int:
-    return c.missing + c.malformed + c.non_finite + c.duplicate + c.out_of_order + c.jump
+    return sum(getattr(c, name) for name in REJECTIONS)
 
 
 @pytest.mark.parametrize(
@@ -67,6 +68,12 @@ def test_clean_stream_is_accepted_unchanged() -> None:
         ("non_finite", (1.0, np.array([0.0, math.nan, 0.0]), Q0)),
         ("non_finite", (1.0, np.zeros(3), np.array([math.inf, 0.0, 0.0, 0.0]))),
         ("non_finite", (math.nan, np.zeros(3), Q0)),
+        ("malformed", (True, np.zeros(3), Q0)),
+        ("malformed", (np.True_, np.zeros(3), Q0)),
+        ("out_of_range", (1.0, np.array([1e30, 0.0, 0.0]), Q0)),
+        ("out_of_range", (1.0, np.array([0.0, -1e200, 0.0]), Q0)),
+        ("out_of_range", (1e300, np.zeros(3), Q0)),
+        ("malformed", (1.0, np.zeros(3), np.array([1e200, 0.0, 0.0, 0.0]))),
     ],
 )
 def test_bad_samples_are_rejected_and_counted(category: str, sample: tuple) -> None:
@@ -193,3 +200,54 @@ def test_a_rejected_sample_is_not_counted_as_a_repaired_flip() -> None:
     f.check(0.0, np.zeros(3), Q0)
     assert f.check(DT, np.array([1.0, 0.0, 0.0]), -Q0) is None
     assert (f.counters.jump, f.counters.sign_flips_repaired) == (1, 0)
+
+
+def test_huge_values_raise_no_overflow_warning() -> None:
+    # Issue 14: a 1e200 sample overflowed in the gate (RuntimeWarning), a 1e30 first sample
+    # was accepted and lost the next good samples.
+    f = MeasurementFilter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert f.check(0.0, np.array([1e30, 0.0, 0.0]), Q0) is None
+        _feed_clean(f, 3, 0.0 + DT)
+        for big in (1e200, -1e308, 1.7e308):
+            assert f.check(1.0, np.array([big, 0.0, big]), Q0) is None
+            assert f.check(1.0, np.zeros(3), np.array([big, big, 0.0, 0.0])) is None
+    assert f.counters.accepted == 3
+    assert f.counters.out_of_range == 4
+
+
+def test_stale_frame_is_rejected_only_when_the_model_expects_motion() -> None:
+    f = MeasurementFilter()
+    p0 = np.array([0.0, 0.0, 1.0])
+    assert f.check(0.0, p0, Q0) is not None
+    # The model expects 2 cm of motion (6 m/s at 300 Hz): an identical position is a repeat.
+    assert f.check(1 / 300, p0, Q0, p_expected=p0 + [0.0, -0.02, 0.0]) is None
+    assert f.counters.stale == 1
+    # Held still, a repeated position is just the object not moving.
+    assert f.check(2 / 300, p0, Q0, p_expected=p0 + [0.0, 0.0005, 0.0]) is not None
+
+
+def test_a_stray_time_stamp_leaves_the_timeline_alone() -> None:
+    f = MeasurementFilter()
+    last = _feed_clean(f, 5)
+    assert f.check(last + 3600.0, np.zeros(3), Q0) is None
+    assert f.check(last - 1.0, np.zeros(3), Q0) is None
+    assert (f.counters.time_jump, f.counters.out_of_order, f.counters.clock_step) == (1, 1, 0)
+    out = f.check(last + DT, np.array([0.005, 0.0, 1.0]), Q0)
+    assert out is not None and out.clock_step is None and f.last_time == last + DT
+
+
+@pytest.mark.parametrize("step", [3600.0, -3600.0, -0.05, 2.0])
+def test_a_persistent_clock_step_is_confirmed_after_a_few_samples(step: float) -> None:
+    f = MeasurementFilter()
+    last = _feed_clean(f, 10)
+    n = f.config.clock_step_samples
+    outs = [f.check(last + step + (i + 1) * DT, np.array([0.001 * (10 + i), 0.0, 1.0]), Q0) for i in range(n)]
+    assert all(o is None for o in outs[:-1])
+    final = outs[-1]
+    assert final is not None and final.clock_step is not None and len(final.clock_step) == n - 1
+    c = f.counters
+    assert c.clock_step == 1 and c.accepted == 10 + n and _rejection_total(c) == 0
+    # The new timeline continues.
+    assert f.check(last + step + (n + 1) * DT, np.array([0.001 * (10 + n), 0.0, 1.0]), Q0) is not None

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from coreach.exceptions import InvalidInputError
 from coreach.predict.ballistic import BallisticConfig
 from coreach.predict.carried import CarriedConfig
+from coreach.predict.hygiene import REJECTIONS
 from coreach.predict.synthetic import observe, random_throw, simulate_throw, simulate_walk
 from coreach.predict.tracker import ObjectTracker, TrackerConfig
 from coreach.so3 import quat_angle, quat_rotate
@@ -259,7 +260,7 @@ def test_any_glitch_sequence_never_raises_and_predictions_stay_finite(events: li
         tracker.update(*sample)
     c = tracker.counters
     assert c.received == len(events)
-    assert c.accepted + c.missing + c.malformed + c.non_finite + c.duplicate + c.out_of_order + c.jump == c.received
+    assert c.accepted + sum(getattr(c, name) for name in REJECTIONS) == c.received
     if tracker.ready:
         path = tracker.predict(t + np.linspace(0.0, 0.5, 11))
         for arr in (path.positions, path.orientations, path.velocities, path.position_std):
@@ -277,3 +278,130 @@ def test_far_past_query_with_drag_stays_finite() -> None:
         tracker.update(t[k], p[k], q[k])
     path = tracker.predict(np.array([-5.0, -1.0, 0.5]))
     assert np.isfinite(path.positions).all() and np.isfinite(path.position_std).all()
+
+
+def _throw_stream(seed: int = 21, duration: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    throw, _ = random_throw(rng)
+    t = np.arange(0.0, duration, 1.0 / RATE)
+    p, q = observe(simulate_throw(t, throw), rng, 0.001)
+    return t, p, q
+
+
+@pytest.mark.parametrize("model", ["ballistic", "auto", "carried"])
+@pytest.mark.parametrize("step", [3600.0, -3600.0])
+def test_a_clock_step_is_tracked_again_within_ten_samples(model: str, step: float) -> None:
+    # Issue 14: after a +1 h or -1 h step nothing was accepted again (0 of 2,400 samples).
+    t, p, q = _throw_stream()
+    ref, stepped = ObjectTracker(_config(model=model)), ObjectTracker(_config(model=model))
+    k_step = 60
+    back_at = None
+    for k in range(t.shape[0]):
+        ref.update(t[k], p[k], q[k])
+        t_new = t[k] + (step if k >= k_step else 0.0)
+        stepped.update(t_new, p[k], q[k])
+        if k >= k_step and back_at is None:
+            a = ref.predict([t[k] + 0.1]).positions[0]
+            b = stepped.predict([t_new + 0.1]).positions[0]
+            if np.linalg.norm(a - b) < 0.01:
+                back_at = k - k_step + 1
+    assert back_at is not None and back_at <= 10
+    c = stepped.counters
+    assert c.clock_step == 1 and c.accepted == t.shape[0]
+    assert np.linalg.norm(stepped.state().position - ref.state().position) < 0.01
+    assert stepped.model == ref.model
+
+
+def test_a_restarted_stream_elsewhere_restarts_the_track() -> None:
+    t, p, q = _throw_stream()
+    tracker = ObjectTracker(_config(model="ballistic"))
+    for k in range(60):
+        tracker.update(t[k], p[k], q[k])
+    # The stream comes back 10 s later with the object somewhere else, at rest.
+    for k in range(10):
+        tracker.update(10.0 + t[60] + k / RATE, np.array([0.0, 0.0, 1.0]), q[0])
+    # A forward gap above clock_step_s is a new timeline; these samples do not continue the
+    # flight, so the track restarts from them (nothing is lost, nothing is bridged).
+    assert tracker.counters.clock_step == 1
+    assert tracker.counters.accepted == 60 + 10
+    assert np.linalg.norm(tracker.state().position - [0.0, 0.0, 1.0]) < 0.01
+    assert np.linalg.norm(tracker.state().velocity) < 0.5
+
+
+@pytest.mark.parametrize("model", ["ballistic", "auto"])
+def test_one_sample_stamped_an_hour_late_does_not_block_the_tracker(model: str) -> None:
+    # Issue 14: one +1 h sample was accepted as an occlusion; the next 10 s of samples were
+    # then rejected as out of order and the prediction was 265 m off.
+    t, p, q = _throw_stream()
+    ref, hit = ObjectTracker(_config(model=model)), ObjectTracker(_config(model=model))
+    for k in range(t.shape[0]):
+        ref.update(t[k], p[k], q[k])
+        if k == 60:
+            assert not hit.update(t[k] + 3600.0, p[k], q[k])
+        else:
+            assert hit.update(t[k], p[k], q[k])
+    assert hit.counters.time_jump == 1 and hit.counters.out_of_order == 0
+    assert np.linalg.norm(hit.predict([T_CATCH]).positions[0] - ref.predict([T_CATCH]).positions[0]) < 0.002
+
+
+@pytest.mark.parametrize("drag", [{}, {"drag": "known", "drag_coefficient": 0.1}, {"drag": "estimate", "drag_coefficient": 0.05}])
+@pytest.mark.parametrize("model", ["ballistic", "auto", "carried"])
+def test_far_gaps_and_horizons_return_finite_answers(model: str, drag: dict) -> None:
+    # Issue 14: with drag, a sample 1 h late, state(t - 1 h) and predict(t + 1e6) ran out of
+    # memory (the roll-out's step count grew as the square of the gap).
+    t, p, q = _throw_stream(duration=0.3)
+    tracker = ObjectTracker(_config(model=model, **drag))
+    for k in range(t.shape[0]):
+        tracker.update(t[k], p[k], q[k])
+    t_last = float(t[-1])
+    assert tracker.update(t_last + 0.9, p[-1], q[-1]) in (True, False)  # within clock_step_s: gated
+    assert not tracker.update(t_last + 3600.0, p[-1], q[-1])
+    for when in (t_last - 3600.0, t_last + 1e6, t_last - 30.0, t_last + 30.0):
+        state = tracker.state(when)
+        assert np.isfinite(state.position).all() and np.isfinite(state.velocity).all()
+        path = tracker.predict([when])
+        assert np.isfinite(path.positions).all() and np.isfinite(path.position_std).all()
+
+
+def test_a_first_sample_far_away_is_rejected_and_costs_nothing() -> None:
+    # Issue 14: a first sample at 1e30 was accepted; 11 good samples were lost to the jump gate.
+    t, p, q = _throw_stream()
+    tracker = ObjectTracker(_config(model="ballistic"))
+    assert not tracker.update(0.0, [1e30, 0.0, 0.0], q[0])
+    for k in range(5):
+        assert tracker.update(t[k], p[k], q[k])
+    assert tracker.counters.out_of_range == 1
+
+
+@pytest.mark.parametrize(
+    ("field", "args"),
+    [
+        ("t", (True, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])),
+        ("t", (np.False_, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])),
+        ("t", ("0.1", [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])),
+        ("t", (1j, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])),
+        ("t", ([0.1], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0])),
+        ("p_in_world", (0.1, "abc", [1.0, 0.0, 0.0, 0.0])),
+        ("p_in_world", (0.1, np.array([1j, 0.0, 0.0]), [1.0, 0.0, 0.0, 0.0])),
+        ("q_in_world", (0.1, [0.0, 0.0, 1.0], [True, False, False, False])),
+    ],
+)
+def test_a_wrong_type_is_a_programming_error(field: str, args: tuple) -> None:
+    # Wrong *types* raise a coreach error naming the argument; bad *values* never raise.
+    tracker = ObjectTracker()
+    with pytest.raises(InvalidInputError) as info:
+        tracker.update(*args)
+    assert info.value.field == field
+    assert tracker.counters.received == 0
+
+
+def test_bad_values_never_raise() -> None:
+    tracker = ObjectTracker()
+    q0 = [1.0, 0.0, 0.0, 0.0]
+    for args in [
+        (None, [0.0, 0.0, 1.0], q0), (0.1, None, q0), (0.1, [0.0, 1.0], q0), (0.1, [0.0, 0.0, 1.0], [0.0] * 4),
+        (math.nan, [0.0, 0.0, 1.0], q0), (0.1, [math.inf, 0.0, 1.0], q0), (1e300, [0.0, 0.0, 1.0], q0),
+        (10**400, [0.0, 0.0, 1.0], q0), (0.1, [[0.0, 0.0, 1.0]], q0), (0.1, [0.0, [0.0], 1.0], q0),
+    ]:
+        assert tracker.update(*args) is False
+    assert tracker.counters.received == tracker.counters.rejected == 10

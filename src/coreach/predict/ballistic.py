@@ -16,7 +16,11 @@ that dominates early extrapolation error (NOTES section 4: 5-30x worse early).
 
 With drag, (B1) is integrated numerically (RK4 on a coarse grid, step <= ``max_step_s``, with
 quintic Hermite dense output at the sample times: the drag time scale ``1 / (k |v|)`` is seconds,
-so steps of up to 0.1 s, shrunk as ``k |v|`` grows, stay within a few micrometres) and the parameters are found by
+so steps of up to 0.1 s, shrunk as ``k |v|`` grows, stay within a few micrometres). The cost of a
+roll-out is bounded whatever the span (at most ``_MAX_STEPS`` steps per direction, stretched
+over long spans; beyond, straight on at the terminal velocity forwards, NaN backwards, see
+:func:`propagate_flight`), so a sample an hour late or a query 1e6 s ahead costs what a
+25-step roll-out costs. The parameters are found by
 Gauss-Newton (B3). Position enters linearly (drag does not depend on position), so only the
 velocity and ``k`` columns of the Jacobian need finite differences, computed in one batched
 integration. ``k`` may be known (fixed) or estimated with a Gaussian prior (MAP), clipped >= 0.
@@ -113,7 +117,78 @@ def _drag_acceleration(v: Array, k: Array, g: Array) -> Array:
 
 _STEP_DRAG_PRODUCT = 0.06
 """RK4 step bound h * k * |v| (dimensionless): keeps a 1.5 s roll-out within ~10 um of the exact
-flight for k |v| up to 4 /s (checked against an adaptive 1e-12 integrator in the tests)."""
+flight for k |v| up to 1.5 /s (k = 0.2 /m at 7 m/s); at k |v| = 3.6 /s the step cap stretches
+the steps and the error is 0.12 mm (checked against an adaptive 1e-12 integrator in the tests)."""
+
+
+_MAX_STEPS = 24
+"""Most RK4 steps of one roll-out per direction: bounds the cost of any query (about 50 us a
+step). Steps are stretched to cover longer spans (see ``_STEP_DRAG_STABLE``)."""
+
+_STEP_DRAG_STABLE = 1.0
+"""Largest stretched step h * k * |v|: far inside RK4's stability limit (2.8), so a long
+roll-out loses accuracy gracefully instead of blowing up."""
+
+
+def _integrate(
+    v0: Array, k: Array, gravity: Array, span: float, sign: float, max_step_s: float, max_steps: int
+) -> tuple[Array, Array, Array, Array]:
+    """RK4 nodes of (B1) from tau = 0 towards ``sign * span``, at most ``max_steps`` steps.
+
+    The step is chosen at each node from the current speed (``h k |v| <= 0.06``, ``h <=
+    max_step_s``), so the count grows with the drag time scale, not with the span squared.
+
+    Returns:
+        Node times |tau| (n + 1,) [s] and positions, velocities, accelerations (n + 1, B, 3).
+    """
+    n_batch = v0.shape[0]
+    times = [0.0]
+    p = np.zeros((n_batch, 3))
+    v = v0.copy()
+    a = _drag_acceleration(v, k, gravity)
+    ps, vs, as_ = [p], [v], [a]
+    k_max = float(np.max(k)) if n_batch else 0.0
+    v_terminal = math.sqrt(float(np.linalg.norm(gravity)) / k_max) if k_max > 0.0 else 0.0
+    elapsed = 0.0
+    for j in range(max_steps):
+        if elapsed >= span * (1.0 - 1e-12):
+            break
+        speed = math.sqrt(float((v * v).sum(axis=-1).max())) if n_batch else 0.0
+        if not math.isfinite(speed):
+            break  # blown up (backwards in time): the span beyond is NaN
+        rate = k_max * speed
+        step = max_step_s if rate <= 0.0 else min(max_step_s, _STEP_DRAG_PRODUCT / rate)
+        # Too few steps left for the span at that accuracy: stretch the step, as long as RK4
+        # stays well inside its stability region (h k |v| <= 1). The span beyond is not
+        # integrated (see propagate_flight).
+        stretched = (span - elapsed) / (max_steps - j)
+        if stretched > step:
+            # Within a long step a falling object speeds up towards the terminal velocity
+            # sqrt(|g| / k): the stability bound uses the larger of the two speeds.
+            fast = k_max * max(speed, v_terminal)
+            step = stretched if fast <= 0.0 else max(step, min(stretched, _STEP_DRAG_STABLE / fast))
+        step = min(step, span - elapsed)
+        h = sign * step
+        v2 = v + 0.5 * h * a
+        a2 = _drag_acceleration(v2, k, gravity)
+        v3 = v + 0.5 * h * a2
+        a3 = _drag_acceleration(v3, k, gravity)
+        v4 = v + h * a3
+        a4 = _drag_acceleration(v4, k, gravity)
+        p = p + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        v = v + (h / 6.0) * (a + 2.0 * a2 + 2.0 * a3 + a4)
+        a = _drag_acceleration(v, k, gravity)
+        elapsed += step
+        times.append(elapsed)
+        ps.append(p)
+        vs.append(v)
+        as_.append(a)
+    if elapsed >= span * (1.0 - 1e-12):
+        times[-1] = span  # the last step ends at the span exactly (no round-off gap)
+    elif len(times) > 1 and not np.isfinite(ps[-1]).all():
+        # Drop the blown-up node: the horizon ends at the last finite one.
+        times, ps, vs, as_ = times[:-1], ps[:-1], vs[:-1], as_[:-1]
+    return np.array(times), np.stack(ps), np.stack(vs), np.stack(as_)
 
 
 def propagate_flight(
@@ -123,8 +198,16 @@ def propagate_flight(
     taus: Array,
     max_step_s: float,
     need_velocity: bool = True,
+    max_steps: int = _MAX_STEPS,
 ) -> tuple[Array, Array | None]:
     """Integrate (B1) from the origin for a batch of initial velocities, both ways in time.
+
+    The cost is bounded whatever ``taus`` holds: at most ``max_steps`` RK4 steps per direction.
+    Beyond the horizon they reach, a forward roll-out continues at the last node's velocity
+    (the terminal velocity ``sqrt(|g| / k)`` by then, up to a small error for a slow drag)
+    and a backward one is NaN: backwards in time drag is anti-drag and (B1) blows up after
+    about ``1 / (k |v|)`` s, so no finite answer exists that far back (a tracker then answers
+    with its carried model).
 
     Args:
         v0: Velocities at tau = 0 [m/s], (B, 3).
@@ -133,6 +216,7 @@ def propagate_flight(
         taus: Times relative to the start [s], (m,), any order and sign.
         max_step_s: Largest RK4 step [s]; the step also shrinks as ``k |v|`` grows.
         need_velocity: Also interpolate the velocities (otherwise None is returned for them).
+        max_steps: Most RK4 steps per direction.
 
     Returns:
         Displacements (B, m, 3) [m] and velocities (B, m, 3) [m/s] at ``taus``.
@@ -143,40 +227,21 @@ def propagate_flight(
     n_batch = v0.shape[0]
     disp = np.zeros((n_batch, taus.shape[0], 3))
     vel = np.repeat(v0[:, None, :], taus.shape[0], axis=1) if need_velocity else None
-    speed0 = np.sqrt((v0 * v0).sum(axis=-1))
-    g_norm = float(np.linalg.norm(gravity))
     for sign in (-1.0, 1.0):
         mask = taus < 0.0 if sign < 0.0 else taus > 0.0
         if not mask.any():
             continue
         tau = np.abs(taus[mask])
-        span = float(tau.max())
-        # Bound of k |v| over the span: the speed grows at most by |g| per second.
-        rate = float(np.max(k * (speed0 + g_norm * span))) if n_batch else 0.0
-        step = max_step_s if rate <= 0.0 else min(max_step_s, _STEP_DRAG_PRODUCT / rate)
-        n = max(1, math.ceil(span / step - 1e-9))
-        h = sign * span / n
-        p_nodes = np.empty((n + 1, n_batch, 3))
-        v_nodes = np.empty((n + 1, n_batch, 3))
-        a_nodes = np.empty((n + 1, n_batch, 3))
-        p = np.zeros((n_batch, 3))
-        v = v0.copy()
-        a = _drag_acceleration(v, k, gravity)
-        p_nodes[0], v_nodes[0], a_nodes[0] = p, v, a
-        for j in range(n):
-            v2 = v + 0.5 * h * a
-            a2 = _drag_acceleration(v2, k, gravity)
-            v3 = v + 0.5 * h * a2
-            a3 = _drag_acceleration(v3, k, gravity)
-            v4 = v + h * a3
-            a4 = _drag_acceleration(v4, k, gravity)
-            p = p + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
-            v = v + (h / 6.0) * (a + 2.0 * a2 + 2.0 * a3 + a4)
-            a = _drag_acceleration(v, k, gravity)
-            p_nodes[j + 1], v_nodes[j + 1], a_nodes[j + 1] = p, v, a
-        x = tau / abs(h)
-        idx = np.clip(np.floor(x).astype(int), 0, n - 1)
-        s = (x - idx)[None, :, None]
+        nodes, p_nodes, v_nodes, a_nodes = _integrate(
+            v0, k, gravity, float(tau.max()), sign, max_step_s, max_steps
+        )
+        n = nodes.shape[0] - 1
+        reach = float(nodes[-1])
+        inside = tau <= reach
+        idx = np.clip(np.searchsorted(nodes, tau, side="right") - 1, 0, n - 1)
+        hs = np.maximum(nodes[idx + 1] - nodes[idx], 1e-300)
+        s = np.clip((tau - nodes[idx]) / hs, 0.0, 1.0)[None, :, None]
+        h = (sign * hs)[None, :, None]
         s2, s3 = s * s, s * s * s
         s4, s5 = s3 * s, s3 * s * s
         p0, p1 = p_nodes[idx].transpose(1, 0, 2), p_nodes[idx + 1].transpose(1, 0, 2)
@@ -191,14 +256,25 @@ def propagate_flight(
             + (-4 * s3 + 7 * s4 - 3 * s5) * h * w1
             + (10 * s3 - 15 * s4 + 6 * s5) * p1
         )
+        v_out = (
+            (2 * s3 - 3 * s2 + 1) * w0
+            + (s3 - 2 * s2 + s) * h * b0
+            + (-2 * s3 + 3 * s2) * w1
+            + (s3 - s2) * h * b1
+        )
+        if not inside.all():
+            out = ~inside
+            if sign > 0.0:
+                # Past the horizon: straight on at the last velocity.
+                extra = (tau[out] - reach)[None, :, None]
+                pos[:, out, :] = p_nodes[-1][:, None, :] + extra * v_nodes[-1][:, None, :]
+                v_out[:, out, :] = v_nodes[-1][:, None, :]
+            else:
+                pos[:, out, :] = np.nan
+                v_out[:, out, :] = np.nan
         disp[:, mask, :] = pos
         if vel is not None:
-            vel[:, mask, :] = (
-                (2 * s3 - 3 * s2 + 1) * w0
-                + (s3 - 2 * s2 + s) * h * b0
-                + (-2 * s3 + 3 * s2) * w1
-                + (s3 - s2) * h * b1
-            )
+            vel[:, mask, :] = v_out
     return disp, vel
 
 

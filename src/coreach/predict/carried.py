@@ -94,6 +94,11 @@ class ConstantVelocityFilter:
         self._x = np.vstack((np.asarray(p_in_world, dtype=np.float64), np.zeros(3)))
         self._P = np.diag([cfg.noise_std**2, cfg.initial_velocity_std**2])
 
+    def shift_time(self, offset: float) -> None:
+        """Re-stamp the state by ``offset`` [s] (a clock step: same state, new timeline)."""
+        if self._t is not None:
+            self._t += float(offset)
+
     def _propagate(self, P: Array, dt: float) -> Array:
         s = self.config.acceleration_psd
         # F P F^T + Q written out for the 2x2 case: this runs at every sample.

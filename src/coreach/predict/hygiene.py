@@ -10,16 +10,28 @@ for a bad sample; a bad :class:`MeasurementFilterConfig` raises at construction.
 
 Rules, in the order applied:
 
-1. ``p`` or ``q`` missing (``None``) -> ``missing``.
-2. Not shaped (3,) / (4,), or not numeric -> ``malformed``; a quaternion with norm outside
-   [0.5, 2] is ``malformed`` too (a unit quaternion with noise is near 1; anything else is not a
-   pose). In-range quaternions are renormalised.
+1. ``p``, ``q`` or ``t`` missing (``None``) -> ``missing``.
+2. Not shaped (3,) / (4,), or not numeric (a ``bool`` time stamp included) -> ``malformed``; a
+   quaternion with norm outside [0.5, 2] is ``malformed`` too (a unit quaternion with noise is
+   near 1; anything else is not a pose). In-range quaternions are renormalised.
 3. NaN or infinity anywhere (time, position or quaternion) -> ``non_finite``.
-4. ``t`` within ``duplicate_tolerance_s`` of the last accepted time -> ``duplicate``; earlier
-   -> ``out_of_order``.
-5. Quaternion sign: flipped to agree with the last accepted one (``dot >= 0``), counted as
+4. ``|p|`` above ``max_abs_position_m`` or ``|t|`` above ``max_abs_time_s`` -> ``out_of_range``
+   (a unit error or a corrupted packet; every later computation stays far from overflow).
+5. ``t`` within ``duplicate_tolerance_s`` of the last accepted time -> ``duplicate``.
+6. Off the timeline: earlier than the last accepted time -> ``out_of_order``; later by more than
+   ``clock_step_s`` -> ``time_jump``. Such samples are held: when ``clock_step_samples`` of them
+   in a row form a consistent stream of their own (increasing times at most ``clock_step_s``
+   apart, plausible speeds), the clock stepped (a capture PC resynced, a stream restarted): the
+   filter moves to the new timeline, counts a ``clock_step``, and returns the held samples with
+   the last one (``CleanSample.clock_step``) so that the tracker can re-stamp or restart its
+   track. They are then counted as accepted, not as rejected. A single stray time stamp is
+   rejected and leaves the timeline alone.
+7. Quaternion sign: flipped to agree with the last accepted one (``dot >= 0``), counted as
    ``sign_flips_repaired`` (the sample is still accepted).
-6. Jump gate (a marker swap): with an expected pose from the current motion model, the position
+8. Stale frame: with a motion model that expects at least ``25 * stale_tolerance_m`` of motion
+   since the last sample, a position within ``stale_tolerance_m`` of the last one is a repeated
+   frame (seen at 300 Hz on real motion capture) -> ``stale``.
+9. Jump gate (a marker swap): with an expected pose from the current motion model, the position
    must lie within ``jump_tolerance_m + n_sigma * |std| + max_acceleration * dt^2 / 2`` of the
    expected position and the orientation within ``angle_tolerance_rad +
    max_angular_speed * dt`` of the expected one; without a model yet, within
@@ -27,8 +39,12 @@ Rules, in the order applied:
    After ``max_consecutive_jumps`` jumps in a row the filter concludes the model, not the
    sensor, is wrong (the object was caught, put down or re-thrown): it accepts the sample,
    flags it as a track reset and counts ``track_resets``.
-7. A time gap above ``gap_s`` since the last accepted sample is counted as an ``occlusion``
-   (informational: the sample is accepted; the tracker's prediction bridged the gap).
+10. A time gap above ``gap_s`` since the last accepted sample is counted as an ``occlusion``
+    (informational: the sample is accepted; the tracker's prediction bridged the gap).
+
+Every rejection leaves the filter as it was, except the two that are evidence about the stream:
+a ``jump`` (counted towards a track reset) and an off-timeline sample (held towards a clock
+step).
 """
 
 from __future__ import annotations
@@ -44,11 +60,16 @@ from numpy.typing import NDArray
 from coreach._validate import check_positive, check_range
 from coreach.exceptions import ConfigurationError
 
-__all__ = ["MeasurementFilterConfig", "MeasurementCounters", "CleanSample", "MeasurementFilter"]
+__all__ = ["REJECTIONS", "MeasurementFilterConfig", "MeasurementCounters", "CleanSample", "MeasurementFilter"]
 
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
+
+REJECTIONS = (
+    "missing", "malformed", "non_finite", "out_of_range", "duplicate", "out_of_order", "time_jump", "stale", "jump",
+)
+"""The exclusive rejection categories of :class:`MeasurementCounters`."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +88,13 @@ class MeasurementFilterConfig:
         max_consecutive_jumps: Jumps in a row after which the track is re-initialised.
         duplicate_tolerance_s: Time stamps closer than this to the last one are duplicates [s].
         gap_s: A gap longer than this is counted as an occlusion [s].
+        max_abs_position_m: Largest accepted position coordinate [m].
+        max_abs_time_s: Largest accepted time stamp magnitude [s] (1e10 s: 317 years).
+        clock_step_s: A forward gap longer than this is off the timeline [s]: an occlusion
+            this long leaves nothing worth bridging, and a clock step is more likely.
+        clock_step_samples: Off-timeline samples in a row that confirm a clock step.
+        stale_tolerance_m: A position this close to the last one, while the model expects
+            motion, is a repeated frame [m].
     """
 
     jump_tolerance_m: float = 0.03
@@ -78,6 +106,11 @@ class MeasurementFilterConfig:
     max_consecutive_jumps: int = 12
     duplicate_tolerance_s: float = 1e-6
     gap_s: float = 0.02
+    max_abs_position_m: float = 1e4
+    max_abs_time_s: float = 1e10
+    clock_step_s: float = 1.0
+    clock_step_samples: int = 3
+    stale_tolerance_m: float = 2e-4
 
     def __post_init__(self) -> None:
         check_positive("filter.jump_tolerance_m", self.jump_tolerance_m)
@@ -94,6 +127,14 @@ class MeasurementFilterConfig:
             )
         check_range("filter.duplicate_tolerance_s", self.duplicate_tolerance_s, 0.0, 1.0)
         check_positive("filter.gap_s", self.gap_s)
+        check_range("filter.max_abs_position_m", self.max_abs_position_m, 1.0, 1e9)
+        check_range("filter.max_abs_time_s", self.max_abs_time_s, 1.0, 1e15)
+        check_range("filter.clock_step_s", self.clock_step_s, self.gap_s, 1e6)
+        if isinstance(self.clock_step_samples, bool) or not isinstance(
+            self.clock_step_samples, (int, np.integer)
+        ) or not 2 <= self.clock_step_samples <= 100:
+            raise ConfigurationError("filter.clock_step_samples", self.clock_step_samples, "an integer in [2, 100]")
+        check_range("filter.stale_tolerance_m", self.stale_tolerance_m, 0.0, 0.01)
 
 
 @dataclass
@@ -101,8 +142,10 @@ class MeasurementCounters:
     """How many samples fell in each category since construction (mutable tallies).
 
     ``accepted`` includes repaired samples and track resets; every other rejection category is
-    exclusive, so ``received == accepted + missing + malformed + non_finite + duplicate +
-    out_of_order + jump``.
+    exclusive, so ``received == accepted + missing + malformed + non_finite + out_of_range +
+    duplicate + out_of_order + time_jump + stale + jump`` (:data:`REJECTIONS`).
+    ``sign_flips_repaired``, ``track_resets``, ``clock_step`` and ``occlusions`` are events,
+    not sample categories.
     """
 
     received: int = 0
@@ -110,11 +153,15 @@ class MeasurementCounters:
     missing: int = 0
     malformed: int = 0
     non_finite: int = 0
+    out_of_range: int = 0
     duplicate: int = 0
     out_of_order: int = 0
+    time_jump: int = 0
+    stale: int = 0
     jump: int = 0
     sign_flips_repaired: int = 0
     track_resets: int = 0
+    clock_step: int = 0
     occlusions: int = 0
 
     @property
@@ -141,6 +188,8 @@ class CleanSample:
         orientation: Unit quaternion (w, x, y, z), sign-aligned with the previous sample.
         reset: True if the motion model must be re-initialised from this sample.
         gap: True if it ends an occlusion longer than ``gap_s``.
+        clock_step: After a clock step, the held samples of the new timeline that precede
+            this one (oldest first); None otherwise.
     """
 
     time: float
@@ -148,6 +197,7 @@ class CleanSample:
     orientation: Array
     reset: bool = False
     gap: bool = False
+    clock_step: tuple[CleanSample, ...] | None = None
 
 
 def _as_vector(value: Any, size: int) -> Array | None:
@@ -173,6 +223,8 @@ class MeasurementFilter:
         self._p_last: Array | None = None
         self._q_last: Array | None = None
         self._jumps_in_row = 0
+        # Off-timeline samples held towards a clock step: (t, p, q, category).
+        self._held: list[tuple[float, Array, Array, str]] = []
 
     @property
     def counters(self) -> MeasurementCounters:
@@ -190,6 +242,7 @@ class MeasurementFilter:
         self._p_last = None
         self._q_last = None
         self._jumps_in_row = 0
+        self._held = []
 
     def _reject(self, category: str, detail: str) -> None:
         count = getattr(self._counters, category) + 1
@@ -227,19 +280,32 @@ class MeasurementFilter:
             return None
         p = _as_vector(p_in_world, 3)
         q = _as_vector(q_in_world, 4)
+        if isinstance(t, (bool, np.bool_)):
+            self._reject("malformed", f"time stamp {t!r} is a bool, not a time")
+            return None
         try:
             tf = float(t)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             self._reject("malformed", f"time stamp {t!r} is not a number")
             return None
         if p is None or q is None:
             self._reject("malformed", f"t={t!r}: expected p shape (3,) and q shape (4,)")
             return None
-        # A sum is finite only if every term is (inf - inf is NaN): one check for seven values.
-        if not (math.isfinite(tf) and math.isfinite(float(p.sum()) + float(q.sum()))):
+        # Largest magnitudes first: no squares of huge values (no overflow warning), and NaN
+        # propagates through max.
+        p_max = float(np.max(np.abs(p)))
+        q_max = float(np.max(np.abs(q)))
+        if not (math.isfinite(tf) and math.isfinite(p_max) and math.isfinite(q_max)):
             self._reject("non_finite", f"t={tf!r}: NaN or inf in the sample")
             return None
-        norm = math.sqrt(float(q @ q))
+        cfg = self.config
+        if p_max > cfg.max_abs_position_m or abs(tf) > cfg.max_abs_time_s:
+            self._reject(
+                "out_of_range",
+                f"t={tf!r}: |p| {p_max:.3g} m (max {cfg.max_abs_position_m:g}) or |t| beyond {cfg.max_abs_time_s:g} s",
+            )
+            return None
+        norm = math.sqrt(float(q @ q)) if q_max <= 2.0 else math.inf
         if not 0.5 <= norm <= 2.0:
             self._reject("malformed", f"t={tf:.6f}: quaternion norm {norm:.3g} is not near 1")
             return None
@@ -247,19 +313,22 @@ class MeasurementFilter:
         gap = False
         if self._t_last is not None:
             dt = tf - self._t_last
-            if abs(dt) <= self.config.duplicate_tolerance_s:
+            if abs(dt) <= cfg.duplicate_tolerance_s:
                 self._reject("duplicate", f"t={tf:.6f} repeats the last time stamp")
                 return None
-            if dt < 0.0:
-                self._reject("out_of_order", f"t={tf:.6f} is {-dt * 1e3:.3f} ms before the last")
-                return None
+            if dt < 0.0 or dt > cfg.clock_step_s:
+                return self._off_timeline(tf, p, q, dt)
+            self._held = []
             assert self._q_last is not None and self._p_last is not None
             flipped = float(np.dot(q, self._q_last)) < 0.0
             if flipped:
                 q = -q
+            if p_expected is not None and self._is_stale(p, p_expected):
+                self._reject("stale", f"t={tf:.6f}: the position repeats the last one while the object moves")
+                return None
             if not self._within_gate(dt, p, q, p_expected, q_expected, std_expected):
                 self._jumps_in_row += 1
-                if self._jumps_in_row < self.config.max_consecutive_jumps:
+                if self._jumps_in_row < cfg.max_consecutive_jumps:
                     self._reject("jump", f"t={tf:.6f}: pose jumps beyond the gate")
                     return None
                 c.track_resets += 1
@@ -272,12 +341,62 @@ class MeasurementFilter:
             if flipped:
                 c.sign_flips_repaired += 1
                 logger.debug("quaternion sign flip repaired at t=%.6f", tf)
-            if dt > self.config.gap_s:
+            if dt > cfg.gap_s:
                 gap = True
                 c.occlusions += 1
                 logger.debug("gap of %.1f ms bridged at t=%.6f", dt * 1e3, tf)
         self._accept(tf, p, q)
         return CleanSample(tf, p, q, reset=False, gap=gap)
+
+    def _is_stale(self, p: Array, p_expected: Array) -> bool:
+        tol = self.config.stale_tolerance_m
+        assert self._p_last is not None
+        d_last = p - self._p_last
+        d_model = p_expected - self._p_last
+        return float(d_last @ d_last) <= tol * tol and float(d_model @ d_model) >= (25.0 * tol) ** 2
+
+    def _off_timeline(self, tf: float, p: Array, q: Array, dt: float) -> CleanSample | None:
+        """Hold a sample off the timeline; on ``clock_step_samples`` consistent ones, step."""
+        cfg = self.config
+        category = "out_of_order" if dt < 0.0 else "time_jump"
+        if self._held:
+            t_prev, p_prev, _, cat_prev = self._held[-1]
+            step = tf - t_prev
+            e = p - p_prev
+            consistent = (
+                cat_prev == category
+                and cfg.duplicate_tolerance_s < step <= cfg.clock_step_s
+                and math.sqrt(float(e @ e)) <= cfg.jump_tolerance_m + cfg.max_speed * step
+            )
+            if not consistent:
+                self._held = []
+        self._held.append((tf, p, q, category))
+        if len(self._held) < cfg.clock_step_samples:
+            what = "before the last" if dt < 0.0 else "after the last"
+            self._reject(category, f"t={tf:.6f} is {abs(dt) * 1e3:.3f} ms {what}: held as a possible clock step")
+            return None
+        held, self._held = self._held, []
+        c = self._counters
+        cleaned: list[CleanSample] = []
+        q_ref = held[0][2]
+        for th, ph, qh, cat in held:
+            if float(np.dot(qh, q_ref)) < 0.0:
+                qh = -qh
+            q_ref = qh
+            cleaned.append(CleanSample(th, ph, qh))
+        # The held samples were counted as rejected on arrival: they are accepted after all.
+        for _, _, _, cat in held[:-1]:
+            setattr(c, cat, getattr(c, cat) - 1)
+            c.accepted += 1
+        c.clock_step += 1
+        logger.warning(
+            "clock step of %+.6f s at t=%.6f (%d consistent samples off the timeline): new timeline",
+            held[0][0] - (self._t_last if self._t_last is not None else 0.0), tf, len(held),
+        )
+        last = cleaned[-1]
+        self._t_last = None
+        self._accept(last.time, last.position, last.orientation)
+        return CleanSample(last.time, last.position, last.orientation, clock_step=tuple(cleaned[:-1]))
 
     def _accept(self, t: float, p: Array, q: Array) -> None:
         self._counters.accepted += 1

@@ -122,6 +122,13 @@ class FlightDetector:
         self._first_pass_start: float | None = None
         self._calls = 0
 
+    def shift_time(self, offset: float) -> None:
+        """Re-stamp the remembered times by ``offset`` [s] (a clock step)."""
+        if self.flight_start is not None:
+            self.flight_start += float(offset)
+        if self._first_pass_start is not None:
+            self._first_pass_start += float(offset)
+
     def update(self, times: Array, positions: Array) -> str:
         """Test the newest window of ``times`` (N,) / ``positions`` (N, 3); return the model."""
         return self.update_with(

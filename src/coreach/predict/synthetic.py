@@ -69,7 +69,8 @@ def simulate_throw(
     tau = t - throw.t0
     if throw.drag_coefficient > 0.0:
         d, v = propagate_flight(
-            throw.v0[None, :], np.array([throw.drag_coefficient]), g, tau, max_step_s=0.002
+            throw.v0[None, :], np.array([throw.drag_coefficient]), g, tau, max_step_s=0.002,
+            max_steps=10**7,  # ground truth: integrate to the end, however long
         )
         assert v is not None
         pos, vel = throw.p0 + d[0], v[0]

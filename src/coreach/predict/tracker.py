@@ -28,7 +28,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import numbers
 from dataclasses import dataclass, field
+from decimal import Decimal
 from typing import Any
 
 import numpy as np
@@ -38,7 +40,7 @@ from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, fit_ballistic_from_sums, uses_closed_form
 from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
-from coreach.predict.hygiene import MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
+from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
 from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig
 from coreach.predict.moments import WindowMoments, feature_rows, features, window_quadratic_fit
 from coreach.predict.spin import SpinFit, fit_spin_from_sums
@@ -102,6 +104,31 @@ class TrackerConfig:
             or self.gate_refit_samples < 1
         ):
             raise ConfigurationError("tracker.gate_refit_samples", self.gate_refit_samples, "an integer >= 1")
+
+
+_NOT_REAL = (bool, np.bool_, str, bytes, complex, np.complexfloating)
+
+
+def _check_types(t: Any, p: Any, q: Any) -> None:
+    """Raise for arguments of a type no measurement can have (programming errors)."""
+    if t is not None and (isinstance(t, _NOT_REAL) or not isinstance(t, (numbers.Real, np.ndarray, Decimal))):
+        raise InvalidInputError("t", t, "a real time stamp [s] (int or float; None for a missing sample)")
+    if isinstance(t, np.ndarray) and (t.shape != () or t.dtype.kind not in "iuf"):
+        raise InvalidInputError("t", t, "a real scalar time stamp [s]")
+    for name, value in (("p_in_world", p), ("q_in_world", q)):
+        if value is None:
+            continue
+        if isinstance(value, (str, bytes, dict, set)):
+            raise InvalidInputError(name, value, "a numeric sequence or array (None for a missing sample)")
+        kind = value.dtype.kind if isinstance(value, np.ndarray) else None
+        if kind is None:
+            try:
+                kind = np.asarray(value).dtype.kind
+            except (TypeError, ValueError):
+                # Ragged or odd sequences: a malformed value, counted by the filter.
+                continue
+        if kind not in "iufO":
+            raise InvalidInputError(name, value, "real numbers (not bool, complex or text)")
 
 
 class _PoseBuffer:
@@ -185,6 +212,11 @@ class _PoseBuffer:
         self._last_q, self._last_r = qn, r
         self._end = e + 1
 
+    def shift_time(self, offset: float) -> None:
+        """Add ``offset`` [s] to every stored time (the sums, taken about the origin, stay)."""
+        self._t[self._start : self._end] += offset
+        self._origin += offset
+
     def index_since(self, t_start: float) -> int:
         """Storage index of the first sample with time >= ``t_start``."""
         times = self._t[self._start : self._end]
@@ -235,6 +267,8 @@ class ObjectTracker:
         self._model_key: tuple | None = None
         self._model = "carried"
         self._fit: BallisticFit | None = None
+        self._gate_fit: BallisticFit | None = None
+        self._gate_fit_at = -1
         self._fit_at = -1
         self._spin: SpinFit | None = None
         self._spin_at = -1
@@ -243,35 +277,54 @@ class ObjectTracker:
 
     # ----------------------------------------------------------------------------- inputs
     def update(self, t: Any, p_in_world: Any, q_in_world: Any) -> bool:
-        """Feed one measurement; True if accepted. Never raises for a bad sample.
+        """Feed one measurement; True if accepted.
+
+        Never raises for a bad *value* (NaN, out of range, wrong length, a time stamp off the
+        timeline, a marker swap...): the sample is rejected and counted in :attr:`counters`.
+        A wrong *type* is a programming error and raises.
 
         Args:
-            t: Time stamp [s].
-            p_in_world: Object-frame origin [m], (3,).
-            q_in_world: Object orientation (w, x, y, z), (4,).
+            t: Time stamp [s]: a real number (``None`` counts as a missing sample).
+            p_in_world: Object-frame origin [m], (3,), or ``None`` (missing).
+            q_in_world: Object orientation (w, x, y, z), (4,), or ``None`` (missing).
+
+        Raises:
+            InvalidInputError: ``t`` is a bool, string, complex or other non-real object, or
+                ``p_in_world`` / ``q_in_world`` is a string or holds non-real entries.
         """
+        _check_types(t, p_in_world, q_in_world)
         p_exp = std_exp = None
-        if len(self._buffer) > 0:
+        if len(self._buffer) > 0 and not isinstance(t, (bool, np.bool_)):
             try:
                 tf = float(t)
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 tf = math.nan
-            if math.isfinite(tf) and tf > self._buffer.last()[0]:
+            dt = tf - self._buffer.last()[0]
+            # Off-timeline samples (clock steps) are not gated: no roll-out over the gap.
+            if math.isfinite(dt) and 0.0 < dt <= self.config.filter.clock_step_s:
                 p_exp, std_exp = self._gate_prediction(tf)
         sample = self._filter.check(t, p_in_world, q_in_world, p_exp, None, std_exp)
         if sample is None:
             return False
+        if sample.clock_step is not None:
+            self._on_clock_step(sample)
+            return True
         if sample.reset:
             # The object did something the model cannot explain (caught, re-thrown): whatever
             # the configuration, the new track starts as carried and the flight test decides.
             self._restart("carried")
-        self._buffer.append(sample.time, sample.position, sample.orientation)
+        self._absorb(sample.time, sample.position, sample.orientation)
+        return True
+
+    def _absorb(self, t: float, p: Array, q: Array) -> None:
+        """Append one clean sample to the track and run the flight test."""
+        self._buffer.append(t, p, q)
         self._n_accepted += 1
-        self._carried.update(sample.time, sample.position)
+        self._carried.update(t, p)
         if self.config.model != "carried":
             before = self._detector.model
             buf = self._buffer
-            i = buf.index_since(sample.time - self.config.choice.window_s)
+            i = buf.index_since(t - self.config.choice.window_s)
             g = self._gravity
 
             def flight_test() -> tuple[Array, float]:
@@ -282,9 +335,72 @@ class ObjectTracker:
                 # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g.
                 return np.array(fit[0]) + g, fit[1]
 
-            if self._detector.update_with(buf.count_from(i), buf.time_at(i), sample.time, flight_test) != before:
+            if self._detector.update_with(buf.count_from(i), buf.time_at(i), t, flight_test) != before:
                 self._fit = None
-        return True
+                self._gate_fit = None
+        self._refresh_gate_fit()
+
+    def _on_clock_step(self, sample: CleanSample) -> None:
+        """Move the track to the new timeline: re-stamped if the held samples continue it,
+        restarted otherwise (a stream that restarted after the object moved)."""
+        assert sample.clock_step is not None
+        held = (*sample.clock_step, sample)
+        offset = self._clock_offset(held) if self.ready else None
+        if offset is None:
+            logger.warning("clock step at t=%.6f: the samples do not continue the track, restarting it", sample.time)
+            self._restart("ballistic" if self.config.model == "ballistic" else "carried")
+        else:
+            logger.warning("clock step of %+.6f s at t=%.6f: track re-stamped", offset, sample.time)
+            self._shift_time(offset)
+        for h in held:
+            self._absorb(h.time, h.position, h.orientation)
+
+    def _clock_offset(self, held: tuple[CleanSample, ...]) -> float | None:
+        """The step that makes ``held`` continue the track, or None if none does.
+
+        The first held sample is taken to follow the last tracked one by the nominal interval
+        (median of the recent ones), give or take a few dropped frames; the candidate whose
+        samples all fall within the measurement gate of the current model wins.
+        """
+        times = self._buffer.since(-math.inf)[0][-17:]
+        dt_nominal = float(np.median(np.diff(times))) if times.shape[0] > 1 else 1.0 / self.config.rate_hz
+        t_last = float(times[-1])
+        base = held[0].time - t_last - dt_nominal
+        fcfg = self.config.filter
+        best: tuple[float, float] | None = None
+        for m in (0, 1, -1, 2, -2, 3, -3):
+            offset = base + m * dt_nominal
+            if held[0].time - offset <= t_last:
+                continue
+            cost = 0.0
+            for h in held:
+                t_old = h.time - offset
+                p_exp, std = self._gate_prediction(t_old)
+                dt = t_old - t_last
+                tol = fcfg.jump_tolerance_m + 0.5 * fcfg.max_acceleration * dt * dt
+                tol += fcfg.n_sigma * math.sqrt(float(std @ std)) if math.isfinite(float(std.sum())) else 0.0
+                e = h.position - p_exp
+                err = math.sqrt(float(e @ e))
+                if not err <= tol:
+                    cost = math.inf
+                    break
+                cost += err
+            if best is None or cost < best[1]:
+                best = (offset, cost)
+        if best is None or not math.isfinite(best[1]):
+            return None
+        return best[0]
+
+    def _shift_time(self, offset: float) -> None:
+        """Re-stamp the track by ``offset`` [s] (the new timeline minus the old)."""
+        self._buffer.shift_time(offset)
+        self._carried.shift_time(offset)
+        self._detector.shift_time(offset)
+        self._fit = None
+        self._gate_fit = None
+        self._spin = None
+        self._fit_at = self._spin_at = self._gate_fit_at = -1
+        self._model_key = None
 
     def reset(self) -> None:
         """Forget the track (counters are kept); start again in the configured model."""
@@ -292,6 +408,8 @@ class ObjectTracker:
         self._restart("ballistic" if self.config.model == "ballistic" else "carried")
 
     def _restart(self, initial: str = "carried") -> None:
+        self._gate_fit = None
+        self._gate_fit_at = -1
         self._buffer.clear()
         self._carried = ConstantVelocityFilter(self.config.carried)
         self._detector.reset(initial)
@@ -349,19 +467,41 @@ class ObjectTracker:
         if model != "ballistic":
             return None
         if self._fit is None or self._fit_at != self._n_accepted:
-            cfg = self.config.ballistic
-            t_last = self._buffer.last()[0]
-            try:
-                if self._closed_form:
-                    s_ref, sums = self._buffer.sums_from(self._buffer.index_since(self._ballistic_start()))
-                    self._fit = fit_ballistic_from_sums(t_last, s_ref, sums, cfg)
-                else:
-                    times, positions, _ = self._ballistic_samples()
-                    self._fit = fit_ballistic(times, positions, cfg, initial=self._fit)
-            except np.linalg.LinAlgError:
-                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
+            fit = self._compute_fit(self._fit)
+            if fit is not None:
+                self._fit = fit
             self._fit_at = self._n_accepted
         return self._fit
+
+    def _compute_fit(self, initial: BallisticFit | None) -> BallisticFit | None:
+        """The ballistic fit of the current flight window (None if singular)."""
+        cfg = self.config.ballistic
+        t_last = self._buffer.last()[0]
+        try:
+            if self._closed_form:
+                s_ref, sums = self._buffer.sums_from(self._buffer.index_since(self._ballistic_start()))
+                return fit_ballistic_from_sums(t_last, s_ref, sums, cfg)
+            times, positions, _ = self._ballistic_samples()
+            return fit_ballistic(times, positions, cfg, initial=initial)
+        except np.linalg.LinAlgError:
+            logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
+            return None
+
+    def _refresh_gate_fit(self) -> None:
+        """Refit the gate's model every ``gate_refit_samples`` accepted samples.
+
+        The gate has its own fit, refreshed only here (on accepted samples), so that whether
+        and when a user queried :meth:`state` or :meth:`predict`, and which samples were
+        rejected, never changes which later samples are accepted.
+        """
+        if self.model != "ballistic":
+            self._gate_fit = None
+            return
+        if self._gate_fit is None or self._n_accepted - self._gate_fit_at >= self.config.gate_refit_samples:
+            fit = self._compute_fit(self._gate_fit)
+            if fit is not None:
+                self._gate_fit = fit
+            self._gate_fit_at = self._n_accepted
 
     def spin_fit(self) -> SpinFit | None:
         """The current angular-velocity fit, None before the first sample."""
@@ -383,12 +523,12 @@ class ObjectTracker:
         return self._spin
 
     def _gate_prediction(self, t: float) -> tuple[Array, Array]:
-        if self.model == "ballistic":
-            stale = self._fit is None or self._n_accepted - self._fit_at >= self.config.gate_refit_samples
-            fit = self.ballistic_fit() if stale else self._fit
-            if fit is not None:
+        fit = self._gate_fit if self.model == "ballistic" else None
+        if fit is not None:
+            with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
                 p, _, _, std = fit.predict_one(t)
-                assert std is not None
+            assert std is not None
+            if math.isfinite(float(p.sum()) + float(std.sum())):
                 return p, std
         p, _, std = self._carried.predict([t])
         return p[0], std[0]
