@@ -500,3 +500,15 @@ def test_workspace_bound_and_min_dt_are_configurable_and_validated() -> None:
         PlannerConfig(p_reach_in_object=p, min_dt=0.2)
     with pytest.raises(ConfigurationError, match="workspace_bound"):
         PlannerConfig(p_reach_in_object=p, workspace_bound=0.0)
+
+
+def test_assigning_an_input_field_fills_it_instead_of_being_ignored() -> None:
+    planner, inp = _ready_planner()
+    twin, twin_inp = _ready_planner()
+    inp.object_position = [1.2, 0.1, 0.6]  # rebinding would leave the planner's buffer unchanged
+    twin_inp.object_position[:] = [1.2, 0.1, 0.6]
+    assert np.array_equal(_outputs(planner.update(inp, DT)), _outputs(twin.update(twin_inp, DT)))
+    with pytest.raises(ShapeError, match="^arm_position: "):
+        inp.arm_position = [0.0, 0.0, 0.0]
+    with pytest.raises(InvalidInputError, match="^n_arms: "):
+        inp.n_arms = 3

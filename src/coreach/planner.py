@@ -69,6 +69,7 @@ _OBJ_FIELDS = (
 # The arm fields follow the virtual object's row layout (the chart slot is internal).
 _ARM_FIELDS = tuple(("_chart_slot" if name == "chart" else f"arm_{name}", size) for name, size in ARM_LAYOUT)
 _OBJ_SIZE = sum(n for _, n in _OBJ_FIELDS)
+_PUBLIC_FIELDS = frozenset(name for name, _ in _OBJ_FIELDS + _ARM_FIELDS if not name.startswith("_"))
 #: Largest accepted input magnitude (m, m/s, m/s^2, rad/s): larger values are corrupt data.
 _MAX_INPUT = 1e6
 _ARM_SIZE = sum(n for _, n in _ARM_FIELDS)
@@ -233,6 +234,9 @@ class PlannerInput:
     [rad/s], ``object_angular_acceleration`` [rad/s^2]. Arm fields, shape (n_arms, .), the
     measured end-effector states: ``arm_position`` [m], ``arm_orientation`` (w, x, y, z),
     ``arm_velocity`` [m/s], ``arm_angular_velocity`` [rad/s].
+
+    Fill the fields in place (``inp.arm_position[:] = p``); assigning one (``inp.arm_position =
+    p``) copies ``p`` into it too, with its shape checked (:class:`ShapeError`).
     """
 
     def __init__(self, n_arms: int) -> None:
@@ -261,6 +265,17 @@ class PlannerInput:
     arm_orientation: Array
     arm_velocity: Array
     arm_angular_velocity: Array
+
+    def __setattr__(self, name: str, value: object) -> None:
+        # ``inp.object_position = p`` would otherwise rebind the name and leave the buffer the
+        # planner reads unchanged (the new value silently ignored): copy it into the field.
+        view = self.__dict__.get(name)
+        if name in _PUBLIC_FIELDS and view is not None:
+            view[...] = as_array(name, value, view.shape, finite=False)  # type: ignore[arg-type]
+            return
+        if name == "n_arms" and "n_arms" in self.__dict__:
+            raise InvalidInputError("n_arms", value, "no change (make a new input for another size)")
+        object.__setattr__(self, name, value)
 
     def set_object(self, state: ObjectState) -> None:
         """Copy an :class:`ObjectState` into the object fields."""
