@@ -74,6 +74,8 @@ class ArmTasks:
             )
             for name in site_names
         ]
+        for task in self.frame_tasks:
+            task.set_target(mink.SE3.identity())
         self.posture_task: mink.PostureTask | None = None
         if config.posture_cost > 0.0:
             self.posture_task = mink.PostureTask(model, cost=config.posture_cost)
@@ -85,7 +87,12 @@ class ArmTasks:
     def set_targets(self, p_target: Array, q_target: Array) -> None:
         """Target pose of every arm: positions (n, 3) [m], unit quaternions (n, 4)."""
         for task, p, quat in zip(self.frame_tasks, p_target, q_target):
-            task.set_target(mink.SE3(wxyz_xyz=np.concatenate([quat, p])))
+            # set_target keeps a copy of the SE3 it is given: writing that copy's parameters is
+            # set_target(SE3(wxyz_xyz=...)) without building two SE3 per arm and tick.
+            target = task.transform_target_to_world
+            assert target is not None  # Set in __init__.
+            target.wxyz_xyz[:4] = quat
+            target.wxyz_xyz[4:] = p
 
     def set_posture(self, q_posture: Array) -> None:
         """Posture target, a full configuration vector (nq,) [rad]."""
