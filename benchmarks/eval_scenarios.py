@@ -1,9 +1,10 @@
 """Success rates of the three simulated experiments over seeds.
 
 Usage: python benchmarks/eval_scenarios.py [--json] [--throw N] [--handover N] [--perturb N]
-Defaults: 50 throw seeds, 20 handover seeds, 10 perturb seeds (seeds 0..N-1). Prints, per
-experiment, ``n``, ``success_rate`` and medians of the summary figures; with --json one JSON object
-with keys ``throw``, ``handover``, ``perturb``.
+Defaults: 50 throw seeds, 20 handover seeds, 10 perturb seeds (seeds 0..N-1), and the real ball
+flights of tests/data/real_ball placed in the cell as throws (``real_throws``; --no-real skips
+them). Prints, per experiment, ``n``, ``success_rate`` and medians of the summary figures; with
+--json one JSON object with keys ``throw``, ``handover``, ``perturb``, ``real_throws``.
 """
 
 from __future__ import annotations
@@ -12,9 +13,11 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+from coreach.exceptions import CoreachError
 from coreach.sim.scenarios import run_scenario
 
 
@@ -81,15 +84,51 @@ def evaluate(name: str, n: int) -> dict:
     return out
 
 
+REAL_FLIGHTS = Path(__file__).resolve().parents[1] / "tests" / "data" / "real_ball"
+
+
+def evaluate_real_throws(directory: Path = REAL_FLIGHTS) -> dict:
+    """The real Qualisys ball flights placed in the default cell (docs/scenarios.md) as throws."""
+    from coreach.sim.placement import place_flight
+
+    meta = json.loads((directory / "flights.json").read_text())
+    rows = []
+    for flight in meta:
+        data = np.loadtxt(directory / flight["file"], delimiter=",", skiprows=1, ndmin=2)
+        try:
+            traj = place_flight(data[:, 0], data[:, 1:4], flight["flight_start_s"])
+        except CoreachError as exc:
+            rows.append({"file": flight["file"], "placed": False, "reason": str(exc)})
+            continue
+        s = run_scenario("throw", seed=0, object_trajectory=traj)
+        rows.append({
+            "file": flight["file"], "placed": True, "success": bool(s["success"]),
+            "position_error_m": max(a["position_error_m"] for a in s["arms"]),
+            "arrival_spread_s": s["arrival_spread_s"], "t_intercept_s": s["t_intercept"],
+            "rejected_samples": s["rejected_samples"],
+        })
+        print(f"real throw {flight['file']}: success={s['success']}", file=sys.stderr, flush=True)
+    placed = [r for r in rows if r["placed"]]
+    return {
+        "flights": len(rows),
+        "placed": len(placed),
+        "success_rate": float(np.mean([r["success"] for r in placed])) if placed else None,
+        "runs": rows,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--throw", type=int, default=50, metavar="N", help="throw seeds (default 50)")
     parser.add_argument("--handover", type=int, default=20, metavar="N", help="handover seeds (default 20)")
     parser.add_argument("--perturb", type=int, default=10, metavar="N", help="perturb seeds (default 10)")
+    parser.add_argument("--no-real", action="store_true", help="skip the real flights placed in the cell")
     args = parser.parse_args()
     t0 = time.perf_counter()
     result = {name: evaluate(name, getattr(args, name)) for name in ("throw", "handover", "perturb")}
+    if not args.no_real and (REAL_FLIGHTS / "flights.json").is_file():
+        result["real_throws"] = evaluate_real_throws()
     result["wall_time_s"] = time.perf_counter() - t0
     result["cpu_model"] = _cpu_model()
     if args.json:

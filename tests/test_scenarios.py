@@ -4,6 +4,7 @@ Each runs once with the default seed, as short as the experiment allows; togethe
 """
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -204,3 +205,22 @@ def test_simulated_throws_exported_and_replayed_succeed_like_the_simulated_ones(
         replayed += run_scenario("throw", seed=seed, object_trajectory=path)["success"]
     assert simulated >= 45
     assert replayed >= 45
+
+
+REAL_BALL = Path(__file__).parent / "data" / "real_ball"
+
+
+@pytest.mark.parametrize("name", ["200hz_exp1.csv", "300hz_exp3.csv"])
+def test_a_real_ball_flight_placed_in_the_cell_is_intercepted(name):
+    """A Qualisys flight (drag, dropouts, glitches) rotated and shifted into the default cell."""
+    from coreach.sim.placement import place_flight
+
+    meta = {f["file"]: f for f in json.loads((REAL_BALL / "flights.json").read_text())}
+    data = np.loadtxt(REAL_BALL / name, delimiter=",", skiprows=1)
+    traj = place_flight(data[:, 0], data[:, 1:4], meta[name]["flight_start_s"])
+    # It passes through the aim point 0.6 s after the release, moving along -x there.
+    p, _ = traj.pose(0.1 + 0.6)
+    assert np.linalg.norm(p - [0.62, 0.0, 0.52]) < 0.03
+    s = run_scenario("throw", seed=0, object_trajectory=traj)
+    assert s["success"]
+    assert s["arrival_spread_s"] is not None and s["arrival_spread_s"] <= 0.02

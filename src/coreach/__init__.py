@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from coreach.arm_state import ArmStateFilter
 from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.lpv import GaussianScheduler, LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify
@@ -62,6 +63,7 @@ _LAZY = {
 }
 
 __all__ = [
+    "ArmStateFilter",
     "CertificateError",
     "ConfigurationError",
     "Coordination",

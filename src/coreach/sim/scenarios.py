@@ -217,12 +217,19 @@ PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
         "vo_rotation_stiffness": 400.0,
         "arm_rotation_stiffness": 900.0,
     },
-    # Stiffer than the defaults so that the arms are back within 1 cm well inside 0.5 s.
+    # Synchrony against recovery. A pushed hand moves the VO through its measured deviation
+    # (Eq. 1', gain deviation_gain); the VO's own stiffness pulls it back. A softer VO follows the
+    # pushed hand further (sync_ratio 0.16 at 300 s^-2, 0.21 at 500 over seeds 0-9) but returns
+    # slower once the push ends (the slowest recovery 0.59 s at 300, 0.28 s at 500). 350 with the
+    # strongest coupling that keeps the VO monotone (0.45 < 1/K_R) and stiff arms (they follow
+    # their virtual points within a few ms) meets both limits on 9 of 10 seeds; the orientation
+    # channel stays stiffer (a hand turned by the push would swing the VO, and the other hand).
     "perturb": {
-        "vo_stiffness": 600.0,
-        "arm_stiffness": 1600.0,
-        "vo_rotation_stiffness": 600.0,
-        "arm_rotation_stiffness": 1600.0,
+        "vo_stiffness": 350.0,
+        "arm_stiffness": 15000.0,
+        "vo_rotation_stiffness": 900.0,
+        "arm_rotation_stiffness": 15000.0,
+        "deviation_gain": 0.45,
     },
 }
 """``PlannerConfig`` (and ``gamma0``/``epsilon``/``rate`` of Eq. 8) defaults per experiment."""
