@@ -300,11 +300,13 @@ def _planner_fault(rng: np.random.Generator, a: Planner, ia: PlannerInput) -> tu
         arr.flat[int(rng.integers(arr.size))] = VALUE_FAULTS[int(rng.integers(len(VALUE_FAULTS)))]
         return "bad_value", lambda: a.update(bad, 0.002)
     if kind == "zero_quaternion":
-        scale = [0.0, 1e-10, 1e-12][int(rng.integers(3))]
+        # A unit quaternion scaled below the 1e-9 norm the planner accepts.
+        q = rng.normal(size=4)
+        q *= [0.0, 1e-10, 1e-12][int(rng.integers(3))] / np.linalg.norm(q)
         if rng.random() < 0.5:
-            bad.object_orientation[:] *= scale
+            bad.object_orientation[:] = q
         else:
-            bad.arm_orientation[int(rng.integers(2))] *= scale
+            bad.arm_orientation[int(rng.integers(2))] = q
         return "zero_quaternion", lambda: a.update(bad, 0.01)
     if kind == "input_object":
         obj = [None, np.zeros(50), PlannerInput(3), "inp"][int(rng.integers(4))]
