@@ -103,6 +103,7 @@ class Area:
     examples: list[str] = field(default_factory=list)
     kinds: Counter = field(default_factory=Counter)
     accepted_faults: Counter = field(default_factory=Counter)
+    mismatches: list[str] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         t = self.times or [0.0]
@@ -120,6 +121,7 @@ class Area:
             "slowest_wall_ms": round(w[-1] * 1e3, 4),
             "p999_wall_ms": round(w[int(0.999 * (len(w) - 1))] * 1e3, 4),
             "state_changes_by_fault": dict(self.reject_changes),
+            "state_change_examples": self.mismatches,
             "foreign_by_kind": dict(self.foreign),
             "foreign_examples": self.examples[:8],
             "calls_by_kind": dict(self.kinds),
@@ -545,7 +547,8 @@ def run_tracker(n_samples: int, rng: np.random.Generator, runner: Runner, worksp
         offset = 0.0  # a clock step in force
         seg_t0 = clock
         phase, origin = "carry", np.array([2.0, 0.0, 1.0])
-        pending = False
+        pending: str | bool = False
+        pending_at = 0
         waiting: tuple[str, int] | None = None
         while fed < per_model:
             # Segments: a carried object, a throw, again; every segment starts a new motion.
@@ -566,7 +569,7 @@ def run_tracker(n_samples: int, rng: np.random.Generator, runner: Runner, worksp
                 fed += 1
                 if outcome == "coreach" or (outcome == "ok" and value is False):
                     area.rejected += 1
-                    pending = f"{label}: {kind}"
+                    pending, pending_at = f"{label}: {kind}", fed
                 elif outcome == "ok":
                     # A malformed sample accepted: reported, and both trackers start afresh (the
                     # twin is no longer a reference for this stream).
@@ -611,6 +614,11 @@ def run_tracker(n_samples: int, rng: np.random.Generator, runner: Runner, worksp
                     # rejected sample, if any, since the two were last in step) and resync.
                     area.state_changes_after_reject += int(bool(pending))
                     area.reject_changes[pending or f"{label}: no rejected sample"] += 1
+                    if len(area.mismatches) < 12:
+                        area.mismatches.append(
+                            f"{pending or label}: {fed - pending_at} samples later, phase {phase}"
+                            f" {clock - seg_t0:.3f} s in, clock event in progress: {waiting}"
+                        )
                     a, b = ObjectTracker(cfg), ObjectTracker(cfg)
                     pending = False
         groups: dict[str, list[tuple[float, float]]] = {g: [] for g in ("update", "state", "predict", "replan")}
