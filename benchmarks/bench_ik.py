@@ -64,7 +64,9 @@ def _load(path: str) -> ModuleType:
     return module
 
 
-def _targets(module: ModuleType, cfg: CellConfig, ticks: int) -> list[tuple[np.ndarray, np.ndarray]]:
+def _targets(
+    module: ModuleType, cfg: CellConfig, ticks: int
+) -> list[tuple[np.ndarray, np.ndarray]]:
     """Half a joint-space sweep around home, half an approach to one shared point."""
     ik = module.MultiArmIK(cfg, module.IKConfig(**OPTIONS))
     rng = np.random.default_rng(0)
@@ -141,14 +143,16 @@ def main() -> int:
             "ik_tick_over_physics_step": t / step,
         }
     if "old" in result:
-        result["current_over_old"] = result["current"]["us_per_solve"] / result["old"]["us_per_solve"]
+        ratio = result["current"]["us_per_solve"] / result["old"]["us_per_solve"]
+        result["current_over_old"] = ratio
     if args.json:
         print(json.dumps(result, indent=2))
     else:
         print(f"CPU: {result['cpu']}; mj_step {result['mj_step_us']:.1f} us")
         for name in times:
             r = result[name]
-            print(f"  {name:8s} {r['us_per_solve']:7.1f} us/solve = {r['ik_tick_over_physics_step']:.1f} mj_steps")
+            steps = r["ik_tick_over_physics_step"]
+            print(f"  {name:8s} {r['us_per_solve']:7.1f} us/solve = {steps:.1f} mj_steps")
         if "old" in result:
             print(f"  current / old: {result['current_over_old']:.2f}")
     return 0

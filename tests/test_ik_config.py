@@ -18,7 +18,10 @@ def test_defaults_and_mode_from_its_name() -> None:
     [
         ({"mode": "fast"}, "mode"),
         ({"speed_scale": 1.5}, "speed_scale"),
-        ({"collision_min_distance": 0.1, "collision_detection_distance": 0.05}, "collision_detection_distance"),
+        (
+            {"collision_min_distance": 0.1, "collision_detection_distance": 0.05},
+            "collision_detection_distance",
+        ),
         ({"position_cost": 0.0}, "position_cost"),
         ({"orientation_cost": float("nan")}, "orientation_cost"),
         ({"collision_gain": 0.0}, "collision_gain"),

@@ -393,7 +393,10 @@ def test_chained_solve_equals_solve_from_the_previous_q_next(cfg: CellConfig) ->
         res_p = plain.solve(q, p, quat, DT)
         assert plain.collision_limit is not None
         ticks_with_rows += plain.collision_limit.active_pairs.size > 0
-        res_c = chained.solve(q, p, quat, DT) if res_c is None else chained.solve_chained(p, quat, DT)
+        if res_c is None:
+            res_c = chained.solve(q, p, quat, DT)
+        else:
+            res_c = chained.solve_chained(p, quat, DT)
         np.testing.assert_array_equal(res_c.q_next, res_p.q_next)
         np.testing.assert_array_equal(res_c.qd, res_p.qd)
         assert res_c.status is res_p.status
