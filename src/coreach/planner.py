@@ -82,6 +82,11 @@ def _as_dt(dt: object, low: float, high: float) -> float:
     :class:`~decimal.Decimal`); bool, str, complex, arrays and None are programming errors.
     """
     expected = f"a time step in [{low:g}, {high:g}] [s] (a real number)"
+    if isinstance(dt, float):  # numpy.float64 (a float subclass): no ABC checks needed
+        value = float(dt)
+        if not (low <= value <= high):
+            raise InvalidInputError("dt", dt, expected)
+        return value
     if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, (numbers.Real, Decimal)):
         raise InvalidInputError("dt", dt, expected)
     try:
