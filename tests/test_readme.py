@@ -24,7 +24,14 @@ def test_control_loop_example_converges(capsys: pytest.CaptureFixture[str]) -> N
 
 
 def test_intercept_example_finds_a_feasible_point(capsys: pytest.CaptureFixture[str]) -> None:
-    ns = _run(1)
+    ns = _run(2)
     assert ns["result"].status.name == "FEASIBLE"
     assert 0.3 < ns["result"].t_intercept < 0.6
     assert "FEASIBLE" in capsys.readouterr().out
+
+
+def test_arm_state_filter_example_sees_the_command_not_the_servo_lag(capsys: pytest.CaptureFixture[str]) -> None:
+    ns = _run(1)
+    # The servo's 4 mm lag behind the command is hidden from the planner (within dt / tau of it).
+    assert 0.0035 < np.abs(ns["p"] - ns["p_measured"]).max() < 0.0041
+    assert "mm ahead" in capsys.readouterr().out
