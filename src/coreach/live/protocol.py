@@ -1,0 +1,246 @@
+"""Robot wire protocol: joint states (robot -> loop) and joint commands (loop -> robot).
+
+One UDP datagram carries one packet. Every field is little-endian, no padding:
+
+===========  ======  ========  ==========================================================
+offset       size    type      field
+===========  ======  ========  ==========================================================
+0            4       bytes     magic ``b"CRCH"``
+4            1       uint8     version (:data:`VERSION`)
+5            1       uint8     kind: 1 state, 2 command (:class:`Kind`)
+6            2       uint16    status flags (:class:`Status`)
+8            1       uint8     n_arms, in [1, :data:`MAX_ARMS`]
+9            1       uint8     n_joints per arm, in [1, :data:`MAX_JOINTS`]
+10           2       uint16    reserved, 0
+12           4       uint32    sequence number (wraps at 2**32)
+16           8       float64   stamp: sender's clock when the packet was sent [s]
+24           8       float64   source_stamp: state: time the joints were measured; command:
+                               capture time of the newest motion-capture frame used [s]
+32           8       float64   echo_stamp: ``stamp`` of the newest packet received from the
+                               peer (0 if none) [s], for round trips
+40           8*N     float64   state: joint positions [rad]; command: position targets [rad]
+40+8N        8*N     float64   state: joint velocities [rad/s]; command: velocity targets
+40+16N       4       uint32    CRC-32 (zlib) of bytes [0, 40+16N)
+===========  ======  ========  ==========================================================
+
+with ``N = n_arms * n_joints`` and arrays in row-major (n_arms, n_joints) order. A packet is
+``44 + 16 N`` bytes (two 7-joint arms: 268 bytes).
+
+:func:`decode` refuses anything else — a short or long datagram, a wrong magic, version, kind,
+size or checksum, a non-finite value — with :class:`ProtocolError`, which a transport counts
+and drops (it never propagates out of the receive loop).
+"""
+
+from __future__ import annotations
+
+import enum
+import struct
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.exceptions import InvalidInputError
+
+__all__ = [
+    "MAGIC",
+    "VERSION",
+    "MAX_ARMS",
+    "MAX_JOINTS",
+    "HEADER_SIZE",
+    "Kind",
+    "Status",
+    "Packet",
+    "ProtocolError",
+    "encode",
+    "decode",
+    "packet_size",
+    "sequence_newer",
+]
+
+Array = NDArray[np.float64]
+
+MAGIC = b"CRCH"
+VERSION = 1
+MAX_ARMS = 16
+MAX_JOINTS = 32
+
+_HEADER = struct.Struct("<4sBBHBBHIddd")
+HEADER_SIZE = _HEADER.size
+_CRC = struct.Struct("<I")
+_SEQ_MOD = 2**32
+
+
+class Kind(enum.IntEnum):
+    """Packet kind (byte 5)."""
+
+    STATE = 1
+    COMMAND = 2
+
+
+class Status(enum.IntFlag):
+    """Status flags (bytes 6-7).
+
+    State (robot -> loop): ``FAULT`` the drive refuses motion, ``ESTOP`` the emergency stop is
+    pressed, ``HOLDING`` the robot ignores commands and holds. Command (loop -> robot): ``HOLD``
+    stop at the current position within the joint limits, ``STOP`` the loop is shutting down
+    (the last packet of a run). ``OK`` (0) is normal operation in both directions.
+    """
+
+    OK = 0
+    HOLD = 1
+    STOP = 2
+    FAULT = 4
+    ESTOP = 8
+    HOLDING = 16
+
+
+_KNOWN_STATUS = int(Status.HOLD | Status.STOP | Status.FAULT | Status.ESTOP | Status.HOLDING)
+
+
+class ProtocolError(InvalidInputError):
+    """A datagram is not a valid packet of this protocol (the field names what is wrong)."""
+
+
+def packet_size(n_arms: int, n_joints: int) -> int:
+    """Size [bytes] of a packet for ``n_arms`` arms of ``n_joints`` joints."""
+    return HEADER_SIZE + 16 * n_arms * n_joints + _CRC.size
+
+
+@dataclass(frozen=True)
+class Packet:
+    """One decoded or to-be-encoded packet.
+
+    Attributes:
+        kind: State or command.
+        sequence: Sequence number in [0, 2**32).
+        stamp: Sender's clock at sending [s].
+        positions: (n_arms, n_joints) joint positions (state) or position targets (command) [rad].
+        velocities: (n_arms, n_joints) joint velocities or velocity targets [rad/s].
+        status: Status flags.
+        source_stamp: Measurement time (state) or newest motion-capture capture time used
+            (command) [s].
+        echo_stamp: ``stamp`` of the newest packet received from the peer [s], 0 if none.
+    """
+
+    kind: Kind
+    sequence: int
+    stamp: float
+    positions: Array
+    velocities: Array
+    status: Status = Status.OK
+    source_stamp: float = 0.0
+    echo_stamp: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, Kind):
+            try:
+                object.__setattr__(self, "kind", Kind(self.kind))
+            except ValueError as exc:
+                raise InvalidInputError("packet.kind", self.kind, "1 (state) or 2 (command)") from exc
+        if isinstance(self.sequence, bool) or not isinstance(self.sequence, (int, np.integer)):
+            raise InvalidInputError("packet.sequence", self.sequence, "an integer in [0, 2**32)")
+        if not 0 <= int(self.sequence) < _SEQ_MOD:
+            raise InvalidInputError("packet.sequence", self.sequence, "an integer in [0, 2**32)")
+        for name in ("stamp", "source_stamp", "echo_stamp"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
+            if not np.isfinite(value):
+                raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
+        status = int(self.status)
+        if status & ~_KNOWN_STATUS:
+            raise InvalidInputError("packet.status", status, f"flags within {_KNOWN_STATUS:#x}")
+        object.__setattr__(self, "status", Status(status))
+        q = np.array(self.positions, dtype=np.float64, copy=True)
+        v = np.array(self.velocities, dtype=np.float64, copy=True)
+        if q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
+            raise InvalidInputError(
+                "packet.positions", q, f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}"
+            )
+        if v.shape != q.shape:
+            raise InvalidInputError("packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}")
+        if not (np.isfinite(q).all() and np.isfinite(v).all()):
+            raise InvalidInputError("packet.positions/velocities", q, "finite values (no NaN or inf)")
+        q.flags.writeable = False
+        v.flags.writeable = False
+        object.__setattr__(self, "positions", q)
+        object.__setattr__(self, "velocities", v)
+
+    @property
+    def n_arms(self) -> int:
+        """Number of arms."""
+        return int(self.positions.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        """Joints per arm."""
+        return int(self.positions.shape[1])
+
+
+def encode(packet: Packet) -> bytes:
+    """Serialise ``packet`` into one datagram (layout in the module docstring)."""
+    head = _HEADER.pack(
+        MAGIC, VERSION, int(packet.kind), int(packet.status), packet.n_arms, packet.n_joints, 0,
+        int(packet.sequence), float(packet.stamp), float(packet.source_stamp), float(packet.echo_stamp),
+    )
+    body = head + packet.positions.astype("<f8").tobytes() + packet.velocities.astype("<f8").tobytes()
+    return body + _CRC.pack(zlib.crc32(body))
+
+
+def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> Packet:
+    """Parse one datagram.
+
+    Args:
+        data: The datagram's bytes.
+        expect: Refuse a packet of another kind (a command arriving on the state port).
+
+    Raises:
+        ProtocolError: Truncated, oversized, wrong magic, version, kind, dimensions, size,
+            checksum, unknown status flags or non-finite values. Nothing else is raised for
+            any input of type bytes.
+    """
+    buf = bytes(data)
+    if len(buf) < HEADER_SIZE + _CRC.size:
+        raise ProtocolError("packet.size", len(buf), f"at least {HEADER_SIZE + _CRC.size} bytes")
+    magic, version, kind, status, n_arms, n_joints, _reserved, seq, stamp, source, echo = _HEADER.unpack_from(buf)
+    if magic != MAGIC:
+        raise ProtocolError("packet.magic", magic, f"{MAGIC!r}")
+    if version != VERSION:
+        raise ProtocolError("packet.version", version, f"{VERSION}")
+    if kind not in (Kind.STATE, Kind.COMMAND):
+        raise ProtocolError("packet.kind", kind, "1 (state) or 2 (command)")
+    if expect is not None and kind != expect:
+        raise ProtocolError("packet.kind", kind, f"{int(expect)} ({expect.name.lower()}) on this port")
+    if not (1 <= n_arms <= MAX_ARMS and 1 <= n_joints <= MAX_JOINTS):
+        raise ProtocolError("packet.n_arms/n_joints", (n_arms, n_joints), f"in [1, {MAX_ARMS}] x [1, {MAX_JOINTS}]")
+    want = packet_size(n_arms, n_joints)
+    if len(buf) != want:
+        raise ProtocolError("packet.size", len(buf), f"{want} bytes for {n_arms} x {n_joints} joints")
+    (crc,) = _CRC.unpack_from(buf, want - _CRC.size)
+    if crc != zlib.crc32(buf[: want - _CRC.size]):
+        raise ProtocolError("packet.crc32", crc, "the CRC-32 of the preceding bytes")
+    if status & ~_KNOWN_STATUS:
+        raise ProtocolError("packet.status", status, f"flags within {_KNOWN_STATUS:#x}")
+    n = n_arms * n_joints
+    values = np.frombuffer(buf, dtype="<f8", count=2 * n, offset=HEADER_SIZE).astype(np.float64)
+    if not (np.isfinite(values).all() and np.isfinite((stamp, source, echo)).all()):
+        raise ProtocolError("packet.values", "non-finite", "finite stamps, positions and velocities")
+    return Packet(
+        kind=Kind(kind),
+        sequence=seq,
+        stamp=stamp,
+        positions=values[:n].reshape(n_arms, n_joints),
+        velocities=values[n:].reshape(n_arms, n_joints),
+        status=Status(status),
+        source_stamp=source,
+        echo_stamp=echo,
+    )
+
+
+def sequence_newer(a: int, b: int) -> bool:
+    """True if sequence number ``a`` is newer than ``b`` (serial arithmetic, RFC 1982, 32 bits)."""
+    diff = (a - b) % _SEQ_MOD
+    return 0 < diff < _SEQ_MOD // 2
+

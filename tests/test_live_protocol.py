@@ -1,0 +1,154 @@
+"""Robot wire protocol: round trip, documented layout, every malformed input refused with ProtocolError."""
+
+import struct
+import zlib
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from coreach.exceptions import CoreachError, InvalidInputError
+from coreach.live.protocol import (
+    HEADER_SIZE,
+    MAGIC,
+    VERSION,
+    Kind,
+    Packet,
+    ProtocolError,
+    Status,
+    decode,
+    encode,
+    packet_size,
+    sequence_newer,
+)
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@st.composite
+def packets(draw):
+    n_arms = draw(st.integers(1, 4))
+    n_joints = draw(st.integers(1, 9))
+    q = draw(arrays(np.float64, (n_arms, n_joints), elements=finite))
+    v = draw(arrays(np.float64, (n_arms, n_joints), elements=finite))
+    return Packet(
+        kind=draw(st.sampled_from(Kind)),
+        sequence=draw(st.integers(0, 2**32 - 1)),
+        stamp=draw(finite),
+        positions=q,
+        velocities=v,
+        status=draw(st.sampled_from([Status.OK, Status.HOLD, Status.STOP | Status.HOLD, Status.FAULT, Status.ESTOP])),
+        source_stamp=draw(finite),
+        echo_stamp=draw(finite),
+    )
+
+
+@settings(max_examples=200, deadline=None)
+@given(packets())
+def test_round_trip_is_exact(p):
+    data = encode(p)
+    assert len(data) == packet_size(p.n_arms, p.n_joints)
+    back = decode(data)
+    assert back.kind == p.kind and back.sequence == p.sequence and back.status == p.status
+    assert (back.stamp, back.source_stamp, back.echo_stamp) == (p.stamp, p.source_stamp, p.echo_stamp)
+    assert np.array_equal(back.positions, p.positions) and np.array_equal(back.velocities, p.velocities)
+
+
+def test_layout_matches_the_documented_offsets():
+    q = np.arange(14, dtype=float).reshape(2, 7)
+    p = Packet(Kind.COMMAND, 0x01020304, 1.5, q, -q, Status.HOLD, source_stamp=2.5, echo_stamp=3.5)
+    data = encode(p)
+    assert len(data) == 268 == 44 + 16 * 14
+    assert data[0:4] == MAGIC and data[4] == VERSION and data[5] == 2
+    assert struct.unpack_from("<H", data, 6)[0] == 1
+    assert (data[8], data[9]) == (2, 7)
+    assert struct.unpack_from("<I", data, 12)[0] == 0x01020304
+    assert struct.unpack_from("<ddd", data, 16) == (1.5, 2.5, 3.5)
+    assert struct.unpack_from("<14d", data, 40) == tuple(range(14))
+    assert struct.unpack_from("<14d", data, 40 + 112) == tuple(-float(i) for i in range(14))
+    assert struct.unpack_from("<I", data, 264)[0] == zlib.crc32(data[:264])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=600))
+def test_random_bytes_raise_only_protocol_error(data):
+    try:
+        decode(data)
+    except ProtocolError:
+        pass
+
+
+@settings(max_examples=300, deadline=None)
+@given(packets(), st.data())
+def test_corrupted_packets_raise_only_protocol_error(p, data):
+    raw = bytearray(encode(p))
+    i = data.draw(st.integers(0, len(raw) - 1))
+    raw[i] ^= data.draw(st.integers(1, 255))
+    with pytest.raises(ProtocolError):
+        decode(bytes(raw))  # CRC-32 detects every single-byte error
+
+
+def _valid() -> bytes:
+    return encode(Packet(Kind.STATE, 7, 0.0, np.zeros((2, 7)), np.zeros((2, 7))))
+
+
+def _recrc(body: bytes) -> bytes:
+    return body[:-4] + struct.pack("<I", zlib.crc32(body[:-4]))
+
+
+@pytest.mark.parametrize(
+    ("mutate", "field"),
+    [
+        (lambda b: b[:-1], "packet.size"),
+        (lambda b: b + b"\0", "packet.size"),
+        (lambda b: b[:10], "packet.size"),
+        (lambda b: b"XXXX" + b[4:], "packet.magic"),
+        (lambda b: _recrc(b[:4] + bytes([VERSION + 1]) + b[5:]), "packet.version"),
+        (lambda b: _recrc(b[:5] + bytes([9]) + b[6:]), "packet.kind"),
+        (lambda b: _recrc(b[:8] + bytes([0]) + b[9:]), "packet.n_arms/n_joints"),
+        (lambda b: _recrc(b[:8] + bytes([3]) + b[9:]), "packet.size"),
+        (lambda b: b[:-4] + b"\0\0\0\0", "packet.crc32"),
+        (lambda b: _recrc(b[:6] + struct.pack("<H", 0x8000) + b[8:]), "packet.status"),
+        (lambda b: _recrc(b[:HEADER_SIZE] + struct.pack("<d", float("nan")) + b[HEADER_SIZE + 8:]), "packet.values"),
+    ],
+)
+def test_each_malformation_names_its_field(mutate, field):
+    with pytest.raises(ProtocolError) as info:
+        decode(mutate(_valid()))
+    assert info.value.field == field
+    assert isinstance(info.value, CoreachError)
+
+
+def test_a_command_on_the_state_port_is_refused():
+    with pytest.raises(ProtocolError, match="packet.kind"):
+        decode(_valid(), expect=Kind.COMMAND)
+    assert decode(_valid(), expect=Kind.STATE).sequence == 7
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"sequence": -1},
+        {"sequence": 2**32},
+        {"sequence": True},
+        {"stamp": float("nan")},
+        {"positions": np.full((2, 7), np.inf)},
+        {"velocities": np.zeros((2, 6))},
+        {"positions": np.zeros(7), "velocities": np.zeros(7)},
+        {"status": 0x8000},
+        {"kind": 3},
+    ],
+)
+def test_packet_construction_refuses_bad_fields(kwargs):
+    base = {"kind": Kind.COMMAND, "sequence": 0, "stamp": 0.0, "positions": np.zeros((2, 7)), "velocities": np.zeros((2, 7))}
+    base.update(kwargs)
+    with pytest.raises(InvalidInputError):
+        Packet(**base)
+
+
+def test_sequence_comparison_wraps():
+    assert sequence_newer(1, 0) and not sequence_newer(0, 1) and not sequence_newer(5, 5)
+    assert sequence_newer(0, 2**32 - 1)  # wrap-around: 0 follows 2**32 - 1
+    assert not sequence_newer(2**32 - 1, 0)
