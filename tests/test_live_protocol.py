@@ -17,7 +17,8 @@ from coreach.live.protocol import (
     Kind,
     Packet,
     ProtocolError,
-    Status,
+    CommandStatus,
+    StateStatus,
     decode,
     encode,
     packet_size,
@@ -34,12 +35,12 @@ def packets(draw):
     q = draw(arrays(np.float64, (n_arms, n_joints), elements=finite))
     v = draw(arrays(np.float64, (n_arms, n_joints), elements=finite))
     return Packet(
-        kind=draw(st.sampled_from(Kind)),
+        kind=(kind := draw(st.sampled_from(Kind))),
         sequence=draw(st.integers(0, 2**32 - 1)),
         stamp=draw(finite),
         positions=q,
         velocities=v,
-        status=draw(st.sampled_from([Status.OK, Status.HOLD, Status.STOP | Status.HOLD, Status.FAULT, Status.ESTOP])),
+        status=draw(st.sampled_from(list(StateStatus if kind == Kind.STATE else CommandStatus))),
         source_stamp=draw(finite),
         echo_stamp=draw(finite),
     )
@@ -58,7 +59,7 @@ def test_round_trip_is_exact(p):
 
 def test_layout_matches_the_documented_offsets():
     q = np.arange(14, dtype=float).reshape(2, 7)
-    p = Packet(Kind.COMMAND, 0x01020304, 1.5, q, -q, Status.HOLD, source_stamp=2.5, echo_stamp=3.5)
+    p = Packet(Kind.COMMAND, 0x01020304, 1.5, q, -q, CommandStatus.HOLD, source_stamp=2.5, echo_stamp=3.5)
     data = encode(p)
     assert len(data) == 268 == 44 + 16 * 14
     assert data[0:4] == MAGIC and data[4] == VERSION and data[5] == 2
@@ -110,7 +111,7 @@ def _recrc(body: bytes) -> bytes:
         (lambda b: _recrc(b[:8] + bytes([0]) + b[9:]), "packet.n_arms/n_joints"),
         (lambda b: _recrc(b[:8] + bytes([3]) + b[9:]), "packet.size"),
         (lambda b: b[:-4] + b"\0\0\0\0", "packet.crc32"),
-        (lambda b: _recrc(b[:6] + struct.pack("<H", 0x8000) + b[8:]), "packet.status"),
+        (lambda b: _recrc(b[:6] + struct.pack("<H", 4) + b[8:]), "packet.status"),
         (lambda b: _recrc(b[:HEADER_SIZE] + struct.pack("<d", float("nan")) + b[HEADER_SIZE + 8:]), "packet.values"),
     ],
 )
@@ -137,7 +138,7 @@ def test_a_command_on_the_state_port_is_refused():
         {"positions": np.full((2, 7), np.inf)},
         {"velocities": np.zeros((2, 6))},
         {"positions": np.zeros(7), "velocities": np.zeros(7)},
-        {"status": 0x8000},
+        {"status": 3},  # FAULT is a state status, not a command one
         {"kind": 3},
     ],
 )

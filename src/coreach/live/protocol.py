@@ -8,7 +8,7 @@ offset       size    type      field
 0            4       bytes     magic ``b"CRCH"``
 4            1       uint8     version (:data:`VERSION`)
 5            1       uint8     kind: 1 state, 2 command (:class:`Kind`)
-6            2       uint16    status flags (:class:`Status`)
+6            2       uint16    status: :class:`StateStatus` or :class:`CommandStatus`
 8            1       uint8     n_arms, in [1, :data:`MAX_ARMS`]
 9            1       uint8     n_joints per arm, in [1, :data:`MAX_JOINTS`]
 10           2       uint16    reserved, 0
@@ -50,7 +50,8 @@ __all__ = [
     "MAX_JOINTS",
     "HEADER_SIZE",
     "Kind",
-    "Status",
+    "StateStatus",
+    "CommandStatus",
     "Packet",
     "ProtocolError",
     "encode",
@@ -79,24 +80,36 @@ class Kind(enum.IntEnum):
     COMMAND = 2
 
 
-class Status(enum.IntFlag):
-    """Status flags (bytes 6-7).
+class StateStatus(enum.IntEnum):
+    """Status of a state packet (bytes 6-7), robot -> loop; the values of
+    :class:`coreach.loop.ports.RobotStatus`.
 
-    State (robot -> loop): ``FAULT`` the drive refuses motion, ``ESTOP`` the emergency stop is
-    pressed, ``HOLDING`` the robot ignores commands and holds. Command (loop -> robot): ``HOLD``
-    stop at the current position within the joint limits, ``STOP`` the loop is shutting down
-    (the last packet of a run). ``OK`` (0) is normal operation in both directions.
+    ``OK`` following commands, ``HOLDING`` holding its position (on a HOLD command or because
+    commands stopped arriving), ``STOPPED`` at rest and refusing motion (emergency stop, brakes),
+    ``FAULT`` a controller error.
     """
 
     OK = 0
+    HOLDING = 1
+    STOPPED = 2
+    FAULT = 3
+
+
+class CommandStatus(enum.IntEnum):
+    """Status of a command packet (bytes 6-7), loop -> robot; the values of
+    :class:`coreach.loop.ports.CommandMode`.
+
+    ``TRACK`` follow the set-point, ``HOLD`` hold the set-point (velocity zero), ``STOP`` the loop
+    is ending: come to rest and stay there.
+    """
+
+    TRACK = 0
     HOLD = 1
     STOP = 2
-    FAULT = 4
-    ESTOP = 8
-    HOLDING = 16
 
 
-_KNOWN_STATUS = int(Status.HOLD | Status.STOP | Status.FAULT | Status.ESTOP | Status.HOLDING)
+_STATUS = {1: StateStatus, 2: CommandStatus}
+_STATUS_VALUES = {kind: frozenset(int(m) for m in enum_type) for kind, enum_type in _STATUS.items()}
 
 
 class ProtocolError(InvalidInputError):
@@ -118,7 +131,8 @@ class Packet:
         stamp: Sender's clock at sending [s].
         positions: (n_arms, n_joints) joint positions (state) or position targets (command) [rad].
         velocities: (n_arms, n_joints) joint velocities or velocity targets [rad/s].
-        status: Status flags.
+        status: :class:`StateStatus` (state) or :class:`CommandStatus` (command); 0 is
+            normal operation for both.
         source_stamp: Measurement time (state) or newest motion-capture capture time used
             (command) [s].
         echo_stamp: ``stamp`` of the newest packet received from the peer [s], 0 if none.
@@ -129,7 +143,7 @@ class Packet:
     stamp: float
     positions: Array
     velocities: Array
-    status: Status = Status.OK
+    status: int = 0
     source_stamp: float = 0.0
     echo_stamp: float = 0.0
 
@@ -149,10 +163,12 @@ class Packet:
                 raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
             if not np.isfinite(value):
                 raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
-        status = int(self.status)
-        if status & ~_KNOWN_STATUS:
-            raise InvalidInputError("packet.status", status, f"flags within {_KNOWN_STATUS:#x}")
-        object.__setattr__(self, "status", Status(status))
+        enum_type = _STATUS[int(self.kind)]
+        try:
+            object.__setattr__(self, "status", enum_type(int(self.status)))
+        except (TypeError, ValueError) as exc:
+            names = ", ".join(f"{m.value} {m.name}" for m in enum_type)
+            raise InvalidInputError("packet.status", self.status, f"one of {names}") from exc
         q = np.array(self.positions, dtype=np.float64, copy=True)
         v = np.array(self.velocities, dtype=np.float64, copy=True)
         if q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
@@ -221,8 +237,8 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
     (crc,) = _CRC.unpack_from(buf, want - _CRC.size)
     if crc != zlib.crc32(buf[: want - _CRC.size]):
         raise ProtocolError("packet.crc32", crc, "the CRC-32 of the preceding bytes")
-    if status & ~_KNOWN_STATUS:
-        raise ProtocolError("packet.status", status, f"flags within {_KNOWN_STATUS:#x}")
+    if status not in _STATUS_VALUES[kind]:
+        raise ProtocolError("packet.status", status, f"a {_STATUS[kind].__name__} value")
     n = n_arms * n_joints
     values = np.frombuffer(buf, dtype="<f8", count=2 * n, offset=HEADER_SIZE).astype(np.float64)
     if not (np.isfinite(values).all() and np.isfinite((stamp, source, echo)).all()):
@@ -233,7 +249,7 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
         stamp=stamp,
         positions=values[:n].reshape(n_arms, n_joints),
         velocities=values[n:].reshape(n_arms, n_joints),
-        status=Status(status),
+        status=_STATUS[kind](status),
         source_stamp=source,
         echo_stamp=echo,
     )
