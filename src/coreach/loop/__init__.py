@@ -1,0 +1,40 @@
+"""The control loop: one loop for the simulation and for robots, composed of small interfaces.
+
+* :mod:`.clock`: :class:`Clock`, :class:`SimClock` (simulated time), :class:`FixedRateClock`
+  (wall time at a fixed rate, sleep then spin, garbage collector out of the tick);
+* :mod:`.ports`: :class:`ObjectSource` (timestamped object poses) and :class:`RobotPort` (joint
+  states in, joint commands out), with their data types;
+* :mod:`.estimation`: :class:`EstimationStage` (object tracker and intercept search);
+* :mod:`.planning`: :class:`PlanningStage` (planner, arm-state filter and IK);
+* :mod:`.safety`: :class:`CommandGuard`, the last check of every command;
+* :mod:`.control_loop`: :class:`ControlLoop`, one tick and a run, with per-run statistics.
+
+The package imports no simulator: the MuJoCo cell is one implementation of the ports
+(:mod:`coreach.sim.ports`). docs/loop.md describes how to wrap a robot driver.
+"""
+
+from coreach.loop.clock import Clock, ClockStats, FixedRateClock, SimClock, percentiles_us
+from coreach.loop.ports import (
+    CommandMode,
+    JointCommand,
+    ObjectSample,
+    ObjectSource,
+    RobotPort,
+    RobotState,
+    RobotStatus,
+)
+
+__all__ = [
+    "Clock",
+    "ClockStats",
+    "CommandMode",
+    "FixedRateClock",
+    "JointCommand",
+    "ObjectSample",
+    "ObjectSource",
+    "RobotPort",
+    "RobotState",
+    "RobotStatus",
+    "SimClock",
+    "percentiles_us",
+]

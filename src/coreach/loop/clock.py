@@ -1,0 +1,358 @@
+"""Clocks of the control loop: simulated time, or wall time at a fixed rate.
+
+The loop asks its clock for the start of the next tick (:meth:`Clock.wait_next_tick`) and for
+the time now (:meth:`Clock.now`); every time stamp of the ports is on this time base [s], zero
+at the first tick.
+
+:class:`SimClock` is simulated time: waiting for the next tick advances the simulated world by
+one period (a callback), and takes no wall time.
+
+:class:`FixedRateClock` is wall time at a fixed rate for a real cell. A tick's deadline is the
+start of the next period, ``k / rate_hz`` after the first tick. Waiting sleeps until about
+``spin_s`` before the deadline and spins for the rest (a sleep wakes up late by tens of
+microseconds to milliseconds; a spin does not). The garbage collector is kept out of the
+ticks: at :meth:`FixedRateClock.start` the heap is collected and frozen (``gc.freeze``) and the
+automatic collector disabled; the young generations are collected in a tick's slack time,
+when more than ``gc_slack_s`` remain before the deadline. A tick that overruns (its work ends
+after the next deadline) is counted, and the schedule skips to the next period boundary in the
+future: no burst of catch-up ticks follows an overrun.
+"""
+
+from __future__ import annotations
+
+import array
+import gc
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from coreach._validate import check_range
+from coreach.exceptions import ConfigurationError
+
+__all__ = ["Clock", "ClockStats", "FixedRateClock", "SimClock", "percentiles_us"]
+
+_log = logging.getLogger(__name__)
+
+
+def percentiles_us(values_s: object) -> dict[str, float | None]:
+    """``{"p50", "p99", "p999"}`` of a sequence of durations [s], in microseconds (None if empty)."""
+    v = np.asarray(values_s, dtype=np.float64)
+    if v.size == 0:
+        return {"p50": None, "p99": None, "p999": None}
+    p = np.percentile(v, [50.0, 99.0, 99.9]) * 1e6
+    return {"p50": float(p[0]), "p99": float(p[1]), "p999": float(p[2])}
+
+
+@dataclass(frozen=True)
+class ClockStats:
+    """What a clock measured over a run.
+
+    Attributes:
+        ticks: Ticks started.
+        period_s: The nominal period [s].
+        tick_period_us: Percentiles ``p50``/``p99``/``p999`` of the time between two tick starts
+            [us] (None without two ticks).
+        lateness_us: Percentiles of each tick's start after its scheduled time [us].
+        overruns: Ticks whose work ended after the next tick's scheduled start.
+        skipped_ticks: Periods left out after overruns (the schedule skipped them).
+        deadline_misses: Ticks that started more than ``late_tolerance_s`` after their
+            scheduled time (an overrun's next tick, or a late wake-up).
+        gc_collections: Young-generation collections run in slack time.
+        realtime: What the clock could set: ``{"sched_fifo": bool, "affinity": [cpus] or None,
+            "detail": str}``.
+    """
+
+    ticks: int
+    period_s: float
+    tick_period_us: dict[str, float | None]
+    lateness_us: dict[str, float | None]
+    overruns: int
+    skipped_ticks: int
+    deadline_misses: int
+    gc_collections: int
+    realtime: dict[str, object]
+
+    def as_dict(self) -> dict[str, object]:
+        """JSON-ready dictionary of the fields."""
+        return {
+            "ticks": self.ticks,
+            "period_s": self.period_s,
+            "tick_period_us": dict(self.tick_period_us),
+            "lateness_us": dict(self.lateness_us),
+            "overruns": self.overruns,
+            "skipped_ticks": self.skipped_ticks,
+            "deadline_misses": self.deadline_misses,
+            "gc_collections": self.gc_collections,
+            "realtime": dict(self.realtime),
+        }
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """The loop's time base and tick schedule."""
+
+    @property
+    def period(self) -> float:
+        """Nominal tick period [s]."""
+        ...
+
+    def now(self) -> float:
+        """Loop time now [s] (zero at the first tick)."""
+        ...
+
+    def wait_next_tick(self) -> float:
+        """Block until the next tick starts; returns its scheduled time [s].
+
+        The first call starts the clock and returns 0.0.
+        """
+        ...
+
+    def stats(self) -> ClockStats:
+        """What the clock measured so far."""
+        ...
+
+    def close(self) -> None:
+        """Undo what :meth:`wait_next_tick` set up (garbage collector, scheduler); idempotent."""
+        ...
+
+
+class SimClock:
+    """Simulated time: tick ``k`` is at exactly ``k * period`` [s].
+
+    Args:
+        period: Tick period [s].
+        advance: Called with ``period`` [s] each time the clock moves to the next tick, before
+            it returns: the simulated world integrates over the period there (physics).
+    """
+
+    def __init__(self, period: float, advance: Callable[[float], None] | None = None) -> None:
+        check_range("period", period, 1e-6, 10.0)
+        self._period = float(period)
+        self._advance = advance
+        self._tick = -1
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    @property
+    def tick(self) -> int:
+        """Index of the current tick (-1 before the first)."""
+        return self._tick
+
+    def now(self) -> float:
+        return max(self._tick, 0) * self._period
+
+    def wait_next_tick(self) -> float:
+        if self._tick >= 0 and self._advance is not None:
+            self._advance(self._period)
+        self._tick += 1
+        return self._tick * self._period
+
+    def stats(self) -> ClockStats:
+        n = max(self._tick + 1, 0)
+        per = {"p50": self._period * 1e6, "p99": self._period * 1e6, "p999": self._period * 1e6} if n > 1 else percentiles_us([])
+        zero = {"p50": 0.0, "p99": 0.0, "p999": 0.0} if n else percentiles_us([])
+        return ClockStats(n, self._period, per, zero, 0, 0, 0, 0, {"sched_fifo": False, "affinity": None, "detail": "simulated time"})
+
+    def close(self) -> None:
+        pass
+
+
+class FixedRateClock:
+    """Wall time at a fixed rate, for a loop driving real (or real-time simulated) hardware.
+
+    Args:
+        rate_hz: Tick rate [Hz].
+        spin_s: The last part of each wait [s] spent spinning on the time source instead of
+            sleeping (0.2 ms: longer than a typical sleep's wake-up delay on Linux).
+        late_tolerance_s: A tick starting later than this after its scheduled time is a
+            deadline miss [s]; default a quarter period.
+        gc_slack_s: Young-generation garbage collection runs only with at least this much time
+            left before the deadline [s].
+        manage_gc: Freeze and disable the garbage collector while the clock runs (restored by
+            :meth:`close`).
+        realtime_priority: SCHED_FIFO priority to request (1-99), or None to leave the
+            scheduler alone.
+        cpus: CPUs to pin the process to (``os.sched_setaffinity``), or None.
+        time_source: Monotonic time [s] (``time.perf_counter``); injectable for tests.
+        sleep: Sleep function [s] (``time.sleep``); injectable for tests.
+    """
+
+    def __init__(
+        self,
+        rate_hz: float,
+        *,
+        spin_s: float = 2e-4,
+        late_tolerance_s: float | None = None,
+        gc_slack_s: float = 1e-3,
+        manage_gc: bool = True,
+        realtime_priority: int | None = None,
+        cpus: set[int] | None = None,
+        time_source: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        check_range("rate_hz", rate_hz, 1.0, 100000.0)
+        self._period = 1.0 / float(rate_hz)
+        check_range("spin_s", spin_s, 0.0, self._period)
+        self._spin = float(spin_s)
+        tol = 0.25 * self._period if late_tolerance_s is None else late_tolerance_s
+        check_range("late_tolerance_s", tol, 0.0, 10.0)
+        self._tol = float(tol)
+        check_range("gc_slack_s", gc_slack_s, 0.0, 10.0)
+        self._gc_slack = float(gc_slack_s)
+        self._manage_gc = bool(manage_gc)
+        if realtime_priority is not None and (
+            isinstance(realtime_priority, bool) or not isinstance(realtime_priority, int) or not 1 <= realtime_priority <= 99
+        ):
+            raise ConfigurationError("realtime_priority", realtime_priority, "an integer in [1, 99] or None")
+        self._priority = realtime_priority
+        self._cpus = None if cpus is None else {int(c) for c in cpus}
+        self._time = time_source
+        self._sleep = sleep
+        self._t0: float | None = None
+        self._k = 0  # index of the current tick's period
+        self._last_start: float | None = None
+        self._periods = array.array("d")
+        self._lateness = array.array("d")
+        self._ticks = 0
+        self.overruns = 0
+        self.skipped_ticks = 0
+        self.deadline_misses = 0
+        self.gc_collections = 0
+        self._gc_was_enabled: bool | None = None
+        self._realtime: dict[str, object] = {"sched_fifo": False, "affinity": None, "detail": "not started"}
+
+    @property
+    def period(self) -> float:
+        return self._period
+
+    @property
+    def realtime(self) -> dict[str, object]:
+        """What :meth:`start` could set (SCHED_FIFO, affinity) and why not."""
+        return dict(self._realtime)
+
+    def now(self) -> float:
+        if self._t0 is None:
+            return 0.0
+        return self._time() - self._t0
+
+    # ------------------------------------------------------------------ start / stop
+    def start(self) -> None:
+        """Set up the process (scheduler, affinity, garbage collector) and start tick 0 now.
+
+        Called by the first :meth:`wait_next_tick` if not before.
+        """
+        if self._t0 is not None:
+            return
+        self._realtime = self._set_realtime()
+        if self._manage_gc:
+            self._gc_was_enabled = gc.isenabled()
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+        self._t0 = self._time()
+        self._k = 0
+        self._record_start(self._t0, self._t0)
+
+    def _set_realtime(self) -> dict[str, object]:
+        notes: list[str] = []
+        fifo = False
+        affinity: list[int] | None = None
+        if self._priority is not None:
+            setter = getattr(os, "sched_setscheduler", None)
+            if setter is None:
+                notes.append("SCHED_FIFO unavailable on this platform")
+            else:
+                try:
+                    setter(0, os.SCHED_FIFO, os.sched_param(self._priority))
+                    fifo = True
+                    notes.append(f"SCHED_FIFO priority {self._priority}")
+                except OSError as exc:
+                    notes.append(f"SCHED_FIFO not permitted ({exc}); default scheduler (grant CAP_SYS_NICE or an rtprio limit)")
+        if self._cpus is not None:
+            setter = getattr(os, "sched_setaffinity", None)
+            if setter is None:
+                notes.append("CPU affinity unavailable on this platform")
+            else:
+                try:
+                    setter(0, self._cpus)
+                    affinity = sorted(self._cpus)
+                    notes.append(f"pinned to CPUs {affinity}")
+                except OSError as exc:
+                    notes.append(f"CPU affinity {sorted(self._cpus)} not permitted ({exc})")
+        detail = "; ".join(notes) if notes else "default scheduler (no real-time settings requested)"
+        level = logging.WARNING if any("not permitted" in n or "unavailable" in n for n in notes) else logging.INFO
+        _log.log(level, "fixed-rate clock at %.1f Hz: %s", 1.0 / self._period, detail)
+        return {"sched_fifo": fifo, "affinity": affinity, "detail": detail}
+
+    def close(self) -> None:
+        """Re-enable and unfreeze the garbage collector if :meth:`start` took it; idempotent.
+
+        The scheduler policy and affinity stay (the process is ending, or keeps running the
+        loop's thread).
+        """
+        if self._gc_was_enabled is not None:
+            gc.unfreeze()
+            if self._gc_was_enabled:
+                gc.enable()
+            self._gc_was_enabled = None
+
+    # ------------------------------------------------------------------ ticks
+    def _record_start(self, start: float, scheduled: float) -> None:
+        if self._last_start is not None:
+            self._periods.append(start - self._last_start)
+        self._last_start = start
+        late = start - scheduled
+        self._lateness.append(late)
+        if late > self._tol:
+            self.deadline_misses += 1
+        self._ticks += 1
+
+    def wait_next_tick(self) -> float:
+        if self._t0 is None:
+            self.start()
+            return 0.0
+        t0 = self._t0
+        now = self._time()
+        k = self._k + 1
+        if now > t0 + k * self._period:
+            # The tick overran its deadline: skip to the next boundary in the future.
+            self.overruns += 1
+            k_next = int(math.floor((now - t0) / self._period)) + 1
+            self.skipped_ticks += k_next - k
+            k = k_next
+        deadline = t0 + k * self._period
+        if self._manage_gc and deadline - now > self._gc_slack:
+            # Slack time: collect the young generations, the part a tick's garbage lands in.
+            gc.collect(1 if self.gc_collections % 16 == 15 else 0)
+            self.gc_collections += 1
+            now = self._time()
+        remaining = deadline - now - self._spin
+        if remaining > 0.0:
+            self._sleep(remaining)
+        now = self._time()
+        while now < deadline:
+            now = self._time()
+        self._k = k
+        self._record_start(now, deadline)
+        return k * self._period
+
+    def stats(self) -> ClockStats:
+        return ClockStats(
+            ticks=self._ticks,
+            period_s=self._period,
+            tick_period_us=percentiles_us(self._periods),
+            lateness_us=percentiles_us(self._lateness),
+            overruns=self.overruns,
+            skipped_ticks=self.skipped_ticks,
+            deadline_misses=self.deadline_misses,
+            gc_collections=self.gc_collections,
+            realtime=self.realtime,
+        )
