@@ -192,3 +192,32 @@ def test_rollout_cost_is_bounded_whatever_the_span(monkeypatch: pytest.MonkeyPat
         # Backwards, drag is anti-drag: no finite answer an hour back (NaN, never an error).
         assert np.isnan(disp[0, -1]).all()
         assert np.isfinite(disp[:, 1]).all()
+
+
+def test_robust_fit_down_weights_an_offset_run_and_counts_it() -> None:
+    # Real motion capture: after a dropout, a run of samples 20-30 mm off the path.
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    throw, _ = random_throw(rng, drag_coefficient=0.01)
+    p, _ = observe(simulate_throw(t, throw), rng, 0.002)
+    p[40:52] += [0.0, 0.025, 0.0]
+    truth = simulate_throw([T_CATCH], throw).positions[0]
+    errors = {}
+    for scale in (None, 3.0):
+        cfg = BallisticConfig(drag="estimate", drag_coefficient=0.01, drag_prior_std=0.002, noise_std=0.002, robust_scale=scale)
+        fit = fit_ballistic(t, p, cfg)
+        errors[scale] = np.linalg.norm(fit.positions_velocities([T_CATCH])[0][0] - truth)
+        if scale is not None:
+            assert fit.n_downweighted >= 10
+    assert errors[3.0] < 0.5 * errors[None]
+    assert errors[3.0] < 0.01
+
+
+def test_robust_drag_free_fit_is_the_plain_fit_on_clean_data() -> None:
+    rng = np.random.default_rng(12)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    throw, _ = random_throw(rng)
+    p, _ = observe(simulate_throw(t, throw), rng, 0.001)
+    plain = fit_ballistic(t, p).positions_velocities([T_CATCH])[0][0]
+    robust = fit_ballistic(t, p, BallisticConfig(robust_scale=3.0)).positions_velocities([T_CATCH])[0][0]
+    assert np.linalg.norm(plain - robust) < 0.002

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from coreach.exceptions import InvalidInputError
-from coreach.predict.model_choice import FlightDetector, ModelChoiceConfig, fit_acceleration
-from coreach.predict.synthetic import observe, random_throw, simulate_throw, simulate_walk
+from coreach.predict.model_choice import FlightDetector, ModelChoiceConfig, find_release, fit_acceleration
+from coreach.predict.synthetic import observe, random_throw, simulate_hand_throw, simulate_throw, simulate_walk
+from coreach.predict.tracker import ObjectTracker, TrackerConfig
 
 RATE = 240.0
 
@@ -108,3 +109,63 @@ def test_noise_never_ends_a_flight() -> None:
         det = FlightDetector()
         det.reset("ballistic")
         assert set(_run(det, t, p)) == {"ballistic"}
+
+
+def test_find_release_locates_a_kink_to_gravity() -> None:
+    rng = np.random.default_rng(3)
+    t = np.arange(-0.1, 0.08, 1.0 / RATE)
+    g = np.array([0.0, 0.0, -9.81])
+    push = np.array([0.0, -20.0, 35.0])
+    v0 = np.array([0.0, -3.0, 3.0])
+    tau = t - 0.0
+    pre = tau < 0
+    p = np.where(pre[:, None], np.outer(tau, v0) + 0.5 * np.outer(tau**2, push), np.outer(tau, v0) + 0.5 * np.outer(tau**2, g))
+    p += rng.normal(0.0, 0.002, p.shape)
+    fit = find_release(t, p, g, 0.04)
+    assert fit is not None
+    assert abs(fit.time) <= 1.5 / RATE
+    assert fit.ratio > 100
+    np.testing.assert_allclose(fit.accel_before, push, atol=5.0)
+    assert np.linalg.norm(fit.accel_after - g) < 3.0 * fit.accel_after_sigma + 1.0
+    # A smooth motion (one quadratic) has no kink to find.
+    smooth = np.outer(tau, v0) + 0.5 * np.outer(tau**2, push) + rng.normal(0.0, 0.002, p.shape)
+    assert find_release(t, smooth, g, 0.04).ratio < 20
+
+
+@pytest.mark.parametrize("noise", [0.001, 0.003])
+def test_default_tracker_finds_the_release_of_a_throw_from_the_hand(noise: float) -> None:
+    # Issue 9: fed from the hand on (carried, held, thrown), TrackerConfig() finds the release
+    # within 30 ms by itself and keeps the hand's samples out of the flight fit.
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        motion, t_release, _ = simulate_hand_throw(rng)
+        p, q = observe(motion, rng, noise)
+        tracker = ObjectTracker(TrackerConfig())
+        detected = None
+        for k in range(motion.times.shape[0]):
+            tracker.update(motion.times[k], p[k], q[k])
+            if motion.times[k] < t_release:
+                assert tracker.model == "carried"
+            elif detected is None and tracker.model == "ballistic":
+                detected = motion.times[k] - t_release
+        assert detected is not None and detected < 0.1
+        assert tracker.model == "ballistic"
+        assert abs(tracker.flight_start - t_release) <= 0.03
+        times, _, _ = tracker._ballistic_samples()
+        assert times[0] >= t_release - 0.03
+        diag = tracker.diagnostics
+        assert "release found" in diag.model_reason and "carried -> ballistic" in diag.events[0]
+        assert "ballistic fit of" in diag.fit_reason and "drag k" in diag.fit_reason
+
+
+def test_a_release_test_that_keeps_the_hand_fails_the_metric() -> None:
+    # The metric of the test above can fail: a flight start taken at the first passing
+    # quadratic window (the old rule, no release test) lies in the hand's push.
+    rng = np.random.default_rng(0)
+    motion, t_release, _ = simulate_hand_throw(rng)
+    p, _ = observe(motion, rng, 0.001)
+    det = FlightDetector()
+    for k in range(motion.times.shape[0]):
+        det.update(motion.times[max(0, k - 35) : k + 1], p[max(0, k - 35) : k + 1])
+    assert det.model == "ballistic"
+    assert abs(det.flight_start - t_release) > 0.03

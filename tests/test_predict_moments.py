@@ -76,7 +76,7 @@ def test_closed_form_applies_only_without_drag_or_forgetting() -> None:
 def test_tracker_fits_equal_batch_fits_through_compaction(omega: np.ndarray) -> None:
     """9 s of samples: the buffer compacts (rebasing the sums) twice on the way."""
     t, p, q = _throw(3, 9.0, 1e-3, omega)
-    tracker = ObjectTracker(TrackerConfig(model="ballistic"))
+    tracker = ObjectTracker(TrackerConfig(model="ballistic", ballistic=BallisticConfig()))
     worst = np.zeros(4)
     for i in range(t.shape[0]):
         assert tracker.update(t[i], p[i], q[i])
@@ -112,7 +112,7 @@ def test_spin_from_sums_single_sample() -> None:
 
 def test_state_and_predict_match_the_fits() -> None:
     t, p, q = _throw(5, 0.4, 1e-3, np.array([0.0, 1.0, 0.5]))
-    tracker = ObjectTracker(TrackerConfig(model="ballistic"))
+    tracker = ObjectTracker(TrackerConfig(model="ballistic", ballistic=BallisticConfig()))
     for i in range(t.shape[0]):
         tracker.update(t[i], p[i], q[i])
     fit, spin = tracker.ballistic_fit(), tracker.spin_fit()

@@ -72,6 +72,10 @@ class BallisticConfig:
         half_life_s: Optional exponential forgetting: a sample this old has weight 1/2 [s].
         max_step_s: Largest integration step of the drag model [s].
         iterations: Gauss-Newton iterations of the drag fit (stops earlier on convergence).
+        robust_scale: If set, the drag fit down-weights outliers (iteratively reweighted,
+            Cauchy weights ``1 / (1 + (r / (c s))^2)`` with ``c`` this value and ``s`` the
+            robust noise scale, ``median |r| / 1.54``, at least ``noise_std``): offset runs and
+            bad samples of real motion capture. None: plain least squares.
     """
 
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
@@ -85,6 +89,7 @@ class BallisticConfig:
     half_life_s: float | None = None
     max_step_s: float = 0.1
     iterations: int = 5
+    robust_scale: float | None = None
 
     def __post_init__(self) -> None:
         g = as_array("ballistic.gravity", self.gravity, (3,))
@@ -103,6 +108,8 @@ class BallisticConfig:
         check_range("ballistic.max_step_s", self.max_step_s, 1e-4, 0.2)
         if not isinstance(self.iterations, (int, np.integer)) or isinstance(self.iterations, bool) or self.iterations < 1:
             raise ConfigurationError("ballistic.iterations", self.iterations, "an integer >= 1")
+        if self.robust_scale is not None:
+            check_range("ballistic.robust_scale", self.robust_scale, 0.5, 100.0)
 
     @property
     def gravity_vector(self) -> Array:
@@ -293,6 +300,7 @@ class BallisticFit:
         rms_residual: Root-mean-square 3D residual of the fit [m].
         n_samples: Samples used.
         max_step_s: Integration step bound of the roll-out [s].
+        n_downweighted: Samples given less than half weight by the robust fit.
     """
 
     t_ref: float
@@ -305,6 +313,7 @@ class BallisticFit:
     rms_residual: float
     n_samples: int
     max_step_s: float = 0.1
+    n_downweighted: int = 0
 
     @property
     def has_drag(self) -> bool:
@@ -442,7 +451,7 @@ def fit_ballistic(
     b0, b1 = w @ y_free, (w * tau) @ y_free
     p = (s2 * b0 - s1 * b1) / det
     v = (s0 * b1 - s1 * b0) / det
-    if cfg.drag == "none" or (cfg.drag == "known" and k_fixed == 0.0):
+    if (cfg.drag == "none" or (cfg.drag == "known" and k_fixed == 0.0)) and cfg.robust_scale is None:
         resid = y_free - p - np.outer(tau, v)
         ssr = float(w @ np.sum(resid**2, axis=1))
         sigma2 = _pooled_sigma2(ssr, 3 * n - 6, cfg)
@@ -456,9 +465,9 @@ def fit_ballistic(
 
 
 def uses_closed_form(config: BallisticConfig) -> bool:
-    """True if ``config`` fits by (B2): no drag and uniform weights (no forgetting)."""
+    """True if ``config`` fits by (B2): no drag, uniform weights (no forgetting, not robust)."""
     no_drag = config.drag == "none" or (config.drag == "known" and config.drag_coefficient == 0.0)
-    return no_drag and config.half_life_s is None
+    return no_drag and config.half_life_s is None and config.robust_scale is None
 
 
 def fit_ballistic_from_sums(t_ref: float, s_ref: float, sums: list[float], config: BallisticConfig) -> BallisticFit:
@@ -524,11 +533,13 @@ def _fit_with_drag(
             k = float(initial.drag_coefficient)
     n_par = 7 if estimate else 6
     eps_v, eps_k = 1e-4, 1e-4
-    # Prior on k, in the same units as the data term (residuals scaled by the prior noise).
-    prior_weight = (cfg.noise_std / cfg.drag_prior_std) ** 2
+    w_time = w
+    robust = cfg.robust_scale is not None
     hess = np.eye(n_par)
     resid = np.zeros_like(y)
-    for _ in range(cfg.iterations):
+    w_rob = np.ones_like(w)
+    sigma_data = cfg.noise_std
+    for it in range(cfg.iterations):
         batch_v = [v] + [v + eps_v * np.eye(3)[i] for i in range(3)]
         batch_k = [k] * 4
         if estimate:
@@ -542,8 +553,15 @@ def _fit_with_drag(
             # Backwards in time drag is anti-drag: (B1) blows up after 1 / (k |v|). Only an
             # absurd k gets there; fall back to the drag-free fit rather than return NaN.
             logger.warning("drag roll-out diverged (k=%.3g): using the drag-free fit", k)
-            return fit_ballistic(t, y, replace(cfg, drag="none"))
+            return fit_ballistic(t, y, replace(cfg, drag="none", robust_scale=None))
         resid = y - p - d[0]
+        if robust:
+            r = np.sqrt(np.sum(resid * resid, axis=1))
+            # The median 3D residual is 1.54 sigma for Gaussian noise per axis.
+            sigma_data = max(float(np.median(r)) / 1.54, cfg.noise_std)
+            assert cfg.robust_scale is not None
+            w_rob = 1.0 / (1.0 + (r / (cfg.robust_scale * sigma_data)) ** 2)
+            w = w_time * w_rob
         jac = np.zeros((t.shape[0], 3, n_par))
         jac[:, :, :3] = np.eye(3)
         for i in range(3):
@@ -553,6 +571,8 @@ def _fit_with_drag(
         hess = np.einsum("n,nai,naj->ij", w, jac, jac)
         grad = np.einsum("n,nai,na->i", w, jac, resid)
         if estimate:
+            # Prior on k, in the units of the data term: residuals of the data's noise level.
+            prior_weight = (sigma_data / cfg.drag_prior_std) ** 2
             hess[6, 6] += prior_weight
             grad[6] += prior_weight * (cfg.drag_coefficient - k)
         step = np.linalg.solve(hess, grad)
@@ -565,14 +585,17 @@ def _fit_with_drag(
         # The residual after the step, to first order (saves one roll-out per fit).
         resid = resid - jac @ step
         # (B1) is nearly linear in v and k over a window: after a step below 1 mm/s (or
-        # 1e-3 /m) the next one would move the prediction by well under a micrometre.
+        # 1e-3 /m) the next one would move the prediction by well under a micrometre. The
+        # robust weights need a second pass at least.
         converged = float(np.max(np.abs(step[3:6]))) < 1e-3 and (not estimate or abs(step[6]) < 1e-3)
-        if converged:
+        if converged and (not robust or it >= 1):
             break
     ssr = float(w @ np.sum(resid**2, axis=1))
-    sigma2 = _pooled_sigma2(ssr, 3 * t.shape[0] - n_par, cfg)
+    dof = 3 * (float(w_rob.sum()) if robust else t.shape[0]) - n_par
+    sigma2 = _pooled_sigma2(ssr, int(round(dof)), cfg)
     cov = np.linalg.inv(hess) * sigma2
     return BallisticFit(
         t_ref, p, v, k, g, cov, math.sqrt(sigma2),
         math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), t.shape[0], cfg.max_step_s,
+        int(np.count_nonzero(w_rob < 0.5)),
     )

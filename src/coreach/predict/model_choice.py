@@ -14,7 +14,24 @@ acceleration ``a`` with gravity ``g``:
 
 ``confirmations`` decisive passes in a row switch the model to ballistic, with the flight taken
 to start at the beginning of the first passing window (the fit then uses only free-flight
-samples, none of the throwing hand's). Leaving takes as many decisive tests in a row with
+samples, none of the throwing hand's).
+
+Release test (faster, and the release time itself): a throw ends with a kink in the
+acceleration, from the hand's push (tens of m/s^2) to ``g``, with position and velocity
+continuous. :func:`find_release` fits, over the last ``release_window_s``, the two-segment model
+
+    p(t) = c + b (t - tau) + a (t - tau)^2 / 2   for t < tau  (the hand, a free)
+    p(t) = c + b (t - tau) + g (t - tau)^2 / 2   for t >= tau (free flight)           (R1)
+
+for every sample time ``tau`` leaving at least ``release_min_flight_s`` after it, and keeps the
+``tau`` of least residual. It has as many parameters as one free quadratic over the window
+(R0), so the ratio ``F = (SSR_R0 - SSR_R1) / (SSR_R1 / dof)`` says how much better "a kink to
+g" explains the data than a smooth motion: a carried or held object gives ``F`` near 0, a throw
+hundreds. ``release_confirmations`` tests in a row with ``F >= release_min_ratio``, a release
+time stable within ``release_stability_s`` and a post-release acceleration (the same model with
+it free) within ``acceleration_tolerance`` + 3 sigma of ``g`` switch to ballistic, the flight
+starting at ``tau``. While the flight is young (less than ``release_window_s`` old) the test is
+repeated and ``tau`` refined. The quadratic test's flight start is refined the same way. Leaving takes as many decisive tests in a row with
 ``|a - g| > exit_tolerance`` (default 7 m/s^2, twice the entry tolerance, so that noise alone
 never ends a flight: the object was caught, is held, or hit something). Indecisive tests leave
 the model as it is.
@@ -33,7 +50,7 @@ from numpy.typing import NDArray
 from coreach._validate import check_positive
 from coreach.exceptions import ConfigurationError
 
-__all__ = ["MODELS", "ModelChoiceConfig", "FlightDetector", "fit_acceleration"]
+__all__ = ["MODELS", "ModelChoiceConfig", "FlightDetector", "ReleaseFit", "find_release", "fit_acceleration"]
 
 logger = logging.getLogger(__name__)
 
@@ -56,6 +73,11 @@ class ModelChoiceConfig:
         decisive_sigma: Largest one-sigma acceleration uncertainty of a decisive test [m/s^2].
         confirmations: Decisive results in a row needed to switch.
         test_every: Test every this many samples (a test costs a small least-squares fit).
+        release_window_s: Window of the release test (R1) [s].
+        release_min_flight_s: Least free flight after a candidate release [s].
+        release_min_ratio: Least ratio ``F`` of a decisive release test.
+        release_confirmations: Decisive release tests in a row needed to switch.
+        release_stability_s: Largest change of the release time between those tests [s].
     """
 
     window_s: float = 0.15
@@ -65,6 +87,11 @@ class ModelChoiceConfig:
     decisive_sigma: float = 1.2
     confirmations: int = 3
     test_every: int = 2
+    release_window_s: float = 0.2
+    release_min_flight_s: float = 0.04
+    release_min_ratio: float = 40.0
+    release_confirmations: int = 2
+    release_stability_s: float = 0.015
 
     def __post_init__(self) -> None:
         check_positive("choice.window_s", self.window_s)
@@ -81,6 +108,17 @@ class ModelChoiceConfig:
                 f">= choice.acceleration_tolerance ({self.acceleration_tolerance})",
             )
         check_positive("choice.decisive_sigma", self.decisive_sigma)
+        check_positive("choice.release_window_s", self.release_window_s)
+        check_positive("choice.release_min_flight_s", self.release_min_flight_s)
+        if self.release_min_flight_s >= self.release_window_s:
+            raise ConfigurationError(
+                "choice.release_min_flight_s", self.release_min_flight_s, f"< choice.release_window_s ({self.release_window_s})"
+            )
+        check_positive("choice.release_min_ratio", self.release_min_ratio)
+        value = self.release_confirmations
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ConfigurationError("choice.release_confirmations", value, "an integer >= 1")
+        check_positive("choice.release_stability_s", self.release_stability_s)
 
 
 def fit_acceleration(times: Array, positions: Array) -> tuple[Array, float]:
@@ -96,6 +134,84 @@ def fit_acceleration(times: Array, positions: Array) -> tuple[Array, float]:
     dof = max(3 * (times.shape[0] - 3), 1)
     sigma2 = float(np.sum(resid**2)) / dof
     return coef[2], math.sqrt(sigma2 * max(float(inv[2, 2]), 0.0))
+
+
+@dataclass(frozen=True)
+class ReleaseFit:
+    """Best two-segment fit (R1) of a window.
+
+    Attributes:
+        time: Release time ``tau`` [s].
+        ratio: ``F``: residual reduction against one free quadratic, per residual variance.
+        accel_before: Fitted acceleration before the release [m/s^2], (3,).
+        accel_after: Acceleration after it with the same model left free [m/s^2], (3,).
+        accel_after_sigma: One-sigma of ``accel_after`` per axis [m/s^2].
+        noise: Residual RMS per axis [m].
+    """
+
+    time: float
+    ratio: float
+    accel_before: Array
+    accel_after: Array
+    accel_after_sigma: float
+    noise: float
+
+
+def find_release(
+    times: Array, positions: Array, gravity: Array, min_flight_s: float, min_samples: int = 4
+) -> ReleaseFit | None:
+    """Fit (R1) for every candidate release time in the window; None if too few samples.
+
+    Args:
+        times: Sample times [s], (n,), increasing.
+        positions: Positions [m], (n, 3).
+        gravity: [m/s^2], (3,).
+        min_flight_s: Least time after a candidate ``tau`` [s].
+        min_samples: Least samples on each side of ``tau``.
+    """
+    n = times.shape[0]
+    if n < 2 * min_samples + 1:
+        return None
+    t = times - times[-1]
+    cand = np.arange(min_samples, n - min_samples + 1)
+    cand = cand[t[cand] <= -min_flight_s]
+    if cand.shape[0] == 0:
+        return None
+    taus = t[cand]
+    d = t[None, :] - taus[:, None]
+    post = np.maximum(d, 0.0)
+    pre = np.minimum(d, 0.0)
+    y = positions[None, :, :] - 0.5 * gravity * (post * post)[:, :, None]
+    design = np.stack((np.ones_like(d), d, 0.5 * pre * pre), axis=2)
+    normal = np.einsum("mni,mnj->mij", design, design)
+    rhs = np.einsum("mni,mnk->mik", design, y)
+    try:
+        sol = np.linalg.solve(normal, rhs)
+    except np.linalg.LinAlgError:
+        return None
+    resid = y - np.einsum("mni,mik->mnk", design, sol)
+    ssr = (resid * resid).sum(axis=(1, 2))
+    j = int(np.argmin(ssr))
+    dof = 3 * n - 9
+    quad = np.stack((np.ones_like(t), t, 0.5 * t * t), axis=1)
+    coef, *_ = np.linalg.lstsq(quad, positions, rcond=None)
+    r0 = positions - quad @ coef
+    ssr0 = float((r0 * r0).sum())
+    s2 = max(float(ssr[j]) / dof, 1e-12)
+    # The post-release acceleration left free (the same kink, four parameters per axis).
+    dj = d[j]
+    free = np.stack((np.ones_like(dj), dj, 0.5 * pre[j] ** 2, 0.5 * post[j] ** 2), axis=1)
+    try:
+        inv = np.linalg.inv(free.T @ free)
+    except np.linalg.LinAlgError:
+        return None
+    c_free = inv @ (free.T @ positions)
+    r_free = positions - free @ c_free
+    s2_free = max(float((r_free * r_free).sum()) / max(3 * n - 12, 1), 1e-12)
+    return ReleaseFit(
+        float(times[cand[j]]), (ssr0 - float(ssr[j])) / s2, sol[j][2].copy(), c_free[3].copy(),
+        math.sqrt(s2_free * max(float(inv[3, 3]), 0.0)), math.sqrt(s2),
+    )
 
 
 class FlightDetector:
@@ -121,6 +237,11 @@ class FlightDetector:
         self._streak = 0
         self._first_pass_start: float | None = None
         self._calls = 0
+        self._release_streak = 0
+        self._release_prev: float | None = None
+        self.reason = (
+            "told: in free flight from the first sample" if model == "ballistic" else "start of a track: carried until a flight is seen"
+        )
 
     def shift_time(self, offset: float) -> None:
         """Re-stamp the remembered times by ``offset`` [s] (a clock step)."""
@@ -128,6 +249,8 @@ class FlightDetector:
             self.flight_start += float(offset)
         if self._first_pass_start is not None:
             self._first_pass_start += float(offset)
+        if self._release_prev is not None:
+            self._release_prev += float(offset)
 
     def update(self, times: Array, positions: Array) -> str:
         """Test the newest window of ``times`` (N,) / ``positions`` (N, 3); return the model."""
@@ -136,17 +259,30 @@ class FlightDetector:
         )
 
     def update_with(
-        self, n_samples: int, t_first: float, t_last: float, fit: Callable[[], tuple[Array, float]]
+        self,
+        n_samples: int,
+        t_first: float,
+        t_last: float,
+        fit: Callable[[], tuple[Array, float]],
+        release: Callable[[float], ReleaseFit | None] | None = None,
     ) -> str:
         """:meth:`update` for a window given by its size and span [s] and a deferred fit.
 
         ``fit()`` returns what :func:`fit_acceleration` returns for the window; it is called
         only on the samples where a test is due (a tracker computes it from running sums).
+        ``release(t_from)``, if given, returns :func:`find_release` on the samples since
+        ``t_from`` (the release test, see the module docstring).
         """
         cfg = self.config
         self._calls += 1
         if self._calls % cfg.test_every:
             return self.model
+        if release is not None:
+            if self.model == "carried":
+                if self._release_test(release(t_last - cfg.release_window_s), t_last):
+                    return self.model
+            elif self.flight_start is not None and t_last - self.flight_start < cfg.release_window_s:
+                self._refine_release(release(self.flight_start - 0.5 * cfg.release_window_s), t_last)
         if n_samples < cfg.min_samples or t_last - t_first < 0.5 * cfg.window_s:
             return self.model
         accel, sigma = fit()
@@ -169,15 +305,64 @@ class FlightDetector:
             if self.model == "carried":
                 self.model = "ballistic"
                 self.flight_start = self._first_pass_start
-                logger.info(
-                    "free flight detected at t=%.4f (a=%s m/s^2): ballistic model from t=%.4f",
-                    t_last, np.array2string(accel, precision=2), self.flight_start,
+                self.reason = (
+                    f"free flight at t={t_last:.4f}: {cfg.confirmations} windows of {cfg.window_s} s with "
+                    f"|a - g| = {deviation:.2f} < {cfg.acceleration_tolerance} m/s^2 (a = {np.array2string(accel, precision=2)})"
                 )
+                if release is not None and self.flight_start is not None:
+                    self._refine_release(release(self.flight_start - 0.5 * cfg.release_window_s), t_last)
+                logger.info("%s: ballistic model from t=%.4f", self.reason, self.flight_start)
             else:
                 self.model = "carried"
                 self.flight_start = None
-                logger.info(
-                    "flight ended at t=%.4f (a=%s m/s^2): carried model",
-                    t_last, np.array2string(accel, precision=2),
+                self.reason = (
+                    f"flight ended at t={t_last:.4f}: |a - g| = {deviation:.2f} > {cfg.exit_tolerance} m/s^2 "
+                    f"(a = {np.array2string(accel, precision=2)}): caught, held or landed"
                 )
+                logger.info("%s: carried model", self.reason)
         return self.model
+
+    def _decisive_release(self, fit: ReleaseFit | None) -> bool:
+        cfg = self.config
+        if fit is None or not fit.ratio >= cfg.release_min_ratio:
+            return False
+        off = float(np.linalg.norm(fit.accel_after - self.gravity))
+        return off <= cfg.acceleration_tolerance + 3.0 * fit.accel_after_sigma
+
+    def _release_test(self, fit: ReleaseFit | None, t_last: float) -> bool:
+        """One release test while carried; True if it switched to ballistic."""
+        cfg = self.config
+        if not self._decisive_release(fit):
+            self._release_streak = 0
+            self._release_prev = None
+            return False
+        assert fit is not None
+        if self._release_prev is not None and abs(fit.time - self._release_prev) > cfg.release_stability_s:
+            self._release_streak = 0
+        self._release_streak += 1
+        self._release_prev = fit.time
+        if self._release_streak < cfg.release_confirmations:
+            return False
+        self.model = "ballistic"
+        self.flight_start = fit.time
+        self._release_streak = 0
+        self._release_prev = None
+        self._streak = 0
+        self.reason = (
+            f"release found at t={t_last:.4f}: kink test (R1) ratio {fit.ratio:.0f} >= {cfg.release_min_ratio}, "
+            f"a = {np.array2string(fit.accel_before, precision=1)} before, "
+            f"{np.array2string(fit.accel_after, precision=1)} +- {fit.accel_after_sigma:.1f} m/s^2 after t={fit.time:.4f}"
+        )
+        logger.info("%s: ballistic model", self.reason)
+        return True
+
+    def _refine_release(self, fit: ReleaseFit | None, t_last: float) -> None:
+        if not self._decisive_release(fit):
+            return
+        assert fit is not None and self.flight_start is not None
+        if fit.time != self.flight_start:
+            logger.debug("release refined at t=%.4f: %.4f -> %.4f (ratio %.0f)", t_last, self.flight_start, fit.time, fit.ratio)
+            self.flight_start = fit.time
+            self.reason = self.reason.split(" [release refined")[0] + (
+                f" [release refined to t={fit.time:.4f} at t={t_last:.4f}, kink ratio {fit.ratio:.0f}]"
+            )

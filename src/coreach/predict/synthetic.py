@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from coreach.predict.ballistic import propagate_flight
 from coreach.so3 import quat_exp, quat_from_axis_angle, quat_multiply, quat_normalize
 
-__all__ = ["Motion", "ThrowParameters", "simulate_throw", "random_throw", "simulate_walk", "observe"]
+__all__ = ["Motion", "ThrowParameters", "simulate_throw", "random_throw", "simulate_hand_throw", "simulate_walk", "observe"]
 
 Array = NDArray[np.float64]
 
@@ -168,3 +168,72 @@ def observe(
     noise = quat_exp(rng.normal(0.0, angle_std_rad, size=(n, 3)))
     q = quat_normalize(quat_multiply(noise, motion.orientations))
     return p, q
+
+
+def simulate_hand_throw(
+    rng: np.random.Generator,
+    rate_hz: float = 240.0,
+    push_s: float = 0.18,
+    letgo_s: float = 0.02,
+    flight_s: float = 0.7,
+    drag_coefficient: float = 0.0,
+) -> tuple[Motion, float, ThrowParameters]:
+    """An object carried, held still, then thrown: for release detection from the hand on.
+
+    Phases: carried at walking pace (0.5 m/s, lateral sway) for 0.3 s, slowing to rest over
+    0.2 s; held still for 0.3 s; a push of ``push_s`` whose acceleration rises as a quarter
+    sine (tens of m/s^2); the let-go, ``letgo_s`` over which the contact force falls linearly
+    to zero (the acceleration blends into ``g``, as on real throws); then free flight of
+    :func:`random_throw`'s throw (``flight_s``), position and velocity continuous at the release.
+
+    Returns:
+        The motion sampled at ``rate_hz`` (orientation constant before the release, spinning
+        after), the release time [s] (end of the let-go) and the throw.
+    """
+    throw, _ = random_throw(rng, drag_coefficient=drag_coefficient)
+    g = GRAVITY
+    dt = 5e-4
+    t_carry, t_stop, t_hold = 0.3, 0.2, 0.3
+    t_push0 = t_carry + t_stop + t_hold
+    t_release = t_push0 + push_s + letgo_s
+    grid = np.arange(0.0, t_release + 0.5 * dt, dt)
+    # Peak push acceleration that reaches the throw's velocity at the end of the let-go.
+    v_hold = np.zeros(3)
+    peak = (throw.v0 - v_hold - 0.5 * letgo_s * g) / (2.0 * push_s / np.pi + 0.5 * letgo_s)
+    acc = np.zeros((grid.shape[0], 3))
+    sway_w = 2.0 * np.pi * 1.0
+    v_walk = np.array([-0.5, 0.0, 0.0])
+    for i, ti in enumerate(grid):
+        if ti < t_carry:
+            acc[i] = [0.0, 0.03 * sway_w**2 * -np.sin(sway_w * ti), 0.0]
+        elif ti < t_carry + t_stop:
+            acc[i] = -v_walk / t_stop
+        elif ti < t_push0:
+            acc[i] = 0.0
+        elif ti < t_push0 + push_s:
+            acc[i] = peak * np.sin(0.5 * np.pi * (ti - t_push0) / push_s)
+        else:
+            s = (ti - t_push0 - push_s) / letgo_s
+            acc[i] = (1.0 - s) * peak + s * g
+    # Initial velocity: walking, plus the sway's; integrate (trapezoid) on the fine grid.
+    vel = np.zeros_like(acc)
+    vel[0] = v_walk + np.array([0.0, -0.03 * sway_w, 0.0])
+    vel[1:] = vel[0] + np.cumsum(0.5 * (acc[1:] + acc[:-1]) * dt, axis=0)
+    pos = np.zeros_like(acc)
+    pos[1:] = np.cumsum(0.5 * (vel[1:] + vel[:-1]) * dt, axis=0)
+    # The hand's path ends at the throw's release point (its velocity matches up to the grid).
+    pos += throw.p0 - pos[-1]
+    times = np.arange(0.0, t_release + flight_s, 1.0 / rate_hz)
+    hand = times < t_release
+    fly = simulate_throw(times[~hand], ThrowParameters(throw.p0, vel[-1], throw.q0, throw.omega, drag_coefficient, t_release))
+    p_hand = np.stack([np.interp(times[hand], grid, pos[:, j]) for j in range(3)], axis=1)
+    v_hand = np.stack([np.interp(times[hand], grid, vel[:, j]) for j in range(3)], axis=1)
+    n_hand = int(hand.sum())
+    motion = Motion(
+        times,
+        np.concatenate((p_hand, fly.positions)),
+        np.concatenate((np.tile(throw.q0, (n_hand, 1)), fly.orientations)),
+        np.concatenate((v_hand, fly.velocities)),
+        np.concatenate((np.zeros((n_hand, 3)), fly.angular_velocities)),
+    )
+    return motion, t_release, ThrowParameters(throw.p0, vel[-1], throw.q0, throw.omega, drag_coefficient, t_release)

@@ -25,6 +25,7 @@ handling: the prediction runs from the last accepted sample to any requested tim
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import logging
 import math
@@ -41,17 +42,28 @@ from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, fit_ballistic_from_sums, uses_closed_form
 from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
 from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
-from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig
+from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig, ReleaseFit, find_release
 from coreach.predict.moments import WindowMoments, feature_rows, features, window_quadratic_fit
 from coreach.predict.spin import SpinFit, fit_spin_from_sums
 from coreach.so3 import quat_log_one, quat_multiply_one, quat_rotate
 from coreach.state import ObjectState, PredictedPath
 
-__all__ = ["TrackerConfig", "ObjectTracker"]
+__all__ = ["DEFAULT_FLIGHT", "TrackerConfig", "TrackerDiagnostics", "ObjectTracker"]
 
 logger = logging.getLogger(__name__)
 
 _NO_CONTEXT = contextlib.nullcontext()
+
+_RAW_GATE_GAP_S = 0.025
+"""Longest gaps over which the carried gate extrapolates the last two samples [s]."""
+
+DEFAULT_FLIGHT = BallisticConfig(drag="estimate", drag_coefficient=0.009, drag_prior_std=0.001, robust_scale=3.0)
+"""Flight model of :class:`TrackerConfig` by default: quadratic drag (B1) estimated online
+(MAP) from the physical prior of a thrown ball, ``k = rho C_d A / (2 m)`` = 0.009 +- 0.001 /m
+(a 6-7 cm, 60 g ball: rho = 1.2 kg/m^3, C_d about 0.5; fits of whole real Qualisys flights give
+0.008-0.010), and Cauchy down-weighting of outliers beyond 3 noise scales (offset runs and bad
+samples of real motion capture). Over 0.2 s of flight the data alone pins ``k`` to only about
++-0.007 /m (at 3 mm noise), so the prior carries the estimate early and the data refines it."""
 
 Array = NDArray[np.float64]
 
@@ -64,7 +76,9 @@ class TrackerConfig:
         model: One of :data:`~coreach.predict.model_choice.MODELS`.
         rate_hz: Nominal measurement rate [Hz]. It sizes the sample buffer (twice the longest
             window at this rate): a stream more than twice as fast keeps a shorter window.
-        ballistic: Ballistic fit settings.
+        ballistic: Ballistic fit settings. Default :data:`DEFAULT_FLIGHT`: drag estimated from
+            the physical prior of a thrown ball, robust to outliers. For a dense object (no
+            drag) pass ``BallisticConfig()``; for another object, its own ``k`` prior.
         carried: Carried-object filter settings.
         choice: Automatic model-choice settings (``model="auto"``).
         filter: Measurement gate settings.
@@ -75,7 +89,7 @@ class TrackerConfig:
 
     model: str = "auto"
     rate_hz: float = 240.0
-    ballistic: BallisticConfig = field(default_factory=BallisticConfig)
+    ballistic: BallisticConfig = field(default_factory=lambda: DEFAULT_FLIGHT)
     carried: CarriedConfig = field(default_factory=CarriedConfig)
     choice: ModelChoiceConfig = field(default_factory=ModelChoiceConfig)
     filter: MeasurementFilterConfig = field(default_factory=MeasurementFilterConfig)
@@ -129,6 +143,26 @@ def _check_types(t: Any, p: Any, q: Any) -> None:
                 continue
         if kind not in "iufO":
             raise InvalidInputError(name, value, "real numbers (not bool, complex or text)")
+
+
+@dataclass(frozen=True)
+class TrackerDiagnostics:
+    """Why the tracker predicts what it predicts (a snapshot).
+
+    Attributes:
+        model: The model in use (``"ballistic"`` or ``"carried"``).
+        model_reason: Why: the configuration, or the test that switched to it, with its figures.
+        flight_start: Start of the free flight in use [s] (None when carried).
+        fit_reason: What the current prediction is fitted to: samples, window, drag, outliers.
+        events: The latest model switches, release refinements, clock steps and track resets
+            (oldest first, at most 32), each with its time and reason.
+    """
+
+    model: str
+    model_reason: str
+    flight_start: float | None
+    fit_reason: str
+    events: tuple[str, ...]
 
 
 class _PoseBuffer:
@@ -243,6 +277,17 @@ class _PoseBuffer:
         """Orientation and rotation-track value of the sample stored at ``index``."""
         return self._q[index], self._r[index]
 
+    def extrapolate(self, t: float, max_gap_s: float) -> Array | None:
+        """Linear extrapolation of the two newest samples to ``t``, if both gaps are short."""
+        if len(self) < 2:
+            return None
+        i = self._end - 1
+        t1, t0 = float(self._t[i]), float(self._t[i - 1])
+        if t1 - t0 > max_gap_s or t - t1 > max_gap_s:
+            return None
+        p1, p0 = self._p[i], self._p[i - 1]
+        return p1 + (p1 - p0) * ((t - t1) / (t1 - t0))
+
     def last(self) -> tuple[float, Array, Array]:
         i = self._end - 1
         return float(self._t[i]), self._p[i], self._q[i]
@@ -269,6 +314,7 @@ class ObjectTracker:
         self._fit: BallisticFit | None = None
         self._gate_fit: BallisticFit | None = None
         self._gate_fit_at = -1
+        self._events: collections.deque[str] = collections.deque(maxlen=32)
         self._fit_at = -1
         self._spin: SpinFit | None = None
         self._spin_at = -1
@@ -302,7 +348,7 @@ class ObjectTracker:
             dt = tf - self._buffer.last()[0]
             # Off-timeline samples (clock steps) are not gated: no roll-out over the gap.
             if math.isfinite(dt) and 0.0 < dt <= self.config.filter.clock_step_s:
-                p_exp, std_exp = self._gate_prediction(tf)
+                p_exp, std_exp = self._gate_prediction(tf, p_in_world)
         sample = self._filter.check(t, p_in_world, q_in_world, p_exp, None, std_exp)
         if sample is None:
             return False
@@ -312,6 +358,9 @@ class ObjectTracker:
         if sample.reset:
             # The object did something the model cannot explain (caught, re-thrown): whatever
             # the configuration, the new track starts as carried and the flight test decides.
+            self._events.append(
+                f"t={sample.time:.4f}: {self.config.filter.max_consecutive_jumps} gate failures in a row: track restarted, carried"
+            )
             self._restart("carried")
         self._absorb(sample.time, sample.position, sample.orientation)
         return True
@@ -335,7 +384,21 @@ class ObjectTracker:
                 # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g.
                 return np.array(fit[0]) + g, fit[1]
 
-            if self._detector.update_with(buf.count_from(i), buf.time_at(i), t, flight_test) != before:
+            choice = self.config.choice
+
+            def release_test(t_from: float) -> ReleaseFit | None:
+                times, positions, _ = buf.since(t_from)
+                return find_release(times, positions, g, choice.release_min_flight_s)
+
+            start_before = self._detector.flight_start
+            model_now = self._detector.update_with(buf.count_from(i), buf.time_at(i), t, flight_test, release_test)
+            if model_now == before and self._detector.flight_start != start_before:
+                # The release was refined: the flight window changed.
+                self._fit = None
+                self._gate_fit = None
+                self._events.append(f"t={t:.4f}: release refined to t={self._detector.flight_start:.4f}")
+            if model_now != before:
+                self._events.append(f"t={t:.4f}: {before} -> {model_now}: {self._detector.reason}")
                 self._fit = None
                 self._gate_fit = None
         self._refresh_gate_fit()
@@ -347,9 +410,11 @@ class ObjectTracker:
         held = (*sample.clock_step, sample)
         offset = self._clock_offset(held) if self.ready else None
         if offset is None:
+            self._events.append(f"t={sample.time:.4f}: clock step; the new samples do not continue the track: restarted")
             logger.warning("clock step at t=%.6f: the samples do not continue the track, restarting it", sample.time)
             self._restart("ballistic" if self.config.model == "ballistic" else "carried")
         else:
+            self._events.append(f"t={sample.time:.4f}: clock step of {offset:+.6f} s: track re-stamped")
             logger.warning("clock step of %+.6f s at t=%.6f: track re-stamped", offset, sample.time)
             self._shift_time(offset)
         for h in held:
@@ -448,6 +513,37 @@ class ObjectTracker:
         """Tallies of accepted, repaired and rejected samples."""
         return self._filter.counters
 
+    @property
+    def diagnostics(self) -> TrackerDiagnostics:
+        """The current model, flight window and fit, each with its reason (see
+        :class:`TrackerDiagnostics`)."""
+        model = self.model if self.ready else ("carried" if self.config.model == "carried" else self._detector.model)
+        if self.config.model == "carried":
+            reason = "configured: always carried"
+        elif self._detector.model == "ballistic" and model == "carried":
+            reason = f"{self._detector.reason} (fewer than {self.config.ballistic.min_samples} flight samples yet: carried)"
+        else:
+            reason = self._detector.reason
+        fit = self._fit_for(model) if self.ready else None
+        if fit is not None:
+            cfg = self.config.ballistic
+            drag = {
+                "none": "no drag",
+                "known": f"drag k = {fit.drag_coefficient:.4f} /m (known)",
+                "estimate": f"drag k = {fit.drag_coefficient:.4f} /m (estimated, prior {cfg.drag_coefficient} +- {cfg.drag_prior_std})",
+            }[cfg.drag]
+            start = self._ballistic_start()
+            fit_reason = (
+                f"ballistic fit of {fit.n_samples} samples from t={start:.4f} (the later of the release and the "
+                f"{cfg.window_s} s window) to t={fit.t_ref:.4f}, gravity known, {drag}, "
+                f"{fit.n_downweighted} down-weighted as outliers, residual {fit.rms_residual * 1e3:.1f} mm RMS"
+            )
+        elif self.ready:
+            fit_reason = f"carried: constant-velocity Kalman filter over {len(self._buffer)} samples"
+        else:
+            fit_reason = "no sample yet"
+        return TrackerDiagnostics(model, reason, self.flight_start if model == "ballistic" else None, fit_reason, tuple(self._events))
+
     def _ballistic_start(self) -> float:
         start = self._buffer.last()[0] - self.config.ballistic.window_s
         if self._detector.flight_start is not None:
@@ -522,7 +618,7 @@ class ObjectTracker:
             self._spin_at = self._n_accepted
         return self._spin
 
-    def _gate_prediction(self, t: float) -> tuple[Array, Array]:
+    def _gate_prediction(self, t: float, p_measured: Any = None) -> tuple[Array, Array]:
         fit = self._gate_fit if self.model == "ballistic" else None
         if fit is not None:
             with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
@@ -531,6 +627,19 @@ class ObjectTracker:
             if math.isfinite(float(p.sum()) + float(std.sum())):
                 return p, std
         p, _, std = self._carried.predict([t])
+        raw = self._buffer.extrapolate(t, _RAW_GATE_GAP_S)
+        if raw is not None and p_measured is not None:
+            # A throwing hand accelerates at tens of m/s^2: the carried filter (tuned for a
+            # walk) lags it by centimetres, and the throw would be rejected as jumps. Over
+            # short gaps the last two samples' own velocity follows it (but doubles the noise):
+            # the gate takes whichever of the two predictions is nearer the sample.
+            try:
+                pm = np.asarray(p_measured, dtype=np.float64)
+                if pm.shape == (3,) and np.isfinite(pm).all() and np.abs(pm).max() < 1e6:
+                    if float(((pm - raw) ** 2).sum()) < float(((pm - p[0]) ** 2).sum()):
+                        return raw, std[0]
+            except (TypeError, ValueError):
+                pass
         return p[0], std[0]
 
     # ---------------------------------------------------------------------------- outputs
