@@ -23,6 +23,7 @@ from coreach.live.protocol import (
     encode,
     packet_size,
     sequence_newer,
+    subscribe,
 )
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -35,7 +36,7 @@ def packets(draw):
     q = draw(arrays(np.float64, (n_arms, n_joints), elements=finite))
     v = draw(arrays(np.float64, (n_arms, n_joints), elements=finite))
     return Packet(
-        kind=(kind := draw(st.sampled_from(Kind))),
+        kind=(kind := draw(st.sampled_from([Kind.STATE, Kind.COMMAND]))),
         sequence=draw(st.integers(0, 2**32 - 1)),
         stamp=draw(finite),
         positions=q,
@@ -153,3 +154,12 @@ def test_sequence_comparison_wraps():
     assert sequence_newer(1, 0) and not sequence_newer(0, 1) and not sequence_newer(5, 5)
     assert sequence_newer(0, 2**32 - 1)  # wrap-around: 0 follows 2**32 - 1
     assert not sequence_newer(2**32 - 1, 0)
+
+
+def test_subscribe_is_a_header_only_packet():
+    data = encode(subscribe(3, 1.25))
+    assert len(data) == 44 and data[5] == 3 and (data[8], data[9]) == (0, 0)
+    back = decode(data)
+    assert back.kind == Kind.SUBSCRIBE and back.sequence == 3 and back.stamp == 1.25
+    with pytest.raises(ProtocolError, match="n_arms"):
+        decode(_recrc(data[:8] + bytes([2, 7]) + data[10:]))

@@ -7,7 +7,7 @@ offset       size    type      field
 ===========  ======  ========  ==========================================================
 0            4       bytes     magic ``b"CRCH"``
 4            1       uint8     version (:data:`VERSION`)
-5            1       uint8     kind: 1 state, 2 command (:class:`Kind`)
+5            1       uint8     kind: 1 state, 2 command, 3 subscribe (:class:`Kind`)
 6            2       uint16    status: :class:`StateStatus` or :class:`CommandStatus`
 8            1       uint8     n_arms, in [1, :data:`MAX_ARMS`]
 9            1       uint8     n_joints per arm, in [1, :data:`MAX_JOINTS`]
@@ -25,6 +25,10 @@ offset       size    type      field
 
 with ``N = n_arms * n_joints`` and arrays in row-major (n_arms, n_joints) order. A packet is
 ``44 + 16 N`` bytes (two 7-joint arms: 268 bytes).
+
+A subscribe packet (kind 3) has ``n_arms = n_joints = 0``, status 0 and no arrays (44 bytes): the
+loop sends it until the first state arrives, asking the robot side to stream its states to the
+sender's address (the robot side then also takes commands only from that address).
 
 :func:`decode` refuses anything else — a short or long datagram, a wrong magic, version, kind,
 size or checksum, a non-finite value — with :class:`ProtocolError`, which a transport counts
@@ -58,6 +62,7 @@ __all__ = [
     "decode",
     "packet_size",
     "sequence_newer",
+    "subscribe",
 ]
 
 Array = NDArray[np.float64]
@@ -78,6 +83,7 @@ class Kind(enum.IntEnum):
 
     STATE = 1
     COMMAND = 2
+    SUBSCRIBE = 3
 
 
 class StateStatus(enum.IntEnum):
@@ -108,8 +114,9 @@ class CommandStatus(enum.IntEnum):
     STOP = 2
 
 
-_STATUS = {1: StateStatus, 2: CommandStatus}
+_STATUS: dict[int, type[enum.IntEnum]] = {1: StateStatus, 2: CommandStatus, 3: CommandStatus}
 _STATUS_VALUES = {kind: frozenset(int(m) for m in enum_type) for kind, enum_type in _STATUS.items()}
+_STATUS_VALUES[3] = frozenset({0})
 
 
 class ProtocolError(InvalidInputError):
@@ -152,7 +159,7 @@ class Packet:
             try:
                 object.__setattr__(self, "kind", Kind(self.kind))
             except ValueError as exc:
-                raise InvalidInputError("packet.kind", self.kind, "1 (state) or 2 (command)") from exc
+                raise InvalidInputError("packet.kind", self.kind, "1 (state), 2 (command) or 3 (subscribe)") from exc
         if isinstance(self.sequence, bool) or not isinstance(self.sequence, (int, np.integer)):
             raise InvalidInputError("packet.sequence", self.sequence, "an integer in [0, 2**32)")
         if not 0 <= int(self.sequence) < _SEQ_MOD:
@@ -164,6 +171,8 @@ class Packet:
             if not np.isfinite(value):
                 raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
         enum_type = _STATUS[int(self.kind)]
+        if int(self.status) not in _STATUS_VALUES[int(self.kind)]:
+            raise InvalidInputError("packet.status", self.status, f"a {enum_type.__name__} value (0 for subscribe)")
         try:
             object.__setattr__(self, "status", enum_type(int(self.status)))
         except (TypeError, ValueError) as exc:
@@ -171,7 +180,10 @@ class Packet:
             raise InvalidInputError("packet.status", self.status, f"one of {names}") from exc
         q = np.array(self.positions, dtype=np.float64, copy=True)
         v = np.array(self.velocities, dtype=np.float64, copy=True)
-        if q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
+        if self.kind == Kind.SUBSCRIBE:
+            if q.shape != (0, 0) or v.shape != (0, 0):
+                raise InvalidInputError("packet.positions", q, "shape (0, 0) for a subscribe packet")
+        elif q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
             raise InvalidInputError(
                 "packet.positions", q, f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}"
             )
@@ -225,11 +237,14 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
         raise ProtocolError("packet.magic", magic, f"{MAGIC!r}")
     if version != VERSION:
         raise ProtocolError("packet.version", version, f"{VERSION}")
-    if kind not in (Kind.STATE, Kind.COMMAND):
-        raise ProtocolError("packet.kind", kind, "1 (state) or 2 (command)")
+    if kind not in (Kind.STATE, Kind.COMMAND, Kind.SUBSCRIBE):
+        raise ProtocolError("packet.kind", kind, "1 (state), 2 (command) or 3 (subscribe)")
     if expect is not None and kind != expect:
         raise ProtocolError("packet.kind", kind, f"{int(expect)} ({expect.name.lower()}) on this port")
-    if not (1 <= n_arms <= MAX_ARMS and 1 <= n_joints <= MAX_JOINTS):
+    if kind == Kind.SUBSCRIBE:
+        if (n_arms, n_joints) != (0, 0):
+            raise ProtocolError("packet.n_arms/n_joints", (n_arms, n_joints), "(0, 0) for a subscribe packet")
+    elif not (1 <= n_arms <= MAX_ARMS and 1 <= n_joints <= MAX_JOINTS):
         raise ProtocolError("packet.n_arms/n_joints", (n_arms, n_joints), f"in [1, {MAX_ARMS}] x [1, {MAX_JOINTS}]")
     want = packet_size(n_arms, n_joints)
     if len(buf) != want:
@@ -253,6 +268,12 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
         source_stamp=source,
         echo_stamp=echo,
     )
+
+
+def subscribe(sequence: int, stamp: float) -> Packet:
+    """A subscribe packet (kind 3): stream your states to me."""
+    empty = np.zeros((0, 0))
+    return Packet(Kind.SUBSCRIBE, sequence, stamp, empty, empty)
 
 
 def sequence_newer(a: int, b: int) -> bool:

@@ -1,0 +1,533 @@
+"""UDP endpoints of the robot protocol (:mod:`coreach.live.protocol`): non-blocking, loopback by default.
+
+- :class:`UdpRobotPort` is the loop's side, a :class:`coreach.loop.ports.RobotPort`: it
+  subscribes to a robot server, keeps the newest joint state, sends commands.
+- :class:`UdpRobotServer` is the robot's side (the virtual cell, or a lab's bridge to its
+  driver): it streams joint states to the subscribed loop and keeps the newest command.
+
+Both sides drop and count what must not be used: a datagram that does not decode
+(``malformed``), a sequence number equal to the newest accepted (``duplicates``) or older than it
+(``dropped_old``, reordering), a valid packet from an address other than the peer's
+(``foreign``). Nothing a sender puts on the port raises out of a receive call.
+
+Sockets are anything with ``sendto``, ``recvfrom`` (raising ``BlockingIOError`` when empty),
+``getsockname`` and ``close``: a real non-blocking UDP socket, or a test shim that drops,
+duplicates or reorders datagrams deterministically.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+import math
+import socket
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.exceptions import ConfigurationError
+from coreach.loop.ports import JointCommand, RobotState, RobotStatus
+from coreach.live.protocol import (
+    CommandStatus,
+    Kind,
+    Packet,
+    ProtocolError,
+    StateStatus,
+    decode,
+    encode,
+    sequence_newer,
+    subscribe,
+)
+
+__all__ = [
+    "Address",
+    "DatagramSocket",
+    "Endpoint",
+    "PeerClock",
+    "SequenceFilter",
+    "UdpRobotPort",
+    "UdpRobotServer",
+    "open_udp",
+    "parse_endpoint",
+    "resolve",
+    "is_loopback",
+]
+
+_log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+Address = tuple[str, int]
+
+_MAX_DATAGRAM = 65535
+_MAX_DRAIN = 4096
+"""Datagrams read per call at most: a flood on the port cannot hold a tick forever."""
+
+
+class DatagramSocket(Protocol):
+    """The part of a non-blocking UDP socket the endpoints use."""
+
+    def sendto(self, data: bytes, address: Address, /) -> int: ...
+
+    def recvfrom(self, bufsize: int, /) -> tuple[bytes, Address]: ...
+
+    def getsockname(self) -> Address: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    """A parsed ``scheme://HOST:PORT`` argument.
+
+    Attributes:
+        scheme: ``udp`` or ``natnet``.
+        host: Host name or IP address.
+        port: UDP port.
+    """
+
+    scheme: str
+    host: str
+    port: int
+
+    @property
+    def address(self) -> Address:
+        """``(host, port)`` for ``sendto``."""
+        return (self.host, self.port)
+
+    def __str__(self) -> str:
+        return f"{self.scheme}://{self.host}:{self.port}"
+
+
+def parse_endpoint(option: str, text: str, default_ports: Mapping[str, int | None]) -> Endpoint:
+    """Parse ``scheme://HOST[:PORT]`` for an option.
+
+    Args:
+        option: The option's name, for the message (``--robot``).
+        text: The argument.
+        default_ports: Accepted schemes and their default port (None: the port is required).
+
+    Raises:
+        ConfigurationError: Unknown scheme, no host, a port outside [1, 65535] or missing.
+    """
+    schemes = "|".join(f"{s}://HOST" + ("[:PORT]" if p else ":PORT") for s, p in default_ports.items())
+    scheme, sep, rest = text.partition("://")
+    if not sep or scheme not in default_ports:
+        raise ConfigurationError(option, text, schemes)
+    host, colon, port_text = rest.rpartition(":")
+    if not colon:
+        host, port_text = rest, ""
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    if not host or "/" in host or " " in host:
+        raise ConfigurationError(option, text, f"{schemes} with a host name or address")
+    default = default_ports[scheme]
+    if port_text == "":
+        if default is None:
+            raise ConfigurationError(option, text, f"{scheme}://HOST:PORT (the port is required)")
+        port = default
+    else:
+        port = int(port_text) if port_text.isdigit() else -1
+        if not 1 <= port <= 65535:
+            raise ConfigurationError(option, text, f"{schemes} with a port in [1, 65535]")
+    return Endpoint(scheme, host, port)
+
+
+def is_loopback(host: str) -> bool:
+    """True for ``localhost`` and addresses in 127.0.0.0/8 or ::1."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def open_udp(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
+    """A non-blocking UDP socket bound to ``(host, port)`` (loopback, any free port by default).
+
+    Raises:
+        ConfigurationError: The address cannot be bound (in use, not local).
+    """
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    try:
+        sock.setblocking(False)
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise ConfigurationError("bind", f"{host}:{port}", f"a free local UDP address ({exc.strerror})") from exc
+    return sock
+
+
+class SequenceFilter:
+    """Accept a packet only if its sequence number is newer than the newest accepted one.
+
+    Counts ``accepted``, ``duplicates`` (same number) and ``dropped_old`` (older: reordered or
+    replayed). Numbers compare with 32-bit serial arithmetic, so the wrap at 2**32 is no fault.
+    """
+
+    def __init__(self) -> None:
+        self.newest: int | None = None
+        self.accepted = 0
+        self.duplicates = 0
+        self.dropped_old = 0
+
+    def accept(self, sequence: int) -> bool:
+        """True if ``sequence`` is new; counts the verdict."""
+        if self.newest is None or sequence_newer(sequence, self.newest):
+            self.newest = sequence
+            self.accepted += 1
+            return True
+        if sequence == self.newest:
+            self.duplicates += 1
+        else:
+            self.dropped_old += 1
+        return False
+
+    def reset(self) -> None:
+        """Forget the newest number (a new peer starts its own sequence)."""
+        self.newest = None
+
+
+class PeerClock:
+    """Maps a peer's time stamps onto the local clock's time base.
+
+    ``same``: the peer stamps with this machine's monotonic clock (``time.perf_counter``, which
+    is ``CLOCK_MONOTONIC`` on Linux, shared by every process on the host); the offset to the
+    local clock is read at each packet. ``estimate``: the offset is the smallest
+    ``arrival - stamp`` seen so far, exact up to the smallest one-way delay (which it absorbs);
+    it is the method for a device with its own clock (a robot controller, Motive on another PC).
+
+    Args:
+        mode: ``same`` or ``estimate``.
+        now: The local clock [s] (the loop clock's ``now``).
+    """
+
+    MODES = ("same", "estimate")
+
+    def __init__(self, mode: str = "estimate", now: Callable[[], float] = time.perf_counter) -> None:
+        if mode not in self.MODES:
+            raise ConfigurationError("peer_clock", mode, "'same' or 'estimate'")
+        self.mode = mode
+        self._now = now
+        self.offset = math.inf
+
+    def observe(self, stamp: float, arrival: float) -> None:
+        """Record one packet's peer ``stamp`` and its local ``arrival`` time [s]."""
+        if self.mode == "same":
+            self.offset = self._now() - time.perf_counter()
+        else:
+            self.offset = min(self.offset, arrival - stamp)
+
+    def to_local(self, stamp: float) -> float:
+        """The peer time ``stamp`` on the local time base [s] (NaN before any observation)."""
+        return stamp + self.offset if math.isfinite(self.offset) else math.nan
+
+
+def resolve(address: Address) -> Address:
+    """``(host, port)`` with the host resolved to a numeric address (for comparing senders).
+
+    Raises:
+        ConfigurationError: The host name does not resolve.
+    """
+    try:
+        info = socket.getaddrinfo(address[0], address[1], type=socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise ConfigurationError("host", address[0], f"a resolvable host name or address ({exc})") from exc
+    host = str(info[0][4][0])
+    return (host, int(address[1]))
+
+
+def _drain(sock: DatagramSocket) -> list[tuple[bytes, Address]]:
+    out: list[tuple[bytes, Address]] = []
+    for _ in range(_MAX_DRAIN):
+        try:
+            out.append(sock.recvfrom(_MAX_DATAGRAM))
+        except (BlockingIOError, InterruptedError):
+            break
+        except ConnectionRefusedError:
+            # Linux reports an earlier datagram's ICMP "port unreachable" on the next call:
+            # the peer is not (yet) listening, which staleness handles.
+            continue
+        except OSError as exc:
+            _log.warning("receive failed: %s", exc)
+            break
+    return out
+
+
+def _send(sock: DatagramSocket, data: bytes, address: Address) -> bool:
+    try:
+        sock.sendto(data, address)
+        return True
+    except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+        return False
+    except OSError as exc:
+        _log.warning("send to %s failed: %s", address, exc)
+        return False
+
+
+def _same_address(a: Address, b: Address) -> bool:
+    return a[0] == b[0] and a[1] == b[1]
+
+
+class UdpRobotPort:
+    """The loop's robot port over UDP (implements :class:`coreach.loop.ports.RobotPort`).
+
+    Args:
+        robot: The robot server's address.
+        n_arms, n_joints: Expected dimensions; a state of another shape is counted
+            ``wrong_shape`` and dropped.
+        now: The loop clock [s]; time stamps sent and received are on its base.
+        peer_clock: How to map the server's stamps (:class:`PeerClock`).
+        sock: Socket to use (default: a new one on loopback, any port).
+        resubscribe_s: Interval [s] of subscribe packets while no state arrives.
+    """
+
+    def __init__(
+        self,
+        robot: Address,
+        n_arms: int,
+        n_joints: int,
+        *,
+        now: Callable[[], float] = time.monotonic,
+        peer_clock: PeerClock | None = None,
+        sock: DatagramSocket | None = None,
+        resubscribe_s: float = 0.05,
+    ) -> None:
+        self._robot = resolve(robot)
+        self._shape = (n_arms, n_joints)
+        self._now = now
+        self._clock = peer_clock if peer_clock is not None else PeerClock("estimate", now)
+        if sock is None:
+            v6 = ":" in self._robot[0]
+            if is_loopback(self._robot[0]):
+                sock = open_udp("::1" if v6 else "127.0.0.1")
+            else:
+                sock = open_udp("::" if v6 else "0.0.0.0")
+        self._sock: DatagramSocket = sock
+        self._filter = SequenceFilter()
+        self._resubscribe_s = resubscribe_s
+        self._last_subscribe = -math.inf
+        self._state: RobotState | None = None
+        self._state_arrival = math.nan
+        self._peer_stamp = 0.0
+        self._sequence = 0
+        self._counts = {"malformed": 0, "foreign": 0, "wrong_shape": 0, "commands": 0, "send_failed": 0, "subscribes": 0}
+        self._closed = False
+        self._subscribe()
+
+    @property
+    def local_address(self) -> Address:
+        """The address the port receives states on."""
+        return self._sock.getsockname()[:2]
+
+    def _subscribe(self) -> None:
+        now = self._now()
+        if now - self._last_subscribe >= self._resubscribe_s:
+            self._last_subscribe = now
+            self._sequence += 1
+            if _send(self._sock, encode(subscribe(self._sequence % 2**32, now)), self._robot):
+                self._counts["subscribes"] += 1
+
+    def read_state(self) -> RobotState | None:
+        """The newest joint state received (never blocks; None before the first one)."""
+        if self._closed:
+            return self._state
+        arrival = self._now()
+        newest: Packet | None = None
+        for data, sender in _drain(self._sock):
+            try:
+                packet = decode(data, expect=Kind.STATE)
+            except ProtocolError:
+                self._counts["malformed"] += 1
+                continue
+            if not _same_address(sender, self._robot):
+                self._counts["foreign"] += 1
+                continue
+            if (packet.n_arms, packet.n_joints) != self._shape:
+                self._counts["wrong_shape"] += 1
+                continue
+            if self._filter.accept(packet.sequence):
+                newest = packet
+                self._clock.observe(packet.stamp, arrival)
+        if newest is not None:
+            self._peer_stamp = newest.stamp
+            self._state_arrival = arrival
+            self._state = RobotState(
+                q=np.array(newest.positions),
+                qd=np.array(newest.velocities),
+                time=self._clock.to_local(newest.source_stamp),
+                sequence=newest.sequence,
+                status=RobotStatus(int(newest.status)),
+            )
+        if self._state is None:
+            self._subscribe()
+        return self._state
+
+    def state_age(self, now: float | None = None) -> float:
+        """Time [s] since the newest state arrived (inf before the first one)."""
+        if math.isnan(self._state_arrival):
+            return math.inf
+        return (self._now() if now is None else now) - self._state_arrival
+
+    def send_command(self, command: JointCommand) -> None:
+        """Encode and send one command (never blocks; a failed send is counted)."""
+        if self._closed:
+            return
+        source = float(command.source_time)
+        packet = Packet(
+            kind=Kind.COMMAND,
+            sequence=int(command.sequence) % 2**32,
+            stamp=self._now(),
+            positions=command.q,
+            velocities=command.qd,
+            status=CommandStatus(int(command.mode)),
+            source_stamp=source if math.isfinite(source) else 0.0,
+            echo_stamp=self._peer_stamp,
+        )
+        if _send(self._sock, encode(packet), self._robot):
+            self._counts["commands"] += 1
+        else:
+            self._counts["send_failed"] += 1
+
+    def counters(self) -> Mapping[str, int]:
+        """``states`` accepted, ``duplicates``, ``dropped_old``, ``malformed``, ``foreign``,
+        ``wrong_shape``, ``commands`` sent, ``send_failed``, ``subscribes``."""
+        return {
+            "states": self._filter.accepted,
+            "duplicates": self._filter.duplicates,
+            "dropped_old": self._filter.dropped_old,
+            **self._counts,
+        }
+
+    def close(self) -> None:
+        """Close the socket; idempotent."""
+        if not self._closed:
+            self._closed = True
+            self._sock.close()
+
+
+class UdpRobotServer:
+    """The robot's side of the protocol: streams states to the subscribed loop, keeps its newest command.
+
+    A subscribe packet makes its sender the client (a restarted loop subscribes again and
+    replaces the previous one); commands are taken from the client's address only.
+
+    Args:
+        bind: Address to listen on (loopback by default; the port must be given).
+        n_arms, n_joints: The cell's dimensions; a command of another shape is dropped.
+        now: The server's clock [s] (its stamps).
+        sock: Socket to use instead of binding one.
+    """
+
+    def __init__(
+        self,
+        bind: Address,
+        n_arms: int,
+        n_joints: int,
+        *,
+        now: Callable[[], float] = time.monotonic,
+        sock: DatagramSocket | None = None,
+    ) -> None:
+        self._sock: DatagramSocket = sock if sock is not None else open_udp(*bind)
+        self._shape = (n_arms, n_joints)
+        self._now = now
+        self._filter = SequenceFilter()
+        self.client: Address | None = None
+        self._command: Packet | None = None
+        self._command_arrival = math.nan
+        self._sequence = 0
+        self._peer_stamp = 0.0
+        self._counts = {"malformed": 0, "foreign": 0, "wrong_shape": 0, "states": 0, "send_failed": 0, "subscribes": 0}
+        self._closed = False
+
+    @property
+    def address(self) -> Address:
+        """The address the server listens on."""
+        return self._sock.getsockname()[:2]
+
+    def poll(self) -> Packet | None:
+        """Receive what arrived; return the newest accepted command ever received (or None)."""
+        if self._closed:
+            return self._command
+        arrival = self._now()
+        for data, sender in _drain(self._sock):
+            try:
+                packet = decode(data)
+            except ProtocolError:
+                self._counts["malformed"] += 1
+                continue
+            if packet.kind == Kind.SUBSCRIBE:
+                self._counts["subscribes"] += 1
+                if self.client is None or not _same_address(sender, self.client):
+                    _log.info("robot server: client %s:%d subscribed", *sender[:2])
+                    self.client = (sender[0], sender[1])
+                    self._filter.reset()
+                continue
+            if packet.kind != Kind.COMMAND:
+                self._counts["malformed"] += 1
+                continue
+            if self.client is None or not _same_address(sender, self.client):
+                self._counts["foreign"] += 1
+                continue
+            if (packet.n_arms, packet.n_joints) != self._shape:
+                self._counts["wrong_shape"] += 1
+                continue
+            if self._filter.accept(packet.sequence):
+                self._command = packet
+                self._command_arrival = arrival
+                self._peer_stamp = packet.stamp
+        return self._command
+
+    def command_age(self, now: float | None = None) -> float:
+        """Time [s] since the newest command arrived (inf before the first)."""
+        if math.isnan(self._command_arrival):
+            return math.inf
+        return (self._now() if now is None else now) - self._command_arrival
+
+    def send_state(self, q: Array, qd: Array, measured_at: float, status: StateStatus = StateStatus.OK) -> bool:
+        """Send one joint state to the client (False when there is none yet or the send failed).
+
+        Args:
+            q, qd: (n_arms, n_joints) joint positions [rad] and velocities [rad/s].
+            measured_at: Measurement time [s] on the server's clock.
+            status: The robot's status.
+        """
+        if self._closed or self.client is None:
+            return False
+        self._sequence = (self._sequence + 1) % 2**32
+        packet = Packet(
+            kind=Kind.STATE,
+            sequence=self._sequence,
+            stamp=self._now(),
+            positions=q,
+            velocities=qd,
+            status=status,
+            source_stamp=measured_at,
+            echo_stamp=self._peer_stamp,
+        )
+        if _send(self._sock, encode(packet), self.client):
+            self._counts["states"] += 1
+            return True
+        self._counts["send_failed"] += 1
+        return False
+
+    def counters(self) -> Mapping[str, int]:
+        """``commands`` accepted, ``duplicates``, ``dropped_old``, ``malformed``, ``foreign``,
+        ``wrong_shape``, ``states`` sent, ``send_failed``, ``subscribes``."""
+        return {
+            "commands": self._filter.accepted,
+            "duplicates": self._filter.duplicates,
+            "dropped_old": self._filter.dropped_old,
+            **self._counts,
+        }
+
+    def close(self) -> None:
+        """Close the socket; idempotent."""
+        if not self._closed:
+            self._closed = True
+            self._sock.close()

@@ -1,0 +1,218 @@
+"""UDP robot endpoints: states and commands across loopback sockets, with loss, duplication,
+reordering and garbage injected by a deterministic shim (no timing involved)."""
+
+import socket
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coreach.exceptions import ConfigurationError
+from coreach.live.protocol import Kind, Packet, StateStatus, encode
+from coreach.live.transport import (
+    PeerClock,
+    SequenceFilter,
+    UdpRobotPort,
+    UdpRobotServer,
+    open_udp,
+    parse_endpoint,
+)
+from coreach.loop.ports import CommandMode, JointCommand, RobotStatus
+
+N_ARMS, N_JOINTS = 2, 7
+
+
+class FakeTime:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class Shim:
+    """A socket whose outgoing datagrams follow a plan: 'ok', 'drop', 'dup', or 'hold' (sent
+    after the next datagram: a reordering)."""
+
+    def __init__(self, sock, plan):
+        self.sock = sock
+        self.plan = iter(plan)
+        self.held = None
+
+    def sendto(self, data, address):
+        action = next(self.plan, "ok")
+        if action == "drop":
+            return len(data)
+        if action == "hold":
+            self.held = (data, address)
+            return len(data)
+        self.sock.sendto(data, address)
+        if action == "dup":
+            self.sock.sendto(data, address)
+        if self.held is not None:
+            self.sock.sendto(*self.held)
+            self.held = None
+        return len(data)
+
+    def recvfrom(self, n):
+        return self.sock.recvfrom(n)
+
+    def getsockname(self):
+        return self.sock.getsockname()
+
+    def close(self):
+        self.sock.close()
+
+
+def _pair(server_plan=(), now=None):
+    now = now or FakeTime()
+    server_sock = open_udp()
+    server = UdpRobotServer(server_sock.getsockname(), N_ARMS, N_JOINTS, now=now, sock=Shim(server_sock, server_plan))
+    port = UdpRobotPort(server.address, N_ARMS, N_JOINTS, now=now, peer_clock=PeerClock("estimate"))
+    server.poll()  # takes the subscription
+    return server, port, now
+
+
+def _q(k):
+    return np.full((N_ARMS, N_JOINTS), 0.01 * k)
+
+
+def test_states_and_commands_cross_the_wire():
+    server, port, now = _pair()
+    try:
+        assert server.client == port.local_address
+        assert port.read_state() is None
+        assert server.send_state(_q(1), -_q(1), measured_at=now.t, status=StateStatus.HOLDING)
+        state = port.read_state()
+        assert state.q.shape == (N_ARMS, N_JOINTS) and np.allclose(state.q, _q(1)) and np.allclose(state.qd, -_q(1))
+        assert state.status == RobotStatus.HOLDING and state.sequence == 1
+        cmd = JointCommand(q=_q(2), qd=np.zeros((N_ARMS, N_JOINTS)), qdd=None, time=0.0, sequence=5, mode=CommandMode.HOLD, source_time=99.5)
+        port.send_command(cmd)
+        got = server.poll()
+        assert got.kind == Kind.COMMAND and got.sequence == 5 and int(got.status) == int(CommandMode.HOLD)
+        assert np.allclose(got.positions, _q(2)) and got.source_stamp == 99.5
+        assert port.counters()["commands"] == 1 and server.counters()["commands"] == 1
+    finally:
+        port.close()
+        server.close()
+
+
+def test_loss_duplication_and_reordering_are_dropped_and_counted():
+    rng = np.random.default_rng(0)
+    plan = list(rng.choice(["ok", "drop", "dup", "hold"], size=200, p=[0.7, 0.1, 0.1, 0.1]))
+    # A hold followed by a drop would swallow the held one; keep the counting exact.
+    for i in range(1, len(plan)):
+        if plan[i - 1] == "hold" and plan[i] in ("hold", "drop"):
+            plan[i] = "ok"
+    server, port, now = _pair(server_plan=plan)
+    try:
+        seen = []
+        for k in range(200):
+            now.t += 0.002
+            server.send_state(_q(k), _q(0), measured_at=now.t)
+            state = port.read_state()
+            if state is not None:
+                seen.append(state.sequence)
+        c = port.counters()
+        assert c["duplicates"] == plan.count("dup")
+        assert c["dropped_old"] == plan.count("hold")
+        assert c["states"] == 200 - plan.count("drop") - plan.count("hold")
+        assert all(b >= a for a, b in zip(seen, seen[1:], strict=False))  # never goes back
+        assert c["malformed"] == 0
+    finally:
+        port.close()
+        server.close()
+
+
+def test_garbage_and_strangers_never_raise_and_are_counted():
+    server, port, now = _pair()
+    stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        rng = np.random.default_rng(1)
+        for _ in range(50):
+            junk = rng.bytes(int(rng.integers(0, 400)))
+            stranger.sendto(junk, port.local_address)
+            stranger.sendto(junk, server.address)
+        valid_state = encode(Packet(Kind.STATE, 1, 0.0, _q(1), _q(1)))
+        stranger.sendto(valid_state, port.local_address)  # well formed, wrong sender
+        stranger.sendto(encode(Packet(Kind.COMMAND, 9, 0.0, _q(1), _q(1))), server.address)
+        assert port.read_state() is None
+        assert server.poll() is None
+        assert port.counters()["malformed"] == 50 and port.counters()["foreign"] == 1
+        assert server.counters()["malformed"] == 50 and server.counters()["foreign"] == 1
+        assert server.client == port.local_address  # a stranger's junk does not steal the client
+        server.send_state(_q(3), _q(0), measured_at=now.t)
+        assert port.read_state().sequence == 1
+    finally:
+        stranger.close()
+        port.close()
+        server.close()
+
+
+def test_wrong_shape_is_dropped_on_both_sides():
+    server = UdpRobotServer(("127.0.0.1", 0), 1, 6)  # a one-arm, six-joint cell
+    port = UdpRobotPort(server.address, N_ARMS, N_JOINTS)
+    try:
+        server.poll()
+        port.send_command(JointCommand(q=np.zeros((2, 7)), qd=np.zeros((2, 7)), qdd=None, time=0.0, sequence=1))
+        assert server.poll() is None and server.counters()["wrong_shape"] == 1
+        server.send_state(np.zeros((1, 6)), np.zeros((1, 6)), measured_at=0.0)
+        assert port.read_state() is None and port.counters()["wrong_shape"] == 1
+    finally:
+        port.close()
+        server.close()
+
+
+def test_staleness_is_the_age_of_the_newest_state():
+    server, port, now = _pair()
+    try:
+        assert port.state_age() == float("inf")
+        server.send_state(_q(1), _q(0), measured_at=now.t)
+        port.read_state()
+        now.t += 0.25
+        port.read_state()  # nothing new
+        assert port.state_age() == pytest.approx(0.25)
+        server.send_state(_q(2), _q(0), measured_at=now.t)
+        port.read_state()
+        assert port.state_age() == 0.0
+    finally:
+        port.close()
+        server.close()
+
+
+def test_peer_clock_estimate_maps_stamps_by_the_smallest_delay():
+    clock = PeerClock("estimate")
+    clock.observe(stamp=10.0, arrival=3.004)
+    clock.observe(stamp=11.0, arrival=4.001)  # a faster packet: the offset tightens
+    clock.observe(stamp=12.0, arrival=5.010)  # a slower one changes nothing
+    assert clock.to_local(12.0) == pytest.approx(5.001)
+    assert np.isnan(PeerClock("estimate").to_local(1.0))
+    with pytest.raises(ConfigurationError, match="peer_clock"):
+        PeerClock("gps")
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.integers(0, 2**32 - 1), min_size=1, max_size=50))
+def test_sequence_filter_accepts_a_strictly_newer_chain(seqs):
+    f = SequenceFilter()
+    accepted = [s for s in seqs if f.accept(s)]
+    assert f.accepted + f.duplicates + f.dropped_old == len(seqs)
+    assert accepted[0] == seqs[0]
+    assert len(accepted) == len(set(accepted))
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("udp://127.0.0.1:9000", ("udp", "127.0.0.1", 9000)), ("natnet://localhost", ("natnet", "localhost", 1510)), ("udp://[::1]:5", ("udp", "::1", 5))],
+)
+def test_endpoints_parse(text, expected):
+    e = parse_endpoint("--x", text, {"udp": None, "natnet": 1510})
+    assert (e.scheme, e.host, e.port) == expected
+
+
+@pytest.mark.parametrize("text", ["127.0.0.1:9000", "tcp://h:1", "udp://h", "udp://h:0", "udp://h:70000", "udp://:80", "udp://h:x"])
+def test_bad_endpoints_are_refused_naming_the_option(text):
+    with pytest.raises(ConfigurationError) as info:
+        parse_endpoint("--robot", text, {"udp": None, "natnet": 1510})
+    assert info.value.field == "--robot"
