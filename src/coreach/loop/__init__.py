@@ -14,6 +14,9 @@ The package imports no simulator: the MuJoCo cell is one implementation of the p
 """
 
 from coreach.loop.clock import Clock, ClockStats, FixedRateClock, SimClock, percentiles_us
+from coreach.loop.control_loop import ControlLoop, ExitReason, LoopConfig, LoopMode, RunStats
+from coreach.loop.estimation import PREDICTION_TIMES, EstimationStage, PropagatedState
+from coreach.loop.planning import Kinematics, PlanningStage, PlanStep
 from coreach.loop.ports import (
     CommandMode,
     JointCommand,
@@ -23,12 +26,27 @@ from coreach.loop.ports import (
     RobotState,
     RobotStatus,
 )
+from coreach.loop.safety import CommandGuard, GuardCounters, JointLimits
 
 __all__ = [
+    "PREDICTION_TIMES",
     "Clock",
     "ClockStats",
+    "CommandGuard",
     "CommandMode",
+    "ControlLoop",
+    "EstimationStage",
+    "ExitReason",
     "FixedRateClock",
+    "GuardCounters",
+    "JointLimits",
+    "Kinematics",
+    "LoopConfig",
+    "LoopMode",
+    "PlanStep",
+    "PlanningStage",
+    "PropagatedState",
+    "RunStats",
     "JointCommand",
     "ObjectSample",
     "ObjectSource",

@@ -1,0 +1,387 @@
+"""The control loop: a clock, an object source, a robot port, the two stages and the guard.
+
+One tick (:meth:`ControlLoop.tick`):
+
+1. read the newest robot state; check it (finite, shaped, not older than ``max_state_age_s``);
+2. poll the object source; the estimation stage feeds the tracker, estimates the object state
+   now and, at a new frame when due, re-plans the intercept (end-effector positions by forward
+   kinematics of the measured joints);
+3. choose the command:
+
+   - ``WAITING`` (no plan yet: no object state, or no feasible intercept): hold the measured
+     joint angles;
+   - ``TRACKING``: the planning stage's set-points (no command on a tick without an object
+     state: the robot keeps the last set-point);
+   - ``HOLDING`` (:meth:`ControlLoop.hold_at`, e.g. once the hands hold an object): hold the
+     given angles;
+   - ``BRAKING`` (stale data, a stop request, a robot fault): :meth:`CommandGuard.brake` from the
+     last set-point to rest within the limits; tracking resumes when fresh object data returns
+     (stale object) or fresh robot states return (stale robot), not after a stop request;
+
+4. the :class:`CommandGuard` checks the command and the robot port sends it.
+
+:meth:`ControlLoop.run` repeats ticks on the clock until ``max_ticks``, the ``after_tick`` hook
+asks to stop, a stop request has brought the arms to rest, the robot reports ``FAULT``, or the
+robot state has been stale for ``robot_timeout_s``; it returns :class:`RunStats`.
+"""
+
+from __future__ import annotations
+
+import array
+import enum
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._validate import check_range
+from coreach.exceptions import ConfigurationError
+from coreach.loop.clock import Clock, percentiles_us
+from coreach.loop.estimation import EstimationStage
+from coreach.loop.planning import Kinematics, PlanningStage
+from coreach.loop.ports import CommandMode, JointCommand, ObjectSource, RobotPort, RobotState, RobotStatus
+from coreach.loop.safety import CommandGuard
+
+__all__ = ["ControlLoop", "ExitReason", "LoopConfig", "LoopMode", "RunStats"]
+
+_log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+
+class LoopMode(enum.Enum):
+    """What the loop commands (see the module docstring)."""
+
+    WAITING = "waiting"
+    TRACKING = "tracking"
+    HOLDING = "holding"
+    BRAKING = "braking"
+
+
+class ExitReason(enum.Enum):
+    """Why :meth:`ControlLoop.run` returned."""
+
+    RUNNING = "running"
+    COMPLETED = "completed"  # max_ticks or the after_tick hook
+    STOP_REQUESTED = "stop_requested"  # request_stop(), arms at rest
+    ROBOT_TIMEOUT = "robot_timeout"  # robot state stale for robot_timeout_s
+    ROBOT_FAULT = "robot_fault"  # the robot reported FAULT
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Fault handling of the loop; None disables a check (a simulation's ports never go stale).
+
+    Attributes:
+        max_object_age_s: Past this age of the newest object frame [s], a tracking loop brakes
+            to a hold (the tracker predicts through shorter gaps).
+        max_state_age_s: A robot state older than this [s] (or whose sequence has not advanced
+            for this long) is stale: the loop brakes from its last set-point.
+        robot_timeout_s: After this long with a stale robot state [s], :meth:`ControlLoop.run`
+            exits with ``ROBOT_TIMEOUT``.
+    """
+
+    max_object_age_s: float | None = None
+    max_state_age_s: float | None = None
+    robot_timeout_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("max_object_age_s", "max_state_age_s", "robot_timeout_s"):
+            v = getattr(self, name)
+            if v is not None:
+                check_range(f"loop.{name}", v, 1e-4, 3600.0)
+        if self.robot_timeout_s is not None and self.max_state_age_s is None:
+            raise ConfigurationError("loop.robot_timeout_s", self.robot_timeout_s, "set together with loop.max_state_age_s")
+
+
+@dataclass(frozen=True)
+class RunStats:
+    """Per-run statistics of a :class:`ControlLoop`.
+
+    Attributes:
+        exit_reason: :class:`ExitReason` value.
+        ticks: Ticks run.
+        clock: :meth:`coreach.loop.ClockStats.as_dict` (tick period percentiles [us], deadline
+            misses, overruns, real-time settings).
+        tick_compute_us: Percentiles of a tick's own duration [us] (clock time).
+        mocap_to_command_ms: Percentiles ``p50``/``p99`` (and ``p999``) [ms] of the time from a
+            motion-capture frame's capture time stamp to the command computed with it (ticks
+            with a new frame).
+        commands: Commands sent per mode (``track``, ``hold``, ``stop``) and ticks without one.
+        guard: :class:`coreach.loop.safety.GuardCounters` as a dict.
+        stale_object_ticks, stale_state_ticks, invalid_states: Fault counts [ticks].
+        robot: The robot port's counters. objects: The object source's counters.
+    """
+
+    exit_reason: str
+    ticks: int
+    clock: dict[str, Any]
+    tick_compute_us: dict[str, float | None]
+    mocap_to_command_ms: dict[str, float | None]
+    commands: dict[str, int]
+    guard: dict[str, int]
+    stale_object_ticks: int
+    stale_state_ticks: int
+    invalid_states: int
+    robot: dict[str, int]
+    objects: dict[str, int]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return dict(vars(self))
+
+
+class ControlLoop:
+    """The closed loop of one run, for a simulated or a real cell.
+
+    Args:
+        clock: :class:`SimClock` or :class:`FixedRateClock`.
+        objects: The object source (motion capture).
+        robot: The robot port.
+        estimation: Tracker and intercept search.
+        planning: Planner, arm-state filter and IK.
+        kinematics: End-effector states from joint states.
+        guard: The last check of every command.
+        config: Fault handling.
+    """
+
+    def __init__(
+        self,
+        clock: Clock,
+        objects: ObjectSource,
+        robot: RobotPort,
+        estimation: EstimationStage,
+        planning: PlanningStage,
+        kinematics: Kinematics,
+        guard: CommandGuard,
+        config: LoopConfig | None = None,
+    ) -> None:
+        self.clock = clock
+        self.objects = objects
+        self.robot = robot
+        self.estimation = estimation
+        self.planning = planning
+        self.kinematics = kinematics
+        self.guard = guard
+        self.config = config or LoopConfig()
+        self._shape = guard.limits.shape
+        self._mode = LoopMode.WAITING
+        self._hold_q: Array | None = None
+        self._stop_requested = False
+        self._exit = ExitReason.RUNNING
+        self._ticks = 0
+        self._sequence = 0
+        self._last_state: RobotState | None = None
+        self._last_seq: int | None = None
+        self._last_seq_time = -math.inf
+        self._stale_since: float | None = None
+        # Preallocation-free float buffers (no garbage-collected objects per tick).
+        self._compute = array.array("d")
+        self._latency = array.array("d")
+        self._commands = {"track": 0, "hold": 0, "stop": 0, "none": 0}
+        self.stale_object_ticks = 0
+        self.stale_state_ticks = 0
+        self.invalid_states = 0
+        self.last_command: JointCommand | None = None
+
+    # ------------------------------------------------------------------ public state
+    @property
+    def mode(self) -> LoopMode:
+        return self._mode
+
+    @property
+    def exit_reason(self) -> ExitReason:
+        return self._exit
+
+    @property
+    def ticks(self) -> int:
+        return self._ticks
+
+    def hold_at(self, q: Array) -> None:
+        """From now on hold the joint angles ``q`` (n_arms, n_joints) [rad] (the reach is over)."""
+        self._hold_q = np.array(q, dtype=np.float64).reshape(self._shape)
+        self._mode = LoopMode.HOLDING
+
+    def request_stop(self) -> None:
+        """Brake the arms to rest within their limits, then end :meth:`run` (e.g. on SIGINT);
+        safe to call from a signal handler."""
+        self._stop_requested = True
+
+    # ------------------------------------------------------------------ one tick
+    def _check_state(self, state: RobotState | None, t: float) -> RobotState | None:
+        """The state if usable now, else None (invalid or stale, counted)."""
+        if state is None:
+            return None
+        q, qd = state.q, state.qd
+        if (
+            getattr(q, "shape", None) != self._shape or getattr(qd, "shape", None) != self._shape
+            or not (np.isfinite(q).all() and np.isfinite(qd).all())
+        ):
+            self.invalid_states += 1
+            return None
+        max_age = self.config.max_state_age_s
+        if state.sequence != self._last_seq:
+            self._last_seq = state.sequence
+            self._last_seq_time = t
+        if max_age is not None and (t - state.time > max_age or t - self._last_seq_time > max_age):
+            return None
+        return state
+
+    def tick(self, t: float) -> JointCommand | None:
+        """One control tick at loop time ``t`` [s]; returns the command sent (or None)."""
+        t_begin = self.clock.now()
+        self._ticks += 1
+        cfg = self.config
+        raw = self.robot.read_state()
+        state = self._check_state(raw, t)
+        if state is not None:
+            self._last_state = state
+            self._stale_since = None
+        elif raw is not None or self._last_state is not None:
+            self.stale_state_ticks += 1
+            if self._stale_since is None:
+                self._stale_since = t
+            if (
+                cfg.robot_timeout_s is not None and self._stale_since is not None
+                and t - self._stale_since >= cfg.robot_timeout_s
+            ):
+                self._exit = ExitReason.ROBOT_TIMEOUT
+        if raw is not None and raw.status is RobotStatus.FAULT:
+            self._exit = ExitReason.ROBOT_FAULT
+
+        est = self.estimation
+        samples = self.objects.poll(t)
+        fresh = est.feed(samples)
+        obj = est.estimate(t, fresh)
+        ee: tuple[Array, Array, Array, Array] | None = None
+        if state is not None and fresh and est.replan_due():
+            ee = self.kinematics.ee_state(state.q, state.qd)
+            result = est.replan(t, ee[0])
+            if result is not None:
+                self.planning.set_intercept(result)
+
+        object_stale = (
+            cfg.max_object_age_s is not None and self.planning.started and est.object_age(t) > cfg.max_object_age_s
+        )
+        if object_stale:
+            self.stale_object_ticks += 1
+        brake = self._stop_requested or state is None or object_stale or self._exit is not ExitReason.RUNNING
+        command: JointCommand | None = None
+        if brake:
+            if self._last_state is None and self.guard.last is None:
+                self._commands["none"] += 1
+                self._finish(t_begin)
+                return None
+            q_ref = self._last_state.q if self._last_state is not None else self.guard.last[0]  # type: ignore[index]
+            q_b, qd_b, at_rest = self.guard.brake(q_ref)
+            if self._mode is not LoopMode.BRAKING:
+                _log.warning("braking at t = %.3f s (%s)", t, self._brake_cause(state, object_stale))
+                self._mode = LoopMode.BRAKING
+            mode = CommandMode.STOP if (self._stop_requested or self._exit is not ExitReason.RUNNING) else CommandMode.HOLD
+            command = JointCommand(q_b, qd_b, None, t, self._next_seq(), mode, est.latest_capture_time)
+            if self._stop_requested and at_rest and self._exit is ExitReason.RUNNING:
+                self._exit = ExitReason.STOP_REQUESTED
+        else:
+            if self._mode is LoopMode.BRAKING:
+                # Fresh data again: resume from the measured state.
+                self._mode = LoopMode.HOLDING if self._hold_q is not None else LoopMode.WAITING
+                self.planning.resync()
+                self.guard.reset(state.q)
+            command = self._choose(t, state, obj, ee, fresh)
+        if command is not None:
+            self.robot.send_command(command)
+            self.last_command = command
+            key = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}[command.mode]
+            self._commands[key] += 1
+            if fresh and command.mode is CommandMode.TRACK:
+                self._latency.append(self.clock.now() - est.latest_capture_time)
+        else:
+            self._commands["none"] += 1
+        self._finish(t_begin)
+        return command
+
+    def _choose(self, t: float, state: RobotState, obj: Any, ee: Any, fresh: bool) -> JointCommand | None:
+        est, plan = self.estimation, self.planning
+        if self._hold_q is not None:
+            q, qd = self.guard.hold(self._hold_q, state.q)
+            return JointCommand(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
+        if not (plan.started or est.ready(obj)):
+            q, qd = self.guard.hold(state.q, state.q)
+            return JointCommand(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
+        if obj is None:
+            return None
+        if ee is None:
+            ee = self.kinematics.ee_state(state.q, state.qd)
+        p_ee, q_ee, v_ee, w_ee = ee
+        if not plan.started:
+            plan.start(t, obj, p_ee, q_ee, est.last_intercept)
+            self._mode = LoopMode.TRACKING
+        step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee)
+        q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q)
+        return JointCommand(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
+
+    def _brake_cause(self, state: RobotState | None, object_stale: bool) -> str:
+        if self._stop_requested:
+            return "stop requested"
+        if self._exit is ExitReason.ROBOT_FAULT:
+            return "robot fault"
+        if state is None:
+            return "robot state stale or invalid"
+        return "object data stale" if object_stale else "exit"
+
+    def _next_seq(self) -> int:
+        self._sequence += 1
+        return self._sequence
+
+    def _finish(self, t_begin: float) -> None:
+        self._compute.append(self.clock.now() - t_begin)
+
+    # ------------------------------------------------------------------ run
+    def run(self, max_ticks: int | None = None, after_tick: Callable[[float], bool] | None = None) -> RunStats:
+        """Tick on the clock until done (see the module docstring); returns the statistics.
+
+        Args:
+            max_ticks: Stop after this many ticks (None: until another condition).
+            after_tick: Called with the tick time [s] after each tick; returning True ends
+                the run (an experiment's events, logging).
+        """
+        if max_ticks is not None and (isinstance(max_ticks, bool) or not isinstance(max_ticks, int) or max_ticks < 1):
+            raise ConfigurationError("max_ticks", max_ticks, "a positive integer or None")
+        try:
+            while True:
+                t = self.clock.wait_next_tick()
+                self.tick(t)
+                if after_tick is not None and after_tick(t):
+                    self._exit = ExitReason.COMPLETED if self._exit is ExitReason.RUNNING else self._exit
+                    break
+                if self._exit is not ExitReason.RUNNING:
+                    break
+                if max_ticks is not None and self._ticks >= max_ticks:
+                    self._exit = ExitReason.COMPLETED
+                    break
+        finally:
+            self.clock.close()
+        return self.stats()
+
+    def stats(self) -> RunStats:
+        """The statistics so far."""
+        lat = percentiles_us(self._latency)
+        return RunStats(
+            exit_reason=self._exit.value,
+            ticks=self._ticks,
+            clock=self.clock.stats().as_dict(),
+            tick_compute_us=percentiles_us(self._compute),
+            mocap_to_command_ms={k: (None if v is None else v / 1000.0) for k, v in lat.items()},
+            commands=dict(self._commands),
+            guard=self.guard.counters.as_dict(),
+            stale_object_ticks=self.stale_object_ticks,
+            stale_state_ticks=self.stale_state_ticks,
+            invalid_states=self.invalid_states,
+            robot={k: int(v) for k, v in self.robot.counters().items()},
+            objects={k: int(v) for k, v in self.objects.counters().items()},
+        )
+

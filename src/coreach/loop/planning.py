@@ -1,0 +1,193 @@
+"""The planning stage: object state and measured arm states -> joint position and speed commands.
+
+Per tick (:meth:`PlanningStage.step`):
+
+1. the arm states the planner sees: the end-effector states from the joint encoders (forward
+   kinematics), through :class:`coreach.ArmStateFilter` (the commanded state pulled towards the
+   measured one; docs/core.md, "Measured arm states"). Eq. 1-2 feed them back into the virtual
+   object, Eq. 3 starts each arm's next command from them;
+2. the planner (virtual-object DS, Eq. 1-3, 8) gives the desired end-effector poses at the next
+   tick;
+3. the multi-arm IK (``coreach.robots.ik.MultiArmIK``) turns them into joint set-points within the
+   joint ranges and speeds; each tick chains from the previous command (smooth servo set-points),
+   the first from the measured joint angles;
+4. the feed-forward joint acceleration: the difference of two IK speeds over the tick, low-passed
+   with ``feedforward_tau_s``, for a servo that adds the inertial torque ``M(q) qdd``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.arm_state import ArmStateFilter
+from coreach._validate import check_range
+from coreach.exceptions import ConfigurationError
+from coreach.state import ObjectState
+
+__all__ = ["Kinematics", "PlanningStage", "PlanningTimers", "PlanStep"]
+
+Array = NDArray[np.float64]
+
+
+class Kinematics(Protocol):
+    """End-effector states from joint states (``coreach.robots.kinematics.CellKinematics``)."""
+
+    def ee_state(self, q: Array, qd: Array) -> tuple[Array, Array, Array, Array]:
+        """``(p (n, 3) [m], quat (n, 4), v (n, 3) [m/s], omega (n, 3) [rad/s])``, world frame,
+        at joint positions ``q`` [rad] and speeds ``qd`` [rad/s] (n_arms, n_joints)."""
+        ...
+
+
+@dataclass
+class PlanningTimers:
+    """CPU time [s] of the planner and the IK."""
+
+    planner: float = 0.0
+    ik: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """One tick's output of the stage.
+
+    Attributes:
+        q: Joint position set-points (n_arms, n_joints) [rad].
+        qd: Joint speed set-points [rad/s].
+        qdd: Feed-forward joint accelerations [rad/s^2], or None.
+        p_reached: End-effector positions at ``q`` (n_arms, 3) [m].
+        q_reached: End-effector orientations at ``q`` (n_arms, 4).
+    """
+
+    q: Array
+    qd: Array
+    qdd: Array | None
+    p_reached: Array
+    q_reached: Array
+
+
+class PlanningStage:
+    """Planner, arm-state filter and IK of one run.
+
+    Args:
+        planner: A certified ``coreach.Planner`` (built before the clock starts: set-up, not
+            loop cost).
+        ik: A ``coreach.robots.ik.MultiArmIK``; in ``IKMode.PERFECT`` every tick solves from
+            the measured angles (a kinematic simulation places the arms at the solution).
+        arm_filter: The :class:`coreach.ArmStateFilter` of the planner's arm states.
+        dt: Control period [s].
+        feedforward: Compute the feed-forward joint accelerations (not in perfect mode).
+        feedforward_tau_s: Time constant [s] of their low-pass filter (0: none).
+    """
+
+    def __init__(
+        self,
+        planner: Any,
+        ik: Any,
+        arm_filter: ArmStateFilter,
+        dt: float,
+        *,
+        feedforward: bool = True,
+        feedforward_tau_s: float = 0.0,
+    ) -> None:
+        from coreach.robots.ik import IKMode
+
+        if not isinstance(arm_filter, ArmStateFilter):
+            raise ConfigurationError("arm_filter", arm_filter, "a coreach.ArmStateFilter")
+        self.planner = planner
+        self.ik = ik
+        self.arm_filter = arm_filter
+        self.dt = check_range("dt", dt, 1e-5, 1.0)
+        self.perfect = ik.mode is IKMode.PERFECT
+        self.backend = f"mink-{ik.mode.value}"
+        self.feedforward = bool(feedforward) and not self.perfect
+        self._tau = check_range("feedforward_tau_s", feedforward_tau_s, 0.0, 10.0)
+        self.timers = PlanningTimers()
+        self._started_at: float | None = None
+        self._inp: Any = None
+        self._chained = False
+        self._qd_prev: Array | None = None
+        self._qdd: Array | None = None
+
+    @property
+    def started(self) -> bool:
+        return self._started_at is not None
+
+    @property
+    def started_at(self) -> float | None:
+        """Loop time [s] of the planner's first tick, or None."""
+        return self._started_at
+
+    @property
+    def output(self) -> Any | None:
+        """The planner's last ``PlannerOutput`` (gamma, VO and virtual points), or None."""
+        return self.planner.output if self.started else None
+
+    def start(self, t: float, state: Any, p_ee: Array, q_ee: Array, intercept: Any | None) -> None:
+        """Reset the planner at ``t`` [s] from the object state, the measured end-effector poses
+        and the intercept (its object pose; without one, the object's own pose)."""
+        if intercept is not None:
+            p_i, q_i = intercept.p_object_in_world, intercept.q_object_in_world
+        else:
+            p_i, q_i = state.position, state.orientation
+        if not isinstance(state, ObjectState):
+            state = state.to_object_state()
+        self.planner.reset(state, p_ee, q_ee, p_i, q_i)
+        self._inp = self.planner.make_input()
+        self._started_at = t
+
+    def set_intercept(self, intercept: Any) -> None:
+        """Hand a new feasible intercept (``InterceptResult``) to the planner, once started."""
+        if self.started:
+            self.planner.set_intercept(intercept.p_object_in_world, intercept.q_object_in_world)
+
+    def resync(self) -> None:
+        """The next IK solve starts from the measured angles (after a hold or a stop)."""
+        self._chained = False
+        self._qd_prev = None
+        self._qdd = None
+        self.arm_filter.reset()
+
+    def step(
+        self, state: Any, q_meas: Array, p_ee: Array, q_ee: Array, v_ee: Array, w_ee: Array
+    ) -> PlanStep:
+        """One tick: object state, measured joints and end-effector states -> set-points.
+
+        Args:
+            state: The object state now (``ObjectState`` or a propagated one).
+            q_meas: Measured joint positions (n_arms, n_joints) [rad].
+            p_ee, q_ee, v_ee, w_ee: Measured end-effector states (n_arms, ...), world frame.
+        """
+        dt = self.dt
+        t0 = time.perf_counter()
+        inp = self._inp
+        inp.set_object(state)
+        p_arm, q_arm, v_arm, w_arm = self.arm_filter(p_ee, q_ee, v_ee, w_ee, dt)
+        inp.arm_position[:] = p_arm
+        inp.arm_orientation[:] = q_arm
+        inp.arm_velocity[:] = v_arm
+        inp.arm_angular_velocity[:] = w_arm
+        out = self.planner.update(inp, dt)
+        t1 = time.perf_counter()
+        if self._chained and not self.perfect:
+            res = self.ik.solve_chained(out.position_next, out.orientation_next, dt)
+        else:
+            res = self.ik.solve(q_meas, out.position_next, out.orientation_next, dt)
+            self._chained = True
+        self.arm_filter.commanded(res.position_reached, res.orientation_reached, dt)
+        t2 = time.perf_counter()
+        self.timers.planner += t1 - t0
+        self.timers.ik += t2 - t1
+        qd_cmd = res.qd
+        qdd = None
+        if self._qd_prev is not None and self.feedforward:
+            raw = (qd_cmd - self._qd_prev) / dt
+            a = dt / (self._tau + dt)
+            self._qdd = raw * a + (1.0 - a) * (self._qdd if self._qdd is not None else raw)
+            qdd = self._qdd
+        self._qd_prev = qd_cmd
+        return PlanStep(res.q_next, qd_cmd, qdd, res.position_reached, res.orientation_reached)

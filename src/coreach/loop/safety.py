@@ -1,0 +1,255 @@
+"""The last line before a command leaves the loop: finite, within the joint ranges and speeds.
+
+Whatever the IK (or a user's stage) returns, :meth:`CommandGuard.check` makes the joint
+set-point safe to send, and counts what it had to change:
+
+- a non-finite position or speed anywhere: the whole command is replaced by a hold of the last
+  safe set-point (``held_nonfinite``); a non-finite feed-forward acceleration is dropped;
+- a position outside ``[lower, upper]``: clipped (``position_clipped``);
+- a speed above its limit: clipped (``speed_clipped``);
+- a step from the previous set-point longer than the speed limit allows in one tick: shortened
+  to that (``step_clipped``), so that a jump of the IK between two solutions is not a speed.
+
+:meth:`CommandGuard.brake` is the stop: from the last set-point, each joint's speed falls to zero
+at ``stop_deceleration`` [rad/s^2] while its position keeps inside the range, then the arms hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._validate import check_range
+from coreach.exceptions import ConfigurationError, ShapeError
+from coreach.robots.cell_config import CellConfig
+
+__all__ = ["CommandGuard", "GuardCounters", "JointLimits"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint ranges and speed limits of every arm.
+
+    Attributes:
+        lower: Lower joint limits (n_arms, n_joints) [rad].
+        upper: Upper joint limits (n_arms, n_joints) [rad].
+        speed: Speed limits (n_arms, n_joints) [rad/s], > 0.
+    """
+
+    lower: Array
+    upper: Array
+    speed: Array
+
+    def __post_init__(self) -> None:
+        lo = np.array(self.lower, dtype=np.float64)
+        hi = np.array(self.upper, dtype=np.float64)
+        sp = np.array(self.speed, dtype=np.float64)
+        if lo.ndim != 2:
+            raise ShapeError("lower", lo, "an array (n_arms, n_joints)")
+        for name, a in (("upper", hi), ("speed", sp)):
+            if a.shape != lo.shape:
+                raise ShapeError(name, a, f"shape {lo.shape} like lower")
+        for name, a in (("lower", lo), ("upper", hi), ("speed", sp)):
+            if not np.all(np.isfinite(a)):
+                raise ConfigurationError(name, a, "finite values")
+        if not np.all(lo < hi):
+            raise ConfigurationError("upper", hi, "greater than lower for every joint")
+        if not np.all(sp > 0.0):
+            raise ConfigurationError("speed", sp, "positive speed limits [rad/s]")
+        for name, a in (("lower", lo), ("upper", hi), ("speed", sp)):
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(n_arms, n_joints)."""
+        return self.lower.shape  # type: ignore[return-value]
+
+    @classmethod
+    def from_cell_config(cls, cell_config: CellConfig) -> JointLimits:
+        """The datasheet limits of the cell's arms."""
+        arms = cell_config.arms
+        return cls(
+            np.stack([a.model.lower for a in arms]),
+            np.stack([a.model.upper for a in arms]),
+            np.stack([a.model.speed_limits for a in arms]),
+        )
+
+
+@dataclass
+class GuardCounters:
+    """Ticks on which :class:`CommandGuard` changed a command, per reason."""
+
+    checked: int = 0
+    held_nonfinite: int = 0
+    dropped_feedforward: int = 0
+    position_clipped: int = 0
+    speed_clipped: int = 0
+    step_clipped: int = 0
+    braking_ticks: int = 0
+    extra: dict[str, int] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, int]:
+        out = {k: int(v) for k, v in vars(self).items() if k != "extra"}
+        out.update(self.extra)
+        return out
+
+
+class CommandGuard:
+    """Checks every joint command against the limits; holds and brakes.
+
+    Args:
+        limits: Joint ranges and speed limits.
+        dt: Control period [s] (a step may move at most ``speed * dt``).
+        speed_scale: Fraction of the speed limits the guard allows (1: the datasheet).
+        limit_step: Also bound the step from the previous set-point (off for a kinematic
+            simulation that places the arms at each IK solution).
+        stop_deceleration: Deceleration [rad/s^2] of :meth:`brake`, per joint (n_arms, n_joints)
+            or one value; default: each joint from its speed limit to rest in 0.2 s.
+    """
+
+    def __init__(
+        self,
+        limits: JointLimits,
+        dt: float,
+        *,
+        speed_scale: float = 1.0,
+        limit_step: bool = True,
+        stop_deceleration: float | Array | None = None,
+    ) -> None:
+        if not isinstance(limits, JointLimits):
+            raise ConfigurationError("limits", limits, "a JointLimits")
+        self.limits = limits
+        self.dt = check_range("dt", dt, 1e-6, 1.0)
+        scale = check_range("speed_scale", speed_scale, 1e-3, 1.0)
+        self._lower = limits.lower
+        self._upper = limits.upper
+        self._speed = limits.speed * scale
+        self._step = self._speed * self.dt
+        self.limit_step = bool(limit_step)
+        if stop_deceleration is None:
+            decel = limits.speed / 0.2
+        else:
+            decel = np.broadcast_to(np.asarray(stop_deceleration, dtype=np.float64), limits.shape).copy()
+            if not np.all(np.isfinite(decel)) or not np.all(decel > 0.0):
+                raise ConfigurationError("stop_deceleration", stop_deceleration, "positive decelerations [rad/s^2]")
+        self._decel_step = decel * self.dt
+        self._q_last: Array | None = None
+        self._qd_last: Array | None = None
+        self.counters = GuardCounters()
+
+    @property
+    def last(self) -> tuple[Array, Array] | None:
+        """The last safe set-point ``(q [rad], qd [rad/s])`` sent, or None."""
+        if self._q_last is None or self._qd_last is None:
+            return None
+        return self._q_last.copy(), self._qd_last.copy()
+
+    def reset(self, q: Array | None = None) -> None:
+        """Forget the last set-point; with ``q``, start from a hold at it (e.g. the measured
+        joint angles)."""
+        if q is None:
+            self._q_last = self._qd_last = None
+        else:
+            self._q_last = np.clip(np.array(q, dtype=np.float64), self._lower, self._upper)
+            self._qd_last = np.zeros_like(self._q_last)
+
+    def check(
+        self, q: Array, qd: Array | None, qdd: Array | None, q_measured: Array
+    ) -> tuple[Array, Array, Array | None]:
+        """The safe version of a command.
+
+        Args:
+            q: Commanded joint positions (n_arms, n_joints) [rad].
+            qd: Commanded joint speeds [rad/s], or None for zero.
+            qdd: Feed-forward accelerations [rad/s^2], or None.
+            q_measured: The measured joint positions [rad]: the reference of the first step,
+                and the hold when there is no safe set-point yet.
+
+        Returns:
+            ``(q, qd, qdd)``: finite, ``lower <= q <= upper``, ``|qd| <= speed``, and (with
+            ``limit_step``) ``|q - q_previous| <= speed dt``. ``q`` and ``qd`` are the guard's
+            own arrays (safe to keep).
+        """
+        c = self.counters
+        c.checked += 1
+        shape = self._lower.shape
+        q_arr = np.asarray(q, dtype=np.float64)
+        qd_arr = np.zeros(shape) if qd is None else np.asarray(qd, dtype=np.float64)
+        if q_arr.shape != shape or qd_arr.shape != shape or not (np.isfinite(q_arr).all() and np.isfinite(qd_arr).all()):
+            c.held_nonfinite += 1
+            return self._hold_last(q_measured), np.zeros(shape), None
+        if qdd is not None:
+            qdd_arr = np.asarray(qdd, dtype=np.float64)
+            if qdd_arr.shape != shape or not np.isfinite(qdd_arr).all():
+                c.dropped_feedforward += 1
+                qdd = None
+        q_out = q_arr.copy()
+        if self.limit_step:
+            ref = self._q_last if self._q_last is not None else self._reference(q_measured)
+            if ref is not None:
+                step = q_out - ref
+                if np.any(np.abs(step) > self._step * (1.0 + 1e-9)):
+                    c.step_clipped += 1
+                    np.clip(step, -self._step, self._step, out=step)
+                    q_out = ref + step
+        if np.any(q_out < self._lower) or np.any(q_out > self._upper):
+            c.position_clipped += 1
+            np.clip(q_out, self._lower, self._upper, out=q_out)
+        qd_out = qd_arr.copy()
+        if np.any(np.abs(qd_out) > self._speed):
+            c.speed_clipped += 1
+            np.clip(qd_out, -self._speed, self._speed, out=qd_out)
+        self._q_last, self._qd_last = q_out, qd_out
+        return q_out, qd_out, qdd
+
+    def hold(self, q: Array, q_measured: Array) -> tuple[Array, Array]:
+        """A hold of ``q`` [rad] at zero speed, checked like a command."""
+        q_out, qd_out, _ = self.check(q, None, None, q_measured)
+        return q_out, qd_out
+
+    def brake(self, q_measured: Array) -> tuple[Array, Array, bool]:
+        """The next set-point of a stop: speeds fall to zero, positions stay inside the range.
+
+        Starts from the last safe set-point (or a hold of ``q_measured`` if there is none).
+
+        Returns:
+            ``(q [rad], qd [rad/s], at_rest)``: ``at_rest`` once every commanded speed is zero.
+        """
+        self.counters.braking_ticks += 1
+        if self._q_last is None or self._qd_last is None:
+            q0 = self._hold_last(q_measured)
+            self._qd_last = np.zeros_like(q0)
+            return q0.copy(), self._qd_last.copy(), True
+        qd = self._qd_last
+        # Each joint's speed moves towards zero by at most decel * dt.
+        qd_new = np.sign(qd) * np.maximum(np.abs(qd) - self._decel_step, 0.0)
+        q_new = self._q_last + 0.5 * (qd + qd_new) * self.dt
+        out_of_range = (q_new < self._lower) | (q_new > self._upper)
+        if np.any(out_of_range):
+            np.clip(q_new, self._lower, self._upper, out=q_new)
+            qd_new = np.where(out_of_range, 0.0, qd_new)
+        self._q_last, self._qd_last = q_new, qd_new
+        return q_new.copy(), qd_new.copy(), bool(not np.any(qd_new))
+
+    def _reference(self, q_measured: Array) -> Array | None:
+        qm = np.asarray(q_measured, dtype=np.float64)
+        if qm.shape != self._lower.shape or not np.isfinite(qm).all():
+            return None
+        return np.clip(qm, self._lower, self._upper)
+
+    def _hold_last(self, q_measured: Array) -> Array:
+        if self._q_last is not None:
+            self._qd_last = np.zeros_like(self._q_last)
+            return self._q_last.copy()
+        ref = self._reference(q_measured)
+        if ref is None:
+            # Nothing finite to hold: the middle of the range is at least a valid set-point.
+            ref = 0.5 * (self._lower + self._upper)
+        self._q_last = ref
+        self._qd_last = np.zeros_like(ref)
+        return ref.copy()
