@@ -1,0 +1,182 @@
+"""NatNet encoder checked by a decoder someone else wrote (the natnet package), and the NatNet
+object source end to end over loopback: frames, occlusion, reordering, garbage, axes."""
+
+import socket
+import threading
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+natnet = pytest.importorskip("natnet")
+from natnet.packet_buffer import PacketBuffer  # noqa: E402
+
+from coreach.exceptions import ConfigurationError  # noqa: E402
+from coreach.live.natnet import (  # noqa: E402
+    NAT_FRAMEOFDATA,
+    NAT_SERVERINFO,
+    MocapAxes,
+    MocapFrame,
+    NatNetServer,
+    NatNetSource,
+    RigidBodyPose,
+    encode_frame,
+    encode_server_info,
+)
+from coreach.live.transport import PeerClock  # noqa: E402
+
+coord = st.floats(-10.0, 10.0, allow_nan=False, width=32)
+
+
+def _unit(q):
+    q = np.asarray(q, dtype=float)
+    return q / np.linalg.norm(q)
+
+
+def _decode(data, version):
+    buf = PacketBuffer(data)
+    message_id, size = buf.read_uint16(), buf.read_uint16()
+    assert size == len(data) - 4
+    return message_id, natnet.DataFrame.read_from_buffer(buf, natnet.Version(*version, 0, 0))
+
+
+@pytest.mark.parametrize("version", [(3, 1), (4, 1)])
+@settings(max_examples=60, deadline=None)
+@given(
+    ids=st.lists(st.integers(0, 2**31 - 1), min_size=1, max_size=4, unique=True),
+    pos=st.tuples(coord, coord, coord),
+    quat=st.tuples(coord, coord, coord, coord).filter(lambda q: np.linalg.norm(q) > 0.1),
+    stamp=st.floats(0.0, 1e6, allow_nan=False),
+    number=st.integers(0, 2**31 - 1),
+    tracked=st.booleans(),
+)
+def test_the_natnet_package_decodes_our_frames(version, ids, pos, quat, stamp, number, tracked):
+    q = _unit(quat)
+    bodies = tuple(RigidBodyPose(i, np.array(pos) + k, q, tracked=tracked, mean_error=0.0005) for k, i in enumerate(ids))
+    data = encode_frame(MocapFrame(number, stamp, bodies), version)
+    message_id, frame = _decode(data, version)
+    assert message_id == NAT_FRAMEOFDATA
+    assert frame.prefix.frame_number == number
+    assert frame.suffix.timestamp == stamp
+    assert [b.id_num for b in frame.rigid_bodies] == ids
+    for k, b in enumerate(frame.rigid_bodies):
+        assert np.allclose(b.pos, np.float32(np.array(pos) + k), atol=1e-6)
+        assert np.allclose(b.rot, np.float32([q[1], q[2], q[3], q[0]]))  # x y z w on the wire
+        assert b.tracking_valid is tracked
+        assert b.marker_error == pytest.approx(0.0005)
+    assert frame.marker_sets == () and frame.skeletons == () and frame.labeled_markers == ()
+    if version >= (3, 0):
+        assert frame.suffix.stamp_camera_mid_exposure == round(stamp * 10_000_000)
+
+
+def test_the_natnet_package_reads_our_server_info():
+    data = encode_server_info((4, 1))
+    buf = PacketBuffer(data)
+    assert buf.read_uint16() == NAT_SERVERINFO and buf.read_uint16() == len(data) - 4
+    info = natnet.ServerInfo.read_from_buffer(buf, None)
+    assert info.application_name == "coreach virtual cell"
+    assert info.nat_net_protocol_version.components[:2] == (4, 1)
+
+
+def test_unsupported_version_is_refused():
+    with pytest.raises(ConfigurationError, match="natnet.version"):
+        encode_frame(MocapFrame(0, 0.0, ()), (2, 9))
+
+
+class _Now:
+    def __init__(self):
+        self.t = 50.0
+
+    def __call__(self):
+        return self.t
+
+
+def _connected(version=(3, 1), axes=None):
+    server = NatNetServer(("127.0.0.1", 0), version=version)
+    now = _Now()
+    source = NatNetSource(server.address, body_id=2, axes=axes, now=now, peer_clock=PeerClock("estimate"))
+    stop = threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            server.serve_requests()
+            stop.wait(0.005)
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    try:
+        source.connect(timeout_s=5.0)
+    finally:
+        stop.set()
+        thread.join()
+    server.serve_requests()
+    return server, source, now
+
+
+@pytest.mark.parametrize("version", [(3, 1), (4, 1)])
+def test_source_receives_poses_and_drops_what_it_must(version):
+    server, source, now = _connected(version)
+    garbage = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        assert len(server.clients) == 1
+        q = _unit([0.9, 0.1, 0.2, 0.3])
+        other = RigidBodyPose(7, np.zeros(3), np.array([1.0, 0, 0, 0]))
+        for k in range(5):
+            body = RigidBodyPose(2, np.array([0.1 * k, 0.2, 1.0]), q)
+            server.send_frame(MocapFrame(k, 10.0 + k / 240, (other, body)))
+        samples = source.poll(now.t)
+        assert [s.frame for s in samples] == [0, 1, 2, 3, 4]
+        assert np.allclose(samples[3].position, [0.3, 0.2, 1.0], atol=1e-6)
+        assert np.allclose(samples[3].orientation, q, atol=1e-6)
+        assert np.allclose(np.diff([s.time for s in samples]), 1 / 240)
+        # Occluded, reordered (older), a frame without our body, and garbage from anyone.
+        server.send_frame(MocapFrame(5, 11.0, (RigidBodyPose(2, np.zeros(3), q, tracked=False),)))
+        server.send_frame(MocapFrame(6, 10.001, (RigidBodyPose(2, np.zeros(3), q),)))
+        server.send_frame(MocapFrame(7, 11.1, (other,)))
+        rng = np.random.default_rng(3)
+        for _ in range(20):
+            garbage.sendto(rng.bytes(int(rng.integers(0, 300))), server.clients[0])
+        garbage.sendto(encode_frame(MocapFrame(8, 12.0, (RigidBodyPose(2, np.zeros(3), q),)), version)[:40], server.clients[0])
+        server.send_frame(MocapFrame(9, 12.5, (RigidBodyPose(2, np.ones(3), q),)))
+        now.t += 2.5
+        samples = source.poll(now.t)
+        assert [s.frame for s in samples] == [9]
+        c = source.counters()
+        assert c["untracked"] == 1 and c["dropped_old"] == 1 and c["missing_body"] == 1
+        assert c["malformed"] >= 1 and c["frames"] == 6
+    finally:
+        garbage.close()
+        source.close()
+        server.close()
+
+
+def test_y_up_stream_is_turned_into_the_z_up_world():
+    axes = MocapAxes(up_axis="y", scale=0.001, offset=(1.0, 0.0, 0.0))
+    p, q = axes.to_world([100.0, 2000.0, 300.0], [0.0, 0.0, 0.0, 1.0])  # 2 m above the floor in Y-up
+    assert np.allclose(p, [1.1, -0.3, 2.0])
+    # A body pointing its local y axis up in Motive points it along world z.
+    w, x, y, z = q
+    r = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+    assert np.allclose(r @ [0, 1, 0], [0, 0, 1])
+    with pytest.raises(ConfigurationError, match="up_axis"):
+        MocapAxes(up_axis="x")
+    with pytest.raises(ConfigurationError, match="scale"):
+        MocapAxes(scale=0.0)
+
+
+def test_connect_without_a_server_is_a_clear_error():
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]  # bound, silent: no NatNet server answers
+    source = NatNetSource(("127.0.0.1", port))
+    try:
+        with pytest.raises(ConfigurationError, match="--mocap"):
+            source.connect(timeout_s=0.3)
+    finally:
+        source.close()
+        probe.close()
