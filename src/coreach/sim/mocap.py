@@ -7,12 +7,17 @@ steps around the frame time, corrupted with Gaussian noise, and delivered ``late
 Occlusions follow a two-state Markov chain: each visible frame starts an occlusion with
 probability ``dropout_probability``; an occlusion lasts a duration drawn uniformly in
 ``dropout_duration_s``. No sample is delivered during an occlusion.
+
+:class:`SimObjectSource` is the model as the control loop's :class:`coreach.loop.ObjectSource`:
+the simulated cell calls :meth:`SimObjectSource.observe` at every physics step, the loop polls it
+once per tick.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,9 +25,10 @@ from numpy.typing import NDArray
 
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
+from coreach.loop.ports import ObjectSample
 from coreach.so3 import quat_exp_times
 
-__all__ = ["MocapConfig", "MocapSample", "MotionCapture"]
+__all__ = ["MocapConfig", "MocapSample", "MotionCapture", "SimObjectSource"]
 
 Array = NDArray[np.float64]
 
@@ -152,3 +158,35 @@ class MotionCapture:
         while self._pending and self._pending[0].delivered_at <= t + 1e-12:
             out.append(self._pending.popleft())
         return out
+
+
+class SimObjectSource:
+    """The motion-capture model as an :class:`coreach.loop.ObjectSource`.
+
+    Args:
+        mocap: The seeded model; it sees the true pose through :meth:`observe`.
+    """
+
+    def __init__(self, mocap: MotionCapture) -> None:
+        self.mocap = mocap
+        self._frames = 0
+
+    def observe(self, t: float, position: Array, orientation: Array) -> None:
+        """The true pose at physics time ``t`` [s] (every physics step)."""
+        self.mocap.observe(t, position, orientation)
+
+    def poll(self, now: float) -> list[ObjectSample]:
+        """The frames delivered by ``now`` [s] (capture time, pose, delivery time), oldest first."""
+        out = [ObjectSample(s.time, s.position, s.orientation, s.delivered_at) for s in self.mocap.deliver(now)]
+        self._frames += len(out)
+        return out
+
+    def counters(self) -> Mapping[str, int]:
+        return {
+            "frames": self._frames,
+            "frames_captured": self.mocap.frames_captured,
+            "frames_dropped": self.mocap.frames_dropped,
+        }
+
+    def close(self) -> None:
+        pass
