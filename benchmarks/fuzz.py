@@ -608,7 +608,7 @@ def run_tracker(n_samples: int, rng: np.random.Generator, runner: Runner, worksp
                 else:
                     waiting = (name, count)
             clock += 1.0 / 240.0
-            if fed % 4 == 0 and a.ready:
+            if fed % 8 == 0 and a.ready:  # queries (and their twin copies) on every 8th sample
                 if _queries(runner, area, a, b, t, timing, search, rng):
                     # The subject no longer answers as its twin: count it (against the last
                     # rejected sample, if any, since the two were last in step) and resync.
