@@ -169,3 +169,17 @@ def test_a_release_test_that_keeps_the_hand_fails_the_metric() -> None:
         det.update(motion.times[max(0, k - 35) : k + 1], p[max(0, k - 35) : k + 1])
     assert det.model == "ballistic"
     assert abs(det.flight_start - t_release) > 0.03
+
+
+@pytest.mark.parametrize("noise", [0.001, 0.005])
+def test_the_release_test_never_fires_on_a_carried_walk(noise: float) -> None:
+    # A walk sways and bobs (a kink test alone fired on 6 of 6 seeded walks at 1 mm noise):
+    # a throw also needs a push (|a - g| >= 15 m/s^2) and a release speed >= 1.5 m/s.
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        t = np.arange(0.0, 6.0, 1.0 / RATE)
+        p, q = observe(simulate_walk(t, rng), rng, noise)
+        tracker = ObjectTracker(TrackerConfig())
+        for k in range(t.shape[0]):
+            tracker.update(t[k], p[k], q[k])
+            assert tracker.model == "carried", tracker.diagnostics.model_reason

@@ -27,9 +27,11 @@ for every sample time ``tau`` leaving at least ``release_min_flight_s`` after it
 ``tau`` of least residual. It has as many parameters as one free quadratic over the window
 (R0), so the ratio ``F = (SSR_R0 - SSR_R1) / (SSR_R1 / dof)`` says how much better "a kink to
 g" explains the data than a smooth motion: a carried or held object gives ``F`` near 0, a throw
-hundreds. ``release_confirmations`` tests in a row with ``F >= release_min_ratio``, a release
+hundreds. ``release_confirmations`` tests in a row with ``F >= release_min_ratio``, a push
+before (``|a - g| >= release_min_push``), a speed of at least ``release_min_speed``, a release
 time stable within ``release_stability_s`` and a post-release acceleration (the same model with
-it free) within ``acceleration_tolerance`` + 3 sigma of ``g`` switch to ballistic, the flight
+it free) within ``acceleration_tolerance`` + 3 sigma of ``g``, or nearer ``g`` than half the push
+(the let-go lasts 10-40 ms and biases a short post-release segment), switch to ballistic, the flight
 starting at ``tau``. While the flight is young (less than ``release_window_s`` old) the test is
 repeated and ``tau`` refined. The quadratic test's flight start is refined the same way. Leaving takes as many decisive tests in a row with
 ``|a - g| > exit_tolerance`` (default 7 m/s^2, twice the entry tolerance, so that noise alone
@@ -47,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach._validate import check_positive
+from coreach._validate import check_positive, check_range
 from coreach.exceptions import ConfigurationError
 
 __all__ = ["MODELS", "ModelChoiceConfig", "FlightDetector", "ReleaseFit", "find_release", "fit_acceleration"]
@@ -78,6 +80,9 @@ class ModelChoiceConfig:
         release_min_ratio: Least ratio ``F`` of a decisive release test.
         release_confirmations: Decisive release tests in a row needed to switch.
         release_stability_s: Largest change of the release time between those tests [s].
+        release_min_push: Least ``|a - g|`` of the hand before the release [m/s^2]: a throw
+            pushes (3-7 m/s reached in 0.1-0.3 s: 20-50 m/s^2); a walk's sway and bob do not.
+        release_min_speed: Least speed at the release [m/s] (a person walks at up to 1.5).
     """
 
     window_s: float = 0.15
@@ -92,6 +97,8 @@ class ModelChoiceConfig:
     release_min_ratio: float = 40.0
     release_confirmations: int = 2
     release_stability_s: float = 0.015
+    release_min_push: float = 15.0
+    release_min_speed: float = 1.5
 
     def __post_init__(self) -> None:
         check_positive("choice.window_s", self.window_s)
@@ -119,6 +126,8 @@ class ModelChoiceConfig:
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ConfigurationError("choice.release_confirmations", value, "an integer >= 1")
         check_positive("choice.release_stability_s", self.release_stability_s)
+        check_range("choice.release_min_push", self.release_min_push, 0.0, 1e3)
+        check_range("choice.release_min_speed", self.release_min_speed, 0.0, 100.0)
 
 
 def fit_acceleration(times: Array, positions: Array) -> tuple[Array, float]:
@@ -147,6 +156,7 @@ class ReleaseFit:
         accel_after: Acceleration after it with the same model left free [m/s^2], (3,).
         accel_after_sigma: One-sigma of ``accel_after`` per axis [m/s^2].
         noise: Residual RMS per axis [m].
+        velocity: Velocity at the release [m/s], (3,).
     """
 
     time: float
@@ -155,6 +165,7 @@ class ReleaseFit:
     accel_after: Array
     accel_after_sigma: float
     noise: float
+    velocity: Array
 
 
 def find_release(
@@ -210,7 +221,7 @@ def find_release(
     s2_free = max(float((r_free * r_free).sum()) / max(3 * n - 12, 1), 1e-12)
     return ReleaseFit(
         float(times[cand[j]]), (ssr0 - float(ssr[j])) / s2, sol[j][2].copy(), c_free[3].copy(),
-        math.sqrt(s2_free * max(float(inv[3, 3]), 0.0)), math.sqrt(s2),
+        math.sqrt(s2_free * max(float(inv[3, 3]), 0.0)), math.sqrt(s2), sol[j][1].copy(),
     )
 
 
@@ -326,8 +337,16 @@ class FlightDetector:
         cfg = self.config
         if fit is None or not fit.ratio >= cfg.release_min_ratio:
             return False
+        if float(np.linalg.norm(fit.accel_before - self.gravity)) < cfg.release_min_push:
+            return False
+        if float(np.linalg.norm(fit.velocity)) < cfg.release_min_speed:
+            return False
         off = float(np.linalg.norm(fit.accel_after - self.gravity))
-        return off <= cfg.acceleration_tolerance + 3.0 * fit.accel_after_sigma
+        push = float(np.linalg.norm(fit.accel_before - self.gravity))
+        # Early on, the let-go (the contact force fades over 10-40 ms, not at an instant) sits
+        # in the short post-release segment and pulls its free acceleration towards the push:
+        # nearer g than the push was is enough then.
+        return off <= max(cfg.acceleration_tolerance + 3.0 * fit.accel_after_sigma, 0.5 * push)
 
     def _release_test(self, fit: ReleaseFit | None, t_last: float) -> bool:
         """One release test while carried; True if it switched to ballistic."""
