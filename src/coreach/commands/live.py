@@ -1,0 +1,143 @@
+"""``coreach live CELL.toml --robot udp://HOST:PORT --mocap natnet://HOST|udp://HOST:PORT``: the
+control loop at the control rate against a robot server and a motion-capture stream (docs/live.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from coreach.commands.arguments import check_input_file, check_output_dir, report
+
+__all__ = ["register", "run"]
+
+_EPILOG = """\
+--robot udp://HOST:PORT   a server of the coreach robot protocol (coreach virtual-cell, or a lab's
+                          bridge to its driver; docs/live.md has the byte layout)
+--mocap natnet://HOST[:PORT]   OptiTrack Motive (or coreach virtual-cell), unicast, command port
+                          1510 by default; needs `pip install coreach[live]`
+--mocap udp://HOST:PORT   the plain pose stream
+
+Faults: motion capture older than --max-object-age: the planner holds and the arms are braked to
+rest within their limits, tracking resumes on fresh frames. Robot state older than
+--max-state-age: the loop holds (brakes from its last set-point); stale for --robot-timeout: exit 3.
+SIGINT/SIGTERM: the arms are braked to rest (STOP commands), the logs closed, exit 0.
+
+exit status: 0 stopped by a signal or --duration, 2 bad argument, 3 robot state stale past
+--robot-timeout (or none within --connect-timeout), 4 the robot reported a fault.
+"""
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (1e-4 <= value <= 3600.0):
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected seconds in [0.0001, 3600]")
+    return value
+
+
+def _cpus(text: str) -> frozenset[int]:
+    try:
+        cpus = frozenset(int(c) for c in text.split(","))
+    except ValueError:
+        cpus = frozenset({-1})
+    if not cpus or min(cpus) < 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected CPU numbers like 1 or 0,1")
+    return cpus
+
+
+def _priority(text: str) -> int:
+    value = int(text) if text.strip().isdigit() else -1
+    if not 1 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected a SCHED_FIFO priority in [1, 99]")
+    return value
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``live`` sub-command."""
+    p = subparsers.add_parser(
+        "live",
+        help="run the control loop live against a robot server and a motion-capture stream",
+        description="Run the control loop at the control rate (fixed-rate real-time clock) against "
+        "a UDP robot server and a NatNet or plain pose stream.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("cell", type=Path, metavar="CELL.toml", help="the cell (arms, table)")
+    p.add_argument("--robot", required=True, metavar="udp://HOST:PORT", help="the robot server")
+    p.add_argument("--mocap", required=True, metavar="natnet://HOST|udp://HOST:PORT", help="the motion-capture stream")
+    p.add_argument("--task", choices=("throw", "handover"), default="throw", help="the object and its reaching points (throw)")
+    p.add_argument("--config", type=Path, metavar="FILE.toml", help="scenario TOML ([control], [planner], [intercept], [ik], [object])")
+    p.add_argument("--body-id", type=int, default=1, metavar="ID", help="rigid body streaming ID of the object (1)")
+    p.add_argument("--up-axis", choices=("y", "z"), default="z", help="the stream's up axis (NatNet; Motive's default is y)")
+    p.add_argument("--units", choices=("m", "mm"), default="m", help="the stream's length unit (NatNet; m)")
+    p.add_argument(
+        "--peer-clock", choices=("same", "estimate"), default="estimate",
+        help="same: the servers stamp with this host's monotonic clock (the virtual cell here); estimate: map by the smallest delay",
+    )
+    p.add_argument("--max-object-age", type=_seconds, default=0.15, metavar="S", help="hold past this mocap age (0.15 s)")
+    p.add_argument("--max-state-age", type=_seconds, default=0.05, metavar="S", help="robot state stale past this age (0.05 s)")
+    p.add_argument("--robot-timeout", type=_seconds, default=1.0, metavar="S", help="exit 3 after this long stale (1 s)")
+    p.add_argument("--connect-timeout", type=_seconds, default=10.0, metavar="S", help="wait for the servers this long (10 s)")
+    p.add_argument("--duration", type=_seconds, default=None, metavar="S", help="end the run after S s (default: on a signal)")
+    p.add_argument("--realtime-priority", type=_priority, default=None, metavar="N", help="request SCHED_FIFO priority N")
+    p.add_argument("--cpus", type=_cpus, default=None, metavar="LIST", help="pin the loop to these CPUs, e.g. 1")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write summary.json and ticks.csv there")
+    p.add_argument("--overwrite", action="store_true", help="replace a previous run in --out")
+    p.set_defaults(func=run)
+
+
+def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
+    from coreach.exceptions import ConfigurationError
+    from coreach.live.runner import LiveOptions
+    from coreach.live.transport import parse_endpoint
+    from coreach.robots.cell_config import CellConfig
+    from coreach.sim.config import ScenarioConfig, load_scenario_config
+
+    robot = parse_endpoint("--robot", args.robot, {"udp": None})
+    mocap = parse_endpoint("--mocap", args.mocap, {"natnet": 1510, "udp": None})
+    if not 0 <= args.body_id < 2**31:
+        raise ConfigurationError("--body-id", args.body_id, "a streaming ID in [0, 2**31)")
+    if args.max_state_age >= args.robot_timeout:
+        raise ConfigurationError("--robot-timeout", args.robot_timeout, f"longer than --max-state-age ({args.max_state_age} s)")
+    check_input_file("CELL.toml", args.cell)
+    cell = CellConfig.from_toml(args.cell)
+    cfg = ScenarioConfig()
+    if args.config is not None:
+        check_input_file("--config", args.config)
+        cfg = load_scenario_config(args.config)
+    if args.out is not None:
+        check_output_dir("--out", args.out, args.overwrite)
+    if mocap.scheme == "natnet":
+        try:
+            import natnet  # noqa: F401
+        except ModuleNotFoundError as exc:
+            raise ConfigurationError("--mocap", args.mocap, "the natnet package installed (pip install coreach[live])") from exc
+    options = LiveOptions(
+        task=args.task, robot=robot, mocap=mocap, body_id=args.body_id, peer_clock=args.peer_clock,
+        max_object_age_s=args.max_object_age, max_state_age_s=args.max_state_age, robot_timeout_s=args.robot_timeout,
+        connect_timeout_s=args.connect_timeout, duration_s=args.duration, realtime_priority=args.realtime_priority,
+        cpus=args.cpus, up_axis=args.up_axis, scale=0.001 if args.units == "mm" else 1.0,
+    )
+    return cell, cfg, options
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run live; the exit code says why it ended (see the epilog)."""
+    from coreach.exceptions import CoreachError
+
+    try:
+        cell, cfg, options = _inputs(args)
+    except CoreachError as exc:
+        return report("live", exc)
+    from coreach.live.runner import run_live
+
+    try:
+        code, summary = run_live(cell, options, cfg, out_dir=args.out)
+    except CoreachError as exc:
+        return report("live", exc)
+    print(json.dumps(summary, default=str))
+    return code

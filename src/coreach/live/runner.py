@@ -1,0 +1,235 @@
+"""The live runner (``coreach live``): the control loop at the control rate against a UDP robot
+and a motion-capture stream.
+
+It builds the same stages as ``coreach run`` (:func:`coreach.sim.pipeline.build_stages`: tracker,
+intercept search, certified planner, IK, command guard), a :class:`coreach.loop.FixedRateClock`,
+a :class:`~coreach.live.transport.UdpRobotPort` and a NatNet or plain pose-stream source, and
+runs :class:`coreach.loop.ControlLoop`:
+
+- SIGINT / SIGTERM: the loop brakes the arms to rest within their limits (STOP commands), the
+  logs are closed, exit :data:`EXIT_OK`;
+- robot state stale for ``robot_timeout_s`` (or no first state within ``connect_timeout_s``):
+  the loop has held (braked from its last set-point), reports, exit :data:`EXIT_ROBOT_TIMEOUT`;
+  a robot reporting FAULT: exit :data:`EXIT_ROBOT_FAULT`;
+- motion capture older than ``max_object_age_s``: the loop brakes to a hold and resumes on fresh
+  frames (the tracker predicts through shorter gaps).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+from typing import Any
+
+import numpy as np
+
+from coreach.live.task import live_task
+from coreach.live.transport import Endpoint, PeerClock, UdpRobotPort
+from coreach.loop import ControlLoop, FixedRateClock
+from coreach.loop.control_loop import ExitReason, LoopConfig
+from coreach.robots.cell_config import CellConfig
+from coreach.sim.config import ScenarioConfig
+
+__all__ = ["EXIT_OK", "EXIT_ROBOT_TIMEOUT", "EXIT_ROBOT_FAULT", "LiveOptions", "run_live"]
+
+_log = logging.getLogger(__name__)
+
+EXIT_OK = 0
+EXIT_ROBOT_TIMEOUT = 3
+"""Exit code: the robot state went stale (or never came) for the configured timeout."""
+EXIT_ROBOT_FAULT = 4
+"""Exit code: the robot reported FAULT."""
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    """Options of a live run.
+
+    Attributes:
+        task: ``throw`` or ``handover`` (the object, its reaching points, the defaults).
+        robot: ``udp://HOST:PORT`` of the robot server.
+        mocap: ``natnet://HOST[:PORT]`` or ``udp://HOST:PORT``.
+        body_id: Rigid body streaming ID of the object.
+        peer_clock: ``same`` (the servers stamp with this host's monotonic clock) or ``estimate``.
+        max_object_age_s: Past this object-data age [s] the planner holds.
+        max_state_age_s: A robot state older than this [s] is stale.
+        robot_timeout_s: Exit after the robot state has been stale this long [s].
+        connect_timeout_s: Wait at most this long [s] for the mocap server and the first state.
+        duration_s: End the run after this long [s] (None: until a signal or a fault).
+        realtime_priority: SCHED_FIFO priority to request, or None.
+        cpus: CPUs to pin to, or None.
+        up_axis, scale: Motion-capture axes (NatNet only; see :class:`~coreach.live.natnet.MocapAxes`).
+    """
+
+    task: str
+    robot: Endpoint
+    mocap: Endpoint
+    body_id: int = 1
+    peer_clock: str = "estimate"
+    max_object_age_s: float = 0.15
+    max_state_age_s: float = 0.05
+    robot_timeout_s: float = 1.0
+    connect_timeout_s: float = 10.0
+    duration_s: float | None = None
+    realtime_priority: int | None = None
+    cpus: frozenset[int] | None = None
+    up_axis: str = "z"
+    scale: float = 1.0
+
+
+class _Signals:
+    """SIGINT / SIGTERM request a stop of the loop (the previous handlers are restored)."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._target: Callable[[], None] | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.received = signum
+        if self._target is not None:
+            self._target()
+
+    def target(self, stop: Callable[[], None]) -> None:
+        self._target = stop
+        if self.received is not None:
+            stop()
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _make_source(options: LiveOptions, clock: FixedRateClock) -> Any:
+    peer = PeerClock(options.peer_clock, clock.now)
+    if options.mocap.scheme == "natnet":
+        from coreach.live.natnet import MocapAxes, NatNetSource
+
+        source = NatNetSource(
+            options.mocap.address, options.body_id, axes=MocapAxes(options.up_axis, options.scale), now=clock.now, peer_clock=peer,
+        )
+        source.connect(options.connect_timeout_s)
+        return source
+    from coreach.live.pose_stream import PoseStreamSource
+
+    return PoseStreamSource(options.mocap.address, options.body_id, now=clock.now, peer_clock=peer)
+
+
+def run_live(
+    cell_config: CellConfig,
+    options: LiveOptions,
+    cfg: ScenarioConfig | None = None,
+    out_dir: Path | None = None,
+) -> tuple[int, dict[str, Any]]:
+    """Run the loop live until a signal, a fault, or ``duration_s``.
+
+    Returns:
+        ``(exit code, summary)``; the summary (loop statistics, counters, why it ended) is also
+        written to ``out_dir/summary.json`` with a per-tick ``out_dir/ticks.csv``.
+
+    Raises:
+        ConfigurationError: Invalid configuration, an unbindable address, no NatNet server.
+    """
+    from coreach.sim.pipeline import build_stages
+
+    cfg = cfg or ScenarioConfig()
+    task = live_task(options.task, cfg)
+    stages = build_stages(task.name, cfg, cell_config, task.obj, task.motion_kind, task.gamma0)
+    n_arms, n_joints = stages.guard.limits.shape
+    clock = FixedRateClock(
+        cfg.control.rate_hz, realtime_priority=options.realtime_priority,
+        cpus=set(options.cpus) if options.cpus is not None else None,
+    )
+    loop_config = LoopConfig(
+        max_object_age_s=options.max_object_age_s, max_state_age_s=options.max_state_age_s,
+        robot_timeout_s=options.robot_timeout_s,
+    )
+    log_file = None
+    writer = None
+    summary: dict[str, Any] = {"task": task.name, "robot": str(options.robot), "mocap": str(options.mocap)}
+    robot = objects = None
+    code = EXIT_OK
+    with _Signals() as signals:
+        try:
+            robot = UdpRobotPort(
+                options.robot.address, n_arms, n_joints, now=clock.now, peer_clock=PeerClock(options.peer_clock, clock.now)
+            )
+            objects = _make_source(options, clock)
+            # The first state before the clock starts: the loop needs the arms' angles to hold.
+            deadline = time.perf_counter() + options.connect_timeout_s
+            while robot.read_state() is None and signals.received is None:
+                if time.perf_counter() > deadline:
+                    summary.update(exit_reason="no_robot_state", detail=f"no state from {options.robot} within {options.connect_timeout_s} s")
+                    _log.error("%s", summary["detail"])
+                    return EXIT_ROBOT_TIMEOUT, _finish(summary, out_dir)
+                time.sleep(0.005)
+            loop = ControlLoop(
+                clock, objects, robot, stages.estimation, stages.planning, stages.kinematics, stages.guard, loop_config
+            )
+            signals.target(loop.request_stop)
+            if out_dir is not None:
+                out_dir.mkdir(parents=True, exist_ok=True)
+                log_file = open(out_dir / "ticks.csv", "w", newline="", encoding="utf-8")  # noqa: SIM115 - closed below
+                writer = csv.writer(log_file)
+                writer.writerow(["t", "mode", "command_mode", "sequence", "source_time", "max_qd_ratio"])
+            speed = stages.guard.limits.speed
+            end = options.duration_s
+
+            def after_tick(t: float) -> bool:
+                if writer is not None:
+                    c = loop.last_command
+                    if c is not None:
+                        ratio = float(np.max(np.abs(c.qd) / speed))
+                        writer.writerow([f"{t:.6f}", loop.mode.value, c.mode.name, c.sequence, f"{c.source_time:.6f}", f"{ratio:.4f}"])
+                return end is not None and t >= end
+
+            stats = loop.run(after_tick=after_tick)
+            summary.update(stats.as_dict())
+            summary["realtime"] = clock.realtime
+            summary["signal"] = signals.received
+            reason = ExitReason(stats.exit_reason)
+            if reason is ExitReason.ROBOT_TIMEOUT:
+                code = EXIT_ROBOT_TIMEOUT
+            elif reason is ExitReason.ROBOT_FAULT:
+                code = EXIT_ROBOT_FAULT
+            last = loop.last_command
+            summary["last_command_mode"] = last.mode.name if last is not None else None
+            summary["final_command_at_rest"] = bool(last is not None and np.all(np.abs(last.qd) < 1e-9))
+            summary["nonfinite_commands"] = int(stats.guard.get("held_nonfinite", 0))
+        finally:
+            if log_file is not None:
+                log_file.close()
+            if objects is not None:
+                objects.close()
+            if robot is not None:
+                robot.close()
+    return code, _finish(summary, out_dir)
+
+
+def _finish(summary: dict[str, Any], out_dir: Path | None) -> dict[str, Any]:
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+    return summary
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    raise TypeError(f"not JSON serialisable: {value!r}")
+

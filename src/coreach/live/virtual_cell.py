@@ -1,0 +1,536 @@
+"""The virtual cell: the MuJoCo cell in real time in its own process, behind the robot protocol
+and a motion-capture stream (``coreach virtual-cell``).
+
+Per control tick (``control.rate_hz``, paced by :class:`coreach.loop.FixedRateClock`):
+
+1. the newest command from the robot server (:class:`~coreach.live.transport.UdpRobotServer`)
+   goes to the simulated robot (:class:`coreach.sim.pipeline.SimRobotPort`: joint impedance
+   servos and feed-forward, as in ``coreach run``); without a command for ``watchdog_s`` the
+   arms hold where they are (state status ``HOLDING``), as a robot controller's watchdog does;
+2. the physics of one period; the motion-capture model (:class:`coreach.sim.mocap.MotionCapture`,
+   noise, latency, occlusions) sees every physics step;
+3. the frames whose delivery time has come are streamed (NatNet and/or the plain pose stream)
+   with their capture time stamps, then the joint state.
+
+The cell waits, arms at home and the object still, until the robot client has subscribed and
+the motion-capture client connected, then ``start_delay_s`` more, then plays the task (a
+throw, or a person's walk and hand-over) and judges it like ``coreach run`` (hands within
+2 cm of their reaching points at one tick; the box held after the person lets go). After the
+task it keeps serving for up to ``linger_s`` until the loop sends STOP and the arms are at rest.
+
+Time stamps are ``time.perf_counter`` (``CLOCK_MONOTONIC``): a live loop on this host maps them
+exactly (``--peer-clock same``).
+
+:class:`Faults` injects the faults of the benchmark: datagram loss and latency jitter on both
+outgoing streams, a motion-capture dropout, garbage datagrams to the clients' ports, and the
+server dying mid-run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import json
+import logging
+import math
+import os
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.exceptions import ConfigurationError
+from coreach.live.natnet import MocapFrame, NatNetServer, RigidBodyPose
+from coreach.live.pose_stream import PoseStreamServer
+from coreach.live.protocol import CommandStatus, StateStatus
+from coreach.live.task import LiveTask, live_task
+from coreach.live.transport import Address, UdpRobotServer, open_udp
+from coreach.loop import CommandMode, FixedRateClock, JointCommand
+from coreach.robots.cell_config import CellConfig
+from coreach.sim import metrics
+from coreach.sim.config import ScenarioConfig
+from coreach.sim.trajectory_file import ObjectTrajectory
+
+__all__ = ["EXIT_KILLED", "GRASP_RADIUS", "Faults", "VirtualCell", "VirtualCellConfig", "write_summary"]
+
+_log = logging.getLogger(__name__)
+
+Array = NDArray[np.float64]
+
+GRASP_RADIUS = 0.02
+EXIT_KILLED = 9
+"""Exit code of a virtual cell that killed itself (``Faults.kill_at_s``)."""
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults the virtual cell injects (all off by default).
+
+    Attributes:
+        loss: Probability that an outgoing datagram (state or mocap frame) is lost.
+        jitter_s: Each outgoing datagram is delayed by a uniform time in [0, jitter_s] [s]
+            (datagrams overtake each other: reordering).
+        duplicate: Probability that an outgoing datagram is sent twice.
+        mocap_dropout: ``(start, length)`` [s] of task time without any motion-capture frame.
+        garbage_hz: Random datagrams per second to each client's port (robot and mocap).
+        kill_at_s: Task time [s] at which the server process dies (no goodbye packet).
+    """
+
+    loss: float = 0.0
+    jitter_s: float = 0.0
+    duplicate: float = 0.0
+    mocap_dropout: tuple[float, float] | None = None
+    garbage_hz: float = 0.0
+    kill_at_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "duplicate"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ConfigurationError(f"fault.{name}", v, "a probability in [0, 1]")
+        if not 0.0 <= self.jitter_s <= 1.0:
+            raise ConfigurationError("fault.jitter_ms", self.jitter_s * 1e3, "a delay in [0, 1000] ms")
+        if not 0.0 <= self.garbage_hz <= 20000.0:
+            raise ConfigurationError("fault.garbage_hz", self.garbage_hz, "a rate in [0, 20000] Hz")
+        if self.mocap_dropout is not None and not (self.mocap_dropout[0] >= 0 and self.mocap_dropout[1] > 0):
+            raise ConfigurationError("fault.mocap_dropout", self.mocap_dropout, "START:LENGTH in seconds, LENGTH > 0")
+        if self.kill_at_s is not None and not self.kill_at_s >= 0:
+            raise ConfigurationError("fault.kill_at", self.kill_at_s, "a task time >= 0 [s]")
+
+    @classmethod
+    def parse(cls, items: list[str]) -> Faults:
+        """From ``--fault`` items: ``loss=0.05``, ``jitter_ms=3``, ``duplicate=0.01``,
+        ``mocap_dropout=0.25:0.1``, ``garbage_hz=1000``, ``kill_at=0.3``.
+
+        Raises:
+            ConfigurationError: Unknown name or a bad value (field ``--fault``).
+        """
+        kw: dict[str, Any] = {}
+        for item in items:
+            name, eq, value = item.partition("=")
+            try:
+                if not eq:
+                    raise ValueError(item)
+                if name in ("loss", "duplicate", "garbage_hz"):
+                    kw[name] = float(value)
+                elif name == "jitter_ms":
+                    kw["jitter_s"] = float(value) / 1e3
+                elif name == "mocap_dropout":
+                    start, _, length = value.partition(":")
+                    kw["mocap_dropout"] = (float(start), float(length))
+                elif name == "kill_at":
+                    kw["kill_at_s"] = float(value)
+                else:
+                    raise KeyError(name)
+            except (ValueError, KeyError) as exc:
+                raise ConfigurationError(
+                    "--fault", item,
+                    "NAME=VALUE with NAME one of loss, jitter_ms, duplicate, mocap_dropout (START:LENGTH), garbage_hz, kill_at",
+                ) from exc
+            if not all(math.isfinite(float(v)) for v in np.ravel(list(kw.values())[-1])):
+                raise ConfigurationError("--fault", item, "a finite value")
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class VirtualCellConfig:
+    """Where the virtual cell listens and how it behaves as a robot.
+
+    Attributes:
+        robot_bind: Robot protocol address (loopback by default).
+        natnet_bind: NatNet command port, or None for no NatNet stream.
+        pose_bind: Plain pose stream address, or None.
+        natnet_version: NatNet bitstream version streamed.
+        body_id: Rigid body streaming ID of the object.
+        watchdog_s: The arms hold when no command arrived for this long [s].
+        start_delay_s: Time [s] between the clients being there and the task's start.
+        wait_clients_s: Give up (exit) if the clients are not there within this time [s].
+        linger_s: After the task, keep serving at most this long [s] (until a STOP at rest).
+        require_mocap_client: Wait for a motion-capture client before starting.
+    """
+
+    robot_bind: Address = ("127.0.0.1", 15500)
+    natnet_bind: Address | None = ("127.0.0.1", 1510)
+    pose_bind: Address | None = None
+    natnet_version: tuple[int, int] = (3, 1)
+    body_id: int = 1
+    watchdog_s: float = 0.1
+    start_delay_s: float = 0.5
+    wait_clients_s: float = 60.0
+    linger_s: float = 3.0
+    require_mocap_client: bool = True
+
+
+class _Outbox:
+    """Outgoing datagrams through the fault model: loss, duplication and delay (seeded)."""
+
+    def __init__(self, faults: Faults, rng: np.random.Generator, now: Callable[[], float]) -> None:
+        self.faults = faults
+        self.rng = rng
+        self.now = now
+        self._queue: list[tuple[float, int, Callable[[], object]]] = []
+        self._n = 0
+        self.lost = 0
+        self.duplicated = 0
+
+    def send(self, action: Callable[[], object]) -> None:
+        f = self.faults
+        if f.loss and self.rng.random() < f.loss:
+            self.lost += 1
+            return
+        copies = 2 if f.duplicate and self.rng.random() < f.duplicate else 1
+        self.duplicated += copies - 1
+        for _ in range(copies):
+            if f.jitter_s:
+                self._n += 1
+                heapq.heappush(self._queue, (self.now() + self.rng.uniform(0.0, f.jitter_s), self._n, action))
+            else:
+                action()
+
+    def flush(self) -> None:
+        now = self.now()
+        while self._queue and self._queue[0][0] <= now:
+            heapq.heappop(self._queue)[2]()
+
+
+class VirtualCell:
+    """The simulated cell of one task, served over UDP in real time.
+
+    Args:
+        task: ``throw`` or ``handover``.
+        seed: Seed of the task's envelope, the motion capture and the person (as ``coreach run``).
+        cell_config: The cell.
+        cfg: The scenario configuration (``[control]``, ``[mocap]``, ``[person]``, ``[object]``).
+        trajectory: A recorded object path to replay instead of the seeded motion.
+        config: Addresses and robot behaviour.
+        faults: Injected faults.
+    """
+
+    def __init__(
+        self,
+        task: str,
+        seed: int,
+        cell_config: CellConfig,
+        cfg: ScenarioConfig | None = None,
+        trajectory: ObjectTrajectory | None = None,
+        config: VirtualCellConfig | None = None,
+        faults: Faults | None = None,
+    ) -> None:
+        from coreach.sim.mocap import MotionCapture
+        from coreach.sim.motion import PrescribedMotion
+        from coreach.sim.person import Person
+        from coreach.sim.pipeline import SimRobotPort
+        from coreach.sim.world import SimWorld
+
+        self.cfg = cfg or ScenarioConfig()
+        self.config = config or VirtualCellConfig()
+        self.faults = faults or Faults()
+        self.task: LiveTask = live_task(task, self.cfg)
+        self.seed = int(seed)
+        control = self.cfg.control
+        physics_dt = 1.0 / control.physics_hz
+        if abs(cell_config.timestep - physics_dt) > 1e-12:
+            cell_config = dataclasses.replace(cell_config, timestep=physics_dt)
+        if cell_config.n_arms != len(self.task.obj.reaching_points):
+            raise ConfigurationError(
+                "object.reaching_points", len(self.task.obj.reaching_points), f"one reaching point per arm ({cell_config.n_arms})"
+            )
+        self.dt = 1.0 / control.rate_hz
+        self.world = SimWorld(cell_config, self.task.obj)
+        self.cell = self.world.cell
+        self.n_arms = self.cell.n_arms
+        self.n_joints = self.cell.q(self.world.data).shape[1]
+        self.mocap = MotionCapture(self.cfg.mocap, seed=self.seed)
+        self.robot = SimRobotPort(
+            self.world, self.dt, command_delay_s=control.command_delay_s, perfect=control.ik == "perfect",
+            on_physics_step=lambda t, pose: self.mocap.observe(t, pose[:3], pose[3:]),
+        )
+        # The task's motion, as coreach run sets it up.
+        self.person = None
+        if task == "throw":
+            from coreach.sim import scenarios
+
+            motion = scenarios._throw_motion(self.seed)  # noqa: SLF001 - the seeded envelope of coreach run
+            self.duration = control.duration_s or (trajectory.duration + 0.2 if trajectory else motion["flight"] + 0.25)
+            q_home = cell_config.q_home
+            if trajectory is None:
+                self.world.reset(q_home, motion["p0"], motion["q0"], carried=False, v_object=motion["v0"], w_object=motion["w0"])
+                self._motion = None
+            else:
+                p, q = trajectory.pose(0.0)
+                self.world.reset(q_home, p, q, carried=False)
+                self._motion = PrescribedMotion(trajectory.pose)
+        else:
+            self.person = Person(self.cfg.person, seed=self.seed, duration=20.0)
+            pose = trajectory.pose if trajectory is not None else self.person.pose
+            p, q = pose(0.0)
+            self.world.reset(cell_config.q_home, p, q, carried=False)
+            self._motion = PrescribedMotion(pose)
+            self.duration = control.duration_s or 12.0
+        self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x11FE]))
+        self.servers: dict[str, Any] = {}
+        self.robot_server = UdpRobotServer(self.config.robot_bind, self.n_arms, self.n_joints)
+        self.natnet = NatNetServer(self.config.natnet_bind, version=self.config.natnet_version) if self.config.natnet_bind else None
+        self.pose_stream = PoseStreamServer(self.config.pose_bind) if self.config.pose_bind else None
+        self._garbage = open_udp() if self.faults.garbage_hz > 0 else None
+        self._stop = False
+        # Judgement log: one row per control tick of the task.
+        self._t: list[float] = []
+        self._dist: list[Array] = []
+        self._qd: list[Array] = []
+        self._q: list[Array] = []
+        self._first_track: float | None = None
+        self._events: dict[str, Any] = {"closed_at": None, "released_at": None, "p_release": None}
+        self._holding = False
+        self.summary: dict[str, Any] = {}
+
+    # ------------------------------------------------------------------ control
+    def request_stop(self) -> None:
+        """End the run at the next tick (signal-handler safe)."""
+        self._stop = True
+
+    @property
+    def addresses(self) -> dict[str, Address | None]:
+        """Bound addresses: ``robot``, ``natnet``, ``pose``."""
+        return {
+            "robot": self.robot_server.address,
+            "natnet": self.natnet.address if self.natnet else None,
+            "pose": self.pose_stream.address if self.pose_stream else None,
+        }
+
+    def _mocap_clients(self) -> int:
+        return (len(self.natnet.clients) if self.natnet else 0) + (len(self.pose_stream.clients) if self.pose_stream else 0)
+
+    def _apply(self, packet: Any, t: float) -> None:
+        mode = CommandMode(int(packet.status))
+        if mode is CommandMode.TRACK and self._first_track is None:
+            self._first_track = t
+        self.robot.send_command(JointCommand(np.array(packet.positions), np.array(packet.velocities), None, t, packet.sequence, mode))
+
+    def _hold_here(self, t: float) -> None:
+        q = self.cell.q(self.world.data)
+        self.robot.send_command(JointCommand(q, np.zeros_like(q), None, t, 0, CommandMode.HOLD))
+
+    def run(self, on_ready: Callable[[dict[str, Address | None]], None] | None = None) -> dict[str, Any]:
+        """Serve until the task is over and the loop stopped (or ``linger_s``), a stop request,
+        or no clients within ``wait_clients_s``; returns the summary."""
+        clock = FixedRateClock(1.0 / self.dt, manage_gc=True)
+        outbox = _Outbox(self.faults, self._rng, time.perf_counter)
+        # Serve before the clock starts: clients may already be knocking.
+        if on_ready is not None:
+            on_ready(self.addresses)
+        wall_start: float | None = None  # perf_counter time of task time 0
+        started_waiting = time.perf_counter()
+        clients_since: float | None = None
+        last_seq: int | None = None
+        task_over_at: float | None = None
+        status = StateStatus.OK
+        next_garbage = 0.0
+        stopped_at_rest = False
+        try:
+            while not self._stop:
+                clock.wait_next_tick()
+                wall = time.perf_counter()
+                if self.natnet:
+                    self.natnet.serve_requests()
+                if self.pose_stream:
+                    self.pose_stream.serve_requests()
+                command = self.robot_server.poll()
+                running = wall_start is not None
+                t_task = wall - wall_start if running else 0.0
+                # Start once the clients are there (and the start delay has passed).
+                if not running:
+                    ready = self.robot_server.client is not None and (
+                        self._mocap_clients() > 0 or not self.config.require_mocap_client
+                    )
+                    if ready and clients_since is None:
+                        clients_since = wall
+                    if clients_since is not None and wall - clients_since >= self.config.start_delay_s:
+                        wall_start = wall
+                        running = True
+                        if self._motion is not None:
+                            self.world.drive(self._motion)
+                        p, q = self.world.object_pose()
+                        self.mocap.observe(0.0, p, q)
+                        _log.info("virtual cell: %s seed %d started", self.task.name, self.seed)
+                    elif wall - started_waiting > self.config.wait_clients_s:
+                        _log.error("virtual cell: no clients within %.1f s", self.config.wait_clients_s)
+                        break
+                t_sim = self.world.t
+                # Commands, and the watchdog.
+                if command is not None and command.sequence != last_seq and not self._holding:
+                    last_seq = command.sequence
+                    self._apply(command, t_sim)
+                    status = StateStatus.OK
+                    if int(command.status) == int(CommandStatus.STOP):
+                        stopped_at_rest = bool(np.all(np.abs(command.velocities) < 1e-9))
+                elif not self._holding and status is StateStatus.OK and self.robot_server.command_age(wall) > self.config.watchdog_s and command is not None:
+                    self._hold_here(t_sim)
+                    status = StateStatus.HOLDING
+                if self._holding:
+                    status = StateStatus.HOLDING
+                if running and task_over_at is None:
+                    f = self.faults
+                    if f.kill_at_s is not None and t_task >= f.kill_at_s:
+                        _log.warning("virtual cell: killed at t = %.3f s (fault injection)", t_task)
+                        os.kill(os.getpid(), signal.SIGKILL)
+                    self.robot.advance(self.dt)
+                    t_sim = self.world.t
+                    if self._task_events(t_sim):
+                        task_over_at = wall
+                        self._judge()
+                        _log.info("virtual cell: task over, success=%s", self.summary.get("success"))
+                # Motion capture frames due now, with their capture stamps on the perf_counter base.
+                if running:
+                    for sample in self.mocap.deliver(t_sim):
+                        d = self.faults.mocap_dropout
+                        if d is not None and d[0] <= sample.time < d[0] + d[1]:
+                            continue
+                        self._stream(outbox, sample, wall_start)  # type: ignore[arg-type]
+                measured = (wall_start + t_sim) if running else wall  # type: ignore[operator]
+                st = self.robot.read_state()
+                q, qd = st.q.copy(), st.qd.copy()
+                outbox.send(lambda q=q, qd=qd, m=measured, s=status: self.robot_server.send_state(q, qd, m, s))
+                outbox.flush()
+                if self._garbage is not None and wall >= next_garbage:
+                    next_garbage = wall + 1.0 / self.faults.garbage_hz
+                    self._send_garbage(max(1, int(round(self.faults.garbage_hz * self.dt))))
+                if task_over_at is not None and (stopped_at_rest or wall - task_over_at > self.config.linger_s):
+                    break
+        finally:
+            self.clock_stats = clock.stats().as_dict()
+            clock.close()
+            self.close()
+        if not self.summary:
+            self._judge()
+        self.summary["virtual_cell"] = {
+            "robot_server": dict(self.robot_server.counters()),
+            "natnet": dict(self.natnet.counts) if self.natnet else None,
+            "pose_stream": dict(self.pose_stream.counts) if self.pose_stream else None,
+            "datagrams_lost": outbox.lost,
+            "datagrams_duplicated": outbox.duplicated,
+            "faults": dataclasses.asdict(self.faults),
+            "stopped_at_rest": stopped_at_rest,
+            "clock": self.clock_stats,
+        }
+        return self.summary
+
+    def _stream(self, outbox: _Outbox, sample: Any, wall_start: float) -> None:
+        stamp = wall_start + sample.time
+        frame_number = int(round(sample.time * self.cfg.mocap.rate_hz))
+        if self.natnet is not None:
+            frame = MocapFrame(frame_number, stamp, (RigidBodyPose(self.config.body_id, sample.position, sample.orientation),))
+            outbox.send(lambda f=frame: self.natnet.send_frame(f))  # type: ignore[union-attr]
+        if self.pose_stream is not None:
+            p, q = sample.position, sample.orientation
+            outbox.send(lambda: self.pose_stream.send_pose(self.config.body_id, frame_number, stamp, p, q))  # type: ignore[union-attr]
+
+    def _send_garbage(self, n: int) -> None:
+        targets = []
+        if self.robot_server.client is not None:
+            targets.append(self.robot_server.client)
+        if self.natnet is not None:
+            targets += list(self.natnet.clients)
+        if self.pose_stream is not None:
+            targets += list(self.pose_stream.clients)
+        for _ in range(n):
+            junk = self._rng.bytes(int(self._rng.integers(1, 300)))
+            for target in targets:
+                try:
+                    self._garbage.sendto(junk, target)  # type: ignore[union-attr]
+                except OSError:
+                    pass
+
+    # ------------------------------------------------------------------ the task
+    def _task_events(self, t: float) -> bool:
+        """Log this tick and run the task's events; True when the task is over."""
+        d = self.world.data
+        p_ee, _ = self.cell.ee_pose(d)
+        p_t = self.world.reaching_point_positions()
+        dist = np.linalg.norm(p_ee - p_t, axis=1)
+        self._t.append(t)
+        self._dist.append(dist)
+        self._q.append(self.cell.q(d).copy())
+        self._qd.append(self.cell.qd(d).copy())
+        if self.task.name == "throw":
+            return t >= self.duration
+        ev = self._events
+        if ev["closed_at"] is None:
+            if self._first_track is not None and np.all(dist <= GRASP_RADIUS):
+                ev["closed_at"] = t
+                self.person.hold_still(t)  # type: ignore[union-attr]
+                self.world.stop_driving(hold=True)
+                self.world.grasp(list(range(self.n_arms)))
+                self._hold_here(t)
+                self._holding = True
+                self.cell.set_hand(d, 1.0)
+        elif ev["released_at"] is None and t >= ev["closed_at"] + self.cfg.person.release_delay_s:
+            ev["released_at"] = t
+            ev["p_release"] = self.world.object_pose()[0]
+            self.world.release()
+        elif ev["released_at"] is not None and t >= ev["released_at"] + 1.0:
+            return True
+        return t >= self.duration
+
+    def _judge(self) -> None:
+        s: dict[str, Any] = {"task": self.task.name, "seed": self.seed}
+        if not self._t:
+            s.update(success=False, reason="the task did not start")
+            self.summary = s
+            return
+        t = np.array(self._t)
+        dist = np.array(self._dist)
+        qd = np.array(self._qd)
+        q = np.array(self._q)
+        start = int(np.searchsorted(t, self._first_track)) if self._first_track is not None else len(t)
+        s["ticks"] = len(t)
+        s["first_track_command_s"] = self._first_track
+        s["max_joint_speed_ratio"] = metrics.max_joint_speed_ratio(qd, self.cell.speed_limits)
+        s["joint_limit_violations"] = metrics.joint_limit_violations(q, self.cell.lower, self.cell.upper)
+        s["mocap_frames_dropped"] = int(self.mocap.frames_dropped)
+        if self.task.name == "throw":
+            if start < len(t):
+                i, ok = metrics.interception_index(dist[start:], GRASP_RADIUS)
+                s["t_intercept"] = float(t[start + i])
+                s["position_errors_m"] = [float(v) for v in dist[start + i]]
+            else:
+                ok = False
+            s["success"] = bool(ok)
+        else:
+            ev = self._events
+            held, drop = False, None
+            if ev["released_at"] is not None:
+                drop = float(ev["p_release"][2] - self.world.object_pose()[0][2])
+                held = bool(np.all(self.world.grasped())) and drop < 0.05
+            s.update(t_hands_closed=ev["closed_at"], t_released=ev["released_at"], box_drop_m=drop, success=held)
+        self.summary = s
+
+    def close(self) -> None:
+        """Close every socket; idempotent."""
+        self.robot_server.close()
+        if self.natnet:
+            self.natnet.close()
+        if self.pose_stream:
+            self.pose_stream.close()
+        if self._garbage is not None:
+            self._garbage.close()
+
+
+def write_summary(summary: dict[str, Any], path: Path) -> None:
+    """Write the summary as JSON (``--summary``)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
