@@ -20,7 +20,7 @@ def test_the_flight_passes_the_aim_point_moving_along_the_approach():
     t, p = _flight()
     traj = place_flight(t, p, 0.2, aim_point=(0.62, 0.0, 0.52))
     # The file starts lead_s before the release: the interception instant is at 0.1 + 0.6 s.
-    assert traj.times[0] == 0.0
+    assert traj.times[0] == pytest.approx(0.0, abs=1e-12)
     p_int, _ = traj.pose(0.7)
     assert np.allclose(p_int, [0.62, 0.0, 0.52], atol=1e-3)
     v = (np.array(traj.pose(0.71)[0]) - np.array(traj.pose(0.69)[0])) / 0.02

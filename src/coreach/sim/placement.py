@@ -10,7 +10,8 @@ user's capture) becomes a replayable object path of the simulated cell:
    samples within ``fit_half_window_s``, is turned about the vertical onto the approach direction
    (towards -x by default, where the default cell's arms face the incoming object);
 3. the path is shifted so that it passes through ``aim_point`` at the interception instant, and
-   its clock so that the first kept sample is at t = 0;
+   its clock so that t = 0 is ``lead_s`` before the release (a dropout there leaves the first
+   pose held until the first sample);
 4. the object's orientation is constant (a ball has none): ``q_object``, the rod lying across
    the approach (its long axis, object-frame y, horizontal and at right angles to x).
 
@@ -75,6 +76,8 @@ def place_flight(
     q = quat_normalize(as_array("q_object", q_object, (4,)))
     t_int = float(t_release) + float(intercept_after_s)
     keep = (t >= t_release - lead_s) & (t <= t_int + tail_s)
+    if not np.any(keep):
+        raise InvalidInputError("times", (float(t[0]), float(t[-1])), f"samples between {t_release - lead_s:.3f} and {t_int + tail_s:.3f} s")
     near = np.abs(t - t_int) <= fit_half_window_s
     if np.count_nonzero(near) < 3:
         raise InvalidInputError(
@@ -94,5 +97,5 @@ def place_flight(
     c, s = math.cos(yaw), math.sin(yaw)
     R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     p_cell = (p[keep] - p_int) @ R.T + aim
-    t_cell = t[keep] - t[keep][0]
+    t_cell = t[keep] - (float(t_release) - lead_s)
     return ObjectTrajectory(times=t_cell, positions=p_cell, orientations=np.tile(q, (t_cell.size, 1)))
