@@ -221,3 +221,18 @@ def test_robust_drag_free_fit_is_the_plain_fit_on_clean_data() -> None:
     plain = fit_ballistic(t, p).positions_velocities([T_CATCH])[0][0]
     robust = fit_ballistic(t, p, BallisticConfig(robust_scale=3.0)).positions_velocities([T_CATCH])[0][0]
     assert np.linalg.norm(plain - robust) < 0.002
+
+
+@pytest.mark.parametrize(("k", "span"), [(0.009, 1.0), (0.009, -1.0), (0.012, 1.3), (0.005, -1.0)])
+def test_weak_drag_picard_rollout_matches_an_adaptive_integrator(k: float, span: float) -> None:
+    # A ball over a throw's horizon (k (|v| + g span) span <= 0.2) takes the vectorised Picard path.
+    v0 = np.array([-1.0, -5.5, 3.0])
+    taus = np.linspace(0.0, span, 80)
+
+    def rhs(_t: float, x: np.ndarray) -> np.ndarray:
+        return np.r_[x[3:], G - k * np.linalg.norm(x[3:]) * x[3:]]
+
+    ref = solve_ivp(rhs, (0.0, span), np.r_[0.0, 0.0, 0.0, v0], t_eval=taus, rtol=1e-12, atol=1e-12)
+    disp, vel = propagate_flight(v0[None, :], np.array([k]), G, taus, max_step_s=0.1)
+    assert np.abs(disp[0] - ref.y[:3].T).max() < 2e-6
+    assert np.abs(vel[0] - ref.y[3:].T).max() < 2e-5

@@ -198,6 +198,57 @@ def _integrate(
     return np.array(times), np.stack(ps), np.stack(vs), np.stack(as_)
 
 
+_PICARD_LIMIT = 0.2
+"""Largest ``k (|v| + |g| span) span`` for the vectorised Picard roll-out (weak drag: a ball over a
+throw's horizon is near 0.05); beyond it, RK4."""
+
+_PICARD_NODES = 48
+_PICARD_ITERATIONS = 6
+
+
+def _integrate_picard(
+    v0: Array, k: Array, gravity: Array, span: float, sign: float
+) -> tuple[Array, Array, Array, Array]:
+    """Nodes of (B1) on a uniform grid by Picard iteration, vectorised over the grid.
+
+    Gravity is integrated exactly; only the drag term ``-k |v| v`` is integrated numerically
+    (trapezoid with end-point derivative corrections, fourth order, on the nodes), starting from
+    the drag-free velocity. Each
+    iteration gains a factor ``k |v| span`` (<= ``_PICARD_LIMIT``): six give about 1e-4 of the
+    drag displacement's second-order term, well under a micrometre for a ball. Same return as
+    :func:`_integrate`.
+    """
+    m = _PICARD_NODES
+    nodes = np.linspace(0.0, span, m + 1)
+    u = sign * nodes  # signed time of each node
+    h = sign * span / m
+    base_v = v0[:, None, :] + u[None, :, None] * gravity
+    v = base_v
+    drag_v = np.zeros_like(v)
+    kk = k[:, None, None]
+    for _ in range(_PICARD_ITERATIONS):
+        speed = np.sqrt((v * v).sum(axis=-1))[..., None]
+        drag = -kk * speed * v
+        # Its time derivative, d(-k |v| v)/du = -k (|v| a + (v . a / |v|) v), for the
+        # end-corrected trapezoid (fourth order) of the velocity's drag part.
+        a = gravity + drag
+        va = (v * a).sum(axis=-1)[..., None] / np.maximum(speed, 1e-12)
+        jerk = -kk * (speed * a + va * v)
+        drag_v = np.zeros_like(v)
+        drag_v[:, 1:] = np.cumsum(0.5 * h * (drag[:, 1:] + drag[:, :-1]) + (h * h / 12.0) * (jerk[:, :-1] - jerk[:, 1:]), axis=1)
+        v = base_v + drag_v
+    speed = np.sqrt((v * v).sum(axis=-1))
+    acc = gravity - (k[:, None] * speed)[..., None] * v
+    # Position: exact gravity part plus the integral of the velocity's drag part, trapezoid
+    # corrected with the end-point derivatives (the drag accelerations): fourth order.
+    drag_a = acc - gravity
+    inc = 0.5 * h * (drag_v[:, 1:] + drag_v[:, :-1]) + (h * h / 12.0) * (drag_a[:, :-1] - drag_a[:, 1:])
+    drag_p = np.zeros_like(v)
+    drag_p[:, 1:] = np.cumsum(inc, axis=1)
+    pos = v0[:, None, :] * u[None, :, None] + 0.5 * (u * u)[None, :, None] * gravity + drag_p
+    return nodes, pos.transpose(1, 0, 2), v.transpose(1, 0, 2), acc.transpose(1, 0, 2)
+
+
 def propagate_flight(
     v0: Array,
     k: Array,
@@ -234,14 +285,18 @@ def propagate_flight(
     n_batch = v0.shape[0]
     disp = np.zeros((n_batch, taus.shape[0], 3))
     vel = np.repeat(v0[:, None, :], taus.shape[0], axis=1) if need_velocity else None
+    g_norm = float(np.sqrt(gravity @ gravity))
     for sign in (-1.0, 1.0):
         mask = taus < 0.0 if sign < 0.0 else taus > 0.0
         if not mask.any():
             continue
         tau = np.abs(taus[mask])
-        nodes, p_nodes, v_nodes, a_nodes = _integrate(
-            v0, k, gravity, float(tau.max()), sign, max_step_s, max_steps
-        )
+        span = float(tau.max())
+        weak = n_batch > 0 and float(np.max(k)) * (float(np.sqrt((v0 * v0).sum(axis=-1).max())) + g_norm * span) * span
+        if n_batch and weak <= _PICARD_LIMIT:
+            nodes, p_nodes, v_nodes, a_nodes = _integrate_picard(v0, k, gravity, span, sign)
+        else:
+            nodes, p_nodes, v_nodes, a_nodes = _integrate(v0, k, gravity, span, sign, max_step_s, max_steps)
         n = nodes.shape[0] - 1
         reach = float(nodes[-1])
         inside = tau <= reach
