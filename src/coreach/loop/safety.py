@@ -7,8 +7,13 @@ set-point safe to send, and counts what it had to change:
   safe set-point (``held_nonfinite``); a non-finite feed-forward acceleration is dropped;
 - a position outside ``[lower, upper]``: clipped (``position_clipped``);
 - a speed above its limit: clipped (``speed_clipped``);
-- a step from the previous set-point longer than the speed limit allows in one tick: shortened
-  to that (``step_clipped``), so that a jump of the IK between two solutions is not a speed.
+- a step from the previous tracking set-point (or, for the first one, from the measured joint
+  angles) longer than the speed limit allows in one tick: shortened to that (``step_clipped``),
+  so that a jump of the IK between two solutions is not a speed.
+
+A hold (:meth:`CommandGuard.hold`, zero speed) is checked for finiteness and range only: it is
+a position the robot's servos approach within their own speed limits, typically where the arm
+already is.
 
 :meth:`CommandGuard.brake` is the stop: from the last set-point, each joint's speed falls to zero
 at ``stop_deceleration`` [rad/s^2] while its position keeps inside the range, then the arms hold.
@@ -140,6 +145,8 @@ class CommandGuard:
         self._decel_step = decel * self.dt
         self._q_last: Array | None = None
         self._qd_last: Array | None = None
+        # The reference of the step check: the last tracking set-point, None after a hold.
+        self._track_ref: Array | None = None
         self.counters = GuardCounters()
 
     @property
@@ -152,6 +159,7 @@ class CommandGuard:
     def reset(self, q: Array | None = None) -> None:
         """Forget the last set-point; with ``q``, start from a hold at it (e.g. the measured
         joint angles)."""
+        self._track_ref = None
         if q is None:
             self._q_last = self._qd_last = None
         else:
@@ -159,7 +167,7 @@ class CommandGuard:
             self._qd_last = np.zeros_like(self._q_last)
 
     def check(
-        self, q: Array, qd: Array | None, qdd: Array | None, q_measured: Array
+        self, q: Array, qd: Array | None, qdd: Array | None, q_measured: Array, *, track: bool = True
     ) -> tuple[Array, Array, Array | None]:
         """The safe version of a command.
 
@@ -169,6 +177,7 @@ class CommandGuard:
             qdd: Feed-forward accelerations [rad/s^2], or None.
             q_measured: The measured joint positions [rad]: the reference of the first step,
                 and the hold when there is no safe set-point yet.
+            track: A tracking command (step-checked); False for a hold.
 
         Returns:
             ``(q, qd, qdd)``: finite, ``lower <= q <= upper``, ``|qd| <= speed``, and (with
@@ -182,6 +191,7 @@ class CommandGuard:
         qd_arr = np.zeros(shape) if qd is None else np.asarray(qd, dtype=np.float64)
         if q_arr.shape != shape or qd_arr.shape != shape or not (np.isfinite(q_arr).all() and np.isfinite(qd_arr).all()):
             c.held_nonfinite += 1
+            self._track_ref = None
             return self._hold_last(q_measured), np.zeros(shape), None
         if qdd is not None:
             qdd_arr = np.asarray(qdd, dtype=np.float64)
@@ -189,8 +199,8 @@ class CommandGuard:
                 c.dropped_feedforward += 1
                 qdd = None
         q_out = q_arr.copy()
-        if self.limit_step:
-            ref = self._q_last if self._q_last is not None else self._reference(q_measured)
+        if self.limit_step and track:
+            ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
             if ref is not None:
                 step = q_out - ref
                 if np.any(np.abs(step) > self._step * (1.0 + 1e-9)):
@@ -205,11 +215,12 @@ class CommandGuard:
             c.speed_clipped += 1
             np.clip(qd_out, -self._speed, self._speed, out=qd_out)
         self._q_last, self._qd_last = q_out, qd_out
+        self._track_ref = q_out if track else None
         return q_out, qd_out, qdd
 
     def hold(self, q: Array, q_measured: Array) -> tuple[Array, Array]:
-        """A hold of ``q`` [rad] at zero speed, checked like a command."""
-        q_out, qd_out, _ = self.check(q, None, None, q_measured)
+        """A hold of ``q`` [rad] at zero speed (finite, within the range)."""
+        q_out, qd_out, _ = self.check(q, None, None, q_measured, track=False)
         return q_out, qd_out
 
     def brake(self, q_measured: Array) -> tuple[Array, Array, bool]:
@@ -221,6 +232,7 @@ class CommandGuard:
             ``(q [rad], qd [rad/s], at_rest)``: ``at_rest`` once every commanded speed is zero.
         """
         self.counters.braking_ticks += 1
+        self._track_ref = None
         if self._q_last is None or self._qd_last is None:
             q0 = self._hold_last(q_measured)
             self._qd_last = np.zeros_like(q0)

@@ -1,0 +1,170 @@
+"""coreach.loop.clock: the simulated clock and the fixed-rate scheduler's logic (fake time source).
+
+No test here measures real time: the fixed-rate clock runs on an injected time source whose
+sleeps and work advance a counter, so that every figure is exact.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+
+import numpy as np
+import pytest
+
+from coreach.exceptions import ConfigurationError
+from coreach.loop import Clock, FixedRateClock, SimClock
+
+PERIOD = 0.002
+
+
+class FakeTime:
+    """A monotonic clock [s]: each reading advances it by 1 us (a spin terminates), sleeps
+    advance it by the time asked plus ``oversleep``."""
+
+    def __init__(self) -> None:
+        self.t = 1000.0
+        self.oversleep = 0.0
+        self.sleeps: list[float] = []
+
+    def __call__(self) -> float:
+        self.t += 1e-6
+        return self.t
+
+    def sleep(self, s: float) -> None:
+        self.sleeps.append(s)
+        self.t += s + self.oversleep
+
+    def work(self, s: float) -> None:
+        self.t += s
+
+
+def _clock(fake: FakeTime, **kw) -> FixedRateClock:
+    kw.setdefault("manage_gc", False)
+    return FixedRateClock(1.0 / PERIOD, time_source=fake, sleep=fake.sleep, **kw)
+
+
+def test_sim_clock_ticks_at_exact_multiples_and_advances_the_world_between_ticks():
+    advanced: list[float] = []
+    clock = SimClock(PERIOD, advance=advanced.append)
+    assert isinstance(clock, Clock)
+    times = [clock.wait_next_tick() for _ in range(5)]
+    assert times == [k * PERIOD for k in range(5)]
+    # No physics before the first tick; one period between two ticks.
+    assert advanced == [PERIOD] * 4
+    assert clock.now() == 4 * PERIOD
+    stats = clock.stats()
+    assert stats.ticks == 5 and stats.deadline_misses == 0 and stats.overruns == 0
+
+
+def test_fixed_rate_ticks_on_schedule_sleep_then_spin():
+    fake = FakeTime()
+    clock = _clock(fake, spin_s=2e-4)
+    assert isinstance(clock, Clock)
+    times = []
+    for _ in range(50):
+        times.append(clock.wait_next_tick())
+        fake.work(0.5e-3)
+    assert times == pytest.approx([k * PERIOD for k in range(50)])
+    # Each wait slept until 0.2 ms before the deadline, then spun.
+    assert all(abs(s - (PERIOD - 0.5e-3 - 2e-4)) < 1e-5 for s in fake.sleeps)
+    stats = clock.stats()
+    assert stats.overruns == 0 and stats.skipped_ticks == 0 and stats.deadline_misses == 0
+    assert stats.tick_period_us["p50"] == pytest.approx(2000.0, abs=2.0)
+    assert stats.lateness_us["p999"] < 5.0
+
+
+def test_an_overrun_skips_to_the_next_period_without_a_burst_of_catch_up_ticks():
+    fake = FakeTime()
+    clock = _clock(fake)
+    clock.wait_next_tick()  # tick 0 at 0
+    fake.work(3.5 * PERIOD)  # the tick's work overruns three deadlines
+    t1 = clock.wait_next_tick()
+    assert t1 == pytest.approx(4 * PERIOD)
+    starts = [t1]
+    for _ in range(5):
+        fake.work(0.1e-3)
+        starts.append(clock.wait_next_tick())
+    # After the overrun, one tick per period: no tick follows another without a period between.
+    assert np.diff(starts) == pytest.approx([PERIOD] * 5)
+    stats = clock.stats()
+    assert stats.overruns == 1
+    assert stats.skipped_ticks == 3
+    assert stats.deadline_misses == 0  # the next tick started on its (new) schedule
+
+
+def test_a_late_wake_up_is_a_deadline_miss_and_shows_in_the_percentiles():
+    fake = FakeTime()
+    clock = _clock(fake)
+    clock.wait_next_tick()
+    for k in range(200):
+        fake.oversleep = 0.8e-3 if k % 50 == 49 else 0.0
+        fake.work(0.3e-3)
+        clock.wait_next_tick()
+    stats = clock.stats()
+    assert stats.deadline_misses == 4
+    assert stats.lateness_us["p50"] < 5.0
+    assert stats.lateness_us["p999"] > 500.0
+
+
+def test_the_garbage_collector_is_frozen_in_the_run_and_collected_in_slack_time_only():
+    fake = FakeTime()
+    was_enabled = gc.isenabled()
+    clock = _clock(fake, manage_gc=True, gc_slack_s=1e-3)
+    try:
+        clock.wait_next_tick()
+        assert not gc.isenabled()
+        assert gc.get_freeze_count() > 0
+        fake.work(0.2e-3)  # 1.8 ms of slack: a collection
+        clock.wait_next_tick()
+        assert clock.gc_collections == 1
+        fake.work(1.5e-3)  # 0.5 ms of slack: none
+        clock.wait_next_tick()
+        assert clock.gc_collections == 1
+    finally:
+        clock.close()
+    assert gc.isenabled() == was_enabled
+    assert gc.get_freeze_count() == 0
+
+
+def test_sched_fifo_and_affinity_refused_are_logged_not_raised(monkeypatch, caplog):
+    import os
+
+    def refuse(*args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse, raising=False)
+    monkeypatch.setattr(os, "sched_setaffinity", refuse, raising=False)
+    fake = FakeTime()
+    clock = _clock(fake, realtime_priority=80, cpus={1})
+    with caplog.at_level(logging.WARNING, logger="coreach.loop.clock"):
+        clock.wait_next_tick()
+    rt = clock.stats().realtime
+    assert rt["sched_fifo"] is False and rt["affinity"] is None
+    assert "SCHED_FIFO not permitted" in rt["detail"] and "affinity" in rt["detail"]
+    assert any("not permitted" in r.getMessage() for r in caplog.records)
+
+
+def test_sched_fifo_and_affinity_granted_are_reported(monkeypatch):
+    import os
+
+    calls = []
+    monkeypatch.setattr(os, "sched_setscheduler", lambda *a: calls.append(("fifo", a)), raising=False)
+    monkeypatch.setattr(os, "sched_setaffinity", lambda *a: calls.append(("cpu", a)), raising=False)
+    clock = _clock(FakeTime(), realtime_priority=80, cpus={1})
+    clock.wait_next_tick()
+    rt = clock.stats().realtime
+    assert rt["sched_fifo"] is True and rt["affinity"] == [1]
+    assert calls[0][0] == "fifo" and calls[0][1][1] == os.SCHED_FIFO
+    assert calls[1] == ("cpu", (0, {1}))
+
+
+def test_bad_settings_are_refused_naming_the_field():
+    with pytest.raises(ConfigurationError, match="rate_hz"):
+        FixedRateClock(0.0)
+    with pytest.raises(ConfigurationError, match="spin_s"):
+        FixedRateClock(500.0, spin_s=0.01)
+    with pytest.raises(ConfigurationError, match="realtime_priority"):
+        FixedRateClock(500.0, realtime_priority=120)
+    with pytest.raises(ConfigurationError, match="period"):
+        SimClock(-1.0)

@@ -1,0 +1,137 @@
+"""coreach.loop.safety: whatever a stage returns, the command sent is finite and within limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from coreach.exceptions import ConfigurationError, ShapeError
+from coreach.loop import CommandGuard, JointLimits
+from coreach.robots.cell_config import CellConfig
+
+DT = 0.002
+LIMITS = JointLimits.from_cell_config(CellConfig.default())
+SHAPE = LIMITS.shape
+
+_special = st.sampled_from([np.nan, np.inf, -np.inf, 1e300, -1e300])
+_wild = arrays(np.float64, SHAPE, elements=st.one_of(st.floats(-4.0, 4.0), _special))
+_sane = arrays(np.float64, SHAPE, elements=st.floats(-2.0, 2.0))
+
+
+def _safe(guard: CommandGuard, q: np.ndarray, qd: np.ndarray) -> None:
+    assert np.isfinite(q).all() and np.isfinite(qd).all()
+    assert np.all(q >= LIMITS.lower) and np.all(q <= LIMITS.upper)
+    assert np.all(np.abs(qd) <= LIMITS.speed)
+
+
+@settings(max_examples=40, deadline=None)
+@given(commands=st.lists(st.tuples(_wild, _wild, _wild), min_size=1, max_size=4), q_meas=_sane)
+def test_every_checked_command_is_finite_within_range_speed_and_step(commands, q_meas):
+    guard = CommandGuard(LIMITS, DT)
+    prev = None  # the last tracking set-point; a hold makes the measured angles the reference
+    for q, qd, qdd in commands:
+        held = guard.counters.held_nonfinite
+        q_out, qd_out, qdd_out = guard.check(q, qd, qdd, q_meas)
+        _safe(guard, q_out, qd_out)
+        if qdd_out is not None:
+            assert np.isfinite(qdd_out).all()
+        if guard.counters.held_nonfinite > held:
+            prev = None
+            continue
+        ref = prev if prev is not None else np.clip(q_meas, LIMITS.lower, LIMITS.upper)
+        assert np.all(np.abs(q_out - ref) <= LIMITS.speed * DT * (1 + 1e-9) + 1e-12)
+        prev = q_out
+
+
+def test_a_non_finite_command_holds_the_last_safe_set_point_and_is_counted():
+    guard = CommandGuard(LIMITS, DT)
+    q0 = CellConfig.default().q_home
+    q1, _, _ = guard.check(q0 + 1e-3, np.full(SHAPE, 0.5), None, q0)
+    bad = q0.copy()
+    bad[1, 3] = np.nan
+    q2, qd2, qdd2 = guard.check(bad, None, np.zeros(SHAPE), q0)
+    np.testing.assert_array_equal(q2, q1)
+    assert not qd2.any() and qdd2 is None
+    assert guard.counters.held_nonfinite == 1
+    # A wrong shape is held the same way.
+    q3, _, _ = guard.check(q0[:1], None, None, q0)
+    np.testing.assert_array_equal(q3, q1)
+    assert guard.counters.held_nonfinite == 2
+
+
+def test_out_of_range_positions_speeds_and_jumps_are_clipped_and_counted():
+    guard = CommandGuard(LIMITS, DT)
+    q0 = CellConfig.default().q_home
+    _, qd, _ = guard.check(q0, 10.0 * LIMITS.speed, None, q0)
+    np.testing.assert_allclose(qd, LIMITS.speed)
+    assert guard.counters.speed_clipped == 1
+    q, _, _ = guard.check(q0 + 1.0, None, None, q0)  # a 1 rad jump of every joint
+    np.testing.assert_allclose(np.abs(q - q0), LIMITS.speed * DT)
+    assert guard.counters.step_clipped == 1
+    g2 = CommandGuard(LIMITS, DT, limit_step=False)
+    q, _, _ = g2.check(LIMITS.upper + 1.0, None, None, q0)
+    np.testing.assert_array_equal(q, LIMITS.upper)
+    assert g2.counters.position_clipped == 1
+    # A non-finite feed-forward is dropped, the command kept.
+    _, _, qdd = g2.check(q0, None, np.full(SHAPE, np.inf), q0)
+    assert qdd is None and g2.counters.dropped_feedforward == 1
+
+
+def test_an_in_limit_command_passes_unchanged():
+    guard = CommandGuard(LIMITS, DT)
+    q0 = CellConfig.default().q_home
+    qd = 0.5 * LIMITS.speed
+    q = q0 + 0.5 * LIMITS.speed * DT
+    q_out, qd_out, qdd_out = guard.check(q, qd, np.ones(SHAPE), q0)
+    np.testing.assert_array_equal(q_out, q)
+    np.testing.assert_array_equal(qd_out, qd)
+    np.testing.assert_array_equal(qdd_out, np.ones(SHAPE))
+    counts = guard.counters.as_dict()
+    assert counts["checked"] == 1 and sum(v for k, v in counts.items() if k != "checked") == 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(fraction=arrays(np.float64, SHAPE, elements=st.floats(-1.0, 1.0)), offset=arrays(np.float64, SHAPE, elements=st.floats(0.0, 1.0)))
+def test_brake_brings_every_joint_to_rest_within_its_limits(fraction, offset):
+    guard = CommandGuard(LIMITS, DT)
+    q0 = LIMITS.lower + offset * (LIMITS.upper - LIMITS.lower)
+    guard.check(q0, fraction * LIMITS.speed, None, q0)
+    speed = np.abs(fraction * LIMITS.speed)
+    at_rest = False
+    # From full speed to rest at speed / 0.2 s: 100 ticks, and a few for rounding.
+    for _ in range(110):
+        q, qd, at_rest = guard.brake(q0)
+        _safe(guard, q, qd)
+        assert np.all(np.abs(qd) <= speed + 1e-12)  # never faster than the tick before
+        speed = np.abs(qd)
+        if at_rest:
+            break
+    assert at_rest and not qd.any()
+    q_again, qd_again, still = guard.brake(q0)
+    np.testing.assert_array_equal(q_again, q)
+    assert still and not qd_again.any()
+
+
+def test_brake_without_a_set_point_holds_the_measured_angles():
+    guard = CommandGuard(LIMITS, DT)
+    q0 = CellConfig.default().q_home
+    q, qd, at_rest = guard.brake(q0)
+    np.testing.assert_array_equal(q, q0)
+    assert at_rest and not qd.any()
+
+
+def test_bad_limits_are_refused_naming_the_field():
+    lo, hi, sp = LIMITS.lower, LIMITS.upper, LIMITS.speed
+    with pytest.raises(ShapeError, match="upper"):
+        JointLimits(lo, hi[:1], sp)
+    with pytest.raises(ConfigurationError, match="upper"):
+        JointLimits(hi, lo, sp)
+    with pytest.raises(ConfigurationError, match="speed"):
+        JointLimits(lo, hi, -sp)
+    with pytest.raises(ConfigurationError, match="dt"):
+        CommandGuard(LIMITS, 0.0)
+    with pytest.raises(ConfigurationError, match="stop_deceleration"):
+        CommandGuard(LIMITS, DT, stop_deceleration=0.0)
