@@ -1,0 +1,115 @@
+"""The virtual cell as a second process: robot states, NatNet (decoded by the natnet package)
+and the pose stream, its watchdog, garbage on its port, the judgement, the kill fault."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from coreach.exceptions import ConfigurationError
+from coreach.live.pose_stream import PoseStreamSource
+from coreach.live.transport import PeerClock, UdpRobotPort
+from coreach.live.virtual_cell import Faults
+from coreach.loop import CommandMode, JointCommand, RobotStatus
+from coreach.robots.cell_config import default_cell_path
+
+
+def _start(tmp_path, *extra):
+    cmd = [
+        sys.executable, "-m", "coreach.cli", "virtual-cell", str(default_cell_path()), "--scenario", "throw", "--seed", "1",
+        "--robot-port", "0", "--natnet-port", "0", "--pose-port", "0", "--start-delay", "0.1", "--linger", "0.2",
+        "--watchdog", "0.05", "--summary", str(tmp_path / "vc.json"), *extra,
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    if not line:
+        raise AssertionError(proc.stderr.read())
+    return proc, json.loads(line)["ready"]
+
+
+def test_states_mocap_watchdog_garbage_and_judgement(tmp_path):
+    pytest.importorskip("natnet")
+    from coreach.live.natnet import NatNetSource
+
+    proc, ready = _start(tmp_path)
+    robot = UdpRobotPort(tuple(ready["robot"]), 2, 7, peer_clock=PeerClock("same"))
+    natnet = NatNetSource(tuple(ready["natnet"]), 1, peer_clock=PeerClock("same"))
+    pose = PoseStreamSource(tuple(ready["pose"]), 1, peer_clock=PeerClock("same"))
+    junk = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rng = np.random.default_rng(0)
+    natnet_samples, pose_samples, statuses = [], [], []
+    try:
+        natnet.connect(timeout_s=30.0)
+        seq = 0
+        deadline = time.monotonic() + 120.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            state = robot.read_state()
+            if state is not None:
+                statuses.append(state.status)
+                if seq < 100:  # then silence: the cell's watchdog must hold the arms
+                    seq += 1
+                    robot.send_command(JointCommand(state.q, np.zeros_like(state.q), None, 0.0, seq, CommandMode.HOLD))
+            natnet_samples += natnet.poll(0.0)
+            pose_samples += pose.poll(0.0)
+            junk.sendto(rng.bytes(int(rng.integers(1, 200))), tuple(ready["robot"]))
+            time.sleep(0.002)
+        proc.wait(timeout=30)
+    finally:
+        for x in (robot, natnet, pose):
+            x.close()
+        junk.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1  # held arms catch nothing: the task ran and failed
+    summary = json.loads((tmp_path / "vc.json").read_text())
+    assert summary["task"] == "throw" and summary["success"] is False
+    assert summary["virtual_cell"]["robot_server"]["malformed"] > 0
+    assert RobotStatus.HOLDING in statuses
+    assert len(natnet_samples) > 50 and len(pose_samples) > 50
+    # The two streams carry the same frames: NatNet in float32, the pose stream in float64.
+    by_frame = {s.frame: s for s in pose_samples}
+    common = [s for s in natnet_samples if s.frame in by_frame]
+    assert len(common) > 50
+    for s in common:
+        assert np.allclose(s.position, by_frame[s.frame].position, atol=1e-5)
+        assert s.time == pytest.approx(by_frame[s.frame].time, abs=1e-6)
+    x = np.array([s.position[0] for s in natnet_samples])
+    assert x[0] > 2.0 and np.all(np.diff(x) < 0)  # the rod flies towards the arms (-x)
+
+
+def test_kill_fault_ends_the_process_without_goodbye(tmp_path):
+    proc, ready = _start(tmp_path, "--fault", "kill_at=0.05", "--no-natnet")
+    robot = UdpRobotPort(tuple(ready["robot"]), 2, 7)
+    pose = PoseStreamSource(tuple(ready["pose"]), 1)
+    try:
+        deadline = time.monotonic() + 60.0
+        while proc.poll() is None and time.monotonic() < deadline:
+            robot.read_state()
+            pose.poll(0.0)
+            time.sleep(0.005)
+        proc.wait(timeout=30)
+    finally:
+        robot.close()
+        pose.close()
+    assert proc.returncode == -9
+    assert robot.counters()["states"] > 0
+
+
+@pytest.mark.parametrize(
+    "items",
+    [["loss=2"], ["jitter_ms=-1"], ["mocap_dropout=0.1"], ["volume=3"], ["loss"], ["garbage_hz=nan"], ["kill_at=-1"]],
+)
+def test_bad_faults_are_refused(items):
+    with pytest.raises(ConfigurationError):
+        Faults.parse(items)
+
+
+def test_faults_parse():
+    f = Faults.parse(["loss=0.05", "jitter_ms=3", "mocap_dropout=0.25:0.1", "garbage_hz=1000", "kill_at=0.3", "duplicate=0.01"])
+    assert (f.loss, f.jitter_s, f.mocap_dropout, f.garbage_hz, f.kill_at_s, f.duplicate) == (0.05, 0.003, (0.25, 0.1), 1000.0, 0.3, 0.01)
