@@ -319,7 +319,7 @@ class ControlLoop:
         p_ee, q_ee, v_ee, w_ee = ee
         if not plan.started:
             plan.start(t, obj, p_ee, q_ee, est.last_intercept)
-            self._mode = LoopMode.TRACKING
+        self._mode = LoopMode.TRACKING
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q)
         return JointCommand(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)

@@ -184,6 +184,10 @@ class PlanningStage:
         self.timers.ik += t2 - t1
         qd_cmd = res.qd
         qdd = None
+        if not np.isfinite(qd_cmd).all():
+            # A broken solve (the guard holds it) must not poison the filter's memory.
+            self._qd_prev = self._qdd = None
+            return PlanStep(res.q_next, qd_cmd, None, res.position_reached, res.orientation_reached)
         if self._qd_prev is not None and self.feedforward:
             raw = (qd_cmd - self._qd_prev) / dt
             a = dt / (self._tau + dt)

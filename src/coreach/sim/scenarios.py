@@ -61,8 +61,10 @@ __all__ = [
     "PREDICTION_TIMES",
     "SCENARIOS",
     "RunResult",
+    "experiment_object",
     "export_object_path",
     "run_scenario",
+    "throw_envelope",
     "write_outputs",
 ]
 
@@ -109,6 +111,19 @@ def _object_from_config(table: dict[str, Any] | None, default: ObjectSpec) -> Ob
     return RodSpec(**kw) if table["kind"] == "rod" else BoxSpec(**kw)
 
 
+def experiment_object(name: str, cfg: ScenarioConfig | None = None) -> ObjectSpec:
+    """The object of experiment ``name``: the configuration's ``[object]`` table, else the
+    default rod (``throw``, ``perturb``) or box (``handover``), with one reaching point per arm.
+
+    Raises:
+        ConfigurationError: Unknown experiment.
+    """
+    if name not in SCENARIOS:
+        raise ConfigurationError("scenario", name, f"one of {list(SCENARIOS)}")
+    default = _default_box() if name == "handover" else _default_rod()
+    return _object_from_config((cfg or ScenarioConfig()).object, default)
+
+
 @dataclass
 class RunResult:
     """Everything a run produced: the summary, the log and what the figures need."""
@@ -139,6 +154,12 @@ def _throw_motion(seed: int) -> dict[str, Any]:
     q0 = quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), yaw)
     w0 = np.array([0.0, 0.0, rng.uniform(-0.2, 0.2)])
     return {"p0": p0, "v0": v0, "q0": q0, "w0": w0, "aim": aim, "flight": flight}
+
+
+def throw_envelope(seed: int) -> dict[str, Any]:
+    """The seeded throw of ``coreach run throw --seed N``: ``p0`` [m], ``v0`` [m/s], ``q0``,
+    ``w0`` [rad/s], ``aim`` [m] and ``flight`` [s] (see docs/scenarios.md)."""
+    return _throw_motion(seed)
 
 
 def _run_throw(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:

@@ -1,0 +1,258 @@
+"""coreach.loop.control_loop: the loop's modes and faults, on deterministic fake ports.
+
+The robot is kinematic (it is at each command one tick later, a perfect servo) and the object is a
+static fixture seen at 240 Hz: no physics, so that every test runs in a fraction of a second and
+every fault happens at an exact tick.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coreach.exceptions import ConfigurationError
+from coreach.loop import (
+    CommandMode,
+    ControlLoop,
+    ExitReason,
+    JointCommand,
+    LoopConfig,
+    LoopMode,
+    ObjectSample,
+    ObjectSource,
+    RobotPort,
+    RobotState,
+    RobotStatus,
+    SimClock,
+)
+from coreach.robots.cell_config import CellConfig
+from coreach.sim.config import ScenarioConfig
+from coreach.sim.pipeline import build_stages
+from coreach.sim.scenarios import experiment_object
+from coreach.so3 import quat_rotate
+
+DT = 0.002
+CELL = CellConfig.default()
+P_OBJECT = np.array([0.66, 0.0, 0.6])
+Q_OBJECT = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+class FixtureSource:
+    """A static object seen at 240 Hz with 4 ms latency; ``visible(t)`` hides frames."""
+
+    def __init__(self, visible=lambda t: True) -> None:
+        self.visible = visible
+        self._next = 0
+        self.polls = 0
+
+    def poll(self, now: float) -> list[ObjectSample]:
+        self.polls += 1
+        out = []
+        while self._next / 240.0 + 0.004 <= now + 1e-12:
+            tc = self._next / 240.0
+            self._next += 1
+            if self.visible(tc):
+                out.append(ObjectSample(tc, P_OBJECT.copy(), Q_OBJECT.copy(), tc + 0.004, self._next))
+        return out
+
+    def counters(self) -> dict[str, int]:
+        return {"polls": self.polls}
+
+    def close(self) -> None:
+        pass
+
+
+class KinematicRobot:
+    """Joint state = the last command (one tick later); ``fresh(t)`` False freezes the state."""
+
+    def __init__(self, fresh=lambda t: True, status=lambda t: RobotStatus.OK, corrupt=lambda t: False) -> None:
+        self.q = CELL.q_home.copy()
+        self.qd = np.zeros_like(self.q)
+        self.t = 0.0
+        self.seq = 0
+        self.stamp = 0.0
+        self.fresh, self.status, self.corrupt = fresh, status, corrupt
+        self.commands: list[JointCommand] = []
+        self._pending: JointCommand | None = None
+
+    def advance(self, period: float) -> None:
+        self.t += period
+        if self._pending is not None:
+            self.q, self.qd = self._pending.q.copy(), self._pending.qd.copy()
+        if self.fresh(self.t):
+            self.seq += 1
+            self.stamp = self.t
+
+    def read_state(self) -> RobotState:
+        q = self.q.copy()
+        if self.corrupt(self.t):
+            q[0, 0] = math.nan
+        return RobotState(q, self.qd.copy(), self.stamp, self.seq, self.status(self.t))
+
+    def send_command(self, command: JointCommand) -> None:
+        self.commands.append(command)
+        self._pending = command
+
+    def counters(self) -> dict[str, int]:
+        return {"commands": len(self.commands)}
+
+    def close(self) -> None:
+        pass
+
+
+def _loop(robot: KinematicRobot, source: FixtureSource, config: LoopConfig | None = None, stages=None) -> ControlLoop:
+    if stages is None:
+        stages = build_stages("perturb", ScenarioConfig(), CELL, experiment_object("perturb"), "static", 0.0)
+    clock = SimClock(DT, advance=robot.advance)
+    assert isinstance(robot, RobotPort) and isinstance(source, ObjectSource)
+    return ControlLoop(clock, source, robot, stages.estimation, stages.planning, stages.kinematics, stages.guard, config)
+
+
+def _reach_error(stages_kin, q: np.ndarray) -> float:
+    p, _, _, _ = stages_kin.ee_state(q, np.zeros_like(q))
+    rp = experiment_object("perturb").reaching_points
+    target = P_OBJECT + quat_rotate(Q_OBJECT, rp[:, :3])
+    return float(np.max(np.linalg.norm(p - target, axis=1)))
+
+
+def _all_safe(commands: list[JointCommand]) -> None:
+    lo = np.stack([a.model.lower for a in CELL.arms])
+    hi = np.stack([a.model.upper for a in CELL.arms])
+    sp = np.stack([a.model.speed_limits for a in CELL.arms])
+    for c in commands:
+        assert np.isfinite(c.q).all() and np.isfinite(c.qd).all()
+        assert np.all(c.q >= lo) and np.all(c.q <= hi) and np.all(np.abs(c.qd) <= sp)
+    seqs = [c.sequence for c in commands]
+    assert seqs == sorted(set(seqs))
+
+
+def test_the_loop_holds_until_the_object_is_tracked_then_reaches_it():
+    robot, source = KinematicRobot(), FixtureSource()
+    loop = _loop(robot, source)
+    stats = loop.run(max_ticks=750)
+    assert stats.exit_reason == "completed" and stats.ticks == 750
+    modes = [c.mode for c in robot.commands]
+    first_track = modes.index(CommandMode.TRACK)
+    # Until the tracker has its first state the arms hold where they are.
+    assert first_track > 0 and set(modes[:first_track]) == {CommandMode.HOLD}
+    np.testing.assert_array_equal(robot.commands[0].q, CELL.q_home)
+    assert set(modes[first_track:]) == {CommandMode.TRACK}
+    assert loop.mode is LoopMode.TRACKING
+    assert _reach_error(loop.kinematics, robot.q) < 0.01
+    _all_safe(robot.commands)
+    # Every command carries the capture time of the newest frame it used.
+    c = robot.commands[-1]
+    assert c.time - c.source_time < 0.004 + 1 / 240 + 1e-9
+    assert 4.0 <= stats.mocap_to_command_ms["p50"] <= 4.0 + 1000 / 240
+    assert stats.commands["track"] == len(modes) - first_track
+    assert stats.robot == {"commands": 750} and stats.objects["polls"] == 750
+
+
+def test_stale_motion_capture_brakes_to_a_hold_and_tracking_resumes_on_fresh_frames():
+    robot = KinematicRobot()
+    source = FixtureSource(visible=lambda t: not 0.6 <= t < 0.9)
+    loop = _loop(robot, source, LoopConfig(max_object_age_s=0.05))
+    stats = loop.run(max_ticks=750)
+    times = np.array([c.time for c in robot.commands])
+    modes = [c.mode for c in robot.commands]
+    held = [c for c, t in zip(robot.commands, times) if 0.66 < t < 0.9]
+    assert held and all(c.mode is CommandMode.HOLD for c in held)
+    assert not held[-1].qd.any()  # at rest before the frames return
+    assert modes[-1] is CommandMode.TRACK and loop.mode is LoopMode.TRACKING
+    assert stats.stale_object_ticks > 100
+    assert stats.guard["braking_ticks"] == stats.stale_object_ticks
+    assert _reach_error(loop.kinematics, robot.q) < 0.01
+    _all_safe(robot.commands)
+
+
+def test_a_stale_robot_state_brakes_and_ends_the_run_after_the_timeout():
+    robot = KinematicRobot(fresh=lambda t: t < 0.6)
+    loop = _loop(robot, FixtureSource(), LoopConfig(max_state_age_s=0.02, robot_timeout_s=0.2))
+    stats = loop.run(max_ticks=5000)
+    assert stats.exit_reason == ExitReason.ROBOT_TIMEOUT.value
+    # 0.6 s + 0.02 s until stale, then 0.2 s of braking (a tick of rounding either side).
+    assert 0.6 + 0.02 + 0.2 - 0.006 <= robot.commands[-1].time <= 0.6 + 0.02 + 0.2 + 0.006
+    assert stats.stale_state_ticks == pytest.approx(0.2 / DT, abs=3)
+    late = [c for c in robot.commands if c.time > 0.63]
+    assert late and all(c.mode is not CommandMode.TRACK for c in late)
+    assert late[-1].mode is CommandMode.STOP
+    _all_safe(robot.commands)
+
+
+def test_a_stop_request_brakes_to_rest_then_ends_the_run():
+    robot, source = KinematicRobot(), FixtureSource()
+    loop = _loop(robot, source)
+
+    def after(t: float) -> bool:
+        if abs(t - 0.4) < 1e-9:
+            loop.request_stop()
+        return False
+
+    stats = loop.run(max_ticks=5000, after_tick=after)
+    assert stats.exit_reason == ExitReason.STOP_REQUESTED.value
+    last = robot.commands[-1]
+    assert last.mode is CommandMode.STOP and not last.qd.any()
+    assert loop.last_command is last
+    assert robot.commands[-1].time < 0.4 + 0.2 + 0.01  # rest within the braking time
+    _all_safe(robot.commands)
+
+
+def test_a_robot_fault_ends_the_run_with_a_stop_command():
+    robot = KinematicRobot(status=lambda t: RobotStatus.FAULT if t >= 0.3 else RobotStatus.OK)
+    stats = _loop(robot, FixtureSource()).run(max_ticks=5000)
+    assert stats.exit_reason == ExitReason.ROBOT_FAULT.value
+    assert robot.commands[-1].mode is CommandMode.STOP
+    _all_safe(robot.commands)
+
+
+def test_a_non_finite_robot_state_is_never_used_and_is_counted():
+    robot = KinematicRobot(corrupt=lambda t: 0.5 <= t < 0.55)
+    stats = _loop(robot, FixtureSource(), LoopConfig(max_state_age_s=0.02)).run(max_ticks=600)
+    assert stats.invalid_states == pytest.approx(25, abs=1)
+    _all_safe(robot.commands)
+
+
+class NaNIK:
+    """An IK that returns NaN set-points after a while, whatever the targets."""
+
+    def __init__(self, ik, from_call: int) -> None:
+        self.ik, self.mode, self.calls, self.from_call = ik, ik.mode, 0, from_call
+
+    def _maybe_break(self, res):
+        self.calls += 1
+        if self.calls >= self.from_call:
+            res.q_next[:] = math.nan
+            res.qd[:] = math.inf
+        return res
+
+    def solve(self, *args, **kw):
+        return self._maybe_break(self.ik.solve(*args, **kw))
+
+    def solve_chained(self, *args, **kw):
+        return self._maybe_break(self.ik.solve_chained(*args, **kw))
+
+
+def test_whatever_the_ik_returns_no_non_finite_command_reaches_the_robot():
+    from coreach.loop import PlanningStage
+
+    stages = build_stages("perturb", ScenarioConfig(), CELL, experiment_object("perturb"), "static", 0.0)
+    p = stages.planning
+    broken = PlanningStage(p.planner, NaNIK(p.ik, from_call=100), p.arm_filter, DT)
+    robot = KinematicRobot()
+    loop = ControlLoop(SimClock(DT, advance=robot.advance), FixtureSource(), robot, stages.estimation, broken,
+                       stages.kinematics, stages.guard)
+    stats = loop.run(max_ticks=400)
+    assert stats.guard["held_nonfinite"] > 200
+    _all_safe(robot.commands)
+
+
+def test_bad_loop_settings_are_refused_naming_the_field():
+    with pytest.raises(ConfigurationError, match="loop.max_object_age_s"):
+        LoopConfig(max_object_age_s=-1.0)
+    with pytest.raises(ConfigurationError, match="loop.robot_timeout_s"):
+        LoopConfig(robot_timeout_s=1.0)
+    robot = KinematicRobot()
+    with pytest.raises(ConfigurationError, match="max_ticks"):
+        _loop(robot, FixtureSource()).run(max_ticks=0)
