@@ -1,0 +1,113 @@
+"""coreach.loop.planning: planner -> IK chain, feed-forward accelerations, perfect mode, resync."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coreach.arm_state import ArmStateFilter
+from coreach.exceptions import ConfigurationError
+from coreach.loop import PlanningStage
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.ik import IKConfig, IKMode, MultiArmIK
+from coreach.robots.kinematics import CellKinematics
+from coreach.sim.config import ScenarioConfig
+from coreach.sim.pipeline import make_planner
+from coreach.sim.scenarios import experiment_object
+from coreach.state import ObjectState
+
+DT = 0.002
+CELL = CellConfig.default()
+KIN = CellKinematics(CELL)
+
+
+def _object() -> ObjectState:
+    z = np.zeros(3)
+    return ObjectState(np.array([0.66, 0.0, 0.6]), np.array([1.0, 0.0, 0.0, 0.0]), z, z, z, z, 0.0)
+
+
+def _stage(mode: IKMode = IKMode.TRACK, tau: float = 0.0) -> PlanningStage:
+    planner = make_planner("perturb", ScenarioConfig(), experiment_object("perturb"), 0.0)
+    ik = MultiArmIK(CELL, IKConfig(mode=mode, speed_scale=0.8))
+    return PlanningStage(planner, ik, ArmStateFilter(tau), DT)
+
+
+def _ticks(stage: PlanningStage, n: int):
+    """n ticks with the arms exactly at each command (a perfect servo)."""
+    q = CELL.q_home.copy()
+    qd = np.zeros_like(q)
+    obj = _object()
+    p, quat, _, _ = KIN.ee_state(q, qd)
+    stage.start(0.0, obj, p, quat, None)
+    steps = []
+    for _ in range(n):
+        p, quat, v, w = KIN.ee_state(q, qd)
+        step = stage.step(obj, q, p, quat, v, w)
+        steps.append((q.copy(), step))
+        q, qd = step.q, step.qd
+    return steps
+
+
+def test_before_start_there_is_no_output_then_the_planner_runs():
+    stage = _stage()
+    assert not stage.started and stage.output is None and stage.started_at is None
+    _ticks(stage, 1)
+    assert stage.started and stage.started_at == 0.0 and stage.output is not None
+    assert stage.backend == "mink-track"
+
+
+def test_the_ik_starts_from_the_measured_angles_and_then_chains_its_own_commands():
+    stage = _stage()
+    q_meas = CELL.q_home.copy()
+    obj = _object()
+    p, quat, v, w = KIN.ee_state(q_meas, np.zeros_like(q_meas))
+    stage.start(0.0, obj, p, quat, None)
+    plain = MultiArmIK(CELL, IKConfig(speed_scale=0.8))
+    q_ref = q_meas
+    for _ in range(30):
+        # The measured arm stays at home (a blocked servo): the chain does not restart from it.
+        step = stage.step(obj, q_meas, p, quat, v, w)
+        out = stage.output
+        res = plain.solve(q_ref, out.position_next, out.orientation_next, DT)
+        np.testing.assert_array_equal(step.q, res.q_next)
+        np.testing.assert_array_equal(step.qd, res.qd)
+        np.testing.assert_array_equal(step.p_reached, res.position_reached)
+        q_ref = res.q_next
+    assert np.abs(step.q - q_meas).max() > 1e-3
+
+
+def test_feed_forward_is_the_difference_of_two_ik_speeds_over_the_tick():
+    steps = _ticks(_stage(), 5)
+    assert steps[0][1].qdd is None
+    for (_, a), (_, b) in zip(steps, steps[1:]):
+        np.testing.assert_allclose(b.qdd, (b.qd - a.qd) / DT)
+
+
+def test_perfect_mode_solves_from_the_measured_angles_every_tick_without_feed_forward():
+    stage = _stage(IKMode.PERFECT)
+    assert stage.perfect and not stage.feedforward
+    steps = _ticks(stage, 5)
+    assert all(s.qdd is None for _, s in steps)
+
+
+def test_resync_restarts_the_chain_from_the_measured_angles():
+    stage = _stage()
+    steps = _ticks(stage, 3)
+    stage.resync()
+    q_meas = CELL.q_home.copy()
+    p, quat, v, w = KIN.ee_state(q_meas, np.zeros_like(q_meas))
+    step = stage.step(_object(), q_meas, p, quat, v, w)
+    # From the home angles again: one tick's step away from them, not from the chain's end.
+    speed = np.stack([a.model.speed_limits for a in CELL.arms])
+    assert np.all(np.abs(step.q - q_meas) <= 0.8 * speed * DT + 1e-9)
+    assert step.qdd is None
+    assert np.abs(steps[-1][1].q - q_meas).max() > 0
+
+
+def test_bad_arguments_are_refused_naming_the_field():
+    planner = make_planner("perturb", ScenarioConfig(), experiment_object("perturb"), 0.0)
+    ik = MultiArmIK(CELL, IKConfig())
+    with pytest.raises(ConfigurationError, match="arm_filter"):
+        PlanningStage(planner, ik, None, DT)  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match="dt"):
+        PlanningStage(planner, ik, ArmStateFilter(0.0), 0.0)
