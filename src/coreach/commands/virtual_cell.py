@@ -18,7 +18,8 @@ _EPILOG = """\
 The cell waits for a robot client (coreach live --robot udp://HOST:PORT) and a motion-capture
 client, then plays the task with the envelope of `coreach run SCENARIO --seed N`, and judges it.
 On start it prints one JSON line {"ready": {"robot": [host, port], "natnet": ..., "pose": ...}}
-on stdout; at the end the summary (also written to --summary FILE).
+on stdout, when the task ends {"task_over": JUDGEMENT} (it keeps serving until the loop has
+stopped the arms, at most --linger s), and at the end the summary (also --summary FILE).
 
 --fault NAME=VALUE (repeatable; tests and benchmarks): loss=P, duplicate=P, jitter_ms=MS,
 mocap_dropout=START:LENGTH (task seconds), garbage_hz=HZ, kill_at=T (the process dies at task
@@ -132,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {sig: signal.signal(sig, lambda signum, frame: vc.request_stop()) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        summary = vc.run(on_ready=ready)
+        summary = vc.run(on_ready=ready, on_task_over=lambda s: print(json.dumps({"task_over": s}, default=str), flush=True))
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

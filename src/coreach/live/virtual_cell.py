@@ -63,6 +63,8 @@ _log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 GRASP_RADIUS = 0.02
+MAX_CATCHUP = 10
+"""Physics periods run at most in one tick to catch up with the wall clock."""
 EXIT_KILLED = 9
 """Exit code of a virtual cell that killed itself (``Faults.kill_at_s``)."""
 
@@ -316,9 +318,18 @@ class VirtualCell:
         q = self.cell.q(self.world.data)
         self.robot.send_command(JointCommand(q, np.zeros_like(q), None, t, 0, CommandMode.HOLD))
 
-    def run(self, on_ready: Callable[[dict[str, Address | None]], None] | None = None) -> dict[str, Any]:
+    def run(
+        self,
+        on_ready: Callable[[dict[str, Address | None]], None] | None = None,
+        on_task_over: Callable[[dict[str, Any]], None] | None = None,
+    ) -> dict[str, Any]:
         """Serve until the task is over and the loop stopped (or ``linger_s``), a stop request,
-        or no clients within ``wait_clients_s``; returns the summary."""
+        or no clients within ``wait_clients_s``; returns the summary.
+
+        Args:
+            on_ready: Called with the bound addresses before the first tick.
+            on_task_over: Called with the judgement when the task ends (the cell keeps serving).
+        """
         clock = FixedRateClock(1.0 / self.dt, manage_gc=True)
         outbox = _Outbox(self.faults, self._rng, time.perf_counter)
         # Serve before the clock starts: clients may already be knocking.
@@ -332,6 +343,8 @@ class VirtualCell:
         status = StateStatus.OK
         next_garbage = 0.0
         stopped_at_rest = False
+        periods_done = 0
+        self.slipped_s = 0.0
         try:
             while not self._stop:
                 clock.wait_next_tick()
@@ -374,17 +387,30 @@ class VirtualCell:
                     status = StateStatus.HOLDING
                 if self._holding:
                     status = StateStatus.HOLDING
-                if running and task_over_at is None:
+                if running:
                     f = self.faults
-                    if f.kill_at_s is not None and t_task >= f.kill_at_s:
+                    if f.kill_at_s is not None and t_task >= f.kill_at_s and task_over_at is None:
                         _log.warning("virtual cell: killed at t = %.3f s (fault injection)", t_task)
                         os.kill(os.getpid(), signal.SIGKILL)
-                    self.robot.advance(self.dt)
-                    t_sim = self.world.t
-                    if self._task_events(t_sim):
-                        task_over_at = wall
-                        self._judge()
-                        _log.info("virtual cell: task over, success=%s", self.summary.get("success"))
+                    # The world does not wait: after a late tick the physics catches up to the
+                    # wall clock (at most MAX_CATCHUP periods; beyond, the task time slips and
+                    # the slip is counted), so task time stays wall time since the start.
+                    steps = int(math.floor(t_task / self.dt + 1e-9)) - periods_done
+                    if steps > MAX_CATCHUP:
+                        slip = (steps - MAX_CATCHUP) * self.dt
+                        wall_start += slip  # type: ignore[operator]
+                        self.slipped_s += slip
+                        steps = MAX_CATCHUP
+                    for _ in range(steps):
+                        self.robot.advance(self.dt)
+                        periods_done += 1
+                        t_sim = self.world.t
+                        if task_over_at is None and self._task_events(t_sim):
+                            task_over_at = wall
+                            self._judge()
+                            _log.info("virtual cell: task over, success=%s", self.summary.get("success"))
+                            if on_task_over is not None:
+                                on_task_over(self.summary)
                 # Motion capture frames due now, with their capture stamps on the perf_counter base.
                 if running:
                     for sample in self.mocap.deliver(t_sim):
@@ -416,6 +442,7 @@ class VirtualCell:
             "datagrams_duplicated": outbox.duplicated,
             "faults": dataclasses.asdict(self.faults),
             "stopped_at_rest": stopped_at_rest,
+            "task_time_slipped_s": self.slipped_s,
             "clock": self.clock_stats,
         }
         return self.summary

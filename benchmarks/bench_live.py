@@ -1,0 +1,222 @@
+"""Two-process throw and handover over loopback: ``coreach virtual-cell`` and ``coreach live``.
+
+Usage: python benchmarks/bench_live.py [--json] [--seeds N] [--tasks throw,handover]
+       [--fault-seeds M] [--no-faults] [--no-inprocess] [--pin] [--mocap natnet|udp]
+
+Per task, for seeds 0..N-1: the virtual cell (MuJoCo in real time) and the live loop (500 Hz
+FixedRateClock) run as two processes talking the robot protocol and NatNet over loopback; the
+cell judges the task, then the loop is stopped with SIGINT. Reported next to the in-process
+``coreach run`` figure of the same seeds (the same-process peer): ``success_rate``,
+``tick_period_us`` (p50/p99/p999, pooled over runs), ``tick_lateness_us``, ``deadline_misses``,
+``mocap_to_command_ms`` (p50/p99, pooled), ``max_joint_speed_ratio`` (measured in the cell).
+
+Key ``faults`` (throw, seeds 0..M-1): 5 % datagram loss, 3 ms jitter, a 100 ms motion-capture
+dropout mid-flight, the robot server killed mid-flight, garbage datagrams at 1 kHz; each with
+``success_rate``, ``safe_stop`` (fraction of runs ending with the arms braked to rest: exit 0
+after SIGINT, or exit 3 after the server died), ``max_joint_speed_ratio``, ``nonfinite_commands``
+and ``exceptions`` (tracebacks in either process). Prints the CPU model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CELL = ROOT / "src" / "coreach" / "robots" / "assets" / "default_cell.toml"
+
+FAULTS = {
+    "loss_5pct": ["loss=0.05"],
+    "jitter_3ms": ["jitter_ms=3"],
+    "mocap_dropout_100ms": ["mocap_dropout=0.25:0.1"],
+    "robot_server_killed": ["kill_at=0.3"],
+    "garbage_1khz": ["garbage_hz=1000"],
+}
+
+
+def _cpu_model() -> str:
+    try:
+        for line in open("/proc/cpuinfo", encoding="utf-8"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def _cli(*args: str, cpu: int | None) -> list[str]:
+    cmd = [sys.executable, "-m", "coreach.cli", *args]
+    if cpu is not None and os.path.exists("/usr/bin/taskset"):
+        cmd = ["/usr/bin/taskset", "-c", str(cpu), *cmd]
+    return cmd
+
+
+def run_once(task: str, seed: int, faults: list[str], work: Path, pin: bool, mocap: str) -> dict[str, Any]:
+    """One two-process run; returns the cell's judgement and the loop's statistics."""
+    out = work / f"{task}-{seed}-{'-'.join(faults) or 'clean'}".replace("=", "").replace(":", "_")
+    vc_summary = out / "vc.json"
+    out.mkdir(parents=True, exist_ok=True)
+    vc_args = ["virtual-cell", str(CELL), "--scenario", task, "--seed", str(seed), "--robot-port", "0", "--summary", str(vc_summary)]
+    vc_args += ["--natnet-port", "0"] if mocap == "natnet" else ["--no-natnet", "--pose-port", "0"]
+    for f in faults:
+        vc_args += ["--fault", f]
+    vc = subprocess.Popen(_cli(*vc_args, cpu=0 if pin else None), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ready = json.loads(vc.stdout.readline())["ready"]
+    target = f"natnet://127.0.0.1:{ready['natnet'][1]}" if mocap == "natnet" else f"udp://127.0.0.1:{ready['pose'][1]}"
+    live_args = [
+        "live", str(CELL), "--task", task, "--robot", f"udp://127.0.0.1:{ready['robot'][1]}", "--mocap", target,
+        "--peer-clock", "same", "--out", str(out / "live"), "--overwrite",
+    ]
+    live = subprocess.Popen(_cli(*live_args, cpu=1 if pin else None), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # The task's end (or the cell's death) is the signal to stop the loop, as an operator would.
+    for line in vc.stdout:
+        if line.startswith('{"task_over"'):
+            break
+    if live.poll() is None:
+        live.send_signal(signal.SIGINT)
+    live_out, live_err = live.communicate(timeout=300)
+    vc_out, vc_err = vc.communicate(timeout=300)
+    cell = json.loads(vc_summary.read_text()) if vc_summary.exists() else None
+    loop = json.loads((out / "live" / "summary.json").read_text()) if (out / "live" / "summary.json").exists() else {}
+    ticks = out / "live" / "ticks.csv"
+    cmd_ratio = None
+    if ticks.exists():
+        rows = [r.split(",") for r in ticks.read_text().splitlines()[1:]]
+        cmd_ratio = max((float(r[5]) for r in rows), default=None)
+    killed = vc.returncode == -9
+    safe = (live.returncode == 0 and bool(loop.get("final_command_at_rest"))) or (
+        killed and live.returncode == 3 and loop.get("exit_reason") == "robot_timeout"
+    )
+    return {
+        "success": bool(cell and cell.get("success")),
+        "cell_exit": vc.returncode,
+        "live_exit": live.returncode,
+        "safe_stop": bool(safe),
+        "exit_reason": loop.get("exit_reason"),
+        "max_joint_speed_ratio": cell.get("max_joint_speed_ratio") if cell else cmd_ratio,
+        "max_commanded_speed_ratio": cmd_ratio,
+        "nonfinite_commands": int(loop.get("nonfinite_commands", 0)) + int(
+            (cell or {}).get("virtual_cell", {}).get("robot_server", {}).get("malformed", 0) if not any("garbage" in f for f in faults) else 0
+        ),
+        "exceptions": int("Traceback" in vc_err) + int("Traceback" in live_err),
+        "clock": loop.get("clock", {}),
+        "tick_compute_us": loop.get("tick_compute_us"),
+        "periods": loop.get("clock", {}).get("tick_period_us"),
+        "mocap_to_command_ms": loop.get("mocap_to_command_ms"),
+        "robot": loop.get("robot"),
+        "objects": loop.get("objects"),
+    }
+
+
+def _worst(tables: list[dict[str, Any] | None], key: str) -> float | None:
+    """The largest per-run figure ``key`` (the worst run)."""
+    vals = [t[key] for t in tables if t and t.get(key) is not None]
+    return float(np.max(vals)) if vals else None
+
+
+def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    clocks = [r["clock"] for r in runs if r["clock"]]
+    ratios = [r["max_joint_speed_ratio"] for r in runs if r["max_joint_speed_ratio"] is not None]
+    return {
+        "n": len(runs),
+        "success_rate": float(np.mean([r["success"] for r in runs])) if runs else None,
+        "failed_seeds": [i for i, r in enumerate(runs) if not r["success"]],
+        # Per-run percentiles; the figure is the median over runs (p50) and the worst run (p99, p99.9).
+        "tick_period_us": {
+            "p50": float(np.median([c["tick_period_us"]["p50"] for c in clocks])) if clocks else None,
+            "p99": _worst([c["tick_period_us"] for c in clocks], "p99"),
+            "p999": _worst([c["tick_period_us"] for c in clocks], "p999"),
+        },
+        "tick_lateness_us": {
+            "p99": _worst([c["lateness_us"] for c in clocks], "p99"),
+            "p999": _worst([c["lateness_us"] for c in clocks], "p999"),
+        },
+        "deadline_misses": int(sum(c.get("deadline_misses", 0) for c in clocks)),
+        "ticks": int(sum(c.get("ticks", 0) for c in clocks)),
+        "mocap_to_command_ms": {
+            "p50": float(np.median([r["mocap_to_command_ms"]["p50"] for r in runs if r["mocap_to_command_ms"] and r["mocap_to_command_ms"]["p50"] is not None] or [np.nan])),
+            "p99": _worst([r["mocap_to_command_ms"] for r in runs], "p99"),
+        },
+        "max_joint_speed_ratio": float(max(ratios)) if ratios else None,
+        "safe_stop": float(np.mean([r["safe_stop"] for r in runs])) if runs else None,
+        "nonfinite_commands": int(sum(r["nonfinite_commands"] for r in runs)),
+        "exceptions": int(sum(r["exceptions"] for r in runs)),
+        "exit_codes": sorted({(r["cell_exit"], r["live_exit"]) for r in runs}),
+    }
+
+
+def in_process(task: str, seeds: int) -> dict[str, Any]:
+    from coreach.sim.scenarios import run_scenario
+
+    ok = [bool(run_scenario(task, seed=s)["success"]) for s in range(seeds)]
+    return {"n": seeds, "success_rate": float(np.mean(ok)), "failed_seeds": [i for i, v in enumerate(ok) if not v]}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--seeds", type=int, default=20, help="seeds per task (default 20)")
+    parser.add_argument("--tasks", default="throw,handover", help="comma-separated tasks")
+    parser.add_argument("--fault-seeds", type=int, default=5, help="seeds per fault (default 5)")
+    parser.add_argument("--no-faults", action="store_true")
+    parser.add_argument("--no-inprocess", action="store_true", help="skip the in-process peer")
+    parser.add_argument("--pin", action="store_true", help="virtual cell on CPU 0, loop on CPU 1 (taskset)")
+    parser.add_argument("--mocap", choices=("natnet", "udp"), default="natnet")
+    args = parser.parse_args()
+    t0 = time.perf_counter()
+    result: dict[str, Any] = {"cpu_model": _cpu_model(), "cpus": os.cpu_count(), "load_average_start": os.getloadavg(), "mocap": args.mocap}
+    with tempfile.TemporaryDirectory(prefix="bench_live_") as tmp:
+        work = Path(tmp)
+        for task in [t for t in args.tasks.split(",") if t]:
+            runs = []
+            for seed in range(args.seeds):
+                r = run_once(task, seed, [], work, args.pin, args.mocap)
+                runs.append(r)
+                print(f"{task} seed {seed}: success={r['success']} exits={r['cell_exit']},{r['live_exit']} "
+                      f"p99={r['periods'] and r['periods'].get('p99')}", file=sys.stderr, flush=True)
+            entry = aggregate(runs)
+            if not args.no_inprocess:
+                entry["in_process"] = in_process(task, args.seeds)
+                entry["success_rate_minus_in_process"] = entry["success_rate"] - entry["in_process"]["success_rate"]
+            result[task] = entry
+        if not args.no_faults:
+            result["faults"] = {}
+            for name, items in FAULTS.items():
+                runs = [run_once("throw", seed, items, work, args.pin, args.mocap) for seed in range(args.fault_seeds)]
+                result["faults"][name] = {
+                    k: v for k, v in aggregate(runs).items()
+                    if k in ("n", "success_rate", "safe_stop", "max_joint_speed_ratio", "nonfinite_commands", "exceptions", "exit_codes", "failed_seeds")
+                }
+                print(f"fault {name}: {result['faults'][name]}", file=sys.stderr, flush=True)
+    result["load_average_end"] = os.getloadavg()
+    result["wall_time_s"] = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(result, indent=2, default=str))
+    else:
+        for task in args.tasks.split(","):
+            if task in result:
+                r = result[task]
+                peer = r.get("in_process", {}).get("success_rate")
+                print(f"{task:9s} n={r['n']} live success={r['success_rate']:.2f} in-process={peer} "
+                      f"tick p50/p99/p999 us={r['tick_period_us']} misses={r['deadline_misses']}/{r['ticks']} "
+                      f"mocap->cmd ms={r['mocap_to_command_ms']}")
+        for name, r in result.get("faults", {}).items():
+            print(f"fault {name}: {r}")
+        print(f"CPU: {result['cpu_model']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
