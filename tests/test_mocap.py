@@ -46,3 +46,25 @@ def test_bad_configuration_is_refused_naming_the_field():
         MocapConfig(latency_s=-0.001)
     with pytest.raises(ConfigurationError, match="mocap.dropout_duration_s"):
         MocapConfig(dropout_duration_s=(0.05, 0.01))
+
+
+def test_the_simulated_source_delivers_the_model_frames_as_loop_samples():
+    from coreach.loop import ObjectSource
+    from coreach.sim.mocap import SimObjectSource
+
+    cfg = MocapConfig(dropout_probability=0.0)
+    src = SimObjectSource(MotionCapture(cfg, seed=3))
+    ref = MotionCapture(cfg, seed=3)
+    assert isinstance(src, ObjectSource)
+    got, expected = [], []
+    for k in range(501):
+        t = k * 1e-3
+        p, q = np.array([t, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0])
+        src.observe(t, p, q)
+        ref.observe(t, p, q)
+        if k % 2 == 0:  # polled at 500 Hz
+            got += src.poll(t)
+            expected += ref.deliver(t)
+    assert [s.time for s in got] == [s.time for s in expected]
+    assert all(np.array_equal(a.position, b.position) and a.received_at == b.delivered_at for a, b in zip(got, expected))
+    assert src.counters()["frames"] == len(got) == 120

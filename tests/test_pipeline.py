@@ -1,59 +1,102 @@
-"""Tests of the loop-to-IK adapter (coreach.sim.pipeline.JointTargets)."""
+"""coreach.sim.pipeline: the simulated robot port, the stages of an experiment."""
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
+import pytest
 
-from coreach.robots.cell import Cell
+from coreach.exceptions import ConfigurationError
+from coreach.loop import CommandMode, JointCommand, RobotPort
 from coreach.robots.cell_config import CellConfig
-from coreach.robots.ik import IKConfig, IKMode, MultiArmIK
-from coreach.sim.pipeline import JointTargets
+from coreach.sim.config import ControlConfig, ScenarioConfig
+from coreach.sim.objects import RodSpec
+from coreach.sim.pipeline import SimRobotPort, build_stages
+from coreach.sim.scenarios import experiment_object
+from coreach.sim.world import SimWorld
 
 DT = 0.002
+CELL = CellConfig.default()
 
 
-def _targets(ik: MultiArmIK, q: np.ndarray, ticks: int):
-    """A slow sweep of both hands (5 cm along x and back down), orientation held."""
-    p0, quat = ik.fk(q)
-    for k in range(ticks):
-        s = np.sin(np.pi * k / ticks)
-        yield p0 + s * np.array([0.05, 0.0, -0.03]), quat
+def _world() -> SimWorld:
+    world = SimWorld(CELL, experiment_object("perturb"))
+    world.reset(CELL.q_home, np.array([0.66, 0.0, 0.6]), np.array([1.0, 0.0, 0.0, 0.0]), carried=False)
+    return world
 
 
-def test_joint_targets_chain_the_command_and_return_the_reached_pose() -> None:
-    cfg = CellConfig.default()
-    cell = Cell.build(cfg)
-    data = mujoco.MjData(cell.model)
-    cell.reset(data)
-    jt = JointTargets(cell)
-    plain = MultiArmIK(cfg, IKConfig())
-    q = cell.q(data).copy()
-    for p, quat in _targets(plain, cfg.q_home, 150):
-        q_next, qd, p_cmd, quat_cmd = jt.solve(data, p, quat, DT)
-        # Same as the IK chained by hand from its previous command, whatever the servos do.
-        res = plain.solve(q, p, quat, DT)
-        np.testing.assert_array_equal(q_next, res.q_next)
-        np.testing.assert_array_equal(qd, res.qd)
-        p_fk, quat_fk = plain.fk(res.q_next)
-        np.testing.assert_array_equal(p_cmd, p_fk)
-        np.testing.assert_array_equal(quat_cmd, quat_fk)
-        q = res.q_next
-        mujoco.mj_step(cell.model, data)
-    assert np.abs(p_cmd - p).max() < 1e-3  # the sweep is slow enough to be tracked
+def _cmd(q: np.ndarray, k: int, mode: CommandMode = CommandMode.TRACK) -> JointCommand:
+    return JointCommand(q, np.zeros_like(q), None, k * DT, k, mode)
 
 
-def test_perfect_mode_starts_from_the_measured_joints() -> None:
-    cfg = CellConfig.default()
-    cell = Cell.build(cfg)
-    data = mujoco.MjData(cell.model)
-    cell.reset(data)
-    jt = JointTargets(cell, perfect=True)
-    plain = MultiArmIK(cfg, IKConfig(mode=IKMode.PERFECT))
-    for p, quat in _targets(plain, cfg.q_home, 20):
-        q_meas = cell.q(data).copy()
-        q_next, _, p_cmd, _ = jt.solve(data, p, quat, DT)
-        res = plain.solve(q_meas, p, quat, DT)
-        np.testing.assert_array_equal(q_next, res.q_next)
-        assert np.abs(p_cmd - p).max() < 1e-4
-        cell.set_q(data, q_next)
+def test_the_port_reads_the_encoders_and_steps_the_physics_between_ticks():
+    world = _world()
+    steps = []
+    port = SimRobotPort(world, DT, on_physics_step=lambda t, pose: steps.append((t, pose.copy())))
+    assert isinstance(port, RobotPort)
+    s0 = port.read_state()
+    np.testing.assert_allclose(s0.q, CELL.q_home)
+    assert s0.sequence == 0 and s0.time == 0.0
+    q_target = CELL.q_home + 0.05
+    for k in range(200):
+        port.send_command(_cmd(q_target, k))
+        port.advance(DT)
+    s1 = port.read_state()
+    assert s1.sequence == 200 and s1.time == pytest.approx(0.4)
+    # The servos took the arms to the commanded angles.
+    np.testing.assert_allclose(s1.q, q_target, atol=2e-3)
+    assert len(steps) == 400  # two physics steps per control period, the mocap sees each
+    assert port.counters() == {"states": 200, "commands": 200}
+    assert port.physics_time_s > 0.0
+
+
+def test_the_command_delay_holds_the_servos_then_applies_commands_late():
+    world = _world()
+    port = SimRobotPort(world, DT, command_delay_s=0.01)  # five ticks
+    target = CELL.q_home + 0.05
+    for k in range(5):
+        port.send_command(_cmd(target, k))
+        port.advance(DT)
+    # Nothing has reached the servos: they held the arms where they were.
+    np.testing.assert_allclose(port.read_state().q, CELL.q_home, atol=1e-4)
+    for k in range(5, 200):
+        port.send_command(_cmd(target, k))
+        port.advance(DT)
+    np.testing.assert_allclose(port.read_state().q, target, atol=2e-3)
+
+
+def test_kinematic_arms_sit_at_each_tracking_command_until_a_hold():
+    world = _world()
+    port = SimRobotPort(world, DT, perfect=True)
+    q = CELL.q_home + 0.1
+    qd = np.full_like(q, 0.3)
+    port.send_command(JointCommand(q, qd, None, 0.0, 1, CommandMode.TRACK))
+    port.advance(DT)
+    state = port.read_state()
+    np.testing.assert_array_equal(state.q, q)
+    np.testing.assert_array_equal(state.qd, qd)  # the commanded speeds
+    port.send_command(_cmd(q, 2, CommandMode.HOLD))
+    port.advance(DT)
+    # Released to the servos: the physics' own speeds again.
+    assert not np.array_equal(port.read_state().qd, qd)
+
+
+def test_the_stages_of_an_experiment_follow_its_configuration():
+    obj = experiment_object("throw")
+    stages = build_stages("throw", ScenarioConfig(), CELL, obj, "ballistic", 0.5)
+    assert stages.estimation.intercept is not None and stages.estimation.replan_every == 2
+    assert stages.planning.backend == "mink-track" and stages.planning.feedforward
+    assert stages.guard.limit_step and stages.guard.limits.shape == (2, 7)
+    perfect = ScenarioConfig(control=ControlConfig(ik="perfect", replan_every=1))
+    static = build_stages("perturb", perfect, CELL, experiment_object("perturb"), "static", 0.0)
+    assert static.estimation.intercept is None and static.estimation.replan_every == 1
+    assert static.planning.perfect and not static.guard.limit_step
+
+
+def test_bad_stages_are_refused_naming_the_field():
+    one_point = RodSpec(reaching_points=experiment_object("throw").reaching_points[:1])
+    with pytest.raises(ConfigurationError, match="object.reaching_points"):
+        build_stages("throw", ScenarioConfig(), CELL, one_point, "ballistic", 0.5)
+    with pytest.raises(ConfigurationError, match="planner.stiffness"):
+        build_stages("throw", ScenarioConfig(planner={"stiffness": 1.0}), CELL, experiment_object("throw"), "ballistic", 0.5)
+    with pytest.raises(ConfigurationError, match="period"):
+        SimRobotPort(_world(), 0.0015)
