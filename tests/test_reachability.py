@@ -94,7 +94,9 @@ def test_ik_check_confirms_forward_kinematics_samples(arm: ArmModel) -> None:
     assert reachable.all()
     beyond = ball_points(50, 0.1, np.zeros(3), seed=5)
     beyond /= np.linalg.norm(beyond, axis=1, keepdims=True)
-    beyond = np.array([0.0, 0.0, arm.d1]) + (arm.reach + 0.05) * beyond
+    shoulder, reach = arm.kinematics.reach_sphere()
+    np.testing.assert_allclose(shoulder, [0.0, 0.0, arm.kuka.d1], atol=1e-12)
+    beyond = shoulder + (reach + 0.05) * beyond
     assert not ik_reachable(arm.fk, arm.lower, arm.upper, beyond, seed=2)[0].any()
 
 
@@ -105,7 +107,8 @@ def test_shipped_kuka_models_precision_and_recall(arm: ArmModel) -> None:
     assert asset_path(arm.name).is_file()
     model = default_workspace(arm)
     assert model.name == arm.name
-    pts = ball_points(800, 1.15 * arm.reach, np.array([0.0, 0.0, arm.d1]), seed=21)
+    shoulder, reach = arm.kinematics.reach_sphere()
+    pts = ball_points(800, 1.15 * reach, shoulder, seed=21)
     truth, _ = ik_reachable(arm.fk, arm.lower, arm.upper, pts, seed=22)
     precision, recall = precision_recall(model.contains(pts), truth)
     assert precision >= 0.95, (precision, recall)
@@ -119,11 +122,11 @@ def test_ik_check_with_an_approach_axis() -> None:
     reachable, _ = ik_reachable(arm.fk, arm.lower, arm.upper, p, axis_in_base=R[:, :, 2], seed=3)
     assert reachable.all()
     # Nearly stretched, above the shoulder: the hand must point outwards, never back.
-    shoulder = np.array([0.0, 0.0, arm.d1])
+    shoulder, reach = arm.kinematics.reach_sphere()
     up = ball_points(40, 1.0, np.zeros(3), seed=9)
     up[:, 2] = np.abs(up[:, 2]) + 0.3
     up /= np.linalg.norm(up, axis=1, keepdims=True)
-    far = shoulder + 0.97 * arm.reach * up
+    far = shoulder + 0.97 * reach * up
     outwards, _ = ik_reachable(arm.fk, arm.lower, arm.upper, far, axis_in_base=up, seed=4)
     backwards, _ = ik_reachable(arm.fk, arm.lower, arm.upper, far, axis_in_base=-up, seed=4)
     assert outwards.mean() >= 0.9
@@ -137,7 +140,9 @@ def test_wrist_model_predicts_reachability_with_orientation() -> None:
     arm = LBR_IIWA_14_R820
     wrist_model = default_workspace(arm, point="wrist")
     ee_model = default_workspace(arm)
-    pts = ball_points(500, arm.reach, np.array([0.0, 0.0, arm.d1]), seed=31)
+    c = arm.kuka
+    reach = c.d3 + c.d5 + c.d7 + np.linalg.norm(arm.tool_offset)
+    pts = ball_points(500, reach, np.array([0.0, 0.0, c.d1]), seed=31)
     axes = ball_points(500, 1.0, np.zeros(3), seed=32)
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
     truth, _ = ik_reachable(arm.fk, arm.lower, arm.upper, pts, axis_in_base=axes, seed=33)

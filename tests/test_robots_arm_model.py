@@ -1,4 +1,6 @@
-"""Tests of the pure-numpy KUKA arm kinematics (coreach.robots.arm_model)."""
+"""Tests of the arm models (coreach.robots.arm_model): MuJoCo kinematics of the KUKA built-ins
+checked against the numpy spherical-shoulder chain kept as an oracle (tests/kuka_chain_oracle.py),
+limits, and validation for any number of joints."""
 
 from __future__ import annotations
 
@@ -10,15 +12,28 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coreach.exceptions import ConfigurationError
+import kuka_chain_oracle as oracle
 from coreach.robots.arm_model import (
     ARM_MODELS,
     LBR_IIWA_14_R820,
     LWR_4_PLUS,
     ArmModel,
+    KukaChain,
     arm_model_by_name,
 )
 
 MODELS = [LBR_IIWA_14_R820, LWR_4_PLUS]
+ORACLES = {"lbr_iiwa_14_r820": oracle.LBR_IIWA_14_R820, "lwr_4_plus": oracle.LWR_4_PLUS}
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_mujoco_fk_and_jacobian_match_the_numpy_chain(model: ArmModel) -> None:
+    q = model.sample_configurations(200, np.random.default_rng(5))
+    p, R = model.fk(q)
+    p_ref, R_ref = ORACLES[model.name].fk(q)
+    np.testing.assert_allclose(p, p_ref, atol=1e-12)
+    np.testing.assert_allclose(R, R_ref, atol=1e-12)
+    np.testing.assert_allclose(model.jacobian(q[:50]), ORACLES[model.name].jacobian(q[:50]), atol=1e-12)
 
 
 def _axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -29,17 +44,19 @@ def _axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
 @pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
 def test_zero_pose_points_straight_up_with_summed_offsets(model: ArmModel) -> None:
     p, R = model.fk(np.zeros(7))
-    height = model.d1 + model.d3 + model.d5 + model.d7 + model.tool_offset[2]
+    c = model.kuka
+    height = c.d1 + c.d3 + c.d5 + c.d7 + model.tool_offset[2]
     np.testing.assert_allclose(p, [0.0, 0.0, height], atol=1e-12)
     np.testing.assert_allclose(R, np.eye(3), atol=1e-12)
     p_flange, _ = model.fk_flange(np.zeros(7))
-    np.testing.assert_allclose(p_flange[2], model.d1 + model.d3 + model.d5 + model.d7)
+    np.testing.assert_allclose(p_flange[2], c.d1 + c.d3 + c.d5 + c.d7)
 
 
 def test_datasheet_figures() -> None:
-    assert LBR_IIWA_14_R820.d1 + LBR_IIWA_14_R820.d3 + LBR_IIWA_14_R820.d5 == pytest.approx(1.18)
-    assert LBR_IIWA_14_R820.d7 == pytest.approx(0.126)
-    assert LWR_4_PLUS.d1 + LWR_4_PLUS.d3 + LWR_4_PLUS.d5 + LWR_4_PLUS.d7 == pytest.approx(1.178)
+    iiwa, lwr = LBR_IIWA_14_R820.kuka, LWR_4_PLUS.kuka
+    assert iiwa.d1 + iiwa.d3 + iiwa.d5 == pytest.approx(1.18)
+    assert iiwa.d7 == pytest.approx(0.126)
+    assert lwr.d1 + lwr.d3 + lwr.d5 + lwr.d7 == pytest.approx(1.178)
     np.testing.assert_allclose(
         np.degrees(LBR_IIWA_14_R820.upper), [170, 120, 170, 120, 170, 120, 175]
     )
@@ -66,9 +83,9 @@ def test_fk_matches_product_of_axis_angle_rotations(model: ArmModel) -> None:
         p = np.zeros(3)
         axes = [(0, 0, 1), (0, 1, 0), (0, 0, 1), (0, -1, 0), (0, 0, 1), (0, 1, 0), (0, 0, 1)]
         for i in range(7):
-            p = p + R @ model.joint_offsets[i]
+            p = p + R @ model.kuka.joint_offsets[i]
             R = R @ _axis_angle_matrix(np.array(axes[i], float), q[k, i])
-        p = p + R @ (model.joint_offsets[7] + model.p_ee_in_flange)
+        p = p + R @ (model.kuka.joint_offsets[7] + model.p_ee_in_flange)
         np.testing.assert_allclose(p_batch[k], p, atol=1e-12)
         np.testing.assert_allclose(R_batch[k], R, atol=1e-12)
 
@@ -115,8 +132,10 @@ def test_fk_and_jacobian_are_vectorised() -> None:
     RRt = np.einsum("nij,nkj->nik", R, R)
     np.testing.assert_allclose(RRt, np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
     # Distance shoulder -> grasp point never exceeds the stretched reach.
-    shoulder = np.array([0.0, 0.0, LWR_4_PLUS.d1])
-    assert np.linalg.norm(p - shoulder, axis=1).max() <= LWR_4_PLUS.reach + 1e-12
+    c = LWR_4_PLUS.kuka
+    shoulder = np.array([0.0, 0.0, c.d1])
+    reach = c.d3 + c.d5 + c.d7 + np.linalg.norm(LWR_4_PLUS.tool_offset)
+    assert np.linalg.norm(p - shoulder, axis=1).max() <= reach + 1e-12
 
 
 def test_limits_helpers() -> None:
@@ -130,19 +149,15 @@ def test_limits_helpers() -> None:
 
 
 def test_invalid_models_are_refused_with_field_names() -> None:
-    base = dict(
-        name="x",
-        d1=0.3,
-        d3=0.4,
-        d5=0.4,
-        d7=0.1,
-        q_min=[-1.0] * 7,
-        q_max=[1.0] * 7,
-        qd_max=[1.0] * 7,
-    )
-    ArmModel(**base)
+    chain = KukaChain(d1=0.3, d3=0.4, d5=0.4, d7=0.1)
+    base = dict(name="x", q_min=[-1.0] * 7, q_max=[1.0] * 7, qd_max=[1.0] * 7, kuka=chain)
+    assert ArmModel(**base).n_joints == 7
     with pytest.raises(ConfigurationError, match="d3"):
-        ArmModel(**{**base, "d3": -0.1})
+        KukaChain(d1=0.3, d3=-0.1, d5=0.4, d7=0.1)
+    with pytest.raises(ConfigurationError, match="kuka/description"):
+        ArmModel(**{**base, "kuka": None})
+    with pytest.raises(ConfigurationError, match="7 joint limits for a KUKA"):
+        ArmModel(**{**base, "q_min": [-1.0] * 6, "q_max": [1.0] * 6, "qd_max": [1.0] * 6})
     with pytest.raises(ConfigurationError, match="q_min"):
         ArmModel(**{**base, "q_min": [2.0] * 7})
     with pytest.raises(ConfigurationError, match="qd_max"):
@@ -151,3 +166,11 @@ def test_invalid_models_are_refused_with_field_names() -> None:
         ArmModel(**{**base, "q_home": [1.5] * 7})
     with pytest.raises(ConfigurationError, match="model"):
         arm_model_by_name("ur5")
+
+
+def test_digest_changes_with_what_the_workspace_depends_on() -> None:
+    from coreach.robots.arm_model import lbr_iiwa_14_r820
+
+    assert lbr_iiwa_14_r820().digest == LBR_IIWA_14_R820.digest
+    assert lbr_iiwa_14_r820((0.0, 0.0, 0.12)).digest != LBR_IIWA_14_R820.digest
+    assert LWR_4_PLUS.digest != LBR_IIWA_14_R820.digest

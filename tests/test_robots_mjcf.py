@@ -45,7 +45,7 @@ def test_joint_limits_masses_and_speed_limits_recorded(cell_model) -> None:
             np.testing.assert_allclose(jnt.range, [a.model.q_min[k], a.model.q_max[k]])
         np.testing.assert_allclose(model.numeric(f"{a.name}/qd_max").data, a.model.qd_max)
         mass = model.body(f"{a.name}/link1").subtreemass[0]
-        assert mass == pytest.approx(sum(a.model.link_masses) + a.model.hand_mass, rel=1e-6)
+        assert mass == pytest.approx(sum(a.model.kuka.link_masses) + a.model.kuka.hand_mass, rel=1e-6)
     # Datasheet: the iiwa 14 weighs about 30 kg, the LWR 4+ about 16 kg (moving part a bit less).
     assert 18.0 < model.body("iiwa/link1").subtreemass[0] < 32.0
     assert 10.0 < model.body("lwr/link1").subtreemass[0] < 18.0

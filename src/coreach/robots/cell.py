@@ -25,14 +25,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
-from coreach.robots.arm_model import N_JOINTS, ArmModel
+from coreach.robots.arm_model import ArmModel
 from coreach.robots.cell_config import CellConfig
-from coreach.robots.mjcf import FINGER_TRAVEL, build_cell_xml, collision_geom_names
-
-try:  # np.clip's ufunc, ``minimum(maximum(x, lo), hi)``, without np.clip's Python wrapper.
-    from numpy._core.umath import clip as _clip
-except ImportError:  # pragma: no cover - numpy < 2
-    from numpy.core.umath import clip as _clip
+from coreach.robots.mjcf import FINGER_TRAVEL, build_cell_spec, build_cell_xml, collision_geom_names
 
 __all__ = ["ArmHandles", "Cell"]
 
@@ -48,10 +43,10 @@ class ArmHandles:
     Attributes:
         name: Arm name (MuJoCo name prefix).
         model: Its kinematic model.
-        qpos_adr: Addresses of the 7 joint angles in ``data.qpos``.
-        dof_adr: Addresses of the 7 joint speeds in ``data.qvel``.
-        pos_actuators: Ids of the 7 position servos (ctrl = q_des [rad]).
-        vel_actuators: Ids of the 7 velocity servos (ctrl = qd_des [rad/s]), or empty.
+        qpos_adr: Addresses of the n joint angles in ``data.qpos``.
+        dof_adr: Addresses of the n joint speeds in ``data.qvel``.
+        pos_actuators: Ids of the n position servos (ctrl = q_des [rad]), or empty.
+        vel_actuators: Ids of the n velocity servos (ctrl = qd_des [rad/s]), or empty.
         hand_actuator: Id of the left finger's servo ``<name>/hand``, or -1 (kinematic model).
         finger_qpos_adr: Address of the left finger slide joint, or -1.
         ee_site: Id of the ``<name>/ee`` site.
@@ -103,9 +98,10 @@ class Cell:
         A = mujoco.mjtObj.mjOBJ_ACTUATOR
         for arm in config.arms:
             p = arm.name
-            joints = [_id(model, J, f"{p}/joint{k + 1}") for k in range(N_JOINTS)]
-            pos_act = [_id(model, A, f"{p}/pos{k + 1}", False) for k in range(N_JOINTS)]
-            vel_act = [_id(model, A, f"{p}/vel{k + 1}", False) for k in range(N_JOINTS)]
+            n_j = arm.model.n_joints
+            joints = [_id(model, J, f"{p}/{name}") for name in arm.model.joint_names]
+            pos_act = [_id(model, A, f"{p}/pos{k + 1}", False) for k in range(n_j)]
+            vel_act = [_id(model, A, f"{p}/vel{k + 1}", False) for k in range(n_j)]
             finger = _id(model, J, f"{p}/finger_left", False)
             kinematic = _id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{p}/hand_col", False) >= 0
             geoms = [
@@ -140,8 +136,9 @@ class Cell:
         self.upper: Array = np.stack([a.model.upper for a in arms])
         self.speed_limits: Array = np.stack([a.model.speed_limits for a in arms])
         self.table_geom: int = _id(model, mujoco.mjtObj.mjOBJ_GEOM, "table", False)
-        self._has_servos = all(len(a.pos_actuators) == N_JOINTS for a in arms)
-        self._has_vel = all(len(a.vel_actuators) == N_JOINTS for a in arms)
+        n_joints = self.qpos_adr.shape[1]
+        self._has_servos = all(len(a.pos_actuators) == n_joints for a in arms)
+        self._has_vel = all(len(a.vel_actuators) == n_joints for a in arms)
         self._arm_pairs = [
             (int(g1), int(g2))
             for a, b in itertools.combinations(arms, 2)
@@ -154,15 +151,15 @@ class Cell:
         self._hand_bodies = np.array(
             [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in config.arms]
         )
-        # The servo arrays of set_joint_targets, shaped (n_arms, 7) like its arguments so that
+        # The servo arrays of set_joint_targets, shaped (n_arms, n_joints) like its arguments so that
         # these need no conversion or reshaping.
         n = len(arms)
         self._pos_act_all = np.concatenate([a.pos_actuators for a in arms])
         self._vel_act_all = np.concatenate([a.vel_actuators for a in arms])
         if self._has_servos:
-            self._pos_act_all = self._pos_act_all.reshape(n, N_JOINTS)
+            self._pos_act_all = self._pos_act_all.reshape(n, n_joints)
         if self._has_vel:
-            self._vel_act_all = self._vel_act_all.reshape(n, N_JOINTS)
+            self._vel_act_all = self._vel_act_all.reshape(n, n_joints)
         self._dof_all = self.dof_adr
         self._qpos_all = self.qpos_adr
         self._qd_max_all = self.speed_limits
@@ -174,7 +171,7 @@ class Cell:
         self._ff_active = False
         self._fromto = np.zeros(6)
         self._neg_qd_max_all = -self._qd_max_all
-        self._zero_qd = np.zeros((n, N_JOINTS))
+        self._zero_qd = np.zeros((n, n_joints))
         self._site_ids = [int(s) for s in self.ee_site_ids]
         # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
         pairs = np.array(self._arm_pairs, dtype=np.int64).reshape(-1, 2)
@@ -210,11 +207,23 @@ class Cell:
         *,
         kinematic_only: bool = False,
     ) -> Cell:
-        """Generate the MJCF of ``config`` (plus extras), compile it and index it."""
-        xml = build_cell_xml(
+        """Generate the MJCF of ``config`` (plus extras), compile it and index it.
+
+        A cell of built-in KUKA arms only is compiled from its XML; described arms are attached
+        to it with ``mujoco.MjSpec`` (:func:`coreach.robots.mjcf.build_cell_spec`).
+        """
+        if all(a.model.description is None for a in config.arms):
+            xml = build_cell_xml(
+                config, extra_worldbody_xml, extra_xml, kinematic_only=kinematic_only
+            )
+            return cls(mujoco.MjModel.from_xml_string(xml), config)
+        spec = build_cell_spec(
             config, extra_worldbody_xml, extra_xml, kinematic_only=kinematic_only
         )
-        model = mujoco.MjModel.from_xml_string(xml)
+        try:
+            model = spec.compile()
+        except ValueError as exc:
+            raise ConfigurationError("cell", str(exc).strip(), "a cell MuJoCo compiles") from exc
         return cls(model, config)
 
     # ------------------------------------------------------------------ state
@@ -227,11 +236,11 @@ class Cell:
         return tuple(a.ee_site_name for a in self.arms)
 
     def q(self, data: mujoco.MjData) -> Array:
-        """Joint angles (n_arms, 7) [rad]."""
+        """Joint angles (n_arms, n_joints) [rad]."""
         return data.qpos[self.qpos_adr]
 
     def qd(self, data: mujoco.MjData) -> Array:
-        """Joint speeds (n_arms, 7) [rad/s]."""
+        """Joint speeds (n_arms, n_joints) [rad/s]."""
         return data.qvel[self.dof_adr]
 
     def set_q(self, data: mujoco.MjData, q: ArrayLike, qd: ArrayLike | None = None) -> None:
@@ -246,7 +255,7 @@ class Cell:
 
         Only the arm joints and actuators are touched; the rest of ``data`` is left as is.
         """
-        q_arr = self.config.q_home if q is None else as_array("q", q, (self.n_arms, N_JOINTS))
+        q_arr = self.config.q_home if q is None else as_array("q", q, self.qpos_adr.shape)
         data.qpos[self.qpos_adr] = q_arr
         data.qvel[self.dof_adr] = 0.0
         for a in self.arms:
@@ -305,9 +314,9 @@ class Cell:
         the joint angles in ``data`` now: call this every control tick.
 
         Args:
-            q_des: Desired joint angles (n_arms, 7) [rad] (clipped to the limits by MuJoCo).
-            qd_des: Desired joint speeds (n_arms, 7) [rad/s]; default 0 (pure damping).
-            qdd_des: Optional desired joint accelerations (n_arms, 7) [rad/s^2]: adds the
+            q_des: Desired joint angles (n_arms, n_joints) [rad] (clipped to the limits by MuJoCo).
+            qd_des: Desired joint speeds (n_arms, n_joints) [rad/s]; default 0 (pure damping).
+            qdd_des: Optional desired joint accelerations (n_arms, n_joints) [rad/s^2]: adds the
                 inertial feed-forward torque ``M(q) qdd_des`` through ``data.qfrc_applied`` on the
                 arm joints (other entries of ``qfrc_applied`` are left alone). Without it the
                 servo lags by about ``M qdd / kp`` at high accelerations. Call it after the
@@ -315,15 +324,15 @@ class Cell:
         """
         if not self._has_servos:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
-        # Arrays or nested lists (n_arms, 7): numpy's operations below take either as they are.
+        # Arrays or nested lists (n_arms, n_joints): numpy's operations below take either as they are.
         qd_ref = self._zero_qd if qd_des is None else qd_des
         if limit_speed and self._has_vel:
             q = data.qpos[self._qpos_all]
             u = q_des - q
             u *= self._kp_over_kv
             u += qd_ref
-            # np.clip's ufunc (maximum, then minimum), without its Python wrapper.
-            _clip(u, self._neg_qd_max_all, self._qd_max_all, out=u)
+            np.maximum(u, self._neg_qd_max_all, out=u)
+            np.minimum(u, self._qd_max_all, out=u)
             u -= qd_ref
             u /= self._kp_over_kv
             u += q

@@ -13,12 +13,27 @@ A cell is read from TOML (see ``assets/default_cell.toml`` and docs/robots.md)::
 
     [[arm]]
     name = "iiwa"             # unique; prefixes every MuJoCo name of this arm ("iiwa/...")
-    model = "lbr_iiwa_14_r820"
+    model = "lbr_iiwa_14_r820"   # a built-in (see builtin_model_names()) ...
     position = [0.0, 0.5, 0.0]   # base origin in the world frame [m]
     yaw_deg = 0.0             # rotation of the base about world z; 0 = facing +x
-    q_home = [...]            # optional, 7 joint angles [rad]; default: the model's home
-    stiffness = [...]         # optional joint stiffness (7,) [N m/rad]
-    damping = [...]           # optional joint damping (7,) [N m s/rad]
+    q_home = [...]            # optional, n joint angles [rad]; default: the model's home
+    stiffness = [...]         # optional joint stiffness (n,) [N m/rad]
+    damping = [...]           # optional joint damping (n,) [N m s/rad]
+
+    [[arm]]                   # ... or a robot description file (coreach.robots.description)
+    name = "mine"
+    description = "my_arm.urdf"  # MJCF or URDF, relative to this TOML
+    ee = "tool0"              # site or body the hand is mounted on (the flange)
+    base_body = "base_link"   # optional; default: the top of the chain to ee
+    joints = ["j1", "j2"]     # optional; default: the chain from base to ee
+    tool_offset = [0, 0, 0.1] # optional grasp point in the ee frame [m]
+    hand = true               # optional; mount coreach's two-finger hand on ee
+    q_min = [...]             # optional overrides of the file's limits [rad], [rad/s], [N m]
+    q_max = [...]
+    qd_max = [...]            # required for an MJCF (it has no speed limits)
+    torque_limits = [...]
+
+Every arm of a cell has the same number of joints (the (n_arms, n_joints) arrays of the loop).
 
 Errors name the key path (``arm[1].model``) and, when read from a file, its line.
 """
@@ -38,7 +53,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError
-from coreach.robots.arm_model import ARM_MODELS, N_JOINTS, ArmModel, arm_model_by_name
+from coreach.robots.arm_model import ArmModel, arm_model_by_name, builtin_model_names
 
 __all__ = [
     "DEFAULT_STIFFNESS",
@@ -51,9 +66,9 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: Joint stiffness of the impedance-like position servo, per model [N m/rad]. Stiff enough to
-#: track the IK at 3-4 m/s hand speed, soft enough that a push of tens of newtons visibly moves
-#: the arm (paper experiment 1).
+#: Joint stiffness of the impedance-like position servo of the KUKAs [N m/rad] (the models'
+#: ``ArmModel.stiffness``). Stiff enough to track the IK at 3-4 m/s hand speed, soft enough
+#: that a push of tens of newtons visibly moves the arm (paper experiment 1).
 DEFAULT_STIFFNESS: dict[str, tuple[float, ...]] = {
     "lbr_iiwa_14_r820": (3000.0, 3000.0, 1500.0, 1500.0, 600.0, 300.0, 150.0),
     "lwr_4_plus": (2500.0, 2500.0, 1200.0, 1200.0, 500.0, 250.0, 120.0),
@@ -63,6 +78,8 @@ DEFAULT_DAMPING: dict[str, tuple[float, ...]] = {
     "lbr_iiwa_14_r820": (120.0, 120.0, 60.0, 60.0, 20.0, 10.0, 5.0),
     "lwr_4_plus": (90.0, 90.0, 45.0, 45.0, 15.0, 8.0, 4.0),
 }
+#: Servo gains of the kinematic-only arm model when a model has none [N m/rad], [N m s/rad].
+_FALLBACK_GAINS = (100.0, 10.0)
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
@@ -93,9 +110,9 @@ class ArmPlacement:
         p_base_in_world: Base origin (3,) [m].
         yaw: Rotation of the base about world z [rad]; 0 means the arm's front (base +x) is
             world +x. Arms are mounted upright.
-        q_home: Home configuration (7,) [rad].
-        stiffness: Joint servo stiffness (7,) [N m/rad].
-        damping: Joint servo damping (7,) [N m s/rad].
+        q_home: Home configuration (n,) [rad].
+        stiffness: Joint servo stiffness (n,) [N m/rad]; default the model's.
+        damping: Joint servo damping (n,) [N m s/rad]; default the model's.
     """
 
     name: str
@@ -113,25 +130,26 @@ class ArmPlacement:
             )
         if not isinstance(self.model, ArmModel):
             raise ConfigurationError(
-                "model", self.model, f"an ArmModel or one of {sorted(ARM_MODELS)}"
+                "model", self.model, f"an ArmModel or one of {list(builtin_model_names())}"
             )
         object.__setattr__(self, "p_base_in_world", _vector("position", self.p_base_in_world, 3))
         if not isinstance(self.yaw, (int, float)) or not math.isfinite(self.yaw):
             raise ConfigurationError("yaw", self.yaw, "a finite angle [rad]")
         object.__setattr__(self, "yaw", float(self.yaw))
+        n = self.model.n_joints
         home = self.model.q_home
         if self.q_home is not None:
-            home = _vector("q_home", self.q_home, N_JOINTS)
+            home = _vector("q_home", self.q_home, n)
         if not self.model.within_limits(np.array(home)):
-            raise ConfigurationError("q_home", home, "7 angles within the model's joint limits")
+            raise ConfigurationError("q_home", home, f"{n} angles within the model's joint limits")
         object.__setattr__(self, "q_home", home)
-        for key, table in (("stiffness", DEFAULT_STIFFNESS), ("damping", DEFAULT_DAMPING)):
+        for key, fallback in zip(("stiffness", "damping"), _FALLBACK_GAINS):
             value = getattr(self, key)
             if value is None:
-                value = table.get(self.model.name, table["lbr_iiwa_14_r820"])
-            value = _vector(key, value, N_JOINTS)
+                value = getattr(self.model, key) or (fallback,) * n
+            value = _vector(key, value, n)
             if min(value) <= 0.0:
-                raise ConfigurationError(key, value, "7 numbers > 0")
+                raise ConfigurationError(key, value, f"{n} numbers > 0")
             object.__setattr__(self, key, value)
 
     @property
@@ -146,7 +164,7 @@ class ArmPlacement:
         return _yaw_quat(self.yaw)
 
     def fk_world(self, q: Any) -> tuple[Array, Array]:
-        """Grasp-point pose in the world frame from joint angles (..., 7) [rad] (numpy FK)."""
+        """Grasp-point pose in the world frame from joint angles (..., n) [rad] (MuJoCo FK)."""
         p_in_base, R_in_base = self.model.fk(q)
         R_b = self.R_base_in_world
         return p_in_base @ R_b.T + np.array(self.p_base_in_world), R_b @ R_in_base
@@ -210,6 +228,15 @@ class CellConfig:
         names = [a.name for a in arms]
         if len(set(names)) != len(names):
             raise ConfigurationError("arm.name", names, "unique arm names")
+        counts = [a.model.n_joints for a in arms]
+        for j, a in enumerate(arms):
+            if counts[j] != counts[0]:
+                raise ConfigurationError(
+                    f"arm[{j}].model",
+                    f"{a.model.name} ({counts[j]} joints)",
+                    f"{counts[0]} joints like arm[0] {arms[0].model.name}: the arms of one cell "
+                    "share the (n_arms, n_joints) joint arrays",
+                )
         object.__setattr__(self, "arms", arms)
         if (
             not isinstance(self.timestep, (int, float))
@@ -229,7 +256,7 @@ class CellConfig:
 
     @property
     def q_home(self) -> Array:
-        """Home configurations (n_arms, 7) [rad]."""
+        """Home configurations (n_arms, n_joints) [rad]."""
         return np.array([a.q_home for a in self.arms])
 
     # ------------------------------------------------------------------ construction
@@ -260,11 +287,16 @@ class CellConfig:
             match = re.search(r"at line (\d+), column (\d+)", str(exc))
             where = f"{path}, line {match.group(1)}, column {match.group(2)}" if match else str(path)
             raise ConfigurationError(where, str(exc), "valid TOML") from exc
-        return cls.from_dict(data, source=str(path), text=text)
+        return cls.from_dict(data, source=str(path), text=text, base_dir=path.parent)
 
     @classmethod
     def from_dict(
-        cls, data: Mapping[str, Any], *, source: str = "<dict>", text: str | None = None
+        cls,
+        data: Mapping[str, Any],
+        *,
+        source: str = "<dict>",
+        text: str | None = None,
+        base_dir: str | Path | None = None,
     ) -> CellConfig:
         """Build a cell from the parsed TOML mapping (sections ``cell``, ``table``, ``arm``).
 
@@ -272,6 +304,8 @@ class CellConfig:
             data: Mapping as produced by :func:`tomllib.loads`.
             source: File name used in error messages.
             text: The TOML text, used to report line numbers.
+            base_dir: Directory a relative ``description`` path is resolved against (default
+                the current directory).
         """
         locate = _Locator(text, source)
         unknown = set(data) - {"cell", "table", "arm"}
@@ -297,18 +331,35 @@ class CellConfig:
 
         arms: list[ArmPlacement] = []
         allowed = {"name", "model", "position", "yaw_deg", "q_home", "stiffness", "damping"}
+        allowed |= set(_DESCRIPTION_KEYS)
         for j, arm in enumerate(arms_data):
             where = f"arm[{j}]"
             if not isinstance(arm, Mapping):
                 raise ConfigurationError(locate(where), arm, "an [[arm]] table")
             _check_keys(arm, allowed, where, locate)
-            for required in ("model", "position"):
-                if required not in arm:
-                    raise ConfigurationError(locate(where), dict(arm), f"a '{required}' key")
+            if ("model" in arm) == ("description" in arm):
+                raise ConfigurationError(
+                    locate(where), dict(arm), "either a 'model' or a 'description' key"
+                )
+            if "position" not in arm:
+                raise ConfigurationError(locate(where), dict(arm), "a 'position' key")
+            extra = [k for k in _DESCRIPTION_KEYS if k in arm and k != "description"]
+            if "model" in arm and extra:
+                raise ConfigurationError(
+                    locate(f"{where}.{extra[0]}"), arm[extra[0]], "no such key with 'model'"
+                )
             try:
-                model = arm_model_by_name(arm["model"])
+                if "model" in arm:
+                    model = arm_model_by_name(arm["model"])
+                else:
+                    model = _described_model(arm, base_dir)
             except ConfigurationError as exc:
-                raise ConfigurationError(locate(f"{where}.model"), exc.value, exc.expected) from exc
+                key = "model" if "model" in arm else exc.field.rsplit(": ", 1)[-1]
+                if key not in arm:
+                    key = "model" if "model" in arm else "description"
+                raise ConfigurationError(
+                    locate(f"{where}.{key}"), exc.value, f"{exc.expected} ({exc.field})"
+                ) from exc
             yaw_deg = arm.get("yaw_deg", 0.0)
             if not isinstance(yaw_deg, (int, float)) or isinstance(yaw_deg, bool):
                 raise ConfigurationError(locate(f"{where}.yaw_deg"), yaw_deg, "an angle [deg]")
@@ -332,6 +383,54 @@ class CellConfig:
         except ConfigurationError as exc:
             key = "cell.timestep" if exc.field == "timestep" else exc.field
             raise ConfigurationError(locate(key), exc.value, exc.expected) from exc
+
+
+#: Keys of an [[arm]] loaded from a description file (see coreach.robots.description.load_arm).
+_DESCRIPTION_KEYS = (
+    "description",
+    "ee",
+    "base_body",
+    "joints",
+    "tool_offset",
+    "hand",
+    "q_min",
+    "q_max",
+    "qd_max",
+    "torque_limits",
+    "label",
+)
+
+
+def _described_model(arm: Mapping[str, Any], base_dir: str | Path | None) -> ArmModel:
+    from coreach.robots.description import load_arm
+
+    path = arm["description"]
+    if not isinstance(path, str) or not path:
+        raise ConfigurationError("description", path, "the path of an MJCF or URDF file")
+    if "ee" not in arm:
+        raise ConfigurationError("description", path, "an 'ee' key (site or body of the file)")
+    resolved = Path(path).expanduser()
+    if not resolved.is_absolute():
+        resolved = Path(base_dir or ".") / resolved
+    hand = arm.get("hand", True)
+    if not isinstance(hand, bool):
+        raise ConfigurationError("hand", hand, "true or false")
+    joints = arm.get("joints")
+    if joints is not None and (
+        not isinstance(joints, list) or not all(isinstance(x, str) for x in joints)
+    ):
+        raise ConfigurationError("joints", joints, "a list of joint names")
+    kwargs = {k: arm[k] for k in ("base_body", "tool_offset", "q_min", "q_max", "qd_max",
+                                  "torque_limits", "stiffness", "damping", "q_home") if k in arm}
+    return load_arm(
+        resolved,
+        ee=arm["ee"],
+        name=Path(path).stem,
+        joints=joints,
+        hand=hand,
+        label=str(arm.get("label", "")),
+        **kwargs,
+    )
 
 
 def default_cell_path() -> Path:

@@ -38,9 +38,10 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
+import mujoco
 import numpy as np
 
-from coreach.robots.arm_model import N_JOINTS, ArmModel
+from coreach.robots.arm_model import ArmModel, KukaChain
 from coreach.robots.cell_config import ArmPlacement, CellConfig
 
 __all__ = [
@@ -51,8 +52,10 @@ __all__ = [
     "TORQUE_LIMITS",
     "arm_body_xml",
     "arm_contype",
+    "build_cell_spec",
     "build_cell_xml",
     "collision_geom_names",
+    "hand_xml",
 ]
 
 #: Travel of each finger from open (0) to closed [m].
@@ -92,9 +95,9 @@ def _f(values: object) -> str:
     return " ".join(f"{v:.9g}" for v in arr)
 
 
-def _link_radius(model: ArmModel, k: int) -> float:
+def _link_radius(chain: KukaChain, k: int) -> float:
     # The wrist links of both KUKA arms are noticeably thinner than the shoulder and elbow.
-    return model.link_radius * (1.0 if k < 4 else 0.8)
+    return chain.link_radius * (1.0 if k < 4 else 0.8)
 
 
 def _cylinder_inertia(mass: float, radius: float, length: float) -> tuple[float, float, float]:
@@ -104,7 +107,8 @@ def _cylinder_inertia(mass: float, radius: float, length: float) -> tuple[float,
 
 
 def collision_geom_names(arm: ArmPlacement, *, kinematic_only: bool = False) -> list[str]:
-    """Names of the collision geoms of the moving part of ``arm`` (links 2-7 and the hand).
+    """Names of the collision geoms of the moving part of ``arm`` (KUKA: links 2-7; described
+    arms: every colliding geom below the second joint) and of the hand.
 
     Link 1 is left out: it stands on the table, and turns about its own axis only. In the
     kinematic (IK) model the hand is one enveloping capsule ``<arm>/hand_col`` instead of the
@@ -112,15 +116,102 @@ def collision_geom_names(arm: ArmPlacement, *, kinematic_only: bool = False) -> 
     which makes a linearised collision constraint creep; capsules are smooth.
     """
     p = arm.name
-    if kinematic_only:
+    if not arm.model.has_hand:
+        hand = []
+    elif kinematic_only:
         hand = [f"{p}/hand_col"]
     else:
         hand = [f"{p}/palm", f"{p}/finger_left", f"{p}/finger_right"]
-    return [f"{p}/link{k}_col" for k in range(2, N_JOINTS + 1)] + hand
+    desc = arm.model.description
+    if desc is not None:
+        from coreach.robots.description import moving_geom_names
+
+        return [f"{p}/{g}" for g in moving_geom_names(arm.model)] + hand
+    return [f"{p}/link{k}_col" for k in range(2, 8)] + hand
+
+
+def _collision_attrs(index: int) -> str:
+    contype = arm_contype(index)
+    return f'contype="{contype}" conaffinity="{_ALL_BITS & ~contype}"'
+
+
+def hand_xml(
+    prefix: str,
+    index: int,
+    tool_offset: tuple[float, ...],
+    *,
+    hand_mass: float = 0.6,
+    pos: str = "0 0 0",
+    with_fingers: bool = True,
+    kinematic_only: bool = False,
+) -> str:
+    """The ``<prefix>hand`` body: coreach's palm and two parallel fingers sliding along the flange
+    y axis, the ``<prefix>flange`` and ``<prefix>ee`` sites (grasp point ``tool_offset`` [m]).
+
+    Args:
+        prefix: Name prefix (``"<arm>/"``, or ``""`` for a description attached later).
+        index: Position of the arm in the cell (selects its contact bit).
+        tool_offset: Grasp point in the flange frame [m].
+        hand_mass: Mass of the hand [kg].
+        pos: Position of the hand body in its parent (the flange) [m].
+        with_fingers: False: only the frame and the sites (an arm that brings its own tool).
+        kinematic_only: Fix the fingers open and envelop the hand in one capsule (IK model).
+    """
+    p = prefix
+    col = _collision_attrs(index)
+    out: list[str] = []
+    px, py, pz = _PALM_HALF
+    fx, fy, fz = _FINGER_HALF
+    y_open = 0.5 * FINGER_OPEN_GAP + fy
+    mass = max(hand_mass - 0.2, 0.05)
+    out.append(f'<body name="{p}hand" pos="{pos}" gravcomp="1">')
+    out.append(
+        f'<inertial pos="0 0 {pz:.6g}" mass="{mass:.6g}" '
+        f'diaginertia="{_f(_cylinder_inertia(mass, 0.05, 0.03))}"/>'
+    )
+    out.append(f'<site name="{p}flange" size="0.008" rgba="0 1 0 1"/>')
+    out.append(f'<site name="{p}ee" pos="{_f(tool_offset)}" size="0.012" rgba="1 0 0 1"/>')
+    if not with_fingers:
+        out.append("</body>")
+        return "\n".join(out)
+    # In the IK model the palm and fingers are visual only and a capsule envelops the open
+    # hand (fingertips included).
+    box_col = 'contype="0" conaffinity="0"' if kinematic_only else col
+    out.append(
+        f'<geom name="{p}palm" type="box" size="{px} {py} {pz}" pos="0 0 {pz}" '
+        f'rgba="0.3 0.3 0.3 1" mass="0" {box_col}/>'
+    )
+    if kinematic_only:
+        out.append(
+            f'<geom name="{p}hand_col" type="capsule" fromto="0 0 0.03 0 0 0.11" '
+            f'size="{_HAND_ENVELOPE_RADIUS}" mass="0" rgba="0.3 0.3 0.3 0.2" {col}/>'
+        )
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        out.append(
+            f'<body name="{p}finger_{side}" pos="0 {sign * y_open:.6g} {_FINGER_Z}" gravcomp="1">'
+        )
+        out.append(f'<inertial pos="0 0 {fz:.6g}" mass="0.1" diaginertia="1e-4 1e-4 2e-5"/>')
+        if not kinematic_only:
+            out.append(
+                f'<joint name="{p}finger_{side}" type="slide" axis="0 {-sign:g} 0" '
+                f'range="{-FINGER_OPEN_CLEARANCE} {FINGER_TRAVEL}" limited="true" damping="5" '
+                'armature="0.01"/>'
+            )
+        out.append(
+            f'<geom name="{p}finger_{side}" type="box" size="{fx} {fy} {fz}" pos="0 0 {fz:.6g}" '
+            f'rgba="0.15 0.15 0.15 1" mass="0" friction="1.5 0.02 0.001" condim="4" '
+            f'solref="0.004 1" solimp="0.95 0.99 0.001" {box_col}/>'
+        )
+        out.append("</body>")
+    out.append("</body>")  # hand
+    return "\n".join(out)
 
 
 def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False) -> str:
     """The ``<body>`` tree of one arm with its hand, placed at its base pose.
+
+    A KUKA arm is written here in full. A described arm gets only its ``<arm>/base`` body and
+    site here: :func:`build_cell_spec` attaches the description's tree (with the hand) to it.
 
     Args:
         arm: Placement and model.
@@ -129,26 +220,28 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
     """
     m = arm.model
     p = arm.name
-    contype = arm_contype(index)
-    conaff = _ALL_BITS & ~contype
-    colour = _COLOURS.get(m.name, "0.6 0.6 0.6 1")
-    col = f'contype="{contype}" conaffinity="{conaff}"'
-    offsets = m.joint_offsets
-    torque = TORQUE_LIMITS.get(m.name, TORQUE_LIMITS["lbr_iiwa_14_r820"])
-    axes = ("0 0 1", "0 1 0", "0 0 1", "0 -1 0", "0 0 1", "0 1 0", "0 0 1")
     out: list[str] = []
     out.append(
         f'<body name="{p}/base" pos="{_f(arm.p_base_in_world)}" quat="{_f(arm.q_base_in_world)}">'
     )
     out.append(f'<site name="{p}/base" size="0.01" rgba="0 0 1 1"/>')
+    chain = m.kuka
+    if chain is None:
+        out.append("</body>")
+        return "\n".join(out)
+    col = _collision_attrs(index)
+    colour = _COLOURS.get(m.name, "0.6 0.6 0.6 1")
+    offsets = chain.joint_offsets
+    torque = m.torque_limits or TORQUE_LIMITS["lbr_iiwa_14_r820"]
+    axes = ("0 0 1", "0 1 0", "0 0 1", "0 -1 0", "0 0 1", "0 1 0", "0 0 1")
     out.append(
-        f'<geom name="{p}/base_col" type="cylinder" size="{m.link_radius + 0.02:.4g} 0.03" '
+        f'<geom name="{p}/base_col" type="cylinder" size="{chain.link_radius + 0.02:.4g} 0.03" '
         f'pos="0 0 0.03" rgba="0.2 0.2 0.2 1" {col}/>'
     )
-    for k in range(N_JOINTS):
+    for k in range(7):
         length = offsets[k + 1, 2]
-        radius = _link_radius(m, k)
-        mass = m.link_masses[k]
+        radius = _link_radius(chain, k)
+        mass = chain.link_masses[k]
         ixx, iyy, izz = _cylinder_inertia(mass, radius, length)
         out.append(f'<body name="{p}/link{k + 1}" pos="{_f(offsets[k])}" gravcomp="1">')
         out.append(
@@ -165,51 +258,17 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
             f'<geom name="{p}/link{k + 1}_col" type="capsule" fromto="0 0 0 0 0 {length:.9g}" '
             f'size="{radius:.4g}" rgba="{colour}" mass="0" {col}/>'
         )
-    # Hand on the flange: a palm and two parallel fingers sliding along the flange y axis.
-    hand_mass = max(m.hand_mass - 0.2, 0.05)
-    px, py, pz = _PALM_HALF
-    fx, fy, fz = _FINGER_HALF
-    y_open = 0.5 * FINGER_OPEN_GAP + fy
-    out.append(f'<body name="{p}/hand" pos="{_f(offsets[N_JOINTS])}" gravcomp="1">')
     out.append(
-        f'<inertial pos="0 0 {pz:.6g}" mass="{hand_mass:.6g}" '
-        f'diaginertia="{_f(_cylinder_inertia(hand_mass, 0.05, 0.03))}"/>'
+        hand_xml(
+            f"{p}/",
+            index,
+            m.tool_offset,
+            hand_mass=chain.hand_mass,
+            pos=_f(offsets[7]),
+            kinematic_only=kinematic_only,
+        )
     )
-    out.append(f'<site name="{p}/flange" size="0.008" rgba="0 1 0 1"/>')
-    out.append(f'<site name="{p}/ee" pos="{_f(m.tool_offset)}" size="0.012" rgba="1 0 0 1"/>')
-    # In the IK model the palm and fingers are visual only and a capsule envelops the open
-    # hand (fingertips included).
-    box_col = 'contype="0" conaffinity="0"' if kinematic_only else col
-    out.append(
-        f'<geom name="{p}/palm" type="box" size="{px} {py} {pz}" pos="0 0 {pz}" '
-        f'rgba="0.3 0.3 0.3 1" mass="0" {box_col}/>'
-    )
-    if kinematic_only:
-        out.append(
-            f'<geom name="{p}/hand_col" type="capsule" fromto="0 0 0.03 0 0 0.11" '
-            f'size="{_HAND_ENVELOPE_RADIUS}" mass="0" rgba="0.3 0.3 0.3 0.2" {col}/>'
-        )
-    for side, sign in (("left", 1.0), ("right", -1.0)):
-        out.append(
-            f'<body name="{p}/finger_{side}" pos="0 {sign * y_open:.6g} {_FINGER_Z}" gravcomp="1">'
-        )
-        out.append(
-            f'<inertial pos="0 0 {fz:.6g}" mass="0.1" diaginertia="1e-4 1e-4 2e-5"/>'
-        )
-        if not kinematic_only:
-            out.append(
-                f'<joint name="{p}/finger_{side}" type="slide" axis="0 {-sign:g} 0" '
-                f'range="{-FINGER_OPEN_CLEARANCE} {FINGER_TRAVEL}" limited="true" damping="5" '
-                'armature="0.01"/>'
-            )
-        out.append(
-            f'<geom name="{p}/finger_{side}" type="box" size="{fx} {fy} {fz}" pos="0 0 {fz:.6g}" '
-            f'rgba="0.15 0.15 0.15 1" mass="0" friction="1.5 0.02 0.001" condim="4" '
-            f'solref="0.004 1" solimp="0.95 0.99 0.001" {box_col}/>'
-        )
-        out.append("</body>")
-    out.append("</body>")  # hand
-    out.append("</body>" * N_JOINTS)
+    out.append("</body>" * 7)
     out.append("</body>")  # base
     return "\n".join(out)
 
@@ -218,17 +277,20 @@ def _actuators_xml(arm: ArmPlacement) -> str:
     p = arm.name
     m = arm.model
     lines = []
-    for k in range(N_JOINTS):
+    joints = [f"{p}/{j}" for j in m.joint_names]
+    for k, joint in enumerate(joints):
         lines.append(
-            f'<position name="{p}/pos{k + 1}" joint="{p}/joint{k + 1}" kp="{arm.stiffness[k]:.6g}" '
+            f'<position name="{p}/pos{k + 1}" joint="{joint}" kp="{arm.stiffness[k]:.6g}" '
             f'ctrlrange="{m.q_min[k]:.9g} {m.q_max[k]:.9g}"/>'
         )
-    for k in range(N_JOINTS):
+    for k, joint in enumerate(joints):
         lim = 2.0 * m.qd_max[k]
         lines.append(
-            f'<velocity name="{p}/vel{k + 1}" joint="{p}/joint{k + 1}" kv="{arm.damping[k]:.6g}" '
+            f'<velocity name="{p}/vel{k + 1}" joint="{joint}" kv="{arm.damping[k]:.6g}" '
             f'ctrlrange="{-lim:.6g} {lim:.6g}"/>'
         )
+    if not m.has_hand:
+        return "\n".join(lines)
     # One servo per finger (no coupling constraint): both get the hand command.
     for name, joint in (("hand", "finger_left"), ("hand_right", "finger_right")):
         lines.append(
@@ -308,7 +370,13 @@ def build_cell_xml(
 
     excludes = []
     for arm in cell.arms:
-        for body in ("base", "link1"):
+        if arm.model.kuka is not None:
+            bodies = ["base", "link1"]
+        else:
+            from coreach.robots.description import base_fixed_bodies
+
+            bodies = ["base", *base_fixed_bodies(arm.model)]
+        for body in bodies:
             if t.enabled:
                 excludes.append(f'<exclude body1="table" body2="{arm.name}/{body}"/>')
     if excludes:
@@ -330,3 +398,30 @@ def build_cell_xml(
     return "\n".join(parts)
 
 
+
+
+def build_cell_spec(
+    cell: CellConfig,
+    extra_worldbody_xml: str = "",
+    extra_xml: str = "",
+    *,
+    kinematic_only: bool = False,
+) -> mujoco.MjSpec:
+    """The cell as a ``mujoco.MjSpec``: :func:`build_cell_xml`, then every described arm's tree
+    attached to its ``<arm>/base`` body, its names prefixed ``<arm>/``.
+
+    Compile it with ``spec.compile()``. Arguments as :func:`build_cell_xml`.
+    """
+    from coreach.robots.description import mount_hand, prepared_arm_spec
+
+    spec = mujoco.MjSpec.from_string(
+        build_cell_xml(cell, extra_worldbody_xml, extra_xml, kinematic_only=kinematic_only)
+    )
+    for index, arm in enumerate(cell.arms):
+        if arm.model.description is None:
+            continue
+        arm_spec, root = prepared_arm_spec(arm.model, index, kinematic_only=kinematic_only)
+        frame = spec.body(f"{arm.name}/base").add_frame()
+        frame.attach_body(arm_spec.body(root), f"{arm.name}/", "")
+        mount_hand(spec, arm.model, f"{arm.name}/", index, kinematic_only=kinematic_only)
+    return spec

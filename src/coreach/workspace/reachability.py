@@ -190,6 +190,7 @@ class ReachabilityModel:
         balance_voxel: float | None = 0.1,
         max_iter: int = 200,
         name: str = "",
+        progress: Callable[[int, int], None] | None = None,
     ) -> ReachabilityModel:
         """Learn the model of one arm from forward kinematics (see the module docstring).
 
@@ -205,6 +206,8 @@ class ReachabilityModel:
             balance_voxel: Cube size [m] of the Cartesian balancing, or None for raw samples.
             max_iter: EM iterations per fit.
             name: Label stored with the model.
+            progress: Called ``progress(done, total)`` after the sampling and after each
+                candidate fit (``total = 1 + number of candidates``), e.g. for a progress bar.
 
         Raises:
             ConfigurationError: Bad limits, sample count, candidates or quantile.
@@ -236,10 +239,12 @@ class ReachabilityModel:
         p_in_base = as_array("fk(q)[0]", p_in_base, (n, 3))
         x = p_in_base if balance_voxel is None else balance_samples(p_in_base, balance_voxel, rng)
         cands = [c for c in cands if c * 10 <= x.shape[0]] or [cands[0]]
+        if progress is not None:
+            progress(1, 1 + len(cands))
 
         best = None
         bics = []
-        for c in cands:
+        for i, c in enumerate(cands):
             gmm = GaussianMixture(
                 n_components=c, covariance_type="full", max_iter=max_iter,
                 random_state=int(rng.integers(2**31 - 1)), reg_covar=1e-6,
@@ -249,6 +254,8 @@ class ReachabilityModel:
             logger.debug("workspace GMM: K=%d BIC=%.1f converged=%s", c, bic, gmm.converged_)
             if best is None or bic < best[0]:
                 best = (bic, gmm)
+            if progress is not None:
+                progress(2 + i, 1 + len(cands))
         assert best is not None
         gmm = best[1]
         model = cls(
