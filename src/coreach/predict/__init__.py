@@ -14,7 +14,7 @@ from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
 from coreach.predict.hygiene import MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
 from coreach.predict.model_choice import FlightDetector, ModelChoiceConfig
 from coreach.predict.spin import SpinFit, fit_spin
-from coreach.predict.tracker import ObjectTracker, TrackerConfig
+from coreach.predict.tracker import DEFAULT_FLIGHT, ObjectTracker, TrackerConfig, TrackerDiagnostics
 
 __all__ = [
     "BallisticConfig",
@@ -29,6 +29,8 @@ __all__ = [
     "ModelChoiceConfig",
     "SpinFit",
     "fit_spin",
+    "DEFAULT_FLIGHT",
     "ObjectTracker",
     "TrackerConfig",
+    "TrackerDiagnostics",
 ]

@@ -44,8 +44,8 @@ from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.predict.moments import window_line_fit
 
 __all__ = [
-    "DRAG_MODES", "BallisticConfig", "BallisticFit", "fit_ballistic", "fit_ballistic_from_sums", "propagate_flight",
-    "uses_closed_form",
+    "DRAG_MODES", "BallisticConfig", "BallisticFit", "fit_ballistic", "fit_ballistic_from_sums", "is_weak_drag",
+    "propagate_flight", "uses_closed_form",
 ]
 
 logger = logging.getLogger(__name__)
@@ -249,6 +249,13 @@ def _integrate_picard(
     return nodes, pos.transpose(1, 0, 2), v.transpose(1, 0, 2), acc.transpose(1, 0, 2)
 
 
+def is_weak_drag(v0: Array, k: float, span: float, gravity: Array) -> bool:
+    """True if (B1) over ``span`` [s] from ``v0`` is in the weak-drag regime of the Picard
+    roll-out, ``k (|v0| + |g| span) span <= 0.2``: drag changes the velocity by under 20 %,
+    so first-order sensitivities (below) are good to that fraction of the drag term."""
+    return k * (math.sqrt(float(v0 @ v0)) + math.sqrt(float(gravity @ gravity)) * span) * span <= _PICARD_LIMIT
+
+
 def propagate_flight(
     v0: Array,
     k: Array,
@@ -396,13 +403,35 @@ class BallisticFit:
         assert v is not None
         return self.position + d[0], v[0]
 
+    def positions_velocities_std(self, times: ArrayLike) -> tuple[Array, Array, Array]:
+        """:meth:`positions_velocities` and :meth:`position_std` at once (one roll-out when
+        drag is weak)."""
+        t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        taus = t - self.t_ref
+        span = float(np.abs(taus).max(initial=0.0))
+        if self.has_drag and self.covariance.shape[0] == 7 and is_weak_drag(self.velocity, self.drag_coefficient, span, self.gravity):
+            d, v = self._rollout(t, self.velocity[None, :], np.array([self.drag_coefficient]))
+            assert v is not None
+            tc = taus[:, None]
+            jac = np.zeros((taus.shape[0], 3, 7))
+            jac[:, :, :3] = np.eye(3)
+            jac[:, :, 3:6] = taus[:, None, None] * np.eye(3)
+            jac[:, :, 6] = (d[0] - (tc * self.velocity + 0.5 * tc * tc * self.gravity)) / max(self.drag_coefficient, 1e-12)
+            var = np.einsum("mai,ij,maj->ma", jac, self.covariance, jac)
+            return self.position + d[0], v[0], np.sqrt(np.maximum(var, 0.0))
+        pos, vel = self.positions_velocities(t)
+        return pos, vel, self.position_std(t)
+
     def predict_one(self, t: float, need_std: bool = True) -> tuple[Array, Array, Array, Array | None]:
         """Position [m], velocity [m/s], acceleration [m/s^2] and position std [m] (None unless
         ``need_std``), each (3,), at one time ``t`` [s] (a tracker's state and measurement
         gate: no (1, 3) arrays)."""
         if self.has_drag or self.covariance.shape[0] != 6:
+            if need_std:
+                p, v, std = self.positions_velocities_std([t])
+                return p[0], v[0], self.acceleration(v[0]), std[0]
             p, v = self.positions_velocities([t])
-            return p[0], v[0], self.acceleration(v[0]), self.position_std([t])[0] if need_std else None
+            return p[0], v[0], self.acceleration(v[0]), None
         tau = t - self.t_ref
         p = self.position + tau * self.velocity + (0.5 * tau * tau) * self.gravity
         std = None
@@ -429,9 +458,26 @@ class BallisticFit:
             tc = taus[:, None]
             var = d[:3] + tc * (2.0 * c_pv + tc * d[3:])
             return np.sqrt(np.maximum(var, 0.0))
-        jac = self._jacobian(t, cov.shape[0])
+        span = float(np.abs(taus).max(initial=0.0))
+        if cov.shape[0] == 7 and is_weak_drag(self.velocity, self.drag_coefficient, span, self.gravity):
+            jac = self._weak_jacobian(taus)
+        else:
+            jac = self._jacobian(t, cov.shape[0])
         var = np.einsum("mai,ij,maj->ma", jac, cov, jac)
         return np.sqrt(np.maximum(var, 0.0))
+
+    def _weak_jacobian(self, taus: Array) -> Array:
+        """d p / d (p, v, k) to first order in the drag (weak regime): ``[I, tau I, D / k]``
+        with ``D`` the drag's share of the displacement, from one roll-out (no finite
+        differences). The neglected terms are ``k |v| tau`` of the drag term (a few %)."""
+        d, _ = self._rollout(self.t_ref + taus, self.velocity[None, :], np.array([self.drag_coefficient]), need_velocity=False)
+        tc = taus[:, None]
+        drag_part = d[0] - (tc * self.velocity + 0.5 * tc * tc * self.gravity)
+        jac = np.zeros((taus.shape[0], 3, 7))
+        jac[:, :, :3] = np.eye(3)
+        jac[:, :, 3:6] = taus[:, None, None] * np.eye(3)
+        jac[:, :, 6] = drag_part / max(self.drag_coefficient, 1e-12)
+        return jac
 
     def _jacobian(self, times: Array, n_par: int) -> Array:
         """d p(times) / d (p, v[, k]), (m, 3, n_par), by batched finite differences."""
@@ -594,10 +640,15 @@ def _fit_with_drag(
     resid = np.zeros_like(y)
     w_rob = np.ones_like(w)
     sigma_data = cfg.noise_std
+    span = float(-tau[0])
     for it in range(cfg.iterations):
-        batch_v = [v] + [v + eps_v * np.eye(3)[i] for i in range(3)]
-        batch_k = [k] * 4
-        if estimate:
+        # Weak drag (a ball over a throw): first-order sensitivities from one roll-out (Gauss-
+        # Newton with a Jacobian good to a few %: still converges to the least-squares
+        # solution, as the residual is exact); otherwise finite differences, batched.
+        weak = is_weak_drag(v, max(k, cfg.drag_coefficient if estimate else k), span, g)
+        batch_v = [v] if weak else [v] + [v + eps_v * np.eye(3)[i] for i in range(3)]
+        batch_k = [k] * len(batch_v)
+        if estimate and not weak:
             batch_v.append(v)
             batch_k.append(k + eps_k)
         with np.errstate(all="ignore"):
@@ -619,10 +670,22 @@ def _fit_with_drag(
             w = w_time * w_rob
         jac = np.zeros((t.shape[0], 3, n_par))
         jac[:, :, :3] = np.eye(3)
-        for i in range(3):
-            jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
-        if estimate:
-            jac[:, :, 6] = (d[4] - d[0]) / eps_k
+        if weak:
+            jac[:, :, 3:6] = tau[:, None, None] * np.eye(3)
+            if estimate:
+                tc = tau[:, None]
+                drag_part = d[0] - (tc * v + 0.5 * tc * tc * g)
+                if k > 1e-9:
+                    jac[:, :, 6] = drag_part / k
+                else:
+                    # At k = 0: the first-order drag displacement of the drag-free flight.
+                    d_unit, _ = propagate_flight(v[None, :], np.array([1e-6]), g, tau, cfg.max_step_s, need_velocity=False)
+                    jac[:, :, 6] = (d_unit[0] - d[0]) / 1e-6
+        else:
+            for i in range(3):
+                jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
+            if estimate:
+                jac[:, :, 6] = (d[4] - d[0]) / eps_k
         hess = np.einsum("n,nai,naj->ij", w, jac, jac)
         grad = np.einsum("n,nai,na->i", w, jac, resid)
         if estimate:
@@ -642,7 +705,10 @@ def _fit_with_drag(
         # (B1) is nearly linear in v and k over a window: after a step below 1 mm/s (or
         # 1e-3 /m) the next one would move the prediction by well under a micrometre. The
         # robust weights need a second pass at least.
-        converged = float(np.max(np.abs(step[3:6]))) < 1e-3 and (not estimate or abs(step[6]) < 1e-3)
+        # The first-order Jacobian of weak drag converges linearly (by k |v| T a step): a
+        # tighter bound keeps the answer where the exact Jacobian would put it.
+        tol = 2e-4 if weak else 1e-3
+        converged = float(np.max(np.abs(step[3:6]))) < tol and (not estimate or abs(step[6]) < tol)
         if converged and (not robust or it >= 1):
             break
     ssr = float(w @ np.sum(resid**2, axis=1))

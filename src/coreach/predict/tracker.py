@@ -8,8 +8,9 @@
 2. The model: ballistic (:func:`~coreach.predict.ballistic.fit_ballistic` over the recent
    window, only over its free-flight part once a release was detected) or carried
    (:class:`~coreach.predict.carried.ConstantVelocityFilter`). ``TrackerConfig.model``:
-   ``"carried"`` always uses the carried model; ``"auto"`` starts carried and lets
-   :class:`~coreach.predict.model_choice.FlightDetector` switch; ``"ballistic"`` is ``auto``
+   ``"carried"`` always uses the carried model; ``"auto"`` (the default) starts carried and lets
+   :class:`~coreach.predict.model_choice.FlightDetector` switch, finding the release itself
+   from the hand's push to free flight (release test R1); ``"ballistic"`` is ``auto``
    starting in free flight (a thrown object from its first sample): when the flight ends
    (caught, landed; the flight test fails or the gate resets the track) it falls back to the
    carried model, and a new flight is detected as in ``auto``. The carried filter always runs,
@@ -18,8 +19,13 @@
    orientation is rolled out with its angular velocity, a carried one's is held (a person turns
    a box unpredictably) unless ``carried_spin`` is set.
 
-Fits are computed lazily, when a state or prediction is asked for (and for the gate every few
-samples), so feeding samples costs a few tens of microseconds. Occlusions need no special
+Clock steps (a capture PC resyncing, a stream restarting) are detected by the gate: the track
+is re-stamped when the new samples continue it, restarted otherwise. Every model, fit and
+switch has a reason in :attr:`ObjectTracker.diagnostics`.
+
+Fits are computed lazily, when a state or prediction is asked for; the gate has its own fit,
+refreshed every few accepted samples, so that queries and rejected samples never change which
+later samples are accepted. Occlusions need no special
 handling: the prediction runs from the last accepted sample to any requested time.
 """
 
@@ -563,7 +569,9 @@ class ObjectTracker:
         if model != "ballistic":
             return None
         if self._fit is None or self._fit_at != self._n_accepted:
-            fit = self._compute_fit(self._fit)
+            # The gate's fit of this very sample, if it has one (every few samples): same data.
+            fresh_gate = self._gate_fit is not None and self._gate_fit_at == self._n_accepted
+            fit = self._gate_fit if fresh_gate else self._compute_fit(self._fit)
             if fit is not None:
                 self._fit = fit
             self._fit_at = self._n_accepted
@@ -661,8 +669,7 @@ class ObjectTracker:
         if fit is not None:
             # Drag roll-outs may overflow backwards in time (handled below); drag-free cannot.
             with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
-                pos, vel = fit.positions_velocities(times)
-                std = fit.position_std(times)
+                pos, vel, std = fit.positions_velocities_std(times)
             # Backwards in time a drag roll-out blows up after 1 / (k |v|) s: a query that far
             # in the past gets the carried model's answer rather than NaN. (A sum is finite only
             # if every term is.)
