@@ -405,3 +405,16 @@ def test_bad_values_never_raise() -> None:
     ]:
         assert tracker.update(*args) is False
     assert tracker.counters.received == tracker.counters.rejected == 10
+
+
+def test_flight_model_defaults_follow_what_the_caller_states() -> None:
+    # Nothing told (a stream from the hand on): a ball's drag prior, robust. A stated scenario
+    # (the simulator's drag-free throws): drag-free, as before.
+    from coreach.predict.tracker import DEFAULT_FLIGHT
+
+    assert TrackerConfig().ballistic == DEFAULT_FLIGHT
+    assert DEFAULT_FLIGHT.drag == "estimate" and DEFAULT_FLIGHT.robust_scale is not None
+    assert TrackerConfig(model="ballistic").ballistic == BallisticConfig()
+    assert TrackerConfig(model="carried").ballistic == BallisticConfig()
+    own = BallisticConfig(drag="known", drag_coefficient=0.1)
+    assert TrackerConfig(ballistic=own).ballistic is own

@@ -82,9 +82,12 @@ class TrackerConfig:
         model: One of :data:`~coreach.predict.model_choice.MODELS`.
         rate_hz: Nominal measurement rate [Hz]. It sizes the sample buffer (twice the longest
             window at this rate): a stream more than twice as fast keeps a shorter window.
-        ballistic: Ballistic fit settings. Default :data:`DEFAULT_FLIGHT`: drag estimated from
-            the physical prior of a thrown ball, robust to outliers. For a dense object (no
-            drag) pass ``BallisticConfig()``; for another object, its own ``k`` prior.
+        ballistic: Ballistic fit settings. If not given: with ``model="auto"`` (a stream from
+            the hand on, nothing told) :data:`DEFAULT_FLIGHT`, drag estimated from the physical
+            prior of a thrown ball, robust to outliers; with ``"ballistic"`` or ``"carried"``
+            (the caller knows the scenario, as the simulator does for its drag-free objects)
+            ``BallisticConfig()``, drag-free, as before. Pass one to choose: ``BallisticConfig()``
+            for a dense object, ``DEFAULT_FLIGHT`` for a ball, or an object's own ``k`` prior.
         carried: Carried-object filter settings.
         choice: Automatic model-choice settings (``model="auto"``).
         filter: Measurement gate settings.
@@ -95,7 +98,7 @@ class TrackerConfig:
 
     model: str = "auto"
     rate_hz: float = 240.0
-    ballistic: BallisticConfig = field(default_factory=lambda: DEFAULT_FLIGHT)
+    ballistic: BallisticConfig | None = None
     carried: CarriedConfig = field(default_factory=CarriedConfig)
     choice: ModelChoiceConfig = field(default_factory=ModelChoiceConfig)
     filter: MeasurementFilterConfig = field(default_factory=MeasurementFilterConfig)
@@ -107,6 +110,8 @@ class TrackerConfig:
         if self.model not in MODELS:
             raise ConfigurationError("tracker.model", self.model, f"one of {MODELS}")
         check_range("tracker.rate_hz", self.rate_hz, 1.0, 1e5)
+        if self.ballistic is None:
+            object.__setattr__(self, "ballistic", DEFAULT_FLIGHT if self.model == "auto" else BallisticConfig())
         for name, cls in (
             ("ballistic", BallisticConfig),
             ("carried", CarriedConfig),
