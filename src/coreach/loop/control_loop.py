@@ -250,7 +250,7 @@ class ControlLoop:
                 and t - self._stale_since >= cfg.robot_timeout_s
             ):
                 self._exit = ExitReason.ROBOT_TIMEOUT
-        if raw is not None and raw.status is RobotStatus.FAULT:
+        if raw is not None and raw.status == RobotStatus.FAULT:
             self._exit = ExitReason.ROBOT_FAULT
 
         est = self.estimation
