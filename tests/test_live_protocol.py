@@ -163,3 +163,17 @@ def test_subscribe_is_a_header_only_packet():
     assert back.kind == Kind.SUBSCRIBE and back.sequence == 3 and back.stamp == 1.25
     with pytest.raises(ProtocolError, match="n_arms"):
         decode(_recrc(data[:8] + bytes([2, 7]) + data[10:]))
+
+
+def test_commands_may_carry_feedforward_accelerations():
+    q = np.arange(14, dtype=float).reshape(2, 7)
+    p = Packet(Kind.COMMAND, 1, 0.0, q, q, accelerations=2 * q)
+    data = encode(p)
+    assert len(data) == 380 == packet_size(2, 7, True) and struct.unpack_from("<H", data, 10)[0] == 1
+    assert struct.unpack_from("<14d", data, 40 + 224) == tuple(2.0 * i for i in range(14))
+    assert np.array_equal(decode(data).accelerations, 2 * q)
+    assert decode(encode(Packet(Kind.COMMAND, 1, 0.0, q, q))).accelerations is None
+    with pytest.raises(ProtocolError, match="packet.flags"):
+        decode(_recrc(_valid()[:10] + struct.pack("<H", 1) + _valid()[12:]))  # a state with accelerations
+    with pytest.raises(InvalidInputError, match="accelerations"):
+        Packet(Kind.STATE, 1, 0.0, q, q, accelerations=q)

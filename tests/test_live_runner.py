@@ -326,3 +326,18 @@ def test_no_robot_at_all_exits_with_the_robot_timeout_code(tmp_path):
     finally:
         silent.close()
         mocap.close()
+
+
+def test_lockstep_over_the_wire_equals_the_in_process_run(cell):
+    """The whole wire path (robot protocol both ways, pose stream, peer clocks) changes nothing:
+    the throw over loopback in lock-step ends where ``coreach run throw`` ends."""
+    from coreach.live.runner import run_lockstep
+    from coreach.sim.scenarios import run_scenario
+
+    wire, stats = run_lockstep("throw", 0, cell, mocap="udp")
+    ref = run_scenario("throw", seed=0)
+    assert wire["success"] == ref["success"]
+    assert wire["t_intercept"] == pytest.approx(ref["t_intercept"], abs=1e-9)
+    assert np.allclose(wire["position_errors_m"], [a["position_error_m"] for a in ref["arms"]], atol=1e-5)
+    assert stats["exit_reason"] == "stop_requested"
+    assert stats["robot"]["malformed"] == 0 and stats["objects"]["frames"] > 200

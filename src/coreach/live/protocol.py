@@ -11,7 +11,8 @@ offset       size    type      field
 6            2       uint16    status: :class:`StateStatus` or :class:`CommandStatus`
 8            1       uint8     n_arms, in [1, :data:`MAX_ARMS`]
 9            1       uint8     n_joints per arm, in [1, :data:`MAX_JOINTS`]
-10           2       uint16    reserved, 0
+10           2       uint16    flags: bit 0 an acceleration block follows the velocities
+                               (commands only); other bits 0
 12           4       uint32    sequence number (wraps at 2**32)
 16           8       float64   stamp: sender's clock when the packet was sent [s]
 24           8       float64   source_stamp: state: time the joints were measured; command:
@@ -20,11 +21,13 @@ offset       size    type      field
                                peer (0 if none) [s], for round trips
 40           8*N     float64   state: joint positions [rad]; command: position targets [rad]
 40+8N        8*N     float64   state: joint velocities [rad/s]; command: velocity targets
-40+16N       4       uint32    CRC-32 (zlib) of bytes [0, 40+16N)
+[40+16N      8*N     float64   command with flag bit 0: feed-forward joint accelerations
+                               [rad/s^2]]
+40+16N(+8N)  4       uint32    CRC-32 (zlib) of all preceding bytes
 ===========  ======  ========  ==========================================================
 
 with ``N = n_arms * n_joints`` and arrays in row-major (n_arms, n_joints) order. A packet is
-``44 + 16 N`` bytes (two 7-joint arms: 268 bytes).
+``44 + 16 N`` bytes, ``44 + 24 N`` with accelerations (two 7-joint arms: 268 and 380 bytes).
 
 A subscribe packet (kind 3) has ``n_arms = n_joints = 0``, status 0 and no arrays (44 bytes): the
 loop sends it until the first state arrives, asking the robot side to stream its states to the
@@ -61,6 +64,7 @@ __all__ = [
     "encode",
     "decode",
     "packet_size",
+    "FLAG_ACCELERATIONS",
     "sequence_newer",
     "subscribe",
 ]
@@ -123,9 +127,12 @@ class ProtocolError(InvalidInputError):
     """A datagram is not a valid packet of this protocol (the field names what is wrong)."""
 
 
-def packet_size(n_arms: int, n_joints: int) -> int:
+FLAG_ACCELERATIONS = 1
+
+
+def packet_size(n_arms: int, n_joints: int, accelerations: bool = False) -> int:
     """Size [bytes] of a packet for ``n_arms`` arms of ``n_joints`` joints."""
-    return HEADER_SIZE + 16 * n_arms * n_joints + _CRC.size
+    return HEADER_SIZE + (24 if accelerations else 16) * n_arms * n_joints + _CRC.size
 
 
 @dataclass(frozen=True)
@@ -143,6 +150,8 @@ class Packet:
         source_stamp: Measurement time (state) or newest motion-capture capture time used
             (command) [s].
         echo_stamp: ``stamp`` of the newest packet received from the peer [s], 0 if none.
+        accelerations: (n_arms, n_joints) feed-forward joint accelerations [rad/s^2] of a
+            command, or None.
     """
 
     kind: Kind
@@ -153,6 +162,7 @@ class Packet:
     status: int = 0
     source_stamp: float = 0.0
     echo_stamp: float = 0.0
+    accelerations: Array | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.kind, Kind):
@@ -191,6 +201,12 @@ class Packet:
             raise InvalidInputError("packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}")
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
             raise InvalidInputError("packet.positions/velocities", q, "finite values (no NaN or inf)")
+        if self.accelerations is not None:
+            a = np.array(self.accelerations, dtype=np.float64, copy=True)
+            if self.kind != Kind.COMMAND or a.shape != q.shape or not np.isfinite(a).all():
+                raise InvalidInputError("packet.accelerations", a, f"finite, shape {q.shape}, commands only")
+            a.flags.writeable = False
+            object.__setattr__(self, "accelerations", a)
         q.flags.writeable = False
         v.flags.writeable = False
         object.__setattr__(self, "positions", q)
@@ -209,11 +225,14 @@ class Packet:
 
 def encode(packet: Packet) -> bytes:
     """Serialise ``packet`` into one datagram (layout in the module docstring)."""
+    acc = packet.accelerations
     head = _HEADER.pack(
-        MAGIC, VERSION, int(packet.kind), int(packet.status), packet.n_arms, packet.n_joints, 0,
+        MAGIC, VERSION, int(packet.kind), int(packet.status), packet.n_arms, packet.n_joints, 0 if acc is None else FLAG_ACCELERATIONS,
         int(packet.sequence), float(packet.stamp), float(packet.source_stamp), float(packet.echo_stamp),
     )
     body = head + packet.positions.astype("<f8").tobytes() + packet.velocities.astype("<f8").tobytes()
+    if acc is not None:
+        body += acc.astype("<f8").tobytes()
     return body + _CRC.pack(zlib.crc32(body))
 
 
@@ -232,7 +251,7 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
     buf = bytes(data)
     if len(buf) < HEADER_SIZE + _CRC.size:
         raise ProtocolError("packet.size", len(buf), f"at least {HEADER_SIZE + _CRC.size} bytes")
-    magic, version, kind, status, n_arms, n_joints, _reserved, seq, stamp, source, echo = _HEADER.unpack_from(buf)
+    magic, version, kind, status, n_arms, n_joints, flags, seq, stamp, source, echo = _HEADER.unpack_from(buf)
     if magic != MAGIC:
         raise ProtocolError("packet.magic", magic, f"{MAGIC!r}")
     if version != VERSION:
@@ -246,7 +265,10 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
             raise ProtocolError("packet.n_arms/n_joints", (n_arms, n_joints), "(0, 0) for a subscribe packet")
     elif not (1 <= n_arms <= MAX_ARMS and 1 <= n_joints <= MAX_JOINTS):
         raise ProtocolError("packet.n_arms/n_joints", (n_arms, n_joints), f"in [1, {MAX_ARMS}] x [1, {MAX_JOINTS}]")
-    want = packet_size(n_arms, n_joints)
+    if flags & ~FLAG_ACCELERATIONS or (flags and kind != Kind.COMMAND):
+        raise ProtocolError("packet.flags", flags, "0, or 1 (accelerations) on a command")
+    has_acc = bool(flags & FLAG_ACCELERATIONS)
+    want = packet_size(n_arms, n_joints, has_acc)
     if len(buf) != want:
         raise ProtocolError("packet.size", len(buf), f"{want} bytes for {n_arms} x {n_joints} joints")
     (crc,) = _CRC.unpack_from(buf, want - _CRC.size)
@@ -255,7 +277,7 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
     if status not in _STATUS_VALUES[kind]:
         raise ProtocolError("packet.status", status, f"a {_STATUS[kind].__name__} value")
     n = n_arms * n_joints
-    values = np.frombuffer(buf, dtype="<f8", count=2 * n, offset=HEADER_SIZE).astype(np.float64)
+    values = np.frombuffer(buf, dtype="<f8", count=(3 if has_acc else 2) * n, offset=HEADER_SIZE).astype(np.float64)
     if not (np.isfinite(values).all() and np.isfinite((stamp, source, echo)).all()):
         raise ProtocolError("packet.values", "non-finite", "finite stamps, positions and velocities")
     return Packet(
@@ -263,10 +285,11 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
         sequence=seq,
         stamp=stamp,
         positions=values[:n].reshape(n_arms, n_joints),
-        velocities=values[n:].reshape(n_arms, n_joints),
+        velocities=values[n : 2 * n].reshape(n_arms, n_joints),
         status=_STATUS[kind](status),
         source_stamp=source,
         echo_stamp=echo,
+        accelerations=values[2 * n :].reshape(n_arms, n_joints) if has_acc else None,
     )
 
 

@@ -13,6 +13,10 @@ runs :class:`coreach.loop.ControlLoop`:
   a robot reporting FAULT: exit :data:`EXIT_ROBOT_FAULT`;
 - motion capture older than ``max_object_age_s``: the loop brakes to a hold and resumes on fresh
   frames (the tracker predicts through shorter gaps).
+
+:func:`run_lockstep` runs the same stack (UDP ports, robot protocol, motion-capture stream) with
+the virtual cell in this process on a simulated clock, one cell tick per loop tick: the wire
+path without the real-time budget, deterministic, comparable with ``coreach run`` seed by seed.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from coreach.exceptions import ConfigurationError
 from coreach.live.task import live_task
 from coreach.live.transport import Endpoint, PeerClock, UdpRobotPort
 from coreach.loop import ControlLoop, FixedRateClock
@@ -38,7 +43,7 @@ from coreach.loop.control_loop import ExitReason, LoopConfig
 from coreach.robots.cell_config import CellConfig
 from coreach.sim.config import ScenarioConfig
 
-__all__ = ["EXIT_OK", "EXIT_ROBOT_TIMEOUT", "EXIT_ROBOT_FAULT", "LiveOptions", "run_live"]
+__all__ = ["EXIT_OK", "EXIT_ROBOT_TIMEOUT", "EXIT_ROBOT_FAULT", "LiveOptions", "run_live", "run_lockstep"]
 
 _log = logging.getLogger(__name__)
 
@@ -233,3 +238,103 @@ def _json_default(value: Any) -> Any:
         return None
     raise TypeError(f"not JSON serialisable: {value!r}")
 
+
+
+def run_lockstep(
+    task: str,
+    seed: int,
+    cell_config: CellConfig,
+    cfg: ScenarioConfig | None = None,
+    *,
+    mocap: str = "udp",
+    faults: Any = None,
+    max_object_age_s: float | None = 0.15,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The task over loopback UDP with the virtual cell in lock-step on a simulated clock.
+
+    Each loop tick is followed by one tick of the cell (its physics over the period, the frames
+    delivered by then, its state), as :class:`coreach.sim.pipeline.SimulatedRun` orders them in
+    process, but every state, command and frame crosses a socket through the encoders and
+    decoders. The loop is stopped (braked to rest) when the cell's task is over.
+
+    Args:
+        task: ``throw`` or ``handover``.
+        seed: The task's seed.
+        cell_config: The cell.
+        cfg: The scenario configuration.
+        mocap: ``udp`` (pose stream) or ``natnet``.
+        faults: :class:`coreach.live.virtual_cell.Faults` (``kill_at`` is not allowed here).
+        max_object_age_s: The loop's motion-capture age limit [s].
+
+    Returns:
+        ``(cell summary, loop statistics)``.
+    """
+    import threading
+
+    from coreach.live.natnet import NatNetSource
+    from coreach.live.pose_stream import PoseStreamSource
+    from coreach.live.virtual_cell import VirtualCell, VirtualCellConfig
+    from coreach.loop import SimClock
+    from coreach.sim.pipeline import build_stages
+
+    cfg = cfg or ScenarioConfig()
+    if faults is not None and faults.kill_at_s is not None:
+        raise ConfigurationError("fault.kill_at", faults.kill_at_s, "no kill in lock-step (one process)")
+    spec = live_task(task, cfg)
+    stages = build_stages(spec.name, cfg, cell_config, spec.obj, spec.motion_kind, spec.gamma0)
+    n_arms, n_joints = stages.guard.limits.shape
+    dt = 1.0 / cfg.control.rate_hz
+    done = [False]
+
+    def advance(period: float) -> None:
+        # The cell's tick at the time of the loop tick about to start.
+        if not done[0]:
+            done[0] = not vc.tick(clock.now() + period)
+
+    clock = SimClock(dt, advance=advance)
+    vc_config = VirtualCellConfig(
+        robot_bind=("127.0.0.1", 0),
+        natnet_bind=("127.0.0.1", 0) if mocap == "natnet" else None,
+        pose_bind=("127.0.0.1", 0) if mocap == "udp" else None,
+        start_delay_s=dt / 2, linger_s=1.0, watchdog_s=0.1,
+    )
+    vc = VirtualCell(task, seed, cell_config, cfg, None, vc_config, faults, now=lambda: clock.now() + dt)
+    vc.begin()
+    robot = UdpRobotPort(vc.robot_server.address, n_arms, n_joints, now=clock.now, peer_clock=PeerClock("exact"))
+    source: Any
+    if mocap == "natnet":
+        source = NatNetSource(vc.natnet.address, 1, now=clock.now, peer_clock=PeerClock("exact"))  # type: ignore[union-attr]
+        stop = threading.Event()
+        server = vc.natnet
+
+        def serve() -> None:  # the client's handshake waits in its own loop
+            while not stop.is_set():
+                server.serve_requests()  # type: ignore[union-attr]
+                stop.wait(0.002)
+
+        helper = threading.Thread(target=serve)
+        helper.start()
+        try:
+            source.connect(10.0)
+        finally:
+            stop.set()
+            helper.join()
+    else:
+        source = PoseStreamSource(vc.pose_stream.address, 1, now=clock.now, peer_clock=PeerClock("exact"))  # type: ignore[union-attr]
+    loop = ControlLoop(
+        clock, source, robot, stages.estimation, stages.planning, stages.kinematics, stages.guard,
+        LoopConfig(max_object_age_s=max_object_age_s, max_state_age_s=0.05, robot_timeout_s=1.0),
+    )
+    limit = int(round((vc.duration + 5.0) / dt))
+
+    def after_tick(t: float) -> bool:
+        if vc.task_over:
+            loop.request_stop()
+        return done[0]
+
+    try:
+        stats = loop.run(max_ticks=limit, after_tick=after_tick)
+    finally:
+        robot.close()
+        source.close()
+    return vc.finish(), stats.as_dict()

@@ -201,26 +201,28 @@ class PeerClock:
     local clock is read at each packet. ``estimate``: the offset is the smallest
     ``arrival - stamp`` seen so far, exact up to the smallest one-way delay (which it absorbs);
     it is the method for a device with its own clock (a robot controller, Motive on another PC).
+    ``exact``: the peer stamps with the local clock itself (a server in the same process on a
+    simulated clock, :func:`coreach.live.runner.run_lockstep`).
 
     Args:
-        mode: ``same`` or ``estimate``.
+        mode: ``same``, ``estimate`` or ``exact``.
         now: The local clock [s] (the loop clock's ``now``).
     """
 
-    MODES = ("same", "estimate")
+    MODES = ("same", "estimate", "exact")
 
     def __init__(self, mode: str = "estimate", now: Callable[[], float] = time.perf_counter) -> None:
         if mode not in self.MODES:
-            raise ConfigurationError("peer_clock", mode, "'same' or 'estimate'")
+            raise ConfigurationError("peer_clock", mode, "'same', 'estimate' or 'exact'")
         self.mode = mode
         self._now = now
-        self.offset = math.inf
+        self.offset = 0.0 if mode == "exact" else math.inf
 
     def observe(self, stamp: float, arrival: float) -> None:
         """Record one packet's peer ``stamp`` and its local ``arrival`` time [s]."""
         if self.mode == "same":
             self.offset = self._now() - time.perf_counter()
-        else:
+        elif self.mode == "estimate":
             self.offset = min(self.offset, arrival - stamp)
 
     def to_local(self, stamp: float) -> float:
@@ -388,6 +390,7 @@ class UdpRobotPort:
             status=CommandStatus(int(command.mode)),
             source_stamp=source if math.isfinite(source) else 0.0,
             echo_stamp=self._peer_stamp,
+            accelerations=command.qdd,
         )
         if _send(self._sock, encode(packet), self._robot):
             self._counts["commands"] += 1

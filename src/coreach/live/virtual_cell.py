@@ -211,6 +211,8 @@ class VirtualCell:
         trajectory: A recorded object path to replay instead of the seeded motion.
         config: Addresses and robot behaviour.
         faults: Injected faults.
+        now: The clock of every stamp [s] (``time.perf_counter``; a simulated clock to run the
+            cell in lock-step with a loop in the same process, see :meth:`tick`).
     """
 
     def __init__(
@@ -222,6 +224,7 @@ class VirtualCell:
         trajectory: ObjectTrajectory | None = None,
         config: VirtualCellConfig | None = None,
         faults: Faults | None = None,
+        now: Callable[[], float] = time.perf_counter,
     ) -> None:
         from coreach.sim.mocap import MotionCapture
         from coreach.sim.motion import PrescribedMotion
@@ -275,10 +278,12 @@ class VirtualCell:
             self._motion = PrescribedMotion(pose)
             self.duration = control.duration_s or 12.0
         self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x11FE]))
-        self.servers: dict[str, Any] = {}
-        self.robot_server = UdpRobotServer(self.config.robot_bind, self.n_arms, self.n_joints)
-        self.natnet = NatNetServer(self.config.natnet_bind, version=self.config.natnet_version) if self.config.natnet_bind else None
-        self.pose_stream = PoseStreamServer(self.config.pose_bind) if self.config.pose_bind else None
+        self._now = now
+        self.robot_server = UdpRobotServer(self.config.robot_bind, self.n_arms, self.n_joints, now=now)
+        self.natnet = (
+            NatNetServer(self.config.natnet_bind, version=self.config.natnet_version, now=now) if self.config.natnet_bind else None
+        )
+        self.pose_stream = PoseStreamServer(self.config.pose_bind, now=now) if self.config.pose_bind else None
         self._garbage = open_udp() if self.faults.garbage_hz > 0 else None
         self._stop = False
         # Judgement log: one row per control tick of the task.
@@ -312,7 +317,8 @@ class VirtualCell:
         mode = CommandMode(int(packet.status))
         if mode is CommandMode.TRACK and self._first_track is None:
             self._first_track = t
-        self.robot.send_command(JointCommand(np.array(packet.positions), np.array(packet.velocities), None, t, packet.sequence, mode))
+        qdd = None if packet.accelerations is None else np.array(packet.accelerations)
+        self.robot.send_command(JointCommand(np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode))
 
     def _hold_here(self, t: float) -> None:
         q = self.cell.q(self.world.data)
@@ -323,125 +329,146 @@ class VirtualCell:
         on_ready: Callable[[dict[str, Address | None]], None] | None = None,
         on_task_over: Callable[[dict[str, Any]], None] | None = None,
     ) -> dict[str, Any]:
-        """Serve until the task is over and the loop stopped (or ``linger_s``), a stop request,
-        or no clients within ``wait_clients_s``; returns the summary.
+        """Serve in real time (a :class:`FixedRateClock` at the control rate) until the task is
+        over and the loop stopped (or ``linger_s``), a stop request, or no clients within
+        ``wait_clients_s``; returns the summary.
 
         Args:
             on_ready: Called with the bound addresses before the first tick.
             on_task_over: Called with the judgement when the task ends (the cell keeps serving).
         """
         clock = FixedRateClock(1.0 / self.dt, manage_gc=True)
-        outbox = _Outbox(self.faults, self._rng, time.perf_counter)
-        # Serve before the clock starts: clients may already be knocking.
+        self.begin(on_task_over)
         if on_ready is not None:
             on_ready(self.addresses)
-        wall_start: float | None = None  # perf_counter time of task time 0
-        started_waiting = time.perf_counter()
-        clients_since: float | None = None
-        last_seq: int | None = None
-        task_over_at: float | None = None
-        status = StateStatus.OK
-        next_garbage = 0.0
-        stopped_at_rest = False
-        periods_done = 0
-        self.slipped_s = 0.0
         try:
             while not self._stop:
                 clock.wait_next_tick()
-                wall = time.perf_counter()
-                if self.natnet:
-                    self.natnet.serve_requests()
-                if self.pose_stream:
-                    self.pose_stream.serve_requests()
-                command = self.robot_server.poll()
-                running = wall_start is not None
-                t_task = wall - wall_start if running else 0.0
-                # Start once the clients are there (and the start delay has passed).
-                if not running:
-                    ready = self.robot_server.client is not None and (
-                        self._mocap_clients() > 0 or not self.config.require_mocap_client
-                    )
-                    if ready and clients_since is None:
-                        clients_since = wall
-                    if clients_since is not None and wall - clients_since >= self.config.start_delay_s:
-                        wall_start = wall
-                        running = True
-                        if self._motion is not None:
-                            self.world.drive(self._motion)
-                        p, q = self.world.object_pose()
-                        self.mocap.observe(0.0, p, q)
-                        _log.info("virtual cell: %s seed %d started", self.task.name, self.seed)
-                    elif wall - started_waiting > self.config.wait_clients_s:
-                        _log.error("virtual cell: no clients within %.1f s", self.config.wait_clients_s)
-                        break
-                t_sim = self.world.t
-                # Commands, and the watchdog.
-                if command is not None and command.sequence != last_seq and not self._holding:
-                    last_seq = command.sequence
-                    self._apply(command, t_sim)
-                    status = StateStatus.OK
-                    if int(command.status) == int(CommandStatus.STOP):
-                        stopped_at_rest = bool(np.all(np.abs(command.velocities) < 1e-9))
-                elif not self._holding and status is StateStatus.OK and self.robot_server.command_age(wall) > self.config.watchdog_s and command is not None:
-                    self._hold_here(t_sim)
-                    status = StateStatus.HOLDING
-                if self._holding:
-                    status = StateStatus.HOLDING
-                if running:
-                    f = self.faults
-                    if f.kill_at_s is not None and t_task >= f.kill_at_s and task_over_at is None:
-                        _log.warning("virtual cell: killed at t = %.3f s (fault injection)", t_task)
-                        os.kill(os.getpid(), signal.SIGKILL)
-                    # The world does not wait: after a late tick the physics catches up to the
-                    # wall clock (at most MAX_CATCHUP periods; beyond, the task time slips and
-                    # the slip is counted), so task time stays wall time since the start.
-                    steps = int(math.floor(t_task / self.dt + 1e-9)) - periods_done
-                    if steps > MAX_CATCHUP:
-                        slip = (steps - MAX_CATCHUP) * self.dt
-                        wall_start += slip  # type: ignore[operator]
-                        self.slipped_s += slip
-                        steps = MAX_CATCHUP
-                    for _ in range(steps):
-                        self.robot.advance(self.dt)
-                        periods_done += 1
-                        t_sim = self.world.t
-                        if task_over_at is None and self._task_events(t_sim):
-                            task_over_at = wall
-                            self._judge()
-                            _log.info("virtual cell: task over, success=%s", self.summary.get("success"))
-                            if on_task_over is not None:
-                                on_task_over(self.summary)
-                # Motion capture frames due now, with their capture stamps on the perf_counter base.
-                if running:
-                    for sample in self.mocap.deliver(t_sim):
-                        d = self.faults.mocap_dropout
-                        if d is not None and d[0] <= sample.time < d[0] + d[1]:
-                            continue
-                        self._stream(outbox, sample, wall_start)  # type: ignore[arg-type]
-                measured = (wall_start + t_sim) if running else wall  # type: ignore[operator]
-                st = self.robot.read_state()
-                q, qd = st.q.copy(), st.qd.copy()
-                outbox.send(lambda q=q, qd=qd, m=measured, s=status: self.robot_server.send_state(q, qd, m, s))
-                outbox.flush()
-                if self._garbage is not None and wall >= next_garbage:
-                    next_garbage = wall + 1.0 / self.faults.garbage_hz
-                    self._send_garbage(max(1, int(round(self.faults.garbage_hz * self.dt))))
-                if task_over_at is not None and (stopped_at_rest or wall - task_over_at > self.config.linger_s):
+                if not self.tick(self._now()):
                     break
         finally:
             self.clock_stats = clock.stats().as_dict()
             clock.close()
-            self.close()
+        return self.finish()
+
+    def begin(self, on_task_over: Callable[[dict[str, Any]], None] | None = None) -> None:
+        """Start serving (before the first :meth:`tick`)."""
+        self._outbox = _Outbox(self.faults, self._rng, self._now)
+        self._on_task_over = on_task_over
+        self._wall_start: float | None = None  # clock time of task time 0
+        self._started_waiting = self._now()
+        self._clients_since: float | None = None
+        self._last_seq: int | None = None
+        self._task_over_at: float | None = None
+        self._status = StateStatus.OK
+        self._next_garbage = -math.inf
+        self._stopped_at_rest = False
+        self._periods_done = 0
+        self.slipped_s = 0.0
+        self.clock_stats: dict[str, Any] = {}
+
+    @property
+    def task_over(self) -> bool:
+        """The task has ended (the cell may still be serving)."""
+        return self._task_over_at is not None
+
+    def tick(self, wall: float) -> bool:
+        """One control period at clock time ``wall`` [s]; False when the cell is done."""
+        if self.natnet:
+            self.natnet.serve_requests()
+        if self.pose_stream:
+            self.pose_stream.serve_requests()
+        command = self.robot_server.poll()
+        running = self._wall_start is not None
+        t_task = wall - self._wall_start if self._wall_start is not None else 0.0
+        # Start once the clients are there (and the start delay has passed).
+        if not running:
+            ready = self.robot_server.client is not None and (
+                self._mocap_clients() > 0 or not self.config.require_mocap_client
+            )
+            if ready and self._clients_since is None:
+                self._clients_since = wall
+            if self._clients_since is not None and wall - self._clients_since >= self.config.start_delay_s:
+                self._wall_start = wall
+                running = True
+                if self._motion is not None:
+                    self.world.drive(self._motion)
+                p, q = self.world.object_pose()
+                self.mocap.observe(0.0, p, q)
+                _log.info("virtual cell: %s seed %d started", self.task.name, self.seed)
+            elif wall - self._started_waiting > self.config.wait_clients_s:
+                _log.error("virtual cell: no clients within %.1f s", self.config.wait_clients_s)
+                return False
+        t_sim = self.world.t
+        # Commands, and the watchdog.
+        if command is not None and command.sequence != self._last_seq and not self._holding:
+            self._last_seq = command.sequence
+            self._apply(command, t_sim)
+            self._status = StateStatus.OK
+            if int(command.status) == int(CommandStatus.STOP):
+                self._stopped_at_rest = bool(np.all(np.abs(command.velocities) < 1e-9))
+        elif (
+            not self._holding and command is not None and self._status is StateStatus.OK
+            and self.robot_server.command_age(wall) > self.config.watchdog_s
+        ):
+            self._hold_here(t_sim)
+            self._status = StateStatus.HOLDING
+        if self._holding:
+            self._status = StateStatus.HOLDING
+        if running:
+            f = self.faults
+            if f.kill_at_s is not None and t_task >= f.kill_at_s and self._task_over_at is None:
+                _log.warning("virtual cell: killed at t = %.3f s (fault injection)", t_task)
+                os.kill(os.getpid(), signal.SIGKILL)
+            # The world does not wait: after a late tick the physics catches up with the clock
+            # (at most MAX_CATCHUP periods; beyond, the task time slips and the slip is
+            # counted), so task time stays clock time since the start.
+            steps = int(math.floor(t_task / self.dt + 1e-9)) - self._periods_done
+            if steps > MAX_CATCHUP:
+                slip = (steps - MAX_CATCHUP) * self.dt
+                self._wall_start += slip  # type: ignore[operator]
+                self.slipped_s += slip
+                steps = MAX_CATCHUP
+            for _ in range(steps):
+                self.robot.advance(self.dt)
+                self._periods_done += 1
+                t_sim = self.world.t
+                if self._task_over_at is None and self._task_events(t_sim):
+                    self._task_over_at = wall
+                    self._judge()
+                    _log.info("virtual cell: task over, success=%s", self.summary.get("success"))
+                    if self._on_task_over is not None:
+                        self._on_task_over(self.summary)
+            # Motion capture frames due now, stamped with their capture times on the clock.
+            for sample in self.mocap.deliver(t_sim):
+                d = self.faults.mocap_dropout
+                if d is not None and d[0] <= sample.time < d[0] + d[1]:
+                    continue
+                self._stream(self._outbox, sample, self._wall_start)  # type: ignore[arg-type]
+        measured = (self._wall_start + t_sim) if self._wall_start is not None else wall
+        st = self.robot.read_state()
+        q, qd, status = st.q.copy(), st.qd.copy(), self._status
+        self._outbox.send(lambda: self.robot_server.send_state(q, qd, measured, status))
+        self._outbox.flush()
+        if self._garbage is not None and wall >= self._next_garbage:
+            self._next_garbage = wall + 1.0 / self.faults.garbage_hz
+            self._send_garbage(max(1, int(round(self.faults.garbage_hz * self.dt))))
+        over = self._task_over_at
+        return not (over is not None and (self._stopped_at_rest or wall - over > self.config.linger_s))
+
+    def finish(self) -> dict[str, Any]:
+        """Close the sockets; the summary (judgement, server counters, injected faults)."""
+        self.close()
         if not self.summary:
             self._judge()
         self.summary["virtual_cell"] = {
             "robot_server": dict(self.robot_server.counters()),
             "natnet": dict(self.natnet.counts) if self.natnet else None,
             "pose_stream": dict(self.pose_stream.counts) if self.pose_stream else None,
-            "datagrams_lost": outbox.lost,
-            "datagrams_duplicated": outbox.duplicated,
+            "datagrams_lost": self._outbox.lost,
+            "datagrams_duplicated": self._outbox.duplicated,
             "faults": dataclasses.asdict(self.faults),
-            "stopped_at_rest": stopped_at_rest,
+            "stopped_at_rest": self._stopped_at_rest,
             "task_time_slipped_s": self.slipped_s,
             "clock": self.clock_stats,
         }
