@@ -56,6 +56,7 @@ def test_default_tracker_finds_the_release_and_predicts_a_real_flight(name: str,
     fit = tracker.ballistic_fit()
     assert fit is not None and 0.006 < fit.drag_coefficient < 0.012
     assert "release found" in tracker.diagnostics.model_reason
+    assert tracker.diagnostics.downweighted == fit.n_downweighted
 
 
 def test_keeping_the_hands_samples_in_the_flight_fit_fails_the_metric() -> None:

@@ -167,6 +167,8 @@ class TrackerDiagnostics:
         fit_reason: What the current prediction is fitted to: samples, window, drag, outliers.
         events: The latest model switches, release refinements, clock steps and track resets
             (oldest first, at most 32), each with its time and reason.
+        downweighted: Samples of the current fit down-weighted below one half as outliers
+            (offset runs, bad samples; rejected samples are in :attr:`ObjectTracker.counters`).
     """
 
     model: str
@@ -174,6 +176,7 @@ class TrackerDiagnostics:
     flight_start: float | None
     fit_reason: str
     events: tuple[str, ...]
+    downweighted: int = 0
 
 
 class _PoseBuffer:
@@ -553,7 +556,10 @@ class ObjectTracker:
             fit_reason = f"carried: constant-velocity Kalman filter over {len(self._buffer)} samples"
         else:
             fit_reason = "no sample yet"
-        return TrackerDiagnostics(model, reason, self.flight_start if model == "ballistic" else None, fit_reason, tuple(self._events))
+        return TrackerDiagnostics(
+            model, reason, self.flight_start if model == "ballistic" else None, fit_reason, tuple(self._events),
+            fit.n_downweighted if fit is not None else 0,
+        )
 
     def _ballistic_start(self) -> float:
         start = self._buffer.last()[0] - self.config.ballistic.window_s
