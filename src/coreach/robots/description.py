@@ -67,19 +67,31 @@ def _err(path: Path, element: str, value: object, expected: str) -> Configuratio
     return ConfigurationError(f"{path}: {element}", value, expected)
 
 
+#: Names coreach gives its own elements of an arm (``<arm>/base``, ``<arm>/hand``, ...): an
+#: element of the file with one of them gets a trailing ``_`` (:func:`safe_name`).
+_RESERVED = {"base", "hand", "finger_left", "finger_right", "ee", "flange", "palm", "hand_col"}
+
+
+def safe_name(name: str) -> str:
+    """The name an element of the file has in the cell (reserved names get a trailing ``_``)."""
+    return f"{name}_" if name in _RESERVED else name
+
+
 def _read_spec(path: Path) -> mujoco.MjSpec:
-    """Parse ``path`` and give every unnamed body and geom a stable name."""
+    """Parse ``path``, give every unnamed body and geom a stable name, rename reserved ones."""
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except (ValueError, RuntimeError) as exc:
         raise _err(path, "file", str(exc).strip(), "an MJCF or URDF file MuJoCo can read") from exc
     for k, body in enumerate(spec.bodies[1:], start=1):
-        if not body.name:
-            body.name = f"body{k}"
+        body.name = safe_name(body.name) if body.name else f"body{k}"
+    for site in spec.sites:
+        site.name = safe_name(site.name)
+    for joint in spec.joints:
+        joint.name = safe_name(joint.name)
     for body in spec.bodies:
         for k, geom in enumerate(body.geoms):
-            if not geom.name:
-                geom.name = f"{body.name}_geom{k}"
+            geom.name = safe_name(geom.name) if geom.name else f"{body.name}_geom{k}"
     _resolve_meshes(spec, path)
     return spec
 
@@ -124,6 +136,8 @@ def _urdf_speed_limits(path: Path) -> dict[str, float]:
 
 def _chain(spec: mujoco.MjSpec, path: Path, ee: str, base_body: str | None) -> tuple[str, str, list]:
     """The ee's kind and body, and the bodies from the base (exclusive) down to the ee body."""
+    ee = safe_name(ee)
+    base_body = safe_name(base_body) if base_body is not None else None
     site = next((s for s in spec.sites if s.name == ee), None)
     body = next((b for b in spec.bodies if b.name == ee), None)
     if site is not None:
@@ -345,6 +359,8 @@ def load_arm(
         for j in b.joints:
             if j.type not in _ONE_DOF:
                 raise _err(path, f"joint {j.name!r}", str(j.type), "a hinge or slide joint on the arm's chain")
+    if joints is not None:
+        joints = [safe_name(str(j)) for j in joints]
     if joints is None:
         names = chain_joints
         if not names:
@@ -398,7 +414,7 @@ def load_arm(
     desc = ArmDescription(
         path=path,
         joints=tuple(names),
-        ee=ee,
+        ee=safe_name(ee),
         ee_kind=kind,
         base_body=root,
         hand=bool(hand),

@@ -33,7 +33,7 @@ from scipy.spatial import cKDTree
 from coreach._validate import as_array, check_positive
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 
-__all__ = ["IKCheckConfig", "ik_reachable", "precision_recall"]
+__all__ = ["IKCheckConfig", "ik_reachable", "precision_recall", "ball_points", "workspace_quality"]
 
 logger = logging.getLogger(__name__)
 
@@ -114,6 +114,7 @@ def ik_reachable(
     axis_in_base: ArrayLike | None = None,
     config: IKCheckConfig | None = None,
     seed: int = 0,
+    jacobian: Callable[[Array], Array] | None = None,
 ) -> tuple[NDArray[np.bool_], Array]:
     """Decide for each point whether the arm can put its end effector there.
 
@@ -131,6 +132,8 @@ def ik_reachable(
             the position error.
         config: IK settings.
         seed: Seed of the random starts and of the reference samples.
+        jacobian: Optional ``jacobian(q (N, dof)) -> (N, 6, dof)`` (linear rows first) used
+            instead of forward differences when no axis is given (one call instead of dof + 1).
 
     Returns:
         ``(reachable (m,) bool, residual (m,) [m])``: the verdict and the smallest position
@@ -201,7 +204,10 @@ def ik_reachable(
         active, x, err = active[keep], x[keep], err[keep]
         if active.size == 0:
             break
-        jac = _task_jacobian(fk, q[active], x, cfg.fd_step, weight)
+        if jacobian is not None and weight is None:
+            jac = np.asarray(jacobian(q[active]))[:, :3, :]
+        else:
+            jac = _task_jacobian(fk, q[active], x, cfg.fd_step, weight)
         jjt = jac @ jac.transpose(0, 2, 1) + lam2 * eye
         dq = (jac.transpose(0, 2, 1) @ np.linalg.solve(jjt, err[:, :, None]))[:, :, 0]
         norm = np.linalg.norm(dq, axis=1, keepdims=True)
@@ -226,3 +232,32 @@ def precision_recall(
     precision = tp / n_pred if n_pred > 0 else float("nan")
     recall = tp / n_true if n_true > 0 else float("nan")
     return precision, recall
+
+
+def ball_points(n: int, radius: float, centre: ArrayLike, seed: int) -> Array:
+    """``n`` points (n, 3) [m] uniform in the ball of ``radius`` [m] around ``centre``."""
+    rng = np.random.default_rng(seed)
+    direction = rng.normal(size=(int(n), 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    r = float(radius) * rng.random(int(n)) ** (1.0 / 3.0)
+    return np.asarray(centre, dtype=np.float64) + r[:, None] * direction
+
+
+def workspace_quality(
+    contains: Callable[[Array], NDArray[np.bool_]],
+    fk: ForwardKinematics,
+    joint_lower: ArrayLike,
+    joint_upper: ArrayLike,
+    centre: ArrayLike,
+    reach: float,
+    *,
+    n_points: int = 800,
+    seed: int = 21,
+    jacobian: Callable[[Array], Array] | None = None,
+) -> tuple[float, float]:
+    """Precision and recall of a workspace model's ``contains`` (base frame) against the
+    numeric IK check, on ``n_points`` held out uniformly in a ball of 1.15 x ``reach`` [m]
+    around ``centre`` (the shoulder; the distribution of docs/workspace.md)."""
+    pts = ball_points(n_points, 1.15 * float(reach), centre, seed)
+    truth, _ = ik_reachable(fk, joint_lower, joint_upper, pts, seed=seed + 1, jacobian=jacobian)
+    return precision_recall(contains(pts), truth)

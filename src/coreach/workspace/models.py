@@ -57,6 +57,12 @@ Progress = Callable[[int, int], None]
 
 _ASSETS = Path(__file__).with_name("assets")
 
+#: Learning options of models learned on demand (:func:`default_workspace`): the threshold at
+#: the 1 % quantile of the training log-likelihoods. On the 6-DOF example arm of docs/robots.md
+#: the 5 % quantile of the shipped KUKA models gives recall 0.78 at precision 1.0 against the IK
+#: check (400 points), 1 % gives recall 0.90 at precision 1.0.
+LEARN_DEFAULTS: dict[str, object] = {"threshold_quantile": 0.01}
+
 
 def _check_point(point: str) -> str:
     if point not in POINTS:
@@ -176,7 +182,7 @@ def default_workspace(
     if found is not None:
         return ReachabilityModel.load(found).replace(T_base_to_world=T)
     logger.info("no %s workspace model for %s yet: learning one", point, model.name)
-    learned = learn_arm_workspace(model, point=point, progress=progress)
+    learned = learn_arm_workspace(model, point=point, progress=progress, **LEARN_DEFAULTS)
     target = cache_path(model, point, cache_dir)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
