@@ -19,7 +19,7 @@ from typing import NoReturn
 
 __all__ = ["main", "build_parser"]
 
-_COMMANDS = ("demo", "run", "learn", "live", "virtual_cell")
+_COMMANDS = ("demo", "run", "learn", "live", "virtual_cell", "workspace")
 
 
 class _OneLineErrors(argparse.ArgumentParser):

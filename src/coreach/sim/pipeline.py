@@ -438,7 +438,7 @@ class SimulatedRun:
             self.clock, self.objects, self.robot, self.stages.estimation, self.stages.planning,
             self.stages.kinematics, self.stages.guard,
         )
-        self.log = RunLog(self.n)
+        self.log = RunLog(self.n, self.cell.qpos_adr.shape[1])
         self.min_arm_distance = math.inf
         self.arm_contacts = 0
         self.loop_stats: dict[str, Any] | None = None
