@@ -1,7 +1,8 @@
 """Two-process throw and handover over loopback: ``coreach virtual-cell`` and ``coreach live``.
 
 Usage: python benchmarks/bench_live.py [--json] [--seeds N] [--tasks throw,handover]
-       [--fault-seeds M] [--no-faults] [--no-inprocess] [--pin] [--mocap natnet|udp]
+       [--fault-seeds M] [--no-faults] [--no-inprocess] [--no-lockstep] [--pin]
+       [--mocap natnet|udp]
 
 Per task, for seeds 0..N-1: the virtual cell (MuJoCo in real time) and the live loop (500 Hz
 FixedRateClock) run as two processes talking the robot protocol and NatNet over loopback; the
@@ -10,11 +11,16 @@ cell judges the task, then the loop is stopped with SIGINT. Reported next to the
 ``tick_period_us`` (p50/p99/p999, pooled over runs), ``tick_lateness_us``, ``deadline_misses``,
 ``mocap_to_command_ms`` (p50/p99, pooled), ``max_joint_speed_ratio`` (measured in the cell).
 
+``lockstep``: the same seeds over the same wire path (robot protocol, NatNet) with the cell in
+lock-step on a simulated clock (:func:`coreach.live.runner.run_lockstep`): what the wire does to
+the result without the real-time budget.
+
 Key ``faults`` (throw, seeds 0..M-1): 5 % datagram loss, 3 ms jitter, a 100 ms motion-capture
 dropout mid-flight, the robot server killed mid-flight, garbage datagrams at 1 kHz; each with
 ``success_rate``, ``safe_stop`` (fraction of runs ending with the arms braked to rest: exit 0
 after SIGINT, or exit 3 after the server died), ``max_joint_speed_ratio``, ``nonfinite_commands``
-and ``exceptions`` (tracebacks in either process). Prints the CPU model.
+and ``exceptions`` (tracebacks in either process), and the same fault in lock-step (except the
+kill). Prints the CPU model and the load average.
 """
 
 from __future__ import annotations
@@ -81,9 +87,17 @@ def run_once(task: str, seed: int, faults: list[str], work: Path, pin: bool, moc
     ]
     live = subprocess.Popen(_cli(*live_args, cpu=1 if pin else None), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # The task's end (or the cell's death) is the signal to stop the loop, as an operator would.
+    over = False
     for line in vc.stdout:
         if line.startswith('{"task_over"'):
+            over = True
             break
+    if not over:
+        # The cell died (or gave up): the loop must notice the silence itself (exit 3).
+        try:
+            live.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            pass
     if live.poll() is None:
         live.send_signal(signal.SIGINT)
     live_out, live_err = live.communicate(timeout=300)
@@ -158,10 +172,33 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def in_process(task: str, seeds: int) -> dict[str, Any]:
+    """``coreach run TASK --seed s`` for each seed (the same-process peer)."""
     from coreach.sim.scenarios import run_scenario
 
     ok = [bool(run_scenario(task, seed=s)["success"]) for s in range(seeds)]
     return {"n": seeds, "success_rate": float(np.mean(ok)), "failed_seeds": [i for i, v in enumerate(ok) if not v]}
+
+
+def lockstep(task: str, seeds: int, faults: list[str] | None = None) -> dict[str, Any]:
+    """The wire path without the real-time budget: :func:`coreach.live.runner.run_lockstep`."""
+    from coreach.live.runner import run_lockstep
+    from coreach.live.virtual_cell import Faults
+    from coreach.robots.cell_config import CellConfig
+
+    cell = CellConfig.from_toml(CELL)
+    runs = []
+    for s in range(seeds):
+        vc, stats = run_lockstep(task, s, cell, mocap="natnet", faults=Faults.parse(faults or []))
+        runs.append({"success": bool(vc.get("success")), "ratio": vc.get("max_joint_speed_ratio"), "stats": stats})
+    return {
+        "n": seeds,
+        "success_rate": float(np.mean([r["success"] for r in runs])),
+        "failed_seeds": [i for i, r in enumerate(runs) if not r["success"]],
+        "max_joint_speed_ratio": max((r["ratio"] for r in runs if r["ratio"] is not None), default=None),
+        "nonfinite_commands": int(sum(r["stats"]["guard"].get("held_nonfinite", 0) for r in runs)),
+        "malformed_dropped": int(sum(r["stats"]["robot"].get("malformed", 0) + r["stats"]["objects"].get("malformed", 0) for r in runs)),
+        "exceptions": 0,  # an exception would have ended the benchmark
+    }
 
 
 def main() -> int:
@@ -172,6 +209,7 @@ def main() -> int:
     parser.add_argument("--fault-seeds", type=int, default=5, help="seeds per fault (default 5)")
     parser.add_argument("--no-faults", action="store_true")
     parser.add_argument("--no-inprocess", action="store_true", help="skip the in-process peer")
+    parser.add_argument("--no-lockstep", action="store_true", help="skip the lock-step wire runs")
     parser.add_argument("--pin", action="store_true", help="virtual cell on CPU 0, loop on CPU 1 (taskset)")
     parser.add_argument("--mocap", choices=("natnet", "udp"), default="natnet")
     args = parser.parse_args()
@@ -190,6 +228,8 @@ def main() -> int:
             if not args.no_inprocess:
                 entry["in_process"] = in_process(task, args.seeds)
                 entry["success_rate_minus_in_process"] = entry["success_rate"] - entry["in_process"]["success_rate"]
+            if not args.no_lockstep:
+                entry["lockstep"] = lockstep(task, args.seeds)
             result[task] = entry
         if not args.no_faults:
             result["faults"] = {}
@@ -199,6 +239,8 @@ def main() -> int:
                     k: v for k, v in aggregate(runs).items()
                     if k in ("n", "success_rate", "safe_stop", "max_joint_speed_ratio", "nonfinite_commands", "exceptions", "exit_codes", "failed_seeds")
                 }
+                if not args.no_lockstep and name != "robot_server_killed":
+                    result["faults"][name]["lockstep"] = lockstep("throw", args.fault_seeds, items)
                 print(f"fault {name}: {result['faults'][name]}", file=sys.stderr, flush=True)
     result["load_average_end"] = os.getloadavg()
     result["wall_time_s"] = time.perf_counter() - t0

@@ -294,6 +294,8 @@ class VirtualCell:
         self._first_track: float | None = None
         self._events: dict[str, Any] = {"closed_at": None, "released_at": None, "p_release": None}
         self._holding = False
+        self._feedforward_of: JointCommand | None = None
+        self._expire_feedforward_next = False
         self.summary: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ control
@@ -318,7 +320,17 @@ class VirtualCell:
         if mode is CommandMode.TRACK and self._first_track is None:
             self._first_track = t
         qdd = None if packet.accelerations is None else np.array(packet.accelerations)
-        self.robot.send_command(JointCommand(np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode))
+        command = JointCommand(np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode)
+        self.robot.send_command(command)
+        # The feed-forward belongs to the one period it was computed for: a robot that gets no
+        # new command (a late loop tick, a lost datagram) keeps the set-point without it.
+        self._feedforward_of = command if qdd is not None and self.cfg.control.command_delay_s == 0.0 else None
+
+    def _expire_feedforward(self) -> None:
+        c = self._feedforward_of
+        if c is not None:
+            self._feedforward_of = None
+            self.robot.send_command(JointCommand(c.q, c.qd, None, c.time, c.sequence, c.mode))
 
     def _hold_here(self, t: float) -> None:
         q = self.cell.q(self.world.data)
@@ -404,6 +416,7 @@ class VirtualCell:
         if command is not None and command.sequence != self._last_seq and not self._holding:
             self._last_seq = command.sequence
             self._apply(command, t_sim)
+            self._expire_feedforward_next = False
             self._status = StateStatus.OK
             if int(command.status) == int(CommandStatus.STOP):
                 self._stopped_at_rest = bool(np.all(np.abs(command.velocities) < 1e-9))
@@ -430,7 +443,10 @@ class VirtualCell:
                 self.slipped_s += slip
                 steps = MAX_CATCHUP
             for _ in range(steps):
+                if self._expire_feedforward_next:
+                    self._expire_feedforward()
                 self.robot.advance(self.dt)
+                self._expire_feedforward_next = True
                 self._periods_done += 1
                 t_sim = self.world.t
                 if self._task_over_at is None and self._task_events(t_sim):
