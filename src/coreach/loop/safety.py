@@ -135,6 +135,7 @@ class CommandGuard:
         self._upper = limits.upper
         self._speed = limits.speed * scale
         self._step = self._speed * self.dt
+        self._step_tol = self._step * (1.0 + 1e-9)
         self.limit_step = bool(limit_step)
         if stop_deceleration is None:
             decel = limits.speed / 0.2
@@ -189,6 +190,25 @@ class CommandGuard:
         shape = self._lower.shape
         q_arr = np.asarray(q, dtype=np.float64)
         qd_arr = np.zeros(shape) if qd is None else np.asarray(qd, dtype=np.float64)
+        step_ref = None
+        if self.limit_step and track:
+            step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
+        if q_arr.shape == shape and qd_arr.shape == shape and (
+            # The common case in a few array operations: NaN fails every comparison, so a
+            # command that passes them is finite and needs no change.
+            (q_arr >= self._lower).all() and (q_arr <= self._upper).all()
+            and (np.abs(qd_arr) <= self._speed).all()
+            and (step_ref is None or (np.abs(q_arr - step_ref) <= self._step_tol).all())
+        ):
+            if qdd is not None:
+                qdd_arr = np.asarray(qdd, dtype=np.float64)
+                if qdd_arr.shape != shape or not np.isfinite(qdd_arr).all():
+                    c.dropped_feedforward += 1
+                    qdd = None
+            q_out, qd_out = q_arr.copy(), qd_arr.copy()
+            self._q_last, self._qd_last = q_out, qd_out
+            self._track_ref = q_out if track else None
+            return q_out, qd_out, qdd
         if q_arr.shape != shape or qd_arr.shape != shape or not (np.isfinite(q_arr).all() and np.isfinite(qd_arr).all()):
             c.held_nonfinite += 1
             self._track_ref = None
@@ -199,11 +219,11 @@ class CommandGuard:
                 c.dropped_feedforward += 1
                 qdd = None
         q_out = q_arr.copy()
-        if self.limit_step and track:
-            ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
+        if step_ref is not None:
+            ref = step_ref
             if ref is not None:
                 step = q_out - ref
-                if np.any(np.abs(step) > self._step * (1.0 + 1e-9)):
+                if np.any(np.abs(step) > self._step_tol):
                     c.step_clipped += 1
                     np.clip(step, -self._step, self._step, out=step)
                     q_out = ref + step
