@@ -25,6 +25,7 @@ from coreach.live.natnet import (  # noqa: E402
     encode_server_info,
 )
 from coreach.live.transport import PeerClock  # noqa: E402
+from coreach.loop import ObjectSource  # noqa: E402
 
 coord = st.floats(-10.0, 10.0, allow_nan=False, width=32)
 
@@ -119,7 +120,7 @@ def test_source_receives_poses_and_drops_what_it_must(version):
     server, source, now = _connected(version)
     garbage = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        assert len(server.clients) == 1
+        assert len(server.clients) == 1 and isinstance(source, ObjectSource)
         q = _unit([0.9, 0.1, 0.2, 0.3])
         other = RigidBodyPose(7, np.zeros(3), np.array([1.0, 0, 0, 0]))
         for k in range(5):

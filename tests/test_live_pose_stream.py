@@ -18,6 +18,7 @@ from coreach.live.pose_stream import (
     encode_pose,
 )
 from coreach.live.transport import PeerClock
+from coreach.loop import ObjectSource
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 
@@ -56,7 +57,7 @@ def test_source_follows_its_body_and_drops_what_it_must():
     stranger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         server.serve_requests()
-        assert len(server.clients) == 1
+        assert len(server.clients) == 1 and isinstance(source, ObjectSource)
         q = np.array([1.0, 0.0, 0.0, 0.0])
         for k in range(4):
             server.send_pose(3, k, 1.0 + k / 240, np.array([k, 0.0, 1.0]), q)

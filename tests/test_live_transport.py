@@ -18,7 +18,7 @@ from coreach.live.transport import (
     open_udp,
     parse_endpoint,
 )
-from coreach.loop.ports import CommandMode, JointCommand, RobotStatus
+from coreach.loop.ports import CommandMode, JointCommand, RobotPort, RobotStatus
 
 N_ARMS, N_JOINTS = 2, 7
 
@@ -82,6 +82,7 @@ def test_states_and_commands_cross_the_wire():
     server, port, now = _pair()
     try:
         assert server.client == port.local_address
+        assert isinstance(port, RobotPort)
         assert port.read_state() is None
         assert server.send_state(_q(1), -_q(1), measured_at=now.t, status=StateStatus.HOLDING)
         state = port.read_state()

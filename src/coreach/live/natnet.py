@@ -79,6 +79,7 @@ __all__ = [
     "encode_server_info",
     "encode_frame",
     "SUPPORTED_VERSIONS",
+    "accept_pose",
 ]
 
 _log = logging.getLogger(__name__)

@@ -56,7 +56,7 @@ from coreach.sim import metrics
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.trajectory_file import ObjectTrajectory
 
-__all__ = ["EXIT_KILLED", "GRASP_RADIUS", "Faults", "VirtualCell", "VirtualCellConfig", "write_summary"]
+__all__ = ["GRASP_RADIUS", "MAX_CATCHUP", "Faults", "VirtualCell", "VirtualCellConfig", "write_summary"]
 
 _log = logging.getLogger(__name__)
 
@@ -65,8 +65,6 @@ Array = NDArray[np.float64]
 GRASP_RADIUS = 0.02
 MAX_CATCHUP = 10
 """Physics periods run at most in one tick to catch up with the wall clock."""
-EXIT_KILLED = 9
-"""Exit code of a virtual cell that killed itself (``Faults.kill_at_s``)."""
 
 
 @dataclass(frozen=True)
