@@ -58,7 +58,7 @@ class TrackerMachine(RuleBasedStateMachine):
 
     @initialize(
         model=st.sampled_from(["auto", "ballistic", "carried"]),
-        drag=st.sampled_from(["none", "estimate"]),
+        drag=st.sampled_from(["none", "estimate", "default"]),
         motion=st.sampled_from(["throw", "walk"]),
         seed=st.integers(0, 2**16),
     )
@@ -72,8 +72,13 @@ class TrackerMachine(RuleBasedStateMachine):
         else:
             truth = simulate_walk(times, rng)
         self.p, self.q = observe(truth, rng, 0.001)
-        ballistic = BallisticConfig(drag=drag, drag_coefficient=0.05 if drag == "estimate" else 0.0)
-        self.main = ObjectTracker(TrackerConfig(model=model, ballistic=ballistic))
+        if drag == "default":
+            # What a user gets with no flight model given (the ball prior for model="auto").
+            config = TrackerConfig(model=model)
+        else:
+            ballistic = BallisticConfig(drag=drag, drag_coefficient=0.05 if drag == "estimate" else 0.0)
+            config = TrackerConfig(model=model, ballistic=ballistic)
+        self.main = ObjectTracker(config)
         self.twin = copy.deepcopy(self.main)
         self.k = 0  # next sample index
         self.clock = 0.0  # offset of the stream's time stamps (clock steps)
