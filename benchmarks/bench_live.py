@@ -69,23 +69,61 @@ def _cli(*args: str, cpu: int | None) -> list[str]:
     return cmd
 
 
-def run_once(task: str, seed: int, faults: list[str], work: Path, pin: bool, mocap: str) -> dict[str, Any]:
+def run_once(
+    task: str, seed: int, faults: list[str], work: Path, pin: bool, mocap: str
+) -> dict[str, Any]:
     """One two-process run; returns the cell's judgement and the loop's statistics."""
     out = work / f"{task}-{seed}-{'-'.join(faults) or 'clean'}".replace("=", "").replace(":", "_")
     vc_summary = out / "vc.json"
     out.mkdir(parents=True, exist_ok=True)
-    vc_args = ["virtual-cell", str(CELL), "--scenario", task, "--seed", str(seed), "--robot-port", "0", "--summary", str(vc_summary)]
+    vc_args = [
+        "virtual-cell",
+        str(CELL),
+        "--scenario",
+        task,
+        "--seed",
+        str(seed),
+        "--robot-port",
+        "0",
+        "--summary",
+        str(vc_summary),
+    ]
     vc_args += ["--natnet-port", "0"] if mocap == "natnet" else ["--no-natnet", "--pose-port", "0"]
     for f in faults:
         vc_args += ["--fault", f]
-    vc = subprocess.Popen(_cli(*vc_args, cpu=0 if pin else None), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    vc = subprocess.Popen(
+        _cli(*vc_args, cpu=0 if pin else None),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     ready = json.loads(vc.stdout.readline())["ready"]
-    target = f"natnet://127.0.0.1:{ready['natnet'][1]}" if mocap == "natnet" else f"udp://127.0.0.1:{ready['pose'][1]}"
+    target = (
+        f"natnet://127.0.0.1:{ready['natnet'][1]}"
+        if mocap == "natnet"
+        else f"udp://127.0.0.1:{ready['pose'][1]}"
+    )
     live_args = [
-        "live", str(CELL), "--task", task, "--robot", f"udp://127.0.0.1:{ready['robot'][1]}", "--mocap", target,
-        "--peer-clock", "same", "--out", str(out / "live"), "--overwrite",
+        "live",
+        str(CELL),
+        "--task",
+        task,
+        "--robot",
+        f"udp://127.0.0.1:{ready['robot'][1]}",
+        "--mocap",
+        target,
+        "--peer-clock",
+        "same",
+        "--out",
+        str(out / "live"),
+        "--overwrite",
     ]
-    live = subprocess.Popen(_cli(*live_args, cpu=1 if pin else None), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    live = subprocess.Popen(
+        _cli(*live_args, cpu=1 if pin else None),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     # The task's end (or the cell's death) is the signal to stop the loop, as an operator would.
     over = False
     for line in vc.stdout:
@@ -103,7 +141,11 @@ def run_once(task: str, seed: int, faults: list[str], work: Path, pin: bool, moc
     live_out, live_err = live.communicate(timeout=300)
     vc_out, vc_err = vc.communicate(timeout=300)
     cell = json.loads(vc_summary.read_text()) if vc_summary.exists() else None
-    loop = json.loads((out / "live" / "summary.json").read_text()) if (out / "live" / "summary.json").exists() else {}
+    loop = (
+        json.loads((out / "live" / "summary.json").read_text())
+        if (out / "live" / "summary.json").exists()
+        else {}
+    )
     ticks = out / "live" / "ticks.csv"
     cmd_ratio = None
     if ticks.exists():
@@ -121,8 +163,11 @@ def run_once(task: str, seed: int, faults: list[str], work: Path, pin: bool, moc
         "exit_reason": loop.get("exit_reason"),
         "max_joint_speed_ratio": cell.get("max_joint_speed_ratio") if cell else cmd_ratio,
         "max_commanded_speed_ratio": cmd_ratio,
-        "nonfinite_commands": int(loop.get("nonfinite_commands", 0)) + int(
-            (cell or {}).get("virtual_cell", {}).get("robot_server", {}).get("malformed", 0) if not any("garbage" in f for f in faults) else 0
+        "nonfinite_commands": int(loop.get("nonfinite_commands", 0))
+        + int(
+            (cell or {}).get("virtual_cell", {}).get("robot_server", {}).get("malformed", 0)
+            if not any("garbage" in f for f in faults)
+            else 0
         ),
         "exceptions": int("Traceback" in vc_err) + int("Traceback" in live_err),
         "clock": loop.get("clock", {}),
@@ -149,7 +194,9 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "failed_seeds": [i for i, r in enumerate(runs) if not r["success"]],
         # Per-run percentiles; the figure is the median over runs (p50) and the worst run (p99, p99.9).
         "tick_period_us": {
-            "p50": float(np.median([c["tick_period_us"]["p50"] for c in clocks])) if clocks else None,
+            "p50": float(np.median([c["tick_period_us"]["p50"] for c in clocks]))
+            if clocks
+            else None,
             "p99": _worst([c["tick_period_us"] for c in clocks], "p99"),
             "p999": _worst([c["tick_period_us"] for c in clocks], "p999"),
         },
@@ -160,7 +207,16 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "deadline_misses": int(sum(c.get("deadline_misses", 0) for c in clocks)),
         "ticks": int(sum(c.get("ticks", 0) for c in clocks)),
         "mocap_to_command_ms": {
-            "p50": float(np.median([r["mocap_to_command_ms"]["p50"] for r in runs if r["mocap_to_command_ms"] and r["mocap_to_command_ms"]["p50"] is not None] or [np.nan])),
+            "p50": float(
+                np.median(
+                    [
+                        r["mocap_to_command_ms"]["p50"]
+                        for r in runs
+                        if r["mocap_to_command_ms"] and r["mocap_to_command_ms"]["p50"] is not None
+                    ]
+                    or [np.nan]
+                )
+            ),
             "p99": _worst([r["mocap_to_command_ms"] for r in runs], "p99"),
         },
         "max_joint_speed_ratio": float(max(ratios)) if ratios else None,
@@ -176,7 +232,11 @@ def in_process(task: str, seeds: int) -> dict[str, Any]:
     from coreach.sim.scenarios import run_scenario
 
     ok = [bool(run_scenario(task, seed=s)["success"]) for s in range(seeds)]
-    return {"n": seeds, "success_rate": float(np.mean(ok)), "failed_seeds": [i for i, v in enumerate(ok) if not v]}
+    return {
+        "n": seeds,
+        "success_rate": float(np.mean(ok)),
+        "failed_seeds": [i for i, v in enumerate(ok) if not v],
+    }
 
 
 def lockstep(task: str, seeds: int, faults: list[str] | None = None) -> dict[str, Any]:
@@ -189,14 +249,27 @@ def lockstep(task: str, seeds: int, faults: list[str] | None = None) -> dict[str
     runs = []
     for s in range(seeds):
         vc, stats = run_lockstep(task, s, cell, mocap="natnet", faults=Faults.parse(faults or []))
-        runs.append({"success": bool(vc.get("success")), "ratio": vc.get("max_joint_speed_ratio"), "stats": stats})
+        runs.append(
+            {
+                "success": bool(vc.get("success")),
+                "ratio": vc.get("max_joint_speed_ratio"),
+                "stats": stats,
+            }
+        )
     return {
         "n": seeds,
         "success_rate": float(np.mean([r["success"] for r in runs])),
         "failed_seeds": [i for i, r in enumerate(runs) if not r["success"]],
-        "max_joint_speed_ratio": max((r["ratio"] for r in runs if r["ratio"] is not None), default=None),
+        "max_joint_speed_ratio": max(
+            (r["ratio"] for r in runs if r["ratio"] is not None), default=None
+        ),
         "nonfinite_commands": int(sum(r["stats"]["guard"].get("held_nonfinite", 0) for r in runs)),
-        "malformed_dropped": int(sum(r["stats"]["robot"].get("malformed", 0) + r["stats"]["objects"].get("malformed", 0) for r in runs)),
+        "malformed_dropped": int(
+            sum(
+                r["stats"]["robot"].get("malformed", 0) + r["stats"]["objects"].get("malformed", 0)
+                for r in runs
+            )
+        ),
         "exceptions": 0,  # an exception would have ended the benchmark
     }
 
@@ -210,11 +283,18 @@ def main() -> int:
     parser.add_argument("--no-faults", action="store_true")
     parser.add_argument("--no-inprocess", action="store_true", help="skip the in-process peer")
     parser.add_argument("--no-lockstep", action="store_true", help="skip the lock-step wire runs")
-    parser.add_argument("--pin", action="store_true", help="virtual cell on CPU 0, loop on CPU 1 (taskset)")
+    parser.add_argument(
+        "--pin", action="store_true", help="virtual cell on CPU 0, loop on CPU 1 (taskset)"
+    )
     parser.add_argument("--mocap", choices=("natnet", "udp"), default="natnet")
     args = parser.parse_args()
     t0 = time.perf_counter()
-    result: dict[str, Any] = {"cpu_model": _cpu_model(), "cpus": os.cpu_count(), "load_average_start": os.getloadavg(), "mocap": args.mocap}
+    result: dict[str, Any] = {
+        "cpu_model": _cpu_model(),
+        "cpus": os.cpu_count(),
+        "load_average_start": os.getloadavg(),
+        "mocap": args.mocap,
+    }
     with tempfile.TemporaryDirectory(prefix="bench_live_") as tmp:
         work = Path(tmp)
         for task in [t for t in args.tasks.split(",") if t]:
@@ -222,22 +302,42 @@ def main() -> int:
             for seed in range(args.seeds):
                 r = run_once(task, seed, [], work, args.pin, args.mocap)
                 runs.append(r)
-                print(f"{task} seed {seed}: success={r['success']} exits={r['cell_exit']},{r['live_exit']} "
-                      f"p99={r['periods'] and r['periods'].get('p99')}", file=sys.stderr, flush=True)
+                print(
+                    f"{task} seed {seed}: success={r['success']} exits={r['cell_exit']},{r['live_exit']} "
+                    f"p99={r['periods'] and r['periods'].get('p99')}",
+                    file=sys.stderr,
+                    flush=True,
+                )
             entry = aggregate(runs)
             if not args.no_inprocess:
                 entry["in_process"] = in_process(task, args.seeds)
-                entry["success_rate_minus_in_process"] = entry["success_rate"] - entry["in_process"]["success_rate"]
+                entry["success_rate_minus_in_process"] = (
+                    entry["success_rate"] - entry["in_process"]["success_rate"]
+                )
             if not args.no_lockstep:
                 entry["lockstep"] = lockstep(task, args.seeds)
             result[task] = entry
         if not args.no_faults:
             result["faults"] = {}
             for name, items in FAULTS.items():
-                runs = [run_once("throw", seed, items, work, args.pin, args.mocap) for seed in range(args.fault_seeds)]
+                runs = [
+                    run_once("throw", seed, items, work, args.pin, args.mocap)
+                    for seed in range(args.fault_seeds)
+                ]
                 result["faults"][name] = {
-                    k: v for k, v in aggregate(runs).items()
-                    if k in ("n", "success_rate", "safe_stop", "max_joint_speed_ratio", "nonfinite_commands", "exceptions", "exit_codes", "failed_seeds")
+                    k: v
+                    for k, v in aggregate(runs).items()
+                    if k
+                    in (
+                        "n",
+                        "success_rate",
+                        "safe_stop",
+                        "max_joint_speed_ratio",
+                        "nonfinite_commands",
+                        "exceptions",
+                        "exit_codes",
+                        "failed_seeds",
+                    )
                 }
                 if not args.no_lockstep and name != "robot_server_killed":
                     result["faults"][name]["lockstep"] = lockstep("throw", args.fault_seeds, items)
@@ -251,9 +351,11 @@ def main() -> int:
             if task in result:
                 r = result[task]
                 peer = r.get("in_process", {}).get("success_rate")
-                print(f"{task:9s} n={r['n']} live success={r['success_rate']:.2f} in-process={peer} "
-                      f"tick p50/p99/p999 us={r['tick_period_us']} misses={r['deadline_misses']}/{r['ticks']} "
-                      f"mocap->cmd ms={r['mocap_to_command_ms']}")
+                print(
+                    f"{task:9s} n={r['n']} live success={r['success_rate']:.2f} in-process={peer} "
+                    f"tick p50/p99/p999 us={r['tick_period_us']} misses={r['deadline_misses']}/{r['ticks']} "
+                    f"mocap->cmd ms={r['mocap_to_command_ms']}"
+                )
         for name, r in result.get("faults", {}).items():
             print(f"fault {name}: {r}")
         print(f"CPU: {result['cpu_model']}")

@@ -37,7 +37,10 @@ def _refused(capsys, argv, *needles):
     ("argv", "needle"),
     [
         (["live", CELL, "--robot", "tcp://127.0.0.1:1", "--mocap", "udp://127.0.0.1:2"], "--robot"),
-        (["live", CELL, "--robot", "udp://127.0.0.1", "--mocap", "udp://127.0.0.1:2"], "port is required"),
+        (
+            ["live", CELL, "--robot", "udp://127.0.0.1", "--mocap", "udp://127.0.0.1:2"],
+            "port is required",
+        ),
         (["live", CELL, "--robot", "udp://127.0.0.1:1", "--mocap", "vrpn://h"], "--mocap"),
         (["live", CELL, "--robot", "udp://127.0.0.1:1", "--mocap", "udp://h:99999"], "--mocap"),
         (["live", "missing.toml", *OK], "CELL.toml"),
@@ -55,8 +58,14 @@ def _refused(capsys, argv, *needles):
         (["virtual-cell", CELL, "--scenario", "throw", "--seed", "-1"], "--seed"),
         (["virtual-cell", CELL, "--scenario", "throw", "--fault", "loss=3"], "fault.loss"),
         (["virtual-cell", CELL, "--scenario", "throw", "--fault", "bogus=1"], "--fault"),
-        (["virtual-cell", CELL, "--scenario", "throw", "--object-trajectory", "none.csv"], "--object-trajectory"),
-        (["virtual-cell", CELL, "--scenario", "throw", "--natnet-version", "2.9"], "--natnet-version"),
+        (
+            ["virtual-cell", CELL, "--scenario", "throw", "--object-trajectory", "none.csv"],
+            "--object-trajectory",
+        ),
+        (
+            ["virtual-cell", CELL, "--scenario", "throw", "--natnet-version", "2.9"],
+            "--natnet-version",
+        ),
     ],
 )
 def test_bad_arguments_exit_2_naming_the_option(capsys, argv, needle):
@@ -70,7 +79,11 @@ def test_existing_outputs_are_refused(capsys, tmp_path):
     _refused(capsys, ["live", CELL, *OK, "--out", str(out)], "--out", "--overwrite")
     summary = tmp_path / "s.json"
     summary.write_text("{}")
-    _refused(capsys, ["virtual-cell", CELL, "--scenario", "throw", "--summary", str(summary)], "--summary")
+    _refused(
+        capsys,
+        ["virtual-cell", CELL, "--scenario", "throw", "--summary", str(summary)],
+        "--summary",
+    )
 
 
 def test_a_bad_cell_file_names_the_key(capsys, tmp_path):

@@ -54,7 +54,10 @@ def _decode(data, version):
 )
 def test_the_natnet_package_decodes_our_frames(version, ids, pos, quat, stamp, number, tracked):
     q = _unit(quat)
-    bodies = tuple(RigidBodyPose(i, np.array(pos) + k, q, tracked=tracked, mean_error=0.0005) for k, i in enumerate(ids))
+    bodies = tuple(
+        RigidBodyPose(i, np.array(pos) + k, q, tracked=tracked, mean_error=0.0005)
+        for k, i in enumerate(ids)
+    )
     data = encode_frame(MocapFrame(number, stamp, bodies), version)
     message_id, frame = _decode(data, version)
     assert message_id == NAT_FRAMEOFDATA
@@ -96,7 +99,9 @@ class _Now:
 def _connected(version=(3, 1), axes=None):
     server = NatNetServer(("127.0.0.1", 0), version=version)
     now = _Now()
-    source = NatNetSource(server.address, body_id=2, axes=axes, now=now, peer_clock=PeerClock("estimate"))
+    source = NatNetSource(
+        server.address, body_id=2, axes=axes, now=now, peer_clock=PeerClock("estimate")
+    )
     stop = threading.Event()
 
     def serve():
@@ -138,7 +143,10 @@ def test_source_receives_poses_and_drops_what_it_must(version):
         rng = np.random.default_rng(3)
         for _ in range(20):
             garbage.sendto(rng.bytes(int(rng.integers(0, 300))), server.clients[0])
-        garbage.sendto(encode_frame(MocapFrame(8, 12.0, (RigidBodyPose(2, np.zeros(3), q),)), version)[:40], server.clients[0])
+        garbage.sendto(
+            encode_frame(MocapFrame(8, 12.0, (RigidBodyPose(2, np.zeros(3), q),)), version)[:40],
+            server.clients[0],
+        )
         server.send_frame(MocapFrame(9, 12.5, (RigidBodyPose(2, np.ones(3), q),)))
         now.t += 2.5
         samples = source.poll(now.t)
@@ -154,15 +162,19 @@ def test_source_receives_poses_and_drops_what_it_must(version):
 
 def test_y_up_stream_is_turned_into_the_z_up_world():
     axes = MocapAxes(up_axis="y", scale=0.001, offset=(1.0, 0.0, 0.0))
-    p, q = axes.to_world([100.0, 2000.0, 300.0], [0.0, 0.0, 0.0, 1.0])  # 2 m above the floor in Y-up
+    p, q = axes.to_world(
+        [100.0, 2000.0, 300.0], [0.0, 0.0, 0.0, 1.0]
+    )  # 2 m above the floor in Y-up
     assert np.allclose(p, [1.1, -0.3, 2.0])
     # A body pointing its local y axis up in Motive points it along world z.
     w, x, y, z = q
-    r = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     assert np.allclose(r @ [0, 1, 0], [0, 0, 1])
     with pytest.raises(ConfigurationError, match="up_axis"):
         MocapAxes(up_axis="x")

@@ -24,7 +24,13 @@ finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(0, 2**32 - 1), finite, st.tuples(finite, finite, finite), st.booleans())
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(0, 2**32 - 1),
+    finite,
+    st.tuples(finite, finite, finite),
+    st.booleans(),
+)
 def test_round_trip(body, frame, stamp, pos, tracked):
     data = encode_pose(POSE, body, frame, stamp, pos, (0.5, 0.5, 0.5, 0.5), tracked)
     assert len(data) == SIZE == 84
@@ -65,7 +71,9 @@ def test_source_follows_its_body_and_drops_what_it_must():
         server.send_pose(3, 1, 1.0 + 1 / 240, np.zeros(3), q)  # late (reordered)
         server.send_pose(4, 9, 2.0, np.zeros(3), q)  # another body
         server.send_pose(3, 10, 2.0, np.zeros(3), q, tracked=False)  # occluded
-        server.send_pose(3, 11, 2.1, np.zeros(3), np.array([2.0, 0.0, 0.0, 0.0]))  # not a unit quaternion
+        server.send_pose(
+            3, 11, 2.1, np.zeros(3), np.array([2.0, 0.0, 0.0, 0.0])
+        )  # not a unit quaternion
         stranger.sendto(b"\x00" * 84, server.clients[0])
         stranger.sendto(encode_pose(POSE, 3, 12, 3.0, (0, 0, 0), q), server.clients[0])
         now.t += 1.0
@@ -74,7 +82,13 @@ def test_source_follows_its_body_and_drops_what_it_must():
         assert np.allclose(samples[2].position, [2, 0, 1])
         assert np.allclose(np.diff([s.time for s in samples]), 1 / 240)
         c = source.counters()
-        assert (c["duplicates"], c["dropped_old"], c["other_body"], c["untracked"], c["bad_pose"]) == (1, 1, 1, 1, 1)
+        assert (
+            c["duplicates"],
+            c["dropped_old"],
+            c["other_body"],
+            c["untracked"],
+            c["bad_pose"],
+        ) == (1, 1, 1, 1, 1)
         assert c["malformed"] == 1 and c["foreign"] == 1
     finally:
         stranger.close()

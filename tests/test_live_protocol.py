@@ -54,13 +54,21 @@ def test_round_trip_is_exact(p):
     assert len(data) == packet_size(p.n_arms, p.n_joints)
     back = decode(data)
     assert back.kind == p.kind and back.sequence == p.sequence and back.status == p.status
-    assert (back.stamp, back.source_stamp, back.echo_stamp) == (p.stamp, p.source_stamp, p.echo_stamp)
-    assert np.array_equal(back.positions, p.positions) and np.array_equal(back.velocities, p.velocities)
+    assert (back.stamp, back.source_stamp, back.echo_stamp) == (
+        p.stamp,
+        p.source_stamp,
+        p.echo_stamp,
+    )
+    assert np.array_equal(back.positions, p.positions) and np.array_equal(
+        back.velocities, p.velocities
+    )
 
 
 def test_layout_matches_the_documented_offsets():
     q = np.arange(14, dtype=float).reshape(2, 7)
-    p = Packet(Kind.COMMAND, 0x01020304, 1.5, q, -q, CommandStatus.HOLD, source_stamp=2.5, echo_stamp=3.5)
+    p = Packet(
+        Kind.COMMAND, 0x01020304, 1.5, q, -q, CommandStatus.HOLD, source_stamp=2.5, echo_stamp=3.5
+    )
     data = encode(p)
     assert len(data) == 268 == 44 + 16 * 14
     assert data[0:4] == MAGIC and data[4] == VERSION and data[5] == 2
@@ -113,7 +121,12 @@ def _recrc(body: bytes) -> bytes:
         (lambda b: _recrc(b[:8] + bytes([3]) + b[9:]), "packet.size"),
         (lambda b: b[:-4] + b"\0\0\0\0", "packet.crc32"),
         (lambda b: _recrc(b[:6] + struct.pack("<H", 4) + b[8:]), "packet.status"),
-        (lambda b: _recrc(b[:HEADER_SIZE] + struct.pack("<d", float("nan")) + b[HEADER_SIZE + 8:]), "packet.values"),
+        (
+            lambda b: _recrc(
+                b[:HEADER_SIZE] + struct.pack("<d", float("nan")) + b[HEADER_SIZE + 8 :]
+            ),
+            "packet.values",
+        ),
     ],
 )
 def test_each_malformation_names_its_field(mutate, field):
@@ -144,7 +157,13 @@ def test_a_command_on_the_state_port_is_refused():
     ],
 )
 def test_packet_construction_refuses_bad_fields(kwargs):
-    base = {"kind": Kind.COMMAND, "sequence": 0, "stamp": 0.0, "positions": np.zeros((2, 7)), "velocities": np.zeros((2, 7))}
+    base = {
+        "kind": Kind.COMMAND,
+        "sequence": 0,
+        "stamp": 0.0,
+        "positions": np.zeros((2, 7)),
+        "velocities": np.zeros((2, 7)),
+    }
     base.update(kwargs)
     with pytest.raises(InvalidInputError):
         Packet(**base)
@@ -169,11 +188,15 @@ def test_commands_may_carry_feedforward_accelerations():
     q = np.arange(14, dtype=float).reshape(2, 7)
     p = Packet(Kind.COMMAND, 1, 0.0, q, q, accelerations=2 * q)
     data = encode(p)
-    assert len(data) == 380 == packet_size(2, 7, True) and struct.unpack_from("<H", data, 10)[0] == 1
+    assert (
+        len(data) == 380 == packet_size(2, 7, True) and struct.unpack_from("<H", data, 10)[0] == 1
+    )
     assert struct.unpack_from("<14d", data, 40 + 224) == tuple(2.0 * i for i in range(14))
     assert np.array_equal(decode(data).accelerations, 2 * q)
     assert decode(encode(Packet(Kind.COMMAND, 1, 0.0, q, q))).accelerations is None
     with pytest.raises(ProtocolError, match="packet.flags"):
-        decode(_recrc(_valid()[:10] + struct.pack("<H", 1) + _valid()[12:]))  # a state with accelerations
+        decode(
+            _recrc(_valid()[:10] + struct.pack("<H", 1) + _valid()[12:])
+        )  # a state with accelerations
     with pytest.raises(InvalidInputError, match="accelerations"):
         Packet(Kind.STATE, 1, 0.0, q, q, accelerations=q)

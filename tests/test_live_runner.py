@@ -88,7 +88,17 @@ class Bench:
     """A kinematic robot (the arms are where they were commanded) and the rod's flight, served
     over loopback, stepped by the loop's simulated clock."""
 
-    def __init__(self, stages, cell, *, robot_faults=None, mocap_faults=None, mocap_until=None, robot_until=None, garbage=0):
+    def __init__(
+        self,
+        stages,
+        cell,
+        *,
+        robot_faults=None,
+        mocap_faults=None,
+        mocap_until=None,
+        robot_until=None,
+        garbage=0,
+    ):
         rng = np.random.default_rng(0)
         self.clock = SimClock(DT, advance=self.advance)
         now = self.clock.now
@@ -96,10 +106,16 @@ class Bench:
         rsock, msock = _udp(), _udp()
         self.robot_sock = Shim(rsock, rng, **(robot_faults or {}))
         self.mocap_sock = Shim(msock, rng, **(mocap_faults or {}))
-        self.server = UdpRobotServer(rsock.getsockname(), n_arms, n_joints, now=now, sock=self.robot_sock)
+        self.server = UdpRobotServer(
+            rsock.getsockname(), n_arms, n_joints, now=now, sock=self.robot_sock
+        )
         self.poses = PoseStreamServer(now=now, sock=self.mocap_sock)
-        self.port = UdpRobotPort(self.server.address, n_arms, n_joints, now=now, peer_clock=PeerClock("estimate", now))
-        self.source = PoseStreamSource(self.poses.address, 1, now=now, peer_clock=PeerClock("estimate", now))
+        self.port = UdpRobotPort(
+            self.server.address, n_arms, n_joints, now=now, peer_clock=PeerClock("estimate", now)
+        )
+        self.source = PoseStreamSource(
+            self.poses.address, 1, now=now, peer_clock=PeerClock("estimate", now)
+        )
         self.server.poll()
         self.poses.serve_requests()
         self.q = cell.q_home.copy()
@@ -113,7 +129,13 @@ class Bench:
         self.rng = np.random.default_rng(1)
         self.server.send_state(self.q, self.qd, measured_at=0.0)
         self.loop = ControlLoop(
-            self.clock, self.source, self.port, stages.estimation, stages.planning, stages.kinematics, stages.guard,
+            self.clock,
+            self.source,
+            self.port,
+            stages.estimation,
+            stages.planning,
+            stages.kinematics,
+            stages.guard,
             LoopConfig(max_object_age_s=0.05, max_state_age_s=0.02, robot_timeout_s=0.1),
         )
 
@@ -170,10 +192,14 @@ def test_mocap_stale_brakes_the_arms_to_rest_within_limits(stages, cell):
     try:
         stats = bench.loop.run(max_ticks=300)
         modes = [int(c.status) for c in bench.commands]
-        assert int(CommandStatus.TRACK) in modes  # it was tracking before the motion capture stopped
+        assert (
+            int(CommandStatus.TRACK) in modes
+        )  # it was tracking before the motion capture stopped
         assert stats.stale_object_ticks > 0 and stats.guard["braking_ticks"] > 0
         last = bench.commands[-1]
-        assert int(last.status) == int(CommandStatus.HOLD) and np.all(last.velocities == 0.0)  # at rest
+        assert int(last.status) == int(CommandStatus.HOLD) and np.all(
+            last.velocities == 0.0
+        )  # at rest
         _within_limits(bench.commands, stages)
     finally:
         bench.close()
@@ -186,7 +212,9 @@ def test_robot_state_stops_the_loop_holds_and_exits_on_timeout(stages, cell):
         assert stats.exit_reason == "robot_timeout"
         assert stats.ticks < 1000 and stats.stale_state_ticks > 0
         after = [c for c in bench.commands if c.stamp > 0.15 + 0.02]
-        assert after and all(int(c.status) != int(CommandStatus.TRACK) for c in after)  # no new motion
+        assert after and all(
+            int(c.status) != int(CommandStatus.TRACK) for c in after
+        )  # no new motion
         _within_limits(bench.commands, stages)
     finally:
         bench.close()
@@ -232,7 +260,9 @@ class RobotThread:
     def _run(self):
         while not self._stop.is_set():
             cmd = self.server.poll()
-            if cmd is not None and (not self.commands or self.commands[-1].sequence != cmd.sequence):
+            if cmd is not None and (
+                not self.commands or self.commands[-1].sequence != cmd.sequence
+            ):
                 self.commands.append(cmd)
                 self.q, self.qd = np.array(cmd.positions), np.array(cmd.velocities)
             if self.stop_states_after is None or len(self.commands) < self.stop_states_after:
@@ -253,10 +283,27 @@ class RobotThread:
 
 def _live(robot, mocap_port, out, *extra):
     cmd = [
-        sys.executable, "-m", "coreach.cli", "live", str(default_cell_path()), "--robot", f"udp://127.0.0.1:{robot.server.address[1]}",
-        "--mocap", f"udp://127.0.0.1:{mocap_port}", "--peer-clock", "same", "--out", str(out), *extra,
+        sys.executable,
+        "-m",
+        "coreach.cli",
+        "live",
+        str(default_cell_path()),
+        "--robot",
+        f"udp://127.0.0.1:{robot.server.address[1]}",
+        "--mocap",
+        f"udp://127.0.0.1:{mocap_port}",
+        "--peer-clock",
+        "same",
+        "--out",
+        str(out),
+        *extra,
     ]
-    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    return subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
 
 
 def _limits():
@@ -270,7 +317,11 @@ def _check(commands):
     q = np.array([c.positions for c in commands])
     qd = np.array([c.velocities for c in commands])
     assert np.isfinite(q).all() and np.isfinite(qd).all()
-    assert np.all(q >= lim.lower - 1e-9) and np.all(q <= lim.upper + 1e-9) and np.all(np.abs(qd) <= lim.speed * (1 + 1e-9))
+    assert (
+        np.all(q >= lim.lower - 1e-9)
+        and np.all(q <= lim.upper + 1e-9)
+        and np.all(np.abs(qd) <= lim.speed * (1 + 1e-9))
+    )
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -279,7 +330,9 @@ def test_a_signal_stops_the_arms_closes_the_logs_and_exits_0(tmp_path, sig):
     mocap = PoseStreamServer()  # silent: the loop holds the arms, waiting for the object
     try:
         proc = _live(robot, mocap.address[1], tmp_path / "run")
-        assert robot.wait_commands(20), proc.stderr.read().decode() if proc.poll() is not None else "no commands"
+        assert robot.wait_commands(20), (
+            proc.stderr.read().decode() if proc.poll() is not None else "no commands"
+        )
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=120)
         assert proc.returncode == 0, err.decode()[-2000:]
@@ -317,12 +370,26 @@ def test_no_robot_at_all_exits_with_the_robot_timeout_code(tmp_path):
     mocap = PoseStreamServer()
     try:
         cmd = [
-            sys.executable, "-m", "coreach.cli", "live", str(default_cell_path()), "--robot", f"udp://127.0.0.1:{silent.address[1]}",
-            "--mocap", f"udp://127.0.0.1:{mocap.address[1]}", "--connect-timeout", "0.5", "--out", str(tmp_path / "run"),
+            sys.executable,
+            "-m",
+            "coreach.cli",
+            "live",
+            str(default_cell_path()),
+            "--robot",
+            f"udp://127.0.0.1:{silent.address[1]}",
+            "--mocap",
+            f"udp://127.0.0.1:{mocap.address[1]}",
+            "--connect-timeout",
+            "0.5",
+            "--out",
+            str(tmp_path / "run"),
         ]
         proc = subprocess.run(cmd, capture_output=True, timeout=120)
         assert proc.returncode == 3, proc.stderr.decode()[-2000:]
-        assert json.loads((tmp_path / "run" / "summary.json").read_text())["exit_reason"] == "no_robot_state"
+        assert (
+            json.loads((tmp_path / "run" / "summary.json").read_text())["exit_reason"]
+            == "no_robot_state"
+        )
     finally:
         silent.close()
         mocap.close()
@@ -338,6 +405,8 @@ def test_lockstep_over_the_wire_equals_the_in_process_run(cell):
     ref = run_scenario("throw", seed=0)
     assert wire["success"] == ref["success"]
     assert wire["t_intercept"] == pytest.approx(ref["t_intercept"], abs=1e-9)
-    assert np.allclose(wire["position_errors_m"], [a["position_error_m"] for a in ref["arms"]], atol=1e-5)
+    assert np.allclose(
+        wire["position_errors_m"], [a["position_error_m"] for a in ref["arms"]], atol=1e-5
+    )
     assert stats["exit_reason"] == "stop_requested"
     assert stats["robot"]["malformed"] == 0 and stats["objects"]["frames"] > 200

@@ -68,7 +68,9 @@ class Shim:
 def _pair(server_plan=(), now=None):
     now = now or FakeTime()
     server_sock = open_udp()
-    server = UdpRobotServer(server_sock.getsockname(), N_ARMS, N_JOINTS, now=now, sock=Shim(server_sock, server_plan))
+    server = UdpRobotServer(
+        server_sock.getsockname(), N_ARMS, N_JOINTS, now=now, sock=Shim(server_sock, server_plan)
+    )
     port = UdpRobotPort(server.address, N_ARMS, N_JOINTS, now=now, peer_clock=PeerClock("estimate"))
     server.poll()  # takes the subscription
     return server, port, now
@@ -86,12 +88,28 @@ def test_states_and_commands_cross_the_wire():
         assert port.read_state() is None
         assert server.send_state(_q(1), -_q(1), measured_at=now.t, status=StateStatus.HOLDING)
         state = port.read_state()
-        assert state.q.shape == (N_ARMS, N_JOINTS) and np.allclose(state.q, _q(1)) and np.allclose(state.qd, -_q(1))
+        assert (
+            state.q.shape == (N_ARMS, N_JOINTS)
+            and np.allclose(state.q, _q(1))
+            and np.allclose(state.qd, -_q(1))
+        )
         assert state.status == RobotStatus.HOLDING and state.sequence == 1
-        cmd = JointCommand(q=_q(2), qd=np.zeros((N_ARMS, N_JOINTS)), qdd=None, time=0.0, sequence=5, mode=CommandMode.HOLD, source_time=99.5)
+        cmd = JointCommand(
+            q=_q(2),
+            qd=np.zeros((N_ARMS, N_JOINTS)),
+            qdd=None,
+            time=0.0,
+            sequence=5,
+            mode=CommandMode.HOLD,
+            source_time=99.5,
+        )
         port.send_command(cmd)
         got = server.poll()
-        assert got.kind == Kind.COMMAND and got.sequence == 5 and int(got.status) == int(CommandMode.HOLD)
+        assert (
+            got.kind == Kind.COMMAND
+            and got.sequence == 5
+            and int(got.status) == int(CommandMode.HOLD)
+        )
         assert np.allclose(got.positions, _q(2)) and got.source_stamp == 99.5
         assert port.counters()["commands"] == 1 and server.counters()["commands"] == 1
     finally:
@@ -156,7 +174,9 @@ def test_wrong_shape_is_dropped_on_both_sides():
     port = UdpRobotPort(server.address, N_ARMS, N_JOINTS)
     try:
         server.poll()
-        port.send_command(JointCommand(q=np.zeros((2, 7)), qd=np.zeros((2, 7)), qdd=None, time=0.0, sequence=1))
+        port.send_command(
+            JointCommand(q=np.zeros((2, 7)), qd=np.zeros((2, 7)), qdd=None, time=0.0, sequence=1)
+        )
         assert server.poll() is None and server.counters()["wrong_shape"] == 1
         server.send_state(np.zeros((1, 6)), np.zeros((1, 6)), measured_at=0.0)
         assert port.read_state() is None and port.counters()["wrong_shape"] == 1
@@ -205,14 +225,29 @@ def test_sequence_filter_accepts_a_strictly_newer_chain(seqs):
 
 @pytest.mark.parametrize(
     ("text", "expected"),
-    [("udp://127.0.0.1:9000", ("udp", "127.0.0.1", 9000)), ("natnet://localhost", ("natnet", "localhost", 1510)), ("udp://[::1]:5", ("udp", "::1", 5))],
+    [
+        ("udp://127.0.0.1:9000", ("udp", "127.0.0.1", 9000)),
+        ("natnet://localhost", ("natnet", "localhost", 1510)),
+        ("udp://[::1]:5", ("udp", "::1", 5)),
+    ],
 )
 def test_endpoints_parse(text, expected):
     e = parse_endpoint("--x", text, {"udp": None, "natnet": 1510})
     assert (e.scheme, e.host, e.port) == expected
 
 
-@pytest.mark.parametrize("text", ["127.0.0.1:9000", "tcp://h:1", "udp://h", "udp://h:0", "udp://h:70000", "udp://:80", "udp://h:x"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "127.0.0.1:9000",
+        "tcp://h:1",
+        "udp://h",
+        "udp://h:0",
+        "udp://h:70000",
+        "udp://:80",
+        "udp://h:x",
+    ],
+)
 def test_bad_endpoints_are_refused_naming_the_option(text):
     with pytest.raises(ConfigurationError) as info:
         parse_endpoint("--robot", text, {"udp": None, "natnet": 1510})

@@ -22,9 +22,30 @@ from coreach.robots.cell_config import default_cell_path
 
 def _start(tmp_path, *extra):
     cmd = [
-        sys.executable, "-m", "coreach.cli", "virtual-cell", str(default_cell_path()), "--scenario", "throw", "--seed", "1",
-        "--robot-port", "0", "--natnet-port", "0", "--pose-port", "0", "--start-delay", "0.1", "--linger", "0.2",
-        "--watchdog", "0.05", "--summary", str(tmp_path / "vc.json"), *extra,
+        sys.executable,
+        "-m",
+        "coreach.cli",
+        "virtual-cell",
+        str(default_cell_path()),
+        "--scenario",
+        "throw",
+        "--seed",
+        "1",
+        "--robot-port",
+        "0",
+        "--natnet-port",
+        "0",
+        "--pose-port",
+        "0",
+        "--start-delay",
+        "0.1",
+        "--linger",
+        "0.2",
+        "--watchdog",
+        "0.05",
+        "--summary",
+        str(tmp_path / "vc.json"),
+        *extra,
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stdout.readline()
@@ -54,7 +75,11 @@ def test_states_mocap_watchdog_garbage_and_judgement(tmp_path):
                 statuses.append(state.status)
                 if seq < 100:  # then silence: the cell's watchdog must hold the arms
                     seq += 1
-                    robot.send_command(JointCommand(state.q, np.zeros_like(state.q), None, 0.0, seq, CommandMode.HOLD))
+                    robot.send_command(
+                        JointCommand(
+                            state.q, np.zeros_like(state.q), None, 0.0, seq, CommandMode.HOLD
+                        )
+                    )
             natnet_samples += natnet.poll(0.0)
             pose_samples += pose.poll(0.0)
             junk.sendto(rng.bytes(int(rng.integers(1, 200))), tuple(ready["robot"]))
@@ -103,7 +128,15 @@ def test_kill_fault_ends_the_process_without_goodbye(tmp_path):
 
 @pytest.mark.parametrize(
     "items",
-    [["loss=2"], ["jitter_ms=-1"], ["mocap_dropout=0.1"], ["volume=3"], ["loss"], ["garbage_hz=nan"], ["kill_at=-1"]],
+    [
+        ["loss=2"],
+        ["jitter_ms=-1"],
+        ["mocap_dropout=0.1"],
+        ["volume=3"],
+        ["loss"],
+        ["garbage_hz=nan"],
+        ["kill_at=-1"],
+    ],
 )
 def test_bad_faults_are_refused(items):
     with pytest.raises(ConfigurationError):
@@ -111,5 +144,21 @@ def test_bad_faults_are_refused(items):
 
 
 def test_faults_parse():
-    f = Faults.parse(["loss=0.05", "jitter_ms=3", "mocap_dropout=0.25:0.1", "garbage_hz=1000", "kill_at=0.3", "duplicate=0.01"])
-    assert (f.loss, f.jitter_s, f.mocap_dropout, f.garbage_hz, f.kill_at_s, f.duplicate) == (0.05, 0.003, (0.25, 0.1), 1000.0, 0.3, 0.01)
+    f = Faults.parse(
+        [
+            "loss=0.05",
+            "jitter_ms=3",
+            "mocap_dropout=0.25:0.1",
+            "garbage_hz=1000",
+            "kill_at=0.3",
+            "duplicate=0.01",
+        ]
+    )
+    assert (f.loss, f.jitter_s, f.mocap_dropout, f.garbage_hz, f.kill_at_s, f.duplicate) == (
+        0.05,
+        0.003,
+        (0.25, 0.1),
+        1000.0,
+        0.3,
+        0.01,
+    )

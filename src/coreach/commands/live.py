@@ -68,23 +68,95 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("cell", type=Path, metavar="CELL.toml", help="the cell (arms, table)")
     p.add_argument("--robot", required=True, metavar="udp://HOST:PORT", help="the robot server")
-    p.add_argument("--mocap", required=True, metavar="natnet://HOST|udp://HOST:PORT", help="the motion-capture stream")
-    p.add_argument("--task", choices=("throw", "handover"), default="throw", help="the object and its reaching points (throw)")
-    p.add_argument("--config", type=Path, metavar="FILE.toml", help="scenario TOML ([control], [planner], [intercept], [ik], [object])")
-    p.add_argument("--body-id", type=int, default=1, metavar="ID", help="rigid body streaming ID of the object (1)")
-    p.add_argument("--up-axis", choices=("y", "z"), default="z", help="the stream's up axis (NatNet; Motive's default is y)")
-    p.add_argument("--units", choices=("m", "mm"), default="m", help="the stream's length unit (NatNet; m)")
     p.add_argument(
-        "--peer-clock", choices=("same", "estimate"), default="estimate",
+        "--mocap",
+        required=True,
+        metavar="natnet://HOST|udp://HOST:PORT",
+        help="the motion-capture stream",
+    )
+    p.add_argument(
+        "--task",
+        choices=("throw", "handover"),
+        default="throw",
+        help="the object and its reaching points (throw)",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE.toml",
+        help="scenario TOML ([control], [planner], [intercept], [ik], [object])",
+    )
+    p.add_argument(
+        "--body-id",
+        type=int,
+        default=1,
+        metavar="ID",
+        help="rigid body streaming ID of the object (1)",
+    )
+    p.add_argument(
+        "--up-axis",
+        choices=("y", "z"),
+        default="z",
+        help="the stream's up axis (NatNet; Motive's default is y)",
+    )
+    p.add_argument(
+        "--units", choices=("m", "mm"), default="m", help="the stream's length unit (NatNet; m)"
+    )
+    p.add_argument(
+        "--peer-clock",
+        choices=("same", "estimate"),
+        default="estimate",
         help="same: the servers stamp with this host's monotonic clock (the virtual cell here); estimate: map by the smallest delay",
     )
-    p.add_argument("--max-object-age", type=_seconds, default=0.15, metavar="S", help="hold past this mocap age (0.15 s)")
-    p.add_argument("--max-state-age", type=_seconds, default=0.05, metavar="S", help="robot state stale past this age (0.05 s)")
-    p.add_argument("--robot-timeout", type=_seconds, default=1.0, metavar="S", help="exit 3 after this long stale (1 s)")
-    p.add_argument("--connect-timeout", type=_seconds, default=10.0, metavar="S", help="wait for the servers this long (10 s)")
-    p.add_argument("--duration", type=_seconds, default=None, metavar="S", help="end the run after S s (default: on a signal)")
-    p.add_argument("--realtime-priority", type=_priority, default=None, metavar="N", help="request SCHED_FIFO priority N")
-    p.add_argument("--cpus", type=_cpus, default=None, metavar="LIST", help="pin the loop to these CPUs, e.g. 1")
+    p.add_argument(
+        "--max-object-age",
+        type=_seconds,
+        default=0.15,
+        metavar="S",
+        help="hold past this mocap age (0.15 s)",
+    )
+    p.add_argument(
+        "--max-state-age",
+        type=_seconds,
+        default=0.05,
+        metavar="S",
+        help="robot state stale past this age (0.05 s)",
+    )
+    p.add_argument(
+        "--robot-timeout",
+        type=_seconds,
+        default=1.0,
+        metavar="S",
+        help="exit 3 after this long stale (1 s)",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=_seconds,
+        default=10.0,
+        metavar="S",
+        help="wait for the servers this long (10 s)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_seconds,
+        default=None,
+        metavar="S",
+        help="end the run after S s (default: on a signal)",
+    )
+    p.add_argument(
+        "--realtime-priority",
+        type=_priority,
+        default=None,
+        metavar="N",
+        help="request SCHED_FIFO priority N",
+    )
+    p.add_argument(
+        "--cpus",
+        type=_cpus,
+        default=None,
+        metavar="LIST",
+        help="pin the loop to these CPUs, e.g. 1",
+    )
     p.add_argument("--out", type=Path, metavar="DIR", help="write summary.json and ticks.csv there")
     p.add_argument("--overwrite", action="store_true", help="replace a previous run in --out")
     p.set_defaults(func=run)
@@ -102,7 +174,11 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     if not 0 <= args.body_id < 2**31:
         raise ConfigurationError("--body-id", args.body_id, "a streaming ID in [0, 2**31)")
     if args.max_state_age >= args.robot_timeout:
-        raise ConfigurationError("--robot-timeout", args.robot_timeout, f"longer than --max-state-age ({args.max_state_age} s)")
+        raise ConfigurationError(
+            "--robot-timeout",
+            args.robot_timeout,
+            f"longer than --max-state-age ({args.max_state_age} s)",
+        )
     check_input_file("CELL.toml", args.cell)
     cell = CellConfig.from_toml(args.cell)
     cfg = ScenarioConfig()
@@ -115,12 +191,24 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         try:
             import natnet  # noqa: F401
         except ModuleNotFoundError as exc:
-            raise ConfigurationError("--mocap", args.mocap, "the natnet package installed (pip install coreach[live])") from exc
+            raise ConfigurationError(
+                "--mocap", args.mocap, "the natnet package installed (pip install coreach[live])"
+            ) from exc
     options = LiveOptions(
-        task=args.task, robot=robot, mocap=mocap, body_id=args.body_id, peer_clock=args.peer_clock,
-        max_object_age_s=args.max_object_age, max_state_age_s=args.max_state_age, robot_timeout_s=args.robot_timeout,
-        connect_timeout_s=args.connect_timeout, duration_s=args.duration, realtime_priority=args.realtime_priority,
-        cpus=args.cpus, up_axis=args.up_axis, scale=0.001 if args.units == "mm" else 1.0,
+        task=args.task,
+        robot=robot,
+        mocap=mocap,
+        body_id=args.body_id,
+        peer_clock=args.peer_clock,
+        max_object_age_s=args.max_object_age,
+        max_state_age_s=args.max_state_age,
+        robot_timeout_s=args.robot_timeout,
+        connect_timeout_s=args.connect_timeout,
+        duration_s=args.duration,
+        realtime_priority=args.realtime_priority,
+        cpus=args.cpus,
+        up_axis=args.up_axis,
+        scale=0.001 if args.units == "mm" else 1.0,
     )
     return cell, cfg, options
 

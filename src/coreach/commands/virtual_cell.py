@@ -10,7 +10,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from coreach.commands.arguments import EXIT_FAILED, EXIT_OK, check_input_file, check_output_file, report, seed
+from coreach.commands.arguments import (
+    EXIT_FAILED,
+    EXIT_OK,
+    check_input_file,
+    check_output_file,
+    report,
+    seed,
+)
 
 __all__ = ["register", "run"]
 
@@ -32,7 +39,9 @@ exit status: 0 the task succeeded, 1 it ran and failed (or no client came), 2 ba
 def _port(text: str) -> int:
     value = int(text) if text.strip().isdigit() else -1
     if not 0 <= value <= 65535:
-        raise argparse.ArgumentTypeError(f"got {text!r}, expected a UDP port in [0, 65535] (0: any free port)")
+        raise argparse.ArgumentTypeError(
+            f"got {text!r}, expected a UDP port in [0, 65535] (0: any free port)"
+        )
     return value
 
 
@@ -56,23 +65,100 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("cell", type=Path, metavar="CELL.toml", help="the cell (arms, table): robots/assets/default_cell.toml format")
+    p.add_argument(
+        "cell",
+        type=Path,
+        metavar="CELL.toml",
+        help="the cell (arms, table): robots/assets/default_cell.toml format",
+    )
     p.add_argument("--scenario", required=True, choices=("throw", "handover"), help="the task")
-    p.add_argument("--seed", type=seed, default=0, metavar="N", help="seed of the task's envelope (default 0)")
-    p.add_argument("--object-trajectory", type=Path, metavar="FILE.csv", help="replay a recorded object path (coreach run's format)")
-    p.add_argument("--config", type=Path, metavar="FILE.toml", help="scenario TOML ([control], [mocap], [person], [object])")
-    p.add_argument("--bind", default="127.0.0.1", metavar="HOST", help="address to listen on (default loopback)")
-    p.add_argument("--robot-port", type=_port, default=15500, metavar="PORT", help="robot protocol port (default 15500)")
-    p.add_argument("--natnet-port", type=_port, default=1510, metavar="PORT", help="NatNet command port (default 1510)")
+    p.add_argument(
+        "--seed", type=seed, default=0, metavar="N", help="seed of the task's envelope (default 0)"
+    )
+    p.add_argument(
+        "--object-trajectory",
+        type=Path,
+        metavar="FILE.csv",
+        help="replay a recorded object path (coreach run's format)",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        metavar="FILE.toml",
+        help="scenario TOML ([control], [mocap], [person], [object])",
+    )
+    p.add_argument(
+        "--bind",
+        default="127.0.0.1",
+        metavar="HOST",
+        help="address to listen on (default loopback)",
+    )
+    p.add_argument(
+        "--robot-port",
+        type=_port,
+        default=15500,
+        metavar="PORT",
+        help="robot protocol port (default 15500)",
+    )
+    p.add_argument(
+        "--natnet-port",
+        type=_port,
+        default=1510,
+        metavar="PORT",
+        help="NatNet command port (default 1510)",
+    )
     p.add_argument("--no-natnet", action="store_true", help="no NatNet stream")
-    p.add_argument("--pose-port", type=_port, default=None, metavar="PORT", help="also serve the plain pose stream on PORT")
-    p.add_argument("--natnet-version", choices=("3.1", "4.1"), default="3.1", help="NatNet bitstream version (default 3.1)")
-    p.add_argument("--body-id", type=_port, default=1, metavar="ID", help="rigid body streaming ID (default 1)")
-    p.add_argument("--watchdog", type=_positive, default=0.1, metavar="S", help="hold the arms after S s without a command (0.1)")
-    p.add_argument("--start-delay", type=_positive, default=0.5, metavar="S", help="start the task S s after the clients came (0.5)")
-    p.add_argument("--wait-clients", type=_positive, default=60.0, metavar="S", help="give up after S s without clients (60)")
-    p.add_argument("--linger", type=_positive, default=3.0, metavar="S", help="serve at most S s after the task (3)")
-    p.add_argument("--fault", action="append", default=[], metavar="NAME=VALUE", help="inject a fault (see below)")
+    p.add_argument(
+        "--pose-port",
+        type=_port,
+        default=None,
+        metavar="PORT",
+        help="also serve the plain pose stream on PORT",
+    )
+    p.add_argument(
+        "--natnet-version",
+        choices=("3.1", "4.1"),
+        default="3.1",
+        help="NatNet bitstream version (default 3.1)",
+    )
+    p.add_argument(
+        "--body-id", type=_port, default=1, metavar="ID", help="rigid body streaming ID (default 1)"
+    )
+    p.add_argument(
+        "--watchdog",
+        type=_positive,
+        default=0.1,
+        metavar="S",
+        help="hold the arms after S s without a command (0.1)",
+    )
+    p.add_argument(
+        "--start-delay",
+        type=_positive,
+        default=0.5,
+        metavar="S",
+        help="start the task S s after the clients came (0.5)",
+    )
+    p.add_argument(
+        "--wait-clients",
+        type=_positive,
+        default=60.0,
+        metavar="S",
+        help="give up after S s without clients (60)",
+    )
+    p.add_argument(
+        "--linger",
+        type=_positive,
+        default=3.0,
+        metavar="S",
+        help="serve at most S s after the task (3)",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="inject a fault (see below)",
+    )
     p.add_argument("--summary", type=Path, metavar="FILE.json", help="write the summary there")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --summary file")
     p.set_defaults(func=run)
@@ -131,9 +217,15 @@ def run(args: argparse.Namespace) -> int:
     def ready(addresses: dict[str, Any]) -> None:
         print(json.dumps({"ready": addresses}), flush=True)
 
-    previous = {sig: signal.signal(sig, lambda signum, frame: vc.request_stop()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {
+        sig: signal.signal(sig, lambda signum, frame: vc.request_stop())
+        for sig in (signal.SIGINT, signal.SIGTERM)
+    }
     try:
-        summary = vc.run(on_ready=ready, on_task_over=lambda s: print(json.dumps({"task_over": s}, default=str), flush=True))
+        summary = vc.run(
+            on_ready=ready,
+            on_task_over=lambda s: print(json.dumps({"task_over": s}, default=str), flush=True),
+        )
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -167,14 +167,19 @@ def _list(version: tuple[int, int], count: int, body: bytes) -> bytes:
     return struct.pack("<i", count) + body
 
 
-def encode_frame(frame: MocapFrame, version: tuple[int, int] = (3, 1), transmit_time: float | None = None) -> bytes:
+def encode_frame(
+    frame: MocapFrame, version: tuple[int, int] = (3, 1), transmit_time: float | None = None
+) -> bytes:
     """One ``NAT_FRAMEOFDATA`` message for ``frame`` in NatNet ``version`` (3.1 or 4.1)."""
     _check_version(version)
     bodies = b"".join(
         _RIGID.pack(
             int(b.body_id),
             *(float(x) for x in b.position),
-            float(b.orientation[1]), float(b.orientation[2]), float(b.orientation[3]), float(b.orientation[0]),
+            float(b.orientation[1]),
+            float(b.orientation[2]),
+            float(b.orientation[3]),
+            float(b.orientation[0]),
             float(b.mean_error),
             1 if b.tracked else 0,
         )
@@ -192,7 +197,9 @@ def encode_frame(frame: MocapFrame, version: tuple[int, int] = (3, 1), transmit_
     payload += _list(version, 0, b"")  # devices
     sent = frame.timestamp if transmit_time is None else transmit_time
     ticks = int(round(frame.timestamp * CLOCK_HZ))
-    payload += _SUFFIX3.pack(0, 0, float(frame.timestamp), ticks, ticks, int(round(sent * CLOCK_HZ)))
+    payload += _SUFFIX3.pack(
+        0, 0, float(frame.timestamp), ticks, ticks, int(round(sent * CLOCK_HZ))
+    )
     if version >= (4, 0):
         seconds = math.floor(frame.timestamp)
         payload += _PREC.pack(int(seconds), int((frame.timestamp - seconds) * 2**32) & 0xFFFFFFFF)
@@ -226,7 +233,13 @@ class NatNetServer:
         self._timeout = client_timeout_s
         self._now = now
         self._clients: dict[Address, float] = {}
-        self.counts = {"malformed": 0, "connects": 0, "keepalives": 0, "frames_sent": 0, "send_failed": 0}
+        self.counts = {
+            "malformed": 0,
+            "connects": 0,
+            "keepalives": 0,
+            "frames_sent": 0,
+            "send_failed": 0,
+        }
         self._closed = False
 
     @property
@@ -317,12 +330,18 @@ class MocapAxes:
     def __post_init__(self) -> None:
         if self.up_axis not in ("y", "z"):
             raise ConfigurationError("mocap.up_axis", self.up_axis, "'y' or 'z'")
-        if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 0):
-            raise ConfigurationError("mocap.scale", self.scale, "a positive number of metres per unit")
+        if not (
+            isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 0
+        ):
+            raise ConfigurationError(
+                "mocap.scale", self.scale, "a positive number of metres per unit"
+            )
         if len(self.offset) != 3 or not all(math.isfinite(float(x)) for x in self.offset):
             raise ConfigurationError("mocap.offset", self.offset, "three finite numbers [m]")
 
-    def to_world(self, position: Sequence[float], orientation_xyzw: Sequence[float]) -> tuple[Array, Array]:
+    def to_world(
+        self, position: Sequence[float], orientation_xyzw: Sequence[float]
+    ) -> tuple[Array, Array]:
         """World position [m] and (w, x, y, z) orientation of a streamed pose."""
         x, y, z = (float(v) * self.scale for v in position)
         qx, qy, qz, qw = (float(v) for v in orientation_xyzw)
@@ -376,14 +395,19 @@ class NatNetSource:
         try:
             import natnet
         except ModuleNotFoundError as exc:
-            raise ConfigurationError("--mocap", "natnet://", "the natnet package (pip install coreach[live])") from exc
+            raise ConfigurationError(
+                "--mocap", "natnet://", "the natnet package (pip install coreach[live])"
+            ) from exc
         self._natnet = natnet
         self._body_id = int(body_id)
         self._axes = axes if axes is not None else MocapAxes()
         self._now = now
         self._clock = peer_clock if peer_clock is not None else PeerClock("estimate", now)
         self._client = natnet.NatNetClient(
-            server_ip_address=server[0], local_ip_address=local_address, command_port=server[1], use_multicast=False
+            server_ip_address=server[0],
+            local_ip_address=local_address,
+            command_port=server[1],
+            use_multicast=False,
         )
         self._client.on_data_frame_received_event.handlers.append(self._on_frame)
         self._frames: list[object] = []
@@ -391,7 +415,12 @@ class NatNetSource:
         self._last_stamp = -math.inf
         self._last_frame_number: int | None = None
         self.counts = {
-            "frames": 0, "malformed": 0, "dropped_old": 0, "untracked": 0, "missing_body": 0, "bad_pose": 0,
+            "frames": 0,
+            "malformed": 0,
+            "dropped_old": 0,
+            "untracked": 0,
+            "missing_body": 0,
+            "bad_pose": 0,
         }
         self._connected = False
         self._sink = io.StringIO()
@@ -406,9 +435,17 @@ class NatNetSource:
             with contextlib.redirect_stdout(self._sink):
                 self._client.connect(timeout=timeout_s)
         except (TimeoutError, OSError, self._natnet.NatNetError) as exc:
-            raise ConfigurationError("--mocap", f"natnet://{self._client.server_ip_address}:{self._client.command_port}", f"a NatNet server answering within {timeout_s} s ({type(exc).__name__})") from exc
+            raise ConfigurationError(
+                "--mocap",
+                f"natnet://{self._client.server_ip_address}:{self._client.command_port}",
+                f"a NatNet server answering within {timeout_s} s ({type(exc).__name__})",
+            ) from exc
         self._connected = True
-        _log.info("natnet: connected to %s, NatNet %s", self._client.server_info.application_name, self._client.protocol_version)
+        _log.info(
+            "natnet: connected to %s, NatNet %s",
+            self._client.server_info.application_name,
+            self._client.protocol_version,
+        )
 
     def _on_frame(self, frame: object) -> None:
         self._frames.append(frame)
@@ -450,7 +487,11 @@ class NatNetSource:
                 continue
             self._last_stamp, self._last_time = stamp, t
             self.counts["frames"] += 1
-            out.append(ObjectSample(time=t, position=p, orientation=q_unit, received_at=arrival, frame=number))
+            out.append(
+                ObjectSample(
+                    time=t, position=p, orientation=q_unit, received_at=arrival, frame=number
+                )
+            )
         return out
 
     def _pose(self, frame: object) -> tuple[float, int, Sequence[float], Sequence[float]] | None:

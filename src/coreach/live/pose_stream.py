@@ -39,7 +39,15 @@ from coreach.live.natnet import accept_pose
 from coreach.live.transport import Address, DatagramSocket, PeerClock, open_udp, resolve
 from coreach.loop.ports import ObjectSample
 
-__all__ = ["PoseMessage", "PoseStreamError", "PoseStreamServer", "PoseStreamSource", "encode_pose", "decode_pose", "SIZE"]
+__all__ = [
+    "PoseMessage",
+    "PoseStreamError",
+    "PoseStreamServer",
+    "PoseStreamSource",
+    "encode_pose",
+    "decode_pose",
+    "SIZE",
+]
 
 Array = NDArray[np.float64]
 
@@ -79,9 +87,27 @@ class PoseMessage:
     tracked: bool = True
 
 
-def encode_pose(kind: int, body_id: int, frame: int, stamp: float, position: Sequence[float], orientation: Sequence[float], tracked: bool = True) -> bytes:
+def encode_pose(
+    kind: int,
+    body_id: int,
+    frame: int,
+    stamp: float,
+    position: Sequence[float],
+    orientation: Sequence[float],
+    tracked: bool = True,
+) -> bytes:
     """Serialise one message (layout in the module docstring)."""
-    body = _BODY.pack(MAGIC, VERSION, kind, 1 if tracked else 0, body_id & 0xFFFFFFFF, frame & 0xFFFFFFFF, float(stamp), *map(float, position), *map(float, orientation))
+    body = _BODY.pack(
+        MAGIC,
+        VERSION,
+        kind,
+        1 if tracked else 0,
+        body_id & 0xFFFFFFFF,
+        frame & 0xFFFFFFFF,
+        float(stamp),
+        *map(float, position),
+        *map(float, orientation),
+    )
     return body + struct.pack("<I", zlib.crc32(body))
 
 
@@ -105,7 +131,9 @@ def decode_pose(data: bytes) -> PoseMessage:
         raise PoseStreamError("pose.crc32", crc, "the CRC-32 of the preceding bytes")
     if not (math.isfinite(stamp) and all(math.isfinite(v) for v in values)):
         raise PoseStreamError("pose.values", "non-finite", "finite stamp, position and orientation")
-    return PoseMessage(kind, body_id, frame, stamp, np.array(values[:3]), np.array(values[3:]), bool(flags & 1))
+    return PoseMessage(
+        kind, body_id, frame, stamp, np.array(values[:3]), np.array(values[3:]), bool(flags & 1)
+    )
 
 
 class PoseStreamServer:
@@ -117,7 +145,13 @@ class PoseStreamServer:
         sock: Socket to use instead of binding one.
     """
 
-    def __init__(self, bind: Address = ("127.0.0.1", 0), *, now: Callable[[], float] = time.perf_counter, sock: DatagramSocket | None = None) -> None:
+    def __init__(
+        self,
+        bind: Address = ("127.0.0.1", 0),
+        *,
+        now: Callable[[], float] = time.perf_counter,
+        sock: DatagramSocket | None = None,
+    ) -> None:
         self._sock: DatagramSocket = sock if sock is not None else open_udp(*bind)
         self._now = now
         self._clients: dict[Address, float] = {}
@@ -160,7 +194,15 @@ class PoseStreamServer:
             if now - seen > CLIENT_TIMEOUT_S:
                 del self._clients[client]
 
-    def send_pose(self, body_id: int, frame: int, stamp: float, position: Array, orientation: Array, tracked: bool = True) -> int:
+    def send_pose(
+        self,
+        body_id: int,
+        frame: int,
+        stamp: float,
+        position: Array,
+        orientation: Array,
+        tracked: bool = True,
+    ) -> int:
         """Send one pose to every client; returns how many."""
         if self._closed or not self._clients:
             return 0
@@ -204,12 +246,23 @@ class PoseStreamSource:
         self._body_id = int(body_id)
         self._now = now
         self._clock = peer_clock if peer_clock is not None else PeerClock("estimate", now)
-        self._sock: DatagramSocket = sock if sock is not None else open_udp("::1" if ":" in self._server[0] else "127.0.0.1")
+        self._sock: DatagramSocket = (
+            sock if sock is not None else open_udp("::1" if ":" in self._server[0] else "127.0.0.1")
+        )
         self._last_subscribe = -math.inf
         self._last_stamp = -math.inf
         self._last_time = -math.inf
         self._last_frame: int | None = None
-        self.counts = {"frames": 0, "malformed": 0, "duplicates": 0, "dropped_old": 0, "untracked": 0, "foreign": 0, "other_body": 0, "bad_pose": 0}
+        self.counts = {
+            "frames": 0,
+            "malformed": 0,
+            "duplicates": 0,
+            "dropped_old": 0,
+            "untracked": 0,
+            "foreign": 0,
+            "other_body": 0,
+            "bad_pose": 0,
+        }
         self._closed = False
         self._subscribe()
 
@@ -218,7 +271,12 @@ class PoseStreamSource:
         if now - self._last_subscribe >= RESUBSCRIBE_S or now < self._last_subscribe:
             self._last_subscribe = now
             try:
-                self._sock.sendto(encode_pose(SUBSCRIBE, self._body_id, 0, 0.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)), self._server)
+                self._sock.sendto(
+                    encode_pose(
+                        SUBSCRIBE, self._body_id, 0, 0.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)
+                    ),
+                    self._server,
+                )
             except OSError:
                 pass
 
@@ -268,7 +326,11 @@ class PoseStreamSource:
                 continue
             self._last_stamp, self._last_time = m.stamp, t
             self.counts["frames"] += 1
-            out.append(ObjectSample(time=t, position=m.position, orientation=q, received_at=arrival, frame=m.frame))
+            out.append(
+                ObjectSample(
+                    time=t, position=m.position, orientation=q, received_at=arrival, frame=m.frame
+                )
+            )
         return out
 
     def counters(self) -> Mapping[str, int]:

@@ -169,20 +169,26 @@ class Packet:
             try:
                 object.__setattr__(self, "kind", Kind(self.kind))
             except ValueError as exc:
-                raise InvalidInputError("packet.kind", self.kind, "1 (state), 2 (command) or 3 (subscribe)") from exc
+                raise InvalidInputError(
+                    "packet.kind", self.kind, "1 (state), 2 (command) or 3 (subscribe)"
+                ) from exc
         if isinstance(self.sequence, bool) or not isinstance(self.sequence, (int, np.integer)):
             raise InvalidInputError("packet.sequence", self.sequence, "an integer in [0, 2**32)")
         if not 0 <= int(self.sequence) < _SEQ_MOD:
             raise InvalidInputError("packet.sequence", self.sequence, "an integer in [0, 2**32)")
         for name in ("stamp", "source_stamp", "echo_stamp"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            if isinstance(value, bool) or not isinstance(
+                value, (int, float, np.floating, np.integer)
+            ):
                 raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
             if not np.isfinite(value):
                 raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
         enum_type = _STATUS[int(self.kind)]
         if int(self.status) not in _STATUS_VALUES[int(self.kind)]:
-            raise InvalidInputError("packet.status", self.status, f"a {enum_type.__name__} value (0 for subscribe)")
+            raise InvalidInputError(
+                "packet.status", self.status, f"a {enum_type.__name__} value (0 for subscribe)"
+            )
         try:
             object.__setattr__(self, "status", enum_type(int(self.status)))
         except (TypeError, ValueError) as exc:
@@ -192,19 +198,29 @@ class Packet:
         v = np.array(self.velocities, dtype=np.float64, copy=True)
         if self.kind == Kind.SUBSCRIBE:
             if q.shape != (0, 0) or v.shape != (0, 0):
-                raise InvalidInputError("packet.positions", q, "shape (0, 0) for a subscribe packet")
+                raise InvalidInputError(
+                    "packet.positions", q, "shape (0, 0) for a subscribe packet"
+                )
         elif q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
             raise InvalidInputError(
-                "packet.positions", q, f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}"
+                "packet.positions",
+                q,
+                f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}",
             )
         if v.shape != q.shape:
-            raise InvalidInputError("packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}")
+            raise InvalidInputError(
+                "packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}"
+            )
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
-            raise InvalidInputError("packet.positions/velocities", q, "finite values (no NaN or inf)")
+            raise InvalidInputError(
+                "packet.positions/velocities", q, "finite values (no NaN or inf)"
+            )
         if self.accelerations is not None:
             a = np.array(self.accelerations, dtype=np.float64, copy=True)
             if self.kind != Kind.COMMAND or a.shape != q.shape or not np.isfinite(a).all():
-                raise InvalidInputError("packet.accelerations", a, f"finite, shape {q.shape}, commands only")
+                raise InvalidInputError(
+                    "packet.accelerations", a, f"finite, shape {q.shape}, commands only"
+                )
             a.flags.writeable = False
             object.__setattr__(self, "accelerations", a)
         q.flags.writeable = False
@@ -227,10 +243,21 @@ def encode(packet: Packet) -> bytes:
     """Serialise ``packet`` into one datagram (layout in the module docstring)."""
     acc = packet.accelerations
     head = _HEADER.pack(
-        MAGIC, VERSION, int(packet.kind), int(packet.status), packet.n_arms, packet.n_joints, 0 if acc is None else FLAG_ACCELERATIONS,
-        int(packet.sequence), float(packet.stamp), float(packet.source_stamp), float(packet.echo_stamp),
+        MAGIC,
+        VERSION,
+        int(packet.kind),
+        int(packet.status),
+        packet.n_arms,
+        packet.n_joints,
+        0 if acc is None else FLAG_ACCELERATIONS,
+        int(packet.sequence),
+        float(packet.stamp),
+        float(packet.source_stamp),
+        float(packet.echo_stamp),
     )
-    body = head + packet.positions.astype("<f8").tobytes() + packet.velocities.astype("<f8").tobytes()
+    body = (
+        head + packet.positions.astype("<f8").tobytes() + packet.velocities.astype("<f8").tobytes()
+    )
     if acc is not None:
         body += acc.astype("<f8").tobytes()
     return body + _CRC.pack(zlib.crc32(body))
@@ -251,7 +278,9 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
     buf = bytes(data)
     if len(buf) < HEADER_SIZE + _CRC.size:
         raise ProtocolError("packet.size", len(buf), f"at least {HEADER_SIZE + _CRC.size} bytes")
-    magic, version, kind, status, n_arms, n_joints, flags, seq, stamp, source, echo = _HEADER.unpack_from(buf)
+    magic, version, kind, status, n_arms, n_joints, flags, seq, stamp, source, echo = (
+        _HEADER.unpack_from(buf)
+    )
     if magic != MAGIC:
         raise ProtocolError("packet.magic", magic, f"{MAGIC!r}")
     if version != VERSION:
@@ -259,27 +288,39 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
     if kind not in (Kind.STATE, Kind.COMMAND, Kind.SUBSCRIBE):
         raise ProtocolError("packet.kind", kind, "1 (state), 2 (command) or 3 (subscribe)")
     if expect is not None and kind != expect:
-        raise ProtocolError("packet.kind", kind, f"{int(expect)} ({expect.name.lower()}) on this port")
+        raise ProtocolError(
+            "packet.kind", kind, f"{int(expect)} ({expect.name.lower()}) on this port"
+        )
     if kind == Kind.SUBSCRIBE:
         if (n_arms, n_joints) != (0, 0):
-            raise ProtocolError("packet.n_arms/n_joints", (n_arms, n_joints), "(0, 0) for a subscribe packet")
+            raise ProtocolError(
+                "packet.n_arms/n_joints", (n_arms, n_joints), "(0, 0) for a subscribe packet"
+            )
     elif not (1 <= n_arms <= MAX_ARMS and 1 <= n_joints <= MAX_JOINTS):
-        raise ProtocolError("packet.n_arms/n_joints", (n_arms, n_joints), f"in [1, {MAX_ARMS}] x [1, {MAX_JOINTS}]")
+        raise ProtocolError(
+            "packet.n_arms/n_joints", (n_arms, n_joints), f"in [1, {MAX_ARMS}] x [1, {MAX_JOINTS}]"
+        )
     if flags & ~FLAG_ACCELERATIONS or (flags and kind != Kind.COMMAND):
         raise ProtocolError("packet.flags", flags, "0, or 1 (accelerations) on a command")
     has_acc = bool(flags & FLAG_ACCELERATIONS)
     want = packet_size(n_arms, n_joints, has_acc)
     if len(buf) != want:
-        raise ProtocolError("packet.size", len(buf), f"{want} bytes for {n_arms} x {n_joints} joints")
+        raise ProtocolError(
+            "packet.size", len(buf), f"{want} bytes for {n_arms} x {n_joints} joints"
+        )
     (crc,) = _CRC.unpack_from(buf, want - _CRC.size)
     if crc != zlib.crc32(buf[: want - _CRC.size]):
         raise ProtocolError("packet.crc32", crc, "the CRC-32 of the preceding bytes")
     if status not in _STATUS_VALUES[kind]:
         raise ProtocolError("packet.status", status, f"a {_STATUS[kind].__name__} value")
     n = n_arms * n_joints
-    values = np.frombuffer(buf, dtype="<f8", count=(3 if has_acc else 2) * n, offset=HEADER_SIZE).astype(np.float64)
+    values = np.frombuffer(
+        buf, dtype="<f8", count=(3 if has_acc else 2) * n, offset=HEADER_SIZE
+    ).astype(np.float64)
     if not (np.isfinite(values).all() and np.isfinite((stamp, source, echo)).all()):
-        raise ProtocolError("packet.values", "non-finite", "finite stamps, positions and velocities")
+        raise ProtocolError(
+            "packet.values", "non-finite", "finite stamps, positions and velocities"
+        )
     return Packet(
         kind=Kind(kind),
         sequence=seq,
@@ -303,4 +344,3 @@ def sequence_newer(a: int, b: int) -> bool:
     """True if sequence number ``a`` is newer than ``b`` (serial arithmetic, RFC 1982, 32 bits)."""
     diff = (a - b) % _SEQ_MOD
     return 0 < diff < _SEQ_MOD // 2
-

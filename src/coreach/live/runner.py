@@ -43,7 +43,14 @@ from coreach.loop.control_loop import ExitReason, LoopConfig
 from coreach.robots.cell_config import CellConfig
 from coreach.sim.config import ScenarioConfig
 
-__all__ = ["EXIT_OK", "EXIT_ROBOT_TIMEOUT", "EXIT_ROBOT_FAULT", "LiveOptions", "run_live", "run_lockstep"]
+__all__ = [
+    "EXIT_OK",
+    "EXIT_ROBOT_TIMEOUT",
+    "EXIT_ROBOT_FAULT",
+    "LiveOptions",
+    "run_live",
+    "run_lockstep",
+]
 
 _log = logging.getLogger(__name__)
 
@@ -124,7 +131,11 @@ def _make_source(options: LiveOptions, clock: FixedRateClock) -> Any:
         from coreach.live.natnet import MocapAxes, NatNetSource
 
         source = NatNetSource(
-            options.mocap.address, options.body_id, axes=MocapAxes(options.up_axis, options.scale), now=clock.now, peer_clock=peer,
+            options.mocap.address,
+            options.body_id,
+            axes=MocapAxes(options.up_axis, options.scale),
+            now=clock.now,
+            peer_clock=peer,
         )
         source.connect(options.connect_timeout_s)
         return source
@@ -155,41 +166,63 @@ def run_live(
     stages = build_stages(task.name, cfg, cell_config, task.obj, task.motion_kind, task.gamma0)
     n_arms, n_joints = stages.guard.limits.shape
     clock = FixedRateClock(
-        cfg.control.rate_hz, realtime_priority=options.realtime_priority,
+        cfg.control.rate_hz,
+        realtime_priority=options.realtime_priority,
         cpus=set(options.cpus) if options.cpus is not None else None,
     )
     loop_config = LoopConfig(
-        max_object_age_s=options.max_object_age_s, max_state_age_s=options.max_state_age_s,
+        max_object_age_s=options.max_object_age_s,
+        max_state_age_s=options.max_state_age_s,
         robot_timeout_s=options.robot_timeout_s,
     )
     log_file = None
     writer = None
-    summary: dict[str, Any] = {"task": task.name, "robot": str(options.robot), "mocap": str(options.mocap)}
+    summary: dict[str, Any] = {
+        "task": task.name,
+        "robot": str(options.robot),
+        "mocap": str(options.mocap),
+    }
     robot = objects = None
     code = EXIT_OK
     with _Signals() as signals:
         try:
             robot = UdpRobotPort(
-                options.robot.address, n_arms, n_joints, now=clock.now, peer_clock=PeerClock(options.peer_clock, clock.now)
+                options.robot.address,
+                n_arms,
+                n_joints,
+                now=clock.now,
+                peer_clock=PeerClock(options.peer_clock, clock.now),
             )
             objects = _make_source(options, clock)
             # The first state before the clock starts: the loop needs the arms' angles to hold.
             deadline = time.perf_counter() + options.connect_timeout_s
             while robot.read_state() is None and signals.received is None:
                 if time.perf_counter() > deadline:
-                    summary.update(exit_reason="no_robot_state", detail=f"no state from {options.robot} within {options.connect_timeout_s} s")
+                    summary.update(
+                        exit_reason="no_robot_state",
+                        detail=f"no state from {options.robot} within {options.connect_timeout_s} s",
+                    )
                     _log.error("%s", summary["detail"])
                     return EXIT_ROBOT_TIMEOUT, _finish(summary, out_dir)
                 time.sleep(0.005)
             loop = ControlLoop(
-                clock, objects, robot, stages.estimation, stages.planning, stages.kinematics, stages.guard, loop_config
+                clock,
+                objects,
+                robot,
+                stages.estimation,
+                stages.planning,
+                stages.kinematics,
+                stages.guard,
+                loop_config,
             )
             signals.target(loop.request_stop)
             if out_dir is not None:
                 out_dir.mkdir(parents=True, exist_ok=True)
                 log_file = open(out_dir / "ticks.csv", "w", newline="", encoding="utf-8")  # noqa: SIM115 - closed below
                 writer = csv.writer(log_file)
-                writer.writerow(["t", "mode", "command_mode", "sequence", "source_time", "max_qd_ratio"])
+                writer.writerow(
+                    ["t", "mode", "command_mode", "sequence", "source_time", "max_qd_ratio"]
+                )
             speed = stages.guard.limits.speed
             end = options.duration_s
 
@@ -198,7 +231,16 @@ def run_live(
                     c = loop.last_command
                     if c is not None:
                         ratio = float(np.max(np.abs(c.qd) / speed))
-                        writer.writerow([f"{t:.6f}", loop.mode.value, c.mode.name, c.sequence, f"{c.source_time:.6f}", f"{ratio:.4f}"])
+                        writer.writerow(
+                            [
+                                f"{t:.6f}",
+                                loop.mode.value,
+                                c.mode.name,
+                                c.sequence,
+                                f"{c.source_time:.6f}",
+                                f"{ratio:.4f}",
+                            ]
+                        )
                 return end is not None and t >= end
 
             stats = loop.run(after_tick=after_tick)
@@ -212,7 +254,9 @@ def run_live(
                 code = EXIT_ROBOT_FAULT
             last = loop.last_command
             summary["last_command_mode"] = last.mode.name if last is not None else None
-            summary["final_command_at_rest"] = bool(last is not None and np.all(np.abs(last.qd) < 1e-9))
+            summary["final_command_at_rest"] = bool(
+                last is not None and np.all(np.abs(last.qd) < 1e-9)
+            )
             summary["nonfinite_commands"] = int(stats.guard.get("held_nonfinite", 0))
         finally:
             if log_file is not None:
@@ -227,7 +271,9 @@ def run_live(
 def _finish(summary: dict[str, Any], out_dir: Path | None) -> dict[str, Any]:
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default) + "\n")
+        (out_dir / "summary.json").write_text(
+            json.dumps(summary, indent=2, default=_json_default) + "\n"
+        )
     return summary
 
 
@@ -237,7 +283,6 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     raise TypeError(f"not JSON serialisable: {value!r}")
-
 
 
 def run_lockstep(
@@ -279,7 +324,9 @@ def run_lockstep(
 
     cfg = cfg or ScenarioConfig()
     if faults is not None and faults.kill_at_s is not None:
-        raise ConfigurationError("fault.kill_at", faults.kill_at_s, "no kill in lock-step (one process)")
+        raise ConfigurationError(
+            "fault.kill_at", faults.kill_at_s, "no kill in lock-step (one process)"
+        )
     spec = live_task(task, cfg)
     stages = build_stages(spec.name, cfg, cell_config, spec.obj, spec.motion_kind, spec.gamma0)
     n_arms, n_joints = stages.guard.limits.shape
@@ -296,11 +343,17 @@ def run_lockstep(
         robot_bind=("127.0.0.1", 0),
         natnet_bind=("127.0.0.1", 0) if mocap == "natnet" else None,
         pose_bind=("127.0.0.1", 0) if mocap == "udp" else None,
-        start_delay_s=dt / 2, linger_s=1.0, watchdog_s=0.1,
+        start_delay_s=dt / 2,
+        linger_s=1.0,
+        watchdog_s=0.1,
     )
-    vc = VirtualCell(task, seed, cell_config, cfg, None, vc_config, faults, now=lambda: clock.now() + dt)
+    vc = VirtualCell(
+        task, seed, cell_config, cfg, None, vc_config, faults, now=lambda: clock.now() + dt
+    )
     vc.begin()
-    robot = UdpRobotPort(vc.robot_server.address, n_arms, n_joints, now=clock.now, peer_clock=PeerClock("exact"))
+    robot = UdpRobotPort(
+        vc.robot_server.address, n_arms, n_joints, now=clock.now, peer_clock=PeerClock("exact")
+    )
     source: Any
     if mocap == "natnet":
         source = NatNetSource(vc.natnet.address, 1, now=clock.now, peer_clock=PeerClock("exact"))  # type: ignore[union-attr]
@@ -320,9 +373,17 @@ def run_lockstep(
             stop.set()
             helper.join()
     else:
-        source = PoseStreamSource(vc.pose_stream.address, 1, now=clock.now, peer_clock=PeerClock("exact"))  # type: ignore[union-attr]
+        source = PoseStreamSource(
+            vc.pose_stream.address, 1, now=clock.now, peer_clock=PeerClock("exact")
+        )  # type: ignore[union-attr]
     loop = ControlLoop(
-        clock, source, robot, stages.estimation, stages.planning, stages.kinematics, stages.guard,
+        clock,
+        source,
+        robot,
+        stages.estimation,
+        stages.planning,
+        stages.kinematics,
+        stages.guard,
         LoopConfig(max_object_age_s=max_object_age_s, max_state_age_s=0.05, robot_timeout_s=1.0),
     )
     limit = int(round((vc.duration + 5.0) / dt))

@@ -113,7 +113,9 @@ def parse_endpoint(option: str, text: str, default_ports: Mapping[str, int | Non
     Raises:
         ConfigurationError: Unknown scheme, no host, a port outside [1, 65535] or missing.
     """
-    schemes = "|".join(f"{s}://HOST" + ("[:PORT]" if p else ":PORT") for s, p in default_ports.items())
+    schemes = "|".join(
+        f"{s}://HOST" + ("[:PORT]" if p else ":PORT") for s, p in default_ports.items()
+    )
     scheme, sep, rest = text.partition("://")
     if not sep or scheme not in default_ports:
         raise ConfigurationError(option, text, schemes)
@@ -159,7 +161,9 @@ def open_udp(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
         sock.bind((host, port))
     except OSError as exc:
         sock.close()
-        raise ConfigurationError("bind", f"{host}:{port}", f"a free local UDP address ({exc.strerror})") from exc
+        raise ConfigurationError(
+            "bind", f"{host}:{port}", f"a free local UDP address ({exc.strerror})"
+        ) from exc
     return sock
 
 
@@ -211,7 +215,9 @@ class PeerClock:
 
     MODES = ("same", "estimate", "exact")
 
-    def __init__(self, mode: str = "estimate", now: Callable[[], float] = time.perf_counter) -> None:
+    def __init__(
+        self, mode: str = "estimate", now: Callable[[], float] = time.perf_counter
+    ) -> None:
         if mode not in self.MODES:
             raise ConfigurationError("peer_clock", mode, "'same', 'estimate' or 'exact'")
         self.mode = mode
@@ -239,7 +245,9 @@ def resolve(address: Address) -> Address:
     try:
         info = socket.getaddrinfo(address[0], address[1], type=socket.SOCK_DGRAM)
     except (socket.gaierror, UnicodeError) as exc:
-        raise ConfigurationError("host", address[0], f"a resolvable host name or address ({exc})") from exc
+        raise ConfigurationError(
+            "host", address[0], f"a resolvable host name or address ({exc})"
+        ) from exc
     host = str(info[0][4][0])
     return (host, int(address[1]))
 
@@ -318,7 +326,14 @@ class UdpRobotPort:
         self._state_arrival = math.nan
         self._peer_stamp = 0.0
         self._sequence = 0
-        self._counts = {"malformed": 0, "foreign": 0, "wrong_shape": 0, "commands": 0, "send_failed": 0, "subscribes": 0}
+        self._counts = {
+            "malformed": 0,
+            "foreign": 0,
+            "wrong_shape": 0,
+            "commands": 0,
+            "send_failed": 0,
+            "subscribes": 0,
+        }
         self._closed = False
         self._subscribe()
 
@@ -445,7 +460,14 @@ class UdpRobotServer:
         self._command_arrival = math.nan
         self._sequence = 0
         self._peer_stamp = 0.0
-        self._counts = {"malformed": 0, "foreign": 0, "wrong_shape": 0, "states": 0, "send_failed": 0, "subscribes": 0}
+        self._counts = {
+            "malformed": 0,
+            "foreign": 0,
+            "wrong_shape": 0,
+            "states": 0,
+            "send_failed": 0,
+            "subscribes": 0,
+        }
         self._closed = False
 
     @property
@@ -492,7 +514,9 @@ class UdpRobotServer:
             return math.inf
         return (self._now() if now is None else now) - self._command_arrival
 
-    def send_state(self, q: Array, qd: Array, measured_at: float, status: StateStatus = StateStatus.OK) -> bool:
+    def send_state(
+        self, q: Array, qd: Array, measured_at: float, status: StateStatus = StateStatus.OK
+    ) -> bool:
         """Send one joint state to the client (False when there is none yet or the send failed).
 
         Args:

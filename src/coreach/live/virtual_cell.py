@@ -56,7 +56,14 @@ from coreach.sim import metrics
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.trajectory_file import ObjectTrajectory
 
-__all__ = ["GRASP_RADIUS", "MAX_CATCHUP", "Faults", "VirtualCell", "VirtualCellConfig", "write_summary"]
+__all__ = [
+    "GRASP_RADIUS",
+    "MAX_CATCHUP",
+    "Faults",
+    "VirtualCell",
+    "VirtualCellConfig",
+    "write_summary",
+]
 
 _log = logging.getLogger(__name__)
 
@@ -94,11 +101,17 @@ class Faults:
             if not 0.0 <= v <= 1.0:
                 raise ConfigurationError(f"fault.{name}", v, "a probability in [0, 1]")
         if not 0.0 <= self.jitter_s <= 1.0:
-            raise ConfigurationError("fault.jitter_ms", self.jitter_s * 1e3, "a delay in [0, 1000] ms")
+            raise ConfigurationError(
+                "fault.jitter_ms", self.jitter_s * 1e3, "a delay in [0, 1000] ms"
+            )
         if not 0.0 <= self.garbage_hz <= 20000.0:
             raise ConfigurationError("fault.garbage_hz", self.garbage_hz, "a rate in [0, 20000] Hz")
-        if self.mocap_dropout is not None and not (self.mocap_dropout[0] >= 0 and self.mocap_dropout[1] > 0):
-            raise ConfigurationError("fault.mocap_dropout", self.mocap_dropout, "START:LENGTH in seconds, LENGTH > 0")
+        if self.mocap_dropout is not None and not (
+            self.mocap_dropout[0] >= 0 and self.mocap_dropout[1] > 0
+        ):
+            raise ConfigurationError(
+                "fault.mocap_dropout", self.mocap_dropout, "START:LENGTH in seconds, LENGTH > 0"
+            )
         if self.kill_at_s is not None and not self.kill_at_s >= 0:
             raise ConfigurationError("fault.kill_at", self.kill_at_s, "a task time >= 0 [s]")
 
@@ -129,7 +142,8 @@ class Faults:
                     raise KeyError(name)
             except (ValueError, KeyError) as exc:
                 raise ConfigurationError(
-                    "--fault", item,
+                    "--fault",
+                    item,
                     "NAME=VALUE with NAME one of loss, jitter_ms, duplicate, mocap_dropout (START:LENGTH), garbage_hz, kill_at",
                 ) from exc
             if not all(math.isfinite(float(v)) for v in np.ravel(list(kw.values())[-1])):
@@ -188,7 +202,9 @@ class _Outbox:
         for _ in range(copies):
             if f.jitter_s:
                 self._n += 1
-                heapq.heappush(self._queue, (self.now() + self.rng.uniform(0.0, f.jitter_s), self._n, action))
+                heapq.heappush(
+                    self._queue, (self.now() + self.rng.uniform(0.0, f.jitter_s), self._n, action)
+                )
             else:
                 action()
 
@@ -241,7 +257,9 @@ class VirtualCell:
             cell_config = dataclasses.replace(cell_config, timestep=physics_dt)
         if cell_config.n_arms != len(self.task.obj.reaching_points):
             raise ConfigurationError(
-                "object.reaching_points", len(self.task.obj.reaching_points), f"one reaching point per arm ({cell_config.n_arms})"
+                "object.reaching_points",
+                len(self.task.obj.reaching_points),
+                f"one reaching point per arm ({cell_config.n_arms})",
             )
         self.dt = 1.0 / control.rate_hz
         self.world = SimWorld(cell_config, self.task.obj)
@@ -250,7 +268,10 @@ class VirtualCell:
         self.n_joints = self.cell.q(self.world.data).shape[1]
         self.mocap = MotionCapture(self.cfg.mocap, seed=self.seed)
         self.robot = SimRobotPort(
-            self.world, self.dt, command_delay_s=control.command_delay_s, perfect=control.ik == "perfect",
+            self.world,
+            self.dt,
+            command_delay_s=control.command_delay_s,
+            perfect=control.ik == "perfect",
             on_physics_step=lambda t, pose: self.mocap.observe(t, pose[:3], pose[3:]),
         )
         # The task's motion, as coreach run sets it up.
@@ -259,10 +280,19 @@ class VirtualCell:
             from coreach.sim import scenarios
 
             motion = scenarios._throw_motion(self.seed)  # noqa: SLF001 - the seeded envelope of coreach run
-            self.duration = control.duration_s or (trajectory.duration + 0.2 if trajectory else motion["flight"] + 0.25)
+            self.duration = control.duration_s or (
+                trajectory.duration + 0.2 if trajectory else motion["flight"] + 0.25
+            )
             q_home = cell_config.q_home
             if trajectory is None:
-                self.world.reset(q_home, motion["p0"], motion["q0"], carried=False, v_object=motion["v0"], w_object=motion["w0"])
+                self.world.reset(
+                    q_home,
+                    motion["p0"],
+                    motion["q0"],
+                    carried=False,
+                    v_object=motion["v0"],
+                    w_object=motion["w0"],
+                )
                 self._motion = None
             else:
                 p, q = trajectory.pose(0.0)
@@ -277,11 +307,17 @@ class VirtualCell:
             self.duration = control.duration_s or 12.0
         self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 0x11FE]))
         self._now = now
-        self.robot_server = UdpRobotServer(self.config.robot_bind, self.n_arms, self.n_joints, now=now)
-        self.natnet = (
-            NatNetServer(self.config.natnet_bind, version=self.config.natnet_version, now=now) if self.config.natnet_bind else None
+        self.robot_server = UdpRobotServer(
+            self.config.robot_bind, self.n_arms, self.n_joints, now=now
         )
-        self.pose_stream = PoseStreamServer(self.config.pose_bind, now=now) if self.config.pose_bind else None
+        self.natnet = (
+            NatNetServer(self.config.natnet_bind, version=self.config.natnet_version, now=now)
+            if self.config.natnet_bind
+            else None
+        )
+        self.pose_stream = (
+            PoseStreamServer(self.config.pose_bind, now=now) if self.config.pose_bind else None
+        )
         self._garbage = open_udp() if self.faults.garbage_hz > 0 else None
         self._stop = False
         # Judgement log: one row per control tick of the task.
@@ -311,18 +347,24 @@ class VirtualCell:
         }
 
     def _mocap_clients(self) -> int:
-        return (len(self.natnet.clients) if self.natnet else 0) + (len(self.pose_stream.clients) if self.pose_stream else 0)
+        return (len(self.natnet.clients) if self.natnet else 0) + (
+            len(self.pose_stream.clients) if self.pose_stream else 0
+        )
 
     def _apply(self, packet: Any, t: float) -> None:
         mode = CommandMode(int(packet.status))
         if mode is CommandMode.TRACK and self._first_track is None:
             self._first_track = t
         qdd = None if packet.accelerations is None else np.array(packet.accelerations)
-        command = JointCommand(np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode)
+        command = JointCommand(
+            np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode
+        )
         self.robot.send_command(command)
         # The feed-forward belongs to the one period it was computed for: a robot that gets no
         # new command (a late loop tick, a lost datagram) keeps the set-point without it.
-        self._feedforward_of = command if qdd is not None and self.cfg.control.command_delay_s == 0.0 else None
+        self._feedforward_of = (
+            command if qdd is not None and self.cfg.control.command_delay_s == 0.0 else None
+        )
 
     def _expire_feedforward(self) -> None:
         c = self._feedforward_of
@@ -398,7 +440,10 @@ class VirtualCell:
             )
             if ready and self._clients_since is None:
                 self._clients_since = wall
-            if self._clients_since is not None and wall - self._clients_since >= self.config.start_delay_s:
+            if (
+                self._clients_since is not None
+                and wall - self._clients_since >= self.config.start_delay_s
+            ):
                 self._wall_start = wall
                 running = True
                 if self._motion is not None:
@@ -419,7 +464,9 @@ class VirtualCell:
             if int(command.status) == int(CommandStatus.STOP):
                 self._stopped_at_rest = bool(np.all(np.abs(command.velocities) < 1e-9))
         elif (
-            not self._holding and command is not None and self._status is StateStatus.OK
+            not self._holding
+            and command is not None
+            and self._status is StateStatus.OK
             and self.robot_server.command_age(wall) > self.config.watchdog_s
         ):
             self._hold_here(t_sim)
@@ -468,7 +515,9 @@ class VirtualCell:
             self._next_garbage = wall + 1.0 / self.faults.garbage_hz
             self._send_garbage(max(1, int(round(self.faults.garbage_hz * self.dt))))
         over = self._task_over_at
-        return not (over is not None and (self._stopped_at_rest or wall - over > self.config.linger_s))
+        return not (
+            over is not None and (self._stopped_at_rest or wall - over > self.config.linger_s)
+        )
 
     def finish(self) -> dict[str, Any]:
         """Close the sockets; the summary (judgement, server counters, injected faults)."""
@@ -492,11 +541,17 @@ class VirtualCell:
         stamp = wall_start + sample.time
         frame_number = int(round(sample.time * self.cfg.mocap.rate_hz))
         if self.natnet is not None:
-            frame = MocapFrame(frame_number, stamp, (RigidBodyPose(self.config.body_id, sample.position, sample.orientation),))
+            frame = MocapFrame(
+                frame_number,
+                stamp,
+                (RigidBodyPose(self.config.body_id, sample.position, sample.orientation),),
+            )
             outbox.send(lambda f=frame: self.natnet.send_frame(f))  # type: ignore[union-attr]
         if self.pose_stream is not None:
             p, q = sample.position, sample.orientation
-            outbox.send(lambda: self.pose_stream.send_pose(self.config.body_id, frame_number, stamp, p, q))  # type: ignore[union-attr]
+            outbox.send(
+                lambda: self.pose_stream.send_pose(self.config.body_id, frame_number, stamp, p, q)
+            )  # type: ignore[union-attr]
 
     def _send_garbage(self, n: int) -> None:
         targets = []
@@ -555,11 +610,15 @@ class VirtualCell:
         dist = np.array(self._dist)
         qd = np.array(self._qd)
         q = np.array(self._q)
-        start = int(np.searchsorted(t, self._first_track)) if self._first_track is not None else len(t)
+        start = (
+            int(np.searchsorted(t, self._first_track)) if self._first_track is not None else len(t)
+        )
         s["ticks"] = len(t)
         s["first_track_command_s"] = self._first_track
         s["max_joint_speed_ratio"] = metrics.max_joint_speed_ratio(qd, self.cell.speed_limits)
-        s["joint_limit_violations"] = metrics.joint_limit_violations(q, self.cell.lower, self.cell.upper)
+        s["joint_limit_violations"] = metrics.joint_limit_violations(
+            q, self.cell.lower, self.cell.upper
+        )
         s["mocap_frames_dropped"] = int(self.mocap.frames_dropped)
         if self.task.name == "throw":
             if start < len(t):
@@ -575,7 +634,12 @@ class VirtualCell:
             if ev["released_at"] is not None:
                 drop = float(ev["p_release"][2] - self.world.object_pose()[0][2])
                 held = bool(np.all(self.world.grasped())) and drop < 0.05
-            s.update(t_hands_closed=ev["closed_at"], t_released=ev["released_at"], box_drop_m=drop, success=held)
+            s.update(
+                t_hands_closed=ev["closed_at"],
+                t_released=ev["released_at"],
+                box_drop_m=drop,
+                success=held,
+            )
         self.summary = s
 
     def close(self) -> None:
@@ -601,4 +665,3 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         return value.tolist()
     raise TypeError(f"not JSON serialisable: {value!r}")
-
