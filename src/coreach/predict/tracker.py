@@ -402,6 +402,16 @@ class ObjectTracker:
 
             def release_test(t_from: float) -> ReleaseFit | None:
                 times, positions, _ = buf.since(t_from)
+                if times.shape[0] < 2:
+                    return None
+                # Cheap pre-check: a release needs speed, a held or slowly carried object has
+                # none (the mean speed over the least flight span, noise-robust).
+                j = int(np.searchsorted(times, times[-1] - choice.release_min_flight_s))
+                span = float(times[-1] - times[j])
+                if span > 0.0:
+                    d = positions[-1] - positions[j]
+                    if math.sqrt(float(d @ d)) < 0.5 * choice.release_min_speed * span:
+                        return None
                 return find_release(times, positions, g, choice.release_min_flight_s)
 
             start_before = self._detector.flight_start
@@ -446,29 +456,35 @@ class ObjectTracker:
         t_last = float(times[-1])
         base = held[0].time - t_last - dt_nominal
         fcfg = self.config.filter
-        best: tuple[float, float] | None = None
-        for m in (0, 1, -1, 2, -2, 3, -3):
-            offset = base + m * dt_nominal
-            if held[0].time - offset <= t_last:
-                continue
-            cost = 0.0
-            for h in held:
-                t_old = h.time - offset
-                p_exp, std = self._gate_prediction(t_old)
-                dt = t_old - t_last
-                tol = fcfg.jump_tolerance_m + 0.5 * fcfg.max_acceleration * dt * dt
-                tol += fcfg.n_sigma * math.sqrt(float(std @ std)) if math.isfinite(float(std.sum())) else 0.0
-                e = h.position - p_exp
-                err = math.sqrt(float(e @ e))
-                if not err <= tol:
-                    cost = math.inf
-                    break
-                cost += err
-            if best is None or cost < best[1]:
-                best = (offset, cost)
-        if best is None or not math.isfinite(best[1]):
+        offsets = np.array([base + m * dt_nominal for m in (0, 1, -1, 2, -2, 3, -3)])
+        offsets = offsets[held[0].time - offsets > t_last]
+        if offsets.shape[0] == 0:
             return None
-        return best[0]
+        held_t = np.array([h.time for h in held])
+        held_p = np.array([h.position for h in held])
+        t_old = (held_t[None, :] - offsets[:, None]).ravel()
+        # Every candidate in one roll-out (a drag model's roll-outs are the cost here).
+        p_exp, std = self._gate_predictions(t_old)
+        dt = t_old - t_last
+        tol = fcfg.jump_tolerance_m + 0.5 * fcfg.max_acceleration * dt * dt
+        tol = tol + fcfg.n_sigma * np.sqrt((std * std).sum(axis=1))
+        err = np.sqrt(((np.tile(held_p, (offsets.shape[0], 1)) - p_exp) ** 2).sum(axis=1))
+        ok = (err <= tol).reshape(offsets.shape[0], len(held)).all(axis=1)
+        if not ok.any():
+            return None
+        cost = np.where(ok, err.reshape(offsets.shape[0], len(held)).sum(axis=1), np.inf)
+        return float(offsets[int(np.argmin(cost))])
+
+    def _gate_predictions(self, times: Array) -> tuple[Array, Array]:
+        """Gate-model positions and std at several times (the current model, carried fallback)."""
+        fit = self._gate_fit if self.model == "ballistic" else None
+        if fit is not None:
+            with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
+                pos, _, std = fit.positions_velocities_std(times)
+            if math.isfinite(float(pos.sum()) + float(std.sum())):
+                return pos, std
+        pos, _, std = self._carried.predict(times)
+        return pos, std
 
     def _shift_time(self, offset: float) -> None:
         """Re-stamp the track by ``offset`` [s] (the new timeline minus the old)."""
