@@ -9,8 +9,9 @@ relative to the file), and checks every name it is given against it:
 * ``joints``: default the hinge and slide joints on the chain from the base to ``ee``, in that
   order; given, each must lie on that chain, in order;
 * position limits from the file's joint ranges, speed limits from a URDF's
-  ``<limit velocity=...>`` (MJCF has no speed limit: give ``qd_max``), torque limits from the
-  file's actuator force ranges (a URDF's ``effort``); every one overridable.
+  ``<limit velocity=...>`` or an MJCF's ``<custom><numeric name="qd_max" data="..."/>`` (one
+  value per joint; else give ``qd_max``), torque limits from ``<numeric name="torque_limits">``
+  or the file's actuator force ranges (a URDF's ``effort``); every one overridable.
 
 Anything missing or inconsistent raises :class:`ConfigurationError` naming the file and the
 element: no such site or body, a joint that is not on the chain, a joint without limits, a chain
@@ -227,7 +228,7 @@ def prepared_arm_spec(
         raise ConfigurationError("model", model.name, "an arm loaded from a description file")
     spec = _read_spec(desc.path)
     kind, root, _ = _chain(spec, desc.path, desc.ee, desc.base_body)
-    for element in [*spec.actuators, *spec.keys, *spec.sensors]:
+    for element in [*spec.actuators, *spec.keys, *spec.sensors, *spec.numerics, *spec.texts]:
         spec.delete(element)
     keep = set(desc.joints)
     root_body = spec.body(root)
@@ -382,7 +383,11 @@ def load_arm(
         if missing:
             raise _err(path, "joints", names, f"every joint of the chain (missing {missing})")
     n = len(names)
-    compiled = spec.compile()
+    try:
+        compiled = spec.compile()
+    except ValueError as exc:
+        raise _err(path, "file", str(exc).strip(), "a description MuJoCo compiles") from exc
+    custom = _custom_limits(compiled, n)
     lo, hi, speeds, torques = [], [], [], []
     urdf_speeds = _urdf_speed_limits(path)
     given_lo = _vector(path, "q_min", q_min, n)
@@ -400,14 +405,23 @@ def load_arm(
             speeds.append(given_qd[k])
         elif j in urdf_speeds and urdf_speeds[j] > 0.0:
             speeds.append(urdf_speeds[j])
+        elif "qd_max" in custom:
+            speeds.append(custom["qd_max"][k])
         else:
-            raise _err(path, f"joint {j!r}", "no speed limit", "a URDF <limit velocity=...>, or qd_max")
+            raise _err(
+                path,
+                f"joint {j!r}",
+                "no speed limit",
+                "a URDF <limit velocity=...>, an MJCF <numeric name=\"qd_max\">, or qd_max",
+            )
         if compiled.jnt_actfrclimited[jid]:
             torques.append(float(np.max(np.abs(compiled.jnt_actfrcrange[jid]))))
     for k, j in enumerate(names):
         if lo[k] >= hi[k]:
             raise _err(path, f"joint {j!r}", (lo[k], hi[k]), "a lower limit below the upper limit")
     torque = _vector(path, "torque_limits", torque_limits, n)
+    if torque is None and "torque_limits" in custom:
+        torque = custom["torque_limits"]
     if torque is None and len(torques) == n and min(torques) > 0.0:
         torque = tuple(torques)
     offset = tool_offset if tool_offset is not None else (HAND_TOOL_OFFSET if hand else (0.0, 0.0, 0.0))
@@ -448,6 +462,21 @@ def load_arm(
     return dataclasses.replace(model, stiffness=kp, damping=kv)
 
 
+def _custom_limits(compiled: mujoco.MjModel, n: int) -> dict[str, tuple[float, ...]]:
+    """``<custom><numeric name="qd_max" | "torque_limits" data="n values"/>`` of an MJCF (the
+    convention for what MJCF has no element for), when it has ``n`` positive values."""
+    out = {}
+    for key in ("qd_max", "torque_limits"):
+        idx = mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_NUMERIC, key)
+        if idx < 0:
+            continue
+        adr, size = int(compiled.numeric_adr[idx]), int(compiled.numeric_size[idx])
+        values = compiled.numeric_data[adr : adr + size]
+        if size == n and np.all(values > 0.0):
+            out[key] = tuple(float(v) for v in values)
+    return out
+
+
 def _joint_inertia_at_home(model: ArmModel) -> np.ndarray:
     """Diagonal of the joint-space inertia (n,) [kg m^2] of the arm alone at its home."""
     kin = model.kinematics
@@ -467,7 +496,7 @@ _BUILTINS: dict[str, dict[str, object]] = {
         "file": "franka_panda.xml",
         "args": {
             "ee": "flange",
-            "q_home": (0.0, -0.3, 0.0, -2.2, 0.0, 1.9, 0.785),
+            "q_home": (0.0, 0.186, 0.0, -1.998, 0.0, 3.45, 0.785),
             "label": "Franka Emika Panda",
         },
     },
