@@ -418,3 +418,20 @@ def test_flight_model_defaults_follow_what_the_caller_states() -> None:
     assert TrackerConfig(model="carried").ballistic == BallisticConfig()
     own = BallisticConfig(drag="known", drag_coefficient=0.1)
     assert TrackerConfig(ballistic=own).ballistic is own
+
+
+@pytest.mark.parametrize("model", ["ballistic", "auto", "carried"])
+def test_huge_samples_raise_no_warning_in_the_tracker(model: str) -> None:
+    import warnings
+
+    t, p, q = _throw_stream(duration=0.1)
+    tracker = ObjectTracker(_config(model=model))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for k in range(t.shape[0]):
+            tracker.update(t[k], p[k], q[k])
+            for big in (1e200, 1.7e308, -1e308):
+                assert not tracker.update(t[k] + 0.5 / RATE, p[k] + big, q[k])
+                assert not tracker.update(t[k] + 0.5 / RATE, p[k], q[k] * big)
+        tracker.predict([t[-1] + 1e6, t[-1] + 1e9])
+    assert tracker.counters.out_of_range == 3 * t.shape[0]
