@@ -112,7 +112,7 @@ def test_cli_refuses_a_bad_trajectory_naming_line_and_column(tmp_path, capsys):
 def test_a_recorded_throw_replays_through_motion_capture(tmp_path):
     # A ballistic path sampled irregularly (5-15 ms), as a user's recording would be.
     from coreach.so3 import quat_integrate
-    from coreach.sim.scenarios import _throw_motion
+    from coreach.sim.scenarios import throw_envelope as _throw_motion
 
     m = _throw_motion(3)
     rng = np.random.default_rng(1)
@@ -132,7 +132,7 @@ def test_a_recorded_throw_replays_through_motion_capture(tmp_path):
 
 def _rod_throw_with_drag_and_spin(seed: int) -> "ObjectTrajectory":
     """A thrown rod with quadratic drag and spin, sampled at 240 Hz: not what the sim makes."""
-    from coreach.sim.scenarios import _throw_motion
+    from coreach.sim.scenarios import throw_envelope as _throw_motion
     from coreach.sim.trajectory_file import ObjectTrajectory
     from coreach.so3 import quat_integrate
 
