@@ -155,10 +155,13 @@ class PlannerFuzz(RuleBasedStateMachine):
     def zero_quaternion(self, which: object, scale: float) -> None:
         bad = self.subject.make_input()
         copy_input(self.inp, bad)
+        # A unit quaternion scaled below the accepted norm (1e-9); the field itself may hold an
+        # unnormalised quaternion, which scaled by 1e-10 could still be a valid one.
+        q = np.array([0.5, 0.5, -0.5, 0.5]) * scale
         if which == "object":
-            bad.object_orientation[:] *= scale
+            bad.object_orientation[:] = q
         else:
-            bad.arm_orientation[which] *= scale
+            bad.arm_orientation[which] = q
         self.refused(lambda: self.subject.update(bad, 0.01))
 
     @rule(inp=st.sampled_from(["none", "array", "wrong_size"]))
@@ -191,6 +194,29 @@ class PlannerFuzz(RuleBasedStateMachine):
         else:
             obj = {"x": 1}  # type: ignore[assignment]
         self.refused(lambda: self.subject.reset(obj, arms, q_arms, **kwargs))  # type: ignore[arg-type]
+
+    @rule(fault=st.sampled_from(["object_state", "shape", "text", "complex", "nan", "zero_quaternion", "dt"]))
+    def bad_step(self, fault: str) -> None:
+        """The convenience form ``step()``: its arrays are validated like ``update``'s fields."""
+        obj: object = ObjectState(position=np.array(self.inp.object_position), orientation=[1.0, 0, 0, 0])
+        arms: object = np.array(self.inp.arm_position)
+        q_arms: object = np.array(self.inp.arm_orientation)
+        dt: object = 0.002
+        if fault == "object_state":
+            obj = np.zeros(3)
+        elif fault == "shape":
+            arms = np.zeros((N_ARMS + 1, 3))
+        elif fault == "text":
+            arms = [["a"] * 3] * N_ARMS
+        elif fault == "complex":
+            arms = np.array(arms) + 1j
+        elif fault == "nan":
+            arms[0, 1] = np.nan  # type: ignore[index]
+        elif fault == "zero_quaternion":
+            q_arms[1] = 0.0  # type: ignore[index]
+        else:
+            dt = "0.002"
+        self.refused(lambda: self.subject.step(dt, obj, arms, q_arms))  # type: ignore[arg-type]
 
     @invariant()
     def twins_agree(self) -> None:
