@@ -53,6 +53,9 @@ _log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 
+_MODE_KEY = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}
+
+
 class LoopMode(enum.Enum):
     """What the loop commands (see the module docstring)."""
 
@@ -295,8 +298,7 @@ class ControlLoop:
         if command is not None:
             self.robot.send_command(command)
             self.last_command = command
-            key = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}[command.mode]
-            self._commands[key] += 1
+            self._commands[_MODE_KEY[command.mode]] += 1
             if fresh and command.mode is CommandMode.TRACK:
                 self._latency.append(self.clock.now() - est.latest_capture_time)
         else:
