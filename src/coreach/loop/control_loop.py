@@ -222,7 +222,9 @@ class ControlLoop:
         q, qd = state.q, state.qd
         if (
             getattr(q, "shape", None) != self._shape or getattr(qd, "shape", None) != self._shape
-            or not (np.isfinite(q).all() and np.isfinite(qd).all())
+            # One reduction per array: a NaN or an infinity makes the sum non-finite (so does
+            # an overflow, which no encoder reports).
+            or not math.isfinite(q.sum() + qd.sum())
         ):
             self.invalid_states += 1
             return None

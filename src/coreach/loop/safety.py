@@ -136,6 +136,10 @@ class CommandGuard:
         self._speed = limits.speed * scale
         self._step = self._speed * self.dt
         self._step_tol = self._step * (1.0 + 1e-9)
+        # The range as centre and half-width: one comparison for both bounds (the fast path
+        # may reject a value a rounding away from a bound; the detailed path then decides).
+        self._mid = 0.5 * (self._lower + self._upper)
+        self._half = 0.5 * (self._upper - self._lower)
         self.limit_step = bool(limit_step)
         if stop_deceleration is None:
             decel = limits.speed / 0.2
@@ -196,7 +200,7 @@ class CommandGuard:
         if q_arr.shape == shape and qd_arr.shape == shape and (
             # The common case in a few array operations: NaN fails every comparison, so a
             # command that passes them is finite and needs no change.
-            (q_arr >= self._lower).all() and (q_arr <= self._upper).all()
+            (np.abs(q_arr - self._mid) <= self._half).all()
             and (np.abs(qd_arr) <= self._speed).all()
             and (step_ref is None or (np.abs(q_arr - step_ref) <= self._step_tol).all())
         ):
