@@ -11,6 +11,9 @@ cell judges the task, then the loop is stopped with SIGINT. Reported next to the
 ``tick_period_us`` (p50/p99/p999, pooled over runs), ``tick_lateness_us``, ``deadline_misses``,
 ``mocap_to_command_ms`` (p50/p99, pooled), ``max_joint_speed_ratio`` (measured in the cell).
 
+``wire_cost``: the loop-side cost per tick of a state received and a command sent, and of a NatNet
+frame received (natnet package), in microseconds and as a fraction of the 2 ms period.
+
 ``lockstep``: the same seeds over the same wire path (robot protocol, NatNet) with the cell in
 lock-step on a simulated clock (:func:`coreach.live.runner.run_lockstep`): what the wire does to
 the result without the real-time budget.
@@ -32,6 +35,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -274,6 +278,62 @@ def lockstep(task: str, seeds: int, faults: list[str] | None = None) -> dict[str
     }
 
 
+def wire_cost(iterations: int = 2000) -> dict[str, Any]:
+    """Per-tick cost of the wire on the loop's side [us]: a state received and a command sent
+    (robot protocol over loopback), and a NatNet frame received through the natnet package;
+    absolute and as a fraction of the 2 ms control period."""
+    from coreach.live.natnet import MocapFrame, NatNetServer, NatNetSource, RigidBodyPose
+    from coreach.live.transport import UdpRobotPort, UdpRobotServer
+    from coreach.loop import CommandMode, JointCommand
+
+    server = UdpRobotServer(("127.0.0.1", 0), 2, 7)
+    port = UdpRobotPort(server.address, 2, 7)
+    server.poll()
+    q = np.zeros((2, 7))
+    robot_us = []
+    for k in range(iterations):
+        server.send_state(q, q, measured_at=time.perf_counter())
+        t0 = time.perf_counter()
+        state = port.read_state()
+        port.send_command(JointCommand(state.q, state.qd, state.qd, 0.0, k + 1, CommandMode.TRACK))
+        robot_us.append((time.perf_counter() - t0) * 1e6)
+        server.poll()
+    port.close()
+    server.close()
+    nat = NatNetServer(("127.0.0.1", 0))
+    source = NatNetSource(nat.address, 1)
+    stop = threading.Event()
+
+    def serve() -> None:  # answers the client's handshake while connect() waits
+        while not stop.is_set():
+            nat.serve_requests()
+            stop.wait(0.002)
+
+    helper = threading.Thread(target=serve)
+    helper.start()
+    source.connect(10.0)
+    stop.set()
+    helper.join()
+    nat.serve_requests()
+    mocap_us = []
+    body = RigidBodyPose(1, np.array([1.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+    for k in range(iterations):
+        nat.send_frame(MocapFrame(k, time.perf_counter(), (body,)))
+        t0 = time.perf_counter()
+        source.poll(0.0)
+        mocap_us.append((time.perf_counter() - t0) * 1e6)
+        nat.serve_requests()
+    source.close()
+    nat.close()
+    out: dict[str, Any] = {}
+    for name, vals in (("robot_state_and_command_us", robot_us), ("natnet_frame_us", mocap_us)):
+        out[name] = {"p50": float(np.percentile(vals, 50)), "p99": float(np.percentile(vals, 99))}
+    out["fraction_of_2ms_period_p50"] = (
+        out["robot_state_and_command_us"]["p50"] + out["natnet_frame_us"]["p50"]
+    ) / 2000.0
+    return out
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -295,6 +355,8 @@ def main() -> int:
         "load_average_start": os.getloadavg(),
         "mocap": args.mocap,
     }
+    result["wire_cost"] = wire_cost()
+    print(f"wire cost: {result['wire_cost']}", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(prefix="bench_live_") as tmp:
         work = Path(tmp)
         for task in [t for t in args.tasks.split(",") if t]:
