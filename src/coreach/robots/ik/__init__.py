@@ -11,10 +11,22 @@ Laid out like mink itself, one concept per module:
 * :mod:`.result`: :class:`IKResult` and :class:`IKStatus`.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
 from .config import IKConfig, IKMode
-from .limits import AccelerationLimit, ClearanceLimit
-from .result import IKResult, IKStatus
-from .solve import MultiArmIK, cell_collision_pairs
+
+# Served on first use: these load mink and MuJoCo, which a configuration check does not need.
+_LAZY = {
+    "AccelerationLimit": ".limits",
+    "ClearanceLimit": ".limits",
+    "IKResult": ".result",
+    "IKStatus": ".result",
+    "MultiArmIK": ".solve",
+    "cell_collision_pairs": ".solve",
+}
 
 __all__ = [
     "AccelerationLimit",
@@ -26,3 +38,12 @@ __all__ = [
     "MultiArmIK",
     "cell_collision_pairs",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
