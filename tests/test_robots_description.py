@@ -168,3 +168,28 @@ def test_cell_toml_errors_name_the_arm_key(tmp_path: Path) -> None:
     both.write_text('[[arm]]\nmodel = "lwr_4_plus"\ndescription = "x.urdf"\nposition = [0, 0, 0]\n')
     with pytest.raises(ConfigurationError, match="either a 'model' or a 'description'"):
         CellConfig.from_toml(both)
+
+
+def test_builtin_panda_matches_franka_published_poses() -> None:
+    from coreach.robots.arm_model import arm_model_by_name
+
+    panda = arm_model_by_name("franka_panda")
+    assert panda.n_joints == 7 and panda.qd_max[0] == pytest.approx(2.175)
+    assert panda.torque_limits == (87.0,) * 4 + (12.0,) * 3
+    # Franka's documentation: flange at (0.088, 0, 0.926) at q = 0 (z down), and the "ready"
+    # pose puts it at (0.307, 0, 0.590).
+    p, R = panda.fk_flange(np.zeros(7))
+    np.testing.assert_allclose(p, [0.088, 0.0, 0.926], atol=1e-9)
+    np.testing.assert_allclose(R[:, 2], [0.0, 0.0, -1.0], atol=1e-9)
+    p, _ = panda.fk_flange([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+    np.testing.assert_allclose(p, [0.307, 0.0, 0.590], atol=2e-3)
+
+
+def test_builtin_ur5e_matches_the_dh_zero_pose() -> None:
+    from coreach.robots.arm_model import arm_model_by_name
+
+    ur = arm_model_by_name("ur5e")
+    assert ur.n_joints == 6 and ur.qd_max == (3.14,) * 6
+    p, _ = ur.fk_flange(np.zeros(6))
+    # Standard DH at q = 0: (a2 + a3, -(d4 + d6), d1 - d5).
+    np.testing.assert_allclose(p, [-0.425 - 0.3922, -(0.1333 + 0.0996), 0.1625 - 0.0997], atol=1e-9)

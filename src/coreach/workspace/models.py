@@ -96,7 +96,12 @@ def cache_path(arm: ArmModel, point: str = "ee", cache_dir: str | Path | None = 
     if cache_dir is not None:
         return Path(cache_dir).expanduser() / name
     desc = arm.description
-    if desc is not None and os.access(desc.path.parent, os.W_OK):
+    package = Path(__file__).resolve().parents[1]
+    if (
+        desc is not None
+        and package not in desc.path.parents
+        and os.access(desc.path.parent, os.W_OK)
+    ):
         return desc.path.parent / ".coreach" / name
     return _user_cache_dir() / name
 
@@ -202,8 +207,11 @@ def _rebuild() -> None:
         arm = arm_model_by_name(name)
         points = POINTS if arm.kuka is not None else ("ee",)
         for point in points:
-            model = learn_arm_workspace(arm, point=point)
-            path = asset_path(name, point) if arm.kuka is not None else _ASSETS / _file_name(arm, point)
+            if arm.kuka is not None:
+                model, path = learn_arm_workspace(arm, point=point), asset_path(name, point)
+            else:
+                model = learn_arm_workspace(arm, point=point, **LEARN_DEFAULTS)
+                path = _ASSETS / _file_name(arm, point)
             model.save(path)
             logger.info(
                 "%s (%s): K=%d threshold=%.4f -> %s",
