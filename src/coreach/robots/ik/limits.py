@@ -96,13 +96,13 @@ class ClearanceLimit(mink.Limit):
         ).reshape(-1, 2)
         self.active_pairs: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self.active_distances: Array = np.zeros(0)
-        self._fromto = np.zeros(6)
-        self._normal = np.zeros(3)
-        self._jac1 = np.zeros((3, model.nv))
-        self._jac2 = np.zeros((3, model.nv))
-        # Row buffers, one row per pair at most, and each pair's geoms and bodies as ints.
-        self._G = np.zeros((len(self.geom_id_pairs), model.nv))
-        self._h = np.zeros(len(self.geom_id_pairs))
+        n_pairs = len(self.geom_id_pairs)
+        # Per-pair buffers, one slot per pair at most: the witness segments, the distances, the
+        # pair indices and the translational Jacobians of both witness points.
+        self._fromto = np.zeros((n_pairs, 6))
+        self._dist = np.zeros(n_pairs)
+        self._index = np.zeros(n_pairs, dtype=np.int64)
+        self._jac = np.zeros((n_pairs, 2, 3, model.nv))
         self._pair_list = [
             (int(g1), int(g2), int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2]))
             for g1, g2 in self.geom_id_pairs
@@ -110,9 +110,15 @@ class ClearanceLimit(mink.Limit):
         self._init_broadphase()
 
     def _init_broadphase(self) -> None:
-        """Split the pairs for the broadphase: bounding sphere against bounding sphere, or, for
-        a box fixed to the world (a table), the other geom's bounding sphere against the box.
-        A sphere test with a table's large bounding sphere would let every pair through."""
+        """One bounding-volume test for every pair, as a point against a box: the centre of one
+        geom against a box around the other, grown by the first geom's bounding sphere and the
+        detection distance.
+
+        For most pairs the box is the other geom's centre (zero size, any frame: the test is
+        then bounding sphere against bounding sphere). For a box fixed to the world (a table) it
+        is that box, in its own frame, because a sphere test with a table's large bounding
+        sphere would let every pair through. A pair with a geom without a bounding sphere
+        (a plane) always passes."""
         model = self.model
         g1, g2 = self.geom_id_pairs[:, 0], self.geom_id_pairs[:, 1]
         fixed_box = (model.geom_type == mujoco.mjtGeom.mjGEOM_BOX) & (
@@ -122,54 +128,36 @@ class ClearanceLimit(mink.Limit):
         box1 = fixed_box[g1] & ~fixed_box[g2] & (rbound[g2] > 0)
         box2 = fixed_box[g2] & ~fixed_box[g1] & (rbound[g1] > 0)
         is_box = box1 | box2
-        spheres = ~is_box & (rbound[g1] > 0) & (rbound[g2] > 0)
-        self._keep = np.flatnonzero(~is_box & ~spheres)
-        self._sphere = np.flatnonzero(spheres)
-        self._sphere_g1 = g1[self._sphere]
-        self._sphere_g2 = g2[self._sphere]
-        reach = rbound[self._sphere_g1] + rbound[self._sphere_g2] + self.detection_distance
-        self._sphere_reach2 = reach**2
+        # The geom tested as a point, and the one the box is around.
+        self._point = np.where(box1, g2, g1)
+        self._centre = np.where(box1, g1, g2)
+        n = len(self.geom_id_pairs)
         # A box fixed to the world never moves: its frame is computed once.
-        box = np.flatnonzero(is_box)
-        box_geom = np.where(box1, g1, g2)[box]
-        other = np.where(box1, g2, g1)[box]
         data = mujoco.MjData(model)
         mujoco.mj_kinematics(model, data)
-        self._boxes = []
-        for geom in np.unique(box_geom).tolist():
-            mine = box_geom == geom
-            self._boxes.append(
-                (
-                    box[mine],
-                    other[mine],
-                    data.geom_xpos[geom].copy(),
-                    data.geom_xmat[geom].reshape(3, 3).copy(),
-                    model.geom_size[geom].copy(),
-                    (rbound[other[mine]] + self.detection_distance) ** 2,
-                )
-            )
+        self._rot = np.tile(np.eye(3), (n, 1, 1))
+        self._half = np.zeros((n, 3))
+        self._rot[is_box] = data.geom_xmat[self._centre[is_box]].reshape(-1, 3, 3)
+        self._half[is_box] = model.geom_size[self._centre[is_box]]
+        reach = rbound[self._point] + self.detection_distance
+        reach = reach + np.where(is_box, 0.0, rbound[self._centre])
+        unbounded = (rbound[g1] <= 0) | (rbound[g2] <= 0)
+        self._reach2 = np.where(unbounded, np.inf, reach**2)
 
     def candidates(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the pairs whose bounding volumes are within the detection distance (the
-        others cannot be; same answer as measuring every pair, for less work)."""
+        others cannot be; same answer as measuring every pair, for less work), ascending."""
         xpos = data.geom_xpos
-        found = [self._keep]
-        if self._sphere.size:
-            diff = xpos.take(self._sphere_g1, axis=0) - xpos.take(self._sphere_g2, axis=0)
-            near = np.einsum("ij,ij->i", diff, diff) <= self._sphere_reach2
-            found.append(self._sphere[near])
-        for pairs, other, centre, rot, half, reach2 in self._boxes:
-            # The other geom's centre in the box frame, and how far outside the box it is.
-            local = (xpos.take(other, axis=0) - centre) @ rot
-            outside = np.abs(local) - half
-            np.maximum(outside, 0.0, out=outside)
-            found.append(pairs[np.einsum("ij,ij->i", outside, outside) <= reach2])
-        return np.concatenate(found)
+        offset = xpos.take(self._point, axis=0) - xpos.take(self._centre, axis=0)
+        local = np.einsum("kij,ki->kj", self._rot, offset)
+        outside = np.abs(local, out=local) - self._half
+        np.maximum(outside, 0.0, out=outside)
+        return np.flatnonzero(np.einsum("ij,ij->i", outside, outside) <= self._reach2)
 
     def distances(self, data: mujoco.MjData, pairs: NDArray[np.int64]) -> Array:
         """Distances [m] of the pairs ``pairs`` (indices into ``geom_id_pairs``), capped at the
         detection distance."""
-        model, fromto, dmax = self.model, self._fromto, self.detection_distance
+        model, fromto, dmax = self.model, self._fromto[0], self.detection_distance
         return np.array(
             [
                 mujoco.mj_geomDistance(model, data, *self._pair_list[k][:2], dmax, fromto)
@@ -187,37 +175,45 @@ class ClearanceLimit(mink.Limit):
         """
         del dt  # The point of this limit: the bound does not scale with 1 / dt.
         model, data = self.model, configuration.data
-        fromto, normal, jac1, jac2 = self._fromto, self._normal, self._jac1, self._jac2
-        dmax, dmin, gain = self.detection_distance, self.minimum_distance, self.gain
-        floor = -self.max_push if self.push else 0.0
-        G, h = self._G, self._h
-        pairs, dists = [], []
+        dmax = self.detection_distance
+        fromto, dist, index, jac = self._fromto, self._dist, self._index, self._jac
+        # Per pair only what MuJoCo must compute (distance, witness points, their Jacobians);
+        # the rows are then formed for all pairs at once.
+        m = 0
         for k in self.candidates(data).tolist():
             g1, g2, b1, b2 = self._pair_list[k]
-            d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, fromto)
+            segment = fromto[m]
+            d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, segment)
             if d >= dmax - 1e-12:
                 continue
-            normal[:] = fromto[3:] - fromto[:3]
-            mujoco.mju_normalize3(normal)
-            mujoco.mj_jac(model, data, jac1, None, fromto[:3], b1)
-            mujoco.mj_jac(model, data, jac2, None, fromto[3:], b2)
-            jac2 -= jac1
-            row = G[len(pairs)]
-            np.dot(normal, jac2, out=row)
-            if d >= 0.0:
-                np.negative(row, out=row)
-                h[len(pairs)] = max(gain * (d - dmin), floor)
-            else:
-                # Penetrating: the witness points swap sides, so does the normal.
-                h[len(pairs)] = floor
-            pairs.append(k)
-            dists.append(d)
-        m = len(pairs)
-        self.active_pairs = np.array(pairs, dtype=np.int64)
-        self.active_distances = np.array(dists)
+            mujoco.mj_jac(model, data, jac[m, 0], None, segment[:3], b1)
+            mujoco.mj_jac(model, data, jac[m, 1], None, segment[3:], b2)
+            dist[m] = d
+            index[m] = k
+            m += 1
+        self.active_pairs = index[:m].copy()
+        self.active_distances = dist[:m].copy()
         if m == 0:
             return mink.Constraint()
-        return mink.Constraint(G=G[:m].copy(), h=h[:m].copy())
+        d = self.active_distances
+        normal = fromto[:m, 3:] - fromto[:m, :3]
+        norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
+        # Coincident witness points give no direction: any unit normal will do (MuJoCo's
+        # mju_normalize3 takes the x axis).
+        flat = norm < 1e-15
+        if flat.any():
+            normal[flat] = (1.0, 0.0, 0.0)
+            norm[flat] = 1.0
+        # n^T (J_2 - J_1) is how fast the witness points move apart along the normal; the row
+        # is its negative for separated geoms, itself for penetrating ones (the witness points
+        # swap sides). The sign goes with the normal's scale.
+        apart = d >= 0.0
+        normal *= (np.where(apart, -1.0, 1.0) / norm)[:, None]
+        G = np.einsum("ki,kij->kj", normal, jac[:m, 1] - jac[:m, 0])
+        floor = -self.max_push if self.push else 0.0
+        h = np.maximum(self.gain * (d - self.minimum_distance), floor)
+        h[~apart] = floor
+        return mink.Constraint(G=G, h=h)
 
 
 class AccelerationLimit(mink.Limit):

@@ -33,6 +33,7 @@ from coreach.robots.mjcf import collision_geom_names
 
 from .config import IKConfig, IKMode
 from .limits import AccelerationLimit, ClearanceLimit
+from .qp import TickQP
 from .result import IKResult, IKStatus
 from .tasks import ArmTasks, normalised_targets
 
@@ -137,6 +138,8 @@ class MultiArmIK:
                 minimum_distance=cfg.collision_min_distance,
                 detection_distance=cfg.collision_detection_distance,
             )
+        # A speed box does not depend on the configuration: computed once per dt.
+        self._qp = TickQP(model.nv, cfg.lm_damping, constant_limits=[self.velocity_limit])
         # The relaxation ladders, with and without an acceleration reference (see _ladder).
         self._ladders = {accelerate: self._ladder(accelerate) for accelerate in (True, False)}
         self._last_q_next: Array | None = None
@@ -335,21 +338,12 @@ class MultiArmIK:
         return ladder
 
     def _solve_qp(self, limits: list[mink.Limit], dt: float) -> Array | None:
-        """``mink.solve_ik`` of the tasks under ``limits``: the joint step (nv,) [rad], or None
-        when the QP has no solution."""
-        try:
-            v = mink.solve_ik(
-                self.configuration,
-                self.tasks.tasks,
-                dt,
-                SOLVER,
-                damping=self.config.lm_damping,
-                limits=limits,
-            )
-        except mink.NoSolutionFound:
+        """The joint step (nv,) [rad] of the tick's QP under ``limits`` (the objective set by
+        ``self._qp.set_objective``), or None when the QP has no solution."""
+        dq = self._qp.solve(self.configuration, limits, dt)
+        if dq is None or not np.all(np.isfinite(dq)):
             return None
-        dq = v * dt
-        return dq if np.all(np.isfinite(dq)) else None
+        return dq
 
     def _track_step(
         self, q: Array, qd_prev: Array | None, dt: float
@@ -359,6 +353,7 @@ class MultiArmIK:
             self.acceleration_limit.set_reference(
                 None if qd_prev is None else self._full_dof(qd_prev)
             )
+        self._qp.set_objective(self.configuration, self.tasks.tasks)
         iterations = 0
         for limits, push, status in self._ladders[qd_prev is not None]:
             if self.collision_limit is not None:
@@ -370,14 +365,9 @@ class MultiArmIK:
             if status is IKStatus.COLLISION_LIMIT_DROPPED:
                 self.n_collision_dropped += 1
                 logger.warning("IK: collision-avoidance QP infeasible; solved without it")
-            # daqp meets the constraints to its primal tolerance (1e-6 rad): the command keeps
-            # the speed and acceleration boxes exactly (and, in _apply_step, the joint ranges).
-            if self.acceleration_limit is not None and self.acceleration_limit in limits:
-                box = self.acceleration_limit.bounds(dt)
-                assert box is not None  # The reference is set whenever the limit is used.
-                accel = self.acceleration_limit.indices
-                dq[accel] = np.clip(dq[accel], *box)
-            step = np.clip(dq[self._dadr], -self._v_max * dt, self._v_max * dt)
+            # The step keeps the speed and acceleration boxes exactly (TickQP clips it into
+            # its bounds), and _apply_step the joint ranges.
+            step = dq[self._dadr]
             checked = self.collision_limit is not None and self.collision_limit in limits
             return self._apply_step(q, step, checked), status, iterations
         self.n_held += 1
@@ -420,6 +410,7 @@ class MultiArmIK:
         data = self.configuration.data
         for _ in range(cfg.perfect_iterations):
             iterations += 1
+            self._qp.set_objective(self.configuration, self.tasks.tasks)
             dq = self._solve_qp([self.configuration_limit], 1.0)
             if dq is None:
                 break
