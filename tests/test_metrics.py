@@ -350,3 +350,84 @@ def test_recovery_already_within_and_unobserved():
     # A NaN distance after the push counts as outside.
     d[300, 0] = np.nan
     assert metrics.recovery_time(t, d, 100 * DT, 0.01) == pytest.approx(201 * DT)
+
+
+# -- velocity alignment at the interception (issue 13) ----------------------------------------
+def _planar_arm_jacobian():
+    """A 2-joint arm in the xz-plane: joint 0 moves the hand along x (1 m/rad), joint 1 along z
+    (0.5 m/rad)."""
+    return np.array([[[1.0, 0.0], [0.0, 0.0], [0.0, 0.5]]])
+
+
+def test_alignment_bound_is_the_lp_optimum_of_the_joint_speed_box():
+    from scipy.optimize import linprog
+
+    rng = np.random.default_rng(3)
+    J = rng.normal(size=(2, 3, 7))
+    qd_max = rng.uniform(0.5, 2.0, (2, 7))
+    v = np.array([3.0, -1.0, 0.5])
+    bounds = metrics.alignment_bounds(J, v, qd_max)
+    u = v / np.linalg.norm(v)
+    for a in range(2):
+        res = linprog(-(u @ J[a]), bounds=list(zip(-qd_max[a], qd_max[a])))
+        assert bounds[a] == pytest.approx(-res.fun, rel=1e-7)
+
+
+def test_still_hands_score_zero_alignment():
+    J = np.repeat(_planar_arm_jacobian(), 2, axis=0)
+    qd_max = np.full((2, 2), 2.0)
+    v_obj = np.array([-4.5, 0.0, -1.0])
+    bounds = metrics.alignment_bounds(J, v_obj, qd_max)
+    a = metrics.alignments(np.zeros((2, 3)), v_obj, bounds)
+    assert a == pytest.approx([0.0, 0.0], abs=1e-12)
+    assert np.min(a) < 0.5
+
+
+def test_hands_at_full_joint_speed_along_the_object_score_one():
+    J = _planar_arm_jacobian()
+    qd_max = np.array([[2.0, 3.0]])
+    v_obj = np.array([-4.0, 0.0, -3.0])
+    u = v_obj / 5.0
+    qd = np.sign(u @ J[0]) * qd_max[0]  # every joint at its limit, signed along u
+    v_ee = (J[0] @ qd)[None]
+    bounds = metrics.alignment_bounds(J, v_obj, qd_max)
+    assert bounds[0] == pytest.approx(0.8 * 2.0 + 0.6 * 0.5 * 3.0)
+    assert metrics.alignments(v_ee, v_obj, bounds) == pytest.approx([1.0])
+
+
+def test_hands_moving_against_the_object_score_negative():
+    J = _planar_arm_jacobian()
+    v_obj = np.array([-4.0, 0.0, 0.0])
+    bounds = metrics.alignment_bounds(J, v_obj, np.array([[2.0, 2.0]]))
+    assert metrics.alignments(np.array([[1.0, 0.0, 0.0]]), v_obj, bounds)[0] == pytest.approx(-0.5)
+
+
+def test_a_still_object_has_no_alignment():
+    J = _planar_arm_jacobian()
+    assert metrics.alignment_bounds(J, np.array([0.01, 0.0, 0.0]), np.array([[2.0, 2.0]])) is None
+    assert metrics.alignments(np.zeros((1, 3)), np.zeros(3), None) is None
+
+
+def test_alignment_rejects_bad_input():
+    J = _planar_arm_jacobian()
+    with pytest.raises(InvalidInputError, match="qd_max"):
+        metrics.alignment_bounds(J, np.array([1.0, 0, 0]), np.array([[2.0, 0.0]]))
+    with pytest.raises(ShapeError, match="qd_max"):
+        metrics.alignment_bounds(J, np.array([1.0, 0, 0]), np.array([2.0, 1.0]))
+    with pytest.raises(NonFiniteError, match="v_object"):
+        metrics.alignment_bounds(J, np.array([np.nan, 0, 0]), np.array([[2.0, 2.0]]))
+    b = metrics.alignment_bounds(J, np.array([1.0, 0, 0]), np.array([[2.0, 2.0]]))
+    assert metrics.alignments(np.array([[np.nan, 0, 0]]), np.array([1.0, 0, 0]), b)[0] == -np.inf
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_alignment_of_any_joint_speeds_within_limits_is_at_most_one(seed):
+    rng = np.random.default_rng(seed)
+    J = rng.normal(size=(3, 3, 6))
+    qd_max = rng.uniform(0.1, 3.0, (3, 6))
+    v_obj = rng.normal(size=3) + np.array([1.0, 0, 0])
+    qd = rng.uniform(-1.0, 1.0, (3, 6)) * qd_max
+    b = metrics.alignment_bounds(J, v_obj, qd_max)
+    a = metrics.alignments(np.einsum("akj,aj->ak", J, qd), v_obj, b)
+    assert np.all(np.abs(a) <= 1.0 + 1e-9)

@@ -30,6 +30,8 @@ __all__ = [
     "sync_error",
     "sync_ratio",
     "recovery_time",
+    "alignment_bounds",
+    "alignments",
 ]
 
 Array = NDArray[np.float64]
@@ -372,3 +374,90 @@ def recovery_time(t: Array, distances: Array, t_end: float, radius: float = 0.01
     if late.size == 0:
         return 0.0
     return float(t[late[-1] + 1] - t_end)
+
+
+# -- velocity alignment at the interception (issue 13) ----------------------------------------
+MIN_OBJECT_SPEED = 0.05
+"""Below this object speed [m/s] the object's direction of motion is noise: no alignment."""
+
+
+def _direction(v_object: Array, min_speed: float) -> Array | None:
+    v = np.asarray(v_object, dtype=np.float64)
+    if v.shape != (3,):
+        raise ShapeError("v_object", v, "shape (3,), the object's velocity [m/s]")
+    if not np.all(np.isfinite(v)):
+        raise NonFiniteError("v_object", v, "a finite velocity [m/s]")
+    speed = float(np.linalg.norm(v))
+    return None if speed < min_speed else v / speed
+
+
+def alignment_bounds(
+    jacobians: Array, v_object: Array, qd_max: Array, min_speed: float = MIN_OBJECT_SPEED
+) -> Array | None:
+    """Per arm, the largest end-effector speed along the object's velocity [m/s] that the joint
+    speed limits allow at the given configuration.
+
+    The linear programme ``max_qd u . J qd  s.t. |qd_i| <= qd_max_i`` over a box has the closed
+    form ``sum_i |u . J_i| qd_max_i`` (each joint at its limit, signed along ``u``), with ``u``
+    the unit direction of ``v_object`` and ``J_i`` the i-th column of the position Jacobian.
+
+    Args:
+        jacobians: Position Jacobians of the grasp points, (n_arms, 3, n_joints) [m/rad], world
+            frame.
+        v_object: The object's velocity (3,) [m/s].
+        qd_max: Joint speed limits (n_arms, n_joints) [rad/s], > 0.
+        min_speed: Object speed [m/s] below which there is no direction to align with.
+
+    Returns:
+        (n_arms,) [m/s], or None when the object moves slower than ``min_speed``.
+
+    Raises:
+        ShapeError, NonFiniteError, InvalidInputError: Bad shapes, non-finite values, a speed
+            limit that is not > 0.
+    """
+    J = np.asarray(jacobians, dtype=np.float64)
+    if J.ndim != 3 or J.shape[1] != 3 or J.shape[0] == 0:
+        raise ShapeError("jacobians", J, "shape (n_arms, 3, n_joints)")
+    lim = np.asarray(qd_max, dtype=np.float64)
+    if lim.shape != (J.shape[0], J.shape[2]):
+        raise ShapeError("qd_max", lim, f"shape ({J.shape[0]}, {J.shape[2]})")
+    if not (np.all(np.isfinite(lim)) and np.all(lim > 0.0)):
+        raise InvalidInputError("qd_max", lim, "finite joint speed limits > 0 [rad/s]")
+    if not np.all(np.isfinite(J)):
+        raise NonFiniteError("jacobians", J, "finite Jacobians [m/rad]")
+    u = _direction(v_object, min_speed)
+    if u is None:
+        return None
+    return np.sum(np.abs(np.einsum("k,akj->aj", u, J)) * lim, axis=1)
+
+
+def alignments(
+    v_ee: Array, v_object: Array, bounds: Array | None, min_speed: float = MIN_OBJECT_SPEED
+) -> Array | None:
+    """Per arm, the end-effector velocity's component along the object's velocity over the arm's
+    :func:`alignment_bounds` [-].
+
+    1: the hand moves along the object's path as fast as its joints allow; 0: the hand is still
+    (or moves across the path); negative: it moves against the object. A non-finite hand
+    velocity scores -inf (it counts against the run). None when ``bounds`` is None (the object
+    is too slow to have a direction).
+
+    Args:
+        v_ee: End-effector velocities (n_arms, 3) [m/s], world frame.
+        v_object: The object's velocity (3,) [m/s].
+        bounds: :func:`alignment_bounds` (n_arms,) [m/s], or None.
+        min_speed: As for :func:`alignment_bounds`.
+    """
+    if bounds is None:
+        return None
+    b = np.asarray(bounds, dtype=np.float64)
+    v = np.asarray(v_ee, dtype=np.float64)
+    if v.shape != (b.shape[0], 3):
+        raise ShapeError("v_ee", v, f"shape ({b.shape[0]}, 3), one velocity per arm [m/s]")
+    u = _direction(v_object, min_speed)
+    if u is None:
+        return None
+    along = v @ u
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(b > 0.0, along / np.where(b > 0.0, b, 1.0), 0.0)
+    return np.where(np.isfinite(along), out, -np.inf)

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from coreach.exceptions import ConfigurationError
 from coreach.loop.estimation import PREDICTION_TIMES
 from coreach.sim import metrics
+from coreach.sim.alignment import interception_fields
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.log import RunLog
 from coreach.sim.motion import PrescribedMotion
@@ -309,6 +310,7 @@ def _fill_interception(run: SimulatedRun, s: dict[str, Any], i: int) -> None:
         arm["orientation_error_deg"] = float(ori[j])
         arm["relative_speed_mps"] = float(rel[j])
     s["t_intercept"] = float(t[i])
+    s.update(interception_fields(run, i))
 
 
 def _simulate(
@@ -333,6 +335,7 @@ def _simulate(
     i_int = start + i_rel
     unstable = run.physics_unstable()
     summary = run.base_summary(i_int, success and not unstable)
+    summary.update(interception_fields(run, i_int))
     summary["physics_unstable"] = unstable
     summary["planner_started_s"] = started
     if run.video_path is not None:

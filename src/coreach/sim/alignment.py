@@ -1,0 +1,77 @@
+"""Velocity alignment and gamma at the interception of a simulated run (issue 13).
+
+The paper claims the arms intercept "aligned to the velocity of the object" with gamma reaching
+1 (Eq. 8). :func:`interception_fields` measures both from a run's log at its interception tick:
+each arm's :func:`coreach.sim.metrics.alignment_bounds` at its logged joint angles (the grasp
+point's position Jacobian from MuJoCo) and :func:`coreach.sim.metrics.alignments` of its
+end-effector velocity ``J qd`` (the logged encoder speeds), against the true object velocity
+(central difference of the logged object positions).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.sim import metrics
+
+__all__ = ["interception_fields", "position_jacobians"]
+
+Array = NDArray[np.float64]
+
+
+def position_jacobians(cell: Any, q: Array) -> Array:
+    """Grasp-point position Jacobians (n_arms, 3, n_joints) [m/rad], world frame, at the joint
+    angles ``q`` (n_arms, n_joints) [rad] of ``cell`` (a ``coreach.robots.cell.Cell``)."""
+    model = cell.model
+    data = mujoco.MjData(model)
+    data.qpos[cell.qpos_adr] = q
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    n, nj = cell.qpos_adr.shape
+    out = np.empty((n, 3, nj))
+    jacp = np.zeros((3, model.nv))
+    for j in range(n):
+        mujoco.mj_jacSite(model, data, jacp, None, int(cell.ee_site_ids[j]))
+        out[j] = jacp[:, cell.dof_adr[j]]
+    return out
+
+
+def _object_velocity(t: Array, p: Array, i: int) -> Array:
+    lo, hi = max(i - 1, 0), min(i + 1, len(t) - 1)
+    if hi == lo or t[hi] <= t[lo]:
+        return np.zeros(3)
+    return (p[hi] - p[lo]) / (t[hi] - t[lo])
+
+
+def interception_fields(run: Any, i: int) -> dict[str, Any]:
+    """``gamma_at_intercept``, ``alignment`` (the smallest over the arms) and
+    ``alignment_per_arm`` / ``alignment_bound_mps`` of ``run`` (a
+    ``coreach.sim.pipeline.SimulatedRun`` after :meth:`run`) at log tick ``i``.
+
+    Alignment is None when the object moves slower than ``metrics.MIN_OBJECT_SPEED``, gamma None
+    before the planner started. JSON-ready (no NaN).
+    """
+    log = run.log
+    t = log.column("t")
+    i = int(min(max(i, 0), len(t) - 1))
+    gamma = float(log.column("gamma")[i])
+    p_obj = np.stack([log.column(f"obj_p{a}") for a in "xyz"], axis=1)
+    v_obj = _object_velocity(t, p_obj, i)
+    q = log.arm_block("q")[i]
+    qd = log.arm_block("qd")[i]
+    J = position_jacobians(run.cell, q)
+    bounds = metrics.alignment_bounds(J, v_obj, run.cell.speed_limits)
+    v_ee = np.einsum("akj,aj->ak", J, qd)
+    align = metrics.alignments(v_ee, v_obj, bounds)
+    per_arm = None if align is None else [float(a) if np.isfinite(a) else None for a in align]
+    return {
+        "gamma_at_intercept": gamma if np.isfinite(gamma) else None,
+        "alignment": None if align is None else float(np.min(align)) if np.all(np.isfinite(align)) else None,
+        "alignment_per_arm": per_arm,
+        "alignment_bound_mps": None if bounds is None else [float(b) for b in bounds],
+        "object_speed_at_intercept_mps": float(np.linalg.norm(v_obj)),
+    }
