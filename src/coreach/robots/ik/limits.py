@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach.exceptions import ConfigurationError
 
-__all__ = ["AccelerationLimit", "ClearanceLimit"]
+__all__ = ["AccelerationLimit", "BoxLimit", "ClearanceLimit"]
 
 Array = NDArray[np.float64]
 GeomPairs = Sequence[tuple[Sequence[int | str], Sequence[int | str]]]
@@ -216,7 +216,53 @@ class ClearanceLimit(mink.Limit):
         return mink.Constraint(G=G, h=h)
 
 
-class AccelerationLimit(mink.Limit):
+class BoxLimit(mink.Limit):
+    """A ``mink.Limit`` that is a box on the joint displacement, ``lower <= dq <= upper``.
+
+    Subclasses give :meth:`compute_qp_bounds`; :meth:`compute_qp_inequalities` turns it into
+    mink's rows (``[I; -I] dq <= [upper; -lower]`` on the bounded dofs), so the limit works with
+    ``mink.solve_ik``, and :class:`~coreach.robots.ik.qp.TickQP` takes the box as it is.
+    """
+
+    #: Indices of the bounded dofs (nb,).
+    indices: NDArray[np.int64]
+
+    def __init__(self, model: mujoco.MjModel, indices: ArrayLike) -> None:
+        self.indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+        projection = np.eye(model.nv)[self.indices]
+        self._G = np.vstack([projection, -projection])
+        self._lower = np.full(model.nv, -np.inf)
+        self._upper = np.full(model.nv, np.inf)
+
+    def bounds(self, dt: float) -> tuple[Array, Array] | None:
+        """The box ``(lower, upper)`` on the bounded dofs ``indices`` [rad], or None (no
+        limit this tick)."""
+        raise NotImplementedError
+
+    def compute_qp_bounds(
+        self, configuration: mink.Configuration, dt: float
+    ) -> tuple[Array, Array] | None:
+        """The box on every dof (nv,) [rad] (``-/+ inf`` where unbounded), or None. The arrays
+        are the limit's own, overwritten by the next call."""
+        del configuration  # A box of the previous speeds only.
+        box = self.bounds(dt)
+        if box is None:
+            return None
+        self._lower[self.indices], self._upper[self.indices] = box
+        return self._lower, self._upper
+
+    def compute_qp_inequalities(
+        self, configuration: mink.Configuration, dt: float
+    ) -> mink.Constraint:
+        del configuration  # See compute_qp_bounds.
+        box = self.bounds(dt)
+        if box is None:
+            return mink.Constraint()
+        lower, upper = box
+        return mink.Constraint(G=self._G, h=np.concatenate([upper, -lower]))
+
+
+class AccelerationLimit(BoxLimit):
     r"""How fast joints may speed up from one tick to the next; slowing down is free.
 
     With the reference speeds ``qd_prev`` [rad/s] of the previous tick and the acceleration
@@ -244,25 +290,13 @@ class AccelerationLimit(mink.Limit):
                 raise ConfigurationError(f"accelerations[{name!r}]", a_max, "a number > 0")
             indices.append(int(model.jnt_dofadr[model.joint(name).id]))
             limits.append(value)
-        self.indices: NDArray[np.int64] = np.array(indices, dtype=np.int64)
+        super().__init__(model, indices)
         self.limit: Array = np.array(limits)
-        projection = np.eye(model.nv)[self.indices]
-        self._G = np.vstack([projection, -projection])
         self.reference: Array | None = None
 
     def set_reference(self, qd: ArrayLike | None) -> None:
         """The joint speeds of the previous tick (nv,) [rad/s], or None (no limit)."""
         self.reference = None if qd is None else np.array(qd, dtype=np.float64).reshape(-1)
-
-    def compute_qp_inequalities(
-        self, configuration: mink.Configuration, dt: float
-    ) -> mink.Constraint:
-        del configuration  # Depends on the previous speeds only.
-        box = self.bounds(dt)
-        if box is None:
-            return mink.Constraint()
-        lower, upper = box
-        return mink.Constraint(G=self._G, h=np.concatenate([upper, -lower]))
 
     def bounds(self, dt: float) -> tuple[Array, Array] | None:
         """The box ``(lower, upper)`` on the displacement of the limited dofs [rad] (see the

@@ -28,14 +28,15 @@ the same, so a box limit is analysed once. The problem is the same, so its solut
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import daqp
 import mink
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["TickQP", "RowPattern"]
+from .limits import BoxLimit
+
+__all__ = ["INF", "RowPattern", "TickQP"]
 
 Array = NDArray[np.float64]
 
@@ -43,63 +44,64 @@ Array = NDArray[np.float64]
 INF = 1e30
 
 
-@dataclass(frozen=True)
 class RowPattern:
     """Which rows of a limit's ``G`` (m, nv) bound one joint each, and how.
 
+    A row ``a dq_j <= b`` with a single non-zero coefficient is the bound ``dq_j <= b / a``
+    (``a > 0``) or ``dq_j >= b / a`` (``a < 0``). Each tick's bounds are then two gathers from
+    ``h / a`` (two sentinel slots, ``+/-inf``, for the joints a side leaves free), whatever
+    rows the limit has. A joint bounded twice on one side by one limit takes the tighter bound.
+
     Attributes:
         G: The matrix analysed (a copy), to recognise it on the next tick.
-        upper_rows, upper_cols, upper_scale: Rows ``a dq_j <= b`` with ``a > 0``: the bound
-            ``dq_j <= b / a`` (``scale = 1 / a``).
-        lower_rows, lower_cols, lower_scale: The same with ``a < 0``: ``dq_j >= b / a``.
-        general_rows: The other rows (several non-zero coefficients, or none).
-        unique: Whether no joint appears twice on one side (then the bounds are written with
-            plain indexing instead of ``ufunc.at``).
+        general_rows: The rows that are not bounds (several non-zero coefficients, or none).
     """
 
-    G: Array
-    upper_rows: NDArray[np.intp]
-    upper_cols: NDArray[np.intp]
-    upper_scale: Array
-    lower_rows: NDArray[np.intp]
-    lower_cols: NDArray[np.intp]
-    lower_scale: Array
-    general_rows: NDArray[np.intp]
-    unique: bool
-
-    @classmethod
-    def of(cls, G: Array) -> RowPattern:
+    def __init__(self, G: Array) -> None:
+        m, nv = G.shape
+        self.G = G.copy()
         nonzero = G != 0.0
         single = np.count_nonzero(nonzero, axis=1) == 1
-        if not single.any():
-            return cls.general(G)
+        self.general_rows = np.flatnonzero(~single)
+        self.has_bounds = bool(single.any())
+        if not self.has_bounds:
+            return
         cols = np.argmax(nonzero, axis=1)
-        coef = G[np.arange(G.shape[0]), cols]
-        upper = np.flatnonzero(single & (coef > 0.0))
-        lower = np.flatnonzero(single & (coef < 0.0))
-        unique = bool(
-            np.unique(cols[upper]).size == upper.size and np.unique(cols[lower]).size == lower.size
-        )
-        return cls(
-            G=G.copy(),
-            upper_rows=upper,
-            upper_cols=cols[upper],
-            upper_scale=1.0 / coef[upper],
-            lower_rows=lower,
-            lower_cols=cols[lower],
-            lower_scale=1.0 / coef[lower],
-            general_rows=np.flatnonzero(~single),
-            unique=unique,
-        )
-
-    @classmethod
-    def general(cls, G: Array) -> RowPattern:
-        """The pattern of a ``G`` none of whose rows is a bound."""
-        none = np.zeros(0, dtype=np.intp)
-        return cls(G, none, none, np.zeros(0), none, none, np.zeros(0), np.arange(G.shape[0]), True)
+        coef = G[np.arange(m), cols]
+        self._scale = np.where(single, 1.0 / np.where(single, coef, 1.0), 0.0)
+        # h / a in slots 0..m-1, +inf in slot m, -inf in slot m + 1.
+        self._values = np.zeros(m + 2)
+        self._values[m], self._values[m + 1] = np.inf, -np.inf
+        self._head = self._values[:m]
+        self._upper_take = np.full(nv, m)
+        self._lower_take = np.full(nv, m + 1)
+        extra = []
+        for row in np.flatnonzero(single).tolist():
+            take, free = (
+                (self._upper_take, m) if coef[row] > 0 else (self._lower_take, m + 1)
+            )
+            j = int(cols[row])
+            if take[j] == free:
+                take[j] = row
+            else:
+                # A second bound on one side of one joint: which is tighter depends on h, so
+                # it stays a general row (rare: no limit here has one).
+                extra.append(row)
+        if extra:
+            self.general_rows = np.sort(np.concatenate([self.general_rows, extra]))
 
     def matches(self, G: Array) -> bool:
-        return G is self.G or (G.shape == self.G.shape and bool(np.array_equal(G, self.G)))
+        """Whether ``G`` is the matrix this pattern was made from."""
+        return G is self.G or (G.shape == self.G.shape and bool((G == self.G).all()))
+
+    def add_bounds(self, h: Array, lower: Array, upper: Array) -> None:
+        """Intersect the bounds of the rows ``G dq <= h`` into ``lower, upper`` (nv,)."""
+        if not self.has_bounds:
+            return
+        values = self._values
+        np.multiply(h, self._scale, out=self._head)
+        np.minimum(upper, values[self._upper_take], out=upper)
+        np.maximum(lower, values[self._lower_take], out=lower)
 
 
 class TickQP:
@@ -112,6 +114,9 @@ class TickQP:
         constant_limits: Limits whose rows depend on ``dt`` only, not on the configuration
             (``mink.VelocityLimit``: ``-v_max dt <= dq <= v_max dt``); their bounds are computed
             once and reused while ``dt`` stays the same.
+        general_limits: Limits whose rows are passed to daqp as general rows without looking
+            for bounds among them (collision avoidance: new rows every tick, none a bound
+            worth extracting).
 
     Call :meth:`set_objective` once per tick (the configuration and the task targets set), then
     :meth:`solve` for each set of limits to try.
@@ -124,7 +129,11 @@ class TickQP:
     """
 
     def __init__(
-        self, nv: int, damping: float, constant_limits: Sequence[mink.Limit] = ()
+        self,
+        nv: int,
+        damping: float,
+        constant_limits: Sequence[mink.Limit] = (),
+        general_limits: Sequence[mink.Limit] = (),
     ) -> None:
         self.nv = int(nv)
         self.damping = float(damping)
@@ -139,8 +148,9 @@ class TickQP:
         self._no_rows = np.zeros((0, nv))
         self._patterns: dict[int, RowPattern] = {}
         self._constant = {id(limit) for limit in constant_limits}
-        # id(limit) -> (dt, lower, upper, general G, general h) of a constant limit.
-        self._constant_rows: dict[int, tuple[float, Array, Array, Array, Array]] = {}
+        self._general = {id(limit) for limit in general_limits}
+        # id(limit) -> (dt, (lower, upper, general G, general h)) of a constant limit.
+        self._constant_cache: dict[int, tuple[float, tuple[Array, Array, Array, Array]]] = {}
 
     def set_objective(self, configuration: mink.Configuration, tasks: Sequence[mink.Task]) -> None:
         """``H`` and ``c`` of the tasks at the configuration (see the module)."""
@@ -175,42 +185,29 @@ class TickQP:
             self.H += objective.H
             self.c += objective.c
 
-    def _pattern(self, limit: mink.Limit, G: Array) -> RowPattern:
-        pattern = self._patterns.get(id(limit))
-        if pattern is None or not pattern.matches(G):
-            pattern = RowPattern.of(G)
-            self._patterns[id(limit)] = pattern
-        return pattern
-
     def _add(
         self, limit: mink.Limit, G: Array, h: Array, lower: Array, upper: Array, rows: list
     ) -> None:
-        """Intersect the bounds of ``G dq <= h`` into ``lower, upper``; the other rows go to
-        ``rows`` as ``(G, h)``."""
-        p = self._pattern(limit, G)
-        if p.upper_rows.size:
-            bound = h[p.upper_rows] * p.upper_scale
-            if p.unique:
-                upper[p.upper_cols] = np.minimum(upper[p.upper_cols], bound)
-            else:
-                np.minimum.at(upper, p.upper_cols, bound)
-        if p.lower_rows.size:
-            bound = h[p.lower_rows] * p.lower_scale
-            if p.unique:
-                lower[p.lower_cols] = np.maximum(lower[p.lower_cols], bound)
-            else:
-                np.maximum.at(lower, p.lower_cols, bound)
-        if p.general_rows.size == G.shape[0]:
+        """Intersect the bounds among the rows ``G dq <= h`` of ``limit`` into ``lower,
+        upper`` (nv,); the other rows go to ``rows`` as ``(G, h)``."""
+        pattern = self._patterns.get(id(limit))
+        if pattern is None or not pattern.matches(G):
+            pattern = RowPattern(G)
+            self._patterns[id(limit)] = pattern
+        pattern.add_bounds(h, lower, upper)
+        general = pattern.general_rows
+        if general.size == G.shape[0]:
             rows.append((G, h))
-        elif p.general_rows.size:
-            rows.append((G[p.general_rows], h[p.general_rows]))
+        elif general.size:
+            rows.append((G[general], h[general]))
 
-    def _constant_bounds(
+    def _constant_rows(
         self, limit: mink.Limit, configuration: mink.Configuration, dt: float
-    ) -> tuple[float, Array, Array, Array, Array]:
-        cached = self._constant_rows.get(id(limit))
+    ) -> tuple[Array, Array, Array, Array]:
+        """``(lower, upper, G, h)`` of a constant limit: its bounds (nv,) and other rows."""
+        cached = self._constant_cache.get(id(limit))
         if cached is not None and cached[0] == dt:
-            return cached
+            return cached[1]
         lower, upper = np.full(self.nv, -INF), np.full(self.nv, INF)
         rows: list[tuple[Array, Array]] = []
         constraint = limit.compute_qp_inequalities(configuration, dt)
@@ -219,9 +216,9 @@ class TickQP:
             self._add(limit, constraint.G, constraint.h, lower, upper, rows)
         G = np.vstack([r[0] for r in rows]) if rows else self._no_rows
         h = np.concatenate([r[1] for r in rows]) if rows else np.zeros(0)
-        cached = (dt, lower, upper, G, h)
-        self._constant_rows[id(limit)] = cached
-        return cached
+        entry = (lower, upper, G, h)
+        self._constant_cache[id(limit)] = (dt, entry)
+        return entry
 
     def solve(
         self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float
@@ -238,16 +235,25 @@ class TickQP:
         rows: list[tuple[Array, Array]] = []
         for limit in limits:
             if id(limit) in self._constant:
-                _, lo, up, G, h = self._constant_bounds(limit, configuration, dt)
+                lo, up, G, h = self._constant_rows(limit, configuration, dt)
                 np.maximum(lower, lo, out=lower)
                 np.minimum(upper, up, out=upper)
                 if h.size:
                     rows.append((G, h))
-                continue
-            constraint = limit.compute_qp_inequalities(configuration, dt)
-            if not constraint.inactive:
+            elif isinstance(limit, BoxLimit):
+                box = limit.compute_qp_bounds(configuration, dt)
+                if box is not None:
+                    np.maximum(lower, box[0], out=lower)
+                    np.minimum(upper, box[1], out=upper)
+            else:
+                constraint = limit.compute_qp_inequalities(configuration, dt)
+                if constraint.inactive:
+                    continue
                 assert constraint.G is not None and constraint.h is not None
-                self._add(limit, constraint.G, constraint.h, lower, upper, rows)
+                if id(limit) in self._general:
+                    rows.append((constraint.G, constraint.h))
+                else:
+                    self._add(limit, constraint.G, constraint.h, lower, upper, rows)
         if rows:
             A = rows[0][0] if len(rows) == 1 else np.vstack([r[0] for r in rows])
             bupper = np.concatenate([upper, *(r[1] for r in rows)])
@@ -261,4 +267,5 @@ class TickQP:
         self.exitflag = int(exitflag)
         if exitflag <= 0:
             return None
-        return np.clip(x, lower, upper, out=x)
+        np.maximum(x, lower, out=x)
+        return np.minimum(x, upper, out=x)

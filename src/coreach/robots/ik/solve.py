@@ -138,10 +138,29 @@ class MultiArmIK:
                 minimum_distance=cfg.collision_min_distance,
                 detection_distance=cfg.collision_detection_distance,
             )
-        # A speed box does not depend on the configuration: computed once per dt.
-        self._qp = TickQP(model.nv, cfg.lm_damping, constant_limits=[self.velocity_limit])
-        # The relaxation ladders, with and without an acceleration reference (see _ladder).
-        self._ladders = {accelerate: self._ladder(accelerate) for accelerate in (True, False)}
+        # A speed box does not depend on the configuration: computed once per dt. Collision
+        # rows are never single-joint bounds worth extracting: passed as they are.
+        self._qp = TickQP(
+            model.nv,
+            cfg.lm_damping,
+            constant_limits=[self.velocity_limit],
+            general_limits=[self.collision_limit] if self.collision_limit is not None else [],
+        )
+        # The relaxation ladders, with and without an acceleration reference, with and without
+        # the joint range limits (see _ladder and _ranges_are_slack).
+        self._ladders = {
+            (accelerate, ranges): self._ladder(accelerate, ranges)
+            for accelerate in (True, False)
+            for ranges in (True, False)
+        }
+        # The range box can be left out only if it can bound nothing but the arm joints.
+        self._range_skip = model.nv == self._dadr.size
+        self._range_lower = self._lower + cfg.limit_margin
+        self._range_upper = self._upper - cfg.limit_margin
+        self._range_reach: tuple[float, Array] | None = None
+        self._qd_full = np.zeros(model.nv)
+        # The q (n_arms, n_joints) array the configuration was last updated at.
+        self._at: Array | None = None
         self._last_q_next: Array | None = None
         self._last_qd: Array | None = None
         self.n_held = 0
@@ -159,10 +178,17 @@ class MultiArmIK:
         full[self._qadr] = q
         return full
 
+    def _set_q(self, q: Array) -> None:
+        """Forward kinematics of the IK model at ``q`` (n_arms, n_joints)."""
+        self.configuration.data.qpos[self._qadr] = q
+        self.configuration.update()
+        self._at = q
+
     def _move_to(self, q: Array) -> None:
         """Forward kinematics of the IK model at ``q`` (n_arms, n_joints), if not there yet."""
-        if not np.array_equal(self.configuration.data.qpos[self._qadr], q):
-            self.configuration.update(self._full(q))
+        if q is not self._at and not np.array_equal(self.configuration.data.qpos[self._qadr], q):
+            self._set_q(q)
+        self._at = q
 
     @property
     def mode(self) -> IKMode:
@@ -313,9 +339,11 @@ class MultiArmIK:
             orientation_target=q_t,
         )
 
-    def _ladder(self, accelerate: bool) -> list[tuple[list[mink.Limit], bool, IKStatus]]:
+    def _ladder(
+        self, accelerate: bool, ranges: bool = True
+    ) -> list[tuple[list[mink.Limit], bool, IKStatus]]:
         """The problems tried in turn, each more relaxed than the one before: ``(limits, push,
-        status)``.
+        status)``; without the joint range limits if not ``ranges`` (when they are slack).
 
         1. every limit: ranges less the margin, speeds, accelerations, clearance with pairs
            inside ``d_min`` pushed apart;
@@ -325,23 +353,40 @@ class MultiArmIK:
            may not be able to leave it within its speed limit);
         4. no collision limit (``COLLISION_LIMIT_DROPPED``).
         """
-        ranges, speeds = self.configuration_limit, self.velocity_limit
+        margin = [self.configuration_limit] if ranges else []
+        true = [self.range_limit] if ranges else []
+        speeds: list[mink.Limit] = [self.velocity_limit]
         clear = [self.collision_limit] if self.collision_limit is not None else []
-        first: list[mink.Limit] = [ranges, speeds]
+        first = margin + speeds
         if accelerate and self.acceleration_limit is not None:
             first.append(self.acceleration_limit)
         ladder = [(first + clear, True, IKStatus.OK)]
-        ladder.append(([ranges, speeds, *clear], False, IKStatus.OK))
-        ladder.append(([self.range_limit, speeds, *clear], False, IKStatus.OK))
+        ladder.append((margin + speeds + clear, False, IKStatus.OK))
+        if ranges:
+            ladder.append((true + speeds + clear, False, IKStatus.OK))
         if clear:
-            ladder.append(([self.range_limit, speeds], False, IKStatus.COLLISION_LIMIT_DROPPED))
+            ladder.append((true + speeds, False, IKStatus.COLLISION_LIMIT_DROPPED))
         return ladder
+
+    def _ranges_are_slack(self, q: Array, dt: float) -> bool:
+        """Whether no joint can reach its range (less the margin) within this step at its speed
+        limit: ``RANGE_GAIN`` times the distance to either end of the range exceeds the
+        joint's speed box ``v_max dt``, so the range rows bound nothing the speed box does not
+        and leaving them out changes neither the QP nor its solution (the bounds handed to
+        daqp are the same numbers)."""
+        if not self._range_skip:
+            return False
+        if self._range_reach is None or self._range_reach[0] != dt:
+            # 1e-9 rad keeps the test clear of the rounding of either box.
+            self._range_reach = (dt, self._v_max * dt / RANGE_GAIN + 1e-9)
+        gap = np.minimum(q - self._range_lower, self._range_upper - q)
+        return bool((gap > self._range_reach[1]).all())
 
     def _solve_qp(self, limits: list[mink.Limit], dt: float) -> Array | None:
         """The joint step (nv,) [rad] of the tick's QP under ``limits`` (the objective set by
         ``self._qp.set_objective``), or None when the QP has no solution."""
         dq = self._qp.solve(self.configuration, limits, dt)
-        if dq is None or not np.all(np.isfinite(dq)):
+        if dq is None or not math.isfinite(dq.sum()):
             return None
         return dq
 
@@ -355,7 +400,8 @@ class MultiArmIK:
             )
         self._qp.set_objective(self.configuration, self.tasks.tasks)
         iterations = 0
-        for limits, push, status in self._ladders[qd_prev is not None]:
+        ladder = self._ladders[qd_prev is not None, not self._ranges_are_slack(q, dt)]
+        for limits, push, status in ladder:
             if self.collision_limit is not None:
                 self.collision_limit.push = push
             iterations += 1
@@ -375,7 +421,7 @@ class MultiArmIK:
 
     def _full_dof(self, qd: Array) -> Array:
         """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints)."""
-        full = np.zeros(self.model.nv)
+        full = self._qd_full
         full[self._dadr] = qd
         return full
 
@@ -389,18 +435,19 @@ class MultiArmIK:
         limit = self.collision_limit
         pairs = limit.active_pairs if (checked and limit is not None) else np.zeros(0, int)
         if limit is None or pairs.size == 0:
-            q_next = np.clip(q + step, self._lower, self._upper)
-            self.configuration.update(self._full(q_next))
+            q_next = np.minimum(np.maximum(q + step, self._lower), self._upper)
+            self._set_q(q_next)
             return q_next
         floor = np.minimum(limit.active_distances, limit.minimum_distance) - 1e-4
         for _ in range(4):
-            q_next = np.clip(q + step, self._lower, self._upper)
-            self.configuration.update(self._full(q_next))
-            if np.all(limit.distances(self.configuration.data, pairs) >= floor):
+            q_next = np.minimum(np.maximum(q + step, self._lower), self._upper)
+            self._set_q(q_next)
+            if (limit.distances(self.configuration.data, pairs) >= floor).all():
                 return q_next
             step = 0.5 * step
-        self.configuration.update(self._full(q))
-        return q.copy()
+        q_next = q.copy()
+        self._set_q(q_next)
+        return q_next
 
     def _perfect(self, p_t: Array, q_t: Array) -> tuple[Array, IKStatus, int]:
         """Full Gauss-Newton steps (unit dt, joint ranges only) until every arm is within
@@ -415,7 +462,7 @@ class MultiArmIK:
             if dq is None:
                 break
             q_next = np.clip(data.qpos[self._qadr] + dq[self._dadr], self._lower, self._upper)
-            self.configuration.update(self._full(q_next))
+            self._set_q(q_next)
             p, quat = self.kin.ee_pose(data)
             if self.tasks.converged(p, quat, p_t, q_t, cfg.perfect_tolerance):
                 break
