@@ -27,6 +27,7 @@ from decimal import Decimal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach import kernels
 from coreach._validate import as_array, as_quaternion, check_positive, check_range
 from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
@@ -39,17 +40,7 @@ from coreach.exceptions import (
     NonFiniteError,
     ShapeError,
 )
-from coreach.so3 import (
-    half_angle_terms,
-    quat_conjugate,
-    quat_exp,
-    quat_log_one,
-    quat_multiply,
-    quat_multiply_one,
-    quat_normalize,
-    quat_rotate,
-    quat_to_matrix,
-)
+from coreach.so3 import quat_conjugate, quat_exp, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
 from coreach.state import ObjectState
 
 __all__ = ["PlannerConfig", "PlannerInput", "PlannerOutput", "PlannerStatus", "Planner"]
@@ -209,20 +200,6 @@ def _require_state(object_state: object) -> None:
         raise InvalidInputError("object_state", object_state, "an ObjectState")
 
 
-def _rotate(q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, float, float]:
-    """Rotate ``v`` by the unit quaternion ``q`` (plain floats, for the control path)."""
-    w, x, y, z = q
-    vx, vy, vz = v
-    tx = 2.0 * (y * vz - z * vy)
-    ty = 2.0 * (z * vx - x * vz)
-    tz = 2.0 * (x * vy - y * vx)
-    return (
-        vx + w * tx + (y * tz - z * ty),
-        vy + w * ty + (z * tx - x * tz),
-        vz + w * tz + (x * ty - y * tx),
-    )
-
-
 class PlannerStatus(enum.Enum):
     """Outcome of one :meth:`Planner.update`."""
 
@@ -242,6 +219,9 @@ class PlannerInput:
 
     Fill the fields in place (``inp.arm_position[:] = p``); assigning one (``inp.arm_position =
     p``) copies ``p`` into it too, with its shape checked (:class:`ShapeError`).
+
+    The same numbers as rows, for the compiled tick: ``object_row`` (19,) in the order above and
+    ``arm_rows`` (n_arms, 16) in :data:`~coreach.ds.virtual_object.ARM_LAYOUT` order.
     """
 
     def __init__(self, n_arms: int) -> None:
@@ -252,8 +232,9 @@ class PlannerInput:
         for name, size in _OBJ_FIELDS:
             setattr(self, name, self._buf[off : off + size])
             off += size
+        self.object_row = self._buf[:_OBJ_SIZE]
         arms = self._buf[_OBJ_SIZE:].reshape(n_arms, _ARM_SIZE)
-        self._arms = arms
+        self.arm_rows = arms
         col = 0
         for name, size in _ARM_FIELDS:
             setattr(self, name, arms[:, col : col + size])
@@ -301,7 +282,7 @@ class PlannerInput:
                 return name, np.array(value)
         return None
 
-    def _first_large_field(self, bound: float) -> tuple[str, Array]:
+    def first_large_field(self, bound: float) -> tuple[str, Array]:
         """Name and value of the first field with a magnitude above ``bound``."""
         for name, _ in _OBJ_FIELDS + _ARM_FIELDS:
             value = getattr(self, name) if not name.startswith("_") else None
@@ -333,77 +314,73 @@ class PlannerOutput:
         target_position: The VO attractor ``(1 - gamma) c + gamma xi_O`` [m].
     """
 
-    def __init__(self, n_arms: int, virtual_states: Array | None = None, commands: Array | None = None) -> None:
+    def __init__(
+        self,
+        n_arms: int,
+        virtual_states: Array | None = None,
+        commands: Array | None = None,
+        orientations: Array | None = None,
+        virtual_orientations: Array | None = None,
+        target: Array | None = None,
+        measured_rates: Array | None = None,
+    ) -> None:
         self.status = PlannerStatus.OK
         self.time = 0.0
         self.gamma = 0.0
         self.gamma_dot = 0.0
-        # Orientations [q (4 n) | virtual q (4 n)] in one buffer: one assignment writes both.
-        # The commanded states and the virtual states may be the planner's own buffers (no copy
-        # per tick); the public views on them are read-only.
-        self._buf = np.zeros(8 * n_arms)
-        self._cmd_flat = np.zeros(12 * n_arms) if commands is None else commands
-        # The virtual reaching-point states may be the planner's own buffer (no copy per tick);
-        # the public views on it are read-only.
-        self._virt_flat = np.zeros(12 * n_arms) if virtual_states is None else virtual_states
-        self._buf.reshape(n_arms * 2, 4)[:, 0] = 1.0
-        self._values: list[float] = [0.0] * (_OBJ_SIZE + _ARM_SIZE * n_arms)  # the tick's inputs
-        self._dt = 1.0
-        self._n = n_arms
+        #: Time step of this tick [s].
+        self.dt = 1.0
+        # The planner's own buffers when given (no copy per tick); the public views on them are
+        # read-only. Shapes: (n, 12) states, (n, 4) orientations, (24,) attractor and rate,
+        # (n, 6) measured arm rates of the tick.
+        self._commands = np.zeros((n_arms, 12)) if commands is None else commands
+        self._virtual = np.zeros((n_arms, 12)) if virtual_states is None else virtual_states
+        self._orientations = np.tile([1.0, 0.0, 0.0, 0.0], (n_arms, 1)) if orientations is None else orientations
+        self._virtual_orientations = (
+            np.tile([1.0, 0.0, 0.0, 0.0], (n_arms, 1)) if virtual_orientations is None else virtual_orientations
+        )
+        self._target = np.zeros(24) if target is None else target
+        self._measured_rates = np.zeros((n_arms, 6)) if measured_rates is None else measured_rates
         self._bind()
         self.vo_position = np.zeros(3)
         self.vo_velocity = np.zeros(3)
         self.vo_angular_velocity = np.zeros(3)
+        self.vo_orientation = np.array([1.0, 0.0, 0.0, 0.0])
         self.intercept_position = np.zeros(3)
         self.intercept_orientation = np.array([1.0, 0.0, 0.0, 0.0])
-        self._target: list[float] = [0.0] * 12
-        self._vo_q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
 
     @property
     def acceleration(self) -> Array:
         """Desired linear acceleration over the tick (n, 3) [m/s^2] (Eq. 3), computed on access."""
-        return (self._cmd[:, 6:9] - self._measured()[:, 6:9]) / self._dt
+        return (self._commands[:, 6:9] - self._measured_rates[:, 0:3]) / self.dt
 
     @property
     def angular_acceleration(self) -> Array:
         """Desired angular acceleration over the tick (n, 3) [rad/s^2], computed on access."""
-        return (self._cmd[:, 9:12] - self._measured()[:, 9:12]) / self._dt
-
-    def _measured(self) -> Array:
-        return np.array(self._values[_OBJ_SIZE:]).reshape(self._n, _ARM_SIZE)
+        return (self._commands[:, 9:12] - self._measured_rates[:, 3:6]) / self.dt
 
     @property
     def target_position(self) -> Array:
         """The VO attractor ``(1 - gamma) c + gamma xi_O`` [m] of this tick."""
-        return np.array(self._target[0:3])
+        return self._target[0:3].copy()
 
     @property
     def target_velocity(self) -> Array:
         """Velocity of the VO attractor ``gamma xi_O_dot + gamma_dot xi_O`` (+ frame) [m/s]."""
-        return np.array(self._target[6:9])
-
-    @property
-    def vo_orientation(self) -> Array:
-        """VO orientation (w, x, y, z) at the end of the tick."""
-        return np.array(self._vo_q)
+        return self._target[6:9].copy()
 
     def _bind(self) -> None:
-        n = self._n
-        self._q_flat = self._buf[: 4 * n]
-        self._qq_flat = self._buf
-        self._vq_flat = self._buf[4 * n : 8 * n]
-        self._cmd = self._cmd_flat.reshape(n, 12)
-        self._virt = self._virt_flat.reshape(n, 12)
         views = {
-            "orientation_next": self._q_flat.reshape(n, 4),
-            "virtual_orientation": self._vq_flat.reshape(n, 4),
-            "position_next": self._cmd[:, 0:3],
-            "velocity_next": self._cmd[:, 6:9],
-            "angular_velocity_next": self._cmd[:, 9:12],
-            "virtual_position": self._virt[:, 0:3],
-            "virtual_velocity": self._virt[:, 6:9],
+            "orientation_next": self._orientations,
+            "virtual_orientation": self._virtual_orientations,
+            "position_next": self._commands[:, 0:3],
+            "velocity_next": self._commands[:, 6:9],
+            "angular_velocity_next": self._commands[:, 9:12],
+            "virtual_position": self._virtual[:, 0:3],
+            "virtual_velocity": self._virtual[:, 6:9],
         }
         for name, view in views.items():
+            view = view.view()
             view.flags.writeable = False  # outputs are read, never written, by the caller
             setattr(self, name, view)
 
@@ -443,8 +420,9 @@ class Planner:
         certify(A_rot, A_R_rot, kappa=config.kappa)
         centroid = config.p_reach_in_object.mean(axis=0)
         self._centroid_in_object = centroid
-        self._centroid_tuple = tuple(centroid.tolist())
         self._has_centroid_offset = bool(np.abs(centroid).max() > 1e-12)
+        # The kernel moves the object point to the centroid unless this is exactly zero.
+        self._centroid_offset = centroid.copy() if self._has_centroid_offset else np.zeros(3)
         self._vo = VirtualObject(
             dyn, A_rot, A_R, A_R_rot, config.p_reach_in_object - centroid, config.q_reach_in_object,
             config.deviation_gain,
@@ -452,15 +430,26 @@ class Planner:
         self._coord = Coordination(config.coordination)
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._input = PlannerInput(n)
-        self.output = PlannerOutput(n, self._vo.virtual_states, self._vo.commands)
-        # Views on the VO state: always current, free to read.
-        self.output.vo_position = self._vo.x[0:3]
-        self.output.vo_velocity = self._vo.x[6:9]
-        self.output.vo_angular_velocity = self._vo.x[9:12]
+        # The tick's attractor [x_Og, x_Og_dot] (24,), its orientation, the measured arm rates.
+        self._target = np.zeros(24)
+        self._q_target = np.array([1.0, 0.0, 0.0, 0.0])
+        self._measured_rates = np.zeros((n, 6))
+        vo = self._vo
+        self.output = PlannerOutput(
+            n, vo.virtual_states, vo.commands, vo.command_orientations, vo.virtual_orientations,
+            self._target, self._measured_rates,
+        )
+        # Read-only views on the VO state and the frame: always current, free to read.
+        views = {
+            "vo_position": vo.x[0:3], "vo_velocity": vo.x[6:9], "vo_angular_velocity": vo.x[9:12],
+            "vo_orientation": vo.q, "intercept_position": self._frame.values[0:3],
+            "intercept_orientation": self._frame.values[9:13],
+        }
+        for name, view in views.items():
+            view = view.view()
+            view.flags.writeable = False
+            setattr(self.output, name, view)
         self._limited = config.max_linear_speed is not None or config.max_angular_speed is not None
-        # Where each arm's quaternion sits in the flattened input (read once per tick).
-        q_col = sum(size for _, size in _ARM_FIELDS[: [f for f, _ in _ARM_FIELDS].index("arm_orientation")])
-        self._q_offsets = [_OBJ_SIZE + _ARM_SIZE * j + q_col for j in range(n)]
         self._time = 0.0
         self._ready = False
 
@@ -511,12 +500,7 @@ class Planner:
         self._time = object_state.time
         self._input.set_object(object_state)
         self._ready = True
-        out = self.output
-        out._vo_q = tuple(q_vo.tolist())
-        out.gamma = self._coord.gamma
-        out.intercept_position[:] = self._frame.origin
-        out.intercept_orientation[:] = self._frame.orientation
-        out._vq_flat[:] = self._vo.virtual_points()[1].reshape(-1)
+        self.output.gamma = self._coord.gamma
 
     def _place_vo(self, p_arm: Array, q_arm: Array) -> tuple[Array, Array]:
         """Put the VO at rest where its virtual points best fit the end-effector poses."""
@@ -569,7 +553,7 @@ class Planner:
     @property
     def vo_orientation(self) -> Array:
         """VO orientation in the world."""
-        return np.array(self._vo.q)
+        return self._vo.q.copy()
 
     # ------------------------------------------------------------------ control loop
     def step(
@@ -617,116 +601,66 @@ class Planner:
             raise InvalidInputError("inp", inp, "a PlannerInput (from Planner.make_input())")
         if inp.n_arms != self.n_arms:
             raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
-        # One pass checks every field: a NaN or inf anywhere makes the sum non-finite, and the
-        # magnitude bound makes an overflow inside the tick impossible.
-        values = inp._buf.tolist()
-        if not (math.isfinite(sum(values)) and -_MAX_INPUT <= min(values) and max(values) <= _MAX_INPUT):
-            bad = inp.first_bad_field()
-            if bad is None:
-                name, value = inp._first_large_field(_MAX_INPUT)
-                raise InvalidInputError(name, value, f"magnitudes <= {_MAX_INPUT:g}")
-            raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
-        qw, qx, qy, qz = values[3:7]
-        nqo = qw * qw + qx * qx + qy * qy + qz * qz
-        if nqo < 1e-18:
-            raise InvalidInputError("object_orientation", np.array((qw, qx, qy, qz)), "a non-zero quaternion (w, x, y, z)")
-        q_arms = [values[k : k + 4] for k in self._q_offsets]
-        for j, (rw, rx, ry, rz) in enumerate(q_arms):
-            if rw * rw + rx * rx + ry * ry + rz * rz < 1e-18:
-                raise InvalidInputError(
-                    f"arm_orientation[{j}]", np.array((rw, rx, ry, rz)), "a non-zero quaternion (w, x, y, z)"
-                )
+        # One pass checks every field; the magnitude bound makes an overflow inside the tick
+        # impossible.
+        fault = kernels.input_fault(inp.object_row, inp.arm_rows, _MAX_INPUT)
+        if fault != kernels.INPUT_OK:
+            self._raise_input_fault(inp, fault)
         # All checks passed: from here on the tick changes state.
-        arms = inp._arms
-        frame = self._frame
-        moved = False if frame._settled else frame.advance(dt)
-        cx, cy, cz = frame.values[0:3]
-        iw, ix, iy, iz = frame.values[9:13]
-        (px, py, pz, qw, qx, qy, qz, vx, vy, vz, ax, ay, az,
-         wx, wy, wz, alx, aly, alz) = values[:_OBJ_SIZE]
-        inv = 1.0 / math.sqrt(nqo)
-        qw, qx, qy, qz = qw * inv, qx * inv, qy * inv, qz * inv
-        if self._has_centroid_offset:
-            # The VO origin is the reaching-point centroid: move the object point there.
-            ox, oy, oz = _rotate((qw, qx, qy, qz), self._centroid_tuple)
-            tx, ty, tz = wy * oz - wz * oy, wz * ox - wx * oz, wx * oy - wy * ox
-            px, py, pz = px + ox, py + oy, pz + oz
-            vx, vy, vz = vx + tx, vy + ty, vz + tz
-            ax += aly * oz - alz * oy + wy * tz - wz * ty
-            ay += alz * ox - alx * oz + wz * tx - wx * tz
-            az += alx * oy - aly * ox + wx * ty - wy * tx
-
+        frame, coord, vo, out = self._frame, self._coord, self._vo, self.output
+        frame.advance(dt)
         # Eq. (8) and the attractor x_Og = c + [gamma xi_O; gamma xi_O_dot + gamma_dot xi_O], in
         # the world. The frame is an attractor, not a trajectory to copy: its own motion after a
         # re-plan is not fed forward (that would make the arms copy the re-planning motion at
         # accelerations of order shift / tau^2); the VO's DS absorbs the smooth frame motion.
-        xx, xy, xz = px - cx, py - cy, pz - cz
-        dist = math.sqrt(xx * xx + xy * xy + xz * xz)
-        dist_rate = (xx * vx + xy * vy + xz * vz) / dist if dist > 1e-12 else 0.0
-        coord = self._coord
-        g, gd, gdd = coord.evaluate(dist, dist_rate)
-        gd2 = 2.0 * gd
-        tvx = g * vx + gd * xx
-        tvy = g * vy + gd * xy
-        tvz = g * vz + gd * xz
-        # Orientation attractor: slerp(q_I, q_O, gamma); rates to first order in the slerp angle.
-        lx, ly, lz = quat_log_one(quat_multiply_one((qw, qx, qy, qz), (iw, -ix, -iy, -iz)))
-        # q_target = exp(g l) q_I (inlined: the hot path).
-        hw, hs = half_angle_terms(g * g * (lx * lx + ly * ly + lz * lz))
-        hx, hy, hz = hs * g * lx, hs * g * ly, hs * g * lz
-        q_target = (
-            hw * iw - hx * ix - hy * iy - hz * iz,
-            hw * ix + hx * iw + hy * iz - hz * iy,
-            hw * iy - hx * iz + hy * iw + hz * ix,
-            hw * iz + hx * iy - hy * ix + hz * iw,
+        c = self.config.coordination
+        dist, gd, gdd = kernels.attractor(
+            inp.object_row, frame.values, self._centroid_offset, coord.gamma, c.rate, c.epsilon,
+            self._target, self._q_target,
         )
-        twx = g * wx + gd * lx
-        twy = g * wy + gd * ly
-        twz = g * wz + gd * lz
-        target = [
-            cx + g * xx, cy + g * xy, cz + g * xz, 0.0, 0.0, 0.0, tvx, tvy, tvz, twx, twy, twz,
-            tvx, tvy, tvz, twx, twy, twz,
-            g * ax + gd2 * vx + gdd * xx,
-            g * ay + gd2 * vy + gdd * xy,
-            g * az + gd2 * vz + gdd * xz,
-            g * alx + gd2 * wx + gdd * lx,
-            g * aly + gd2 * wy + gdd * ly,
-            g * alz + gd2 * wz + gdd * lz,
-        ]
-
-        out = self.output
-        d = self._vo.step(dt, target, q_target, arms, q_arms, out._qq_flat)
+        arms = inp.arm_rows
+        self._measured_rates[:] = arms[:, 6:12]
+        finite = vo.step(dt, self._target, self._q_target, arms)
+        coord.gamma_dot, coord.gamma_ddot = gd, gdd
         coord.advance(dist, dt)
         self._time += dt
 
         status = PlannerStatus.OK
         if self._limited:
-            status = self._limit(out, arms, dt)
+            status = self._limit(arms, dt)
             if status is PlannerStatus.LIMITED:
-                self._vo.remember(out._cmd_flat)
-        out._values = values
-        out._dt = dt
+                vo.remember(vo.commands)
         # Bounded finite inputs give finite commands unless the VO step itself failed.
-        if not math.isfinite(sum(d)):
+        if not finite:
             q_arm = arms[:, 12:16]
-            status = self._hold(out, arms, q_arm / np.linalg.norm(q_arm, axis=1, keepdims=True))
+            status = self._hold(arms, q_arm / np.linalg.norm(q_arm, axis=1, keepdims=True))
         out.status = status
+        out.dt = dt
         out.time = self._time
         out.gamma = coord.gamma
         out.gamma_dot = gd
-        out._target = target
-        out._vo_q = self._vo.q
-        if moved:
-            out.intercept_position[:] = frame.origin
-            out.intercept_orientation[:] = frame.orientation
         return out
 
-    def _limit(self, out: PlannerOutput, arms: Array, dt: float) -> PlannerStatus:
+    def _raise_input_fault(self, inp: PlannerInput, fault: int) -> None:
+        """Raise the error that names the input fault ``fault`` (:func:`kernels.input_fault`)."""
+        if fault == kernels.INPUT_BAD_VALUE:
+            bad = inp.first_bad_field()
+            if bad is None:
+                name, value = inp.first_large_field(_MAX_INPUT)
+                raise InvalidInputError(name, value, f"magnitudes <= {_MAX_INPUT:g}")
+            raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
+        if fault == self.n_arms:
+            name, value = "object_orientation", inp.object_orientation
+        else:
+            name, value = f"arm_orientation[{fault}]", inp.arm_orientation[fault]
+        raise InvalidInputError(name, np.array(value), "a non-zero quaternion (w, x, y, z)")
+
+    def _limit(self, arms: Array, dt: float) -> PlannerStatus:
         """Scale commanded speeds down to the configured bounds, keeping poses consistent."""
         status = PlannerStatus.OK
         lin, ang = self.config.max_linear_speed, self.config.max_angular_speed
-        cmd = out._cmd
-        q_out = out._q_flat.reshape(-1, 4)
+        cmd = self._vo.commands
+        q_out = self._vo.command_orientations
         for j, (vx, vy, vz, wx, wy, wz) in enumerate(cmd[:, 6:12].tolist()):
             if lin is not None:
                 speed = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -748,11 +682,12 @@ class Planner:
                     status = PlannerStatus.LIMITED
         return status
 
-    def _hold(self, out: PlannerOutput, arms: Array, q_arm: Array) -> PlannerStatus:
+    def _hold(self, arms: Array, q_arm: Array) -> PlannerStatus:
         _log.error("planner produced a non-finite command; holding the measured pose")
-        out._cmd[:] = 0.0
-        out._cmd[:, 0:3] = arms[:, 0:3]
-        out._q_flat[:] = q_arm.reshape(-1)
+        vo = self._vo
+        vo.commands[:] = 0.0
+        vo.commands[:, 0:3] = arms[:, 0:3]
+        vo.command_orientations[:] = q_arm
         # Re-seat the VO on the arms so that the next tick starts from a finite state.
         self._place_vo(arms[:, 0:3].copy(), q_arm)
         return PlannerStatus.HOLD

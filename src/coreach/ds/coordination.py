@@ -11,9 +11,9 @@ Integration is exact for a distance frozen over the tick:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
+from coreach import kernels
 from coreach._validate import check_positive, check_range
 
 __all__ = ["CoordinationConfig", "Coordination"]
@@ -71,17 +71,11 @@ class Coordination:
         Returns:
             ``(gamma, gamma_dot, gamma_ddot)``.
         """
-        rate = self._rate
-        inv = 1.0 / (distance + self._eps)
-        one_minus = 1.0 - self.gamma
-        gd = rate * one_minus * inv
-        # d/dt of rate (1-g)/(r+eps), differentiated analytically so the VO feed-forward needs
-        # no finite differences.
-        gdd = -rate * inv * (gd + one_minus * distance_rate * inv)
+        gd, gdd = kernels.gamma_rates(self.gamma, self._rate, self._eps, distance, distance_rate)
         self.gamma_dot = gd
         self.gamma_ddot = gdd
         return self.gamma, gd, gdd
 
     def advance(self, distance: float, dt: float) -> None:
         """Integrate Eq. (8) exactly over ``dt`` [s] with ``distance`` [m] frozen."""
-        self.gamma = 1.0 - (1.0 - self.gamma) * math.exp(-self._rate * dt / (distance + self._eps))
+        self.gamma = kernels.gamma_advance(self.gamma, self._rate, self._eps, distance, dt)

@@ -1,0 +1,491 @@
+"""Compiled kernels of the numerics that run at every control tick (numba, ``cache=True``).
+
+Python's per-call overhead, not the arithmetic, is what a tick of 12-vectors costs; so the hot
+path runs here as plain loops over arms and components, compiled once per machine (the cache
+lives next to this file, in ``__pycache__``). Everything around these kernels is ordinary
+Python that reads as the paper reads; the kernels take and write plain arrays, and trust their
+inputs (the callers validate; :func:`input_fault` is the check the planner runs first).
+
+Conventions: quaternions (w, x, y, z); a body's 12-state is ``[p, r, v, w]`` (position [m],
+rotation chart [rad], linear velocity [m/s], angular velocity [rad/s]); an arm row of the
+planner's input is that 12-state followed by the measured orientation (16 numbers,
+:data:`coreach.ds.virtual_object.ARM_LAYOUT`); an object row is ``[p, q, v, a, w, alpha]`` (19).
+
+Each kernel has a pure-numpy twin in ``tests/test_kernels.py`` that it equals to round-off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = [
+    "half_angle_terms",
+    "quat_multiply",
+    "quat_exp",
+    "quat_log",
+    "quat_rotate",
+    "quat_chart",
+    "input_fault",
+    "gamma_rates",
+    "gamma_advance",
+    "frame_advance",
+    "attractor",
+    "vo_step",
+    "planner_tick",
+    "mixture_log_scores",
+]
+
+#: Columns of an arm row (16): 12-state ``[p, r, v, w]`` then the orientation.
+ARM_P, ARM_R, ARM_V, ARM_W, ARM_Q = 0, 3, 6, 9, 12
+#: Columns of an object row (19): position, orientation, velocity, acceleration, angular velocity
+#: and angular acceleration.
+OBJ_P, OBJ_Q, OBJ_V, OBJ_A, OBJ_W, OBJ_AL = 0, 3, 7, 10, 13, 16
+#: Entries of the intercept frame's 19 values: origin, velocity, acceleration, orientation,
+#: angular velocity, angular acceleration.
+FR_P, FR_V, FR_A, FR_Q, FR_W, FR_AL = 0, 3, 6, 9, 13, 16
+
+# Input codes of input_fault.
+INPUT_OK = -2
+INPUT_BAD_VALUE = -1  # a NaN, inf or magnitude above the bound somewhere
+# 0 .. n-1: that arm's orientation is a zero quaternion; n: the object's.
+
+
+# --------------------------------------------------------------------------- SO(3), scalars
+@numba.njit(cache=True)
+def half_angle_terms(angle2: float) -> tuple[float, float]:
+    """``cos(a / 2)`` and ``sin(a / 2) / a`` from ``a^2`` (Taylor series below 0.01 rad)."""
+    if angle2 < 1e-4:
+        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
+    angle = math.sqrt(angle2)
+    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+
+
+@numba.njit(cache=True)
+def quat_multiply(aw, ax, ay, az, bw, bx, by, bz):  # type: ignore[no-untyped-def]
+    """Hamilton product ``a * b`` of two quaternions given as 8 floats."""
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@numba.njit(cache=True)
+def quat_exp(rx: float, ry: float, rz: float):  # type: ignore[no-untyped-def]
+    """Unit quaternion ``exp(r)`` of the rotation vector ``r`` [rad]."""
+    c, s = half_angle_terms(rx * rx + ry * ry + rz * rz)
+    return c, s * rx, s * ry, s * rz
+
+
+@numba.njit(cache=True)
+def quat_log(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-def]
+    """Rotation vector [rad] of a unit quaternion, on the short way round."""
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 / max(w, 1e-12) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
+    return k * x, k * y, k * z
+
+
+@numba.njit(cache=True)
+def quat_rotate(w, x, y, z, vx, vy, vz):  # type: ignore[no-untyped-def]
+    """``v`` rotated by the unit quaternion ``(w, x, y, z)``: ``v + w t + u x t``, ``t = 2 u x v``."""
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx)
+
+
+@numba.njit(cache=True)
+def quat_chart(aw, ax, ay, az, bw, bx, by, bz):  # type: ignore[no-untyped-def]
+    """Orientation error ``2 sgn(w) vec(a * conj(b))`` on the short arc [rad, first order]."""
+    ew, ex, ey, ez = quat_multiply(aw, ax, ay, az, bw, -bx, -by, -bz)
+    s = 2.0 if ew >= 0.0 else -2.0
+    return s * ex, s * ey, s * ez
+
+
+# --------------------------------------------------------------------------- input check
+@numba.njit(cache=True)
+def input_fault(obj: np.ndarray, arms: np.ndarray, bound: float) -> int:
+    """First fault of one tick's input, or :data:`INPUT_OK`.
+
+    Args:
+        obj: Object row (19,).
+        arms: Arm rows (n, 16).
+        bound: Largest accepted magnitude.
+
+    Returns:
+        :data:`INPUT_BAD_VALUE` for a NaN, inf or a magnitude above ``bound`` anywhere; ``n``
+        for a zero object quaternion; ``j`` for a zero orientation of arm ``j``;
+        :data:`INPUT_OK` otherwise.
+    """
+    for i in range(obj.shape[0]):
+        v = obj[i]
+        if not (-bound <= v <= bound):  # False for NaN
+            return INPUT_BAD_VALUE
+    n = arms.shape[0]
+    for j in range(n):
+        for i in range(arms.shape[1]):
+            v = arms[j, i]
+            if not (-bound <= v <= bound):
+                return INPUT_BAD_VALUE
+    q = obj[OBJ_Q : OBJ_Q + 4]
+    if q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 1e-18:
+        return n
+    for j in range(n):
+        q = arms[j, ARM_Q : ARM_Q + 4]
+        if q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3] < 1e-18:
+            return j
+    return INPUT_OK
+
+
+# --------------------------------------------------------------------------- Eq. 8 and the frame
+@numba.njit(cache=True)
+def gamma_rates(gamma: float, rate: float, epsilon: float, distance: float, distance_rate: float):  # type: ignore[no-untyped-def]
+    """``(gamma_dot, gamma_ddot)`` of Eq. (8) at ``gamma`` [1/s, 1/s^2].
+
+    ``gamma_dot = rate (1 - gamma) / (d + eps)``; its derivative analytically, so the VO
+    feed-forward needs no finite differences.
+    """
+    inv = 1.0 / (distance + epsilon)
+    one_minus = 1.0 - gamma
+    gd = rate * one_minus * inv
+    gdd = -rate * inv * (gd + one_minus * distance_rate * inv)
+    return gd, gdd
+
+
+@numba.njit(cache=True)
+def gamma_advance(gamma: float, rate: float, epsilon: float, distance: float, dt: float) -> float:
+    """Eq. (8) integrated exactly over ``dt`` [s] with the distance [m] frozen."""
+    return 1.0 - (1.0 - gamma) * math.exp(-rate * dt / (distance + epsilon))
+
+
+@numba.njit(cache=True)
+def frame_advance(chain: np.ndarray, target: np.ndarray, tau: float, dt: float, values: np.ndarray) -> bool:
+    """Advance the intercept frame's three cascaded lags by ``dt`` [s] (in place).
+
+    Args:
+        chain: (3, 6) lag stages, each ``[origin [m], rotation vector relative to the target
+            orientation [rad]]``; stage 0 follows the target, stage 1 stage 0, stage 2 stage 1.
+        target: (7,) target origin [m] and orientation.
+        tau: Time constant of each lag [s].
+        dt: Time step [s]; each lag is exact for its input frozen over the tick.
+        values: (19,) receives the frame (see ``FR_*``): the last stage and its rates.
+
+    Returns:
+        Whether the frame has settled on its target (then placed exactly on it, at rest).
+    """
+    a = 1.0 - math.exp(-dt / tau)
+    for s in range(2, -1, -1):  # from the last stage: each reads its input before it moves
+        for i in range(6):
+            u = (target[i] if i < 3 else 0.0) if s == 0 else chain[s - 1, i]
+            chain[s, i] = chain[s, i] + (u - chain[s, i]) * a
+    k1 = 1.0 / tau
+    k2 = k1 * k1
+    for i in range(3):
+        values[FR_P + i] = chain[2, i]
+        values[FR_V + i] = (chain[1, i] - chain[2, i]) * k1
+        values[FR_A + i] = (chain[0, i] - 2.0 * chain[1, i] + chain[2, i]) * k2
+        values[FR_W + i] = (chain[1, 3 + i] - chain[2, 3 + i]) * k1
+        values[FR_AL + i] = (chain[0, 3 + i] - 2.0 * chain[1, 3 + i] + chain[2, 3 + i]) * k2
+    ew, ex, ey, ez = quat_exp(chain[2, 3], chain[2, 4], chain[2, 5])
+    qw, qx, qy, qz = quat_multiply(ew, ex, ey, ez, target[3], target[4], target[5], target[6])
+    values[FR_Q] = qw
+    values[FR_Q + 1] = qx
+    values[FR_Q + 2] = qy
+    values[FR_Q + 3] = qz
+    spread = 0.0
+    for s in range(3):
+        for i in range(6):
+            spread = max(spread, abs(chain[s, i] - (target[i] if i < 3 else 0.0)))
+    if spread >= 1e-9:
+        return False
+    for s in range(3):
+        for i in range(6):
+            chain[s, i] = target[i] if i < 3 else 0.0
+    for i in range(19):
+        values[i] = 0.0
+    for i in range(3):
+        values[FR_P + i] = target[i]
+    for i in range(4):
+        values[FR_Q + i] = target[3 + i]
+    return True
+
+
+@numba.njit(cache=True)
+def attractor(
+    obj: np.ndarray,
+    frame: np.ndarray,
+    centroid: np.ndarray,
+    gamma: float,
+    rate: float,
+    epsilon: float,
+    target: np.ndarray,
+    q_target: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """The VO attractor of Eq. (1) with gamma's rates (Eq. 8), in the world.
+
+    ``x_Og = c + [gamma xi_O; gamma xi_O_dot + gamma_dot xi_O]`` with ``xi_O`` the object's
+    reaching-point centroid relative to the frame origin ``c``; the orientation is attracted to
+    ``slerp(q_I, q_O, gamma)`` (rates to first order in the slerp angle). The frame's own
+    motion is not fed forward (the VO's DS absorbs it).
+
+    Args:
+        obj: Object row (19,); its quaternion need not be unit.
+        frame: The intercept frame's 19 values.
+        centroid: Reaching-point centroid in the object frame (3,) [m].
+        gamma, rate, epsilon: State and parameters of Eq. (8).
+        target: (24,) receives ``x_Og = [p, 0, v, w]`` then its rate ``[v, w, a, alpha]``.
+        q_target: (4,) receives the attractor orientation.
+
+    Returns:
+        ``(distance, gamma_dot, gamma_ddot)``: ``||xi_O||`` [m] and Eq. (8)'s rates.
+    """
+    inv = 1.0 / math.sqrt(obj[3] * obj[3] + obj[4] * obj[4] + obj[5] * obj[5] + obj[6] * obj[6])
+    qw, qx, qy, qz = obj[3] * inv, obj[4] * inv, obj[5] * inv, obj[6] * inv
+    w = obj[OBJ_W : OBJ_W + 3]
+    al = obj[OBJ_AL : OBJ_AL + 3]
+    p = np.empty(3)
+    v = np.empty(3)
+    acc = np.empty(3)
+    for i in range(3):
+        p[i] = obj[OBJ_P + i]
+        v[i] = obj[OBJ_V + i]
+        acc[i] = obj[OBJ_A + i]
+    if centroid[0] != 0.0 or centroid[1] != 0.0 or centroid[2] != 0.0:
+        # The VO origin is the reaching-point centroid: move the object point there.
+        ox, oy, oz = quat_rotate(qw, qx, qy, qz, centroid[0], centroid[1], centroid[2])
+        tx, ty, tz = w[1] * oz - w[2] * oy, w[2] * ox - w[0] * oz, w[0] * oy - w[1] * ox
+        p[0] += ox
+        p[1] += oy
+        p[2] += oz
+        v[0] += tx
+        v[1] += ty
+        v[2] += tz
+        acc[0] += al[1] * oz - al[2] * oy + w[1] * tz - w[2] * ty
+        acc[1] += al[2] * ox - al[0] * oz + w[2] * tx - w[0] * tz
+        acc[2] += al[0] * oy - al[1] * ox + w[0] * ty - w[1] * tx
+    xi = p - frame[FR_P : FR_P + 3]
+    dist = math.sqrt(xi[0] * xi[0] + xi[1] * xi[1] + xi[2] * xi[2])
+    dist_rate = (xi[0] * v[0] + xi[1] * v[1] + xi[2] * v[2]) / dist if dist > 1e-12 else 0.0
+    gd, gdd = gamma_rates(gamma, rate, epsilon, dist, dist_rate)
+    g = gamma
+    iw, ix, iy, iz = frame[FR_Q], frame[FR_Q + 1], frame[FR_Q + 2], frame[FR_Q + 3]
+    dw, dx, dy, dz = quat_multiply(qw, qx, qy, qz, iw, -ix, -iy, -iz)
+    lx, ly, lz = quat_log(dw, dx, dy, dz)
+    hw, hx, hy, hz = quat_exp(g * lx, g * ly, g * lz)
+    q_target[0], q_target[1], q_target[2], q_target[3] = quat_multiply(hw, hx, hy, hz, iw, ix, iy, iz)
+    lg = (lx, ly, lz)
+    for i in range(3):
+        tv = g * v[i] + gd * xi[i]
+        tw = g * w[i] + gd * lg[i]
+        target[i] = frame[FR_P + i] + g * xi[i]
+        target[3 + i] = 0.0
+        target[6 + i] = tv
+        target[9 + i] = tw
+        target[12 + i] = tv
+        target[15 + i] = tw
+        target[18 + i] = g * acc[i] + 2.0 * gd * v[i] + gdd * xi[i]
+        target[21 + i] = g * al[i] + 2.0 * gd * w[i] + gdd * lg[i]
+    return dist, gd, gdd
+
+
+# --------------------------------------------------------------------------- Eq. 1'-3
+@numba.njit(cache=True)
+def vo_step(
+    dt: float,
+    step_matrix: np.ndarray,
+    arm_matrices: np.ndarray,
+    r: np.ndarray,
+    q_in_object: np.ndarray,
+    arms: np.ndarray,
+    target: np.ndarray,
+    q_target: np.ndarray,
+    x: np.ndarray,
+    q: np.ndarray,
+    deviation: np.ndarray,
+    fresh: bool,
+    virtual_states: np.ndarray,
+    virtual_orientations: np.ndarray,
+    commands: np.ndarray,
+    command_orientations: np.ndarray,
+) -> bool:
+    """One linearly implicit step of the VO (Eq. 1') and of every arm's DS (Eq. 3), in place.
+
+    Args:
+        dt: Time step [s].
+        step_matrix: ``dt (I - dt A_V)^-1 [c/dt I, A_V, I - dt A_V, -c/dt [I..I]]`` (12, 36 + 12 n),
+            applied to ``z = [w, E_V, x_Og_dot, e_1..e_n]``.
+        arm_matrices: ``(I - dt A_R_j)^-1`` (n, 12, 12), the implicit step of Eq. (3) on the error.
+        r: Reaching points relative to the VO origin, object frame (n, 3) [m].
+        q_in_object: Reaching-point orientations in the object frame (n, 4).
+        arms: Measured arm rows (n, 16) (the chart slot is ignored).
+        target: Attractor and its rate (24,) (see :func:`attractor`).
+        q_target: Attractor orientation (4,).
+        x: VO 12-state (chart slot 0), advanced in place.
+        q: VO orientation (4,), advanced in place.
+        deviation: ``w = sum_j (x_V_j - x_R_j(commanded))`` (12,), from the previous step;
+            rewritten for the next one.
+        fresh: No command sent yet: the arms are taken to be where they were meant to be.
+        virtual_states: Virtual reaching-point states (n, 12) at the current pose; advanced.
+        virtual_orientations: Their orientations (n, 4); advanced.
+        commands: Receives the commanded next arm states ``[p, (chart), v, w]`` (n, 12).
+        command_orientations: Receives the commanded next orientations (n, 4).
+
+    Returns:
+        Whether the VO's increment ``dt x_V_dot`` is finite.
+    """
+    n = arms.shape[0]
+    # Arm errors e_j = x_V_j - x_R_j (Eq. 2-3), the orientation in the chart of q_V_j conj(q_R).
+    z = np.empty(36 + 12 * n)
+    q_arm = np.empty((n, 4))
+    for j in range(n):
+        rw, rx, ry, rz = arms[j, ARM_Q], arms[j, ARM_Q + 1], arms[j, ARM_Q + 2], arms[j, ARM_Q + 3]
+        n2 = rw * rw + rx * rx + ry * ry + rz * rz
+        if abs(n2 - 1.0) > 1e-12:
+            inv = 1.0 / math.sqrt(n2)
+            rw, rx, ry, rz = rw * inv, rx * inv, ry * inv, rz * inv
+        q_arm[j, 0], q_arm[j, 1], q_arm[j, 2], q_arm[j, 3] = rw, rx, ry, rz
+        e = z[36 + 12 * j : 48 + 12 * j]
+        for i in range(12):
+            e[i] = virtual_states[j, i] - arms[j, i]
+        vq = virtual_orientations[j]
+        e[3], e[4], e[5] = quat_chart(vq[0], vq[1], vq[2], vq[3], rw, rx, ry, rz)
+    if fresh:
+        for i in range(12):
+            s = 0.0
+            for j in range(n):
+                s += z[36 + 12 * j + i]
+            deviation[i] = s
+    # z = [w, E_V, x_Og_dot, e], E_V with the orientation in the same chart.
+    for i in range(12):
+        z[i] = deviation[i]
+        z[12 + i] = x[i] - target[i]
+        z[24 + i] = target[12 + i]
+    z[15], z[16], z[17] = quat_chart(q[0], q[1], q[2], q[3], q_target[0], q_target[1], q_target[2], q_target[3])
+    d = np.zeros(12)
+    for i in range(12):
+        s = 0.0
+        for k in range(z.shape[0]):
+            s += step_matrix[i, k] * z[k]
+        d[i] = s
+    finite = True
+    for i in range(12):
+        finite = finite and math.isfinite(d[i])
+        if i < 3 or i >= 6:
+            x[i] += d[i]
+    # q_V <- exp(r) q_V, renormalised.
+    aw, ax, ay, az = quat_exp(d[3], d[4], d[5])
+    nw, nx, ny, nz = quat_multiply(aw, ax, ay, az, q[0], q[1], q[2], q[3])
+    inv = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    q[0], q[1], q[2], q[3] = nw * inv, nx * inv, ny * inv, nz * inv
+    # The VO pose: R and [w]x R, which carry each reaching point to the world.
+    R = np.empty((3, 3))
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    R[0, 0] = 1 - 2 * (qy * qy + qz * qz)
+    R[0, 1] = 2 * (qx * qy - qw * qz)
+    R[0, 2] = 2 * (qx * qz + qw * qy)
+    R[1, 0] = 2 * (qx * qy + qw * qz)
+    R[1, 1] = 1 - 2 * (qx * qx + qz * qz)
+    R[1, 2] = 2 * (qy * qz - qw * qx)
+    R[2, 0] = 2 * (qx * qz - qw * qy)
+    R[2, 1] = 2 * (qy * qz + qw * qx)
+    R[2, 2] = 1 - 2 * (qx * qx + qy * qy)
+    wx, wy, wz = x[9], x[10], x[11]
+    WR = np.empty((3, 3))
+    for c in range(3):
+        WR[0, c] = wy * R[2, c] - wz * R[1, c]
+        WR[1, c] = wz * R[0, c] - wx * R[2, c]
+        WR[2, c] = wx * R[1, c] - wy * R[0, c]
+    for i in range(12):
+        deviation[i] = 0.0
+    for j in range(n):
+        # Virtual reaching point j at the new pose.
+        for k in range(3):
+            virtual_states[j, k] = R[k, 0] * r[j, 0] + R[k, 1] * r[j, 1] + R[k, 2] * r[j, 2] + x[k]
+            virtual_states[j, 3 + k] = 0.0  # a chart slot holds an error, never a state
+            virtual_states[j, 6 + k] = WR[k, 0] * r[j, 0] + WR[k, 1] * r[j, 1] + WR[k, 2] * r[j, 2] + x[6 + k]
+            virtual_states[j, 9 + k] = x[9 + k]
+        # Eq. (3), implicit on the error: e+ = (I - dt A_R)^-1 e; command = x_V_j(t + dt) - e+.
+        e = z[36 + 12 * j : 48 + 12 * j]
+        G = arm_matrices[j]
+        for i in range(12):
+            s = 0.0
+            for k in range(12):
+                s += G[i, k] * e[k]
+            commands[j, i] = virtual_states[j, i] - s
+            deviation[i] += s
+        jw, jx, jy, jz = q_in_object[j, 0], q_in_object[j, 1], q_in_object[j, 2], q_in_object[j, 3]
+        vw, vx, vy, vz = quat_multiply(qw, qx, qy, qz, jw, jx, jy, jz)
+        virtual_orientations[j, 0], virtual_orientations[j, 1] = vw, vx
+        virtual_orientations[j, 2], virtual_orientations[j, 3] = vy, vz
+        # The arm turns at its commanded angular velocity over the tick: q_cmd = exp(w dt) q_R.
+        cw, cx, cy, cz = quat_exp(commands[j, 9] * dt, commands[j, 10] * dt, commands[j, 11] * dt)
+        ow, ox, oy, oz = quat_multiply(cw, cx, cy, cz, q_arm[j, 0], q_arm[j, 1], q_arm[j, 2], q_arm[j, 3])
+        command_orientations[j, 0], command_orientations[j, 1] = ow, ox
+        command_orientations[j, 2], command_orientations[j, 3] = oy, oz
+    return finite
+
+
+@numba.njit(cache=True)
+def planner_tick(
+    dt: float,
+    obj: np.ndarray,
+    frame: np.ndarray,
+    centroid: np.ndarray,
+    gamma: float,
+    rate: float,
+    epsilon: float,
+    target: np.ndarray,
+    q_target: np.ndarray,
+    step_matrix: np.ndarray,
+    arm_matrices: np.ndarray,
+    r: np.ndarray,
+    q_in_object: np.ndarray,
+    arms: np.ndarray,
+    x: np.ndarray,
+    q: np.ndarray,
+    deviation: np.ndarray,
+    fresh: bool,
+    virtual_states: np.ndarray,
+    virtual_orientations: np.ndarray,
+    commands: np.ndarray,
+    command_orientations: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """:func:`attractor`, :func:`vo_step` and :func:`gamma_advance` in one call (one dispatch).
+
+    Returns:
+        ``(gamma, gamma_dot, finite)``: gamma at the end of the tick, its rate at the start
+        [1/s], and whether the VO step is finite.
+    """
+    dist, gd, _ = attractor(obj, frame, centroid, gamma, rate, epsilon, target, q_target)
+    finite = vo_step(
+        dt, step_matrix, arm_matrices, r, q_in_object, arms, target, q_target, x, q, deviation, fresh,
+        virtual_states, virtual_orientations, commands, command_orientations,
+    )
+    return gamma_advance(gamma, rate, epsilon, dist, dt), gd, finite
+
+
+# --------------------------------------------------------------------------- reachability
+@numba.njit(cache=True)
+def mixture_log_scores(features: np.ndarray, weights: np.ndarray, offsets: np.ndarray, out: np.ndarray) -> None:
+    """Log-density scores of Gaussian mixtures on quadratic features, ``out = features @ weights + offsets``.
+
+    Args:
+        features: (m, F) quadratic features of m query points.
+        weights: (F, K) one column per mixture component.
+        offsets: (K,) per-component constants.
+        out: (m, K) receives the scores.
+    """
+    m, f = features.shape
+    k = weights.shape[1]
+    for i in range(m):
+        for c in range(k):
+            s = offsets[c]
+            for a in range(f):
+                s += features[i, a] * weights[a, c]
+            out[i, c] = s
