@@ -195,6 +195,12 @@ def check_planner_table(table: dict[str, Any], n_arms: int = DEFAULT_N_REACHING_
     from coreach.planner import PlannerConfig
 
     kw = dict(table)
+    # ``method``: the coupled VO or a baseline (coreach.baselines, issue 13).
+    from coreach.baselines import METHODS
+
+    method = kw.pop("method", "coreach")
+    if method not in METHODS:
+        raise ConfigurationError("planner.method", method, f"one of {list(METHODS)}")
     coord_types = _field_types(CoordinationConfig)
     coord = kw.pop("coordination", {})
     if not isinstance(coord, dict):

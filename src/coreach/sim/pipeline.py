@@ -170,7 +170,13 @@ def make_planner(name: str, cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float)
 
     kw = dict(PLANNER_DEFAULTS.get(name, {}))
     kw.update(cfg.planner)
-    coord = dict(kw.pop("coordination", {}))
+    # [planner] method: the coupled VO or a baseline of coreach.baselines (issue 13).
+    from coreach.baselines import METHODS, make_baseline, vo_overrides
+
+    method = kw.pop("method", "coreach")
+    if method not in METHODS:
+        raise ConfigurationError("planner.method", method, f"one of {list(METHODS)}")
+    coord = dict(kw.pop("coordination", {}), **vo_overrides(method))
     coord.setdefault("gamma0", kw.pop("gamma0", gamma0))
     for key in ("epsilon", "rate"):
         if key in kw:
@@ -182,9 +188,8 @@ def make_planner(name: str, cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float)
                 f"planner.{key}", kw[key], f"one of the PlannerConfig keys {sorted(names - set(_EXCLUDED_PLANNER_KEYS))}"
             )
     rp = obj.reaching_points
-    return Planner(
-        PlannerConfig(p_reach_in_object=rp[:, :3], q_reach_in_object=rp[:, 3:], coordination=CoordinationConfig(**coord), **kw)
-    )
+    config = PlannerConfig(p_reach_in_object=rp[:, :3], q_reach_in_object=rp[:, 3:], coordination=CoordinationConfig(**coord), **kw)
+    return make_baseline(method, config) if method in ("independent", "ruckig") else Planner(config)
 
 
 def make_intercept(cfg: ScenarioConfig, workspaces: list, obj: ObjectSpec) -> Any:
