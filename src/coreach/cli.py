@@ -19,7 +19,7 @@ from typing import NoReturn
 
 __all__ = ["main", "build_parser"]
 
-_COMMANDS = ("demo", "run", "learn", "live", "virtual_cell", "workspace")
+_COMMANDS = ("demo", "run", "learn", "live", "virtual_cell", "workspace", "study")
 
 
 class _OneLineErrors(argparse.ArgumentParser):
