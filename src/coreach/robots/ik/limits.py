@@ -220,46 +220,37 @@ class BoxLimit(mink.Limit):
     """A ``mink.Limit`` that is a box on the joint displacement, ``lower <= dq <= upper``.
 
     Subclasses give :meth:`compute_qp_bounds`; :meth:`compute_qp_inequalities` turns it into
-    mink's rows (``[I; -I] dq <= [upper; -lower]`` on the bounded dofs), so the limit works with
-    ``mink.solve_ik``, and :class:`~coreach.robots.ik.qp.TickQP` takes the box as it is.
+    mink's rows (``[I; -I] dq <= [upper; -lower]`` on the bounded dofs ``indices``), so the
+    limit works with ``mink.solve_ik``, and :class:`~coreach.robots.ik.qp.TickQP` takes the box
+    as it is.
+
+    Args:
+        model: MuJoCo model.
+        indices: The bounded dofs (the others are ``-/+ inf``).
     """
 
-    #: Indices of the bounded dofs (nb,).
-    indices: NDArray[np.int64]
-
     def __init__(self, model: mujoco.MjModel, indices: ArrayLike) -> None:
-        self.indices = np.asarray(indices, dtype=np.int64).reshape(-1)
+        self.indices: NDArray[np.int64] = np.asarray(indices, dtype=np.int64).reshape(-1)
         projection = np.eye(model.nv)[self.indices]
         self._G = np.vstack([projection, -projection])
-        self._lower = np.full(model.nv, -np.inf)
-        self._upper = np.full(model.nv, np.inf)
-
-    def bounds(self, dt: float) -> tuple[Array, Array] | None:
-        """The box ``(lower, upper)`` on the bounded dofs ``indices`` [rad], or None (no
-        limit this tick)."""
-        raise NotImplementedError
 
     def compute_qp_bounds(
         self, configuration: mink.Configuration, dt: float
     ) -> tuple[Array, Array] | None:
-        """The box on every dof (nv,) [rad] (``-/+ inf`` where unbounded), or None. The arrays
-        are the limit's own, overwritten by the next call."""
-        del configuration  # A box of the previous speeds only.
-        box = self.bounds(dt)
-        if box is None:
-            return None
-        self._lower[self.indices], self._upper[self.indices] = box
-        return self._lower, self._upper
+        """The box ``(lower, upper)`` on every dof (nv,) [rad], ``-/+ inf`` where unbounded, or
+        None (no limit this tick)."""
+        raise NotImplementedError
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
     ) -> mink.Constraint:
-        del configuration  # See compute_qp_bounds.
-        box = self.bounds(dt)
-        if box is None:
+        box = self.compute_qp_bounds(configuration, dt)
+        if box is None or self.indices.size == 0:
             return mink.Constraint()
         lower, upper = box
-        return mink.Constraint(G=self._G, h=np.concatenate([upper, -lower]))
+        return mink.Constraint(
+            G=self._G, h=np.concatenate([upper[self.indices], -lower[self.indices]])
+        )
 
 
 class AccelerationLimit(BoxLimit):
@@ -292,17 +283,35 @@ class AccelerationLimit(BoxLimit):
             limits.append(value)
         super().__init__(model, indices)
         self.limit: Array = np.array(limits)
+        # a_max on every dof, inf where unlimited (the box is then -/+ inf).
+        self._a_max = np.full(model.nv, np.inf)
+        self._a_max[self.indices] = self.limit
+        self._reach: tuple[float, Array] = (0.0, np.zeros(model.nv))
         self.reference: Array | None = None
 
     def set_reference(self, qd: ArrayLike | None) -> None:
         """The joint speeds of the previous tick (nv,) [rad/s], or None (no limit)."""
         self.reference = None if qd is None else np.array(qd, dtype=np.float64).reshape(-1)
 
+    def compute_qp_bounds(
+        self, configuration: mink.Configuration, dt: float
+    ) -> tuple[Array, Array] | None:
+        del configuration  # A box of the previous speeds only.
+        return self._box(dt)
+
     def bounds(self, dt: float) -> tuple[Array, Array] | None:
-        """The box ``(lower, upper)`` on the displacement of the limited dofs [rad] (see the
-        class), or None while no reference is set."""
-        if self.reference is None or self.indices.size == 0:
+        """The box ``(lower, upper)`` on the displacement of the limited dofs ``indices`` [rad]
+        (see the class), or None while no reference is set."""
+        box = self._box(dt)
+        if box is None:
             return None
-        qd = self.reference[self.indices]
-        reach = self.limit * dt * dt
+        return box[0][self.indices], box[1][self.indices]
+
+    def _box(self, dt: float) -> tuple[Array, Array] | None:
+        qd = self.reference
+        if qd is None:
+            return None
+        if self._reach[0] != dt:
+            self._reach = (dt, self._a_max * (dt * dt))
+        reach = self._reach[1]
         return np.minimum(qd, 0.0) * dt - reach, np.maximum(qd, 0.0) * dt + reach

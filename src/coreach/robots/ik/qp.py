@@ -40,8 +40,14 @@ __all__ = ["INF", "RowPattern", "TickQP"]
 
 Array = NDArray[np.float64]
 
-#: daqp's infinity: bounds at or beyond it are absent.
-INF = 1e30
+#: An absent bound (daqp takes any bound beyond 1e30 as none).
+INF = np.inf
+
+# How a limit's rows reach daqp (TickQP._kind).
+_CONSTANT = "constant"  # bounds and rows computed once per dt
+_BOX = "box"  # a BoxLimit: its box as bounds
+_GENERAL = "general"  # its rows as general rows
+_ROWS = "rows"  # rows of one coefficient as bounds, the others as general rows
 
 
 class RowPattern:
@@ -142,48 +148,58 @@ class TickQP:
         self.lower = np.full(nv, -INF)
         self.upper = np.full(nv, INF)
         self.exitflag = 0
-        self._W = np.zeros((0, nv))
-        self._e = np.zeros(0)
         self._sense = np.zeros(nv, dtype=np.intc)
         self._no_rows = np.zeros((0, nv))
+        self._no_lower = np.full(0, -INF)
         self._patterns: dict[int, RowPattern] = {}
         self._constant = {id(limit) for limit in constant_limits}
         self._general = {id(limit) for limit in general_limits}
+        # id(limit) -> how its rows are handled: _CONSTANT, _BOX, _GENERAL or _ROWS. Every
+        # limit seen is kept alive in _seen, so that no id is reused for another object.
+        self._kinds: dict[int, str] = {}
+        self._seen: list[mink.Limit] = [*constant_limits, *general_limits]
         # id(limit) -> (dt, (lower, upper, general G, general h)) of a constant limit.
         self._constant_cache: dict[int, tuple[float, tuple[Array, Array, Array, Array]]] = {}
 
     def set_objective(self, configuration: mink.Configuration, tasks: Sequence[mink.Task]) -> None:
         """``H`` and ``c`` of the tasks at the configuration (see the module)."""
-        nv = self.nv
-        residuals = []
-        dense = []
-        rows = 0
+        jacobians, errors, dense = [], [], []
+        mu = self.damping
         for task in tasks:
             residual = task.compute_qp_residual(configuration)
             if residual is None:
                 dense.append(task.compute_qp_objective(configuration))
             else:
-                residuals.append(residual)
-                rows += residual[1].shape[0]
-        if self._W.shape[0] != rows:
-            self._W = np.zeros((rows, nv))
-            self._e = np.zeros(rows)
-        W, e = self._W, self._e
-        mu = self.damping
-        start = 0
-        for jacobian, error, mu_task in residuals:
-            stop = start + error.shape[0]
-            W[start:stop] = jacobian
-            e[start:stop] = error
-            mu += mu_task
-            start = stop
-        np.matmul(W.T, W, out=self.H)
-        self.H.flat[:: nv + 1] += mu
-        np.matmul(e, W, out=self.c)
-        np.negative(self.c, out=self.c)
+                jacobians.append(residual[0])
+                errors.append(residual[1])
+                mu += residual[2]
+        H, c = self.H, self.c
+        if jacobians:
+            W = np.concatenate(jacobians)
+            np.matmul(W.T, W, out=H)
+            np.matmul(np.concatenate(errors), W, out=c)
+            np.negative(c, out=c)
+        else:
+            H.fill(0.0)
+            c.fill(0.0)
+        H.flat[:: self.nv + 1] += mu
         for objective in dense:
-            self.H += objective.H
-            self.c += objective.c
+            H += objective.H
+            c += objective.c
+
+    def _kind(self, limit: mink.Limit) -> str:
+        """How the limit's rows are handled (decided once per limit)."""
+        if id(limit) in self._constant:
+            kind = _CONSTANT
+        elif isinstance(limit, BoxLimit):
+            kind = _BOX
+        elif id(limit) in self._general:
+            kind = _GENERAL
+        else:
+            kind = _ROWS
+        self._kinds[id(limit)] = kind
+        self._seen.append(limit)
+        return kind
 
     def _add(
         self, limit: mink.Limit, G: Array, h: Array, lower: Array, upper: Array, rows: list
@@ -234,14 +250,17 @@ class TickQP:
         upper.fill(INF)
         rows: list[tuple[Array, Array]] = []
         for limit in limits:
-            if id(limit) in self._constant:
+            kind = self._kinds.get(id(limit))
+            if kind is None:
+                kind = self._kind(limit)
+            if kind is _CONSTANT:
                 lo, up, G, h = self._constant_rows(limit, configuration, dt)
                 np.maximum(lower, lo, out=lower)
                 np.minimum(upper, up, out=upper)
                 if h.size:
                     rows.append((G, h))
-            elif isinstance(limit, BoxLimit):
-                box = limit.compute_qp_bounds(configuration, dt)
+            elif kind is _BOX:
+                box = limit.compute_qp_bounds(configuration, dt)  # type: ignore[attr-defined]
                 if box is not None:
                     np.maximum(lower, box[0], out=lower)
                     np.minimum(upper, box[1], out=upper)
@@ -250,15 +269,16 @@ class TickQP:
                 if constraint.inactive:
                     continue
                 assert constraint.G is not None and constraint.h is not None
-                if id(limit) in self._general:
+                if kind is _GENERAL:
                     rows.append((constraint.G, constraint.h))
                 else:
                     self._add(limit, constraint.G, constraint.h, lower, upper, rows)
         if rows:
-            A = rows[0][0] if len(rows) == 1 else np.vstack([r[0] for r in rows])
+            A = rows[0][0] if len(rows) == 1 else np.concatenate([r[0] for r in rows])
             bupper = np.concatenate([upper, *(r[1] for r in rows)])
-            blower = np.concatenate([lower, np.full(A.shape[0], -INF)])
-            np.minimum(bupper, INF, out=bupper)
+            if self._no_lower.size < A.shape[0]:
+                self._no_lower = np.full(2 * A.shape[0], -INF)
+            blower = np.concatenate([lower, self._no_lower[: A.shape[0]]])
         else:
             A, bupper, blower = self._no_rows, upper, lower
         if self._sense.size != bupper.size:
