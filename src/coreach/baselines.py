@@ -181,15 +181,17 @@ class RuckigLimits:
     """Cartesian limits of the Ruckig baseline, per axis of the world frame.
 
     Attributes:
-        max_velocity: [m/s] per axis (default: the intercept search's end-effector speed budget,
-            ``INTERCEPT_DEFAULTS["max_ee_speed"]`` = 2 m/s).
+        max_velocity: [m/s] per axis. The default 1 m/s (up to 1.7 m/s along a diagonal) is the
+            best of 0.8, 1.0, 1.2, 1.5 and 2.0 m/s on throw seeds 0-2 (docs/evidence.md): above
+            it the IK saturates the joint speeds and the arms lag the open-loop trajectory by
+            2-8 cm at the intercept.
         max_acceleration: [m/s^2] per axis.
         max_jerk: [m/s^3] per axis.
         orientation_floor_s: Shortest time [s] over which the orientation is turned to its
             target (geodesic interpolation; Ruckig plans the position only).
     """
 
-    max_velocity: float = 2.0
+    max_velocity: float = 1.0
     max_acceleration: float = 30.0
     max_jerk: float = 1500.0
     orientation_floor_s: float = 0.05
