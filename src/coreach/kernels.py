@@ -35,7 +35,7 @@ __all__ = [
     "attractor",
     "vo_step",
     "planner_tick",
-    "mixture_log_scores",
+    "mixture_log_likelihood",
 ]
 
 #: Columns of an arm row (16): 12-state ``[p, r, v, w]`` then the orientation.
@@ -472,20 +472,27 @@ def planner_tick(
 
 # --------------------------------------------------------------------------- reachability
 @numba.njit(cache=True)
-def mixture_log_scores(features: np.ndarray, weights: np.ndarray, offsets: np.ndarray, out: np.ndarray) -> None:
-    """Log-density scores of Gaussian mixtures on quadratic features, ``out = features @ weights + offsets``.
+def mixture_log_likelihood(points: np.ndarray, feature_weights: np.ndarray, out: np.ndarray) -> None:
+    """Log-density of a Gaussian mixture at points (P, 3), written to ``out`` (P,).
 
-    Args:
-        features: (m, F) quadratic features of m query points.
-        weights: (F, K) one column per mixture component.
-        offsets: (K,) per-component constants.
-        out: (m, K) receives the scores.
+    Each component's ``log w_k N_k(p)`` is quadratic in ``p``: the row ``k`` of
+    ``feature_weights`` (K, 10) dotted with ``[x^2, y^2, z^2, xy, xz, yz, x, y, z, 1]``; the
+    mixture is their log-sum-exp (shifted by the largest, so no term overflows).
     """
-    m, f = features.shape
-    k = weights.shape[1]
-    for i in range(m):
-        for c in range(k):
-            s = offsets[c]
-            for a in range(f):
-                s += features[i, a] * weights[a, c]
-            out[i, c] = s
+    k_count = feature_weights.shape[0]
+    comp = np.empty(k_count)
+    for i in range(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        top = -np.inf
+        for k in range(k_count):
+            w = feature_weights[k]
+            v = (
+                w[0] * (x * x) + w[1] * (y * y) + w[2] * (z * z) + w[3] * (x * y) + w[4] * (x * z)
+                + w[5] * (y * z) + w[6] * x + w[7] * y + w[8] * z + w[9]
+            )
+            comp[k] = v
+            top = max(top, v)
+        total = 0.0
+        for k in range(k_count):
+            total += math.exp(comp[k] - top)
+        out[i] = top + math.log(total)

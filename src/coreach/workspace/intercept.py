@@ -62,7 +62,7 @@ from coreach._validate import as_array, as_quaternion, check_finite_scalar
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 from coreach.so3 import quat_multiply, quat_to_matrix
 from coreach.state import PredictedPath
-from coreach.workspace.reachability import ReachabilityModel, quadratic_features
+from coreach.workspace.reachability import ReachabilityModel
 
 __all__ = ["InterceptConfig", "InterceptStatus", "InterceptResult", "InterceptPlanner", "MAX_POSITION"]
 
@@ -342,21 +342,11 @@ class InterceptPlanner:
             offsets = p_reach[None, :, :] + np.einsum("rab,jb->jra", R_reach, wrist)
             self.p_wrist_in_ee = wrist
             self._wrist_basis = _rotation_basis(offsets.reshape(n * r, 3))
-        # All arms' mixtures stacked, padded to a common K with zero-weight components (log
-        # weight -1e300): one matrix product and axis-1 reductions score every arm at once.
-        k_max = max(ws.n_components for ws in models)
-        W_all = np.zeros((n, k_max, 10))
-        W_all[:, :, 9] = -1e300
-        for j, ws in enumerate(models):
-            W_all[j, : ws.n_components] = ws.feature_weights
-        self._W_all = W_all.reshape(n * k_max, 10)
-        self._k_max = k_max
         # Right-multiplication matrices: q * q_reach_i = M_i @ q, for the target orientations.
         eye = np.eye(4)
         self._q_right = np.stack(
             [np.stack([quat_multiply(eye[c], q_i) for c in range(4)], axis=1) for q_i in q_reach]
         )  # (r, 4, 4)
-        self._thresholds = np.array([ws.threshold for ws in models])
         self._arm_index = np.arange(n)
         self._own_points_only = not self.config.permute_assignments
         self._previous: _Previous | None = None
@@ -557,22 +547,11 @@ class InterceptPlanner:
 
     def _own_scores(self, x: Array) -> Array:
         """Score of arm j at reaching point j of every frame: (n, c) for x (c, r, 3)."""
-        n, k = self.n_arms, self._k_max
-        feats = quadratic_features(x[:, :n].transpose(1, 0, 2).reshape(-1, 3)).reshape(10, n, -1)
-        # (n, K, 10) @ (n, 10, c): each arm's mixture on its own points only.
-        return self._mixture_scores(np.matmul(self._W_all.reshape(n, k, 10), feats.transpose(1, 0, 2)))
+        return np.stack([ws.score_unchecked(x[:, j]) for j, ws in enumerate(self.workspaces)])
 
     def _scores(self, points: Array) -> Array:
         """Workspace score of every arm at every point: (n, P) for points (P, 3)."""
-        return self._mixture_scores((self._W_all @ quadratic_features(points)).reshape(self.n_arms, self._k_max, -1))
-
-    def _mixture_scores(self, log_comp: Array) -> Array:
-        """Scores (n, P) from the component log-densities (n, K, P) (overwritten): log-sum-exp
-        over the components minus each arm's threshold."""
-        top = log_comp.max(axis=1)  # (n, P)
-        log_comp -= top[:, None, :]
-        np.exp(log_comp, out=log_comp)
-        return top + np.log(log_comp.sum(axis=1)) - self._thresholds[:, None]
+        return np.stack([ws.score_unchecked(points) for ws in self.workspaces])
 
     def _refine(
         self, p_prev: Array, k: int, t: Array, p_obj: Array, q_obj: Array

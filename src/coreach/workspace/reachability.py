@@ -15,10 +15,12 @@ Learning (:meth:`ReachabilityModel.learn`):
 4. Threshold: the ``threshold_quantile`` quantile (default 0.05) of the training log-likelihoods,
    i.e. the model calls 95 % of its own training samples reachable.
 
-Scoring: ``score(p) = log p(p | GMM) - threshold``; ``>= 0`` means reachable. The mixture is
-evaluated here in numpy from precomputed Cholesky factors of the precision matrices, with the base
-transform folded into one (3, 3K) matrix, so a batch of points costs one matrix product and one
-log-sum-exp.
+Scoring: ``score(p) = log p(p | GMM) - threshold``; ``>= 0`` means reachable. Each component's
+``log w_k N_k(p)`` is a quadratic in the world point, with the base transform and the Cholesky
+factors of the precision matrices folded into one (K, 10) matrix of coefficients
+(:attr:`ReachabilityModel.feature_weights`, on :func:`quadratic_features`); the log-sum-exp over
+the components is the compiled :func:`coreach.kernels.mixture_log_likelihood`, the one mixture
+scorer of the package (the intercept search calls it through :meth:`score_unchecked`).
 
 The model is about end-effector *position* only (any orientation, no self-collision): approach
 orientation is not conditioned on. Saved as plain arrays (``.npz``, loaded with
@@ -36,6 +38,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach import kernels
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
 
@@ -307,12 +310,9 @@ class ReachabilityModel:
 
     def log_likelihood_unchecked(self, p_in_world: Array) -> Array:
         """Mixture log-density [log 1/m^3] of world points (m, 3); no validation (hot path)."""
-        # Components along axis 0: numpy reduces across rows much faster than along short rows.
-        log_comp = self._Wt @ quadratic_features(p_in_world)  # type: ignore[attr-defined]
-        top = log_comp.max(axis=0)
-        np.subtract(log_comp, top, out=log_comp)
-        np.exp(log_comp, out=log_comp)
-        return top + np.log(log_comp.sum(axis=0))
+        out = np.empty(p_in_world.shape[0])
+        kernels.mixture_log_likelihood(p_in_world, self._Wt, out)  # type: ignore[attr-defined]
+        return out
 
     def log_likelihood(self, p_in_world: ArrayLike) -> Array:
         """Mixture log-density of world points, shape (m,) for input (m, 3)."""
