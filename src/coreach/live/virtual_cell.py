@@ -328,8 +328,8 @@ class VirtualCell:
         self._first_track: float | None = None
         self._events: dict[str, Any] = {"closed_at": None, "released_at": None, "p_release": None}
         self._holding = False
-        self._feedforward_of: JointCommand | None = None
-        self._expire_feedforward_next = False
+        self._current: JointCommand | None = None
+        self._fresh_command = False
         self.summary: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ control
@@ -360,21 +360,25 @@ class VirtualCell:
             np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode
         )
         self.robot.send_command(command)
-        # The feed-forward belongs to the one period it was computed for: a robot that gets no
-        # new command (a late loop tick, a lost datagram) keeps the set-point without it.
-        self._feedforward_of = (
-            command if qdd is not None and self.cfg.control.command_delay_s == 0.0 else None
-        )
+        self._current = command
 
-    def _expire_feedforward(self) -> None:
-        c = self._feedforward_of
-        if c is not None:
-            self._feedforward_of = None
+    def _reapply(self) -> None:
+        """Re-send the current set-point to the servos, without its feed-forward.
+
+        A robot's servo recomputes its speed-limited target every cycle from the joint angles
+        of that cycle (``Cell.set_joint_targets`` wants a call per control period), and the
+        feed-forward acceleration belongs to the one period it was computed for: when no new
+        command arrived for this period (a late loop tick, a lost datagram, or physics catching
+        up) the set-point is applied again from the joints now.
+        """
+        c = self._current
+        if c is not None and self.cfg.control.command_delay_s == 0.0:
             self.robot.send_command(JointCommand(c.q, c.qd, None, c.time, c.sequence, c.mode))
 
     def _hold_here(self, t: float) -> None:
         q = self.cell.q(self.world.data)
-        self.robot.send_command(JointCommand(q, np.zeros_like(q), None, t, 0, CommandMode.HOLD))
+        self._current = JointCommand(q, np.zeros_like(q), None, t, 0, CommandMode.HOLD)
+        self.robot.send_command(self._current)
 
     def run(
         self,
@@ -459,7 +463,7 @@ class VirtualCell:
         if command is not None and command.sequence != self._last_seq and not self._holding:
             self._last_seq = command.sequence
             self._apply(command, t_sim)
-            self._expire_feedforward_next = False
+            self._fresh_command = True
             self._status = StateStatus.OK
             if int(command.status) == int(CommandStatus.STOP):
                 self._stopped_at_rest = bool(np.all(np.abs(command.velocities) < 1e-9))
@@ -488,10 +492,11 @@ class VirtualCell:
                 self.slipped_s += slip
                 steps = MAX_CATCHUP
             for _ in range(steps):
-                if self._expire_feedforward_next:
-                    self._expire_feedforward()
+                if self._fresh_command:
+                    self._fresh_command = False
+                else:
+                    self._reapply()
                 self.robot.advance(self.dt)
-                self._expire_feedforward_next = True
                 self._periods_done += 1
                 t_sim = self.world.t
                 if self._task_over_at is None and self._task_events(t_sim):
@@ -616,6 +621,9 @@ class VirtualCell:
         s["ticks"] = len(t)
         s["first_track_command_s"] = self._first_track
         s["max_joint_speed_ratio"] = metrics.max_joint_speed_ratio(qd, self.cell.speed_limits)
+        per_tick = np.max(np.abs(qd) / self.cell.speed_limits[None], axis=(1, 2))
+        s["max_joint_speed_ratio_at_s"] = float(t[int(np.argmax(per_tick))])
+        s["ticks_over_speed_limit"] = int(np.sum(per_tick > 1.0))
         s["joint_limit_violations"] = metrics.joint_limit_violations(
             q, self.cell.lower, self.cell.upper
         )
