@@ -85,7 +85,7 @@ def main() -> int:
     ap.add_argument("--throw-conditions", nargs="+", default=["nominal", "push", "servo_lag", "mocap_noise", "wrong_drag"])
     ap.add_argument("--handover-conditions", nargs="+", default=["nominal", "servo_lag", "mocap_noise", "three_arms"])
     ap.add_argument("--workers", type=int, default=os.cpu_count())
-    ap.add_argument("--budget-s", type=float, default=None, help="stop submitting after this long [s]")
+    ap.add_argument("--budget-s", type=float, default=None, help="stop (cancel unfinished runs) after this long [s]; a rerun resumes")
     ap.add_argument("--no-scaling", action="store_true")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -100,17 +100,7 @@ def main() -> int:
     specs.sort(key=lambda t: (t.seed, t.scenario != "throw"))
     assert all(t.scenario in CONDITIONS[t.condition].scenarios for t in specs)
     t0 = time.perf_counter()
-    limit = None
-    if args.budget_s is not None:
-        from coreach.study.runner import done_keys
-
-        # A rough cap from the mean wall time of the rows already there (or 4 s per run).
-        rows = read_rows(args.out)
-        per = sum(r["wall_time_s"] or 0 for r in rows) / len(rows) if rows else 4.0
-        todo = [s for s in specs if s.key not in done_keys(args.out)]
-        limit = max(1, int(args.budget_s * args.workers / max(per, 0.5)))
-        specs = [s for s in specs if s.key in done_keys(args.out)] + todo[:limit]
-    res = run_study(cfg, n_workers=args.workers, specs=specs, progress=not args.json)
+    res = run_study(cfg, n_workers=args.workers, specs=specs, progress=not args.json, stop_after_s=args.budget_s)
     wall = time.perf_counter() - t0
     rows = [r for r in read_rows(args.out) if r["scenario"] in ("throw", "handover")]
     write_report(rows, args.out, "coreach vs baselines")

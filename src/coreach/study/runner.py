@@ -218,6 +218,7 @@ def run_study(
     progress: bool = True,
     trial_fn: Callable[[dict[str, Any]], dict[str, Any]] = run_trial,
     max_new_rows: int | None = None,
+    stop_after_s: float | None = None,
     specs: Iterable[TrialSpec] | None = None,
 ) -> StudyResult:
     """Run the trials of ``cfg`` not yet in its dataset, writing each row as it finishes.
@@ -231,6 +232,8 @@ def run_study(
         progress: A tqdm progress bar with the ETA on stderr.
         trial_fn: The function run per trial (a spec dict -> a row); for tests.
         max_new_rows: Stop after writing this many rows (the rest stay to do: an interruption).
+        stop_after_s: Stop (cancel what has not finished) once this much wall time [s] has
+            passed; the rerun does the rest.
         specs: The trials (default: :func:`trials` of ``cfg``).
     """
     from dask.distributed import as_completed
@@ -266,7 +269,8 @@ def run_study(
                 result["failed"] += row.get("error") is not None
                 if bar is not None:
                     bar.update(1)
-                if max_new_rows is not None and result["ran"] >= max_new_rows:
+                late = stop_after_s is not None and time.perf_counter() - t0 > stop_after_s
+                if late or (max_new_rows is not None and result["ran"] >= max_new_rows):
                     client.cancel(futures)
                     break
         finally:
