@@ -236,3 +236,43 @@ def test_weak_drag_picard_rollout_matches_an_adaptive_integrator(k: float, span:
     disp, vel = propagate_flight(v0[None, :], np.array([k]), G, taus, max_step_s=0.1)
     assert np.abs(disp[0] - ref.y[:3].T).max() < 2e-6
     assert np.abs(vel[0] - ref.y[3:].T).max() < 2e-5
+
+
+def _ball_flight_with_smooth_model_error(seed: int, amplitude: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
+    # A ball (k = 0.009 /m) over 0.3 s at 200 Hz, with a slow 4 mm wobble (the kind of model
+    # error real flights leave: residuals correlated from sample to sample) and 1 mm noise.
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 0.3 + 1e-9, 1.0 / 200.0)
+    v0 = np.array([0.3, -5.5, 3.0]) + rng.normal(0.0, 0.2, 3)
+    d, _ = propagate_flight(v0[None, :], np.array([0.009]), G, t, 0.1, need_velocity=False)
+    phase = rng.uniform(0.0, 2.0 * np.pi)
+    wobble = amplitude * np.sin(2.0 * np.pi * t / 0.4 + phase)[:, None] * np.array([0.3, 0.5, 0.8])
+    return t, np.array([1.0, 2.0, 1.2]) + d[0] + wobble + rng.normal(0.0, 0.001, (t.shape[0], 3))
+
+
+def test_correlated_residuals_do_not_outweigh_the_drag_prior() -> None:
+    # (B4): N samples whose residuals are correlated carry the information of far fewer
+    # independent ones. The drag estimate with a ball's prior (0.009 +- 0.001) must stay near
+    # the prior where the data alone (a vague prior) wander off; the one-sigma band reports
+    # the larger uncertainty.
+    prior = BallisticConfig(drag="estimate", drag_coefficient=0.009, drag_prior_std=0.001, robust_scale=3.0)
+    vague = BallisticConfig(drag="estimate", drag_coefficient=0.009, drag_prior_std=1.0, robust_scale=3.0)
+    wander, kept = [], []
+    for seed in range(8):
+        t, p = _ball_flight_with_smooth_model_error(seed)
+        wander.append(abs(fit_ballistic(t, p, vague).drag_coefficient - 0.009))
+        kept.append(abs(fit_ballistic(t, p, prior).drag_coefficient - 0.009))
+    assert np.median(wander) > 0.002
+    # Believing every sample independent lets the wobble pull k by up to 0.0014 here.
+    assert max(kept) < 0.0007
+
+
+def test_the_band_widens_for_correlated_residuals() -> None:
+    # The same flight with and without the wobble: the band at 0.8 s reports the correlated
+    # residuals' smaller information (1.48x here; 1.22x from the larger residual alone).
+    t, p = _ball_flight_with_smooth_model_error(0, amplitude=0.0)
+    t2, p2 = _ball_flight_with_smooth_model_error(0)
+    cfg = BallisticConfig(drag="estimate", drag_coefficient=0.009, drag_prior_std=0.001, robust_scale=3.0)
+    clean, wobbly = fit_ballistic(t, p, cfg), fit_ballistic(t2, p2, cfg)
+    horizon = [0.8]
+    assert wobbly.position_std(horizon)[0].sum() > 1.35 * clean.position_std(horizon)[0].sum()

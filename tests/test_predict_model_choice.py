@@ -127,6 +127,10 @@ def test_find_release_locates_a_kink_to_gravity() -> None:
     assert fit.ratio > 100
     np.testing.assert_allclose(fit.accel_before, push, atol=5.0)
     assert np.linalg.norm(fit.accel_after - g) < 3.0 * fit.accel_after_sigma + 1.0
+    # (R2): the release time's uncertainty, from the residual profile: a few milliseconds for
+    # a sharp kink, and the truth within it.
+    assert 0.0 < fit.time_std < 0.005
+    assert abs(fit.time) <= 3.0 * fit.time_std + 1.0 / RATE
     # A smooth motion (one quadratic) has no kink to find.
     smooth = np.outer(tau, v0) + 0.5 * np.outer(tau**2, push) + rng.normal(0.0, 0.002, p.shape)
     assert find_release(t, smooth, g, 0.04).ratio < 20

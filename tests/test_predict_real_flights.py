@@ -77,3 +77,16 @@ def test_stale_frames_of_a_300_hz_flight_are_rejected_and_counted() -> None:
     d = np.linalg.norm(np.diff(f["p"][_fed(f)], axis=0), axis=1)
     # Repeated frames: the ball moves 2 cm a frame, these sit within 0.2 mm of the last one.
     assert tracker.counters.stale == int(np.count_nonzero(d < 2e-4)) >= 1
+
+
+def test_the_flight_fit_reaches_back_to_the_flights_onset_and_no_further() -> None:
+    # (R3): the kink puts the release in the let-go's middle; the fit starts at the earliest
+    # sample before it that continues the flight (within 30 ms), never in the hand's push.
+    logging.getLogger("coreach.predict").setLevel(logging.ERROR)
+    f = _flight("200hz_exp1.csv")
+    tracker = ObjectTracker(TrackerConfig())
+    for k in _fed(f):
+        tracker.update(float(f["t"][k]), f["p"][k], Q_ID)
+    times, _, _ = tracker._ballistic_samples()
+    assert tracker.flight_start - 0.03 - 1e-9 <= times[0] < tracker.flight_start
+    assert "flight onset" in tracker.diagnostics.fit_reason

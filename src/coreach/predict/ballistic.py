@@ -499,6 +499,32 @@ class BallisticFit:
         return jac
 
 
+_MAX_RESIDUAL_CORRELATION = 0.9
+"""Largest lag-1 residual autocorrelation credited by :func:`_correlation_inflation` (an
+inflation of at most 19)."""
+
+
+def _correlation_inflation(resid: Array, w: Array) -> float:
+    """Variance inflation ``(1 + rho) / (1 - rho)`` of the data term (B4) for residuals that are
+    correlated from sample to sample, an AR(1) reading of them with ``rho`` the weighted lag-1
+    autocorrelation pooled over the axes, clipped to [0, 0.9].
+
+    Real flights leave smooth model error (spin, drag variation, marker drift), not white noise:
+    N correlated samples carry the information of about ``N (1 - rho) / (1 + rho)`` independent
+    ones, and a fit that believes all N lets them outweigh a physical prior they cannot beat.
+    White noise gives ``rho`` near 0 and changes nothing.
+    """
+    if resid.shape[0] < 4:
+        return 1.0
+    r = resid - (w @ resid) / max(float(w.sum()), 1e-300)
+    num = float((w[1:, None] * w[:-1, None] * r[1:] * r[:-1]).sum())
+    den = float((w[:, None] ** 2 * r * r).sum())
+    if not den > 0.0:
+        return 1.0
+    rho = min(max(num / den, 0.0), _MAX_RESIDUAL_CORRELATION)
+    return (1.0 + rho) / (1.0 - rho)
+
+
 def _weights(times: Array, t_ref: float, half_life_s: float | None) -> Array:
     if half_life_s is None:
         return np.ones_like(times)
@@ -517,6 +543,7 @@ def fit_ballistic(
     positions: ArrayLike,
     config: BallisticConfig | None = None,
     initial: BallisticFit | None = None,
+    weights: ArrayLike | None = None,
 ) -> BallisticFit:
     """Fit (B1) to position samples by weighted least squares (B2) or Gauss-Newton (B3).
 
@@ -525,6 +552,8 @@ def fit_ballistic(
         positions: Measured positions [m], (N, 3).
         config: Fit settings (default :class:`BallisticConfig`).
         initial: A previous fit to warm-start the drag Gauss-Newton from.
+        weights: Optional per-sample weights in [0, 1], (N,) (a tracker's probability that a
+            sample is in free flight), times the forgetting weights.
 
     Raises:
         ShapeError, NonFiniteError: Malformed arrays.
@@ -542,6 +571,8 @@ def fit_ballistic(
         raise InvalidInputError("times", t, "samples spanning a non-zero time interval")
     g = cfg.gravity_vector
     w = _weights(t, t_ref, cfg.half_life_s)
+    if weights is not None:
+        w = w * as_array("weights", weights, (n,))
     k_fixed = cfg.drag_coefficient if cfg.drag == "known" else 0.0
     # Closed form (B2): also the starting point of the drag fit.
     y_free = y - 0.5 * g * (tau**2)[:, None]
@@ -640,6 +671,7 @@ def _fit_with_drag(
     resid = np.zeros_like(y)
     w_rob = np.ones_like(w)
     sigma_data = cfg.noise_std
+    inflation = 1.0
     span = float(-tau[0])
     for it in range(cfg.iterations):
         # Weak drag (a ball over a throw): first-order sensitivities from one roll-out (Gauss-
@@ -690,7 +722,9 @@ def _fit_with_drag(
         grad = np.einsum("n,nai,na->i", w, jac, resid)
         if estimate:
             # Prior on k, in the units of the data term: residuals of the data's noise level.
-            prior_weight = (sigma_data / cfg.drag_prior_std) ** 2
+            # The data's weight against the prior counts correlated residuals once (B4).
+            inflation = _correlation_inflation(resid, w)
+            prior_weight = inflation * (sigma_data / cfg.drag_prior_std) ** 2
             hess[6, 6] += prior_weight
             grad[6] += prior_weight * (cfg.drag_coefficient - k)
         step = np.linalg.solve(hess, grad)
@@ -714,7 +748,9 @@ def _fit_with_drag(
     ssr = float(w @ np.sum(resid**2, axis=1))
     dof = 3 * (float(w_rob.sum()) if robust else t.shape[0]) - n_par
     sigma2 = _pooled_sigma2(ssr, int(round(dof)), cfg)
-    cov = np.linalg.inv(hess) * sigma2
+    # hess holds the data term at full weight and the prior inflated: the posterior
+    # covariance of (B4) is its inverse times the inflation.
+    cov = np.linalg.inv(hess) * (sigma2 * inflation)
     return BallisticFit(
         t_ref, p, v, k, g, cov, math.sqrt(sigma2),
         math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), t.shape[0], cfg.max_step_s,

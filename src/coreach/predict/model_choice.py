@@ -130,6 +130,10 @@ class ModelChoiceConfig:
         check_range("choice.release_min_speed", self.release_min_speed, 0.0, 100.0)
 
 
+_MAX_RESIDUAL_CORRELATION = 0.9
+"""Largest lag-1 residual autocorrelation credited (variance inflation at most 19)."""
+
+
 def fit_acceleration(times: Array, positions: Array) -> tuple[Array, float]:
     """Free quadratic fit: acceleration (3,) [m/s^2] and its one-sigma per axis [m/s^2]."""
     tau = times - times[-1]
@@ -157,6 +161,8 @@ class ReleaseFit:
         accel_after_sigma: One-sigma of ``accel_after`` per axis [m/s^2].
         noise: Residual RMS per axis [m].
         velocity: Velocity at the release [m/s], (3,).
+        time_std: One-sigma uncertainty of ``time`` [s], from the residual profile over the
+            candidates (R2).
     """
 
     time: float
@@ -166,6 +172,7 @@ class ReleaseFit:
     accel_after_sigma: float
     noise: float
     velocity: Array
+    time_std: float = 0.0
 
 
 def find_release(
@@ -219,9 +226,21 @@ def find_release(
     c_free = inv @ (free.T @ positions)
     r_free = positions - free @ c_free
     s2_free = max(float((r_free * r_free).sum()) / max(3 * n - 12, 1), 1e-12)
+    # Uncertainty of tau (R2): the residual profile read as a likelihood over the candidates,
+    # exp(-(SSR(tau) - SSR_min) / (2 c s^2)), with c = (1 + rho) / (1 - rho) the variance
+    # inflation of residuals correlated from sample to sample (lag-1 autocorrelation rho): the
+    # let-go and the hand's jerk are smooth model errors, not white noise, and a white-noise
+    # reading of the profile would claim a release known to a fraction of a millisecond.
+    rj = resid[j]
+    rho = float((rj[1:] * rj[:-1]).sum()) / max(float((rj * rj).sum()), 1e-300)
+    rho = min(max(rho, 0.0), _MAX_RESIDUAL_CORRELATION)
+    inflation = (1.0 + rho) / (1.0 - rho)
+    like = np.exp(-(ssr - float(ssr[j])) / (2.0 * inflation * s2))
+    like /= float(like.sum())
+    time_std = math.sqrt(float(like @ (taus - taus[j]) ** 2))
     return ReleaseFit(
         float(times[cand[j]]), (ssr0 - float(ssr[j])) / s2, sol[j][2].copy(), c_free[3].copy(),
-        math.sqrt(s2_free * max(float(inv[3, 3]), 0.0)), math.sqrt(s2), sol[j][1].copy(),
+        math.sqrt(s2_free * max(float(inv[3, 3]), 0.0)), math.sqrt(s2), sol[j][1].copy(), time_std,
     )
 
 
@@ -245,6 +264,10 @@ class FlightDetector:
             raise ConfigurationError("model", model, "'carried' or 'ballistic'")
         self.model = model
         self.flight_start: float | None = flight_start if model == "ballistic" else None
+        self.flight_start_std = 0.0
+        """One-sigma uncertainty of ``flight_start`` [s] (0 unless found by the release test)."""
+        self.release_found = False
+        """True if ``flight_start`` is a release found by the kink test (R1)."""
         self._streak = 0
         self._first_pass_start: float | None = None
         self._calls = 0
@@ -316,6 +339,8 @@ class FlightDetector:
             if self.model == "carried":
                 self.model = "ballistic"
                 self.flight_start = self._first_pass_start
+                self.flight_start_std = 0.0
+                self.release_found = False
                 self.reason = (
                     f"free flight at t={t_last:.4f}: {cfg.confirmations} windows of {cfg.window_s} s with "
                     f"|a - g| = {deviation:.2f} < {cfg.acceleration_tolerance} m/s^2 (a = {np.array2string(accel, precision=2)})"
@@ -326,6 +351,8 @@ class FlightDetector:
             else:
                 self.model = "carried"
                 self.flight_start = None
+                self.flight_start_std = 0.0
+                self.release_found = False
                 self.reason = (
                     f"flight ended at t={t_last:.4f}: |a - g| = {deviation:.2f} > {cfg.exit_tolerance} m/s^2 "
                     f"(a = {np.array2string(accel, precision=2)}): caught, held or landed"
@@ -364,6 +391,8 @@ class FlightDetector:
             return False
         self.model = "ballistic"
         self.flight_start = fit.time
+        self.flight_start_std = fit.time_std
+        self.release_found = True
         self._release_streak = 0
         self._release_prev = None
         self._streak = 0
@@ -379,6 +408,8 @@ class FlightDetector:
         if not self._decisive_release(fit):
             return
         assert fit is not None and self.flight_start is not None
+        self.flight_start_std = fit.time_std
+        self.release_found = True
         if fit.time != self.flight_start:
             logger.debug("release refined at t=%.4f: %.4f -> %.4f (ratio %.0f)", t_last, self.flight_start, fit.time, fit.ratio)
             self.flight_start = fit.time

@@ -60,6 +60,11 @@ logger = logging.getLogger(__name__)
 
 _NO_CONTEXT = contextlib.nullcontext()
 
+_LET_GO_REACH_S = 0.03
+"""How far before the release estimate (R1) a robust flight fit starts [s]. Chosen: the hand's
+contact force fades over 10-40 ms (the let-go), and leave-one-flight-out on the real flights
+picks 0.03 on 5 of 7 folds (0.04 on the other two) among 0, 0.01, ..., 0.04 s."""
+
 _RAW_GATE_GAP_S = 0.025
 """Longest gaps over which the carried gate extrapolates the last two samples [s]."""
 
@@ -333,6 +338,7 @@ class ObjectTracker:
         self._spin: SpinFit | None = None
         self._spin_at = -1
         self._closed_form = uses_closed_form(cfg.ballistic)
+        self._onset: float | None = None
         self._gravity = cfg.ballistic.gravity_vector
 
     # ----------------------------------------------------------------------------- inputs
@@ -414,17 +420,19 @@ class ObjectTracker:
                         return None
                 return find_release(times, positions, g, choice.release_min_flight_s)
 
-            start_before = self._detector.flight_start
+            start_before = (self._detector.flight_start, self._detector.flight_start_std)
             model_now = self._detector.update_with(buf.count_from(i), buf.time_at(i), t, flight_test, release_test)
-            if model_now == before and self._detector.flight_start != start_before:
+            if model_now == before and (self._detector.flight_start, self._detector.flight_start_std) != start_before:
                 # The release was refined: the flight window changed.
                 self._fit = None
                 self._gate_fit = None
+                self._onset = None
                 self._events.append(f"t={t:.4f}: release refined to t={self._detector.flight_start:.4f}")
             if model_now != before:
                 self._events.append(f"t={t:.4f}: {before} -> {model_now}: {self._detector.reason}")
                 self._fit = None
                 self._gate_fit = None
+                self._onset = None
         self._refresh_gate_fit()
 
     def _on_clock_step(self, sample: CleanSample) -> None:
@@ -496,6 +504,8 @@ class ObjectTracker:
         self._spin = None
         self._fit_at = self._spin_at = self._gate_fit_at = -1
         self._model_key = None
+        if self._onset is not None:
+            self._onset += offset
 
     def reset(self) -> None:
         """Forget the track (counters are kept); start again in the configured model."""
@@ -511,6 +521,7 @@ class ObjectTracker:
         self._fit = None
         self._spin = None
         self._fit_at = self._spin_at = -1
+        self._onset = None
 
     # ----------------------------------------------------------------------------- models
     @property
@@ -525,7 +536,7 @@ class ObjectTracker:
             return "carried"
         det = self._detector
         # Asked several times per sample (gate, state, prediction): computed once per change.
-        key = (self._n_accepted, len(self._buffer), det.model, det.flight_start)
+        key = (self._n_accepted, len(self._buffer), det.model, det.flight_start, det.flight_start_std)
         if self._model_key != key:
             ballistic = det.model == "ballistic" and (
                 self._buffer.count_since(self._ballistic_start()) >= self.config.ballistic.min_samples
@@ -563,9 +574,19 @@ class ObjectTracker:
                 "estimate": f"drag k = {fit.drag_coefficient:.4f} /m (estimated, prior {cfg.drag_coefficient} +- {cfg.drag_prior_std})",
             }[cfg.drag]
             start = self._ballistic_start()
+            det = self._detector
+            if det.flight_start is None:
+                why = f"the {cfg.window_s} s window"
+            else:
+                release = f"release t={det.flight_start:.4f}"
+                if det.release_found:
+                    release += f" +- {det.flight_start_std * 1e3:.1f} ms"
+                if self._onset is not None and self._onset < det.flight_start:
+                    release = f"flight onset {(det.flight_start - self._onset) * 1e3:.0f} ms before the {release}"
+                why = f"the later of the {release} and the {cfg.window_s} s window"
             fit_reason = (
-                f"ballistic fit of {fit.n_samples} samples from t={start:.4f} (the later of the release and the "
-                f"{cfg.window_s} s window) to t={fit.t_ref:.4f}, gravity known, {drag}, "
+                f"ballistic fit of {fit.n_samples} samples from t={start:.4f} ({why}) to t={fit.t_ref:.4f}, "
+                f"gravity known, {drag}, "
                 f"{fit.n_downweighted} down-weighted as outliers, residual {fit.rms_residual * 1e3:.1f} mm RMS"
             )
         elif self.ready:
@@ -579,9 +600,46 @@ class ObjectTracker:
 
     def _ballistic_start(self) -> float:
         start = self._buffer.last()[0] - self.config.ballistic.window_s
-        if self._detector.flight_start is not None:
-            start = max(start, self._detector.flight_start)
+        release = self._detector.flight_start
+        if release is not None:
+            if self._onset is not None:
+                release = min(release, self._onset)
+            start = max(start, release)
         return start
+
+    def _find_onset(self, fit: BallisticFit) -> float | None:
+        """The earliest sample before the release estimate that continues the flight (R3).
+
+        The kink (R1) puts the release in the let-go's middle, but the let-go's later samples
+        are free flight within the noise, and the first samples of a flight carry the most
+        leverage on its launch velocity. Walking back from the release over at most
+        ``_LET_GO_REACH_S``, a sample continues the flight if the fit, rolled back to it, is
+        within 3 noise scales; two misses in a row end the walk (the hand's push). Only a robust
+        fit reaches back (it down-weights what the test let through). None: no such sample.
+        """
+        tau = self._detector.flight_start
+        if tau is None or not self._detector.release_found or self.config.ballistic.robust_scale is None:
+            return None
+        times, positions, _ = self._buffer.since(tau - _LET_GO_REACH_S)
+        before = times < tau
+        if not before.any():
+            return None
+        t_b, p_b = times[before][::-1], positions[before][::-1]
+        with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
+            pred, _, std = fit.positions_velocities_std(t_b[::-1])
+        err = np.sqrt(((pred[::-1] - p_b) ** 2).sum(axis=1))
+        # 3 sigma of the difference: the sample's noise and the roll-out's own uncertainty.
+        bound = 3.0 * np.sqrt(fit.noise_std**2 + (std[::-1] ** 2).sum(axis=1))
+        onset, misses = None, 0
+        for t_i, e, b in zip(t_b.tolist(), err.tolist(), bound.tolist(), strict=True):
+            if not e <= b:
+                misses += 1
+                if misses == 2:
+                    break
+            else:
+                misses = 0
+                onset = t_i
+        return onset
 
     def _ballistic_samples(self) -> tuple[Array, Array, Array]:
         return self._buffer.since(self._ballistic_start())
@@ -632,6 +690,11 @@ class ObjectTracker:
             fit = self._compute_fit(self._gate_fit)
             if fit is not None:
                 self._gate_fit = fit
+                # The flight's onset (R3) moves only here, on accepted samples, as the gate does.
+                onset = self._find_onset(fit)
+                if onset != self._onset:
+                    self._onset = onset
+                    self._fit = None
             self._gate_fit_at = self._n_accepted
 
     def spin_fit(self) -> SpinFit | None:
