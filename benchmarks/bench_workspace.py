@@ -1,11 +1,12 @@
 """Workspace model accuracy and intercept re-plan cost.
 
-Accuracy: for each built-in KUKA arm, the shipped workspace model (or one learned here with
-``--learn``) against numeric IK (coreach.workspace.ground_truth) on held-out points drawn
-uniformly in a ball of 1.15 x reach around the shoulder: precision, recall, and the same for
-other threshold quantiles (re-thresholding the same mixture). Then hand *poses* (points in a ball
-of 1 x reach, approach axes uniform on the sphere, IK with the axis): the shipped wrist-centre
-model scored at the implied wrist centre against the position-only model.
+Accuracy: for every built-in arm (iiwa 14, LWR 4+, Panda, UR5e) and the worked URDF example,
+the shipped or cached workspace model (or one learned here with ``--learn``) against numeric IK
+(coreach.workspace.ground_truth) on held-out points drawn uniformly in a ball of 1.15 x reach
+around the shoulder (``ArmKinematics.reach_sphere``): precision, recall (required >= 0.95 /
+>= 0.8), and the same for other threshold quantiles (re-thresholding the same mixture). For the
+KUKAs, hand *poses* too (points in a ball of 1 x reach, approach axes uniform on the sphere, IK
+with the axis): the shipped wrist-centre model against the position-only model.
 
 Re-plan cost: one ``InterceptPlanner.replan`` for two iiwa arms over a 1 s horizon sampled at
 240 Hz (241 frames), timed over many calls; the peer is scoring the same points with
@@ -25,7 +26,7 @@ from sklearn.mixture import GaussianMixture
 
 from coreach.robots.arm_model import ARM_MODELS
 from coreach.state import make_path
-from coreach.workspace.ground_truth import ik_reachable, precision_recall
+from coreach.workspace.ground_truth import ik_reachable, precision_recall  # noqa: I001
 from coreach.workspace.intercept import InterceptConfig, InterceptPlanner
 from coreach.workspace.models import default_workspace, learn_arm_workspace, wrist_in_ee
 
@@ -44,15 +45,29 @@ def ball_points(n: int, radius: float, center: np.ndarray, seed: int) -> np.ndar
     return center + d * (radius * rng.uniform(0.0, 1.0, n) ** (1.0 / 3.0))[:, None]
 
 
+def _arms() -> dict:
+    """Every built-in arm and the worked URDF example of docs/robots.md."""
+    from pathlib import Path
+
+    from coreach.robots.arm_model import arm_model_by_name, builtin_model_names
+    from coreach.robots.description import load_arm
+
+    arms = {name: arm_model_by_name(name) for name in builtin_model_names()}
+    urdf = Path(__file__).resolve().parents[1] / "docs" / "examples" / "urdf_arm" / "six_dof_arm.urdf"
+    arms["six_dof_arm (URDF example)"] = load_arm(urdf, ee="tool0")
+    return arms
+
+
 def accuracy(n_points: int, learn: bool) -> list[dict]:
     rows = []
-    for name, arm in ARM_MODELS.items():
+    for name, arm in _arms().items():
         t0 = time.perf_counter()
         model = learn_arm_workspace(arm) if learn else default_workspace(arm)
         t_learn = time.perf_counter() - t0
-        pts = ball_points(n_points, 1.15 * arm.reach, np.array([0.0, 0.0, arm.d1]), seed=101)
+        shoulder, reach = arm.kinematics.reach_sphere()
+        pts = ball_points(n_points, 1.15 * reach, shoulder, seed=101)
         t0 = time.perf_counter()
-        truth, _ = ik_reachable(arm.fk, arm.lower, arm.upper, pts, seed=102)
+        truth, _ = ik_reachable(arm.fk, arm.lower, arm.upper, pts, seed=102, jacobian=arm.jacobian)
         t_ik = time.perf_counter() - t0
         log_lik = model.log_likelihood(pts)
         precision, recall = precision_recall(log_lik >= model.threshold, truth)
@@ -64,36 +79,43 @@ def accuracy(n_points: int, learn: bool) -> list[dict]:
             th = float(np.quantile(fk_ll, quantile))
             p_q, r_q = precision_recall(log_lik >= th, truth)
             sweep[str(quantile)] = {"precision": round(p_q, 4), "recall": round(r_q, 4)}
-        # Hand poses: points uniform in a ball of 1 x reach, approach axes uniform on the sphere.
-        wrist_model = default_workspace(arm, point="wrist")
-        p_pose = ball_points(n_points, arm.reach, np.array([0.0, 0.0, arm.d1]), seed=104)
-        axes = ball_points(n_points, 1.0, np.zeros(3), seed=105)
-        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-        pose_truth, _ = ik_reachable(
-            arm.fk, arm.lower, arm.upper, p_pose, axis_in_base=axes, seed=106
-        )
-        wrist_points = p_pose + wrist_in_ee(arm)[2] * axes
-        p_w, r_w = precision_recall(wrist_model.contains(wrist_points), pose_truth)
-        p_e, r_e = precision_recall(model.contains(p_pose), pose_truth)
-        rows.append(
-            {
-                "arm": name,
-                "n_components": model.n_components,
-                "threshold_quantile": model.threshold_quantile,
-                "held_out_points": n_points,
-                "reachable_fraction": round(float(truth.mean()), 4),
-                "precision": round(precision, 4),
-                "recall": round(recall, 4),
-                "raw_fk_threshold_sweep": sweep,
-                "pose_reachable_fraction": round(float(pose_truth.mean()), 4),
-                "pose_wrist_model_precision": round(p_w, 4),
-                "pose_wrist_model_recall": round(r_w, 4),
-                "pose_position_model_precision": round(p_e, 4),
-                "pose_position_model_recall": round(r_e, 4),
-                "learn_or_load_s": round(t_learn, 3),
-                "ik_check_s": round(t_ik, 3),
-            }
-        )
+        row = {
+            "arm": name,
+            "n_joints": arm.n_joints,
+            "n_components": model.n_components,
+            "threshold_quantile": model.threshold_quantile,
+            "held_out_points": n_points,
+            "reachable_fraction": round(float(truth.mean()), 4),
+            "precision": round(precision, 4),
+            "recall": round(recall, 4),
+            "meets_0.95_0.8": bool(precision >= 0.95 and recall >= 0.8),
+            "raw_fk_threshold_sweep": sweep,
+            "learn_or_load_s": round(t_learn, 3),
+            "ik_check_s": round(t_ik, 3),
+        }
+        if arm.kuka is not None:
+            # Hand poses: points uniform in a ball of 1 x reach, approach axes uniform on the
+            # sphere; the KUKA wrist-centre model against the position-only one.
+            wrist_model = default_workspace(arm, point="wrist")
+            p_pose = ball_points(n_points, reach, shoulder, seed=104)
+            axes = ball_points(n_points, 1.0, np.zeros(3), seed=105)
+            axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+            pose_truth, _ = ik_reachable(
+                arm.fk, arm.lower, arm.upper, p_pose, axis_in_base=axes, seed=106
+            )
+            wrist_points = p_pose + wrist_in_ee(arm)[2] * axes
+            p_w, r_w = precision_recall(wrist_model.contains(wrist_points), pose_truth)
+            p_e, r_e = precision_recall(model.contains(p_pose), pose_truth)
+            row.update(
+                {
+                    "pose_reachable_fraction": round(float(pose_truth.mean()), 4),
+                    "pose_wrist_model_precision": round(p_w, 4),
+                    "pose_wrist_model_recall": round(r_w, 4),
+                    "pose_position_model_precision": round(p_e, 4),
+                    "pose_position_model_recall": round(r_e, 4),
+                }
+            )
+        rows.append(row)
     return rows
 
 
@@ -210,10 +232,13 @@ def main() -> None:
         return
     for row in report["accuracy"]:
         print(
-            f"{row['arm']:18s} K={row['n_components']:2d} precision {row['precision']:.3f} "
+            f"{row['arm']:18s} ({row['n_joints']} joints) K={row['n_components']:2d} "
+            f"precision {row['precision']:.3f} "
             f"recall {row['recall']:.3f} ({row['held_out_points']} held-out points, "
             f"{100 * row['reachable_fraction']:.1f}% reachable)"
         )
+        if "pose_wrist_model_precision" not in row:
+            continue
         print(
             f"{'':18s} hand poses (point + approach axis): wrist-centre model precision "
             f"{row['pose_wrist_model_precision']:.3f} recall {row['pose_wrist_model_recall']:.3f}; "

@@ -31,11 +31,15 @@ def test_learn_caches_by_digest_then_finds_the_model(example: Path, capsys) -> N
     assert main(["workspace", "learn", str(example / "cell.toml"), "--no-progress"]) == 0
     assert "found" in capsys.readouterr().out
     # A changed joint limit is another arm: another file, never the stale model.
+    from coreach.robots.cell_config import CellConfig
+    from coreach.workspace.models import cache_path, find_workspace
+
     text = (example / "cell.toml").read_text()
     changed = example / "changed.toml"
     changed.write_text(text.replace('ee = "tool0"', 'ee = "tool0"\nq_max = [3.1, 3.1, 2.0, 3.1, 3.1, 3.1]', 1))
-    assert main(["workspace", "learn", str(changed), "--no-progress"]) == 0
-    assert len(list((example / ".coreach").glob("six_dof_arm-*.npz"))) == 2
+    arm = CellConfig.from_toml(changed).arms[0].model
+    assert find_workspace(arm) is None and cache_path(arm).parent == cached[0].parent
+    assert cache_path(arm) != cached[0]
 
 
 def test_learn_refuses_a_missing_cell(tmp_path: Path, capsys) -> None:

@@ -17,7 +17,8 @@ Where a model comes from (:func:`default_workspace`), first found wins:
 3. the cache: ``<cache_dir>/<name>-<digest>.npz`` with ``cache_dir`` given, else next to the
    arm's description file (``<dir>/.coreach/``), else ``$COREACH_CACHE_DIR`` or
    ``~/.cache/coreach/workspaces``;
-4. learned there and then (several seconds), and written to the cache.
+4. learned there and then (several seconds), its threshold calibrated against the numeric IK
+   check (:func:`calibrate_threshold`), and written to the cache.
 
 ``<digest>`` is the first 16 hex digits of :attr:`ArmModel.digest`: a changed file, name, tool or
 limit gives another file, never a stale model. The forward kinematics is the arm's own callable
@@ -57,11 +58,45 @@ Progress = Callable[[int, int], None]
 
 _ASSETS = Path(__file__).with_name("assets")
 
-#: Learning options of models learned on demand (:func:`default_workspace`): the threshold at
-#: the 1 % quantile of the training log-likelihoods. On the 6-DOF example arm of docs/robots.md
-#: the 5 % quantile of the shipped KUKA models gives recall 0.78 at precision 1.0 against the IK
-#: check (400 points), 1 % gives recall 0.90 at precision 1.0.
-LEARN_DEFAULTS: dict[str, object] = {"threshold_quantile": 0.01}
+#: Learning options of models learned on demand (:func:`default_workspace`), before the
+#: threshold is calibrated (:func:`calibrate_threshold`).
+LEARN_DEFAULTS: dict[str, object] = {"threshold_quantile": 0.05}
+#: Quantiles of the model's own FK log-likelihoods tried as threshold by the calibration.
+CALIBRATION_QUANTILES = (0.005, 0.01, 0.02, 0.03, 0.05, 0.08, 0.1)
+#: Precision the calibrated threshold must reach on the calibration points.
+CALIBRATION_PRECISION = 0.96
+
+
+def calibrate_threshold(
+    model: ReachabilityModel, arm: ArmModel, *, n_points: int = 400, seed: int = 7
+) -> ReachabilityModel:
+    """Re-threshold ``model`` (base frame) against the numeric IK check of ``arm``.
+
+    One quantile rule does not fit every arm: against the IK check the 5 % quantile of the KUKA
+    files gives the UR-like 6-DOF arms recall 0.73-0.77 at precision 1.0, while the Panda needs
+    it (precision 0.88 at 1 %). So the threshold is the lowest of :data:`CALIBRATION_QUANTILES`
+    (of fresh FK samples' log-likelihoods) whose precision on ``n_points`` calibration points
+    (uniform in a ball of 1.15 x reach around the shoulder, their own seed) is at least
+    :data:`CALIBRATION_PRECISION`; the highest quantile if none is.
+    """
+    from coreach.workspace.ground_truth import ball_points, ik_reachable, precision_recall
+
+    centre, reach = arm.kinematics.reach_sphere()
+    pts = ball_points(n_points, 1.15 * reach, centre, seed)
+    truth, _ = ik_reachable(arm.fk, arm.lower, arm.upper, pts, seed=seed + 1, jacobian=arm.jacobian)
+    q = arm.sample_configurations(20000, np.random.default_rng(seed + 2))
+    base = model.replace(T_base_to_world=np.eye(4))
+    fk_ll = base.log_likelihood(arm.fk(q)[0])
+    ll = base.log_likelihood(pts)
+    chosen = CALIBRATION_QUANTILES[-1]
+    for quantile in CALIBRATION_QUANTILES:
+        precision, _ = precision_recall(ll >= np.quantile(fk_ll, quantile), truth)
+        if precision >= CALIBRATION_PRECISION:
+            chosen = quantile
+            break
+    threshold = float(np.quantile(fk_ll, chosen))
+    logger.info("workspace threshold of %s calibrated: quantile %.3f", arm.name, chosen)
+    return model.replace(threshold=threshold, threshold_quantile=chosen)
 
 
 def _check_point(point: str) -> str:
@@ -188,6 +223,8 @@ def default_workspace(
         return ReachabilityModel.load(found).replace(T_base_to_world=T)
     logger.info("no %s workspace model for %s yet: learning one", point, model.name)
     learned = learn_arm_workspace(model, point=point, progress=progress, **LEARN_DEFAULTS)
+    if point == "ee":
+        learned = calibrate_threshold(learned, model)
     target = cache_path(model, point, cache_dir)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -210,7 +247,7 @@ def _rebuild() -> None:
             if arm.kuka is not None:
                 model, path = learn_arm_workspace(arm, point=point), asset_path(name, point)
             else:
-                model = learn_arm_workspace(arm, point=point, **LEARN_DEFAULTS)
+                model = calibrate_threshold(learn_arm_workspace(arm, **LEARN_DEFAULTS), arm)
                 path = _ASSETS / _file_name(arm, point)
             model.save(path)
             logger.info(
