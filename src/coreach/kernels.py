@@ -34,7 +34,6 @@ __all__ = [
     "frame_advance",
     "attractor",
     "vo_step",
-    "planner_tick",
     "mixture_log_likelihood",
 ]
 
@@ -429,45 +428,6 @@ def vo_step(
         command_orientations[j, 0], command_orientations[j, 1] = ow, ox
         command_orientations[j, 2], command_orientations[j, 3] = oy, oz
     return finite
-
-
-@numba.njit(cache=True)
-def planner_tick(
-    dt: float,
-    obj: np.ndarray,
-    frame: np.ndarray,
-    centroid: np.ndarray,
-    gamma: float,
-    rate: float,
-    epsilon: float,
-    target: np.ndarray,
-    q_target: np.ndarray,
-    step_matrix: np.ndarray,
-    arm_matrices: np.ndarray,
-    r: np.ndarray,
-    q_in_object: np.ndarray,
-    arms: np.ndarray,
-    x: np.ndarray,
-    q: np.ndarray,
-    deviation: np.ndarray,
-    fresh: bool,
-    virtual_states: np.ndarray,
-    virtual_orientations: np.ndarray,
-    commands: np.ndarray,
-    command_orientations: np.ndarray,
-):  # type: ignore[no-untyped-def]
-    """:func:`attractor`, :func:`vo_step` and :func:`gamma_advance` in one call (one dispatch).
-
-    Returns:
-        ``(gamma, gamma_dot, finite)``: gamma at the end of the tick, its rate at the start
-        [1/s], and whether the VO step is finite.
-    """
-    dist, gd, _ = attractor(obj, frame, centroid, gamma, rate, epsilon, target, q_target)
-    finite = vo_step(
-        dt, step_matrix, arm_matrices, r, q_in_object, arms, target, q_target, x, q, deviation, fresh,
-        virtual_states, virtual_orientations, commands, command_orientations,
-    )
-    return gamma_advance(gamma, rate, epsilon, dist, dt), gd, finite
 
 
 # --------------------------------------------------------------------------- reachability

@@ -1,0 +1,234 @@
+"""Each compiled kernel against a pure-numpy reference twin written here, to round-off."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.special import logsumexp
+
+from coreach import kernels
+from coreach.ds.lpv import spring_damper_matrix
+from coreach.ds.virtual_object import embed
+from coreach.so3 import quat_exp, quat_log, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
+from coreach.workspace.reachability import quadratic_features
+
+RNG_SEEDS = range(8)
+
+
+def _unit(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+    return quat_normalize(rng.normal(size=(4,) if n is None else (n, 4)))
+
+
+def _chart(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Twin of kernels.quat_chart: 2 sgn(w) vec(a conj(b))."""
+    e = quat_multiply(a, b * [1.0, -1.0, -1.0, -1.0])
+    return np.where(e[..., :1] >= 0.0, 2.0, -2.0) * e[..., 1:]
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_quaternion_helpers_equal_so3(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    a, b = _unit(rng), _unit(rng)
+    r = rng.normal(size=3) * [1e-4, 0.5, 3.0][seed % 3]
+    v = rng.normal(size=3)
+    assert np.allclose(kernels.quat_multiply(*a, *b), quat_multiply(a, b), atol=1e-15)
+    assert np.allclose(kernels.quat_exp(*r), quat_exp(r), atol=1e-15)
+    assert np.allclose(kernels.quat_log(*a), quat_log(a), atol=1e-12)
+    assert np.allclose(kernels.quat_rotate(*a, *v), quat_rotate(a, v), atol=1e-14)
+    assert np.allclose(kernels.quat_chart(*a, *b), _chart(a, b), atol=1e-15)
+
+
+def _input_fault_twin(obj: np.ndarray, arms: np.ndarray, bound: float) -> int:
+    values = np.concatenate((obj, arms.ravel()))
+    if not (np.isfinite(values).all() and np.abs(values).max() <= bound):
+        return kernels.INPUT_BAD_VALUE
+    if obj[3:7] @ obj[3:7] < 1e-18:
+        return arms.shape[0]
+    small = np.flatnonzero(np.einsum("ji,ji->j", arms[:, 12:16], arms[:, 12:16]) < 1e-18)
+    return int(small[0]) if small.size else kernels.INPUT_OK
+
+
+@pytest.mark.parametrize("fault", ["none", "nan", "inf", "large", "object_q", "arm_q"])
+def test_input_fault_equals_twin(fault: str) -> None:
+    rng = np.random.default_rng(1)
+    obj, arms = rng.normal(size=19), rng.normal(size=(3, 16))
+    if fault == "nan":
+        arms[2, 7] = np.nan
+    elif fault == "inf":
+        obj[5] = -np.inf
+    elif fault == "large":
+        arms[0, 1] = 2e6
+    elif fault == "object_q":
+        obj[3:7] = 0.0
+    elif fault == "arm_q":
+        arms[1, 12:16] = 1e-10
+    expected = _input_fault_twin(obj, arms, 1e6)
+    assert kernels.input_fault(obj, arms, 1e6) == expected
+    assert (expected == kernels.INPUT_OK) == (fault == "none")
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_gamma_kernels_equal_eq8(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    g, rate, eps, d, dd, dt = rng.uniform(0, 1), rng.uniform(0, 3), 0.05, rng.uniform(0, 2), rng.normal(), 0.002
+    gd = rate * (1 - g) / (d + eps)
+    gdd = -rate / (d + eps) * (gd + (1 - g) * dd / (d + eps))
+    assert np.allclose(kernels.gamma_rates(g, rate, eps, d, dd), (gd, gdd), rtol=1e-14)
+    assert math.isclose(kernels.gamma_advance(g, rate, eps, d, dt), 1 - (1 - g) * np.exp(-rate * dt / (d + eps)), rel_tol=1e-14)
+
+
+def _frame_twin(chain: np.ndarray, target: np.ndarray, tau: float, dt: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The three lags as one matrix product on the stacked stages."""
+    a = 1.0 - np.exp(-dt / tau)
+    goal = np.r_[target[:3], 0.0, 0.0, 0.0]
+    inputs = np.vstack((goal, chain[:2]))
+    c = chain + (inputs - chain) * a
+    values = np.concatenate((
+        c[2, :3], (c[1, :3] - c[2, :3]) / tau, (c[0, :3] - 2 * c[1, :3] + c[2, :3]) / tau**2,
+        quat_multiply(quat_exp(c[2, 3:]), target[3:]),
+        (c[1, 3:] - c[2, 3:]) / tau, (c[0, 3:] - 2 * c[1, 3:] + c[2, 3:]) / tau**2,
+    ))
+    if np.abs(c - goal).max() < 1e-9:
+        c = np.tile(goal, (3, 1))
+        values = np.zeros(19)
+        values[:3], values[9:13] = target[:3], target[3:]
+        return c, values, True
+    return c, values, False
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_frame_advance_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    target = np.r_[rng.normal(size=3), _unit(rng)]
+    chain = np.c_[target[:3] + rng.normal(size=(3, 3)) * 0.1, rng.normal(size=(3, 3)) * 0.1]
+    if seed == 0:  # a chain within 1e-9 of its target settles onto it
+        chain = np.c_[np.tile(target[:3], (3, 1)), np.zeros((3, 3))] + 1e-12
+    ref_chain, ref_values, ref_settled = _frame_twin(chain.copy(), target, 0.02, 0.003)
+    values = np.zeros(19)
+    settled = kernels.frame_advance(chain, target, 0.02, 0.003, values)
+    assert settled == ref_settled == (seed == 0)
+    assert np.allclose(chain, ref_chain, atol=1e-15) and np.allclose(values, ref_values, atol=1e-12)
+
+
+def _attractor_twin(obj, frame, centroid, g, rate, eps):  # type: ignore[no-untyped-def]
+    q = obj[3:7] / np.linalg.norm(obj[3:7])
+    w, al = obj[13:16], obj[16:19]
+    o = quat_rotate(q, centroid)
+    p = obj[0:3] + o
+    v = obj[7:10] + np.cross(w, o)
+    acc = obj[10:13] + np.cross(al, o) + np.cross(w, np.cross(w, o))
+    xi = p - frame[0:3]
+    d = np.linalg.norm(xi)
+    gd, gdd = kernels.gamma_rates(g, rate, eps, d, xi @ v / d)
+    q_i = frame[9:13]
+    lg = quat_log(quat_multiply(q, q_i * [1, -1, -1, -1]))
+    tv, tw = g * v + gd * xi, g * w + gd * lg
+    target = np.concatenate((frame[0:3] + g * xi, np.zeros(3), tv, tw, tv, tw,
+                             g * acc + 2 * gd * v + gdd * xi, g * al + 2 * gd * w + gdd * lg))
+    return target, quat_multiply(quat_exp(g * lg), q_i), (d, gd, gdd)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_attractor_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    obj = rng.normal(size=19)
+    obj[3:7] *= 1.7  # not a unit quaternion: the kernel normalises
+    frame = rng.normal(size=19)
+    frame[9:13] = _unit(rng)
+    centroid = np.zeros(3) if seed % 2 else rng.normal(size=3) * 0.2
+    g = rng.uniform(0, 1)
+    ref_target, ref_q, ref_rates = _attractor_twin(obj, frame, centroid, g, 1.3, 0.05)
+    target, q_target = np.zeros(24), np.zeros(4)
+    rates = kernels.attractor(obj, frame, centroid, g, 1.3, 0.05, target, q_target)
+    assert np.allclose(rates, ref_rates, rtol=1e-12)
+    assert np.allclose(target, ref_target, rtol=1e-12, atol=1e-13)
+    assert np.allclose(q_target, ref_q, atol=1e-14)
+
+
+def _vo_case(seed: int, n: int):  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(seed)
+    dt, c = 0.002, 1.0 / (n + 1)
+    A_V = embed(spring_damper_matrix(100.0, 20.0), spring_damper_matrix(150.0, 24.0))
+    A_R = np.stack([embed(spring_damper_matrix(400.0 + j, 40.0), spring_damper_matrix(300.0, 35.0)) for j in range(n)])
+    S = np.linalg.inv(np.eye(12) - dt * A_V) * dt
+    step = S @ np.hstack((c / dt * np.eye(12), A_V, np.eye(12) - dt * A_V, -c / dt * np.tile(np.eye(12), (1, n))))
+    G = np.linalg.inv(np.eye(12) - dt * A_R)
+    r = rng.normal(size=(n, 3)) * 0.3
+    r -= r.mean(axis=0)
+    arms = rng.normal(size=(n, 16))
+    arms[:, 12:16] *= 1.3  # measured orientations need not be unit
+    state = dict(
+        x=np.r_[rng.normal(size=3), 0.0, 0.0, 0.0, rng.normal(size=6)], q=_unit(rng),
+        deviation=rng.normal(size=12), virtual_states=rng.normal(size=(n, 12)),
+        virtual_orientations=_unit(rng, n),
+    )
+    inputs = dict(dt=dt, step=step, G=G, r=r, q_obj=_unit(rng, n), arms=arms, target=rng.normal(size=24), q_target=_unit(rng))
+    return inputs, state
+
+
+def _vo_twin(i, s, fresh):  # type: ignore[no-untyped-def]
+    """Eq. (1')-(3) with whole-array numpy, as the implicit step reads."""
+    arms = i["arms"]
+    q_arm = arms[:, 12:16] / np.linalg.norm(arms[:, 12:16], axis=1, keepdims=True)
+    e = s["virtual_states"] - arms[:, :12]
+    e[:, 3:6] = _chart(s["virtual_orientations"], q_arm)
+    w = e.sum(axis=0) if fresh else s["deviation"]
+    E = s["x"] - i["target"][:12]
+    E[3:6] = _chart(s["q"], i["q_target"])
+    d = i["step"] @ np.concatenate((w, E, i["target"][12:], e.ravel()))
+    x = s["x"] + d
+    x[3:6] = 0.0
+    q = quat_normalize(quat_multiply(quat_exp(d[3:6]), s["q"]))
+    off = i["r"] @ quat_to_matrix(q).T
+    xv = np.zeros_like(e)
+    xv[:, 0:3] = x[0:3] + off
+    xv[:, 6:9] = x[6:9] + np.cross(x[9:12], off)
+    xv[:, 9:12] = x[9:12]
+    ge = np.einsum("jab,jb->ja", i["G"], e)
+    cmd = xv - ge
+    q_cmd = quat_multiply(quat_exp(cmd[:, 9:12] * i["dt"]), q_arm)
+    return dict(x=x, q=q, deviation=ge.sum(axis=0), virtual_states=xv,
+                virtual_orientations=quat_multiply(q, i["q_obj"]), commands=cmd, command_orientations=q_cmd)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_vo_step_equals_twin(seed: int) -> None:
+    n, fresh = 1 + seed % 4, seed % 3 == 0
+    i, s = _vo_case(seed, n)
+    ref = _vo_twin(i, {k: v.copy() for k, v in s.items()}, fresh)
+    got = dict(s, commands=np.zeros((n, 12)), command_orientations=np.zeros((n, 4)))
+    finite = kernels.vo_step(
+        i["dt"], i["step"], i["G"], i["r"], i["q_obj"], i["arms"], i["target"], i["q_target"],
+        got["x"], got["q"], got["deviation"], fresh, got["virtual_states"], got["virtual_orientations"],
+        got["commands"], got["command_orientations"],
+    )
+    assert finite
+    for key, value in ref.items():
+        assert np.allclose(got[key], value, rtol=1e-12, atol=1e-12), key
+
+
+def test_vo_step_reports_a_non_finite_increment() -> None:
+    i, s = _vo_case(0, 2)
+    i["target"][1] = np.inf
+    s = dict(s, commands=np.zeros((2, 12)), command_orientations=np.zeros((2, 4)))
+    assert not kernels.vo_step(
+        i["dt"], i["step"], i["G"], i["r"], i["q_obj"], i["arms"], i["target"], i["q_target"], s["x"], s["q"],
+        s["deviation"], False, s["virtual_states"], s["virtual_orientations"], s["commands"], s["command_orientations"],
+    )
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_mixture_log_likelihood_equals_logsumexp(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    k = 1 + 7 * seed
+    W = rng.normal(size=(k, 10))
+    W[:, 0:3] = -np.abs(W[:, 0:3]) * 50.0  # concave, as a Gaussian's log-density
+    points = rng.normal(size=(37, 3))
+    out = np.empty(37)
+    kernels.mixture_log_likelihood(points, W, out)
+    assert np.allclose(out, logsumexp(W @ quadratic_features(points), axis=0), rtol=1e-13, atol=1e-12)
+    # Far points: every component underflows in exp, the shifted log-sum-exp does not.
+    far = points * 1e3
+    kernels.mixture_log_likelihood(far, W, out)
+    assert np.isfinite(out).all()
+    assert np.allclose(out, logsumexp(W @ quadratic_features(far), axis=0), rtol=1e-13)
