@@ -73,11 +73,12 @@ def test_kinematic_arms_sit_at_each_tracking_command_until_a_hold():
     port.advance(DT)
     state = port.read_state()
     np.testing.assert_array_equal(state.q, q)
-    np.testing.assert_array_equal(state.qd, qd)  # the commanded speeds
+    # The motion over the tick, not the command's (possibly clipped) speed.
+    np.testing.assert_allclose(state.qd, (q - CELL.q_home) / DT, atol=1e-9)
     port.send_command(_cmd(q, 2, CommandMode.HOLD))
     port.advance(DT)
     # Released to the servos: the physics' own speeds again.
-    assert not np.array_equal(port.read_state().qd, qd)
+    assert np.abs(port.read_state().qd).max() < 0.1 * np.abs(state.qd).max()
 
 
 def test_the_stages_of_an_experiment_follow_its_configuration():

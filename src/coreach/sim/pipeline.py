@@ -287,7 +287,7 @@ class SimRobotPort:
         command_delay_s: Extra servo lag [s]: tracking commands reach the servos this much later
             (a multiple of the period); until the first one arrives the servos hold.
         perfect: Kinematic arms: a tracking command places the arms at its ``q`` (at rest for
-            the physics, the state reports the commanded speeds) until the next hold.
+            the physics; the state reports the motion over the tick) until the next hold.
         on_physics_step: Called after every physics step with the time [s] and the object's
             free-joint coordinates (7,) (the motion capture's view of the world).
     """
@@ -307,6 +307,7 @@ class SimRobotPort:
         if self.substeps < 1 or abs(self.substeps * world.dt - period) > 1e-9:
             raise ConfigurationError("period", period, f"a multiple of the physics time step {world.dt}")
         self.perfect = bool(perfect)
+        self.period = float(period)
         self._delay_ticks = int(round(command_delay_s / period))
         self._delayed: deque[JointCommand] = deque()
         self._on_step = on_physics_step
@@ -334,9 +335,11 @@ class SimRobotPort:
         if self.perfect:
             # Kinematic arms: placed at the IK solution, at rest for the physics (an IK jump
             # between redundant solutions would otherwise be a joint speed the integrator
-            # cannot take); the state reports the commanded speeds.
+            # cannot take); the state reports the motion over the tick, (q_cmd - q) / period
+            # (the guard may have clipped the command's speed, not this jump).
+            qd = (command.q - cell.q(d)) / self.period
             cell.set_q(d, command.q)
-            self._perfect_state = (command.q, command.qd)
+            self._perfect_state = (command.q, qd)
         if self._delay_ticks == 0:
             cell.set_joint_targets(d, command.q, command.qd, command.qdd)
             return
