@@ -512,3 +512,33 @@ def test_assigning_an_input_field_fills_it_instead_of_being_ignored() -> None:
         inp.arm_position = [0.0, 0.0, 0.0]
     with pytest.raises(InvalidInputError, match="^n_arms: "):
         inp.n_arms = 3
+
+
+def test_from_certificate_skips_the_solve_and_refuses_other_gains(monkeypatch: pytest.MonkeyPatch) -> None:
+    from coreach.ds import stability
+    from coreach.exceptions import UnstableSystemError
+
+    p = np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])
+    base = Planner(PlannerConfig(p_reach_in_object=p, arm_stiffness=350.0))
+
+    def no_solve(*args: object, **kwargs: object) -> None:
+        raise AssertionError("solved")
+
+    monkeypatch.setattr(stability, "solve_common_lyapunov", no_solve)
+    cfg = PlannerConfig(p_reach_in_object=p, arm_stiffness=350.0)
+    stored = Planner.from_certificate(cfg, base.certificate, base.rotation_certificate)
+    cached = Planner(cfg)  # the same gains: the process cache, no solve either
+    obj = ObjectState(time=0.0, position=np.array([1.5, 0.0, 0.8]), velocity=np.array([-1.0, 0.0, 0.0]))
+    arm_p = np.array([[0.3, 0.4, 0.5], [0.3, -0.4, 0.5]])
+    arm_q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    outs = []
+    for planner in (base, stored, cached):
+        planner.reset(obj, arm_p, arm_q, intercept_position=[0.6, 0.0, 0.6])
+        outs.append(planner.step(0.002, obj, arm_p, arm_q).position_next.copy())
+    assert np.array_equal(outs[0], outs[1]) and np.array_equal(outs[0], outs[2])
+    # Lightly damped, much stiffer arms: the stored Lyapunov matrices do not certify them.
+    with pytest.raises(UnstableSystemError, match=r"A_R\[0\]"):
+        Planner.from_certificate(
+            PlannerConfig(p_reach_in_object=p, arm_stiffness=1e4, arm_damping=0.5),
+            base.certificate, base.rotation_certificate,
+        )

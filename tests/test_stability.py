@@ -5,6 +5,7 @@ import pytest
 
 from coreach import UnstableSystemError
 from coreach.ds.lpv import spring_damper_matrix as sd
+from coreach.exceptions import CertificateError
 from coreach.ds.stability import certify, solve_common_lyapunov
 
 
@@ -44,3 +45,39 @@ def test_hurwitz_components_without_common_lyapunov_are_refused() -> None:
     assert solve_common_lyapunov(A1).certified and solve_common_lyapunov(A2).certified
     with pytest.raises(UnstableSystemError, match="no common P_V"):
         certify(np.stack([A1, A2]), A1)
+
+
+def test_recheck_accepts_its_own_certificate_and_names_other_gains() -> None:
+    from coreach.ds.stability import recheck
+
+    A = sd(100.0, 20.0)
+    A_R = np.stack([sd(400.0, 40.0)] * 2)
+    cert = certify(A, A_R)
+    again = recheck(cert, A, A_R)
+    assert np.isclose(again.margin_V, cert.margin_V) and np.allclose(again.margins_R, cert.margins_R)
+    # A P that certifies a stiff, well damped arm need not certify a soft, lightly damped one.
+    soft = A_R.copy()
+    soft[1] = sd(1e4, 0.5)
+    with pytest.raises(UnstableSystemError, match=r"A_R\[1\]"):
+        recheck(cert, A, soft)
+    with pytest.raises(CertificateError, match="shapes"):
+        recheck(cert, A, A_R[:1])
+    with pytest.raises(CertificateError, match="StabilityCertificate"):
+        recheck("P", A, A_R)  # type: ignore[arg-type]
+
+
+def test_certify_cached_solves_each_set_of_gains_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    from coreach.ds import stability
+
+    A = sd(123.0, 21.0)
+    A_R = sd(456.0, 41.0)
+    first = stability.certify_cached(A, A_R)
+
+    def no_solve(*args: object, **kwargs: object) -> None:
+        raise AssertionError("solved again")
+
+    monkeypatch.setattr(stability, "solve_common_lyapunov", no_solve)
+    second = stability.certify_cached(A, A_R)
+    assert np.array_equal(second.P_V, first.P_V) and np.isclose(second.margin_V, first.margin_V)
+    with pytest.raises(AssertionError, match="solved again"):
+        stability.certify_cached(A, sd(457.0, 41.0))

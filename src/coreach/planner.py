@@ -32,7 +32,7 @@ from coreach._validate import as_array, as_quaternion, check_positive, check_ran
 from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
-from coreach.ds.stability import StabilityCertificate, certify
+from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
 from coreach.ds.virtual_object import ARM_LAYOUT, VirtualObject
 from coreach.exceptions import (
     ConfigurationError,
@@ -402,10 +402,45 @@ class Planner:
 
     Construction builds the matrices and certifies Theorem 1 (Eq. 7) for both channels, which also
     makes every implicit step contractive; it raises :class:`UnstableSystemError` naming the
-    failing matrix otherwise.
+    failing matrix otherwise. The semidefinite programs are solved once per distinct set of
+    gains in a process (:func:`~coreach.ds.stability.certify_cached`); a certificate stored
+    elsewhere is reused with :meth:`from_certificate`.
+
+    Attributes:
+        certificate: Eq. 7 for the translation channel (VO vertices and arms).
+        rotation_certificate: Eq. 7 for the orientation channel.
     """
 
     def __init__(self, config: PlannerConfig) -> None:
+        self._build(config, None)
+
+    @classmethod
+    def from_certificate(
+        cls,
+        config: PlannerConfig,
+        certificate: StabilityCertificate,
+        rotation_certificate: StabilityCertificate,
+    ) -> "Planner":
+        """A planner whose Eq. 7 certificates are given, re-checked with eigenvalues (no solve).
+
+        Args:
+            config: The configuration.
+            certificate: :attr:`certificate` of a planner with the same gains (translation).
+            rotation_certificate: Its :attr:`rotation_certificate` (orientation).
+
+        Raises:
+            CertificateError: A certificate of the wrong type or shape, or a Lyapunov matrix that
+                is not positive definite within ``config.kappa``.
+            UnstableSystemError: A matrix of this configuration the certificate does not
+                certify (named), e.g. a certificate stored for other gains.
+        """
+        planner = cls.__new__(cls)
+        planner._build(config, (certificate, rotation_certificate))
+        return planner
+
+    def _build(
+        self, config: PlannerConfig, certificates: tuple[StabilityCertificate, StabilityCertificate] | None
+    ) -> None:
         if not isinstance(config, PlannerConfig):
             raise ConfigurationError("config", config, "a PlannerConfig")
         self.config = config
@@ -416,8 +451,12 @@ class Planner:
         A_R = _arm_matrices("arm_matrices", config.arm_matrices, config.arm_stiffness, config.arm_damping, n)
         A_R_rot = _arm_matrices("arm_rotation", None, config.arm_rotation_stiffness, None, n)
         # Eq. 7 for translation (LPV vertices and arms) and for the orientation channel.
-        self.certificate: StabilityCertificate = certify(dyn.A, A_R, kappa=config.kappa)
-        certify(A_rot, A_R_rot, kappa=config.kappa)
+        if certificates is None:
+            self.certificate: StabilityCertificate = certify_cached(dyn.A, A_R, kappa=config.kappa)
+            self.rotation_certificate = certify_cached(A_rot, A_R_rot, kappa=config.kappa)
+        else:
+            self.certificate = recheck(certificates[0], dyn.A, A_R, kappa=config.kappa)
+            self.rotation_certificate = recheck(certificates[1], A_rot, A_R_rot, kappa=config.kappa)
         centroid = config.p_reach_in_object.mean(axis=0)
         self._centroid_in_object = centroid
         self._has_centroid_offset = bool(np.abs(centroid).max() > 1e-12)

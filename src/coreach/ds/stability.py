@@ -11,6 +11,12 @@ one per distinct arm matrix. Each is posed as: maximise the margin ``t`` subject
 (then ``Q = t I``). Normalising ``P >= I`` makes ``t`` comparable across matrices, and the upper
 bound ``kappa`` keeps the problem bounded. The solution is re-checked with eigenvalues in numpy,
 so a solver's tolerance never certifies a matrix that fails.
+
+That re-check is cheap (eigenvalues of a few 6x6 matrices) where the solve is not (cvxpy, tens of
+milliseconds to seconds): :func:`recheck` verifies a stored certificate on given matrices, and
+:func:`certify_cached` solves each distinct set of gains once per process and re-checks the
+stored answer afterwards, so an experiment that builds many planners spends its set-up in cvxpy
+once.
 """
 
 from __future__ import annotations
@@ -25,13 +31,23 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._validate import as_array, check_positive
 from coreach.exceptions import CertificateError, ShapeError, UnstableSystemError
 
-__all__ = ["LyapunovResult", "StabilityCertificate", "solve_common_lyapunov", "certify"]
+__all__ = [
+    "LyapunovResult",
+    "StabilityCertificate",
+    "solve_common_lyapunov",
+    "certify",
+    "recheck",
+    "certify_cached",
+]
 
 _log = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 
 _SOLVERS = ("CLARABEL", "SCS")
+#: Certificates by gains (matrices and kappa); at most this many are kept.
+_CACHE_SIZE = 64
+_CACHE: dict[bytes, StabilityCertificate] = {}
 
 
 @dataclass(frozen=True)
@@ -196,3 +212,91 @@ def certify(A_k: ArrayLike, A_R: ArrayLike, *, kappa: float = 1e4) -> StabilityC
         margins[j] = res.margin
     _log.info("Eq. 7 certified: margin_V=%.3g, min margin_R=%.3g", vo.margin, margins.min())
     return StabilityCertificate(P_V=vo.P, P_R=P_R, margin_V=vo.margin, margins_R=margins)
+
+
+def _as_stacks(A_k: ArrayLike, A_R: ArrayLike) -> tuple[Array, Array]:
+    Ak = np.asarray(A_k, dtype=np.float64)
+    if Ak.ndim == 2:
+        Ak = Ak[None]
+    Ak = as_array("A_k", Ak, (None, None, None))
+    n = Ak.shape[1]
+    if Ak.shape[2] != n:
+        raise ShapeError("A_k", Ak, "square matrices, shape (K, n, n)")
+    AR = np.asarray(A_R, dtype=np.float64)
+    if AR.ndim == 2:
+        AR = AR[None]
+    return Ak, as_array("A_R", AR, (None, n, n))
+
+
+def _check_lyapunov_matrix(name: str, P: Array, kappa: float) -> None:
+    if not np.allclose(P, P.T, rtol=0.0, atol=1e-9 * max(1.0, float(np.abs(P).max()))):
+        raise CertificateError(f"{name} is not symmetric")
+    eig = np.linalg.eigvalsh(0.5 * (P + P.T))
+    # The solve bounds I <= P <= kappa I up to the solver's tolerance.
+    if not (eig.min() > 0.0 and eig.max() <= kappa * (1.0 + 1e-6) * max(1.0, eig.min())):
+        raise CertificateError(
+            f"{name} has eigenvalues in [{eig.min():.3g}, {eig.max():.3g}]: not positive definite "
+            f"with condition number <= {kappa:g}"
+        )
+
+
+def recheck(
+    certificate: StabilityCertificate, A_k: ArrayLike, A_R: ArrayLike, *, kappa: float = 1e4
+) -> StabilityCertificate:
+    """Verify a stored certificate on the matrices of Eq. 7, with eigenvalues only (no solve).
+
+    Args:
+        certificate: ``P_V`` and ``P_R`` from an earlier :func:`certify` (margins are recomputed).
+        A_k: Virtual-object components, shape (K, n, n) (or (n, n) for K = 1).
+        A_R: Arm matrices, shape (n_arms, n, n) (or (n, n) for one arm).
+        kappa: Condition-number bound the Lyapunov matrices must meet.
+
+    Returns:
+        The certificate with the margins verified on these matrices.
+
+    Raises:
+        CertificateError: ``certificate`` is not a :class:`StabilityCertificate`, its shapes do
+            not match the matrices, or a ``P`` is not symmetric positive definite within ``kappa``.
+        UnstableSystemError: A matrix the certificate does not make dissipative, named
+            (``"A_k"`` or ``"A_R[j]"``).
+    """
+    if not isinstance(certificate, StabilityCertificate):
+        raise CertificateError(f"certificate: expected a StabilityCertificate, got {type(certificate).__name__}")
+    Ak, AR = _as_stacks(A_k, A_R)
+    n = Ak.shape[1]
+    P_V = np.asarray(certificate.P_V, dtype=np.float64)
+    P_R = np.asarray(certificate.P_R, dtype=np.float64)
+    if P_V.shape != (n, n) or P_R.shape != AR.shape:
+        raise CertificateError(
+            f"certificate shapes P_V {P_V.shape}, P_R {P_R.shape}: expected ({n}, {n}) and {AR.shape}"
+        )
+    _check_lyapunov_matrix("P_V", P_V, kappa)
+    margin_V = _verified_margin(P_V, Ak)
+    if not margin_V > 0.0:
+        raise UnstableSystemError("A_k", f"the stored P_V does not certify it (margin {margin_V:.3g})")
+    margins = np.empty(AR.shape[0])
+    for j, A in enumerate(AR):
+        _check_lyapunov_matrix(f"P_R[{j}]", P_R[j], kappa)
+        margins[j] = _verified_margin(P_R[j], A[None])
+        if not margins[j] > 0.0:
+            raise UnstableSystemError(f"A_R[{j}]", f"the stored P_R[{j}] does not certify it (margin {margins[j]:.3g})")
+    return StabilityCertificate(P_V=P_V, P_R=P_R, margin_V=margin_V, margins_R=margins)
+
+
+def certify_cached(A_k: ArrayLike, A_R: ArrayLike, *, kappa: float = 1e4) -> StabilityCertificate:
+    """:func:`certify`, solved once per distinct set of gains in this process.
+
+    A repeated call finds the stored certificate and only re-checks it (:func:`recheck`); the
+    answer is the one a fresh solve gives (the solve is deterministic). Raises as :func:`certify`.
+    """
+    Ak, AR = _as_stacks(A_k, A_R)
+    kappa = check_positive("kappa", kappa)
+    key = b"|".join((repr((Ak.shape, AR.shape, kappa)).encode(), Ak.tobytes(), AR.tobytes()))
+    stored = _CACHE.get(key)
+    if stored is not None:
+        return recheck(stored, Ak, AR, kappa=kappa)
+    result = certify(Ak, AR, kappa=kappa)
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = result
+    return result
