@@ -177,3 +177,19 @@ def test_acceleration_limit_box_limits_speeding_up_only() -> None:
     assert limit.bounds(DT) is None
     with pytest.raises(ConfigurationError, match="slide"):
         AccelerationLimit(model, {"slide": 0.0})
+
+
+def test_a_box_limit_s_box_and_rows_are_the_same_limit() -> None:
+    model = mujoco.MjModel.from_xml_string(_TWO_SPHERES)
+    limit = AccelerationLimit(model, {"slide": 10.0})  # the spin joint is not limited
+    conf = mink.Configuration(model)
+    assert limit.compute_qp_bounds(conf, DT) is None
+    limit.set_reference([-0.3, 2.0])
+    lower, upper = limit.compute_qp_bounds(conf, DT)
+    assert lower[1] == -np.inf and upper[1] == np.inf
+    c = limit.compute_qp_inequalities(conf, DT)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-0.003, 0.003, size=(500, 2))
+    in_box = np.all((x >= lower) & (x <= upper), axis=1)
+    np.testing.assert_array_equal(in_box, np.all(x @ c.G.T <= c.h, axis=1))
+    assert 0 < in_box.sum() < 500

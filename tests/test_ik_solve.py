@@ -432,3 +432,32 @@ def test_relaxation_order_when_the_full_problem_is_infeasible(cfg: CellConfig) -
     assert res.status is IKStatus.OK and res.iterations == 3
     assert res.q_next[0, 3] > q[0, 3]  # moving out of the margin
     assert np.all(res.q_next >= ik.lower)
+
+
+def test_range_rows_are_left_out_only_when_the_speed_box_is_tighter(cfg: CellConfig) -> None:
+    """The shortcut of the joint range limits: whenever the IK leaves them out, mink's own
+    ConfigurationLimit rows (with and without the margin) bound every joint less tightly than
+    the speed box, so the bounds handed to daqp are the same numbers."""
+    from coreach.robots.ik.qp import RowPattern
+
+    ik = MultiArmIK(cfg, IKConfig(speed_scale=0.8))
+    rng = np.random.default_rng(12)
+    speed = (ik.config.speed_scale * ik.speed_limits * DT)[None]
+    outcomes = []
+    for _ in range(300):
+        # Near the range ends often: the shortcut must switch off there.
+        q = rng.uniform(ik.lower, ik.upper)
+        near = rng.random(q.shape) < 0.02
+        ends = np.where(rng.random(near.sum()) < 0.5, ik.lower[near] + 0.025, ik.upper[near] - 0.025)
+        q[near] = ends
+        slack = ik._ranges_are_slack(q, DT)
+        outcomes.append(slack)
+        if not slack:
+            continue
+        ik.fk(q)
+        for limit in (ik.configuration_limit, ik.range_limit):
+            c = limit.compute_qp_inequalities(ik.configuration, DT)
+            lower, upper = np.full(ik.model.nv, -np.inf), np.full(ik.model.nv, np.inf)
+            RowPattern(c.G).add_bounds(c.h, lower, upper)
+            assert np.all(upper[ik.kin.dof_adr] > speed) and np.all(lower[ik.kin.dof_adr] < -speed)
+    assert 30 < sum(outcomes) < 270  # both cases occur

@@ -10,19 +10,22 @@ It is the problem ``mink.build_ik`` builds,
 with ``H = W^T W + (damping + sum_i mu_i) I`` and ``c = -W^T e`` from the tasks' weighted
 residuals ``(W_i, e_i, mu_i)`` (``Task.compute_qp_residual``) and ``(G, h)`` stacked from the
 limits' ``Limit.compute_qp_inequalities``. What differs is how it reaches the solver, because in
-a 500 Hz loop the handling costs more than the solve:
+a 500 Hz loop the handling costs more than the solve (daqp takes about 10 us):
 
-* the objective is assembled once per tick into preallocated arrays and shared by every problem
-  of the relaxation ladder (which changes the limits, never the tasks);
+* the objective is assembled once per tick and shared by every problem of the relaxation ladder
+  (which changes the limits, never the tasks);
 * a row with one non-zero coefficient ``a dq_j <= b`` is a bound on one joint, ``dq_j <= b / a``
   or ``dq_j >= b / a``: the joint range, speed and acceleration boxes (six rows per joint) are
   intersected into daqp's simple bounds, which it handles at almost no cost, and only the other
-  rows (collision avoidance) are general constraints;
+  rows (collision avoidance) are general constraints. Each limit's row pattern (which rows are
+  bounds, on which joint) is kept while its ``G`` stays the same, so a box is analysed once;
+* a :class:`~coreach.robots.ik.limits.BoxLimit` hands its box over as it is, a limit declared
+  constant (the speed box, ``-v_max dt <= dq <= v_max dt``) is computed once per ``dt``, and the
+  collision rows, declared general, are passed without looking for bounds among them;
 * daqp is called directly (``daqp.solve``), without qpsolvers' per-call conversion.
 
-Each limit's row pattern (which rows are bounds, on which joint) is kept while its ``G`` stays
-the same, so a box limit is analysed once. The problem is the same, so its solution is the one
-``mink.solve_ik`` returns, to the solver's tolerance (``tests/test_ik_qp.py``).
+The problem is the same, so its solution is the one ``mink.solve_ik`` returns, to the solver's
+tolerance (``tests/test_ik_qp.py``, ``tests/test_ik_solve.py``).
 """
 
 from __future__ import annotations

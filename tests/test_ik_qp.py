@@ -1,0 +1,167 @@
+"""Tests of the tick's QP (coreach.robots.ik.qp): the same problem as mink.build_ik, solved by
+daqp with single-joint rows as bounds."""
+
+from __future__ import annotations
+
+import mink
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.ik import IKConfig, MultiArmIK
+from coreach.robots.ik.qp import RowPattern, TickQP
+
+DT = 0.002  # [s]
+
+
+@pytest.fixture(scope="module")
+def ik() -> MultiArmIK:
+    return MultiArmIK(CellConfig.default(), IKConfig(orientation_cost=1.0, speed_scale=0.8))
+
+
+def _random_problem(ik: MultiArmIK, rng: np.random.Generator) -> list[mink.Limit]:
+    """The IK's configuration moved to a random q (arms possibly close to each other and to the
+    table), random targets set, an acceleration reference set; returns every limit."""
+    q = rng.uniform(ik.lower + 0.01, ik.upper - 0.01)
+    p, _ = ik.fk(rng.uniform(ik.lower, ik.upper))
+    ik.fk(q)
+    quat = rng.normal(size=(ik.n_arms, 4))
+    quat /= np.linalg.norm(quat, axis=1)[:, None]
+    ik.tasks.set_targets(p + rng.uniform(-0.2, 0.2, p.shape), quat)
+    assert ik.acceleration_limit is not None and ik.collision_limit is not None
+    ik.acceleration_limit.set_reference(rng.uniform(-1.0, 1.0, ik.model.nv))
+    return [ik.configuration_limit, ik.velocity_limit, ik.acceleration_limit, ik.collision_limit]
+
+
+def _mink(ik: MultiArmIK, limits: list[mink.Limit]) -> np.ndarray | None:
+    try:
+        v = mink.solve_ik(
+            ik.configuration,
+            ik.tasks.tasks,
+            DT,
+            "daqp",
+            damping=ik.config.lm_damping,
+            limits=limits,
+        )
+    except mink.NoSolutionFound:
+        return None
+    return v * DT
+
+
+def test_the_step_is_mink_solve_ik_s_for_every_kind_of_limit(ik: MultiArmIK) -> None:
+    """Plain TickQP (every limit's rows analysed), and the IK's own (speed box constant,
+    acceleration box as a BoxLimit, collision rows general): both equal mink.solve_ik."""
+    plain = TickQP(ik.model.nv, ik.config.lm_damping)
+    rng = np.random.default_rng(3)
+    compared = with_rows = 0
+    for _ in range(40):
+        limits = _random_problem(ik, rng)
+        expected = _mink(ik, limits)
+        for qp in (plain, ik._qp):
+            qp.set_objective(ik.configuration, ik.tasks.tasks)
+            dq = qp.solve(ik.configuration, limits, DT)
+            if expected is None:
+                assert dq is None and qp.exitflag <= 0
+                continue
+            assert dq is not None
+            np.testing.assert_allclose(dq, expected, atol=1e-9)
+        compared += expected is not None
+        with_rows += ik.collision_limit.active_pairs.size > 0
+    assert compared >= 30 and with_rows >= 5
+
+
+def test_the_objective_is_mink_build_ik_s(ik: MultiArmIK) -> None:
+    rng = np.random.default_rng(5)
+    qp = TickQP(ik.model.nv, ik.config.lm_damping)
+    for _ in range(5):
+        _random_problem(ik, rng)
+        qp.set_objective(ik.configuration, ik.tasks.tasks)
+        problem = mink.build_ik(ik.configuration, ik.tasks.tasks, DT, ik.config.lm_damping, [])
+        np.testing.assert_allclose(qp.H, problem.P, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(qp.c, problem.q, rtol=1e-12, atol=1e-15)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_bounds_and_general_rows_keep_the_feasible_set(seed: int) -> None:
+    """Rows of one coefficient (either sign, some joints bounded twice on one side) become
+    bounds, the others stay rows: a point meets G x <= h exactly when it meets both."""
+    rng = np.random.default_rng(seed)
+    nv, m = 5, int(rng.integers(1, 12))
+    G = rng.normal(size=(m, nv))
+    single = rng.random(m) < 0.6
+    for row in np.flatnonzero(single):
+        keep = int(rng.integers(nv))
+        G[row, np.arange(nv) != keep] = 0.0
+    G[rng.random(m) < 0.1] = 0.0  # an empty row: 0 <= h, a general row
+    h = rng.normal(size=m)
+    pattern = RowPattern(G)
+    lower, upper = np.full(nv, -np.inf), np.full(nv, np.inf)
+    pattern.add_bounds(h, lower, upper)
+    rows = pattern.general_rows
+    x = rng.normal(scale=2.0, size=(400, nv))
+    full = np.all(x @ G.T <= h, axis=1)
+    split = np.all((x >= lower) & (x <= upper), axis=1) & np.all(x @ G[rows].T <= h[rows], axis=1)
+    np.testing.assert_array_equal(full, split)
+    assert pattern.matches(G.copy()) and not pattern.matches(G + 1.0)
+
+
+def test_a_constant_limit_is_computed_once_per_dt(ik: MultiArmIK) -> None:
+    rng = np.random.default_rng(8)
+    calls = []
+    limit = ik.velocity_limit
+
+    class Counted(mink.VelocityLimit):
+        def compute_qp_inequalities(self, configuration, dt):
+            calls.append(dt)
+            return limit.compute_qp_inequalities(configuration, dt)
+
+    counted = Counted.__new__(Counted)
+    qp = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[counted])
+    fresh = TickQP(ik.model.nv, ik.config.lm_damping)
+    for dt in (DT, DT, DT, 0.004, 0.004):
+        _random_problem(ik, rng)
+        for q in (qp, fresh):
+            q.set_objective(ik.configuration, ik.tasks.tasks)
+        dq = qp.solve(ik.configuration, [counted], dt)
+        np.testing.assert_allclose(dq, fresh.solve(ik.configuration, [limit], dt), atol=1e-12)
+        np.testing.assert_array_equal(qp.upper, fresh.upper)
+    assert calls == [DT, 0.004]
+
+
+def test_declaring_a_configuration_dependent_limit_constant_gives_another_step(
+    ik: MultiArmIK,
+) -> None:
+    """What the equality tests guard against: the joint range box depends on q, and reusing it
+    from another configuration solves another problem."""
+    rng = np.random.default_rng(9)
+    wrong = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[ik.range_limit])
+    differ = 0
+    for _ in range(10):
+        _random_problem(ik, rng)
+        wrong.set_objective(ik.configuration, ik.tasks.tasks)
+        dq = wrong.solve(ik.configuration, [ik.range_limit], DT)
+        expected = _mink(ik, [ik.range_limit])
+        assert dq is not None and expected is not None
+        differ += not np.allclose(dq, expected, atol=1e-6)
+    assert differ >= 5
+
+
+def test_infeasible_bounds_give_no_step(ik: MultiArmIK) -> None:
+    rng = np.random.default_rng(10)
+    _random_problem(ik, rng)
+    qp = TickQP(ik.model.nv, ik.config.lm_damping)
+    qp.set_objective(ik.configuration, ik.tasks.tasks)
+
+    class Impossible(mink.Limit):
+        def compute_qp_inequalities(self, configuration, dt):
+            nv = configuration.model.nv
+            # dq_0 >= 0.1 and dq_0 <= -0.1.
+            G = np.zeros((2, nv))
+            G[0, 0], G[1, 0] = -1.0, 1.0
+            return mink.Constraint(G=G, h=np.array([-0.1, -0.1]))
+
+    assert qp.solve(ik.configuration, [Impossible()], DT) is None and qp.exitflag < 0
+    assert _mink(ik, [Impossible()]) is None
