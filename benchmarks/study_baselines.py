@@ -97,8 +97,8 @@ def main() -> int:
     specs = [TrialSpec(m, c, "throw", s) for s in range(args.throw_seeds) for c in args.throw_conditions for m in args.methods]
     specs += [TrialSpec(m, c, "handover", s) for s in range(args.handover_seeds) for c in args.handover_conditions for m in args.methods]
     # Seed-major, so every cell grows evenly while the budget lasts; a handover run costs about
-    # five throw runs, so its seed k is scheduled with the throw's seed 4k.
-    specs.sort(key=lambda t: (t.seed * (4 if t.scenario == "handover" else 1), t.scenario != "throw"))
+    # five to ten throw runs, so its seed k is scheduled with the throw's seed 8k.
+    specs.sort(key=lambda t: (t.seed * (8 if t.scenario == "handover" else 1), t.scenario != "throw"))
     assert all(t.scenario in CONDITIONS[t.condition].scenarios for t in specs)
     t0 = time.perf_counter()
     res = run_study(cfg, n_workers=args.workers, specs=specs, progress=not args.json, stop_after_s=args.budget_s)

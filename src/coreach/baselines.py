@@ -293,7 +293,19 @@ class RuckigPlanner:
         t = np.linspace(0.0, _HORIZON_S, _HORIZON_SAMPLES)
         path = p[None] + v[None] * t[:, None] + 0.5 * a[None] * t[:, None] ** 2
         k = int(np.argmin(np.linalg.norm(path - p_int[None], axis=1)))
-        return None if k == 0 else float(t[k])
+        if k == 0:
+            return None
+        # Newton on d/dt |path(t) - p_int|^2 = 0 from the grid's best sample: a re-plan's time
+        # left must shrink by one tick per tick, not in steps of the grid.
+        tk = float(t[k])
+        for _ in range(3):
+            e = p + v * tk + 0.5 * a * tk * tk - p_int
+            vel = v + a * tk
+            d2 = float(vel @ vel + e @ a)
+            if d2 <= 1e-12:
+                break
+            tk = min(max(tk - float(e @ vel) / d2, t[k - 1]), t[min(k + 1, len(t) - 1)])
+        return tk
 
     def update(self, inp: Any, dt: float) -> BaselineOutput:
         """Re-plan every arm's trajectory and command its state one tick ahead."""
