@@ -11,9 +11,10 @@ its previous command as the closed loop does. The peer measured in the same proc
 ``ik_tick_over_physics_step`` is less sensitive to the load of the machine than the absolute
 figure.
 
-``--old PATH`` also times another implementation of the module (a file defining ``IKConfig`` and
-``MultiArmIK`` with the same interface, e.g. a copy of an earlier ``coreach/robots/ik.py`` kept
-outside the repository), alternated round by round with the current one.
+``--old PATH`` also times another implementation (a file or a package directory defining
+``IKConfig`` and ``MultiArmIK`` with the same interface, e.g. a copy of an earlier
+``coreach/robots/ik.py`` or ``coreach/robots/ik/`` kept outside the repository), alternated
+round by round with the current one; ``--old`` may be given twice (``old``, ``old2``).
 """
 
 from __future__ import annotations
@@ -53,8 +54,14 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _load(path: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location("coreach_ik_under_test", path)
+def _load(path: str, name: str = "coreach_ik_under_test") -> ModuleType:
+    if os.path.isdir(path):
+        # A package: its relative imports resolve under the name it is loaded as.
+        spec = importlib.util.spec_from_file_location(
+            name, os.path.join(path, "__init__.py"), submodule_search_locations=[path]
+        )
+    else:
+        spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:
         raise SystemExit(f"--old: cannot import {path}")
     module = importlib.util.module_from_spec(spec)
@@ -112,14 +119,17 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--ticks", type=int, default=2000, help="ticks per round (default 2000)")
     parser.add_argument("--rounds", type=int, default=3, help="alternated rounds (default 3)")
-    parser.add_argument("--old", default=None, help="file of another ik module to compare")
+    parser.add_argument(
+        "--old", action="append", default=[], help="file or package of another ik to compare"
+    )
     args = parser.parse_args()
     import coreach.robots.ik as current
 
     cfg = CellConfig.default()
     modules = {"current": current}
-    if args.old:
-        modules["old"] = _load(args.old)
+    for k, path in enumerate(args.old):
+        label = "old" if k == 0 else f"old{k + 1}"
+        modules[label] = _load(path, f"coreach_ik_under_test_{k}")
     targets = _targets(current, cfg, args.ticks)
     times: dict[str, list[float]] = {name: [] for name in modules}
     steps = []
@@ -142,9 +152,10 @@ def main() -> int:
             "us_per_solve_rounds": [1e6 * x for x in ts],
             "ik_tick_over_physics_step": t / step,
         }
-    if "old" in result:
-        ratio = result["current"]["us_per_solve"] / result["old"]["us_per_solve"]
-        result["current_over_old"] = ratio
+    for name in modules:
+        if name != "current":
+            ratio = result["current"]["us_per_solve"] / result[name]["us_per_solve"]
+            result[f"current_over_{name}"] = ratio
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -153,8 +164,9 @@ def main() -> int:
             r = result[name]
             steps = r["ik_tick_over_physics_step"]
             print(f"  {name:8s} {r['us_per_solve']:7.1f} us/solve = {steps:.1f} mj_steps")
-        if "old" in result:
-            print(f"  current / old: {result['current_over_old']:.2f}")
+        for name in modules:
+            if name != "current":
+                print(f"  current / {name}: {result[f'current_over_{name}']:.2f}")
     return 0
 
 

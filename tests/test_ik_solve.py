@@ -448,8 +448,8 @@ def test_range_rows_are_left_out_only_when_the_speed_box_is_tighter(cfg: CellCon
         # Near the range ends often: the shortcut must switch off there.
         q = rng.uniform(ik.lower, ik.upper)
         near = rng.random(q.shape) < 0.02
-        ends = np.where(rng.random(near.sum()) < 0.5, ik.lower[near] + 0.025, ik.upper[near] - 0.025)
-        q[near] = ends
+        low = rng.random(near.sum()) < 0.5
+        q[near] = np.where(low, ik.lower[near] + 0.025, ik.upper[near] - 0.025)
         slack = ik._ranges_are_slack(q, DT)
         outcomes.append(slack)
         if not slack:
