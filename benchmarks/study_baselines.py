@@ -66,7 +66,7 @@ def scaling(out: Path, n_runs: int = 40) -> dict:
             for f in (d / "rows").glob("*"):
                 f.unlink()
         cfg = StudyConfig("scaling", d, ("throw",), ("coreach", "independent"), ("nominal",), (0,))
-        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, Client(cluster) as client:
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster, Client(cluster) as client:
             _warm(client)
             t0 = time.perf_counter()
             run_study(cfg, client=client, progress=False, specs=specs)

@@ -205,7 +205,7 @@ def _client(scheduler: str | None, n_workers: int | None) -> tuple[Any, Any]:
         return Client(scheduler), None
     n = n_workers or os.cpu_count() or 1
     # One single-threaded process per core: a trial is CPU-bound Python (the GIL).
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
     return Client(cluster), cluster
 
 
