@@ -53,6 +53,9 @@ def evaluate(name: str, n: int) -> dict:
         "median_orientation_error_deg": _median([max(a["orientation_error_deg"] for a in r["arms"]) for r in runs]),
         "median_relative_speed_mps": _median([float(np.mean([a["relative_speed_mps"] for a in r["arms"]])) for r in runs]),
         "median_arrival_spread_s": _median([r["arrival_spread_s"] for r in runs]),
+        # Issue 13: gamma (Eq. 8) and the velocity alignment at the interception.
+        "median_gamma_at_intercept": _median([r.get("gamma_at_intercept") for r in runs]),
+        "median_alignment": _median([r.get("alignment") for r in runs]),
         "runs_without_arrival": sum(r["arrival_spread_s"] is None for r in runs),
         "median_t_intercept_s": _median([r["t_intercept"] for r in runs]),
         "min_arm_distance_m": min(r["min_arm_distance_m"] for r in runs),
