@@ -2,7 +2,9 @@
 
 A tick is ``Planner.update``: the coordination parameter (Eq. 8), the virtual object (Eq. 1) and
 every arm's DS (Eq. 2-3) with orientation, no inverse kinematics. The peer is one Ruckig update
-of 14 degrees of freedom (two 7-DOF arms) whose target moves every cycle. Each configuration
+of 14 degrees of freedom (two 7-DOF arms) whose target moves every cycle. The floor is one bare
+call of a compiled (numba) function on the tick's input rows, which returns at once: no compiled
+tick can cost less than that from Python. Each configuration
 runs in blocks of consecutive ticks, as in a control loop, and the blocks of all configurations
 alternate round-robin, so that whatever else the machine does loads every configuration alike;
 the ratio is the figure to compare across machines, the absolute times are this machine's.
@@ -14,9 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
+import numba
 import numpy as np
 
 from coreach.harness import ConstantVelocityObject, KinematicArms
@@ -58,6 +62,35 @@ def _ruckig():
         return elapsed
 
     return step
+
+
+@numba.njit(cache=True)
+def _bare(obj: np.ndarray, arms: np.ndarray) -> float:
+    return obj[0]
+
+
+def _floor():
+    inp = Planner(PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]]))).make_input()
+    obj, arms = inp.object_row, inp.arm_rows
+    _bare(obj, arms)  # compiled (or loaded from the cache) before timing
+
+    def step(k: int) -> float:
+        t0 = time.perf_counter()
+        _bare(obj, arms)
+        return time.perf_counter() - t0
+
+    return step
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def _planner(n: int):
@@ -102,7 +135,11 @@ def main() -> None:
     ruckig_step = _ruckig()
     planners = {n: _planner(n) for n in ARMS}
     replan_dual = _planner(2)
-    runners = {"ruckig": lambda k: ruckig_step(k), "replan2": lambda k: replan_dual(k, replan=True)}
+    runners = {
+        "ruckig": lambda k: ruckig_step(k),
+        "replan2": lambda k: replan_dual(k, replan=True),
+        "floor": _floor(),
+    }
     for n in ARMS:
         runners[str(n)] = planners[n]
     times: dict[str, list[float]] = {key: [] for key in runners}
@@ -133,21 +170,30 @@ def main() -> None:
         "ratio_dual_vs_ruckig": round(med["2"] / med["ruckig"], 3),
         "ratio_dual_vs_ruckig_paired_rounds": [round(float(q), 3) for q in np.percentile(paired, [25, 50, 75])],
         "ratio_vs_one_arm": [round(med[str(n)] / med["1"], 3) for n in ARMS],
+        "ratio_8_vs_2_arms": round(med["8"] / med["2"], 3),
         "dual_with_replan_every_tick_us_median": round(med["replan2"], 2),
+        "bare_numba_call_us_median": round(med["floor"], 3),
+        "ratio_dual_vs_bare_numba_call": round(med["2"] / med["floor"], 1),
         "iterations": args.iterations,
+        "cpu_model": _cpu_model(),
+        "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
+        "numba": numba.__version__,
     }
     if args.json:
         print(json.dumps(result))
         return
+    print(f"CPU: {result['cpu_model']} ({result['cpu_count']} cores)")
     print(f"Ruckig 14-DOF update: median {med['ruckig']:.1f} us, p99 {p99['ruckig']:.1f} us")
+    print(f"bare numba call (the floor): median {med['floor']:.2f} us")
     for n in ARMS:
         print(
             f"planner tick, {n} arm(s): median {med[str(n)]:.1f} us, p99 {p99[str(n)]:.1f} us, "
             f"{med[str(n)] / med['ruckig']:.2f} x Ruckig, {med[str(n)] / med['1']:.2f} x one arm"
         )
     print(f"dual-arm tick with a re-plan every tick: median {med['replan2']:.1f} us")
+    print(f"8 arms / 2 arms: {result['ratio_8_vs_2_arms']}; dual / bare numba call: {result['ratio_dual_vs_bare_numba_call']}")
     print(
         f"ratio dual / Ruckig: {result['ratio_dual_vs_ruckig']} (per round of blocks: quartiles "
         f"{result['ratio_dual_vs_ruckig_paired_rounds']})"

@@ -35,6 +35,8 @@ __all__ = [
     "attractor",
     "vo_step",
     "mixture_log_likelihood",
+    "reaching_points",
+    "own_points_in_time",
 ]
 
 #: Columns of an arm row (16): 12-state ``[p, r, v, w]`` then the orientation.
@@ -456,3 +458,46 @@ def mixture_log_likelihood(points: np.ndarray, feature_weights: np.ndarray, out:
         for k in range(k_count):
             total += math.exp(comp[k] - top)
         out[i] = top + math.log(total)
+
+
+# --------------------------------------------------------------------------- intercept search
+@numba.njit(cache=True)
+def reaching_points(q: np.ndarray, p: np.ndarray, p_in_object: np.ndarray, out: np.ndarray) -> None:
+    """World reaching points ``out[k, i] = p[k] + R(q[k]) p_in_object[i]`` (m, r, 3) [m].
+
+    ``R(q)`` is the homogeneous quadratic form of the rotation matrix (equal to it for unit
+    ``q``), as :func:`coreach.so3.quat_to_matrix` of a normalised ``q`` scaled by ``|q|^2``.
+    """
+    for k in range(q.shape[0]):
+        w, x, y, z = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
+        r00, r01, r02 = w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)
+        r10, r11, r12 = 2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)
+        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z
+        for i in range(p_in_object.shape[0]):
+            a, b, c = p_in_object[i, 0], p_in_object[i, 1], p_in_object[i, 2]
+            out[k, i, 0] = p[k, 0] + r00 * a + r01 * b + r02 * c
+            out[k, i, 1] = p[k, 1] + r10 * a + r11 * b + r12 * c
+            out[k, i, 2] = p[k, 2] + r20 * a + r21 * b + r22 * c
+
+
+@numba.njit(cache=True)
+def own_points_in_time(
+    t: np.ndarray, x: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray, t_ready: float, out: np.ndarray
+) -> None:
+    """Whether every arm ``j`` reaches its own reaching point ``x[k, j]`` by ``t[k]`` (m,).
+
+    Arm ``j`` leaves at ``t_ready`` [s] and travels the straight line at its top speed
+    (``inv_speed[j]`` [s/m]): frame ``k`` is in time when ``t[k] - t_ready >= |x[k, j] - p_ee[j]|
+    inv_speed[j]`` for every arm.
+    """
+    n = p_ee.shape[0]
+    for k in range(t.shape[0]):
+        ok = True
+        for j in range(n):
+            dx = x[k, j, 0] - p_ee[j, 0]
+            dy = x[k, j, 1] - p_ee[j, 1]
+            dz = x[k, j, 2] - p_ee[j, 2]
+            if (t[k] - t_ready) - math.sqrt(dx * dx + dy * dy + dz * dz) * inv_speed[j] < 0.0:
+                ok = False
+                break
+        out[k] = ok

@@ -62,6 +62,7 @@ from coreach._validate import as_array, as_quaternion, check_finite_scalar
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 from coreach.so3 import quat_multiply, quat_to_matrix
 from coreach.state import PredictedPath
+from coreach import kernels
 from coreach.workspace.reachability import ReachabilityModel
 
 __all__ = ["InterceptConfig", "InterceptStatus", "InterceptResult", "InterceptPlanner", "MAX_POSITION"]
@@ -425,15 +426,14 @@ class InterceptPlanner:
         m = t.shape[0]
         r = self.p_reach_in_object.shape[0]
         # Reaching points in the world at each frame: (m, r, 3).
-        qq = (q_obj[:, :, None] * q_obj[:, None, :]).reshape(m, 16)
-        x = (qq @ self._rot_basis).reshape(m, r, 3)
-        x += p_obj[:, None, :]
+        x = np.empty((m, r, 3))
+        kernels.reaching_points(q_obj, p_obj, self.p_reach_in_object, x)
+        # Flattened quaternion outer products, for the wrist centres (quadratic in q too).
+        qq = None if self._wrist_basis is None else (q_obj[:, :, None] * q_obj[:, None, :]).reshape(m, 16)
         if self._own_points_only:
-            # Arm j to reaching point j only: (m, n) distances, one assignment.
-            diff = x[:, :n] - p_ee[None]
-            dist = np.sqrt(np.einsum("mjd,mjd->mj", diff, diff))
-            slack = (t - (now + cfg.reaction_time))[:, None] - dist * self._inv_speed
-            time_ok = (slack >= 0.0).all(axis=1)[None, :]  # (1, m)
+            # Arm j to reaching point j only: one assignment.
+            time_ok = np.empty((1, m), dtype=np.bool_)
+            kernels.own_points_in_time(t, x, p_ee, self._inv_speed, now + cfg.reaction_time, time_ok[0])
         else:
             diff = x[None, :, :, :] - p_ee[:, None, None, :]
             dist = np.sqrt(np.einsum("jmrd,jmrd->jmr", diff, diff))  # (n, m, r)
@@ -505,7 +505,7 @@ class InterceptPlanner:
         return result
 
     def _feasible_frames(
-        self, qq: Array, p_obj: Array, x: Array, idx: NDArray[np.intp], time_ok: Array
+        self, qq: Array | None, p_obj: Array, x: Array, idx: NDArray[np.intp], time_ok: Array
     ) -> tuple[NDArray[np.intp], Array, Array, Array] | None:
         """Feasibility of frames ``idx``: ``(idx, ok (A, c), worst (A, c), frame_ok (c,))``.
 
@@ -520,10 +520,11 @@ class InterceptPlanner:
             return None
         return idx, ok, s_a.min(axis=1), frame_ok
 
-    def _frame_scores(self, qq: Array, p_obj: Array, x: Array, idx: NDArray[np.intp]) -> Array:
+    def _frame_scores(self, qq: Array | None, p_obj: Array, x: Array, idx: NDArray[np.intp]) -> Array:
         """Workspace scores (n, c, r) of every arm at every reaching point of frames ``idx``.
 
-        ``qq``: flattened quaternion outer products (m, 16); ``x``: reaching points (m, r, 3).
+        ``qq``: flattened quaternion outer products (m, 16), needed with wrist centres only;
+        ``x``: reaching points (m, r, 3).
         """
         n, c, r = self.n_arms, idx.size, x.shape[1]
         if self._wrist_basis is None and self._own_points_only:
@@ -534,6 +535,7 @@ class InterceptPlanner:
             return out
         if self._wrist_basis is None:
             return self._scores(x[idx].reshape(c * r, 3)).reshape(n, c, r)
+        assert qq is not None  # computed whenever there is a wrist basis
         wrist = (qq[idx] @ self._wrist_basis).reshape(c, n, r, 3)
         wrist += p_obj[idx][:, None, None, :]
         out = np.empty((n, c, r))
