@@ -5,9 +5,11 @@ Laid out like mink itself, one concept per module:
 * :mod:`.config`: :class:`IKConfig` (weights, margins, mode) and :class:`IKMode`;
 * :mod:`.tasks`: the objective, one ``mink.FrameTask`` per arm and a ``mink.PostureTask``;
 * :mod:`.limits`: coreach's ``mink.Limit`` subclasses, :class:`ClearanceLimit` (collision
-  avoidance with the bound per step, correcting mink 1.3's ``gain (d - d_min) / dt``) and
-  :class:`AccelerationLimit`;
-* :mod:`.solve`: :class:`MultiArmIK`, which calls ``mink.solve_ik`` each control tick;
+  avoidance with the bound per step, correcting mink 1.3's ``gain (d - d_min) / dt``),
+  :class:`BoxLimit` and :class:`AccelerationLimit`;
+* :mod:`.qp`: :class:`TickQP`, the QP ``mink.build_ik`` builds, assembled from the tasks' and
+  limits' public methods and solved by daqp with single-joint rows as bounds;
+* :mod:`.solve`: :class:`MultiArmIK`, one such QP for all arms each control tick;
 * :mod:`.result`: :class:`IKResult` and :class:`IKStatus`.
 """
 
@@ -21,7 +23,9 @@ from .config import IKConfig, IKMode
 # Served on first use: these load mink and MuJoCo, which a configuration check does not need.
 _LAZY = {
     "AccelerationLimit": ".limits",
+    "BoxLimit": ".limits",
     "ClearanceLimit": ".limits",
+    "TickQP": ".qp",
     "IKResult": ".result",
     "IKStatus": ".result",
     "MultiArmIK": ".solve",
@@ -30,12 +34,14 @@ _LAZY = {
 
 __all__ = [
     "AccelerationLimit",
+    "BoxLimit",
     "ClearanceLimit",
     "IKConfig",
     "IKMode",
     "IKResult",
     "IKStatus",
     "MultiArmIK",
+    "TickQP",
     "cell_collision_pairs",
 ]
 

@@ -1,8 +1,9 @@
 """coreach's own ``mink.Limit`` subclasses: collision clearance per step, joint acceleration.
 
 Both produce rows ``G dq <= h`` on the joint displacement ``dq`` of one tick [rad], as every mink
-limit does, and are passed to ``mink.solve_ik`` next to mink's ``ConfigurationLimit`` and
-``VelocityLimit``.
+limit does, and work with ``mink.solve_ik`` next to mink's ``ConfigurationLimit`` and
+``VelocityLimit``. :class:`AccelerationLimit` is a :class:`BoxLimit`, which also hands its box
+to :class:`~coreach.robots.ik.qp.TickQP` as bounds.
 
 Why :class:`ClearanceLimit` and not ``mink.CollisionAvoidanceLimit``: mink 1.3 bounds each
 pair's row by ``gain (d - d_min) / dt``. The row multiplies the displacement ``dq``, not a speed,

@@ -34,7 +34,7 @@ class IKResult:
         qd: Joint speeds to get there, ``(q_next - q_current) / dt`` (n_arms, n_joints) [rad/s].
         status: :class:`IKStatus`.
         inv_speed_limits: ``1 / qd_max`` (n_arms, n_joints) [s/rad], for :attr:`speed_ratio`.
-        iterations: QP solves performed (``mink.solve_ik`` calls).
+        iterations: QP solves performed (1 unless a relaxed problem had to be solved).
         solve_time: Wall time of the call [s].
         position_reached: End-effector (grasp-point) positions at ``q_next`` (n_arms, 3) [m],
             world frame.

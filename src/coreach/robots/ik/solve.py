@@ -1,4 +1,4 @@
-"""One IK problem for all arms of the cell per control tick, solved by ``mink.solve_ik`` (daqp).
+"""One IK problem for all arms of the cell per control tick: mink's, solved by daqp (:mod:`.qp`).
 
 Each tick the planner gives, per arm, the end-effector pose wanted at the next tick.
 :class:`MultiArmIK` turns them into the next joint configuration of all arms at once, on a
@@ -11,8 +11,10 @@ objects), so the problem size is the number of arm joints whatever the simulatio
   :class:`.ClearanceLimit` (arm-arm and arm-table collision avoidance with the bound per step;
   see :mod:`.limits` for why not mink's ``CollisionAvoidanceLimit``).
 
-When the QP is infeasible the limits are relaxed step by step (:meth:`MultiArmIK._ladder`); the
-arms are held only if none of the relaxed problems can be solved.
+The QP is the one ``mink.solve_ik`` would solve with these tasks and limits, assembled by
+:class:`.TickQP` (objective once per tick, single-joint rows as daqp's bounds). When it is
+infeasible the limits are relaxed step by step (:meth:`MultiArmIK._ladder`); the arms are held
+only if none of the relaxed problems can be solved.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 
-#: The QP solver ``mink.solve_ik`` is called with (through qpsolvers).
+#: The QP solver (called directly by :class:`.TickQP`; ``mink.solve_ik``'s name for it).
 SOLVER = "daqp"
 #: ``ConfigurationLimit`` gain: a joint may cover 95 % of its remaining range per step.
 RANGE_GAIN = 0.95
@@ -70,7 +72,8 @@ class MultiArmIK:
 
     Attributes:
         configuration: The ``mink.Configuration`` of the kinematic model (after a call, at the
-            returned ``q_next``).
+            returned ``q_next``; a chained call starts from it without a check, so move it
+            only through :meth:`fk` and :meth:`min_arm_distance`).
         tasks: The :class:`.ArmTasks` (frame tasks and posture task).
         configuration_limit, velocity_limit: mink's joint range and speed limits.
         acceleration_limit: :class:`.AccelerationLimit`, or None (``accel_time = 0``).

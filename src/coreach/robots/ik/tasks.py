@@ -1,8 +1,8 @@
 """The IK objective: one mink ``FrameTask`` per arm and a ``PostureTask`` for the redundancy.
 
 The objective of each tick is mink's: the weighted residuals of these tasks, stacked and squared
-by ``mink.solve_ik`` (``H = W^T W + damping I``, ``c = -W^T e``). The tasks are built once and
-their targets updated in place every tick.
+as ``mink.build_ik`` does (``H = W^T W + damping I``, ``c = -W^T e``; :class:`.TickQP`). The
+tasks are built once and their targets updated in place every tick.
 """
 
 from __future__ import annotations
