@@ -81,12 +81,12 @@ def test_stale_frames_of_a_300_hz_flight_are_rejected_and_counted() -> None:
 
 def test_the_flight_fit_reaches_back_to_the_flights_onset_and_no_further() -> None:
     # (R3): the kink puts the release in the let-go's middle; the fit starts at the earliest
-    # sample before it that continues the flight (within 30 ms), never in the hand's push.
+    # sample before it that continues the flight, at most 20 ms before it (half the longest let-go).
     logging.getLogger("coreach.predict").setLevel(logging.ERROR)
     f = _flight("200hz_exp1.csv")
     tracker = ObjectTracker(TrackerConfig())
     for k in _fed(f):
         tracker.update(float(f["t"][k]), f["p"][k], Q_ID)
     times, _, _ = tracker._ballistic_samples()
-    assert tracker.flight_start - 0.03 - 1e-9 <= times[0] < tracker.flight_start
+    assert tracker.flight_start - 0.02 - 1e-9 <= times[0] < tracker.flight_start
     assert "flight onset" in tracker.diagnostics.fit_reason

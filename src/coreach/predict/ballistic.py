@@ -204,10 +204,16 @@ throw's horizon is near 0.05); beyond it, RK4."""
 
 _PICARD_NODES = 48
 _PICARD_ITERATIONS = 6
+"""Most Picard iterations; fewer when the contraction ``q = k (|v| + |g| span) span`` is small
+(each iteration gains a factor q): enough for ``q^m <= _PICARD_TOLERANCE``."""
+
+_PICARD_TOLERANCE = 1e-6
+"""Relative error of the drag displacement left by the Picard iterations (a ball over 0.3 s,
+q = 0.03: 4 iterations instead of 6; at q = 0.2, the regime's limit, all 6)."""
 
 
 def _integrate_picard(
-    v0: Array, k: Array, gravity: Array, span: float, sign: float
+    v0: Array, k: Array, gravity: Array, span: float, sign: float, contraction: float = _PICARD_LIMIT
 ) -> tuple[Array, Array, Array, Array]:
     """Nodes of (B1) on a uniform grid by Picard iteration, vectorised over the grid.
 
@@ -226,7 +232,9 @@ def _integrate_picard(
     v = base_v
     drag_v = np.zeros_like(v)
     kk = k[:, None, None]
-    for _ in range(_PICARD_ITERATIONS):
+    q = min(max(contraction, 1e-12), _PICARD_LIMIT)
+    iterations = min(_PICARD_ITERATIONS, max(2, math.ceil(math.log(_PICARD_TOLERANCE) / math.log(q))))
+    for _ in range(iterations):
         speed = np.sqrt((v * v).sum(axis=-1))[..., None]
         drag = -kk * speed * v
         # Its time derivative, d(-k |v| v)/du = -k (|v| a + (v . a / |v|) v), for the
@@ -301,7 +309,7 @@ def propagate_flight(
         span = float(tau.max())
         weak = n_batch > 0 and float(np.max(k)) * (float(np.sqrt((v0 * v0).sum(axis=-1).max())) + g_norm * span) * span
         if n_batch and weak <= _PICARD_LIMIT:
-            nodes, p_nodes, v_nodes, a_nodes = _integrate_picard(v0, k, gravity, span, sign)
+            nodes, p_nodes, v_nodes, a_nodes = _integrate_picard(v0, k, gravity, span, sign, float(weak))
         else:
             nodes, p_nodes, v_nodes, a_nodes = _integrate(v0, k, gravity, span, sign, max_step_s, max_steps)
         n = nodes.shape[0] - 1
@@ -313,34 +321,35 @@ def propagate_flight(
         h = (sign * hs)[None, :, None]
         s2, s3 = s * s, s * s * s
         s4, s5 = s3 * s, s3 * s * s
-        p0, p1 = p_nodes[idx].transpose(1, 0, 2), p_nodes[idx + 1].transpose(1, 0, 2)
-        w0, w1 = v_nodes[idx].transpose(1, 0, 2), v_nodes[idx + 1].transpose(1, 0, 2)
-        b0, b1 = a_nodes[idx].transpose(1, 0, 2), a_nodes[idx + 1].transpose(1, 0, 2)
+        # The node arrays as (B, n + 1, 3): the gathers below then need no transposes.
+        p_n, v_n, a_n = p_nodes.transpose(1, 0, 2), v_nodes.transpose(1, 0, 2), a_nodes.transpose(1, 0, 2)
+        w0, w1 = v_n[:, idx], v_n[:, idx + 1]
+        b0, b1 = a_n[:, idx], a_n[:, idx + 1]
+        hh = h * h
         # Quintic Hermite on (p, v, a) for positions, cubic Hermite on (v, a) for velocities.
         pos = (
-            (1 - 10 * s3 + 15 * s4 - 6 * s5) * p0
+            (1 - 10 * s3 + 15 * s4 - 6 * s5) * p_n[:, idx]
             + (s - 6 * s3 + 8 * s4 - 3 * s5) * h * w0
-            + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * h * h * b0
-            + (0.5 * s3 - s4 + 0.5 * s5) * h * h * b1
+            + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * hh * b0
+            + (0.5 * s3 - s4 + 0.5 * s5) * hh * b1
             + (-4 * s3 + 7 * s4 - 3 * s5) * h * w1
-            + (10 * s3 - 15 * s4 + 6 * s5) * p1
+            + (10 * s3 - 15 * s4 + 6 * s5) * p_n[:, idx + 1]
         )
-        v_out = (
-            (2 * s3 - 3 * s2 + 1) * w0
-            + (s3 - 2 * s2 + s) * h * b0
-            + (-2 * s3 + 3 * s2) * w1
-            + (s3 - s2) * h * b1
-        )
+        v_out = None
+        if vel is not None:
+            v_out = (2 * s3 - 3 * s2 + 1) * w0 + (s3 - 2 * s2 + s) * h * b0 + (-2 * s3 + 3 * s2) * w1 + (s3 - s2) * h * b1
         if not inside.all():
             out = ~inside
             if sign > 0.0:
                 # Past the horizon: straight on at the last velocity.
                 extra = (tau[out] - reach)[None, :, None]
                 pos[:, out, :] = p_nodes[-1][:, None, :] + extra * v_nodes[-1][:, None, :]
-                v_out[:, out, :] = v_nodes[-1][:, None, :]
+                if v_out is not None:
+                    v_out[:, out, :] = v_nodes[-1][:, None, :]
             else:
                 pos[:, out, :] = np.nan
-                v_out[:, out, :] = np.nan
+                if v_out is not None:
+                    v_out[:, out, :] = np.nan
         disp[:, mask, :] = pos
         if vel is not None:
             vel[:, mask, :] = v_out
@@ -417,7 +426,7 @@ class BallisticFit:
             jac[:, :, :3] = np.eye(3)
             jac[:, :, 3:6] = taus[:, None, None] * np.eye(3)
             jac[:, :, 6] = (d[0] - (tc * self.velocity + 0.5 * tc * tc * self.gravity)) / max(self.drag_coefficient, 1e-12)
-            var = np.einsum("mai,ij,maj->ma", jac, self.covariance, jac)
+            var = ((jac @ self.covariance) * jac).sum(axis=-1)
             return self.position + d[0], v[0], np.sqrt(np.maximum(var, 0.0))
         pos, vel = self.positions_velocities(t)
         return pos, vel, self.position_std(t)
@@ -463,7 +472,7 @@ class BallisticFit:
             jac = self._weak_jacobian(taus)
         else:
             jac = self._jacobian(t, cov.shape[0])
-        var = np.einsum("mai,ij,maj->ma", jac, cov, jac)
+        var = ((jac @ cov) * jac).sum(axis=-1)
         return np.sqrt(np.maximum(var, 0.0))
 
     def _weak_jacobian(self, taus: Array) -> Array:
@@ -523,6 +532,20 @@ def _correlation_inflation(resid: Array, w: Array) -> float:
         return 1.0
     rho = min(max(num / den, 0.0), _MAX_RESIDUAL_CORRELATION)
     return (1.0 + rho) / (1.0 - rho)
+
+
+_WARM_ITERATIONS = 2
+"""Most Gauss-Newton iterations of a warm-started drag fit (bounds a tracker's refit to two
+roll-outs; the robust weights need two at least)."""
+
+
+def _median(x: Array) -> float:
+    """Median of a 1-D array (``np.median`` without its NaN check, which imports ``numpy.ma``
+    on its first call: 100 ms inside a tracker's update)."""
+    n = x.shape[0]
+    h = n // 2
+    part = np.partition(x, (h - 1, h) if n % 2 == 0 and n > 1 else h)
+    return float(part[h]) if n % 2 else 0.5 * float(part[h - 1] + part[h])
 
 
 def _weights(times: Array, t_ref: float, half_life_s: float | None) -> Array:
@@ -673,7 +696,10 @@ def _fit_with_drag(
     sigma_data = cfg.noise_std
     inflation = 1.0
     span = float(-tau[0])
-    for it in range(cfg.iterations):
+    # A warm-started fit continues the previous one's convergence (a tracker refits every few
+    # samples): a few iterations bound its cost, the next refit goes on from where it stopped.
+    iterations = min(cfg.iterations, _WARM_ITERATIONS) if initial is not None else cfg.iterations
+    for it in range(iterations):
         # Weak drag (a ball over a throw): first-order sensitivities from one roll-out (Gauss-
         # Newton with a Jacobian good to a few %: still converges to the least-squares
         # solution, as the residual is exact); otherwise finite differences, batched.
@@ -696,7 +722,7 @@ def _fit_with_drag(
         if robust:
             r = np.sqrt(np.sum(resid * resid, axis=1))
             # The median 3D residual is 1.54 sigma for Gaussian noise per axis.
-            sigma_data = max(float(np.median(r)) / 1.54, cfg.noise_std)
+            sigma_data = max(_median(r) / 1.54, cfg.noise_std)
             assert cfg.robust_scale is not None
             w_rob = 1.0 / (1.0 + (r / (cfg.robust_scale * sigma_data)) ** 2)
             w = w_time * w_rob
@@ -718,8 +744,10 @@ def _fit_with_drag(
                 jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
             if estimate:
                 jac[:, :, 6] = (d[4] - d[0]) / eps_k
-        hess = np.einsum("n,nai,naj->ij", w, jac, jac)
-        grad = np.einsum("n,nai,na->i", w, jac, resid)
+        # The normal equations as one matrix product over the (sample, axis) rows.
+        jw = (jac * w[:, None, None]).reshape(-1, n_par)
+        hess = jw.T @ jac.reshape(-1, n_par)
+        grad = jw.T @ resid.reshape(-1)
         if estimate:
             # Prior on k, in the units of the data term: residuals of the data's noise level.
             # The data's weight against the prior counts correlated residuals once (B4).

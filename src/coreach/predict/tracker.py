@@ -60,10 +60,10 @@ logger = logging.getLogger(__name__)
 
 _NO_CONTEXT = contextlib.nullcontext()
 
-_LET_GO_REACH_S = 0.03
-"""How far before the release estimate (R1) a robust flight fit starts [s]. Chosen: the hand's
-contact force fades over 10-40 ms (the let-go), and leave-one-flight-out on the real flights
-picks 0.03 on 5 of 7 folds (0.04 on the other two) among 0, 0.01, ..., 0.04 s."""
+_LET_GO_REACH_S = 0.02
+"""How far before the release estimate (R1) the flight's onset is looked for (R3) [s]. A
+physical bound: the hand's contact force fades over 10-40 ms (the let-go), and the kink sits
+in the let-go's middle, so its first half lies at most 20 ms before the kink."""
 
 _RAW_GATE_GAP_S = 0.025
 """Longest gaps over which the carried gate extrapolates the last two samples [s]."""
@@ -339,6 +339,9 @@ class ObjectTracker:
         self._spin_at = -1
         self._closed_form = uses_closed_form(cfg.ballistic)
         self._onset: float | None = None
+        # The gate's latest fit of this flight, kept across release refinements: a refit of a
+        # slightly different window starts from it (a warm start bounds its cost).
+        self._gate_warm: BallisticFit | None = None
         self._gravity = cfg.ballistic.gravity_vector
 
     # ----------------------------------------------------------------------------- inputs
@@ -432,6 +435,7 @@ class ObjectTracker:
                 self._events.append(f"t={t:.4f}: {before} -> {model_now}: {self._detector.reason}")
                 self._fit = None
                 self._gate_fit = None
+                self._gate_warm = None
                 self._onset = None
         self._refresh_gate_fit()
 
@@ -501,6 +505,7 @@ class ObjectTracker:
         self._detector.shift_time(offset)
         self._fit = None
         self._gate_fit = None
+        self._gate_warm = None
         self._spin = None
         self._fit_at = self._spin_at = self._gate_fit_at = -1
         self._model_key = None
@@ -514,6 +519,7 @@ class ObjectTracker:
 
     def _restart(self, initial: str = "carried") -> None:
         self._gate_fit = None
+        self._gate_warm = None
         self._gate_fit_at = -1
         self._buffer.clear()
         self._carried = ConstantVelocityFilter(self.config.carried)
@@ -656,7 +662,8 @@ class ObjectTracker:
         if self._fit is None or self._fit_at != self._n_accepted:
             # The gate's fit of this very sample, if it has one (every few samples): same data.
             fresh_gate = self._gate_fit is not None and self._gate_fit_at == self._n_accepted
-            fit = self._gate_fit if fresh_gate else self._compute_fit(self._fit)
+            initial = self._fit if self._fit is not None else self._gate_warm
+            fit = self._gate_fit if fresh_gate else self._compute_fit(initial)
             if fit is not None:
                 self._fit = fit
             self._fit_at = self._n_accepted
@@ -687,14 +694,17 @@ class ObjectTracker:
             self._gate_fit = None
             return
         if self._gate_fit is None or self._n_accepted - self._gate_fit_at >= self.config.gate_refit_samples:
-            fit = self._compute_fit(self._gate_fit)
+            fit = self._compute_fit(self._gate_fit if self._gate_fit is not None else self._gate_warm)
             if fit is not None:
-                self._gate_fit = fit
-                # The flight's onset (R3) moves only here, on accepted samples, as the gate does.
-                onset = self._find_onset(fit)
-                if onset != self._onset:
-                    self._onset = onset
-                    self._fit = None
+                self._gate_fit = self._gate_warm = fit
+                # The flight's onset (R3) moves only here, on accepted samples, as the gate does,
+                # and only while the release itself may still be refined.
+                tau = self._detector.flight_start
+                if tau is not None and fit.t_ref - tau < self.config.choice.release_window_s:
+                    onset = self._find_onset(fit)
+                    if onset != self._onset:
+                        self._onset = onset
+                        self._fit = None
             self._gate_fit_at = self._n_accepted
 
     def spin_fit(self) -> SpinFit | None:
