@@ -9,6 +9,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test,bench,video,live,study]"
+	$(PY) -c "from coreach.kernels import warm_up; warm_up()"  # compile the numba kernels once
 	touch $(STAMP)
 
 venv: $(STAMP)

@@ -44,6 +44,17 @@ def _physics_peer() -> float:
     return (time.perf_counter() - t0) / n
 
 
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -98,6 +109,11 @@ def main() -> int:
         "success": [bool(r["success"]) for r in rows],
         "mj_step_us": 1e6 * step,
         "loop_tick_over_physics_step": (wall / ticks) / step,
+        # The same per stage (the physical floor: 2 steps per 2 ms tick, under "physics").
+        "loop_tick_split_in_physics_steps": {k: (v / ticks) / step for k, v in split.items()}
+        | {"other": ((wall - sum(split.values())) / ticks) / step},
+        "cpu_model": _cpu_model(),
+        "cpu_count": os.cpu_count(),
         "control_rate_hz": 500.0,
         "physics_rate_hz": 1000.0,
     }
@@ -107,7 +123,9 @@ def main() -> int:
         print(f"throw x{args.seeds}: {sim:.2f} s simulated in {wall:.2f} s: realtime factor {sim / wall:.2f}")
         for k, v in split.items():
             print(f"  {k:10s} {v:7.3f} s  {100 * v / wall:5.1f} %  {1e6 * v / ticks:7.1f} us/tick")
-        print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps")
+        print(f"CPU: {result['cpu_model']} ({result['cpu_count']} cores)")
+        print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps: "
+              + ", ".join(f"{k} {v:.1f}" for k, v in result["loop_tick_split_in_physics_steps"].items()))
         print("  per motion-capture frame: " + ", ".join(f"{k} {v:.0f} us" for k, v in per_frame.items()))
         print(f"  per re-plan ({replans} for {frames} frames): " + ", ".join(f"{k} {v:.0f} us" for k, v in per_replan.items()))
         print(f"  intercept search at every frame: realtime factor {sim_every / wall_every:.2f}")

@@ -501,3 +501,29 @@ def own_points_in_time(
                 ok = False
                 break
         out[k] = ok
+
+
+def warm_up() -> None:
+    """Compile every kernel for the argument types the package passes (written to the cache).
+
+    ``make`` runs it after installing; without it the first planner tick and the first
+    workspace score pay the compilation instead (seconds).
+    """
+    from coreach.planner import Planner, PlannerConfig  # here: the planner imports this module
+    from coreach.state import ObjectState
+
+    planner = Planner(PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])))
+    obj = ObjectState(time=0.0, position=np.array([1.5, 0.0, 0.8]))
+    p, q = np.array([[0.3, 0.4, 0.5], [0.3, -0.4, 0.5]]), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    planner.reset(obj, p, q)
+    planner.set_intercept(np.array([0.6, 0.0, 0.6]), q[0])
+    planner.step(0.002, obj, p, q)
+    points = np.zeros((4, 3))
+    out = np.empty(4)
+    for view in (points, np.zeros((4, 2, 3))[:, 0]):  # contiguous and strided point arrays
+        mixture_log_likelihood(view, np.zeros((3, 10)), out)
+    x = np.empty((4, 2, 3))
+    reaching_points(np.tile([1.0, 0.0, 0.0, 0.0], (4, 1)), points, points[:2], x)
+    own_points_in_time(np.zeros(4), x, points[:2], np.ones(2), 0.0, np.empty(4, dtype=np.bool_))
+    gamma_rates(0.0, 1.0, 0.05, 1.0, 0.0)
+    gamma_advance(0.0, 1.0, 0.05, 1.0, 0.002)
