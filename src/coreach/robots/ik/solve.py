@@ -156,10 +156,15 @@ class MultiArmIK:
             for accelerate in (True, False)
             for ranges in (True, False)
         }
-        # The range box can be left out only if it can bound nothing but the arm joints.
+        # The range box can be left out only if it can bound nothing but the arm joints. The
+        # ranges are the model's, which the ConfigurationLimit reads (unlimited: no bound).
         self._range_skip = model.nv == self._dadr.size
-        self._range_lower = self._lower + cfg.limit_margin
-        self._range_upper = self._upper - cfg.limit_margin
+        by_qpos = {int(model.jnt_qposadr[j]): j for j in range(model.njnt)}
+        joints = np.array([by_qpos[int(a)] for a in self._qadr.ravel()]).reshape(self._shape)
+        limited = model.jnt_limited[joints].astype(bool)
+        ranges = model.jnt_range[joints]
+        self._range_lower = np.where(limited, ranges[..., 0] + cfg.limit_margin, -np.inf)
+        self._range_upper = np.where(limited, ranges[..., 1] - cfg.limit_margin, np.inf)
         self._range_reach: tuple[float, Array] | None = None
         self._qd_full = np.zeros(model.nv)
         # The q (n_arms, n_joints) array the configuration was last updated at.
