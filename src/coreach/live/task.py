@@ -5,7 +5,6 @@ in-process run of the same seed are the same experiment)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 from coreach.exceptions import ConfigurationError
 from coreach.sim.config import ScenarioConfig
@@ -39,17 +38,13 @@ def live_task(name: str, cfg: ScenarioConfig | None = None) -> LiveTask:
     Raises:
         ConfigurationError: Unknown task, or an invalid ``[object]`` table.
     """
-    # The experiment definitions live in coreach.sim.scenarios; its object defaults are module
-    # helpers there (not yet public), read here so both processes use exactly the same ones.
+    # The experiment definitions live in coreach.sim.scenarios: both processes use its objects.
     from coreach.sim import scenarios
 
-    cfg = cfg or ScenarioConfig()
     if name == "throw":
-        default: Any = scenarios._default_rod()  # noqa: SLF001
         kind, gamma0 = "ballistic", 0.5
     elif name == "handover":
-        default = scenarios._default_box()  # noqa: SLF001
         kind, gamma0 = "carried", 0.0
     else:
         raise ConfigurationError("--task", name, f"one of {list(TASKS)}")
-    return LiveTask(name, scenarios._object_from_config(cfg.object, default), kind, gamma0)  # noqa: SLF001
+    return LiveTask(name, scenarios.experiment_object(name, cfg), kind, gamma0)
