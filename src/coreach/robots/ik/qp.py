@@ -59,7 +59,8 @@ class RowPattern:
     A row ``a dq_j <= b`` with a single non-zero coefficient is the bound ``dq_j <= b / a``
     (``a > 0``) or ``dq_j >= b / a`` (``a < 0``). Each tick's bounds are then two gathers from
     ``h / a`` (two sentinel slots, ``+/-inf``, for the joints a side leaves free), whatever
-    rows the limit has. A joint bounded twice on one side by one limit takes the tighter bound.
+    rows the limit has. A second row bounding the same side of one joint stays a general row
+    (which of the two is tighter depends on ``h``).
 
     Attributes:
         G: The matrix analysed (a copy), to recognise it on the next tick.
@@ -101,7 +102,7 @@ class RowPattern:
 
     def matches(self, G: Array) -> bool:
         """Whether ``G`` is the matrix this pattern was made from."""
-        return G is self.G or (G.shape == self.G.shape and bool((G == self.G).all()))
+        return G.shape == self.G.shape and bool((G == self.G).all())
 
     def add_bounds(self, h: Array, lower: Array, upper: Array) -> None:
         """Intersect the bounds of the rows ``G dq <= h`` into ``lower, upper`` (nv,)."""
