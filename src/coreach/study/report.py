@@ -102,7 +102,7 @@ def _plots(rows: list[dict[str, Any]], cs: list[dict[str, Any]], out: Path, meth
     for scenario in sorted({c["scenario"] for c in cs}):
         index = {(c["condition"], c["method"]): c for c in cs if c["scenario"] == scenario}
         conds = [c for c in conditions if any((c, m) in index for m in methods)]
-        fig, ax = plt.subplots(figsize=(1.6 + 1.4 * len(conds), 3.6))
+        fig, ax = plt.subplots(figsize=(max(5.0, 1.6 + 1.4 * len(conds)), 4.2))
         width = 0.8 / len(methods)
         for i, m in enumerate(methods):
             x = np.arange(len(conds)) + (i - (len(methods) - 1) / 2) * width
@@ -115,7 +115,8 @@ def _plots(rows: list[dict[str, Any]], cs: list[dict[str, Any]], out: Path, meth
         ax.set_ylim(0, 1.05)
         ax.set_ylabel("success rate (95 % Wilson)")
         ax.set_title(f"{scenario}: success by condition and method")
-        ax.legend(fontsize=7, ncol=min(len(methods), 5), loc="lower left")
+        # Below the axes: inside, it would hide the bars of the first condition.
+        ax.legend(fontsize=7, ncol=min(len(methods), 5), loc="upper center", bbox_to_anchor=(0.5, -0.12))
         fig.tight_layout()
         path = out / f"success_{scenario}.png"
         fig.savefig(path, dpi=110)
