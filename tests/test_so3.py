@@ -93,3 +93,13 @@ def test_single_quaternion_helpers_equal_the_vectorised_ones(a, b, r):
     np.testing.assert_allclose(quat_exp_one(*r), quat_exp(rv), atol=1e-14)
     np.testing.assert_allclose(quat_log_one(tuple(qa)), quat_log(qa), atol=1e-12)
     np.testing.assert_allclose(quat_exp_times(rv, qb), quat_multiply(quat_exp(rv), qb), atol=1e-14)
+
+
+def test_homogeneous_matrix_is_the_rotation_scaled_by_the_squared_norm() -> None:
+    from coreach.so3 import quat_to_matrix_homogeneous
+
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        q = rng.normal(size=4) * rng.uniform(0.2, 3.0)
+        unit = q / np.linalg.norm(q)
+        assert np.allclose(quat_to_matrix_homogeneous(q), (q @ q) * quat_to_matrix(unit), atol=1e-12)

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "quat_to_matrix_homogeneous",
     "half_angle_terms",
     "quat_exp_one",
     "quat_exp_times",
@@ -127,6 +128,22 @@ def quat_to_matrix(q: Array) -> Array:
     out[..., 2, 1] = 2 * (y * z + w * x)
     out[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return out
+
+
+def quat_to_matrix_homogeneous(q: Array) -> Array:
+    """The rotation matrix as a homogeneous quadratic form of ``q`` (4,), shape (3, 3).
+
+    Equal to :func:`quat_to_matrix` for a unit ``q`` and ``|q|^2`` times it otherwise: the form
+    whose bilinear terms turn rotations of fixed vectors into products of ``q q^T``.
+    """
+    w, x, y, z = np.asarray(q, dtype=np.float64)
+    return np.array(
+        [
+            [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z],
+        ]
+    )
 
 
 def quat_from_matrix(R: Array) -> Array:

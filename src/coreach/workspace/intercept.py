@@ -60,7 +60,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array, as_quaternion, check_finite_scalar
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
-from coreach.so3 import quat_multiply, quat_to_matrix
+from coreach.so3 import quat_multiply, quat_to_matrix, quat_to_matrix_homogeneous
 from coreach.state import PredictedPath
 from coreach import kernels
 from coreach.workspace.reachability import ReachabilityModel
@@ -207,24 +207,12 @@ def _rotation_basis(p_in_object: Array) -> Array:
         for b in range(4):
             # Symmetric bilinear form F(e_a, e_b) of the quadratic form Q(q) = R(q).
             F = 0.5 * (
-                _quat_to_matrix_unnormalised(eye[a] + eye[b])
-                - _quat_to_matrix_unnormalised(eye[a])
-                - _quat_to_matrix_unnormalised(eye[b])
-            ) if a != b else _quat_to_matrix_unnormalised(eye[a])
+                quat_to_matrix_homogeneous(eye[a] + eye[b])
+                - quat_to_matrix_homogeneous(eye[a])
+                - quat_to_matrix_homogeneous(eye[b])
+            ) if a != b else quat_to_matrix_homogeneous(eye[a])
             basis[4 * a + b] = (p_in_object @ F.T).reshape(3 * r)
     return basis
-
-
-def _quat_to_matrix_unnormalised(q: Array) -> Array:
-    """Homogeneous quadratic form of the rotation matrix (equals R(q) for unit q)."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z],
-        ]
-    )
 
 
 def _resample(
