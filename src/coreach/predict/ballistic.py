@@ -413,23 +413,43 @@ class BallisticFit:
         return self.position + d[0], v[0]
 
     def positions_velocities_std(self, times: ArrayLike) -> tuple[Array, Array, Array]:
-        """:meth:`positions_velocities` and :meth:`position_std` at once (one roll-out when
-        drag is weak)."""
+        """:meth:`positions_velocities` and :meth:`position_std` at once, from one (batched)
+        roll-out."""
         t = np.atleast_1d(np.asarray(times, dtype=np.float64))
+        if not self.has_drag:
+            pos, vel = self.positions_velocities(t)
+            return pos, vel, self.position_std(t)
         taus = t - self.t_ref
         span = float(np.abs(taus).max(initial=0.0))
-        if self.has_drag and self.covariance.shape[0] == 7 and is_weak_drag(self.velocity, self.drag_coefficient, span, self.gravity):
-            d, v = self._rollout(t, self.velocity[None, :], np.array([self.drag_coefficient]))
+        n_par = self.covariance.shape[0]
+        v0, k0 = self.velocity, self.drag_coefficient
+        if is_weak_drag(v0, k0, span, self.gravity):
+            d, v = self._rollout(t, v0[None, :], np.array([k0]))
             assert v is not None
             tc = taus[:, None]
-            jac = np.zeros((taus.shape[0], 3, 7))
+            jac = np.zeros((taus.shape[0], 3, n_par))
             jac[:, :, :3] = np.eye(3)
             jac[:, :, 3:6] = taus[:, None, None] * np.eye(3)
-            jac[:, :, 6] = (d[0] - (tc * self.velocity + 0.5 * tc * tc * self.gravity)) / max(self.drag_coefficient, 1e-12)
-            var = ((jac @ self.covariance) * jac).sum(axis=-1)
-            return self.position + d[0], v[0], np.sqrt(np.maximum(var, 0.0))
-        pos, vel = self.positions_velocities(t)
-        return pos, vel, self.position_std(t)
+            if n_par == 7:
+                jac[:, :, 6] = (d[0] - (tc * v0 + 0.5 * tc * tc * self.gravity)) / max(k0, 1e-12)
+        else:
+            # The flight and its finite-difference neighbours (as in _jacobian) in one roll-out.
+            eps_v, eps_k = 1e-4, 1e-4
+            batch_v = [v0] + [v0 + eps_v * np.eye(3)[i] for i in range(3)]
+            batch_k = [k0] * 4
+            if n_par == 7:
+                batch_v.append(v0)
+                batch_k.append(k0 + eps_k)
+            d, v = self._rollout(t, np.array(batch_v), np.array(batch_k))
+            assert v is not None
+            jac = np.zeros((taus.shape[0], 3, n_par))
+            jac[:, :, :3] = np.eye(3)
+            for i in range(3):
+                jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
+            if n_par == 7:
+                jac[:, :, 6] = (d[4] - d[0]) / eps_k
+        var = ((jac @ self.covariance) * jac).sum(axis=-1)
+        return self.position + d[0], v[0], np.sqrt(np.maximum(var, 0.0))
 
     def predict_one(self, t: float, need_std: bool = True) -> tuple[Array, Array, Array, Array | None]:
         """Position [m], velocity [m/s], acceleration [m/s^2] and position std [m] (None unless

@@ -201,13 +201,14 @@ def find_release(
     pre = np.minimum(d, 0.0)
     y = positions[None, :, :] - 0.5 * gravity * (post * post)[:, :, None]
     design = np.stack((np.ones_like(d), d, 0.5 * pre * pre), axis=2)
-    normal = np.einsum("mni,mnj->mij", design, design)
-    rhs = np.einsum("mni,mnk->mik", design, y)
+    design_t = design.transpose(0, 2, 1)
+    normal = design_t @ design
+    rhs = design_t @ y
     try:
         sol = np.linalg.solve(normal, rhs)
     except np.linalg.LinAlgError:
         return None
-    resid = y - np.einsum("mni,mik->mnk", design, sol)
+    resid = y - design @ sol
     ssr = (resid * resid).sum(axis=(1, 2))
     j = int(np.argmin(ssr))
     dof = 3 * n - 9

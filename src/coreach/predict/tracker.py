@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import dataclasses
 import logging
 import math
 import numbers
@@ -505,7 +506,9 @@ class ObjectTracker:
         self._detector.shift_time(offset)
         self._fit = None
         self._gate_fit = None
-        self._gate_warm = None
+        if self._gate_warm is not None:
+            # (B1) does not depend on the time origin: the re-stamped fit is the same flight.
+            self._gate_warm = dataclasses.replace(self._gate_warm, t_ref=self._gate_warm.t_ref + offset)
         self._spin = None
         self._fit_at = self._spin_at = self._gate_fit_at = -1
         self._model_key = None
