@@ -320,7 +320,6 @@ class InterceptPlanner:
         self.max_ee_speed = speed
         self.assignments = perms  # (A, n)
         self._inv_speed = 1.0 / speed
-        self._rot_basis = _rotation_basis(p_reach)
         self.p_wrist_in_ee: Array | None = None
         self._wrist_basis: Array | None = None
         if p_wrist_in_ee is not None:
@@ -537,7 +536,10 @@ class InterceptPlanner:
 
     def _own_scores(self, x: Array) -> Array:
         """Score of arm j at reaching point j of every frame: (n, c) for x (c, r, 3)."""
-        return np.stack([ws.score_unchecked(x[:, j]) for j, ws in enumerate(self.workspaces)])
+        out = np.empty((self.n_arms, x.shape[0]))
+        for j, ws in enumerate(self.workspaces):
+            out[j] = ws.score_unchecked(x[:, j])
+        return out
 
     def _scores(self, points: Array) -> Array:
         """Workspace score of every arm at every point: (n, P) for points (P, 3)."""
@@ -580,8 +582,9 @@ class InterceptPlanner:
     ) -> InterceptResult:
         assignment = self.assignments[a]
         q_star = q_star / math.sqrt(float(q_star @ q_star))
-        rotated = (np.outer(q_star, q_star).reshape(16) @ self._rot_basis).reshape(-1, 3)
-        p_targets = p_star + rotated[assignment]
+        p_targets = np.empty((1, self.n_arms, 3))
+        kernels.reaching_points(q_star[None], p_star[None], self.p_reach_in_object[assignment], p_targets)
+        p_targets = p_targets[0]
         q_targets = self._q_right[assignment] @ q_star
         checked = p_targets
         if self.p_wrist_in_ee is not None:
