@@ -146,7 +146,9 @@ def input_fault(obj: np.ndarray, arms: np.ndarray, bound: float) -> int:
 
 # --------------------------------------------------------------------------- Eq. 8 and the frame
 @numba.njit(cache=True)
-def gamma_rates(gamma: float, rate: float, epsilon: float, distance: float, distance_rate: float):  # type: ignore[no-untyped-def]
+def gamma_rates(
+    gamma: float, rate: float, epsilon: float, distance: float, distance_rate: float
+) -> tuple[float, float]:
     """``(gamma_dot, gamma_ddot)`` of Eq. (8) at ``gamma`` [1/s, 1/s^2].
 
     ``gamma_dot = rate (1 - gamma) / (d + eps)``; its derivative analytically, so the VO
@@ -367,7 +369,8 @@ def vo_step(
         z[i] = deviation[i]
         z[12 + i] = x[i] - target[i]
         z[24 + i] = target[12 + i]
-    z[15], z[16], z[17] = quat_chart(q[0], q[1], q[2], q[3], q_target[0], q_target[1], q_target[2], q_target[3])
+    qt = q_target
+    z[15], z[16], z[17] = quat_chart(q[0], q[1], q[2], q[3], qt[0], qt[1], qt[2], qt[3])
     d = np.zeros(12)
     for i in range(12):
         s = 0.0

@@ -261,7 +261,9 @@ def recheck(
             (``"A_k"`` or ``"A_R[j]"``).
     """
     if not isinstance(certificate, StabilityCertificate):
-        raise CertificateError(f"certificate: expected a StabilityCertificate, got {type(certificate).__name__}")
+        raise CertificateError(
+            f"certificate: expected a StabilityCertificate, got {type(certificate).__name__}"
+        )
     Ak, AR = _as_stacks(A_k, A_R)
     n = Ak.shape[1]
     P_V = np.asarray(certificate.P_V, dtype=np.float64)
@@ -279,7 +281,9 @@ def recheck(
         _check_lyapunov_matrix(f"P_R[{j}]", P_R[j], kappa)
         margins[j] = _verified_margin(P_R[j], A[None])
         if not margins[j] > 0.0:
-            raise UnstableSystemError(f"A_R[{j}]", f"the stored P_R[{j}] does not certify it (margin {margins[j]:.3g})")
+            raise UnstableSystemError(
+                f"A_R[{j}]", f"the stored P_R[{j}] does not certify it (margin {margins[j]:.3g})"
+            )
     return StabilityCertificate(P_V=P_V, P_R=P_R, margin_V=margin_V, margins_R=margins)
 
 
