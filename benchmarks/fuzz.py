@@ -242,7 +242,8 @@ def run_planner(n_calls: int, rng: np.random.Generator, runner: Runner) -> Area:
             ia.object_angular_velocity[:] = [0.0, 0.0, 2.0]
             if rng.random() < 0.01:
                 ia.object_acceleration[int(rng.integers(3))] = 1e6  # the largest accepted magnitude
-            ib._buf[:] = ia._buf
+            ib.object_row[:] = ia.object_row
+            ib.arm_rows[:] = ia.arm_rows
             outcome, out, _ = runner.call(area, "tick", lambda: a.update(ia, dt))
             ia.object_acceleration[:] = 0.0
             if outcome != "ok":
@@ -296,7 +297,8 @@ def _planner_fault(rng: np.random.Generator, a: Planner, ia: PlannerInput) -> tu
         dt = DT_FAULTS[int(rng.integers(len(DT_FAULTS)))]
         return "bad_dt", lambda: a.update(ia, dt)
     bad = a.make_input()
-    bad._buf[:] = ia._buf
+    bad.object_row[:] = ia.object_row
+    bad.arm_rows[:] = ia.arm_rows
     if kind == "value":
         arr = getattr(bad, FIELDS[int(rng.integers(len(FIELDS)))])
         arr.flat[int(rng.integers(arr.size))] = VALUE_FAULTS[int(rng.integers(len(VALUE_FAULTS)))]

@@ -51,7 +51,8 @@ def outputs(out) -> np.ndarray:
 
 
 def copy_input(src: PlannerInput, dst: PlannerInput) -> None:
-    dst._buf[:] = src._buf
+    dst.object_row[:] = src.object_row
+    dst.arm_rows[:] = src.arm_rows
 
 
 quaternion = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
