@@ -45,7 +45,7 @@ from coreach.predict.moments import window_line_fit
 
 __all__ = [
     "DRAG_MODES", "BallisticConfig", "BallisticFit", "fit_ballistic", "fit_ballistic_from_sums", "is_weak_drag",
-    "propagate_flight", "uses_closed_form",
+    "median", "propagate_flight", "uses_closed_form",
 ]
 
 logger = logging.getLogger(__name__)
@@ -559,7 +559,7 @@ _WARM_ITERATIONS = 2
 roll-outs; the robust weights need two at least)."""
 
 
-def _median(x: Array) -> float:
+def median(x: Array) -> float:
     """Median of a 1-D array (``np.median`` without its NaN check, which imports ``numpy.ma``
     on its first call: 100 ms inside a tracker's update)."""
     n = x.shape[0]
@@ -742,7 +742,7 @@ def _fit_with_drag(
         if robust:
             r = np.sqrt(np.sum(resid * resid, axis=1))
             # The median 3D residual is 1.54 sigma for Gaussian noise per axis.
-            sigma_data = max(_median(r) / 1.54, cfg.noise_std)
+            sigma_data = max(median(r) / 1.54, cfg.noise_std)
             assert cfg.robust_scale is not None
             w_rob = 1.0 / (1.0 + (r / (cfg.robust_scale * sigma_data)) ** 2)
             w = w_time * w_rob

@@ -46,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
-from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, fit_ballistic_from_sums, uses_closed_form
+from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, fit_ballistic_from_sums, median, uses_closed_form
 from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
 from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
 from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig, ReleaseFit, find_release
@@ -465,7 +465,7 @@ class ObjectTracker:
         samples all fall within the measurement gate of the current model wins.
         """
         times = self._buffer.since(-math.inf)[0][-17:]
-        dt_nominal = float(np.median(np.diff(times))) if times.shape[0] > 1 else 1.0 / self.config.rate_hz
+        dt_nominal = median(np.diff(times)) if times.shape[0] > 1 else 1.0 / self.config.rate_hz
         t_last = float(times[-1])
         base = held[0].time - t_last - dt_nominal
         fcfg = self.config.filter
