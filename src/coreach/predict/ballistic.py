@@ -16,7 +16,8 @@ that dominates early extrapolation error (NOTES section 4: 5-30x worse early).
 
 With drag, (B1) is integrated numerically (RK4 on a coarse grid, step <= ``max_step_s``, with
 quintic Hermite dense output at the sample times: the drag time scale ``1 / (k |v|)`` is seconds,
-so steps of up to 0.1 s, shrunk as ``k |v|`` grows, stay within a few micrometres). The cost of a
+so steps of up to ``max_step_s`` = 0.2 s, shrunk as ``k |v|`` grows, stay within tens of
+micrometres over 1.5 s). The cost of a
 roll-out is bounded whatever the span (at most ``_MAX_STEPS`` steps per direction, stretched
 over long spans; beyond, straight on at the terminal velocity forwards, NaN backwards, see
 :func:`propagate_flight`), so a sample an hour late or a query 1e6 s ahead costs what a
@@ -87,7 +88,7 @@ class BallisticConfig:
     noise_std: float = 0.001
     noise_prior_dof: float = 10.0
     half_life_s: float | None = None
-    max_step_s: float = 0.1
+    max_step_s: float = 0.2
     iterations: int = 5
     robust_scale: float | None = None
 
@@ -383,7 +384,7 @@ class BallisticFit:
     noise_std: float
     rms_residual: float
     n_samples: int
-    max_step_s: float = 0.1
+    max_step_s: float = 0.2
     n_downweighted: int = 0
 
     @property
