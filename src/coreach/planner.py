@@ -27,7 +27,7 @@ from decimal import Decimal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coreach import kernels
+from coreach._lazy import lazy_module
 from coreach._validate import as_array, as_quaternion, check_positive, check_range
 from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
@@ -42,6 +42,9 @@ from coreach.exceptions import (
 )
 from coreach.so3 import quat_conjugate, quat_exp, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
 from coreach.state import ObjectState
+
+# numba loads at the first kernel call, not at import (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["PlannerConfig", "PlannerInput", "PlannerOutput", "PlannerStatus", "Planner"]
 

@@ -13,8 +13,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from coreach import kernels
+from coreach._lazy import lazy_module
 from coreach._validate import check_positive, check_range
+
+# numba loads at the first kernel call, not at import (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["CoordinationConfig", "Coordination"]
 

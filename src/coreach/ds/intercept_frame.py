@@ -19,8 +19,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach import kernels
+from coreach._lazy import lazy_module
 from coreach.so3 import quat_exp_one, quat_log_one, quat_multiply_one
+
+# numba loads at the first kernel call, not at import (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["InterceptFrame"]
 

@@ -59,9 +59,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach import kernels
+from coreach._lazy import lazy_module
 from coreach.ds.lpv import LPVSystem
 from coreach.so3 import quat_multiply, quat_rotate
+
+# numba loads at the first kernel call, not at import (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT"]
 

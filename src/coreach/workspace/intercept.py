@@ -62,8 +62,11 @@ from coreach._validate import as_array, as_quaternion, check_finite_scalar
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 from coreach.so3 import quat_multiply, quat_to_matrix, quat_to_matrix_homogeneous
 from coreach.state import PredictedPath
-from coreach import kernels
+from coreach._lazy import lazy_module
 from coreach.workspace.reachability import ReachabilityModel
+
+# numba loads at the first kernel call, not at import (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["InterceptConfig", "InterceptStatus", "InterceptResult", "InterceptPlanner", "MAX_POSITION"]
 

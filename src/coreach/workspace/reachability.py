@@ -38,9 +38,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from coreach import kernels
+from coreach._lazy import lazy_module
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
+
+# numba loads at the first kernel call, not at import (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = [
     "ReachabilityModel",
