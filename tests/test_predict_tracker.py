@@ -435,3 +435,28 @@ def test_huge_samples_raise_no_warning_in_the_tracker(model: str) -> None:
                 assert not tracker.update(t[k] + 0.5 / RATE, p[k], q[k] * big)
         tracker.predict([t[-1] + 1e6, t[-1] + 1e9])
     assert tracker.counters.out_of_range == 3 * t.shape[0]
+
+
+def test_a_repeated_time_stamp_after_a_jump_is_no_evidence_of_the_jump():
+    """The object jumps; while the gate counts the jump, a sample repeating the time stamp of
+    the last gate failure is a duplicate: the tracker answers as a twin that never saw it."""
+    import math
+
+    from coreach.predict import ObjectTracker, TrackerConfig
+
+    for model in ("auto", "carried"):
+        a, b = ObjectTracker(TrackerConfig(model=model)), ObjectTracker(TrackerConfig(model=model))
+        rng = np.random.default_rng(1)
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+        for k in range(720):
+            t = 1000 + k / 240
+            origin = np.array([1.5, 0, 1.0]) if k < 480 else np.array([2.5, 0.3, 1.0])
+            s = (k % 480) / 240
+            p = origin + np.array([0.3 * s, 0.05 * math.sin(6 * s), 0]) + rng.normal(0, 5e-4, 3)
+            if k == 483:
+                assert a.update(t - 1 / 240, p, q) is False
+            a.update(t, p, q)
+            b.update(t, p, q)
+            if k > 480:
+                times = t + np.linspace(0.0, 0.5, 3)
+                assert np.array_equal(a.predict(times).positions, b.predict(times).positions), (model, k)

@@ -223,6 +223,9 @@ class MeasurementFilter:
         self._p_last: Array | None = None
         self._q_last: Array | None = None
         self._jumps_in_row = 0
+        # Time stamp of the last gate failure since the last accepted sample: a sample at or
+        # before it repeats a time the stream has already given, and is no new evidence of a jump.
+        self._t_jump: float | None = None
         # Off-timeline samples held towards a clock step: (t, p, q, category).
         self._held: list[tuple[float, Array, Array, str]] = []
 
@@ -242,6 +245,7 @@ class MeasurementFilter:
         self._p_last = None
         self._q_last = None
         self._jumps_in_row = 0
+        self._t_jump = None
         self._held = []
 
     def _reject(self, category: str, detail: str) -> None:
@@ -326,7 +330,11 @@ class MeasurementFilter:
             if p_expected is not None and self._is_stale(p, p_expected):
                 self._reject("stale", f"t={tf:.6f}: the position repeats the last one while the object moves")
                 return None
+            if self._t_jump is not None and tf <= self._t_jump + cfg.duplicate_tolerance_s:
+                self._reject("duplicate", f"t={tf:.6f} is not after the last time stamp given ({self._t_jump:.6f})")
+                return None
             if not self._within_gate(dt, p, q, p_expected, q_expected, std_expected):
+                self._t_jump = tf
                 self._jumps_in_row += 1
                 if self._jumps_in_row < cfg.max_consecutive_jumps:
                     self._reject("jump", f"t={tf:.6f}: pose jumps beyond the gate")
@@ -404,6 +412,7 @@ class MeasurementFilter:
         self._p_last = p
         self._q_last = q
         self._jumps_in_row = 0
+        self._t_jump = None
 
     def _within_gate(
         self,
