@@ -23,7 +23,6 @@ import argparse
 import importlib.util
 import json
 import os
-import platform
 import sys
 import time
 from types import ModuleType
@@ -38,20 +37,10 @@ import mujoco  # noqa: E402
 
 from coreach.robots.cell import Cell  # noqa: E402
 from coreach.robots.cell_config import CellConfig  # noqa: E402
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 DT = 0.002  # [s], the 500 Hz control tick
 OPTIONS = {"orientation_cost": 1.0, "speed_scale": 0.8}  # the scenarios' IKConfig overrides
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _load(path: str, name: str = "coreach_ik_under_test") -> ModuleType:
@@ -140,7 +129,7 @@ def main() -> int:
             times[name].append(_time_ik(module, cfg, targets))
     step = float(np.median(steps))
     result: dict = {
-        "cpu": _cpu_model(),
+        "cpu": cpu_model(),
         "ticks": args.ticks,
         "rounds": args.rounds,
         "mj_step_us": 1e6 * step,

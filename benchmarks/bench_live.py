@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 ROOT = Path(__file__).resolve().parents[1]
 CELL = ROOT / "src" / "coreach" / "robots" / "assets" / "default_cell.toml"
@@ -52,18 +53,6 @@ FAULTS = {
     "robot_server_killed": ["kill_at=0.3"],
     "garbage_1khz": ["garbage_hz=1000"],
 }
-
-
-def _cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo", encoding="utf-8"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
 
 
 def _cli(*args: str, cpu: int | None) -> list[str]:
@@ -350,7 +339,7 @@ def main() -> int:
     args = parser.parse_args()
     t0 = time.perf_counter()
     result: dict[str, Any] = {
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "cpus": os.cpu_count(),
         "load_average_start": os.getloadavg(),
         "mocap": args.mocap,

@@ -34,7 +34,6 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -44,6 +43,7 @@ from scipy.integrate import solve_ivp  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
 from coreach.predict.tracker import ObjectTracker, TrackerConfig  # noqa: E402
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 OBSERVED_S = (0.1, 0.2, 0.3)
 LEAD_IN_S = 0.1
@@ -55,16 +55,6 @@ _HERE = Path(__file__).resolve().parent
 DEFAULT_DATA = _HERE.parent.parent / "shared" / "data" / "real_ball"
 if not DEFAULT_DATA.exists():
     DEFAULT_DATA = _HERE.parent / "tests" / "data" / "real_ball"
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def load_flights(data: Path) -> list[dict]:

@@ -27,6 +27,7 @@ import mujoco  # noqa: E402
 
 from coreach.sim.config import ControlConfig, ScenarioConfig  # noqa: E402
 from coreach.sim.scenarios import run_scenario  # noqa: E402
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 
 def _physics_peer() -> float:
@@ -42,17 +43,6 @@ def _physics_peer() -> float:
     for _ in range(n):
         mujoco.mj_step(world.model, world.data)
     return (time.perf_counter() - t0) / n
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
 def main() -> int:
@@ -112,7 +102,7 @@ def main() -> int:
         # The same per stage (the physical floor: 2 steps per 2 ms tick, under "physics").
         "loop_tick_split_in_physics_steps": {k: (v / ticks) / step for k, v in split.items()}
         | {"other": ((wall - sum(split.values())) / ticks) / step},
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
         "control_rate_hz": 500.0,
         "physics_rate_hz": 1000.0,

@@ -26,6 +26,7 @@ import numpy as np
 from coreach.harness import ConstantVelocityObject, KinematicArms
 from coreach.planner import Planner, PlannerConfig
 from coreach.so3 import quat_from_axis_angle
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 ARMS = (1, 2, 4, 8)
 DT = 0.001
@@ -80,17 +81,6 @@ def _floor():
         return time.perf_counter() - t0
 
     return step
-
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def _planner(n: int):
@@ -175,7 +165,7 @@ def main() -> None:
         "bare_numba_call_us_median": round(med["floor"], 3),
         "ratio_dual_vs_bare_numba_call": round(med["2"] / med["floor"], 1),
         "iterations": args.iterations,
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,

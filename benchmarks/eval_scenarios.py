@@ -19,18 +19,7 @@ import numpy as np
 
 from coreach.exceptions import CoreachError
 from coreach.sim.scenarios import run_scenario
-
-
-def _cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo", encoding="utf-8"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or platform.machine()
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 
 def _median(values: list) -> float | None:
@@ -133,7 +122,7 @@ def main() -> int:
     if not args.no_real and (REAL_FLIGHTS / "flights.json").is_file():
         result["real_throws"] = evaluate_real_throws()
     result["wall_time_s"] = time.perf_counter() - t0
-    result["cpu_model"] = _cpu_model()
+    result["cpu_model"] = cpu_model()
     if args.json:
         print(json.dumps(result, indent=2))
     else:

@@ -59,23 +59,13 @@ from coreach.predict.model_choice import MODELS
 from coreach.state import ObjectState, PredictedPath, make_path
 from coreach.workspace.intercept import InterceptConfig, InterceptPlanner
 from coreach.workspace.models import default_workspace
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 P_REACH = np.array([[0.0, -0.25, 0.0], [0.0, 0.25, 0.0]])
 Q_REACH = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 P_EE = np.array([[0.2, -0.45, 0.6], [0.2, 0.45, 0.6]])
 HOUR = 3600.0
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 class CallTimeout(Exception):

@@ -21,19 +21,10 @@ import numpy as np
 
 from coreach.sim.config import ControlConfig, ScenarioConfig
 from coreach.sim.scenarios import run_scenario
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 TIME_CONSTANTS_S = (0.0, 0.03, 0.1, 0.3)
 COMMAND_DELAYS_S = (0.0, 0.004, 0.01, 0.02)
-
-
-def _cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo", encoding="utf-8"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
 
 
 def _median(values: list) -> float | None:
@@ -78,7 +69,7 @@ def main() -> int:
         rows.append(run_setting(ControlConfig(command_delay_s=delay), args.throw, args.perturb))
         print(f"command delay {delay}: {rows[-1]}", file=sys.stderr, flush=True)
     result = {
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "default_arm_state_time_constant_s": default_tau,
         "settings": rows,
         "wall_time_s": time.perf_counter() - t0,
