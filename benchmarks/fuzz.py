@@ -727,6 +727,11 @@ def main() -> None:
     gc.disable()  # a collection inside a timed call is the collector's cost, not the call's
     rng = np.random.default_rng(args.seed)
     workspaces = _workspaces()
+    # Set-up, as a real-time process does it: the compiled kernels are loaded (or compiled) now,
+    # not inside the first timed call.
+    from coreach.kernels import warm_up
+
+    warm_up()
 
     t0 = time.perf_counter()
     planner = run_planner(args.planner_calls, rng, runner)

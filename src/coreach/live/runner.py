@@ -159,11 +159,13 @@ def run_live(
     Raises:
         ConfigurationError: Invalid configuration, an unbindable address, no NatNet server.
     """
+    from coreach.kernels import warm_up
     from coreach.sim.pipeline import build_stages
 
     cfg = cfg or ScenarioConfig()
     task = live_task(options.task, cfg)
     stages = build_stages(task.name, cfg, cell_config, task.obj, task.motion_kind, task.gamma0)
+    warm_up()  # the compiled kernels load before the clock starts, not in the first tick
     n_arms, n_joints = stages.guard.limits.shape
     clock = FixedRateClock(
         cfg.control.rate_hz,
@@ -320,6 +322,7 @@ def run_lockstep(
     from coreach.live.pose_stream import PoseStreamSource
     from coreach.live.virtual_cell import VirtualCell, VirtualCellConfig
     from coreach.loop import SimClock
+    from coreach.kernels import warm_up
     from coreach.sim.pipeline import build_stages
 
     cfg = cfg or ScenarioConfig()
