@@ -369,6 +369,10 @@ class MeasurementFilter:
         category = "out_of_order" if dt < 0.0 else "time_jump"
         if self._held:
             t_prev, p_prev, _, cat_prev = self._held[-1]
+            if abs(tf - t_prev) <= cfg.duplicate_tolerance_s:
+                # A repeat of the last held time stamp: no evidence for or against the step.
+                self._reject("duplicate", f"t={tf:.6f} repeats the last time stamp given")
+                return None
             step = tf - t_prev
             e = p - p_prev
             consistent = (
