@@ -60,7 +60,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError, InvalidInputError
-from coreach.live.transport import Address, DatagramSocket, PeerClock, open_udp
+from coreach.live.transport import Address, DatagramSocket, PeerClock, open_udp, receive_pending
 from coreach.loop.ports import ObjectSample
 
 __all__ = [
@@ -257,14 +257,7 @@ class NatNetServer:
         if self._closed:
             return
         now = self._now()
-        for _ in range(4096):
-            try:
-                data, sender = self._sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                continue
-            sender = (sender[0], sender[1])
+        for data, sender in receive_pending(self._sock):
             if len(data) < 4:
                 self.counts["malformed"] += 1
                 continue

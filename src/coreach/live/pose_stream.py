@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from coreach.exceptions import InvalidInputError
 from coreach.live.natnet import accept_pose
-from coreach.live.transport import Address, DatagramSocket, PeerClock, open_udp, resolve
+from coreach.live.transport import Address, DatagramSocket, PeerClock, open_udp, receive_pending, resolve
 from coreach.loop.ports import ObjectSample
 
 __all__ = [
@@ -173,13 +173,7 @@ class PoseStreamServer:
         if self._closed:
             return
         now = self._now()
-        for _ in range(4096):
-            try:
-                data, sender = self._sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                continue
+        for data, sender in receive_pending(self._sock):
             try:
                 message = decode_pose(data)
             except PoseStreamError:
@@ -187,7 +181,7 @@ class PoseStreamServer:
                 continue
             if message.kind == SUBSCRIBE:
                 self.counts["subscribes"] += 1
-                self._clients[(sender[0], sender[1])] = now
+                self._clients[sender] = now
             else:
                 self.counts["malformed"] += 1
         for client, seen in list(self._clients.items()):
@@ -286,19 +280,13 @@ class PoseStreamSource:
             return ()
         self._subscribe()
         messages: list[PoseMessage] = []
-        for _ in range(4096):
-            try:
-                data, sender = self._sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                continue
+        for data, sender in receive_pending(self._sock):
             try:
                 message = decode_pose(data)
             except PoseStreamError:
                 self.counts["malformed"] += 1
                 continue
-            if (sender[0], sender[1]) != self._server or message.kind != POSE:
+            if sender != self._server or message.kind != POSE:
                 self.counts["foreign"] += 1
                 continue
             if message.body_id != self._body_id:

@@ -53,6 +53,7 @@ __all__ = [
     "UdpRobotServer",
     "open_udp",
     "parse_endpoint",
+    "receive_pending",
     "resolve",
     "is_loopback",
 ]
@@ -252,11 +253,14 @@ def resolve(address: Address) -> Address:
     return (host, int(address[1]))
 
 
-def _drain(sock: DatagramSocket) -> list[tuple[bytes, Address]]:
+def receive_pending(sock: DatagramSocket) -> list[tuple[bytes, Address]]:
+    """Every datagram waiting on the non-blocking ``sock`` (at most 4096), with its sender
+    ``(host, port)``; never blocks, never raises."""
     out: list[tuple[bytes, Address]] = []
     for _ in range(_MAX_DRAIN):
         try:
-            out.append(sock.recvfrom(_MAX_DATAGRAM))
+            data, sender = sock.recvfrom(_MAX_DATAGRAM)
+            out.append((data, (sender[0], sender[1])))
         except (BlockingIOError, InterruptedError):
             break
         except ConnectionRefusedError:
@@ -356,7 +360,7 @@ class UdpRobotPort:
             return self._state
         arrival = self._now()
         newest: Packet | None = None
-        for data, sender in _drain(self._sock):
+        for data, sender in receive_pending(self._sock):
             try:
                 packet = decode(data, expect=Kind.STATE)
             except ProtocolError:
@@ -480,7 +484,7 @@ class UdpRobotServer:
         if self._closed:
             return self._command
         arrival = self._now()
-        for data, sender in _drain(self._sock):
+        for data, sender in receive_pending(self._sock):
             try:
                 packet = decode(data)
             except ProtocolError:

@@ -17,6 +17,7 @@ approach.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Mapping, Sequence
 
 import mink
@@ -235,12 +236,12 @@ class BoxLimit(mink.Limit):
         projection = np.eye(model.nv)[self.indices]
         self._G = np.vstack([projection, -projection])
 
+    @abc.abstractmethod
     def compute_qp_bounds(
         self, configuration: mink.Configuration, dt: float
     ) -> tuple[Array, Array] | None:
         """The box ``(lower, upper)`` on every dof (nv,) [rad], ``-/+ inf`` where unbounded, or
         None (no limit this tick)."""
-        raise NotImplementedError
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
