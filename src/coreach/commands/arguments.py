@@ -13,6 +13,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from coreach.exceptions import ConfigurationError
 
@@ -25,6 +26,7 @@ __all__ = [
     "check_input_file",
     "check_output_dir",
     "check_output_file",
+    "read_cell_and_config",
     "report",
 ]
 
@@ -57,6 +59,26 @@ def check_input_file(option: str, path: Path) -> None:
         raise ConfigurationError(option, str(path), "a file, not a directory")
     if not path.is_file():
         raise ConfigurationError(option, str(path), "an existing file (there is none)")
+
+
+def read_cell_and_config(cell: Path, config: Path | None) -> tuple[Any, Any]:
+    """The ``CELL.toml`` and the optional ``--config`` scenario TOML, checked and read.
+
+    Returns:
+        ``(CellConfig, ScenarioConfig)``; the default ``ScenarioConfig()`` without ``config``.
+
+    Raises:
+        ConfigurationError: A missing file, or an invalid one (the message names file and key).
+    """
+    from coreach.robots.cell_config import CellConfig
+    from coreach.sim.config import ScenarioConfig, load_scenario_config
+
+    check_input_file("CELL.toml", cell)
+    cell_config = CellConfig.from_toml(cell)
+    if config is None:
+        return cell_config, ScenarioConfig()
+    check_input_file("--config", config)
+    return cell_config, load_scenario_config(config)
 
 
 def _nearest_existing(path: Path) -> Path:

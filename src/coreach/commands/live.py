@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from coreach.commands.arguments import check_input_file, check_output_dir, report
+from coreach.commands.arguments import check_output_dir, read_cell_and_config, report
 
 __all__ = ["register", "run"]
 
@@ -166,8 +166,6 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
     from coreach.exceptions import ConfigurationError
     from coreach.live.runner import LiveOptions
     from coreach.live.transport import parse_endpoint
-    from coreach.robots.cell_config import CellConfig
-    from coreach.sim.config import ScenarioConfig, load_scenario_config
 
     robot = parse_endpoint("--robot", args.robot, {"udp": None})
     mocap = parse_endpoint("--mocap", args.mocap, {"natnet": 1510, "udp": None})
@@ -179,12 +177,7 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
             args.robot_timeout,
             f"longer than --max-state-age ({args.max_state_age} s)",
         )
-    check_input_file("CELL.toml", args.cell)
-    cell = CellConfig.from_toml(args.cell)
-    cfg = ScenarioConfig()
-    if args.config is not None:
-        check_input_file("--config", args.config)
-        cfg = load_scenario_config(args.config)
+    cell, cfg = read_cell_and_config(args.cell, args.config)
     if args.out is not None:
         check_output_dir("--out", args.out, args.overwrite)
     if mocap.scheme == "natnet":

@@ -15,6 +15,7 @@ from coreach.commands.arguments import (
     EXIT_OK,
     check_input_file,
     check_output_file,
+    read_cell_and_config,
     report,
     seed,
 )
@@ -167,16 +168,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any]:
     """Check every argument and read the input files (no simulator yet)."""
     from coreach.live.virtual_cell import Faults, VirtualCellConfig
-    from coreach.robots.cell_config import CellConfig
-    from coreach.sim.config import ScenarioConfig, load_scenario_config
     from coreach.sim.trajectory_file import load_trajectory_csv
 
-    check_input_file("CELL.toml", args.cell)
-    cell = CellConfig.from_toml(args.cell)
-    cfg = ScenarioConfig()
-    if args.config is not None:
-        check_input_file("--config", args.config)
-        cfg = load_scenario_config(args.config)
+    cell, cfg = read_cell_and_config(args.cell, args.config)
     traj = None
     if args.object_trajectory is not None:
         check_input_file("--object-trajectory", args.object_trajectory)
