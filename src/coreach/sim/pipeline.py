@@ -370,8 +370,7 @@ class SimRobotPort:
             self.cell.set_q(world.data, self._perfect_state[0])
             mujoco.mj_forward(self.cell.model, world.data)
         else:
-            # What the encoders read now (mj_step leaves the derived quantities at the start of
-            # its step).
+            # Hands and reaching points at the end of the step, for the log and the judgement.
             world.refresh_kinematics()
         self._sequence += 1
         self.physics_time_s += time.perf_counter() - t0

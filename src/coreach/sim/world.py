@@ -194,15 +194,14 @@ class SimWorld:
                 self._apply_motion()
 
     def refresh_kinematics(self) -> None:
-        """Positions and velocities of every body and site from the current joint state.
+        """Positions of every body, geom and site from the current joint state.
 
-        ``mj_step`` leaves them at the start of its step; a controller reading encoders and
-        computing forward kinematics sees the state at the end of it.
+        ``mj_step`` leaves them at the start of its step. The log, the success judgement and the
+        arm-distance check read hands and reaching points at the end of it, at one instant.
+        (The planner's arm states come from the encoders through their own forward kinematics,
+        ``coreach.robots.kinematics.CellKinematics``: no velocities are needed here.)
         """
-        m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_comVel(m, d)
+        mujoco.mj_kinematics(self.model, self.data)
 
     def object_qpos(self) -> Array:
         """View of the object's 7 free-joint coordinates (position, quaternion) in ``qpos``."""
