@@ -16,8 +16,9 @@ Frames (names as used in variables):
 * ``ee``: the hand's grasp point, ``tool_offset`` [m] from the flange origin, expressed in the
   flange frame, with the flange orientation. This is the point the planner steers.
 
-This module is the single source of truth for the kinematics: the MJCF models are generated from
-it and a test checks that MuJoCo's site positions match :meth:`ArmModel.fk`.
+The package's former numpy chain, kept unchanged as a test oracle only: the arms' kinematics
+now come from their compiled MuJoCo models (``coreach.robots.kinematics``), and
+tests/test_robots_arm_model.py checks them against this independent closed form.
 """
 
 from __future__ import annotations

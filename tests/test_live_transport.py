@@ -214,8 +214,11 @@ def test_peer_clock_estimate_maps_stamps_by_the_smallest_delay():
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.integers(0, 2**32 - 1), min_size=1, max_size=50))
-def test_sequence_filter_accepts_a_strictly_newer_chain(seqs):
+@given(st.integers(0, 2**32 - 1), st.lists(st.integers(0, 2**30), min_size=1, max_size=50))
+def test_sequence_filter_accepts_a_strictly_newer_chain(start, offsets):
+    # Sequence numbers of one stream within half the 32-bit circle of each other (serial-number
+    # arithmetic orders nothing farther apart), wrapping past 2**32 - 1 where the start allows.
+    seqs = [(start + o) % 2**32 for o in offsets]
     f = SequenceFilter()
     accepted = [s for s in seqs if f.accept(s)]
     assert f.accepted + f.duplicates + f.dropped_old == len(seqs)
