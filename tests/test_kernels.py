@@ -257,3 +257,88 @@ def test_own_points_in_time_equals_travel_bound(seed: int) -> None:
     travel = np.linalg.norm(x[:, :n] - p_ee, axis=2) * inv_speed
     ref = ((t - 0.05)[:, None] - travel >= 0.0).all(axis=1)
     assert np.array_equal(out, ref)
+
+# --------------------------------------------------------------------------- IK (robots.ik)
+@pytest.mark.parametrize("fault", ["none", "nan_p", "inf_q", "far", "zero_q", "huge_q"])
+def test_unit_targets_equal_twin(fault: str) -> None:
+    rng = np.random.default_rng(2)
+    p, quat = rng.normal(size=(3, 3)), rng.normal(size=(3, 4)) * 3.0
+    if fault == "nan_p":
+        p[1, 2] = np.nan
+    elif fault == "inf_q":
+        quat[2, 0] = np.inf
+    elif fault == "far":
+        p[0, 0] = -2e150
+    elif fault == "zero_q":
+        quat[1] = 0.0
+    elif fault == "huge_q":
+        quat[0] = 1e200
+    # The twin: the numpy code the kernel replaced in coreach.robots.ik.tasks.
+    norm2 = np.einsum("ij,ij->i", quat, quat)
+    ok = bool(norm2.min() > 1e-18) and math.isfinite(norm2.sum()) and bool(np.abs(p).max() < 1e150)
+    ref = quat / np.sqrt(norm2)[:, None] if ok else quat.copy()
+    out = quat.copy()
+    assert kernels.unit_targets(p, out, 1e150) is ok
+    assert np.allclose(out, ref, rtol=0.0, atol=2e-16) if ok else np.array_equal(out, ref, equal_nan=True)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_inside_by_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    lower, upper = -rng.uniform(1.0, 2.0, (2, 7)), rng.uniform(1.0, 2.0, (2, 7))
+    lower[0, 3], upper[1, 6] = -np.inf, np.inf
+    gap = np.full((2, 7), 0.01)
+    q = rng.uniform(lower.clip(-2.0) + 0.02, upper.clip(None, 2.0) - 0.02)
+    if seed % 2:
+        q[1, seed % 7] = upper[1, seed % 7] - 0.005 if np.isfinite(upper[1, seed % 7]) else lower[1, seed % 7] + 0.005
+    ref = bool((np.minimum(q - lower, upper - q) > gap).all())
+    assert kernels.inside_by(q, lower, upper, gap) is ref
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_broadphase_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_geoms, n_pairs = 12, 40
+    xpos = rng.uniform(-1.0, 1.0, (n_geoms, 3))
+    point, centre = rng.integers(0, n_geoms, n_pairs), rng.integers(0, n_geoms, n_pairs)
+    rot = np.tile(np.eye(3), (n_pairs, 1, 1))
+    half = np.zeros((n_pairs, 3))
+    boxes = rng.uniform(size=n_pairs) < 0.3
+    rot[boxes] = np.linalg.qr(rng.normal(size=(int(boxes.sum()), 3, 3)))[0]
+    half[boxes] = rng.uniform(0.1, 0.5, (int(boxes.sum()), 3))
+    reach2 = rng.uniform(0.2, 1.0, n_pairs) ** 2
+    reach2[::7] = np.inf
+    # The twin: ClearanceLimit.candidates before the kernel.
+    local = np.einsum("kij,ki->kj", rot, xpos[point] - xpos[centre])
+    outside = np.maximum(np.abs(local) - half, 0.0)
+    ref = np.flatnonzero(np.einsum("ij,ij->i", outside, outside) <= reach2)
+    out = np.empty(n_pairs, dtype=np.int64)
+    m = kernels.broadphase(xpos, point, centre, rot, half, reach2, out)
+    assert 0 < m < n_pairs
+    assert np.array_equal(out[:m], ref)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_clearance_rows_equal_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    m, nv = 6, 14
+    fromto = rng.normal(size=(m, 6))
+    fromto[1, 3:] = fromto[1, :3]  # coincident witness points
+    jac = rng.normal(size=(m + 2, 2, 3, nv))  # buffers have spare slots
+    dist = rng.uniform(-0.01, 0.15, m)
+    dist[2] = -0.005
+    gain, d_min, floor = 0.5, 0.04, -0.002
+    # The twin: ClearanceLimit.compute_qp_inequalities before the kernel.
+    normal = fromto[:, 3:] - fromto[:, :3]
+    norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
+    flat = norm < 1e-15
+    normal[flat], norm[flat] = (1.0, 0.0, 0.0), 1.0
+    apart = dist >= 0.0
+    normal *= (np.where(apart, -1.0, 1.0) / norm)[:, None]
+    G_ref = np.einsum("ki,kij->kj", normal, jac[:m, 1] - jac[:m, 0])
+    h_ref = np.maximum(gain * (dist - d_min), floor)
+    h_ref[~apart] = floor
+    G, h = np.empty((m, nv)), np.empty(m)
+    kernels.clearance_rows(fromto, jac, dist, gain, d_min, floor, G, h)
+    assert np.allclose(G, G_ref, rtol=1e-14, atol=1e-14)
+    assert np.array_equal(h, h_ref)

@@ -25,7 +25,10 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach._lazy import lazy_module
 from coreach.exceptions import ConfigurationError
+
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["AccelerationLimit", "BoxLimit", "ClearanceLimit"]
 
@@ -105,6 +108,7 @@ class ClearanceLimit(mink.Limit):
         self._dist = np.zeros(n_pairs)
         self._index = np.zeros(n_pairs, dtype=np.int64)
         self._jac = np.zeros((n_pairs, 2, 3, model.nv))
+        self._candidates = np.zeros(n_pairs, dtype=np.int64)
         self._pair_list = [
             (int(g1), int(g2), int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2]))
             for g1, g2 in self.geom_id_pairs
@@ -149,12 +153,12 @@ class ClearanceLimit(mink.Limit):
     def candidates(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the pairs whose bounding volumes are within the detection distance (the
         others cannot be; same answer as measuring every pair, for less work), ascending."""
-        xpos = data.geom_xpos
-        offset = xpos.take(self._point, axis=0) - xpos.take(self._centre, axis=0)
-        local = np.einsum("kij,ki->kj", self._rot, offset)
-        outside = np.abs(local, out=local) - self._half
-        np.maximum(outside, 0.0, out=outside)
-        return np.flatnonzero(np.einsum("ij,ij->i", outside, outside) <= self._reach2)
+        # One compiled pass over the pairs: a pair far apart costs a few flops, no Python.
+        out = self._candidates
+        m = kernels.broadphase(
+            data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2, out
+        )
+        return out[:m].copy()
 
     def distances(self, data: mujoco.MjData, pairs: NDArray[np.int64]) -> Array:
         """Distances [m] of the pairs ``pairs`` (indices into ``geom_id_pairs``), capped at the
@@ -182,7 +186,11 @@ class ClearanceLimit(mink.Limit):
         # Per pair only what MuJoCo must compute (distance, witness points, their Jacobians);
         # the rows are then formed for all pairs at once.
         m = 0
-        for k in self.candidates(data).tolist():
+        out = self._candidates
+        n_candidates = kernels.broadphase(
+            data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2, out
+        )
+        for k in out[:n_candidates].tolist():
             g1, g2, b1, b2 = self._pair_list[k]
             segment = fromto[m]
             d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, segment)
@@ -197,24 +205,16 @@ class ClearanceLimit(mink.Limit):
         self.active_distances = dist[:m].copy()
         if m == 0:
             return mink.Constraint()
-        d = self.active_distances
-        normal = fromto[:m, 3:] - fromto[:m, :3]
-        norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
-        # Coincident witness points give no direction: any unit normal will do (MuJoCo's
-        # mju_normalize3 takes the x axis).
-        flat = norm < 1e-15
-        if flat.any():
-            normal[flat] = (1.0, 0.0, 0.0)
-            norm[flat] = 1.0
         # n^T (J_2 - J_1) is how fast the witness points move apart along the normal; the row
         # is its negative for separated geoms, itself for penetrating ones (the witness points
-        # swap sides). The sign goes with the normal's scale.
-        apart = d >= 0.0
-        normal *= (np.where(apart, -1.0, 1.0) / norm)[:, None]
-        G = np.einsum("ki,kij->kj", normal, jac[:m, 1] - jac[:m, 0])
+        # swap sides). Coincident witness points give no direction: any unit normal will do
+        # (MuJoCo's mju_normalize3 takes the x axis).
+        G = np.empty((m, model.nv))
+        h = np.empty(m)
         floor = -self.max_push if self.push else 0.0
-        h = np.maximum(self.gain * (d - self.minimum_distance), floor)
-        h[~apart] = floor
+        kernels.clearance_rows(
+            fromto, jac, dist, self.gain, self.minimum_distance, floor, G, h
+        )
         return mink.Constraint(G=G, h=h)
 
 

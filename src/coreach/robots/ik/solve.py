@@ -27,6 +27,7 @@ import mink
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
 from coreach.robots.cell import Cell
@@ -40,6 +41,8 @@ from .result import IKResult, IKStatus
 from .tasks import ArmTasks, normalised_targets
 
 __all__ = ["MultiArmIK", "SOLVER", "cell_collision_pairs"]
+
+kernels = lazy_module("coreach.kernels")
 
 logger = logging.getLogger(__name__)
 
@@ -387,8 +390,8 @@ class MultiArmIK:
         if self._range_reach is None or self._range_reach[0] != dt:
             # 1e-9 rad keeps the test clear of the rounding of either box.
             self._range_reach = (dt, self._v_max * dt / RANGE_GAIN + 1e-9)
-        gap = np.minimum(q - self._range_lower, self._range_upper - q)
-        return bool((gap > self._range_reach[1]).all())
+        reach = self._range_reach[1]
+        return bool(kernels.inside_by(q, self._range_lower, self._range_upper, reach))
 
     def _solve_qp(self, limits: list[mink.Limit], dt: float) -> Array | None:
         """The joint step (nv,) [rad] of the tick's QP under ``limits`` (the objective set by

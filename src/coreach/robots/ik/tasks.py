@@ -15,7 +15,11 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach._lazy import lazy_module
+
 from .config import IKConfig
+
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["ArmTasks", "normalised_targets"]
 
@@ -33,13 +37,8 @@ def normalised_targets(
     :data:`MAX_TARGET_DISTANCE`. Unusable targets are returned as given (copies)."""
     p = np.array(p_target, dtype=np.float64).reshape(n_arms, 3)
     quat = np.array(q_target, dtype=np.float64).reshape(n_arms, 4)
-    # einsum raises no floating-point warning on overflow: a huge quaternion gives inf, refused.
-    norm2 = np.einsum("ij,ij->i", quat, quat)
-    # NaN fails every comparison, so these tests refuse non-finite entries too.
-    ok = bool(norm2.min() > 1e-18) and math.isfinite(norm2.sum())
-    ok = ok and bool(np.abs(p).max() < MAX_TARGET_DISTANCE)
-    if ok:
-        quat /= np.sqrt(norm2)[:, None]
+    # One compiled pass (no floating-point warning on overflow: a huge quaternion is refused).
+    ok = bool(kernels.unit_targets(p, quat, MAX_TARGET_DISTANCE))
     return p, quat, ok
 
 
