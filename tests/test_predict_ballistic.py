@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from coreach.exceptions import InvalidInputError
 from coreach.predict.ballistic import BallisticConfig, fit_ballistic, propagate_flight
-from coreach.predict.synthetic import observe, random_throw, simulate_throw
+from coreach.predict.synthetic import ThrowParameters, observe, random_throw, simulate_throw
 
 G = np.array([0.0, 0.0, -9.81])
 RATE = 240.0
@@ -276,3 +276,43 @@ def test_the_band_widens_for_correlated_residuals() -> None:
     clean, wobbly = fit_ballistic(t, p, cfg), fit_ballistic(t2, p2, cfg)
     horizon = [0.8]
     assert wobbly.position_std(horizon)[0].sum() > 1.35 * clean.position_std(horizon)[0].sum()
+
+
+def _let_go_samples(k: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """A flight whose first 40 ms are a let-go: the contact force fades linearly to zero at the
+    release (acceleration g + j (t - release)), position and velocity continuous there."""
+    g = np.array([0.0, 0.0, -9.81])
+    release = 0.04
+    t = np.arange(0.0, 0.3, 1.0 / 200.0)
+    v_rel = np.array([-0.5, -4.0, 4.5])
+    post = t >= release
+    flight = simulate_throw(t[post], ThrowParameters(np.zeros(3), v_rel, np.array([1.0, 0, 0, 0]), np.zeros(3), k, release))
+    jerk = np.array([100.0, -400.0, 1200.0])
+    d = t[~post] - release
+    hand = v_rel * d[:, None] + 0.5 * g * d[:, None] ** 2 + jerk * d[:, None] ** 3 / 6.0
+    return t, np.concatenate((hand, flight.positions)), v_rel, jerk, release
+
+
+@pytest.mark.parametrize("drag", ["none", "known"])
+def test_a_fading_push_before_the_release_is_fitted_as_the_let_go(drag: str) -> None:
+    # (B5) with the release given: the let-go samples inform the flight, exactly on noise-free
+    # data (drag-free: the model is exact; with drag the let-go's samples neglect drag for 40 ms).
+    k = 0.0 if drag == "none" else 0.009
+    t, p, _, _, release = _let_go_samples(k)
+    cfg = BallisticConfig(drag=drag, drag_coefficient=k)
+    fit = fit_ballistic(t, p, cfg, release=release)
+    flight = t >= release
+    exact = fit_ballistic(t[flight], p[flight], cfg)
+    tol = 1e-9 if drag == "none" else 2e-4
+    assert np.allclose(fit.position, exact.position, atol=tol) and np.allclose(fit.velocity, exact.velocity, atol=tol)
+    assert fit.n_letgo == int(np.count_nonzero(~flight)) == 8
+    assert fit.covariance.shape == (6, 6)
+    # The metric fails when the let-go is taken for free flight (1 cm/s off: 1 cm a second).
+    wrong = fit_ballistic(t, p, cfg)
+    assert np.linalg.norm(wrong.velocity - exact.velocity) > max(0.005, 20 * tol)
+
+
+def test_a_release_leaving_too_few_flight_samples_is_an_input_error() -> None:
+    t, p, _, _, _ = _let_go_samples(0.0)
+    with pytest.raises(InvalidInputError, match="release"):
+        fit_ballistic(t, p, BallisticConfig(drag="known"), release=float(t[-2]))

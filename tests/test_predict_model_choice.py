@@ -155,8 +155,12 @@ def test_default_tracker_finds_the_release_of_a_throw_from_the_hand(noise: float
         assert detected is not None and detected < 0.1
         assert tracker.model == "ballistic"
         assert abs(tracker.flight_start - t_release) <= 0.03
+        # The free-flight samples start within 30 ms of the release; the up to 40 ms before
+        # the release estimate are fitted as the let-go (B5), not as flight.
         times, _, _ = tracker._ballistic_samples()
-        assert times[0] >= t_release - 0.03
+        fit = tracker.ballistic_fit()
+        assert fit is not None and times[fit.n_letgo] >= t_release - 0.03
+        assert times[0] >= tracker.flight_start - 0.04 - 1e-9
         diag = tracker.diagnostics
         assert "release found" in diag.model_reason and "carried -> ballistic" in diag.events[0]
         assert "ballistic fit of" in diag.fit_reason and "drag k" in diag.fit_reason

@@ -7,6 +7,7 @@ must find the release by itself and predict the position 0.15 s before the fligh
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 from pathlib import Path
@@ -33,9 +34,9 @@ def _target(f: dict) -> tuple[float, np.ndarray]:
     return float(f["t"][i]), f["p"][i]
 
 
-def _fed(f: dict) -> np.ndarray:
+def _fed(f: dict, observed_s: float = OBSERVED_S) -> np.ndarray:
     start = f["flight_start_s"]
-    return np.flatnonzero((f["t"] >= start - 0.1) & (f["t"] <= start + OBSERVED_S + 1e-9))
+    return np.flatnonzero((f["t"] >= start - 0.1) & (f["t"] <= start + observed_s + 1e-9))
 
 
 @pytest.mark.parametrize(("name", "release_ms"), [("200hz_exp1.csv", 30.0), ("100hz_exp3.csv", 35.0)])
@@ -79,14 +80,24 @@ def test_stale_frames_of_a_300_hz_flight_are_rejected_and_counted() -> None:
     assert tracker.counters.stale == int(np.count_nonzero(d < 2e-4)) >= 1
 
 
-def test_the_flight_fit_reaches_back_to_the_flights_onset_and_no_further() -> None:
-    # (R3): the kink puts the release in the let-go's middle; the fit starts at the earliest
-    # sample before it that continues the flight, at most 20 ms before it (half the longest let-go).
+def test_the_let_go_before_the_release_is_fitted_as_a_fading_push_not_as_flight() -> None:
+    # (B5): the fit reaches 40 ms (the longest let-go) before the release found by the kink
+    # test, and fits those samples with the fading contact force, not as free flight.
     logging.getLogger("coreach.predict").setLevel(logging.ERROR)
     f = _flight("200hz_exp1.csv")
     tracker = ObjectTracker(TrackerConfig())
-    for k in _fed(f):
+    for k in _fed(f, 0.2):
         tracker.update(float(f["t"][k]), f["p"][k], Q_ID)
-    times, _, _ = tracker._ballistic_samples()
-    assert tracker.flight_start - 0.02 - 1e-9 <= times[0] < tracker.flight_start
-    assert "flight onset" in tracker.diagnostics.fit_reason
+    times, positions, _ = tracker._ballistic_samples()
+    release = tracker.flight_start
+    assert release - 0.04 - 1e-9 <= times[0] < release
+    fit = tracker.ballistic_fit()
+    assert fit is not None and fit.n_letgo == int(np.count_nonzero(times < release)) >= 4
+    assert "let-go" in tracker.diagnostics.fit_reason
+    # The same samples taken for free flight, without the robust weights that partly hide
+    # the push: the metric fails.
+    plain = dataclasses.replace(DEFAULT_FLIGHT, robust_scale=None)
+    t_target, p_target = _target(f)
+    as_flight = fit_ballistic(times, positions, plain).positions_velocities([t_target])[0][0]
+    with_letgo = fit_ballistic(times, positions, plain, release=release).positions_velocities([t_target])[0][0]
+    assert np.linalg.norm(as_flight - p_target) > 0.04 > 0.025 > np.linalg.norm(with_letgo - p_target)

@@ -373,6 +373,7 @@ class BallisticFit:
         n_samples: Samples used.
         max_step_s: Integration step bound of the roll-out [s].
         n_downweighted: Samples given less than half weight by the robust fit.
+        n_letgo: Samples before the release fitted as the let-go (B5), not as free flight.
     """
 
     t_ref: float
@@ -386,6 +387,7 @@ class BallisticFit:
     n_samples: int
     max_step_s: float = 0.2
     n_downweighted: int = 0
+    n_letgo: int = 0
 
     @property
     def has_drag(self) -> bool:
@@ -588,8 +590,18 @@ def fit_ballistic(
     config: BallisticConfig | None = None,
     initial: BallisticFit | None = None,
     weights: ArrayLike | None = None,
+    release: float | None = None,
 ) -> BallisticFit:
     """Fit (B1) to position samples by weighted least squares (B2) or Gauss-Newton (B3).
+
+    With ``release`` given, the samples before it are the hand's let-go, fitted by (B5)
+
+        p(t) = flight(t) + j (t - release)^3 / 6   for t < release,
+
+    a contact force fading linearly to zero at the release (acceleration ``g + j (t -
+    release)``, position, velocity and acceleration continuous there), with the jerk ``j`` (3,)
+    a nuisance parameter: they inform the flight's state at the release without being taken
+    for free flight. The flight's covariance is the marginal one (``j`` integrated out).
 
     Args:
         times: Sample times [s], (N,), increasing; N >= ``config.min_samples``.
@@ -598,6 +610,7 @@ def fit_ballistic(
         initial: A previous fit to warm-start the drag Gauss-Newton from.
         weights: Optional per-sample weights in [0, 1], (N,) (a tracker's probability that a
             sample is in free flight), times the forgetting weights.
+        release: Release time [s] (B5): samples before it are the let-go; None: all free flight.
 
     Raises:
         ShapeError, NonFiniteError: Malformed arrays.
@@ -618,6 +631,15 @@ def fit_ballistic(
     if weights is not None:
         w = w * as_array("weights", weights, (n,))
     k_fixed = cfg.drag_coefficient if cfg.drag == "known" else 0.0
+    letgo = None
+    if release is not None:
+        pre = np.minimum(t - float(release), 0.0)
+        letgo = pre * pre * pre / 6.0
+        n_letgo = int(np.count_nonzero(pre < 0.0))
+        if n_letgo == 0:
+            letgo = None
+        elif n - n_letgo < cfg.min_samples:
+            raise InvalidInputError("release", release, f"at least {cfg.min_samples} samples after it")
     # Closed form (B2): also the starting point of the drag fit.
     y_free = y - 0.5 * g * (tau**2)[:, None]
     s0, s1, s2 = float(w.sum()), float(w @ tau), float(w @ tau**2)
@@ -627,7 +649,7 @@ def fit_ballistic(
     b0, b1 = w @ y_free, (w * tau) @ y_free
     p = (s2 * b0 - s1 * b1) / det
     v = (s0 * b1 - s1 * b0) / det
-    if (cfg.drag == "none" or (cfg.drag == "known" and k_fixed == 0.0)) and cfg.robust_scale is None:
+    if (cfg.drag == "none" or (cfg.drag == "known" and k_fixed == 0.0)) and cfg.robust_scale is None and letgo is None:
         resid = y_free - p - np.outer(tau, v)
         ssr = float(w @ np.sum(resid**2, axis=1))
         sigma2 = _pooled_sigma2(ssr, 3 * n - 6, cfg)
@@ -637,7 +659,7 @@ def fit_ballistic(
             t_ref, p, v, 0.0, g, cov, math.sqrt(sigma2),
             math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), n, cfg.max_step_s,
         )
-    return _fit_with_drag(t, y, w, tau, p, v, cfg, initial)
+    return _fit_with_drag(t, y, w, tau, p, v, cfg, initial, letgo)
 
 
 def uses_closed_form(config: BallisticConfig) -> bool:
@@ -697,9 +719,10 @@ def _fit_with_drag(
     v: Array,
     cfg: BallisticConfig,
     initial: BallisticFit | None,
+    letgo: Array | None = None,
 ) -> BallisticFit:
     estimate = cfg.drag == "estimate"
-    k = float(cfg.drag_coefficient)
+    k = float(cfg.drag_coefficient) if cfg.drag != "none" else 0.0
     t_ref = float(t[-1])
     g = cfg.gravity_vector
     if initial is not None and np.isfinite(initial.velocity).all():
@@ -708,10 +731,13 @@ def _fit_with_drag(
         if estimate:
             k = float(initial.drag_coefficient)
     n_par = 7 if estimate else 6
+    # The let-go's jerk (B5): three more parameters, linear, after the flight's.
+    n_all = n_par + (3 if letgo is not None else 0)
+    jerk = np.zeros(3)
     eps_v, eps_k = 1e-4, 1e-4
     w_time = w
     robust = cfg.robust_scale is not None
-    hess = np.eye(n_par)
+    hess = np.eye(n_all)
     resid = np.zeros_like(y)
     w_rob = np.ones_like(w)
     sigma_data = cfg.noise_std
@@ -740,6 +766,8 @@ def _fit_with_drag(
             logger.warning("drag roll-out diverged (k=%.3g): using the drag-free fit", k)
             return fit_ballistic(t, y, replace(cfg, drag="none", robust_scale=None))
         resid = y - p - d[0]
+        if letgo is not None:
+            resid = resid - letgo[:, None] * jerk
         if robust:
             r = np.sqrt(np.sum(resid * resid, axis=1))
             # The median 3D residual is 1.54 sigma for Gaussian noise per axis.
@@ -747,8 +775,10 @@ def _fit_with_drag(
             assert cfg.robust_scale is not None
             w_rob = 1.0 / (1.0 + (r / (cfg.robust_scale * sigma_data)) ** 2)
             w = w_time * w_rob
-        jac = np.zeros((t.shape[0], 3, n_par))
+        jac = np.zeros((t.shape[0], 3, n_all))
         jac[:, :, :3] = np.eye(3)
+        if letgo is not None:
+            jac[:, :, n_par:] = letgo[:, None, None] * np.eye(3)
         if weak:
             jac[:, :, 3:6] = tau[:, None, None] * np.eye(3)
             if estimate:
@@ -766,8 +796,8 @@ def _fit_with_drag(
             if estimate:
                 jac[:, :, 6] = (d[4] - d[0]) / eps_k
         # The normal equations as one matrix product over the (sample, axis) rows.
-        jw = (jac * w[:, None, None]).reshape(-1, n_par)
-        hess = jw.T @ jac.reshape(-1, n_par)
+        jw = (jac * w[:, None, None]).reshape(-1, n_all)
+        hess = jw.T @ jac.reshape(-1, n_all)
         grad = jw.T @ resid.reshape(-1)
         if estimate:
             # Prior on k, in the units of the data term: residuals of the data's noise level.
@@ -783,6 +813,8 @@ def _fit_with_drag(
         v = v + step[3:6]
         if estimate:
             k = max(0.0, k + float(step[6]))
+        if letgo is not None:
+            jerk = jerk + step[n_par:]
         # The residual after the step, to first order (saves one roll-out per fit).
         resid = resid - jac @ step
         # (B1) is nearly linear in v and k over a window: after a step below 1 mm/s (or
@@ -795,13 +827,14 @@ def _fit_with_drag(
         if converged and (not robust or it >= 1):
             break
     ssr = float(w @ np.sum(resid**2, axis=1))
-    dof = 3 * (float(w_rob.sum()) if robust else t.shape[0]) - n_par
+    dof = 3 * (float(w_rob.sum()) if robust else t.shape[0]) - n_all
     sigma2 = _pooled_sigma2(ssr, int(round(dof)), cfg)
     # hess holds the data term at full weight and the prior inflated: the posterior
-    # covariance of (B4) is its inverse times the inflation.
-    cov = np.linalg.inv(hess) * (sigma2 * inflation)
+    # covariance of (B4) is its inverse times the inflation; the flight's block of it is the
+    # marginal covariance, the let-go's jerk integrated out.
+    cov = np.linalg.inv(hess)[:n_par, :n_par] * (sigma2 * inflation)
     return BallisticFit(
         t_ref, p, v, k, g, cov, math.sqrt(sigma2),
         math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), t.shape[0], cfg.max_step_s,
-        int(np.count_nonzero(w_rob < 0.5)),
+        int(np.count_nonzero(w_rob < 0.5)), 0 if letgo is None else int(np.count_nonzero(letgo < 0.0)),
     )

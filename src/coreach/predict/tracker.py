@@ -61,10 +61,11 @@ logger = logging.getLogger(__name__)
 
 _NO_CONTEXT = contextlib.nullcontext()
 
-_LET_GO_REACH_S = 0.02
-"""How far before the release estimate (R1) the flight's onset is looked for (R3) [s]. A
-physical bound: the hand's contact force fades over 10-40 ms (the let-go), and the kink sits
-in the let-go's middle, so its first half lies at most 20 ms before the kink."""
+_LET_GO_REACH_S = 0.04
+"""How far before the release estimate (R1) the flight fit reaches, fitting those samples as
+the let-go (B5) [s]. A physical bound: the hand's contact force fades over 10-40 ms (the
+let-go), so no let-go sample lies more than 40 ms before the release; older ones are the push,
+which (B5) does not describe (the robust fit down-weights any it reaches)."""
 
 _RAW_GATE_GAP_S = 0.025
 """Longest gaps over which the carried gate extrapolates the last two samples [s]."""
@@ -339,7 +340,6 @@ class ObjectTracker:
         self._spin: SpinFit | None = None
         self._spin_at = -1
         self._closed_form = uses_closed_form(cfg.ballistic)
-        self._onset: float | None = None
         # The gate's latest fit of this flight, kept across release refinements: a refit of a
         # slightly different window starts from it (a warm start bounds its cost).
         self._gate_warm: BallisticFit | None = None
@@ -430,14 +430,12 @@ class ObjectTracker:
                 # The release was refined: the flight window changed.
                 self._fit = None
                 self._gate_fit = None
-                self._onset = None
                 self._events.append(f"t={t:.4f}: release refined to t={self._detector.flight_start:.4f}")
             if model_now != before:
                 self._events.append(f"t={t:.4f}: {before} -> {model_now}: {self._detector.reason}")
                 self._fit = None
                 self._gate_fit = None
                 self._gate_warm = None
-                self._onset = None
         self._refresh_gate_fit()
 
     def _on_clock_step(self, sample: CleanSample) -> None:
@@ -512,8 +510,6 @@ class ObjectTracker:
         self._spin = None
         self._fit_at = self._spin_at = self._gate_fit_at = -1
         self._model_key = None
-        if self._onset is not None:
-            self._onset += offset
 
     def reset(self) -> None:
         """Forget the track (counters are kept); start again in the configured model."""
@@ -530,7 +526,6 @@ class ObjectTracker:
         self._fit = None
         self._spin = None
         self._fit_at = self._spin_at = -1
-        self._onset = None
 
     # ----------------------------------------------------------------------------- models
     @property
@@ -548,7 +543,7 @@ class ObjectTracker:
         key = (self._n_accepted, len(self._buffer), det.model, det.flight_start, det.flight_start_std)
         if self._model_key != key:
             ballistic = det.model == "ballistic" and (
-                self._buffer.count_since(self._ballistic_start()) >= self.config.ballistic.min_samples
+                self._buffer.count_since(self._flight_only_start()) >= self.config.ballistic.min_samples
             )
             self._model_key, self._model = key, "ballistic" if ballistic else "carried"
         return self._model
@@ -590,11 +585,12 @@ class ObjectTracker:
                 release = f"release t={det.flight_start:.4f}"
                 if det.release_found:
                     release += f" +- {det.flight_start_std * 1e3:.1f} ms"
-                if self._onset is not None and self._onset < det.flight_start:
-                    release = f"flight onset {(det.flight_start - self._onset) * 1e3:.0f} ms before the {release}"
                 why = f"the later of the {release} and the {cfg.window_s} s window"
+            letgo = (
+                f", {fit.n_letgo} of them before the release fitted as the let-go (B5, a fading push)" if fit.n_letgo else ""
+            )
             fit_reason = (
-                f"ballistic fit of {fit.n_samples} samples from t={start:.4f} ({why}) to t={fit.t_ref:.4f}, "
+                f"ballistic fit of {fit.n_samples} samples from t={start:.4f} ({why}{letgo}) to t={fit.t_ref:.4f}, "
                 f"gravity known, {drag}, "
                 f"{fit.n_downweighted} down-weighted as outliers, residual {fit.rms_residual * 1e3:.1f} mm RMS"
             )
@@ -607,48 +603,31 @@ class ObjectTracker:
             fit.n_downweighted if fit is not None else 0,
         )
 
-    def _ballistic_start(self) -> float:
+    def _flight_only_start(self) -> float:
+        """Start of the free-flight samples of the fit: the later of the release and the window."""
         start = self._buffer.last()[0] - self.config.ballistic.window_s
         release = self._detector.flight_start
-        if release is not None:
-            if self._onset is not None:
-                release = min(release, self._onset)
-            start = max(start, release)
-        return start
+        return start if release is None else max(start, release)
 
-    def _find_onset(self, fit: BallisticFit) -> float | None:
-        """The earliest sample before the release estimate that continues the flight (R3).
+    def _letgo_release(self) -> float | None:
+        """The release before which the fit models the let-go (B5), None if it does not.
 
-        The kink (R1) puts the release in the let-go's middle, but the let-go's later samples
-        are free flight within the noise, and the first samples of a flight carry the most
-        leverage on its launch velocity. Walking back from the release over at most
-        ``_LET_GO_REACH_S``, a sample continues the flight if the fit, rolled back to it, is
-        within 3 noise scales; two misses in a row end the walk (the hand's push). Only a robust
-        fit reaches back (it down-weights what the test let through). None: no such sample.
+        Only a release found by the kink test (R1) has a let-go before it, and only the
+        Gauss-Newton fits model it; the closed-form fit (drag-free, not robust) keeps its
+        running sums and fits the free flight alone.
         """
-        tau = self._detector.flight_start
-        if tau is None or not self._detector.release_found or self.config.ballistic.robust_scale is None:
+        det = self._detector
+        if det.flight_start is None or not det.release_found or self._closed_form:
             return None
-        times, positions, _ = self._buffer.since(tau - _LET_GO_REACH_S)
-        before = times < tau
-        if not before.any():
-            return None
-        t_b, p_b = times[before][::-1], positions[before][::-1]
-        with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
-            pred, _, std = fit.positions_velocities_std(t_b[::-1])
-        err = np.sqrt(((pred[::-1] - p_b) ** 2).sum(axis=1))
-        # 3 sigma of the difference: the sample's noise and the roll-out's own uncertainty.
-        bound = 3.0 * np.sqrt(fit.noise_std**2 + (std[::-1] ** 2).sum(axis=1))
-        onset, misses = None, 0
-        for t_i, e, b in zip(t_b.tolist(), err.tolist(), bound.tolist(), strict=True):
-            if not e <= b:
-                misses += 1
-                if misses == 2:
-                    break
-            else:
-                misses = 0
-                onset = t_i
-        return onset
+        return det.flight_start
+
+    def _ballistic_start(self) -> float:
+        """Start of the fit's samples: ``_LET_GO_REACH_S`` before a found release (B5)."""
+        start = self._flight_only_start()
+        release = self._letgo_release()
+        if release is not None:
+            start = max(self._buffer.last()[0] - self.config.ballistic.window_s, release - _LET_GO_REACH_S)
+        return start
 
     def _ballistic_samples(self) -> tuple[Array, Array, Array]:
         return self._buffer.since(self._ballistic_start())
@@ -681,7 +660,7 @@ class ObjectTracker:
                 s_ref, sums = self._buffer.sums_from(self._buffer.index_since(self._ballistic_start()))
                 return fit_ballistic_from_sums(t_last, s_ref, sums, cfg)
             times, positions, _ = self._ballistic_samples()
-            return fit_ballistic(times, positions, cfg, initial=initial)
+            return fit_ballistic(times, positions, cfg, initial=initial, release=self._letgo_release())
         except np.linalg.LinAlgError:
             logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
             return None
@@ -700,14 +679,6 @@ class ObjectTracker:
             fit = self._compute_fit(self._gate_fit if self._gate_fit is not None else self._gate_warm)
             if fit is not None:
                 self._gate_fit = self._gate_warm = fit
-                # The flight's onset (R3) moves only here, on accepted samples, as the gate does,
-                # and only while the release itself may still be refined.
-                tau = self._detector.flight_start
-                if tau is not None and fit.t_ref - tau < self.config.choice.release_window_s:
-                    onset = self._find_onset(fit)
-                    if onset != self._onset:
-                        self._onset = onset
-                        self._fit = None
             self._gate_fit_at = self._n_accepted
 
     def spin_fit(self) -> SpinFit | None:
