@@ -22,18 +22,15 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import check_range
-from coreach.so3 import quat_conjugate, quat_log, quat_multiply, quat_normalize
+
+# The quaternion steps of both updates are compiled (the numpy forms cost ~100 us a tick).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["ArmStateFilter"]
 
 Array = NDArray[np.float64]
-
-
-def _align(q: Array, reference: Array) -> Array:
-    """Each row of ``q`` with the sign of the quaternion nearest the same row of ``reference``."""
-    sign = np.where(np.sum(q * reference, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
-    return q * sign
 
 
 class ArmStateFilter:
@@ -79,7 +76,8 @@ class ArmStateFilter:
         a = min(dt / self.time_constant, 1.0)
         p = self._p + a * (p_meas - self._p)
         # A normalised linear blend of unit quaternions: equal to slerp to O(a^2 angle^3).
-        q = quat_normalize(self._q + a * (_align(np.asarray(q_meas, dtype=np.float64), self._q) - self._q))
+        q = np.empty_like(self._q)
+        kernels.blend_orientations(self._q, np.asarray(q_meas, dtype=np.float64), a, q)
         v = self._v + a * (v_meas - self._v)
         w = self._w + a * (w_meas - self._w)
         self._p, self._q, self._v, self._w = p, q, v, w
@@ -95,8 +93,10 @@ class ArmStateFilter:
         if self._p is None:
             return
         p_cmd = np.asarray(p_cmd, dtype=np.float64)
-        q_cmd = _align(np.asarray(q_cmd, dtype=np.float64), self._q)
+        q_new, w_new = np.empty_like(self._q), np.empty((self._q.shape[0], 3))
+        # q_cmd on the sign nearest the last orientation, and log(q_cmd conj(q_last)) / dt.
+        kernels.commanded_rotation(np.asarray(q_cmd, dtype=np.float64), self._q, dt, q_new, w_new)
         self._v = (p_cmd - self._p) / dt
-        self._w = quat_log(quat_multiply(q_cmd, quat_conjugate(self._q))) / dt
+        self._w = w_new
         self._p = p_cmd.copy()
-        self._q = q_cmd.copy()
+        self._q = q_new

@@ -37,6 +37,8 @@ __all__ = [
     "mixture_log_likelihood",
     "reaching_points",
     "own_points_in_time",
+    "blend_orientations",
+    "commanded_rotation",
     "unit_targets",
     "inside_by",
     "broadphase",
@@ -510,6 +512,46 @@ def own_points_in_time(
         out[k] = ok
 
 
+# --------------------------------------------------------------------------- arm-state filter
+@numba.njit(cache=True)
+def blend_orientations(q_from: np.ndarray, q_to: np.ndarray, a: float, out: np.ndarray) -> None:
+    """Per row (n, 4): ``q_from`` moved the fraction ``a`` towards ``q_to`` (taken with the sign
+    nearest ``q_from``), a normalised linear blend (``coreach.ArmStateFilter``)."""
+    for i in range(q_from.shape[0]):
+        dot = 0.0
+        for c in range(4):
+            dot += q_to[i, c] * q_from[i, c]
+        s = -1.0 if dot < 0.0 else 1.0
+        n2 = 0.0
+        for c in range(4):
+            v = q_from[i, c] + a * (q_to[i, c] * s - q_from[i, c])
+            out[i, c] = v
+            n2 += v * v
+        norm = math.sqrt(n2)
+        for c in range(4):
+            out[i, c] = out[i, c] / norm
+
+
+@numba.njit(cache=True)
+def commanded_rotation(
+    q_cmd: np.ndarray, q_prev: np.ndarray, dt: float, q_out: np.ndarray, w_out: np.ndarray
+) -> None:
+    """Per row: ``q_out`` (n, 4) is the commanded orientation ``q_cmd`` with the sign nearest
+    ``q_prev``, and ``w_out`` (n, 3) [rad/s] the rotation from ``q_prev`` to it over ``dt`` [s],
+    ``log(q_out conj(q_prev)) / dt`` (``coreach.ArmStateFilter.commanded``)."""
+    for i in range(q_cmd.shape[0]):
+        dot = 0.0
+        for c in range(4):
+            dot += q_cmd[i, c] * q_prev[i, c]
+        s = -1.0 if dot < 0.0 else 1.0
+        aw, ax, ay, az = q_cmd[i, 0] * s, q_cmd[i, 1] * s, q_cmd[i, 2] * s, q_cmd[i, 3] * s
+        q_out[i, 0], q_out[i, 1], q_out[i, 2], q_out[i, 3] = aw, ax, ay, az
+        bw, bx, by, bz = q_prev[i, 0], q_prev[i, 1], q_prev[i, 2], q_prev[i, 3]
+        ew, ex, ey, ez = quat_multiply(aw, ax, ay, az, bw, -bx, -by, -bz)
+        rx, ry, rz = quat_log(ew, ex, ey, ez)
+        w_out[i, 0], w_out[i, 1], w_out[i, 2] = rx / dt, ry / dt, rz / dt
+
+
 # --------------------------------------------------------------------------- IK (robots.ik)
 @numba.njit(cache=True)
 def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
@@ -633,6 +675,10 @@ def warm_up() -> None:
     own_points_in_time(np.zeros(4), x, points[:2], np.ones(2), 0.0, np.empty(4, dtype=np.bool_))
     gamma_rates(0.0, 1.0, 0.05, 1.0, 0.0)
     gamma_advance(0.0, 1.0, 0.05, 1.0, 0.002)
+    # The arm-state filter's.
+    unit = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    blend_orientations(unit, unit, 0.5, np.empty((2, 4)))
+    commanded_rotation(unit, unit, 0.002, np.empty((2, 4)), np.empty((2, 3)))
     # The IK's (coreach.robots.ik): targets, range test, broadphase, clearance rows.
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
