@@ -258,6 +258,7 @@ def test_own_points_in_time_equals_travel_bound(seed: int) -> None:
     ref = ((t - 0.05)[:, None] - travel >= 0.0).all(axis=1)
     assert np.array_equal(out, ref)
 
+
 # --------------------------------------------------------------------------- IK (robots.ik)
 @pytest.mark.parametrize("fault", ["none", "nan_p", "inf_q", "far", "zero_q", "huge_q"])
 def test_unit_targets_equal_twin(fault: str) -> None:
@@ -342,6 +343,7 @@ def test_clearance_rows_equal_twin(seed: int) -> None:
     kernels.clearance_rows(fromto, jac, dist, gain, d_min, floor, G, h)
     assert np.allclose(G, G_ref, rtol=1e-14, atol=1e-14)
     assert np.array_equal(h, h_ref)
+
 
 # --------------------------------------------------------------------------- arm-state filter
 def _aligned(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
