@@ -31,9 +31,21 @@ Selection (the paper's re-planning rule, with a reset):
 3. Assignment at the chosen frame: the feasible assignment with the best score; the previous
    assignment is kept while it is feasible and within ``assignment_margin`` of the best.
 
+Bounded work: a re-plan scores at most ``frames_per_pass`` frames per pass, whatever the path's
+sample rate. Rule 1 tries that many frames spread evenly in time over the horizon, then the gap
+before the first feasible one, and so on until the gap is tried sample by sample (two passes for a
+1 kHz path over 1 s at the default 64): it finds the same frame as trying every sample whenever the
+first feasible window lasts longer than the first pass's spacing (``horizon / 63``, 16 ms), which a
+throw through a workspace does by far. Rule 2 tries the frames nearest the previous intercept
+first and stops at the first feasible one, after ``frames_per_pass`` scored frames at most (then
+rule 1 applies). Frames no assignment reaches in time cost only the timing test. The scoring and
+the tests are compiled (:mod:`coreach.kernels`); the only passes over every sample left are the
+path's validation and the distance to the previous intercept, a few operations per sample.
+
 "No feasible intercept" is a normal status. Its result still carries finite values: the previous
-intercept if one is still ahead, else the frame with the best workspace score, so a caller may keep
-moving towards it; it never replaces the remembered previous intercept.
+intercept if one is still ahead, else the frame with the best workspace score (found pass by pass
+like rule 1, refining around the best frame of each pass), so a caller may keep moving towards
+it; it never replaces the remembered previous intercept.
 
 A bad measurement (a non-finite ``now``, end-effector positions that are not finite or beyond
 :data:`MAX_POSITION`, a path holding NaN, zero quaternions, positions beyond
@@ -51,7 +63,7 @@ import itertools
 import logging
 import math
 import numbers
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from decimal import Decimal
 
@@ -60,7 +72,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._validate import as_array, as_quaternion, check_finite_scalar
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
-from coreach.so3 import quat_multiply, quat_to_matrix, quat_to_matrix_homogeneous
+from coreach.so3 import quat_to_matrix
 from coreach.state import PredictedPath
 from coreach._lazy import lazy_module
 from coreach.workspace.reachability import ReachabilityModel
@@ -75,6 +87,7 @@ logger = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 _MAX_ASSIGNMENTS = 720
+_MAX_FRAMES_PER_PASS = 100_000
 #: Largest accepted coordinate [m] of a path position or an end-effector position: beyond it a
 #: value is corrupt data (and its squares would approach overflow in the distance tests).
 MAX_POSITION = 1e6
@@ -101,6 +114,10 @@ class InterceptConfig:
         permute_assignments: Try every injective assignment of arms to reaching points (for
             symmetric objects); otherwise arm ``j`` takes reaching point ``j``.
         refine: Interpolate between path samples when following the previous intercept.
+        frames_per_pass: Most frames scored in one pass of the search (see the module
+            docstring): bounds the cost of a re-plan whatever the path's sample rate; rule 1
+            finds the earliest feasible frame exactly when the first feasible window is longer
+            than ``horizon / (frames_per_pass - 1)``.
     """
 
     horizon: float = 1.0
@@ -111,6 +128,7 @@ class InterceptConfig:
     assignment_margin: float = 1.0
     permute_assignments: bool = False
     refine: bool = True
+    frames_per_pass: int = 64
 
     def __post_init__(self) -> None:
         _config_number("horizon", self.horizon, positive=True)
@@ -130,6 +148,14 @@ class InterceptConfig:
         for name in ("permute_assignments", "refine"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigurationError(name, getattr(self, name), "a bool")
+        per_pass = self.frames_per_pass
+        if isinstance(per_pass, (bool, np.bool_)) or not isinstance(per_pass, (int, np.integer)) or not (
+            8 <= per_pass <= _MAX_FRAMES_PER_PASS
+        ):
+            raise ConfigurationError(
+                "frames_per_pass", per_pass, f"an integer from 8 to {_MAX_FRAMES_PER_PASS}"
+            )
+        object.__setattr__(self, "frames_per_pass", int(per_pass))
 
 
 def _config_number(
@@ -195,27 +221,6 @@ class InterceptResult:
     def feasible(self) -> bool:
         """Whether the status is FEASIBLE."""
         return self.status is InterceptStatus.FEASIBLE
-
-
-def _rotation_basis(p_in_object: Array) -> Array:
-    """Matrix B (16, 3r) with ``vec(R(q) p_i) = vec(q q^T) @ B`` for unit quaternions q.
-
-    R(q) is quadratic in q, so rotating r fixed vectors by m quaternions is one (m, 16) x (16, 3r)
-    product of the flattened outer products ``q q^T``.
-    """
-    r = p_in_object.shape[0]
-    eye = np.eye(4)
-    basis = np.empty((16, 3 * r))
-    for a in range(4):
-        for b in range(4):
-            # Symmetric bilinear form F(e_a, e_b) of the quadratic form Q(q) = R(q).
-            F = 0.5 * (
-                quat_to_matrix_homogeneous(eye[a] + eye[b])
-                - quat_to_matrix_homogeneous(eye[a])
-                - quat_to_matrix_homogeneous(eye[b])
-            ) if a != b else quat_to_matrix_homogeneous(eye[a])
-            basis[4 * a + b] = (p_in_object @ F.T).reshape(3 * r)
-    return basis
 
 
 def _resample(
@@ -324,22 +329,22 @@ class InterceptPlanner:
         self.assignments = perms  # (A, n)
         self._inv_speed = 1.0 / speed
         self.p_wrist_in_ee: Array | None = None
-        self._wrist_basis: Array | None = None
+        # Point scored for arm j at reaching point i, in the object frame (n, r, 3): the reaching
+        # point, or with wrist models the wrist centre p_reach_i + R(q_reach_i) p_wrist_j.
+        checked = np.broadcast_to(p_reach, (n, r, 3))
         if p_wrist_in_ee is not None:
             wrist = as_array("p_wrist_in_ee", p_wrist_in_ee, (n, 3))
-            # Wrist centre of arm j at reaching point i, in the object frame:
-            # p_reach_i + R(q_reach_i) p_wrist_j, rotated per frame like the reaching points.
-            R_reach = quat_to_matrix(q_reach)
-            offsets = p_reach[None, :, :] + np.einsum("rab,jb->jra", R_reach, wrist)
+            checked = p_reach[None, :, :] + np.einsum("rab,jb->jra", quat_to_matrix(q_reach), wrist)
             self.p_wrist_in_ee = wrist
-            self._wrist_basis = _rotation_basis(offsets.reshape(n * r, 3))
-        # Right-multiplication matrices: q * q_reach_i = M_i @ q, for the target orientations.
-        eye = np.eye(4)
-        self._q_right = np.stack(
-            [np.stack([quat_multiply(eye[c], q_i) for c in range(4)], axis=1) for q_i in q_reach]
-        )  # (r, 4, 4)
-        self._arm_index = np.arange(n)
-        self._own_points_only = not self.config.permute_assignments
+        self._checked = np.ascontiguousarray(checked, dtype=np.float64)
+        # Every arm's mixture for the compiled scoring: quadratic coefficients (n, K_max, 10),
+        # padded past each arm's own K components, and the thresholds.
+        counts = np.array([ws.n_components for ws in models], dtype=np.int64)
+        self._feature_weights = np.zeros((n, int(counts.max()), 10))
+        for j, ws in enumerate(models):
+            self._feature_weights[j, : counts[j]] = ws.feature_weights
+        self._n_components = counts
+        self._thresholds = np.array([ws.threshold for ws in models], dtype=np.float64)
         self._previous: _Previous | None = None
         self.rejected_inputs = 0
 
@@ -385,7 +390,8 @@ class InterceptPlanner:
         n = self.n_arms
         if not isinstance(path, PredictedPath):
             raise InvalidInputError("path", path, "a PredictedPath")
-        p_ee = as_array("p_ee_in_world", p_ee_in_world, (n, 3), finite=False)
+        # A private contiguous copy: the caller's array may be a strided or read-only view.
+        p_ee = np.array(as_array("p_ee_in_world", p_ee_in_world, (n, 3), finite=False), order="C")
         if type(now) is not float:
             if isinstance(now, (bool, np.bool_)) or not isinstance(now, (numbers.Real, Decimal)):
                 raise InvalidInputError("now", now, "a real number [s]")
@@ -404,85 +410,59 @@ class InterceptPlanner:
             lo = int(np.searchsorted(times, now, side="left"))
             hi = int(np.searchsorted(times, now + cfg.horizon, side="right"))
             if hi <= lo:
-                return self._infeasible(path, None, None, p_ee, now)
+                return self._infeasible(path, None, p_ee, now)
             t = times[lo:hi]
             p_obj = path.positions[lo:hi]
             q_obj = path.orientations[lo:hi]
         else:
             frames = _resample(path, now, cfg.horizon, cfg.time_step)
             if frames is None:
-                return self._infeasible(path, None, None, p_ee, now)
+                return self._infeasible(path, None, p_ee, now)
             t, p_obj, q_obj = frames
-        m = t.shape[0]
-        r = self.p_reach_in_object.shape[0]
-        # Reaching points in the world at each frame: (m, r, 3).
-        x = np.empty((m, r, 3))
-        kernels.reaching_points(q_obj, p_obj, self.p_reach_in_object, x)
-        # Flattened quaternion outer products, for the wrist centres (quadratic in q too).
-        qq = None if self._wrist_basis is None else (q_obj[:, :, None] * q_obj[:, None, :]).reshape(m, 16)
-        if self._own_points_only:
-            # Arm j to reaching point j only: one assignment.
-            time_ok = np.empty((1, m), dtype=np.bool_)
-            kernels.own_points_in_time(t, x, p_ee, self._inv_speed, now + cfg.reaction_time, time_ok[0])
-        else:
-            diff = x[None, :, :, :] - p_ee[:, None, None, :]
-            dist = np.sqrt(np.einsum("jmrd,jmrd->jmr", diff, diff))  # (n, m, r)
-            slack = (t - now)[None, :, None] - cfg.reaction_time - dist * self._inv_speed[:, None, None]
-            perms = self.assignments  # (A, n)
-            time_ok = (slack[self._arm_index[None, :], :, perms] >= 0.0).all(axis=1)  # (A, m)
-        # Only frames some assignment reaches in time need the (costlier) workspace scores.
-        reachable = time_ok.any(axis=0)
-        frames = (t, p_obj, q_obj)
+        n_assignments = self.assignments.shape[0]
+        ok = np.empty(n_assignments, dtype=np.bool_)  # of the chosen frame, per assignment
+        worst = np.empty(n_assignments)
+        arms = (
+            self.p_reach_in_object, self._checked, p_ee, self._inv_speed, now + cfg.reaction_time,
+            self.assignments, self._feature_weights, self._n_components, self._thresholds, cfg.min_score,
+        )
         prev = self._previous
         if prev is not None and prev.t < now:
             prev = None
-        search = None
+        k = -1
         if prev is not None and cfg.hysteresis_distance > 0.0:
-            # Rule 2 can only pick a frame within the hysteresis distance of the previous
-            # intercept: score those first (a few frames); only if none is feasible does rule 1
-            # need the scores of every frame. The choice is the same as scoring all of them.
-            gap = p_obj - prev.p_object
-            d2_all = np.einsum("mi,mi->m", gap, gap)
-            near = np.flatnonzero(reachable & (d2_all <= cfg.hysteresis_distance**2))
-            if near.size:
-                search = self._feasible_frames(qq, p_obj, x, near, time_ok)
-                if search is not None:
-                    idx, ok, worst, frame_ok = search
-                    c = int(np.argmin(np.where(frame_ok, d2_all[idx], np.inf)))
-                    rule = "nearest_previous"
-        if search is None:
-            idx = np.flatnonzero(reachable)
-            search = self._feasible_frames(qq, p_obj, x, idx, time_ok) if idx.size else None
-            if search is None:
-                def worst_all() -> Array:
-                    return self._worst_scores(self._frame_scores(qq, p_obj, x, np.arange(m)))
-
-                return self._infeasible(path, worst_all if best_effort else None, frames, p_ee, now)
-            idx, ok, worst, frame_ok = search
-            c = int(np.argmax(frame_ok))
+            k = kernels.nearest_feasible_frame(
+                t, p_obj, q_obj, prev.p_object, cfg.hysteresis_distance, cfg.frames_per_pass, *arms, ok, worst
+            )
+            rule = "nearest_previous"
+        if k < 0:
+            k = kernels.earliest_feasible_frame(t, p_obj, q_obj, cfg.frames_per_pass, *arms, ok, worst)
             rule = "earliest"
-        k = int(idx[c])
+            if k < 0:
+                return self._infeasible(path, (t, p_obj, q_obj) if best_effort else None, p_ee, now)
 
-        feasible_here = ok[:, c]
-        scores_here = np.where(feasible_here, worst[:, c], -np.inf)
-        a = int(np.argmax(scores_here))
-        if (
-            prev is not None
-            and feasible_here[prev.assignment_index]
-            and scores_here[prev.assignment_index] >= scores_here[a] - cfg.assignment_margin
-        ):
-            a = prev.assignment_index
+        a = 0  # the only assignment unless permute_assignments
+        if n_assignments > 1:
+            scores_here = np.where(ok, worst, -np.inf)
+            a = int(np.argmax(scores_here))
+            if (
+                prev is not None
+                and ok[prev.assignment_index]
+                and scores_here[prev.assignment_index] >= scores_here[a] - cfg.assignment_margin
+            ):
+                a = prev.assignment_index
 
         result = None
         if rule == "nearest_previous" and cfg.refine and prev is not None:
             # Interpolated poses nearest the previous intercept, nearest first; the first that
             # passes the workspace and timing checks wins (it may lie just outside a sample
             # that is itself infeasible, e.g. where the path enters the workspace).
-            for t_c, p_c, q_c in self._refine(prev.p_object, k, t, p_obj, q_obj):
+            t_c, p_c, q_c = np.empty(2), np.empty((2, 3)), np.empty((2, 4))
+            for c in range(kernels.segment_projections(prev.p_object, k, t, p_obj, q_obj, t_c, p_c, q_c)):
                 candidate = self._make_result(
-                    InterceptStatus.FEASIBLE, t_c, p_c, q_c, a, p_ee, now, rule
+                    InterceptStatus.FEASIBLE, float(t_c[c]), p_c[c], q_c[c], a, p_ee, now, rule
                 )
-                if candidate.score >= cfg.min_score and np.all(candidate.time_slack >= 0.0):
+                if candidate.score >= cfg.min_score and bool((candidate.time_slack >= 0.0).all()):
                     result = candidate
                     break
         if result is None:
@@ -494,84 +474,6 @@ class InterceptPlanner:
         )
         return result
 
-    def _feasible_frames(
-        self, qq: Array | None, p_obj: Array, x: Array, idx: NDArray[np.intp], time_ok: Array
-    ) -> tuple[NDArray[np.intp], Array, Array, Array] | None:
-        """Feasibility of frames ``idx``: ``(idx, ok (A, c), worst (A, c), frame_ok (c,))``.
-
-        None when no assignment is feasible at any of them.
-        """
-        # score[j, c, i]: workspace score of arm j at reaching point i of candidate frame c.
-        score = self._frame_scores(qq, p_obj, x, idx)
-        s_a = score[self._arm_index[None, :], :, self.assignments]  # (A, n, c)
-        ok = (s_a >= self.config.min_score).all(axis=1) & time_ok[:, idx]  # (A, c)
-        frame_ok = ok.any(axis=0)
-        if not frame_ok.any():
-            return None
-        return idx, ok, s_a.min(axis=1), frame_ok
-
-    def _frame_scores(self, qq: Array | None, p_obj: Array, x: Array, idx: NDArray[np.intp]) -> Array:
-        """Workspace scores (n, c, r) of every arm at every reaching point of frames ``idx``.
-
-        ``qq``: flattened quaternion outer products (m, 16), needed with wrist centres only;
-        ``x``: reaching points (m, r, 3).
-        """
-        n, c, r = self.n_arms, idx.size, x.shape[1]
-        if self._wrist_basis is None and self._own_points_only:
-            # Arm j only ever takes reaching point j: score n c points instead of n c r (the
-            # other entries are never read).
-            out = np.full((n, c, r), -np.inf)
-            out[self._arm_index, :, self._arm_index] = self._own_scores(x[idx])
-            return out
-        if self._wrist_basis is None:
-            return self._scores(x[idx].reshape(c * r, 3)).reshape(n, c, r)
-        assert qq is not None  # computed whenever there is a wrist basis
-        wrist = (qq[idx] @ self._wrist_basis).reshape(c, n, r, 3)
-        wrist += p_obj[idx][:, None, None, :]
-        out = np.empty((n, c, r))
-        for j, ws in enumerate(self.workspaces):
-            out[j] = ws.score_unchecked(wrist[:, j].reshape(c * r, 3)).reshape(c, r)
-        return out
-
-    def _worst_scores(self, score: Array) -> Array:
-        """Smallest workspace score over the arms, per assignment and frame: (A, m)."""
-        return score[self._arm_index[None, :], :, self.assignments].min(axis=1)
-
-    def _own_scores(self, x: Array) -> Array:
-        """Score of arm j at reaching point j of every frame: (n, c) for x (c, r, 3)."""
-        out = np.empty((self.n_arms, x.shape[0]))
-        for j, ws in enumerate(self.workspaces):
-            out[j] = ws.score_unchecked(x[:, j])
-        return out
-
-    def _scores(self, points: Array) -> Array:
-        """Workspace score of every arm at every point: (n, P) for points (P, 3)."""
-        return np.stack([ws.score_unchecked(points) for ws in self.workspaces])
-
-    def _refine(
-        self, p_prev: Array, k: int, t: Array, p_obj: Array, q_obj: Array
-    ) -> list[tuple[float, Array, Array]]:
-        """Projections of ``p_prev`` onto the path segments next to frame ``k``, nearest first."""
-        found: list[tuple[float, float, Array, Array]] = []
-        for k0, k1 in ((k - 1, k), (k, k + 1)):
-            if k0 < 0 or k1 >= t.shape[0]:
-                continue
-            seg = p_obj[k1] - p_obj[k0]
-            length2 = float(seg @ seg)
-            if length2 <= 1e-18:
-                continue
-            s = min(1.0, max(0.0, float((p_prev - p_obj[k0]) @ seg) / length2))
-            if (k0 == k and s <= 0.0) or (k1 == k and s >= 1.0):
-                continue  # the sample itself: the caller's fallback
-            p = p_obj[k0] + s * seg
-            gap = p - p_prev
-            q1 = q_obj[k1] if float(q_obj[k0] @ q_obj[k1]) >= 0.0 else -q_obj[k1]
-            q = (1.0 - s) * q_obj[k0] + s * q1
-            t_s = float((1.0 - s) * t[k0] + s * t[k1])
-            found.append((float(gap @ gap), t_s, p, q / np.linalg.norm(q)))
-        found.sort(key=lambda item: item[0])
-        return [(t_c, p_c, q_c) for _, t_c, p_c, q_c in found]
-
     def _make_result(
         self,
         status: InterceptStatus,
@@ -582,32 +484,27 @@ class InterceptPlanner:
         p_ee: Array,
         now: float,
         rule: str,
+        timed: bool = True,
     ) -> InterceptResult:
+        """The result for one object pose; ``timed``: ``now`` and ``p_ee`` are usable (else the
+        time slack is -inf)."""
+        n = self.n_arms
         assignment = self.assignments[a]
+        p_star = np.array(p_star, dtype=np.float64)
         q_star = q_star / math.sqrt(float(q_star @ q_star))
-        p_targets = np.empty((1, self.n_arms, 3))
-        kernels.reaching_points(q_star[None], p_star[None], self.p_reach_in_object[assignment], p_targets)
-        p_targets = p_targets[0]
-        q_targets = self._q_right[assignment] @ q_star
-        checked = p_targets
-        if self.p_wrist_in_ee is not None:
-            R_targets = quat_to_matrix(q_targets)
-            checked = p_targets + np.einsum("jab,jb->ja", R_targets, self.p_wrist_in_ee)
-        if self._own_points_only and self.p_wrist_in_ee is None:
-            scores = self._own_scores(checked[None])[:, 0]
-        else:
-            scores = self._scores(checked)[self._arm_index, self._arm_index]
-        if math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION:  # False for NaN
-            gap = p_targets - p_ee
-            travel = np.sqrt(np.einsum("jd,jd->j", gap, gap)) * self._inv_speed
-            slack = (t_star - now) - self.config.reaction_time - travel
-        else:
-            slack = np.full(self.n_arms, -np.inf)
+        p_targets, q_targets = np.empty((n, 3)), np.empty((n, 4))
+        scores, slack = np.empty(n), np.empty(n)
+        time_left = (t_star - now) - self.config.reaction_time if timed else 0.0
+        kernels.intercept_pose(
+            p_star, q_star, assignment, self.p_reach_in_object, self.q_reach_in_object, self._checked,
+            p_ee, self._inv_speed, time_left, timed, self._feature_weights, self._n_components,
+            self._thresholds, p_targets, q_targets, scores, slack,
+        )
         return InterceptResult(
             status=status,
             t_intercept=float(t_star),
-            p_object_in_world=np.array(p_star, dtype=np.float64),
-            q_object_in_world=np.array(q_star, dtype=np.float64),
+            p_object_in_world=p_star,
+            q_object_in_world=q_star,
             p_targets_in_world=p_targets,
             q_targets_in_world=q_targets,
             assignment=assignment.copy(),
@@ -619,27 +516,27 @@ class InterceptPlanner:
     def _infeasible(
         self,
         path: PredictedPath,
-        worst: Callable[[], Array] | None,
         frames: tuple[Array, Array, Array] | None,
         p_ee: Array,
         now: float,
     ) -> InterceptResult:
-        """The NO_FEASIBLE_INTERCEPT result; ``worst`` computes the (A, m) scores when needed."""
+        """The NO_FEASIBLE_INTERCEPT result; with ``frames`` (best effort) the best-scoring one."""
         status = InterceptStatus.NO_FEASIBLE_INTERCEPT
         prev = self._previous
         if prev is not None and math.isfinite(now) and prev.t >= now:
             # Keep the remembered pose; the orientation comes from the nearest path sample.
-            i = int(np.clip(np.searchsorted(path.times, prev.t), 0, len(path) - 1))
+            i = min(int(np.searchsorted(path.times, prev.t)), len(path) - 1)
             return self._make_result(
                 status, prev.t, prev.p_object, path.orientations[i], prev.assignment_index,
                 p_ee, now, "previous",
             )
-        if worst is not None and frames is not None:
+        if frames is not None:
             t, p_obj, q_obj = frames
-            scores = worst()
-            # argmax would pick a NaN (none is expected from a checked path: belt and braces).
-            scores = np.where(np.isnan(scores), -np.inf, scores)
-            a, k = np.unravel_index(int(np.argmax(scores)), scores.shape)
+            # Pass by pass, around the best frame of each pass (a NaN score never wins).
+            k, a = kernels.best_scoring_frame(
+                t, p_obj, q_obj, self.config.frames_per_pass, self.p_reach_in_object, self._checked,
+                self.assignments, self._feature_weights, self._n_components, self._thresholds,
+            )
             return self._make_result(
                 status, float(t[k]), p_obj[k], q_obj[k], int(a), p_ee, now, "best_score"
             )
@@ -655,17 +552,27 @@ class InterceptPlanner:
         self.rejected_inputs += 1
         logger.warning("intercept re-plan rejected: %s", why)
         status = InterceptStatus.NO_FEASIBLE_INTERCEPT
+        timed = math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION  # False for NaN
         prev = self._previous
         if prev is not None and math.isfinite(now) and prev.t >= now:
             return self._make_result(
-                status, prev.t, prev.p_object, prev.q_object, prev.assignment_index, p_ee, now, "rejected"
+                status, prev.t, prev.p_object, prev.q_object, prev.assignment_index, p_ee, now, "rejected",
+                timed,
             )
         usable = bool(np.isfinite(p_ee).all()) and float(np.abs(p_ee).max()) <= MAX_POSITION
         p_star = p_ee.mean(axis=0) if usable else np.zeros(3)
         t_star = now if math.isfinite(now) else 0.0
         return self._make_result(
-            status, t_star, p_star, np.array([1.0, 0.0, 0.0, 0.0]), 0, p_ee, now, "rejected"
+            status, t_star, p_star, np.array([1.0, 0.0, 0.0, 0.0]), 0, p_ee, now, "rejected", timed
         )
+
+
+_PATH_PROBLEMS = {
+    1: "non-finite path times or orientations",
+    2: "path positions not finite or beyond MAX_POSITION",
+    3: "path times not strictly increasing",
+    4: "a zero quaternion in the path orientations",
+}
 
 
 def _path_problem(path: PredictedPath) -> str | None:
@@ -673,18 +580,11 @@ def _path_problem(path: PredictedPath) -> str | None:
 
     :class:`PredictedPath` checks all of this on construction; a path built with
     :meth:`PredictedPath.from_trusted` is only as good as its producer, so every re-plan checks
-    again (a few vectorised passes, cheap next to the search).
+    again (one compiled pass, cheap next to the search).
     """
     times, pos, ori = path.times, path.positions, path.orientations
     m = times.shape[0]
     if m < 1 or pos.shape != (m, 3) or ori.shape != (m, 4):
         return f"path arrays of inconsistent shapes {times.shape}, {pos.shape}, {ori.shape}"
-    if not (math.isfinite(float(times.sum())) and math.isfinite(float(ori.sum()))):
-        return "non-finite path times or orientations"
-    if not float(np.abs(pos).max()) <= MAX_POSITION:  # also false for NaN
-        return "path positions not finite or beyond MAX_POSITION"
-    if m > 1 and not bool((times[1:] > times[:-1]).all()):
-        return "path times not strictly increasing"
-    if float(np.einsum("mi,mi->m", ori, ori).min()) < 1e-18:
-        return "a zero quaternion in the path orientations"
-    return None
+    code = kernels.path_fault(times, pos, ori, MAX_POSITION)
+    return _PATH_PROBLEMS.get(code)
