@@ -375,3 +375,31 @@ def test_commanded_rotation_equals_twin(seed: int) -> None:
     w_ref = quat_log(quat_multiply(q_ref, q_prev * [1.0, -1.0, -1.0, -1.0])) / 0.002
     assert np.array_equal(q_out, q_ref)
     assert np.allclose(w_out, w_ref, rtol=1e-12, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- command guard
+@pytest.mark.parametrize("case", ["inside", "range", "speed", "step", "nan", "no_step_check"])
+def test_command_within_equals_twin(case: str) -> None:
+    rng = np.random.default_rng(3)
+    lower, upper = -rng.uniform(1.0, 2.0, (2, 7)), rng.uniform(1.0, 2.0, (2, 7))
+    mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    speed, step = rng.uniform(1.0, 2.0, (2, 7)), np.full((2, 7), 0.004)
+    reference = rng.uniform(lower + 0.1, upper - 0.1)
+    q, qd = reference + rng.uniform(-0.003, 0.003, (2, 7)), rng.uniform(-0.9, 0.9, (2, 7))
+    if case == "range":
+        q[1, 2] = upper[1, 2] + 1e-9
+    elif case == "speed":
+        qd[0, 6] = -1.01 * speed[0, 6]
+    elif case in ("step", "no_step_check"):
+        q[0, 0] = reference[0, 0] + 0.005
+    elif case == "nan":
+        qd[1, 1] = np.nan
+    check = case != "no_step_check"
+    # The twin: CommandGuard.check's fast-path test before the kernel.
+    ref = bool(
+        (np.abs(q - mid) <= half).all()
+        and (np.abs(qd) <= speed).all()
+        and (not check or (np.abs(q - reference) <= step).all())
+    )
+    assert ref is (case in ("inside", "no_step_check"))
+    assert kernels.command_within(q, qd, mid, half, speed, reference, step, check) is ref

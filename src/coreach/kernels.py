@@ -48,6 +48,7 @@ __all__ = [
     "own_points_in_time",
     "blend_orientations",
     "commanded_rotation",
+    "command_within",
     "unit_targets",
     "inside_by",
     "broadphase",
@@ -966,6 +967,32 @@ def commanded_rotation(
         w_out[i, 0], w_out[i, 1], w_out[i, 2] = rx / dt, ry / dt, rz / dt
 
 
+# --------------------------------------------------------------------------- command guard
+@numba.njit(cache=True)
+def command_within(
+    q: np.ndarray,
+    qd: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
+    speed: np.ndarray,
+    reference: np.ndarray,
+    step: np.ndarray,
+    check_step: bool,
+) -> bool:
+    """Whether a joint command (n_arms, n_joints) needs no change: ``|q - mid| <= half``,
+    ``|qd| <= speed`` and, if ``check_step``, ``|q - reference| <= step`` for every joint (a NaN
+    fails; ``coreach.loop.CommandGuard.check``)."""
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            if not abs(q[i, j] - mid[i, j]) <= half[i, j]:
+                return False
+            if not abs(qd[i, j]) <= speed[i, j]:
+                return False
+            if check_step and not abs(q[i, j] - reference[i, j]) <= step[i, j]:
+                return False
+    return True
+
+
 # --------------------------------------------------------------------------- IK (robots.ik)
 @numba.njit(cache=True)
 def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
@@ -1094,6 +1121,9 @@ def warm_up() -> None:
     unit = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
     blend_orientations(unit, unit, 0.5, np.empty((2, 4)))
     commanded_rotation(unit, unit, 0.002, np.empty((2, 4)), np.empty((2, 3)))
+    # The command guard's.
+    box = np.ones((2, 7))
+    command_within(box, box, box, box, box, box, box, True)
     # The IK's (coreach.robots.ik): targets, range test, broadphase, clearance rows.
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])

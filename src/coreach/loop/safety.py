@@ -26,11 +26,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError, ShapeError
 from coreach.robots.cell_config import CellConfig
 
 __all__ = ["CommandGuard", "GuardCounters", "JointLimits"]
+
+kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
 
@@ -197,12 +200,11 @@ class CommandGuard:
         step_ref = None
         if self.limit_step and track:
             step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
-        if q_arr.shape == shape and qd_arr.shape == shape and (
-            # The common case in a few array operations: NaN fails every comparison, so a
-            # command that passes them is finite and needs no change.
-            (np.abs(q_arr - self._mid) <= self._half).all()
-            and (np.abs(qd_arr) <= self._speed).all()
-            and (step_ref is None or (np.abs(q_arr - step_ref) <= self._step_tol).all())
+        if q_arr.shape == shape and qd_arr.shape == shape and kernels.command_within(
+            # The common case in one compiled pass: NaN fails every comparison, so a command
+            # that passes them is finite and needs no change.
+            q_arr, qd_arr, self._mid, self._half, self._speed,
+            q_arr if step_ref is None else step_ref, self._step_tol, step_ref is not None,
         ):
             if qdd is not None:
                 qdd_arr = np.asarray(qdd, dtype=np.float64)

@@ -217,6 +217,15 @@ class _Chain:
         return p_site, R_site, jac, anchor_p if anchors else None
 
 
+def _block(adr: NDArray[np.int64]) -> slice | NDArray[np.int64]:
+    """The addresses ``adr`` (any shape, row-major) as a slice if they are consecutive, else
+    flat."""
+    flat = np.asarray(adr, dtype=np.int64).reshape(-1)
+    if flat.size and np.array_equal(flat, np.arange(flat[0], flat[0] + flat.size)):
+        return slice(int(flat[0]), int(flat[0]) + flat.size)
+    return flat
+
+
 class CellKinematics:
     """Forward kinematics and end-effector velocities of a cell's arms.
 
@@ -229,6 +238,9 @@ class CellKinematics:
         self._data = mujoco.MjData(self.cell.model)
         self._qadr = self.cell.qpos_adr
         self._dadr = self.cell.dof_adr
+        # The arm joints are all the kinematic model has, in order: a slice writes them.
+        self._qpos = _block(self._qadr)
+        self._qvel = _block(self._dadr)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -244,8 +256,8 @@ class CellKinematics:
             world frame.
         """
         m, d = self.cell.model, self._data
-        d.qpos[self._qadr] = q
-        d.qvel[self._dadr] = qd
+        d.qpos[self._qpos] = np.reshape(q, -1)
+        d.qvel[self._qvel] = np.reshape(qd, -1)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)

@@ -312,6 +312,9 @@ class SimRobotPort:
         self._delayed: deque[JointCommand] = deque()
         self._on_step = on_physics_step
         self._perfect_state: tuple[Array, Array] | None = None
+        # The encoders' reading, kept until the joints move (physics, or a kinematic arm
+        # placed): the loop and the log read it once each per tick.
+        self._state: RobotState | None = None
         self._sequence = 0
         self._commands = 0
         self.physics_time_s = 0.0
@@ -319,9 +322,13 @@ class SimRobotPort:
     # ------------------------------------------------------------------ RobotPort
     def read_state(self) -> RobotState:
         """Encoders now: joint angles and speeds (the commanded ones for kinematic arms)."""
+        state = self._state
+        if state is not None and state.sequence == self._sequence and state.time == self.world.t:
+            return state
         cell, d = self.cell, self.world.data
         qd = cell.qd(d) if self._perfect_state is None else self._perfect_state[1].copy()
-        return RobotState(cell.q(d), qd, self.world.t, self._sequence)
+        self._state = RobotState(cell.q(d), qd, self.world.t, self._sequence)
+        return self._state
 
     def send_command(self, command: JointCommand) -> None:
         """Set-points to the joint servos now (tracking commands after the command delay)."""
@@ -329,7 +336,9 @@ class SimRobotPort:
         cell, d = self.cell, self.world.data
         if command.mode is not CommandMode.TRACK:
             # A hold goes to the servos at once, also for kinematic arms (they are released).
-            self._perfect_state = None
+            if self._perfect_state is not None:
+                self._perfect_state = None
+                self._state = None
             cell.set_joint_targets(d, command.q, command.qd)
             return
         if self.perfect:
@@ -340,6 +349,7 @@ class SimRobotPort:
             qd = (command.q - cell.q(d)) / self.period
             cell.set_q(d, command.q)
             self._perfect_state = (command.q, qd)
+            self._state = None
         if self._delay_ticks == 0:
             cell.set_joint_targets(d, command.q, command.qd, command.qdd)
             return
