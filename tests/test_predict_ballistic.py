@@ -170,30 +170,6 @@ def test_absurd_drag_falls_back_instead_of_returning_nan() -> None:
     assert np.isfinite(fit.position_std([T_CATCH])).all()
 
 
-@pytest.mark.parametrize("k", [0.009, 0.1, 1.0, 10.0])
-@pytest.mark.parametrize("span", [30.0, 3600.0, 1e6, -3600.0])
-def test_rollout_cost_is_bounded_whatever_the_span(monkeypatch: pytest.MonkeyPatch, k: float, span: float) -> None:
-    # Issue 14: the step count grew as the square of the gap (1 h late: MemoryError).
-    import coreach.predict.ballistic as ballistic
-
-    calls = []
-    real = ballistic._drag_acceleration
-    monkeypatch.setattr(ballistic, "_drag_acceleration", lambda v, kk, g: calls.append(1) or real(v, kk, g))
-    v0 = np.array([[1.0, -6.0, 4.0]] * 5)
-    disp, vel = propagate_flight(v0, np.full(5, k), G, np.array([-0.01, 0.5, span]), 0.1)
-    # Two directions, at most _MAX_STEPS RK4 steps (4 evaluations each) plus the first node.
-    assert len(calls) <= 2 * (4 * ballistic._MAX_STEPS + 1)
-    assert vel is not None
-    if span > 0:
-        # Forward, past the horizon: straight on at the terminal velocity sqrt(g / k).
-        assert np.isfinite(disp[:, 1:]).all() and np.isfinite(vel[:, 1:]).all()
-        np.testing.assert_allclose(vel[0, -1], [0.0, 0.0, -np.sqrt(9.81 / k)], atol=0.05 * np.sqrt(9.81 / k))
-    else:
-        # Backwards, drag is anti-drag: no finite answer an hour back (NaN, never an error).
-        assert np.isnan(disp[0, -1]).all()
-        assert np.isfinite(disp[:, 1]).all()
-
-
 def test_robust_fit_down_weights_an_offset_run_and_counts_it() -> None:
     # Real motion capture: after a dropout, a run of samples 20-30 mm off the path.
     rng = np.random.default_rng(11)

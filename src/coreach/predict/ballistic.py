@@ -18,7 +18,7 @@ With drag, (B1) is integrated numerically (RK4 on a coarse grid, step <= ``max_s
 quintic Hermite dense output at the sample times: the drag time scale ``1 / (k |v|)`` is seconds,
 so steps of up to ``max_step_s`` = 0.2 s, shrunk as ``k |v|`` grows, stay within tens of
 micrometres over 1.5 s). The cost of a
-roll-out is bounded whatever the span (at most ``_MAX_STEPS`` steps per direction, stretched
+roll-out is bounded whatever the span (at most 24 RK4 steps per direction, stretched
 over long spans; beyond, straight on at the terminal velocity forwards, NaN backwards, see
 :func:`propagate_flight`), so a sample an hour late or a query 1e6 s ahead costs what a
 25-step roll-out costs. The parameters are found by
@@ -40,6 +40,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.predict.moments import window_line_fit
@@ -50,6 +51,9 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+# numba loads at the first roll-out, not at import (coreach._lazy).
+flight_kernels = lazy_module("coreach.predict.flight_kernels")
 
 Array = NDArray[np.float64]
 
@@ -123,146 +127,12 @@ def _drag_acceleration(v: Array, k: Array, g: Array) -> Array:
     return g - (k * speed)[..., None] * v
 
 
-_STEP_DRAG_PRODUCT = 0.06
-"""RK4 step bound h * k * |v| (dimensionless): keeps a 1.5 s roll-out within ~10 um of the exact
-flight for k |v| up to 1.5 /s (k = 0.2 /m at 7 m/s); at k |v| = 3.6 /s the step cap stretches
-the steps and the error is 0.12 mm (checked against an adaptive 1e-12 integrator in the tests)."""
-
-
-_MAX_STEPS = 24
-"""Most RK4 steps of one roll-out per direction: bounds the cost of any query (about 50 us a
-step). Steps are stretched to cover longer spans (see ``_STEP_DRAG_STABLE``)."""
-
-_STEP_DRAG_STABLE = 1.0
-"""Largest stretched step h * k * |v|: far inside RK4's stability limit (2.8), so a long
-roll-out loses accuracy gracefully instead of blowing up."""
-
-
-def _integrate(
-    v0: Array, k: Array, gravity: Array, span: float, sign: float, max_step_s: float, max_steps: int
-) -> tuple[Array, Array, Array, Array]:
-    """RK4 nodes of (B1) from tau = 0 towards ``sign * span``, at most ``max_steps`` steps.
-
-    The step is chosen at each node from the current speed (``h k |v| <= 0.06``, ``h <=
-    max_step_s``), so the count grows with the drag time scale, not with the span squared.
-
-    Returns:
-        Node times |tau| (n + 1,) [s] and positions, velocities, accelerations (n + 1, B, 3).
-    """
-    n_batch = v0.shape[0]
-    times = [0.0]
-    p = np.zeros((n_batch, 3))
-    v = v0.copy()
-    a = _drag_acceleration(v, k, gravity)
-    ps, vs, as_ = [p], [v], [a]
-    k_max = float(np.max(k)) if n_batch else 0.0
-    v_terminal = math.sqrt(float(np.linalg.norm(gravity)) / k_max) if k_max > 0.0 else 0.0
-    elapsed = 0.0
-    for j in range(max_steps):
-        if elapsed >= span * (1.0 - 1e-12):
-            break
-        speed = math.sqrt(float((v * v).sum(axis=-1).max())) if n_batch else 0.0
-        if not math.isfinite(speed):
-            break  # blown up (backwards in time): the span beyond is NaN
-        rate = k_max * speed
-        step = max_step_s if rate <= 0.0 else min(max_step_s, _STEP_DRAG_PRODUCT / rate)
-        # Too few steps left for the span at that accuracy: stretch the step, as long as RK4
-        # stays well inside its stability region (h k |v| <= 1). The span beyond is not
-        # integrated (see propagate_flight).
-        stretched = (span - elapsed) / (max_steps - j)
-        if stretched > step:
-            # Within a long step a falling object speeds up towards the terminal velocity
-            # sqrt(|g| / k): the stability bound uses the larger of the two speeds.
-            fast = k_max * max(speed, v_terminal)
-            step = stretched if fast <= 0.0 else max(step, min(stretched, _STEP_DRAG_STABLE / fast))
-        step = min(step, span - elapsed)
-        h = sign * step
-        v2 = v + 0.5 * h * a
-        a2 = _drag_acceleration(v2, k, gravity)
-        v3 = v + 0.5 * h * a2
-        a3 = _drag_acceleration(v3, k, gravity)
-        v4 = v + h * a3
-        a4 = _drag_acceleration(v4, k, gravity)
-        p = p + (h / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
-        v = v + (h / 6.0) * (a + 2.0 * a2 + 2.0 * a3 + a4)
-        a = _drag_acceleration(v, k, gravity)
-        elapsed += step
-        times.append(elapsed)
-        ps.append(p)
-        vs.append(v)
-        as_.append(a)
-    if elapsed >= span * (1.0 - 1e-12):
-        times[-1] = span  # the last step ends at the span exactly (no round-off gap)
-    elif len(times) > 1 and not np.isfinite(ps[-1]).all():
-        # Drop the blown-up node: the horizon ends at the last finite one.
-        times, ps, vs, as_ = times[:-1], ps[:-1], vs[:-1], as_[:-1]
-    return np.array(times), np.stack(ps), np.stack(vs), np.stack(as_)
-
-
-_PICARD_LIMIT = 0.2
-"""Largest ``k (|v| + |g| span) span`` for the vectorised Picard roll-out (weak drag: a ball over a
-throw's horizon is near 0.05); beyond it, RK4."""
-
-_PICARD_NODES = 48
-_PICARD_ITERATIONS = 6
-"""Most Picard iterations; fewer when the contraction ``q = k (|v| + |g| span) span`` is small
-(each iteration gains a factor q): enough for ``q^m <= _PICARD_TOLERANCE``."""
-
-_PICARD_TOLERANCE = 1e-6
-"""Relative error of the drag displacement left by the Picard iterations (a ball over 0.3 s,
-q = 0.03: 4 iterations instead of 6; at q = 0.2, the regime's limit, all 6)."""
-
-
-def _integrate_picard(
-    v0: Array, k: Array, gravity: Array, span: float, sign: float, contraction: float = _PICARD_LIMIT
-) -> tuple[Array, Array, Array, Array]:
-    """Nodes of (B1) on a uniform grid by Picard iteration, vectorised over the grid.
-
-    Gravity is integrated exactly; only the drag term ``-k |v| v`` is integrated numerically
-    (trapezoid with end-point derivative corrections, fourth order, on the nodes), starting from
-    the drag-free velocity. Each
-    iteration gains a factor ``k |v| span`` (<= ``_PICARD_LIMIT``): six give about 1e-4 of the
-    drag displacement's second-order term, well under a micrometre for a ball. Same return as
-    :func:`_integrate`.
-    """
-    m = _PICARD_NODES
-    nodes = np.linspace(0.0, span, m + 1)
-    u = sign * nodes  # signed time of each node
-    h = sign * span / m
-    base_v = v0[:, None, :] + u[None, :, None] * gravity
-    v = base_v
-    drag_v = np.zeros_like(v)
-    kk = k[:, None, None]
-    q = min(max(contraction, 1e-12), _PICARD_LIMIT)
-    iterations = min(_PICARD_ITERATIONS, max(2, math.ceil(math.log(_PICARD_TOLERANCE) / math.log(q))))
-    for _ in range(iterations):
-        speed = np.sqrt((v * v).sum(axis=-1))[..., None]
-        drag = -kk * speed * v
-        # Its time derivative, d(-k |v| v)/du = -k (|v| a + (v . a / |v|) v), for the
-        # end-corrected trapezoid (fourth order) of the velocity's drag part.
-        a = gravity + drag
-        va = (v * a).sum(axis=-1)[..., None] / np.maximum(speed, 1e-12)
-        jerk = -kk * (speed * a + va * v)
-        drag_v = np.zeros_like(v)
-        drag_v[:, 1:] = np.cumsum(0.5 * h * (drag[:, 1:] + drag[:, :-1]) + (h * h / 12.0) * (jerk[:, :-1] - jerk[:, 1:]), axis=1)
-        v = base_v + drag_v
-    speed = np.sqrt((v * v).sum(axis=-1))
-    acc = gravity - (k[:, None] * speed)[..., None] * v
-    # Position: exact gravity part plus the integral of the velocity's drag part, trapezoid
-    # corrected with the end-point derivatives (the drag accelerations): fourth order.
-    drag_a = acc - gravity
-    inc = 0.5 * h * (drag_v[:, 1:] + drag_v[:, :-1]) + (h * h / 12.0) * (drag_a[:, :-1] - drag_a[:, 1:])
-    drag_p = np.zeros_like(v)
-    drag_p[:, 1:] = np.cumsum(inc, axis=1)
-    pos = v0[:, None, :] * u[None, :, None] + 0.5 * (u * u)[None, :, None] * gravity + drag_p
-    return nodes, pos.transpose(1, 0, 2), v.transpose(1, 0, 2), acc.transpose(1, 0, 2)
-
-
 def is_weak_drag(v0: Array, k: float, span: float, gravity: Array) -> bool:
     """True if (B1) over ``span`` [s] from ``v0`` is in the weak-drag regime of the Picard
     roll-out, ``k (|v0| + |g| span) span <= 0.2``: drag changes the velocity by under 20 %,
     so first-order sensitivities (below) are good to that fraction of the drag term."""
-    return k * (math.sqrt(float(v0 @ v0)) + math.sqrt(float(gravity @ gravity)) * span) * span <= _PICARD_LIMIT
+    limit = flight_kernels.PICARD_LIMIT
+    return k * (math.sqrt(float(v0 @ v0)) + math.sqrt(float(gravity @ gravity)) * span) * span <= limit
 
 
 def propagate_flight(
@@ -272,11 +142,15 @@ def propagate_flight(
     taus: Array,
     max_step_s: float,
     need_velocity: bool = True,
-    max_steps: int = _MAX_STEPS,
+    max_steps: int | None = None,
 ) -> tuple[Array, Array | None]:
     """Integrate (B1) from the origin for a batch of initial velocities, both ways in time.
 
-    The cost is bounded whatever ``taus`` holds: at most ``max_steps`` RK4 steps per direction.
+    Compiled (:func:`coreach.predict.flight_kernels.rollout`). Weak drag (``k (|v| + |g| span)
+    span <= 0.2``, a ball over a throw) by Picard iteration on 48 nodes, otherwise RK4 with the
+    step from the drag time scale (``h k |v| <= 0.06``, ``h <= max_step_s``); quintic Hermite
+    dense output at ``taus``. The cost is bounded whatever ``taus`` holds: at most
+    ``max_steps`` RK4 steps per direction (stretched within RK4's stability over long spans).
     Beyond the horizon they reach, a forward roll-out continues at the last node's velocity
     (the terminal velocity ``sqrt(|g| / k)`` by then, up to a small error for a slow drag)
     and a backward one is NaN: backwards in time drag is anti-drag and (B1) blows up after
@@ -290,71 +164,21 @@ def propagate_flight(
         taus: Times relative to the start [s], (m,), any order and sign.
         max_step_s: Largest RK4 step [s]; the step also shrinks as ``k |v|`` grows.
         need_velocity: Also interpolate the velocities (otherwise None is returned for them).
-        max_steps: Most RK4 steps per direction.
+        max_steps: Most RK4 steps per direction (default ``flight_kernels.MAX_STEPS``, 24).
 
     Returns:
         Displacements (B, m, 3) [m] and velocities (B, m, 3) [m/s] at ``taus``.
     """
-    v0 = np.asarray(v0, dtype=np.float64)
-    k = np.asarray(k, dtype=np.float64)
-    taus = np.asarray(taus, dtype=np.float64)
-    n_batch = v0.shape[0]
-    disp = np.zeros((n_batch, taus.shape[0], 3))
-    vel = np.repeat(v0[:, None, :], taus.shape[0], axis=1) if need_velocity else None
-    g_norm = float(np.sqrt(gravity @ gravity))
-    for sign in (-1.0, 1.0):
-        mask = taus < 0.0 if sign < 0.0 else taus > 0.0
-        if not mask.any():
-            continue
-        tau = np.abs(taus[mask])
-        span = float(tau.max())
-        weak = n_batch > 0 and float(np.max(k)) * (float(np.sqrt((v0 * v0).sum(axis=-1).max())) + g_norm * span) * span
-        if n_batch and weak <= _PICARD_LIMIT:
-            nodes, p_nodes, v_nodes, a_nodes = _integrate_picard(v0, k, gravity, span, sign, float(weak))
-        else:
-            nodes, p_nodes, v_nodes, a_nodes = _integrate(v0, k, gravity, span, sign, max_step_s, max_steps)
-        n = nodes.shape[0] - 1
-        reach = float(nodes[-1])
-        inside = tau <= reach
-        idx = np.clip(np.searchsorted(nodes, tau, side="right") - 1, 0, n - 1)
-        hs = np.maximum(nodes[idx + 1] - nodes[idx], 1e-300)
-        s = np.clip((tau - nodes[idx]) / hs, 0.0, 1.0)[None, :, None]
-        h = (sign * hs)[None, :, None]
-        s2, s3 = s * s, s * s * s
-        s4, s5 = s3 * s, s3 * s * s
-        # The node arrays as (B, n + 1, 3): the gathers below then need no transposes.
-        p_n, v_n, a_n = p_nodes.transpose(1, 0, 2), v_nodes.transpose(1, 0, 2), a_nodes.transpose(1, 0, 2)
-        w0, w1 = v_n[:, idx], v_n[:, idx + 1]
-        b0, b1 = a_n[:, idx], a_n[:, idx + 1]
-        hh = h * h
-        # Quintic Hermite on (p, v, a) for positions, cubic Hermite on (v, a) for velocities.
-        pos = (
-            (1 - 10 * s3 + 15 * s4 - 6 * s5) * p_n[:, idx]
-            + (s - 6 * s3 + 8 * s4 - 3 * s5) * h * w0
-            + (0.5 * s2 - 1.5 * s3 + 1.5 * s4 - 0.5 * s5) * hh * b0
-            + (0.5 * s3 - s4 + 0.5 * s5) * hh * b1
-            + (-4 * s3 + 7 * s4 - 3 * s5) * h * w1
-            + (10 * s3 - 15 * s4 + 6 * s5) * p_n[:, idx + 1]
-        )
-        v_out = None
-        if vel is not None:
-            v_out = (2 * s3 - 3 * s2 + 1) * w0 + (s3 - 2 * s2 + s) * h * b0 + (-2 * s3 + 3 * s2) * w1 + (s3 - s2) * h * b1
-        if not inside.all():
-            out = ~inside
-            if sign > 0.0:
-                # Past the horizon: straight on at the last velocity.
-                extra = (tau[out] - reach)[None, :, None]
-                pos[:, out, :] = p_nodes[-1][:, None, :] + extra * v_nodes[-1][:, None, :]
-                if v_out is not None:
-                    v_out[:, out, :] = v_nodes[-1][:, None, :]
-            else:
-                pos[:, out, :] = np.nan
-                if v_out is not None:
-                    v_out[:, out, :] = np.nan
-        disp[:, mask, :] = pos
-        if vel is not None:
-            vel[:, mask, :] = v_out
-    return disp, vel
+    v0 = np.ascontiguousarray(v0, dtype=np.float64)
+    k = np.ascontiguousarray(k, dtype=np.float64)
+    taus = np.ascontiguousarray(taus, dtype=np.float64)
+    g = np.ascontiguousarray(gravity, dtype=np.float64)
+    n_batch, m = v0.shape[0], taus.shape[0]
+    disp = np.empty((n_batch, m, 3))
+    vel = np.empty((n_batch, m, 3)) if need_velocity else np.empty((0, 0, 3))
+    steps = flight_kernels.MAX_STEPS if max_steps is None else int(max_steps)
+    flight_kernels.rollout(v0, k, g, taus, float(max_step_s), steps, bool(need_velocity), disp, vel)
+    return disp, (vel if need_velocity else None)
 
 
 @dataclass(frozen=True)
