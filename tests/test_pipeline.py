@@ -81,6 +81,29 @@ def test_kinematic_arms_sit_at_each_tracking_command_until_a_hold():
     assert np.abs(port.read_state().qd).max() < 0.1 * np.abs(state.qd).max()
 
 
+def test_a_reading_is_kept_until_the_joints_move():
+    world = _world()
+    port = SimRobotPort(world, DT)
+    s0 = port.read_state()
+    assert port.read_state() is s0  # the loop and the log read one tick's encoders once
+    port.send_command(_cmd(CELL.q_home + 0.05, 1))
+    assert port.read_state() is s0  # a servo set-point moves nothing before the physics
+    port.advance(DT)
+    s1 = port.read_state()
+    assert s1.sequence == 1 and s1.time == pytest.approx(DT) and not np.array_equal(s1.qd, s0.qd)
+    # Kinematic arms move when placed: the next reading shows the placement at once.
+    kinematic = SimRobotPort(_world(), DT, perfect=True)
+    before = kinematic.read_state()
+    q = CELL.q_home + 0.1
+    kinematic.send_command(_cmd(q, 1))
+    after = kinematic.read_state()
+    np.testing.assert_array_equal(after.q, q)
+    np.testing.assert_allclose(after.qd, (q - before.q) / DT)
+    kinematic.send_command(_cmd(q, 2, CommandMode.HOLD))
+    # Released to the servos: the physics' speeds again (the arms were placed at rest).
+    np.testing.assert_array_equal(kinematic.read_state().qd, 0.0)
+
+
 def test_the_stages_of_an_experiment_follow_its_configuration():
     obj = experiment_object("throw")
     stages = build_stages("throw", ScenarioConfig(), CELL, obj, "ballistic", 0.5)

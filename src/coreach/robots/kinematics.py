@@ -22,7 +22,7 @@ from coreach.robots.arm_model import ArmModel
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import ArmPlacement, CellConfig, TableConfig
 
-__all__ = ["ArmKinematics", "CellKinematics"]
+__all__ = ["ArmKinematics", "CellKinematics", "address_block"]
 
 Array = NDArray[np.float64]
 
@@ -217,9 +217,10 @@ class _Chain:
         return p_site, R_site, jac, anchor_p if anchors else None
 
 
-def _block(adr: NDArray[np.int64]) -> slice | NDArray[np.int64]:
-    """The addresses ``adr`` (any shape, row-major) as a slice if they are consecutive, else
-    flat."""
+def address_block(adr: ArrayLike) -> slice | NDArray[np.int64]:
+    """The addresses ``adr`` (``qpos`` or ``qvel`` indices, any shape, row-major) as a slice if
+    they are consecutive, else flat: ``data.qpos[address_block(adr)] = q.reshape(-1)`` writes
+    ``q`` like ``data.qpos[adr] = q``, without a gather when it can."""
     flat = np.asarray(adr, dtype=np.int64).reshape(-1)
     if flat.size and np.array_equal(flat, np.arange(flat[0], flat[0] + flat.size)):
         return slice(int(flat[0]), int(flat[0]) + flat.size)
@@ -239,8 +240,8 @@ class CellKinematics:
         self._qadr = self.cell.qpos_adr
         self._dadr = self.cell.dof_adr
         # The arm joints are all the kinematic model has, in order: a slice writes them.
-        self._qpos = _block(self._qadr)
-        self._qvel = _block(self._dadr)
+        self._qpos = address_block(self._qadr)
+        self._qvel = address_block(self._dadr)
 
     @property
     def shape(self) -> tuple[int, int]:

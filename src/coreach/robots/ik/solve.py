@@ -32,6 +32,7 @@ from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import CellConfig
+from coreach.robots.kinematics import address_block
 from coreach.robots.mjcf import collision_geom_names
 
 from .config import IKConfig, IKMode
@@ -105,6 +106,9 @@ class MultiArmIK:
         self.n_arms = cell_config.n_arms
         self._qadr = self.kin.qpos_adr
         self._dadr = self.kin.dof_adr
+        # The same addresses as slices where consecutive (the kinematic model: arms only).
+        self._qpos = address_block(self._qadr)
+        self._qvel = address_block(self._dadr)
         self._shape = self._qadr.shape
         self.configuration = mink.Configuration(model)
         self._q_full = self.configuration.q
@@ -191,7 +195,7 @@ class MultiArmIK:
 
     def _set_q(self, q: Array) -> None:
         """Forward kinematics of the IK model at ``q`` (n_arms, n_joints)."""
-        self.configuration.data.qpos[self._qadr] = q
+        self.configuration.data.qpos[self._qpos] = q.reshape(-1)
         self.configuration.update()
         self._at = q
 
@@ -433,7 +437,7 @@ class MultiArmIK:
     def _full_dof(self, qd: Array) -> Array:
         """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints)."""
         full = self._qd_full
-        full[self._dadr] = qd
+        full[self._qvel] = qd.reshape(-1)
         return full
 
     def _apply_step(self, q: Array, step: Array, checked: bool) -> Array:
