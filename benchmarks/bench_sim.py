@@ -3,7 +3,8 @@
 Usage: python benchmarks/bench_sim.py [--json] [--seeds N]
 Physics at 1 kHz (MuJoCo), planner and IK at the control rate (500 Hz), motion capture at 240 Hz
 with the tracker at every frame and the intercept search at every second frame (the default
-``control.replan_every = 2``); the same seeds are also timed with a search at every frame
+``control.replan_every = 2``); the motion-capture model the physics steps feed is timed apart
+from the physics (``mocap``); the same seeds are also timed with a search at every frame
 (``replan_every_frame``). The loop runs single-threaded in this process; the peer measured in the
 same process is the bare MuJoCo step of the same model, so the ratio
 ``loop_tick_over_physics_step`` is less sensitive to the load of the machine.
@@ -62,7 +63,9 @@ def main() -> int:
     wall_every = sum(r["wall_time_s"] for r in rows_every)
     sim = sum(r["sim_time_s"] for r in rows)
     wall = sum(r["wall_time_s"] for r in rows)
-    split = {k: sum(r["time_split_s"][k] for r in rows) for k in ("physics", "ik", "planner", "estimation")}
+    # "mocap": the motion-capture model the physics steps feed (a sensor, not robot physics).
+    stages = ("physics", "mocap", "ik", "planner", "estimation")
+    split = {k: sum(r["time_split_s"][k] for r in rows) for k in stages}
     ticks = sim * 500.0
     frames = sum(r["estimation_split_s"]["mocap_frames"] for r in rows)
     replans = sum(r["estimation_split_s"]["replans"] for r in rows)
@@ -99,6 +102,8 @@ def main() -> int:
         "success": [bool(r["success"]) for r in rows],
         "mj_step_us": 1e6 * step,
         "loop_tick_over_physics_step": (wall / ticks) / step,
+        # The physics stage against the bare mj_steps it makes (1 = no overhead).
+        "physics_stage_over_its_mj_steps": (split["physics"] / ticks) / (step * 1000.0 / 500.0),
         # The same per stage (the physical floor: 2 steps per 2 ms tick, under "physics").
         "loop_tick_split_in_physics_steps": {k: (v / ticks) / step for k, v in split.items()}
         | {"other": ((wall - sum(split.values())) / ticks) / step},

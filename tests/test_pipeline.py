@@ -46,7 +46,7 @@ def test_the_port_reads_the_encoders_and_steps_the_physics_between_ticks():
     np.testing.assert_allclose(s1.q, q_target, atol=2e-3)
     assert len(steps) == 400  # two physics steps per control period, the mocap sees each
     assert port.counters() == {"states": 200, "commands": 200}
-    assert port.physics_time_s > 0.0
+    assert port.physics_time_s > 0.0 and port.observer_time_s > 0.0  # the mocap counted apart
 
 
 def test_the_command_delay_holds_the_servos_then_applies_commands_late():

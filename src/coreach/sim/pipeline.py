@@ -318,6 +318,7 @@ class SimRobotPort:
         self._sequence = 0
         self._commands = 0
         self.physics_time_s = 0.0
+        self.observer_time_s = 0.0
 
     # ------------------------------------------------------------------ RobotPort
     def read_state(self) -> RobotState:
@@ -368,13 +369,18 @@ class SimRobotPort:
 
     # ------------------------------------------------------------------ physics
     def advance(self, period: float) -> None:
-        """Physics over one control period (the :class:`SimClock` callback)."""
+        """Physics over one control period (the :class:`SimClock` callback); the time spent in
+        ``on_physics_step`` (the motion-capture model) is counted apart, in
+        ``observer_time_s``, not in ``physics_time_s``."""
         t0 = time.perf_counter()
         world = self.world
+        observer = 0.0
         for _ in range(self.substeps):
             world.step(1)
             if self._on_step is not None:
+                t1 = time.perf_counter()
                 self._on_step(world.t, world.object_qpos())
+                observer += time.perf_counter() - t1
         if self._perfect_state is not None:
             # Kinematic arms are exactly where the IK put them.
             self.cell.set_q(world.data, self._perfect_state[0])
@@ -383,7 +389,8 @@ class SimRobotPort:
             # Hands and reaching points at the end of the step, for the log and the judgement.
             world.refresh_kinematics()
         self._sequence += 1
-        self.physics_time_s += time.perf_counter() - t0
+        self.physics_time_s += time.perf_counter() - t0 - observer
+        self.observer_time_s += observer
 
 
 class _Progress:
@@ -583,6 +590,7 @@ class SimulatedRun:
             "ik_backend": plan.backend,
             "time_split_s": {
                 "physics": self.robot.physics_time_s,
+                "mocap": self.robot.observer_time_s,
                 "ik": plan.timers.ik,
                 "planner": plan.timers.planner,
                 "estimation": est.timers.total,
