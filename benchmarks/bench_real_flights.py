@@ -16,7 +16,15 @@ Per flight and per observed span ``T`` in ``OBSERVED_S``:
   (``peer_ls_g_drag``, k = 0.009 /m from the README, (B1) integrated by scipy's ``solve_ivp``,
   fitted by ``scipy.optimize.least_squares``);
 - ``release_error_ms``: the tracker's release estimate (``ObjectTracker.flight_start``) minus
-  the file's flight start [ms].
+  the file's flight start [ms];
+- ``listed_start_evidence``: whether the file's start is itself where the push ends: ``|a -
+  g|`` [m/s^2] of a free quadratic over the 40 ms before and the 40 ms after the listed start,
+  and the same around the tracker's release (a release has the hand's push, 20-60 m/s^2,
+  before it and free flight, a few m/s^2 of noise, after it);
+- ``release_error_sim_ms``: the same tracker on simulated throws from the hand
+  (``synthetic.simulate_hand_throw``: carried, held, a push, a linear let-go of 10-40 ms, a
+  ball's drag) at 100, 200 and 300 Hz with 1 and 3 mm noise, release estimate minus the true
+  release (the let-go's end) [ms].
 
 Targets (issue 9): at 0.2 s observed, median <= 3 cm and p90 <= 5 cm; at 0.3 s, median <= 2 cm
 and p90 <= 3 cm; both at least as good as ``peer_ls_g_drag``; release within 30 ms.
@@ -156,6 +164,49 @@ def flight_onset(flight: dict, k: float = K_BALL) -> float:
     return onset
 
 
+def local_push(flight: dict, t_from: float, width_s: float) -> float:
+    """``|a - g|`` [m/s^2] of a free quadratic fitted over ``[t_from, t_from + width_s]`` (a
+    negative width: the span before ``t_from``)."""
+    t, p = flight["t"], flight["p"]
+    lo, hi = sorted((t_from, t_from + width_s))
+    m = (t >= lo - 1e-9) & (t <= hi + 1e-9)
+    if np.count_nonzero(m) < 4:
+        return float("nan")
+    tau = t[m] - t_from
+    design = np.stack((np.ones_like(tau), tau, 0.5 * tau**2), axis=1)
+    coef, *_ = np.linalg.lstsq(design, p[m], rcond=None)
+    return float(np.linalg.norm(coef[2] - G))
+
+
+PUSH_SPAN_S = 0.04
+"""Span of the one-sided push test before and after a candidate release [s]."""
+
+SIM_RATES_HZ = (100.0, 200.0, 300.0)
+SIM_NOISE_M = (0.001, 0.003)
+SIM_LETGO_S = (0.01, 0.02, 0.04)
+SIM_SEEDS = 4
+
+
+def simulated_release_errors() -> np.ndarray:
+    """Release estimate minus the true release [ms] on simulated hand throws (NaN: none found)."""
+    from coreach.predict.synthetic import observe, simulate_hand_throw
+
+    out = []
+    for rate in SIM_RATES_HZ:
+        for noise in SIM_NOISE_M:
+            for letgo in SIM_LETGO_S:
+                for seed in range(SIM_SEEDS):
+                    rng = np.random.default_rng(seed)
+                    motion, t_release, _ = simulate_hand_throw(rng, rate_hz=rate, letgo_s=letgo, drag_coefficient=K_BALL)
+                    p, q = observe(motion, rng, noise)
+                    tracker = ObjectTracker(TrackerConfig())
+                    for k in np.flatnonzero(motion.times <= t_release + 0.3):
+                        tracker.update(float(motion.times[k]), p[k], q[k])
+                    fs = tracker.flight_start
+                    out.append(float("nan") if fs is None else (fs - t_release) * 1e3)
+    return np.array(out)
+
+
 def evaluate(flights: list[dict], config: TrackerConfig | None = None) -> dict:
     """Errors of ours and the peers per observed span; release errors."""
     ours, ls_g, ls_gd, release = [], [], [], []
@@ -175,15 +226,31 @@ def evaluate(flights: list[dict], config: TrackerConfig | None = None) -> dict:
         ls_gd.append(row_gd)
         release.append(row_r)
     onsets = np.array([flight_onset(f) for f in flights])
+    ours_t = [f["flight_start_s"] + r * 1e-3 for f, r in zip(flights, release[-1], strict=True)]
+    push_listed = np.array([[local_push(f, f["flight_start_s"], w) for w in (-PUSH_SPAN_S, PUSH_SPAN_S)] for f in flights])
+    push_ours = np.array([[local_push(f, t0, w) for w in (-PUSH_SPAN_S, PUSH_SPAN_S)] for f, t0 in zip(flights, ours_t, strict=True)])
     return {
         "ours": np.array(ours), "ls_g": np.array(ls_g), "ls_gd": np.array(ls_gd), "release": np.array(release),
-        "onset": onsets,
+        "onset": onsets, "push_listed": push_listed, "push_ours": push_ours,
     }
 
 
 def _stats(err: np.ndarray) -> tuple[list[float], list[float]]:
     cm = err * 100.0
     return [round(float(np.median(r)), 2) for r in cm], [round(float(np.percentile(r, 90)), 2) for r in cm]
+
+
+def _sim_summary(err: np.ndarray) -> dict:
+    found = err[np.isfinite(err)]
+    return {
+        "throws": int(err.shape[0]),
+        "rates_hz": list(SIM_RATES_HZ), "noise_m": list(SIM_NOISE_M), "letgo_s": list(SIM_LETGO_S),
+        "found": int(found.shape[0]),
+        "within_30_ms": int(np.count_nonzero(np.abs(found) <= 30.0)),
+        "min": round(float(found.min()), 1) if found.size else None,
+        "median": round(float(np.median(found)), 1) if found.size else None,
+        "max": round(float(found.max()), 1) if found.size else None,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     flights = load_flights(args.data)
     res = evaluate(flights)
+    sim = simulated_release_errors()
     med, p90 = _stats(res["ours"])
     g_med, g_p90 = _stats(res["ls_g"])
     gd_med, gd_p90 = _stats(res["ls_gd"])
@@ -221,6 +289,15 @@ def main(argv: list[str] | None = None) -> int:
                 for row in rel
             ],
         },
+        "listed_start_evidence": {
+            "what": (
+                "|a - g| [m/s^2] of a free quadratic over the 40 ms [before, after] the time: a release has the push"
+                " (20-60) before it and free flight (noise, a few m/s^2) after it"
+            ),
+            "at_flights_json_start": [[round(float(x), 1) for x in row] for row in res["push_listed"]],
+            "at_tracker_release": [[round(float(x), 1) for x in row] for row in res["push_ours"]],
+        },
+        "release_error_sim_ms": _sim_summary(sim),
         "per_flight_error_cm": [[round(float(x) * 100, 2) for x in row] for row in res["ours"]],
         "cpu": cpu_model(),
         "wall_time_s": round(time.perf_counter() - t0, 1),
@@ -239,6 +316,9 @@ def main(argv: list[str] | None = None) -> int:
     print("release error per flight [ms] vs flights.json:", out["release_error_ms"]["per_flight"][-1])
     print("release error per flight [ms] vs the data's own onset:", out["release_error_vs_onset_ms"]["per_flight"][-1])
     print("onset - flights.json start [ms]:", out["release_error_vs_onset_ms"]["onset_minus_flights_json_ms"])
+    ev = out["listed_start_evidence"]
+    print("hand's |a - g| [m/s^2] at flights.json start:", ev["at_flights_json_start"], "at our release:", ev["at_tracker_release"])
+    print("simulated throws from the hand, release error [ms]:", out["release_error_sim_ms"])
     print(f"wall time {out['wall_time_s']} s")
     return 0
 

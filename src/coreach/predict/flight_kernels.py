@@ -314,8 +314,16 @@ def rollout(
                         vel[b, i, c] = e_v0 * w0 + e_a0 * b0 + e_v1 * w1 + e_a1 * b1
 
 
+_warm = False
+
+
 def warm_up() -> None:
-    """Compile (or load from the cache) for the argument types the tracker passes."""
+    """Compile (or load from the cache) for the argument types the tracker passes; once per
+    process (a tracker calls it at construction, so that no sample pays for it)."""
+    global _warm
+    if _warm:
+        return
+    _warm = True
     g = np.array([0.0, 0.0, -9.81])
     taus = np.array([-0.1, 0.0, 0.1])
     for k in (0.009, 0.5):  # the Picard and the RK4 paths

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, fit_ballistic_from_sums, median, uses_closed_form
@@ -58,6 +59,9 @@ from coreach.state import ObjectState, PredictedPath
 __all__ = ["DEFAULT_FLIGHT", "TrackerConfig", "TrackerDiagnostics", "ObjectTracker"]
 
 logger = logging.getLogger(__name__)
+
+# numba loads when the first tracker that rolls a drag flight out is made (coreach._lazy).
+flight_kernels = lazy_module("coreach.predict.flight_kernels")
 
 _NO_CONTEXT = contextlib.nullcontext()
 
@@ -340,6 +344,9 @@ class ObjectTracker:
         self._spin: SpinFit | None = None
         self._spin_at = -1
         self._closed_form = uses_closed_form(cfg.ballistic)
+        if not self._closed_form:
+            # Set-up, not the first sample: the compiled roll-out is loaded (or compiled) now.
+            flight_kernels.warm_up()
         # The gate's latest fit of this flight, kept across release refinements: a refit of a
         # slightly different window starts from it (a warm start bounds its cost).
         self._gate_warm: BallisticFit | None = None
