@@ -421,6 +421,10 @@ def test_any_feasible_result_satisfies_its_constraints(
         dict(permute_assignments="yes"),
         dict(time_step=0.0),
         dict(time_step=2.0),
+        dict(frames_per_pass=7),
+        dict(frames_per_pass=64.0),
+        dict(frames_per_pass=True),
+        dict(frames_per_pass=10**6),
     ],
 )
 def test_bad_configuration_raises(kwargs: dict) -> None:
@@ -481,6 +485,67 @@ def test_following_the_previous_intercept_picks_the_nearest_feasible_frame(works
         assert result.feasible and result.rule == "nearest_previous"
         assert result.t_intercept == pytest.approx(path.times[int(np.argmin(d))])
         previous = result
+
+
+@pytest.mark.parametrize("rate_hz", [1000.0, 10000.0])
+@pytest.mark.parametrize("permute", [False, True])
+def test_a_dense_path_gives_the_intercepts_of_a_search_of_every_frame(
+    workspaces: Models, rate_hz: float, permute: bool
+) -> None:
+    """Bounded work per re-plan (frames_per_pass frames a pass) finds what trying every sample
+    finds, on throws re-planned as they are followed (rules 1 and 2, with refinement)."""
+    p_reach = np.r_[P_REACH, [[0.0, 0.0, 0.05]]] if permute else P_REACH
+    q_reach = np.r_[Q_REACH, [[1.0, 0.0, 0.0, 0.0]]] if permute else Q_REACH
+    pls = [
+        InterceptPlanner(workspaces, p_reach, q_reach, SPEED,
+                         InterceptConfig(reaction_time=0.05, permute_assignments=permute, frames_per_pass=per_pass))
+        for per_pass in (16, 64, 100_000)
+    ]
+    rng = np.random.default_rng(int(rate_hz) + permute)
+    feasible = 0
+    for throw in range(3):
+        lateral = rng.uniform(-0.2, 0.2)
+        for pl in pls:
+            pl.reset()
+        for i in range(0, 40, 4):
+            now = i / 240.0
+            p, v = true_state(now)
+            path = ballistic_path(now, p + [0.0, lateral, 0.0] + rng.normal(0.0, 0.002, 3),
+                                  v + rng.normal(0.0, 0.01, 3), dt=1.0 / rate_hz)
+            results = [pl.replan(path, now, P_EE) for pl in pls]
+            ref = results[-1]
+            feasible += ref.feasible
+            for r in results[:-1]:
+                assert (r.rule, r.t_intercept, r.assignment.tolist()) == (ref.rule, ref.t_intercept, ref.assignment.tolist())
+                np.testing.assert_array_equal(r.p_targets_in_world, ref.p_targets_in_world)
+    assert feasible >= 10  # of 30 re-plans (the arms stay where they are: late ones may be too late)
+
+
+def test_a_short_feasible_window_between_tried_frames_may_be_missed_but_never_a_wrong_one(
+    workspaces: Models,
+) -> None:
+    """The documented limit: a window shorter than a pass's spacing can be passed over; what is
+    found is feasible and not earlier than the earliest feasible sample."""
+    path = ballistic_path(0.0, P0, V0, dt=1e-3)
+    exhaustive = planner(workspaces, frames_per_pass=100_000).replan(path, 0.0, P_EE)
+    coarse = planner(workspaces, frames_per_pass=8).replan(path, 0.0, P_EE)
+    assert exhaustive.feasible
+    if coarse.feasible:
+        assert coarse.t_intercept >= exhaustive.t_intercept
+        assert coarse.score >= 0.0 and np.all(coarse.time_slack >= 0.0)
+
+
+def test_end_effector_arrays_of_any_layout_give_the_same_result(workspaces: Models) -> None:
+    path = ballistic_path(0.0, P0, V0)
+    ref = planner(workspaces).replan(path, 0.0, P_EE)
+    frozen = P_EE.copy()
+    frozen.setflags(write=False)
+    strided = np.zeros((2, 6))
+    strided[:, ::2] = P_EE
+    for p_ee in (frozen, strided[:, ::2], np.asfortranarray(P_EE), P_EE.astype(np.float32).astype(np.float64)):
+        result = planner(workspaces).replan(path, 0.0, p_ee)
+        assert result.t_intercept == ref.t_intercept
+        np.testing.assert_array_equal(result.p_targets_in_world, ref.p_targets_in_world)
 
 
 # ------------------------------------------------------------------ hostile input (issue 14)

@@ -758,11 +758,9 @@ def best_scoring_frame(
                 frames[i] = lo + i
         else:
             size = time_uniform_frames(t, lo, hi, per_pass, frames)
-        top = -1
         for c in range(size):
             if frames[c] == best_k and best > -np.inf:
-                top = c  # scored in the previous pass
-                continue
+                continue  # scored in the previous pass
             _frame_feasibility(
                 frames[c], t, p, q, p_reach, checked, p_ee, inv_speed, 0.0, assignments, feature_weights,
                 n_components, thresholds, 0.0, False, state, slack, score, comp, ok, worst,
@@ -770,11 +768,17 @@ def best_scoring_frame(
             for a in range(assignments.shape[0]):
                 if worst[a] > best:
                     best, best_k, best_a = worst[a], frames[c], a
-                    top = c
-        if hi - lo <= per_pass or top < 0:
+        if hi - lo <= per_pass or best == -np.inf:
             return best_k, best_a
-        lo = frames[top - 1] + 1 if top > 0 else lo
-        hi = frames[top + 1] if top < size - 1 else hi
+        # Next pass: between the frames of this pass either side of the best so far.
+        left, right = lo - 1, hi
+        for c in range(size):
+            if frames[c] < best_k:
+                left = frames[c]
+            elif frames[c] > best_k:
+                right = frames[c]
+                break
+        lo, hi = left + 1, right
 
 
 @numba.njit(cache=True)
