@@ -191,3 +191,22 @@ def test_the_release_test_never_fires_on_a_carried_walk(noise: float) -> None:
         for k in range(t.shape[0]):
             tracker.update(t[k], p[k], q[k])
             assert tracker.model == "carried", tracker.diagnostics.model_reason
+
+
+def test_a_fast_streams_release_window_is_thinned_to_a_bounded_test() -> None:
+    # Issue 14: the test costs candidates x samples; a 0.2 s window at 2400 Hz (480 samples)
+    # is thinned to every 5th sample, counted back from the newest, and finds the same kink.
+    g = np.array([0.0, 0.0, -9.81])
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 0.2, 1.0 / 2400.0)
+    tau = t - 0.1
+    v0 = np.array([-3.0, 0.5, 4.0])
+    push = np.array([0.0, 0.0, 30.0])
+    pre = np.minimum(tau, 0.0)
+    p = np.outer(tau, v0) + 0.5 * np.outer(pre**2, push) + 0.5 * np.outer(np.maximum(tau, 0.0) ** 2, g)
+    p += rng.normal(0.0, 0.001, p.shape)
+    fit = find_release(t, p, g, 0.04)
+    keep = np.arange(t.shape[0] - 1, -1, -5)[::-1]
+    thinned = find_release(t[keep], p[keep], g, 0.04)
+    assert fit is not None and thinned is not None and fit.time == thinned.time
+    assert abs(fit.time - 0.1) < 0.005

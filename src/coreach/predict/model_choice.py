@@ -175,10 +175,21 @@ class ReleaseFit:
     time_std: float = 0.0
 
 
+_RELEASE_MAX_SAMPLES = 96
+"""Most samples of one release test: a faster stream's window is thinned to this many (every
+k-th sample, counted back from the newest). The test costs candidates x samples (a 0.2 s window
+at 1200 Hz would cost 25 ms); 96 keeps every sample of a 0.3 s window at 300 Hz."""
+
+
 def find_release(
-    times: Array, positions: Array, gravity: Array, min_flight_s: float, min_samples: int = 4
+    times: Array, positions: Array, gravity: Array, min_flight_s: float, min_samples: int = 4,
+    max_samples: int = _RELEASE_MAX_SAMPLES,
 ) -> ReleaseFit | None:
     """Fit (R1) for every candidate release time in the window; None if too few samples.
+
+    The cost is bounded whatever the stream's rate: a window of more than ``max_samples``
+    samples is thinned to every k-th sample (the newest kept), so the release is then found
+    on that coarser grid.
 
     Args:
         times: Sample times [s], (n,), increasing.
@@ -186,8 +197,13 @@ def find_release(
         gravity: [m/s^2], (3,).
         min_flight_s: Least time after a candidate ``tau`` [s].
         min_samples: Least samples on each side of ``tau``.
+        max_samples: Most samples used (see above).
     """
     n = times.shape[0]
+    if n > max_samples:
+        keep = np.arange(n - 1, -1, -math.ceil(n / max_samples))[::-1]
+        times, positions = times[keep], positions[keep]
+        n = times.shape[0]
     if n < 2 * min_samples + 1:
         return None
     t = times - times[-1]
