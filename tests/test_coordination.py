@@ -58,3 +58,21 @@ def test_rate_zero_freezes_gamma_and_bad_values_are_named() -> None:
     with pytest.raises(InvalidInputError, match="rate"):
         CoordinationConfig(rate=float("nan"))
     assert np.isfinite(CoordinationConfig().epsilon)
+
+
+def test_feedforward_speed_bound_is_validated_and_absent_means_all_of_it() -> None:
+    assert CoordinationConfig().feedforward_speed_bound == math.inf
+    assert CoordinationConfig(max_feedforward_speed=1.0).feedforward_speed_bound == 1.0
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises((ConfigurationError, InvalidInputError), match="max_feedforward_speed"):
+            CoordinationConfig(max_feedforward_speed=bad)
+
+
+def test_rate_equal_to_the_closing_speed_makes_one_minus_gamma_linear_in_distance() -> None:
+    """Eq. 8 integrated along an approach at 4 m/s with rate = 4 m/s: 1 - gamma ~ (d + eps)."""
+    c = Coordination(CoordinationConfig(gamma0=0.5, epsilon=0.02, rate=4.0))
+    d0, dt = 2.0, 1e-4
+    for k in range(int(0.5 / dt)):
+        c.advance(d0 - 4.0 * (k + 0.5) * dt, dt)
+    assert 1.0 - c.gamma == pytest.approx(0.5 * 0.02 / (d0 + 0.02), rel=0.02)
+    assert c.gamma > 0.99

@@ -110,7 +110,7 @@ def test_frame_advance_equals_twin(seed: int) -> None:
     assert np.allclose(chain, ref_chain, atol=1e-15) and np.allclose(values, ref_values, atol=1e-12)
 
 
-def _attractor_twin(obj, frame, centroid, g, rate, eps):  # type: ignore[no-untyped-def]
+def _attractor_twin(obj, frame, centroid, g, rate, eps, max_speed=math.inf):  # type: ignore[no-untyped-def]
     q = obj[3:7] / np.linalg.norm(obj[3:7])
     w, al = obj[13:16], obj[16:19]
     o = quat_rotate(q, centroid)
@@ -122,14 +122,32 @@ def _attractor_twin(obj, frame, centroid, g, rate, eps):  # type: ignore[no-unty
     gd, gdd = kernels.gamma_rates(g, rate, eps, d, xi @ v / d)
     q_i = frame[9:13]
     lg = quat_log(quat_multiply(q, q_i * [1, -1, -1, -1]))
-    tv, tw = g * v + gd * xi, g * w + gd * lg
-    target = np.concatenate((frame[0:3] + g * xi, np.zeros(3), tv, tw, tv, tw,
-                             g * acc + 2 * gd * v + gdd * xi, g * al + 2 * gd * w + gdd * lg))
+    # S = xi - (1 - alpha) P xi, P = v v^T / |v|^2, alpha = max_speed / |v| above max_speed;
+    # rates by the product rule on (1 - alpha) P with zero jerk.
+    speed = np.linalg.norm(v)
+    s, sv, sa = xi, v, acc
+    if speed > max_speed:
+        vv, va, aa = v @ v, v @ acc, acc @ acc
+        P = np.outer(v, v) / vv
+        P_d = (np.outer(acc, v) + np.outer(v, acc)) / vv - 2 * va * np.outer(v, v) / vv**2
+        P_dd = (2 * np.outer(acc, acc) - 4 * va * (np.outer(acc, v) + np.outer(v, acc)) / vv
+                - 2 * aa * np.outer(v, v) / vv + 8 * va**2 * np.outer(v, v) / vv**2) / vv
+        c = 1 - max_speed / speed  # (1 - alpha) and its rates
+        c_d = max_speed * va / speed**3
+        c_dd = max_speed * (aa / speed**3 - 3 * va**2 / speed**5)
+        M, M_d, M_dd = c * P, c_d * P + c * P_d, c_dd * P + 2 * c_d * P_d + c * P_dd
+        s = xi - M @ xi
+        sv = v - M_d @ xi - M @ v
+        sa = acc - M_dd @ xi - 2 * M_d @ v - M @ acc
+    tv, tw = g * sv + gd * s, g * w + gd * lg
+    target = np.concatenate((frame[0:3] + g * s, np.zeros(3), tv, tw, tv, tw,
+                             g * sa + 2 * gd * sv + gdd * s, g * al + 2 * gd * w + gdd * lg))
     return target, quat_multiply(quat_exp(g * lg), q_i), (d, gd, gdd)
 
 
 @pytest.mark.parametrize("seed", RNG_SEEDS)
-def test_attractor_equals_twin(seed: int) -> None:
+@pytest.mark.parametrize("max_speed", [math.inf, 0.7])
+def test_attractor_equals_twin(seed: int, max_speed: float) -> None:
     rng = np.random.default_rng(seed)
     obj = rng.normal(size=19)
     obj[3:7] *= 1.7  # not a unit quaternion: the kernel normalises
@@ -137,9 +155,9 @@ def test_attractor_equals_twin(seed: int) -> None:
     frame[9:13] = _unit(rng)
     centroid = np.zeros(3) if seed % 2 else rng.normal(size=3) * 0.2
     g = rng.uniform(0, 1)
-    ref_target, ref_q, ref_rates = _attractor_twin(obj, frame, centroid, g, 1.3, 0.05)
+    ref_target, ref_q, ref_rates = _attractor_twin(obj, frame, centroid, g, 1.3, 0.05, max_speed)
     target, q_target = np.zeros(24), np.zeros(4)
-    rates = kernels.attractor(obj, frame, centroid, g, 1.3, 0.05, target, q_target)
+    rates = kernels.attractor(obj, frame, centroid, g, 1.3, 0.05, max_speed, target, q_target)
     assert np.allclose(rates, ref_rates, rtol=1e-12)
     assert np.allclose(target, ref_target, rtol=1e-12, atol=1e-13)
     assert np.allclose(q_target, ref_q, atol=1e-14)

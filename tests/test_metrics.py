@@ -431,3 +431,53 @@ def test_alignment_of_any_joint_speeds_within_limits_is_at_most_one(seed):
     b = metrics.alignment_bounds(J, v_obj, qd_max)
     a = metrics.alignments(np.einsum("akj,aj->ak", J, qd), v_obj, b)
     assert np.all(np.abs(a) <= 1.0 + 1e-9)
+
+
+def _turning_arm_jacobians():
+    """Joint 0 swings the hand along x by turning it about y; joint 1 slides it along z."""
+    J = np.array([[[1.0, 0.0], [0.0, 0.0], [0.0, 0.5]]])
+    Jr = np.array([[[0.0, 0.0], [1.0, 0.0], [0.0, 0.0]]])
+    return J, Jr
+
+
+def test_a_hand_that_must_turn_to_move_along_the_object_has_no_held_orientation_speed():
+    J, Jr = _turning_arm_jacobians()
+    qd_max = np.array([[2.0, 3.0]])
+    v_x = np.array([-4.0, 0.0, 0.0])
+    assert metrics.alignment_bounds(J, v_x, qd_max)[0] == pytest.approx(2.0)
+    assert metrics.held_orientation_bounds(J, Jr, v_x, qd_max)[0] == pytest.approx(0.0, abs=1e-9)
+    # Along z the sliding joint needs no turn: both bounds agree.
+    v_z = np.array([0.0, 0.0, -3.0])
+    assert metrics.held_orientation_bounds(J, Jr, v_z, qd_max)[0] == pytest.approx(1.5)
+    # A hand swinging at full speed scores 1 against the free bound, and more than the held
+    # bound allows a hand that keeps its orientation (here: infinitely more, the bound is 0).
+    a = metrics.alignments(np.array([[-2.0, 0.0, 0.0]]), v_x, metrics.alignment_bounds(J, v_x, qd_max))
+    assert a[0] == pytest.approx(1.0)
+
+
+def test_held_orientation_bound_is_the_lp_optimum_with_the_rotation_fixed():
+    from scipy.optimize import linprog
+
+    rng = np.random.default_rng(5)
+    J, Jr = rng.normal(size=(2, 3, 7)), rng.normal(size=(2, 3, 7))
+    qd_max = rng.uniform(0.5, 2.0, (2, 7))
+    v = np.array([-3.0, 0.2, -2.0])
+    held = metrics.held_orientation_bounds(J, Jr, v, qd_max)
+    free = metrics.alignment_bounds(J, v, qd_max)
+    u = v / np.linalg.norm(v)
+    for a in range(2):
+        res = linprog(-(u @ J[a]), A_eq=Jr[a], b_eq=np.zeros(3), bounds=list(zip(-qd_max[a], qd_max[a])))
+        assert held[a] == pytest.approx(-res.fun, rel=1e-7)
+        assert 0.0 < held[a] < free[a]
+
+
+def test_held_orientation_bound_rejects_bad_input_and_a_still_object():
+    J, Jr = _turning_arm_jacobians()
+    qd_max = np.array([[2.0, 3.0]])
+    assert metrics.held_orientation_bounds(J, Jr, np.array([0.01, 0.0, 0.0]), qd_max) is None
+    with pytest.raises(ShapeError, match="rotation_jacobians"):
+        metrics.held_orientation_bounds(J, Jr[:, :2], np.array([1.0, 0, 0]), qd_max)
+    with pytest.raises(NonFiniteError, match="rotation_jacobians"):
+        metrics.held_orientation_bounds(J, Jr * np.nan, np.array([1.0, 0, 0]), qd_max)
+    with pytest.raises(InvalidInputError, match="qd_max"):
+        metrics.held_orientation_bounds(J, Jr, np.array([1.0, 0, 0]), np.array([[2.0, 0.0]]))

@@ -542,3 +542,67 @@ def test_from_certificate_skips_the_solve_and_refuses_other_gains(monkeypatch: p
             PlannerConfig(p_reach_in_object=p, arm_stiffness=1e4, arm_damping=0.5),
             base.certificate, base.rotation_certificate,
         )
+
+
+# -- issue 13: gamma near 1 at the intercept, the object's speed fed forward within a bound ----
+THROW = BallisticObject.through([2.5, 0.0, 0.4], [0.7, 0.0, 0.6], 0.56)
+THROW_ARMS = np.array([[0.6, 0.4, 0.6], [0.6, -0.4, 0.6]])
+
+
+def _throw_run(max_speed: float | None, rate: float = 4.0, epsilon: float = 0.02):  # type: ignore[no-untyped-def]
+    """A rod-like throw (4 m/s at the catch, t = 0.56 s) caught by two kinematic arms."""
+    coord = CoordinationConfig(gamma0=0.5, epsilon=epsilon, rate=rate, max_feedforward_speed=max_speed)
+    cfg = PlannerConfig(
+        p_reach_in_object=np.array([[0.0, 0.4, 0.0], [0.0, -0.4, 0.0]]), coordination=coord,
+        vo_stiffness=900.0, arm_stiffness=3600.0, vo_rotation_stiffness=900.0, arm_rotation_stiffness=3600.0,
+    )
+    arms = KinematicArms(position=THROW_ARMS.copy(), orientation=np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)))
+    res = run_closed_loop(Planner(cfg), THROW, arms, 0.56, DT, intercept_position=THROW.state(0.56).position)
+    return res, len(res.t) - 1  # the last row: the object at the intercept point
+
+
+def test_bounded_feedforward_meets_the_object_at_the_intercept_moving_at_the_bound() -> None:
+    res, i = _throw_run(1.5)
+    v_obj = THROW.state(0.56).velocity
+    u = v_obj / np.linalg.norm(v_obj)
+    assert np.linalg.norm(v_obj) > 3.5  # the rod is much faster than the bound
+    # Eq. 8 with epsilon = 2 cm and rate = the closing speed: gamma ~ 1 as the object arrives.
+    assert res.gamma[i] > 0.97
+    # The hands are on the real reaching points (2 cm) and move along the object's velocity at
+    # gamma times the bound, never faster than the bound.
+    assert res.reach_error()[i].max() < 0.02
+    along = res.arm_velocity[i] @ u
+    assert np.all(np.abs(along - 1.5 * res.gamma[i]) < 0.05)
+    assert np.linalg.norm(res.vo_target_velocity, axis=1).max() < 1.5 * 1.2
+
+
+def test_unbounded_feedforward_asks_the_arms_for_the_object_speed() -> None:
+    """The paper's attractor (no bound): gamma -> 1 drags the hands at the rod's 4 m/s."""
+    res, i = _throw_run(None)
+    v_obj = THROW.state(0.56).velocity
+    assert res.gamma[i] > 0.97
+    assert np.linalg.norm(res.vo_target_velocity[i]) > 0.9 * np.linalg.norm(v_obj)
+
+
+def test_the_paper_gains_leave_gamma_short_of_one_at_a_fast_intercept() -> None:
+    """Eq. 8 with rate 1 and epsilon = 2 m (the throw's former default): gamma ~ 0.6."""
+    res, i = _throw_run(1.5, rate=1.0, epsilon=2.0)
+    assert res.gamma[i] < 0.7
+
+
+def test_feedforward_bound_above_the_object_speed_changes_nothing() -> None:
+    p, q = reaching_points(2)
+    obj = MOTIONS["constant_velocity"]  # 0.6 m/s
+    runs = []
+    for bound in (None, 1.0):
+        cfg = PlannerConfig(p_reach_in_object=p, q_reach_in_object=q, coordination=CoordinationConfig(max_feedforward_speed=bound))
+        runs.append(run_closed_loop(Planner(cfg), obj, start_arms(2), 0.5, DT, intercept_position=obj.state(0.5).position))
+    assert np.array_equal(runs[0].arm_position, runs[1].arm_position)
+
+
+def test_bounded_feedforward_keeps_theorem1_convergence() -> None:
+    """Eq. 7 certifies the error dynamics whatever the attractor: VO -> x_Og, arms -> VO."""
+    res, i = _throw_run(1.5)
+    vo_err = np.linalg.norm(res.vo_position - res.vo_target, axis=1)
+    assert vo_err[-1] < 0.1 * vo_err.max()
+    assert res.tracking_error()[-1].max() < 1e-3

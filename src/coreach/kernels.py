@@ -243,13 +243,20 @@ def attractor(
     gamma: float,
     rate: float,
     epsilon: float,
+    max_speed: float,
     target: np.ndarray,
     q_target: np.ndarray,
 ):  # type: ignore[no-untyped-def]
     """The VO attractor of Eq. (1) with gamma's rates (Eq. 8), in the world.
 
-    ``x_Og = c + [gamma xi_O; gamma xi_O_dot + gamma_dot xi_O]`` with ``xi_O`` the object's
-    reaching-point centroid relative to the frame origin ``c``; the orientation is attracted to
+    ``x_Og = c + [gamma S; gamma S_dot + gamma_dot S]`` with ``xi_O`` the object's
+    reaching-point centroid relative to the frame origin ``c`` and
+    ``S = xi_O + (alpha - 1) (xi_O . u) u``, ``u`` the direction of the object's velocity,
+    ``alpha = min(1, max_speed / |v_O|)`` (the paper: ``alpha = 1``, ``S = xi_O``): the object's
+    offset from the intercept point with its component along its own motion shrunk, so that the
+    VO meets the object where it crosses the plane through ``c`` normal to ``u`` (at
+    gamma = 1), moving along ``v_O`` at ``max_speed`` [m/s]. ``S_dot`` and ``S_ddot`` are
+    analytic (the object's jerk taken as zero). The orientation is attracted to
     ``slerp(q_I, q_O, gamma)`` (rates to first order in the slerp angle). The frame's own
     motion is not fed forward (the VO's DS absorbs it).
 
@@ -258,6 +265,7 @@ def attractor(
         frame: The intercept frame's 19 values.
         centroid: Reaching-point centroid in the object frame (3,) [m].
         gamma, rate, epsilon: State and parameters of Eq. (8).
+        max_speed: Largest object speed fed forward [m/s] (``inf``: all of it).
         target: (24,) receives ``x_Og = [p, 0, v, w]`` then its rate ``[v, w, a, alpha]``.
         q_target: (4,) receives the attractor orientation.
 
@@ -299,16 +307,44 @@ def attractor(
     hw, hx, hy, hz = quat_exp(g * lx, g * ly, g * lz)
     q_target[0], q_target[1], q_target[2], q_target[3] = quat_multiply(hw, hx, hy, hz, iw, ix, iy, iz)
     lg = (lx, ly, lz)
+    # S = xi + b m u (b = alpha - 1, m = xi . u) and its rates; alpha = 1 leaves (xi, v, acc).
+    s, sv, sa = xi, v, acc
+    speed2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    if speed2 > max_speed * max_speed:
+        speed = math.sqrt(speed2)
+        u, ud, udd = np.empty(3), np.empty(3), np.empty(3)
+        for i in range(3):
+            u[i] = v[i] / speed
+        au = acc[0] * u[0] + acc[1] * u[1] + acc[2] * u[2]
+        for i in range(3):
+            ud[i] = (acc[i] - au * u[i]) / speed
+        aud = acc[0] * ud[0] + acc[1] * ud[1] + acc[2] * ud[2]
+        for i in range(3):
+            udd[i] = -(aud * u[i] + 2.0 * au * ud[i]) / speed
+        alpha = max_speed / speed
+        b = alpha - 1.0
+        b_d = -alpha * au / speed
+        b_dd = -alpha * (aud / speed - 2.0 * au * au / speed2)
+        m = xi[0] * u[0] + xi[1] * u[1] + xi[2] * u[2]
+        m_d = speed + xi[0] * ud[0] + xi[1] * ud[1] + xi[2] * ud[2]
+        m_dd = au + xi[0] * udd[0] + xi[1] * udd[1] + xi[2] * udd[2]
+        k_d = b_d * m + b * m_d
+        k_dd = b_dd * m + 2.0 * b_d * m_d + b * m_dd
+        s, sv, sa = np.empty(3), np.empty(3), np.empty(3)
+        for i in range(3):
+            s[i] = xi[i] + b * m * u[i]
+            sv[i] = v[i] + k_d * u[i] + b * m * ud[i]
+            sa[i] = acc[i] + k_dd * u[i] + 2.0 * k_d * ud[i] + b * m * udd[i]
     for i in range(3):
-        tv = g * v[i] + gd * xi[i]
+        tv = g * sv[i] + gd * s[i]
         tw = g * w[i] + gd * lg[i]
-        target[i] = frame[FR_P + i] + g * xi[i]
+        target[i] = frame[FR_P + i] + g * s[i]
         target[3 + i] = 0.0
         target[6 + i] = tv
         target[9 + i] = tw
         target[12 + i] = tv
         target[15 + i] = tw
-        target[18 + i] = g * acc[i] + 2.0 * gd * v[i] + gdd * xi[i]
+        target[18 + i] = g * sa[i] + 2.0 * gd * sv[i] + gdd * s[i]
         target[21 + i] = g * al[i] + 2.0 * gd * w[i] + gdd * lg[i]
     return dist, gd, gdd
 

@@ -470,6 +470,7 @@ class Planner:
             config.deviation_gain,
         )
         self._coord = Coordination(config.coordination)
+        self._feedforward_speed = config.coordination.feedforward_speed_bound
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._input = PlannerInput(n)
         # The tick's attractor [x_Og, x_Og_dot] (24,), its orientation, the measured arm rates.
@@ -651,14 +652,14 @@ class Planner:
         # All checks passed: from here on the tick changes state.
         frame, coord, vo, out = self._frame, self._coord, self._vo, self.output
         frame.advance(dt)
-        # Eq. (8) and the attractor x_Og = c + [gamma xi_O; gamma xi_O_dot + gamma_dot xi_O], in
-        # the world. The frame is an attractor, not a trajectory to copy: its own motion after a
+        # Eq. (8) and the attractor x_Og = c + [gamma S; gamma S_dot + gamma_dot S], S = alpha xi_O
+        # (alpha < 1 only above coordination.max_feedforward_speed), in the world. The frame is an attractor, not a trajectory to copy: its own motion after a
         # re-plan is not fed forward (that would make the arms copy the re-planning motion at
         # accelerations of order shift / tau^2); the VO's DS absorbs the smooth frame motion.
         c = self.config.coordination
         dist, gd, gdd = kernels.attractor(
             inp.object_row, frame.values, self._centroid_offset, coord.gamma, c.rate, c.epsilon,
-            self._target, self._q_target,
+            self._feedforward_speed, self._target, self._q_target,
         )
         arms = inp.arm_rows
         self._measured_rates[:] = arms[:, 6:12]

@@ -11,6 +11,7 @@ Integration is exact for a distance frozen over the tick:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from coreach._lazy import lazy_module
@@ -30,19 +31,39 @@ class CoordinationConfig:
         gamma0: Initial value gamma(0) in [0, 1] (0 in the paper, 0.5 for the thrown rod).
         epsilon: Distance regulariser epsilon [m] > 0; small values make gamma jump to 1 only
             very close to the intercept point.
-        rate: Dimensionless gain on Eq. (8) (1 reproduces the paper); >= 0. With 0, gamma stays
-            at gamma0: 0 keeps the VO on the intercept point (arms coordinated with each other
-            only), 1 makes it track the object (the paper's two limiting cases).
+        rate: Gain on Eq. (8) [m/s] (1 reproduces the paper, whose Eq. 8 has the unit of 1/m);
+            >= 0. With the object closing at a constant speed ``s``,
+            ``1 - gamma = (1 - gamma0) ((d + eps) / (d0 + eps)) ** (rate / s)``: ``rate = s``
+            makes ``1 - gamma`` fall linearly with the distance ``d`` and reach
+            ``(1 - gamma0) eps / (d0 + eps)`` at the intercept. With 0, gamma stays at gamma0:
+            0 keeps the VO on the intercept point (arms coordinated with each other only), 1
+            makes it track the object (the paper's two limiting cases).
+        max_feedforward_speed: Largest object speed [m/s] fed forward to the VO, or None (the
+            paper: all of it). Above it the VO is attracted to ``gamma alpha xi_O`` with
+            ``alpha = max_feedforward_speed / |xi_O_dot|`` instead of ``gamma xi_O``: the same
+            point at the intercept (``xi_O = 0``), reached moving along the object's velocity at
+            ``gamma max_feedforward_speed`` instead of ``gamma |xi_O_dot|``, which arms slower than
+            the object cannot follow (docs/core.md, "Coordination near the intercept").
     """
 
     gamma0: float = 0.0
     epsilon: float = 0.05
     rate: float = 1.0
+    max_feedforward_speed: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "gamma0", check_range("gamma0", self.gamma0, 0.0, 1.0))
         object.__setattr__(self, "epsilon", check_positive("epsilon", self.epsilon))
         object.__setattr__(self, "rate", check_range("rate", self.rate, 0.0, 1e6))
+        if self.max_feedforward_speed is not None:
+            object.__setattr__(
+                self, "max_feedforward_speed", check_positive("max_feedforward_speed", self.max_feedforward_speed)
+            )
+
+    @property
+    def feedforward_speed_bound(self) -> float:
+        """``max_feedforward_speed`` [m/s], ``inf`` when None (the kernel's argument)."""
+        return math.inf if self.max_feedforward_speed is None else float(self.max_feedforward_speed)
 
 
 class Coordination:

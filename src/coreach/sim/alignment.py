@@ -5,7 +5,9 @@ The paper claims the arms intercept "aligned to the velocity of the object" with
 each arm's :func:`coreach.sim.metrics.alignment_bounds` at its logged joint angles (the grasp
 point's position Jacobian from MuJoCo) and :func:`coreach.sim.metrics.alignments` of its
 end-effector velocity ``J qd`` (the logged encoder speeds), against the true object velocity
-(central difference of the logged object positions).
+(central difference of the logged object positions). Beside it, the same speed against
+:func:`coreach.sim.metrics.held_orientation_bounds`: what the joints allow with the grasp
+orientation held, the ceiling of a hand that does not turn its wrist.
 """
 
 from __future__ import annotations
@@ -18,26 +20,33 @@ from numpy.typing import NDArray
 
 from coreach.sim import metrics
 
-__all__ = ["interception_fields", "position_jacobians"]
+__all__ = ["interception_fields", "position_jacobians", "site_jacobians"]
 
 Array = NDArray[np.float64]
 
 
-def position_jacobians(cell: Any, q: Array) -> Array:
-    """Grasp-point position Jacobians (n_arms, 3, n_joints) [m/rad], world frame, at the joint
-    angles ``q`` (n_arms, n_joints) [rad] of ``cell`` (a ``coreach.robots.cell.Cell``)."""
+def site_jacobians(cell: Any, q: Array) -> tuple[Array, Array]:
+    """Grasp-point position [m/rad] and rotation [-] Jacobians, each (n_arms, 3, n_joints), world
+    frame, at the joint angles ``q`` (n_arms, n_joints) [rad] of ``cell`` (a
+    ``coreach.robots.cell.Cell``)."""
     model = cell.model
     data = mujoco.MjData(model)
     data.qpos[cell.qpos_adr] = q
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     n, nj = cell.qpos_adr.shape
-    out = np.empty((n, 3, nj))
-    jacp = np.zeros((3, model.nv))
+    out_p, out_r = np.empty((n, 3, nj)), np.empty((n, 3, nj))
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     for j in range(n):
-        mujoco.mj_jacSite(model, data, jacp, None, int(cell.ee_site_ids[j]))
-        out[j] = jacp[:, cell.dof_adr[j]]
-    return out
+        mujoco.mj_jacSite(model, data, jacp, jacr, int(cell.ee_site_ids[j]))
+        out_p[j] = jacp[:, cell.dof_adr[j]]
+        out_r[j] = jacr[:, cell.dof_adr[j]]
+    return out_p, out_r
+
+
+def position_jacobians(cell: Any, q: Array) -> Array:
+    """Grasp-point position Jacobians (n_arms, 3, n_joints) [m/rad] (see :func:`site_jacobians`)."""
+    return site_jacobians(cell, q)[0]
 
 
 def _object_velocity(t: Array, p: Array, i: int) -> Array:
@@ -63,15 +72,30 @@ def interception_fields(run: Any, i: int) -> dict[str, Any]:
     v_obj = _object_velocity(t, p_obj, i)
     q = log.arm_block("q")[i]
     qd = log.arm_block("qd")[i]
-    J = position_jacobians(run.cell, q)
+    J, Jr = site_jacobians(run.cell, q)
     bounds = metrics.alignment_bounds(J, v_obj, run.cell.speed_limits)
+    held = metrics.held_orientation_bounds(J, Jr, v_obj, run.cell.speed_limits)
     v_ee = np.einsum("akj,aj->ak", J, qd)
     align = metrics.alignments(v_ee, v_obj, bounds)
+    align_held = metrics.alignments(v_ee, v_obj, held)
     per_arm = None if align is None else [float(a) if np.isfinite(a) else None for a in align]
+    speed = float(np.linalg.norm(v_obj))
+    along = v_ee @ (v_obj / speed) if speed >= metrics.MIN_OBJECT_SPEED else None
     return {
         "gamma_at_intercept": gamma if np.isfinite(gamma) else None,
-        "alignment": None if align is None else float(np.min(align)) if np.all(np.isfinite(align)) else None,
+        "alignment": _smallest(align),
         "alignment_per_arm": per_arm,
         "alignment_bound_mps": None if bounds is None else [float(b) for b in bounds],
-        "object_speed_at_intercept_mps": float(np.linalg.norm(v_obj)),
+        # The same against the speed reachable with the grasp orientation held (no wrist turn).
+        "alignment_held_orientation": _smallest(align_held),
+        "alignment_bound_held_orientation_mps": None if held is None else [float(b) for b in held],
+        "hand_speed_along_object_mps": None if along is None else [float(a) if np.isfinite(a) else None for a in along],
+        "object_speed_at_intercept_mps": speed,
     }
+
+
+def _smallest(values: Array | None) -> float | None:
+    """The smallest value over the arms; None if there is none or one is not finite."""
+    if values is None or not np.all(np.isfinite(values)):
+        return None
+    return float(np.min(values))

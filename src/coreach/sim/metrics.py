@@ -31,6 +31,7 @@ __all__ = [
     "sync_ratio",
     "recovery_time",
     "alignment_bounds",
+    "held_orientation_bounds",
     "alignments",
 ]
 
@@ -429,6 +430,50 @@ def alignment_bounds(
     if u is None:
         return None
     return np.sum(np.abs(np.einsum("k,akj->aj", u, J)) * lim, axis=1)
+
+
+def held_orientation_bounds(
+    jacobians: Array, rotation_jacobians: Array, v_object: Array, qd_max: Array, min_speed: float = MIN_OBJECT_SPEED
+) -> Array | None:
+    """Per arm, the largest end-effector speed along the object's velocity [m/s] the joint speed
+    limits allow while the hand keeps its orientation (no angular velocity).
+
+    The linear programme of :func:`alignment_bounds` with the equality ``J_r qd = 0`` added
+    (``J_r`` the rotation Jacobian): the speed a hand can reach along the object without turning
+    away from its grasp orientation. It is at most :func:`alignment_bounds`; the gap is the
+    speed only a turning wrist can add.
+
+    Args:
+        jacobians: Position Jacobians (n_arms, 3, n_joints) [m/rad], world frame.
+        rotation_jacobians: Rotation Jacobians (n_arms, 3, n_joints) [-], world frame.
+        v_object, qd_max, min_speed: As for :func:`alignment_bounds`.
+
+    Returns:
+        (n_arms,) [m/s], or None when the object moves slower than ``min_speed``.
+
+    Raises:
+        ShapeError, NonFiniteError, InvalidInputError: As :func:`alignment_bounds`, and for a
+            rotation Jacobian not shaped like the position one or not finite.
+    """
+    free = alignment_bounds(jacobians, v_object, qd_max, min_speed)
+    J = np.asarray(jacobians, dtype=np.float64)
+    Jr = np.asarray(rotation_jacobians, dtype=np.float64)
+    if Jr.shape != J.shape:
+        raise ShapeError("rotation_jacobians", Jr, f"shape {J.shape} like jacobians")
+    if not np.all(np.isfinite(Jr)):
+        raise NonFiniteError("rotation_jacobians", Jr, "finite Jacobians")
+    if free is None:
+        return None
+    from scipy.optimize import linprog  # the LP solver (HiGHS), only when a bound is asked for
+
+    u = _direction(v_object, min_speed)
+    lim = np.asarray(qd_max, dtype=np.float64)
+    out = np.empty(J.shape[0])
+    for a in range(J.shape[0]):
+        # qd = 0 is feasible, so the programme always has an optimum in the box.
+        res = linprog(-(u @ J[a]), A_eq=Jr[a], b_eq=np.zeros(3), bounds=list(zip(-lim[a], lim[a])), method="highs")
+        out[a] = min(max(-float(res.fun), 0.0), free[a]) if res.status == 0 else 0.0
+    return out
 
 
 def alignments(

@@ -86,16 +86,21 @@ FEEDFORWARD_TAU_S = 0.0
 PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
     # The rod arrives at 3-4 m/s: stiff VO and arm dynamics (critically damped, 30 and 60 rad/s),
     # a fast intercept frame, and a command speed bound that keeps the arms off full extension
-    # while gamma(0) = 0.5 pulls the VO towards the incoming rod. epsilon = 2 m (Eq. 8) keeps
-    # gamma near 0.6 at the catch: the VO then meets the rod at the intercept point, where
-    # (1 - gamma) xi_O vanishes, rather than chasing it at the arms' speed limit.
+    # while gamma(0) = 0.5 pulls the VO towards the incoming rod. Eq. 8 with the paper's
+    # epsilon = 2 cm and a rate of the rod's closing speed (4 m/s) brings gamma to 0.99 at the
+    # catch. The rod's speed fed forward is bounded (docs/core.md, "Coordination near the
+    # intercept"): the VO meets the rod where it crosses the intercept point's plane, moving
+    # along its velocity at 1 m/s, not at the rod's 4 m/s, which no arm here can follow (1.5
+    # m/s loses throws to arms lagging their points, 0.5 reaches the rod late).
     "throw": {
         "vo_stiffness": 900.0,
         "arm_stiffness": 3600.0,
         "vo_rotation_stiffness": 900.0,
         "arm_rotation_stiffness": 3600.0,
         "frame_time_constant": 0.005,
-        "epsilon": 2.0,
+        "epsilon": 0.02,
+        "rate": 4.0,
+        "max_feedforward_speed": 1.0,
         "max_linear_speed": 1.5,
     },
     # The VO follows the estimated object state [position; velocity]; its velocity noise of a
@@ -178,7 +183,7 @@ def make_planner(name: str, cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float)
         raise ConfigurationError("planner.method", method, f"one of {list(METHODS)}")
     coord = dict(kw.pop("coordination", {}), **vo_overrides(method))
     coord.setdefault("gamma0", kw.pop("gamma0", gamma0))
-    for key in ("epsilon", "rate"):
+    for key in ("epsilon", "rate", "max_feedforward_speed"):
         if key in kw:
             coord.setdefault(key, kw.pop(key))
     names = {f.name for f in dataclasses.fields(PlannerConfig)}
