@@ -627,3 +627,16 @@ def test_command_within_equals_twin(case: str) -> None:
     )
     assert ref is (case in ("inside", "no_step_check"))
     assert kernels.command_within(q, qd, mid, half, speed, reference, step, check) is ref
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_gram_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    W, e = rng.normal(size=(26, 14)), rng.normal(size=26)
+    H, c = np.empty((14, 14)), np.empty(14)
+    kernels.gram(W, e, 1e-6, H, c)
+    # The twin: TickQP.set_objective before the kernel (mink.build_ik's form).
+    H_ref = W.T @ W + 1e-6 * np.eye(14)
+    c_ref = -(e @ W)
+    assert np.allclose(H, H_ref, rtol=1e-13, atol=1e-14) and np.array_equal(H, H.T)
+    assert np.allclose(c, c_ref, rtol=1e-13, atol=1e-14)

@@ -49,6 +49,7 @@ __all__ = [
     "blend_orientations",
     "commanded_rotation",
     "command_within",
+    "gram",
     "unit_targets",
     "inside_by",
     "broadphase",
@@ -1035,6 +1036,25 @@ def command_within(
 
 # --------------------------------------------------------------------------- IK (robots.ik)
 @numba.njit(cache=True)
+def gram(W: np.ndarray, e: np.ndarray, mu: float, H: np.ndarray, c: np.ndarray) -> None:
+    """The least-squares objective of stacked weighted residuals ``W`` (m, nv), ``e`` (m,):
+    ``H = W^T W + mu I`` (nv, nv) and ``c = -W^T e`` (nv,) (``mink.build_ik``'s)."""
+    m, nv = W.shape
+    for i in range(nv):
+        for j in range(i, nv):
+            s = 0.0
+            for k in range(m):
+                s += W[k, i] * W[k, j]
+            H[i, j] = s
+            H[j, i] = s
+        H[i, i] += mu
+        s = 0.0
+        for k in range(m):
+            s += e[k] * W[k, i]
+        c[i] = -s
+
+
+@numba.njit(cache=True)
 def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
     """Whether the IK targets are usable: every position (n, 3) [m] finite and within
     ``max_distance`` of the origin, every quaternion (n, 4) finite and of norm^2 > 1e-18; if
@@ -1164,7 +1184,8 @@ def warm_up() -> None:
     # The command guard's.
     box = np.ones((2, 7))
     command_within(box, box, box, box, box, box, box, True)
-    # The IK's (coreach.robots.ik): targets, range test, broadphase, clearance rows.
+    # The IK's (coreach.robots.ik): objective, targets, range test, broadphase, clearance rows.
+    gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)

@@ -37,7 +37,11 @@ import mink
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
+
 from .limits import BoxLimit
+
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["INF", "RowPattern", "TickQP"]
 
@@ -179,14 +183,12 @@ class TickQP:
                 mu += residual[2]
         H, c = self.H, self.c
         if jacobians:
-            W = np.concatenate(jacobians)
-            np.matmul(W.T, W, out=H)
-            np.matmul(np.concatenate(errors), W, out=c)
-            np.negative(c, out=c)
+            # H = W^T W + mu I and c = -W^T e in one compiled pass.
+            kernels.gram(np.concatenate(jacobians), np.concatenate(errors), mu, H, c)
         else:
             H.fill(0.0)
             c.fill(0.0)
-        H.flat[:: self.nv + 1] += mu
+            H.flat[:: self.nv + 1] += mu
         for objective in dense:
             H += objective.H
             c += objective.c
