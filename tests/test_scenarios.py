@@ -225,3 +225,53 @@ def test_a_real_ball_flight_placed_in_the_cell_is_intercepted(name):
     s = run_scenario("throw", seed=0, object_trajectory=traj)
     assert s["success"]
     assert s["arrival_spread_s"] is not None and s["arrival_spread_s"] <= 0.02
+
+
+# ---------------------------------------------------------------------------------------------
+# The throw in a cell of other arms: grasps and aim from the cell's ready posture
+# ---------------------------------------------------------------------------------------------
+DUAL_PANDA = Path(__file__).resolve().parents[1] / "src/coreach/robots/assets/cells/dual_panda.toml"
+
+
+def test_the_fitted_rod_is_grasped_where_and_as_the_hands_wait():
+    from coreach.robots.cell_config import CellConfig
+    from coreach.sim.scenarios import cell_rod, home_grasps
+    from coreach.so3 import quat_to_matrix
+
+    cell = CellConfig.from_toml(DUAL_PANDA)
+    p, R = home_grasps(cell)
+    rod = cell_rod(cell)
+    rp = rod.reaching_points
+    assert rp.shape == (cell.n_arms, 7)
+    np.testing.assert_allclose(rp[:, 1], p[:, 1] - p[:, 1].mean(), atol=1e-12)
+    np.testing.assert_allclose(rp[:, [0, 2]], 0.0)
+    np.testing.assert_allclose(quat_to_matrix(rp[:, 3:]), R, atol=1e-9)
+    assert rod.length >= 2.0 * np.abs(rp[:, 1]).max()
+
+
+def test_the_throw_envelope_moves_with_the_cells_hands_and_not_in_the_paper_cell():
+    from coreach.robots.cell_config import CellConfig
+    from coreach.sim.scenarios import home_grasps, throw_envelope
+
+    paper = throw_envelope(4)
+    for key in ("p0", "v0", "aim"):
+        np.testing.assert_array_equal(throw_envelope(4, ScenarioConfig())[key], paper[key])
+    cfg = ScenarioConfig(cell_file=DUAL_PANDA)
+    moved = throw_envelope(4, cfg)
+    shift = home_grasps(CellConfig.from_toml(DUAL_PANDA))[0].mean(0) - home_grasps(CellConfig.default())[0].mean(0)
+    np.testing.assert_allclose(moved["aim"] - paper["aim"], shift, atol=1e-12)
+    np.testing.assert_allclose(moved["p0"] - paper["p0"], [0.0, shift[1], shift[2]], atol=1e-12)
+    assert moved["flight"] == paper["flight"]
+
+
+def test_panda_hands_catch_the_fitted_rod_and_miss_the_papers():
+    """The paper's grasps (0.8 m apart, the KUKAs' hand roll) ask a Panda's hands to turn by
+    135 deg and spread by 0.16 m within the flight: they miss; the fitted rod is caught."""
+    from coreach.sim.scenarios import _default_rod
+
+    papers = {"kind": "rod", "reaching_points": _default_rod().reaching_points.tolist()}
+    missed = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA, object=papers))
+    caught = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA))
+    assert not missed["success"]
+    assert caught["success"]
+    assert caught["joint_limit_violations"] == 0 and caught["arm_arm_contacts"] == 0

@@ -279,7 +279,7 @@ class VirtualCell:
         if task == "throw":
             from coreach.sim import scenarios
 
-            motion = scenarios.throw_envelope(self.seed)  # the seeded envelope of coreach run
+            motion = scenarios.throw_envelope(self.seed, self.cfg)  # the seeded envelope of coreach run
             self.duration = control.duration_s or (
                 trajectory.duration + 0.2 if trajectory else motion["flight"] + 0.25
             )

@@ -23,6 +23,7 @@ returns the summary dictionary that ``coreach run`` writes as summary.json.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +34,7 @@ from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError
 from coreach.loop.estimation import PREDICTION_TIMES
+from coreach.robots.cell_config import CellConfig
 from coreach.sim import metrics
 from coreach.sim.alignment import interception_fields
 from coreach.sim.config import ScenarioConfig
@@ -62,8 +64,10 @@ __all__ = [
     "PREDICTION_TIMES",
     "SCENARIOS",
     "RunResult",
+    "cell_rod",
     "experiment_object",
     "export_object_path",
+    "home_grasps",
     "run_scenario",
     "throw_envelope",
     "write_outputs",
@@ -97,6 +101,63 @@ def _default_rod() -> RodSpec:
     return RodSpec(reaching_points=pts)
 
 
+def home_grasps(cell: CellConfig) -> tuple[Array, Array]:
+    """Grasp-point positions (n_arms, 3) [m] and orientations (n_arms, 3, 3) of the cell's
+    hands at their home configurations, in the world frame (MuJoCo forward kinematics)."""
+    poses = [arm.fk_world(np.array(arm.q_home)) for arm in cell.arms]
+    return np.array([p for p, _ in poses]), np.array([R for _, R in poses])
+
+
+@functools.cache
+def _paper_home_centroid() -> Array:
+    """Mean home grasp position of the paper's cell [m]: the centre the throw envelope's
+    numbers were chosen around (docs/scenarios.md)."""
+    return home_grasps(CellConfig.default())[0].mean(axis=0)
+
+
+def cell_rod(cell: CellConfig, length: float | None = None) -> RodSpec:
+    """The rod of the throw and perturb experiments fitted to ``cell``: one reaching point per
+    arm on the rod's axis (object y) where that arm's hand waits at home across the rod's
+    centre, grasped with the hand's home orientation.
+
+    The paper's rod (grasps 0.8 m apart, approached along +x) suits the paper's two KUKAs. A
+    rod whose grasps ask another cell's hands to spread or turn away from their ready posture
+    asks them to do it within the 0.5 s of a flight: a Panda's hand, 135 deg turned about its
+    approach axis and 0.16 m inside the paper's grasps at home, misses every throw (0 of 50)
+    for that alone, not for its reach. The ready posture is the user's statement of how the
+    hands wait for the object, so the grasps are read from it.
+
+    Args:
+        cell: The cell.
+        length: Rod length [m]; default the paper's 1.5 m, or longer to hold every grasp
+            5 cm inside its ends.
+    """
+    p, R = home_grasps(cell)
+    lateral = p[:, 1] - p[:, 1].mean()
+    rows = np.array([[0.0, float(y), 0.0, *quat_from_matrix(Rj)] for y, Rj in zip(lateral, R)])
+    need = 2.0 * float(np.abs(lateral).max()) + 0.1
+    return RodSpec(length=max(RodSpec().length, need) if length is None else length, reaching_points=rows)
+
+
+def _scenario_cell(cfg: ScenarioConfig) -> CellConfig | None:
+    """The configuration's own cell, or None for the paper's (no ``[cell] file``)."""
+    return None if cfg.cell_file is None else CellConfig.from_toml(cfg.cell_file)
+
+
+def _envelope_shift(cell: CellConfig | None) -> Array:
+    """How far the throw (and perturb) envelope moves for ``cell`` [m]: from the paper cell's
+    mean home grasp position to ``cell``'s (zero for the paper's cell)."""
+    if cell is None:
+        return np.zeros(3)
+    return home_grasps(cell)[0].mean(axis=0) - _paper_home_centroid()
+
+
+def _rod_for(cfg: ScenarioConfig) -> RodSpec:
+    """The default rod of a configuration: the paper's in the paper's cell, else fitted."""
+    cell = _scenario_cell(cfg)
+    return _default_rod() if cell is None else cell_rod(cell)
+
+
 def _default_box() -> BoxSpec:
     # Arm 0 (iiwa, y = +0.5) takes the +y face approaching along -y; arm 1 the -y face.
     pts = np.array([[0.0, 0.2, 0.0, *_Q_FACE_MINUS_Y], [0.0, -0.2, 0.0, *_Q_FACE_PLUS_Y]])
@@ -109,20 +170,24 @@ def _object_from_config(table: dict[str, Any] | None, default: ObjectSpec) -> Ob
     kw = {k: v for k, v in table.items() if k != "kind"}
     if "reaching_points" not in kw:
         kw["reaching_points"] = default.reaching_points
+        if table["kind"] == "rod" and isinstance(default, RodSpec) and "length" not in kw:
+            kw["length"] = default.length
     return RodSpec(**kw) if table["kind"] == "rod" else BoxSpec(**kw)
 
 
 def experiment_object(name: str, cfg: ScenarioConfig | None = None) -> ObjectSpec:
     """The object of experiment ``name``: the configuration's ``[object]`` table, else the
-    default rod (``throw``, ``perturb``) or box (``handover``), with one reaching point per arm.
+    default rod (``throw``, ``perturb``; the paper's, or :func:`cell_rod` of the
+    configuration's ``[cell] file``) or box (``handover``), with one reaching point per arm.
 
     Raises:
         ConfigurationError: Unknown experiment.
     """
     if name not in SCENARIOS:
         raise ConfigurationError("scenario", name, f"one of {list(SCENARIOS)}")
-    default = _default_box() if name == "handover" else _default_rod()
-    return _object_from_config((cfg or ScenarioConfig()).object, default)
+    cfg = cfg or ScenarioConfig()
+    default = _default_box() if name == "handover" else _rod_for(cfg)
+    return _object_from_config(cfg.object, default)
 
 
 @dataclass
@@ -143,11 +208,15 @@ def _rng(seed: int, tag: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), tag]))
 
 
-def _throw_motion(seed: int) -> dict[str, Any]:
-    """Envelope of the throw: start 2.5 m +- 0.1 m away, about 0.56 s to the aim point."""
+def _throw_motion(seed: int, shift: Array | None = None) -> dict[str, Any]:
+    """Envelope of the throw: start 2.5 m +- 0.1 m away, about 0.56 s to the aim point; the aim
+    (and the thrower's height and side) moved by ``shift`` [m] (see :func:`throw_envelope`)."""
     rng = _rng(seed, 0x7E40)
     p0 = np.array([rng.uniform(2.4, 2.6), rng.uniform(-0.1, 0.1), rng.uniform(0.3, 0.5)])
     aim = np.array([rng.uniform(0.55, 0.7), rng.uniform(-0.08, 0.08), rng.uniform(0.45, 0.6)])
+    if shift is not None:
+        p0 = p0 + np.array([0.0, shift[1], shift[2]])
+        aim = aim + shift
     flight = rng.uniform(0.52, 0.6)
     g = np.array([0.0, 0.0, -9.81])
     v0 = (aim - p0 - 0.5 * g * flight**2) / flight
@@ -157,15 +226,23 @@ def _throw_motion(seed: int) -> dict[str, Any]:
     return {"p0": p0, "v0": v0, "q0": q0, "w0": w0, "aim": aim, "flight": flight}
 
 
-def throw_envelope(seed: int) -> dict[str, Any]:
+def throw_envelope(seed: int, cfg: ScenarioConfig | None = None) -> dict[str, Any]:
     """The seeded throw of ``coreach run throw --seed N``: ``p0`` [m], ``v0`` [m/s], ``q0``,
-    ``w0`` [rad/s], ``aim`` [m] and ``flight`` [s] (see docs/scenarios.md)."""
-    return _throw_motion(seed)
+    ``w0`` [rad/s], ``aim`` [m] and ``flight`` [s] (see docs/scenarios.md).
+
+    The envelope's numbers are the paper cell's (aim 0.55-0.7 m in front of the bases, 0.45-0.6
+    m high). In a cell of ``cfg``'s ``[cell] file`` the aim moves with the hands: by the offset
+    of their mean home grasp position from the paper cell's, so every flight passes through
+    the space where that cell's hands wait for it (a Panda's hands wait 10 cm lower, a UR5e's
+    9 cm nearer and 14 cm lower); the thrower's height and side move with it.
+    """
+    return _throw_motion(seed, _envelope_shift(_scenario_cell(cfg or ScenarioConfig())))
 
 
 def _run_throw(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:
-    obj = _object_from_config(cfg.object, _default_rod())
-    motion = _throw_motion(seed)
+    cell = _scenario_cell(cfg)
+    obj = _object_from_config(cfg.object, _default_rod() if cell is None else cell_rod(cell))
+    motion = _throw_motion(seed, _envelope_shift(cell))
     duration = cfg.control.duration_s or (traj.duration + 0.2 if traj else motion["flight"] + 0.25)
     run = SimulatedRun("throw", seed, cfg, obj, "ballistic", gamma0=0.5)
     world = run.world
@@ -236,9 +313,12 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
 
 
 def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:
-    obj = _object_from_config(cfg.object, _default_rod())
+    cell = _scenario_cell(cfg)
+    obj = _object_from_config(cfg.object, _default_rod() if cell is None else cell_rod(cell))
     rng = _rng(seed, 0x9E27)
     p_obj = np.array([rng.uniform(0.62, 0.7), rng.uniform(-0.03, 0.03), rng.uniform(0.55, 0.65)])
+    if cell is not None:
+        p_obj = p_obj + _envelope_shift(cell)
     q_obj = quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), rng.uniform(-0.1, 0.1))
     pushed = int(rng.integers(0, 2))
     azimuth = rng.uniform(-np.pi, np.pi)

@@ -114,7 +114,7 @@ def _pushed_throw(seed: int, cfg: Any, condition: Condition) -> dict[str, Any]:
 
     assert condition.push is not None
     obj = scenarios.experiment_object("throw", cfg)
-    motion = scenarios.throw_envelope(seed)
+    motion = scenarios.throw_envelope(seed, cfg)
     duration = cfg.control.duration_s or motion["flight"] + 0.25
     run = SimulatedRun("throw", seed, cfg, obj, "ballistic", gamma0=0.5)
     world = run.world
