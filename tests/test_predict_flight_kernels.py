@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import coreach.predict.flight_kernels as fk
-from coreach.predict.ballistic import propagate_flight
+from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, is_weak_drag, median, propagate_flight
 
 Array = np.ndarray
 G = np.array([0.0, 0.0, -9.81])
@@ -275,3 +275,255 @@ def test_rollout_cost_is_bounded_whatever_the_span(monkeypatch: pytest.MonkeyPat
 def test_a_non_finite_start_gives_nan_not_an_error() -> None:
     d, v = propagate_flight(np.array([[np.nan, 0.0, 1.0]]), np.array([0.5]), G, np.array([-0.2, 0.3]), 0.2)
     assert v is not None and np.isnan(d).all()
+
+
+# ---------------------------------------------------------------- the Gauss-Newton loop (B3)
+def pooled_sigma2(ssr: float, dof: int, config: BallisticConfig) -> float:
+    num = ssr + config.noise_prior_dof * config.noise_std**2
+    den = max(dof, 0) + config.noise_prior_dof
+    return num / den if den > 0 else config.noise_std**2
+
+
+def correlation_inflation_twin(resid: Array, w: Array) -> float:
+    """Variance inflation ``(1 + rho) / (1 - rho)`` of the data term (B4) for residuals that are
+    correlated from sample to sample, an AR(1) reading of them with ``rho`` the weighted lag-1
+    autocorrelation pooled over the axes, clipped to [0, 0.9].
+
+    Real flights leave smooth model error (spin, drag variation, marker drift), not white noise:
+    N correlated samples carry the information of about ``N (1 - rho) / (1 + rho)`` independent
+    ones, and a fit that believes all N lets them outweigh a physical prior they cannot beat.
+    White noise gives ``rho`` near 0 and changes nothing.
+    """
+    if resid.shape[0] < 4:
+        return 1.0
+    r = resid - (w @ resid) / max(float(w.sum()), 1e-300)
+    num = float((w[1:, None] * w[:-1, None] * r[1:] * r[:-1]).sum())
+    den = float((w[:, None] ** 2 * r * r).sum())
+    if not den > 0.0:
+        return 1.0
+    rho = min(max(num / den, 0.0), fk.MAX_RESIDUAL_CORRELATION)
+    return (1.0 + rho) / (1.0 - rho)
+
+
+def fit_with_drag_twin(
+    t: Array,
+    y: Array,
+    w: Array,
+    tau: Array,
+    p: Array,
+    v: Array,
+    cfg: BallisticConfig,
+    initial: BallisticFit | None,
+    letgo: Array | None = None,
+) -> BallisticFit:
+    estimate = cfg.drag == "estimate"
+    k = float(cfg.drag_coefficient) if cfg.drag != "none" else 0.0
+    t_ref = float(t[-1])
+    g = cfg.gravity_vector
+    if initial is not None and np.isfinite(initial.velocity).all():
+        p_init, v_init = initial.positions_velocities([t_ref])
+        p, v = p_init[0], v_init[0]
+        if estimate:
+            k = float(initial.drag_coefficient)
+    n_par = 7 if estimate else 6
+    # The let-go's jerk (B5): three more parameters, linear, after the flight's.
+    n_all = n_par + (3 if letgo is not None else 0)
+    jerk = np.zeros(3)
+    eps_v, eps_k = 1e-4, 1e-4
+    w_time = w
+    robust = cfg.robust_scale is not None
+    hess = np.eye(n_all)
+    resid = np.zeros_like(y)
+    w_rob = np.ones_like(w)
+    sigma_data = cfg.noise_std
+    inflation = 1.0
+    span = float(-tau[0])
+    # A warm-started fit continues the previous one's convergence (a tracker refits every few
+    # samples): a few iterations bound its cost, the next refit goes on from where it stopped.
+    iterations = min(cfg.iterations, 2) if initial is not None else cfg.iterations
+    for it in range(iterations):
+        # Weak drag (a ball over a throw): first-order sensitivities from one roll-out (Gauss-
+        # Newton with a Jacobian good to a few %: still converges to the least-squares
+        # solution, as the residual is exact); otherwise finite differences, batched.
+        weak = is_weak_drag(v, max(k, cfg.drag_coefficient if estimate else k), span, g)
+        batch_v = [v] if weak else [v] + [v + eps_v * np.eye(3)[i] for i in range(3)]
+        batch_k = [k] * len(batch_v)
+        if estimate and not weak:
+            batch_v.append(v)
+            batch_k.append(k + eps_k)
+        with np.errstate(all="ignore"):
+            d, _ = propagate_flight_twin(
+                np.array(batch_v), np.array(batch_k), g, tau, cfg.max_step_s, need_velocity=False
+            )
+        if not np.isfinite(d).all():
+            # Backwards in time drag is anti-drag: (B1) blows up after 1 / (k |v|). Only an
+            # absurd k gets there; fall back to the drag-free fit rather than return NaN.
+            raise FloatingPointError("diverged")
+        resid = y - p - d[0]
+        if letgo is not None:
+            resid = resid - letgo[:, None] * jerk
+        if robust:
+            r = np.sqrt(np.sum(resid * resid, axis=1))
+            # The median 3D residual is 1.54 sigma for Gaussian noise per axis.
+            sigma_data = max(median(r) / 1.54, cfg.noise_std)
+            assert cfg.robust_scale is not None
+            w_rob = 1.0 / (1.0 + (r / (cfg.robust_scale * sigma_data)) ** 2)
+            w = w_time * w_rob
+        jac = np.zeros((t.shape[0], 3, n_all))
+        jac[:, :, :3] = np.eye(3)
+        if letgo is not None:
+            jac[:, :, n_par:] = letgo[:, None, None] * np.eye(3)
+        if weak:
+            jac[:, :, 3:6] = tau[:, None, None] * np.eye(3)
+            if estimate:
+                tc = tau[:, None]
+                drag_part = d[0] - (tc * v + 0.5 * tc * tc * g)
+                if k > 1e-9:
+                    jac[:, :, 6] = drag_part / k
+                else:
+                    # At k = 0: the first-order drag displacement of the drag-free flight.
+                    d_unit, _ = propagate_flight_twin(v[None, :], np.array([1e-6]), g, tau, cfg.max_step_s, need_velocity=False)
+                    jac[:, :, 6] = (d_unit[0] - d[0]) / 1e-6
+        else:
+            for i in range(3):
+                jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
+            if estimate:
+                jac[:, :, 6] = (d[4] - d[0]) / eps_k
+        # The normal equations as one matrix product over the (sample, axis) rows.
+        jw = (jac * w[:, None, None]).reshape(-1, n_all)
+        hess = jw.T @ jac.reshape(-1, n_all)
+        grad = jw.T @ resid.reshape(-1)
+        if estimate:
+            # Prior on k, in the units of the data term: residuals of the data's noise level.
+            # The data's weight against the prior counts correlated residuals once (B4).
+            inflation = correlation_inflation_twin(resid, w)
+            prior_weight = inflation * (sigma_data / cfg.drag_prior_std) ** 2
+            hess[6, 6] += prior_weight
+            grad[6] += prior_weight * (cfg.drag_coefficient - k)
+        step = np.linalg.solve(hess, grad)
+        if estimate and k + float(step[6]) < 0.0:
+            step = step * (k / max(-float(step[6]), 1e-300))
+        p = p + step[:3]
+        v = v + step[3:6]
+        if estimate:
+            k = max(0.0, k + float(step[6]))
+        if letgo is not None:
+            jerk = jerk + step[n_par:]
+        # The residual after the step, to first order (saves one roll-out per fit).
+        resid = resid - jac @ step
+        # (B1) is nearly linear in v and k over a window: after a step below 1 mm/s (or
+        # 1e-3 /m) the next one would move the prediction by well under a micrometre. The
+        # robust weights need a second pass at least.
+        # The first-order Jacobian of weak drag converges linearly (by k |v| T a step): a
+        # tighter bound keeps the answer where the exact Jacobian would put it.
+        tol = 2e-4 if weak else 1e-3
+        converged = float(np.max(np.abs(step[3:6]))) < tol and (not estimate or abs(step[6]) < tol)
+        if converged and (not robust or it >= 1):
+            break
+    ssr = float(w @ np.sum(resid**2, axis=1))
+    dof = 3 * (float(w_rob.sum()) if robust else t.shape[0]) - n_all
+    sigma2 = pooled_sigma2(ssr, int(round(dof)), cfg)
+    # hess holds the data term at full weight and the prior inflated: the posterior
+    # covariance of (B4) is its inverse times the inflation; the flight's block of it is the
+    # marginal covariance, the let-go's jerk integrated out.
+    cov = np.linalg.inv(hess)[:n_par, :n_par] * (sigma2 * inflation)
+    return BallisticFit(
+        t_ref, p, v, k, g, cov, math.sqrt(sigma2),
+        math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), t.shape[0], cfg.max_step_s,
+        int(np.count_nonzero(w_rob < 0.5)), 0 if letgo is None else int(np.count_nonzero(letgo < 0.0)),
+    )
+
+
+def _let_go_flight(rng: np.random.Generator, n: int, span: float) -> tuple[Array, Array, Array]:
+    t = np.linspace(0.0, span, n)
+    release = 0.1 * span
+    v0 = np.array([-4.5, 0.3, 3.5])
+    pre = np.minimum(t - release, 0.0)
+    p = np.outer(t, v0) + 0.5 * np.outer(t**2, G) + np.outer(pre**3 / 6.0, [50.0, -200.0, 800.0])
+    p += rng.normal(0.0, 0.002, p.shape)
+    p[n // 2 : n // 2 + 4] += 0.025  # an offset run (the robust weights)
+    return t, p, np.array(release)
+
+
+def _twin_fit(t: Array, p: Array, cfg: BallisticConfig, release: float | None, initial: BallisticFit | None):
+    """fit_ballistic's set-up (drag-free start, let-go basis) around the numpy twin."""
+    tau = t - t[-1]
+    w = np.ones_like(t)
+    y_free = p - 0.5 * G * (tau**2)[:, None]
+    s0, s1, s2 = float(w.sum()), float(w @ tau), float(w @ tau**2)
+    det = s0 * s2 - s1 * s1
+    b0, b1 = w @ y_free, (w * tau) @ y_free
+    p0 = (s2 * b0 - s1 * b1) / det
+    v0 = (s0 * b1 - s1 * b0) / det
+    letgo = None
+    if release is not None:
+        pre = np.minimum(t - release, 0.0)
+        letgo = pre**3 / 6.0
+    return fit_with_drag_twin(t, p, w, tau, p0, v0, cfg, initial, letgo)
+
+
+@pytest.mark.parametrize("drag", ["known", "estimate"])
+@pytest.mark.parametrize("robust", [None, 3.0])
+@pytest.mark.parametrize("with_letgo", [False, True])
+@pytest.mark.parametrize(("k", "span"), [(0.009, 0.3), (0.009, 1.0), (0.15, 0.5)])
+def test_the_compiled_drag_fit_equals_its_numpy_twin(drag: str, robust: float | None, with_letgo: bool, k: float, span: float) -> None:
+    # Weak drag (Picard, first-order columns) and strong drag (RK4, finite differences), k
+    # known or estimated, plain or robust, with or without the let-go (B5); cold and warm.
+    rng = np.random.default_rng(int(k * 1000 + span * 10))
+    t, p, release = _let_go_flight(rng, 73, span)
+    cfg = BallisticConfig(drag=drag, drag_coefficient=k, drag_prior_std=0.001 if k < 0.1 else 0.05, robust_scale=robust)
+    rel = float(release) if with_letgo else None
+    cold = fit_ballistic(t, p, cfg, release=rel)
+    twin = _twin_fit(t, p, cfg, rel, None)
+    for fit, ref in ((cold, twin), (fit_ballistic(t[:-3], p[:-3], cfg, initial=cold, release=rel), _twin_fit(t[:-3], p[:-3], cfg, rel, twin))):
+        np.testing.assert_allclose(fit.position, ref.position, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(fit.velocity, ref.velocity, rtol=0, atol=1e-8)
+        assert fit.drag_coefficient == pytest.approx(ref.drag_coefficient, abs=1e-9)
+        np.testing.assert_allclose(fit.covariance, ref.covariance, rtol=1e-6, atol=1e-14)
+        assert fit.noise_std == pytest.approx(ref.noise_std, rel=1e-7)
+        assert fit.rms_residual == pytest.approx(ref.rms_residual, rel=1e-7)
+        assert fit.n_downweighted == ref.n_downweighted and fit.n_samples == ref.n_samples
+
+
+def test_the_compiled_correlation_inflation_equals_its_twin() -> None:
+    rng = np.random.default_rng(5)
+    white = rng.normal(size=(60, 3))
+    smooth = np.cumsum(white, axis=0)
+    w = rng.uniform(0.2, 1.0, 60)
+    for r in (white, smooth, white[:3]):
+        assert fk.correlation_inflation(np.ascontiguousarray(r), np.ascontiguousarray(w[: r.shape[0]])) == pytest.approx(
+            correlation_inflation_twin(r, w[: r.shape[0]]), rel=1e-12
+        )
+
+
+@pytest.mark.parametrize(("weak", "estimate", "has_letgo"), [(True, True, True), (False, True, False), (False, False, True)])
+def test_the_normal_equations_and_the_step_equal_their_twin(weak: bool, estimate: bool, has_letgo: bool) -> None:
+    rng = np.random.default_rng(9)
+    n = 31
+    tau = np.linspace(-0.3, 0.0, n)
+    d = rng.normal(size=(5, n, 3))
+    kcol, resid, w = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.uniform(0.1, 1.0, n)
+    letgo = np.minimum(tau + 0.25, 0.0) ** 3 / 6.0
+    n_par = 7 if estimate else 6
+    n_all = n_par + 3 * has_letgo
+    # Twin: the (sample, axis) Jacobian as an array.
+    jac = np.zeros((n, 3, n_all))
+    jac[:, :, :3] = np.eye(3)
+    if weak:
+        jac[:, :, 3:6] = tau[:, None, None] * np.eye(3)
+    else:
+        for c in range(3):
+            jac[:, :, 3 + c] = (d[1 + c] - d[0]) / 1e-4
+    if estimate:
+        jac[:, :, 6] = kcol
+    if has_letgo:
+        jac[:, :, n_par:] = letgo[:, None, None] * np.eye(3)
+    jw = (jac * w[:, None, None]).reshape(-1, n_all)
+    hess, grad = np.empty((n_all, n_all)), np.empty(n_all)
+    fk.normal_equations(tau, d, weak, 1e-4, kcol, estimate, letgo, has_letgo, w, resid, hess, grad)
+    np.testing.assert_allclose(hess, jw.T @ jac.reshape(-1, n_all), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(grad, jw.T @ resid.reshape(-1), rtol=1e-12, atol=1e-9)
+    step = rng.normal(size=n_all)
+    moved = resid.copy()
+    fk.apply_step(tau, d, weak, 1e-4, kcol, estimate, letgo, has_letgo, step, moved)
+    np.testing.assert_allclose(moved, resid - jac @ step, rtol=1e-12, atol=1e-9)

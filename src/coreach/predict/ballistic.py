@@ -355,32 +355,6 @@ class BallisticFit:
         return jac
 
 
-_MAX_RESIDUAL_CORRELATION = 0.9
-"""Largest lag-1 residual autocorrelation credited by :func:`_correlation_inflation` (an
-inflation of at most 19)."""
-
-
-def _correlation_inflation(resid: Array, w: Array) -> float:
-    """Variance inflation ``(1 + rho) / (1 - rho)`` of the data term (B4) for residuals that are
-    correlated from sample to sample, an AR(1) reading of them with ``rho`` the weighted lag-1
-    autocorrelation pooled over the axes, clipped to [0, 0.9].
-
-    Real flights leave smooth model error (spin, drag variation, marker drift), not white noise:
-    N correlated samples carry the information of about ``N (1 - rho) / (1 + rho)`` independent
-    ones, and a fit that believes all N lets them outweigh a physical prior they cannot beat.
-    White noise gives ``rho`` near 0 and changes nothing.
-    """
-    if resid.shape[0] < 4:
-        return 1.0
-    r = resid - (w @ resid) / max(float(w.sum()), 1e-300)
-    num = float((w[1:, None] * w[:-1, None] * r[1:] * r[:-1]).sum())
-    den = float((w[:, None] ** 2 * r * r).sum())
-    if not den > 0.0:
-        return 1.0
-    rho = min(max(num / den, 0.0), _MAX_RESIDUAL_CORRELATION)
-    return (1.0 + rho) / (1.0 - rho)
-
-
 _WARM_ITERATIONS = 2
 """Most Gauss-Newton iterations of a warm-started drag fit (bounds a tracker's refit to two
 roll-outs; the robust weights need two at least)."""
@@ -545,6 +519,9 @@ def _fit_with_drag(
     initial: BallisticFit | None,
     letgo: Array | None = None,
 ) -> BallisticFit:
+    """Gauss-Newton (B3), compiled (:func:`coreach.predict.flight_kernels.drag_fit`), from the
+    drag-free ``p``, ``v`` or a previous fit; the posterior covariance from its last normal
+    matrix (B4)."""
     estimate = cfg.drag == "estimate"
     k = float(cfg.drag_coefficient) if cfg.drag != "none" else 0.0
     t_ref = float(t[-1])
@@ -554,111 +531,38 @@ def _fit_with_drag(
         p, v = p_init[0], v_init[0]
         if estimate:
             k = float(initial.drag_coefficient)
+    n = t.shape[0]
     n_par = 7 if estimate else 6
     # The let-go's jerk (B5): three more parameters, linear, after the flight's.
     n_all = n_par + (3 if letgo is not None else 0)
-    jerk = np.zeros(3)
-    eps_v, eps_k = 1e-4, 1e-4
-    w_time = w
     robust = cfg.robust_scale is not None
-    hess = np.eye(n_all)
-    resid = np.zeros_like(y)
-    w_rob = np.ones_like(w)
-    sigma_data = cfg.noise_std
-    inflation = 1.0
-    span = float(-tau[0])
     # A warm-started fit continues the previous one's convergence (a tracker refits every few
     # samples): a few iterations bound its cost, the next refit goes on from where it stopped.
     iterations = min(cfg.iterations, _WARM_ITERATIONS) if initial is not None else cfg.iterations
-    for it in range(iterations):
-        # Weak drag (a ball over a throw): first-order sensitivities from one roll-out (Gauss-
-        # Newton with a Jacobian good to a few %: still converges to the least-squares
-        # solution, as the residual is exact); otherwise finite differences, batched.
-        weak = is_weak_drag(v, max(k, cfg.drag_coefficient if estimate else k), span, g)
-        batch_v = [v] if weak else [v] + [v + eps_v * np.eye(3)[i] for i in range(3)]
-        batch_k = [k] * len(batch_v)
-        if estimate and not weak:
-            batch_v.append(v)
-            batch_k.append(k + eps_k)
-        with np.errstate(all="ignore"):
-            d, _ = propagate_flight(
-                np.array(batch_v), np.array(batch_k), g, tau, cfg.max_step_s, need_velocity=False
-            )
-        if not np.isfinite(d).all():
-            # Backwards in time drag is anti-drag: (B1) blows up after 1 / (k |v|). Only an
-            # absurd k gets there; fall back to the drag-free fit rather than return NaN.
-            logger.warning("drag roll-out diverged (k=%.3g): using the drag-free fit", k)
-            return fit_ballistic(t, y, replace(cfg, drag="none", robust_scale=None))
-        resid = y - p - d[0]
-        if letgo is not None:
-            resid = resid - letgo[:, None] * jerk
-        if robust:
-            r = np.sqrt(np.sum(resid * resid, axis=1))
-            # The median 3D residual is 1.54 sigma for Gaussian noise per axis.
-            sigma_data = max(median(r) / 1.54, cfg.noise_std)
-            assert cfg.robust_scale is not None
-            w_rob = 1.0 / (1.0 + (r / (cfg.robust_scale * sigma_data)) ** 2)
-            w = w_time * w_rob
-        jac = np.zeros((t.shape[0], 3, n_all))
-        jac[:, :, :3] = np.eye(3)
-        if letgo is not None:
-            jac[:, :, n_par:] = letgo[:, None, None] * np.eye(3)
-        if weak:
-            jac[:, :, 3:6] = tau[:, None, None] * np.eye(3)
-            if estimate:
-                tc = tau[:, None]
-                drag_part = d[0] - (tc * v + 0.5 * tc * tc * g)
-                if k > 1e-9:
-                    jac[:, :, 6] = drag_part / k
-                else:
-                    # At k = 0: the first-order drag displacement of the drag-free flight.
-                    d_unit, _ = propagate_flight(v[None, :], np.array([1e-6]), g, tau, cfg.max_step_s, need_velocity=False)
-                    jac[:, :, 6] = (d_unit[0] - d[0]) / 1e-6
-        else:
-            for i in range(3):
-                jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
-            if estimate:
-                jac[:, :, 6] = (d[4] - d[0]) / eps_k
-        # The normal equations as one matrix product over the (sample, axis) rows.
-        jw = (jac * w[:, None, None]).reshape(-1, n_all)
-        hess = jw.T @ jac.reshape(-1, n_all)
-        grad = jw.T @ resid.reshape(-1)
-        if estimate:
-            # Prior on k, in the units of the data term: residuals of the data's noise level.
-            # The data's weight against the prior counts correlated residuals once (B4).
-            inflation = _correlation_inflation(resid, w)
-            prior_weight = inflation * (sigma_data / cfg.drag_prior_std) ** 2
-            hess[6, 6] += prior_weight
-            grad[6] += prior_weight * (cfg.drag_coefficient - k)
-        step = np.linalg.solve(hess, grad)
-        if estimate and k + float(step[6]) < 0.0:
-            step = step * (k / max(-float(step[6]), 1e-300))
-        p = p + step[:3]
-        v = v + step[3:6]
-        if estimate:
-            k = max(0.0, k + float(step[6]))
-        if letgo is not None:
-            jerk = jerk + step[n_par:]
-        # The residual after the step, to first order (saves one roll-out per fit).
-        resid = resid - jac @ step
-        # (B1) is nearly linear in v and k over a window: after a step below 1 mm/s (or
-        # 1e-3 /m) the next one would move the prediction by well under a micrometre. The
-        # robust weights need a second pass at least.
-        # The first-order Jacobian of weak drag converges linearly (by k |v| T a step): a
-        # tighter bound keeps the answer where the exact Jacobian would put it.
-        tol = 2e-4 if weak else 1e-3
-        converged = float(np.max(np.abs(step[3:6]))) < tol and (not estimate or abs(step[6]) < tol)
-        if converged and (not robust or it >= 1):
-            break
-    ssr = float(w @ np.sum(resid**2, axis=1))
-    dof = 3 * (float(w_rob.sum()) if robust else t.shape[0]) - n_all
+    p_out, v_out = np.array(p, dtype=np.float64), np.array(v, dtype=np.float64)
+    hess, resid = np.empty((n_all, n_all)), np.empty((n, 3))
+    w_fit, w_rob, scalars = np.empty(n), np.empty(n), np.empty(3)
+    ok = flight_kernels.drag_fit(
+        np.ascontiguousarray(y), np.ascontiguousarray(tau), np.ascontiguousarray(w, dtype=np.float64), g,
+        letgo if letgo is not None else tau, letgo is not None, estimate, robust,
+        float(cfg.robust_scale) if robust else 1.0, cfg.noise_std, float(cfg.drag_coefficient), cfg.drag_prior_std,
+        cfg.max_step_s, int(iterations), p_out, v_out, k, hess, resid, w_fit, w_rob, scalars,
+    )
+    if not ok:
+        # Backwards in time drag is anti-drag: (B1) blows up after 1 / (k |v|). Only an
+        # absurd k gets there; fall back to the drag-free fit rather than return NaN.
+        logger.warning("drag roll-out diverged (k=%.3g): using the drag-free fit", k)
+        return fit_ballistic(t, y, replace(cfg, drag="none", robust_scale=None))
+    k, inflation = float(scalars[0]), float(scalars[1])
+    ssr = float(w_fit @ np.sum(resid**2, axis=1))
+    dof = 3 * (float(w_rob.sum()) if robust else n) - n_all
     sigma2 = _pooled_sigma2(ssr, int(round(dof)), cfg)
     # hess holds the data term at full weight and the prior inflated: the posterior
     # covariance of (B4) is its inverse times the inflation; the flight's block of it is the
     # marginal covariance, the let-go's jerk integrated out.
     cov = np.linalg.inv(hess)[:n_par, :n_par] * (sigma2 * inflation)
     return BallisticFit(
-        t_ref, p, v, k, g, cov, math.sqrt(sigma2),
-        math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), t.shape[0], cfg.max_step_s,
+        t_ref, p_out, v_out, k, g, cov, math.sqrt(sigma2),
+        math.sqrt(float(np.mean(np.sum(resid**2, axis=1)))), n, cfg.max_step_s,
         int(np.count_nonzero(w_rob < 0.5)), 0 if letgo is None else int(np.count_nonzero(letgo < 0.0)),
     )

@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["PICARD_LIMIT", "MAX_STEPS", "rollout", "warm_up"]
+__all__ = ["PICARD_LIMIT", "MAX_STEPS", "rollout", "normal_equations", "apply_step", "correlation_inflation", "drag_fit", "warm_up"]
 
 PICARD_LIMIT = 0.2
 """Largest ``k (|v| + |g| span) span`` for the Picard roll-out (weak drag: a ball over a throw's
@@ -314,6 +314,280 @@ def rollout(
                         vel[b, i, c] = e_v0 * w0 + e_a0 * b0 + e_v1 * w1 + e_a1 * b1
 
 
+@numba.njit(cache=True)
+def _jacobian_rows(
+    i: int, tau: np.ndarray, d: np.ndarray, weak: bool, eps_v: float, kcol: np.ndarray, estimate: bool,
+    letgo: np.ndarray, has_letgo: bool, jac: np.ndarray,
+) -> None:
+    """The three rows (axes) of sample ``i``'s Jacobian of the position, (3, n_all)."""
+    n_par = 7 if estimate else 6
+    jac[:, :] = 0.0
+    for a in range(3):
+        jac[a, a] = 1.0
+        for c in range(3):
+            if weak:
+                jac[a, 3 + c] = tau[i] if a == c else 0.0
+            else:
+                jac[a, 3 + c] = (d[1 + c, i, a] - d[0, i, a]) / eps_v
+        if estimate:
+            jac[a, 6] = kcol[i, a]
+        if has_letgo:
+            jac[a, n_par + a] = letgo[i]
+
+
+@numba.njit(cache=True)
+def normal_equations(
+    tau: np.ndarray, d: np.ndarray, weak: bool, eps_v: float, kcol: np.ndarray, estimate: bool,
+    letgo: np.ndarray, has_letgo: bool, w: np.ndarray, resid: np.ndarray, hess: np.ndarray, grad: np.ndarray,
+) -> None:
+    """Weighted Gauss-Newton normal equations (B3) of the drag fit, without forming the
+    (sample, axis) Jacobian: ``hess = sum_i w_i J_i^T J_i``, ``grad = sum_i w_i J_i^T r_i``.
+
+    The Jacobian of sample ``i`` at axis ``a`` has the columns: position (identity); velocity,
+    ``tau_i`` (weak drag, first order) or finite differences ``(d[1 + c] - d[0]) / eps_v`` of
+    the batched roll-out ``d`` (B, n, 3); ``kcol[i, a]`` for k if ``estimate``; the let-go's
+    ``letgo[i]`` (B5) if ``has_letgo``.
+
+    Args:
+        tau: Sample times relative to the reference [s], (n,).
+        d: Roll-out displacements, (B, n, 3) (only ``d[0]`` used when ``weak``).
+        weak: First-order velocity columns.
+        eps_v: Finite-difference step of the velocity [m/s].
+        kcol: The k column, (n, 3) (ignored unless ``estimate``).
+        estimate: k is a parameter (column 6).
+        letgo: (B5) basis ``min(t - release, 0)^3 / 6``, (n,) (ignored unless ``has_letgo``).
+        has_letgo: Three jerk columns after the flight's.
+        w: Sample weights, (n,).
+        resid: Residuals, (n, 3).
+        hess: Out: (n_all, n_all).
+        grad: Out: (n_all,).
+    """
+    n_all = hess.shape[0]
+    hess[:, :] = 0.0
+    grad[:] = 0.0
+    jac = np.empty((3, n_all))
+    for i in range(tau.shape[0]):
+        _jacobian_rows(i, tau, d, weak, eps_v, kcol, estimate, letgo, has_letgo, jac)
+        wi = w[i]
+        for a in range(3):
+            ra = wi * resid[i, a]
+            for r in range(n_all):
+                jr = jac[a, r]
+                if jr == 0.0:
+                    continue
+                grad[r] += jr * ra
+                wj = wi * jr
+                for c in range(n_all):
+                    hess[r, c] += wj * jac[a, c]
+
+
+@numba.njit(cache=True)
+def apply_step(
+    tau: np.ndarray, d: np.ndarray, weak: bool, eps_v: float, kcol: np.ndarray, estimate: bool,
+    letgo: np.ndarray, has_letgo: bool, step: np.ndarray, resid: np.ndarray,
+) -> None:
+    """``resid -= J step`` in place: the residual after a Gauss-Newton step, to first order
+    (the Jacobian as in :func:`normal_equations`)."""
+    n_all = step.shape[0]
+    jac = np.empty((3, n_all))
+    for i in range(tau.shape[0]):
+        _jacobian_rows(i, tau, d, weak, eps_v, kcol, estimate, letgo, has_letgo, jac)
+        for a in range(3):
+            acc = 0.0
+            for r in range(n_all):
+                acc += jac[a, r] * step[r]
+            resid[i, a] -= acc
+
+
+MAX_RESIDUAL_CORRELATION = 0.9
+"""Largest lag-1 residual autocorrelation credited by :func:`correlation_inflation` (an
+inflation of at most 19)."""
+
+
+@numba.njit(cache=True)
+def correlation_inflation(resid: np.ndarray, w: np.ndarray) -> float:
+    """Variance inflation ``(1 + rho) / (1 - rho)`` of the data term (B4) for residuals that are
+    correlated from sample to sample: ``rho`` the weighted lag-1 autocorrelation pooled over
+    the axes, clipped to [0, 0.9] (N correlated samples carry the information of about
+    ``N (1 - rho) / (1 + rho)`` independent ones). White noise gives ``rho`` near 0."""
+    n = resid.shape[0]
+    if n < 4:
+        return 1.0
+    w_sum = 0.0
+    for i in range(n):
+        w_sum += w[i]
+    w_sum = max(w_sum, 1e-300)
+    mean = np.zeros(3)
+    for i in range(n):
+        for a in range(3):
+            mean[a] += w[i] * resid[i, a]
+    for a in range(3):
+        mean[a] /= w_sum
+    num = 0.0
+    den = 0.0
+    for i in range(n):
+        for a in range(3):
+            ri = resid[i, a] - mean[a]
+            den += w[i] * w[i] * ri * ri
+            if i > 0:
+                num += w[i] * w[i - 1] * ri * (resid[i - 1, a] - mean[a])
+    if not den > 0.0:
+        return 1.0
+    rho = min(max(num / den, 0.0), MAX_RESIDUAL_CORRELATION)
+    return (1.0 + rho) / (1.0 - rho)
+
+
+@numba.njit(cache=True)
+def drag_fit(
+    y: np.ndarray, tau: np.ndarray, w_time: np.ndarray, g: np.ndarray, letgo: np.ndarray, has_letgo: bool,
+    estimate: bool, robust: bool, robust_scale: float, noise_std: float, k_prior: float, k_prior_std: float,
+    max_step_s: float, iterations: int, p: np.ndarray, v: np.ndarray, k_start: float,
+    hess: np.ndarray, resid: np.ndarray, w: np.ndarray, w_rob: np.ndarray, scalars: np.ndarray,
+) -> bool:
+    """Gauss-Newton fit (B3) of (B1) with drag, optionally k (MAP, B4), robust (Cauchy weights)
+    and the let-go (B5): the loop of :func:`coreach.predict.ballistic.fit_ballistic`.
+
+    Each iteration rolls the flight out (weak drag: one roll-out and first-order velocity
+    columns; otherwise finite differences, batched), reweights (robust), solves the normal
+    equations with the k prior and steps; it stops after ``iterations`` or on convergence
+    (velocity steps below 0.2 mm/s weak, 1 mm/s otherwise, and k's below the same; a robust fit
+    iterates twice at least).
+
+    Args:
+        y: Measured positions [m], (n, 3).
+        tau: Sample times relative to the reference (the newest sample) [s], (n,).
+        w_time: Forgetting weights, (n,).
+        g: Gravity [m/s^2], (3,).
+        letgo: (B5) basis, (n,) (ignored unless ``has_letgo``).
+        has_letgo: Fit the let-go's jerk.
+        estimate: k is estimated (prior ``k_prior`` +- ``k_prior_std``); else fixed at ``k_start``.
+        robust: Cauchy down-weighting at ``robust_scale`` robust noise scales.
+        noise_std: Least robust noise scale [m].
+        k_prior: Prior mean of k [1/m].
+        k_prior_std: Prior std of k [1/m].
+        max_step_s: Largest RK4 step [s].
+        iterations: Most iterations.
+        p: In/out: position at the reference [m], (3,).
+        v: In/out: velocity at the reference [m/s], (3,).
+        k_start: k to start from [1/m].
+        hess: Out: the last normal matrix, prior included, (n_all, n_all).
+        resid: Out: residuals after the last step (first order), (n, 3).
+        w: Out: final weights, (n,).
+        w_rob: Out: robust weights (ones unless robust), (n,).
+        scalars: Out: ``[k, inflation, robust noise scale]``.
+
+    Returns:
+        False if the roll-out diverged (an absurd k: the caller falls back to the drag-free fit).
+    """
+    n = tau.shape[0]
+    n_par = 7 if estimate else 6
+    n_all = hess.shape[0]
+    eps_v, eps_k = 1e-4, 1e-4
+    k = k_start
+    span = -tau[0]
+    g_norm = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+    jerk = np.zeros(3)
+    d = np.empty((5, n, 3))
+    d_unit = np.empty((1, n, 3))
+    no_vel = np.empty((0, 0, 3))
+    kcol = np.zeros((n, 3))
+    grad = np.empty(n_all)
+    r = np.empty(n)
+    for i in range(n):
+        w[i] = w_time[i]
+        w_rob[i] = 1.0
+    inflation = 1.0
+    sigma_data = noise_std
+    for it in range(iterations):
+        k_test = max(k, k_prior) if estimate else k
+        speed = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        weak = k_test * (speed + g_norm * span) * span <= PICARD_LIMIT
+        n_batch = 1 if weak else (5 if estimate else 4)
+        vb = np.empty((n_batch, 3))
+        kb = np.full(n_batch, k)
+        for b in range(n_batch):
+            for c in range(3):
+                vb[b, c] = v[c]
+        if not weak:
+            for c in range(3):
+                vb[1 + c, c] += eps_v
+            if estimate:
+                kb[4] = k + eps_k
+        db = d[:n_batch]
+        rollout(vb, kb, g, tau, max_step_s, MAX_STEPS, False, db, no_vel)
+        for b in range(n_batch):
+            for i in range(n):
+                for c in range(3):
+                    if not math.isfinite(db[b, i, c]):
+                        return False
+        for i in range(n):
+            for c in range(3):
+                resid[i, c] = y[i, c] - p[c] - d[0, i, c]
+                if has_letgo:
+                    resid[i, c] -= letgo[i] * jerk[c]
+        if robust:
+            for i in range(n):
+                r[i] = math.sqrt(resid[i, 0] ** 2 + resid[i, 1] ** 2 + resid[i, 2] ** 2)
+            # The median 3D residual is 1.54 sigma for Gaussian noise per axis.
+            sigma_data = max(np.median(r) / 1.54, noise_std)
+            for i in range(n):
+                q = r[i] / (robust_scale * sigma_data)
+                w_rob[i] = 1.0 / (1.0 + q * q)
+                w[i] = w_time[i] * w_rob[i]
+        if estimate:
+            if not weak:
+                for i in range(n):
+                    for c in range(3):
+                        kcol[i, c] = (d[4, i, c] - d[0, i, c]) / eps_k
+            elif k > 1e-9:
+                for i in range(n):
+                    for c in range(3):
+                        kcol[i, c] = (d[0, i, c] - (tau[i] * v[c] + 0.5 * tau[i] * tau[i] * g[c])) / k
+            else:
+                # At k = 0: the first-order drag displacement of the drag-free flight.
+                rollout(vb[:1], np.full(1, 1e-6), g, tau, max_step_s, MAX_STEPS, False, d_unit, no_vel)
+                for i in range(n):
+                    for c in range(3):
+                        kcol[i, c] = (d_unit[0, i, c] - d[0, i, c]) / 1e-6
+        normal_equations(tau, d, weak, eps_v, kcol, estimate, letgo, has_letgo, w, resid, hess, grad)
+        if estimate:
+            # Prior on k, in the units of the data term (residuals of the data's noise level);
+            # the data's weight against the prior counts correlated residuals once (B4).
+            inflation = correlation_inflation(resid, w)
+            prior_weight = inflation * (sigma_data / k_prior_std) ** 2
+            hess[6, 6] += prior_weight
+            grad[6] += prior_weight * (k_prior - k)
+        step = np.linalg.solve(hess, grad)
+        if estimate and k + step[6] < 0.0:
+            scale = k / max(-step[6], 1e-300)
+            for j in range(n_all):
+                step[j] *= scale
+        for c in range(3):
+            p[c] += step[c]
+            v[c] += step[3 + c]
+        if estimate:
+            k = max(0.0, k + step[6])
+        if has_letgo:
+            for c in range(3):
+                jerk[c] += step[n_par + c]
+        # The residual after the step, to first order (saves one roll-out per fit).
+        apply_step(tau, d, weak, eps_v, kcol, estimate, letgo, has_letgo, step, resid)
+        # (B1) is nearly linear in v and k over a window: after a step below 1 mm/s (or
+        # 1e-3 /m) the next one would move the prediction by well under a micrometre; the
+        # first-order Jacobian of weak drag converges linearly, hence its tighter bound.
+        tol = 2e-4 if weak else 1e-3
+        big = 0.0
+        for c in range(3):
+            big = max(big, abs(step[3 + c]))
+        converged = big < tol and (not estimate or abs(step[6]) < tol)
+        if converged and (not robust or it >= 1):
+            break
+    scalars[0] = k
+    scalars[1] = inflation
+    scalars[2] = sigma_data
+    return True
+
+
 _warm = False
 
 
@@ -330,3 +604,13 @@ def warm_up() -> None:
         v0 = np.array([[-4.0, 0.0, 3.0]])
         out = np.empty((1, 3, 3))
         rollout(v0, np.array([k]), g, taus, 0.2, MAX_STEPS, True, out, np.empty((1, 3, 3)))
+    for weak, estimate, has_letgo, n_all in ((True, True, True, 10), (False, False, False, 6)):
+        d = np.zeros((5, 3, 3))
+        col, resid = np.zeros((3, 3)), np.zeros((3, 3))
+        normal_equations(taus, d, weak, 1e-4, col, estimate, taus, has_letgo, np.ones(3), resid, np.empty((n_all, n_all)), np.empty(n_all))
+        apply_step(taus, d, weak, 1e-4, col, estimate, taus, has_letgo, np.zeros(n_all), resid)
+    y = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.1], [0.2, 0.0, 1.15]])
+    drag_fit(
+        y, taus - 0.1, np.ones(3), g, taus, True, True, True, 3.0, 1e-3, 0.009, 0.001, 0.2, 1,
+        np.zeros(3), np.zeros(3), 0.009, np.empty((10, 10)), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3),
+    )
