@@ -18,7 +18,11 @@
    update and predict costs are timed in the same loop. Each re-plan is also run on two deep
    copies of the planner (identical state and input); the reported cost is the minimum of the
    three, which removes preemption by other processes on a shared machine, and the single-shot
-   figures are reported beside it.
+   figures are reported beside it. Same-process peers on the same throws: the search trying
+   every frame (``frames_per_pass`` above the frame count, the work of a search without a bound),
+   and both on a 1 kHz prediction (1001 frames), to show that the bounded search's cost does not
+   grow with the path's sample rate; ``replan_same_as_every_frame`` counts the re-plans whose
+   result (rule, time, assignment, targets) equals the peer's.
 
     python benchmarks/bench_predict.py [--json] [--throws N]
 """
@@ -42,6 +46,7 @@ from coreach.predict.ballistic import BallisticConfig, fit_ballistic  # noqa: E4
 from coreach.predict.carried import CarriedConfig  # noqa: E402
 from coreach.predict.synthetic import ThrowParameters, observe, random_throw, simulate_throw  # noqa: E402
 from coreach.predict.tracker import ObjectTracker, TrackerConfig  # noqa: E402
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 RATE_HZ = 240.0
 T_CATCH = 0.75
@@ -169,8 +174,24 @@ def replan_cost(n_throws: int = 20) -> dict:
     rng = np.random.default_rng(3)
     flight = 0.56
     horizon = np.linspace(0.0, 1.0, 241)
-    replan_ns, single_ns, update_ns, predict_ns = [], [], [], []
+    horizon_1k = np.linspace(0.0, 1.0, 1001)
+    replan_ns, single_ns, update_ns, predict_ns, cpu_ns = [], [], [], [], []
+    # Peers (single calls): (frames, bounded or every frame) -> times; results equal to the peer's.
+    peer_ns: dict[tuple[str, str], list[int]] = {(f, b): [] for f in ("240", "1k") for b in ("bounded", "every")}
+    same = {"240": 0, "1k": 0}
     feasible = total = 0
+
+    def make(per_pass: int) -> InterceptPlanner:
+        config = InterceptConfig(horizon=1.0, frames_per_pass=per_pass)
+        return InterceptPlanner(workspaces, p_reach, q_reach, np.full(2, 2.0), config)
+
+    def timed(pl: InterceptPlanner, path, now: float):  # type: ignore[no-untyped-def]
+        a = time.perf_counter_ns()
+        result = pl.replan(path, now, p_ee_in_world)
+        return time.perf_counter_ns() - a, result
+
+    def key(r):  # type: ignore[no-untyped-def]
+        return (r.rule, r.t_intercept, r.assignment.tolist(), r.p_targets_in_world.tobytes())
     for _ in range(n_throws):
         p0 = np.array([2.5, rng.uniform(-0.1, 0.1), rng.uniform(0.45, 0.65)])
         p_catch = np.array([rng.uniform(0.45, 0.6), rng.uniform(-0.05, 0.05), rng.uniform(0.3, 0.45)])
@@ -181,6 +202,7 @@ def replan_cost(n_throws: int = 20) -> dict:
         p, q = observe(simulate_throw(t, throw), rng, 0.001)
         tracker = ObjectTracker(TrackerConfig(model="ballistic"))
         planner = InterceptPlanner(workspaces, p_reach, q_reach, np.full(2, 2.0), InterceptConfig(horizon=1.0))
+        peers = {(f, b): make(64 if b == "bounded" else 100_000) for f, b in peer_ns}
         for k in range(t.shape[0]):
             a = time.perf_counter_ns()
             tracker.update(t[k], p[k], q[k])
@@ -201,16 +223,27 @@ def replan_cost(n_throws: int = 20) -> dict:
                 a = time.perf_counter_ns()
                 twin.replan(path, float(t[k]), p_ee_in_world)
                 repeats.append(time.perf_counter_ns() - a)
+            c0 = time.thread_time_ns()
             a = time.perf_counter_ns()
             result = planner.replan(path, float(t[k]), p_ee_in_world)
             single_ns.append(time.perf_counter_ns() - a)
+            cpu_ns.append(time.thread_time_ns() - c0)
             replan_ns.append(min(repeats + [single_ns[-1]]))
             total += 1
             feasible += bool(result.feasible)
+            path_1k = tracker.predict(t[k] + horizon_1k)
+            for frames, p_k in (("240", path), ("1k", path_1k)):
+                got = {}
+                for bound in ("bounded", "every"):
+                    ns, got[bound] = timed(peers[(frames, bound)], p_k, float(t[k]))
+                    peer_ns[(frames, bound)].append(ns)
+                same[frames] += key(got["bounded"]) == key(got["every"])
     r_med, r_p99 = _percentiles(replan_ns)
     s_med, s_p99 = _percentiles(single_ns)
+    c_med, c_p99 = _percentiles(cpu_ns)
     u_med, u_p99 = _percentiles(update_ns)
     p_med, p_p99 = _percentiles(predict_ns)
+    peers_us = {f"{f}_{b}": _percentiles(v) for (f, b), v in peer_ns.items()}
     return {
         # The headline figures are single calls, as a control loop makes them; the minimum over
         # repeated identical calls (what the call costs without preemption) is reported beside.
@@ -219,6 +252,10 @@ def replan_cost(n_throws: int = 20) -> dict:
         "replan_timing": "single call per re-plan",
         "replan_us_median_min_of_repeats": r_med,
         "replan_us_p99_min_of_repeats": r_p99,
+        # The same single calls in CPU time of the calling thread (what the call cost the
+        # machine, without the time the scheduler gave to other processes).
+        "replan_cpu_us_median": c_med,
+        "replan_cpu_us_p99": c_p99,
         "replan_count": total,
         "replan_frames": int(horizon.shape[0]),
         "replan_feasible_fraction": round(feasible / max(total, 1), 4),
@@ -227,6 +264,12 @@ def replan_cost(n_throws: int = 20) -> dict:
         "tracker_predict_us_median": p_med,
         "tracker_predict_us_p99": p_p99,
         "frame_budget_us": round(1e6 / RATE_HZ, 1),
+        # Same-process peers, single calls [us] (median, p99): the bounded search (the default,
+        # frames_per_pass 64) and a search of every frame, on 241-frame and 1001-frame paths.
+        "replan_peers_us": {name: {"median": m, "p99": p} for name, (m, p) in peers_us.items()},
+        "ratio_1khz_over_240hz_bounded": round(peers_us["1k_bounded"][0] / peers_us["240_bounded"][0], 3),
+        "ratio_every_frame_over_bounded_1khz": round(peers_us["1k_every"][0] / peers_us["1k_bounded"][0], 3),
+        "replan_same_as_every_frame": {f: round(same[f] / max(total, 1), 4) for f in same},
     }
 
 
@@ -236,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--throws", type=int, default=200, help="throws per cell (>= 200 for the report)")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
-    result: dict = {"rate_hz": RATE_HZ, "catch_time_s": T_CATCH, "n_throws": args.throws}
+    result: dict = {"cpu": cpu_model(), "rate_hz": RATE_HZ, "catch_time_s": T_CATCH, "n_throws": args.throws}
     result.update(accuracy(args.throws))
     result["drag"] = drag(args.throws)
     result.update(replan_cost())
@@ -267,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
             f"\nre-plan, 2 arms, {result['replan_frames']} frames over 1 s: median {result['replan_us_median']} us, "
             f"p99 {result['replan_us_p99']} us ({result['replan_timing']}; min of {REPEATS + 1} repeats: median "
             f"{result['replan_us_median_min_of_repeats']} us, p99 {result['replan_us_p99_min_of_repeats']} us; "
+            f"thread CPU time median {result['replan_cpu_us_median']} us, p99 {result['replan_cpu_us_p99']} us; "
             f"{result['replan_count']} re-plans, "
             f"{100 * result['replan_feasible_fraction']:.0f} % feasible; frame budget {result['frame_budget_us']} us)"
         )
@@ -274,7 +318,14 @@ def main(argv: list[str] | None = None) -> int:
             f"tracker: update median {result['tracker_update_us_median']} us (p99 {result['tracker_update_us_p99']}), "
             f"predict 241 frames median {result['tracker_predict_us_median']} us (p99 {result['tracker_predict_us_p99']})"
         )
-    print(f"wall time {result['wall_time_s']} s")
+        for name, v in result["replan_peers_us"].items():
+            frames, bound = name.split("_")
+            print(f"  re-plan {'1001' if frames == '1k' else '241'} frames, {bound:7s}: median {v['median']} us, p99 {v['p99']} us")
+        print(
+            f"  1 kHz / 240 Hz (bounded) {result['ratio_1khz_over_240hz_bounded']}, every frame / bounded at 1 kHz "
+            f"{result['ratio_every_frame_over_bounded_1khz']}, same result as every frame {result['replan_same_as_every_frame']}"
+        )
+    print(f"CPU {result['cpu']}; wall time {result['wall_time_s']} s")
     return 0
 
 

@@ -355,10 +355,12 @@ def result_finite(r: Any) -> bool:
 
 
 def _throw(rng: np.random.Generator, now: float) -> PredictedPath:
-    """A valid path: a throw (up to 3 s, from the past to the far future) or a 10-minute carry."""
+    """A valid path: a throw (up to 3 s, from the past to the far future) or a 10-minute carry;
+    sampled at 240 Hz to 10 kHz (10,000 frames within a 1 s horizon: the search's work must not
+    grow with them)."""
     start = [0.0, 0.0, 0.0, -0.5, -2.0, 0.3, 5.0, 1e6][int(rng.integers(8))]
     dt, m = [(1 / 240, 240), (1 / 240, 240), (1 / 240, 1), (0.001, 2), (0.05, 3), (0.01, 300),
-             (0.001, 2000), (0.3, 2000)][int(rng.integers(8))]
+             (0.001, 2000), (0.3, 2000), (1e-4, 20000)][int(rng.integers(9))]
     s = start + dt * np.arange(m)
     local = (s if abs(start) <= 5.0 else s - start)[:, None]
     p0 = np.array([3.0, rng.uniform(-0.5, 0.5), 0.9])

@@ -407,8 +407,9 @@ def test_intercept_pose_and_segment_projections_equal_twin(seed: int) -> None:
     q_reach = _unit(rng, c["p_reach"].shape[0])
     n = assignment.size
     out = np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
-    kernels.intercept_pose(p, q, assignment, c["p_reach"], q_reach, c["checked"], c["p_ee"], c["inv_speed"], 0.3,
-                           True, c["W"], c["counts"], c["thresholds"], *out)
+    low = kernels.intercept_pose(p, q, assignment, c["p_reach"], q_reach, c["checked"], c["p_ee"], c["inv_speed"],
+                                 0.3, True, c["W"], c["counts"], c["thresholds"], *out)
+    assert low == (out[2].min(), out[3].min())
     R = quat_to_matrix(q)
     x = p + c["p_reach"][assignment] @ R.T
     w = p + np.stack([c["checked"][j, assignment[j]] for j in range(n)]) @ R.T

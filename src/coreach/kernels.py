@@ -824,13 +824,14 @@ def intercept_pose(
     checked: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray, time_left: float, timed: bool,
     feature_weights: np.ndarray, n_components: np.ndarray, thresholds: np.ndarray,
     p_targets: np.ndarray, q_targets: np.ndarray, scores: np.ndarray, slack: np.ndarray,
-) -> None:
+):  # type: ignore[no-untyped-def]
     """Targets of one object pose ``p`` (3,) [m], ``q`` (4,) (unit) for ``assignment`` (n,):
     positions (n, 3) [m], orientations ``q * q_reach[i]`` (n, 4), workspace scores (n,) and,
     with ``timed``, ``time_left - |x_j - p_ee_j| / v_j`` [s] (n,) (``time_left`` = time to the
-    intercept minus the reaction time), else -inf."""
+    intercept minus the reaction time), else -inf. Returns the smallest score and slack."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q[0], q[1], q[2], q[3])
     comp = np.empty(feature_weights.shape[1])
+    low_score, low_slack = np.inf, np.inf
     for j in range(assignment.shape[0]):
         i = assignment[j]
         u, v, w = p_reach[i, 0], p_reach[i, 1], p_reach[i, 2]
@@ -850,6 +851,8 @@ def intercept_pose(
             slack[j] = time_left - math.sqrt(dx * dx + dy * dy + dz * dz) * inv_speed[j]
         else:
             slack[j] = -np.inf
+        low_score, low_slack = min(low_score, scores[j]), min(low_slack, slack[j])
+    return low_score, low_slack
 
 
 @numba.njit(cache=True)

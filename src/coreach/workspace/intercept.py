@@ -407,8 +407,8 @@ class InterceptPlanner:
 
         times = path.times
         if cfg.time_step is None:
-            lo = int(np.searchsorted(times, now, side="left"))
-            hi = int(np.searchsorted(times, now + cfg.horizon, side="right"))
+            lo = int(times.searchsorted(now, side="left"))
+            hi = int(times.searchsorted(now + cfg.horizon, side="right"))
             if hi <= lo:
                 return self._infeasible(path, None, p_ee, now)
             t = times[lo:hi]
@@ -462,7 +462,7 @@ class InterceptPlanner:
                 candidate = self._make_result(
                     InterceptStatus.FEASIBLE, float(t_c[c]), p_c[c], q_c[c], a, p_ee, now, rule
                 )
-                if candidate.score >= cfg.min_score and bool((candidate.time_slack >= 0.0).all()):
+                if candidate.score >= cfg.min_score and float(candidate.time_slack.min()) >= 0.0:
                     result = candidate
                     break
         if result is None:
@@ -495,7 +495,7 @@ class InterceptPlanner:
         p_targets, q_targets = np.empty((n, 3)), np.empty((n, 4))
         scores, slack = np.empty(n), np.empty(n)
         time_left = (t_star - now) - self.config.reaction_time if timed else 0.0
-        kernels.intercept_pose(
+        score, _ = kernels.intercept_pose(
             p_star, q_star, assignment, self.p_reach_in_object, self.q_reach_in_object, self._checked,
             p_ee, self._inv_speed, time_left, timed, self._feature_weights, self._n_components,
             self._thresholds, p_targets, q_targets, scores, slack,
@@ -508,7 +508,7 @@ class InterceptPlanner:
             p_targets_in_world=p_targets,
             q_targets_in_world=q_targets,
             assignment=assignment.copy(),
-            score=float(scores.min()),
+            score=score,
             time_slack=slack,
             rule=rule,
         )
