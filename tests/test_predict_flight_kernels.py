@@ -527,3 +527,28 @@ def test_the_normal_equations_and_the_step_equal_their_twin(weak: bool, estimate
     moved = resid.copy()
     fk.apply_step(tau, d, weak, 1e-4, kcol, estimate, letgo, has_letgo, step, moved)
     np.testing.assert_allclose(moved, resid - jac @ step, rtol=1e-12, atol=1e-9)
+
+
+def test_the_release_profile_equals_its_numpy_twin() -> None:
+    # (R1) for every candidate: the batched numpy solve the kernel replaced.
+    rng = np.random.default_rng(2)
+    t = np.arange(0.0, 0.2, 1.0 / 240.0)
+    t = t - t[-1]
+    p = np.outer(t, [-3.0, 0.2, 4.0]) + 0.5 * np.outer(np.minimum(t + 0.1, 0.0) ** 2, [0.0, 0.0, 40.0])
+    p += 0.5 * np.outer(np.maximum(t + 0.1, 0.0) ** 2, G) + rng.normal(0.0, 0.002, p.shape)
+    cand = np.arange(4, t.shape[0] - 10)
+    taus = t[cand]
+    d = t[None, :] - taus[:, None]
+    post, pre = np.maximum(d, 0.0), np.minimum(d, 0.0)
+    y = p[None, :, :] - 0.5 * G * (post * post)[:, :, None]
+    design = np.stack((np.ones_like(d), d, 0.5 * pre * pre), axis=2)
+    design_t = design.transpose(0, 2, 1)
+    sol_ref = np.linalg.solve(design_t @ design, design_t @ y)
+    resid = y - design @ sol_ref
+    ssr_ref = (resid * resid).sum(axis=(1, 2))
+    ssr, sol = np.empty(cand.shape[0]), np.empty((cand.shape[0], 3, 3))
+    assert fk.release_profile(t, p, G, cand, ssr, sol)
+    np.testing.assert_allclose(sol, sol_ref, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(ssr, ssr_ref, rtol=1e-7, atol=1e-12)
+    # A window of one repeated time stamp has no fit (singular), never an exception.
+    assert not fk.release_profile(np.zeros(12), p[:12], G, np.arange(4, 8), np.empty(4), np.empty((4, 3, 3)))

@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["PICARD_LIMIT", "MAX_STEPS", "rollout", "normal_equations", "apply_step", "correlation_inflation", "drag_fit", "warm_up"]
+__all__ = ["PICARD_LIMIT", "MAX_STEPS", "rollout", "normal_equations", "apply_step", "correlation_inflation", "drag_fit", "release_profile", "warm_up"]
 
 PICARD_LIMIT = 0.2
 """Largest ``k (|v| + |g| span) span`` for the Picard roll-out (weak drag: a ball over a throw's
@@ -588,6 +588,76 @@ def drag_fit(
     return True
 
 
+@numba.njit(cache=True)
+def release_profile(
+    t: np.ndarray, positions: np.ndarray, g: np.ndarray, cand: np.ndarray, ssr: np.ndarray, sol: np.ndarray
+) -> bool:
+    """The two-segment fit (R1) of a window for every candidate release (the release test).
+
+    For candidate ``tau = t[cand[c]]``: least squares of ``p - g post^2 / 2`` on ``[1, d,
+    pre^2 / 2]`` with ``d = t - tau``, ``pre = min(d, 0)``, ``post = max(d, 0)`` (3x3 normal
+    equations shared by the axes, solved by Cramer's rule), and its residual sum of squares.
+
+    Args:
+        t: Sample times relative to the newest [s], (n,).
+        positions: (n, 3) [m].
+        g: Gravity [m/s^2], (3,).
+        cand: Candidate sample indices, (C,).
+        ssr: Out: residual sum of squares per candidate, (C,).
+        sol: Out: coefficients per candidate, (C, 3, 3): rows c (position at tau), b
+            (velocity at tau), a (hand's acceleration before tau); columns the axes.
+
+    Returns:
+        False if a candidate's normal matrix is singular (the caller gives up the test).
+    """
+    n = t.shape[0]
+    y = np.empty((n, 3))
+    for c in range(cand.shape[0]):
+        tau = t[cand[c]]
+        n00 = n01 = n02 = n11 = n12 = n22 = 0.0
+        r = np.zeros((3, 3))
+        for i in range(n):
+            d = t[i] - tau
+            pre = min(d, 0.0)
+            post = max(d, 0.0)
+            q = 0.5 * pre * pre
+            for a in range(3):
+                y[i, a] = positions[i, a] - 0.5 * g[a] * (post * post)
+                r[0, a] += y[i, a]
+                r[1, a] += d * y[i, a]
+                r[2, a] += q * y[i, a]
+            n00 += 1.0
+            n01 += d
+            n02 += q
+            n11 += d * d
+            n12 += d * q
+            n22 += q * q
+        # Cramer's rule on the symmetric 3x3 [[n00, n01, n02], [n01, n11, n12], [n02, n12, n22]].
+        c00 = n11 * n22 - n12 * n12
+        c01 = n02 * n12 - n01 * n22
+        c02 = n01 * n12 - n02 * n11
+        det = n00 * c00 + n01 * c01 + n02 * c02
+        if det == 0.0 or not math.isfinite(det):
+            return False
+        c11 = n00 * n22 - n02 * n02
+        c12 = n01 * n02 - n00 * n12
+        c22 = n00 * n11 - n01 * n01
+        for a in range(3):
+            sol[c, 0, a] = (c00 * r[0, a] + c01 * r[1, a] + c02 * r[2, a]) / det
+            sol[c, 1, a] = (c01 * r[0, a] + c11 * r[1, a] + c12 * r[2, a]) / det
+            sol[c, 2, a] = (c02 * r[0, a] + c12 * r[1, a] + c22 * r[2, a]) / det
+        acc = 0.0
+        for i in range(n):
+            d = t[i] - tau
+            pre = min(d, 0.0)
+            q = 0.5 * pre * pre
+            for a in range(3):
+                e = y[i, a] - (sol[c, 0, a] + d * sol[c, 1, a] + q * sol[c, 2, a])
+                acc += e * e
+        ssr[c] = acc
+    return True
+
+
 _warm = False
 
 
@@ -610,6 +680,7 @@ def warm_up() -> None:
         normal_equations(taus, d, weak, 1e-4, col, estimate, taus, has_letgo, np.ones(3), resid, np.empty((n_all, n_all)), np.empty(n_all))
         apply_step(taus, d, weak, 1e-4, col, estimate, taus, has_letgo, np.zeros(n_all), resid)
     y = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.1], [0.2, 0.0, 1.15]])
+    release_profile(taus - 0.1, y, g, np.array([1], dtype=np.int64), np.empty(1), np.empty((1, 3, 3)))
     drag_fit(
         y, taus - 0.1, np.ones(3), g, taus, True, True, True, 3.0, 1e-3, 0.009, 0.001, 0.2, 1,
         np.zeros(3), np.zeros(3), 0.009, np.empty((10, 10)), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3),

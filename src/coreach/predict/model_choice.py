@@ -49,12 +49,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import check_positive, check_range
 from coreach.exceptions import ConfigurationError
 
 __all__ = ["MODELS", "ModelChoiceConfig", "FlightDetector", "ReleaseFit", "find_release", "fit_acceleration"]
 
 logger = logging.getLogger(__name__)
+
+# numba loads at the first release test, not at import (coreach._lazy).
+flight_kernels = lazy_module("coreach.predict.flight_kernels")
 
 Array = NDArray[np.float64]
 
@@ -212,21 +216,17 @@ def find_release(
     if cand.shape[0] == 0:
         return None
     taus = t[cand]
-    d = t[None, :] - taus[:, None]
-    post = np.maximum(d, 0.0)
-    pre = np.minimum(d, 0.0)
-    y = positions[None, :, :] - 0.5 * gravity * (post * post)[:, :, None]
-    design = np.stack((np.ones_like(d), d, 0.5 * pre * pre), axis=2)
-    design_t = design.transpose(0, 2, 1)
-    normal = design_t @ design
-    rhs = design_t @ y
-    try:
-        sol = np.linalg.solve(normal, rhs)
-    except np.linalg.LinAlgError:
+    # Every candidate's fit, compiled (a batched numpy solve cost candidates x samples).
+    ssr, sol = np.empty(cand.shape[0]), np.empty((cand.shape[0], 3, 3))
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    g = np.ascontiguousarray(gravity, dtype=np.float64)
+    if not flight_kernels.release_profile(t, pos, g, cand.astype(np.int64), ssr, sol):
         return None
-    resid = y - design @ sol
-    ssr = (resid * resid).sum(axis=(1, 2))
     j = int(np.argmin(ssr))
+    dj = t - taus[j]
+    post_j, pre_j = np.maximum(dj, 0.0), np.minimum(dj, 0.0)
+    y_j = positions - 0.5 * gravity * (post_j * post_j)[:, None]
+    resid_j = y_j - np.stack((np.ones_like(dj), dj, 0.5 * pre_j * pre_j), axis=1) @ sol[j]
     dof = 3 * n - 9
     quad = np.stack((np.ones_like(t), t, 0.5 * t * t), axis=1)
     coef, *_ = np.linalg.lstsq(quad, positions, rcond=None)
@@ -234,8 +234,7 @@ def find_release(
     ssr0 = float((r0 * r0).sum())
     s2 = max(float(ssr[j]) / dof, 1e-12)
     # The post-release acceleration left free (the same kink, four parameters per axis).
-    dj = d[j]
-    free = np.stack((np.ones_like(dj), dj, 0.5 * pre[j] ** 2, 0.5 * post[j] ** 2), axis=1)
+    free = np.stack((np.ones_like(dj), dj, 0.5 * pre_j**2, 0.5 * post_j**2), axis=1)
     try:
         inv = np.linalg.inv(free.T @ free)
     except np.linalg.LinAlgError:
@@ -248,7 +247,7 @@ def find_release(
     # inflation of residuals correlated from sample to sample (lag-1 autocorrelation rho): the
     # let-go and the hand's jerk are smooth model errors, not white noise, and a white-noise
     # reading of the profile would claim a release known to a fraction of a millisecond.
-    rj = resid[j]
+    rj = resid_j
     rho = float((rj[1:] * rj[:-1]).sum()) / max(float((rj * rj).sum()), 1e-300)
     rho = min(max(rho, 0.0), _MAX_RESIDUAL_CORRELATION)
     inflation = (1.0 + rho) / (1.0 - rho)
