@@ -19,8 +19,10 @@ Scoring: ``score(p) = log p(p | GMM) - threshold``; ``>= 0`` means reachable. Ea
 ``log w_k N_k(p)`` is a quadratic in the world point, with the base transform and the Cholesky
 factors of the precision matrices folded into one (K, 10) matrix of coefficients
 (:attr:`ReachabilityModel.feature_weights`, on :func:`quadratic_features`); the log-sum-exp over
-the components is the compiled :func:`coreach.kernels.mixture_log_likelihood`, the one mixture
-scorer of the package (the intercept search calls it through :meth:`score_unchecked`).
+the components is the compiled :func:`coreach.kernels.mixture_at`, the one mixture scorer of the
+package: :meth:`log_likelihood` runs it over a batch (:func:`coreach.kernels.mixture_log_likelihood`)
+and the intercept search's kernels call it on the points they score, from
+:attr:`~ReachabilityModel.feature_weights` and :attr:`~ReachabilityModel.threshold`.
 
 The model is about end-effector *position* only (any orientation, no self-collision): approach
 orientation is not conditioned on. Saved as plain arrays (``.npz``, loaded with
