@@ -421,6 +421,7 @@ def test_any_feasible_result_satisfies_its_constraints(
         dict(permute_assignments="yes"),
         dict(time_step=0.0),
         dict(time_step=2.0),
+        dict(time_step=1e-6),
         dict(frames_per_pass=7),
         dict(frames_per_pass=64.0),
         dict(frames_per_pass=True),

@@ -88,6 +88,9 @@ Array = NDArray[np.float64]
 
 _MAX_ASSIGNMENTS = 720
 _MAX_FRAMES_PER_PASS = 100_000
+#: Most frames a resampled search (``time_step``) lays over the horizon: the grid is built per
+#: re-plan, so its size is a cost per call.
+_MAX_RESAMPLED_FRAMES = 100_000
 #: Largest accepted coordinate [m] of a path position or an end-effector position: beyond it a
 #: value is corrupt data (and its squares would approach overflow in the distance tests).
 MAX_POSITION = 1e6
@@ -101,7 +104,7 @@ class InterceptConfig:
         horizon: How far ahead of ``now`` candidate frames are taken [s].
         time_step: Resample the path at this step [s] from ``now`` (linear interpolation of
             positions, normalised linear interpolation of orientations) before the search; None
-            searches the path's own samples. A coarser step bounds the cost of a re-plan.
+            searches the path's own samples. At most 100,000 steps over the horizon.
         reaction_time: Time an arm needs before it moves at full speed (latency, acceleration)
             [s], added to every travel-time bound.
         min_score: Workspace score margin a target needs to count as reachable (log-likelihood
@@ -137,6 +140,11 @@ class InterceptConfig:
             if step > self.horizon:
                 raise ConfigurationError(
                     "time_step", self.time_step, f"a step <= horizon ({self.horizon} s)"
+                )
+            if self.horizon / step > _MAX_RESAMPLED_FRAMES:
+                raise ConfigurationError(
+                    "time_step", self.time_step,
+                    f"a step >= horizon / {_MAX_RESAMPLED_FRAMES} (at most {_MAX_RESAMPLED_FRAMES} frames)",
                 )
         _config_number("reaction_time", self.reaction_time)
         _config_number("hysteresis_distance", self.hysteresis_distance, allow_inf=True)
@@ -376,10 +384,11 @@ class InterceptPlanner:
             path: Predicted object path.
             now: Current time [s].
             p_ee_in_world: End-effector positions [m], (n, 3).
-            best_effort: When no frame is feasible and no previous intercept is ahead, score
-                every frame to report the best-scoring one (a full scoring pass). False reports
-                the path sample nearest ``now`` instead, for callers that only act on feasible
-                results (a control loop re-planning at every frame).
+            best_effort: When no frame is feasible and no previous intercept is ahead, search
+                the best-scoring frame to report it (pass by pass, ``frames_per_pass`` frames a
+                pass, timing ignored). False reports the path sample nearest ``now`` instead,
+                for callers that only act on feasible results (a control loop re-planning at
+                every frame).
 
         Raises:
             InvalidInputError: ``path`` is not a :class:`PredictedPath`, ``now`` is not a real
