@@ -6,7 +6,8 @@
    the current model's prediction (marker swaps), repairs quaternion signs, counts and logs
    every rejected sample. :meth:`ObjectTracker.update` never raises for a bad sample.
 2. The model: ballistic (:func:`~coreach.predict.ballistic.fit_ballistic` over the recent
-   window, only over its free-flight part once a release was detected) or carried
+   window; once the kink test found a release, over its free-flight part plus the let-go's
+   last 40 ms before it, fitted as a fading push (B5), never as flight) or carried
    (:class:`~coreach.predict.carried.ConstantVelocityFilter`). ``TrackerConfig.model``:
    ``"carried"`` always uses the carried model; ``"auto"`` (the default) starts carried and lets
    :class:`~coreach.predict.model_choice.FlightDetector` switch, finding the release itself
