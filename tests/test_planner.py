@@ -606,3 +606,28 @@ def test_bounded_feedforward_keeps_theorem1_convergence() -> None:
     vo_err = np.linalg.norm(res.vo_position - res.vo_target, axis=1)
     assert vo_err[-1] < 0.1 * vo_err.max()
     assert res.tracking_error()[-1].max() < 1e-3
+
+
+@pytest.mark.parametrize("t", [0.05, 0.3, 0.55])
+def test_bounded_attractor_rates_are_the_derivatives_of_its_position(t: float) -> None:
+    """S, S_dot, S_ddot of the bounded feed-forward (kernels.attractor) by central differences
+    along a ballistic flight, gamma held (rate 0)."""
+    from coreach import kernels
+    from coreach.planner import PlannerInput
+
+    frame = np.zeros(19)
+    frame[0:3] = THROW.state(0.56).position
+    frame[9] = 1.0
+    inp = PlannerInput(1)
+
+    def target(time: float) -> np.ndarray:
+        inp.set_object(THROW.state(time))
+        out, q = np.zeros(24), np.zeros(4)
+        kernels.attractor(inp.object_row, frame, np.zeros(3), 0.8, 0.0, 0.02, 1.0, out, q)
+        return out
+
+    h = 1e-4
+    mid, lo, hi = target(t), target(t - h), target(t + h)
+    assert np.allclose((hi[0:3] - lo[0:3]) / (2 * h), mid[6:9], atol=1e-5)
+    assert np.allclose((hi[6:9] - lo[6:9]) / (2 * h), mid[18:21], atol=1e-3)
+    assert np.linalg.norm(THROW.state(t).velocity) > 3.0  # far above the bound: alpha < 1/3
