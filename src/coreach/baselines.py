@@ -11,8 +11,10 @@ Methods (:data:`METHODS`, chosen with ``[planner] method = "..."`` in a scenario
 
 - ``coreach``: the coupled virtual object (``coreach.Planner``, Eq. 1-3, 8).
 - ``vo_gamma0`` / ``vo_gamma1``: the same with gamma held at 0 (the VO stays on the intercept
-  point) and at 1 (the VO tracks the object) -- Eq. 8 with ``rate = 0``. Built by the scenario's
-  planner factory from ``coordination = {gamma0 = 0 or 1, rate = 0}``; see :func:`vo_overrides`.
+  point) and at 1 (the VO tracks the object, or with ``max_feedforward_speed`` set, as the
+  throw does, the object with its motion along its velocity slowed to that bound) -- Eq. 8 with
+  ``rate = 0``. Built by the scenario's planner factory from
+  ``coordination = {gamma0 = 0 or 1, rate = 0}``; see :func:`vo_overrides`.
 - ``independent`` (:class:`IndependentPlanner`): one single-arm ``coreach.Planner`` per arm, each
   a DS to its own reaching point on the predicted intercept: the same gains and Eq. 8 per arm,
   but no shared virtual object, so no coupling between the arms (no Eq. 1' feedback of one
