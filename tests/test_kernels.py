@@ -641,3 +641,15 @@ def test_gram_equals_twin(seed: int) -> None:
     c_ref = -(e @ W)
     assert np.allclose(H, H_ref, rtol=1e-13, atol=1e-14) and np.array_equal(H, H.T)
     assert np.allclose(c, c_ref, rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_acceleration_box_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    qd, reach = rng.normal(size=14), rng.uniform(1e-5, 1e-4, 14)
+    qd[3], reach[5] = 0.0, np.inf  # at rest; an unlimited joint
+    lower, upper = np.empty(14), np.empty(14)
+    kernels.acceleration_box(qd, 0.002, reach, lower, upper)
+    # The twin: AccelerationLimit's box before the kernel.
+    assert np.array_equal(lower, np.minimum(qd, 0.0) * 0.002 - reach)
+    assert np.array_equal(upper, np.maximum(qd, 0.0) * 0.002 + reach)

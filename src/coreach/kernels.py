@@ -50,6 +50,7 @@ __all__ = [
     "commanded_rotation",
     "command_within",
     "gram",
+    "acceleration_box",
     "unit_targets",
     "inside_by",
     "broadphase",
@@ -1058,6 +1059,18 @@ def gram(W: np.ndarray, e: np.ndarray, mu: float, H: np.ndarray, c: np.ndarray) 
 
 
 @numba.njit(cache=True)
+def acceleration_box(
+    qd: np.ndarray, dt: float, reach: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> None:
+    """The box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (nv,) [rad] of finite
+    reference speeds ``qd`` [rad/s] (``coreach.robots.ik.AccelerationLimit``)."""
+    for i in range(qd.shape[0]):
+        v = qd[i]
+        lower[i] = (v if v < 0.0 else 0.0) * dt - reach[i]
+        upper[i] = (v if v > 0.0 else 0.0) * dt + reach[i]
+
+
+@numba.njit(cache=True)
 def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
     """Whether the IK targets are usable: every position (n, 3) [m] finite and within
     ``max_distance`` of the origin, every quaternion (n, 4) finite and of norm^2 > 1e-18; if
@@ -1189,6 +1202,7 @@ def warm_up() -> None:
     command_within(box, box, box, box, box, box, box, True)
     # The IK's (coreach.robots.ik): objective, targets, range test, broadphase, clearance rows.
     gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
+    acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)

@@ -315,5 +315,6 @@ class AccelerationLimit(BoxLimit):
             return None
         if self._reach[0] != dt:
             self._reach = (dt, self._a_max * (dt * dt))
-        reach = self._reach[1]
-        return np.minimum(qd, 0.0) * dt - reach, np.maximum(qd, 0.0) * dt + reach
+        lower, upper = np.empty(qd.shape[0]), np.empty(qd.shape[0])
+        kernels.acceleration_box(qd, dt, self._reach[1], lower, upper)
+        return lower, upper
