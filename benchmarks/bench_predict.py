@@ -22,7 +22,9 @@
    every frame (``frames_per_pass`` above the frame count, the work of a search without a bound),
    and both on a 1 kHz prediction (1001 frames), to show that the bounded search's cost does not
    grow with the path's sample rate; ``replan_same_as_every_frame`` counts the re-plans whose
-   result (rule, time, assignment, targets) equals the peer's.
+   result (rule, time, assignment, targets) equals the peer's. The garbage collector runs as in
+   the control loop (``coreach.loop.clock``): heap frozen after set-up, no automatic collection,
+   the young generation collected between frames (outside the timed calls).
 
     python benchmarks/bench_predict.py [--json] [--throws N]
 """
@@ -36,6 +38,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import copy  # noqa: E402
+import gc  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -176,6 +179,12 @@ def replan_cost(n_throws: int = 20) -> dict:
     horizon = np.linspace(0.0, 1.0, 241)
     horizon_1k = np.linspace(0.0, 1.0, 1001)
     replan_ns, single_ns, update_ns, predict_ns, cpu_ns = [], [], [], [], []
+    # The collector as a control loop runs it (coreach.loop.clock.FixedRateClock): the set-up's
+    # heap frozen, no automatic collection inside a call, the young generation collected between
+    # frames.
+    gc.collect()
+    gc.freeze()
+    gc.disable()
     # Peers (single calls): (frames, bounded or every frame) -> times; results equal to the peer's.
     peer_ns: dict[tuple[str, str], list[int]] = {(f, b): [] for f in ("240", "1k") for b in ("bounded", "every")}
     same = {"240": 0, "1k": 0}
@@ -204,6 +213,7 @@ def replan_cost(n_throws: int = 20) -> dict:
         planner = InterceptPlanner(workspaces, p_reach, q_reach, np.full(2, 2.0), InterceptConfig(horizon=1.0))
         peers = {(f, b): make(64 if b == "bounded" else 100_000) for f, b in peer_ns}
         for k in range(t.shape[0]):
+            gc.collect(0)  # the young generation, between frames (a control tick's slack time)
             a = time.perf_counter_ns()
             tracker.update(t[k], p[k], q[k])
             b = time.perf_counter_ns()
@@ -238,6 +248,8 @@ def replan_cost(n_throws: int = 20) -> dict:
                     ns, got[bound] = timed(peers[(frames, bound)], p_k, float(t[k]))
                     peer_ns[(frames, bound)].append(ns)
                 same[frames] += key(got["bounded"]) == key(got["every"])
+    gc.enable()
+    gc.unfreeze()
     r_med, r_p99 = _percentiles(replan_ns)
     s_med, s_p99 = _percentiles(single_ns)
     c_med, c_p99 = _percentiles(cpu_ns)
@@ -278,6 +290,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--throws", type=int, default=200, help="throws per cell (>= 200 for the report)")
     args = parser.parse_args(argv)
+    # Set-up, as a real-time process does it: the compiled kernels are loaded (or compiled) now,
+    # not inside the first timed calls.
+    from coreach.kernels import warm_up
+
+    warm_up()
     t0 = time.perf_counter()
     result: dict = {"cpu": cpu_model(), "rate_hz": RATE_HZ, "catch_time_s": T_CATCH, "n_throws": args.throws}
     result.update(accuracy(args.throws))
