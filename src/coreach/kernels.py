@@ -584,7 +584,7 @@ def _frame_feasibility(
     """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q[k, 0], q[k, 1], q[k, 2], q[k, 3])
     px, py, pz = p[k, 0], p[k, 1], p[k, 2]
-    state[:, :] = 0  # 1: slack known, 2: slack and score known
+    state[:, :] = 0  # 1: slack known, 2: score known (and the slack, when timed)
     any_ok = False
     scored = False
     for a in range(assignments.shape[0]):
