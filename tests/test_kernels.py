@@ -406,10 +406,12 @@ def test_intercept_pose_and_segment_projections_equal_twin(seed: int) -> None:
     assignment = c["assignments"][seed % c["assignments"].shape[0]]
     q_reach = _unit(rng, c["p_reach"].shape[0])
     n = assignment.size
+    pose = np.empty(3), np.empty(4)
     out = np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
-    low = kernels.intercept_pose(p, q, assignment, c["p_reach"], q_reach, c["checked"], c["p_ee"], c["inv_speed"],
-                                 0.3, True, c["W"], c["counts"], c["thresholds"], *out)
+    low = kernels.intercept_pose(p, 2.5 * q, assignment, c["p_reach"], q_reach, c["checked"], c["p_ee"],
+                                 c["inv_speed"], 0.3, True, c["W"], c["counts"], c["thresholds"], *pose, *out)
     assert low == (out[2].min(), out[3].min())
+    assert np.array_equal(pose[0], p) and np.allclose(pose[1], q, atol=1e-15)
     R = quat_to_matrix(q)
     x = p + c["p_reach"][assignment] @ R.T
     w = p + np.stack([c["checked"][j, assignment[j]] for j in range(n)]) @ R.T

@@ -824,28 +824,36 @@ def intercept_pose(
     p: np.ndarray, q: np.ndarray, assignment: np.ndarray, p_reach: np.ndarray, q_reach: np.ndarray,
     checked: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray, time_left: float, timed: bool,
     feature_weights: np.ndarray, n_components: np.ndarray, thresholds: np.ndarray,
-    p_targets: np.ndarray, q_targets: np.ndarray, scores: np.ndarray, slack: np.ndarray,
+    p_object: np.ndarray, q_object: np.ndarray, p_targets: np.ndarray, q_targets: np.ndarray,
+    scores: np.ndarray, slack: np.ndarray,
 ):  # type: ignore[no-untyped-def]
-    """Targets of one object pose ``p`` (3,) [m], ``q`` (4,) (unit) for ``assignment`` (n,):
-    positions (n, 3) [m], orientations ``q * q_reach[i]`` (n, 4), workspace scores (n,) and,
-    with ``timed``, ``time_left - |x_j - p_ee_j| / v_j`` [s] (n,) (``time_left`` = time to the
-    intercept minus the reaction time), else -inf. Returns the smallest score and slack."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q[0], q[1], q[2], q[3])
+    """Targets of one object pose ``p`` (3,) [m], ``q`` (4,) (non-zero) for ``assignment`` (n,):
+    the pose itself (``p_object`` (3,) = ``p``, ``q_object`` (4,) = ``q`` normalised), target
+    positions (n, 3) [m], orientations ``q_object * q_reach[i]`` (n, 4), workspace scores (n,)
+    and, with ``timed``, ``time_left - |x_j - p_ee_j| / v_j`` [s] (n,) (``time_left`` = time to
+    the intercept minus the reaction time), else -inf. Returns the smallest score and slack."""
+    s = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for c in range(4):
+        q_object[c] = q[c] * s
+    for c in range(3):
+        p_object[c] = p[c]
+    p_, q_ = p_object, q_object  # the copies, one array type whatever the caller's
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q_[0], q_[1], q_[2], q_[3])
     comp = np.empty(feature_weights.shape[1])
     low_score, low_slack = np.inf, np.inf
     for j in range(assignment.shape[0]):
         i = assignment[j]
         u, v, w = p_reach[i, 0], p_reach[i, 1], p_reach[i, 2]
-        x = p[0] + r00 * u + r01 * v + r02 * w
-        y = p[1] + r10 * u + r11 * v + r12 * w
-        z = p[2] + r20 * u + r21 * v + r22 * w
+        x = p_[0] + r00 * u + r01 * v + r02 * w
+        y = p_[1] + r10 * u + r11 * v + r12 * w
+        z = p_[2] + r20 * u + r21 * v + r22 * w
         p_targets[j, 0], p_targets[j, 1], p_targets[j, 2] = x, y, z
-        qw, qx, qy, qz = quat_multiply(q[0], q[1], q[2], q[3], q_reach[i, 0], q_reach[i, 1], q_reach[i, 2], q_reach[i, 3])
+        qw, qx, qy, qz = quat_multiply(q_[0], q_[1], q_[2], q_[3], q_reach[i, 0], q_reach[i, 1], q_reach[i, 2], q_reach[i, 3])
         q_targets[j, 0], q_targets[j, 1], q_targets[j, 2], q_targets[j, 3] = qw, qx, qy, qz
         u, v, w = checked[j, i, 0], checked[j, i, 1], checked[j, i, 2]
         scores[j] = mixture_at(
-            p[0] + r00 * u + r01 * v + r02 * w, p[1] + r10 * u + r11 * v + r12 * w,
-            p[2] + r20 * u + r21 * v + r22 * w, feature_weights[j], n_components[j], comp,
+            p_[0] + r00 * u + r01 * v + r02 * w, p_[1] + r10 * u + r11 * v + r12 * w,
+            p_[2] + r20 * u + r21 * v + r22 * w, feature_weights[j], n_components[j], comp,
         ) - thresholds[j]
         if timed:
             dx, dy, dz = x - p_ee[j, 0], y - p_ee[j, 1], z - p_ee[j, 2]
@@ -925,9 +933,11 @@ def _warm_up_intercept() -> None:
                                0.0, ok, worst)
         best_scoring_frame(tt, pp, qq, 3, p_reach, checked, perms, W, K, th)
         segment_projections(p[0], 1, tt, pp, qq, np.empty(2), np.empty((2, 3)), np.empty((2, 4)))
-        for p_star in (pp[1], p[1]):
-            intercept_pose(p_star, q[1], perms[0], p_reach, q_reach, checked, p_ee, inv_speed, 0.0, True, W, K, th,
-                           np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n))
+        for p_star in (pp[1], p[1]):  # a path sample or a pose of the planner's own, either way
+            for q_star in (qq[1], q[1]):
+                intercept_pose(p_star, q_star, perms[0], p_reach, q_reach, checked, p_ee, inv_speed, 0.0, True, W,
+                               K, th, np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n),
+                               np.empty(n))
 
 
 @numba.njit(cache=True)

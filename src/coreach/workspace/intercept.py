@@ -499,21 +499,20 @@ class InterceptPlanner:
         time slack is -inf)."""
         n = self.n_arms
         assignment = self.assignments[a]
-        p_star = np.array(p_star, dtype=np.float64)
-        q_star = q_star / math.sqrt(float(q_star @ q_star))
+        p_object, q_object = np.empty(3), np.empty(4)
         p_targets, q_targets = np.empty((n, 3)), np.empty((n, 4))
         scores, slack = np.empty(n), np.empty(n)
         time_left = (t_star - now) - self.config.reaction_time if timed else 0.0
         score, _ = kernels.intercept_pose(
             p_star, q_star, assignment, self.p_reach_in_object, self.q_reach_in_object, self._checked,
             p_ee, self._inv_speed, time_left, timed, self._feature_weights, self._n_components,
-            self._thresholds, p_targets, q_targets, scores, slack,
+            self._thresholds, p_object, q_object, p_targets, q_targets, scores, slack,
         )
         return InterceptResult(
             status=status,
             t_intercept=float(t_star),
-            p_object_in_world=p_star,
-            q_object_in_world=q_star,
+            p_object_in_world=p_object,
+            q_object_in_world=q_object,
             p_targets_in_world=p_targets,
             q_targets_in_world=q_targets,
             assignment=assignment.copy(),
