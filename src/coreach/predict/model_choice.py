@@ -215,48 +215,17 @@ def find_release(
     cand = cand[t[cand] <= -min_flight_s]
     if cand.shape[0] == 0:
         return None
-    taus = t[cand]
-    # Every candidate's fit, compiled (a batched numpy solve cost candidates x samples).
-    ssr, sol = np.empty(cand.shape[0]), np.empty((cand.shape[0], 3, 3))
+    # Every candidate's fit and the best one's tests, compiled (as numpy, a batched solve over
+    # the candidates cost candidates x samples; the rest, some 40 small array operations).
+    vectors, scalars = np.empty((3, 3)), np.empty(5)
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     g = np.ascontiguousarray(gravity, dtype=np.float64)
-    if not flight_kernels.release_profile(t, pos, g, cand.astype(np.int64), ssr, sol):
+    if not flight_kernels.release_fit(t, pos, g, cand.astype(np.int64), _MAX_RESIDUAL_CORRELATION, vectors, scalars):
         return None
-    j = int(np.argmin(ssr))
-    dj = t - taus[j]
-    post_j, pre_j = np.maximum(dj, 0.0), np.minimum(dj, 0.0)
-    y_j = positions - 0.5 * gravity * (post_j * post_j)[:, None]
-    resid_j = y_j - np.stack((np.ones_like(dj), dj, 0.5 * pre_j * pre_j), axis=1) @ sol[j]
-    dof = 3 * n - 9
-    quad = np.stack((np.ones_like(t), t, 0.5 * t * t), axis=1)
-    coef, *_ = np.linalg.lstsq(quad, positions, rcond=None)
-    r0 = positions - quad @ coef
-    ssr0 = float((r0 * r0).sum())
-    s2 = max(float(ssr[j]) / dof, 1e-12)
-    # The post-release acceleration left free (the same kink, four parameters per axis).
-    free = np.stack((np.ones_like(dj), dj, 0.5 * pre_j**2, 0.5 * post_j**2), axis=1)
-    try:
-        inv = np.linalg.inv(free.T @ free)
-    except np.linalg.LinAlgError:
-        return None
-    c_free = inv @ (free.T @ positions)
-    r_free = positions - free @ c_free
-    s2_free = max(float((r_free * r_free).sum()) / max(3 * n - 12, 1), 1e-12)
-    # Uncertainty of tau (R2): the residual profile read as a likelihood over the candidates,
-    # exp(-(SSR(tau) - SSR_min) / (2 c s^2)), with c = (1 + rho) / (1 - rho) the variance
-    # inflation of residuals correlated from sample to sample (lag-1 autocorrelation rho): the
-    # let-go and the hand's jerk are smooth model errors, not white noise, and a white-noise
-    # reading of the profile would claim a release known to a fraction of a millisecond.
-    rj = resid_j
-    rho = float((rj[1:] * rj[:-1]).sum()) / max(float((rj * rj).sum()), 1e-300)
-    rho = min(max(rho, 0.0), _MAX_RESIDUAL_CORRELATION)
-    inflation = (1.0 + rho) / (1.0 - rho)
-    like = np.exp(-(ssr - float(ssr[j])) / (2.0 * inflation * s2))
-    like /= float(like.sum())
-    time_std = math.sqrt(float(like @ (taus - taus[j]) ** 2))
+    j = int(scalars[0])
     return ReleaseFit(
-        float(times[cand[j]]), (ssr0 - float(ssr[j])) / s2, sol[j][2].copy(), c_free[3].copy(),
-        math.sqrt(s2_free * max(float(inv[3, 3]), 0.0)), math.sqrt(s2), sol[j][1].copy(), time_std,
+        float(times[cand[j]]), float(scalars[1]), vectors[0].copy(), vectors[1].copy(),
+        float(scalars[2]), float(scalars[3]), vectors[2].copy(), float(scalars[4]),
     )
 
 
