@@ -561,14 +561,22 @@ def path_fault(times: np.ndarray, positions: np.ndarray, orientations: np.ndarra
 
 
 @numba.njit(cache=True)
+def _rotation_form(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-def]
+    """``|q|^2 R(q)`` (9 entries, row-major), the rotation matrix of a unit quaternion as the
+    homogeneous quadratic form :func:`reaching_points` uses."""
+    return (
+        w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z,
+    )
+
+
+@numba.njit(cache=True)
 def _rotation(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-def]
     """Rotation matrix (9 entries, row-major) of the non-zero quaternion (w, x, y, z)."""
     s = 1.0 / (w * w + x * x + y * y + z * z)
-    return (
-        s * (w * w + x * x - y * y - z * z), s * 2 * (x * y - w * z), s * 2 * (x * z + w * y),
-        s * 2 * (x * y + w * z), s * (w * w - x * x + y * y - z * z), s * 2 * (y * z - w * x),
-        s * 2 * (x * z - w * y), s * 2 * (y * z + w * x), s * (w * w - x * x - y * y + z * z),
-    )
+    a = _rotation_form(w, x, y, z)
+    return s * a[0], s * a[1], s * a[2], s * a[3], s * a[4], s * a[5], s * a[6], s * a[7], s * a[8]
 
 
 @numba.njit(cache=True)
@@ -832,13 +840,13 @@ def intercept_pose(
     positions (n, 3) [m], orientations ``q_object * q_reach[i]`` (n, 4), workspace scores (n,)
     and, with ``timed``, ``time_left - |x_j - p_ee_j| / v_j`` [s] (n,) (``time_left`` = time to
     the intercept minus the reaction time), else -inf. Returns the smallest score and slack."""
-    s = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     for c in range(4):
-        q_object[c] = q[c] * s
+        q_object[c] = q[c] / norm  # as numpy's q / sqrt(q @ q), to the last bit
     for c in range(3):
         p_object[c] = p[c]
     p_, q_ = p_object, q_object  # the copies, one array type whatever the caller's
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q_[0], q_[1], q_[2], q_[3])
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation_form(q_[0], q_[1], q_[2], q_[3])
     comp = np.empty(feature_weights.shape[1])
     low_score, low_slack = np.inf, np.inf
     for j in range(assignment.shape[0]):
