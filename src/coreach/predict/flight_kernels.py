@@ -19,7 +19,10 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["PICARD_LIMIT", "MAX_STEPS", "rollout", "normal_equations", "apply_step", "correlation_inflation", "drag_fit", "release_profile", "release_fit", "warm_up"]
+__all__ = [
+    "PICARD_LIMIT", "MAX_STEPS", "rollout", "normal_equations", "apply_step", "correlation_inflation",
+    "drag_fit", "release_profile", "release_fit", "warm_up",
+]
 
 PICARD_LIMIT = 0.2
 """Largest ``k (|v| + |g| span) span`` for the Picard roll-out (weak drag: a ball over a throw's
@@ -824,7 +827,8 @@ def warm_up() -> None:
     for weak, estimate, has_letgo, n_all in ((True, True, True, 10), (False, False, False, 6)):
         d = np.zeros((5, 3, 3))
         col, resid = np.zeros((3, 3)), np.zeros((3, 3))
-        normal_equations(taus, d, weak, 1e-4, col, estimate, taus, has_letgo, np.ones(3), resid, np.empty((n_all, n_all)), np.empty(n_all))
+        hess, grad = np.empty((n_all, n_all)), np.empty(n_all)
+        normal_equations(taus, d, weak, 1e-4, col, estimate, taus, has_letgo, np.ones(3), resid, hess, grad)
         apply_step(taus, d, weak, 1e-4, col, estimate, taus, has_letgo, np.zeros(n_all), resid)
     y = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.1], [0.2, 0.0, 1.15]])
     release_profile(taus - 0.1, y, g, np.array([1], dtype=np.int64), np.empty(1), np.empty((1, 3, 3)))
