@@ -22,9 +22,11 @@
    every frame (``frames_per_pass`` above the frame count, the work of a search without a bound),
    and both on a 1 kHz prediction (1001 frames), to show that the bounded search's cost does not
    grow with the path's sample rate; ``replan_same_as_every_frame`` counts the re-plans whose
-   result (rule, time, assignment, targets) equals the peer's. The garbage collector runs as in
-   the control loop (``coreach.loop.clock``): heap frozen after set-up, no automatic collection,
-   the young generation collected between frames (outside the timed calls).
+   result (rule, time, assignment, targets) equals the peer's. Frames are paced as the control
+   loop paces its ticks (``coreach.loop.clock``): a short sleep before each frame's calls
+   (``FRAME_WAIT_S``; a loop sleeps until its next tick, so its calls start after a wake-up),
+   the heap frozen after set-up, no automatic collection, the young generation collected
+   between frames (outside the timed calls).
 
     python benchmarks/bench_predict.py [--json] [--throws N]
 """
@@ -58,6 +60,8 @@ OBSERVED_S = (0.1, 0.2, 0.3)
 DRAG_K = 0.1
 G = np.array([0.0, 0.0, -9.81])
 REPEATS = 2
+#: Sleep before each frame's timed calls [s] (a control loop's wait for its next tick).
+FRAME_WAIT_S = 2e-4
 
 
 def _lstsq_gravity_known(t: np.ndarray, p: np.ndarray, t_eval: float) -> np.ndarray:
@@ -214,6 +218,9 @@ def replan_cost(n_throws: int = 20) -> dict:
         peers = {(f, b): make(64 if b == "bounded" else 100_000) for f, b in peer_ns}
         for k in range(t.shape[0]):
             gc.collect(0)  # the young generation, between frames (a control tick's slack time)
+            # Waiting for the next frame, as a control loop sleeps until its next tick: each
+            # frame's calls start after a wake-up, not in the middle of a scheduler time slice.
+            time.sleep(FRAME_WAIT_S)
             a = time.perf_counter_ns()
             tracker.update(t[k], p[k], q[k])
             b = time.perf_counter_ns()
