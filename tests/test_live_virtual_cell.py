@@ -165,3 +165,65 @@ def test_faults_parse():
         0.3,
         0.01,
     )
+
+
+def _jump_speed_ratio(through_interpolator: bool) -> float:
+    """The largest measured |qd| / limit while the servos chase a set-point 0.5 rad away for
+    0.4 s, the set-point re-applied every period (as a starved loop's last command is)."""
+    from coreach.live.virtual_cell import VirtualCell, VirtualCellConfig
+    from coreach.robots.cell_config import CellConfig
+
+    vc = VirtualCell(
+        "throw",
+        0,
+        CellConfig.from_toml(default_cell_path()),
+        config=VirtualCellConfig(robot_bind=("127.0.0.1", 0), natnet_bind=None),
+    )
+    try:
+        limits = vc.cell.speed_limits
+        q0 = vc.cell.q(vc.world.data).copy()
+        target = q0 + 0.5 * np.sign(np.random.default_rng(0).standard_normal(q0.shape))
+        qd = 0.8 * limits * np.sign(target - q0)
+        worst = 0.0
+        for k in range(200):
+            if through_interpolator:
+                q_r, qd_r, _ = vc.interpolator.update(target, qd, fresh=k == 0)
+                command = JointCommand(q_r.copy(), qd_r.copy(), None, 0.0, k, CommandMode.TRACK)
+            else:
+                command = JointCommand(target, qd, None, 0.0, k, CommandMode.TRACK)
+            vc.robot.send_command(command)
+            vc.robot.advance(vc.dt)
+            worst = max(worst, float(np.max(np.abs(vc.cell.qd(vc.world.data)) / limits)))
+        return worst
+    finally:
+        vc.close()
+
+
+def test_a_set_point_jump_straight_to_the_servos_exceeds_the_speed_limits_and_interpolated_does_not():
+    """The root cause of the starved runs' speeds beyond the limits: the servo's velocity loop
+    saturates at the rated speed when the set-point is far, and the arm's dynamics carry the
+    joints beyond it. The cell's interpolator keeps the measured speeds within the limits."""
+    assert _jump_speed_ratio(through_interpolator=False) > 1.05
+    assert _jump_speed_ratio(through_interpolator=True) <= 1.0
+
+
+@pytest.mark.parametrize("loop_every, cell_every", [(1, 10), (3, 1), (2, 3)])
+def test_starved_loop_or_cell_keeps_the_measured_joint_speeds_within_the_limits(loop_every, cell_every):
+    """Deterministic starvation over the wire (lock-step): the cell ticking every 10th period
+    only (its physics catching up 10 periods at once, the newest command a jump ahead), the loop
+    ticking every 3rd period, or both starved: the joints stay within their speed limits."""
+    from coreach.live.runner import run_lockstep
+    from coreach.robots.cell_config import CellConfig
+
+    summary, stats = run_lockstep(
+        "throw",
+        1,
+        CellConfig.from_toml(default_cell_path()),
+        mocap="udp",
+        loop_every=loop_every,
+        cell_every=cell_every,
+    )
+    assert summary["max_joint_speed_ratio"] <= 1.0
+    assert summary["ticks_over_speed_limit"] == 0
+    assert summary["joint_limit_violations"] == 0
+    assert stats["guard"]["held_nonfinite"] == 0

@@ -296,6 +296,8 @@ def run_lockstep(
     mocap: str = "udp",
     faults: Any = None,
     max_object_age_s: float | None = 0.15,
+    loop_every: int = 1,
+    cell_every: int = 1,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """The task over loopback UDP with the virtual cell in lock-step on a simulated clock.
 
@@ -312,6 +314,11 @@ def run_lockstep(
         mocap: ``udp`` (pose stream) or ``natnet``.
         faults: :class:`coreach.live.virtual_cell.Faults` (``kill_at`` is not allowed here).
         max_object_age_s: The loop's motion-capture age limit [s].
+        loop_every: A starved loop: it ticks every ``loop_every``-th control period only (its
+            clock skips the others, as a :class:`FixedRateClock` does after an overrun), the
+            cell on every period.
+        cell_every: A starved cell: it ticks every ``cell_every``-th period only and its physics
+            catches up with the clock then (the periods in between run at once).
 
     Returns:
         ``(cell summary, loop statistics)``.
@@ -334,14 +341,24 @@ def run_lockstep(
     stages = build_stages(spec.name, cfg, cell_config, spec.obj, spec.motion_kind, spec.gamma0)
     n_arms, n_joints = stages.guard.limits.shape
     dt = 1.0 / cfg.control.rate_hz
+    for name, every in (("loop_every", loop_every), ("cell_every", cell_every)):
+        if not (isinstance(every, int) and 1 <= every <= 100):
+            raise ConfigurationError(name, every, "an integer number of periods in [1, 100]")
     done = [False]
+    cell_now = [0.0]
+    periods = [0]
 
     def advance(period: float) -> None:
-        # The cell's tick at the time of the loop tick about to start.
-        if not done[0]:
-            done[0] = not vc.tick(clock.now() + period)
+        # The cell's ticks up to the time of the loop tick about to start.
+        start = clock.now()
+        for i in range(1, loop_every + 1):
+            periods[0] += 1
+            if done[0] or periods[0] % cell_every:
+                continue
+            cell_now[0] = start + i * dt
+            done[0] = not vc.tick(cell_now[0])
 
-    clock = SimClock(dt, advance=advance)
+    clock = SimClock(dt * loop_every, advance=advance)
     vc_config = VirtualCellConfig(
         robot_bind=("127.0.0.1", 0),
         natnet_bind=("127.0.0.1", 0) if mocap == "natnet" else None,
@@ -351,7 +368,7 @@ def run_lockstep(
         watchdog_s=0.1,
     )
     vc = VirtualCell(
-        task, seed, cell_config, cfg, None, vc_config, faults, now=lambda: clock.now() + dt
+        task, seed, cell_config, cfg, None, vc_config, faults, now=lambda: cell_now[0]
     )
     vc.begin()
     robot = UdpRobotPort(
@@ -389,7 +406,7 @@ def run_lockstep(
         stages.guard,
         LoopConfig(max_object_age_s=max_object_age_s, max_state_age_s=0.05, robot_timeout_s=1.0),
     )
-    limit = int(round((vc.duration + 5.0) / dt))
+    limit = int(round((vc.duration + 5.0) / (dt * loop_every)))
 
     def after_tick(t: float) -> bool:
         if vc.task_over:

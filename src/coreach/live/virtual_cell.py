@@ -4,11 +4,16 @@ and a motion-capture stream (``coreach virtual-cell``).
 Per control tick (``control.rate_hz``, paced by :class:`coreach.loop.FixedRateClock`):
 
 1. the newest command from the robot server (:class:`~coreach.live.transport.UdpRobotServer`)
-   goes to the simulated robot (:class:`coreach.sim.pipeline.SimRobotPort`: joint impedance
-   servos and feed-forward, as in ``coreach run``); without a command for ``watchdog_s`` the
-   arms hold where they are (state status ``HOLDING``), as a robot controller's watchdog does;
-2. the physics of one period; the motion-capture model (:class:`coreach.sim.mocap.MotionCapture`,
-   noise, latency, occlusions) sees every physics step;
+   goes to the joint controller's interpolator (:class:`~coreach.live.joint_controller.JointInterpolator`):
+   a regular command passes through to the simulated robot (:class:`coreach.sim.pipeline.SimRobotPort`:
+   joint impedance servos and feed-forward, as in ``coreach run``); a set-point that jumps after a
+   gap, or a period without a new command, is interpolated within the speed and acceleration
+   bounds (never the stale command's speed re-applied); without a command for ``watchdog_s`` the
+   arms come to rest where they are (state status ``HOLDING``), as a robot controller's watchdog
+   does;
+2. the physics of one period, each period with its own interpolated set-point (also when the
+   physics catches up after a late tick); the motion-capture model
+   (:class:`coreach.sim.mocap.MotionCapture`, noise, latency, occlusions) sees every physics step;
 3. the frames whose delivery time has come are streamed (NatNet and/or the plain pose stream)
    with their capture time stamps, then the joint state.
 
@@ -45,6 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError
+from coreach.live.joint_controller import JointInterpolator
 from coreach.live.natnet import MocapFrame, NatNetServer, RigidBodyPose
 from coreach.live.pose_stream import PoseStreamServer
 from coreach.live.protocol import CommandStatus, StateStatus
@@ -330,6 +336,8 @@ class VirtualCell:
         self._holding = False
         self._current: JointCommand | None = None
         self._fresh_command = False
+        self.interpolator = JointInterpolator(self.cell.speed_limits, self.dt)
+        self.interpolator.reset(self.cell.q(self.world.data))
         self.summary: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ control
@@ -356,29 +364,35 @@ class VirtualCell:
         if mode is CommandMode.TRACK and self._first_track is None:
             self._first_track = t
         qdd = None if packet.accelerations is None else np.array(packet.accelerations)
-        command = JointCommand(
+        self._current = JointCommand(
             np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode
         )
-        self.robot.send_command(command)
-        self._current = command
+        self._fresh_command = True
 
-    def _reapply(self) -> None:
-        """Re-send the current set-point to the servos, without its feed-forward.
+    def _servo_period(self) -> None:
+        """The set-point of one servo period, through the interpolator, to the servos.
 
         A robot's servo recomputes its speed-limited target every cycle from the joint angles
-        of that cycle (``Cell.set_joint_targets`` wants a call per control period), and the
-        feed-forward acceleration belongs to the one period it was computed for: when no new
-        command arrived for this period (a late loop tick, a lost datagram, or physics catching
-        up) the set-point is applied again from the joints now.
+        of that cycle (``Cell.set_joint_targets`` wants a call per control period); the
+        command's speed and feed-forward acceleration belong to the one period it was computed
+        for. A fresh command consistent with the reference passes through; a period without a
+        new command (a late loop tick, a lost datagram, physics catching up after a late tick
+        of the cell) or a jump is interpolated towards the command's position, no feed-forward.
         """
         c = self._current
-        if c is not None and self.cfg.control.command_delay_s == 0.0:
-            self.robot.send_command(JointCommand(c.q, c.qd, None, c.time, c.sequence, c.mode))
+        fresh, self._fresh_command = self._fresh_command, False
+        if c is None:
+            return
+        q_r, qd_r, passed = self.interpolator.update(c.q, c.qd, fresh=fresh)
+        qdd = c.qdd if passed else None
+        self.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), qdd, c.time, c.sequence, c.mode))
 
     def _hold_here(self, t: float) -> None:
+        # A target of the cell, not a point of the loop's trajectory: the interpolator brings
+        # the joints to rest there within its bounds.
         q = self.cell.q(self.world.data)
         self._current = JointCommand(q, np.zeros_like(q), None, t, 0, CommandMode.HOLD)
-        self.robot.send_command(self._current)
+        self._fresh_command = False
 
     def run(
         self,
@@ -463,7 +477,6 @@ class VirtualCell:
         if command is not None and command.sequence != self._last_seq and not self._holding:
             self._last_seq = command.sequence
             self._apply(command, t_sim)
-            self._fresh_command = True
             self._status = StateStatus.OK
             if int(command.status) == int(CommandStatus.STOP):
                 self._stopped_at_rest = bool(np.all(np.abs(command.velocities) < 1e-9))
@@ -492,10 +505,7 @@ class VirtualCell:
                 self.slipped_s += slip
                 steps = MAX_CATCHUP
             for _ in range(steps):
-                if self._fresh_command:
-                    self._fresh_command = False
-                else:
-                    self._reapply()
+                self._servo_period()
                 self.robot.advance(self.dt)
                 self._periods_done += 1
                 t_sim = self.world.t

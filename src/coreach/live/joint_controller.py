@@ -1,0 +1,117 @@
+"""The robot side's set-point interpolator: what a joint controller does between the loop's commands.
+
+A robot's joint controller runs its own cycle and never hands a network set-point to its servos
+as it is: a set-point that jumps (the loop was late, a datagram was lost, the newest of a burst
+is several periods ahead of the previous one) or one that does not come (the controller's cycle
+runs on without a new command) would make the servo's velocity loop saturate at the rated
+speed, and the arm's dynamics carry the joints beyond it. :class:`JointInterpolator` keeps a
+reference ``(q_r, qd_r)`` that the servos track, advanced once per servo period ``dt`` from the
+newest command:
+
+- **pass-through**: a fresh command (arrived for this period) within ``speed * dt`` of the
+  reference, with speeds within the limits, becomes the reference as it is, with its
+  feed-forward: the loop's regular commands reach the servos unchanged (as in ``coreach run``);
+- **catch-up**: otherwise (a jump, a stale command re-used, a hold target of the cell) the
+  reference moves towards the command's position with bounded speed and acceleration, each
+  joint on its own:
+
+  ``v = sign(e) min(catch_up_speed, sqrt(2 a |e|), |e| / dt)`` with ``e = q_c - q_r``, then
+  ``qd_r`` moves towards ``v`` by at most ``a dt`` and ``q_r += qd_r dt`` (the command's own
+  speed is not re-used: it belonged to the period it was computed for); no feed-forward.
+
+So the reference's speed never exceeds the speed limits, whatever the timing of the commands,
+and on the catch-up path neither ``catch_up_speed`` nor the acceleration ``a``: the servo's
+velocity loop keeps its headroom and the measured speeds stay within the limits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._validate import check_range
+from coreach.exceptions import ConfigurationError, ShapeError
+
+__all__ = ["JointInterpolator"]
+
+Array = NDArray[np.float64]
+
+
+class JointInterpolator:
+    """Set-point interpolation of a joint controller (per servo period).
+
+    Args:
+        speed: Joint speed limits (n_arms, n_joints) [rad/s], > 0.
+        dt: The servo period [s].
+        catch_up_scale: Fraction of the speed limits the reference moves at on the catch-up
+            path (headroom for the servo's velocity loop).
+        acceleration: Joint acceleration bound of the catch-up path [rad/s^2], per joint or one
+            value; default: from the speed limit to rest in 0.2 s (the loop's brake).
+    """
+
+    def __init__(
+        self,
+        speed: Array,
+        dt: float,
+        *,
+        catch_up_scale: float = 0.8,
+        acceleration: float | Array | None = None,
+    ) -> None:
+        sp = np.array(speed, dtype=np.float64)
+        if sp.ndim != 2 or not np.all(np.isfinite(sp)) or not np.all(sp > 0.0):
+            raise ConfigurationError("speed", speed, "positive finite speed limits (n_arms, n_joints) [rad/s]")
+        self.speed = sp
+        self.dt = check_range("dt", dt, 1e-5, 1.0)
+        scale = check_range("catch_up_scale", catch_up_scale, 1e-3, 1.0)
+        self._catch_up = sp * scale
+        if acceleration is None:
+            acc = sp / 0.2
+        else:
+            acc = np.broadcast_to(np.asarray(acceleration, dtype=np.float64), sp.shape).copy()
+            if not np.all(np.isfinite(acc)) or not np.all(acc > 0.0):
+                raise ConfigurationError("acceleration", acceleration, "positive accelerations [rad/s^2]")
+        self.acceleration = acc
+        self._step_tol = sp * self.dt * (1.0 + 1e-9)
+        self.q: Array | None = None
+        self.qd: Array | None = None
+        self.passed = 0
+        self.interpolated = 0
+
+    def reset(self, q: Array, qd: Array | None = None) -> None:
+        """Start the reference at the measured joints ``q`` [rad] (speeds ``qd`` [rad/s], default 0)."""
+        q = np.array(q, dtype=np.float64)
+        if q.shape != self.speed.shape or not np.all(np.isfinite(q)):
+            raise ShapeError("q", q, f"finite joint angles of shape {self.speed.shape}")
+        self.q = q
+        self.qd = np.zeros_like(q) if qd is None else np.clip(np.array(qd, dtype=np.float64), -self.speed, self.speed)
+
+    def update(self, q_c: Array, qd_c: Array, *, fresh: bool) -> tuple[Array, Array, bool]:
+        """One servo period towards the command ``(q_c [rad], qd_c [rad/s])``.
+
+        Args:
+            q_c: The newest command's positions.
+            qd_c: Its speeds.
+            fresh: The command arrived for this period (False: re-used, or a target of the cell).
+
+        Returns:
+            ``(q_r, qd_r, passed)``: the reference for the servos (the interpolator's own arrays)
+            and whether the command passed through unchanged (its feed-forward may be applied).
+        """
+        if self.q is None or self.qd is None:
+            self.reset(q_c)
+        q_r, qd_r = self.q, self.qd
+        assert q_r is not None and qd_r is not None
+        e = q_c - q_r
+        if fresh and np.all(np.abs(e) <= self._step_tol) and np.all(np.abs(qd_c) <= self.speed):
+            self.q, self.qd = np.array(q_c, dtype=np.float64), np.array(qd_c, dtype=np.float64)
+            self.passed += 1
+            return self.q, self.qd, True
+        dt, a = self.dt, self.acceleration
+        mag = np.abs(e)
+        v = np.sign(e) * np.minimum(np.minimum(self._catch_up, np.sqrt(2.0 * a * mag)), mag / dt)
+        qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
+        np.clip(qd_new, -self.speed, self.speed, out=qd_new)
+        self.q = q_r + qd_new * dt
+        self.qd = qd_new
+        self.interpolated += 1
+        return self.q, self.qd, False
