@@ -36,6 +36,7 @@ CELLS: dict[str, tuple[Path, tuple[str, ...]]] = {
     "dual_panda": (HERE / "cells" / "dual_panda.toml", ("handover", "throw")),
     "iiwa_panda": (HERE / "cells" / "iiwa_panda.toml", ("handover", "throw")),
     "dual_ur5e": (HERE / "cells" / "dual_ur5e.toml", ("handover", "throw")),
+    "ur5e_panda": (HERE / "cells" / "ur5e_panda.toml", ("handover", "throw")),
     "three_arms": (HERE / "cells" / "three_arms.toml", ("handover",)),
     "four_arms": (HERE / "cells" / "four_arms.toml", ("handover",)),
     "urdf_six_dof": (REPO / "docs" / "examples" / "urdf_arm" / "handover.toml", ("handover", "throw")),

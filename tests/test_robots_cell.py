@@ -184,3 +184,37 @@ def test_monitoring_shortcuts_equal_the_plain_computations(cell: Cell) -> None:
             np.testing.assert_array_equal(w[j], vel[:3])
             np.testing.assert_array_equal(v[j], vel[3:])
     assert contacts_seen > 0  # some random configurations do collide
+
+
+def test_a_padding_joint_moves_nothing_and_rests_at_zero():
+    """UR5e + Panda: the UR's padding joint (7th entry) is a hinge on its base: turning it
+    leaves every grasp pose as it is; the servos hold it at 0."""
+    import mujoco
+
+    from coreach.robots.cell import Cell
+    from coreach.robots.cell_config import CellConfig
+
+    cfg = CellConfig.from_dict(
+        {
+            "arm": [
+                {"name": "ur", "model": "ur5e", "position": [0.0, 0.5, 0.0], "yaw_deg": 180.0},
+                {"name": "panda", "model": "franka_panda", "position": [0.0, -0.5, 0.0]},
+            ]
+        }
+    )
+    cell = Cell.build(cfg)
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    assert cell.q(data).shape == (2, 7)
+    p0, R0 = cell.ee_pose(data)
+    q = cfg.q_home.copy()
+    q[0, 6] = 0.09
+    cell.set_q(data, q)
+    p1, R1 = cell.ee_pose(data)
+    np.testing.assert_allclose(p1, p0, atol=1e-12)
+    np.testing.assert_allclose(R1, R0, atol=1e-12)
+    cell.reset(data)
+    cell.set_joint_targets(data, cfg.q_home)
+    for _ in range(200):
+        mujoco.mj_step(cell.model, data)
+    assert abs(cell.q(data)[0, 6]) < 1e-6

@@ -130,3 +130,27 @@ def test_utf8_byte_order_mark_is_accepted(tmp_path: Path) -> None:
     path = tmp_path / "bom.toml"
     path.write_bytes(b"\xef\xbb\xbf" + GOOD.encode())
     assert CellConfig.from_toml(path).n_arms == CellConfig.from_toml(_write(tmp_path, GOOD)).n_arms
+
+
+def test_arms_of_different_joint_counts_share_padded_arrays():
+    """A UR5e (6) and a Panda (7): (n_arms, max_joints) arrays, the UR's 7th entry a padding
+    joint that rests at 0 with its own limits; the arms' own entries are their models'."""
+    from coreach.robots.cell_config import PADDING_JOINT_RANGE, PADDING_JOINT_SPEED
+
+    cell = CellConfig.from_dict(
+        {
+            "arm": [
+                {"name": "ur", "model": "ur5e", "position": [0.0, 0.5, 0.0], "yaw_deg": 180.0},
+                {"name": "panda", "model": "franka_panda", "position": [0.0, -0.5, 0.0]},
+            ]
+        }
+    )
+    assert cell.joint_counts.tolist() == [6, 7] and cell.max_joints == 7
+    assert cell.joint_mask.tolist() == [[True] * 6 + [False], [True] * 7]
+    ur, panda = (a.model for a in cell.arms)
+    np.testing.assert_array_equal(cell.joint_lower[0, :6], ur.lower)
+    np.testing.assert_array_equal(cell.joint_upper[1], panda.upper)
+    assert cell.joint_lower[0, 6] == -PADDING_JOINT_RANGE and cell.joint_upper[0, 6] == PADDING_JOINT_RANGE
+    assert cell.joint_speed_limits[0, 6] == PADDING_JOINT_SPEED
+    assert cell.q_home[0, 6] == 0.0
+    np.testing.assert_array_equal(cell.q_home[1], panda.home)

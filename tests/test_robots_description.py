@@ -162,8 +162,10 @@ def test_cell_toml_errors_name_the_arm_key(tmp_path: Path) -> None:
         f'[[arm]]\nmodel = "lwr_4_plus"\nposition = [0, 0.5, 0]\n'
         f'[[arm]]\ndescription = "{URDF.name}"\nee = "tool0"\nposition = [0, -0.5, 0]\n'
     )
-    with pytest.raises(ConfigurationError, match="7 joints like arm\\[0\\]"):
-        CellConfig.from_toml(mixed)
+    cell = CellConfig.from_toml(mixed)  # 7 and 6 joints: padded, not refused
+    assert cell.joint_counts.tolist() == [7, 6] and cell.max_joints == 7
+    assert cell.joint_mask.tolist() == [[True] * 7, [True] * 6 + [False]]
+    assert cell.q_home.shape == (2, 7) and cell.q_home[1, 6] == 0.0
     both = tmp_path / "both.toml"
     both.write_text('[[arm]]\nmodel = "lwr_4_plus"\ndescription = "x.urdf"\nposition = [0, 0, 0]\n')
     with pytest.raises(ConfigurationError, match="either a 'model' or a 'description'"):

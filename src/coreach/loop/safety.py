@@ -79,13 +79,9 @@ class JointLimits:
 
     @classmethod
     def from_cell_config(cls, cell_config: CellConfig) -> JointLimits:
-        """The datasheet limits of the cell's arms."""
-        arms = cell_config.arms
-        return cls(
-            np.stack([a.model.lower for a in arms]),
-            np.stack([a.model.upper for a in arms]),
-            np.stack([a.model.speed_limits for a in arms]),
-        )
+        """The datasheet limits of the cell's arms, (n_arms, max_joints) with the padding
+        joints' (coreach.robots.cell_config) where an arm has fewer joints."""
+        return cls(cell_config.joint_lower, cell_config.joint_upper, cell_config.joint_speed_limits)
 
 
 @dataclass

@@ -27,7 +27,13 @@ from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import ArmModel
 from coreach.robots.cell_config import CellConfig
-from coreach.robots.mjcf import FINGER_TRAVEL, build_cell_spec, build_cell_xml, collision_geom_names
+from coreach.robots.mjcf import (
+    FINGER_TRAVEL,
+    build_cell_spec,
+    build_cell_xml,
+    collision_geom_names,
+    padding_joint_names,
+)
 
 __all__ = ["ArmHandles", "Cell"]
 
@@ -98,8 +104,11 @@ class Cell:
         A = mujoco.mjtObj.mjOBJ_ACTUATOR
         for arm in config.arms:
             p = arm.name
-            n_j = arm.model.n_joints
-            joints = [_id(model, J, f"{p}/{name}") for name in arm.model.joint_names]
+            # The joint arrays are (n_arms, max_joints): an arm with fewer joints has padding
+            # joints at the end of its row (coreach.robots.cell_config).
+            n_j = config.max_joints
+            names = [*arm.model.joint_names, *padding_joint_names(arm, n_j)]
+            joints = [_id(model, J, f"{p}/{name}") for name in names]
             pos_act = [_id(model, A, f"{p}/pos{k + 1}", False) for k in range(n_j)]
             vel_act = [_id(model, A, f"{p}/vel{k + 1}", False) for k in range(n_j)]
             finger = _id(model, J, f"{p}/finger_left", False)
@@ -132,9 +141,9 @@ class Cell:
         self.qpos_adr: NDArray[np.int64] = np.stack([a.qpos_adr for a in arms])
         self.dof_adr: NDArray[np.int64] = np.stack([a.dof_adr for a in arms])
         self.ee_site_ids: NDArray[np.int64] = np.array([a.ee_site for a in arms])
-        self.lower: Array = np.stack([a.model.lower for a in arms])
-        self.upper: Array = np.stack([a.model.upper for a in arms])
-        self.speed_limits: Array = np.stack([a.model.speed_limits for a in arms])
+        self.lower: Array = config.joint_lower
+        self.upper: Array = config.joint_upper
+        self.speed_limits: Array = config.joint_speed_limits
         self.table_geom: int = _id(model, mujoco.mjtObj.mjOBJ_GEOM, "table", False)
         n_joints = self.qpos_adr.shape[1]
         self._has_servos = all(len(a.pos_actuators) == n_joints for a in arms)
@@ -163,8 +172,9 @@ class Cell:
         self._dof_all = self.dof_adr
         self._qpos_all = self.qpos_adr
         self._qd_max_all = self.speed_limits
-        self._kp_over_kv = np.stack(
-            [np.array(a.stiffness) / np.array(a.damping) for a in config.arms]
+        # The padding joints' servos (kp 1, kv 0.1, coreach.robots.mjcf) hold them at 0.
+        self._kp_over_kv = config.padded(
+            [np.array(a.stiffness) / np.array(a.damping) for a in config.arms], 10.0
         )
         self._acc_full = np.zeros(model.nv)
         self._tau_full = np.zeros(model.nv)

@@ -33,7 +33,14 @@ A cell is read from TOML (see ``assets/default_cell.toml`` and docs/robots.md)::
     qd_max = [...]            # required for an MJCF (it has no speed limits)
     torque_limits = [...]
 
-Every arm of a cell has the same number of joints (the (n_arms, n_joints) arrays of the loop).
+Arms of different joint counts share one cell (a UR5e and a Panda). The loop's joint arrays are
+(n_arms, max_joints): an arm with fewer joints than the cell's most has *padding joints* at the
+end of its row (:attr:`CellConfig.joint_mask` is False there, :attr:`CellConfig.joint_counts`
+gives each arm's own count). In the simulated cell a padding joint is a hinge of its own
+massless body on the arm's base: it moves nothing, its range is
++-:data:`PADDING_JOINT_RANGE`, its speed limit :data:`PADDING_JOINT_SPEED` and it rests at 0,
+so every port, the IK, the guard and the log handle the padded arrays like any other. A real
+robot interface (the live protocol) sends and receives 0 in the padded entries and ignores them.
 
 Errors name the key path (``arm[1].model``) and, when read from a file, its line.
 """
@@ -61,6 +68,8 @@ __all__ = [
     "ArmPlacement",
     "TableConfig",
     "CellConfig",
+    "PADDING_JOINT_RANGE",
+    "PADDING_JOINT_SPEED",
     "default_cell_path",
 ]
 
@@ -82,6 +91,12 @@ DEFAULT_DAMPING: dict[str, tuple[float, ...]] = {
 _FALLBACK_GAINS = (100.0, 10.0)
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+#: Range of a padding joint [rad] (+- this), wider than the IK's limit margin so that its range
+#: box stays feasible; the joint itself always rests at 0.
+PADDING_JOINT_RANGE = 0.1
+#: Speed limit of a padding joint [rad/s] (any positive number: it never moves).
+PADDING_JOINT_SPEED = 1.0
 
 
 def _vector(key: str, value: Any, length: int) -> tuple[float, ...]:
@@ -228,15 +243,6 @@ class CellConfig:
         names = [a.name for a in arms]
         if len(set(names)) != len(names):
             raise ConfigurationError("arm.name", names, "unique arm names")
-        counts = [a.model.n_joints for a in arms]
-        for j, a in enumerate(arms):
-            if counts[j] != counts[0]:
-                raise ConfigurationError(
-                    f"arm[{j}].model",
-                    f"{a.model.name} ({counts[j]} joints)",
-                    f"{counts[0]} joints like arm[0] {arms[0].model.name}: the arms of one cell "
-                    "share the (n_arms, n_joints) joint arrays",
-                )
         object.__setattr__(self, "arms", arms)
         if (
             not isinstance(self.timestep, (int, float))
@@ -255,9 +261,48 @@ class CellConfig:
         return tuple(a.name for a in self.arms)
 
     @property
+    def joint_counts(self) -> NDArray[np.int64]:
+        """Each arm's own number of joints (n_arms,)."""
+        return np.array([a.model.n_joints for a in self.arms], dtype=np.int64)
+
+    @property
+    def max_joints(self) -> int:
+        """Width of the joint arrays (n_arms, max_joints): the largest arm's joint count."""
+        return int(self.joint_counts.max())
+
+    @property
+    def joint_mask(self) -> NDArray[np.bool_]:
+        """(n_arms, max_joints): True for an arm's own joints, False for its padding joints."""
+        return np.arange(self.max_joints)[None, :] < self.joint_counts[:, None]
+
+    def padded(self, rows: Sequence[Any], fill: float) -> Array:
+        """Per-arm rows of ``joint_counts[j]`` values as one (n_arms, max_joints) array, the
+        padding entries set to ``fill``."""
+        out = np.full((self.n_arms, self.max_joints), float(fill))
+        for j, row in enumerate(rows):
+            values = np.asarray(row, dtype=np.float64).ravel()
+            out[j, : values.size] = values
+        return out
+
+    @property
     def q_home(self) -> Array:
-        """Home configurations (n_arms, n_joints) [rad]."""
-        return np.array([a.q_home for a in self.arms])
+        """Home configurations (n_arms, max_joints) [rad]; padding joints at 0."""
+        return self.padded([a.q_home for a in self.arms], 0.0)
+
+    @property
+    def joint_lower(self) -> Array:
+        """Lower joint limits (n_arms, max_joints) [rad]; padding joints -PADDING_JOINT_RANGE."""
+        return self.padded([a.model.lower for a in self.arms], -PADDING_JOINT_RANGE)
+
+    @property
+    def joint_upper(self) -> Array:
+        """Upper joint limits (n_arms, max_joints) [rad]; padding joints PADDING_JOINT_RANGE."""
+        return self.padded([a.model.upper for a in self.arms], PADDING_JOINT_RANGE)
+
+    @property
+    def joint_speed_limits(self) -> Array:
+        """Speed limits (n_arms, max_joints) [rad/s]; padding joints PADDING_JOINT_SPEED."""
+        return self.padded([a.model.speed_limits for a in self.arms], PADDING_JOINT_SPEED)
 
     # ------------------------------------------------------------------ construction
     @classmethod

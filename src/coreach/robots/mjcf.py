@@ -42,7 +42,12 @@ import mujoco
 import numpy as np
 
 from coreach.robots.arm_model import ArmModel, KukaChain
-from coreach.robots.cell_config import ArmPlacement, CellConfig
+from coreach.robots.cell_config import (
+    PADDING_JOINT_RANGE,
+    PADDING_JOINT_SPEED,
+    ArmPlacement,
+    CellConfig,
+)
 
 __all__ = [
     "ENV_CONTYPE",
@@ -207,7 +212,29 @@ def hand_xml(
     return "\n".join(out)
 
 
-def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False) -> str:
+def padding_joint_names(arm: ArmPlacement, max_joints: int) -> list[str]:
+    """Names (without the arm prefix) of the padding joints an arm gets in a cell whose
+    largest arm has ``max_joints`` joints (see :mod:`coreach.robots.cell_config`)."""
+    return [f"pad_joint{k + 1}" for k in range(max_joints - arm.model.n_joints)]
+
+
+def _padding_xml(arm: ArmPlacement, max_joints: int) -> str:
+    """One massless hinge body per padding joint, on the arm's base: it moves nothing."""
+    out = []
+    for name in padding_joint_names(arm, max_joints):
+        out.append(
+            f'<body name="{arm.name}/{name}_body" gravcomp="1">'
+            '<inertial pos="0 0 0" mass="0.001" diaginertia="1e-6 1e-6 1e-6"/>'
+            f'<joint name="{arm.name}/{name}" type="hinge" axis="0 0 1" '
+            f'range="{-PADDING_JOINT_RANGE:.9g} {PADDING_JOINT_RANGE:.9g}" limited="true" '
+            'armature="0.01" damping="0.1"/></body>'
+        )
+    return "".join(out)
+
+
+def arm_body_xml(
+    arm: ArmPlacement, index: int, *, kinematic_only: bool = False, max_joints: int | None = None
+) -> str:
     """The ``<body>`` tree of one arm with its hand, placed at its base pose.
 
     A KUKA arm is written here in full. A described arm gets only its ``<arm>/base`` body and
@@ -217,6 +244,8 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
         arm: Placement and model.
         index: Position of the arm in the cell (selects its contact bit).
         kinematic_only: Fix the fingers open (no finger joints), for the IK model.
+        max_joints: The cell's largest joint count; an arm with fewer joints gets padding
+            joints on its base (:func:`padding_joint_names`). Default: the arm's own.
     """
     m = arm.model
     p = arm.name
@@ -225,6 +254,7 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
         f'<body name="{p}/base" pos="{_f(arm.p_base_in_world)}" quat="{_f(arm.q_base_in_world)}">'
     )
     out.append(f'<site name="{p}/base" size="0.01" rgba="0 0 1 1"/>')
+    out.append(_padding_xml(arm, m.n_joints if max_joints is None else max_joints))
     chain = m.kuka
     if chain is None:
         out.append("</body>")
@@ -273,20 +303,32 @@ def arm_body_xml(arm: ArmPlacement, index: int, *, kinematic_only: bool = False)
     return "\n".join(out)
 
 
-def _actuators_xml(arm: ArmPlacement) -> str:
+def _actuators_xml(arm: ArmPlacement, max_joints: int | None = None) -> str:
     p = arm.name
     m = arm.model
     lines = []
     joints = [f"{p}/{j}" for j in m.joint_names]
+    pads = [f"{p}/{j}" for j in padding_joint_names(arm, max_joints or m.n_joints)]
     for k, joint in enumerate(joints):
         lines.append(
             f'<position name="{p}/pos{k + 1}" joint="{joint}" kp="{arm.stiffness[k]:.6g}" '
             f'ctrlrange="{m.q_min[k]:.9g} {m.q_max[k]:.9g}"/>'
         )
+    for k, joint in enumerate(pads, start=len(joints)):
+        lines.append(
+            f'<position name="{p}/pos{k + 1}" joint="{joint}" kp="1" '
+            f'ctrlrange="{-PADDING_JOINT_RANGE:.9g} {PADDING_JOINT_RANGE:.9g}"/>'
+        )
     for k, joint in enumerate(joints):
         lim = 2.0 * m.qd_max[k]
         lines.append(
             f'<velocity name="{p}/vel{k + 1}" joint="{joint}" kv="{arm.damping[k]:.6g}" '
+            f'ctrlrange="{-lim:.6g} {lim:.6g}"/>'
+        )
+    for k, joint in enumerate(pads, start=len(joints)):
+        lim = 2.0 * PADDING_JOINT_SPEED
+        lines.append(
+            f'<velocity name="{p}/vel{k + 1}" joint="{joint}" kv="0.1" '
             f'ctrlrange="{-lim:.6g} {lim:.6g}"/>'
         )
     if not m.has_hand:
@@ -359,7 +401,7 @@ def build_cell_xml(
             f'{0.5 * height:.6g}" rgba="0.45 0.35 0.25 1" {env}/></body>'
         )
     for j, arm in enumerate(cell.arms):
-        parts.append(arm_body_xml(arm, j, kinematic_only=kinematic_only))
+        parts.append(arm_body_xml(arm, j, kinematic_only=kinematic_only, max_joints=cell.max_joints))
     parts.append(
         '<camera name="overview" pos="2.8 -2.2 1.4" xyaxes="0.62 0.78 0 -0.3 0.24 0.92" '
         'fovy="45"/>'
@@ -382,7 +424,7 @@ def build_cell_xml(
     if excludes:
         parts.append("<contact>" + "".join(excludes) + "</contact>")
     if not kinematic_only:
-        parts.append("<actuator>" + "\n".join(_actuators_xml(a) for a in cell.arms) + "</actuator>")
+        parts.append("<actuator>" + "\n".join(_actuators_xml(a, cell.max_joints) for a in cell.arms) + "</actuator>")
     parts.append(
         "<custom>"
         + "".join(
