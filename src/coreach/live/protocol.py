@@ -29,6 +29,13 @@ offset       size    type      field
 with ``N = n_arms * n_joints`` and arrays in row-major (n_arms, n_joints) order. A packet is
 ``44 + 16 N`` bytes, ``44 + 24 N`` with accelerations (two 7-joint arms: 268 and 380 bytes).
 
+Arms of different joint counts (a UR5e and a Panda): ``n_joints`` is the cell's largest count
+(:attr:`coreach.robots.cell_config.CellConfig.max_joints`) and each arm's row holds its own
+joints first, then zeros for its padding joints (``CellConfig.joint_mask`` is False there). The
+robot side sends 0 position and 0 velocity in a padding entry and ignores what a command puts
+there (the loop always commands 0 for it); the packet is the same (2, 7) one as for two 7-joint
+arms, so the format carries no per-arm count.
+
 A subscribe packet (kind 3) has ``n_arms = n_joints = 0``, status 0 and no arrays (44 bytes): the
 loop sends it until the first state arrives, asking the robot side to stream its states to the
 sender's address (the robot side then also takes commands only from that address).

@@ -14,7 +14,9 @@ Conventions shared by every port:
 - **Frames.** Positions and orientations are in the world frame of the cell (the frame of the
   cell TOML's arm bases), [m] and unit quaternions (w, x, y, z).
 - **Arrays.** Joint arrays are shaped (n_arms, n_joints) in the cell's arm order; no port
-  assumes a joint count.
+  assumes a joint count. In a cell of arms with different joint counts ``n_joints`` is the
+  largest (``CellConfig.max_joints``) and an arm's row ends with padding joints
+  (``CellConfig.joint_mask`` False): a port reports 0 for them and ignores their set-points.
 - **Freshness.** A port never blocks and never waits for data: ``poll`` and ``read_state``
   return what has arrived, possibly nothing. Deciding that data is stale is the loop's job
   (``LoopConfig.max_object_age_s`` and ``max_state_age_s``): a port passes on the newest data

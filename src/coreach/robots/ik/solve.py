@@ -74,6 +74,10 @@ class MultiArmIK:
         config: Weights, margins and mode.
         q_posture: Posture target (n_arms, n_joints) [rad]; default: the cell's home.
 
+    Every joint array is (n_arms, n_joints) with ``n_joints = CellConfig.max_joints``: an arm
+    with fewer joints has padding joints at the end of its row, real joints of the kinematic
+    model that move no frame (zero Jacobian columns); the posture task holds them at 0.
+
     Attributes:
         configuration: The ``mink.Configuration`` of the kinematic model (after a call, at the
             returned ``q_next``; a chained call starts from it without a check, so move it
