@@ -44,8 +44,9 @@ path's validation and the distance to the previous intercept, a few operations p
 
 "No feasible intercept" is a normal status. Its result still carries finite values: the previous
 intercept if one is still ahead, else the frame with the best workspace score (found pass by pass
-like rule 1, refining around the best frame of each pass), so a caller may keep moving towards
-it; it never replaces the remembered previous intercept.
+like rule 1, with half as many frames a pass, refining around the best frame of each pass: a
+fallback, cheaper than the search it follows), so a caller may keep moving towards it; it never
+replaces the remembered previous intercept.
 
 A bad measurement (a non-finite ``now``, end-effector positions that are not finite or beyond
 :data:`MAX_POSITION`, a path holding NaN, zero quaternions, positions beyond
@@ -385,8 +386,8 @@ class InterceptPlanner:
             now: Current time [s].
             p_ee_in_world: End-effector positions [m], (n, 3).
             best_effort: When no frame is feasible and no previous intercept is ahead, search
-                the best-scoring frame to report it (pass by pass, ``frames_per_pass`` frames a
-                pass, timing ignored). False reports the path sample nearest ``now`` instead,
+                the best-scoring frame to report it (pass by pass, ``frames_per_pass // 2``
+                frames a pass, timing ignored). False reports the path sample nearest ``now`` instead,
                 for callers that only act on feasible results (a control loop re-planning at
                 every frame).
 
@@ -540,9 +541,10 @@ class InterceptPlanner:
             )
         if frames is not None:
             t, p_obj, q_obj = frames
-            # Pass by pass, around the best frame of each pass (a NaN score never wins).
+            # Pass by pass, around the best frame of each pass, half the frames a pass of the
+            # search (a NaN score never wins).
             k, a = kernels.best_scoring_frame(
-                t, p_obj, q_obj, self.config.frames_per_pass, self.p_reach_in_object, self._checked,
+                t, p_obj, q_obj, max(8, self.config.frames_per_pass // 2), self.p_reach_in_object, self._checked,
                 self.assignments, self._feature_weights, self._n_components, self._thresholds,
             )
             return self._make_result(
