@@ -255,3 +255,55 @@ def test_bad_endpoints_are_refused_naming_the_option(text):
     with pytest.raises(ConfigurationError) as info:
         parse_endpoint("--robot", text, {"udp": None, "natnet": 1510})
     assert info.value.field == "--robot"
+
+
+def test_commands_are_made_reachable_from_the_measured_state_in_the_real_elapsed_time():
+    """With the speed limits, a command beyond ``speed * (age + period) + allowance`` of the
+    newest measured angles is clipped to it (the age being the real time since the measurement),
+    its speeds to the limits, and counted; a reachable command goes out unchanged."""
+    now = FakeTime()
+    server_sock = open_udp()
+    server = UdpRobotServer(server_sock.getsockname(), N_ARMS, N_JOINTS, now=now, sock=server_sock)
+    speed = np.full((N_ARMS, N_JOINTS), 2.0)
+    port = UdpRobotPort(
+        server.address, N_ARMS, N_JOINTS, now=now, peer_clock=PeerClock("estimate"),
+        speed_limits=speed, period=0.002, tracking_allowance=0.01,
+    )
+    try:
+        server.poll()
+        server.send_state(_q(0), _q(0), measured_at=now.t)
+        port.read_state()
+
+        seq = iter(range(1, 100))
+
+        def sent(q, qd):
+            port.send_command(JointCommand(q, qd, None, 0.0, next(seq), CommandMode.TRACK))
+            return server.poll()
+
+        got = sent(np.full((N_ARMS, N_JOINTS), 0.013), np.ones((N_ARMS, N_JOINTS)))
+        assert np.allclose(got.positions, 0.013) and port.counters()["reach_clipped"] == 0
+        got = sent(np.full((N_ARMS, N_JOINTS), 0.5), np.full((N_ARMS, N_JOINTS), -5.0))
+        assert np.allclose(got.positions, 2.0 * 0.002 + 0.01)
+        assert np.allclose(got.velocities, -2.0)
+        # 0.1 s later, the same state (the robot's side went quiet): the window has grown.
+        now.t += 0.1
+        got = sent(np.full((N_ARMS, N_JOINTS), -0.5), np.zeros((N_ARMS, N_JOINTS)))
+        assert np.allclose(got.positions, -(2.0 * 0.102 + 0.01))
+        assert port.counters()["reach_clipped"] == 2 and port.counters()["speed_clipped"] == 1
+    finally:
+        port.close()
+        server.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"speed_limits": np.zeros((N_ARMS, N_JOINTS))}, "speed_limits"),
+        ({"speed_limits": np.ones(N_JOINTS)}, "speed_limits"),
+        ({"period": 0.0}, "period"),
+        ({"tracking_allowance": -1.0}, "tracking_allowance"),
+    ],
+)
+def test_bad_reach_options_are_refused_naming_the_field(kwargs, field):
+    with pytest.raises(ConfigurationError, match=field):
+        UdpRobotPort(("127.0.0.1", 9), N_ARMS, N_JOINTS, **kwargs)

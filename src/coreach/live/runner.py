@@ -163,7 +163,7 @@ def run_live(
     from coreach.sim.pipeline import build_stages
 
     cfg = cfg or ScenarioConfig()
-    task = live_task(options.task, cfg)
+    task = live_task(options.task, cfg, cell_config)
     stages = build_stages(task.name, cfg, cell_config, task.obj, task.motion_kind, task.gamma0)
     warm_up()  # the compiled kernels load before the clock starts, not in the first tick
     n_arms, n_joints = stages.guard.limits.shape
@@ -194,6 +194,8 @@ def run_live(
                 n_joints,
                 now=clock.now,
                 peer_clock=PeerClock(options.peer_clock, clock.now),
+                speed_limits=stages.guard.limits.speed,
+                period=1.0 / cfg.control.rate_hz,
             )
             objects = _make_source(options, clock)
             # The first state before the clock starts: the loop needs the arms' angles to hold.
@@ -337,7 +339,7 @@ def run_lockstep(
         raise ConfigurationError(
             "fault.kill_at", faults.kill_at_s, "no kill in lock-step (one process)"
         )
-    spec = live_task(task, cfg)
+    spec = live_task(task, cfg, cell_config)
     stages = build_stages(spec.name, cfg, cell_config, spec.obj, spec.motion_kind, spec.gamma0)
     n_arms, n_joints = stages.guard.limits.shape
     dt = 1.0 / cfg.control.rate_hz
@@ -372,7 +374,13 @@ def run_lockstep(
     )
     vc.begin()
     robot = UdpRobotPort(
-        vc.robot_server.address, n_arms, n_joints, now=clock.now, peer_clock=PeerClock("exact")
+        vc.robot_server.address,
+        n_arms,
+        n_joints,
+        now=clock.now,
+        peer_clock=PeerClock("exact"),
+        speed_limits=stages.guard.limits.speed,
+        period=dt,
     )
     source: Any
     if mocap == "natnet":

@@ -299,6 +299,14 @@ class UdpRobotPort:
         peer_clock: How to map the server's stamps (:class:`PeerClock`).
         sock: Socket to use (default: a new one on loopback, any port).
         resubscribe_s: Interval [s] of subscribe packets while no state arrives.
+        speed_limits: With the joint speed limits (n_arms, n_joints) [rad/s], every command is
+            made reachable before it leaves: its positions within ``speed * (age + period) +
+            tracking_allowance`` of the newest measured joint angles, ``age`` the real time
+            since that measurement on the loop clock (not the nominal period: a late or skipped
+            tick widens it, a robot that stood still narrows it), its speeds within the limits
+            (``reach_clipped``, ``speed_clipped``). None: commands go out as the guard made them.
+        period: The control period [s] the command is for.
+        tracking_allowance: The servos' tracking error the bound tolerates [rad].
     """
 
     def __init__(
@@ -311,9 +319,26 @@ class UdpRobotPort:
         peer_clock: PeerClock | None = None,
         sock: DatagramSocket | None = None,
         resubscribe_s: float = 0.05,
+        speed_limits: Array | None = None,
+        period: float = 0.002,
+        tracking_allowance: float = 0.05,
     ) -> None:
         self._robot = resolve(robot)
         self._shape = (n_arms, n_joints)
+        self._speed: Array | None = None
+        if speed_limits is not None:
+            sp = np.array(speed_limits, dtype=np.float64)
+            if sp.shape != self._shape or not np.all(np.isfinite(sp)) or not np.all(sp > 0):
+                raise ConfigurationError(
+                    "speed_limits", speed_limits, f"positive speed limits of shape {self._shape} [rad/s]"
+                )
+            self._speed = sp
+        if not (math.isfinite(period) and period > 0):
+            raise ConfigurationError("period", period, "a control period > 0 [s]")
+        if not (math.isfinite(tracking_allowance) and tracking_allowance >= 0):
+            raise ConfigurationError("tracking_allowance", tracking_allowance, "an angle >= 0 [rad]")
+        self._period = float(period)
+        self._allowance = float(tracking_allowance)
         self._now = now
         self._clock = peer_clock if peer_clock is not None else PeerClock("estimate", now)
         if sock is None:
@@ -337,6 +362,8 @@ class UdpRobotPort:
             "commands": 0,
             "send_failed": 0,
             "subscribes": 0,
+            "reach_clipped": 0,
+            "speed_clipped": 0,
         }
         self._closed = False
         self._subscribe()
@@ -400,12 +427,16 @@ class UdpRobotPort:
         if self._closed:
             return
         source = float(command.source_time)
+        now = self._now()
+        q, qd = command.q, command.qd
+        if self._speed is not None and self._state is not None:
+            q, qd = self._reachable(q, qd, now)
         packet = Packet(
             kind=Kind.COMMAND,
             sequence=int(command.sequence) % 2**32,
-            stamp=self._now(),
-            positions=command.q,
-            velocities=command.qd,
+            stamp=now,
+            positions=q,
+            velocities=qd,
             status=CommandStatus(int(command.mode)),
             source_stamp=source if math.isfinite(source) else 0.0,
             echo_stamp=self._peer_stamp,
@@ -416,9 +447,25 @@ class UdpRobotPort:
         else:
             self._counts["send_failed"] += 1
 
+    def _reachable(self, q: Array, qd: Array, now: float) -> tuple[Array, Array]:
+        """The command within reach of the newest measured state (see ``speed_limits``)."""
+        speed, state = self._speed, self._state
+        assert speed is not None and state is not None
+        age = now - state.time
+        window = speed * (max(age, 0.0) + self._period) + self._allowance
+        lo, hi = state.q - window, state.q + window
+        if np.any(q < lo) or np.any(q > hi):
+            self._counts["reach_clipped"] += 1
+            q = np.clip(q, lo, hi)
+        if np.any(np.abs(qd) > speed):
+            self._counts["speed_clipped"] += 1
+            qd = np.clip(qd, -speed, speed)
+        return q, qd
+
     def counters(self) -> Mapping[str, int]:
         """``states`` accepted, ``duplicates``, ``dropped_old``, ``malformed``, ``foreign``,
-        ``wrong_shape``, ``commands`` sent, ``send_failed``, ``subscribes``."""
+        ``wrong_shape``, ``commands`` sent, ``send_failed``, ``subscribes``, ``reach_clipped``
+        and ``speed_clipped`` (with ``speed_limits``)."""
         return {
             "states": self._filter.accepted,
             "duplicates": self._filter.duplicates,
