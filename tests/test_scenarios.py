@@ -275,3 +275,19 @@ def test_panda_hands_catch_the_fitted_rod_and_miss_the_papers():
     assert not missed["success"]
     assert caught["success"]
     assert caught["joint_limit_violations"] == 0 and caught["arm_arm_contacts"] == 0
+
+
+def test_the_live_task_in_a_cell_throws_the_rod_coreach_run_throws_there():
+    from coreach.live.task import live_task
+    from coreach.robots.cell_config import CellConfig
+    from coreach.sim.scenarios import _default_rod, experiment_object, throw_envelope
+
+    cell = CellConfig.from_toml(DUAL_PANDA)
+    run_rod = experiment_object("throw", ScenarioConfig(cell_file=DUAL_PANDA)).reaching_points
+    np.testing.assert_array_equal(live_task("throw", ScenarioConfig(), cell).obj.reaching_points, run_rod)
+    np.testing.assert_array_equal(
+        throw_envelope(2, None, cell)["aim"], throw_envelope(2, ScenarioConfig(cell_file=DUAL_PANDA))["aim"]
+    )
+    # The paper's cell keeps the paper's rod however it is given.
+    paper = live_task("throw", ScenarioConfig(), CellConfig.default()).obj.reaching_points
+    np.testing.assert_array_equal(paper, _default_rod().reaching_points)

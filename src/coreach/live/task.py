@@ -5,10 +5,14 @@ in-process run of the same seed are the same experiment)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from coreach.exceptions import ConfigurationError
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.objects import ObjectSpec
+
+if TYPE_CHECKING:
+    from coreach.robots.cell_config import CellConfig
 
 __all__ = ["TASKS", "LiveTask", "live_task"]
 
@@ -32,8 +36,11 @@ class LiveTask:
     gamma0: float
 
 
-def live_task(name: str, cfg: ScenarioConfig | None = None) -> LiveTask:
-    """The task ``name`` with the ``[object]`` table of ``cfg`` applied.
+def live_task(
+    name: str, cfg: ScenarioConfig | None = None, cell: CellConfig | None = None
+) -> LiveTask:
+    """The task ``name`` with the ``[object]`` table of ``cfg`` applied; the default rod of a
+    throw is fitted to ``cell`` (a ``CellConfig``) as ``coreach run`` fits it.
 
     Raises:
         ConfigurationError: Unknown task, or an invalid ``[object]`` table.
@@ -47,4 +54,4 @@ def live_task(name: str, cfg: ScenarioConfig | None = None) -> LiveTask:
         kind, gamma0 = "carried", 0.0
     else:
         raise ConfigurationError("--task", name, f"one of {list(TASKS)}")
-    return LiveTask(name, scenarios.experiment_object(name, cfg), kind, gamma0)
+    return LiveTask(name, scenarios.experiment_object(name, cfg, cell), kind, gamma0)

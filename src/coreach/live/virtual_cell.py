@@ -255,7 +255,7 @@ class VirtualCell:
         self.cfg = cfg or ScenarioConfig()
         self.config = config or VirtualCellConfig()
         self.faults = faults or Faults()
-        self.task: LiveTask = live_task(task, self.cfg)
+        self.task: LiveTask = live_task(task, self.cfg, cell_config)
         self.seed = int(seed)
         control = self.cfg.control
         physics_dt = 1.0 / control.physics_hz
@@ -285,7 +285,8 @@ class VirtualCell:
         if task == "throw":
             from coreach.sim import scenarios
 
-            motion = scenarios.throw_envelope(self.seed, self.cfg)  # the seeded envelope of coreach run
+            # The seeded envelope of coreach run, in this cell.
+            motion = scenarios.throw_envelope(self.seed, self.cfg, cell_config)
             self.duration = control.duration_s or (
                 trajectory.duration + 0.2 if trajectory else motion["flight"] + 0.25
             )

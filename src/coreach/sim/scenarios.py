@@ -139,9 +139,17 @@ def cell_rod(cell: CellConfig, length: float | None = None) -> RodSpec:
     return RodSpec(length=max(RodSpec().length, need) if length is None else length, reaching_points=rows)
 
 
-def _scenario_cell(cfg: ScenarioConfig) -> CellConfig | None:
-    """The configuration's own cell, or None for the paper's (no ``[cell] file``)."""
-    return None if cfg.cell_file is None else CellConfig.from_toml(cfg.cell_file)
+@functools.cache
+def _paper_cell() -> CellConfig:
+    return CellConfig.default()
+
+
+def _scenario_cell(cfg: ScenarioConfig, cell: CellConfig | None = None) -> CellConfig | None:
+    """The cell of a run (``cell``, else the configuration's ``[cell] file``), or None for the
+    paper's cell (none given, or one equal to it)."""
+    if cell is None and cfg.cell_file is not None:
+        cell = CellConfig.from_toml(cfg.cell_file)
+    return None if cell is None or cell == _paper_cell() else cell
 
 
 def _envelope_shift(cell: CellConfig | None) -> Array:
@@ -150,12 +158,6 @@ def _envelope_shift(cell: CellConfig | None) -> Array:
     if cell is None:
         return np.zeros(3)
     return home_grasps(cell)[0].mean(axis=0) - _paper_home_centroid()
-
-
-def _rod_for(cfg: ScenarioConfig) -> RodSpec:
-    """The default rod of a configuration: the paper's in the paper's cell, else fitted."""
-    cell = _scenario_cell(cfg)
-    return _default_rod() if cell is None else cell_rod(cell)
 
 
 def _default_box() -> BoxSpec:
@@ -175,10 +177,13 @@ def _object_from_config(table: dict[str, Any] | None, default: ObjectSpec) -> Ob
     return RodSpec(**kw) if table["kind"] == "rod" else BoxSpec(**kw)
 
 
-def experiment_object(name: str, cfg: ScenarioConfig | None = None) -> ObjectSpec:
+def experiment_object(
+    name: str, cfg: ScenarioConfig | None = None, cell: CellConfig | None = None
+) -> ObjectSpec:
     """The object of experiment ``name``: the configuration's ``[object]`` table, else the
-    default rod (``throw``, ``perturb``; the paper's, or :func:`cell_rod` of the
-    configuration's ``[cell] file``) or box (``handover``), with one reaching point per arm.
+    default rod (``throw``, ``perturb``; the paper's in the paper's cell, else :func:`cell_rod`
+    of ``cell`` or of the configuration's ``[cell] file``) or box (``handover``), with one
+    reaching point per arm.
 
     Raises:
         ConfigurationError: Unknown experiment.
@@ -186,8 +191,10 @@ def experiment_object(name: str, cfg: ScenarioConfig | None = None) -> ObjectSpe
     if name not in SCENARIOS:
         raise ConfigurationError("scenario", name, f"one of {list(SCENARIOS)}")
     cfg = cfg or ScenarioConfig()
-    default = _default_box() if name == "handover" else _rod_for(cfg)
-    return _object_from_config(cfg.object, default)
+    if name == "handover":
+        return _object_from_config(cfg.object, _default_box())
+    own = _scenario_cell(cfg, cell)
+    return _object_from_config(cfg.object, _default_rod() if own is None else cell_rod(own))
 
 
 @dataclass
@@ -226,17 +233,20 @@ def _throw_motion(seed: int, shift: Array | None = None) -> dict[str, Any]:
     return {"p0": p0, "v0": v0, "q0": q0, "w0": w0, "aim": aim, "flight": flight}
 
 
-def throw_envelope(seed: int, cfg: ScenarioConfig | None = None) -> dict[str, Any]:
+def throw_envelope(
+    seed: int, cfg: ScenarioConfig | None = None, cell: CellConfig | None = None
+) -> dict[str, Any]:
     """The seeded throw of ``coreach run throw --seed N``: ``p0`` [m], ``v0`` [m/s], ``q0``,
     ``w0`` [rad/s], ``aim`` [m] and ``flight`` [s] (see docs/scenarios.md).
 
     The envelope's numbers are the paper cell's (aim 0.55-0.7 m in front of the bases, 0.45-0.6
-    m high). In a cell of ``cfg``'s ``[cell] file`` the aim moves with the hands: by the offset
+    m high). In another cell (``cell``, else ``cfg``'s ``[cell] file``) the aim moves with the
+    hands: by the offset
     of their mean home grasp position from the paper cell's, so every flight passes through
     the space where that cell's hands wait for it (a Panda's hands wait 10 cm lower, a UR5e's
     9 cm nearer and 14 cm lower); the thrower's height and side move with it.
     """
-    return _throw_motion(seed, _envelope_shift(_scenario_cell(cfg or ScenarioConfig())))
+    return _throw_motion(seed, _envelope_shift(_scenario_cell(cfg or ScenarioConfig(), cell)))
 
 
 def _run_throw(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:
