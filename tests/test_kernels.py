@@ -337,7 +337,10 @@ def test_first_and_nearest_feasible_frame_equal_twin(seed: int) -> None:
     if pos >= 0:
         k = order[pos]
         assert np.array_equal(got_ok, ok[:, k])
-        assert np.allclose(np.where(time_ok[:, k], worst[:, k], -np.inf), got_worst, rtol=1e-12, atol=1e-12)
+        # The smallest score where feasible (what the choice of assignment reads), below the
+        # margin elsewhere (the scoring of an infeasible assignment stops at its first failing arm).
+        assert np.allclose(got_worst[ok[:, k]], worst[ok[:, k], k], rtol=1e-12, atol=1e-12)
+        assert (got_worst[~ok[:, k]] < c["min_score"]).all()
     # Nearest feasible to a point, within a radius; ties to the earlier frame.
     centre, radius = c["p"][seed % m], 0.5
     d = np.linalg.norm(c["p"] - centre, axis=1)

@@ -582,13 +582,16 @@ def _rotation(w: float, x: float, y: float, z: float):  # type: ignore[no-untype
 @numba.njit(cache=True)
 def _frame_feasibility(
     k, t, p, q, p_reach, checked, p_ee, inv_speed, t_ready, assignments, feature_weights, n_components,
-    thresholds, min_score, timed, state, slack, score, comp, ok, worst,
+    thresholds, min_score, timed, cutoff, state, slack, score, comp, ok, worst,
 ):  # type: ignore[no-untyped-def]
     """Frame ``k``: ``ok[a]`` and ``worst[a]`` (smallest score over the arms) of every assignment.
 
     With ``timed``, an assignment some arm cannot reach in time is not scored (ok False, worst
-    -inf); without, every assignment is scored and timing is ignored. Returns (any ok, whether
-    any score was computed). ``state``, ``slack``, ``score`` (n, r) and ``comp`` are scratch.
+    -inf); without, every assignment is scored and timing is ignored. An assignment's arms are
+    no longer scored once one is below ``cutoff`` (its worst is then that score, not the
+    smallest): ``min_score`` when only feasibility matters, the best so far when only a better
+    one does. Returns (any ok, whether any score was computed). ``state``, ``slack``, ``score``
+    (n, r) and ``comp`` are scratch.
     """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q[k, 0], q[k, 1], q[k, 2], q[k, 3])
     px, py, pz = p[k, 0], p[k, 1], p[k, 2]
@@ -626,6 +629,8 @@ def _frame_feasibility(
                 state[j, i] = 2
                 scored = True
             low = min(low, score[j, i])
+            if low < cutoff:
+                break
         ok[a] = low >= min_score  # False for NaN
         worst[a] = low
         any_ok = any_ok or ok[a]
@@ -664,14 +669,15 @@ def first_feasible_frame(
         max_scored: Give up (-1) after scoring this many frames (a frame no assignment reaches
             in time costs the timing test only and does not count).
         ok, worst: (A,), written with the found frame's feasibility and smallest score over the
-            arms per assignment (-inf where not in time); left as they are when none is found.
+            arms per assignment (where feasible; below ``min_score`` elsewhere, -inf where not
+            in time); left as they are when none is found.
     """
     state, slack, score, comp, ok_k, worst_k = _scratch(p_reach, checked, feature_weights, assignments.shape[0])
     scored = 0
     for c in range(frames.shape[0]):
         found, any_scored = _frame_feasibility(
             frames[c], t, p, q, p_reach, checked, p_ee, inv_speed, t_ready, assignments, feature_weights,
-            n_components, thresholds, min_score, True, state, slack, score, comp, ok_k, worst_k,
+            n_components, thresholds, min_score, True, min_score, state, slack, score, comp, ok_k, worst_k,
         )
         if found:
             ok[:] = ok_k
@@ -809,7 +815,7 @@ def best_scoring_frame(
                 continue  # scored in the previous pass
             _frame_feasibility(
                 frames[c], t, p, q, p_reach, checked, p_ee, inv_speed, 0.0, assignments, feature_weights,
-                n_components, thresholds, 0.0, False, state, slack, score, comp, ok, worst,
+                n_components, thresholds, 0.0, False, best, state, slack, score, comp, ok, worst,
             )
             for a in range(assignments.shape[0]):
                 if worst[a] > best:
