@@ -46,7 +46,8 @@ from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.predict.moments import window_line_fit
 
 __all__ = [
-    "DRAG_MODES", "BallisticConfig", "BallisticFit", "fit_ballistic", "fit_ballistic_from_sums", "is_weak_drag",
+    "DRAG_MODES", "BallisticConfig", "BallisticFit", "closed_form_fit", "fit_ballistic", "fit_ballistic_from_sums",
+    "is_weak_drag",
     "median", "propagate_flight", "uses_closed_form",
 ]
 
@@ -506,6 +507,24 @@ def fit_ballistic_from_sums(t_ref: float, s_ref: float, sums: list[float], confi
     )
     g = np.array((gx, gy, gz))
     return BallisticFit(t_ref, p, v, 0.0, g, cov, math.sqrt(sigma2), math.sqrt(ssr / n), n, config.max_step_s)
+
+
+def closed_form_fit(t_ref: float, params: Array, config: BallisticConfig) -> BallisticFit:
+    """The :class:`BallisticFit` of the compiled (B2) fit
+    :func:`coreach.predict.track_kernels.ballistic_from_sums` (its ``params``, ``FIT_SIZE``):
+    equal to :func:`fit_ballistic_from_sums` on the same window."""
+    a, b, c, sigma2, ssr, n = (float(x) for x in params[6:12])
+    # The (B2) covariance: the 2x2 inverse normal matrix times sigma^2 on each axis.
+    cov = np.array(
+        [
+            [a, 0.0, 0.0, b, 0.0, 0.0], [0.0, a, 0.0, 0.0, b, 0.0], [0.0, 0.0, a, 0.0, 0.0, b],
+            [b, 0.0, 0.0, c, 0.0, 0.0], [0.0, b, 0.0, 0.0, c, 0.0], [0.0, 0.0, b, 0.0, 0.0, c],
+        ]
+    )
+    return BallisticFit(
+        t_ref, params[0:3].copy(), params[3:6].copy(), 0.0, config.gravity_vector, cov, math.sqrt(sigma2),
+        math.sqrt(ssr / n), int(n), config.max_step_s,
+    )
 
 
 def _fit_with_drag(

@@ -27,11 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import check_positive
 
 __all__ = ["CarriedConfig", "ConstantVelocityFilter"]
 
 Array = NDArray[np.float64]
+
+# numba loads at the first update, not at import (coreach._lazy).
+track_kernels = lazy_module("coreach.predict.track_kernels")
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,13 @@ class ConstantVelocityFilter:
         """Filtered velocity at :attr:`time` [m/s]."""
         return self._x[1].copy()
 
+    @property
+    def kernel_state(self) -> tuple[Array, Array, float]:
+        """The filter's own state ``x`` (2, 3) ``[p; v]``, covariance ``P`` (2, 2) and time [s],
+        not copies: for the compiled predictions of :mod:`coreach.predict.track_kernels`, which
+        only read them."""
+        return self._x, self._P, self._t if self._t is not None else 0.0
+
     def reset(self, t: float, p_in_world: Array) -> None:
         """Start a new track at ``p_in_world`` with zero velocity (uncertain, see config)."""
         cfg = self.config
@@ -99,21 +110,6 @@ class ConstantVelocityFilter:
         if self._t is not None:
             self._t += float(offset)
 
-    def _propagate(self, P: Array, dt: float) -> Array:
-        s = self.config.acceleration_psd
-        # F P F^T + Q written out for the 2x2 case: this runs at every sample.
-        p00, p01, p11 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
-        n00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + s * dt**3 / 3.0
-        n01 = p01 + dt * p11 + s * dt * dt / 2.0
-        n11 = p11 + s * dt
-        cap = self.config.max_velocity_std**2
-        if n11 > cap:
-            # Shrink the velocity row/column together so the matrix stays positive definite.
-            scale = math.sqrt(cap / n11)
-            n01 *= scale
-            n11 *= scale * scale
-        return np.array([[n00, n01], [n01, n11]])
-
     def update(self, t: float, p_in_world: Array) -> None:
         """Absorb a (clean) position sample taken at ``t`` [s] (later than the last one)."""
         if self._t is None:
@@ -122,21 +118,12 @@ class ConstantVelocityFilter:
         dt = float(t) - self._t
         if dt <= 0.0:
             return
-        P = self._propagate(self._P, dt)
-        s = P[0, 0] + self.config.noise_std**2
-        k0, k1 = P[0, 0] / s, P[1, 0] / s
-        x = self._x
-        p_pred = x[0] + dt * x[1]
-        innovation = np.asarray(p_in_world, dtype=np.float64) - p_pred
-        x_new = np.empty((2, 3))
-        np.add(p_pred, k0 * innovation, out=x_new[0])
-        np.add(x[1], k1 * innovation, out=x_new[1])
-        self._x = x_new
-        self._P = np.array(
-            [
-                [P[0, 0] - k0 * P[0, 0], P[0, 1] - k0 * P[0, 1]],
-                [P[0, 1] - k0 * P[0, 1], P[1, 1] - k1 * P[0, 1]],
-            ]
+        cfg = self.config
+        # (C1)-(C2) in place, compiled (track_kernels.carried_update; its numpy twin, the code
+        # this replaced, is in tests/test_predict_track_kernels.py).
+        track_kernels.carried_update(
+            self._x, self._P, dt, np.array(p_in_world, dtype=np.float64), cfg.acceleration_psd, cfg.noise_std,
+            cfg.max_velocity_std**2,
         )
         self._t = float(t)
 

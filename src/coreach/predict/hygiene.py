@@ -201,9 +201,12 @@ class CleanSample:
 
 
 def _as_vector(value: Any, size: int) -> Array | None:
-    """Return ``value`` as a float array of shape (size,), or None if it is not one."""
+    """Return ``value`` as a float array of shape (size,), or None if it is not one.
+
+    Always a copy of the caller's array, C-contiguous and writeable: a clean sample does not
+    keep the caller's buffer, and the tracker's kernels see one array type."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
         return None
     if arr.shape != (size,):

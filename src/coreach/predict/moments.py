@@ -70,6 +70,12 @@ class WindowMoments:
     def __init__(self, size: int) -> None:
         self._prefix = np.zeros((size + 1, N_FEATURES))
 
+    @property
+    def prefix(self) -> Array:
+        """The prefix table (size + 1, N_FEATURES), for the compiled fits of
+        :mod:`coreach.predict.track_kernels` (which also write its rows)."""
+        return self._prefix
+
     def set_row(self, index: int, row: list[float]) -> None:
         """Record the features of the sample stored at ``index`` (after ``index - 1``)."""
         self._prefix[index + 1] = self._prefix[index] + row

@@ -26,7 +26,7 @@ from coreach.exceptions import InvalidInputError
 from coreach.predict.moments import window_line_fit
 from coreach.so3 import quat_conjugate, quat_exp, quat_exp_times, quat_log, quat_multiply, quat_normalize
 
-__all__ = ["SpinFit", "fit_spin", "fit_spin_from_sums"]
+__all__ = ["SpinFit", "fit_spin", "fit_spin_from_sums", "spin_fit_from_params"]
 
 Array = NDArray[np.float64]
 
@@ -150,3 +150,10 @@ def fit_spin_from_sums(
     rel = np.array(r_ref) - r_first
     q_ref = quat_exp_times(rel, q_first / np.linalg.norm(q_first))
     return SpinFit(t_ref, q_ref, np.array(omega), np.full(3, math.sqrt(sigma2 * s0 / det)), math.sqrt(ssr / n))
+
+
+def spin_fit_from_params(t_ref: float, params: Array) -> SpinFit:
+    """The :class:`SpinFit` of the compiled (S1) fit
+    :func:`coreach.predict.track_kernels.spin_from_sums` (its ``params``, ``SPIN_SIZE``):
+    equal to :func:`fit_spin_from_sums` on the same window, to round-off."""
+    return SpinFit(t_ref, params[0:4].copy(), params[4:7].copy(), np.full(3, float(params[7])), float(params[8]))

@@ -48,13 +48,13 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._lazy import lazy_module
 from coreach._validate import as_array, check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
-from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, fit_ballistic_from_sums, median, uses_closed_form
+from coreach.predict.ballistic import BallisticConfig, BallisticFit, closed_form_fit, fit_ballistic, median, uses_closed_form
 from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
 from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
 from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig, ReleaseFit, find_release
-from coreach.predict.moments import WindowMoments, feature_rows, features, window_quadratic_fit
-from coreach.predict.spin import SpinFit, fit_spin_from_sums
-from coreach.so3 import quat_log_one, quat_multiply_one, quat_rotate
+from coreach.predict.moments import WindowMoments, feature_rows, window_quadratic_fit
+from coreach.predict.spin import SpinFit, spin_fit_from_params
+from coreach.so3 import quat_rotate
 from coreach.state import ObjectState, PredictedPath
 
 __all__ = ["DEFAULT_FLIGHT", "TrackerConfig", "TrackerDiagnostics", "ObjectTracker"]
@@ -63,6 +63,8 @@ logger = logging.getLogger(__name__)
 
 # numba loads when the first tracker that rolls a drag flight out is made (coreach._lazy).
 flight_kernels = lazy_module("coreach.predict.flight_kernels")
+# The per-sample kernels load when the first tracker is made.
+track_kernels = lazy_module("coreach.predict.track_kernels")
 
 _NO_CONTEXT = contextlib.nullcontext()
 
@@ -206,12 +208,14 @@ class _PoseBuffer:
         self._q = np.empty((2 * capacity, 4))
         self._r = np.empty((2 * capacity, 3))
         self._moments = WindowMoments(2 * capacity)
-        self._g = tuple(float(x) for x in gravity)
+        self._g = np.array(gravity, dtype=np.float64)
         self._origin = 0.0
         self._start = 0
         self._end = 0
-        self._last_q: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
-        self._last_r: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        # The newest sample's unit quaternion and rotation-track value (S1), kept by the kernel.
+        self._last_q = np.array([1.0, 0.0, 0.0, 0.0])
+        self._last_r = np.zeros(3)
+        self._line = np.empty(10)
 
     def clear(self) -> None:
         self._start = self._end = 0
@@ -222,12 +226,6 @@ class _PoseBuffer:
     def count_from(self, index: int) -> int:
         """Number of samples from storage ``index`` to the newest."""
         return self._end - index
-
-    def _features(self, t: float, p: list[float], r: tuple[float, float, float]) -> list[float]:
-        s = t - self._origin
-        h = 0.5 * s * s
-        gx, gy, gz = self._g
-        return features(s, (p[0] - gx * h, p[1] - gy * h, p[2] - gz * h), r)
 
     def _compact(self) -> None:
         keep = min(len(self), self._cap - 1)
@@ -249,28 +247,15 @@ class _PoseBuffer:
             self._compact()
         elif len(self) >= self._cap:
             self._start += 1
-        qw, qx, qy, qz = q.tolist()
-        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        qn = (qw / norm, qx / norm, qy / norm, qz / norm)
-        if self._end == self._start:
+        new_track = self._end == self._start
+        if new_track and self._end == 0:
             # A new track: its origin and its rotation track start here.
-            r: tuple[float, float, float] = (0.0, 0.0, 0.0)
-            if self._end == 0:
-                self._origin = float(t)
-        else:
-            pw, px, py, pz = self._last_q
-            # The increment log(q q_prev^-1) of the unwrapped track (S1).
-            dx, dy, dz = quat_log_one(quat_multiply_one(qn, (pw, -px, -py, -pz)))
-            lx, ly, lz = self._last_r
-            r = (lx + dx, ly + dy, lz + dz)
-        e = self._end
-        self._t[e] = t
-        self._p[e] = p
-        self._q[e] = q
-        self._r[e] = r
-        self._moments.set_row(e, self._features(float(t), p.tolist(), r))
-        self._last_q, self._last_r = qn, r
-        self._end = e + 1
+            self._origin = float(t)
+        track_kernels.append_sample(
+            float(t), p, q, self._g, self._origin, new_track, self._last_q, self._last_r, self._end,
+            self._t, self._p, self._q, self._r, self._moments.prefix,
+        )
+        self._end += 1
 
     def shift_time(self, offset: float) -> None:
         """Add ``offset`` [s] to every stored time (the sums, taken about the origin, stay)."""
@@ -303,20 +288,65 @@ class _PoseBuffer:
         """Orientation and rotation-track value of the sample stored at ``index``."""
         return self._q[index], self._r[index]
 
-    def extrapolate(self, t: float, max_gap_s: float) -> Array | None:
-        """Linear extrapolation of the two newest samples to ``t``, if both gaps are short."""
-        if len(self) < 2:
-            return None
+    def ballistic_fit_into(self, index: int, config: BallisticConfig, out: Array) -> bool:
+        """The (B2) fit from storage ``index`` to the newest into ``out``
+        (:func:`coreach.predict.track_kernels.ballistic_from_sums`); False if singular."""
+        s_ref = float(self._t[self._end - 1]) - self._origin
+        return bool(track_kernels.ballistic_from_sums(
+            self._moments.prefix, index, self._end, s_ref, self._g, float(config.noise_prior_dof),
+            float(config.noise_std), self._line, out,
+        ))
+
+    def spin_fit_into(self, index: int, out: Array) -> None:
+        """The (S1) fit from storage ``index`` to the newest into ``out``
+        (:func:`coreach.predict.track_kernels.spin_from_sums`)."""
+        s_ref = float(self._t[self._end - 1]) - self._origin
+        track_kernels.spin_from_sums(
+            self._moments.prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
+        )
+
+    def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
+        """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;
+        ``ok`` if both gaps are at most ``max_gap_s`` [s]."""
         i = self._end - 1
+        if i - self._start < 1:
+            return False, self._p[i], self._p[i], 0.0, -1.0
         t1, t0 = float(self._t[i]), float(self._t[i - 1])
-        if t1 - t0 > max_gap_s or t - t1 > max_gap_s:
-            return None
-        p1, p0 = self._p[i], self._p[i - 1]
-        return p1 + (p1 - p0) * ((t - t1) / (t1 - t0))
+        return not (t1 - t0 > max_gap_s or t - t1 > max_gap_s), self._p[i], self._p[i - 1], t1, t0
+
+    def last_time(self) -> float:
+        """Time of the newest sample [s]."""
+        return float(self._t[self._end - 1])
+
+    def last_orientation(self) -> Array:
+        """Stored (not normalised) orientation of the newest sample."""
+        return self._q[self._end - 1]
 
     def last(self) -> tuple[float, Array, Array]:
         i = self._end - 1
         return float(self._t[i]), self._p[i], self._q[i]
+
+
+class _ClosedFormFit:
+    """A drag-free fit (B2) as the kernels hold it (``track_kernels.FIT_SIZE`` parameters); the
+    :class:`BallisticFit` is built only when asked for (diagnostics, predictions)."""
+
+    __slots__ = ("t_ref", "params", "_config", "_fit")
+
+    def __init__(self, t_ref: float, params: Array, config: BallisticConfig) -> None:
+        self.t_ref = t_ref
+        self.params = params
+        self._config = config
+        self._fit: BallisticFit | None = None
+
+    def fit(self) -> BallisticFit:
+        if self._fit is None:
+            self._fit = closed_form_fit(self.t_ref, self.params, self._config)
+        return self._fit
+
+
+def _as_fit(fit: BallisticFit | _ClosedFormFit | None) -> BallisticFit | None:
+    return fit.fit() if isinstance(fit, _ClosedFormFit) else fit
 
 
 class ObjectTracker:
@@ -337,14 +367,26 @@ class ObjectTracker:
         self._n_accepted = 0
         self._model_key: tuple | None = None
         self._model = "carried"
-        self._fit: BallisticFit | None = None
-        self._gate_fit: BallisticFit | None = None
+        self._fit: BallisticFit | _ClosedFormFit | None = None
+        self._gate_fit: BallisticFit | _ClosedFormFit | None = None
         self._gate_fit_at = -1
         self._events: collections.deque[str] = collections.deque(maxlen=32)
         self._fit_at = -1
+        # The spin fit (S1) as the kernel writes it, and its SpinFit object built on demand.
+        self._spin_par = np.empty(track_kernels.SPIN_SIZE)
+        self._spin_t_ref = 0.0
         self._spin: SpinFit | None = None
         self._spin_at = -1
+        # state() at most once per new sample and time: (samples accepted, t) -> state.
+        self._state_key: tuple[int, float] | None = None
+        self._state_value: ObjectState | None = None
+        self._gate_out = np.empty(6)
+        self._no_fit = np.zeros(track_kernels.FIT_SIZE)
+        self._no_point = np.zeros(3)
+        self._pm = np.zeros(3)
         self._closed_form = uses_closed_form(cfg.ballistic)
+        # Set-up, not the first sample: the compiled per-sample kernels are loaded (or compiled).
+        track_kernels.warm_up()
         if not self._closed_form:
             # Set-up, not the first sample: the compiled roll-out is loaded (or compiled) now.
             flight_kernels.warm_up()
@@ -377,7 +419,7 @@ class ObjectTracker:
                 tf = float(t)
             except (TypeError, ValueError, OverflowError):
                 tf = math.nan
-            dt = tf - self._buffer.last()[0]
+            dt = tf - self._buffer.last_time()
             # Off-timeline samples (clock steps) are not gated: no roll-out over the gap.
             if math.isfinite(dt) and 0.0 < dt <= self.config.filter.clock_step_s:
                 p_exp, std_exp = self._gate_prediction(tf, p_in_world)
@@ -401,6 +443,7 @@ class ObjectTracker:
         """Append one clean sample to the track and run the flight test."""
         self._buffer.append(t, p, q)
         self._n_accepted += 1
+        self._state_key = None
         self._carried.update(t, p)
         if self.config.model != "carried":
             before = self._detector.model
@@ -496,7 +539,7 @@ class ObjectTracker:
 
     def _gate_predictions(self, times: Array) -> tuple[Array, Array]:
         """Gate-model positions and std at several times (the current model, carried fallback)."""
-        fit = self._gate_fit if self.model == "ballistic" else None
+        fit = _as_fit(self._gate_fit) if self.model == "ballistic" else None
         if fit is not None:
             with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
                 pos, _, std = fit.positions_velocities_std(times)
@@ -518,6 +561,7 @@ class ObjectTracker:
         self._spin = None
         self._fit_at = self._spin_at = self._gate_fit_at = -1
         self._model_key = None
+        self._state_key = None
 
     def reset(self) -> None:
         """Forget the track (counters are kept); start again in the configured model."""
@@ -534,6 +578,7 @@ class ObjectTracker:
         self._fit = None
         self._spin = None
         self._fit_at = self._spin_at = -1
+        self._state_key = None
 
     # ----------------------------------------------------------------------------- models
     @property
@@ -613,7 +658,7 @@ class ObjectTracker:
 
     def _flight_only_start(self) -> float:
         """Start of the free-flight samples of the fit: the later of the release and the window."""
-        start = self._buffer.last()[0] - self.config.ballistic.window_s
+        start = self._buffer.last_time() - self.config.ballistic.window_s
         release = self._detector.flight_start
         return start if release is None else max(start, release)
 
@@ -634,7 +679,7 @@ class ObjectTracker:
         start = self._flight_only_start()
         release = self._letgo_release()
         if release is not None:
-            start = max(self._buffer.last()[0] - self.config.ballistic.window_s, release - _LET_GO_REACH_S)
+            start = max(self._buffer.last_time() - self.config.ballistic.window_s, release - _LET_GO_REACH_S)
         return start
 
     def _ballistic_samples(self) -> tuple[Array, Array, Array]:
@@ -647,6 +692,9 @@ class ObjectTracker:
         return self._fit_for(self.model)
 
     def _fit_for(self, model: str) -> BallisticFit | None:
+        return _as_fit(self._raw_fit_for(model))
+
+    def _raw_fit_for(self, model: str) -> BallisticFit | _ClosedFormFit | None:
         if model != "ballistic":
             return None
         if self._fit is None or self._fit_at != self._n_accepted:
@@ -659,14 +707,19 @@ class ObjectTracker:
             self._fit_at = self._n_accepted
         return self._fit
 
-    def _compute_fit(self, initial: BallisticFit | None) -> BallisticFit | None:
+    def _compute_fit(self, initial: BallisticFit | _ClosedFormFit | None) -> BallisticFit | _ClosedFormFit | None:
         """The ballistic fit of the current flight window (None if singular)."""
         cfg = self.config.ballistic
-        t_last = self._buffer.last()[0]
+        t_last = self._buffer.last_time()
+        if self._closed_form:
+            # (B2) from the running sums, compiled; the model asks for min_samples first.
+            params = np.empty(track_kernels.FIT_SIZE)
+            if self._buffer.ballistic_fit_into(self._buffer.index_since(self._ballistic_start()), cfg, params):
+                return _ClosedFormFit(t_last, params, cfg)
+            logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
+            return None
+        assert not isinstance(initial, _ClosedFormFit)
         try:
-            if self._closed_form:
-                s_ref, sums = self._buffer.sums_from(self._buffer.index_since(self._ballistic_start()))
-                return fit_ballistic_from_sums(t_last, s_ref, sums, cfg)
             times, positions, _ = self._ballistic_samples()
             return fit_ballistic(times, positions, cfg, initial=initial, release=self._letgo_release())
         except np.linalg.LinAlgError:
@@ -686,7 +739,9 @@ class ObjectTracker:
         if self._gate_fit is None or self._n_accepted - self._gate_fit_at >= self.config.gate_refit_samples:
             fit = self._compute_fit(self._gate_fit if self._gate_fit is not None else self._gate_warm)
             if fit is not None:
-                self._gate_fit = self._gate_warm = fit
+                self._gate_fit = fit
+                if not isinstance(fit, _ClosedFormFit):
+                    self._gate_warm = fit
             self._gate_fit_at = self._n_accepted
 
     def spin_fit(self) -> SpinFit | None:
@@ -696,41 +751,60 @@ class ObjectTracker:
         return self._spin_for(self.model)
 
     def _spin_for(self, model: str) -> SpinFit:
-        if self._spin is None or self._spin_at != self._n_accepted:
-            t_last = self._buffer.last()[0]
+        self._spin_params(model)
+        if self._spin is None:
+            self._spin = spin_fit_from_params(self._spin_t_ref, self._spin_par)
+        return self._spin
+
+    def _spin_params(self, model: str) -> Array:
+        """The spin fit's parameters (``track_kernels.SPIN_SIZE``), refitted on new samples."""
+        if self._spin_at != self._n_accepted:
+            t_last = self._buffer.last_time()
             start = t_last - self.config.spin_window_s
             if model == "ballistic" and self.flight_start is not None:
                 start = max(start, self.flight_start)
-            i = self._buffer.index_since(start)
-            s_ref, sums = self._buffer.sums_from(i)
-            q_first, r_first = self._buffer.rotation_at(i)
-            self._spin = fit_spin_from_sums(t_last, s_ref, sums, q_first, r_first)
+            self._buffer.spin_fit_into(self._buffer.index_since(start), self._spin_par)
+            self._spin_t_ref = t_last
+            self._spin = None
             self._spin_at = self._n_accepted
-        return self._spin
+        return self._spin_par
 
     def _gate_prediction(self, t: float, p_measured: Any = None) -> tuple[Array, Array]:
+        """Expected position and its one-sigma of the sample at ``t`` (views of one buffer,
+        valid until the next call; the filter keeps neither)."""
         fit = self._gate_fit if self.model == "ballistic" else None
-        if fit is not None:
+        if fit is not None and not isinstance(fit, _ClosedFormFit):
             with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
                 p, _, _, std = fit.predict_one(t)
             assert std is not None
             if math.isfinite(float(p.sum()) + float(std.sum())):
                 return p, std
-        p, _, std = self._carried.predict([t])
-        raw = self._buffer.extrapolate(t, _RAW_GATE_GAP_S)
-        if raw is not None and p_measured is not None:
-            # A throwing hand accelerates at tens of m/s^2: the carried filter (tuned for a
-            # walk) lags it by centimetres, and the throw would be rejected as jumps. Over
-            # short gaps the last two samples' own velocity follows it (but doubles the noise):
-            # the gate takes whichever of the two predictions is nearer the sample.
-            try:
-                pm = np.asarray(p_measured, dtype=np.float64)
-                if pm.shape == (3,) and np.isfinite(pm).all() and np.abs(pm).max() < 1e6:
-                    if float(((pm - raw) ** 2).sum()) < float(((pm - p[0]) ** 2).sum()):
-                        return raw, std[0]
-            except (TypeError, ValueError):
-                pass
-        return p[0], std[0]
+            fit = None
+        # The drag-free gate fit, else the carried filter, or, over short gaps, the last two
+        # samples' own velocity when it is nearer the sample: a throwing hand accelerates at
+        # tens of m/s^2 and the carried filter (tuned for a walk) lags it by centimetres, so the
+        # throw would be rejected as jumps. One compiled call (track_kernels.gate_prediction).
+        x, P, t_carried = self._carried.kernel_state
+        use_raw, p1, p0, t1, t0 = self._buffer.last_two(t, _RAW_GATE_GAP_S)
+        pm = self._no_point
+        if use_raw:
+            use_raw = False
+            if p_measured is not None:
+                with contextlib.suppress(TypeError, ValueError):
+                    value = np.asarray(p_measured, dtype=np.float64)
+                    if value.shape == (3,):
+                        # Copied into an own array: the kernel sees one array type, whatever
+                        # the caller's layout (a read-only or strided view would compile anew).
+                        pm = self._pm
+                        pm[:] = value
+                        use_raw = True
+        out = self._gate_out
+        track_kernels.gate_prediction(
+            t, fit is not None, fit.params if fit is not None else self._no_fit, fit.t_ref if fit is not None else 0.0,
+            self._gravity, x, P, t_carried, self.config.carried.acceleration_psd,
+            use_raw, p1, p0, t1, t0, pm, out,
+        )
+        return out[:3], out[3:]
 
     # ---------------------------------------------------------------------------- outputs
     def _require_ready(self) -> None:
@@ -743,7 +817,7 @@ class ObjectTracker:
         return np.tile(self._held_orientation(), (times.shape[0], 1))
 
     def _held_orientation(self) -> Array:
-        q = self._buffer.last()[2]
+        q = self._buffer.last_orientation()
         return q / math.sqrt(float(q @ q))
 
     def _motion(self, times: Array, fit: BallisticFit | None) -> tuple[Array, Array, Array]:
@@ -770,13 +844,28 @@ class ObjectTracker:
             InvalidInputError: No sample accepted yet, or ``t`` not finite.
         """
         self._require_ready()
-        t_eval = self._buffer.last()[0] if t is None else float(t)
+        t_eval = self._buffer.last_time() if t is None else float(t)
         if not math.isfinite(t_eval):
             raise InvalidInputError("t", t, "a finite time [s]")
+        # Computed once per new sample and time (an ObjectState is immutable).
+        key = (self._n_accepted, t_eval)
+        if self._state_key == key and self._state_value is not None:
+            return self._state_value
         model = self.model
-        fit = self._fit_for(model)
-        spin = self._spin_for(model)
-        if fit is not None:
+        fit = self._raw_fit_for(model)
+        roll = model == "ballistic" or self.config.carried_spin
+        if fit is None or isinstance(fit, _ClosedFormFit):
+            # Drag-free or carried: one compiled evaluation (track_kernels.state_at).
+            x, P, t_carried = self._carried.kernel_state
+            spin = self._spin_params(model) if roll else self._spin_par
+            out = np.empty(track_kernels.STATE_SIZE)
+            finite = track_kernels.state_at(
+                t_eval, fit is not None, fit.params if fit is not None else self._no_fit,
+                fit.t_ref if fit is not None else 0.0, self._gravity, x, P, t_carried,
+                roll, spin, self._spin_t_ref, self._buffer.last_orientation(), out,
+            )
+            pos, q, vel, acc, omega = out[0:3], out[3:7], out[7:10], out[10:13], out[13:16]
+        else:
             if fit.has_drag:
                 with np.errstate(all="ignore"):
                     pos, vel, acc, _ = fit.predict_one(t_eval, need_std=False)
@@ -784,17 +873,19 @@ class ObjectTracker:
                 pos, vel, acc, _ = fit.predict_one(t_eval, need_std=False)
             if not math.isfinite(float(pos.sum()) + float(vel.sum()) + float(acc.sum())):
                 logger.debug("ballistic roll-out not finite at t=%.4f: carried model used", t_eval)
-                fit = None
-        if fit is None:
-            p, v, _ = self._carried.predict([t_eval])
-            pos, vel, acc = p[0], v[0], np.zeros(3)
-        if model == "ballistic" or self.config.carried_spin:
-            q, omega = spin.orientation_at(t_eval), spin.angular_velocity.copy()
-        else:
-            q, omega = self._held_orientation(), np.zeros(3)
-        if math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum())):
+                p, v, _ = self._carried.predict([t_eval])
+                pos, vel, acc = p[0], v[0], np.zeros(3)
+            if roll:
+                spin_fit = self._spin_for(model)
+                q, omega = spin_fit.orientation_at(t_eval), spin_fit.angular_velocity.copy()
+            else:
+                q, omega = self._held_orientation(), np.zeros(3)
+            finite = math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum()))
+        if finite:
             # Every field is computed here from validated samples: no second validation.
-            return ObjectState.from_trusted(pos, q, vel, acc, omega, np.zeros(3), t_eval)
+            state = ObjectState.from_trusted(pos, q, vel, acc, omega, np.zeros(3), t_eval)
+            self._state_key, self._state_value = key, state
+            return state
         return ObjectState(position=pos, orientation=q, velocity=vel, acceleration=acc, angular_velocity=omega, time=t_eval)
 
     def predict(self, times: ArrayLike) -> PredictedPath:

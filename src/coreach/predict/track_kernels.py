@@ -1,0 +1,373 @@
+"""Compiled per-sample numerics of the object tracker (numba, ``cache=True``).
+
+At 240 Hz the tracker appends a sample, gates the next one against a prediction, updates the
+carried filter and answers a state query at every motion-capture frame. Each of those is a few
+dozen flops; as Python over small numpy arrays each cost microseconds of call overhead per
+operation, and a frame cost some 200 us. Here each is one plain-loop kernel over the running
+sums of :mod:`coreach.predict.moments` (the fits never revisit the window's samples):
+
+- :func:`append_sample`: the unwrapped rotation track (S1) and the feature row's prefix sum;
+- :func:`ballistic_from_sums`: the drag-free fit (B2) of a window from its sums;
+- :func:`spin_from_sums`: the spin fit (S1) of a window from its sums;
+- :func:`gate_prediction`: the measurement gate's expected position and its one-sigma, from
+  the gate's fit (B2), the carried filter (C1) or the last two samples;
+- :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
+- :func:`state_at`: position, velocity, acceleration, orientation and angular velocity at a
+  time from those fits.
+
+Conventions of :mod:`coreach.predict.flight_kernels`: plain arrays in, outputs written in place,
+inputs trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as
+the code it replaced was, in ``tests/test_predict_track_kernels.py``; it equals it to round-off.
+
+Layouts of the parameter vectors (float64):
+
+- ballistic fit ``FIT_SIZE``: ``p (3), v (3), a, b, c, sigma2, ssr, n`` with ``a, b, c`` the
+  per-axis covariance of (p, p), (p, v), (v, v) (B2: the same on every axis);
+- spin fit ``SPIN_SIZE``: ``q_ref (4), omega (3), omega_std, rms``;
+- state ``STATE_SIZE``: ``position (3), orientation (4), velocity (3), acceleration (3),
+  angular_velocity (3)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = [
+    "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums",
+    "gate_prediction", "carried_update", "state_at", "warm_up",
+]
+
+FIT_SIZE = 12
+SPIN_SIZE = 9
+STATE_SIZE = 16
+N_FEATURES = 22
+"""As :data:`coreach.predict.moments.N_FEATURES`."""
+
+_BALLISTIC = 3
+_SPIN = 10
+
+
+@numba.njit(cache=True)
+def _half_angle_terms(angle2: float):  # type: ignore[no-untyped-def]
+    # As coreach.so3.half_angle_terms.
+    if angle2 < 1e-4:
+        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
+    angle = math.sqrt(angle2)
+    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+
+
+@numba.njit(cache=True)
+def _exp_times(
+    rx: float, ry: float, rz: float, bw: float, bx: float, by: float, bz: float, out: np.ndarray, o: int,
+) -> None:
+    """``normalize(exp(r) * b)`` into ``out[o:o + 4]`` (as coreach.so3.quat_exp_times)."""
+    c, s = _half_angle_terms(rx * rx + ry * ry + rz * rz)
+    aw, ax, ay, az = c, s * rx, s * ry, s * rz
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    out[o] = w * inv
+    out[o + 1] = x * inv
+    out[o + 2] = y * inv
+    out[o + 3] = z * inv
+
+
+@numba.njit(cache=True)
+def append_sample(
+    t: float, p: np.ndarray, q: np.ndarray, g: np.ndarray, origin: float, new_track: bool,
+    last_q: np.ndarray, last_r: np.ndarray, e: int,
+    times: np.ndarray, positions: np.ndarray, quats: np.ndarray, rvecs: np.ndarray, prefix: np.ndarray,
+) -> None:
+    """Store sample ``e`` and the prefix sum of its features (:func:`coreach.predict.moments.features`).
+
+    The rotation track (S1) continues from ``last_r`` by ``log(q q_last^-1)`` (a new track
+    starts at 0); ``last_q`` (unit) and ``last_r`` are updated in place. ``prefix[e + 1] =
+    prefix[e] + features`` with ``s = t - origin`` and ``z_b = p - g s^2 / 2``.
+    """
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    nw, nx, ny, nz = qw / norm, qx / norm, qy / norm, qz / norm
+    if new_track:
+        rx = ry = rz = 0.0
+    else:
+        pw, px, py, pz = last_q[0], -last_q[1], -last_q[2], -last_q[3]
+        # log(q q_prev^-1), the short way round (coreach.so3.quat_log_one).
+        w = nw * pw - nx * px - ny * py - nz * pz
+        x = nw * px + nx * pw + ny * pz - nz * py
+        y = nw * py - nx * pz + ny * pw + nz * px
+        z = nw * pz + nx * py - ny * px + nz * pw
+        if w < 0.0:
+            w, x, y, z = -w, -x, -y, -z
+        s = math.sqrt(x * x + y * y + z * z)
+        k = 2.0 / max(w, 1e-12) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
+        rx, ry, rz = last_r[0] + k * x, last_r[1] + k * y, last_r[2] + k * z
+    times[e] = t
+    for a in range(3):
+        positions[e, a] = p[a]
+    for a in range(4):
+        quats[e, a] = q[a]
+    rvecs[e, 0], rvecs[e, 1], rvecs[e, 2] = rx, ry, rz
+    last_q[0], last_q[1], last_q[2], last_q[3] = nw, nx, ny, nz
+    last_r[0], last_r[1], last_r[2] = rx, ry, rz
+    s = t - origin
+    h = 0.5 * s * s
+    bx, by, bz = p[0] - g[0] * h, p[1] - g[1] * h, p[2] - g[2] * h
+    s2 = s * s
+    row = (
+        1.0, s, s2,
+        bx, by, bz, s * bx, s * by, s * bz, bx * bx + by * by + bz * bz,
+        rx, ry, rz, s * rx, s * ry, s * rz, rx * rx + ry * ry + rz * rz,
+        s2 * s, s2 * s2, s2 * bx, s2 * by, s2 * bz,
+    )
+    for j in range(N_FEATURES):
+        prefix[e + 1, j] = prefix[e, j] + row[j]
+
+
+@numba.njit(cache=True)
+def _line_fit(prefix: np.ndarray, start: int, end: int, offset: int, s_ref: float, out: np.ndarray) -> bool:
+    """:func:`coreach.predict.moments.window_line_fit` of the window ``[start, end)``:
+    ``out`` = ``S0, S1, S2, z_ref (3), slope (3), ssr``; False if the window spans no time."""
+    n = prefix[end, 0] - prefix[start, 0]
+    ss = prefix[end, 1] - prefix[start, 1]
+    sss = prefix[end, 2] - prefix[start, 2]
+    s1 = ss - n * s_ref
+    s2 = sss - 2.0 * s_ref * ss + n * s_ref * s_ref
+    det = n * s2 - s1 * s1
+    if not det > 1e-300 * max(1.0, n * s2):
+        return False
+    ssr = prefix[end, offset + 6] - prefix[start, offset + 6]
+    for a in range(3):
+        b0 = prefix[end, offset + a] - prefix[start, offset + a]
+        sz = prefix[end, offset + 3 + a] - prefix[start, offset + 3 + a]
+        b1 = sz - s_ref * b0
+        c = (s2 * b0 - s1 * b1) / det
+        m = (n * b1 - s1 * b0) / det
+        out[3 + a] = c
+        out[6 + a] = m
+        ssr -= c * b0 + m * b1
+    out[0], out[1], out[2] = n, s1, s2
+    out[9] = max(ssr, 0.0)
+    return True
+
+
+@numba.njit(cache=True)
+def ballistic_from_sums(
+    prefix: np.ndarray, start: int, end: int, s_ref: float, g: np.ndarray,
+    noise_prior_dof: float, noise_std: float, line: np.ndarray, out: np.ndarray,
+) -> bool:
+    """The (B2) fit of the window ``[start, end)`` (:func:`coreach.predict.ballistic.fit_ballistic_from_sums`)
+    into ``out`` (``FIT_SIZE``, see the module); ``line`` is scratch (10,). False if the window
+    spans no time (``out`` untouched)."""
+    if not _line_fit(prefix, start, end, _BALLISTIC, s_ref, line):
+        return False
+    n = int(round(line[0]))
+    s0, s1, s2, ssr = line[0], line[1], line[2], line[9]
+    det = s0 * s2 - s1 * s1
+    h = 0.5 * s_ref * s_ref
+    for a in range(3):
+        out[a] = line[3 + a] + g[a] * h
+        out[3 + a] = line[6 + a] + g[a] * s_ref
+    # The residual variance pooled with the prior noise (ballistic._pooled_sigma2).
+    dof = 3 * n - 6
+    num = ssr + noise_prior_dof * noise_std ** 2
+    den = max(dof, 0) + noise_prior_dof
+    sigma2 = num / den if den > 0 else noise_std ** 2
+    out[6] = sigma2 * s2 / det
+    out[7] = -sigma2 * s1 / det
+    out[8] = sigma2 * s0 / det
+    out[9] = sigma2
+    out[10] = ssr
+    out[11] = n
+    return True
+
+
+@numba.njit(cache=True)
+def spin_from_sums(
+    prefix: np.ndarray, start: int, end: int, s_ref: float, q_first: np.ndarray, r_first: np.ndarray,
+    line: np.ndarray, out: np.ndarray,
+) -> None:
+    """The (S1) fit of the window ``[start, end)`` (:func:`coreach.predict.spin.fit_spin_from_sums`)
+    into ``out`` (``SPIN_SIZE``); ``q_first`` / ``r_first``: the window's first sample's
+    orientation and rotation-track value; ``line`` is scratch (10,)."""
+    n = int(round(prefix[end, 0] - prefix[start, 0]))
+    qn = math.sqrt(q_first[0] ** 2 + q_first[1] ** 2 + q_first[2] ** 2 + q_first[3] ** 2)
+    if n > 1 and _line_fit(prefix, start, end, _SPIN, s_ref, line):
+        s0, s1, s2, ssr = line[0], line[1], line[2], line[9]
+        det = s0 * s2 - s1 * s1
+        sigma2 = ssr / max(3 * n - 6, 1)
+        # The track is relative to the first sample of the track, the fit's to the window's.
+        _exp_times(
+            line[3] - r_first[0], line[4] - r_first[1], line[5] - r_first[2],
+            q_first[0] / qn, q_first[1] / qn, q_first[2] / qn, q_first[3] / qn, out, 0,
+        )
+        for a in range(3):
+            out[4 + a] = line[6 + a]
+        out[7] = math.sqrt(sigma2 * s0 / det)
+        out[8] = math.sqrt(ssr / n)
+        return
+    # One sample, or no time spanned: the batch fit's answer for those windows.
+    for a in range(4):
+        out[a] = q_first[a] / qn
+    out[4] = out[5] = out[6] = 0.0
+    out[7] = np.inf
+    out[8] = 0.0
+
+
+@numba.njit(cache=True)
+def _carried_at(tau: float, x: np.ndarray, P: np.ndarray, s_a: float, out: np.ndarray) -> float:
+    """Carried position at ``tau`` after the filter's time into ``out[0:3]``; returns its std."""
+    for a in range(3):
+        out[a] = x[0, a] + tau * x[1, a]
+    at = abs(tau)
+    var = P[0, 0] + 2.0 * tau * P[0, 1] + tau * tau * P[1, 1] + s_a * math.pow(at, 3.0) / 3.0
+    return math.sqrt(max(var, 0.0))
+
+
+@numba.njit(cache=True)
+def gate_prediction(
+    t: float, use_fit: bool, fit: np.ndarray, fit_t_ref: float, g: np.ndarray,
+    x: np.ndarray, P: np.ndarray, t_carried: float, s_a: float,
+    use_raw: bool, p1: np.ndarray, p0: np.ndarray, t1: float, t0: float, pm: np.ndarray, out: np.ndarray,
+) -> None:
+    """Expected position ``out[0:3]`` [m] and its one-sigma ``out[3:6]`` [m] of the sample at
+    ``t`` for the measurement gate.
+
+    From the gate's drag-free fit (B2) when ``use_fit`` and its answer is finite; otherwise from
+    the carried filter (C1) at ``t - t_carried``, or, when ``use_raw`` (short gaps, a valid
+    measurement ``pm``: finite, below 1e6 m), from the line through the last two samples ``(t0, p0), (t1, p1)`` if
+    that is nearer ``pm`` (a throwing hand outruns the carried filter).
+    """
+    if use_fit:
+        tau = t - fit_t_ref
+        hh = 0.5 * tau * tau
+        total = 0.0
+        for a in range(3):
+            out[a] = fit[a] + tau * fit[3 + a] + hh * g[a]
+        sd = math.sqrt(max(fit[6] + tau * (2.0 * fit[7] + tau * fit[8]), 0.0))
+        for a in range(3):
+            out[3 + a] = sd
+            total += out[a] + sd
+        if math.isfinite(total):
+            return
+    sd = _carried_at(t - t_carried, x, P, s_a, out)
+    for a in range(3):
+        out[3 + a] = sd
+    if use_raw:
+        for a in range(3):
+            if not abs(pm[a]) < 1e6:
+                return
+        f = (t - t1) / (t1 - t0)
+        d_raw = 0.0
+        d_car = 0.0
+        for a in range(3):
+            d_raw += (pm[a] - (p1[a] + (p1[a] - p0[a]) * f)) ** 2
+            d_car += (pm[a] - out[a]) ** 2
+        if d_raw < d_car:
+            for a in range(3):
+                out[a] = p1[a] + (p1[a] - p0[a]) * f
+
+
+@numba.njit(cache=True)
+def carried_update(
+    x: np.ndarray, P: np.ndarray, dt: float, p: np.ndarray, s_a: float, noise_std: float, cap: float,
+) -> None:
+    """One step (C1)-(C2) of the constant-velocity filter after ``dt`` > 0 [s], in place on the
+    state ``x`` (2, 3) and the shared covariance ``P`` (2, 2); the velocity variance is capped at
+    ``cap`` (row and column shrunk together, positive definite)."""
+    p00, p01, p11 = P[0, 0], P[0, 1], P[1, 1]
+    n00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + s_a * math.pow(dt, 3.0) / 3.0
+    n01 = p01 + dt * p11 + s_a * dt * dt / 2.0
+    n11 = p11 + s_a * dt
+    if n11 > cap:
+        scale = math.sqrt(cap / n11)
+        n01 *= scale
+        n11 *= scale * scale
+    s = n00 + noise_std ** 2
+    k0, k1 = n00 / s, n01 / s
+    for a in range(3):
+        pred = x[0, a] + dt * x[1, a]
+        innovation = p[a] - pred
+        x[0, a] = pred + k0 * innovation
+        x[1, a] = x[1, a] + k1 * innovation
+    P[0, 0] = n00 - k0 * n00
+    P[0, 1] = n01 - k0 * n01
+    P[1, 0] = n01 - k0 * n01
+    P[1, 1] = n11 - k1 * n01
+
+
+@numba.njit(cache=True)
+def state_at(
+    t: float, use_fit: bool, fit: np.ndarray, fit_t_ref: float, g: np.ndarray,
+    x: np.ndarray, P: np.ndarray, t_carried: float,
+    roll_spin: bool, spin: np.ndarray, spin_t_ref: float, q_held: np.ndarray, out: np.ndarray,
+) -> bool:
+    """The state at ``t`` [s] into ``out`` (``STATE_SIZE``, see the module); True if finite.
+
+    Motion from the drag-free fit (B2) when ``use_fit`` and finite (acceleration g), else from
+    the carried filter (acceleration 0). Orientation rolled out with the spin fit (S1) when
+    ``roll_spin``, else ``q_held`` normalised with zero angular velocity.
+    """
+    done = False
+    if use_fit:
+        tau = t - fit_t_ref
+        hh = 0.5 * tau * tau
+        total = 0.0
+        for a in range(3):
+            out[a] = fit[a] + tau * fit[3 + a] + hh * g[a]
+            out[7 + a] = fit[3 + a] + tau * g[a]
+            out[10 + a] = g[a]
+            total += out[a] + out[7 + a] + g[a]
+        done = math.isfinite(total)
+    if not done:
+        tau = t - t_carried
+        for a in range(3):
+            out[a] = x[0, a] + tau * x[1, a]
+            out[7 + a] = x[1, a]
+            out[10 + a] = 0.0
+    if roll_spin:
+        h = t - spin_t_ref
+        _exp_times(h * spin[4], h * spin[5], h * spin[6], spin[0], spin[1], spin[2], spin[3], out, 3)
+        for a in range(3):
+            out[13 + a] = spin[4 + a]
+    else:
+        qn = math.sqrt(q_held[0] * q_held[0] + q_held[1] * q_held[1] + q_held[2] * q_held[2] + q_held[3] * q_held[3])
+        for a in range(4):
+            out[3 + a] = q_held[a] / qn
+        for a in range(3):
+            out[13 + a] = 0.0
+    total = 0.0
+    for j in range(STATE_SIZE):
+        total += out[j]
+    return math.isfinite(total)
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) for the argument types the tracker passes; once per
+    process (a tracker calls it at construction, so that no sample pays for it)."""
+    global _warm
+    if _warm:
+        return
+    _warm = True
+    g = np.array([0.0, 0.0, -9.81])
+    n = 8
+    times, pos, quats, rv = np.empty(n), np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3))
+    prefix = np.zeros((n + 1, N_FEATURES))
+    last_q, last_r = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+    for e in range(4):
+        append_sample(0.01 * e, np.array([0.1 * e, 0.0, 1.0]), np.array([1.0, 0.01 * e, 0.0, 0.0]), g, 0.0, e == 0,
+                      last_q, last_r, e, times, pos, quats, rv, prefix)
+    line, fit, spin = np.empty(10), np.empty(FIT_SIZE), np.empty(SPIN_SIZE)
+    ballistic_from_sums(prefix, 0, 4, 0.03, g, 10.0, 1e-3, line, fit)
+    spin_from_sums(prefix, 0, 4, 0.03, quats[0], rv[0], line, spin)
+    x, P, out = np.zeros((2, 3)), np.eye(2), np.empty(6)
+    gate_prediction(0.04, True, fit, 0.03, g, x, P, 0.03, 0.2, True, pos[3], pos[2], 0.03, 0.02, pos[0], out)
+    carried_update(x, P, 0.01, pos[1], 0.2, 1e-3, 9.0)
+    state_at(0.04, True, fit, 0.03, g, x, P, 0.03, True, spin, 0.03, quats[3], np.empty(STATE_SIZE))

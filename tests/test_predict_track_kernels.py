@@ -1,0 +1,251 @@
+"""The tracker's per-sample kernels equal their numpy reference twins (the code they replaced)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coreach.predict import track_kernels as tk
+from coreach.predict.ballistic import BallisticConfig, closed_form_fit, fit_ballistic, fit_ballistic_from_sums
+from coreach.predict.moments import N_FEATURES, WindowMoments, features
+from coreach.predict.spin import fit_spin, fit_spin_from_sums, spin_fit_from_params
+from coreach.so3 import quat_exp_times, quat_log_one, quat_multiply_one
+
+G = np.array([0.0, 0.0, -9.81])
+
+
+def _close(a: object, b: object, tol: float = 1e-12) -> None:
+    np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=tol, atol=tol)
+
+
+def _stream(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A noisy spinning throw at 240 Hz, with quaternion sign flips."""
+    rng = np.random.default_rng(seed)
+    t = 3.0 + np.arange(n) / 240.0 + rng.uniform(-1e-4, 1e-4, n)
+    tau = t - t[0]
+    p = np.array([0.2, -0.1, 1.0]) + np.outer(tau, [3.0, 0.5, 2.5]) + 0.5 * np.outer(tau**2, G)
+    p += rng.normal(0.0, 2e-3, p.shape)
+    omega = np.array([4.0, -9.0, 2.0])
+    q0 = np.array([0.8, 0.2, -0.3, 0.48])
+    q = np.array([quat_exp_times(omega * s + rng.normal(0.0, 0.01, 3), q0) for s in tau])
+    q *= rng.choice([-1.0, 1.0], n)[:, None]
+    return t, p, q
+
+
+def _fill(t: np.ndarray, p: np.ndarray, q: np.ndarray, origin: float):  # type: ignore[no-untyped-def]
+    """Kernel-filled store and its twin: the features of moments with the track of the old buffer."""
+    n = t.shape[0]
+    times, pos, quats, rv = np.empty(n), np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3))
+    prefix = np.zeros((n + 1, N_FEATURES))
+    last_q, last_r = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+    twin = WindowMoments(n)
+    twin_r = np.empty((n, 3))
+    lq: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+    lr = (0.0, 0.0, 0.0)
+    for e in range(n):
+        tk.append_sample(t[e], p[e], q[e], G, origin, e == 0, last_q, last_r, e, times, pos, quats, rv, prefix)
+        qn = tuple(float(x) for x in q[e] / math.sqrt(float(q[e] @ q[e])))
+        if e == 0:
+            r = (0.0, 0.0, 0.0)
+        else:
+            d = quat_log_one(quat_multiply_one(qn, (lq[0], -lq[1], -lq[2], -lq[3])))
+            r = (lr[0] + d[0], lr[1] + d[1], lr[2] + d[2])
+        s = t[e] - origin
+        h = 0.5 * s * s
+        twin.set_row(e, features(s, tuple(p[e] - G * h), r))
+        twin_r[e] = r
+        lq, lr = qn, r
+    return times, pos, quats, rv, prefix, twin, twin_r
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_append_sample_equals_the_features_and_track_of_its_twin(seed: int) -> None:
+    t, p, q = _stream(seed, 60)
+    times, pos, quats, rv, prefix, twin, twin_r = _fill(t, p, q, float(t[0]))
+    _close(times, t, 0.0)
+    _close(pos, p, 0.0)
+    _close(quats, q, 0.0)
+    _close(rv, twin_r)
+    _close(prefix, twin.prefix)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+@pytest.mark.parametrize("start", [0, 17, 50])
+def test_the_compiled_closed_form_fit_equals_the_sums_fit_and_the_batch_fit(seed: int, start: int) -> None:
+    t, p, q = _stream(seed, 60)
+    origin = float(t[0])
+    _, _, _, _, prefix, twin, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    s_ref = float(t[-1]) - origin
+    out = np.empty(tk.FIT_SIZE)
+    assert tk.ballistic_from_sums(prefix, start, 60, s_ref, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), out)
+    fit = closed_form_fit(float(t[-1]), out, cfg)
+    for ref in (
+        fit_ballistic_from_sums(float(t[-1]), s_ref, twin.sums(start, 60), cfg),
+        fit_ballistic(t[start:], p[start:], cfg),
+    ):
+        _close(fit.position, ref.position, 1e-9)
+        _close(fit.velocity, ref.velocity, 1e-8)
+        _close(fit.covariance, ref.covariance, 1e-9)
+        _close([fit.noise_std, fit.rms_residual, fit.n_samples], [ref.noise_std, ref.rms_residual, ref.n_samples], 1e-8)
+
+
+def test_a_window_without_time_span_is_refused() -> None:
+    t, p, q = _stream(0, 3)
+    t[:] = t[0]
+    _, _, _, _, prefix, twin, _ = _fill(t, p, q, float(t[0]))
+    out = np.full(tk.FIT_SIZE, 7.0)
+    assert not tk.ballistic_from_sums(prefix, 0, 3, 0.0, G, 10.0, 1e-3, np.empty(10), out)
+    assert (out == 7.0).all()
+    with pytest.raises(np.linalg.LinAlgError):
+        fit_ballistic_from_sums(float(t[0]), 0.0, twin.sums(0, 3), BallisticConfig())
+
+
+@pytest.mark.parametrize("start", [0, 20, 58, 59])
+def test_the_compiled_spin_fit_equals_the_sums_fit_and_the_batch_fit(start: int) -> None:
+    t, p, q = _stream(4, 60)
+    origin = float(t[0])
+    _, _, quats, rv, prefix, twin, twin_r = _fill(t, p, q, origin)
+    s_ref = float(t[-1]) - origin
+    out = np.empty(tk.SPIN_SIZE)
+    tk.spin_from_sums(prefix, start, 60, s_ref, quats[start], rv[start], np.empty(10), out)
+    got = spin_fit_from_params(float(t[-1]), out)
+    ref = fit_spin_from_sums(float(t[-1]), s_ref, twin.sums(start, 60), q[start], twin_r[start])
+    _close(got.orientation, ref.orientation)
+    _close(got.angular_velocity, ref.angular_velocity, 1e-9)
+    _close(got.angular_velocity_std, ref.angular_velocity_std, 1e-9)
+    _close(got.rms_residual, ref.rms_residual, 1e-9)
+    if start < 59:
+        batch = fit_spin(t[start:], q[start:])
+        _close(abs(float(got.orientation @ batch.orientation)), 1.0, 1e-9)
+        _close(got.angular_velocity, batch.angular_velocity, 1e-7)
+
+
+def carried_update_twin(x: np.ndarray, P: np.ndarray, dt: float, p: np.ndarray, s: float, noise: float, cap: float):  # type: ignore[no-untyped-def]
+    """The filter step as ConstantVelocityFilter.update wrote it before the kernel."""
+    p00, p01, p11 = float(P[0, 0]), float(P[0, 1]), float(P[1, 1])
+    n00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + s * dt**3 / 3.0
+    n01 = p01 + dt * p11 + s * dt * dt / 2.0
+    n11 = p11 + s * dt
+    if n11 > cap:
+        scale = math.sqrt(cap / n11)
+        n01 *= scale
+        n11 *= scale * scale
+    Pp = np.array([[n00, n01], [n01, n11]])
+    sv = Pp[0, 0] + noise**2
+    k0, k1 = Pp[0, 0] / sv, Pp[1, 0] / sv
+    p_pred = x[0] + dt * x[1]
+    innovation = p - p_pred
+    x_new = np.vstack((p_pred + k0 * innovation, x[1] + k1 * innovation))
+    P_new = np.array(
+        [[Pp[0, 0] - k0 * Pp[0, 0], Pp[0, 1] - k0 * Pp[0, 1]], [Pp[0, 1] - k0 * Pp[0, 1], Pp[1, 1] - k1 * Pp[0, 1]]]
+    )
+    return x_new, P_new
+
+
+@pytest.mark.parametrize("cap", [9.0, 1e-3])
+def test_the_compiled_carried_step_equals_its_twin(cap: float) -> None:
+    rng = np.random.default_rng(5)
+    x, P = rng.normal(size=(2, 3)), np.array([[1e-6, 2e-6], [2e-6, 0.5]])
+    xt, Pt = x.copy(), P.copy()
+    for _ in range(50):
+        dt = float(rng.uniform(1e-3, 0.1))
+        p = x[0] + rng.normal(0.0, 0.01, 3)
+        tk.carried_update(x, P, dt, p, 0.2, 1e-3, cap)
+        xt, Pt = carried_update_twin(xt, Pt, dt, p, 0.2, 1e-3, cap)
+        _close(x, xt)
+        _close(P, Pt)
+
+
+def carried_at_twin(t: float, x: np.ndarray, P: np.ndarray, t0: float, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """ConstantVelocityFilter.predict at one time."""
+    tau = np.array([t - t0])
+    pos = x[0] + np.outer(tau, x[1])
+    var = P[0, 0] + 2.0 * tau * P[0, 1] + tau**2 * P[1, 1] + s * np.abs(tau) ** 3 / 3.0
+    return pos[0], np.repeat(np.sqrt(np.maximum(var, 0.0)), 3)
+
+
+def gate_prediction_twin(t, fit, x, P, t_c, s, raw, pm):  # type: ignore[no-untyped-def]
+    """ObjectTracker._gate_prediction as written before the kernel (fit: a BallisticFit or None;
+    raw: (p1, p0, t1, t0) or None)."""
+    if fit is not None:
+        p, _, _, std = fit.predict_one(t)
+        if math.isfinite(float(p.sum()) + float(std.sum())):
+            return p, std
+    p, std = carried_at_twin(t, x, P, t_c, s)
+    if raw is not None and pm is not None:
+        p1, p0, t1, t0 = raw
+        r = p1 + (p1 - p0) * ((t - t1) / (t1 - t0))
+        if np.isfinite(pm).all() and np.abs(pm).max() < 1e6 and float(((pm - r) ** 2).sum()) < float(((pm - p) ** 2).sum()):
+            return r, std
+    return p, std
+
+
+@pytest.mark.parametrize("with_fit", [True, False])
+@pytest.mark.parametrize("pm_kind", ["near_raw", "near_carried", "nan", "huge", "none"])
+def test_the_compiled_gate_prediction_equals_its_twin(with_fit: bool, pm_kind: str) -> None:
+    t, p, q = _stream(6, 40)
+    origin = float(t[0])
+    _, _, _, _, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    par = np.empty(tk.FIT_SIZE)
+    assert tk.ballistic_from_sums(prefix, 0, 40, float(t[-1]) - origin, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), par)
+    fit = closed_form_fit(float(t[-1]), par, cfg)
+    x, P, t_c = np.array([p[-1] - 0.01, [0.5, 0.0, 0.1]]), np.array([[1e-6, 1e-6], [1e-6, 0.3]]), float(t[-1])
+    t_next = float(t[-1]) + 1.0 / 240.0
+    raw_p = p[-1] + (p[-1] - p[-2]) * ((t_next - t[-1]) / (t[-1] - t[-2]))
+    pm = {
+        "near_raw": raw_p + 1e-4, "near_carried": x[0] + 1e-4, "nan": np.full(3, np.nan),
+        "huge": np.full(3, 2e6), "none": None,
+    }[pm_kind]
+    out = np.empty(6)
+    tk.gate_prediction(
+        t_next, with_fit, par, float(t[-1]), G, x, P, t_c, 0.2, pm is not None, p[-1], p[-2], float(t[-1]), float(t[-2]),
+        pm if pm is not None else np.zeros(3), out,
+    )
+    ref_p, ref_std = gate_prediction_twin(
+        t_next, fit if with_fit else None, x, P, t_c, 0.2, (p[-1], p[-2], float(t[-1]), float(t[-2])), pm
+    )
+    _close(out[:3], ref_p)
+    _close(out[3:], ref_std)
+
+
+@pytest.mark.parametrize("with_fit", [True, False])
+@pytest.mark.parametrize("roll", [True, False])
+def test_the_compiled_state_equals_its_twin(with_fit: bool, roll: bool) -> None:
+    t, p, q = _stream(7, 50)
+    origin = float(t[0])
+    _, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    s_ref = float(t[-1]) - origin
+    par, spin = np.empty(tk.FIT_SIZE), np.empty(tk.SPIN_SIZE)
+    tk.ballistic_from_sums(prefix, 0, 50, s_ref, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), par)
+    tk.spin_from_sums(prefix, 10, 50, s_ref, quats[10], rv[10], np.empty(10), spin)
+    fit, spin_fit = closed_form_fit(float(t[-1]), par, cfg), spin_fit_from_params(float(t[-1]), spin)
+    x, P = np.array([p[-1], [0.5, 0.0, 0.1]]), np.eye(2)
+    t_eval = float(t[-1]) + 0.013
+    out = np.empty(tk.STATE_SIZE)
+    assert tk.state_at(t_eval, with_fit, par, float(t[-1]), G, x, P, float(t[-1]), roll, spin, float(t[-1]), q[-1], out)
+    # The twin: ObjectTracker.state as written before the kernel.
+    if with_fit:
+        pos, vel, acc, _ = fit.predict_one(t_eval, need_std=False)
+    else:
+        pos, vel, acc = x[0] + (t_eval - t[-1]) * x[1], x[1], np.zeros(3)
+    if roll:
+        quat, omega = spin_fit.orientation_at(t_eval), spin_fit.angular_velocity
+    else:
+        quat, omega = q[-1] / math.sqrt(float(q[-1] @ q[-1])), np.zeros(3)
+    _close(out, np.concatenate((pos, quat, vel, acc, omega)))
+
+
+def test_a_non_finite_fit_falls_back_to_the_carried_motion() -> None:
+    par = np.zeros(tk.FIT_SIZE)
+    par[3] = np.inf
+    x, out = np.array([[1.0, 2.0, 3.0], [0.1, 0.0, 0.0]]), np.empty(tk.STATE_SIZE)
+    spin = np.array([1.0, 0, 0, 0, 0, 0, 0, 0, 0])
+    assert tk.state_at(1.0, True, par, 0.0, G, x, np.eye(2), 0.5, False, spin, 0.0, np.array([2.0, 0, 0, 0]), out)
+    _close(out[:3], [1.05, 2.0, 3.0])
+    _close(out[3:7], [1.0, 0.0, 0.0, 0.0])
+    _close(out[10:13], 0.0)
