@@ -410,3 +410,45 @@ def test_lockstep_over_the_wire_equals_the_in_process_run(cell):
     )
     assert stats["exit_reason"] == "stop_requested"
     assert stats["robot"]["malformed"] == 0 and stats["objects"]["frames"] > 200
+
+
+_NO_NEW_KERNELS = """
+import json
+from coreach import kernels
+from coreach.live.runner import dry_run, run_lockstep
+from coreach.predict import flight_kernels, track_kernels
+from coreach.robots.cell_config import CellConfig, default_cell_path
+
+def signatures():
+    out = {}
+    for module in (kernels, flight_kernels, track_kernels):
+        for name in dir(module):
+            sigs = getattr(getattr(module, name), "signatures", None)
+            if isinstance(sigs, list):
+                out[module.__name__ + "." + name] = len(sigs)
+    return out
+
+cell = CellConfig.from_toml(default_cell_path())
+kernels.warm_up()
+after_warm_up = signatures()
+dry_run("throw", cell)
+after_dry_run = signatures()
+run_lockstep("throw", 3, cell, mocap="natnet")
+after_run = signatures()
+print(json.dumps({
+    "dry_run_compiled": sorted(k for k in after_dry_run if after_dry_run[k] > after_warm_up.get(k, 0)),
+    "run_compiled": sorted(k for k in after_run if after_run[k] > after_dry_run.get(k, 0)),
+}))
+"""
+
+
+def test_the_dry_run_compiles_what_the_loop_needs_before_the_clock_starts():
+    """In a fresh process: whatever ``kernels.warm_up`` leaves out is compiled by the dry run
+    (:func:`coreach.live.runner.dry_run`), and a run of another seed afterwards compiles
+    nothing in its ticks (a compilation there costs a task's first ticks hundreds of ms)."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _NO_NEW_KERNELS], capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["run_compiled"] == []

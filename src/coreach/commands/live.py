@@ -157,6 +157,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="LIST",
         help="pin the loop to these CPUs, e.g. 1",
     )
+    p.add_argument(
+        "--no-dry-run",
+        action="store_true",
+        help="skip the simulated run of the task before the clock starts (it loads every "
+        "compiled kernel and pays every first call there, not in the first ticks)",
+    )
     p.add_argument("--out", type=Path, metavar="DIR", help="write summary.json and ticks.csv there")
     p.add_argument("--overwrite", action="store_true", help="replace a previous run in --out")
     p.set_defaults(func=run)
@@ -202,6 +208,7 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         cpus=args.cpus,
         up_axis=args.up_axis,
         scale=0.001 if args.units == "mm" else 1.0,
+        dry_run=not args.no_dry_run,
     )
     return cell, cfg, options
 

@@ -22,6 +22,7 @@ path without the real-time budget, deterministic, comparable with ``coreach run`
 from __future__ import annotations
 
 import csv
+import gc
 import json
 import logging
 import math
@@ -79,6 +80,10 @@ class LiveOptions:
         realtime_priority: SCHED_FIFO priority to request, or None.
         cpus: CPUs to pin to, or None.
         up_axis, scale: Motion-capture axes (NatNet only; see :class:`~coreach.live.natnet.MocapAxes`).
+        dry_run: Before the ports open and the clock starts, run the task once in simulation
+            through the same code (:func:`dry_run`): every compiled kernel is loaded for the
+            argument types the loop passes and every first-call cost is paid there, not in the
+            first ticks of the task.
     """
 
     task: str
@@ -95,6 +100,7 @@ class LiveOptions:
     cpus: frozenset[int] | None = None
     up_axis: str = "z"
     scale: float = 1.0
+    dry_run: bool = True
 
 
 class _Signals:
@@ -164,8 +170,11 @@ def run_live(
 
     cfg = cfg or ScenarioConfig()
     task = live_task(options.task, cfg, cell_config)
-    stages = build_stages(task.name, cfg, cell_config, task.obj, task.motion_kind, task.gamma0)
     warm_up()  # the compiled kernels load before the clock starts, not in the first tick
+    if options.dry_run:
+        dry_run(task.name, cell_config, cfg)
+        gc.collect()  # the dry run's garbage, not in the clock's first-tick collection
+    stages = build_stages(task.name, cfg, cell_config, task.obj, task.motion_kind, task.gamma0)
     n_arms, n_joints = stages.guard.limits.shape
     clock = FixedRateClock(
         cfg.control.rate_hz,
@@ -287,6 +296,40 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, float) and not math.isfinite(value):
         return None
     raise TypeError(f"not JSON serialisable: {value!r}")
+
+
+DRY_RUN_S = {"throw": None, "handover": 3.5}
+"""Simulated task time of :func:`dry_run` [s] (None: the whole task): the handover's hands
+close within it."""
+
+
+def dry_run(task: str, cell_config: CellConfig, cfg: ScenarioConfig | None = None) -> float:
+    """The task once in simulation, in lock-step, before a live run (wall time [s] returned).
+
+    ``kernels.warm_up`` compiles the kernels for the argument types it was written for; a kernel
+    first reached in the loop with other types (a strided array, a kernel added since), a lazy
+    import or a first call of a library is paid in the tick that reaches it, and at the start of
+    a task that cost is hundreds of milliseconds: ticks skipped, the plan late. Running the same
+    stages over the same ports (:func:`run_lockstep`, seed 0, its own stages and cell) pays every
+    such cost here, where no clock runs.
+    """
+    import dataclasses
+
+    cfg = cfg or ScenarioConfig()
+    duration = DRY_RUN_S.get(task)
+    if duration is not None and cfg.control.duration_s is None:
+        cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, duration_s=duration))
+    t0 = time.perf_counter()
+    previous = logging.getLogger("coreach").level
+    logging.getLogger("coreach").setLevel(logging.ERROR)  # the dry run's own braking and judging
+    try:
+        run_lockstep(task, 0, cell_config, cfg, mocap="udp")
+        run_lockstep(task, 0, cell_config, cfg, mocap="natnet")
+    finally:
+        logging.getLogger("coreach").setLevel(previous)
+    elapsed = time.perf_counter() - t0
+    _log.info("dry run of %s: %.1f s", task, elapsed)
+    return elapsed
 
 
 def run_lockstep(
