@@ -249,3 +249,85 @@ def test_a_non_finite_fit_falls_back_to_the_carried_motion() -> None:
     _close(out[:3], [1.05, 2.0, 3.0])
     _close(out[3:7], [1.0, 0.0, 0.0, 0.0])
     _close(out[10:13], 0.0)
+
+
+def screen_twin(t, p, q, last, p_exp, std, q_exp, cfg):  # type: ignore[no-untyped-def]
+    """The numeric tests of MeasurementFilter.check as written before the kernel: (verdict, q)."""
+    p_max, q_max = float(np.max(np.abs(p))), float(np.max(np.abs(q)))
+    if not (math.isfinite(t) and math.isfinite(p_max) and math.isfinite(q_max)):
+        return tk.NON_FINITE, q
+    if p_max > cfg.max_abs_position_m or abs(t) > cfg.max_abs_time_s:
+        return tk.OUT_OF_RANGE, q
+    norm = math.sqrt(float(q @ q)) if q_max <= 2.0 else math.inf
+    if not 0.5 <= norm <= 2.0:
+        return tk.BAD_NORM, q
+    q = q / norm
+    if last is None:
+        return 0, q
+    t_last, p_last, q_last = last
+    dt = t - t_last
+    if abs(dt) <= cfg.duplicate_tolerance_s:
+        return tk.DUPLICATE, q
+    if dt < 0.0 or dt > cfg.clock_step_s:
+        return tk.OFF_TIMELINE, q
+    flags = 0
+    if float(np.dot(q, q_last)) < 0.0:
+        q, flags = -q, tk.FLIPPED
+    if p_exp is not None:
+        tol = cfg.stale_tolerance_m
+        d_last, d_model = p - p_last, p_exp - p_last
+        if float(d_last @ d_last) <= tol * tol and float(d_model @ d_model) >= (25.0 * tol) ** 2:
+            flags |= tk.STALE
+    if p_exp is not None and math.isfinite(float(p_exp.sum())):
+        tol = cfg.jump_tolerance_m + 0.5 * cfg.max_acceleration * dt * dt
+        if std is not None and math.isfinite(float(std.sum())):
+            tol += cfg.n_sigma * math.sqrt(float(std @ std))
+        inside = math.sqrt(float((p - p_exp) @ (p - p_exp))) <= tol
+    else:
+        inside = math.sqrt(float((p - p_last) @ (p - p_last))) <= cfg.jump_tolerance_m + cfg.max_speed * dt
+    if inside:
+        q_ref = q_exp if q_exp is not None and np.isfinite(q_exp).all() else q_last
+        angle_tol = min(cfg.angle_tolerance_rad + cfg.max_angular_speed * dt, math.pi)
+        inside = abs(float(q @ q_ref)) >= math.cos(0.5 * angle_tol)
+    return flags | (0 if inside else tk.JUMP), q
+
+
+def test_the_compiled_gate_screen_equals_its_twin() -> None:
+    from coreach.predict.hygiene import MeasurementFilterConfig
+
+    cfg = MeasurementFilterConfig()
+    vec = np.array([float(getattr(cfg, name)) for name in tk.SCREEN_CONFIG])
+    rng = np.random.default_rng(8)
+    q_last = np.array([0.6, 0.0, 0.8, 0.0])
+    p_last = np.array([0.5, 0.2, 1.0])
+    seen: set[int] = set()
+    for i in range(3000):
+        dt = float(rng.choice([1 / 240, 0.05, 1e-7, -0.01, 2.0]))
+        p = p_last + rng.normal(0.0, float(rng.choice([1e-5, 0.01, 0.2])), 3)
+        q = q_last * float(rng.choice([1.0, -1.0, 1.5, 0.2])) + rng.normal(0.0, float(rng.choice([0.01, 0.5])), 4)
+        kind = i % 7
+        if kind == 1:
+            p[0] = np.nan
+        elif kind == 2:
+            p[1] = 2e4
+        p_exp = None if kind == 3 else p_last + rng.normal(0.0, 0.02, 3)
+        if kind == 4 and p_exp is not None:
+            p_exp = p_exp * np.inf
+        std = None if kind == 5 else np.abs(rng.normal(0.0, 0.01, 3))
+        q_exp = q_last.copy() if kind == 6 else None
+        last = None if i % 11 == 0 else (10.0, p_last, q_last)
+        t = 10.0 + dt
+        ref, q_ref = screen_twin(t, p.copy(), q.copy(), last, p_exp, std, q_exp, cfg)
+        qk = q.copy()
+        got = tk.screen_sample(
+            t, p, qk, last is not None, 10.0, p_last, q_last, p_exp is not None,
+            p_exp if p_exp is not None else np.zeros(3), std is not None, std if std is not None else np.zeros(3),
+            q_exp is not None, q_exp if q_exp is not None else np.zeros(4), vec, np.empty(2),
+        )
+        assert got == ref, (i, got, ref)
+        if ref & 7 == 0:
+            _close(qk, q_ref)
+        seen.add(ref)
+    # Every verdict and flag occurs.
+    assert {tk.NON_FINITE, tk.OUT_OF_RANGE, tk.BAD_NORM, tk.DUPLICATE, tk.OFF_TIMELINE} <= seen
+    assert {f for f in (tk.FLIPPED, tk.STALE, tk.JUMP) if any(v & f for v in seen)} == {tk.FLIPPED, tk.STALE, tk.JUMP}

@@ -57,14 +57,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import check_positive, check_range
-from coreach.exceptions import ConfigurationError
+from coreach.exceptions import ConfigurationError, InvalidInputError
 
 __all__ = ["REJECTIONS", "MeasurementFilterConfig", "MeasurementCounters", "CleanSample", "MeasurementFilter"]
 
 logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
+
+# numba loads at the first sample, not at import (coreach._lazy).
+track_kernels = lazy_module("coreach.predict.track_kernels")
+
+_NO_VECTOR = {3: np.zeros(3), 4: np.zeros(4)}
 
 REJECTIONS = (
     "missing", "malformed", "non_finite", "out_of_range", "duplicate", "out_of_order", "time_jump", "stale", "jump",
@@ -214,6 +220,19 @@ def _as_vector(value: Any, size: int) -> Array | None:
     return arr
 
 
+def _kernel_vector(value: Array | None, size: int) -> Array:
+    """A model's expected vector as the kernel takes it: float64, C-contiguous (a placeholder
+    for None)."""
+    if value is None:
+        return _NO_VECTOR[size]
+    if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.flags.c_contiguous and value.shape == (size,):
+        return value
+    arr = np.ascontiguousarray(value, dtype=np.float64)
+    if arr.shape != (size,):
+        raise InvalidInputError("expected", value, f"a model's expected vector of shape ({size},)")
+    return arr
+
+
 class MeasurementFilter:
     """Stateful gate for a stream of ``(t, p_in_world, q_in_world)`` samples."""
 
@@ -231,6 +250,9 @@ class MeasurementFilter:
         self._t_jump: float | None = None
         # Off-timeline samples held towards a clock step: (t, p, q, category).
         self._held: list[tuple[float, Array, Array, str]] = []
+        c = self.config
+        self._screen_cfg = np.array([float(getattr(c, name)) for name in track_kernels.SCREEN_CONFIG])
+        self._screen_out = np.zeros(2)
 
     @property
     def counters(self) -> MeasurementCounters:
@@ -298,45 +320,48 @@ class MeasurementFilter:
         if p is None or q is None:
             self._reject("malformed", f"t={t!r}: expected p shape (3,) and q shape (4,)")
             return None
-        # Largest magnitudes first: no squares of huge values (no overflow warning), and NaN
-        # propagates through max.
-        p_max = float(np.max(np.abs(p)))
-        q_max = float(np.max(np.abs(q)))
-        if not (math.isfinite(tf) and math.isfinite(p_max) and math.isfinite(q_max)):
+        cfg = self.config
+        has_last = self._t_last is not None
+        # The numeric tests in one compiled call (track_kernels.screen_sample: magnitudes before
+        # squares, so no overflow; q normalised and sign-aligned in place, p and q being our
+        # copies); their order and the bookkeeping below.
+        verdict = track_kernels.screen_sample(
+            tf, p, q, has_last, self._t_last if has_last else 0.0,
+            self._p_last if has_last else p, self._q_last if has_last else q,
+            p_expected is not None, _kernel_vector(p_expected, 3), std_expected is not None,
+            _kernel_vector(std_expected, 3), q_expected is not None, _kernel_vector(q_expected, 4),
+            self._screen_cfg, self._screen_out,
+        )
+        code = verdict & 7
+        if code == track_kernels.NON_FINITE:
             self._reject("non_finite", f"t={tf!r}: NaN or inf in the sample")
             return None
-        cfg = self.config
-        if p_max > cfg.max_abs_position_m or abs(tf) > cfg.max_abs_time_s:
+        if code == track_kernels.OUT_OF_RANGE:
             self._reject(
                 "out_of_range",
-                f"t={tf!r}: |p| {p_max:.3g} m (max {cfg.max_abs_position_m:g}) or |t| beyond {cfg.max_abs_time_s:g} s",
+                f"t={tf!r}: |p| {self._screen_out[0]:.3g} m (max {cfg.max_abs_position_m:g}) or |t| beyond {cfg.max_abs_time_s:g} s",
             )
             return None
-        norm = math.sqrt(float(q @ q)) if q_max <= 2.0 else math.inf
-        if not 0.5 <= norm <= 2.0:
-            self._reject("malformed", f"t={tf:.6f}: quaternion norm {norm:.3g} is not near 1")
+        if code == track_kernels.BAD_NORM:
+            self._reject("malformed", f"t={tf:.6f}: quaternion norm {self._screen_out[0]:.3g} is not near 1")
             return None
-        q = q / norm
         gap = False
-        if self._t_last is not None:
-            dt = tf - self._t_last
-            if abs(dt) <= cfg.duplicate_tolerance_s:
+        if has_last:
+            dt = float(self._screen_out[1])
+            if code == track_kernels.DUPLICATE:
                 self._reject("duplicate", f"t={tf:.6f} repeats the last time stamp")
                 return None
-            if dt < 0.0 or dt > cfg.clock_step_s:
+            if code == track_kernels.OFF_TIMELINE:
                 return self._off_timeline(tf, p, q, dt)
             self._held = []
-            assert self._q_last is not None and self._p_last is not None
-            flipped = float(np.dot(q, self._q_last)) < 0.0
-            if flipped:
-                q = -q
-            if p_expected is not None and self._is_stale(p, p_expected):
+            flipped = bool(verdict & track_kernels.FLIPPED)
+            if verdict & track_kernels.STALE:
                 self._reject("stale", f"t={tf:.6f}: the position repeats the last one while the object moves")
                 return None
             if self._t_jump is not None and tf <= self._t_jump + cfg.duplicate_tolerance_s:
                 self._reject("duplicate", f"t={tf:.6f} is not after the last time stamp given ({self._t_jump:.6f})")
                 return None
-            if not self._within_gate(dt, p, q, p_expected, q_expected, std_expected):
+            if verdict & track_kernels.JUMP:
                 self._t_jump = tf
                 self._jumps_in_row += 1
                 if self._jumps_in_row < cfg.max_consecutive_jumps:
@@ -358,13 +383,6 @@ class MeasurementFilter:
                 logger.debug("gap of %.1f ms bridged at t=%.6f", dt * 1e3, tf)
         self._accept(tf, p, q)
         return CleanSample(tf, p, q, reset=False, gap=gap)
-
-    def _is_stale(self, p: Array, p_expected: Array) -> bool:
-        tol = self.config.stale_tolerance_m
-        assert self._p_last is not None
-        d_last = p - self._p_last
-        d_model = p_expected - self._p_last
-        return float(d_last @ d_last) <= tol * tol and float(d_model @ d_model) >= (25.0 * tol) ** 2
 
     def _off_timeline(self, tf: float, p: Array, q: Array, dt: float) -> CleanSample | None:
         """Hold a sample off the timeline; on ``clock_step_samples`` consistent ones, step."""
@@ -420,30 +438,3 @@ class MeasurementFilter:
         self._q_last = q
         self._jumps_in_row = 0
         self._t_jump = None
-
-    def _within_gate(
-        self,
-        dt: float,
-        p: Array,
-        q: Array,
-        p_expected: Array | None,
-        q_expected: Array | None,
-        std_expected: Array | None,
-    ) -> bool:
-        cfg = self.config
-        assert self._p_last is not None and self._q_last is not None
-        if p_expected is not None and math.isfinite(float(p_expected.sum())):
-            tol = cfg.jump_tolerance_m + 0.5 * cfg.max_acceleration * dt * dt
-            if std_expected is not None and math.isfinite(float(std_expected.sum())):
-                tol += cfg.n_sigma * math.sqrt(float(std_expected @ std_expected))
-            e = p - p_expected
-            if math.sqrt(float(e @ e)) > tol:
-                return False
-        else:
-            e = p - self._p_last
-            if math.sqrt(float(e @ e)) > cfg.jump_tolerance_m + cfg.max_speed * dt:
-                return False
-        q_ref = q_expected if q_expected is not None and np.isfinite(q_expected).all() else self._q_last
-        angle_tol = min(cfg.angle_tolerance_rad + cfg.max_angular_speed * dt, math.pi)
-        # Geodesic angle 2 acos|q . q_ref| <= tol, without the arccos.
-        return abs(float(q @ q_ref)) >= math.cos(0.5 * angle_tol)

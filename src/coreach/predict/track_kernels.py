@@ -13,7 +13,10 @@ sums of :mod:`coreach.predict.moments` (the fits never revisit the window's samp
   the gate's fit (B2), the carried filter (C1) or the last two samples;
 - :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
 - :func:`state_at`: position, velocity, acceleration, orientation and angular velocity at a
-  time from those fits.
+  time from those fits;
+- :func:`screen_sample`: the numeric tests of the measurement gate
+  (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
+  sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python.
 
 Conventions of :mod:`coreach.predict.flight_kernels`: plain arrays in, outputs written in place,
 inputs trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as
@@ -37,7 +40,7 @@ import numpy as np
 
 __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums",
-    "gate_prediction", "carried_update", "state_at", "warm_up",
+    "gate_prediction", "carried_update", "state_at", "screen_sample", "SCREEN_CONFIG", "warm_up",
 ]
 
 FIT_SIZE = 12
@@ -346,6 +349,111 @@ def state_at(
     return math.isfinite(total)
 
 
+SCREEN_CONFIG = (
+    "max_abs_position_m", "max_abs_time_s", "duplicate_tolerance_s", "clock_step_s", "stale_tolerance_m",
+    "jump_tolerance_m", "max_acceleration", "n_sigma", "max_speed", "angle_tolerance_rad", "max_angular_speed",
+)
+"""The :class:`coreach.predict.hygiene.MeasurementFilterConfig` fields of ``screen_sample``'s
+``cfg``, in order."""
+
+NON_FINITE, OUT_OF_RANGE, BAD_NORM, DUPLICATE, OFF_TIMELINE = 1, 2, 3, 4, 5
+"""Verdicts of :func:`screen_sample` (0: on the time line, see the flags)."""
+FLIPPED, STALE, JUMP = 8, 16, 32
+"""Flags of an on-time-line verdict: the sign was flipped, a stale frame, outside the gate."""
+
+
+@numba.njit(cache=True)
+def screen_sample(
+    t: float, p: np.ndarray, q: np.ndarray, has_last: bool, t_last: float, p_last: np.ndarray, q_last: np.ndarray,
+    has_exp: bool, p_exp: np.ndarray, has_std: bool, std: np.ndarray, has_q_exp: bool, q_exp: np.ndarray,
+    cfg: np.ndarray, out: np.ndarray,
+) -> int:
+    """The gate's numeric tests of one sample ``(t, p, q)`` (rules 3-9 of
+    :mod:`coreach.predict.hygiene`); ``q`` is normalised (and sign-aligned) in place.
+
+    Returns ``NON_FINITE``, ``OUT_OF_RANGE`` (``out[0]`` = max |p|), ``BAD_NORM`` (``out[0]`` =
+    the norm), ``DUPLICATE``, ``OFF_TIMELINE`` (``out[1]`` = dt), or 0 plus the flags
+    ``FLIPPED``, ``STALE`` (tested only with an expected position) and ``JUMP``; ``out[1]`` = dt.
+    """
+    p_max = 0.0
+    q_max = 0.0
+    finite = math.isfinite(t)
+    for a in range(3):
+        finite = finite and math.isfinite(p[a])
+        p_max = max(p_max, abs(p[a]))
+    for a in range(4):
+        finite = finite and math.isfinite(q[a])
+        q_max = max(q_max, abs(q[a]))
+    if not finite:
+        return NON_FINITE
+    out[0] = p_max
+    if p_max > cfg[0] or abs(t) > cfg[1]:
+        return OUT_OF_RANGE
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) if q_max <= 2.0 else math.inf
+    out[0] = norm
+    if not 0.5 <= norm <= 2.0:
+        return BAD_NORM
+    for a in range(4):
+        q[a] = q[a] / norm
+    if not has_last:
+        return 0
+    dt = t - t_last
+    out[1] = dt
+    if abs(dt) <= cfg[2]:
+        return DUPLICATE
+    if dt < 0.0 or dt > cfg[3]:
+        return OFF_TIMELINE
+    flags = 0
+    if q[0] * q_last[0] + q[1] * q_last[1] + q[2] * q_last[2] + q[3] * q_last[3] < 0.0:
+        for a in range(4):
+            q[a] = -q[a]
+        flags |= FLIPPED
+    exp_finite = has_exp
+    if has_exp:
+        tol = cfg[4]
+        d_last = 0.0
+        d_model = 0.0
+        total = 0.0
+        for a in range(3):
+            d_last += (p[a] - p_last[a]) ** 2
+            d_model += (p_exp[a] - p_last[a]) ** 2
+            total += p_exp[a]
+        if d_last <= tol * tol and d_model >= (25.0 * tol) ** 2:
+            flags |= STALE
+        exp_finite = math.isfinite(total)
+    e2 = 0.0
+    if exp_finite:
+        gate = cfg[5] + 0.5 * cfg[6] * dt * dt
+        if has_std:
+            s2 = 0.0
+            total = 0.0
+            for a in range(3):
+                s2 += std[a] * std[a]
+                total += std[a]
+            if math.isfinite(total):
+                gate += cfg[7] * math.sqrt(s2)
+        for a in range(3):
+            e2 += (p[a] - p_exp[a]) ** 2
+    else:
+        gate = cfg[5] + cfg[8] * dt
+        for a in range(3):
+            e2 += (p[a] - p_last[a]) ** 2
+    if math.sqrt(e2) > gate:
+        return flags | JUMP
+    use_q_exp = has_q_exp
+    if has_q_exp:
+        for a in range(4):
+            use_q_exp = use_q_exp and math.isfinite(q_exp[a])
+    dot = 0.0
+    for a in range(4):
+        dot += q[a] * (q_exp[a] if use_q_exp else q_last[a])
+    angle_tol = min(cfg[9] + cfg[10] * dt, math.pi)
+    # Geodesic angle 2 acos|q . q_ref| <= tol, without the arccos.
+    if not abs(dot) >= math.cos(0.5 * angle_tol):
+        flags |= JUMP
+    return flags
+
+
 _warm = False
 
 
@@ -371,3 +479,7 @@ def warm_up() -> None:
     gate_prediction(0.04, True, fit, 0.03, g, x, P, 0.03, 0.2, True, pos[3], pos[2], 0.03, 0.02, pos[0], out)
     carried_update(x, P, 0.01, pos[1], 0.2, 1e-3, 9.0)
     state_at(0.04, True, fit, 0.03, g, x, P, 0.03, True, spin, 0.03, quats[3], np.empty(STATE_SIZE))
+    cfg = np.ones(len(SCREEN_CONFIG))
+    for has in (True, False):
+        screen_sample(0.05, pos[3].copy(), quats[3].copy(), has, 0.04, pos[2], quats[2], has, out[:3], has, out[3:],
+                      False, quats[2], cfg, np.empty(2))
