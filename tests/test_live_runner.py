@@ -294,6 +294,7 @@ def _live(robot, mocap_port, out, *extra):
         f"udp://127.0.0.1:{mocap_port}",
         "--peer-clock",
         "same",
+        "--no-dry-run",  # what these cases check does not depend on the first ticks' cost
         "--out",
         str(out),
         *extra,
@@ -381,6 +382,7 @@ def test_no_robot_at_all_exits_with_the_robot_timeout_code(tmp_path):
             f"udp://127.0.0.1:{mocap.address[1]}",
             "--connect-timeout",
             "0.5",
+            "--no-dry-run",
             "--out",
             str(tmp_path / "run"),
         ]
