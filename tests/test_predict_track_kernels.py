@@ -331,3 +331,24 @@ def test_the_compiled_gate_screen_equals_its_twin() -> None:
     # Every verdict and flag occurs.
     assert {tk.NON_FINITE, tk.OUT_OF_RANGE, tk.BAD_NORM, tk.DUPLICATE, tk.OFF_TIMELINE} <= seen
     assert {f for f in (tk.FLIPPED, tk.STALE, tk.JUMP) if any(v & f for v in seen)} == {tk.FLIPPED, tk.STALE, tk.JUMP}
+
+
+@pytest.mark.parametrize("start", [0, 30, 55])
+def test_the_compiled_flight_test_fit_equals_the_sums_fit(start: int) -> None:
+    from coreach.predict.model_choice import fit_acceleration
+    from coreach.predict.moments import window_quadratic_fit
+
+    t, p, q = _stream(9, 60)
+    origin = float(t[0])
+    _, _, _, _, prefix, twin, _ = _fill(t, p, q, origin)
+    s_ref = float(t[-1]) - origin
+    out = np.empty(4)
+    assert tk.quadratic_from_sums(prefix, start, 60, s_ref, out)
+    ref = window_quadratic_fit(twin.sums(start, 60), s_ref)
+    assert ref is not None
+    _close(out[:3], ref[0], 1e-9)
+    # sigma comes from a cancelling residual sum (5 samples at start=55): round-off relative 1e-8.
+    np.testing.assert_allclose(out[3], ref[1], rtol=1e-7)
+    accel, sigma = fit_acceleration(t[start:], p[start:])
+    np.testing.assert_allclose(out[:3] + G, accel, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(out[3], sigma, rtol=1e-4)

@@ -9,6 +9,7 @@ sums of :mod:`coreach.predict.moments` (the fits never revisit the window's samp
 - :func:`append_sample`: the unwrapped rotation track (S1) and the feature row's prefix sum;
 - :func:`ballistic_from_sums`: the drag-free fit (B2) of a window from its sums;
 - :func:`spin_from_sums`: the spin fit (S1) of a window from its sums;
+- :func:`quadratic_from_sums`: the flight test's free quadratic of a window from its sums;
 - :func:`gate_prediction`: the measurement gate's expected position and its one-sigma, from
   the gate's fit (B2), the carried filter (C1) or the last two samples;
 - :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
@@ -39,7 +40,7 @@ import numba
 import numpy as np
 
 __all__ = [
-    "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums",
+    "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
     "gate_prediction", "carried_update", "state_at", "screen_sample", "SCREEN_CONFIG", "warm_up",
 ]
 
@@ -219,6 +220,51 @@ def spin_from_sums(
     out[4] = out[5] = out[6] = 0.0
     out[7] = np.inf
     out[8] = 0.0
+
+
+@numba.njit(cache=True)
+def quadratic_from_sums(prefix: np.ndarray, start: int, end: int, s_ref: float, out: np.ndarray) -> bool:
+    """:func:`coreach.predict.moments.window_quadratic_fit` of the window ``[start, end)``:
+    ``out`` = the acceleration of ``z = p - g s^2 / 2`` (3) [m/s^2] and its one-sigma per axis;
+    False if the normal matrix is singular (``out`` untouched)."""
+    r = s_ref
+    n = prefix[end, 0] - prefix[start, 0]
+    s1 = prefix[end, 1] - prefix[start, 1]
+    s2 = prefix[end, 2] - prefix[start, 2]
+    s3 = prefix[end, 17] - prefix[start, 17]
+    s4 = prefix[end, 18] - prefix[start, 18]
+    # Moments in tau = s - s_ref (binomial expansion).
+    t1 = s1 - n * r
+    t2 = s2 - 2.0 * r * s1 + n * r * r
+    t3 = s3 - 3.0 * r * s2 + 3.0 * r * r * s1 - n * r ** 3
+    t4 = s4 - 4.0 * r * s3 + 6.0 * r * r * s2 - 4.0 * r ** 3 * s1 + n * r ** 4
+    # Normal matrix of the design [1, tau, tau^2 / 2], inverted by cofactors (symmetric).
+    m00, m01, m02, m11, m12, m22 = n, t1, 0.5 * t2, t2, 0.5 * t3, 0.25 * t4
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    if not det > 0.0:
+        return False
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    inv22 = c22 / det
+    ssr = prefix[end, 9] - prefix[start, 9]
+    for axis in range(3):
+        z0 = prefix[end, 3 + axis] - prefix[start, 3 + axis]
+        sz = prefix[end, 6 + axis] - prefix[start, 6 + axis]
+        ssz = prefix[end, 19 + axis] - prefix[start, 19 + axis]
+        z1 = sz - r * z0
+        z2 = 0.5 * (ssz - 2.0 * r * sz + r * r * z0)
+        k0 = (c00 * z0 + c01 * z1 + c02 * z2) / det
+        k1 = (c01 * z0 + c11 * z1 + c12 * z2) / det
+        k2 = (c02 * z0 + c12 * z1 + c22 * z2) / det
+        out[axis] = k2
+        ssr -= k0 * z0 + k1 * z1 + k2 * z2
+    dof = max(3 * (int(round(n)) - 3), 1)
+    out[3] = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
+    return True
 
 
 @numba.njit(cache=True)
@@ -475,6 +521,7 @@ def warm_up() -> None:
     line, fit, spin = np.empty(10), np.empty(FIT_SIZE), np.empty(SPIN_SIZE)
     ballistic_from_sums(prefix, 0, 4, 0.03, g, 10.0, 1e-3, line, fit)
     spin_from_sums(prefix, 0, 4, 0.03, quats[0], rv[0], line, spin)
+    quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))
     x, P, out = np.zeros((2, 3)), np.eye(2), np.empty(6)
     gate_prediction(0.04, True, fit, 0.03, g, x, P, 0.03, 0.2, True, pos[3], pos[2], 0.03, 0.02, pos[0], out)
     carried_update(x, P, 0.01, pos[1], 0.2, 1e-3, 9.0)

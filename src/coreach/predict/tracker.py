@@ -52,7 +52,7 @@ from coreach.predict.ballistic import BallisticConfig, BallisticFit, closed_form
 from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
 from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter, MeasurementFilterConfig
 from coreach.predict.model_choice import MODELS, FlightDetector, ModelChoiceConfig, ReleaseFit, find_release
-from coreach.predict.moments import WindowMoments, feature_rows, window_quadratic_fit
+from coreach.predict.moments import WindowMoments, feature_rows
 from coreach.predict.spin import SpinFit, spin_fit_from_params
 from coreach.so3 import quat_rotate
 from coreach.state import ObjectState, PredictedPath
@@ -150,6 +150,12 @@ _NOT_REAL = (bool, np.bool_, str, bytes, complex, np.complexfloating)
 
 def _check_types(t: Any, p: Any, q: Any) -> None:
     """Raise for arguments of a type no measurement can have (programming errors)."""
+    if (
+        type(t) is float and type(p) is np.ndarray and type(q) is np.ndarray
+        and p.dtype.kind in "iuf" and q.dtype.kind in "iuf"
+    ):
+        # The stream's usual types: nothing else to look at.
+        return
     if t is not None and (isinstance(t, _NOT_REAL) or not isinstance(t, (numbers.Real, np.ndarray, Decimal))):
         raise InvalidInputError("t", t, "a real time stamp [s] (int or float; None for a missing sample)")
     if isinstance(t, np.ndarray) and (t.shape != () or t.dtype.kind not in "iuf"):
@@ -265,7 +271,7 @@ class _PoseBuffer:
     def index_since(self, t_start: float) -> int:
         """Storage index of the first sample with time >= ``t_start``."""
         times = self._t[self._start : self._end]
-        return self._start + int(np.searchsorted(times, t_start, side="left"))
+        return self._start + int(times.searchsorted(t_start, side="left"))
 
     def count_since(self, t_start: float) -> int:
         """Number of samples with time >= ``t_start``."""
@@ -304,6 +310,12 @@ class _PoseBuffer:
         track_kernels.spin_from_sums(
             self._moments.prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
         )
+
+    def quadratic_fit_into(self, index: int, out: Array) -> bool:
+        """The flight test's free quadratic from storage ``index`` to the newest into ``out``
+        (:func:`coreach.predict.track_kernels.quadratic_from_sums`); False if singular."""
+        s_ref = float(self._t[self._end - 1]) - self._origin
+        return bool(track_kernels.quadratic_from_sums(self._moments.prefix, index, self._end, s_ref, out))
 
     def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
         """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;
@@ -452,12 +464,11 @@ class ObjectTracker:
             g = self._gravity
 
             def flight_test() -> tuple[Array, float]:
-                s_ref, sums = buf.sums_from(i)
-                fit = window_quadratic_fit(sums, s_ref)
-                if fit is None:
+                out = np.empty(4)
+                if not buf.quadratic_fit_into(i, out):
                     return np.full(3, np.nan), math.inf
                 # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g.
-                return np.array(fit[0]) + g, fit[1]
+                return out[:3] + g, float(out[3])
 
             choice = self.config.choice
 
