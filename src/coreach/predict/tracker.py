@@ -377,7 +377,7 @@ class ObjectTracker:
         window = max(cfg.ballistic.window_s, cfg.choice.window_s, cfg.spin_window_s)
         self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 2.0)) + 8, cfg.ballistic.gravity_vector)
         self._n_accepted = 0
-        self._model_key: tuple | None = None
+        self._model_key: bool | None = None
         self._model = "carried"
         self._fit: BallisticFit | _ClosedFormFit | None = None
         self._gate_fit: BallisticFit | _ClosedFormFit | None = None
@@ -456,6 +456,7 @@ class ObjectTracker:
         self._buffer.append(t, p, q)
         self._n_accepted += 1
         self._state_key = None
+        self._model_key = None
         self._carried.update(t, p)
         if self.config.model != "carried":
             before = self._detector.model
@@ -488,6 +489,7 @@ class ObjectTracker:
 
             start_before = (self._detector.flight_start, self._detector.flight_start_std)
             model_now = self._detector.update_with(buf.count_from(i), buf.time_at(i), t, flight_test, release_test)
+            self._model_key = None
             if model_now == before and (self._detector.flight_start, self._detector.flight_start_std) != start_before:
                 # The release was refined: the flight window changed.
                 self._fit = None
@@ -580,6 +582,7 @@ class ObjectTracker:
         self._restart("ballistic" if self.config.model == "ballistic" else "carried")
 
     def _restart(self, initial: str = "carried") -> None:
+        self._model_key = None
         self._gate_fit = None
         self._gate_warm = None
         self._gate_fit_at = -1
@@ -602,14 +605,14 @@ class ObjectTracker:
         """The model in use now: ``"ballistic"`` or ``"carried"``."""
         if self.config.model == "carried":
             return "carried"
-        det = self._detector
-        # Asked several times per sample (gate, state, prediction): computed once per change.
-        key = (self._n_accepted, len(self._buffer), det.model, det.flight_start, det.flight_start_std)
-        if self._model_key != key:
-            ballistic = det.model == "ballistic" and (
+        # Asked several times per sample (gate, state, prediction): computed once per change of
+        # the track or the detector (both change only in _absorb, _restart and _shift_time,
+        # which clear the key).
+        if self._model_key is None:
+            ballistic = self._detector.model == "ballistic" and (
                 self._buffer.count_since(self._flight_only_start()) >= self.config.ballistic.min_samples
             )
-            self._model_key, self._model = key, "ballistic" if ballistic else "carried"
+            self._model_key, self._model = True, "ballistic" if ballistic else "carried"
         return self._model
 
     @property
