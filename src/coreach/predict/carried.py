@@ -103,7 +103,7 @@ class ConstantVelocityFilter:
         cfg = self.config
         self._t = float(t)
         self._x = np.vstack((np.asarray(p_in_world, dtype=np.float64), np.zeros(3)))
-        self._P = np.diag([cfg.noise_std**2, cfg.initial_velocity_std**2])
+        self._P = np.diag(np.array([cfg.noise_std**2, cfg.initial_velocity_std**2], dtype=np.float64))
 
     def shift_time(self, offset: float) -> None:
         """Re-stamp the state by ``offset`` [s] (a clock step: same state, new timeline)."""
@@ -122,8 +122,8 @@ class ConstantVelocityFilter:
         # (C1)-(C2) in place, compiled (track_kernels.carried_update; its numpy twin, the code
         # this replaced, is in tests/test_predict_track_kernels.py).
         track_kernels.carried_update(
-            self._x, self._P, dt, np.array(p_in_world, dtype=np.float64), cfg.acceleration_psd, cfg.noise_std,
-            cfg.max_velocity_std**2,
+            self._x, self._P, dt, np.array(p_in_world, dtype=np.float64), float(cfg.acceleration_psd),
+            float(cfg.noise_std), float(cfg.max_velocity_std) ** 2,
         )
         self._t = float(t)
 

@@ -221,13 +221,16 @@ def _as_vector(value: Any, size: int) -> Array | None:
 
 
 def _kernel_vector(value: Array | None, size: int) -> Array:
-    """A model's expected vector as the kernel takes it: float64, C-contiguous (a placeholder
-    for None)."""
+    """A model's expected vector as the kernel takes it: float64, C-contiguous, writeable (a
+    placeholder for None)."""
     if value is None:
         return _NO_VECTOR[size]
-    if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.flags.c_contiguous and value.shape == (size,):
+    flags = value.flags if isinstance(value, np.ndarray) else None
+    if flags is not None and value.dtype == np.float64 and flags.c_contiguous and flags.writeable and value.shape == (size,):
         return value
-    arr = np.ascontiguousarray(value, dtype=np.float64)
+    # A copy: one array type for the kernel whatever the caller's (a read-only or strided array
+    # would compile the kernel anew, in a tick).
+    arr = np.array(value, dtype=np.float64)
     if arr.shape != (size,):
         raise InvalidInputError("expected", value, f"a model's expected vector of shape ({size},)")
     return arr

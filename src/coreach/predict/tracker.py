@@ -815,7 +815,7 @@ class ObjectTracker:
         out = self._gate_out
         track_kernels.gate_prediction(
             t, fit is not None, fit.params if fit is not None else self._no_fit, fit.t_ref if fit is not None else 0.0,
-            self._gravity, x, P, t_carried, self.config.carried.acceleration_psd,
+            self._gravity, x, P, t_carried, float(self.config.carried.acceleration_psd),
             use_raw, p1, p0, t1, t0, pm, out,
         )
         return out[:3], out[3:]
