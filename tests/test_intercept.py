@@ -549,6 +549,30 @@ def test_end_effector_arrays_of_any_layout_give_the_same_result(workspaces: Mode
         np.testing.assert_array_equal(result.p_targets_in_world, ref.p_targets_in_world)
 
 
+def test_argument_types_of_callers_reach_the_search_as_the_warmed_up_kernels(workspaces: Models) -> None:
+    """What kernels.warm_up compiles is what a re-plan runs, whatever the caller's types (an int
+    from a TOML file, a read-only column slice, float32 positions): no compilation (seconds) in
+    the first re-plans of a real-time loop."""
+    from coreach import kernels
+
+    kernels._warm_up_intercept()
+    names = ("path_fault", "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame",
+             "intercept_pose", "segment_projections")
+    before = {name: set(getattr(kernels, name).signatures) for name in names}
+    table = np.c_[P_REACH, Q_REACH]
+    table.setflags(write=False)
+    for cfg in (dict(min_score=0, hysteresis_distance=1, reaction_time=0, horizon=1),
+                dict(permute_assignments=True, time_step=np.float32(0.01))):
+        pl = InterceptPlanner(workspaces, table[:, :3], table[:, 3:], [1, 1], InterceptConfig(**cfg))  # type: ignore[arg-type]
+        for i in range(12):
+            now = i / 60.0
+            p, v = true_state(now)
+            path = ballistic_path(now, p + [0.0, 4.0 * (i % 3 == 2), 0.0], v)
+            pl.replan(path, np.float32(now) if i % 2 else now, P_EE.astype(np.float32), best_effort=bool(i % 2))
+    for name in names:
+        assert set(getattr(kernels, name).signatures) == before[name], name
+
+
 # ------------------------------------------------------------------ hostile input (issue 14)
 def _all_finite(result: InterceptResult) -> bool:
     arrays = (result.p_object_in_world, result.q_object_in_world, result.p_targets_in_world,

@@ -165,6 +165,12 @@ class InterceptConfig:
                 "frames_per_pass", per_pass, f"an integer from 8 to {_MAX_FRAMES_PER_PASS}"
             )
         object.__setattr__(self, "frames_per_pass", int(per_pass))
+        # Plain floats from here on (an int or numpy scalar from a TOML file or a caller would
+        # reach the compiled search as another argument type, compiled in the first re-plan).
+        for name in ("horizon", "reaction_time", "hysteresis_distance", "assignment_margin", "min_score"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        if self.time_step is not None:
+            object.__setattr__(self, "time_step", float(self.time_step))
 
 
 def _config_number(
@@ -332,6 +338,11 @@ class InterceptPlanner:
             perms = np.arange(n, dtype=np.int64)[None, :]
         self.workspaces = tuple(models)
         self.n_arms = n
+        # Own C-contiguous copies: the compiled search is built for one array layout, and a
+        # caller's view (a column slice of a read-only table, say) is neither.
+        p_reach = np.array(p_reach, dtype=np.float64, order="C")
+        q_reach = np.array(q_reach, dtype=np.float64, order="C")
+        speed = np.array(speed, dtype=np.float64, order="C")
         self.p_reach_in_object = p_reach
         self.q_reach_in_object = q_reach
         self.max_ee_speed = speed
