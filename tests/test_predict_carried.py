@@ -97,3 +97,17 @@ def test_velocity_uncertainty_is_capped_over_long_occlusions() -> None:
     kf.update(60.0, np.ones(3))
     assert kf._P[1, 1] <= 4.0 + 1e-9
     assert np.all(np.linalg.eigvalsh(kf._P) > 0.0)
+
+
+def test_integer_settings_filter_as_their_float_values() -> None:
+    rng = np.random.default_rng(2)
+    t = np.arange(0.0, 1.0, 1.0 / 120.0)
+    p, _ = observe(simulate_walk(t, rng), rng, 0.001)
+    a = ConstantVelocityFilter(CarriedConfig(acceleration_psd=1, noise_std=1, initial_velocity_std=2, max_velocity_std=3))
+    b = ConstantVelocityFilter(CarriedConfig(acceleration_psd=1.0, noise_std=1.0, initial_velocity_std=2.0, max_velocity_std=3.0))
+    for ti, pi in zip(t, p):
+        a.update(float(ti), pi)
+        b.update(float(ti), pi)
+    pa, va, sa = a.predict([float(t[-1]) + 0.1])
+    pb, vb, sb = b.predict([float(t[-1]) + 0.1])
+    assert np.array_equal(pa, pb) and np.array_equal(va, vb) and np.array_equal(sa, sb)

@@ -460,3 +460,32 @@ def test_a_repeated_time_stamp_after_a_jump_is_no_evidence_of_the_jump():
             if k > 480:
                 times = t + np.linspace(0.0, 0.5, 3)
                 assert np.array_equal(a.predict(times).positions, b.predict(times).positions), (model, k)
+
+
+@pytest.mark.parametrize("model", ["ballistic", "carried", "auto"])
+def test_the_state_is_computed_once_per_sample_and_time(model: str) -> None:
+    rng = np.random.default_rng(3)
+    throw, _ = random_throw(rng)
+    t = np.arange(0.0, 0.3, 1.0 / RATE)
+    p, q = observe(simulate_throw(t, throw), rng, 0.002)
+    trk = ObjectTracker(TrackerConfig(model=model))
+    for i in range(40):
+        trk.update(t[i], p[i], q[i])
+    other = trk.state(t[39] + 0.004)
+    first = trk.state(t[39] + 0.003)
+    assert first is not other
+    assert trk.state(t[39] + 0.003) is first
+    # A rejected sample leaves the state as it was; an accepted one renews it.
+    assert not trk.update(t[40], p[40] + 1.0, q[40])
+    assert trk.state(t[39] + 0.003) is first
+    assert trk.update(t[41], p[41], q[41])
+    again = trk.state(t[39] + 0.003)
+    assert again is not first
+    assert not np.array_equal(again.position, first.position)
+    # The same as a tracker that never answered a query (no state is kept between samples).
+    twin = ObjectTracker(TrackerConfig(model=model))
+    for i in [*range(40), 41]:
+        twin.update(t[i], p[i], q[i])
+    ref = twin.state(t[39] + 0.003)
+    for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
+        assert np.array_equal(getattr(again, name), getattr(ref, name)), name
