@@ -10,7 +10,8 @@ tick (estimation + planning + IK, physics excluded) [us]; ``ratio_to_default_cel
 the default two-KUKA cell's handover, run in the same process (seed 0) as the peer.
 
 Cells (benchmarks/cells/*.toml, each naming a cell of src/coreach/robots/assets/cells or the
-worked URDF example) and why some have no throw: the throw catches a light rod flying across
+worked URDF example; the Panda cells' throws use their ``*_catch`` ready posture, the same arms
+and placement) and why some have no throw: the throw catches a light rod flying across
 two arms; ``three_arms`` (a 1.6 m beam with three grasps) and ``four_arms`` (a 4 kg box of
 1.2 x 0.5 x 0.3 m) are objects one hands over, not objects one throws at a row of arms.
 """
@@ -31,15 +32,17 @@ from coreach.sim.scenarios import run_scenario
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-#: name -> (scenario TOML, scenarios that make physical sense)
-CELLS: dict[str, tuple[Path, tuple[str, ...]]] = {
-    "dual_panda": (HERE / "cells" / "dual_panda.toml", ("handover", "throw")),
-    "iiwa_panda": (HERE / "cells" / "iiwa_panda.toml", ("handover", "throw")),
-    "dual_ur5e": (HERE / "cells" / "dual_ur5e.toml", ("handover", "throw")),
-    "ur5e_panda": (HERE / "cells" / "ur5e_panda.toml", ("handover", "throw")),
-    "three_arms": (HERE / "cells" / "three_arms.toml", ("handover",)),
-    "four_arms": (HERE / "cells" / "four_arms.toml", ("handover",)),
-    "urdf_six_dof": (REPO / "docs" / "examples" / "urdf_arm" / "handover.toml", ("handover", "throw")),
+#: name -> {scenario: scenario TOML}, for the scenarios that make physical sense in the cell.
+#: The Panda cells wait for a throw in their catching posture (``*_catch``, the same arms and
+#: placement with another ``q_home``; docs/robots.md, "Ready posture").
+CELLS: dict[str, dict[str, Path]] = {
+    "dual_panda": {"handover": HERE / "cells" / "dual_panda.toml", "throw": HERE / "cells" / "dual_panda_catch.toml"},
+    "iiwa_panda": {"handover": HERE / "cells" / "iiwa_panda.toml", "throw": HERE / "cells" / "iiwa_panda_catch.toml"},
+    "dual_ur5e": dict.fromkeys(("handover", "throw"), HERE / "cells" / "dual_ur5e.toml"),
+    "ur5e_panda": dict.fromkeys(("handover", "throw"), HERE / "cells" / "ur5e_panda.toml"),
+    "three_arms": {"handover": HERE / "cells" / "three_arms.toml"},
+    "four_arms": {"handover": HERE / "cells" / "four_arms.toml"},
+    "urdf_six_dof": dict.fromkeys(("handover", "throw"), REPO / "docs" / "examples" / "urdf_arm" / "handover.toml"),
 }
 
 
@@ -68,7 +71,7 @@ def _tick_us(summary: dict) -> float:
 
 def evaluate(name: str, scenario: str, n: int) -> dict:
     """Run seeds 0..n-1 of ``scenario`` on cell ``name`` and aggregate the summaries."""
-    path, _ = CELLS[name]
+    path = CELLS[name][scenario]
     config = load_scenario_config(path)
     cell = CellConfig.from_toml(config.cell_file)
     runs = []
@@ -78,6 +81,7 @@ def evaluate(name: str, scenario: str, n: int) -> dict:
         print(f"{name} {scenario} seed {seed}: success={s['success']}", file=sys.stderr, flush=True)
     return {
         "name": name,
+        "scenario_file": str(path.relative_to(REPO)),
         "models": [a.model.name for a in cell.arms],
         "n_arms": cell.n_arms,
         "scenario": scenario,
@@ -106,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     peer = _tick_us(run_scenario("handover", seed=0))
     rows = []
     for name in names:
-        for scenario in CELLS[name][1]:
+        for scenario in CELLS[name]:
             n = args.handover if scenario == "handover" else args.throw
             if n > 0:
                 row = evaluate(name, scenario, n)

@@ -231,6 +231,7 @@ def test_a_real_ball_flight_placed_in_the_cell_is_intercepted(name):
 # The throw in a cell of other arms: grasps and aim from the cell's ready posture
 # ---------------------------------------------------------------------------------------------
 DUAL_PANDA = Path(__file__).resolve().parents[1] / "src/coreach/robots/assets/cells/dual_panda.toml"
+DUAL_PANDA_CATCH = DUAL_PANDA.with_name("dual_panda_catch.toml")
 
 
 def test_the_fitted_rod_is_grasped_where_and_as_the_hands_wait():
@@ -265,13 +266,13 @@ def test_the_throw_envelope_moves_with_the_cells_hands_and_not_in_the_paper_cell
 
 
 def test_panda_hands_catch_the_fitted_rod_and_miss_the_papers():
-    """The paper's grasps (0.8 m apart, the KUKAs' hand roll) ask a Panda's hands to turn by
-    135 deg and spread by 0.16 m within the flight: they miss; the fitted rod is caught."""
+    """The paper's grasps (0.8 m apart, the KUKAs' hand roll) ask a Panda's hands to turn and
+    spread within the flight: they miss; the rod fitted to the catching posture is caught."""
     from coreach.sim.scenarios import _default_rod
 
     papers = {"kind": "rod", "reaching_points": _default_rod().reaching_points.tolist()}
-    missed = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA, object=papers))
-    caught = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA))
+    missed = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA_CATCH, object=papers))
+    caught = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA_CATCH))
     assert not missed["success"]
     assert caught["success"]
     assert caught["joint_limit_violations"] == 0 and caught["arm_arm_contacts"] == 0
@@ -291,3 +292,19 @@ def test_the_live_task_in_a_cell_throws_the_rod_coreach_run_throws_there():
     # The paper's cell keeps the paper's rod however it is given.
     paper = live_task("throw", ScenarioConfig(), CellConfig.default()).obj.reaching_points
     np.testing.assert_array_equal(paper, _default_rod().reaching_points)
+
+
+def test_the_panda_catching_posture_is_far_from_the_wrist_singularity_and_the_usual_one_is_not():
+    """docs/robots.md, "Ready posture": the smallest singular value of the speed-scaled Jacobian
+    (rotation rows x 0.2 m) at home, the Panda's usual pose turned to face +x against the
+    catching posture of dual_panda_catch.toml."""
+    from coreach.robots.cell_config import CellConfig
+
+    def smallest(arm) -> float:
+        J = arm.model.jacobian(np.array(arm.q_home)).copy()
+        J[3:] *= 0.2
+        return float(np.linalg.svd(J * arm.model.speed_limits[None, :], compute_uv=False)[-1])
+
+    usual = CellConfig.from_toml(DUAL_PANDA).arms[0]
+    catching = CellConfig.from_toml(DUAL_PANDA_CATCH).arms[0]
+    assert smallest(usual) < 0.06 < 0.25 < smallest(catching)

@@ -50,6 +50,7 @@ __all__ = [
     "base_fixed_bodies",
     "builtin_description_model",
     "SERVO_BANDWIDTH_HZ",
+    "WRIST_SERVO_BANDWIDTH_HZ",
 ]
 
 logger = logging.getLogger(__name__)
@@ -58,6 +59,11 @@ logger = logging.getLogger(__name__)
 #: ``M_ii (2 pi f)^2`` and critical damping ``2 M_ii (2 pi f)`` from the joint-space inertia at
 #: home (close to the hand-tuned KUKA gains, 5-8 Hz).
 SERVO_BANDWIDTH_HZ = 6.0
+#: Natural frequency of the last three joints' servos (the wrist) [Hz], as the KUKAs' hand-tuned
+#: wrist gains have (8-12 Hz against 5-8 Hz on the big joints). At 6 Hz a Panda's wrist lagged its
+#: commands by 4-7 mm while a throw's catch turned the hand, 2 of the 2-3 cm by which 10 % of the
+#: dual-Panda throws missed; at 10 Hz 3 of those 5 seeds are caught.
+WRIST_SERVO_BANDWIDTH_HZ = 10.0
 #: Rotor inertia given to joints whose file has none [kg m^2] (a geared joint's reflected
 #: inertia; keeps the light wrist joints of a URDF stable under stiff servos).
 DEFAULT_ARMATURE = 0.05
@@ -338,7 +344,8 @@ def load_arm(
         qd_max: Joint speed limits (n,) [rad/s]; default the URDF's ``velocity`` limits.
         q_home: Ready configuration (n,) [rad]; default mid-range.
         stiffness, damping: Joint servo gains (n,) [N m/rad], [N m s/rad]; default from the
-            joint-space inertia at home (:data:`SERVO_BANDWIDTH_HZ`).
+            joint-space inertia at home (:data:`SERVO_BANDWIDTH_HZ`, the last three joints
+            :data:`WRIST_SERVO_BANDWIDTH_HZ`).
         torque_limits: (n,) [N m]; default the file's actuator force ranges, if any.
         label: Human-readable name.
 
@@ -454,7 +461,9 @@ def load_arm(
     kv = _vector(path, "damping", damping, n)
     if kp is None or kv is None:
         m_ii = _joint_inertia_at_home(model)
-        w = 2.0 * math.pi * SERVO_BANDWIDTH_HZ
+        f = np.full(n, SERVO_BANDWIDTH_HZ)
+        f[max(n - 3, 0) :] = WRIST_SERVO_BANDWIDTH_HZ
+        w = 2.0 * math.pi * f
         kp = kp or tuple(float(v) for v in m_ii * w * w)
         kv = kv or tuple(float(v) for v in 2.0 * m_ii * w)
     import dataclasses
