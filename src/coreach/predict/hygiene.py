@@ -331,8 +331,9 @@ class MeasurementFilter:
         verdict = track_kernels.screen_sample(
             tf, p, q, has_last, self._t_last if has_last else 0.0,
             self._p_last if has_last else p, self._q_last if has_last else q,
-            p_expected is not None, _kernel_vector(p_expected, 3), std_expected is not None,
-            _kernel_vector(std_expected, 3), q_expected is not None, _kernel_vector(q_expected, 4),
+            p_expected is not None, _NO_VECTOR[3] if p_expected is None else _kernel_vector(p_expected, 3),
+            std_expected is not None, _NO_VECTOR[3] if std_expected is None else _kernel_vector(std_expected, 3),
+            q_expected is not None, _NO_VECTOR[4] if q_expected is None else _kernel_vector(q_expected, 4),
             self._screen_cfg, self._screen_out,
         )
         code = verdict & 7

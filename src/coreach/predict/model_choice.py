@@ -235,6 +235,7 @@ class FlightDetector:
     def __init__(self, config: ModelChoiceConfig | None = None, gravity: Array | None = None) -> None:
         self.config = config if config is not None else ModelChoiceConfig()
         self.gravity = np.array([0.0, 0.0, -9.81]) if gravity is None else np.asarray(gravity, dtype=np.float64)
+        self._g = tuple(float(x) for x in self.gravity)
         self.reset()
 
     def reset(self, model: str = "carried", flight_start: float | None = None) -> None:
@@ -305,9 +306,12 @@ class FlightDetector:
         if n_samples < cfg.min_samples or t_last - t_first < 0.5 * cfg.window_s:
             return self.model
         accel, sigma = fit()
-        if not (np.isfinite(accel).all() and sigma < cfg.decisive_sigma):
+        # Scalar arithmetic: this runs at every other sample.
+        ax, ay, az = (float(a) for a in accel) if not isinstance(accel, np.ndarray) else accel.tolist()
+        if not (math.isfinite(ax + ay + az) and sigma < cfg.decisive_sigma):
             return self.model
-        deviation = float(np.linalg.norm(accel - self.gravity))
+        gx, gy, gz = self._g
+        deviation = math.sqrt((ax - gx) ** 2 + (ay - gy) ** 2 + (az - gz) ** 2)
         if self.model == "carried":
             wants_switch = deviation < cfg.acceleration_tolerance
         else:

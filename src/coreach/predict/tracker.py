@@ -804,7 +804,7 @@ class ObjectTracker:
         if use_raw:
             use_raw = False
             if p_measured is not None:
-                with contextlib.suppress(TypeError, ValueError):
+                try:
                     value = np.asarray(p_measured, dtype=np.float64)
                     if value.shape == (3,):
                         # Copied into an own array: the kernel sees one array type, whatever
@@ -812,6 +812,8 @@ class ObjectTracker:
                         pm = self._pm
                         pm[:] = value
                         use_raw = True
+                except (TypeError, ValueError):
+                    pass
         out = self._gate_out
         track_kernels.gate_prediction(
             t, fit is not None, fit.params if fit is not None else self._no_fit, fit.t_ref if fit is not None else 0.0,
