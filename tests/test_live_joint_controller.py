@@ -30,18 +30,15 @@ def test_regular_commands_pass_through_with_their_feed_forward():
     assert ip.passed == 50 and ip.interpolated == 0
 
 
-def test_a_jump_is_reached_at_the_catch_up_speed_and_the_stale_speed_is_not_reused():
+def test_a_jump_is_reached_at_the_catch_up_speed():
     ip = JointInterpolator(SPEED, DT, catch_up_scale=0.8)
     ip.reset(np.zeros_like(SPEED))
     target = np.full_like(SPEED, 0.3)
-    # The command's own speed asks for the limit; re-used each period it would carry the
-    # joints past the target at that speed.
-    qd_c = SPEED.copy()
-    q_r, qd_r, passed = ip.update(target, qd_c, fresh=True)
+    q_r, qd_r, passed = ip.update(target, np.zeros_like(SPEED), fresh=True)
     assert not passed
     peak = np.zeros_like(SPEED)
     for _ in range(2000):
-        q_r, qd_r, _ = ip.update(target, qd_c, fresh=False)
+        q_r, qd_r, _ = ip.update(target, np.zeros_like(SPEED), fresh=False)
         peak = np.maximum(peak, np.abs(qd_r))
     np.testing.assert_allclose(q_r, target, atol=1e-9)
     np.testing.assert_allclose(qd_r, 0.0, atol=1e-9)
@@ -49,16 +46,22 @@ def test_a_jump_is_reached_at_the_catch_up_speed_and_the_stale_speed_is_not_reus
     assert np.all(peak >= 0.79 * SPEED)
 
 
-def test_a_stale_command_brings_the_reference_to_rest_at_its_position():
-    ip = JointInterpolator(SPEED, DT)
+def test_a_stale_command_is_extrapolated_for_a_bounded_time_then_the_reference_rests():
+    """A command not followed by another: its position moved along its speed for
+    ``extrapolate_s`` at most (a loop ticking every few periods keeps the arms moving), then
+    the reference comes to rest there (a silent loop does not drive the arms on)."""
+    ip = JointInterpolator(SPEED, DT, extrapolate_s=0.01)
     q = np.zeros_like(SPEED)
     ip.reset(q, 0.9 * SPEED)
     q_c = 0.9 * SPEED * DT
     ip.update(q_c, 0.9 * SPEED, fresh=True)
+    q_r, _, _ = ip.update(q_c, 0.9 * SPEED, fresh=False)
+    # One period on: where the command's motion has gone, as a regular stream would have it.
+    np.testing.assert_allclose(q_r, q_c + 0.9 * SPEED * DT, atol=1e-12)
     for _ in range(1000):
         q_r, qd_r, passed = ip.update(q_c, 0.9 * SPEED, fresh=False)
         assert not passed
-    np.testing.assert_allclose(q_r, q_c, atol=1e-9)
+    np.testing.assert_allclose(q_r, q_c + 0.9 * SPEED * 0.01, atol=1e-9)
     np.testing.assert_allclose(qd_r, 0.0, atol=1e-9)
 
 
@@ -102,6 +105,7 @@ def test_the_reference_stays_within_the_speed_and_acceleration_whatever_the_timi
         ({"dt": 0.0}, "dt"),
         ({"catch_up_scale": 1.5}, "catch_up_scale"),
         ({"acceleration": -1.0}, "acceleration"),
+        ({"extrapolate_s": -0.1}, "extrapolate_s"),
     ],
 )
 def test_bad_configuration_is_refused_naming_the_field(kwargs, field):

@@ -454,3 +454,16 @@ def test_the_dry_run_compiles_what_the_loop_needs_before_the_clock_starts():
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["run_compiled"] == []
+
+
+def test_a_loop_ticking_every_third_period_keeps_pace_with_the_throw(cell):
+    """A starved loop (its clock skipping two periods in three, deterministically in lock-step)
+    plans each step over the time since the previous one, not the nominal period, and the cell
+    extrapolates its commands between ticks: the throw of seed 0 is still intercepted (with the
+    nominal period per step the plan ran at a third of real time and missed by 15 cm)."""
+    from coreach.live.runner import run_lockstep
+
+    summary, stats = run_lockstep("throw", 0, cell, mocap="udp", loop_every=3)
+    assert summary["success"]
+    assert summary["max_joint_speed_ratio"] <= 1.0
+    assert stats["guard"]["held_nonfinite"] == 0

@@ -12,12 +12,16 @@ newest command:
   reference, with speeds within the limits, becomes the reference as it is, with its
   feed-forward: the loop's regular commands reach the servos unchanged (as in ``coreach run``);
 - **catch-up**: otherwise (a jump, a stale command re-used, a hold target of the cell) the
-  reference moves towards the command's position with bounded speed and acceleration, each
-  joint on its own:
+  reference moves towards a target with bounded speed and acceleration, each joint on its own:
 
-  ``v = sign(e) min(catch_up_speed, sqrt(2 a |e|), |e| / dt)`` with ``e = q_c - q_r``, then
-  ``qd_r`` moves towards ``v`` by at most ``a dt`` and ``q_r += qd_r dt`` (the command's own
-  speed is not re-used: it belonged to the period it was computed for); no feed-forward.
+  ``v = sign(e) min(cap, |e| / dt)`` with ``e = target - q_r`` (and ``sqrt(2 a |e|)`` in the
+  minimum once the target rests: the reference approaches it so as to stop there), then ``qd_r``
+  moves towards ``v`` by at most ``a dt`` and ``q_r += qd_r dt``; no feed-forward. The target
+  is the command's position, extrapolated along the command's speed for ``extrapolate_s`` at
+  most after the command arrived (a loop whose ticks come every few periods keeps the arms
+  moving between them; past it they brake at ``a`` as the loop's own brake does), and the
+  cap is ``catch_up_scale`` of the speed limit, or the command's own speed if higher (within
+  the limit).
 
 So the reference's speed never exceeds the speed limits, whatever the timing of the commands,
 and on the catch-up path neither ``catch_up_speed`` nor the acceleration ``a``: the servo's
@@ -47,6 +51,8 @@ class JointInterpolator:
             path (headroom for the servo's velocity loop).
         acceleration: Joint acceleration bound of the catch-up path [rad/s^2], per joint or one
             value; default: from the speed limit to rest in 0.2 s (the loop's brake).
+        extrapolate_s: How long after its arrival a command's position is extrapolated along
+            its speed [s].
     """
 
     def __init__(
@@ -56,6 +62,7 @@ class JointInterpolator:
         *,
         catch_up_scale: float = 0.8,
         acceleration: float | Array | None = None,
+        extrapolate_s: float = 0.01,
     ) -> None:
         sp = np.array(speed, dtype=np.float64)
         if sp.ndim != 2 or not np.all(np.isfinite(sp)) or not np.all(sp > 0.0):
@@ -72,6 +79,8 @@ class JointInterpolator:
                 raise ConfigurationError("acceleration", acceleration, "positive accelerations [rad/s^2]")
         self.acceleration = acc
         self._step_tol = sp * self.dt * (1.0 + 1e-9)
+        self.extrapolate_s = check_range("extrapolate_s", extrapolate_s, 0.0, 1.0)
+        self._age = 0.0
         self.q: Array | None = None
         self.qd: Array | None = None
         self.passed = 0
@@ -104,11 +113,20 @@ class JointInterpolator:
         e = q_c - q_r
         if fresh and np.all(np.abs(e) <= self._step_tol) and np.all(np.abs(qd_c) <= self.speed):
             self.q, self.qd = np.array(q_c, dtype=np.float64), np.array(qd_c, dtype=np.float64)
+            self._age = 0.0
             self.passed += 1
             return self.q, self.qd, True
         dt, a = self.dt, self.acceleration
+        self._age = dt if fresh else self._age + dt
+        qd_c = np.clip(qd_c, -self.speed, self.speed)
+        moving = self._age < self.extrapolate_s
+        e = e + qd_c * min(self._age, self.extrapolate_s)
         mag = np.abs(e)
-        v = np.sign(e) * np.minimum(np.minimum(self._catch_up, np.sqrt(2.0 * a * mag)), mag / dt)
+        cap = np.maximum(self._catch_up, np.abs(qd_c))
+        if not moving:
+            # The target rests: approach it so as to stop there (within a).
+            cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
+        v = np.sign(e) * np.minimum(cap, mag / dt)
         qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
         np.clip(qd_new, -self.speed, self.speed, out=qd_new)
         self.q = q_r + qd_new * dt
