@@ -50,6 +50,9 @@ __all__ = ["ControlLoop", "ExitReason", "LoopConfig", "LoopMode", "RunStats"]
 
 _log = logging.getLogger(__name__)
 
+MAX_STEP_PERIODS = 5
+"""A planning step covers at most this many control periods, however late its tick."""
+
 Array = NDArray[np.float64]
 
 
@@ -182,6 +185,7 @@ class ControlLoop:
         self._last_seq: int | None = None
         self._last_seq_time = -math.inf
         self._stale_since: float | None = None
+        self._last_step_t: float | None = None
         # Preallocation-free float buffers (no garbage-collected objects per tick).
         self._compute = array.array("d")
         self._latency = array.array("d")
@@ -296,6 +300,7 @@ class ControlLoop:
                 self._mode = LoopMode.HOLDING if self._hold_q is not None else LoopMode.WAITING
                 self.planning.resync()
                 self.guard.reset(state.q)
+                self._last_step_t = None
             command = self._choose(t, state, obj, ee, fresh)
         if command is not None:
             self.robot.send_command(command)
@@ -324,8 +329,14 @@ class ControlLoop:
         if not plan.started:
             plan.start(t, obj, p_ee, q_ee, est.last_intercept)
         self._mode = LoopMode.TRACKING
-        step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee)
-        q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q)
+        # The time since the previous planning step, not the period: after late or skipped ticks
+        # the plan keeps pace with the object (bounded: MAX_STEP_PERIODS periods at most).
+        nominal = plan.dt
+        dt = None if self._last_step_t is None else t - self._last_step_t
+        dt = None if dt is None or dt <= nominal * (1.0 + 1e-6) else min(dt, MAX_STEP_PERIODS * nominal)
+        self._last_step_t = t
+        step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
+        q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
         return JointCommand(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
 
     def _brake_cause(self, state: RobotState | None, object_stale: bool) -> str:

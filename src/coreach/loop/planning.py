@@ -153,7 +153,8 @@ class PlanningStage:
         self.arm_filter.reset()
 
     def step(
-        self, state: Any, q_meas: Array, p_ee: Array, q_ee: Array, v_ee: Array, w_ee: Array
+        self, state: Any, q_meas: Array, p_ee: Array, q_ee: Array, v_ee: Array, w_ee: Array,
+        dt: float | None = None,
     ) -> PlanStep:
         """One tick: object state, measured joints and end-effector states -> set-points.
 
@@ -161,8 +162,10 @@ class PlanningStage:
             state: The object state now (``ObjectState`` or a propagated one).
             q_meas: Measured joint positions (n_arms, n_joints) [rad].
             p_ee, q_ee, v_ee, w_ee: Measured end-effector states (n_arms, ...), world frame.
+            dt: The time this step covers [s] (default: the period; a live loop's ticks may
+                come later, the plan then keeps pace with the object).
         """
-        dt = self.dt
+        dt = self.dt if dt is None else dt
         t0 = time.perf_counter()
         inp = self._inp
         inp.set_object(state)

@@ -171,7 +171,8 @@ class CommandGuard:
             self._qd_last = np.zeros_like(self._q_last)
 
     def check(
-        self, q: Array, qd: Array | None, qdd: Array | None, q_measured: Array, *, track: bool = True
+        self, q: Array, qd: Array | None, qdd: Array | None, q_measured: Array, *, track: bool = True,
+        dt: float | None = None,
     ) -> tuple[Array, Array, Array | None]:
         """The safe version of a command.
 
@@ -182,6 +183,8 @@ class CommandGuard:
             q_measured: The measured joint positions [rad]: the reference of the first step,
                 and the hold when there is no safe set-point yet.
             track: A tracking command (step-checked); False for a hold.
+            dt: The time since the previous set-point [s] (default: the period): the step bound
+                is ``speed * dt``.
 
         Returns:
             ``(q, qd, qdd)``: finite, ``lower <= q <= upper``, ``|qd| <= speed``, and (with
@@ -191,6 +194,7 @@ class CommandGuard:
         c = self.counters
         c.checked += 1
         shape = self._lower.shape
+        step_max, step_tol = (self._step, self._step_tol) if dt is None else (self._speed * dt, self._speed * dt * (1.0 + 1e-9))
         q_arr = np.asarray(q, dtype=np.float64)
         qd_arr = np.zeros(shape) if qd is None else np.asarray(qd, dtype=np.float64)
         step_ref = None
@@ -200,7 +204,7 @@ class CommandGuard:
             # The common case in one compiled pass: NaN fails every comparison, so a command
             # that passes them is finite and needs no change.
             q_arr, qd_arr, self._mid, self._half, self._speed,
-            q_arr if step_ref is None else step_ref, self._step_tol, step_ref is not None,
+            q_arr if step_ref is None else step_ref, step_tol, step_ref is not None,
         ):
             if qdd is not None:
                 qdd_arr = np.asarray(qdd, dtype=np.float64)
@@ -225,9 +229,9 @@ class CommandGuard:
             ref = step_ref
             if ref is not None:
                 step = q_out - ref
-                if np.any(np.abs(step) > self._step_tol):
+                if np.any(np.abs(step) > step_tol):
                     c.step_clipped += 1
-                    np.clip(step, -self._step, self._step, out=step)
+                    np.clip(step, -step_max, step_max, out=step)
                     q_out = ref + step
         if np.any(q_out < self._lower) or np.any(q_out > self._upper):
             c.position_clipped += 1
