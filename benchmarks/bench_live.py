@@ -2,6 +2,7 @@
 
 Usage: python benchmarks/bench_live.py [--json] [--seeds N] [--tasks throw,handover]
        [--fault-seeds M] [--no-faults] [--no-inprocess] [--no-lockstep] [--pin]
+       [--realtime-priority N]
        [--mocap natnet|udp]
 
 Per task, for seeds 0..N-1: the virtual cell (MuJoCo in real time) and the live loop (500 Hz
@@ -63,7 +64,8 @@ def _cli(*args: str, cpu: int | None) -> list[str]:
 
 
 def run_once(
-    task: str, seed: int, faults: list[str], work: Path, pin: bool, mocap: str
+    task: str, seed: int, faults: list[str], work: Path, pin: bool, mocap: str,
+    realtime_priority: int | None = None,
 ) -> dict[str, Any]:
     """One two-process run; returns the cell's judgement and the loop's statistics."""
     out = work / f"{task}-{seed}-{'-'.join(faults) or 'clean'}".replace("=", "").replace(":", "_")
@@ -111,6 +113,8 @@ def run_once(
         str(out / "live"),
         "--overwrite",
     ]
+    if realtime_priority is not None:
+        live_args += ["--realtime-priority", str(realtime_priority)]
     live = subprocess.Popen(
         _cli(*live_args, cpu=1 if pin else None),
         stdout=subprocess.PIPE,
@@ -335,6 +339,13 @@ def main() -> int:
     parser.add_argument(
         "--pin", action="store_true", help="virtual cell on CPU 0, loop on CPU 1 (taskset)"
     )
+    parser.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the loop (coreach live) asks for SCHED_FIFO priority N (the cell runs unprivileged)"
+    )
     parser.add_argument("--mocap", choices=("natnet", "udp"), default="natnet")
     args = parser.parse_args()
     t0 = time.perf_counter()
@@ -351,7 +362,7 @@ def main() -> int:
         for task in [t for t in args.tasks.split(",") if t]:
             runs = []
             for seed in range(args.seeds):
-                r = run_once(task, seed, [], work, args.pin, args.mocap)
+                r = run_once(task, seed, [], work, args.pin, args.mocap, args.realtime_priority)
                 runs.append(r)
                 print(
                     f"{task} seed {seed}: success={r['success']} exits={r['cell_exit']},{r['live_exit']} "
@@ -372,7 +383,7 @@ def main() -> int:
             result["faults"] = {}
             for name, items in FAULTS.items():
                 runs = [
-                    run_once("throw", seed, items, work, args.pin, args.mocap)
+                    run_once("throw", seed, items, work, args.pin, args.mocap, args.realtime_priority)
                     for seed in range(args.fault_seeds)
                 ]
                 result["faults"][name] = {

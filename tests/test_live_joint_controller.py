@@ -120,3 +120,22 @@ def test_a_reset_to_a_misshaped_or_nonfinite_state_is_refused():
         ip.reset(np.zeros(3))
     with pytest.raises(ShapeError, match="q"):
         ip.reset(np.full_like(SPEED, np.nan))
+
+
+def test_a_command_due_at_the_end_of_a_burst_is_reached_in_equal_steps_and_passed_on_the_last():
+    """A servo catching up three periods at once with the newest command (three periods of the
+    loop's motion ahead): equal steps within the speed limit, the command itself on the last;
+    the same command due at once is a jump (catch-up path, not passed)."""
+    qd = 0.6 * SPEED
+    ip = JointInterpolator(SPEED, DT)
+    ip.reset(np.zeros_like(SPEED), qd)
+    q_c = 3 * qd * DT
+    out = [ip.update(q_c, qd, fresh=True, due_in=k) for k in (3, 2, 1)]
+    np.testing.assert_allclose(out[0][0], qd * DT, atol=1e-15)
+    np.testing.assert_allclose(out[1][0], 2 * qd * DT, atol=1e-15)
+    assert [o[2] for o in out] == [False, False, True]
+    np.testing.assert_array_equal(out[2][0], q_c)
+    jump = JointInterpolator(SPEED, DT)
+    jump.reset(np.zeros_like(SPEED), qd)
+    q_r, qd_r, passed = jump.update(q_c, qd, fresh=True)
+    assert not passed and np.all(np.abs(q_r) <= SPEED * DT)

@@ -285,10 +285,11 @@ def test_commands_are_made_reachable_from_the_measured_state_in_the_real_elapsed
         got = sent(np.full((N_ARMS, N_JOINTS), 0.5), np.full((N_ARMS, N_JOINTS), -5.0))
         assert np.allclose(got.positions, 2.0 * 0.002 + 0.01)
         assert np.allclose(got.velocities, -2.0)
-        # 0.1 s later, the same state (the robot's side went quiet): the window has grown.
+        # 0.1 s later, the same state (the robot's side went quiet), and 0.1 s since the last
+        # command (a late tick): the window has grown by both.
         now.t += 0.1
         got = sent(np.full((N_ARMS, N_JOINTS), -0.5), np.zeros((N_ARMS, N_JOINTS)))
-        assert np.allclose(got.positions, -(2.0 * 0.102 + 0.01))
+        assert np.allclose(got.positions, -(2.0 * (0.1 + 0.1) + 0.01))
         assert port.counters()["reach_clipped"] == 2 and port.counters()["speed_clipped"] == 1
     finally:
         port.close()

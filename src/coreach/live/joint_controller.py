@@ -94,13 +94,19 @@ class JointInterpolator:
         self.q = q
         self.qd = np.zeros_like(q) if qd is None else np.clip(np.array(qd, dtype=np.float64), -self.speed, self.speed)
 
-    def update(self, q_c: Array, qd_c: Array, *, fresh: bool) -> tuple[Array, Array, bool]:
+    def update(
+        self, q_c: Array, qd_c: Array, *, fresh: bool, due_in: int = 1
+    ) -> tuple[Array, Array, bool]:
         """One servo period towards the command ``(q_c [rad], qd_c [rad/s])``.
 
         Args:
             q_c: The newest command's positions.
             qd_c: Its speeds.
             fresh: The command arrived for this period (False: re-used, or a target of the cell).
+            due_in: The command is for the end of the ``due_in``-th period from now (a servo
+                catching up several periods at once has the newest command for the last of
+                them): the reference moves there in equal steps, each within ``speed * dt``
+                (else the catch-up path), and passes the command through on its last period.
 
         Returns:
             ``(q_r, qd_r, passed)``: the reference for the servos (the interpolator's own arrays)
@@ -111,6 +117,14 @@ class JointInterpolator:
         q_r, qd_r = self.q, self.qd
         assert q_r is not None and qd_r is not None
         e = q_c - q_r
+        if fresh and due_in > 1:
+            step = e / due_in
+            if np.all(np.abs(step) <= self._step_tol):
+                self.qd = step / self.dt
+                self.q = q_r + step
+                self._age = 0.0
+                self.interpolated += 1
+                return self.q, self.qd, False
         if fresh and np.all(np.abs(e) <= self._step_tol) and np.all(np.abs(qd_c) <= self.speed):
             self.q, self.qd = np.array(q_c, dtype=np.float64), np.array(qd_c, dtype=np.float64)
             self._age = 0.0

@@ -300,12 +300,13 @@ class UdpRobotPort:
         sock: Socket to use (default: a new one on loopback, any port).
         resubscribe_s: Interval [s] of subscribe packets while no state arrives.
         speed_limits: With the joint speed limits (n_arms, n_joints) [rad/s], every command is
-            made reachable before it leaves: its positions within ``speed * (age + period) +
+            made reachable before it leaves: its positions within ``speed * (age + horizon) +
             tracking_allowance`` of the newest measured joint angles, ``age`` the real time
-            since that measurement on the loop clock (not the nominal period: a late or skipped
-            tick widens it, a robot that stood still narrows it), its speeds within the limits
+            since that measurement on the loop clock and ``horizon`` the real time since the
+            previous command (at least ``period``) — not the nominal period: a late or skipped
+            tick widens it, a robot that stood still narrows it — its speeds within the limits
             (``reach_clipped``, ``speed_clipped``). None: commands go out as the guard made them.
-        period: The control period [s] the command is for.
+        period: The control period [s] (the shortest horizon of a command).
         tracking_allowance: The servos' tracking error the bound tolerates [rad].
     """
 
@@ -321,7 +322,7 @@ class UdpRobotPort:
         resubscribe_s: float = 0.05,
         speed_limits: Array | None = None,
         period: float = 0.002,
-        tracking_allowance: float = 0.05,
+        tracking_allowance: float = 0.25,
     ) -> None:
         self._robot = resolve(robot)
         self._shape = (n_arms, n_joints)
@@ -339,6 +340,7 @@ class UdpRobotPort:
             raise ConfigurationError("tracking_allowance", tracking_allowance, "an angle >= 0 [rad]")
         self._period = float(period)
         self._allowance = float(tracking_allowance)
+        self._last_sent = -math.inf
         self._now = now
         self._clock = peer_clock if peer_clock is not None else PeerClock("estimate", now)
         if sock is None:
@@ -452,7 +454,11 @@ class UdpRobotPort:
         speed, state = self._speed, self._state
         assert speed is not None and state is not None
         age = now - state.time
-        window = speed * (max(age, 0.0) + self._period) + self._allowance
+        # The command is for the time until the next one: at least a period, and as long as
+        # the last interval between commands (a late loop's commands cover more time).
+        horizon = max(self._period, now - self._last_sent) if math.isfinite(self._last_sent) else self._period
+        self._last_sent = now
+        window = speed * (max(age, 0.0) + horizon) + self._allowance
         lo, hi = state.q - window, state.q + window
         if np.any(q < lo) or np.any(q > hi):
             self._counts["reach_clipped"] += 1

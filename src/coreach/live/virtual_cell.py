@@ -76,8 +76,9 @@ _log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 GRASP_RADIUS = 0.02
-MAX_CATCHUP = 10
-"""Physics periods run at most in one tick to catch up with the wall clock."""
+MAX_CATCHUP = 50
+"""Physics periods run at most in one tick to catch up with the wall clock (a world that pauses
+is a discontinuity a real one never has: a paused flight is not ballistic)."""
 
 
 @dataclass(frozen=True)
@@ -370,7 +371,7 @@ class VirtualCell:
         )
         self._fresh_command = True
 
-    def _servo_period(self) -> None:
+    def _servo_period(self, due_in: int = 1) -> None:
         """The set-point of one servo period, through the interpolator, to the servos.
 
         A robot's servo recomputes its speed-limited target every cycle from the joint angles
@@ -381,10 +382,13 @@ class VirtualCell:
         of the cell) or a jump is interpolated towards the command's position, no feed-forward.
         """
         c = self._current
-        fresh, self._fresh_command = self._fresh_command, False
+        fresh = self._fresh_command
+        # A burst of periods (the physics catching up after a late tick) ends at the time the
+        # newest command was sent for: it is due at the last of them.
+        self._fresh_command = fresh and due_in > 1
         if c is None:
             return
-        q_r, qd_r, passed = self.interpolator.update(c.q, c.qd, fresh=fresh)
+        q_r, qd_r, passed = self.interpolator.update(c.q, c.qd, fresh=fresh, due_in=due_in)
         qdd = c.qdd if passed else None
         self.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), qdd, c.time, c.sequence, c.mode))
 
@@ -505,8 +509,8 @@ class VirtualCell:
                 self._wall_start += slip  # type: ignore[operator]
                 self.slipped_s += slip
                 steps = MAX_CATCHUP
-            for _ in range(steps):
-                self._servo_period()
+            for i in range(steps):
+                self._servo_period(due_in=steps - i)
                 self.robot.advance(self.dt)
                 self._periods_done += 1
                 t_sim = self.world.t
