@@ -39,7 +39,7 @@ CELLS: dict[str, dict[str, Path]] = {
     "dual_panda": {"handover": HERE / "cells" / "dual_panda.toml", "throw": HERE / "cells" / "dual_panda_catch.toml"},
     "iiwa_panda": {"handover": HERE / "cells" / "iiwa_panda.toml", "throw": HERE / "cells" / "iiwa_panda_catch.toml"},
     "dual_ur5e": dict.fromkeys(("handover", "throw"), HERE / "cells" / "dual_ur5e.toml"),
-    "ur5e_panda": dict.fromkeys(("handover", "throw"), HERE / "cells" / "ur5e_panda.toml"),
+    "ur5e_panda": {"handover": HERE / "cells" / "ur5e_panda.toml", "throw": HERE / "cells" / "ur5e_panda_catch.toml"},
     "three_arms": {"handover": HERE / "cells" / "three_arms.toml"},
     "four_arms": {"handover": HERE / "cells" / "four_arms.toml"},
     "urdf_six_dof": dict.fromkeys(("handover", "throw"), REPO / "docs" / "examples" / "urdf_arm" / "handover.toml"),
