@@ -110,7 +110,9 @@ class JointInterpolator:
 
         Returns:
             ``(q_r, qd_r, passed)``: the reference for the servos (the interpolator's own arrays)
-            and whether the command passed through unchanged (its feed-forward may be applied).
+            and whether the command passed through unchanged (its feed-forward may be applied;
+            not on the steps towards a command due later: tried, the starved lock-step throws
+            then missed by 3-5 cm instead of 0-2).
         """
         if self.q is None or self.qd is None:
             self.reset(q_c)

@@ -76,9 +76,11 @@ _log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 GRASP_RADIUS = 0.02
-MAX_CATCHUP = 50
-"""Physics periods run at most in one tick to catch up with the wall clock (a world that pauses
-is a discontinuity a real one never has: a paused flight is not ballistic)."""
+MAX_CATCHUP = 10
+"""Physics periods run at most in one tick to catch up with the wall clock. A world that pauses
+is a discontinuity a real one never has (a paused flight is not ballistic), but a larger bound
+makes the joint states of a starved cell older than the loop's ``max_state_age`` (0.05 s): 50
+periods had the live handovers end in a robot timeout."""
 
 
 @dataclass(frozen=True)
