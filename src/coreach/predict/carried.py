@@ -21,7 +21,6 @@ then covers the truth 70-80 % of the time per axis over 0.05-0.5 s horizons (tes
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

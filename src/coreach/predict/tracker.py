@@ -26,7 +26,10 @@ switch has a reason in :attr:`ObjectTracker.diagnostics`.
 
 Fits are computed lazily, when a state or prediction is asked for; the gate has its own fit,
 refreshed every few accepted samples, so that queries and rejected samples never change which
-later samples are accepted. Occlusions need no special
+later samples are accepted. The per-sample numerics (the sample store's running sums, the
+drag-free and spin fits from them, the gate's prediction and tests, the carried filter, the
+state) are compiled kernels (:mod:`coreach.predict.track_kernels`); a state is computed once per
+new sample and time. Occlusions need no special
 handling: the prediction runs from the last accepted sample to any requested time.
 """
 
@@ -203,8 +206,9 @@ class _PoseBuffer:
     """Append-only window of accepted samples; old samples fall off the front.
 
     Next to the samples it keeps the unwrapped rotation-vector track (S1) and the prefix sums of
-    :mod:`coreach.predict.moments`, so that the drag-free ballistic fit and the spin fit of any
-    window cost the same few microseconds whatever its length.
+    :mod:`coreach.predict.moments` (both written by ``track_kernels.append_sample``), so that
+    the drag-free ballistic fit, the spin fit and the flight test of any window cost the same
+    few microseconds whatever its length.
     """
 
     def __init__(self, capacity: int, gravity: Array) -> None:
@@ -286,14 +290,6 @@ class _PoseBuffer:
         """Time stamp of the sample stored at ``index`` [s]."""
         return float(self._t[index])
 
-    def sums_from(self, index: int) -> tuple[float, list[float]]:
-        """The newest sample's ``s`` and the window sums from storage ``index`` to the newest."""
-        return float(self._t[self._end - 1]) - self._origin, self._moments.sums(index, self._end)
-
-    def rotation_at(self, index: int) -> tuple[Array, Array]:
-        """Orientation and rotation-track value of the sample stored at ``index``."""
-        return self._q[index], self._r[index]
-
     def ballistic_fit_into(self, index: int, config: BallisticConfig, out: Array) -> bool:
         """The (B2) fit from storage ``index`` to the newest into ``out``
         (:func:`coreach.predict.track_kernels.ballistic_from_sums`); False if singular."""
@@ -333,10 +329,6 @@ class _PoseBuffer:
     def last_orientation(self) -> Array:
         """Stored (not normalised) orientation of the newest sample."""
         return self._q[self._end - 1]
-
-    def last(self) -> tuple[float, Array, Array]:
-        i = self._end - 1
-        return float(self._t[i]), self._p[i], self._q[i]
 
 
 class _ClosedFormFit:
