@@ -1232,7 +1232,8 @@ def warm_up() -> None:
     pairs = np.zeros(2, dtype=np.int64)
     broadphase(points, pairs, pairs, np.zeros((2, 3, 3)), points[:2], np.ones(2), pairs.copy())
     clearance_rows(np.zeros((2, 6)), np.zeros((2, 2, 3, 4)), np.ones(2), 0.5, 0.04, 0.0, np.empty((2, 4)), np.empty(2))
-    # The object tracker's (drag roll-out and fit, release test).
-    from coreach.predict import flight_kernels
+    # The object tracker's (per-sample fits and gate; drag roll-out and fit, release test).
+    from coreach.predict import flight_kernels, track_kernels
 
+    track_kernels.warm_up()
     flight_kernels.warm_up()
