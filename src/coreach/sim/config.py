@@ -23,7 +23,7 @@ mark at the start of the file is accepted. Example::
     [planner]                         # forwarded to coreach.planner.PlannerConfig
     vo_stiffness = 900.0
     gamma0 = 0.5                      # shortcuts for [planner.coordination] (Eq. 8):
-    epsilon = 2.0                     #   gamma0, epsilon [m] and rate
+    epsilon = 0.02                    #   gamma0, epsilon [m] and rate
     [planner.coordination]            # or CoordinationConfig as a sub-table (not both)
     rate = 1.0
 
