@@ -172,17 +172,7 @@ def certify(A_k: ArrayLike, A_R: ArrayLike, *, kappa: float = 1e4) -> StabilityC
             ``"A_k"`` when each component is stable but they share no Lyapunov function).
         ShapeError: Wrong shapes.
     """
-    Ak = np.asarray(A_k, dtype=np.float64)
-    if Ak.ndim == 2:
-        Ak = Ak[None]
-    Ak = as_array("A_k", Ak, (None, None, None))
-    n = Ak.shape[1]
-    if Ak.shape[2] != n:
-        raise ShapeError("A_k", Ak, "square matrices, shape (K, n, n)")
-    AR = np.asarray(A_R, dtype=np.float64)
-    if AR.ndim == 2:
-        AR = AR[None]
-    AR = as_array("A_R", AR, (None, n, n))
+    Ak, AR = _as_stacks(A_k, A_R)
 
     for i, A in enumerate(Ak):
         _check_hurwitz(f"A_k[{i}]", A)
