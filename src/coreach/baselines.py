@@ -100,7 +100,19 @@ def _copy_object(dst: Any, src: Any) -> None:
     dst.object_angular_acceleration[:] = src.object_angular_acceleration
 
 
-class IndependentPlanner:
+class _BaselinePlanner:
+    """What the baselines share with ``coreach.Planner``'s interface: the input they take."""
+
+    n_arms: int
+
+    def make_input(self) -> Any:
+        """A ``coreach.PlannerInput`` for ``n_arms`` arms."""
+        from coreach.planner import PlannerInput
+
+        return PlannerInput(self.n_arms)
+
+
+class IndependentPlanner(_BaselinePlanner):
     """``n`` uncoupled single-arm ``coreach.Planner``s, arm ``j`` to reaching point ``j``.
 
     Args:
@@ -131,11 +143,6 @@ class IndependentPlanner:
         ]
         self._inputs = [p.make_input() for p in self.planners]
         self.output = BaselineOutput(self.n_arms)
-
-    def make_input(self) -> Any:
-        from coreach.planner import PlannerInput
-
-        return PlannerInput(self.n_arms)
 
     def reset(
         self,
@@ -205,7 +212,7 @@ class RuckigLimits:
                 raise ConfigurationError(f"ruckig.{name}", value, "a finite number > 0")
 
 
-class RuckigPlanner:
+class RuckigPlanner(_BaselinePlanner):
     """Per-arm time-optimal Cartesian re-planning (Ruckig) to the reaching points at the intercept.
 
     At every tick, for arm ``j``: the intercept time ``T*`` is the object's closest approach to
@@ -255,11 +262,6 @@ class RuckigPlanner:
         self._q_int = np.array([1.0, 0.0, 0.0, 0.0])
         self.failures = 0
         self.output = BaselineOutput(self.n_arms)
-
-    def make_input(self) -> Any:
-        from coreach.planner import PlannerInput
-
-        return PlannerInput(self.n_arms)
 
     def reset(
         self,
