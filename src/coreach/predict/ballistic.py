@@ -262,20 +262,9 @@ class BallisticFit:
                 jac[:, :, 6] = (d[0] - (tc * v0 + 0.5 * tc * tc * self.gravity)) / max(k0, 1e-12)
         else:
             # The flight and its finite-difference neighbours (as in _jacobian) in one roll-out.
-            eps_v, eps_k = 1e-4, 1e-4
-            batch_v = [v0] + [v0 + eps_v * np.eye(3)[i] for i in range(3)]
-            batch_k = [k0] * 4
-            if n_par == 7:
-                batch_v.append(v0)
-                batch_k.append(k0 + eps_k)
-            d, v = self._rollout(t, np.array(batch_v), np.array(batch_k))
+            d, v = self._rollout(t, *_fd_batch(v0, k0, n_par))
             assert v is not None
-            jac = np.zeros((taus.shape[0], 3, n_par))
-            jac[:, :, :3] = np.eye(3)
-            for i in range(3):
-                jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
-            if n_par == 7:
-                jac[:, :, 6] = (d[4] - d[0]) / eps_k
+            jac = _fd_jacobian(d, n_par)
         var = ((jac @ self.covariance) * jac).sum(axis=-1)
         return self.position + d[0], v[0], np.sqrt(np.maximum(var, 0.0))
 
@@ -338,22 +327,37 @@ class BallisticFit:
 
     def _jacobian(self, times: Array, n_par: int) -> Array:
         """d p(times) / d (p, v[, k]), (m, 3, n_par), by batched finite differences."""
-        v0, k0 = self.velocity, self.drag_coefficient
-        eps_v, eps_k = 1e-4, 1e-4
-        batch_v = [v0] + [v0 + eps_v * np.eye(3)[i] for i in range(3)]
-        batch_k = [k0] * 4
-        if n_par == 7:
-            batch_v.append(v0)
-            batch_k.append(k0 + eps_k)
-        d, _ = self._rollout(times, np.array(batch_v), np.array(batch_k), need_velocity=False)
-        m = times.shape[0]
-        jac = np.zeros((m, 3, n_par))
-        jac[:, :, :3] = np.eye(3)
-        for i in range(3):
-            jac[:, :, 3 + i] = (d[1 + i] - d[0]) / eps_v
-        if n_par == 7:
-            jac[:, :, 6] = (d[4] - d[0]) / eps_k
-        return jac
+        d, _ = self._rollout(times, *_fd_batch(self.velocity, self.drag_coefficient, n_par), need_velocity=False)
+        return _fd_jacobian(d, n_par)
+
+
+_FD_EPS_V = 1e-4
+"""Finite-difference step of the launch velocity [m/s] (:func:`_fd_batch`)."""
+_FD_EPS_K = 1e-4
+"""Finite-difference step of the drag coefficient [1/m] (:func:`_fd_batch`)."""
+
+
+def _fd_batch(v0: Array, k0: float, n_par: int) -> tuple[Array, Array]:
+    """The velocities (B, 3) and drag coefficients (B,) of a flight and its finite-difference
+    neighbours: one per velocity axis, and one in ``k`` when ``n_par == 7``."""
+    batch_v = [v0] + [v0 + _FD_EPS_V * np.eye(3)[i] for i in range(3)]
+    batch_k = [k0] * 4
+    if n_par == 7:
+        batch_v.append(v0)
+        batch_k.append(k0 + _FD_EPS_K)
+    return np.array(batch_v), np.array(batch_k)
+
+
+def _fd_jacobian(d: Array, n_par: int) -> Array:
+    """d p / d (p, v[, k]), (m, 3, n_par), from the displacements ``d`` (B, m, 3) of a roll-out
+    of :func:`_fd_batch`'s batch."""
+    jac = np.zeros((d.shape[1], 3, n_par))
+    jac[:, :, :3] = np.eye(3)
+    for i in range(3):
+        jac[:, :, 3 + i] = (d[1 + i] - d[0]) / _FD_EPS_V
+    if n_par == 7:
+        jac[:, :, 6] = (d[4] - d[0]) / _FD_EPS_K
+    return jac
 
 
 _WARM_ITERATIONS = 2
