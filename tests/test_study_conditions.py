@@ -1,5 +1,8 @@
 """Study conditions and trials (coreach.study.conditions, coreach.study.trial)."""
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -20,6 +23,19 @@ def test_each_condition_changes_only_what_it_names():
     three = scenario_config(CONDITIONS["three_arms"], "independent")
     assert three.cell_file is not None and three.planner["method"] == "independent"
     assert len(three.object["reaching_points"]) == 3
+
+
+def test_the_three_arm_condition_is_the_cell_eval_cells_runs():
+    # The study ships its own copy of the scenario (a worker has only the package); a stale copy
+    # once gave the Panda a level grasp its new home posture (hand down) could not turn to.
+    from coreach.sim.config import load_scenario_config
+
+    bench = load_scenario_config(Path(__file__).resolve().parents[1] / "benchmarks" / "cells" / "three_arms.toml")
+    study = scenario_config(CONDITIONS["three_arms"], "coreach")
+    assert study.cell_file.resolve() == bench.cell_file.resolve()
+    assert study.planner == {**bench.planner, "method": "coreach"}
+    same = {"planner": study.planner, "cell_file": study.cell_file, "source": study.source}
+    assert dataclasses.replace(bench, **same) == study
 
 
 def test_the_push_is_seeded_and_within_the_issue_envelope():

@@ -1,0 +1,48 @@
+"""The compiled kernel layer: the numerics that run at every control tick or motion-capture
+sample (numba, ``@njit(cache=True)``), in one package.
+
+Python's per-call overhead, not the arithmetic, is what a tick of 12-vectors costs; so the hot
+path runs here as plain loops over arms, components and samples, compiled once per machine (the
+cache lives next to each file, in ``__pycache__``). Everything around these kernels is ordinary
+Python that reads as the paper reads; the kernels take and write plain arrays and trust their
+inputs (the callers validate). Each kernel has a pure-numpy reference twin in
+``tests/test_kernels_<submodule>.py`` that it equals to round-off.
+
+One submodule per concept:
+
+- :mod:`~coreach.kernels.ds`: the planner's tick (the input check, Eq. 1'-3, Eq. 8, the intercept
+  frame), the workspace scoring and intercept search, the arm-state filter, command guard and IK;
+- :mod:`~coreach.kernels.flight`: the drag flight (B1) roll-out, its fit (B3) and the release test;
+- :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, fits and gate.
+
+Every submodule is self-contained: no compiled function calls a compiled function of another
+file. numba's ``cache=True`` keys a function's cached machine code on its own source file (path,
+modification time, size) only, so a caller in one file keeps running its cached copy of a
+callee from another file after that file changes. A file holds the small helpers it needs
+(``tests/test_kernels.py`` checks that no submodule imports another).
+
+Every public kernel is re-exported here (``from coreach import kernels; kernels.vo_step``);
+:func:`warm_up` compiles all of them.
+"""
+
+from __future__ import annotations
+
+from coreach.kernels import ds, flight, track
+from coreach.kernels.ds import *  # noqa: F403
+from coreach.kernels.flight import *  # noqa: F403
+from coreach.kernels.track import *  # noqa: F403
+
+MODULES = (ds, flight, track)
+"""The kernel submodules, each self-contained."""
+
+__all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]
+
+
+def warm_up() -> None:
+    """Compile every kernel for the argument types the package passes (written to the cache).
+
+    ``make`` runs it after installing; without it the first planner tick, workspace score or
+    tracked sample pays the compilation instead (seconds).
+    """
+    for module in MODULES:
+        module.warm_up()
