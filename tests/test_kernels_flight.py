@@ -1,4 +1,4 @@
-"""The compiled flight roll-out (coreach.predict.flight_kernels) against its numpy twin.
+"""The compiled flight roll-out (coreach.kernels.flight) against its numpy twin.
 
 The twin below is the numpy roll-out the kernel replaced (issue 12), kept as the reference:
 the kernel must equal it to round-off on the Picard and the RK4 paths, both ways in time,
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-import coreach.predict.flight_kernels as fk
+from coreach.kernels import flight as fk
 from coreach.predict.ballistic import BallisticConfig, BallisticFit, fit_ballistic, is_weak_drag, median, propagate_flight
 from coreach.predict.model_choice import ReleaseFit, find_release
 

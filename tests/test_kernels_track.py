@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from coreach.predict import track_kernels as tk
+from coreach.kernels import track as tk
 from coreach.predict.ballistic import BallisticConfig, closed_form_fit, fit_ballistic, fit_ballistic_from_sums
 from coreach.predict.moments import N_FEATURES, WindowMoments, features
 from coreach.predict.spin import fit_spin, fit_spin_from_sums, spin_fit_from_params

@@ -418,12 +418,11 @@ _NO_NEW_KERNELS = """
 import json
 from coreach import kernels
 from coreach.live.runner import dry_run, run_lockstep
-from coreach.predict import flight_kernels, track_kernels
 from coreach.robots.cell_config import CellConfig, default_cell_path
 
 def signatures():
     out = {}
-    for module in (kernels, flight_kernels, track_kernels):
+    for module in (kernels, *kernels.MODULES):
         for name in dir(module):
             sigs = getattr(getattr(module, name), "signatures", None)
             if isinstance(sigs, list):

@@ -22,6 +22,11 @@ import numba
 import numpy as np
 
 __all__ = [
+    "ARM_P", "ARM_R", "ARM_V", "ARM_W", "ARM_Q",
+    "OBJ_P", "OBJ_Q", "OBJ_V", "OBJ_A", "OBJ_W", "OBJ_AL",
+    "FR_P", "FR_V", "FR_A", "FR_Q", "FR_W", "FR_AL",
+    "INPUT_OK", "INPUT_BAD_VALUE",
+    "PATH_OK", "PATH_NONFINITE", "PATH_POSITION", "PATH_ORDER", "PATH_ZERO_QUATERNION",
     "half_angle_terms",
     "quat_multiply",
     "quat_exp",
@@ -1193,7 +1198,7 @@ def clearance_rows(
 
 
 def warm_up() -> None:
-    """Compile every kernel for the argument types the package passes (written to the cache).
+    """Compile this module's kernels for the argument types the package passes (written to the cache).
 
     ``make`` runs it after installing; without it the first planner tick and the first
     workspace score pay the compilation instead (seconds).
@@ -1232,8 +1237,3 @@ def warm_up() -> None:
     pairs = np.zeros(2, dtype=np.int64)
     broadphase(points, pairs, pairs, np.zeros((2, 3, 3)), points[:2], np.ones(2), pairs.copy())
     clearance_rows(np.zeros((2, 6)), np.zeros((2, 2, 3, 4)), np.ones(2), 0.5, 0.04, 0.0, np.empty((2, 4)), np.empty(2))
-    # The object tracker's (per-sample fits and gate; drag roll-out and fit, release test).
-    from coreach.predict import flight_kernels, track_kernels
-
-    track_kernels.warm_up()
-    flight_kernels.warm_up()

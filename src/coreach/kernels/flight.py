@@ -7,9 +7,8 @@ plain loop over the nodes and the batch, a few microseconds, whatever the span (
 is bounded, see :func:`coreach.predict.ballistic.propagate_flight`).
 
 The kernels follow the conventions of :mod:`coreach.kernels` (plain arrays in, outputs
-written in place, inputs trusted: the callers validate) and live in this package because they
-are the flight model's numerics. The numpy reference twin of :func:`rollout` is in
-``tests/test_predict_flight_kernels.py``; the kernel equals it to round-off.
+written in place, inputs trusted: the callers validate). The numpy reference twin of :func:`rollout` is in
+``tests/test_kernels_flight.py``; the kernel equals it to round-off.
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ import numpy as np
 
 __all__ = [
     "PICARD_LIMIT", "MAX_STEPS", "rollout", "normal_equations", "apply_step", "correlation_inflation",
-    "drag_fit", "release_profile", "release_fit", "warm_up",
+    "drag_fit", "release_profile", "release_fit", "MAX_RESIDUAL_CORRELATION",
 ]
 
 PICARD_LIMIT = 0.2

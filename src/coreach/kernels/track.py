@@ -19,9 +19,9 @@ sums of :mod:`coreach.predict.moments` (the fits never revisit the window's samp
   (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
   sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python.
 
-Conventions of :mod:`coreach.predict.flight_kernels`: plain arrays in, outputs written in place,
+Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place,
 inputs trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as
-the code it replaced was, in ``tests/test_predict_track_kernels.py``; it equals it to round-off.
+the code it replaced was, in ``tests/test_kernels_track.py``; it equals it to round-off.
 
 Layouts of the parameter vectors (float64):
 
@@ -41,7 +41,8 @@ import numpy as np
 
 __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
-    "gate_prediction", "carried_update", "state_at", "screen_sample", "SCREEN_CONFIG", "warm_up",
+    "gate_prediction", "carried_update", "state_at", "screen_sample", "SCREEN_CONFIG",
+    "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
 ]
 
 FIT_SIZE = 12

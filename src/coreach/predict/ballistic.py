@@ -54,7 +54,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 # numba loads at the first roll-out, not at import (coreach._lazy).
-flight_kernels = lazy_module("coreach.predict.flight_kernels")
+kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
 
@@ -132,7 +132,7 @@ def is_weak_drag(v0: Array, k: float, span: float, gravity: Array) -> bool:
     """True if (B1) over ``span`` [s] from ``v0`` is in the weak-drag regime of the Picard
     roll-out, ``k (|v0| + |g| span) span <= 0.2``: drag changes the velocity by under 20 %,
     so first-order sensitivities (below) are good to that fraction of the drag term."""
-    limit = flight_kernels.PICARD_LIMIT
+    limit = kernels.flight.PICARD_LIMIT
     return k * (math.sqrt(float(v0 @ v0)) + math.sqrt(float(gravity @ gravity)) * span) * span <= limit
 
 
@@ -147,7 +147,7 @@ def propagate_flight(
 ) -> tuple[Array, Array | None]:
     """Integrate (B1) from the origin for a batch of initial velocities, both ways in time.
 
-    Compiled (:func:`coreach.predict.flight_kernels.rollout`). Weak drag (``k (|v| + |g| span)
+    Compiled (:func:`coreach.kernels.flight.rollout`). Weak drag (``k (|v| + |g| span)
     span <= 0.2``, a ball over a throw) by Picard iteration on 48 nodes, otherwise RK4 with the
     step from the drag time scale (``h k |v| <= 0.06``, ``h <= max_step_s``); quintic Hermite
     dense output at ``taus``. The cost is bounded whatever ``taus`` holds: at most
@@ -165,7 +165,7 @@ def propagate_flight(
         taus: Times relative to the start [s], (m,), any order and sign.
         max_step_s: Largest RK4 step [s]; the step also shrinks as ``k |v|`` grows.
         need_velocity: Also interpolate the velocities (otherwise None is returned for them).
-        max_steps: Most RK4 steps per direction (default ``flight_kernels.MAX_STEPS``, 24).
+        max_steps: Most RK4 steps per direction (default ``kernels.flight.MAX_STEPS``, 24).
 
     Returns:
         Displacements (B, m, 3) [m] and velocities (B, m, 3) [m/s] at ``taus``.
@@ -177,8 +177,8 @@ def propagate_flight(
     n_batch, m = v0.shape[0], taus.shape[0]
     disp = np.empty((n_batch, m, 3))
     vel = np.empty((n_batch, m, 3)) if need_velocity else np.empty((0, 0, 3))
-    steps = flight_kernels.MAX_STEPS if max_steps is None else int(max_steps)
-    flight_kernels.rollout(v0, k, g, taus, float(max_step_s), steps, bool(need_velocity), disp, vel)
+    steps = kernels.flight.MAX_STEPS if max_steps is None else int(max_steps)
+    kernels.flight.rollout(v0, k, g, taus, float(max_step_s), steps, bool(need_velocity), disp, vel)
     return disp, (vel if need_velocity else None)
 
 
@@ -515,7 +515,7 @@ def fit_ballistic_from_sums(t_ref: float, s_ref: float, sums: list[float], confi
 
 def closed_form_fit(t_ref: float, params: Array, config: BallisticConfig) -> BallisticFit:
     """The :class:`BallisticFit` of the compiled (B2) fit
-    :func:`coreach.predict.track_kernels.ballistic_from_sums` (its ``params``, ``FIT_SIZE``):
+    :func:`coreach.kernels.track.ballistic_from_sums` (its ``params``, ``FIT_SIZE``):
     equal to :func:`fit_ballistic_from_sums` on the same window."""
     a, b, c, sigma2, ssr, n = (float(x) for x in params[6:12])
     # The (B2) covariance: the 2x2 inverse normal matrix times sigma^2 on each axis.
@@ -542,7 +542,7 @@ def _fit_with_drag(
     initial: BallisticFit | None,
     letgo: Array | None = None,
 ) -> BallisticFit:
-    """Gauss-Newton (B3), compiled (:func:`coreach.predict.flight_kernels.drag_fit`), from the
+    """Gauss-Newton (B3), compiled (:func:`coreach.kernels.flight.drag_fit`), from the
     drag-free ``p``, ``v`` or a previous fit; the posterior covariance from its last normal
     matrix (B4)."""
     estimate = cfg.drag == "estimate"
@@ -565,7 +565,7 @@ def _fit_with_drag(
     p_out, v_out = np.array(p, dtype=np.float64), np.array(v, dtype=np.float64)
     hess, resid = np.empty((n_all, n_all)), np.empty((n, 3))
     w_fit, w_rob, scalars = np.empty(n), np.empty(n), np.empty(3)
-    ok = flight_kernels.drag_fit(
+    ok = kernels.flight.drag_fit(
         np.ascontiguousarray(y), np.ascontiguousarray(tau), np.ascontiguousarray(w, dtype=np.float64), g,
         letgo if letgo is not None else tau, letgo is not None, estimate, robust,
         float(cfg.robust_scale) if robust else 1.0, cfg.noise_std, float(cfg.drag_coefficient), cfg.drag_prior_std,

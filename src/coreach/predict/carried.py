@@ -34,7 +34,7 @@ __all__ = ["CarriedConfig", "ConstantVelocityFilter"]
 Array = NDArray[np.float64]
 
 # numba loads at the first update, not at import (coreach._lazy).
-track_kernels = lazy_module("coreach.predict.track_kernels")
+kernels = lazy_module("coreach.kernels")
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,7 @@ class ConstantVelocityFilter:
     @property
     def kernel_state(self) -> tuple[Array, Array, float]:
         """The filter's own state ``x`` (2, 3) ``[p; v]``, covariance ``P`` (2, 2) and time [s],
-        not copies: for the compiled predictions of :mod:`coreach.predict.track_kernels`, which
+        not copies: for the compiled predictions of :mod:`coreach.kernels.track`, which
         only read them."""
         return self._x, self._P, self._t if self._t is not None else 0.0
 
@@ -118,9 +118,9 @@ class ConstantVelocityFilter:
         if dt <= 0.0:
             return
         cfg = self.config
-        # (C1)-(C2) in place, compiled (track_kernels.carried_update; its numpy twin, the code
-        # this replaced, is in tests/test_predict_track_kernels.py).
-        track_kernels.carried_update(
+        # (C1)-(C2) in place, compiled (kernels.track.carried_update; its numpy twin, the code
+        # this replaced, is in tests/test_kernels_track.py).
+        kernels.track.carried_update(
             self._x, self._P, dt, np.array(p_in_world, dtype=np.float64), float(cfg.acceleration_psd),
             float(cfg.noise_std), float(cfg.max_velocity_std) ** 2,
         )

@@ -68,7 +68,7 @@ logger = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 # numba loads at the first sample, not at import (coreach._lazy).
-track_kernels = lazy_module("coreach.predict.track_kernels")
+kernels = lazy_module("coreach.kernels")
 
 _NO_VECTOR = {3: np.zeros(3), 4: np.zeros(4)}
 
@@ -254,7 +254,7 @@ class MeasurementFilter:
         # Off-timeline samples held towards a clock step: (t, p, q, category).
         self._held: list[tuple[float, Array, Array, str]] = []
         c = self.config
-        self._screen_cfg = np.array([float(getattr(c, name)) for name in track_kernels.SCREEN_CONFIG])
+        self._screen_cfg = np.array([float(getattr(c, name)) for name in kernels.track.SCREEN_CONFIG])
         self._screen_out = np.zeros(2)
 
     @property
@@ -325,10 +325,10 @@ class MeasurementFilter:
             return None
         cfg = self.config
         has_last = self._t_last is not None
-        # The numeric tests in one compiled call (track_kernels.screen_sample: magnitudes before
+        # The numeric tests in one compiled call (kernels.track.screen_sample: magnitudes before
         # squares, so no overflow; q normalised and sign-aligned in place, p and q being our
         # copies); their order and the bookkeeping below.
-        verdict = track_kernels.screen_sample(
+        verdict = kernels.track.screen_sample(
             tf, p, q, has_last, self._t_last if has_last else 0.0,
             self._p_last if has_last else p, self._q_last if has_last else q,
             p_expected is not None, _NO_VECTOR[3] if p_expected is None else _kernel_vector(p_expected, 3),
@@ -337,35 +337,35 @@ class MeasurementFilter:
             self._screen_cfg, self._screen_out,
         )
         code = verdict & 7
-        if code == track_kernels.NON_FINITE:
+        if code == kernels.track.NON_FINITE:
             self._reject("non_finite", f"t={tf!r}: NaN or inf in the sample")
             return None
-        if code == track_kernels.OUT_OF_RANGE:
+        if code == kernels.track.OUT_OF_RANGE:
             self._reject(
                 "out_of_range",
                 f"t={tf!r}: |p| {self._screen_out[0]:.3g} m (max {cfg.max_abs_position_m:g}) or |t| beyond {cfg.max_abs_time_s:g} s",
             )
             return None
-        if code == track_kernels.BAD_NORM:
+        if code == kernels.track.BAD_NORM:
             self._reject("malformed", f"t={tf:.6f}: quaternion norm {self._screen_out[0]:.3g} is not near 1")
             return None
         gap = False
         if has_last:
             dt = float(self._screen_out[1])
-            if code == track_kernels.DUPLICATE:
+            if code == kernels.track.DUPLICATE:
                 self._reject("duplicate", f"t={tf:.6f} repeats the last time stamp")
                 return None
-            if code == track_kernels.OFF_TIMELINE:
+            if code == kernels.track.OFF_TIMELINE:
                 return self._off_timeline(tf, p, q, dt)
             self._held = []
-            flipped = bool(verdict & track_kernels.FLIPPED)
-            if verdict & track_kernels.STALE:
+            flipped = bool(verdict & kernels.track.FLIPPED)
+            if verdict & kernels.track.STALE:
                 self._reject("stale", f"t={tf:.6f}: the position repeats the last one while the object moves")
                 return None
             if self._t_jump is not None and tf <= self._t_jump + cfg.duplicate_tolerance_s:
                 self._reject("duplicate", f"t={tf:.6f} is not after the last time stamp given ({self._t_jump:.6f})")
                 return None
-            if verdict & track_kernels.JUMP:
+            if verdict & kernels.track.JUMP:
                 self._t_jump = tf
                 self._jumps_in_row += 1
                 if self._jumps_in_row < cfg.max_consecutive_jumps:

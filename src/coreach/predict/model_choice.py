@@ -58,7 +58,7 @@ __all__ = ["MODELS", "ModelChoiceConfig", "FlightDetector", "ReleaseFit", "find_
 logger = logging.getLogger(__name__)
 
 # numba loads at the first release test, not at import (coreach._lazy).
-flight_kernels = lazy_module("coreach.predict.flight_kernels")
+kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
 
@@ -220,7 +220,7 @@ def find_release(
     vectors, scalars = np.empty((3, 3)), np.empty(5)
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     g = np.ascontiguousarray(gravity, dtype=np.float64)
-    if not flight_kernels.release_fit(t, pos, g, cand.astype(np.int64), _MAX_RESIDUAL_CORRELATION, vectors, scalars):
+    if not kernels.flight.release_fit(t, pos, g, cand.astype(np.int64), _MAX_RESIDUAL_CORRELATION, vectors, scalars):
         return None
     j = int(scalars[0])
     return ReleaseFit(

@@ -73,7 +73,7 @@ class WindowMoments:
     @property
     def prefix(self) -> Array:
         """The prefix table (size + 1, N_FEATURES), for the compiled fits of
-        :mod:`coreach.predict.track_kernels` (which also write its rows)."""
+        :mod:`coreach.kernels.track` (which also write its rows)."""
         return self._prefix
 
     def set_row(self, index: int, row: list[float]) -> None:

@@ -28,7 +28,7 @@ Fits are computed lazily, when a state or prediction is asked for; the gate has 
 refreshed every few accepted samples, so that queries and rejected samples never change which
 later samples are accepted. The per-sample numerics (the sample store's running sums, the
 drag-free and spin fits from them, the gate's prediction and tests, the carried filter, the
-state) are compiled kernels (:mod:`coreach.predict.track_kernels`); a state is computed once per
+state) are compiled kernels (:mod:`coreach.kernels.track`); a state is computed once per
 new sample and time. Occlusions need no special
 handling: the prediction runs from the last accepted sample to any requested time.
 """
@@ -65,9 +65,8 @@ __all__ = ["DEFAULT_FLIGHT", "TrackerConfig", "TrackerDiagnostics", "ObjectTrack
 logger = logging.getLogger(__name__)
 
 # numba loads when the first tracker that rolls a drag flight out is made (coreach._lazy).
-flight_kernels = lazy_module("coreach.predict.flight_kernels")
+kernels = lazy_module("coreach.kernels")
 # The per-sample kernels load when the first tracker is made.
-track_kernels = lazy_module("coreach.predict.track_kernels")
 
 _NO_CONTEXT = contextlib.nullcontext()
 
@@ -206,7 +205,7 @@ class _PoseBuffer:
     """Append-only window of accepted samples; old samples fall off the front.
 
     Next to the samples it keeps the unwrapped rotation-vector track (S1) and the prefix sums of
-    :mod:`coreach.predict.moments` (both written by ``track_kernels.append_sample``), so that
+    :mod:`coreach.predict.moments` (both written by ``kernels.track.append_sample``), so that
     the drag-free ballistic fit, the spin fit and the flight test of any window cost the same
     few microseconds whatever its length.
     """
@@ -261,7 +260,7 @@ class _PoseBuffer:
         if new_track and self._end == 0:
             # A new track: its origin and its rotation track start here.
             self._origin = float(t)
-        track_kernels.append_sample(
+        kernels.track.append_sample(
             float(t), p, q, self._g, self._origin, new_track, self._last_q, self._last_r, self._end,
             self._t, self._p, self._q, self._r, self._moments.prefix,
         )
@@ -292,26 +291,26 @@ class _PoseBuffer:
 
     def ballistic_fit_into(self, index: int, config: BallisticConfig, out: Array) -> bool:
         """The (B2) fit from storage ``index`` to the newest into ``out``
-        (:func:`coreach.predict.track_kernels.ballistic_from_sums`); False if singular."""
+        (:func:`coreach.kernels.track.ballistic_from_sums`); False if singular."""
         s_ref = float(self._t[self._end - 1]) - self._origin
-        return bool(track_kernels.ballistic_from_sums(
+        return bool(kernels.track.ballistic_from_sums(
             self._moments.prefix, index, self._end, s_ref, self._g, float(config.noise_prior_dof),
             float(config.noise_std), self._line, out,
         ))
 
     def spin_fit_into(self, index: int, out: Array) -> None:
         """The (S1) fit from storage ``index`` to the newest into ``out``
-        (:func:`coreach.predict.track_kernels.spin_from_sums`)."""
+        (:func:`coreach.kernels.track.spin_from_sums`)."""
         s_ref = float(self._t[self._end - 1]) - self._origin
-        track_kernels.spin_from_sums(
+        kernels.track.spin_from_sums(
             self._moments.prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
         )
 
     def quadratic_fit_into(self, index: int, out: Array) -> bool:
         """The flight test's free quadratic from storage ``index`` to the newest into ``out``
-        (:func:`coreach.predict.track_kernels.quadratic_from_sums`); False if singular."""
+        (:func:`coreach.kernels.track.quadratic_from_sums`); False if singular."""
         s_ref = float(self._t[self._end - 1]) - self._origin
-        return bool(track_kernels.quadratic_from_sums(self._moments.prefix, index, self._end, s_ref, out))
+        return bool(kernels.track.quadratic_from_sums(self._moments.prefix, index, self._end, s_ref, out))
 
     def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
         """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;
@@ -332,7 +331,7 @@ class _PoseBuffer:
 
 
 class _ClosedFormFit:
-    """A drag-free fit (B2) as the kernels hold it (``track_kernels.FIT_SIZE`` parameters); the
+    """A drag-free fit (B2) as the kernels hold it (``kernels.track.FIT_SIZE`` parameters); the
     :class:`BallisticFit` is built only when asked for (diagnostics, predictions)."""
 
     __slots__ = ("t_ref", "params", "_config", "_fit")
@@ -377,7 +376,7 @@ class ObjectTracker:
         self._events: collections.deque[str] = collections.deque(maxlen=32)
         self._fit_at = -1
         # The spin fit (S1) as the kernel writes it, and its SpinFit object built on demand.
-        self._spin_par = np.empty(track_kernels.SPIN_SIZE)
+        self._spin_par = np.empty(kernels.track.SPIN_SIZE)
         self._spin_t_ref = 0.0
         self._spin: SpinFit | None = None
         self._spin_at = -1
@@ -385,15 +384,15 @@ class ObjectTracker:
         self._state_key: tuple[int, float] | None = None
         self._state_value: ObjectState | None = None
         self._gate_out = np.empty(6)
-        self._no_fit = np.zeros(track_kernels.FIT_SIZE)
+        self._no_fit = np.zeros(kernels.track.FIT_SIZE)
         self._no_point = np.zeros(3)
         self._pm = np.zeros(3)
         self._closed_form = uses_closed_form(cfg.ballistic)
         # Set-up, not the first sample: the compiled per-sample kernels are loaded (or compiled).
-        track_kernels.warm_up()
+        kernels.track.warm_up()
         if not self._closed_form:
             # Set-up, not the first sample: the compiled roll-out is loaded (or compiled) now.
-            flight_kernels.warm_up()
+            kernels.flight.warm_up()
         # The gate's latest fit of this flight, kept across release refinements: a refit of a
         # slightly different window starts from it (a warm start bounds its cost).
         self._gate_warm: BallisticFit | None = None
@@ -719,7 +718,7 @@ class ObjectTracker:
         t_last = self._buffer.last_time()
         if self._closed_form:
             # (B2) from the running sums, compiled; the model asks for min_samples first.
-            params = np.empty(track_kernels.FIT_SIZE)
+            params = np.empty(kernels.track.FIT_SIZE)
             if self._buffer.ballistic_fit_into(self._buffer.index_since(self._ballistic_start()), cfg, params):
                 return _ClosedFormFit(t_last, params, cfg)
             logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
@@ -763,7 +762,7 @@ class ObjectTracker:
         return self._spin
 
     def _spin_params(self, model: str) -> Array:
-        """The spin fit's parameters (``track_kernels.SPIN_SIZE``), refitted on new samples."""
+        """The spin fit's parameters (``kernels.track.SPIN_SIZE``), refitted on new samples."""
         if self._spin_at != self._n_accepted:
             t_last = self._buffer.last_time()
             start = t_last - self.config.spin_window_s
@@ -789,7 +788,7 @@ class ObjectTracker:
         # The drag-free gate fit, else the carried filter, or, over short gaps, the last two
         # samples' own velocity when it is nearer the sample: a throwing hand accelerates at
         # tens of m/s^2 and the carried filter (tuned for a walk) lags it by centimetres, so the
-        # throw would be rejected as jumps. One compiled call (track_kernels.gate_prediction).
+        # throw would be rejected as jumps. One compiled call (kernels.track.gate_prediction).
         x, P, t_carried = self._carried.kernel_state
         use_raw, p1, p0, t1, t0 = self._buffer.last_two(t, _RAW_GATE_GAP_S)
         pm = self._no_point
@@ -807,7 +806,7 @@ class ObjectTracker:
                 except (TypeError, ValueError):
                     pass
         out = self._gate_out
-        track_kernels.gate_prediction(
+        kernels.track.gate_prediction(
             t, fit is not None, fit.params if fit is not None else self._no_fit, fit.t_ref if fit is not None else 0.0,
             self._gravity, x, P, t_carried, float(self.config.carried.acceleration_psd),
             use_raw, p1, p0, t1, t0, pm, out,
@@ -863,11 +862,11 @@ class ObjectTracker:
         fit = self._raw_fit_for(model)
         roll = model == "ballistic" or self.config.carried_spin
         if fit is None or isinstance(fit, _ClosedFormFit):
-            # Drag-free or carried: one compiled evaluation (track_kernels.state_at).
+            # Drag-free or carried: one compiled evaluation (kernels.track.state_at).
             x, P, t_carried = self._carried.kernel_state
             spin = self._spin_params(model) if roll else self._spin_par
-            out = np.empty(track_kernels.STATE_SIZE)
-            finite = track_kernels.state_at(
+            out = np.empty(kernels.track.STATE_SIZE)
+            finite = kernels.track.state_at(
                 t_eval, fit is not None, fit.params if fit is not None else self._no_fit,
                 fit.t_ref if fit is not None else 0.0, self._gravity, x, P, t_carried,
                 roll, spin, self._spin_t_ref, self._buffer.last_orientation(), out,
