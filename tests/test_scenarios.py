@@ -55,6 +55,47 @@ def test_throw_searches_the_intercept_at_the_configured_frame_rate(throw_run):
     assert every["success"]
 
 
+_TIMING_KEYS = ("wall_time_s", "realtime_factor", "time_split_s", "estimation_split_s", "loop")
+
+
+def test_an_event_hook_sees_every_tick_with_the_run_and_changes_nothing_by_itself(throw_run):
+    from coreach.sim.scenarios import run_experiment
+
+    seen = []
+
+    def watch(run, t):
+        seen.append((t, run.planner_started_at))
+        return False
+
+    result = run_experiment("throw", seed=0, events=watch)
+    plain, _ = throw_run
+    strip = lambda s: {k: v for k, v in s.items() if k not in _TIMING_KEYS}  # noqa: E731
+    assert strip(result.summary) == strip(plain)
+    t = result.log.column("t")
+    assert [x[0] for x in seen] == pytest.approx(list(t))
+    assert seen[0][1] is None and seen[-1][1] is not None
+
+
+def test_an_event_hook_ends_the_run_and_pushes_an_arm():
+    from coreach.sim.scenarios import run_experiment
+
+    def stop(push):
+        def events(run, t):
+            if push:
+                run.world.set_push(0, np.array([0.0, 0.0, 40.0]))
+            return t >= 0.1
+
+        return events
+
+    pushed = run_experiment("throw", seed=0, events=stop(True))
+    free = run_experiment("throw", seed=0, events=stop(False))
+    assert pushed.log.column("t")[-1] == pytest.approx(0.1, abs=0.003)
+    assert not pushed.summary["success"]
+    # Pushed up, the first hand ends higher than without the push; the other one barely moves.
+    dz = pushed.log.arm_block("ee_p")[-1, :, 2] - free.log.arm_block("ee_p")[-1, :, 2]
+    assert dz[0] > 0.005 and abs(dz[1]) < dz[0]
+
+
 def test_throw_writes_summary_log_and_figures(throw_run):
     s, out = throw_run
     summary = json.loads((out / "summary.json").read_text())

@@ -63,11 +63,13 @@ __all__ = [
     "PLANNER_DEFAULTS",
     "PREDICTION_TIMES",
     "SCENARIOS",
+    "ExperimentEvents",
     "RunResult",
     "cell_rod",
     "experiment_object",
     "export_object_path",
     "home_grasps",
+    "run_experiment",
     "run_scenario",
     "throw_envelope",
     "write_outputs",
@@ -197,6 +199,29 @@ def experiment_object(
     return _object_from_config(cfg.object, _default_rod() if own is None else cell_rod(own))
 
 
+ExperimentEvents = Callable[[SimulatedRun, float], bool]
+"""An extra event of an experiment: called as ``events(run, t)`` after every control tick's
+command and log row at time ``t`` [s], before the physics of the next tick and before the
+experiment's own events (a push on an arm with ``run.world.set_push``, a fault, an early end);
+returning True ends the run there. ``run.planner_started_at`` [s] is set once the planner has
+its first intercept."""
+
+
+def _with_events(
+    run: SimulatedRun, extra: ExperimentEvents | None, own: Callable[[float], bool] | None
+) -> Callable[[float], bool] | None:
+    """The experiment's own events after the caller's ``extra`` ones (None: only its own)."""
+    if extra is None:
+        return own
+
+    def events(t: float) -> bool:
+        if extra(run, t):
+            return True
+        return own is not None and own(t)
+
+    return events
+
+
 @dataclass
 class RunResult:
     """Everything a run produced: the summary, the log and what the figures need."""
@@ -249,7 +274,10 @@ def throw_envelope(
     return _throw_motion(seed, _envelope_shift(_scenario_cell(cfg or ScenarioConfig(), cell)))
 
 
-def _run_throw(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:
+def _run_throw(
+    seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any,
+    extra: ExperimentEvents | None = None,
+) -> RunResult:
     cell = _scenario_cell(cfg)
     obj = _object_from_config(cfg.object, _default_rod() if cell is None else cell_rod(cell))
     motion = _throw_motion(seed, _envelope_shift(cell))
@@ -264,10 +292,13 @@ def _run_throw(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, pr
         p, q = traj.pose(0.0)
         world.reset(q_home, p, q, carried=False)
         replay = PrescribedMotion(traj.pose)
-    return _simulate(run, duration, replay, progress, video, events=None)
+    return _simulate(run, duration, replay, progress, video, events=_with_events(run, extra, None))
 
 
-def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:
+def _run_handover(
+    seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any,
+    extra: ExperimentEvents | None = None,
+) -> RunResult:
     obj = _object_from_config(cfg.object, _default_box())
     person = Person(cfg.person, seed=seed, duration=20.0)
     run = SimulatedRun("handover", seed, cfg, obj, "carried", gamma0=0.0)
@@ -302,7 +333,7 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
             return True
         return t >= limit
 
-    result = _simulate(run, limit, PrescribedMotion(pose), progress, video, events=events)
+    result = _simulate(run, limit, PrescribedMotion(pose), progress, video, events=_with_events(run, extra, events))
     s = result.summary
     held = False
     drop = None
@@ -322,7 +353,10 @@ def _run_handover(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None,
     return result
 
 
-def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any) -> RunResult:
+def _run_perturb(
+    seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any,
+    extra: ExperimentEvents | None = None,
+) -> RunResult:
     cell = _scenario_cell(cfg)
     obj = _object_from_config(cfg.object, _default_rod() if cell is None else cell_rod(cell))
     rng = _rng(seed, 0x9E27)
@@ -352,7 +386,7 @@ def _run_perturb(seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, 
             world.clear_push()
         return t >= duration
 
-    result = _simulate(run, duration, fixture, progress, video, events=events)
+    result = _simulate(run, duration, fixture, progress, video, events=_with_events(run, extra, events))
     log = result.log
     t = log.column("t")
     p_ee = log.arm_block("ee_p")
@@ -442,6 +476,50 @@ def _simulate(
 _RUNNERS = {"perturb": _run_perturb, "handover": _run_handover, "throw": _run_throw}
 
 
+def run_experiment(
+    name: str,
+    seed: int = 0,
+    config: ScenarioConfig | str | Path | None = None,
+    object_trajectory: ObjectTrajectory | str | Path | None = None,
+    *,
+    events: ExperimentEvents | None = None,
+    video: str | Path | None = None,
+    progress: bool = False,
+) -> RunResult:
+    """Run one experiment and return everything it produced (summary, log, figure inputs).
+
+    The run of :func:`run_scenario`, with an optional extra event hook (see
+    :data:`ExperimentEvents`): without one the result is that of :func:`run_scenario`.
+
+    Args:
+        name: ``"perturb"``, ``"handover"`` or ``"throw"``.
+        seed: Seed of the randomised envelope, the motion capture and the person.
+        config: A :class:`ScenarioConfig`, or the path of a scenario TOML.
+        object_trajectory: A recorded object path (or its CSV path) replayed as the object's motion.
+        events: Called after every control tick as ``events(run, t)``, before the experiment's
+            own events; True ends the run.
+        video: If given: an offscreen video of the run (see :mod:`coreach.sim.video`).
+        progress: Progress bar on stderr.
+
+    Raises:
+        ConfigurationError: Unknown scenario, invalid configuration or trajectory file.
+    """
+    from coreach.sim.config import load_scenario_config
+
+    if name not in _RUNNERS:
+        raise ConfigurationError("scenario", name, f"one of {list(SCENARIOS)}")
+    if config is None:
+        cfg = ScenarioConfig()
+    elif isinstance(config, ScenarioConfig):
+        cfg = config
+    else:
+        cfg = load_scenario_config(config)
+    traj = object_trajectory
+    if traj is not None and not isinstance(traj, ObjectTrajectory):
+        traj = load_trajectory_csv(traj)
+    return _RUNNERS[name](seed, cfg, traj, progress, Path(video) if video is not None else None, events)
+
+
 def run_scenario(
     name: str,
     seed: int = 0,
@@ -468,20 +546,7 @@ def run_scenario(
     Raises:
         ConfigurationError: Unknown scenario, invalid configuration or trajectory file.
     """
-    from coreach.sim.config import load_scenario_config
-
-    if name not in _RUNNERS:
-        raise ConfigurationError("scenario", name, f"one of {list(SCENARIOS)}")
-    if config is None:
-        cfg = ScenarioConfig()
-    elif isinstance(config, ScenarioConfig):
-        cfg = config
-    else:
-        cfg = load_scenario_config(config)
-    traj = object_trajectory
-    if traj is not None and not isinstance(traj, ObjectTrajectory):
-        traj = load_trajectory_csv(traj)
-    result = _RUNNERS[name](seed, cfg, traj, progress, Path(video) if video is not None else None)
+    result = run_experiment(name, seed, config, object_trajectory, video=video, progress=progress)
     if out_dir is not None:
         write_outputs(result, out_dir)
     if export_trajectory is not None:

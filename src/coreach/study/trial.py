@@ -109,44 +109,42 @@ def _error_row(spec: TrialSpec, exc: BaseException, wall: float) -> dict[str, An
 def _pushed_throw(seed: int, cfg: Any, condition: Condition) -> dict[str, Any]:
     """The throw of ``coreach run throw --seed N`` with a push on one arm during the approach;
     adds ``sync_ratio`` over the push window (``coreach.sim.metrics.sync_ratio``)."""
-    from coreach.sim import metrics, scenarios
+    from coreach.sim import metrics
     from coreach.sim.pipeline import SimulatedRun
+    from coreach.sim.scenarios import run_experiment
 
-    assert condition.push is not None
-    obj = scenarios.experiment_object("throw", cfg)
-    motion = scenarios.throw_envelope(seed, cfg)
-    duration = cfg.control.duration_s or motion["flight"] + 0.25
-    run = SimulatedRun("throw", seed, cfg, obj, "ballistic", gamma0=0.5)
-    world = run.world
-    world.reset(run.cell.config.q_home, motion["p0"], motion["q0"], carried=False, v_object=motion["v0"], w_object=motion["w0"])
-    arm, force, delay = push_of(condition.push, seed, run.n)
-    window: dict[str, float] = {}
+    push = condition.push
+    assert push is not None
+    window: dict[str, Any] = {}
 
-    def events(t: float) -> bool:
+    def events(run: SimulatedRun, t: float) -> bool:
+        if "arm" not in window:
+            window["arm"], window["force"], window["delay"] = push_of(push, seed, run.n)
         started = run.planner_started_at
         if started is not None and "t0" not in window:
-            window["t0"] = started + delay
+            window["t0"] = started + window["delay"]
         t0 = window.get("t0")
-        if t0 is not None and t0 <= t < t0 + condition.push.duration_s:
-            world.set_push(arm, force)
+        if t0 is not None and t0 <= t < t0 + push.duration_s:
+            run.world.set_push(window["arm"], window["force"])
         else:
-            world.clear_push()
+            run.world.clear_push()
         return False
 
     # The experiment's own judgement (interception, summary), with the push as its event.
-    result = scenarios._simulate(run, duration, None, False, None, events=events)  # noqa: SLF001
+    result = run_experiment("throw", seed, cfg, events=events)
     s = result.summary
     log = result.log
     t = log.column("t")
     t0 = window.get("t0")
+    arm = window["arm"]
     s["pushed_arm"] = arm
-    s["push_force_n"] = [float(v) for v in force]
+    s["push_force_n"] = [float(v) for v in window["force"]]
     s["sync_ratio"] = None
     if t0 is not None:
-        mask = (t >= t0) & (t < t0 + condition.push.duration_s)
+        mask = (t >= t0) & (t < t0 + push.duration_s)
         if mask.any():
             i0 = int(np.argmax(mask))
-            s["push_window_s"] = [t0, t0 + condition.push.duration_s]
+            s["push_window_s"] = [t0, t0 + push.duration_s]
             s["sync_ratio"] = metrics.sync_ratio(log.arm_block("ee_p"), arm, i0, mask)
     return s
 
