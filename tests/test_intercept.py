@@ -555,7 +555,7 @@ def test_argument_types_of_callers_reach_the_search_as_the_warmed_up_kernels(wor
     the first re-plans of a real-time loop."""
     from coreach import kernels
 
-    kernels.ds._warm_up_intercept()
+    kernels.workspace.warm_up()
     names = ("path_fault", "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame",
              "intercept_pose", "segment_projections")
     before = {name: set(getattr(kernels, name).signatures) for name in names}

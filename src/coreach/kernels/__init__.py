@@ -10,9 +10,14 @@ inputs (the callers validate). Each kernel has a pure-numpy reference twin in
 
 One submodule per concept:
 
-- :mod:`~coreach.kernels.ds`: the planner's tick (the input check, Eq. 1'-3, Eq. 8, the intercept
-  frame), the workspace scoring and intercept search, the arm-state filter, command guard and IK;
-- :mod:`~coreach.kernels.flight`: the drag flight (B1) roll-out, its fit (B3) and the release test;
+- :mod:`~coreach.kernels.ds`: the planner's tick: the input check, the VO and arm DS step
+  (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the attractor, the arm-state filter;
+- :mod:`~coreach.kernels.workspace`: the reachability mixture's scoring (the one mixture scorer)
+  and the intercept search's frame scoring;
+- :mod:`~coreach.kernels.joints`: the control loop's command guard and the IK's objective,
+  limits and collision rows;
+- :mod:`~coreach.kernels.flight`: the drag flight's roll-out (B1) and fit (B3);
+- :mod:`~coreach.kernels.release`: the release test (R1, R2);
 - :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, fits and gate.
 
 Every submodule is self-contained: no compiled function calls a compiled function of another
@@ -27,12 +32,15 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import ds, flight, track
+from coreach.kernels import ds, flight, joints, release, track, workspace
 from coreach.kernels.ds import *  # noqa: F403
 from coreach.kernels.flight import *  # noqa: F403
+from coreach.kernels.joints import *  # noqa: F403
+from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
+from coreach.kernels.workspace import *  # noqa: F403
 
-MODULES = (ds, flight, track)
+MODULES = (ds, workspace, joints, flight, release, track)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

@@ -220,7 +220,7 @@ def find_release(
     vectors, scalars = np.empty((3, 3)), np.empty(5)
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     g = np.ascontiguousarray(gravity, dtype=np.float64)
-    if not kernels.flight.release_fit(t, pos, g, cand.astype(np.int64), _MAX_RESIDUAL_CORRELATION, vectors, scalars):
+    if not kernels.release.release_fit(t, pos, g, cand.astype(np.int64), _MAX_RESIDUAL_CORRELATION, vectors, scalars):
         return None
     j = int(scalars[0])
     return ReleaseFit(

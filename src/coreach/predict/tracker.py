@@ -390,6 +390,7 @@ class ObjectTracker:
         self._closed_form = uses_closed_form(cfg.ballistic)
         # Set-up, not the first sample: the compiled per-sample kernels are loaded (or compiled).
         kernels.track.warm_up()
+        kernels.release.warm_up()
         if not self._closed_form:
             # Set-up, not the first sample: the compiled roll-out is loaded (or compiled) now.
             kernels.flight.warm_up()

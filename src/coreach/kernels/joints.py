@@ -1,0 +1,188 @@
+"""Compiled kernels of the arms' joint space (numba, ``cache=True``): the control loop's command
+guard (:class:`coreach.loop.CommandGuard`) and the multi-arm IK's objective, limits and
+collision rows (:mod:`coreach.robots.ik`).
+
+Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
+trusted (the callers validate). Each kernel has a pure-numpy twin in
+``tests/test_kernels_joints.py`` that it equals to round-off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["command_within", "gram", "acceleration_box", "unit_targets", "inside_by", "broadphase", "clearance_rows"]
+
+
+# --------------------------------------------------------------------------- command guard
+@numba.njit(cache=True)
+def command_within(
+    q: np.ndarray,
+    qd: np.ndarray,
+    mid: np.ndarray,
+    half: np.ndarray,
+    speed: np.ndarray,
+    reference: np.ndarray,
+    step: np.ndarray,
+    check_step: bool,
+) -> bool:
+    """Whether a joint command (n_arms, n_joints) needs no change: ``|q - mid| <= half``,
+    ``|qd| <= speed`` and, if ``check_step``, ``|q - reference| <= step`` for every joint (a NaN
+    fails; ``coreach.loop.CommandGuard.check``)."""
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            if not abs(q[i, j] - mid[i, j]) <= half[i, j]:
+                return False
+            if not abs(qd[i, j]) <= speed[i, j]:
+                return False
+            if check_step and not abs(q[i, j] - reference[i, j]) <= step[i, j]:
+                return False
+    return True
+
+
+# --------------------------------------------------------------------------- IK (robots.ik)
+@numba.njit(cache=True)
+def gram(W: np.ndarray, e: np.ndarray, mu: float, H: np.ndarray, c: np.ndarray) -> None:
+    """The least-squares objective of stacked weighted residuals ``W`` (m, nv), ``e`` (m,):
+    ``H = W^T W + mu I`` (nv, nv) and ``c = -W^T e`` (nv,) (``mink.build_ik``'s)."""
+    m, nv = W.shape
+    for i in range(nv):
+        for j in range(i, nv):
+            s = 0.0
+            for k in range(m):
+                s += W[k, i] * W[k, j]
+            H[i, j] = s
+            H[j, i] = s
+        H[i, i] += mu
+        s = 0.0
+        for k in range(m):
+            s += e[k] * W[k, i]
+        c[i] = -s
+
+
+@numba.njit(cache=True)
+def acceleration_box(
+    qd: np.ndarray, dt: float, reach: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> None:
+    """The box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (nv,) [rad] of finite
+    reference speeds ``qd`` [rad/s] (``coreach.robots.ik.AccelerationLimit``)."""
+    for i in range(qd.shape[0]):
+        v = qd[i]
+        lower[i] = (v if v < 0.0 else 0.0) * dt - reach[i]
+        upper[i] = (v if v > 0.0 else 0.0) * dt + reach[i]
+
+
+@numba.njit(cache=True)
+def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
+    """Whether the IK targets are usable: every position (n, 3) [m] finite and within
+    ``max_distance`` of the origin, every quaternion (n, 4) finite and of norm^2 > 1e-18; if
+    so, ``quat`` is scaled to unit norm in place (else left as it is)."""
+    for i in range(p.shape[0]):
+        for c in range(3):
+            # NaN fails the comparison: refused with the infinities.
+            if not abs(p[i, c]) < max_distance:
+                return False
+        n2 = quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3]
+        if not (n2 > 1e-18 and n2 < math.inf):
+            return False
+    for i in range(quat.shape[0]):
+        s = math.sqrt(quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3])
+        for c in range(4):
+            quat[i, c] = quat[i, c] / s
+    return True
+
+
+@numba.njit(cache=True)
+def inside_by(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, gap: np.ndarray) -> bool:
+    """Whether every entry of ``q`` is more than ``gap`` from both ``lower`` and ``upper``
+    (same shapes; infinite bounds are never near)."""
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            if not (min(q[i, j] - lower[i, j], upper[i, j] - q[i, j]) > gap[i, j]):
+                return False
+    return True
+
+
+@numba.njit(cache=True)
+def broadphase(
+    xpos: np.ndarray,
+    point: np.ndarray,
+    centre: np.ndarray,
+    rot: np.ndarray,
+    half: np.ndarray,
+    reach2: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """Pair ``k`` passes when the centre of geom ``point[k]`` (positions ``xpos`` (ngeom, 3) [m])
+    is within ``sqrt(reach2[k])`` of the box of half-sizes ``half[k]`` around geom ``centre[k]``,
+    in the box frame ``rot[k]`` (3, 3) (a zero box: a distance between centres). Writes the
+    passing ``k`` in ascending order to ``out`` and returns how many there are."""
+    m = 0
+    for k in range(point.shape[0]):
+        a, b = point[k], centre[k]
+        dx, dy, dz = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
+        d2 = 0.0
+        for j in range(3):
+            local = rot[k, 0, j] * dx + rot[k, 1, j] * dy + rot[k, 2, j] * dz
+            e = abs(local) - half[k, j]
+            if e > 0.0:
+                d2 += e * e
+        if d2 <= reach2[k]:
+            out[m] = k
+            m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def clearance_rows(
+    fromto: np.ndarray,
+    jac: np.ndarray,
+    dist: np.ndarray,
+    gain: float,
+    minimum_distance: float,
+    floor: float,
+    G: np.ndarray,
+    h: np.ndarray,
+) -> None:
+    """The rows ``G dq <= h`` of ``m = G.shape[0]`` geom pairs (``ClearanceLimit``).
+
+    Pair ``k``: witness segment ``fromto[k]`` (p_1, p_2) [m], translational Jacobians
+    ``jac[k, 0]`` of p_1 and ``jac[k, 1]`` of p_2 (3, nv), distance ``dist[k]`` [m]. The row is
+    ``-n^T (J_2 - J_1)`` with the unit normal ``n`` from p_1 to p_2 (the x axis for coincident
+    points), its sign turned for a penetrating pair; the bound ``max(gain (d - d_min), floor)``,
+    ``floor`` for a penetrating pair.
+    """
+    nv = G.shape[1]
+    for k in range(G.shape[0]):
+        nx, ny, nz = fromto[k, 3] - fromto[k, 0], fromto[k, 4] - fromto[k, 1], fromto[k, 5] - fromto[k, 2]
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm < 1e-15:
+            nx, ny, nz, norm = 1.0, 0.0, 0.0, 1.0
+        d = dist[k]
+        s = (-1.0 if d >= 0.0 else 1.0) / norm
+        nx, ny, nz = nx * s, ny * s, nz * s
+        for c in range(nv):
+            G[k, c] = (
+                nx * (jac[k, 1, 0, c] - jac[k, 0, 0, c])
+                + ny * (jac[k, 1, 1, c] - jac[k, 0, 1, c])
+                + nz * (jac[k, 1, 2, c] - jac[k, 0, 2, c])
+            )
+        h[k] = max(gain * (d - minimum_distance), floor) if d >= 0.0 else floor
+
+
+def warm_up() -> None:
+    """Compile this module's kernels for the argument types the package passes (written to the
+    cache)."""
+    box = np.ones((2, 7))
+    command_within(box, box, box, box, box, box, box, True)
+    points = np.zeros((4, 3))
+    gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
+    acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
+    unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
+    inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
+    pairs = np.zeros(2, dtype=np.int64)
+    broadphase(points, pairs, pairs, np.zeros((2, 3, 3)), points[:2], np.ones(2), pairs.copy())
+    clearance_rows(np.zeros((2, 6)), np.zeros((2, 2, 3, 4)), np.ones(2), 0.5, 0.04, 0.0, np.empty((2, 4)), np.empty(2))

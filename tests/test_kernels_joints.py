@@ -1,0 +1,150 @@
+"""The joint-space kernels (coreach.kernels.joints: the command guard, the IK's objective, limits
+and collision rows) against pure-numpy reference twins written here, to round-off."""
+
+import math
+
+import numpy as np
+import pytest
+
+from coreach import kernels
+
+RNG_SEEDS = range(8)
+
+
+# --------------------------------------------------------------------------- IK (robots.ik)
+@pytest.mark.parametrize("fault", ["none", "nan_p", "inf_q", "far", "zero_q", "huge_q"])
+def test_unit_targets_equal_twin(fault: str) -> None:
+    rng = np.random.default_rng(2)
+    p, quat = rng.normal(size=(3, 3)), rng.normal(size=(3, 4)) * 3.0
+    if fault == "nan_p":
+        p[1, 2] = np.nan
+    elif fault == "inf_q":
+        quat[2, 0] = np.inf
+    elif fault == "far":
+        p[0, 0] = -2e150
+    elif fault == "zero_q":
+        quat[1] = 0.0
+    elif fault == "huge_q":
+        quat[0] = 1e200
+    # The twin: the numpy code the kernel replaced in coreach.robots.ik.tasks.
+    norm2 = np.einsum("ij,ij->i", quat, quat)
+    ok = bool(norm2.min() > 1e-18) and math.isfinite(norm2.sum()) and bool(np.abs(p).max() < 1e150)
+    ref = quat / np.sqrt(norm2)[:, None] if ok else quat.copy()
+    out = quat.copy()
+    assert kernels.unit_targets(p, out, 1e150) is ok
+    assert np.allclose(out, ref, rtol=0.0, atol=2e-16) if ok else np.array_equal(out, ref, equal_nan=True)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_inside_by_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    lower, upper = -rng.uniform(1.0, 2.0, (2, 7)), rng.uniform(1.0, 2.0, (2, 7))
+    lower[0, 3], upper[1, 6] = -np.inf, np.inf
+    gap = np.full((2, 7), 0.01)
+    q = rng.uniform(lower.clip(-2.0) + 0.02, upper.clip(None, 2.0) - 0.02)
+    if seed % 2:
+        q[1, seed % 7] = upper[1, seed % 7] - 0.005 if np.isfinite(upper[1, seed % 7]) else lower[1, seed % 7] + 0.005
+    ref = bool((np.minimum(q - lower, upper - q) > gap).all())
+    assert kernels.inside_by(q, lower, upper, gap) is ref
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_broadphase_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n_geoms, n_pairs = 12, 40
+    xpos = rng.uniform(-1.0, 1.0, (n_geoms, 3))
+    point, centre = rng.integers(0, n_geoms, n_pairs), rng.integers(0, n_geoms, n_pairs)
+    rot = np.tile(np.eye(3), (n_pairs, 1, 1))
+    half = np.zeros((n_pairs, 3))
+    boxes = rng.uniform(size=n_pairs) < 0.3
+    rot[boxes] = np.linalg.qr(rng.normal(size=(int(boxes.sum()), 3, 3)))[0]
+    half[boxes] = rng.uniform(0.1, 0.5, (int(boxes.sum()), 3))
+    reach2 = rng.uniform(0.2, 1.0, n_pairs) ** 2
+    reach2[::7] = np.inf
+    # The twin: ClearanceLimit.candidates before the kernel.
+    local = np.einsum("kij,ki->kj", rot, xpos[point] - xpos[centre])
+    outside = np.maximum(np.abs(local) - half, 0.0)
+    ref = np.flatnonzero(np.einsum("ij,ij->i", outside, outside) <= reach2)
+    out = np.empty(n_pairs, dtype=np.int64)
+    m = kernels.broadphase(xpos, point, centre, rot, half, reach2, out)
+    assert 0 < m < n_pairs
+    assert np.array_equal(out[:m], ref)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_clearance_rows_equal_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    m, nv = 6, 14
+    fromto = rng.normal(size=(m, 6))
+    fromto[1, 3:] = fromto[1, :3]  # coincident witness points
+    jac = rng.normal(size=(m + 2, 2, 3, nv))  # buffers have spare slots
+    dist = rng.uniform(-0.01, 0.15, m)
+    dist[2] = -0.005
+    gain, d_min, floor = 0.5, 0.04, -0.002
+    # The twin: ClearanceLimit.compute_qp_inequalities before the kernel.
+    normal = fromto[:, 3:] - fromto[:, :3]
+    norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
+    flat = norm < 1e-15
+    normal[flat], norm[flat] = (1.0, 0.0, 0.0), 1.0
+    apart = dist >= 0.0
+    normal *= (np.where(apart, -1.0, 1.0) / norm)[:, None]
+    G_ref = np.einsum("ki,kij->kj", normal, jac[:m, 1] - jac[:m, 0])
+    h_ref = np.maximum(gain * (dist - d_min), floor)
+    h_ref[~apart] = floor
+    G, h = np.empty((m, nv)), np.empty(m)
+    kernels.clearance_rows(fromto, jac, dist, gain, d_min, floor, G, h)
+    assert np.allclose(G, G_ref, rtol=1e-14, atol=1e-14)
+    assert np.array_equal(h, h_ref)
+
+
+# --------------------------------------------------------------------------- command guard
+@pytest.mark.parametrize("case", ["inside", "range", "speed", "step", "nan", "no_step_check"])
+def test_command_within_equals_twin(case: str) -> None:
+    rng = np.random.default_rng(3)
+    lower, upper = -rng.uniform(1.0, 2.0, (2, 7)), rng.uniform(1.0, 2.0, (2, 7))
+    mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    speed, step = rng.uniform(1.0, 2.0, (2, 7)), np.full((2, 7), 0.004)
+    reference = rng.uniform(lower + 0.1, upper - 0.1)
+    q, qd = reference + rng.uniform(-0.003, 0.003, (2, 7)), rng.uniform(-0.9, 0.9, (2, 7))
+    if case == "range":
+        q[1, 2] = upper[1, 2] + 1e-9
+    elif case == "speed":
+        qd[0, 6] = -1.01 * speed[0, 6]
+    elif case in ("step", "no_step_check"):
+        q[0, 0] = reference[0, 0] + 0.005
+    elif case == "nan":
+        qd[1, 1] = np.nan
+    check = case != "no_step_check"
+    # The twin: CommandGuard.check's fast-path test before the kernel.
+    ref = bool(
+        (np.abs(q - mid) <= half).all()
+        and (np.abs(qd) <= speed).all()
+        and (not check or (np.abs(q - reference) <= step).all())
+    )
+    assert ref is (case in ("inside", "no_step_check"))
+    assert kernels.command_within(q, qd, mid, half, speed, reference, step, check) is ref
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_gram_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    W, e = rng.normal(size=(26, 14)), rng.normal(size=26)
+    H, c = np.empty((14, 14)), np.empty(14)
+    kernels.gram(W, e, 1e-6, H, c)
+    # The twin: TickQP.set_objective before the kernel (mink.build_ik's form).
+    H_ref = W.T @ W + 1e-6 * np.eye(14)
+    c_ref = -(e @ W)
+    assert np.allclose(H, H_ref, rtol=1e-13, atol=1e-14) and np.array_equal(H, H.T)
+    assert np.allclose(c, c_ref, rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_acceleration_box_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    qd, reach = rng.normal(size=14), rng.uniform(1e-5, 1e-4, 14)
+    qd[3], reach[5] = 0.0, np.inf  # at rest; an unlimited joint
+    lower, upper = np.empty(14), np.empty(14)
+    kernels.acceleration_box(qd, 0.002, reach, lower, upper)
+    # The twin: AccelerationLimit's box before the kernel.
+    assert np.array_equal(lower, np.minimum(qd, 0.0) * 0.002 - reach)
+    assert np.array_equal(upper, np.maximum(qd, 0.0) * 0.002 + reach)

@@ -1,0 +1,270 @@
+"""The workspace kernels (coreach.kernels.workspace: the mixture scorer and the intercept search)
+against pure-numpy reference twins written here, to round-off."""
+
+import numpy as np
+import pytest
+from scipy.special import logsumexp
+
+from coreach import kernels
+from coreach.so3 import quat_multiply, quat_normalize, quat_to_matrix
+from coreach.workspace.reachability import quadratic_features
+
+RNG_SEEDS = range(8)
+
+
+def _unit(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
+    return quat_normalize(rng.normal(size=(4,) if n is None else (n, 4)))
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_mixture_log_likelihood_equals_logsumexp(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    k = 1 + 7 * seed
+    W = rng.normal(size=(k, 10))
+    W[:, 0:3] = -np.abs(W[:, 0:3]) * 50.0  # concave, as a Gaussian's log-density
+    points = rng.normal(size=(37, 3))
+    out = np.empty(37)
+    kernels.mixture_log_likelihood(points, W, out)
+    assert np.allclose(out, logsumexp(W @ quadratic_features(points), axis=0), rtol=1e-13, atol=1e-12)
+    # Far points: every component underflows in exp, the shifted log-sum-exp does not.
+    far = points * 1e3
+    kernels.mixture_log_likelihood(far, W, out)
+    assert np.isfinite(out).all()
+    assert np.allclose(out, logsumexp(W @ quadratic_features(far), axis=0), rtol=1e-13)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_reaching_points_equal_rotated_offsets(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(9, 4)) * rng.uniform(0.5, 2.0)  # not unit: the homogeneous form
+    p, offsets = rng.normal(size=(9, 3)), rng.normal(size=(4, 3))
+    out = np.empty((9, 4, 3))
+    kernels.reaching_points(q, p, offsets, out)
+    norm2 = np.einsum("ki,ki->k", q, q)[:, None, None]
+    ref = p[:, None, :] + norm2 * np.einsum("kab,ib->kia", quat_to_matrix(quat_normalize(q)), offsets)
+    assert np.allclose(out, ref, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_own_points_in_time_equals_travel_bound(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    m, n = 50, 1 + seed % 3
+    t = np.sort(rng.uniform(0.0, 1.0, m))
+    x, p_ee, inv_speed = rng.normal(size=(m, n + 1, 3)) * 0.5, rng.normal(size=(n, 3)) * 0.5, rng.uniform(0.3, 1.0, n)
+    out = np.empty(m, dtype=np.bool_)
+    kernels.own_points_in_time(t, x, p_ee, inv_speed, 0.05, out)
+    travel = np.linalg.norm(x[:, :n] - p_ee, axis=2) * inv_speed
+    ref = ((t - 0.05)[:, None] - travel >= 0.0).all(axis=1)
+    assert np.array_equal(out, ref)
+
+
+# Twin of the intercept-search kernels: every frame, every assignment, brute force in numpy.
+def _search_case(seed: int, m: int = 120, n: int = 2, r: int = 3, k: int = 4) -> dict:
+    """Random object frames (m), n arms, r reaching points, every injective assignment, and
+    per-arm mixtures of k components (arm 1 uses k - 1 of them: the padding is never read)."""
+    import itertools
+
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0.0, 1.0, m))
+    p = rng.normal(size=(m, 3)) * 0.4
+    q = rng.normal(size=(m, 4)) * rng.uniform(0.5, 2.0, (m, 1))  # not unit: normalised inside
+    W = rng.normal(size=(n, k, 10))
+    W[:, :, 0:3] = -np.abs(W[:, :, 0:3]) * 5.0
+    counts = np.array([k] + [k - 1] * (n - 1), dtype=np.int64)
+    W[1:, k - 1] = np.nan  # padding
+    return dict(
+        t=t, p=p, q=q, p_reach=rng.normal(size=(r, 3)) * 0.2, checked=rng.normal(size=(n, r, 3)) * 0.2,
+        p_ee=rng.normal(size=(n, 3)) * 0.3, inv_speed=rng.uniform(0.5, 2.0, n), t_ready=0.2,
+        assignments=np.array(list(itertools.permutations(range(r), n)), dtype=np.int64),
+        W=W, counts=counts, thresholds=rng.normal(size=n), min_score=-2.0,
+    )
+
+
+def _search_twin(c: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(time_ok, worst, ok)``, each (A, m): timing, smallest score over the arms, feasibility."""
+    R = quat_to_matrix(quat_normalize(c["q"]))  # (m, 3, 3)
+    x = c["p"][:, None, :] + np.einsum("mab,ib->mia", R, c["p_reach"])  # (m, r, 3)
+    w = c["p"][:, None, None, :] + np.einsum("mab,jib->mjia", R, c["checked"])  # (m, n, r, 3)
+    n = c["p_ee"].shape[0]
+    score = np.stack([
+        logsumexp(c["W"][j, : c["counts"][j]] @ quadratic_features(w[:, j].reshape(-1, 3)), axis=0).reshape(w.shape[0], -1)
+        - c["thresholds"][j] for j in range(n)
+    ], axis=1)  # (m, n, r)
+    slack = (c["t"] - c["t_ready"])[:, None, None] - np.linalg.norm(
+        x[:, None, :, :] - c["p_ee"][None, :, None, :], axis=3
+    ) * c["inv_speed"][None, :, None]  # (m, n, r)
+    arms = np.arange(n)
+    s_a = score[:, arms[None, :], c["assignments"]]  # (m, A, n)
+    time_ok = (slack[:, arms[None, :], c["assignments"]] >= 0.0).all(axis=2).T
+    worst = s_a.min(axis=2).T
+    return time_ok, worst, time_ok & (worst >= c["min_score"])
+
+
+def _arms(c: dict) -> tuple:
+    return (c["p_reach"], c["checked"], c["p_ee"], c["inv_speed"], c["t_ready"], c["assignments"], c["W"],
+            c["counts"], c["thresholds"], c["min_score"])
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_first_and_nearest_feasible_frame_equal_twin(seed: int) -> None:
+    c = _search_case(seed)
+    time_ok, worst, ok = _search_twin(c)
+    A, m = ok.shape
+    order = np.random.default_rng(seed).permutation(m)
+    got_ok, got_worst = np.empty(A, dtype=np.bool_), np.empty(A)
+    pos = kernels.first_feasible_frame(c["t"], c["p"], c["q"], order, *_arms(c), m, got_ok, got_worst)
+    feasible = ok[:, order].any(axis=0)
+    assert pos == (int(np.argmax(feasible)) if feasible.any() else -1)
+    if pos >= 0:
+        k = order[pos]
+        assert np.array_equal(got_ok, ok[:, k])
+        # The smallest score where feasible (what the choice of assignment reads), below the
+        # margin elsewhere (the scoring of an infeasible assignment stops at its first failing arm).
+        assert np.allclose(got_worst[ok[:, k]], worst[ok[:, k], k], rtol=1e-12, atol=1e-12)
+        assert (got_worst[~ok[:, k]] < c["min_score"]).all()
+    # Nearest feasible to a point, within a radius; ties to the earlier frame.
+    centre, radius = c["p"][seed % m], 0.5
+    d = np.linalg.norm(c["p"] - centre, axis=1)
+    near_ok = ok.any(axis=0) & (d <= radius)
+    k = kernels.nearest_feasible_frame(c["t"], c["p"], c["q"], centre, radius, m, *_arms(c), got_ok, got_worst)
+    assert k == (int(np.argmin(np.where(near_ok, d, np.inf))) if near_ok.any() else -1)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_earliest_feasible_frame_is_the_first_feasible_one_of_an_interval(seed: int) -> None:
+    """Pass by pass, with a few frames per pass: the exact earliest frame whenever feasibility is
+    one window longer than the first pass's spacing (frames evenly spaced or not)."""
+    rng = np.random.default_rng(seed)
+    c = _search_case(seed, m=1000)
+    c["min_score"] = -np.inf  # every workspace test passes: the timing decides
+    c["t"] = np.cumsum(rng.uniform(0.5, 1.5, 1000)) * 1e-3 if seed % 2 else np.arange(1000) * 1e-3
+    c["t_ready"] = float(c["t"][rng.integers(200, 990)])
+    c["p_ee"] = c["p"][0, None].repeat(2, axis=0)  # far from nothing: slack = t - t_ready - small
+    c["inv_speed"] = np.full(2, 1e-6)
+    _, _, ok = _search_twin(c)
+    feasible = ok.any(axis=0)
+    assert feasible.any() and feasible[np.argmax(feasible):].all()  # one window, to the end
+    got_ok, got_worst = np.empty(ok.shape[0], dtype=np.bool_), np.empty(ok.shape[0])
+    for per_pass in (8, 64, 2000):
+        k = kernels.earliest_feasible_frame(c["t"], c["p"], c["q"], per_pass, *_arms(c), got_ok, got_worst)
+        assert k == int(np.argmax(feasible))
+    # Random feasibility: one pass over every frame finds the first; short passes find a
+    # feasible frame, never an earlier one.
+    c = _search_case(seed, m=300)
+    _, _, ok = _search_twin(c)
+    feasible = ok.any(axis=0)
+    k = kernels.earliest_feasible_frame(c["t"], c["p"], c["q"], 300, *_arms(c), got_ok, got_worst)
+    assert k == (int(np.argmax(feasible)) if feasible.any() else -1)
+    short = kernels.earliest_feasible_frame(c["t"], c["p"], c["q"], 8, *_arms(c), got_ok, got_worst)
+    assert short == -1 or (feasible[short] and short >= k)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_best_scoring_frame_equals_twin(seed: int) -> None:
+    c = _search_case(seed, m=60)
+    _, worst, _ = _search_twin(c)
+    k, a = kernels.best_scoring_frame(c["t"], c["p"], c["q"], 64, c["p_reach"], c["checked"], c["assignments"],
+                                      c["W"], c["counts"], c["thresholds"])
+    assert worst[a, k] == pytest.approx(worst.max(), rel=1e-12)
+    # One Gaussian per arm along a straight path, one assignment: the smallest score over the
+    # arms is concave along the path (one peak), which passes of 8 frames find too.
+    t = np.arange(2000) * 1e-3
+    W = np.zeros((2, 1, 10))
+    for j, centre in enumerate(([0.1, 0.2, 0.0], [-0.3, 0.0, 0.1])):
+        W[j, 0, 0:3] = -5.0
+        W[j, 0, 6:9] = 10.0 * np.array(centre)
+        W[j, 0, 9] = -5.0 * float(np.dot(centre, centre))
+    c.update(t=t, p=np.c_[t - 1.0, np.zeros(2000), np.zeros(2000)], q=np.tile([1.0, 0.0, 0.0, 0.0], (2000, 1)),
+             W=W, counts=np.ones(2, dtype=np.int64), assignments=np.array([[0, 1]]))
+    _, worst, _ = _search_twin(c)
+    k, a = kernels.best_scoring_frame(c["t"], c["p"], c["q"], 8, c["p_reach"], c["checked"], c["assignments"],
+                                      c["W"], c["counts"], c["thresholds"])
+    assert worst[a, k] == pytest.approx(worst.max(), rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_intercept_pose_and_segment_projections_equal_twin(seed: int) -> None:
+    c = _search_case(seed, m=5)
+    rng = np.random.default_rng(seed)
+    p, q = rng.normal(size=3), _unit(rng)
+    assignment = c["assignments"][seed % c["assignments"].shape[0]]
+    q_reach = _unit(rng, c["p_reach"].shape[0])
+    n = assignment.size
+    pose = np.empty(3), np.empty(4)
+    out = np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+    low = kernels.intercept_pose(p, 2.5 * q, assignment, c["p_reach"], q_reach, c["checked"], c["p_ee"],
+                                 c["inv_speed"], 0.3, True, c["W"], c["counts"], c["thresholds"], *pose, *out)
+    assert low == (out[2].min(), out[3].min())
+    assert np.array_equal(pose[0], p) and np.allclose(pose[1], q, atol=1e-15)
+    R = quat_to_matrix(q)
+    x = p + c["p_reach"][assignment] @ R.T
+    w = p + np.stack([c["checked"][j, assignment[j]] for j in range(n)]) @ R.T
+    scores = [logsumexp(c["W"][j, : c["counts"][j]] @ quadratic_features(w[j : j + 1]))
+              - c["thresholds"][j] for j in range(n)]
+    assert np.allclose(out[0], x, atol=1e-14)
+    assert np.allclose(out[1], quat_multiply(q[None], q_reach[assignment]), atol=1e-15)
+    assert np.allclose(out[2], scores, rtol=1e-12, atol=1e-12)
+    assert np.allclose(out[3], 0.3 - np.linalg.norm(x - c["p_ee"], axis=1) * c["inv_speed"], atol=1e-14)
+    # Projections onto the segments either side of sample 2, nearest first.
+    t, path, qs = np.arange(5.0), rng.normal(size=(5, 3)), _unit(rng, 5)
+    target = path[2] + rng.normal(size=3) * 0.3
+    got = np.empty(2), np.empty((2, 3)), np.empty((2, 4))
+    count = kernels.segment_projections(target, 2, t, path, qs, *got)
+    ref = []
+    for k0, k1 in ((1, 2), (2, 3)):
+        seg = path[k1] - path[k0]
+        s = float(np.clip((target - path[k0]) @ seg / (seg @ seg), 0.0, 1.0))
+        if (k0 == 2 and s <= 0.0) or (k1 == 2 and s >= 1.0):
+            continue
+        q1 = qs[k1] if qs[k0] @ qs[k1] >= 0.0 else -qs[k1]
+        qi = (1.0 - s) * qs[k0] + s * q1
+        pt = path[k0] + s * seg
+        ref.append((float(np.sum((pt - target) ** 2)), k0 + s, pt, qi / np.linalg.norm(qi)))
+    ref.sort(key=lambda item: item[0])
+    assert count == len(ref)
+    for i, (_, t_ref, p_ref, q_ref) in enumerate(ref):
+        assert got[0][i] == pytest.approx(t_ref, abs=1e-14)
+        assert np.allclose(got[1][i], p_ref, atol=1e-14) and np.allclose(got[2][i], q_ref, atol=1e-15)
+
+
+@pytest.mark.parametrize("fault", ["none", "nan_time", "inf_q", "far", "nan_p", "order", "zero_q"])
+def test_path_fault_equals_twin(fault: str) -> None:
+    rng = np.random.default_rng(5)
+    t, p, q = np.arange(6.0), rng.normal(size=(6, 3)), _unit(rng, 6)
+    expected = {"none": 0, "nan_time": 1, "inf_q": 1, "far": 2, "nan_p": 2, "order": 3, "zero_q": 4}[fault]
+    if fault == "nan_time":
+        t[3] = np.nan
+    elif fault == "inf_q":
+        q[2, 1] = -np.inf
+    elif fault == "far":
+        p[4, 2] = 2e6
+    elif fault == "nan_p":
+        p[0, 0] = np.nan
+    elif fault == "order":
+        t[2] = t[1]
+    elif fault == "zero_q":
+        q[5] = 1e-10
+    twin = (
+        kernels.PATH_NONFINITE if not (np.isfinite(t).all() and np.isfinite(q).all())
+        else kernels.PATH_POSITION if not np.abs(p).max() <= 1e6
+        else kernels.PATH_ORDER if not (np.diff(t) > 0.0).all()
+        else kernels.PATH_ZERO_QUATERNION if np.einsum("mi,mi->m", q, q).min() < 1e-18
+        else kernels.PATH_OK
+    )
+    assert twin == expected
+    assert kernels.path_fault(t, p, q, 1e6) == twin
+
+
+def test_time_uniform_frames_cover_the_span() -> None:
+    t = np.r_[np.arange(100) * 1e-3, 0.2013 + np.arange(30) * 0.1]  # dense, then sparse
+    out = np.empty(16, dtype=np.int64)
+    size = kernels.time_uniform_frames(t, 0, t.size, 16, out)
+    frames = out[:size]
+    assert frames[0] == 0 and frames[-1] == t.size - 1 and (np.diff(frames) > 0).all()
+    # Each target time's first frame at or after it.
+    targets = np.linspace(t[0], t[-1], 16)
+    assert np.array_equal(frames, np.unique(np.searchsorted(t, targets)))
+    # Bunched times (all but the last at once): evenly in index instead.
+    bunched = np.r_[np.arange(99) * 1e-12, 1.0]
+    size = kernels.time_uniform_frames(bunched, 0, 100, 16, out)
+    assert size == 16 and out[0] == 0 and out[15] == 99 and (np.diff(out[:16]) > 0).all()
