@@ -11,7 +11,7 @@ wrong-drag run has a tracker that still assumes a drag-free ballistic flight.
 | ``servo_lag`` | ``[control] command_delay_s = 0.010`` |
 | ``mocap_noise`` | ``[mocap] noise_position_m = 0.005`` (default 0.001) |
 | ``wrong_drag`` | ``[object] drag_coefficient = 1.1`` (a cylinder across the flow); throw only |
-| ``three_arms`` | the three-arm cell (iiwa 14, LWR 4+, Panda) and its 1.6 m beam; handover only |
+| ``three_arms`` | the three-arm cell (iiwa 14, LWR 4+, Panda) and its 1.6 m beam: the scenario of ``benchmarks/cells/three_arms.toml`` that ``eval_cells`` runs (a copy shipped in ``coreach/study/assets``); handover only |
 """
 
 from __future__ import annotations
