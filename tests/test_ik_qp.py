@@ -73,14 +73,55 @@ def test_the_step_is_mink_solve_ik_s_for_every_kind_of_limit(ik: MultiArmIK) -> 
 
 
 def test_the_objective_is_mink_build_ik_s(ik: MultiArmIK) -> None:
+    """Plain TickQP, and the IK's own (the posture task's Hessian block built once): both give
+    mink.build_ik's objective, also after the posture target moves."""
     rng = np.random.default_rng(5)
     qp = TickQP(ik.model.nv, ik.config.lm_damping)
-    for _ in range(5):
+    for k in range(6):
         _random_problem(ik, rng)
-        qp.set_objective(ik.configuration, ik.tasks.tasks)
+        if k == 3:
+            ik.set_posture(rng.uniform(ik.lower, ik.upper))
         problem = mink.build_ik(ik.configuration, ik.tasks.tasks, DT, ik.config.lm_damping, [])
+        for tick_qp in (qp, ik._qp):
+            tick_qp.set_objective(ik.configuration, ik.tasks.tasks)
+            np.testing.assert_allclose(tick_qp.H, problem.P, rtol=1e-12, atol=1e-15)
+            np.testing.assert_allclose(tick_qp.c, problem.q, rtol=1e-12, atol=1e-15)
+    ik.set_posture(CellConfig.default().q_home)
+
+
+def test_a_constant_task_is_a_constant_hessian_block_with_damping_and_lm_term() -> None:
+    """A posture task with its own LM damping and gain, declared constant: mink's objective at
+    every configuration; left out of the tasks it is refused."""
+    ik = MultiArmIK(CellConfig.default(), IKConfig(lm_damping=1e-4))
+    posture = mink.PostureTask(ik.model, cost=0.3, gain=0.7, lm_damping=0.2)
+    posture.set_target(ik.configuration.q + 0.1)
+    tasks = [*ik.tasks.frame_tasks, posture]
+    qp = TickQP(ik.model.nv, 1e-4, constant_tasks=[posture])
+    rng = np.random.default_rng(6)
+    for _ in range(4):
+        _random_problem(ik, rng)
+        qp.set_objective(ik.configuration, tasks)
+        problem = mink.build_ik(ik.configuration, tasks, DT, 1e-4, [])
         np.testing.assert_allclose(qp.H, problem.P, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(qp.c, problem.q, rtol=1e-12, atol=1e-15)
+    with pytest.raises(ValueError, match="constant task"):
+        qp.set_objective(ik.configuration, ik.tasks.frame_tasks)
+
+
+def test_declaring_a_configuration_dependent_task_constant_gives_another_objective(
+    ik: MultiArmIK,
+) -> None:
+    """What the equality test guards against: a frame task's Jacobian depends on q, and its
+    Gram block kept from another configuration is another objective."""
+    rng = np.random.default_rng(7)
+    wrong = TickQP(ik.model.nv, ik.config.lm_damping, constant_tasks=ik.tasks.frame_tasks)
+    differ = 0
+    for _ in range(5):
+        _random_problem(ik, rng)
+        wrong.set_objective(ik.configuration, ik.tasks.tasks)
+        problem = mink.build_ik(ik.configuration, ik.tasks.tasks, DT, ik.config.lm_damping, [])
+        differ += not np.allclose(wrong.H, problem.P, rtol=1e-6)
+    assert differ >= 4
 
 
 @settings(max_examples=60, deadline=None, derandomize=True)

@@ -75,6 +75,10 @@ class SimWorld:
         self._reach_sites = np.array(
             [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"object_reach{i}") for i in range(len(obj.reaching_points))]
         )
+        # The object's free-joint velocity (world frame) and orientation, as views of the state
+        # (MjData keeps its buffers): the drag reads them before every physics step.
+        self._obj_v = self.data.qvel[self._obj_dof : self._obj_dof + 3]
+        self._obj_q = self.data.qpos[self._obj_qpos + 3 : self._obj_qpos + 7]
         self.push_force = np.zeros((n, 3))
         self.drag_enabled = isinstance(obj, RodSpec) and obj.drag_coefficient > 0.0
         self.motion: PrescribedMotion | None = None
@@ -183,11 +187,11 @@ class SimWorld:
         """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays)."""
         m, d = self.model, self.data
         drag = self.drag_enabled and not self.carried and self.motion is None
+        force = d.xfrc_applied[self._obj_body, :3]
         for _ in range(n_steps):
             if drag:
-                v, _ = self.object_velocity()
-                _, q = self.object_pose()
-                d.xfrc_applied[self._obj_body, :3] = quadratic_drag_force(self.obj, v, q)  # type: ignore[arg-type]
+                # The linear velocity of a free joint is in the world frame already.
+                force[:] = quadratic_drag_force(self.obj, self._obj_v, self._obj_q)  # type: ignore[arg-type]
             mujoco.mj_step(m, d)
             self.t += self.dt
             if self.motion is not None:

@@ -13,7 +13,9 @@ limits' ``Limit.compute_qp_inequalities``. What differs is how it reaches the so
 a 500 Hz loop the handling costs more than the solve (daqp takes about 10 us):
 
 * the objective is assembled once per tick and shared by every problem of the relaxation ladder
-  (which changes the limits, never the tasks);
+  (which changes the limits, never the tasks). Its constant part is built once: the damping,
+  and the Gram block ``W^T W`` of a task declared constant (one whose Jacobian does not depend on
+  the configuration, ``mink.PostureTask``'s ``J = I``), of which each tick needs the error only;
 * a row with one non-zero coefficient ``a dq_j <= b`` is a bound on one joint, ``dq_j <= b / a``
   or ``dq_j >= b / a``: the joint range, speed and acceleration boxes (six rows per joint) are
   intersected into daqp's simple bounds, which it handles at almost no cost, and only the other
@@ -22,7 +24,9 @@ a 500 Hz loop the handling costs more than the solve (daqp takes about 10 us):
 * a :class:`~coreach.robots.ik.limits.BoxLimit` hands its box over as it is, a limit declared
   constant (the speed box, ``-v_max dt <= dq <= v_max dt``) is computed once per ``dt``, and the
   collision rows, declared general, are passed without looking for bounds among them;
-* daqp is called directly (``daqp.solve``), without qpsolvers' per-call conversion.
+* daqp is called directly (``daqp.solve``), without qpsolvers' per-call conversion, on bound
+  vectors kept from tick to tick (the joint bounds are written in place, the general rows'
+  bounds after them).
 
 The problem is the same, so its solution is the one ``mink.solve_ik`` returns, to the solver's
 tolerance (``tests/test_ik_qp.py``, ``tests/test_ik_solve.py``).
@@ -131,6 +135,11 @@ class TickQP:
         general_limits: Limits whose rows are passed to daqp as general rows without looking
             for bounds among them (collision avoidance: new rows every tick, none a bound
             worth extracting).
+        constant_tasks: Tasks whose Jacobian does not depend on the configuration
+            (``mink.PostureTask``: ``J = I``) and whose cost, gain and ``lm_damping`` stay as
+            they are: their weighted Jacobian ``W`` and Gram block ``W^T W`` are computed once
+            (at the first :meth:`set_objective`), then each tick only their error ``e`` (the
+            target may change), which enters as ``c -= W^T (cost * -gain * e)``.
 
     Call :meth:`set_objective` once per tick (the configuration and the task targets set), then
     :meth:`solve` for each set of limits to try.
@@ -148,17 +157,17 @@ class TickQP:
         damping: float,
         constant_limits: Sequence[mink.Limit] = (),
         general_limits: Sequence[mink.Limit] = (),
+        constant_tasks: Sequence[mink.Task] = (),
     ) -> None:
         self.nv = int(nv)
         self.damping = float(damping)
         self.H = np.zeros((nv, nv))
         self.c = np.zeros(nv)
-        self.lower = np.full(nv, -INF)
-        self.upper = np.full(nv, INF)
         self.exitflag = 0
-        self._sense = np.zeros(nv, dtype=np.intc)
         self._no_rows = np.zeros((0, nv))
-        self._no_lower = np.full(0, -INF)
+        # daqp's bounds: the nv joint bounds, then one upper bound per general row (whose lower
+        # bound stays -INF); lower and upper are views of the joint part.
+        self._reserve(0)
         self._patterns: dict[int, RowPattern] = {}
         self._constant = {id(limit) for limit in constant_limits}
         self._general = {id(limit) for limit in general_limits}
@@ -168,12 +177,55 @@ class TickQP:
         self._seen: list[mink.Limit] = [*constant_limits, *general_limits]
         # id(limit) -> (dt, (lower, upper, general G, general h)) of a constant limit.
         self._constant_cache: dict[int, tuple[float, tuple[Array, Array, Array, Array]]] = {}
+        self._constant_tasks: list[mink.Task] = list(constant_tasks)
+        # Built at the first set_objective (a Jacobian needs a configuration): the constant
+        # Hessian (damping and the constant tasks' W^T W), and per constant task
+        # (task, W^T diag(gain cost) (nv, k), gain cost (k,), lm_damping).
+        self._H0: Array | None = None
+        self._constant_terms: dict[int, tuple[mink.Task, Array, Array, float]] = {}
+
+    def _reserve(self, rows: int) -> None:
+        """Bound vectors (and daqp's constraint senses) for ``nv`` joints and ``rows`` general
+        rows."""
+        nv = self.nv
+        self._bupper = np.full(nv + rows, INF)
+        self._blower = np.full(nv + rows, -INF)
+        self._sense = np.zeros(nv + rows, dtype=np.intc)
+        self.upper = self._bupper[:nv]
+        self.lower = self._blower[:nv]
+        self._capacity = rows
+
+    def _build_constant_objective(self, configuration: mink.Configuration) -> Array:
+        """The constant Hessian ``damping I + sum W^T W`` of the constant tasks, and their
+        terms of ``c``."""
+        H0 = np.zeros((self.nv, self.nv))
+        H0.flat[:: self.nv + 1] = self.damping
+        for task in self._constant_tasks:
+            cost = np.asarray(task.cost, dtype=np.float64)
+            W = cost[:, None] * task.compute_jacobian(configuration)
+            H0 += W.T @ W
+            # c = -W^T (cost * -gain e) = (W^T diag(gain cost)) e.
+            scale = task.gain * cost
+            self._constant_terms[id(task)] = (task, W.T * scale, scale, float(task.lm_damping))
+        self._H0 = H0
+        return H0
 
     def set_objective(self, configuration: mink.Configuration, tasks: Sequence[mink.Task]) -> None:
-        """``H`` and ``c`` of the tasks at the configuration (see the module)."""
-        jacobians, errors, dense = [], [], []
-        mu = self.damping
+        """``H`` and ``c`` of the tasks at the configuration (see the module).
+
+        Raises:
+            ValueError: A constant task of this TickQP is not among ``tasks`` (its Gram block
+                is part of the constant Hessian).
+        """
+        H0 = self._H0 if self._H0 is not None else self._build_constant_objective(configuration)
+        jacobians, errors, dense, constant = [], [], [], []
+        mu = 0.0
+        terms = self._constant_terms
         for task in tasks:
+            term = terms.get(id(task))
+            if term is not None:
+                constant.append(term)
+                continue
             residual = task.compute_qp_residual(configuration)
             if residual is None:
                 dense.append(task.compute_qp_objective(configuration))
@@ -181,14 +233,25 @@ class TickQP:
                 jacobians.append(residual[0])
                 errors.append(residual[1])
                 mu += residual[2]
+        if len(constant) != len(terms):
+            raise ValueError("tasks: every constant task of the TickQP is expected among them")
         H, c = self.H, self.c
         if jacobians:
             # H = W^T W + mu I and c = -W^T e in one compiled pass.
-            kernels.gram(np.concatenate(jacobians), np.concatenate(errors), mu, H, c)
+            W = jacobians[0] if len(jacobians) == 1 else np.concatenate(jacobians)
+            e = errors[0] if len(errors) == 1 else np.concatenate(errors)
+            kernels.gram(W, e, mu, H, c)
+            H += H0
         else:
-            H.fill(0.0)
-            c.fill(0.0)
+            np.copyto(H, H0)
             H.flat[:: self.nv + 1] += mu
+            c.fill(0.0)
+        for task, M, scale, lm_damping in constant:
+            e_task = task.compute_error(configuration)
+            c += M @ e_task
+            if lm_damping > 0.0:
+                v = scale * e_task
+                H.flat[:: self.nv + 1] += lm_damping * float(v @ v)
         for objective in dense:
             H += objective.H
             c += objective.c
@@ -252,8 +315,8 @@ class TickQP:
         the bounds, which it meets exactly.
         """
         lower, upper = self.lower, self.upper
-        lower.fill(-INF)
-        upper.fill(INF)
+        # The bounds are the first box as it is, intersected with the others.
+        fresh = True
         rows: list[tuple[Array, Array]] = []
         for limit in limits:
             kind = self._kinds.get(id(limit))
@@ -261,15 +324,13 @@ class TickQP:
                 kind = self._kind(limit)
             if kind is _CONSTANT:
                 lo, up, G, h = self._constant_rows(limit, configuration, dt)
-                np.maximum(lower, lo, out=lower)
-                np.minimum(upper, up, out=upper)
                 if h.size:
                     rows.append((G, h))
             elif kind is _BOX:
                 box = limit.compute_qp_bounds(configuration, dt)  # type: ignore[attr-defined]
-                if box is not None:
-                    np.maximum(lower, box[0], out=lower)
-                    np.minimum(upper, box[1], out=upper)
+                if box is None:
+                    continue
+                lo, up = box
             else:
                 constraint = limit.compute_qp_inequalities(configuration, dt)
                 if constraint.inactive:
@@ -277,19 +338,40 @@ class TickQP:
                 assert constraint.G is not None and constraint.h is not None
                 if kind is _GENERAL:
                     rows.append((constraint.G, constraint.h))
-                else:
-                    self._add(limit, constraint.G, constraint.h, lower, upper, rows)
+                    continue
+                if fresh:
+                    lower.fill(-INF)
+                    upper.fill(INF)
+                    fresh = False
+                self._add(limit, constraint.G, constraint.h, lower, upper, rows)
+                continue
+            if fresh:
+                np.copyto(lower, lo)
+                np.copyto(upper, up)
+                fresh = False
+            else:
+                np.maximum(lower, lo, out=lower)
+                np.minimum(upper, up, out=upper)
+        if fresh:
+            lower.fill(-INF)
+            upper.fill(INF)
+        nv = self.nv
         if rows:
             A = rows[0][0] if len(rows) == 1 else np.concatenate([r[0] for r in rows])
-            bupper = np.concatenate([upper, *(r[1] for r in rows)])
-            if self._no_lower.size < A.shape[0]:
-                self._no_lower = np.full(2 * A.shape[0], -INF)
-            blower = np.concatenate([lower, self._no_lower[: A.shape[0]]])
+            m = A.shape[0]
+            if m > self._capacity:
+                self._reserve(2 * m)
+                self.lower[:], self.upper[:] = lower, upper
+            bupper = self._bupper[: nv + m]
+            if len(rows) == 1:
+                bupper[nv:] = rows[0][1]
+            else:
+                np.concatenate([r[1] for r in rows], out=bupper[nv:])
+            blower, sense = self._blower[: nv + m], self._sense[: nv + m]
+            lower, upper = self.lower, self.upper
         else:
-            A, bupper, blower = self._no_rows, upper, lower
-        if self._sense.size != bupper.size:
-            self._sense = np.zeros(bupper.size, dtype=np.intc)
-        x, _, exitflag, _ = daqp.solve(self.H, self.c, A, bupper, blower, self._sense)
+            A, bupper, blower, sense = self._no_rows, upper, lower, self._sense[:nv]
+        x, _, exitflag, _ = daqp.solve(self.H, self.c, A, bupper, blower, sense)
         self.exitflag = int(exitflag)
         if exitflag <= 0:
             return None

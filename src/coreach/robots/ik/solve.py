@@ -153,12 +153,15 @@ class MultiArmIK:
                 detection_distance=cfg.collision_detection_distance,
             )
         # A speed box does not depend on the configuration: computed once per dt. Collision
-        # rows are never single-joint bounds worth extracting: passed as they are.
+        # rows are never single-joint bounds worth extracting: passed as they are. The posture
+        # task's Jacobian is the identity: its Hessian block is built once, with the damping.
+        posture = self.tasks.posture_task
         self._qp = TickQP(
             model.nv,
             cfg.lm_damping,
             constant_limits=[self.velocity_limit],
             general_limits=[self.collision_limit] if self.collision_limit is not None else [],
+            constant_tasks=[posture] if posture is not None else [],
         )
         # The relaxation ladders, with and without an acceleration reference, with and without
         # the joint range limits (see _ladder and _ranges_are_slack).
