@@ -47,22 +47,70 @@ def test_a_jump_is_reached_at_the_catch_up_speed():
 
 
 def test_a_stale_command_is_extrapolated_for_a_bounded_time_then_the_reference_rests():
-    """A command not followed by another: its position moved along its speed for
-    ``extrapolate_s`` at most (a loop ticking every few periods keeps the arms moving), then
-    the reference comes to rest there (a silent loop does not drive the arms on)."""
+    """A command not followed by another: the loop's trajectory extrapolated from it (second
+    order, with its feed-forward) passes through for ``extrapolate_s`` (a loop ticking every few
+    periods keeps the arms moving, with the feed-forward), then the reference comes to rest
+    there (a silent loop does not drive the arms on)."""
     ip = JointInterpolator(SPEED, DT, extrapolate_s=0.01)
     q = np.zeros_like(SPEED)
     ip.reset(q, 0.9 * SPEED)
-    q_c = 0.9 * SPEED * DT
-    ip.update(q_c, 0.9 * SPEED, fresh=True)
-    q_r, _, _ = ip.update(q_c, 0.9 * SPEED, fresh=False)
-    # One period on: where the command's motion has gone, as a regular stream would have it.
-    np.testing.assert_allclose(q_r, q_c + 0.9 * SPEED * DT, atol=1e-12)
+    q_c, qd_c, qdd_c = 0.9 * SPEED * DT, 0.5 * SPEED, np.full_like(SPEED, 2.0)
+    ip.update(q_c, qd_c, fresh=True, qdd_c=qdd_c)
+    for k in range(1, 6):
+        q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=False, qdd_c=qdd_c)
+        age = k * DT
+        assert passed
+        np.testing.assert_allclose(q_r, q_c + qd_c * age + 0.5 * qdd_c * age**2, atol=1e-12)
+        np.testing.assert_allclose(qd_r, qd_c + qdd_c * age, atol=1e-12)
+    end = q_c + qd_c * 0.01 + 0.5 * qdd_c * 0.01**2
     for _ in range(1000):
-        q_r, qd_r, passed = ip.update(q_c, 0.9 * SPEED, fresh=False)
+        q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=False, qdd_c=qdd_c)
         assert not passed
-    np.testing.assert_allclose(q_r, q_c + 0.9 * SPEED * 0.01, atol=1e-9)
+    np.testing.assert_allclose(q_r, end, atol=1e-9)
     np.testing.assert_allclose(qd_r, 0.0, atol=1e-9)
+
+
+def _stream(n: int = 300) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A loop's command stream: (q, qd, qdd) per period, starting at 0.8 of the speed limits
+    from rest (as the guard lets the throw's reach start), then slowing and reversing."""
+    t = np.arange(n) * DT
+    w = 2 * np.pi / (n * DT)
+    amp = 0.8 * SPEED / w
+    q = amp[None] * np.sin(w * t)[:, None, None]
+    qd = 0.8 * SPEED[None] * np.cos(w * t)[:, None, None]
+    qdd = -0.8 * SPEED[None] * w * np.sin(w * t)[:, None, None]
+    return q, qd, qdd
+
+
+@pytest.mark.parametrize("with_age", [True, False])
+def test_commands_arriving_late_or_in_pairs_keep_the_reference_on_the_loops_trajectory(with_age):
+    """Over a real wire a servo period gets no new command, two, or one a period late (two
+    500 Hz clocks in two processes): the reference stays on the loop's trajectory and passes it
+    through with its feed-forward. With the commands' ages (from their stamps) it is where the
+    trajectory is now; without, at most a few periods late. The interpolator this replaced
+    passed only commands arriving for their own period and fell behind at each irregularity:
+    here 150 of 300 passed; replaying a lock-step throw's commands with 10-30 % of them a period
+    late, 152-16 of 506 passed and the reference ended 0.4-0.6 rad off the trajectory."""
+    q, qd, qdd = _stream()
+    n = len(q)
+    rng = np.random.default_rng(7)
+    arrive = np.arange(n) + (rng.random(n) < 0.3)
+    ip = JointInterpolator(SPEED, DT)
+    ip.reset(q[0])
+    newest, worst = -1, 0.0
+    for tick in range(n):
+        k = int(np.max(np.flatnonzero(arrive <= tick), initial=-1))
+        fresh, newest = k > newest, k
+        if k < 0:
+            continue
+        age = (tick - k) * DT if with_age else None
+        q_r, qd_r, passed = ip.update(q[k], qd[k], fresh=fresh, qdd_c=qdd[k], age=age)
+        assert passed
+        assert np.all(np.abs(qd_r) <= SPEED)
+        worst = max(worst, float(np.max(np.abs(q_r - q[tick]) / (SPEED * DT))))
+    assert ip.interpolated == 0
+    # Off the trajectory by at most this many periods of motion at the speed limit.
+    assert worst <= (0.1 if with_age else 4.0)
 
 
 @settings(max_examples=60, deadline=None)
@@ -125,7 +173,9 @@ def test_a_reset_to_a_misshaped_or_nonfinite_state_is_refused():
 def test_a_command_due_at_the_end_of_a_burst_is_reached_in_equal_steps_and_passed_on_the_last():
     """A servo catching up three periods at once with the newest command (three periods of the
     loop's motion ahead): equal steps within the speed limit, the command itself on the last;
-    the same command due at once is a jump (catch-up path, not passed)."""
+    the same command due at once is three periods ahead of the reference: the reference takes
+    the latest point of its trajectory within the catch-up speed (0.8 of the limit, the joints
+    run at 0.6), 1.75 periods before the command: a lag, not a jump."""
     qd = 0.6 * SPEED
     ip = JointInterpolator(SPEED, DT)
     ip.reset(np.zeros_like(SPEED), qd)
@@ -138,4 +188,6 @@ def test_a_command_due_at_the_end_of_a_burst_is_reached_in_equal_steps_and_passe
     jump = JointInterpolator(SPEED, DT)
     jump.reset(np.zeros_like(SPEED), qd)
     q_r, qd_r, passed = jump.update(q_c, qd, fresh=True)
-    assert not passed and np.all(np.abs(q_r) <= SPEED * DT)
+    assert passed and jump.delayed == 1 and np.all(np.abs(q_r) <= 0.8 * SPEED * DT * (1 + 1e-6))
+    assert jump.lag == pytest.approx(1.75 * DT)
+    np.testing.assert_allclose(q_r, q_c - qd * jump.lag, atol=1e-15)

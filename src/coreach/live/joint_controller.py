@@ -8,20 +8,34 @@ speed, and the arm's dynamics carry the joints beyond it. :class:`JointInterpola
 reference ``(q_r, qd_r)`` that the servos track, advanced once per servo period ``dt`` from the
 newest command:
 
-- **pass-through**: a fresh command (arrived for this period) within ``speed * dt`` of the
+- **pass-through**: the loop's trajectory at this period within ``speed * dt`` of the
   reference, with speeds within the limits, becomes the reference as it is, with its
-  feed-forward: the loop's regular commands reach the servos unchanged (as in ``coreach run``);
-- **catch-up**: otherwise (a jump, a stale command re-used, a hold target of the cell) the
-  reference moves towards a target with bounded speed and acceleration, each joint on its own:
+  feed-forward. That trajectory is the newest command extrapolated by its age (second order,
+  with its feed-forward acceleration, for ``extrapolate_s`` at most): on the period it is due
+  for, the command itself (the loop's regular commands reach the servos unchanged, as in
+  ``coreach run``); on a period without a newer command, where the command's motion has gone
+  by then; for a command that arrived late (its age is given from its stamp), where the loop's
+  trajectory is now, not where it was when the command was due;
+- **catch-up**: otherwise (a jump, a stale command past ``extrapolate_s``, a hold target of the
+  cell) the reference moves towards a target with bounded speed and acceleration, each joint on
+  its own:
 
   ``v = sign(e) min(cap, |e| / dt)`` with ``e = target - q_r`` (and ``sqrt(2 a |e|)`` in the
   minimum once the target rests: the reference approaches it so as to stop there), then ``qd_r``
   moves towards ``v`` by at most ``a dt`` and ``q_r += qd_r dt``; no feed-forward. The target
-  is the command's position, extrapolated along the command's speed for ``extrapolate_s`` at
-  most after the command arrived (a loop whose ticks come every few periods keeps the arms
-  moving between them; past it they brake at ``a`` as the loop's own brake does), and the
-  cap is ``catch_up_scale`` of the speed limit, or the command's own speed if higher (within
-  the limit).
+  is the extrapolated command (past ``extrapolate_s`` it rests where the extrapolation ended:
+  the arms brake at ``a`` as the loop's own brake does), and the cap is ``catch_up_scale`` of
+  the speed limit, or the command's own speed if higher (within the limit).
+
+Why the extrapolation (measured, ``benchmarks/bench_live.py``): over a real wire the loop's
+commands do not arrive one per servo period. Two 500 Hz clocks in two processes drift in phase
+and their ticks jitter, so a servo period gets no new command, or two, or a command a period
+late. When only a command arriving for its own period could pass, the first such irregularity
+put the reference a period behind the loop's trajectory; it then saw every later command one
+period ahead (a jump at the joints' speed), stayed on the catch-up path (no feed-forward, its
+speed capped at the command's, its acceleration at ``a``) and never caught up: in a live throw
+8 of 481 periods passed, the hands lagged and missed by 4-11 cm. Replayed offline with a tenth
+of the commands one period late, the reference ended 0.4 rad from the loop's trajectory.
 
 So the reference's speed never exceeds the speed limits, whatever the timing of the commands,
 and on the catch-up path neither ``catch_up_speed`` nor the acceleration ``a``: the servo's
@@ -29,6 +43,8 @@ velocity loop keeps its headroom and the measured speeds stay within the limits.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -84,7 +100,14 @@ class JointInterpolator:
         self.q: Array | None = None
         self.qd: Array | None = None
         self.passed = 0
+        self.delayed = 0
         self.interpolated = 0
+        self.lag = 0.0
+        # Candidate delays of the trajectory point, a quarter period apart, up to two
+        # extrapolation horizons (the search runs from the command's age down to
+        # -extrapolate_s).
+        n = int(math.ceil(2.0 * self.extrapolate_s / self.dt)) * 4
+        self._lags = np.arange(1, n + 1) * (self.dt / 4.0)
 
     def reset(self, q: Array, qd: Array | None = None) -> None:
         """Start the reference at the measured joints ``q`` [rad] (speeds ``qd`` [rad/s], default 0)."""
@@ -95,9 +118,17 @@ class JointInterpolator:
         self.qd = np.zeros_like(q) if qd is None else np.clip(np.array(qd, dtype=np.float64), -self.speed, self.speed)
 
     def update(
-        self, q_c: Array, qd_c: Array, *, fresh: bool, due_in: int = 1
+        self,
+        q_c: Array,
+        qd_c: Array,
+        *,
+        fresh: bool,
+        due_in: int = 1,
+        qdd_c: Array | None = None,
+        sample: bool = True,
+        age: float | None = None,
     ) -> tuple[Array, Array, bool]:
-        """One servo period towards the command ``(q_c [rad], qd_c [rad/s])``.
+        """One servo period towards the command ``(q_c [rad], qd_c [rad/s], qdd_c [rad/s^2])``.
 
         Args:
             q_c: The newest command's positions.
@@ -107,38 +138,67 @@ class JointInterpolator:
                 catching up several periods at once has the newest command for the last of
                 them): the reference moves there in equal steps, each within ``speed * dt``
                 (else the catch-up path), and passes the command through on its last period.
+            qdd_c: Its feed-forward accelerations (None: zero), used to extrapolate it.
+            sample: The command is a sample of the loop's trajectory; False: a target of the
+                robot side (a hold where the arms are), only ever reached on the catch-up path.
+            age: The command's age at this period [s]: this period's time minus the time the
+                command was due for (the robot side knows it from the command's stamp; a
+                command that arrived a period late is a period old on its first period). None:
+                0 on a fresh command, one period more on each period without a newer one.
 
         Returns:
             ``(q_r, qd_r, passed)``: the reference for the servos (the interpolator's own arrays)
-            and whether the command passed through unchanged (its feed-forward may be applied;
-            not on the steps towards a command due later: tried, the starved lock-step throws
-            then missed by 3-5 cm instead of 0-2).
+            and whether it is the command's own trajectory (the command, or its extrapolation
+            to this period): its feed-forward may be applied. Not on the steps towards a
+            command due later: tried, the starved lock-step throws then missed by 3-5 cm
+            instead of 0-2.
         """
         if self.q is None or self.qd is None:
             self.reset(q_c)
         q_r, qd_r = self.q, self.qd
         assert q_r is not None and qd_r is not None
-        e = q_c - q_r
-        if fresh and due_in > 1:
-            step = e / due_in
+        if fresh and due_in > 1 and sample:
+            step = (q_c - q_r) / due_in
             if np.all(np.abs(step) <= self._step_tol):
                 self.qd = step / self.dt
                 self.q = q_r + step
                 self._age = 0.0
                 self.interpolated += 1
                 return self.q, self.qd, False
-        if fresh and np.all(np.abs(e) <= self._step_tol) and np.all(np.abs(qd_c) <= self.speed):
-            self.q, self.qd = np.array(q_c, dtype=np.float64), np.array(qd_c, dtype=np.float64)
-            self._age = 0.0
-            self.passed += 1
-            return self.q, self.qd, True
         dt, a = self.dt, self.acceleration
-        self._age = dt if fresh else self._age + dt
-        qd_c = np.clip(qd_c, -self.speed, self.speed)
-        moving = self._age < self.extrapolate_s
-        e = e + qd_c * min(self._age, self.extrapolate_s)
+        # The command's age at this period: 0 on the period it arrived for, one period more on
+        # each period without a newer one (the loop's next command came late, or together
+        # with the one after it).
+        if age is not None:
+            self._age = max(float(age), 0.0)
+        else:
+            self._age = 0.0 if fresh else self._age + dt
+        age = min(self._age, self.extrapolate_s)
+        moving = self._age <= self.extrapolate_s * (1.0 + 1e-9)
+        # The loop's trajectory at this period, extrapolated from its newest sample (second
+        # order with the feed-forward); a regular stream (age 0) is the command itself.
+        if age > 0.0:
+            acc = 0.0 if qdd_c is None else qdd_c
+            q_t = q_c + qd_c * age + (0.5 * age * age) * acc
+            qd_t = qd_c + acc * age
+        else:
+            q_t, qd_t = q_c, qd_c
+        if sample and moving:
+            if np.all(np.abs(q_t - q_r) <= self._step_tol) and np.all(np.abs(qd_t) <= self.speed):
+                self.q, self.qd = np.array(q_t, dtype=np.float64), np.array(qd_t, dtype=np.float64)
+                self.lag = 0.0
+                self.passed += 1
+                return self.q, self.qd, True
+            found = self._delayed_point(q_c, qd_c, qdd_c, age, q_r, qd_r)
+            if found is not None:
+                self.q, self.qd, self.lag = found
+                self.passed += 1
+                self.delayed += 1
+                return self.q, self.qd, True
+        qd_t = np.clip(qd_t, -self.speed, self.speed)
+        e = q_t - q_r
         mag = np.abs(e)
-        cap = np.maximum(self._catch_up, np.abs(qd_c))
+        cap = np.maximum(self._catch_up, np.abs(qd_t))
         if not moving:
             # The target rests: approach it so as to stop there (within a).
             cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
@@ -149,3 +209,34 @@ class JointInterpolator:
         self.qd = qd_new
         self.interpolated += 1
         return self.q, self.qd, False
+
+    def _delayed_point(
+        self, q_c: Array, qd_c: Array, qdd_c: Array | None, age: float, q_r: Array, qd_r: Array
+    ) -> tuple[Array, Array, float] | None:
+        """The latest point of the loop's trajectory, at most ``extrapolate_s`` before the
+        command's time, that the reference reaches this period without speeding up.
+
+        The reference then follows the trajectory a little late (``lag`` [s]) instead of
+        leaving it: after a late command, or the newest of two arriving together, it is a
+        period behind the trajectory, and the next commands are where the trajectory is a
+        period further on. Each joint moves at most ``max(catch_up_speed, |qd|)`` (its own
+        speed on the trajectory, or the reference's) over the period, so the lag shrinks
+        where a joint has headroom and holds where it runs at its trajectory's speed. None
+        when no such point exists (the catch-up path).
+        """
+        dt = self.dt
+        taus = age - self._lags
+        taus = taus[taus >= -self.extrapolate_s]
+        if taus.size == 0:
+            return None
+        tau = taus[:, None, None]
+        acc = 0.0 if qdd_c is None else qdd_c
+        q = q_c + qd_c * tau + 0.5 * acc * tau * tau
+        qd = qd_c + acc * tau
+        bound = np.maximum(np.maximum(self._catch_up, np.abs(qd)), np.abs(qd_r)) * (dt * (1.0 + 1e-6))
+        ok = np.all(np.abs(q - q_r) <= bound, axis=(1, 2)) & np.all(np.abs(qd) <= self.speed, axis=(1, 2))
+        hits = np.flatnonzero(ok)
+        if hits.size == 0:
+            return None
+        i = int(hits[0])
+        return q[i].copy(), qd[i].copy(), float(age - taus[i])

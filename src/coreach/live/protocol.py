@@ -14,7 +14,8 @@ offset       size    type      field
 10           2       uint16    flags: bit 0 an acceleration block follows the velocities
                                (commands only); other bits 0
 12           4       uint32    sequence number (wraps at 2**32)
-16           8       float64   stamp: sender's clock when the packet was sent [s]
+16           8       float64   stamp: sender's clock [s]: state and subscribe: when sent;
+                               command: the loop tick the set-points are for (sent in it)
 24           8       float64   source_stamp: state: time the joints were measured; command:
                                capture time of the newest motion-capture frame used [s]
 32           8       float64   echo_stamp: ``stamp`` of the newest packet received from the
@@ -149,7 +150,8 @@ class Packet:
     Attributes:
         kind: State or command.
         sequence: Sequence number in [0, 2**32).
-        stamp: Sender's clock at sending [s].
+        stamp: Sender's clock [s]: when a state is sent; for a command, the loop tick the
+            set-points are for (the robot side places a late command on its timeline by it).
         positions: (n_arms, n_joints) joint positions (state) or position targets (command) [rad].
         velocities: (n_arms, n_joints) joint velocities or velocity targets [rad/s].
         status: :class:`StateStatus` (state) or :class:`CommandStatus` (command); 0 is

@@ -433,10 +433,13 @@ class UdpRobotPort:
         q, qd = command.q, command.qd
         if self._speed is not None and self._state is not None:
             q, qd = self._reachable(q, qd, now)
+        # The stamp is the tick the set-points are for, not the send time (which varies with
+        # the tick's compute): the robot side tells a late command from an on-time one by it.
+        tick = float(command.time)
         packet = Packet(
             kind=Kind.COMMAND,
             sequence=int(command.sequence) % 2**32,
-            stamp=now,
+            stamp=tick if math.isfinite(tick) else now,
             positions=q,
             velocities=qd,
             status=CommandStatus(int(command.mode)),
@@ -532,11 +535,16 @@ class UdpRobotServer:
         """The address the server listens on."""
         return self._sock.getsockname()[:2]
 
-    def poll(self) -> Packet | None:
-        """Receive what arrived; return the newest accepted command ever received (or None)."""
+    def poll(self, now: float | None = None) -> Packet | None:
+        """Receive what arrived; return the newest accepted command ever received (or None).
+
+        Args:
+            now: The arrival time to record [s] (default: the server's clock now); a robot
+                cycle passes its own cycle time.
+        """
         if self._closed:
             return self._command
-        arrival = self._now()
+        arrival = self._now() if now is None else float(now)
         for data, sender in receive_pending(self._sock):
             try:
                 packet = decode(data)
@@ -564,6 +572,11 @@ class UdpRobotServer:
                 self._command_arrival = arrival
                 self._peer_stamp = packet.stamp
         return self._command
+
+    @property
+    def command_arrival(self) -> float:
+        """When the newest command arrived [s] (server clock; NaN before the first)."""
+        return self._command_arrival
 
     def command_age(self, now: float | None = None) -> float:
         """Time [s] since the newest command arrived (inf before the first)."""

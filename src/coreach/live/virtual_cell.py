@@ -55,7 +55,7 @@ from coreach.live.natnet import MocapFrame, NatNetServer, RigidBodyPose
 from coreach.live.pose_stream import PoseStreamServer
 from coreach.live.protocol import CommandStatus, StateStatus
 from coreach.live.task import LiveTask, live_task
-from coreach.live.transport import Address, UdpRobotServer, open_udp
+from coreach.live.transport import Address, PeerClock, UdpRobotServer, open_udp
 from coreach.loop import CommandMode, FixedRateClock, JointCommand
 from coreach.robots.cell_config import CellConfig
 from coreach.sim import metrics
@@ -340,6 +340,10 @@ class VirtualCell:
         self._holding = False
         self._current: JointCommand | None = None
         self._fresh_command = False
+        self._cell_target = False
+        self._command_client: Address | None = None
+        self._command_clock = PeerClock("estimate")
+        self._command_due = math.nan
         self.interpolator = JointInterpolator(self.cell.speed_limits, self.dt)
         self.interpolator.reset(self.cell.q(self.world.data))
         self.summary: dict[str, Any] = {}
@@ -364,6 +368,16 @@ class VirtualCell:
         )
 
     def _apply(self, packet: Any, t: float) -> None:
+        # When the command was due on this clock: its stamp (the loop tick it is for) plus the
+        # smallest arrival-minus-stamp seen from this client (the loop's compute and the
+        # transit of an on-time command, up to the cell's period). A command that came a
+        # period later than that is a period old on its first period.
+        client = self.robot_server.client
+        if client != self._command_client:
+            self._command_client = client
+            self._command_clock = PeerClock("estimate")
+        self._command_clock.observe(packet.stamp, self.robot_server.command_arrival)
+        self._command_due = self._command_clock.to_local(packet.stamp)
         mode = CommandMode(int(packet.status))
         if mode is CommandMode.TRACK and self._first_track is None:
             self._first_track = t
@@ -372,6 +386,7 @@ class VirtualCell:
             np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode
         )
         self._fresh_command = True
+        self._cell_target = False
 
     def _servo_period(self, due_in: int = 1) -> None:
         """The set-point of one servo period, through the interpolator, to the servos.
@@ -390,7 +405,15 @@ class VirtualCell:
         self._fresh_command = fresh and due_in > 1
         if c is None:
             return
-        q_r, qd_r, passed = self.interpolator.update(c.q, c.qd, fresh=fresh, due_in=due_in)
+        # The command's age at the end of this period (the period it is applied over ends then).
+        period_end = self._wall_start + self.world.t + self.dt if self._wall_start is not None else None
+        age = None
+        if period_end is not None and math.isfinite(self._command_due):
+            age = period_end - self._command_due
+            age = 0.0 if abs(age) < 1e-9 else age  # the sums' rounding, not time
+        q_r, qd_r, passed = self.interpolator.update(
+            c.q, c.qd, fresh=fresh, due_in=due_in, qdd_c=c.qdd, sample=not self._cell_target, age=age
+        )
         qdd = c.qdd if passed else None
         self.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), qdd, c.time, c.sequence, c.mode))
 
@@ -400,6 +423,7 @@ class VirtualCell:
         q = self.cell.q(self.world.data)
         self._current = JointCommand(q, np.zeros_like(q), None, t, 0, CommandMode.HOLD)
         self._fresh_command = False
+        self._cell_target = True
 
     def run(
         self,
@@ -419,9 +443,18 @@ class VirtualCell:
         if on_ready is not None:
             on_ready(self.addresses)
         try:
+            origin: float | None = None
             while not self._stop:
-                clock.wait_next_tick()
-                if not self.tick(self._now()):
+                t_tick = clock.wait_next_tick()
+                if origin is None:
+                    origin = self._now() - clock.now()  # the clock's zero on the stamps' clock
+                # The tick's scheduled time, not the time it woke up: the physics runs up to
+                # the period boundary just passed. With the wake-up time the task time was a
+                # hair short of the boundary on almost every tick (the start tick woke up a
+                # few microseconds late) and the world one period behind the clock: joint
+                # states and motion-capture frames 2 ms older than their stamps said. One origin
+                # for every tick: the ticks are exact multiples of the period apart.
+                if not self.tick(origin + t_tick):
                     break
         finally:
             self.clock_stats = clock.stats().as_dict()
@@ -455,7 +488,7 @@ class VirtualCell:
             self.natnet.serve_requests()
         if self.pose_stream:
             self.pose_stream.serve_requests()
-        command = self.robot_server.poll()
+        command = self.robot_server.poll(now=wall)
         running = self._wall_start is not None
         t_task = wall - self._wall_start if self._wall_start is not None else 0.0
         # Start once the clients are there (and the start delay has passed).
@@ -505,7 +538,7 @@ class VirtualCell:
             # The world does not wait: after a late tick the physics catches up with the clock
             # (at most MAX_CATCHUP periods; beyond, the task time slips and the slip is
             # counted), so task time stays clock time since the start.
-            steps = int(math.floor(t_task / self.dt + 1e-9)) - self._periods_done
+            steps = int(math.floor(t_task / self.dt + 1e-6)) - self._periods_done
             if steps > MAX_CATCHUP:
                 slip = (steps - MAX_CATCHUP) * self.dt
                 self._wall_start += slip  # type: ignore[operator]
