@@ -352,3 +352,100 @@ def test_the_compiled_flight_test_fit_equals_the_sums_fit(start: int) -> None:
     accel, sigma = fit_acceleration(t[start:], p[start:])
     np.testing.assert_allclose(out[:3] + G, accel, rtol=1e-6, atol=1e-4)
     np.testing.assert_allclose(out[3], sigma, rtol=1e-4)
+
+
+def track_sample_twin(t, p, q, fit, x, P, t_c, filt, last, store_last_two, s_a):  # type: ignore[no-untyped-def]
+    """One sample as ObjectTracker.update took it step by step before the fused kernel: the gate
+    (gate_prediction_twin), the screen (screen_twin) and, on a pass, the carried step
+    (carried_update_twin). Returns (verdict, expected, std, q cleaned, x, P)."""
+    p1, p0, t1, t0 = store_last_two
+    raw = (p1, p0, t1, t0) if (t1 - t0 <= 0.025 and t - t1 <= 0.025) else None
+    p_exp, std = gate_prediction_twin(t, fit, x, P, t_c, s_a, raw, p)
+    verdict, q_clean = screen_twin(t, p.copy(), q.copy(), last, p_exp, std, None, filt)
+    if verdict in (0, tk.FLIPPED):
+        x, P = carried_update_twin(x, P, t - t_c, p, s_a, 1e-3, 9.0)
+    return verdict, p_exp, std, q_clean, x, P
+
+
+@pytest.mark.parametrize("with_fit", [True, False])
+def test_the_fused_sample_kernel_equals_the_steps_it_replaced(with_fit: bool) -> None:
+    """track_sample: the gate, the screen, the store and the carried step of one sample in one
+    call, against their twins on a stream with jumps, sign flips and gaps; nothing written for a
+    sample that fails the gate."""
+    from coreach.predict.hygiene import MeasurementFilterConfig
+
+    filt = MeasurementFilterConfig()
+    screen_cfg = np.array([float(getattr(filt, name)) for name in tk.SCREEN_CONFIG])
+    rng = np.random.default_rng(11)
+    t, p, q = _stream(12, 90)
+    p[[20, 41, 42, 70]] += rng.normal(0.0, 0.3, (4, 3))  # jumps
+    t[50:] += 0.02  # a gap
+    n0 = 12
+    origin = float(t[0])
+    times, pos, quats, rv, prefix, _, _ = _fill(t[:n0], p[:n0], q[:n0], origin)
+    size = 120
+    store = [np.zeros(size), np.zeros((size, 3)), np.zeros((size, 4)), np.zeros((size, 3)), np.zeros((size + 1, N_FEATURES))]
+    for arr, filled in zip(store, (times, pos, quats, rv, prefix)):
+        arr[: filled.shape[0]] = filled
+    s_times, s_pos, s_quats, s_rv, s_prefix = store
+    last_q = quats[n0 - 1] / np.linalg.norm(quats[n0 - 1])
+    last_r = rv[n0 - 1].copy()
+    cfg = BallisticConfig()
+    par_fit = np.empty(tk.FIT_SIZE)
+    tk.ballistic_from_sums(s_prefix, 0, n0, float(t[n0 - 1]) - origin, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), par_fit)
+    fit = closed_form_fit(float(t[n0 - 1]), par_fit, cfg)
+    x, P, t_c = np.array([p[n0 - 1], [3.0, 0.5, 2.0]]), np.array([[1e-6, 1e-6], [1e-6, 0.3]]), float(t[n0 - 1])
+    p_last, q_last, t_last = p[n0 - 1].copy(), last_q.copy(), float(t[n0 - 1])
+    par = np.array([filt.clock_step_s, 0.025, 0.2, 1e-3, 9.0, 1000.0])
+    start, end = 0, n0
+    outcomes: set[int] = set()
+    commits = 0
+    for k in range(n0, 90):
+        ref = track_sample_twin(
+            float(t[k]), p[k], q[k], fit if with_fit else None, x, P, t_c, filt, (t_last, p_last, q_last),
+            (s_pos[end - 1], s_pos[end - 2], float(s_times[end - 1]), float(s_times[end - 2])), 0.2,
+        )
+        before = [a.copy() for a in store]
+        q_prev = q_last.copy()
+        expected, screen_out = np.empty(6), np.empty(2)
+        x_k, P_k = x.copy(), P.copy()
+        got = tk.track_sample(
+            float(t[k]), p[k], q[k], int(with_fit), par_fit, float(t[n0 - 1]), G, x_k, P_k, t_c, par, screen_cfg,
+            t_last, p_last, q_last, origin, start, end, s_times, s_pos, s_quats, s_rv, s_prefix, last_q, last_r,
+            expected, screen_out,
+        )
+        assert got & ~tk.COMMITTED == ref[0], k
+        _close(expected[:3], ref[1])
+        _close(expected[3:], ref[2])
+        if not got & tk.COMMITTED:
+            assert ref[0] not in (0, tk.FLIPPED)
+            for a, b in zip(store, before):
+                np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(x_k, x)
+            outcomes.add(got)
+            continue
+        outcomes.add(tk.COMMITTED)
+        commits += 1
+        _close(x_k, ref[4])
+        _close(P_k, ref[5])
+        assert s_times[end] == t[k]
+        np.testing.assert_array_equal(s_pos[end], p[k])
+        _close(s_quats[end], ref[3])
+        # The store's new row equals append_sample's (itself equal to its twin above).
+        row_t, row_p, row_q, row_r = np.empty(1), np.empty((1, 3)), np.empty((1, 4)), np.empty((1, 3))
+        row_prefix = np.zeros((2, N_FEATURES))
+        row_prefix[0] = before[4][end]
+        tk.append_sample(float(t[k]), p[k], ref[3], G, origin, False, q_prev, before[3][end - 1].copy(), 0,
+                         row_t, row_p, row_q, row_r, row_prefix)
+        _close(s_rv[end], row_r[0])
+        _close(s_prefix[end + 1], row_prefix[1])
+        _close(p_last, p[k], 0.0)
+        _close(q_last, ref[3])
+        x, P, t_c, t_last = x_k, P_k, float(t[k]), float(t[k])
+        end += 1
+    assert commits > 40 and tk.JUMP in outcomes, (commits, outcomes)
+    # Off the time line (a repeated or an older time stamp): nothing computed.
+    assert tk.track_sample(
+        t_last, p[0], q[0], 0, par_fit, 0.0, G, x, P, t_c, par, screen_cfg, t_last, p_last, q_last, origin, start, end,
+        s_times, s_pos, s_quats, s_rv, s_prefix, last_q, last_r, np.empty(6), np.empty(2),
+    ) == -1

@@ -489,3 +489,45 @@ def test_the_state_is_computed_once_per_sample_and_time(model: str) -> None:
     ref = twin.state(t[39] + 0.003)
     for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
         assert np.array_equal(getattr(again, name), getattr(ref, name)), name
+
+
+def _hostile_throw(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A held then thrown object at 240 Hz with sign flips, marker jumps, a repeated time stamp,
+    a 50 ms gap and a +1 h clock step."""
+    from coreach.predict.synthetic import ThrowParameters
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 0.6, 1.0 / 240.0) + rng.uniform(-1e-4, 1e-4)
+    throw = ThrowParameters(np.array([2.5, 0.0, 0.5]), np.array([-3.5, 0.1, 3.0]), np.array([1.0, 0.0, 0.0, 0.0]),
+                            np.array([0.5, 0.0, 0.3]))
+    p, q = observe(simulate_throw(t - t[0], throw), rng, 0.002)
+    p[:40] = p[40] + rng.normal(0.0, 0.001, (40, 3))
+    q = q * rng.choice([-1.0, 1.0], (t.shape[0], 1))
+    p[rng.choice(t.shape[0], 8, replace=False)] += rng.normal(0.0, 0.3, (8, 3))
+    t[90] = t[89]
+    t[110:] += 0.05
+    t[130:] += 3600.0
+    return t, p, q
+
+
+@pytest.mark.parametrize("model, flight", [
+    ("ballistic", None), ("auto", None), ("carried", None), ("auto", BallisticConfig()),
+])
+def test_the_fused_per_sample_path_equals_the_step_by_step_path(model: str, flight: BallisticConfig | None) -> None:
+    """A sample of the stream's usual types goes through one compiled call
+    (kernels.track.track_sample); the same stream given as lists takes the steps one by one.
+    Acceptance, states, predictions, counters and diagnostics are identical, bit for bit."""
+    cfg = TrackerConfig(model=model) if flight is None else TrackerConfig(model=model, ballistic=flight)
+    t, p, q = _hostile_throw(4)
+    fused, steps = ObjectTracker(cfg), ObjectTracker(cfg)
+    for k in range(t.shape[0]):
+        assert fused.update(float(t[k]), p[k], q[k]) == steps.update(float(t[k]), p[k].tolist(), q[k].tolist()), k
+        if k % 5 == 0 and fused.ready:
+            a, b = fused.state(), steps.state()
+            for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{name} at {k}")
+            horizon = t[k] + np.linspace(0.0, 0.5, 4)
+            np.testing.assert_array_equal(fused.predict(horizon).positions, steps.predict(horizon).positions)
+    assert fused.counters == steps.counters
+    assert fused.diagnostics == steps.diagnostics
+    assert fused.counters.jump > 0 and fused.counters.sign_flips_repaired > 0 and fused.counters.clock_step == 1

@@ -43,6 +43,7 @@ __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
     "gate_prediction", "carried_update", "state_at", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
+    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE",
 ]
 
 FIT_SIZE = 12
@@ -279,6 +280,14 @@ def _carried_at(tau: float, x: np.ndarray, P: np.ndarray, s_a: float, out: np.nd
 
 
 @numba.njit(cache=True)
+def _fit_position(tau: float, fit: np.ndarray, g: np.ndarray, out: np.ndarray) -> None:
+    """Position of the drag-free fit (B2) ``tau`` [s] after its reference into ``out[0:3]``."""
+    hh = 0.5 * tau * tau
+    for a in range(3):
+        out[a] = fit[a] + tau * fit[3 + a] + hh * g[a]
+
+
+@numba.njit(cache=True)
 def gate_prediction(
     t: float, use_fit: bool, fit: np.ndarray, fit_t_ref: float, g: np.ndarray,
     x: np.ndarray, P: np.ndarray, t_carried: float, s_a: float,
@@ -294,10 +303,8 @@ def gate_prediction(
     """
     if use_fit:
         tau = t - fit_t_ref
-        hh = 0.5 * tau * tau
+        _fit_position(tau, fit, g, out)
         total = 0.0
-        for a in range(3):
-            out[a] = fit[a] + tau * fit[3 + a] + hh * g[a]
         sd = math.sqrt(max(fit[6] + tau * (2.0 * fit[7] + tau * fit[8]), 0.0))
         for a in range(3):
             out[3 + a] = sd
@@ -365,10 +372,9 @@ def state_at(
     done = False
     if use_fit:
         tau = t - fit_t_ref
-        hh = 0.5 * tau * tau
+        _fit_position(tau, fit, g, out)
         total = 0.0
         for a in range(3):
-            out[a] = fit[a] + tau * fit[3 + a] + hh * g[a]
             out[7 + a] = fit[3 + a] + tau * g[a]
             out[10 + a] = g[a]
             total += out[a] + out[7 + a] + g[a]
@@ -501,6 +507,89 @@ def screen_sample(
     return flags
 
 
+COMMITTED = 64
+"""Flag of :func:`track_sample`: the sample passed the gate and was stored (nothing was written
+otherwise)."""
+
+TRACK_CONFIG_SIZE = 6
+"""Entries of :func:`track_sample`'s ``par``: clock step [s], the raw gate's largest gap [s],
+the carried filter's acceleration PSD, noise std [m] and velocity-variance cap, the buffer
+capacity (a float)."""
+
+
+@numba.njit(cache=True)
+def track_sample(
+    t: float, p_in: np.ndarray, q_in: np.ndarray, gate_fit: int, fit: np.ndarray, fit_t_ref: float,
+    g: np.ndarray, x: np.ndarray, P: np.ndarray, t_carried: float, par: np.ndarray, screen_cfg: np.ndarray,
+    t_last: float, p_last: np.ndarray, q_last: np.ndarray, origin: float, start: int, end: int,
+    times: np.ndarray, positions: np.ndarray, quats: np.ndarray, rvecs: np.ndarray, prefix: np.ndarray,
+    last_q: np.ndarray, last_r: np.ndarray, expected: np.ndarray, screen_out: np.ndarray,
+) -> int:
+    """One sample on a running track, in one call: the gate's expected position, the gate's
+    tests, and, if it passes, the sample stored with its running sums and the carried filter
+    stepped (what :class:`coreach.predict.tracker.ObjectTracker` does per sample, fused).
+
+    The steps are the kernels of this module in the order the tracker calls them:
+    :func:`gate_prediction` (``gate_fit`` 1: from the drag-free ``fit``; 0: carried or the last
+    two samples; 2: ``expected`` already holds a prediction, from a drag fit), :func:`screen_sample`
+    against ``t_last``, ``p_last``, ``q_last`` with the ``screen_cfg`` of ``SCREEN_CONFIG``;
+    then, on a pass (verdict 0 or ``FLIPPED``), :func:`append_sample` at ``end`` (the oldest
+    sample dropped first when the buffer holds ``par[5]`` samples: ``start`` moves on by one)
+    and :func:`carried_update` (when ``t`` is after ``t_carried``), and the sample is copied to
+    ``p_last``, ``q_last``.
+
+    Args:
+        p_in, q_in: The measured sample (3,) [m] and (4,) (any scale, any sign).
+        par: ``TRACK_CONFIG_SIZE`` settings (see :data:`TRACK_CONFIG_SIZE`).
+        expected: (6,) the expected position and its one-sigma [m] (written, unless
+            ``gate_fit`` is 2).
+        screen_out: (2,) as :func:`screen_sample`'s ``out``.
+
+    Returns:
+        -1 if the sample is not on the time line (``t - t_last`` not in ``(0, par[0]]``, or
+        ``t_last`` not the newest stored time: nothing computed); else :func:`screen_sample`'s verdict, plus :data:`COMMITTED` when the
+        sample was stored.
+    """
+    dt = t - t_last
+    if not (dt > 0.0 and dt <= par[0]) or times[end - 1] != t_last:
+        return -1
+    p = np.empty(3)
+    q = np.empty(4)
+    for a in range(3):
+        p[a] = p_in[a]
+    for a in range(4):
+        q[a] = q_in[a]
+    if gate_fit != 2:
+        # The last two samples, for the raw gate over short gaps (_PoseBuffer.last_two).
+        i = end - 1
+        use_raw = i - start >= 1
+        t1 = times[i]
+        t0 = times[i - 1] if use_raw else -1.0
+        if use_raw:
+            use_raw = not (t1 - t0 > par[1] or t - t1 > par[1])
+        gate_prediction(
+            t, gate_fit == 1, fit, fit_t_ref, g, x, P, t_carried, par[2],
+            use_raw, positions[i], positions[i - 1] if i - start >= 1 else positions[i], t1, t0, p, expected,
+        )
+    verdict = screen_sample(
+        t, p, q, True, t_last, p_last, q_last, True, expected[:3], True, expected[3:], False, q_last,
+        screen_cfg, screen_out,
+    )
+    if verdict != 0 and verdict != FLIPPED:
+        return verdict
+    if end - start >= int(par[5]):
+        start += 1
+    append_sample(t, p, q, g, origin, end == start, last_q, last_r, end, times, positions, quats, rvecs, prefix)
+    dt_c = t - t_carried
+    if dt_c > 0.0:
+        carried_update(x, P, dt_c, p, par[2], par[3], par[4])
+    for a in range(3):
+        p_last[a] = p[a]
+    for a in range(4):
+        q_last[a] = q[a]
+    return verdict | COMMITTED
+
+
 _warm = False
 
 
@@ -531,3 +620,8 @@ def warm_up() -> None:
     for has in (True, False):
         screen_sample(0.05, pos[3].copy(), quats[3].copy(), has, 0.04, pos[2], quats[2], has, out[:3], has, out[3:],
                       False, quats[2], cfg, np.empty(2))
+    par = np.array([1.0, 0.025, 0.2, 1e-3, 9.0, 8.0])
+    for gate_fit in (0, 1, 2):
+        track_sample(0.04, pos[3].copy(), quats[3].copy(), gate_fit, fit, 0.03, g, x, P, 0.03, par, np.full(len(SCREEN_CONFIG), 1e3),
+                     0.03, pos[3].copy(), quats[3].copy(), 0.0, 0, 4, times, pos, quats, rv, prefix, last_q, last_r,
+                     np.zeros(6), np.empty(2))

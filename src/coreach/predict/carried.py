@@ -97,6 +97,12 @@ class ConstantVelocityFilter:
         only read them."""
         return self._x, self._P, self._t if self._t is not None else 0.0
 
+    def stepped_to(self, t: float) -> None:
+        """Record that a compiled caller stepped :attr:`kernel_state` to ``t`` [s] in place, as
+        :meth:`update` does (:func:`coreach.kernels.track.track_sample`: ``t`` after
+        :attr:`time`)."""
+        self._t = float(t)
+
     def reset(self, t: float, p_in_world: Array) -> None:
         """Start a new track at ``p_in_world`` with zero velocity (uncertain, see config)."""
         cfg = self.config

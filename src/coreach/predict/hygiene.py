@@ -245,8 +245,10 @@ class MeasurementFilter:
             raise ConfigurationError("filter", config, "a MeasurementFilterConfig")
         self._counters = MeasurementCounters()
         self._t_last: float | None = None
-        self._p_last: Array | None = None
-        self._q_last: Array | None = None
+        # The last accepted position and orientation (valid while _t_last is set), written in
+        # place: also by the tracker's fused per-sample kernel (see kernel_state).
+        self._p_last = np.zeros(3)
+        self._q_last = np.array([1.0, 0.0, 0.0, 0.0])
         self._jumps_in_row = 0
         # Time stamp of the last gate failure since the last accepted sample: a sample at or
         # before it repeats a time the stream has already given, and is no new evidence of a jump.
@@ -270,8 +272,6 @@ class MeasurementFilter:
     def reset(self) -> None:
         """Forget the last accepted sample (the counters are kept)."""
         self._t_last = None
-        self._p_last = None
-        self._q_last = None
         self._jumps_in_row = 0
         self._t_jump = None
         self._held = []
@@ -438,7 +438,35 @@ class MeasurementFilter:
     def _accept(self, t: float, p: Array, q: Array) -> None:
         self._counters.accepted += 1
         self._t_last = t
-        self._p_last = p
-        self._q_last = q
+        self._p_last[:] = p
+        self._q_last[:] = q
         self._jumps_in_row = 0
         self._t_jump = None
+
+    @property
+    def kernel_state(self) -> tuple[Array, float, Array, Array, Array] | None:
+        """What the tracker's fused per-sample kernel (:func:`coreach.kernels.track.track_sample`)
+        reads and writes: the screen settings (``SCREEN_CONFIG``), the last accepted time [s],
+        position and orientation (overwritten in place by a sample it passes) and the screen's
+        output (2,). None when the next sample must take :meth:`check` (no sample accepted yet,
+        or a gate failure pending, whose time decides whether the next one is a duplicate)."""
+        if self._t_last is None or self._t_jump is not None:
+            return None
+        return self._screen_cfg, self._t_last, self._p_last, self._q_last, self._screen_out
+
+    def accepted_by_kernel(self, t: float, verdict: int) -> None:
+        """The bookkeeping of :meth:`check` for a sample that the fused kernel screened with
+        :attr:`kernel_state` and passed (``verdict``: its screen verdict, 0 or ``FLIPPED``)."""
+        c = self._counters
+        c.received += 1
+        self._held = []
+        if verdict & kernels.track.FLIPPED:
+            c.sign_flips_repaired += 1
+            logger.debug("quaternion sign flip repaired at t=%.6f", t)
+        dt = float(self._screen_out[1])
+        if dt > self.config.gap_s:
+            c.occlusions += 1
+            logger.debug("gap of %.1f ms bridged at t=%.6f", dt * 1e3, t)
+        c.accepted += 1
+        self._t_last = t
+        self._jumps_in_row = 0

@@ -293,10 +293,27 @@ class FlightDetector:
         ``release(t_from)``, if given, returns :func:`find_release` on the samples since
         ``t_from`` (the release test, see the module docstring).
         """
-        cfg = self.config
-        self._calls += 1
-        if self._calls % cfg.test_every:
+        if not self.count_sample():
             return self.model
+        return self.test_window(n_samples, t_first, t_last, fit, release)
+
+    def count_sample(self) -> bool:
+        """Count one sample; True if a test is due on it (every ``test_every``-th sample), when
+        :meth:`test_window` runs it. :meth:`update_with` is the two calls."""
+        self._calls += 1
+        return self._calls % self.config.test_every == 0
+
+    def test_window(
+        self,
+        n_samples: int,
+        t_first: float,
+        t_last: float,
+        fit: Callable[[], tuple[Array, float]],
+        release: Callable[[float], ReleaseFit | None] | None = None,
+    ) -> str:
+        """The tests of :meth:`update_with` on a sample :meth:`count_sample` found due; returns
+        the model."""
+        cfg = self.config
         if release is not None:
             if self.model == "carried":
                 if self._release_test(release(t_last - cfg.release_window_s), t_last):

@@ -266,6 +266,31 @@ class _PoseBuffer:
         )
         self._end += 1
 
+    def append_screened(
+        self, t: float, p: Array, q: Array, gate_fit: int, fit: Array, fit_t_ref: float, carried: tuple[Array, Array, float],
+        par: Array, screen: tuple[Array, float, Array, Array, Array], expected: Array,
+    ) -> int:
+        """Gate, screen and (if it passes) append one sample in one compiled call
+        (:func:`coreach.kernels.track.track_sample`, which also steps the carried filter's
+        ``carried`` state); returns its verdict. The buffer must not be full (:meth:`has_room`)."""
+        x, P, t_carried = carried
+        cfg, t_last, p_last, q_last, screen_out = screen
+        verdict = int(kernels.track.track_sample(
+            t, p, q, gate_fit, fit, fit_t_ref, self._g, x, P, t_carried, par, cfg, t_last, p_last, q_last,
+            self._origin, self._start, self._end, self._t, self._p, self._q, self._r, self._moments.prefix,
+            self._last_q, self._last_r, expected, screen_out,
+        ))
+        if verdict >= 0 and verdict & kernels.track.COMMITTED:
+            if self._end - self._start >= self._cap:
+                self._start += 1
+            self._end += 1
+        return verdict
+
+    def has_room(self) -> bool:
+        """Whether a sample can be appended without compacting the storage (and the buffer holds
+        one already)."""
+        return self._start < self._end < self._t.shape[0]
+
     def shift_time(self, offset: float) -> None:
         """Add ``offset`` [s] to every stored time (the sums, taken about the origin, stay)."""
         self._t[self._start : self._end] += offset
@@ -366,7 +391,16 @@ class ObjectTracker:
         if cfg.model == "ballistic":
             self._detector.reset("ballistic")
         window = max(cfg.ballistic.window_s, cfg.choice.window_s, cfg.spin_window_s)
-        self._buffer = _PoseBuffer(int(math.ceil(window * cfg.rate_hz * 2.0)) + 8, cfg.ballistic.gravity_vector)
+        capacity = int(math.ceil(window * cfg.rate_hz * 2.0)) + 8
+        self._buffer = _PoseBuffer(capacity, cfg.ballistic.gravity_vector)
+        # The settings of the fused per-sample kernel (kernels.track.TRACK_CONFIG_SIZE) and its
+        # own copies of the caller's sample (one array type whatever the caller's).
+        self._track_par = np.array([
+            cfg.filter.clock_step_s, _RAW_GATE_GAP_S, cfg.carried.acceleration_psd, cfg.carried.noise_std,
+            float(cfg.carried.max_velocity_std) ** 2, capacity,
+        ], dtype=np.float64)
+        self._p_in = np.empty(3)
+        self._q_in = np.empty(4)
         self._n_accepted = 0
         self._model_key: bool | None = None
         self._model = "carried"
@@ -416,6 +450,14 @@ class ObjectTracker:
             InvalidInputError: ``t`` is a bool, string, complex or other non-real object, or
                 ``p_in_world`` / ``q_in_world`` is a string or holds non-real entries.
         """
+        if (
+            (type(t) is float or type(t) is np.float64)
+            and type(p_in_world) is np.ndarray and type(q_in_world) is np.ndarray
+            and p_in_world.shape == (3,) and q_in_world.shape == (4,)
+            and p_in_world.dtype.kind in "iuf" and q_in_world.dtype.kind in "iuf"
+            and self._update_on_track(float(t), p_in_world, q_in_world)
+        ):
+            return True
         _check_types(t, p_in_world, q_in_world)
         p_exp = std_exp = None
         if len(self._buffer) > 0 and not isinstance(t, (bool, np.bool_)):
@@ -443,14 +485,61 @@ class ObjectTracker:
         self._absorb(sample.time, sample.position, sample.orientation)
         return True
 
+    def _update_on_track(self, t: float, p_in: Array, q_in: Array) -> bool:
+        """The usual sample (the stream's types, on the time line of a running track, passing the
+        gate) in one compiled call, :func:`coreach.kernels.track.track_sample`: the same gate,
+        tests and updates as :meth:`update`'s steps, in the same order. False, with nothing
+        changed, when the sample must take those steps (rejected, off the time line, the first
+        of a track, the buffer to compact, a gate failure pending)."""
+        screen = self._filter.kernel_state
+        carried = self._carried.kernel_state
+        if screen is None or not self._buffer.has_room() or not self._carried.initialized:
+            return False
+        dt = t - screen[1]
+        if not (dt > 0.0 and dt <= self.config.filter.clock_step_s):
+            return False
+        pin, qin = self._p_in, self._q_in
+        pin[:] = p_in
+        qin[:] = q_in
+        expected = self._gate_out
+        fit = self._gate_fit if self.model == "ballistic" else None
+        gate_fit, params, t_ref = 0, self._no_fit, 0.0
+        if isinstance(fit, _ClosedFormFit):
+            gate_fit, params, t_ref = 1, fit.params, fit.t_ref
+        elif fit is not None:
+            # A drag fit predicts in Python (its roll-out kernels are another file's).
+            with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
+                p, _, _, std = fit.predict_one(t)
+            assert std is not None
+            if math.isfinite(float(p.sum()) + float(std.sum())):
+                expected[:3] = p
+                expected[3:] = std
+                gate_fit = 2
+        verdict = self._buffer.append_screened(
+            t, pin, qin, gate_fit, params, t_ref, carried, self._track_par, screen, expected,
+        )
+        if verdict < 0 or not verdict & kernels.track.COMMITTED:
+            return False
+        self._filter.accepted_by_kernel(t, verdict)
+        if t > carried[2]:
+            self._carried.stepped_to(t)
+        self._after_append(t)
+        return True
+
     def _absorb(self, t: float, p: Array, q: Array) -> None:
         """Append one clean sample to the track and run the flight test."""
         self._buffer.append(t, p, q)
+        self._carried.update(t, p)
+        self._after_append(t)
+
+    def _after_append(self, t: float) -> None:
+        """The flight test and the gate's refit after a sample was appended (and the carried
+        filter updated)."""
         self._n_accepted += 1
         self._state_key = None
         self._model_key = None
-        self._carried.update(t, p)
-        if self.config.model != "carried":
+        # The flight test runs on every test_every-th sample only: the others just count.
+        if self.config.model != "carried" and self._detector.count_sample():
             before = self._detector.model
             buf = self._buffer
             i = buf.index_since(t - self.config.choice.window_s)
@@ -480,7 +569,7 @@ class ObjectTracker:
                 return find_release(times, positions, g, choice.release_min_flight_s)
 
             start_before = (self._detector.flight_start, self._detector.flight_start_std)
-            model_now = self._detector.update_with(buf.count_from(i), buf.time_at(i), t, flight_test, release_test)
+            model_now = self._detector.test_window(buf.count_from(i), buf.time_at(i), t, flight_test, release_test)
             self._model_key = None
             if model_now == before and (self._detector.flight_start, self._detector.flight_start_std) != start_before:
                 # The release was refined: the flight window changed.
