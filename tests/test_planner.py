@@ -631,3 +631,61 @@ def test_bounded_attractor_rates_are_the_derivatives_of_its_position(t: float) -
     assert np.allclose((hi[0:3] - lo[0:3]) / (2 * h), mid[6:9], atol=1e-5)
     assert np.allclose((hi[6:9] - lo[6:9]) / (2 * h), mid[18:21], atol=1e-3)
     assert np.linalg.norm(THROW.state(t).velocity) > 3.0  # far above the bound: alpha < 1/3
+
+
+# -- grasp symmetry (issue 13) -------------------------------------------------------------------
+def _rod_planner(symmetric: bool) -> Planner:
+    p = np.array([[0.0, 0.4, 0.0], [0.0, -0.4, 0.0]])
+    q = np.array([quat_from_axis_angle([1.0, 0.0, 0.0], 0.3), quat_from_axis_angle([0.0, 0.0, 1.0], -0.2)])
+    return Planner(PlannerConfig(p, q, grasp_symmetry_axis=[0.0, 2.0, 0.0] if symmetric else None))
+
+
+def test_a_hand_turned_about_the_rods_axis_is_not_turned_back_nor_drags_the_vo():
+    from coreach.so3 import quat_multiply, quat_rotate
+
+    obj = ObjectState(position=np.array([0.7, 0.0, 0.5]))
+    first, vo = {}, {}
+    for symmetric in (False, True):
+        planner = _rod_planner(symmetric)
+        p_v = obj.position + planner.config.p_reach_in_object
+        q_v = planner.config.q_reach_in_object
+        planner.reset(obj, p_v, q_v)
+        # Both hands on their reaching points, held turned 0.5 rad about the rod's axis (y).
+        q_arm = quat_multiply(quat_from_axis_angle([0.0, 1.0, 0.0], 0.5)[None], q_v)
+        first[symmetric] = planner.step(DT, obj, p_v, q_arm).copy()
+        for _ in range(50):
+            o = planner.step(DT, obj, p_v, q_arm)
+        vo[symmetric] = planner.vo_orientation
+        # The reaching points lie on the axis: the positions commanded are the same either way.
+        np.testing.assert_allclose(o.position_next, p_v, atol=1e-6)
+        assert quat_rotate(planner.vo_orientation, np.array([0.0, 1.0, 0.0])) @ [0.0, 1.0, 0.0] > 1.0 - 1e-9
+    # Without the symmetry the hands are turned back and the VO is dragged round the axis
+    # towards them; with it the turned hands hold a grasp like the nominal one.
+    assert np.abs(first[False].angular_velocity_next[:, 1]).min() > 0.1
+    assert quat_angle(vo[False], [1.0, 0.0, 0.0, 0.0]) > 0.05
+    assert np.abs(first[True].angular_velocity_next).max() < 1e-9
+    assert quat_angle(vo[True], [1.0, 0.0, 0.0, 0.0]) < 1e-9
+
+
+def test_a_turn_across_the_axis_is_corrected_as_without_the_symmetry():
+    from coreach.so3 import quat_multiply
+
+    obj = ObjectState(position=np.array([0.7, 0.0, 0.5]))
+    outs = []
+    for symmetric in (False, True):
+        planner = _rod_planner(symmetric)
+        p_v = obj.position + planner.config.p_reach_in_object
+        q_v = planner.config.q_reach_in_object
+        planner.reset(obj, p_v, q_v)
+        q_arm = quat_multiply(quat_from_axis_angle([1.0, 0.0, 0.0], 0.5)[None], q_v)
+        outs.append([planner.step(DT, obj, p_v, q_arm).copy() for _ in range(5)][-1])
+    np.testing.assert_allclose(outs[1].angular_velocity_next, outs[0].angular_velocity_next, atol=1e-12)
+    np.testing.assert_allclose(outs[1].orientation_next, outs[0].orientation_next, atol=1e-12)
+    assert np.abs(outs[1].angular_velocity_next[:, 0]).min() > 0.1
+
+
+def test_a_zero_grasp_symmetry_axis_is_refused():
+    with pytest.raises(ConfigurationError, match="grasp_symmetry_axis"):
+        PlannerConfig(np.zeros((2, 3)), grasp_symmetry_axis=[0.0, 0.0, 0.0])
+    with pytest.raises((ShapeError, InvalidInputError)):
+        PlannerConfig(np.zeros((2, 3)), grasp_symmetry_axis=[0.0, 1.0])

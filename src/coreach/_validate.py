@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach.exceptions import ConfigurationError, InvalidInputError, NonFiniteError, ShapeError
 
-__all__ = ["as_array", "as_quaternion", "check_positive", "check_range", "check_finite_scalar"]
+__all__ = ["as_array", "as_quaternion", "as_unit_vector", "check_positive", "check_range", "check_finite_scalar"]
 
 # Array kinds converted to float64: bool, signed/unsigned integers, floats, and objects
 # (Fraction, Decimal, mixed lists), whose conversion is checked element by element.
@@ -71,6 +71,19 @@ def as_quaternion(field: str, value: ArrayLike, *, batch: bool = False) -> NDArr
     if np.any(norms < 1e-9):
         raise InvalidInputError(field, arr, "a non-zero quaternion (w, x, y, z)")
     return arr / norms
+
+
+def as_unit_vector(field: str, value: ArrayLike) -> NDArray[np.float64]:
+    """A direction (3,): finite, of norm >= 1e-9, returned normalised.
+
+    Raises:
+        ConfigurationError: A zero vector (it has no direction).
+    """
+    arr = as_array(field, value, (3,))
+    norm = float(np.linalg.norm(arr))
+    if norm < 1e-9:
+        raise ConfigurationError(field, arr, "a non-zero direction (x, y, z)")
+    return arr / norm
 
 
 def check_finite_scalar(field: str, value: Any) -> float:

@@ -28,11 +28,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coreach._lazy import lazy_module
-from coreach._validate import as_array, as_quaternion, check_positive, check_range
+from coreach._validate import as_array, as_quaternion, as_unit_vector, check_positive, check_range
 from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
+from coreach.ds.symmetry import axes_in_grasp_frames, remove_twist
 from coreach.ds.virtual_object import ARM_LAYOUT, VirtualObject
 from coreach.exceptions import (
     ConfigurationError,
@@ -134,6 +135,10 @@ class PlannerConfig:
         deviation_gain: Gain ``c`` with which a measured arm deviation moves the VO (see
             :mod:`coreach.ds.virtual_object`, Eq. 1'); default ``1 / (n_arms + 1)``, the
             paper's normalisation; at most ``1 / n_arms``.
+        grasp_symmetry_axis: A direction (3,) in the object frame about which a hand may turn
+            at its reaching point without changing its grasp (a rod's axis), or None. A measured
+            hand's rotation about it, relative to its virtual reaching point, is then not a
+            deviation (:mod:`coreach.ds.symmetry`; docs/core.md, "Grasp symmetry").
     """
 
     p_reach_in_object: Array
@@ -154,6 +159,7 @@ class PlannerConfig:
     max_angular_speed: float | None = None
     kappa: float = 1e4
     deviation_gain: float | None = None
+    grasp_symmetry_axis: ArrayLike | None = None
 
     def __post_init__(self) -> None:
         p = as_array("p_reach_in_object", self.p_reach_in_object, (None, 3))
@@ -191,6 +197,10 @@ class PlannerConfig:
             )
         if not isinstance(self.coordination, CoordinationConfig):
             raise ConfigurationError("coordination", self.coordination, "a CoordinationConfig")
+        if self.grasp_symmetry_axis is not None:
+            object.__setattr__(
+                self, "grasp_symmetry_axis", as_unit_vector("grasp_symmetry_axis", self.grasp_symmetry_axis)
+            )
 
     @property
     def n_arms(self) -> int:
@@ -493,6 +503,11 @@ class Planner:
             view.flags.writeable = False
             setattr(self.output, name, view)
         self._limited = config.max_linear_speed is not None or config.max_angular_speed is not None
+        # Grasp symmetry: the axis in each reaching point's frame, and the arm rows the VO sees.
+        self._symmetry_axes: Array | None = None
+        if config.grasp_symmetry_axis is not None:
+            self._symmetry_axes = axes_in_grasp_frames(config.grasp_symmetry_axis, config.q_reach_in_object)
+        self._arm_rows = np.zeros((n, _ARM_SIZE))
         self._time = 0.0
         self._ready = False
 
@@ -662,6 +677,8 @@ class Planner:
             self._feedforward_speed, self._target, self._q_target,
         )
         arms = inp.arm_rows
+        if self._symmetry_axes is not None:
+            arms = self._without_twist(arms)
         self._measured_rates[:] = arms[:, 6:12]
         finite = vo.step(dt, self._target, self._q_target, arms)
         coord.gamma_dot, coord.gamma_ddot = gd, gdd
@@ -682,6 +699,18 @@ class Planner:
         out.time = self._time
         out.gamma = coord.gamma
         out.gamma_dot = gd
+        return out
+
+    def _without_twist(self, arms: Array) -> Array:
+        """The measured arm rows with each hand's rotation about the grasp-symmetry axis,
+        relative to its virtual reaching point, removed (:func:`remove_twist`); a copy."""
+        out = self._arm_rows
+        out[:] = arms
+        q = arms[:, 12:16] / np.linalg.norm(arms[:, 12:16], axis=1, keepdims=True)
+        vo = self._vo
+        out[:, 12:16], out[:, 9:12] = remove_twist(
+            q, arms[:, 9:12], vo.virtual_orientations, vo.virtual_states[:, 9:12], self._symmetry_axes
+        )
         return out
 
     def _raise_input_fault(self, inp: PlannerInput, fault: int) -> None:

@@ -7,7 +7,9 @@ point's position Jacobian from MuJoCo) and :func:`coreach.sim.metrics.alignments
 end-effector velocity ``J qd`` (the logged encoder speeds), against the true object velocity
 (central difference of the logged object positions). Beside it, the same speed against
 :func:`coreach.sim.metrics.held_orientation_bounds`: what the joints allow with the grasp
-orientation held, the ceiling of a hand that does not turn its wrist.
+orientation held, the ceiling of a hand that does not turn its wrist; and against
+:func:`coreach.sim.metrics.along_path_bounds`: what the joints allow with the hand moving along
+the object's path (no velocity across it), the ceiling of a hand that moves with the object.
 """
 
 from __future__ import annotations
@@ -75,9 +77,11 @@ def interception_fields(run: Any, i: int) -> dict[str, Any]:
     J, Jr = site_jacobians(run.cell, q)
     bounds = metrics.alignment_bounds(J, v_obj, run.cell.speed_limits)
     held = metrics.held_orientation_bounds(J, Jr, v_obj, run.cell.speed_limits)
+    path = metrics.along_path_bounds(J, v_obj, run.cell.speed_limits)
     v_ee = np.einsum("akj,aj->ak", J, qd)
     align = metrics.alignments(v_ee, v_obj, bounds)
     align_held = metrics.alignments(v_ee, v_obj, held)
+    align_path = metrics.alignments(v_ee, v_obj, path)
     per_arm = None if align is None else [float(a) if np.isfinite(a) else None for a in align]
     speed = float(np.linalg.norm(v_obj))
     along = v_ee @ (v_obj / speed) if speed >= metrics.MIN_OBJECT_SPEED else None
@@ -89,6 +93,9 @@ def interception_fields(run: Any, i: int) -> dict[str, Any]:
         # The same against the speed reachable with the grasp orientation held (no wrist turn).
         "alignment_held_orientation": _smallest(align_held),
         "alignment_bound_held_orientation_mps": None if held is None else [float(b) for b in held],
+        # And against the speed reachable moving along the object's path (none across it).
+        "alignment_along_path": _smallest(align_path),
+        "alignment_bound_along_path_mps": None if path is None else [float(b) for b in path],
         "hand_speed_along_object_mps": None if along is None else [float(a) if np.isfinite(a) else None for a in along],
         "object_speed_at_intercept_mps": speed,
     }

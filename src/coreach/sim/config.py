@@ -16,6 +16,8 @@ mark at the start of the file is accepted. Example::
     mass = 0.32                       # [kg]
     drag_coefficient = 0.0            # rod only
     size = [0.3, 0.4, 0.25]           # box only [m]
+    grasp_symmetry_axis = [0.0, 1.0, 0.0]   # object frame: hands may turn about it ([]: none;
+                                      #   the throw's rod declares its axis)
 
     [cell]
     file = "my_cell.toml"             # a cell description (coreach.robots), relative to this file
@@ -76,8 +78,8 @@ __all__ = [
 ]
 
 _OBJECT_KEYS = {
-    "rod": {"kind", "reaching_points", "length", "diameter", "mass", "drag_coefficient"},
-    "box": {"kind", "reaching_points", "size", "mass"},
+    "rod": {"kind", "reaching_points", "length", "diameter", "mass", "drag_coefficient", "grasp_symmetry_axis"},
+    "box": {"kind", "reaching_points", "size", "mass", "grasp_symmetry_axis"},
 }
 
 #: Reaching points of the scenarios' default objects (the rod and the box: one per arm of the
@@ -90,8 +92,9 @@ _KEY_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9
 #: [planner] keys that ``coreach.sim.scenarios`` moves into the coordination sub-table (Eq. 8).
 PLANNER_SHORTCUTS = ("gamma0", "epsilon", "rate")
 
-#: PlannerConfig fields a scenario sets itself (from the object) or that TOML cannot spell.
-_PLANNER_NOT_IN_TOML = ("p_reach_in_object", "q_reach_in_object", "vo_dynamics", "coordination")
+#: PlannerConfig fields a scenario sets itself (from the object: the reaching points and the
+#: [object] grasp_symmetry_axis) or that TOML cannot spell.
+_PLANNER_NOT_IN_TOML = ("p_reach_in_object", "q_reach_in_object", "vo_dynamics", "coordination", "grasp_symmetry_axis")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -403,7 +406,8 @@ def _check_object(table: dict[str, Any], prefix: str) -> dict[str, Any]:
         if np.any(np.linalg.norm(arr[:, 3:], axis=1) < 1e-9):
             raise ConfigurationError(f"{prefix}.reaching_points", rp, "non-zero quaternions (qw, qx, qy, qz)")
     spec = RodSpec if kind == "rod" else BoxSpec
-    _build(spec, {k: v for k, v in table.items() if k != "kind"}, prefix)
+    # grasp_symmetry_axis = [] declares none (TOML has no null): the spec takes it as None.
+    _build(spec, {k: v for k, v in table.items() if k != "kind" and not (k == "grasp_symmetry_axis" and v == [])}, prefix)
     return dict(table, kind=kind)
 
 

@@ -32,6 +32,7 @@ __all__ = [
     "recovery_time",
     "alignment_bounds",
     "held_orientation_bounds",
+    "along_path_bounds",
     "alignments",
 ]
 
@@ -464,14 +465,47 @@ def held_orientation_bounds(
         raise NonFiniteError("rotation_jacobians", Jr, "finite Jacobians")
     if free is None:
         return None
+    return _constrained_bounds(J, _direction(v_object, min_speed), qd_max, Jr, free)
+
+
+def along_path_bounds(
+    jacobians: Array, v_object: Array, qd_max: Array, min_speed: float = MIN_OBJECT_SPEED
+) -> Array | None:
+    """Per arm, the largest end-effector speed along the object's velocity [m/s] the joint speed
+    limits allow with the hand moving along the object's path: no velocity across it.
+
+    The linear programme of :func:`alignment_bounds` with ``(I - u u^T) J qd = 0`` added (two
+    rows), the hand's orientation free. It is the ceiling of a hand that moves *with* the object;
+    :func:`alignment_bounds` also counts speed a hand could only reach by sweeping across the
+    object's path at the same time.
+
+    Args:
+        jacobians, v_object, qd_max, min_speed: As for :func:`alignment_bounds`.
+
+    Returns:
+        (n_arms,) [m/s], or None when the object moves slower than ``min_speed``.
+    """
+    free = alignment_bounds(jacobians, v_object, qd_max, min_speed)
+    if free is None:
+        return None
+    J = np.asarray(jacobians, dtype=np.float64)
+    u = _direction(v_object, min_speed)
+    # Two unit vectors across u: the rows of the constraint (I - u u^T) J qd = 0 of rank 2.
+    across = np.linalg.svd(u[None, :])[2][1:]
+    return _constrained_bounds(J, u, qd_max, np.einsum("ck,akj->acj", across, J), free)
+
+
+def _constrained_bounds(J: Array, u: Array, qd_max: Array, rows: Array, free: Array) -> Array:
+    """Per arm, ``max u . J qd`` over the joint-speed box with ``rows[a] qd = 0`` (HiGHS)."""
     from scipy.optimize import linprog  # the LP solver (HiGHS), only when a bound is asked for
 
-    u = _direction(v_object, min_speed)
     lim = np.asarray(qd_max, dtype=np.float64)
     out = np.empty(J.shape[0])
     for a in range(J.shape[0]):
         # qd = 0 is feasible, so the programme always has an optimum in the box.
-        res = linprog(-(u @ J[a]), A_eq=Jr[a], b_eq=np.zeros(3), bounds=list(zip(-lim[a], lim[a])), method="highs")
+        res = linprog(
+            -(u @ J[a]), A_eq=rows[a], b_eq=np.zeros(rows.shape[1]), bounds=list(zip(-lim[a], lim[a])), method="highs"
+        )
         out[a] = min(max(-float(res.fun), 0.0), free[a]) if res.status == 0 else 0.0
     return out
 

@@ -13,16 +13,19 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach._validate import as_array, check_positive, check_range
+from coreach._validate import as_array, as_unit_vector, check_positive, check_range
 from coreach.exceptions import ConfigurationError
 from coreach.so3 import quat_rotate
 
-__all__ = ["RodSpec", "BoxSpec", "ObjectSpec", "quadratic_drag_force", "AIR_DENSITY"]
+__all__ = ["RodSpec", "BoxSpec", "ObjectSpec", "quadratic_drag_force", "AIR_DENSITY", "ROD_AXIS"]
 
 Array = NDArray[np.float64]
 
 AIR_DENSITY = 1.2
 """Density of air at sea level and 20 degC [kg/m^3]."""
+
+ROD_AXIS = np.array([0.0, 1.0, 0.0])
+"""The rod's long axis in its object frame: the grasp-symmetry axis a thrown rod declares."""
 
 
 def _fmt(values: Array | tuple[float, ...]) -> str:
@@ -42,6 +45,15 @@ def _check_reaching_points(field_name: str, value: Array) -> Array:
     return arr
 
 
+def _check_symmetry_axis(value: Array | None) -> Array | None:
+    # An empty list is TOML's way to say none (it has no null).
+    if value is None or (isinstance(value, (list, tuple)) and len(value) == 0):
+        return None
+    axis = as_unit_vector("object.grasp_symmetry_axis", value)
+    axis.setflags(write=False)
+    return axis
+
+
 def _default_rod_points() -> Array:
     # Identity grasp frames; scenarios replace them with the approach orientation of each arm.
     return np.array([[0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0], [0.0, -0.5, 0.0, 1.0, 0.0, 0.0, 0.0]])
@@ -58,6 +70,12 @@ class RodSpec:
         drag_coefficient: Cross-flow drag coefficient of a cylinder (about 1.1 at these Reynolds
             numbers); 0 disables drag.
         reaching_points: (n, 7) rows [x, y, z, qw, qx, qy, qz] in the object frame.
+        grasp_symmetry_axis: A direction in the object frame (3,) about which a hand may turn at
+            its reaching point without changing the grasp, or None (every grasp orientation
+            held in full). A hand closing on a cylinder at a point of its axis grasps it the
+            same way from any angle about that axis: :data:`ROD_AXIS` declares it, and the IK
+            and the planner then leave that rotation free (docs/core.md, "Grasp symmetry").
+            An empty list is None.
     """
 
     length: float = 1.5
@@ -65,6 +83,7 @@ class RodSpec:
     mass: float = 0.32
     drag_coefficient: float = 0.0
     reaching_points: Array = field(default_factory=_default_rod_points)
+    grasp_symmetry_axis: Array | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "length", check_positive("object.length", self.length))
@@ -76,6 +95,7 @@ class RodSpec:
         object.__setattr__(
             self, "reaching_points", _check_reaching_points("object.reaching_points", self.reaching_points)
         )
+        object.__setattr__(self, "grasp_symmetry_axis", _check_symmetry_axis(self.grasp_symmetry_axis))
 
     @property
     def kind(self) -> str:
@@ -125,11 +145,14 @@ class BoxSpec:
         mass: Mass [kg].
         reaching_points: (n, 7) rows [x, y, z, qw, qx, qy, qz] in the object frame; by default the
             centres of the +y and -y faces.
+        grasp_symmetry_axis: As for :class:`RodSpec`; None (a flat face is grasped at one
+            orientation).
     """
 
     size: Array = field(default_factory=lambda: np.array([0.3, 0.4, 0.25]))
     mass: float = 1.0
     reaching_points: Array = field(default_factory=_default_box_points)
+    grasp_symmetry_axis: Array | None = None
 
     def __post_init__(self) -> None:
         size = as_array("object.size", self.size, (3,))
@@ -141,6 +164,7 @@ class BoxSpec:
         object.__setattr__(
             self, "reaching_points", _check_reaching_points("object.reaching_points", self.reaching_points)
         )
+        object.__setattr__(self, "grasp_symmetry_axis", _check_symmetry_axis(self.grasp_symmetry_axis))
 
     @property
     def kind(self) -> str:

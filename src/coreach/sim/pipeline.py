@@ -90,8 +90,10 @@ PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
     # epsilon = 2 cm and a rate of the rod's closing speed (4 m/s) brings gamma to 0.99 at the
     # catch. The rod's speed fed forward is bounded (docs/core.md, "Coordination near the
     # intercept"): the VO meets the rod where it crosses the intercept point's plane, moving
-    # along its velocity at 1 m/s, not at the rod's 4 m/s, which no arm here can follow (1.5
-    # m/s loses throws to arms lagging their points, 0.5 reaches the rod late).
+    # along its velocity at 2 m/s, not at the rod's 4 m/s, which no arm here can follow. With
+    # the wrist free about the rod's axis (its grasp symmetry) 2 m/s catches 50 of 50 throws
+    # at alignment 0.35, 1 m/s 48 (0.29); with the full grasp orientation held 2 m/s caught 47
+    # (0.24), 1 m/s 47 (0.23).
     "throw": {
         "vo_stiffness": 900.0,
         "arm_stiffness": 3600.0,
@@ -100,7 +102,7 @@ PLANNER_DEFAULTS: dict[str, dict[str, Any]] = {
         "frame_time_constant": 0.005,
         "epsilon": 0.02,
         "rate": 4.0,
-        "max_feedforward_speed": 1.0,
+        "max_feedforward_speed": 2.0,
         "max_linear_speed": 1.5,
     },
     # The VO follows the estimated object state [position; velocity]; its velocity noise of a
@@ -193,7 +195,10 @@ def make_planner(name: str, cfg: ScenarioConfig, obj: ObjectSpec, gamma0: float)
                 f"planner.{key}", kw[key], f"one of the PlannerConfig keys {sorted(names - set(_EXCLUDED_PLANNER_KEYS))}"
             )
     rp = obj.reaching_points
-    config = PlannerConfig(p_reach_in_object=rp[:, :3], q_reach_in_object=rp[:, 3:], coordination=CoordinationConfig(**coord), **kw)
+    config = PlannerConfig(
+        p_reach_in_object=rp[:, :3], q_reach_in_object=rp[:, 3:], coordination=CoordinationConfig(**coord),
+        grasp_symmetry_axis=obj.grasp_symmetry_axis, **kw,
+    )
     return make_baseline(method, config) if method in ("independent", "ruckig") else Planner(config)
 
 
@@ -271,6 +276,11 @@ def build_stages(
     estimation = EstimationStage(make_tracker(motion_kind), intercept, replan_every=control.replan_every)
     options = dict(IK_DEFAULTS.get(name, {}), **cfg.ik)
     ik = MultiArmIK(cell_config, IKConfig(mode=IKMode.PERFECT if perfect else IKMode.TRACK, **options))
+    if obj.grasp_symmetry_axis is not None:
+        # The rotation about the grasp's symmetry axis is left to the wrist (docs/core.md).
+        from coreach.ds.symmetry import axes_in_grasp_frames
+
+        ik.tasks.set_symmetry_axes(axes_in_grasp_frames(obj.grasp_symmetry_axis, obj.reaching_points[:, 3:]))
     arm_filter = ArmStateFilter(0.0 if perfect else control.arm_state_time_constant)
     # Built (and certified, Eq. 7) before the clock starts: set-up, not loop cost.
     planner = make_planner(name, cfg, obj, gamma0)
@@ -521,7 +531,8 @@ class SimulatedRun:
     def _record(self, t: float, tick: int) -> None:
         cell, data = self.cell, self.world.data
         p_ee, q_ee = cell.ee_pose(data)
-        p_obj, q_obj = self.world.object_pose()
+        # Views of the state: the log copies them into its row.
+        pose = self.world.object_qpos()
         p_t = self.world.reaching_point_positions()
         out = self.stages.planning.output
         if out is not None:
@@ -529,7 +540,7 @@ class SimulatedRun:
         else:
             gamma, vo, virt = float("nan"), np.full(3, np.nan), np.full((self.n, 3), np.nan)
         state = self.robot.read_state()
-        self.log.append(t, gamma, p_obj, q_obj, vo, p_ee, q_ee, p_t, virt, state.q, state.qd)
+        self.log.append(t, gamma, pose[:3], pose[3:], vo, p_ee, q_ee, p_t, virt, state.q, state.qd)
         self.arm_contacts += cell.arm_arm_contacts(data)
         if tick % 10 == 0:
             # Every 10th tick (50 Hz): enough to see an approach, a tenth of the cost.

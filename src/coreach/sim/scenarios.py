@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -40,7 +40,7 @@ from coreach.sim.alignment import interception_fields
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.log import RunLog
 from coreach.sim.motion import PrescribedMotion
-from coreach.sim.objects import BoxSpec, ObjectSpec, RodSpec
+from coreach.sim.objects import ROD_AXIS, BoxSpec, ObjectSpec, RodSpec
 from coreach.sim.person import Person
 from coreach.sim.pipeline import (
     FEEDFORWARD_TAU_S,
@@ -162,6 +162,14 @@ def _envelope_shift(cell: CellConfig | None) -> Array:
     return home_grasps(cell)[0].mean(axis=0) - _paper_home_centroid()
 
 
+def _experiment_rod(name: str, cell: CellConfig | None) -> RodSpec:
+    """The rod of experiment ``name`` in ``cell`` (None: the paper's cell). The throw's declares
+    its axis as the grasps' symmetry axis: a hand may turn about it as it catches the rod
+    (docs/core.md, "Grasp symmetry"); the perturb experiment's holds the full grasp orientation."""
+    rod = _default_rod() if cell is None else cell_rod(cell)
+    return replace(rod, grasp_symmetry_axis=ROD_AXIS) if name == "throw" else rod
+
+
 def _default_box() -> BoxSpec:
     # Arm 0 (iiwa, y = +0.5) takes the +y face approaching along -y; arm 1 the -y face.
     pts = np.array([[0.0, 0.2, 0.0, *_Q_FACE_MINUS_Y], [0.0, -0.2, 0.0, *_Q_FACE_PLUS_Y]])
@@ -176,6 +184,8 @@ def _object_from_config(table: dict[str, Any] | None, default: ObjectSpec) -> Ob
         kw["reaching_points"] = default.reaching_points
         if table["kind"] == "rod" and isinstance(default, RodSpec) and "length" not in kw:
             kw["length"] = default.length
+    if table["kind"] == default.kind and "grasp_symmetry_axis" not in kw:
+        kw["grasp_symmetry_axis"] = default.grasp_symmetry_axis
     return RodSpec(**kw) if table["kind"] == "rod" else BoxSpec(**kw)
 
 
@@ -196,7 +206,7 @@ def experiment_object(
     if name == "handover":
         return _object_from_config(cfg.object, _default_box())
     own = _scenario_cell(cfg, cell)
-    return _object_from_config(cfg.object, _default_rod() if own is None else cell_rod(own))
+    return _object_from_config(cfg.object, _experiment_rod(name, own))
 
 
 ExperimentEvents = Callable[[SimulatedRun, float], bool]
@@ -279,7 +289,7 @@ def _run_throw(
     extra: ExperimentEvents | None = None,
 ) -> RunResult:
     cell = _scenario_cell(cfg)
-    obj = _object_from_config(cfg.object, _default_rod() if cell is None else cell_rod(cell))
+    obj = _object_from_config(cfg.object, _experiment_rod("throw", cell))
     motion = _throw_motion(seed, _envelope_shift(cell))
     duration = cfg.control.duration_s or (traj.duration + 0.2 if traj else motion["flight"] + 0.25)
     run = SimulatedRun("throw", seed, cfg, obj, "ballistic", gamma0=0.5)

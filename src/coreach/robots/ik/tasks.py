@@ -3,6 +3,10 @@
 The objective of each tick is mink's: the weighted residuals of these tasks, stacked and squared
 as ``mink.build_ik`` does (``H = W^T W + damping I``, ``c = -W^T e``; :class:`.TickQP`). The
 tasks are built once and their targets updated in place every tick.
+
+A grasp that is symmetric about an axis (a hand closing on a rod's axis, :class:`GraspFrameTask`)
+weights the rotation about that axis less, so the wrist may turn about it: the arm can then put
+more of its joint speed into the hand's motion (docs/core.md, "Grasp symmetry").
 """
 
 from __future__ import annotations
@@ -21,12 +25,59 @@ from .config import IKConfig
 
 kernels = lazy_module("coreach.kernels")
 
-__all__ = ["ArmTasks", "normalised_targets"]
+__all__ = ["ArmTasks", "GraspFrameTask", "SYMMETRY_COST_FRACTION", "normalised_targets"]
 
 Array = NDArray[np.float64]
 
 #: Targets with a coordinate beyond this [m] are refused like non-finite ones.
 MAX_TARGET_DISTANCE = 1e150
+
+#: Weight of the rotation about a grasp-symmetry axis, as a fraction of ``orientation_cost``.
+SYMMETRY_COST_FRACTION = 0.0
+
+
+class GraspFrameTask(mink.FrameTask):
+    """mink's ``FrameTask`` whose rotation residual may be weighted less about one axis.
+
+    mink's residual is a body twist: its rotation part is in the frame's own coordinates, and mink
+    weights it per coordinate (``orientation_cost``). With a symmetry axis ``a`` (a unit vector in
+    the frame's coordinates) the rotation part is weighted by the matrix
+    ``orientation_cost (I - (1 - f) a a^T)`` instead: ``f orientation_cost`` about ``a`` and
+    ``orientation_cost`` about every axis across it; ``f = 0`` leaves the rotation about ``a``
+    free. Without an axis (the default) the task is mink's ``FrameTask`` unchanged.
+    """
+
+    _weight: Array | None = None
+
+    def set_symmetry_axis(self, axis: ArrayLike | None, fraction: float = SYMMETRY_COST_FRACTION) -> None:
+        """Weight the rotation about ``axis`` (3,) (frame coordinates; None: no axis) by
+        ``fraction`` in [0, 1] of ``orientation_cost``."""
+        if axis is None:
+            self._weight = None
+            return
+        a = np.asarray(axis, dtype=np.float64).reshape(3)
+        a = a / np.linalg.norm(a)
+        weight = np.zeros((6, 6))
+        weight[:3, :3] = np.diag(self.cost[:3])
+        weight[3:, 3:] = self.cost[3:, None] * (np.eye(3) - (1.0 - float(fraction)) * np.outer(a, a))
+        self._weight = weight
+
+    def compute_qp_residual(self, configuration: mink.Configuration) -> tuple[Array, Array, float]:
+        """``(W J, W (-gain e), lm_damping |W (-gain e)|^2)``, mink's triple with the weight matrix
+        ``W`` in place of ``diag(cost)``."""
+        if self._weight is None:
+            return super().compute_qp_residual(configuration)
+        weight = self._weight
+        error = weight @ (-self.gain * self.compute_error(configuration))
+        return weight @ self.compute_jacobian(configuration), error, self.lm_damping * float(error @ error)
+
+    def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
+        """The same objective as :meth:`compute_qp_residual`, as ``(H, c)``."""
+        if self._weight is None:
+            return super().compute_qp_objective(configuration)
+        jacobian, error, mu = self.compute_qp_residual(configuration)
+        H = jacobian.T @ jacobian + mu * np.eye(jacobian.shape[1])
+        return mink.Objective(H, -error @ jacobian)
 
 
 def normalised_targets(
@@ -64,7 +115,7 @@ class ArmTasks:
         q_posture: Array,
     ) -> None:
         self.frame_tasks = [
-            mink.FrameTask(
+            GraspFrameTask(
                 frame_name=name,
                 frame_type="site",
                 position_cost=config.position_cost,
@@ -92,6 +143,21 @@ class ArmTasks:
             assert target is not None  # Set in __init__.
             target.wxyz_xyz[:4] = quat
             target.wxyz_xyz[4:] = p
+
+    def set_symmetry_axes(self, axes: ArrayLike | None, fraction: float | None = None) -> None:
+        """Grasp-symmetry axes (n_arms, 3), each in its end-effector site's frame (the grasp
+        frame: the reaching point's), or None for none: the rotation about each is weighted by
+        ``fraction`` in [0, 1] of ``orientation_cost`` (default :data:`SYMMETRY_COST_FRACTION`;
+        :class:`GraspFrameTask`)."""
+        if fraction is None:
+            fraction = SYMMETRY_COST_FRACTION
+        if axes is None:
+            for task in self.frame_tasks:
+                task.set_symmetry_axis(None)
+            return
+        a = np.asarray(axes, dtype=np.float64).reshape(len(self.frame_tasks), 3)
+        for task, axis in zip(self.frame_tasks, a):
+            task.set_symmetry_axis(axis, fraction)
 
     def set_posture(self, q_posture: Array) -> None:
         """Posture target, a full configuration vector (nq,) [rad]."""
