@@ -86,6 +86,8 @@ def run_once(
     vc_args += ["--natnet-port", "0"] if mocap == "natnet" else ["--no-natnet", "--pose-port", "0"]
     for f in faults:
         vc_args += ["--fault", f]
+    if realtime_priority is not None:
+        vc_args += ["--realtime-priority", str(realtime_priority)]
     vc = subprocess.Popen(
         _cli(*vc_args, cpu=0 if pin else None),
         stdout=subprocess.PIPE,
@@ -173,6 +175,9 @@ def run_once(
         "mocap_to_command_ms": loop.get("mocap_to_command_ms"),
         "robot": loop.get("robot"),
         "objects": loop.get("objects"),
+        "cell_clock": (cell or {}).get("virtual_cell", {}).get("clock"),
+        "cell_interpolator": (cell or {}).get("virtual_cell", {}).get("interpolator"),
+        "cell_slipped_s": (cell or {}).get("virtual_cell", {}).get("task_time_slipped_s"),
     }
 
 
@@ -184,6 +189,7 @@ def _worst(tables: list[dict[str, Any] | None], key: str) -> float | None:
 
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     clocks = [r["clock"] for r in runs if r["clock"]]
+    cell_clocks = [r["cell_clock"] for r in runs if r.get("cell_clock")]
     ratios = [r["max_joint_speed_ratio"] for r in runs if r["max_joint_speed_ratio"] is not None]
     return {
         "n": len(runs),
@@ -217,6 +223,17 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "p99": _worst([r["mocap_to_command_ms"] for r in runs], "p99"),
         },
         "max_joint_speed_ratio": float(max(ratios)) if ratios else None,
+        # The robot side: how late the cell's cycle ran, and how its interpolator treated the
+        # loop's commands (passed as they are or extrapolated; delayed: passed a little late;
+        # interpolated: the catch-up path).
+        "cell_tick_lateness_us": {
+            "p99": _worst([c["lateness_us"] for c in cell_clocks], "p99"),
+            "p999": _worst([c["lateness_us"] for c in cell_clocks], "p999"),
+        },
+        "cell_interpolator": {
+            k: int(sum(r["cell_interpolator"][k] for r in runs if r.get("cell_interpolator")))
+            for k in ("passed", "delayed", "interpolated")
+        },
         "safe_stop": float(np.mean([r["safe_stop"] for r in runs])) if runs else None,
         "nonfinite_commands": int(sum(r["nonfinite_commands"] for r in runs)),
         "exceptions": int(sum(r["exceptions"] for r in runs)),
@@ -344,7 +361,8 @@ def main() -> int:
         type=int,
         default=None,
         metavar="N",
-        help="the loop (coreach live) asks for SCHED_FIFO priority N (the cell runs unprivileged)"
+        help="both processes ask for SCHED_FIFO priority N (the loop, and the virtual cell as "
+        "a robot controller's real-time cycle)",
     )
     parser.add_argument("--mocap", choices=("natnet", "udp"), default="natnet")
     args = parser.parse_args()

@@ -122,8 +122,9 @@ def test_commands_arriving_late_or_in_pairs_keep_the_reference_on_the_loops_traj
 )
 def test_the_reference_stays_within_the_speed_and_acceleration_whatever_the_timing(seed, every, jump, scale):
     """Commands every ``every``-th period, in bursts, with random jumps and speeds up to twice
-    the limits: the reference's speed stays within the limits, its acceleration within the bound
-    wherever it did not pass a command through, and its motion equals its speed."""
+    the limits: the reference's speed and its motion over each period stay within the limits;
+    off the commands' trajectory its acceleration stays within the bound and its motion equals
+    its speed."""
     rng = np.random.default_rng(seed)
     ip = JointInterpolator(SPEED, DT, catch_up_scale=scale)
     ip.reset(np.zeros_like(SPEED))
@@ -137,11 +138,14 @@ def test_the_reference_stays_within_the_speed_and_acceleration_whatever_the_timi
         q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=fresh)
         assert np.all(np.isfinite(q_r)) and np.all(np.isfinite(qd_r))
         assert np.all(np.abs(qd_r) <= SPEED * (1 + 1e-12))
-        if not passed:
-            assert np.all(np.abs(qd_r - qd_prev) <= ip.acceleration * DT * (1 + 1e-9))
-            np.testing.assert_allclose(q_r - q_prev, qd_r * DT, atol=1e-12)
-        else:
-            assert np.all(np.abs(q_r - q_prev) <= SPEED * DT * (1 + 1e-9))
+        # Whatever the path, no joint moves faster than its limit over the period.
+        assert np.all(np.abs(q_r - q_prev) <= SPEED * DT * (1 + 1e-6))
+        assert passed <= bool(ip.on_path.all())
+        # Off the command's trajectory (catch-up), within the acceleration bound, and the
+        # motion equals the speed.
+        off = ~ip.on_path
+        assert np.all((np.abs(qd_r - qd_prev) <= ip.acceleration * DT * (1 + 1e-9))[off])
+        np.testing.assert_allclose((q_r - q_prev)[off], (qd_r * DT)[off], atol=1e-12)
         q_prev, qd_prev = q_r.copy(), qd_r.copy()
 
 

@@ -19,6 +19,7 @@ from coreach.commands.arguments import (
     report,
     seed,
 )
+from coreach.commands.live import _cpus, _priority  # the checks of coreach live's same options
 
 __all__ = ["register", "run"]
 
@@ -160,6 +161,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME=VALUE",
         help="inject a fault (see below)",
     )
+    p.add_argument(
+        "--realtime-priority",
+        type=_priority,
+        default=None,
+        metavar="N",
+        help="request SCHED_FIFO priority N (a robot controller's cycle is real-time)",
+    )
+    p.add_argument(
+        "--cpus", type=_cpus, default=None, metavar="LIST", help="pin the cell to these CPUs, e.g. 0"
+    )
     p.add_argument("--summary", type=Path, metavar="FILE.json", help="write the summary there")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --summary file")
     p.set_defaults(func=run)
@@ -189,6 +200,8 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any]:
         start_delay_s=args.start_delay,
         wait_clients_s=args.wait_clients,
         linger_s=args.linger,
+        realtime_priority=args.realtime_priority,
+        cpus=args.cpus,
     )
     return cell, cfg, traj, config, faults
 

@@ -103,6 +103,11 @@ class JointInterpolator:
         self.delayed = 0
         self.interpolated = 0
         self.lag = 0.0
+        self._all = np.ones(sp.shape, dtype=bool)
+        self._none = np.zeros(sp.shape, dtype=bool)
+        self.on_path = self._none
+        """Per joint, whether the last reference is a point of the command's trajectory (else
+        the catch-up path's, within its speed and acceleration bounds)."""
         # Candidate delays of the trajectory point, a quarter period apart, up to two
         # extrapolation horizons (the search runs from the command's age down to
         # -extrapolate_s).
@@ -163,6 +168,7 @@ class JointInterpolator:
                 self.qd = step / self.dt
                 self.q = q_r + step
                 self._age = 0.0
+                self.on_path = self._none
                 self.interpolated += 1
                 return self.q, self.qd, False
         dt, a = self.dt, self.acceleration
@@ -183,15 +189,18 @@ class JointInterpolator:
             qd_t = qd_c + acc * age
         else:
             q_t, qd_t = q_c, qd_c
+        on_path = None
         if sample and moving:
             if np.all(np.abs(q_t - q_r) <= self._step_tol) and np.all(np.abs(qd_t) <= self.speed):
                 self.q, self.qd = np.array(q_t, dtype=np.float64), np.array(qd_t, dtype=np.float64)
                 self.lag = 0.0
+                self.on_path = self._all
                 self.passed += 1
                 return self.q, self.qd, True
-            found = self._delayed_point(q_c, qd_c, qdd_c, age, q_r, qd_r)
-            if found is not None:
-                self.q, self.qd, self.lag = found
+            q_d, qd_d, on_path, lag = self._delayed_point(q_c, qd_c, qdd_c, age, q_r, qd_r)
+            if on_path.all():
+                self.q, self.qd, self.lag = q_d, qd_d, lag
+                self.on_path = self._all
                 self.passed += 1
                 self.delayed += 1
                 return self.q, self.qd, True
@@ -202,41 +211,58 @@ class JointInterpolator:
         if not moving:
             # The target rests: approach it so as to stop there (within a).
             cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
+        elif sample and qdd_c is not None:
+            # A moving target accelerates: the reference may follow its acceleration, and a
+            # on top to close the gap (with a alone it falls ever further behind a reach).
+            a = a + np.abs(qdd_c)
         v = np.sign(e) * np.minimum(cap, mag / dt)
         qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
         np.clip(qd_new, -self.speed, self.speed, out=qd_new)
-        self.q = q_r + qd_new * dt
+        q_new = q_r + qd_new * dt
+        if on_path is not None and on_path.any():
+            # The joints with a point of the trajectory within reach take it; the others
+            # catch up.
+            q_new = np.where(on_path, q_d, q_new)
+            qd_new = np.where(on_path, qd_d, qd_new)
+        self.q = q_new
         self.qd = qd_new
+        self.on_path = on_path if on_path is not None else self._none
         self.interpolated += 1
         return self.q, self.qd, False
 
     def _delayed_point(
         self, q_c: Array, qd_c: Array, qdd_c: Array | None, age: float, q_r: Array, qd_r: Array
-    ) -> tuple[Array, Array, float] | None:
-        """The latest point of the loop's trajectory, at most ``extrapolate_s`` before the
-        command's time, that the reference reaches this period without speeding up.
+    ) -> tuple[Array, Array, NDArray[np.bool_], float]:
+        """Per joint, the latest point of the loop's trajectory, at most ``extrapolate_s``
+        before the command's time, that the reference reaches this period without speeding up.
 
         The reference then follows the trajectory a little late (``lag`` [s]) instead of
         leaving it: after a late command, or the newest of two arriving together, it is a
         period behind the trajectory, and the next commands are where the trajectory is a
         period further on. Each joint moves at most ``max(catch_up_speed, |qd|)`` (its own
         speed on the trajectory, or the reference's) over the period, so the lag shrinks
-        where a joint has headroom and holds where it runs at its trajectory's speed. None
-        when no such point exists (the catch-up path).
+        where a joint has headroom and holds where it runs at its trajectory's speed. Each
+        joint finds its own point (a joint that lagged more than another recovers on its own).
+
+        Returns:
+            ``(q, qd, found, lag)``: the points (n_arms, n_joints), where one was found, and
+            the largest lag among the found ones [s].
         """
         dt = self.dt
         taus = age - self._lags
         taus = taus[taus >= -self.extrapolate_s]
         if taus.size == 0:
-            return None
+            none = np.zeros(q_r.shape, dtype=bool)
+            return q_r, qd_r, none, 0.0
         tau = taus[:, None, None]
         acc = 0.0 if qdd_c is None else qdd_c
         q = q_c + qd_c * tau + 0.5 * acc * tau * tau
         qd = qd_c + acc * tau
         bound = np.maximum(np.maximum(self._catch_up, np.abs(qd)), np.abs(qd_r)) * (dt * (1.0 + 1e-6))
-        ok = np.all(np.abs(q - q_r) <= bound, axis=(1, 2)) & np.all(np.abs(qd) <= self.speed, axis=(1, 2))
-        hits = np.flatnonzero(ok)
-        if hits.size == 0:
-            return None
-        i = int(hits[0])
-        return q[i].copy(), qd[i].copy(), float(age - taus[i])
+        ok = (np.abs(q - q_r) <= bound) & (np.abs(qd) <= self.speed)
+        found = ok.any(axis=0)
+        first = np.argmax(ok, axis=0)  # the latest point per joint (taus decrease)
+        q_d = np.take_along_axis(q, first[None], axis=0)[0]
+        qd_d = np.take_along_axis(qd, first[None], axis=0)[0]
+        lag = float(np.max(age - taus[first][found])) if found.any() else 0.0
+        return q_d, qd_d, found, lag

@@ -175,6 +175,10 @@ class VirtualCellConfig:
         wait_clients_s: Give up (exit) if the clients are not there within this time [s].
         linger_s: After the task, keep serving at most this long [s] (until a STOP at rest).
         require_mocap_client: Wait for a motion-capture client before starting.
+        realtime_priority: SCHED_FIFO priority of the cell's cycle, or None (a robot
+            controller runs real-time; on a loaded host an unprivileged cell falls behind its
+            clock and catches up in bursts).
+        cpus: CPUs to pin the cell to, or None.
     """
 
     robot_bind: Address = ("127.0.0.1", 15500)
@@ -187,6 +191,8 @@ class VirtualCellConfig:
     wait_clients_s: float = 60.0
     linger_s: float = 3.0
     require_mocap_client: bool = True
+    realtime_priority: int | None = None
+    cpus: frozenset[int] | None = None
 
 
 class _Outbox:
@@ -438,7 +444,12 @@ class VirtualCell:
             on_ready: Called with the bound addresses before the first tick.
             on_task_over: Called with the judgement when the task ends (the cell keeps serving).
         """
-        clock = FixedRateClock(1.0 / self.dt, manage_gc=True)
+        clock = FixedRateClock(
+            1.0 / self.dt,
+            manage_gc=True,
+            realtime_priority=self.config.realtime_priority,
+            cpus=set(self.config.cpus) if self.config.cpus is not None else None,
+        )
         self.begin(on_task_over)
         if on_ready is not None:
             on_ready(self.addresses)
@@ -589,6 +600,11 @@ class VirtualCell:
             "stopped_at_rest": self._stopped_at_rest,
             "task_time_slipped_s": self.slipped_s,
             "clock": self.clock_stats,
+            "interpolator": {
+                "passed": self.interpolator.passed,
+                "delayed": self.interpolator.delayed,
+                "interpolated": self.interpolator.interpolated,
+            },
         }
         return self.summary
 
