@@ -83,6 +83,20 @@ def test_feed_forward_is_the_difference_of_two_ik_speeds_over_the_tick():
         np.testing.assert_allclose(b.qdd, (b.qd - a.qd) / DT)
 
 
+def test_feed_forward_with_a_time_constant_is_the_low_pass_of_the_differences():
+    tau = 0.01
+    planner = make_planner("perturb", ScenarioConfig(), experiment_object("perturb"), 0.0)
+    ik = MultiArmIK(CELL, IKConfig(speed_scale=0.8))
+    steps = _ticks(PlanningStage(planner, ik, ArmStateFilter(0.0), DT, feedforward_tau_s=tau), 6)
+    a = DT / (tau + DT)
+    expected = None
+    for (_, prev), (_, step) in zip(steps, steps[1:]):
+        raw = (step.qd - prev.qd) / DT
+        expected = raw if expected is None else a * raw + (1.0 - a) * expected
+        np.testing.assert_allclose(step.qdd, expected, rtol=1e-12, atol=1e-9)
+    assert not np.allclose(steps[-1][1].qdd, (steps[-1][1].qd - steps[-2][1].qd) / DT)
+
+
 def test_perfect_mode_solves_from_the_measured_angles_every_tick_without_feed_forward():
     stage = _stage(IKMode.PERFECT)
     assert stage.perfect and not stage.feedforward

@@ -193,8 +193,11 @@ class PlanningStage:
             return PlanStep(res.q_next, qd_cmd, None, res.position_reached, res.orientation_reached)
         if self._qd_prev is not None and self.feedforward:
             raw = (qd_cmd - self._qd_prev) / dt
-            a = dt / (self._tau + dt)
-            self._qdd = raw * a + (1.0 - a) * (self._qdd if self._qdd is not None else raw)
-            qdd = self._qdd
+            if self._tau > 0.0 and self._qdd is not None:
+                a = dt / (self._tau + dt)
+                raw *= a
+                raw += (1.0 - a) * self._qdd
+            # Without a time constant the filter passes the raw difference as it is.
+            self._qdd = qdd = raw
         self._qd_prev = qd_cmd
         return PlanStep(res.q_next, qd_cmd, qdd, res.position_reached, res.orientation_reached)

@@ -109,6 +109,10 @@ class ClearanceLimit(mink.Limit):
         self._index = np.zeros(n_pairs, dtype=np.int64)
         self._jac = np.zeros((n_pairs, 2, 3, model.nv))
         self._candidates = np.zeros(n_pairs, dtype=np.int64)
+        # What a step without a pair in range returns (most steps: the arms apart).
+        self._no_pairs: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+        self._no_distances: Array = np.zeros(0)
+        self._no_rows = mink.Constraint()
         self._pair_list = [
             (int(g1), int(g2), int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2]))
             for g1, g2 in self.geom_id_pairs
@@ -190,6 +194,9 @@ class ClearanceLimit(mink.Limit):
         n_candidates = kernels.broadphase(
             data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2, out
         )
+        if n_candidates == 0:
+            self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
+            return self._no_rows
         for k in out[:n_candidates].tolist():
             g1, g2, b1, b2 = self._pair_list[k]
             segment = fromto[m]
@@ -201,10 +208,11 @@ class ClearanceLimit(mink.Limit):
             dist[m] = d
             index[m] = k
             m += 1
+        if m == 0:
+            self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
+            return self._no_rows
         self.active_pairs = index[:m].copy()
         self.active_distances = dist[:m].copy()
-        if m == 0:
-            return mink.Constraint()
         # n^T (J_2 - J_1) is how fast the witness points move apart along the normal; the row
         # is its negative for separated geoms, itself for penetrating ones (the witness points
         # swap sides). Coincident witness points give no direction: any unit normal will do
