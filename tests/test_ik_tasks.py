@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import mink
 import numpy as np
+import pytest
 
 from coreach.robots.cell_config import CellConfig
 from coreach.robots.ik import IKConfig, MultiArmIK
@@ -77,3 +78,30 @@ def test_a_grasp_symmetry_axis_frees_the_rotation_about_it_only() -> None:
             np.testing.assert_allclose(np.linalg.norm(e[3:]), np.linalg.norm(plain[1][3:]), rtol=1e-9)
     ik.tasks.set_symmetry_axes(None)
     assert all(t.compute_qp_residual(ik.configuration)[0].shape == (6, ik.model.nv) for t in ik.tasks.frame_tasks)
+
+
+def test_a_grasp_frame_task_s_residual_is_its_weight_on_mink_s_error_and_jacobian() -> None:
+    """The weighted residual (mink's own, re-weighted) equals the weight matrix applied to mink's
+    error and Jacobian, with every cost positive and with a zero orientation cost."""
+    from coreach.robots.ik.tasks import GraspFrameTask
+
+    cfg = CellConfig.default()
+    rng = np.random.default_rng(4)
+    for orientation_cost in (0.7, 0.0):
+        ik = MultiArmIK(cfg, IKConfig(orientation_cost=orientation_cost))
+        task = ik.tasks.frame_tasks[1]
+        assert isinstance(task, GraspFrameTask)
+        task.lm_damping = 0.3
+        task.gain = 0.8
+        for _ in range(3):
+            ik.fk(rng.uniform(ik.lower, ik.upper))
+            p, quat = ik.fk(rng.uniform(ik.lower, ik.upper))
+            ik.tasks.set_targets(p, quat)
+            ik.fk(rng.uniform(ik.lower, ik.upper))
+            task.set_symmetry_axis(rng.normal(size=3), 0.25)
+            W, e, mu = task.compute_qp_residual(ik.configuration)
+            weight = task._weight
+            e_ref = weight @ (-task.gain * task.compute_error(ik.configuration))
+            np.testing.assert_allclose(W, weight @ task.compute_jacobian(ik.configuration), rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(e, e_ref, rtol=1e-12, atol=1e-14)
+            assert mu == pytest.approx(0.3 * float(e_ref @ e_ref), rel=1e-12)

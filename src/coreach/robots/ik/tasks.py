@@ -48,12 +48,16 @@ class GraspFrameTask(mink.FrameTask):
     """
 
     _weight: Array | None = None
+    # The weight over mink's own, weight diag(cost)^-1 (6, 6): mink's weighted residual (one
+    # frame-pose fetch for the error and the Jacobian) times it is this task's. None when a cost
+    # is zero (the error and the Jacobian are then weighted from scratch).
+    _reweight: Array | None = None
 
     def set_symmetry_axis(self, axis: ArrayLike | None, fraction: float = SYMMETRY_COST_FRACTION) -> None:
         """Weight the rotation about ``axis`` (3,) (frame coordinates; None: no axis) by
         ``fraction`` in [0, 1] of ``orientation_cost``."""
         if axis is None:
-            self._weight = None
+            self._weight = self._reweight = None
             return
         a = np.asarray(axis, dtype=np.float64).reshape(3)
         a = a / np.linalg.norm(a)
@@ -61,12 +65,18 @@ class GraspFrameTask(mink.FrameTask):
         weight[:3, :3] = np.diag(self.cost[:3])
         weight[3:, 3:] = self.cost[3:, None] * (np.eye(3) - (1.0 - float(fraction)) * np.outer(a, a))
         self._weight = weight
+        cost = np.asarray(self.cost, dtype=np.float64)
+        self._reweight = weight / cost[None, :] if bool(np.all(cost > 0.0)) else None
 
     def compute_qp_residual(self, configuration: mink.Configuration) -> tuple[Array, Array, float]:
         """``(W J, W (-gain e), lm_damping |W (-gain e)|^2)``, mink's triple with the weight matrix
         ``W`` in place of ``diag(cost)``."""
         if self._weight is None:
             return super().compute_qp_residual(configuration)
+        if self._reweight is not None:
+            jacobian, error, _ = super().compute_qp_residual(configuration)
+            error = self._reweight @ error
+            return self._reweight @ jacobian, error, self.lm_damping * float(error @ error)
         weight = self._weight
         error = weight @ (-self.gain * self.compute_error(configuration))
         return weight @ self.compute_jacobian(configuration), error, self.lm_damping * float(error @ error)
