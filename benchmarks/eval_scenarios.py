@@ -47,6 +47,8 @@ def evaluate(name: str, n: int) -> dict:
         "median_alignment": _median([r.get("alignment") for r in runs]),
         # The same against the speed the arms reach with the grasp orientation held.
         "median_alignment_held_orientation": _median([r.get("alignment_held_orientation") for r in runs]),
+        # And against the speed they reach moving along the object's path (none across it).
+        "median_alignment_along_path": _median([r.get("alignment_along_path") for r in runs]),
         "runs_without_arrival": sum(r["arrival_spread_s"] is None for r in runs),
         "median_t_intercept_s": _median([r["t_intercept"] for r in runs]),
         "min_arm_distance_m": min(r["min_arm_distance_m"] for r in runs),

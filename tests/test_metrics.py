@@ -481,3 +481,36 @@ def test_held_orientation_bound_rejects_bad_input_and_a_still_object():
         metrics.held_orientation_bounds(J, Jr * np.nan, np.array([1.0, 0, 0]), qd_max)
     with pytest.raises(InvalidInputError, match="qd_max"):
         metrics.held_orientation_bounds(J, Jr, np.array([1.0, 0, 0]), np.array([[2.0, 0.0]]))
+
+
+def test_a_hand_that_can_only_move_diagonally_has_no_speed_along_the_path():
+    # One joint moving the hand diagonally in xz: its free bound along x counts the speed it
+    # gains only by sweeping along z at the same time; moving with an object along x it has none.
+    J = np.array([[[1.0], [0.0], [1.0]]])
+    qd_max = np.array([[2.0]])
+    v_x = np.array([-3.0, 0.0, 0.0])
+    assert metrics.alignment_bounds(J, v_x, qd_max)[0] == pytest.approx(2.0)
+    assert metrics.along_path_bounds(J, v_x, qd_max)[0] == pytest.approx(0.0, abs=1e-9)
+    # A second joint along z cancels the sweep, as far as its own speed allows.
+    J2 = np.array([[[1.0, 0.0], [0.0, 0.0], [1.0, 1.0]]])
+    qd2 = np.array([[2.0, 3.0]])
+    assert metrics.along_path_bounds(J2, v_x, qd2)[0] == pytest.approx(2.0)
+    assert metrics.along_path_bounds(J2, v_x, np.array([[2.0, 1.0]]))[0] == pytest.approx(1.0)
+    assert metrics.along_path_bounds(J2, np.array([0.01, 0.0, 0.0]), qd2) is None
+
+
+def test_along_path_bound_is_the_lp_optimum_with_no_velocity_across_the_path():
+    from scipy.optimize import linprog
+
+    rng = np.random.default_rng(7)
+    J = rng.normal(size=(2, 3, 7))
+    qd_max = rng.uniform(0.5, 2.0, (2, 7))
+    v = np.array([-3.3, 0.1, -2.2])
+    path = metrics.along_path_bounds(J, v, qd_max)
+    free = metrics.alignment_bounds(J, v, qd_max)
+    u = v / np.linalg.norm(v)
+    across = np.eye(3) - np.outer(u, u)
+    for a in range(2):
+        res = linprog(-(u @ J[a]), A_eq=across @ J[a], b_eq=np.zeros(3), bounds=list(zip(-qd_max[a], qd_max[a])))
+        assert path[a] == pytest.approx(-res.fun, rel=1e-7)
+        assert 0.0 < path[a] < free[a]
