@@ -105,3 +105,18 @@ def test_a_grasp_frame_task_s_residual_is_its_weight_on_mink_s_error_and_jacobia
             np.testing.assert_allclose(W, weight @ task.compute_jacobian(ik.configuration), rtol=1e-12, atol=1e-14)
             np.testing.assert_allclose(e, e_ref, rtol=1e-12, atol=1e-14)
             assert mu == pytest.approx(0.3 * float(e_ref @ e_ref), rel=1e-12)
+
+
+def test_convergence_ignores_a_turn_about_the_symmetry_axis_only() -> None:
+    from coreach.so3 import quat_from_axis_angle, quat_multiply
+
+    cfg = CellConfig.default()
+    tasks = MultiArmIK(cfg).tasks
+    p = np.zeros((2, 3))
+    q_t = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    about = quat_multiply(q_t, quat_from_axis_angle(np.array([0.0, 1.0, 0.0]), 0.4)[None])
+    across = quat_multiply(q_t, quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.4)[None])
+    assert not tasks.converged(p, about, p, q_t, 1e-5)
+    tasks.set_symmetry_axes(np.tile([0.0, 1.0, 0.0], (2, 1)))
+    assert tasks.converged(p, about, p, q_t, 1e-5)
+    assert not tasks.converged(p, across, p, q_t, 1e-5)

@@ -141,6 +141,8 @@ class ArmTasks:
             self.posture_task = mink.PostureTask(model, cost=config.posture_cost)
             self.posture_task.set_target(q_posture)
         self.tasks: list[mink.Task] = list(self.frame_tasks)
+        #: Grasp-symmetry axes (n_arms, 3) in the site frames, or None (:meth:`set_symmetry_axes`).
+        self.symmetry_axes: Array | None = None
         if self.posture_task is not None:
             self.tasks.append(self.posture_task)
 
@@ -162,11 +164,13 @@ class ArmTasks:
         if fraction is None:
             fraction = SYMMETRY_COST_FRACTION
         if axes is None:
+            self.symmetry_axes = None
             for task in self.frame_tasks:
                 task.set_symmetry_axis(None)
             return
         a = np.asarray(axes, dtype=np.float64).reshape(len(self.frame_tasks), 3)
-        for task, axis in zip(self.frame_tasks, a):
+        self.symmetry_axes = a / np.linalg.norm(a, axis=1, keepdims=True)
+        for task, axis in zip(self.frame_tasks, self.symmetry_axes):
             task.set_symmetry_axis(axis, fraction)
 
     def set_posture(self, q_posture: Array) -> None:
@@ -178,7 +182,12 @@ class ArmTasks:
         self, p_reached: Array, quat_reached: Array, p_target: Array, q_target: Array, tol: float
     ) -> bool:
         """Whether every arm is within ``tol`` [m] of its target position and ``10 tol`` [rad] of
-        its target orientation."""
+        its target orientation (up to a turn about its grasp-symmetry axis, if it has one)."""
+        if self.symmetry_axes is not None:
+            from coreach.ds.symmetry import remove_twist
+
+            zero = np.zeros((len(q_target), 3))
+            quat_reached = remove_twist(quat_reached, zero, q_target, zero, self.symmetry_axes)[0]
         pos = np.linalg.norm(p_reached - p_target, axis=1)
         dots = np.abs(np.sum(quat_reached * q_target, axis=1))
         ang = 2.0 * np.arccos(np.minimum(dots, 1.0))
