@@ -6,7 +6,7 @@ consider such a symmetry. coreach lets an object declare one axis (object frame)
 then treats a measured hand orientation as the representative of its class closest to the
 virtual reaching point (:func:`remove_twist`): the rotation about the axis relative to the
 virtual point is not a deviation, so it neither drags the virtual object (Eq. 1', 2) nor is
-commanded back (Eq. 3), and the IK may leave it free (``coreach.robots.ik.GraspFrameTask``).
+commanded back (Eq. 3), and the IK may leave it free (``coreach.robots.ik.tasks.GraspFrameTask``).
 Positions are unchanged: the reaching point lies on the axis.
 
 Quaternions are (w, x, y, z); every array is shaped (n_arms, ...).
