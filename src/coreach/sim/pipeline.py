@@ -146,7 +146,7 @@ IK_DEFAULTS: dict[str, dict[str, Any]] = {name: dict(_IK_COMMON) for name in ("t
 INTERCEPT_DEFAULTS: dict[str, Any] = {"min_score": 0.5, "max_ee_speed": 2.0}
 """Intercept-search defaults: targets kept a little inside the workspace boundary."""
 
-_EXCLUDED_PLANNER_KEYS = ("p_reach_in_object", "q_reach_in_object", "vo_dynamics")
+_EXCLUDED_PLANNER_KEYS = ("p_reach_in_object", "q_reach_in_object", "vo_dynamics", "grasp_symmetry_axis")
 
 
 def learn_workspaces(cell_config: CellConfig) -> list:
