@@ -196,3 +196,20 @@ def test_every_settable_key_refuses_a_value_of_the_wrong_type(tmp_path, table, k
     with pytest.raises(ConfigurationError) as info:
         _load(tmp_path, f"[{table}]\n{key} = {wrong}\n")
     assert f"scenario.toml:2: {table}.{key}" in str(info.value)
+
+
+def test_an_objects_grasp_symmetry_axis_is_read_and_an_empty_one_is_none(tmp_path):
+    from coreach.sim.scenarios import experiment_object
+
+    cfg = _load(tmp_path, '[object]\nkind = "box"\ngrasp_symmetry_axis = [0.0, 0.0, 2.0]\n')
+    assert list(experiment_object("handover", cfg).grasp_symmetry_axis) == [0.0, 0.0, 1.0]
+    # The throw's rod declares its axis; a table that leaves the key out keeps it, [] removes it.
+    assert list(experiment_object("throw").grasp_symmetry_axis) == [0.0, 1.0, 0.0]
+    assert experiment_object("perturb").grasp_symmetry_axis is None
+    assert experiment_object("throw", _load(tmp_path, "[object]\nmass = 0.4\n")).grasp_symmetry_axis is not None
+    none = _load(tmp_path, "[object]\ngrasp_symmetry_axis = []\n")
+    assert experiment_object("throw", none).grasp_symmetry_axis is None
+    with pytest.raises(ConfigurationError, match=r"scenario.toml:2: object.grasp_symmetry_axis"):
+        _load(tmp_path, "[object]\ngrasp_symmetry_axis = [0.0, 0.0, 0.0]\n")
+    with pytest.raises(ConfigurationError, match="planner.grasp_symmetry_axis"):
+        _load(tmp_path, "[planner]\ngrasp_symmetry_axis = [0.0, 1.0, 0.0]\n")
