@@ -268,3 +268,86 @@ def test_time_uniform_frames_cover_the_span() -> None:
     bunched = np.r_[np.arange(99) * 1e-12, 1.0]
     size = kernels.time_uniform_frames(bunched, 0, 100, 16, out)
     assert size == 16 and out[0] == 0 and out[15] == 99 and (np.diff(out[:16]) > 0).all()
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_mixture_below_a_floor_is_a_bound_below_it(seed: int) -> None:
+    """With a floor, mixture_at returns the density where it may reach the floor, else a value
+    between the density and the floor (what a search that only needs "below" reads)."""
+    rng = np.random.default_rng(seed)
+    W = rng.normal(size=(6, 10))
+    W[:, 0:3] = -np.abs(W[:, 0:3]) * 5.0
+    comp = np.empty(6)
+    for _ in range(200):
+        x, y, z = rng.normal(size=3)
+        exact = kernels.mixture_at(x, y, z, W, 6, comp, -np.inf)
+        assert exact == pytest.approx(float(logsumexp(W @ quadratic_features(np.array([[x, y, z]])))), rel=1e-13, abs=1e-12)
+        floor = exact + rng.normal() * 3.0
+        got = kernels.mixture_at(x, y, z, W, 6, comp, floor)
+        assert got == exact or exact <= got < floor
+
+
+def _intercept_at_frame_twin(c, k, refine, p_near, now, reaction, min_score, assignment, q_reach):  # type: ignore[no-untyped-def]
+    """InterceptPlanner.replan's rule-2 refinement as written before the fused kernel: each
+    segment projection (nearest first) scored by intercept_pose until one passes, else frame k."""
+    n = assignment.size
+    t_c, p_c, q_c = np.empty(2), np.empty((2, 3)), np.empty((2, 4))
+    count = kernels.segment_projections(p_near, k, c["t"], c["p"], c["q"], t_c, p_c, q_c) if refine else 0
+    poses = [(float(t_c[i]), p_c[i], q_c[i]) for i in range(count)] + [(float(c["t"][k]), c["p"][k], c["q"][k])]
+    for i, (t_star, p_star, q_star) in enumerate(poses):
+        out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+        score, _ = kernels.intercept_pose(p_star, q_star, assignment, c["p_reach"], q_reach, c["checked"], c["p_ee"],
+                                          c["inv_speed"], (t_star - now) - reaction, True, c["W"], c["counts"],
+                                          c["thresholds"], *out)
+        if i == len(poses) - 1 or (score >= min_score and float(out[5].min()) >= 0.0):
+            return t_star, score, out
+    raise AssertionError
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_intercept_at_frame_equals_the_refinement_it_fused(seed: int) -> None:
+    c = _search_case(seed, m=40)
+    rng = np.random.default_rng(seed)
+    q_reach = _unit(rng, c["p_reach"].shape[0])
+    n = c["p_ee"].shape[0]
+    scratch = np.empty(2), np.empty((2, 3)), np.empty((2, 4))
+    for trial in range(20):
+        k = int(rng.integers(0, 40))
+        refine = trial % 4 != 0
+        p_near = c["p"][k] + rng.normal(size=3) * 0.1
+        now, min_score = float(rng.uniform(-0.5, 0.5)), float(rng.normal() * 2.0)
+        assignment = c["assignments"][trial % c["assignments"].shape[0]]
+        out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+        t_star, score = kernels.intercept_at_frame(
+            k, c["t"], c["p"], c["q"], refine, p_near, now, 0.05, min_score, assignment, c["p_reach"], q_reach,
+            c["checked"], c["p_ee"], c["inv_speed"], c["W"], c["counts"], c["thresholds"], *out, *scratch,
+        )
+        t_ref, score_ref, out_ref = _intercept_at_frame_twin(c, k, refine, p_near, now, 0.05, min_score, assignment, q_reach)
+        assert t_star == t_ref and score == score_ref
+        for got, ref in zip(out, out_ref):
+            np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("fault", ["none", "now", "p_ee_nan", "p_ee_far", "path"])
+def test_replan_fault_checks_the_inputs_then_the_path_and_finds_the_window(fault: str) -> None:
+    rng = np.random.default_rng(9)
+    t, p, q = np.sort(rng.uniform(0.0, 2.0, 50)), rng.normal(size=(50, 3)), _unit(rng, 50)
+    p_ee = rng.normal(size=(2, 3))
+    now = 0.7
+    if fault == "now":
+        now = np.nan
+    elif fault == "p_ee_nan":
+        p_ee[1, 2] = np.nan
+    elif fault == "p_ee_far":
+        p_ee[0, 0] = -2e6
+    elif fault == "path":
+        t[5] = t[4]
+    window = np.zeros(2, dtype=np.int64)
+    code = kernels.replan_fault(now, 1.0, p_ee, t, p, q, 1e6, window)
+    if fault in ("now", "p_ee_nan", "p_ee_far"):
+        assert code == kernels.REPLAN_INPUT_FAULT
+    elif fault == "path":
+        assert code == kernels.path_fault(t, p, q, 1e6) == kernels.PATH_ORDER
+    else:
+        assert code == kernels.PATH_OK
+        assert tuple(window) == (int(t.searchsorted(now, side="left")), int(t.searchsorted(now + 1.0, side="right")))

@@ -17,10 +17,10 @@ import numba
 import numpy as np
 
 __all__ = [
-    "PATH_OK", "PATH_NONFINITE", "PATH_POSITION", "PATH_ORDER", "PATH_ZERO_QUATERNION",
-    "mixture_log_likelihood", "mixture_at", "path_fault", "first_feasible_frame", "time_uniform_frames",
+    "PATH_OK", "PATH_NONFINITE", "PATH_POSITION", "PATH_ORDER", "PATH_ZERO_QUATERNION", "REPLAN_INPUT_FAULT",
+    "replan_fault", "mixture_log_likelihood", "mixture_at", "path_fault", "first_feasible_frame", "time_uniform_frames",
     "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame", "intercept_pose",
-    "segment_projections", "reaching_points", "own_points_in_time",
+    "segment_projections", "intercept_at_frame", "reaching_points", "own_points_in_time",
 ]
 
 
@@ -48,13 +48,21 @@ def mixture_log_likelihood(points: np.ndarray, feature_weights: np.ndarray, out:
     k_count = feature_weights.shape[0]
     comp = np.empty(k_count)
     for i in range(points.shape[0]):
-        out[i] = mixture_at(points[i, 0], points[i, 1], points[i, 2], feature_weights, k_count, comp)
+        out[i] = mixture_at(points[i, 0], points[i, 1], points[i, 2], feature_weights, k_count, comp, -np.inf)
 
 
 @numba.njit(cache=True)
-def mixture_at(x: float, y: float, z: float, feature_weights: np.ndarray, k_count: int, comp: np.ndarray) -> float:
+def mixture_at(
+    x: float, y: float, z: float, feature_weights: np.ndarray, k_count: int, comp: np.ndarray, floor: float,
+) -> float:
     """Log-density at one point (x, y, z) [m] of the mixture of the first ``k_count`` rows of
-    ``feature_weights`` (see :func:`mixture_log_likelihood`); ``comp`` (>= k_count) is scratch."""
+    ``feature_weights`` (see :func:`mixture_log_likelihood`); ``comp`` (>= k_count) is scratch.
+
+    A search only needs to know that a point scores below ``floor``: when the bound
+    ``max_k c_k + log K`` (the log-sum-exp is at most its largest term plus ``log K``) already
+    is, that bound (below ``floor``, above the density) is returned without the exponentials.
+    ``floor = -inf``: always the density.
+    """
     top = -np.inf
     for k in range(k_count):
         w = feature_weights[k]
@@ -64,6 +72,11 @@ def mixture_at(x: float, y: float, z: float, feature_weights: np.ndarray, k_coun
         )
         comp[k] = v
         top = max(top, v)
+    # An upper bound as computed (log is monotone, the sum at most K); the margin below the
+    # floor keeps it below after the caller subtracts a threshold (round-off 1e-16 relative).
+    bound = top + math.log(k_count)
+    if bound < floor - 1e-9 * (1.0 + abs(floor)):  # False for NaN and for floor = -inf
+        return bound
     total = 0.0
     for k in range(k_count):
         total += math.exp(comp[k] - top)
@@ -106,6 +119,33 @@ def path_fault(times: np.ndarray, positions: np.ndarray, orientations: np.ndarra
             return PATH_ZERO_QUATERNION
     return PATH_OK
 
+
+REPLAN_INPUT_FAULT = -1
+"""Code of :func:`replan_fault`: ``now`` not finite or an end-effector coordinate beyond the bound."""
+
+
+@numba.njit(cache=True)
+def replan_fault(
+    now: float, horizon: float, p_ee: np.ndarray, times: np.ndarray, positions: np.ndarray,
+    orientations: np.ndarray, bound: float, window: np.ndarray,
+) -> int:
+    """The checks of one re-plan in one call: :data:`REPLAN_INPUT_FAULT` if ``now`` [s] is not
+    finite or an end-effector coordinate ``p_ee`` (n, 3) [m] is not within ``bound`` (NaN fails),
+    else :func:`path_fault` of the path; when that is :data:`PATH_OK`, ``window`` (2,) receives
+    the frames of ``[now, now + horizon]``: the first time at or after ``now`` and one past the
+    last at or before ``now + horizon`` (``numpy.searchsorted`` left and right)."""
+    if not math.isfinite(now):
+        return REPLAN_INPUT_FAULT
+    for j in range(p_ee.shape[0]):
+        for c in range(3):
+            if not abs(p_ee[j, c]) <= bound:
+                return REPLAN_INPUT_FAULT
+    code = path_fault(times, positions, orientations, bound)
+    if code != PATH_OK:
+        return code
+    window[0] = np.searchsorted(times, now, side="left")
+    window[1] = np.searchsorted(times, now + horizon, side="right")
+    return PATH_OK
 
 @numba.njit(cache=True)
 def _rotation_form(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-def]
@@ -172,7 +212,10 @@ def _frame_feasibility(
                 x = px + r00 * u + r01 * v + r02 * w
                 y = py + r10 * u + r11 * v + r12 * w
                 z = pz + r20 * u + r21 * v + r22 * w
-                score[j, i] = mixture_at(x, y, z, feature_weights[j], n_components[j], comp) - thresholds[j]
+                # Below the cutoff, any value below it does (the arm fails or cannot be best).
+                score[j, i] = mixture_at(
+                    x, y, z, feature_weights[j], n_components[j], comp, cutoff + thresholds[j]
+                ) - thresholds[j]
                 state[j, i] = 2
                 scored = True
             low = min(low, score[j, i])
@@ -414,7 +457,7 @@ def intercept_pose(
         u, v, w = checked[j, i, 0], checked[j, i, 1], checked[j, i, 2]
         scores[j] = mixture_at(
             p_[0] + r00 * u + r01 * v + r02 * w, p_[1] + r10 * u + r11 * v + r12 * w,
-            p_[2] + r20 * u + r21 * v + r22 * w, feature_weights[j], n_components[j], comp,
+            p_[2] + r20 * u + r21 * v + r22 * w, feature_weights[j], n_components[j], comp, -np.inf,
         ) - thresholds[j]
         if timed:
             dx, dy, dz = x - p_ee[j, 0], y - p_ee[j, 1], z - p_ee[j, 2]
@@ -515,6 +558,39 @@ def own_points_in_time(
         out[k] = ok
 
 
+@numba.njit(cache=True)
+def intercept_at_frame(
+    k: int, t: np.ndarray, p: np.ndarray, q: np.ndarray, refine: bool, p_near: np.ndarray, now: float,
+    reaction_time: float, min_score: float, assignment: np.ndarray, p_reach: np.ndarray, q_reach: np.ndarray,
+    checked: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray, feature_weights: np.ndarray,
+    n_components: np.ndarray, thresholds: np.ndarray, p_object: np.ndarray, q_object: np.ndarray,
+    p_targets: np.ndarray, q_targets: np.ndarray, scores: np.ndarray, slack: np.ndarray,
+    t_c: np.ndarray, p_c: np.ndarray, q_c: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """The intercept at the chosen frame ``k`` of ``t, p, q``, in one call: with ``refine``, the
+    first of :func:`segment_projections` of ``p_near`` (nearest first) whose targets all score
+    at least ``min_score`` and are all reached in time (slack >= 0), else frame ``k`` itself;
+    its targets by :func:`intercept_pose` (timed, ``time_left = (t* - now) - reaction_time``),
+    written to the outputs as there. ``t_c`` (2,), ``p_c`` (2, 3), ``q_c`` (2, 4) are scratch.
+    Returns ``(t*, score)``."""
+    count = segment_projections(p_near, k, t, p, q, t_c, p_c, q_c) if refine else 0
+    for c in range(count):
+        score, _ = intercept_pose(
+            p_c[c], q_c[c], assignment, p_reach, q_reach, checked, p_ee, inv_speed, (t_c[c] - now) - reaction_time,
+            True, feature_weights, n_components, thresholds, p_object, q_object, p_targets, q_targets, scores, slack,
+        )
+        in_time = True
+        for j in range(slack.shape[0]):
+            in_time = in_time and slack[j] >= 0.0  # False for NaN, as numpy's min
+        if score >= min_score and in_time:
+            return t_c[c], score
+    score, _ = intercept_pose(
+        p[k], q[k], assignment, p_reach, q_reach, checked, p_ee, inv_speed, (t[k] - now) - reaction_time,
+        True, feature_weights, n_components, thresholds, p_object, q_object, p_targets, q_targets, scores, slack,
+    )
+    return t[k], score
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache): the mixture over contiguous and strided points, the search for writable and read-only
@@ -540,11 +616,18 @@ def warm_up() -> None:
         for arr in (tt, pp, qq):
             arr.setflags(write=not frozen)
         path_fault(tt, pp, qq, 1e6)
+        replan_fault(0.0, 1.0, p_ee, tt, pp, qq, 1e6, np.empty(2, dtype=np.int64))
         earliest_feasible_frame(tt, pp, qq, 3, p_reach, checked, p_ee, inv_speed, 0.0, perms, W, K, th, 0.0, ok, worst)
         nearest_feasible_frame(tt, pp, qq, p[0], 0.1, 3, p_reach, checked, p_ee, inv_speed, 0.0, perms, W, K, th,
                                0.0, ok, worst)
         best_scoring_frame(tt, pp, qq, 3, p_reach, checked, perms, W, K, th)
         segment_projections(p[0], 1, tt, pp, qq, np.empty(2), np.empty((2, 3)), np.empty((2, 4)))
+        for refine in (True, False):
+            intercept_at_frame(
+                1, tt, pp, qq, refine, p[0], 0.0, 0.0, 0.0, perms[0], p_reach, q_reach, checked, p_ee, inv_speed, W, K, th,
+                np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n),
+                np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+            )
         for p_star in (pp[1], p[1]):  # a path sample or a pose of the planner's own, either way
             for q_star in (qq[1], q[1]):
                 intercept_pose(p_star, q_star, perms[0], p_reach, q_reach, checked, p_ee, inv_speed, 0.0, True, W,

@@ -367,6 +367,10 @@ class InterceptPlanner:
         self._thresholds = np.array([ws.threshold for ws in models], dtype=np.float64)
         self._previous: _Previous | None = None
         self.rejected_inputs = 0
+        # Scratch of the refined rule 2 (kernels.intercept_at_frame): the two segment projections.
+        self._projections = (np.empty(2), np.empty((2, 3)), np.empty((2, 4)))
+        self._no_point = np.zeros(3)
+        self._window = np.zeros(2, dtype=np.int64)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -412,7 +416,10 @@ class InterceptPlanner:
         if not isinstance(path, PredictedPath):
             raise InvalidInputError("path", path, "a PredictedPath")
         # A private contiguous copy: the caller's array may be a strided or read-only view.
-        p_ee = np.array(as_array("p_ee_in_world", p_ee_in_world, (n, 3), finite=False), order="C")
+        if type(p_ee_in_world) is np.ndarray and p_ee_in_world.dtype == np.float64 and p_ee_in_world.shape == (n, 3):
+            p_ee = p_ee_in_world.copy()
+        else:
+            p_ee = np.array(as_array("p_ee_in_world", p_ee_in_world, (n, 3), finite=False), order="C")
         if type(now) is not float:
             if isinstance(now, (bool, np.bool_)) or not isinstance(now, (numbers.Real, Decimal)):
                 raise InvalidInputError("now", now, "a real number [s]")
@@ -420,16 +427,24 @@ class InterceptPlanner:
                 now = float(now)
             except (TypeError, ValueError, ArithmeticError) as exc:
                 raise InvalidInputError("now", now, "a real number [s]") from exc
-        if not (math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION):
+        # The input checks and the horizon's frames in one compiled call (kernels.replan_fault).
+        times = path.times
+        problem = _path_shape_problem(path)
+        if problem is None:
+            window = self._window
+            code = kernels.replan_fault(
+                now, cfg.horizon, p_ee, times, path.positions, path.orientations, MAX_POSITION, window
+            )
+            if code == kernels.REPLAN_INPUT_FAULT:
+                return self._rejected(p_ee, now, "non-finite now or end-effector position beyond MAX_POSITION")
+            problem = _PATH_PROBLEMS.get(code)
+        elif not (math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION):
             return self._rejected(p_ee, now, "non-finite now or end-effector position beyond MAX_POSITION")
-        problem = _path_problem(path)
         if problem is not None:
             return self._rejected(p_ee, now, problem)
 
-        times = path.times
         if cfg.time_step is None:
-            lo = int(times.searchsorted(now, side="left"))
-            hi = int(times.searchsorted(now + cfg.horizon, side="right"))
+            lo, hi = int(window[0]), int(window[1])
             if hi <= lo:
                 return self._infeasible(path, None, p_ee, now)
             t = times[lo:hi]
@@ -473,23 +488,26 @@ class InterceptPlanner:
             ):
                 a = prev.assignment_index
 
-        result = None
-        if rule == "nearest_previous" and cfg.refine and prev is not None:
-            # Interpolated poses nearest the previous intercept, nearest first; the first that
-            # passes the workspace and timing checks wins (it may lie just outside a sample
-            # that is itself infeasible, e.g. where the path enters the workspace).
-            t_c, p_c, q_c = np.empty(2), np.empty((2, 3)), np.empty((2, 4))
-            for c in range(kernels.segment_projections(prev.p_object, k, t, p_obj, q_obj, t_c, p_c, q_c)):
-                candidate = self._make_result(
-                    InterceptStatus.FEASIBLE, float(t_c[c]), p_c[c], q_c[c], a, p_ee, now, rule
-                )
-                if candidate.score >= cfg.min_score and float(candidate.time_slack.min()) >= 0.0:
-                    result = candidate
-                    break
-        if result is None:
-            result = self._make_result(
-                InterceptStatus.FEASIBLE, float(t[k]), p_obj[k], q_obj[k], a, p_ee, now, rule
-            )
+        # Rule 2 refined: the interpolated poses nearest the previous intercept, nearest first;
+        # the first that passes the workspace and timing checks wins (it may lie just outside a
+        # sample that is itself infeasible, e.g. where the path enters the workspace), else the
+        # frame itself. One compiled call (kernels.intercept_at_frame), its scratch kept.
+        refine = rule == "nearest_previous" and cfg.refine and prev is not None
+        assignment = self.assignments[a]
+        p_object, q_object = np.empty(3), np.empty(4)
+        p_targets, q_targets = np.empty((n, 3)), np.empty((n, 4))
+        scores, slack = np.empty(n), np.empty(n)
+        t_star, score = kernels.intercept_at_frame(
+            k, t, p_obj, q_obj, refine, prev.p_object if prev is not None else self._no_point, now, cfg.reaction_time,
+            cfg.min_score, assignment, self.p_reach_in_object, self.q_reach_in_object, self._checked, p_ee,
+            self._inv_speed, self._feature_weights, self._n_components, self._thresholds,
+            p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
+        )
+        result = InterceptResult(
+            status=InterceptStatus.FEASIBLE, t_intercept=float(t_star), p_object_in_world=p_object,
+            q_object_in_world=q_object, p_targets_in_world=p_targets, q_targets_in_world=q_targets,
+            assignment=assignment.copy(), score=score, time_slack=slack, rule=rule,
+        )
         self._previous = _Previous(
             result.t_intercept, result.p_object_in_world.copy(), result.q_object_in_world.copy(), a
         )
@@ -596,16 +614,16 @@ _PATH_PROBLEMS = {
 }
 
 
-def _path_problem(path: PredictedPath) -> str | None:
-    """Why ``path`` cannot be searched (NaN, zero quaternion, huge position, time order), or None.
+def _path_shape_problem(path: PredictedPath) -> str | None:
+    """Why ``path``'s arrays cannot be searched together (inconsistent shapes), or None.
 
-    :class:`PredictedPath` checks all of this on construction; a path built with
+    :class:`PredictedPath` checks its values on construction; a path built with
     :meth:`PredictedPath.from_trusted` is only as good as its producer, so every re-plan checks
-    again (one compiled pass, cheap next to the search).
+    them again (``kernels.replan_fault``, one compiled pass, cheap next to the search).
     """
     times, pos, ori = path.times, path.positions, path.orientations
     m = times.shape[0]
     if m < 1 or pos.shape != (m, 3) or ori.shape != (m, 4):
         return f"path arrays of inconsistent shapes {times.shape}, {pos.shape}, {ori.shape}"
-    code = kernels.path_fault(times, pos, ori, MAX_POSITION)
-    return _PATH_PROBLEMS.get(code)
+    return None
+
