@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from coreach.predict import ObjectTracker, TrackerConfig
 from coreach.predict.ballistic import BallisticConfig, fit_ballistic, fit_ballistic_from_sums, uses_closed_form
-from coreach.predict.moments import WindowMoments, features, window_line_fit, window_quadratic_fit
+from coreach.predict.moments import WindowMoments, features, window_line_fit
 from coreach.predict.spin import fit_spin, fit_spin_from_sums
 from coreach.so3 import quat_exp, quat_multiply
 
@@ -129,22 +129,3 @@ def test_state_and_predict_match_the_fits() -> None:
     with pytest.raises(Exception, match="times"):
         tracker.predict(np.array([t_q, t_q]))
 
-
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 10_000), offset=st.floats(0.0, 4.0), length=st.integers(18, 60))
-def test_quadratic_fit_from_sums_equals_the_flight_test_fit(seed: int, offset: float, length: int) -> None:
-    """Windows the flight test uses (>= 75 ms), up to 4 s from the sums' origin (the longest a
-    buffer keeps before it rebases them)."""
-    from coreach.predict.model_choice import fit_acceleration
-
-    rng = np.random.default_rng(seed)
-    t = offset + np.arange(length) / 240.0
-    accel = rng.uniform(-15.0, 15.0, 3)
-    p = rng.uniform(-2.0, 2.0, 3) + np.outer(t - offset, rng.uniform(-4, 4, 3)) + 0.5 * accel * (t - offset)[:, None] ** 2
-    p += rng.normal(0.0, 0.002, p.shape)
-    m = _moments(t, p, np.zeros_like(p), 0.0)
-    fit = window_quadratic_fit(m.sums(0, length), float(t[-1]))
-    ref_a, ref_sigma = fit_acceleration(t, p)
-    assert fit is not None
-    np.testing.assert_allclose(np.array(fit[0]) + G, ref_a, rtol=1e-5, atol=1e-4)
-    assert fit[1] == pytest.approx(ref_sigma, rel=1e-4)

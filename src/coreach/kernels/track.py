@@ -226,8 +226,10 @@ def spin_from_sums(
 
 @numba.njit(cache=True)
 def quadratic_from_sums(prefix: np.ndarray, start: int, end: int, s_ref: float, out: np.ndarray) -> bool:
-    """:func:`coreach.predict.moments.window_quadratic_fit` of the window ``[start, end)``:
-    ``out`` = the acceleration of ``z = p - g s^2 / 2`` (3) [m/s^2] and its one-sigma per axis;
+    """The flight test's free quadratic ``z = c + b tau + a tau^2 / 2`` per axis of the ballistic
+    track ``z = p - g s^2 / 2`` of the window ``[start, end)`` from its sums (equal, up to
+    round-off, to :func:`coreach.predict.model_choice.fit_acceleration` on the window's positions
+    minus ``g``): ``out`` = the acceleration of ``z`` (3) [m/s^2] and its one-sigma per axis;
     False if the normal matrix is singular (``out`` untouched)."""
     r = s_ref
     n = prefix[end, 0] - prefix[start, 0]

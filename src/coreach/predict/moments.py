@@ -20,19 +20,18 @@ residual sum of squares to ~1e-12 m^2 over a window of a few seconds.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["WindowMoments", "N_FEATURES", "features", "feature_rows", "window_line_fit", "window_quadratic_fit"]
+__all__ = ["WindowMoments", "N_FEATURES", "features", "feature_rows", "window_line_fit"]
 
 Array = NDArray[np.float64]
 
 N_FEATURES = 22
 """Per-sample features: ``1, s, s^2``; ``z_b (3), s z_b (3), |z_b|^2`` for the ballistic track;
 ``z_r (3), s z_r (3), |z_r|^2`` for the rotation track; ``s^3, s^4, s^2 z_b (3)`` for the free
-quadratic of the flight test (:func:`window_quadratic_fit`)."""
+quadratic of the flight test (:func:`coreach.kernels.track.quadratic_from_sums`)."""
 
 _BALLISTIC = 3
 _SPIN = 10
@@ -130,50 +129,3 @@ def window_line_fit(sums: list[float], offset: int, s_ref: float) -> tuple[float
         # Minimum of sum (z - c - m tau)^2 = sum z^2 - c b0 - m b1 at the normal equations.
         ssr -= c * b0 + m * b1
     return n, s1, s2, value, slope, max(ssr, 0.0)
-
-
-def window_quadratic_fit(sums: list[float], s_ref: float) -> tuple[tuple[float, float, float], float] | None:
-    """Free quadratic ``z = c + b tau + a tau^2 / 2`` per axis of the ballistic track of a window.
-
-    The flight test of :mod:`coreach.predict.model_choice` on running sums: equal (up to
-    round-off) to :func:`~coreach.predict.model_choice.fit_acceleration` on the window's
-    positions, except that the acceleration is that of ``z = p - g s^2 / 2``, i.e. the
-    position's acceleration minus ``g``.
-
-    Returns:
-        ``(a (3,), sigma_a)``: the fitted acceleration of ``z`` [m/s^2] and its one-sigma per
-        axis; None if the normal matrix is singular.
-    """
-    r = s_ref
-    n, s1, s2, s3, s4 = sums[0], sums[1], sums[2], sums[17], sums[18]
-    # Moments in tau = s - s_ref (binomial expansion).
-    t1 = s1 - n * r
-    t2 = s2 - 2.0 * r * s1 + n * r * r
-    t3 = s3 - 3.0 * r * s2 + 3.0 * r * r * s1 - n * r ** 3
-    t4 = s4 - 4.0 * r * s3 + 6.0 * r * r * s2 - 4.0 * r ** 3 * s1 + n * r ** 4
-    # Normal matrix of the design [1, tau, tau^2 / 2], inverted by cofactors (symmetric).
-    m00, m01, m02, m11, m12, m22 = n, t1, 0.5 * t2, t2, 0.5 * t3, 0.25 * t4
-    c00 = m11 * m22 - m12 * m12
-    c01 = m02 * m12 - m01 * m22
-    c02 = m01 * m12 - m02 * m11
-    det = m00 * c00 + m01 * c01 + m02 * c02
-    if not det > 0.0:
-        return None
-    c11 = m00 * m22 - m02 * m02
-    c12 = m01 * m02 - m00 * m12
-    c22 = m00 * m11 - m01 * m01
-    inv22 = c22 / det
-    accel = []
-    ssr = sums[9]
-    for axis in range(3):
-        z0 = sums[3 + axis]
-        z1 = sums[6 + axis] - r * z0
-        z2 = 0.5 * (sums[19 + axis] - 2.0 * r * sums[6 + axis] + r * r * z0)
-        k0 = (c00 * z0 + c01 * z1 + c02 * z2) / det
-        k1 = (c01 * z0 + c11 * z1 + c12 * z2) / det
-        k2 = (c02 * z0 + c12 * z1 + c22 * z2) / det
-        accel.append(k2)
-        ssr -= k0 * z0 + k1 * z1 + k2 * z2
-    dof = max(3 * (int(round(n)) - 3), 1)
-    sigma = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
-    return (accel[0], accel[1], accel[2]), sigma
