@@ -8,6 +8,8 @@ Parquet dataset, then measures the Dask scaling: the same 40 runs on 1 and on 2 
 
 ``--budget-s`` stops submitting new runs after that long: the cells then hold the seeds that
 finished (their ``n`` says how many). Trials are ordered seed-major, so every cell grows evenly.
+``--report-only`` runs nothing and prints the JSON (and writes report.md and the plots) of the
+rows already in ``--out``.
 Output (``--json``): ``methods``, ``conditions``, ``cells`` (method, condition, scenario, n,
 success_rate, ci95 (Wilson), median_arrival_spread_s, median_sync_ratio, median_alignment,
 median_min_arm_distance_m, ...), ``scaling`` and the CPU model.
@@ -87,6 +89,8 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=os.cpu_count())
     ap.add_argument("--budget-s", type=float, default=None, help="stop (cancel unfinished runs) after this long [s]; a rerun resumes")
     ap.add_argument("--no-scaling", action="store_true")
+    ap.add_argument("--report-only", action="store_true",
+                    help="run nothing: the JSON, report.md and plots of the rows already in --out")
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
 
@@ -101,7 +105,9 @@ def main() -> int:
     specs.sort(key=lambda t: (t.seed * (8 if t.scenario == "handover" else 1), t.scenario != "throw"))
     assert all(t.scenario in CONDITIONS[t.condition].scenarios for t in specs)
     t0 = time.perf_counter()
-    res = run_study(cfg, n_workers=args.workers, specs=specs, progress=not args.json, stop_after_s=args.budget_s)
+    ran = 0
+    if not args.report_only:
+        ran = run_study(cfg, n_workers=args.workers, specs=specs, progress=not args.json, stop_after_s=args.budget_s).ran
     wall = time.perf_counter() - t0
     rows = [r for r in read_rows(args.out) if r["scenario"] in ("throw", "handover")]
     write_report(rows, args.out, "coreach vs baselines")
@@ -111,11 +117,11 @@ def main() -> int:
         "methods": list(args.methods),
         "conditions": {"throw": args.throw_conditions, "handover": args.handover_conditions},
         "runs": len(rows),
-        "ran_now": res.ran,
+        "ran_now": ran,
         "study_wall_s": wall,
         "cells": cells(rows),
     }
-    if not args.no_scaling:
+    if not (args.no_scaling or args.report_only):
         out["scaling"] = scaling(args.out)
     if args.json:
         print(json.dumps(out, indent=1))
