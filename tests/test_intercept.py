@@ -557,7 +557,7 @@ def test_argument_types_of_callers_reach_the_search_as_the_warmed_up_kernels(wor
 
     kernels.workspace.warm_up()
     names = ("path_fault", "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame",
-             "intercept_pose", "segment_projections", "intercept_at_frame")
+             "intercept_pose", "segment_projections", "intercept_at_frame", "search_intercept")
     before = {name: set(getattr(kernels, name).signatures) for name in names}
     table = np.c_[P_REACH, Q_REACH]
     table.setflags(write=False)

@@ -351,3 +351,64 @@ def test_replan_fault_checks_the_inputs_then_the_path_and_finds_the_window(fault
     else:
         assert code == kernels.PATH_OK
         assert tuple(window) == (int(t.searchsorted(now, side="left")), int(t.searchsorted(now + 1.0, side="right")))
+
+
+def _search_intercept_twin(c, q_reach, has_prev, p_prev, a_prev, hysteresis, per_pass, refine, now, reaction, margin):  # type: ignore[no-untyped-def]
+    """InterceptPlanner.replan's rules as written before the fused kernel: rule 2, else rule 1,
+    the assignment by numpy (argmax of where(ok, worst, -inf), the previous one kept within the
+    margin), then intercept_at_frame."""
+    A, n = c["assignments"].shape
+    ok, worst = np.empty(A, dtype=np.bool_), np.empty(A)
+    arms = (c["p_reach"], c["checked"], c["p_ee"], c["inv_speed"], now + reaction, c["assignments"], c["W"],
+            c["counts"], c["thresholds"], c["min_score"])
+    k, rule = -1, kernels.SEARCH_NONE
+    if has_prev and hysteresis > 0.0:
+        k = kernels.nearest_feasible_frame(c["t"], c["p"], c["q"], p_prev, hysteresis, per_pass, *arms, ok, worst)
+        rule = kernels.SEARCH_NEAREST_PREVIOUS
+    if k < 0:
+        k = kernels.earliest_feasible_frame(c["t"], c["p"], c["q"], per_pass, *arms, ok, worst)
+        rule = kernels.SEARCH_EARLIEST
+        if k < 0:
+            return kernels.SEARCH_NONE, None
+    here = np.where(ok, worst, -np.inf)
+    a = int(np.argmax(here))
+    if has_prev and ok[a_prev] and here[a_prev] >= here[a] - margin:
+        a = a_prev
+    out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+    t_star, score = kernels.intercept_at_frame(
+        k, c["t"], c["p"], c["q"], refine and rule == kernels.SEARCH_NEAREST_PREVIOUS, p_prev, now, reaction,
+        c["min_score"], c["assignments"][a], c["p_reach"], q_reach, c["checked"], c["p_ee"], c["inv_speed"], c["W"],
+        c["counts"], c["thresholds"], *out, np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+    )
+    return rule, (k, a, t_star, score, out)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_search_intercept_equals_the_rules_it_fused(seed: int) -> None:
+    c = _search_case(seed, m=80)
+    rng = np.random.default_rng(seed)
+    q_reach = _unit(rng, c["p_reach"].shape[0])
+    A, n = c["assignments"].shape
+    rules = set()
+    for trial in range(24):
+        has_prev = trial % 3 != 0
+        p_prev = c["p"][int(rng.integers(0, 80))] + rng.normal(size=3) * 0.05
+        a_prev = int(rng.integers(0, A))
+        hysteresis, now = float(rng.choice([0.0, 0.1, 0.5])), float(rng.choice([-1.0, -0.5, 0.0, 0.3, 2.0]))
+        margin, refine = float(rng.choice([0.0, 0.5, np.inf])), bool(trial % 2)
+        ok, worst = np.empty(A, dtype=np.bool_), np.empty(A)
+        out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+        got = kernels.search_intercept(
+            c["t"], c["p"], c["q"], has_prev, p_prev, a_prev, hysteresis, 16, refine, now, 0.05, margin, c["p_reach"],
+            q_reach, c["checked"], c["p_ee"], c["inv_speed"], c["assignments"], c["W"], c["counts"], c["thresholds"],
+            c["min_score"], ok, worst, *out, np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+        )
+        rule, ref = _search_intercept_twin(c, q_reach, has_prev, p_prev, a_prev, hysteresis, 16, refine, now, 0.05, margin)
+        rules.add(rule)
+        assert got[0] == rule
+        if ref is None:
+            continue
+        assert got[1:] == ref[:4]
+        for a, b in zip(out, ref[4]):
+            np.testing.assert_array_equal(a, b)
+    assert rules == {kernels.SEARCH_NONE, kernels.SEARCH_EARLIEST, kernels.SEARCH_NEAREST_PREVIOUS}

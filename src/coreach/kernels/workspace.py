@@ -20,7 +20,8 @@ __all__ = [
     "PATH_OK", "PATH_NONFINITE", "PATH_POSITION", "PATH_ORDER", "PATH_ZERO_QUATERNION", "REPLAN_INPUT_FAULT",
     "replan_fault", "mixture_log_likelihood", "mixture_at", "path_fault", "first_feasible_frame", "time_uniform_frames",
     "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame", "intercept_pose",
-    "segment_projections", "intercept_at_frame", "reaching_points", "own_points_in_time",
+    "segment_projections", "intercept_at_frame", "search_intercept", "SEARCH_NONE", "SEARCH_EARLIEST",
+    "SEARCH_NEAREST_PREVIOUS", "reaching_points", "own_points_in_time",
 ]
 
 
@@ -591,6 +592,68 @@ def intercept_at_frame(
     return t[k], score
 
 
+SEARCH_NONE, SEARCH_EARLIEST, SEARCH_NEAREST_PREVIOUS = 0, 1, 2
+"""Rules of :func:`search_intercept`: no feasible frame, rule 1, rule 2."""
+
+
+@numba.njit(cache=True)
+def search_intercept(
+    t: np.ndarray, p: np.ndarray, q: np.ndarray, has_previous: bool, p_previous: np.ndarray, a_previous: int,
+    hysteresis: float, per_pass: int, refine: bool, now: float, reaction_time: float, assignment_margin: float,
+    p_reach: np.ndarray, q_reach: np.ndarray, checked: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray,
+    assignments: np.ndarray, feature_weights: np.ndarray, n_components: np.ndarray, thresholds: np.ndarray,
+    min_score: float, ok: np.ndarray, worst: np.ndarray, p_object: np.ndarray, q_object: np.ndarray,
+    p_targets: np.ndarray, q_targets: np.ndarray, scores: np.ndarray, slack: np.ndarray,
+    t_c: np.ndarray, p_c: np.ndarray, q_c: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """The intercept search's rules in one call (:class:`coreach.workspace.intercept.InterceptPlanner`).
+
+    Rule 2 (``has_previous`` and ``hysteresis > 0``): :func:`nearest_feasible_frame` of
+    ``p_previous`` within ``hysteresis`` [m]; else rule 1: :func:`earliest_feasible_frame`
+    (``per_pass`` frames a pass; arms leave at ``now + reaction_time``). Rule 3 at the frame
+    found: the feasible assignment of the best score (the first of equals), or ``a_previous``
+    while it is feasible and within ``assignment_margin`` of it. Then
+    :func:`intercept_at_frame` (refined for rule 2 when ``refine``) writes the targets.
+
+    Returns:
+        ``(rule, frame, assignment, t*, score)``; rule :data:`SEARCH_NONE` when no frame is
+        feasible (then nothing but ``ok``, ``worst`` and the scratch is written).
+    """
+    t_ready = now + reaction_time
+    rule = SEARCH_NONE
+    k = -1
+    if has_previous and hysteresis > 0.0:
+        k = nearest_feasible_frame(
+            t, p, q, p_previous, hysteresis, per_pass, p_reach, checked, p_ee, inv_speed, t_ready, assignments,
+            feature_weights, n_components, thresholds, min_score, ok, worst,
+        )
+        rule = SEARCH_NEAREST_PREVIOUS
+    if k < 0:
+        k = earliest_feasible_frame(
+            t, p, q, per_pass, p_reach, checked, p_ee, inv_speed, t_ready, assignments, feature_weights,
+            n_components, thresholds, min_score, ok, worst,
+        )
+        rule = SEARCH_EARLIEST
+        if k < 0:
+            return SEARCH_NONE, -1, 0, 0.0, 0.0
+    a = 0
+    if assignments.shape[0] > 1:
+        best = -np.inf
+        for i in range(assignments.shape[0]):  # numpy's argmax of where(ok, worst, -inf)
+            v = worst[i] if ok[i] else -np.inf
+            if v > best:
+                best, a = v, i
+        here = worst[a] if ok[a] else -np.inf
+        if has_previous and ok[a_previous] and worst[a_previous] >= here - assignment_margin:
+            a = a_previous
+    t_star, score = intercept_at_frame(
+        k, t, p, q, refine and rule == SEARCH_NEAREST_PREVIOUS, p_previous, now, reaction_time, min_score,
+        assignments[a], p_reach, q_reach, checked, p_ee, inv_speed, feature_weights, n_components, thresholds,
+        p_object, q_object, p_targets, q_targets, scores, slack, t_c, p_c, q_c,
+    )
+    return rule, k, a, t_star, score
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache): the mixture over contiguous and strided points, the search for writable and read-only
@@ -622,6 +685,12 @@ def warm_up() -> None:
                                0.0, ok, worst)
         best_scoring_frame(tt, pp, qq, 3, p_reach, checked, perms, W, K, th)
         segment_projections(p[0], 1, tt, pp, qq, np.empty(2), np.empty((2, 3)), np.empty((2, 4)))
+        for has_previous in (True, False):
+            search_intercept(
+                tt, pp, qq, has_previous, p[0], 0, 0.1, 3, True, 0.0, 0.0, 0.0, p_reach, q_reach, checked, p_ee,
+                inv_speed, perms, W, K, th, 0.0, ok, worst, np.empty(3), np.empty(4), np.empty((n, 3)),
+                np.empty((n, 4)), np.empty(n), np.empty(n), np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+            )
         for refine in (True, False):
             intercept_at_frame(
                 1, tt, pp, qq, refine, p[0], 0.0, 0.0, 0.0, perms[0], p_reach, q_reach, checked, p_ee, inv_speed, W, K, th,

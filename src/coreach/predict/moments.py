@@ -20,7 +20,6 @@ residual sum of squares to ~1e-12 m^2 over a window of a few seconds.
 
 from __future__ import annotations
 
-
 import numpy as np
 from numpy.typing import NDArray
 

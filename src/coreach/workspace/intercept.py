@@ -122,6 +122,10 @@ class InterceptConfig:
             docstring): bounds the cost of a re-plan whatever the path's sample rate; rule 1
             finds the earliest feasible frame exactly when the first feasible window is longer
             than ``horizon / (frames_per_pass - 1)``.
+        lead_time: Rule 1's lead [s] (an extension of the paper's rule, 0 = the paper): from
+            the earliest feasible frame, the latest frame at most this much later that is itself
+            feasible (workspace and timing, same assignment) is taken instead, so that the arms
+            meet the object further along its path (see docs/core.md, "Where along the path").
     """
 
     horizon: float = 1.0
@@ -133,6 +137,7 @@ class InterceptConfig:
     permute_assignments: bool = False
     refine: bool = True
     frames_per_pass: int = 64
+    lead_time: float = 0.0
 
     def __post_init__(self) -> None:
         _config_number("horizon", self.horizon, positive=True)
@@ -148,6 +153,9 @@ class InterceptConfig:
                     f"a step >= horizon / {_MAX_RESAMPLED_FRAMES} (at most {_MAX_RESAMPLED_FRAMES} frames)",
                 )
         _config_number("reaction_time", self.reaction_time)
+        lead = _config_number("lead_time", self.lead_time)
+        if lead > self.horizon:
+            raise ConfigurationError("lead_time", self.lead_time, f"a lead <= horizon ({self.horizon} s)")
         _config_number("hysteresis_distance", self.hysteresis_distance, allow_inf=True)
         _config_number("assignment_margin", self.assignment_margin, allow_inf=True)
         try:
@@ -167,7 +175,7 @@ class InterceptConfig:
         object.__setattr__(self, "frames_per_pass", int(per_pass))
         # Plain floats from here on (an int or numpy scalar from a TOML file or a caller would
         # reach the compiled search as another argument type, compiled in the first re-plan).
-        for name in ("horizon", "reaction_time", "hysteresis_distance", "assignment_margin", "min_score"):
+        for name in ("horizon", "reaction_time", "hysteresis_distance", "assignment_margin", "min_score", "lead_time"):
             object.__setattr__(self, name, float(getattr(self, name)))
         if self.time_step is not None:
             object.__setattr__(self, "time_step", float(self.time_step))
@@ -367,7 +375,10 @@ class InterceptPlanner:
         self._thresholds = np.array([ws.threshold for ws in models], dtype=np.float64)
         self._previous: _Previous | None = None
         self.rejected_inputs = 0
-        # Scratch of the refined rule 2 (kernels.intercept_at_frame): the two segment projections.
+        # Scratch of the compiled search (kernels.search_intercept): the found frame's feasibility
+        # and smallest score per assignment, the two segment projections of the refined rule 2.
+        self._ok = np.empty(perms.shape[0], dtype=np.bool_)
+        self._worst = np.empty(perms.shape[0])
         self._projections = (np.empty(2), np.empty((2, 3)), np.empty((2, 4)))
         self._no_point = np.zeros(3)
         self._window = np.zeros(2, dtype=np.int64)
@@ -455,54 +466,35 @@ class InterceptPlanner:
             if frames is None:
                 return self._infeasible(path, None, p_ee, now)
             t, p_obj, q_obj = frames
-        n_assignments = self.assignments.shape[0]
-        ok = np.empty(n_assignments, dtype=np.bool_)  # of the chosen frame, per assignment
-        worst = np.empty(n_assignments)
-        arms = (
-            self.p_reach_in_object, self._checked, p_ee, self._inv_speed, now + cfg.reaction_time,
-            self.assignments, self._feature_weights, self._n_components, self._thresholds, cfg.min_score,
-        )
         prev = self._previous
         if prev is not None and prev.t < now:
             prev = None
-        k = -1
-        if prev is not None and cfg.hysteresis_distance > 0.0:
-            k = kernels.nearest_feasible_frame(
-                t, p_obj, q_obj, prev.p_object, cfg.hysteresis_distance, cfg.frames_per_pass, *arms, ok, worst
-            )
-            rule = "nearest_previous"
-        if k < 0:
-            k = kernels.earliest_feasible_frame(t, p_obj, q_obj, cfg.frames_per_pass, *arms, ok, worst)
-            rule = "earliest"
-            if k < 0:
-                return self._infeasible(path, (t, p_obj, q_obj) if best_effort else None, p_ee, now)
-
-        a = 0  # the only assignment unless permute_assignments
-        if n_assignments > 1:
-            scores_here = np.where(ok, worst, -np.inf)
-            a = int(np.argmax(scores_here))
-            if (
-                prev is not None
-                and ok[prev.assignment_index]
-                and scores_here[prev.assignment_index] >= scores_here[a] - cfg.assignment_margin
-            ):
-                a = prev.assignment_index
-
-        # Rule 2 refined: the interpolated poses nearest the previous intercept, nearest first;
-        # the first that passes the workspace and timing checks wins (it may lie just outside a
-        # sample that is itself infeasible, e.g. where the path enters the workspace), else the
-        # frame itself. One compiled call (kernels.intercept_at_frame), its scratch kept.
-        refine = rule == "nearest_previous" and cfg.refine and prev is not None
-        assignment = self.assignments[a]
+        # Rules 1-3 and the targets in one compiled call (kernels.search_intercept).
         p_object, q_object = np.empty(3), np.empty(4)
         p_targets, q_targets = np.empty((n, 3)), np.empty((n, 4))
         scores, slack = np.empty(n), np.empty(n)
-        t_star, score = kernels.intercept_at_frame(
-            k, t, p_obj, q_obj, refine, prev.p_object if prev is not None else self._no_point, now, cfg.reaction_time,
-            cfg.min_score, assignment, self.p_reach_in_object, self.q_reach_in_object, self._checked, p_ee,
-            self._inv_speed, self._feature_weights, self._n_components, self._thresholds,
+        rule_code, k, a, t_star, score = kernels.search_intercept(
+            t, p_obj, q_obj, prev is not None, prev.p_object if prev is not None else self._no_point,
+            prev.assignment_index if prev is not None else 0, cfg.hysteresis_distance, cfg.frames_per_pass,
+            cfg.refine, now, cfg.reaction_time, cfg.assignment_margin, self.p_reach_in_object,
+            self.q_reach_in_object, self._checked, p_ee, self._inv_speed, self.assignments, self._feature_weights,
+            self._n_components, self._thresholds, cfg.min_score, self._ok, self._worst,
             p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
         )
+        if rule_code == kernels.SEARCH_NONE:
+            return self._infeasible(path, (t, p_obj, q_obj) if best_effort else None, p_ee, now)
+        rule = "nearest_previous" if rule_code == kernels.SEARCH_NEAREST_PREVIOUS else "earliest"
+        assignment = self.assignments[a]
+        if rule_code == kernels.SEARCH_EARLIEST and cfg.lead_time > 0.0:
+            k_lead = self._lead_frame(k, a, t, p_obj, q_obj, p_ee, now)
+            if k_lead > k:
+                rule = "earliest_lead"
+                t_star, score = kernels.intercept_at_frame(
+                    k_lead, t, p_obj, q_obj, False, self._no_point, now, cfg.reaction_time, cfg.min_score,
+                    assignment, self.p_reach_in_object, self.q_reach_in_object, self._checked, p_ee,
+                    self._inv_speed, self._feature_weights, self._n_components, self._thresholds,
+                    p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
+                )
         result = InterceptResult(
             status=InterceptStatus.FEASIBLE, t_intercept=float(t_star), p_object_in_world=p_object,
             q_object_in_world=q_object, p_targets_in_world=p_targets, q_targets_in_world=q_targets,
@@ -512,6 +504,25 @@ class InterceptPlanner:
             result.t_intercept, result.p_object_in_world.copy(), result.q_object_in_world.copy(), a
         )
         return result
+
+    def _lead_frame(
+        self, k: int, a: int, t: Array, p_obj: Array, q_obj: Array, p_ee: Array, now: float
+    ) -> int:
+        """Rule 1's lead: the latest frame in ``(t[k], t[k] + lead_time]`` feasible for
+        assignment ``a`` (workspace and timing), else ``k``. Latest first, one compiled call:
+        the frames between need not be feasible (the arms only go to the one chosen)."""
+        cfg = self.config
+        hi = int(np.searchsorted(t, t[k] + cfg.lead_time + 1e-9, side="right"))
+        if hi <= k + 1:
+            return k
+        frames = np.arange(hi - 1, k, -1, dtype=np.int64)
+        ok, worst = self._ok[:1], self._worst[:1]
+        c = kernels.first_feasible_frame(
+            t, p_obj, q_obj, frames, self.p_reach_in_object, self._checked, p_ee, self._inv_speed,
+            now + cfg.reaction_time, self.assignments[a : a + 1], self._feature_weights, self._n_components,
+            self._thresholds, cfg.min_score, frames.shape[0], ok, worst,
+        )
+        return k if c < 0 else int(frames[c])
 
     def _make_result(
         self,
