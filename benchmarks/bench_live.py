@@ -1,7 +1,7 @@
 """Two-process throw and handover over loopback: ``coreach virtual-cell`` and ``coreach live``.
 
 Usage: python benchmarks/bench_live.py [--json] [--seeds N] [--tasks throw,handover]
-       [--fault-seeds M] [--no-faults] [--no-inprocess] [--no-lockstep] [--pin]
+       [--fault-seeds M] [--no-faults] [--faults A,B] [--no-inprocess] [--no-lockstep] [--pin]
        [--realtime-priority N]
        [--mocap natnet|udp]
 
@@ -351,6 +351,11 @@ def main() -> int:
     parser.add_argument("--tasks", default="throw,handover", help="comma-separated tasks")
     parser.add_argument("--fault-seeds", type=int, default=5, help="seeds per fault (default 5)")
     parser.add_argument("--no-faults", action="store_true")
+    parser.add_argument(
+        "--faults",
+        default=",".join(FAULTS),
+        help="comma-separated faults to run (default all: " + ", ".join(FAULTS) + ")",
+    )
     parser.add_argument("--no-inprocess", action="store_true", help="skip the in-process peer")
     parser.add_argument("--no-lockstep", action="store_true", help="skip the lock-step wire runs")
     parser.add_argument(
@@ -399,7 +404,11 @@ def main() -> int:
             result[task] = entry
         if not args.no_faults:
             result["faults"] = {}
-            for name, items in FAULTS.items():
+            chosen = [f for f in args.faults.split(",") if f]
+            unknown = sorted(set(chosen) - set(FAULTS))
+            if unknown:
+                parser.error(f"unknown faults {unknown}; expected some of {list(FAULTS)}")
+            for name, items in ((n, FAULTS[n]) for n in chosen):
                 runs = [
                     run_once("throw", seed, items, work, args.pin, args.mocap, args.realtime_priority)
                     for seed in range(args.fault_seeds)

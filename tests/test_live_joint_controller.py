@@ -47,26 +47,23 @@ def test_a_jump_is_reached_at_the_catch_up_speed():
 
 
 def test_a_stale_command_is_extrapolated_for_a_bounded_time_then_the_reference_rests():
-    """A command not followed by another: the loop's trajectory extrapolated from it (second
-    order, with its feed-forward) passes through for ``extrapolate_s`` (a loop ticking every few
-    periods keeps the arms moving, with the feed-forward), then the reference comes to rest
-    there (a silent loop does not drive the arms on)."""
+    """A command not followed by another: the loop's trajectory extrapolated from it along its
+    speed passes through for ``extrapolate_s`` (a loop ticking every few periods keeps the arms
+    moving), then the reference comes to rest there (a silent loop does not drive the arms on)."""
     ip = JointInterpolator(SPEED, DT, extrapolate_s=0.01)
     q = np.zeros_like(SPEED)
-    ip.reset(q, 0.9 * SPEED)
-    q_c, qd_c, qdd_c = 0.9 * SPEED * DT, 0.5 * SPEED, np.full_like(SPEED, 2.0)
-    ip.update(q_c, qd_c, fresh=True, qdd_c=qdd_c)
+    ip.reset(q, 0.5 * SPEED)
+    q_c, qd_c = 0.5 * SPEED * DT, 0.5 * SPEED
+    ip.update(q_c, qd_c, fresh=True)
     for k in range(1, 6):
-        q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=False, qdd_c=qdd_c)
-        age = k * DT
+        q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=False)
         assert passed
-        np.testing.assert_allclose(q_r, q_c + qd_c * age + 0.5 * qdd_c * age**2, atol=1e-12)
-        np.testing.assert_allclose(qd_r, qd_c + qdd_c * age, atol=1e-12)
-    end = q_c + qd_c * 0.01 + 0.5 * qdd_c * 0.01**2
+        np.testing.assert_allclose(q_r, q_c + qd_c * k * DT, atol=1e-12)
+        np.testing.assert_array_equal(qd_r, qd_c)
     for _ in range(1000):
-        q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=False, qdd_c=qdd_c)
+        q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=False)
         assert not passed
-    np.testing.assert_allclose(q_r, end, atol=1e-9)
+    np.testing.assert_allclose(q_r, q_c + qd_c * 0.01, atol=1e-9)
     np.testing.assert_allclose(qd_r, 0.0, atol=1e-9)
 
 
@@ -104,13 +101,13 @@ def test_commands_arriving_late_or_in_pairs_keep_the_reference_on_the_loops_traj
         if k < 0:
             continue
         age = (tick - k) * DT if with_age else None
-        q_r, qd_r, passed = ip.update(q[k], qd[k], fresh=fresh, qdd_c=qdd[k], age=age)
+        q_r, qd_r, passed = ip.update(q[k], qd[k], fresh=fresh, age=age)
         assert passed
         assert np.all(np.abs(qd_r) <= SPEED)
         worst = max(worst, float(np.max(np.abs(q_r - q[tick]) / (SPEED * DT))))
     assert ip.interpolated == 0
     # Off the trajectory by at most this many periods of motion at the speed limit.
-    assert worst <= (0.1 if with_age else 4.0)
+    assert worst <= (0.2 if with_age else 4.0)
 
 
 @settings(max_examples=60, deadline=None)
@@ -123,13 +120,14 @@ def test_commands_arriving_late_or_in_pairs_keep_the_reference_on_the_loops_traj
 def test_the_reference_stays_within_the_speed_and_acceleration_whatever_the_timing(seed, every, jump, scale):
     """Commands every ``every``-th period, in bursts, with random jumps and speeds up to twice
     the limits: the reference's speed and its motion over each period stay within the limits;
-    off the commands' trajectory its acceleration stays within the bound and its motion equals
-    its speed."""
+    off the commands' trajectory its motion equals its speed, and towards a resting target its
+    acceleration stays within the bound."""
     rng = np.random.default_rng(seed)
     ip = JointInterpolator(SPEED, DT, catch_up_scale=scale)
     ip.reset(np.zeros_like(SPEED))
     q_prev, qd_prev = ip.q.copy(), ip.qd.copy()
     q_c, qd_c = np.zeros_like(SPEED), np.zeros_like(SPEED)
+    since = 0
     for k in range(400):
         fresh = k % every == 0 or rng.random() < 0.1
         if fresh:
@@ -141,11 +139,13 @@ def test_the_reference_stays_within_the_speed_and_acceleration_whatever_the_timi
         # Whatever the path, no joint moves faster than its limit over the period.
         assert np.all(np.abs(q_r - q_prev) <= SPEED * DT * (1 + 1e-6))
         assert passed <= bool(ip.on_path.all())
-        # Off the command's trajectory (catch-up), within the acceleration bound, and the
-        # motion equals the speed.
+        # Off the command's trajectory (catch-up) the motion equals the speed; towards a
+        # resting target (a command older than extrapolate_s) within the acceleration bound.
         off = ~ip.on_path
-        assert np.all((np.abs(qd_r - qd_prev) <= ip.acceleration * DT * (1 + 1e-9))[off])
         np.testing.assert_allclose((q_r - q_prev)[off], (qd_r * DT)[off], atol=1e-12)
+        since = 0 if fresh else since + 1
+        if since * DT > ip.extrapolate_s * (1 + 1e-9):
+            assert np.all((np.abs(qd_r - qd_prev) <= ip.acceleration * DT * (1 + 1e-9))[off])
         q_prev, qd_prev = q_r.copy(), qd_r.copy()
 
 

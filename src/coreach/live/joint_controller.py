@@ -9,13 +9,18 @@ reference ``(q_r, qd_r)`` that the servos track, advanced once per servo period 
 newest command:
 
 - **pass-through**: the loop's trajectory at this period within ``speed * dt`` of the
-  reference, with speeds within the limits, becomes the reference as it is, with its
-  feed-forward. That trajectory is the newest command extrapolated by its age (second order,
-  with its feed-forward acceleration, for ``extrapolate_s`` at most): on the period it is due
-  for, the command itself (the loop's regular commands reach the servos unchanged, as in
-  ``coreach run``); on a period without a newer command, where the command's motion has gone
-  by then; for a command that arrived late (its age is given from its stamp), where the loop's
-  trajectory is now, not where it was when the command was due;
+  reference, with speeds within the limits, becomes the reference as it is. That trajectory is
+  the newest command extrapolated by its age along its speed (for ``extrapolate_s`` at most):
+  on the period it is due for, the command itself (the loop's regular commands reach the
+  servos unchanged, as in ``coreach run``); on a period without a newer command, where the
+  command's motion has gone by then; for a command that arrived late (its age is given from
+  its stamp), where the loop's trajectory is now, not where it was when the command was due.
+  When that point is beyond a step, each joint takes the latest point of the trajectory it
+  reaches within ``max(catch_up_speed, |qd|)`` (a lag, :attr:`JointInterpolator.lag`, that
+  shrinks where the joint has headroom). First order only: the commands' feed-forward
+  accelerations are one period's (the IK's spikes reach hundreds of rad/s^2); extrapolated
+  over a few periods they drove the reference to the speed limit and the measured speeds to
+  1.4 of it;
 - **catch-up**: otherwise (a jump, a stale command past ``extrapolate_s``, a hold target of the
   cell) the reference moves towards a target with bounded speed and acceleration, each joint on
   its own:
@@ -87,6 +92,9 @@ class JointInterpolator:
         self.dt = check_range("dt", dt, 1e-5, 1.0)
         scale = check_range("catch_up_scale", catch_up_scale, 1e-3, 1.0)
         self._catch_up = sp * scale
+        # Closing speed towards a moving trajectory point: half the headroom above the
+        # catch-up speed (with the default 0.8, the reference runs at 0.9 of the limits at most).
+        self._closing = sp * (0.5 * (1.0 - scale))
         if acceleration is None:
             acc = sp / 0.2
         else:
@@ -97,6 +105,7 @@ class JointInterpolator:
         self._step_tol = sp * self.dt * (1.0 + 1e-9)
         self.extrapolate_s = check_range("extrapolate_s", extrapolate_s, 0.0, 1.0)
         self._age = 0.0
+        self._qd_target = np.zeros_like(sp)
         self.q: Array | None = None
         self.qd: Array | None = None
         self.passed = 0
@@ -114,6 +123,11 @@ class JointInterpolator:
         n = int(math.ceil(2.0 * self.extrapolate_s / self.dt)) * 4
         self._lags = np.arange(1, n + 1) * (self.dt / 4.0)
 
+    def _target_speed(self, qd_t: Array | None) -> None:
+        # The trajectory's speed at this period (zero for a resting target): the catch-up
+        # towards a moving point follows its changes.
+        self._qd_target = np.zeros_like(self.speed) if qd_t is None else np.array(qd_t, dtype=np.float64)
+
     def reset(self, q: Array, qd: Array | None = None) -> None:
         """Start the reference at the measured joints ``q`` [rad] (speeds ``qd`` [rad/s], default 0)."""
         q = np.array(q, dtype=np.float64)
@@ -121,6 +135,7 @@ class JointInterpolator:
             raise ShapeError("q", q, f"finite joint angles of shape {self.speed.shape}")
         self.q = q
         self.qd = np.zeros_like(q) if qd is None else np.clip(np.array(qd, dtype=np.float64), -self.speed, self.speed)
+        self._target_speed(self.qd)
 
     def update(
         self,
@@ -129,11 +144,10 @@ class JointInterpolator:
         *,
         fresh: bool,
         due_in: int = 1,
-        qdd_c: Array | None = None,
         sample: bool = True,
         age: float | None = None,
     ) -> tuple[Array, Array, bool]:
-        """One servo period towards the command ``(q_c [rad], qd_c [rad/s], qdd_c [rad/s^2])``.
+        """One servo period towards the command ``(q_c [rad], qd_c [rad/s])``.
 
         Args:
             q_c: The newest command's positions.
@@ -143,7 +157,6 @@ class JointInterpolator:
                 catching up several periods at once has the newest command for the last of
                 them): the reference moves there in equal steps, each within ``speed * dt``
                 (else the catch-up path), and passes the command through on its last period.
-            qdd_c: Its feed-forward accelerations (None: zero), used to extrapolate it.
             sample: The command is a sample of the loop's trajectory; False: a target of the
                 robot side (a hold where the arms are), only ever reached on the catch-up path.
             age: The command's age at this period [s]: this period's time minus the time the
@@ -153,10 +166,11 @@ class JointInterpolator:
 
         Returns:
             ``(q_r, qd_r, passed)``: the reference for the servos (the interpolator's own arrays)
-            and whether it is the command's own trajectory (the command, or its extrapolation
-            to this period): its feed-forward may be applied. Not on the steps towards a
-            command due later: tried, the starved lock-step throws then missed by 3-5 cm
-            instead of 0-2.
+            and whether every joint is on the command's own trajectory (the command, its
+            extrapolation to this period, or a point of it a little earlier): on the first
+            period of a fresh command its feed-forward may be applied (the robot side applies
+            each command's once). Not on the steps towards a command due later: tried, the
+            starved lock-step throws then missed by 3-5 cm instead of 0-2.
         """
         if self.q is None or self.qd is None:
             self.reset(q_c)
@@ -168,6 +182,7 @@ class JointInterpolator:
                 self.qd = step / self.dt
                 self.q = q_r + step
                 self._age = 0.0
+                self._target_speed(self.qd)
                 self.on_path = self._none
                 self.interpolated += 1
                 return self.q, self.qd, False
@@ -181,25 +196,23 @@ class JointInterpolator:
             self._age = 0.0 if fresh else self._age + dt
         age = min(self._age, self.extrapolate_s)
         moving = self._age <= self.extrapolate_s * (1.0 + 1e-9)
-        # The loop's trajectory at this period, extrapolated from its newest sample (second
-        # order with the feed-forward); a regular stream (age 0) is the command itself.
-        if age > 0.0:
-            acc = 0.0 if qdd_c is None else qdd_c
-            q_t = q_c + qd_c * age + (0.5 * age * age) * acc
-            qd_t = qd_c + acc * age
-        else:
-            q_t, qd_t = q_c, qd_c
+        # The loop's trajectory at this period, extrapolated from its newest sample; a regular
+        # stream (age 0) is the command itself.
+        q_t = q_c + qd_c * age if age > 0.0 else q_c
+        qd_t = qd_c
         on_path = None
         if sample and moving:
             if np.all(np.abs(q_t - q_r) <= self._step_tol) and np.all(np.abs(qd_t) <= self.speed):
                 self.q, self.qd = np.array(q_t, dtype=np.float64), np.array(qd_t, dtype=np.float64)
                 self.lag = 0.0
+                self._target_speed(qd_t)
                 self.on_path = self._all
                 self.passed += 1
                 return self.q, self.qd, True
-            q_d, qd_d, on_path, lag = self._delayed_point(q_c, qd_c, qdd_c, age, q_r, qd_r)
+            q_d, qd_d, on_path, lag = self._delayed_point(q_c, qd_c, age, q_r, qd_r)
             if on_path.all():
                 self.q, self.qd, self.lag = q_d, qd_d, lag
+                self._target_speed(qd_d)
                 self.on_path = self._all
                 self.passed += 1
                 self.delayed += 1
@@ -208,15 +221,30 @@ class JointInterpolator:
         e = q_t - q_r
         mag = np.abs(e)
         cap = np.maximum(self._catch_up, np.abs(qd_t))
-        if not moving:
-            # The target rests: approach it so as to stop there (within a).
-            cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
-        elif sample and qdd_c is not None:
-            # A moving target accelerates: the reference may follow its acceleration, and a
-            # on top to close the gap (with a alone it falls ever further behind a reach).
-            a = a + np.abs(qdd_c)
-        v = np.sign(e) * np.minimum(cap, mag / dt)
-        qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
+        if sample and moving:
+            # A moving point of the loop's trajectory: the reference runs at its speed plus a
+            # closing speed of at most `_closing` (so the lag shrinks even where the trajectory
+            # runs at the catch-up speed), and lands on it when it can. Near the point its
+            # speed follows the trajectory's changes, and changes by at most a dt more:
+            # bounding the change of its own speed by `a` alone left it ever further behind a
+            # reach (the trajectory accelerates far faster; 5 periods behind after 20
+            # periods); following them 0.5 rad from a jumped set-point measured 1.047 of the
+            # limits, no bound at all 1.085.
+            v = np.clip(e / dt, qd_t - self._closing, qd_t + self._closing)
+            v = np.clip(v, -(cap + self._closing), cap + self._closing)
+            # Within extrapolate_s of full-speed motion of the point (a lag, not a jump) the
+            # speed follows the trajectory's changes; farther, its own changes are bounded.
+            near = mag <= self.speed * self.extrapolate_s
+            base = qd_r + np.where(near, qd_t - self._qd_target, 0.0)
+            qd_new = np.clip(v, base - a * dt, base + a * dt)
+            self._target_speed(qd_t)
+        else:
+            self._target_speed(None)
+            if not moving or not sample:
+                # The target rests: approach it so as to stop there (within a).
+                cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
+            v = np.sign(e) * np.minimum(cap, mag / dt)
+            qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
         np.clip(qd_new, -self.speed, self.speed, out=qd_new)
         q_new = q_r + qd_new * dt
         if on_path is not None and on_path.any():
@@ -231,7 +259,7 @@ class JointInterpolator:
         return self.q, self.qd, False
 
     def _delayed_point(
-        self, q_c: Array, qd_c: Array, qdd_c: Array | None, age: float, q_r: Array, qd_r: Array
+        self, q_c: Array, qd_c: Array, age: float, q_r: Array, qd_r: Array
     ) -> tuple[Array, Array, NDArray[np.bool_], float]:
         """Per joint, the latest point of the loop's trajectory, at most ``extrapolate_s``
         before the command's time, that the reference reaches this period without speeding up.
@@ -255,9 +283,8 @@ class JointInterpolator:
             none = np.zeros(q_r.shape, dtype=bool)
             return q_r, qd_r, none, 0.0
         tau = taus[:, None, None]
-        acc = 0.0 if qdd_c is None else qdd_c
-        q = q_c + qd_c * tau + 0.5 * acc * tau * tau
-        qd = qd_c + acc * tau
+        q = q_c + qd_c * tau
+        qd = np.broadcast_to(qd_c, q.shape)
         bound = np.maximum(np.maximum(self._catch_up, np.abs(qd)), np.abs(qd_r)) * (dt * (1.0 + 1e-6))
         ok = (np.abs(q - q_r) <= bound) & (np.abs(qd) <= self.speed)
         found = ok.any(axis=0)
