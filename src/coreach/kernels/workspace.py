@@ -680,6 +680,9 @@ def warm_up() -> None:
             arr.setflags(write=not frozen)
         path_fault(tt, pp, qq, 1e6)
         replan_fault(0.0, 1.0, p_ee, tt, pp, qq, 1e6, np.empty(2, dtype=np.int64))
+        # Rule 1's lead (InterceptPlanner._lead_frame): given frames, one assignment.
+        first_feasible_frame(tt, pp, qq, np.arange(m - 1, 0, -1, dtype=np.int64), p_reach, checked, p_ee, inv_speed,
+                             0.0, perms[0:1], W, K, th, 0.0, m, ok[:1], worst[:1])
         earliest_feasible_frame(tt, pp, qq, 3, p_reach, checked, p_ee, inv_speed, 0.0, perms, W, K, th, 0.0, ok, worst)
         nearest_feasible_frame(tt, pp, qq, p[0], 0.1, 3, p_reach, checked, p_ee, inv_speed, 0.0, perms, W, K, th,
                                0.0, ok, worst)
