@@ -18,7 +18,11 @@ the push on an arm) and what counts as success. The loop itself, one tick of it:
    500 Hz, ``physics_hz`` = 1 kHz: two MuJoCo steps), with drag on the rod and the push on an arm.
 
 Every run is randomised by its seed inside the envelope documented in docs/scenarios.md and
-returns the summary dictionary that ``coreach run`` writes as summary.json.
+returns the summary dictionary that ``coreach run`` writes as summary.json
+(:func:`run_scenario`). :func:`run_experiment` is the same run returning the whole
+:class:`RunResult` (summary and log), with an optional event hook of the caller's own
+(:data:`ExperimentEvents`: a push on an arm, a fault, an early end), as the study's push
+condition uses it (``coreach.study.trial``).
 """
 
 from __future__ import annotations
