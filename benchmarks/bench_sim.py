@@ -6,8 +6,12 @@ with the tracker at every frame and the intercept search at every second frame (
 ``control.replan_every = 2``); the motion-capture model the physics steps feed is timed apart
 from the physics (``mocap``); the same seeds are also timed with a search at every frame
 (``replan_every_frame``). The loop runs single-threaded in this process; the peer measured in the
-same process is the bare MuJoCo step of the same model, so the ratio
-``loop_tick_over_physics_step`` is less sensitive to the load of the machine.
+same process is the bare MuJoCo step of the same model, timed right before each seed's runs, so
+the ratio ``loop_tick_over_physics_step`` (the median of the per-seed ratios) is less sensitive
+to the load of the machine. On a shared machine the CPU-time ratio
+(``loop_tick_over_physics_step_cpu``: the run's and the peer's thread CPU time, which time spent
+waiting for a core does not inflate) is the steadier figure; ``load_average`` is the machine's
+1, 5 and 15 minute load when the run started and ended.
 """
 
 from __future__ import annotations
@@ -31,7 +35,8 @@ from coreach.sim.scenarios import run_scenario  # noqa: E402
 from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 
-def _physics_peer() -> float:
+def _physics_peer(n: int = 2000) -> tuple[float, float]:
+    """One bare ``mj_step`` of the throw's model: ``(wall [s], thread CPU time [s])``."""
     from coreach.robots.cell_config import CellConfig
     from coreach.sim.objects import RodSpec
     from coreach.sim.world import SimWorld
@@ -39,11 +44,17 @@ def _physics_peer() -> float:
     cell = CellConfig.default()
     world = SimWorld(cell, RodSpec())
     world.reset(cell.q_home, np.array([2.5, 0.0, 0.4]), np.array([1.0, 0, 0, 0]), carried=False)
-    n = 2000
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(n):
         mujoco.mj_step(world.model, world.data)
-    return (time.perf_counter() - t0) / n
+    return (time.perf_counter() - t0) / n, (time.thread_time() - c0) / n
+
+
+def _timed(seed: int, config: ScenarioConfig | None = None) -> tuple[dict, float]:
+    """One throw's summary and its thread CPU time [s]."""
+    c0 = time.thread_time()
+    row = run_scenario("throw", seed=seed, config=config)
+    return row, time.thread_time() - c0
 
 
 def main() -> int:
@@ -51,14 +62,31 @@ def main() -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--seeds", type=int, default=5, help="throw seeds to time (default 5)")
     args = parser.parse_args()
+    load_start = os.getloadavg()
     run_scenario("throw", seed=0)  # warm-up: imports, model compilation, caches
-    step = _physics_peer()
     every = ScenarioConfig(control=ControlConfig(replan_every=1))
-    rows, rows_every = [], []
+    rows, rows_every, peers, cpu = [], [], [], []
     for s in range(args.seeds):
-        # Alternated, so that a drift of the machine's speed hits both alike.
-        rows.append(run_scenario("throw", seed=s))
-        rows_every.append(run_scenario("throw", seed=s, config=every))
+        # The peer next to the seed's runs, and the two runs alternated, so that a drift of the
+        # machine's speed hits all alike.
+        peers.append(_physics_peer())
+        row, cpu_s = _timed(s)
+        rows.append(row)
+        cpu.append(cpu_s)
+        rows_every.append(_timed(s, every)[0])
+    peers.append(_physics_peer())
+    step = float(np.median([p[0] for p in peers]))
+    step_cpu = float(np.median([p[1] for p in peers]))
+    seed_ticks = [r["sim_time_s"] * 500.0 for r in rows]
+    # Each seed against the mean of the peers measured before and after it.
+    ratios = [
+        (r["wall_time_s"] / n) / (0.5 * (peers[k][0] + peers[k + 1][0]))
+        for k, (r, n) in enumerate(zip(rows, seed_ticks))
+    ]
+    ratios_cpu = [
+        (c / n) / (0.5 * (peers[k][1] + peers[k + 1][1]))
+        for k, (c, n) in enumerate(zip(cpu, seed_ticks))
+    ]
     sim_every = sum(r["sim_time_s"] for r in rows_every)
     wall_every = sum(r["wall_time_s"] for r in rows_every)
     sim = sum(r["sim_time_s"] for r in rows)
@@ -101,7 +129,11 @@ def main() -> int:
         },
         "success": [bool(r["success"]) for r in rows],
         "mj_step_us": 1e6 * step,
-        "loop_tick_over_physics_step": (wall / ticks) / step,
+        "mj_step_cpu_us": 1e6 * step_cpu,
+        "loop_tick_over_physics_step": float(np.median(ratios)),
+        "loop_tick_over_physics_step_per_seed": ratios,
+        "loop_tick_over_physics_step_cpu": float(np.median(ratios_cpu)),
+        "load_average": {"start": list(load_start), "end": list(os.getloadavg())},
         # The physics stage against the bare mj_steps it makes (1 = no overhead).
         "physics_stage_over_its_mj_steps": (split["physics"] / ticks) / (step * 1000.0 / 500.0),
         # The same per stage (the physical floor: 2 steps per 2 ms tick, under "physics").
@@ -119,6 +151,9 @@ def main() -> int:
         for k, v in split.items():
             print(f"  {k:10s} {v:7.3f} s  {100 * v / wall:5.1f} %  {1e6 * v / ticks:7.1f} us/tick")
         print(f"CPU: {result['cpu_model']} ({result['cpu_count']} cores)")
+        print(f"  load average {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end")
+        print(f"  one control tick = {result['loop_tick_over_physics_step']:.1f} mj_steps (median of the seeds; "
+              f"CPU time: {result['loop_tick_over_physics_step_cpu']:.1f})")
         print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps: "
               + ", ".join(f"{k} {v:.1f}" for k, v in result["loop_tick_split_in_physics_steps"].items()))
         print("  per motion-capture frame: " + ", ".join(f"{k} {v:.0f} us" for k, v in per_frame.items()))
