@@ -130,6 +130,8 @@ def main() -> int:
     step = float(np.median(steps))
     result: dict = {
         "cpu": cpu_model(),
+        # The machine's 1, 5 and 15 minute load at the end: on a shared machine only ratios count.
+        "load_average": list(os.getloadavg()),
         "ticks": args.ticks,
         "rounds": args.rounds,
         "mj_step_us": 1e6 * step,
@@ -148,7 +150,7 @@ def main() -> int:
     if args.json:
         print(json.dumps(result, indent=2))
     else:
-        print(f"CPU: {result['cpu']}; mj_step {result['mj_step_us']:.1f} us")
+        print(f"CPU: {result['cpu']}; load average {result['load_average'][0]:.2f}; mj_step {result['mj_step_us']:.1f} us")
         for name in times:
             r = result[name]
             steps = r["ik_tick_over_physics_step"]
