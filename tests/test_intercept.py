@@ -215,6 +215,54 @@ def test_resampled_search_lands_on_its_grid_near_the_native_search(workspaces: M
     np.testing.assert_allclose(coarse.p_object_in_world, expected, atol=2e-3)
 
 
+@pytest.mark.parametrize("lead", [0.05, 0.1, 0.2])
+def test_lead_takes_the_latest_feasible_frame_within_the_lead(workspaces: Models, lead: float) -> None:
+    path = ballistic_path(0.0, P0, V0)
+    pl = planner(workspaces, lead_time=lead)
+    result = pl.replan(path, 0.0, P_EE)
+    ok = _feasible_frames(workspaces, path, 0.0, P_EE, pl.config)
+    first = int(np.argmax(ok))
+    within = np.flatnonzero(ok & (path.times <= path.times[first] + lead + 1e-9))
+    assert within[-1] > first  # the lead has a feasible frame to move to in this throw
+    assert result.feasible and result.rule == "earliest_lead"
+    assert result.t_intercept == pytest.approx(path.times[within[-1]])
+    assert result.t_intercept > path.times[first]
+    assert np.all(result.time_slack >= 0.0) and result.score >= pl.config.min_score
+    # Lead 0 is the paper's rule: the earliest feasible frame.
+    paper = planner(workspaces).replan(path, 0.0, P_EE)
+    assert paper.rule == "earliest" and paper.t_intercept == pytest.approx(path.times[first])
+
+
+def test_lead_never_takes_an_infeasible_frame(workspaces: Models) -> None:
+    # Slow arms: the frames after the earliest feasible one lie beyond what the arms reach in
+    # time or in their workspace; whatever the lead finds is feasible, else it keeps the earliest.
+    path = ballistic_path(0.0, P0, V0)
+    for speed in (0.3, 0.6, 1.0, 3.0):
+        cfg = InterceptConfig(reaction_time=0.05, lead_time=0.5)
+        result = InterceptPlanner(workspaces, P_REACH, Q_REACH, [speed, speed], cfg).replan(path, 0.0, P_EE)
+        ok = _feasible_frames(workspaces, path, 0.0, P_EE, cfg, np.array([speed, speed]))
+        if not ok.any():
+            assert not result.feasible
+            continue
+        k = int(np.argmin(np.abs(path.times - result.t_intercept)))
+        assert ok[k]
+        first = int(np.argmax(ok))
+        assert path.times[first] <= result.t_intercept <= path.times[first] + 0.5 + 1e-9
+
+
+def test_the_lead_is_kept_by_the_following_re_plans(workspaces: Models) -> None:
+    # Rule 2 follows the intercept chosen with the lead: it stays later along the path than the
+    # paper's earliest frame, re-plan after re-plan, under prediction noise.
+    lead, paper = planner(workspaces, lead_time=0.1), planner(workspaces)
+    held, results = _replay(lead, 1.0 / 240.0, seed=3, steps=30)
+    earliest, _ = _replay(paper, 1.0 / 240.0, seed=3, steps=30)
+    assert results[0].rule == "earliest_lead"
+    assert {r.rule for r in results[1:]} == {"nearest_previous"}
+    assert np.linalg.norm(held - held[0], axis=1).max() < 0.03
+    # Later along the path: nearer the bases (the rod flies towards -x).
+    assert np.all(held[:, 0] < earliest[:, 0] - 0.1)
+
+
 def test_a_changed_prediction_resets_to_the_earliest_frame(workspaces: Models) -> None:
     pl = planner(workspaces, hysteresis_distance=0.1)
     first = pl.replan(ballistic_path(0.0, P0, V0), 0.0, P_EE)
@@ -426,6 +474,11 @@ def test_any_feasible_result_satisfies_its_constraints(
         dict(frames_per_pass=64.0),
         dict(frames_per_pass=True),
         dict(frames_per_pass=10**6),
+        dict(lead_time=-0.01),
+        dict(lead_time=float("nan")),
+        dict(lead_time=float("inf")),
+        dict(lead_time=2.0),
+        dict(lead_time="0.1"),
     ],
 )
 def test_bad_configuration_raises(kwargs: dict) -> None:

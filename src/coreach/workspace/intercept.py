@@ -20,7 +20,11 @@ Its score is the smallest workspace score over the arms (how deep inside the wor
 
 Selection (the paper's re-planning rule, with a reset):
 
-1. No previous feasible intercept, or its time has passed: the *earliest* feasible frame.
+1. No previous feasible intercept, or its time has passed: the *earliest* feasible frame (the
+   paper's rule). With ``lead_time > 0`` (an extension, default 0): the latest frame at most
+   ``lead_time`` after it that is itself feasible for the same assignment, rule
+   ``"earliest_lead"`` (a later catch, nearer the bases, where a hand can move faster along the
+   object's path; docs/core.md, "Where along the path the arms meet the object").
 2. Otherwise, among the feasible frames, the one whose object position is *nearest the previous
    intercept position* (the paper's rule); it is then refined by projecting the previous intercept
    onto the path segments next to that frame (time, position and orientation interpolated
@@ -125,7 +129,8 @@ class InterceptConfig:
         lead_time: Rule 1's lead [s] (an extension of the paper's rule, 0 = the paper): from
             the earliest feasible frame, the latest frame at most this much later that is itself
             feasible (workspace and timing, same assignment) is taken instead, so that the arms
-            meet the object further along its path (see docs/core.md, "Where along the path").
+            meet the object further along its path (docs/core.md, "Where along the path the
+            arms meet the object"). Rule 2 then follows that intercept as any other.
     """
 
     horizon: float = 1.0
@@ -221,7 +226,8 @@ class InterceptResult:
         score: Smallest workspace score over the arms at the targets (at the implied wrist
             centres with ``p_wrist_in_ee``); >= ``min_score`` when feasible.
         time_slack: Per arm, ``T* - now`` minus the travel-time bound [s], shape (n,).
-        rule: ``"earliest"``, ``"nearest_previous"``, ``"previous"`` (infeasible, previous kept),
+        rule: ``"earliest"``, ``"earliest_lead"`` (rule 1 moved on by ``lead_time``),
+            ``"nearest_previous"``, ``"previous"`` (infeasible, previous kept),
             ``"best_score"`` (infeasible, best-effort frame) or ``"rejected"`` (a bad path or end
             effector position: the poses are those of the previous intercept if it is still
             ahead, else the object at the end effectors' centroid, identity orientation).
