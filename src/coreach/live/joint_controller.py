@@ -178,7 +178,12 @@ class JointInterpolator:
         assert q_r is not None and qd_r is not None
         if fresh and due_in > 1 and sample:
             step = (q_c - q_r) / due_in
-            if np.all(np.abs(step) <= self._step_tol):
+            # Each step within the speed the trajectory runs at (at least the catch-up speed),
+            # not the limit: a reference a little late that closed its lag in every burst ran
+            # at 0.96 of the limits and the servos measured 1.15 (a starved cell, every tick a
+            # burst of two periods); otherwise the periods go one by one below.
+            bound = np.maximum(np.maximum(self._catch_up, np.abs(qd_c)), np.abs(qd_r))
+            if np.all(np.abs(step) <= np.minimum(bound, self.speed) * (self.dt * (1.0 + 1e-6))):
                 self.qd = step / self.dt
                 self.q = q_r + step
                 self._age = 0.0
