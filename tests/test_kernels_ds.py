@@ -4,11 +4,16 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from coreach import kernels
 from coreach.ds.lpv import spring_damper_matrix
+from coreach.ds.symmetry import remove_twist
 from coreach.ds.virtual_object import embed
-from coreach.so3 import quat_exp, quat_log, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
+from coreach.so3 import (
+    quat_exp, quat_from_axis_angle, quat_log, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix,
+)
 
 RNG_SEEDS = range(8)
 
@@ -263,3 +268,70 @@ def test_commanded_rotation_equals_twin(seed: int) -> None:
     w_ref = quat_log(quat_multiply(q_ref, q_prev * [1.0, -1.0, -1.0, -1.0])) / 0.002
     assert np.array_equal(q_out, q_ref)
     assert np.allclose(w_out, w_ref, rtol=1e-12, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- grasp symmetry
+def _remove_twist_twin(arms: np.ndarray, q_virtual: np.ndarray, virtual_states: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """The rows the planner fed the VO before the kernel: ds.symmetry.remove_twist (numpy) on
+    the normalised measured orientations, every other column copied."""
+    out = arms.copy()
+    q = arms[:, 12:16] / np.linalg.norm(arms[:, 12:16], axis=1, keepdims=True)
+    out[:, 12:16], out[:, 9:12] = remove_twist(q, arms[:, 9:12], q_virtual, virtual_states[:, 9:12], axes)
+    return out
+
+
+def _twist_inputs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    arms = rng.normal(size=(n, 16))
+    arms[:, 12:16] = _unit(rng, n) * rng.uniform(0.5, 2.0, size=(n, 1))  # not unit: normalised inside
+    axes = rng.normal(size=(n, 3))
+    return arms, _unit(rng, n), rng.normal(size=(n, 12)), axes / np.linalg.norm(axes, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_remove_twist_rows_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    arms, q_virtual, states, axes = _twist_inputs(rng, 1 + seed % 4)
+    if seed % 2:
+        # Arm 0 a half turn across its axis from its virtual point: no twist defined, kept.
+        perp = np.cross(axes[0], rng.normal(size=3))
+        arms[0, 12:16] = 1.3 * quat_multiply(q_virtual[0], quat_from_axis_angle(perp / np.linalg.norm(perp), np.pi))
+    out = np.full_like(arms, np.nan)
+    kernels.remove_twist_rows(arms, q_virtual, states, axes, out)
+    ref = _remove_twist_twin(arms, q_virtual, states, axes)
+    assert np.allclose(out, ref, rtol=0.0, atol=1e-14)
+    # Only the orientation and the angular velocity change.
+    assert np.array_equal(out[:, :9], arms[:, :9])
+    if seed % 2:
+        np.testing.assert_allclose(out[0, 12:16], arms[0, 12:16] / 1.3, atol=1e-14)
+
+
+quaternion = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1)
+direction = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 0.1)
+rate = st.lists(st.floats(-20.0, 20.0), min_size=3, max_size=3)
+
+
+@settings(max_examples=80, deadline=None)
+@given(quaternion, quaternion, direction, rate, rate, st.sampled_from(["any", "half_turn", "twist_only"]), st.floats(-3.0, 3.0))
+def test_remove_twist_rows_equals_twin_for_any_orientations(q_arm, q_v, axis, w_arm, w_v, case, angle) -> None:  # type: ignore[no-untyped-def]
+    a = np.asarray(axis) / np.linalg.norm(axis)
+    q_v = quat_normalize(np.asarray(q_v))
+    q_arm = np.asarray(q_arm)
+    if case != "any":
+        # A turn of the hand from its virtual point about the axis (a pure twist), or a half turn
+        # about a direction across it (the twist is undefined: the hand is kept).
+        perp = np.cross(a, [1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.cross(a, [0.0, 1.0, 0.0])
+        turn = quat_from_axis_angle(a, angle) if case == "twist_only" else quat_from_axis_angle(perp / np.linalg.norm(perp), np.pi)
+        q_arm = quat_multiply(q_v, turn)
+    arms = np.zeros((1, 16))
+    arms[0, 9:12], arms[0, 12:16] = w_arm, q_arm
+    states = np.zeros((1, 12))
+    states[0, 9:12] = w_v
+    out = np.empty((1, 16))
+    kernels.remove_twist_rows(arms, q_v[None], states, a[None], out)
+    ref = _remove_twist_twin(arms, q_v[None], states, a[None])
+    assert np.all(np.isfinite(out))
+    assert np.allclose(out, ref, rtol=0.0, atol=1e-12)
+    if case == "twist_only":
+        assert abs(abs(out[0, 12:16] @ q_v) - 1.0) < 1e-12  # back on the virtual point
+    elif case == "half_turn":
+        np.testing.assert_allclose(out[0, 12:16], q_arm / np.linalg.norm(q_arm), atol=1e-12)

@@ -33,7 +33,7 @@ from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
-from coreach.ds.symmetry import axes_in_grasp_frames, remove_twist
+from coreach.ds.symmetry import axes_in_grasp_frames
 from coreach.ds.virtual_object import ARM_LAYOUT, VirtualObject
 from coreach.exceptions import (
     ConfigurationError,
@@ -703,15 +703,12 @@ class Planner:
 
     def _without_twist(self, arms: Array) -> Array:
         """The measured arm rows with each hand's rotation about the grasp-symmetry axis,
-        relative to its virtual reaching point, removed (:func:`remove_twist`); a copy."""
-        out = self._arm_rows
-        out[:] = arms
-        q = arms[:, 12:16] / np.linalg.norm(arms[:, 12:16], axis=1, keepdims=True)
+        relative to its virtual reaching point, removed: :func:`coreach.ds.symmetry.remove_twist`,
+        compiled (:func:`coreach.kernels.remove_twist_rows`; a Python tick of numpy calls cost
+        ~7 times the rest of the tick); a copy."""
         vo = self._vo
-        out[:, 12:16], out[:, 9:12] = remove_twist(
-            q, arms[:, 9:12], vo.virtual_orientations, vo.virtual_states[:, 9:12], self._symmetry_axes
-        )
-        return out
+        kernels.remove_twist_rows(arms, vo.virtual_orientations, vo.virtual_states, self._symmetry_axes, self._arm_rows)
+        return self._arm_rows
 
     def _raise_input_fault(self, inp: PlannerInput, fault: int) -> None:
         """Raise the error that names the input fault ``fault`` (:func:`kernels.input_fault`)."""

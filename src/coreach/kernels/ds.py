@@ -1,6 +1,6 @@
 """Compiled kernels of the planner's tick (numba, ``cache=True``): the input check, the VO and
 arm DS step (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the VO attractor (Eq. 1),
-and the arm-state filter that feeds them.
+the grasp-symmetry twist removal, and the arm-state filter that feeds them.
 
 Conventions: quaternions (w, x, y, z); a body's 12-state is ``[p, r, v, w]`` (position [m],
 rotation chart [rad], linear velocity [m/s], angular velocity [rad/s]); an arm row of the
@@ -26,7 +26,7 @@ __all__ = [
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
     "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
-    "blend_orientations", "commanded_rotation",
+    "blend_orientations", "commanded_rotation", "remove_twist_rows",
 ]
 
 #: Columns of an arm row (16): 12-state ``[p, r, v, w]`` then the orientation.
@@ -461,6 +461,56 @@ def vo_step(
     return finite
 
 
+# --------------------------------------------------------------------------- grasp symmetry
+@numba.njit(cache=True)
+def remove_twist_rows(
+    arms: np.ndarray,
+    virtual_orientations: np.ndarray,
+    virtual_states: np.ndarray,
+    axes_in_grasp: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The measured arm rows with each hand's twist about its grasp-symmetry axis, relative to
+    its virtual reaching point, removed (``coreach.ds.symmetry.remove_twist``, its twin).
+
+    Per arm: ``rel = conj(q_V) q_R`` (``q_R`` normalised), ``twist`` its part about the axis
+    ``a`` (grasp frame; the identity where that part vanishes, a half turn across the axis),
+    ``q = q_R conj(twist)``; the angular velocity keeps the virtual point's rate about the world
+    axis ``q a`` and its own across it.
+
+    Args:
+        arms: Measured arm rows (n, 16).
+        virtual_orientations: Virtual reaching-point orientations (n, 4), unit.
+        virtual_states: Their 12-states (n, 12); the angular velocity [rad/s] is read.
+        axes_in_grasp: Unit symmetry axes in the reaching-point frames (n, 3).
+        out: Receives the rows (n, 16): ``arms`` with the orientation (normalised) and the
+            angular velocity replaced.
+    """
+    for j in range(arms.shape[0]):
+        for i in range(arms.shape[1]):
+            out[j, i] = arms[j, i]
+        rw, rx, ry, rz = arms[j, ARM_Q], arms[j, ARM_Q + 1], arms[j, ARM_Q + 2], arms[j, ARM_Q + 3]
+        n = math.sqrt(rw * rw + rx * rx + ry * ry + rz * rz)
+        rw, rx, ry, rz = rw / n, rx / n, ry / n, rz / n
+        vq = virtual_orientations[j]
+        ew, ex, ey, ez = quat_multiply(vq[0], -vq[1], -vq[2], -vq[3], rw, rx, ry, rz)
+        ax, ay, az = axes_in_grasp[j, 0], axes_in_grasp[j, 1], axes_in_grasp[j, 2]
+        m = ex * ax + ey * ay + ez * az
+        tw, tx, ty, tz = ew, m * ax, m * ay, m * az
+        norm = math.sqrt(tw * tw + tx * tx + ty * ty + tz * tz)
+        if norm > 1e-9:
+            tw, tx, ty, tz = tw / norm, tx / norm, ty / norm, tz / norm
+        else:
+            tw, tx, ty, tz = 1.0, 0.0, 0.0, 0.0
+        qw, qx, qy, qz = quat_multiply(rw, rx, ry, rz, tw, -tx, -ty, -tz)
+        out[j, ARM_Q], out[j, ARM_Q + 1], out[j, ARM_Q + 2], out[j, ARM_Q + 3] = qw, qx, qy, qz
+        bx, by, bz = quat_rotate(qw, qx, qy, qz, ax, ay, az)
+        wx, wy, wz = arms[j, ARM_W], arms[j, ARM_W + 1], arms[j, ARM_W + 2]
+        vw = virtual_states[j]
+        k = (wx - vw[ARM_W]) * bx + (wy - vw[ARM_W + 1]) * by + (wz - vw[ARM_W + 2]) * bz
+        out[j, ARM_W], out[j, ARM_W + 1], out[j, ARM_W + 2] = wx - k * bx, wy - k * by, wz - k * bz
+
+
 # --------------------------------------------------------------------------- arm-state filter
 @numba.njit(cache=True)
 def blend_orientations(q_from: np.ndarray, q_to: np.ndarray, a: float, out: np.ndarray) -> None:
@@ -503,11 +553,14 @@ def commanded_rotation(
 
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
-    cache): a planner's first tick, Eq. (8) and the arm-state filter."""
+    cache): a planner's first tick (with a grasp-symmetry axis: the twist removal too), Eq. (8)
+    and the arm-state filter."""
     from coreach.planner import Planner, PlannerConfig  # here: the planner imports the kernels
     from coreach.state import ObjectState
 
-    planner = Planner(PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])))
+    planner = Planner(
+        PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]]), grasp_symmetry_axis=[0.0, 1.0, 0.0])
+    )
     obj = ObjectState(time=0.0, position=np.array([1.5, 0.0, 0.8]))
     p, q = np.array([[0.3, 0.4, 0.5], [0.3, -0.4, 0.5]]), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
     planner.reset(obj, p, q)
