@@ -4,7 +4,9 @@ A tick is ``Planner.update``: the coordination parameter (Eq. 8), the virtual ob
 every arm's DS (Eq. 2-3) with orientation, no inverse kinematics. The peer is one Ruckig update
 of 14 degrees of freedom (two 7-DOF arms) whose target moves every cycle. The floor is one bare
 call of a compiled (numba) function on the tick's input rows, which returns at once: no compiled
-tick can cost less than that from Python. Each configuration
+tick can cost less than that from Python. The dual-arm tick is timed a second time with a
+grasp-symmetry axis declared (the throw's rod declares one): the planner then removes each hand's
+twist about it every tick (``coreach.ds.symmetry``). Each configuration
 runs in blocks of consecutive ticks, as in a control loop, and the blocks of all configurations
 alternate round-robin, so that whatever else the machine does loads every configuration alike;
 the ratio is the figure to compare across machines, the absolute times are this machine's.
@@ -83,11 +85,11 @@ def _floor():
     return step
 
 
-def _planner(n: int):
+def _planner(n: int, symmetry_axis: list[float] | None = None):
     ang = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
     p = np.c_[np.zeros(n), 0.3 * np.cos(ang), 0.3 * np.sin(ang)]  # symmetric grasp points
     q = np.array([quat_from_axis_angle([1.0, 0.0, 0.0], a) for a in ang])
-    planner = Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q))
+    planner = Planner(PlannerConfig(p_reach_in_object=p, q_reach_in_object=q, grasp_symmetry_axis=symmetry_axis))
     obj = ConstantVelocityObject([2.0, 0.1, 0.8], [-0.6, 0.0, 0.05], angular_velocity=[0.0, 0.0, 0.3])
     arms = KinematicArms(
         position=np.c_[np.full(n, 0.2), np.linspace(-0.5, 0.5, n), np.full(n, 0.5)],
@@ -122,12 +124,14 @@ def main() -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--iterations", type=int, default=10000, help="ticks per configuration")
     args = parser.parse_args()
+    load_start = os.getloadavg()
     ruckig_step = _ruckig()
     planners = {n: _planner(n) for n in ARMS}
     replan_dual = _planner(2)
     runners = {
         "ruckig": lambda k: ruckig_step(k),
         "replan2": lambda k: replan_dual(k, replan=True),
+        "symmetry2": _planner(2, symmetry_axis=[1.0, 0.0, 0.0]),
         "floor": _floor(),
     }
     for n in ARMS:
@@ -162,9 +166,14 @@ def main() -> None:
         "ratio_vs_one_arm": [round(med[str(n)] / med["1"], 3) for n in ARMS],
         "ratio_8_vs_2_arms": round(med["8"] / med["2"], 3),
         "dual_with_replan_every_tick_us_median": round(med["replan2"], 2),
+        "dual_with_symmetry_axis_us_median": round(med["symmetry2"], 2),
+        "ratio_dual_with_symmetry_axis_vs_ruckig": round(med["symmetry2"] / med["ruckig"], 3),
+        "ratio_dual_with_symmetry_axis_vs_dual": round(med["symmetry2"] / med["2"], 3),
         "bare_numba_call_us_median": round(med["floor"], 3),
         "ratio_dual_vs_bare_numba_call": round(med["2"] / med["floor"], 1),
         "iterations": args.iterations,
+        # 1-minute load average at start and end: above the core count, others shared the CPU.
+        "load_average_start_end": [round(load_start[0], 2), round(os.getloadavg()[0], 2)],
         "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
         "python": platform.python_version(),
@@ -174,7 +183,7 @@ def main() -> None:
     if args.json:
         print(json.dumps(result))
         return
-    print(f"CPU: {result['cpu_model']} ({result['cpu_count']} cores)")
+    print(f"CPU: {result['cpu_model']} ({result['cpu_count']} cores), load average {result['load_average_start_end']}")
     print(f"Ruckig 14-DOF update: median {med['ruckig']:.1f} us, p99 {p99['ruckig']:.1f} us")
     print(f"bare numba call (the floor): median {med['floor']:.2f} us")
     for n in ARMS:
@@ -183,6 +192,11 @@ def main() -> None:
             f"{med[str(n)] / med['ruckig']:.2f} x Ruckig, {med[str(n)] / med['1']:.2f} x one arm"
         )
     print(f"dual-arm tick with a re-plan every tick: median {med['replan2']:.1f} us")
+    print(
+        f"dual-arm tick with a grasp-symmetry axis: median {med['symmetry2']:.1f} us, "
+        f"{result['ratio_dual_with_symmetry_axis_vs_ruckig']} x Ruckig, "
+        f"{result['ratio_dual_with_symmetry_axis_vs_dual']} x without"
+    )
     print(f"8 arms / 2 arms: {result['ratio_8_vs_2_arms']}; dual / bare numba call: {result['ratio_dual_vs_bare_numba_call']}")
     print(
         f"ratio dual / Ruckig: {result['ratio_dual_vs_ruckig']} (per round of blocks: quartiles "
