@@ -9,6 +9,10 @@ virtual point is not a deviation, so it neither drags the virtual object (Eq. 1'
 commanded back (Eq. 3), and the IK may leave it free (``coreach.robots.ik.tasks.GraspFrameTask``).
 Positions are unchanged: the reaching point lies on the axis.
 
+:func:`remove_twist` is the readable statement; the planner's tick runs its compiled twin
+``coreach.kernels.remove_twist_rows`` (a tick of numpy calls cost several times the rest of the
+tick), which ``tests/test_kernels_ds.py`` holds equal to it to round-off.
+
 Quaternions are (w, x, y, z); every array is shaped (n_arms, ...).
 """
 

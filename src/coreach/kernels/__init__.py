@@ -11,7 +11,8 @@ inputs (the callers validate). Each kernel has a pure-numpy reference twin in
 One submodule per concept:
 
 - :mod:`~coreach.kernels.ds`: the planner's tick: the input check, the VO and arm DS step
-  (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the attractor, the arm-state filter;
+  (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the attractor, the grasp-symmetry
+  twist removal, the arm-state filter;
 - :mod:`~coreach.kernels.workspace`: the reachability mixture's scoring (the one mixture scorer)
   and the intercept search's frame scoring;
 - :mod:`~coreach.kernels.joints`: the control loop's command guard and the IK's objective,
