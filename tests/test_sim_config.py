@@ -213,3 +213,29 @@ def test_an_objects_grasp_symmetry_axis_is_read_and_an_empty_one_is_none(tmp_pat
         _load(tmp_path, "[object]\ngrasp_symmetry_axis = [0.0, 0.0, 0.0]\n")
     with pytest.raises(ConfigurationError, match="planner.grasp_symmetry_axis"):
         _load(tmp_path, "[planner]\ngrasp_symmetry_axis = [0.0, 1.0, 0.0]\n")
+
+
+@pytest.mark.parametrize("experiment", ["throw", "handover", "perturb"])
+def test_a_planner_table_may_hold_every_key_the_experiment_defaults_use(tmp_path, experiment):
+    """What coreach.sim.pipeline's per-experiment defaults set, a user can write in [planner]."""
+    import tomllib
+
+    from coreach.sim.pipeline import PLANNER_DEFAULTS
+
+    defaults = PLANNER_DEFAULTS[experiment]
+    text = "[planner]\n" + "".join(f"{key} = {value!r}\n" for key, value in defaults.items())
+    assert tomllib.loads(text)["planner"] == defaults
+    assert _load(tmp_path, text).planner == defaults
+
+
+def test_max_feedforward_speed_is_a_planner_shortcut_like_epsilon(tmp_path):
+    assert _load(tmp_path, "[planner]\nmax_feedforward_speed = 1.0\n").planner == {"max_feedforward_speed": 1.0}
+    assert _load(tmp_path, "[planner.coordination]\nmax_feedforward_speed = 1\n").planner == {
+        "coordination": {"max_feedforward_speed": 1}
+    }
+    with pytest.raises(ConfigurationError, match=r":2: planner.max_feedforward_speed.*-0.5"):
+        _load(tmp_path, "[planner]\nmax_feedforward_speed = -0.5\n")
+    with pytest.raises(ConfigurationError, match=r"planner.max_feedforward_speed.*'fast'.*a number"):
+        _load(tmp_path, "[planner]\nmax_feedforward_speed = 'fast'\n")
+    with pytest.raises(ConfigurationError, match=r"planner.max_feedforward_speed.*coordination.max_feedforward_speed = 2.0"):
+        _load(tmp_path, "[planner]\nmax_feedforward_speed = 1.0\n[planner.coordination]\nmax_feedforward_speed = 2.0\n")

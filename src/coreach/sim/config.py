@@ -25,7 +25,8 @@ mark at the start of the file is accepted. Example::
     [planner]                         # forwarded to coreach.planner.PlannerConfig
     vo_stiffness = 900.0
     gamma0 = 0.5                      # shortcuts for [planner.coordination] (Eq. 8):
-    epsilon = 0.02                    #   gamma0, epsilon [m] and rate
+    epsilon = 0.02                    #   gamma0, epsilon [m], rate and
+    max_feedforward_speed = 2.0       #   max_feedforward_speed [m/s]
     [planner.coordination]            # or CoordinationConfig as a sub-table (not both)
     rate = 1.0
 
@@ -89,8 +90,10 @@ DEFAULT_N_REACHING_POINTS = 2
 
 _KEY_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 
-#: [planner] keys that ``coreach.sim.scenarios`` moves into the coordination sub-table (Eq. 8).
-PLANNER_SHORTCUTS = ("gamma0", "epsilon", "rate")
+#: [planner] keys that ``coreach.sim.pipeline.make_planner`` moves into the coordination
+#: sub-table (Eq. 8 and the feed-forward bound); the experiments' defaults
+#: (``pipeline.PLANNER_DEFAULTS``) use them, so a file may too.
+PLANNER_SHORTCUTS = ("gamma0", "epsilon", "rate", "max_feedforward_speed")
 
 #: PlannerConfig fields a scenario sets itself (from the object: the reaching points and the
 #: [object] grasp_symmetry_axis) or that TOML cannot spell.
@@ -186,8 +189,9 @@ def check_planner_table(table: dict[str, Any], n_arms: int = DEFAULT_N_REACHING_
     """Check a ``[planner]`` table against ``PlannerConfig`` and ``CoordinationConfig``.
 
     The keys are ``PlannerConfig`` fields (except the reaching points, which come from the
-    object, and ``vo_dynamics``), the Eq. 8 shortcuts ``gamma0``, ``epsilon`` [m] and ``rate``, and
-    a ``coordination`` sub-table of ``CoordinationConfig`` fields. Only the configurations are
+    object, and ``vo_dynamics``), the shortcuts ``gamma0``, ``epsilon`` [m], ``rate`` (Eq. 8) and
+    ``max_feedforward_speed`` [m/s] (:data:`PLANNER_SHORTCUTS`), and a ``coordination`` sub-table
+    of ``CoordinationConfig`` fields (a key given both ways is refused). Only the configurations are
     built (with ``n_arms`` placeholder reaching points), not a planner: no certificate is solved.
 
     Raises:
@@ -330,8 +334,9 @@ class ScenarioConfig:
     Attributes:
         object: Object table as read (kind, reaching points, geometry); None keeps the scenario's.
         cell_file: Path of a cell TOML (``coreach.robots``); None: the default two-arm cell.
-        planner: Keyword overrides for ``coreach.planner.PlannerConfig`` (and the Eq. 8
-            shortcuts ``gamma0``, ``epsilon``, ``rate``, or a ``coordination`` table).
+        planner: Keyword overrides for ``coreach.planner.PlannerConfig`` (and the shortcuts
+            ``gamma0``, ``epsilon``, ``rate``, ``max_feedforward_speed``, or a ``coordination``
+            table).
         intercept: Keyword overrides for ``coreach.workspace.InterceptConfig`` (plus
             ``max_ee_speed`` [m/s]).
         ik: Keyword overrides for ``coreach.robots.ik.IKConfig`` (weights, margins).
