@@ -12,7 +12,7 @@ from coreach import kernels
 
 # A kernel file may import only these at module level: numba caches a compiled function against
 # its own file, so a call into another file would keep running a stale copy of the callee.
-ALLOWED_IMPORTS = {"__future__", "math", "numba", "numpy"}
+ALLOWED_IMPORTS = {"__future__", "functools", "math", "numba", "numpy"}
 
 
 def _dispatchers(module):  # type: ignore[no-untyped-def]

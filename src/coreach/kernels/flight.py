@@ -13,6 +13,7 @@ written in place, inputs trusted: the callers validate). The numpy reference twi
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -590,16 +591,10 @@ def drag_fit(
     return True
 
 
-_warm = False
-
-
+@functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
     process (a tracker calls it at construction, so that no sample pays for it)."""
-    global _warm
-    if _warm:
-        return
-    _warm = True
     g = np.array([0.0, 0.0, -9.81])
     taus = np.array([-0.1, 0.0, 0.1])
     for k in (0.009, 0.5):  # the Picard and the RK4 paths

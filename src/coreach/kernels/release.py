@@ -7,6 +7,7 @@ trusted (the callers validate). The numpy twin is in ``tests/test_kernels_releas
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -232,16 +233,10 @@ def release_fit(
     return True
 
 
-_warm = False
-
-
+@functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
     process (a tracker calls it at construction, so that no sample pays for it)."""
-    global _warm
-    if _warm:
-        return
-    _warm = True
     g = np.array([0.0, 0.0, -9.81])
     taus = np.array([-0.1, 0.0, 0.1])
     y = np.array([[0.0, 0.0, 1.0], [0.1, 0.0, 1.1], [0.2, 0.0, 1.15]])

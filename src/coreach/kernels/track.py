@@ -34,6 +34,7 @@ Layouts of the parameter vectors (float64):
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -592,16 +593,10 @@ def track_sample(
     return verdict | COMMITTED
 
 
-_warm = False
-
-
+@functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
     process (a tracker calls it at construction, so that no sample pays for it)."""
-    global _warm
-    if _warm:
-        return
-    _warm = True
     g = np.array([0.0, 0.0, -9.81])
     n = 8
     times, pos, quats, rv = np.empty(n), np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3))
