@@ -335,3 +335,159 @@ def test_remove_twist_rows_equals_twin_for_any_orientations(q_arm, q_v, axis, w_
         assert abs(abs(out[0, 12:16] @ q_v) - 1.0) < 1e-12  # back on the virtual point
     elif case == "half_turn":
         np.testing.assert_allclose(out[0, 12:16], q_arm / np.linalg.norm(q_arm), atol=1e-12)
+
+
+def _limit_twin(cmd, q_out, arms, dt, lin, ang):  # type: ignore[no-untyped-def]
+    """The former ``Planner._limit`` (a Python loop over arms), on ``cmd`` and ``q_out`` in place;
+    ``None``: no bound. True if any speed was scaled."""
+    limited = False
+    for j, (vx, vy, vz, wx, wy, wz) in enumerate(cmd[:, 6:12].tolist()):
+        if lin is not None:
+            speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if speed > lin:
+                f = lin / speed
+                vx, vy, vz = vx * f, vy * f, vz * f
+                px, py, pz = arms[j, 0:3].tolist()
+                cmd[j, 0:3] = (px + dt * vx, py + dt * vy, pz + dt * vz)
+                cmd[j, 6:9] = (vx, vy, vz)
+                limited = True
+        if ang is not None:
+            speed = math.sqrt(wx * wx + wy * wy + wz * wz)
+            if speed > ang:
+                f = ang / speed
+                w = np.array((wx * f, wy * f, wz * f))
+                cmd[j, 9:12] = w
+                q_now = arms[j, 12:16] / np.linalg.norm(arms[j, 12:16])
+                q_out[j] = quat_multiply(quat_exp(dt * w), q_now)
+                limited = True
+    return limited
+
+
+def _limit_both(cmd, q_out, arms, dt, lin, ang):  # type: ignore[no-untyped-def]
+    """The kernel's and the twin's results on copies: (cmd, q_out, limited) each."""
+    k_cmd, k_q = cmd.copy(), q_out.copy()
+    limited = kernels.limit_speeds(
+        k_cmd, k_q, arms, dt, math.inf if lin is None else lin, math.inf if ang is None else ang
+    )
+    t_cmd, t_q = cmd.copy(), q_out.copy()
+    return (k_cmd, k_q, limited), (t_cmd, t_q, _limit_twin(t_cmd, t_q, arms, dt, lin, ang))
+
+
+def _limit_case(rng: np.random.Generator, n: int, lin: float, ang: float, case: str):  # type: ignore[no-untyped-def]
+    cmd = rng.normal(size=(n, 12))
+    arms = rng.normal(size=(n, 16))
+    arms[:, 12:16] *= rng.uniform(0.5, 2.0, size=(n, 1))  # measured quaternions not normalised
+    q_out = _unit(rng, n)
+    v_dir = rng.normal(size=(n, 3))
+    w_dir = rng.normal(size=(n, 3))
+    v_dir /= np.linalg.norm(v_dir, axis=1, keepdims=True)
+    w_dir /= np.linalg.norm(w_dir, axis=1, keepdims=True)
+    scale = {"below": 0.5, "far_above": 1e4, "just_above": 1.0 + 1e-12}.get(case)
+    if case == "zero":
+        cmd[:, 6:12] = 0.0
+    elif case == "at":
+        # Exactly at the bound (an axis-aligned rate: its norm is the bound to the last bit).
+        cmd[:, 6:12] = 0.0
+        cmd[:, 6], cmd[:, 11] = lin, -ang
+    elif case == "mixed":
+        # One arm each: zero, below, at, above (rows cycle).
+        for j in range(n):
+            k = j % 4
+            v = [0.0, 0.3 * lin, lin, 7.0 * lin][k]
+            w = [0.0, 0.3 * ang, ang, 7.0 * ang][(k + 1) % 4]
+            cmd[j, 6:9] = v_dir[j] * v if k != 2 else [0.0, v, 0.0]
+            cmd[j, 9:12] = w_dir[j] * w if (k + 1) % 4 != 2 else [0.0, 0.0, w]
+    else:
+        cmd[:, 6:9] = v_dir * lin * scale
+        cmd[:, 9:12] = w_dir * ang * scale
+    return cmd, q_out, arms
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+@pytest.mark.parametrize("case", ["zero", "below", "at", "just_above", "far_above", "mixed"])
+@pytest.mark.parametrize("bounds", ["both", "linear", "angular"])
+def test_limit_speeds_equals_twin(seed: int, case: str, bounds: str) -> None:
+    rng = np.random.default_rng(seed)
+    n = (4 if case == "mixed" else 1) + seed % 5  # mixed: every arm kind at least once
+    lin, ang = rng.uniform(0.2, 3.0), rng.uniform(0.5, 6.0)
+    cmd, q_out, arms = _limit_case(rng, n, lin, ang, case)
+    lin_b = None if bounds == "angular" else lin
+    ang_b = None if bounds == "linear" else ang
+    dt = float(rng.uniform(1e-4, 0.02))
+    (k_cmd, k_q, k_lim), (t_cmd, t_q, t_lim) = _limit_both(cmd, q_out, arms, dt, lin_b, ang_b)
+    assert k_lim == t_lim
+    assert k_lim == {"zero": False, "below": False, "at": False}.get(case, True)
+    np.testing.assert_allclose(k_cmd, t_cmd, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(k_q, t_q, rtol=0.0, atol=1e-15)
+    # The bounds hold, nothing else changed.
+    if lin_b is not None:
+        assert np.linalg.norm(k_cmd[:, 6:9], axis=1).max() <= lin * (1.0 + 1e-12)
+    if ang_b is not None:
+        assert np.linalg.norm(k_cmd[:, 9:12], axis=1).max() <= ang * (1.0 + 1e-12)
+    assert np.array_equal(k_cmd[:, 3:6], cmd[:, 3:6])
+    if not k_lim:
+        assert np.array_equal(k_cmd, cmd) and np.array_equal(k_q, q_out)
+
+
+bound = st.one_of(st.none(), st.floats(1e-3, 10.0))
+speed_factor = st.sampled_from([0.0, 0.5, 1.0, 1.0 + 1e-15, 2.0, 1e6])
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3), st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3),
+    direction, direction, quaternion, bound, bound, speed_factor, speed_factor, st.floats(1e-4, 0.05),
+)
+def test_limit_speeds_equals_twin_for_any_rates(p_arm, p_cmd, v_dir, w_dir, q_arm, lin, ang, fv, fw, dt) -> None:  # type: ignore[no-untyped-def]
+    v = np.asarray(v_dir) / np.linalg.norm(v_dir) * (1.0 if lin is None else lin) * fv
+    w = np.asarray(w_dir) / np.linalg.norm(w_dir) * (1.0 if ang is None else ang) * fw
+    cmd = np.zeros((1, 12))
+    cmd[0, 0:3], cmd[0, 6:9], cmd[0, 9:12] = p_cmd, v, w
+    arms = np.zeros((1, 16))
+    arms[0, 0:3], arms[0, 12:16] = p_arm, q_arm
+    q_out = np.array([[0.5, 0.5, 0.5, 0.5]])
+    (k_cmd, k_q, k_lim), (t_cmd, t_q, t_lim) = _limit_both(cmd, q_out, arms, dt, lin, ang)
+    assert k_lim == t_lim
+    np.testing.assert_allclose(k_cmd, t_cmd, rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(k_q, t_q, rtol=0.0, atol=1e-15)
+    assert np.all(np.isfinite(k_cmd)) and np.all(np.isfinite(k_q))
+
+
+@pytest.mark.parametrize("max_angular_speed", [None, 40.0])
+def test_planner_with_the_kernel_limit_equals_the_former_python_limit(max_angular_speed) -> None:  # type: ignore[no-untyped-def]
+    """300 closed-loop ticks of a throw-like planner (the throw's gains and 1.5 m/s bound, a rod at
+    4 m/s spinning at 3 rad/s), limited at every tick: the same commands and statuses as the
+    planner with the former Python ``_limit``. (A much lower angular bound makes this loop
+    chaotic: there the former code itself departs by O(1) from a 1e-16 nudge of the input.)"""
+    from coreach.harness import ConstantVelocityObject, KinematicArms
+    from coreach.planner import Planner, PlannerConfig, PlannerStatus
+
+    class FormerPlanner(Planner):
+        def _limit(self, arms, dt):  # type: ignore[no-untyped-def]
+            cfg = self.config
+            hit = _limit_twin(self._vo.commands, self._vo.command_orientations, arms, dt,
+                              cfg.max_linear_speed, cfg.max_angular_speed)
+            return PlannerStatus.LIMITED if hit else PlannerStatus.OK
+
+    def run(cls):  # type: ignore[no-untyped-def]
+        p = np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])
+        q = np.array([[1.0, 0.0, 0.0, 0.0], quat_from_axis_angle([1.0, 0.0, 0.0], np.pi)])
+        planner = cls(PlannerConfig(
+            p_reach_in_object=p, q_reach_in_object=q, grasp_symmetry_axis=[0.0, 1.0, 0.0],
+            vo_stiffness=900.0, arm_stiffness=3600.0, vo_rotation_stiffness=900.0, arm_rotation_stiffness=3600.0,
+            frame_time_constant=0.005, max_linear_speed=1.5, max_angular_speed=max_angular_speed,
+        ))
+        obj = ConstantVelocityObject([2.0, 0.1, 0.8], [-4.0, 0.0, 0.3], angular_velocity=[0.0, 0.0, 3.0])
+        arms = KinematicArms(position=np.array([[0.2, -0.5, 0.5], [0.2, 0.5, 0.5]]), orientation=np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)))
+        planner.reset(obj.state(0.0), arms.position, arms.orientation, intercept_position=[0.7, 0.0, 0.7])
+        rows, statuses = [], []
+        for k in range(300):
+            out = planner.step(0.002, obj.state(k * 0.002), arms.position, arms.orientation, arms.velocity, arms.angular_velocity)
+            rows.append(np.c_[out.position_next, out.velocity_next, out.angular_velocity_next, out.orientation_next])
+            statuses.append(out.status)
+            arms.track(out, 0.002)
+        return np.array(rows), statuses
+
+    (new, s_new), (old, s_old) = run(Planner), run(FormerPlanner)
+    assert s_new == s_old and s_new.count(PlannerStatus.LIMITED) > 100
+    np.testing.assert_allclose(new, old, rtol=0.0, atol=1e-12)

@@ -41,7 +41,7 @@ from coreach.exceptions import (
     NonFiniteError,
     ShapeError,
 )
-from coreach.so3 import quat_conjugate, quat_exp, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
+from coreach.so3 import quat_conjugate, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
 from coreach.state import ObjectState
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
@@ -725,31 +725,15 @@ class Planner:
         raise InvalidInputError(name, np.array(value), "a non-zero quaternion (w, x, y, z)")
 
     def _limit(self, arms: Array, dt: float) -> PlannerStatus:
-        """Scale commanded speeds down to the configured bounds, keeping poses consistent."""
-        status = PlannerStatus.OK
-        lin, ang = self.config.max_linear_speed, self.config.max_angular_speed
-        cmd = self._vo.commands
-        q_out = self._vo.command_orientations
-        for j, (vx, vy, vz, wx, wy, wz) in enumerate(cmd[:, 6:12].tolist()):
-            if lin is not None:
-                speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-                if speed > lin:
-                    f = lin / speed
-                    vx, vy, vz = vx * f, vy * f, vz * f
-                    px, py, pz = arms[j, 0:3].tolist()
-                    cmd[j, 0:3] = (px + dt * vx, py + dt * vy, pz + dt * vz)
-                    cmd[j, 6:9] = (vx, vy, vz)
-                    status = PlannerStatus.LIMITED
-            if ang is not None:
-                speed = math.sqrt(wx * wx + wy * wy + wz * wz)
-                if speed > ang:
-                    f = ang / speed
-                    w = np.array((wx * f, wy * f, wz * f))
-                    cmd[j, 9:12] = w
-                    q_now = arms[j, 12:16] / np.linalg.norm(arms[j, 12:16])
-                    q_out[j] = quat_multiply(quat_exp(dt * w), q_now)
-                    status = PlannerStatus.LIMITED
-        return status
+        """Scale commanded speeds down to the configured bounds, keeping poses consistent
+        (:func:`coreach.kernels.limit_speeds`; the Python loop over arms cost half the tick)."""
+        cfg = self.config
+        lin = math.inf if cfg.max_linear_speed is None else cfg.max_linear_speed
+        ang = math.inf if cfg.max_angular_speed is None else cfg.max_angular_speed
+        vo = self._vo
+        if kernels.limit_speeds(vo.commands, vo.command_orientations, arms, dt, lin, ang):
+            return PlannerStatus.LIMITED
+        return PlannerStatus.OK
 
     def _hold(self, arms: Array, q_arm: Array) -> PlannerStatus:
         _log.error("planner produced a non-finite command; holding the measured pose")

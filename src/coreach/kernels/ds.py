@@ -26,7 +26,7 @@ __all__ = [
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
     "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
-    "blend_orientations", "commanded_rotation", "remove_twist_rows",
+    "blend_orientations", "commanded_rotation", "remove_twist_rows", "limit_speeds",
 ]
 
 #: Columns of an arm row (16): 12-state ``[p, r, v, w]`` then the orientation.
@@ -511,6 +511,47 @@ def remove_twist_rows(
         out[j, ARM_W], out[j, ARM_W + 1], out[j, ARM_W + 2] = wx - k * bx, wy - k * by, wz - k * bz
 
 
+# --------------------------------------------------------------------------- speed limits
+@numba.njit(cache=True)
+def limit_speeds(
+    commands: np.ndarray, q_out: np.ndarray, arms: np.ndarray, dt: float, max_linear: float, max_angular: float
+) -> bool:
+    """Scale each arm's commanded speeds down to the bounds, keeping the commanded pose the one
+    the scaled rate reaches from the measured pose over ``dt`` [s] (``coreach.Planner``).
+
+    ``commands`` (n, 12) ``[p, r, v, w]`` and ``q_out`` (n, 4) are changed in place; ``arms``
+    (n, 16) are the measured rows. A linear speed above ``max_linear`` [m/s] is scaled to it and
+    the position becomes ``p_arm + dt v``; an angular speed above ``max_angular`` [rad/s] is
+    scaled to it and the orientation becomes ``exp(dt w) q_arm / |q_arm|``. A speed at or below
+    its bound is left alone (``inf``: no bound). True if any speed was scaled.
+    """
+    limited = False
+    for j in range(commands.shape[0]):
+        vx, vy, vz = commands[j, ARM_V], commands[j, ARM_V + 1], commands[j, ARM_V + 2]
+        speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if speed > max_linear:
+            f = max_linear / speed
+            vx, vy, vz = vx * f, vy * f, vz * f
+            commands[j, ARM_P] = arms[j, ARM_P] + dt * vx
+            commands[j, ARM_P + 1] = arms[j, ARM_P + 1] + dt * vy
+            commands[j, ARM_P + 2] = arms[j, ARM_P + 2] + dt * vz
+            commands[j, ARM_V], commands[j, ARM_V + 1], commands[j, ARM_V + 2] = vx, vy, vz
+            limited = True
+        wx, wy, wz = commands[j, ARM_W], commands[j, ARM_W + 1], commands[j, ARM_W + 2]
+        speed = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if speed > max_angular:
+            f = max_angular / speed
+            wx, wy, wz = wx * f, wy * f, wz * f
+            commands[j, ARM_W], commands[j, ARM_W + 1], commands[j, ARM_W + 2] = wx, wy, wz
+            aw, ax, ay, az = arms[j, ARM_Q], arms[j, ARM_Q + 1], arms[j, ARM_Q + 2], arms[j, ARM_Q + 3]
+            norm = math.sqrt(aw * aw + ax * ax + ay * ay + az * az)
+            ew, ex, ey, ez = quat_exp(dt * wx, dt * wy, dt * wz)
+            qw, qx, qy, qz = quat_multiply(ew, ex, ey, ez, aw / norm, ax / norm, ay / norm, az / norm)
+            q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = qw, qx, qy, qz
+            limited = True
+    return limited
+
+
 # --------------------------------------------------------------------------- arm-state filter
 @numba.njit(cache=True)
 def blend_orientations(q_from: np.ndarray, q_to: np.ndarray, a: float, out: np.ndarray) -> None:
@@ -553,8 +594,8 @@ def commanded_rotation(
 
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
-    cache): a planner's first tick (with a grasp-symmetry axis: the twist removal too), Eq. (8)
-    and the arm-state filter."""
+    cache): a planner's first tick (with a grasp-symmetry axis: the twist removal too), Eq. (8),
+    the arm-state filter and the speed limits."""
     from coreach.planner import Planner, PlannerConfig  # here: the planner imports the kernels
     from coreach.state import ObjectState
 
@@ -571,3 +612,4 @@ def warm_up() -> None:
     unit = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
     blend_orientations(unit, unit, 0.5, np.empty((2, 4)))
     commanded_rotation(unit, unit, 0.002, np.empty((2, 4)), np.empty((2, 3)))
+    limit_speeds(np.zeros((2, 12)), np.empty((2, 4)), np.zeros((2, 16)), 0.002, 1.0, math.inf)
