@@ -178,8 +178,8 @@ def test_a_command_due_at_the_end_of_a_burst_is_reached_in_equal_steps_and_passe
     """A servo catching up three periods at once with the newest command (three periods of the
     loop's motion ahead): equal steps within the speed limit, the command itself on the last;
     the same command due at once is three periods ahead of the reference: the reference takes
-    the latest point of its trajectory within the catch-up speed (0.8 of the limit, the joints
-    run at 0.6), 1.75 periods before the command: a lag, not a jump."""
+    the latest point of its trajectory within the catch-up speed plus the closing speed (0.9 of
+    the limit, the joints run at 0.6), 1.5 periods before the command: a lag, not a jump."""
     qd = 0.6 * SPEED
     ip = JointInterpolator(SPEED, DT)
     ip.reset(np.zeros_like(SPEED), qd)
@@ -192,6 +192,34 @@ def test_a_command_due_at_the_end_of_a_burst_is_reached_in_equal_steps_and_passe
     jump = JointInterpolator(SPEED, DT)
     jump.reset(np.zeros_like(SPEED), qd)
     q_r, qd_r, passed = jump.update(q_c, qd, fresh=True)
-    assert passed and jump.delayed == 1 and np.all(np.abs(q_r) <= 0.8 * SPEED * DT * (1 + 1e-6))
-    assert jump.lag == pytest.approx(1.75 * DT)
+    assert passed and jump.delayed == 1 and np.all(np.abs(q_r) <= 0.9 * SPEED * DT * (1 + 1e-6))
+    assert jump.lag == pytest.approx(1.5 * DT)
     np.testing.assert_allclose(q_r, q_c - qd * jump.lag, atol=1e-15)
+
+
+def test_a_lag_taken_at_the_catch_up_speed_closes_and_the_commands_pass_as_they_are_again():
+    """The loop's commands start a reach at once at 0.8 of the limits (the catch-up speed) and
+    the first arrives late, together with the second: the reference takes a point of the
+    trajectory a period late. It closes that lag at the closing speed (0.1 of the limits more,
+    0.9 at most; the last step onto the commands, as any, within the limits) and then passes the commands themselves again (lag 0: the cell applies
+    their feed-forward). Before, the lag held for the rest of the motion (no headroom above the
+    catch-up speed), without feed-forward, and the servos saturated beyond the limits."""
+    ip = JointInterpolator(SPEED, DT)
+    ip.reset(np.zeros_like(SPEED))
+    qd = 0.8 * SPEED
+    ip.update(np.zeros_like(SPEED), np.zeros_like(SPEED), fresh=True)
+    ip.update(np.zeros_like(SPEED), np.zeros_like(SPEED), fresh=False)  # the first command is late
+    lags = []
+    for k in range(2, 40):
+        q_c = qd * DT * k
+        q_prev = ip.q.copy()
+        q_r, qd_r, passed = ip.update(q_c, qd, fresh=True)
+        assert passed
+        # Closing, within 0.9 of the limits; the step back onto the commands within a step.
+        bound = 0.9 if ip.lag > 0.0 else 1.0
+        assert np.all(np.abs(q_r - q_prev) <= bound * SPEED * DT * (1 + 1e-9))
+        lags.append(ip.lag)
+    assert lags[0] > 0.5 * DT
+    assert all(b <= a for a, b in zip(lags, lags[1:]))
+    assert lags[-1] == 0.0
+    np.testing.assert_array_equal(q_r, q_c)

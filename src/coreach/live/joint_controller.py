@@ -16,8 +16,10 @@ newest command:
   command's motion has gone by then; for a command that arrived late (its age is given from
   its stamp), where the loop's trajectory is now, not where it was when the command was due.
   When that point is beyond a step, each joint takes the latest point of the trajectory it
-  reaches within ``max(catch_up_speed, |qd|)`` (a lag, :attr:`JointInterpolator.lag`, that
-  shrinks where the joint has headroom). First order only: the commands' feed-forward
+  reaches within ``max(catch_up_speed, |qd|)`` plus a closing speed (a lag,
+  :attr:`JointInterpolator.lag`, that closes at 0.1 of the limits with the defaults, also
+  where the trajectory runs at the catch-up speed: a lag that held kept the feed-forward off
+  for the rest of a motion and the servos saturated, 1.15 of the limits). First order only: the commands' feed-forward
   accelerations are one period's (the IK's spikes reach hundreds of rad/s^2); extrapolated
   over a few periods they drove the reference to the speed limit and the measured speeds to
   1.4 of it;
@@ -49,7 +51,6 @@ velocity loop keeps its headroom and the measured speeds stay within the limits.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numpy.typing import NDArray
@@ -106,6 +107,10 @@ class JointInterpolator:
         self.extrapolate_s = check_range("extrapolate_s", extrapolate_s, 0.0, 1.0)
         self._age = 0.0
         self._qd_target = np.zeros_like(sp)
+        self._qd_before: Array | None = None
+        # The sequence of the command whose own feed-forward went to the servos on the last
+        # period (None: none yet; -2: that period's was the reference's own).
+        self._ff_sequence: int | None = None
         self.q: Array | None = None
         self.qd: Array | None = None
         self.passed = 0
@@ -117,11 +122,6 @@ class JointInterpolator:
         self.on_path = self._none
         """Per joint, whether the last reference is a point of the command's trajectory (else
         the catch-up path's, within its speed and acceleration bounds)."""
-        # Candidate delays of the trajectory point, a quarter period apart, up to two
-        # extrapolation horizons (the search runs from the command's age down to
-        # -extrapolate_s).
-        n = int(math.ceil(2.0 * self.extrapolate_s / self.dt)) * 4
-        self._lags = np.arange(1, n + 1) * (self.dt / 4.0)
 
     def _target_speed(self, qd_t: Array | None) -> None:
         # The trajectory's speed at this period (zero for a resting target): the catch-up
@@ -176,6 +176,7 @@ class JointInterpolator:
             self.reset(q_c)
         q_r, qd_r = self.q, self.qd
         assert q_r is not None and qd_r is not None
+        self._qd_before = qd_r
         if fresh and due_in > 1 and sample:
             step = (q_c - q_r) / due_in
             # Each step within the speed the trajectory runs at (at least the catch-up speed),
@@ -263,38 +264,85 @@ class JointInterpolator:
         self.interpolated += 1
         return self.q, self.qd, False
 
+    def feed_forward(self, qdd_c: Array | None, sequence: int, passed: bool, fresh: bool) -> Array | None:
+        """The feed-forward acceleration of the last :meth:`update`'s reference [rad/s^2].
+
+        In a regular stream (the command passed as it is, on time, the one after the command
+        passed on the previous period) the command's own ``qdd_c``, as in ``coreach run``.
+        Otherwise the reference's own change of speed over the period, ``(qd_r - qd_before) /
+        dt``: the feed-forward then integrates to the speed the servos are given, whatever the
+        timing, and counts each change of speed once.
+
+        Why (replayed offline: the lock-step commands of handover seed 8 with a tenth to a
+        third of them a period late, or two periods run at once, through this interpolator and
+        the cell's servos): a command's feed-forward applied on its own period only was lost
+        with the command when it came late or together with the next one. The first command
+        of a reach carries the acceleration impulse from rest to 0.8 of the limits; lost so,
+        the servos built a lag of a few centiradians, their velocity loops saturated at the
+        rated speed and the arm's dynamics carried the joints to 1.10-1.18 of the limits (the
+        reference at 0.8). With the reference's change the same replays measured 0.88-0.95,
+        as lock-step does. (Re-applying a command's own over several periods measured 1.4 of
+        the limits live: the reference's change never does that.)
+
+        Args:
+            qdd_c: The command's feed-forward acceleration, or None.
+            sequence: The command's sequence number.
+            passed: :meth:`update` returned passed.
+            fresh: The command arrived for that period.
+        """
+        regular = passed and fresh and self.lag == 0.0
+        consecutive = self._ff_sequence is None or sequence == self._ff_sequence + 1
+        self._ff_sequence = int(sequence) if regular else -2
+        if regular and consecutive:
+            return qdd_c
+        if self._qd_before is None or self.qd is None:
+            return None
+        return (self.qd - self._qd_before) / self.dt
+
     def _delayed_point(
         self, q_c: Array, qd_c: Array, age: float, q_r: Array, qd_r: Array
     ) -> tuple[Array, Array, NDArray[np.bool_], float]:
         """Per joint, the latest point of the loop's trajectory, at most ``extrapolate_s``
-        before the command's time, that the reference reaches this period without speeding up.
+        before the command's time, that the reference reaches this period.
 
         The reference then follows the trajectory a little late (``lag`` [s]) instead of
         leaving it: after a late command, or the newest of two arriving together, it is a
         period behind the trajectory, and the next commands are where the trajectory is a
         period further on. Each joint moves at most ``max(catch_up_speed, |qd|)`` (its own
-        speed on the trajectory, or the reference's) over the period, so the lag shrinks
-        where a joint has headroom and holds where it runs at its trajectory's speed. Each
-        joint finds its own point (a joint that lagged more than another recovers on its own).
+        speed on the trajectory, or the reference's) plus the closing speed, within the
+        limits, over the period: the lag closes (at 0.1 of the limits with the defaults) also
+        where the trajectory runs at the catch-up speed, and the commands pass as they are
+        again, with their feed-forward. Each joint finds its own point (a joint that lagged
+        more than another recovers on its own); the point is solved for exactly on the
+        first-order trajectory, not searched on a grid (a grid of quarter periods could not
+        express a closing step of an eighth of a period).
 
         Returns:
             ``(q, qd, found, lag)``: the points (n_arms, n_joints), where one was found, and
             the largest lag among the found ones [s].
         """
         dt = self.dt
-        taus = age - self._lags
-        taus = taus[taus >= -self.extrapolate_s]
-        if taus.size == 0:
-            none = np.zeros(q_r.shape, dtype=bool)
-            return q_r, qd_r, none, 0.0
-        tau = taus[:, None, None]
-        q = q_c + qd_c * tau
-        qd = np.broadcast_to(qd_c, q.shape)
-        bound = np.maximum(np.maximum(self._catch_up, np.abs(qd)), np.abs(qd_r)) * (dt * (1.0 + 1e-6))
-        ok = (np.abs(q - q_r) <= bound) & (np.abs(qd) <= self.speed)
-        found = ok.any(axis=0)
-        first = np.argmax(ok, axis=0)  # the latest point per joint (taus decrease)
-        q_d = np.take_along_axis(q, first[None], axis=0)[0]
-        qd_d = np.take_along_axis(qd, first[None], axis=0)[0]
-        lag = float(np.max(age - taus[first][found])) if found.any() else 0.0
+        # A closing speed above the trajectory's (within the limits): the lag shrinks also
+        # where the trajectory runs at the catch-up speed (the loop's commands do, 0.8 of the
+        # limits). Without it a lag once taken (a late command at the start of a reach) stayed
+        # for the rest of the run, the feed-forward with it, and the servos ended saturated:
+        # replayed, handover seed 8 measured 1.15-1.18 of the limits, the reference at 0.8.
+        reach = np.maximum(np.maximum(self._catch_up, np.abs(qd_c)), np.abs(qd_r))
+        bound = np.minimum(reach + self._closing, self.speed) * dt
+        # The trajectory is first order in its time tau (q_c + qd_c tau): the points within
+        # reach are an interval of tau, per joint; the latest one not after the command's age.
+        moving = np.abs(qd_c) > 1e-12
+        safe = np.where(moving, qd_c, 1.0)
+        t1 = (q_r - bound - q_c) / safe
+        t2 = (q_r + bound - q_c) / safe
+        lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
+        tau = np.where(moving, np.minimum(hi, age), age)
+        found = np.where(moving, tau >= np.maximum(lo, -self.extrapolate_s) - 1e-12, np.abs(q_c - q_r) <= bound)
+        found &= np.abs(qd_c) <= self.speed
+        # (clipped: the interval's ends are the bound up to rounding)
+        q_d = np.where(found, np.clip(q_c + qd_c * tau, q_r - bound, q_r + bound), q_r)
+        qd_d = np.where(found, np.broadcast_to(qd_c, q_r.shape), qd_r)
+        lag = float(np.max(age - tau[found])) if found.any() else 0.0
+        # Rounding: a lag below a microsecond is none (the feed-forward applies again).
+        lag = 0.0 if lag < 1e-6 else lag
         return q_d, qd_d, found, lag

@@ -424,15 +424,12 @@ class VirtualCell:
         self.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), qdd, c.time, c.sequence, c.mode))
 
     def _feed_forward(self, c: JointCommand, passed: bool, fresh: bool) -> Array | None:
-        """The feed-forward acceleration of this period's set-point: the command's own, on
-        the first period that uses it as it is (passed, not late on its trajectory), else
-        none. Measured live (throw, 100 ms mocap dropout, seeds 2-4): re-applied over the
-        periods of a late loop an IK spike drove the measured speeds to 1.4 of the limits; on
-        the trajectory a little late, the feed-forward of the command due at that point gave
-        1.03-1.035 at the start of the reach; none there, 0.97-0.99 and every throw caught."""
-        if passed and fresh and self.interpolator.lag == 0.0:
-            return c.qdd
-        return None
+        """The feed-forward acceleration of this period's set-point: the command's own in a
+        regular stream, else the reference's change of speed
+        (:meth:`JointInterpolator.feed_forward`, which says why); none towards a target of
+        the cell (the interpolator brakes within its bounds)."""
+        qdd = self.interpolator.feed_forward(c.qdd, c.sequence, passed, fresh)
+        return None if self._cell_target else qdd
 
     def _hold_here(self, t: float) -> None:
         # A target of the cell, not a point of the loop's trajectory: the interpolator brings
