@@ -3,6 +3,8 @@ reordering and garbage injected by a deterministic shim (no timing involved)."""
 
 import socket
 
+import time
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -200,6 +202,26 @@ def test_staleness_is_the_age_of_the_newest_state():
     finally:
         port.close()
         server.close()
+
+
+def test_peer_clock_same_keeps_the_offset_read_in_the_narrowest_window():
+    # A local clock 100 s ahead of perf_counter whose reads are "preempted" (take 5 ms) except
+    # every fourth: the offset must be the one of an unpreempted read, whatever came first.
+    calls = [0]
+
+    def slow_now() -> float:
+        calls[0] += 1
+        t = time.perf_counter() + 100.0
+        if calls[0] % 4:
+            end = time.perf_counter() + 0.005
+            while time.perf_counter() < end:
+                pass
+        return t
+
+    clock = PeerClock("same", slow_now)
+    for k in range(7):  # the last read is a slow one
+        clock.observe(stamp=float(k), arrival=0.0)
+    assert clock.to_local(1.0) == pytest.approx(101.0, abs=2e-4)
 
 
 def test_peer_clock_estimate_maps_stamps_by_the_smallest_delay():

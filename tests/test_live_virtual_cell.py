@@ -104,8 +104,9 @@ def test_states_mocap_watchdog_garbage_and_judgement(tmp_path):
     for s in common:
         assert np.allclose(s.position, by_frame[s.frame].position, atol=1e-5)
         # The same frame in both streams: its time agrees far within a frame period (4.2 ms).
-        # The natnet client's decoded time has been seen up to 18 us off the pose stream's on
-        # a loaded machine (not explained yet), so the bound is 0.1 ms, not round-off.
+        # Each source maps the stamp with its own PeerClock("same"); their offsets agree to
+        # the width of the narrowest pair of clock reads (microseconds; a single pair once
+        # put a 0.24 ms preemption into every stamp), so the bound is 0.1 ms, not round-off.
         assert s.time == pytest.approx(by_frame[s.frame].time, abs=1e-4)
     x = np.array([s.position[0] for s in natnet_samples])
     assert x[0] > 2.0 and np.all(np.diff(x) < 0)  # the rod flies towards the arms (-x)

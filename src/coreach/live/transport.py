@@ -203,7 +203,8 @@ class PeerClock:
 
     ``same``: the peer stamps with this machine's monotonic clock (``time.perf_counter``, which
     is ``CLOCK_MONOTONIC`` on Linux, shared by every process on the host); the offset to the
-    local clock is read at each packet. ``estimate``: the offset is the smallest
+    local clock is read between two ``perf_counter`` reads, at construction and at each packet,
+    and the reading of the narrowest such window is kept. ``estimate``: the offset is the smallest
     ``arrival - stamp`` seen so far, exact up to the smallest one-way delay (which it absorbs);
     it is the method for a device with its own clock (a robot controller, Motive on another PC).
     ``exact``: the peer stamps with the local clock itself (a server in the same process on a
@@ -224,11 +225,26 @@ class PeerClock:
         self.mode = mode
         self._now = now
         self.offset = 0.0 if mode == "exact" else math.inf
+        self._window = math.inf
+        if mode == "same":
+            for _ in range(8):
+                self._read_offset()
+
+    def _read_offset(self) -> None:
+        # Both clocks run at the same rate, so the offset is one constant. A single pair of
+        # reads puts any preemption between them into every stamp (0.2 ms seen on a loaded
+        # machine); bracketing the local read and keeping the narrowest bracket does not.
+        before = time.perf_counter()
+        local = self._now()
+        window = time.perf_counter() - before
+        if window < self._window:
+            self._window = window
+            self.offset = local - (before + 0.5 * window)
 
     def observe(self, stamp: float, arrival: float) -> None:
         """Record one packet's peer ``stamp`` and its local ``arrival`` time [s]."""
         if self.mode == "same":
-            self.offset = self._now() - time.perf_counter()
+            self._read_offset()
         elif self.mode == "estimate":
             self.offset = min(self.offset, arrival - stamp)
 
