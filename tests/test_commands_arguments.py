@@ -9,6 +9,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from coreach.commands.arguments import (
+    cpu_set,
+    fifo_priority,
     MAX_SEED,
     check_input_file,
     check_output_dir,
@@ -78,3 +80,25 @@ def test_report_writes_one_line_and_returns_2(capsys):
     assert report("run", ConfigurationError("f.toml:3: a.b", "x\ny", "a number")) == 2
     err = capsys.readouterr().err
     assert err.startswith("coreach run: error: f.toml:3: a.b: got ") and err.count("\n") == 1
+
+
+@pytest.mark.parametrize("text, cpus", [("1", {1}), ("0,1", {0, 1}), (" 0 , 1 ", {0, 1})])
+def test_cpu_set_reads_a_comma_separated_list(text: str, cpus: set[int]) -> None:
+    assert cpu_set(text) == frozenset(cpus)
+
+
+@pytest.mark.parametrize("text", ["", "a", "-1", "0,,1", "1.5"])
+def test_cpu_set_refuses_what_is_not_a_cpu_list(text: str) -> None:
+    with pytest.raises(argparse.ArgumentTypeError, match="CPU numbers"):
+        cpu_set(text)
+
+
+@pytest.mark.parametrize("text, expected", [("1", 1), ("20", 20), ("99", 99)])
+def test_fifo_priority_takes_1_to_99(text: str, expected: int) -> None:
+    assert fifo_priority(text) == expected
+
+
+@pytest.mark.parametrize("text", ["0", "100", "-5", "x", "1.5", ""])
+def test_fifo_priority_refuses_values_outside_1_to_99(text: str) -> None:
+    with pytest.raises(argparse.ArgumentTypeError, match=r"\[1, 99\]"):
+        fifo_priority(text)

@@ -23,6 +23,8 @@ __all__ = [
     "EXIT_USAGE",
     "MAX_SEED",
     "seed",
+    "cpu_set",
+    "fifo_priority",
     "check_input_file",
     "check_output_dir",
     "check_output_file",
@@ -46,6 +48,25 @@ def seed(text: str) -> int:
         value = -1
     if value < 0 or value > MAX_SEED:
         raise argparse.ArgumentTypeError(f"got {text!r}, expected an integer in [0, {MAX_SEED}]")
+    return value
+
+
+def cpu_set(text: str) -> frozenset[int]:
+    """An argparse type: CPU numbers separated by commas (``1``, ``0,1``) for an affinity."""
+    try:
+        cpus = frozenset(int(c) for c in text.split(","))
+    except ValueError:
+        cpus = frozenset({-1})
+    if not cpus or min(cpus) < 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected CPU numbers like 1 or 0,1")
+    return cpus
+
+
+def fifo_priority(text: str) -> int:
+    """An argparse type: a SCHED_FIFO priority, an integer in [1, 99]."""
+    value = int(text) if text.strip().isdigit() else -1
+    if not 1 <= value <= 99:
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected a SCHED_FIFO priority in [1, 99]")
     return value
 
 

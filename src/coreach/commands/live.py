@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from coreach.commands.arguments import check_output_dir, read_cell_and_config, report
+from coreach.commands.arguments import check_output_dir, cpu_set, fifo_priority, read_cell_and_config, report
 
 __all__ = ["register", "run"]
 
@@ -36,23 +36,6 @@ def _seconds(text: str) -> float:
         value = -1.0
     if not (1e-4 <= value <= 3600.0):
         raise argparse.ArgumentTypeError(f"got {text!r}, expected seconds in [0.0001, 3600]")
-    return value
-
-
-def _cpus(text: str) -> frozenset[int]:
-    try:
-        cpus = frozenset(int(c) for c in text.split(","))
-    except ValueError:
-        cpus = frozenset({-1})
-    if not cpus or min(cpus) < 0:
-        raise argparse.ArgumentTypeError(f"got {text!r}, expected CPU numbers like 1 or 0,1")
-    return cpus
-
-
-def _priority(text: str) -> int:
-    value = int(text) if text.strip().isdigit() else -1
-    if not 1 <= value <= 99:
-        raise argparse.ArgumentTypeError(f"got {text!r}, expected a SCHED_FIFO priority in [1, 99]")
     return value
 
 
@@ -145,14 +128,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--realtime-priority",
-        type=_priority,
+        type=fifo_priority,
         default=None,
         metavar="N",
         help="request SCHED_FIFO priority N",
     )
     p.add_argument(
         "--cpus",
-        type=_cpus,
+        type=cpu_set,
         default=None,
         metavar="LIST",
         help="pin the loop to these CPUs, e.g. 1",

@@ -15,11 +15,12 @@ from coreach.commands.arguments import (
     EXIT_OK,
     check_input_file,
     check_output_file,
+    cpu_set,
+    fifo_priority,
     read_cell_and_config,
     report,
     seed,
 )
-from coreach.commands.live import _cpus, _priority  # the checks of coreach live's same options
 
 __all__ = ["register", "run"]
 
@@ -163,13 +164,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--realtime-priority",
-        type=_priority,
+        type=fifo_priority,
         default=None,
         metavar="N",
         help="request SCHED_FIFO priority N (a robot controller's cycle is real-time)",
     )
     p.add_argument(
-        "--cpus", type=_cpus, default=None, metavar="LIST", help="pin the cell to these CPUs, e.g. 0"
+        "--cpus", type=cpu_set, default=None, metavar="LIST", help="pin the cell to these CPUs, e.g. 0"
     )
     p.add_argument("--summary", type=Path, metavar="FILE.json", help="write the summary there")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --summary file")
