@@ -503,6 +503,9 @@ class Planner:
             view.flags.writeable = False
             setattr(self.output, name, view)
         self._limited = config.max_linear_speed is not None or config.max_angular_speed is not None
+        # The kernel takes an absent bound as inf; read once, not every tick.
+        self._max_linear = math.inf if config.max_linear_speed is None else config.max_linear_speed
+        self._max_angular = math.inf if config.max_angular_speed is None else config.max_angular_speed
         # Grasp symmetry: the axis in each reaching point's frame, and the arm rows the VO sees.
         self._symmetry_axes: Array | None = None
         if config.grasp_symmetry_axis is not None:
@@ -727,11 +730,10 @@ class Planner:
     def _limit(self, arms: Array, dt: float) -> PlannerStatus:
         """Scale commanded speeds down to the configured bounds, keeping poses consistent
         (:func:`coreach.kernels.limit_speeds`; the Python loop over arms cost half the tick)."""
-        cfg = self.config
-        lin = math.inf if cfg.max_linear_speed is None else cfg.max_linear_speed
-        ang = math.inf if cfg.max_angular_speed is None else cfg.max_angular_speed
         vo = self._vo
-        if kernels.limit_speeds(vo.commands, vo.command_orientations, arms, dt, lin, ang):
+        if kernels.limit_speeds(
+            vo.commands, vo.command_orientations, arms, dt, self._max_linear, self._max_angular
+        ):
             return PlannerStatus.LIMITED
         return PlannerStatus.OK
 
