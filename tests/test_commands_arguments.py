@@ -102,3 +102,29 @@ def test_fifo_priority_takes_1_to_99(text: str, expected: int) -> None:
 def test_fifo_priority_refuses_values_outside_1_to_99(text: str) -> None:
     with pytest.raises(argparse.ArgumentTypeError, match=r"\[1, 99\]"):
         fifo_priority(text)
+
+
+class _OnlyAddParser:
+    """A SubParsers with nothing but ``add_parser``: what ``register`` may rely on."""
+
+    def __init__(self) -> None:
+        self.parsers: dict[str, argparse.ArgumentParser] = {}
+
+    def add_parser(self, name: str, **kwargs) -> argparse.ArgumentParser:
+        kwargs.pop("help", None)  # a sub-command's one-liner in the parent's list
+        self.parsers[name] = argparse.ArgumentParser(prog=name, **kwargs)
+        return self.parsers[name]
+
+
+@pytest.mark.parametrize(
+    "module", ["demo", "run", "learn", "live", "virtual_cell", "workspace", "study"]
+)
+def test_every_command_registers_through_the_public_subparsers_protocol(module):
+    import importlib
+
+    mod = importlib.import_module(f"coreach.commands.{module}")
+    sub = _OnlyAddParser()
+    mod.register(sub)
+    assert len(sub.parsers) == 1
+    (parser,) = sub.parsers.values()
+    assert parser.format_usage()  # a usable parser, built with add_parser alone

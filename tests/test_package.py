@@ -40,3 +40,44 @@ def test_importing_the_core_loads_no_simulator() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def _private_uses_of_other_packages(tree: ast.AST) -> list[str]:
+    """``mod._name`` or ``from mod._x import y`` where ``mod`` is not coreach (dunders allowed)."""
+    imported: set[str] = set()
+    found: list[str] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] != "coreach":
+                    imported.add(a.asname or a.name.split(".")[0])
+                    if any(p.startswith("_") and not p.startswith("__") for p in a.name.split(".")):
+                        found.append(a.name)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module.split(".")[0] == "coreach":
+                continue
+            parts = node.module.split(".") + [a.name for a in node.names]
+            if any(p.startswith("_") and not p.startswith("__") for p in parts):
+                found.append(".".join(parts))
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in imported
+            and node.attr.startswith("_")
+            and not node.attr.startswith("__")
+        ):
+            found.append(f"{node.value.id}.{node.attr}")
+    return found
+
+
+def test_the_private_scan_finds_a_private_attribute_and_import() -> None:
+    tree = ast.parse("import argparse\nfrom numpy._core import x\ndef f(s: argparse._SubParsersAction): ...")
+    assert sorted(_private_uses_of_other_packages(tree)) == ["argparse._SubParsersAction", "numpy._core.x"]
+    assert _private_uses_of_other_packages(ast.parse("import os\nos.__name__\nself._x = 1")) == []
+
+
+def test_no_module_uses_a_private_name_of_another_package() -> None:
+    for path in sorted(SRC.rglob("*.py")):
+        found = _private_uses_of_other_packages(ast.parse(path.read_text()))
+        assert not found, f"{path.relative_to(SRC)} uses private names of other packages: {found}"

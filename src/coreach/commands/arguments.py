@@ -13,11 +13,12 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from coreach.exceptions import ConfigurationError
 
 __all__ = [
+    "SubParsers",
     "EXIT_OK",
     "EXIT_FAILED",
     "EXIT_USAGE",
@@ -31,6 +32,20 @@ __all__ = [
     "read_cell_and_config",
     "report",
 ]
+
+
+
+class SubParsers(Protocol):
+    """What a sub-command's ``register`` needs of ``ArgumentParser.add_subparsers()``'s result.
+
+    argparse names that object's class only privately; this protocol is its public face.
+    """
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        """Add the sub-command ``name``: ``help`` for the parent's list, the rest as
+        :class:`argparse.ArgumentParser` takes them."""
+        ...
+
 
 EXIT_OK = 0
 EXIT_FAILED = 1

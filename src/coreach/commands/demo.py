@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coreach.commands.arguments import check_output_dir, report, seed
+from coreach.commands.arguments import SubParsers, check_output_dir, report, seed
 
 __all__ = ["register", "run", "kinematic_throw", "DEFAULT_OUT"]
 
@@ -27,7 +27,7 @@ DEFAULT_OUT = Path("runs/demo-throw")
 """The demo's own output directory, replaced on every run."""
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: SubParsers) -> None:
     """Add the ``demo`` sub-command."""
     p = subparsers.add_parser(
         "demo",

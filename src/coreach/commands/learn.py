@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from coreach.commands.arguments import check_input_file, check_output_file, report, seed
+from coreach.commands.arguments import SubParsers, check_input_file, check_output_file, report, seed
 
 __all__ = ["register", "run"]
 
@@ -31,7 +31,7 @@ examples:
 """
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: SubParsers) -> None:
     """Add the ``learn`` sub-command."""
     p = subparsers.add_parser(
         "learn",

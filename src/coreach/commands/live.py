@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from coreach.commands.arguments import check_output_dir, cpu_set, fifo_priority, read_cell_and_config, report
+from coreach.commands.arguments import SubParsers, check_output_dir, cpu_set, fifo_priority, read_cell_and_config, report
 
 __all__ = ["register", "run"]
 
@@ -39,7 +39,7 @@ def _seconds(text: str) -> float:
     return value
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: SubParsers) -> None:
     """Add the ``live`` sub-command."""
     p = subparsers.add_parser(
         "live",

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from coreach.commands.arguments import (
+    SubParsers,
     EXIT_FAILED,
     EXIT_OK,
     check_input_file,
@@ -45,7 +46,7 @@ exit status: 0 the experiment succeeded, 1 it ran and failed, 2 bad argument or 
 """
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: SubParsers) -> None:
     """Add the ``run`` sub-command."""
     p = subparsers.add_parser(
         "run",

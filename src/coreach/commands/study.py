@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from coreach.commands.arguments import EXIT_OK, EXIT_USAGE, check_input_file, report
+from coreach.commands.arguments import SubParsers, EXIT_OK, EXIT_USAGE, check_input_file, report
 
 __all__ = ["register", "run"]
 
@@ -36,7 +36,7 @@ exit status: 0 the study ran (failed runs are rows), 2 bad argument or study fil
 """
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: SubParsers) -> None:
     """Add the ``study`` sub-command."""
     p = subparsers.add_parser(
         "study",

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from coreach.commands.arguments import (
+    SubParsers,
     EXIT_FAILED,
     EXIT_OK,
     check_input_file,
@@ -58,7 +59,7 @@ def _positive(text: str) -> float:
     return value
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: SubParsers) -> None:
     """Add the ``virtual-cell`` sub-command."""
     p = subparsers.add_parser(
         "virtual-cell",

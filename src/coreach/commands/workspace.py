@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from coreach.commands.arguments import EXIT_FAILED, EXIT_OK, check_input_file, report
+from coreach.commands.arguments import SubParsers, EXIT_FAILED, EXIT_OK, check_input_file, report
 
 __all__ = ["register", "learn"]
 
@@ -21,7 +21,7 @@ MIN_PRECISION = 0.95
 MIN_RECALL = 0.8
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: SubParsers) -> None:
     """Add the ``workspace`` sub-command."""
     p = subparsers.add_parser(
         "workspace",
