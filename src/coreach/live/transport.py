@@ -198,6 +198,11 @@ class SequenceFilter:
         self.newest = None
 
 
+_EPOCH_SLACK_S = 1e-6
+"""Disagreement [s] beyond two ``same`` brackets' half-widths taken as a moved local epoch (the
+reads' own resolution, far below any preemption the brackets exclude)."""
+
+
 class PeerClock:
     """Maps a peer's time stamps onto the local clock's time base.
 
@@ -234,12 +239,18 @@ class PeerClock:
         # Both clocks run at the same rate, so the offset is one constant. A single pair of
         # reads puts any preemption between them into every stamp (0.2 ms seen on a loaded
         # machine); bracketing the local read and keeping the narrowest bracket does not.
+        # The constant changes once if the local clock starts after this clock is made (a
+        # FixedRateClock reads 0.0 until its first tick, then counts from there): a bracket
+        # that does not overlap the kept one proves the epoch moved, and the kept reading is
+        # dropped (kept, it put every stamp 0.3 s in the future, mocap_to_command negative).
         before = time.perf_counter()
         local = self._now()
         window = time.perf_counter() - before
-        if window < self._window:
+        offset = local - (before + 0.5 * window)
+        moved = abs(offset - self.offset) > 0.5 * (window + self._window) + _EPOCH_SLACK_S
+        if window < self._window or moved:
             self._window = window
-            self.offset = local - (before + 0.5 * window)
+            self.offset = offset
 
     def observe(self, stamp: float, arrival: float) -> None:
         """Record one packet's peer ``stamp`` and its local ``arrival`` time [s]."""
