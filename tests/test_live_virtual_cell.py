@@ -17,7 +17,7 @@ from coreach.live.pose_stream import PoseStreamSource
 from coreach.live.transport import PeerClock, UdpRobotPort
 from coreach.live.virtual_cell import Faults
 from coreach.loop import CommandMode, JointCommand, RobotStatus
-from coreach.robots.cell_config import default_cell_path
+from coreach.robots.cell_config import CellConfig, default_cell_path
 
 
 def _start(tmp_path, *extra):
@@ -277,3 +277,62 @@ def test_a_late_first_command_of_a_reach_keeps_the_measured_speeds_within_the_li
     reference's own change of speed as the feed-forward off a regular stream keeps them within."""
     assert _late_reach_speed_ratio(command_feed_forward_only=True) > 1.0
     assert _late_reach_speed_ratio(command_feed_forward_only=False) <= 1.0
+
+
+class _FakeTime:
+    """A monotonic clock [s] for the cell's cycle and stamps: each reading advances it by 1 us,
+    a sleep by the time asked (no wall time is measured)."""
+
+    def __init__(self) -> None:
+        self.t = 500.0
+        self.on_sleep = None
+
+    def __call__(self) -> float:
+        self.t += 1e-6
+        return self.t
+
+    def sleep(self, s: float) -> None:
+        self.t += s
+        if self.on_sleep is not None:
+            self.on_sleep()
+
+
+def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick():
+    """The frames left at the cell's ticks only: each up to a period (2 ms) after capture plus
+    the model's 4 ms latency, the largest part of the live mocap-to-command latency beyond the
+    model's own. On a fake clock: every frame leaves at its delivery time, never before."""
+    from coreach.live.virtual_cell import SEND_MARGIN_S, VirtualCell, VirtualCellConfig
+    from coreach.loop import FixedRateClock
+
+    fake = _FakeTime()
+    config = VirtualCellConfig(
+        robot_bind=("127.0.0.1", 0), natnet_bind=None, pose_bind=("127.0.0.1", 0), start_delay_s=0.01
+    )
+    vc = VirtualCell("throw", 1, CellConfig.from_toml(default_cell_path()), config=config, now=fake)
+    robot = UdpRobotPort(vc.robot_server.address, 2, 7, now=fake)  # both subscribe: the task starts
+    pose = PoseStreamSource(vc.pose_stream.address, 1, now=fake)
+    sent: list[tuple[float, float]] = []
+    send_pose = vc.pose_stream.send_pose
+
+    def record(body_id, frame, stamp, position, orientation, tracked=True):
+        sent.append((fake.t, stamp))
+        return send_pose(body_id, frame, stamp, position, orientation, tracked)
+
+    vc.pose_stream.send_pose = record
+    stop_at = fake.t + 0.3
+    fake.on_sleep = lambda: vc.request_stop() if fake.t > stop_at else None
+    clock = FixedRateClock(500.0, time_source=fake, sleep=fake.sleep, manage_gc=False)
+    try:
+        vc.run(clock=clock)
+    finally:
+        robot.close()
+        pose.close()
+    latency = vc.cfg.mocap.latency_s
+    late = np.array([t_sent - (stamp + latency) for t_sent, stamp in sent])
+    assert len(late) > 40  # 240 Hz over ~0.25 s of task
+    assert np.all(late >= -1e-9)  # never before its delivery time
+    # At its delivery time (clock readings of microseconds), or at the next tick's start when
+    # due within the send margin before it; at the ticks only it was up to 2 ms.
+    assert np.all(late <= SEND_MARGIN_S + 5e-5)
+    assert np.mean(late <= 2e-5) > 0.8
+    assert clock.stats().overruns == 0

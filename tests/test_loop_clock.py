@@ -168,3 +168,34 @@ def test_bad_settings_are_refused_naming_the_field():
         FixedRateClock(500.0, realtime_priority=120)
     with pytest.raises(ConfigurationError, match="period"):
         SimClock(-1.0)
+
+
+def test_wait_until_sleeps_then_spins_to_the_time_and_is_not_a_tick():
+    fake = FakeTime()
+    clock = _clock(fake, spin_s=2e-4)
+    assert clock.next_tick_time == 0.0
+    clock.wait_next_tick()
+    assert clock.next_tick_time == pytest.approx(PERIOD)
+    fake.work(0.3e-3)
+    now = clock.wait_until(1.1e-3)
+    # Asleep until the spin window, then spun to the time: never before it, microseconds after.
+    assert fake.sleeps[-1] == pytest.approx(1.1e-3 - 0.3e-3 - 2e-4, abs=1e-5)
+    assert 1.1e-3 <= now < 1.1e-3 + 1e-5
+    assert clock.wait_until(0.5e-3) == pytest.approx(now, abs=1e-5)  # passed: at once, no sleep
+    assert len(fake.sleeps) == 1
+    t = clock.wait_next_tick()
+    assert t == pytest.approx(PERIOD)
+    stats = clock.stats()
+    assert stats.ticks == 2 and stats.overruns == 0 and stats.deadline_misses == 0
+    assert clock.next_tick_time == pytest.approx(2 * PERIOD)
+
+
+def test_wait_until_refuses_a_non_finite_time_or_a_clock_not_started():
+    from coreach.exceptions import InvalidInputError
+
+    clock = _clock(FakeTime())
+    with pytest.raises(InvalidInputError, match="started"):
+        clock.wait_until(1e-3)
+    clock.wait_next_tick()
+    with pytest.raises(InvalidInputError, match="finite"):
+        clock.wait_until(float("nan"))

@@ -68,3 +68,15 @@ def test_the_simulated_source_delivers_the_model_frames_as_loop_samples():
     assert [s.time for s in got] == [s.time for s in expected]
     assert all(np.array_equal(a.position, b.position) and a.received_at == b.delivered_at for a, b in zip(got, expected))
     assert src.counters()["frames"] == len(got) == 120
+
+
+def test_next_delivery_time_is_the_oldest_pending_frames():
+    mc = MotionCapture(MocapConfig(dropout_probability=0.0), seed=0)
+    assert mc.next_delivery_time == np.inf
+    for k in range(11):  # physics to 10 ms: frames at 0, 1/240 and 2/240 s
+        mc.observe(k * 1e-3, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+    assert mc.next_delivery_time == pytest.approx(0.004)
+    assert [s.time for s in mc.deliver(0.004)] == [0.0]
+    assert mc.next_delivery_time == pytest.approx(1 / 240 + 0.004)
+    mc.deliver(1.0)
+    assert mc.next_delivery_time == np.inf

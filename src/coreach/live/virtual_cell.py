@@ -17,6 +17,14 @@ Per control tick (``control.rate_hz``, paced by :class:`coreach.loop.FixedRateCl
 3. the frames whose delivery time has come are streamed (NatNet and/or the plain pose stream)
    with their capture time stamps, then the joint state.
 
+Between two ticks the cell waits for the next frame's delivery time (capture time plus the
+model's latency) and sends it then (:meth:`VirtualCell.serve_due`), as a motion-capture system
+streams a frame when it is ready, not at the robot controller's next cycle: a frame's data is
+captured by the physics of an earlier tick, only its delivery is in the future. Delivering at
+the cell's ticks only made every frame up to a period (2 ms) later than the model's latency.
+Datagrams delayed by the jitter fault leave at their own time likewise. A frame due within
+``SEND_MARGIN_S`` of the next tick goes at that tick's start, before its physics.
+
 The cell waits, arms at home and the object still, until the robot client has subscribed and
 the motion-capture client connected, then ``start_delay_s`` more, then plays the task (a
 throw, or a person's walk and hand-over) and judges it like ``coreach run`` (hands within
@@ -65,6 +73,7 @@ from coreach.sim.trajectory_file import ObjectTrajectory
 __all__ = [
     "GRASP_RADIUS",
     "MAX_CATCHUP",
+    "SEND_MARGIN_S",
     "Faults",
     "VirtualCell",
     "VirtualCellConfig",
@@ -81,6 +90,11 @@ MAX_CATCHUP = 10
 is a discontinuity a real one never has (a paused flight is not ballistic), but a larger bound
 makes the joint states of a starved cell older than the loop's ``max_state_age`` (0.05 s): 50
 periods had the live handovers end in a robot timeout."""
+
+SEND_MARGIN_S = 1e-4
+"""Between ticks, a frame is sent at its delivery time only if that is at least this long [s]
+before the next tick (a send costs tens of microseconds; the tick must not start late); a later
+one goes at the start of the next tick, before its physics."""
 
 
 @dataclass(frozen=True)
@@ -227,6 +241,11 @@ class _Outbox:
         now = self.now()
         while self._queue and self._queue[0][0] <= now:
             heapq.heappop(self._queue)[2]()
+
+    @property
+    def next_due(self) -> float:
+        """Release time [s] of the next delayed datagram (``inf`` if none)."""
+        return self._queue[0][0] if self._queue else math.inf
 
 
 class VirtualCell:
@@ -443,21 +462,34 @@ class VirtualCell:
         self,
         on_ready: Callable[[dict[str, Address | None]], None] | None = None,
         on_task_over: Callable[[dict[str, Any]], None] | None = None,
+        clock: FixedRateClock | None = None,
     ) -> dict[str, Any]:
         """Serve in real time (a :class:`FixedRateClock` at the control rate) until the task is
         over and the loop stopped (or ``linger_s``), a stop request, or no clients within
         ``wait_clients_s``; returns the summary.
 
+        Each tick is :meth:`tick`; between two ticks the clock waits for each frame's delivery
+        time and :meth:`serve_due` sends it then.
+
         Args:
             on_ready: Called with the bound addresses before the first tick.
             on_task_over: Called with the judgement when the task ends (the cell keeps serving).
+            clock: The cycle's clock at the control rate (default: a :class:`FixedRateClock`
+                with the configured priority and CPUs; a test injects one on a fake time
+                source, the same time base as the cell's ``now``).
+
+        Raises:
+            ConfigurationError: ``clock`` not at the control period.
         """
-        clock = FixedRateClock(
-            1.0 / self.dt,
-            manage_gc=True,
-            realtime_priority=self.config.realtime_priority,
-            cpus=set(self.config.cpus) if self.config.cpus is not None else None,
-        )
+        if clock is None:
+            clock = FixedRateClock(
+                1.0 / self.dt,
+                manage_gc=True,
+                realtime_priority=self.config.realtime_priority,
+                cpus=set(self.config.cpus) if self.config.cpus is not None else None,
+            )
+        elif abs(clock.period - self.dt) > 1e-12:
+            raise ConfigurationError("clock.period", clock.period, f"the control period {self.dt} s")
         self.begin(on_task_over)
         if on_ready is not None:
             on_ready(self.addresses)
@@ -475,6 +507,13 @@ class VirtualCell:
                 # for every tick: the ticks are exact multiples of the period apart.
                 if not self.tick(origin + t_tick):
                     break
+                # Between ticks: each frame (and each delayed datagram) at its own time.
+                end = clock.next_tick_time - SEND_MARGIN_S
+                while not self._stop:
+                    due = self.next_due() - origin
+                    if not due < end:
+                        break
+                    self.serve_due(origin + clock.wait_until(due))
         finally:
             self.clock_stats = clock.stats().as_dict()
             clock.close()
@@ -495,6 +534,31 @@ class VirtualCell:
         self._periods_done = 0
         self.slipped_s = 0.0
         self.clock_stats: dict[str, Any] = {}
+
+    def next_due(self) -> float:
+        """Clock time [s] (the stamps' clock) of the next send between ticks: the next frame's
+        delivery time or the next delayed datagram's release (``inf`` if none)."""
+        frame = math.inf
+        if self._wall_start is not None:
+            frame = self._wall_start + self.mocap.next_delivery_time
+        return min(frame, self._outbox.next_due)
+
+    def serve_due(self, wall: float) -> None:
+        """Between two ticks, at clock time ``wall`` [s]: stream the frames whose delivery time
+        has come (captured by an earlier tick's physics), then the delayed datagrams whose time
+        has come."""
+        if self._wall_start is not None:
+            self._deliver_frames(wall - self._wall_start)
+        self._outbox.flush()
+
+    def _deliver_frames(self, t: float) -> None:
+        """Stream the captured frames due by task time ``t`` [s], stamped with their capture
+        times on the clock (none in the injected dropout)."""
+        d = self.faults.mocap_dropout
+        for sample in self.mocap.deliver(t):
+            if d is not None and d[0] <= sample.time < d[0] + d[1]:
+                continue
+            self._stream(self._outbox, sample, self._wall_start)  # type: ignore[arg-type]
 
     @property
     def task_over(self) -> bool:
@@ -563,6 +627,11 @@ class VirtualCell:
                 self._wall_start += slip  # type: ignore[operator]
                 self.slipped_s += slip
                 steps = MAX_CATCHUP
+            # The frames already captured and due by the end of this tick's physics go before
+            # it, not after (a frame due at the period boundary waited for the physics): the
+            # same frames as after it, in the same order and ahead of the state, so lock-step
+            # is unchanged.
+            self._deliver_frames(self.world.t + steps * self.dt)
             for i in range(steps):
                 self._servo_period(due_in=steps - i)
                 self.robot.advance(self.dt)
@@ -574,12 +643,8 @@ class VirtualCell:
                     _log.info("virtual cell: task over, success=%s", self.summary.get("success"))
                     if self._on_task_over is not None:
                         self._on_task_over(self.summary)
-            # Motion capture frames due now, stamped with their capture times on the clock.
-            for sample in self.mocap.deliver(t_sim):
-                d = self.faults.mocap_dropout
-                if d is not None and d[0] <= sample.time < d[0] + d[1]:
-                    continue
-                self._stream(self._outbox, sample, self._wall_start)  # type: ignore[arg-type]
+            # Frames captured by this physics and due already (no latency, or a catch-up).
+            self._deliver_frames(t_sim)
         measured = (self._wall_start + t_sim) if self._wall_start is not None else wall
         st = self.robot.read_state()
         q, qd, status = st.q.copy(), st.qd.copy(), self._status

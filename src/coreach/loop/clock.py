@@ -15,7 +15,9 @@ ticks: at :meth:`FixedRateClock.start` the heap is collected and frozen (``gc.fr
 automatic collector disabled; the young generations are collected in a tick's slack time,
 when more than ``gc_slack_s`` remain before the deadline. A tick that overruns (its work ends
 after the next deadline) is counted, and the schedule skips to the next period boundary in the
-future: no burst of catch-up ticks follows an overrun.
+future: no burst of catch-up ticks follows an overrun. Work due at a time of its own between two
+ticks (a motion-capture frame's delivery in the virtual cell) waits with
+:meth:`FixedRateClock.wait_until`, the same sleep and spin, not a tick.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from coreach._validate import check_range
-from coreach.exceptions import ConfigurationError
+from coreach.exceptions import ConfigurationError, InvalidInputError
 
 __all__ = ["Clock", "ClockStats", "FixedRateClock", "SimClock", "percentiles_us"]
 
@@ -315,6 +317,43 @@ class FixedRateClock:
             self.deadline_misses += 1
         self._ticks += 1
 
+    @property
+    def next_tick_time(self) -> float:
+        """Scheduled time [s] of the next tick, ``(k + 1) / rate_hz`` after tick ``k`` (0.0
+        before the start); a tick that overruns it starts at a later boundary instead."""
+        if self._t0 is None:
+            return 0.0
+        return (self._k + 1) * self._period
+
+    def wait_until(self, t: float) -> float:
+        """Block until clock time ``t`` [s], sleeping then spinning the last ``spin_s`` as
+        :meth:`wait_next_tick` does; returns the time now [s] (at once if ``t`` has passed).
+
+        For work due between two ticks at a time of its own (the virtual cell sends each
+        motion-capture frame at its delivery time, not at its next tick). It is not a tick:
+        nothing is counted, no garbage is collected, the schedule stays.
+
+        Raises:
+            InvalidInputError: ``t`` is not finite, or the clock has not started.
+        """
+        if not isinstance(t, (int, float)) or not math.isfinite(t):
+            raise InvalidInputError("t", t, "a finite clock time [s]")
+        if self._t0 is None:
+            raise InvalidInputError("t", t, "a wait after the clock started (start() or wait_next_tick())")
+        self._sleep_until(self._t0 + t, self._time())
+        return self.now()
+
+    def _sleep_until(self, deadline: float, now: float) -> float:
+        """Sleep until ``spin_s`` before ``deadline`` (time source [s]), spin for the rest;
+        returns the time source's reading at the end."""
+        remaining = deadline - now - self._spin
+        if remaining > 0.0:
+            self._sleep(remaining)
+        now = self._time()
+        while now < deadline:
+            now = self._time()
+        return now
+
     def wait_next_tick(self) -> float:
         if self._t0 is None:
             self.start()
@@ -334,12 +373,7 @@ class FixedRateClock:
             gc.collect(1 if self.gc_collections % 16 == 15 else 0)
             self.gc_collections += 1
             now = self._time()
-        remaining = deadline - now - self._spin
-        if remaining > 0.0:
-            self._sleep(remaining)
-        now = self._time()
-        while now < deadline:
-            now = self._time()
+        now = self._sleep_until(deadline, now)
         self._k = k
         self._record_start(now, deadline)
         return k * self._period

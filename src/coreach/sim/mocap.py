@@ -152,6 +152,12 @@ class MotionCapture:
         qm = quat_exp_times(noise_q, q)
         self._pending.append(MocapSample(tf, np.array(p) + noise_p, qm, tf + cfg.latency_s))
 
+    @property
+    def next_delivery_time(self) -> float:
+        """Delivery time [s] of the oldest captured frame not yet delivered (``inf`` if none):
+        a real-time server sends it then, not at its own next cycle."""
+        return self._pending[0].delivered_at if self._pending else math.inf
+
     def deliver(self, t: float) -> list[MocapSample]:
         """Samples whose delivery time is <= ``t`` [s], oldest first (each is delivered once)."""
         out: list[MocapSample] = []
