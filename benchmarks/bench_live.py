@@ -3,7 +3,7 @@
 Usage: python benchmarks/bench_live.py [--json] [--seeds N] [--tasks throw,handover]
        [--fault-seeds M] [--no-faults] [--faults A,B] [--no-inprocess] [--no-lockstep] [--pin]
        [--realtime-priority N]
-       [--mocap natnet|udp]
+       [--mocap natnet|udp] [--work DIR]
 
 Per task, for seeds 0..N-1: the virtual cell (MuJoCo in real time) and the live loop (500 Hz
 FixedRateClock) run as two processes talking the robot protocol and NatNet over loopback; the
@@ -370,6 +370,14 @@ def main() -> int:
         "a robot controller's real-time cycle)",
     )
     parser.add_argument("--mocap", choices=("natnet", "udp"), default="natnet")
+    parser.add_argument(
+        "--work",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="keep every run's logs (the cell's summary, the loop's summary and ticks) in DIR "
+        "(default: a temporary directory, removed at the end)",
+    )
     args = parser.parse_args()
     t0 = time.perf_counter()
     result: dict[str, Any] = {
@@ -381,7 +389,7 @@ def main() -> int:
     result["wire_cost"] = wire_cost()
     print(f"wire cost: {result['wire_cost']}", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(prefix="bench_live_") as tmp:
-        work = Path(tmp)
+        work = args.work if args.work is not None else Path(tmp)
         for task in [t for t in args.tasks.split(",") if t]:
             runs = []
             for seed in range(args.seeds):
