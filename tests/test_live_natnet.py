@@ -96,11 +96,11 @@ class _Now:
         return self.t
 
 
-def _connected(version=(3, 1), axes=None):
-    server = NatNetServer(("127.0.0.1", 0), version=version)
+def _connected(version=(3, 1), axes=None, sock=None, **options):
+    server = NatNetServer(("127.0.0.1", 0), version=version, sock=sock)
     now = _Now()
     source = NatNetSource(
-        server.address, body_id=2, axes=axes, now=now, peer_clock=PeerClock("estimate")
+        server.address, body_id=2, axes=axes, now=now, peer_clock=PeerClock("estimate"), **options
     )
     stop = threading.Event()
 
@@ -122,10 +122,16 @@ def _connected(version=(3, 1), axes=None):
 
 @pytest.mark.parametrize("version", [(3, 1), (4, 1)])
 def test_source_receives_poses_and_drops_what_it_must(version):
-    server, source, now = _connected(version)
+    # The test holds the server's socket, so it can also send bad datagrams from the server's
+    # own address (which pass the sender check and must be caught by the header check).
+    server_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    server_sock.bind(("127.0.0.1", 0))
+    server_sock.setblocking(False)
+    server, source, now = _connected(version, sock=server_sock)
     garbage = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         assert len(server.clients) == 1 and isinstance(source, ObjectSource)
+        client = server.clients[0]
         q = _unit([0.9, 0.1, 0.2, 0.3])
         other = RigidBodyPose(7, np.zeros(3), np.array([1.0, 0, 0, 0]))
         for k in range(5):
@@ -142,22 +148,88 @@ def test_source_receives_poses_and_drops_what_it_must(version):
         server.send_frame(MocapFrame(7, 11.1, (other,)))
         rng = np.random.default_rng(3)
         for _ in range(20):
-            garbage.sendto(rng.bytes(int(rng.integers(0, 300))), server.clients[0])
-        garbage.sendto(
-            encode_frame(MocapFrame(8, 12.0, (RigidBodyPose(2, np.zeros(3), q),)), version)[:40],
-            server.clients[0],
-        )
+            garbage.sendto(rng.bytes(int(rng.integers(0, 300))), client)
+        valid = encode_frame(MocapFrame(8, 12.0, (RigidBodyPose(2, np.zeros(3), q),)), version)
+        garbage.sendto(valid, client)  # well formed, but not from the server: foreign
+        server_sock.sendto(valid[:40], client)  # truncated: its size field disagrees
+        server_sock.sendto(valid[:6], client)
+        server_sock.sendto(b"\x63\x00\x02\x00ab", client)  # an unknown message id
         server.send_frame(MocapFrame(9, 12.5, (RigidBodyPose(2, np.ones(3), q),)))
+        decoded = source.counters()["decoded"]
         now.t += 2.5
         samples = source.poll(now.t)
         assert [s.frame for s in samples] == [9]
         c = source.counters()
         assert c["untracked"] == 1 and c["dropped_old"] == 1 and c["missing_body"] == 1
-        assert c["malformed"] >= 1 and c["frames"] == 6
+        assert c["foreign"] == 21 and c["malformed"] == 3 and c["frames"] == 6
+        # Only the server's well-formed frames reached the package's decoder: 5, 6, 7 and 9.
+        assert c["decoded"] - decoded == 4
     finally:
         garbage.close()
         source.close()
         server.close()
+
+
+def test_a_forged_server_info_from_another_sender_does_not_change_the_decoded_version():
+    # Anyone on the host can send to the client's port. A NAT_SERVERINFO announcing 4.1 while
+    # the server streams 3.1 would make every later frame decode in the wrong layout (the
+    # natnet package's client took it from any sender): the mocap would be lost for the run.
+    server, source, now = _connected((3, 1))
+    forger = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        forger.sendto(encode_server_info((4, 1)), server.clients[0])
+        q = _unit([1.0, 0.0, 0.0, 0.0])
+        server.send_frame(MocapFrame(1, 20.0, (RigidBodyPose(2, np.array([0.5, 0.6, 0.7]), q),)))
+        samples = source.poll(now.t)
+        assert [s.frame for s in samples] == [1]
+        assert np.allclose(samples[0].position, [0.5, 0.6, 0.7], atol=1e-6)
+        assert source.counters()["foreign"] == 1
+    finally:
+        forger.close()
+        source.close()
+        server.close()
+
+
+def test_a_flood_costs_a_bounded_number_of_decodes_and_keepalives():
+    # A burst of frames after a stall and a flood of garbage: the decoder runs on the newest
+    # max_decodes frames only, and a poll sends a keep-alive once per keepalive_s, not per
+    # datagram (the package's client sent one per datagram read: 1,000 a second at 1 kHz of
+    # garbage, each also served by the server).
+    server, source, now = _connected((3, 1), max_decodes=4, keepalive_s=1.0)
+    garbage = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        client = server.clients[0]
+        q = _unit([1.0, 0.0, 0.0, 0.0])
+        for k in range(30):
+            server.send_frame(MocapFrame(k, 30.0 + k / 240, (RigidBodyPose(2, np.zeros(3), q),)))
+            garbage.sendto(bytes(100), client)
+        samples = source.poll(now.t)
+        assert [s.frame for s in samples] == [26, 27, 28, 29]
+        c = source.counters()
+        assert c["decoded"] == 4 and c["dropped_backlog"] == 26 and c["foreign"] == 30
+        server.serve_requests()
+        keepalives = server.counts["keepalives"]
+        for _ in range(50):
+            garbage.sendto(bytes(100), client)
+            source.poll(now.t)
+        server.serve_requests()
+        assert server.counts["keepalives"] == keepalives  # within the same second: none
+        now.t += 1.0
+        source.poll(now.t)
+        server.serve_requests()
+        assert server.counts["keepalives"] == keepalives + 1
+        assert len(server.clients) == 1
+    finally:
+        garbage.close()
+        source.close()
+        server.close()
+
+
+def test_source_bounds_are_checked():
+    with pytest.raises(ConfigurationError, match="max_decodes"):
+        NatNetSource(("127.0.0.1", 1510), max_decodes=0)
+    with pytest.raises(ConfigurationError, match="keepalive_s"):
+        NatNetSource(("127.0.0.1", 1510), keepalive_s=0.0)
 
 
 def test_y_up_stream_is_turned_into_the_z_up_world():

@@ -47,8 +47,6 @@ source below reads.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import logging
 import math
 import struct
@@ -60,7 +58,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError, InvalidInputError
-from coreach.live.transport import Address, DatagramSocket, PeerClock, open_udp, receive_pending
+from coreach.live.transport import (
+    Address,
+    DatagramSocket,
+    PeerClock,
+    open_udp,
+    receive_pending,
+    resolve,
+)
 from coreach.loop.ports import ObjectSample
 
 __all__ = [
@@ -104,6 +109,9 @@ _RIGID = struct.Struct("<i3f4ffh")
 _SUFFIX3 = struct.Struct("<IIdQQQ")
 _PREC = struct.Struct("<II")
 _TAIL = struct.Struct("<hi")
+_MIN_FRAME = 4 + 4 + 4
+"""A ``NAT_FRAMEOFDATA`` datagram shorter than its header, frame number and first list count
+is malformed without decoding."""
 
 
 @dataclass(frozen=True)
@@ -359,8 +367,23 @@ def accept_pose(position: Array, orientation: Array) -> Array | None:
 
 
 class NatNetSource:
-    """Object poses from a NatNet server (Motive, or ``coreach virtual-cell``), read with the
-    ``natnet`` package's ``NatNetClient`` in unicast mode, polled without threads.
+    """Object poses from a NatNet server (Motive, or ``coreach virtual-cell``) in unicast mode,
+    polled without threads; frames are decoded by the ``natnet`` client package.
+
+    The socket, the handshake and the keep-alives are this class's; the decoding of
+    ``NAT_SERVERINFO`` and ``NAT_FRAMEOFDATA`` is the package's (``natnet.ServerInfo``,
+    ``natnet.DataFrame``), so a decoder someone else wrote still checks our encoder. What reaches
+    the decoder is bounded, because anyone on the host can send to the port and the package's
+    decoder costs ~0.1-0.3 ms a datagram (its own client, polled, also sent a keep-alive for
+    every datagram received: at 1 kHz of garbage the loop's tick ran out of its period):
+
+    - a datagram from another sender than the server is dropped unread (``foreign``);
+    - one whose header is not a ``NAT_FRAMEOFDATA`` of its own length is dropped before the
+      decoder (``malformed``);
+    - of the frames that arrived since the last poll, only the newest ``max_decodes`` are
+      decoded, the older dropped (``dropped_backlog``): after a stall the tracker gets the
+      freshest poses, not a late tick;
+    - a keep-alive goes out every ``keepalive_s``, not per datagram.
 
     Args:
         server: The server's command port address (Motive: port 1510).
@@ -369,10 +392,14 @@ class NatNetSource:
         now: The loop clock [s].
         peer_clock: Maps the server's ``timestamp`` onto the loop clock (``same``: the virtual
             cell on this host; ``estimate`` for Motive on another machine).
-        connect_timeout_s: How long :meth:`connect` waits for the server's answer [s].
+        local_address: Address the client's socket binds (loopback by default).
+        max_decodes: Frames decoded per :meth:`poll` at most (the newest).
+        keepalive_s: Period of the ``NAT_KEEPALIVE`` that keeps a unicast client subscribed [s]
+            (by the loop clock ``now``).
 
     Raises:
-        ConfigurationError: The ``natnet`` package is missing (``pip install coreach[live]``).
+        ConfigurationError: The ``natnet`` package is missing (``pip install coreach[live]``),
+            the server address does not resolve, or a bound is out of range.
     """
 
     def __init__(
@@ -384,6 +411,8 @@ class NatNetSource:
         now: Callable[[], float] = time.perf_counter,
         peer_clock: PeerClock | None = None,
         local_address: str = "127.0.0.1",
+        max_decodes: int = 8,
+        keepalive_s: float = 1.0,
     ) -> None:
         try:
             import natnet
@@ -391,78 +420,130 @@ class NatNetSource:
             raise ConfigurationError(
                 "--mocap", "natnet://", "the natnet package (pip install coreach[live])"
             ) from exc
+        if isinstance(max_decodes, bool) or not isinstance(max_decodes, int) or max_decodes < 1:
+            raise ConfigurationError("natnet.max_decodes", max_decodes, "a positive integer")
+        if not (isinstance(keepalive_s, (int, float)) and 0.0 < keepalive_s <= 60.0):
+            raise ConfigurationError("natnet.keepalive_s", keepalive_s, "a period in (0, 60] s")
         self._natnet = natnet
+        self._server = resolve(server)
         self._body_id = int(body_id)
         self._axes = axes if axes is not None else MocapAxes()
         self._now = now
         self._clock = peer_clock if peer_clock is not None else PeerClock("estimate", now)
-        self._client = natnet.NatNetClient(
-            server_ip_address=server[0],
-            local_ip_address=local_address,
-            command_port=server[1],
-            use_multicast=False,
-        )
-        self._client.on_data_frame_received_event.handlers.append(self._on_frame)
-        self._frames: list[object] = []
+        self._local_address = local_address
+        self._max_decodes = max_decodes
+        self._keepalive_s = float(keepalive_s)
+        self._sock: DatagramSocket | None = None
+        self._version: object | None = None
+        self._last_keepalive = -math.inf
         self._last_time = -math.inf
         self._last_stamp = -math.inf
-        self._last_frame_number: int | None = None
+        self.server_info: object | None = None
         self.counts = {
             "frames": 0,
             "malformed": 0,
+            "foreign": 0,
+            "dropped_backlog": 0,
             "dropped_old": 0,
             "untracked": 0,
             "missing_body": 0,
             "bad_pose": 0,
+            "decoded": 0,
+            "keepalives": 0,
         }
         self._connected = False
-        self._sink = io.StringIO()
 
     def connect(self, timeout_s: float = 5.0) -> None:
-        """Send ``NAT_CONNECT`` and wait for the server's answer (before the loop starts).
+        """Send ``NAT_CONNECT`` and wait for the server's ``NAT_SERVERINFO`` (before the loop
+        starts); the frames are then decoded in the server's NatNet version.
 
         Raises:
-            ConfigurationError: No answer within ``timeout_s``.
+            ConfigurationError: No answer within ``timeout_s``, or a socket error.
         """
+        where = f"natnet://{self._server[0]}:{self._server[1]}"
         try:
-            with contextlib.redirect_stdout(self._sink):
-                self._client.connect(timeout=timeout_s)
-        except (TimeoutError, OSError, self._natnet.NatNetError) as exc:
+            if self._sock is None:
+                self._sock = open_udp(self._local_address, 0)
+            deadline = time.monotonic() + timeout_s
+            next_ping = -math.inf
+            while self.server_info is None:
+                t = time.monotonic()
+                if t >= deadline:
+                    raise TimeoutError
+                if t >= next_ping:
+                    self._send(NAT_CONNECT, b"Ping\0")
+                    next_ping = t + 0.1
+                for data, sender in receive_pending(self._sock):
+                    if sender == self._server:
+                        self._take_server_info(data)
+                if self.server_info is None:
+                    time.sleep(0.005)
+        except (TimeoutError, OSError, ConfigurationError) as exc:
+            self.close()
             raise ConfigurationError(
                 "--mocap",
-                f"natnet://{self._client.server_ip_address}:{self._client.command_port}",
+                where,
                 f"a NatNet server answering within {timeout_s} s ({type(exc).__name__})",
             ) from exc
         self._connected = True
         _log.info(
             "natnet: connected to %s, NatNet %s",
-            self._client.server_info.application_name,
-            self._client.protocol_version,
+            self.server_info.application_name,  # type: ignore[attr-defined]
+            self._version,
         )
 
-    def _on_frame(self, frame: object) -> None:
-        self._frames.append(frame)
+    def _take_server_info(self, data: bytes) -> None:
+        if len(data) < 4:
+            return
+        message_id, size = _MSG.unpack_from(data)
+        if message_id != NAT_SERVERINFO or size != len(data) - 4:
+            return
+        buffer = self._natnet.PacketBuffer(data)
+        buffer.pointer = 4
+        try:
+            info = self._natnet.ServerInfo.read_from_buffer(buffer, None)
+        except Exception:  # noqa: BLE001 - third-party decoder on untrusted input
+            return
+        self.server_info = info
+        self._version = info.nat_net_protocol_version
+
+    def _send(self, message_id: int, payload: bytes) -> None:
+        if self._sock is None:
+            return
+        try:
+            self._sock.sendto(encode_message(message_id, payload), self._server)
+        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
+            pass
 
     def poll(self, now: float) -> Sequence[ObjectSample]:
         """The object's new poses since the last call (see :class:`~coreach.loop.ports.ObjectSource`)."""
-        if not self._connected:
+        if not self._connected or self._sock is None:
             return ()
-        # The package's decoder raises on a datagram it cannot parse (struct.error, IndexError,
-        # UnicodeDecodeError, ...) and prints warnings; each raise consumes that one datagram,
-        # so retrying drains the socket. Anything it raises is a malformed packet, not a crash.
-        with contextlib.redirect_stdout(self._sink):
-            for _ in range(256):
-                try:
-                    self._client.update_sync()
-                    break
-                except Exception:  # noqa: BLE001 - third-party decoder on untrusted input
+        t_local = self._now()
+        if t_local - self._last_keepalive >= self._keepalive_s:
+            self._last_keepalive = t_local
+            self._send(NAT_KEEPALIVE, b"\0")
+            self.counts["keepalives"] += 1
+        pending: list[bytes] = []
+        for data, sender in receive_pending(self._sock):
+            if sender != self._server:
+                self.counts["foreign"] += 1
+                continue
+            if len(data) < _MIN_FRAME:
+                self.counts["malformed"] += 1
+                continue
+            message_id, size = _MSG.unpack_from(data)
+            if message_id != NAT_FRAMEOFDATA or size != len(data) - 4:
+                # A late NAT_SERVERINFO (a repeated connect's answer) is the server's, not bad.
+                if message_id != NAT_SERVERINFO:
                     self.counts["malformed"] += 1
-        if self._sink.tell() > 1 << 16:
-            self._sink.seek(0)
-            self._sink.truncate()
+                continue
+            pending.append(data)
+        if len(pending) > self._max_decodes:
+            self.counts["dropped_backlog"] += len(pending) - self._max_decodes
+            pending = pending[-self._max_decodes :]
         arrival = self._now()
-        frames, self._frames = self._frames, []
-        poses = [pose for pose in (self._pose(frame) for frame in frames) if pose is not None]
+        poses = [pose for pose in (self._decode(data) for data in pending) if pose is not None]
         # Every stamp of the batch is observed before any is mapped: frames that arrived
         # together get one offset, so their spacing is the server's.
         for stamp, _, _, _ in poses:
@@ -487,6 +568,17 @@ class NatNetSource:
             )
         return out
 
+    def _decode(self, data: bytes) -> tuple[float, int, Sequence[float], Sequence[float]] | None:
+        buffer = self._natnet.PacketBuffer(data)
+        buffer.pointer = 4
+        self.counts["decoded"] += 1
+        try:
+            frame = self._natnet.DataFrame.read_from_buffer(buffer, self._version)
+        except Exception:  # noqa: BLE001 - third-party decoder on untrusted input
+            self.counts["malformed"] += 1
+            return None
+        return self._pose(frame)
+
     def _pose(self, frame: object) -> tuple[float, int, Sequence[float], Sequence[float]] | None:
         try:
             stamp = float(frame.suffix.timestamp)  # type: ignore[attr-defined]
@@ -508,12 +600,17 @@ class NatNetSource:
         return stamp, number, body.pos, body.rot
 
     def counters(self) -> Mapping[str, int]:
-        """``frames`` accepted, ``malformed``, ``dropped_old``, ``untracked``, ``missing_body``, ``bad_pose``."""
+        """``frames`` accepted; dropped: ``malformed``, ``foreign`` (not from the server),
+        ``dropped_backlog`` (older than the newest ``max_decodes``), ``dropped_old``,
+        ``untracked``, ``missing_body``, ``bad_pose``; ``decoded`` (datagrams handed to the
+        decoder) and ``keepalives`` sent."""
         return dict(self.counts)
 
     def close(self) -> None:
-        """Shut the client down; idempotent."""
+        """Tell the server and close the socket; idempotent."""
         if self._connected:
             self._connected = False
-            with contextlib.redirect_stdout(self._sink):
-                self._client.shutdown()
+            self._send(NAT_DISCONNECT, b"\0")
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
