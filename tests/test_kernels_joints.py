@@ -148,3 +148,44 @@ def test_acceleration_box_equals_twin(seed: int) -> None:
     # The twin: AccelerationLimit's box before the kernel.
     assert np.array_equal(lower, np.minimum(qd, 0.0) * 0.002 - reach)
     assert np.array_equal(upper, np.maximum(qd, 0.0) * 0.002 + reach)
+
+
+# --------------------------------------------------------------------------- joint servos
+def _servo_twin(q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel_act, ctrl):  # type: ignore[no-untyped-def]
+    """Cell.set_joint_targets' set-points before the kernel (numpy, the same operations)."""
+    if limit:
+        q = qpos[qpos_adr]
+        u = q_des - q
+        u *= kp_over_kv
+        u += qd_ref
+        np.maximum(u, -qd_max, out=u)
+        np.minimum(u, qd_max, out=u)
+        u -= qd_ref
+        u /= kp_over_kv
+        u += q
+        q_des = u
+    ctrl[pos_act] = q_des
+    if vel_act.shape[1]:
+        ctrl[vel_act] = qd_ref
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+@pytest.mark.parametrize("limit", [True, False])
+def test_servo_setpoints_equal_twin(seed: int, limit: bool) -> None:
+    rng = np.random.default_rng(seed)
+    n, nj = 3, 7
+    qpos = rng.normal(size=30)
+    qpos_adr = rng.permutation(30)[: n * nj].reshape(n, nj)
+    acts = rng.permutation(2 * n * nj + 4)
+    pos_act, vel_act = acts[: n * nj].reshape(n, nj), acts[n * nj : 2 * n * nj].reshape(n, nj)
+    kp_over_kv, qd_max = rng.uniform(5.0, 50.0, (n, nj)), rng.uniform(1.0, 3.0, (n, nj))
+    # Errors below and far beyond the clip, a NaN set-point.
+    q_des = qpos[qpos_adr] + rng.normal(scale=0.05, size=(n, nj)) * rng.choice([0.1, 10.0], (n, nj))
+    qd_ref = rng.normal(size=(n, nj))
+    q_des[1, 3] = np.nan
+    for vel in (vel_act, np.zeros((n, 0), dtype=np.int64)):
+        ctrl, ref = np.full(acts.size, 7.0), np.full(acts.size, 7.0)
+        kernels.servo_setpoints(q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ctrl)
+        _servo_twin(q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ref)
+        # The same operations in the same order: equal to the bit, NaN where the twin has one.
+        assert np.array_equal(ctrl, ref, equal_nan=True)

@@ -1,5 +1,7 @@
 """Compiled kernels of the arms' joint space (numba, ``cache=True``): the control loop's command
-guard (:class:`coreach.loop.CommandGuard`) and the multi-arm IK's objective, limits and
+guard (:class:`coreach.loop.CommandGuard`), the joint servos' set-points
+(:meth:`coreach.robots.Cell.set_joint_targets`), the grasp points' velocities
+(:class:`coreach.robots.kinematics.CellKinematics`) and the multi-arm IK's objective, limits and
 collision rows (:mod:`coreach.robots.ik`).
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
@@ -14,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["command_within", "gram", "acceleration_box", "unit_targets", "inside_by", "broadphase", "clearance_rows"]
+__all__ = ["command_within", "servo_setpoints", "gram", "acceleration_box", "unit_targets", "inside_by", "broadphase", "clearance_rows"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -41,6 +43,46 @@ def command_within(
             if check_step and not abs(q[i, j] - reference[i, j]) <= step[i, j]:
                 return False
     return True
+
+
+# --------------------------------------------------------------------------- joint servos
+@numba.njit(cache=True)
+def servo_setpoints(
+    q_des: np.ndarray,
+    qd_ref: np.ndarray,
+    qpos: np.ndarray,
+    qpos_adr: np.ndarray,
+    kp_over_kv: np.ndarray,
+    qd_max: np.ndarray,
+    limit_speed: bool,
+    pos_act: np.ndarray,
+    vel_act: np.ndarray,
+    ctrl: np.ndarray,
+) -> None:
+    """The joint impedance servos' set-points (n_arms, n_joints) written into ``ctrl``.
+
+    The position actuator ``pos_act[i, j]`` gets ``q_des``, or with ``limit_speed`` the angle
+    ``q + (kv / kp) (clip(u, -qd_max, qd_max) - qd_ref)`` of the velocity loop's speed
+    ``u = qd_ref + (kp / kv) (q_des - q)`` (``q = qpos[qpos_adr[i, j]]`` [rad]); the velocity
+    actuator ``vel_act[i, j]`` (if ``vel_act`` has columns) gets ``qd_ref`` [rad/s].
+    """
+    has_vel = vel_act.shape[1] > 0
+    for i in range(q_des.shape[0]):
+        for j in range(q_des.shape[1]):
+            target = q_des[i, j]
+            v = qd_ref[i, j]
+            if limit_speed:
+                q = qpos[qpos_adr[i, j]]
+                u = (target - q) * kp_over_kv[i, j] + v
+                # A NaN stays a NaN, as through numpy's maximum and minimum.
+                if u < -qd_max[i, j]:
+                    u = -qd_max[i, j]
+                elif u > qd_max[i, j]:
+                    u = qd_max[i, j]
+                target = (u - v) / kp_over_kv[i, j] + q
+            ctrl[pos_act[i, j]] = target
+            if has_vel:
+                ctrl[vel_act[i, j]] = v
 
 
 # --------------------------------------------------------------------------- IK (robots.ik)
@@ -178,6 +220,9 @@ def warm_up() -> None:
     cache)."""
     box = np.ones((2, 7))
     command_within(box, box, box, box, box, box, box, True)
+    adr = np.arange(14, dtype=np.int64).reshape(2, 7)
+    servo_setpoints(box, box, np.zeros(14), adr, box, box, True, adr, adr, np.zeros(14))
+    servo_setpoints(box, box, np.zeros(14), adr, box, box, False, adr, np.zeros((2, 0), dtype=np.int64), np.zeros(14))
     points = np.zeros((4, 3))
     gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
     acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))

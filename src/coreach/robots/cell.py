@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import ArmModel
@@ -34,6 +35,8 @@ from coreach.robots.mjcf import (
     collision_geom_names,
     padding_joint_names,
 )
+
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["ArmHandles", "Cell"]
 
@@ -169,6 +172,10 @@ class Cell:
             self._pos_act_all = self._pos_act_all.reshape(n, n_joints)
         if self._has_vel:
             self._vel_act_all = self._vel_act_all.reshape(n, n_joints)
+        # What servo_setpoints writes to the velocity actuators: none without them.
+        self._vel_act_kernel = (
+            self._vel_act_all if self._has_vel else np.zeros((n, 0), dtype=np.int64)
+        )
         self._dof_all = self.dof_adr
         self._qpos_all = self.qpos_adr
         self._qd_max_all = self.speed_limits
@@ -180,7 +187,6 @@ class Cell:
         self._tau_full = np.zeros(model.nv)
         self._ff_active = False
         self._fromto = np.zeros(6)
-        self._neg_qd_max_all = -self._qd_max_all
         self._zero_qd = np.zeros((n, n_joints))
         self._site_ids = [int(s) for s in self.ee_site_ids]
         # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
@@ -198,6 +204,14 @@ class Cell:
         ]
         self._hand_servo_arm = np.array([j for j, _ in servos], dtype=np.int64)
         self._hand_servo_act = np.array([act for _, act in servos], dtype=np.int64)
+
+    def _joint_array(self, value: ArrayLike) -> Array:
+        """``value`` as a float array (n_arms, n_joints) (arrays of that shape as they are;
+        lists, and what broadcasts to it, converted)."""
+        arr = np.asarray(value, dtype=np.float64)
+        if arr.shape != self._zero_qd.shape:
+            arr = np.broadcast_to(arr, self._zero_qd.shape)
+        return arr
 
     @staticmethod
     def _is_under(model: mujoco.MjModel, body: int, root: int) -> bool:
@@ -334,22 +348,19 @@ class Cell:
         """
         if not self._has_servos:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
-        # Arrays or nested lists (n_arms, n_joints): numpy's operations below take either as they are.
-        qd_ref = self._zero_qd if qd_des is None else qd_des
-        if limit_speed and self._has_vel:
-            q = data.qpos[self._qpos_all]
-            u = q_des - q
-            u *= self._kp_over_kv
-            u += qd_ref
-            np.maximum(u, self._neg_qd_max_all, out=u)
-            np.minimum(u, self._qd_max_all, out=u)
-            u -= qd_ref
-            u /= self._kp_over_kv
-            u += q
-            q_des = u
-        data.ctrl[self._pos_act_all] = q_des
-        if self._has_vel:
-            data.ctrl[self._vel_act_all] = qd_ref
+        # The clip and the writes of every joint in one compiled pass (this runs every tick).
+        kernels.servo_setpoints(
+            self._joint_array(q_des),
+            self._zero_qd if qd_des is None else self._joint_array(qd_des),
+            data.qpos,
+            self._qpos_all,
+            self._kp_over_kv,
+            self._qd_max_all,
+            bool(limit_speed) and self._has_vel,
+            self._pos_act_all,
+            self._vel_act_kernel,
+            data.ctrl,
+        )
         dofs = self._dof_all
         if qdd_des is None:
             if self._ff_active:
