@@ -186,6 +186,33 @@ def test_monitoring_shortcuts_equal_the_plain_computations(cell: Cell) -> None:
     assert contacts_seen > 0  # some random configurations do collide
 
 
+@pytest.mark.parametrize("name", ["default", "ur5e_panda"])
+def test_ee_state_equals_ee_pose_and_ee_velocity(cell: Cell, name: str) -> None:
+    """The compiled ee_state is ee_pose and mj_objectVelocity of every ee site, to round-off,
+    on the KUKA cell and on a cell of arms with other joint counts and bases."""
+    if name == "ur5e_panda":
+        cell = Cell.build(CellConfig.from_dict({"arm": [
+            {"name": "ur", "model": "ur5e", "position": [0.0, 0.5, 0.0], "yaw_deg": 180.0},
+            {"name": "panda", "model": "franka_panda", "position": [0.0, -0.5, 0.0]},
+        ]}))
+    model, data = cell.model, mujoco.MjData(cell.model)
+    rng = np.random.default_rng(7)
+    shape = cell.qpos_adr.shape
+    for _ in range(20):
+        q = np.clip(cell.config.q_home + rng.normal(0.0, 0.8, shape), cell.lower, cell.upper)
+        cell.set_q(data, q, rng.normal(0.0, 1.5, shape))
+        mujoco.mj_forward(model, data)
+        p, quat, v, w = cell.ee_state(data)
+        p_ref, quat_ref = cell.ee_pose(data)
+        np.testing.assert_array_equal(p, p_ref)
+        np.testing.assert_array_equal(quat, quat_ref)
+        for j, sid in enumerate(cell.ee_site_ids):
+            vel = np.zeros(6)
+            mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, int(sid), vel, 0)
+            np.testing.assert_array_equal(w[j], vel[:3])
+            np.testing.assert_allclose(v[j], vel[3:], rtol=0.0, atol=1e-15)
+
+
 def test_a_padding_joint_moves_nothing_and_rests_at_zero():
     """UR5e + Panda: the UR's padding joint (7th entry) is a hinge on its base: turning it
     leaves every grasp pose as it is; the servos hold it at 0."""

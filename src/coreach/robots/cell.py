@@ -189,6 +189,9 @@ class Cell:
         self._fromto = np.zeros(6)
         self._zero_qd = np.zeros((n, n_joints))
         self._site_ids = [int(s) for s in self.ee_site_ids]
+        # The bodies of the ee sites and their subtrees' roots (where cvel is given).
+        self._ee_site_bodies = model.site_bodyid[self.ee_site_ids].astype(np.int64)
+        self._ee_site_roots = model.body_rootid[self._ee_site_bodies].astype(np.int64)
         # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
         pairs = np.array(self._arm_pairs, dtype=np.int64).reshape(-1, 2)
         self._pair_g1 = pairs[:, 0]
@@ -316,6 +319,19 @@ class Cell:
         for j, sid in enumerate(self._site_ids):
             mujoco.mj_objectVelocity(model, data, site, sid, vel[j], 0)
         return vel[:, 3:], vel[:, :3]
+
+    def ee_state(self, data: mujoco.MjData) -> tuple[Array, Array, Array, Array]:
+        """Grasp-point poses and velocities, world frame, from the kinematics and the com-based
+        velocities of ``data`` (after ``mj_kinematics``, ``mj_comPos`` and ``mj_comVel``):
+        :meth:`ee_pose` and :meth:`ee_velocity` in one compiled pass.
+
+        Returns:
+            ``(p (n, 3) [m], quat (n, 4) (w, x, y, z), v (n, 3) [m/s], omega (n, 3) [rad/s])``.
+        """
+        return kernels.site_states(
+            data.site_xpos, data.xquat, data.cvel, data.subtree_com,
+            self.ee_site_ids, self._hand_bodies, self._ee_site_bodies, self._ee_site_roots,
+        )
 
     # ------------------------------------------------------------------ commands
     def set_joint_targets(

@@ -262,6 +262,4 @@ class CellKinematics:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
-        p, quat = self.cell.ee_pose(d)
-        v, w = self.cell.ee_velocity(d)
-        return p, quat, v, w
+        return self.cell.ee_state(d)
