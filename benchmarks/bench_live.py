@@ -386,6 +386,12 @@ def main() -> int:
         "load_average_start": os.getloadavg(),
         "mocap": args.mocap,
     }
+    # The kernels' compilation (minutes on a loaded machine, after any edit of a kernel file)
+    # is paid here, once, into the cache: in the first run's loop it outlasted the cell's wait
+    # for a client and lost the run ("the task did not start").
+    subprocess.run(
+        [sys.executable, "-c", "from coreach.kernels import warm_up; warm_up()"], check=True
+    )
     result["wire_cost"] = wire_cost()
     print(f"wire cost: {result['wire_cost']}", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory(prefix="bench_live_") as tmp:
