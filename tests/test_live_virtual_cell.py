@@ -323,7 +323,7 @@ def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick():
     fake.on_sleep = lambda: vc.request_stop() if fake.t > stop_at else None
     clock = FixedRateClock(500.0, time_source=fake, sleep=fake.sleep, manage_gc=False)
     try:
-        vc.run(clock=clock)
+        summary = vc.run(clock=clock)
     finally:
         robot.close()
         pose.close()
@@ -336,3 +336,4 @@ def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick():
     assert np.all(late <= SEND_MARGIN_S + 5e-5)
     assert np.mean(late <= 2e-5) > 0.8
     assert clock.stats().overruns == 0
+    assert summary["virtual_cell"]["mocap_send_late_us"]["p99"] <= (SEND_MARGIN_S + 5e-5) * 1e6

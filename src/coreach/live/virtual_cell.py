@@ -41,6 +41,7 @@ server dying mid-run.
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import heapq
 import json
@@ -64,7 +65,7 @@ from coreach.live.pose_stream import PoseStreamServer
 from coreach.live.protocol import CommandStatus, StateStatus
 from coreach.live.task import LiveTask, live_task
 from coreach.live.transport import Address, PeerClock, UdpRobotServer, open_udp
-from coreach.loop import CommandMode, FixedRateClock, JointCommand
+from coreach.loop import CommandMode, FixedRateClock, JointCommand, percentiles_us
 from coreach.robots.cell_config import CellConfig
 from coreach.sim import metrics
 from coreach.sim.config import ScenarioConfig
@@ -532,6 +533,7 @@ class VirtualCell:
         self._next_garbage = -math.inf
         self._stopped_at_rest = False
         self._periods_done = 0
+        self._send_late = array.array("d")
         self.slipped_s = 0.0
         self.clock_stats: dict[str, Any] = {}
 
@@ -555,9 +557,16 @@ class VirtualCell:
         """Stream the captured frames due by task time ``t`` [s], stamped with their capture
         times on the clock (none in the injected dropout)."""
         d = self.faults.mocap_dropout
-        for sample in self.mocap.deliver(t):
+        samples = self.mocap.deliver(t)
+        if not samples:
+            return
+        now = self._now()
+        for sample in samples:
             if d is not None and d[0] <= sample.time < d[0] + d[1]:
                 continue
+            # How long after its delivery time the frame is sent (before any injected jitter):
+            # the summary's mocap_send_late_us.
+            self._send_late.append(now - (self._wall_start + sample.delivered_at))  # type: ignore[operator]
             self._stream(self._outbox, sample, self._wall_start)  # type: ignore[arg-type]
 
     @property
@@ -672,6 +681,7 @@ class VirtualCell:
             "faults": dataclasses.asdict(self.faults),
             "stopped_at_rest": self._stopped_at_rest,
             "task_time_slipped_s": self.slipped_s,
+            "mocap_send_late_us": percentiles_us(self._send_late),
             "clock": self.clock_stats,
             "interpolator": {
                 "passed": self.interpolator.passed,
