@@ -24,7 +24,8 @@ dropout mid-flight, the robot server killed mid-flight, garbage datagrams at 1 k
 ``success_rate``, ``safe_stop`` (fraction of runs ending with the arms braked to rest: exit 0
 after SIGINT, or exit 3 after the server died), ``max_joint_speed_ratio``, ``nonfinite_commands``
 and ``exceptions`` (tracebacks in either process), and the same fault in lock-step (except the
-kill). Prints the CPU model and the load average.
+kill); ``malformed_dropped`` counts the datagrams the loop dropped as malformed or as from
+another sender than its peer (both ports). Prints the CPU model and the load average.
 """
 
 from __future__ import annotations
@@ -169,6 +170,7 @@ def run_once(
             else 0
         ),
         "exceptions": int("Traceback" in vc_err) + int("Traceback" in live_err),
+        "malformed_dropped": _dropped(loop),
         "clock": loop.get("clock", {}),
         "tick_compute_us": loop.get("tick_compute_us"),
         "periods": loop.get("clock", {}).get("tick_period_us"),
@@ -179,6 +181,19 @@ def run_once(
         "cell_interpolator": (cell or {}).get("virtual_cell", {}).get("interpolator"),
         "cell_slipped_s": (cell or {}).get("virtual_cell", {}).get("task_time_slipped_s"),
     }
+
+
+def _dropped(stats: dict[str, Any]) -> int:
+    """Datagrams the loop dropped as malformed or from another sender (both ports)."""
+    counters = [stats.get(port) for port in ("robot", "objects")]
+    return int(
+        sum(
+            c.get(key, 0)
+            for c in counters
+            if isinstance(c, dict)  # a loop that ended early leaves the endpoint string
+            for key in ("malformed", "foreign")
+        )
+    )
 
 
 def _worst(tables: list[dict[str, Any] | None], key: str) -> float | None:
@@ -237,6 +252,7 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "safe_stop": float(np.mean([r["safe_stop"] for r in runs])) if runs else None,
         "nonfinite_commands": int(sum(r["nonfinite_commands"] for r in runs)),
         "exceptions": int(sum(r["exceptions"] for r in runs)),
+        "malformed_dropped": int(sum(r.get("malformed_dropped", 0) for r in runs)),
         "exit_codes": sorted({(r["cell_exit"], r["live_exit"]) for r in runs}),
     }
 
@@ -278,12 +294,7 @@ def lockstep(task: str, seeds: int, faults: list[str] | None = None) -> dict[str
             (r["ratio"] for r in runs if r["ratio"] is not None), default=None
         ),
         "nonfinite_commands": int(sum(r["stats"]["guard"].get("held_nonfinite", 0) for r in runs)),
-        "malformed_dropped": int(
-            sum(
-                r["stats"]["robot"].get("malformed", 0) + r["stats"]["objects"].get("malformed", 0)
-                for r in runs
-            )
-        ),
+        "malformed_dropped": int(sum(_dropped(r["stats"]) for r in runs)),
         "exceptions": 0,  # an exception would have ended the benchmark
     }
 
@@ -438,6 +449,7 @@ def main() -> int:
                         "max_joint_speed_ratio",
                         "nonfinite_commands",
                         "exceptions",
+                        "malformed_dropped",
                         "exit_codes",
                         "failed_seeds",
                     )
