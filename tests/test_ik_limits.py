@@ -1,5 +1,6 @@
 """Tests of coreach's mink limits (coreach.robots.ik.limits): the collision bound per step (the
-finding about mink's CollisionAvoidanceLimit), its broadphase, and the acceleration limit."""
+finding about mink's CollisionAvoidanceLimit), its broadphase, the acceleration limit and the
+joint range limit's box."""
 
 from __future__ import annotations
 
@@ -10,7 +11,14 @@ import pytest
 
 from coreach.exceptions import ConfigurationError
 from coreach.robots.cell_config import CellConfig
-from coreach.robots.ik import AccelerationLimit, ClearanceLimit, MultiArmIK, cell_collision_pairs
+from coreach.robots.ik import (
+    AccelerationLimit,
+    ClearanceLimit,
+    MultiArmIK,
+    RangeLimit,
+    cell_collision_pairs,
+)
+from coreach.robots.ik.qp import RowPattern
 
 DT = 0.002  # [s]
 GAIN, D_MIN = 0.5, 0.04  # the IK's defaults
@@ -193,3 +201,36 @@ def test_a_box_limit_s_box_and_rows_are_the_same_limit() -> None:
     in_box = np.all((x >= lower) & (x <= upper), axis=1)
     np.testing.assert_array_equal(in_box, np.all(x @ c.G.T <= c.h, axis=1))
     assert 0 < in_box.sum() < 500
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.02])
+def test_range_limit_box_is_mink_s_configuration_limit_rows(margin: float) -> None:
+    """RangeLimit's box is the bounds of mink's ConfigurationLimit rows, to the bit (its rows are
+    mink's own), on the cell's kinematic model and on a slide joint next to an unlimited one."""
+    cfg = CellConfig.default()
+    ik = MultiArmIK(cfg)
+    rng = np.random.default_rng(4)
+    for model in (ik.model, mujoco.MjModel.from_xml_string(_TWO_SPHERES)):
+        limit = RangeLimit(model, gain=0.95, min_distance_from_limits=margin)
+        reference = mink.ConfigurationLimit(model, gain=0.95, min_distance_from_limits=margin)
+        conf = mink.Configuration(model)
+        for _ in range(50):
+            conf.update(rng.uniform(-3.0, 3.0, model.nq))
+            c = reference.compute_qp_inequalities(conf, DT)
+            ours = limit.compute_qp_inequalities(conf, DT)
+            np.testing.assert_array_equal(ours.G, c.G)
+            np.testing.assert_array_equal(ours.h, c.h)
+            lower, upper = np.full(model.nv, -np.inf), np.full(model.nv, np.inf)
+            RowPattern(c.G).add_bounds(c.h, lower, upper)
+            box = limit.compute_qp_bounds(conf, DT)
+            np.testing.assert_array_equal(box[0], lower)
+            np.testing.assert_array_equal(box[1], upper)
+
+
+def test_range_limit_refuses_a_limited_ball_joint() -> None:
+    model = mujoco.MjModel.from_xml_string(
+        '<mujoco><worldbody><body><joint type="ball" range="0 1" limited="true"/>'
+        '<geom size="0.1"/></body></worldbody></mujoco>'
+    )
+    with pytest.raises(ConfigurationError, match="hinge or slide"):
+        RangeLimit(model)

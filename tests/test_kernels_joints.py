@@ -208,3 +208,20 @@ def test_site_states_equal_twin(seed: int) -> None:
     assert np.array_equal(p, site_xpos[sites]) and np.array_equal(quat, xquat[frames])
     assert np.array_equal(w, omega)
     assert np.allclose(v, v_ref, rtol=0.0, atol=1e-15)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_range_box_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    nq, nv = 9, 9
+    q, q_lower, q_upper = rng.normal(size=nq), -rng.uniform(1, 3, nq), rng.uniform(1, 3, nq)
+    qpos_index = rng.permutation(nq)[:6]
+    dof_index = qpos_index.copy()
+    lower, upper = np.empty(nv), np.empty(nv)
+    kernels.range_box(q, qpos_index, dof_index, q_lower, q_upper, 0.95, lower, upper)
+    # The twin: mink.ConfigurationLimit's h (gain times mj_differentiatePos of hinges, a
+    # difference) turned into bounds as TickQP's RowPattern does (h / a with a = +/-1).
+    lower_ref, upper_ref = np.full(nv, -np.inf), np.full(nv, np.inf)
+    upper_ref[dof_index] = (0.95 * (q_upper - q)[qpos_index]) * (1.0 / 1.0)
+    lower_ref[dof_index] = (0.95 * (q - q_lower)[qpos_index]) * (1.0 / -1.0)
+    assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)

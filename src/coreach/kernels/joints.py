@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["command_within", "servo_setpoints", "site_states", "gram", "acceleration_box", "unit_targets", "inside_by", "broadphase", "clearance_rows"]
+__all__ = ["command_within", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "unit_targets", "inside_by", "broadphase", "clearance_rows"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -161,6 +161,30 @@ def acceleration_box(
 
 
 @numba.njit(cache=True)
+def range_box(
+    q: np.ndarray,
+    qpos_index: np.ndarray,
+    dof_index: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    gain: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> None:
+    """The joint range box ``-gain (q - q_lower) <= dq <= gain (q_upper - q)`` [rad] of the
+    limited hinge and slide joints (dof ``dof_index[k]`` at ``q[qpos_index[k]]``), written into
+    ``lower, upper`` (nv,), ``-/+ inf`` on the other dofs (``coreach.robots.ik.RangeLimit``:
+    ``mink.ConfigurationLimit``'s rows as a box)."""
+    for i in range(lower.shape[0]):
+        lower[i] = -math.inf
+        upper[i] = math.inf
+    for k in range(dof_index.shape[0]):
+        a, d = qpos_index[k], dof_index[k]
+        upper[d] = gain * (q_upper[a] - q[a])
+        lower[d] = -(gain * (q[a] - q_lower[a]))
+
+
+@numba.njit(cache=True)
 def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
     """Whether the IK targets are usable: every position (n, 3) [m] finite and within
     ``max_distance`` of the origin, every quaternion (n, 4) finite and of norm^2 > 1e-18; if
@@ -271,6 +295,8 @@ def warm_up() -> None:
     points = np.zeros((4, 3))
     gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
     acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
+    index = np.arange(3, dtype=np.int64)
+    range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)

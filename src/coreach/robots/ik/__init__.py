@@ -6,7 +6,8 @@ Laid out like mink itself, one concept per module:
 * :mod:`.tasks`: the objective, one ``mink.FrameTask`` per arm and a ``mink.PostureTask``;
 * :mod:`.limits`: coreach's ``mink.Limit`` subclasses, :class:`ClearanceLimit` (collision
   avoidance with the bound per step, correcting mink 1.3's ``gain (d - d_min) / dt``),
-  :class:`BoxLimit` and :class:`AccelerationLimit`;
+  :class:`BoxLimit`, :class:`AccelerationLimit` and :class:`RangeLimit` (mink's ``ConfigurationLimit`` as
+  a box);
 * :mod:`.qp`: :class:`TickQP`, the QP ``mink.build_ik`` builds, assembled from the tasks' and
   limits' public methods and solved by daqp with single-joint rows as bounds;
 * :mod:`.solve`: :class:`MultiArmIK`, one such QP for all arms each control tick;
@@ -25,6 +26,7 @@ _LAZY = {
     "AccelerationLimit": ".limits",
     "BoxLimit": ".limits",
     "ClearanceLimit": ".limits",
+    "RangeLimit": ".limits",
     "TickQP": ".qp",
     "IKResult": ".result",
     "IKStatus": ".result",
@@ -41,6 +43,7 @@ __all__ = [
     "IKResult",
     "IKStatus",
     "MultiArmIK",
+    "RangeLimit",
     "TickQP",
     "cell_collision_pairs",
 ]

@@ -3,7 +3,8 @@
 Both produce rows ``G dq <= h`` on the joint displacement ``dq`` of one tick [rad], as every mink
 limit does, and work with ``mink.solve_ik`` next to mink's ``ConfigurationLimit`` and
 ``VelocityLimit``. :class:`AccelerationLimit` is a :class:`BoxLimit`, which also hands its box
-to :class:`~coreach.robots.ik.qp.TickQP` as bounds.
+to :class:`~coreach.robots.ik.qp.TickQP` as bounds, and so does :class:`RangeLimit`, mink's
+``ConfigurationLimit`` whose rows are a box.
 
 Why :class:`ClearanceLimit` and not ``mink.CollisionAvoidanceLimit``: mink 1.3 bounds each
 pair's row by ``gain (d - d_min) / dt``. The row multiplies the displacement ``dq``, not a speed,
@@ -30,7 +31,7 @@ from coreach.exceptions import ConfigurationError
 
 kernels = lazy_module("coreach.kernels")
 
-__all__ = ["AccelerationLimit", "BoxLimit", "ClearanceLimit"]
+__all__ = ["AccelerationLimit", "BoxLimit", "ClearanceLimit", "RangeLimit"]
 
 Array = NDArray[np.float64]
 GeomPairs = Sequence[tuple[Sequence[int | str], Sequence[int | str]]]
@@ -325,4 +326,65 @@ class AccelerationLimit(BoxLimit):
             self._reach = (dt, self._a_max * (dt * dt))
         lower, upper = np.empty(qd.shape[0]), np.empty(qd.shape[0])
         kernels.acceleration_box(qd, dt, self._reach[1], lower, upper)
+        return lower, upper
+
+
+class RangeLimit(mink.ConfigurationLimit, BoxLimit):
+    r"""mink's ``ConfigurationLimit`` (joint ranges less ``min_distance_from_limits``) that also
+    hands its rows over as the box they are.
+
+    mink's rows ``[P; -P] dq <= [gain (q_max - q); gain (q - q_min)]`` on the limited dofs are
+    the box
+
+    .. math::
+
+        -\text{gain}\,(q - q_{min}) \le \Delta q \le \text{gain}\,(q_{max} - q),
+
+    which :meth:`compute_qp_bounds` computes in one compiled pass from mink's own attributes
+    (``indices``, ``lower``, ``upper``, ``gain``): the same numbers the rows give as bounds,
+    without mink building and :class:`~coreach.robots.ik.qp.TickQP` analysing them every tick.
+    :meth:`compute_qp_inequalities` is mink's, so ``mink.solve_ik`` sees mink's limit.
+
+    Args:
+        model: MuJoCo model; its limited joints must be hinges or slides (a ball joint's bound
+            is not a box).
+        gain: mink's gain in (0, 1].
+        min_distance_from_limits: mink's margin [rad] (or [m]) inside the ranges.
+
+    Raises:
+        ConfigurationError: A limited ball joint.
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, gain: float = 0.95, min_distance_from_limits: float = 0.0
+    ) -> None:
+        mink.ConfigurationLimit.__init__(
+            self, model, gain=gain, min_distance_from_limits=min_distance_from_limits
+        )
+        limited = [
+            j for j in range(model.njnt)
+            if model.jnt_limited[j] and int(model.jnt_type[j]) != int(mujoco.mjtJoint.mjJNT_FREE)
+        ]
+        box_types = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        for j in limited:
+            if int(model.jnt_type[j]) not in box_types:
+                raise ConfigurationError(
+                    "model", model.joint(j).name, "limited hinge or slide joints only (a box)"
+                )
+        # Hinges and slides have one qpos and one dof each: mink's indices are their dofs.
+        by_dof = {int(model.jnt_dofadr[j]): int(model.jnt_qposadr[j]) for j in limited}
+        self._dof_index = np.asarray(self.indices, dtype=np.int64).copy()
+        self._qpos_index = np.array([by_dof[int(d)] for d in self._dof_index], dtype=np.int64)
+        self._box_lower = np.empty(model.nv)
+        self._box_upper = np.empty(model.nv)
+
+    def compute_qp_bounds(
+        self, configuration: mink.Configuration, dt: float
+    ) -> tuple[Array, Array]:
+        del dt  # A range does not depend on the step.
+        lower, upper = self._box_lower, self._box_upper
+        kernels.range_box(
+            configuration.data.qpos, self._qpos_index, self._dof_index, self.lower, self.upper,
+            float(self.gain), lower, upper,
+        )
         return lower, upper

@@ -6,7 +6,8 @@ separate kinematics-only MuJoCo model of the cell (arms, hands as capsule envelo
 objects), so the problem size is the number of arm joints whatever the simulation contains:
 
 * objective (:mod:`.tasks`): one mink ``FrameTask`` per arm and a ``PostureTask`` towards home;
-* limits: mink's ``ConfigurationLimit`` (joint ranges less a margin) and ``VelocityLimit``
+* limits: mink's ``ConfigurationLimit`` (joint ranges less a margin; :class:`.RangeLimit`, which
+  hands its rows to the QP as a box) and ``VelocityLimit``
   (``speed_scale`` of the datasheet speeds), and coreach's :class:`.AccelerationLimit` and
   :class:`.ClearanceLimit` (arm-arm and arm-table collision avoidance with the bound per step;
   see :mod:`.limits` for why not mink's ``CollisionAvoidanceLimit``).
@@ -36,7 +37,7 @@ from coreach.robots.kinematics import address_block
 from coreach.robots.mjcf import collision_geom_names
 
 from .config import IKConfig, IKMode
-from .limits import AccelerationLimit, ClearanceLimit
+from .limits import AccelerationLimit, ClearanceLimit, RangeLimit
 from .qp import TickQP
 from .result import IKResult, IKStatus
 from .tasks import ArmTasks, normalised_targets
@@ -124,11 +125,12 @@ class MultiArmIK:
         self._inv_speed = 1.0 / self._speed
 
         self.tasks = ArmTasks(model, self.kin.ee_site_names, cfg, self._full(self.q_posture))
-        self.configuration_limit = mink.ConfigurationLimit(
+        # mink's ConfigurationLimit, whose rows TickQP takes as the box they are.
+        self.configuration_limit = RangeLimit(
             model, gain=RANGE_GAIN, min_distance_from_limits=cfg.limit_margin
         )
         # The true ranges: the fallback when q starts inside the margin.
-        self.range_limit = mink.ConfigurationLimit(model, gain=RANGE_GAIN)
+        self.range_limit = RangeLimit(model, gain=RANGE_GAIN)
         names = self._joint_names()
         v_max = cfg.speed_scale * self._speed
         self.velocity_limit = mink.VelocityLimit(
