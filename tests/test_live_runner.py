@@ -469,3 +469,34 @@ def test_a_loop_ticking_every_third_period_keeps_pace_with_the_throw(cell):
     assert summary["success"]
     assert summary["max_joint_speed_ratio"] <= 1.0
     assert stats["guard"]["held_nonfinite"] == 0
+
+
+@pytest.mark.parametrize(
+    ("max_object_age_s", "stale"),
+    [(0.15, False), (0.08, True)],
+    ids=["default-age-rides-through", "short-age-brakes-and-resumes"],
+)
+def test_a_100ms_mocap_dropout_mid_flight_is_ridden_through_or_braked_and_resumed(
+    cell, max_object_age_s, stale
+):
+    """The 100 ms motion-capture dropout of the benchmark (task time 0.25-0.35 s, mid-flight),
+    over NatNet, with a starved loop (every 2nd period). With the default age limit (0.15 s:
+    above the gap plus the mocap latency) the tracker predicts through it and the loop never
+    brakes; with a limit shorter than the gap it brakes to a hold, then resumes on the first
+    fresh frame and still intercepts, within the speed limits."""
+    from coreach.live.runner import run_lockstep
+    from coreach.live.virtual_cell import Faults
+
+    summary, stats = run_lockstep(
+        "throw",
+        0,
+        cell,
+        mocap="natnet",
+        faults=Faults(mocap_dropout=(0.25, 0.1)),
+        max_object_age_s=max_object_age_s,
+        loop_every=2,
+    )
+    assert (stats["stale_object_ticks"] > 0) is stale
+    assert summary["success"]
+    assert summary["max_joint_speed_ratio"] <= 1.0
+    assert stats["guard"]["held_nonfinite"] == 0
