@@ -140,6 +140,10 @@ def run_once(
         live.send_signal(signal.SIGINT)
     live_out, live_err = live.communicate(timeout=300)
     vc_out, vc_err = vc.communicate(timeout=300)
+    # Both processes' stderr next to their summaries: why a run ended (an exit 2 says only
+    # "configuration error") is read there.
+    (out / "live.stderr").write_text(live_err)
+    (out / "vc.stderr").write_text(vc_err)
     cell = json.loads(vc_summary.read_text()) if vc_summary.exists() else None
     loop = (
         json.loads((out / "live" / "summary.json").read_text())
