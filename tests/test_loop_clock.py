@@ -199,3 +199,27 @@ def test_wait_until_refuses_a_non_finite_time_or_a_clock_not_started():
     clock.wait_next_tick()
     with pytest.raises(InvalidInputError, match="finite"):
         clock.wait_until(float("nan"))
+
+
+def test_a_late_wake_up_from_wait_until_starts_the_next_tick_late_not_an_overrun():
+    """A wait_until that wakes up after the next deadline (a loaded host) is a late start of
+    that tick, as a late wake-up of the tick's own sleep is; counted as an overrun it skipped a
+    whole period (the virtual cell's live runs: up to 195 overruns a run). Work past the
+    deadline after the wait still is an overrun."""
+    fake = FakeTime()
+    clock = _clock(fake, spin_s=2e-4)
+    clock.wait_next_tick()
+    fake.oversleep = 1.5e-3
+    now = clock.wait_until(1.5e-3)  # sleeps to 1.3 ms, wakes at 2.8 ms
+    assert now > PERIOD
+    fake.oversleep = 0.0
+    assert clock.wait_next_tick() == pytest.approx(PERIOD)
+    stats = clock.stats()
+    assert stats.overruns == 0 and stats.skipped_ticks == 0 and stats.deadline_misses == 1
+    assert stats.lateness_us["p999"] == pytest.approx(0.8e3, abs=10.0)  # beyond the tolerance
+    # On time from there; work that overruns after an on-time wait_until is an overrun.
+    assert clock.wait_next_tick() == pytest.approx(2 * PERIOD)
+    clock.wait_until(2 * PERIOD + 1.5e-3)
+    fake.work(1.0e-3)
+    assert clock.wait_next_tick() == pytest.approx(4 * PERIOD)
+    assert clock.stats().overruns == 1 and clock.stats().skipped_ticks == 1

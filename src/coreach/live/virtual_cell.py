@@ -93,9 +93,10 @@ makes the joint states of a starved cell older than the loop's ``max_state_age``
 periods had the live handovers end in a robot timeout."""
 
 SEND_MARGIN_S = 1e-4
-"""Between ticks, a frame is sent at its delivery time only if that is at least this long [s]
-before the next tick (a send costs tens of microseconds; the tick must not start late); a later
-one goes at the start of the next tick, before its physics."""
+"""Between ticks, a frame is sent at its delivery time only if that, and the cell's wake-up for
+it, are at least this long [s] before the next tick (a NatNet frame's send costs ~25 us; one
+ending after the deadline is an overrun, which skips a period); a later one goes at the start of
+the next tick, before its physics."""
 
 
 @dataclass(frozen=True)
@@ -514,7 +515,13 @@ class VirtualCell:
                     due = self.next_due() - origin
                     if not due < end:
                         break
-                    self.serve_due(origin + clock.wait_until(due))
+                    now = clock.wait_until(due)
+                    if now >= end:
+                        # Woke up late (a loaded host): a send now could end after the next
+                        # tick's deadline, an overrun that skips a whole period; the frame goes
+                        # at the tick's start instead, at most the margin later.
+                        break
+                    self.serve_due(origin + now)
         finally:
             self.clock_stats = clock.stats().as_dict()
             clock.close()

@@ -220,6 +220,7 @@ class FixedRateClock:
         self._sleep = sleep
         self._t0: float | None = None
         self._k = 0  # index of the current tick's period
+        self._woke_late = False  # a wait_until returned after the next tick's deadline
         self._last_start: float | None = None
         self._periods = array.array("d")
         self._lateness = array.array("d")
@@ -331,7 +332,10 @@ class FixedRateClock:
 
         For work due between two ticks at a time of its own (the virtual cell sends each
         motion-capture frame at its delivery time, not at its next tick). It is not a tick:
-        nothing is counted, no garbage is collected, the schedule stays.
+        nothing is counted, no garbage is collected, the schedule stays. If the wait itself
+        ends after the next tick's deadline (a late wake-up on a loaded host), the next
+        :meth:`wait_next_tick` starts that tick at once, late, as after a late wake-up of its
+        own sleep; not an overrun, which would skip a whole period for time spent waiting.
 
         Raises:
             InvalidInputError: ``t`` is not finite, or the clock has not started.
@@ -340,8 +344,9 @@ class FixedRateClock:
             raise InvalidInputError("t", t, "a finite clock time [s]")
         if self._t0 is None:
             raise InvalidInputError("t", t, "a wait after the clock started (start() or wait_next_tick())")
-        self._sleep_until(self._t0 + t, self._time())
-        return self.now()
+        now = self._sleep_until(self._t0 + t, self._time())
+        self._woke_late = self._woke_late or now > self._t0 + (self._k + 1) * self._period
+        return now - self._t0
 
     def _sleep_until(self, deadline: float, now: float) -> float:
         """Sleep until ``spin_s`` before ``deadline`` (time source [s]), spin for the rest;
@@ -361,6 +366,12 @@ class FixedRateClock:
         t0 = self._t0
         now = self._time()
         k = self._k + 1
+        woke_late, self._woke_late = self._woke_late, False
+        if woke_late and t0 + k * self._period < now < t0 + (k + 1) * self._period:
+            # The deadline passed in a wait_until, not in the tick's work: start now, late.
+            self._k = k
+            self._record_start(now, t0 + k * self._period)
+            return k * self._period
         if now > t0 + k * self._period:
             # The tick overran its deadline: skip to the next boundary in the future.
             self.overruns += 1
