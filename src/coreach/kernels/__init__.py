@@ -19,7 +19,8 @@ One submodule per concept:
   limits and collision rows;
 - :mod:`~coreach.kernels.flight`: the drag flight's roll-out (B1) and fit (B3);
 - :mod:`~coreach.kernels.release`: the release test (R1, R2);
-- :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, fits and gate.
+- :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, fits and gate;
+- :mod:`~coreach.kernels.world`: the simulated world's per-physics-step drag on the rod.
 
 Every submodule is self-contained: no compiled function calls a compiled function of another
 file. numba's ``cache=True`` keys a function's cached machine code on its own source file (path,
@@ -33,15 +34,16 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import ds, flight, joints, release, track, workspace
+from coreach.kernels import ds, flight, joints, release, track, workspace, world
 from coreach.kernels.ds import *  # noqa: F403
 from coreach.kernels.flight import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
+from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, workspace, joints, flight, release, track)
+MODULES = (ds, workspace, joints, flight, release, track, world)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

@@ -26,11 +26,14 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import CellConfig
 from coreach.sim.motion import PrescribedMotion
-from coreach.sim.objects import ObjectSpec, RodSpec, quadratic_drag_force
+from coreach.sim.objects import AIR_DENSITY, ObjectSpec, RodSpec
 from coreach.so3 import quat_conjugate, quat_multiply, quat_rotate
+
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["SimWorld"]
 
@@ -81,6 +84,10 @@ class SimWorld:
         self._obj_q = self.data.qpos[self._obj_qpos + 3 : self._obj_qpos + 7]
         self.push_force = np.zeros((n, 3))
         self.drag_enabled = isinstance(obj, RodSpec) and obj.drag_coefficient > 0.0
+        # quadratic_drag_force's constants, once: its area, axis and -rho C_d A / 2 [kg/m].
+        if self.drag_enabled:
+            area, self._drag_axis = obj.drag_area_axis()
+            self._drag_scale = -0.5 * AIR_DENSITY * obj.drag_coefficient * area
         self.motion: PrescribedMotion | None = None
         self.t = 0.0
 
@@ -187,11 +194,14 @@ class SimWorld:
         """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays)."""
         m, d = self.model, self.data
         drag = self.drag_enabled and not self.carried and self.motion is None
-        force = d.xfrc_applied[self._obj_body, :3]
         for _ in range(n_steps):
             if drag:
-                # The linear velocity of a free joint is in the world frame already.
-                force[:] = quadratic_drag_force(self.obj, self._obj_v, self._obj_q)  # type: ignore[arg-type]
+                # quadratic_drag_force compiled; the linear velocity of a free joint is in the
+                # world frame already.
+                kernels.rod_drag(
+                    self._obj_v, self._obj_q, self._drag_axis, self._drag_scale,
+                    d.xfrc_applied, self._obj_body,
+                )
             mujoco.mj_step(m, d)
             self.t += self.dt
             if self.motion is not None:

@@ -1,0 +1,42 @@
+"""The simulated world's kernels (coreach.kernels.world: the rod's drag) against their pure-numpy
+reference twin, coreach.sim.objects.quadratic_drag_force, to round-off."""
+
+import numpy as np
+import pytest
+
+from coreach import kernels
+from coreach.sim.objects import AIR_DENSITY, RodSpec, quadratic_drag_force
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_rod_drag_equals_quadratic_drag_force(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    rod = RodSpec(drag_coefficient=1.2)
+    area, axis = rod.drag_area_axis()
+    scale = -0.5 * AIR_DENSITY * rod.drag_coefficient * area
+    force = np.full((3, 6), 9.0)
+    for k in range(50):
+        v = rng.normal(scale=4.0, size=3)
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        if k == 0:
+            v = np.zeros(3)  # at rest: no drag
+        kernels.rod_drag(v, q, axis, scale, force, 1)
+        ref = quadratic_drag_force(rod, v, q)
+        np.testing.assert_allclose(force[1, :3], ref, rtol=1e-13, atol=1e-15)
+    # Only the object's row, and only its force part, is written.
+    assert (force[[0, 2]] == 9.0).all() and (force[1, 3:] == 9.0).all()
+
+
+def test_rod_drag_is_zero_along_the_axis_and_opposes_the_cross_flow() -> None:
+    rod = RodSpec(drag_coefficient=1.2)
+    area, axis = rod.drag_area_axis()
+    scale = -0.5 * AIR_DENSITY * rod.drag_coefficient * area
+    q = np.array([np.cos(0.3), 0.0, 0.0, np.sin(0.3)])  # turned about z
+    force = np.zeros((1, 6))
+    a = np.array([-np.sin(0.6), np.cos(0.6), 0.0])
+    kernels.rod_drag(2.0 * a, q, axis, scale, force, 0)
+    np.testing.assert_allclose(force[0, :3], 0.0, atol=1e-15)
+    v = np.array([0.0, 0.0, -3.0])
+    kernels.rod_drag(v, q, axis, scale, force, 0)
+    assert force[0, 2] > 0.0 and abs(force[0, 2] + scale * 9.0) < 1e-12
