@@ -225,3 +225,23 @@ def test_range_box_equals_twin(seed: int) -> None:
     upper_ref[dof_index] = (0.95 * (q_upper - q)[qpos_index]) * (1.0 / 1.0)
     lower_ref[dof_index] = (0.95 * (q - q_lower)[qpos_index]) * (1.0 / -1.0)
     assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_joint_step_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, nj, nv = 2, 7, 16
+    lower, upper = -rng.uniform(1, 2, (n, nj)), rng.uniform(1, 2, (n, nj))
+    q = rng.uniform(lower, upper)
+    dq = rng.normal(scale=0.5, size=nv)
+    dof_adr = rng.permutation(nv)[: n * nj].reshape(n, nj)
+    qpos_adr = rng.permutation(nv + 3)[: n * nj].reshape(n, nj)
+    step = dq[dof_adr]
+    for scale in (1.0, 0.5, 0.25, 0.125):
+        q_next, qpos = np.empty((n, nj)), np.full(nv + 3, 5.0)
+        kernels.joint_step(q, dq, dof_adr, scale, lower, upper, q_next, qpos, qpos_adr)
+        # The twin: MultiArmIK._apply_step before the kernel (the step halved in turn).
+        ref = np.minimum(np.maximum(q + step, lower), upper)
+        assert np.array_equal(q_next, ref) and np.array_equal(qpos[qpos_adr], ref)
+        assert np.count_nonzero(qpos == 5.0) == nv + 3 - n * nj
+        step = 0.5 * step

@@ -437,9 +437,8 @@ class MultiArmIK:
                 logger.warning("IK: collision-avoidance QP infeasible; solved without it")
             # The step keeps the speed and acceleration boxes exactly (TickQP clips it into
             # its bounds), and _apply_step the joint ranges.
-            step = dq[self._dadr]
             checked = self.collision_limit is not None and self.collision_limit in limits
-            return self._apply_step(q, step, checked), status, iterations
+            return self._apply_step(q, dq, checked), status, iterations
         self.n_held += 1
         return None, IKStatus.HELD, iterations
 
@@ -449,9 +448,21 @@ class MultiArmIK:
         full[self._qvel] = qd.reshape(-1)
         return full
 
-    def _apply_step(self, q: Array, step: Array, checked: bool) -> Array:
-        """Take the step (hinge joints: an addition), halving it while a geom pair that had a
-        collision row ends up closer than both the clearance and its distance before the step.
+    def _step_to(self, q: Array, dq: Array, scale: float) -> Array:
+        """``q`` plus ``scale`` times the arm joints' part of the step ``dq`` (nv,) (hinge joints:
+        an addition), within the joint ranges; the IK model's forward kinematics there."""
+        q_next = np.empty(self._shape)
+        kernels.joint_step(
+            q, dq, self._dadr, scale, self._lower, self._upper, q_next,
+            self.configuration.data.qpos, self._qadr,
+        )
+        self.configuration.update()
+        self._at = q_next
+        return q_next
+
+    def _apply_step(self, q: Array, dq: Array, checked: bool) -> Array:
+        """Take the step ``dq`` (nv,), halving it while a geom pair that had a collision row
+        ends up closer than both the clearance and its distance before the step.
 
         The rows are linearised at one witness point per pair; with nearly parallel capsules a
         rotation can close the gap elsewhere, so the real distances are checked.
@@ -459,16 +470,14 @@ class MultiArmIK:
         limit = self.collision_limit
         pairs = limit.active_pairs if (checked and limit is not None) else np.zeros(0, int)
         if limit is None or pairs.size == 0:
-            q_next = np.minimum(np.maximum(q + step, self._lower), self._upper)
-            self._set_q(q_next)
-            return q_next
+            return self._step_to(q, dq, 1.0)
         floor = np.minimum(limit.active_distances, limit.minimum_distance) - 1e-4
+        scale = 1.0
         for _ in range(4):
-            q_next = np.minimum(np.maximum(q + step, self._lower), self._upper)
-            self._set_q(q_next)
+            q_next = self._step_to(q, dq, scale)
             if (limit.distances(self.configuration.data, pairs) >= floor).all():
                 return q_next
-            step = 0.5 * step
+            scale *= 0.5
         q_next = q.copy()
         self._set_q(q_next)
         return q_next
