@@ -96,8 +96,8 @@ class _Now:
         return self.t
 
 
-def _connected(version=(3, 1), axes=None, sock=None, **options):
-    server = NatNetServer(("127.0.0.1", 0), version=version, sock=sock)
+def _connected(version=(3, 1), axes=None, server_sock=None, **options):
+    server = NatNetServer(("127.0.0.1", 0), version=version, sock=server_sock)
     now = _Now()
     source = NatNetSource(
         server.address, body_id=2, axes=axes, now=now, peer_clock=PeerClock("estimate"), **options
@@ -127,7 +127,7 @@ def test_source_receives_poses_and_drops_what_it_must(version):
     server_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     server_sock.bind(("127.0.0.1", 0))
     server_sock.setblocking(False)
-    server, source, now = _connected(version, sock=server_sock)
+    server, source, now = _connected(version, server_sock=server_sock)
     garbage = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         assert len(server.clients) == 1 and isinstance(source, ObjectSource)
@@ -265,3 +265,43 @@ def test_connect_without_a_server_is_a_clear_error():
     finally:
         source.close()
         probe.close()
+
+
+class _FailingSendSocket:
+    """A socket whose sends fail as on a network that went down (receives pass through)."""
+
+    def __init__(self, sock):
+        self._sock = sock
+
+    def sendto(self, data, address):
+        raise OSError(101, "Network is unreachable")
+
+    def __getattr__(self, name):
+        return getattr(self._sock, name)
+
+
+class _SendsFailAfterConnect(_FailingSendSocket):
+    def __init__(self, sock):
+        super().__init__(sock)
+        self.failing = False
+
+    def sendto(self, data, address):
+        if self.failing:
+            return super().sendto(data, address)
+        return self._sock.sendto(data, address)
+
+
+def test_a_keepalive_that_cannot_be_sent_is_counted_not_raised_in_the_tick():
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.bind(("127.0.0.1", 0))
+    raw.setblocking(False)
+    sock = _SendsFailAfterConnect(raw)
+    server, source, now = _connected((3, 1), keepalive_s=0.5, sock=sock)
+    try:
+        sock.failing = True  # the network goes down after the handshake
+        now.t += 1.0
+        assert list(source.poll(now.t)) == []
+        assert source.counters()["send_failed"] == 1
+    finally:
+        source.close()
+        server.close()

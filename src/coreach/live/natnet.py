@@ -396,6 +396,7 @@ class NatNetSource:
         max_decodes: Frames decoded per :meth:`poll` at most (the newest).
         keepalive_s: Period of the ``NAT_KEEPALIVE`` that keeps a unicast client subscribed [s]
             (by the loop clock ``now``).
+        sock: A non-blocking socket to use instead of binding one on ``local_address``.
 
     Raises:
         ConfigurationError: The ``natnet`` package is missing (``pip install coreach[live]``),
@@ -413,6 +414,7 @@ class NatNetSource:
         local_address: str = "127.0.0.1",
         max_decodes: int = 8,
         keepalive_s: float = 1.0,
+        sock: DatagramSocket | None = None,
     ) -> None:
         try:
             import natnet
@@ -433,7 +435,7 @@ class NatNetSource:
         self._local_address = local_address
         self._max_decodes = max_decodes
         self._keepalive_s = float(keepalive_s)
-        self._sock: DatagramSocket | None = None
+        self._sock: DatagramSocket | None = sock
         self._version: object | None = None
         self._last_keepalive = -math.inf
         self._last_time = -math.inf
@@ -450,6 +452,7 @@ class NatNetSource:
             "bad_pose": 0,
             "decoded": 0,
             "keepalives": 0,
+            "send_failed": 0,
         }
         self._connected = False
 
@@ -512,8 +515,11 @@ class NatNetSource:
             return
         try:
             self._sock.sendto(encode_message(message_id, payload), self._server)
-        except (BlockingIOError, InterruptedError, ConnectionRefusedError):
-            pass
+        except OSError as exc:
+            # A keep-alive that cannot leave (the network down, a full buffer) must not end the
+            # tick: the stream's silence is what the loop's object age limit handles.
+            self.counts["send_failed"] += 1
+            _log.debug("natnet: send to %s:%d failed: %s", *self._server, exc)
 
     def poll(self, now: float) -> Sequence[ObjectSample]:
         """The object's new poses since the last call (see :class:`~coreach.loop.ports.ObjectSource`)."""
@@ -603,7 +609,7 @@ class NatNetSource:
         """``frames`` accepted; dropped: ``malformed``, ``foreign`` (not from the server),
         ``dropped_backlog`` (older than the newest ``max_decodes``), ``dropped_old``,
         ``untracked``, ``missing_body``, ``bad_pose``; ``decoded`` (datagrams handed to the
-        decoder) and ``keepalives`` sent."""
+        decoder), ``keepalives`` sent and ``send_failed``."""
         return dict(self.counts)
 
     def close(self) -> None:
