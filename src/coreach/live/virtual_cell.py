@@ -308,7 +308,7 @@ class VirtualCell:
             self.dt,
             command_delay_s=control.command_delay_s,
             perfect=control.ik == "perfect",
-            on_physics_step=lambda t, pose: self.mocap.observe(t, pose[:3], pose[3:]),
+            on_physics_step=self._on_physics_step,
         )
         # The task's motion, as coreach run sets it up.
         self.person = None
@@ -357,6 +357,7 @@ class VirtualCell:
         )
         self._garbage = open_udp() if self.faults.garbage_hz > 0 else None
         self._stop = False
+        self._wall_start: float | None = None  # clock time of task time 0
         # Judgement log: one row per control tick of the task.
         self._t: list[float] = []
         self._dist: list[Array] = []
@@ -531,7 +532,7 @@ class VirtualCell:
         """Start serving (before the first :meth:`tick`)."""
         self._outbox = _Outbox(self.faults, self._rng, self._now)
         self._on_task_over = on_task_over
-        self._wall_start: float | None = None  # clock time of task time 0
+        self._wall_start = None
         self._started_waiting = self._now()
         self._clients_since: float | None = None
         self._last_seq: int | None = None
@@ -560,6 +561,18 @@ class VirtualCell:
             self._deliver_frames(wall - self._wall_start)
         self._outbox.flush()
 
+    def _on_physics_step(self, t: float, pose: Array) -> None:
+        # The motion capture sees every physics step. A frame whose delivery time passes while
+        # the tick computes (a period's physics and servo take ~1 ms here, a catch-up several)
+        # goes now, not after the tick. In lock-step the clock stands still during a tick:
+        # nothing more is due, the frames and their order stay.
+        self.mocap.observe(t, pose[:3], pose[3:])
+        ws = self._wall_start
+        if ws is not None:
+            now = self._now() - ws
+            if self.mocap.next_delivery_time <= now:
+                self._deliver_frames(now)
+
     def _deliver_frames(self, t: float) -> None:
         """Stream the captured frames due by task time ``t`` [s], stamped with their capture
         times on the clock (none in the injected dropout)."""
@@ -583,6 +596,14 @@ class VirtualCell:
 
     def tick(self, wall: float) -> bool:
         """One control period at clock time ``wall`` [s]; False when the cell is done."""
+        if self._wall_start is not None:
+            # The frames already captured and due by now go first, not after the physics (a
+            # frame due at the period boundary waited for it): the same frames as after it, in
+            # the same order and ahead of the state, so lock-step is unchanged. Not in a tick
+            # whose catch-up slips the task time: its frames are stamped after the slip.
+            t_task = wall - self._wall_start
+            if int(math.floor(t_task / self.dt + 1e-6)) - self._periods_done <= MAX_CATCHUP:
+                self._deliver_frames(t_task)
         if self.natnet:
             self.natnet.serve_requests()
         if self.pose_stream:
@@ -643,11 +664,6 @@ class VirtualCell:
                 self._wall_start += slip  # type: ignore[operator]
                 self.slipped_s += slip
                 steps = MAX_CATCHUP
-            # The frames already captured and due by the end of this tick's physics go before
-            # it, not after (a frame due at the period boundary waited for the physics): the
-            # same frames as after it, in the same order and ahead of the state, so lock-step
-            # is unchanged.
-            self._deliver_frames(self.world.t + steps * self.dt)
             for i in range(steps):
                 self._servo_period(due_in=steps - i)
                 self.robot.advance(self.dt)
