@@ -297,10 +297,13 @@ class _FakeTime:
             self.on_sleep()
 
 
-def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick():
+@pytest.mark.parametrize("step_s", [0.0, 0.4e-3])
+def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick(step_s):
     """The frames left at the cell's ticks only: each up to a period (2 ms) after capture plus
     the model's 4 ms latency, the largest part of the live mocap-to-command latency beyond the
-    model's own. On a fake clock: every frame leaves at its delivery time, never before."""
+    model's own. On a fake clock: every frame leaves at its delivery time, never before; with
+    physics steps that take ``step_s`` of clock time (0.8 ms a period), a frame due during a
+    tick's physics leaves after that step, not after the tick."""
     from coreach.live.virtual_cell import SEND_MARGIN_S, VirtualCell, VirtualCellConfig
     from coreach.loop import FixedRateClock
 
@@ -319,6 +322,13 @@ def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick():
         return send_pose(body_id, frame, stamp, position, orientation, tracked)
 
     vc.pose_stream.send_pose = record
+    world_step = vc.world.step
+
+    def step(n=1):
+        fake.t += step_s * n
+        return world_step(n)
+
+    vc.world.step = step
     stop_at = fake.t + 0.3
     fake.on_sleep = lambda: vc.request_stop() if fake.t > stop_at else None
     clock = FixedRateClock(500.0, time_source=fake, sleep=fake.sleep, manage_gc=False)
@@ -331,9 +341,11 @@ def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick():
     late = np.array([t_sent - (stamp + latency) for t_sent, stamp in sent])
     assert len(late) > 40  # 240 Hz over ~0.25 s of task
     assert np.all(late >= -1e-9)  # never before its delivery time
-    # At its delivery time (clock readings of microseconds), or at the next tick's start when
-    # due within the send margin before it; at the ticks only it was up to 2 ms.
-    assert np.all(late <= SEND_MARGIN_S + 5e-5)
-    assert np.mean(late <= 2e-5) > 0.8
+    # At its delivery time (clock readings of microseconds), at the next tick's start when due
+    # within the send margin before it, or after the physics step it fell in; at the ticks
+    # only it was up to 2 ms (without physics time) or the tick's physics (with).
+    bound = max(SEND_MARGIN_S, step_s) + 5e-5
+    assert np.all(late <= bound)
+    assert np.mean(late <= 2e-5) > (0.8 if step_s == 0.0 else 0.4)
     assert clock.stats().overruns == 0
-    assert summary["virtual_cell"]["mocap_send_late_us"]["p99"] <= (SEND_MARGIN_S + 5e-5) * 1e6
+    assert summary["virtual_cell"]["mocap_send_late_us"]["p99"] <= bound * 1e6
