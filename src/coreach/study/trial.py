@@ -17,7 +17,7 @@ import numpy as np
 
 from coreach.study.conditions import CONDITIONS, Condition, push_of, scenario_config
 
-__all__ = ["ROW_FIELDS", "TrialSpec", "run_trial", "summary_row"]
+__all__ = ["ROW_FIELDS", "TrialSpec", "pushed_throw", "run_trial", "summary_row"]
 
 _log = logging.getLogger(__name__)
 
@@ -106,9 +106,20 @@ def _error_row(spec: TrialSpec, exc: BaseException, wall: float) -> dict[str, An
     return row
 
 
-def _pushed_throw(seed: int, cfg: Any, condition: Condition) -> dict[str, Any]:
+def pushed_throw(seed: int, cfg: Any, condition: Condition) -> dict[str, Any]:
     """The throw of ``coreach run throw --seed N`` with a push on one arm during the approach;
-    adds ``sync_ratio`` over the push window (``coreach.sim.metrics.sync_ratio``)."""
+    adds ``sync_ratio`` over the push window (``coreach.sim.metrics.sync_ratio``).
+
+    Args:
+        seed: The throw's and the push's seed (:func:`push_of`).
+        cfg: The scenario configuration (e.g. ``scenario_config(CONDITIONS["push"], method)``,
+            possibly changed further: benchmarks/study_servo_lag.py changes its arm-state filter).
+        condition: A condition with a push.
+
+    Returns:
+        The run's summary with ``pushed_arm``, ``push_force_n``, ``push_window_s`` and
+        ``sync_ratio`` (None when the push window saw no tick).
+    """
     from coreach.sim import metrics
     from coreach.sim.pipeline import SimulatedRun
     from coreach.sim.scenarios import run_experiment
@@ -162,7 +173,7 @@ def run_trial(spec: TrialSpec | dict[str, Any]) -> dict[str, Any]:
             raise ValueError(f"condition {spec.condition!r} does not apply to {spec.scenario!r}")
         cfg = scenario_config(condition, spec.method)
         if condition.push is not None:
-            summary = _pushed_throw(spec.seed, cfg, condition)
+            summary = pushed_throw(spec.seed, cfg, condition)
         else:
             summary = run_scenario(spec.scenario, spec.seed, cfg)
         return summary_row(spec, summary, time.perf_counter() - t0)
