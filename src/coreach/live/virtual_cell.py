@@ -98,6 +98,11 @@ it, are at least this long [s] before the next tick (a NatNet frame's send costs
 ending after the deadline is an overrun, which skips a period); a later one goes at the start of
 the next tick, before its physics."""
 
+FRAME_SPIN_S = 1e-4
+"""The spin before a frame's send [s], half the clock's: a sleep of this real-time cell wakes up
+26 us late (p50), 59 us (p99) here, and a spin is CPU time that the kernel's real-time budget
+(95 % of each second) counts; the ticks keep the clock's own."""
+
 
 @dataclass(frozen=True)
 class Faults:
@@ -516,7 +521,7 @@ class VirtualCell:
                     due = self.next_due() - origin
                     if not due < end:
                         break
-                    now = clock.wait_until(due)
+                    now = clock.wait_until(due, spin_s=FRAME_SPIN_S)
                     if now >= end:
                         # Woke up late (a loaded host): a send now could end after the next
                         # tick's deadline, an overrun that skips a whole period; the frame goes

@@ -326,9 +326,10 @@ class FixedRateClock:
             return 0.0
         return (self._k + 1) * self._period
 
-    def wait_until(self, t: float) -> float:
-        """Block until clock time ``t`` [s], sleeping then spinning the last ``spin_s`` as
-        :meth:`wait_next_tick` does; returns the time now [s] (at once if ``t`` has passed).
+    def wait_until(self, t: float, spin_s: float | None = None) -> float:
+        """Block until clock time ``t`` [s], sleeping then spinning the last ``spin_s`` (the
+        clock's own by default, as :meth:`wait_next_tick` does); returns the time now [s] (at
+        once if ``t`` has passed).
 
         For work due between two ticks at a time of its own (the virtual cell sends each
         motion-capture frame at its delivery time, not at its next tick). It is not a tick:
@@ -337,21 +338,29 @@ class FixedRateClock:
         :meth:`wait_next_tick` starts that tick at once, late, as after a late wake-up of its
         own sleep; not an overrun, which would skip a whole period for time spent waiting.
 
+        A shorter ``spin_s`` spends less CPU (a real-time process's spin counts against the
+        kernel's real-time budget) where tens of microseconds late do not matter.
+
         Raises:
-            InvalidInputError: ``t`` is not finite, or the clock has not started.
+            InvalidInputError: ``t`` is not finite, the clock has not started, or ``spin_s``
+                is outside [0, period].
         """
         if not isinstance(t, (int, float)) or not math.isfinite(t):
             raise InvalidInputError("t", t, "a finite clock time [s]")
         if self._t0 is None:
             raise InvalidInputError("t", t, "a wait after the clock started (start() or wait_next_tick())")
-        now = self._sleep_until(self._t0 + t, self._time())
+        spin = self._spin
+        if spin_s is not None:
+            check_range("spin_s", spin_s, 0.0, self._period)
+            spin = float(spin_s)
+        now = self._sleep_until(self._t0 + t, self._time(), spin)
         self._woke_late = self._woke_late or now > self._t0 + (self._k + 1) * self._period
         return now - self._t0
 
-    def _sleep_until(self, deadline: float, now: float) -> float:
-        """Sleep until ``spin_s`` before ``deadline`` (time source [s]), spin for the rest;
+    def _sleep_until(self, deadline: float, now: float, spin: float) -> float:
+        """Sleep until ``spin`` [s] before ``deadline`` (time source [s]), spin for the rest;
         returns the time source's reading at the end."""
-        remaining = deadline - now - self._spin
+        remaining = deadline - now - spin
         if remaining > 0.0:
             self._sleep(remaining)
         now = self._time()
@@ -384,7 +393,7 @@ class FixedRateClock:
             gc.collect(1 if self.gc_collections % 16 == 15 else 0)
             self.gc_collections += 1
             now = self._time()
-        now = self._sleep_until(deadline, now)
+        now = self._sleep_until(deadline, now, self._spin)
         self._k = k
         self._record_start(now, deadline)
         return k * self._period
