@@ -11,7 +11,9 @@ the ratio ``loop_tick_over_physics_step`` (the median of the per-seed ratios) is
 to the load of the machine. On a shared machine the CPU-time ratio
 (``loop_tick_over_physics_step_cpu``: the run's and the peer's thread CPU time, which time spent
 waiting for a core does not inflate) is the steadier figure; ``load_average`` is the machine's
-1, 5 and 15 minute load when the run started and ended.
+1, 5 and 15 minute load when the run started and ended. ``other`` (the wall time outside the
+stages) is split into the loop's forward kinematics of the measured arms, the encoder reads,
+the servo set-points, the log row and the rest (``loop``: the control loop's own code).
 """
 
 from __future__ import annotations
@@ -95,6 +97,11 @@ def main() -> int:
     stages = ("physics", "mocap", "ik", "planner", "estimation")
     split = {k: sum(r["time_split_s"][k] for r in rows) for k in stages}
     ticks = sim * 500.0
+    # "other" (the wall time outside the stages) in parts; "loop" is what remains (the control
+    # loop's own code, the clock, the events and the progress hook).
+    parts = ("kinematics", "encoders", "servo_commands", "log")
+    other = {k: sum(r["time_split_s"]["other"][k] for r in rows) for k in parts}
+    other["loop"] = wall - sum(split.values()) - sum(other.values())
     frames = sum(r["estimation_split_s"]["mocap_frames"] for r in rows)
     replans = sum(r["estimation_split_s"]["replans"] for r in rows)
     per_frame = {
@@ -139,6 +146,7 @@ def main() -> int:
         # The same per stage (the physical floor: 2 steps per 2 ms tick, under "physics").
         "loop_tick_split_in_physics_steps": {k: (v / ticks) / step for k, v in split.items()}
         | {"other": ((wall - sum(split.values())) / ticks) / step},
+        "other_split_in_physics_steps": {k: (v / ticks) / step for k, v in other.items()},
         "cpu_model": cpu_model(),
         "cpu_count": os.cpu_count(),
         "control_rate_hz": 500.0,
@@ -156,6 +164,7 @@ def main() -> int:
               f"CPU time: {result['loop_tick_over_physics_step_cpu']:.1f})")
         print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps: "
               + ", ".join(f"{k} {v:.1f}" for k, v in result["loop_tick_split_in_physics_steps"].items()))
+        print("  of which other: " + ", ".join(f"{k} {v:.1f}" for k, v in result["other_split_in_physics_steps"].items()))
         print("  per motion-capture frame: " + ", ".join(f"{k} {v:.0f} us" for k, v in per_frame.items()))
         print(f"  per re-plan ({replans} for {frames} frames): " + ", ".join(f"{k} {v:.0f} us" for k, v in per_replan.items()))
         print(f"  intercept search at every frame: realtime factor {sim_every / wall_every:.2f}")

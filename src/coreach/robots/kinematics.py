@@ -13,6 +13,8 @@ the values the simulator's own forward kinematics gives).
 
 from __future__ import annotations
 
+import time
+
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -242,6 +244,8 @@ class CellKinematics:
         # The arm joints are all the kinematic model has, in order: a slice writes them.
         self._qpos = address_block(self._qadr)
         self._qvel = address_block(self._dadr)
+        #: Wall time spent in :meth:`ee_state` [s] (a loop's time split).
+        self.time_s = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -256,10 +260,13 @@ class CellKinematics:
             ``(p (n, 3) [m], quat (n, 4) (w, x, y, z), v (n, 3) [m/s], omega (n, 3) [rad/s])``,
             world frame.
         """
+        t0 = time.perf_counter()
         m, d = self.cell.model, self._data
         d.qpos[self._qpos] = np.reshape(q, -1)
         d.qvel[self._qvel] = np.reshape(qd, -1)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
-        return self.cell.ee_state(d)
+        state = self.cell.ee_state(d)
+        self.time_s += time.perf_counter() - t0
+        return state

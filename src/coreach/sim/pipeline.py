@@ -334,6 +334,9 @@ class SimRobotPort:
         self._commands = 0
         self.physics_time_s = 0.0
         self.observer_time_s = 0.0
+        # The loop's calls into the port (encoders read, set-points written) [s].
+        self.state_time_s = 0.0
+        self.command_time_s = 0.0
 
     # ------------------------------------------------------------------ RobotPort
     def read_state(self) -> RobotState:
@@ -341,13 +344,22 @@ class SimRobotPort:
         state = self._state
         if state is not None and state.sequence == self._sequence and state.time == self.world.t:
             return state
+        t0 = time.perf_counter()
         cell, d = self.cell, self.world.data
         qd = cell.qd(d) if self._perfect_state is None else self._perfect_state[1].copy()
         self._state = RobotState(cell.q(d), qd, self.world.t, self._sequence)
+        self.state_time_s += time.perf_counter() - t0
         return self._state
 
     def send_command(self, command: JointCommand) -> None:
         """Set-points to the joint servos now (tracking commands after the command delay)."""
+        t0 = time.perf_counter()
+        try:
+            self._send(command)
+        finally:
+            self.command_time_s += time.perf_counter() - t0
+
+    def _send(self, command: JointCommand) -> None:
         self._commands += 1
         cell, d = self.cell, self.world.data
         if command.mode is not CommandMode.TRACK:
@@ -483,6 +495,7 @@ class SimulatedRun:
         self.loop_stats: dict[str, Any] | None = None
         self.wall_time_s = 0.0
         self.sim_time_s = 0.0
+        self.record_time_s = 0.0
 
     def start(self) -> None:
         """The motion capture's first view of the object (call after placing it)."""
@@ -511,7 +524,9 @@ class SimulatedRun:
         last_t = [0.0]
 
         def after_tick(t: float) -> bool:
+            t0 = time.perf_counter()
             self._record(t, self.loop.ticks - 1)
+            self.record_time_s += time.perf_counter() - t0
             last_t[0] = t
             if recorder is not None:
                 recorder.maybe_capture(t, self.world.data)
@@ -610,6 +625,14 @@ class SimulatedRun:
                 "ik": plan.timers.ik,
                 "planner": plan.timers.planner,
                 "estimation": est.timers.total,
+                # Parts of the rest of the wall time: the loop's forward kinematics of the
+                # measured arms, the port's encoder reads and servo set-points, the log row.
+                "other": {
+                    "kinematics": self.stages.kinematics.time_s,
+                    "encoders": self.robot.state_time_s,
+                    "servo_commands": self.robot.command_time_s,
+                    "log": self.record_time_s,
+                },
             },
             "estimation_split_s": {
                 "tracker_update": est.timers.tracker_update,
