@@ -9,8 +9,13 @@ Per task, for seeds 0..N-1: the virtual cell (MuJoCo in real time) and the live 
 FixedRateClock) run as two processes talking the robot protocol and NatNet over loopback; the
 cell judges the task, then the loop is stopped with SIGINT. Reported next to the in-process
 ``coreach run`` figure of the same seeds (the same-process peer): ``success_rate``,
-``tick_period_us`` (p50/p99/p999, pooled over runs), ``tick_lateness_us``, ``deadline_misses``,
-``mocap_to_command_ms`` (p50/p99, pooled), ``max_joint_speed_ratio`` (measured in the cell).
+``tick_period_us`` (p50/p99/p999), ``tick_lateness_us``, ``deadline_misses``,
+``mocap_to_command_ms`` (p50/p99), ``max_joint_speed_ratio`` (measured in the cell). Percentiles
+are per run; a figure is the median over the runs for p50 and the worst run for p99 and p99.9
+(``p99_median_run`` next to it: the typical run), so one starved run shows.
+``cell_mocap_send_late_us``: how late the cell sent each frame after its delivery time (capture +
+the mocap model's latency), worst run: the part of the latency that is the test rig's, not the
+loop's.
 
 ``wire_cost``: the loop-side cost per tick of a state received and a command sent, and of a NatNet
 frame received (natnet package), in microseconds and as a fraction of the 2 ms period.
@@ -184,6 +189,7 @@ def run_once(
         "cell_clock": (cell or {}).get("virtual_cell", {}).get("clock"),
         "cell_interpolator": (cell or {}).get("virtual_cell", {}).get("interpolator"),
         "cell_slipped_s": (cell or {}).get("virtual_cell", {}).get("task_time_slipped_s"),
+        "cell_mocap_send_late_us": (cell or {}).get("virtual_cell", {}).get("mocap_send_late_us"),
     }
 
 
@@ -204,6 +210,12 @@ def _worst(tables: list[dict[str, Any] | None], key: str) -> float | None:
     """The largest per-run figure ``key`` (the worst run)."""
     vals = [t[key] for t in tables if t and t.get(key) is not None]
     return float(np.max(vals)) if vals else None
+
+
+def _median_run(tables: list[dict[str, Any] | None], key: str) -> float | None:
+    """The median over the runs of the per-run figure ``key`` (the typical run)."""
+    vals = [t[key] for t in tables if t and t.get(key) is not None]
+    return float(np.median(vals)) if vals else None
 
 
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -240,6 +252,16 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
                 )
             ),
             "p99": _worst([r["mocap_to_command_ms"] for r in runs], "p99"),
+            "p99_median_run": _median_run([r["mocap_to_command_ms"] for r in runs], "p99"),
+            "p99_runs_over_10ms": sum(
+                1
+                for r in runs
+                if r["mocap_to_command_ms"] and (r["mocap_to_command_ms"].get("p99") or 0.0) > 10.0
+            ),
+        },
+        "cell_mocap_send_late_us": {
+            "p99": _worst([r.get("cell_mocap_send_late_us") for r in runs], "p99"),
+            "p99_median_run": _median_run([r.get("cell_mocap_send_late_us") for r in runs], "p99"),
         },
         "max_joint_speed_ratio": float(max(ratios)) if ratios else None,
         # The robot side: how late the cell's cycle ran, and how its interpolator treated the
