@@ -21,6 +21,7 @@ from coreach.live.protocol import (
     StateStatus,
     decode,
     encode,
+    encode_fields,
     packet_size,
     sequence_newer,
     subscribe,
@@ -200,3 +201,74 @@ def test_commands_may_carry_feedforward_accelerations():
         )  # a state with accelerations
     with pytest.raises(InvalidInputError, match="accelerations"):
         Packet(Kind.STATE, 1, 0.0, q, q, accelerations=q)
+
+
+def _fields(p):
+    return (
+        p.kind, p.sequence, p.stamp, p.positions, p.velocities, p.status, p.source_stamp,
+        p.echo_stamp, p.accelerations,
+    )
+
+
+@settings(max_examples=100, deadline=None)
+@given(packets())
+def test_encoding_from_fields_is_the_packets_datagram(p):
+    # The ports' send path skips the Packet: the bytes must be the same, byte for byte.
+    assert encode_fields(*_fields(p)) == encode(p)
+
+
+@settings(max_examples=100, deadline=None)
+@given(packets())
+def test_a_decoded_packet_is_the_validated_one(p):
+    # decode builds its Packet without re-running the checks: it must equal a checked one, with
+    # read-only arrays owning their data (not a view of the datagram).
+    data = bytearray(encode(p))
+    back = decode(data)
+    checked = Packet(*(_fields(back)[:5]), status=back.status, source_stamp=back.source_stamp,
+                     echo_stamp=back.echo_stamp)
+    assert type(back.kind) is Kind and type(back.status) is type(checked.status)
+    assert back.status == checked.status and back.sequence == checked.sequence
+    assert not back.positions.flags.writeable and not back.velocities.flags.writeable
+    before = back.positions.copy()
+    data[HEADER_SIZE : HEADER_SIZE + 8] = b"\xff" * 8
+    assert np.array_equal(back.positions, before, equal_nan=True)
+    assert back.positions.dtype == np.float64 and back.accelerations is None
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"sequence": -1}, "packet.sequence"),
+        ({"sequence": 2**32}, "packet.sequence"),
+        ({"sequence": True}, "packet.sequence"),
+        ({"stamp": float("nan")}, "packet.stamp"),
+        ({"echo_stamp": float("inf")}, "packet.echo_stamp"),
+        ({"stamp": "0"}, "packet.stamp"),
+        ({"positions": np.full((2, 7), np.inf)}, "packet.positions"),
+        ({"velocities": np.zeros((2, 6))}, "packet.velocities"),
+        ({"positions": np.zeros(7), "velocities": np.zeros(7)}, "packet.positions"),
+        ({"status": 3}, "packet.status"),
+        ({"kind": 4}, "packet.kind"),
+        ({"accelerations": np.full((2, 7), np.nan)}, "packet.accelerations"),
+        ({"accelerations": np.zeros((2, 6))}, "packet.accelerations"),
+        ({"kind": Kind.STATE, "accelerations": np.zeros((2, 7))}, "packet.accelerations"),
+    ],
+)
+def test_encoding_from_fields_refuses_what_a_packet_refuses(kwargs, field):
+    base = {
+        "kind": Kind.COMMAND,
+        "sequence": 0,
+        "stamp": 0.0,
+        "positions": np.zeros((2, 7)),
+        "velocities": np.zeros((2, 7)),
+    }
+    base.update(kwargs)
+    with pytest.raises(InvalidInputError, match=field):
+        encode_fields(**base)
+
+
+def test_encoding_from_fields_carries_accelerations():
+    acc = np.arange(14.0).reshape(2, 7)
+    data = encode_fields(Kind.COMMAND, 5, 1.0, np.ones((2, 7)), np.zeros((2, 7)), accelerations=acc)
+    assert len(data) == packet_size(2, 7, accelerations=True)
+    assert np.array_equal(decode(data).accelerations, acc)

@@ -70,6 +70,7 @@ __all__ = [
     "Packet",
     "ProtocolError",
     "encode",
+    "encode_fields",
     "decode",
     "packet_size",
     "FLAG_ACCELERATIONS",
@@ -129,6 +130,10 @@ class CommandStatus(enum.IntEnum):
 _STATUS: dict[int, type[enum.IntEnum]] = {1: StateStatus, 2: CommandStatus, 3: CommandStatus}
 _STATUS_VALUES = {kind: frozenset(int(m) for m in enum_type) for kind, enum_type in _STATUS.items()}
 _STATUS_VALUES[3] = frozenset({0})
+_KINDS = {int(k): k for k in Kind}
+_STATUS_MEMBERS = {
+    kind: {int(m): m for m in _STATUS[kind] if int(m) in _STATUS_VALUES[kind]} for kind in _STATUS
+}
 
 
 class ProtocolError(InvalidInputError):
@@ -250,26 +255,143 @@ class Packet:
 
 def encode(packet: Packet) -> bytes:
     """Serialise ``packet`` into one datagram (layout in the module docstring)."""
-    acc = packet.accelerations
-    head = _HEADER.pack(
+    return encode_fields(
+        packet.kind,
+        packet.sequence,
+        packet.stamp,
+        packet.positions,
+        packet.velocities,
+        packet.status,
+        packet.source_stamp,
+        packet.echo_stamp,
+        packet.accelerations,
+    )
+
+
+def encode_fields(
+    kind: Kind,
+    sequence: int,
+    stamp: float,
+    positions: Array,
+    velocities: Array,
+    status: int = 0,
+    source_stamp: float = 0.0,
+    echo_stamp: float = 0.0,
+    accelerations: Array | None = None,
+) -> bytes:
+    """Serialise one packet given by its fields (those of :class:`Packet`) into one datagram.
+
+    The datagram is written in place: the header by one precompiled ``struct``, the arrays
+    through a float64 view of the buffer, and one finiteness check covers the stamps and the
+    arrays together; no :class:`Packet` is built. A port's send path calls this once a tick.
+
+    Raises:
+        InvalidInputError: The checks of :class:`Packet` (kind, sequence, status, shapes, a
+            non-finite stamp or value), naming the field.
+    """
+    kind_i = int(kind)
+    if kind_i not in _STATUS_VALUES:
+        raise InvalidInputError("packet.kind", kind, "1 (state), 2 (command) or 3 (subscribe)")
+    if isinstance(sequence, bool) or not isinstance(sequence, (int, np.integer)):
+        raise InvalidInputError("packet.sequence", sequence, "an integer in [0, 2**32)")
+    if not 0 <= int(sequence) < _SEQ_MOD:
+        raise InvalidInputError("packet.sequence", sequence, "an integer in [0, 2**32)")
+    if int(status) not in _STATUS_VALUES[kind_i]:
+        raise InvalidInputError(
+            "packet.status", status, f"a {_STATUS[kind_i].__name__} value (0 for subscribe)"
+        )
+    q = np.asarray(positions, dtype=np.float64)
+    v = np.asarray(velocities, dtype=np.float64)
+    if kind_i == Kind.SUBSCRIBE:
+        if q.shape != (0, 0) or v.shape != (0, 0):
+            raise InvalidInputError("packet.positions", q, "shape (0, 0) for a subscribe packet")
+    elif q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
+        raise InvalidInputError(
+            "packet.positions",
+            q,
+            f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}",
+        )
+    if v.shape != q.shape:
+        raise InvalidInputError(
+            "packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}"
+        )
+    a = None
+    if accelerations is not None:
+        a = np.asarray(accelerations, dtype=np.float64)
+        if kind_i != Kind.COMMAND or a.shape != q.shape:
+            raise InvalidInputError(
+                "packet.accelerations", a, f"finite, shape {q.shape}, commands only"
+            )
+    n = q.size
+    size = packet_size(q.shape[0], q.shape[1], a is not None)
+    buf = bytearray(size)
+    for name, value in (("stamp", stamp), ("source_stamp", source_stamp), ("echo_stamp", echo_stamp)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+            raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
+    _HEADER.pack_into(
+        buf,
+        0,
         MAGIC,
         VERSION,
-        int(packet.kind),
-        int(packet.status),
-        packet.n_arms,
-        packet.n_joints,
-        0 if acc is None else FLAG_ACCELERATIONS,
-        int(packet.sequence),
-        float(packet.stamp),
-        float(packet.source_stamp),
-        float(packet.echo_stamp),
+        kind_i,
+        int(status),
+        q.shape[0],
+        q.shape[1],
+        0 if a is None else FLAG_ACCELERATIONS,
+        int(sequence),
+        float(stamp),
+        float(source_stamp),
+        float(echo_stamp),
     )
-    body = (
-        head + packet.positions.astype("<f8").tobytes() + packet.velocities.astype("<f8").tobytes()
-    )
-    if acc is not None:
-        body += acc.astype("<f8").tobytes()
-    return body + _CRC.pack(zlib.crc32(body))
+    # The three stamps (offset 16) and the arrays (offset 40) are one run of float64s.
+    floats = np.frombuffer(buf, dtype="<f8", count=3 + (2 if a is None else 3) * n, offset=16)
+    floats[3 : 3 + n] = q.reshape(-1)
+    floats[3 + n : 3 + 2 * n] = v.reshape(-1)
+    if a is not None:
+        floats[3 + 2 * n :] = a.reshape(-1)
+    if not np.isfinite(floats).all():
+        stamps = np.isfinite(floats[:3])
+        if not stamps.all():
+            name = ("stamp", "source_stamp", "echo_stamp")[int(np.argmin(stamps))]
+            raise InvalidInputError(f"packet.{name}", float(floats[int(np.argmin(stamps))]), "a finite time [s]")
+        if not np.isfinite(floats[3 : 3 + 2 * n]).all():
+            raise InvalidInputError(
+                "packet.positions/velocities", q, "finite values (no NaN or inf)"
+            )
+        raise InvalidInputError("packet.accelerations", a, f"finite, shape {q.shape}, commands only")
+    del floats  # release the buffer export before the CRC and the copy out
+    _CRC.pack_into(buf, size - _CRC.size, zlib.crc32(memoryview(buf)[: size - _CRC.size]))
+    return bytes(buf)
+
+
+def _trusted_packet(
+    kind: Kind,
+    sequence: int,
+    stamp: float,
+    positions: Array,
+    velocities: Array,
+    status: enum.IntEnum,
+    source_stamp: float,
+    echo_stamp: float,
+    accelerations: Array | None,
+) -> Packet:
+    """A :class:`Packet` from fields :func:`decode` has already checked (read-only float64
+    arrays of a valid shape, finite stamps, a valid kind and status): the checks of
+    ``Packet.__post_init__`` are not run a second time on each received datagram."""
+    packet = object.__new__(Packet)
+    for name, value in (
+        ("kind", kind),
+        ("sequence", sequence),
+        ("stamp", stamp),
+        ("positions", positions),
+        ("velocities", velocities),
+        ("status", status),
+        ("source_stamp", source_stamp),
+        ("echo_stamp", echo_stamp),
+        ("accelerations", accelerations),
+    ):
+        object.__setattr__(packet, name, value)
+    return packet
 
 
 def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> Packet:
@@ -294,7 +416,7 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
         raise ProtocolError("packet.magic", magic, f"{MAGIC!r}")
     if version != VERSION:
         raise ProtocolError("packet.version", version, f"{VERSION}")
-    if kind not in (Kind.STATE, Kind.COMMAND, Kind.SUBSCRIBE):
+    if kind not in _KINDS:
         raise ProtocolError("packet.kind", kind, "1 (state), 2 (command) or 3 (subscribe)")
     if expect is not None and kind != expect:
         raise ProtocolError(
@@ -318,28 +440,29 @@ def decode(data: bytes | bytearray | memoryview, expect: Kind | None = None) -> 
             "packet.size", len(buf), f"{want} bytes for {n_arms} x {n_joints} joints"
         )
     (crc,) = _CRC.unpack_from(buf, want - _CRC.size)
-    if crc != zlib.crc32(buf[: want - _CRC.size]):
+    if crc != zlib.crc32(memoryview(buf)[: want - _CRC.size]):
         raise ProtocolError("packet.crc32", crc, "the CRC-32 of the preceding bytes")
     if status not in _STATUS_VALUES[kind]:
         raise ProtocolError("packet.status", status, f"a {_STATUS[kind].__name__} value")
     n = n_arms * n_joints
-    values = np.frombuffer(
-        buf, dtype="<f8", count=(3 if has_acc else 2) * n, offset=HEADER_SIZE
-    ).astype(np.float64)
-    if not (np.isfinite(values).all() and np.isfinite((stamp, source, echo)).all()):
+    # Stamps (offset 16) and arrays (offset 40) are contiguous: one finiteness check for all.
+    floats = np.frombuffer(buf, dtype="<f8", count=3 + (3 if has_acc else 2) * n, offset=16)
+    if not np.isfinite(floats).all():
         raise ProtocolError(
             "packet.values", "non-finite", "finite stamps, positions and velocities"
         )
-    return Packet(
-        kind=Kind(kind),
-        sequence=seq,
-        stamp=stamp,
-        positions=values[:n].reshape(n_arms, n_joints),
-        velocities=values[n : 2 * n].reshape(n_arms, n_joints),
-        status=_STATUS[kind](status),
-        source_stamp=source,
-        echo_stamp=echo,
-        accelerations=values[2 * n :].reshape(n_arms, n_joints) if has_acc else None,
+    values = floats[3:].astype(np.float64)
+    values.flags.writeable = False
+    return _trusted_packet(
+        _KINDS[kind],
+        seq,
+        stamp,
+        values[:n].reshape(n_arms, n_joints),
+        values[n : 2 * n].reshape(n_arms, n_joints),
+        _STATUS_MEMBERS[kind][status],
+        source,
+        echo,
+        values[2 * n :].reshape(n_arms, n_joints) if has_acc else None,
     )
 
 

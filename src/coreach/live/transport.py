@@ -39,6 +39,7 @@ from coreach.live.protocol import (
     StateStatus,
     decode,
     encode,
+    encode_fields,
     sequence_newer,
     subscribe,
 )
@@ -64,6 +65,7 @@ Array = NDArray[np.float64]
 Address = tuple[str, int]
 
 _MAX_DATAGRAM = 65535
+_COMMAND_STATUS = {int(m): m for m in CommandStatus}
 _MAX_DRAIN = 4096
 """Datagrams read per call at most: a flood on the port cannot hold a tick forever."""
 
@@ -463,18 +465,20 @@ class UdpRobotPort:
         # The stamp is the tick the set-points are for, not the send time (which varies with
         # the tick's compute): the robot side tells a late command from an on-time one by it.
         tick = float(command.time)
-        packet = Packet(
-            kind=Kind.COMMAND,
-            sequence=int(command.sequence) % 2**32,
-            stamp=tick if math.isfinite(tick) else now,
-            positions=q,
-            velocities=qd,
-            status=CommandStatus(int(command.mode)),
-            source_stamp=source if math.isfinite(source) else 0.0,
-            echo_stamp=self._peer_stamp,
-            accelerations=command.qdd,
+        # Encoded straight from the command's fields (the guard has checked them; the encoder's
+        # one finiteness check over the datagram is the last line): no Packet per tick.
+        data = encode_fields(
+            Kind.COMMAND,
+            int(command.sequence) % 2**32,
+            tick if math.isfinite(tick) else now,
+            q,
+            qd,
+            _COMMAND_STATUS[int(command.mode)],
+            source if math.isfinite(source) else 0.0,
+            self._peer_stamp,
+            command.qdd,
         )
-        if _send(self._sock, encode(packet), self._robot):
+        if _send(self._sock, data, self._robot):
             self._counts["commands"] += 1
         else:
             self._counts["send_failed"] += 1
@@ -624,17 +628,10 @@ class UdpRobotServer:
         if self._closed or self.client is None:
             return False
         self._sequence = (self._sequence + 1) % 2**32
-        packet = Packet(
-            kind=Kind.STATE,
-            sequence=self._sequence,
-            stamp=self._now(),
-            positions=q,
-            velocities=qd,
-            status=status,
-            source_stamp=measured_at,
-            echo_stamp=self._peer_stamp,
+        data = encode_fields(
+            Kind.STATE, self._sequence, self._now(), q, qd, status, measured_at, self._peer_stamp
         )
-        if _send(self._sock, encode(packet), self.client):
+        if _send(self._sock, data, self.client):
             self._counts["states"] += 1
             return True
         self._counts["send_failed"] += 1
