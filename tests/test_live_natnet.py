@@ -14,6 +14,7 @@ from natnet.packet_buffer import PacketBuffer  # noqa: E402
 
 from coreach.exceptions import ConfigurationError  # noqa: E402
 from coreach.live.natnet import (  # noqa: E402
+    accept_pose,
     NAT_FRAMEOFDATA,
     NAT_SERVERINFO,
     MocapAxes,
@@ -305,3 +306,24 @@ def test_a_keepalive_that_cannot_be_sent_is_counted_not_raised_in_the_tick():
     finally:
         source.close()
         server.close()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=3, max_size=3),
+    st.lists(st.floats(-2.0, 2.0, allow_nan=False), min_size=4, max_size=4),
+)
+def test_accept_pose_normalises_by_the_2_norm_and_refuses_off_unit_quaternions(position, quat):
+    p, q = np.array(position), np.array(quat)
+    norm = np.linalg.norm(q)
+    got = accept_pose(p, q)
+    if 0.99 <= norm <= 1.01:
+        assert got is not None and np.array_equal(got, q / norm)  # bit for bit: results unchanged
+    else:
+        assert got is None
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_accept_pose_refuses_non_finite_values(bad):
+    assert accept_pose(np.array([0.0, bad, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])) is None
+    assert accept_pose(np.zeros(3), np.array([1.0, 0.0, bad, 0.0])) is None

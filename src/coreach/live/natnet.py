@@ -360,7 +360,9 @@ def accept_pose(position: Array, orientation: Array) -> Array | None:
     a quaternion whose norm is off by more than 1 %)."""
     if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
         return None
-    norm = float(np.linalg.norm(orientation))
+    # np.linalg.norm of a vector is the square root of its dot product; called directly, without
+    # the wrapper's dispatch, once per frame in the tick.
+    norm = math.sqrt(float(orientation.dot(orientation)))
     if not 0.99 <= norm <= 1.01:
         return None
     return orientation / norm

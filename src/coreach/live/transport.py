@@ -494,10 +494,11 @@ class UdpRobotPort:
         self._last_sent = now
         window = speed * (max(age, 0.0) + horizon) + self._allowance
         lo, hi = state.q - window, state.q + window
-        if np.any(q < lo) or np.any(q > hi):
+        # The arrays' own reductions, not np.any: the module-level wrapper costs as much again.
+        if (q < lo).any() or (q > hi).any():
             self._counts["reach_clipped"] += 1
             q = np.clip(q, lo, hi)
-        if np.any(np.abs(qd) > speed):
+        if (np.abs(qd) > speed).any():
             self._counts["speed_clipped"] += 1
             qd = np.clip(qd, -speed, speed)
         return q, qd
