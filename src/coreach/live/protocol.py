@@ -325,7 +325,8 @@ def encode_fields(
     n = q.size
     size = packet_size(q.shape[0], q.shape[1], a is not None)
     buf = bytearray(size)
-    for name, value in (("stamp", stamp), ("source_stamp", source_stamp), ("echo_stamp", echo_stamp)):
+    stamps_in = (("stamp", stamp), ("source_stamp", source_stamp), ("echo_stamp", echo_stamp))
+    for name, value in stamps_in:
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
             raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
     _HEADER.pack_into(
@@ -352,13 +353,15 @@ def encode_fields(
     if not np.isfinite(floats).all():
         stamps = np.isfinite(floats[:3])
         if not stamps.all():
-            name = ("stamp", "source_stamp", "echo_stamp")[int(np.argmin(stamps))]
-            raise InvalidInputError(f"packet.{name}", float(floats[int(np.argmin(stamps))]), "a finite time [s]")
+            name, value = stamps_in[int(np.argmin(stamps))]
+            raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
         if not np.isfinite(floats[3 : 3 + 2 * n]).all():
             raise InvalidInputError(
                 "packet.positions/velocities", q, "finite values (no NaN or inf)"
             )
-        raise InvalidInputError("packet.accelerations", a, f"finite, shape {q.shape}, commands only")
+        raise InvalidInputError(
+            "packet.accelerations", a, f"finite, shape {q.shape}, commands only"
+        )
     del floats  # release the buffer export before the CRC and the copy out
     _CRC.pack_into(buf, size - _CRC.size, zlib.crc32(memoryview(buf)[: size - _CRC.size]))
     return bytes(buf)
