@@ -143,6 +143,19 @@ def test_a_command_on_the_state_port_is_refused():
     assert decode(_valid(), expect=Kind.STATE).sequence == 7
 
 
+def _command_fields(**overrides):
+    """A valid two-arm, seven-joint command's fields, with ``overrides``."""
+    fields = {
+        "kind": Kind.COMMAND,
+        "sequence": 0,
+        "stamp": 0.0,
+        "positions": np.zeros((2, 7)),
+        "velocities": np.zeros((2, 7)),
+    }
+    fields.update(overrides)
+    return fields
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [
@@ -158,16 +171,8 @@ def test_a_command_on_the_state_port_is_refused():
     ],
 )
 def test_packet_construction_refuses_bad_fields(kwargs):
-    base = {
-        "kind": Kind.COMMAND,
-        "sequence": 0,
-        "stamp": 0.0,
-        "positions": np.zeros((2, 7)),
-        "velocities": np.zeros((2, 7)),
-    }
-    base.update(kwargs)
     with pytest.raises(InvalidInputError):
-        Packet(**base)
+        Packet(**_command_fields(**kwargs))
 
 
 def test_sequence_comparison_wraps():
@@ -255,16 +260,8 @@ def test_a_decoded_packet_is_the_validated_one(p):
     ],
 )
 def test_encoding_from_fields_refuses_what_a_packet_refuses(kwargs, field):
-    base = {
-        "kind": Kind.COMMAND,
-        "sequence": 0,
-        "stamp": 0.0,
-        "positions": np.zeros((2, 7)),
-        "velocities": np.zeros((2, 7)),
-    }
-    base.update(kwargs)
     with pytest.raises(InvalidInputError, match=field):
-        encode_fields(**base)
+        encode_fields(**_command_fields(**kwargs))
 
 
 def test_encoding_from_fields_carries_accelerations():

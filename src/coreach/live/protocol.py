@@ -210,28 +210,16 @@ class Packet:
             raise InvalidInputError("packet.status", self.status, f"one of {names}") from exc
         q = np.array(self.positions, dtype=np.float64, copy=True)
         v = np.array(self.velocities, dtype=np.float64, copy=True)
-        if self.kind == Kind.SUBSCRIBE:
-            if q.shape != (0, 0) or v.shape != (0, 0):
-                raise InvalidInputError(
-                    "packet.positions", q, "shape (0, 0) for a subscribe packet"
-                )
-        elif q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
-            raise InvalidInputError(
-                "packet.positions",
-                q,
-                f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}",
-            )
-        if v.shape != q.shape:
-            raise InvalidInputError(
-                "packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}"
-            )
+        a = None
+        if self.accelerations is not None:
+            a = np.array(self.accelerations, dtype=np.float64, copy=True)
+        _check_shapes(int(self.kind), q, v, a)
         if not (np.isfinite(q).all() and np.isfinite(v).all()):
             raise InvalidInputError(
                 "packet.positions/velocities", q, "finite values (no NaN or inf)"
             )
-        if self.accelerations is not None:
-            a = np.array(self.accelerations, dtype=np.float64, copy=True)
-            if self.kind != Kind.COMMAND or a.shape != q.shape or not np.isfinite(a).all():
+        if a is not None:
+            if not np.isfinite(a).all():
                 raise InvalidInputError(
                     "packet.accelerations", a, f"finite, shape {q.shape}, commands only"
                 )
@@ -251,6 +239,26 @@ class Packet:
     def n_joints(self) -> int:
         """Joints per arm."""
         return int(self.positions.shape[1])
+
+
+def _check_shapes(kind: int, q: Array, v: Array, a: Array | None) -> None:
+    """The array shapes a packet of ``kind`` may carry (finiteness is the caller's: one pass
+    over everything when encoding)."""
+    if kind == Kind.SUBSCRIBE:
+        if q.shape != (0, 0) or v.shape != (0, 0):
+            raise InvalidInputError("packet.positions", q, "shape (0, 0) for a subscribe packet")
+    elif q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
+        raise InvalidInputError(
+            "packet.positions",
+            q,
+            f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}",
+        )
+    if v.shape != q.shape:
+        raise InvalidInputError(
+            "packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}"
+        )
+    if a is not None and (kind != Kind.COMMAND or a.shape != q.shape):
+        raise InvalidInputError("packet.accelerations", a, f"finite, shape {q.shape}, commands only")
 
 
 def encode(packet: Packet) -> bytes:
@@ -302,26 +310,8 @@ def encode_fields(
         )
     q = np.asarray(positions, dtype=np.float64)
     v = np.asarray(velocities, dtype=np.float64)
-    if kind_i == Kind.SUBSCRIBE:
-        if q.shape != (0, 0) or v.shape != (0, 0):
-            raise InvalidInputError("packet.positions", q, "shape (0, 0) for a subscribe packet")
-    elif q.ndim != 2 or not (1 <= q.shape[0] <= MAX_ARMS and 1 <= q.shape[1] <= MAX_JOINTS):
-        raise InvalidInputError(
-            "packet.positions",
-            q,
-            f"shape (n_arms, n_joints) with n_arms <= {MAX_ARMS}, n_joints <= {MAX_JOINTS}",
-        )
-    if v.shape != q.shape:
-        raise InvalidInputError(
-            "packet.velocities", v, f"shape {q.shape} like positions, got {v.shape}"
-        )
-    a = None
-    if accelerations is not None:
-        a = np.asarray(accelerations, dtype=np.float64)
-        if kind_i != Kind.COMMAND or a.shape != q.shape:
-            raise InvalidInputError(
-                "packet.accelerations", a, f"finite, shape {q.shape}, commands only"
-            )
+    a = None if accelerations is None else np.asarray(accelerations, dtype=np.float64)
+    _check_shapes(kind_i, q, v, a)
     n = q.size
     size = packet_size(q.shape[0], q.shape[1], a is not None)
     buf = bytearray(size)
