@@ -139,6 +139,13 @@ def test_the_reference_stays_within_the_speed_and_acceleration_whatever_the_timi
         # Whatever the path, no joint moves faster than its limit over the period.
         assert np.all(np.abs(q_r - q_prev) <= SPEED * DT * (1 + 1e-6))
         assert passed <= bool(ip.on_path.all())
+        if not passed:
+            # The reference's own motion (catch-up, a delayed point) within the catch-up speed
+            # plus the closing speed, or the command's own speed if higher: never the limit's
+            # headroom that the servos' velocity loops need.
+            cap = np.minimum(np.maximum(SPEED * (0.5 * (1.0 + scale)), np.abs(qd_c)), SPEED)
+            assert np.all(np.abs(qd_r) <= cap * (1 + 1e-9))
+            assert np.all(np.abs(q_r - q_prev) <= cap * DT * (1 + 1e-6))
         # Off the command's trajectory (catch-up) the motion equals the speed; towards a
         # resting target (a command older than extrapolate_s) within the acceleration bound.
         off = ~ip.on_path
@@ -223,3 +230,88 @@ def test_a_lag_taken_at_the_catch_up_speed_closes_and_the_commands_pass_as_they_
     assert all(b <= a for a, b in zip(lags, lags[1:]))
     assert lags[-1] == 0.0
     np.testing.assert_array_equal(q_r, q_c)
+
+
+def _resume_after_a_gap(ip: JointInterpolator) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+    """The loop's commands at 0.8 of the limits stop for 12 ms (lost, or the loop's ticks
+    skipped), past ``extrapolate_s``: the reference brakes towards where the extrapolation
+    ended. Then they resume 4.8 periods of full-speed motion ahead, at 0.5 of the limits (the
+    plan moved on): beyond the delayed points' reach, within the catch-up's "near". Returns
+    the reference per period after the resume."""
+    qd_c = 0.8 * ip.speed
+    ip.reset(np.zeros_like(ip.speed), qd_c)
+    q_c = qd_c * ip.dt
+    ip.update(q_c, qd_c, fresh=True)
+    for _ in range(6):
+        ip.update(q_c, qd_c, fresh=False)
+    qd_c = 0.5 * ip.speed
+    q_c = ip.q + 4.8 * ip.speed * ip.dt
+    out = []
+    for k in range(60):
+        q_r, qd_r, passed = ip.update(q_c + qd_c * k * ip.dt, qd_c, fresh=True)
+        out.append((q_r.copy(), qd_r.copy(), passed))
+    return out
+
+
+def test_commands_resuming_after_a_gap_are_caught_up_within_the_reference_speed_and_acceleration():
+    """After a resting target (the stale command braked to), the catch-up "followed the
+    trajectory's changes" with the target's whole speed as the change: added to the
+    reference's own 0.78 it stepped the reference to the speed limit in one period (21 times
+    the acceleration bound), and the servos measured 1.017 of the limits (test below). Now the
+    reference accelerates within ``a`` from its own speed, stays within 0.9 of the limits, and
+    the commands pass as they are again."""
+    ip = JointInterpolator(SPEED, DT)
+    refs = _resume_after_a_gap(ip)
+    qd_prev = 0.78 * SPEED
+    for q_r, qd_r, passed in refs:
+        assert np.all(np.abs(qd_r) <= 0.9 * SPEED * (1 + 1e-9))
+        if not passed:
+            assert np.all(np.abs(qd_r - qd_prev) <= ip.acceleration * DT * (1 + 1e-9))
+        qd_prev = qd_r
+    assert refs[-1][2] and ip.lag == 0.0
+
+
+def test_commands_resuming_after_a_gap_keep_the_cells_measured_speeds_within_the_limits():
+    """The same stream as above, after a reach from rest at 0.8 of the limits with its
+    feed-forward, through the interpolator and the virtual cell's servos (MuJoCo, deterministic):
+    the largest measured joint speed stays within the limits (1.017 before the fix: the
+    reference at the limit left the servos' velocity loops no headroom for their lag)."""
+    from coreach.live.virtual_cell import VirtualCell, VirtualCellConfig
+    from coreach.loop import CommandMode, JointCommand
+    from coreach.robots.cell_config import CellConfig, default_cell_path
+
+    vc = VirtualCell(
+        "handover",
+        8,
+        CellConfig.from_toml(default_cell_path()),
+        config=VirtualCellConfig(robot_bind=("127.0.0.1", 0), natnet_bind=None),
+    )
+    try:
+        limits, dt, ip = vc.cell.speed_limits, vc.dt, vc.interpolator
+        q0 = vc.cell.q(vc.world.data).copy()
+        ip.reset(q0)
+        sign = np.sign(np.random.default_rng(0).standard_normal(q0.shape))
+        worst = 0.0
+        q_c, qd_c, qdd_c = q0, np.zeros_like(q0), np.zeros_like(q0)
+        for p in range(150):
+            fresh, age = True, 0.0
+            if p < 60:  # a reach from rest at 0.8 of the limits, with its feed-forward
+                qd_new = 0.8 * limits * sign if p >= 10 else np.zeros_like(q0)
+                qdd_c, qd_c = (qd_new - qd_c) / dt, qd_new
+                q_c = q_c + qd_c * dt
+            elif p < 66:  # 12 ms without commands
+                fresh, age = False, None
+            else:  # resumed 4.8 periods of full speed ahead, at 0.5 of the limits
+                if p == 66:
+                    q_c, qd_c = ip.q + 4.8 * limits * sign * dt, 0.5 * limits * sign
+                else:
+                    q_c = q_c + qd_c * dt
+                qdd_c = np.zeros_like(q0)
+            q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=fresh, age=age)
+            ff = ip.feed_forward(qdd_c, p, passed, fresh)
+            vc.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), ff, 0.0, p, CommandMode.TRACK))
+            vc.robot.advance(dt)
+            worst = max(worst, float(np.max(np.abs(vc.cell.qd(vc.world.data)) / limits)))
+    finally:
+        vc.close()
+    assert worst <= 1.0

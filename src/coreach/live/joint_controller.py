@@ -96,6 +96,13 @@ class JointInterpolator:
         # Closing speed towards a moving trajectory point: half the headroom above the
         # catch-up speed (with the default 0.8, the reference runs at 0.9 of the limits at most).
         self._closing = sp * (0.5 * (1.0 - scale))
+        # The speed the reference never exceeds on the paths it computes itself (catch-up,
+        # bursts, delayed points): the catch-up speed plus the closing speed, 0.9 of the limits
+        # with the defaults (or a command's own speed if higher). Not the limit: the servos'
+        # velocity loops track the reference plus a correction of their lag, and a reference
+        # at the limit leaves them none (replayed, a ratchet of the catch-up path held the
+        # reference at 1.0 of the limits for 10 periods and the servos measured 1.02).
+        self._ref_cap = np.minimum(sp, self._catch_up + self._closing)
         if acceleration is None:
             acc = sp / 0.2
         else:
@@ -107,6 +114,7 @@ class JointInterpolator:
         self.extrapolate_s = check_range("extrapolate_s", extrapolate_s, 0.0, 1.0)
         self._age = 0.0
         self._qd_target = np.zeros_like(sp)
+        self._target_moving = False
         self._qd_before: Array | None = None
         # The sequence of the command whose own feed-forward went to the servos on the last
         # period (None: none yet; -2: that period's was the reference's own).
@@ -123,10 +131,16 @@ class JointInterpolator:
         """Per joint, whether the last reference is a point of the command's trajectory (else
         the catch-up path's, within its speed and acceleration bounds)."""
 
+    def _cap(self, qd_c: Array) -> Array:
+        # The bound of the reference's own speed [rad/s]: 0.9 of the limits with the defaults,
+        # or the loop's own speed if higher, never the limit's excess.
+        return np.minimum(np.maximum(self._ref_cap, np.abs(qd_c)), self.speed)
+
     def _target_speed(self, qd_t: Array | None) -> None:
         # The trajectory's speed at this period (zero for a resting target): the catch-up
         # towards a moving point follows its changes.
         self._qd_target = np.zeros_like(self.speed) if qd_t is None else np.array(qd_t, dtype=np.float64)
+        self._target_moving = qd_t is not None
 
     def reset(self, q: Array, qd: Array | None = None) -> None:
         """Start the reference at the measured joints ``q`` [rad] (speeds ``qd`` [rad/s], default 0)."""
@@ -184,7 +198,8 @@ class JointInterpolator:
             # at 0.96 of the limits and the servos measured 1.15 (a starved cell, every tick a
             # burst of two periods); otherwise the periods go one by one below.
             bound = np.maximum(np.maximum(self._catch_up, np.abs(qd_c)), np.abs(qd_r))
-            if np.all(np.abs(step) <= np.minimum(bound, self.speed) * (self.dt * (1.0 + 1e-6))):
+            bound = np.minimum(bound, self._cap(qd_c))
+            if np.all(np.abs(step) <= bound * (self.dt * (1.0 + 1e-6))):
                 self.qd = step / self.dt
                 self.q = q_r + step
                 self._age = 0.0
@@ -240,7 +255,12 @@ class JointInterpolator:
             v = np.clip(v, -(cap + self._closing), cap + self._closing)
             # Within extrapolate_s of full-speed motion of the point (a lag, not a jump) the
             # speed follows the trajectory's changes; farther, its own changes are bounded.
-            near = mag <= self.speed * self.extrapolate_s
+            # Only the changes of a moving target: after a resting one (a stale command braked
+            # to, a target of the cell) its whole speed is no change of the trajectory, and
+            # added to the reference's own it stepped the reference from 0.78 to the limit in
+            # one period (replayed: loop ticks lost for 12 ms, then a command 5 periods ahead;
+            # the servos measured 1.02); the reference accelerates within `a` there.
+            near = (mag <= self.speed * self.extrapolate_s) & self._target_moving
             base = qd_r + np.where(near, qd_t - self._qd_target, 0.0)
             qd_new = np.clip(v, base - a * dt, base + a * dt)
             self._target_speed(qd_t)
@@ -251,7 +271,8 @@ class JointInterpolator:
                 cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
             v = np.sign(e) * np.minimum(cap, mag / dt)
             qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
-        np.clip(qd_new, -self.speed, self.speed, out=qd_new)
+        lim = self._cap(qd_t)
+        np.clip(qd_new, -lim, lim, out=qd_new)
         q_new = q_r + qd_new * dt
         if on_path is not None and on_path.any():
             # The joints with a point of the trajectory within reach take it; the others
@@ -328,7 +349,7 @@ class JointInterpolator:
         # for the rest of the run, the feed-forward with it, and the servos ended saturated:
         # replayed, handover seed 8 measured 1.15-1.18 of the limits, the reference at 0.8.
         reach = np.maximum(np.maximum(self._catch_up, np.abs(qd_c)), np.abs(qd_r))
-        bound = np.minimum(reach + self._closing, self.speed) * dt
+        bound = np.minimum(reach + self._closing, self._cap(qd_c)) * dt
         # The trajectory is first order in its time tau (q_c + qd_c tau): the points within
         # reach are an interval of tau, per joint; the latest one not after the command's age.
         moving = np.abs(qd_c) > 1e-12
