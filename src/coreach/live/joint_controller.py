@@ -44,9 +44,15 @@ speed capped at the command's, its acceleration at ``a``) and never caught up: i
 8 of 481 periods passed, the hands lagged and missed by 4-11 cm. Replayed offline with a tenth
 of the commands one period late, the reference ended 0.4 rad from the loop's trajectory.
 
-So the reference's speed never exceeds the speed limits, whatever the timing of the commands,
-and on the catch-up path neither ``catch_up_speed`` nor the acceleration ``a``: the servo's
-velocity loop keeps its headroom and the measured speeds stay within the limits.
+So the reference's speed never exceeds the speed limits, whatever the timing of the commands;
+on the paths it computes itself (catch-up, bursts, delayed points) it stays within the
+catch-up speed plus the closing speed (0.9 of the limits with the defaults, or the command's
+own speed if higher), and towards a resting target, or from rest after one, its acceleration
+within ``a``: the servo's velocity loop, which adds a correction of its lag to the reference
+and is clipped at the rated speed, keeps its headroom and the measured speeds stay within
+the limits. (Replayed lock-step streams with lost, late and bunched commands: a reference at
+the limit for 10 periods after commands resumed from a gap measured 1.016-1.023; now
+0.91-0.99.)
 """
 
 from __future__ import annotations
