@@ -271,47 +271,39 @@ def test_commands_resuming_after_a_gap_are_caught_up_within_the_reference_speed_
     assert refs[-1][2] and ip.lag == 0.0
 
 
-def test_commands_resuming_after_a_gap_keep_the_cells_measured_speeds_within_the_limits():
+def test_commands_resuming_after_a_gap_keep_the_cells_measured_speeds_within_the_limits(
+    offline_virtual_cell,
+):
     """The same stream as above, after a reach from rest at 0.8 of the limits with its
     feed-forward, through the interpolator and the virtual cell's servos (MuJoCo, deterministic):
     the largest measured joint speed stays within the limits (1.017 before the fix: the
     reference at the limit left the servos' velocity loops no headroom for their lag)."""
-    from coreach.live.virtual_cell import VirtualCell, VirtualCellConfig
     from coreach.loop import CommandMode, JointCommand
-    from coreach.robots.cell_config import CellConfig, default_cell_path
 
-    vc = VirtualCell(
-        "handover",
-        8,
-        CellConfig.from_toml(default_cell_path()),
-        config=VirtualCellConfig(robot_bind=("127.0.0.1", 0), natnet_bind=None),
-    )
-    try:
-        limits, dt, ip = vc.cell.speed_limits, vc.dt, vc.interpolator
-        q0 = vc.cell.q(vc.world.data).copy()
-        ip.reset(q0)
-        sign = np.sign(np.random.default_rng(0).standard_normal(q0.shape))
-        worst = 0.0
-        q_c, qd_c, qdd_c = q0, np.zeros_like(q0), np.zeros_like(q0)
-        for p in range(150):
-            fresh, age = True, 0.0
-            if p < 60:  # a reach from rest at 0.8 of the limits, with its feed-forward
-                qd_new = 0.8 * limits * sign if p >= 10 else np.zeros_like(q0)
-                qdd_c, qd_c = (qd_new - qd_c) / dt, qd_new
+    vc = offline_virtual_cell()
+    limits, dt, ip = vc.cell.speed_limits, vc.dt, vc.interpolator
+    q0 = vc.cell.q(vc.world.data).copy()
+    ip.reset(q0)
+    sign = np.sign(np.random.default_rng(0).standard_normal(q0.shape))
+    worst = 0.0
+    q_c, qd_c, qdd_c = q0, np.zeros_like(q0), np.zeros_like(q0)
+    for p in range(150):
+        fresh, age = True, 0.0
+        if p < 60:  # a reach from rest at 0.8 of the limits, with its feed-forward
+            qd_new = 0.8 * limits * sign if p >= 10 else np.zeros_like(q0)
+            qdd_c, qd_c = (qd_new - qd_c) / dt, qd_new
+            q_c = q_c + qd_c * dt
+        elif p < 66:  # 12 ms without commands
+            fresh, age = False, None
+        else:  # resumed 4.8 periods of full speed ahead, at 0.5 of the limits
+            if p == 66:
+                q_c, qd_c = ip.q + 4.8 * limits * sign * dt, 0.5 * limits * sign
+            else:
                 q_c = q_c + qd_c * dt
-            elif p < 66:  # 12 ms without commands
-                fresh, age = False, None
-            else:  # resumed 4.8 periods of full speed ahead, at 0.5 of the limits
-                if p == 66:
-                    q_c, qd_c = ip.q + 4.8 * limits * sign * dt, 0.5 * limits * sign
-                else:
-                    q_c = q_c + qd_c * dt
-                qdd_c = np.zeros_like(q0)
-            q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=fresh, age=age)
-            ff = ip.feed_forward(qdd_c, p, passed, fresh)
-            vc.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), ff, 0.0, p, CommandMode.TRACK))
-            vc.robot.advance(dt)
-            worst = max(worst, float(np.max(np.abs(vc.cell.qd(vc.world.data)) / limits)))
-    finally:
-        vc.close()
+            qdd_c = np.zeros_like(q0)
+        q_r, qd_r, passed = ip.update(q_c, qd_c, fresh=fresh, age=age)
+        ff = ip.feed_forward(qdd_c, p, passed, fresh)
+        vc.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), ff, 0.0, p, CommandMode.TRACK))
+        vc.robot.advance(dt)
+        worst = max(worst, float(np.max(np.abs(vc.cell.qd(vc.world.data)) / limits)))
     assert worst <= 1.0

@@ -230,53 +230,43 @@ def test_starved_loop_or_cell_keeps_the_measured_joint_speeds_within_the_limits(
     assert stats["guard"]["held_nonfinite"] == 0
 
 
-def _late_reach_speed_ratio(command_feed_forward_only: bool) -> float:
+def _late_reach_speed_ratio(vc, command_feed_forward_only: bool) -> float:
     """The largest measured |qd| / limit of the cell's servos over a reach that starts at once
     at 0.8 of the limits (as the loop's commands do), its first command a period late (the
     cell re-uses the resting one, then gets the second): the interpolator's reference and
     feed-forward to the servos, as the virtual cell sends them each period."""
-    from coreach.live.virtual_cell import VirtualCell, VirtualCellConfig
-    from coreach.robots.cell_config import CellConfig
-
-    vc = VirtualCell(
-        "handover",
-        8,
-        CellConfig.from_toml(default_cell_path()),
-        config=VirtualCellConfig(robot_bind=("127.0.0.1", 0), natnet_bind=None),
-    )
-    try:
-        limits, dt, ip = vc.cell.speed_limits, vc.dt, vc.interpolator
-        q0 = vc.cell.q(vc.world.data).copy()
-        sign = np.sign(np.random.default_rng(0).standard_normal(q0.shape))
-        speed = [np.zeros_like(q0) if k < 10 else 0.8 * limits * sign for k in range(150)]
-        qdd = [(speed[k] - speed[k - 1]) / dt if k else np.zeros_like(q0) for k in range(150)]
-        q = [q0]
-        for k in range(1, 150):
-            q.append(q[-1] + speed[k] * dt)
-        worst, current = 0.0, 0
-        for p in range(150):
-            fresh = p != 10  # the first moving command comes a period late, with the next
-            current = p if fresh else current
-            q_r, qd_r, passed = ip.update(q[current], speed[current], fresh=fresh, age=(p - current) * dt)
-            if command_feed_forward_only:
-                ff = qdd[current] if passed and fresh and ip.lag == 0.0 else None
-            else:
-                ff = ip.feed_forward(qdd[current], current, passed, fresh)
-            vc.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), ff, 0.0, p, CommandMode.TRACK))
-            vc.robot.advance(dt)
-            worst = max(worst, float(np.max(np.abs(vc.cell.qd(vc.world.data)) / limits)))
-        return worst
-    finally:
-        vc.close()
+    limits, dt, ip = vc.cell.speed_limits, vc.dt, vc.interpolator
+    q0 = vc.cell.q(vc.world.data).copy()
+    sign = np.sign(np.random.default_rng(0).standard_normal(q0.shape))
+    speed = [np.zeros_like(q0) if k < 10 else 0.8 * limits * sign for k in range(150)]
+    qdd = [(speed[k] - speed[k - 1]) / dt if k else np.zeros_like(q0) for k in range(150)]
+    q = [q0]
+    for k in range(1, 150):
+        q.append(q[-1] + speed[k] * dt)
+    worst, current = 0.0, 0
+    for p in range(150):
+        fresh = p != 10  # the first moving command comes a period late, with the next
+        current = p if fresh else current
+        q_r, qd_r, passed = ip.update(q[current], speed[current], fresh=fresh, age=(p - current) * dt)
+        if command_feed_forward_only:
+            ff = qdd[current] if passed and fresh and ip.lag == 0.0 else None
+        else:
+            ff = ip.feed_forward(qdd[current], current, passed, fresh)
+        vc.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), ff, 0.0, p, CommandMode.TRACK))
+        vc.robot.advance(dt)
+        worst = max(worst, float(np.max(np.abs(vc.cell.qd(vc.world.data)) / limits)))
+    return worst
 
 
-def test_a_late_first_command_of_a_reach_keeps_the_measured_speeds_within_the_limits():
+def test_a_late_first_command_of_a_reach_keeps_the_measured_speeds_within_the_limits(
+    offline_virtual_cell,
+):
     """The cause of the loaded live runs' speeds beyond the limits (handover seed 8: 1.26): the
     command carrying a reach's acceleration impulse came late; applied on its own period
     only, its feed-forward was lost with it, the servos lagged, saturated and overshot. The
     reference's own change of speed as the feed-forward off a regular stream keeps them within."""
-    assert _late_reach_speed_ratio(command_feed_forward_only=True) > 1.0
-    assert _late_reach_speed_ratio(command_feed_forward_only=False) <= 1.0
+    assert _late_reach_speed_ratio(offline_virtual_cell(), command_feed_forward_only=True) > 1.0
+    assert _late_reach_speed_ratio(offline_virtual_cell(), command_feed_forward_only=False) <= 1.0
 
 
 class _FakeTime:
