@@ -186,16 +186,10 @@ class Packet:
                 raise InvalidInputError(
                     "packet.kind", self.kind, "1 (state), 2 (command) or 3 (subscribe)"
                 ) from exc
-        if isinstance(self.sequence, bool) or not isinstance(self.sequence, (int, np.integer)):
-            raise InvalidInputError("packet.sequence", self.sequence, "an integer in [0, 2**32)")
-        if not 0 <= int(self.sequence) < _SEQ_MOD:
-            raise InvalidInputError("packet.sequence", self.sequence, "an integer in [0, 2**32)")
+        _check_sequence(self.sequence)
         for name in ("stamp", "source_stamp", "echo_stamp"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(
-                value, (int, float, np.floating, np.integer)
-            ):
-                raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
+            _check_stamp_type(name, value)
             if not np.isfinite(value):
                 raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
         enum_type = _STATUS[int(self.kind)]
@@ -239,6 +233,20 @@ class Packet:
     def n_joints(self) -> int:
         """Joints per arm."""
         return int(self.positions.shape[1])
+
+
+def _check_sequence(sequence: object) -> None:
+    """A packet's sequence number: an integer in [0, 2**32)."""
+    if isinstance(sequence, bool) or not isinstance(sequence, (int, np.integer)):
+        raise InvalidInputError("packet.sequence", sequence, "an integer in [0, 2**32)")
+    if not 0 <= int(sequence) < _SEQ_MOD:
+        raise InvalidInputError("packet.sequence", sequence, "an integer in [0, 2**32)")
+
+
+def _check_stamp_type(name: str, value: object) -> None:
+    """A stamp is a real number (its finiteness is checked where the caller checks values)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
 
 
 def _check_shapes(kind: int, q: Array, v: Array, a: Array | None) -> None:
@@ -300,10 +308,7 @@ def encode_fields(
     kind_i = int(kind)
     if kind_i not in _STATUS_VALUES:
         raise InvalidInputError("packet.kind", kind, "1 (state), 2 (command) or 3 (subscribe)")
-    if isinstance(sequence, bool) or not isinstance(sequence, (int, np.integer)):
-        raise InvalidInputError("packet.sequence", sequence, "an integer in [0, 2**32)")
-    if not 0 <= int(sequence) < _SEQ_MOD:
-        raise InvalidInputError("packet.sequence", sequence, "an integer in [0, 2**32)")
+    _check_sequence(sequence)
     if int(status) not in _STATUS_VALUES[kind_i]:
         raise InvalidInputError(
             "packet.status", status, f"a {_STATUS[kind_i].__name__} value (0 for subscribe)"
@@ -317,8 +322,7 @@ def encode_fields(
     buf = bytearray(size)
     stamps_in = (("stamp", stamp), ("source_stamp", source_stamp), ("echo_stamp", echo_stamp))
     for name, value in stamps_in:
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-            raise InvalidInputError(f"packet.{name}", value, "a finite time [s]")
+        _check_stamp_type(name, value)
     _HEADER.pack_into(
         buf,
         0,
