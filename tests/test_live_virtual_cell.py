@@ -15,7 +15,6 @@ import pytest
 from coreach.exceptions import ConfigurationError
 from coreach.live.pose_stream import PoseStreamSource
 from coreach.live.transport import PeerClock, UdpRobotPort
-from coreach.live.virtual_cell import Faults
 from coreach.loop import CommandMode, JointCommand, RobotStatus
 from coreach.robots.cell_config import CellConfig, default_cell_path
 
@@ -128,44 +127,6 @@ def test_kill_fault_ends_the_process_without_goodbye(tmp_path):
         pose.close()
     assert proc.returncode == -9
     assert robot.counters()["states"] > 0
-
-
-@pytest.mark.parametrize(
-    "items",
-    [
-        ["loss=2"],
-        ["jitter_ms=-1"],
-        ["mocap_dropout=0.1"],
-        ["volume=3"],
-        ["loss"],
-        ["garbage_hz=nan"],
-        ["kill_at=-1"],
-    ],
-)
-def test_bad_faults_are_refused(items):
-    with pytest.raises(ConfigurationError):
-        Faults.parse(items)
-
-
-def test_faults_parse():
-    f = Faults.parse(
-        [
-            "loss=0.05",
-            "jitter_ms=3",
-            "mocap_dropout=0.25:0.1",
-            "garbage_hz=1000",
-            "kill_at=0.3",
-            "duplicate=0.01",
-        ]
-    )
-    assert (f.loss, f.jitter_s, f.mocap_dropout, f.garbage_hz, f.kill_at_s, f.duplicate) == (
-        0.05,
-        0.003,
-        (0.25, 0.1),
-        1000.0,
-        0.3,
-        0.01,
-    )
 
 
 def _jump_speed_ratio(through_interpolator: bool) -> float:

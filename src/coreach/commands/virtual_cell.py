@@ -180,7 +180,8 @@ def register(subparsers: SubParsers) -> None:
 
 def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any, Any, Any]:
     """Check every argument and read the input files (no simulator yet)."""
-    from coreach.live.virtual_cell import Faults, VirtualCellConfig
+    from coreach.live.faults import Faults
+    from coreach.live.virtual_cell import VirtualCellConfig
     from coreach.sim.trajectory_file import load_trajectory_csv
 
     cell, cfg = read_cell_and_config(args.cell, args.config)

@@ -34,16 +34,15 @@ task it keeps serving for up to ``linger_s`` until the loop sends STOP and the a
 Time stamps are ``time.perf_counter`` (``CLOCK_MONOTONIC``): a live loop on this host maps them
 exactly (``--peer-clock same``).
 
-:class:`Faults` injects the faults of the benchmark: datagram loss and latency jitter on both
-outgoing streams, a motion-capture dropout, garbage datagrams to the clients' ports, and the
-server dying mid-run.
+:class:`~coreach.live.faults.Faults` (module :mod:`coreach.live.faults`) are the faults of the
+benchmark it injects: datagram loss and latency jitter on both outgoing streams, a
+motion-capture dropout, garbage datagrams to the clients' ports, and the server dying mid-run.
 """
 
 from __future__ import annotations
 
 import array
 import dataclasses
-import heapq
 import json
 import logging
 import math
@@ -59,6 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError
+from coreach.live.faults import Faults, Outbox
 from coreach.live.joint_controller import JointInterpolator
 from coreach.live.natnet import MocapFrame, NatNetServer, RigidBodyPose
 from coreach.live.pose_stream import PoseStreamServer
@@ -105,83 +105,6 @@ FRAME_SPIN_S = 1e-4
 
 
 @dataclass(frozen=True)
-class Faults:
-    """Faults the virtual cell injects (all off by default).
-
-    Attributes:
-        loss: Probability that an outgoing datagram (state or mocap frame) is lost.
-        jitter_s: Each outgoing datagram is delayed by a uniform time in [0, jitter_s] [s]
-            (datagrams overtake each other: reordering).
-        duplicate: Probability that an outgoing datagram is sent twice.
-        mocap_dropout: ``(start, length)`` [s] of task time without any motion-capture frame.
-        garbage_hz: Random datagrams per second to each client's port (robot and mocap).
-        kill_at_s: Task time [s] at which the server process dies (no goodbye packet).
-    """
-
-    loss: float = 0.0
-    jitter_s: float = 0.0
-    duplicate: float = 0.0
-    mocap_dropout: tuple[float, float] | None = None
-    garbage_hz: float = 0.0
-    kill_at_s: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("loss", "duplicate"):
-            v = getattr(self, name)
-            if not 0.0 <= v <= 1.0:
-                raise ConfigurationError(f"fault.{name}", v, "a probability in [0, 1]")
-        if not 0.0 <= self.jitter_s <= 1.0:
-            raise ConfigurationError(
-                "fault.jitter_ms", self.jitter_s * 1e3, "a delay in [0, 1000] ms"
-            )
-        if not 0.0 <= self.garbage_hz <= 20000.0:
-            raise ConfigurationError("fault.garbage_hz", self.garbage_hz, "a rate in [0, 20000] Hz")
-        if self.mocap_dropout is not None and not (
-            self.mocap_dropout[0] >= 0 and self.mocap_dropout[1] > 0
-        ):
-            raise ConfigurationError(
-                "fault.mocap_dropout", self.mocap_dropout, "START:LENGTH in seconds, LENGTH > 0"
-            )
-        if self.kill_at_s is not None and not self.kill_at_s >= 0:
-            raise ConfigurationError("fault.kill_at", self.kill_at_s, "a task time >= 0 [s]")
-
-    @classmethod
-    def parse(cls, items: list[str]) -> Faults:
-        """From ``--fault`` items: ``loss=0.05``, ``jitter_ms=3``, ``duplicate=0.01``,
-        ``mocap_dropout=0.25:0.1``, ``garbage_hz=1000``, ``kill_at=0.3``.
-
-        Raises:
-            ConfigurationError: Unknown name or a bad value (field ``--fault``).
-        """
-        kw: dict[str, Any] = {}
-        for item in items:
-            name, eq, value = item.partition("=")
-            try:
-                if not eq:
-                    raise ValueError(item)
-                if name in ("loss", "duplicate", "garbage_hz"):
-                    kw[name] = float(value)
-                elif name == "jitter_ms":
-                    kw["jitter_s"] = float(value) / 1e3
-                elif name == "mocap_dropout":
-                    start, _, length = value.partition(":")
-                    kw["mocap_dropout"] = (float(start), float(length))
-                elif name == "kill_at":
-                    kw["kill_at_s"] = float(value)
-                else:
-                    raise KeyError(name)
-            except (ValueError, KeyError) as exc:
-                raise ConfigurationError(
-                    "--fault",
-                    item,
-                    "NAME=VALUE with NAME one of loss, jitter_ms, duplicate, mocap_dropout (START:LENGTH), garbage_hz, kill_at",
-                ) from exc
-            if not all(math.isfinite(float(v)) for v in np.ravel(list(kw.values())[-1])):
-                raise ConfigurationError("--fault", item, "a finite value")
-        return cls(**kw)
-
-
-@dataclass(frozen=True)
 class VirtualCellConfig:
     """Where the virtual cell listens and how it behaves as a robot.
 
@@ -214,45 +137,6 @@ class VirtualCellConfig:
     require_mocap_client: bool = True
     realtime_priority: int | None = None
     cpus: frozenset[int] | None = None
-
-
-class _Outbox:
-    """Outgoing datagrams through the fault model: loss, duplication and delay (seeded)."""
-
-    def __init__(self, faults: Faults, rng: np.random.Generator, now: Callable[[], float]) -> None:
-        self.faults = faults
-        self.rng = rng
-        self.now = now
-        self._queue: list[tuple[float, int, Callable[[], object]]] = []
-        self._n = 0
-        self.lost = 0
-        self.duplicated = 0
-
-    def send(self, action: Callable[[], object]) -> None:
-        f = self.faults
-        if f.loss and self.rng.random() < f.loss:
-            self.lost += 1
-            return
-        copies = 2 if f.duplicate and self.rng.random() < f.duplicate else 1
-        self.duplicated += copies - 1
-        for _ in range(copies):
-            if f.jitter_s:
-                self._n += 1
-                heapq.heappush(
-                    self._queue, (self.now() + self.rng.uniform(0.0, f.jitter_s), self._n, action)
-                )
-            else:
-                action()
-
-    def flush(self) -> None:
-        now = self.now()
-        while self._queue and self._queue[0][0] <= now:
-            heapq.heappop(self._queue)[2]()
-
-    @property
-    def next_due(self) -> float:
-        """Release time [s] of the next delayed datagram (``inf`` if none)."""
-        return self._queue[0][0] if self._queue else math.inf
 
 
 class VirtualCell:
@@ -535,7 +419,7 @@ class VirtualCell:
 
     def begin(self, on_task_over: Callable[[dict[str, Any]], None] | None = None) -> None:
         """Start serving (before the first :meth:`tick`)."""
-        self._outbox = _Outbox(self.faults, self._rng, self._now)
+        self._outbox = Outbox(self.faults, self._rng, self._now)
         self._on_task_over = on_task_over
         self._wall_start = None
         self._started_waiting = self._now()
@@ -719,7 +603,7 @@ class VirtualCell:
         }
         return self.summary
 
-    def _stream(self, outbox: _Outbox, sample: Any, wall_start: float) -> None:
+    def _stream(self, outbox: Outbox, sample: Any, wall_start: float) -> None:
         stamp = wall_start + sample.time
         frame_number = int(round(sample.time * self.cfg.mocap.rate_hz))
         if self.natnet is not None:
