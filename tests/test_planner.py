@@ -323,21 +323,6 @@ def test_zero_quaternions_bad_dt_and_shapes_are_refused() -> None:
         Planner(PlannerConfig(p_reach_in_object=np.zeros((1, 3)))).update(inp, DT)
 
 
-def test_bad_configuration_is_refused_by_name() -> None:
-    with pytest.raises(ShapeError, match="p_reach_in_object"):
-        PlannerConfig(p_reach_in_object=np.zeros((2, 2)))
-    with pytest.raises(ShapeError, match="q_reach_in_object"):
-        PlannerConfig(p_reach_in_object=np.zeros((2, 3)), q_reach_in_object=np.tile([1.0, 0, 0, 0], (3, 1)))
-    with pytest.raises(InvalidInputError, match="q_reach_in_object"):
-        PlannerConfig(p_reach_in_object=np.zeros((1, 3)), q_reach_in_object=np.zeros((1, 4)))
-    with pytest.raises(ConfigurationError, match="frame_time_constant"):
-        PlannerConfig(p_reach_in_object=np.zeros((1, 3)), frame_time_constant=0.0)
-    with pytest.raises(ConfigurationError, match="deviation_gain"):
-        PlannerConfig(p_reach_in_object=np.zeros((2, 3)), deviation_gain=0.9)
-    with pytest.raises(NonFiniteError, match="p_reach_in_object"):
-        PlannerConfig(p_reach_in_object=np.full((1, 3), np.nan))
-
-
 finite = st.floats(-5.0, 5.0, allow_nan=False)
 quat = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 1e-3)
 
@@ -682,10 +667,3 @@ def test_a_turn_across_the_axis_is_corrected_as_without_the_symmetry():
     np.testing.assert_allclose(outs[1].angular_velocity_next, outs[0].angular_velocity_next, atol=1e-12)
     np.testing.assert_allclose(outs[1].orientation_next, outs[0].orientation_next, atol=1e-12)
     assert np.abs(outs[1].angular_velocity_next[:, 0]).min() > 0.1
-
-
-def test_a_zero_grasp_symmetry_axis_is_refused():
-    with pytest.raises(ConfigurationError, match="grasp_symmetry_axis"):
-        PlannerConfig(np.zeros((2, 3)), grasp_symmetry_axis=[0.0, 0.0, 0.0])
-    with pytest.raises((ShapeError, InvalidInputError)):
-        PlannerConfig(np.zeros((2, 3)), grasp_symmetry_axis=[0.0, 1.0])

@@ -17,30 +17,25 @@ integrates in the intercept frame (see :mod:`coreach.ds.intercept_frame`); call
 
 from __future__ import annotations
 
-import enum
 import logging
 import math
 import numbers
-from dataclasses import dataclass, field
 from decimal import Decimal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coreach._lazy import lazy_module
-from coreach._validate import as_array, as_quaternion, as_unit_vector, check_positive, check_range
-from coreach.ds.coordination import Coordination, CoordinationConfig
+from coreach._validate import as_array, as_quaternion
+from coreach.ds.coordination import Coordination
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
 from coreach.ds.symmetry import axes_in_grasp_frames
-from coreach.ds.virtual_object import ARM_LAYOUT, VirtualObject
-from coreach.exceptions import (
-    ConfigurationError,
-    InvalidInputError,
-    NonFiniteError,
-    ShapeError,
-)
+from coreach.ds.virtual_object import VirtualObject
+from coreach.exceptions import ConfigurationError, InvalidInputError, NonFiniteError, ShapeError
+from coreach.planner_config import PlannerConfig
+from coreach.planner_io import ARM_ROW_SIZE, MAX_INPUT, PlannerInput, PlannerOutput, PlannerStatus
 from coreach.so3 import quat_conjugate, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
 from coreach.state import ObjectState
 
@@ -52,22 +47,6 @@ __all__ = ["PlannerConfig", "PlannerInput", "PlannerOutput", "PlannerStatus", "P
 _log = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
-
-_OBJ_FIELDS = (
-    ("object_position", 3),
-    ("object_orientation", 4),
-    ("object_velocity", 3),
-    ("object_acceleration", 3),
-    ("object_angular_velocity", 3),
-    ("object_angular_acceleration", 3),
-)
-# The arm fields follow the virtual object's row layout (the chart slot is internal).
-_ARM_FIELDS = tuple(("_chart_slot" if name == "chart" else f"arm_{name}", size) for name, size in ARM_LAYOUT)
-_OBJ_SIZE = sum(n for _, n in _OBJ_FIELDS)
-_PUBLIC_FIELDS = frozenset(name for name, _ in _OBJ_FIELDS + _ARM_FIELDS if not name.startswith("_"))
-#: Largest accepted input magnitude (m, m/s, m/s^2, rad/s): larger values are corrupt data.
-_MAX_INPUT = 1e6
-_ARM_SIZE = sum(n for _, n in _ARM_FIELDS)
 
 
 def _as_dt(dt: object, low: float, high: float) -> float:
@@ -104,310 +83,9 @@ def _arm_matrices(name: str, value: ArrayLike | None, stiffness: ArrayLike, damp
     return np.stack([spring_damper_matrix(k[j], c[j]) for j in range(n)])
 
 
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Configuration of the virtual-object planner, validated on construction.
-
-    Attributes:
-        p_reach_in_object: Reaching point of each arm in the object frame [m], (n_arms, 3).
-        q_reach_in_object: Desired end-effector orientation at each reaching point, in the object
-            frame (n_arms, 4); identity by default.
-        vo_dynamics: LPV system of the VO translation (6x6 vertices, Eq. 1); default: a
-            critically damped spring-damper of stiffness ``vo_stiffness``.
-        vo_stiffness: [1/s^2] of the default VO translation dynamics.
-        vo_rotation_stiffness: [1/s^2] of the VO orientation channel (critically damped).
-        arm_stiffness: [1/s^2] of the arm matrices A_R_j (scalar or one per arm), critically
-            damped unless ``arm_damping`` is given [1/s].
-        arm_matrices: Explicit A_R_j (n_arms, 6, 6) or one (6, 6) for all; overrides stiffness.
-        arm_rotation_stiffness: [1/s^2] of the arms' orientation channel.
-        coordination: gamma of Eq. (8).
-        frame_time_constant: Time constant [s] of each of the three lags that move the intercept
-            frame to a re-planned intercept point.
-        max_dt: Largest accepted time step [s].
-        min_dt: Smallest accepted time step [s]; a shorter one is a clock fault (the commanded
-            acceleration ``dv / dt`` would overflow).
-        workspace_bound: Largest distance [m] from the world origin of an intercept point
-            (:meth:`Planner.set_intercept`, :meth:`Planner.reset`): a point farther away is
-            corrupt data, not a target, and is refused.
-        max_linear_speed: Optional bound [m/s] on the commanded end-effector speed.
-        max_angular_speed: Optional bound [rad/s] on the commanded angular speed.
-        kappa: Condition-number bound of the Lyapunov matrices in the Eq. 7 certificate.
-        deviation_gain: Gain ``c`` with which a measured arm deviation moves the VO (see
-            :mod:`coreach.ds.virtual_object`, Eq. 1'); default ``1 / (n_arms + 1)``, the
-            paper's normalisation; at most ``1 / n_arms``.
-        grasp_symmetry_axis: A direction (3,) in the object frame about which a hand may turn
-            at its reaching point without changing its grasp (a rod's axis), or None. A measured
-            hand's rotation about it, relative to its virtual reaching point, is then not a
-            deviation (:mod:`coreach.ds.symmetry`; docs/core.md, "Grasp symmetry").
-    """
-
-    p_reach_in_object: Array
-    q_reach_in_object: Array | None = None
-    vo_dynamics: LPVSystem | None = None
-    vo_stiffness: float = 100.0
-    vo_rotation_stiffness: float = 100.0
-    arm_stiffness: float | ArrayLike = 400.0
-    arm_damping: float | ArrayLike | None = None
-    arm_matrices: ArrayLike | None = None
-    arm_rotation_stiffness: float | ArrayLike = 400.0
-    coordination: CoordinationConfig = field(default_factory=CoordinationConfig)
-    frame_time_constant: float = 0.02
-    max_dt: float = 0.1
-    min_dt: float = 1e-6
-    workspace_bound: float = 1e3
-    max_linear_speed: float | None = None
-    max_angular_speed: float | None = None
-    kappa: float = 1e4
-    deviation_gain: float | None = None
-    grasp_symmetry_axis: ArrayLike | None = None
-
-    def __post_init__(self) -> None:
-        p = as_array("p_reach_in_object", self.p_reach_in_object, (None, 3))
-        n = p.shape[0]
-        if n < 1:
-            raise ConfigurationError("p_reach_in_object", p, "at least one reaching point (n_arms >= 1)")
-        object.__setattr__(self, "p_reach_in_object", p)
-        if self.q_reach_in_object is None:
-            q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-        else:
-            q = as_quaternion("q_reach_in_object", self.q_reach_in_object, batch=True)
-            if q.shape[0] != n:
-                raise ShapeError("q_reach_in_object", q, f"shape ({n}, 4), one per reaching point")
-        object.__setattr__(self, "q_reach_in_object", q)
-        if self.vo_dynamics is not None:
-            if not isinstance(self.vo_dynamics, LPVSystem) or self.vo_dynamics.dim != 6:
-                raise ConfigurationError(
-                    "vo_dynamics", self.vo_dynamics, "an LPVSystem with 6x6 vertices on [xi; xi_dot]"
-                )
-        for name in (
-            "vo_stiffness", "vo_rotation_stiffness", "frame_time_constant", "max_dt", "min_dt", "kappa",
-            "workspace_bound",
-        ):
-            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        if self.min_dt > self.max_dt:
-            raise ConfigurationError("min_dt", self.min_dt, f"a step <= max_dt ({self.max_dt} s)")
-        for name in ("max_linear_speed", "max_angular_speed"):
-            if getattr(self, name) is not None:
-                object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        if self.deviation_gain is None:
-            object.__setattr__(self, "deviation_gain", 1.0 / (n + 1))
-        else:
-            object.__setattr__(
-                self, "deviation_gain", check_range("deviation_gain", self.deviation_gain, 1e-9, 1.0 / n)
-            )
-        if not isinstance(self.coordination, CoordinationConfig):
-            raise ConfigurationError("coordination", self.coordination, "a CoordinationConfig")
-        if self.grasp_symmetry_axis is not None:
-            object.__setattr__(
-                self, "grasp_symmetry_axis", as_unit_vector("grasp_symmetry_axis", self.grasp_symmetry_axis)
-            )
-
-    @property
-    def n_arms(self) -> int:
-        """Number of arms (= reaching points) K_R."""
-        return int(self.p_reach_in_object.shape[0])
-
-
 def _require_state(object_state: object) -> None:
     if not isinstance(object_state, ObjectState):
         raise InvalidInputError("object_state", object_state, "an ObjectState")
-
-
-class PlannerStatus(enum.Enum):
-    """Outcome of one :meth:`Planner.update`."""
-
-    OK = "ok"
-    LIMITED = "limited"  #: a command was scaled down to ``max_linear_speed``/``max_angular_speed``
-    HOLD = "hold"  #: numerical failure: the command holds the measured pose, nothing non-finite
-
-
-class PlannerInput:
-    """Measured state for one tick, all arrays views into one buffer (checked in one pass).
-
-    Object fields (world frame): ``object_position`` [m], ``object_orientation`` (w, x, y, z),
-    ``object_velocity`` [m/s], ``object_acceleration`` [m/s^2], ``object_angular_velocity``
-    [rad/s], ``object_angular_acceleration`` [rad/s^2]. Arm fields, shape (n_arms, .), the
-    measured end-effector states: ``arm_position`` [m], ``arm_orientation`` (w, x, y, z),
-    ``arm_velocity`` [m/s], ``arm_angular_velocity`` [rad/s].
-
-    Fill the fields in place (``inp.arm_position[:] = p``); assigning one (``inp.arm_position =
-    p``) copies ``p`` into it too, with its shape checked (:class:`ShapeError`).
-
-    The same numbers as rows, for the compiled tick: ``object_row`` (19,) in the order above and
-    ``arm_rows`` (n_arms, 16) in :data:`~coreach.ds.virtual_object.ARM_LAYOUT` order.
-    """
-
-    def __init__(self, n_arms: int) -> None:
-        self.n_arms = n_arms
-        self._buf = np.zeros(_OBJ_SIZE + n_arms * _ARM_SIZE)
-        self._buf[3] = 1.0
-        off = 0
-        for name, size in _OBJ_FIELDS:
-            setattr(self, name, self._buf[off : off + size])
-            off += size
-        self.object_row = self._buf[:_OBJ_SIZE]
-        arms = self._buf[_OBJ_SIZE:].reshape(n_arms, _ARM_SIZE)
-        self.arm_rows = arms
-        col = 0
-        for name, size in _ARM_FIELDS:
-            setattr(self, name, arms[:, col : col + size])
-            col += size
-        self.arm_orientation[:, 0] = 1.0
-
-    object_position: Array
-    object_orientation: Array
-    object_velocity: Array
-    object_acceleration: Array
-    object_angular_velocity: Array
-    object_angular_acceleration: Array
-    arm_position: Array
-    arm_orientation: Array
-    arm_velocity: Array
-    arm_angular_velocity: Array
-
-    def __setattr__(self, name: str, value: object) -> None:
-        # ``inp.object_position = p`` would otherwise rebind the name and leave the buffer the
-        # planner reads unchanged (the new value silently ignored): copy it into the field.
-        view = self.__dict__.get(name)
-        if name in _PUBLIC_FIELDS and view is not None:
-            view[...] = as_array(name, value, view.shape, finite=False)  # type: ignore[arg-type]
-            return
-        if name == "n_arms" and "n_arms" in self.__dict__:
-            raise InvalidInputError("n_arms", value, "no change (make a new input for another size)")
-        object.__setattr__(self, name, value)
-
-    def set_object(self, state: ObjectState) -> None:
-        """Copy an :class:`ObjectState` into the object fields."""
-        self.object_position[:] = state.position
-        self.object_orientation[:] = state.orientation
-        self.object_velocity[:] = state.velocity
-        self.object_acceleration[:] = state.acceleration
-        self.object_angular_velocity[:] = state.angular_velocity
-        self.object_angular_acceleration[:] = state.angular_acceleration
-
-    def first_bad_field(self) -> tuple[str, Array] | None:
-        """Name and value of the first field holding NaN or inf (None when all finite)."""
-        for name, _ in _OBJ_FIELDS + _ARM_FIELDS:
-            if name.startswith("_"):
-                continue
-            value = getattr(self, name)
-            if not np.isfinite(value).all():
-                return name, np.array(value)
-        return None
-
-    def first_large_field(self, bound: float) -> tuple[str, Array]:
-        """Name and value of the first field with a magnitude above ``bound``."""
-        for name, _ in _OBJ_FIELDS + _ARM_FIELDS:
-            value = getattr(self, name) if not name.startswith("_") else None
-            if value is not None and np.abs(value).max() > bound:
-                return name, np.array(value)
-        # Only the internal chart slot is left: a caller wrote into the buffer directly.
-        return "inp", np.array(self._buf)
-
-
-class PlannerOutput:
-    """Commands and internal states of one tick (arrays overwritten in place at every tick).
-
-    Attributes:
-        status: :class:`PlannerStatus`.
-        time: Planner time [s] at the end of the tick.
-        gamma, gamma_dot: Coordination parameter (Eq. 8) and its rate [1/s].
-        position_next: Desired end-effector positions at the end of the tick (n, 3) [m].
-        orientation_next: Desired end-effector orientations at the end of the tick (n, 4).
-        velocity_next: Desired linear velocities at the end of the tick (n, 3) [m/s].
-        angular_velocity_next: Desired angular velocities (n, 3) [rad/s].
-        acceleration: Desired linear acceleration over the tick (n, 3) [m/s^2] (Eq. 3),
-            ``(velocity_next - measured velocity) / dt``, computed on access.
-        angular_acceleration: Desired angular acceleration over the tick (n, 3) [rad/s^2].
-        virtual_position / virtual_orientation: Virtual reaching points (n, 3) / (n, 4).
-        virtual_velocity: Their linear velocities (n, 3) [m/s].
-        vo_position / vo_velocity / vo_orientation / vo_angular_velocity: the VO origin (the
-            reaching-point centroid) and its rates.
-        intercept_position / intercept_orientation: The (smoothed) intercept frame.
-        target_position: The VO attractor ``(1 - gamma) c + gamma xi_O`` [m].
-    """
-
-    def __init__(
-        self,
-        n_arms: int,
-        virtual_states: Array | None = None,
-        commands: Array | None = None,
-        orientations: Array | None = None,
-        virtual_orientations: Array | None = None,
-        target: Array | None = None,
-        measured_rates: Array | None = None,
-    ) -> None:
-        self.status = PlannerStatus.OK
-        self.time = 0.0
-        self.gamma = 0.0
-        self.gamma_dot = 0.0
-        #: Time step of this tick [s].
-        self.dt = 1.0
-        # The planner's own buffers when given (no copy per tick); the public views on them are
-        # read-only. Shapes: (n, 12) states, (n, 4) orientations, (24,) attractor and rate,
-        # (n, 6) measured arm rates of the tick.
-        self._commands = np.zeros((n_arms, 12)) if commands is None else commands
-        self._virtual = np.zeros((n_arms, 12)) if virtual_states is None else virtual_states
-        self._orientations = np.tile([1.0, 0.0, 0.0, 0.0], (n_arms, 1)) if orientations is None else orientations
-        self._virtual_orientations = (
-            np.tile([1.0, 0.0, 0.0, 0.0], (n_arms, 1)) if virtual_orientations is None else virtual_orientations
-        )
-        self._target = np.zeros(24) if target is None else target
-        self._measured_rates = np.zeros((n_arms, 6)) if measured_rates is None else measured_rates
-        self._bind()
-        self.vo_position = np.zeros(3)
-        self.vo_velocity = np.zeros(3)
-        self.vo_angular_velocity = np.zeros(3)
-        self.vo_orientation = np.array([1.0, 0.0, 0.0, 0.0])
-        self.intercept_position = np.zeros(3)
-        self.intercept_orientation = np.array([1.0, 0.0, 0.0, 0.0])
-
-    @property
-    def acceleration(self) -> Array:
-        """Desired linear acceleration over the tick (n, 3) [m/s^2] (Eq. 3), computed on access."""
-        return (self._commands[:, 6:9] - self._measured_rates[:, 0:3]) / self.dt
-
-    @property
-    def angular_acceleration(self) -> Array:
-        """Desired angular acceleration over the tick (n, 3) [rad/s^2], computed on access."""
-        return (self._commands[:, 9:12] - self._measured_rates[:, 3:6]) / self.dt
-
-    @property
-    def target_position(self) -> Array:
-        """The VO attractor ``(1 - gamma) c + gamma xi_O`` [m] of this tick."""
-        return self._target[0:3].copy()
-
-    @property
-    def target_velocity(self) -> Array:
-        """Velocity of the VO attractor ``gamma xi_O_dot + gamma_dot xi_O`` (+ frame) [m/s]."""
-        return self._target[6:9].copy()
-
-    def _bind(self) -> None:
-        views = {
-            "orientation_next": self._orientations,
-            "virtual_orientation": self._virtual_orientations,
-            "position_next": self._commands[:, 0:3],
-            "velocity_next": self._commands[:, 6:9],
-            "angular_velocity_next": self._commands[:, 9:12],
-            "virtual_position": self._virtual[:, 0:3],
-            "virtual_velocity": self._virtual[:, 6:9],
-        }
-        for name, view in views.items():
-            view = view.view()
-            view.flags.writeable = False  # outputs are read, never written, by the caller
-            setattr(self, name, view)
-
-    def copy(self) -> "PlannerOutput":
-        """A snapshot that later ticks do not overwrite."""
-        out = PlannerOutput.__new__(PlannerOutput)
-        for key, value in vars(self).items():
-            if isinstance(value, np.ndarray):
-                value = np.array(value)  # a writeable copy
-            elif isinstance(value, list):
-                value = list(value)
-            setattr(out, key, value)
-        out._bind()
-        return out
 
 
 class Planner:
@@ -510,7 +188,7 @@ class Planner:
         self._symmetry_axes: Array | None = None
         if config.grasp_symmetry_axis is not None:
             self._symmetry_axes = axes_in_grasp_frames(config.grasp_symmetry_axis, config.q_reach_in_object)
-        self._arm_rows = np.zeros((n, _ARM_SIZE))
+        self._arm_rows = np.zeros((n, ARM_ROW_SIZE))
         self._time = 0.0
         self._ready = False
 
@@ -544,8 +222,8 @@ class Planner:
         n = self.n_arms
         _require_state(object_state)
         p_arm = as_array("arm_position", arm_position, (n, 3))
-        if np.abs(p_arm).max() > _MAX_INPUT:
-            raise InvalidInputError("arm_position", p_arm, f"magnitudes <= {_MAX_INPUT:g} [m]")
+        if np.abs(p_arm).max() > MAX_INPUT:
+            raise InvalidInputError("arm_position", p_arm, f"magnitudes <= {MAX_INPUT:g} [m]")
         q_arm = as_quaternion("arm_orientation", arm_orientation, batch=True)
         if q_arm.shape[0] != n:
             raise ShapeError("arm_orientation", q_arm, f"shape ({n}, 4)")
@@ -664,7 +342,7 @@ class Planner:
             raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
         # One pass checks every field; the magnitude bound makes an overflow inside the tick
         # impossible.
-        fault = kernels.input_fault(inp.object_row, inp.arm_rows, _MAX_INPUT)
+        fault = kernels.input_fault(inp.object_row, inp.arm_rows, MAX_INPUT)
         if fault != kernels.INPUT_OK:
             self._raise_input_fault(inp, fault)
         # All checks passed: from here on the tick changes state.
@@ -718,8 +396,8 @@ class Planner:
         if fault == kernels.INPUT_BAD_VALUE:
             bad = inp.first_bad_field()
             if bad is None:
-                name, value = inp.first_large_field(_MAX_INPUT)
-                raise InvalidInputError(name, value, f"magnitudes <= {_MAX_INPUT:g}")
+                name, value = inp.first_large_field(MAX_INPUT)
+                raise InvalidInputError(name, value, f"magnitudes <= {MAX_INPUT:g}")
             raise NonFiniteError(bad[0], bad[1], "finite values (no NaN or inf)")
         if fault == self.n_arms:
             name, value = "object_orientation", inp.object_orientation

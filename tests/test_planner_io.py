@@ -1,0 +1,84 @@
+"""The planner's input and output objects: one buffer behind the named fields, checks that
+name the bad field, outputs that the caller cannot overwrite and snapshots that later ticks do
+not change."""
+
+import numpy as np
+import pytest
+
+from coreach import InvalidInputError, ShapeError
+from coreach.planner_io import ARM_ROW_SIZE, MAX_INPUT, OBJECT_ROW_SIZE, PlannerInput, PlannerOutput
+from coreach.state import ObjectState
+
+
+def test_fields_are_views_of_the_rows_the_compiled_tick_reads() -> None:
+    inp = PlannerInput(3)
+    assert inp.object_row.shape == (OBJECT_ROW_SIZE,) and inp.arm_rows.shape == (3, ARM_ROW_SIZE)
+    # Identity quaternions to start with: a zero one would be refused by the planner.
+    assert np.array_equal(inp.object_orientation, [1.0, 0.0, 0.0, 0.0])
+    assert np.array_equal(inp.arm_orientation, np.tile([1.0, 0.0, 0.0, 0.0], (3, 1)))
+    inp.object_velocity[:] = [1.0, 2.0, 3.0]
+    inp.arm_position[1] = [4.0, 5.0, 6.0]
+    assert np.array_equal(inp.object_row[7:10], [1.0, 2.0, 3.0])
+    assert np.array_equal(inp.arm_rows[1, 0:3], [4.0, 5.0, 6.0])
+
+
+def test_assigning_a_field_copies_into_the_buffer_with_its_shape_checked() -> None:
+    inp = PlannerInput(2)
+    row = inp.object_row
+    inp.object_position = [1.0, 2.0, 3.0]
+    assert inp.object_row is row and np.array_equal(row[0:3], [1.0, 2.0, 3.0])
+    with pytest.raises(ShapeError, match="^arm_velocity: "):
+        inp.arm_velocity = np.zeros((3, 3))
+    with pytest.raises(InvalidInputError, match="^n_arms: "):
+        inp.n_arms = 4
+
+
+def test_set_object_copies_every_object_field() -> None:
+    state = ObjectState(
+        position=np.array([1.0, 2.0, 3.0]),
+        orientation=np.array([0.0, 1.0, 0.0, 0.0]),
+        velocity=np.array([0.1, 0.2, 0.3]),
+        acceleration=np.array([0.0, 0.0, -9.81]),
+        angular_velocity=np.array([0.5, 0.0, 0.0]),
+        angular_acceleration=np.array([0.0, 0.1, 0.0]),
+    )
+    inp = PlannerInput(1)
+    inp.set_object(state)
+    expected = np.concatenate([state.position, state.orientation, state.velocity, state.acceleration,
+                               state.angular_velocity, state.angular_acceleration])
+    assert np.array_equal(inp.object_row, expected)
+
+
+@pytest.mark.parametrize("field", ["object_acceleration", "arm_angular_velocity", "arm_orientation"])
+def test_the_first_bad_and_the_first_large_field_are_named(field: str) -> None:
+    inp = PlannerInput(2)
+    assert inp.first_bad_field() is None
+    getattr(inp, field)[..., 0] = np.nan
+    name, value = inp.first_bad_field()
+    assert name == field and np.isnan(value).any()
+    getattr(inp, field)[..., 0] = 2.0 * MAX_INPUT
+    name, value = inp.first_large_field(MAX_INPUT)
+    assert name == field and np.abs(value).max() == 2.0 * MAX_INPUT
+
+
+def test_outputs_are_read_only_views_and_copies_are_snapshots() -> None:
+    commands = np.zeros((2, 12))
+    out = PlannerOutput(2, commands=commands)
+    with pytest.raises(ValueError):
+        out.position_next[0, 0] = 1.0
+    commands[:, 0:3] = 1.0
+    assert np.array_equal(out.position_next, np.ones((2, 3)))
+    snapshot = out.copy()
+    commands[:, 0:3] = 2.0
+    assert np.array_equal(snapshot.position_next, np.ones((2, 3)))
+    assert np.array_equal(out.position_next, np.full((2, 3), 2.0))
+
+
+def test_commanded_acceleration_is_the_velocity_change_over_the_tick() -> None:
+    commands, rates = np.zeros((1, 12)), np.zeros((1, 6))
+    out = PlannerOutput(1, commands=commands, measured_rates=rates)
+    out.dt = 0.002
+    commands[0, 6:9] = [0.2, 0.0, 0.0]
+    rates[0, 0:3] = [0.1, 0.0, 0.0]
+    assert np.allclose(out.acceleration, [[50.0, 0.0, 0.0]])
+    assert np.allclose(out.angular_acceleration, 0.0)
