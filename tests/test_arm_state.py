@@ -1,12 +1,16 @@
-"""ArmStateFilter: the arm state fed to the planner."""
+"""ArmStateFilter and LagAwareArmState: the arm state fed to the planner."""
+
+import math
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coreach.arm_state import ArmStateFilter
-from coreach.exceptions import CoreachError
+from coreach import so3
+from coreach.arm_state import ArmStateFilter, LagAwareArmState, make_arm_state
+from coreach.exceptions import ConfigurationError, CoreachError, InvalidInputError
+from coreach.sim.config import ControlConfig
 from coreach.so3 import quat_angle, quat_from_axis_angle
 
 Z = np.array([0.0, 0.0, 1.0])
@@ -97,3 +101,195 @@ def test_the_filtered_position_stays_between_command_and_measurement(tau, offset
     lo, hi = sorted([0.0, offset])
     d = out[0] - p
     assert np.all(d >= lo - 1e-12) and np.all(d <= hi + 1e-12)
+
+
+# --------------------------------------------------------------------------- LagAwareArmState
+DT = 0.002
+
+
+def _pose(t, rate=1.0, spin=(0.0, 0.0, 2.0)):
+    """A curved command trajectory (2 arms): positions [m], orientations, at time t [s]."""
+    p0, q0, _, _ = _arms(2)
+    s = np.array([math.sin(3 * t), rate * t, 0.5 * t * t])
+    p = p0 + np.array([s, -s])
+    q = np.array([so3.quat_multiply(so3.quat_exp(np.asarray(spin) * t), qj) for qj in q0])
+    return p, q
+
+
+def _servo(t, lag):
+    """What a servo that delays every command by ``lag`` [s] measures at t: the pose sent for
+    max(t - lag, 0), and the finite-difference velocities of that pose stream."""
+    tl = max(t - lag, 0.0)
+    p, q = _pose(tl)
+    if tl < DT / 2:
+        return p, q, np.zeros((2, 3)), np.zeros((2, 3))
+    pp, qp = _pose(tl - DT)
+    w = so3.quat_log(so3.quat_multiply(q, so3.quat_conjugate(qp))) / DT
+    return p, q, (p - pp) / DT, w
+
+
+def _drive(est, lag, ticks, push=None):
+    """Feed ``est`` a servo of ``lag`` [s] tracking :func:`_pose`; ``push(k)`` offsets the
+    measured positions at tick k. Returns per tick (output, latest command)."""
+    rows = []
+    for k in range(ticks):
+        t = k * DT
+        p, q, v, w = _servo(t, lag)
+        if push is not None:
+            p = p + push(k)
+        out = est(p, q, v, w, DT)
+        rows.append((out, _pose(t)))
+        est.commanded(*_pose(t + DT), DT)
+    return rows
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10), st.floats(0.0, 1.0), st.integers(20, 80))
+def test_a_servo_that_only_lags_feeds_the_planner_its_own_command(lag_ticks, tau, ticks):
+    """Invariant: measured = delayed command means zero deviation, whatever the time constant."""
+    lag = lag_ticks * DT
+    rows = _drive(LagAwareArmState(lag, tau), lag, ticks)
+    (p, q, v, w), (p_c, q_c) = rows[-1]
+    assert np.allclose(p, p_c, atol=1e-12)
+    assert np.all(quat_angle(q, q_c) < 1e-9)
+    p_prev, q_prev = _pose((ticks - 2) * DT)
+    assert np.allclose(v, (p_c - p_prev) / DT, atol=1e-9)
+
+
+def test_under_pure_lag_the_plain_filter_sees_the_lag_and_the_lag_aware_state_does_not():
+    lag, ticks = 0.010, 100
+    (p_f, *_), (p_c, _) = _drive(ArmStateFilter(0.1), lag, ticks)[-1]
+    (p_l, *_), _ = _drive(LagAwareArmState(lag, 0.1), lag, ticks)[-1]
+    assert np.max(np.abs(p_l - p_c)) < 1e-12
+    # The filter pulls the state back by dt/tau of the 10 ms lag every tick: the VO waits.
+    assert np.max(np.linalg.norm(p_f - p_c, axis=-1)) > 1e-5
+
+
+def test_a_fractional_lag_is_interpolated_between_commands():
+    est = LagAwareArmState(0.005, 0.0)  # 2.5 ticks
+    p0, q0, z, _ = _arms(1)
+    vel = np.array([[1.0, 0.0, 0.0]])
+    for k in range(20):
+        t = k * DT
+        meas = p0 + vel * max(t - 0.005, 0.0)  # a servo 5 ms behind a 1 m/s ramp
+        out = est(meas, q0, vel if t > 0.005 else z, z, DT)
+        est.commanded(p0 + vel * (t + DT), q0, DT)
+    assert np.allclose(out[0], p0 + vel * t, atol=1e-12)
+
+
+def test_a_push_shows_on_the_tick_it_happens_not_one_lag_later():
+    lag, k_push = 0.010, 40
+    offset = np.array([[0.0, 0.03, 0.0], [0.0, 0.0, 0.0]])
+    rows = _drive(LagAwareArmState(lag, 0.0), lag, 45, push=lambda k: offset if k >= k_push else 0.0)
+    (p_before, *_), (c_before, _) = rows[k_push - 1]
+    (p_at, *_), (c_at, _) = rows[k_push]
+    assert np.allclose(p_before, c_before, atol=1e-12)
+    assert np.allclose(p_at - c_at, offset, atol=1e-12)  # whole, at once (time constant 0)
+    # With a time constant the first tick shows dt / tau of it, as ArmStateFilter does.
+    rows = _drive(LagAwareArmState(lag, 0.1), lag, 45, push=lambda k: offset if k >= k_push else 0.0)
+    (p_at, *_), (c_at, _) = rows[k_push]
+    assert np.allclose(p_at - c_at, DT / 0.1 * offset, atol=1e-12)
+
+
+def test_an_orientation_push_is_composed_onto_the_command():
+    lag, turn = 0.006, so3.quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), 0.2)
+    est = LagAwareArmState(lag, 0.0)
+    _drive(est, lag, 30)
+    p, q, v, w = _servo(30 * DT, lag)
+    q_pushed = q.copy()
+    q_pushed[1] = so3.quat_multiply(turn, q[1])  # arm 1 turned 0.2 rad about world x
+    out = est(p, q_pushed, v, w, DT)
+    _, q_c = _pose(30 * DT)
+    assert float(quat_angle(out[1][0], q_c[0])) < 1e-9
+    assert float(quat_angle(out[1][1], so3.quat_multiply(turn, q_c[1]))) < 1e-9
+    assert np.allclose(np.linalg.norm(out[1], axis=-1), 1.0, atol=1e-12)
+
+
+def test_an_arm_held_away_draws_the_state_to_it_without_overshoot():
+    """An arm held still 5 cm from where the planner keeps sending it: the lag-aware state
+    converges to the held pose (the servo's lag only delays the loop), without overshoot."""
+    tau, lag = 0.05, 0.008
+    est = LagAwareArmState(lag, tau)
+    p, q, v, w = _arms(2)
+    held = p + np.array([[0.0, 0.05, 0.0], [0.0, 0.0, 0.0]])
+    seen = est(p, q, v, w, DT)[0]
+    path = []
+    for _ in range(400):
+        est.commanded(seen, q, DT)  # the planner holds the arm where it sees it
+        seen = est(held, q, v, w, DT)[0]
+        path.append(seen[0, 1] - p[0, 1])
+    assert path[-1] == pytest.approx(0.05, abs=1e-5)
+    assert max(path) <= 0.05 + 1e-9 and np.all(np.diff(path) >= -1e-12)
+    assert np.allclose(seen[1], p[1], atol=1e-12)
+
+
+@pytest.mark.parametrize("true_lag", [0.0, 0.004, 0.010, 0.017])
+def test_the_online_lag_estimate_converges_to_the_servo_lag(true_lag):
+    est = LagAwareArmState(0.02 if true_lag == 0.0 else 0.0, 0.1, online=True)
+    _drive(est, true_lag, 600)  # 1.2 s of motion at 0.5-3 m/s
+    assert est.lag_s == pytest.approx(true_lag, abs=5e-4)  # a quarter of a tick
+    est.reset()  # a hold forgets the commands, not the robot's lag
+    assert est.lag_s == pytest.approx(true_lag, abs=5e-4)
+
+
+def test_a_push_across_the_motion_does_not_bend_the_online_estimate():
+    lag = 0.010
+    est = LagAwareArmState(0.0, 0.1, online=True)
+    push = np.array([[0.0, 0.0, 0.02], [0.0, 0.0, 0.0]])
+    _drive(est, lag, 600, push=lambda k: push if 300 <= k < 500 else 0.0)
+    assert est.lag_s == pytest.approx(lag, abs=5e-4)
+
+
+def test_without_a_lag_it_is_the_plain_filter():
+    f, g = ArmStateFilter(0.1), LagAwareArmState(0.0, 0.1)
+    rng = np.random.default_rng(7)
+    p, q, v, w = _arms(2)
+    for _ in range(30):
+        noise = rng.normal(0.0, 0.003, (2, 3))
+        a, b = f(p + noise, q, v + noise, w, DT), g(p + noise, q, v + noise, w, DT)
+        assert np.allclose(a[0], b[0], atol=1e-12) and np.allclose(a[2], b[2], atol=1e-9)
+        p = p + 0.001
+        f.commanded(p, q, DT)
+        g.commanded(p, q, DT)
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"lag_s": -0.001}, "lag_s"),
+        ({"lag_s": float("nan")}, "lag_s"),
+        ({"lag_s": 0.3}, "lag_s"),  # beyond max_lag_s = 0.2
+        ({"lag_s": 0.01, "time_constant": -1.0}, "time_constant"),
+        ({"lag_s": 0.01, "online": "yes"}, "online"),
+        ({"lag_s": 0.01, "max_lag_s": 0.0}, "max_lag_s"),
+        ({"lag_s": 0.01, "window_s": 0.0}, "window_s"),
+        ({"lag_s": 0.01, "gate_m": float("inf")}, "gate_m"),
+    ],
+)
+def test_a_bad_lag_aware_configuration_is_refused_naming_the_field(kwargs, field):
+    with pytest.raises(InvalidInputError, match=field) as info:
+        LagAwareArmState(**kwargs)
+    assert info.value.field == field
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"arm_state_lag_s": -0.01}, "control.arm_state_lag_s"),
+    ({"arm_state_lag_s": 0.5}, "control.arm_state_lag_s"),
+    ({"arm_state_lag_online": 1}, "control.arm_state_lag_online"),
+])
+def test_the_control_options_are_validated(kwargs, field):
+    with pytest.raises(ConfigurationError, match=field):
+        ControlConfig(**kwargs)
+
+
+def test_make_arm_state_picks_the_estimate_of_the_configuration():
+    assert type(make_arm_state(0.1)) is ArmStateFilter
+    est = make_arm_state(0.2, 0.01)
+    assert isinstance(est, LagAwareArmState) and est.lag_s == 0.01 and est.time_constant == 0.2
+    est = make_arm_state(0.1, online=True)
+    assert isinstance(est, LagAwareArmState) and est.online and est.lag_s == 0.0
+
+
+def test_expected_before_any_measurement_is_refused():
+    with pytest.raises(CoreachError, match="expected"):
+        LagAwareArmState(0.01).expected(0.0)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from coreach.arm_state import ArmStateFilter
+from coreach.arm_state import ArmStateFilter, LagAwareArmState
 from coreach.ds.coordination import Coordination, CoordinationConfig
 from coreach.ds.lpv import GaussianScheduler, LPVSystem, spring_damper_matrix
 from coreach.ds.stability import StabilityCertificate, certify
@@ -71,6 +71,7 @@ __all__ = [
     "CoreachError",
     "GaussianScheduler",
     "InvalidInputError",
+    "LagAwareArmState",
     "LPVSystem",
     "NonFiniteError",
     "ObjectState",

@@ -13,27 +13,61 @@ fraction ``dt / time_constant``. While the servos track, it equals the measured 
 lag; an arm pushed away from its command pulls the filtered state with it within a few time
 constants, so the VO still moves with the push (Eq. 2) and the other arms follow. With
 ``time_constant = 0`` it passes the measurement through unchanged.
+
+:class:`LagAwareArmState` separates the servo's lag from a perturbation. It keeps the commands of
+the last ``max_lag_s``; the state the arm *should* measure now is the command that targeted
+``lag_s`` ago (a pure delay, interpolated between ticks); the deviation of the measurement from
+it is the perturbation, and the planner's state is the latest command plus the fraction
+``dt / time_constant`` of that deviation. A servo that only lags shows no deviation, so the VO no
+longer waits for it; a push shows at the same rate as through :class:`ArmStateFilter`. With
+``lag_s = 0`` it is :class:`ArmStateFilter`, with ``time_constant = 0`` too it is the paper's
+measured state. The lag can be estimated online from the two streams (:attr:`lag_s`).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
+from coreach import so3
 from coreach._validate import check_range
+from coreach.exceptions import ConfigurationError, InvalidInputError
 
 # The quaternion steps of both updates are compiled (the numpy forms cost ~100 us a tick).
 kernels = lazy_module("coreach.kernels")
 
-__all__ = ["ArmStateFilter"]
+__all__ = ["ArmStateEstimator", "ArmStateFilter", "LagAwareArmState", "make_arm_state"]
 
 Array = NDArray[np.float64]
 
 
-class ArmStateFilter:
+class ArmStateEstimator:
+    """The interface of the arm-state estimates the planning loop feeds to the planner.
+
+    Each tick: ``__call__`` with the measured states gives the planner's arm states; after the
+    IK, :meth:`commanded` records the pose the arms were sent; :meth:`reset` after a hold.
+    """
+
+    def reset(self) -> None:
+        """Forget the commanded states: the next call returns the measurement."""
+        raise NotImplementedError
+
+    def __call__(
+        self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
+    ) -> tuple[Array, Array, Array, Array]:
+        """``(p, q, v, w)`` for the planner from the measured states (n_arms, ...) after ``dt`` [s]."""
+        raise NotImplementedError
+
+    def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
+        """Record the pose (n_arms, 3), (n_arms, 4) the arms were sent to reach in ``dt`` [s]."""
+        raise NotImplementedError
+
+
+class ArmStateFilter(ArmStateEstimator):
     """Commanded arm states pulled towards the measured ones, for any number of arms.
 
     Args:
@@ -100,3 +134,176 @@ class ArmStateFilter:
         self._w = w_new
         self._p = p_cmd.copy()
         self._q = q_new
+
+
+class LagAwareArmState(ArmStateEstimator):
+    """The latest command corrected by the measurement's deviation from the lagged command.
+
+    The servo is modelled as a pure delay: the arm measures now the pose it was sent to reach
+    ``lag_s`` ago (interpolated between the recorded commands). The deviation ``measured -
+    expected`` is what the servo's lag does not explain (a push, a contact, a tracking error);
+    the planner's state (Eq. 1-3) is the latest command plus the fraction ``dt / time_constant``
+    of it, the orientation rotated by that fraction of the deviation rotation. A servo that
+    only lags therefore feeds the planner its own command, and the VO does not wait for it.
+
+    Online estimation (``online=True``): the lag is the weighted least-squares fit of the
+    measured positions to the delayed command, ``m(t) = c(t - lag)``, linearised about the
+    current estimate (``m - c(t - lag_hat) = -(lag - lag_hat) c'(t - lag_hat)``), with
+    exponential forgetting over ``window_s``. A tick of an arm counts when the commanded speed
+    exceeds ``min_speed`` and the residual across the motion is within ``gate_m`` (a lag
+    error lies along the motion; a push usually does not), so a push does not bend the estimate.
+
+    Args:
+        lag_s: Servo lag [s], in [0, max_lag_s]: 0 when the arm measures each set-point one
+            tick after it is sent (the paper); the initial estimate when ``online``.
+        time_constant: Time constant [s] in [0, 10] with which the deviation enters the state
+            (as :class:`ArmStateFilter`'s); 0 feeds it whole every tick.
+        online: Estimate the lag from the commanded and measured streams.
+        max_lag_s: Longest lag [s] in (0, 1] (how long the commands are kept).
+        window_s: Forgetting time [s] in (0, 60] of the online estimate.
+        min_speed: Commanded speed [m/s] in (0, 10] below which a tick is not used online.
+        gate_m: Largest residual across the motion [m] in (0, 1] of a tick used online.
+
+    Raises:
+        ConfigurationError: An argument out of its range (naming it).
+    """
+
+    def __init__(
+        self,
+        lag_s: float,
+        time_constant: float = 0.1,
+        *,
+        online: bool = False,
+        max_lag_s: float = 0.2,
+        window_s: float = 1.0,
+        min_speed: float = 0.05,
+        gate_m: float = 0.005,
+    ) -> None:
+        if not isinstance(online, bool):
+            raise ConfigurationError("online", online, "true or false")
+        self.max_lag_s = check_range("max_lag_s", max_lag_s, 1e-6, 1.0)
+        self._lag = check_range("lag_s", lag_s, 0.0, self.max_lag_s)
+        self.time_constant = check_range("time_constant", time_constant, 0.0, 10.0)
+        self.online = online
+        self.window_s = check_range("window_s", window_s, 1e-3, 60.0)
+        self.min_speed = check_range("min_speed", min_speed, 1e-6, 10.0)
+        self.gate_m = check_range("gate_m", gate_m, 1e-6, 1.0)
+        # Online sums: sum of w * (per-tick lag estimate), sum of w, and the time they cover.
+        self._s_lag = self._s_w = self._s_t = 0.0
+        self.reset()
+
+    @property
+    def lag_s(self) -> float:
+        """The servo lag [s] in use: the configured one, or the online estimate."""
+        return self._lag
+
+    def reset(self) -> None:
+        """Forget the commands (after a hold): the next call returns the measurement. The lag
+        estimate is the robot's and is kept."""
+        self._t: float | None = None
+        # (target time [s], p (n, 3), q (n, 4), v (n, 3), w (n, 3)) of the commands, oldest first.
+        self._hist: deque[tuple[float, Array, Array, Array, Array]] = deque()
+        self._x_p: Array | None = None
+        self._x_q: Array | None = None
+
+    def expected(self, t: float) -> tuple[Array, Array, Array, Array]:
+        """The commanded ``(p, q, v, w)`` that targeted time ``t`` [s] (loop time since the
+        last reset), linear between commands (slerp for q); the oldest kept before them.
+
+        Raises:
+            InvalidInputError: Nothing recorded since the last reset.
+        """
+        h = self._hist
+        if not h:
+            raise InvalidInputError("expected", t, "a call with the measured state first")
+        if t <= h[0][0]:
+            return h[0][1], h[0][2], h[0][3], h[0][4]
+        for i in range(len(h) - 1, 0, -1):
+            t0 = h[i - 1][0]
+            if t0 <= t:
+                t1, p1, q1, v1, w1 = h[i]
+                if t >= t1:
+                    return p1, q1, v1, w1
+                _, p0, q0, v0, w0 = h[i - 1]
+                f = (t - t0) / (t1 - t0)
+                return p0 + f * (p1 - p0), so3.quat_slerp(q0, q1, f), v0 + f * (v1 - v0), w0 + f * (w1 - w0)
+        return h[0][1], h[0][2], h[0][3], h[0][4]  # pragma: no cover (t0 <= t holds at i = 1)
+
+    def __call__(
+        self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
+    ) -> tuple[Array, Array, Array, Array]:
+        """The arm state to feed the planner now.
+
+        Args:
+            p_meas: Measured positions (n_arms, 3) [m], world frame.
+            q_meas: Measured orientations (n_arms, 4) (w, x, y, z).
+            v_meas: Measured linear velocities (n_arms, 3) [m/s].
+            w_meas: Measured angular velocities (n_arms, 3) [rad/s].
+            dt: Time since the last call [s].
+
+        Returns:
+            ``(p, q, v, w)`` of the same shapes.
+        """
+        p_m, q_m = np.array(p_meas, dtype=np.float64), np.array(q_meas, dtype=np.float64)
+        v_m, w_m = np.array(v_meas, dtype=np.float64), np.array(w_meas, dtype=np.float64)
+        if self._t is None:
+            # Until the first command arrives the servos hold: that is the expected state.
+            self._t = 0.0
+            self._hist.append((0.0, p_m, q_m, v_m, w_m))
+            self._x_p, self._x_q = p_m, q_m
+            return p_m.copy(), q_m.copy(), v_m.copy(), w_m.copy()
+        self._t += dt
+        p_e, q_e, v_e, w_e = self.expected(self._t - self._lag)
+        dev_p = p_m - p_e
+        if self.online:
+            self._estimate(dev_p, v_e, dt)
+        _, p_c, q_c, v_c, w_c = self._hist[-1]
+        a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
+        # The deviation rotation in the world frame, composed onto the latest command.
+        dev_r = so3.quat_log(so3.quat_multiply(q_m, so3.quat_conjugate(q_e)))
+        q = so3.quat_normalize(so3.quat_multiply(so3.quat_exp(a * dev_r), q_c))
+        p = p_c + a * dev_p
+        v = v_c + a * (v_m - v_e)
+        w = w_c + a * (w_m - w_e)
+        self._x_p, self._x_q = p, q
+        return p.copy(), q.copy(), v, w
+
+    def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
+        """Record the pose the arms were commanded to reach one ``dt`` [s] from the last call
+        (the pose actually sent, as for :meth:`ArmStateFilter.commanded`)."""
+        if self._t is None or self._x_p is None or self._x_q is None:
+            return
+        p_cmd = np.array(p_cmd, dtype=np.float64)
+        q_new, w_new = np.empty_like(self._x_q), np.empty((self._x_q.shape[0], 3))
+        kernels.commanded_rotation(np.asarray(q_cmd, dtype=np.float64), self._x_q, dt, q_new, w_new)
+        t_target = self._t + dt
+        self._hist.append((t_target, p_cmd, q_new, (p_cmd - self._x_p) / dt, w_new))
+        # Keep one command at or before the longest lag, for the interpolation.
+        while len(self._hist) > 2 and self._hist[1][0] <= t_target - self.max_lag_s - dt:
+            self._hist.popleft()
+
+    def _estimate(self, dev_p: Array, v_e: Array, dt: float) -> None:
+        forget = math.exp(-dt / self.window_s)
+        self._s_lag *= forget
+        self._s_w *= forget
+        self._s_t *= forget
+        speed2 = np.einsum("ij,ij->i", v_e, v_e)
+        along = np.einsum("ij,ij->i", dev_p, v_e)
+        across2 = np.einsum("ij,ij->i", dev_p, dev_p) - along * along / np.maximum(speed2, 1e-300)
+        use = (speed2 > self.min_speed**2) & (across2 <= self.gate_m**2) & np.isfinite(along)
+        if not use.any():
+            return
+        # Per tick and arm: lag = lag_hat - <dev, v> / |v|^2, weighted by |v|^2.
+        self._s_lag += float(np.sum(self._lag * speed2[use] - along[use]))
+        self._s_w += float(np.sum(speed2[use]))
+        self._s_t += dt
+        if self._s_t >= 0.02 and self._s_w > 0.0:
+            self._lag = min(max(self._s_lag / self._s_w, 0.0), self.max_lag_s)
+
+
+def make_arm_state(time_constant: float, lag_s: float | None = None, *, online: bool = False) -> ArmStateEstimator:
+    """The arm-state estimate of a configuration: :class:`ArmStateFilter` without a lag (and not
+    ``online``), else :class:`LagAwareArmState` (starting from lag 0 when ``lag_s`` is None)."""
+    if lag_s is None and not online:
+        return ArmStateFilter(time_constant)
+    return LagAwareArmState(0.0 if lag_s is None else lag_s, time_constant, online=online)

@@ -24,7 +24,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach.arm_state import ArmStateFilter
+from coreach.arm_state import ArmStateEstimator
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
 from coreach.state import ObjectState
@@ -88,7 +88,7 @@ class PlanningStage:
         self,
         planner: Any,
         ik: Any,
-        arm_filter: ArmStateFilter,
+        arm_filter: ArmStateEstimator,
         dt: float,
         *,
         feedforward: bool = True,
@@ -96,8 +96,8 @@ class PlanningStage:
     ) -> None:
         from coreach.robots.ik import IKMode
 
-        if not isinstance(arm_filter, ArmStateFilter):
-            raise ConfigurationError("arm_filter", arm_filter, "a coreach.ArmStateFilter")
+        if not isinstance(arm_filter, ArmStateEstimator):
+            raise ConfigurationError("arm_filter", arm_filter, "a coreach.ArmStateFilter or LagAwareArmState")
         self.planner = planner
         self.ik = ik
         self.arm_filter = arm_filter

@@ -296,6 +296,10 @@ class ControlConfig:
         arm_state_time_constant: Time constant [s] of :class:`coreach.ArmStateFilter`, which
             gives the planner the commanded arm state pulled towards the measured one; 0 feeds
             the measured state unchanged (docs/core.md, "Measured arm states").
+        arm_state_lag_s: Servo lag [s] in [0, 0.2] of :class:`coreach.LagAwareArmState`, which
+            feeds the planner the latest command plus the measurement's deviation from the
+            command of this long ago; None keeps :class:`coreach.ArmStateFilter`.
+        arm_state_lag_online: Estimate that lag online (from ``arm_state_lag_s``, or 0).
         command_delay_s: Extra servo lag [s]: joint commands reach the servos this much later
             (a multiple of the control period), for studies of a slower robot interface.
     """
@@ -307,6 +311,8 @@ class ControlConfig:
     feedforward: bool = True
     replan_every: int = 2
     arm_state_time_constant: float = 0.1
+    arm_state_lag_s: float | None = None
+    arm_state_lag_online: bool = False
     command_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
@@ -324,6 +330,10 @@ class ControlConfig:
         if self.duration_s is not None:
             check_range("control.duration_s", self.duration_s, 0.01, 600.0)
         check_range("control.arm_state_time_constant", self.arm_state_time_constant, 0.0, 10.0)
+        if self.arm_state_lag_s is not None:
+            check_range("control.arm_state_lag_s", self.arm_state_lag_s, 0.0, 0.2)
+        if not isinstance(self.arm_state_lag_online, bool):
+            raise ConfigurationError("control.arm_state_lag_online", self.arm_state_lag_online, "true or false")
         check_range("control.command_delay_s", self.command_delay_s, 0.0, 1.0)
 
 

@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach.arm_state import ArmStateFilter
+from coreach.arm_state import ArmStateFilter, make_arm_state
 from coreach.exceptions import ConfigurationError
 from coreach.loop import (
     CommandGuard,
@@ -281,7 +281,9 @@ def build_stages(
         from coreach.ds.symmetry import axes_in_grasp_frames
 
         ik.tasks.set_symmetry_axes(axes_in_grasp_frames(obj.grasp_symmetry_axis, obj.reaching_points[:, 3:]))
-    arm_filter = ArmStateFilter(0.0 if perfect else control.arm_state_time_constant)
+    arm_filter = ArmStateFilter(0.0) if perfect else make_arm_state(
+        control.arm_state_time_constant, control.arm_state_lag_s, online=control.arm_state_lag_online
+    )
     # Built (and certified, Eq. 7) before the clock starts: set-up, not loop cost.
     planner = make_planner(name, cfg, obj, gamma0)
     planning = PlanningStage(
