@@ -65,8 +65,8 @@ def test_a_grasp_symmetry_axis_frees_the_rotation_about_it_only() -> None:
         task.set_symmetry_axis(None)
         plain = task.compute_qp_residual(ik.configuration)
         mink_own = reference.compute_qp_residual(ik.configuration)
-        np.testing.assert_allclose(plain[0], mink_own[0])
-        np.testing.assert_allclose(plain[1], mink_own[1])
+        np.testing.assert_allclose(plain[0], mink_own[0], rtol=0.0, atol=1e-12)
+        np.testing.assert_allclose(plain[1], mink_own[1], rtol=0.0, atol=1e-12)
         task.set_symmetry_axis(axis, 0.0)
         W, e, _ = task.compute_qp_residual(ik.configuration)
         H, c = task.compute_qp_objective(ik.configuration)
@@ -100,7 +100,7 @@ def test_a_grasp_frame_task_s_residual_is_its_weight_on_mink_s_error_and_jacobia
             ik.fk(rng.uniform(ik.lower, ik.upper))
             task.set_symmetry_axis(rng.normal(size=3), 0.25)
             W, e, mu = task.compute_qp_residual(ik.configuration)
-            weight = task._weight
+            weight = task.weight
             e_ref = weight @ (-task.gain * task.compute_error(ik.configuration))
             np.testing.assert_allclose(W, weight @ task.compute_jacobian(ik.configuration), rtol=1e-12, atol=1e-14)
             np.testing.assert_allclose(e, e_ref, rtol=1e-12, atol=1e-14)

@@ -17,6 +17,7 @@ One submodule per concept:
   and the intercept search's frame scoring;
 - :mod:`~coreach.kernels.joints`: the control loop's command guard and the IK's objective,
   limits and collision rows;
+- :mod:`~coreach.kernels.frames`: the IK's frame-task residual (mink's ``FrameTask``'s);
 - :mod:`~coreach.kernels.flight`: the drag flight's roll-out (B1) and fit (B3);
 - :mod:`~coreach.kernels.release`: the release test (R1, R2);
 - :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, fits and gate;
@@ -34,16 +35,17 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import ds, flight, joints, release, track, workspace, world
+from coreach.kernels import ds, flight, frames, joints, release, track, workspace, world
 from coreach.kernels.ds import *  # noqa: F403
 from coreach.kernels.flight import *  # noqa: F403
+from coreach.kernels.frames import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, workspace, joints, flight, release, track, world)
+MODULES = (ds, workspace, joints, frames, flight, release, track, world)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

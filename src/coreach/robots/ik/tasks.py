@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coreach._lazy import lazy_module
+from coreach.exceptions import ConfigurationError
 
 from .config import IKConfig
 
@@ -36,55 +37,127 @@ MAX_TARGET_DISTANCE = 1e150
 SYMMETRY_COST_FRACTION = 0.0
 
 
+# Per frame type: MuJoCo's object type, its Jacobian function and the data fields of its pose.
+_FRAMES = {
+    "site": (mujoco.mjtObj.mjOBJ_SITE, mujoco.mj_jacSite, "site_xpos", "site_xmat"),
+    "body": (mujoco.mjtObj.mjOBJ_BODY, mujoco.mj_jacBody, "xpos", "xmat"),
+    "geom": (mujoco.mjtObj.mjOBJ_GEOM, mujoco.mj_jacGeom, "geom_xpos", "geom_xmat"),
+}
+
+
 class GraspFrameTask(mink.FrameTask):
-    """mink's ``FrameTask`` whose rotation residual may be weighted less about one axis.
+    """mink's ``FrameTask`` whose rotation residual may be weighted less about one axis, with its
+    weighted residual computed in one compiled pass (:func:`coreach.kernels.frame_residual`).
 
     mink's residual is a body twist: its rotation part is in the frame's own coordinates, and mink
     weights it per coordinate (``orientation_cost``). With a symmetry axis ``a`` (a unit vector in
     the frame's coordinates) the rotation part is weighted by the matrix
     ``orientation_cost (I - (1 - f) a a^T)`` instead: ``f orientation_cost`` about ``a`` and
     ``orientation_cost`` about every axis across it; ``f = 0`` leaves the rotation about ``a``
-    free. Without an axis (the default) the task is mink's ``FrameTask`` unchanged.
+    free. Without an axis (the default) the task is mink's ``FrameTask``: the same error, Jacobian
+    and weighted residual to round-off (``tests/test_kernels_frames.py``).
+
+    Raises:
+        ConfigurationError: ``frame_type`` is not ``"site"``, ``"body"`` or ``"geom"``.
     """
 
-    _weight: Array | None = None
-    # The weight over mink's own, weight diag(cost)^-1 (6, 6): mink's weighted residual (one
-    # frame-pose fetch for the error and the Jacobian) times it is this task's. None when a cost
-    # is zero (the error and the Jacobian are then weighted from scratch).
-    _reweight: Array | None = None
+    def __init__(
+        self,
+        frame_name: str | int,
+        frame_type: str,
+        position_cost: ArrayLike,
+        orientation_cost: ArrayLike,
+        gain: float = 1.0,
+        lm_damping: float = 0.0,
+    ) -> None:
+        if frame_type not in _FRAMES:
+            raise ConfigurationError("frame_type", frame_type, "'site', 'body' or 'geom'")
+        super().__init__(frame_name, frame_type, position_cost, orientation_cost, gain, lm_damping)
+        #: The grasp-symmetry axis (3,), a unit vector in the frame's coordinates, or zeros.
+        self.symmetry_axis: Array = np.zeros(3)
+        #: The weight of the rotation about it, as a fraction of ``orientation_cost``.
+        self.symmetry_fraction = SYMMETRY_COST_FRACTION
+        # The frame's id in the model it was last resolved in, and a Jacobian buffer (6, nv).
+        self._frame: tuple[mujoco.MjModel, int, Array] | None = None
 
     def set_symmetry_axis(self, axis: ArrayLike | None, fraction: float = SYMMETRY_COST_FRACTION) -> None:
         """Weight the rotation about ``axis`` (3,) (frame coordinates; None: no axis) by
-        ``fraction`` in [0, 1] of ``orientation_cost``."""
+        ``fraction`` in [0, 1] of ``orientation_cost``.
+
+        Raises:
+            ConfigurationError: ``axis`` is not a finite non-zero 3-vector, or ``fraction`` is
+                not in [0, 1].
+        """
         if axis is None:
-            self._weight = self._reweight = None
+            self.symmetry_axis = np.zeros(3)
             return
-        a = np.asarray(axis, dtype=np.float64).reshape(3)
-        a = a / np.linalg.norm(a)
+        a = np.asarray(axis, dtype=np.float64).reshape(-1)
+        norm = float(np.linalg.norm(a)) if a.size == 3 else 0.0
+        if not (math.isfinite(norm) and norm > 0.0):
+            raise ConfigurationError("axis", axis, "a finite non-zero 3-vector")
+        if not 0.0 <= fraction <= 1.0:
+            raise ConfigurationError("fraction", fraction, "a number in [0, 1]")
+        self.symmetry_axis = a / norm
+        self.symmetry_fraction = float(fraction)
+
+    @property
+    def weight(self) -> Array:
+        """The weight matrix ``W`` (6, 6) of the residual: ``diag(cost)``, its rotation block
+        ``orientation_cost (I - (1 - f) a a^T)`` with a symmetry axis ``a``."""
+        a = self.symmetry_axis
         weight = np.zeros((6, 6))
         weight[:3, :3] = np.diag(self.cost[:3])
-        weight[3:, 3:] = self.cost[3:, None] * (np.eye(3) - (1.0 - float(fraction)) * np.outer(a, a))
-        self._weight = weight
-        cost = np.asarray(self.cost, dtype=np.float64)
-        self._reweight = weight / cost[None, :] if bool(np.all(cost > 0.0)) else None
+        turn = np.eye(3) - (1.0 - self.symmetry_fraction) * np.outer(a, a)
+        weight[3:, 3:] = self.cost[3:, None] * turn
+        return weight
+
+    def _resolve(self, model: mujoco.MjModel) -> tuple[int, Array]:
+        """The frame's id in ``model`` and a Jacobian buffer (6, nv) for it."""
+        cached = self._frame
+        if cached is not None and cached[0] is model:
+            return cached[1], cached[2]
+        obj = _FRAMES[self.frame_type][0]
+        name = self.frame_name
+        frame_id = int(name) if isinstance(name, (int, np.integer)) else mujoco.mj_name2id(model, obj, name)
+        if frame_id < 0:
+            raise ConfigurationError("frame_name", name, f"a {self.frame_type} of the model")
+        jac = np.zeros((6, model.nv))
+        self._frame = (model, frame_id, jac)
+        return frame_id, jac
 
     def compute_qp_residual(self, configuration: mink.Configuration) -> tuple[Array, Array, float]:
         """``(W J, W (-gain e), lm_damping |W (-gain e)|^2)``, mink's triple with the weight matrix
-        ``W`` in place of ``diag(cost)``."""
-        if self._weight is None:
-            return super().compute_qp_residual(configuration)
-        if self._reweight is not None:
-            jacobian, error, _ = super().compute_qp_residual(configuration)
-            error = self._reweight @ error
-            return self._reweight @ jacobian, error, self.lm_damping * float(error @ error)
-        weight = self._weight
-        error = weight @ (-self.gain * self.compute_error(configuration))
-        return weight @ self.compute_jacobian(configuration), error, self.lm_damping * float(error @ error)
+        ``W`` (:attr:`weight`) in place of ``diag(cost)``.
+
+        Raises:
+            mink.TargetNotSet: No target yet.
+        """
+        target = self.transform_target_to_world
+        if target is None:
+            raise mink.TargetNotSet(type(self).__name__)
+        model, data = configuration.model, configuration.data
+        frame_id, jac = self._resolve(model)
+        _, jacobian_of, pos_field, mat_field = _FRAMES[self.frame_type]
+        jacobian_of(model, data, jac[:3], jac[3:], frame_id)
+        weighted_jacobian = np.empty((6, model.nv))
+        weighted_error = np.empty(6)
+        mu = kernels.frame_residual(
+            target.wxyz_xyz,
+            getattr(data, pos_field)[frame_id],
+            getattr(data, mat_field)[frame_id],
+            jac,
+            self.cost,
+            self.symmetry_axis,
+            self.symmetry_fraction,
+            float(self.gain),
+            float(self.lm_damping),
+            weighted_jacobian,
+            weighted_error,
+        )
+        return weighted_jacobian, weighted_error, mu
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
         """The same objective as :meth:`compute_qp_residual`, as ``(H, c)``."""
-        if self._weight is None:
-            return super().compute_qp_objective(configuration)
         jacobian, error, mu = self.compute_qp_residual(configuration)
         H = jacobian.T @ jacobian + mu * np.eye(jacobian.shape[1])
         return mink.Objective(H, -error @ jacobian)

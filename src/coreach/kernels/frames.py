@@ -1,0 +1,293 @@
+"""Compiled kernel of the IK's frame tasks (numba, ``cache=True``): the weighted pose residual of
+one end-effector site (:class:`coreach.robots.ik.tasks.GraspFrameTask`).
+
+The residual is mink's ``FrameTask``'s. With the site pose ``T_b`` and the target ``T_t`` (world
+frame), the error is the body twist ``e = log(T_b^-1 T_t)`` (6,) (translation first), and its
+Jacobian is ``J = -Jr^-1(log(T_t^-1 T_b)) J_b``: the inverse right Jacobian of SE(3) at the
+target-to-site twist, applied to the site's body Jacobian ``J_b`` (MuJoCo's ``mj_jacSite`` rotated
+into the site frame). The SE(3) log and ``Jr^-1`` are the closed forms of Sola et al., "A micro
+Lie theory for state estimation in robotics" (2018), Eqs. (172)-(180), with mink's thresholds for
+the small-angle cases (below them the log's rotation is zero and ``Jr^-1`` the identity), so the
+numbers are mink's to round-off. Quaternions are (w, x, y, z).
+
+Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
+trusted (the callers validate). The reference twin, in ``tests/test_kernels_frames.py``, is mink
+itself (``FrameTask.compute_error``, ``compute_jacobian``, ``compute_qp_residual``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["frame_residual"]
+
+#: Below this norm of a quaternion's vector part the rotation's log is zero (mink's threshold).
+LOG_EPS = 1e-10
+#: Below this squared rotation angle [rad^2] ``Jr^-1`` is the identity, and the log's
+#: translation part uses its series (mink's threshold).
+ANGLE2_EPS = 1e-10
+
+
+@numba.njit(cache=True)
+def _quat_of_rotation(R: np.ndarray, q: np.ndarray) -> None:
+    """The unit quaternion ``q`` (4,) of the rotation matrix ``R`` (9,) (row-major), by
+    Shepperd's method (the largest of ``w, x, y, z`` is recovered from the diagonal first)."""
+    trace = R[0] + R[4] + R[8]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q[0] = 0.25 * s
+        q[1] = (R[7] - R[5]) / s
+        q[2] = (R[2] - R[6]) / s
+        q[3] = (R[3] - R[1]) / s
+    elif R[0] > R[4] and R[0] > R[8]:
+        s = 2.0 * math.sqrt(1.0 + R[0] - R[4] - R[8])
+        q[0] = (R[7] - R[5]) / s
+        q[1] = 0.25 * s
+        q[2] = (R[1] + R[3]) / s
+        q[3] = (R[2] + R[6]) / s
+    elif R[4] > R[8]:
+        s = 2.0 * math.sqrt(1.0 + R[4] - R[0] - R[8])
+        q[0] = (R[2] - R[6]) / s
+        q[1] = (R[1] + R[3]) / s
+        q[2] = 0.25 * s
+        q[3] = (R[5] + R[7]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[8] - R[0] - R[4])
+        q[0] = (R[3] - R[1]) / s
+        q[1] = (R[2] + R[6]) / s
+        q[2] = (R[5] + R[7]) / s
+        q[3] = 0.25 * s
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if norm > 0.0:
+        for i in range(4):
+            q[i] *= 1.0 / norm
+
+
+@numba.njit(cache=True)
+def _relative_pose(
+    qa: np.ndarray, pa: np.ndarray, qb: np.ndarray, pb: np.ndarray, q: np.ndarray, p: np.ndarray
+) -> None:
+    """The pose ``T_a^-1 T_b``: rotation ``q = conj(qa) qb`` (4,), translation
+    ``p = R(qa)^T (pb - pa)`` (3,)."""
+    w, x, y, z = qa[0], -qa[1], -qa[2], -qa[3]  # conj(qa)
+    q[0] = w * qb[0] - x * qb[1] - y * qb[2] - z * qb[3]
+    q[1] = w * qb[1] + x * qb[0] + y * qb[3] - z * qb[2]
+    q[2] = w * qb[2] - x * qb[3] + y * qb[0] + z * qb[1]
+    q[3] = w * qb[3] + x * qb[2] - y * qb[1] + z * qb[0]
+    # Rotating d by conj(qa): d + 2 w (u x d) + 2 u x (u x d), u = (x, y, z).
+    d0, d1, d2 = pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]
+    t0 = 2.0 * (y * d2 - z * d1)
+    t1 = 2.0 * (z * d0 - x * d2)
+    t2 = 2.0 * (x * d1 - y * d0)
+    p[0] = d0 + w * t0 + (y * t2 - z * t1)
+    p[1] = d1 + w * t1 + (z * t0 - x * t2)
+    p[2] = d2 + w * t2 + (x * t1 - y * t0)
+
+
+@numba.njit(cache=True)
+def _se3_log(q: np.ndarray, p: np.ndarray, xi: np.ndarray) -> None:
+    """The twist ``xi = (rho, phi)`` (6,) of the pose ``(q, p)``: ``phi`` the rotation vector of
+    ``q`` (angle in [0, pi], the quaternion taken with ``w >= 0``), ``rho = V(phi)^-1 p``."""
+    sign = -1.0 if q[0] < 0.0 else 1.0
+    w = sign * q[0]
+    u0, u1, u2 = sign * q[1], sign * q[2], sign * q[3]
+    norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    if norm < LOG_EPS:
+        phi0 = phi1 = phi2 = 0.0
+    else:
+        # The angle times the unit axis (rounded as mink rounds it: the angles near zero
+        # that decide the branches of Jr^-1 come out the same).
+        angle = 2.0 * math.atan2(norm, w)
+        inv = 1.0 / norm
+        phi0, phi1, phi2 = angle * (u0 * inv), angle * (u1 * inv), angle * (u2 * inv)
+    theta2 = phi0 * phi0 + phi1 * phi1 + phi2 * phi2
+    # V^-1 = I - phi^/2 + k phi^ phi^, with phi^ phi^ = phi phi^T - theta^2 I.
+    if theta2 < ANGLE2_EPS:
+        k = 1.0 / 12.0
+    else:
+        theta = math.sqrt(theta2)
+        half = 0.5 * theta
+        k = (1.0 - 0.5 * theta * math.cos(half) / math.sin(half)) / theta2
+    p0, p1, p2 = p[0], p[1], p[2]
+    # phi x p and phi (phi . p) - theta^2 p.
+    c0 = phi1 * p2 - phi2 * p1
+    c1 = phi2 * p0 - phi0 * p2
+    c2 = phi0 * p1 - phi1 * p0
+    dot = phi0 * p0 + phi1 * p1 + phi2 * p2
+    xi[0] = p0 - 0.5 * c0 + k * (phi0 * dot - theta2 * p0)
+    xi[1] = p1 - 0.5 * c1 + k * (phi1 * dot - theta2 * p1)
+    xi[2] = p2 - 0.5 * c2 + k * (phi2 * dot - theta2 * p2)
+    xi[3], xi[4], xi[5] = phi0, phi1, phi2
+
+
+@numba.njit(cache=True)
+def _skew(v0: float, v1: float, v2: float) -> np.ndarray:
+    """The cross-product matrix (3, 3) of ``v``: ``skew(v) x = v x x``."""
+    S = np.zeros((3, 3))
+    S[0, 1], S[0, 2] = -v2, v1
+    S[1, 0], S[1, 2] = v2, -v0
+    S[2, 0], S[2, 1] = -v1, v0
+    return S
+
+
+@numba.njit(cache=True)
+def _mul3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """The product ``A B`` of two (3, 3) matrices."""
+    C = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+    return C
+
+
+@numba.njit(cache=True)
+def _inverse_right_jacobian(xi: np.ndarray, out: np.ndarray) -> None:
+    """``Jr^-1(xi)`` (6, 6) of SE(3) at the twist ``xi = (rho, phi)`` (6,), which is
+    ``Jl^-1(-xi)``: ``[[L, -L Q L], [0, L]]`` with ``L = Jl^-1(-phi)`` of SO(3) and ``Q`` the
+    translation-rotation coupling at ``-xi`` (Sola et al. Eqs. 146, 179, 180)."""
+    for i in range(6):
+        for j in range(6):
+            out[i, j] = 1.0 if i == j else 0.0
+    r0, r1, r2 = -xi[0], -xi[1], -xi[2]
+    w0, w1, w2 = -xi[3], -xi[4], -xi[5]
+    dot = w0 * w0 + w1 * w1 + w2 * w2
+    if dot < ANGLE2_EPS:
+        return
+    theta = math.sqrt(dot)
+    t2 = theta * theta
+    t4 = t2 * t2
+    st, ct = math.sin(theta), math.cos(theta)
+    # The closed-form coefficients, written as mink writes them: near the branch angle their
+    # numerators are differences of nearly equal numbers, whose rounding only the same
+    # expression reproduces.
+    beta = (1.0 / t2) * (1.0 - (theta * st / (2.0 * (1.0 - ct))))
+    b = (theta - st) / (t2 * theta)
+    c = -(1.0 - 0.5 * t2 - ct) / t4
+    d = (2.0 * theta - 3.0 * st + theta * ct) / (2.0 * t4 * theta)
+    W = _skew(w0, w1, w2)
+    V = _skew(r0, r1, r2)
+    # L = I - W / 2 + beta (w w^T - |w|^2 I).
+    L = np.empty((3, 3))
+    w = (w0, w1, w2)
+    for i in range(3):
+        for j in range(3):
+            L[i, j] = beta * (w[i] * w[j] - (dot if i == j else 0.0)) - 0.5 * W[i, j]
+        L[i, i] += 1.0
+    VW = _mul3(V, W)
+    WV = _mul3(W, V)
+    WVW = _mul3(WV, W)
+    WWV = _mul3(W, WV)
+    VWW = _mul3(VW, W)
+    WVWW = _mul3(WVW, W)
+    WWVW = _mul3(W, WVW)
+    Q = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            Q[i, j] = (
+                0.5 * V[i, j]
+                + b * (WV[i, j] + VW[i, j] + WVW[i, j])
+                + c * (WWV[i, j] + VWW[i, j] - 3.0 * WVW[i, j])
+                + d * (WVWW[i, j] + WWVW[i, j])
+            )
+    LQL = _mul3(L, _mul3(Q, L))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = L[i, j]
+            out[3 + i, 3 + j] = L[i, j]
+            out[i, 3 + j] = -LQL[i, j]
+
+
+@numba.njit(cache=True)
+def frame_residual(
+    target: np.ndarray,
+    xpos: np.ndarray,
+    xmat: np.ndarray,
+    jac: np.ndarray,
+    cost: np.ndarray,
+    axis: np.ndarray,
+    fraction: float,
+    gain: float,
+    lm_damping: float,
+    jac_out: np.ndarray,
+    err_out: np.ndarray,
+) -> float:
+    """The weighted residual of a frame task, ``(W J, W (-gain e), lm_damping |W (-gain e)|^2)``
+    (mink's ``Task.compute_qp_residual`` with the weight ``W`` in place of ``diag(cost)``).
+
+    Args:
+        target: Target pose (7,): quaternion (w, x, y, z), then position [m] (world frame).
+        xpos, xmat: The site's position (3,) [m] and rotation matrix (9,) (row-major, MuJoCo's
+            ``site_xpos``, ``site_xmat``).
+        jac: The site's Jacobian (6, nv), MuJoCo's ``mj_jacSite`` rows: translation [m/rad]
+            then rotation, in world axes.
+        cost: Weights (6,): position [1/m], then orientation [1/rad].
+        axis: A unit grasp-symmetry axis (3,) in the site frame, or zeros for none. With an
+            axis the rotation rows are weighted by ``cost[3:, None] (I - (1 - fraction) a a^T)``
+            (:class:`coreach.robots.ik.tasks.GraspFrameTask`); without, ``W = diag(cost)``.
+        fraction, gain, lm_damping: As in the task.
+        jac_out: Output ``W J`` (6, nv).
+        err_out: Output ``W (-gain e)`` (6,).
+
+    Returns:
+        ``lm_damping |W (-gain e)|^2``.
+    """
+    nv = jac.shape[1]
+    q_site = np.empty(4)
+    _quat_of_rotation(xmat, q_site)
+    q_t, p_t = target[:4], target[4:]
+    q_rel, p_rel, xi = np.empty(4), np.empty(3), np.empty(6)
+    # The error e = log(T_b^-1 T_t).
+    _relative_pose(q_site, xpos, q_t, p_t, q_rel, p_rel)
+    e = np.empty(6)
+    _se3_log(q_rel, p_rel, e)
+    # The Jacobian's Jr^-1 at log(T_t^-1 T_b).
+    _relative_pose(q_t, p_t, q_site, xpos, q_rel, p_rel)
+    _se3_log(q_rel, p_rel, xi)
+    jr_inv = np.empty((6, 6))
+    _inverse_right_jacobian(xi, jr_inv)
+    # The weight: diag(cost), the rotation rows turned by the symmetry axis.
+    weight = np.zeros((6, 6))
+    for i in range(3):
+        weight[i, i] = cost[i]
+        for j in range(3):
+            turn = (1.0 if i == j else 0.0) - (1.0 - fraction) * axis[i] * axis[j]
+            weight[3 + i, 3 + j] = cost[3 + i] * turn
+    mu = 0.0
+    for i in range(6):
+        s = 0.0
+        for j in range(6):
+            s += weight[i, j] * (-gain * e[j])
+        err_out[i] = s
+        mu += s * s
+    body = np.empty(6)
+    column = np.empty(6)
+    for k in range(nv):
+        # The body Jacobian's column: the world-axes rows rotated into the site frame (R^T).
+        for i in range(3):
+            body[i] = xmat[i] * jac[0, k] + xmat[3 + i] * jac[1, k] + xmat[6 + i] * jac[2, k]
+            body[3 + i] = xmat[i] * jac[3, k] + xmat[3 + i] * jac[4, k] + xmat[6 + i] * jac[5, k]
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += jr_inv[i, j] * body[j]
+            column[i] = -s
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += weight[i, j] * column[j]
+            jac_out[i, k] = s
+    return lm_damping * mu
+
+
+def warm_up() -> None:
+    """Compile this module's kernel for the argument types the package passes (written to the
+    cache)."""
+    target = np.array([1.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0])
+    jac = np.zeros((6, 4))
+    frame_residual(
+        target, np.zeros(3), np.eye(3).ravel(), jac, np.ones(6), np.zeros(3), 0.0, 1.0, 0.0,
+        np.empty((6, 4)), np.empty(6),
+    )

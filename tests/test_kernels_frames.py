@@ -1,0 +1,172 @@
+"""The frame-task kernel (coreach.kernels.frames.frame_residual) against its reference twin, mink's
+own ``FrameTask`` (error, Jacobian and weighted residual), to round-off, over drawn configurations
+and targets: targets anywhere, and targets at the rotation log's singular angles (near 0, where
+mink switches to its small-angle forms, and near pi, where the rotation vector's axis flips)."""
+
+import mink
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from coreach import kernels
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.ik import MultiArmIK
+from coreach.robots.ik.tasks import GraspFrameTask
+
+TOL = 1e-12
+
+unit = st.floats(0.0, 1.0)
+vector = st.tuples(*[st.floats(-1.0, 1.0)] * 3).filter(lambda v: sum(x * x for x in v) > 1e-2)
+
+
+@pytest.fixture(scope="module")
+def ik() -> MultiArmIK:
+    return MultiArmIK(CellConfig.default())
+
+
+def _at(ik: MultiArmIK, fractions: list[float]) -> None:
+    """Move the IK model to the joint angles at ``fractions`` of each joint's range."""
+    f = np.asarray(fractions).reshape(ik.lower.shape)
+    ik.fk(ik.lower + f * (ik.upper - ik.lower))
+
+
+def _target(
+    ik: MultiArmIK, site: str, kind: str, axis: tuple, log_angle: float, offset: tuple, scale: float
+) -> mink.SE3:
+    """A target pose of the site: anywhere (``far``), or the site's pose turned about ``axis`` by
+    an angle near 0 (``10^log_angle``) or near pi (``pi - 10^log_angle``), shifted by ``offset``
+    times ``scale`` [m] in the site frame."""
+    here = ik.configuration.get_transform_frame_to_world(site, "site")
+    a = np.asarray(axis) / np.linalg.norm(axis)
+    shift = np.asarray(offset) * scale
+    if kind == "far":
+        return mink.SE3.from_rotation_and_translation(mink.SO3.exp(3.0 * a), shift * 2.0)
+    angle = 10.0**log_angle if kind == "near_zero" else np.pi - 10.0**log_angle
+    turn = mink.SE3.from_rotation_and_translation(mink.SO3.exp(angle * a), shift)
+    return here @ turn
+
+
+def _kernel(
+    ik: MultiArmIK, site: str, target: mink.SE3, cost: np.ndarray, axis: np.ndarray,
+    fraction: float, gain: float, lm_damping: float,
+) -> tuple[np.ndarray, np.ndarray, float]:
+    model, data = ik.model, ik.configuration.data
+    sid = model.site(site).id
+    jac = np.empty((6, model.nv))
+    mujoco.mj_jacSite(model, data, jac[:3], jac[3:], sid)
+    W, e = np.empty((6, model.nv)), np.empty(6)
+    mu = kernels.frame_residual(
+        target.wxyz_xyz, data.site_xpos[sid], data.site_xmat[sid], jac, cost, axis, fraction,
+        gain, lm_damping, W, e,
+    )
+    return W, e, mu
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    fractions=st.lists(unit, min_size=14, max_size=14),
+    arm=st.integers(0, 1),
+    kind=st.sampled_from(["far", "near_zero", "near_pi"]),
+    axis=vector,
+    log_angle=st.floats(-12.0, -1.0),
+    offset=vector,
+    log_scale=st.floats(-7.0, 0.0),
+    cost=st.lists(st.floats(0.0, 5.0), min_size=6, max_size=6),
+    gain=st.floats(0.0, 1.0),
+    lm_damping=st.floats(0.0, 2.0),
+)
+def test_frame_residual_equals_mink(
+    ik, fractions, arm, kind, axis, log_angle, offset, log_scale, cost, gain, lm_damping
+) -> None:
+    # near_pi stays 1e-12 short of pi at least, where the log's axis is decided by rounding.
+    _at(ik, fractions)
+    site = ik.kin.ee_site_names[arm]
+    target = _target(ik, site, kind, axis, log_angle, offset, 10.0**log_scale)
+    c = np.asarray(cost)
+    reference = mink.FrameTask(site, "site", c[:3], c[3:], gain=gain, lm_damping=lm_damping)
+    reference.set_target(target)
+    W_ref, e_ref, mu_ref = reference.compute_qp_residual(ik.configuration)
+    W, e, mu = _kernel(ik, site, target, c, np.zeros(3), 0.0, gain, lm_damping)
+    np.testing.assert_allclose(W, W_ref, rtol=0.0, atol=TOL)
+    np.testing.assert_allclose(e, e_ref, rtol=0.0, atol=TOL)
+    assert mu == pytest.approx(mu_ref, rel=1e-12, abs=TOL)
+    # Unit weights, unit gain: the kernel's rows are mink's Jacobian and minus its error.
+    J, minus_e, _ = _kernel(ik, site, target, np.ones(6), np.zeros(3), 0.0, 1.0, 0.0)
+    np.testing.assert_allclose(J, reference.compute_jacobian(ik.configuration), rtol=0.0, atol=TOL)
+    np.testing.assert_allclose(-minus_e, reference.compute_error(ik.configuration), rtol=0.0, atol=TOL)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    fractions=st.lists(unit, min_size=14, max_size=14),
+    kind=st.sampled_from(["far", "near_zero", "near_pi"]),
+    axis=vector,
+    log_angle=st.floats(-12.0, -1.0),
+    offset=vector,
+    symmetry_axis=vector,
+    fraction=unit,
+    lm_damping=st.floats(0.0, 2.0),
+)
+def test_frame_residual_with_a_symmetry_axis_is_its_weight_on_mink(
+    ik, fractions, kind, axis, log_angle, offset, symmetry_axis, fraction, lm_damping
+) -> None:
+    # The twin: GraspFrameTask's weight matrix applied to mink's error and Jacobian.
+    _at(ik, fractions)
+    site = ik.kin.ee_site_names[0]
+    target = _target(ik, site, kind, axis, log_angle, offset, 0.01)
+    task = GraspFrameTask(site, "site", position_cost=1.0, orientation_cost=0.5, gain=0.9, lm_damping=lm_damping)
+    task.set_target(target)
+    task.set_symmetry_axis(symmetry_axis, fraction)
+    reference = mink.FrameTask(site, "site", 1.0, 0.5)
+    reference.set_target(target)
+    weight = task.weight
+    W_ref = weight @ reference.compute_jacobian(ik.configuration)
+    e_ref = weight @ (-0.9 * reference.compute_error(ik.configuration))
+    W, e, mu = _kernel(ik, site, target, task.cost, task.symmetry_axis, fraction, 0.9, lm_damping)
+    np.testing.assert_allclose(W, W_ref, rtol=0.0, atol=TOL)
+    np.testing.assert_allclose(e, e_ref, rtol=0.0, atol=TOL)
+    assert mu == pytest.approx(lm_damping * float(e_ref @ e_ref), rel=1e-12, abs=TOL)
+    # The task's own residual is the kernel's.
+    W_task, e_task, mu_task = task.compute_qp_residual(ik.configuration)
+    np.testing.assert_array_equal(W_task, W)
+    np.testing.assert_array_equal(e_task, e)
+    assert mu_task == mu
+
+
+def test_a_turn_about_the_symmetry_axis_costs_nothing_at_fraction_zero(ik) -> None:
+    # The kernel's weight really frees that rotation: the test fails if the axis is ignored.
+    _at(ik, [0.5] * 14)
+    site = ik.kin.ee_site_names[0]
+    axis = np.array([0.0, 0.0, 1.0])
+    target = ik.configuration.get_transform_frame_to_world(site, "site") @ mink.SE3.from_rotation(
+        mink.SO3.exp(0.4 * axis)
+    )
+    _, e_free, _ = _kernel(ik, site, target, np.ones(6), axis, 0.0, 1.0, 0.0)
+    _, e_plain, _ = _kernel(ik, site, target, np.ones(6), np.zeros(3), 0.0, 1.0, 0.0)
+    assert np.linalg.norm(e_free) < 1e-12
+    assert np.linalg.norm(e_plain[3:]) == pytest.approx(0.4, rel=1e-12)
+
+
+def test_frame_types_and_errors(ik) -> None:
+    from coreach.exceptions import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match="frame_type"):
+        GraspFrameTask("x", "joint", 1.0, 1.0)
+    task = GraspFrameTask(ik.kin.ee_site_names[0], "site", 1.0, 1.0)
+    with pytest.raises(mink.TargetNotSet):
+        task.compute_qp_residual(ik.configuration)
+    with pytest.raises(ConfigurationError, match="axis"):
+        task.set_symmetry_axis([0.0, 0.0, 0.0])
+    with pytest.raises(ConfigurationError, match="fraction"):
+        task.set_symmetry_axis([0.0, 0.0, 1.0], 1.5)
+    # A body frame goes through the same kernel, and equals mink's.
+    body = int(ik.model.site(ik.kin.ee_site_names[1]).bodyid[0])
+    target = mink.SE3.from_translation(np.array([0.3, 0.2, 0.5]))
+    ours = GraspFrameTask(body, "body", 1.0, 0.7, lm_damping=0.1)
+    theirs = mink.FrameTask(body, "body", 1.0, 0.7, lm_damping=0.1)
+    for t in (ours, theirs):
+        t.set_target(target)
+    for a, b in zip(ours.compute_qp_residual(ik.configuration), theirs.compute_qp_residual(ik.configuration)):
+        np.testing.assert_allclose(a, b, rtol=0.0, atol=TOL)
