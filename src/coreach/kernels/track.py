@@ -15,6 +15,8 @@ sums of :mod:`coreach.predict.moments` (the fits never revisit the window's samp
 - :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
 - :func:`state_at`: position, velocity, acceleration, orientation and angular velocity at a
   time from those fits;
+- :func:`track_state`: a state query in one call: the drag-free and spin fits of the windows
+  from given times (:func:`index_since`, :func:`ballistic_since`), then :func:`state_at`;
 - :func:`screen_sample`: the numeric tests of the measurement gate
   (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
   sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python.
@@ -44,7 +46,8 @@ __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
     "gate_prediction", "carried_update", "state_at", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
-    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE",
+    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE", "index_since", "ballistic_since", "track_state",
+    "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
 ]
 
 FIT_SIZE = 12
@@ -593,6 +596,77 @@ def track_sample(
     return verdict | COMMITTED
 
 
+@numba.njit(cache=True)
+def index_since(times: np.ndarray, start: int, end: int, t_from: float) -> int:
+    """Storage index of the first sample of ``times[start:end]`` at or after ``t_from`` [s]
+    (``start + searchsorted(times[start:end], t_from, side="left")``; times increasing)."""
+    lo, hi = start, end
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if times[mid] < t_from:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@numba.njit(cache=True)
+def ballistic_since(
+    prefix: np.ndarray, times: np.ndarray, start: int, end: int, origin: float, t_from: float, g: np.ndarray,
+    noise_prior_dof: float, noise_std: float, line: np.ndarray, out: np.ndarray,
+) -> bool:
+    """:func:`ballistic_from_sums` of the samples from ``t_from`` [s] to the newest (reference:
+    the newest sample), the window's first index found here; False if singular (``out``
+    untouched)."""
+    i = index_since(times, start, end, t_from)
+    return ballistic_from_sums(prefix, i, end, times[end - 1] - origin, g, noise_prior_dof, noise_std, line, out)
+
+
+FIT_COMPUTED, FIT_SINGULAR, STATE_FINITE = 1, 2, 4
+"""Flags of :func:`track_state`: the fit was refitted, the refit was singular (the previous fit
+kept), the state is finite."""
+
+
+@numba.njit(cache=True)
+def track_state(
+    t: float, prefix: np.ndarray, times: np.ndarray, quats: np.ndarray, rvecs: np.ndarray, start: int, end: int,
+    origin: float, g: np.ndarray, noise_prior_dof: float, noise_std: float,
+    fit_from: float, has_fit: bool, fit: np.ndarray, fit_t_ref: float, spin_from: float, spin: np.ndarray,
+    x: np.ndarray, P: np.ndarray, t_carried: float, roll_spin: bool, line: np.ndarray, out: np.ndarray,
+) -> int:
+    """A state query of a drag-free or carried track in one call: the fits it needs, then
+    :func:`state_at` into ``out`` (``STATE_SIZE``).
+
+    When ``fit_from`` is not NaN the drag-free fit (B2) of the samples from ``fit_from`` [s] is
+    refitted into ``fit`` (:func:`ballistic_since`; if singular, ``fit`` and ``fit_t_ref`` as
+    given are kept); when ``spin_from`` is not NaN the spin fit (S1) of the samples from
+    ``spin_from`` [s] into ``spin`` (:func:`spin_from_sums`). A refitted fit's reference is the
+    newest sample's time. ``has_fit``: ``fit`` holds a fit (before any refit); the motion comes
+    from it if it does, else from the carried filter ``x``, ``P``, ``t_carried``. The held
+    orientation is the newest sample's.
+
+    Returns:
+        :data:`FIT_COMPUTED`, :data:`FIT_SINGULAR` and :data:`STATE_FINITE` flags.
+    """
+    flags = 0
+    t_last = times[end - 1]
+    s_ref = t_last - origin
+    if not math.isnan(fit_from):
+        i = index_since(times, start, end, fit_from)
+        if ballistic_from_sums(prefix, i, end, s_ref, g, noise_prior_dof, noise_std, line, fit):
+            flags |= FIT_COMPUTED
+            has_fit = True
+            fit_t_ref = t_last
+        else:
+            flags |= FIT_SINGULAR
+    if not math.isnan(spin_from):
+        j = index_since(times, start, end, spin_from)
+        spin_from_sums(prefix, j, end, s_ref, quats[j], rvecs[j], line, spin)
+    if state_at(t, has_fit, fit, fit_t_ref, g, x, P, t_carried, roll_spin, spin, t_last, quats[end - 1], out):
+        flags |= STATE_FINITE
+    return flags
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
@@ -622,3 +696,8 @@ def warm_up() -> None:
         track_sample(0.04, pos[3].copy(), quats[3].copy(), gate_fit, fit, 0.03, g, x, P, 0.03, par, np.full(len(SCREEN_CONFIG), 1e3),
                      0.03, pos[3].copy(), quats[3].copy(), 0.0, 0, 4, times, pos, quats, rv, prefix, last_q, last_r,
                      np.zeros(6), np.empty(2))
+    index_since(times, 0, 4, 0.015)
+    ballistic_since(prefix, times, 0, 4, 0.0, 0.01, g, 10.0, 1e-3, line, fit)
+    for has in (True, False):
+        track_state(0.05, prefix, times, quats, rv, 0, 4, 0.0, g, 10.0, 1e-3, 0.01 if has else math.nan, has, fit,
+                    0.03, 0.0 if has else math.nan, spin, x, P, 0.03, has, line, np.empty(STATE_SIZE))

@@ -1,0 +1,216 @@
+"""The track's store of accepted samples, with the running sums its fits are computed from."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._lazy import lazy_module
+from coreach.predict.ballistic import BallisticConfig
+from coreach.predict.moments import WindowMoments, feature_rows
+
+__all__ = ["PoseBuffer", "StoreView"]
+
+# numba loads when the first buffer is filled (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
+
+Array = NDArray[np.float64]
+
+
+class StoreView(NamedTuple):
+    """The buffer's storage as the compiled kernels of :mod:`coreach.kernels.track` read it
+    (views, valid until the next append)."""
+
+    times: Array
+    """(2 capacity,) time stamps [s]; ``times[start:end]`` are the samples."""
+    quats: Array
+    """(2 capacity, 4) stored orientations (w, x, y, z), as measured (sign-aligned)."""
+    rvecs: Array
+    """(2 capacity, 3) the unwrapped rotation-vector track (S1) [rad]."""
+    prefix: Array
+    """(2 capacity + 1, N_FEATURES) prefix sums of :mod:`coreach.predict.moments`."""
+    start: int
+    end: int
+    origin: float
+    """Time origin of the sums [s]."""
+
+
+class PoseBuffer:
+    """Append-only window of accepted samples; old samples fall off the front.
+
+    Next to the samples it keeps the unwrapped rotation-vector track (S1) and the prefix sums of
+    :mod:`coreach.predict.moments` (both written by ``kernels.track.append_sample``), so that
+    the drag-free ballistic fit, the spin fit and the flight test of any window cost the same
+    few microseconds whatever its length. Storage is twice the capacity: the window slides
+    through it and is compacted to the front (the sums rebased) when it reaches the end.
+    """
+
+    def __init__(self, capacity: int, gravity: Array) -> None:
+        """Args:
+            capacity: Most samples kept (older ones fall off).
+            gravity: Gravity vector [m/s^2], (3,): the sums hold ``z = p - g s^2 / 2``.
+        """
+        self._cap = capacity
+        self._t = np.empty(2 * capacity)
+        self._p = np.empty((2 * capacity, 3))
+        self._q = np.empty((2 * capacity, 4))
+        self._r = np.empty((2 * capacity, 3))
+        self._moments = WindowMoments(2 * capacity)
+        self._g = np.array(gravity, dtype=np.float64)
+        self._origin = 0.0
+        self._start = 0
+        self._end = 0
+        # The newest sample's unit quaternion and rotation-track value (S1), kept by the kernel.
+        self._last_q = np.array([1.0, 0.0, 0.0, 0.0])
+        self._last_r = np.zeros(3)
+        self._line = np.empty(10)
+
+    @property
+    def capacity(self) -> int:
+        """Most samples kept."""
+        return self._cap
+
+    @property
+    def origin(self) -> float:
+        """Time origin of the running sums [s] (moved to the oldest sample on compaction)."""
+        return self._origin
+
+    @property
+    def gravity(self) -> Array:
+        """Gravity vector of the sums [m/s^2] (3,) (not a copy: read only)."""
+        return self._g
+
+    @property
+    def kernel_view(self) -> StoreView:
+        """The storage for the compiled kernels, which only read it."""
+        return StoreView(self._t, self._q, self._r, self._moments.prefix, self._start, self._end, self._origin)
+
+    def clear(self) -> None:
+        self._start = self._end = 0
+
+    def __len__(self) -> int:
+        return self._end - self._start
+
+    def count_from(self, index: int) -> int:
+        """Number of samples from storage ``index`` to the newest."""
+        return self._end - index
+
+    def _compact(self) -> None:
+        keep = min(len(self), self._cap - 1)
+        src = slice(self._end - keep, self._end)
+        self._t[:keep] = self._t[src]
+        self._p[:keep] = self._p[src]
+        self._q[:keep] = self._q[src]
+        self._r[:keep] = self._r[src]
+        self._start, self._end = 0, keep
+        # New origin at the oldest kept sample: the sums stay small (see moments).
+        self._origin = float(self._t[0]) if keep else 0.0
+        if keep:
+            s = self._t[:keep] - self._origin
+            z = self._p[:keep] - np.outer(0.5 * s * s, self._g)
+            self._moments.rebuild(feature_rows(s, z, self._r[:keep]))
+
+    def append(self, t: float, p: Array, q: Array) -> None:
+        """Store one clean sample: time [s], position [m] (3,), orientation (4,) (any scale)."""
+        if self._end == self._t.shape[0]:
+            self._compact()
+        elif len(self) >= self._cap:
+            self._start += 1
+        new_track = self._end == self._start
+        if new_track and self._end == 0:
+            # A new track: its origin and its rotation track start here.
+            self._origin = float(t)
+        kernels.track.append_sample(
+            float(t), p, q, self._g, self._origin, new_track, self._last_q, self._last_r, self._end,
+            self._t, self._p, self._q, self._r, self._moments.prefix,
+        )
+        self._end += 1
+
+    def append_screened(
+        self, t: float, p: Array, q: Array, gate_fit: int, fit: Array, fit_t_ref: float, carried: tuple[Array, Array, float],
+        par: Array, screen: tuple[Array, float, Array, Array, Array], expected: Array,
+    ) -> int:
+        """Gate, screen and (if it passes) append one sample in one compiled call
+        (:func:`coreach.kernels.track.track_sample`, which also steps the carried filter's
+        ``carried`` state); returns its verdict. The buffer must not be full (:meth:`has_room`)."""
+        x, P, t_carried = carried
+        cfg, t_last, p_last, q_last, screen_out = screen
+        verdict = int(kernels.track.track_sample(
+            t, p, q, gate_fit, fit, fit_t_ref, self._g, x, P, t_carried, par, cfg, t_last, p_last, q_last,
+            self._origin, self._start, self._end, self._t, self._p, self._q, self._r, self._moments.prefix,
+            self._last_q, self._last_r, expected, screen_out,
+        ))
+        if verdict >= 0 and verdict & kernels.track.COMMITTED:
+            if self._end - self._start >= self._cap:
+                self._start += 1
+            self._end += 1
+        return verdict
+
+    def has_room(self) -> bool:
+        """Whether a sample can be appended without compacting the storage (and the buffer holds
+        one already)."""
+        return self._start < self._end < self._t.shape[0]
+
+    def shift_time(self, offset: float) -> None:
+        """Add ``offset`` [s] to every stored time (the sums, taken about the origin, stay)."""
+        self._t[self._start : self._end] += offset
+        self._origin += offset
+
+    def index_since(self, t_start: float) -> int:
+        """Storage index of the first sample with time >= ``t_start`` [s]."""
+        return int(kernels.track.index_since(self._t, self._start, self._end, t_start))
+
+    def count_since(self, t_start: float) -> int:
+        """Number of samples with time >= ``t_start`` [s]."""
+        return self._end - self.index_since(t_start)
+
+    def since(self, t_start: float) -> tuple[Array, Array, Array]:
+        """Views of the samples with time >= ``t_start`` [s]: times, positions, orientations."""
+        i = self.index_since(t_start)
+        return self._t[i : self._end], self._p[i : self._end], self._q[i : self._end]
+
+    def time_at(self, index: int) -> float:
+        """Time stamp of the sample stored at ``index`` [s]."""
+        return float(self._t[index])
+
+    def ballistic_fit_since(self, t_start: float, config: BallisticConfig, out: Array) -> bool:
+        """The (B2) fit of the samples from ``t_start`` [s] to the newest into ``out``
+        (:func:`coreach.kernels.track.ballistic_since`); False if singular (``out`` untouched)."""
+        return bool(kernels.track.ballistic_since(
+            self._moments.prefix, self._t, self._start, self._end, self._origin, t_start, self._g,
+            float(config.noise_prior_dof), float(config.noise_std), self._line, out,
+        ))
+
+    def spin_fit_since(self, t_start: float, out: Array) -> None:
+        """The (S1) fit of the samples from ``t_start`` [s] to the newest into ``out``
+        (:func:`coreach.kernels.track.spin_from_sums`)."""
+        index = self.index_since(t_start)
+        s_ref = float(self._t[self._end - 1]) - self._origin
+        kernels.track.spin_from_sums(
+            self._moments.prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
+        )
+
+    def quadratic_fit_into(self, index: int, out: Array) -> bool:
+        """The flight test's free quadratic from storage ``index`` to the newest into ``out``
+        (:func:`coreach.kernels.track.quadratic_from_sums`); False if singular."""
+        s_ref = float(self._t[self._end - 1]) - self._origin
+        return bool(kernels.track.quadratic_from_sums(self._moments.prefix, index, self._end, s_ref, out))
+
+    def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
+        """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;
+        ``ok`` if both gaps are at most ``max_gap_s`` [s]."""
+        i = self._end - 1
+        if i - self._start < 1:
+            return False, self._p[i], self._p[i], 0.0, -1.0
+        t1, t0 = float(self._t[i]), float(self._t[i - 1])
+        return not (t1 - t0 > max_gap_s or t - t1 > max_gap_s), self._p[i], self._p[i - 1], t1, t0
+
+    def last_time(self) -> float:
+        """Time of the newest sample [s]."""
+        return float(self._t[self._end - 1])
+
+    def last_orientation(self) -> Array:
+        """Stored (not normalised) orientation of the newest sample."""
+        return self._q[self._end - 1]

@@ -1,0 +1,159 @@
+"""The measurement gate's expectation of the next sample, and the fused per-sample step.
+
+Where should the sample at ``t`` be? From the gate's fit of the flight (B2, or B3 with drag),
+else from the carried filter (C1); over short gaps, from the last two samples' own velocity
+when that is nearer the sample (a throwing hand accelerates at tens of m/s^2 and the carried
+filter, tuned for a walk, lags it by centimetres, so the throw would be rejected as jumps).
+:class:`~coreach.predict.hygiene.MeasurementFilter` tests the sample against it.
+
+A sample of the stream's usual types on a running track takes one compiled call,
+:func:`coreach.kernels.track.track_sample`: the same expectation, the filter's tests, the
+store's running sums and the carried filter's step, in the order the step-by-step path takes
+them (:meth:`TrackGate.step_on_track`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._lazy import lazy_module
+from coreach.predict.carried import ConstantVelocityFilter
+from coreach.predict.hygiene import MeasurementFilter
+from coreach.predict.pose_buffer import PoseBuffer
+from coreach.predict.track_fits import TrackFits
+from coreach.predict.tracker_config import RAW_GATE_GAP_S, TrackerConfig
+
+__all__ = ["TrackGate"]
+
+kernels = lazy_module("coreach.kernels")
+
+Array = NDArray[np.float64]
+
+_NO_CONTEXT = contextlib.nullcontext()
+
+
+class TrackGate:
+    """The gate's expected positions of one track (see the module)."""
+
+    def __init__(self, config: TrackerConfig, buffer: PoseBuffer, fits: TrackFits) -> None:
+        self._buffer = buffer
+        self._fits = fits
+        self._gravity = buffer.gravity
+        self._clock_step_s = float(config.filter.clock_step_s)
+        self._s_a = float(config.carried.acceleration_psd)
+        # The settings of the fused per-sample kernel (kernels.track.TRACK_CONFIG_SIZE).
+        self._track_par = np.array([
+            config.filter.clock_step_s, RAW_GATE_GAP_S, config.carried.acceleration_psd, config.carried.noise_std,
+            float(config.carried.max_velocity_std) ** 2, buffer.capacity,
+        ], dtype=np.float64)
+        # Own copies of the caller's sample: the kernels see one array type whatever the
+        # caller's layout (a read-only or strided view would compile anew).
+        self._p_in = np.empty(3)
+        self._q_in = np.empty(4)
+        self._pm = np.zeros(3)
+        self._out = np.empty(6)
+        self._no_fit = np.zeros(kernels.track.FIT_SIZE)
+        self._no_point = np.zeros(3)
+
+    def expected(self, t: float, model: str, carried: ConstantVelocityFilter, p_measured: Any = None) -> tuple[Array, Array]:
+        """Expected position [m] and its one-sigma [m] of the sample at ``t`` [s] (views of one
+        buffer, valid until the next call; the filter keeps neither).
+
+        Args:
+            t: Time of the sample [s], after the newest stored one.
+            model: The tracker's model now.
+            carried: The carried filter of the track.
+            p_measured: The sample's position as given (any type): the raw gate over short gaps
+                picks the nearer of its two expectations.
+        """
+        drag_fit = self._fits.gate_drag_fit(model)
+        if drag_fit is not None:
+            with np.errstate(all="ignore") if drag_fit.has_drag else _NO_CONTEXT:
+                p, _, _, std = drag_fit.predict_one(t)
+            assert std is not None
+            if math.isfinite(float(p.sum()) + float(std.sum())):
+                return p, std
+        closed = self._fits.gate_closed_form(model)
+        x, P, t_carried = carried.kernel_state
+        use_raw, p1, p0, t1, t0 = self._buffer.last_two(t, RAW_GATE_GAP_S)
+        pm = self._no_point
+        if use_raw:
+            use_raw = False
+            if p_measured is not None:
+                try:
+                    value = np.asarray(p_measured, dtype=np.float64)
+                    if value.shape == (3,):
+                        pm = self._pm
+                        pm[:] = value
+                        use_raw = True
+                except (TypeError, ValueError):
+                    pass
+        out = self._out
+        kernels.track.gate_prediction(
+            t, closed is not None, closed[0] if closed is not None else self._no_fit,
+            closed[1] if closed is not None else 0.0, self._gravity, x, P, t_carried, self._s_a,
+            use_raw, p1, p0, t1, t0, pm, out,
+        )
+        return out[:3], out[3:]
+
+    def expected_many(self, times: Array, model: str, carried: ConstantVelocityFilter) -> tuple[Array, Array]:
+        """Expected positions (m, 3) [m] and their one-sigma (m, 3) [m] at several ``times`` [s]:
+        the gate's fit, the carried filter where it has none or its roll-out is not finite."""
+        fit = self._fits.gate_fit(model)
+        if fit is not None:
+            with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
+                pos, _, std = fit.positions_velocities_std(times)
+            if math.isfinite(float(pos.sum()) + float(std.sum())):
+                return pos, std
+        pos, _, std = carried.predict(times)
+        return pos, std
+
+    def step_on_track(
+        self, t: float, p_in: Array, q_in: Array, model: str, carried: ConstantVelocityFilter, screen: MeasurementFilter,
+    ) -> bool:
+        """The usual sample (the stream's types, on the time line of a running track, passing the
+        gate) in one compiled call, :func:`coreach.kernels.track.track_sample`: the same
+        expectation, tests and updates as the step-by-step path, in the same order; the
+        filter's and the carried filter's bookkeeping follow. False, with nothing changed,
+        when the sample must take the steps (rejected, off the time line, the first of a
+        track, the store to compact, a gate failure pending)."""
+        state = screen.kernel_state
+        if state is None or not self._buffer.has_room() or not carried.initialized:
+            return False
+        dt = t - state[1]
+        if not (dt > 0.0 and dt <= self._clock_step_s):
+            return False
+        pin, qin = self._p_in, self._q_in
+        pin[:] = p_in
+        qin[:] = q_in
+        expected = self._out
+        gate_fit, params, t_ref = 0, self._no_fit, 0.0
+        closed = self._fits.gate_closed_form(model)
+        if closed is not None:
+            gate_fit, params, t_ref = 1, closed[0], closed[1]
+        else:
+            drag_fit = self._fits.gate_drag_fit(model)
+            if drag_fit is not None:
+                # A drag fit predicts in Python (its roll-out kernels are another file's).
+                with np.errstate(all="ignore") if drag_fit.has_drag else _NO_CONTEXT:
+                    p, _, _, std = drag_fit.predict_one(t)
+                assert std is not None
+                if math.isfinite(float(p.sum()) + float(std.sum())):
+                    expected[:3] = p
+                    expected[3:] = std
+                    gate_fit = 2
+        kernel_state = carried.kernel_state
+        verdict = self._buffer.append_screened(
+            t, pin, qin, gate_fit, params, t_ref, kernel_state, self._track_par, state, expected,
+        )
+        if verdict < 0 or not verdict & kernels.track.COMMITTED:
+            return False
+        screen.accepted_by_kernel(t, verdict)
+        if t > kernel_state[2]:
+            carried.stepped_to(t)
+        return True

@@ -1,0 +1,128 @@
+"""What the tracker answers: the state at a time and the predicted path, from the track's fits.
+
+Motion: the flight fit (B2, or B1 rolled out with drag) when ballistic, the carried filter
+(C1) otherwise, or when a drag roll-out is not finite (backwards in time a drag roll-out blows
+up after ``1 / (k |v|)`` s: a query that far in the past gets the carried model's answer rather
+than NaN). Orientation: rolled out with the spin fit (S1) for a flying object (or a carried one
+with ``carried_spin``), else the newest sample's, held (a person turns a box unpredictably).
+
+A drag-free or carried state is one compiled call (:meth:`TrackFits.state_into`), computed once
+per new sample and time (an :class:`~coreach.state.ObjectState` is immutable).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach._lazy import lazy_module
+from coreach.predict.ballistic import BallisticFit
+from coreach.predict.carried import ConstantVelocityFilter
+from coreach.predict.pose_buffer import PoseBuffer
+from coreach.predict.track_fits import TrackFits
+from coreach.state import ObjectState, PredictedPath
+
+__all__ = ["TrackOutput"]
+
+logger = logging.getLogger(__name__)
+
+kernels = lazy_module("coreach.kernels")
+
+Array = NDArray[np.float64]
+
+_NO_CONTEXT = contextlib.nullcontext()
+
+
+class TrackOutput:
+    """States and predicted paths of one track (see the module)."""
+
+    def __init__(self, buffer: PoseBuffer, fits: TrackFits, carried_spin: bool) -> None:
+        self._buffer = buffer
+        self._fits = fits
+        self._carried_spin = carried_spin
+        self._key: tuple[int, float] | None = None
+        self._value: ObjectState | None = None
+        # angular_acceleration of every state: zero, shared (read-only) by all of them.
+        self._zeros = np.zeros(3)
+        self._zeros.setflags(write=False)
+
+    def invalidate(self) -> None:
+        """The track changed (a new sample, a re-stamp, a restart): no cached state is valid."""
+        self._key = None
+
+    def _rolls(self, model: str) -> bool:
+        return model == "ballistic" or self._carried_spin
+
+    def held_orientation(self) -> Array:
+        """The newest sample's orientation, normalised."""
+        q = self._buffer.last_orientation()
+        return q / math.sqrt(float(q @ q))
+
+    def state(self, t: float, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> ObjectState:
+        """The state at ``t`` [s] (finite, checked by the caller) of ``model``.
+
+        For a ballistic object the acceleration is gravity plus drag (B1); for a carried one
+        it is zero (the model's expectation).
+        """
+        key = (n_accepted, t)
+        if self._key == key and self._value is not None:
+            return self._value
+        fits = self._fits
+        roll = self._rolls(model)
+        fit = None if model != "ballistic" or fits.closed_form else fits.fit(model, n_accepted)
+        if fit is None:
+            out = np.empty(kernels.track.STATE_SIZE)
+            finite = fits.state_into(t, model == "ballistic" and fits.closed_form, model, n_accepted, roll, carried, out)
+            pos, q, vel, acc, omega = out[0:3], out[3:7], out[7:10], out[10:13], out[13:16]
+        else:
+            pos, q, vel, acc, omega = self._drag_state(t, fit, model, n_accepted, roll, carried)
+            finite = math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum()))
+        if finite:
+            # Every field is computed here from validated samples: no second validation.
+            state = ObjectState.from_trusted(pos, q, vel, acc, omega, self._zeros, t)
+            self._key, self._value = key, state
+            return state
+        return ObjectState(position=pos, orientation=q, velocity=vel, acceleration=acc, angular_velocity=omega, time=t)
+
+    def _drag_state(
+        self, t: float, fit: BallisticFit, model: str, n_accepted: int, roll: bool, carried: ConstantVelocityFilter,
+    ) -> tuple[Array, Array, Array, Array, Array]:
+        with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
+            pos, vel, acc, _ = fit.predict_one(t, need_std=False)
+        if not math.isfinite(float(pos.sum()) + float(vel.sum()) + float(acc.sum())):
+            logger.debug("ballistic roll-out not finite at t=%.4f: carried model used", t)
+            p, v, _ = carried.predict([t])
+            pos, vel, acc = p[0], v[0], np.zeros(3)
+        if roll:
+            spin = self._fits.spin(model, n_accepted)
+            return pos, spin.orientation_at(t), vel, acc, spin.angular_velocity.copy()
+        return pos, self.held_orientation(), vel, acc, np.zeros(3)
+
+    def path(self, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> PredictedPath:
+        """Predicted poses at ``times`` [s] (m,) (validated 1-D; any, including past ones)."""
+        pos, vel, std = self._motion(times, self._fits.fit(model, n_accepted), carried)
+        if self._rolls(model):
+            ori = self._fits.spin(model, n_accepted).orientations(times)
+        else:
+            ori = np.tile(self.held_orientation(), (times.shape[0], 1))
+        t = times
+        if t.shape[0] > 0 and (t.shape[0] == 1 or bool((t[1:] > t[:-1]).all())) and np.isfinite(ori).all():
+            return PredictedPath.from_trusted(t, pos, ori, vel, std)
+        return PredictedPath(t, pos, ori, vel, std)
+
+    @staticmethod
+    def _motion(times: Array, fit: BallisticFit | None, carried: ConstantVelocityFilter) -> tuple[Array, Array, Array]:
+        """Positions [m], velocities [m/s] and position std [m] at ``times``, each (m, 3)."""
+        if fit is not None:
+            # Drag roll-outs may overflow backwards in time (handled below); drag-free cannot.
+            with np.errstate(all="ignore") if fit.has_drag else _NO_CONTEXT:
+                pos, vel, std = fit.positions_velocities_std(times)
+            # A sum is finite only if every term is.
+            if math.isfinite(float(pos.sum()) + float(vel.sum()) + float(std.sum())):
+                return pos, vel, std
+            logger.debug("ballistic roll-out not finite at the requested times: carried model used")
+        return carried.predict(times)
