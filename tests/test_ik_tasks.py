@@ -120,3 +120,24 @@ def test_convergence_ignores_a_turn_about_the_symmetry_axis_only() -> None:
     tasks.set_symmetry_axes(np.tile([0.0, 1.0, 0.0], (2, 1)))
     assert tasks.converged(p, about, p, q_t, 1e-5)
     assert not tasks.converged(p, across, p, q_t, 1e-5)
+
+
+def test_the_posture_task_s_error_is_mink_s_to_the_bit() -> None:
+    # JointPostureTask takes q - q_target for a model of hinges; mink's mj_differentiatePos of
+    # hinges is the same subtraction (divided by dt = 1), so the two are equal bit for bit.
+    from coreach.robots.ik.tasks import JointPostureTask
+
+    cfg = CellConfig.default()
+    ik = MultiArmIK(cfg)
+    ours = ik.tasks.posture_task
+    assert isinstance(ours, JointPostureTask)
+    theirs = mink.PostureTask(ik.model, cost=ours.cost)
+    with pytest.raises(mink.TargetNotSet):
+        JointPostureTask(ik.model, cost=1e-3).compute_error(ik.configuration)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        ik.fk(rng.uniform(ik.lower, ik.upper))
+        target = ik.configuration.q + rng.normal(size=ik.model.nq)
+        ours.set_target(target)
+        theirs.set_target(target)
+        np.testing.assert_array_equal(ours.compute_error(ik.configuration), theirs.compute_error(ik.configuration))

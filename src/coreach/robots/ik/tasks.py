@@ -12,7 +12,8 @@ more of its joint speed into the hand's motion (docs/core.md, "Grasp symmetry").
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import mink
 import mujoco
@@ -26,7 +27,7 @@ from .config import IKConfig
 
 kernels = lazy_module("coreach.kernels")
 
-__all__ = ["ArmTasks", "GraspFrameTask", "SYMMETRY_COST_FRACTION", "normalised_targets"]
+__all__ = ["ArmTasks", "GraspFrameTask", "JointPostureTask", "SYMMETRY_COST_FRACTION", "normalised_targets"]
 
 Array = NDArray[np.float64]
 
@@ -43,6 +44,19 @@ _FRAMES = {
     "body": (mujoco.mjtObj.mjOBJ_BODY, mujoco.mj_jacBody, "xpos", "xmat"),
     "geom": (mujoco.mjtObj.mjOBJ_GEOM, mujoco.mj_jacGeom, "geom_xpos", "geom_xmat"),
 }
+
+
+class _FrameView(NamedTuple):
+    """A frame task's frame in one ``MjData``: its id, MuJoCo's Jacobian function for it, its
+    position (3,) and rotation matrix (9,) rows, and a Jacobian buffer (6, nv)."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    frame_id: int
+    jacobian_of: Callable[..., None]
+    xpos: Array
+    xmat: Array
+    jac: Array
 
 
 class GraspFrameTask(mink.FrameTask):
@@ -77,8 +91,7 @@ class GraspFrameTask(mink.FrameTask):
         self.symmetry_axis: Array = np.zeros(3)
         #: The weight of the rotation about it, as a fraction of ``orientation_cost``.
         self.symmetry_fraction = SYMMETRY_COST_FRACTION
-        # The frame's id in the model it was last resolved in, and a Jacobian buffer (6, nv).
-        self._frame: tuple[mujoco.MjModel, int, Array] | None = None
+        self._frame: _FrameView | None = None
 
     def set_symmetry_axis(self, axis: ArrayLike | None, fraction: float = SYMMETRY_COST_FRACTION) -> None:
         """Weight the rotation about ``axis`` (3,) (frame coordinates; None: no axis) by
@@ -111,19 +124,26 @@ class GraspFrameTask(mink.FrameTask):
         weight[3:, 3:] = self.cost[3:, None] * turn
         return weight
 
-    def _resolve(self, model: mujoco.MjModel) -> tuple[int, Array]:
-        """The frame's id in ``model`` and a Jacobian buffer (6, nv) for it."""
-        cached = self._frame
-        if cached is not None and cached[0] is model:
-            return cached[1], cached[2]
-        obj = _FRAMES[self.frame_type][0]
+    def _view(self, configuration: mink.Configuration) -> _FrameView:
+        """The frame's arrays in the configuration's model and data (resolved once per data)."""
+        view = self._frame
+        data = configuration.data
+        if view is not None and view.data is data:
+            return view
+        model = configuration.model
+        obj, jacobian_of, pos_field, mat_field = _FRAMES[self.frame_type]
         name = self.frame_name
         frame_id = int(name) if isinstance(name, (int, np.integer)) else mujoco.mj_name2id(model, obj, name)
         if frame_id < 0:
             raise ConfigurationError("frame_name", name, f"a {self.frame_type} of the model")
         jac = np.zeros((6, model.nv))
-        self._frame = (model, frame_id, jac)
-        return frame_id, jac
+        # Rows of MjData's arrays are views that stay valid as long as the data lives.
+        view = _FrameView(
+            model, data, frame_id, jacobian_of, getattr(data, pos_field)[frame_id],
+            getattr(data, mat_field)[frame_id], jac,
+        )
+        self._frame = view
+        return view
 
     def compute_qp_residual(self, configuration: mink.Configuration) -> tuple[Array, Array, float]:
         """``(W J, W (-gain e), lm_damping |W (-gain e)|^2)``, mink's triple with the weight matrix
@@ -135,24 +155,15 @@ class GraspFrameTask(mink.FrameTask):
         target = self.transform_target_to_world
         if target is None:
             raise mink.TargetNotSet(type(self).__name__)
-        model, data = configuration.model, configuration.data
-        frame_id, jac = self._resolve(model)
-        _, jacobian_of, pos_field, mat_field = _FRAMES[self.frame_type]
-        jacobian_of(model, data, jac[:3], jac[3:], frame_id)
-        weighted_jacobian = np.empty((6, model.nv))
+        view = self._view(configuration)
+        jac = view.jac
+        view.jacobian_of(view.model, view.data, jac[:3], jac[3:], view.frame_id)
+        weighted_jacobian = np.empty(jac.shape)
         weighted_error = np.empty(6)
         mu = kernels.frame_residual(
-            target.wxyz_xyz,
-            getattr(data, pos_field)[frame_id],
-            getattr(data, mat_field)[frame_id],
-            jac,
-            self.cost,
-            self.symmetry_axis,
-            self.symmetry_fraction,
-            float(self.gain),
-            float(self.lm_damping),
-            weighted_jacobian,
-            weighted_error,
+            target.wxyz_xyz, view.xpos, view.xmat, jac, self.cost, self.symmetry_axis,
+            self.symmetry_fraction, float(self.gain), float(self.lm_damping),
+            weighted_jacobian, weighted_error,
         )
         return weighted_jacobian, weighted_error, mu
 
@@ -161,6 +172,31 @@ class GraspFrameTask(mink.FrameTask):
         jacobian, error, mu = self.compute_qp_residual(configuration)
         H = jacobian.T @ jacobian + mu * np.eye(jacobian.shape[1])
         return mink.Objective(H, -error @ jacobian)
+
+
+class JointPostureTask(mink.PostureTask):
+    """mink's ``PostureTask``, whose error on a model of hinge and slide joints only is the plain
+    difference ``q - q_target`` [rad] (mink's ``mj_differentiatePos`` of such joints, to the
+    bit), taken without the per-call set-up; on any other model it is mink's."""
+
+    def __init__(
+        self, model: mujoco.MjModel, cost: ArrayLike, gain: float = 1.0, lm_damping: float = 0.0
+    ) -> None:
+        super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
+        linear = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+        self._linear = bool(np.isin(model.jnt_type, linear).all())
+
+    def compute_error(self, configuration: mink.Configuration) -> Array:
+        """``q - q_target`` (nv,) (mink's ``q (-) q_target``).
+
+        Raises:
+            mink.TargetNotSet: No target yet.
+        """
+        if self.target_q is None:
+            raise mink.TargetNotSet(type(self).__name__)
+        if not self._linear:
+            return super().compute_error(configuration)
+        return configuration.data.qpos - self.target_q
 
 
 def normalised_targets(
@@ -211,7 +247,7 @@ class ArmTasks:
             task.set_target(mink.SE3.identity())
         self.posture_task: mink.PostureTask | None = None
         if config.posture_cost > 0.0:
-            self.posture_task = mink.PostureTask(model, cost=config.posture_cost)
+            self.posture_task = JointPostureTask(model, cost=config.posture_cost)
             self.posture_task.set_target(q_posture)
         self.tasks: list[mink.Task] = list(self.frame_tasks)
         #: Grasp-symmetry axes (n_arms, 3) in the site frames, or None (:meth:`set_symmetry_axes`).
