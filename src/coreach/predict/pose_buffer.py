@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -11,30 +9,12 @@ from coreach._lazy import lazy_module
 from coreach.predict.ballistic import BallisticConfig
 from coreach.predict.moments import WindowMoments, feature_rows
 
-__all__ = ["PoseBuffer", "StoreView"]
+__all__ = ["PoseBuffer"]
 
 # numba loads when the first buffer is filled (coreach._lazy).
 kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
-
-
-class StoreView(NamedTuple):
-    """The buffer's storage as the compiled kernels of :mod:`coreach.kernels.track` read it
-    (views, valid until the next append)."""
-
-    times: Array
-    """(2 capacity,) time stamps [s]; ``times[start:end]`` are the samples."""
-    quats: Array
-    """(2 capacity, 4) stored orientations (w, x, y, z), as measured (sign-aligned)."""
-    rvecs: Array
-    """(2 capacity, 3) the unwrapped rotation-vector track (S1) [rad]."""
-    prefix: Array
-    """(2 capacity + 1, N_FEATURES) prefix sums of :mod:`coreach.predict.moments`."""
-    start: int
-    end: int
-    origin: float
-    """Time origin of the sums [s]."""
 
 
 class PoseBuffer:
@@ -58,6 +38,8 @@ class PoseBuffer:
         self._q = np.empty((2 * capacity, 4))
         self._r = np.empty((2 * capacity, 3))
         self._moments = WindowMoments(2 * capacity)
+        # The prefix table is one array for the buffer's life (rebuilt in place on compaction).
+        self._prefix = self._moments.prefix
         self._g = np.array(gravity, dtype=np.float64)
         self._origin = 0.0
         self._start = 0
@@ -81,11 +63,6 @@ class PoseBuffer:
     def gravity(self) -> Array:
         """Gravity vector of the sums [m/s^2] (3,) (not a copy: read only)."""
         return self._g
-
-    @property
-    def kernel_view(self) -> StoreView:
-        """The storage for the compiled kernels, which only read it."""
-        return StoreView(self._t, self._q, self._r, self._moments.prefix, self._start, self._end, self._origin)
 
     def clear(self) -> None:
         self._start = self._end = 0
@@ -124,7 +101,7 @@ class PoseBuffer:
             self._origin = float(t)
         kernels.track.append_sample(
             float(t), p, q, self._g, self._origin, new_track, self._last_q, self._last_r, self._end,
-            self._t, self._p, self._q, self._r, self._moments.prefix,
+            self._t, self._p, self._q, self._r, self._prefix,
         )
         self._end += 1
 
@@ -139,7 +116,7 @@ class PoseBuffer:
         cfg, t_last, p_last, q_last, screen_out = screen
         verdict = int(kernels.track.track_sample(
             t, p, q, gate_fit, fit, fit_t_ref, self._g, x, P, t_carried, par, cfg, t_last, p_last, q_last,
-            self._origin, self._start, self._end, self._t, self._p, self._q, self._r, self._moments.prefix,
+            self._origin, self._start, self._end, self._t, self._p, self._q, self._r, self._prefix,
             self._last_q, self._last_r, expected, screen_out,
         ))
         if verdict >= 0 and verdict & kernels.track.COMMITTED:
@@ -179,7 +156,7 @@ class PoseBuffer:
         """The (B2) fit of the samples from ``t_start`` [s] to the newest into ``out``
         (:func:`coreach.kernels.track.ballistic_since`); False if singular (``out`` untouched)."""
         return bool(kernels.track.ballistic_since(
-            self._moments.prefix, self._t, self._start, self._end, self._origin, t_start, self._g,
+            self._prefix, self._t, self._start, self._end, self._origin, t_start, self._g,
             float(config.noise_prior_dof), float(config.noise_std), self._line, out,
         ))
 
@@ -189,14 +166,29 @@ class PoseBuffer:
         index = self.index_since(t_start)
         s_ref = float(self._t[self._end - 1]) - self._origin
         kernels.track.spin_from_sums(
-            self._moments.prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
+            self._prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
         )
+
+    def state_into(
+        self, t: float, config: BallisticConfig, fit_from: float, has_fit: bool, fit: Array, fit_t_ref: float,
+        spin_from: float, spin: Array, carried: tuple[Array, Array, float], roll_spin: bool, out: Array,
+    ) -> int:
+        """A state query at ``t`` [s] from the store in one compiled call
+        (:func:`coreach.kernels.track.track_state`: the refits asked for by a ``fit_from`` /
+        ``spin_from`` [s] that is not NaN, written into ``fit`` / ``spin``; then the state into
+        ``out``); returns its flags."""
+        x, P, t_carried = carried
+        return int(kernels.track.track_state(
+            t, self._prefix, self._t, self._q, self._r, self._start, self._end, self._origin, self._g,
+            float(config.noise_prior_dof), float(config.noise_std), fit_from, has_fit, fit, fit_t_ref, spin_from, spin,
+            x, P, t_carried, roll_spin, self._line, out,
+        ))
 
     def quadratic_fit_into(self, index: int, out: Array) -> bool:
         """The flight test's free quadratic from storage ``index`` to the newest into ``out``
         (:func:`coreach.kernels.track.quadratic_from_sums`); False if singular."""
         s_ref = float(self._t[self._end - 1]) - self._origin
-        return bool(kernels.track.quadratic_from_sums(self._moments.prefix, index, self._end, s_ref, out))
+        return bool(kernels.track.quadratic_from_sums(self._prefix, index, self._end, s_ref, out))
 
     def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
         """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;

@@ -63,8 +63,6 @@ class TrackFits:
         self._detector = detector
         self.closed_form = uses_closed_form(self._cfg)
         """True if the flight fit is the drag-free closed form (B2) from the running sums."""
-        self._noise_prior_dof = float(self._cfg.noise_prior_dof)
-        self._noise_std = float(self._cfg.noise_std)
         size = kernels.track.FIT_SIZE
         # Query fit: closed form in _par (valid if _has), or a drag fit object.
         self._par = np.zeros(size)
@@ -289,24 +287,20 @@ class TrackFits:
         spin_from = math.nan
         if roll and self._spin_at != n_accepted:
             spin_from = self._spin_start(model)
-        x, P, t_carried = carried.kernel_state
-        view = self._buffer.kernel_view
-        flags = int(kernels.track.track_state(
-            t, view.prefix, view.times, view.quats, view.rvecs, view.start, view.end, view.origin,
-            self._buffer.gravity, self._noise_prior_dof, self._noise_std,
-            fit_from, use_fit and self._has, self._par, self._t_ref, spin_from, self._spin_par,
-            x, P, t_carried, roll, self._line, out,
-        ))
+        flags = self._buffer.state_into(
+            t, self._cfg, fit_from, use_fit and self._has, self._par, self._t_ref, spin_from, self._spin_par,
+            carried.kernel_state, roll, out,
+        )
         if fit_from == fit_from:
             # A refit was asked for (fit_from not NaN).
             if flags & kernels.track.FIT_COMPUTED:
-                self._t_ref, self._has = float(view.times[view.end - 1]), True
+                self._t_ref, self._has = self._buffer.last_time(), True
             else:
                 logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", self._buffer.last_time())
             self._fit = None
             self._at = n_accepted
         if spin_from == spin_from:
-            self._spin_t_ref = float(view.times[view.end - 1])
+            self._spin_t_ref = self._buffer.last_time()
             self._spin = None
             self._spin_at = n_accepted
         return bool(flags & kernels.track.STATE_FINITE)

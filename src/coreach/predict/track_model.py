@@ -42,6 +42,7 @@ class TrackModel:
         self._gravity = buffer.gravity
         self._known = False
         self._model = "carried"
+        self._quadratic = np.empty(4)
 
     def invalidate(self) -> None:
         """The track or the detector changed: :attr:`model` is recomputed when next asked."""
@@ -71,9 +72,9 @@ class TrackModel:
         buf = self._buffer
         i = buf.index_since(t - self._choice.window_s)
         g = self._gravity
+        out = self._quadratic
 
         def flight_test() -> tuple[Array, float]:
-            out = np.empty(4)
             if not buf.quadratic_fit_into(i, out):
                 return np.full(3, np.nan), math.inf
             # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g.

@@ -49,6 +49,7 @@ class TrackOutput:
         # angular_acceleration of every state: zero, shared (read-only) by all of them.
         self._zeros = np.zeros(3)
         self._zeros.setflags(write=False)
+        self._state_size = int(kernels.track.STATE_SIZE)
 
     def invalidate(self) -> None:
         """The track changed (a new sample, a re-stamp, a restart): no cached state is valid."""
@@ -75,7 +76,7 @@ class TrackOutput:
         roll = self._rolls(model)
         fit = None if model != "ballistic" or fits.closed_form else fits.fit(model, n_accepted)
         if fit is None:
-            out = np.empty(kernels.track.STATE_SIZE)
+            out = np.empty(self._state_size)
             finite = fits.state_into(t, model == "ballistic" and fits.closed_form, model, n_accepted, roll, carried, out)
             pos, q, vel, acc, omega = out[0:3], out[3:7], out[7:10], out[10:13], out[13:16]
         else:
