@@ -89,6 +89,26 @@ def test_the_objective_is_mink_build_ik_s(ik: MultiArmIK) -> None:
     ik.set_posture(CellConfig.default().q_home)
 
 
+def test_residuals_written_in_place_and_copied_stack_into_mink_s_objective(ik: MultiArmIK) -> None:
+    """GraspFrameTasks write their rows into the stacked residual, mink's own tasks' rows are
+    copied in, in any order and growing the stack: mink.build_ik's objective all the same."""
+    rng = np.random.default_rng(8)
+    site = ik.kin.ee_site_names[0]
+    plain = mink.FrameTask(site, "site", position_cost=0.5, orientation_cost=0.2, lm_damping=0.1)
+    posture = mink.PostureTask(ik.model, cost=0.05)
+    posture.set_target(ik.configuration.q)
+    for order in ([plain, *ik.tasks.frame_tasks, posture], [*ik.tasks.frame_tasks, posture, plain]):
+        qp = TickQP(ik.model.nv, ik.config.lm_damping)
+        for _ in range(3):
+            _random_problem(ik, rng)
+            turn, shift = mink.SO3.exp(rng.normal(size=3)), rng.uniform(-0.5, 0.5, 3)
+            plain.set_target(mink.SE3.from_rotation_and_translation(turn, shift))
+            qp.set_objective(ik.configuration, order)
+            problem = mink.build_ik(ik.configuration, order, DT, ik.config.lm_damping, [])
+            np.testing.assert_allclose(qp.H, problem.P, rtol=1e-12, atol=1e-13)
+            np.testing.assert_allclose(qp.c, problem.q, rtol=1e-12, atol=1e-13)
+
+
 def test_a_constant_task_is_a_constant_hessian_block_with_damping_and_lm_term() -> None:
     """A posture task with its own LM damping and gain, declared constant: mink's objective at
     every configuration; left out of the tasks it is refused."""

@@ -141,6 +141,11 @@ class TickQP:
             (at the first :meth:`set_objective`), then each tick only their error ``e`` (the
             target may change), which enters as ``c -= W^T (cost * -gain * e)``.
 
+    A task with a method ``write_qp_residual(configuration, jacobian_out, error_out) -> mu``
+    and ``k`` rows (:class:`~coreach.robots.ik.tasks.GraspFrameTask`) writes its weighted
+    residual straight into its rows of the stacked ``(W, e)``; the others' residuals are copied
+    in.
+
     Call :meth:`set_objective` once per tick (the configuration and the task targets set), then
     :meth:`solve` for each set of limits to try.
 
@@ -182,6 +187,9 @@ class TickQP:
         # Hessian (damping and the constant tasks' W^T W), and per constant task
         # (task, W^T diag(gain cost) (nv, k), gain cost (k,), lm_damping).
         self._H0: Array | None = None
+        # The tasks' weighted residuals, stacked (rows, nv) and (rows,), kept from tick to tick.
+        self._W = np.zeros((0, nv))
+        self._e = np.zeros(0)
         self._constant_terms: dict[int, tuple[mink.Task, Array, Array, float]] = {}
 
     def _reserve(self, rows: int) -> None:
@@ -194,6 +202,15 @@ class TickQP:
         self.upper = self._bupper[:nv]
         self.lower = self._blower[:nv]
         self._capacity = rows
+
+    def _grow(self, rows: int) -> tuple[Array, Array]:
+        """The stacked residual buffers ``(W (rows, nv), e (rows,))`` or larger, the rows written
+        so far kept."""
+        W, e = np.zeros((rows, self.nv)), np.zeros(rows)
+        W[: self._e.shape[0]] = self._W
+        e[: self._e.shape[0]] = self._e
+        self._W, self._e = W, e
+        return W, e
 
     def _build_constant_objective(self, configuration: mink.Configuration) -> Array:
         """The constant Hessian ``damping I + sum W^T W`` of the constant tasks, and their
@@ -218,29 +235,41 @@ class TickQP:
                 is part of the constant Hessian).
         """
         H0 = self._H0 if self._H0 is not None else self._build_constant_objective(configuration)
-        jacobians, errors, dense, constant = [], [], [], []
+        dense, constant = [], []
         mu = 0.0
+        rows = 0  # the rows of the stacked residual (W, e) written so far
+        W, e = self._W, self._e
         terms = self._constant_terms
         for task in tasks:
             term = terms.get(id(task))
             if term is not None:
                 constant.append(term)
                 continue
+            write = getattr(task, "write_qp_residual", None)
+            if write is not None:
+                k = task.k
+                if rows + k > e.shape[0]:
+                    W, e = self._grow(rows + k)
+                mu += write(configuration, W[rows : rows + k], e[rows : rows + k])
+                rows += k
+                continue
             residual = task.compute_qp_residual(configuration)
             if residual is None:
                 dense.append(task.compute_qp_objective(configuration))
-            else:
-                jacobians.append(residual[0])
-                errors.append(residual[1])
-                mu += residual[2]
+                continue
+            k = residual[1].shape[0]
+            if rows + k > e.shape[0]:
+                W, e = self._grow(rows + k)
+            W[rows : rows + k] = residual[0]
+            e[rows : rows + k] = residual[1]
+            mu += residual[2]
+            rows += k
         if len(constant) != len(terms):
             raise ValueError("tasks: every constant task of the TickQP is expected among them")
         H, c = self.H, self.c
-        if jacobians:
+        if rows:
             # H = W^T W + mu I and c = -W^T e in one compiled pass.
-            W = jacobians[0] if len(jacobians) == 1 else np.concatenate(jacobians)
-            e = errors[0] if len(errors) == 1 else np.concatenate(errors)
-            kernels.gram(W, e, mu, H, c)
+            kernels.gram(W[:rows], e[:rows], mu, H, c)
             H += H0
         else:
             np.copyto(H, H0)

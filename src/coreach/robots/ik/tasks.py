@@ -152,20 +152,32 @@ class GraspFrameTask(mink.FrameTask):
         Raises:
             mink.TargetNotSet: No target yet.
         """
+        weighted_jacobian = np.empty((self.k, configuration.model.nv))
+        weighted_error = np.empty(self.k)
+        mu = self.write_qp_residual(configuration, weighted_jacobian, weighted_error)
+        return weighted_jacobian, weighted_error, mu
+
+    def write_qp_residual(
+        self, configuration: mink.Configuration, jacobian_out: Array, error_out: Array
+    ) -> float:
+        """:meth:`compute_qp_residual` written into ``jacobian_out`` (6, nv) and ``error_out``
+        (6,) (C-contiguous), returning ``mu`` (how :class:`~coreach.robots.ik.qp.TickQP` stacks
+        the residuals without copying them).
+
+        Raises:
+            mink.TargetNotSet: No target yet.
+        """
         target = self.transform_target_to_world
         if target is None:
             raise mink.TargetNotSet(type(self).__name__)
         view = self._view(configuration)
         jac = view.jac
         view.jacobian_of(view.model, view.data, jac[:3], jac[3:], view.frame_id)
-        weighted_jacobian = np.empty(jac.shape)
-        weighted_error = np.empty(6)
-        mu = kernels.frame_residual(
+        return kernels.frame_residual(
             target.wxyz_xyz, view.xpos, view.xmat, jac, self.cost, self.symmetry_axis,
             self.symmetry_fraction, float(self.gain), float(self.lm_damping),
-            weighted_jacobian, weighted_error,
+            jacobian_out, error_out,
         )
-        return weighted_jacobian, weighted_error, mu
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
         """The same objective as :meth:`compute_qp_residual`, as ``(H, c)``."""
