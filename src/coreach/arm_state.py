@@ -27,17 +27,15 @@ measured state. The lag can be estimated online from the two streams (:attr:`lag
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
 from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
-from coreach import so3
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
 
-# The quaternion steps of both updates are compiled (the numpy forms cost ~100 us a tick).
+# The quaternion steps are compiled (the numpy forms cost ~100 us a tick, the lag-aware ~300).
 kernels = lazy_module("coreach.kernels")
 
 __all__ = ["ArmStateEstimator", "ArmStateFilter", "LagAwareArmState", "make_arm_state"]
@@ -201,10 +199,28 @@ class LagAwareArmState(ArmStateEstimator):
         """Forget the commands (after a hold): the next call returns the measurement. The lag
         estimate is the robot's and is kept."""
         self._t: float | None = None
-        # (target time [s], p (n, 3), q (n, 4), v (n, 3), w (n, 3)) of the commands, oldest first.
-        self._hist: deque[tuple[float, Array, Array, Array, Array]] = deque()
+        # The commands, a ring (coreach.kernels.arm_state): target times [s], p, q, v, w.
+        self._times = np.empty(0)
+        self._P = self._Q = self._V = self._W = np.empty((0, 0, 0))
+        self._start = self._count = 0
         self._x_p: Array | None = None
         self._x_q: Array | None = None
+
+    def _push(self, t: float, p: Array, q: Array, v: Array, w: Array) -> None:
+        cap = self._times.shape[0]
+        if self._count == cap:
+            order = (self._start + np.arange(self._count)) % cap if cap else np.arange(0)
+            new = max(16, 2 * cap)
+            n = p.shape[0]
+            times, P, Q, V, W = np.zeros(new), np.zeros((new, n, 3)), np.zeros((new, n, 4)), np.zeros((new, n, 3)), np.zeros((new, n, 3))
+            if cap:
+                times[:cap], P[:cap], Q[:cap] = self._times[order], self._P[order], self._Q[order]
+                V[:cap], W[:cap] = self._V[order], self._W[order]
+            self._times, self._P, self._Q, self._V, self._W = times, P, Q, V, W
+            self._start, cap = 0, new
+        k = (self._start + self._count) % cap
+        self._times[k], self._P[k], self._Q[k], self._V[k], self._W[k] = t, p, q, v, w
+        self._count += 1
 
     def expected(self, t: float) -> tuple[Array, Array, Array, Array]:
         """The commanded ``(p, q, v, w)`` that targeted time ``t`` [s] (loop time since the
@@ -213,21 +229,14 @@ class LagAwareArmState(ArmStateEstimator):
         Raises:
             InvalidInputError: Nothing recorded since the last reset.
         """
-        h = self._hist
-        if not h:
+        if self._count == 0:
             raise InvalidInputError("expected", t, "a call with the measured state first")
-        if t <= h[0][0]:
-            return h[0][1], h[0][2], h[0][3], h[0][4]
-        for i in range(len(h) - 1, 0, -1):
-            t0 = h[i - 1][0]
-            if t0 <= t:
-                t1, p1, q1, v1, w1 = h[i]
-                if t >= t1:
-                    return p1, q1, v1, w1
-                _, p0, q0, v0, w0 = h[i - 1]
-                f = (t - t0) / (t1 - t0)
-                return p0 + f * (p1 - p0), so3.quat_slerp(q0, q1, f), v0 + f * (v1 - v0), w0 + f * (w1 - w0)
-        return h[0][1], h[0][2], h[0][3], h[0][4]  # pragma: no cover (t0 <= t holds at i = 1)
+        n = self._P.shape[1]
+        p, q, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+        kernels.lagged_command(
+            self._times, self._P, self._Q, self._V, self._W, self._start, self._count, float(t), p, q, v, w
+        )
+        return p, q, v, w
 
     def __call__(
         self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
@@ -244,27 +253,28 @@ class LagAwareArmState(ArmStateEstimator):
         Returns:
             ``(p, q, v, w)`` of the same shapes.
         """
-        p_m, q_m = np.array(p_meas, dtype=np.float64), np.array(q_meas, dtype=np.float64)
-        v_m, w_m = np.array(v_meas, dtype=np.float64), np.array(w_meas, dtype=np.float64)
+        p_m = np.ascontiguousarray(p_meas, dtype=np.float64)
+        q_m = np.ascontiguousarray(q_meas, dtype=np.float64)
+        v_m = np.ascontiguousarray(v_meas, dtype=np.float64)
+        w_m = np.ascontiguousarray(w_meas, dtype=np.float64)
         if self._t is None:
             # Until the first command arrives the servos hold: that is the expected state.
             self._t = 0.0
-            self._hist.append((0.0, p_m, q_m, v_m, w_m))
-            self._x_p, self._x_q = p_m, q_m
+            self._push(0.0, p_m, q_m, v_m, w_m)
+            self._x_p, self._x_q = p_m.copy(), q_m.copy()
             return p_m.copy(), q_m.copy(), v_m.copy(), w_m.copy()
         self._t += dt
         p_e, q_e, v_e, w_e = self.expected(self._t - self._lag)
-        dev_p = p_m - p_e
+        k = (self._start + self._count - 1) % self._times.shape[0]
+        a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
+        n = p_m.shape[0]
+        p, q, v, w, dev_p = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        kernels.lag_aware_state(
+            p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, self._P[k], self._Q[k], self._V[k], self._W[k], a,
+            p, q, v, w, dev_p,
+        )
         if self.online:
             self._estimate(dev_p, v_e, dt)
-        _, p_c, q_c, v_c, w_c = self._hist[-1]
-        a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
-        # The deviation rotation in the world frame, composed onto the latest command.
-        dev_r = so3.quat_log(so3.quat_multiply(q_m, so3.quat_conjugate(q_e)))
-        q = so3.quat_normalize(so3.quat_multiply(so3.quat_exp(a * dev_r), q_c))
-        p = p_c + a * dev_p
-        v = v_c + a * (v_m - v_e)
-        w = w_c + a * (w_m - w_e)
         self._x_p, self._x_q = p, q
         return p.copy(), q.copy(), v, w
 
@@ -273,29 +283,28 @@ class LagAwareArmState(ArmStateEstimator):
         (the pose actually sent, as for :meth:`ArmStateFilter.commanded`)."""
         if self._t is None or self._x_p is None or self._x_q is None:
             return
-        p_cmd = np.array(p_cmd, dtype=np.float64)
+        p_cmd = np.asarray(p_cmd, dtype=np.float64)
         q_new, w_new = np.empty_like(self._x_q), np.empty((self._x_q.shape[0], 3))
         kernels.commanded_rotation(np.asarray(q_cmd, dtype=np.float64), self._x_q, dt, q_new, w_new)
         t_target = self._t + dt
-        self._hist.append((t_target, p_cmd, q_new, (p_cmd - self._x_p) / dt, w_new))
+        self._push(t_target, p_cmd, q_new, (p_cmd - self._x_p) / dt, w_new)
         # Keep one command at or before the longest lag, for the interpolation.
-        while len(self._hist) > 2 and self._hist[1][0] <= t_target - self.max_lag_s - dt:
-            self._hist.popleft()
+        cap = self._times.shape[0]
+        while self._count > 2 and self._times[(self._start + 1) % cap] <= t_target - self.max_lag_s - dt:
+            self._start = (self._start + 1) % cap
+            self._count -= 1
 
     def _estimate(self, dev_p: Array, v_e: Array, dt: float) -> None:
         forget = math.exp(-dt / self.window_s)
         self._s_lag *= forget
         self._s_w *= forget
         self._s_t *= forget
-        speed2 = np.einsum("ij,ij->i", v_e, v_e)
-        along = np.einsum("ij,ij->i", dev_p, v_e)
-        across2 = np.einsum("ij,ij->i", dev_p, dev_p) - along * along / np.maximum(speed2, 1e-300)
-        use = (speed2 > self.min_speed**2) & (across2 <= self.gate_m**2) & np.isfinite(along)
-        if not use.any():
-            return
         # Per tick and arm: lag = lag_hat - <dev, v> / |v|^2, weighted by |v|^2.
-        self._s_lag += float(np.sum(self._lag * speed2[use] - along[use]))
-        self._s_w += float(np.sum(speed2[use]))
+        num, den, used = kernels.lag_fit_terms(dev_p, v_e, self._lag, self.min_speed**2, self.gate_m**2)
+        if not used:
+            return
+        self._s_lag += num
+        self._s_w += den
         self._s_t += dt
         if self._s_t >= 0.02 and self._s_w > 0.0:
             self._lag = min(max(self._s_lag / self._s_w, 0.0), self.max_lag_s)

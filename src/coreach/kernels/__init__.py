@@ -13,6 +13,8 @@ One submodule per concept:
 - :mod:`~coreach.kernels.ds`: the planner's tick: the input check, the VO and arm DS step
   (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the attractor, the grasp-symmetry
   twist removal, the arm-state filter;
+- :mod:`~coreach.kernels.arm_state`: the lag-aware arm state (the lagged command, its deviation,
+  the online lag fit);
 - :mod:`~coreach.kernels.workspace`: the reachability mixture's scoring (the one mixture scorer)
   and the intercept search's frame scoring;
 - :mod:`~coreach.kernels.joints`: the control loop's command guard and the IK's objective,
@@ -35,7 +37,8 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import ds, flight, frames, joints, release, track, workspace, world
+from coreach.kernels import arm_state, ds, flight, frames, joints, release, track, workspace, world
+from coreach.kernels.arm_state import *  # noqa: F403
 from coreach.kernels.ds import *  # noqa: F403
 from coreach.kernels.flight import *  # noqa: F403
 from coreach.kernels.frames import *  # noqa: F403
@@ -45,7 +48,7 @@ from coreach.kernels.track import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, workspace, joints, frames, flight, release, track, world)
+MODULES = (ds, arm_state, workspace, joints, frames, flight, release, track, world)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

@@ -1,0 +1,169 @@
+"""Compiled kernels of the lag-aware arm state (numba, ``cache=True``): the command of one servo
+lag ago, interpolated in the recorded commands; the latest command corrected by the deviation of
+the measurement from it; and the online lag fit's per-tick terms (``coreach.LagAwareArmState``).
+
+Conventions: quaternions (w, x, y, z); per-arm arrays (n_arms, ...). The command history is a
+ring of ``capacity`` slots: ``times`` (capacity,) [s], ``P`` (capacity, n, 3) [m], ``Q``
+(capacity, n, 4), ``V`` (capacity, n, 3) [m/s], ``W`` (capacity, n, 3) [rad/s]; the oldest entry
+is at slot ``start``, ``count`` entries follow it in time order. The kernels trust their inputs.
+
+Each kernel has a pure-numpy twin in ``tests/test_kernels_arm_state.py`` that it equals to
+round-off.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["lagged_command", "lag_aware_state", "lag_fit_terms"]
+
+
+# --------------------------------------------------------------------------- SO(3), scalars
+@numba.njit(cache=True)
+def _half_angle_terms(angle2: float) -> tuple[float, float]:
+    """``cos(a / 2)`` and ``sin(a / 2) / a`` from ``a^2`` (Taylor series below 0.01 rad)."""
+    if angle2 < 1e-4:
+        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
+    angle = math.sqrt(angle2)
+    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+
+
+@numba.njit(cache=True)
+def _qmul(aw, ax, ay, az, bw, bx, by, bz):  # type: ignore[no-untyped-def]
+    """Hamilton product ``a * b``."""
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@numba.njit(cache=True)
+def _qexp(rx: float, ry: float, rz: float):  # type: ignore[no-untyped-def]
+    """Unit quaternion ``exp(r)`` of the rotation vector ``r`` [rad]."""
+    c, s = _half_angle_terms(rx * rx + ry * ry + rz * rz)
+    return c, s * rx, s * ry, s * rz
+
+
+@numba.njit(cache=True)
+def _qlog(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-def]
+    """Rotation vector [rad] of a unit quaternion, on the short way round."""
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 / max(w, 1e-12) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
+    return k * x, k * y, k * z
+
+
+# --------------------------------------------------------------------------- kernels
+@numba.njit(cache=True)
+def lagged_command(
+    times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray,
+    start: int, count: int, t: float,
+    p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
+) -> None:
+    """The command that targeted time ``t`` [s]: linear between the two recorded commands
+    around it (slerp on the short arc for the orientation), the oldest before them, the latest
+    after them. ``count`` >= 1."""
+    cap = times.shape[0]
+    lo = start
+    hi = start
+    f = 0.0
+    if t <= times[start]:
+        pass
+    else:
+        last = (start + count - 1) % cap
+        if t >= times[last]:
+            lo = last
+            hi = last
+        else:
+            # The lag is a few ticks: search from the newest end.
+            for k in range(count - 1, 0, -1):
+                i0 = (start + k - 1) % cap
+                if times[i0] <= t:
+                    lo = i0
+                    hi = (start + k) % cap
+                    f = (t - times[i0]) / (times[hi] - times[i0])
+                    break
+    for j in range(P.shape[1]):
+        for c in range(3):
+            p_out[j, c] = P[lo, j, c] + f * (P[hi, j, c] - P[lo, j, c])
+            v_out[j, c] = V[lo, j, c] + f * (V[hi, j, c] - V[lo, j, c])
+            w_out[j, c] = W[lo, j, c] + f * (W[hi, j, c] - W[lo, j, c])
+        aw, ax, ay, az = Q[lo, j, 0], Q[lo, j, 1], Q[lo, j, 2], Q[lo, j, 3]
+        if f == 0.0:
+            q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = aw, ax, ay, az
+            continue
+        bw, bx, by, bz = Q[hi, j, 0], Q[hi, j, 1], Q[hi, j, 2], Q[hi, j, 3]
+        rw, rx, ry, rz = _qmul(bw, bx, by, bz, aw, -ax, -ay, -az)
+        lx, ly, lz = _qlog(rw, rx, ry, rz)
+        ew, ex, ey, ez = _qexp(f * lx, f * ly, f * lz)
+        q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = _qmul(ew, ex, ey, ez, aw, ax, ay, az)
+
+
+@numba.njit(cache=True)
+def lag_aware_state(
+    p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
+    p_e: np.ndarray, q_e: np.ndarray, v_e: np.ndarray, w_e: np.ndarray,
+    p_c: np.ndarray, q_c: np.ndarray, v_c: np.ndarray, w_c: np.ndarray,
+    a: float,
+    p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray, dev_p: np.ndarray,
+) -> None:
+    """The latest command (``_c``) plus the fraction ``a`` of the measurement's (``_m``)
+    deviation from the expected state (``_e``): ``p = p_c + a (p_m - p_e)``, likewise ``v`` and
+    ``w``, and ``q = exp(a log(q_m conj(q_e))) q_c`` normalised (the deviation rotation in the
+    world frame). ``dev_p`` receives ``p_m - p_e``."""
+    for j in range(p_m.shape[0]):
+        for c in range(3):
+            d = p_m[j, c] - p_e[j, c]
+            dev_p[j, c] = d
+            p[j, c] = p_c[j, c] + a * d
+            v[j, c] = v_c[j, c] + a * (v_m[j, c] - v_e[j, c])
+            w[j, c] = w_c[j, c] + a * (w_m[j, c] - w_e[j, c])
+        dw, dx, dy, dz = _qmul(q_m[j, 0], q_m[j, 1], q_m[j, 2], q_m[j, 3], q_e[j, 0], -q_e[j, 1], -q_e[j, 2], -q_e[j, 3])
+        lx, ly, lz = _qlog(dw, dx, dy, dz)
+        ew, ex, ey, ez = _qexp(a * lx, a * ly, a * lz)
+        qw, qx, qy, qz = _qmul(ew, ex, ey, ez, q_c[j, 0], q_c[j, 1], q_c[j, 2], q_c[j, 3])
+        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        q[j, 0], q[j, 1], q[j, 2], q[j, 3] = qw / norm, qx / norm, qy / norm, qz / norm
+
+
+@numba.njit(cache=True)
+def lag_fit_terms(dev_p: np.ndarray, v_e: np.ndarray, lag: float, min_speed2: float, gate2: float):  # type: ignore[no-untyped-def]
+    """One tick's terms of the online lag fit: ``(sum(lag |v|^2 - <dev, v>), sum(|v|^2), used)``
+    over the arms whose expected speed squared exceeds ``min_speed2`` [m^2/s^2] and whose
+    deviation across the motion, squared, is within ``gate2`` [m^2] (NaN rows are skipped)."""
+    num = 0.0
+    den = 0.0
+    used = 0
+    for j in range(dev_p.shape[0]):
+        s2 = v_e[j, 0] * v_e[j, 0] + v_e[j, 1] * v_e[j, 1] + v_e[j, 2] * v_e[j, 2]
+        along = dev_p[j, 0] * v_e[j, 0] + dev_p[j, 1] * v_e[j, 1] + dev_p[j, 2] * v_e[j, 2]
+        d2 = dev_p[j, 0] * dev_p[j, 0] + dev_p[j, 1] * dev_p[j, 1] + dev_p[j, 2] * dev_p[j, 2]
+        if not (s2 > min_speed2) or not math.isfinite(along):
+            continue
+        if d2 - along * along / s2 > gate2:
+            continue
+        num += lag * s2 - along
+        den += s2
+        used += 1
+    return num, den, used
+
+
+def warm_up() -> None:
+    """Compile this module's kernels for the argument types ``coreach.LagAwareArmState`` passes."""
+    cap, n = 4, 2
+    times = np.arange(cap, dtype=np.float64)
+    P, V, W = np.zeros((cap, n, 3)), np.zeros((cap, n, 3)), np.zeros((cap, n, 3))
+    Q = np.zeros((cap, n, 4))
+    Q[:, :, 0] = 1.0
+    p, v, w, q = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4))
+    lagged_command(times, P, Q, V, W, 0, cap, 1.5, p, q, v, w)
+    dev = np.empty((n, 3))
+    lag_aware_state(p, q, v, w, p, q, v, w, p, q, v, w, 0.5, np.empty((n, 3)), np.empty((n, 4)),
+                    np.empty((n, 3)), np.empty((n, 3)), dev)
+    lag_fit_terms(dev, v, 0.01, 0.0025, 2.5e-5)

@@ -1,0 +1,101 @@
+"""coreach.kernels.arm_state against its pure-numpy twins (equal to round-off)."""
+
+import numpy as np
+import pytest
+
+from coreach import kernels, so3
+
+
+def _unit(rng, shape):
+    q = rng.normal(size=shape + (4,))
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _ring(rng, cap=8, count=6, start=5, n=3):
+    """A ring whose entries wrap around its end, at times 0.002 k, consecutive q on one side."""
+    times = np.full(cap, np.nan)
+    P, V, W = rng.normal(size=(cap, n, 3)), rng.normal(size=(cap, n, 3)), rng.normal(size=(cap, n, 3))
+    Q = _unit(rng, (cap, n))
+    order = [(start + k) % cap for k in range(count)]
+    for k, slot in enumerate(order):
+        times[slot] = 0.002 * k
+        if k:
+            step = so3.quat_exp(rng.normal(scale=0.05, size=(n, 3)))
+            Q[slot] = so3.quat_multiply(step, Q[order[k - 1]])
+    return times, P, Q, V, W, start, count, order
+
+
+def lagged_command_ref(times, P, Q, V, W, order, t):
+    ts = np.array([times[i] for i in order])
+    if t <= ts[0]:
+        i = order[0]
+        return P[i], Q[i], V[i], W[i]
+    if t >= ts[-1]:
+        i = order[-1]
+        return P[i], Q[i], V[i], W[i]
+    k = int(np.searchsorted(ts, t, side="right"))
+    lo, hi = order[k - 1], order[k]
+    f = (t - ts[k - 1]) / (ts[k] - ts[k - 1])
+    lerp = lambda A: A[lo] + f * (A[hi] - A[lo])  # noqa: E731
+    return lerp(P), so3.quat_slerp(Q[lo], Q[hi], f), lerp(V), lerp(W)
+
+
+def lag_aware_state_ref(m, e, c, a):
+    (p_m, q_m, v_m, w_m), (p_e, q_e, v_e, w_e), (p_c, q_c, v_c, w_c) = m, e, c
+    dev_r = so3.quat_log(so3.quat_multiply(q_m, so3.quat_conjugate(q_e)))
+    q = so3.quat_normalize(so3.quat_multiply(so3.quat_exp(a * dev_r), q_c))
+    return p_c + a * (p_m - p_e), q, v_c + a * (v_m - v_e), w_c + a * (w_m - w_e), p_m - p_e
+
+
+def lag_fit_terms_ref(dev, v, lag, min_speed2, gate2):
+    s2 = np.einsum("ij,ij->i", v, v)
+    along = np.einsum("ij,ij->i", dev, v)
+    across2 = np.einsum("ij,ij->i", dev, dev) - along**2 / np.maximum(s2, 1e-300)
+    use = (s2 > min_speed2) & (across2 <= gate2) & np.isfinite(along)
+    return float(np.sum(lag * s2[use] - along[use])), float(np.sum(s2[use])), int(use.sum())
+
+
+def _same_rotation(a, b):
+    """Equal up to the sign of the quaternion (arccos in quat_angle resolves only ~1e-8 rad)."""
+    return np.all(np.minimum(np.abs(a - b).max(-1), np.abs(a + b).max(-1)) < 1e-12)
+
+
+@pytest.mark.parametrize("t", [-1.0, 0.0, 0.0007, 0.002, 0.0031, 0.0079, 0.01, 0.5])
+def test_lagged_command_equals_its_twin_across_the_ring_end(t):
+    rng = np.random.default_rng(11)
+    times, P, Q, V, W, start, count, order = _ring(rng)
+    n = P.shape[1]
+    out = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+    kernels.lagged_command(times, P, Q, V, W, start, count, t, *out)
+    ref = lagged_command_ref(times, P, Q, V, W, order, t)
+    for k in (0, 2, 3):
+        assert np.allclose(out[k], ref[k], atol=1e-12, rtol=0)
+    assert _same_rotation(out[1], ref[1])
+    assert np.allclose(np.linalg.norm(out[1], axis=-1), 1.0, atol=1e-12)
+
+
+def test_lag_aware_state_equals_its_twin():
+    rng = np.random.default_rng(12)
+    n = 3
+    for a in (0.0, 0.02, 0.5, 1.0):
+        m, e, c = ((rng.normal(size=(n, 3)), _unit(rng, (n,)), rng.normal(size=(n, 3)), rng.normal(size=(n, 3)))
+                   for _ in range(3))
+        out = [np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))]
+        kernels.lag_aware_state(*m, *e, *c, a, *out)
+        ref = lag_aware_state_ref(m, e, c, a)
+        for k in (0, 2, 3, 4):
+            assert np.allclose(out[k], ref[k], atol=1e-12, rtol=0)
+        assert _same_rotation(out[1], ref[1])
+
+
+def test_lag_fit_terms_equal_their_twin_and_skip_gated_and_nan_rows():
+    rng = np.random.default_rng(13)
+    v = rng.normal(size=(6, 3))
+    v[0] *= 1e-3  # too slow
+    dev = -0.01 * v + rng.normal(scale=1e-4, size=(6, 3))
+    dev[1] += np.cross(v[1], [0.0, 0.0, 1.0]) * 0.1  # far across the motion: gated
+    dev[2] = np.nan
+    got = kernels.lag_fit_terms(dev, v, 0.008, 0.05**2, 0.005**2)
+    want = lag_fit_terms_ref(dev, v, 0.008, 0.05**2, 0.005**2)
+    assert got[2] == want[2] == 3
+    assert got[0] == pytest.approx(want[0], rel=1e-12) and got[1] == pytest.approx(want[1], rel=1e-12)
