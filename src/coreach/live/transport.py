@@ -363,6 +363,11 @@ class UdpRobotPort:
                     "speed_limits", speed_limits, f"positive speed limits of shape {self._shape} [rad/s]"
                 )
             self._speed = sp
+            # The common case's check in place (no arrays made per command): the positions'
+            # distance from the state beyond the allowance, in seconds at the speed limits.
+            self._inv_speed = 1.0 / sp
+            self._reach = np.empty_like(sp)
+            self._over = np.empty_like(sp)
         if not (math.isfinite(period) and period > 0):
             raise ConfigurationError("period", period, "a control period > 0 [s]")
         if not (math.isfinite(tracking_allowance) and tracking_allowance >= 0):
@@ -492,7 +497,21 @@ class UdpRobotPort:
         # the last interval between commands (a late loop's commands cover more time).
         horizon = max(self._period, now - self._last_sent) if math.isfinite(self._last_sent) else self._period
         self._last_sent = now
-        window = speed * (max(age, 0.0) + horizon) + self._allowance
+        reach_s = max(age, 0.0) + horizon
+        # Fast path, in place: max((|q - q_state| - allowance) / speed) and max(|qd| / speed)
+        # clearly inside their bounds pass the command as it is; near a bound (a rounding
+        # apart) or beyond, the exact check below decides. NaN fails the comparisons.
+        d, e = self._reach, self._over
+        if q.shape == d.shape and qd.shape == d.shape:
+            np.subtract(q, state.q, out=d)
+            np.abs(d, out=d)
+            d -= self._allowance
+            d *= self._inv_speed
+            np.abs(qd, out=e)
+            e *= self._inv_speed
+            if d.max() <= reach_s * (1.0 - 1e-9) and e.max() <= 1.0 - 1e-9:
+                return q, qd
+        window = speed * reach_s + self._allowance
         lo, hi = state.q - window, state.q + window
         # The arrays' own reductions, not np.any: the module-level wrapper costs as much again.
         if (q < lo).any() or (q > hi).any():
