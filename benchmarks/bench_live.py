@@ -13,6 +13,10 @@ cell judges the task, then the loop is stopped with SIGINT. Reported next to the
 ``mocap_to_command_ms`` (p50/p99), ``max_joint_speed_ratio`` (measured in the cell). Percentiles
 are per run; a figure is the median over the runs for p50 and the worst run for p99 and p99.9
 (``p99_median_run`` next to it: the typical run), so one starved run shows.
+``tick_compute_us`` (median run's p50, worst and median run's p99) and ``tick_stage_cpu_us``:
+the loop's per-stage thread CPU time (``coreach.loop.StageProfile``: state, mocap, tracker,
+intercept, kinematics, planner, ik, guard, send, after_send, after_tick, and before_send: tick
+start to the command's send), medians over the runs, and what the tail ticks did.
 ``cell_mocap_send_late_us``: how late the cell sent each frame after its delivery time (capture +
 the mocap model's latency), worst run: the part of the latency that is the test rig's, not the
 loop's.
@@ -182,6 +186,7 @@ def run_once(
         "malformed_dropped": _dropped(loop),
         "clock": loop.get("clock", {}),
         "tick_compute_us": loop.get("tick_compute_us"),
+        "tick_stage_us": loop.get("tick_stage_us"),
         "periods": loop.get("clock", {}).get("tick_period_us"),
         "mocap_to_command_ms": loop.get("mocap_to_command_ms"),
         "robot": loop.get("robot"),
@@ -216,6 +221,28 @@ def _median_run(tables: list[dict[str, Any] | None], key: str) -> float | None:
     """The median over the runs of the per-run figure ``key`` (the typical run)."""
     vals = [t[key] for t in tables if t and t.get(key) is not None]
     return float(np.median(vals)) if vals else None
+
+
+def stage_cpu(profiles: list[dict[str, Any] | None]) -> dict[str, Any] | None:
+    """Per stage of the loop's tick (``tick_stage_us`` of each run's summary): the thread CPU
+    time's p50 and p99 [us], medians over the runs, and the share of the tail ticks (above the
+    run's p99 of the CPU time before the send) with a new frame and with a search before it."""
+    profiles = [p for p in profiles if p and p.get("stages")]
+    if not profiles:
+        return None
+    out: dict[str, Any] = {}
+    for name in profiles[0]["stages"]:
+        cpu = [p["stages"][name]["cpu"] for p in profiles]
+        out[name] = {
+            "p50": _median_run(cpu, "p50"),
+            "p99": _median_run(cpu, "p99"),
+            "n": int(sum(c["n"] for c in cpu)),
+        }
+    tails = [p["tail"]["tail"] for p in profiles if p.get("tail")]
+    out["tail_fresh_frame"] = _median_run(tails, "fresh_frame")
+    out["tail_replan_before_send"] = _median_run(tails, "replan_before_send")
+    out["tail_ik_fallback"] = _median_run(tails, "ik_fallback")
+    return out
 
 
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -264,6 +291,12 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "p99_median_run": _median_run([r.get("cell_mocap_send_late_us") for r in runs], "p99"),
         },
         "max_joint_speed_ratio": float(max(ratios)) if ratios else None,
+        "tick_compute_us": {
+            "p50": _median_run([r.get("tick_compute_us") for r in runs], "p50"),
+            "p99": _worst([r.get("tick_compute_us") for r in runs], "p99"),
+            "p99_median_run": _median_run([r.get("tick_compute_us") for r in runs], "p99"),
+        },
+        "tick_stage_cpu_us": stage_cpu([r.get("tick_stage_us") for r in runs]),
         # The robot side: how late the cell's cycle ran, and how its interpolator treated the
         # loop's commands (passed as they are or extrapolated; delayed: passed a little late;
         # interpolated: the catch-up path).

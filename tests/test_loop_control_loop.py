@@ -256,3 +256,70 @@ def test_bad_loop_settings_are_refused_naming_the_field():
     robot = KinematicRobot()
     with pytest.raises(ConfigurationError, match="max_ticks"):
         _loop(robot, FixtureSource()).run(max_ticks=0)
+    with pytest.raises(ConfigurationError, match="loop.search_after_send"):
+        LoopConfig(search_after_send=1)
+
+
+class OrderedIntercept:
+    """A feasible intercept at the fixture; records each search's tick time and how many
+    commands the robot had received by then."""
+
+    def __init__(self, robot: KinematicRobot) -> None:
+        self.robot = robot
+        self.calls: list[tuple[float, int]] = []
+
+    def replan(self, path, t, p_ee, best_effort=False):
+        from types import SimpleNamespace
+
+        self.calls.append((t, len(self.robot.commands)))
+        return SimpleNamespace(feasible=True, p_object_in_world=P_OBJECT.copy(), q_object_in_world=Q_OBJECT.copy())
+
+
+def _searching_loop(search_after_send: bool):
+    from coreach.loop import EstimationStage
+
+    stages = build_stages("perturb", ScenarioConfig(), CELL, experiment_object("perturb"), "static", 0.0)
+    robot, source = KinematicRobot(), FixtureSource()
+    intercept = OrderedIntercept(robot)
+    est = EstimationStage(stages.estimation.tracker, intercept, replan_every=2)
+    clock = SimClock(DT, advance=robot.advance)
+    frames: list[int] = []  # tick indices with a new frame
+    polls = source.poll
+
+    def poll(now):
+        out = polls(now)
+        if out:
+            frames.append(int(round(now / DT)))
+        return out
+
+    source.poll = poll
+    loop = ControlLoop(clock, source, robot, est, stages.planning, stages.kinematics, stages.guard,
+                       LoopConfig(search_after_send=search_after_send))
+    loop.run(max_ticks=300)
+    return loop, robot, intercept, frames
+
+
+def test_once_tracking_a_search_due_at_a_frame_runs_after_the_next_ticks_send():
+    loop, robot, intercept, frames = _searching_loop(True)
+    assert loop.planning.started and len(intercept.calls) > 20
+    started = int(round(loop.planning.started_at / DT))
+    t0, n0 = intercept.calls[0]
+    # The first search, before the planner runs, is in its frame's tick before the send.
+    assert int(round(t0 / DT)) in frames and n0 == int(round(t0 / DT))
+    later = [(int(round(t / DT)), n) for t, n in intercept.calls if int(round(t / DT)) > started]
+    assert later
+    for k, n in later:
+        # The tick after a frame's, with that tick's command already sent (ticks 0..k).
+        assert k - 1 in frames and n == k + 1
+    # Every other frame's search, as before: the deferral drops none.
+    due = [k for k in frames if k > started + 1]
+    assert len(later) >= len(due) // 2 - 1
+
+
+def test_without_the_split_the_search_runs_in_the_frames_tick_before_its_send():
+    loop, robot, intercept, frames = _searching_loop(False)
+    assert len(intercept.calls) > 20
+    for t, n in intercept.calls:
+        k = int(round(t / DT))
+        assert k in frames and n == k
+

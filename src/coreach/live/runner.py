@@ -39,7 +39,7 @@ import numpy as np
 from coreach.exceptions import ConfigurationError
 from coreach.live.task import live_task
 from coreach.live.transport import Endpoint, PeerClock, UdpRobotPort
-from coreach.loop import ControlLoop, FixedRateClock
+from coreach.loop import ControlLoop, FixedRateClock, StageProfile
 from coreach.loop.control_loop import ExitReason, LoopConfig
 from coreach.robots.cell_config import CellConfig
 from coreach.sim.config import ScenarioConfig
@@ -84,6 +84,9 @@ class LiveOptions:
             through the same code (:func:`dry_run`): every compiled kernel is loaded for the
             argument types the loop passes and every first-call cost is paid there, not in the
             first ticks of the task.
+        stage_profile: Record each tick's per-stage wall and thread CPU time
+            (:class:`coreach.loop.StageProfile`, ~20 us a tick): ``tick_stage_us`` in the
+            summary, the per-tick columns in ``out_dir/tick_stages.npz``.
     """
 
     task: str
@@ -101,6 +104,7 @@ class LiveOptions:
     up_axis: str = "z"
     scale: float = 1.0
     dry_run: bool = True
+    stage_profile: bool = True
 
 
 class _Signals:
@@ -227,6 +231,7 @@ def run_live(
                 stages.kinematics,
                 stages.guard,
                 loop_config,
+                profile=StageProfile() if options.stage_profile else None,
             )
             signals.target(loop.request_stop)
             if out_dir is not None:
@@ -258,6 +263,8 @@ def run_live(
 
             stats = loop.run(after_tick=after_tick)
             summary.update(stats.as_dict())
+            if loop.profile is not None and out_dir is not None:
+                np.savez_compressed(out_dir / "tick_stages.npz", **loop.profile.arrays())
             summary["realtime"] = clock.realtime
             summary["signal"] = signals.received
             reason = ExitReason(stats.exit_reason)

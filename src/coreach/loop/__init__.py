@@ -7,7 +7,8 @@
 * :mod:`.estimation`: :class:`EstimationStage` (object tracker and intercept search);
 * :mod:`.planning`: :class:`PlanningStage` (planner, arm-state filter and IK);
 * :mod:`.safety`: :class:`CommandGuard`, the last check of every command;
-* :mod:`.control_loop`: :class:`ControlLoop`, one tick and a run, with per-run statistics.
+* :mod:`.control_loop`: :class:`ControlLoop`, one tick and a run, with per-run statistics;
+* :mod:`.profile`: :class:`StageProfile`, each tick's per-stage wall and thread CPU time.
 
 The package imports no simulator: the MuJoCo cell is one implementation of the ports
 (:mod:`coreach.sim.ports`). docs/loop.md describes how to wrap a robot driver.
@@ -26,6 +27,7 @@ from coreach.loop.ports import (
     RobotState,
     RobotStatus,
 )
+from coreach.loop.profile import StageProfile
 from coreach.loop.safety import CommandGuard, GuardCounters, JointLimits
 
 __all__ = [
@@ -54,5 +56,6 @@ __all__ = [
     "RobotState",
     "RobotStatus",
     "SimClock",
+    "StageProfile",
     "percentiles_us",
 ]

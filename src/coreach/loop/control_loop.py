@@ -42,8 +42,10 @@ from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
 from coreach.loop.clock import Clock, percentiles_us
 from coreach.loop.estimation import EstimationStage
+from coreach.loop import profile as _stages
 from coreach.loop.planning import Kinematics, PlanningStage
 from coreach.loop.ports import CommandMode, JointCommand, ObjectSource, RobotPort, RobotState, RobotStatus
+from coreach.loop.profile import StageProfile
 from coreach.loop.safety import CommandGuard
 
 __all__ = ["ControlLoop", "ExitReason", "LoopConfig", "LoopMode", "RunStats"]
@@ -89,17 +91,26 @@ class LoopConfig:
             for this long) is stale: the loop brakes from its last set-point.
         robot_timeout_s: After this long with a stale robot state [s], :meth:`ControlLoop.run`
             exits with ``ROBOT_TIMEOUT``.
+        search_after_send: Once the planner runs, an intercept search due at a new frame runs
+            on the next tick, after its command is sent, and its result steers the plan from
+            the tick after (two periods later than in the frame's tick): a tick then does at
+            most one of the frame's tracker update and the search before its send. False: the
+            search runs in the frame's tick, before its command (the order before issue 11's
+            tick split; the first search, before the planner starts, always runs at once).
     """
 
     max_object_age_s: float | None = None
     max_state_age_s: float | None = None
     robot_timeout_s: float | None = None
+    search_after_send: bool = True
 
     def __post_init__(self) -> None:
         for name in ("max_object_age_s", "max_state_age_s", "robot_timeout_s"):
             v = getattr(self, name)
             if v is not None:
                 check_range(f"loop.{name}", v, 1e-4, 3600.0)
+        if not isinstance(self.search_after_send, bool):
+            raise ConfigurationError("loop.search_after_send", self.search_after_send, "True or False")
         if self.robot_timeout_s is not None and self.max_state_age_s is None:
             raise ConfigurationError("loop.robot_timeout_s", self.robot_timeout_s, "set together with loop.max_state_age_s")
 
@@ -121,6 +132,9 @@ class RunStats:
         guard: :class:`coreach.loop.safety.GuardCounters` as a dict.
         stale_object_ticks, stale_state_ticks, invalid_states: Fault counts [ticks].
         robot: The robot port's counters. objects: The object source's counters.
+        tick_stage_us: With a :class:`~coreach.loop.profile.StageProfile`, its
+            :meth:`~coreach.loop.profile.StageProfile.summary` (per-stage wall and CPU time
+            [us]); else None.
     """
 
     exit_reason: str
@@ -135,6 +149,7 @@ class RunStats:
     invalid_states: int
     robot: dict[str, int]
     objects: dict[str, int]
+    tick_stage_us: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -153,6 +168,7 @@ class ControlLoop:
         kinematics: End-effector states from joint states.
         guard: The last check of every command.
         config: Fault handling.
+        profile: Record each tick's per-stage wall and CPU time (:mod:`coreach.loop.profile`).
     """
 
     def __init__(
@@ -165,6 +181,7 @@ class ControlLoop:
         kinematics: Kinematics,
         guard: CommandGuard,
         config: LoopConfig | None = None,
+        profile: StageProfile | None = None,
     ) -> None:
         self.clock = clock
         self.objects = objects
@@ -174,6 +191,8 @@ class ControlLoop:
         self.kinematics = kinematics
         self.guard = guard
         self.config = config or LoopConfig()
+        self.profile = profile
+        planning.profile = profile
         self._shape = guard.limits.shape
         self._mode = LoopMode.WAITING
         self._hold_q: Array | None = None
@@ -186,6 +205,10 @@ class ControlLoop:
         self._last_seq_time = -math.inf
         self._stale_since: float | None = None
         self._last_step_t: float | None = None
+        # An intercept search due at a frame, deferred to after the next tick's send: the tick
+        # index it was due in (None: none pending). The tick's end-effector states, for it.
+        self._search_due_tick: int | None = None
+        self._tick_ee: tuple[Array, Array, Array, Array] | None = None
         # Preallocation-free float buffers (no garbage-collected objects per tick).
         self._compute = array.array("d")
         self._latency = array.array("d")
@@ -243,6 +266,9 @@ class ControlLoop:
     def tick(self, t: float) -> JointCommand | None:
         """One control tick at loop time ``t`` [s]; returns the command sent (or None)."""
         t_begin = self.clock.now()
+        prof = self.profile
+        if prof is not None:
+            prof.begin()
         self._ticks += 1
         cfg = self.config
         raw = self.robot.read_state()
@@ -263,15 +289,26 @@ class ControlLoop:
             self._exit = ExitReason.ROBOT_FAULT
 
         est = self.estimation
+        if prof is not None:
+            prof.mark(_stages.STATE)
         samples = self.objects.poll(t)
+        if prof is not None:
+            prof.mark(_stages.MOCAP)
         fresh = est.feed(samples)
         obj = est.estimate(t, fresh)
+        if prof is not None:
+            prof.mark(_stages.TRACKER)
+            if fresh:
+                prof.flag(_stages.FRESH)
         ee: tuple[Array, Array, Array, Array] | None = None
+        self._tick_ee = None
         if state is not None and fresh and est.replan_due():
-            ee = self.kinematics.ee_state(state.q, state.qd)
-            result = est.replan(t, ee[0])
-            if result is not None:
-                self.planning.set_intercept(result)
+            if cfg.search_after_send and self.planning.started:
+                # The frame's command first; the search after the next tick's send.
+                self._search_due_tick = self._ticks
+            else:
+                ee = self._ee(state)
+                self._search(t, ee)
 
         object_stale = (
             cfg.max_object_age_s is not None and self.planning.started and est.object_age(t) > cfg.max_object_age_s
@@ -284,6 +321,8 @@ class ControlLoop:
             if self._last_state is None and self.guard.last is None:
                 self._commands["none"] += 1
                 self._finish(t_begin)
+                if prof is not None:
+                    prof.mark(_stages.AFTER_SEND)
                 return None
             q_ref = self._last_state.q if self._last_state is not None else self.guard.last[0]  # type: ignore[index]
             q_b, qd_b, at_rest = self.guard.brake(q_ref)
@@ -292,6 +331,8 @@ class ControlLoop:
                 self._mode = LoopMode.BRAKING
             mode = CommandMode.STOP if (self._stop_requested or self._exit is not ExitReason.RUNNING) else CommandMode.HOLD
             command = JointCommand(q_b, qd_b, None, t, self._next_seq(), mode, est.latest_capture_time)
+            if prof is not None:
+                prof.mark(_stages.GUARD)
             if self._stop_requested and at_rest and self._exit is ExitReason.RUNNING:
                 self._exit = ExitReason.STOP_REQUESTED
         else:
@@ -304,27 +345,63 @@ class ControlLoop:
             command = self._choose(t, state, obj, ee, fresh)
         if command is not None:
             self.robot.send_command(command)
+            sent_at = self.clock.now()
+            if prof is not None:
+                prof.mark(_stages.SEND)
+                prof.sent()
             self.last_command = command
             self._commands[_MODE_KEY[command.mode]] += 1
             if fresh and command.mode is CommandMode.TRACK:
-                self._latency.append(self.clock.now() - est.latest_capture_time)
+                self._latency.append(sent_at - est.latest_capture_time)
         else:
             self._commands["none"] += 1
+        # What does not feed this tick's command: the arm-state filter's record of it.
+        self.planning.settle()
+        if prof is not None:
+            prof.mark(_stages.AFTER_SEND)
+        due = self._search_due_tick
+        if due is not None and due < self._ticks and state is not None:
+            self._search_due_tick = None
+            self._search(t, self._tick_ee if self._tick_ee is not None else self._ee(state))
+        self._tick_ee = None
         self._finish(t_begin)
         return command
 
+    def _ee(self, state: RobotState) -> tuple[Array, Array, Array, Array]:
+        """End-effector states of the measured joints (once a tick)."""
+        ee = self.kinematics.ee_state(state.q, state.qd)
+        self._tick_ee = ee
+        if self.profile is not None:
+            self.profile.mark(_stages.KINEMATICS)
+        return ee
+
+    def _search(self, t: float, ee: tuple[Array, Array, Array, Array]) -> None:
+        """The intercept search at ``t`` [s] from the end-effector positions; a feasible result
+        goes to the planner."""
+        result = self.estimation.replan(t, ee[0])
+        if result is not None:
+            self.planning.set_intercept(result)
+        if self.profile is not None:
+            self.profile.mark(_stages.INTERCEPT)
+            self.profile.flag(_stages.REPLAN)
+
     def _choose(self, t: float, state: RobotState, obj: Any, ee: Any, fresh: bool) -> JointCommand | None:
         est, plan = self.estimation, self.planning
+        prof = self.profile
         if self._hold_q is not None:
             q, qd = self.guard.hold(self._hold_q, state.q)
+            if prof is not None:
+                prof.mark(_stages.GUARD)
             return JointCommand(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
         if not (plan.started or est.ready(obj)):
             q, qd = self.guard.hold(state.q, state.q)
+            if prof is not None:
+                prof.mark(_stages.GUARD)
             return JointCommand(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
         if obj is None:
             return None
         if ee is None:
-            ee = self.kinematics.ee_state(state.q, state.qd)
+            ee = self._ee(state)
         p_ee, q_ee, v_ee, w_ee = ee
         if not plan.started:
             plan.start(t, obj, p_ee, q_ee, est.last_intercept)
@@ -337,7 +414,10 @@ class ControlLoop:
         self._last_step_t = t
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
-        return JointCommand(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
+        command = JointCommand(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
+        if prof is not None:
+            prof.mark(_stages.GUARD)
+        return command
 
     def _brake_cause(self, state: RobotState | None, object_stale: bool) -> str:
         if self._stop_requested:
@@ -370,9 +450,17 @@ class ControlLoop:
             while True:
                 t = self.clock.wait_next_tick()
                 self.tick(t)
-                if after_tick is not None and after_tick(t):
-                    self._exit = ExitReason.COMPLETED if self._exit is ExitReason.RUNNING else self._exit
-                    break
+                prof = self.profile
+                if after_tick is not None:
+                    done = after_tick(t)
+                    if prof is not None:
+                        prof.mark(_stages.AFTER_TICK)
+                        prof.end()
+                    if done:
+                        self._exit = ExitReason.COMPLETED if self._exit is ExitReason.RUNNING else self._exit
+                        break
+                elif prof is not None:
+                    prof.end()
                 if self._exit is not ExitReason.RUNNING:
                     break
                 if max_ticks is not None and self._ticks >= max_ticks:
@@ -398,5 +486,6 @@ class ControlLoop:
             invalid_states=self.invalid_states,
             robot={k: int(v) for k, v in self.robot.counters().items()},
             objects={k: int(v) for k, v in self.objects.counters().items()},
+            tick_stage_us=None if self.profile is None else self.profile.summary(),
         )
 

@@ -13,6 +13,9 @@ Per tick (:meth:`PlanningStage.step`):
    the first from the measured joint angles;
 4. the feed-forward joint acceleration: the difference of two IK speeds over the tick, low-passed
    with ``feedforward_tau_s``, for a servo that adds the inertial torque ``M(q) qdd``.
+
+The arm-state filter's record of the pose the step commanded (:meth:`PlanningStage.settle`)
+feeds the next step, not this one: the loop makes it after the command's send.
 """
 
 from __future__ import annotations
@@ -27,6 +30,9 @@ from numpy.typing import NDArray
 from coreach.arm_state import ArmStateEstimator
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
+from coreach.loop.profile import IK as _IK
+from coreach.loop.profile import IK_FALLBACK as _IK_FALLBACK
+from coreach.loop.profile import PLANNER as _PLANNER
 from coreach.state import ObjectState
 
 __all__ = ["Kinematics", "PlanningStage", "PlanningTimers", "PlanStep"]
@@ -107,6 +113,12 @@ class PlanningStage:
         self.feedforward = bool(feedforward) and not self.perfect
         self._tau = check_range("feedforward_tau_s", feedforward_tau_s, 0.0, 10.0)
         self.timers = PlanningTimers()
+        # Set by a ControlLoop with a coreach.loop.profile.StageProfile: the planner and the IK
+        # are charged to their own stages.
+        self.profile: Any = None
+        self.last_ik_iterations = 0
+        # The pose the last step commanded, for the arm-state filter once the command is sent.
+        self._commanded: tuple[Array, Array, float] | None = None
         self._started_at: float | None = None
         self._inp: Any = None
         self._chained = False
@@ -145,8 +157,18 @@ class PlanningStage:
         if self.started:
             self.planner.set_intercept(intercept.p_object_in_world, intercept.q_object_in_world)
 
+    def settle(self) -> None:
+        """Record the last step's commanded pose in the arm-state filter (its part that does
+        not feed that step's command: the loop calls it after the send; :meth:`step` does it
+        first if it was not called)."""
+        c = self._commanded
+        if c is not None:
+            self._commanded = None
+            self.arm_filter.commanded(c[0], c[1], c[2])
+
     def resync(self) -> None:
         """The next IK solve starts from the measured angles (after a hold or a stop)."""
+        self._commanded = None
         self._chained = False
         self._qd_prev = None
         self._qdd = None
@@ -166,6 +188,8 @@ class PlanningStage:
                 come later, the plan then keeps pace with the object).
         """
         dt = self.dt if dt is None else dt
+        if self._commanded is not None:
+            self.settle()
         t0 = time.perf_counter()
         inp = self._inp
         inp.set_object(state)
@@ -175,14 +199,22 @@ class PlanningStage:
         inp.arm_velocity[:] = v_arm
         inp.arm_angular_velocity[:] = w_arm
         out = self.planner.update(inp, dt)
+        prof = self.profile
+        if prof is not None:
+            prof.mark(_PLANNER)
         t1 = time.perf_counter()
         if self._chained and not self.perfect:
             res = self.ik.solve_chained(out.position_next, out.orientation_next, dt)
         else:
             res = self.ik.solve(q_meas, out.position_next, out.orientation_next, dt)
             self._chained = True
-        self.arm_filter.commanded(res.position_reached, res.orientation_reached, dt)
+        self._commanded = (res.position_reached, res.orientation_reached, dt)
         t2 = time.perf_counter()
+        self.last_ik_iterations = res.iterations
+        if prof is not None:
+            prof.mark(_IK)
+            if res.iterations > 1:
+                prof.flag(_IK_FALLBACK)
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1
         qd_cmd = res.qd
