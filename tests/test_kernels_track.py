@@ -520,3 +520,81 @@ def test_the_compiled_flight_test_fit_equals_the_batch_fit_on_any_window(seed: i
     ref_a, ref_sigma = fit_acceleration(t, p)
     np.testing.assert_allclose(out[:3] + G, ref_a, rtol=1e-5, atol=1e-4)
     assert out[3] == pytest.approx(ref_sigma, rel=1e-4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    times=st.lists(st.floats(-10.0, 10.0), min_size=1, max_size=40, unique=True),
+    t_from=st.floats(-12.0, 12.0) | st.sampled_from([-math.inf, math.inf]),
+    cut=st.integers(0, 39),
+)
+def test_index_since_equals_searchsorted(times: list[float], t_from: float, cut: int) -> None:
+    arr = np.sort(np.array(times))
+    start = min(cut, arr.shape[0])
+    ref = start + int(np.searchsorted(arr[start:], t_from, side="left"))
+    assert tk.index_since(arr, start, arr.shape[0], t_from) == ref
+
+
+@pytest.mark.parametrize("t_from", [-math.inf, 3.05, 3.2, math.inf])
+def test_ballistic_since_equals_the_window_found_by_searchsorted(t_from: float) -> None:
+    t, p, q = _stream(8, 60)
+    origin = float(t[0])
+    times, _, _, _, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    got, ref = np.full(tk.FIT_SIZE, 7.0), np.full(tk.FIT_SIZE, 7.0)
+    i = int(np.searchsorted(times, t_from, side="left"))
+    ok_ref = tk.ballistic_from_sums(prefix, i, 60, float(t[-1]) - origin, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), ref)
+    ok = tk.ballistic_since(prefix, times, 0, 60, origin, t_from, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), got)
+    assert ok == ok_ref == (i < 59)
+    np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("refit", [True, False])
+@pytest.mark.parametrize("has_fit", [True, False])
+@pytest.mark.parametrize("roll", [True, False])
+def test_the_fused_state_kernel_equals_the_steps_it_replaced(refit: bool, has_fit: bool, roll: bool) -> None:
+    """track_state: the refits a state query needs and the state, in one call, bit for bit the
+    calls the tracker made one by one before (searchsorted, ballistic_from_sums,
+    spin_from_sums, state_at); a singular refit keeps the fit it was given."""
+    t, p, q = _stream(9, 50)
+    origin = float(t[0])
+    times, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    s_ref = float(t[-1]) - origin
+    x, P, t_c = np.array([p[-1], [0.5, 0.0, 0.1]]), np.array([[1e-6, 1e-6], [1e-6, 0.3]]), float(t[-1])
+    old_fit = np.linspace(0.1, 1.2, tk.FIT_SIZE)
+    old_spin = np.array([1.0, 0.0, 0.0, 0.0, 0.3, 0.1, -0.2, 0.01, 0.001])
+    fit_from, spin_from = float(t[20]) - 1e-6, float(t[30]) - 1e-6
+    for singular in (False, True):
+        tt = times.copy()
+        end = 50
+        if singular:
+            # Refit from the newest sample alone: one sample spans no time.
+            fit_from_k = float(tt[-1])
+        else:
+            fit_from_k = fit_from
+        t_eval = float(t[-1]) + 0.011
+        # The steps.
+        ref_fit, ref_spin, ref_out = old_fit.copy(), old_spin.copy(), np.empty(tk.STATE_SIZE)
+        ref_has, ref_t_ref = has_fit, 2.9
+        if refit:
+            i = int(np.searchsorted(tt[:end], fit_from_k, side="left"))
+            if tk.ballistic_from_sums(prefix, i, end, s_ref, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), ref_fit):
+                ref_has, ref_t_ref = True, float(tt[end - 1])
+            j = int(np.searchsorted(tt[:end], spin_from, side="left"))
+            tk.spin_from_sums(prefix, j, end, s_ref, quats[j], rv[j], np.empty(10), ref_spin)
+        ref_finite = tk.state_at(t_eval, ref_has, ref_fit, ref_t_ref, G, x, P, t_c, roll, ref_spin, float(tt[end - 1]),
+                                 quats[end - 1], ref_out)
+        # The fused call.
+        got_fit, got_spin, got_out = old_fit.copy(), old_spin.copy(), np.empty(tk.STATE_SIZE)
+        flags = tk.track_state(
+            t_eval, prefix, tt, quats, rv, 0, end, origin, G, cfg.noise_prior_dof, cfg.noise_std,
+            fit_from_k if refit else math.nan, has_fit, got_fit, 2.9, spin_from if refit else math.nan, got_spin,
+            x, P, t_c, roll, np.empty(10), got_out,
+        )
+        np.testing.assert_array_equal(got_fit, ref_fit)
+        np.testing.assert_array_equal(got_spin, ref_spin)
+        np.testing.assert_array_equal(got_out, ref_out)
+        assert bool(flags & tk.STATE_FINITE) == ref_finite
+        assert bool(flags & tk.FIT_COMPUTED) == (refit and not singular)
+        assert bool(flags & tk.FIT_SINGULAR) == (refit and singular)

@@ -1,0 +1,120 @@
+"""TrackGate: the gate's expectation of the next sample, and the fused per-sample step equal to the steps."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from coreach.predict.ballistic import BallisticConfig
+from coreach.predict.tracker import ObjectTracker, TrackerConfig
+from test_predict_tracker import _hostile_throw, _throw_stream
+
+
+@pytest.mark.parametrize("model, flight", [
+    ("ballistic", None), ("auto", None), ("carried", None), ("auto", BallisticConfig()),
+])
+def test_the_fused_per_sample_path_equals_the_step_by_step_path(model: str, flight: BallisticConfig | None) -> None:
+    """A sample of the stream's usual types goes through one compiled call
+    (kernels.track.track_sample); the same stream given as lists takes the steps one by one.
+    Acceptance, states, predictions, counters and diagnostics are identical, bit for bit."""
+    cfg = TrackerConfig(model=model) if flight is None else TrackerConfig(model=model, ballistic=flight)
+    t, p, q = _hostile_throw(4)
+    fused, steps = ObjectTracker(cfg), ObjectTracker(cfg)
+    for k in range(t.shape[0]):
+        assert fused.update(float(t[k]), p[k], q[k]) == steps.update(float(t[k]), p[k].tolist(), q[k].tolist()), k
+        if k % 5 == 0 and fused.ready:
+            a, b = fused.state(), steps.state()
+            for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=f"{name} at {k}")
+            horizon = t[k] + np.linspace(0.0, 0.5, 4)
+            np.testing.assert_array_equal(fused.predict(horizon).positions, steps.predict(horizon).positions)
+    assert fused.counters == steps.counters
+    assert fused.diagnostics == steps.diagnostics
+    assert fused.counters.jump > 0 and fused.counters.sign_flips_repaired > 0 and fused.counters.clock_step == 1
+
+
+def test_a_repeated_time_stamp_after_a_jump_is_no_evidence_of_the_jump():
+    """The object jumps; while the gate counts the jump, a sample repeating the time stamp of
+    the last gate failure is a duplicate: the tracker answers as a twin that never saw it."""
+    import math
+
+    from coreach.predict import ObjectTracker, TrackerConfig
+
+    for model in ("auto", "carried"):
+        a, b = ObjectTracker(TrackerConfig(model=model)), ObjectTracker(TrackerConfig(model=model))
+        rng = np.random.default_rng(1)
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+        for k in range(720):
+            t = 1000 + k / 240
+            origin = np.array([1.5, 0, 1.0]) if k < 480 else np.array([2.5, 0.3, 1.0])
+            s = (k % 480) / 240
+            p = origin + np.array([0.3 * s, 0.05 * math.sin(6 * s), 0]) + rng.normal(0, 5e-4, 3)
+            if k == 483:
+                assert a.update(t - 1 / 240, p, q) is False
+            a.update(t, p, q)
+            b.update(t, p, q)
+            if k > 480:
+                times = t + np.linspace(0.0, 0.5, 3)
+                assert np.array_equal(a.predict(times).positions, b.predict(times).positions), (model, k)
+
+
+def _tracker(model: str, n: int = 40) -> tuple[ObjectTracker, np.ndarray, np.ndarray, np.ndarray]:
+    t, p, q = _throw_stream(seed=3, duration=0.4)
+    tracker = ObjectTracker(TrackerConfig(model=model))
+    for k in range(n):
+        assert tracker.update(float(t[k]), p[k], q[k])
+    return tracker, t, p, q
+
+
+@pytest.mark.parametrize("model", ["ballistic", "auto", "carried"])
+def test_the_next_sample_is_expected_near_where_it_is(model: str) -> None:
+    tracker, t, p, _ = _tracker(model)
+    gate = tracker._gate
+    p_exp, std = gate.expected(float(t[40]), tracker.model, tracker._carried, p[40])
+    assert np.linalg.norm(p_exp - p[40]) < 0.02
+    assert (std > 0.0).all() and np.isfinite(std).all()
+    many, many_std = gate.expected_many(t[40:44], tracker.model, tracker._carried)
+    assert many.shape == many_std.shape == (4, 3)
+    if tracker.model == "ballistic":
+        # The gate's fit answers both the same.
+        np.testing.assert_allclose(many[0], p_exp, atol=1e-12)
+
+
+def test_a_throwing_hand_is_expected_from_its_last_two_samples() -> None:
+    """Over short gaps the gate takes the last two samples' velocity when it is nearer the
+    sample than the carried filter's (a hand accelerating at tens of m/s^2)."""
+    tracker = ObjectTracker(TrackerConfig(model="carried"))
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    dt = 1.0 / 240.0
+    for k in range(30):
+        s = k * dt
+        tracker.update(s, np.array([0.5 * 40.0 * s * s, 0.0, 1.0]), q)
+    t_next = 30 * dt
+    p_next = np.array([0.5 * 40.0 * t_next**2, 0.0, 1.0])
+    raw, _ = tracker._gate.expected(t_next, "carried", tracker._carried, p_next)
+    raw = raw.copy()
+    carried, _ = tracker._gate.expected(t_next, "carried", tracker._carried, None)
+    assert np.linalg.norm(raw - p_next) < np.linalg.norm(carried - p_next)
+    assert tracker.update(t_next, p_next, q)
+
+
+def test_a_sample_off_the_time_line_takes_the_steps() -> None:
+    tracker, t, p, q = _tracker("ballistic")
+    before = tracker.counters.received
+    assert not tracker._gate.step_on_track(float(t[39]), p[39], q[39], tracker.model, tracker._carried, tracker._filter)
+    assert not tracker._gate.step_on_track(float(t[39]) + 5.0, p[39], q[39], tracker.model, tracker._carried, tracker._filter)
+    assert tracker.counters.received == before
+    assert tracker._gate.step_on_track(float(t[40]), p[40], q[40], tracker.model, tracker._carried, tracker._filter)
+    assert tracker.counters.received == before + 1
+
+
+def test_a_drag_fit_gates_the_stream() -> None:
+    t, p, q = _throw_stream(seed=4, duration=0.3)
+    tracker = ObjectTracker(TrackerConfig(model="ballistic", ballistic=BallisticConfig(drag="known", drag_coefficient=0.05)))
+    for k in range(t.shape[0]):
+        assert tracker.update(float(t[k]), p[k], q[k])
+    jump = p[-1] + np.array([0.0, 0.1, 0.0])
+    assert not tracker.update(float(t[-1]) + 1.0 / 240.0, jump, q[-1])
+    assert tracker.counters.jump == 1 and math.isfinite(tracker.state().position.sum())
