@@ -6,9 +6,10 @@ frame), the error is the body twist ``e = log(T_b^-1 T_t)`` (6,) (translation fi
 Jacobian is ``J = -Jr^-1(log(T_t^-1 T_b)) J_b``: the inverse right Jacobian of SE(3) at the
 target-to-site twist, applied to the site's body Jacobian ``J_b`` (MuJoCo's ``mj_jacSite`` rotated
 into the site frame). The SE(3) log and ``Jr^-1`` are the closed forms of Sola et al., "A micro
-Lie theory for state estimation in robotics" (2018), Eqs. (172)-(180), with mink's thresholds for
-the small-angle cases (below them the log's rotation is zero and ``Jr^-1`` the identity), so the
-numbers are mink's to round-off. Quaternions are (w, x, y, z).
+Lie theory for state estimation in robotics" (2018), appendix on SE(3) (``Q`` is its Eq. 180),
+with mink's thresholds for the small-angle cases (below them the log's rotation is zero and
+``Jr^-1`` the identity), so the numbers are mink's to round-off. Quaternions are (w, x, y, z).
+The frame may be a site, a body or a geom (its pose and MuJoCo Jacobian are the inputs).
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). The reference twin, in ``tests/test_kernels_frames.py``, is mink
@@ -147,7 +148,7 @@ def _mul3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
 def _inverse_right_jacobian(xi: np.ndarray, out: np.ndarray) -> None:
     """``Jr^-1(xi)`` (6, 6) of SE(3) at the twist ``xi = (rho, phi)`` (6,), which is
     ``Jl^-1(-xi)``: ``[[L, -L Q L], [0, L]]`` with ``L = Jl^-1(-phi)`` of SO(3) and ``Q`` the
-    translation-rotation coupling at ``-xi`` (Sola et al. Eqs. 146, 179, 180)."""
+    translation-rotation coupling at ``-xi`` (Sola et al. Eq. 180)."""
     for i in range(6):
         for j in range(6):
             out[i, j] = 1.0 if i == j else 0.0

@@ -2,7 +2,10 @@
 
 The objective of each tick is mink's: the weighted residuals of these tasks, stacked and squared
 as ``mink.build_ik`` does (``H = W^T W + damping I``, ``c = -W^T e``; :class:`.TickQP`). The
-tasks are built once and their targets updated in place every tick.
+tasks are built once and their targets updated in place every tick. They are mink's tasks, with
+their per-tick arithmetic done in fewer calls: a frame task's weighted residual (pose error, its
+Jacobian, the weighting) is one compiled call (:func:`coreach.kernels.frame_residual`, equal to
+mink's to round-off), the posture error on a model of hinges one subtraction.
 
 A grasp that is symmetric about an axis (a hand closing on a rod's axis, :class:`GraspFrameTask`)
 weights the rotation about that axis less, so the wrist may turn about it: the arm can then put
