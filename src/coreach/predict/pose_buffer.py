@@ -184,6 +184,18 @@ class PoseBuffer:
             x, P, t_carried, roll_spin, self._line, out,
         ))
 
+    def state_at_into(
+        self, t: float, has_fit: bool, fit: Array, fit_t_ref: float, spin: Array, spin_t_ref: float,
+        carried: tuple[Array, Array, float], roll_spin: bool, out: Array,
+    ) -> bool:
+        """:func:`coreach.kernels.track.state_at` with the newest orientation held: a state query
+        that refits nothing (fewer arguments to pass than :meth:`state_into`); True if finite."""
+        x, P, t_carried = carried
+        return bool(kernels.track.state_at(
+            t, has_fit, fit, fit_t_ref, self._g, x, P, t_carried, roll_spin, spin, spin_t_ref,
+            self._q[self._end - 1], out,
+        ))
+
     def quadratic_fit_into(self, index: int, out: Array) -> bool:
         """The flight test's free quadratic from storage ``index`` to the newest into ``out``
         (:func:`coreach.kernels.track.quadratic_from_sums`); False if singular."""

@@ -287,6 +287,12 @@ class TrackFits:
         spin_from = math.nan
         if roll and self._spin_at != n_accepted:
             spin_from = self._spin_start(model)
+        if fit_from != fit_from and spin_from != spin_from:
+            # Nothing to refit (carried, or asked again at this sample): the state alone.
+            return self._buffer.state_at_into(
+                t, use_fit and self._has, self._par, self._t_ref, self._spin_par, self._spin_t_ref,
+                carried.kernel_state, roll, out,
+            )
         flags = self._buffer.state_into(
             t, self._cfg, fit_from, use_fit and self._has, self._par, self._t_ref, spin_from, self._spin_par,
             carried.kernel_state, roll, out,
