@@ -11,7 +11,6 @@ from hypothesis import strategies as st
 
 from coreach.kernels import track as tk
 from coreach.predict.ballistic import BallisticConfig, fit_ballistic
-from coreach.predict.moments import WindowMoments, feature_rows
 from coreach.predict.pose_buffer import PoseBuffer
 from coreach.predict.tracker import ObjectTracker
 from test_predict_tracker import RATE, _config

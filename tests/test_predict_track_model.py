@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from coreach.predict.synthetic import observe, random_throw, simulate_throw
-from coreach.predict.tracker import ObjectTracker, TrackerConfig
+from coreach.predict.tracker import ObjectTracker
 from test_predict_tracker import RATE, _config
 
 

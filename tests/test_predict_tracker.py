@@ -13,7 +13,7 @@ from coreach.exceptions import InvalidInputError
 from coreach.predict.ballistic import BallisticConfig
 from coreach.predict.carried import CarriedConfig
 from coreach.predict.hygiene import REJECTIONS
-from coreach.predict.synthetic import observe, random_throw, simulate_throw, simulate_walk
+from coreach.predict.synthetic import observe, random_throw, simulate_throw
 from coreach.predict.tracker import ObjectTracker, TrackerConfig
 from coreach.so3 import quat_angle, quat_rotate
 

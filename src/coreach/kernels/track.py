@@ -566,7 +566,7 @@ def track_sample(
     for a in range(4):
         q[a] = q_in[a]
     if gate_fit != 2:
-        # The last two samples, for the raw gate over short gaps (_PoseBuffer.last_two).
+        # The last two samples, for the raw gate over short gaps (PoseBuffer.last_two).
         i = end - 1
         use_raw = i - start >= 1
         t1 = times[i]

@@ -5,7 +5,9 @@
 - :mod:`~coreach.predict.spin`: angular velocity from orientation samples.
 - :mod:`~coreach.predict.carried`: constant-velocity Kalman filter for a carried object.
 - :mod:`~coreach.predict.model_choice`: automatic choice between the two.
-- :mod:`~coreach.predict.tracker`: the :class:`ObjectTracker` facade.
+- :mod:`~coreach.predict.tracker`: the :class:`ObjectTracker` facade, composing its parts
+  (``tracker_config``, ``sample_types``, ``pose_buffer``, ``track_fits``, ``track_gate``,
+  ``track_model``, ``clock_step``, ``track_output``, ``track_diagnostics``).
 - :mod:`~coreach.predict.synthetic`: seeded throws and walks with exact ground truth.
 """
 
