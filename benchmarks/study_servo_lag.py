@@ -157,7 +157,7 @@ def main() -> int:
                 f"{k} {r[k]['success_rate']:.2f} err {1e3 * (r[k]['median_worst_position_error_m'] or np.nan):.1f} mm"
                 f" (x{r['ratios'][k] or np.nan:.2f})"
                 + (f" sync {r[k]['median_sync_ratio']:.2f}" if r[k]["median_sync_ratio"] is not None else "")
-                for k in CELLS
+                for k in CELLS if r[k]["n"]
             )
             print(f"{r['name']:<24} {cells}")
         print("cpu", result["cpu_model"])

@@ -20,8 +20,9 @@ the last ``max_lag_s``; the state the arm *should* measure now is the command th
 it is the perturbation, and the planner's state is the latest command plus the fraction
 ``dt / time_constant`` of that deviation. A servo that only lags shows no deviation, so the VO no
 longer waits for it; a push shows at the same rate as through :class:`ArmStateFilter`. With
-``lag_s = 0`` it is :class:`ArmStateFilter`, with ``time_constant = 0`` too it is the paper's
-measured state. The lag can be estimated online from the two streams (:attr:`lag_s`).
+``lag_s = 0`` it is :class:`ArmStateFilter` (positions and velocities to round-off; the
+orientation's fraction is taken on the arc, not as a normalised blend, which differs by
+O(a^2 angle^3)); with ``time_constant = 0`` too it is the paper's measured state. The lag can be estimated online from the two streams (:attr:`lag_s`).
 """
 
 from __future__ import annotations
