@@ -187,6 +187,7 @@ def run_once(
         "clock": loop.get("clock", {}),
         "tick_compute_us": loop.get("tick_compute_us"),
         "tick_stage_us": loop.get("tick_stage_us"),
+        "searches_deferred": loop.get("searches_deferred"),
         "periods": loop.get("clock", {}).get("tick_period_us"),
         "mocap_to_command_ms": loop.get("mocap_to_command_ms"),
         "robot": loop.get("robot"),
@@ -297,6 +298,8 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "p99_median_run": _median_run([r.get("tick_compute_us") for r in runs], "p99"),
         },
         "tick_stage_cpu_us": stage_cpu([r.get("tick_stage_us") for r in runs]),
+        # Intercept searches that did not fit after their frame's send (ran a tick or two later).
+        "searches_deferred": int(sum(r.get("searches_deferred") or 0 for r in runs)),
         # The robot side: how late the cell's cycle ran, and how its interpolator treated the
         # loop's commands (passed as they are or extrapolated; delayed: passed a little late;
         # interpolated: the catch-up path).

@@ -409,13 +409,13 @@ def test_lockstep_over_the_wire_equals_the_in_process_run(cell):
     assert wire["t_intercept"] == pytest.approx(ref["t_intercept"], abs=1e-9)
     # 1.4e-7 m apart at a2f2865; 1.6e-5 m since the throw's grasp symmetry (574bb53..c167568:
     # the wrist free about the rod's axis, a direction the IK settles by rounding), with the
-    # wire's code unchanged; 2.7e-4 m since the intercept search runs after the next tick's
-    # send (LoopConfig.search_after_send; 1.7e-5 m without it): the loop over the wire
-    # subscribes one frame late, so its searches (every 2nd frame) fall on the other frame of
-    # each pair, and the search's later hand-off makes the throw more sensitive to that.
+    # wire's code unchanged; 6.6e-5 m since the intercept search runs after the frame's send
+    # (LoopConfig.search_after_send; 1.7e-5 m without it): the loop over the wire subscribes
+    # one frame late, so its searches (every 2nd frame) fall on the other frame of each pair,
+    # and the search's later hand-off makes the throw a little more sensitive to that.
     # Without the feed-forward on the wire the hands were 1 cm apart.
     assert np.allclose(
-        wire["position_errors_m"], [a["position_error_m"] for a in ref["arms"]], atol=5e-4
+        wire["position_errors_m"], [a["position_error_m"] for a in ref["arms"]], atol=2e-4
     )
     assert stats["exit_reason"] == "stop_requested"
     assert stats["robot"]["malformed"] == 0 and stats["objects"]["frames"] > 200

@@ -275,14 +275,26 @@ class OrderedIntercept:
         return SimpleNamespace(feasible=True, p_object_in_world=P_OBJECT.copy(), q_object_in_world=Q_OBJECT.copy())
 
 
-def _searching_loop(search_after_send: bool):
+class BusyClock(SimClock):
+    """Simulated time whose ``now`` reads ``busy`` seconds into the tick: a tick's work that
+    leaves no slack before the next tick."""
+
+    def __init__(self, period, advance, busy):
+        super().__init__(period, advance)
+        self.busy = busy
+
+    def now(self):
+        return super().now() + self.busy
+
+
+def _searching_loop(search_after_send: bool, busy: float = 0.0):
     from coreach.loop import EstimationStage
 
     stages = build_stages("perturb", ScenarioConfig(), CELL, experiment_object("perturb"), "static", 0.0)
     robot, source = KinematicRobot(), FixtureSource()
     intercept = OrderedIntercept(robot)
     est = EstimationStage(stages.estimation.tracker, intercept, replan_every=2)
-    clock = SimClock(DT, advance=robot.advance)
+    clock = BusyClock(DT, robot.advance, busy)
     frames: list[int] = []  # tick indices with a new frame
     polls = source.poll
 
@@ -295,31 +307,47 @@ def _searching_loop(search_after_send: bool):
     source.poll = poll
     loop = ControlLoop(clock, source, robot, est, stages.planning, stages.kinematics, stages.guard,
                        LoopConfig(search_after_send=search_after_send))
-    loop.run(max_ticks=300)
-    return loop, robot, intercept, frames
+    stats = loop.run(max_ticks=300)
+    return loop, stats, intercept, frames
 
 
-def test_once_tracking_a_search_due_at_a_frame_runs_after_the_next_ticks_send():
-    loop, robot, intercept, frames = _searching_loop(True)
-    assert loop.planning.started and len(intercept.calls) > 20
+def _search_ticks(loop, intercept):
     started = int(round(loop.planning.started_at / DT))
+    return [(int(round(t / DT)), n) for t, n in intercept.calls if int(round(t / DT)) > started]
+
+
+def test_once_tracking_a_search_due_at_a_frame_runs_after_the_frames_send():
+    loop, stats, intercept, frames = _searching_loop(True)
+    assert loop.planning.started and len(intercept.calls) > 20
     t0, n0 = intercept.calls[0]
     # The first search, before the planner runs, is in its frame's tick before the send.
     assert int(round(t0 / DT)) in frames and n0 == int(round(t0 / DT))
-    later = [(int(round(t / DT)), n) for t, n in intercept.calls if int(round(t / DT)) > started]
-    assert later
+    later = _search_ticks(loop, intercept)
+    assert later and stats.searches_deferred == 0
     for k, n in later:
-        # The tick after a frame's, with that tick's command already sent (ticks 0..k).
-        assert k - 1 in frames and n == k + 1
-    # Every other frame's search, as before: the deferral drops none.
-    due = [k for k in frames if k > started + 1]
+        # Simulated time leaves the whole period: in the frame's tick, its command sent.
+        assert k in frames and n == k + 1
+    # Every other frame's search, as before: the split drops none.
+    started = int(round(loop.planning.started_at / DT))
+    due = [k for k in frames if k > started]
     assert len(later) >= len(due) // 2 - 1
 
 
+def test_a_search_that_does_not_fit_waits_for_a_later_ticks_send():
+    from coreach.loop.control_loop import MAX_SEARCH_DELAY_TICKS
+
+    # Every tick reads as past the next one's start: no search fits, each waits the longest.
+    loop, stats, intercept, frames = _searching_loop(True, busy=1.5 * DT)
+    later = _search_ticks(loop, intercept)
+    # (the last may still wait when the run ends)
+    assert len(later) > 20 and stats.searches_deferred - len(later) in (0, 1)
+    for k, n in later:
+        assert k - MAX_SEARCH_DELAY_TICKS in frames and n == k + 1
+
+
 def test_without_the_split_the_search_runs_in_the_frames_tick_before_its_send():
-    loop, robot, intercept, frames = _searching_loop(False)
+    loop, stats, intercept, frames = _searching_loop(False)
     assert len(intercept.calls) > 20
     for t, n in intercept.calls:
         k = int(round(t / DT))
         assert k in frames and n == k
-

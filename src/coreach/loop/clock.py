@@ -151,6 +151,11 @@ class SimClock:
     def now(self) -> float:
         return max(self._tick, 0) * self._period
 
+    @property
+    def next_tick_time(self) -> float:
+        """Time [s] of the next tick (simulated time stands still during a tick)."""
+        return (max(self._tick, 0) + 1) * self._period
+
     def wait_next_tick(self) -> float:
         if self._tick >= 0 and self._advance is not None:
             self._advance(self._period)

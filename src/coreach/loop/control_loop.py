@@ -55,6 +55,15 @@ _log = logging.getLogger(__name__)
 MAX_STEP_PERIODS = 5
 """A planning step covers at most this many control periods, however late its tick."""
 
+MAX_SEARCH_DELAY_TICKS = 3
+"""An intercept search deferred past its frame's send runs at the latest after the send of
+this many ticks later, whether or not it fits before the next tick (below the ~4 ticks
+between two due searches at 240 Hz frames, 500 Hz ticks and ``replan_every = 2``)."""
+
+SEARCH_MARGIN_PERIODS = 0.25
+"""A deferred search runs after a tick's send only if its estimated end leaves this fraction
+of the period before the next tick's start (a search's tail is ~1.5 times its typical cost)."""
+
 Array = NDArray[np.float64]
 
 
@@ -92,11 +101,15 @@ class LoopConfig:
         robot_timeout_s: After this long with a stale robot state [s], :meth:`ControlLoop.run`
             exits with ``ROBOT_TIMEOUT``.
         search_after_send: Once the planner runs, an intercept search due at a new frame runs
-            on the next tick, after its command is sent, and its result steers the plan from
-            the tick after (two periods later than in the frame's tick): a tick then does at
-            most one of the frame's tracker update and the search before its send. False: the
-            search runs in the frame's tick, before its command (the order before issue 11's
-            tick split; the first search, before the planner starts, always runs at once).
+            after a tick's send, not before the frame's command: after the frame's own send if
+            it fits before the next tick's start (its cost estimated from the searches so
+            far, with :data:`SEARCH_MARGIN_PERIODS`), else after a later tick's (a tick
+            without a frame has the slack), at the latest :data:`MAX_SEARCH_DELAY_TICKS`
+            ticks later. Its result steers the plan from
+            the tick after. On a simulated clock every search fits: it runs after the frame's
+            send, one period later than before it. False: the search runs in the frame's tick
+            before its command (the order before issue 11's tick split). The first search,
+            before the planner starts, always runs at once.
     """
 
     max_object_age_s: float | None = None
@@ -135,6 +148,8 @@ class RunStats:
         tick_stage_us: With a :class:`~coreach.loop.profile.StageProfile`, its
             :meth:`~coreach.loop.profile.StageProfile.summary` (per-stage wall and CPU time
             [us]); else None.
+        searches_deferred: Intercept searches that did not fit after their frame's send and
+            ran after a later tick's (``LoopConfig.search_after_send``).
     """
 
     exit_reason: str
@@ -150,6 +165,7 @@ class RunStats:
     robot: dict[str, int]
     objects: dict[str, int]
     tick_stage_us: dict[str, Any] | None = None
+    searches_deferred: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -209,6 +225,9 @@ class ControlLoop:
         # index it was due in (None: none pending). The tick's end-effector states, for it.
         self._search_due_tick: int | None = None
         self._tick_ee: tuple[Array, Array, Array, Array] | None = None
+        # A search's cost [s] on the loop clock: the last one's, or the larger decayed past one.
+        self._search_cost = 0.0
+        self.searches_deferred = 0
         # Preallocation-free float buffers (no garbage-collected objects per tick).
         self._compute = array.array("d")
         self._latency = array.array("d")
@@ -360,9 +379,12 @@ class ControlLoop:
         if prof is not None:
             prof.mark(_stages.AFTER_SEND)
         due = self._search_due_tick
-        if due is not None and due < self._ticks and state is not None:
-            self._search_due_tick = None
-            self._search(t, self._tick_ee if self._tick_ee is not None else self._ee(state))
+        if due is not None and state is not None:
+            if self._ticks - due >= MAX_SEARCH_DELAY_TICKS or self._search_fits():
+                self._search_due_tick = None
+                self._search(t, self._tick_ee if self._tick_ee is not None else self._ee(state))
+            elif self._ticks == due:
+                self.searches_deferred += 1
         self._tick_ee = None
         self._finish(t_begin)
         return command
@@ -375,12 +397,23 @@ class ControlLoop:
             self.profile.mark(_stages.KINEMATICS)
         return ee
 
+    def _search_fits(self) -> bool:
+        """Does a search end before the next tick's scheduled start (by its cost so far)?"""
+        next_tick = getattr(self.clock, "next_tick_time", None)
+        if next_tick is None:
+            return True
+        margin = SEARCH_MARGIN_PERIODS * self.clock.period
+        return self.clock.now() + self._search_cost + margin <= next_tick
+
     def _search(self, t: float, ee: tuple[Array, Array, Array, Array]) -> None:
         """The intercept search at ``t`` [s] from the end-effector positions; a feasible result
         goes to the planner."""
+        t0 = self.clock.now()
         result = self.estimation.replan(t, ee[0])
         if result is not None:
             self.planning.set_intercept(result)
+        # The estimate follows a dearer search at once and a cheaper one slowly.
+        self._search_cost = max(self.clock.now() - t0, 0.95 * self._search_cost)
         if self.profile is not None:
             self.profile.mark(_stages.INTERCEPT)
             self.profile.flag(_stages.REPLAN)
@@ -487,5 +520,6 @@ class ControlLoop:
             robot={k: int(v) for k, v in self.robot.counters().items()},
             objects={k: int(v) for k, v in self.objects.counters().items()},
             tick_stage_us=None if self.profile is None else self.profile.summary(),
+            searches_deferred=self.searches_deferred,
         )
 
