@@ -136,7 +136,7 @@ class TrackGate:
         closed = self._fits.gate_closed_form(model)
         if closed is not None:
             gate_fit, params, t_ref = 1, closed[0], closed[1]
-        else:
+        elif model == "ballistic":
             drag_fit = self._fits.gate_drag_fit(model)
             if drag_fit is not None:
                 # A drag fit predicts in Python (its roll-out kernels are another file's).

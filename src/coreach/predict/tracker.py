@@ -127,12 +127,12 @@ class ObjectTracker:
             InvalidInputError: ``t`` is a bool, string, complex or other non-real object, or
                 ``p_in_world`` / ``q_in_world`` is a string or holds non-real entries.
         """
-        if is_stream_sample(t, p_in_world, q_in_world) and self._gate.step_on_track(
-            float(t), p_in_world, q_in_world, self._model.model, self._carried, self._filter,
-        ):
-            # The usual sample on a running track: gated, screened and stored in one call.
-            self._after_append(float(t))
-            return True
+        if is_stream_sample(t, p_in_world, q_in_world):
+            tf = float(t)
+            if self._gate.step_on_track(tf, p_in_world, q_in_world, self._model.model, self._carried, self._filter):
+                # The usual sample on a running track: gated, screened and stored in one call.
+                self._after_append(tf)
+                return True
         check_sample_types(t, p_in_world, q_in_world)
         p_exp = std_exp = None
         if len(self._buffer) > 0 and not isinstance(t, (bool, np.bool_)):
