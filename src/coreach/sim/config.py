@@ -298,8 +298,10 @@ class ControlConfig:
             the measured state unchanged (docs/core.md, "Measured arm states").
         arm_state_lag_s: Servo lag [s] in [0, 0.2] of :class:`coreach.LagAwareArmState`, which
             feeds the planner the latest command plus the measurement's deviation from the
-            command of this long ago; None keeps :class:`coreach.ArmStateFilter`.
-        arm_state_lag_online: Estimate that lag online (from ``arm_state_lag_s``, or 0).
+            command of this long ago (its start when estimated online); None, with
+            ``arm_state_lag_online`` false, keeps :class:`coreach.ArmStateFilter`.
+        arm_state_lag_online: Estimate that lag online (from ``arm_state_lag_s``, or 0); on by
+            default: without a lag it settles at 0 and feeds the planner what the filter does.
         command_delay_s: Extra servo lag [s]: joint commands reach the servos this much later
             (a multiple of the control period), for studies of a slower robot interface.
     """
@@ -312,7 +314,7 @@ class ControlConfig:
     replan_every: int = 2
     arm_state_time_constant: float = 0.1
     arm_state_lag_s: float | None = None
-    arm_state_lag_online: bool = False
+    arm_state_lag_online: bool = True
     command_delay_s: float = 0.0
 
     def __post_init__(self) -> None:
