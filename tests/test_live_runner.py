@@ -344,6 +344,11 @@ def test_a_signal_stops_the_arms_closes_the_logs_and_exits_0(tmp_path, sig):
         assert summary["exit_reason"] == "stop_requested" and summary["signal"] == int(sig)
         rows = (tmp_path / "run" / "ticks.csv").read_text().splitlines()
         assert rows[0].startswith("t,mode") and rows[-1].split(",")[2] == "STOP"  # complete, closed
+        # The per-stage profile: in the summary, and one row per tick in tick_stages.npz.
+        stages = summary["tick_stage_us"]
+        assert stages["ticks"] == summary["ticks"] and stages["stages"]["send"]["cpu"]["n"] > 0
+        with np.load(tmp_path / "run" / "tick_stages.npz") as cols:
+            assert cols["flags"].size == summary["ticks"]
     finally:
         robot.close()
         mocap.close()
