@@ -55,9 +55,6 @@ class TrackOutput:
         """The track changed (a new sample, a re-stamp, a restart): no cached state is valid."""
         self._key = None
 
-    def _rolls(self, model: str) -> bool:
-        return model == "ballistic" or self._carried_spin
-
     def held_orientation(self) -> Array:
         """The newest sample's orientation, normalised."""
         q = self._buffer.last_orientation()
@@ -73,7 +70,8 @@ class TrackOutput:
         if self._key == key and self._value is not None:
             return self._value
         fits = self._fits
-        roll = self._rolls(model)
+        # A flying object's orientation is rolled out; a carried one's held unless told.
+        roll = model == "ballistic" or self._carried_spin
         fit = None if model != "ballistic" or fits.closed_form else fits.fit(model, n_accepted)
         if fit is None:
             out = np.empty(self._state_size)
@@ -106,7 +104,7 @@ class TrackOutput:
     def path(self, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> PredictedPath:
         """Predicted poses at ``times`` [s] (m,) (validated 1-D; any, including past ones)."""
         pos, vel, std = self._motion(times, self._fits.fit(model, n_accepted), carried)
-        if self._rolls(model):
+        if model == "ballistic" or self._carried_spin:
             ori = self._fits.spin(model, n_accepted).orientations(times)
         else:
             ori = np.tile(self.held_orientation(), (times.shape[0], 1))
