@@ -92,6 +92,7 @@ def run_once(
         "0",
         "--summary",
         str(vc_summary),
+        "--overwrite",
     ]
     vc_args += ["--natnet-port", "0"] if mocap == "natnet" else ["--no-natnet", "--pose-port", "0"]
     for f in faults:
@@ -104,7 +105,14 @@ def run_once(
         stderr=subprocess.PIPE,
         text=True,
     )
-    ready = json.loads(vc.stdout.readline())["ready"]
+    line = vc.stdout.readline()
+    try:
+        ready = json.loads(line)["ready"]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        # The cell exited (or printed something else) before it was ready: say why.
+        vc.kill()
+        _, err = vc.communicate(timeout=10)
+        raise RuntimeError(f"virtual cell not ready (first line {line!r}): {err.strip()[-2000:]}") from exc
     target = (
         f"natnet://127.0.0.1:{ready['natnet'][1]}"
         if mocap == "natnet"

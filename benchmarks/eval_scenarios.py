@@ -34,9 +34,11 @@ def evaluate(name: str, n: int) -> dict:
         s = run_scenario(name, seed=seed)
         runs.append(s)
         print(f"{name} seed {seed}: success={s['success']}", file=sys.stderr, flush=True)
+    if not runs:
+        return {"n": 0}  # --NAME 0 skips the experiment: nothing to aggregate.
     out = {
         "n": n,
-        "success_rate": float(np.mean([r["success"] for r in runs])) if runs else None,
+        "success_rate": float(np.mean([r["success"] for r in runs])),
         "failed_seeds": [r["seed"] for r in runs if not r["success"]],
         "median_position_error_m": _median([max(a["position_error_m"] for a in r["arms"]) for r in runs]),
         "median_orientation_error_deg": _median([max(a["orientation_error_deg"] for a in r["arms"]) for r in runs]),
@@ -132,6 +134,8 @@ def main() -> int:
     else:
         for name in ("throw", "handover", "perturb"):
             r = result[name]
+            if not r["n"]:
+                continue
             print(f"{name:9s} n={r['n']:3d} success={r['success_rate']:.2f} "
                   f"err={r['median_position_error_m']} spread={r['median_arrival_spread_s']} "
                   f"rtf={r['median_realtime_factor']}")
