@@ -6,6 +6,8 @@ sleeps and work advance a counter, so that every figure is exact.
 
 from __future__ import annotations
 
+import math
+
 import gc
 import logging
 
@@ -223,3 +225,51 @@ def test_a_late_wake_up_from_wait_until_starts_the_next_tick_late_not_an_overrun
     fake.work(1.0e-3)
     assert clock.wait_next_tick() == pytest.approx(4 * PERIOD)
     assert clock.stats().overruns == 1 and clock.stats().skipped_ticks == 1
+
+
+class FakeIntake:
+    """Readable at the loop times in ``arrivals`` [s] (each taken once)."""
+
+    def __init__(self, fake: FakeTime, arrivals: list[float], margin_s: float) -> None:
+        self.fake, self.arrivals, self.margin_s = fake, sorted(arrivals), margin_s
+        self.clock: FixedRateClock | None = None
+        self.taken: list[float] = []
+
+    def fileno(self) -> int:
+        return 5
+
+    def take(self) -> None:
+        now = self.clock.now()
+        self.taken.append(now)
+        self.arrivals = [a for a in self.arrivals if a > now]
+        self.fake.work(1e-4)
+
+    def wait_readable(self, fd: int, timeout: float) -> bool:
+        wait = (self.arrivals[0] - self.clock.now()) if self.arrivals else math.inf
+        if wait <= timeout:
+            self.fake.work(max(wait, 0.0))
+            return True
+        self.fake.work(timeout)
+        return False
+
+
+def test_an_intake_is_taken_while_waiting_only_outside_the_margin_and_the_spin():
+    fake = FakeTime()
+    # Tick 1 at 2 ms: arrivals at 0.5 ms (taken), 1.6 ms (inside the 0.5 ms margin: not).
+    # Tick 2 at 4 ms, margin 0.1 ms below the 0.2 ms spin: 3.85 ms is in the spin phase.
+    intake = FakeIntake(fake, [0.0005, 0.0016, 0.0027, 0.00385], margin_s=5e-4)
+    clock = FixedRateClock(1.0 / PERIOD, time_source=fake, sleep=fake.sleep, wait_readable=intake.wait_readable, manage_gc=False)
+    intake.clock = clock
+    assert clock.wait_next_tick(intake) == 0.0
+    assert clock.wait_next_tick(intake) == pytest.approx(PERIOD)
+    assert intake.taken == [pytest.approx(0.0005, abs=1e-5)]
+    # What arrived inside the margin waits for the tick: still pending.
+    assert intake.arrivals[0] == 0.0016
+    intake.arrivals = [0.0027, 0.00385]
+    intake.margin_s = 1e-4
+    assert clock.wait_next_tick(intake) == pytest.approx(2 * PERIOD)
+    assert intake.taken[1:] == [pytest.approx(0.0027, abs=1e-5)] and intake.arrivals == [0.00385]
+    # Not late, not an overrun: the intake's work ended before the deadline.
+    stats = clock.stats()
+    assert clock.intakes == 2 and stats.overruns == 0 and stats.deadline_misses == 0
+    assert stats.lateness_us["p99"] < 10.0

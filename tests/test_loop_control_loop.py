@@ -351,3 +351,145 @@ def test_without_the_split_the_search_runs_in_the_frames_tick_before_its_send():
     for t, n in intercept.calls:
         k = int(round(t / DT))
         assert k in frames and n == k
+
+
+# ---------------------------------------------------------------------- intake between ticks
+class WallTime:
+    """A monotonic clock [s] for a FixedRateClock: each reading advances it by 1 us, sleeps
+    and waits by the time asked (a tick's own work takes a few microseconds)."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        self.t += 1e-6
+        return self.t
+
+    def sleep(self, s: float) -> None:
+        self.t += s
+
+
+class ArrivingSource(FixtureSource):
+    """The fixture's frames, each arriving at capture + 4 ms on the loop clock (a socket's
+    datagrams); with ``descriptor`` it exposes ``fileno`` and ``wait_readable`` wakes at the
+    next arrival. Records each poll's frames: (frame, loop time, ticks done, in a tick)."""
+
+    def __init__(self, time: WallTime, descriptor: bool, visible=lambda t: True) -> None:
+        super().__init__(visible)
+        self.time = time
+        self.clock = None
+        self.in_tick = False
+        self.taken: list[tuple[int, float, int, bool]] = []
+        self.loop: ControlLoop | None = None
+        if descriptor:
+            self.fileno = lambda: 7
+
+    def next_arrival(self) -> float:
+        return self._next / 240.0 + 0.004
+
+    def poll(self, now: float) -> list[ObjectSample]:
+        # What has arrived by the clock's time, not the tick's scheduled time.
+        t = self.clock.now()
+        out = super().poll(t)
+        for s in out:
+            self.taken.append((s.frame, t, self.loop.ticks, self.in_tick))
+        return out
+
+    def wait_readable(self, fd: int, timeout: float) -> bool:
+        assert fd == 7
+        wait = self.next_arrival() - self.clock.now()
+        if wait <= timeout:
+            self.time.t += max(wait, 0.0)
+            return True
+        self.time.t += timeout
+        return False
+
+
+def _wall_loop(descriptor: bool, config: LoopConfig | None = None, visible=lambda t: True):
+    from coreach.loop import FixedRateClock
+
+    wall = WallTime()
+    source = ArrivingSource(wall, descriptor, visible)
+    clock = FixedRateClock(1.0 / DT, time_source=wall, sleep=wall.sleep, wait_readable=source.wait_readable, manage_gc=False)
+    source.clock = clock
+    robot = KinematicRobot()
+    stages = build_stages("perturb", ScenarioConfig(), CELL, experiment_object("perturb"), "static", 0.0)
+    loop = ControlLoop(clock, source, robot, stages.estimation, stages.planning, stages.kinematics, stages.guard, config)
+    source.loop = loop
+    tick = loop.tick
+
+    def in_tick(t):
+        source.in_tick = True
+        try:
+            # The robot is where the last command put it, as a perfect servo between ticks.
+            robot.advance(DT)
+            return tick(t)
+        finally:
+            source.in_tick = False
+
+    loop.tick = in_tick
+    stats = loop.run(max_ticks=400)
+    return loop, stats, source, robot
+
+
+def test_a_frame_arriving_between_ticks_is_taken_in_before_the_tick_not_at_its_start():
+    loop, stats, source, robot = _wall_loop(True)
+    margin = LoopConfig().intake_margin_s
+    assert stats.frames_between_ticks > 0 and stats.frames_at_tick > 0
+    assert stats.frames_between_ticks + stats.frames_at_tick == len(source.taken)
+    for frame, t, ticks_done, in_tick in source.taken:
+        arrival = (frame - 1) / 240.0 + 0.004
+        if not in_tick:
+            # Taken at its arrival, with the margin left before the next tick (index
+            # ticks_done, at ticks_done * DT).
+            assert t == pytest.approx(arrival, abs=2e-5)
+            assert ticks_done * DT - t >= margin - 1e-9
+        else:
+            # At a tick's start (index ticks_done - 1) only what arrived within the margin
+            # before it.
+            tick_time = (ticks_done - 1) * DT
+            assert arrival <= tick_time + 2e-5
+            assert tick_time - arrival < margin
+    n_between = sum(1 for *_, in_tick in source.taken if not in_tick)
+    assert n_between == stats.frames_between_ticks
+    # The intake's cost is measured and reported.
+    assert stats.intake_us is not None and stats.intake_us["p50"] > 0
+
+
+def test_frames_taken_between_ticks_give_the_same_commands_as_polled_at_the_ticks():
+    # A 0.2 s dropout mid-run: the stale-object brake and the resume are unchanged too.
+    config = LoopConfig(max_object_age_s=0.15)
+    dropout = lambda t: not 0.4 <= t < 0.6  # noqa: E731
+    a, sa, src_a, robot_a = _wall_loop(True, config, dropout)
+    b, sb, src_b, robot_b = _wall_loop(False, config, dropout)
+    assert sa.frames_between_ticks > 50 and sb.frames_between_ticks == 0 and sb.intake_us is None
+    assert sa.frames_at_tick + sa.frames_between_ticks == sb.frames_at_tick
+    assert sa.stale_object_ticks == sb.stale_object_ticks > 0
+    # The same frame reaches the tracker before the same tick ...
+    assert [(f, k + (0 if inside else 1)) for f, _, k, inside in src_a.taken] == [
+        (f, k) for f, _, k, _ in src_b.taken
+    ]
+    # ... so every command is the same, bit for bit, and the latency the same samples.
+    assert len(robot_a.commands) == len(robot_b.commands) > 300
+    for ca, cb in zip(robot_a.commands, robot_b.commands):
+        assert ca.mode == cb.mode and ca.time == cb.time and ca.source_time == cb.source_time
+        assert np.array_equal(ca.q, cb.q) and np.array_equal(ca.qd, cb.qd)
+    assert {c.mode for c in robot_a.commands} >= {CommandMode.TRACK, CommandMode.HOLD}
+    assert len(a._latency) == len(b._latency)
+
+
+def test_no_intake_inside_the_margin_and_none_when_disabled():
+    # A margin as long as the period: nothing is ever taken in between ticks.
+    loop, stats, source, _ = _wall_loop(True, LoopConfig(intake_margin_s=DT))
+    assert stats.frames_between_ticks == 0 and all(inside for *_, inside in source.taken)
+    loop, stats, source, _ = _wall_loop(True, LoopConfig(intake_margin_s=None))
+    assert stats.frames_between_ticks == 0 and stats.frames_at_tick == len(source.taken) > 0
+
+
+def test_a_simulated_clock_never_takes_frames_in_between_ticks():
+    robot = KinematicRobot()
+    source = FixtureSource()
+    source.fileno = lambda: 7
+    loop = _loop(robot, source)
+    stats = loop.run(max_ticks=50)
+    assert stats.frames_between_ticks == 0 and stats.frames_at_tick > 0

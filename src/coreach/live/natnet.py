@@ -607,6 +607,15 @@ class NatNetSource:
             return None
         return stamp, number, body.pos, body.rot
 
+    def fileno(self) -> int | None:
+        """The socket's descriptor (readable: a datagram arrived), for the loop's intake
+        between ticks (``ObjectSource.fileno``); None before :meth:`connect`, once closed, or
+        for a socket without one."""
+        if not self._connected or self._sock is None:
+            return None
+        fileno = getattr(self._sock, "fileno", None)
+        return None if fileno is None else int(fileno())
+
     def counters(self) -> Mapping[str, int]:
         """``frames`` accepted; dropped: ``malformed``, ``foreign`` (not from the server),
         ``dropped_backlog`` (older than the newest ``max_decodes``), ``dropped_old``,

@@ -321,6 +321,14 @@ class PoseStreamSource:
             )
         return out
 
+    def fileno(self) -> int | None:
+        """The socket's descriptor (readable: a datagram arrived), for the loop's intake
+        between ticks (``ObjectSource.fileno``); None once closed or for a socket without one."""
+        if self._closed:
+            return None
+        fileno = getattr(self._sock, "fileno", None)
+        return None if fileno is None else int(fileno())
+
     def counters(self) -> Mapping[str, int]:
         """``frames`` accepted, ``malformed``, ``duplicates``, ``dropped_old``, ``untracked``,
         ``foreign``, ``other_body``, ``bad_pose``."""

@@ -18,6 +18,12 @@ after the next deadline) is counted, and the schedule skips to the next period b
 future: no burst of catch-up ticks follows an overrun. Work due at a time of its own between two
 ticks (a motion-capture frame's delivery in the virtual cell) waits with
 :meth:`FixedRateClock.wait_until`, the same sleep and spin, not a tick.
+
+Work that arrives between ticks (a motion-capture frame on a socket) is taken in while the clock
+waits: :meth:`FixedRateClock.wait_next_tick` with an :class:`Intake` sleeps in ``select`` on the
+intake's descriptor instead of ``time.sleep`` and calls :meth:`Intake.take` when it becomes
+readable, provided at least :attr:`Intake.margin_s` (and more than the spin) remains before the
+deadline; never in the spin phase. What arrives later waits for the tick.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import gc
 import logging
 import math
 import os
+import select
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,7 +44,7 @@ import numpy as np
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
 
-__all__ = ["Clock", "ClockStats", "FixedRateClock", "SimClock", "percentiles_us"]
+__all__ = ["Clock", "ClockStats", "FixedRateClock", "Intake", "SimClock", "percentiles_us"]
 
 _log = logging.getLogger(__name__)
 
@@ -124,6 +131,36 @@ class Clock(Protocol):
         ...
 
 
+@runtime_checkable
+class Intake(Protocol):
+    """Work a :class:`FixedRateClock` does while it waits for the next tick, when a descriptor
+    becomes readable (:class:`coreach.loop.ControlLoop` takes in motion-capture frames)."""
+
+    @property
+    def margin_s(self) -> float:
+        """Time [s] that must remain before the deadline for :meth:`take` to start (its cost's
+        tail: a take never makes the next tick late)."""
+        ...
+
+    def fileno(self) -> int:
+        """The descriptor to wait on (readable: data may have arrived)."""
+        ...
+
+    def take(self) -> None:
+        """Take in what arrived; must not block."""
+        ...
+
+
+def _wait_readable(fd: int, timeout_s: float) -> bool:
+    """Block until ``fd`` is readable or ``timeout_s`` [s] passed; True if readable."""
+    try:
+        return bool(select.select((fd,), (), (), timeout_s)[0])
+    except (OSError, ValueError):
+        # A closed descriptor: sleep the rest as without an intake.
+        time.sleep(timeout_s)
+        return False
+
+
 class SimClock:
     """Simulated time: tick ``k`` is at exactly ``k * period`` [s].
 
@@ -190,6 +227,8 @@ class FixedRateClock:
         cpus: CPUs to pin the process to (``os.sched_setaffinity``), or None.
         time_source: Monotonic time [s] (``time.perf_counter``); injectable for tests.
         sleep: Sleep function [s] (``time.sleep``); injectable for tests.
+        wait_readable: ``(fd, timeout [s]) -> readable`` (``select.select``), the sleep of a
+            wait with an :class:`Intake`; injectable for tests.
     """
 
     def __init__(
@@ -204,6 +243,7 @@ class FixedRateClock:
         cpus: set[int] | None = None,
         time_source: Callable[[], float] = time.perf_counter,
         sleep: Callable[[float], None] = time.sleep,
+        wait_readable: Callable[[int, float], bool] = _wait_readable,
     ) -> None:
         check_range("rate_hz", rate_hz, 1.0, 100000.0)
         self._period = 1.0 / float(rate_hz)
@@ -223,6 +263,7 @@ class FixedRateClock:
         self._cpus = None if cpus is None else {int(c) for c in cpus}
         self._time = time_source
         self._sleep = sleep
+        self._wait_readable = wait_readable
         self._t0: float | None = None
         self._k = 0  # index of the current tick's period
         self._woke_late = False  # a wait_until returned after the next tick's deadline
@@ -234,6 +275,7 @@ class FixedRateClock:
         self.skipped_ticks = 0
         self.deadline_misses = 0
         self.gc_collections = 0
+        self.intakes = 0  # Intake.take calls between ticks
         self._gc_was_enabled: bool | None = None
         self._realtime: dict[str, object] = {"sched_fifo": False, "affinity": None, "detail": "not started"}
 
@@ -373,7 +415,33 @@ class FixedRateClock:
             now = self._time()
         return now
 
-    def wait_next_tick(self) -> float:
+    def _take_until(self, deadline: float, now: float, intake: Intake) -> float:
+        """Sleep in ``select`` on the intake's descriptor while more than its margin (and the
+        spin) remains before ``deadline``, taking in what arrives; returns the time source's
+        reading at the end (the rest of the wait is the plain sleep and spin)."""
+        fd = intake.fileno()
+        while True:
+            window = deadline - now - max(intake.margin_s, self._spin)
+            if window <= 0.0:
+                return now
+            readable = self._wait_readable(fd, window)
+            now = self._time()
+            if not readable:
+                return now
+            if deadline - now < max(intake.margin_s, self._spin):
+                # Woke up inside the margin: the tick takes it.
+                return now
+            intake.take()
+            self.intakes += 1
+            now = self._time()
+
+    def wait_next_tick(self, intake: Intake | None = None) -> float:
+        """Block until the next tick starts; returns its scheduled time [s] (see :class:`Clock`).
+
+        Args:
+            intake: Taken in while waiting, when its descriptor becomes readable with more
+                than its margin left (see the module docstring); None: sleep and spin.
+        """
         if self._t0 is None:
             self.start()
             return 0.0
@@ -398,6 +466,8 @@ class FixedRateClock:
             gc.collect(1 if self.gc_collections % 16 == 15 else 0)
             self.gc_collections += 1
             now = self._time()
+        if intake is not None:
+            now = self._take_until(deadline, now, intake)
         now = self._sleep_until(deadline, now, self._spin)
         self._k = k
         self._record_start(now, deadline)

@@ -23,6 +23,14 @@ One tick (:meth:`ControlLoop.tick`):
 :meth:`ControlLoop.run` repeats ticks on the clock until ``max_ticks``, the ``after_tick`` hook
 asks to stop, a stop request has brought the arms to rest, the robot reports ``FAULT``, or the
 robot state has been stale for ``robot_timeout_s``; it returns :class:`RunStats`.
+
+Between ticks, on a :class:`FixedRateClock` and with an object source that exposes a descriptor
+(the optional ``ObjectSource.fileno``), the loop takes in motion-capture frames while it waits:
+when the descriptor becomes readable with more than the intake margin left before the next
+tick, the source is polled and the frames go to the tracker at once; the next tick finds them
+there (step 2 polls only what came later) and goes on to the planning. The same frames reach the
+tracker in the same order before the same tick as without it; on a simulated clock, or with a
+source without a descriptor, nothing changes.
 """
 
 from __future__ import annotations
@@ -40,7 +48,7 @@ from numpy.typing import NDArray
 
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
-from coreach.loop.clock import Clock, percentiles_us
+from coreach.loop.clock import Clock, FixedRateClock, percentiles_us
 from coreach.loop.estimation import EstimationStage
 from coreach.loop import profile as _stages
 from coreach.loop.planning import Kinematics, PlanningStage
@@ -63,6 +71,10 @@ between two due searches at 240 Hz frames, 500 Hz ticks and ``replan_every = 2``
 SEARCH_MARGIN_PERIODS = 0.25
 """A deferred search runs after a tick's send only if its estimated end leaves this fraction
 of the period before the next tick's start (a search's tail is ~1.5 times its typical cost)."""
+
+INTAKE_MARGIN_FACTOR = 1.5
+"""The intake margin is at least this multiple of the intake's measured cost (a decayed
+maximum of its wall time), so that a frame taken in between ticks ends before the next tick."""
 
 Array = NDArray[np.float64]
 
@@ -110,18 +122,25 @@ class LoopConfig:
             send, one period later than before it. False: the search runs in the frame's tick
             before its command (the order before issue 11's tick split). The first search,
             before the planner starts, always runs at once.
+        intake_margin_s: Frames are taken in between ticks (on a :class:`FixedRateClock`, from a
+            source with a descriptor) only with at least this long [s] left before the next
+            tick, or :data:`INTAKE_MARGIN_FACTOR` times the intake's measured cost if longer;
+            None: the tick polls them, as before issue 11's intake.
     """
 
     max_object_age_s: float | None = None
     max_state_age_s: float | None = None
     robot_timeout_s: float | None = None
     search_after_send: bool = True
+    intake_margin_s: float | None = 6e-4
 
     def __post_init__(self) -> None:
         for name in ("max_object_age_s", "max_state_age_s", "robot_timeout_s"):
             v = getattr(self, name)
             if v is not None:
                 check_range(f"loop.{name}", v, 1e-4, 3600.0)
+        if self.intake_margin_s is not None:
+            check_range("loop.intake_margin_s", self.intake_margin_s, 0.0, 1.0)
         if not isinstance(self.search_after_send, bool):
             raise ConfigurationError("loop.search_after_send", self.search_after_send, "True or False")
         if self.robot_timeout_s is not None and self.max_state_age_s is None:
@@ -150,6 +169,10 @@ class RunStats:
             [us]); else None.
         searches_deferred: Intercept searches that did not fit after their frame's send and
             ran after a later tick's (``LoopConfig.search_after_send``).
+        frames_between_ticks: Motion-capture frames taken in while the clock waited (fed to
+            the tracker before their tick). frames_at_tick: those polled at a tick's start.
+        intake_us: Percentiles of one intake's wall time between ticks [us] (the poll, the
+            decoding and the tracker's update).
     """
 
     exit_reason: str
@@ -166,10 +189,44 @@ class RunStats:
     objects: dict[str, int]
     tick_stage_us: dict[str, Any] | None = None
     searches_deferred: int = 0
+    frames_between_ticks: int = 0
+    frames_at_tick: int = 0
+    intake_us: dict[str, float | None] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
         return dict(vars(self))
+
+
+class _FrameIntake:
+    """The loop's :class:`~coreach.loop.clock.Intake`: frames from the object source's
+    descriptor into the tracker while the clock waits."""
+
+    def __init__(self, loop: ControlLoop, fd: int, margin_s: float) -> None:
+        self._loop = loop
+        self._fd = fd
+        self._floor = margin_s
+        self.cost_s = 0.0
+
+    @property
+    def margin_s(self) -> float:
+        return max(self._floor, INTAKE_MARGIN_FACTOR * self.cost_s)
+
+    def fileno(self) -> int:
+        return self._fd
+
+    def take(self) -> None:
+        loop = self._loop
+        clock = loop.clock
+        t0 = clock.now()
+        samples = loop.objects.poll(t0)
+        if samples:
+            loop.frames_between_ticks += len(samples)
+            loop._fresh_between = loop.estimation.feed(samples) or loop._fresh_between
+        dt = clock.now() - t0
+        loop._intake.append(dt)
+        # The estimate follows a dearer intake at once and a cheaper one slowly.
+        self.cost_s = max(dt, 0.95 * self.cost_s)
 
 
 class ControlLoop:
@@ -228,6 +285,11 @@ class ControlLoop:
         # A search's cost [s] on the loop clock: the last one's, or the larger decayed past one.
         self._search_cost = 0.0
         self.searches_deferred = 0
+        # Frames fed to the tracker between ticks since the last tick (``_FrameIntake``).
+        self._fresh_between = False
+        self.frames_between_ticks = 0
+        self.frames_at_tick = 0
+        self._intake = array.array("d")
         # Preallocation-free float buffers (no garbage-collected objects per tick).
         self._compute = array.array("d")
         self._latency = array.array("d")
@@ -313,7 +375,10 @@ class ControlLoop:
         samples = self.objects.poll(t)
         if prof is not None:
             prof.mark(_stages.MOCAP)
-        fresh = est.feed(samples)
+        if samples:
+            self.frames_at_tick += len(samples)
+        fresh = est.feed(samples) or self._fresh_between
+        self._fresh_between = False
         obj = est.estimate(t, fresh)
         if prof is not None:
             prof.mark(_stages.TRACKER)
@@ -479,9 +544,10 @@ class ControlLoop:
         """
         if max_ticks is not None and (isinstance(max_ticks, bool) or not isinstance(max_ticks, int) or max_ticks < 1):
             raise ConfigurationError("max_ticks", max_ticks, "a positive integer or None")
+        intake = self._make_intake()
         try:
             while True:
-                t = self.clock.wait_next_tick()
+                t = self.clock.wait_next_tick() if intake is None else self.clock.wait_next_tick(intake)
                 self.tick(t)
                 prof = self.profile
                 if after_tick is not None:
@@ -503,6 +569,18 @@ class ControlLoop:
             self.clock.close()
         return self.stats()
 
+    def _make_intake(self) -> _FrameIntake | None:
+        """The between-tick intake, if the clock waits in wall time and the source has a
+        descriptor (``ObjectSource.fileno`` returning an int)."""
+        margin = self.config.intake_margin_s
+        fileno = getattr(self.objects, "fileno", None)
+        if margin is None or fileno is None or not isinstance(self.clock, FixedRateClock):
+            return None
+        fd = fileno()
+        if fd is None:
+            return None
+        return _FrameIntake(self, int(fd), margin)
+
     def stats(self) -> RunStats:
         """The statistics so far."""
         lat = percentiles_us(self._latency)
@@ -521,5 +599,8 @@ class ControlLoop:
             objects={k: int(v) for k, v in self.objects.counters().items()},
             tick_stage_us=None if self.profile is None else self.profile.summary(),
             searches_deferred=self.searches_deferred,
+            frames_between_ticks=self.frames_between_ticks,
+            frames_at_tick=self.frames_at_tick,
+            intake_us=percentiles_us(self._intake) if self._intake else None,
         )
 

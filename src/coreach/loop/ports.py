@@ -74,6 +74,13 @@ class ObjectSource(Protocol):
     """Timestamped poses of the one object the cell intercepts (a motion-capture rigid body).
 
     ``poll`` is called once per control tick.
+
+    Optional: ``fileno() -> int | None``, a descriptor that becomes readable when data may have
+    arrived (a socket). With it, a loop on a :class:`~coreach.loop.FixedRateClock` also calls
+    ``poll`` between ticks when the descriptor is readable, so that frames reach the tracker
+    before the tick (``ControlLoop``'s intake); ``poll`` must then drain what it reads and never
+    block. Without it (or returning None) ``poll`` runs only at the ticks. It is not part of
+    the protocol's required methods: a source without it is still an ``ObjectSource``.
     """
 
     def poll(self, now: float) -> Sequence[ObjectSample]:
