@@ -327,3 +327,26 @@ def test_accept_pose_normalises_by_the_2_norm_and_refuses_off_unit_quaternions(p
 def test_accept_pose_refuses_non_finite_values(bad):
     assert accept_pose(np.array([0.0, bad, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])) is None
     assert accept_pose(np.zeros(3), np.array([1.0, 0.0, bad, 0.0])) is None
+
+
+def test_the_sources_descriptor_becomes_readable_when_a_frame_arrives():
+    import select
+
+    server, source, now = _connected()
+    try:
+        fd = source.fileno()
+        assert isinstance(fd, int) and fd >= 0
+        # Drained: nothing to read.
+        source.poll(now.t)
+        assert select.select((fd,), (), (), 0.0)[0] == []
+        q = _unit([0.9, 0.1, 0.2, 0.3])
+        server.send_frame(MocapFrame(3, 10.0, (RigidBodyPose(2, np.array([0.1, 0.2, 1.0]), q),)))
+        assert select.select((fd,), (), (), 2.0)[0] == [fd]
+        assert [s.frame for s in source.poll(now.t)] == [3]
+        # The poll drained the socket: the loop's intake does not wake again for it.
+        assert select.select((fd,), (), (), 0.0)[0] == []
+    finally:
+        source.close()
+        server.close()
+    # Closed (or never connected): no descriptor, the loop polls at its ticks only.
+    assert source.fileno() is None

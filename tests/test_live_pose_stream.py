@@ -114,3 +114,23 @@ def test_wrong_version_is_named():
     data[4] = 9
     with pytest.raises(PoseStreamError, match="pose.version"):
         decode_pose(bytes(data))
+
+
+def test_the_sources_descriptor_becomes_readable_when_a_pose_arrives():
+    import select
+
+    now = _Now()
+    server = PoseStreamServer(now=now)
+    source = PoseStreamSource(server.address, body_id=3, now=now, peer_clock=PeerClock("estimate"))
+    try:
+        server.serve_requests()
+        fd = source.fileno()
+        assert isinstance(fd, int) and select.select((fd,), (), (), 0.0)[0] == []
+        server.send_pose(3, 0, 1.0, np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+        assert select.select((fd,), (), (), 2.0)[0] == [fd]
+        assert [s.frame for s in source.poll(now.t)] == [0]
+        assert select.select((fd,), (), (), 0.0)[0] == []
+    finally:
+        source.close()
+        server.close()
+    assert source.fileno() is None
