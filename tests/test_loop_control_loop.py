@@ -493,3 +493,16 @@ def test_a_simulated_clock_never_takes_frames_in_between_ticks():
     loop = _loop(robot, source)
     stats = loop.run(max_ticks=50)
     assert stats.frames_between_ticks == 0 and stats.frames_at_tick > 0
+
+
+def test_the_intake_margin_follows_a_dear_intake_then_decays():
+    from coreach.loop.control_loop import INTAKE_MARGIN_FACTOR, _FrameIntake
+
+    loop, _, _, _ = _wall_loop(True)
+    intake = _FrameIntake(loop, 7, 6e-4)
+    assert intake.margin_s == 6e-4
+    intake.cost_s = 2e-3  # one intake the scheduler preempted
+    assert intake.margin_s == pytest.approx(INTAKE_MARGIN_FACTOR * 2e-3)
+    for _ in range(100):
+        intake.decay()
+    assert intake.margin_s == 6e-4

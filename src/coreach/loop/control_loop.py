@@ -76,6 +76,11 @@ INTAKE_MARGIN_FACTOR = 1.5
 """The intake margin is at least this multiple of the intake's measured cost (a decayed
 maximum of its wall time), so that a frame taken in between ticks ends before the next tick."""
 
+INTAKE_COST_DECAY = 0.97
+"""Per tick, the intake's cost estimate decays by this factor (a dear intake, e.g. one the
+scheduler preempted, widens the margin for ~0.1 s, not for good: with the margin wide no
+intake runs to lower the estimate)."""
+
 Array = NDArray[np.float64]
 
 
@@ -225,8 +230,12 @@ class _FrameIntake:
             loop._fresh_between = loop.estimation.feed(samples) or loop._fresh_between
         dt = clock.now() - t0
         loop._intake.append(dt)
-        # The estimate follows a dearer intake at once and a cheaper one slowly.
-        self.cost_s = max(dt, 0.95 * self.cost_s)
+        # The estimate follows a dearer intake at once; it decays per tick (decay()).
+        self.cost_s = max(dt, self.cost_s)
+
+    def decay(self) -> None:
+        """Once a tick: the cost estimate decays (:data:`INTAKE_COST_DECAY`)."""
+        self.cost_s *= INTAKE_COST_DECAY
 
 
 class ControlLoop:
@@ -547,7 +556,11 @@ class ControlLoop:
         intake = self._make_intake()
         try:
             while True:
-                t = self.clock.wait_next_tick() if intake is None else self.clock.wait_next_tick(intake)
+                if intake is None:
+                    t = self.clock.wait_next_tick()
+                else:
+                    t = self.clock.wait_next_tick(intake)
+                    intake.decay()
                 self.tick(t)
                 prof = self.profile
                 if after_tick is not None:
