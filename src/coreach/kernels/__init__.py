@@ -20,10 +20,14 @@ One submodule per concept:
 - :mod:`~coreach.kernels.joints`: the control loop's command guard and the IK's objective,
   limits and collision rows;
 - :mod:`~coreach.kernels.frames`: the IK's frame-task residual (mink's ``FrameTask``'s);
+- :mod:`~coreach.kernels.clearance`: the IK's clearance rows (witness-point Jacobians and rows
+  of all geom pairs in range);
 - :mod:`~coreach.kernels.flight`: the drag flight's roll-out (B1) and fit (B3);
 - :mod:`~coreach.kernels.release`: the release test (R1, R2);
 - :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, fits and gate;
 - :mod:`~coreach.kernels.world`: the simulated world's per-physics-step drag on the rod.
+- :mod:`~coreach.kernels.interpolator`: the virtual cell's set-point interpolator (pass-through
+  test, delayed point).
 
 Every submodule is self-contained: no compiled function calls a compiled function of another
 file. numba's ``cache=True`` keys a function's cached machine code on its own source file (path,
@@ -37,18 +41,20 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import arm_state, ds, flight, frames, joints, release, track, workspace, world
+from coreach.kernels import arm_state, clearance, ds, flight, frames, interpolator, joints, release, track, workspace, world
 from coreach.kernels.arm_state import *  # noqa: F403
+from coreach.kernels.clearance import *  # noqa: F403
 from coreach.kernels.ds import *  # noqa: F403
 from coreach.kernels.flight import *  # noqa: F403
 from coreach.kernels.frames import *  # noqa: F403
+from coreach.kernels.interpolator import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, arm_state, workspace, joints, frames, flight, release, track, world)
+MODULES = (ds, arm_state, workspace, joints, frames, clearance, flight, release, track, world, interpolator)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

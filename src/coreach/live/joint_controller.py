@@ -63,6 +63,7 @@ from numpy.typing import NDArray
 
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError, ShapeError
+from coreach.kernels.interpolator import interp_delayed_point, interp_pass_through
 
 __all__ = ["JointInterpolator"]
 
@@ -192,6 +193,12 @@ class JointInterpolator:
             each command's once). Not on the steps towards a command due later: tried, the
             starved lock-step throws then missed by 3-5 cm instead of 0-2.
         """
+        # One dtype and layout for the compiled paths (no copy of the float64 arrays the
+        # robot side passes).
+        q_c = np.ascontiguousarray(q_c, dtype=np.float64)
+        qd_c = np.ascontiguousarray(qd_c, dtype=np.float64)
+        if q_c.shape != self.speed.shape or qd_c.shape != self.speed.shape:
+            raise ShapeError("q_c", q_c, f"joint positions and speeds of shape {self.speed.shape}")
         if self.q is None or self.qd is None:
             self.reset(q_c)
         q_r, qd_r = self.q, self.qd
@@ -224,13 +231,14 @@ class JointInterpolator:
         age = min(self._age, self.extrapolate_s)
         moving = self._age <= self.extrapolate_s * (1.0 + 1e-9)
         # The loop's trajectory at this period, extrapolated from its newest sample; a regular
-        # stream (age 0) is the command itself.
-        q_t = q_c + qd_c * age if age > 0.0 else q_c
+        # stream (age 0) is the command itself. The pass-through test and its point in one
+        # compiled pass (kernels.interp_pass_through: q_t, its distance and the speeds).
         qd_t = qd_c
         on_path = None
         if sample and moving:
-            if np.all(np.abs(q_t - q_r) <= self._step_tol) and np.all(np.abs(qd_t) <= self.speed):
-                self.q, self.qd = np.array(q_t, dtype=np.float64), np.array(qd_t, dtype=np.float64)
+            q_p, qd_p = np.empty_like(q_r), np.empty_like(q_r)
+            if interp_pass_through(q_c, qd_c, age, q_r, self._step_tol, self.speed, q_p, qd_p):
+                self.q, self.qd = q_p, qd_p
                 self.lag = 0.0
                 self._target_speed(qd_t)
                 self.on_path = self._all
@@ -244,6 +252,7 @@ class JointInterpolator:
                 self.passed += 1
                 self.delayed += 1
                 return self.q, self.qd, True
+        q_t = q_c + qd_c * age if age > 0.0 else q_c
         qd_t = np.clip(qd_t, -self.speed, self.speed)
         e = q_t - q_r
         mag = np.abs(e)
@@ -348,28 +357,22 @@ class JointInterpolator:
             ``(q, qd, found, lag)``: the points (n_arms, n_joints), where one was found, and
             the largest lag among the found ones [s].
         """
-        dt = self.dt
         # A closing speed above the trajectory's (within the limits): the lag shrinks also
         # where the trajectory runs at the catch-up speed (the loop's commands do, 0.8 of the
         # limits). Without it a lag once taken (a late command at the start of a reach) stayed
         # for the rest of the run, the feed-forward with it, and the servos ended saturated:
         # replayed, handover seed 8 measured 1.15-1.18 of the limits, the reference at 0.8.
-        reach = np.maximum(np.maximum(self._catch_up, np.abs(qd_c)), np.abs(qd_r))
-        bound = np.minimum(reach + self._closing, self._cap(qd_c)) * dt
-        # The trajectory is first order in its time tau (q_c + qd_c tau): the points within
-        # reach are an interval of tau, per joint; the latest one not after the command's age.
-        moving = np.abs(qd_c) > 1e-12
-        safe = np.where(moving, qd_c, 1.0)
-        t1 = (q_r - bound - q_c) / safe
-        t2 = (q_r + bound - q_c) / safe
-        lo, hi = np.minimum(t1, t2), np.maximum(t1, t2)
-        tau = np.where(moving, np.minimum(hi, age), age)
-        found = np.where(moving, tau >= np.maximum(lo, -self.extrapolate_s) - 1e-12, np.abs(q_c - q_r) <= bound)
-        found &= np.abs(qd_c) <= self.speed
-        # (clipped: the interval's ends are the bound up to rounding)
-        q_d = np.where(found, np.clip(q_c + qd_c * tau, q_r - bound, q_r + bound), q_r)
-        qd_d = np.where(found, np.broadcast_to(qd_c, q_r.shape), qd_r)
-        lag = float(np.max(age - tau[found])) if found.any() else 0.0
+        # The bound is min(max(catch_up, |qd_c|, |qd_r|) + closing, cap(qd_c)) * dt. The
+        # trajectory is first order in its time tau (q_c + qd_c tau): the points within reach
+        # are an interval of tau, per joint; the latest one not after the command's age
+        # (clipped to the bound: the interval's ends are the bound up to rounding). One
+        # compiled pass, kernels.interp_delayed_point.
+        q_d, qd_d = np.empty_like(q_r), np.empty_like(q_r)
+        found = np.empty(q_r.shape, dtype=np.bool_)
+        lag = interp_delayed_point(
+            q_c, qd_c, float(age), q_r, qd_r, self._catch_up, self._closing, self._ref_cap,
+            self.speed, self.dt, self.extrapolate_s, q_d, qd_d, found,
+        )
         # Rounding: a lag below a microsecond is none (the feed-forward applies again).
         lag = 0.0 if lag < 1e-6 else lag
         return q_d, qd_d, found, lag
