@@ -15,6 +15,7 @@ import pytest
 from coreach.exceptions import ConfigurationError
 from coreach.live.pose_stream import PoseStreamSource
 from coreach.live.transport import PeerClock, UdpRobotPort
+from coreach.live.virtual_cell import MAX_CATCHUP, TICK_STAGES
 from coreach.loop import CommandMode, JointCommand, RobotStatus
 from coreach.robots.cell_config import CellConfig, default_cell_path
 
@@ -94,6 +95,15 @@ def test_states_mocap_watchdog_garbage_and_judgement(tmp_path):
     summary = json.loads((tmp_path / "vc.json").read_text())
     assert summary["task"] == "throw" and summary["success"] is False
     assert summary["virtual_cell"]["robot_server"]["malformed"] > 0
+    # The tick's stage profile: every stage over the task's ticks (a tick runs at most
+    # MAX_CATCHUP periods); a stage's time is part of its tick's, so each percentile too.
+    stages = summary["virtual_cell"]["tick_stage_us"]
+    assert set(stages["cpu"]) == set(TICK_STAGES) | {"total"} == set(stages["wall"])
+    assert stages["ticks"] >= summary["ticks"] / MAX_CATCHUP > 0
+    for clock in ("cpu", "wall"):
+        total = stages[clock]["total"]
+        for v in stages[clock].values():
+            assert v["p50"] <= total["p50"] and v["p99"] <= total["p99"]
     assert RobotStatus.HOLDING in statuses
     assert len(natnet_samples) > 50 and len(pose_samples) > 50
     # The two streams carry the same frames: NatNet in float32, the pose stream in float64.

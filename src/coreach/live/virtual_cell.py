@@ -75,6 +75,8 @@ __all__ = [
     "GRASP_RADIUS",
     "MAX_CATCHUP",
     "SEND_MARGIN_S",
+    "TICK_STAGES",
+    "TickStageProfile",
     "Faults",
     "VirtualCell",
     "VirtualCellConfig",
@@ -98,10 +100,83 @@ it, are at least this long [s] before the next tick (a NatNet frame's send costs
 ending after the deadline is an overrun, which skips a period); a later one goes at the start of
 the next tick, before its physics."""
 
+TICK_STAGES = (
+    "commands",
+    "interpolator",
+    "servo",
+    "physics",
+    "mocap",
+    "frames",
+    "state",
+    "events",
+)
+"""The stages of :meth:`VirtualCell.tick` timed per tick (the summary's ``tick_stage_us``):
+the command's receive, decode and application (and the watchdog, the NatNet/pose requests);
+the joint interpolator and its feed-forward; the servo set-points (``Cell.set_joint_targets``);
+the physics steps and the end-of-period kinematics; the motion-capture model's view of each
+step; the frames' encode and send (NatNet, pose stream, fault outbox); the joint state's read,
+encode and send (and garbage datagrams); the task's log, events and judgement."""
+
+_COMMANDS, _INTERPOLATOR, _SERVO, _PHYSICS, _MOCAP, _FRAMES, _STATE, _EVENTS = range(len(TICK_STAGES))
+
 FRAME_SPIN_S = 1e-4
 """The spin before a frame's send [s], half the clock's: a sleep of this real-time cell wakes up
 26 us late (p50), 59 us (p99) here, and a spin is CPU time that the kernel's real-time budget
 (95 % of each second) counts; the ticks keep the clock's own."""
+
+
+class TickStageProfile:
+    """Thread CPU time and wall time of each stage of every task tick of the cell.
+
+    CPU time (``time.thread_time_ns``) is the steady figure on a shared host: wall time also
+    counts the time the cell waited for a CPU. A mark costs two clock reads (~1 us here).
+    """
+
+    def __init__(self) -> None:
+        n = len(TICK_STAGES)
+        self._cpu = [array.array("d") for _ in range(n + 1)]
+        self._wall = [array.array("d") for _ in range(n + 1)]
+        self._row_cpu = [0] * n
+        self._row_wall = [0.0] * n
+        self._c = self._c0 = 0
+        self._t = self._t0 = 0.0
+
+    def begin(self) -> None:
+        """Start a tick's row."""
+        n = len(TICK_STAGES)
+        self._row_cpu = [0] * n
+        self._row_wall = [0.0] * n
+        self._t = self._t0 = time.perf_counter()
+        self._c = self._c0 = time.thread_time_ns()
+
+    def mark(self, stage: int) -> None:
+        """Charge the time since the previous mark (or :meth:`begin`) to ``stage``."""
+        t = time.perf_counter()
+        c = time.thread_time_ns()
+        self._row_cpu[stage] += c - self._c
+        self._row_wall[stage] += t - self._t
+        self._t, self._c = t, c
+
+    def end(self, keep: bool) -> None:
+        """Close the row; kept (``keep``) only for the task's ticks."""
+        if not keep:
+            return
+        n = len(TICK_STAGES)
+        for i in range(n):
+            self._cpu[i].append(self._row_cpu[i] * 1e-9)
+            self._wall[i].append(self._row_wall[i])
+        self._cpu[n].append((time.thread_time_ns() - self._c0) * 1e-9)
+        self._wall[n].append(time.perf_counter() - self._t0)
+
+    def summary(self) -> dict[str, Any]:
+        """``{"ticks", "cpu": {stage: {p50, p99, p999}}, "wall": {...}}`` [us]; ``total`` is the
+        whole tick."""
+        names = (*TICK_STAGES, "total")
+        return {
+            "ticks": len(self._cpu[-1]),
+            "cpu": {k: percentiles_us(v) for k, v in zip(names, self._cpu, strict=True)},
+            "wall": {k: percentiles_us(v) for k, v in zip(names, self._wall, strict=True)},
+        }
 
 
 @dataclass(frozen=True)
@@ -247,11 +322,16 @@ class VirtualCell:
         self._garbage = open_udp() if self.faults.garbage_hz > 0 else None
         self._stop = False
         self._wall_start: float | None = None  # clock time of task time 0
-        # Judgement log: one row per control tick of the task.
-        self._t: list[float] = []
-        self._dist: list[Array] = []
-        self._qd: list[Array] = []
-        self._q: list[Array] = []
+        # Judgement log: one row per control period of the task, in arrays allocated for the
+        # task's duration (doubled if a run outlasts them): a row is written in place, and the
+        # judgement reads slices instead of stacking thousands of small arrays in the tick
+        # that ends the task.
+        rows = int(math.ceil(self.duration / self.dt)) + 16
+        self._log_n = 0
+        self._log_t = np.empty(rows)
+        self._log_dist = np.empty((rows, self.n_arms))
+        self._log_q = np.empty((rows, self.n_arms, self.n_joints))
+        self._log_qd = np.empty((rows, self.n_arms, self.n_joints))
         self._first_track: float | None = None
         self._events: dict[str, Any] = {"closed_at": None, "released_at": None, "p_release": None}
         self._holding = False
@@ -264,6 +344,7 @@ class VirtualCell:
         self.interpolator = JointInterpolator(self.cell.speed_limits, self.dt)
         self.interpolator.reset(self.cell.q(self.world.data))
         self.summary: dict[str, Any] = {}
+        self._prof = TickStageProfile()
 
     # ------------------------------------------------------------------ control
     def request_stop(self) -> None:
@@ -332,7 +413,9 @@ class VirtualCell:
             c.q, c.qd, fresh=fresh, due_in=due_in, sample=not self._cell_target, age=age
         )
         qdd = self._feed_forward(c, passed, fresh)
+        self._prof.mark(_INTERPOLATOR)
         self.robot.send_command(JointCommand(q_r.copy(), qd_r.copy(), qdd, c.time, c.sequence, c.mode))
+        self._prof.mark(_SERVO)
 
     def _feed_forward(self, c: JointCommand, passed: bool, fresh: bool) -> Array | None:
         """The feed-forward acceleration of this period's set-point: the command's own in a
@@ -431,6 +514,7 @@ class VirtualCell:
         self._stopped_at_rest = False
         self._periods_done = 0
         self._send_late = array.array("d")
+        self._prof = TickStageProfile()
         self.slipped_s = 0.0
         self.clock_stats: dict[str, Any] = {}
 
@@ -455,12 +539,16 @@ class VirtualCell:
         # the tick computes (a period's physics and servo take ~1 ms here, a catch-up several)
         # goes now, not after the tick. In lock-step the clock stands still during a tick:
         # nothing more is due, the frames and their order stay.
+        prof = self._prof
+        prof.mark(_PHYSICS)
         self.mocap.observe(t, pose[:3], pose[3:])
+        prof.mark(_MOCAP)
         ws = self._wall_start
         if ws is not None:
             now = self._now() - ws
             if self.mocap.next_delivery_time <= now:
                 self._deliver_frames(now)
+                prof.mark(_FRAMES)
 
     def _deliver_frames(self, t: float) -> None:
         """Stream the captured frames due by task time ``t`` [s], stamped with their capture
@@ -485,6 +573,8 @@ class VirtualCell:
 
     def tick(self, wall: float) -> bool:
         """One control period at clock time ``wall`` [s]; False when the cell is done."""
+        prof = self._prof
+        prof.begin()
         if self._wall_start is not None:
             # The frames already captured and due by now go first, not after the physics (a
             # frame due at the period boundary waited for it): the same frames as after it, in
@@ -493,6 +583,7 @@ class VirtualCell:
             t_task = wall - self._wall_start
             if int(math.floor(t_task / self.dt + 1e-6)) - self._periods_done <= MAX_CATCHUP:
                 self._deliver_frames(t_task)
+        prof.mark(_FRAMES)
         if self.natnet:
             self.natnet.serve_requests()
         if self.pose_stream:
@@ -520,6 +611,7 @@ class VirtualCell:
                 _log.info("virtual cell: %s seed %d started", self.task.name, self.seed)
             elif wall - self._started_waiting > self.config.wait_clients_s:
                 _log.error("virtual cell: no clients within %.1f s", self.config.wait_clients_s)
+                prof.end(keep=False)
                 return False
         t_sim = self.world.t
         # Commands, and the watchdog.
@@ -539,6 +631,7 @@ class VirtualCell:
             self._status = StateStatus.HOLDING
         if self._holding:
             self._status = StateStatus.HOLDING
+        prof.mark(_COMMANDS)
         if running:
             f = self.faults
             if f.kill_at_s is not None and t_task >= f.kill_at_s and self._task_over_at is None:
@@ -556,6 +649,7 @@ class VirtualCell:
             for i in range(steps):
                 self._servo_period(due_in=steps - i)
                 self.robot.advance(self.dt)
+                prof.mark(_PHYSICS)
                 self._periods_done += 1
                 t_sim = self.world.t
                 if self._task_over_at is None and self._task_events(t_sim):
@@ -564,8 +658,10 @@ class VirtualCell:
                     _log.info("virtual cell: task over, success=%s", self.summary.get("success"))
                     if self._on_task_over is not None:
                         self._on_task_over(self.summary)
+                prof.mark(_EVENTS)
             # Frames captured by this physics and due already (no latency, or a catch-up).
             self._deliver_frames(t_sim)
+            prof.mark(_FRAMES)
         measured = (self._wall_start + t_sim) if self._wall_start is not None else wall
         st = self.robot.read_state()
         q, qd, status = st.q.copy(), st.qd.copy(), self._status
@@ -574,6 +670,8 @@ class VirtualCell:
         if self._garbage is not None and wall >= self._next_garbage:
             self._next_garbage = wall + 1.0 / self.faults.garbage_hz
             self._send_garbage(max(1, int(round(self.faults.garbage_hz * self.dt))))
+        prof.mark(_STATE)
+        prof.end(keep=running)
         over = self._task_over_at
         return not (
             over is not None and (self._stopped_at_rest or wall - over > self.config.linger_s)
@@ -594,6 +692,7 @@ class VirtualCell:
             "stopped_at_rest": self._stopped_at_rest,
             "task_time_slipped_s": self.slipped_s,
             "mocap_send_late_us": percentiles_us(self._send_late),
+            "tick_stage_us": self._prof.summary(),
             "clock": self.clock_stats,
             "interpolator": {
                 "passed": self.interpolator.passed,
@@ -639,13 +738,20 @@ class VirtualCell:
     def _task_events(self, t: float) -> bool:
         """Log this tick and run the task's events; True when the task is over."""
         d = self.world.data
-        p_ee, _ = self.cell.ee_pose(d)
+        cell = self.cell
+        n = self._log_n
+        if n == len(self._log_t):
+            self._grow_log()
+        # The grasp points' positions (Cell.ee_pose's, without the orientations it also reads).
+        p_ee = d.site_xpos.take(cell.ee_site_ids, axis=0)
         p_t = self.world.reaching_point_positions()
         dist = np.linalg.norm(p_ee - p_t, axis=1)
-        self._t.append(t)
-        self._dist.append(dist)
-        self._q.append(self.cell.q(d).copy())
-        self._qd.append(self.cell.qd(d).copy())
+        self._log_t[n] = t
+        self._log_dist[n] = dist
+        # Cell.q and Cell.qd, gathered straight into the log's row.
+        np.take(d.qpos, cell.qpos_adr, out=self._log_q[n])
+        np.take(d.qvel, cell.dof_adr, out=self._log_qd[n])
+        self._log_n = n + 1
         if self.task.name == "throw":
             return t >= self.duration
         ev = self._events
@@ -666,16 +772,25 @@ class VirtualCell:
             return True
         return t >= self.duration
 
+    def _grow_log(self) -> None:
+        n = len(self._log_t)
+        for name in ("_log_t", "_log_dist", "_log_q", "_log_qd"):
+            old = getattr(self, name)
+            new = np.empty((2 * n, *old.shape[1:]))
+            new[:n] = old
+            setattr(self, name, new)
+
     def _judge(self) -> None:
         s: dict[str, Any] = {"task": self.task.name, "seed": self.seed}
-        if not self._t:
+        n = self._log_n
+        if n == 0:
             s.update(success=False, reason="the task did not start")
             self.summary = s
             return
-        t = np.array(self._t)
-        dist = np.array(self._dist)
-        qd = np.array(self._qd)
-        q = np.array(self._q)
+        t = self._log_t[:n]
+        dist = self._log_dist[:n]
+        qd = self._log_qd[:n]
+        q = self._log_q[:n]
         start = (
             int(np.searchsorted(t, self._first_track)) if self._first_track is not None else len(t)
         )
