@@ -87,6 +87,9 @@ class LiveOptions:
         stage_profile: Record each tick's per-stage wall and thread CPU time
             (:class:`coreach.loop.StageProfile`, ~20 us a tick): ``tick_stage_us`` in the
             summary, the per-tick columns in ``out_dir/tick_stages.npz``.
+        intake_margin_s: Motion-capture frames are taken in while the clock waits between
+            ticks with at least this long [s] left (``LoopConfig.intake_margin_s``; the frames
+            then reach the tracker before the tick); None: only at the ticks.
     """
 
     task: str
@@ -105,6 +108,7 @@ class LiveOptions:
     scale: float = 1.0
     dry_run: bool = True
     stage_profile: bool = True
+    intake_margin_s: float | None = LoopConfig.intake_margin_s
 
 
 class _Signals:
@@ -189,6 +193,7 @@ def run_live(
         max_object_age_s=options.max_object_age_s,
         max_state_age_s=options.max_state_age_s,
         robot_timeout_s=options.robot_timeout_s,
+        intake_margin_s=options.intake_margin_s,
     )
     log_file = None
     writer = None
