@@ -108,7 +108,8 @@ class ClearanceLimit(mink.Limit):
         self._fromto = np.zeros((n_pairs, 6))
         self._dist = np.zeros(n_pairs)
         self._index = np.zeros(n_pairs, dtype=np.int64)
-        self._jac = np.zeros((n_pairs, 2, 3, model.nv))
+        self._bodies = np.zeros((n_pairs, 2), dtype=np.int64)
+        self._jac = np.zeros((2, 3, model.nv))  # the kernel's work space
         self._candidates = np.zeros(n_pairs, dtype=np.int64)
         # What a step without a pair in range returns (most steps: the arms apart).
         self._no_pairs: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
@@ -187,9 +188,10 @@ class ClearanceLimit(mink.Limit):
         del dt  # The point of this limit: the bound does not scale with 1 / dt.
         model, data = self.model, configuration.data
         dmax = self.detection_distance
-        fromto, dist, index, jac = self._fromto, self._dist, self._index, self._jac
-        # Per pair only what MuJoCo must compute (distance, witness points, their Jacobians);
-        # the rows are then formed for all pairs at once.
+        fromto, dist, index, bodies = self._fromto, self._dist, self._index, self._bodies
+        # Per pair only what MuJoCo's collision must compute (distance, witness points); the
+        # witness points' Jacobians and the rows are then formed for all pairs in one compiled
+        # pass.
         m = 0
         out = self._candidates
         n_candidates = kernels.broadphase(
@@ -204,10 +206,9 @@ class ClearanceLimit(mink.Limit):
             d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, segment)
             if d >= dmax - 1e-12:
                 continue
-            mujoco.mj_jac(model, data, jac[m, 0], None, segment[:3], b1)
-            mujoco.mj_jac(model, data, jac[m, 1], None, segment[3:], b2)
             dist[m] = d
             index[m] = k
+            bodies[m, 0], bodies[m, 1] = b1, b2
             m += 1
         if m == 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
@@ -217,12 +218,15 @@ class ClearanceLimit(mink.Limit):
         # n^T (J_2 - J_1) is how fast the witness points move apart along the normal; the row
         # is its negative for separated geoms, itself for penetrating ones (the witness points
         # swap sides). Coincident witness points give no direction: any unit normal will do
-        # (MuJoCo's mju_normalize3 takes the x axis).
+        # (MuJoCo's mju_normalize3 takes the x axis). The Jacobians are mj_jac's, from the
+        # motion axes and centres of mass mink's Configuration.update computed.
         G = np.empty((m, model.nv))
         h = np.empty(m)
         floor = -self.max_push if self.push else 0.0
-        kernels.clearance_rows(
-            fromto, jac, dist, self.gain, self.minimum_distance, floor, G, h
+        kernels.clearance_jacobian_rows(
+            fromto, dist, bodies, data.cdof, data.subtree_com, model.body_rootid,
+            model.body_dofadr, model.body_dofnum, model.body_parentid, model.dof_parentid,
+            self.gain, self.minimum_distance, floor, self._jac, G, h,
         )
         return mink.Constraint(G=G, h=h)
 
