@@ -82,15 +82,17 @@ def _targets(
     return out
 
 
-def _time_ik(module: ModuleType, cfg: CellConfig, targets) -> float:
-    """Mean wall time of one chained solve over the sequence [s]."""
+def _time_ik(module: ModuleType, cfg: CellConfig, targets) -> tuple[float, float]:
+    """Mean wall time and thread CPU time of one chained solve over the sequence [s] (on a
+    shared machine the CPU time is the steadier figure)."""
     ik = module.MultiArmIK(cfg, module.IKConfig(**OPTIONS))
     p, quat = targets[0]
     ik.solve(cfg.q_home, p, quat, DT)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for p, quat in targets[1:]:
         ik.solve_chained(p, quat, DT)
-    return (time.perf_counter() - t0) / (len(targets) - 1)
+    n = len(targets) - 1
+    return (time.perf_counter() - t0) / n, (time.thread_time() - c0) / n
 
 
 def _physics_peer(cfg: CellConfig, n: int = 3000) -> float:
@@ -121,12 +123,15 @@ def main() -> int:
         modules[label] = _load(path, f"coreach_ik_under_test_{k}")
     targets = _targets(current, cfg, args.ticks)
     times: dict[str, list[float]] = {name: [] for name in modules}
+    cpu: dict[str, list[float]] = {name: [] for name in modules}
     steps = []
     for _ in range(args.rounds):
         # Alternated, so that a drift of the machine's speed hits all alike.
         steps.append(_physics_peer(cfg))
         for name, module in modules.items():
-            times[name].append(_time_ik(module, cfg, targets))
+            wall, thread = _time_ik(module, cfg, targets)
+            times[name].append(wall)
+            cpu[name].append(thread)
     step = float(np.median(steps))
     result: dict = {
         "cpu": cpu_model(),
@@ -141,12 +146,16 @@ def main() -> int:
         result[name] = {
             "us_per_solve": 1e6 * t,
             "us_per_solve_rounds": [1e6 * x for x in ts],
+            "cpu_us_per_solve": 1e6 * float(np.median(cpu[name])),
             "ik_tick_over_physics_step": t / step,
         }
     for name in modules:
         if name != "current":
             ratio = result["current"]["us_per_solve"] / result[name]["us_per_solve"]
             result[f"current_over_{name}"] = ratio
+            result[f"current_over_{name}_cpu"] = (
+                result["current"]["cpu_us_per_solve"] / result[name]["cpu_us_per_solve"]
+            )
     if args.json:
         print(json.dumps(result, indent=2))
     else:
@@ -154,10 +163,16 @@ def main() -> int:
         for name in times:
             r = result[name]
             steps = r["ik_tick_over_physics_step"]
-            print(f"  {name:8s} {r['us_per_solve']:7.1f} us/solve = {steps:.1f} mj_steps")
+            print(
+                f"  {name:8s} {r['us_per_solve']:7.1f} us/solve = {steps:.1f} mj_steps "
+                f"(CPU {r['cpu_us_per_solve']:.1f} us)"
+            )
         for name in modules:
             if name != "current":
-                print(f"  current / {name}: {result[f'current_over_{name}']:.2f}")
+                print(
+                    f"  current / {name}: {result[f'current_over_{name}']:.2f} "
+                    f"(CPU {result[f'current_over_{name}_cpu']:.2f})"
+                )
     return 0
 
 
