@@ -177,6 +177,17 @@ class ClearanceLimit(mink.Limit):
             ]
         )
 
+    def clear_of(self, data: mujoco.MjData, pairs: NDArray[np.int64], floor: Array) -> bool:
+        """Whether every pair ``pairs[k]`` (indices into ``geom_id_pairs``) is at least
+        ``floor[k]`` [m] apart: ``(distances(data, pairs) >= floor).all()``, stopping at the
+        first pair that is not."""
+        model, fromto, dmax = self.model, self._fromto[0], self.detection_distance
+        for k, limit in zip(pairs.tolist(), floor.tolist()):
+            g1, g2 = self._pair_list[k][:2]
+            if not mujoco.mj_geomDistance(model, data, g1, g2, dmax, fromto) >= limit:
+                return False
+        return True
+
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
     ) -> mink.Constraint:
@@ -302,6 +313,7 @@ class AccelerationLimit(BoxLimit):
         self._a_max = np.full(model.nv, np.inf)
         self._a_max[self.indices] = self.limit
         self._reach: tuple[float, Array] = (0.0, np.zeros(model.nv))
+        self._box_lower, self._box_upper = np.empty(model.nv), np.empty(model.nv)
         self.reference: Array | None = None
 
     def set_reference(self, qd: ArrayLike | None) -> None:
@@ -328,7 +340,11 @@ class AccelerationLimit(BoxLimit):
             return None
         if self._reach[0] != dt:
             self._reach = (dt, self._a_max * (dt * dt))
-        lower, upper = np.empty(qd.shape[0]), np.empty(qd.shape[0])
+        # Kept buffers, as RangeLimit's: every caller reads the box before the next tick.
+        lower, upper = self._box_lower, self._box_upper
+        if lower.shape[0] != qd.shape[0]:
+            lower, upper = np.empty(qd.shape[0]), np.empty(qd.shape[0])
+            self._box_lower, self._box_upper = lower, upper
         kernels.acceleration_box(qd, dt, self._reach[1], lower, upper)
         return lower, upper
 

@@ -475,7 +475,7 @@ class MultiArmIK:
         scale = 1.0
         for _ in range(4):
             q_next = self._step_to(q, dq, scale)
-            if (limit.distances(self.configuration.data, pairs) >= floor).all():
+            if limit.clear_of(self.configuration.data, pairs, floor):
                 return q_next
             scale *= 0.5
         q_next = q.copy()
