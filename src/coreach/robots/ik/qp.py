@@ -191,6 +191,35 @@ class TickQP:
         self._W = np.zeros((0, nv))
         self._e = np.zeros(0)
         self._constant_terms: dict[int, tuple[mink.Task, Array, Array, float]] = {}
+        # The last task list of set_objective, if every task in it writes its residual or is
+        # constant: (a copy of the list, per writing task (write, W rows, e rows), the constant
+        # terms in order, W[:rows], e[:rows]). Ticks with the same tasks reuse it.
+        self._plan: tuple | None = None
+
+    def _task_plan(self, tasks: Sequence[mink.Task]) -> tuple | None:
+        """How :meth:`set_objective` stacks ``tasks`` (see ``_plan``), or None if one of them
+        neither writes its residual nor is constant."""
+        terms = self._constant_terms
+        sizes = [
+            0 if id(task) in terms else getattr(task, "k", 0)
+            for task in tasks
+            if id(task) in terms or hasattr(task, "write_qp_residual")
+        ]
+        if len(sizes) != len(tasks):
+            return None
+        rows = sum(sizes)
+        if rows > self._e.shape[0]:
+            self._grow(rows)
+        W, e = self._W, self._e
+        writers, constant, start = [], [], 0
+        for task, k in zip(tasks, sizes):
+            term = terms.get(id(task))
+            if term is not None:
+                constant.append(term)
+                continue
+            writers.append((task.write_qp_residual, W[start : start + k], e[start : start + k]))
+            start += k
+        return (list(tasks), writers, constant, W[:rows], e[:rows])
 
     def _reserve(self, rows: int) -> None:
         """Bound vectors (and daqp's constraint senses) for ``nv`` joints and ``rows`` general
@@ -235,6 +264,12 @@ class TickQP:
                 is part of the constant Hessian).
         """
         H0 = self._H0 if self._H0 is not None else self._build_constant_objective(configuration)
+        plan = self._plan
+        if plan is None or plan[0] != tasks:
+            plan = self._plan = self._task_plan(tasks)
+        if plan is not None and len(plan[2]) == len(self._constant_terms):
+            self._planned_objective(configuration, H0, plan)
+            return
         dense, constant = [], []
         mu = 0.0
         rows = 0  # the rows of the stacked residual (W, e) written so far
@@ -284,6 +319,28 @@ class TickQP:
         for objective in dense:
             H += objective.H
             c += objective.c
+
+    def _planned_objective(self, configuration: mink.Configuration, H0: Array, plan: tuple) -> None:
+        """:meth:`set_objective` by its plan: the same operations in the same order, without
+        looking the tasks up again."""
+        _, writers, constant, W, e = plan
+        mu = 0.0
+        for write, W_task, e_task in writers:
+            mu += write(configuration, W_task, e_task)
+        H, c = self.H, self.c
+        if e.shape[0]:
+            kernels.gram(W, e, mu, H, c)
+            H += H0
+        else:
+            np.copyto(H, H0)
+            H.flat[:: self.nv + 1] += mu
+            c.fill(0.0)
+        for task, M, scale, lm_damping in constant:
+            error = task.compute_error(configuration)
+            c += M @ error
+            if lm_damping > 0.0:
+                v = scale * error
+                H.flat[:: self.nv + 1] += lm_damping * float(v @ v)
 
     def _kind(self, limit: mink.Limit) -> str:
         """How the limit's rows are handled (decided once per limit)."""
