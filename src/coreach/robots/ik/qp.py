@@ -195,6 +195,8 @@ class TickQP:
         # constant: (a copy of the list, per writing task (write, W rows, e rows), the constant
         # terms in order, W[:rows], e[:rows]). Ticks with the same tasks reuse it.
         self._plan: tuple | None = None
+        # id(limits) -> (a copy of the list, [(kind, limit)]) of the limit lists solve has seen.
+        self._limit_plans: dict[int, tuple[list[mink.Limit], list[tuple[str, mink.Limit]]]] = {}
 
     def _task_plan(self, tasks: Sequence[mink.Task]) -> tuple | None:
         """How :meth:`set_objective` stacks ``tasks`` (see ``_plan``), or None if one of them
@@ -356,6 +358,23 @@ class TickQP:
         self._seen.append(limit)
         return kind
 
+    def _limit_plan(self, limits: Sequence[mink.Limit]) -> list[tuple[str, mink.Limit]]:
+        """``(kind, limit)`` of every limit of ``limits``, kept per list (the ladders of
+        :class:`~coreach.robots.ik.solve.MultiArmIK` are the same lists every tick)."""
+        plans = self._limit_plans
+        plan = plans.get(id(limits))
+        # A list's id may be reused by another list once it is gone: the plan is checked.
+        if plan is not None and plan[0] == limits:
+            return plan[1]
+        if len(plans) >= 32:
+            plans.clear()
+        kinds = []
+        for limit in limits:
+            kind = self._kinds.get(id(limit))
+            kinds.append((self._kind(limit) if kind is None else kind, limit))
+        plans[id(limits)] = (list(limits), kinds)
+        return kinds
+
     def _add(
         self, limit: mink.Limit, G: Array, h: Array, lower: Array, upper: Array, rows: list
     ) -> None:
@@ -404,10 +423,7 @@ class TickQP:
         # The bounds are the first box as it is, intersected with the others.
         fresh = True
         rows: list[tuple[Array, Array]] = []
-        for limit in limits:
-            kind = self._kinds.get(id(limit))
-            if kind is None:
-                kind = self._kind(limit)
+        for kind, limit in self._limit_plan(limits):
             if kind is _CONSTANT:
                 lo, up, G, h = self._constant_rows(limit, configuration, dt)
                 if h.size:
