@@ -343,6 +343,12 @@ class VirtualCell:
         self._command_due = math.nan
         self.interpolator = JointInterpolator(self.cell.speed_limits, self.dt)
         self.interpolator.reset(self.cell.q(self.world.data))
+        # The interpolator's compiled kernels load (or compile) now, not in a task tick: the
+        # first call of each took 30 ms-2.7 s here, and the first delayed point comes mid-task
+        # (two-process runs with it sent their frames up to 9 ms late, p99).
+        from coreach.kernels import interpolator as _interpolator_kernels
+
+        _interpolator_kernels.warm_up()
         self.summary: dict[str, Any] = {}
         self._prof = TickStageProfile()
 
