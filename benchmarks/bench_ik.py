@@ -147,6 +147,7 @@ def main() -> int:
             "us_per_solve": 1e6 * t,
             "us_per_solve_rounds": [1e6 * x for x in ts],
             "cpu_us_per_solve": 1e6 * float(np.median(cpu[name])),
+            "cpu_us_per_solve_rounds": [1e6 * x for x in cpu[name]],
             "ik_tick_over_physics_step": t / step,
         }
     for name in modules:
