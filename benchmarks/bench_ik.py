@@ -1,6 +1,6 @@
 """Cost of one IK tick (``MultiArmIK.solve_chained``), two arms of the default cell.
 
-Usage: python benchmarks/bench_ik.py [--json] [--ticks N] [--rounds R] [--old PATH]
+Usage: python benchmarks/bench_ik.py [--json] [--ticks N] [--rounds R] [--old PATH] [--per-tick]
 
 The workload is a fixed, seeded sequence of end-effector targets: a smooth joint-space sweep of
 both arms (reachable targets, moving), then both hands driven towards one shared point between
@@ -10,6 +10,12 @@ its previous command as the closed loop does. The peer measured in the same proc
 ``mujoco.mj_step`` of the simulated cell (arms, hands, table), so the ratio
 ``ik_tick_over_physics_step`` is less sensitive to the load of the machine than the absolute
 figure.
+
+``--per-tick`` (with ``--old``) alternates the implementations tick by tick instead of round by
+round, each chained on its own commands, and reports the thread CPU time per tick over all ticks
+and apart for the sweep (no collision rows) and the approach (collision rows); on a loaded
+machine this is the figure that resolves a few per cent. It also checks that every
+implementation ends each round at the same command, to the bit.
 
 ``--old PATH`` also times another implementation (a file or a package directory defining
 ``IKConfig`` and ``MultiArmIK`` with the same interface, e.g. a copy of an earlier
@@ -95,6 +101,36 @@ def _time_ik(module: ModuleType, cfg: CellConfig, targets) -> tuple[float, float
     return (time.perf_counter() - t0) / n, (time.thread_time() - c0) / n
 
 
+def _per_tick(modules: dict[str, ModuleType], cfg: CellConfig, targets, rounds: int) -> dict:
+    """Thread CPU time [us] per tick of each implementation, alternated tick by tick (the order
+    turned every round), as means over all ticks, the sweep and the approach."""
+    cpu: dict[str, list[int]] = {name: [] for name in modules}
+    same = True
+    for r in range(rounds):
+        iks = {n: m.MultiArmIK(cfg, m.IKConfig(**OPTIONS)) for n, m in modules.items()}
+        for ik in iks.values():
+            ik.solve(cfg.q_home, *targets[0], DT)
+        order = list(iks) if r % 2 == 0 else list(iks)[::-1]
+        for p, quat in targets[1:]:
+            for name in order:
+                t0 = time.thread_time_ns()
+                iks[name].solve_chained(p, quat, DT)
+                cpu[name].append(time.thread_time_ns() - t0)
+        finals = [ik.solve_chained(*targets[-1], DT).q_next for ik in iks.values()]
+        same = same and all(np.array_equal(finals[0], f) for f in finals[1:])
+    n = len(targets) - 1
+    sweep = np.tile(np.arange(n) < len(targets) // 2 - 1, rounds)
+    out: dict = {"same_commands": same}
+    for name, ts in cpu.items():
+        t = np.array(ts) / 1e3
+        out[name] = {
+            "cpu_us_per_tick": float(t.mean()),
+            "cpu_us_per_tick_sweep": float(t[sweep].mean()),
+            "cpu_us_per_tick_approach": float(t[~sweep].mean()),
+        }
+    return out
+
+
 def _physics_peer(cfg: CellConfig, n: int = 3000) -> float:
     cell = Cell.build(cfg)
     data = mujoco.MjData(cell.model)
@@ -113,6 +149,9 @@ def main() -> int:
     parser.add_argument(
         "--old", action="append", default=[], help="file or package of another ik to compare"
     )
+    parser.add_argument(
+        "--per-tick", action="store_true", help="alternate the implementations tick by tick"
+    )
     args = parser.parse_args()
     import coreach.robots.ik as current
 
@@ -122,6 +161,29 @@ def main() -> int:
         label = "old" if k == 0 else f"old{k + 1}"
         modules[label] = _load(path, f"coreach_ik_under_test_{k}")
     targets = _targets(current, cfg, args.ticks)
+    if args.per_tick:
+        result = _per_tick(modules, cfg, targets, args.rounds)
+        result.update(cpu=cpu_model(), load_average=list(os.getloadavg()), ticks=args.ticks)
+        for name in modules:
+            if name != "current":
+                for part in ("", "_sweep", "_approach"):
+                    key = f"cpu_us_per_tick{part}"
+                    result[f"current_over_{name}{part}_cpu"] = (
+                        result["current"][key] / result[name][key]
+                    )
+        if args.json:
+            print(json.dumps(result, indent=2))
+        else:
+            print(f"CPU: {result['cpu']}; load average {result['load_average'][0]:.2f}; "
+                  f"same commands: {result['same_commands']}")
+            for name in modules:
+                r = result[name]
+                print(f"  {name:8s} CPU {r['cpu_us_per_tick']:6.1f} us/tick (sweep "
+                      f"{r['cpu_us_per_tick_sweep']:.1f}, approach {r['cpu_us_per_tick_approach']:.1f})")
+            for key in result:
+                if key.startswith("current_over_"):
+                    print(f"  {key}: {result[key]:.3f}")
+        return 0
     times: dict[str, list[float]] = {name: [] for name in modules}
     cpu: dict[str, list[float]] = {name: [] for name in modules}
     steps = []
