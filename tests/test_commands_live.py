@@ -50,6 +50,8 @@ def _refused(capsys, argv, *needles):
         (["live", CELL, *OK, "--cpus", "a,b"], "--cpus"),
         (["live", CELL, *OK, "--body-id", "-3"], "--body-id"),
         (["live", CELL, *OK, "--task", "perturb"], "--task"),
+        (["live", CELL, *OK, "--intake-margin", "-1"], "--intake-margin"),
+        (["live", CELL, *OK, "--intake-margin", "never"], "--intake-margin"),
         (["live", CELL, "--mocap", "udp://h:1"], "--robot"),
         (["virtual-cell", CELL], "--scenario"),
         (["virtual-cell", CELL, "--scenario", "perturb"], "--scenario"),
@@ -92,3 +94,23 @@ def test_a_bad_cell_file_names_the_key(capsys, tmp_path):
     code = main(["live", str(bad), *OK])
     assert code == 2
     assert "cell.toml" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("text", "expected"), [("off", None), ("OFF", None), ("0", 0.0), ("1.5", 1.5e-3)])
+def test_the_intake_margin_is_milliseconds_or_off(monkeypatch, text, expected):
+    seen = {}
+
+    def capture(cell, options, cfg, out_dir=None):
+        seen["margin"] = options.intake_margin_s
+        return 0, {}
+
+    monkeypatch.setattr(coreach.live.runner, "run_live", capture)
+    assert main(["live", CELL, *OK, "--intake-margin", text]) == 0
+    assert seen["margin"] == expected
+
+
+def test_the_intake_margin_default_is_the_loops():
+    from coreach.commands.live import INTAKE_MARGIN_DEFAULT_MS, _intake_margin
+    from coreach.loop import LoopConfig
+
+    assert _intake_margin(INTAKE_MARGIN_DEFAULT_MS) == LoopConfig.intake_margin_s

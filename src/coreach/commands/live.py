@@ -39,6 +39,23 @@ def _seconds(text: str) -> float:
     return value
 
 
+#: ``LoopConfig.intake_margin_s`` in ms (tests/test_commands_live.py checks they agree).
+INTAKE_MARGIN_DEFAULT_MS = "0.6"
+
+
+def _intake_margin(text: str) -> float | None:
+    """``off`` (frames polled at the ticks only) or a margin in milliseconds, as seconds."""
+    if text.strip().lower() == "off":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (0.0 <= value <= 1000.0):
+        raise argparse.ArgumentTypeError(f"got {text!r}, expected 'off' or milliseconds in [0, 1000]")
+    return value / 1e3
+
+
 def register(subparsers: SubParsers) -> None:
     """Add the ``live`` sub-command."""
     p = subparsers.add_parser(
@@ -141,6 +158,17 @@ def register(subparsers: SubParsers) -> None:
         help="pin the loop to these CPUs, e.g. 1",
     )
     p.add_argument(
+        "--intake-margin",
+        type=_intake_margin,
+        # A string default goes through the type (coreach.loop.LoopConfig's 0.6 ms, not
+        # imported here: a bad argument exits before the package loads).
+        default=INTAKE_MARGIN_DEFAULT_MS,
+        metavar="MS|off",
+        help="take motion-capture frames in while waiting between ticks when at least MS ms are "
+        f"left (default {INTAKE_MARGIN_DEFAULT_MS}, or 1.5x the measured intake if longer); "
+        "off: the tick polls them",
+    )
+    p.add_argument(
         "--no-dry-run",
         action="store_true",
         help="skip the simulated run of the task before the clock starts (it loads every "
@@ -192,6 +220,7 @@ def _inputs(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         up_axis=args.up_axis,
         scale=0.001 if args.units == "mm" else 1.0,
         dry_run=not args.no_dry_run,
+        intake_margin_s=args.intake_margin,
     )
     return cell, cfg, options
 
