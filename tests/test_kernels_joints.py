@@ -71,32 +71,6 @@ def test_broadphase_equals_twin(seed: int) -> None:
     assert np.array_equal(out[:m], ref)
 
 
-@pytest.mark.parametrize("seed", RNG_SEEDS)
-def test_clearance_rows_equal_twin(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    m, nv = 6, 14
-    fromto = rng.normal(size=(m, 6))
-    fromto[1, 3:] = fromto[1, :3]  # coincident witness points
-    jac = rng.normal(size=(m + 2, 2, 3, nv))  # buffers have spare slots
-    dist = rng.uniform(-0.01, 0.15, m)
-    dist[2] = -0.005
-    gain, d_min, floor = 0.5, 0.04, -0.002
-    # The twin: ClearanceLimit.compute_qp_inequalities before the kernel.
-    normal = fromto[:, 3:] - fromto[:, :3]
-    norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
-    flat = norm < 1e-15
-    normal[flat], norm[flat] = (1.0, 0.0, 0.0), 1.0
-    apart = dist >= 0.0
-    normal *= (np.where(apart, -1.0, 1.0) / norm)[:, None]
-    G_ref = np.einsum("ki,kij->kj", normal, jac[:m, 1] - jac[:m, 0])
-    h_ref = np.maximum(gain * (dist - d_min), floor)
-    h_ref[~apart] = floor
-    G, h = np.empty((m, nv)), np.empty(m)
-    kernels.clearance_rows(fromto, jac, dist, gain, d_min, floor, G, h)
-    assert np.allclose(G, G_ref, rtol=1e-14, atol=1e-14)
-    assert np.array_equal(h, h_ref)
-
-
 # --------------------------------------------------------------------------- command guard
 @pytest.mark.parametrize("case", ["inside", "range", "speed", "step", "nan", "no_step_check"])
 def test_command_within_equals_twin(case: str) -> None:

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["command_within", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_step", "unit_targets", "inside_by", "broadphase", "clearance_rows"]
+__all__ = ["command_within", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_step", "unit_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -271,43 +271,6 @@ def broadphase(
     return m
 
 
-@numba.njit(cache=True)
-def clearance_rows(
-    fromto: np.ndarray,
-    jac: np.ndarray,
-    dist: np.ndarray,
-    gain: float,
-    minimum_distance: float,
-    floor: float,
-    G: np.ndarray,
-    h: np.ndarray,
-) -> None:
-    """The rows ``G dq <= h`` of ``m = G.shape[0]`` geom pairs (``ClearanceLimit``).
-
-    Pair ``k``: witness segment ``fromto[k]`` (p_1, p_2) [m], translational Jacobians
-    ``jac[k, 0]`` of p_1 and ``jac[k, 1]`` of p_2 (3, nv), distance ``dist[k]`` [m]. The row is
-    ``-n^T (J_2 - J_1)`` with the unit normal ``n`` from p_1 to p_2 (the x axis for coincident
-    points), its sign turned for a penetrating pair; the bound ``max(gain (d - d_min), floor)``,
-    ``floor`` for a penetrating pair.
-    """
-    nv = G.shape[1]
-    for k in range(G.shape[0]):
-        nx, ny, nz = fromto[k, 3] - fromto[k, 0], fromto[k, 4] - fromto[k, 1], fromto[k, 5] - fromto[k, 2]
-        norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if norm < 1e-15:
-            nx, ny, nz, norm = 1.0, 0.0, 0.0, 1.0
-        d = dist[k]
-        s = (-1.0 if d >= 0.0 else 1.0) / norm
-        nx, ny, nz = nx * s, ny * s, nz * s
-        for c in range(nv):
-            G[k, c] = (
-                nx * (jac[k, 1, 0, c] - jac[k, 0, 0, c])
-                + ny * (jac[k, 1, 1, c] - jac[k, 0, 1, c])
-                + nz * (jac[k, 1, 2, c] - jac[k, 0, 2, c])
-            )
-        h[k] = max(gain * (d - minimum_distance), floor) if d >= 0.0 else floor
-
-
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache)."""
@@ -328,4 +291,3 @@ def warm_up() -> None:
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)
     broadphase(points, pairs, pairs, np.zeros((2, 3, 3)), points[:2], np.ones(2), pairs.copy())
-    clearance_rows(np.zeros((2, 6)), np.zeros((2, 2, 3, 4)), np.ones(2), 0.5, 0.04, 0.0, np.empty((2, 4)), np.empty(2))
