@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/bench_live.py [--json] [--seeds N] [--tasks throw,handover]
        [--fault-seeds M] [--no-faults] [--faults A,B] [--no-inprocess] [--no-lockstep] [--pin]
-       [--realtime-priority N]
+       [--realtime-priority N] [--intake-margin MS|off]
        [--mocap natnet|udp] [--work DIR]
 
 Per task, for seeds 0..N-1: the virtual cell (MuJoCo in real time) and the live loop (500 Hz
@@ -75,9 +75,11 @@ def _cli(*args: str, cpu: int | None) -> list[str]:
 
 def run_once(
     task: str, seed: int, faults: list[str], work: Path, pin: bool, mocap: str,
-    realtime_priority: int | None = None,
+    realtime_priority: int | None = None, intake_margin: str | None = None,
 ) -> dict[str, Any]:
-    """One two-process run; returns the cell's judgement and the loop's statistics."""
+    """One two-process run; returns the cell's judgement and the loop's statistics.
+    ``intake_margin`` is ``coreach live --intake-margin`` (``"off"`` or milliseconds; None: its
+    default)."""
     out = work / f"{task}-{seed}-{'-'.join(faults) or 'clean'}".replace("=", "").replace(":", "_")
     vc_summary = out / "vc.json"
     out.mkdir(parents=True, exist_ok=True)
@@ -135,6 +137,8 @@ def run_once(
     ]
     if realtime_priority is not None:
         live_args += ["--realtime-priority", str(realtime_priority)]
+    if intake_margin is not None:
+        live_args += ["--intake-margin", intake_margin]
     live = subprocess.Popen(
         _cli(*live_args, cpu=1 if pin else None),
         stdout=subprocess.PIPE,
@@ -452,6 +456,12 @@ def main() -> int:
     )
     parser.add_argument("--mocap", choices=("natnet", "udp"), default="natnet")
     parser.add_argument(
+        "--intake-margin",
+        default=None,
+        metavar="MS|off",
+        help="passed to coreach live --intake-margin (default: its own)",
+    )
+    parser.add_argument(
         "--work",
         type=Path,
         default=None,
@@ -480,7 +490,7 @@ def main() -> int:
         for task in [t for t in args.tasks.split(",") if t]:
             runs = []
             for seed in range(args.seeds):
-                r = run_once(task, seed, [], work, args.pin, args.mocap, args.realtime_priority)
+                r = run_once(task, seed, [], work, args.pin, args.mocap, args.realtime_priority, args.intake_margin)
                 runs.append(r)
                 print(
                     f"{task} seed {seed}: success={r['success']} exits={r['cell_exit']},{r['live_exit']} "
@@ -505,7 +515,7 @@ def main() -> int:
                 parser.error(f"unknown faults {unknown}; expected some of {list(FAULTS)}")
             for name, items in ((n, FAULTS[n]) for n in chosen):
                 runs = [
-                    run_once("throw", seed, items, work, args.pin, args.mocap, args.realtime_priority)
+                    run_once("throw", seed, items, work, args.pin, args.mocap, args.realtime_priority, args.intake_margin)
                     for seed in range(args.fault_seeds)
                 ]
                 result["faults"][name] = {
