@@ -27,6 +27,7 @@ from coreach.loop import (
     RobotStatus,
     SimClock,
 )
+from coreach.loop.control_loop import INTAKE_MARGIN_S
 from coreach.robots.cell_config import CellConfig
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.pipeline import build_stages
@@ -408,6 +409,9 @@ class ArrivingSource(FixtureSource):
 def _wall_loop(descriptor: bool, config: LoopConfig | None = None, visible=lambda t: True):
     from coreach.loop import FixedRateClock
 
+    if config is None:
+        config = LoopConfig(intake_margin_s=INTAKE_MARGIN_S)
+
     wall = WallTime()
     source = ArrivingSource(wall, descriptor, visible)
     clock = FixedRateClock(1.0 / DT, time_source=wall, sleep=wall.sleep, wait_readable=source.wait_readable, manage_gc=False)
@@ -434,7 +438,7 @@ def _wall_loop(descriptor: bool, config: LoopConfig | None = None, visible=lambd
 
 def test_a_frame_arriving_between_ticks_is_taken_in_before_the_tick_not_at_its_start():
     loop, stats, source, robot = _wall_loop(True)
-    margin = LoopConfig().intake_margin_s
+    margin = INTAKE_MARGIN_S
     assert stats.frames_between_ticks > 0 and stats.frames_at_tick > 0
     assert stats.frames_between_ticks + stats.frames_at_tick == len(source.taken)
     for frame, t, ticks_done, in_tick in source.taken:
@@ -458,7 +462,7 @@ def test_a_frame_arriving_between_ticks_is_taken_in_before_the_tick_not_at_its_s
 
 def test_frames_taken_between_ticks_give_the_same_commands_as_polled_at_the_ticks():
     # A 0.2 s dropout mid-run: the stale-object brake and the resume are unchanged too.
-    config = LoopConfig(max_object_age_s=0.15)
+    config = LoopConfig(max_object_age_s=0.15, intake_margin_s=INTAKE_MARGIN_S)
     dropout = lambda t: not 0.4 <= t < 0.6  # noqa: E731
     a, sa, src_a, robot_a = _wall_loop(True, config, dropout)
     b, sb, src_b, robot_b = _wall_loop(False, config, dropout)
@@ -476,6 +480,11 @@ def test_frames_taken_between_ticks_give_the_same_commands_as_polled_at_the_tick
         assert np.array_equal(ca.q, cb.q) and np.array_equal(ca.qd, cb.qd)
     assert {c.mode for c in robot_a.commands} >= {CommandMode.TRACK, CommandMode.HOLD}
     assert len(a._latency) == len(b._latency)
+
+
+def test_the_intake_is_off_by_default():
+    loop, stats, source, _ = _wall_loop(True, LoopConfig())
+    assert stats.frames_between_ticks == 0 and stats.frames_at_tick == len(source.taken) > 0
 
 
 def test_no_intake_inside_the_margin_and_none_when_disabled():

@@ -40,7 +40,7 @@ def _seconds(text: str) -> float:
 
 
 #: ``LoopConfig.intake_margin_s`` in ms (tests/test_commands_live.py checks they agree).
-INTAKE_MARGIN_DEFAULT_MS = "0.6"
+INTAKE_MARGIN_DEFAULT_MS = "off"
 
 
 def _intake_margin(text: str) -> float | None:
@@ -160,13 +160,13 @@ def register(subparsers: SubParsers) -> None:
     p.add_argument(
         "--intake-margin",
         type=_intake_margin,
-        # A string default goes through the type (coreach.loop.LoopConfig's 0.6 ms, not
-        # imported here: a bad argument exits before the package loads).
+        # A string default goes through the type (coreach.loop.LoopConfig's, off; not imported
+        # here: a bad argument exits before the package loads).
         default=INTAKE_MARGIN_DEFAULT_MS,
         metavar="MS|off",
         help="take motion-capture frames in while waiting between ticks when at least MS ms are "
-        f"left (default {INTAKE_MARGIN_DEFAULT_MS}, or 1.5x the measured intake if longer); "
-        "off: the tick polls them",
+        "left (0.6 is the measured margin; 1.5x the measured intake if longer); off (the "
+        "default): the tick polls them",
     )
     p.add_argument(
         "--no-dry-run",

@@ -89,7 +89,7 @@ class LiveOptions:
             summary, the per-tick columns in ``out_dir/tick_stages.npz``.
         intake_margin_s: Motion-capture frames are taken in while the clock waits between
             ticks with at least this long [s] left (``LoopConfig.intake_margin_s``; the frames
-            then reach the tracker before the tick); None: only at the ticks.
+            then reach the tracker before the tick); None (the default): only at the ticks.
     """
 
     task: str

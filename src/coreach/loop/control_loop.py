@@ -106,6 +106,12 @@ class ExitReason(enum.Enum):
     ROBOT_FAULT = "robot_fault"  # the robot reported FAULT
 
 
+INTAKE_MARGIN_S = 6e-4
+"""The between-tick intake's margin [s] when it is asked for (``LoopConfig.intake_margin_s``):
+an intake starts only with at least this long left before the next tick (or
+:data:`INTAKE_MARGIN_FACTOR` times its measured cost, if longer)."""
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Fault handling of the loop; None disables a check (a simulation's ports never go stale).
@@ -130,14 +136,17 @@ class LoopConfig:
         intake_margin_s: Frames are taken in between ticks (on a :class:`FixedRateClock`, from a
             source with a descriptor) only with at least this long [s] left before the next
             tick, or :data:`INTAKE_MARGIN_FACTOR` times the intake's measured cost if longer;
-            None: the tick polls them, as before issue 11's intake.
+            None (the default): the tick polls them. :data:`INTAKE_MARGIN_S` is the margin
+            measured for it; in the quiet two-process A/B of docs/live.md ("Motion capture
+            taken in between ticks") the intake tripled the loop's deadline misses, so it is off
+            unless asked for (``coreach live --intake-margin 0.6``).
     """
 
     max_object_age_s: float | None = None
     max_state_age_s: float | None = None
     robot_timeout_s: float | None = None
     search_after_send: bool = True
-    intake_margin_s: float | None = 6e-4
+    intake_margin_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("max_object_age_s", "max_state_age_s", "robot_timeout_s"):
