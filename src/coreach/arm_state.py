@@ -58,7 +58,18 @@ class ArmStateEstimator:
     def __call__(
         self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
     ) -> tuple[Array, Array, Array, Array]:
-        """``(p, q, v, w)`` for the planner from the measured states (n_arms, ...) after ``dt`` [s]."""
+        """The arm state to feed the planner now.
+
+        Args:
+            p_meas: Measured positions (n_arms, 3) [m], world frame.
+            q_meas: Measured orientations (n_arms, 4) (w, x, y, z).
+            v_meas: Measured linear velocities (n_arms, 3) [m/s].
+            w_meas: Measured angular velocities (n_arms, 3) [rad/s].
+            dt: Time since the last call [s].
+
+        Returns:
+            ``(p, q, v, w)`` of the same shapes.
+        """
         raise NotImplementedError
 
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
@@ -90,18 +101,7 @@ class ArmStateFilter(ArmStateEstimator):
     def __call__(
         self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
     ) -> tuple[Array, Array, Array, Array]:
-        """The arm state to feed the planner now.
-
-        Args:
-            p_meas: Measured positions (n_arms, 3) [m], world frame.
-            q_meas: Measured orientations (n_arms, 4) (w, x, y, z).
-            v_meas: Measured linear velocities (n_arms, 3) [m/s].
-            w_meas: Measured angular velocities (n_arms, 3) [rad/s].
-            dt: Time since the last call [s].
-
-        Returns:
-            ``(p, q, v, w)`` of the same shapes.
-        """
+        """The filtered state (see :meth:`ArmStateEstimator.__call__` for the arguments)."""
         if self.time_constant == 0.0 or self._p is None:
             self._p, self._q = np.array(p_meas, dtype=np.float64), np.array(q_meas, dtype=np.float64)
             self._v, self._w = np.array(v_meas, dtype=np.float64), np.array(w_meas, dtype=np.float64)
@@ -242,18 +242,8 @@ class LagAwareArmState(ArmStateEstimator):
     def __call__(
         self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
     ) -> tuple[Array, Array, Array, Array]:
-        """The arm state to feed the planner now.
-
-        Args:
-            p_meas: Measured positions (n_arms, 3) [m], world frame.
-            q_meas: Measured orientations (n_arms, 4) (w, x, y, z).
-            v_meas: Measured linear velocities (n_arms, 3) [m/s].
-            w_meas: Measured angular velocities (n_arms, 3) [rad/s].
-            dt: Time since the last call [s].
-
-        Returns:
-            ``(p, q, v, w)`` of the same shapes.
-        """
+        """The latest command plus the measurement's deviation from the command of one lag ago
+        (see :meth:`ArmStateEstimator.__call__` for the arguments)."""
         p_m = np.ascontiguousarray(p_meas, dtype=np.float64)
         q_m = np.ascontiguousarray(q_meas, dtype=np.float64)
         v_m = np.ascontiguousarray(v_meas, dtype=np.float64)
