@@ -303,24 +303,10 @@ class TickQP:
             rows += k
         if len(constant) != len(terms):
             raise ValueError("tasks: every constant task of the TickQP is expected among them")
-        H, c = self.H, self.c
-        if rows:
-            # H = W^T W + mu I and c = -W^T e in one compiled pass.
-            kernels.gram(W[:rows], e[:rows], mu, H, c)
-            H += H0
-        else:
-            np.copyto(H, H0)
-            H.flat[:: self.nv + 1] += mu
-            c.fill(0.0)
-        for task, M, scale, lm_damping in constant:
-            e_task = task.compute_error(configuration)
-            c += M @ e_task
-            if lm_damping > 0.0:
-                v = scale * e_task
-                H.flat[:: self.nv + 1] += lm_damping * float(v @ v)
+        self._assemble(configuration, H0, W[:rows], e[:rows], mu, constant)
         for objective in dense:
-            H += objective.H
-            c += objective.c
+            self.H += objective.H
+            self.c += objective.c
 
     def _planned_objective(self, configuration: mink.Configuration, H0: Array, plan: tuple) -> None:
         """:meth:`set_objective` by its plan: the same operations in the same order, without
@@ -329,8 +315,17 @@ class TickQP:
         mu = 0.0
         for write, W_task, e_task in writers:
             mu += write(configuration, W_task, e_task)
+        self._assemble(configuration, H0, W, e, mu, constant)
+
+    def _assemble(
+        self, configuration: mink.Configuration, H0: Array, W: Array, e: Array, mu: float, constant: Sequence
+    ) -> None:
+        """``H = W^T W + mu I + H0`` and ``c = -W^T e`` from the stacked residual ``(W, e)``, then
+        the constant tasks' terms (their Gram blocks are in ``H0``; each tick adds only their
+        error's part of ``c`` and their Levenberg-Marquardt damping)."""
         H, c = self.H, self.c
         if e.shape[0]:
+            # H = W^T W + mu I and c = -W^T e in one compiled pass.
             kernels.gram(W, e, mu, H, c)
             H += H0
         else:
