@@ -71,13 +71,9 @@ class TrackGate:
             p_measured: The sample's position as given (any type): the raw gate over short gaps
                 picks the nearer of its two expectations.
         """
-        drag_fit = self._fits.gate_drag_fit(model)
-        if drag_fit is not None:
-            with np.errstate(all="ignore") if drag_fit.has_drag else _NO_CONTEXT:
-                p, _, _, std = drag_fit.predict_one(t)
-            assert std is not None
-            if math.isfinite(float(p.sum()) + float(std.sum())):
-                return p, std
+        drag = self._drag_expectation(t, model)
+        if drag is not None:
+            return drag
         closed = self._fits.gate_closed_form(model)
         x, P, t_carried = carried.kernel_state
         use_raw, p1, p0, t1, t0 = self._buffer.last_two(t, RAW_GATE_GAP_S)
@@ -100,6 +96,20 @@ class TrackGate:
             use_raw, p1, p0, t1, t0, pm, out,
         )
         return out[:3], out[3:]
+
+    def _drag_expectation(self, t: float, model: str) -> tuple[Array, Array] | None:
+        """The gate's drag fit's position [m] and one-sigma [m] at ``t`` [s], or None without a
+        drag fit or with a roll-out that is not finite. A drag fit predicts in Python (its
+        roll-out kernels are another file's)."""
+        drag_fit = self._fits.gate_drag_fit(model)
+        if drag_fit is None:
+            return None
+        with np.errstate(all="ignore") if drag_fit.has_drag else _NO_CONTEXT:
+            p, _, _, std = drag_fit.predict_one(t)
+        assert std is not None
+        if not math.isfinite(float(p.sum()) + float(std.sum())):
+            return None
+        return p, std
 
     def expected_many(self, times: Array, model: str, carried: ConstantVelocityFilter) -> tuple[Array, Array]:
         """Expected positions (m, 3) [m] and their one-sigma (m, 3) [m] at several ``times`` [s]:
@@ -137,16 +147,10 @@ class TrackGate:
         if closed is not None:
             gate_fit, params, t_ref = 1, closed[0], closed[1]
         elif model == "ballistic":
-            drag_fit = self._fits.gate_drag_fit(model)
-            if drag_fit is not None:
-                # A drag fit predicts in Python (its roll-out kernels are another file's).
-                with np.errstate(all="ignore") if drag_fit.has_drag else _NO_CONTEXT:
-                    p, _, _, std = drag_fit.predict_one(t)
-                assert std is not None
-                if math.isfinite(float(p.sum()) + float(std.sum())):
-                    expected[:3] = p
-                    expected[3:] = std
-                    gate_fit = 2
+            drag = self._drag_expectation(t, model)
+            if drag is not None:
+                expected[:3], expected[3:] = drag
+                gate_fit = 2
         kernel_state = carried.kernel_state
         verdict = self._buffer.append_screened(
             t, pin, qin, gate_fit, params, t_ref, kernel_state, self._track_par, state, expected,
