@@ -28,6 +28,7 @@ O(a^2 angle^3)); with ``time_constant = 0`` too it is the paper's measured state
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,17 +45,18 @@ __all__ = ["ArmStateEstimator", "ArmStateFilter", "LagAwareArmState", "make_arm_
 Array = NDArray[np.float64]
 
 
-class ArmStateEstimator:
+class ArmStateEstimator(ABC):
     """The interface of the arm-state estimates the planning loop feeds to the planner.
 
     Each tick: ``__call__`` with the measured states gives the planner's arm states; after the
     IK, :meth:`commanded` records the pose the arms were sent; :meth:`reset` after a hold.
     """
 
+    @abstractmethod
     def reset(self) -> None:
         """Forget the commanded states: the next call returns the measurement."""
-        raise NotImplementedError
 
+    @abstractmethod
     def __call__(
         self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
     ) -> tuple[Array, Array, Array, Array]:
@@ -70,11 +72,10 @@ class ArmStateEstimator:
         Returns:
             ``(p, q, v, w)`` of the same shapes.
         """
-        raise NotImplementedError
 
+    @abstractmethod
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
         """Record the pose (n_arms, 3), (n_arms, 4) the arms were sent to reach in ``dt`` [s]."""
-        raise NotImplementedError
 
 
 class ArmStateFilter(ArmStateEstimator):
