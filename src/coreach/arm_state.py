@@ -207,6 +207,7 @@ class LagAwareArmState(ArmStateEstimator):
         self._start = self._count = 0
         self._x_p: Array | None = None
         self._x_q: Array | None = None
+        self._work: tuple[Array, Array, Array, Array, Array] | None = None
 
     def _push(self, t: float, p: Array, q: Array, v: Array, w: Array) -> None:
         cap = self._times.shape[0]
@@ -235,10 +236,20 @@ class LagAwareArmState(ArmStateEstimator):
             raise InvalidInputError("expected", t, "a call with the measured state first")
         n = self._P.shape[1]
         p, q, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+        self._expected_into(t, p, q, v, w)
+        return p, q, v, w
+
+    def _expected_into(self, t: float, p: Array, q: Array, v: Array, w: Array) -> None:
         kernels.lagged_command(
             self._times, self._P, self._Q, self._V, self._W, self._start, self._count, float(t), p, q, v, w
         )
-        return p, q, v, w
+
+    def _scratch(self, n: int) -> tuple[Array, Array, Array, Array, Array]:
+        """The tick's working arrays (expected p, q, v, w and the position deviation) for ``n``
+        arms, kept from tick to tick: nothing of them outlives a call."""
+        if self._work is None or self._work[0].shape[0] != n:
+            self._work = (np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)))
+        return self._work
 
     def __call__(
         self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
@@ -256,11 +267,12 @@ class LagAwareArmState(ArmStateEstimator):
             self._x_p, self._x_q = p_m.copy(), q_m.copy()
             return p_m.copy(), q_m.copy(), v_m.copy(), w_m.copy()
         self._t += dt
-        p_e, q_e, v_e, w_e = self.expected(self._t - self._lag)
+        n = p_m.shape[0]
+        p_e, q_e, v_e, w_e, dev_p = self._scratch(n)
+        self._expected_into(self._t - self._lag, p_e, q_e, v_e, w_e)
         k = (self._start + self._count - 1) % self._times.shape[0]
         a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
-        n = p_m.shape[0]
-        p, q, v, w, dev_p = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        p, q, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
         kernels.lag_aware_state(
             p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, self._P[k], self._Q[k], self._V[k], self._W[k], a,
             p, q, v, w, dev_p,
