@@ -42,24 +42,24 @@ def test_a_told_flight_is_carried_until_it_has_enough_samples() -> None:
     assert "fewer than" not in tracker.diagnostics.model_reason
 
 
-def test_a_thrown_object_is_found_in_flight_and_the_switch_is_an_event() -> None:
-    rng = np.random.default_rng(3)
+def _tracked_throw(seed: int, model: str) -> ObjectTracker:
+    """A tracker of the given model fed 0.3 s of a seeded random throw (1 mm noise)."""
+    rng = np.random.default_rng(seed)
     throw, _ = random_throw(rng)
     t = np.arange(0.0, 0.3, 1.0 / RATE)
     p, q = observe(simulate_throw(t, throw), rng, 0.001)
-    tracker = ObjectTracker(_config(model="auto"))
+    tracker = ObjectTracker(_config(model=model))
     for k in range(t.shape[0]):
         tracker.update(float(t[k]), p[k], q[k])
+    return tracker
+
+
+def test_a_thrown_object_is_found_in_flight_and_the_switch_is_an_event() -> None:
+    tracker = _tracked_throw(3, "auto")
     assert tracker.model == "ballistic" and tracker.flight_start is not None
     assert any("carried -> ballistic" in e for e in tracker.diagnostics.events)
 
 
 def test_a_carried_configuration_never_tests_for_flight() -> None:
-    rng = np.random.default_rng(4)
-    throw, _ = random_throw(rng)
-    t = np.arange(0.0, 0.3, 1.0 / RATE)
-    p, q = observe(simulate_throw(t, throw), rng, 0.001)
-    tracker = ObjectTracker(_config(model="carried"))
-    for k in range(t.shape[0]):
-        tracker.update(float(t[k]), p[k], q[k])
+    tracker = _tracked_throw(4, "carried")
     assert tracker.model == "carried" and tracker.flight_start is None and not tracker.diagnostics.events
