@@ -21,6 +21,15 @@ start to the command's send), medians over the runs, and what the tail ticks did
 the mocap model's latency), worst run: the part of the latency that is the test rig's, not the
 loop's.
 
+``tick_period_late_us``: each run's measured tick period percentiles minus the nominal 2 ms: an
+overrun that skips a tick is a period 2 ms late, which ``tick_lateness_us`` (the start of the
+ticks that ran, against their deadline) does not show. Median run, worst run, and the runs within
+the issue's 0.5 ms at p99 and 1 ms at p99.9.
+``overruns`` / ``skipped_ticks``: the loop clock's counts, summed. ``host``: what the host did during
+the runs: the VM's steal time (``/proc/stat``) summed, and of the loop's ticks that outlasted the
+period, the share that ran while the host was slow (a fixed-cost stage, the command's send or
+the state read, took over 2.5x its run median of thread CPU time: the same work, slower).
+
 ``wire_cost``: the loop-side cost per tick of a state received and a command sent, and of a NatNet
 frame received (natnet package), in microseconds and as a fraction of the 2 ms period.
 
@@ -83,6 +92,7 @@ def run_once(
     out = work / f"{task}-{seed}-{'-'.join(faults) or 'clean'}".replace("=", "").replace(":", "_")
     vc_summary = out / "vc.json"
     out.mkdir(parents=True, exist_ok=True)
+    steal_before = _steal_ms()
     vc_args = [
         "virtual-cell",
         str(CELL),
@@ -176,6 +186,7 @@ def run_once(
     if ticks.exists():
         rows = [r.split(",") for r in ticks.read_text().splitlines()[1:]]
         cmd_ratio = max((float(r[5]) for r in rows), default=None)
+    steal = _steal_ms() - steal_before
     killed = vc.returncode == -9
     safe = (live.returncode == 0 and bool(loop.get("final_command_at_rest"))) or (
         killed and live.returncode == 3 and loop.get("exit_reason") == "robot_timeout"
@@ -208,7 +219,34 @@ def run_once(
         "cell_interpolator": (cell or {}).get("virtual_cell", {}).get("interpolator"),
         "cell_slipped_s": (cell or {}).get("virtual_cell", {}).get("task_time_slipped_s"),
         "cell_mocap_send_late_us": (cell or {}).get("virtual_cell", {}).get("mocap_send_late_us"),
+        "host": {"steal_ms": steal, **slow_overruns(out / "live" / "tick_stages.npz")},
     }
+
+
+def _steal_ms() -> float:
+    """The VM's steal time so far [ms] (``/proc/stat``, all CPUs); 0 where there is none."""
+    try:
+        fields = Path("/proc/stat").read_text().splitlines()[0].split()
+        return float(fields[8]) * 1000.0 / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
+def slow_overruns(stages_npz: Path, period_s: float = 0.002, factor: float = 2.5) -> dict[str, int]:
+    """The loop's ticks that outlasted the period, and how many of them ran while the host was
+    slow: the fixed-cost stages (the state read, the command's send) took more than ``factor``
+    times their run median of thread CPU time in that tick."""
+    if not stages_npz.exists():
+        return {"overrun_ticks": 0, "overrun_ticks_host_slow": 0}
+    z = np.load(stages_npz)
+    over = z["wall.total"] > period_s
+    slow = np.zeros_like(over)
+    for stage in ("send", "state"):
+        cpu = z[f"cpu.{stage}"]
+        ran = cpu > 0
+        if ran.any():
+            slow |= cpu > factor * np.median(cpu[ran])
+    return {"overrun_ticks": int(over.sum()), "overrun_ticks_host_slow": int((over & slow).sum())}
 
 
 def _dropped(stats: dict[str, Any]) -> int:
@@ -258,6 +296,26 @@ def stage_cpu(profiles: list[dict[str, Any] | None]) -> dict[str, Any] | None:
     return out
 
 
+def _period_late(periods: list[dict[str, Any] | None], nominal_us: float = 2000.0) -> dict[str, Any] | None:
+    """Tick period lateness [us] (each run's measured period percentiles minus the nominal
+    period): per-run p99 and p99.9 (median and worst run), and the runs within the issue's bounds
+    (p99 <= 500 us, p99.9 <= 1000 us)."""
+    runs = [p for p in periods if p and p.get("p99") is not None]
+    if not runs:
+        return None
+    p99 = [float(p["p99"]) - nominal_us for p in runs]
+    p999 = [float(p["p999"]) - nominal_us for p in runs]
+    return {
+        "p99_median_run": float(np.median(p99)),
+        "p999_median_run": float(np.median(p999)),
+        "p99_worst_run": max(p99),
+        "p999_worst_run": max(p999),
+        "runs_p99_within_500us": sum(v <= 500.0 for v in p99),
+        "runs_p999_within_1000us": sum(v <= 1000.0 for v in p999),
+        "n_runs": len(runs),
+    }
+
+
 def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
     clocks = [r["clock"] for r in runs if r["clock"]]
     cell_clocks = [r["cell_clock"] for r in runs if r.get("cell_clock")]
@@ -277,6 +335,16 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "tick_lateness_us": {
             "p99": _worst([c["lateness_us"] for c in clocks], "p99"),
             "p999": _worst([c["lateness_us"] for c in clocks], "p999"),
+        },
+        "tick_period_late_us": _period_late([c.get("tick_period_us") for c in clocks]),
+        "overruns": int(sum(c.get("overruns", 0) for c in clocks)),
+        "skipped_ticks": int(sum(c.get("skipped_ticks", 0) for c in clocks)),
+        "host": {
+            "steal_ms": float(sum(r["host"]["steal_ms"] for r in runs if r.get("host"))),
+            "overrun_ticks": int(sum(r["host"]["overrun_ticks"] for r in runs if r.get("host"))),
+            "overrun_ticks_host_slow": int(
+                sum(r["host"]["overrun_ticks_host_slow"] for r in runs if r.get("host"))
+            ),
         },
         "deadline_misses": int(sum(c.get("deadline_misses", 0) for c in clocks)),
         "ticks": int(sum(c.get("ticks", 0) for c in clocks)),
