@@ -3,23 +3,13 @@ reordering and garbage injected by a deterministic shim (no timing involved)."""
 
 import socket
 
-import time
-
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from coreach.exceptions import ConfigurationError
+from coreach.live import datagram, endpoint, peer_clock, sequence, transport
 from coreach.live.protocol import Kind, Packet, StateStatus, encode
-from coreach.live.transport import (
-    PeerClock,
-    SequenceFilter,
-    UdpRobotPort,
-    UdpRobotServer,
-    open_udp,
-    parse_endpoint,
-)
+from coreach.live.transport import PeerClock, UdpRobotPort, UdpRobotServer, open_udp
 from coreach.loop.ports import CommandMode, JointCommand, RobotPort, RobotStatus
 
 N_ARMS, N_JOINTS = 2, 7
@@ -204,99 +194,6 @@ def test_staleness_is_the_age_of_the_newest_state():
         server.close()
 
 
-def test_peer_clock_same_keeps_the_offset_read_in_the_narrowest_window():
-    # A local clock 100 s ahead of perf_counter whose reads are "preempted" (take 5 ms) except
-    # every fourth: the offset must be the one of an unpreempted read, whatever came first.
-    calls = [0]
-
-    def slow_now() -> float:
-        calls[0] += 1
-        t = time.perf_counter() + 100.0
-        if calls[0] % 4:
-            end = time.perf_counter() + 0.005
-            while time.perf_counter() < end:
-                pass
-        return t
-
-    clock = PeerClock("same", slow_now)
-    for k in range(7):  # the last read is a slow one
-        clock.observe(stamp=float(k), arrival=0.0)
-    assert clock.to_local(1.0) == pytest.approx(101.0, abs=2e-4)
-
-
-def test_peer_clock_same_follows_a_local_clock_that_starts_after_it_was_made():
-    # The live runner makes the peer clock before the loop clock's first tick; a
-    # FixedRateClock reads 0.0 until then and counts from its start afterwards. The reading
-    # taken before the start (the narrowest window, its clock being a constant) must not be
-    # kept: every stamp would be mapped by the pre-start offset (0.3 s early live).
-    epoch = [None]
-
-    def loop_now() -> float:
-        return 0.0 if epoch[0] is None else time.perf_counter() - epoch[0]
-
-    clock = PeerClock("same", loop_now)
-    epoch[0] = time.perf_counter() - 5.0  # the loop clock starts, already 5 s along
-    for k in range(3):
-        stamp = time.perf_counter()
-        clock.observe(stamp=stamp, arrival=loop_now())
-    assert clock.to_local(stamp) == pytest.approx(stamp - epoch[0], abs=2e-3)
-
-
-def test_peer_clock_estimate_maps_stamps_by_the_smallest_delay():
-    clock = PeerClock("estimate")
-    clock.observe(stamp=10.0, arrival=3.004)
-    clock.observe(stamp=11.0, arrival=4.001)  # a faster packet: the offset tightens
-    clock.observe(stamp=12.0, arrival=5.010)  # a slower one changes nothing
-    assert clock.to_local(12.0) == pytest.approx(5.001)
-    assert np.isnan(PeerClock("estimate").to_local(1.0))
-    with pytest.raises(ConfigurationError, match="peer_clock"):
-        PeerClock("gps")
-
-
-@settings(max_examples=100, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.lists(st.integers(0, 2**30), min_size=1, max_size=50))
-def test_sequence_filter_accepts_a_strictly_newer_chain(start, offsets):
-    # Sequence numbers of one stream within half the 32-bit circle of each other (serial-number
-    # arithmetic orders nothing farther apart), wrapping past 2**32 - 1 where the start allows.
-    seqs = [(start + o) % 2**32 for o in offsets]
-    f = SequenceFilter()
-    accepted = [s for s in seqs if f.accept(s)]
-    assert f.accepted + f.duplicates + f.dropped_old == len(seqs)
-    assert accepted[0] == seqs[0]
-    assert len(accepted) == len(set(accepted))
-
-
-@pytest.mark.parametrize(
-    ("text", "expected"),
-    [
-        ("udp://127.0.0.1:9000", ("udp", "127.0.0.1", 9000)),
-        ("natnet://localhost", ("natnet", "localhost", 1510)),
-        ("udp://[::1]:5", ("udp", "::1", 5)),
-    ],
-)
-def test_endpoints_parse(text, expected):
-    e = parse_endpoint("--x", text, {"udp": None, "natnet": 1510})
-    assert (e.scheme, e.host, e.port) == expected
-
-
-@pytest.mark.parametrize(
-    "text",
-    [
-        "127.0.0.1:9000",
-        "tcp://h:1",
-        "udp://h",
-        "udp://h:0",
-        "udp://h:70000",
-        "udp://:80",
-        "udp://h:x",
-    ],
-)
-def test_bad_endpoints_are_refused_naming_the_option(text):
-    with pytest.raises(ConfigurationError) as info:
-        parse_endpoint("--robot", text, {"udp": None, "natnet": 1510})
-    assert info.value.field == "--robot"
-
-
 def test_commands_are_made_reachable_from_the_measured_state_in_the_real_elapsed_time():
     """With the speed limits, a command beyond ``speed * (age + period) + allowance`` of the
     newest measured angles is clipped to it (the age being the real time since the measurement),
@@ -348,3 +245,13 @@ def test_commands_are_made_reachable_from_the_measured_state_in_the_real_elapsed
 def test_bad_reach_options_are_refused_naming_the_field(kwargs, field):
     with pytest.raises(ConfigurationError, match=field):
         UdpRobotPort(("127.0.0.1", 9), N_ARMS, N_JOINTS, **kwargs)
+
+
+def test_the_split_out_names_are_still_importable_from_transport():
+    for module in (datagram, endpoint, peer_clock, sequence):
+        for name in module.__all__:
+            if name in transport.__all__:
+                assert getattr(transport, name) is getattr(module, name)
+    assert {"PeerClock", "SequenceFilter", "parse_endpoint", "receive_pending", "resolve"} <= set(
+        transport.__all__
+    )

@@ -58,14 +58,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError, InvalidInputError
-from coreach.live.transport import (
-    Address,
-    DatagramSocket,
-    PeerClock,
-    open_udp,
-    receive_pending,
-    resolve,
-)
+from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
+from coreach.live.endpoint import Address, resolve
+from coreach.live.peer_clock import PeerClock
 from coreach.loop.ports import ObjectSample
 
 __all__ = [

@@ -36,7 +36,9 @@ from numpy.typing import NDArray
 
 from coreach.exceptions import InvalidInputError
 from coreach.live.natnet import accept_pose
-from coreach.live.transport import Address, DatagramSocket, PeerClock, open_udp, receive_pending, resolve
+from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
+from coreach.live.endpoint import Address, resolve
+from coreach.live.peer_clock import PeerClock
 from coreach.loop.ports import ObjectSample
 
 __all__ = [

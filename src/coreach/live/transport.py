@@ -11,26 +11,29 @@ Both sides drop and count what must not be used: a datagram that does not decode
 (``foreign``). Nothing a sender puts on the port raises out of a receive call.
 
 Sockets are anything with ``sendto``, ``recvfrom`` (raising ``BlockingIOError`` when empty),
-``getsockname`` and ``close``: a real non-blocking UDP socket, or a test shim that drops,
-duplicates or reorders datagrams deterministically.
+``getsockname`` and ``close`` (:class:`~coreach.live.datagram.DatagramSocket`): a real
+non-blocking UDP socket, or a test shim that drops, duplicates or reorders datagrams
+deterministically.
+
+The pieces both endpoints use live in their own modules and are importable from here too:
+addresses (:mod:`coreach.live.endpoint`), datagram I/O (:mod:`coreach.live.datagram`), the
+sequence filter (:mod:`coreach.live.sequence`) and the peer clock (:mod:`coreach.live.peer_clock`).
 """
 
 from __future__ import annotations
 
-import ipaddress
 import logging
 import math
-import socket
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import ConfigurationError
-from coreach.loop.ports import JointCommand, RobotState, RobotStatus
+from coreach.live.datagram import DatagramSocket, open_udp, receive_pending, send_datagram
+from coreach.live.endpoint import Address, Endpoint, is_loopback, parse_endpoint, resolve
+from coreach.live.peer_clock import PeerClock
 from coreach.live.protocol import (
     CommandStatus,
     Kind,
@@ -40,9 +43,10 @@ from coreach.live.protocol import (
     decode,
     encode,
     encode_fields,
-    sequence_newer,
     subscribe,
 )
+from coreach.live.sequence import SequenceFilter
+from coreach.loop.ports import JointCommand, RobotState, RobotStatus
 
 __all__ = [
     "Address",
@@ -62,255 +66,8 @@ __all__ = [
 _log = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
-Address = tuple[str, int]
 
-_MAX_DATAGRAM = 65535
 _COMMAND_STATUS = {int(m): m for m in CommandStatus}
-_MAX_DRAIN = 4096
-"""Datagrams read per call at most: a flood on the port cannot hold a tick forever."""
-
-
-class DatagramSocket(Protocol):
-    """The part of a non-blocking UDP socket the endpoints use."""
-
-    def sendto(self, data: bytes, address: Address, /) -> int: ...
-
-    def recvfrom(self, bufsize: int, /) -> tuple[bytes, Address]: ...
-
-    def getsockname(self) -> Address: ...
-
-    def close(self) -> None: ...
-
-
-@dataclass(frozen=True)
-class Endpoint:
-    """A parsed ``scheme://HOST:PORT`` argument.
-
-    Attributes:
-        scheme: ``udp`` or ``natnet``.
-        host: Host name or IP address.
-        port: UDP port.
-    """
-
-    scheme: str
-    host: str
-    port: int
-
-    @property
-    def address(self) -> Address:
-        """``(host, port)`` for ``sendto``."""
-        return (self.host, self.port)
-
-    def __str__(self) -> str:
-        return f"{self.scheme}://{self.host}:{self.port}"
-
-
-def parse_endpoint(option: str, text: str, default_ports: Mapping[str, int | None]) -> Endpoint:
-    """Parse ``scheme://HOST[:PORT]`` for an option.
-
-    Args:
-        option: The option's name, for the message (``--robot``).
-        text: The argument.
-        default_ports: Accepted schemes and their default port (None: the port is required).
-
-    Raises:
-        ConfigurationError: Unknown scheme, no host, a port outside [1, 65535] or missing.
-    """
-    schemes = "|".join(
-        f"{s}://HOST" + ("[:PORT]" if p else ":PORT") for s, p in default_ports.items()
-    )
-    scheme, sep, rest = text.partition("://")
-    if not sep or scheme not in default_ports:
-        raise ConfigurationError(option, text, schemes)
-    host, colon, port_text = rest.rpartition(":")
-    if not colon:
-        host, port_text = rest, ""
-    if host.startswith("[") and host.endswith("]"):
-        host = host[1:-1]
-    if not host or "/" in host or " " in host:
-        raise ConfigurationError(option, text, f"{schemes} with a host name or address")
-    default = default_ports[scheme]
-    if port_text == "":
-        if default is None:
-            raise ConfigurationError(option, text, f"{scheme}://HOST:PORT (the port is required)")
-        port = default
-    else:
-        port = int(port_text) if port_text.isdigit() else -1
-        if not 1 <= port <= 65535:
-            raise ConfigurationError(option, text, f"{schemes} with a port in [1, 65535]")
-    return Endpoint(scheme, host, port)
-
-
-def is_loopback(host: str) -> bool:
-    """True for ``localhost`` and addresses in 127.0.0.0/8 or ::1."""
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def open_udp(host: str = "127.0.0.1", port: int = 0) -> socket.socket:
-    """A non-blocking UDP socket bound to ``(host, port)`` (loopback, any free port by default).
-
-    Raises:
-        ConfigurationError: The address cannot be bound (in use, not local).
-    """
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    sock = socket.socket(family, socket.SOCK_DGRAM)
-    try:
-        sock.setblocking(False)
-        sock.bind((host, port))
-    except OSError as exc:
-        sock.close()
-        raise ConfigurationError(
-            "bind", f"{host}:{port}", f"a free local UDP address ({exc.strerror})"
-        ) from exc
-    return sock
-
-
-class SequenceFilter:
-    """Accept a packet only if its sequence number is newer than the newest accepted one.
-
-    Counts ``accepted``, ``duplicates`` (same number) and ``dropped_old`` (older: reordered or
-    replayed). Numbers compare with 32-bit serial arithmetic, so the wrap at 2**32 is no fault.
-    """
-
-    def __init__(self) -> None:
-        self.newest: int | None = None
-        self.accepted = 0
-        self.duplicates = 0
-        self.dropped_old = 0
-
-    def accept(self, sequence: int) -> bool:
-        """True if ``sequence`` is new; counts the verdict."""
-        if self.newest is None or sequence_newer(sequence, self.newest):
-            self.newest = sequence
-            self.accepted += 1
-            return True
-        if sequence == self.newest:
-            self.duplicates += 1
-        else:
-            self.dropped_old += 1
-        return False
-
-    def reset(self) -> None:
-        """Forget the newest number (a new peer starts its own sequence)."""
-        self.newest = None
-
-
-_EPOCH_SLACK_S = 1e-6
-"""Disagreement [s] beyond two ``same`` brackets' half-widths taken as a moved local epoch (the
-reads' own resolution, far below any preemption the brackets exclude)."""
-
-
-class PeerClock:
-    """Maps a peer's time stamps onto the local clock's time base.
-
-    ``same``: the peer stamps with this machine's monotonic clock (``time.perf_counter``, which
-    is ``CLOCK_MONOTONIC`` on Linux, shared by every process on the host); the offset to the
-    local clock is read between two ``perf_counter`` reads, at construction and at each packet,
-    and the reading of the narrowest such window is kept. ``estimate``: the offset is the smallest
-    ``arrival - stamp`` seen so far, exact up to the smallest one-way delay (which it absorbs);
-    it is the method for a device with its own clock (a robot controller, Motive on another PC).
-    ``exact``: the peer stamps with the local clock itself (a server in the same process on a
-    simulated clock, :func:`coreach.live.runner.run_lockstep`).
-
-    Args:
-        mode: ``same``, ``estimate`` or ``exact``.
-        now: The local clock [s] (the loop clock's ``now``).
-    """
-
-    MODES = ("same", "estimate", "exact")
-
-    def __init__(
-        self, mode: str = "estimate", now: Callable[[], float] = time.perf_counter
-    ) -> None:
-        if mode not in self.MODES:
-            raise ConfigurationError("peer_clock", mode, "'same', 'estimate' or 'exact'")
-        self.mode = mode
-        self._now = now
-        self.offset = 0.0 if mode == "exact" else math.inf
-        self._window = math.inf
-        if mode == "same":
-            for _ in range(8):
-                self._read_offset()
-
-    def _read_offset(self) -> None:
-        # Both clocks run at the same rate, so the offset is one constant. A single pair of
-        # reads puts any preemption between them into every stamp (0.2 ms seen on a loaded
-        # machine); bracketing the local read and keeping the narrowest bracket does not.
-        # The constant changes once if the local clock starts after this clock is made (a
-        # FixedRateClock reads 0.0 until its first tick, then counts from there): a bracket
-        # that does not overlap the kept one proves the epoch moved, and the kept reading is
-        # dropped (kept, it put every stamp 0.3 s in the future, mocap_to_command negative).
-        before = time.perf_counter()
-        local = self._now()
-        window = time.perf_counter() - before
-        offset = local - (before + 0.5 * window)
-        moved = abs(offset - self.offset) > 0.5 * (window + self._window) + _EPOCH_SLACK_S
-        if window < self._window or moved:
-            self._window = window
-            self.offset = offset
-
-    def observe(self, stamp: float, arrival: float) -> None:
-        """Record one packet's peer ``stamp`` and its local ``arrival`` time [s]."""
-        if self.mode == "same":
-            self._read_offset()
-        elif self.mode == "estimate":
-            self.offset = min(self.offset, arrival - stamp)
-
-    def to_local(self, stamp: float) -> float:
-        """The peer time ``stamp`` on the local time base [s] (NaN before any observation)."""
-        return stamp + self.offset if math.isfinite(self.offset) else math.nan
-
-
-def resolve(address: Address) -> Address:
-    """``(host, port)`` with the host resolved to a numeric address (for comparing senders).
-
-    Raises:
-        ConfigurationError: The host name does not resolve.
-    """
-    try:
-        info = socket.getaddrinfo(address[0], address[1], type=socket.SOCK_DGRAM)
-    except (socket.gaierror, UnicodeError) as exc:
-        raise ConfigurationError(
-            "host", address[0], f"a resolvable host name or address ({exc})"
-        ) from exc
-    host = str(info[0][4][0])
-    return (host, int(address[1]))
-
-
-def receive_pending(sock: DatagramSocket) -> list[tuple[bytes, Address]]:
-    """Every datagram waiting on the non-blocking ``sock`` (at most 4096), with its sender
-    ``(host, port)``; never blocks, never raises."""
-    out: list[tuple[bytes, Address]] = []
-    for _ in range(_MAX_DRAIN):
-        try:
-            data, sender = sock.recvfrom(_MAX_DATAGRAM)
-            out.append((data, (sender[0], sender[1])))
-        except (BlockingIOError, InterruptedError):
-            break
-        except ConnectionRefusedError:
-            # Linux reports an earlier datagram's ICMP "port unreachable" on the next call:
-            # the peer is not (yet) listening, which staleness handles.
-            continue
-        except OSError as exc:
-            _log.warning("receive failed: %s", exc)
-            break
-    return out
-
-
-def _send(sock: DatagramSocket, data: bytes, address: Address) -> bool:
-    try:
-        sock.sendto(data, address)
-        return True
-    except (BlockingIOError, InterruptedError, ConnectionRefusedError):
-        return False
-    except OSError as exc:
-        _log.warning("send to %s failed: %s", address, exc)
-        return False
 
 
 def _same_address(a: Address, b: Address) -> bool:
@@ -414,7 +171,7 @@ class UdpRobotPort:
         if now - self._last_subscribe >= self._resubscribe_s:
             self._last_subscribe = now
             self._sequence += 1
-            if _send(self._sock, encode(subscribe(self._sequence % 2**32, now)), self._robot):
+            if send_datagram(self._sock, encode(subscribe(self._sequence % 2**32, now)), self._robot):
                 self._counts["subscribes"] += 1
 
     def read_state(self) -> RobotState | None:
@@ -483,7 +240,7 @@ class UdpRobotPort:
             self._peer_stamp,
             command.qdd,
         )
-        if _send(self._sock, data, self._robot):
+        if send_datagram(self._sock, data, self._robot):
             self._counts["commands"] += 1
         else:
             self._counts["send_failed"] += 1
@@ -651,7 +408,7 @@ class UdpRobotServer:
         data = encode_fields(
             Kind.STATE, self._sequence, self._now(), q, qd, status, measured_at, self._peer_stamp
         )
-        if _send(self._sock, data, self.client):
+        if send_datagram(self._sock, data, self.client):
             self._counts["states"] += 1
             return True
         self._counts["send_failed"] += 1
