@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from coreach.kernels import track as tk
+from coreach.kernels import track_query as tq
 from coreach.predict.ballistic import BallisticConfig, fit_ballistic
 from coreach.predict.pose_buffer import PoseBuffer
 from coreach.predict.tracker import ObjectTracker
@@ -57,7 +57,7 @@ def test_the_fit_from_the_sums_equals_the_batch_fit_of_the_window(n: int) -> Non
     buf, t, p, _ = _filled(n, 30)
     cfg = BallisticConfig()
     start = float(t[-1]) - 0.06
-    out = np.empty(tk.FIT_SIZE)
+    out = np.empty(tq.FIT_SIZE)
     assert buf.ballistic_fit_since(start, cfg, out)
     k = int(np.searchsorted(t, start))
     ref = fit_ballistic(t[k:], p[k:], cfg)
@@ -68,7 +68,7 @@ def test_the_fit_from_the_sums_equals_the_batch_fit_of_the_window(n: int) -> Non
 
 def test_a_window_of_one_sample_is_singular_and_leaves_the_output() -> None:
     buf, t, _, _ = _filled(10, 30)
-    out = np.full(tk.FIT_SIZE, 3.0)
+    out = np.full(tq.FIT_SIZE, 3.0)
     assert not buf.ballistic_fit_since(float(t[-1]), BallisticConfig(), out)
     assert (out == 3.0).all()
 
@@ -86,11 +86,11 @@ def test_index_since_counts_the_samples_at_or_after_a_time(n: int, back: float) 
 def test_a_shift_re_stamps_the_samples_and_keeps_the_sums() -> None:
     buf, t, p, _ = _filled(40, 30)
     cfg = BallisticConfig()
-    before = np.empty(tk.FIT_SIZE)
+    before = np.empty(tq.FIT_SIZE)
     assert buf.ballistic_fit_since(-math.inf, cfg, before)
     buf.shift_time(3600.0)
     np.testing.assert_array_equal(buf.since(-math.inf)[0], t[-30:] + 3600.0)
-    after = np.empty(tk.FIT_SIZE)
+    after = np.empty(tq.FIT_SIZE)
     assert buf.ballistic_fit_since(-math.inf, cfg, after)
     # (B2) about the newest sample: the same flight on the new time line.
     np.testing.assert_allclose(after, before, rtol=1e-9, atol=1e-9)

@@ -24,7 +24,9 @@ One submodule per concept:
   of all geom pairs in range);
 - :mod:`~coreach.kernels.flight`: the drag flight's roll-out (B1) and fit (B3);
 - :mod:`~coreach.kernels.release`: the release test (R1, R2);
-- :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, fits and gate;
+- :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, gate and carried filter;
+- :mod:`~coreach.kernels.track_query`: the tracker's fits from the running sums, its state and
+  predicted path;
 - :mod:`~coreach.kernels.world`: the simulated world's per-physics-step drag on the rod.
 - :mod:`~coreach.kernels.interpolator`: the virtual cell's set-point interpolator (pass-through
   test, delayed point).
@@ -41,7 +43,7 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import arm_state, clearance, ds, flight, frames, interpolator, joints, release, track, workspace, world
+from coreach.kernels import arm_state, clearance, ds, flight, frames, interpolator, joints, release, track, track_query, workspace, world
 from coreach.kernels.arm_state import *  # noqa: F403
 from coreach.kernels.clearance import *  # noqa: F403
 from coreach.kernels.ds import *  # noqa: F403
@@ -51,10 +53,11 @@ from coreach.kernels.interpolator import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
+from coreach.kernels.track_query import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, arm_state, workspace, joints, frames, clearance, flight, release, track, world, interpolator)
+MODULES = (ds, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

@@ -1,37 +1,25 @@
 """Compiled per-sample numerics of the object tracker (numba, ``cache=True``).
 
-At 240 Hz the tracker appends a sample, gates the next one against a prediction, updates the
-carried filter and answers a state query at every motion-capture frame. Each of those is a few
-dozen flops; as Python over small numpy arrays each cost microseconds of call overhead per
-operation, and a frame cost some 200 us. Here each is one plain-loop kernel over the running
-sums of :mod:`coreach.predict.moments` (the fits never revisit the window's samples):
+At 240 Hz the tracker appends a sample, gates the next one against a prediction and updates the
+carried filter at every motion-capture frame. Each of those is a few dozen flops; as Python over
+small numpy arrays each cost microseconds of call overhead per operation, and a frame cost some
+200 us. Here each is one plain-loop kernel (the fits and state queries from the running sums
+are :mod:`coreach.kernels.track_query`):
 
-- :func:`append_sample`: the unwrapped rotation track (S1) and the feature row's prefix sum;
-- :func:`ballistic_from_sums`: the drag-free fit (B2) of a window from its sums;
-- :func:`spin_from_sums`: the spin fit (S1) of a window from its sums;
-- :func:`quadratic_from_sums`: the flight test's free quadratic of a window from its sums;
+- :func:`append_sample`: the unwrapped rotation track (S1) and the feature row's prefix sum
+  (:mod:`coreach.predict.moments`);
 - :func:`gate_prediction`: the measurement gate's expected position and its one-sigma, from
   the gate's fit (B2), the carried filter (C1) or the last two samples;
 - :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
-- :func:`state_at`: position, velocity, acceleration, orientation and angular velocity at a
-  time from those fits;
-- :func:`track_state`: a state query in one call: the drag-free and spin fits of the windows
-  from given times (:func:`index_since`, :func:`ballistic_since`), then :func:`state_at`;
 - :func:`screen_sample`: the numeric tests of the measurement gate
   (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
-  sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python.
+  sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python;
+- :func:`track_sample`: one sample on a running track in one call (the above, fused).
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place,
 inputs trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as
-the code it replaced was, in ``tests/test_kernels_track.py``; it equals it to round-off.
-
-Layouts of the parameter vectors (float64):
-
-- ballistic fit ``FIT_SIZE``: ``p (3), v (3), a, b, c, sigma2, ssr, n`` with ``a, b, c`` the
-  per-axis covariance of (p, p), (p, v), (v, v) (B2: the same on every axis);
-- spin fit ``SPIN_SIZE``: ``q_ref (4), omega (3), omega_std, rms``;
-- state ``STATE_SIZE``: ``position (3), orientation (4), velocity (3), acceleration (3),
-  angular_velocity (3)``.
+the code it replaced was, in ``tests/test_kernels_track.py``; it equals it to round-off. A
+drag-free fit ``fit`` has the layout of :data:`coreach.kernels.track_query.FIT_SIZE`.
 """
 
 from __future__ import annotations
@@ -43,48 +31,13 @@ import numba
 import numpy as np
 
 __all__ = [
-    "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "append_sample", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
-    "gate_prediction", "carried_update", "state_at", "screen_sample", "SCREEN_CONFIG",
+    "append_sample", "gate_prediction", "carried_update", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
-    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE", "index_since", "ballistic_since", "track_state",
-    "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
+    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE",
 ]
 
-FIT_SIZE = 12
-SPIN_SIZE = 9
-STATE_SIZE = 16
 N_FEATURES = 22
 """As :data:`coreach.predict.moments.N_FEATURES`."""
-
-_BALLISTIC = 3
-_SPIN = 10
-
-
-@numba.njit(cache=True)
-def _half_angle_terms(angle2: float):  # type: ignore[no-untyped-def]
-    # As coreach.so3.half_angle_terms.
-    if angle2 < 1e-4:
-        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
-    angle = math.sqrt(angle2)
-    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
-
-
-@numba.njit(cache=True)
-def _exp_times(
-    rx: float, ry: float, rz: float, bw: float, bx: float, by: float, bz: float, out: np.ndarray, o: int,
-) -> None:
-    """``normalize(exp(r) * b)`` into ``out[o:o + 4]`` (as coreach.so3.quat_exp_times)."""
-    c, s = _half_angle_terms(rx * rx + ry * ry + rz * rz)
-    aw, ax, ay, az = c, s * rx, s * ry, s * rz
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
-    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-    out[o] = w * inv
-    out[o + 1] = x * inv
-    out[o + 2] = y * inv
-    out[o + 3] = z * inv
 
 
 @numba.njit(cache=True)
@@ -139,143 +92,6 @@ def append_sample(
 
 
 @numba.njit(cache=True)
-def _line_fit(prefix: np.ndarray, start: int, end: int, offset: int, s_ref: float, out: np.ndarray) -> bool:
-    """:func:`coreach.predict.moments.window_line_fit` of the window ``[start, end)``:
-    ``out`` = ``S0, S1, S2, z_ref (3), slope (3), ssr``; False if the window spans no time."""
-    n = prefix[end, 0] - prefix[start, 0]
-    ss = prefix[end, 1] - prefix[start, 1]
-    sss = prefix[end, 2] - prefix[start, 2]
-    s1 = ss - n * s_ref
-    s2 = sss - 2.0 * s_ref * ss + n * s_ref * s_ref
-    det = n * s2 - s1 * s1
-    if not det > 1e-300 * max(1.0, n * s2):
-        return False
-    ssr = prefix[end, offset + 6] - prefix[start, offset + 6]
-    for a in range(3):
-        b0 = prefix[end, offset + a] - prefix[start, offset + a]
-        sz = prefix[end, offset + 3 + a] - prefix[start, offset + 3 + a]
-        b1 = sz - s_ref * b0
-        c = (s2 * b0 - s1 * b1) / det
-        m = (n * b1 - s1 * b0) / det
-        out[3 + a] = c
-        out[6 + a] = m
-        ssr -= c * b0 + m * b1
-    out[0], out[1], out[2] = n, s1, s2
-    out[9] = max(ssr, 0.0)
-    return True
-
-
-@numba.njit(cache=True)
-def ballistic_from_sums(
-    prefix: np.ndarray, start: int, end: int, s_ref: float, g: np.ndarray,
-    noise_prior_dof: float, noise_std: float, line: np.ndarray, out: np.ndarray,
-) -> bool:
-    """The (B2) fit of the window ``[start, end)`` (:func:`coreach.predict.ballistic.fit_ballistic_from_sums`)
-    into ``out`` (``FIT_SIZE``, see the module); ``line`` is scratch (10,). False if the window
-    spans no time (``out`` untouched)."""
-    if not _line_fit(prefix, start, end, _BALLISTIC, s_ref, line):
-        return False
-    n = int(round(line[0]))
-    s0, s1, s2, ssr = line[0], line[1], line[2], line[9]
-    det = s0 * s2 - s1 * s1
-    h = 0.5 * s_ref * s_ref
-    for a in range(3):
-        out[a] = line[3 + a] + g[a] * h
-        out[3 + a] = line[6 + a] + g[a] * s_ref
-    # The residual variance pooled with the prior noise (ballistic._pooled_sigma2).
-    dof = 3 * n - 6
-    num = ssr + noise_prior_dof * noise_std ** 2
-    den = max(dof, 0) + noise_prior_dof
-    sigma2 = num / den if den > 0 else noise_std ** 2
-    out[6] = sigma2 * s2 / det
-    out[7] = -sigma2 * s1 / det
-    out[8] = sigma2 * s0 / det
-    out[9] = sigma2
-    out[10] = ssr
-    out[11] = n
-    return True
-
-
-@numba.njit(cache=True)
-def spin_from_sums(
-    prefix: np.ndarray, start: int, end: int, s_ref: float, q_first: np.ndarray, r_first: np.ndarray,
-    line: np.ndarray, out: np.ndarray,
-) -> None:
-    """The (S1) fit of the window ``[start, end)`` (:func:`coreach.predict.spin.fit_spin_from_sums`)
-    into ``out`` (``SPIN_SIZE``); ``q_first`` / ``r_first``: the window's first sample's
-    orientation and rotation-track value; ``line`` is scratch (10,)."""
-    n = int(round(prefix[end, 0] - prefix[start, 0]))
-    qn = math.sqrt(q_first[0] ** 2 + q_first[1] ** 2 + q_first[2] ** 2 + q_first[3] ** 2)
-    if n > 1 and _line_fit(prefix, start, end, _SPIN, s_ref, line):
-        s0, s1, s2, ssr = line[0], line[1], line[2], line[9]
-        det = s0 * s2 - s1 * s1
-        sigma2 = ssr / max(3 * n - 6, 1)
-        # The track is relative to the first sample of the track, the fit's to the window's.
-        _exp_times(
-            line[3] - r_first[0], line[4] - r_first[1], line[5] - r_first[2],
-            q_first[0] / qn, q_first[1] / qn, q_first[2] / qn, q_first[3] / qn, out, 0,
-        )
-        for a in range(3):
-            out[4 + a] = line[6 + a]
-        out[7] = math.sqrt(sigma2 * s0 / det)
-        out[8] = math.sqrt(ssr / n)
-        return
-    # One sample, or no time spanned: the batch fit's answer for those windows.
-    for a in range(4):
-        out[a] = q_first[a] / qn
-    out[4] = out[5] = out[6] = 0.0
-    out[7] = np.inf
-    out[8] = 0.0
-
-
-@numba.njit(cache=True)
-def quadratic_from_sums(prefix: np.ndarray, start: int, end: int, s_ref: float, out: np.ndarray) -> bool:
-    """The flight test's free quadratic ``z = c + b tau + a tau^2 / 2`` per axis of the ballistic
-    track ``z = p - g s^2 / 2`` of the window ``[start, end)`` from its sums (equal, up to
-    round-off, to :func:`coreach.predict.model_choice.fit_acceleration` on the window's positions
-    minus ``g``): ``out`` = the acceleration of ``z`` (3) [m/s^2] and its one-sigma per axis;
-    False if the normal matrix is singular (``out`` untouched)."""
-    r = s_ref
-    n = prefix[end, 0] - prefix[start, 0]
-    s1 = prefix[end, 1] - prefix[start, 1]
-    s2 = prefix[end, 2] - prefix[start, 2]
-    s3 = prefix[end, 17] - prefix[start, 17]
-    s4 = prefix[end, 18] - prefix[start, 18]
-    # Moments in tau = s - s_ref (binomial expansion).
-    t1 = s1 - n * r
-    t2 = s2 - 2.0 * r * s1 + n * r * r
-    t3 = s3 - 3.0 * r * s2 + 3.0 * r * r * s1 - n * r ** 3
-    t4 = s4 - 4.0 * r * s3 + 6.0 * r * r * s2 - 4.0 * r ** 3 * s1 + n * r ** 4
-    # Normal matrix of the design [1, tau, tau^2 / 2], inverted by cofactors (symmetric).
-    m00, m01, m02, m11, m12, m22 = n, t1, 0.5 * t2, t2, 0.5 * t3, 0.25 * t4
-    c00 = m11 * m22 - m12 * m12
-    c01 = m02 * m12 - m01 * m22
-    c02 = m01 * m12 - m02 * m11
-    det = m00 * c00 + m01 * c01 + m02 * c02
-    if not det > 0.0:
-        return False
-    c11 = m00 * m22 - m02 * m02
-    c12 = m01 * m02 - m00 * m12
-    c22 = m00 * m11 - m01 * m01
-    inv22 = c22 / det
-    ssr = prefix[end, 9] - prefix[start, 9]
-    for axis in range(3):
-        z0 = prefix[end, 3 + axis] - prefix[start, 3 + axis]
-        sz = prefix[end, 6 + axis] - prefix[start, 6 + axis]
-        ssz = prefix[end, 19 + axis] - prefix[start, 19 + axis]
-        z1 = sz - r * z0
-        z2 = 0.5 * (ssz - 2.0 * r * sz + r * r * z0)
-        k0 = (c00 * z0 + c01 * z1 + c02 * z2) / det
-        k1 = (c01 * z0 + c11 * z1 + c12 * z2) / det
-        k2 = (c02 * z0 + c12 * z1 + c22 * z2) / det
-        out[axis] = k2
-        ssr -= k0 * z0 + k1 * z1 + k2 * z2
-    dof = max(3 * (int(round(n)) - 3), 1)
-    out[3] = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
-    return True
-
-
-@numba.njit(cache=True)
 def _carried_at(tau: float, x: np.ndarray, P: np.ndarray, s_a: float, out: np.ndarray) -> float:
     """Carried position at ``tau`` after the filter's time into ``out[0:3]``; returns its std."""
     for a in range(3):
@@ -287,7 +103,9 @@ def _carried_at(tau: float, x: np.ndarray, P: np.ndarray, s_a: float, out: np.nd
 
 @numba.njit(cache=True)
 def _fit_position(tau: float, fit: np.ndarray, g: np.ndarray, out: np.ndarray) -> None:
-    """Position of the drag-free fit (B2) ``tau`` [s] after its reference into ``out[0:3]``."""
+    """Position of the drag-free fit (B2) ``tau`` [s] after its reference into ``out[0:3]`` (as
+    :mod:`coreach.kernels.track_query`'s; a copy, so that this file's cached code depends on
+    this file only)."""
     hh = 0.5 * tau * tau
     for a in range(3):
         out[a] = fit[a] + tau * fit[3 + a] + hh * g[a]
@@ -361,51 +179,6 @@ def carried_update(
     P[0, 1] = n01 - k0 * n01
     P[1, 0] = n01 - k0 * n01
     P[1, 1] = n11 - k1 * n01
-
-
-@numba.njit(cache=True)
-def state_at(
-    t: float, use_fit: bool, fit: np.ndarray, fit_t_ref: float, g: np.ndarray,
-    x: np.ndarray, P: np.ndarray, t_carried: float,
-    roll_spin: bool, spin: np.ndarray, spin_t_ref: float, q_held: np.ndarray, out: np.ndarray,
-) -> bool:
-    """The state at ``t`` [s] into ``out`` (``STATE_SIZE``, see the module); True if finite.
-
-    Motion from the drag-free fit (B2) when ``use_fit`` and finite (acceleration g), else from
-    the carried filter (acceleration 0). Orientation rolled out with the spin fit (S1) when
-    ``roll_spin``, else ``q_held`` normalised with zero angular velocity.
-    """
-    done = False
-    if use_fit:
-        tau = t - fit_t_ref
-        _fit_position(tau, fit, g, out)
-        total = 0.0
-        for a in range(3):
-            out[7 + a] = fit[3 + a] + tau * g[a]
-            out[10 + a] = g[a]
-            total += out[a] + out[7 + a] + g[a]
-        done = math.isfinite(total)
-    if not done:
-        tau = t - t_carried
-        for a in range(3):
-            out[a] = x[0, a] + tau * x[1, a]
-            out[7 + a] = x[1, a]
-            out[10 + a] = 0.0
-    if roll_spin:
-        h = t - spin_t_ref
-        _exp_times(h * spin[4], h * spin[5], h * spin[6], spin[0], spin[1], spin[2], spin[3], out, 3)
-        for a in range(3):
-            out[13 + a] = spin[4 + a]
-    else:
-        qn = math.sqrt(q_held[0] * q_held[0] + q_held[1] * q_held[1] + q_held[2] * q_held[2] + q_held[3] * q_held[3])
-        for a in range(4):
-            out[3 + a] = q_held[a] / qn
-        for a in range(3):
-            out[13 + a] = 0.0
-    total = 0.0
-    for j in range(STATE_SIZE):
-        total += out[j]
-    return math.isfinite(total)
 
 
 SCREEN_CONFIG = (
@@ -596,77 +369,6 @@ def track_sample(
     return verdict | COMMITTED
 
 
-@numba.njit(cache=True)
-def index_since(times: np.ndarray, start: int, end: int, t_from: float) -> int:
-    """Storage index of the first sample of ``times[start:end]`` at or after ``t_from`` [s]
-    (``start + searchsorted(times[start:end], t_from, side="left")``; times increasing)."""
-    lo, hi = start, end
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if times[mid] < t_from:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@numba.njit(cache=True)
-def ballistic_since(
-    prefix: np.ndarray, times: np.ndarray, start: int, end: int, origin: float, t_from: float, g: np.ndarray,
-    noise_prior_dof: float, noise_std: float, line: np.ndarray, out: np.ndarray,
-) -> bool:
-    """:func:`ballistic_from_sums` of the samples from ``t_from`` [s] to the newest (reference:
-    the newest sample), the window's first index found here; False if singular (``out``
-    untouched)."""
-    i = index_since(times, start, end, t_from)
-    return ballistic_from_sums(prefix, i, end, times[end - 1] - origin, g, noise_prior_dof, noise_std, line, out)
-
-
-FIT_COMPUTED, FIT_SINGULAR, STATE_FINITE = 1, 2, 4
-"""Flags of :func:`track_state`: the fit was refitted, the refit was singular (the previous fit
-kept), the state is finite."""
-
-
-@numba.njit(cache=True)
-def track_state(
-    t: float, prefix: np.ndarray, times: np.ndarray, quats: np.ndarray, rvecs: np.ndarray, start: int, end: int,
-    origin: float, g: np.ndarray, noise_prior_dof: float, noise_std: float,
-    fit_from: float, has_fit: bool, fit: np.ndarray, fit_t_ref: float, spin_from: float, spin: np.ndarray,
-    x: np.ndarray, P: np.ndarray, t_carried: float, roll_spin: bool, line: np.ndarray, out: np.ndarray,
-) -> int:
-    """A state query of a drag-free or carried track in one call: the fits it needs, then
-    :func:`state_at` into ``out`` (``STATE_SIZE``).
-
-    When ``fit_from`` is not NaN the drag-free fit (B2) of the samples from ``fit_from`` [s] is
-    refitted into ``fit`` (:func:`ballistic_since`; if singular, ``fit`` and ``fit_t_ref`` as
-    given are kept); when ``spin_from`` is not NaN the spin fit (S1) of the samples from
-    ``spin_from`` [s] into ``spin`` (:func:`spin_from_sums`). A refitted fit's reference is the
-    newest sample's time. ``has_fit``: ``fit`` holds a fit (before any refit); the motion comes
-    from it if it does, else from the carried filter ``x``, ``P``, ``t_carried``. The held
-    orientation is the newest sample's.
-
-    Returns:
-        :data:`FIT_COMPUTED`, :data:`FIT_SINGULAR` and :data:`STATE_FINITE` flags.
-    """
-    flags = 0
-    t_last = times[end - 1]
-    s_ref = t_last - origin
-    if not math.isnan(fit_from):
-        i = index_since(times, start, end, fit_from)
-        if ballistic_from_sums(prefix, i, end, s_ref, g, noise_prior_dof, noise_std, line, fit):
-            flags |= FIT_COMPUTED
-            has_fit = True
-            fit_t_ref = t_last
-        else:
-            flags |= FIT_SINGULAR
-    if not math.isnan(spin_from):
-        j = index_since(times, start, end, spin_from)
-        spin_from_sums(prefix, j, end, s_ref, quats[j], rvecs[j], line, spin)
-    if state_at(t, has_fit, fit, fit_t_ref, g, x, P, t_carried, roll_spin, spin, t_last, quats[end - 1], out):
-        flags |= STATE_FINITE
-    return flags
-
-
 @functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
@@ -679,14 +381,11 @@ def warm_up() -> None:
     for e in range(4):
         append_sample(0.01 * e, np.array([0.1 * e, 0.0, 1.0]), np.array([1.0, 0.01 * e, 0.0, 0.0]), g, 0.0, e == 0,
                       last_q, last_r, e, times, pos, quats, rv, prefix)
-    line, fit, spin = np.empty(10), np.empty(FIT_SIZE), np.empty(SPIN_SIZE)
-    ballistic_from_sums(prefix, 0, 4, 0.03, g, 10.0, 1e-3, line, fit)
-    spin_from_sums(prefix, 0, 4, 0.03, quats[0], rv[0], line, spin)
-    quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))
+    # A drag-free fit (p, v, a, b, c, sigma2, ssr, n) of the samples, as the tracker passes it.
+    fit = np.array([0.3, 0.0, 1.0, 10.0, 0.0, 0.0, 1e-6, 0.0, 1e-4, 1e-6, 0.0, 4.0])
     x, P, out = np.zeros((2, 3)), np.eye(2), np.empty(6)
     gate_prediction(0.04, True, fit, 0.03, g, x, P, 0.03, 0.2, True, pos[3], pos[2], 0.03, 0.02, pos[0], out)
     carried_update(x, P, 0.01, pos[1], 0.2, 1e-3, 9.0)
-    state_at(0.04, True, fit, 0.03, g, x, P, 0.03, True, spin, 0.03, quats[3], np.empty(STATE_SIZE))
     cfg = np.ones(len(SCREEN_CONFIG))
     for has in (True, False):
         screen_sample(0.05, pos[3].copy(), quats[3].copy(), has, 0.04, pos[2], quats[2], has, out[:3], has, out[3:],
@@ -696,8 +395,3 @@ def warm_up() -> None:
         track_sample(0.04, pos[3].copy(), quats[3].copy(), gate_fit, fit, 0.03, g, x, P, 0.03, par, np.full(len(SCREEN_CONFIG), 1e3),
                      0.03, pos[3].copy(), quats[3].copy(), 0.0, 0, 4, times, pos, quats, rv, prefix, last_q, last_r,
                      np.zeros(6), np.empty(2))
-    index_since(times, 0, 4, 0.015)
-    ballistic_since(prefix, times, 0, 4, 0.0, 0.01, g, 10.0, 1e-3, line, fit)
-    for has in (True, False):
-        track_state(0.05, prefix, times, quats, rv, 0, 4, 0.0, g, 10.0, 1e-3, 0.01 if has else math.nan, has, fit,
-                    0.03, 0.0 if has else math.nan, spin, x, P, 0.03, has, line, np.empty(STATE_SIZE))

@@ -515,7 +515,7 @@ def fit_ballistic_from_sums(t_ref: float, s_ref: float, sums: list[float], confi
 
 def closed_form_fit(t_ref: float, params: Array, config: BallisticConfig) -> BallisticFit:
     """The :class:`BallisticFit` of the compiled (B2) fit
-    :func:`coreach.kernels.track.ballistic_from_sums` (its ``params``, ``FIT_SIZE``):
+    :func:`coreach.kernels.track_query.ballistic_from_sums` (its ``params``, ``FIT_SIZE``):
     equal to :func:`fit_ballistic_from_sums` on the same window."""
     a, b, c, sigma2, ssr, n = (float(x) for x in params[6:12])
     # The (B2) covariance: the 2x2 inverse normal matrix times sigma^2 on each axis.

@@ -137,7 +137,7 @@ class PoseBuffer:
 
     def index_since(self, t_start: float) -> int:
         """Storage index of the first sample with time >= ``t_start`` [s]."""
-        return int(kernels.track.index_since(self._t, self._start, self._end, t_start))
+        return int(kernels.track_query.index_since(self._t, self._start, self._end, t_start))
 
     def count_since(self, t_start: float) -> int:
         """Number of samples with time >= ``t_start`` [s]."""
@@ -154,18 +154,18 @@ class PoseBuffer:
 
     def ballistic_fit_since(self, t_start: float, config: BallisticConfig, out: Array) -> bool:
         """The (B2) fit of the samples from ``t_start`` [s] to the newest into ``out``
-        (:func:`coreach.kernels.track.ballistic_since`); False if singular (``out`` untouched)."""
-        return bool(kernels.track.ballistic_since(
+        (:func:`coreach.kernels.track_query.ballistic_since`); False if singular (``out`` untouched)."""
+        return bool(kernels.track_query.ballistic_since(
             self._prefix, self._t, self._start, self._end, self._origin, t_start, self._g,
             float(config.noise_prior_dof), float(config.noise_std), self._line, out,
         ))
 
     def spin_fit_since(self, t_start: float, out: Array) -> None:
         """The (S1) fit of the samples from ``t_start`` [s] to the newest into ``out``
-        (:func:`coreach.kernels.track.spin_from_sums`)."""
+        (:func:`coreach.kernels.track_query.spin_from_sums`)."""
         index = self.index_since(t_start)
         s_ref = float(self._t[self._end - 1]) - self._origin
-        kernels.track.spin_from_sums(
+        kernels.track_query.spin_from_sums(
             self._prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
         )
 
@@ -174,11 +174,11 @@ class PoseBuffer:
         spin_from: float, spin: Array, carried: tuple[Array, Array, float], roll_spin: bool, out: Array,
     ) -> int:
         """A state query at ``t`` [s] from the store in one compiled call
-        (:func:`coreach.kernels.track.track_state`: the refits asked for by a ``fit_from`` /
+        (:func:`coreach.kernels.track_query.track_state`: the refits asked for by a ``fit_from`` /
         ``spin_from`` [s] that is not NaN, written into ``fit`` / ``spin``; then the state into
         ``out``); returns its flags."""
         x, P, t_carried = carried
-        return int(kernels.track.track_state(
+        return int(kernels.track_query.track_state(
             t, self._prefix, self._t, self._q, self._r, self._start, self._end, self._origin, self._g,
             float(config.noise_prior_dof), float(config.noise_std), fit_from, has_fit, fit, fit_t_ref, spin_from, spin,
             x, P, t_carried, roll_spin, self._line, out,
@@ -188,19 +188,19 @@ class PoseBuffer:
         self, t: float, has_fit: bool, fit: Array, fit_t_ref: float, spin: Array, spin_t_ref: float,
         carried: tuple[Array, Array, float], roll_spin: bool, out: Array,
     ) -> bool:
-        """:func:`coreach.kernels.track.state_at` with the newest orientation held: a state query
+        """:func:`coreach.kernels.track_query.state_at` with the newest orientation held: a state query
         that refits nothing (fewer arguments to pass than :meth:`state_into`); True if finite."""
         x, P, t_carried = carried
-        return bool(kernels.track.state_at(
+        return bool(kernels.track_query.state_at(
             t, has_fit, fit, fit_t_ref, self._g, x, P, t_carried, roll_spin, spin, spin_t_ref,
             self._q[self._end - 1], out,
         ))
 
     def quadratic_fit_into(self, index: int, out: Array) -> bool:
         """The flight test's free quadratic from storage ``index`` to the newest into ``out``
-        (:func:`coreach.kernels.track.quadratic_from_sums`); False if singular."""
+        (:func:`coreach.kernels.track_query.quadratic_from_sums`); False if singular."""
         s_ref = float(self._t[self._end - 1]) - self._origin
-        return bool(kernels.track.quadratic_from_sums(self._prefix, index, self._end, s_ref, out))
+        return bool(kernels.track_query.quadratic_from_sums(self._prefix, index, self._end, s_ref, out))
 
     def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
         """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;

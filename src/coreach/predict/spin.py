@@ -154,6 +154,6 @@ def fit_spin_from_sums(
 
 def spin_fit_from_params(t_ref: float, params: Array) -> SpinFit:
     """The :class:`SpinFit` of the compiled (S1) fit
-    :func:`coreach.kernels.track.spin_from_sums` (its ``params``, ``SPIN_SIZE``):
+    :func:`coreach.kernels.track_query.spin_from_sums` (its ``params``, ``SPIN_SIZE``):
     equal to :func:`fit_spin_from_sums` on the same window, to round-off."""
     return SpinFit(t_ref, params[0:4].copy(), params[4:7].copy(), np.full(3, float(params[7])), float(params[8]))

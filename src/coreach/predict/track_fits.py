@@ -11,7 +11,7 @@ until a new sample makes it stale:
 - the *spin* fit (S1) over ``spin_window_s`` gives the orientation and angular velocity.
 
 A drag-free fit (:func:`~coreach.predict.ballistic.uses_closed_form`) lives in a preallocated
-parameter vector (``kernels.track.FIT_SIZE``) written in place by the compiled kernels; its
+parameter vector (``kernels.track_query.FIT_SIZE``) written in place by the compiled kernels; its
 :class:`~coreach.predict.ballistic.BallisticFit` is built only when asked for (diagnostics,
 predictions). A drag fit is a :class:`BallisticFit` from Gauss-Newton, warm-started from the
 previous one of the same flight.
@@ -63,7 +63,7 @@ class TrackFits:
         self._detector = detector
         self.closed_form = uses_closed_form(self._cfg)
         """True if the flight fit is the drag-free closed form (B2) from the running sums."""
-        size = kernels.track.FIT_SIZE
+        size = kernels.track_query.FIT_SIZE
         # Query fit: closed form in _par (valid if _has), or a drag fit object.
         self._par = np.zeros(size)
         self._t_ref = 0.0
@@ -80,7 +80,7 @@ class TrackFits:
         # of a slightly different window starts from it (a warm start bounds its cost).
         self._gate_warm: BallisticFit | None = None
         # The spin fit (S1) as the kernel writes it, and its SpinFit object built on demand.
-        self._spin_par = np.zeros(kernels.track.SPIN_SIZE)
+        self._spin_par = np.zeros(kernels.track_query.SPIN_SIZE)
         self._spin_t_ref = 0.0
         self._spin: SpinFit | None = None
         self._spin_at = -1
@@ -265,8 +265,8 @@ class TrackFits:
     def state_into(
         self, t: float, use_fit: bool, model: str, n_accepted: int, roll: bool, carried: ConstantVelocityFilter, out: Array,
     ) -> bool:
-        """The state at ``t`` [s] into ``out`` (``kernels.track.STATE_SIZE``) in one compiled
-        call (:func:`coreach.kernels.track.track_state`), refitting what is stale; True if finite.
+        """The state at ``t`` [s] into ``out`` (``kernels.track_query.STATE_SIZE``) in one compiled
+        call (:func:`coreach.kernels.track_query.track_state`), refitting what is stale; True if finite.
 
         Args:
             use_fit: Motion from the closed-form query fit (refitted if stale; only with
@@ -299,7 +299,7 @@ class TrackFits:
         )
         if fit_from == fit_from:
             # A refit was asked for (fit_from not NaN).
-            if flags & kernels.track.FIT_COMPUTED:
+            if flags & kernels.track_query.FIT_COMPUTED:
                 self._t_ref, self._has = self._buffer.last_time(), True
             else:
                 logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", self._buffer.last_time())
@@ -309,4 +309,4 @@ class TrackFits:
             self._spin_t_ref = self._buffer.last_time()
             self._spin = None
             self._spin_at = n_accepted
-        return bool(flags & kernels.track.STATE_FINITE)
+        return bool(flags & kernels.track_query.STATE_FINITE)

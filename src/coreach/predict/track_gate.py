@@ -57,7 +57,7 @@ class TrackGate:
         self._q_in = np.empty(4)
         self._pm = np.zeros(3)
         self._out = np.empty(6)
-        self._no_fit = np.zeros(kernels.track.FIT_SIZE)
+        self._no_fit = np.zeros(kernels.track_query.FIT_SIZE)
         self._no_point = np.zeros(3)
 
     def expected(self, t: float, model: str, carried: ConstantVelocityFilter, p_measured: Any = None) -> tuple[Array, Array]:

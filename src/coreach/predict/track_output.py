@@ -49,7 +49,7 @@ class TrackOutput:
         # angular_acceleration of every state: zero, shared (read-only) by all of them.
         self._zeros = np.zeros(3)
         self._zeros.setflags(write=False)
-        self._state_size = int(kernels.track.STATE_SIZE)
+        self._state_size = int(kernels.track_query.STATE_SIZE)
 
     def invalidate(self) -> None:
         """The track changed (a new sample, a re-stamp, a restart): no cached state is valid."""

@@ -28,9 +28,10 @@ Fits are computed lazily, when a state or prediction is asked for; the gate has 
 refreshed every few accepted samples, so that queries and rejected samples never change which
 later samples are accepted. The per-sample numerics (the sample store's running sums, the
 drag-free and spin fits from them, the gate's prediction and tests, the carried filter, the
-state) are compiled kernels (:mod:`coreach.kernels.track`); a state is computed once per
-new sample and time. Occlusions need no special
-handling: the prediction runs from the last accepted sample to any requested time.
+state, the predicted path) are compiled kernels (:mod:`coreach.kernels.track`,
+:mod:`coreach.kernels.track_query`); a state is computed once per new sample and time.
+Occlusions need no special handling: the prediction runs from the last accepted sample to any
+requested time.
 
 The parts, one module each: the settings (:mod:`~coreach.predict.tracker_config`), the
 argument types (:mod:`~coreach.predict.sample_types`), the sample store and its running sums
@@ -105,6 +106,7 @@ class ObjectTracker:
         self._events: collections.deque[str] = collections.deque(maxlen=32)
         # Set-up, not the first sample: the compiled per-sample kernels are loaded (or compiled).
         kernels.track.warm_up()
+        kernels.track_query.warm_up()
         kernels.release.warm_up()
         if not self._fits.closed_form:
             # Set-up, not the first sample: the compiled roll-out is loaded (or compiled) now.

@@ -1,0 +1,322 @@
+"""The tracker's fit and state kernels equal their numpy reference twins (the code they replaced)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coreach.kernels import track as tk
+from coreach.kernels import track_query as tq
+from coreach.predict.ballistic import BallisticConfig, closed_form_fit, fit_ballistic, fit_ballistic_from_sums
+from coreach.predict.moments import N_FEATURES, WindowMoments, features
+from coreach.predict.spin import fit_spin, fit_spin_from_sums, spin_fit_from_params
+from coreach.so3 import quat_exp_times, quat_log_one, quat_multiply_one
+
+G = np.array([0.0, 0.0, -9.81])
+
+
+def _close(a: object, b: object, tol: float = 1e-12) -> None:
+    np.testing.assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), rtol=tol, atol=tol)
+
+
+def _stream(seed: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A noisy spinning throw at 240 Hz, with quaternion sign flips."""
+    rng = np.random.default_rng(seed)
+    t = 3.0 + np.arange(n) / 240.0 + rng.uniform(-1e-4, 1e-4, n)
+    tau = t - t[0]
+    p = np.array([0.2, -0.1, 1.0]) + np.outer(tau, [3.0, 0.5, 2.5]) + 0.5 * np.outer(tau**2, G)
+    p += rng.normal(0.0, 2e-3, p.shape)
+    omega = np.array([4.0, -9.0, 2.0])
+    q0 = np.array([0.8, 0.2, -0.3, 0.48])
+    q = np.array([quat_exp_times(omega * s + rng.normal(0.0, 0.01, 3), q0) for s in tau])
+    q *= rng.choice([-1.0, 1.0], n)[:, None]
+    return t, p, q
+
+
+def _fill(t: np.ndarray, p: np.ndarray, q: np.ndarray, origin: float):  # type: ignore[no-untyped-def]
+    """Kernel-filled store and its twin: the features of moments with the track of the old buffer."""
+    n = t.shape[0]
+    times, pos, quats, rv = np.empty(n), np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3))
+    prefix = np.zeros((n + 1, N_FEATURES))
+    last_q, last_r = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
+    twin = WindowMoments(n)
+    twin_r = np.empty((n, 3))
+    lq: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+    lr = (0.0, 0.0, 0.0)
+    for e in range(n):
+        tk.append_sample(t[e], p[e], q[e], G, origin, e == 0, last_q, last_r, e, times, pos, quats, rv, prefix)
+        qn = tuple(float(x) for x in q[e] / math.sqrt(float(q[e] @ q[e])))
+        if e == 0:
+            r = (0.0, 0.0, 0.0)
+        else:
+            d = quat_log_one(quat_multiply_one(qn, (lq[0], -lq[1], -lq[2], -lq[3])))
+            r = (lr[0] + d[0], lr[1] + d[1], lr[2] + d[2])
+        s = t[e] - origin
+        h = 0.5 * s * s
+        twin.set_row(e, features(s, tuple(p[e] - G * h), r))
+        twin_r[e] = r
+        lq, lr = qn, r
+    return times, pos, quats, rv, prefix, twin, twin_r
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+@pytest.mark.parametrize("start", [0, 17, 50])
+def test_the_compiled_closed_form_fit_equals_the_sums_fit_and_the_batch_fit(seed: int, start: int) -> None:
+    t, p, q = _stream(seed, 60)
+    origin = float(t[0])
+    _, _, _, _, prefix, twin, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    s_ref = float(t[-1]) - origin
+    out = np.empty(tq.FIT_SIZE)
+    assert tq.ballistic_from_sums(prefix, start, 60, s_ref, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), out)
+    fit = closed_form_fit(float(t[-1]), out, cfg)
+    for ref in (
+        fit_ballistic_from_sums(float(t[-1]), s_ref, twin.sums(start, 60), cfg),
+        fit_ballistic(t[start:], p[start:], cfg),
+    ):
+        _close(fit.position, ref.position, 1e-9)
+        _close(fit.velocity, ref.velocity, 1e-8)
+        _close(fit.covariance, ref.covariance, 1e-9)
+        _close([fit.noise_std, fit.rms_residual, fit.n_samples], [ref.noise_std, ref.rms_residual, ref.n_samples], 1e-8)
+
+
+def test_a_window_without_time_span_is_refused() -> None:
+    t, p, q = _stream(0, 3)
+    t[:] = t[0]
+    _, _, _, _, prefix, twin, _ = _fill(t, p, q, float(t[0]))
+    out = np.full(tq.FIT_SIZE, 7.0)
+    assert not tq.ballistic_from_sums(prefix, 0, 3, 0.0, G, 10.0, 1e-3, np.empty(10), out)
+    assert (out == 7.0).all()
+    with pytest.raises(np.linalg.LinAlgError):
+        fit_ballistic_from_sums(float(t[0]), 0.0, twin.sums(0, 3), BallisticConfig())
+
+
+@pytest.mark.parametrize("start", [0, 20, 58, 59])
+def test_the_compiled_spin_fit_equals_the_sums_fit_and_the_batch_fit(start: int) -> None:
+    t, p, q = _stream(4, 60)
+    origin = float(t[0])
+    _, _, quats, rv, prefix, twin, twin_r = _fill(t, p, q, origin)
+    s_ref = float(t[-1]) - origin
+    out = np.empty(tq.SPIN_SIZE)
+    tq.spin_from_sums(prefix, start, 60, s_ref, quats[start], rv[start], np.empty(10), out)
+    got = spin_fit_from_params(float(t[-1]), out)
+    ref = fit_spin_from_sums(float(t[-1]), s_ref, twin.sums(start, 60), q[start], twin_r[start])
+    _close(got.orientation, ref.orientation)
+    _close(got.angular_velocity, ref.angular_velocity, 1e-9)
+    _close(got.angular_velocity_std, ref.angular_velocity_std, 1e-9)
+    _close(got.rms_residual, ref.rms_residual, 1e-9)
+    if start < 59:
+        batch = fit_spin(t[start:], q[start:])
+        _close(abs(float(got.orientation @ batch.orientation)), 1.0, 1e-9)
+        _close(got.angular_velocity, batch.angular_velocity, 1e-7)
+
+
+@pytest.mark.parametrize("with_fit", [True, False])
+@pytest.mark.parametrize("roll", [True, False])
+def test_the_compiled_state_equals_its_twin(with_fit: bool, roll: bool) -> None:
+    t, p, q = _stream(7, 50)
+    origin = float(t[0])
+    _, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    s_ref = float(t[-1]) - origin
+    par, spin = np.empty(tq.FIT_SIZE), np.empty(tq.SPIN_SIZE)
+    tq.ballistic_from_sums(prefix, 0, 50, s_ref, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), par)
+    tq.spin_from_sums(prefix, 10, 50, s_ref, quats[10], rv[10], np.empty(10), spin)
+    fit, spin_fit = closed_form_fit(float(t[-1]), par, cfg), spin_fit_from_params(float(t[-1]), spin)
+    x, P = np.array([p[-1], [0.5, 0.0, 0.1]]), np.eye(2)
+    t_eval = float(t[-1]) + 0.013
+    out = np.empty(tq.STATE_SIZE)
+    assert tq.state_at(t_eval, with_fit, par, float(t[-1]), G, x, P, float(t[-1]), roll, spin, float(t[-1]), q[-1], out)
+    # The twin: ObjectTracker.state as written before the kernel.
+    if with_fit:
+        pos, vel, acc, _ = fit.predict_one(t_eval, need_std=False)
+    else:
+        pos, vel, acc = x[0] + (t_eval - t[-1]) * x[1], x[1], np.zeros(3)
+    if roll:
+        quat, omega = spin_fit.orientation_at(t_eval), spin_fit.angular_velocity
+    else:
+        quat, omega = q[-1] / math.sqrt(float(q[-1] @ q[-1])), np.zeros(3)
+    _close(out, np.concatenate((pos, quat, vel, acc, omega)))
+
+
+def test_a_non_finite_fit_falls_back_to_the_carried_motion() -> None:
+    par = np.zeros(tq.FIT_SIZE)
+    par[3] = np.inf
+    x, out = np.array([[1.0, 2.0, 3.0], [0.1, 0.0, 0.0]]), np.empty(tq.STATE_SIZE)
+    spin = np.array([1.0, 0, 0, 0, 0, 0, 0, 0, 0])
+    assert tq.state_at(1.0, True, par, 0.0, G, x, np.eye(2), 0.5, False, spin, 0.0, np.array([2.0, 0, 0, 0]), out)
+    _close(out[:3], [1.05, 2.0, 3.0])
+    _close(out[3:7], [1.0, 0.0, 0.0, 0.0])
+    _close(out[10:13], 0.0)
+
+
+def window_quadratic_fit_twin(sums: list[float], s_ref: float) -> tuple[tuple[float, float, float], float] | None:
+    """Twin of quadratic_from_sums (the code it replaced, formerly moments.window_quadratic_fit):
+    free quadratic ``z = c + b tau + a tau^2 / 2`` per axis of the ballistic track of a window.
+
+    The flight test of :mod:`coreach.predict.model_choice` on running sums: equal (up to
+    round-off) to :func:`~coreach.predict.model_choice.fit_acceleration` on the window's
+    positions, except that the acceleration is that of ``z = p - g s^2 / 2``, i.e. the
+    position's acceleration minus ``g``.
+
+    Returns:
+        ``(a (3,), sigma_a)``: the fitted acceleration of ``z`` [m/s^2] and its one-sigma per
+        axis; None if the normal matrix is singular.
+    """
+    r = s_ref
+    n, s1, s2, s3, s4 = sums[0], sums[1], sums[2], sums[17], sums[18]
+    # Moments in tau = s - s_ref (binomial expansion).
+    t1 = s1 - n * r
+    t2 = s2 - 2.0 * r * s1 + n * r * r
+    t3 = s3 - 3.0 * r * s2 + 3.0 * r * r * s1 - n * r ** 3
+    t4 = s4 - 4.0 * r * s3 + 6.0 * r * r * s2 - 4.0 * r ** 3 * s1 + n * r ** 4
+    # Normal matrix of the design [1, tau, tau^2 / 2], inverted by cofactors (symmetric).
+    m00, m01, m02, m11, m12, m22 = n, t1, 0.5 * t2, t2, 0.5 * t3, 0.25 * t4
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    if not det > 0.0:
+        return None
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    inv22 = c22 / det
+    accel = []
+    ssr = sums[9]
+    for axis in range(3):
+        z0 = sums[3 + axis]
+        z1 = sums[6 + axis] - r * z0
+        z2 = 0.5 * (sums[19 + axis] - 2.0 * r * sums[6 + axis] + r * r * z0)
+        k0 = (c00 * z0 + c01 * z1 + c02 * z2) / det
+        k1 = (c01 * z0 + c11 * z1 + c12 * z2) / det
+        k2 = (c02 * z0 + c12 * z1 + c22 * z2) / det
+        accel.append(k2)
+        ssr -= k0 * z0 + k1 * z1 + k2 * z2
+    dof = max(3 * (int(round(n)) - 3), 1)
+    sigma = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
+    return (accel[0], accel[1], accel[2]), sigma
+
+
+@pytest.mark.parametrize("start", [0, 30, 55])
+def test_the_compiled_flight_test_fit_equals_the_sums_fit(start: int) -> None:
+    from coreach.predict.model_choice import fit_acceleration
+
+    t, p, q = _stream(9, 60)
+    origin = float(t[0])
+    _, _, _, _, prefix, twin, _ = _fill(t, p, q, origin)
+    s_ref = float(t[-1]) - origin
+    out = np.empty(4)
+    assert tq.quadratic_from_sums(prefix, start, 60, s_ref, out)
+    ref = window_quadratic_fit_twin(twin.sums(start, 60), s_ref)
+    assert ref is not None
+    _close(out[:3], ref[0], 1e-9)
+    # sigma comes from a cancelling residual sum (5 samples at start=55): round-off relative 1e-8.
+    np.testing.assert_allclose(out[3], ref[1], rtol=1e-7)
+    accel, sigma = fit_acceleration(t[start:], p[start:])
+    np.testing.assert_allclose(out[:3] + G, accel, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(out[3], sigma, rtol=1e-4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), offset=st.floats(0.0, 4.0), length=st.integers(18, 60))
+def test_the_compiled_flight_test_fit_equals_the_batch_fit_on_any_window(seed: int, offset: float, length: int) -> None:
+    """Windows the flight test uses (>= 75 ms), up to 4 s from the sums' origin (the longest a
+    buffer keeps before it rebases them)."""
+    from coreach.predict.model_choice import fit_acceleration
+
+    rng = np.random.default_rng(seed)
+    t = offset + np.arange(length) / 240.0
+    accel = rng.uniform(-15.0, 15.0, 3)
+    p = rng.uniform(-2.0, 2.0, 3) + np.outer(t - offset, rng.uniform(-4, 4, 3)) + 0.5 * accel * (t - offset)[:, None] ** 2
+    p += rng.normal(0.0, 0.002, p.shape)
+    m = WindowMoments(length)
+    for i in range(length):
+        m.set_row(i, features(float(t[i]), tuple(p[i] - 0.5 * G * float(t[i]) ** 2), (0.0, 0.0, 0.0)))
+    out = np.empty(4)
+    assert tq.quadratic_from_sums(m.prefix, 0, length, float(t[-1]), out)
+    ref_a, ref_sigma = fit_acceleration(t, p)
+    np.testing.assert_allclose(out[:3] + G, ref_a, rtol=1e-5, atol=1e-4)
+    assert out[3] == pytest.approx(ref_sigma, rel=1e-4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    times=st.lists(st.floats(-10.0, 10.0), min_size=1, max_size=40, unique=True),
+    t_from=st.floats(-12.0, 12.0) | st.sampled_from([-math.inf, math.inf]),
+    cut=st.integers(0, 39),
+)
+def test_index_since_equals_searchsorted(times: list[float], t_from: float, cut: int) -> None:
+    arr = np.sort(np.array(times))
+    start = min(cut, arr.shape[0])
+    ref = start + int(np.searchsorted(arr[start:], t_from, side="left"))
+    assert tq.index_since(arr, start, arr.shape[0], t_from) == ref
+
+
+@pytest.mark.parametrize("t_from", [-math.inf, 3.05, 3.2, math.inf])
+def test_ballistic_since_equals_the_window_found_by_searchsorted(t_from: float) -> None:
+    t, p, q = _stream(8, 60)
+    origin = float(t[0])
+    times, _, _, _, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    got, ref = np.full(tq.FIT_SIZE, 7.0), np.full(tq.FIT_SIZE, 7.0)
+    i = int(np.searchsorted(times, t_from, side="left"))
+    ok_ref = tq.ballistic_from_sums(prefix, i, 60, float(t[-1]) - origin, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), ref)
+    ok = tq.ballistic_since(prefix, times, 0, 60, origin, t_from, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), got)
+    assert ok == ok_ref == (i < 59)
+    np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("refit", [True, False])
+@pytest.mark.parametrize("has_fit", [True, False])
+@pytest.mark.parametrize("roll", [True, False])
+def test_the_fused_state_kernel_equals_the_steps_it_replaced(refit: bool, has_fit: bool, roll: bool) -> None:
+    """track_state: the refits a state query needs and the state, in one call, bit for bit the
+    calls the tracker made one by one before (searchsorted, ballistic_from_sums,
+    spin_from_sums, state_at); a singular refit keeps the fit it was given."""
+    t, p, q = _stream(9, 50)
+    origin = float(t[0])
+    times, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    s_ref = float(t[-1]) - origin
+    x, P, t_c = np.array([p[-1], [0.5, 0.0, 0.1]]), np.array([[1e-6, 1e-6], [1e-6, 0.3]]), float(t[-1])
+    old_fit = np.linspace(0.1, 1.2, tq.FIT_SIZE)
+    old_spin = np.array([1.0, 0.0, 0.0, 0.0, 0.3, 0.1, -0.2, 0.01, 0.001])
+    fit_from, spin_from = float(t[20]) - 1e-6, float(t[30]) - 1e-6
+    for singular in (False, True):
+        tt = times.copy()
+        end = 50
+        if singular:
+            # Refit from the newest sample alone: one sample spans no time.
+            fit_from_k = float(tt[-1])
+        else:
+            fit_from_k = fit_from
+        t_eval = float(t[-1]) + 0.011
+        # The steps.
+        ref_fit, ref_spin, ref_out = old_fit.copy(), old_spin.copy(), np.empty(tq.STATE_SIZE)
+        ref_has, ref_t_ref = has_fit, 2.9
+        if refit:
+            i = int(np.searchsorted(tt[:end], fit_from_k, side="left"))
+            if tq.ballistic_from_sums(prefix, i, end, s_ref, G, cfg.noise_prior_dof, cfg.noise_std, np.empty(10), ref_fit):
+                ref_has, ref_t_ref = True, float(tt[end - 1])
+            j = int(np.searchsorted(tt[:end], spin_from, side="left"))
+            tq.spin_from_sums(prefix, j, end, s_ref, quats[j], rv[j], np.empty(10), ref_spin)
+        ref_finite = tq.state_at(t_eval, ref_has, ref_fit, ref_t_ref, G, x, P, t_c, roll, ref_spin, float(tt[end - 1]),
+                                 quats[end - 1], ref_out)
+        # The fused call.
+        got_fit, got_spin, got_out = old_fit.copy(), old_spin.copy(), np.empty(tq.STATE_SIZE)
+        flags = tq.track_state(
+            t_eval, prefix, tt, quats, rv, 0, end, origin, G, cfg.noise_prior_dof, cfg.noise_std,
+            fit_from_k if refit else math.nan, has_fit, got_fit, 2.9, spin_from if refit else math.nan, got_spin,
+            x, P, t_c, roll, np.empty(10), got_out,
+        )
+        np.testing.assert_array_equal(got_fit, ref_fit)
+        np.testing.assert_array_equal(got_spin, ref_spin)
+        np.testing.assert_array_equal(got_out, ref_out)
+        assert bool(flags & tq.STATE_FINITE) == ref_finite
+        assert bool(flags & tq.FIT_COMPUTED) == (refit and not singular)
+        assert bool(flags & tq.FIT_SINGULAR) == (refit and singular)
