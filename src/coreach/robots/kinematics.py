@@ -229,6 +229,11 @@ def address_block(adr: ArrayLike) -> slice | NDArray[np.int64]:
     return flat
 
 
+def _rows(field: Array, block: slice | NDArray[np.int64]) -> Array | None:
+    """The rows ``block`` of an ``MjData`` field as a view if they are a slice, else None."""
+    return field[block] if isinstance(block, slice) else None
+
+
 class CellKinematics:
     """Forward kinematics and end-effector velocities of a cell's arms.
 
@@ -244,6 +249,10 @@ class CellKinematics:
         # The arm joints are all the kinematic model has, in order: a slice writes them.
         self._qpos = address_block(self._qadr)
         self._qvel = address_block(self._dadr)
+        # Those rows of qpos and qvel as views (an MjData's arrays keep their memory while it
+        # lives), written each tick without looking the fields up again; None if scattered.
+        self._q_rows = _rows(self._data.qpos, self._qpos)
+        self._qd_rows = _rows(self._data.qvel, self._qvel)
         #: Wall time spent in :meth:`ee_state` [s] (a loop's time split).
         self.time_s = 0.0
 
@@ -262,8 +271,12 @@ class CellKinematics:
         """
         t0 = time.perf_counter()
         m, d = self.cell.model, self._data
-        d.qpos[self._qpos] = np.reshape(q, -1)
-        d.qvel[self._qvel] = np.reshape(qd, -1)
+        if self._q_rows is not None and self._qd_rows is not None:
+            self._q_rows[:] = np.reshape(q, -1)
+            self._qd_rows[:] = np.reshape(qd, -1)
+        else:
+            d.qpos[self._qpos] = np.reshape(q, -1)
+            d.qvel[self._qvel] = np.reshape(qd, -1)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
