@@ -2,8 +2,8 @@
 
 :class:`Faults` is the configuration (datagram loss, duplication and latency jitter, a
 motion-capture dropout, garbage datagrams, the server dying), :class:`Outbox` applies the
-datagram faults to one outgoing stream. The dropout, the garbage and the kill act on the cell's
-task itself (:class:`coreach.live.virtual_cell.VirtualCell`).
+datagram faults to one outgoing stream, :class:`Garbage` sends the random datagrams. The dropout
+and the kill act on the cell's task itself (:class:`coreach.live.virtual_cell.VirtualCell`).
 """
 
 from __future__ import annotations
@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from coreach.exceptions import ConfigurationError
+from coreach.live.transport import Address, open_udp
 
-__all__ = ["Faults", "Outbox"]
+__all__ = ["Faults", "Garbage", "Outbox"]
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,6 @@ class Faults:
         return cls(**kw)
 
 
-
 class Outbox:
     """Outgoing datagrams through the fault model: loss, duplication and delay (seeded).
 
@@ -145,3 +145,45 @@ class Outbox:
     def next_due(self) -> float:
         """Release time [s] of the next delayed datagram (``inf`` if none)."""
         return self._queue[0][0] if self._queue else math.inf
+
+
+class Garbage:
+    """Random datagrams (``faults.garbage_hz``) to the clients' ports, from a socket of its own.
+
+    Each control period due (at most one burst per ``1 / garbage_hz``) sends
+    ``max(1, round(garbage_hz * dt))`` datagrams of 1-299 random bytes (seeded) to every target.
+
+    Args:
+        rate_hz: Datagrams per second to each target, > 0.
+        dt: The control period [s].
+        rng: The seeded generator of the bytes (the cell's, shared with its :class:`Outbox`).
+    """
+
+    def __init__(self, rate_hz: float, dt: float, rng: np.random.Generator) -> None:
+        self.rate_hz = rate_hz
+        self.dt = dt
+        self.rng = rng
+        self._sock = open_udp()
+        self._next = -math.inf
+
+    def reset(self) -> None:
+        """Start a run: the first call of :meth:`send_due` sends."""
+        self._next = -math.inf
+
+    def send_due(self, wall: float, targets: list[Address]) -> None:
+        """At clock time ``wall`` [s], send this period's datagrams if they are due."""
+        if wall < self._next:
+            return
+        self._next = wall + 1.0 / self.rate_hz
+        rng = self.rng
+        for _ in range(max(1, int(round(self.rate_hz * self.dt)))):
+            junk = rng.bytes(int(rng.integers(1, 300)))
+            for target in targets:
+                try:
+                    self._sock.sendto(junk, target)
+                except OSError:
+                    pass
+
+    def close(self) -> None:
+        """Close the socket."""
+        self._sock.close()
