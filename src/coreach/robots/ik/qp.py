@@ -185,7 +185,8 @@ class TickQP:
         self._constant_tasks: list[mink.Task] = list(constant_tasks)
         # Built at the first set_objective (a Jacobian needs a configuration): the constant
         # Hessian (damping and the constant tasks' W^T W), and per constant task
-        # (task, W^T diag(gain cost) (nv, k), gain cost (k,), lm_damping).
+        # (task, M = W^T diag(gain cost) (nv, k) or its diagonal (nv,) if it is diagonal,
+        # gain cost (k,), lm_damping).
         self._H0: Array | None = None
         # The tasks' weighted residuals, stacked (rows, nv) and (rows,), kept from tick to tick.
         self._W = np.zeros((0, nv))
@@ -254,7 +255,15 @@ class TickQP:
             H0 += W.T @ W
             # c = -W^T (cost * -gain e) = (W^T diag(gain cost)) e.
             scale = task.gain * cost
-            self._constant_terms[id(task)] = (task, W.T * scale, scale, float(task.lm_damping))
+            M = W.T * scale
+            # A Jacobian with one non-zero per row and column, as mink.PostureTask's J = I,
+            # makes M diagonal: M @ e is then the product by its diagonal, the same numbers
+            # (the other terms add zeros) for a third of the cost.
+            if M.shape[0] == M.shape[1]:
+                diagonal = np.diag(M).copy()
+                if not np.any(M - np.diag(diagonal)):
+                    M = diagonal
+            self._constant_terms[id(task)] = (task, M, scale, float(task.lm_damping))
         self._H0 = H0
         return H0
 
@@ -334,7 +343,7 @@ class TickQP:
             c.fill(0.0)
         for task, M, scale, lm_damping in constant:
             error = task.compute_error(configuration)
-            c += M @ error
+            c += M * error if M.ndim == 1 else M @ error
             if lm_damping > 0.0:
                 v = scale * error
                 H.flat[:: self.nv + 1] += lm_damping * float(v @ v)

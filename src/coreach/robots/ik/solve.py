@@ -410,7 +410,8 @@ class MultiArmIK:
         """The joint step (nv,) [rad] of the tick's QP under ``limits`` (the objective set by
         ``self._qp.set_objective``), or None when the QP has no solution."""
         dq = self._qp.solve(self.configuration, limits, dt)
-        if dq is None or not math.isfinite(dq.sum()):
+        # add.reduce is ndarray.sum without its Python wrapper.
+        if dq is None or not math.isfinite(np.add.reduce(dq)):
             return None
         return dq
 

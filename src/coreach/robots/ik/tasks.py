@@ -51,7 +51,8 @@ _FRAMES = {
 
 class _FrameView(NamedTuple):
     """A frame task's frame in one ``MjData``: its id, MuJoCo's Jacobian function for it, its
-    position (3,) and rotation matrix (9,) rows, and a Jacobian buffer (6, nv)."""
+    position (3,) and rotation matrix (9,) rows, and a Jacobian buffer (6, nv) with views of
+    its translation and rotation rows (3, nv) (MuJoCo's two outputs)."""
 
     model: mujoco.MjModel
     data: mujoco.MjData
@@ -60,6 +61,8 @@ class _FrameView(NamedTuple):
     xpos: Array
     xmat: Array
     jac: Array
+    jac_translation: Array
+    jac_rotation: Array
 
 
 class GraspFrameTask(mink.FrameTask):
@@ -143,7 +146,7 @@ class GraspFrameTask(mink.FrameTask):
         # Rows of MjData's arrays are views that stay valid as long as the data lives.
         view = _FrameView(
             model, data, frame_id, jacobian_of, getattr(data, pos_field)[frame_id],
-            getattr(data, mat_field)[frame_id], jac,
+            getattr(data, mat_field)[frame_id], jac, jac[:3], jac[3:],
         )
         self._frame = view
         return view
@@ -174,10 +177,11 @@ class GraspFrameTask(mink.FrameTask):
         if target is None:
             raise mink.TargetNotSet(type(self).__name__)
         view = self._view(configuration)
-        jac = view.jac
-        view.jacobian_of(view.model, view.data, jac[:3], jac[3:], view.frame_id)
+        view.jacobian_of(
+            view.model, view.data, view.jac_translation, view.jac_rotation, view.frame_id
+        )
         return kernels.frame_residual(
-            target.wxyz_xyz, view.xpos, view.xmat, jac, self.cost, self.symmetry_axis,
+            target.wxyz_xyz, view.xpos, view.xmat, view.jac, self.cost, self.symmetry_axis,
             self.symmetry_fraction, float(self.gain), float(self.lm_damping),
             jacobian_out, error_out,
         )
