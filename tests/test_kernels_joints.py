@@ -99,6 +99,51 @@ def test_command_within_equals_twin(case: str) -> None:
     assert kernels.command_within(q, qd, mid, half, speed, reference, step, check) is ref
 
 
+@pytest.mark.parametrize("fault", ["none", "nan", "inf", "neg_inf"])
+def test_all_finite_equals_twin(fault: str) -> None:
+    a = np.random.default_rng(4).normal(size=(2, 7))
+    if fault != "none":
+        a[1, 3] = {"nan": np.nan, "inf": np.inf, "neg_inf": -np.inf}[fault]
+    # The twin: the numpy test it replaced (CommandGuard.check, PlanningStage.step).
+    ref = bool(np.isfinite(a).all())
+    assert ref is (fault == "none")
+    assert kernels.all_finite(a) is ref
+
+
+@pytest.mark.parametrize("fault", ["none", "nan_q", "inf_qd", "overflow"])
+def test_joint_state_finite_equals_twin(fault: str) -> None:
+    rng = np.random.default_rng(5)
+    q, qd = rng.normal(size=(2, 7)), rng.normal(size=(2, 7))
+    if fault == "nan_q":
+        q[0, 2] = np.nan
+    elif fault == "inf_qd":
+        qd[1, 6] = -np.inf
+    elif fault == "overflow":
+        # Finite entries whose sum is not: refused, as by the reduction it replaced.
+        q[0, 0] = q[1, 0] = 1.5e308
+    # The twin: ControlLoop's state check before the kernel.
+    with np.errstate(over="ignore"):
+        ref = math.isfinite(q.sum() + qd.sum())
+    assert ref is (fault == "none")
+    assert kernels.joint_state_finite(q, qd) is ref
+
+
+@pytest.mark.parametrize("filtered", [False, True])
+def test_feedforward_acceleration_equals_twin(filtered: bool) -> None:
+    rng = np.random.default_rng(6)
+    qd, qd_prev, qdd_prev = rng.normal(size=(3, 2, 7))
+    dt = 0.002
+    a = dt / (0.01 + dt) if filtered else 1.0
+    # The twin: PlanningStage.step's numpy before the kernel (bit-equal: same operations).
+    ref = (qd - qd_prev) / dt
+    if filtered:
+        ref *= a
+        ref += (1.0 - a) * qdd_prev
+    out = np.full((2, 7), np.nan)
+    kernels.feedforward_acceleration(qd, qd_prev, dt, a, qdd_prev, filtered, out)
+    assert np.array_equal(out, ref)
+
+
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_gram_equals_twin(seed: int) -> None:
     rng = np.random.default_rng(seed)

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["command_within", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_step", "unit_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_step", "unit_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -43,6 +43,48 @@ def command_within(
             if check_step and not abs(q[i, j] - reference[i, j]) <= step[i, j]:
                 return False
     return True
+
+
+@numba.njit(cache=True)
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of ``a`` (n_arms, n_joints) is finite (a command's feed-forward
+    accelerations, an IK solve's speeds)."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not math.isfinite(a[i, j]):
+                return False
+    return True
+
+
+@numba.njit(cache=True)
+def joint_state_finite(q: np.ndarray, qd: np.ndarray) -> bool:
+    """Whether a measured joint state (n_arms, n_joints) is usable: the positions and speeds
+    finite, and their sum too (an overflow, which no encoder reports, counts as invalid, as in
+    the check ``math.isfinite(q.sum() + qd.sum())`` this replaces; the sum here runs in order,
+    numpy's pairwise, which can differ only for magnitudes near the float64 range)."""
+    total = 0.0
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            if not (math.isfinite(q[i, j]) and math.isfinite(qd[i, j])):
+                return False
+            total += q[i, j] + qd[i, j]
+    return math.isfinite(total)
+
+
+@numba.njit(cache=True)
+def feedforward_acceleration(
+    qd: np.ndarray, qd_prev: np.ndarray, dt: float, a: float, qdd_prev: np.ndarray, filtered: bool, out: np.ndarray
+) -> None:
+    """The feed-forward joint accelerations (n_arms, n_joints) [rad/s^2] into ``out``: the
+    difference of two commanded speeds over ``dt`` [s], with ``filtered`` low-passed as
+    ``a * raw + (1 - a) * qdd_prev`` (``coreach.loop.PlanningStage``, step 4)."""
+    b = 1.0 - a
+    for i in range(qd.shape[0]):
+        for j in range(qd.shape[1]):
+            raw = (qd[i, j] - qd_prev[i, j]) / dt
+            if filtered:
+                raw = raw * a + b * qdd_prev[i, j]
+            out[i, j] = raw
 
 
 # --------------------------------------------------------------------------- joint servos
@@ -276,6 +318,13 @@ def warm_up() -> None:
     cache)."""
     box = np.ones((2, 7))
     command_within(box, box, box, box, box, box, box, True)
+    all_finite(box)
+    joint_state_finite(box, box)
+    # A port may hand over read-only states (arrays over a received buffer): compiled too.
+    frozen = np.ones((2, 7))
+    frozen.setflags(write=False)
+    joint_state_finite(frozen, frozen)
+    feedforward_acceleration(box, box, 0.002, 1.0, box, False, np.empty((2, 7)))
     adr = np.arange(14, dtype=np.int64).reshape(2, 7)
     ids = np.zeros(2, dtype=np.int64)
     site_states(np.zeros((3, 3)), np.zeros((3, 4)), np.zeros((3, 6)), np.zeros((3, 3)), ids, ids, ids, ids)

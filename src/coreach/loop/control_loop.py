@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
 from coreach.loop.clock import Clock, FixedRateClock, percentiles_us
@@ -82,6 +83,10 @@ scheduler preempted, widens the margin for ~0.1 s, not for good: with the margin
 intake runs to lower the estimate)."""
 
 Array = NDArray[np.float64]
+
+kernels = lazy_module("coreach.kernels")
+
+_F64 = np.dtype(np.float64)
 
 
 _MODE_KEY = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}
@@ -311,7 +316,9 @@ class ControlLoop:
         # Preallocation-free float buffers (no garbage-collected objects per tick).
         self._compute = array.array("d")
         self._latency = array.array("d")
-        self._commands = {"track": 0, "hold": 0, "stop": 0, "none": 0}
+        # Commands sent per CommandMode value, and ticks without one (RunStats.commands).
+        self._sent_per_mode = [0] * len(CommandMode)
+        self._no_command = 0
         self.stale_object_ticks = 0
         self.stale_state_ticks = 0
         self.invalid_states = 0
@@ -346,11 +353,11 @@ class ControlLoop:
         if state is None:
             return None
         q, qd = state.q, state.qd
-        if (
-            getattr(q, "shape", None) != self._shape or getattr(qd, "shape", None) != self._shape
-            # One reduction per array: a NaN or an infinity makes the sum non-finite (so does
-            # an overflow, which no encoder reports).
-            or not math.isfinite(q.sum() + qd.sum())
+        if getattr(q, "shape", None) != self._shape or getattr(qd, "shape", None) != self._shape or not (
+            # float64 states (every port's) in one compiled pass; other dtypes by a reduction per
+            # array: a NaN or an infinity makes the sum non-finite (so does an overflow).
+            kernels.joint_state_finite(q, qd) if q.dtype == _F64 and qd.dtype == _F64
+            else math.isfinite(q.sum() + qd.sum())
         ):
             self.invalid_states += 1
             return None
@@ -421,7 +428,7 @@ class ControlLoop:
         command: JointCommand | None = None
         if brake:
             if self._last_state is None and self.guard.last is None:
-                self._commands["none"] += 1
+                self._no_command += 1
                 self._finish(t_begin)
                 if prof is not None:
                     prof.mark(_stages.AFTER_SEND)
@@ -452,11 +459,11 @@ class ControlLoop:
                 prof.mark(_stages.SEND)
                 prof.sent()
             self.last_command = command
-            self._commands[_MODE_KEY[command.mode]] += 1
+            self._sent_per_mode[command.mode] += 1
             if fresh and command.mode is CommandMode.TRACK:
                 self._latency.append(sent_at - est.latest_capture_time)
         else:
-            self._commands["none"] += 1
+            self._no_command += 1
         # What does not feed this tick's command: the arm-state filter's record of it.
         self.planning.settle()
         if prof is not None:
@@ -612,7 +619,7 @@ class ControlLoop:
             clock=self.clock.stats().as_dict(),
             tick_compute_us=percentiles_us(self._compute),
             mocap_to_command_ms={k: (None if v is None else v / 1000.0) for k, v in lat.items()},
-            commands=dict(self._commands),
+            commands={_MODE_KEY[m]: self._sent_per_mode[m] for m in CommandMode} | {"none": self._no_command},
             guard=self.guard.counters.as_dict(),
             stale_object_ticks=self.stale_object_ticks,
             stale_state_ticks=self.stale_state_ticks,

@@ -27,6 +27,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach.arm_state import ArmStateEstimator
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
@@ -38,6 +39,8 @@ from coreach.state import ObjectState
 __all__ = ["Kinematics", "PlanningStage", "PlanningTimers", "PlanStep"]
 
 Array = NDArray[np.float64]
+
+kernels = lazy_module("coreach.kernels")
 
 
 class Kinematics(Protocol):
@@ -219,17 +222,19 @@ class PlanningStage:
         self.timers.ik += t2 - t1
         qd_cmd = res.qd
         qdd = None
-        if not np.isfinite(qd_cmd).all():
+        if not kernels.all_finite(qd_cmd):
             # A broken solve (the guard holds it) must not poison the filter's memory.
             self._qd_prev = self._qdd = None
             return PlanStep(res.q_next, qd_cmd, None, res.position_reached, res.orientation_reached)
         if self._qd_prev is not None and self.feedforward:
-            raw = (qd_cmd - self._qd_prev) / dt
-            if self._tau > 0.0 and self._qdd is not None:
-                a = dt / (self._tau + dt)
-                raw *= a
-                raw += (1.0 - a) * self._qdd
-            # Without a time constant the filter passes the raw difference as it is.
-            self._qdd = qdd = raw
+            # Without a time constant the filter passes the raw difference as it is. A fresh
+            # array each tick: the command that carries it may be kept (a delayed port).
+            filtered = self._tau > 0.0 and self._qdd is not None
+            a = dt / (self._tau + dt) if filtered else 1.0
+            qdd = np.empty_like(qd_cmd)
+            kernels.feedforward_acceleration(
+                qd_cmd, self._qd_prev, dt, a, self._qdd if filtered else qd_cmd, filtered, qdd
+            )
+            self._qdd = qdd
         self._qd_prev = qd_cmd
         return PlanStep(res.q_next, qd_cmd, qdd, res.position_reached, res.orientation_reached)

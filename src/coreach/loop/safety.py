@@ -208,7 +208,7 @@ class CommandGuard:
         ):
             if qdd is not None:
                 qdd_arr = np.asarray(qdd, dtype=np.float64)
-                if qdd_arr.shape != shape or not np.isfinite(qdd_arr).all():
+                if qdd_arr.shape != shape or not kernels.all_finite(qdd_arr):
                     c.dropped_feedforward += 1
                     qdd = None
             q_out, qd_out = q_arr.copy(), qd_arr.copy()
