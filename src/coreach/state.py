@@ -70,15 +70,15 @@ class ObjectState:
         The caller guarantees float64 arrays of shape (3,) (and (4,) for a unit quaternion), all
         finite; they are taken over (made read-only), not copied.
         """
-        obj = object.__new__(cls)
-        for name, value in (
-            ("position", position), ("orientation", orientation), ("velocity", velocity),
-            ("acceleration", acceleration), ("angular_velocity", angular_velocity),
-            ("angular_acceleration", angular_acceleration),
-        ):
+        for value in (position, orientation, velocity, acceleration, angular_velocity, angular_acceleration):
             value.setflags(write=False)
-            object.__setattr__(obj, name, value)
-        object.__setattr__(obj, "time", float(time))
+        obj = object.__new__(cls)
+        # The fields in one write (frozen blocks ``obj.x = ...``, not the instance dictionary):
+        # seven ``object.__setattr__`` calls cost half of a tracker's state query.
+        obj.__dict__.update(
+            position=position, orientation=orientation, velocity=velocity, acceleration=acceleration,
+            angular_velocity=angular_velocity, angular_acceleration=angular_acceleration, time=float(time),
+        )
         return obj
 
 
