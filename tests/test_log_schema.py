@@ -51,3 +51,21 @@ def test_reader_refuses_a_file_that_is_not_a_log(tmp_path):
     path.write_text("x,y\n1,2\n")
     with pytest.raises(ConfigurationError, match="line 1"):
         read_log(path)
+
+
+def test_a_tick_from_its_blocks_equals_the_same_tick_by_fields_past_the_growth():
+    rng = np.random.default_rng(1)
+    by_fields, by_blocks = RunLog(3, 6, capacity=16), RunLog(3, 6, capacity=16)
+    for k in range(40):  # past two doublings of the table
+        pose, vo = rng.normal(size=7), rng.normal(size=3)
+        arms = (rng.normal(size=(3, 3)), rng.normal(size=(3, 4)), rng.normal(size=(3, 3)),
+                rng.normal(size=(3, 3)), rng.normal(size=(3, 6)), rng.normal(size=(3, 6)))
+        by_fields.append(0.002 * k, 0.1 * k, pose[:3], pose[3:], vo, *arms)
+        by_blocks.append_tick(0.002 * k, 0.1 * k, pose, vo, arms)
+        if k == 5:
+            first = (pose.copy(), arms[5].copy())
+    assert len(by_blocks) == 40
+    assert np.array_equal(by_blocks.data, by_fields.data)
+    # The rows written before the table grew are still there, in their columns.
+    assert np.array_equal(by_blocks.data[5, 2:9], first[0])
+    assert np.array_equal(by_blocks.arm_block("qd")[5], first[1])

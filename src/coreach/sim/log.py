@@ -53,8 +53,18 @@ class RunLog:
         self.n_joints = int(n_joints)
         self.columns = log_columns(self.n_arms, self.n_joints)
         self._per_arm = 3 + 4 + 3 + 3 + 2 * self.n_joints
-        self._data = np.empty((max(capacity, 16), len(self.columns)))
         self._n = 0
+        self._allocate(max(capacity, 16))
+
+    def _allocate(self, rows: int) -> None:
+        """A table of ``rows`` rows holding the recorded ones, and its per-arm view."""
+        data = np.empty((rows, len(self.columns)))
+        if self._n:
+            data[: self._n] = self._data[: self._n]
+        self._data = data
+        # Every row's arm columns as (rows, n_arms, per_arm): one row's arm block is one index
+        # away, not a slice and a reshape per tick.
+        self._arms = data[:, 12:].reshape((rows, self.n_arms, self._per_arm), copy=False)
 
     def __len__(self) -> int:
         return self._n
@@ -74,18 +84,33 @@ class RunLog:
         qd_joints: Array,
     ) -> None:
         """Add one tick; arm arrays are shaped (n_arms, 3 | 4 | n_joints)."""
-        if self._n == self._data.shape[0]:
-            self._data = np.concatenate([self._data, np.empty_like(self._data)])
-        row = self._data[self._n]
+        self.append_tick(t, gamma, np.concatenate((p_obj, q_obj)), p_vo, (p_ee, q_ee, p_target, p_virtual, q_joints, qd_joints))
+
+    def append_tick(
+        self, t: float, gamma: float, object_pose: Array, p_vo: Array, arm_blocks: tuple[Array, ...]
+    ) -> None:
+        """Add one tick from its blocks as they come (the simulation's recorder, every tick).
+
+        Args:
+            t: Time [s]. gamma: Eq. 8's gamma.
+            object_pose: The object's position [m] and quaternion (w, x, y, z), (7,) (a free
+                joint's coordinates).
+            p_vo: The virtual object's position (3,) [m].
+            arm_blocks: The six per-arm blocks in column order: end-effector positions (n_arms,
+                3) [m] and quaternions (n_arms, 4), reaching points and virtual points (n_arms,
+                3) [m], joint positions and speeds (n_arms, n_joints) [rad], [rad/s].
+        """
+        n = self._n
+        if n == self._data.shape[0]:
+            self._allocate(2 * n)
+        row = self._data[n]
         row[0] = t
         row[1] = gamma
-        # Two concatenations instead of eleven slice copies: this runs at every control tick.
-        np.concatenate((p_obj, q_obj, p_vo), out=row[2:12])
-        np.concatenate(
-            (p_ee, q_ee, p_target, p_virtual, q_joints, qd_joints), axis=1,
-            out=row[12:].reshape(self.n_arms, self._per_arm),
-        )
-        self._n += 1
+        row[2:9] = object_pose
+        row[9:12] = p_vo
+        # One concatenation into the row's arm block: this runs at every control tick.
+        np.concatenate(arm_blocks, axis=1, out=self._arms[n])
+        self._n = n + 1
 
     @property
     def data(self) -> Array:
