@@ -1,0 +1,154 @@
+"""The simulated cell as a :class:`coreach.loop.RobotPort` (:class:`SimRobotPort`).
+
+Joint encoders (positions and speeds; the end-effector states follow by forward kinematics in
+the loop), commands to the joint impedance servos (with the inertial feed-forward), the command
+delay of ``control.command_delay_s``; or, with ``control.ik = "perfect"``, kinematic arms placed
+at each command. Its :meth:`SimRobotPort.advance` is the physics of one control period, the
+:class:`coreach.loop.SimClock`'s callback; the motion capture sees every physics step.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from coreach.exceptions import ConfigurationError
+from coreach.loop import CommandMode, JointCommand, RobotState
+from coreach.robots.cell import Cell
+from coreach.sim.world import SimWorld
+
+__all__ = ["SimRobotPort"]
+
+Array = NDArray[np.float64]
+
+
+class SimRobotPort:
+    """The simulated cell as a :class:`coreach.loop.RobotPort`.
+
+    Args:
+        world: The MuJoCo world.
+        period: Control period [s]; a multiple of the physics time step.
+        command_delay_s: Extra servo lag [s]: tracking commands reach the servos this much later
+            (a multiple of the period); until the first one arrives the servos hold.
+        perfect: Kinematic arms: a tracking command places the arms at its ``q`` (at rest for
+            the physics; the state reports the motion over the tick) until the next hold.
+        on_physics_step: Called after every physics step with the time [s] and the object's
+            free-joint coordinates (7,) (the motion capture's view of the world).
+    """
+
+    def __init__(
+        self,
+        world: SimWorld,
+        period: float,
+        *,
+        command_delay_s: float = 0.0,
+        perfect: bool = False,
+        on_physics_step: Callable[[float, Array], None] | None = None,
+    ) -> None:
+        self.world = world
+        self.cell: Cell = world.cell
+        self.substeps = int(round(period / world.dt))
+        if self.substeps < 1 or abs(self.substeps * world.dt - period) > 1e-9:
+            raise ConfigurationError("period", period, f"a multiple of the physics time step {world.dt}")
+        self.perfect = bool(perfect)
+        self.period = float(period)
+        self._delay_ticks = int(round(command_delay_s / period))
+        self._delayed: deque[JointCommand] = deque()
+        self._on_step = on_physics_step
+        self._perfect_state: tuple[Array, Array] | None = None
+        # The encoders' reading, kept until the joints move (physics, or a kinematic arm
+        # placed): the loop and the log read it once each per tick.
+        self._state: RobotState | None = None
+        self._sequence = 0
+        self._commands = 0
+        self.physics_time_s = 0.0
+        self.observer_time_s = 0.0
+        # The loop's calls into the port (encoders read, set-points written) [s].
+        self.state_time_s = 0.0
+        self.command_time_s = 0.0
+
+    # ------------------------------------------------------------------ RobotPort
+    def read_state(self) -> RobotState:
+        """Encoders now: joint angles and speeds (the commanded ones for kinematic arms)."""
+        state = self._state
+        if state is not None and state.sequence == self._sequence and state.time == self.world.t:
+            return state
+        t0 = time.perf_counter()
+        cell, d = self.cell, self.world.data
+        qd = cell.qd(d) if self._perfect_state is None else self._perfect_state[1].copy()
+        self._state = RobotState(cell.q(d), qd, self.world.t, self._sequence)
+        self.state_time_s += time.perf_counter() - t0
+        return self._state
+
+    def send_command(self, command: JointCommand) -> None:
+        """Set-points to the joint servos now (tracking commands after the command delay)."""
+        t0 = time.perf_counter()
+        try:
+            self._send(command)
+        finally:
+            self.command_time_s += time.perf_counter() - t0
+
+    def _send(self, command: JointCommand) -> None:
+        self._commands += 1
+        cell, d = self.cell, self.world.data
+        if command.mode is not CommandMode.TRACK:
+            # A hold goes to the servos at once, also for kinematic arms (they are released).
+            if self._perfect_state is not None:
+                self._perfect_state = None
+                self._state = None
+            cell.set_joint_targets(d, command.q, command.qd)
+            return
+        if self.perfect:
+            # Kinematic arms: placed at the IK solution, at rest for the physics (an IK jump
+            # between redundant solutions would otherwise be a joint speed the integrator
+            # cannot take); the state reports the motion over the tick, (q_cmd - q) / period
+            # (the guard may have clipped the command's speed, not this jump).
+            qd = (command.q - cell.q(d)) / self.period
+            cell.set_q(d, command.q)
+            self._perfect_state = (command.q, qd)
+            self._state = None
+        if self._delay_ticks == 0:
+            cell.set_joint_targets(d, command.q, command.qd, command.qdd)
+            return
+        self._delayed.append(command)
+        if len(self._delayed) > self._delay_ticks:
+            c = self._delayed.popleft()
+            cell.set_joint_targets(d, c.q, c.qd, c.qdd)
+        else:
+            cell.set_joint_targets(d, cell.q(d))
+
+    def counters(self) -> Mapping[str, int]:
+        return {"states": self._sequence, "commands": self._commands}
+
+    def close(self) -> None:
+        pass
+
+    # ------------------------------------------------------------------ physics
+    def advance(self, period: float) -> None:
+        """Physics over one control period (the :class:`SimClock` callback); the time spent in
+        ``on_physics_step`` (the motion-capture model) is counted apart, in
+        ``observer_time_s``, not in ``physics_time_s``."""
+        t0 = time.perf_counter()
+        world = self.world
+        observer = 0.0
+        for _ in range(self.substeps):
+            world.step(1)
+            if self._on_step is not None:
+                t1 = time.perf_counter()
+                self._on_step(world.t, world.object_qpos())
+                observer += time.perf_counter() - t1
+        if self._perfect_state is not None:
+            # Kinematic arms are exactly where the IK put them.
+            self.cell.set_q(world.data, self._perfect_state[0])
+            mujoco.mj_forward(self.cell.model, world.data)
+        else:
+            # Hands and reaching points at the end of the step, for the log and the judgement.
+            world.refresh_kinematics()
+        self._sequence += 1
+        self.physics_time_s += time.perf_counter() - t0 - observer
+        self.observer_time_s += observer
