@@ -320,3 +320,61 @@ def test_the_fused_state_kernel_equals_the_steps_it_replaced(refit: bool, has_fi
         assert bool(flags & tq.STATE_FINITE) == ref_finite
         assert bool(flags & tq.FIT_COMPUTED) == (refit and not singular)
         assert bool(flags & tq.FIT_SINGULAR) == (refit and singular)
+
+
+def predicted_path_twin(times, fit, t_ref, x, P, t_c, s_a, spin, spin_t_ref, q_held, motion, roll):  # type: ignore[no-untyped-def]
+    """The path as TrackOutput.path computed it before the kernel: the fit's BallisticFit
+    (closed_form_fit) or the carried filter's predict, the SpinFit's orientations or the held
+    orientation tiled."""
+    from coreach.predict.carried import CarriedConfig, ConstantVelocityFilter
+
+    carried = ConstantVelocityFilter(CarriedConfig(acceleration_psd=s_a))
+    carried.reset(t_c, x[0])
+    k_x, k_p, _ = carried.kernel_state
+    k_x[:], k_p[:] = x, P
+    result = None
+    if motion == tq.MOTION_FIT:
+        with np.errstate(invalid="ignore"):  # inf - inf in the non-finite fit's sums
+            pos, vel, std = closed_form_fit(t_ref, fit, BallisticConfig()).positions_velocities_std(times)
+            finite = math.isfinite(float(pos.sum()) + float(vel.sum()) + float(std.sum()))
+        if finite:
+            result = pos, vel, std
+    if result is None:
+        result = carried.predict(times)
+    if roll:
+        ori = spin_fit_from_params(spin_t_ref, spin).orientations(times)
+    else:
+        ori = np.tile(q_held, (times.shape[0], 1))
+    return (*result, ori)
+
+
+@pytest.mark.parametrize("motion", ["fit", "carried", "non_finite_fit"])
+@pytest.mark.parametrize("roll", [True, False])
+def test_the_compiled_path_equals_its_twin(motion: str, roll: bool) -> None:
+    rng = np.random.default_rng(7)
+    times = np.sort(rng.uniform(0.9, 2.0, 80))
+    fit = np.array([2.5, 0.1, 0.5, -3.9, 0.05, 2.7, 2e-6, -1e-6, 3e-5, 1e-6, 1e-4, 40.0])
+    if motion == "non_finite_fit":
+        fit[3] = np.inf
+    x = np.array([[0.4, 0.1, 1.0], [0.2, -0.1, 0.05]])
+    P = np.array([[1e-6, 2e-7], [2e-7, 1e-3]])
+    spin = np.array([0.9, 0.1, -0.3, np.sqrt(1.0 - 0.91), 1.5, -0.4, 3.0, 0.01, 0.001])
+    q_held = np.array([0.5, 0.5, -0.5, 0.5])
+    mode = tq.MOTION_CARRIED if motion == "carried" else tq.MOTION_FIT
+    out = np.empty((80, 3)), np.empty((80, 3)), np.empty((80, 3)), np.empty((80, 4))
+    flags = tq.predicted_path(times, mode, fit, 1.0, G, x, P, 0.95, 0.3, roll, spin, 0.98, q_held, *out)
+    want = predicted_path_twin(times, fit, 1.0, x, P, 0.95, 0.3, spin, 0.98, q_held, mode, roll)
+    for got, ref in zip(out, want):
+        _close(got, ref, 1e-12)
+    assert bool(flags & tq.PATH_FIT) == (motion == "fit")
+    assert flags & tq.PATH_ORIENTED and flags & tq.PATH_FINITE_ORIENTATIONS and flags & tq.PATH_INCREASING
+
+
+def test_the_compiled_path_leaves_a_spin_free_orientation_and_flags_unordered_times() -> None:
+    times = np.array([1.0, 1.2, 1.1])
+    spin = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # |w| = 0: the caller's exp map
+    ori = np.full((3, 4), 7.0)
+    flags = tq.predicted_path(times, tq.MOTION_CARRIED, np.zeros(tq.FIT_SIZE), 0.0, G, np.zeros((2, 3)), np.eye(2),
+                              1.0, 0.1, True, spin, 1.0, spin[:4], np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), ori)
+    assert not flags & tq.PATH_ORIENTED and not flags & tq.PATH_INCREASING
+    assert (ori == 7.0).all()

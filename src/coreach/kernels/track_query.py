@@ -8,7 +8,9 @@ window's samples):
 - :func:`state_at`: position, velocity, acceleration, orientation and angular velocity at a
   time from those fits;
 - :func:`track_state`: a state query in one call: the drag-free and spin fits of the windows
-  from given times (:func:`index_since`, :func:`ballistic_since`), then :func:`state_at`.
+  from given times (:func:`index_since`, :func:`ballistic_since`), then :func:`state_at`;
+- :func:`predicted_path`: the predicted path at many times in one call (motion from the
+  drag-free fit or the carried filter, orientation from the spin fit or held).
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as the
@@ -34,6 +36,8 @@ import numpy as np
 __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
     "state_at", "index_since", "ballistic_since", "track_state", "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
+    "predicted_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "MOTION_CARRIED",
+    "MOTION_FIT", "MOTION_GIVEN",
 ]
 
 FIT_SIZE = 12
@@ -334,6 +338,112 @@ def track_state(
     return flags
 
 
+@numba.njit(cache=True)
+def _root_of_variance(var: float) -> float:
+    """``sqrt(max(var, 0))`` as numpy's ``sqrt(maximum(var, 0.0))``: NaN stays NaN."""
+    if var != var:
+        return var
+    return math.sqrt(var) if var > 0.0 else 0.0
+
+
+PATH_FIT, PATH_ORIENTED, PATH_FINITE_ORIENTATIONS, PATH_INCREASING = 1, 2, 4, 8
+"""Flags of :func:`predicted_path`: the motion came from the fit (finite); the orientations
+were written; they are all finite; the times are strictly increasing."""
+
+MOTION_CARRIED, MOTION_FIT, MOTION_GIVEN = 0, 1, 2
+"""Motion modes of :func:`predicted_path`: the carried filter, the drag-free fit (the carried
+filter if not finite), positions, velocities and std already written by the caller."""
+
+
+@numba.njit(cache=True)
+def predicted_path(
+    times: np.ndarray, motion: int, fit: np.ndarray, fit_t_ref: float, g: np.ndarray,
+    x: np.ndarray, P: np.ndarray, t_carried: float, s_a: float,
+    roll_spin: bool, spin: np.ndarray, spin_t_ref: float, q_held: np.ndarray,
+    pos: np.ndarray, vel: np.ndarray, std: np.ndarray, ori: np.ndarray,
+) -> int:
+    """The tracker's predicted path at ``times`` (m,) [s] in one call: positions ``pos`` (m, 3)
+    [m], velocities ``vel`` (m, 3) [m/s], position std ``std`` (m, 3) [m] and orientations
+    ``ori`` (m, 4).
+
+    Motion (``motion``): :data:`MOTION_FIT`, the drag-free fit (B2) ``fit`` (``FIT_SIZE``) from
+    ``fit_t_ref``: ``p + tau (v + tau g / 2)``, ``v + tau g`` and the std ``sqrt(a + tau (2 b +
+    tau c))`` on every axis (as ``BallisticFit.positions_velocities_std``), unless a value is
+    not finite; then (and for :data:`MOTION_CARRIED`) the carried filter (C1) ``x`` (2, 3),
+    ``P`` (2, 2) from ``t_carried`` with acceleration PSD ``s_a`` (as
+    ``ConstantVelocityFilter.predict``); :data:`MOTION_GIVEN` leaves ``pos``, ``vel``, ``std``
+    as written. Orientation: with ``roll_spin`` the spin fit (S1) ``spin`` (``SPIN_SIZE``) from
+    ``spin_t_ref`` (as ``SpinFit.orientations``: ``cos(|w| tau / 2) q_ref + sin(|w| tau / 2)
+    (0, w / |w|) q_ref``), left unwritten when ``|w| <= 1e-9`` (the caller's exponential map);
+    else ``q_held`` (unit) at every time.
+
+    Returns:
+        :data:`PATH_FIT`, :data:`PATH_ORIENTED`, :data:`PATH_FINITE_ORIENTATIONS` and
+        :data:`PATH_INCREASING` flags.
+    """
+    m = times.shape[0]
+    flags = 0
+    if motion == MOTION_FIT:
+        a, b, c = fit[6], fit[7], fit[8]
+        total = 0.0
+        for k in range(m):
+            tc = times[k] - fit_t_ref
+            sd = _root_of_variance(a + tc * (2.0 * b + tc * c))
+            for i in range(3):
+                pos[k, i] = fit[i] + tc * (fit[3 + i] + (0.5 * tc) * g[i])
+                vel[k, i] = fit[3 + i] + tc * g[i]
+                std[k, i] = sd
+                total += pos[k, i] + vel[k, i] + sd
+        if math.isfinite(total):
+            flags |= PATH_FIT
+    if motion == MOTION_CARRIED or (motion == MOTION_FIT and not flags & PATH_FIT):
+        for k in range(m):
+            tau = times[k] - t_carried
+            at = abs(tau)
+            var = P[0, 0] + 2.0 * tau * P[0, 1] + tau * tau * P[1, 1] + s_a * math.pow(at, 3.0) / 3.0
+            sd = _root_of_variance(var)
+            for i in range(3):
+                pos[k, i] = x[0, i] + tau * x[1, i]
+                vel[k, i] = x[1, i]
+                std[k, i] = sd
+    finite = True
+    if roll_spin:
+        wx, wy, wz = spin[4], spin[5], spin[6]
+        rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if rate > 1e-9:
+            flags |= PATH_ORIENTED
+            ux, uy, uz = wx / rate, wy / rate, wz / rate
+            bw, bx, by, bz = spin[0], spin[1], spin[2], spin[3]
+            # (0, u) * q_ref: the quaternion the half-angle's sine multiplies.
+            uq0 = -ux * bx - uy * by - uz * bz
+            uq1 = ux * bw + uy * bz - uz * by
+            uq2 = -ux * bz + uy * bw + uz * bx
+            uq3 = ux * by - uy * bx + uz * bw
+            for k in range(m):
+                half = (0.5 * rate) * (times[k] - spin_t_ref)
+                ch, sh = math.cos(half), math.sin(half)
+                ori[k, 0] = ch * bw + sh * uq0
+                ori[k, 1] = ch * bx + sh * uq1
+                ori[k, 2] = ch * by + sh * uq2
+                ori[k, 3] = ch * bz + sh * uq3
+                for i in range(4):
+                    finite = finite and math.isfinite(ori[k, i])
+    else:
+        flags |= PATH_ORIENTED
+        for k in range(m):
+            for i in range(4):
+                ori[k, i] = q_held[i]
+                finite = finite and math.isfinite(q_held[i])
+    if finite:
+        flags |= PATH_FINITE_ORIENTATIONS
+    increasing = m > 0
+    for k in range(1, m):
+        increasing = increasing and times[k] > times[k - 1]
+    if increasing:
+        flags |= PATH_INCREASING
+    return flags
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
@@ -353,3 +463,9 @@ def warm_up() -> None:
     for has in (True, False):
         track_state(0.05, prefix, times, quats, rv, 0, 4, 0.0, g, 10.0, 1e-3, 0.01 if has else math.nan, has, fit,
                     0.03, 0.0 if has else math.nan, spin, x, P, 0.03, has, line, np.empty(STATE_SIZE))
+    m = 3
+    frozen = times[:m].copy()
+    frozen.setflags(write=False)  # a caller's read-only times (a path's)
+    for ts in (times[:m], frozen):
+        predicted_path(ts, MOTION_FIT, fit, 0.03, g, x, P, 0.03, 0.2, True, spin, 0.03, quats[0],
+                       np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))

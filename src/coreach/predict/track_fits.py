@@ -175,6 +175,15 @@ class TrackFits:
                 self._fit = fit
             self._at = n_accepted
 
+    def closed_form_params(self, n_accepted: int) -> tuple[Array, float] | None:
+        """The query's drag-free fit as the kernels take it, ``(params, t_ref)`` (params
+        ``FIT_SIZE``, not a copy: read only), refitted if new samples arrived; None if there
+        is none yet. Only with :attr:`closed_form` (the path's compiled roll-out)."""
+        assert self.closed_form
+        if self._closed_form_stale(n_accepted):
+            self._bring_closed_form(n_accepted)
+        return (self._par, self._t_ref) if self._has else None
+
     def fit(self, model: str, n_accepted: int) -> BallisticFit | None:
         """The query fit (refitted if new samples arrived), None if ``model`` is not ballistic
         or no fit exists yet."""
@@ -250,13 +259,22 @@ class TrackFits:
             start = max(start, flight_start)
         return start
 
-    def spin(self, model: str, n_accepted: int) -> SpinFit:
-        """The angular-velocity fit (S1), refitted on new samples."""
+    def _bring_spin(self, model: str, n_accepted: int) -> None:
         if self._spin_at != n_accepted:
             self._buffer.spin_fit_since(self._spin_start(model), self._spin_par)
             self._spin_t_ref = self._buffer.last_time()
             self._spin = None
             self._spin_at = n_accepted
+
+    def spin_params(self, model: str, n_accepted: int) -> tuple[Array, float]:
+        """The spin fit (S1) as the kernels take it, ``(params, t_ref)`` (params ``SPIN_SIZE``,
+        not a copy: read only), refitted on new samples."""
+        self._bring_spin(model, n_accepted)
+        return self._spin_par, self._spin_t_ref
+
+    def spin(self, model: str, n_accepted: int) -> SpinFit:
+        """The angular-velocity fit (S1), refitted on new samples."""
+        self._bring_spin(model, n_accepted)
         if self._spin is None:
             self._spin = spin_fit_from_params(self._spin_t_ref, self._spin_par)
         return self._spin

@@ -50,6 +50,12 @@ class TrackOutput:
         self._zeros = np.zeros(3)
         self._zeros.setflags(write=False)
         self._state_size = int(kernels.track_query.STATE_SIZE)
+        # The predicted path's buffers (resized when the number of times changes) and the
+        # placeholders the compiled path takes for a fit or a spin it does not use.
+        self._path_buffers = (np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 4)))
+        self._no_fit = np.zeros(int(kernels.track_query.FIT_SIZE))
+        self._no_spin = np.zeros(int(kernels.track_query.SPIN_SIZE))
+        self._identity = np.array([1.0, 0.0, 0.0, 0.0])
 
     def invalidate(self) -> None:
         """The track changed (a new sample, a re-stamp, a restart): no cached state is valid."""
@@ -102,16 +108,45 @@ class TrackOutput:
         return pos, self.held_orientation(), vel, acc, np.zeros(3)
 
     def path(self, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> PredictedPath:
-        """Predicted poses at ``times`` [s] (m,) (validated 1-D; any, including past ones)."""
-        pos, vel, std = self._motion(times, self._fits.fit(model, n_accepted), carried)
-        if model == "ballistic" or self._carried_spin:
-            ori = self._fits.spin(model, n_accepted).orientations(times)
-        else:
-            ori = np.tile(self.held_orientation(), (times.shape[0], 1))
-        t = times
-        if t.shape[0] > 0 and (t.shape[0] == 1 or bool((t[1:] > t[:-1]).all())) and np.isfinite(ori).all():
-            return PredictedPath.from_trusted(t, pos, ori, vel, std)
-        return PredictedPath(t, pos, ori, vel, std)
+        """Predicted poses at ``times`` [s] (m,) (validated 1-D; any, including past ones), in one
+        compiled call (:func:`coreach.kernels.track_query.predicted_path`) written to buffers
+        this output owns (:meth:`PredictedPath.from_trusted` copies them)."""
+        tq = kernels.track_query
+        fits = self._fits
+        times = np.ascontiguousarray(times)  # one array layout for the compiled call
+        m = times.shape[0]
+        if self._path_buffers[0].shape[0] != m:
+            self._path_buffers = (np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
+        pos, vel, std, ori = self._path_buffers
+        motion, par, t_ref = tq.MOTION_CARRIED, self._no_fit, 0.0
+        if model == "ballistic":
+            if fits.closed_form:
+                found = fits.closed_form_params(n_accepted)
+                if found is not None:
+                    motion, (par, t_ref) = tq.MOTION_FIT, found
+            else:
+                fit = fits.fit(model, n_accepted)
+                if fit is not None:
+                    # A drag fit's roll-out (B1) is its own kernel (kernels.flight).
+                    pos[:], vel[:], std[:] = self._motion(times, fit, carried)
+                    motion = tq.MOTION_GIVEN
+        # A flying object's orientation is rolled out; a carried one's held unless told.
+        roll = model == "ballistic" or self._carried_spin
+        spin, spin_t_ref = fits.spin_params(model, n_accepted) if roll else (self._no_spin, 0.0)
+        held = self._identity if roll else self.held_orientation()
+        x, P, t_carried = carried.kernel_state
+        flags = tq.predicted_path(
+            times, motion, par, t_ref, self._buffer.gravity, x, P, t_carried, float(carried.config.acceleration_psd),
+            roll, spin, spin_t_ref, held, pos, vel, std, ori,
+        )
+        finite = bool(flags & tq.PATH_FINITE_ORIENTATIONS)
+        if not flags & tq.PATH_ORIENTED:
+            # No spin to speak of (|w| <= 1e-9): the fit's own exponential map.
+            ori[:] = fits.spin(model, n_accepted).orientations(times)
+            finite = bool(np.isfinite(ori).all())
+        if flags & tq.PATH_INCREASING and finite:
+            return PredictedPath.from_trusted(times, pos, ori, vel, std)
+        return PredictedPath(times, pos.copy(), ori.copy(), vel.copy(), std.copy())
 
     @staticmethod
     def _motion(times: Array, fit: BallisticFit | None, carried: ConstantVelocityFilter) -> tuple[Array, Array, Array]:
