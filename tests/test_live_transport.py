@@ -5,6 +5,9 @@ import socket
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from coreach.exceptions import ConfigurationError
 from coreach.live import datagram, endpoint, peer_clock, sequence, transport
@@ -255,3 +258,44 @@ def test_the_split_out_names_are_still_importable_from_transport():
     assert {"PeerClock", "SequenceFilter", "parse_endpoint", "receive_pending", "resolve"} <= set(
         transport.__all__
     )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    offsets=arrays(np.float64, (N_ARMS, N_JOINTS), elements=st.floats(-0.3, 0.3)),
+    speeds=arrays(np.float64, (N_ARMS, N_JOINTS), elements=st.floats(-2.5, 2.5)),
+    late=st.sampled_from([0.0, 0.0, 0.003, 0.05]),
+)
+def test_a_sent_command_is_the_exact_reach_and_speed_clip_of_the_guards(offsets, speeds, late):
+    """Whatever path decides (the compiled check, the in-place one, the exact one), the command
+    that leaves is ``clip(q, q_state -+ window)`` and ``clip(qd, -+speed)``, with ``window =
+    speed * (age + horizon) + allowance``, and a clip is counted only when something moved."""
+    now = FakeTime()
+    server_sock = open_udp()
+    server = UdpRobotServer(server_sock.getsockname(), N_ARMS, N_JOINTS, now=now, sock=server_sock)
+    speed = np.full((N_ARMS, N_JOINTS), 2.0)
+    port = UdpRobotPort(
+        server.address, N_ARMS, N_JOINTS, now=now, peer_clock=PeerClock("exact"),
+        speed_limits=speed, period=0.002, tracking_allowance=0.25,
+    )
+    try:
+        server.poll()
+        q_state = _q(3)
+        server.send_state(q_state, q_state, measured_at=now.t)
+        port.read_state()
+        port.send_command(JointCommand(q_state, np.zeros_like(q_state), None, 0.0, 1, CommandMode.TRACK))
+        server.poll()
+        now.t += 0.002 + late
+        q, qd = q_state + offsets, speeds
+        port.send_command(JointCommand(q, qd, None, 0.0, 2, CommandMode.TRACK))
+        got = server.poll()
+        # The port's own arithmetic (the state measured and the last command sent at 100 s).
+        window = speed * ((now.t - 100.0) + max(0.002, now.t - 100.0)) + 0.25
+        assert np.array_equal(got.positions, np.clip(q, q_state - window, q_state + window))
+        assert np.array_equal(got.velocities, np.clip(qd, -speed, speed))
+        c = port.counters()
+        assert c["reach_clipped"] == int(not np.array_equal(got.positions, q))
+        assert c["speed_clipped"] == int(not np.array_equal(got.velocities, qd))
+    finally:
+        port.close()
+        server.close()

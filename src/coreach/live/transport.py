@@ -30,11 +30,22 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach import kernels
 from coreach.exceptions import ConfigurationError
-from coreach.live.datagram import DatagramSocket, open_udp, receive_pending, send_datagram
+from coreach.live.codec import ShapeCodec
+from coreach.live.datagram import (
+    MAX_DATAGRAM,
+    MAX_DRAIN,
+    DatagramSocket,
+    open_udp,
+    receive_pending,
+    send_datagram,
+)
 from coreach.live.endpoint import Address, Endpoint, is_loopback, parse_endpoint, resolve
 from coreach.live.peer_clock import PeerClock
 from coreach.live.protocol import (
+    MAX_ARMS,
+    MAX_JOINTS,
     CommandStatus,
     Kind,
     Packet,
@@ -68,6 +79,7 @@ _log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 
 _COMMAND_STATUS = {int(m): m for m in CommandStatus}
+_ROBOT_STATUS = {int(m): m for m in RobotStatus}
 
 
 def _same_address(a: Address, b: Address) -> bool:
@@ -131,6 +143,10 @@ class UdpRobotPort:
             raise ConfigurationError("tracking_allowance", tracking_allowance, "an angle >= 0 [rad]")
         self._period = float(period)
         self._allowance = float(tracking_allowance)
+        if self._speed is not None:
+            # The compiled first check's bounds: the reach at the shortest horizon, the speeds.
+            self._near = self._speed * (self._period * (1.0 - 1e-9)) + self._allowance
+            self._speed_in = self._speed * (1.0 - 1e-9)
         self._last_sent = -math.inf
         self._now = now
         self._clock = peer_clock if peer_clock is not None else PeerClock("estimate", now)
@@ -141,6 +157,15 @@ class UdpRobotPort:
             else:
                 sock = open_udp("::" if v6 else "0.0.0.0")
         self._sock: DatagramSocket = sock
+        # A real socket receives into the codec's buffer; a shim's bytes are copied there.
+        self._recv_into: Callable[[bytearray], tuple[int, Address]] | None = getattr(
+            sock, "recvfrom_into", None
+        )
+        self._codec = (
+            ShapeCodec(n_arms, n_joints)
+            if 1 <= n_arms <= MAX_ARMS and 1 <= n_joints <= MAX_JOINTS
+            else None
+        )
         self._filter = SequenceFilter()
         self._resubscribe_s = resubscribe_s
         self._last_subscribe = -math.inf
@@ -179,35 +204,92 @@ class UdpRobotPort:
         if self._closed:
             return self._state
         arrival = self._now()
-        newest: Packet | None = None
-        for data, sender in receive_pending(self._sock):
-            try:
-                packet = decode(data, expect=Kind.STATE)
-            except ProtocolError:
-                self._counts["malformed"] += 1
-                continue
-            if not _same_address(sender, self._robot):
-                self._counts["foreign"] += 1
-                continue
-            if (packet.n_arms, packet.n_joints) != self._shape:
-                self._counts["wrong_shape"] += 1
-                continue
-            if self._filter.accept(packet.sequence):
-                newest = packet
-                self._clock.observe(packet.stamp, arrival)
-        if newest is not None:
-            self._peer_stamp = newest.stamp
-            self._state_arrival = arrival
-            self._state = RobotState(
-                q=np.array(newest.positions),
-                qd=np.array(newest.velocities),
-                time=self._clock.to_local(newest.source_stamp),
-                sequence=newest.sequence,
-                status=RobotStatus(int(newest.status)),
-            )
+        codec = self._codec
+        if codec is None:
+            self._read_general(arrival)
+        else:
+            self._read(codec, arrival)
         if self._state is None:
             self._subscribe()
         return self._state
+
+    def _read(self, codec: ShapeCodec, arrival: float) -> None:
+        # The hot path: each datagram is received into the codec's buffer and checked there;
+        # only the newest accepted state's joint values are copied out, and one RobotState is
+        # made per call. What the codec does not certainly accept goes to _take, the general
+        # decoder's path, which classifies it (malformed, wrong_shape, a valid other case).
+        sock, recv_into, robot, flt = self._sock, self._recv_into, self._robot, self._filter
+        newest: tuple[int, float, float, int, object] | None = None
+        for _ in range(MAX_DRAIN):
+            try:
+                if recv_into is not None:
+                    size, sender = recv_into(codec.rx)
+                else:
+                    data, sender = sock.recvfrom(MAX_DATAGRAM)
+                    size = codec.load(data)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:
+                continue  # an earlier datagram's ICMP "port unreachable" (see receive_pending)
+            except OSError as exc:
+                _log.warning("receive failed: %s", exc)
+                break
+            header = codec.state_header(size)
+            if header is None:
+                packet = self._take(codec.received(size), sender)
+                if packet is not None:
+                    newest = (packet.sequence, packet.stamp, packet.source_stamp, int(packet.status), packet)
+                    self._clock.observe(packet.stamp, arrival)
+                continue
+            if sender[0] != robot[0] or sender[1] != robot[1]:
+                self._counts["foreign"] += 1
+                continue
+            sequence, stamp, source, status = header
+            if flt.accept(sequence):
+                newest = (sequence, stamp, source, status, codec.state_values())
+                self._clock.observe(stamp, arrival)
+        if newest is not None:
+            sequence, stamp, source, status, values = newest
+            if isinstance(values, Packet):
+                q, qd = np.array(values.positions), np.array(values.velocities)
+            else:
+                q, qd = codec.state_arrays(values)  # type: ignore[arg-type]
+            self._keep(q, qd, stamp, source, sequence, status, arrival)
+
+    def _read_general(self, arrival: float) -> None:
+        """Every pending datagram through the general decoder (a port of a shape the codec
+        cannot hold: every state is then of another shape)."""
+        newest: Packet | None = None
+        for data, sender in receive_pending(self._sock):
+            packet = self._take(data, sender)
+            if packet is not None:
+                newest = packet
+                self._clock.observe(packet.stamp, arrival)
+        if newest is not None:
+            q, qd = np.array(newest.positions), np.array(newest.velocities)
+            self._keep(q, qd, newest.stamp, newest.source_stamp, newest.sequence, int(newest.status), arrival)
+
+    def _take(self, data: bytes, sender: Address) -> Packet | None:
+        """The datagram's packet if it is a new state from the robot (else dropped, counted)."""
+        try:
+            packet = decode(data, expect=Kind.STATE)
+        except ProtocolError:
+            self._counts["malformed"] += 1
+            return None
+        if not _same_address(sender, self._robot):
+            self._counts["foreign"] += 1
+            return None
+        if (packet.n_arms, packet.n_joints) != self._shape:
+            self._counts["wrong_shape"] += 1
+            return None
+        return packet if self._filter.accept(packet.sequence) else None
+
+    def _keep(
+        self, q: Array, qd: Array, stamp: float, source: float, sequence: int, status: int, arrival: float
+    ) -> None:
+        self._peer_stamp = stamp
+        self._state_arrival = arrival
+        self._state = RobotState(q, qd, self._clock.to_local(source), sequence, _ROBOT_STATUS[status])
 
     def state_age(self, now: float | None = None) -> float:
         """Time [s] since the newest state arrived (inf before the first one)."""
@@ -227,19 +309,22 @@ class UdpRobotPort:
         # The stamp is the tick the set-points are for, not the send time (which varies with
         # the tick's compute): the robot side tells a late command from an on-time one by it.
         tick = float(command.time)
-        # Encoded straight from the command's fields (the guard has checked them; the encoder's
-        # one finiteness check over the datagram is the last line): no Packet per tick.
-        data = encode_fields(
-            Kind.COMMAND,
-            int(command.sequence) % 2**32,
-            tick if math.isfinite(tick) else now,
-            q,
-            qd,
-            _COMMAND_STATUS[int(command.mode)],
-            source if math.isfinite(source) else 0.0,
-            self._peer_stamp,
-            command.qdd,
-        )
+        # Encoded straight from the command's fields into the codec's kept datagram (the guard
+        # has checked them; the codec's one finiteness check over the datagram is the last
+        # line); what the codec defers, encode_fields encodes or refuses by name.
+        mode = int(command.mode)
+        status = _COMMAND_STATUS[mode]
+        sequence = int(command.sequence) % 2**32
+        stamp = tick if math.isfinite(tick) else now
+        source = source if math.isfinite(source) else 0.0
+        codec = self._codec
+        data = None
+        if codec is not None:
+            data = codec.command(sequence, stamp, q, qd, mode, source, self._peer_stamp, command.qdd)
+        if data is None:
+            data = encode_fields(
+                Kind.COMMAND, sequence, stamp, q, qd, status, source, self._peer_stamp, command.qdd
+            )
         if send_datagram(self._sock, data, self._robot):
             self._counts["commands"] += 1
         else:
@@ -255,6 +340,14 @@ class UdpRobotPort:
         horizon = max(self._period, now - self._last_sent) if math.isfinite(self._last_sent) else self._period
         self._last_sent = now
         reach_s = max(age, 0.0) + horizon
+        # Fastest path, one compiled pass: within reach at the shortest horizon (a period, the
+        # state just measured) and within the speed limits, by a margin far above rounding, the
+        # command is within reach at any longer one and passes as it is.
+        shape = self._shape
+        if q.shape == shape and qd.shape == shape and kernels.command_within(
+            q, qd, state.q, self._near, self._speed_in, state.q, self._near, False
+        ):
+            return q, qd
         # Fast path, in place: max((|q - q_state| - allowance) / speed) and max(|qd| / speed)
         # clearly inside their bounds pass the command as it is; near a bound (a rounding
         # apart) or beyond, the exact check below decides. NaN fails the comparisons.
