@@ -11,6 +11,8 @@ Laid out like mink itself, one concept per module:
   a box);
 * :mod:`.qp`: :class:`TickQP`, the QP ``mink.build_ik`` builds, assembled from the tasks' and
   limits' public methods and solved by daqp with single-joint rows as bounds;
+* :mod:`.ladder`: which limits a tick's QP takes: the relaxation ladder tried when it is
+  infeasible, and :class:`RangeSlack`, when the joint range rows cannot bind;
 * :mod:`.solve`: :class:`MultiArmIK`, one such QP for all arms each control tick;
 * :mod:`.result`: :class:`IKResult` and :class:`IKStatus`.
 """
@@ -28,6 +30,7 @@ _LAZY = {
     "BoxLimit": ".limits",
     "ClearanceLimit": ".limits",
     "RangeLimit": ".limits",
+    "RangeSlack": ".ladder",
     "TickQP": ".qp",
     "IKResult": ".result",
     "IKStatus": ".result",
@@ -45,6 +48,7 @@ __all__ = [
     "IKStatus",
     "MultiArmIK",
     "RangeLimit",
+    "RangeSlack",
     "TickQP",
     "cell_collision_pairs",
 ]

@@ -14,7 +14,7 @@ objects), so the problem size is the number of arm joints whatever the simulatio
 
 The QP is the one ``mink.solve_ik`` would solve with these tasks and limits, assembled by
 :class:`.TickQP` (objective once per tick, single-joint rows as daqp's bounds). When it is
-infeasible the limits are relaxed step by step (:meth:`MultiArmIK._ladder`); the arms are held
+infeasible the limits are relaxed step by step (:func:`.relaxation_ladder`); the arms are held
 only if none of the relaxed problems can be solved.
 """
 
@@ -37,6 +37,7 @@ from coreach.robots.kinematics import address_block
 from coreach.robots.mjcf import collision_geom_names
 
 from .config import IKConfig, IKMode
+from .ladder import RANGE_GAIN, RangeSlack, relaxation_ladder
 from .limits import AccelerationLimit, ClearanceLimit, RangeLimit
 from .qp import TickQP
 from .result import IKResult, IKStatus
@@ -52,8 +53,6 @@ Array = NDArray[np.float64]
 
 #: The QP solver (called directly by :class:`.TickQP`; ``mink.solve_ik``'s name for it).
 SOLVER = "daqp"
-#: ``ConfigurationLimit`` gain: a joint may cover 95 % of its remaining range per step.
-RANGE_GAIN = 0.95
 
 
 def cell_collision_pairs(cell_config: CellConfig) -> list[tuple[list[str], list[str]]]:
@@ -136,8 +135,6 @@ class MultiArmIK:
         self.velocity_limit = mink.VelocityLimit(
             model, {name: v for name, v in zip(names, v_max.ravel().tolist())}
         )
-        # The speed box on q_next - q [rad] per unit dt, for the final projection.
-        self._v_max = v_max
         self.acceleration_limit: AccelerationLimit | None = None
         if cfg.accel_time > 0.0:
             self.acceleration_limit = AccelerationLimit(
@@ -166,22 +163,22 @@ class MultiArmIK:
             constant_tasks=[posture] if posture is not None else [],
         )
         # The relaxation ladders, with and without an acceleration reference, with and without
-        # the joint range limits (see _ladder and _ranges_are_slack).
+        # the joint range limits (when they are slack, _ranges_are_slack).
         self._ladders = {
-            (accelerate, ranges): self._ladder(accelerate, ranges)
+            (accelerate, ranges): relaxation_ladder(
+                self.configuration_limit,
+                self.range_limit,
+                self.velocity_limit,
+                self.acceleration_limit if accelerate else None,
+                self.collision_limit,
+                ranges,
+            )
             for accelerate in (True, False)
             for ranges in (True, False)
         }
-        # The range box can be left out only if it can bound nothing but the arm joints. The
-        # ranges are the model's, which the ConfigurationLimit reads (unlimited: no bound).
-        self._range_skip = model.nv == self._dadr.size
-        by_qpos = {int(model.jnt_qposadr[j]): j for j in range(model.njnt)}
-        joints = np.array([by_qpos[int(a)] for a in self._qadr.ravel()]).reshape(self._shape)
-        limited = model.jnt_limited[joints].astype(bool)
-        ranges = model.jnt_range[joints]
-        self._range_lower = np.where(limited, ranges[..., 0] + cfg.limit_margin, -np.inf)
-        self._range_upper = np.where(limited, ranges[..., 1] - cfg.limit_margin, np.inf)
-        self._range_reach: tuple[float, Array] | None = None
+        self._ranges_are_slack = RangeSlack(
+            model, self._qadr, self._dadr.size, cfg.limit_margin, v_max
+        )
         self._qd_full = np.zeros(model.nv)
         # The q (n_arms, n_joints) array the configuration was last updated at.
         self._at: Array | None = None
@@ -362,49 +359,6 @@ class MultiArmIK:
             position_target=p_t,
             orientation_target=q_t,
         )
-
-    def _ladder(
-        self, accelerate: bool, ranges: bool = True
-    ) -> list[tuple[list[mink.Limit], bool, IKStatus]]:
-        """The problems tried in turn, each more relaxed than the one before: ``(limits, push,
-        status)``; without the joint range limits if not ``ranges`` (when they are slack).
-
-        1. every limit: ranges less the margin, speeds, accelerations, clearance with pairs
-           inside ``d_min`` pushed apart;
-        2. no acceleration limit, and pairs inside ``d_min`` only kept from closing (stopping
-           short of a collision comes before smooth speeds);
-        3. the true joint ranges instead of the margin (a joint that starts inside the margin
-           may not be able to leave it within its speed limit);
-        4. no collision limit (``COLLISION_LIMIT_DROPPED``).
-        """
-        margin = [self.configuration_limit] if ranges else []
-        true = [self.range_limit] if ranges else []
-        speeds: list[mink.Limit] = [self.velocity_limit]
-        clear = [self.collision_limit] if self.collision_limit is not None else []
-        first = margin + speeds
-        if accelerate and self.acceleration_limit is not None:
-            first.append(self.acceleration_limit)
-        ladder = [(first + clear, True, IKStatus.OK)]
-        ladder.append((margin + speeds + clear, False, IKStatus.OK))
-        if ranges:
-            ladder.append((true + speeds + clear, False, IKStatus.OK))
-        if clear:
-            ladder.append((true + speeds, False, IKStatus.COLLISION_LIMIT_DROPPED))
-        return ladder
-
-    def _ranges_are_slack(self, q: Array, dt: float) -> bool:
-        """Whether no joint can reach its range (less the margin) within this step at its speed
-        limit: ``RANGE_GAIN`` times the distance to either end of the range exceeds the
-        joint's speed box ``v_max dt``, so the range rows bound nothing the speed box does not
-        and leaving them out changes neither the QP nor its solution (the bounds handed to
-        daqp are the same numbers)."""
-        if not self._range_skip:
-            return False
-        if self._range_reach is None or self._range_reach[0] != dt:
-            # 1e-9 rad keeps the test clear of the rounding of either box.
-            self._range_reach = (dt, self._v_max * dt / RANGE_GAIN + 1e-9)
-        reach = self._range_reach[1]
-        return bool(kernels.inside_by(q, self._range_lower, self._range_upper, reach))
 
     def _solve_qp(self, limits: list[mink.Limit], dt: float) -> Array | None:
         """The joint step (nv,) [rad] of the tick's QP under ``limits`` (the objective set by
