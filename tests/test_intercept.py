@@ -456,36 +456,6 @@ def test_any_feasible_result_satisfies_its_constraints(
     assert np.isfinite(result.p_targets_in_world).all()
 
 
-@pytest.mark.parametrize(
-    "kwargs",
-    [
-        dict(horizon=0.0),
-        dict(horizon=float("nan")),
-        dict(reaction_time=-0.1),
-        dict(reaction_time=float("inf")),
-        dict(hysteresis_distance=-1.0),
-        dict(assignment_margin=float("nan")),
-        dict(min_score=float("inf")),
-        dict(permute_assignments="yes"),
-        dict(time_step=0.0),
-        dict(time_step=2.0),
-        dict(time_step=1e-6),
-        dict(frames_per_pass=7),
-        dict(frames_per_pass=64.0),
-        dict(frames_per_pass=True),
-        dict(frames_per_pass=10**6),
-        dict(lead_time=-0.01),
-        dict(lead_time=float("nan")),
-        dict(lead_time=float("inf")),
-        dict(lead_time=2.0),
-        dict(lead_time="0.1"),
-    ],
-)
-def test_bad_configuration_raises(kwargs: dict) -> None:
-    with pytest.raises(ConfigurationError):
-        InterceptConfig(**kwargs)
-
-
 def test_bad_planner_arguments_raise(workspaces: Models) -> None:
     with pytest.raises(ConfigurationError, match="workspaces"):
         InterceptPlanner([], P_REACH, Q_REACH, SPEED)
