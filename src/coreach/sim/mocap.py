@@ -94,8 +94,8 @@ class MotionCapture:
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x30CA]))
         self._period = 1.0 / self.config.rate_hz
         self._next_frame = 0
-        # The last observed pose (t, position copy, orientation copy).
-        self._prev: tuple[float, Array, Array] | None = None
+        # The last observed pose (t, position, orientation), as floats.
+        self._prev: tuple[float, tuple[float, ...], tuple[float, ...]] | None = None
         self._pending: deque[MocapSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
@@ -104,15 +104,15 @@ class MotionCapture:
     def observe(self, t: float, position: Array, orientation: Array) -> None:
         """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t].
 
-        Called at every physics step, mostly between frames: such a step only keeps a copy of
-        the pose (the next frame interpolates from it); the blending is scalar arithmetic.
+        Called at every physics step, mostly between frames: such a step only keeps the pose as
+        plain floats (the next frame interpolates from it); the blending is scalar arithmetic.
         """
         prev = self._prev
-        self._prev = (t, np.array(position, dtype=np.float64), np.array(orientation, dtype=np.float64))
+        p = tuple(np.asarray(position, dtype=np.float64).tolist())
+        q = tuple(np.asarray(orientation, dtype=np.float64).tolist())
+        self._prev = (t, p, q)
         if prev is not None and self._next_frame * self._period > t + 1e-12:
             return
-        p = tuple(self._prev[1].tolist())
-        q = tuple(self._prev[2].tolist())
         if prev is None:
             while self._next_frame * self._period < t - 1e-12:
                 self._next_frame += 1
@@ -120,8 +120,7 @@ class MotionCapture:
                 self._capture(t, p, q)
                 self._next_frame += 1
             return
-        t0 = prev[0]
-        p0, q0 = tuple(prev[1].tolist()), tuple(prev[2].tolist())
+        t0, p0, q0 = prev
         while True:
             tf = self._next_frame * self._period
             if tf > t + 1e-12:
@@ -139,9 +138,9 @@ class MotionCapture:
         cfg = self.config
         self.frames_captured += 1
         # The draws happen for every frame, dropped or not, so a seed gives the same noise
-        # sequence whatever the occlusions.
-        noise_p = self._rng.normal(0.0, 1.0, 3) * cfg.noise_position_m
-        noise_q = self._rng.normal(0.0, 1.0, 3) * cfg.noise_orientation_rad
+        # sequence whatever the occlusions: position then orientation, one call (the same
+        # numbers as two calls of three).
+        noise = self._rng.normal(0.0, 1.0, 6)
         if tf < self._occluded_until:
             self.frames_dropped += 1
             return
@@ -149,8 +148,8 @@ class MotionCapture:
             self._occluded_until = tf + self._rng.uniform(*cfg.dropout_duration_s)
             self.frames_dropped += 1
             return
-        qm = quat_exp_times(noise_q, q)
-        self._pending.append(MocapSample(tf, np.array(p) + noise_p, qm, tf + cfg.latency_s))
+        qm = quat_exp_times(noise[3:] * cfg.noise_orientation_rad, q)
+        self._pending.append(MocapSample(tf, np.array(p) + noise[:3] * cfg.noise_position_m, qm, tf + cfg.latency_s))
 
     @property
     def next_delivery_time(self) -> float:
