@@ -1,7 +1,8 @@
-"""The frame-task kernel (coreach.kernels.frames.frame_residual) against its reference twin, mink's
+"""The frame-task kernels (coreach.kernels.frames) against their reference twins, mink's
 own ``FrameTask`` (error, Jacobian and weighted residual), to round-off, over drawn configurations
 and targets: targets anywhere, and targets at the rotation log's singular angles (near 0, where
-mink switches to its small-angle forms, and near pi, where the rotation vector's axis flips)."""
+mink switches to its small-angle forms, and near pi, where the rotation vector's axis flips); the
+frame Jacobian against MuJoCo's ``mj_jacSite``, ``mj_jacBody`` and ``mj_jacGeom``, to the bit."""
 
 import mink
 import mujoco
@@ -170,3 +171,80 @@ def test_frame_types_and_errors(ik) -> None:
         t.set_target(target)
     for a, b in zip(ours.compute_qp_residual(ik.configuration), theirs.compute_qp_residual(ik.configuration)):
         np.testing.assert_allclose(a, b, rtol=0.0, atol=TOL)
+
+
+def _tree(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    tree = np.stack([model.body_rootid, model.body_dofadr, model.body_dofnum, model.body_parentid])
+    return tree.astype(np.int64), model.dof_parentid.astype(np.int64)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(fractions=st.lists(unit, min_size=14, max_size=14))
+def test_frame_jacobian_is_mujoco_s_to_the_bit(ik, fractions) -> None:
+    """Every site's, body's and geom's Jacobian against mj_jacSite, mj_jacBody, mj_jacGeom."""
+    _at(ik, fractions)
+    model, data = ik.model, ik.configuration.data
+    tree, dof_parent = _tree(model)
+    ref, out = np.empty((6, model.nv)), np.empty((6, model.nv))
+    frames = [
+        (mujoco.mj_jacSite, model.nsite, model.site_bodyid, data.site_xpos),
+        (mujoco.mj_jacBody, model.nbody, np.arange(model.nbody), data.xpos),
+        (mujoco.mj_jacGeom, model.ngeom, model.geom_bodyid, data.geom_xpos),
+    ]
+    for jacobian_of, n, bodies, xpos in frames:
+        for i in range(n):
+            jacobian_of(model, data, ref[:3], ref[3:], i)
+            out[:] = np.nan
+            kernels.frame_jacobian(
+                data.cdof, data.subtree_com, tree, dof_parent, int(bodies[i]), xpos[i], out
+            )
+            np.testing.assert_array_equal(out, ref)
+
+
+def test_a_frame_jacobian_without_the_lever_arm_is_not_mujoco_s(ik) -> None:
+    """The twin can fail: the rotation columns alone, the translation's lever arm dropped (a
+    point at the subtree's centre of mass), differ from mj_jacSite's translation rows."""
+    _at(ik, [0.3] * 14)
+    model, data = ik.model, ik.configuration.data
+    tree, dof_parent = _tree(model)
+    sid = model.site(ik.kin.ee_site_names[0]).id
+    ref, out = np.empty((6, model.nv)), np.empty((6, model.nv))
+    mujoco.mj_jacSite(model, data, ref[:3], ref[3:], sid)
+    root = int(model.body_rootid[model.site_bodyid[sid]])
+    kernels.frame_jacobian(
+        data.cdof, data.subtree_com, tree, dof_parent, int(model.site_bodyid[sid]),
+        data.subtree_com[root].copy(), out,
+    )
+    np.testing.assert_array_equal(out[3:], ref[3:])
+    assert np.abs(out[:3] - ref[:3]).max() > 0.1
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    fractions=st.lists(unit, min_size=14, max_size=14),
+    arm=st.integers(0, 1),
+    axis=vector,
+    offset=vector,
+    symmetry_axis=vector,
+    fraction=unit,
+)
+def test_frame_task_residual_is_frame_residual_on_mj_jac_site(
+    ik, fractions, arm, axis, offset, symmetry_axis, fraction
+) -> None:
+    _at(ik, fractions)
+    model, data = ik.model, ik.configuration.data
+    site = ik.kin.ee_site_names[arm]
+    sid = model.site(site).id
+    target = _target(ik, site, "near_zero", axis, -2.0, offset, 0.05)
+    cost = np.array([1.0, 1.0, 1.0, 0.2, 0.2, 0.2])
+    a = np.asarray(symmetry_axis) / np.linalg.norm(symmetry_axis)
+    W_ref, e_ref, mu_ref = _kernel(ik, site, target, cost, a, fraction, 0.9, 0.1)
+    tree, dof_parent = _tree(model)
+    W, e, jac = np.empty((6, model.nv)), np.empty(6), np.empty((6, model.nv))
+    mu = kernels.frame_task_residual(
+        target.wxyz_xyz, data.site_xpos[sid], data.site_xmat[sid], int(model.site_bodyid[sid]),
+        data.cdof, data.subtree_com, tree, dof_parent, cost, a, fraction, 0.9, 0.1, jac, W, e,
+    )
+    np.testing.assert_array_equal(W, W_ref)
+    np.testing.assert_array_equal(e, e_ref)
+    assert mu == mu_ref

@@ -1,5 +1,5 @@
-"""Compiled kernel of the IK's frame tasks (numba, ``cache=True``): the weighted pose residual of
-one end-effector site (:class:`coreach.robots.ik.tasks.GraspFrameTask`).
+"""Compiled kernels of the IK's frame tasks (numba, ``cache=True``): the weighted pose residual of
+one end-effector site (:class:`coreach.robots.ik.tasks.GraspFrameTask`), with its Jacobian.
 
 The residual is mink's ``FrameTask``'s. With the site pose ``T_b`` and the target ``T_t`` (world
 frame), the error is the body twist ``e = log(T_b^-1 T_t)`` (6,) (translation first), and its
@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["frame_residual"]
+__all__ = ["frame_jacobian", "frame_residual", "frame_task_residual"]
 
 #: Below this norm of a quaternion's vector part the rotation's log is zero (mink's threshold).
 LOG_EPS = 1e-10
@@ -125,23 +125,19 @@ def _se3_log(q: np.ndarray, p: np.ndarray, xi: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def _skew(v0: float, v1: float, v2: float) -> np.ndarray:
-    """The cross-product matrix (3, 3) of ``v``: ``skew(v) x = v x x``."""
-    S = np.zeros((3, 3))
-    S[0, 1], S[0, 2] = -v2, v1
-    S[1, 0], S[1, 2] = v2, -v0
-    S[2, 0], S[2, 1] = -v1, v0
-    return S
+def _skew(v0: float, v1: float, v2: float, S: np.ndarray) -> None:
+    """The cross-product matrix ``S`` (3, 3) of ``v``: ``skew(v) x = v x x``."""
+    S[0, 0], S[0, 1], S[0, 2] = 0.0, -v2, v1
+    S[1, 0], S[1, 1], S[1, 2] = v2, 0.0, -v0
+    S[2, 0], S[2, 1], S[2, 2] = -v1, v0, 0.0
 
 
 @numba.njit(cache=True)
-def _mul3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """The product ``A B`` of two (3, 3) matrices."""
-    C = np.empty((3, 3))
+def _mul3(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
+    """The product ``C = A B`` of two (3, 3) matrices (``C`` neither of them)."""
     for i in range(3):
         for j in range(3):
             C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-    return C
 
 
 @numba.njit(cache=True)
@@ -168,23 +164,26 @@ def _inverse_right_jacobian(xi: np.ndarray, out: np.ndarray) -> None:
     b = (theta - st) / (t2 * theta)
     c = -(1.0 - 0.5 * t2 - ct) / t4
     d = (2.0 * theta - 3.0 * st + theta * ct) / (2.0 * t4 * theta)
-    W = _skew(w0, w1, w2)
-    V = _skew(r0, r1, r2)
+    # The 3x3 matrices below, in one allocation: W, V, L, Q, their products, and scratch.
+    work = np.empty((14, 3, 3))
+    W, V, L, Q = work[0], work[1], work[2], work[3]
+    VW, WV, WVW, WWV, VWW, WVWW, WWVW = work[4], work[5], work[6], work[7], work[8], work[9], work[10]
+    QL, LQL = work[11], work[12]
+    _skew(w0, w1, w2, W)
+    _skew(r0, r1, r2, V)
     # L = I - W / 2 + beta (w w^T - |w|^2 I).
-    L = np.empty((3, 3))
     w = (w0, w1, w2)
     for i in range(3):
         for j in range(3):
             L[i, j] = beta * (w[i] * w[j] - (dot if i == j else 0.0)) - 0.5 * W[i, j]
         L[i, i] += 1.0
-    VW = _mul3(V, W)
-    WV = _mul3(W, V)
-    WVW = _mul3(WV, W)
-    WWV = _mul3(W, WV)
-    VWW = _mul3(VW, W)
-    WVWW = _mul3(WVW, W)
-    WWVW = _mul3(W, WVW)
-    Q = np.empty((3, 3))
+    _mul3(V, W, VW)
+    _mul3(W, V, WV)
+    _mul3(WV, W, WVW)
+    _mul3(W, WV, WWV)
+    _mul3(VW, W, VWW)
+    _mul3(WVW, W, WVWW)
+    _mul3(W, WVW, WWVW)
     for i in range(3):
         for j in range(3):
             Q[i, j] = (
@@ -193,7 +192,8 @@ def _inverse_right_jacobian(xi: np.ndarray, out: np.ndarray) -> None:
                 + c * (WWV[i, j] + VWW[i, j] - 3.0 * WVW[i, j])
                 + d * (WVWW[i, j] + WWVW[i, j])
             )
-    LQL = _mul3(L, _mul3(Q, L))
+    _mul3(Q, L, QL)
+    _mul3(L, QL, LQL)
     for i in range(3):
         for j in range(3):
             out[i, j] = L[i, j]
@@ -236,21 +236,22 @@ def frame_residual(
         ``lm_damping |W (-gain e)|^2``.
     """
     nv = jac.shape[1]
-    q_site = np.empty(4)
+    # The small work arrays, views of one allocation.
+    work = np.empty(107)
+    q_site, q_rel, p_rel, xi = work[0:4], work[4:8], work[8:11], work[11:17]
+    e, body, column = work[17:23], work[23:29], work[29:35]
+    jr_inv, weight = work[35:71].reshape((6, 6)), work[71:107].reshape((6, 6))
     _quat_of_rotation(xmat, q_site)
     q_t, p_t = target[:4], target[4:]
-    q_rel, p_rel, xi = np.empty(4), np.empty(3), np.empty(6)
     # The error e = log(T_b^-1 T_t).
     _relative_pose(q_site, xpos, q_t, p_t, q_rel, p_rel)
-    e = np.empty(6)
     _se3_log(q_rel, p_rel, e)
     # The Jacobian's Jr^-1 at log(T_t^-1 T_b).
     _relative_pose(q_t, p_t, q_site, xpos, q_rel, p_rel)
     _se3_log(q_rel, p_rel, xi)
-    jr_inv = np.empty((6, 6))
     _inverse_right_jacobian(xi, jr_inv)
     # The weight: diag(cost), the rotation rows turned by the symmetry axis.
-    weight = np.zeros((6, 6))
+    weight[:, :] = 0.0
     for i in range(3):
         weight[i, i] = cost[i]
         for j in range(3):
@@ -263,8 +264,6 @@ def frame_residual(
             s += weight[i, j] * (-gain * e[j])
         err_out[i] = s
         mu += s * s
-    body = np.empty(6)
-    column = np.empty(6)
     for k in range(nv):
         # The body Jacobian's column: the world-axes rows rotated into the site frame (R^T).
         for i in range(3):
@@ -283,6 +282,77 @@ def frame_residual(
     return lm_damping * mu
 
 
+@numba.njit(cache=True)
+def frame_jacobian(
+    cdof: np.ndarray,
+    subtree_com: np.ndarray,
+    tree: np.ndarray,
+    dof_parentid: np.ndarray,
+    body: int,
+    point: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """The Jacobian (6, nv) of the world point ``point`` (3,) [m] fixed to body ``body``:
+    translation rows [m/rad], then rotation rows, world axes (MuJoCo's ``mj_jac``; at a site's,
+    a body's or a geom's position, ``mj_jacSite``, ``mj_jacBody``, ``mj_jacGeom``).
+
+    Per dof ``i`` of the body's chain (its dofs, then their parents' by ``dof_parentid``) the
+    column is ``(v_i + omega_i x (p - c), omega_i)``, with ``(omega_i, v_i)`` the dof's motion
+    axis ``cdof[i]`` (MjData: com-based, rotation first) and ``c`` the centre of mass of the
+    subtree of the body's root, ``subtree_com`` (nbody, 3) [m]; the other columns are zero. That
+    is the meaning of ``cdof`` MuJoCo documents, and it is what ``mj_jacSite`` returns for the
+    same data to the last bit (``tests/test_kernels_frames.py``). ``tree`` (4, nbody) holds the
+    model's ``body_rootid``, ``body_dofadr``, ``body_dofnum`` and ``body_parentid``."""
+    out[:, :] = 0.0
+    root = tree[0, body]
+    ox = point[0] - subtree_com[root, 0]
+    oy = point[1] - subtree_com[root, 1]
+    oz = point[2] - subtree_com[root, 2]
+    # A body welded to its parent moves as the parent does.
+    while body > 0 and tree[2, body] == 0:
+        body = tree[3, body]
+    if body == 0:
+        return
+    i = tree[1, body] + tree[2, body] - 1
+    while i >= 0:
+        w0, w1, w2 = cdof[i, 0], cdof[i, 1], cdof[i, 2]
+        out[0, i] = cdof[i, 3] + (w1 * oz - w2 * oy)
+        out[1, i] = cdof[i, 4] + (w2 * ox - w0 * oz)
+        out[2, i] = cdof[i, 5] + (w0 * oy - w1 * ox)
+        out[3, i] = w0
+        out[4, i] = w1
+        out[5, i] = w2
+        i = dof_parentid[i]
+
+
+@numba.njit(cache=True)
+def frame_task_residual(
+    target: np.ndarray,
+    xpos: np.ndarray,
+    xmat: np.ndarray,
+    body: int,
+    cdof: np.ndarray,
+    subtree_com: np.ndarray,
+    tree: np.ndarray,
+    dof_parentid: np.ndarray,
+    cost: np.ndarray,
+    axis: np.ndarray,
+    fraction: float,
+    gain: float,
+    lm_damping: float,
+    jac: np.ndarray,
+    jac_out: np.ndarray,
+    err_out: np.ndarray,
+) -> float:
+    """:func:`frame_residual` of the frame at ``xpos``, ``xmat`` on body ``body``, its Jacobian
+    :func:`frame_jacobian` (into the work space ``jac`` (6, nv)) in the same call: a frame task's
+    weighted residual from MuJoCo's kinematics (after ``mj_kinematics`` and ``mj_comPos``)."""
+    frame_jacobian(cdof, subtree_com, tree, dof_parentid, body, xpos, jac)
+    return frame_residual(
+        target, xpos, xmat, jac, cost, axis, fraction, gain, lm_damping, jac_out, err_out
+    )
+
+
 def warm_up() -> None:
     """Compile this module's kernel for the argument types the package passes (written to the
     cache)."""
@@ -290,5 +360,12 @@ def warm_up() -> None:
     jac = np.zeros((6, 4))
     frame_residual(
         target, np.zeros(3), np.eye(3).ravel(), jac, np.ones(6), np.zeros(3), 0.0, 1.0, 0.0,
+        np.empty((6, 4)), np.empty(6),
+    )
+    # A one-body chain of four dofs (MuJoCo's cdof and subtree_com are float64).
+    tree = np.array([[0, 1], [0, 0], [0, 4], [0, 0]], dtype=np.int64)
+    frame_task_residual(
+        target, np.zeros(3), np.eye(3).ravel(), 1, np.zeros((4, 6)), np.zeros((2, 3)), tree,
+        np.array([-1, 0, 1, 2], dtype=np.int64), np.ones(6), np.zeros(3), 0.0, 1.0, 0.0, jac,
         np.empty((6, 4)), np.empty(6),
     )

@@ -4,8 +4,9 @@ The objective of each tick is mink's: the weighted residuals of these tasks, sta
 as ``mink.build_ik`` does (``H = W^T W + damping I``, ``c = -W^T e``; :class:`.TickQP`). The
 tasks are built once and their targets updated in place every tick. They are mink's tasks, with
 their per-tick arithmetic done in fewer calls: a frame task's weighted residual (pose error, its
-Jacobian, the weighting) is one compiled call (:func:`coreach.kernels.frame_residual`, equal to
-mink's to round-off), the posture error on a model of hinges one subtraction.
+Jacobian, the weighting) is one compiled call (:func:`coreach.kernels.frame_task_residual`, equal
+to mink's to round-off; the frame's Jacobian in it is MuJoCo's ``mj_jacSite`` to the bit), the
+posture error on a model of hinges one subtraction.
 
 A grasp that is symmetric about an axis (a hand closing on a rod's axis, :class:`GraspFrameTask`)
 weights the rotation about that axis less, so the wrist may turn about it: the arm can then put
@@ -15,7 +16,7 @@ more of its joint speed into the hand's motion (docs/core.md, "Grasp symmetry").
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import mink
@@ -41,33 +42,36 @@ MAX_TARGET_DISTANCE = 1e150
 SYMMETRY_COST_FRACTION = 0.0
 
 
-# Per frame type: MuJoCo's object type, its Jacobian function and the data fields of its pose.
+# Per frame type: MuJoCo's object type, the body a frame of it is fixed to (None: the body
+# itself), and the data fields of its pose.
 _FRAMES = {
-    "site": (mujoco.mjtObj.mjOBJ_SITE, mujoco.mj_jacSite, "site_xpos", "site_xmat"),
-    "body": (mujoco.mjtObj.mjOBJ_BODY, mujoco.mj_jacBody, "xpos", "xmat"),
-    "geom": (mujoco.mjtObj.mjOBJ_GEOM, mujoco.mj_jacGeom, "geom_xpos", "geom_xmat"),
+    "site": (mujoco.mjtObj.mjOBJ_SITE, "site_bodyid", "site_xpos", "site_xmat"),
+    "body": (mujoco.mjtObj.mjOBJ_BODY, None, "xpos", "xmat"),
+    "geom": (mujoco.mjtObj.mjOBJ_GEOM, "geom_bodyid", "geom_xpos", "geom_xmat"),
 }
 
 
 class _FrameView(NamedTuple):
-    """A frame task's frame in one ``MjData``: its id, MuJoCo's Jacobian function for it, its
-    position (3,) and rotation matrix (9,) rows, and a Jacobian buffer (6, nv) with views of
-    its translation and rotation rows (3, nv) (MuJoCo's two outputs)."""
+    """A frame task's frame in one ``MjData``: the body it is fixed to, its position (3,) and
+    rotation matrix (9,) rows, the data's motion axes ``cdof`` and subtree centres of mass, the
+    model's tree (:func:`coreach.kernels.frame_jacobian`'s ``tree`` and ``dof_parentid``) and a
+    Jacobian buffer (6, nv)."""
 
-    model: mujoco.MjModel
     data: mujoco.MjData
-    frame_id: int
-    jacobian_of: Callable[..., None]
+    body: int
     xpos: Array
     xmat: Array
+    cdof: Array
+    subtree_com: Array
+    tree: NDArray[np.int64]
+    dof_parentid: NDArray[np.int64]
     jac: Array
-    jac_translation: Array
-    jac_rotation: Array
 
 
 class GraspFrameTask(mink.FrameTask):
     """mink's ``FrameTask`` whose rotation residual may be weighted less about one axis, with its
-    weighted residual computed in one compiled pass (:func:`coreach.kernels.frame_residual`).
+    weighted residual computed in one compiled pass, its frame's Jacobian included
+    (:func:`coreach.kernels.frame_task_residual`).
 
     mink's residual is a body twist: its rotation part is in the frame's own coordinates, and mink
     weights it per coordinate (``orientation_cost``). With a symmetry axis ``a`` (a unit vector in
@@ -137,16 +141,20 @@ class GraspFrameTask(mink.FrameTask):
         if view is not None and view.data is data:
             return view
         model = configuration.model
-        obj, jacobian_of, pos_field, mat_field = _FRAMES[self.frame_type]
+        obj, body_field, pos_field, mat_field = _FRAMES[self.frame_type]
         name = self.frame_name
         frame_id = int(name) if isinstance(name, (int, np.integer)) else mujoco.mj_name2id(model, obj, name)
         if frame_id < 0:
             raise ConfigurationError("frame_name", name, f"a {self.frame_type} of the model")
-        jac = np.zeros((6, model.nv))
-        # Rows of MjData's arrays are views that stay valid as long as the data lives.
+        body = frame_id if body_field is None else int(getattr(model, body_field)[frame_id])
+        tree = np.stack(
+            [model.body_rootid, model.body_dofadr, model.body_dofnum, model.body_parentid]
+        ).astype(np.int64)
+        # MjData's arrays, and their rows, are views that stay valid as long as the data lives.
         view = _FrameView(
-            model, data, frame_id, jacobian_of, getattr(data, pos_field)[frame_id],
-            getattr(data, mat_field)[frame_id], jac, jac[:3], jac[3:],
+            data, body, getattr(data, pos_field)[frame_id], getattr(data, mat_field)[frame_id],
+            data.cdof, data.subtree_com, tree, model.dof_parentid.astype(np.int64),
+            np.zeros((6, model.nv)),
         )
         self._frame = view
         return view
@@ -177,13 +185,12 @@ class GraspFrameTask(mink.FrameTask):
         if target is None:
             raise mink.TargetNotSet(type(self).__name__)
         view = self._view(configuration)
-        view.jacobian_of(
-            view.model, view.data, view.jac_translation, view.jac_rotation, view.frame_id
-        )
-        return kernels.frame_residual(
-            target.wxyz_xyz, view.xpos, view.xmat, view.jac, self.cost, self.symmetry_axis,
-            self.symmetry_fraction, float(self.gain), float(self.lm_damping),
-            jacobian_out, error_out,
+        # The frame's Jacobian (MuJoCo's mj_jacSite, mj_jacBody or mj_jacGeom, to the bit) and
+        # the residual in one compiled call.
+        return kernels.frame_task_residual(
+            target.wxyz_xyz, view.xpos, view.xmat, view.body, view.cdof, view.subtree_com,
+            view.tree, view.dof_parentid, self.cost, self.symmetry_axis, self.symmetry_fraction,
+            float(self.gain), float(self.lm_damping), view.jac, jacobian_out, error_out,
         )
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
