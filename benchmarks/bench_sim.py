@@ -10,10 +10,14 @@ same process is the bare MuJoCo step of the same model, timed right before each 
 the ratio ``loop_tick_over_physics_step`` (the median of the per-seed ratios) is less sensitive
 to the load of the machine. On a shared machine the CPU-time ratio
 (``loop_tick_over_physics_step_cpu``: the run's and the peer's thread CPU time, which time spent
-waiting for a core does not inflate) is the steadier figure; ``load_average`` is the machine's
-1, 5 and 15 minute load when the run started and ended. ``other`` (the wall time outside the
-stages) is split into the loop's forward kinematics of the measured arms, the encoder reads,
-the servo set-points, the log row and the rest (``loop``: the control loop's own code).
+waiting for a core does not inflate; the run's includes its set-up, the Eq. 7 certification and
+the model building; ``loop_tick_over_physics_step_loop_cpu``: the ticks' thread CPU time alone,
+stamped by an event hook from the first tick to the last) is the steadier figure;
+``load_average`` is the machine's 1, 5 and 15 minute load when the run started and ended.
+``other`` (the wall time outside the stages) is split into the loop's forward kinematics of the
+measured arms, the encoder reads, the servo set-points, the log row, the arm-state filter's
+record of each sent command (``arm_state_record``; a tree before it was timed apart counts it in
+``loop``) and the rest (``loop``: the control loop's own code).
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import mujoco  # noqa: E402
 
 from coreach.sim.config import ControlConfig, ScenarioConfig  # noqa: E402
-from coreach.sim.scenarios import run_scenario  # noqa: E402
+from coreach.sim.scenarios import run_experiment, run_scenario  # noqa: E402
 from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
 
 
@@ -52,11 +56,19 @@ def _physics_peer(n: int = 2000) -> tuple[float, float]:
     return (time.perf_counter() - t0) / n, (time.thread_time() - c0) / n
 
 
-def _timed(seed: int, config: ScenarioConfig | None = None) -> tuple[dict, float]:
-    """One throw's summary and its thread CPU time [s]."""
+def _timed(seed: int, config: ScenarioConfig | None = None) -> tuple[dict, float, float, int]:
+    """One throw's summary, its thread CPU time [s] (set-up included), and the thread CPU time
+    [s] of its ticks after the first with their count (from the first tick's event hook to the
+    last's: the loop alone, without the set-up's certification and model building)."""
+    stamps: list[float] = []
+
+    def stamp(run: object, t: float) -> bool:
+        stamps.append(time.thread_time())
+        return False
+
     c0 = time.thread_time()
-    row = run_scenario("throw", seed=seed, config=config)
-    return row, time.thread_time() - c0
+    row = run_experiment("throw", seed=seed, config=config, events=stamp).summary
+    return row, time.thread_time() - c0, stamps[-1] - stamps[0], len(stamps) - 1
 
 
 def main() -> int:
@@ -67,14 +79,15 @@ def main() -> int:
     load_start = os.getloadavg()
     run_scenario("throw", seed=0)  # warm-up: imports, model compilation, caches
     every = ScenarioConfig(control=ControlConfig(replan_every=1))
-    rows, rows_every, peers, cpu = [], [], [], []
+    rows, rows_every, peers, cpu, loop_cpu = [], [], [], [], []
     for s in range(args.seeds):
         # The peer next to the seed's runs, and the two runs alternated, so that a drift of the
         # machine's speed hits all alike.
         peers.append(_physics_peer())
-        row, cpu_s = _timed(s)
+        row, cpu_s, loop_cpu_s, loop_ticks = _timed(s)
         rows.append(row)
         cpu.append(cpu_s)
+        loop_cpu.append(loop_cpu_s / loop_ticks)
         rows_every.append(_timed(s, every)[0])
     peers.append(_physics_peer())
     step = float(np.median([p[0] for p in peers]))
@@ -89,6 +102,7 @@ def main() -> int:
         (c / n) / (0.5 * (peers[k][1] + peers[k + 1][1]))
         for k, (c, n) in enumerate(zip(cpu, seed_ticks))
     ]
+    ratios_loop_cpu = [c / (0.5 * (peers[k][1] + peers[k + 1][1])) for k, c in enumerate(loop_cpu)]
     sim_every = sum(r["sim_time_s"] for r in rows_every)
     wall_every = sum(r["wall_time_s"] for r in rows_every)
     sim = sum(r["sim_time_s"] for r in rows)
@@ -99,8 +113,9 @@ def main() -> int:
     ticks = sim * 500.0
     # "other" (the wall time outside the stages) in parts; "loop" is what remains (the control
     # loop's own code, the clock, the events and the progress hook).
-    parts = ("kinematics", "encoders", "servo_commands", "log")
-    other = {k: sum(r["time_split_s"]["other"][k] for r in rows) for k in parts}
+    parts = ("kinematics", "encoders", "servo_commands", "log", "arm_state_record")
+    # .get: a tree before the arm-state record was timed apart counts it in "loop".
+    other = {k: sum(r["time_split_s"]["other"].get(k, 0.0) for r in rows) for k in parts}
     other["loop"] = wall - sum(split.values()) - sum(other.values())
     frames = sum(r["estimation_split_s"]["mocap_frames"] for r in rows)
     replans = sum(r["estimation_split_s"]["replans"] for r in rows)
@@ -140,6 +155,9 @@ def main() -> int:
         "loop_tick_over_physics_step": float(np.median(ratios)),
         "loop_tick_over_physics_step_per_seed": ratios,
         "loop_tick_over_physics_step_cpu": float(np.median(ratios_cpu)),
+        # The same from the ticks' own CPU time (without the run's set-up; the event hook that
+        # stamps it costs ~0.3 us a tick).
+        "loop_tick_over_physics_step_loop_cpu": float(np.median(ratios_loop_cpu)),
         "load_average": {"start": list(load_start), "end": list(os.getloadavg())},
         # The physics stage against the bare mj_steps it makes (1 = no overhead).
         "physics_stage_over_its_mj_steps": (split["physics"] / ticks) / (step * 1000.0 / 500.0),
@@ -161,7 +179,8 @@ def main() -> int:
         print(f"CPU: {result['cpu_model']} ({result['cpu_count']} cores)")
         print(f"  load average {load_start[0]:.2f} at the start, {os.getloadavg()[0]:.2f} at the end")
         print(f"  one control tick = {result['loop_tick_over_physics_step']:.1f} mj_steps (median of the seeds; "
-              f"CPU time: {result['loop_tick_over_physics_step_cpu']:.1f})")
+              f"CPU time: {result['loop_tick_over_physics_step_cpu']:.1f} with the set-up, "
+              f"{result['loop_tick_over_physics_step_loop_cpu']:.1f} the ticks alone)")
         print(f"  mj_step {1e6 * step:.1f} us; one control tick = {(wall / ticks) / step:.1f} mj_steps: "
               + ", ".join(f"{k} {v:.1f}" for k, v in result["loop_tick_split_in_physics_steps"].items()))
         print("  of which other: " + ", ".join(f"{k} {v:.1f}" for k, v in result["other_split_in_physics_steps"].items()))

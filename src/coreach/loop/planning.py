@@ -54,10 +54,13 @@ class Kinematics(Protocol):
 
 @dataclass
 class PlanningTimers:
-    """CPU time [s] of the planner and the IK."""
+    """Time [s] of the planner (with the arm-state filter's estimate), the IK, and the
+    arm-state filter's record of each commanded pose (:meth:`PlanningStage.settle`, after the
+    send)."""
 
     planner: float = 0.0
     ik: float = 0.0
+    settle: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -166,8 +169,10 @@ class PlanningStage:
         first if it was not called)."""
         c = self._commanded
         if c is not None:
+            t0 = time.perf_counter()
             self._commanded = None
             self.arm_filter.commanded(c[0], c[1], c[2])
+            self.timers.settle += time.perf_counter() - t0
 
     def resync(self) -> None:
         """The next IK solve starts from the measured angles (after a hold or a stop)."""

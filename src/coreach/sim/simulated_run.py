@@ -249,8 +249,10 @@ class SimulatedRun:
                 "planner": plan.timers.planner,
                 "estimation": est.timers.total,
                 # Parts of the rest of the wall time: the loop's forward kinematics of the
-                # measured arms, the port's encoder reads and servo set-points, the log row.
+                # measured arms, the port's encoder reads and servo set-points, the log row,
+                # the arm-state filter's record of each command (after its send).
                 "other": {
+                    "arm_state_record": plan.timers.settle,
                     "kinematics": self.stages.kinematics.time_s,
                     "encoders": self.robot.state_time_s,
                     "servo_commands": self.robot.command_time_s,
