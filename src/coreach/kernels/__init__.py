@@ -30,6 +30,8 @@ One submodule per concept:
 - :mod:`~coreach.kernels.world`: the simulated world's per-physics-step drag on the rod.
 - :mod:`~coreach.kernels.interpolator`: the virtual cell's set-point interpolator (pass-through
   test, delayed point).
+- :mod:`~coreach.kernels.object_state`: the control loop's object state carried between
+  motion-capture frames.
 
 Every submodule is self-contained: no compiled function calls a compiled function of another
 file. numba's ``cache=True`` keys a function's cached machine code on its own source file (path,
@@ -43,7 +45,7 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import arm_state, clearance, ds, flight, frames, interpolator, joints, release, track, track_query, workspace, world
+from coreach.kernels import arm_state, clearance, ds, flight, frames, interpolator, joints, object_state, release, track, track_query, workspace, world
 from coreach.kernels.arm_state import *  # noqa: F403
 from coreach.kernels.clearance import *  # noqa: F403
 from coreach.kernels.ds import *  # noqa: F403
@@ -51,13 +53,14 @@ from coreach.kernels.flight import *  # noqa: F403
 from coreach.kernels.frames import *  # noqa: F403
 from coreach.kernels.interpolator import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
+from coreach.kernels.object_state import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
 from coreach.kernels.track_query import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator)
+MODULES = (ds, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator, object_state)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

@@ -7,7 +7,8 @@ Per tick (:class:`EstimationStage`):
 2. :meth:`EstimationStage.estimate`: at a tick with a new frame the tracker is queried for the
    object state now; between frames (about two ticks at 240 Hz and 500 Hz) the last state is
    propagated with its own acceleration and angular velocity, which is what the tracker's model
-   would return, for a fraction of the cost of a query;
+   would return, for a fraction of the cost of a query
+   (``coreach.kernels.propagate_object_state``);
 3. :meth:`EstimationStage.replan`: at a new frame, every ``replan_every``-th frame (every frame
    until the first feasible one), the intercept search runs on the tracker's predicted path over
    ``prediction_times`` (``coreach.workspace.InterceptPlanner.replan``, Eq. 4-6 of the
@@ -25,14 +26,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach.exceptions import ConfigurationError
 from coreach.loop.ports import ObjectSample
-from coreach.so3 import quat_exp_times
 from coreach.state import ObjectState
 
 __all__ = ["EstimationStage", "EstimationTimers", "PREDICTION_TIMES", "PropagatedState"]
 
 Array = NDArray[np.float64]
+
+kernels = lazy_module("coreach.kernels")
 
 PREDICTION_TIMES = np.arange(1, 81) * 0.01
 """Look-ahead times [s] of the predicted path handed to the intercept search (0.8 s at 10 ms;
@@ -170,16 +173,13 @@ class EstimationStage:
             out: ObjectState | PropagatedState = state
         else:
             s0 = self._state
-            h = t - s0.time
-            out = PropagatedState(
-                s0.position + h * s0.velocity + 0.5 * h * h * s0.acceleration,
-                quat_exp_times(h * s0.angular_velocity, s0.orientation),
-                s0.velocity + h * s0.acceleration,
-                s0.acceleration,
-                s0.angular_velocity,
-                s0.angular_acceleration,
-                t,
+            # Fresh arrays each tick (a caller may keep the state), filled in one compiled pass.
+            buf = np.empty(10)
+            p, q, v = buf[0:3], buf[3:7], buf[7:10]
+            kernels.propagate_object_state(
+                s0.position, s0.orientation, s0.velocity, s0.acceleration, s0.angular_velocity, t - s0.time, p, q, v
             )
+            out = PropagatedState(p, q, v, s0.acceleration, s0.angular_velocity, s0.angular_acceleration, t)
         self.timers.total += time.perf_counter() - t0
         return out
 
