@@ -412,3 +412,75 @@ def test_search_intercept_equals_the_rules_it_fused(seed: int) -> None:
         for a, b in zip(out, ref[4]):
             np.testing.assert_array_equal(a, b)
     assert rules == {kernels.SEARCH_NONE, kernels.SEARCH_EARLIEST, kernels.SEARCH_NEAREST_PREVIOUS}
+
+
+def _replan_twin(c, q_reach, now, horizon, best_effort, has_prev, t_prev, p_prev, a_prev, hysteresis, margin):  # type: ignore[no-untyped-def]
+    """InterceptPlanner.replan as written before the fused call: replan_fault and the window,
+    search_intercept on it, else the fallback of the old ``_infeasible`` (the previous intercept
+    with the orientation of the first sample at or after it; the best-scoring frame; the sample
+    nearest now) and its targets by intercept_pose."""
+    A, n = c["assignments"].shape
+    window = np.zeros(2, dtype=np.int64)
+    code = kernels.replan_fault(now, horizon, c["p_ee"], c["t"], c["p"], c["q"], 1e6, window)
+    if code != kernels.PATH_OK:
+        return code, None
+    lo, hi = window
+    t, p, q = c["t"][lo:hi], c["p"][lo:hi], c["q"][lo:hi]
+    out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+    if hi > lo:
+        sub = dict(c, t=t, p=p, q=q)
+        rule, ref = _search_intercept_twin(sub, q_reach, has_prev, p_prev, a_prev, hysteresis, 16, True, now, 0.05, margin)
+        if ref is not None:
+            return code, (rule, *ref[:4], ref[4])
+    if has_prev:
+        i = min(int(np.searchsorted(c["t"], t_prev)), c["t"].shape[0] - 1)
+        rule, a, t_star, pose = kernels.REPLAN_PREVIOUS, a_prev, t_prev, (p_prev, c["q"][i])
+    elif best_effort and hi > lo:
+        k, a = kernels.best_scoring_frame(t, p, q, 8, c["p_reach"], c["checked"], c["assignments"], c["W"],
+                                          c["counts"], c["thresholds"])
+        rule, t_star, pose = kernels.REPLAN_BEST_SCORE, t[k], (p[k], q[k])
+    else:
+        i = int(np.argmin(np.abs(c["t"] - now)))
+        rule, a, t_star, pose = kernels.REPLAN_NEAREST_NOW, 0, c["t"][i], (c["p"][i], c["q"][i])
+    score, _ = kernels.intercept_pose(
+        *pose, c["assignments"][a], c["p_reach"], q_reach, c["checked"], c["p_ee"], c["inv_speed"],
+        (t_star - now) - 0.05, True, c["W"], c["counts"], c["thresholds"], *out,
+    )
+    return code, (rule, -1, a, t_star, score, out)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_replan_intercept_equals_the_steps_it_fused(seed: int) -> None:
+    c = _search_case(seed, m=80)
+    for key in ("t", "p", "q"):
+        c[key].setflags(write=False)  # a path's arrays
+    rng = np.random.default_rng(seed)
+    q_reach = _unit(rng, c["p_reach"].shape[0])
+    A, n = c["assignments"].shape
+    rules = set()
+    for trial in range(30):
+        has_prev = trial % 3 != 0
+        t_prev = float(rng.uniform(0.0, 1.0))
+        p_prev = c["p"][int(rng.integers(0, 80))] + rng.normal(size=3) * 0.05
+        a_prev = int(rng.integers(0, A))
+        hysteresis, margin = float(rng.choice([0.0, 0.1, 0.5])), float(rng.choice([0.0, np.inf]))
+        now = float(rng.choice([-0.5, 0.0, 0.3, 0.9, 2.0, np.nan]))
+        horizon, best_effort = float(rng.choice([0.05, 1.0])), bool(trial % 2)
+        ok, worst = np.empty(A, dtype=np.bool_), np.empty(A)
+        out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+        got = kernels.replan_intercept(
+            now, horizon, True, True, best_effort, 8, c["t"], c["p"], c["q"], c["t"], c["p"], c["q"], 1e6,
+            np.zeros(2, dtype=np.int64), has_prev, t_prev, p_prev, a_prev, hysteresis, 16, True, 0.05, margin,
+            c["p_reach"], q_reach, c["checked"], c["p_ee"], c["inv_speed"], c["assignments"], c["W"], c["counts"],
+            c["thresholds"], c["min_score"], ok, worst, *out, np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+        )
+        code, ref = _replan_twin(c, q_reach, now, horizon, best_effort, has_prev, t_prev, p_prev, a_prev, hysteresis, margin)
+        assert got[0] == code
+        if ref is None:
+            rules.add("fault")
+            continue
+        rules.add(got[1])
+        assert got[1:6] == ref[:5]
+        for a, b in zip(out, ref[5]):
+            np.testing.assert_array_equal(a, b)
+    assert {kernels.REPLAN_PREVIOUS, kernels.REPLAN_NEAREST_NOW, "fault"} <= rules

@@ -21,7 +21,8 @@ __all__ = [
     "replan_fault", "mixture_log_likelihood", "mixture_at", "path_fault", "first_feasible_frame", "time_uniform_frames",
     "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame", "intercept_pose",
     "segment_projections", "intercept_at_frame", "search_intercept", "SEARCH_NONE", "SEARCH_EARLIEST",
-    "SEARCH_NEAREST_PREVIOUS", "reaching_points", "own_points_in_time",
+    "SEARCH_NEAREST_PREVIOUS", "reaching_points", "own_points_in_time", "replan_intercept", "REPLAN_PREVIOUS",
+    "REPLAN_BEST_SCORE", "REPLAN_NEAREST_NOW",
 ]
 
 
@@ -654,6 +655,119 @@ def search_intercept(
     return rule, k, a, t_star, score
 
 
+REPLAN_PREVIOUS, REPLAN_BEST_SCORE, REPLAN_NEAREST_NOW = 3, 4, 5
+"""Rules of :func:`replan_intercept` past :func:`search_intercept`'s, when no frame is feasible:
+the previous intercept kept (still ahead), the best-scoring frame (best effort), the path
+sample nearest ``now``."""
+
+
+@numba.njit(cache=True)
+def replan_intercept(
+    now: float, horizon: float, check: bool, use_window: bool, best_effort: bool, best_effort_per_pass: int,
+    times: np.ndarray, positions: np.ndarray, orientations: np.ndarray,
+    t_f: np.ndarray, p_f: np.ndarray, q_f: np.ndarray, bound: float, window: np.ndarray,
+    has_previous: bool, t_previous: float, p_previous: np.ndarray, a_previous: int,
+    hysteresis: float, per_pass: int, refine: bool, reaction_time: float, assignment_margin: float,
+    p_reach: np.ndarray, q_reach: np.ndarray, checked: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray,
+    assignments: np.ndarray, feature_weights: np.ndarray, n_components: np.ndarray, thresholds: np.ndarray,
+    min_score: float, ok: np.ndarray, worst: np.ndarray, p_object: np.ndarray, q_object: np.ndarray,
+    p_targets: np.ndarray, q_targets: np.ndarray, scores: np.ndarray, slack: np.ndarray,
+    t_c: np.ndarray, p_c: np.ndarray, q_c: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """One re-plan of :class:`coreach.workspace.intercept.InterceptPlanner` in one call.
+
+    1. With ``check``: :func:`replan_fault` of ``now`` [s], ``p_ee`` and the path ``times``,
+       ``positions``, ``orientations``; a fault code is returned at once (nothing written but
+       ``window``).
+    2. The frames: with ``use_window`` the path's samples in ``window`` (:func:`replan_fault`'s,
+       ``[now, now + horizon]``), else ``t_f``, ``p_f``, ``q_f`` (the caller's resampled path).
+    3. :func:`search_intercept` on them (``has_previous``: the previous intercept at
+       ``t_previous`` >= ``now``, at ``p_previous`` with assignment ``a_previous``).
+    4. No frame feasible: the previous intercept's position (``t_previous``, orientation of the
+       first path sample at or after it, :data:`REPLAN_PREVIOUS`) if there is one; else with
+       ``best_effort`` and frames, :func:`best_scoring_frame` (``best_effort_per_pass`` frames a
+       pass, :data:`REPLAN_BEST_SCORE`); else the path sample nearest ``now`` (the first of
+       equals, assignment 0, :data:`REPLAN_NEAREST_NOW`); its targets by :func:`intercept_pose`
+       (timed).
+
+    Returns:
+        ``(code, rule, frame, assignment, t*, score, first)``: ``code`` :data:`PATH_OK` or the
+        fault; ``rule`` a ``SEARCH_*`` or ``REPLAN_*`` rule; ``frame`` the found frame's index
+        among the frames (-1 for a fallback), ``first`` the index of the first frame in the path
+        (``window[0]``, 0 without ``use_window``).
+    """
+    if check:
+        code = replan_fault(now, horizon, p_ee, times, positions, orientations, bound, window)
+        if code != PATH_OK:
+            return code, SEARCH_NONE, -1, 0, 0.0, 0.0, 0
+    # Two calls, not one with either frames: a path's arrays are read-only, resampled ones not.
+    if use_window:
+        lo, hi = window[0], window[1]
+        rule, k, a, t_star, score = _replan_on_frames(
+            times[lo:hi], positions[lo:hi], orientations[lo:hi], now, best_effort, best_effort_per_pass, times,
+            positions, orientations, has_previous, t_previous, p_previous, a_previous, hysteresis, per_pass, refine,
+            reaction_time, assignment_margin, p_reach, q_reach, checked, p_ee, inv_speed, assignments,
+            feature_weights, n_components, thresholds, min_score, ok, worst, p_object, q_object, p_targets,
+            q_targets, scores, slack, t_c, p_c, q_c,
+        )
+        return PATH_OK, rule, k, a, t_star, score, lo
+    rule, k, a, t_star, score = _replan_on_frames(
+        t_f, p_f, q_f, now, best_effort, best_effort_per_pass, times, positions, orientations, has_previous,
+        t_previous, p_previous, a_previous, hysteresis, per_pass, refine, reaction_time, assignment_margin, p_reach,
+        q_reach, checked, p_ee, inv_speed, assignments, feature_weights, n_components, thresholds, min_score, ok,
+        worst, p_object, q_object, p_targets, q_targets, scores, slack, t_c, p_c, q_c,
+    )
+    return PATH_OK, rule, k, a, t_star, score, 0
+
+
+@numba.njit(cache=True)
+def _replan_on_frames(
+    t, p, q, now, best_effort, best_effort_per_pass, times, positions, orientations, has_previous, t_previous,
+    p_previous, a_previous, hysteresis, per_pass, refine, reaction_time, assignment_margin, p_reach, q_reach,
+    checked, p_ee, inv_speed, assignments, feature_weights, n_components, thresholds, min_score, ok, worst,
+    p_object, q_object, p_targets, q_targets, scores, slack, t_c, p_c, q_c,
+):  # type: ignore[no-untyped-def]
+    """Steps 3 and 4 of :func:`replan_intercept` on the frames ``t, p, q``; returns ``(rule,
+    frame, assignment, t*, score)``."""
+    if t.shape[0] > 0:
+        rule, k, a, t_star, score = search_intercept(
+            t, p, q, has_previous, p_previous, a_previous, hysteresis, per_pass, refine, now, reaction_time,
+            assignment_margin, p_reach, q_reach, checked, p_ee, inv_speed, assignments, feature_weights,
+            n_components, thresholds, min_score, ok, worst, p_object, q_object, p_targets, q_targets, scores,
+            slack, t_c, p_c, q_c,
+        )
+        if rule != SEARCH_NONE:
+            return rule, k, a, t_star, score
+    # The fallback pose, copied (its source arrays differ in type from branch to branch).
+    pose_p, pose_q = np.empty(3), np.empty(4)
+    m = times.shape[0]
+    if has_previous:
+        rule, a, t_star = REPLAN_PREVIOUS, a_previous, t_previous
+        i = min(np.searchsorted(times, t_previous, side="left"), m - 1)
+        pose_p[:] = p_previous
+        pose_q[:] = orientations[i]
+    elif best_effort and t.shape[0] > 0:
+        k, a = best_scoring_frame(
+            t, p, q, best_effort_per_pass, p_reach, checked, assignments, feature_weights, n_components, thresholds,
+        )
+        rule, t_star = REPLAN_BEST_SCORE, t[k]
+        pose_p[:] = p[k]
+        pose_q[:] = q[k]
+    else:
+        i = 0
+        for j in range(1, m):  # numpy's argmin of |times - now|: the first of equals
+            if abs(times[j] - now) < abs(times[i] - now):
+                i = j
+        rule, a, t_star = REPLAN_NEAREST_NOW, 0, times[i]
+        pose_p[:] = positions[i]
+        pose_q[:] = orientations[i]
+    score, _ = intercept_pose(
+        pose_p, pose_q, assignments[a], p_reach, q_reach, checked, p_ee, inv_speed, (t_star - now) - reaction_time,
+        True, feature_weights, n_components, thresholds, p_object, q_object, p_targets, q_targets, scores, slack,
+    )
+    return rule, -1, a, t_star, score
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache): the mixture over contiguous and strided points, the search for writable and read-only
@@ -693,6 +807,14 @@ def warm_up() -> None:
                 tt, pp, qq, has_previous, p[0], 0, 0.1, 3, True, 0.0, 0.0, 0.0, p_reach, q_reach, checked, p_ee,
                 inv_speed, perms, W, K, th, 0.0, ok, worst, np.empty(3), np.empty(4), np.empty((n, 3)),
                 np.empty((n, 4)), np.empty(n), np.empty(n), np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+            )
+        for use_window in (True, False):
+            frames = (tt, pp, qq) if use_window else (t, p, q)  # the path's own, or resampled
+            replan_intercept(
+                0.0, 1.0, use_window, use_window, True, 3, tt, pp, qq, *frames, 1e6, np.zeros(2, dtype=np.int64),
+                not use_window, 0.5, p[0], 0, 0.1, 3, True, 0.0, 0.0, p_reach, q_reach, checked, p_ee, inv_speed,
+                perms, W, K, th, 0.0, ok, worst, np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)),
+                np.empty(n), np.empty(n), np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
             )
         for refine in (True, False):
             intercept_at_frame(

@@ -227,13 +227,15 @@ class InterceptPlanner:
         self._thresholds = np.array([ws.threshold for ws in models], dtype=np.float64)
         self._previous: _Previous | None = None
         self.rejected_inputs = 0
-        # Scratch of the compiled search (kernels.search_intercept): the found frame's feasibility
+        # Scratch of the compiled search (kernels.replan_intercept): the found frame's feasibility
         # and smallest score per assignment, the two segment projections of the refined rule 2.
         self._ok = np.empty(perms.shape[0], dtype=np.bool_)
         self._worst = np.empty(perms.shape[0])
         self._projections = (np.empty(2), np.empty((2, 3)), np.empty((2, 4)))
         self._no_point = np.zeros(3)
         self._window = np.zeros(2, dtype=np.int64)
+        # The frames of a resampled search that found none within the horizon.
+        self._no_frames = (np.empty(0), np.empty((0, 3)), np.empty((0, 4)))
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -290,54 +292,58 @@ class InterceptPlanner:
                 now = float(now)
             except (TypeError, ValueError, ArithmeticError) as exc:
                 raise InvalidInputError("now", now, "a real number [s]") from exc
-        # The input checks and the horizon's frames in one compiled call (kernels.replan_fault).
-        times = path.times
+        times, positions, orientations = path.times, path.positions, path.orientations
         problem = _path_shape_problem(path)
-        if problem is None:
-            window = self._window
-            code = kernels.replan_fault(
-                now, cfg.horizon, p_ee, times, path.positions, path.orientations, MAX_POSITION, window
-            )
-            if code == kernels.REPLAN_INPUT_FAULT:
-                return self._rejected(p_ee, now, "non-finite now or end-effector position beyond MAX_POSITION")
-            problem = _PATH_PROBLEMS.get(code)
-        elif not (math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION):
-            return self._rejected(p_ee, now, "non-finite now or end-effector position beyond MAX_POSITION")
         if problem is not None:
+            if not (math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION):
+                return self._rejected(p_ee, now, _INPUT_PROBLEM)
             return self._rejected(p_ee, now, problem)
-
-        if cfg.time_step is None:
-            lo, hi = int(window[0]), int(window[1])
-            if hi <= lo:
-                return self._infeasible(path, None, p_ee, now)
-            t = times[lo:hi]
-            p_obj = path.positions[lo:hi]
-            q_obj = path.orientations[lo:hi]
-        else:
-            frames = _resample(path, now, cfg.horizon, cfg.time_step)
-            if frames is None:
-                return self._infeasible(path, None, p_ee, now)
-            t, p_obj, q_obj = frames
+        window = self._window
+        use_window = cfg.time_step is None
+        # The frames searched: the path's own samples within the horizon (found by the compiled
+        # call), or the path resampled at ``time_step`` (checked first: resampling bad values
+        # would be meaningless).
+        frames = (times, positions, orientations)
+        if not use_window:
+            code = kernels.replan_fault(now, cfg.horizon, p_ee, times, positions, orientations, MAX_POSITION, window)
+            if code != kernels.PATH_OK:
+                return self._rejected(p_ee, now, _PATH_PROBLEMS.get(code, _INPUT_PROBLEM))
+            frames = _resample(path, now, cfg.horizon, cfg.time_step) or self._no_frames
         prev = self._previous
         if prev is not None and prev.t < now:
             prev = None
-        # Rules 1-3 and the targets in one compiled call (kernels.search_intercept).
+        # The checks, rules 1-3, the fallback when nothing is feasible and the targets, in one
+        # compiled call (kernels.replan_intercept).
         p_object, q_object = np.empty(3), np.empty(4)
         p_targets, q_targets = np.empty((n, 3)), np.empty((n, 4))
         scores, slack = np.empty(n), np.empty(n)
-        rule_code, k, a, t_star, score = kernels.search_intercept(
-            t, p_obj, q_obj, prev is not None, prev.p_object if prev is not None else self._no_point,
+        code, rule_code, k, a, t_star, score, first = kernels.replan_intercept(
+            now, cfg.horizon, use_window, use_window, best_effort, max(8, cfg.frames_per_pass // 2), times,
+            positions, orientations, *frames, MAX_POSITION, window, prev is not None,
+            prev.t if prev is not None else 0.0, prev.p_object if prev is not None else self._no_point,
             prev.assignment_index if prev is not None else 0, cfg.hysteresis_distance, cfg.frames_per_pass,
-            cfg.refine, now, cfg.reaction_time, cfg.assignment_margin, self.p_reach_in_object,
-            self.q_reach_in_object, self._checked, p_ee, self._inv_speed, self.assignments, self._feature_weights,
-            self._n_components, self._thresholds, cfg.min_score, self._ok, self._worst,
-            p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
+            cfg.refine, cfg.reaction_time, cfg.assignment_margin, self.p_reach_in_object, self.q_reach_in_object,
+            self._checked, p_ee, self._inv_speed, self.assignments, self._feature_weights, self._n_components,
+            self._thresholds, cfg.min_score, self._ok, self._worst, p_object, q_object, p_targets, q_targets,
+            scores, slack, *self._projections,
         )
-        if rule_code == kernels.SEARCH_NONE:
-            return self._infeasible(path, (t, p_obj, q_obj) if best_effort else None, p_ee, now)
-        rule = "nearest_previous" if rule_code == kernels.SEARCH_NEAREST_PREVIOUS else "earliest"
+        if code != kernels.PATH_OK:
+            return self._rejected(p_ee, now, _PATH_PROBLEMS.get(code, _INPUT_PROBLEM))
         assignment = self.assignments[a]
+        if rule_code not in (kernels.SEARCH_EARLIEST, kernels.SEARCH_NEAREST_PREVIOUS):
+            # Nothing feasible: the previous intercept, the best-scoring frame or the sample
+            # nearest now (the remembered intercept is not replaced).
+            return InterceptResult(
+                status=InterceptStatus.NO_FEASIBLE_INTERCEPT, t_intercept=float(t_star), p_object_in_world=p_object,
+                q_object_in_world=q_object, p_targets_in_world=p_targets, q_targets_in_world=q_targets,
+                assignment=assignment.copy(), score=score, time_slack=slack,
+                rule="previous" if rule_code == kernels.REPLAN_PREVIOUS else "best_score",
+            )
+        rule = "nearest_previous" if rule_code == kernels.SEARCH_NEAREST_PREVIOUS else "earliest"
         if rule_code == kernels.SEARCH_EARLIEST and cfg.lead_time > 0.0:
+            if use_window:
+                frames = (times[first : window[1]], positions[first : window[1]], orientations[first : window[1]])
+            t, p_obj, q_obj = frames
             k_lead = self._lead_frame(k, a, t, p_obj, q_obj, p_ee, now)
             if k_lead > k:
                 rule = "earliest_lead"
@@ -414,41 +420,6 @@ class InterceptPlanner:
             rule=rule,
         )
 
-    def _infeasible(
-        self,
-        path: PredictedPath,
-        frames: tuple[Array, Array, Array] | None,
-        p_ee: Array,
-        now: float,
-    ) -> InterceptResult:
-        """The NO_FEASIBLE_INTERCEPT result; with ``frames`` (best effort) the best-scoring one."""
-        status = InterceptStatus.NO_FEASIBLE_INTERCEPT
-        prev = self._previous
-        if prev is not None and math.isfinite(now) and prev.t >= now:
-            # Keep the remembered pose; the orientation comes from the nearest path sample.
-            i = min(int(np.searchsorted(path.times, prev.t)), len(path) - 1)
-            return self._make_result(
-                status, prev.t, prev.p_object, path.orientations[i], prev.assignment_index,
-                p_ee, now, "previous",
-            )
-        if frames is not None:
-            t, p_obj, q_obj = frames
-            # Pass by pass, around the best frame of each pass, half the frames a pass of the
-            # search (a NaN score never wins).
-            k, a = kernels.best_scoring_frame(
-                t, p_obj, q_obj, max(8, self.config.frames_per_pass // 2), self.p_reach_in_object, self._checked,
-                self.assignments, self._feature_weights, self._n_components, self._thresholds,
-            )
-            return self._make_result(
-                status, float(t[k]), p_obj[k], q_obj[k], int(a), p_ee, now, "best_score"
-            )
-        # Nothing inside the horizon: report the path sample closest to now.
-        i = int(np.argmin(np.abs(path.times - now))) if math.isfinite(now) else 0
-        return self._make_result(
-            status, float(path.times[i]), path.positions[i], path.orientations[i], 0,
-            p_ee, now, "best_score",
-        )
-
     def _rejected(self, p_ee: Array, now: float, why: str) -> InterceptResult:
         """NO_FEASIBLE_INTERCEPT for a bad measurement, with finite poses; memory unchanged."""
         self.rejected_inputs += 1
@@ -468,6 +439,8 @@ class InterceptPlanner:
             status, t_star, p_star, np.array([1.0, 0.0, 0.0, 0.0]), 0, p_ee, now, "rejected", timed
         )
 
+
+_INPUT_PROBLEM = "non-finite now or end-effector position beyond MAX_POSITION"
 
 _PATH_PROBLEMS = {
     1: "non-finite path times or orientations",
