@@ -14,13 +14,18 @@ figure.
 ``--per-tick`` (with ``--old``) alternates the implementations tick by tick instead of round by
 round, each chained on its own commands, and reports the thread CPU time per tick over all ticks
 and apart for the sweep (no collision rows) and the approach (collision rows); on a loaded
-machine this is the figure that resolves a few per cent. It also checks that every
+machine this is the figure that resolves a few per cent. Each tick also times the same-process
+peers, a bare ``mj_step`` of the simulated cell and the IK model's ``mj_kinematics`` plus
+``mj_comPos`` (what ``mink.Configuration.update`` runs), so that each implementation's tick is
+also given in those units (``*_over_mj_step``, ``*_over_fk``). It also checks that every
 implementation ends each round at the same command, to the bit.
 
 ``--old PATH`` also times another implementation (a file or a package directory defining
 ``IKConfig`` and ``MultiArmIK`` with the same interface, e.g. a copy of an earlier
 ``coreach/robots/ik.py`` or ``coreach/robots/ik/`` kept outside the repository), alternated
-round by round with the current one; ``--old`` may be given twice (``old``, ``old2``).
+round by round with the current one; ``--old`` may be given twice (``old``, ``old2``). Only the
+IK package is swapped: both use the installed ``coreach.kernels``, so a change of a kernel is
+compared by running this benchmark on each tree instead (``PYTHONPATH=<tree>/src``).
 """
 
 from __future__ import annotations
@@ -105,6 +110,12 @@ def _per_tick(modules: dict[str, ModuleType], cfg: CellConfig, targets, rounds: 
     """Thread CPU time [us] per tick of each implementation, alternated tick by tick (the order
     turned every round), as means over all ticks, the sweep and the approach."""
     cpu: dict[str, list[int]] = {name: [] for name in modules}
+    peers: dict[str, list[int]] = {"mj_step": [], "fk": []}
+    sim = Cell.build(cfg)
+    sim_data = mujoco.MjData(sim.model)
+    sim.reset(sim_data)
+    fk_model = Cell.build(cfg, kinematic_only=True).model
+    fk_data = mujoco.MjData(fk_model)
     same = True
     for r in range(rounds):
         iks = {n: m.MultiArmIK(cfg, m.IKConfig(**OPTIONS)) for n, m in modules.items()}
@@ -116,17 +127,30 @@ def _per_tick(modules: dict[str, ModuleType], cfg: CellConfig, targets, rounds: 
                 t0 = time.thread_time_ns()
                 iks[name].solve_chained(p, quat, DT)
                 cpu[name].append(time.thread_time_ns() - t0)
+            t0 = time.thread_time_ns()
+            mujoco.mj_step(sim.model, sim_data)
+            t1 = time.thread_time_ns()
+            mujoco.mj_kinematics(fk_model, fk_data)
+            mujoco.mj_comPos(fk_model, fk_data)
+            t2 = time.thread_time_ns()
+            peers["mj_step"].append(t1 - t0)
+            peers["fk"].append(t2 - t1)
         finals = [ik.solve_chained(*targets[-1], DT).q_next for ik in iks.values()]
         same = same and all(np.array_equal(finals[0], f) for f in finals[1:])
     n = len(targets) - 1
     sweep = np.tile(np.arange(n) < len(targets) // 2 - 1, rounds)
-    out: dict = {"same_commands": same}
+    step = float(np.mean(peers["mj_step"])) / 1e3
+    fk = float(np.mean(peers["fk"])) / 1e3
+    out: dict = {"same_commands": same, "peer_mj_step_cpu_us": step, "peer_fk_cpu_us": fk}
     for name, ts in cpu.items():
         t = np.array(ts) / 1e3
         out[name] = {
             "cpu_us_per_tick": float(t.mean()),
             "cpu_us_per_tick_sweep": float(t[sweep].mean()),
             "cpu_us_per_tick_approach": float(t[~sweep].mean()),
+            "cpu_us_per_tick_p50": float(np.median(t)),
+            "ik_tick_over_mj_step": float(t.mean()) / step,
+            "ik_tick_over_fk": float(t.mean()) / fk,
         }
     return out
 
@@ -175,11 +199,14 @@ def main() -> int:
             print(json.dumps(result, indent=2))
         else:
             print(f"CPU: {result['cpu']}; load average {result['load_average'][0]:.2f}; "
-                  f"same commands: {result['same_commands']}")
+                  f"same commands: {result['same_commands']}; peers (CPU): mj_step "
+                  f"{result['peer_mj_step_cpu_us']:.1f} us, mj_kinematics + mj_comPos "
+                  f"{result['peer_fk_cpu_us']:.2f} us")
             for name in modules:
                 r = result[name]
                 print(f"  {name:8s} CPU {r['cpu_us_per_tick']:6.1f} us/tick (sweep "
-                      f"{r['cpu_us_per_tick_sweep']:.1f}, approach {r['cpu_us_per_tick_approach']:.1f})")
+                      f"{r['cpu_us_per_tick_sweep']:.1f}, approach {r['cpu_us_per_tick_approach']:.1f})"
+                      f" = {r['ik_tick_over_mj_step']:.2f} mj_steps = {r['ik_tick_over_fk']:.1f} FKs")
             for key in result:
                 if key.startswith("current_over_"):
                     print(f"  {key}: {result[key]:.3f}")
