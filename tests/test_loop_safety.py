@@ -135,3 +135,70 @@ def test_bad_limits_are_refused_naming_the_field():
         CommandGuard(LIMITS, 0.0)
     with pytest.raises(ConfigurationError, match="stop_deceleration"):
         CommandGuard(LIMITS, DT, stop_deceleration=0.0)
+
+
+# --------------------------------------------------------------------------- acceleration bound
+ACCEL = 20.0  # [rad/s^2]
+
+
+def test_without_an_acceleration_bound_the_first_command_leaps_from_rest():
+    # The default (no bound): the IK's first moving command goes out at its own speed.
+    guard = CommandGuard(LIMITS, DT, speed_scale=0.8)
+    q0 = CellConfig.default().q_home
+    qd = 0.8 * 0.8 * LIMITS.speed
+    _, qd_out, _ = guard.check(q0 + qd * DT, qd, None, q0)
+    np.testing.assert_array_equal(qd_out, qd)
+    assert "acceleration_clipped" not in guard.counters.as_dict()
+
+
+def test_an_acceleration_bound_ramps_the_first_moving_command_up_from_rest():
+    guard = CommandGuard(LIMITS, DT, speed_scale=0.8, max_acceleration=ACCEL)
+    q0 = CellConfig.default().q_home
+    target_qd = 0.8 * 0.8 * LIMITS.speed
+    q_prev, qd_prev = q0.copy(), np.zeros(SHAPE)
+    for k in range(1, 200):
+        # The IK asks for the full speed at every tick, from where the last set-point was.
+        q_out, qd_out, _ = guard.check(q_prev + target_qd * DT, target_qd, None, q0)
+        assert np.all(np.abs(qd_out - qd_prev) <= ACCEL * DT * (1 + 1e-12))
+        step_speed = (q_out - q_prev) / DT
+        assert np.all(step_speed >= qd_prev - ACCEL * DT - 1e-9) and np.all(step_speed <= qd_prev + ACCEL * DT + 1e-9)
+        _safe(guard, q_out, qd_out)
+        q_prev, qd_prev = q_out, qd_out
+    # The ramp took each joint to the asked speed at ACCEL, no faster.
+    np.testing.assert_allclose(qd_prev, target_qd)
+    # Clipped on every tick before the fastest joint's band reached its asked speed.
+    ramp = target_qd.max() / (ACCEL * DT)
+    assert guard.counters.as_dict()["acceleration_clipped"] == int(np.ceil(ramp)) - 1
+
+
+def test_a_hold_brings_the_acceleration_bound_back_to_rest():
+    guard = CommandGuard(LIMITS, DT, max_acceleration=ACCEL)
+    q0 = CellConfig.default().q_home
+    qd = np.full(SHAPE, 0.01)
+    for _ in range(5):
+        q, _, _ = guard.check(q0 + qd * DT, qd, None, q0)
+    guard.hold(q, q0)
+    _, qd_out, _ = guard.check(q + 0.5 * DT, np.full(SHAPE, 0.5), None, q0)
+    np.testing.assert_allclose(qd_out, ACCEL * DT)
+
+
+@settings(max_examples=30, deadline=None)
+@given(commands=st.lists(st.tuples(_wild, _wild), min_size=1, max_size=5), q_meas=_sane)
+def test_with_an_acceleration_bound_every_command_is_still_safe_and_within_the_band(commands, q_meas):
+    guard = CommandGuard(LIMITS, DT, max_acceleration=ACCEL)
+    qd_prev = np.zeros(SHAPE)
+    for q, qd in commands:
+        held = guard.counters.held_nonfinite
+        q_out, qd_out, _ = guard.check(q, qd, None, q_meas)
+        _safe(guard, q_out, qd_out)
+        if guard.counters.held_nonfinite > held:
+            qd_prev = np.zeros(SHAPE)
+            continue
+        assert np.all(np.abs(qd_out - qd_prev) <= ACCEL * DT * (1 + 1e-12) + 1e-15)
+        qd_prev = qd_out
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf])
+def test_a_bad_acceleration_bound_is_refused_naming_it(bad):
+    with pytest.raises(ConfigurationError, match="max_acceleration"):
+        CommandGuard(LIMITS, DT, max_acceleration=bad)

@@ -9,7 +9,12 @@ set-point safe to send, and counts what it had to change:
 - a speed above its limit: clipped (``speed_clipped``);
 - a step from the previous tracking set-point (or, for the first one, from the measured joint
   angles) longer than the speed limit allows in one tick: shortened to that (``step_clipped``),
-  so that a jump of the IK between two solutions is not a speed.
+  so that a jump of the IK between two solutions is not a speed;
+- opt-in (``max_acceleration``, off by default): a tracking command's speed more than
+  ``max_acceleration * dt`` away from the last set-point's (zero after a hold or at the start),
+  or a step from the previous set-point outside what that speed band covers in one tick:
+  brought into the band (``extra["acceleration_clipped"]``). Without it the first moving
+  command steps from rest to whatever speed the IK asks for (up to the speed limit).
 
 A hold (:meth:`CommandGuard.hold`, zero speed) is checked for finiteness and range only: it is
 a position the robot's servos approach within their own speed limits, typically where the arm
@@ -114,6 +119,9 @@ class CommandGuard:
             simulation that places the arms at each IK solution).
         stop_deceleration: Deceleration [rad/s^2] of :meth:`brake`, per joint (n_arms, n_joints)
             or one value; default: each joint from its speed limit to rest in 0.2 s.
+        max_acceleration: Opt-in bound [rad/s^2] on the change of a tracking command's speed
+            from the last set-point's, per joint (n_arms, n_joints) or one value; None (the
+            default): no bound. See the module docstring.
     """
 
     def __init__(
@@ -124,6 +132,7 @@ class CommandGuard:
         speed_scale: float = 1.0,
         limit_step: bool = True,
         stop_deceleration: float | Array | None = None,
+        max_acceleration: float | Array | None = None,
     ) -> None:
         if not isinstance(limits, JointLimits):
             raise ConfigurationError("limits", limits, "a JointLimits")
@@ -147,11 +156,20 @@ class CommandGuard:
             if not np.all(np.isfinite(decel)) or not np.all(decel > 0.0):
                 raise ConfigurationError("stop_deceleration", stop_deceleration, "positive decelerations [rad/s^2]")
         self._decel_step = decel * self.dt
+        self._accel: Array | None = None
+        if max_acceleration is not None:
+            accel = np.broadcast_to(np.asarray(max_acceleration, dtype=np.float64), limits.shape).copy()
+            if not np.all(np.isfinite(accel)) or not np.all(accel > 0.0):
+                raise ConfigurationError("max_acceleration", max_acceleration, "positive accelerations [rad/s^2]")
+            self._accel = accel
         self._q_last: Array | None = None
         self._qd_last: Array | None = None
         # The reference of the step check: the last tracking set-point, None after a hold.
         self._track_ref: Array | None = None
         self.counters = GuardCounters()
+        if self._accel is not None:
+            # Only a guard with the bound reports its count: without it the counters are as before.
+            self.counters.extra["acceleration_clipped"] = 0
 
     @property
     def last(self) -> tuple[Array, Array] | None:
@@ -200,7 +218,8 @@ class CommandGuard:
         step_ref = None
         if self.limit_step and track:
             step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
-        if q_arr.shape == shape and qd_arr.shape == shape and kernels.command_within(
+        bound_acceleration = self._accel is not None and track
+        if not bound_acceleration and q_arr.shape == shape and qd_arr.shape == shape and kernels.command_within(
             # The common case in one compiled pass: NaN fails every comparison, so a command
             # that passes them is finite and needs no change.
             q_arr, qd_arr, self._mid, self._half, self._speed,
@@ -233,16 +252,35 @@ class CommandGuard:
                     c.step_clipped += 1
                     np.clip(step, -step_max, step_max, out=step)
                     q_out = ref + step
+        qd_out = qd_arr.copy()
+        if bound_acceleration:
+            q_out, qd_out = self._bound_acceleration(q_out, qd_out, step_ref, self.dt if dt is None else dt)
         if np.any(q_out < self._lower) or np.any(q_out > self._upper):
             c.position_clipped += 1
             np.clip(q_out, self._lower, self._upper, out=q_out)
-        qd_out = qd_arr.copy()
         if np.any(np.abs(qd_out) > self._speed):
             c.speed_clipped += 1
             np.clip(qd_out, -self._speed, self._speed, out=qd_out)
         self._q_last, self._qd_last = q_out, qd_out
         self._track_ref = q_out if track else None
         return q_out, qd_out, qdd
+
+    def _bound_acceleration(self, q: Array, qd: Array, step_ref: Array | None, h: float) -> tuple[Array, Array]:
+        """``q`` and ``qd`` brought into the speed band ``qd_last +- max_acceleration h`` (the
+        step from ``step_ref`` into ``h`` times that band), counted once if anything changed."""
+        v0 = self._qd_last if self._qd_last is not None else np.zeros_like(qd)
+        dv = self._accel * h  # type: ignore[operator]
+        lo, hi = v0 - dv, v0 + dv
+        changed = bool(np.any(qd < lo) or np.any(qd > hi))
+        qd = np.clip(qd, lo, hi)
+        if step_ref is not None:
+            step = q - step_ref
+            if np.any(step < lo * h) or np.any(step > hi * h):
+                changed = True
+                q = step_ref + np.clip(step, lo * h, hi * h)
+        if changed:
+            self.counters.extra["acceleration_clipped"] += 1
+        return q, qd
 
     def hold(self, q: Array, q_measured: Array) -> tuple[Array, Array]:
         """A hold of ``q`` [rad] at zero speed (finite, within the range)."""
