@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 from coreach.exceptions import ConfigurationError, InvalidInputError
 from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
 from coreach.live.endpoint import Address, resolve
+from coreach.live.natnet_frame import FrameReader
 from coreach.live.peer_clock import PeerClock
 from coreach.loop.ports import ObjectSample
 
@@ -368,8 +369,11 @@ class NatNetSource:
     polled without threads; frames are decoded by the ``natnet`` client package.
 
     The socket, the handshake and the keep-alives are this class's; the decoding of
-    ``NAT_SERVERINFO`` and ``NAT_FRAMEOFDATA`` is the package's (``natnet.ServerInfo``,
-    ``natnet.DataFrame``), so a decoder someone else wrote still checks our encoder. What reaches
+    ``NAT_SERVERINFO`` and ``NAT_FRAMEOFDATA`` is the package's (``natnet.ServerInfo``; the
+    frame's elements by ``natnet.FramePrefix``, ``natnet.RigidBody``, ``natnet.FrameSuffix`` and
+    the other lists' element decoders, walked by :class:`~coreach.live.natnet_frame.FrameReader`
+    instead of ``natnet.DataFrame``, which costs twice as much for the same bytes read), so a
+    decoder someone else wrote still checks our encoder. What reaches
     the decoder is bounded, because anyone on the host can send to the port and the package's
     decoder costs ~0.1-0.3 ms a datagram (its own client, polled, also sent a keep-alive for
     every datagram received: at 1 kHz of garbage the loop's tick ran out of its period):
@@ -438,6 +442,7 @@ class NatNetSource:
         self._last_time = -math.inf
         self._last_stamp = -math.inf
         self.server_info: object | None = None
+        self._reader: FrameReader | None = None
         self.counts = {
             "frames": 0,
             "malformed": 0,
@@ -502,10 +507,12 @@ class NatNetSource:
         buffer.pointer = 4
         try:
             info = self._natnet.ServerInfo.read_from_buffer(buffer, None)
+            reader = FrameReader(self._natnet, info.nat_net_protocol_version)
         except Exception:  # noqa: BLE001 - third-party decoder on untrusted input
             return
         self.server_info = info
         self._version = info.nat_net_protocol_version
+        self._reader = reader
 
     def _send(self, message_id: int, payload: bytes) -> None:
         if self._sock is None:
@@ -572,25 +579,17 @@ class NatNetSource:
         return out
 
     def _decode(self, data: bytes) -> tuple[float, int, Sequence[float], Sequence[float]] | None:
-        buffer = self._natnet.PacketBuffer(data)
-        buffer.pointer = 4
         self.counts["decoded"] += 1
+        assert self._reader is not None  # set with the server's version, before _connected
         try:
-            frame = self._natnet.DataFrame.read_from_buffer(buffer, self._version)
+            # The package's decoders on the fields this source uses (FrameReader): the frame
+            # number, the rigid bodies, the timestamp; the other lists read past, not kept.
+            number, body, stamp = self._reader.read(data, self._body_id)
+            stamp = float(stamp)
+            number = int(number)
         except Exception:  # noqa: BLE001 - third-party decoder on untrusted input
             self.counts["malformed"] += 1
             return None
-        return self._pose(frame)
-
-    def _pose(self, frame: object) -> tuple[float, int, Sequence[float], Sequence[float]] | None:
-        try:
-            stamp = float(frame.suffix.timestamp)  # type: ignore[attr-defined]
-            number = int(frame.prefix.frame_number)  # type: ignore[attr-defined]
-            bodies = frame.rigid_bodies  # type: ignore[attr-defined]
-        except (AttributeError, TypeError, ValueError):
-            self.counts["malformed"] += 1
-            return None
-        body = next((b for b in bodies if b.id_num == self._body_id), None)
         if body is None:
             self.counts["missing_body"] += 1
             return None
