@@ -26,7 +26,11 @@
    loop paces its ticks (``coreach.loop.clock``): a short sleep before each frame's calls
    (``FRAME_WAIT_S``; a loop sleeps until its next tick, so its calls start after a wake-up),
    the heap frozen after set-up, no automatic collection, the young generation collected
-   between frames (outside the timed calls).
+   between frames (outside the timed calls). ``search_cpu_us_*`` is the control loop's intercept
+   search as :meth:`coreach.loop.EstimationStage.replan` runs it (the tracker's prediction over
+   ``coreach.loop.estimation.PREDICTION_TIMES``, 80 look-aheads, then a re-plan without the
+   best-effort scoring, on a planner of its own), in thread CPU time per search; its peer in the
+   same loop is the tracker's update of one frame (``ratio_search_over_update``).
 
     python benchmarks/bench_predict.py [--json] [--throws N]
 """
@@ -182,7 +186,9 @@ def replan_cost(n_throws: int = 20) -> dict:
     flight = 0.56
     horizon = np.linspace(0.0, 1.0, 241)
     horizon_1k = np.linspace(0.0, 1.0, 1001)
-    replan_ns, single_ns, update_ns, predict_ns, cpu_ns = [], [], [], [], []
+    from coreach.loop.estimation import PREDICTION_TIMES
+
+    replan_ns, single_ns, update_ns, predict_ns, cpu_ns, search_ns = [], [], [], [], [], []
     # The collector as a control loop runs it (coreach.loop.clock.FixedRateClock): the set-up's
     # heap frozen, no automatic collection inside a call, the young generation collected between
     # frames.
@@ -215,6 +221,7 @@ def replan_cost(n_throws: int = 20) -> dict:
         p, q = observe(simulate_throw(t, throw), rng, 0.001)
         tracker = ObjectTracker(TrackerConfig(model="ballistic"))
         planner = InterceptPlanner(workspaces, p_reach, q_reach, np.full(2, 2.0), InterceptConfig(horizon=1.0))
+        stage_planner = InterceptPlanner(workspaces, p_reach, q_reach, np.full(2, 2.0), InterceptConfig(horizon=1.0))
         peers = {(f, b): make(64 if b == "bounded" else 100_000) for f, b in peer_ns}
         for k in range(t.shape[0]):
             gc.collect(0)  # the young generation, between frames (a control tick's slack time)
@@ -246,6 +253,13 @@ def replan_cost(n_throws: int = 20) -> dict:
             single_ns.append(time.perf_counter_ns() - a)
             cpu_ns.append(time.thread_time_ns() - c0)
             replan_ns.append(min(repeats + [single_ns[-1]]))
+            # The loop's search (EstimationStage.replan), after a wake-up as there.
+            gc.collect(0)
+            time.sleep(FRAME_WAIT_S)
+            c0 = time.thread_time_ns()
+            path_80 = tracker.predict(t[k] + PREDICTION_TIMES)
+            stage_planner.replan(path_80, float(t[k]), p_ee_in_world, best_effort=False)
+            search_ns.append(time.thread_time_ns() - c0)
             total += 1
             feasible += bool(result.feasible)
             path_1k = tracker.predict(t[k] + horizon_1k)
@@ -262,6 +276,7 @@ def replan_cost(n_throws: int = 20) -> dict:
     c_med, c_p99 = _percentiles(cpu_ns)
     u_med, u_p99 = _percentiles(update_ns)
     p_med, p_p99 = _percentiles(predict_ns)
+    q_med, q_p99 = _percentiles(search_ns)
     peers_us = {f"{f}_{b}": _percentiles(v) for (f, b), v in peer_ns.items()}
     return {
         # The headline figures are single calls, as a control loop makes them; the minimum over
@@ -283,6 +298,10 @@ def replan_cost(n_throws: int = 20) -> dict:
         "tracker_predict_us_median": p_med,
         "tracker_predict_us_p99": p_p99,
         "frame_budget_us": round(1e6 / RATE_HZ, 1),
+        # The control loop's search: prediction over 80 look-aheads and re-plan, thread CPU.
+        "search_cpu_us_median": q_med,
+        "search_cpu_us_p99": q_p99,
+        "ratio_search_over_update": round(q_med / u_med, 3),
         # Same-process peers, single calls [us] (median, p99): the bounded search (the default,
         # frames_per_pass 64) and a search of every frame, on 241-frame and 1001-frame paths.
         "replan_peers_us": {name: {"median": m, "p99": p} for name, (m, p) in peers_us.items()},
@@ -341,6 +360,11 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"tracker: update median {result['tracker_update_us_median']} us (p99 {result['tracker_update_us_p99']}), "
             f"predict 241 frames median {result['tracker_predict_us_median']} us (p99 {result['tracker_predict_us_p99']})"
+        )
+        print(
+            f"loop's intercept search (predict 80 look-aheads + re-plan, thread CPU): median "
+            f"{result['search_cpu_us_median']} us, p99 {result['search_cpu_us_p99']} us "
+            f"({result['ratio_search_over_update']} tracker updates)"
         )
         for name, v in result["replan_peers_us"].items():
             frames, bound = name.split("_")
