@@ -180,6 +180,7 @@ class MultiArmIK:
             model, self._qadr, self._dadr.size, cfg.limit_margin, v_max
         )
         self._qd_full = np.zeros(model.nv)
+        self._qd_is_full = isinstance(self._qvel, slice) and self._qvel == slice(0, model.nv)
         # The q (n_arms, n_joints) array the configuration was last updated at.
         self._at: Array | None = None
         self._last_q_next: Array | None = None
@@ -399,6 +400,9 @@ class MultiArmIK:
 
     def _full_dof(self, qd: Array) -> Array:
         """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints)."""
+        if self._qd_is_full:
+            # The arm joints are every dof, in order: qd's rows are the vector (a view).
+            return qd.reshape(-1)
         full = self._qd_full
         full[self._qvel] = qd.reshape(-1)
         return full
