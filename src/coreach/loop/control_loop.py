@@ -454,14 +454,14 @@ class ControlLoop:
             command = self._choose(t, state, obj, ee, fresh)
         if command is not None:
             self.robot.send_command(command)
-            sent_at = self.clock.now()
+            if fresh and command.mode is CommandMode.TRACK:
+                # Read at the send (before the profile's mark): the frame-to-command latency.
+                self._latency.append(self.clock.now() - est.latest_capture_time)
             if prof is not None:
                 prof.mark(_stages.SEND)
                 prof.sent()
             self.last_command = command
             self._sent_per_mode[command.mode] += 1
-            if fresh and command.mode is CommandMode.TRACK:
-                self._latency.append(sent_at - est.latest_capture_time)
         else:
             self._no_command += 1
         # What does not feed this tick's command: the arm-state filter's record of it.
