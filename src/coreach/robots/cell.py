@@ -264,11 +264,12 @@ class Cell:
 
     def q(self, data: mujoco.MjData) -> Array:
         """Joint angles (n_arms, n_joints) [rad]."""
-        return data.qpos[self.qpos_adr]
+        # take() gathers like fancy indexing (a copy), through a cheaper call (every tick).
+        return data.qpos.take(self.qpos_adr)
 
     def qd(self, data: mujoco.MjData) -> Array:
         """Joint speeds (n_arms, n_joints) [rad/s]."""
-        return data.qvel[self.dof_adr]
+        return data.qvel.take(self.dof_adr)
 
     def set_q(self, data: mujoco.MjData, q: ArrayLike, qd: ArrayLike | None = None) -> None:
         """Write joint angles (and speeds, default 0) and run forward kinematics."""
