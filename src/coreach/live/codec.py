@@ -140,8 +140,10 @@ class ShapeCodec:
 
     def state_arrays(self, values: bytearray) -> tuple[Array, Array]:
         """``(q, qd)``, each (n_arms, n_joints), over the bytes of :meth:`state_values`."""
-        both = np.frombuffer(values, dtype="<f8").reshape(2, *self.shape)
-        return both[0], both[1]
+        return (
+            np.ndarray(self.shape, "<f8", values, 0),
+            np.ndarray(self.shape, "<f8", values, 8 * self._n),
+        )
 
     def command(
         self,

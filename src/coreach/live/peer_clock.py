@@ -50,9 +50,15 @@ class PeerClock:
         self._window = math.inf
         if mode == "same":
             for _ in range(8):
-                self._read_offset()
+                self.observe(0.0, 0.0)
 
-    def _read_offset(self) -> None:
+    def observe(self, stamp: float, arrival: float) -> None:
+        """Record one packet's peer ``stamp`` and its local ``arrival`` time [s]."""
+        if self.mode == "estimate":
+            self.offset = min(self.offset, arrival - stamp)
+            return
+        if self.mode != "same":
+            return
         # Both clocks run at the same rate, so the offset is one constant. A single pair of
         # reads puts any preemption between them into every stamp (0.2 ms seen on a loaded
         # machine); bracketing the local read and keeping the narrowest bracket does not.
@@ -60,6 +66,8 @@ class PeerClock:
         # FixedRateClock reads 0.0 until its first tick, then counts from there): a bracket
         # that does not overlap the kept one proves the epoch moved, and the kept reading is
         # dropped (kept, it put every stamp 0.3 s in the future, mocap_to_command negative).
+        # In ``same`` mode the stamp and arrival are not used: each observation is one more
+        # bracketed reading of the offset (eight at construction).
         before = time.perf_counter()
         local = self._now()
         window = time.perf_counter() - before
@@ -68,13 +76,6 @@ class PeerClock:
         if window < self._window or moved:
             self._window = window
             self.offset = offset
-
-    def observe(self, stamp: float, arrival: float) -> None:
-        """Record one packet's peer ``stamp`` and its local ``arrival`` time [s]."""
-        if self.mode == "same":
-            self._read_offset()
-        elif self.mode == "estimate":
-            self.offset = min(self.offset, arrival - stamp)
 
     def to_local(self, stamp: float) -> float:
         """The peer time ``stamp`` on the local time base [s] (NaN before any observation)."""

@@ -7,9 +7,10 @@ never feed the loop an older state or the robot an older command.
 
 from __future__ import annotations
 
-from coreach.live.protocol import sequence_newer
-
 __all__ = ["SequenceFilter"]
+
+_MOD = 2**32
+_HALF = 2**31
 
 
 class SequenceFilter:
@@ -27,7 +28,10 @@ class SequenceFilter:
 
     def accept(self, sequence: int) -> bool:
         """True if ``sequence`` is new; counts the verdict."""
-        if self.newest is None or sequence_newer(sequence, self.newest):
+        newest = self.newest
+        # protocol.sequence_newer (RFC 1982 serial arithmetic) written out: a call fewer per
+        # datagram on the receive path.
+        if newest is None or 0 < (sequence - newest) % _MOD < _HALF:
             self.newest = sequence
             self.accepted += 1
             return True

@@ -254,7 +254,9 @@ class UdpRobotPort:
                 q, qd = np.array(values.positions), np.array(values.velocities)
             else:
                 q, qd = codec.state_arrays(values)  # type: ignore[arg-type]
-            self._keep(q, qd, stamp, source, sequence, status, arrival)
+            self._peer_stamp = stamp
+            self._state_arrival = arrival
+            self._state = RobotState(q, qd, self._clock.to_local(source), sequence, _ROBOT_STATUS[status])
 
     def _read_general(self, arrival: float) -> None:
         """Every pending datagram through the general decoder (a port of a shape the codec
@@ -266,8 +268,15 @@ class UdpRobotPort:
                 newest = packet
                 self._clock.observe(packet.stamp, arrival)
         if newest is not None:
-            q, qd = np.array(newest.positions), np.array(newest.velocities)
-            self._keep(q, qd, newest.stamp, newest.source_stamp, newest.sequence, int(newest.status), arrival)
+            self._peer_stamp = newest.stamp
+            self._state_arrival = arrival
+            self._state = RobotState(
+                np.array(newest.positions),
+                np.array(newest.velocities),
+                self._clock.to_local(newest.source_stamp),
+                newest.sequence,
+                _ROBOT_STATUS[int(newest.status)],
+            )
 
     def _take(self, data: bytes, sender: Address) -> Packet | None:
         """The datagram's packet if it is a new state from the robot (else dropped, counted)."""
@@ -283,13 +292,6 @@ class UdpRobotPort:
             self._counts["wrong_shape"] += 1
             return None
         return packet if self._filter.accept(packet.sequence) else None
-
-    def _keep(
-        self, q: Array, qd: Array, stamp: float, source: float, sequence: int, status: int, arrival: float
-    ) -> None:
-        self._peer_stamp = stamp
-        self._state_arrival = arrival
-        self._state = RobotState(q, qd, self._clock.to_local(source), sequence, _ROBOT_STATUS[status])
 
     def state_age(self, now: float | None = None) -> float:
         """Time [s] since the newest state arrived (inf before the first one)."""
