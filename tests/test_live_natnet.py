@@ -329,6 +329,44 @@ def test_accept_pose_refuses_non_finite_values(bad):
     assert accept_pose(np.zeros(3), np.array([1.0, 0.0, bad, 0.0])) is None
 
 
+def _accept_pose_reference(position, orientation):
+    """accept_pose as it was written first: every entry tested, then the norm."""
+    if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
+        return None
+    norm = float(np.linalg.norm(orientation))
+    return orientation / norm if 0.99 <= norm <= 1.01 else None
+
+
+wild = st.floats(width=64) | st.sampled_from([1e308, -1e308, 1e200])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.tuples(wild, wild, wild), st.tuples(wild, wild, wild, wild) | st.tuples(coord, coord, coord, coord))
+def test_accept_pose_gives_the_entrywise_tests_verdict_for_any_values(position, quat):
+    p, q = np.array(position), np.array(quat)
+    with np.errstate(over="ignore", invalid="ignore"):
+        got, want = accept_pose(p, q), _accept_pose_reference(p, q)
+    assert (got is None) == (want is None)
+    if got is not None:
+        assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("up_axis", ["y", "z"])
+@settings(max_examples=100, deadline=None)
+@given(pos=st.tuples(coord, coord, coord), quat=st.tuples(coord, coord, coord, coord), offset=st.tuples(coord, coord, coord))
+def test_to_world_is_the_array_arithmetic_bit_for_bit(up_axis, pos, quat, offset):
+    axes = MocapAxes(up_axis, 0.001, offset)
+    p, q = axes.to_world(pos, quat)
+    x, y, z = (float(v) * 0.001 for v in pos)
+    qx, qy, qz, qw = (float(v) for v in quat)
+    if up_axis == "y":
+        x, y, z = x, -z, y
+        r = np.sqrt(0.5)
+        qw, qx, qy, qz = r * (qw - qx), r * (qx + qw), r * (qy - qz), r * (qz + qy)
+    assert np.array_equal(p, np.array([x, y, z]) + np.asarray(offset, dtype=float))
+    assert np.array_equal(q, np.array([qw, qx, qy, qz]))
+
+
 def test_the_sources_descriptor_becomes_readable_when_a_frame_arrives():
     import select
 

@@ -340,24 +340,33 @@ class MocapAxes:
         self, position: Sequence[float], orientation_xyzw: Sequence[float]
     ) -> tuple[Array, Array]:
         """World position [m] and (w, x, y, z) orientation of a streamed pose."""
-        x, y, z = (float(v) * self.scale for v in position)
-        qx, qy, qz, qw = (float(v) for v in orientation_xyzw)
+        # Unpacked by hand, not by generator expressions: this runs once a frame in the tick.
+        scale = self.scale
+        px, py, pz = position
+        x, y, z = float(px) * scale, float(py) * scale, float(pz) * scale
+        qx, qy, qz, qw = orientation_xyzw
+        qx, qy, qz, qw = float(qx), float(qy), float(qz), float(qw)
         if self.up_axis == "y":
             # Frame change R = Rx(+90 deg): p' = R p, q' = q_R * q (world orientation of the body).
             x, y, z = x, -z, y
             s = math.sqrt(0.5)
             qw, qx, qy, qz = s * (qw - qx), s * (qx + qw), s * (qy - qz), s * (qz + qy)
-        p = np.array([x, y, z]) + np.asarray(self.offset, dtype=float)
+        # The offset added per component in Python: the same IEEE sums as adding the arrays.
+        ox, oy, oz = self.offset
+        p = np.array([x + float(ox), y + float(oy), z + float(oz)])
         return p, np.array([qw, qx, qy, qz])
 
 
 def accept_pose(position: Array, orientation: Array) -> Array | None:
     """The unit orientation of a streamed pose, or None if the pose is unusable (non-finite or
     a quaternion whose norm is off by more than 1 %)."""
-    if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
+    # A finite sum means finite entries (a NaN or an infinity makes it non-finite); only a
+    # non-finite one (or an overflow of finite entries) needs the entry-wise test.
+    if not math.isfinite(position.sum()) and not np.isfinite(position).all():
         return None
     # np.linalg.norm of a vector is the square root of its dot product; called directly, without
-    # the wrapper's dispatch, once per frame in the tick.
+    # the wrapper's dispatch, once per frame in the tick. A non-finite entry makes the norm NaN
+    # or infinite, which the range test refuses: the orientation needs no finiteness test.
     norm = math.sqrt(float(orientation.dot(orientation)))
     if not 0.99 <= norm <= 1.01:
         return None
@@ -549,6 +558,8 @@ class NatNetSource:
                     self.counts["malformed"] += 1
                 continue
             pending.append(data)
+        if not pending:
+            return []  # most ticks: a 240 Hz stream and a 500 Hz loop
         if len(pending) > self._max_decodes:
             self.counts["dropped_backlog"] += len(pending) - self._max_decodes
             pending = pending[-self._max_decodes :]
