@@ -135,8 +135,20 @@ class SimWorld:
         d.qpos[a : a + 3] = p
         d.qpos[a + 3 : a + 7] = q
         d.qvel[b : b + 3] = v
-        # The free joint's angular velocity is in the body frame.
-        d.qvel[b + 3 : b + 6] = quat_rotate(quat_conjugate(q), w)
+        # The free joint's angular velocity is in the body frame: quat_rotate(quat_conjugate(q),
+        # w), v' = v + 2 qw (u x v) + u x (2 u x v) with u = -q[1:], in the same operations and
+        # order, on scalars: its two np.cross calls took ~60 us of every physics step of a
+        # prescribed motion (the virtual cell's hand-over), this ~2 us; equal to the bit.
+        qw, ux, uy, uz = float(q[0]), -float(q[1]), -float(q[2]), -float(q[3])
+        vx, vy, vz = float(w[0]), float(w[1]), float(w[2])
+        tx = 2.0 * (uy * vz - uz * vy)
+        ty = 2.0 * (uz * vx - ux * vz)
+        tz = 2.0 * (ux * vy - uy * vx)
+        d.qvel[b + 3 : b + 6] = (
+            vx + qw * tx + (uy * tz - uz * ty),
+            vy + qw * ty + (uz * tx - ux * tz),
+            vz + qw * tz + (ux * ty - uy * tx),
+        )
 
     def release(self) -> None:
         """The carrier lets go of the object."""
