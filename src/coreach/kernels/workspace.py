@@ -808,7 +808,8 @@ def warm_up() -> None:
                 inv_speed, perms, W, K, th, 0.0, ok, worst, np.empty(3), np.empty(4), np.empty((n, 3)),
                 np.empty((n, 4)), np.empty(n), np.empty(n), np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
             )
-        for use_window in (True, False):
+        # A re-plan's path is a PredictedPath's, read-only: the writable variant is never called.
+        for use_window in (True, False) if frozen else ():
             frames = (tt, pp, qq) if use_window else (t, p, q)  # the path's own, or resampled
             replan_intercept(
                 0.0, 1.0, use_window, use_window, True, 3, tt, pp, qq, *frames, 1e6, np.zeros(2, dtype=np.int64),
