@@ -9,12 +9,11 @@ carried box the caller stops the prescribed motion and the physics (welds) takes
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
-
-from coreach.so3 import quat_conjugate, quat_log, quat_multiply
 
 __all__ = ["PrescribedMotion"]
 
@@ -53,5 +52,22 @@ class PrescribedMotion:
         p0, q0 = self.pose(t)
         p1, q1 = self.pose(t + h)
         v = (p1 - p0) / h
-        w = quat_log(quat_multiply(q1, quat_conjugate(q0))) / h
-        return p0, q0, v, w
+        return p0, q0, v, _log_of_change(q0, q1, h)
+
+
+def _log_of_change(q0: Array, q1: Array, h: float) -> Array:
+    """``quat_log(quat_multiply(q1, quat_conjugate(q0))) / h`` [rad/s] in scalars, the same
+    operations in the same order (equal to the bit): the world applies a prescribed motion at
+    every physics step, and the array form took ~35 us of each (np.stack, the norm's dispatch)."""
+    aw, ax, ay, az = float(q1[0]), float(q1[1]), float(q1[2]), float(q1[3])
+    bw, bx, by, bz = float(q0[0]), -float(q0[1]), -float(q0[2]), -float(q0[3])
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    z = aw * bz + ax * by - ay * bx + az * bw
+    # quat_log: the short way round (w >= 0), angle 2 atan2(|v|, w), its small-angle form.
+    sign = -1.0 if w < 0.0 else 1.0
+    w, x, y, z = w * sign, x * sign, y * sign, z * sign
+    s = math.sqrt(x * x + y * y + z * z)
+    scale = 2.0 / (w if w >= 1e-12 else 1e-12) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
+    return np.array([x * scale / h, y * scale / h, z * scale / h])
