@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from coreach.exceptions import ConfigurationError
-from coreach.live import datagram, endpoint, peer_clock, sequence, transport
+from coreach.live import datagram, endpoint, peer_clock, robot_server, sequence, transport
 from coreach.live.protocol import Kind, Packet, StateStatus, encode
 from coreach.live.transport import PeerClock, UdpRobotPort, UdpRobotServer, open_udp
 from coreach.loop.ports import CommandMode, JointCommand, RobotPort, RobotStatus
@@ -251,11 +251,11 @@ def test_bad_reach_options_are_refused_naming_the_field(kwargs, field):
 
 
 def test_the_split_out_names_are_still_importable_from_transport():
-    for module in (datagram, endpoint, peer_clock, sequence):
+    for module in (datagram, endpoint, peer_clock, robot_server, sequence):
         for name in module.__all__:
             if name in transport.__all__:
                 assert getattr(transport, name) is getattr(module, name)
-    assert {"PeerClock", "SequenceFilter", "parse_endpoint", "receive_pending", "resolve"} <= set(
+    assert {"PeerClock", "SequenceFilter", "UdpRobotServer", "parse_endpoint", "receive_pending", "resolve"} <= set(
         transport.__all__
     )
 
