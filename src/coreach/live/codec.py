@@ -4,7 +4,7 @@
 shape and check everything field by field; a port knows its (n_arms, n_joints) and handles one
 state in and one command out per 2 ms tick. A :class:`ShapeCodec` does the same checks for that
 one shape with layouts compiled once: a state datagram is checked in place in the receive
-buffer (one ``struct`` for the header, one CRC, one dot product for the finiteness of all the
+buffer (one ``struct`` for the header, one CRC, one sum for the finiteness of all the
 stamps and joint values); a command is written into a datagram it keeps, through float64 views
 of it. Same bytes, same verdicts as the general functions; anything outside the common case (a
 datagram of another size, kind or shape, a bad checksum or value, a command of another shape or
