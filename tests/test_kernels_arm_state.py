@@ -99,3 +99,82 @@ def test_lag_fit_terms_equal_their_twin_and_skip_gated_and_nan_rows():
     want = lag_fit_terms_ref(dev, v, 0.008, 0.05**2, 0.005**2)
     assert got[2] == want[2] == 3
     assert got[0] == pytest.approx(want[0], rel=1e-12) and got[1] == pytest.approx(want[1], rel=1e-12)
+
+
+def lag_aware_tick_ref(times, P, Q, V, W, order, t, dt, m, a, fit, online, forget, max_lag, min_speed2, gate2):
+    """The tick from the three twins above and the fit's update written out in numpy."""
+    fit = fit.copy()
+    e = lagged_command_ref(times, P, Q, V, W, order, t - fit[kernels.FIT_LAG])
+    last = order[-1]
+    p, q, v, w, dev = lag_aware_state_ref(m, e, (P[last], Q[last], V[last], W[last]), a)
+    if online:
+        fit[1:] *= forget
+        num, den, used = lag_fit_terms_ref(dev, e[2], fit[kernels.FIT_LAG], min_speed2, gate2)
+        if used:
+            fit[1:] += (num, den, dt)
+            if fit[kernels.FIT_SUM_TIME] >= 0.02 and fit[kernels.FIT_SUM_WEIGHT] > 0.0:
+                fit[kernels.FIT_LAG] = np.clip(fit[kernels.FIT_SUM_LAG] / fit[kernels.FIT_SUM_WEIGHT], 0.0, max_lag)
+    return (p, q, v, w), fit
+
+
+@pytest.mark.parametrize("online", [False, True])
+@pytest.mark.parametrize("lag", [0.0, 0.0031, 0.5])
+def test_lag_aware_tick_equals_its_twin(online, lag):
+    rng = np.random.default_rng(14)
+    times, P, Q, V, W, start, count, order = _ring(rng)
+    n = P.shape[1]
+    # Measurements near the lagged command, so that some arms pass the fit's gate.
+    e = lagged_command_ref(times, P, Q, V, W, order, 0.01 - lag)
+    m = (e[0] + rng.normal(scale=1e-4, size=(n, 3)), so3.quat_multiply(so3.quat_exp(rng.normal(scale=0.01, size=(n, 3))), e[1]),
+         rng.normal(size=(n, 3)), rng.normal(size=(n, 3)))
+    for sums in ((0.0, 0.0, 0.0), (0.004, 0.5, 0.03), (-0.2, 0.5, 0.03)):
+        fit = np.array([lag, *sums])
+        want, want_fit = lag_aware_tick_ref(times, P, Q, V, W, order, 0.01, 0.002, m, 0.02, fit, online, 0.998, 0.2, 1e-4, 1e-6)
+        out = [np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))]
+        kernels.lag_aware_tick(times, P, Q, V, W, start, count, 0.01, 0.002, *m, 0.02, fit, online, 0.998, 0.2, 1e-4, 1e-6, *out)
+        for k in (0, 2, 3):
+            assert np.allclose(out[k], want[k], atol=1e-12, rtol=0)
+        assert _same_rotation(out[1], want[1])
+        assert np.allclose(fit, want_fit, atol=1e-15, rtol=1e-12)
+        if not online:
+            assert np.array_equal(fit, np.array([lag, *sums]))  # the fit is left alone
+
+
+def test_lag_aware_tick_clips_the_lag_to_its_range():
+    rng = np.random.default_rng(15)
+    times, P, Q, V, W, start, count, order = _ring(rng)
+    n = P.shape[1]
+    e = lagged_command_ref(times, P, Q, V, W, order, 0.01)
+    m = (e[0], e[1], e[2], e[3])
+    out = [np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))]
+    for sums, want in (((-5.0, 1.0, 1.0), 0.0), ((5.0, 1.0, 1.0), 0.2)):
+        fit = np.array([0.0, *sums])
+        kernels.lag_aware_tick(times, P, Q, V, W, start, count, 0.01, 0.002, *m, 0.02, fit, True, 1.0, 0.2, 1e-6, 1.0, *out)
+        assert fit[kernels.FIT_LAG] == want
+
+
+def record_command_ref(times, P, Q, V, W, order, t_target, p_cmd, q_cmd, p_last, q_last, dt, keep_s):
+    """The ring's entries in time order after the append and the trim."""
+    q = np.where((np.einsum("ij,ij->i", q_cmd, q_last) < 0.0)[:, None], -q_cmd, q_cmd)
+    w = so3.quat_log(so3.quat_multiply(q, so3.quat_conjugate(q_last))) / dt
+    entries = [(times[i], P[i], Q[i], V[i], W[i]) for i in order] + [(t_target, p_cmd, q, (p_cmd - p_last) / dt, w)]
+    while len(entries) > 2 and entries[1][0] <= t_target - keep_s - dt:
+        entries.pop(0)
+    return entries
+
+
+@pytest.mark.parametrize("keep_s", [0.0, 0.0035, 1.0])
+def test_record_command_equals_its_twin_across_the_ring_end(keep_s):
+    rng = np.random.default_rng(16)
+    times, P, Q, V, W, start, count, order = _ring(rng)
+    n = P.shape[1]
+    p_cmd, q_cmd, p_last, q_last = rng.normal(size=(n, 3)), _unit(rng, (n,)), rng.normal(size=(n, 3)), _unit(rng, (n,))
+    q_cmd[0] = -q_last[0]  # the far sign of the same orientation: stored on the near one
+    want = record_command_ref(times, P, Q, V, W, order, 0.012, p_cmd, q_cmd, p_last, q_last, 0.002, keep_s)
+    start, count = kernels.record_command(times, P, Q, V, W, start, count, 0.012, p_cmd, q_cmd, p_last, q_last, 0.002, keep_s)
+    assert count == len(want)
+    for k, (t, p, q, v, w) in enumerate(want):
+        i = (start + k) % times.shape[0]
+        assert times[i] == t and np.array_equal(P[i], p) and np.array_equal(Q[i], q)
+        assert np.allclose(V[i], v, atol=1e-12, rtol=0) and np.allclose(W[i], w, atol=1e-9, rtol=1e-12)
+    assert np.array_equal(Q[(start + count - 1) % times.shape[0], 0], q_last[0])

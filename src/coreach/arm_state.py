@@ -182,20 +182,21 @@ class LagAwareArmState(ArmStateEstimator):
         if not isinstance(online, bool):
             raise ConfigurationError("online", online, "true or false")
         self.max_lag_s = check_range("max_lag_s", max_lag_s, 1e-6, 1.0)
-        self._lag = check_range("lag_s", lag_s, 0.0, self.max_lag_s)
+        lag = check_range("lag_s", lag_s, 0.0, self.max_lag_s)
         self.time_constant = check_range("time_constant", time_constant, 0.0, 10.0)
         self.online = online
         self.window_s = check_range("window_s", window_s, 1e-3, 60.0)
         self.min_speed = check_range("min_speed", min_speed, 1e-6, 10.0)
         self.gate_m = check_range("gate_m", gate_m, 1e-6, 1.0)
-        # Online sums: sum of w * (per-tick lag estimate), sum of w, and the time they cover.
-        self._s_lag = self._s_w = self._s_t = 0.0
+        # The lag in use, then the online fit's sums and the time they cover (kernels.FIT_*),
+        # updated in place by the tick's kernel.
+        self._fit = np.array([lag, 0.0, 0.0, 0.0])
         self.reset()
 
     @property
     def lag_s(self) -> float:
         """The servo lag [s] in use: the configured one, or the online estimate."""
-        return self._lag
+        return float(self._fit[kernels.FIT_LAG])
 
     def reset(self) -> None:
         """Forget the commands (after a hold): the next call returns the measurement. The lag
@@ -205,23 +206,26 @@ class LagAwareArmState(ArmStateEstimator):
         self._times = np.empty(0)
         self._P = self._Q = self._V = self._W = np.empty((0, 0, 0))
         self._start = self._count = 0
+        # The state last fed to the planner (the next command's rates start from it).
         self._x_p: Array | None = None
         self._x_q: Array | None = None
-        self._work: tuple[Array, Array, Array, Array, Array] | None = None
 
-    def _push(self, t: float, p: Array, q: Array, v: Array, w: Array) -> None:
+    def _make_room(self, n: int) -> None:
+        """Grow the ring (doubling it, oldest entry first) when it is full."""
         cap = self._times.shape[0]
         if self._count == cap:
             order = (self._start + np.arange(self._count)) % cap if cap else np.arange(0)
             new = max(16, 2 * cap)
-            n = p.shape[0]
             times, P, Q, V, W = np.zeros(new), np.zeros((new, n, 3)), np.zeros((new, n, 4)), np.zeros((new, n, 3)), np.zeros((new, n, 3))
             if cap:
                 times[:cap], P[:cap], Q[:cap] = self._times[order], self._P[order], self._Q[order]
                 V[:cap], W[:cap] = self._V[order], self._W[order]
             self._times, self._P, self._Q, self._V, self._W = times, P, Q, V, W
-            self._start, cap = 0, new
-        k = (self._start + self._count) % cap
+            self._start = 0
+
+    def _push(self, t: float, p: Array, q: Array, v: Array, w: Array) -> None:
+        self._make_room(p.shape[0])
+        k = (self._start + self._count) % self._times.shape[0]
         self._times[k], self._P[k], self._Q[k], self._V[k], self._W[k] = t, p, q, v, w
         self._count += 1
 
@@ -244,13 +248,6 @@ class LagAwareArmState(ArmStateEstimator):
             self._times, self._P, self._Q, self._V, self._W, self._start, self._count, float(t), p, q, v, w
         )
 
-    def _scratch(self, n: int) -> tuple[Array, Array, Array, Array, Array]:
-        """The tick's working arrays (expected p, q, v, w and the position deviation) for ``n``
-        arms, kept from tick to tick: nothing of them outlives a call."""
-        if self._work is None or self._work[0].shape[0] != n:
-            self._work = (np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)))
-        return self._work
-
     def __call__(
         self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float
     ) -> tuple[Array, Array, Array, Array]:
@@ -268,18 +265,17 @@ class LagAwareArmState(ArmStateEstimator):
             return p_m.copy(), q_m.copy(), v_m.copy(), w_m.copy()
         self._t += dt
         n = p_m.shape[0]
-        p_e, q_e, v_e, w_e, dev_p = self._scratch(n)
-        self._expected_into(self._t - self._lag, p_e, q_e, v_e, w_e)
-        k = (self._start + self._count - 1) % self._times.shape[0]
+        if self._x_p is None or self._x_q is None or self._x_p.shape[0] != n:
+            self._x_p, self._x_q = np.empty((n, 3)), np.empty((n, 4))
         a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
-        p, q, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
-        kernels.lag_aware_state(
-            p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, self._P[k], self._Q[k], self._V[k], self._W[k], a,
-            p, q, v, w, dev_p,
+        forget = math.exp(-dt / self.window_s) if self.online else 1.0
+        # p and q are kept (the next command's rates start from them): the caller gets copies.
+        p, q, v, w = self._x_p, self._x_q, np.empty((n, 3)), np.empty((n, 3))
+        kernels.lag_aware_tick(
+            self._times, self._P, self._Q, self._V, self._W, self._start, self._count, self._t, dt,
+            p_m, q_m, v_m, w_m, a, self._fit, self.online, forget, self.max_lag_s, self.min_speed**2,
+            self.gate_m**2, p, q, v, w,
         )
-        if self.online:
-            self._estimate(dev_p, v_e, dt)
-        self._x_p, self._x_q = p, q
         return p.copy(), q.copy(), v, w
 
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
@@ -287,31 +283,13 @@ class LagAwareArmState(ArmStateEstimator):
         (the pose actually sent, as for :meth:`ArmStateFilter.commanded`)."""
         if self._t is None or self._x_p is None or self._x_q is None:
             return
-        p_cmd = np.asarray(p_cmd, dtype=np.float64)
-        q_new, w_new = np.empty_like(self._x_q), np.empty((self._x_q.shape[0], 3))
-        kernels.commanded_rotation(np.asarray(q_cmd, dtype=np.float64), self._x_q, dt, q_new, w_new)
-        t_target = self._t + dt
-        self._push(t_target, p_cmd, q_new, (p_cmd - self._x_p) / dt, w_new)
+        self._make_room(self._x_p.shape[0])
         # Keep one command at or before the longest lag, for the interpolation.
-        cap = self._times.shape[0]
-        while self._count > 2 and self._times[(self._start + 1) % cap] <= t_target - self.max_lag_s - dt:
-            self._start = (self._start + 1) % cap
-            self._count -= 1
-
-    def _estimate(self, dev_p: Array, v_e: Array, dt: float) -> None:
-        forget = math.exp(-dt / self.window_s)
-        self._s_lag *= forget
-        self._s_w *= forget
-        self._s_t *= forget
-        # Per tick and arm: lag = lag_hat - <dev, v> / |v|^2, weighted by |v|^2.
-        num, den, used = kernels.lag_fit_terms(dev_p, v_e, self._lag, self.min_speed**2, self.gate_m**2)
-        if not used:
-            return
-        self._s_lag += num
-        self._s_w += den
-        self._s_t += dt
-        if self._s_t >= 0.02 and self._s_w > 0.0:
-            self._lag = min(max(self._s_lag / self._s_w, 0.0), self.max_lag_s)
+        self._start, self._count = kernels.record_command(
+            self._times, self._P, self._Q, self._V, self._W, self._start, self._count, self._t + dt,
+            np.ascontiguousarray(p_cmd, dtype=np.float64), np.ascontiguousarray(q_cmd, dtype=np.float64),
+            self._x_p, self._x_q, dt, self.max_lag_s,
+        )
 
 
 def make_arm_state(time_constant: float, lag_s: float | None = None, *, online: bool = False) -> ArmStateEstimator:

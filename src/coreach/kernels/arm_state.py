@@ -1,6 +1,8 @@
 """Compiled kernels of the lag-aware arm state (numba, ``cache=True``): the command of one servo
 lag ago, interpolated in the recorded commands; the latest command corrected by the deviation of
-the measurement from it; and the online lag fit's per-tick terms (``coreach.LagAwareArmState``).
+the measurement from it; the online lag fit's per-tick terms; and the two calls a tick makes
+(``coreach.LagAwareArmState``): :func:`lag_aware_tick`, the three steps and the fit's update in
+one call, and :func:`record_command`, a sent command into the ring.
 
 Conventions: quaternions (w, x, y, z); per-arm arrays (n_arms, ...). The command history is a
 ring of ``capacity`` slots: ``times`` (capacity,) [s], ``P`` (capacity, n, 3) [m], ``Q``
@@ -18,7 +20,12 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["lagged_command", "lag_aware_state", "lag_fit_terms"]
+__all__ = ["lagged_command", "lag_aware_state", "lag_fit_terms", "lag_aware_tick", "record_command", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
+
+#: Entries of the online fit's state (4,): the lag in use [s], the decaying sums of the per-tick
+#: lag estimates times their weights ``|v|^2`` [s m^2/s^2] and of the weights [m^2/s^2], and the
+#: time the sums cover [s].
+FIT_LAG, FIT_SUM_LAG, FIT_SUM_WEIGHT, FIT_SUM_TIME = 0, 1, 2, 3
 
 
 # --------------------------------------------------------------------------- SO(3), scalars
@@ -154,6 +161,86 @@ def lag_fit_terms(dev_p: np.ndarray, v_e: np.ndarray, lag: float, min_speed2: fl
     return num, den, used
 
 
+@numba.njit(cache=True)
+def lag_aware_tick(
+    times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray,
+    start: int, count: int, t: float, dt: float,
+    p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
+    a: float, fit: np.ndarray, online: bool, forget: float, max_lag: float, min_speed2: float, gate2: float,
+    p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray,
+) -> None:
+    """One tick of the lag-aware state at loop time ``t`` [s], in one call: the command that
+    targeted ``t - fit[FIT_LAG]`` (:func:`lagged_command`), the latest command corrected by the
+    fraction ``a`` of the measurement's deviation from it (:func:`lag_aware_state`, written to
+    ``p, q, v, w``), and, when ``online``, the fit's update: its sums decay by ``forget``
+    (``exp(-dt / window)``), a tick with used arms (:func:`lag_fit_terms`, at the lag in use)
+    adds its terms and ``dt`` [s], and the lag becomes ``sum_lag / sum_weight`` clipped to
+    ``[0, max_lag]`` once the sums cover 0.02 s. ``count`` >= 1; the latest command is the
+    ring's newest entry."""
+    n = P.shape[1]
+    p_e, q_e, v_e, w_e, dev_p = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    lag = fit[FIT_LAG]
+    lagged_command(times, P, Q, V, W, start, count, t - lag, p_e, q_e, v_e, w_e)
+    k = (start + count - 1) % times.shape[0]
+    lag_aware_state(p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, P[k], Q[k], V[k], W[k], a, p, q, v, w, dev_p)
+    if not online:
+        return
+    fit[FIT_SUM_LAG] *= forget
+    fit[FIT_SUM_WEIGHT] *= forget
+    fit[FIT_SUM_TIME] *= forget
+    num, den, used = lag_fit_terms(dev_p, v_e, lag, min_speed2, gate2)
+    if not used:
+        return
+    fit[FIT_SUM_LAG] += num
+    fit[FIT_SUM_WEIGHT] += den
+    fit[FIT_SUM_TIME] += dt
+    if fit[FIT_SUM_TIME] >= 0.02 and fit[FIT_SUM_WEIGHT] > 0.0:
+        # min(max(r, 0), max_lag) as Python evaluates it (NaN and -0.0 pass through alike).
+        r = fit[FIT_SUM_LAG] / fit[FIT_SUM_WEIGHT]
+        if 0.0 > r:
+            r = 0.0
+        if max_lag < r:
+            r = max_lag
+        fit[FIT_LAG] = r
+
+
+@numba.njit(cache=True)
+def record_command(
+    times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray,
+    start: int, count: int, t_target: float,
+    p_cmd: np.ndarray, q_cmd: np.ndarray, p_last: np.ndarray, q_last: np.ndarray, dt: float, keep_s: float,
+) -> tuple[int, int]:
+    """Append the command sent to reach ``p_cmd`` (n, 3) [m], ``q_cmd`` (n, 4) at ``t_target``
+    [s], ``dt`` [s] after the state ``p_last``, ``q_last`` the planner was fed: the orientation
+    on the sign nearest ``q_last``, the rates ``(p_cmd - p_last) / dt`` and ``log(q conj(q_last))
+    / dt``; then drop the oldest entries while the second oldest targets at or before
+    ``t_target - keep_s - dt`` (two entries always stay). The ring has room (``count <
+    capacity``). Returns the new ``(start, count)``."""
+    cap = times.shape[0]
+    slot = (start + count) % cap
+    times[slot] = t_target
+    for j in range(p_cmd.shape[0]):
+        for c in range(3):
+            P[slot, j, c] = p_cmd[j, c]
+            V[slot, j, c] = (p_cmd[j, c] - p_last[j, c]) / dt
+        dot = 0.0
+        for c in range(4):
+            dot += q_cmd[j, c] * q_last[j, c]
+        s = -1.0 if dot < 0.0 else 1.0
+        aw, ax, ay, az = q_cmd[j, 0] * s, q_cmd[j, 1] * s, q_cmd[j, 2] * s, q_cmd[j, 3] * s
+        Q[slot, j, 0], Q[slot, j, 1], Q[slot, j, 2], Q[slot, j, 3] = aw, ax, ay, az
+        bw, bx, by, bz = q_last[j, 0], q_last[j, 1], q_last[j, 2], q_last[j, 3]
+        ew, ex, ey, ez = _qmul(aw, ax, ay, az, bw, -bx, -by, -bz)
+        rx, ry, rz = _qlog(ew, ex, ey, ez)
+        W[slot, j, 0], W[slot, j, 1], W[slot, j, 2] = rx / dt, ry / dt, rz / dt
+    count += 1
+    oldest_kept = t_target - keep_s - dt
+    while count > 2 and times[(start + 1) % cap] <= oldest_kept:
+        start = (start + 1) % cap
+        count -= 1
+    return start, count
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types ``coreach.LagAwareArmState`` passes."""
     cap, n = 4, 2
@@ -167,3 +254,7 @@ def warm_up() -> None:
     lag_aware_state(p, q, v, w, p, q, v, w, p, q, v, w, 0.5, np.empty((n, 3)), np.empty((n, 4)),
                     np.empty((n, 3)), np.empty((n, 3)), dev)
     lag_fit_terms(dev, v, 0.01, 0.0025, 2.5e-5)
+    fit = np.zeros(4)
+    lag_aware_tick(times, P, Q, V, W, 0, cap, 1.5, 0.002, p, q, v, w, 0.5, fit, True, 0.998, 0.2, 0.0025, 2.5e-5,
+                   np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)))
+    record_command(times, P, Q, V, W, 0, cap - 1, 4.0, p, q, p, q, 0.002, 0.2)
