@@ -491,3 +491,14 @@ def test_planner_with_the_kernel_limit_equals_the_former_python_limit(max_angula
     (new, s_new), (old, s_old) = run(Planner), run(FormerPlanner)
     assert s_new == s_old and s_new.count(PlannerStatus.LIMITED) > 100
     np.testing.assert_allclose(new, old, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5])
+def test_command_deviation_equals_numpys_sum(n: int) -> None:
+    rng = np.random.default_rng(n)
+    virtual, commands = rng.normal(size=(2, n, 12))
+    virtual[:, 0], commands[:, 0] = -0.0, 0.0  # all -0.0 terms: numpy's sum (from +0.0) gives +0.0
+    out = np.full(12, np.nan)
+    kernels.command_deviation(virtual, commands, out)
+    want = (virtual - commands).sum(axis=0)
+    assert np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want))

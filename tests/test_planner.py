@@ -667,3 +667,21 @@ def test_a_turn_across_the_axis_is_corrected_as_without_the_symmetry():
     np.testing.assert_allclose(outs[1].angular_velocity_next, outs[0].angular_velocity_next, atol=1e-12)
     np.testing.assert_allclose(outs[1].orientation_next, outs[0].orientation_next, atol=1e-12)
     assert np.abs(outs[1].angular_velocity_next[:, 0]).min() > 0.1
+
+
+def test_prepare_builds_the_step_ahead_and_changes_no_output() -> None:
+    planner, inp = _ready_planner()
+    twin, twin_inp = _ready_planner()
+    for p in (planner, twin):
+        p.set_intercept([0.9, 0.0, 0.7], [1.0, 0, 0, 0])
+    planner.prepare(DT)
+    planner.prepare(2 * DT)  # another step's matrices kept beside, not instead
+    for dt in (DT, 2 * DT, DT, 3 * DT, DT):  # a late tick between ticks on the period
+        assert np.array_equal(_outputs(planner.update(inp, dt)), _outputs(twin.update(twin_inp, dt)))
+
+
+@pytest.mark.parametrize("dt", [None, "0.002", 0.0, 1.0, float("nan")], ids=repr)
+def test_prepare_refuses_a_bad_dt_by_name(dt: object) -> None:
+    planner, _ = _ready_planner()
+    with pytest.raises(InvalidInputError, match="^dt: "):
+        planner.prepare(dt)  # type: ignore[arg-type]

@@ -35,3 +35,23 @@ def test_virtual_points_follow_the_vo_pose() -> None:
     p, qv = vo.virtual_points()
     assert np.allclose(p, [[0.7, 2.0, 3.0], [1.3, 2.0, 3.0]])
     assert np.allclose(np.abs(qv @ quarter), 1.0)
+
+
+def _vo() -> VirtualObject:
+    r = np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    A, B = spring_damper_matrix(100.0, 20.0), spring_damper_matrix(400.0, 40.0)
+    return VirtualObject(LPVSystem(A), A, np.stack([B, B]), np.stack([B, B]), r, q, 1 / 3)
+
+
+def test_prepare_keeps_the_last_steps_matrices_equal_to_a_fresh_build() -> None:
+    from coreach.ds.virtual_object import PREPARED_STEPS
+
+    vo = _vo()
+    steps = [0.002 * (k + 1) for k in range(PREPARED_STEPS + 2)]
+    for dt in steps + [0.002, steps[-1], 0.002]:  # back to earlier steps, one forgotten meanwhile
+        vo.prepare(dt)
+        fresh = _vo()
+        fresh.prepare(dt)
+        assert np.array_equal(vo.arm_step, fresh.arm_step) and np.array_equal(vo.step_matrix, fresh.step_matrix)
+        assert vo.dt == dt

@@ -252,6 +252,17 @@ class Planner:
         self._vo.reset(p_vo, q_vo, np.zeros(3), np.zeros(3))
         return p_vo, q_vo
 
+    def prepare(self, dt: float) -> None:
+        """Build the implicit steps' matrices (Eq. 1', 3) for the time step ``dt`` [s] now, so
+        that the first :meth:`update` with it does not (~0.2-0.4 ms; the last few time steps'
+        are kept). Call it with the control period before the clock starts; optional.
+
+        Raises:
+            InvalidInputError: ``dt`` not a real number in [min_dt, max_dt]. The planner is then
+                unchanged.
+        """
+        self._vo.prepare(_as_dt(dt, self.config.min_dt, self.config.max_dt))
+
     def _frame_origin(self, p_object: Array, q_object: Array) -> Array:
         if not self._has_centroid_offset:
             return np.array(p_object, dtype=np.float64)

@@ -66,12 +66,15 @@ from coreach.so3 import quat_multiply, quat_rotate
 # numba loads at the first kernel call, not at import (coreach._lazy).
 kernels = lazy_module("coreach.kernels")
 
-__all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT"]
+__all__ = ["VirtualObject", "left_matrix", "right_matrix", "embed", "ARM_LAYOUT", "PREPARED_STEPS"]
 
 Array = NDArray[np.float64]
 
 #: One arm row of the measured-state buffer, in order: the 12-state ``[p, (chart slot), v, w]``
 #: then the orientation ``q``. The planner's input buffer is built from this table.
+#: How many time steps' implicit-step matrices :meth:`VirtualObject.prepare` keeps.
+PREPARED_STEPS = 4
+
 ARM_LAYOUT = (("position", 3), ("chart", 3), ("velocity", 3), ("angular_velocity", 3), ("orientation", 4))
 
 # Index and sign tables: left_matrix(a) @ b == a * b and right_matrix(b) @ a == a * b.
@@ -149,6 +152,8 @@ class VirtualObject:
         self.q_in_object = np.ascontiguousarray(q_in_object, dtype=np.float64)
         self._single = dynamics.n_components == 1
         self.dt = -1.0
+        # Implicit-step matrices (arm_step, step_matrix or None) by time step, oldest first.
+        self._prepared: dict[float, tuple[Array, Array | None]] = {}
         self.step_matrix = np.zeros((12, 36 + 12 * n))
         self.arm_step = np.zeros((n, 12, 12))
         self.x = np.zeros(12)
@@ -182,7 +187,7 @@ class VirtualObject:
 
     def remember(self, cmd: Array) -> None:
         """Record the commands actually sent (n, 12) (after any limiting), to measure the deviations."""
-        self.deviation[:] = (self.virtual_states - cmd).sum(axis=0)
+        kernels.command_deviation(self.virtual_states, cmd, self.deviation)
 
     def _step_matrix(self, A_V: Array, dt: float) -> Array:
         """``dt S [c/dt I, A_V, I - dt A_V, -c/dt [I..I]]`` on ``z = [w, E_V, x_Og_dot, e]``.
@@ -199,12 +204,25 @@ class VirtualObject:
         return S @ np.hstack((g * eye, A_V, eye - dt * A_V, -g * ones))
 
     def prepare(self, dt: float) -> None:
-        """Build the implicit-step matrices for the time step ``dt`` [s] (cached per ``dt``)."""
+        """Build the implicit-step matrices for the time step ``dt`` [s].
+
+        The last :data:`PREPARED_STEPS` time steps' matrices are kept (least recently used out):
+        a late tick's longer step does not make the next tick, back on the period, build the
+        period's again (~0.2 ms each).
+        """
         if dt == self.dt:
             return
-        self.arm_step[:] = np.linalg.inv(np.eye(12) - dt * self._A_R)
-        if self._single:
-            self.step_matrix[:] = self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt)
+        kept = self._prepared.pop(dt, None)
+        if kept is None:
+            arm_step = np.linalg.inv(np.eye(12) - dt * self._A_R)
+            step = self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt) if self._single else None
+            kept = (arm_step, step)
+            if len(self._prepared) >= PREPARED_STEPS:
+                del self._prepared[next(iter(self._prepared))]
+        self._prepared[dt] = kept  # the most recent last
+        self.arm_step[:] = kept[0]
+        if kept[1] is not None:
+            self.step_matrix[:] = kept[1]
         self.dt = dt
 
     def virtual_points(self) -> tuple[Array, Array]:

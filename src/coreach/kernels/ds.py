@@ -26,7 +26,7 @@ __all__ = [
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
     "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
-    "blend_orientations", "commanded_rotation", "remove_twist_rows", "limit_speeds",
+    "blend_orientations", "commanded_rotation", "remove_twist_rows", "limit_speeds", "command_deviation",
 ]
 
 #: Columns of an arm row (16): 12-state ``[p, r, v, w]`` then the orientation.
@@ -552,6 +552,19 @@ def limit_speeds(
     return limited
 
 
+@numba.njit(cache=True)
+def command_deviation(virtual_states: np.ndarray, commands: np.ndarray, deviation: np.ndarray) -> None:
+    """``deviation`` (12,) = ``sum_j (virtual_states[j] - commands[j])`` over the arms (n, 12),
+    summed in arm order from +0.0 (as numpy's ``sum(axis=0)``, to the sign of a zero): the VO's
+    reference for the next tick's measured deviations after a limited command
+    (``coreach.ds.virtual_object.VirtualObject.remember``)."""
+    for i in range(deviation.shape[0]):
+        s = 0.0
+        for j in range(commands.shape[0]):
+            s += virtual_states[j, i] - commands[j, i]
+        deviation[i] = s
+
+
 # --------------------------------------------------------------------------- arm-state filter
 @numba.njit(cache=True)
 def blend_orientations(q_from: np.ndarray, q_to: np.ndarray, a: float, out: np.ndarray) -> None:
@@ -613,3 +626,4 @@ def warm_up() -> None:
     blend_orientations(unit, unit, 0.5, np.empty((2, 4)))
     commanded_rotation(unit, unit, 0.002, np.empty((2, 4)), np.empty((2, 3)))
     limit_speeds(np.zeros((2, 12)), np.empty((2, 4)), np.zeros((2, 16)), 0.002, 1.0, math.inf)
+    command_deviation(np.zeros((2, 12)), np.zeros((2, 12)), np.empty(12))
