@@ -15,6 +15,11 @@ set-point safe to send, and counts what it had to change:
   or a step from the previous set-point outside what that speed band covers in one tick:
   brought into the band (``extra["acceleration_clipped"]``). Without it the first moving
   command steps from rest to whatever speed the IK asks for (up to the speed limit).
+  The planned bound on acceleration is the IK's (``[ik] accel_time``: a QP constraint the
+  next solve chains from); this one is a last line, to be set above it. Set below it, it clips
+  every tick while the IK chains from its own unclipped solution, and position and speed
+  set-points part: on throw seed 0 with 20 rad/s^2 the catch was missed and the measured joint
+  speed reached 1.12 of the limit.
 
 A hold (:meth:`CommandGuard.hold`, zero speed) is checked for finiteness and range only: it is
 a position the robot's servos approach within their own speed limits, typically where the arm
