@@ -18,6 +18,18 @@ the order of the lists is the NatNet bitstream's (the table in :mod:`coreach.liv
 Every byte the package's full decode reads, this reads, in the same order and with the same
 decoders, so a datagram it refuses (a truncated list, a bad marker-set name) this refuses too;
 ``tests/test_live_natnet_frame.py`` checks both, against ``DataFrame.read_from_buffer``.
+
+Before any decoder runs, the frame's counts are checked against its length: every list's count
+and the counts inside its elements (markers of a marker set, bodies of a skeleton or an asset,
+channels of a force plate or a device and the frames of each channel), each against the bytes
+left after it and the smallest size its element has in the frame's version. The package's
+decoders trust them: one corrupted count (a float's bytes read as a count of ~10**9 frames of a
+device channel) made ``natnet.DataFrame`` and this reader build a format string of that many
+floats and stall the loop for seconds to minutes (13 s for ~1.2e8, on this machine) before
+running off the end of the datagram. Such a frame would be refused anyway (its elements cannot
+fit); it is refused at once, with an :class:`~coreach.exceptions.InvalidInputError` naming the
+count. The check walks the layout by sizes only (no value is decoded), so it costs a few
+``struct`` reads a frame.
 """
 
 from __future__ import annotations
@@ -25,6 +37,8 @@ from __future__ import annotations
 import struct
 from types import ModuleType
 from typing import Any
+
+from coreach.exceptions import InvalidInputError
 
 __all__ = ["FrameReader", "LIST_ORDER"]
 
@@ -46,6 +60,37 @@ _COUNT_SIZE = struct.Struct("<II")
 """A list's element count, and from NatNet 4.1 on its count and byte size."""
 _VEC3 = struct.Struct("<3f")
 """An unlabeled marker: x, y, z (float32)."""
+_U32 = struct.Struct("<I")
+
+# Sizes [bytes] of the fixed parts of the elements, as the package's decoders read them.
+_ID = 4
+_RIGID_CORE = 4 + 12 + 16
+"""A rigid body's id, position and orientation; then (before 3.0) its markers, (2.0+) its mean
+marker error (4) and (2.6+) its params (2)."""
+_ASSET_BODY = 4 + 12 + 16 + 4 + 2
+_ASSET_MARKER = 4 + 12 + 4 + 2 + 4
+_FLOAT = 4
+
+
+def _take(data: bytes, at: int, end: int, header: int, minimum: int, field: str) -> tuple[int, int]:
+    """The count at byte ``at`` (a header of ``header`` bytes) and the offset of its first
+    element, if that many elements of at least ``minimum`` bytes fit in what is left.
+
+    Raises:
+        InvalidInputError: The header or the elements do not fit in the datagram.
+    """
+    start = at + header
+    if start > end:
+        raise InvalidInputError(field, f"a count at byte {at}", f"{header} bytes, {end - at} left")
+    (n,) = _U32.unpack_from(data, at)
+    if n * minimum > end - start:
+        raise InvalidInputError(
+            field,
+            n,
+            f"at most {(end - start) // minimum} elements of at least {minimum} bytes"
+            f" (the {end - start} bytes left)",
+        )
+    return n, start
 
 
 class FrameReader:
@@ -75,16 +120,102 @@ class FrameReader:
         self._before = tuple(elements[name] for name in present[:split])
         self._after = tuple(elements[name] for name in present[split + 1 :])
         self._count = _COUNT_SIZE if version >= natnet.Version(4, 1) else _COUNT
+        self._layout = self._sizes(natnet, version, present)
+
+    def _sizes(
+        self, natnet: ModuleType, version: Any, present: list[str]
+    ) -> tuple[tuple[str, int, Any], ...]:
+        """Per list of the version: its field, its element's smallest size [bytes] and the
+        walker of one element (None: every element has that size)."""
+        v = natnet.Version
+        tail = (4 if version >= v(2) else 0) + (2 if version >= v(2, 6) else 0)
+        self._rigid_marker = 12 + (8 if version >= v(2) else 0)
+        self._rigid_tail = tail
+        if version >= v(3):
+            rigid, rigid_walk = _RIGID_CORE + tail, None
+        else:
+            rigid, rigid_walk = _RIGID_CORE + 4 + tail, self._walk_rigid
+        self._rigid, self._rigid_walk = rigid, rigid_walk
+        labeled = 4 + 12 + 4 + (2 if version >= v(2, 6) else 0) + (4 if version >= v(3) else 0)
+        table = {
+            "marker_sets": (1 + 4, self._walk_marker_set),
+            "unlabeled_marker_pos": (_VEC3.size, None),
+            "rigid_bodies": (rigid, rigid_walk),
+            "skeletons": (_ID + 4, self._walk_skeleton),
+            "assets": (_ID + 4 + 4, self._walk_asset),
+            "labeled_markers": (labeled, None),
+            "force_plates": (_ID + 4, self._walk_channels),
+            "devices": (_ID + 4, self._walk_channels),
+        }
+        return tuple((f"natnet.{name}", *table[name]) for name in present)
+
+    def check(self, data: bytes) -> None:
+        """Refuse a ``NAT_FRAMEOFDATA`` message (with its 4-byte header) whose counts cannot fit
+        in its bytes, before any decoder reads it.
+
+        Raises:
+            InvalidInputError: A count (named by its list) claims more elements than the bytes
+                left after it can hold.
+        """
+        end = len(data)
+        at = 4 + 4  # message header, frame number
+        header = self._count.size
+        for field, size, walk in self._layout:
+            n, at = _take(data, at, end, header, size, field)
+            if walk is None:
+                at += n * size
+            else:
+                for _ in range(n):
+                    at = walk(data, at, end, field)
+
+    # Each walker: the offset after one element starting at ``at`` (its count checked).
+    def _walk_rigid(self, data: bytes, at: int, end: int, field: str) -> int:
+        size = self._rigid_marker
+        n, at = _take(data, at + _RIGID_CORE, end, 4, size, f"{field}.markers")
+        return at + n * size + self._rigid_tail
+
+    def _walk_marker_set(self, data: bytes, at: int, end: int, field: str) -> int:
+        nul = data.find(b"\0", at, end)
+        if nul < 0:
+            raise InvalidInputError(f"{field}.name", f"bytes {at}..{end}", "a NUL-ended name")
+        n, at = _take(data, nul + 1, end, 4, _VEC3.size, f"{field}.markers")
+        return at + n * _VEC3.size
+
+    def _walk_skeleton(self, data: bytes, at: int, end: int, field: str) -> int:
+        size, walk = self._rigid, self._rigid_walk
+        n, at = _take(data, at + _ID, end, 4, size, f"{field}.rigid_bodies")
+        if walk is None:
+            return at + n * size
+        for _ in range(n):
+            at = walk(data, at, end, f"{field}.rigid_bodies")
+        return at
+
+    def _walk_asset(self, data: bytes, at: int, end: int, field: str) -> int:
+        n, at = _take(data, at + _ID, end, 4, _ASSET_BODY, f"{field}.rigid_bodies")
+        at += n * _ASSET_BODY
+        n, at = _take(data, at, end, 4, _ASSET_MARKER, f"{field}.markers")
+        return at + n * _ASSET_MARKER
+
+    def _walk_channels(self, data: bytes, at: int, end: int, field: str) -> int:
+        # A force plate or a device: id, channel count, per channel a frame count and floats.
+        n, at = _take(data, at + _ID, end, 4, 4, f"{field}.channels")
+        for _ in range(n):
+            frames, at = _take(data, at, end, 4, _FLOAT, f"{field}.frames")
+            at += frames * _FLOAT
+        return at
 
     def read(self, data: bytes, body_id: int) -> tuple[int, Any, float]:
         """``(frame number, the first rigid body with id body_id or None, timestamp [s])`` of one
         ``NAT_FRAMEOFDATA`` message (with its 4-byte message header).
 
         Raises:
+            InvalidInputError: A count cannot fit in the datagram (:meth:`check`, before any
+                decoder runs).
             Exception: Whatever the package's decoders raise on a datagram they cannot read
-                (``struct.error`` for a truncated one, ``UnicodeDecodeError`` ...): the caller
-                counts it malformed.
+                (``struct.error`` for a truncated suffix, ``UnicodeDecodeError`` ...): the
+                caller counts it malformed.
         """
+        self.check(data)
         natnet, version, count = self._natnet, self._version, self._count
         buffer = natnet.PacketBuffer(data)
         buffer.pointer = 4
