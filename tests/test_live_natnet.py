@@ -226,6 +226,53 @@ def test_a_flood_costs_a_bounded_number_of_decodes_and_keepalives():
         server.close()
 
 
+class _OverBudget(BaseException):
+    """Not an Exception: the source's handler of decoder errors does not swallow it."""
+
+
+class _GuardedBuffer(PacketBuffer):
+    """The package's buffer, failing at once (_OverBudget) where a decoder asks for a float
+    array larger than the datagram's bytes left: the read that took minutes."""
+
+    def read_float32_array(self, count):
+        if 4 * count > len(self.data) - self.pointer:
+            raise _OverBudget(f"{count} floats, {len(self.data) - self.pointer} bytes left")
+        return super().read_float32_array(count)
+
+
+@pytest.mark.parametrize("version", [(3, 1), (4, 1)])
+def test_a_frame_whose_count_cannot_fit_is_dropped_as_malformed_not_decoded_for_minutes(
+    version, monkeypatch
+):
+    # A corrupted frame from the server's own address (its header and size intact): its device
+    # count reads 10**9. The package's decoders then read on into the suffix and ask for a
+    # channel of ~10**9 floats (the timestamp's bytes): minutes in the tick, no command, no
+    # brake. Refused by the count check, counted malformed, and the next frame still arrives.
+    monkeypatch.setattr(natnet, "PacketBuffer", _GuardedBuffer)
+    server_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    server_sock.bind(("127.0.0.1", 0))
+    server_sock.setblocking(False)
+    server, source, now = _connected(version, server_sock=server_sock)
+    try:
+        client = server.clients[0]
+        q = _unit([1.0, 0.0, 0.0, 0.0])
+        good = encode_frame(MocapFrame(1, 12.25, (RigidBodyPose(2, np.zeros(3), q),)), version)
+        suffix = 4 + 4 + 8 + 24 + (8 if version >= (4, 0) else 0) + 2 + 4
+        at = len(good) - suffix - (8 if version >= (4, 1) else 4)  # the device count
+        assert good[at : at + 4] == bytes(4)
+        bad = good[:at] + (10**9).to_bytes(4, "little") + good[at + 4 :]
+        server_sock.sendto(bad, client)
+        server.send_frame(MocapFrame(2, 12.5, (RigidBodyPose(2, np.ones(3), q),)))
+        samples = source.poll(now.t)
+        assert [s.frame for s in samples] == [2]
+        c = source.counters()
+        assert c["malformed"] == 1 and c["decoded"] == 2 and c["frames"] == 1
+    finally:
+        server_sock.close()
+        source.close()
+        server.close()
+
+
 def test_source_bounds_are_checked():
     with pytest.raises(ConfigurationError, match="max_decodes"):
         NatNetSource(("127.0.0.1", 1510), max_decodes=0)

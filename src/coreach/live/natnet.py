@@ -390,6 +390,11 @@ class NatNetSource:
     - a datagram from another sender than the server is dropped unread (``foreign``);
     - one whose header is not a ``NAT_FRAMEOFDATA`` of its own length is dropped before the
       decoder (``malformed``);
+    - one with a count that cannot fit in its bytes (a list's, or one inside an element: a
+      force plate's channels, a channel's frames ...) is refused by
+      :meth:`~coreach.live.natnet_frame.FrameReader.check` before the package's decoders read
+      it (``malformed``): they trust counts, and one corrupted to ~10**9 held the tick for
+      seconds to minutes before they ran off the end of the datagram;
     - of the frames that arrived since the last poll, only the newest ``max_decodes`` are
       decoded, the older dropped (``dropped_backlog``): after a stall the tracker gets the
       freshest poses, not a late tick;
