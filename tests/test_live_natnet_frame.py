@@ -269,6 +269,12 @@ def test_the_lists_a_version_carries_follow_the_packages_gates():
     v = natnet.Version(2, 0, 0, 0)
     full = natnet.DataFrame.read_from_buffer(_buffer(data), v)
     assert FrameReader(natnet, v).read(data, 2) == _expected(full, 2)
+    # A 2.0 rigid body carries its markers: their count is checked too (20 bytes a marker).
+    at = 4 + 4 + 4 + 4 + 4 + 32
+    spy, calls = _spied()
+    with pytest.raises(InvalidInputError, match=r"rigid_bodies\.markers.*1000000000"):
+        FrameReader(spy, v).read(_with_count(data, at, 10**9), 2)
+    assert calls == [] and GuardedBuffer.reads == 0
 
 
 def _buffer(data):

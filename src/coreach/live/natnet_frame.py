@@ -28,8 +28,8 @@ device channel) made ``natnet.DataFrame`` and this reader build a format string 
 floats and stall the loop for seconds to minutes (13 s for ~1.2e8, on this machine) before
 running off the end of the datagram. Such a frame would be refused anyway (its elements cannot
 fit); it is refused at once, with an :class:`~coreach.exceptions.InvalidInputError` naming the
-count. The check walks the layout by sizes only (no value is decoded), so it costs a few
-``struct`` reads a frame.
+count. The check walks the layout by sizes only (no value is decoded): ~2 us of a one-body
+frame's ~23 us read (3.1 and 4.1, warm, on this machine).
 """
 
 from __future__ import annotations
@@ -160,8 +160,14 @@ class FrameReader:
         end = len(data)
         at = 4 + 4  # message header, frame number
         header = self._count.size
+        unpack = _U32.unpack_from
         for field, size, walk in self._layout:
-            n, at = _take(data, at, end, header, size, field)
+            # _take inlined for the lists (once a frame in the tick); the slow path says why.
+            start = at + header
+            n = unpack(data, at)[0] if start <= end else -1
+            if n < 0 or n * size > end - start:
+                _take(data, at, end, header, size, field)  # raises
+            at = start
             if walk is None:
                 at += n * size
             else:
