@@ -72,8 +72,9 @@ Array = NDArray[np.float64]
 
 #: One arm row of the measured-state buffer, in order: the 12-state ``[p, (chart slot), v, w]``
 #: then the orientation ``q``. The planner's input buffer is built from this table.
-#: How many time steps' implicit-step matrices :meth:`VirtualObject.prepare` keeps.
-PREPARED_STEPS = 4
+#: How many time steps' implicit-step matrices :meth:`VirtualObject.prepare` keeps: the period
+#: and a late tick's 2-5 periods (``coreach.loop``'s longest step), ~8 KB each for two arms.
+PREPARED_STEPS = 6
 
 ARM_LAYOUT = (("position", 3), ("chart", 3), ("velocity", 3), ("angular_velocity", 3), ("orientation", 4))
 
