@@ -515,3 +515,50 @@ def test_the_intake_margin_follows_a_dear_intake_then_decays():
     for _ in range(100):
         intake.decay()
     assert intake.margin_s == 6e-4
+
+
+class SkippingClock(SimClock):
+    """Simulated time that leaves out ``skip`` periods before every ``every``-th tick, as a
+    fixed-rate clock does after an overrun (the physics still integrates every period)."""
+
+    def __init__(self, period, advance, every: int, skip: int):
+        super().__init__(period, advance)
+        self.every, self.skip, self.k = every, skip, -1
+
+    def wait_next_tick(self):
+        if self.k >= 0 and self._advance is not None:
+            self._advance(self.period)
+        self.k += 1
+        if self.k and self.k % self.every == 0:
+            for _ in range(self.skip):
+                if self._advance is not None:
+                    self._advance(self.period)
+                self.k += 1
+        return self.k * self.period
+
+    def now(self):
+        return max(self.k, 0) * self.period
+
+
+def test_a_late_ticks_planning_step_covers_whole_periods_exactly():
+    # Tick times k * period differ by whole periods only to round-off; the planner keeps the
+    # implicit-step matrices of a few time steps, so each late step must be one of them, not a
+    # new time step in its last bits.
+    stages = build_stages("perturb", ScenarioConfig(), CELL, experiment_object("perturb"), "static", 0.0)
+    steps: list[float | None] = []
+    step = stages.planning.step
+
+    def recording(*args, **kwargs):
+        steps.append(args[6] if len(args) > 6 else kwargs.get("dt"))
+        return step(*args, **kwargs)
+
+    stages.planning.step = recording  # type: ignore[method-assign]
+    robot, source = KinematicRobot(), FixtureSource()
+    clock = SkippingClock(DT, robot.advance, every=7, skip=2)
+    loop = ControlLoop(clock, source, robot, stages.estimation, stages.planning, stages.kinematics, stages.guard)
+    loop.run(max_ticks=400)
+    late = [dt for dt in steps if dt is not None]
+    assert len(late) > 20
+    # Without the rounding, 7 * 0.002 - 4 * 0.002 is 0.006000000000000001, not 3 * 0.002.
+    assert set(late) == {3 * DT}
+    _all_safe(robot.commands)

@@ -125,3 +125,29 @@ def test_bad_arguments_are_refused_naming_the_field():
         PlanningStage(planner, ik, None, DT)  # type: ignore[arg-type]
     with pytest.raises(ConfigurationError, match="dt"):
         PlanningStage(planner, ik, ArmStateFilter(0.0), 0.0)
+
+
+def test_the_planners_period_matrices_are_built_at_construction_not_in_the_first_tick():
+    from coreach.loop import PlanningStage
+    from coreach.sim.config import ScenarioConfig
+    from coreach.sim.pipeline import build_stages
+    from coreach.sim.scenarios import experiment_object
+    from coreach.robots.cell_config import CellConfig
+
+    stages = build_stages("perturb", ScenarioConfig(), CellConfig.default(), experiment_object("perturb"), "static", 0.0)
+    planning = stages.planning
+    prepared: list[float] = []
+
+    class Spy:
+        def __init__(self, planner):
+            self._planner = planner
+
+        def prepare(self, dt):
+            prepared.append(dt)
+            self._planner.prepare(dt)
+
+        def __getattr__(self, name):
+            return getattr(self._planner, name)
+
+    PlanningStage(Spy(planning.planner), planning.ik, planning.arm_filter, planning.dt)
+    assert prepared == [planning.dt]

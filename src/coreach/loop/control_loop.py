@@ -64,6 +64,16 @@ _log = logging.getLogger(__name__)
 MAX_STEP_PERIODS = 5
 """A planning step covers at most this many control periods, however late its tick."""
 
+
+def _whole_periods(dt: float, period: float) -> float:
+    """``dt`` [s] as a whole number of periods when it is one to round-off: a fixed-rate clock's
+    tick times are multiples of its period, and their differences' last bits would make each
+    late step a new time step whose matrices the planner builds (~0.2 ms), where whole periods
+    are among the few it keeps. Any other ``dt`` as it is."""
+    k = round(dt / period)
+    return k * period if abs(dt - k * period) <= 1e-6 * period else dt
+
+
 MAX_SEARCH_DELAY_TICKS = 3
 """An intercept search deferred past its frame's send runs at the latest after the send of
 this many ticks later, whether or not it fits before the next tick (below the ~4 ticks
@@ -533,7 +543,7 @@ class ControlLoop:
         # the plan keeps pace with the object (bounded: MAX_STEP_PERIODS periods at most).
         nominal = plan.dt
         dt = None if self._last_step_t is None else t - self._last_step_t
-        dt = None if dt is None or dt <= nominal * (1.0 + 1e-6) else min(dt, MAX_STEP_PERIODS * nominal)
+        dt = None if dt is None or dt <= nominal * (1.0 + 1e-6) else min(_whole_periods(dt, nominal), MAX_STEP_PERIODS * nominal)
         self._last_step_t = t
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)

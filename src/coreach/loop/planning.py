@@ -114,6 +114,11 @@ class PlanningStage:
         self.ik = ik
         self.arm_filter = arm_filter
         self.dt = check_range("dt", dt, 1e-5, 1.0)
+        prepare = getattr(planner, "prepare", None)
+        if prepare is not None:
+            # The period's implicit-step matrices (Eq. 1', 3) now, before any clock starts, not
+            # in the first tracking tick (~0.3 ms). The baselines' planners have none.
+            prepare(self.dt)
         self.perfect = ik.mode is IKMode.PERFECT
         self.backend = f"mink-{ik.mode.value}"
         self.feedforward = bool(feedforward) and not self.perfect
