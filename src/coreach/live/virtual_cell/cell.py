@@ -135,7 +135,6 @@ class VirtualCell:
         )
         self._stop = False
         self._wall_start: float | None = None  # clock time of task time 0
-        self._steps: list[tuple[float, Array]] = []  # this period's physics steps (t, pose)
         self._log = TaskLog(
             self.task.name,
             self.world,
@@ -269,46 +268,27 @@ class VirtualCell:
         self._outbox.flush()
 
     def _on_physics_step(self, t: float, pose: Array) -> None:
-        # The motion capture sees every physics step: the step's pose is kept here and shown
-        # to the model after the period's physics (_observe_steps), the same calls in the same
-        # order, with two clock reads a period for its stage instead of four. A frame whose
-        # delivery time passes while the tick computes (a period's physics and servo take
-        # ~1 ms here, a catch-up several) goes now, not after the tick. In lock-step the clock
-        # stands still during a tick: nothing more is due, the frames and their order stay.
-        self._steps.append((t, pose.copy()))
+        # The motion capture sees every physics step. A frame whose delivery time passes while
+        # the tick computes (a period's physics and servo take ~1 ms here, a catch-up several)
+        # goes now, not after the tick. In lock-step the clock stands still during a tick:
+        # nothing more is due, the frames and their order stay.
+        prof = self._prof
+        prof.mark(PHYSICS)
+        self.mocap.observe(t, pose[:3], pose[3:])
+        prof.mark(MOCAP)
         ws = self._wall_start
         if ws is not None:
             now = self.now() - ws
             if self.mocap.next_delivery_time <= now:
-                self._prof.mark(PHYSICS)
                 self._deliver_frames(now)
-                self._prof.mark(FRAMES)
+                prof.mark(FRAMES)
 
-    def _observe_steps(self) -> None:
-        """Show the motion capture the poses of this period's physics steps; send the frames
-        already due (a frame captured by a catch-up's first periods is)."""
-        mocap = self.mocap
-        for t, pose in self._steps:
-            mocap.observe(t, pose[:3], pose[3:])
-        self._steps.clear()
-        ws = self._wall_start
-        if ws is not None:
-            now = self.now() - ws
-            if mocap.next_delivery_time <= now:
-                self._prof.mark(MOCAP)
-                self._deliver_frames(now)
-                self._prof.mark(FRAMES)
-                return
-        self._prof.mark(MOCAP)
-
-    def _deliver_frames(self, t: float) -> bool:
+    def _deliver_frames(self, t: float) -> None:
         """Stream the captured frames due by task time ``t`` [s], stamped with their capture
-        times on the clock (none in the injected dropout); whether any was due."""
+        times on the clock (none in the injected dropout)."""
         samples = self.mocap.deliver(t)
         if samples:
             self._frames.stream(samples, self._wall_start, self._outbox)  # type: ignore[arg-type]
-            return True
-        return False
 
     def tick(self, wall: float) -> bool:
         """One control period at clock time ``wall`` [s]; False when the cell is done."""
@@ -321,8 +301,8 @@ class VirtualCell:
             # whose catch-up slips the task time: its frames are stamped after the slip.
             t_task = wall - self._wall_start
             if int(math.floor(t_task / self.dt + 1e-6)) - self._periods_done <= MAX_CATCHUP:
-                if self._deliver_frames(t_task):
-                    prof.mark(FRAMES)
+                self._deliver_frames(t_task)
+        prof.mark(FRAMES)
         if self.natnet:
             self.natnet.serve_requests()
         if self.pose_stream:
@@ -391,7 +371,6 @@ class VirtualCell:
                 self._servo_period(due_in=steps - i)
                 self.robot.advance(self.dt)
                 prof.mark(PHYSICS)
-                self._observe_steps()
                 self._periods_done += 1
                 t_sim = self.world.t
                 if self._task_over_at is None and self._log.record(t_sim, self._servo.first_track):
@@ -402,13 +381,11 @@ class VirtualCell:
                         self._on_task_over(self.summary)
                 prof.mark(EVENTS)
             # Frames captured by this physics and due already (no latency, or a catch-up).
-            if self._deliver_frames(t_sim):
-                prof.mark(FRAMES)
+            self._deliver_frames(t_sim)
+            prof.mark(FRAMES)
         measured = (self._wall_start + t_sim) if self._wall_start is not None else wall
-        # The port's state: fresh arrays per physics period, never written (no copy needed
-        # for a datagram the jitter fault holds back).
         st = self.robot.read_state()
-        q, qd, status = st.q, st.qd, self._status
+        q, qd, status = st.q.copy(), st.qd.copy(), self._status
         self._outbox.send(lambda: self.robot_server.send_state(q, qd, measured, status))
         self._outbox.flush()
         if self._garbage is not None:

@@ -7,8 +7,6 @@ import array
 import time
 from typing import Any
 
-import numpy as np
-
 from coreach.loop import percentiles_us
 
 __all__ = [
@@ -49,18 +47,13 @@ class TickStageProfile:
     """Thread CPU time and wall time of each stage of every task tick of the cell.
 
     CPU time (``time.thread_time_ns``) is the steady figure on a shared host: wall time also
-    counts the time the cell waited for a CPU. A mark costs two clock reads: the thread CPU
-    clock is a system call, ~1.1-2.2 us here, so the cell marks a stage only where one ends
-    (a tick has 8 marks for one period, 5 more per period of a catch-up), and the tick's total
-    is its last mark's, not a read of its own.
+    counts the time the cell waited for a CPU. A mark costs two clock reads (~1 us here).
     """
 
     def __init__(self) -> None:
         n = len(TICK_STAGES)
-        self._n = n
-        # The kept rows, one after the other: each tick's n stage times [ns] and [s].
-        self._cpu = array.array("q")
-        self._wall = array.array("d")
+        self._cpu = [array.array("d") for _ in range(n + 1)]
+        self._wall = [array.array("d") for _ in range(n + 1)]
         self._row_cpu = [0] * n
         self._row_wall = [0.0] * n
         self._c = self._c0 = 0
@@ -68,7 +61,7 @@ class TickStageProfile:
 
     def begin(self) -> None:
         """Start a tick's row."""
-        n = self._n
+        n = len(TICK_STAGES)
         self._row_cpu = [0] * n
         self._row_wall = [0.0] * n
         self._t = self._t0 = time.perf_counter()
@@ -83,21 +76,22 @@ class TickStageProfile:
         self._t, self._c = t, c
 
     def end(self, keep: bool) -> None:
-        """Close the row (the tick ends at its last mark); kept (``keep``) only for the task's
-        ticks."""
-        if keep:
-            self._cpu.extend(self._row_cpu)
-            self._wall.extend(self._row_wall)
+        """Close the row; kept (``keep``) only for the task's ticks."""
+        if not keep:
+            return
+        n = len(TICK_STAGES)
+        for i in range(n):
+            self._cpu[i].append(self._row_cpu[i] * 1e-9)
+            self._wall[i].append(self._row_wall[i])
+        self._cpu[n].append((time.thread_time_ns() - self._c0) * 1e-9)
+        self._wall[n].append(time.perf_counter() - self._t0)
 
     def summary(self) -> dict[str, Any]:
         """``{"ticks", "cpu": {stage: {p50, p99, p999}}, "wall": {...}}`` [us]; ``total`` is the
         whole tick."""
-        n = self._n
-        cpu = np.frombuffer(self._cpu, dtype=np.int64).reshape(-1, n) * 1e-9
-        wall = np.frombuffer(self._wall, dtype=np.float64).reshape(-1, n)
-        out: dict[str, Any] = {"ticks": len(cpu), "cpu": {}, "wall": {}}
-        for key, rows in (("cpu", cpu), ("wall", wall)):
-            for i, name in enumerate(TICK_STAGES):
-                out[key][name] = percentiles_us(rows[:, i])
-            out[key]["total"] = percentiles_us(rows.sum(axis=1))
-        return out
+        names = (*TICK_STAGES, "total")
+        return {
+            "ticks": len(self._cpu[-1]),
+            "cpu": {k: percentiles_us(v) for k, v in zip(names, self._cpu, strict=True)},
+            "wall": {k: percentiles_us(v) for k, v in zip(names, self._wall, strict=True)},
+        }

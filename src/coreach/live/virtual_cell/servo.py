@@ -66,9 +66,6 @@ class ServoSetPoints:
         mode = CommandMode(int(packet.status))
         if mode is CommandMode.TRACK and self.first_track is None:
             self.first_track = t
-        # Writable copies of the packet's read-only arrays: the interpolator's kernels are
-        # compiled (kernels.interpolator.warm_up) for writable arrays, and a read-only one is
-        # another type, compiled in the tick that first passes it.
         qdd = None if packet.accelerations is None else np.array(packet.accelerations)
         self.current = JointCommand(
             np.array(packet.positions), np.array(packet.velocities), qdd, t, packet.sequence, mode
@@ -111,5 +108,4 @@ class ServoSetPoints:
         qdd = ip.feed_forward(c.qdd, c.sequence, passed, fresh)
         if self._cell_target:
             qdd = None
-        # The interpolator's own arrays: it replaces its reference every period, never writes it.
-        return JointCommand(q_r, qd_r, qdd, c.time, c.sequence, c.mode)
+        return JointCommand(q_r.copy(), qd_r.copy(), qdd, c.time, c.sequence, c.mode)

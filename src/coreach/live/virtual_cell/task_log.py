@@ -83,9 +83,7 @@ class TaskLog:
         # The grasp points' positions (Cell.ee_pose's, without the orientations it also reads).
         p_ee = d.site_xpos.take(cell.ee_site_ids, axis=0)
         p_t = world.reaching_point_positions()
-        # np.linalg.norm(axis=1)'s own expression, without its dispatch.
-        diff = p_ee - p_t
-        dist = np.sqrt(np.add.reduce(diff * diff, axis=1))
+        dist = np.linalg.norm(p_ee - p_t, axis=1)
         self._t[n] = t
         self._dist[n] = dist
         # Cell.q and Cell.qd, gathered straight into the log's row.
