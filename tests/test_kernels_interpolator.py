@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from coreach.kernels import interp_delayed_point, interp_pass_through
-from coreach.kernels.interpolator import interp_catch_up
 
 SHAPE = (2, 7)
 
@@ -108,79 +107,3 @@ def test_delayed_point_finds_none_far_from_the_trajectory_and_keeps_the_referenc
     )
     assert not found.any() and lag == 0.0
     assert np.array_equal(q_d, q_r) and np.array_equal(qd_d, qd_r)
-
-
-def catch_up_twin(
-    q_c, qd_c, age, q_r, qd_r, speed, catch_up, closing, ref_cap, a, qd_target, target_moving,
-    follow, dt, ext, on_path, q_d, qd_d,
-):
-    """The numpy catch-up path JointInterpolator.update ran before interp_catch_up."""
-    q_t = q_c + qd_c * age if age > 0.0 else q_c
-    qd_t = np.clip(qd_c, -speed, speed)
-    e = q_t - q_r
-    mag = np.abs(e)
-    cap = np.maximum(catch_up, np.abs(qd_t))
-    if follow:
-        v = np.clip(e / dt, qd_t - closing, qd_t + closing)
-        v = np.clip(v, -(cap + closing), cap + closing)
-        near = (mag <= speed * ext) & target_moving
-        base = qd_r + np.where(near, qd_t - qd_target, 0.0)
-        qd_new = np.clip(v, base - a * dt, base + a * dt)
-    else:
-        cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
-        v = np.sign(e) * np.minimum(cap, mag / dt)
-        qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
-    lim = np.minimum(np.maximum(ref_cap, np.abs(qd_t)), speed)
-    np.clip(qd_new, -lim, lim, out=qd_new)
-    q_new = q_r + qd_new * dt
-    q_new = np.where(on_path, q_d, q_new)
-    qd_new = np.where(on_path, qd_d, qd_new)
-    return q_new, qd_new, qd_t
-
-
-@pytest.mark.parametrize("seed", range(60))
-def test_catch_up_equals_its_twin_to_the_bit(seed):
-    rng = np.random.default_rng(2000 + seed)
-    speed, catch_up, closing, ref_cap = _limits(rng)
-    a = speed / 0.2
-    dt, ext = 0.002, 0.01
-    q_r = rng.uniform(-2.0, 2.0, SHAPE)
-    qd_r = rng.uniform(-0.9, 0.9, SHAPE) * speed
-    qd_c = rng.uniform(-1.0, 1.0, SHAPE) * speed * rng.choice([0.8, 1.0, 1.2])
-    qd_c[rng.uniform(size=SHAPE) < 0.2] = 0.0  # resting joints
-    age = float(rng.choice([0.0, 0.002, 0.01]))
-    # A jump, a small lag, or the reference on the target (e = 0 exactly).
-    q_c = q_r + rng.normal(0.0, 1.0, SHAPE) * rng.choice([1e-4, 0.01, 0.5])
-    if age == 0.0:
-        exact = rng.uniform(size=SHAPE) < 0.2
-        q_c[exact] = q_r[exact]
-    qd_target = rng.uniform(-1.0, 1.0, SHAPE) * speed
-    target_moving, follow = bool(rng.integers(2)), bool(rng.integers(2))
-    on_path = rng.uniform(size=SHAPE) < rng.choice([0.0, 0.3])
-    q_d, qd_d = rng.uniform(-2.0, 2.0, SHAPE), rng.uniform(-1.0, 1.0, SHAPE)
-    args = (q_c, qd_c, age, q_r, qd_r, speed, catch_up, closing, ref_cap, a, qd_target,
-            target_moving, follow, dt, ext, on_path, q_d, qd_d)
-    want = catch_up_twin(*args)
-    out = (np.empty(SHAPE), np.empty(SHAPE), np.empty(SHAPE))
-    interp_catch_up(*args, *out)
-    for got, expected in zip(out, want, strict=True):
-        assert np.array_equal(got.view(np.int64), expected.view(np.int64))
-
-
-def test_catch_up_towards_a_resting_target_brakes_within_the_acceleration_and_stops_there():
-    speed = np.full(SHAPE, 2.0)
-    a = speed / 0.2
-    dt = 0.002
-    q, qd = np.zeros(SHAPE), np.full(SHAPE, 1.6)  # moving at 0.8 of the limit
-    target = np.full(SHAPE, 0.3)
-    none = np.zeros(SHAPE, dtype=np.bool_)
-    for _ in range(400):
-        q_new, qd_new, qd_t = np.empty(SHAPE), np.empty(SHAPE), np.empty(SHAPE)
-        interp_catch_up(
-            target, np.zeros(SHAPE), 0.0, q, qd, speed, 0.8 * speed, 0.1 * speed, 0.9 * speed, a,
-            np.zeros(SHAPE), False, False, dt, 0.01, none, q, qd, q_new, qd_new, qd_t,
-        )
-        assert np.all(np.abs(qd_new - qd) <= a * dt * (1.0 + 1e-12))
-        assert np.all(np.abs(qd_new) <= 0.9 * speed)
-        q, qd = q_new, qd_new
-    assert np.allclose(q, target, atol=1e-9) and np.allclose(qd, 0.0, atol=1e-9)

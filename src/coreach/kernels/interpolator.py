@@ -1,7 +1,6 @@
 """Compiled kernels of the robot side's set-point interpolator (numba, ``cache=True``): the
-pass-through test of a servo period, the delayed point of the loop's trajectory and the
-catch-up step (:class:`coreach.live.joint_controller.JointInterpolator`, which says why each
-exists).
+pass-through test of a servo period and the delayed point of the loop's trajectory
+(:class:`coreach.live.joint_controller.JointInterpolator`, which says why each exists).
 
 Conventions: joint arrays (n_arms, n_joints), C-contiguous float64; [rad], [rad/s], [s]. The
 kernels trust their inputs (the interpolator validates its configuration and the protocol
@@ -10,8 +9,7 @@ the numpy expression it replaces (no fast-math, so no fused multiply-add): the r
 equal to the bit, which ``tests/test_kernels_interpolator.py`` checks against numpy twins.
 
 These run once per servo period of the virtual cell (500 Hz): a dozen numpy calls on 14-vectors
-cost ~1 us each in call overhead, the loops here a fraction of that. The catch-up step was
-~30 numpy calls (~55 us a period, every period of a hand-over's hold).
+cost ~1 us each in call overhead, the loops here a fraction of that.
 """
 
 from __future__ import annotations
@@ -19,7 +17,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["interp_catch_up", "interp_delayed_point", "interp_pass_through"]
+__all__ = ["interp_pass_through", "interp_delayed_point"]
 
 
 @numba.njit(cache=True)
@@ -123,90 +121,8 @@ def interp_delayed_point(
     return lag if any_found else 0.0
 
 
-@numba.njit(cache=True)
-def _max(a: float, b: float) -> float:
-    # numpy's maximum and clip of finite values: the first unless the second is larger.
-    return a if a > b else b
-
-
-@numba.njit(cache=True)
-def _min(a: float, b: float) -> float:
-    return a if a < b else b
-
-
-@numba.njit(cache=True)
-def interp_catch_up(
-    q_c: np.ndarray,
-    qd_c: np.ndarray,
-    age: float,
-    q_r: np.ndarray,
-    qd_r: np.ndarray,
-    speed: np.ndarray,
-    catch_up: np.ndarray,
-    closing: np.ndarray,
-    ref_cap: np.ndarray,
-    acceleration: np.ndarray,
-    qd_target: np.ndarray,
-    target_moving: bool,
-    follow: bool,
-    dt: float,
-    extrapolate_s: float,
-    on_path: np.ndarray,
-    q_d: np.ndarray,
-    qd_d: np.ndarray,
-    q_out: np.ndarray,
-    qd_out: np.ndarray,
-    qd_t_out: np.ndarray,
-) -> None:
-    """One period of the catch-up path: the reference ``(q_r, qd_r)`` towards the target
-    ``q_t = q_c + qd_c age`` (``q_c`` for ``age <= 0``), each joint on its own.
-
-    With ``follow`` (a moving point of the loop's trajectory) the speed is ``e / dt`` clipped
-    to the trajectory's speed ``qd_t = clip(qd_c, -speed, speed)`` plus or minus ``closing``
-    and to ``max(catch_up, |qd_t|) + closing``; its change is within ``acceleration dt`` of
-    ``qd_r``, plus the trajectory's own change ``qd_t - qd_target`` where the joint is within
-    ``speed extrapolate_s`` of the point and ``target_moving``. Otherwise (a resting target)
-    ``sign(e) min(max(catch_up, |qd_t|), sqrt(2 a |e|), |e| / dt)``, its change within
-    ``acceleration dt``. Then within ``min(max(ref_cap, |qd_t|), speed)``, and ``q_r += qd
-    dt``. A joint ``on_path`` takes ``(q_d, qd_d)`` instead. Writes the reference to ``q_out``,
-    ``qd_out`` and ``qd_t`` to ``qd_t_out``.
-    """
-    n_a, n_j = q_c.shape
-    extrapolate = age > 0.0
-    for i in range(n_a):
-        for j in range(n_j):
-            sp = speed[i, j]
-            a_dt = acceleration[i, j] * dt
-            q_t = q_c[i, j] + qd_c[i, j] * age if extrapolate else q_c[i, j]
-            qd_t = _min(_max(qd_c[i, j], -sp), sp)
-            qd_t_out[i, j] = qd_t
-            e = q_t - q_r[i, j]
-            mag = abs(e)
-            cap = _max(catch_up[i, j], abs(qd_t))
-            if follow:
-                cl = closing[i, j]
-                v = _min(_max(e / dt, qd_t - cl), qd_t + cl)
-                v = _min(_max(v, -(cap + cl)), cap + cl)
-                near = mag <= sp * extrapolate_s and target_moving
-                base = qd_r[i, j] + ((qd_t - qd_target[i, j]) if near else 0.0)
-                qd_new = _min(_max(v, base - a_dt), base + a_dt)
-            else:
-                cap = _min(cap, np.sqrt(2.0 * acceleration[i, j] * mag))
-                sign = 1.0 if e > 0.0 else (-1.0 if e < 0.0 else 0.0)
-                v = sign * _min(cap, mag / dt)
-                qd_new = _min(_max(v, qd_r[i, j] - a_dt), qd_r[i, j] + a_dt)
-            lim = _min(_max(ref_cap[i, j], abs(qd_t)), sp)
-            qd_new = _min(_max(qd_new, -lim), lim)
-            if on_path[i, j]:
-                q_out[i, j] = q_d[i, j]
-                qd_out[i, j] = qd_d[i, j]
-            else:
-                q_out[i, j] = q_r[i, j] + qd_new * dt
-                qd_out[i, j] = qd_new
-
-
 def warm_up() -> None:
-    """Compile the kernels for (2, 7) float64 joint arrays."""
+    """Compile both kernels for (2, 7) float64 joint arrays."""
     z = np.zeros((2, 7))
     one = np.ones((2, 7))
     interp_pass_through(z, z, 0.0, z, one, one, z.copy(), z.copy())
@@ -214,9 +130,3 @@ def warm_up() -> None:
         z, one, 0.002, z, z, one, one, one, one, 0.002, 0.01, z.copy(), z.copy(),
         np.zeros((2, 7), dtype=np.bool_),
     )
-    none = np.zeros((2, 7), dtype=np.bool_)
-    for follow in (False, True):
-        interp_catch_up(
-            z, one, 0.002, z, z, one, one, one, one, one, z, follow, follow, 0.002, 0.01, none,
-            z, z, z.copy(), z.copy(), z.copy(),
-        )

@@ -63,7 +63,7 @@ from numpy.typing import NDArray
 
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError, ShapeError
-from coreach.kernels.interpolator import interp_catch_up, interp_delayed_point, interp_pass_through
+from coreach.kernels.interpolator import interp_delayed_point, interp_pass_through
 
 __all__ = ["JointInterpolator"]
 
@@ -220,7 +220,7 @@ class JointInterpolator:
                 self.on_path = self._none
                 self.interpolated += 1
                 return self.q, self.qd, False
-        dt = self.dt
+        dt, a = self.dt, self.acceleration
         # The command's age at this period: 0 on the period it arrived for, one period more on
         # each period without a newer one (the loop's next command came late, or together
         # with the one after it).
@@ -233,13 +233,14 @@ class JointInterpolator:
         # The loop's trajectory at this period, extrapolated from its newest sample; a regular
         # stream (age 0) is the command itself. The pass-through test and its point in one
         # compiled pass (kernels.interp_pass_through: q_t, its distance and the speeds).
+        qd_t = qd_c
         on_path = None
         if sample and moving:
             q_p, qd_p = np.empty_like(q_r), np.empty_like(q_r)
             if interp_pass_through(q_c, qd_c, age, q_r, self._step_tol, self.speed, q_p, qd_p):
                 self.q, self.qd = q_p, qd_p
                 self.lag = 0.0
-                self._target_speed(qd_c)
+                self._target_speed(qd_t)
                 self.on_path = self._all
                 self.passed += 1
                 return self.q, self.qd, True
@@ -251,44 +252,48 @@ class JointInterpolator:
                 self.passed += 1
                 self.delayed += 1
                 return self.q, self.qd, True
-        # The catch-up path, one compiled pass (kernels.interp_catch_up):
-        #
-        # - towards a moving point of the loop's trajectory (``follow``): the reference runs
-        #   at its speed plus a closing speed of at most `_closing` (so the lag shrinks even
-        #   where the trajectory runs at the catch-up speed), and lands on it when it can.
-        #   Near the point its speed follows the trajectory's changes, and changes by at most
-        #   a dt more: bounding the change of its own speed by `a` alone left it ever further
-        #   behind a reach (the trajectory accelerates far faster; 5 periods behind after 20
-        #   periods); following them 0.5 rad from a jumped set-point measured 1.047 of the
-        #   limits, no bound at all 1.085. Within extrapolate_s of full-speed motion of the
-        #   point (a lag, not a jump) the speed follows the trajectory's changes; farther, its
-        #   own changes are bounded. Only the changes of a moving target: after a resting one
-        #   (a stale command braked to, a target of the cell) its whole speed is no change of
-        #   the trajectory, and added to the reference's own it stepped the reference from
-        #   0.78 to the limit in one period (replayed: loop ticks lost for 12 ms, then a
-        #   command 5 periods ahead; the servos measured 1.02); the reference accelerates
-        #   within `a` there;
-        # - towards a resting target (a stale command, a target of the cell): approach it so
-        #   as to stop there, within `a`.
-        #
-        # Then within _cap(qd_t); the joints with a point of the trajectory within reach
-        # (on_path) take it, the others catch up. ~55 us a period in numpy, every period of a
-        # hand-over's hold.
-        follow = sample and moving
-        q_new, qd_new, qd_t = np.empty_like(q_r), np.empty_like(q_r), np.empty_like(q_r)
-        if on_path is None:
-            path, q_d, qd_d = self._none, q_r, qd_r
-        else:
-            path = on_path
-        interp_catch_up(
-            q_c, qd_c, age, q_r, qd_r, self.speed, self._catch_up, self._closing, self._ref_cap,
-            self.acceleration, self._qd_target, self._target_moving, follow, dt,
-            self.extrapolate_s, path, q_d, qd_d, q_new, qd_new, qd_t,
-        )
-        if follow:
-            self._qd_target, self._target_moving = qd_t, True
+        q_t = q_c + qd_c * age if age > 0.0 else q_c
+        qd_t = np.clip(qd_t, -self.speed, self.speed)
+        e = q_t - q_r
+        mag = np.abs(e)
+        cap = np.maximum(self._catch_up, np.abs(qd_t))
+        if sample and moving:
+            # A moving point of the loop's trajectory: the reference runs at its speed plus a
+            # closing speed of at most `_closing` (so the lag shrinks even where the trajectory
+            # runs at the catch-up speed), and lands on it when it can. Near the point its
+            # speed follows the trajectory's changes, and changes by at most a dt more:
+            # bounding the change of its own speed by `a` alone left it ever further behind a
+            # reach (the trajectory accelerates far faster; 5 periods behind after 20
+            # periods); following them 0.5 rad from a jumped set-point measured 1.047 of the
+            # limits, no bound at all 1.085.
+            v = np.clip(e / dt, qd_t - self._closing, qd_t + self._closing)
+            v = np.clip(v, -(cap + self._closing), cap + self._closing)
+            # Within extrapolate_s of full-speed motion of the point (a lag, not a jump) the
+            # speed follows the trajectory's changes; farther, its own changes are bounded.
+            # Only the changes of a moving target: after a resting one (a stale command braked
+            # to, a target of the cell) its whole speed is no change of the trajectory, and
+            # added to the reference's own it stepped the reference from 0.78 to the limit in
+            # one period (replayed: loop ticks lost for 12 ms, then a command 5 periods ahead;
+            # the servos measured 1.02); the reference accelerates within `a` there.
+            near = (mag <= self.speed * self.extrapolate_s) & self._target_moving
+            base = qd_r + np.where(near, qd_t - self._qd_target, 0.0)
+            qd_new = np.clip(v, base - a * dt, base + a * dt)
+            self._target_speed(qd_t)
         else:
             self._target_speed(None)
+            if not moving or not sample:
+                # The target rests: approach it so as to stop there (within a).
+                cap = np.minimum(cap, np.sqrt(2.0 * a * mag))
+            v = np.sign(e) * np.minimum(cap, mag / dt)
+            qd_new = np.clip(v, qd_r - a * dt, qd_r + a * dt)
+        lim = self._cap(qd_t)
+        np.clip(qd_new, -lim, lim, out=qd_new)
+        q_new = q_r + qd_new * dt
+        if on_path is not None and on_path.any():
+            # The joints with a point of the trajectory within reach take it; the others
+            # catch up.
+            q_new = np.where(on_path, q_d, q_new)
+            qd_new = np.where(on_path, qd_d, qd_new)
         self.q = q_new
         self.qd = qd_new
         self.on_path = on_path if on_path is not None else self._none
