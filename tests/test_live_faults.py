@@ -124,3 +124,44 @@ def test_every_datagram_is_sent_lost_or_duplicated_and_none_early(loss, duplicat
     # Flushed every 1 ms: a held datagram leaves within its delay plus one flush interval.
     assert all(t - due[i] <= jitter_s + 1e-3 + 1e-12 or t == 1.0 for i, t in sent)
     assert all(t >= due[i] for i, t in sent)
+
+
+def test_garbage_sends_each_periods_burst_to_every_target_once_per_interval():
+    import socket
+
+    from coreach.live.faults import Garbage
+
+    sinks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
+    for s in sinks:
+        s.bind(("127.0.0.1", 0))
+        s.setblocking(False)
+    targets = [s.getsockname() for s in sinks]
+
+    def drain(sock):
+        got = []
+        while True:
+            try:
+                got.append(sock.recv(4096))
+            except BlockingIOError:
+                return got
+
+    garbage = Garbage(2000.0, 0.002, np.random.default_rng(5))  # 4 datagrams a period
+    try:
+        garbage.send_due(10.0, targets)
+        garbage.send_due(10.0002, targets)  # within 1 / rate of the last burst: nothing
+        import time
+
+        time.sleep(0.05)  # loopback delivery, not a timing assertion
+        first = [drain(s) for s in sinks]
+        assert [len(g) for g in first] == [4, 4]
+        assert first[0] == first[1]  # the same junk to every target
+        assert all(1 <= len(d) < 300 for d in first[0])
+        garbage.send_due(10.0006, targets)
+        garbage.reset()
+        garbage.send_due(10.0006, targets)  # a new run starts with a burst
+        time.sleep(0.05)
+        assert [len(drain(s)) for s in sinks] == [8, 8]
+    finally:
+        garbage.close()
+        for s in sinks:
+            s.close()
