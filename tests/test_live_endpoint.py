@@ -47,3 +47,11 @@ def test_resolve_gives_a_numeric_address_or_names_the_host():
     assert resolve(("127.0.0.1", 9)) == ("127.0.0.1", 9)
     with pytest.raises(ConfigurationError, match="host"):
         resolve(("no such host.invalid", 9))
+
+
+def test_same_address_compares_host_and_port_of_tuples_and_lists():
+    from coreach.live.endpoint import same_address
+
+    assert same_address(("127.0.0.1", 15500), ["127.0.0.1", 15500])
+    assert not same_address(("127.0.0.1", 15500), ("127.0.0.1", 15501))
+    assert not same_address(("127.0.0.1", 15500), ("127.0.0.2", 15500))

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from coreach.exceptions import ConfigurationError
 
-__all__ = ["Address", "Endpoint", "parse_endpoint", "is_loopback", "resolve"]
+__all__ = ["Address", "Endpoint", "parse_endpoint", "is_loopback", "resolve", "same_address"]
 
 Address = tuple[str, int]
 
@@ -102,3 +102,9 @@ def resolve(address: Address) -> Address:
         ) from exc
     host = str(info[0][4][0])
     return (host, int(address[1]))
+
+
+def same_address(a: Address, b: Address) -> bool:
+    """Whether two (host, port) pairs are one sender (a datagram's ``recvfrom`` address against
+    a peer's resolved one; a list or a tuple alike)."""
+    return a[0] == b[0] and a[1] == b[1]

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.live.datagram import DatagramSocket, open_udp, receive_pending, send_datagram
-from coreach.live.endpoint import Address
+from coreach.live.endpoint import Address, same_address
 from coreach.live.protocol import Kind, Packet, ProtocolError, StateStatus, decode, encode_fields
 from coreach.live.sequence import SequenceFilter
 
@@ -27,10 +27,6 @@ __all__ = ["UdpRobotServer"]
 _log = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
-
-
-def _same_address(a: Address, b: Address) -> bool:
-    return a[0] == b[0] and a[1] == b[1]
 
 
 class UdpRobotServer:
@@ -97,7 +93,7 @@ class UdpRobotServer:
                 continue
             if packet.kind == Kind.SUBSCRIBE:
                 self._counts["subscribes"] += 1
-                if self.client is None or not _same_address(sender, self.client):
+                if self.client is None or not same_address(sender, self.client):
                     _log.info("robot server: client %s:%d subscribed", *sender[:2])
                     self.client = (sender[0], sender[1])
                     self._filter.reset()
@@ -105,7 +101,7 @@ class UdpRobotServer:
             if packet.kind != Kind.COMMAND:
                 self._counts["malformed"] += 1
                 continue
-            if self.client is None or not _same_address(sender, self.client):
+            if self.client is None or not same_address(sender, self.client):
                 self._counts["foreign"] += 1
                 continue
             if (packet.n_arms, packet.n_joints) != self._shape:

@@ -42,7 +42,7 @@ from coreach.live.datagram import (
     receive_pending,
     send_datagram,
 )
-from coreach.live.endpoint import Address, Endpoint, is_loopback, parse_endpoint, resolve
+from coreach.live.endpoint import Address, Endpoint, is_loopback, parse_endpoint, resolve, same_address
 from coreach.live.peer_clock import PeerClock
 from coreach.live.protocol import (
     MAX_ARMS,
@@ -81,10 +81,6 @@ Array = NDArray[np.float64]
 
 _COMMAND_STATUS = {int(m): m for m in CommandStatus}
 _ROBOT_STATUS = {int(m): m for m in RobotStatus}
-
-
-def _same_address(a: Address, b: Address) -> bool:
-    return a[0] == b[0] and a[1] == b[1]
 
 
 class UdpRobotPort:
@@ -286,7 +282,7 @@ class UdpRobotPort:
         except ProtocolError:
             self._counts["malformed"] += 1
             return None
-        if not _same_address(sender, self._robot):
+        if not same_address(sender, self._robot):
             self._counts["foreign"] += 1
             return None
         if (packet.n_arms, packet.n_joints) != self._shape:
