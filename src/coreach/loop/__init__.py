@@ -8,6 +8,7 @@
 * :mod:`.planning`: :class:`PlanningStage` (planner, arm-state filter and IK);
 * :mod:`.safety`: :class:`CommandGuard`, the last check of every command;
 * :mod:`.control_loop`: :class:`ControlLoop`, one tick and a run, with per-run statistics;
+* :mod:`.loop_config`: :class:`LoopConfig`, :class:`LoopMode`, :class:`ExitReason`, :class:`RunStats`;
 * :mod:`.profile`: :class:`StageProfile`, each tick's per-stage wall and thread CPU time.
 
 The package imports no simulator: the MuJoCo cell is one implementation of the ports
@@ -15,7 +16,8 @@ The package imports no simulator: the MuJoCo cell is one implementation of the p
 """
 
 from coreach.loop.clock import Clock, ClockStats, FixedRateClock, SimClock, percentiles_us
-from coreach.loop.control_loop import ControlLoop, ExitReason, LoopConfig, LoopMode, RunStats
+from coreach.loop.control_loop import ControlLoop
+from coreach.loop.loop_config import ExitReason, LoopConfig, LoopMode, RunStats
 from coreach.loop.estimation import PREDICTION_TIMES, EstimationStage, PropagatedState
 from coreach.loop.planning import Kinematics, PlanningStage, PlanStep
 from coreach.loop.ports import (
