@@ -21,7 +21,6 @@ path without the real-time budget, deterministic, comparable with ``coreach run`
 
 from __future__ import annotations
 
-import csv
 import gc
 import json
 import logging
@@ -38,6 +37,7 @@ import numpy as np
 
 from coreach.exceptions import ConfigurationError
 from coreach.live.task import live_task
+from coreach.live.tick_log import TickLog
 from coreach.live.transport import Endpoint, PeerClock, UdpRobotPort
 from coreach.loop import ControlLoop, FixedRateClock, StageProfile
 from coreach.loop.control_loop import ExitReason, LoopConfig
@@ -168,7 +168,8 @@ def run_live(
 
     Returns:
         ``(exit code, summary)``; the summary (loop statistics, counters, why it ended) is also
-        written to ``out_dir/summary.json`` with a per-tick ``out_dir/ticks.csv``.
+        written to ``out_dir/summary.json`` with a per-command ``out_dir/ticks.csv``
+        (:class:`~coreach.live.tick_log.TickLog`: kept in memory, written when the run ends).
 
     Raises:
         ConfigurationError: Invalid configuration, an unbindable address, no NatNet server.
@@ -195,8 +196,7 @@ def run_live(
         robot_timeout_s=options.robot_timeout_s,
         intake_margin_s=options.intake_margin_s,
     )
-    log_file = None
-    writer = None
+    tick_log: TickLog | None = None
     summary: dict[str, Any] = {
         "task": task.name,
         "robot": str(options.robot),
@@ -241,29 +241,14 @@ def run_live(
             signals.target(loop.request_stop)
             if out_dir is not None:
                 out_dir.mkdir(parents=True, exist_ok=True)
-                log_file = open(out_dir / "ticks.csv", "w", newline="", encoding="utf-8")  # noqa: SIM115 - closed below
-                writer = csv.writer(log_file)
-                writer.writerow(
-                    ["t", "mode", "command_mode", "sequence", "source_time", "max_qd_ratio"]
-                )
-            speed = stages.guard.limits.speed
+                tick_log = TickLog(stages.guard.limits.speed)
             end = options.duration_s
 
             def after_tick(t: float) -> bool:
-                if writer is not None:
+                if tick_log is not None:
                     c = loop.last_command
                     if c is not None:
-                        ratio = float(np.max(np.abs(c.qd) / speed))
-                        writer.writerow(
-                            [
-                                f"{t:.6f}",
-                                loop.mode.value,
-                                c.mode.name,
-                                c.sequence,
-                                f"{c.source_time:.6f}",
-                                f"{ratio:.4f}",
-                            ]
-                        )
+                        tick_log.record(t, loop.mode, c.mode, c.sequence, c.source_time, c.qd)
                 return end is not None and t >= end
 
             stats = loop.run(after_tick=after_tick)
@@ -284,8 +269,8 @@ def run_live(
             )
             summary["nonfinite_commands"] = int(stats.guard.get("held_nonfinite", 0))
         finally:
-            if log_file is not None:
-                log_file.close()
+            if tick_log is not None and out_dir is not None:
+                tick_log.write(out_dir / "ticks.csv")
             if objects is not None:
                 objects.close()
             if robot is not None:
