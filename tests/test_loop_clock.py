@@ -95,6 +95,61 @@ def test_an_overrun_skips_to_the_next_period_without_a_burst_of_catch_up_ticks()
     assert stats.deadline_misses == 0  # the next tick started on its (new) schedule
 
 
+def test_a_slight_overrun_starts_the_next_tick_at_once_and_the_one_after_on_schedule():
+    """Work ending 0.3 ms past the next deadline: that tick starts then (a 2.3 ms period, not
+    a skipped 4 ms one), and the tick after it at its own boundary."""
+    fake = FakeTime()
+    clock = _clock(fake)
+    clock.wait_next_tick()
+    fake.work(PERIOD + 0.3e-3)
+    assert clock.wait_next_tick() == pytest.approx(PERIOD)  # its scheduled time
+    fake.work(0.2e-3)
+    assert clock.wait_next_tick() == pytest.approx(2 * PERIOD)
+    stats = clock.stats()
+    assert stats.overruns == 1 and stats.late_starts == 1 and stats.skipped_ticks == 0
+    assert stats.deadline_misses == 0  # 0.3 ms late: within the quarter-period tolerance
+    assert stats.tick_period_us["p999"] == pytest.approx(2300.0, abs=10.0)
+    assert stats.lateness_us["p999"] == pytest.approx(300.0, abs=10.0)
+
+
+def test_an_overrun_beyond_late_start_skips_and_late_start_zero_always_skips():
+    fake = FakeTime()
+    clock = _clock(fake)  # late_start_s: half a period
+    clock.wait_next_tick()
+    fake.work(PERIOD + 0.6 * PERIOD)
+    assert clock.wait_next_tick() == pytest.approx(2 * PERIOD)
+    assert clock.stats().late_starts == 0 and clock.stats().skipped_ticks == 1
+    fake = FakeTime()
+    clock = _clock(fake, late_start_s=0.0)
+    clock.wait_next_tick()
+    fake.work(PERIOD + 1e-5)
+    assert clock.wait_next_tick() == pytest.approx(2 * PERIOD)
+    assert clock.stats().overruns == 1 and clock.stats().late_starts == 0
+
+
+def test_slight_overruns_in_a_row_never_run_two_ticks_for_one_boundary():
+    """A host slow for a while: every tick's work takes 2.3 ms. Ticks follow each other at once
+    until the lateness passes late_start_s, then a period is skipped: never a tick that starts
+    before the previous one's scheduled successor boundary, never a burst."""
+    fake = FakeTime()
+    clock = _clock(fake)
+    times, starts = [clock.wait_next_tick()], [fake.t]
+    for _ in range(12):
+        fake.work(PERIOD + 0.3e-3)
+        times.append(clock.wait_next_tick())
+        starts.append(fake.t)
+    assert np.all(np.diff(times) >= PERIOD - 1e-12)  # one scheduled time per boundary at most
+    assert np.all(np.diff(starts) >= PERIOD + 0.3e-3 - 1e-5)  # each tick's work ran in full
+    stats = clock.stats()
+    assert stats.overruns == 12 and stats.late_starts > 0 and stats.skipped_ticks > 0
+    assert max(np.array(starts) - 1000.0 - np.array(times)) <= 0.5 * PERIOD + 1e-5
+
+
+def test_late_start_longer_than_a_period_is_refused():
+    with pytest.raises(ConfigurationError, match="late_start_s"):
+        _clock(FakeTime(), late_start_s=1.5 * PERIOD)
+
+
 def test_a_late_wake_up_is_a_deadline_miss_and_shows_in_the_percentiles():
     fake = FakeTime()
     clock = _clock(fake)
@@ -209,7 +264,7 @@ def test_a_late_wake_up_from_wait_until_starts_the_next_tick_late_not_an_overrun
     whole period (the virtual cell's live runs: up to 195 overruns a run). Work past the
     deadline after the wait still is an overrun."""
     fake = FakeTime()
-    clock = _clock(fake, spin_s=2e-4)
+    clock = _clock(fake, spin_s=2e-4, late_start_s=0.0)  # every overrun skips
     clock.wait_next_tick()
     fake.oversleep = 1.5e-3
     now = clock.wait_until(1.5e-3)  # sleeps to 1.3 ms, wakes at 2.8 ms

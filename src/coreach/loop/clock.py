@@ -14,8 +14,11 @@ microseconds to milliseconds; a spin does not). The garbage collector is kept ou
 ticks: at :meth:`FixedRateClock.start` the heap is collected and frozen (``gc.freeze``) and the
 automatic collector disabled; the young generations are collected in a tick's slack time,
 when more than ``gc_slack_s`` remain before the deadline. A tick that overruns (its work ends
-after the next deadline) is counted, and the schedule skips to the next period boundary in the
-future: no burst of catch-up ticks follows an overrun. Work due at a time of its own between two
+after the next deadline) is counted. If it ended at most ``late_start_s`` (half a period by
+default) after that deadline, the next tick starts at once, late, and the one after it on the
+schedule again: the robot gets its next command a little late instead of a whole period late.
+Later than that, the schedule skips to the next period boundary in the future. Either way at most
+one tick runs per period boundary passed: no burst of catch-up ticks follows an overrun. Work due at a time of its own between two
 ticks (a motion-capture frame's delivery in the virtual cell) waits with
 :meth:`FixedRateClock.wait_until`, the same sleep and spin, not a tick.
 
@@ -70,6 +73,8 @@ class ClockStats:
         lateness_us: Percentiles of each tick's start after its scheduled time [us].
         overruns: Ticks whose work ended after the next tick's scheduled start.
         skipped_ticks: Periods left out after overruns (the schedule skipped them).
+        late_starts: Overruns whose next tick started at once, late (within
+            ``late_start_s``), instead of skipping a period.
         deadline_misses: Ticks that started more than ``late_tolerance_s`` after their
             scheduled time (an overrun's next tick, or a late wake-up).
         gc_collections: Young-generation collections run in slack time.
@@ -86,6 +91,7 @@ class ClockStats:
     deadline_misses: int
     gc_collections: int
     realtime: dict[str, object]
+    late_starts: int = 0
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready dictionary of the fields."""
@@ -96,6 +102,7 @@ class ClockStats:
             "lateness_us": dict(self.lateness_us),
             "overruns": self.overruns,
             "skipped_ticks": self.skipped_ticks,
+            "late_starts": self.late_starts,
             "deadline_misses": self.deadline_misses,
             "gc_collections": self.gc_collections,
             "realtime": dict(self.realtime),
@@ -218,6 +225,9 @@ class FixedRateClock:
             sleeping (0.2 ms: longer than a typical sleep's wake-up delay on Linux).
         late_tolerance_s: A tick starting later than this after its scheduled time is a
             deadline miss [s]; default a quarter period.
+        late_start_s: After an overrun that ended at most this long [s] after the next tick's
+            scheduled start, that tick starts at once, late; after a longer one the schedule
+            skips to the next boundary. Default half a period; 0: always skip.
         gc_slack_s: Young-generation garbage collection runs only with at least this much time
             left before the deadline [s].
         manage_gc: Freeze and disable the garbage collector while the clock runs (restored by
@@ -237,6 +247,7 @@ class FixedRateClock:
         *,
         spin_s: float = 2e-4,
         late_tolerance_s: float | None = None,
+        late_start_s: float | None = None,
         gc_slack_s: float = 1e-3,
         manage_gc: bool = True,
         realtime_priority: int | None = None,
@@ -252,6 +263,9 @@ class FixedRateClock:
         tol = 0.25 * self._period if late_tolerance_s is None else late_tolerance_s
         check_range("late_tolerance_s", tol, 0.0, 10.0)
         self._tol = float(tol)
+        late_start = 0.5 * self._period if late_start_s is None else late_start_s
+        check_range("late_start_s", late_start, 0.0, self._period)
+        self._late_start = float(late_start)
         check_range("gc_slack_s", gc_slack_s, 0.0, 10.0)
         self._gc_slack = float(gc_slack_s)
         self._manage_gc = bool(manage_gc)
@@ -273,6 +287,7 @@ class FixedRateClock:
         self._ticks = 0
         self.overruns = 0
         self.skipped_ticks = 0
+        self.late_starts = 0
         self.deadline_misses = 0
         self.gc_collections = 0
         self.intakes = 0  # Intake.take calls between ticks
@@ -455,8 +470,15 @@ class FixedRateClock:
             self._record_start(now, t0 + k * self._period)
             return k * self._period
         if now > t0 + k * self._period:
-            # The tick overran its deadline: skip to the next boundary in the future.
             self.overruns += 1
+            if now - (t0 + k * self._period) <= self._late_start:
+                # Slightly over: a command a fraction of a period late serves the robot better
+                # than none for a whole period. The tick after keeps the schedule.
+                self.late_starts += 1
+                self._k = k
+                self._record_start(now, t0 + k * self._period)
+                return k * self._period
+            # Far over: skip to the next boundary in the future.
             k_next = int(math.floor((now - t0) / self._period)) + 1
             self.skipped_ticks += k_next - k
             k = k_next
@@ -484,4 +506,5 @@ class FixedRateClock:
             deadline_misses=self.deadline_misses,
             gc_collections=self.gc_collections,
             realtime=self.realtime,
+            late_starts=self.late_starts,
         )

@@ -19,8 +19,8 @@ __all__ = ["FRAME_SPIN_S", "SEND_MARGIN_S", "serve"]
 SEND_MARGIN_S = 1e-4
 """Between ticks, a frame is sent at its delivery time only if that, and the cell's wake-up for
 it, are at least this long [s] before the next tick (a NatNet frame's send costs ~25 us; one
-ending after the deadline is an overrun, which skips a period); a later one goes at the start of
-the next tick, before its physics."""
+ending after the deadline is an overrun: the next tick late, or a period skipped); a later one
+goes at the start of the next tick, before its physics."""
 
 FRAME_SPIN_S = 1e-4
 """The spin before a frame's send [s], half the clock's: a sleep of this real-time cell wakes up
@@ -87,7 +87,7 @@ def serve(
                 now = clock.wait_until(due, spin_s=FRAME_SPIN_S)
                 if now >= end:
                     # Woke up late (a loaded host): a send now could end after the next tick's
-                    # deadline, an overrun that skips a whole period; the frame goes at the
+                    # deadline, an overrun that delays or skips a tick; the frame goes at the
                     # tick's start instead, at most the margin later.
                     break
                 cell.serve_due(origin + now)
