@@ -1,22 +1,19 @@
-"""NatNet encoder checked by a decoder someone else wrote (the natnet package), and the NatNet
-object source end to end over loopback: frames, occlusion, reordering, garbage, axes."""
+"""The NatNet object source end to end over loopback: frames, occlusion, reordering, garbage,
+axes; and the protocol's names still importable from coreach.live.natnet since its split."""
 
 import socket
 import threading
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 natnet = pytest.importorskip("natnet")
 from natnet.packet_buffer import PacketBuffer  # noqa: E402
 
 from coreach.exceptions import ConfigurationError  # noqa: E402
+from coreach.live import mocap_axes, natnet_encoder, natnet_server  # noqa: E402
+from coreach.live import natnet as natnet_module  # noqa: E402
 from coreach.live.natnet import (  # noqa: E402
-    accept_pose,
-    NAT_FRAMEOFDATA,
-    NAT_SERVERINFO,
     MocapAxes,
     MocapFrame,
     NatNetServer,
@@ -28,65 +25,20 @@ from coreach.live.natnet import (  # noqa: E402
 from coreach.live.transport import PeerClock  # noqa: E402
 from coreach.loop import ObjectSource  # noqa: E402
 
-coord = st.floats(-10.0, 10.0, allow_nan=False, width=32)
+
+def test_the_protocols_names_are_still_importable_from_natnet_after_its_split():
+    moved = {**vars(natnet_encoder), **vars(natnet_server), **vars(mocap_axes)}
+    for name in natnet_module.__all__:
+        got = getattr(natnet_module, name)
+        if name != "NatNetSource":
+            assert got is moved[name], name
+    for name in ("NAT_DISCONNECT", "APP_NAME", "APP_VERSION"):
+        assert getattr(natnet_module, name) is moved[name]
 
 
 def _unit(q):
     q = np.asarray(q, dtype=float)
     return q / np.linalg.norm(q)
-
-
-def _decode(data, version):
-    buf = PacketBuffer(data)
-    message_id, size = buf.read_uint16(), buf.read_uint16()
-    assert size == len(data) - 4
-    return message_id, natnet.DataFrame.read_from_buffer(buf, natnet.Version(*version, 0, 0))
-
-
-@pytest.mark.parametrize("version", [(3, 1), (4, 1)])
-@settings(max_examples=60, deadline=None)
-@given(
-    ids=st.lists(st.integers(0, 2**31 - 1), min_size=1, max_size=4, unique=True),
-    pos=st.tuples(coord, coord, coord),
-    quat=st.tuples(coord, coord, coord, coord).filter(lambda q: np.linalg.norm(q) > 0.1),
-    stamp=st.floats(0.0, 1e6, allow_nan=False),
-    number=st.integers(0, 2**31 - 1),
-    tracked=st.booleans(),
-)
-def test_the_natnet_package_decodes_our_frames(version, ids, pos, quat, stamp, number, tracked):
-    q = _unit(quat)
-    bodies = tuple(
-        RigidBodyPose(i, np.array(pos) + k, q, tracked=tracked, mean_error=0.0005)
-        for k, i in enumerate(ids)
-    )
-    data = encode_frame(MocapFrame(number, stamp, bodies), version)
-    message_id, frame = _decode(data, version)
-    assert message_id == NAT_FRAMEOFDATA
-    assert frame.prefix.frame_number == number
-    assert frame.suffix.timestamp == stamp
-    assert [b.id_num for b in frame.rigid_bodies] == ids
-    for k, b in enumerate(frame.rigid_bodies):
-        assert np.allclose(b.pos, np.float32(np.array(pos) + k), atol=1e-6)
-        assert np.allclose(b.rot, np.float32([q[1], q[2], q[3], q[0]]))  # x y z w on the wire
-        assert b.tracking_valid is tracked
-        assert b.marker_error == pytest.approx(0.0005)
-    assert frame.marker_sets == () and frame.skeletons == () and frame.labeled_markers == ()
-    if version >= (3, 0):
-        assert frame.suffix.stamp_camera_mid_exposure == round(stamp * 10_000_000)
-
-
-def test_the_natnet_package_reads_our_server_info():
-    data = encode_server_info((4, 1))
-    buf = PacketBuffer(data)
-    assert buf.read_uint16() == NAT_SERVERINFO and buf.read_uint16() == len(data) - 4
-    info = natnet.ServerInfo.read_from_buffer(buf, None)
-    assert info.application_name == "coreach virtual cell"
-    assert info.nat_net_protocol_version.components[:2] == (4, 1)
-
-
-def test_unsupported_version_is_refused():
-    with pytest.raises(ConfigurationError, match="natnet.version"):
-        encode_frame(MocapFrame(0, 0.0, ()), (2, 9))
 
 
 class _Now:
@@ -353,65 +305,6 @@ def test_a_keepalive_that_cannot_be_sent_is_counted_not_raised_in_the_tick():
     finally:
         source.close()
         server.close()
-
-
-@settings(max_examples=200, deadline=None)
-@given(
-    st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=3, max_size=3),
-    st.lists(st.floats(-2.0, 2.0, allow_nan=False), min_size=4, max_size=4),
-)
-def test_accept_pose_normalises_by_the_2_norm_and_refuses_off_unit_quaternions(position, quat):
-    p, q = np.array(position), np.array(quat)
-    norm = np.linalg.norm(q)
-    got = accept_pose(p, q)
-    if 0.99 <= norm <= 1.01:
-        assert got is not None and np.array_equal(got, q / norm)  # bit for bit: results unchanged
-    else:
-        assert got is None
-
-
-@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
-def test_accept_pose_refuses_non_finite_values(bad):
-    assert accept_pose(np.array([0.0, bad, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])) is None
-    assert accept_pose(np.zeros(3), np.array([1.0, 0.0, bad, 0.0])) is None
-
-
-def _accept_pose_reference(position, orientation):
-    """accept_pose as it was written first: every entry tested, then the norm."""
-    if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
-        return None
-    norm = float(np.linalg.norm(orientation))
-    return orientation / norm if 0.99 <= norm <= 1.01 else None
-
-
-wild = st.floats(width=64) | st.sampled_from([1e308, -1e308, 1e200])
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.tuples(wild, wild, wild), st.tuples(wild, wild, wild, wild) | st.tuples(coord, coord, coord, coord))
-def test_accept_pose_gives_the_entrywise_tests_verdict_for_any_values(position, quat):
-    p, q = np.array(position), np.array(quat)
-    with np.errstate(over="ignore", invalid="ignore"):
-        got, want = accept_pose(p, q), _accept_pose_reference(p, q)
-    assert (got is None) == (want is None)
-    if got is not None:
-        assert np.array_equal(got, want)
-
-
-@pytest.mark.parametrize("up_axis", ["y", "z"])
-@settings(max_examples=100, deadline=None)
-@given(pos=st.tuples(coord, coord, coord), quat=st.tuples(coord, coord, coord, coord), offset=st.tuples(coord, coord, coord))
-def test_to_world_is_the_array_arithmetic_bit_for_bit(up_axis, pos, quat, offset):
-    axes = MocapAxes(up_axis, 0.001, offset)
-    p, q = axes.to_world(pos, quat)
-    x, y, z = (float(v) * 0.001 for v in pos)
-    qx, qy, qz, qw = (float(v) for v in quat)
-    if up_axis == "y":
-        x, y, z = x, -z, y
-        r = np.sqrt(0.5)
-        qw, qx, qy, qz = r * (qw - qx), r * (qx + qw), r * (qy - qz), r * (qz + qy)
-    assert np.array_equal(p, np.array([x, y, z]) + np.asarray(offset, dtype=float))
-    assert np.array_equal(q, np.array([qw, qx, qy, qz]))
 
 
 def test_the_sources_descriptor_becomes_readable_when_a_frame_arrives():

@@ -1,66 +1,49 @@
-"""NatNet (OptiTrack Motive's streaming protocol): a frame-of-data encoder and server, and an
-:class:`~coreach.loop.ports.ObjectSource` that reads a NatNet stream with the ``natnet`` client
-package (``pip install coreach[live]``).
+"""NatNet (OptiTrack Motive's streaming protocol): an :class:`~coreach.loop.ports.ObjectSource` that
+reads a NatNet stream with the ``natnet`` client package (``pip install coreach[live]``).
 
-The encoder is written from the NatNet packet specification (NatNet SDK bitstream, versions 3.1
-and 4.1). Every NatNet message is ``uint16 message id, uint16 payload size, payload``,
-little-endian. The messages the virtual cell speaks:
+The protocol's parts, one module each, all importable from here: the messages and the
+frame-of-data encoder (:mod:`coreach.live.natnet_encoder`, with the bitstream's table), the
+server the virtual cell streams with (:mod:`coreach.live.natnet_server`), the frame change of a
+streamed pose and its acceptance (:mod:`coreach.live.mocap_axes`), and the reading of a frame's
+fields with the package's element decoders (:mod:`coreach.live.natnet_frame`).
 
-- ``NAT_CONNECT`` (0, client -> server, command port 1510): answered with ``NAT_SERVERINFO``
-  (1): application name (char[256]), application version (uint8[4]), NatNet version
-  (uint8[4]), high-resolution clock frequency (uint64, ticks/s), data port (uint16), multicast
-  flag (uint8), multicast group (uint8[4]).
-- ``NAT_KEEPALIVE`` (10): keeps a unicast client subscribed. A client that sent neither for
-  :attr:`NatNetServer.client_timeout_s` is dropped.
-- ``NAT_FRAMEOFDATA`` (7, server -> client), unicast to the address the client connected from:
-
-  ======================  ===========================================================
-  frame number            int32
-  marker sets             int32 count [4.1+: int32 byte size], per set: name (C string),
-                          int32 marker count, 3 float32 per marker
-  unlabeled markers       int32 count [4.1+: int32 size], 3 float32 each
-  rigid bodies            int32 count [4.1+: int32 size], per body: int32 streaming id,
-                          float32 x y z [m], float32 qx qy qz qw, float32 mean marker
-                          error [m], int16 params (bit 0: tracking valid)
-  skeletons               int32 count [4.1+: int32 size]
-  assets (4.1+)           int32 count, int32 size
-  labeled markers         int32 count [4.1+: int32 size]
-  force plates            int32 count [4.1+: int32 size]
-  devices                 int32 count [4.1+: int32 size]
-  suffix                  uint32 timecode, uint32 timecode sub-frame, float64 timestamp [s],
-                          uint64 camera mid-exposure, data received and transmit stamps
-                          [clock ticks], [4.0+: uint32 precision timestamp seconds, uint32
-                          fraction], int16 params (bit 0 recording, bit 1 models changed),
-                          int32 end-of-data tag (0)
-  ======================  ===========================================================
-
-The virtual cell streams rigid bodies only (counts of the other lists are zero) and stamps a
-frame with the capture time of its pose (``timestamp`` in seconds and the mid-exposure stamp in
-ticks of :data:`CLOCK_HZ`, both of ``time.perf_counter``). Positions are in metres, quaternions
-(x, y, z, w) as NatNet sends them.
-
-Checked against the ``natnet`` package in tests/test_live_natnet.py (3.1 and 4.1). That package
-does not read the 4.x precision timestamp, so with 4.1 its ``suffix.param`` is not the frame's
-params; rigid bodies and the ``timestamp`` decode correctly in both versions, which is all the
-source below reads.
+Checked against the ``natnet`` package in tests/test_live_natnet_encoder.py (3.1 and 4.1). That
+package does not read the 4.x precision timestamp, so with 4.1 its ``suffix.param`` is not the
+frame's params; rigid bodies and the ``timestamp`` decode correctly in both versions, which is
+all the source below reads.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import struct
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
 
-import numpy as np
-from numpy.typing import NDArray
-
-from coreach.exceptions import ConfigurationError, InvalidInputError
+from coreach.exceptions import ConfigurationError
 from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
 from coreach.live.endpoint import Address, resolve
+from coreach.live.mocap_axes import MocapAxes, accept_pose
+from coreach.live.natnet_encoder import (
+    _MSG,
+    APP_NAME,
+    APP_VERSION,
+    CLOCK_HZ,
+    NAT_CONNECT,
+    NAT_DISCONNECT,
+    NAT_FRAMEOFDATA,
+    NAT_KEEPALIVE,
+    NAT_REQUEST_MODELDEF,
+    NAT_SERVERINFO,
+    SUPPORTED_VERSIONS,
+    MocapFrame,
+    RigidBodyPose,
+    encode_frame,
+    encode_message,
+    encode_server_info,
+)
 from coreach.live.natnet_frame import FrameReader
+from coreach.live.natnet_server import NatNetServer
 from coreach.live.peer_clock import PeerClock
 from coreach.loop.ports import ObjectSample
 
@@ -85,292 +68,9 @@ __all__ = [
 
 _log = logging.getLogger(__name__)
 
-Array = NDArray[np.float64]
-
-NAT_CONNECT = 0
-NAT_SERVERINFO = 1
-NAT_REQUEST_MODELDEF = 4
-NAT_FRAMEOFDATA = 7
-NAT_KEEPALIVE = 10
-NAT_DISCONNECT = 9
-CLOCK_HZ = 10_000_000
-"""Ticks per second of the high-resolution stamps the encoder writes (Motive's 10 MHz)."""
-
-SUPPORTED_VERSIONS: tuple[tuple[int, int], ...] = ((3, 1), (4, 1))
-APP_NAME = "coreach virtual cell"
-APP_VERSION = (0, 1, 0, 0)
-
-_MSG = struct.Struct("<HH")
-_RIGID = struct.Struct("<i3f4ffh")
-_SUFFIX3 = struct.Struct("<IIdQQQ")
-_PREC = struct.Struct("<II")
-_TAIL = struct.Struct("<hi")
 _MIN_FRAME = 4 + 4 + 4
 """A ``NAT_FRAMEOFDATA`` datagram shorter than its header, frame number and first list count
 is malformed without decoding."""
-
-
-@dataclass(frozen=True)
-class RigidBodyPose:
-    """One rigid body of a frame, in the mocap frame.
-
-    Attributes:
-        body_id: Motive's streaming ID (int32).
-        position: (3,) [m].
-        orientation: (4,) unit quaternion (w, x, y, z) — written as (x, y, z, w) on the wire.
-        tracked: False while the body is occluded (Motive sends the last pose with bit 0 clear).
-        mean_error: Mean marker error [m].
-    """
-
-    body_id: int
-    position: Array
-    orientation: Array
-    tracked: bool = True
-    mean_error: float = 0.0
-
-
-@dataclass(frozen=True)
-class MocapFrame:
-    """One frame of data to encode.
-
-    Attributes:
-        frame_number: Motive's frame counter.
-        timestamp: Capture time [s] (the sender's clock).
-        bodies: The rigid bodies.
-    """
-
-    frame_number: int
-    timestamp: float
-    bodies: tuple[RigidBodyPose, ...]
-
-
-def encode_message(message_id: int, payload: bytes) -> bytes:
-    """``uint16 id, uint16 size, payload``."""
-    if len(payload) > 0xFFFF:
-        raise InvalidInputError("natnet.payload", len(payload), "at most 65535 bytes")
-    return _MSG.pack(message_id, len(payload)) + payload
-
-
-def _check_version(version: tuple[int, int]) -> None:
-    if tuple(version) not in SUPPORTED_VERSIONS:
-        raise ConfigurationError("natnet.version", version, f"one of {SUPPORTED_VERSIONS}")
-
-
-def encode_server_info(version: tuple[int, int] = (3, 1), data_port: int = 1511) -> bytes:
-    """The ``NAT_SERVERINFO`` answer to a ``NAT_CONNECT`` (unicast, no multicast group)."""
-    _check_version(version)
-    name = APP_NAME.encode("utf-8").ljust(256, b"\0")
-    payload = name + bytes(APP_VERSION) + bytes((version[0], version[1], 0, 0))
-    payload += struct.pack("<QHB4s", CLOCK_HZ, data_port, 0, bytes(4))
-    return encode_message(NAT_SERVERINFO, payload)
-
-
-def _list(version: tuple[int, int], count: int, body: bytes) -> bytes:
-    if version >= (4, 1):
-        return struct.pack("<ii", count, len(body)) + body
-    return struct.pack("<i", count) + body
-
-
-def encode_frame(
-    frame: MocapFrame, version: tuple[int, int] = (3, 1), transmit_time: float | None = None
-) -> bytes:
-    """One ``NAT_FRAMEOFDATA`` message for ``frame`` in NatNet ``version`` (3.1 or 4.1)."""
-    _check_version(version)
-    bodies = b"".join(
-        _RIGID.pack(
-            int(b.body_id),
-            *(float(x) for x in b.position),
-            float(b.orientation[1]),
-            float(b.orientation[2]),
-            float(b.orientation[3]),
-            float(b.orientation[0]),
-            float(b.mean_error),
-            1 if b.tracked else 0,
-        )
-        for b in frame.bodies
-    )
-    payload = struct.pack("<i", int(frame.frame_number))
-    payload += _list(version, 0, b"")  # marker sets
-    payload += _list(version, 0, b"")  # unlabeled markers
-    payload += _list(version, len(frame.bodies), bodies)
-    payload += _list(version, 0, b"")  # skeletons
-    if version >= (4, 1):
-        payload += _list(version, 0, b"")  # assets
-    payload += _list(version, 0, b"")  # labeled markers
-    payload += _list(version, 0, b"")  # force plates
-    payload += _list(version, 0, b"")  # devices
-    sent = frame.timestamp if transmit_time is None else transmit_time
-    ticks = int(round(frame.timestamp * CLOCK_HZ))
-    payload += _SUFFIX3.pack(
-        0, 0, float(frame.timestamp), ticks, ticks, int(round(sent * CLOCK_HZ))
-    )
-    if version >= (4, 0):
-        seconds = math.floor(frame.timestamp)
-        payload += _PREC.pack(int(seconds), int((frame.timestamp - seconds) * 2**32) & 0xFFFFFFFF)
-    payload += _TAIL.pack(0, 0)
-    return encode_message(NAT_FRAMEOFDATA, payload)
-
-
-class NatNetServer:
-    """A unicast NatNet server streaming frames to the clients that connected (as Motive does).
-
-    Args:
-        bind: Command port address (loopback by default; Motive's command port is 1510).
-        version: NatNet bitstream version to stream.
-        client_timeout_s: A client silent for this long [s] is dropped.
-        now: The server's clock [s].
-        sock: Socket to use instead of binding one.
-    """
-
-    def __init__(
-        self,
-        bind: Address = ("127.0.0.1", 1510),
-        *,
-        version: tuple[int, int] = (3, 1),
-        client_timeout_s: float = 5.0,
-        now: Callable[[], float] = time.perf_counter,
-        sock: DatagramSocket | None = None,
-    ) -> None:
-        _check_version(version)
-        self.version = tuple(version)
-        self._sock: DatagramSocket = sock if sock is not None else open_udp(*bind)
-        self._timeout = client_timeout_s
-        self._now = now
-        self._clients: dict[Address, float] = {}
-        self.counts = {
-            "malformed": 0,
-            "connects": 0,
-            "keepalives": 0,
-            "frames_sent": 0,
-            "send_failed": 0,
-        }
-        self._closed = False
-
-    @property
-    def address(self) -> Address:
-        """The command port address."""
-        return self._sock.getsockname()[:2]
-
-    @property
-    def clients(self) -> tuple[Address, ...]:
-        """Addresses currently streamed to."""
-        return tuple(self._clients)
-
-    def serve_requests(self) -> None:
-        """Answer what arrived on the command port (never blocks, never raises on bad input)."""
-        if self._closed:
-            return
-        now = self._now()
-        for data, sender in receive_pending(self._sock):
-            if len(data) < 4:
-                self.counts["malformed"] += 1
-                continue
-            message_id, size = _MSG.unpack_from(data)
-            if size != len(data) - 4:
-                self.counts["malformed"] += 1
-                continue
-            if message_id == NAT_CONNECT:
-                self.counts["connects"] += 1
-                self._clients[sender] = now
-                self._send(encode_server_info(self.version), sender)
-            elif message_id == NAT_KEEPALIVE:
-                self.counts["keepalives"] += 1
-                if sender in self._clients:
-                    self._clients[sender] = now
-            elif message_id == NAT_DISCONNECT:
-                self._clients.pop(sender, None)
-            elif message_id != NAT_REQUEST_MODELDEF:
-                self.counts["malformed"] += 1
-        for client, seen in list(self._clients.items()):
-            if now - seen > self._timeout:
-                _log.info("natnet: client %s:%d timed out", *client)
-                del self._clients[client]
-
-    def _send(self, data: bytes, address: Address) -> None:
-        try:
-            self._sock.sendto(data, address)
-        except OSError:
-            self.counts["send_failed"] += 1
-
-    def send_frame(self, frame: MocapFrame) -> int:
-        """Stream ``frame`` to every client; returns the number of clients sent to."""
-        if self._closed or not self._clients:
-            return 0
-        data = encode_frame(frame, self.version, transmit_time=self._now())
-        for client in self._clients:
-            self._send(data, client)
-        self.counts["frames_sent"] += 1
-        return len(self._clients)
-
-    def close(self) -> None:
-        """Close the socket; idempotent."""
-        if not self._closed:
-            self._closed = True
-            self._sock.close()
-
-
-@dataclass(frozen=True)
-class MocapAxes:
-    """How the motion-capture frame maps onto the cell's world frame (z up, metres).
-
-    Attributes:
-        up_axis: ``z`` (Motive streams Z-up: taken as is) or ``y`` (Motive's default Y-up:
-            rotated +90 deg about x, so (x, y, z) -> (x, -z, y)).
-        scale: Metres per streamed unit (1.0: Motive streams metres; 0.001 for millimetres).
-        offset: (3,) position of the mocap origin in the world frame [m], after the axis change.
-    """
-
-    up_axis: str = "z"
-    scale: float = 1.0
-    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    def __post_init__(self) -> None:
-        if self.up_axis not in ("y", "z"):
-            raise ConfigurationError("mocap.up_axis", self.up_axis, "'y' or 'z'")
-        if not (
-            isinstance(self.scale, (int, float)) and math.isfinite(self.scale) and self.scale > 0
-        ):
-            raise ConfigurationError(
-                "mocap.scale", self.scale, "a positive number of metres per unit"
-            )
-        if len(self.offset) != 3 or not all(math.isfinite(float(x)) for x in self.offset):
-            raise ConfigurationError("mocap.offset", self.offset, "three finite numbers [m]")
-
-    def to_world(
-        self, position: Sequence[float], orientation_xyzw: Sequence[float]
-    ) -> tuple[Array, Array]:
-        """World position [m] and (w, x, y, z) orientation of a streamed pose."""
-        # Unpacked by hand, not by generator expressions: this runs once a frame in the tick.
-        scale = self.scale
-        px, py, pz = position
-        x, y, z = float(px) * scale, float(py) * scale, float(pz) * scale
-        qx, qy, qz, qw = orientation_xyzw
-        qx, qy, qz, qw = float(qx), float(qy), float(qz), float(qw)
-        if self.up_axis == "y":
-            # Frame change R = Rx(+90 deg): p' = R p, q' = q_R * q (world orientation of the body).
-            x, y, z = x, -z, y
-            s = math.sqrt(0.5)
-            qw, qx, qy, qz = s * (qw - qx), s * (qx + qw), s * (qy - qz), s * (qz + qy)
-        # The offset added per component in Python: the same IEEE sums as adding the arrays.
-        ox, oy, oz = self.offset
-        p = np.array([x + float(ox), y + float(oy), z + float(oz)])
-        return p, np.array([qw, qx, qy, qz])
-
-
-def accept_pose(position: Array, orientation: Array) -> Array | None:
-    """The unit orientation of a streamed pose, or None if the pose is unusable (non-finite or
-    a quaternion whose norm is off by more than 1 %)."""
-    # A finite sum means finite entries (a NaN or an infinity makes it non-finite); only a
-    # non-finite one (or an overflow of finite entries) needs the entry-wise test.
-    if not math.isfinite(position.sum()) and not np.isfinite(position).all():
-        return None
-    # np.linalg.norm of a vector is the square root of its dot product; called directly, without
-    # the wrapper's dispatch, once per frame in the tick. A non-finite entry makes the norm NaN
-    # or infinite, which the range test refuses: the orientation needs no finiteness test.
-    norm = math.sqrt(float(orientation.dot(orientation)))
-    if not 0.99 <= norm <= 1.01:
-        return None
-    return orientation / norm
 
 
 class NatNetSource:

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach.exceptions import InvalidInputError
-from coreach.live.natnet import accept_pose
+from coreach.live.mocap_axes import accept_pose
 from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
 from coreach.live.endpoint import Address, resolve
 from coreach.live.peer_clock import PeerClock
