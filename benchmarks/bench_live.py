@@ -25,7 +25,9 @@ loop's.
 overrun that skips a tick is a period 2 ms late, which ``tick_lateness_us`` (the start of the
 ticks that ran, against their deadline) does not show. Median run, worst run, and the runs within
 the issue's 0.5 ms at p99 and 1 ms at p99.9.
-``overruns`` / ``skipped_ticks``: the loop clock's counts, summed. ``host``: what the host did during
+``overruns`` / ``skipped_ticks`` / ``late_starts``: the loop clock's counts, summed (an overrun
+ending within half a period of the next deadline starts that tick late instead of skipping it:
+``FixedRateClock(late_start_s=)``). ``host``: what the host did during
 the runs: the VM's steal time (``/proc/stat``) summed, and of the loop's ticks that outlasted the
 period, the share that ran while the host was slow (a fixed-cost stage, the command's send or
 the state read, took over 2.5x its run median of thread CPU time: the same work, slower).
@@ -339,6 +341,7 @@ def aggregate(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "tick_period_late_us": _period_late([c.get("tick_period_us") for c in clocks]),
         "overruns": int(sum(c.get("overruns", 0) for c in clocks)),
         "skipped_ticks": int(sum(c.get("skipped_ticks", 0) for c in clocks)),
+        "late_starts": int(sum(c.get("late_starts", 0) for c in clocks)),
         "host": {
             "steal_ms": float(sum(r["host"]["steal_ms"] for r in runs if r.get("host"))),
             "overrun_ticks": int(sum(r["host"]["overrun_ticks"] for r in runs if r.get("host"))),
