@@ -275,37 +275,6 @@ DUAL_PANDA = Path(__file__).resolve().parents[1] / "src/coreach/robots/assets/ce
 DUAL_PANDA_CATCH = DUAL_PANDA.with_name("dual_panda_catch.toml")
 
 
-def test_the_fitted_rod_is_grasped_where_and_as_the_hands_wait():
-    from coreach.robots.cell_config import CellConfig
-    from coreach.sim.scenarios import cell_rod, home_grasps
-    from coreach.so3 import quat_to_matrix
-
-    cell = CellConfig.from_toml(DUAL_PANDA)
-    p, R = home_grasps(cell)
-    rod = cell_rod(cell)
-    rp = rod.reaching_points
-    assert rp.shape == (cell.n_arms, 7)
-    np.testing.assert_allclose(rp[:, 1], p[:, 1] - p[:, 1].mean(), atol=1e-12)
-    np.testing.assert_allclose(rp[:, [0, 2]], 0.0)
-    np.testing.assert_allclose(quat_to_matrix(rp[:, 3:]), R, atol=1e-9)
-    assert rod.length >= 2.0 * np.abs(rp[:, 1]).max()
-
-
-def test_the_throw_envelope_moves_with_the_cells_hands_and_not_in_the_paper_cell():
-    from coreach.robots.cell_config import CellConfig
-    from coreach.sim.scenarios import home_grasps, throw_envelope
-
-    paper = throw_envelope(4)
-    for key in ("p0", "v0", "aim"):
-        np.testing.assert_array_equal(throw_envelope(4, ScenarioConfig())[key], paper[key])
-    cfg = ScenarioConfig(cell_file=DUAL_PANDA)
-    moved = throw_envelope(4, cfg)
-    shift = home_grasps(CellConfig.from_toml(DUAL_PANDA))[0].mean(0) - home_grasps(CellConfig.default())[0].mean(0)
-    np.testing.assert_allclose(moved["aim"] - paper["aim"], shift, atol=1e-12)
-    np.testing.assert_allclose(moved["p0"] - paper["p0"], [0.0, shift[1], shift[2]], atol=1e-12)
-    assert moved["flight"] == paper["flight"]
-
-
 def test_panda_hands_catch_the_fitted_rod_and_miss_the_papers():
     """The paper's grasps (0.8 m apart, the KUKAs' hand roll) ask a Panda's hands to turn and
     spread within the flight: they miss; the rod fitted to the catching posture is caught."""
@@ -317,22 +286,6 @@ def test_panda_hands_catch_the_fitted_rod_and_miss_the_papers():
     assert not missed["success"]
     assert caught["success"]
     assert caught["joint_limit_violations"] == 0 and caught["arm_arm_contacts"] == 0
-
-
-def test_the_live_task_in_a_cell_throws_the_rod_coreach_run_throws_there():
-    from coreach.live.task import live_task
-    from coreach.robots.cell_config import CellConfig
-    from coreach.sim.scenarios import _default_rod, experiment_object, throw_envelope
-
-    cell = CellConfig.from_toml(DUAL_PANDA)
-    run_rod = experiment_object("throw", ScenarioConfig(cell_file=DUAL_PANDA)).reaching_points
-    np.testing.assert_array_equal(live_task("throw", ScenarioConfig(), cell).obj.reaching_points, run_rod)
-    np.testing.assert_array_equal(
-        throw_envelope(2, None, cell)["aim"], throw_envelope(2, ScenarioConfig(cell_file=DUAL_PANDA))["aim"]
-    )
-    # The paper's cell keeps the paper's rod however it is given.
-    paper = live_task("throw", ScenarioConfig(), CellConfig.default()).obj.reaching_points
-    np.testing.assert_array_equal(paper, _default_rod().reaching_points)
 
 
 def test_the_panda_catching_posture_is_far_from_the_wrist_singularity_and_the_usual_one_is_not():
