@@ -685,3 +685,30 @@ def test_prepare_refuses_a_bad_dt_by_name(dt: object) -> None:
     planner, _ = _ready_planner()
     with pytest.raises(InvalidInputError, match="^dt: "):
         planner.prepare(dt)  # type: ignore[arg-type]
+
+
+def test_reset_places_the_vo_as_the_numpy_least_squares_fit_bit_for_bit() -> None:
+    # Reference: the batch numpy form of the placement (mean orientation, then mean position)
+    # and of the intercept frame's origin (the centroid rotated into the world).
+    from coreach.so3 import quat_conjugate, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 4):
+        p_reach = rng.normal(size=(n, 3)) * 0.3 + [0.1, 0.0, 0.05]  # centroid off the origin
+        q_reach = quat_normalize(rng.normal(size=(n, 4)))
+        planner = Planner(PlannerConfig(p_reach_in_object=p_reach, q_reach_in_object=q_reach))
+        q_reach = planner.config.q_reach_in_object  # normalised again by the configuration
+        for _ in range(5):
+            p_arm, q_arm = rng.normal(size=(n, 3)), quat_normalize(rng.normal(size=(n, 4)))
+            p_int, q_int = rng.normal(size=3), quat_normalize(rng.normal(size=4))
+            planner.reset(ObjectState(position=rng.normal(size=3)), p_arm, q_arm, p_int, q_int)
+            q_arm = q_arm / np.linalg.norm(q_arm, axis=-1, keepdims=True)  # as the planner validates it
+            cands = quat_multiply(q_arm, quat_conjugate(q_reach))
+            cands = np.where((cands @ cands[0])[:, None] < 0.0, -cands, cands)
+            q_vo = quat_normalize(cands.sum(axis=0))
+            r = p_reach - p_reach.mean(axis=0)
+            p_vo = (p_arm - r @ quat_to_matrix(q_vo).T).mean(axis=0)
+            assert np.array_equal(planner.vo_orientation, q_vo / np.linalg.norm(q_vo))  # the VO renormalises
+            assert np.array_equal(planner.vo_position, p_vo)
+            q_int = q_int / np.linalg.norm(q_int)  # as the planner validates it
+            assert np.array_equal(planner.output.intercept_position, p_int + quat_rotate(q_int, p_reach.mean(axis=0)))

@@ -55,3 +55,28 @@ def test_prepare_keeps_the_last_steps_matrices_equal_to_a_fresh_build() -> None:
         fresh.prepare(dt)
         assert np.array_equal(vo.arm_step, fresh.arm_step) and np.array_equal(vo.step_matrix, fresh.step_matrix)
         assert vo.dt == dt
+
+
+def test_reset_equals_the_numpy_rigid_body_placement_bit_for_bit() -> None:
+    # The reset rotates one reaching point at a time through the compiled scalar helpers; the
+    # reference is the batch numpy form (so3), at rest and spinning.
+    from coreach.so3 import quat_rotate
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 5):
+        r = rng.normal(size=(n, 3)) * 0.3
+        r -= r.mean(axis=0)
+        q_in = quat_normalize(rng.normal(size=(n, 4)))
+        A = spring_damper_matrix(100.0, 20.0)
+        vo = VirtualObject(LPVSystem(A), A, np.stack([A] * n), np.stack([A] * n), r, q_in, 1 / (n + 1))
+        for w in (np.zeros(3), rng.normal(size=3)):
+            p, q, v = rng.normal(size=3), rng.normal(size=4), rng.normal(size=3)
+            vo.reset(p, q, v, w)
+            q_unit = q / np.linalg.norm(q)
+            offsets = quat_rotate(q_unit, r)
+            assert np.array_equal(vo.virtual_states[:, 0:3], p + offsets)
+            assert np.array_equal(vo.virtual_states[:, 6:9], v + np.cross(w, offsets))
+            assert np.array_equal(vo.virtual_states[:, 9:12], np.broadcast_to(w, (n, 3)))
+            assert not vo.virtual_states[:, 3:6].any()
+            assert np.array_equal(vo.virtual_orientations, quat_multiply(q_unit, q_in))
+            assert vo.fresh

@@ -36,7 +36,7 @@ from coreach.ds.virtual_object import VirtualObject
 from coreach.exceptions import ConfigurationError, InvalidInputError, NonFiniteError, ShapeError
 from coreach.planner_config import PlannerConfig
 from coreach.planner_io import ARM_ROW_SIZE, MAX_INPUT, PlannerInput, PlannerOutput, PlannerStatus
-from coreach.so3 import quat_conjugate, quat_multiply, quat_normalize, quat_rotate, quat_to_matrix
+from coreach.so3 import quat_conjugate, quat_normalize, quat_to_matrix
 from coreach.state import ObjectState
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
@@ -157,6 +157,8 @@ class Planner:
             dyn, A_rot, A_R, A_R_rot, config.p_reach_in_object - centroid, config.q_reach_in_object,
             config.deviation_gain,
         )
+        # The reaching-point orientations' inverses, which place the VO at each reset.
+        self._q_reach_inverse = quat_conjugate(config.q_reach_in_object).tolist()
         self._coord = Coordination(config.coordination)
         self._feedforward_speed = config.coordination.feedforward_speed_bound
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
@@ -244,11 +246,13 @@ class Planner:
     def _place_vo(self, p_arm: Array, q_arm: Array) -> tuple[Array, Array]:
         """Put the VO at rest where its virtual points best fit the end-effector poses."""
         # Orientation: sign-aligned mean of the VO orientations each arm implies; then position.
-        cands = quat_multiply(q_arm, quat_conjugate(self.config.q_reach_in_object))
+        # One quaternion at a time: the compiled product costs ~1 us, numpy's batch ~30.
+        cands = np.array([
+            kernels.quat_multiply(*q, *q_inv) for q, q_inv in zip(q_arm.tolist(), self._q_reach_inverse, strict=True)
+        ])
         cands = np.where((cands @ cands[0])[:, None] < 0.0, -cands, cands)
         q_vo = quat_normalize(cands.sum(axis=0))
-        r = self.config.p_reach_in_object - self._centroid_in_object
-        p_vo = (p_arm - r @ quat_to_matrix(q_vo).T).mean(axis=0)
+        p_vo = (p_arm - self._vo.r @ quat_to_matrix(q_vo).T).mean(axis=0)
         self._vo.reset(p_vo, q_vo, np.zeros(3), np.zeros(3))
         return p_vo, q_vo
 
@@ -266,7 +270,8 @@ class Planner:
     def _frame_origin(self, p_object: Array, q_object: Array) -> Array:
         if not self._has_centroid_offset:
             return np.array(p_object, dtype=np.float64)
-        return p_object + quat_rotate(q_object, self._centroid_in_object)
+        # The compiled rotation of one vector (~1 us; so3.quat_rotate's two np.cross ~100 us).
+        return p_object + np.array(kernels.quat_rotate(*q_object.tolist(), *self._centroid_in_object.tolist()))
 
     def set_intercept(self, p_object_in_world: ArrayLike, q_object_in_world: ArrayLike) -> None:
         """Re-plan: the object-frame pose at the new predicted intercept (world frame).

@@ -61,7 +61,6 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach.ds.lpv import LPVSystem
-from coreach.so3 import quat_multiply, quat_rotate
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
 kernels = lazy_module("coreach.kernels")
@@ -178,12 +177,18 @@ class VirtualObject:
         self.x[9:12] = w_in_world
         q = np.asarray(q_in_world, dtype=np.float64)
         self.q[:] = q / np.linalg.norm(q)
-        offsets = quat_rotate(self.q, self.r)
+        # One reaching point at a time through the compiled rotation and product (~1 us each;
+        # numpy's batch forms cost ~30-120 us on a few rows, in the loop's first planning tick).
+        q_vo = self.q.tolist()
+        offsets = np.array([kernels.quat_rotate(*q_vo, *r) for r in self.r.tolist()])
         self.virtual_states[:] = 0.0
         self.virtual_states[:, 0:3] = self.x[0:3] + offsets
-        self.virtual_states[:, 6:9] = self.x[6:9] + np.cross(self.x[9:12], offsets)
+        if self.x[9:12].any():
+            self.virtual_states[:, 6:9] = self.x[6:9] + np.cross(self.x[9:12], offsets)
+        else:  # at rest (the planner's reset): the reaching points move with the origin
+            self.virtual_states[:, 6:9] = self.x[6:9]
         self.virtual_states[:, 9:12] = self.x[9:12]
-        self.virtual_orientations[:] = quat_multiply(self.q, self.q_in_object)
+        self.virtual_orientations[:] = [kernels.quat_multiply(*q_vo, *q_j) for q_j in self.q_in_object.tolist()]
         self.fresh = True
 
     def remember(self, cmd: Array) -> None:
