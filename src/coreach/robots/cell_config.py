@@ -59,8 +59,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._toml_locator import _check_keys, _Locator
 from coreach.exceptions import ConfigurationError
-from coreach.robots.arm_model import ArmModel, arm_model_by_name, builtin_model_names
+from coreach.robots.arm_model import ArmModel, arm_model_by_name
+from coreach.robots.arm_placement import DEFAULT_DAMPING, DEFAULT_STIFFNESS, ArmPlacement, _vector
 
 __all__ = [
     "DEFAULT_STIFFNESS",
@@ -75,114 +77,11 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: Joint stiffness of the impedance-like position servo of the KUKAs [N m/rad] (the models'
-#: ``ArmModel.stiffness``). Stiff enough to track the IK at 3-4 m/s hand speed, soft enough
-#: that a push of tens of newtons visibly moves the arm (paper experiment 1).
-DEFAULT_STIFFNESS: dict[str, tuple[float, ...]] = {
-    "lbr_iiwa_14_r820": (3000.0, 3000.0, 1500.0, 1500.0, 600.0, 300.0, 150.0),
-    "lwr_4_plus": (2500.0, 2500.0, 1200.0, 1200.0, 500.0, 250.0, 120.0),
-}
-#: Joint damping of the servo [N m s/rad] (acts on the velocity error to the commanded qd).
-DEFAULT_DAMPING: dict[str, tuple[float, ...]] = {
-    "lbr_iiwa_14_r820": (120.0, 120.0, 60.0, 60.0, 20.0, 10.0, 5.0),
-    "lwr_4_plus": (90.0, 90.0, 45.0, 45.0, 15.0, 8.0, 4.0),
-}
-#: Servo gains of the kinematic-only arm model when a model has none [N m/rad], [N m s/rad].
-_FALLBACK_GAINS = (100.0, 10.0)
-
-_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-
 #: Range of a padding joint [rad] (+- this), wider than the IK's limit margin so that its range
 #: box stays feasible; the joint itself always rests at 0.
 PADDING_JOINT_RANGE = 0.1
 #: Speed limit of a padding joint [rad/s] (any positive number: it never moves).
 PADDING_JOINT_SPEED = 1.0
-
-
-def _vector(key: str, value: Any, length: int) -> tuple[float, ...]:
-    if isinstance(value, (list, tuple)) and any(isinstance(v, (bool, str)) for v in value):
-        raise ConfigurationError(key, value, f"a list of {length} numbers")
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(key, value, f"a list of {length} numbers") from exc
-    if arr.shape != (length,) or not np.isfinite(arr).all():
-        raise ConfigurationError(key, value, f"a list of {length} finite numbers")
-    return tuple(float(v) for v in arr)
-
-
-def _yaw_quat(yaw: float) -> Array:
-    return np.array([math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw)])
-
-
-@dataclass(frozen=True)
-class ArmPlacement:
-    """One arm of the cell.
-
-    Attributes:
-        name: Unique identifier, prefix of every MuJoCo name of this arm (``"<name>/joint1"``).
-        model: The arm's kinematics and limits.
-        p_base_in_world: Base origin (3,) [m].
-        yaw: Rotation of the base about world z [rad]; 0 means the arm's front (base +x) is
-            world +x. Arms are mounted upright.
-        q_home: Home configuration (n,) [rad].
-        stiffness: Joint servo stiffness (n,) [N m/rad]; default the model's.
-        damping: Joint servo damping (n,) [N m s/rad]; default the model's.
-    """
-
-    name: str
-    model: ArmModel
-    p_base_in_world: tuple[float, ...]
-    yaw: float = 0.0
-    q_home: tuple[float, ...] | None = None
-    stiffness: tuple[float, ...] | None = None
-    damping: tuple[float, ...] | None = None
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not _NAME_RE.match(self.name):
-            raise ConfigurationError(
-                "name", self.name, "an identifier: a letter then letters, digits or _"
-            )
-        if not isinstance(self.model, ArmModel):
-            raise ConfigurationError(
-                "model", self.model, f"an ArmModel or one of {list(builtin_model_names())}"
-            )
-        object.__setattr__(self, "p_base_in_world", _vector("position", self.p_base_in_world, 3))
-        if not isinstance(self.yaw, (int, float)) or not math.isfinite(self.yaw):
-            raise ConfigurationError("yaw", self.yaw, "a finite angle [rad]")
-        object.__setattr__(self, "yaw", float(self.yaw))
-        n = self.model.n_joints
-        home = self.model.q_home
-        if self.q_home is not None:
-            home = _vector("q_home", self.q_home, n)
-        if not self.model.within_limits(np.array(home)):
-            raise ConfigurationError("q_home", home, f"{n} angles within the model's joint limits")
-        object.__setattr__(self, "q_home", home)
-        for key, fallback in zip(("stiffness", "damping"), _FALLBACK_GAINS):
-            value = getattr(self, key)
-            if value is None:
-                value = getattr(self.model, key) or (fallback,) * n
-            value = _vector(key, value, n)
-            if min(value) <= 0.0:
-                raise ConfigurationError(key, value, f"{n} numbers > 0")
-            object.__setattr__(self, key, value)
-
-    @property
-    def R_base_in_world(self) -> Array:
-        """Rotation (3, 3) of the base frame in the world frame."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-    @property
-    def q_base_in_world(self) -> Array:
-        """Orientation quaternion (w, x, y, z) of the base frame in the world frame."""
-        return _yaw_quat(self.yaw)
-
-    def fk_world(self, q: Any) -> tuple[Array, Array]:
-        """Grasp-point pose in the world frame from joint angles (..., n) [rad] (MuJoCo FK)."""
-        p_in_base, R_in_base = self.model.fk(q)
-        R_b = self.R_base_in_world
-        return p_in_base @ R_b.T + np.array(self.p_base_in_world), R_b @ R_in_base
 
 
 @dataclass(frozen=True)
@@ -481,82 +380,3 @@ def _described_model(arm: Mapping[str, Any], base_dir: str | Path | None) -> Arm
 def default_cell_path() -> Path:
     """Path of the packaged default cell (the paper's dual-arm cell)."""
     return Path(str(resources.files("coreach.robots").joinpath("assets/default_cell.toml")))
-
-
-def _check_keys(
-    table: Mapping[str, Any], allowed: set[str], where: str, locate: _Locator
-) -> None:
-    for key in table:
-        if key not in allowed:
-            raise ConfigurationError(
-                locate(f"{where}.{key}"), table[key], f"one of the keys {sorted(allowed)}"
-            )
-
-
-class _Locator:
-    """Turn a key path such as ``arm[1].model`` into ``file:line: arm[1].model``.
-
-    tomllib reports no positions for valid documents, so the line is found by scanning the text
-    for the section header and then the ``key =`` line inside it.
-    """
-
-    _HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.]+)\s*\]\]?")
-    _KEY = re.compile(r"^\s*([A-Za-z0-9_]+)\s*=")
-
-    def __init__(self, text: str | None, source: str) -> None:
-        self._lines = text.splitlines() if text is not None else []
-        self._source = source
-
-    def __call__(self, key_path: str) -> str:
-        line = self._find(key_path)
-        prefix = f"{self._source}:{line}" if line else self._source
-        return f"{prefix}: {key_path}"
-
-    def _find(self, key_path: str) -> int | None:
-        if not self._lines:
-            return None
-        m = re.match(r"^([A-Za-z0-9_]+)(?:\[(\d+)\])?(?:\.(.+))?$", key_path)
-        if not m:
-            return None
-        section, index, key = m.group(1), m.group(2), m.group(3)
-        occurrence = int(index) if index is not None else 0
-        if key is not None and "." in key:
-            # "planner.coordination.rate": in a [planner.coordination] table if there is one,
-            # else on the "coordination = {...}" line of [planner].
-            head, last = key.rsplit(".", 1)
-            sub = self._header_line(f"{section}.{head}", 0)
-            if sub is not None:
-                return self._key_line(sub, last)
-            key = key.split(".", 1)[0]
-        start = self._header_line(section, occurrence)
-        if start is None:
-            # A top-level key (no section).
-            for i, line in enumerate(self._lines):
-                if self._HEADER.match(line):
-                    break
-                k = self._KEY.match(line)
-                if k and k.group(1) == section:
-                    return i + 1
-            return None
-        return start + 1 if key is None else self._key_line(start, key)
-
-    def _header_line(self, section: str, occurrence: int) -> int | None:
-        """0-based line of the ``occurrence``-th ``[section]`` / ``[[section]]`` header."""
-        seen = -1
-        for i, line in enumerate(self._lines):
-            h = self._HEADER.match(line)
-            if h and h.group(2) == section:
-                seen += 1
-                if seen == occurrence:
-                    return i
-        return None
-
-    def _key_line(self, start: int, key: str) -> int:
-        """1-based line of ``key =`` in the table whose header is on line ``start`` (0-based)."""
-        for i in range(start + 1, len(self._lines)):
-            if self._HEADER.match(self._lines[i]):
-                break
-            k = self._KEY.match(self._lines[i])
-            if k and k.group(1) == key:
-                return i + 1
-        return start + 1
