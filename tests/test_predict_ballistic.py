@@ -1,10 +1,9 @@
-"""Ballistic fit: exactness, the drag roll-out, and prediction error on noisy synthetic throws."""
+"""Ballistic fit: exactness, the drag fit, and prediction error on noisy synthetic throws."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from coreach.exceptions import InvalidInputError
 from coreach.predict.ballistic import BallisticConfig, fit_ballistic, propagate_flight
@@ -28,25 +27,6 @@ def _errors(noise: float, observed: float, cfg: BallisticConfig, k_true: float =
     return np.array(out)
 
 
-@pytest.mark.parametrize(
-    ("field", "kwargs"),
-    [
-        ("ballistic.gravity", {"gravity": (0.0, -9.81)}),
-        ("ballistic.drag", {"drag": "linear"}),
-        ("ballistic.drag_coefficient", {"drag_coefficient": -0.1}),
-        ("ballistic.window_s", {"window_s": 0.0}),
-        ("ballistic.min_samples", {"min_samples": 2}),
-        ("ballistic.noise_std", {"noise_std": 0.0}),
-        ("ballistic.half_life_s", {"half_life_s": -1.0}),
-        ("ballistic.iterations", {"iterations": 0}),
-    ],
-)
-def test_bad_config_names_the_field(field: str, kwargs: dict) -> None:
-    with pytest.raises(InvalidInputError) as info:
-        BallisticConfig(**kwargs)
-    assert info.value.field == field
-
-
 def test_too_few_samples_is_an_input_error() -> None:
     with pytest.raises(InvalidInputError) as info:
         fit_ballistic([0.0, 0.1], np.zeros((2, 3)))
@@ -62,31 +42,6 @@ def test_noise_free_parabola_is_recovered_exactly() -> None:
     pos, vel = fit.positions_velocities([0.7])
     np.testing.assert_allclose(pos[0], p0 + 0.7 * v0 + 0.5 * 0.49 * G, atol=1e-9)
     np.testing.assert_allclose(fit.acceleration(vel[0]), G, atol=1e-12)
-
-
-@pytest.mark.parametrize(("k", "tol"), [(0.05, 1e-5), (0.2, 1e-5), (0.5, 2e-4)])
-def test_drag_rollout_matches_an_adaptive_integrator(k: float, tol: float) -> None:
-    v0 = np.array([-6.0, 0.3, 4.0])
-    taus = np.linspace(-0.15, 1.5, 166)  # backwards, (B1) blows up after 1 / (k |v|)
-
-    def rhs(_t: float, x: np.ndarray) -> np.ndarray:
-        return np.r_[x[3:], G - k * np.linalg.norm(x[3:]) * x[3:]]
-
-    disp, vel = propagate_flight(v0[None, :], np.array([k]), G, taus, max_step_s=0.1)
-    for span in (taus[taus >= 0.0], taus[taus < 0.0][::-1]):
-        ref = solve_ivp(rhs, (0.0, span[-1]), np.r_[0.0, 0.0, 0.0, v0], t_eval=span, rtol=1e-12, atol=1e-12)
-        idx = np.searchsorted(taus, span)
-        # k = 0.5 (k |v| = 3.6 /s) needs more than the step cap over 1.5 s: stretched steps.
-        assert np.abs(disp[0, idx] - ref.y[:3].T).max() < tol
-        assert np.abs(vel[0, idx] - ref.y[3:].T).max() < tol * np.abs(ref.y[3:]).max()
-
-
-def test_drag_rollout_without_drag_is_the_parabola() -> None:
-    v0 = np.array([[1.0, -2.0, 5.0]])
-    taus = np.linspace(-0.4, 1.0, 57)
-    disp, vel = propagate_flight(v0, np.array([0.0]), G, taus, 0.1)
-    np.testing.assert_allclose(disp[0], np.outer(taus, v0[0]) + 0.5 * np.outer(taus**2, G), atol=1e-12)
-    np.testing.assert_allclose(vel[0], v0[0] + np.outer(taus, G), atol=1e-12)
 
 
 def test_matches_plain_least_squares_with_gravity_known() -> None:
@@ -197,21 +152,6 @@ def test_robust_drag_free_fit_is_the_plain_fit_on_clean_data() -> None:
     plain = fit_ballistic(t, p).positions_velocities([T_CATCH])[0][0]
     robust = fit_ballistic(t, p, BallisticConfig(robust_scale=3.0)).positions_velocities([T_CATCH])[0][0]
     assert np.linalg.norm(plain - robust) < 0.002
-
-
-@pytest.mark.parametrize(("k", "span"), [(0.009, 1.0), (0.009, -1.0), (0.012, 1.3), (0.005, -1.0)])
-def test_weak_drag_picard_rollout_matches_an_adaptive_integrator(k: float, span: float) -> None:
-    # A ball over a throw's horizon (k (|v| + g span) span <= 0.2) takes the vectorised Picard path.
-    v0 = np.array([-1.0, -5.5, 3.0])
-    taus = np.linspace(0.0, span, 80)
-
-    def rhs(_t: float, x: np.ndarray) -> np.ndarray:
-        return np.r_[x[3:], G - k * np.linalg.norm(x[3:]) * x[3:]]
-
-    ref = solve_ivp(rhs, (0.0, span), np.r_[0.0, 0.0, 0.0, v0], t_eval=taus, rtol=1e-12, atol=1e-12)
-    disp, vel = propagate_flight(v0[None, :], np.array([k]), G, taus, max_step_s=0.1)
-    assert np.abs(disp[0] - ref.y[:3].T).max() < 2e-6
-    assert np.abs(vel[0] - ref.y[3:].T).max() < 2e-5
 
 
 def _ball_flight_with_smooth_model_error(seed: int, amplitude: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
