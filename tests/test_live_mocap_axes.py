@@ -78,3 +78,31 @@ def test_to_world_is_the_array_arithmetic_bit_for_bit(up_axis, pos, quat, offset
         qw, qx, qy, qz = r * (qw - qx), r * (qx + qw), r * (qy - qz), r * (qz + qy)
     assert np.array_equal(p, np.array([x, y, z]) + np.asarray(offset, dtype=float))
     assert np.array_equal(q, np.array([qw, qx, qy, qz]))
+
+
+@pytest.mark.parametrize("up_axis", ["y", "z"])
+@settings(max_examples=300, deadline=None)
+@given(
+    pos=st.tuples(wild, wild, wild) | st.tuples(coord, coord, coord),
+    quat=st.tuples(wild, wild, wild, wild) | st.tuples(coord, coord, coord, coord),
+    scale=st.sampled_from([1.0, 0.001, 1e300]),
+    offset=st.tuples(coord, coord, coord),
+)
+def test_world_pose_is_to_world_then_accept_pose_bit_for_bit(up_axis, pos, quat, scale, offset):
+    axes = MocapAxes(up_axis, scale, offset)
+    with np.errstate(over="ignore", invalid="ignore"):
+        p, q = axes.to_world(pos, quat)
+        want = accept_pose(p, q)
+        got = axes.world_pose(pos, quat)
+    assert (got is None) == (want is None)
+    if got is not None:
+        assert np.array_equal(got[0], p) and np.array_equal(got[1], want)
+        assert got[0].dtype == got[1].dtype == np.float64 and got[1].flags.writeable
+
+
+def test_world_pose_refuses_what_accept_pose_refuses():
+    axes = MocapAxes()
+    assert axes.world_pose((0.0, np.nan, 0.0), (0.0, 0.0, 0.0, 1.0)) is None
+    assert axes.world_pose((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.5)) is None
+    assert axes.world_pose((1e308, 1e308, 1e308), (0.0, 0.0, 0.0, 1.0)) is not None  # finite entries
+    assert axes.world_pose((np.inf, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)) is None

@@ -281,3 +281,29 @@ def _buffer(data):
     buffer = natnet.PacketBuffer(data)
     buffer.pointer = 4
     return buffer
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_only_the_fields_the_loop_uses_are_decoded(version):
+    # Every list filled, three bodies: the package decodes the prefix, the first body with the
+    # id and the suffix; the rest is stepped over by the count check's walk (no decoder runs
+    # for a marker set, a skeleton, an asset, a labeled marker, a plate or a device).
+    data, _, _ = _busy_frame(version, [3, 8, 3])
+    frame = _full(data, version)
+    for body_id, decoded in ((8, ["RigidBody"]), (3, ["RigidBody"]), (99, [])):
+        spy, calls = _spied()
+        assert FrameReader(spy, natnet.Version(*version, 0, 0)).read(data, body_id) == _expected(frame, body_id)
+        assert calls == ["FramePrefix", *decoded, "FrameSuffix"]
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_marker_set_name_that_is_not_utf8_is_refused_by_the_walk(version):
+    data, _, _ = _busy_frame(version, [3])
+    name = data.index(b"wand")
+    case = data[:name] + b"\xff" + data[name + 1 :]
+    with pytest.raises(UnicodeDecodeError):
+        _full(case, version)  # the package's verdict
+    spy, calls = _spied()
+    with pytest.raises(InvalidInputError, match=r"natnet\.marker_sets\.name"):
+        FrameReader(spy, natnet.Version(*version, 0, 0)).read(case, 3)
+    assert calls == []

@@ -66,6 +66,34 @@ class MocapAxes:
         return p, np.array([qw, qx, qy, qz])
 
 
+    def world_pose(
+        self, position: Sequence[float], orientation_xyzw: Sequence[float]
+    ) -> tuple[Array, Array] | None:
+        """:meth:`to_world` then :func:`accept_pose` in one call (the NatNet source's, once a
+        frame in the tick): the world position [m] and unit (w, x, y, z) orientation, or None
+        for an unusable pose; bit for bit the two calls' results."""
+        scale = self.scale
+        px, py, pz = position
+        x, y, z = float(px) * scale, float(py) * scale, float(pz) * scale
+        qx, qy, qz, qw = orientation_xyzw
+        qx, qy, qz, qw = float(qx), float(qy), float(qz), float(qw)
+        if self.up_axis == "y":
+            x, y, z = x, -z, y
+            s = math.sqrt(0.5)
+            qw, qx, qy, qz = s * (qw - qx), s * (qx + qw), s * (qy - qz), s * (qz + qy)
+        ox, oy, oz = self.offset
+        x, y, z = x + float(ox), y + float(oy), z + float(oz)
+        # accept_pose's verdict on the floats before any array: every entry finite (its sum
+        # test is a shortcut to the same verdict), the norm by the array's dot as there.
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+            return None
+        q = np.array([qw, qx, qy, qz])
+        norm = math.sqrt(float(q.dot(q)))
+        if not 0.99 <= norm <= 1.01:
+            return None
+        q /= norm  # in place: the same quotients as accept_pose's new array
+        return np.array([x, y, z]), q
+
 def accept_pose(position: Array, orientation: Array) -> Array | None:
     """The unit orientation of a streamed pose, or None if the pose is unusable (non-finite or
     a quaternion whose norm is off by more than 1 %)."""

@@ -78,11 +78,11 @@ class NatNetSource:
     polled without threads; frames are decoded by the ``natnet`` client package.
 
     The socket, the handshake and the keep-alives are this class's; the decoding of
-    ``NAT_SERVERINFO`` and ``NAT_FRAMEOFDATA`` is the package's (``natnet.ServerInfo``; the
-    frame's elements by ``natnet.FramePrefix``, ``natnet.RigidBody``, ``natnet.FrameSuffix`` and
-    the other lists' element decoders, walked by :class:`~coreach.live.natnet_frame.FrameReader`
-    instead of ``natnet.DataFrame``, which costs twice as much for the same bytes read), so a
-    decoder someone else wrote still checks our encoder. What reaches
+    ``NAT_SERVERINFO`` and ``NAT_FRAMEOFDATA`` is the package's (``natnet.ServerInfo``; of a
+    frame, what the loop uses: ``natnet.FramePrefix``, ``natnet.RigidBody`` of the object and
+    ``natnet.FrameSuffix``, found by :class:`~coreach.live.natnet_frame.FrameReader`, which steps
+    over the rest instead of ``natnet.DataFrame`` decoding all of it), so a decoder someone else
+    wrote still checks our encoder. What reaches
     the decoder is bounded, because anyone on the host can send to the port and the package's
     decoder costs ~0.1-0.3 ms a datagram (its own client, polled, also sent a keep-alive for
     every datagram received: at 1 kHz of garbage the loop's tick ran out of its period):
@@ -269,27 +269,30 @@ class NatNetSource:
             self.counts["dropped_backlog"] += len(pending) - self._max_decodes
             pending = pending[-self._max_decodes :]
         arrival = self._now()
-        poses = [pose for pose in (self._decode(data) for data in pending) if pose is not None]
-        # Every stamp of the batch is observed before any is mapped: frames that arrived
-        # together get one offset, so their spacing is the server's.
-        for stamp, _, _, _ in poses:
-            self._clock.observe(stamp, arrival)
+        observe = self._clock.observe
+        poses: list[tuple[float, int, Sequence[float], Sequence[float]]] = []
+        for data in pending:
+            pose = self._decode(data)
+            if pose is not None:
+                # Every stamp of the batch is observed before any is mapped: frames that
+                # arrived together get one offset, so their spacing is the server's.
+                observe(pose[0], arrival)
+                poses.append(pose)
         out: list[ObjectSample] = []
         for stamp, number, position, orientation in poses:
             t = self._clock.to_local(stamp)
             if not (stamp > self._last_stamp and t > self._last_time):
                 self.counts["dropped_old"] += 1
                 continue
-            p, q = self._axes.to_world(position, orientation)
-            q_unit = accept_pose(p, q)
-            if q_unit is None:
+            world = self._axes.world_pose(position, orientation)
+            if world is None:
                 self.counts["bad_pose"] += 1
                 continue
             self._last_stamp, self._last_time = stamp, t
             self.counts["frames"] += 1
             out.append(
                 ObjectSample(
-                    time=t, position=p, orientation=q_unit, received_at=arrival, frame=number
+                    time=t, position=world[0], orientation=world[1], received_at=arrival, frame=number
                 )
             )
         return out

@@ -7,16 +7,20 @@ frame and, to know which lists a version carries and whether they have a byte si
 its dataclass fields and compares versions (a ``natnet.Version`` made and compared in Python)
 some twenty times a frame: 51 us (3.1) and 60 us (4.1) a one-body frame on this machine, warm,
 several times that in a loaded tick, against 22 us for the same bytes read by the element
-decoders alone (``benchmarks/bench_ports.py``). A :class:`FrameReader` walks the same
-layout with the same element decoders (``natnet.FramePrefix``, ``natnet.RigidBody``,
-``natnet.FrameSuffix`` and, for any element of the other lists, ``natnet.MarkerSet``,
-``natnet.Skeleton``, ``natnet.Asset``, ``natnet.LabeledMarker``, ``natnet.ForcePlate``,
-``natnet.Device``), reading each list's count (and, from 4.1 on, its byte size) itself. Which
-lists a version carries is decided once, at construction, by ``natnet.DataFrame.MIN_VERSIONS``;
-the order of the lists is the NatNet bitstream's (the table in :mod:`coreach.live.natnet`).
+decoders alone (``benchmarks/bench_ports.py``). A :class:`FrameReader` decodes the three
+fields with the package's element decoders (``natnet.FramePrefix``, ``natnet.RigidBody`` for
+the first body with the source's id, ``natnet.FrameSuffix``) and steps over everything else:
+the lists the loop does not use (marker sets, unlabeled and labeled markers, skeletons, assets,
+force plates, devices) and the other rigid bodies. NatNet allows it: every element has a size
+fixed by the version and the counts inside it (4.1 also gives each list's byte size, which the
+package ignores, and so does this). The steps are the count check's walk (below), so they end
+exactly where the package's decoders would have read to. Which lists a version carries is
+decided once, at construction, by ``natnet.DataFrame.MIN_VERSIONS``; the order of the lists is
+the NatNet bitstream's (the table in :mod:`coreach.live.natnet_encoder`).
 
-Every byte the package's full decode reads, this reads, in the same order and with the same
-decoders, so a datagram it refuses (a truncated list, a bad marker-set name) this refuses too;
+A datagram the package's full decode refuses, this refuses too, and one it reads, this reads
+alike: the walk checks what the skipped decoders could refuse (a count that cannot fit, a
+marker-set name without its NUL or not UTF-8), and the decoded fields are the package's;
 ``tests/test_live_natnet_frame.py`` checks both, against ``DataFrame.read_from_buffer``.
 
 Before any decoder runs, the frame's counts are checked against its length: every list's count
@@ -29,7 +33,7 @@ floats and stall the loop for seconds to minutes (13 s for ~1.2e8, on this machi
 running off the end of the datagram. Such a frame would be refused anyway (its elements cannot
 fit); it is refused at once, with an :class:`~coreach.exceptions.InvalidInputError` naming the
 count. The check walks the layout by sizes only (no value is decoded): ~2 us of a one-body
-frame's ~23 us read (3.1 and 4.1, warm, on this machine).
+frame's ~20 us read (3.1 and 4.1, warm, on this machine).
 """
 
 from __future__ import annotations
@@ -105,20 +109,8 @@ class FrameReader:
         self._natnet = natnet
         self._version = version
         gates = natnet.DataFrame.MIN_VERSIONS
-        elements = {
-            "marker_sets": natnet.MarkerSet,
-            "unlabeled_marker_pos": None,
-            "rigid_bodies": natnet.RigidBody,
-            "skeletons": natnet.Skeleton,
-            "assets": natnet.Asset,
-            "labeled_markers": natnet.LabeledMarker,
-            "force_plates": natnet.ForcePlate,
-            "devices": natnet.Device,
-        }
         present = [name for name in LIST_ORDER if version >= gates[name]]
-        split = present.index("rigid_bodies")
-        self._before = tuple(elements[name] for name in present[:split])
-        self._after = tuple(elements[name] for name in present[split + 1 :])
+        self._rigid_index = present.index("rigid_bodies")
         self._count = _COUNT_SIZE if version >= natnet.Version(4, 1) else _COUNT
         self._layout = self._sizes(natnet, version, present)
 
@@ -155,24 +147,38 @@ class FrameReader:
 
         Raises:
             InvalidInputError: A count (named by its list) claims more elements than the bytes
-                left after it can hold.
+                left after it can hold, or a marker set's name is not NUL-ended UTF-8.
         """
+        self._locate(data)
+
+    def _locate(self, data: bytes) -> tuple[int, int, int]:
+        """:meth:`check`'s walk, which also finds what :meth:`read` decodes: ``(offset of the
+        first rigid body, number of rigid bodies, offset of the suffix)``.
+
+        The walk steps over every element by the sizes its version gives it (the counts inside
+        an element read, each checked), to exactly where the package's decoders would have
+        read up to: the offsets are theirs, for any frame they can read."""
         end = len(data)
         at = 4 + 4  # message header, frame number
         header = self._count.size
         unpack = _U32.unpack_from
-        for field, size, walk in self._layout:
+        rigid_index = self._rigid_index
+        bodies = n_bodies = 0
+        for index, (field, size, walk) in enumerate(self._layout):
             # _take inlined for the lists (once a frame in the tick); the slow path says why.
             start = at + header
             n = unpack(data, at)[0] if start <= end else -1
             if n < 0 or n * size > end - start:
                 _take(data, at, end, header, size, field)  # raises
             at = start
+            if index == rigid_index:
+                bodies, n_bodies = at, n
             if walk is None:
                 at += n * size
             else:
                 for _ in range(n):
                     at = walk(data, at, end, field)
+        return bodies, n_bodies, at
 
     # Each walker: the offset after one element starting at ``at`` (its count checked).
     def _walk_rigid(self, data: bytes, at: int, end: int, field: str) -> int:
@@ -184,6 +190,12 @@ class FrameReader:
         nul = data.find(b"\0", at, end)
         if nul < 0:
             raise InvalidInputError(f"{field}.name", f"bytes {at}..{end}", "a NUL-ended name")
+        try:
+            # The package's MarkerSet decodes the name: one it would refuse is refused here,
+            # where the set is stepped over, not decoded.
+            data[at:nul].decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise InvalidInputError(f"{field}.name", f"bytes {at}..{nul}", "a UTF-8 name") from exc
         n, at = _take(data, nul + 1, end, 4, _VEC3.size, f"{field}.markers")
         return at + n * _VEC3.size
 
@@ -214,37 +226,38 @@ class FrameReader:
         """``(frame number, the first rigid body with id body_id or None, timestamp [s])`` of one
         ``NAT_FRAMEOFDATA`` message (with its 4-byte message header).
 
+        The prefix, that rigid body and the suffix are decoded by the package
+        (``natnet.FramePrefix``, ``natnet.RigidBody``, ``natnet.FrameSuffix``); the lists the
+        loop does not use and the other rigid bodies are stepped over by :meth:`check`'s walk,
+        which reads their counts and a marker set's name and decodes nothing else.
+
         Raises:
-            InvalidInputError: A count cannot fit in the datagram (:meth:`check`, before any
-                decoder runs).
+            InvalidInputError: A count cannot fit in the datagram, or a marker set's name is not
+                UTF-8 (:meth:`check`, before any decoder runs).
             Exception: Whatever the package's decoders raise on a datagram they cannot read
-                (``struct.error`` for a truncated suffix, ``UnicodeDecodeError`` ...): the
-                caller counts it malformed.
+                (``struct.error`` for a truncated suffix ...): the caller counts it malformed.
         """
-        self.check(data)
-        natnet, version, count = self._natnet, self._version, self._count
+        bodies, n_bodies, suffix_at = self._locate(data)
+        natnet, version = self._natnet, self._version
         buffer = natnet.PacketBuffer(data)
         buffer.pointer = 4
         number = natnet.FramePrefix.read_from_buffer(buffer, version).frame_number
-        for element in self._before:
-            self._skip(buffer, element)
         found = None
-        for _ in range(buffer.read(count)[0]):
-            body = natnet.RigidBody.read_from_buffer(buffer, version)
-            if found is None and body.id_num == body_id:
-                found = body
-        for element in self._after:
-            self._skip(buffer, element)
+        if self._rigid_walk is None:
+            # Rigid bodies of one size (NatNet 3.0+): only the first with the id is decoded.
+            size, unpack = self._rigid, _U32.unpack_from
+            for at in range(bodies, bodies + n_bodies * size, size):
+                if unpack(data, at)[0] == body_id:
+                    buffer.pointer = at
+                    found = natnet.RigidBody.read_from_buffer(buffer, version)
+                    break
+        else:
+            # Before 3.0 a body carries its markers: each decoded to find where the next starts.
+            buffer.pointer = bodies
+            for _ in range(n_bodies):
+                body = natnet.RigidBody.read_from_buffer(buffer, version)
+                if found is None and body.id_num == body_id:
+                    found = body
+        buffer.pointer = suffix_at
         suffix = natnet.FrameSuffix.read_from_buffer(buffer, version)
         return number, found, suffix.timestamp
-
-    def _skip(self, buffer: Any, element: Any) -> None:
-        """Read past one list, decoding each of its elements as the package does."""
-        n = buffer.read(self._count)[0]
-        if element is None:
-            for _ in range(n):
-                buffer.read(_VEC3)
-        else:
-            version = self._version
-            for _ in range(n):
-                element.read_from_buffer(buffer, version)
