@@ -22,6 +22,9 @@ arm's tree ready to attach: the joints outside the chain removed (a gripper's fi
 rigid), the file's actuators, keyframes and sensors dropped, every link gravity-compensated,
 every colliding geom given the arm's contact bit, and coreach's two-finger hand (or, with
 ``hand = false``, only the ``hand`` frame and ``ee`` site) mounted on the ``ee`` frame.
+
+The file is read by :mod:`coreach.robots.description_file`; the arm's tree for the cell is
+prepared by :mod:`coreach.robots.description_spec` (its functions importable from here too).
 """
 
 from __future__ import annotations
@@ -30,7 +33,6 @@ import functools
 import hashlib
 import logging
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
@@ -41,6 +43,14 @@ from numpy.typing import ArrayLike
 
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import HAND_TOOL_OFFSET, ArmDescription, ArmModel
+from coreach.robots.description_file import _chain, _err, _read_spec, _urdf_speed_limits, safe_name
+from coreach.robots.description_spec import (
+    DEFAULT_ARMATURE,  # noqa: F401 (re-exported: importable from here as before the split)
+    base_fixed_bodies,
+    mount_hand,
+    moving_geom_names,
+    prepared_arm_spec,
+)
 
 __all__ = [
     "load_arm",
@@ -64,239 +74,7 @@ SERVO_BANDWIDTH_HZ = 6.0
 #: commands by 4-7 mm while a throw's catch turned the hand, 2 of the 2-3 cm by which 10 % of the
 #: dual-Panda throws missed; at 10 Hz 3 of those 5 seeds are caught.
 WRIST_SERVO_BANDWIDTH_HZ = 10.0
-#: Rotor inertia given to joints whose file has none [kg m^2] (a geared joint's reflected
-#: inertia; keeps the light wrist joints of a URDF stable under stiff servos).
-DEFAULT_ARMATURE = 0.05
 _ONE_DOF = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE)
-
-
-def _err(path: Path, element: str, value: object, expected: str) -> ConfigurationError:
-    return ConfigurationError(f"{path}: {element}", value, expected)
-
-
-#: Names coreach gives its own elements of an arm (``<arm>/base``, ``<arm>/hand``, ...): an
-#: element of the file with one of them gets a trailing ``_`` (:func:`safe_name`).
-_RESERVED = {"base", "hand", "finger_left", "finger_right", "ee", "flange", "palm", "hand_col"}
-
-
-def safe_name(name: str) -> str:
-    """The name an element of the file has in the cell (reserved names get a trailing ``_``)."""
-    return f"{name}_" if name in _RESERVED else name
-
-
-def _read_spec(path: Path) -> mujoco.MjSpec:
-    """Parse ``path``, give every unnamed body and geom a stable name, rename reserved ones."""
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-    except (ValueError, RuntimeError) as exc:
-        raise _err(path, "file", str(exc).strip(), "an MJCF or URDF file MuJoCo can read") from exc
-    for k, body in enumerate(spec.bodies[1:], start=1):
-        body.name = safe_name(body.name) if body.name else f"body{k}"
-    for site in spec.sites:
-        site.name = safe_name(site.name)
-    for joint in spec.joints:
-        joint.name = safe_name(joint.name)
-    for body in spec.bodies:
-        for k, geom in enumerate(body.geoms):
-            geom.name = safe_name(geom.name) if geom.name else f"{body.name}_geom{k}"
-    _resolve_meshes(spec, path)
-    return spec
-
-
-def _resolve_meshes(spec: mujoco.MjSpec, path: Path) -> None:
-    """Make mesh file names absolute: relative to the file (and its meshdir), as MuJoCo does for
-    the file alone, so that the arm can be attached to a cell compiled elsewhere."""
-    base = path.parent
-    meshdir = base / (spec.meshdir or "")
-    for mesh in spec.meshes:
-        if not mesh.file:
-            continue
-        name = mesh.file.replace("package://", "")
-        candidates = [meshdir / name, base / name]
-        parts = Path(name).parts
-        # package://<pkg>/meshes/x.stl: the package folder is usually this file's or a parent.
-        candidates += [base / Path(*parts[k:]) for k in range(1, len(parts))]
-        candidates += [base.parent / Path(*parts[k:]) for k in range(1, len(parts))]
-        found = next((c for c in candidates if c.is_file()), None)
-        if found is None:
-            found = next(iter(sorted(base.rglob(Path(name).name))), None)
-        if found is None:
-            raise _err(path, f"mesh {mesh.name!r}", mesh.file, "a mesh file relative to the file")
-        mesh.file = str(found.resolve())
-
-
-def _urdf_speed_limits(path: Path) -> dict[str, float]:
-    """``<limit velocity=...>`` of each URDF joint [rad/s or m/s] (MuJoCo does not keep them)."""
-    if path.suffix.lower() != ".urdf":
-        return {}
-    out: dict[str, float] = {}
-    root = ET.parse(path).getroot()
-    for joint in root.iter("joint"):
-        limit = joint.find("limit")
-        if limit is not None and limit.get("velocity") is not None:
-            try:
-                out[str(joint.get("name"))] = float(limit.get("velocity", "nan"))
-            except ValueError:
-                continue
-    return out
-
-
-def _chain(spec: mujoco.MjSpec, path: Path, ee: str, base_body: str | None) -> tuple[str, str, list]:
-    """The ee's kind and body, and the bodies from the base (exclusive) down to the ee body."""
-    ee = safe_name(ee)
-    base_body = safe_name(base_body) if base_body is not None else None
-    site = next((s for s in spec.sites if s.name == ee), None)
-    body = next((b for b in spec.bodies if b.name == ee), None)
-    if site is not None:
-        kind, ee_body = "site", site.parent
-    elif body is not None and body.name != "world":
-        kind, ee_body = "body", body
-    else:
-        raise _err(path, "ee", ee, "the name of a site or a body in the file")
-    path_bodies = []
-    b = ee_body
-    while b is not None and b.name != "world" and b.name != base_body:
-        path_bodies.append(b)
-        b = b.parent
-    if base_body is None:
-        root = path_bodies[-1].name if path_bodies else ee_body.name
-        path_bodies = path_bodies[:-1]
-    else:
-        if not any(x.name == base_body for x in spec.bodies):
-            raise _err(path, "base_body", base_body, "the name of a body in the file")
-        if b is None or b.name != base_body:
-            raise _err(
-                path,
-                "base_body",
-                base_body,
-                f"a body above the end effector {ee!r} (the chain from base to ee does not connect)",
-            )
-        root = base_body
-    return kind, root, list(reversed(path_bodies))
-
-
-@functools.lru_cache(maxsize=64)
-def _structure(desc: ArmDescription) -> tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
-    """(root body, bodies fixed to the base, moving bodies below joint 2, colliding geoms on
-    them) of a description, names as in the file."""
-    spec = _read_spec(desc.path)
-    _, root, bodies = _chain(spec, desc.path, desc.ee, desc.base_body)
-    joint_body = {j.name: j.parent.name for j in spec.joints}
-    first = joint_body[desc.joints[0]]
-    second = joint_body[desc.joints[1]] if len(desc.joints) > 1 else None
-    names = [b.name for b in bodies]
-    fixed = (root, *names[: names.index(first) + 1])
-    root_body = spec.body(root)
-    moving: list[str] = []
-    geoms: list[str] = []
-
-    def walk(b: mujoco.MjsBody, below: bool) -> None:
-        below = below or b.name == second
-        if below:
-            moving.append(b.name)
-            for g in b.geoms:
-                if g.contype or g.conaffinity:
-                    geoms.append(g.name)
-        for child in b.bodies:
-            walk(child, below)
-
-    walk(root_body, False)
-    return root, fixed, tuple(moving), tuple(geoms)
-
-
-def moving_geom_names(model: ArmModel) -> tuple[str, ...]:
-    """Colliding geoms of a described arm on the bodies its second and later joints move
-    (names as in the file, without the ``<arm>/`` prefix)."""
-    assert model.description is not None
-    return _structure(model.description)[3]
-
-
-def base_fixed_bodies(model: ArmModel) -> tuple[str, ...]:
-    """The root body and the bodies down to the first joint's (they stand on the table)."""
-    assert model.description is not None
-    return _structure(model.description)[1]
-
-
-def prepared_arm_spec(
-    model: ArmModel, index: int, *, kinematic_only: bool = False
-) -> tuple[mujoco.MjSpec, str]:
-    """The description's spec ready to attach to a cell, and the name of its root body.
-
-    Args:
-        model: A described arm (:func:`load_arm`).
-        index: Position of the arm in the cell (selects its contact bit).
-        kinematic_only: Fingers fixed open and a capsule around the hand (IK model).
-    """
-    from coreach.robots.mjcf import _ALL_BITS, arm_contype
-
-    desc = model.description
-    if desc is None:
-        raise ConfigurationError("model", model.name, "an arm loaded from a description file")
-    spec = _read_spec(desc.path)
-    kind, root, _ = _chain(spec, desc.path, desc.ee, desc.base_body)
-    for element in [*spec.actuators, *spec.keys, *spec.sensors, *spec.numerics, *spec.texts]:
-        spec.delete(element)
-    keep = set(desc.joints)
-    root_body = spec.body(root)
-    subtree = _subtree(root_body)
-    for body in subtree:
-        for joint in list(body.joints):
-            if joint.name not in keep:
-                spec.delete(joint)
-    torque = model.torque_limits
-    for k, name in enumerate(desc.joints):
-        joint = spec.joint(name)
-        joint.range = [model.q_min[k], model.q_max[k]]
-        joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
-        # Scalars or per-dof arrays depending on the MuJoCo version.
-        if np.all(np.asarray(joint.armature) <= 0.0):
-            joint.armature = np.full_like(np.asarray(joint.armature, dtype=float), DEFAULT_ARMATURE)
-        if np.all(np.asarray(joint.damping) <= 0.0):
-            joint.damping = np.full_like(np.asarray(joint.damping, dtype=float), 0.5)
-        if torque is not None:
-            joint.actfrcrange = [-torque[k], torque[k]]
-            joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    contype = arm_contype(index)
-    for body in _subtree(root_body):
-        body.gravcomp = 1.0
-        for geom in body.geoms:
-            if geom.contype or geom.conaffinity:
-                geom.contype = contype
-                geom.conaffinity = _ALL_BITS & ~contype
-    return spec, root
-
-
-def mount_hand(
-    cell: mujoco.MjSpec, model: ArmModel, prefix: str, index: int, *, kinematic_only: bool
-) -> None:
-    """Mount the ``<prefix>hand`` body (coreach's hand, or only its frame and ``ee`` site) on
-    the ee frame of a described arm already attached to ``cell`` with names ``<prefix>...``."""
-    from coreach.robots.mjcf import hand_xml
-
-    desc = model.description
-    assert desc is not None
-    hand = mujoco.MjSpec.from_string(
-        "<mujoco><worldbody>"
-        + hand_xml(
-            "", index, model.tool_offset, with_fingers=desc.hand, kinematic_only=kinematic_only
-        )
-        + "</worldbody></mujoco>"
-    )
-    if desc.ee_kind == "site":
-        site = cell.site(prefix + desc.ee)
-        frame = site.parent.add_frame()
-        frame.pos = site.pos
-        frame.quat = site.quat
-    else:
-        frame = cell.body(prefix + desc.ee).add_frame()
-    frame.attach_body(hand.body("hand"), prefix, "")
-
-
-def _subtree(body: mujoco.MjsBody) -> list[mujoco.MjsBody]:
-    out = [body]
-    for child in body.bodies:
-        out.extend(_subtree(child))
-    return out
 
 
 def _vector(path: Path, key: str, value: ArrayLike | None, n: int) -> tuple[float, ...] | None:
