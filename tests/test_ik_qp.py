@@ -182,7 +182,8 @@ def test_a_constant_limit_is_computed_once_per_dt(ik: MultiArmIK) -> None:
     counted = Counted.__new__(Counted)
     qp = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[counted])
     fresh = TickQP(ik.model.nv, ik.config.lm_damping)
-    for dt in (DT, DT, DT, 0.004, 0.004):
+    # A late tick's step and back to the period: the period's bounds were kept.
+    for dt in (DT, DT, DT, 0.004, 0.004, DT, 0.004):
         _random_problem(ik, rng)
         for q in (qp, fresh):
             q.set_objective(ik.configuration, ik.tasks.tasks)
@@ -190,6 +191,38 @@ def test_a_constant_limit_is_computed_once_per_dt(ik: MultiArmIK) -> None:
         np.testing.assert_allclose(dq, fresh.solve(ik.configuration, [limit], dt), atol=1e-12)
         np.testing.assert_array_equal(qp.upper, fresh.upper)
     assert calls == [DT, 0.004]
+
+
+def test_prepare_computes_a_constant_limit_s_rows_before_the_first_solve(ik: MultiArmIK) -> None:
+    """TickQP.prepare with a dt: the speed box's rows are computed then, not in the solves, and
+    the objective and steps are those of the same TickQP without it, to the bit; a missing
+    constant task is refused."""
+    rng = np.random.default_rng(11)
+    calls = []
+    limit = ik.velocity_limit
+
+    class Counted(mink.VelocityLimit):
+        def compute_qp_inequalities(self, configuration, dt):
+            calls.append(dt)
+            return limit.compute_qp_inequalities(configuration, dt)
+
+    counted = Counted.__new__(Counted)
+    posture = ik.tasks.posture_task
+    qp = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[counted], constant_tasks=[posture])
+    lazy = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[limit], constant_tasks=[posture])
+    qp.prepare(ik.configuration, ik.tasks.tasks, [[counted]], DT)
+    assert calls == [DT]
+    for _ in range(3):
+        _random_problem(ik, rng)
+        for q in (qp, lazy):
+            q.set_objective(ik.configuration, ik.tasks.tasks)
+        np.testing.assert_array_equal(qp.H, lazy.H)
+        np.testing.assert_array_equal(qp.c, lazy.c)
+        dq = qp.solve(ik.configuration, [counted], DT)
+        np.testing.assert_array_equal(dq, lazy.solve(ik.configuration, [limit], DT))
+    assert calls == [DT]
+    with pytest.raises(ValueError, match="constant task"):
+        qp.prepare(ik.configuration, ik.tasks.frame_tasks)
 
 
 def test_declaring_a_configuration_dependent_limit_constant_gives_another_step(

@@ -413,6 +413,45 @@ def test_chained_solve_equals_solve_from_the_previous_q_next(cfg: CellConfig) ->
     np.testing.assert_array_equal(r1.q_next, r2.q_next)
 
 
+def test_prepared_ik_does_no_set_up_in_its_solves_and_gives_the_same_commands(
+    cfg: CellConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The one-time set-up of the solves (frame look-ups, the posture task's Hessian block, the
+    speed box's rows for the period and a late tick's two periods) is done by the constructor
+    and prepare(dt), not by the first solve from the measured angles or the chained solves
+    after it; the commands are those of an IK without prepare, to the bit."""
+    sequence = list(_approach_sequence(MultiArmIK(cfg), cfg, 120, 1))
+    steps = [2 * DT if k % 17 == 5 else DT for k in range(len(sequence))]
+
+    def run(ik: MultiArmIK) -> list[np.ndarray]:
+        q = cfg.q_home + 0.01
+        out = [ik.solve(q, *sequence[0], steps[0]).q_next]
+        for (p, quat), dt in zip(sequence[1:], steps[1:]):
+            out.append(ik.solve_chained(p, quat, dt).q_next)
+        return out
+
+    expected = run(MultiArmIK(cfg))
+    constructed, prepared = MultiArmIK(cfg), MultiArmIK(cfg)
+    prepared.prepare(DT)
+    prepared.prepare(2 * DT)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("set-up in a solve")
+
+    monkeypatch.setattr(mujoco, "mj_name2id", refuse)
+    for ik in (constructed, prepared):
+        assert ik.tasks.posture_task is not None
+        monkeypatch.setattr(ik.tasks.posture_task, "compute_jacobian", refuse)
+    got_constructed = run(constructed)
+    monkeypatch.setattr(prepared.velocity_limit, "compute_qp_inequalities", refuse)
+    got = run(prepared)
+    for a, b, c in zip(got, got_constructed, expected):
+        np.testing.assert_array_equal(a, c)
+        np.testing.assert_array_equal(b, c)
+    with pytest.raises(ConfigurationError, match="dt"):
+        prepared.prepare(0.0)
+
+
 def test_solve_chained_needs_a_previous_call(cfg: CellConfig) -> None:
     ik = MultiArmIK(cfg)
     _, quat = ik.fk(cfg.q_home)

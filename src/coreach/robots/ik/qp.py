@@ -60,6 +60,9 @@ _BOX = "box"  # a BoxLimit: its box as bounds
 _GENERAL = "general"  # its rows as general rows
 _ROWS = "rows"  # rows of one coefficient as bounds, the others as general rows
 
+# How many time steps' rows a constant limit keeps: the period and a late tick's few periods.
+_CONSTANT_STEPS = 6
+
 
 class RowPattern:
     """Which rows of a limit's ``G`` (m, nv) bound one joint each, and how.
@@ -131,15 +134,15 @@ class TickQP:
             ``damping``).
         constant_limits: Limits whose rows depend on ``dt`` only, not on the configuration
             (``mink.VelocityLimit``: ``-v_max dt <= dq <= v_max dt``); their bounds are computed
-            once and reused while ``dt`` stays the same.
+            once per ``dt`` and reused (the last few ``dt`` are kept).
         general_limits: Limits whose rows are passed to daqp as general rows without looking
             for bounds among them (collision avoidance: new rows every tick, none a bound
             worth extracting).
         constant_tasks: Tasks whose Jacobian does not depend on the configuration
             (``mink.PostureTask``: ``J = I``) and whose cost, gain and ``lm_damping`` stay as
             they are: their weighted Jacobian ``W`` and Gram block ``W^T W`` are computed once
-            (at the first :meth:`set_objective`), then each tick only their error ``e`` (the
-            target may change), which enters as ``c -= W^T (cost * -gain * e)``.
+            (at :meth:`prepare` or the first :meth:`set_objective`), then each tick only their
+            error ``e`` (the target may change), which enters as ``c -= W^T (cost * -gain * e)``.
 
     A task with a method ``write_qp_residual(configuration, jacobian_out, error_out) -> mu``
     and ``k`` rows (:class:`~coreach.robots.ik.tasks.GraspFrameTask`) writes its weighted
@@ -147,7 +150,8 @@ class TickQP:
     in.
 
     Call :meth:`set_objective` once per tick (the configuration and the task targets set), then
-    :meth:`solve` for each set of limits to try.
+    :meth:`solve` for each set of limits to try; :meth:`prepare` does their one-time set-up
+    beforehand.
 
     Attributes:
         H, c: The objective of the tick (nv, nv), (nv,).
@@ -180,8 +184,10 @@ class TickQP:
         # limit seen is kept alive in _seen, so that no id is reused for another object.
         self._kinds: dict[int, str] = {}
         self._seen: list[mink.Limit] = [*constant_limits, *general_limits]
-        # id(limit) -> (dt, (lower, upper, general G, general h)) of a constant limit.
-        self._constant_cache: dict[int, tuple[float, tuple[Array, Array, Array, Array]]] = {}
+        # id(limit) -> {dt: (lower, upper, general G, general h)} of a constant limit, for the
+        # last few time steps (a live loop's late tick covers several periods: the period's
+        # entry stays for the ticks after it).
+        self._constant_cache: dict[int, dict[float, tuple[Array, Array, Array, Array]]] = {}
         self._constant_tasks: list[mink.Task] = list(constant_tasks)
         # Built at the first set_objective (a Jacobian needs a configuration): the constant
         # Hessian (damping and the constant tasks' W^T W), and per constant task
@@ -198,6 +204,38 @@ class TickQP:
         self._plan: tuple | None = None
         # id(limits) -> (a copy of the list, [(kind, limit)]) of the limit lists solve has seen.
         self._limit_plans: dict[int, tuple[list[mink.Limit], list[tuple[str, mink.Limit]]]] = {}
+
+    def prepare(
+        self,
+        configuration: mink.Configuration,
+        tasks: Sequence[mink.Task],
+        limit_lists: Sequence[Sequence[mink.Limit]] = (),
+        dt: float | None = None,
+    ) -> None:
+        """Do now the set-up that the first :meth:`set_objective` with ``tasks`` and the first
+        :meth:`solve` with each list of ``limit_lists`` would do (~0.4 ms in all): the constant
+        Hessian, how the tasks are stacked and how each limit's rows are handled, each task's
+        own set-up (a task's ``prepare(configuration)``, if it has one), and, with ``dt`` [s],
+        the constant limits' rows for it. Nothing of a tick's problem is computed: the results
+        are those without it. Optional; call it before the clock starts.
+
+        Raises:
+            ValueError: A constant task of this TickQP is not among ``tasks``.
+        """
+        if self._H0 is None:
+            self._build_constant_objective(configuration)
+        if self._plan is None or self._plan[0] != tasks:
+            self._plan = self._task_plan(tasks)
+        if not {id(task) for task in tasks} >= self._constant_terms.keys():
+            raise ValueError("tasks: every constant task of the TickQP is expected among them")
+        for task in tasks:
+            prepare = getattr(task, "prepare", None)
+            if prepare is not None:
+                prepare(configuration)
+        for limits in limit_lists:
+            for kind, limit in self._limit_plan(limits):
+                if kind is _CONSTANT and dt is not None:
+                    self._constant_rows(limit, configuration, dt)
 
     def _task_plan(self, tasks: Sequence[mink.Task]) -> tuple | None:
         """How :meth:`set_objective` stacks ``tasks`` (see ``_plan``), or None if one of them
@@ -399,9 +437,10 @@ class TickQP:
         self, limit: mink.Limit, configuration: mink.Configuration, dt: float
     ) -> tuple[Array, Array, Array, Array]:
         """``(lower, upper, G, h)`` of a constant limit: its bounds (nv,) and other rows."""
-        cached = self._constant_cache.get(id(limit))
-        if cached is not None and cached[0] == dt:
-            return cached[1]
+        cached = self._constant_cache.setdefault(id(limit), {})
+        entry = cached.get(dt)
+        if entry is not None:
+            return entry
         lower, upper = np.full(self.nv, -INF), np.full(self.nv, INF)
         rows: list[tuple[Array, Array]] = []
         constraint = limit.compute_qp_inequalities(configuration, dt)
@@ -411,7 +450,9 @@ class TickQP:
         G = np.vstack([r[0] for r in rows]) if rows else self._no_rows
         h = np.concatenate([r[1] for r in rows]) if rows else np.zeros(0)
         entry = (lower, upper, G, h)
-        self._constant_cache[id(limit)] = (dt, entry)
+        if len(cached) >= _CONSTANT_STEPS:
+            cached.clear()
+        cached[dt] = entry
         return entry
 
     def solve(

@@ -179,6 +179,11 @@ class MultiArmIK:
         self._ranges_are_slack = RangeSlack(
             model, self._qadr, self._dadr.size, cfg.limit_margin, v_max
         )
+        # PERFECT mode's one problem: the joint ranges less the margin.
+        self._perfect_limits: list[mink.Limit] = [self.configuration_limit]
+        self._limit_lists = [
+            rung.limits for ladder in self._ladders.values() for rung in ladder
+        ] + [self._perfect_limits]
         self._qd_full = np.zeros(model.nv)
         self._qd_is_full = isinstance(self._qvel, slice) and self._qvel == slice(0, model.nv)
         # The q (n_arms, n_joints) array the configuration was last updated at.
@@ -187,6 +192,22 @@ class MultiArmIK:
         self._last_qd: Array | None = None
         self.n_held = 0
         self.n_collision_dropped = 0
+        # The QP's set-up that needs no time step (the frame tasks' arrays, the posture task's
+        # Hessian block, how each problem's limits are handled: ~0.3 ms) now, not in the
+        # first solve.
+        self._qp.prepare(self.configuration, self.tasks.tasks, self._limit_lists)
+
+    def prepare(self, dt: float) -> None:
+        """Do now the one-time set-up of the solves with the time step ``dt`` [s], the speed
+        box's bounds for it (~0.2 ms), so that the first :meth:`solve` with it does not (the
+        last few time steps' are kept). Call it with the control period before the clock
+        starts; optional: the results are the same without it.
+
+        Raises:
+            ConfigurationError: ``dt`` is not > 0.
+        """
+        self._check_dt(dt)
+        self._qp.prepare(self.configuration, self.tasks.tasks, self._limit_lists, dt)
 
     # ------------------------------------------------------------------ helpers
     def _joint_names(self) -> list[str]:
@@ -450,7 +471,7 @@ class MultiArmIK:
         for _ in range(cfg.perfect_iterations):
             iterations += 1
             self._qp.set_objective(self.configuration, self.tasks.tasks)
-            dq = self._solve_qp([self.configuration_limit], 1.0)
+            dq = self._solve_qp(self._perfect_limits, 1.0)
             if dq is None:
                 break
             q_next = np.clip(data.qpos[self._qadr] + dq[self._dadr], self._lower, self._upper)

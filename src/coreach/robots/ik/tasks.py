@@ -134,6 +134,15 @@ class GraspFrameTask(mink.FrameTask):
         weight[3:, 3:] = self.cost[3:, None] * turn
         return weight
 
+    def prepare(self, configuration: mink.Configuration) -> None:
+        """Resolve the frame's arrays in the configuration's model and data now (the name look-up
+        and the model's tree, ~0.1 ms), not in the first :meth:`write_qp_residual` with them.
+
+        Raises:
+            ConfigurationError: The frame is not in the model.
+        """
+        self._view(configuration)
+
     def _view(self, configuration: mink.Configuration) -> _FrameView:
         """The frame's arrays in the configuration's model and data (resolved once per data)."""
         view = self._frame
