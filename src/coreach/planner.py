@@ -239,7 +239,6 @@ class Planner:
         self._frame.reset(self._frame_origin(p_int, q_int), q_int)
         self._coord.reset()
         self._time = object_state.time
-        self._input.set_object(object_state)
         self._ready = True
         self.output.gamma = self._coord.gamma
 
