@@ -49,6 +49,33 @@ def test_set_object_copies_every_object_field() -> None:
     assert np.array_equal(inp.object_row, expected)
 
 
+def test_set_fills_the_object_and_the_arm_fields_in_one_call() -> None:
+    rng = np.random.default_rng(2)
+    state = ObjectState(
+        position=rng.normal(size=3), orientation=np.array([0.0, 1.0, 0.0, 0.0]), velocity=rng.normal(size=3),
+        acceleration=rng.normal(size=3), angular_velocity=rng.normal(size=3), angular_acceleration=rng.normal(size=3),
+    )
+    p, q, v, w = rng.normal(size=(3, 3)), rng.normal(size=(3, 4)), rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    one, fields = PlannerInput(3), PlannerInput(3)
+    one.set(state, p, q, v, w)
+    fields.set_object(state)
+    fields.arm_position[:], fields.arm_orientation[:], fields.arm_velocity[:], fields.arm_angular_velocity[:] = p, q, v, w
+    assert np.array_equal(one.object_row, fields.object_row) and np.array_equal(one.arm_rows, fields.arm_rows)
+    assert np.array_equal(one.arm_orientation, q) and np.array_equal(one.arm_angular_velocity, w)
+
+
+def test_set_names_the_arm_array_that_does_not_fit() -> None:
+    inp, state = PlannerInput(2), ObjectState(position=np.zeros(3))
+    good3, good4 = np.zeros((2, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    with pytest.raises(ShapeError, match="^arm_velocity: "):
+        inp.set(state, good3, good4, np.zeros((3, 3)), good3)
+    with pytest.raises(ShapeError, match="^arm_orientation: "):
+        inp.set(state, good3, good3, good3, good3)
+    with pytest.raises(InvalidInputError, match="^arm_angular_velocity: "):
+        inp.set(state, good3, good4, good3, [["a", "b", "c"]] * 2)
+    assert np.array_equal(inp.arm_orientation, good4)  # written before the bad field
+
+
 @pytest.mark.parametrize("field", ["object_acceleration", "arm_angular_velocity", "arm_orientation"])
 def test_the_first_bad_and_the_first_large_field_are_named(field: str) -> None:
     inp = PlannerInput(2)

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from coreach._validate import as_array
 from coreach.ds.virtual_object import ARM_LAYOUT
-from coreach.exceptions import InvalidInputError
+from coreach.exceptions import InvalidInputError, ShapeError
 from coreach.state import ObjectState
 
 __all__ = ["ARM_ROW_SIZE", "MAX_INPUT", "OBJECT_ROW_SIZE", "PlannerInput", "PlannerOutput", "PlannerStatus"]
@@ -110,6 +110,46 @@ class PlannerInput:
         self.object_acceleration[:] = state.acceleration
         self.object_angular_velocity[:] = state.angular_velocity
         self.object_angular_acceleration[:] = state.angular_acceleration
+
+    def set(
+        self,
+        state: ObjectState,
+        arm_position: Array,
+        arm_orientation: Array,
+        arm_velocity: Array,
+        arm_angular_velocity: Array,
+    ) -> None:
+        """Fill one tick's input in one call: the object state, then the measured end-effector
+        states (n_arms, .) in the world frame, positions [m], orientations (w, x, y, z),
+        velocities [m/s] and angular velocities [rad/s].
+
+        The same as :meth:`set_object` followed by ``inp.arm_position[:] = arm_position`` and
+        the other three fields (an array that broadcasts to a field's shape is accepted as in
+        such a write); the values are checked by :meth:`Planner.update`.
+
+        Raises:
+            ShapeError: An arm array that does not broadcast to (n_arms, 3) ((n_arms, 4) for the
+                orientation), named; the object fields and the arm fields before it are then
+                written, the others unchanged.
+        """
+        self.set_object(state)
+        try:
+            self.arm_position[:] = arm_position
+            self.arm_orientation[:] = arm_orientation
+            self.arm_velocity[:] = arm_velocity
+            self.arm_angular_velocity[:] = arm_angular_velocity
+        except (ValueError, TypeError) as exc:  # the error path only: name the field
+            for name, value in (
+                ("arm_position", arm_position), ("arm_orientation", arm_orientation),
+                ("arm_velocity", arm_velocity), ("arm_angular_velocity", arm_angular_velocity),
+            ):
+                arr = as_array(name, value, finite=False)  # InvalidInputError: not real numbers
+                shape = getattr(self, name).shape
+                try:
+                    np.broadcast_to(arr, shape)
+                except ValueError:
+                    raise ShapeError(name, arr, f"shape {shape}, got shape {arr.shape}") from exc
+            raise InvalidInputError("inp", exc, "arm arrays that fit the input's fields") from exc
 
     def first_bad_field(self) -> tuple[str, Array] | None:
         """Name and value of the first field holding NaN or inf (None when all finite)."""
