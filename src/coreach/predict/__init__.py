@@ -1,7 +1,8 @@
 """Object motion models, measurement hygiene and trackers.
 
 - :mod:`~coreach.predict.hygiene`: gate and repair raw pose samples, count and log glitches.
-- :mod:`~coreach.predict.ballistic`: free flight, gravity known, optional quadratic drag.
+- :mod:`~coreach.predict.ballistic`: free flight, gravity known, optional quadratic drag (its
+  settings in ``ballistic_config``, the fit's result and roll-out in ``flight``).
 - :mod:`~coreach.predict.spin`: angular velocity from orientation samples.
 - :mod:`~coreach.predict.carried`: constant-velocity Kalman filter for a carried object.
 - :mod:`~coreach.predict.model_choice`: automatic choice between the two.
