@@ -37,6 +37,16 @@ def test_writing_to_the_callers_arrays_later_does_not_change_the_path(build: str
             kept[0] = 1.0  # read-only: nobody writes NaN into a validated path
 
 
+def test_a_trusted_path_without_copy_takes_the_arrays_over_read_only() -> None:
+    arrays = _arrays()
+    path = PredictedPath.from_trusted(**arrays, copy=False)
+    for name, arr in arrays.items():
+        assert getattr(path, name) is arr and not arr.flags.writeable, name
+    with pytest.raises(ValueError):
+        arrays["positions"][0, 0] = np.nan  # the caller cannot write them behind the path's back
+    assert len(path) == 5 and np.array_equal(path.state_at(2).position, np.zeros(3))
+
+
 def test_an_object_state_keeps_copies_and_leaves_the_callers_arrays_writeable() -> None:
     p = np.array([1.0, 2.0, 3.0])
     s = ObjectState(position=p)

@@ -120,13 +120,22 @@ class PredictedPath:
 
     @classmethod
     def from_trusted(
-        cls, times: Array, positions: Array, orientations: Array, velocities: Array, position_std: Array
+        cls,
+        times: Array,
+        positions: Array,
+        orientations: Array,
+        velocities: Array,
+        position_std: Array,
+        *,
+        copy: bool = True,
     ) -> PredictedPath:
         """Wrap arrays a caller has already checked, skipping the value checks (estimator hot paths).
 
         The caller guarantees float64 arrays of consistent shapes, strictly increasing finite
         times, finite values and unit quaternions. The arrays are copied (a caller may reuse its
-        buffers) and the copies made read-only.
+        buffers) and the copies made read-only; with ``copy=False`` they are taken over (made
+        read-only, not copied: the caller must not write them again), as
+        :meth:`ObjectState.from_trusted` takes its arrays.
 
         Raises:
             ShapeError: No sample (an empty path has no pose to report).
@@ -134,10 +143,17 @@ class PredictedPath:
         if np.ndim(times) != 1 or np.shape(times)[0] < 1:
             raise ShapeError("times", np.asarray(times), "at least one sample, shape (m,)")
         obj = object.__new__(cls)
-        _keep(obj, {
+        fields = {
             "times": times, "positions": positions, "orientations": orientations,
             "velocities": velocities, "position_std": position_std,
-        })
+        }
+        if copy:
+            _keep(obj, fields)
+        else:
+            for value in fields.values():
+                value.setflags(write=False)
+            # Frozen: one write to the instance dictionary, as ObjectState.from_trusted.
+            obj.__dict__.update(fields)
         return obj
 
     def __len__(self) -> int:
