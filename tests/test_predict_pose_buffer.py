@@ -83,6 +83,16 @@ def test_index_since_counts_the_samples_at_or_after_a_time(n: int, back: float) 
     assert buf.count_from(buf.index_since(t_from)) == buf.count_since(t_from)
 
 
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 90), back=st.floats(-0.1, 1.0) | st.just(math.nan) | st.just(-math.inf), need=st.integers(1, 40))
+def test_has_since_is_count_since_at_least_n(n: int, back: float, need: int) -> None:
+    # The model's "enough free-flight samples" test by one look instead of a search: the same
+    # answer for any window, a NaN start included (the search counts every sample for it).
+    buf, t, _, _ = _filled(n, 30)
+    t_from = float(t[-1]) - back
+    assert buf.has_since(t_from, need) == (buf.count_since(t_from) >= need)
+
 def test_a_shift_re_stamps_the_samples_and_keeps_the_sums() -> None:
     buf, t, p, _ = _filled(40, 30)
     cfg = BallisticConfig()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -48,6 +50,9 @@ class PoseBuffer:
         self._last_q = np.array([1.0, 0.0, 0.0, 0.0])
         self._last_r = np.zeros(3)
         self._line = np.empty(10)
+        # The newest stored time as a float, kept next to the store: asked several times a
+        # sample (the fits' windows), where a read of the array is a numpy scalar each time.
+        self._last_t = math.nan
 
     @property
     def capacity(self) -> int:
@@ -66,6 +71,7 @@ class PoseBuffer:
 
     def clear(self) -> None:
         self._start = self._end = 0
+        self._last_t = math.nan
 
     def __len__(self) -> int:
         return self._end - self._start
@@ -88,6 +94,7 @@ class PoseBuffer:
             s = self._t[:keep] - self._origin
             z = self._p[:keep] - np.outer(0.5 * s * s, self._g)
             self._moments.rebuild(feature_rows(s, z, self._r[:keep]))
+        self._last_t = float(self._t[keep - 1]) if keep else math.nan
 
     def append(self, t: float, p: Array, q: Array) -> None:
         """Store one clean sample: time [s], position [m] (3,), orientation (4,) (any scale)."""
@@ -104,6 +111,7 @@ class PoseBuffer:
             self._t, self._p, self._q, self._r, self._prefix,
         )
         self._end += 1
+        self._last_t = float(self._t[self._end - 1])
 
     def append_screened(
         self, t: float, p: Array, q: Array, gate_fit: int, fit: Array, fit_t_ref: float, carried: tuple[Array, Array, float],
@@ -123,6 +131,7 @@ class PoseBuffer:
             if self._end - self._start >= self._cap:
                 self._start += 1
             self._end += 1
+            self._last_t = float(t)
         return verdict
 
     def has_room(self) -> bool:
@@ -134,6 +143,8 @@ class PoseBuffer:
         """Add ``offset`` [s] to every stored time (the sums, taken about the origin, stay)."""
         self._t[self._start : self._end] += offset
         self._origin += offset
+        if self._end > self._start:
+            self._last_t = float(self._t[self._end - 1])
 
     def index_since(self, t_start: float) -> int:
         """Storage index of the first sample with time >= ``t_start`` [s]."""
@@ -142,6 +153,13 @@ class PoseBuffer:
     def count_since(self, t_start: float) -> int:
         """Number of samples with time >= ``t_start`` [s]."""
         return self._end - self.index_since(t_start)
+
+    def has_since(self, t_start: float, n: int) -> bool:
+        """Whether at least ``n`` (>= 1) samples have time >= ``t_start`` [s]: ``count_since(t_start)
+        >= n`` by one look at the ``n``-th newest sample instead of a search (times increase)."""
+        i = self._end - n
+        # "not <", as index_since's search: a NaN start counts every sample.
+        return i >= self._start and not self._t[i] < t_start
 
     def since(self, t_start: float) -> tuple[Array, Array, Array]:
         """Views of the samples with time >= ``t_start`` [s]: times, positions, orientations."""
@@ -212,8 +230,8 @@ class PoseBuffer:
         return not (t1 - t0 > max_gap_s or t - t1 > max_gap_s), self._p[i], self._p[i - 1], t1, t0
 
     def last_time(self) -> float:
-        """Time of the newest sample [s]."""
-        return float(self._t[self._end - 1])
+        """Time of the newest sample [s] (NaN while the buffer is empty)."""
+        return self._last_t
 
     def last_orientation(self) -> Array:
         """Stored (not normalised) orientation of the newest sample."""

@@ -55,8 +55,8 @@ class TrackModel:
             return "carried"
         # Asked several times per sample (gate, state, prediction): computed once per change.
         if not self._known:
-            ballistic = self._detector.model == "ballistic" and (
-                self._buffer.count_since(self._fits.flight_only_start()) >= self._min_samples
+            ballistic = self._detector.model == "ballistic" and self._buffer.has_since(
+                self._fits.flight_only_start(), self._min_samples
             )
             self._known, self._model = True, "ballistic" if ballistic else "carried"
         return self._model

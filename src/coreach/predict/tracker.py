@@ -296,7 +296,8 @@ class ObjectTracker:
         Raises:
             InvalidInputError: No sample accepted yet, or ``t`` not finite.
         """
-        self._require_ready()
+        if len(self._buffer) == 0:
+            self._require_ready()  # raises
         t_eval = self._buffer.last_time() if t is None else float(t)
         if not math.isfinite(t_eval):
             raise InvalidInputError("t", t, "a finite time [s]")
