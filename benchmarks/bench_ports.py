@@ -16,7 +16,12 @@ does not count, and put next to a same-process peer on the same datagrams:
 Two conditions: ``warm`` (the calls back to back) and ``cold`` (between two calls, a stand-in for
 the rest of a tick evicts the caches: a pass over 8 MB and some Python), closer to what the loop
 sees. The ``components`` block times the decoders alone: the general robot-protocol functions
-against the precompiled codec, ``natnet.DataFrame`` against the element decoders the source uses.
+against the precompiled codec, ``natnet.DataFrame`` against the element decoders the source uses
+(``FrameReader.read``; ``natnet_frame_check``: its count check alone), on the virtual cell's
+one-body frame and on a busy one as Motive streams a cell with markers (a marker set of 6, 24
+unlabeled and 24 labeled markers, 3 rigid bodies, a 2-body skeleton: ``natnet_busy_*``, where
+the reader decodes one body and steps over the rest), and the pose's frame change and acceptance
+in one call (``mocap_world_pose``) against the two calls it fused (``mocap_to_world_accept``).
 
     .venv/bin/python benchmarks/bench_ports.py --json [--iterations 3000]
 """
@@ -251,7 +256,55 @@ def components(n: int = 5000) -> dict[str, float]:
             continue
         reader = FrameReader(natnet, v)
         out[f"natnet_frame_reader_{tag}_us"] = _per_call(lambda: reader.read(data, 1), n)
+        out[f"natnet_frame_check_{tag}_us"] = _per_call(lambda: reader.check(data), n)
+        busy = _busy_frame(version)
+
+        def busy_full(busy: bytes = busy, v: Any = v) -> object:
+            buffer = natnet.PacketBuffer(busy)
+            buffer.pointer = 4
+            return natnet.DataFrame.read_from_buffer(buffer, v)
+
+        assert reader.read(busy, 2)[1] == busy_full().rigid_bodies[1]  # type: ignore[attr-defined]
+        out[f"natnet_busy_dataframe_{tag}_us"] = _per_call(busy_full, n)
+        out[f"natnet_busy_frame_reader_{tag}_us"] = _per_call(lambda: reader.read(busy, 2), n)
+    try:
+        from coreach.live.mocap_axes import MocapAxes, accept_pose
+    except ImportError:  # a tree before the split of natnet.py
+        return out
+    axes, xyz, xyzw = MocapAxes(), (1.0, 0.2, 1.1), (0.1, 0.2, 0.3, 0.927)
+    if hasattr(axes, "world_pose"):
+        out["mocap_world_pose_us"] = _per_call(lambda: axes.world_pose(xyz, xyzw), n)
+    out["mocap_to_world_accept_us"] = _per_call(lambda: accept_pose(*axes.to_world(xyz, xyzw)), n)
     return out
+
+
+def _busy_frame(version: tuple[int, int]) -> bytes:
+    """A NAT_FRAMEOFDATA as Motive streams a cell with markers on (NatNet bitstream layout):
+    a marker set of 6, 24 unlabeled and 24 labeled markers, 3 rigid bodies (ids 1-3), a skeleton
+    of 2 bodies, no asset, plate or device."""
+
+    def rigid(i: int) -> bytes:
+        return struct.pack("<i3f4ffh", i, 0.1 * i, 0.2, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0005, 1)
+
+    def listed(count: int, body: bytes) -> bytes:
+        if version >= (4, 1):
+            return struct.pack("<ii", count, len(body)) + body
+        return struct.pack("<i", count) + body
+
+    labeled = b"".join(struct.pack("<i3ffhf", k, 0.01 * k, 0.2, 1.0, 0.014, 0, 0.0002) for k in range(24))
+    payload = struct.pack("<i", 7)
+    payload += listed(1, b"object\0" + struct.pack("<i", 6) + struct.pack("<18f", *range(18)))
+    payload += listed(24, struct.pack("<72f", *range(72)))
+    payload += listed(3, rigid(1) + rigid(2) + rigid(3))
+    payload += listed(1, struct.pack("<ii", 40, 2) + rigid(41) + rigid(42))
+    if version >= (4, 1):
+        payload += listed(0, b"")  # assets
+    payload += listed(24, labeled) + listed(0, b"") + listed(0, b"")  # labeled, plates, devices
+    payload += struct.pack("<IIdQQQ", 0, 0, 12.25, 1, 2, 3)
+    if version >= (4, 0):
+        payload += struct.pack("<II", 12, 1 << 30)
+    payload += struct.pack("<hi", 0, 0)
+    return struct.pack("<HH", 7, len(payload)) + payload
 
 
 def main() -> int:
