@@ -103,12 +103,9 @@ class ClearanceLimit(mink.Limit):
         self.active_pairs: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self.active_distances: Array = np.zeros(0)
         n_pairs = len(self.geom_id_pairs)
-        # Per-pair buffers, one slot per pair at most: the witness segments, the distances, the
-        # pair indices and the translational Jacobians of both witness points.
+        # Per-pair buffers, one slot per pair at most: the witness segments and the translational
+        # Jacobians of both witness points.
         self._fromto = np.zeros((n_pairs, 6))
-        self._dist = np.zeros(n_pairs)
-        self._index = np.zeros(n_pairs, dtype=np.int64)
-        self._bodies = np.zeros((n_pairs, 2), dtype=np.int64)
         self._jac = np.zeros((2, 3, model.nv))  # the kernel's work space
         self._candidates = np.zeros(n_pairs, dtype=np.int64)
         # What a step without a pair in range returns (most steps: the arms apart).
@@ -119,6 +116,18 @@ class ClearanceLimit(mink.Limit):
             (int(g1), int(g2), int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2]))
             for g1, g2 in self.geom_id_pairs
         ]
+        # Per pair: its geoms (for mj_geomDistance), its bodies (n_pairs, 2) and its witness
+        # segment's row of _fromto (a view made once).
+        self._pair_geoms = [(g1, g2) for g1, g2, _, _ in self._pair_list]
+        self._pair_bodies = np.array([(b1, b2) for _, _, b1, b2 in self._pair_list], dtype=np.int64)
+        self._pair_bodies = self._pair_bodies.reshape(n_pairs, 2)
+        self._fromto_rows = list(self._fromto)
+        # The model's tree, as the rows' kernel takes it (MjModel's fields are views made anew
+        # at each access).
+        self._tree = (
+            model.body_rootid, model.body_dofadr, model.body_dofnum, model.body_parentid,
+            model.dof_parentid,
+        )
         self._init_broadphase()
 
     def _init_broadphase(self) -> None:
@@ -199,11 +208,9 @@ class ClearanceLimit(mink.Limit):
         del dt  # The point of this limit: the bound does not scale with 1 / dt.
         model, data = self.model, configuration.data
         dmax = self.detection_distance
-        fromto, dist, index, bodies = self._fromto, self._dist, self._index, self._bodies
         # Per pair only what MuJoCo's collision must compute (distance, witness points); the
         # witness points' Jacobians and the rows are then formed for all pairs in one compiled
         # pass.
-        m = 0
         out = self._candidates
         n_candidates = kernels.broadphase(
             data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2, out
@@ -211,21 +218,25 @@ class ClearanceLimit(mink.Limit):
         if n_candidates == 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
             return self._no_rows
+        # The pairs in range and their distances, their witness segments in the rows of fromto
+        # in order.
+        kept: list[int] = []
+        distances: list[float] = []
+        geoms, segments, cutoff = self._pair_geoms, self._fromto_rows, dmax - 1e-12
         for k in out[:n_candidates].tolist():
-            g1, g2, b1, b2 = self._pair_list[k]
-            segment = fromto[m]
-            d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, segment)
-            if d >= dmax - 1e-12:
+            g1, g2 = geoms[k]
+            d = mujoco.mj_geomDistance(model, data, g1, g2, dmax, segments[len(kept)])
+            if d >= cutoff:
                 continue
-            dist[m] = d
-            index[m] = k
-            bodies[m, 0], bodies[m, 1] = b1, b2
-            m += 1
+            kept.append(k)
+            distances.append(d)
+        m = len(kept)
         if m == 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
             return self._no_rows
-        self.active_pairs = index[:m].copy()
-        self.active_distances = dist[:m].copy()
+        self.active_pairs = np.array(kept, dtype=np.int64)
+        self.active_distances = np.array(distances)
+        bodies = self._pair_bodies.take(self.active_pairs, axis=0)
         # n^T (J_2 - J_1) is how fast the witness points move apart along the normal; the row
         # is its negative for separated geoms, itself for penetrating ones (the witness points
         # swap sides). Coincident witness points give no direction: any unit normal will do
@@ -235,8 +246,7 @@ class ClearanceLimit(mink.Limit):
         h = np.empty(m)
         floor = -self.max_push if self.push else 0.0
         kernels.clearance_jacobian_rows(
-            fromto, dist, bodies, data.cdof, data.subtree_com, model.body_rootid,
-            model.body_dofadr, model.body_dofnum, model.body_parentid, model.dof_parentid,
+            self._fromto, self.active_distances, bodies, data.cdof, data.subtree_com, *self._tree,
             self.gain, self.minimum_distance, floor, self._jac, G, h,
         )
         return mink.Constraint(G=G, h=h)
