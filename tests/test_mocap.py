@@ -80,3 +80,21 @@ def test_next_delivery_time_is_the_oldest_pending_frames():
     assert mc.next_delivery_time == pytest.approx(1 / 240 + 0.004)
     mc.deliver(1.0)
     assert mc.next_delivery_time == np.inf
+
+
+def test_a_pose_as_free_joint_coordinates_gives_the_same_frames_as_apart():
+    cfg = MocapConfig(dropout_probability=0.1)
+    apart, joined = MotionCapture(cfg, seed=5), MotionCapture(cfg, seed=5)
+    rng = np.random.default_rng(0)
+    for k in range(301):
+        t = k * 1e-3
+        p = rng.normal(size=3)
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        apart.observe(t, p, q)
+        joined.observe_pose(t, np.concatenate((p, q)))
+    a, b = apart.deliver(1.0), joined.deliver(1.0)
+    assert len(a) == len(b) > 20
+    for x, y in zip(a, b):
+        assert x.time == y.time and x.delivered_at == y.delivered_at
+        assert np.array_equal(x.position, y.position) and np.array_equal(x.orientation, y.orientation)

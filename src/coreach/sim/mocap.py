@@ -94,8 +94,8 @@ class MotionCapture:
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x30CA]))
         self._period = 1.0 / self.config.rate_hz
         self._next_frame = 0
-        # The last observed pose (t, position, orientation), as floats.
-        self._prev: tuple[float, tuple[float, ...], tuple[float, ...]] | None = None
+        # The last observed pose (t, [position, orientation]), as floats.
+        self._prev: tuple[float, list[float]] | None = None
         self._pending: deque[MocapSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
@@ -104,15 +104,28 @@ class MotionCapture:
     def observe(self, t: float, position: Array, orientation: Array) -> None:
         """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t].
 
+        :meth:`observe_pose` with the position [m] (3,) and the orientation (w, x, y, z) (4,)
+        apart.
+        """
+        self.observe_pose(
+            t,
+            [*np.asarray(position, dtype=np.float64).tolist(), *np.asarray(orientation, dtype=np.float64).tolist()],
+        )
+
+    def observe_pose(self, t: float, pose: Array | list[float]) -> None:
+        """Record the true pose at physics time ``t`` [s] given as ``pose`` (7,): position [m]
+        then orientation (w, x, y, z), a free joint's coordinates; captures every frame time in
+        (t_prev, t].
+
         Called at every physics step, mostly between frames: such a step only keeps the pose as
         plain floats (the next frame interpolates from it); the blending is scalar arithmetic.
         """
         prev = self._prev
-        p = tuple(np.asarray(position, dtype=np.float64).tolist())
-        q = tuple(np.asarray(orientation, dtype=np.float64).tolist())
-        self._prev = (t, p, q)
+        v = np.asarray(pose, dtype=np.float64).tolist()
+        self._prev = (t, v)
         if prev is not None and self._next_frame * self._period > t + 1e-12:
             return
+        p, q = v[:3], v[3:]
         if prev is None:
             while self._next_frame * self._period < t - 1e-12:
                 self._next_frame += 1
@@ -120,7 +133,8 @@ class MotionCapture:
                 self._capture(t, p, q)
                 self._next_frame += 1
             return
-        t0, p0, q0 = prev
+        t0, v0 = prev
+        p0, q0 = v0[:3], v0[3:]
         while True:
             tf = self._next_frame * self._period
             if tf > t + 1e-12:
@@ -130,11 +144,11 @@ class MotionCapture:
             sign = -1.0 if q[0] * q0[0] + q[1] * q0[1] + q[2] * q0[2] + q[3] * q0[3] < 0.0 else 1.0
             qa = [b + a * (sign * c - b) for b, c in zip(q0, q, strict=True)]
             norm = math.sqrt(qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2] + qa[3] * qa[3])
-            pa = (p0[0] + a * (p[0] - p0[0]), p0[1] + a * (p[1] - p0[1]), p0[2] + a * (p[2] - p0[2]))
-            self._capture(tf, pa, (qa[0] / norm, qa[1] / norm, qa[2] / norm, qa[3] / norm))
+            pa = [p0[0] + a * (p[0] - p0[0]), p0[1] + a * (p[1] - p0[1]), p0[2] + a * (p[2] - p0[2])]
+            self._capture(tf, pa, [qa[0] / norm, qa[1] / norm, qa[2] / norm, qa[3] / norm])
             self._next_frame += 1
 
-    def _capture(self, tf: float, p: tuple[float, ...], q: tuple[float, ...]) -> None:
+    def _capture(self, tf: float, p: list[float], q: list[float]) -> None:
         cfg = self.config
         self.frames_captured += 1
         # The draws happen for every frame, dropped or not, so a seed gives the same noise
@@ -148,8 +162,12 @@ class MotionCapture:
             self._occluded_until = tf + self._rng.uniform(*cfg.dropout_duration_s)
             self.frames_dropped += 1
             return
-        qm = quat_exp_times(noise[3:] * cfg.noise_orientation_rad, q)
-        self._pending.append(MocapSample(tf, np.array(p) + noise[:3] * cfg.noise_position_m, qm, tf + cfg.latency_s))
+        # Scalar arithmetic on one frame (the same IEEE products and sums as the arrays').
+        n = noise.tolist()
+        s_p, s_q = cfg.noise_position_m, cfg.noise_orientation_rad
+        qm = quat_exp_times((n[3] * s_q, n[4] * s_q, n[5] * s_q), q)
+        position = np.array([p[0] + n[0] * s_p, p[1] + n[1] * s_p, p[2] + n[2] * s_p])
+        self._pending.append(MocapSample(tf, position, qm, tf + cfg.latency_s))
 
     @property
     def next_delivery_time(self) -> float:

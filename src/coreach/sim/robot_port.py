@@ -60,6 +60,8 @@ class SimRobotPort:
         self._delay_ticks = int(round(command_delay_s / period))
         self._delayed: deque[JointCommand] = deque()
         self._on_step = on_physics_step
+        # The object's free-joint coordinates, a view of the state (MjData keeps its buffers).
+        self._object_pose = world.object_qpos()
         self._perfect_state: tuple[Array, Array] | None = None
         # The encoders' reading, kept until the joints move (physics, or a kinematic arm
         # placed): the loop and the log read it once each per tick.
@@ -135,13 +137,8 @@ class SimRobotPort:
         ``observer_time_s``, not in ``physics_time_s``."""
         t0 = time.perf_counter()
         world = self.world
-        observer = 0.0
-        for _ in range(self.substeps):
-            world.step(1)
-            if self._on_step is not None:
-                t1 = time.perf_counter()
-                self._on_step(world.t, world.object_qpos())
-                observer += time.perf_counter() - t1
+        observed = self.observer_time_s
+        world.step(self.substeps, None if self._on_step is None else self._observe)
         if self._perfect_state is not None:
             # Kinematic arms are exactly where the IK put them.
             self.cell.set_q(world.data, self._perfect_state[0])
@@ -150,5 +147,10 @@ class SimRobotPort:
             # Hands and reaching points at the end of the step, for the log and the judgement.
             world.refresh_kinematics()
         self._sequence += 1
-        self.physics_time_s += time.perf_counter() - t0 - observer
-        self.observer_time_s += observer
+        self.physics_time_s += time.perf_counter() - t0 - (self.observer_time_s - observed)
+
+    def _observe(self, t: float) -> None:
+        """``on_physics_step`` after one physics step, its time counted in ``observer_time_s``."""
+        t1 = time.perf_counter()
+        self._on_step(t, self._object_pose)  # type: ignore[misc]
+        self.observer_time_s += time.perf_counter() - t1

@@ -91,13 +91,13 @@ class SimulatedRun:
         self.dt = 1.0 / cfg.control.rate_hz
         self.mocap = MotionCapture(cfg.mocap, seed=seed)
         self.objects = SimObjectSource(self.mocap)
-        observe = self.objects.observe
         self.robot = SimRobotPort(
             self.world,
             self.dt,
             command_delay_s=cfg.control.command_delay_s,
             perfect=cfg.control.ik == "perfect",
-            on_physics_step=lambda t, pose: observe(t, pose[:3], pose[3:]),
+            # The model itself, not through the source (two physics steps a tick).
+            on_physics_step=self.mocap.observe_pose,
         )
         self.clock = SimClock(self.dt, advance=self.robot.advance)
         self.stages = pipeline.build_stages(name, cfg, cell_cfg, obj, motion_kind, gamma0)

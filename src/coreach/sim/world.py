@@ -21,6 +21,7 @@ and on the arms (a push) are applied through ``xfrc_applied`` at every physics s
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -202,8 +203,10 @@ class SimWorld:
         return np.array([bool(self.data.eq_active[e]) for e in self._grasp_eq])
 
     # ------------------------------------------------------------------ stepping
-    def step(self, n_steps: int = 1) -> None:
-        """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays)."""
+    def step(self, n_steps: int = 1, after_step: Callable[[float], None] | None = None) -> None:
+        """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays),
+        calling ``after_step(t)`` with the new time [s] after each (it must not change the
+        world)."""
         m, d = self.model, self.data
         drag = self.drag_enabled and not self.carried and self.motion is None
         for _ in range(n_steps):
@@ -218,6 +221,8 @@ class SimWorld:
             self.t += self.dt
             if self.motion is not None:
                 self._apply_motion()
+            if after_step is not None:
+                after_step(self.t)
 
     def refresh_kinematics(self) -> None:
         """Positions of every body, geom and site from the current joint state.
