@@ -91,8 +91,9 @@ class MocapAxes:
         norm = math.sqrt(float(q.dot(q)))
         if not 0.99 <= norm <= 1.01:
             return None
-        q /= norm  # in place: the same quotients as accept_pose's new array
-        return np.array([x, y, z]), q
+        # The quotients in Python: IEEE division, the same as the array's by the norm, without
+        # a ufunc call (~7 us with cold caches, in the tick, against ~1 us for four divisions).
+        return np.array([x, y, z]), np.array([qw / norm, qx / norm, qy / norm, qz / norm])
 
 def accept_pose(position: Array, orientation: Array) -> Array | None:
     """The unit orientation of a streamed pose, or None if the pose is unusable (non-finite or
