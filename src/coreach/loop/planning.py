@@ -131,7 +131,8 @@ class PlanningStage:
         # The pose the last step commanded, for the arm-state filter once the command is sent.
         self._commanded: tuple[Array, Array, float] | None = None
         self._started_at: float | None = None
-        self._inp: Any = None
+        # Sized by the number of arms only: made here, not in the first planning tick.
+        self._inp: Any = planner.make_input()
         self._chained = False
         self._qd_prev: Array | None = None
         self._qdd: Array | None = None
@@ -160,7 +161,6 @@ class PlanningStage:
         if not isinstance(state, ObjectState):
             state = state.to_object_state()
         self.planner.reset(state, p_ee, q_ee, p_i, q_i)
-        self._inp = self.planner.make_input()
         self._started_at = t
 
     def set_intercept(self, intercept: Any) -> None:
@@ -205,12 +205,7 @@ class PlanningStage:
             self.settle()
         t0 = time.perf_counter()
         inp = self._inp
-        inp.set_object(state)
-        p_arm, q_arm, v_arm, w_arm = self.arm_filter(p_ee, q_ee, v_ee, w_ee, dt)
-        inp.arm_position[:] = p_arm
-        inp.arm_orientation[:] = q_arm
-        inp.arm_velocity[:] = v_arm
-        inp.arm_angular_velocity[:] = w_arm
+        inp.set(state, *self.arm_filter(p_ee, q_ee, v_ee, w_ee, dt))
         out = self.planner.update(inp, dt)
         prof = self.profile
         if prof is not None:
