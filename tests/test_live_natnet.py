@@ -328,3 +328,45 @@ def test_the_sources_descriptor_becomes_readable_when_a_frame_arrives():
         server.close()
     # Closed (or never connected): no descriptor, the loop polls at its ticks only.
     assert source.fileno() is None
+
+
+class _CountingSocket:
+    """A real non-blocking UDP socket whose reads are counted (failed ones too)."""
+
+    def __init__(self):
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self._sock.bind(("127.0.0.1", 0))
+        self.reads = 0
+
+    def recvfrom(self, size):
+        self.reads += 1
+        return self._sock.recvfrom(size)
+
+    def __getattr__(self, name):
+        return getattr(self._sock, name)
+
+
+def test_a_tick_reads_only_the_datagrams_waiting_no_failing_read():
+    # The port is asked whether a datagram waits before each read: a tick without one reads
+    # nothing, a tick with one reads once (no read that fails to learn the queue is empty).
+    sock = _CountingSocket()
+    server, source, now = _connected(sock=sock)
+    try:
+        source.poll(now.t)  # the handshake's leftovers, if any
+        sock.reads = 0
+        assert source.poll(now.t) == [] and sock.reads == 0
+        q = _unit([0.9, 0.1, 0.2, 0.3])
+        server.send_frame(MocapFrame(3, 10.0, (RigidBodyPose(2, np.array([0.1, 0.2, 1.0]), q),)))
+        server.send_frame(MocapFrame(4, 10.004, (RigidBodyPose(2, np.array([0.1, 0.2, 1.0]), q),)))
+        deadline = threading.Event()
+        got = []
+        for _ in range(200):
+            got += source.poll(now.t)
+            if len(got) == 2:
+                break
+            deadline.wait(0.005)
+        assert [s.frame for s in got] == [3, 4] and sock.reads == 2
+    finally:
+        source.close()
+        server.close()

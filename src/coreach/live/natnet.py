@@ -45,6 +45,7 @@ from coreach.live.natnet_encoder import (
 from coreach.live.natnet_frame import FrameReader
 from coreach.live.natnet_server import NatNetServer
 from coreach.live.peer_clock import PeerClock
+from coreach.live.polled_receive import PolledReceiver
 from coreach.loop.ports import ObjectSample
 
 __all__ = [
@@ -151,6 +152,7 @@ class NatNetSource:
         self._max_decodes = max_decodes
         self._keepalive_s = float(keepalive_s)
         self._sock: DatagramSocket | None = sock
+        self._receiver: PolledReceiver | None = None
         self._version: object | None = None
         self._last_keepalive = -math.inf
         self._last_time = -math.inf
@@ -204,6 +206,9 @@ class NatNetSource:
                 where,
                 f"a NatNet server answering within {timeout_s} s ({type(exc).__name__})",
             ) from exc
+        assert self._sock is not None  # bound above
+        # Each read in the tick after a poll: a tick without a datagram fails no read.
+        self._receiver = PolledReceiver(self._sock)
         self._connected = True
         _log.info(
             "natnet: connected to %s, NatNet %s",
@@ -249,7 +254,8 @@ class NatNetSource:
             self._send(NAT_KEEPALIVE, b"\0")
             self.counts["keepalives"] += 1
         pending: list[bytes] = []
-        for data, sender in receive_pending(self._sock):
+        assert self._receiver is not None  # made by connect(), with _connected
+        for data, sender in self._receiver.receive():
             if sender != self._server:
                 self.counts["foreign"] += 1
                 continue
@@ -344,3 +350,4 @@ class NatNetSource:
         if self._sock is not None:
             self._sock.close()
             self._sock = None
+        self._receiver = None

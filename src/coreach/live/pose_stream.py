@@ -39,6 +39,7 @@ from coreach.live.mocap_axes import accept_pose
 from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
 from coreach.live.endpoint import Address, resolve
 from coreach.live.peer_clock import PeerClock
+from coreach.live.polled_receive import PolledReceiver
 from coreach.loop.ports import ObjectSample
 
 __all__ = [
@@ -245,6 +246,8 @@ class PoseStreamSource:
         self._sock: DatagramSocket = (
             sock if sock is not None else open_udp("::1" if ":" in self._server[0] else "127.0.0.1")
         )
+        # Each read in the tick after a poll: a tick without a datagram fails no read.
+        self._receiver = PolledReceiver(self._sock)
         self._last_subscribe = -math.inf
         self._last_stamp = -math.inf
         self._last_time = -math.inf
@@ -282,7 +285,7 @@ class PoseStreamSource:
             return ()
         self._subscribe()
         messages: list[PoseMessage] = []
-        for data, sender in receive_pending(self._sock):
+        for data, sender in self._receiver.receive():
             try:
                 message = decode_pose(data)
             except PoseStreamError:
