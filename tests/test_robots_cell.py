@@ -167,6 +167,9 @@ def test_monitoring_shortcuts_equal_the_plain_computations(cell: Cell) -> None:
             ]
         )
         assert cell.min_arm_distance(data, 2.0) == brute
+        # A distance already known: pairs that cannot come below it are skipped, same minimum.
+        for known in (brute - 0.01, brute, brute + 1e-9, brute + 0.05, 3.0):
+            assert cell.min_arm_distance(data, 2.0, known=known) == min(known, brute)
         owner = [cell.arm_index_of_body(int(b)) for b in model.geom_bodyid]
         expected = sum(
             1

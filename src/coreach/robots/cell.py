@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -412,10 +413,18 @@ class Cell:
         return np.clip(out, 0.0, 1.0)
 
     # ------------------------------------------------------------------ monitoring
-    def min_arm_distance(self, data: mujoco.MjData, distmax: float = 1.0) -> float:
+    def min_arm_distance(
+        self, data: mujoco.MjData, distmax: float = 1.0, *, known: float = math.inf
+    ) -> float:
         """Smallest distance between collision geoms of different arms [m] (capped at
-        ``distmax``; negative = penetration). Uses the current kinematics of ``data``."""
-        best = distmax
+        ``distmax``; negative = penetration), or ``known`` [m] if that is smaller. Uses the
+        current kinematics of ``data``.
+
+        ``known`` is a distance already found, such as a run's minimum so far: a pair that
+        cannot come below it is not measured (``min(known, min_arm_distance(data, distmax))``
+        in a fraction of the time; each pair is measured with ``distmax`` either way).
+        """
+        best = min(distmax, known)
         if not self._arm_pairs:
             return float(best)
         # A pair cannot be closer than its bounding spheres allow: pairs are measured nearest
@@ -425,6 +434,8 @@ class Cell:
         xpos = data.geom_xpos
         diff = xpos.take(self._pair_g1, axis=0) - xpos.take(self._pair_g2, axis=0)
         bound = np.sqrt(np.einsum("ij,ij->i", diff, diff)) - self._pair_rsum
+        if bound.min() > best + 1e-6:
+            return float(best)
         order = np.argsort(bound)
         model, fromto = self.model, self._fromto
         g1s, g2s = self._pair_g1, self._pair_g2

@@ -106,6 +106,8 @@ class SimulatedRun:
             self.stages.kinematics, self.stages.guard,
         )
         self.log = RunLog(self.n, self.cell.qpos_adr.shape[1])
+        # The object's free-joint coordinates, a view of the state (MjData keeps its buffers).
+        self._object_pose = self.world.object_qpos()
         # The log's VO and virtual points before the planner starts (read-only: shared by rows).
         self._nan_vo = np.full(3, np.nan)
         self._nan_virtual = np.full((self.n, 3), np.nan)
@@ -165,7 +167,8 @@ class SimulatedRun:
         self.video_path = str(recorder.close()) if recorder is not None else None
 
     def _record(self, t: float, tick: int) -> None:
-        cell, data, world = self.cell, self.world.data, self.world
+        cell, world = self.cell, self.world
+        data = world.data
         p_ee, q_ee = cell.ee_pose(data)
         out = self.stages.planning.output
         if out is not None:
@@ -173,16 +176,16 @@ class SimulatedRun:
         else:
             gamma, vo, virt = math.nan, self._nan_vo, self._nan_virtual
         state = self.robot.read_state()
-        # Views of the state (the object's free joint, the reaching points' sites): the log
-        # copies them into its row.
+        # The object's free joint is a view of the state: the log copies it into its row.
         self.log.append_tick(
-            t, gamma, world.object_qpos(), vo,
+            t, gamma, self._object_pose, vo,
             (p_ee, q_ee, world.reaching_point_positions(), virt, state.q, state.qd),
         )
         self.arm_contacts += cell.arm_arm_contacts(data)
         if tick % 10 == 0:
-            # Every 10th tick (50 Hz): enough to see an approach, a tenth of the cost.
-            self.min_arm_distance = min(self.min_arm_distance, cell.min_arm_distance(data, 2.0))
+            # Every 10th tick (50 Hz): enough to see an approach, a tenth of the cost. The
+            # minimum so far spares the pairs that cannot come below it.
+            self.min_arm_distance = cell.min_arm_distance(data, 2.0, known=self.min_arm_distance)
 
     # ------------------------------------------------------------------ summary
     @property

@@ -178,7 +178,8 @@ class SimWorld:
 
     def reaching_point_positions(self) -> Array:
         """True reaching-point positions (r, 3) [m] from the object's sites (current kinematics)."""
-        return self.data.site_xpos[self._reach_sites]
+        # take() gathers rows like fancy indexing (a copy), through a cheaper call (every tick).
+        return self.data.site_xpos.take(self._reach_sites, axis=0)
 
     # ------------------------------------------------------------------ grasp
     def grasp(self, arms: list[int]) -> None:
