@@ -285,9 +285,14 @@ def test_each_frame_is_sent_at_its_delivery_time_not_at_the_next_tick(step_s):
     vc.pose_stream.send_pose = record
     world_step = vc.world.step
 
-    def step(n=1):
-        fake.t += step_s * n
-        return world_step(n)
+    def step(n=1, after_step=None):
+        # Each physics step takes step_s of clock time, before its observer sees it.
+        def timed(t):
+            fake.t += step_s
+            if after_step is not None:
+                after_step(t)
+
+        return world_step(n, timed)
 
     vc.world.step = step
     stop_at = fake.t + 0.3
