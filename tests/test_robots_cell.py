@@ -248,3 +248,28 @@ def test_a_padding_joint_moves_nothing_and_rests_at_zero():
     for _ in range(200):
         mujoco.mj_step(cell.model, data)
     assert abs(cell.q(data)[0, 6]) < 1e-6
+
+
+def test_the_feedforward_torque_is_the_inertia_times_the_acceleration_on_the_arm_joints(cell: Cell) -> None:
+    """qfrc_applied gets M qdd on the arm joints (one slice per arm where the joints are
+    consecutive), the other entries are left alone; a row broadcasts to every arm."""
+    from coreach.robots.cell import _consecutive_rows
+
+    assert _consecutive_rows(cell.dof_adr) is not None  # the per-arm slice path is the one used
+    assert _consecutive_rows(np.array([[0, 1], [5, 6]])) == (slice(0, 2), slice(5, 7))
+    assert _consecutive_rows(np.array([[0, 2], [5, 6]])) is None
+    model = cell.model
+    data = mujoco.MjData(model)
+    cell.reset(data)
+    rng = np.random.default_rng(2)
+    arm = np.zeros(model.nv, dtype=bool)
+    arm[cell.dof_adr.reshape(-1)] = True
+    for qdd in (rng.normal(size=cell.dof_adr.shape), rng.normal(size=cell.dof_adr.shape[1])):
+        data.qfrc_applied[:] = 7.0
+        cell.set_joint_targets(data, cell.config.q_home, None, qdd)
+        acc = np.zeros(model.nv)
+        acc[cell.dof_adr] = qdd
+        tau = np.zeros(model.nv)
+        mujoco.mj_mulM(model, data, tau, acc)
+        np.testing.assert_array_equal(data.qfrc_applied[arm], tau[arm])
+        assert np.all(data.qfrc_applied[~arm] == 7.0)

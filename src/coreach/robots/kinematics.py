@@ -229,9 +229,10 @@ def address_block(adr: ArrayLike) -> slice | NDArray[np.int64]:
     return flat
 
 
-def _rows(field: Array, block: slice | NDArray[np.int64]) -> Array | None:
-    """The rows ``block`` of an ``MjData`` field as a view if they are a slice, else None."""
-    return field[block] if isinstance(block, slice) else None
+def _rows(field: Array, block: slice | NDArray[np.int64], shape: tuple[int, int]) -> Array | None:
+    """The rows ``block`` of an ``MjData`` field as a view shaped ``shape`` if they are a slice,
+    else None."""
+    return field[block].reshape(shape) if isinstance(block, slice) else None
 
 
 class CellKinematics:
@@ -249,10 +250,12 @@ class CellKinematics:
         # The arm joints are all the kinematic model has, in order: a slice writes them.
         self._qpos = address_block(self._qadr)
         self._qvel = address_block(self._dadr)
-        # Those rows of qpos and qvel as views (an MjData's arrays keep their memory while it
-        # lives), written each tick without looking the fields up again; None if scattered.
-        self._q_rows = _rows(self._data.qpos, self._qpos)
-        self._qd_rows = _rows(self._data.qvel, self._qvel)
+        # Those rows of qpos and qvel as views (n_arms, n_joints) (an MjData's arrays keep their
+        # memory while it lives), written each tick by one copy, without looking the fields up
+        # or reshaping (a copy into a view costs a third of a reshape and a slice assignment
+        # in the loop); None if scattered.
+        self._q_rows = _rows(self._data.qpos, self._qpos, self.shape)
+        self._qd_rows = _rows(self._data.qvel, self._qvel, self.shape)
         #: Wall time spent in :meth:`ee_state` [s] (a loop's time split).
         self.time_s = 0.0
 
@@ -272,8 +275,8 @@ class CellKinematics:
         t0 = time.perf_counter()
         m, d = self.cell.model, self._data
         if self._q_rows is not None and self._qd_rows is not None:
-            self._q_rows[:] = np.reshape(q, -1)
-            self._qd_rows[:] = np.reshape(qd, -1)
+            self._q_rows[...] = q
+            self._qd_rows[...] = qd
         else:
             d.qpos[self._qpos] = np.reshape(q, -1)
             d.qvel[self._qvel] = np.reshape(qd, -1)
