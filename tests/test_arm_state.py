@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from coreach import so3
@@ -179,7 +179,8 @@ def test_a_fractional_lag_is_interpolated_between_commands():
 
 def test_a_push_shows_on_the_tick_it_happens_not_one_lag_later():
     lag, k_push = 0.010, 40
-    offset = np.array([[0.0, 0.03, 0.0], [0.0, 0.0, 0.0]])
+    # Against arm 0's motion (+y at 1 m/s): behind the command of one lag ago, so whole.
+    offset = np.array([[0.0, -0.03, 0.0], [0.0, 0.0, 0.0]])
     rows = _drive(LagAwareArmState(lag, 0.0), lag, 45, push=lambda k: offset if k >= k_push else 0.0)
     (p_before, *_), (c_before, _) = rows[k_push - 1]
     (p_at, *_), (c_at, _) = rows[k_push]
@@ -189,6 +190,25 @@ def test_a_push_shows_on_the_tick_it_happens_not_one_lag_later():
     rows = _drive(LagAwareArmState(lag, 0.1), lag, 45, push=lambda k: offset if k >= k_push else 0.0)
     (p_at, *_), (c_at, _) = rows[k_push]
     assert np.allclose(p_at - c_at, DT / 0.1 * offset, atol=1e-12)
+
+
+@pytest.mark.parametrize("push, seen", [(0.005, 0.0), (0.03, 0.02)])
+def test_a_push_forward_along_the_motion_shows_from_the_latest_command(push, seen):
+    """A servo cannot be ahead of its latest command: an arm pushed forward along its motion
+    is taken as a shorter lag up to the latest command (the 1 cm a 1 m/s ramp covers in the
+    10 ms lag), and as a push from there on."""
+    lag = 0.010
+    est = LagAwareArmState(lag, 0.0)
+    p0, q0, z, _ = _arms(1)
+    vel = np.array([[1.0, 0.0, 0.0]])
+    for k in range(20):
+        t = k * DT
+        meas = p0 + vel * max(t - lag, 0.0)
+        if k == 19:
+            meas = meas + push * vel
+        out = est(meas, q0, vel if t > lag else z, z, DT)
+        est.commanded(p0 + vel * (t + DT), q0, DT)
+    assert np.allclose(out[0] - (p0 + vel * t), seen * vel, atol=1e-12)
 
 
 def test_an_orientation_push_is_composed_onto_the_command():
@@ -293,3 +313,79 @@ def test_make_arm_state_picks_the_estimate_of_the_configuration():
 def test_expected_before_any_measurement_is_refused():
     with pytest.raises(CoreachError, match="expected"):
         LagAwareArmState(0.01).expected(0.0)
+
+
+# --------------------------------------------------------------------------- closed loop, lag excess
+def _closed_loop(lag_hat, tau, true_lag=0.0, ticks=300, push=None, online=False):
+    """The planner on two arms that measure the command of ``true_lag`` [s] ago (a pure delay;
+    0 tracks perfectly) through ``LagAwareArmState(lag_hat, tau)``, towards an object flying
+    past at 0.6 m/s. ``push(k)`` (2, 3) [m] offsets the measured positions at tick k. Returns
+    the largest commanded speed [m/s], the VO positions and the arm commands (ticks, 3), (ticks, 2, 3)."""
+    from coreach.harness import ConstantVelocityObject
+    from coreach.planner import Planner, PlannerConfig
+
+    planner = Planner(PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])))
+    obj = ConstantVelocityObject([2.0, 0.1, 0.8], [-0.6, 0.0, 0.05])
+    p0, q0 = np.array([[0.2, -0.5, 0.5], [0.2, 0.5, 0.5]]), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    est = LagAwareArmState(lag_hat, tau, online=online)
+    planner.reset(obj.state(0.0), p0, q0, [0.7, 0.0, 0.7], [1.0, 0.0, 0.0, 0.0])
+    inp = planner.make_input()
+    delay = int(round(true_lag / DT))
+    sent = [(p0, q0, np.zeros((2, 3)), np.zeros((2, 3)))] * (delay + 1)
+    speed, vo, cmd = 0.0, [], []
+    for k in range(ticks):
+        p, q, v, w = sent[-1 - delay]
+        if push is not None:
+            p = p + push(k)
+        inp.set(obj.state(k * DT), *est(p, q, v, w, DT))
+        out = planner.update(inp, DT)
+        sent.append((out.position_next.copy(), out.orientation_next.copy(), out.velocity_next.copy(),
+                     out.angular_velocity_next.copy()))
+        est.commanded(out.position_next, out.orientation_next, DT)
+        speed = max(speed, float(np.abs(out.velocity_next).max()))
+        vo.append(np.array(out.vo_position))
+        cmd.append(out.position_next.copy())
+    return speed, np.array(vo), np.array(cmd)
+
+
+# The planner's own motion reaches 5.8 m/s over these runs (lag 0): 20 m/s is a diverging loop.
+BOUND = 20.0
+
+
+@pytest.mark.parametrize("lag_hat, tau, ticks", [(0.004, 0.05, 900), (0.01, 0.05, 300), (0.2, 0.01, 300)])
+def test_a_lag_set_longer_than_the_arms_keeps_the_loop_bounded(lag_hat, tau, ticks):
+    """The excess (lag_hat - lag) / tau was a positive feedback along the motion: beyond ~27 dt
+    [1/s] (5.5 % at dt = 2 ms) the loop diverged (1e6 m/s at tick 840 for 4 ms / 0.05 s, 105
+    for 10 ms). An arm ahead of the command of one lag ago is now compared with the command of
+    the lag it supports: the planner sees its own commands, as with the lag set right."""
+    speed, _, cmd = _closed_loop(lag_hat, tau, ticks=ticks)
+    assert speed < BOUND
+    _, _, cmd_exact = _closed_loop(0.0, tau, ticks=ticks)
+    assert np.max(np.abs(cmd - cmd_exact)) < 1e-9  # the same loop as with the lag set to 0
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 3), st.floats(0.0, 0.1), st.floats(0.01, 1.0))
+@example(0, 0.01, 0.05)
+def test_no_lag_excess_makes_a_short_closed_loop_diverge(true_lag_ticks, excess, tau):
+    """Invariant: whatever the excess of the lag set over the arms' and the time constant, the
+    closed loop stays bounded (over-estimates only: a lag set shorter than the arms' is the
+    plain filter's, docs/core.md)."""
+    true_lag = true_lag_ticks * DT
+    speed, _, _ = _closed_loop(min(true_lag + excess, 0.2), tau, true_lag=true_lag, ticks=250)
+    assert speed < BOUND
+
+
+def test_a_push_still_drags_the_vo_and_the_other_arm_under_a_lag_excess():
+    """The paper's synchrony: arm 0 held 3 cm up for 0.2 s moves the VO and arm 1 up with it,
+    with the lag set 10 ms longer than the arms' (the configuration that diverged)."""
+    up = np.array([[0.0, 0.0, 0.03], [0.0, 0.0, 0.0]])
+    push = lambda k: up if 150 <= k < 250 else 0.0  # noqa: E731
+    speed, vo, cmd = _closed_loop(0.01, 0.1, ticks=250, push=push)
+    _, vo_free, cmd_free = _closed_loop(0.01, 0.1, ticks=250)
+    assert speed < BOUND
+    assert vo[-1, 2] - vo_free[-1, 2] > 0.005
+    assert cmd[-1, 1, 2] - cmd_free[-1, 1, 2] > 0.005  # the other arm follows
+    # And as much as with the lag set right (the push is across the motion: not hidden).
+    _, vo_right, _ = _closed_loop(0.0, 0.1, ticks=250, push=push)
+    assert vo[-1, 2] - vo_free[-1, 2] == pytest.approx(vo_right[-1, 2] - vo_free[-1, 2], rel=0.05)

@@ -47,6 +47,51 @@ def lag_aware_state_ref(m, e, c, a):
     return p_c + a * (p_m - p_e), q, v_c + a * (v_m - v_e), w_c + a * (w_m - w_e), p_m - p_e
 
 
+def supported_lag_ref(times, P, order, t, lag, p_m, p_e):
+    """The nearest point of the path [p_e at t - lag, the recorded commands after it, newest
+    first] to each measurement, by projection on every segment at once."""
+    ts = np.array([times[i] for i in order])
+    after = [i for i, ti in zip(order, ts) if ti > t - lag][::-1]  # newest first
+    lags = np.full(p_m.shape[0], lag)
+    if not lag > 0.0:
+        return lags
+    for j in range(p_m.shape[0]):
+        pts = np.array([P[i, j] for i in after] + [p_e[j]])
+        tms = np.array([times[i] for i in after] + [t - lag])
+        B, A, tb, ta = pts[:-1], pts[1:], tms[:-1], tms[1:]
+        d = B - A
+        den = np.einsum("ij,ij->i", d, d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(den > 0.0, np.clip(np.einsum("ij,ij->i", p_m[j] - A, d) / den, 0.0, 1.0), 0.0)
+        dist = np.sum((p_m[j] - A - u[:, None] * d) ** 2, axis=1)
+        best0 = np.sum((p_m[j] - p_e[j]) ** 2)
+        if dist.size and np.isfinite(best0):
+            k = int(np.argmin(dist))
+            if dist[k] < best0:
+                lags[j] = t - (ta[k] + u[k] * (tb[k] - ta[k]))
+    return lags
+
+
+def test_supported_lag_equals_its_twin_and_finds_a_shorter_lag():
+    rng = np.random.default_rng(17)
+    times, P, Q, V, W, start, count, order = _ring(rng, n=6)
+    n, t = 6, 0.01
+    for lag in (0.0, 0.0031, 0.006, 0.5):
+        p_e = lagged_command_ref(times, P, Q, V, W, order, t - lag)[0]
+        p_m = p_e + rng.normal(scale=0.3, size=(n, 3))
+        p_m[0] = lagged_command_ref(times, P, Q, V, W, order, t - 0.0027)[0][0]  # on the path, 2.7 ms back
+        p_m[1] = P[order[-1], 1]  # at the latest command
+        p_m[2] = p_e[2]  # at the command of one lag ago
+        p_m[3] = np.nan
+        got = np.empty(n)
+        kernels.supported_lag(times, P, start, count, t, lag, p_m, p_e, got)
+        want = supported_lag_ref(times, P, order, t, lag, p_m, p_e)
+        assert np.allclose(got, want, atol=1e-15, rtol=0)
+        assert got[2] == lag and got[3] == lag and np.all((got >= 0.0) & (got <= lag))
+        if lag > 0.0027:
+            assert got[0] == pytest.approx(0.0027, abs=1e-12) and got[1] == pytest.approx(0.0, abs=1e-15)
+
+
 def lag_fit_terms_ref(dev, v, lag, min_speed2, gate2):
     s2 = np.einsum("ij,ij->i", v, v)
     along = np.einsum("ij,ij->i", dev, v)
@@ -106,7 +151,13 @@ def lag_aware_tick_ref(times, P, Q, V, W, order, t, dt, m, a, fit, online, forge
     fit = fit.copy()
     e = lagged_command_ref(times, P, Q, V, W, order, t - fit[kernels.FIT_LAG])
     last = order[-1]
-    p, q, v, w, dev = lag_aware_state_ref(m, e, (P[last], Q[last], V[last], W[last]), a)
+    latest = (P[last], Q[last], V[last], W[last])
+    p, q, v, w, dev = lag_aware_state_ref(m, e, latest, a)
+    lags = supported_lag_ref(times, P, order, t, fit[kernels.FIT_LAG], m[0], e[0])
+    for j in np.flatnonzero(lags != fit[kernels.FIT_LAG]):
+        e_j = lagged_command_ref(times, P, Q, V, W, order, t - lags[j])
+        row = lag_aware_state_ref(m, e_j, latest, a)
+        p[j], q[j], v[j], w[j] = row[0][j], row[1][j], row[2][j], row[3][j]
     if online:
         fit[1:] *= forget
         num, den, used = lag_fit_terms_ref(dev, e[2], fit[kernels.FIT_LAG], min_speed2, gate2)
@@ -138,6 +189,33 @@ def test_lag_aware_tick_equals_its_twin(online, lag):
         assert np.allclose(fit, want_fit, atol=1e-15, rtol=1e-12)
         if not online:
             assert np.array_equal(fit, np.array([lag, *sums]))  # the fit is left alone
+
+
+def test_lag_aware_tick_compares_an_arm_ahead_with_the_lag_it_supports():
+    """An arm measured on the chord towards the latest command is compared with the command
+    of the shorter lag (equal to the twin); one behind, or across, keeps the lag in use."""
+    rng = np.random.default_rng(18)
+    times, P, Q, V, W, start, count, order = _ring(rng)
+    n, lag, t = P.shape[1], 0.0031, 0.01
+    e = lagged_command_ref(times, P, Q, V, W, order, t - lag)
+    latest = P[order[-1]]
+    p_m = e[0].copy()
+    p_m[0] += 0.5 * (latest[0] - e[0][0])  # half way to the latest command
+    p_m[1] += 1.5 * (latest[1] - e[0][1])  # beyond it
+    p_m[2] -= 0.5 * (latest[2] - e[0][2])  # behind the expected one
+    m = (p_m, e[1], e[2] + 0.1, e[3])
+    fit = np.array([lag, 0.0, 0.0, 0.0])
+    want, _ = lag_aware_tick_ref(times, P, Q, V, W, order, t, 0.002, m, 0.3, fit, False, 1.0, 0.2, 1e-4, 1e-6)
+    out = [np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))]
+    kernels.lag_aware_tick(times, P, Q, V, W, start, count, t, 0.002, *m, 0.3, fit, False, 1.0, 0.2, 1e-4, 1e-6, *out)
+    for k in (0, 2, 3):
+        assert np.allclose(out[k], want[k], atol=1e-12, rtol=0)
+    assert _same_rotation(out[1], want[1])
+    # Beyond the latest command: the deviation from it; behind: from the command of one lag ago.
+    assert np.allclose(out[0][1], latest[1] + 0.3 * (p_m[1] - latest[1]), atol=1e-12)
+    assert np.allclose(out[0][2], latest[2] + 0.3 * (p_m[2] - e[0][2]), atol=1e-12)
+    at_lag = lag_aware_state_ref(m, e, (latest, Q[order[-1]], V[order[-1]], W[order[-1]]), 0.3)
+    assert not np.allclose(out[0][0], at_lag[0][0], atol=1e-6)  # the arm half way is not compared with e
 
 
 def test_lag_aware_tick_clips_the_lag_to_its_range():

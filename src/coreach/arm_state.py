@@ -19,7 +19,11 @@ the last ``max_lag_s``; the state the arm *should* measure now is the command th
 ``lag_s`` ago (a pure delay, interpolated between ticks); the deviation of the measurement from
 it is the perturbation, and the planner's state is the latest command plus the fraction
 ``dt / time_constant`` of that deviation. A servo that only lags shows no deviation, so the VO no
-longer waits for it; a push shows at the same rate as through :class:`ArmStateFilter`. With
+longer waits for it; a push shows at the same rate as through :class:`ArmStateFilter`. An arm
+measured nearer a later command than the one of ``lag_s`` ago is compared with that command (the
+shorter lag it supports): a lag set, or estimated, longer than the servo's would otherwise feed
+the planner its own motion as a push along it, which diverges (docs/core.md, "A lag set too
+long"). With
 ``lag_s = 0`` it is :class:`ArmStateFilter` (positions and velocities to round-off; the
 orientation's fraction is taken on the arc, not as a normalised blend, which differs by
 O(a^2 angle^3)); with ``time_constant = 0`` too it is the paper's measured state. The lag can be estimated online from the two streams (:attr:`lag_s`).
@@ -145,6 +149,16 @@ class LagAwareArmState(ArmStateEstimator):
     the planner's state (Eq. 1-3) is the latest command plus the fraction ``dt / time_constant``
     of it, the orientation rotated by that fraction of the deviation rotation. A servo that
     only lags therefore feeds the planner its own command, and the VO does not wait for it.
+
+    The lag is an upper bound per arm and tick: an arm whose measured position is nearer a
+    command of the last ``lag_s`` than the one of ``lag_s`` ago is compared with the nearest
+    (:func:`coreach.kernels.supported_lag`; pose and velocities of the same command). A servo
+    cannot be ahead of its latest command, so that arm lags less, and a lag set longer than the
+    servo's behaves as the servo's own; without this the excess fed the planner its own motion
+    as a push along it, a positive feedback through Eq. 1' that diverged once ``(lag_s - lag) /
+    time_constant`` exceeded ~27 dt [1/s] (planner defaults; docs/core.md, "A lag set too
+    long"). The price: a push forward along the motion, by less than the path of the last
+    ``lag_s``, reads as a shorter lag until it passes the latest command.
 
     Online estimation (``online=True``): the lag is the weighted least-squares fit of the
     measured positions to the delayed command, ``m(t) = c(t - lag)``, linearised about the

@@ -20,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["lagged_command", "lag_aware_state", "lag_fit_terms", "lag_aware_tick", "record_command", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
+__all__ = ["lagged_command", "lag_aware_state", "supported_lag", "lag_fit_terms", "lag_aware_tick", "record_command", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
 
 #: Entries of the online fit's state (4,): the lag in use [s], the decaying sums of the per-tick
 #: lag estimates times their weights ``|v|^2`` [s m^2/s^2] and of the weights [m^2/s^2], and the
@@ -140,6 +140,54 @@ def lag_aware_state(
 
 
 @numba.njit(cache=True)
+def supported_lag(
+    times: np.ndarray, P: np.ndarray, start: int, count: int, t: float, lag: float,
+    p_m: np.ndarray, p_e: np.ndarray, lags: np.ndarray,
+) -> None:
+    """Per arm, the lag in ``[0, lag]`` [s] whose command is nearest the measured position
+    ``p_m`` (n, 3) [m]: the commanded path from ``p_e`` (the command that targeted ``t - lag``)
+    to the latest command (which targets ``t``), piecewise linear between the recorded commands,
+    searched newest first; ``lag`` unless a point is strictly nearer than ``p_e`` (so also for a
+    zero lag or a NaN measurement). Written to ``lags`` (n,).
+
+    A servo that lags its set-points by less than ``lag`` measures a point of that path, and
+    the lag it supports compares it with its own command. Comparing it with the command of
+    ``lag`` ago would feed the planner its own motion over the lag's excess as a push along the
+    motion: a positive feedback that makes the loop diverge once the excess exceeds ~27 dt [1/s]
+    of the time constant (docs/core.md, "A lag set too long")."""
+    cap = times.shape[0]
+    newest = (start + count - 1) % cap
+    t_window = t - lag
+    for j in range(p_m.shape[0]):
+        ex, ey, ez = p_m[j, 0] - p_e[j, 0], p_m[j, 1] - p_e[j, 1], p_m[j, 2] - p_e[j, 2]
+        best = ex * ex + ey * ey + ez * ez
+        lags[j] = lag
+        if not (lag > 0.0) or not math.isfinite(best):
+            continue
+        bx, by, bz, tb = P[newest, j, 0], P[newest, j, 1], P[newest, j, 2], times[newest]
+        for k in range(count - 1, 0, -1):
+            i = (start + k - 1) % cap
+            ax, ay, az, ta = P[i, j, 0], P[i, j, 1], P[i, j, 2], times[i]
+            last = ta <= t_window
+            if last:
+                ax, ay, az, ta = p_e[j, 0], p_e[j, 1], p_e[j, 2], t_window
+            dx, dy, dz = bx - ax, by - ay, bz - az
+            den = dx * dx + dy * dy + dz * dz
+            u = 0.0
+            if den > 0.0:
+                u = ((p_m[j, 0] - ax) * dx + (p_m[j, 1] - ay) * dy + (p_m[j, 2] - az) * dz) / den
+                u = min(max(u, 0.0), 1.0)
+            rx, ry, rz = p_m[j, 0] - ax - u * dx, p_m[j, 1] - ay - u * dy, p_m[j, 2] - az - u * dz
+            dist = rx * rx + ry * ry + rz * rz
+            if dist < best:
+                best = dist
+                lags[j] = t - (ta + u * (tb - ta))
+            if last:
+                break
+            bx, by, bz, tb = ax, ay, az, ta
+
+
+@numba.njit(cache=True)
 def lag_fit_terms(dev_p: np.ndarray, v_e: np.ndarray, lag: float, min_speed2: float, gate2: float):  # type: ignore[no-untyped-def]
     """One tick's terms of the online lag fit: ``(sum(lag |v|^2 - <dev, v>), sum(|v|^2), used)``
     over the arms whose expected speed squared exceeds ``min_speed2`` [m^2/s^2] and whose
@@ -172,7 +220,8 @@ def lag_aware_tick(
     """One tick of the lag-aware state at loop time ``t`` [s], in one call: the command that
     targeted ``t - fit[FIT_LAG]`` (:func:`lagged_command`), the latest command corrected by the
     fraction ``a`` of the measurement's deviation from it (:func:`lag_aware_state`, written to
-    ``p, q, v, w``), and, when ``online``, the fit's update: its sums decay by ``forget``
+    ``p, q, v, w``), for an arm measured nearer a later command the same from the command of
+    the lag it supports (:func:`supported_lag`), and, when ``online``, the fit's update: its sums decay by ``forget``
     (``exp(-dt / window)``), a tick with used arms (:func:`lag_fit_terms`, at the lag in use)
     adds its terms and ``dt`` [s], and the lag becomes ``sum_lag / sum_weight`` clipped to
     ``[0, max_lag]`` once the sums cover 0.02 s. ``count`` >= 1; the latest command is the
@@ -183,6 +232,20 @@ def lag_aware_tick(
     lagged_command(times, P, Q, V, W, start, count, t - lag, p_e, q_e, v_e, w_e)
     k = (start + count - 1) % times.shape[0]
     lag_aware_state(p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, P[k], Q[k], V[k], W[k], a, p, q, v, w, dev_p)
+    # An arm measured nearer a later command than the one of one lag ago is compared with the
+    # command of the lag it supports (supported_lag); the fit below keeps the deviation at the
+    # lag in use, which is what it estimates from.
+    lags = np.empty(n)
+    supported_lag(times, P, start, count, t, lag, p_m, p_e, lags)
+    for j in range(n):
+        if lags[j] != lag:
+            p1, q1, v1, w1 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+            lagged_command(times, P, Q, V, W, start, count, t - lags[j], p1, q1, v1, w1)
+            lag_aware_state(
+                p_m[j:j + 1], q_m[j:j + 1], v_m[j:j + 1], w_m[j:j + 1], p1[j:j + 1], q1[j:j + 1], v1[j:j + 1],
+                w1[j:j + 1], P[k][j:j + 1], Q[k][j:j + 1], V[k][j:j + 1], W[k][j:j + 1], a, p[j:j + 1], q[j:j + 1],
+                v[j:j + 1], w[j:j + 1], np.empty((1, 3)),
+            )
     if not online:
         return
     fit[FIT_SUM_LAG] *= forget
@@ -253,6 +316,7 @@ def warm_up() -> None:
     dev = np.empty((n, 3))
     lag_aware_state(p, q, v, w, p, q, v, w, p, q, v, w, 0.5, np.empty((n, 3)), np.empty((n, 4)),
                     np.empty((n, 3)), np.empty((n, 3)), dev)
+    supported_lag(times, P, 0, cap, 1.5, 0.01, p, p, np.empty(n))
     lag_fit_terms(dev, v, 0.01, 0.0025, 2.5e-5)
     fit = np.zeros(4)
     lag_aware_tick(times, P, Q, V, W, 0, cap, 1.5, 0.002, p, q, v, w, 0.5, fit, True, 0.998, 0.2, 0.0025, 2.5e-5,
