@@ -505,10 +505,10 @@ def test_a_simulated_clock_never_takes_frames_in_between_ticks():
 
 
 def test_the_intake_margin_follows_a_dear_intake_then_decays():
-    from coreach.loop.control_loop import INTAKE_MARGIN_FACTOR, _FrameIntake
+    from coreach.loop.intake import INTAKE_MARGIN_FACTOR, FrameIntake
 
     loop, _, _, _ = _wall_loop(True)
-    intake = _FrameIntake(loop, 7, 6e-4)
+    intake = FrameIntake(loop.take_frames, 7, 6e-4, loop.clock.now)
     assert intake.margin_s == 6e-4
     intake.cost_s = 2e-3  # one intake the scheduler preempted
     assert intake.margin_s == pytest.approx(INTAKE_MARGIN_FACTOR * 2e-3)

@@ -81,3 +81,44 @@ def test_no_module_uses_a_private_name_of_another_package() -> None:
     for path in sorted(SRC.rglob("*.py")):
         found = _private_uses_of_other_packages(ast.parse(path.read_text()))
         assert not found, f"{path.relative_to(SRC)} uses private names of other packages: {found}"
+
+
+def _private_attributes_of_other_objects(tree: ast.AST) -> list[str]:
+    """``x._name`` where ``x`` is not ``self`` or ``cls``, except on an object its own class
+    made with ``cls.__new__(cls)`` / ``Name.__new__(Name)`` in the same function (a classmethod
+    constructor, a copy), which is that class's own code."""
+    found = []
+    for func in ast.walk(tree):
+        if not isinstance(func, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        own = {"self", "cls"}
+        for node in ast.walk(func):
+            if (
+                isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name)
+                and isinstance(node.value, ast.Call) and isinstance(node.value.func, ast.Attribute)
+                and node.value.func.attr == "__new__"
+            ):
+                own.add(node.targets[0].id)
+        for node in ast.walk(func):
+            if (
+                isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
+                and not (isinstance(node.value, ast.Name) and node.value.id in own)
+            ):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_the_object_scan_finds_another_objects_private_field() -> None:
+    code = (
+        "def f(loop):\n    loop._fresh = True\n    self_like = loop\n"
+        "def g(cls):\n    out = cls.__new__(cls)\n    out._bind()\n    return cls._x\n"
+    )
+    assert _private_attributes_of_other_objects(ast.parse(code)) == ["2: loop._fresh"]
+
+
+def test_no_class_reads_or_writes_another_objects_private_fields() -> None:
+    """Issue 12: nothing outside a class touches its private fields (each object's state is
+    its own; a stage that needs another's value gets a public method or property)."""
+    for path in sorted(SRC.rglob("*.py")):
+        found = _private_attributes_of_other_objects(ast.parse(path.read_text()))
+        assert not found, f"{path.relative_to(SRC)} touches other objects' private fields: {found}"

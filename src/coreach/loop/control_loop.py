@@ -48,6 +48,7 @@ from coreach._lazy import lazy_module
 from coreach.exceptions import ConfigurationError
 from coreach.loop.clock import Clock, FixedRateClock, percentiles_us
 from coreach.loop.estimation import EstimationStage
+from coreach.loop.intake import INTAKE_COST_DECAY, INTAKE_MARGIN_FACTOR, FrameIntake  # noqa: F401 (the constants' import path from before the split)
 from coreach.loop.loop_config import INTAKE_MARGIN_S, ExitReason, LoopConfig, LoopMode, RunStats  # noqa: F401 (INTAKE_MARGIN_S: its import path from before the split)
 from coreach.loop import profile as _stages
 from coreach.loop.planning import Kinematics, PlanningStage
@@ -81,15 +82,6 @@ SEARCH_MARGIN_PERIODS = 0.25
 """A deferred search runs after a tick's send only if its estimated end leaves this fraction
 of the period before the next tick's start (a search's tail is ~1.5 times its typical cost)."""
 
-INTAKE_MARGIN_FACTOR = 1.5
-"""The intake margin is at least this multiple of the intake's measured cost (a decayed
-maximum of its wall time), so that a frame taken in between ticks ends before the next tick."""
-
-INTAKE_COST_DECAY = 0.97
-"""Per tick, the intake's cost estimate decays by this factor (a dear intake, e.g. one the
-scheduler preempted, widens the margin for ~0.1 s, not for good: with the margin wide no
-intake runs to lower the estimate)."""
-
 Array = NDArray[np.float64]
 
 kernels = lazy_module("coreach.kernels")
@@ -98,41 +90,6 @@ _F64 = np.dtype(np.float64)
 
 
 _MODE_KEY = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}
-
-
-class _FrameIntake:
-    """The loop's :class:`~coreach.loop.clock.Intake`: frames from the object source's
-    descriptor into the tracker while the clock waits."""
-
-    def __init__(self, loop: ControlLoop, fd: int, margin_s: float) -> None:
-        self._loop = loop
-        self._fd = fd
-        self._floor = margin_s
-        self.cost_s = 0.0
-
-    @property
-    def margin_s(self) -> float:
-        return max(self._floor, INTAKE_MARGIN_FACTOR * self.cost_s)
-
-    def fileno(self) -> int:
-        return self._fd
-
-    def take(self) -> None:
-        loop = self._loop
-        clock = loop.clock
-        t0 = clock.now()
-        samples = loop.objects.poll(t0)
-        if samples:
-            loop.frames_between_ticks += len(samples)
-            loop._fresh_between = loop.estimation.feed(samples) or loop._fresh_between
-        dt = clock.now() - t0
-        loop._intake.append(dt)
-        # The estimate follows a dearer intake at once; it decays per tick (decay()).
-        self.cost_s = max(dt, self.cost_s)
-
-    def decay(self) -> None:
-        """Once a tick: the cost estimate decays (:data:`INTAKE_COST_DECAY`)."""
-        self.cost_s *= INTAKE_COST_DECAY
 
 
 class ControlLoop:
@@ -195,7 +152,7 @@ class ControlLoop:
         self._fresh_between = False
         self.frames_between_ticks = 0
         self.frames_at_tick = 0
-        self._intake = array.array("d")
+        self._frame_intake: FrameIntake | None = None
         # Preallocation-free float buffers (no garbage-collected objects per tick).
         self._compute = array.array("d")
         self._latency = array.array("d")
@@ -481,7 +438,15 @@ class ControlLoop:
             self.clock.close()
         return self.stats()
 
-    def _make_intake(self) -> _FrameIntake | None:
+    def take_frames(self) -> None:
+        """Poll the object source and feed the tracker now, between two ticks (the clock's
+        intake calls it while it waits); the next tick plans with what came."""
+        samples = self.objects.poll(self.clock.now())
+        if samples:
+            self.frames_between_ticks += len(samples)
+            self._fresh_between = self.estimation.feed(samples) or self._fresh_between
+
+    def _make_intake(self) -> FrameIntake | None:
         """The between-tick intake, if the clock waits in wall time and the source has a
         descriptor (``ObjectSource.fileno`` returning an int)."""
         margin = self.config.intake_margin_s
@@ -491,7 +456,8 @@ class ControlLoop:
         fd = fileno()
         if fd is None:
             return None
-        return _FrameIntake(self, int(fd), margin)
+        self._frame_intake = FrameIntake(self.take_frames, int(fd), margin, self.clock.now)
+        return self._frame_intake
 
     def stats(self) -> RunStats:
         """The statistics so far."""
@@ -513,6 +479,6 @@ class ControlLoop:
             searches_deferred=self.searches_deferred,
             frames_between_ticks=self.frames_between_ticks,
             frames_at_tick=self.frames_at_tick,
-            intake_us=percentiles_us(self._intake) if self._intake else None,
+            intake_us=percentiles_us(intake.durations) if (intake := self._frame_intake) is not None and intake.durations else None,
         )
 

@@ -36,7 +36,7 @@ class ExitReason(enum.Enum):
 INTAKE_MARGIN_S = 6e-4
 """The between-tick intake's margin [s] when it is asked for (``LoopConfig.intake_margin_s``):
 an intake starts only with at least this long left before the next tick (or
-:data:`~coreach.loop.control_loop.INTAKE_MARGIN_FACTOR` times its measured cost, if longer)."""
+:data:`~coreach.loop.intake.INTAKE_MARGIN_FACTOR` times its measured cost, if longer)."""
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ class LoopConfig:
             before the planner starts, always runs at once.
         intake_margin_s: Frames are taken in between ticks (on a :class:`~coreach.loop.clock.FixedRateClock`, from a
             source with a descriptor) only with at least this long [s] left before the next
-            tick, or :data:`~coreach.loop.control_loop.INTAKE_MARGIN_FACTOR` times the intake's measured cost if longer;
+            tick, or :data:`~coreach.loop.intake.INTAKE_MARGIN_FACTOR` times the intake's measured cost if longer;
             None (the default): the tick polls them. :data:`INTAKE_MARGIN_S` is the margin
             measured for it; in the quiet two-process A/B of docs/live.md ("Motion capture
             taken in between ticks") the intake tripled the loop's deadline misses, so it is off
