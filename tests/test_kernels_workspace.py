@@ -33,31 +33,6 @@ def test_mixture_log_likelihood_equals_logsumexp(seed: int) -> None:
     assert np.allclose(out, logsumexp(W @ quadratic_features(far), axis=0), rtol=1e-13)
 
 
-@pytest.mark.parametrize("seed", RNG_SEEDS)
-def test_reaching_points_equal_rotated_offsets(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    q = rng.normal(size=(9, 4)) * rng.uniform(0.5, 2.0)  # not unit: the homogeneous form
-    p, offsets = rng.normal(size=(9, 3)), rng.normal(size=(4, 3))
-    out = np.empty((9, 4, 3))
-    kernels.reaching_points(q, p, offsets, out)
-    norm2 = np.einsum("ki,ki->k", q, q)[:, None, None]
-    ref = p[:, None, :] + norm2 * np.einsum("kab,ib->kia", quat_to_matrix(quat_normalize(q)), offsets)
-    assert np.allclose(out, ref, rtol=1e-13, atol=1e-13)
-
-
-@pytest.mark.parametrize("seed", RNG_SEEDS)
-def test_own_points_in_time_equals_travel_bound(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    m, n = 50, 1 + seed % 3
-    t = np.sort(rng.uniform(0.0, 1.0, m))
-    x, p_ee, inv_speed = rng.normal(size=(m, n + 1, 3)) * 0.5, rng.normal(size=(n, 3)) * 0.5, rng.uniform(0.3, 1.0, n)
-    out = np.empty(m, dtype=np.bool_)
-    kernels.own_points_in_time(t, x, p_ee, inv_speed, 0.05, out)
-    travel = np.linalg.norm(x[:, :n] - p_ee, axis=2) * inv_speed
-    ref = ((t - 0.05)[:, None] - travel >= 0.0).all(axis=1)
-    assert np.array_equal(out, ref)
-
-
 # Twin of the intercept-search kernels: every frame, every assignment, brute force in numpy.
 def _search_case(seed: int, m: int = 120, n: int = 2, r: int = 3, k: int = 4) -> dict:
     """Random object frames (m), n arms, r reaching points, every injective assignment, and

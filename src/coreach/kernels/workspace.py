@@ -21,7 +21,7 @@ __all__ = [
     "replan_fault", "mixture_log_likelihood", "mixture_at", "path_fault", "first_feasible_frame", "time_uniform_frames",
     "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame", "intercept_pose",
     "segment_projections", "intercept_at_frame", "search_intercept", "SEARCH_NONE", "SEARCH_EARLIEST",
-    "SEARCH_NEAREST_PREVIOUS", "reaching_points", "own_points_in_time", "replan_intercept", "REPLAN_PREVIOUS",
+    "SEARCH_NEAREST_PREVIOUS", "replan_intercept", "REPLAN_PREVIOUS",
     "REPLAN_BEST_SCORE", "REPLAN_NEAREST_NOW",
 ]
 
@@ -152,7 +152,7 @@ def replan_fault(
 @numba.njit(cache=True)
 def _rotation_form(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-def]
     """``|q|^2 R(q)`` (9 entries, row-major), the rotation matrix of a unit quaternion as the
-    homogeneous quadratic form :func:`reaching_points` uses."""
+    homogeneous quadratic form (equal to it for a unit ``q``)."""
     return (
         w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y),
         2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x),
@@ -519,48 +519,6 @@ def segment_projections(
 
 
 @numba.njit(cache=True)
-def reaching_points(q: np.ndarray, p: np.ndarray, p_in_object: np.ndarray, out: np.ndarray) -> None:
-    """World reaching points ``out[k, i] = p[k] + R(q[k]) p_in_object[i]`` (m, r, 3) [m].
-
-    ``R(q)`` is the homogeneous quadratic form of the rotation matrix (equal to it for unit
-    ``q``), as :func:`coreach.so3.quat_to_matrix` of a normalised ``q`` scaled by ``|q|^2``.
-    """
-    for k in range(q.shape[0]):
-        w, x, y, z = q[k, 0], q[k, 1], q[k, 2], q[k, 3]
-        r00, r01, r02 = w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)
-        r10, r11, r12 = 2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)
-        r20, r21, r22 = 2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z
-        for i in range(p_in_object.shape[0]):
-            a, b, c = p_in_object[i, 0], p_in_object[i, 1], p_in_object[i, 2]
-            out[k, i, 0] = p[k, 0] + r00 * a + r01 * b + r02 * c
-            out[k, i, 1] = p[k, 1] + r10 * a + r11 * b + r12 * c
-            out[k, i, 2] = p[k, 2] + r20 * a + r21 * b + r22 * c
-
-
-@numba.njit(cache=True)
-def own_points_in_time(
-    t: np.ndarray, x: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray, t_ready: float, out: np.ndarray
-) -> None:
-    """Whether every arm ``j`` reaches its own reaching point ``x[k, j]`` by ``t[k]`` (m,).
-
-    Arm ``j`` leaves at ``t_ready`` [s] and travels the straight line at its top speed
-    (``inv_speed[j]`` [s/m]): frame ``k`` is in time when ``t[k] - t_ready >= |x[k, j] - p_ee[j]|
-    inv_speed[j]`` for every arm.
-    """
-    n = p_ee.shape[0]
-    for k in range(t.shape[0]):
-        ok = True
-        for j in range(n):
-            dx = x[k, j, 0] - p_ee[j, 0]
-            dy = x[k, j, 1] - p_ee[j, 1]
-            dz = x[k, j, 2] - p_ee[j, 2]
-            if (t[k] - t_ready) - math.sqrt(dx * dx + dy * dy + dz * dz) * inv_speed[j] < 0.0:
-                ok = False
-                break
-        out[k] = ok
-
-
-@numba.njit(cache=True)
 def intercept_at_frame(
     k: int, t: np.ndarray, p: np.ndarray, q: np.ndarray, refine: bool, p_near: np.ndarray, now: float,
     reaction_time: float, min_score: float, assignment: np.ndarray, p_reach: np.ndarray, q_reach: np.ndarray,
@@ -776,9 +734,6 @@ def warm_up() -> None:
     out = np.empty(4)
     for view in (points, np.zeros((4, 2, 3))[:, 0]):  # contiguous and strided point arrays
         mixture_log_likelihood(view, np.zeros((3, 10)), out)
-    x = np.empty((4, 2, 3))
-    reaching_points(np.tile([1.0, 0.0, 0.0, 0.0], (4, 1)), points, points[:2], x)
-    own_points_in_time(np.zeros(4), x, points[:2], np.ones(2), 0.0, np.empty(4, dtype=np.bool_))
     n, m = 2, 5
     t = np.linspace(0.0, 1.0, m)
     p = np.zeros((m, 3))
