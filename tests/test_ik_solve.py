@@ -452,6 +452,32 @@ def test_prepared_ik_does_no_set_up_in_its_solves_and_gives_the_same_commands(
         prepared.prepare(0.0)
 
 
+def test_the_ik_runs_the_kernels_warm_up_compiled(cfg: CellConfig) -> None:
+    """No kernel specialisation beyond kernels.warm_up's in a solve (MuJoCo's int32 addresses
+    made joint_step's first call in a process load a second one from numba's cache, ~5 ms CPU):
+    a run with no dry run before its clock pays nothing in its first solve."""
+    from coreach import kernels
+
+    kernels.warm_up()
+    before = {
+        name: len(kernel.signatures)
+        for name in dir(kernels)
+        if isinstance(getattr(kernel := getattr(kernels, name), "signatures", None), list)
+    }
+    ik = MultiArmIK(cfg)
+    ik.prepare(DT)
+    sequence = list(_approach_sequence(ik, cfg, 300, 0))
+    ik.solve(cfg.q_home, *sequence[0], DT)
+    assert ik.collision_limit is not None
+    ticks_with_rows = 0
+    for p, quat in sequence[1:]:
+        ik.solve_chained(p, quat, DT)
+        ticks_with_rows += ik.collision_limit.active_pairs.size > 0
+    assert ticks_with_rows > 20  # the collision rows' kernels took part
+    grown = [name for name, n in before.items() if len(getattr(kernels, name).signatures) > n]
+    assert grown == []
+
+
 def test_solve_chained_needs_a_previous_call(cfg: CellConfig) -> None:
     ik = MultiArmIK(cfg)
     _, quat = ik.fk(cfg.q_home)

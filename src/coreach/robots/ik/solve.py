@@ -108,8 +108,11 @@ class MultiArmIK:
         model = self.kin.model
         self.model = model
         self.n_arms = cell_config.n_arms
-        self._qadr = self.kin.qpos_adr
-        self._dadr = self.kin.dof_adr
+        # int64, the index type the kernels are compiled for by coreach.kernels.warm_up (the
+        # cell's addresses are MuJoCo's int32: a second specialisation of kernels.joint_step,
+        # loaded from numba's cache in the first solve of a process, 5-15 ms).
+        self._qadr = self.kin.qpos_adr.astype(np.int64)
+        self._dadr = self.kin.dof_adr.astype(np.int64)
         # The same addresses as slices where consecutive (the kinematic model: arms only).
         self._qpos = address_block(self._qadr)
         self._qvel = address_block(self._dadr)
@@ -307,10 +310,12 @@ class MultiArmIK:
         """
         t0 = time.perf_counter()
         q_in = np.asarray(q_current, dtype=np.float64)
-        if q_in.size != self._qadr.size or not np.all(np.isfinite(q_in)):
+        # The arrays' own all() and clip(): np.all's and np.clip's dispatch layers cost ~10 us
+        # each in a run's first planning tick (their code cold), for the same numbers.
+        if q_in.size != self._qadr.size or not np.isfinite(q_in).all():
             raise ConfigurationError("q_current", q_in, f"finite joint angles {self._shape}")
         self._check_dt(dt)
-        q = np.clip(q_in.reshape(self._shape), self._lower, self._upper)
+        q = q_in.reshape(self._shape).clip(self._lower, self._upper)
         qd_prev = None
         if self.acceleration_limit is not None and self.mode is IKMode.TRACK:
             if qd_current is not None:
