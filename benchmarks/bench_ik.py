@@ -1,6 +1,6 @@
 """Cost of one IK tick (``MultiArmIK.solve_chained``), two arms of the default cell.
 
-Usage: python benchmarks/bench_ik.py [--json] [--ticks N] [--rounds R] [--old PATH] [--per-tick]
+Usage: python benchmarks/bench_ik.py [--json] [--ticks N] [--rounds R] [--old PATH] [--per-tick | --first]
 
 The workload is a fixed, seeded sequence of end-effector targets: a smooth joint-space sweep of
 both arms (reachable targets, moving), then both hands driven towards one shared point between
@@ -19,6 +19,13 @@ peers, a bare ``mj_step`` of the simulated cell and the IK model's ``mj_kinemati
 ``mj_comPos`` (what ``mink.Configuration.update`` runs), so that each implementation's tick is
 also given in those units (``*_over_mj_step``, ``*_over_fk``). It also checks that every
 implementation ends each round at the same command, to the bit.
+
+``--first`` times the first solve of a run instead: per round a new IK (its ``prepare(dt)``
+called when it has one, as the planning stage does before the clock starts), its first
+``solve`` from joint angles near home (the measured angles of a run's first planning tick), the
+same solve repeated at once, and the chained solves after it, thread CPU each, alternated
+between the implementations round by round; ``first_over_chained`` is the first solve in units
+of the chained solve of the same process.
 
 ``--old PATH`` also times another implementation (a file or a package directory defining
 ``IKConfig`` and ``MultiArmIK`` with the same interface, e.g. a copy of an earlier
@@ -155,6 +162,42 @@ def _per_tick(modules: dict[str, ModuleType], cfg: CellConfig, targets, rounds: 
     return out
 
 
+def _first(modules: dict[str, ModuleType], cfg: CellConfig, targets, rounds: int) -> dict:
+    """Thread CPU time [us] of a new IK's first solve, of that solve repeated at once, and of
+    the chained solves after it (medians over the rounds), per implementation."""
+    first: dict[str, list[int]] = {name: [] for name in modules}
+    again: dict[str, list[int]] = {name: [] for name in modules}
+    chained: dict[str, list[int]] = {name: [] for name in modules}
+    rng = np.random.default_rng(1)
+    for r in range(rounds):
+        q = cfg.q_home + rng.uniform(-0.02, 0.02, size=cfg.q_home.shape)
+        order = list(modules) if r % 2 == 0 else list(modules)[::-1]
+        for name in order:
+            module = modules[name]
+            ik = module.MultiArmIK(cfg, module.IKConfig(**OPTIONS))
+            prepare = getattr(ik, "prepare", None)
+            if prepare is not None:
+                prepare(DT)
+            for times in (first[name], again[name]):
+                t0 = time.thread_time_ns()
+                ik.solve(q, *targets[0], DT)
+                times.append(time.thread_time_ns() - t0)
+            for p, quat in targets[1:21]:
+                t0 = time.thread_time_ns()
+                ik.solve_chained(p, quat, DT)
+                chained[name].append(time.thread_time_ns() - t0)
+    out: dict = {}
+    for name in modules:
+        f, a, c = (float(np.median(x)) / 1e3 for x in (first[name], again[name], chained[name]))
+        out[name] = {
+            "first_cpu_us": f,
+            "first_repeated_cpu_us": a,
+            "chained_cpu_us": c,
+            "first_over_chained": f / c,
+        }
+    return out
+
+
 def _physics_peer(cfg: CellConfig, n: int = 3000) -> float:
     cell = Cell.build(cfg)
     data = mujoco.MjData(cell.model)
@@ -176,6 +219,9 @@ def main() -> int:
     parser.add_argument(
         "--per-tick", action="store_true", help="alternate the implementations tick by tick"
     )
+    parser.add_argument(
+        "--first", action="store_true", help="time a new IK's first solve (see the module)"
+    )
     args = parser.parse_args()
     import coreach.robots.ik as current
 
@@ -185,6 +231,27 @@ def main() -> int:
         label = "old" if k == 0 else f"old{k + 1}"
         modules[label] = _load(path, f"coreach_ik_under_test_{k}")
     targets = _targets(current, cfg, args.ticks)
+    if args.first:
+        result = _first(modules, cfg, targets, max(args.rounds, 20))
+        result.update(cpu=cpu_model(), load_average=list(os.getloadavg()))
+        for name in modules:
+            if name != "current":
+                result[f"current_over_{name}_first_cpu"] = (
+                    result["current"]["first_cpu_us"] / result[name]["first_cpu_us"]
+                )
+        if args.json:
+            print(json.dumps(result, indent=2))
+        else:
+            print(f"CPU: {result['cpu']}; load average {result['load_average'][0]:.2f}")
+            for name in modules:
+                r = result[name]
+                print(f"  {name:8s} first solve {r['first_cpu_us']:6.1f} us CPU (repeated at once "
+                      f"{r['first_repeated_cpu_us']:.1f}), chained {r['chained_cpu_us']:.1f}: "
+                      f"first / chained {r['first_over_chained']:.2f}")
+            for key in result:
+                if key.startswith("current_over_"):
+                    print(f"  {key}: {result[key]:.3f}")
+        return 0
     if args.per_tick:
         result = _per_tick(modules, cfg, targets, args.rounds)
         result.update(cpu=cpu_model(), load_average=list(os.getloadavg()), ticks=args.ticks)
