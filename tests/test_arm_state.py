@@ -389,3 +389,30 @@ def test_a_push_still_drags_the_vo_and_the_other_arm_under_a_lag_excess():
     # And as much as with the lag set right (the push is across the motion: not hidden).
     _, vo_right, _ = _closed_loop(0.0, 0.1, ticks=250, push=push)
     assert vo[-1, 2] - vo_free[-1, 2] == pytest.approx(vo_right[-1, 2] - vo_free[-1, 2], rel=0.05)
+
+
+def test_a_lag_set_too_long_keeps_an_arm_turning_in_place_bounded():
+    """The orientation has the same excess feedback (an object spinning at 3 rad/s about the
+    axis through its reaching points: the hands turn in place, no position path to tell the lag
+    by): 50 ms / 0.05 s reached 386 rad/s, 80 ms diverged. Its own supported lag keeps it at the
+    planner's own 3.4 rad/s."""
+    from coreach.harness import ConstantVelocityObject, KinematicArms
+    from coreach.planner import Planner, PlannerConfig
+
+    planner = Planner(PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])))
+    obj = ConstantVelocityObject([0.7, 0.0, 0.7], [0.0, 0.0, 0.0], angular_velocity=[0.0, 3.0, 0.0])
+    spins = []
+    for lag_hat in (0.0, 0.08):
+        arms = KinematicArms(position=np.array([[0.7, 0.3, 0.7], [0.7, -0.3, 0.7]]), orientation=np.tile([1.0, 0, 0, 0], (2, 1)))
+        est = LagAwareArmState(lag_hat, 0.05)
+        planner.reset(obj.state(0.0), arms.position, arms.orientation, [0.7, 0.0, 0.7], [1.0, 0.0, 0.0, 0.0])
+        inp = planner.make_input()
+        spin = 0.0
+        for k in range(500):
+            inp.set(obj.state(k * DT), *est(arms.position, arms.orientation, arms.velocity, arms.angular_velocity, DT))
+            out = planner.update(inp, DT)
+            arms.track(out, DT)
+            est.commanded(out.position_next, out.orientation_next, DT)
+            spin = max(spin, float(np.abs(arms.angular_velocity).max()))
+        spins.append(spin)
+    assert spins[1] == pytest.approx(spins[0], rel=1e-6) and spins[0] < 4.0

@@ -92,6 +92,52 @@ def test_supported_lag_equals_its_twin_and_finds_a_shorter_lag():
             assert got[0] == pytest.approx(0.0027, abs=1e-12) and got[1] == pytest.approx(0.0, abs=1e-15)
 
 
+def supported_rotation_lag_ref(times, Q, order, t, lag, q_m, q_e):
+    """The nearest orientation of the path [q_e at t - lag, the recorded commands after it,
+    newest first], each segment linearised in the rotation vector of its older end."""
+    after = [i for i in order if times[i] > t - lag][::-1]
+    lags = np.full(q_m.shape[0], lag)
+    if not lag > 0.0:
+        return lags
+    for j in range(q_m.shape[0]):
+        qs = [Q[i, j] for i in after] + [q_e[j]]
+        tms = [times[i] for i in after] + [t - lag]
+        best = np.sum(so3.quat_log(so3.quat_multiply(q_m[j], so3.quat_conjugate(q_e[j]))) ** 2)
+        if not np.isfinite(best):
+            continue
+        dists, params = [], []
+        for k in range(len(qs) - 1):
+            qb, qa, tb, ta = qs[k], qs[k + 1], tms[k], tms[k + 1]
+            d = so3.quat_log(so3.quat_multiply(qb, so3.quat_conjugate(qa)))
+            e = so3.quat_log(so3.quat_multiply(q_m[j], so3.quat_conjugate(qa)))
+            u = float(np.clip(e @ d / (d @ d), 0.0, 1.0)) if d @ d > 0.0 else 0.0
+            dists.append(float(np.sum((e - u * d) ** 2)))
+            params.append(t - (ta + u * (tb - ta)))
+        if dists and min(dists) < best:
+            lags[j] = params[int(np.argmin(dists))]
+    return lags
+
+
+def test_supported_rotation_lag_equals_its_twin_and_finds_a_shorter_lag():
+    rng = np.random.default_rng(19)
+    times, P, Q, V, W, start, count, order = _ring(rng, n=5)
+    n, t = 5, 0.01
+    for lag in (0.0, 0.0031, 0.006, 0.5):
+        q_e = lagged_command_ref(times, P, Q, V, W, order, t - lag)[1]
+        q_m = so3.quat_multiply(so3.quat_exp(rng.normal(scale=0.2, size=(n, 3))), q_e)
+        q_m[0] = lagged_command_ref(times, P, Q, V, W, order, t - 0.0027)[1][0]  # on the path
+        q_m[1] = -Q[order[-1], 1]  # the latest command, on the other sign
+        q_m[3] = np.nan
+        got = np.empty(n)
+        kernels.supported_rotation_lag(times, Q, start, count, t, lag, q_m, q_e, got)
+        want = supported_rotation_lag_ref(times, Q, order, t, lag, q_m, q_e)
+        assert np.allclose(got, want, atol=1e-15, rtol=0)
+        assert got[3] == lag and np.all((got >= 0.0) & (got <= lag))
+        if lag > 0.0027:
+            # Linearised in each segment: exact at its ends, to second order in between.
+            assert got[0] == pytest.approx(0.0027, abs=2e-5) and got[1] == pytest.approx(0.0, abs=1e-9)
+
+
 def lag_fit_terms_ref(dev, v, lag, min_speed2, gate2):
     s2 = np.einsum("ij,ij->i", v, v)
     along = np.einsum("ij,ij->i", dev, v)
@@ -153,10 +199,13 @@ def lag_aware_tick_ref(times, P, Q, V, W, order, t, dt, m, a, fit, online, forge
     last = order[-1]
     latest = (P[last], Q[last], V[last], W[last])
     p, q, v, w, dev = lag_aware_state_ref(m, e, latest, a)
-    lags = supported_lag_ref(times, P, order, t, fit[kernels.FIT_LAG], m[0], e[0])
-    for j in np.flatnonzero(lags != fit[kernels.FIT_LAG]):
-        e_j = lagged_command_ref(times, P, Q, V, W, order, t - lags[j])
-        row = lag_aware_state_ref(m, e_j, latest, a)
+    lag = fit[kernels.FIT_LAG]
+    lags = supported_lag_ref(times, P, order, t, lag, m[0], e[0])
+    lags_q = supported_rotation_lag_ref(times, Q, order, t, lag, m[1], e[1])
+    for j in np.flatnonzero((lags != lag) | (lags_q != lag)):
+        e_p = lagged_command_ref(times, P, Q, V, W, order, t - lags[j])
+        e_q = lagged_command_ref(times, P, Q, V, W, order, t - lags_q[j])
+        row = lag_aware_state_ref(m, (e_p[0], e_q[1], e_p[2], e_q[3]), latest, a)
         p[j], q[j], v[j], w[j] = row[0][j], row[1][j], row[2][j], row[3][j]
     if online:
         fit[1:] *= forget

@@ -152,7 +152,9 @@ class LagAwareArmState(ArmStateEstimator):
 
     The lag is an upper bound per arm and tick: an arm whose measured position is nearer a
     command of the last ``lag_s`` than the one of ``lag_s`` ago is compared with the nearest
-    (:func:`coreach.kernels.supported_lag`; pose and velocities of the same command). A servo
+    (:func:`coreach.kernels.supported_lag` for the position and linear velocity,
+    :func:`coreach.kernels.supported_rotation_lag` for the orientation and angular velocity, so
+    that a hand turning in place is covered too). A servo
     cannot be ahead of its latest command, so that arm lags less, and a lag set longer than the
     servo's behaves as the servo's own; without this the excess fed the planner its own motion
     as a push along it, a positive feedback through Eq. 1' that diverged once ``(lag_s - lag) /

@@ -20,7 +20,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["lagged_command", "lag_aware_state", "supported_lag", "lag_fit_terms", "lag_aware_tick", "record_command", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
+__all__ = ["lagged_command", "lag_aware_state", "supported_lag", "supported_rotation_lag", "lag_fit_terms", "lag_aware_tick", "record_command", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
 
 #: Entries of the online fit's state (4,): the lag in use [s], the decaying sums of the per-tick
 #: lag estimates times their weights ``|v|^2`` [s m^2/s^2] and of the weights [m^2/s^2], and the
@@ -188,6 +188,52 @@ def supported_lag(
 
 
 @numba.njit(cache=True)
+def supported_rotation_lag(
+    times: np.ndarray, Q: np.ndarray, start: int, count: int, t: float, lag: float,
+    q_m: np.ndarray, q_e: np.ndarray, lags: np.ndarray,
+) -> None:
+    """:func:`supported_lag` for the orientation: per arm, the lag in ``[0, lag]`` [s] whose
+    commanded orientation is nearest the measured ``q_m`` (n, 4), the path from ``q_e`` to the
+    latest command searched newest first, each segment ``exp(u d) q_A`` (``d = log(q_B
+    conj(q_A))``) against the measurement's rotation vector ``e = log(q_m conj(q_A))``, linearised:
+    ``u = <e, d> / |d|^2`` clipped to [0, 1], distance ``|e - u d|`` [rad]; ``lag`` unless a point
+    is strictly nearer than ``q_e``. An arm turning in place has no position path to tell its
+    lag by, and the excess fed back its own rotation in the same way (diverging at ~0.5 of the
+    time constant)."""
+    cap = times.shape[0]
+    newest = (start + count - 1) % cap
+    t_window = t - lag
+    for j in range(q_m.shape[0]):
+        mw, mx, my, mz = q_m[j, 0], q_m[j, 1], q_m[j, 2], q_m[j, 3]
+        ex, ey, ez = _qlog(*_qmul(mw, mx, my, mz, q_e[j, 0], -q_e[j, 1], -q_e[j, 2], -q_e[j, 3]))
+        best = ex * ex + ey * ey + ez * ez
+        lags[j] = lag
+        if not (lag > 0.0) or not math.isfinite(best):
+            continue
+        bw, bx, by, bz, tb = Q[newest, j, 0], Q[newest, j, 1], Q[newest, j, 2], Q[newest, j, 3], times[newest]
+        for k in range(count - 1, 0, -1):
+            i = (start + k - 1) % cap
+            aw, ax, ay, az, ta = Q[i, j, 0], Q[i, j, 1], Q[i, j, 2], Q[i, j, 3], times[i]
+            last = ta <= t_window
+            if last:
+                aw, ax, ay, az, ta = q_e[j, 0], q_e[j, 1], q_e[j, 2], q_e[j, 3], t_window
+            dx, dy, dz = _qlog(*_qmul(bw, bx, by, bz, aw, -ax, -ay, -az))
+            ex, ey, ez = _qlog(*_qmul(mw, mx, my, mz, aw, -ax, -ay, -az))
+            den = dx * dx + dy * dy + dz * dz
+            u = 0.0
+            if den > 0.0:
+                u = min(max((ex * dx + ey * dy + ez * dz) / den, 0.0), 1.0)
+            rx, ry, rz = ex - u * dx, ey - u * dy, ez - u * dz
+            dist = rx * rx + ry * ry + rz * rz
+            if dist < best:
+                best = dist
+                lags[j] = t - (ta + u * (tb - ta))
+            if last:
+                break
+            bw, bx, by, bz, tb = aw, ax, ay, az, ta
+
+
+@numba.njit(cache=True)
 def lag_fit_terms(dev_p: np.ndarray, v_e: np.ndarray, lag: float, min_speed2: float, gate2: float):  # type: ignore[no-untyped-def]
     """One tick's terms of the online lag fit: ``(sum(lag |v|^2 - <dev, v>), sum(|v|^2), used)``
     over the arms whose expected speed squared exceeds ``min_speed2`` [m^2/s^2] and whose
@@ -221,7 +267,8 @@ def lag_aware_tick(
     targeted ``t - fit[FIT_LAG]`` (:func:`lagged_command`), the latest command corrected by the
     fraction ``a`` of the measurement's deviation from it (:func:`lag_aware_state`, written to
     ``p, q, v, w``), for an arm measured nearer a later command the same from the command of
-    the lag it supports (:func:`supported_lag`), and, when ``online``, the fit's update: its sums decay by ``forget``
+    the lag it supports (:func:`supported_lag` for ``p, v``, :func:`supported_rotation_lag` for
+    ``q, w``), and, when ``online``, the fit's update: its sums decay by ``forget``
     (``exp(-dt / window)``), a tick with used arms (:func:`lag_fit_terms`, at the lag in use)
     adds its terms and ``dt`` [s], and the lag becomes ``sum_lag / sum_weight`` clipped to
     ``[0, max_lag]`` once the sums cover 0.02 s. ``count`` >= 1; the latest command is the
@@ -235,12 +282,21 @@ def lag_aware_tick(
     # An arm measured nearer a later command than the one of one lag ago is compared with the
     # command of the lag it supports (supported_lag); the fit below keeps the deviation at the
     # lag in use, which is what it estimates from.
-    lags = np.empty(n)
+    # The position (p, v) and the orientation (q, w) each from the command of their own lag.
+    lags, lags_q = np.empty(n), np.empty(n)
     supported_lag(times, P, start, count, t, lag, p_m, p_e, lags)
+    supported_rotation_lag(times, Q, start, count, t, lag, q_m, q_e, lags_q)
     for j in range(n):
-        if lags[j] != lag:
-            p1, q1, v1, w1 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
-            lagged_command(times, P, Q, V, W, start, count, t - lags[j], p1, q1, v1, w1)
+        if lags[j] != lag or lags_q[j] != lag:
+            p1, q1, v1, w1 = p_e.copy(), q_e.copy(), v_e.copy(), w_e.copy()
+            if lags[j] != lag:
+                p2, q2, v2, w2 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+                lagged_command(times, P, Q, V, W, start, count, t - lags[j], p2, q2, v2, w2)
+                p1[j], v1[j] = p2[j], v2[j]
+            if lags_q[j] != lag:
+                p2, q2, v2, w2 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+                lagged_command(times, P, Q, V, W, start, count, t - lags_q[j], p2, q2, v2, w2)
+                q1[j], w1[j] = q2[j], w2[j]
             lag_aware_state(
                 p_m[j:j + 1], q_m[j:j + 1], v_m[j:j + 1], w_m[j:j + 1], p1[j:j + 1], q1[j:j + 1], v1[j:j + 1],
                 w1[j:j + 1], P[k][j:j + 1], Q[k][j:j + 1], V[k][j:j + 1], W[k][j:j + 1], a, p[j:j + 1], q[j:j + 1],
@@ -317,6 +373,7 @@ def warm_up() -> None:
     lag_aware_state(p, q, v, w, p, q, v, w, p, q, v, w, 0.5, np.empty((n, 3)), np.empty((n, 4)),
                     np.empty((n, 3)), np.empty((n, 3)), dev)
     supported_lag(times, P, 0, cap, 1.5, 0.01, p, p, np.empty(n))
+    supported_rotation_lag(times, Q, 0, cap, 1.5, 0.01, q, q, np.empty(n))
     lag_fit_terms(dev, v, 0.01, 0.0025, 2.5e-5)
     fit = np.zeros(4)
     lag_aware_tick(times, P, Q, V, W, 0, cap, 1.5, 0.002, p, q, v, w, 0.5, fit, True, 0.998, 0.2, 0.0025, 2.5e-5,
