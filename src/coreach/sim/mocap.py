@@ -153,12 +153,14 @@ class MotionCapture:
         self.frames_captured += 1
         # The draws happen for every frame, dropped or not, so a seed gives the same noise
         # sequence whatever the occlusions: position then orientation, one call (the same
-        # numbers as two calls of three).
-        noise = self._rng.normal(0.0, 1.0, 6)
+        # numbers as two calls of three). standard_normal and random are normal(0, 1) and
+        # uniform(0, 1) to the bit (numpy computes those as loc + scale x and low + range x),
+        # through cheaper calls.
+        noise = self._rng.standard_normal(6)
         if tf < self._occluded_until:
             self.frames_dropped += 1
             return
-        if self._rng.uniform() < cfg.dropout_probability:
+        if self._rng.random() < cfg.dropout_probability:
             self._occluded_until = tf + self._rng.uniform(*cfg.dropout_duration_s)
             self.frames_dropped += 1
             return
