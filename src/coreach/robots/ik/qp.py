@@ -437,7 +437,9 @@ class TickQP:
         self, limit: mink.Limit, configuration: mink.Configuration, dt: float
     ) -> tuple[Array, Array, Array, Array]:
         """``(lower, upper, G, h)`` of a constant limit: its bounds (nv,) and other rows."""
-        cached = self._constant_cache.setdefault(id(limit), {})
+        cached = self._constant_cache.get(id(limit))
+        if cached is None:
+            cached = self._constant_cache[id(limit)] = {}
         entry = cached.get(dt)
         if entry is not None:
             return entry
