@@ -109,19 +109,19 @@ class MotionCapture:
         """
         self.observe_pose(
             t,
-            [*np.asarray(position, dtype=np.float64).tolist(), *np.asarray(orientation, dtype=np.float64).tolist()],
+            np.concatenate((np.asarray(position, dtype=np.float64), np.asarray(orientation, dtype=np.float64))),
         )
 
-    def observe_pose(self, t: float, pose: Array | list[float]) -> None:
-        """Record the true pose at physics time ``t`` [s] given as ``pose`` (7,): position [m]
-        then orientation (w, x, y, z), a free joint's coordinates; captures every frame time in
-        (t_prev, t].
+    def observe_pose(self, t: float, pose: Array) -> None:
+        """Record the true pose at physics time ``t`` [s] given as ``pose``, a float array (7,):
+        position [m] then orientation (w, x, y, z), a free joint's coordinates; captures every
+        frame time in (t_prev, t].
 
         Called at every physics step, mostly between frames: such a step only keeps the pose as
         plain floats (the next frame interpolates from it); the blending is scalar arithmetic.
         """
         prev = self._prev
-        v = np.asarray(pose, dtype=np.float64).tolist()
+        v = pose.tolist()
         self._prev = (t, v)
         if prev is not None and self._next_frame * self._period > t + 1e-12:
             return
@@ -202,6 +202,9 @@ class SimObjectSource:
 
     def poll(self, now: float) -> list[ObjectSample]:
         """The frames delivered by ``now`` [s] (capture time, pose, delivery time), oldest first."""
+        if self.mocap.next_delivery_time > now + 1e-12:
+            # Most ticks: no frame due (deliver's own test).
+            return []
         out = [ObjectSample(s.time, s.position, s.orientation, s.delivered_at) for s in self.mocap.deliver(now)]
         self._frames += len(out)
         return out
