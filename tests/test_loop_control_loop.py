@@ -562,3 +562,54 @@ def test_a_late_ticks_planning_step_covers_whole_periods_exactly():
     # Without the rounding, 7 * 0.002 - 4 * 0.002 is 0.006000000000000001, not 3 * 0.002.
     assert set(late) == {3 * DT}
     _all_safe(robot.commands)
+
+
+def test_a_planner_that_raises_mid_reach_brakes_the_arms_to_rest_and_ends_the_run():
+    """The planner refusing its input (a diverged state beyond its bounds) is not a crash of
+    the loop: that tick already sends the first braking step, the next ones bring the arms to
+    rest within their limits, and the run ends with its own reason and count."""
+    from coreach.exceptions import InvalidInputError
+
+    robot, source = KinematicRobot(), FixtureSource()
+    loop = _loop(robot, source)
+    update = loop.planning.planner.update
+    calls = [0]
+
+    def failing_update(inp, dt):
+        calls[0] += 1
+        if calls[0] >= 40:
+            raise InvalidInputError("arm_velocity", 1e7, "magnitudes <= 1e6")
+        return update(inp, dt)
+
+    loop.planning.planner.update = failing_update
+    stats = loop.run(max_ticks=2000)
+    assert stats.exit_reason == "planning_fault" and stats.planning_faults == 1
+    modes = [c.mode for c in robot.commands]
+    first_stop = modes.index(CommandMode.STOP)
+    assert CommandMode.TRACK in modes[:first_stop] and set(modes[first_stop:]) == {CommandMode.STOP}
+    assert np.all(robot.commands[-1].qd == 0.0)  # at rest
+    # The stop decelerates from the last tracking set-point: its speeds fall, never jump.
+    moving = np.abs(robot.commands[first_stop - 1].qd).max()
+    assert moving > 0.0 and np.abs(robot.commands[first_stop].qd).max() <= moving
+    _all_safe(robot.commands)
+
+
+def test_an_intercept_search_that_raises_is_a_planning_fault_too():
+    from coreach.exceptions import InvalidInputError
+
+    robot, source = KinematicRobot(), FixtureSource()
+    loop = _loop(robot, source)  # a static object: no search of its own; one that raises
+    calls = [0]
+
+    def failing_replan(t, p_ee):
+        calls[0] += 1
+        if calls[0] >= 30:
+            raise InvalidInputError("p_object_in_world", 1e9, "a point within 100 m of the world origin")
+        return None
+
+    loop.estimation.replan = failing_replan
+    stats = loop.run(max_ticks=2000)
+    assert calls[0] == 30  # none after the fault: the arms brake, nothing is planned
+    assert stats.exit_reason == "planning_fault" and stats.planning_faults == 1
+    assert robot.commands[-1].mode is CommandMode.STOP and np.all(robot.commands[-1].qd == 0.0)
+    _all_safe(robot.commands)

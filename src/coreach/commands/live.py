@@ -25,7 +25,8 @@ rest within their limits, tracking resumes on fresh frames. Robot state older th
 SIGINT/SIGTERM: the arms are braked to rest (STOP commands), the logs closed, exit 0.
 
 exit status: 0 stopped by a signal or --duration, 2 bad argument, 3 robot state stale past
---robot-timeout (or none within --connect-timeout), 4 the robot reported a fault.
+--robot-timeout (or none within --connect-timeout), 4 the robot reported a fault, 5 a planning
+fault (the intercept search, the planner or the IK raised; the arms were braked to rest first).
 """
 
 

@@ -11,6 +11,8 @@ runs :class:`coreach.loop.ControlLoop`:
 - robot state stale for ``robot_timeout_s`` (or no first state within ``connect_timeout_s``):
   the loop has held (braked from its last set-point), reports, exit :data:`EXIT_ROBOT_TIMEOUT`;
   a robot reporting FAULT: exit :data:`EXIT_ROBOT_FAULT`;
+- the intercept search, the planner or the IK raising (a planning fault): the loop brakes the
+  arms to rest within their limits (STOP commands) and ends, exit :data:`EXIT_PLANNING_FAULT`;
 - motion capture older than ``max_object_age_s``: the loop brakes to a hold and resumes on fresh
   frames (the tracker predicts through shorter gaps).
 
@@ -48,6 +50,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_ROBOT_TIMEOUT",
     "EXIT_ROBOT_FAULT",
+    "EXIT_PLANNING_FAULT",
     "LiveOptions",
     "run_live",
     "run_lockstep",
@@ -60,6 +63,8 @@ EXIT_ROBOT_TIMEOUT = 3
 """Exit code: the robot state went stale (or never came) for the configured timeout."""
 EXIT_ROBOT_FAULT = 4
 """Exit code: the robot reported FAULT."""
+EXIT_PLANNING_FAULT = 5
+"""Exit code: a stage of the loop raised; the arms were braked to rest first."""
 
 
 @dataclass(frozen=True)
@@ -262,6 +267,8 @@ def run_live(
                 code = EXIT_ROBOT_TIMEOUT
             elif reason is ExitReason.ROBOT_FAULT:
                 code = EXIT_ROBOT_FAULT
+            elif reason is ExitReason.PLANNING_FAULT:
+                code = EXIT_PLANNING_FAULT
             last = loop.last_command
             summary["last_command_mode"] = last.mode.name if last is not None else None
             summary["final_command_at_rest"] = bool(

@@ -14,15 +14,18 @@ One tick (:meth:`ControlLoop.tick`):
      state: the robot keeps the last set-point);
    - ``HOLDING`` (:meth:`ControlLoop.hold_at`, e.g. once the hands hold an object): hold the
      given angles;
-   - ``BRAKING`` (stale data, a stop request, a robot fault): :meth:`CommandGuard.brake` from the
+   - ``BRAKING`` (stale data, a stop request, a robot fault, a planning fault: the intercept
+     search, the planner or the IK raising a coreach error): :meth:`CommandGuard.brake` from the
      last set-point to rest within the limits; tracking resumes when fresh object data returns
-     (stale object) or fresh robot states return (stale robot), not after a stop request;
+     (stale object) or fresh robot states return (stale robot), not after a stop request or a
+     planning fault;
 
 4. the :class:`CommandGuard` checks the command and the robot port sends it.
 
 :meth:`ControlLoop.run` repeats ticks on the clock until ``max_ticks``, the ``after_tick`` hook
-asks to stop, a stop request has brought the arms to rest, the robot reports ``FAULT``, or the
-robot state has been stale for ``robot_timeout_s``; it returns :class:`RunStats`.
+asks to stop, a stop request or a planning fault has brought the arms to rest, the robot
+reports ``FAULT``, or the robot state has been stale for ``robot_timeout_s``; it returns
+:class:`RunStats`.
 
 Between ticks, on a :class:`FixedRateClock` and with an object source that exposes a descriptor
 (the optional ``ObjectSource.fileno``), the loop takes in motion-capture frames while it waits:
@@ -45,7 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
-from coreach.exceptions import ConfigurationError
+from coreach.exceptions import ConfigurationError, CoreachError
 from coreach.loop.clock import Clock, FixedRateClock, percentiles_us
 from coreach.loop.estimation import EstimationStage
 from coreach.loop.intake import INTAKE_COST_DECAY, INTAKE_MARGIN_FACTOR, FrameIntake  # noqa: F401 (the constants' import path from before the split)
@@ -133,6 +136,9 @@ class ControlLoop:
         self._mode = LoopMode.WAITING
         self._hold_q: Array | None = None
         self._stop_requested = False
+        # Why the loop stops once the arms are at rest: a request, or a fault of its own stages.
+        self._stop_reason = ExitReason.STOP_REQUESTED
+        self.planning_faults = 0
         self._exit = ExitReason.RUNNING
         self._ticks = 0
         self._sequence = 0
@@ -251,13 +257,13 @@ class ControlLoop:
                 prof.flag(_stages.FRESH)
         ee: tuple[Array, Array, Array, Array] | None = None
         self._tick_ee = None
-        if state is not None and fresh and est.replan_due():
+        if state is not None and fresh and not self._stop_requested and est.replan_due():
             if cfg.search_after_send and self.planning.started:
                 # The frame's command first; the search after the next tick's send.
                 self._search_due_tick = self._ticks
             else:
                 ee = self._ee(state)
-                self._search(t, ee)
+                self._guarded_search(t, ee)
 
         object_stale = (
             cfg.max_object_age_s is not None and self.planning.started and est.object_age(t) > cfg.max_object_age_s
@@ -283,7 +289,7 @@ class ControlLoop:
             if prof is not None:
                 prof.mark(_stages.GUARD)
             if self._stop_requested and at_rest and self._exit is ExitReason.RUNNING:
-                self._exit = ExitReason.STOP_REQUESTED
+                self._exit = self._stop_reason
         else:
             if self._mode is LoopMode.BRAKING:
                 # Fresh data again: resume from the measured state.
@@ -291,7 +297,10 @@ class ControlLoop:
                 self.planning.resync()
                 self.guard.reset(state.q)
                 self._last_step_t = None
-            command = self._choose(t, state, obj, ee, fresh)
+            try:
+                command = self._choose(t, state, obj, ee, fresh)
+            except CoreachError as exc:
+                command = self._planning_fault(t, state, exc)
         if command is not None:
             self.robot.send_command(command)
             if fresh and command.mode is CommandMode.TRACK:
@@ -309,10 +318,10 @@ class ControlLoop:
         if prof is not None:
             prof.mark(_stages.AFTER_SEND)
         due = self._search_due_tick
-        if due is not None and state is not None:
+        if due is not None and state is not None and not self._stop_requested:
             if self._ticks - due >= MAX_SEARCH_DELAY_TICKS or self._search_fits():
                 self._search_due_tick = None
-                self._search(t, self._tick_ee if self._tick_ee is not None else self._ee(state))
+                self._guarded_search(t, self._tick_ee if self._tick_ee is not None else self._ee(state))
             elif self._ticks == due:
                 self.searches_deferred += 1
         self._tick_ee = None
@@ -382,9 +391,37 @@ class ControlLoop:
             prof.mark(_stages.GUARD)
         return command
 
+    def _guarded_search(self, t: float, ee: tuple[Array, Array, Array, Array]) -> None:
+        """:meth:`_search`; an error of the search or the planner ends the reach (below)."""
+        try:
+            self._search(t, ee)
+        except CoreachError as exc:
+            self._fault_stop(t, exc)
+
+    def _fault_stop(self, t: float, exc: CoreachError) -> None:
+        """A stage raised (the planner refusing a diverged state, the IK a bad input): no command
+        of that plan can be trusted any more. Brake to rest within the limits, then end the run
+        with :attr:`ExitReason.PLANNING_FAULT`; counted, logged once."""
+        self.planning_faults += 1
+        if not self._stop_requested:
+            _log.error("planning fault at t = %.3f s, braking to rest: %s", t, exc)
+            self._stop_requested = True
+            self._stop_reason = ExitReason.PLANNING_FAULT
+
+    def _planning_fault(self, t: float, state: RobotState, exc: CoreachError) -> JointCommand:
+        """This tick's command after a planning fault: the first braking step from the last
+        safe set-point (or the measured angles)."""
+        self._fault_stop(t, exc)
+        q_b, qd_b, _ = self.guard.brake(state.q)
+        self._mode = LoopMode.BRAKING
+        command = JointCommand(q_b, qd_b, None, t, self._next_seq(), CommandMode.STOP, self.estimation.latest_capture_time)
+        if self.profile is not None:
+            self.profile.mark(_stages.GUARD)
+        return command
+
     def _brake_cause(self, state: RobotState | None, object_stale: bool) -> str:
         if self._stop_requested:
-            return "stop requested"
+            return "planning fault" if self._stop_reason is ExitReason.PLANNING_FAULT else "stop requested"
         if self._exit is ExitReason.ROBOT_FAULT:
             return "robot fault"
         if state is None:
@@ -480,5 +517,6 @@ class ControlLoop:
             frames_between_ticks=self.frames_between_ticks,
             frames_at_tick=self.frames_at_tick,
             intake_us=percentiles_us(intake.durations) if (intake := self._frame_intake) is not None and intake.durations else None,
+            planning_faults=self.planning_faults,
         )
 

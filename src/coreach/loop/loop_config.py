@@ -31,6 +31,7 @@ class ExitReason(enum.Enum):
     STOP_REQUESTED = "stop_requested"  # request_stop(), arms at rest
     ROBOT_TIMEOUT = "robot_timeout"  # robot state stale for robot_timeout_s
     ROBOT_FAULT = "robot_fault"  # the robot reported FAULT
+    PLANNING_FAULT = "planning_fault"  # a stage raised (e.g. the planner refused its input); arms at rest
 
 
 INTAKE_MARGIN_S = 6e-4
@@ -114,6 +115,8 @@ class RunStats:
             the tracker before their tick). frames_at_tick: those polled at a tick's start.
         intake_us: Percentiles of one intake's wall time between ticks [us] (the poll, the
             decoding and the tracker's update).
+        planning_faults: Errors the intercept search, the planner or the IK raised (the first
+            one brakes the arms to rest and ends the run: ``planning_fault``).
     """
 
     exit_reason: str
@@ -133,6 +136,7 @@ class RunStats:
     frames_between_ticks: int = 0
     frames_at_tick: int = 0
     intake_us: dict[str, float | None] | None = None
+    planning_faults: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
