@@ -418,9 +418,11 @@ def test_lockstep_over_the_wire_equals_the_in_process_run(cell):
     # (LoopConfig.search_after_send; 1.7e-5 m without it): the loop over the wire subscribes
     # one frame late, so its searches (every 2nd frame) fall on the other frame of each pair,
     # and the search's later hand-off makes the throw a little more sensitive to that.
-    # Without the feed-forward on the wire the hands were 1 cm apart.
+    # 2.1e-4 m since the arm state compares each arm with the nearest command of the lag the
+    # data support (55514de, 9f02f56): which command is nearest turns on the last bits of
+    # those other frames. Without the feed-forward on the wire the hands were 1 cm apart.
     assert np.allclose(
-        wire["position_errors_m"], [a["position_error_m"] for a in ref["arms"]], atol=2e-4
+        wire["position_errors_m"], [a["position_error_m"] for a in ref["arms"]], atol=5e-4
     )
     assert stats["exit_reason"] == "stop_requested"
     assert stats["robot"]["malformed"] == 0 and stats["objects"]["frames"] > 200
