@@ -119,6 +119,12 @@ class PlanningStage:
             # The period's implicit-step matrices (Eq. 1', 3) now, before any clock starts, not
             # in the first tracking tick (~0.3 ms). The baselines' planners have none.
             prepare(self.dt)
+        prepare_ik = getattr(ik, "prepare", None)
+        if prepare_ik is not None:
+            # The IK's set-up for the period and for late ticks of 2-3 periods (speed box,
+            # constant rows) now, not in the first planning ticks (~0.4 ms).
+            for k in (1, 2, 3):
+                prepare_ik(k * self.dt)
         self.perfect = ik.mode is IKMode.PERFECT
         self.backend = f"mink-{ik.mode.value}"
         self.feedforward = bool(feedforward) and not self.perfect
