@@ -59,8 +59,9 @@ def propagate_object_state(
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (the state's
     fields are read-only: an ``ObjectState``'s)."""
-    three, four = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
-    for arr in (three, four):
+    three, four, omega = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), np.ones(3)
+    for arr in (three, four, omega):
         arr.setflags(write=False)
-    for h in (0.002, 1.0):  # both branches of the half-angle terms
-        propagate_object_state(three, four, three, three, np.ones(3), h, np.empty(3), np.empty(4), np.empty(3))
+    for w in (omega, np.ones(3)):  # a tracker's state (read-only) or a writable spin
+        for h in (0.002, 1.0):  # both branches of the half-angle terms
+            propagate_object_state(three, four, three, three, w, h, np.empty(3), np.empty(4), np.empty(3))
