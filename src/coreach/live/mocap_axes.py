@@ -45,10 +45,10 @@ class MocapAxes:
         if len(self.offset) != 3 or not all(math.isfinite(float(x)) for x in self.offset):
             raise ConfigurationError("mocap.offset", self.offset, "three finite numbers [m]")
 
-    def to_world(
+    def _world_floats(
         self, position: Sequence[float], orientation_xyzw: Sequence[float]
-    ) -> tuple[Array, Array]:
-        """World position [m] and (w, x, y, z) orientation of a streamed pose."""
+    ) -> tuple[float, float, float, float, float, float, float]:
+        """The world position [m] and (w, x, y, z) orientation of a streamed pose as floats."""
         # Unpacked by hand, not by generator expressions: this runs once a frame in the tick.
         scale = self.scale
         px, py, pz = position
@@ -62,9 +62,14 @@ class MocapAxes:
             qw, qx, qy, qz = s * (qw - qx), s * (qx + qw), s * (qy - qz), s * (qz + qy)
         # The offset added per component in Python: the same IEEE sums as adding the arrays.
         ox, oy, oz = self.offset
-        p = np.array([x + float(ox), y + float(oy), z + float(oz)])
-        return p, np.array([qw, qx, qy, qz])
+        return x + float(ox), y + float(oy), z + float(oz), qw, qx, qy, qz
 
+    def to_world(
+        self, position: Sequence[float], orientation_xyzw: Sequence[float]
+    ) -> tuple[Array, Array]:
+        """World position [m] and (w, x, y, z) orientation of a streamed pose."""
+        x, y, z, qw, qx, qy, qz = self._world_floats(position, orientation_xyzw)
+        return np.array([x, y, z]), np.array([qw, qx, qy, qz])
 
     def world_pose(
         self, position: Sequence[float], orientation_xyzw: Sequence[float]
@@ -72,17 +77,7 @@ class MocapAxes:
         """:meth:`to_world` then :func:`accept_pose` in one call (the NatNet source's, once a
         frame in the tick): the world position [m] and unit (w, x, y, z) orientation, or None
         for an unusable pose; bit for bit the two calls' results."""
-        scale = self.scale
-        px, py, pz = position
-        x, y, z = float(px) * scale, float(py) * scale, float(pz) * scale
-        qx, qy, qz, qw = orientation_xyzw
-        qx, qy, qz, qw = float(qx), float(qy), float(qz), float(qw)
-        if self.up_axis == "y":
-            x, y, z = x, -z, y
-            s = math.sqrt(0.5)
-            qw, qx, qy, qz = s * (qw - qx), s * (qx + qw), s * (qy - qz), s * (qz + qy)
-        ox, oy, oz = self.offset
-        x, y, z = x + float(ox), y + float(oy), z + float(oz)
+        x, y, z, qw, qx, qy, qz = self._world_floats(position, orientation_xyzw)
         # accept_pose's verdict on the floats before any array: every entry finite (its sum
         # test is a shortcut to the same verdict), the norm by the array's dot as there.
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
@@ -94,6 +89,7 @@ class MocapAxes:
         # The quotients in Python: IEEE division, the same as the array's by the norm, without
         # a ufunc call (~7 us with cold caches, in the tick, against ~1 us for four divisions).
         return np.array([x, y, z]), np.array([qw / norm, qx / norm, qy / norm, qz / norm])
+
 
 def accept_pose(position: Array, orientation: Array) -> Array | None:
     """The unit orientation of a streamed pose, or None if the pose is unusable (non-finite or
