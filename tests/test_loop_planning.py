@@ -151,3 +151,22 @@ def test_the_planners_period_matrices_are_built_at_construction_not_in_the_first
 
     PlanningStage(Spy(planning.planner), planning.ik, planning.arm_filter, planning.dt)
     assert prepared == [planning.dt]
+
+
+def test_a_steps_time_is_the_period_on_time_and_whole_late_periods_bounded_after_skips():
+    from coreach.loop.planning import MAX_STEP_PERIODS
+
+    stage = _stage()
+    dt = stage.dt
+    assert stage.step_time(0.0) is None  # the first step: one period
+    assert stage.step_time(dt) is None  # on time
+    # Two periods later, the tick times' last bits off by round-off: exactly two periods.
+    t = 3 * dt * (1.0 + 1e-12)
+    assert stage.step_time(t) == 2 * dt
+    # Far behind: bounded.
+    assert stage.step_time(t + 40 * dt) == MAX_STEP_PERIODS * dt
+    # A time between two periods is kept as it is (a clock that is not at a fixed rate).
+    assert stage.step_time(t + 40 * dt + 1.5 * dt) == pytest.approx(1.5 * dt)
+    # After a resync (a hold, a brake) the next step is one period again.
+    stage.resync()
+    assert stage.step_time(t + 100 * dt) is None

@@ -54,7 +54,7 @@ from coreach.loop.estimation import EstimationStage
 from coreach.loop.intake import INTAKE_COST_DECAY, INTAKE_MARGIN_FACTOR, FrameIntake  # noqa: F401 (the constants' import path from before the split)
 from coreach.loop.loop_config import INTAKE_MARGIN_S, ExitReason, LoopConfig, LoopMode, RunStats  # noqa: F401 (INTAKE_MARGIN_S: its import path from before the split)
 from coreach.loop import profile as _stages
-from coreach.loop.planning import Kinematics, PlanningStage
+from coreach.loop.planning import MAX_STEP_PERIODS, Kinematics, PlanningStage  # noqa: F401 (MAX_STEP_PERIODS: its import path from before)
 from coreach.loop.ports import CommandMode, JointCommand, ObjectSource, RobotPort, RobotState, RobotStatus
 from coreach.loop.profile import StageProfile
 from coreach.loop.safety import CommandGuard
@@ -62,19 +62,6 @@ from coreach.loop.safety import CommandGuard
 __all__ = ["ControlLoop", "ExitReason", "LoopConfig", "LoopMode", "RunStats"]
 
 _log = logging.getLogger(__name__)
-
-MAX_STEP_PERIODS = 5
-"""A planning step covers at most this many control periods, however late its tick."""
-
-
-def _whole_periods(dt: float, period: float) -> float:
-    """``dt`` [s] as a whole number of periods when it is one to round-off: a fixed-rate clock's
-    tick times are multiples of its period, and their differences' last bits would make each
-    late step a new time step whose matrices the planner builds (~0.2 ms), where whole periods
-    are among the few it keeps. Any other ``dt`` as it is."""
-    k = round(dt / period)
-    return k * period if abs(dt - k * period) <= 1e-6 * period else dt
-
 
 MAX_SEARCH_DELAY_TICKS = 3
 """An intercept search deferred past its frame's send runs at the latest after the send of
@@ -146,7 +133,6 @@ class ControlLoop:
         self._last_seq: int | None = None
         self._last_seq_time = -math.inf
         self._stale_since: float | None = None
-        self._last_step_t: float | None = None
         # An intercept search due at a frame, deferred to after the next tick's send: the tick
         # index it was due in (None: none pending). The tick's end-effector states, for it.
         self._search_due_tick: int | None = None
@@ -296,7 +282,6 @@ class ControlLoop:
                 self._mode = LoopMode.HOLDING if self._hold_q is not None else LoopMode.WAITING
                 self.planning.resync()
                 self.guard.reset(state.q)
-                self._last_step_t = None
             try:
                 command = self._choose(t, state, obj, ee, fresh)
             except CoreachError as exc:
@@ -378,12 +363,7 @@ class ControlLoop:
         if not plan.started:
             plan.start(t, obj, p_ee, q_ee, est.last_intercept)
         self._mode = LoopMode.TRACKING
-        # The time since the previous planning step, not the period: after late or skipped ticks
-        # the plan keeps pace with the object (bounded: MAX_STEP_PERIODS periods at most).
-        nominal = plan.dt
-        dt = None if self._last_step_t is None else t - self._last_step_t
-        dt = None if dt is None or dt <= nominal * (1.0 + 1e-6) else min(_whole_periods(dt, nominal), MAX_STEP_PERIODS * nominal)
-        self._last_step_t = t
+        dt = plan.step_time(t)
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
         command = JointCommand(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)

@@ -36,11 +36,24 @@ from coreach.loop.profile import IK_FALLBACK as _IK_FALLBACK
 from coreach.loop.profile import PLANNER as _PLANNER
 from coreach.state import ObjectState
 
-__all__ = ["Kinematics", "PlanningStage", "PlanningTimers", "PlanStep"]
+__all__ = ["MAX_STEP_PERIODS", "Kinematics", "PlanningStage", "PlanningTimers", "PlanStep", "whole_periods"]
 
 Array = NDArray[np.float64]
 
 kernels = lazy_module("coreach.kernels")
+
+
+MAX_STEP_PERIODS = 5
+"""A planning step covers at most this many control periods, however late its tick."""
+
+
+def whole_periods(dt: float, period: float) -> float:
+    """``dt`` [s] as a whole number of periods when it is one to round-off: a fixed-rate clock's
+    tick times are multiples of its period, and their differences' last bits would make each
+    late step a new time step whose matrices the planner builds (~0.2 ms), where whole periods
+    are among the few it keeps. Any other ``dt`` as it is."""
+    k = round(dt / period)
+    return k * period if abs(dt - k * period) <= 1e-6 * period else dt
 
 
 class Kinematics(Protocol):
@@ -137,6 +150,7 @@ class PlanningStage:
         # The pose the last step commanded, for the arm-state filter once the command is sent.
         self._commanded: tuple[Array, Array, float] | None = None
         self._started_at: float | None = None
+        self._last_step_t: float | None = None  # loop time [s] of the last step
         # Sized by the number of arms only: made here, not in the first planning tick.
         self._inp: Any = planner.make_input()
         self._chained = False
@@ -174,6 +188,17 @@ class PlanningStage:
         if self.started:
             self.planner.set_intercept(intercept.p_object_in_world, intercept.q_object_in_world)
 
+    def step_time(self, t: float) -> float | None:
+        """The time [s] the step at loop time ``t`` [s] covers, for :meth:`step`: None (one
+        period) for the first step and for a step on time; after late or skipped ticks the time
+        since the previous step, as whole periods (:func:`whole_periods`), at most
+        :data:`MAX_STEP_PERIODS` periods, so that the plan keeps pace with the object. Records
+        ``t`` as the last step's time."""
+        last, self._last_step_t = self._last_step_t, t
+        if last is None or t - last <= self.dt * (1.0 + 1e-6):
+            return None
+        return min(whole_periods(t - last, self.dt), MAX_STEP_PERIODS * self.dt)
+
     def settle(self) -> None:
         """Record the last step's commanded pose in the arm-state filter (its part that does
         not feed that step's command: the loop calls it after the send; :meth:`step` does it
@@ -191,6 +216,7 @@ class PlanningStage:
         self._chained = False
         self._qd_prev = None
         self._qdd = None
+        self._last_step_t = None
         self.arm_filter.reset()
 
     def step(
