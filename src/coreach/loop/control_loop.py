@@ -27,13 +27,9 @@ asks to stop, a stop request or a planning fault has brought the arms to rest, t
 reports ``FAULT``, or the robot state has been stale for ``robot_timeout_s``; it returns
 :class:`RunStats`.
 
-Between ticks, on a :class:`FixedRateClock` and with an object source that exposes a descriptor
-(the optional ``ObjectSource.fileno``), the loop takes in motion-capture frames while it waits:
-when the descriptor becomes readable with more than the intake margin left before the next
-tick, the source is polled and the frames go to the tracker at once; the next tick finds them
-there (step 2 polls only what came later) and goes on to the planning. The same frames reach the
-tracker in the same order before the same tick as without it; on a simulated clock, or with a
-source without a descriptor, nothing changes.
+Between ticks, on a :class:`FixedRateClock` and with a source that exposes a descriptor, the
+loop can take in motion-capture frames while it waits (:mod:`coreach.loop.intake`; off by
+default): the same frames reach the tracker in the same order before the same tick.
 """
 
 from __future__ import annotations

@@ -4,7 +4,10 @@ On a :class:`~coreach.loop.clock.FixedRateClock`, with an object source that exp
 descriptor (the optional ``ObjectSource.fileno``), the clock can wait in ``select`` on that
 descriptor and call :meth:`FrameIntake.take` when a frame arrives, if more than the intake's
 margin is left before the next tick (:class:`~coreach.loop.clock.Intake`). The frames then reach
-the tracker before the tick that plans with them (``LoopConfig.intake_margin_s``).
+the tracker before the tick that plans with them (``LoopConfig.intake_margin_s``): that tick
+polls only what came later and goes on to the planning. The same frames reach the tracker in the
+same order before the same tick as without the intake; on a simulated clock, or with a source
+without a descriptor, nothing changes.
 """
 
 from __future__ import annotations
