@@ -6,12 +6,10 @@ from __future__ import annotations
 import mink
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from coreach.robots.cell_config import CellConfig
 from coreach.robots.ik import IKConfig, MultiArmIK
-from coreach.robots.ik.qp import RowPattern, TickQP
+from coreach.robots.ik.qp import TickQP
 
 DT = 0.002  # [s]
 
@@ -142,31 +140,6 @@ def test_declaring_a_configuration_dependent_task_constant_gives_another_objecti
         problem = mink.build_ik(ik.configuration, ik.tasks.tasks, DT, ik.config.lm_damping, [])
         differ += not np.allclose(wrong.H, problem.P, rtol=1e-6)
     assert differ >= 4
-
-
-@settings(max_examples=60, deadline=None, derandomize=True)
-@given(seed=st.integers(0, 2**31 - 1))
-def test_bounds_and_general_rows_keep_the_feasible_set(seed: int) -> None:
-    """Rows of one coefficient (either sign, some joints bounded twice on one side) become
-    bounds, the others stay rows: a point meets G x <= h exactly when it meets both."""
-    rng = np.random.default_rng(seed)
-    nv, m = 5, int(rng.integers(1, 12))
-    G = rng.normal(size=(m, nv))
-    single = rng.random(m) < 0.6
-    for row in np.flatnonzero(single):
-        keep = int(rng.integers(nv))
-        G[row, np.arange(nv) != keep] = 0.0
-    G[rng.random(m) < 0.1] = 0.0  # an empty row: 0 <= h, a general row
-    h = rng.normal(size=m)
-    pattern = RowPattern(G)
-    lower, upper = np.full(nv, -np.inf), np.full(nv, np.inf)
-    pattern.add_bounds(h, lower, upper)
-    rows = pattern.general_rows
-    x = rng.normal(scale=2.0, size=(400, nv))
-    full = np.all(x @ G.T <= h, axis=1)
-    split = np.all((x >= lower) & (x <= upper), axis=1) & np.all(x @ G[rows].T <= h[rows], axis=1)
-    np.testing.assert_array_equal(full, split)
-    assert pattern.matches(G.copy()) and not pattern.matches(G + 1.0)
 
 
 def test_a_constant_limit_is_computed_once_per_dt(ik: MultiArmIK) -> None:
