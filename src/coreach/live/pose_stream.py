@@ -36,8 +36,9 @@ from numpy.typing import NDArray
 
 from coreach.exceptions import InvalidInputError
 from coreach.live.mocap_axes import accept_pose
-from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
+from coreach.live.datagram import DatagramSocket, open_udp
 from coreach.live.endpoint import Address, resolve
+from coreach.live.stream_server import StreamServer
 from coreach.live.peer_clock import PeerClock
 from coreach.live.polled_receive import PolledReceiver
 from coreach.loop.ports import ObjectSample
@@ -139,7 +140,7 @@ def decode_pose(data: bytes) -> PoseMessage:
     )
 
 
-class PoseStreamServer:
+class PoseStreamServer(StreamServer):
     """Streams one rigid body's poses to subscribed clients.
 
     Args:
@@ -155,41 +156,20 @@ class PoseStreamServer:
         now: Callable[[], float] = time.perf_counter,
         sock: DatagramSocket | None = None,
     ) -> None:
-        self._sock: DatagramSocket = sock if sock is not None else open_udp(*bind)
-        self._now = now
-        self._clients: dict[Address, float] = {}
-        self.counts = {"malformed": 0, "subscribes": 0, "frames_sent": 0, "send_failed": 0}
-        self._closed = False
+        super().__init__(bind, CLIENT_TIMEOUT_S, now, sock, ("subscribes",), "pose stream")
 
-    @property
-    def address(self) -> Address:
-        """The address clients subscribe to."""
-        return self._sock.getsockname()[:2]
-
-    @property
-    def clients(self) -> tuple[Address, ...]:
-        """Addresses currently streamed to."""
-        return tuple(self._clients)
-
-    def serve_requests(self) -> None:
-        """Take subscriptions that arrived (never blocks or raises on bad input)."""
-        if self._closed:
+    def _request(self, data: bytes, sender: Address, now: float) -> None:
+        """Take one subscription; anything else is malformed."""
+        try:
+            message = decode_pose(data)
+        except PoseStreamError:
+            self.counts["malformed"] += 1
             return
-        now = self._now()
-        for data, sender in receive_pending(self._sock):
-            try:
-                message = decode_pose(data)
-            except PoseStreamError:
-                self.counts["malformed"] += 1
-                continue
-            if message.kind == SUBSCRIBE:
-                self.counts["subscribes"] += 1
-                self._clients[sender] = now
-            else:
-                self.counts["malformed"] += 1
-        for client, seen in list(self._clients.items()):
-            if now - seen > CLIENT_TIMEOUT_S:
-                del self._clients[client]
+        if message.kind == SUBSCRIBE:
+            self.counts["subscribes"] += 1
+            self._heard(sender, now)
+        else:
+            self.counts["malformed"] += 1
 
     def send_pose(
         self,
@@ -201,22 +181,9 @@ class PoseStreamServer:
         tracked: bool = True,
     ) -> int:
         """Send one pose to every client; returns how many."""
-        if self._closed or not self._clients:
+        if not self._streaming():
             return 0
-        data = encode_pose(POSE, body_id, frame, stamp, position, orientation, tracked)
-        for client in self._clients:
-            try:
-                self._sock.sendto(data, client)
-            except OSError:
-                self.counts["send_failed"] += 1
-        self.counts["frames_sent"] += 1
-        return len(self._clients)
-
-    def close(self) -> None:
-        """Close the socket; idempotent."""
-        if not self._closed:
-            self._closed = True
-            self._sock.close()
+        return self._send_all(encode_pose(POSE, body_id, frame, stamp, position, orientation, tracked))
 
 
 class PoseStreamSource:
