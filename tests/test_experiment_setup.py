@@ -47,7 +47,7 @@ def test_the_throw_envelope_moves_with_the_cells_hands_and_not_in_the_paper_cell
 def test_the_live_task_in_a_cell_throws_the_rod_coreach_run_throws_there():
     from coreach.live.task import live_task
     from coreach.robots.cell_config import CellConfig
-    from coreach.sim.experiment_setup import _default_rod, experiment_object, throw_envelope
+    from coreach.sim.experiment_setup import default_rod, experiment_object, throw_envelope
 
     cell = CellConfig.from_toml(DUAL_PANDA)
     run_rod = experiment_object("throw", ScenarioConfig(cell_file=DUAL_PANDA)).reaching_points
@@ -57,7 +57,7 @@ def test_the_live_task_in_a_cell_throws_the_rod_coreach_run_throws_there():
     )
     # The paper's cell keeps the paper's rod however it is given.
     paper = live_task("throw", ScenarioConfig(), CellConfig.default()).obj.reaching_points
-    np.testing.assert_array_equal(paper, _default_rod().reaching_points)
+    np.testing.assert_array_equal(paper, default_rod().reaching_points)
 
 
 def test_each_experiment_has_its_object_with_one_reaching_point_per_arm_and_an_unknown_one_is_refused():

@@ -153,9 +153,9 @@ def test_cli_refuses_a_bad_trajectory_naming_line_and_column(tmp_path, capsys):
 def test_a_recorded_throw_replays_through_motion_capture(tmp_path):
     # A ballistic path sampled irregularly (5-15 ms), as a user's recording would be.
     from coreach.so3 import quat_integrate
-    from coreach.sim.scenarios import throw_envelope as _throw_motion
+    from coreach.sim.scenarios import throw_envelope as throw_motion
 
-    m = _throw_motion(3)
+    m = throw_motion(3)
     rng = np.random.default_rng(1)
     t = np.cumsum(rng.uniform(0.005, 0.015, 80))
     t = np.concatenate([[0.0], t[t < 0.8]])
@@ -173,11 +173,11 @@ def test_a_recorded_throw_replays_through_motion_capture(tmp_path):
 
 def _rod_throw_with_drag_and_spin(seed: int) -> "ObjectTrajectory":
     """A thrown rod with quadratic drag and spin, sampled at 240 Hz: not what the sim makes."""
-    from coreach.sim.scenarios import throw_envelope as _throw_motion
+    from coreach.sim.scenarios import throw_envelope as throw_motion
     from coreach.sim.trajectory_file import ObjectTrajectory
     from coreach.so3 import quat_integrate
 
-    m = _throw_motion(seed)
+    m = throw_motion(seed)
     dt = 1.0 / 240.0
     p, v, q = m["p0"].copy(), m["v0"] * 1.03, m["q0"].copy()
     w = np.array([0.0, 1.5, m["w0"][2] + 0.5])
@@ -278,9 +278,9 @@ DUAL_PANDA_CATCH = DUAL_PANDA.with_name("dual_panda_catch.toml")
 def test_panda_hands_catch_the_fitted_rod_and_miss_the_papers():
     """The paper's grasps (0.8 m apart, the KUKAs' hand roll) ask a Panda's hands to turn and
     spread within the flight: they miss; the rod fitted to the catching posture is caught."""
-    from coreach.sim.scenarios import _default_rod
+    from coreach.sim.scenarios import default_rod
 
-    papers = {"kind": "rod", "reaching_points": _default_rod().reaching_points.tolist()}
+    papers = {"kind": "rod", "reaching_points": default_rod().reaching_points.tolist()}
     missed = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA_CATCH, object=papers))
     caught = run_scenario("throw", seed=0, config=ScenarioConfig(cell_file=DUAL_PANDA_CATCH))
     assert not missed["success"]

@@ -8,7 +8,7 @@ from coreach.exceptions import ConfigurationError
 from coreach.sim.config_tables import (
     DEFAULT_N_REACHING_POINTS,
     PLANNER_SHORTCUTS,
-    _build,
+    build_dataclass,
     check_ik_table,
     check_intercept_table,
     check_planner_table,
@@ -61,13 +61,13 @@ def test_an_intercept_table_takes_a_top_speed_per_arm_and_an_ik_table_its_weight
 
 
 def test_build_checks_the_value_types_and_names_the_section_in_errors() -> None:
-    cfg = _build(ControlConfig, {"rate_hz": 250.0, "duration_s": 2}, "control")
+    cfg = build_dataclass(ControlConfig, {"rate_hz": 250.0, "duration_s": 2}, "control")
     assert cfg == ControlConfig(rate_hz=250.0, duration_s=2)
     with pytest.raises(ConfigurationError) as info:
-        _build(ControlConfig, {"rate_hz": True}, "control")
+        build_dataclass(ControlConfig, {"rate_hz": True}, "control")
     assert info.value.field == "control.rate_hz" and "a number" in str(info.value)
     with pytest.raises(ConfigurationError) as info:
-        _build(ControlConfig, {"rate": 1.0}, "control", extra_keys=("rate",))
+        build_dataclass(ControlConfig, {"rate": 1.0}, "control", extra_keys=("rate",))
     assert info.value.field == "control.rate"
 
 

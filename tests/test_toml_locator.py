@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from coreach._toml_locator import _check_keys, _Locator
+from coreach._toml_locator import check_keys, Locator
 from coreach.exceptions import ConfigurationError
 
 TEXT = """\
@@ -43,17 +43,17 @@ speed = 1
     ],
 )
 def test_a_key_path_is_located_at_its_line(key: str, expected: str) -> None:
-    assert _Locator(TEXT, "f.toml")(key) == expected
+    assert Locator(TEXT, "f.toml")(key) == expected
 
 
 def test_without_the_text_only_the_source_is_named() -> None:
-    assert _Locator(None, "<dict>")("arm[0].name") == "<dict>: arm[0].name"
+    assert Locator(None, "<dict>")("arm[0].name") == "<dict>: arm[0].name"
 
 
 def test_an_unknown_key_is_refused_at_its_line_naming_the_allowed_ones() -> None:
-    locate = _Locator(TEXT, "f.toml")
-    _check_keys({"name": "b", "position": [0, 0, 0]}, {"name", "position"}, "arm[1]", locate)
+    locate = Locator(TEXT, "f.toml")
+    check_keys({"name": "b", "position": [0, 0, 0]}, {"name", "position"}, "arm[1]", locate)
     with pytest.raises(ConfigurationError) as info:
-        _check_keys({"name": "b", "colour": 3}, {"name", "position"}, "arm[1]", locate)
+        check_keys({"name": "b", "colour": 3}, {"name", "position"}, "arm[1]", locate)
     assert info.value.field == "f.toml:9: arm[1].colour"
     assert "['name', 'position']" in str(info.value)

@@ -1,5 +1,5 @@
-"""Where a key of a TOML configuration stands: :class:`_Locator` turns a key path
-(``arm[1].model``) into ``file:line: arm[1].model`` for an error message, :func:`_check_keys`
+"""Where a key of a TOML configuration stands: :class:`Locator` turns a key path
+(``arm[1].model``) into ``file:line: arm[1].model`` for an error message, :func:`check_keys`
 refuses a key a table does not have, naming it there (the cell's and the scenario's TOML)."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from coreach.exceptions import ConfigurationError
 __all__: list[str] = []  # package-internal: coreach.robots.cell_config and coreach.sim.config
 
 
-def _check_keys(
-    table: Mapping[str, Any], allowed: set[str], where: str, locate: _Locator
+def check_keys(
+    table: Mapping[str, Any], allowed: set[str], where: str, locate: Locator
 ) -> None:
     for key in table:
         if key not in allowed:
@@ -23,7 +23,7 @@ def _check_keys(
             )
 
 
-class _Locator:
+class Locator:
     """Turn a key path such as ``arm[1].model`` into ``file:line: arm[1].model``.
 
     tomllib reports no positions for valid documents, so the line is found by scanning the text

@@ -25,7 +25,7 @@ from coreach.live.datagram import DatagramSocket, open_udp, receive_pending
 from coreach.live.endpoint import Address, resolve
 from coreach.live.mocap_axes import MocapAxes, accept_pose
 from coreach.live.natnet_encoder import (
-    _MSG,
+    MESSAGE_HEADER,
     APP_NAME,
     APP_VERSION,
     CLOCK_HZ,
@@ -219,7 +219,7 @@ class NatNetSource:
     def _take_server_info(self, data: bytes) -> None:
         if len(data) < 4:
             return
-        message_id, size = _MSG.unpack_from(data)
+        message_id, size = MESSAGE_HEADER.unpack_from(data)
         if message_id != NAT_SERVERINFO or size != len(data) - 4:
             return
         buffer = self._natnet.PacketBuffer(data)
@@ -262,7 +262,7 @@ class NatNetSource:
             if len(data) < _MIN_FRAME:
                 self.counts["malformed"] += 1
                 continue
-            message_id, size = _MSG.unpack_from(data)
+            message_id, size = MESSAGE_HEADER.unpack_from(data)
             if message_id != NAT_FRAMEOFDATA or size != len(data) - 4:
                 # A late NAT_SERVERINFO (a repeated connect's answer) is the server's, not bad.
                 if message_id != NAT_SERVERINFO:

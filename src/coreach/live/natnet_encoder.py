@@ -87,7 +87,7 @@ SUPPORTED_VERSIONS: tuple[tuple[int, int], ...] = ((3, 1), (4, 1))
 APP_NAME = "coreach virtual cell"
 APP_VERSION = (0, 1, 0, 0)
 
-_MSG = struct.Struct("<HH")
+MESSAGE_HEADER = struct.Struct("<HH")
 _RIGID = struct.Struct("<i3f4ffh")
 _SUFFIX3 = struct.Struct("<IIdQQQ")
 _PREC = struct.Struct("<II")
@@ -135,17 +135,17 @@ def encode_message(message_id: int, payload: bytes) -> bytes:
     """``uint16 id, uint16 size, payload``."""
     if len(payload) > 0xFFFF:
         raise InvalidInputError("natnet.payload", len(payload), "at most 65535 bytes")
-    return _MSG.pack(message_id, len(payload)) + payload
+    return MESSAGE_HEADER.pack(message_id, len(payload)) + payload
 
 
-def _check_version(version: tuple[int, int]) -> None:
+def check_version(version: tuple[int, int]) -> None:
     if tuple(version) not in SUPPORTED_VERSIONS:
         raise ConfigurationError("natnet.version", version, f"one of {SUPPORTED_VERSIONS}")
 
 
 def encode_server_info(version: tuple[int, int] = (3, 1), data_port: int = 1511) -> bytes:
     """The ``NAT_SERVERINFO`` answer to a ``NAT_CONNECT`` (unicast, no multicast group)."""
-    _check_version(version)
+    check_version(version)
     name = APP_NAME.encode("utf-8").ljust(256, b"\0")
     payload = name + bytes(APP_VERSION) + bytes((version[0], version[1], 0, 0))
     payload += struct.pack("<QHB4s", CLOCK_HZ, data_port, 0, bytes(4))
@@ -162,7 +162,7 @@ def encode_frame(
     frame: MocapFrame, version: tuple[int, int] = (3, 1), transmit_time: float | None = None
 ) -> bytes:
     """One ``NAT_FRAMEOFDATA`` message for ``frame`` in NatNet ``version`` (3.1 or 4.1)."""
-    _check_version(version)
+    check_version(version)
     bodies = b"".join(
         _RIGID.pack(
             int(b.body_id),

@@ -10,13 +10,13 @@ from collections.abc import Callable
 from coreach.live.datagram import DatagramSocket
 from coreach.live.endpoint import Address
 from coreach.live.natnet_encoder import (
-    _MSG,
+    MESSAGE_HEADER,
     NAT_CONNECT,
     NAT_DISCONNECT,
     NAT_KEEPALIVE,
     NAT_REQUEST_MODELDEF,
     MocapFrame,
-    _check_version,
+    check_version,
     encode_frame,
     encode_server_info,
 )
@@ -45,7 +45,7 @@ class NatNetServer(StreamServer):
         now: Callable[[], float] = time.perf_counter,
         sock: DatagramSocket | None = None,
     ) -> None:
-        _check_version(version)
+        check_version(version)
         self.version = tuple(version)
         super().__init__(bind, client_timeout_s, now, sock, ("connects", "keepalives"), "natnet")
 
@@ -54,7 +54,7 @@ class NatNetServer(StreamServer):
         if len(data) < 4:
             self.counts["malformed"] += 1
             return
-        message_id, size = _MSG.unpack_from(data)
+        message_id, size = MESSAGE_HEADER.unpack_from(data)
         if size != len(data) - 4:
             self.counts["malformed"] += 1
             return

@@ -40,7 +40,7 @@ _FALLBACK_GAINS = (100.0, 10.0)
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
-def _vector(key: str, value: Any, length: int) -> tuple[float, ...]:
+def check_vector(key: str, value: Any, length: int) -> tuple[float, ...]:
     if isinstance(value, (list, tuple)) and any(isinstance(v, (bool, str)) for v in value):
         raise ConfigurationError(key, value, f"a list of {length} numbers")
     try:
@@ -88,14 +88,14 @@ class ArmPlacement:
             raise ConfigurationError(
                 "model", self.model, f"an ArmModel or one of {list(builtin_model_names())}"
             )
-        object.__setattr__(self, "p_base_in_world", _vector("position", self.p_base_in_world, 3))
+        object.__setattr__(self, "p_base_in_world", check_vector("position", self.p_base_in_world, 3))
         if not isinstance(self.yaw, (int, float)) or not math.isfinite(self.yaw):
             raise ConfigurationError("yaw", self.yaw, "a finite angle [rad]")
         object.__setattr__(self, "yaw", float(self.yaw))
         n = self.model.n_joints
         home = self.model.q_home
         if self.q_home is not None:
-            home = _vector("q_home", self.q_home, n)
+            home = check_vector("q_home", self.q_home, n)
         if not self.model.within_limits(np.array(home)):
             raise ConfigurationError("q_home", home, f"{n} angles within the model's joint limits")
         object.__setattr__(self, "q_home", home)
@@ -103,7 +103,7 @@ class ArmPlacement:
             value = getattr(self, key)
             if value is None:
                 value = getattr(self.model, key) or (fallback,) * n
-            value = _vector(key, value, n)
+            value = check_vector(key, value, n)
             if min(value) <= 0.0:
                 raise ConfigurationError(key, value, f"{n} numbers > 0")
             object.__setattr__(self, key, value)

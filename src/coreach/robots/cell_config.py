@@ -59,10 +59,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach._toml_locator import _check_keys, _Locator
+from coreach._toml_locator import check_keys, Locator
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import ArmModel, arm_model_by_name
-from coreach.robots.arm_placement import DEFAULT_DAMPING, DEFAULT_STIFFNESS, ArmPlacement, _vector
+from coreach.robots.arm_placement import DEFAULT_DAMPING, DEFAULT_STIFFNESS, ArmPlacement, check_vector
 
 __all__ = [
     "DEFAULT_STIFFNESS",
@@ -105,8 +105,8 @@ class TableConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
             raise ConfigurationError("enabled", self.enabled, "true or false")
-        object.__setattr__(self, "center", _vector("center", self.center, 2))
-        size = _vector("size", self.size, 2)
+        object.__setattr__(self, "center", check_vector("center", self.center, 2))
+        size = check_vector("size", self.size, 2)
         if min(size) <= 0.0:
             raise ConfigurationError("size", size, "two extents > 0 [m]")
         object.__setattr__(self, "size", size)
@@ -251,7 +251,7 @@ class CellConfig:
             base_dir: Directory a relative ``description`` path is resolved against (default
                 the current directory).
         """
-        locate = _Locator(text, source)
+        locate = Locator(text, source)
         unknown = set(data) - {"cell", "table", "arm"}
         if unknown:
             key = sorted(unknown)[0]
@@ -266,8 +266,8 @@ class CellConfig:
         if not isinstance(arms_data, Sequence) or isinstance(arms_data, (str, bytes)):
             raise ConfigurationError(locate("arm"), arms_data, "an array of [[arm]] tables")
 
-        _check_keys(cell, {"timestep"}, "cell", locate)
-        _check_keys(table_data, {"enabled", "center", "top_z", "size", "floor_z"}, "table", locate)
+        check_keys(cell, {"timestep"}, "cell", locate)
+        check_keys(table_data, {"enabled", "center", "top_z", "size", "floor_z"}, "table", locate)
         try:
             table = TableConfig(**table_data)
         except ConfigurationError as exc:
@@ -280,7 +280,7 @@ class CellConfig:
             where = f"arm[{j}]"
             if not isinstance(arm, Mapping):
                 raise ConfigurationError(locate(where), arm, "an [[arm]] table")
-            _check_keys(arm, allowed, where, locate)
+            check_keys(arm, allowed, where, locate)
             if ("model" in arm) == ("description" in arm):
                 raise ConfigurationError(
                     locate(where), dict(arm), "either a 'model' or a 'description' key"

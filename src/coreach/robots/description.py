@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike
 
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import HAND_TOOL_OFFSET, ArmDescription, ArmModel
-from coreach.robots.description_file import _chain, _err, _read_spec, _urdf_speed_limits, safe_name
+from coreach.robots.description_file import base_to_hand_chain, description_error, read_spec, urdf_speed_limits, safe_name
 from coreach.robots.description_spec import (
     DEFAULT_ARMATURE,  # noqa: F401 (re-exported: importable from here as before the split)
     base_fixed_bodies,
@@ -83,9 +83,9 @@ def _vector(path: Path, key: str, value: ArrayLike | None, n: int) -> tuple[floa
     try:
         arr = np.asarray(value, dtype=np.float64).ravel()
     except (TypeError, ValueError) as exc:
-        raise _err(path, key, value, f"{n} numbers") from exc
+        raise description_error(path, key, value, f"{n} numbers") from exc
     if arr.shape != (n,) or not np.isfinite(arr).all():
-        raise _err(path, key, value, f"{n} finite numbers (one per joint)")
+        raise description_error(path, key, value, f"{n} finite numbers (one per joint)")
     return tuple(float(v) for v in arr)
 
 
@@ -135,46 +135,46 @@ def load_arm(
     if not path.is_file():
         raise ConfigurationError("description", str(path), "an existing MJCF or URDF file")
     if not isinstance(ee, str) or not ee:
-        raise _err(path, "ee", ee, "the name of a site or a body in the file")
-    spec = _read_spec(path)
-    kind, root, bodies = _chain(spec, path, ee, base_body)
+        raise description_error(path, "ee", ee, "the name of a site or a body in the file")
+    spec = read_spec(path)
+    kind, root, bodies = base_to_hand_chain(spec, path, ee, base_body)
     chain_joints = [
         j.name for b in bodies for j in b.joints if j.type in _ONE_DOF
     ]
     for b in bodies:
         for j in b.joints:
             if j.type not in _ONE_DOF:
-                raise _err(path, f"joint {j.name!r}", str(j.type), "a hinge or slide joint on the arm's chain")
+                raise description_error(path, f"joint {j.name!r}", str(j.type), "a hinge or slide joint on the arm's chain")
     if joints is not None:
         joints = [safe_name(str(j)) for j in joints]
     if joints is None:
         names = chain_joints
         if not names:
-            raise _err(path, "ee", ee, f"a frame moved by joints below the base {root!r}")
+            raise description_error(path, "ee", ee, f"a frame moved by joints below the base {root!r}")
     else:
         names = [str(j) for j in joints]
         for j in names:
             if not any(x.name == j for x in spec.joints):
-                raise _err(path, "joints", j, "the name of a joint in the file")
+                raise description_error(path, "joints", j, "the name of a joint in the file")
             if j not in chain_joints:
-                raise _err(
+                raise description_error(
                     path, "joints", j, f"a joint on the chain from {root!r} to {ee!r}: {chain_joints}"
                 )
         order = [chain_joints.index(j) for j in names]
         if order != sorted(order) or len(set(names)) != len(names):
-            raise _err(path, "joints", names, f"distinct joints in chain order {chain_joints}")
+            raise description_error(path, "joints", names, f"distinct joints in chain order {chain_joints}")
         # Chain joints left out would move the ee without the arm knowing: refused.
         missing = [j for j in chain_joints if j not in names]
         if missing:
-            raise _err(path, "joints", names, f"every joint of the chain (missing {missing})")
+            raise description_error(path, "joints", names, f"every joint of the chain (missing {missing})")
     n = len(names)
     try:
         compiled = spec.compile()
     except ValueError as exc:
-        raise _err(path, "file", str(exc).strip(), "a description MuJoCo compiles") from exc
+        raise description_error(path, "file", str(exc).strip(), "a description MuJoCo compiles") from exc
     custom = _custom_limits(compiled, n)
     lo, hi, speeds, torques = [], [], [], []
-    urdf_speeds = _urdf_speed_limits(path)
+    urdf_speeds = urdf_speed_limits(path)
     given_lo = _vector(path, "q_min", q_min, n)
     given_hi = _vector(path, "q_max", q_max, n)
     given_qd = _vector(path, "qd_max", qd_max, n)
@@ -183,7 +183,7 @@ def load_arm(
         limited = bool(compiled.jnt_limited[jid])
         rng = compiled.jnt_range[jid]
         if (given_lo is None or given_hi is None) and not limited:
-            raise _err(path, f"joint {j!r}", "no range", "position limits in the file, or q_min and q_max")
+            raise description_error(path, f"joint {j!r}", "no range", "position limits in the file, or q_min and q_max")
         lo.append(given_lo[k] if given_lo is not None else float(rng[0]))
         hi.append(given_hi[k] if given_hi is not None else float(rng[1]))
         if given_qd is not None:
@@ -193,7 +193,7 @@ def load_arm(
         elif "qd_max" in custom:
             speeds.append(custom["qd_max"][k])
         else:
-            raise _err(
+            raise description_error(
                 path,
                 f"joint {j!r}",
                 "no speed limit",
@@ -203,7 +203,7 @@ def load_arm(
             torques.append(float(np.max(np.abs(compiled.jnt_actfrcrange[jid]))))
     for k, j in enumerate(names):
         if lo[k] >= hi[k]:
-            raise _err(path, f"joint {j!r}", (lo[k], hi[k]), "a lower limit below the upper limit")
+            raise description_error(path, f"joint {j!r}", (lo[k], hi[k]), "a lower limit below the upper limit")
     torque = _vector(path, "torque_limits", torque_limits, n)
     if torque is None and "torque_limits" in custom:
         torque = custom["torque_limits"]

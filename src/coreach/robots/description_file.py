@@ -18,7 +18,7 @@ from coreach.exceptions import ConfigurationError
 __all__ = ["safe_name"]
 
 
-def _err(path: Path, element: str, value: object, expected: str) -> ConfigurationError:
+def description_error(path: Path, element: str, value: object, expected: str) -> ConfigurationError:
     return ConfigurationError(f"{path}: {element}", value, expected)
 
 
@@ -32,12 +32,12 @@ def safe_name(name: str) -> str:
     return f"{name}_" if name in _RESERVED else name
 
 
-def _read_spec(path: Path) -> mujoco.MjSpec:
+def read_spec(path: Path) -> mujoco.MjSpec:
     """Parse ``path``, give every unnamed body and geom a stable name, rename reserved ones."""
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except (ValueError, RuntimeError) as exc:
-        raise _err(path, "file", str(exc).strip(), "an MJCF or URDF file MuJoCo can read") from exc
+        raise description_error(path, "file", str(exc).strip(), "an MJCF or URDF file MuJoCo can read") from exc
     for k, body in enumerate(spec.bodies[1:], start=1):
         body.name = safe_name(body.name) if body.name else f"body{k}"
     for site in spec.sites:
@@ -69,11 +69,11 @@ def _resolve_meshes(spec: mujoco.MjSpec, path: Path) -> None:
         if found is None:
             found = next(iter(sorted(base.rglob(Path(name).name))), None)
         if found is None:
-            raise _err(path, f"mesh {mesh.name!r}", mesh.file, "a mesh file relative to the file")
+            raise description_error(path, f"mesh {mesh.name!r}", mesh.file, "a mesh file relative to the file")
         mesh.file = str(found.resolve())
 
 
-def _urdf_speed_limits(path: Path) -> dict[str, float]:
+def urdf_speed_limits(path: Path) -> dict[str, float]:
     """``<limit velocity=...>`` of each URDF joint [rad/s or m/s] (MuJoCo does not keep them)."""
     if path.suffix.lower() != ".urdf":
         return {}
@@ -89,7 +89,7 @@ def _urdf_speed_limits(path: Path) -> dict[str, float]:
     return out
 
 
-def _chain(spec: mujoco.MjSpec, path: Path, ee: str, base_body: str | None) -> tuple[str, str, list]:
+def base_to_hand_chain(spec: mujoco.MjSpec, path: Path, ee: str, base_body: str | None) -> tuple[str, str, list]:
     """The ee's kind and body, and the bodies from the base (exclusive) down to the ee body."""
     ee = safe_name(ee)
     base_body = safe_name(base_body) if base_body is not None else None
@@ -100,7 +100,7 @@ def _chain(spec: mujoco.MjSpec, path: Path, ee: str, base_body: str | None) -> t
     elif body is not None and body.name != "world":
         kind, ee_body = "body", body
     else:
-        raise _err(path, "ee", ee, "the name of a site or a body in the file")
+        raise description_error(path, "ee", ee, "the name of a site or a body in the file")
     path_bodies = []
     b = ee_body
     while b is not None and b.name != "world" and b.name != base_body:
@@ -111,9 +111,9 @@ def _chain(spec: mujoco.MjSpec, path: Path, ee: str, base_body: str | None) -> t
         path_bodies = path_bodies[:-1]
     else:
         if not any(x.name == base_body for x in spec.bodies):
-            raise _err(path, "base_body", base_body, "the name of a body in the file")
+            raise description_error(path, "base_body", base_body, "the name of a body in the file")
         if b is None or b.name != base_body:
-            raise _err(
+            raise description_error(
                 path,
                 "base_body",
                 base_body,

@@ -14,7 +14,7 @@ import numpy as np
 
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import ArmDescription, ArmModel
-from coreach.robots.description_file import _chain, _read_spec
+from coreach.robots.description_file import base_to_hand_chain, read_spec
 
 __all__ = ["prepared_arm_spec", "mount_hand", "moving_geom_names", "base_fixed_bodies", "DEFAULT_ARMATURE"]
 
@@ -28,8 +28,8 @@ DEFAULT_ARMATURE = 0.05
 def _structure(desc: ArmDescription) -> tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
     """(root body, bodies fixed to the base, moving bodies below joint 2, colliding geoms on
     them) of a description, names as in the file."""
-    spec = _read_spec(desc.path)
-    _, root, bodies = _chain(spec, desc.path, desc.ee, desc.base_body)
+    spec = read_spec(desc.path)
+    _, root, bodies = base_to_hand_chain(spec, desc.path, desc.ee, desc.base_body)
     joint_body = {j.name: j.parent.name for j in spec.joints}
     first = joint_body[desc.joints[0]]
     second = joint_body[desc.joints[1]] if len(desc.joints) > 1 else None
@@ -81,8 +81,8 @@ def prepared_arm_spec(
     desc = model.description
     if desc is None:
         raise ConfigurationError("model", model.name, "an arm loaded from a description file")
-    spec = _read_spec(desc.path)
-    kind, root, _ = _chain(spec, desc.path, desc.ee, desc.base_body)
+    spec = read_spec(desc.path)
+    kind, root, _ = base_to_hand_chain(spec, desc.path, desc.ee, desc.base_body)
     for element in [*spec.actuators, *spec.keys, *spec.sensors, *spec.numerics, *spec.texts]:
         spec.delete(element)
     keep = set(desc.joints)

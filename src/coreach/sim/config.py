@@ -60,14 +60,14 @@ from typing import Any
 
 import numpy as np
 
-from coreach._toml_locator import _Locator
+from coreach._toml_locator import Locator
 from coreach.exceptions import ConfigurationError
 from coreach.robots.cell_config import CellConfig
 from coreach.sim.config_tables import (
     DEFAULT_N_REACHING_POINTS,
     PLANNER_SHORTCUTS,  # noqa: F401 (re-exported: importable from here as before the split)
-    _build,
-    _is_numbers,
+    build_dataclass,
+    is_numbers,
     check_ik_table,
     check_intercept_table,
     check_planner_table,
@@ -170,7 +170,7 @@ def _check_object(table: dict[str, Any], prefix: str) -> dict[str, Any]:
         ok = isinstance(rp, list) and rp and all(isinstance(r, list) and len(r) == 7 for r in rp)
         if not ok:
             raise ConfigurationError(f"{prefix}.reaching_points", rp, "a list of [x, y, z, qw, qx, qy, qz] rows")
-        if not _is_numbers(rp):
+        if not is_numbers(rp):
             raise ConfigurationError(f"{prefix}.reaching_points", rp, "numbers only")
         arr = np.asarray(rp, dtype=np.float64)
         if not np.isfinite(arr).all():
@@ -179,7 +179,7 @@ def _check_object(table: dict[str, Any], prefix: str) -> dict[str, Any]:
             raise ConfigurationError(f"{prefix}.reaching_points", rp, "non-zero quaternions (qw, qx, qy, qz)")
     spec = RodSpec if kind == "rod" else BoxSpec
     # grasp_symmetry_axis = [] declares none (TOML has no null): the spec takes it as None.
-    _build(spec, {k: v for k, v in table.items() if k != "kind" and not (k == "grasp_symmetry_axis" and v == [])}, prefix)
+    build_dataclass(spec, {k: v for k, v in table.items() if k != "kind" and not (k == "grasp_symmetry_axis" and v == [])}, prefix)
     return dict(table, kind=kind)
 
 
@@ -199,7 +199,7 @@ def parse_scenario_config(
             the field names the file, the line (with ``text``) and the key, e.g.
             ``my.toml:3: control.rate_hz``.
     """
-    locator = _Locator(text, source) if source else None
+    locator = Locator(text, source) if source else None
 
     try:
         return _parse(doc, base_dir, source)
@@ -234,9 +234,9 @@ def _parse(doc: dict[str, Any], base_dir: Path | None, source: str | None) -> Sc
         planner=dict(_table(doc, "planner", "")),
         intercept=dict(_table(doc, "intercept", "")),
         ik=dict(_table(doc, "ik", "")),
-        control=_build(ControlConfig, _table(doc, "control", ""), "control"),
-        mocap=_build(MocapConfig, _table(doc, "mocap", ""), "mocap"),
-        person=_build(PersonConfig, _table(doc, "person", ""), "person"),
+        control=build_dataclass(ControlConfig, _table(doc, "control", ""), "control"),
+        mocap=build_dataclass(MocapConfig, _table(doc, "mocap", ""), "mocap"),
+        person=build_dataclass(PersonConfig, _table(doc, "person", ""), "person"),
         source=source,
     )
 

@@ -4,7 +4,7 @@ dropped), so that a bad value is refused when the file is read, naming ``table.k
 
 :func:`check_planner_table` (``PlannerConfig`` and ``CoordinationConfig``, with the
 :data:`PLANNER_SHORTCUTS`), :func:`check_intercept_table` (``InterceptConfig``) and
-:func:`check_ik_table` (``IKConfig``); :func:`_build` is what :mod:`coreach.sim.config` builds
+:func:`check_ik_table` (``IKConfig``); :func:`build_dataclass` is what :mod:`coreach.sim.config` builds
 its own tables with (``[control]``, ``[mocap]``, ``[person]``, ``[object]``).
 """
 
@@ -49,10 +49,10 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _is_numbers(value: Any) -> bool:
+def is_numbers(value: Any) -> bool:
     """A non-empty (nested) list of numbers, as TOML spells an array."""
     if isinstance(value, (list, tuple)):
-        return len(value) > 0 and all(_is_number(v) or _is_numbers(v) for v in value)
+        return len(value) > 0 and all(_is_number(v) or is_numbers(v) for v in value)
     return False
 
 
@@ -68,8 +68,8 @@ _TYPES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "bool": (lambda v: isinstance(v, bool), "true or false"),
     "str": (lambda v: isinstance(v, str), "a string"),
     "IKMode": (lambda v: isinstance(v, str), "a string"),
-    "Array": (_is_numbers, "a list of numbers"),
-    "ArrayLike": (_is_numbers, "a list of numbers"),
+    "Array": (is_numbers, "a list of numbers"),
+    "ArrayLike": (is_numbers, "a list of numbers"),
     "tuple[float, float]": (_is_pair, "a list of 2 numbers"),
 }
 
@@ -95,7 +95,7 @@ def _renamed(exc: InvalidInputError, section: str) -> ConfigurationError:
     return ConfigurationError(name, exc.value, exc.expected)
 
 
-def _build(cls: type, table: dict[str, Any], section: str, *, exclude: tuple[str, ...] = (),
+def build_dataclass(cls: type, table: dict[str, Any], section: str, *, exclude: tuple[str, ...] = (),
            extra_keys: tuple[str, ...] = (), fixed: dict[str, Any] | None = None) -> Any:
     """``cls(**fixed, **table)`` after checking every key and value type against ``cls``'s fields.
 
@@ -173,7 +173,7 @@ def check_planner_table(table: dict[str, Any], n_arms: int = DEFAULT_N_REACHING_
     except InvalidInputError as exc:
         raise ConfigurationError(origin.get(exc.field, "planner.coordination"), exc.value, exc.expected) from exc
     planner_keys = (*PLANNER_SHORTCUTS, "coordination")
-    _build(
+    build_dataclass(
         PlannerConfig, kw, "planner", exclude=_PLANNER_NOT_IN_TOML, extra_keys=planner_keys,
         fixed={"p_reach_in_object": np.zeros((n_arms, 3)), "coordination": coordination},
     )
@@ -199,7 +199,7 @@ def check_intercept_table(table: dict[str, Any], n_arms: int = DEFAULT_N_REACHIN
         _check_per_arm("intercept.max_ee_speed", speed, n_arms)
         if np.any(np.asarray(speed, dtype=np.float64) <= 0.0):
             raise ConfigurationError("intercept.max_ee_speed", speed, "speeds > 0 [m/s]")
-    _build(InterceptConfig, kw, "intercept", extra_keys=("max_ee_speed",))
+    build_dataclass(InterceptConfig, kw, "intercept", extra_keys=("max_ee_speed",))
 
 
 def check_ik_table(table: dict[str, Any]) -> None:
@@ -212,4 +212,4 @@ def check_ik_table(table: dict[str, Any]) -> None:
         return  # no import of the IK back-end (mink) for nothing to check
     from coreach.robots.ik import IKConfig
 
-    _build(IKConfig, dict(table), "ik", exclude=("mode",))
+    build_dataclass(IKConfig, dict(table), "ik", exclude=("mode",))

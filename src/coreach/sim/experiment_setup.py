@@ -39,7 +39,7 @@ _Q_HOME_PLUS_Y = quat_from_matrix(np.array([[0.0, 0.25, 0.97], [0.0, 0.97, -0.25
 _Q_HOME_MINUS_Y = quat_from_matrix(np.array([[0.0, -0.25, 0.97], [0.0, 0.97, 0.25], [-1.0, 0.0, 0.0]]))
 
 
-def _default_rod() -> RodSpec:
+def default_rod() -> RodSpec:
     pts = np.array([[0.0, 0.4, 0.0, *_Q_HOME_PLUS_Y], [0.0, -0.4, 0.0, *_Q_HOME_MINUS_Y]])
     return RodSpec(reaching_points=pts)
 
@@ -87,7 +87,7 @@ def _paper_cell() -> CellConfig:
     return CellConfig.default()
 
 
-def _scenario_cell(cfg: ScenarioConfig, cell: CellConfig | None = None) -> CellConfig | None:
+def scenario_cell(cfg: ScenarioConfig, cell: CellConfig | None = None) -> CellConfig | None:
     """The cell of a run (``cell``, else the configuration's ``[cell] file``), or None for the
     paper's cell (none given, or one equal to it)."""
     if cell is None and cfg.cell_file is not None:
@@ -95,7 +95,7 @@ def _scenario_cell(cfg: ScenarioConfig, cell: CellConfig | None = None) -> CellC
     return None if cell is None or cell == _paper_cell() else cell
 
 
-def _envelope_shift(cell: CellConfig | None) -> Array:
+def envelope_shift(cell: CellConfig | None) -> Array:
     """How far the throw (and perturb) envelope moves for ``cell`` [m]: from the paper cell's
     mean home grasp position to ``cell``'s (zero for the paper's cell)."""
     if cell is None:
@@ -103,21 +103,21 @@ def _envelope_shift(cell: CellConfig | None) -> Array:
     return home_grasps(cell)[0].mean(axis=0) - _paper_home_centroid()
 
 
-def _experiment_rod(name: str, cell: CellConfig | None) -> RodSpec:
+def experiment_rod(name: str, cell: CellConfig | None) -> RodSpec:
     """The rod of experiment ``name`` in ``cell`` (None: the paper's cell). The throw's declares
     its axis as the grasps' symmetry axis: a hand may turn about it as it catches the rod
     (docs/core.md, "Grasp symmetry"); the perturb experiment's holds the full grasp orientation."""
-    rod = _default_rod() if cell is None else cell_rod(cell)
+    rod = default_rod() if cell is None else cell_rod(cell)
     return replace(rod, grasp_symmetry_axis=ROD_AXIS) if name == "throw" else rod
 
 
-def _default_box() -> BoxSpec:
+def default_box() -> BoxSpec:
     # Arm 0 (iiwa, y = +0.5) takes the +y face approaching along -y; arm 1 the -y face.
     pts = np.array([[0.0, 0.2, 0.0, *_Q_FACE_MINUS_Y], [0.0, -0.2, 0.0, *_Q_FACE_PLUS_Y]])
     return BoxSpec(reaching_points=pts)
 
 
-def _object_from_config(table: dict[str, Any] | None, default: ObjectSpec) -> ObjectSpec:
+def object_from_config(table: dict[str, Any] | None, default: ObjectSpec) -> ObjectSpec:
     if table is None:
         return default
     kw = {k: v for k, v in table.items() if k != "kind"}
@@ -145,19 +145,19 @@ def experiment_object(
         raise ConfigurationError("scenario", name, f"one of {list(SCENARIOS)}")
     cfg = cfg or ScenarioConfig()
     if name == "handover":
-        return _object_from_config(cfg.object, _default_box())
-    own = _scenario_cell(cfg, cell)
-    return _object_from_config(cfg.object, _experiment_rod(name, own))
+        return object_from_config(cfg.object, default_box())
+    own = scenario_cell(cfg, cell)
+    return object_from_config(cfg.object, experiment_rod(name, own))
 
 
-def _rng(seed: int, tag: int) -> np.random.Generator:
+def experiment_rng(seed: int, tag: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), tag]))
 
 
-def _throw_motion(seed: int, shift: Array | None = None) -> dict[str, Any]:
+def throw_motion(seed: int, shift: Array | None = None) -> dict[str, Any]:
     """Envelope of the throw: start 2.5 m +- 0.1 m away, about 0.56 s to the aim point; the aim
     (and the thrower's height and side) moved by ``shift`` [m] (see :func:`throw_envelope`)."""
-    rng = _rng(seed, 0x7E40)
+    rng = experiment_rng(seed, 0x7E40)
     p0 = np.array([rng.uniform(2.4, 2.6), rng.uniform(-0.1, 0.1), rng.uniform(0.3, 0.5)])
     aim = np.array([rng.uniform(0.55, 0.7), rng.uniform(-0.08, 0.08), rng.uniform(0.45, 0.6)])
     if shift is not None:
@@ -185,5 +185,5 @@ def throw_envelope(
     the space where that cell's hands wait for it (a Panda's hands wait 10 cm lower, a UR5e's
     9 cm nearer and 14 cm lower); the thrower's height and side move with it.
     """
-    return _throw_motion(seed, _envelope_shift(_scenario_cell(cfg or ScenarioConfig(), cell)))
+    return throw_motion(seed, envelope_shift(scenario_cell(cfg or ScenarioConfig(), cell)))
 

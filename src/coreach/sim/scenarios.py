@@ -40,14 +40,14 @@ from coreach.sim.alignment import interception_fields
 from coreach.sim.config import ScenarioConfig
 from coreach.sim.experiment_setup import (
     SCENARIOS,
-    _default_box,
-    _default_rod,
-    _envelope_shift,
-    _experiment_rod,
-    _object_from_config,
-    _rng,
-    _scenario_cell,
-    _throw_motion,
+    default_box,
+    default_rod,
+    envelope_shift,
+    experiment_rod,
+    object_from_config,
+    experiment_rng,
+    scenario_cell,
+    throw_motion,
     cell_rod,
     experiment_object,
     home_grasps,
@@ -129,9 +129,9 @@ def _run_throw(
     seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any,
     extra: ExperimentEvents | None = None,
 ) -> RunResult:
-    cell = _scenario_cell(cfg)
-    obj = _object_from_config(cfg.object, _experiment_rod("throw", cell))
-    motion = _throw_motion(seed, _envelope_shift(cell))
+    cell = scenario_cell(cfg)
+    obj = object_from_config(cfg.object, experiment_rod("throw", cell))
+    motion = throw_motion(seed, envelope_shift(cell))
     duration = cfg.control.duration_s or (traj.duration + 0.2 if traj else motion["flight"] + 0.25)
     run = SimulatedRun("throw", seed, cfg, obj, "ballistic", gamma0=0.5)
     world = run.world
@@ -150,7 +150,7 @@ def _run_handover(
     seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any,
     extra: ExperimentEvents | None = None,
 ) -> RunResult:
-    obj = _object_from_config(cfg.object, _default_box())
+    obj = object_from_config(cfg.object, default_box())
     person = Person(cfg.person, seed=seed, duration=20.0)
     run = SimulatedRun("handover", seed, cfg, obj, "carried", gamma0=0.0)
     world, cell = run.world, run.cell
@@ -208,12 +208,12 @@ def _run_perturb(
     seed: int, cfg: ScenarioConfig, traj: ObjectTrajectory | None, progress: bool, video: Any,
     extra: ExperimentEvents | None = None,
 ) -> RunResult:
-    cell = _scenario_cell(cfg)
-    obj = _object_from_config(cfg.object, _default_rod() if cell is None else cell_rod(cell))
-    rng = _rng(seed, 0x9E27)
+    cell = scenario_cell(cfg)
+    obj = object_from_config(cfg.object, default_rod() if cell is None else cell_rod(cell))
+    rng = experiment_rng(seed, 0x9E27)
     p_obj = np.array([rng.uniform(0.62, 0.7), rng.uniform(-0.03, 0.03), rng.uniform(0.55, 0.65)])
     if cell is not None:
-        p_obj = p_obj + _envelope_shift(cell)
+        p_obj = p_obj + envelope_shift(cell)
     q_obj = quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), rng.uniform(-0.1, 0.1))
     pushed = int(rng.integers(0, 2))
     azimuth = rng.uniform(-np.pi, np.pi)
