@@ -613,3 +613,29 @@ def test_an_intercept_search_that_raises_is_a_planning_fault_too():
     assert stats.exit_reason == "planning_fault" and stats.planning_faults == 1
     assert robot.commands[-1].mode is CommandMode.STOP and np.all(robot.commands[-1].qd == 0.0)
     _all_safe(robot.commands)
+
+
+def test_an_arm_state_running_away_from_the_measured_arms_brakes_them_to_rest():
+    """A lag-aware estimate diverging with a servo it does not model: the stage's deviation
+    check raises, and the loop brakes (a planning fault) long before the planner's own bounds
+    would refuse the state."""
+    robot, source = KinematicRobot(), FixtureSource()
+    loop = _loop(robot, source)
+    inner = loop.planning.arm_filter
+    calls = [0]
+
+    class Drifting:
+        def __call__(self, p, q, v, w, dt):
+            calls[0] += 1
+            p_s, q_s, v_s, w_s = inner(p, q, v, w, dt)
+            return p_s + (0.0 if calls[0] < 30 else 0.035 * (calls[0] - 29)), q_s, v_s, w_s
+
+        def __getattr__(self, name):
+            return getattr(inner, name)
+
+    loop.planning.arm_filter = Drifting()
+    stats = loop.run(max_ticks=2000)
+    assert stats.exit_reason == "planning_fault" and stats.planning_faults == 1
+    assert calls[0] == 29 + 9  # 0.315 m at its 38th call: the first past 0.3 m
+    assert robot.commands[-1].mode is CommandMode.STOP and np.all(robot.commands[-1].qd == 0.0)
+    _all_safe(robot.commands)

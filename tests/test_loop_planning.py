@@ -170,3 +170,44 @@ def test_a_steps_time_is_the_period_on_time_and_whole_late_periods_bounded_after
     # After a resync (a hold, a brake) the next step is one period again.
     stage.resync()
     assert stage.step_time(t + 100 * dt) is None
+
+
+class _Offset:
+    """An arm-state estimate that runs away: the wrapped one's positions plus ``offset(k)`` [m]
+    at its k-th call (as a lag-aware state does with a servo it does not model)."""
+
+    def __init__(self, inner, offset) -> None:
+        self.inner, self.offset, self.k = inner, offset, 0
+
+    def __call__(self, p, q, v, w, dt):
+        self.k += 1
+        p_s, q_s, v_s, w_s = self.inner(p, q, v, w, dt)
+        return p_s + self.offset(self.k), q_s, v_s, w_s
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def test_an_arm_state_that_runs_away_from_the_measured_arms_raises_a_divergence_error():
+    from coreach.exceptions import DivergenceError
+
+    stage = _stage()
+    stage.arm_filter = _Offset(stage.arm_filter, lambda k: 0.0 if k < 5 else 0.08 * (k - 4))
+    with pytest.raises(DivergenceError, match="arm state.*within 0.3 m"):
+        _ticks(stage, 20)
+    assert stage.arm_filter.k == 8  # 0.32 m at the 8th step: the first past 0.3 m
+    # Without the check the same estimate is planned with.
+    free = _stage()
+    free.max_state_deviation_m = None
+    free.arm_filter = _Offset(free.arm_filter, lambda k: 0.0 if k < 5 else 0.08 * (k - 4))
+    assert len(_ticks(free, 20)) == 20
+
+
+def test_the_state_deviation_bound_is_validated():
+    planner = make_planner("perturb", ScenarioConfig(), experiment_object("perturb"), 0.0)
+    ik = MultiArmIK(CELL, IKConfig())
+    from coreach.exceptions import InvalidInputError
+
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(InvalidInputError, match="max_state_deviation_m"):
+            PlanningStage(planner, ik, ArmStateFilter(0.0), DT, max_state_deviation_m=bad)

@@ -18,6 +18,7 @@ __all__ = [
     "ConfigurationError",
     "UnstableSystemError",
     "CertificateError",
+    "DivergenceError",
 ]
 
 
@@ -79,3 +80,19 @@ class UnstableSystemError(CoreachError):
 
 class CertificateError(CoreachError):
     """The LMI solver could not be run or returned an unusable answer."""
+
+
+class DivergenceError(CoreachError):
+    """The closed loop left the range a working loop stays in, at run time (e.g. the arm-state
+    estimate ran away from the measured arms): what it plans can no longer be trusted, and the
+    control loop brakes the arms to rest (a planning fault).
+
+    Attributes:
+        field: What diverged. value: Its value. expected: The range a working loop stays in.
+    """
+
+    def __init__(self, field: str, value: Any, expected: str) -> None:
+        self.field = field
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{field}: got {_describe(value)}, expected {expected}")

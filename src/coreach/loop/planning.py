@@ -30,13 +30,13 @@ from numpy.typing import NDArray
 from coreach._lazy import lazy_module
 from coreach.arm_state import ArmStateEstimator
 from coreach._validate import check_range
-from coreach.exceptions import ConfigurationError
+from coreach.exceptions import ConfigurationError, DivergenceError
 from coreach.loop.profile import IK as _IK
 from coreach.loop.profile import IK_FALLBACK as _IK_FALLBACK
 from coreach.loop.profile import PLANNER as _PLANNER
 from coreach.state import ObjectState
 
-__all__ = ["MAX_STEP_PERIODS", "Kinematics", "PlanningStage", "PlanningTimers", "PlanStep", "whole_periods"]
+__all__ = ["MAX_STATE_DEVIATION_M", "MAX_STEP_PERIODS", "Kinematics", "PlanningStage", "PlanningTimers", "PlanStep", "whole_periods"]
 
 Array = NDArray[np.float64]
 
@@ -45,6 +45,13 @@ kernels = lazy_module("coreach.kernels")
 
 MAX_STEP_PERIODS = 5
 """A planning step covers at most this many control periods, however late its tick."""
+
+MAX_STATE_DEVIATION_M = 0.3
+"""Default of ``PlanningStage(max_state_deviation_m=)`` [m]: the arm-state estimate the planner
+feeds back (Eq. 1-3) stays within 1-2 cm of the measured end effectors in the experiments, a
+push included (a lagging servo adds its speed times the lag), and a lag-aware estimate that
+runs away from a servo it does not model (a slow first-order one) passes this long before the
+planner refuses the state (seconds later, at speeds of ~1e6 m/s)."""
 
 
 def whole_periods(dt: float, period: float) -> float:
@@ -107,6 +114,9 @@ class PlanningStage:
         dt: Control period [s].
         feedforward: Compute the feed-forward joint accelerations (not in perfect mode).
         feedforward_tau_s: Time constant [s] of their low-pass filter (0: none).
+        max_state_deviation_m: A step whose arm-state estimate is farther than this [m] (any
+            axis) from the measured end-effector positions raises :class:`coreach.DivergenceError`
+            (the control loop brakes to rest: a planning fault); None: no check.
     """
 
     def __init__(
@@ -118,6 +128,7 @@ class PlanningStage:
         *,
         feedforward: bool = True,
         feedforward_tau_s: float = 0.0,
+        max_state_deviation_m: float | None = MAX_STATE_DEVIATION_M,
     ) -> None:
         from coreach.robots.ik import IKMode
 
@@ -142,6 +153,10 @@ class PlanningStage:
         self.backend = f"mink-{ik.mode.value}"
         self.feedforward = bool(feedforward) and not self.perfect
         self._tau = check_range("feedforward_tau_s", feedforward_tau_s, 0.0, 10.0)
+        self.max_state_deviation_m = (
+            None if max_state_deviation_m is None
+            else check_range("max_state_deviation_m", max_state_deviation_m, 1e-3, 100.0)
+        )
         self.timers = PlanningTimers()
         # Set by a ControlLoop with a coreach.loop.profile.StageProfile: the planner and the IK
         # are charged to their own stages.
@@ -237,7 +252,16 @@ class PlanningStage:
             self.settle()
         t0 = time.perf_counter()
         inp = self._inp
-        inp.set(state, *self.arm_filter(p_ee, q_ee, v_ee, w_ee, dt))
+        arm_state = self.arm_filter(p_ee, q_ee, v_ee, w_ee, dt)
+        bound = self.max_state_deviation_m
+        if bound is not None:
+            deviation = float(np.abs(arm_state[0] - p_ee).max())
+            if not deviation <= bound:  # NaN included
+                raise DivergenceError(
+                    "arm state", deviation,
+                    f"within {bound:g} m of the measured end-effector positions (max_state_deviation_m)",
+                )
+        inp.set(state, *arm_state)
         out = self.planner.update(inp, dt)
         prof = self.profile
         if prof is not None:
