@@ -404,26 +404,23 @@ class FixedRateClock:
         t0 = self._t0
         now = self._time()
         k = self._k + 1
+        deadline = t0 + k * self._period
         woke_late, self._woke_late = self._woke_late, False
-        if woke_late and t0 + k * self._period < now < t0 + (k + 1) * self._period:
+        if woke_late and deadline < now < deadline + self._period:
             # The deadline passed in a wait_until, not in the tick's work: start now, late.
-            self._k = k
-            self._record_start(now, t0 + k * self._period)
-            return k * self._period
-        if now > t0 + k * self._period:
+            return self._start_late(k, now, deadline)
+        if now > deadline:
             self.overruns += 1
-            if now - (t0 + k * self._period) <= self._late_start:
+            if now - deadline <= self._late_start:
                 # Slightly over: a command a fraction of a period late serves the robot better
                 # than none for a whole period. The tick after keeps the schedule.
                 self.late_starts += 1
-                self._k = k
-                self._record_start(now, t0 + k * self._period)
-                return k * self._period
+                return self._start_late(k, now, deadline)
             # Far over: skip to the next boundary in the future.
             k_next = int(math.floor((now - t0) / self._period)) + 1
             self.skipped_ticks += k_next - k
             k = k_next
-        deadline = t0 + k * self._period
+            deadline = t0 + k * self._period
         if self._manage_gc and deadline - now > self._gc_slack:
             # Slack time: collect the young generations, the part a tick's garbage lands in.
             gc.collect(1 if self.gc_collections % 16 == 15 else 0)
@@ -432,6 +429,13 @@ class FixedRateClock:
         if intake is not None:
             now = self._take_until(deadline, now, intake)
         now = self._sleep_until(deadline, now, self._spin)
+        self._k = k
+        self._record_start(now, deadline)
+        return k * self._period
+
+    def _start_late(self, k: int, now: float, deadline: float) -> float:
+        """Start tick ``k`` now, after its scheduled start ``deadline`` (time source [s]);
+        returns its scheduled time [s]."""
         self._k = k
         self._record_start(now, deadline)
         return k * self._period
