@@ -20,8 +20,8 @@ class Ticker:
 def test_take_calls_the_loop_and_times_it():
     clock, taken = Ticker(), []
 
-    def take_frames():
-        taken.append(clock.t)
+    def take_frames(now):
+        taken.append(now)
         clock.t += 3e-4
 
     intake = FrameIntake(take_frames, 5, 6e-4, clock)
@@ -39,7 +39,7 @@ def test_a_dear_take_widens_the_margin_and_the_decay_narrows_it_again():
     clock = Ticker()
     cost = [2e-3]
 
-    def take_frames():
+    def take_frames(now):
         clock.t += cost[0]
 
     intake = FrameIntake(take_frames, 5, 6e-4, clock)

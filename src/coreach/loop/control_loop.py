@@ -451,10 +451,10 @@ class ControlLoop:
             self.clock.close()
         return self.stats()
 
-    def take_frames(self) -> None:
-        """Poll the object source and feed the tracker now, between two ticks (the clock's
-        intake calls it while it waits); the next tick plans with what came."""
-        samples = self.objects.poll(self.clock.now())
+    def take_frames(self, now: float) -> None:
+        """Poll the object source at loop time ``now`` [s] and feed the tracker, between two
+        ticks (the clock's intake calls it while it waits); the next tick plans with what came."""
+        samples = self.objects.poll(now)
         if samples:
             self.frames_between_ticks += len(samples)
             self._fresh_between = self.estimation.feed(samples) or self._fresh_between

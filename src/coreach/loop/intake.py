@@ -32,13 +32,13 @@ class FrameIntake:
     (``ControlLoop.take_frames``: poll the source, feed the tracker) and keeps its cost.
 
     Args:
-        take_frames: Takes in what the source has now.
+        take_frames: Takes in what the source has at the loop time it is given [s].
         fd: The source's descriptor, readable when a frame has arrived.
         margin_s: The least time [s] before the next tick for an intake to run.
         now: The loop clock [s], to time each intake.
     """
 
-    def __init__(self, take_frames: Callable[[], None], fd: int, margin_s: float, now: Callable[[], float]) -> None:
+    def __init__(self, take_frames: Callable[[float], None], fd: int, margin_s: float, now: Callable[[], float]) -> None:
         self._take_frames = take_frames
         self._fd = fd
         self._floor = margin_s
@@ -56,7 +56,7 @@ class FrameIntake:
 
     def take(self) -> None:
         t0 = self._now()
-        self._take_frames()
+        self._take_frames(t0)
         dt = self._now() - t0
         self.durations.append(dt)
         # The estimate follows a dearer intake at once; it decays per tick (decay()).

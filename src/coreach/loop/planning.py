@@ -157,6 +157,7 @@ class PlanningStage:
             None if max_state_deviation_m is None
             else check_range("max_state_deviation_m", max_state_deviation_m, 1e-3, 100.0)
         )
+        self._deviation = np.empty((planner.n_arms, 3))  # the check's, kept: none per tick
         self.timers = PlanningTimers()
         # Set by a ControlLoop with a coreach.loop.profile.StageProfile: the planner and the IK
         # are charged to their own stages.
@@ -255,7 +256,9 @@ class PlanningStage:
         arm_state = self.arm_filter(p_ee, q_ee, v_ee, w_ee, dt)
         bound = self.max_state_deviation_m
         if bound is not None:
-            deviation = float(np.abs(arm_state[0] - p_ee).max())
+            d = self._deviation
+            np.subtract(arm_state[0], p_ee, out=d)
+            deviation = float(np.abs(d, out=d).max())
             if not deviation <= bound:  # NaN included
                 raise DivergenceError(
                     "arm state", deviation,
