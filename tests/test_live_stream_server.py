@@ -72,6 +72,13 @@ def test_clients_are_taken_streamed_to_and_dropped_after_their_timeout():
     assert server.counts["hellos"] == 3
 
 
+def test_a_server_without_its_request_handler_cannot_be_made():
+    import pytest
+
+    with pytest.raises(TypeError, match="_request"):
+        StreamServer(("127.0.0.1", 0), 1.0, lambda: 0.0, FakeSocket(), (), "bare")
+
+
 def test_both_motion_capture_servers_are_stream_servers_with_their_own_counters():
     natnet = NatNetServer(sock=FakeSocket())
     pose = PoseStreamServer(sock=FakeSocket())

@@ -9,6 +9,7 @@ and encode their own frames.
 
 from __future__ import annotations
 
+import abc
 import logging
 from collections.abc import Callable
 
@@ -20,7 +21,7 @@ __all__ = ["StreamServer"]
 _log = logging.getLogger(__name__)
 
 
-class StreamServer:
+class StreamServer(abc.ABC):
     """A UDP server streaming datagrams to the clients that asked for them.
 
     Args:
@@ -73,9 +74,9 @@ class StreamServer:
                 _log.info("%s: client %s:%d timed out", self._name, *client)
                 del self._clients[client]
 
+    @abc.abstractmethod
     def _request(self, data: bytes, sender: Address, now: float) -> None:
         """One datagram from ``sender`` at server time ``now`` [s] (the protocol's own)."""
-        raise NotImplementedError
 
     def _heard(self, client: Address, now: float) -> None:
         """``client`` asked for the stream (or kept it alive) at ``now`` [s]."""
@@ -90,6 +91,8 @@ class StreamServer:
         return not self._closed and bool(self._clients)
 
     def _send(self, data: bytes, address: Address) -> None:
+        # Counted, not logged (``datagram.send_datagram`` warns): a client gone unreachable
+        # would log at the frame rate until its timeout drops it.
         try:
             self._sock.sendto(data, address)
         except OSError:
