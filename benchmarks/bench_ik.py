@@ -208,6 +208,13 @@ def _physics_peer(cfg: CellConfig, n: int = 3000) -> float:
     return (time.perf_counter() - t0) / n
 
 
+def _print_ratios(result: dict) -> None:
+    """The current implementation's ratios to the others (keys ``current_over_*``)."""
+    for key in result:
+        if key.startswith("current_over_"):
+            print(f"  {key}: {result[key]:.3f}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -248,9 +255,7 @@ def main() -> int:
                 print(f"  {name:8s} first solve {r['first_cpu_us']:6.1f} us CPU (repeated at once "
                       f"{r['first_repeated_cpu_us']:.1f}), chained {r['chained_cpu_us']:.1f}: "
                       f"first / chained {r['first_over_chained']:.2f}")
-            for key in result:
-                if key.startswith("current_over_"):
-                    print(f"  {key}: {result[key]:.3f}")
+            _print_ratios(result)
         return 0
     if args.per_tick:
         result = _per_tick(modules, cfg, targets, args.rounds)
@@ -274,9 +279,7 @@ def main() -> int:
                 print(f"  {name:8s} CPU {r['cpu_us_per_tick']:6.1f} us/tick (sweep "
                       f"{r['cpu_us_per_tick_sweep']:.1f}, approach {r['cpu_us_per_tick_approach']:.1f})"
                       f" = {r['ik_tick_over_mj_step']:.2f} mj_steps = {r['ik_tick_over_fk']:.1f} FKs")
-            for key in result:
-                if key.startswith("current_over_"):
-                    print(f"  {key}: {result[key]:.3f}")
+            _print_ratios(result)
         return 0
     times: dict[str, list[float]] = {name: [] for name in modules}
     cpu: dict[str, list[float]] = {name: [] for name in modules}

@@ -142,17 +142,22 @@ def test_declaring_a_configuration_dependent_task_constant_gives_another_objecti
     assert differ >= 4
 
 
-def test_a_constant_limit_is_computed_once_per_dt(ik: MultiArmIK) -> None:
-    rng = np.random.default_rng(8)
-    calls = []
-    limit = ik.velocity_limit
+def _counted(limit: mink.VelocityLimit) -> tuple[mink.VelocityLimit, list[float]]:
+    """``limit`` with a record of the time steps its rows are computed for."""
+    calls: list[float] = []
 
     class Counted(mink.VelocityLimit):
         def compute_qp_inequalities(self, configuration, dt):
             calls.append(dt)
             return limit.compute_qp_inequalities(configuration, dt)
 
-    counted = Counted.__new__(Counted)
+    return Counted.__new__(Counted), calls
+
+
+def test_a_constant_limit_is_computed_once_per_dt(ik: MultiArmIK) -> None:
+    rng = np.random.default_rng(8)
+    limit = ik.velocity_limit
+    counted, calls = _counted(limit)
     qp = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[counted])
     fresh = TickQP(ik.model.nv, ik.config.lm_damping)
     # A late tick's step and back to the period: the period's bounds were kept.
@@ -171,15 +176,8 @@ def test_prepare_computes_a_constant_limit_s_rows_before_the_first_solve(ik: Mul
     the objective and steps are those of the same TickQP without it, to the bit; a missing
     constant task is refused."""
     rng = np.random.default_rng(11)
-    calls = []
     limit = ik.velocity_limit
-
-    class Counted(mink.VelocityLimit):
-        def compute_qp_inequalities(self, configuration, dt):
-            calls.append(dt)
-            return limit.compute_qp_inequalities(configuration, dt)
-
-    counted = Counted.__new__(Counted)
+    counted, calls = _counted(limit)
     posture = ik.tasks.posture_task
     qp = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[counted], constant_tasks=[posture])
     lazy = TickQP(ik.model.nv, ik.config.lm_damping, constant_limits=[limit], constant_tasks=[posture])

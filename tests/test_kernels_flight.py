@@ -140,27 +140,8 @@ def propagate_flight_twin(
     need_velocity: bool = True,
     max_steps: int = fk.MAX_STEPS,
 ) -> tuple[Array, Array | None]:
-    """Integrate (B1) from the origin for a batch of initial velocities, both ways in time.
-
-    The cost is bounded whatever ``taus`` holds: at most ``max_steps`` RK4 steps per direction.
-    Beyond the horizon they reach, a forward roll-out continues at the last node's velocity
-    (the terminal velocity ``sqrt(|g| / k)`` by then, up to a small error for a slow drag)
-    and a backward one is NaN: backwards in time drag is anti-drag and (B1) blows up after
-    about ``1 / (k |v|)`` s, so no finite answer exists that far back (a tracker then answers
-    with its carried model).
-
-    Args:
-        v0: Velocities at tau = 0 [m/s], (B, 3).
-        k: Drag coefficients [1/m], (B,).
-        gravity: Gravity [m/s^2], (3,).
-        taus: Times relative to the start [s], (m,), any order and sign.
-        max_step_s: Largest RK4 step [s]; the step also shrinks as ``k |v|`` grows.
-        need_velocity: Also interpolate the velocities (otherwise None is returned for them).
-        max_steps: Most RK4 steps per direction.
-
-    Returns:
-        Displacements (B, m, 3) [m] and velocities (B, m, 3) [m/s] at ``taus``.
-    """
+    """The numpy reference of :func:`coreach.predict.flight.propagate_flight` (same arguments
+    and results; its docstring says what they are)."""
     v0 = np.asarray(v0, dtype=np.float64)
     k = np.asarray(k, dtype=np.float64)
     taus = np.asarray(taus, dtype=np.float64)
