@@ -40,3 +40,23 @@ def test_rod_drag_is_zero_along_the_axis_and_opposes_the_cross_flow() -> None:
     v = np.array([0.0, 0.0, -3.0])
     kernels.rod_drag(v, q, axis, scale, force, 0)
     assert force[0, 2] > 0.0 and abs(force[0, 2] + scale * 9.0) < 1e-12
+
+
+@pytest.mark.parametrize(("n_arms", "n_joints"), [(2, 7), (3, 6), (1, 4)])
+def test_log_row_equals_the_row_from_its_blocks(n_arms: int, n_joints: int) -> None:
+    """The kernel's row equals RunLog.append_tick's from the gathered blocks, bit for bit."""
+    from coreach.sim.log import RunLog
+
+    rng = np.random.default_rng(n_arms)
+    site_xpos, xquat = rng.normal(size=(9, 3)), rng.normal(size=(6, 4))
+    ee_sites = rng.permutation(9)[:n_arms].astype(np.int64)
+    reach_sites = rng.permutation(9)[:n_arms].astype(np.int64)
+    hands = rng.permutation(6)[:n_arms].astype(np.int64)
+    pose, vo = rng.normal(size=7), rng.normal(size=3)
+    virtual = rng.normal(size=(n_arms, 6))[:, 1:4]  # strided, as the planner's view
+    q, qd = rng.normal(size=(n_arms, n_joints)), rng.normal(size=(n_arms, n_joints))
+    ref, log = RunLog(n_arms, n_joints), RunLog(n_arms, n_joints)
+    ref.append_tick(0.25, 0.5, pose, vo, (site_xpos[ee_sites], xquat[hands], site_xpos[reach_sites], virtual, q, qd))
+    kernels.log_row(log.next_row(), 0.25, 0.5, pose, vo, site_xpos, xquat, ee_sites, hands, reach_sites, virtual, q, qd)
+    assert len(log) == 1
+    np.testing.assert_array_equal(log.data, ref.data)

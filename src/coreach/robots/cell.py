@@ -173,8 +173,9 @@ class Cell:
         self._arm_body_owner = np.full(model.nbody, -1)
         for j, a in enumerate(arms):
             self._arm_body_owner[a.body_ids] = j
-        self._hand_bodies = np.array(
-            [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in config.arms]
+        #: The ``<name>/hand`` bodies (n_arms,): each ee site carries its hand's orientation.
+        self.hand_body_ids: NDArray[np.int64] = np.array(
+            [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in config.arms], dtype=np.int64
         )
         # The servo arrays of set_joint_targets, shaped (n_arms, n_joints) like its arguments so that
         # these need no conversion or reshaping.
@@ -321,7 +322,7 @@ class Cell:
         p = data.site_xpos.take(self.ee_site_ids, axis=0)
         # The ee site carries its hand body's orientation (no site rotation), and MuJoCo keeps
         # body quaternions: no matrix-to-quaternion conversion needed.
-        quat = data.xquat.take(self._hand_bodies, axis=0)
+        quat = data.xquat.take(self.hand_body_ids, axis=0)
         return p, quat
 
     def ee_velocity(self, data: mujoco.MjData) -> tuple[Array, Array]:
@@ -348,7 +349,7 @@ class Cell:
         """
         return kernels.site_states(
             data.site_xpos, data.xquat, data.cvel, data.subtree_com,
-            self.ee_site_ids, self._hand_bodies, self._ee_site_bodies, self._ee_site_roots,
+            self.ee_site_ids, self.hand_body_ids, self._ee_site_bodies, self._ee_site_roots,
         )
 
     # ------------------------------------------------------------------ commands

@@ -101,16 +101,22 @@ class RunLog:
                 3) [m], joint positions and speeds (n_arms, n_joints) [rad], [rad/s].
         """
         n = self._n
-        if n == self._data.shape[0]:
-            self._allocate(2 * n)
-        row = self._data[n]
+        row = self.next_row()
         row[0] = t
         row[1] = gamma
         row[2:9] = object_pose
         row[9:12] = p_vo
-        # One concatenation into the row's arm block: this runs at every control tick.
         np.concatenate(arm_blocks, axis=1, out=self._arms[n])
+
+    def next_row(self) -> Array:
+        """The next row's buffer (columns,), counted as recorded: the caller writes every column
+        of it at once (the simulation's recorder fills it from the world in one compiled pass,
+        :func:`coreach.kernels.log_row`)."""
+        n = self._n
+        if n == self._data.shape[0]:
+            self._allocate(2 * n)
         self._n = n + 1
+        return self._data[n]
 
     @property
     def data(self) -> Array:

@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach.exceptions import ConfigurationError
 from coreach.loop import ControlLoop, SimClock
 from coreach.robots.cell_config import CellConfig
@@ -32,6 +33,8 @@ from coreach.sim.world import SimWorld
 from coreach.so3 import quat_multiply
 
 __all__ = ["SimulatedRun"]
+
+kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
 
@@ -106,8 +109,11 @@ class SimulatedRun:
             self.stages.kinematics, self.stages.guard,
         )
         self.log = RunLog(self.n, self.cell.qpos_adr.shape[1])
-        # The object's free-joint coordinates, a view of the state (MjData keeps its buffers).
+        # The object's free-joint coordinates and the site positions and body orientations, views
+        # of the state (MjData keeps its buffers) for the log row.
         self._object_pose = self.world.object_qpos()
+        self._site_xpos = self.world.data.site_xpos
+        self._body_xquat = self.world.data.xquat
         # The log's VO and virtual points before the planner starts (read-only: shared by rows).
         self._nan_vo = np.full(3, np.nan)
         self._nan_virtual = np.full((self.n, 3), np.nan)
@@ -167,19 +173,18 @@ class SimulatedRun:
         self.video_path = str(recorder.close()) if recorder is not None else None
 
     def _record(self, t: float, tick: int) -> None:
-        cell, world = self.cell, self.world
-        data = world.data
-        p_ee, q_ee = cell.ee_pose(data)
+        cell, data = self.cell, self.world.data
         out = self.stages.planning.output
         if out is not None:
             gamma, vo, virt = out.gamma, out.vo_position, out.virtual_position
         else:
             gamma, vo, virt = math.nan, self._nan_vo, self._nan_virtual
         state = self.robot.read_state()
-        # The object's free joint is a view of the state: the log copies it into its row.
-        self.log.append_tick(
-            t, gamma, self._object_pose, vo,
-            (p_ee, q_ee, world.reaching_point_positions(), virt, state.q, state.qd),
+        # The row in one compiled pass: the hands' poses and the reaching points from the
+        # world's kinematics at the end of the step, the object's free joint, the encoders.
+        kernels.log_row(
+            self.log.next_row(), t, gamma, self._object_pose, vo, self._site_xpos, self._body_xquat,
+            cell.ee_site_ids, cell.hand_body_ids, self.world.reach_site_ids, virt, state.q, state.qd,
         )
         self.arm_contacts += cell.arm_arm_contacts(data)
         if tick % 10 == 0:

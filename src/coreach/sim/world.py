@@ -76,8 +76,10 @@ class SimWorld:
         self._grasp_eq = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"grasp{j}") for j in range(n)]
         self._hand_body = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in cell_config.arms]
         self._ee_body = [int(m.site_bodyid[s]) for s in self.cell.ee_site_ids]
-        self._reach_sites = np.array(
-            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"object_reach{i}") for i in range(len(obj.reaching_points))]
+        #: The object's reaching-point sites ``object_reach{i}`` (r,).
+        self.reach_site_ids: NDArray[np.int64] = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"object_reach{i}") for i in range(len(obj.reaching_points))],
+            dtype=np.int64,
         )
         # The object's free-joint velocity (world frame) and orientation, as views of the state
         # (MjData keeps its buffers): the drag reads them before every physics step.
@@ -179,7 +181,7 @@ class SimWorld:
     def reaching_point_positions(self) -> Array:
         """True reaching-point positions (r, 3) [m] from the object's sites (current kinematics)."""
         # take() gathers rows like fancy indexing (a copy), through a cheaper call (every tick).
-        return self.data.site_xpos.take(self._reach_sites, axis=0)
+        return self.data.site_xpos.take(self.reach_site_ids, axis=0)
 
     # ------------------------------------------------------------------ grasp
     def grasp(self, arms: list[int]) -> None:
