@@ -60,3 +60,37 @@ def test_log_row_equals_the_row_from_its_blocks(n_arms: int, n_joints: int) -> N
     kernels.log_row(log.next_row(), 0.25, 0.5, pose, vo, site_xpos, xquat, ee_sites, hands, reach_sites, virtual, q, qd)
     assert len(log) == 1
     np.testing.assert_array_equal(log.data, ref.data)
+
+
+def _frame_twin(pose0, pose1, a, blend, noise, s_p, s_q):
+    """The motion capture's frame as the scalar code before the kernel computed it."""
+    from coreach.so3 import quat_exp_times
+
+    p, q = pose1[:3].tolist(), pose1[3:].tolist()
+    if blend:
+        p0, q0 = pose0[:3].tolist(), pose0[3:].tolist()
+        sign = -1.0 if q[0] * q0[0] + q[1] * q0[1] + q[2] * q0[2] + q[3] * q0[3] < 0.0 else 1.0
+        qa = [b + a * (sign * c - b) for b, c in zip(q0, q)]
+        norm = np.sqrt(qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2] + qa[3] * qa[3])
+        p = [p0[0] + a * (p[0] - p0[0]), p0[1] + a * (p[1] - p0[1]), p0[2] + a * (p[2] - p0[2])]
+        q = [qa[0] / norm, qa[1] / norm, qa[2] / norm, qa[3] / norm]
+    n = noise.tolist()
+    position = np.array([p[0] + n[0] * s_p, p[1] + n[1] * s_p, p[2] + n[2] * s_p])
+    return position, quat_exp_times((n[3] * s_q, n[4] * s_q, n[5] * s_q), q)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_mocap_frame_equals_the_scalar_frame_bit_for_bit(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for k in range(40):
+        pose0, pose1 = rng.normal(size=7), rng.normal(size=7)
+        pose0[3:] /= np.linalg.norm(pose0[3:])
+        pose1[3:] /= np.linalg.norm(pose1[3:])
+        # Large orientation noise on some frames: the half-angle terms' trigonometric branch.
+        noise, s_q = rng.standard_normal(6), (0.005 if k % 2 else 0.2)
+        for blend in (True, False):
+            p, q = np.empty(3), np.empty(4)
+            kernels.mocap_frame(pose0, pose1, k / 40, blend, noise, 0.001, s_q, p, q)
+            p_ref, q_ref = _frame_twin(pose0, pose1, k / 40, blend, noise, 0.001, s_q)
+            np.testing.assert_array_equal(p, p_ref)
+            np.testing.assert_array_equal(q, q_ref)

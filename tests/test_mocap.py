@@ -98,3 +98,26 @@ def test_a_pose_as_free_joint_coordinates_gives_the_same_frames_as_apart():
     for x, y in zip(a, b):
         assert x.time == y.time and x.delivered_at == y.delivered_at
         assert np.array_equal(x.position, y.position) and np.array_equal(x.orientation, y.orientation)
+
+
+def test_observing_only_the_steps_around_each_frame_gives_the_same_frames():
+    """observe_pose returns the next frame's time: a caller that skips the steps before the last
+    one before it gets the same frames as one that observes every step."""
+    cfg = MocapConfig(dropout_probability=0.1)
+    every, around = MotionCapture(cfg, seed=2), MotionCapture(cfg, seed=2)
+    rng = np.random.default_rng(3)
+    due, skipped, t = -np.inf, 0, 0.0
+    for k in range(1001):
+        t += 1e-3  # as a world steps its time
+        pose = np.concatenate((rng.normal(size=3), rng.normal(size=4)))
+        pose[3:] /= np.linalg.norm(pose[3:])
+        assert every.observe_pose(t, pose) == every.next_frame_time
+        if due > (t + 1e-3) + 1e-12:
+            skipped += 1
+            continue
+        due = around.observe_pose(t, pose)
+    a, b = every.deliver(2.0), around.deliver(2.0)
+    assert skipped > 400 and len(a) == len(b) > 80
+    for x, y in zip(a, b):
+        assert x.time == y.time
+        assert np.array_equal(x.position, y.position) and np.array_equal(x.orientation, y.orientation)

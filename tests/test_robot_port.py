@@ -106,3 +106,38 @@ def test_a_reading_is_kept_until_the_joints_move():
 def test_a_period_that_is_not_a_multiple_of_the_physics_step_is_refused():
     with pytest.raises(ConfigurationError, match="period"):
         SimRobotPort(_world(), 0.0015)
+
+
+def test_an_observer_that_names_its_next_frame_sees_the_same_frames_in_fewer_calls():
+    """The motion capture returns its next frame's time: the port skips the steps it does not
+    need, and the frames (times, poses, noise, occlusions) are those of every step observed."""
+    from coreach.sim.mocap import MocapConfig, MotionCapture
+
+    cfg = MocapConfig(dropout_probability=0.05)
+    frames, calls = {}, {}
+    for skip in (False, True):
+        world = SimWorld(CELL, experiment_object("perturb"))
+        world.reset(
+            CELL.q_home, np.array([0.66, 0.0, 0.6]), np.array([1.0, 0.0, 0.0, 0.0]), carried=False,
+            v_object=np.array([0.5, 0.0, 1.0]), w_object=np.array([1.0, 2.0, 0.5]),
+        )
+        mocap = MotionCapture(cfg, seed=4)
+        calls[skip] = 0
+
+        def observe(t: float, pose: np.ndarray, mocap: MotionCapture = mocap, skip: bool = skip) -> float | None:
+            calls[skip] += 1
+            due = mocap.observe_pose(t, pose)
+            return due if skip else None
+
+        port = SimRobotPort(world, DT, on_physics_step=observe)
+        mocap.observe_pose(0.0, world.object_qpos())
+        for k in range(150):  # the object falls, turning: every frame interpolates a new pose
+            port.send_command(_cmd(CELL.q_home, k))
+            port.advance(DT)
+        frames[skip] = mocap.deliver(1.0)
+    assert calls[False] == 300 and calls[True] < 0.6 * calls[False]
+    assert len(frames[True]) == len(frames[False]) > 50
+    for a, b in zip(frames[False], frames[True]):
+        assert a.time == b.time
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.orientation, b.orientation)

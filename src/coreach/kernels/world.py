@@ -1,7 +1,9 @@
 """Compiled kernels of the simulated world (numba, ``cache=True``): what
 :class:`coreach.sim.world.SimWorld` computes before every physics step (1 kHz), the rod's
-quadratic air drag; and the simulation's per-tick log row (:class:`coreach.sim.log.RunLog`),
-gathered from the world's state in one pass.
+quadratic air drag; the motion capture's frame (:class:`coreach.sim.mocap.MotionCapture`: the
+pose at the frame time between two physics steps, with the sensor's noise); and the
+simulation's per-tick log row (:class:`coreach.sim.log.RunLog`), gathered from the world's state
+in one pass.
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). Each kernel has a pure-numpy twin in
@@ -16,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["log_row", "rod_drag"]
+__all__ = ["log_row", "mocap_frame", "rod_drag"]
 
 
 @numba.njit(cache=True)
@@ -48,6 +50,64 @@ def rod_drag(
     force[row, 0] = k * px
     force[row, 1] = k * py
     force[row, 2] = k * pz
+
+
+@numba.njit(cache=True)
+def _half_angle_terms(angle2: float) -> tuple[float, float]:
+    """``cos(a / 2)`` and ``sin(a / 2) / a`` from ``a^2`` (Taylor series below 0.01 rad), as
+    ``coreach.so3.half_angle_terms``."""
+    if angle2 < 1e-4:
+        return 1.0 - angle2 * (0.125 - angle2 / 384.0), 0.5 - angle2 * (1.0 / 48.0 - angle2 / 3840.0)
+    angle = math.sqrt(angle2)
+    return math.cos(0.5 * angle), math.sin(0.5 * angle) / angle
+
+
+@numba.njit(cache=True)
+def mocap_frame(
+    pose0: np.ndarray,
+    pose1: np.ndarray,
+    a: float,
+    blend: bool,
+    noise: np.ndarray,
+    noise_position: float,
+    noise_orientation: float,
+    position: np.ndarray,
+    orientation: np.ndarray,
+) -> None:
+    """One motion-capture frame: the true pose at the frame time, corrupted by the sensor noise.
+
+    The true pose: with ``blend``, the normalised linear blend at fraction ``a`` from ``pose0``
+    to ``pose1`` (7,) (position [m], quaternion (w, x, y, z); ``pose1``'s quaternion sign
+    flipped to ``pose0``'s side; over one physics step this equals slerp to 1e-6); else
+    ``pose1`` as it is. The measurement: position plus ``noise[:3] * noise_position`` [m]
+    into ``position`` (3,), orientation ``normalize(exp(noise[3:] * noise_orientation) * q)``
+    into ``orientation`` (4,) (``coreach.so3.quat_exp_times``), in the operations and order of
+    the scalar code they replace.
+    """
+    if blend:
+        dot = pose1[3] * pose0[3] + pose1[4] * pose0[4] + pose1[5] * pose0[5] + pose1[6] * pose0[6]
+        sign = -1.0 if dot < 0.0 else 1.0
+        b0 = pose0[3] + a * (sign * pose1[3] - pose0[3])
+        b1 = pose0[4] + a * (sign * pose1[4] - pose0[4])
+        b2 = pose0[5] + a * (sign * pose1[5] - pose0[5])
+        b3 = pose0[6] + a * (sign * pose1[6] - pose0[6])
+        norm = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2 + b3 * b3)
+        bw, bx, by, bz = b0 / norm, b1 / norm, b2 / norm, b3 / norm
+        for i in range(3):
+            position[i] = pose0[i] + a * (pose1[i] - pose0[i]) + noise[i] * noise_position
+    else:
+        bw, bx, by, bz = pose1[3], pose1[4], pose1[5], pose1[6]
+        for i in range(3):
+            position[i] = pose1[i] + noise[i] * noise_position
+    rx, ry, rz = noise[3] * noise_orientation, noise[4] * noise_orientation, noise[5] * noise_orientation
+    c, s = _half_angle_terms(rx * rx + ry * ry + rz * rz)
+    aw, ax, ay, az = c, s * rx, s * ry, s * rz
+    qw = aw * bw - ax * bx - ay * by - az * bz
+    qx = aw * bx + ax * bw + ay * bz - az * by
+    qy = aw * by - ax * bz + ay * bw + az * bx
+    qz = aw * bz + ax * by - ay * bx + az * bw
+    inv = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    orientation[0], orientation[1], orientation[2], orientation[3] = qw * inv, qx * inv, qy * inv, qz * inv
 
 
 @numba.njit(cache=True)
@@ -109,6 +169,8 @@ def warm_up() -> None:
     vos, virtuals = [np.zeros(3), np.zeros(3)], [np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 6))[:, :3]]
     for arr in (vos[1], virtuals[1], virtuals[2]):
         arr.setflags(write=False)
+    pose = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    mocap_frame(pose, pose, 0.5, True, np.zeros(6), 0.001, 0.005, np.empty(3), np.empty(4))
     ids = np.zeros(2, dtype=np.int64)
     for vo in vos:
         for virtual in virtuals:

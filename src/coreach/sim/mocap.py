@@ -24,10 +24,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import check_range
 from coreach.exceptions import ConfigurationError
 from coreach.loop.ports import ObjectSample
-from coreach.so3 import quat_exp_times
+
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["MocapConfig", "MocapSample", "MotionCapture", "SimObjectSource"]
 
@@ -95,61 +97,66 @@ class MotionCapture:
         self._rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x30CA]))
         self._period = 1.0 / self.config.rate_hz
         self._next_frame = 0
-        # The last observed pose (t, [position, orientation]), as floats.
-        self._prev: tuple[float, list[float]] | None = None
+        # The last observed pose (its time [s], position and orientation (7,)).
+        self._has_prev = False
+        self._prev_t = 0.0
+        self._prev_pose = np.zeros(7)
         self._pending: deque[MocapSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
         self.frames_dropped = 0
 
-    def observe(self, t: float, position: Array, orientation: Array) -> None:
+    def observe(self, t: float, position: Array, orientation: Array) -> float:
         """Record the true pose at physics time ``t`` [s]; captures every frame time in (t_prev, t].
 
         :meth:`observe_pose` with the position [m] (3,) and the orientation (w, x, y, z) (4,)
         apart.
         """
-        self.observe_pose(
+        return self.observe_pose(
             t,
             np.concatenate((np.asarray(position, dtype=np.float64), np.asarray(orientation, dtype=np.float64))),
         )
 
-    def observe_pose(self, t: float, pose: Array) -> None:
+    @property
+    def next_frame_time(self) -> float:
+        """Capture time [s] of the next frame: the first pose it needs is the last one observed
+        before it (the frame interpolates between the two steps around its time)."""
+        return self._next_frame * self._period
+
+    def observe_pose(self, t: float, pose: Array) -> float:
         """Record the true pose at physics time ``t`` [s] given as ``pose``, a float array (7,):
         position [m] then orientation (w, x, y, z), a free joint's coordinates; captures every
         frame time in (t_prev, t].
 
-        Called at every physics step, mostly between frames: such a step only keeps the pose as
-        plain floats (the next frame interpolates from it); the blending is scalar arithmetic.
+        Returns :attr:`next_frame_time` [s]: a caller that steps the physics may skip the poses
+        of the steps before the last one before it (``coreach.sim.robot_port.SimRobotPort``);
+        the frames are the same.
         """
-        prev = self._prev
-        v = pose.tolist()
-        self._prev = (t, v)
-        if prev is not None and self._next_frame * self._period > t + 1e-12:
-            return
-        p, q = v[:3], v[3:]
-        if prev is None:
-            while self._next_frame * self._period < t - 1e-12:
-                self._next_frame += 1
-            if abs(self._next_frame * self._period - t) <= 1e-12:
-                self._capture(t, p, q)
-                self._next_frame += 1
-            return
-        t0, v0 = prev
-        p0, q0 = v0[:3], v0[3:]
-        while True:
-            tf = self._next_frame * self._period
-            if tf > t + 1e-12:
-                break
-            a = 0.0 if t <= t0 else (tf - t0) / (t - t0)
-            # Between two physics steps (1 ms) a normalised linear blend equals slerp to 1e-6.
-            sign = -1.0 if q[0] * q0[0] + q[1] * q0[1] + q[2] * q0[2] + q[3] * q0[3] < 0.0 else 1.0
-            qa = [b + a * (sign * c - b) for b, c in zip(q0, q, strict=True)]
-            norm = math.sqrt(qa[0] * qa[0] + qa[1] * qa[1] + qa[2] * qa[2] + qa[3] * qa[3])
-            pa = [p0[0] + a * (p[0] - p0[0]), p0[1] + a * (p[1] - p0[1]), p0[2] + a * (p[2] - p0[2])]
-            self._capture(tf, pa, [qa[0] / norm, qa[1] / norm, qa[2] / norm, qa[3] / norm])
-            self._next_frame += 1
+        period = self._period
+        has_prev = self._has_prev
+        if not has_prev or self._next_frame * period <= t + 1e-12:
+            if not has_prev:
+                while self._next_frame * period < t - 1e-12:
+                    self._next_frame += 1
+                if abs(self._next_frame * period - t) <= 1e-12:
+                    self._capture(t, pose, 0.0, False)
+                    self._next_frame += 1
+            else:
+                t0 = self._prev_t
+                while True:
+                    tf = self._next_frame * period
+                    if tf > t + 1e-12:
+                        break
+                    self._capture(tf, pose, 0.0 if t <= t0 else (tf - t0) / (t - t0), True)
+                    self._next_frame += 1
+        self._prev_t = t
+        self._prev_pose[:] = pose
+        self._has_prev = True
+        return self._next_frame * period
 
-    def _capture(self, tf: float, p: list[float], q: list[float]) -> None:
+    def _capture(self, tf: float, pose: Array, a: float, blend: bool) -> None:
+        """The frame at ``tf`` [s]: at fraction ``a`` from the last pose to ``pose`` (``blend``),
+        else ``pose`` itself; noisy, unless an occlusion drops it."""
         cfg = self.config
         self.frames_captured += 1
         # The draws happen for every frame, dropped or not, so a seed gives the same noise
@@ -165,12 +172,11 @@ class MotionCapture:
             self._occluded_until = tf + self._rng.uniform(*cfg.dropout_duration_s)
             self.frames_dropped += 1
             return
-        # Scalar arithmetic on one frame (the same IEEE products and sums as the arrays').
-        n = noise.tolist()
-        s_p, s_q = cfg.noise_position_m, cfg.noise_orientation_rad
-        qm = quat_exp_times((n[3] * s_q, n[4] * s_q, n[5] * s_q), q)
-        position = np.array([p[0] + n[0] * s_p, p[1] + n[1] * s_p, p[2] + n[2] * s_p])
-        self._pending.append(MocapSample(tf, position, qm, tf + cfg.latency_s))
+        position, orientation = np.empty(3), np.empty(4)
+        kernels.mocap_frame(
+            self._prev_pose, pose, a, blend, noise, cfg.noise_position_m, cfg.noise_orientation_rad, position, orientation,
+        )
+        self._pending.append(MocapSample(tf, position, orientation, tf + cfg.latency_s))
 
     @property
     def next_delivery_time(self) -> float:
@@ -197,7 +203,7 @@ class SimObjectSource:
         self.mocap = mocap
         self._frames = 0
 
-    def observe(self, t: float, position: Array, orientation: Array) -> None:
+    def observe(self, t: float, position: Array, orientation: Array) -> float:
         """The true pose at physics time ``t`` [s] (every physics step)."""
         self.mocap.observe(t, position, orientation)
 

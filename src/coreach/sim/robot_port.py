@@ -9,6 +9,7 @@ at each command. Its :meth:`SimRobotPort.advance` is the physics of one control 
 
 from __future__ import annotations
 
+import math
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -38,7 +39,11 @@ class SimRobotPort:
         perfect: Kinematic arms: a tracking command places the arms at its ``q`` (at rest for
             the physics; the state reports the motion over the tick) until the next hold.
         on_physics_step: Called after every physics step with the time [s] and the object's
-            free-joint coordinates (7,) (the motion capture's view of the world).
+            free-joint coordinates (7,) (the motion capture's view of the world). It may return
+            the time [s] of the next pose it needs (a motion-capture frame's,
+            :meth:`coreach.sim.mocap.MotionCapture.observe_pose`): the port then skips it at
+            the steps before the last one before that time (the frame interpolates between the
+            steps around it); None: at every step.
     """
 
     def __init__(
@@ -48,7 +53,7 @@ class SimRobotPort:
         *,
         command_delay_s: float = 0.0,
         perfect: bool = False,
-        on_physics_step: Callable[[float, Array], None] | None = None,
+        on_physics_step: Callable[[float, Array], float | None] | None = None,
     ) -> None:
         self.world = world
         self.cell: Cell = world.cell
@@ -60,6 +65,10 @@ class SimRobotPort:
         self._delay_ticks = int(round(command_delay_s / period))
         self._delayed: deque[JointCommand] = deque()
         self._on_step = on_physics_step
+        # The time of the next pose the observer needs (-inf: every step's), and the physics
+        # time step that tells whether the next step reaches it.
+        self._observe_at = -math.inf
+        self._dt = world.dt
         # The object's free-joint coordinates, a view of the state (MjData keeps its buffers).
         self._object_pose = world.object_qpos()
         self._perfect_state: tuple[Array, Array] | None = None
@@ -150,7 +159,12 @@ class SimRobotPort:
         self.physics_time_s += time.perf_counter() - t0 - (self.observer_time_s - observed)
 
     def _observe(self, t: float) -> None:
-        """``on_physics_step`` after one physics step, its time counted in ``observer_time_s``."""
+        """``on_physics_step`` after one physics step, its time counted in ``observer_time_s``,
+        unless the observer needs no pose before the next step's (the world's next time,
+        ``t + dt``, and the motion capture's tolerance)."""
+        if self._observe_at > t + self._dt + 1e-12:
+            return
         t1 = time.perf_counter()
-        self._on_step(t, self._object_pose)  # type: ignore[misc]
+        due = self._on_step(t, self._object_pose)  # type: ignore[misc]
+        self._observe_at = -math.inf if due is None else due
         self.observer_time_s += time.perf_counter() - t1
