@@ -325,6 +325,18 @@ def test_the_compiled_path_equals_its_twin(motion: str, roll: bool) -> None:
         _close(got, ref, 1e-12)
     assert bool(flags & tq.PATH_FIT) == (motion == "fit")
     assert flags & tq.PATH_ORIENTED and flags & tq.PATH_FINITE_ORIENTATIONS and flags & tq.PATH_INCREASING
+    assert flags & tq.PATH_FINITE_TIMES
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_the_compiled_path_flags_a_time_that_is_not_finite(bad: float) -> None:
+    times = np.linspace(1.0, 1.5, 6)
+    times[3] = bad
+    spin = np.array([1.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
+    flags = tq.predicted_path(times, tq.MOTION_CARRIED, np.zeros(tq.FIT_SIZE), 0.0, G, np.zeros((2, 3)), np.eye(2),
+                              1.0, 0.1, True, spin, 1.0, spin[:4], np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3)),
+                              np.empty((6, 4)))
+    assert not flags & tq.PATH_FINITE_TIMES and not flags & tq.PATH_INCREASING
 
 
 def test_the_compiled_path_leaves_a_spin_free_orientation_and_flags_unordered_times() -> None:

@@ -116,3 +116,26 @@ def test_a_carried_object_holds_its_orientation_unless_told_to_roll_it() -> None
     np.testing.assert_allclose(held.state(later).orientation, qn, atol=1e-12)
     assert not held.state(later).angular_velocity.any()
     np.testing.assert_array_equal(rolled.state(later).angular_velocity, rolled.spin_fit().angular_velocity)
+
+
+@pytest.mark.parametrize("drag", [{}, {"drag": "known", "drag_coefficient": 0.1}])
+@pytest.mark.parametrize("model", ["ballistic", "carried"])
+def test_a_time_that_is_not_finite_is_refused_and_changes_no_later_answer(model: str, drag: dict) -> None:
+    from coreach.exceptions import NonFiniteError
+
+    t, p, q = _throw_stream(duration=0.3)
+    tracker, twin = ObjectTracker(_config(model=model, **drag)), ObjectTracker(_config(model=model, **drag))
+    for k in range(40):
+        tracker.update(t[k], p[k], q[k])
+        twin.update(t[k], p[k], q[k])
+    for bad in (np.nan, np.inf):
+        with pytest.raises(NonFiniteError, match="times"):
+            tracker.predict(np.array([t[39], bad, t[39] + 0.5]))
+    times = t[40] + np.linspace(0.0, 0.5, 11)
+    for k in range(40, 60):
+        tracker.update(t[k], p[k], q[k])
+        twin.update(t[k], p[k], q[k])
+    got, want = tracker.predict(times), twin.predict(times)
+    for name in ("times", "positions", "orientations", "velocities", "position_std"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
+        assert not getattr(got, name).flags.writeable

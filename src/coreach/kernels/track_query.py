@@ -36,7 +36,8 @@ import numpy as np
 __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
     "state_at", "index_since", "ballistic_since", "track_state", "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
-    "predicted_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "MOTION_CARRIED",
+    "predicted_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "PATH_FINITE_TIMES",
+    "MOTION_CARRIED",
     "MOTION_FIT", "MOTION_GIVEN",
 ]
 
@@ -346,9 +347,9 @@ def _root_of_variance(var: float) -> float:
     return math.sqrt(var) if var > 0.0 else 0.0
 
 
-PATH_FIT, PATH_ORIENTED, PATH_FINITE_ORIENTATIONS, PATH_INCREASING = 1, 2, 4, 8
+PATH_FIT, PATH_ORIENTED, PATH_FINITE_ORIENTATIONS, PATH_INCREASING, PATH_FINITE_TIMES = 1, 2, 4, 8, 16
 """Flags of :func:`predicted_path`: the motion came from the fit (finite); the orientations
-were written; they are all finite; the times are strictly increasing."""
+were written; they are all finite; the times are strictly increasing; they are all finite."""
 
 MOTION_CARRIED, MOTION_FIT, MOTION_GIVEN = 0, 1, 2
 """Motion modes of :func:`predicted_path`: the carried filter, the drag-free fit (the carried
@@ -378,8 +379,8 @@ def predicted_path(
     else ``q_held`` (unit) at every time.
 
     Returns:
-        :data:`PATH_FIT`, :data:`PATH_ORIENTED`, :data:`PATH_FINITE_ORIENTATIONS` and
-        :data:`PATH_INCREASING` flags.
+        :data:`PATH_FIT`, :data:`PATH_ORIENTED`, :data:`PATH_FINITE_ORIENTATIONS`,
+        :data:`PATH_INCREASING` and :data:`PATH_FINITE_TIMES` flags.
     """
     m = times.shape[0]
     flags = 0
@@ -437,10 +438,15 @@ def predicted_path(
     if finite:
         flags |= PATH_FINITE_ORIENTATIONS
     increasing = m > 0
-    for k in range(1, m):
-        increasing = increasing and times[k] > times[k - 1]
+    finite_times = True
+    for k in range(m):
+        finite_times = finite_times and math.isfinite(times[k])
+        if k > 0:
+            increasing = increasing and times[k] > times[k - 1]
     if increasing:
         flags |= PATH_INCREASING
+    if finite_times:
+        flags |= PATH_FINITE_TIMES
     return flags
 
 

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
+from coreach.exceptions import NonFiniteError
 from coreach.predict.ballistic import BallisticFit
 from coreach.predict.carried import ConstantVelocityFilter
 from coreach.predict.pose_buffer import PoseBuffer
@@ -37,6 +38,12 @@ Array = NDArray[np.float64]
 _NO_CONTEXT = contextlib.nullcontext()
 
 
+def _check_finite(times: Array) -> None:
+    """Refuse NaN or infinite ``times`` as :func:`coreach._validate.as_array` does."""
+    if not np.isfinite(times).all():
+        raise NonFiniteError("times", times, "finite values (no NaN or inf)")
+
+
 class TrackOutput:
     """States and predicted paths of one track (see the module)."""
 
@@ -50,9 +57,8 @@ class TrackOutput:
         self._zeros = np.zeros(3)
         self._zeros.setflags(write=False)
         self._state_size = int(kernels.track_query.STATE_SIZE)
-        # The predicted path's buffers (resized when the number of times changes) and the
-        # placeholders the compiled path takes for a fit or a spin it does not use.
-        self._path_buffers = (np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 4)))
+        self._gravity = buffer.gravity
+        # The placeholders the compiled path takes for a fit or a spin it does not use.
         self._no_fit = np.zeros(int(kernels.track_query.FIT_SIZE))
         self._no_spin = np.zeros(int(kernels.track_query.SPIN_SIZE))
         self._identity = np.array([1.0, 0.0, 0.0, 0.0])
@@ -108,16 +114,20 @@ class TrackOutput:
         return pos, self.held_orientation(), vel, acc, np.zeros(3)
 
     def path(self, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> PredictedPath:
-        """Predicted poses at ``times`` [s] (m,) (validated 1-D; any, including past ones), in one
-        compiled call (:func:`coreach.kernels.track_query.predicted_path`) written to buffers
-        this output owns (:meth:`PredictedPath.from_trusted` copies them)."""
+        """Predicted poses at ``times`` [s] (m,) (a 1-D array, any times, including past ones; finite,
+        checked here), in one compiled call (:func:`coreach.kernels.track_query.predicted_path`) written to new arrays
+        that the path takes over (:meth:`PredictedPath.from_trusted` without a copy).
+
+        Raises:
+            NonFiniteError: A time is NaN or infinite (a drag fit's roll-out is not run then;
+                the drag-free and spin fits refitted for it are those the next query needs).
+        """
         tq = kernels.track_query
         fits = self._fits
-        times = np.ascontiguousarray(times)  # one array layout for the compiled call
+        # A copy: the path owns its times (and the compiled call sees one array layout).
+        times = np.array(times, dtype=np.float64)
         m = times.shape[0]
-        if self._path_buffers[0].shape[0] != m:
-            self._path_buffers = (np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
-        pos, vel, std, ori = self._path_buffers
+        pos, vel, std, ori = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
         motion, par, t_ref = tq.MOTION_CARRIED, self._no_fit, 0.0
         if model == "ballistic":
             if fits.closed_form:
@@ -125,6 +135,7 @@ class TrackOutput:
                 if found is not None:
                     motion, (par, t_ref) = tq.MOTION_FIT, found
             else:
+                _check_finite(times)
                 fit = fits.fit(model, n_accepted)
                 if fit is not None:
                     # A drag fit's roll-out (B1) is its own kernel (kernels.flight).
@@ -136,17 +147,19 @@ class TrackOutput:
         held = self._identity if roll else self.held_orientation()
         x, P, t_carried = carried.kernel_state
         flags = tq.predicted_path(
-            times, motion, par, t_ref, self._buffer.gravity, x, P, t_carried, float(carried.config.acceleration_psd),
+            times, motion, par, t_ref, self._gravity, x, P, t_carried, float(carried.config.acceleration_psd),
             roll, spin, spin_t_ref, held, pos, vel, std, ori,
         )
+        if not flags & tq.PATH_FINITE_TIMES:
+            _check_finite(times)  # raises
         finite = bool(flags & tq.PATH_FINITE_ORIENTATIONS)
         if not flags & tq.PATH_ORIENTED:
             # No spin to speak of (|w| <= 1e-9): the fit's own exponential map.
             ori[:] = fits.spin(model, n_accepted).orientations(times)
             finite = bool(np.isfinite(ori).all())
         if flags & tq.PATH_INCREASING and finite:
-            return PredictedPath.from_trusted(times, pos, ori, vel, std)
-        return PredictedPath(times, pos.copy(), ori.copy(), vel.copy(), std.copy())
+            return PredictedPath.from_trusted(times, pos, ori, vel, std, copy=False)
+        return PredictedPath(times, pos, ori, vel, std)
 
     @staticmethod
     def _motion(times: Array, fit: BallisticFit | None, carried: ConstantVelocityFilter) -> tuple[Array, Array, Array]:

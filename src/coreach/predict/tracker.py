@@ -310,7 +310,8 @@ class ObjectTracker:
             InvalidInputError: No sample accepted yet; ``times`` malformed.
         """
         self._require_ready()
-        t = as_array("times", times, (None,))
+        # Finiteness is checked by the compiled path (no numpy pass over the times here).
+        t = as_array("times", times, (None,), finite=False)
         return self._output.path(t, self._model.model, self._n_accepted, self._carried)
 
     def predict_points(self, times: ArrayLike, p_points_in_object: ArrayLike) -> Array:
