@@ -197,6 +197,7 @@ def _vo_twin(i, s, fresh):  # type: ignore[no-untyped-def]
     E = s["x"] - i["target"][:12]
     E[3:6] = _chart(s["q"], i["q_target"])
     d = i["step"] @ np.concatenate((w, E, i["target"][12:], e.ravel()))
+    finite = bool(np.isfinite(d).all())
     x = s["x"] + d
     x[3:6] = 0.0
     q = quat_normalize(quat_multiply(quat_exp(d[3:6]), s["q"]))
@@ -208,22 +209,22 @@ def _vo_twin(i, s, fresh):  # type: ignore[no-untyped-def]
     ge = np.einsum("jab,jb->ja", i["G"], e)
     cmd = xv - ge
     q_cmd = quat_multiply(quat_exp(cmd[:, 9:12] * i["dt"]), q_arm)
-    return dict(x=x, q=q, deviation=ge.sum(axis=0), virtual_states=xv,
-                virtual_orientations=quat_multiply(q, i["q_obj"]), commands=cmd, command_orientations=q_cmd)
+    return finite, dict(x=x, q=q, deviation=ge.sum(axis=0), virtual_states=xv,
+                        virtual_orientations=quat_multiply(q, i["q_obj"]), commands=cmd, command_orientations=q_cmd)
 
 
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_vo_step_equals_twin(seed: int) -> None:
     n, fresh = 1 + seed % 4, seed % 3 == 0
     i, s = _vo_case(seed, n)
-    ref = _vo_twin(i, {k: v.copy() for k, v in s.items()}, fresh)
+    ref_finite, ref = _vo_twin(i, {k: v.copy() for k, v in s.items()}, fresh)
     got = dict(s, commands=np.zeros((n, 12)), command_orientations=np.zeros((n, 4)))
     finite = kernels.vo_step(
         i["dt"], i["step"], i["G"], i["r"], i["q_obj"], i["arms"], i["target"], i["q_target"],
         got["x"], got["q"], got["deviation"], fresh, got["virtual_states"], got["virtual_orientations"],
         got["commands"], got["command_orientations"],
     )
-    assert finite
+    assert finite and ref_finite
     for key, value in ref.items():
         assert np.allclose(got[key], value, rtol=1e-12, atol=1e-12), key
 
@@ -453,26 +454,142 @@ def test_limit_speeds_equals_twin_for_any_rates(p_arm, p_cmd, v_dir, w_dir, q_ar
     assert np.all(np.isfinite(k_cmd)) and np.all(np.isfinite(k_q))
 
 
+# --------------------------------------------------------------------------- the planner's tick
+def _planner_tick_twin(  # type: ignore[no-untyped-def]
+    dt, obj, arms, settled, gamma, fresh, bound, chain, frame_target, tau, frame_values, centroid, rate, epsilon,
+    max_speed, target, q_target, symmetric, axes, twist_free, measured_rates, step_matrix, arm_matrices, r,
+    q_in_object, x, q, deviation, virtual_states, virtual_orientations, commands, command_orientations, limited,
+    max_linear, max_angular,
+):
+    """kernels.planner_tick from the numpy twins of its parts, on the same arrays in place."""
+    fault = _input_fault_twin(obj, arms, bound)
+    if fault != kernels.INPUT_OK:
+        return fault, settled, gamma, 0.0, 0.0, True, False
+    if not settled:
+        chain[:], frame_values[:], settled = _frame_twin(chain, frame_target, tau, dt)
+    target[:], q_target[:], (dist, gd, gdd) = _attractor_twin(obj, frame_values, centroid, gamma, rate, epsilon, max_speed)
+    if symmetric:
+        twist_free[:] = _remove_twist_twin(arms, virtual_orientations, virtual_states, axes)
+        arms = twist_free
+    measured_rates[:] = arms[:, 6:12]
+    inputs = dict(dt=dt, step=step_matrix, G=arm_matrices, r=r, q_obj=q_in_object, arms=arms, target=target, q_target=q_target)
+    state = dict(x=x, q=q, deviation=deviation, virtual_states=virtual_states, virtual_orientations=virtual_orientations)
+    finite, ref = _vo_twin(inputs, state, fresh)
+    x[:3], x[6:] = ref["x"][:3], ref["x"][6:]  # the chart slot is never written
+    q[:], deviation[:], virtual_states[:] = ref["q"], ref["deviation"], ref["virtual_states"]
+    virtual_orientations[:], commands[:], command_orientations[:] = (
+        ref["virtual_orientations"], ref["commands"], ref["command_orientations"],
+    )
+    gamma = 1.0 - (1.0 - gamma) * np.exp(-rate * dt / (dist + epsilon))
+    was_limited = False
+    if limited:
+        was_limited = _limit_twin(
+            commands, command_orientations, arms, dt, max_linear if max_linear < math.inf else None,
+            max_angular if max_angular < math.inf else None,
+        )
+        if was_limited:
+            deviation[:] = (virtual_states - commands).sum(axis=0)
+    return fault, settled, float(gamma), gd, gdd, finite, was_limited
+
+
+def _tick_case(seed: int, n: int, symmetric: bool, limited: bool, settled: bool, fault: str):  # type: ignore[no-untyped-def]
+    """Random arguments of kernels.planner_tick (as a list, the arrays fresh)."""
+    i, s = _vo_case(seed, n)
+    rng = np.random.default_rng(100 + seed)
+    obj = rng.normal(size=19)
+    obj[3:7] *= 1.4
+    target = np.r_[rng.normal(size=3), _unit(rng)]
+    chain = np.c_[target[:3] + rng.normal(size=(3, 3)) * 0.1, rng.normal(size=(3, 3)) * 0.1]
+    values = rng.normal(size=19)
+    values[9:13] = _unit(rng)
+    axes = rng.normal(size=(n, 3))
+    arms = i["arms"]
+    if fault == "nan":
+        arms[n - 1, 7] = np.nan
+    elif fault == "object_q":
+        obj[3:7] = 0.0
+    # Bounds below the commands' speeds (the state's rates are ~1 m/s) when limited.
+    max_linear, max_angular = (0.5, 0.8) if limited else (math.inf, math.inf)
+    return [
+        i["dt"], obj, arms, settled, rng.uniform(0.0, 1.0), seed % 2 == 0, 1e6, chain, target, 0.02, values,
+        rng.normal(size=3) * 0.1, 1.3, 0.05, 0.7 if seed % 3 else math.inf, np.zeros(24), np.zeros(4),
+        symmetric, axes / np.linalg.norm(axes, axis=1, keepdims=True), np.zeros((n, 16)), np.zeros((n, 6)),
+        i["step"], i["G"], i["r"], i["q_obj"], s["x"], s["q"], s["deviation"], s["virtual_states"],
+        s["virtual_orientations"], np.zeros((n, 12)), np.zeros((n, 4)), limited, max_linear, max_angular,
+    ]
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+@pytest.mark.parametrize("case", ["plain", "symmetric", "limited", "settled", "nan", "object_q"])
+def test_planner_tick_equals_twin(seed: int, case: str) -> None:
+    """The whole tick in one call equals its parts' numpy twins run in turn: every array it writes,
+    gamma, its rates and the flags; an input fault writes nothing."""
+    n = 1 + seed % 3
+    args = _tick_case(seed, n, case == "symmetric", case == "limited", case == "settled", case)
+    copy = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    got = kernels.planner_tick(*args)
+    want = _planner_tick_twin(*copy)
+    assert got[0] == want[0] and got[1] == want[1] and got[5:] == want[5:]
+    np.testing.assert_allclose(got[2:5], want[2:5], rtol=1e-12, atol=1e-14)
+    if case in ("nan", "object_q"):
+        assert got[0] != kernels.INPUT_OK
+    else:
+        assert got[0] == kernels.INPUT_OK
+    if case == "limited":
+        assert got[6]
+    for k, (a, b) in enumerate(zip(args, copy)):
+        if isinstance(a, np.ndarray):
+            np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-12, err_msg=f"argument {k}")
+    fresh = _tick_case(seed, n, case == "symmetric", case == "limited", case == "settled", case)
+    if case in ("nan", "object_q"):  # nothing written
+        for a, b in zip(args, fresh):
+            if isinstance(a, np.ndarray):
+                np.testing.assert_array_equal(a, b)
+
+
+def test_planner_tick_is_its_two_halves() -> None:
+    """tick_attractor then tick_step (the planner's path for a new time step or an LPV VO) give
+    the one-call tick bit for bit."""
+    args = _tick_case(3, 2, True, True, False, "plain")
+    halves = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
+    got = kernels.planner_tick(*args)
+    (dt, obj, arms, settled, gamma, fresh, bound, chain, frame_target, tau, frame_values, centroid, rate, eps,
+     max_speed, target, q_target, *step) = halves
+    fault, settled, dist, gd, gdd = kernels.tick_attractor(
+        dt, obj, arms, settled, gamma, bound, chain, frame_target, tau, frame_values, centroid, rate, eps, max_speed,
+        target, q_target,
+    )
+    finite, gamma, limited = kernels.tick_step(dt, arms, dist, gamma, fresh, rate, eps, target, q_target, *step)
+    assert got == (fault, settled, gamma, gd, gdd, finite, limited)
+    for a, b in zip(args, halves):
+        if isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b)
+
+
+class _TwinKernels:
+    """coreach.kernels with the one-call tick replaced by its numpy twin."""
+
+    planner_tick = staticmethod(_planner_tick_twin)
+
+    def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
+        return getattr(kernels, name)
+
+
 @pytest.mark.parametrize("max_angular_speed", [None, 40.0])
-def test_planner_with_the_kernel_limit_equals_the_former_python_limit(max_angular_speed) -> None:  # type: ignore[no-untyped-def]
-    """300 closed-loop ticks of a throw-like planner (the throw's gains and 1.5 m/s bound, a rod at
-    4 m/s spinning at 3 rad/s), limited at every tick: the same commands and statuses as the
-    planner with the former Python ``_limit``. (A much lower angular bound makes this loop
-    chaotic: there the former code itself departs by O(1) from a 1e-16 nudge of the input.)"""
+def test_planner_with_the_kernel_tick_equals_its_numpy_twin_in_closed_loop(monkeypatch, max_angular_speed) -> None:  # type: ignore[no-untyped-def]
+    """300 closed-loop ticks of a throw-like planner (the throw's gains and 1.5 m/s bound, a
+    grasp-symmetry axis, a rod at 4 m/s spinning at 3 rad/s), limited at every tick: the same
+    commands and statuses as the planner ticking through the numpy twin. (A much lower angular
+    bound makes this loop chaotic: there the planner itself departs by O(1) from a 1e-16 nudge of
+    the input.)"""
+    import coreach.planner
     from coreach.harness import ConstantVelocityObject, KinematicArms
     from coreach.planner import Planner, PlannerConfig, PlannerStatus
 
-    class FormerPlanner(Planner):
-        def _limit(self, arms, dt):  # type: ignore[no-untyped-def]
-            cfg = self.config
-            hit = _limit_twin(self._vo.commands, self._vo.command_orientations, arms, dt,
-                              cfg.max_linear_speed, cfg.max_angular_speed)
-            return PlannerStatus.LIMITED if hit else PlannerStatus.OK
-
-    def run(cls):  # type: ignore[no-untyped-def]
+    def run():  # type: ignore[no-untyped-def]
         p = np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])
         q = np.array([[1.0, 0.0, 0.0, 0.0], quat_from_axis_angle([1.0, 0.0, 0.0], np.pi)])
-        planner = cls(PlannerConfig(
+        planner = Planner(PlannerConfig(
             p_reach_in_object=p, q_reach_in_object=q, grasp_symmetry_axis=[0.0, 1.0, 0.0],
             vo_stiffness=900.0, arm_stiffness=3600.0, vo_rotation_stiffness=900.0, arm_rotation_stiffness=3600.0,
             frame_time_constant=0.005, max_linear_speed=1.5, max_angular_speed=max_angular_speed,
@@ -480,17 +597,24 @@ def test_planner_with_the_kernel_limit_equals_the_former_python_limit(max_angula
         obj = ConstantVelocityObject([2.0, 0.1, 0.8], [-4.0, 0.0, 0.3], angular_velocity=[0.0, 0.0, 3.0])
         arms = KinematicArms(position=np.array([[0.2, -0.5, 0.5], [0.2, 0.5, 0.5]]), orientation=np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)))
         planner.reset(obj.state(0.0), arms.position, arms.orientation, intercept_position=[0.7, 0.0, 0.7])
+        planner.prepare(0.002)
         rows, statuses = [], []
         for k in range(300):
+            if k == 150:
+                planner.set_intercept([0.7, 0.05, 0.72], [1.0, 0.0, 0.0, 0.0])
             out = planner.step(0.002, obj.state(k * 0.002), arms.position, arms.orientation, arms.velocity, arms.angular_velocity)
             rows.append(np.c_[out.position_next, out.velocity_next, out.angular_velocity_next, out.orientation_next])
             statuses.append(out.status)
             arms.track(out, 0.002)
-        return np.array(rows), statuses
+        return np.array(rows), statuses, planner.gamma
 
-    (new, s_new), (old, s_old) = run(Planner), run(FormerPlanner)
+    new, s_new, g_new = run()
+    with monkeypatch.context() as m:
+        m.setattr(coreach.planner, "kernels", _TwinKernels())
+        old, s_old, g_old = run()
     assert s_new == s_old and s_new.count(PlannerStatus.LIMITED) > 100
     np.testing.assert_allclose(new, old, rtol=0.0, atol=1e-12)
+    assert g_new == pytest.approx(g_old, rel=1e-12) and 0.0 < g_new < 1.0
 
 
 @pytest.mark.parametrize("n", [1, 2, 5])

@@ -193,6 +193,23 @@ class Planner:
         self._arm_rows = np.zeros((n, ARM_ROW_SIZE))
         self._time = 0.0
         self._ready = False
+        # The arrays and constants a tick's kernels read and write (coreach.kernels.planner_tick,
+        # its halves tick_attractor and tick_step), in their order; the frame and the VO update
+        # these arrays in place, never rebind them.
+        frame, c = self._frame, config.coordination
+        self._rate, self._epsilon = float(c.rate), float(c.epsilon)
+        self._attractor_args = (
+            MAX_INPUT, frame.chain, frame.target, frame.tau, frame.values, self._centroid_offset,
+            self._rate, self._epsilon, float(self._feedforward_speed), self._target, self._q_target,
+        )
+        symmetric = self._symmetry_axes is not None
+        self._step_args = (
+            symmetric, self._symmetry_axes if symmetric else np.zeros((n, 3)), self._arm_rows, self._measured_rates,
+            vo.step_matrix, vo.arm_step, vo.r, vo.q_in_object, vo.x, vo.q, vo.deviation, vo.virtual_states,
+            vo.virtual_orientations, vo.commands, vo.command_orientations,
+            self._limited, float(self._max_linear), float(self._max_angular),
+        )
+        self._tick_args = self._attractor_args + self._step_args
 
     # ------------------------------------------------------------------ set-up
     def make_input(self) -> PlannerInput:
@@ -355,56 +372,53 @@ class Planner:
             raise InvalidInputError("inp", inp, "a PlannerInput (from Planner.make_input())")
         if inp.n_arms != self.n_arms:
             raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
-        # One pass checks every field; the magnitude bound makes an overflow inside the tick
-        # impossible.
-        fault = kernels.input_fault(inp.object_row, inp.arm_rows, MAX_INPUT)
-        if fault != kernels.INPUT_OK:
-            self._raise_input_fault(inp, fault)
-        # All checks passed: from here on the tick changes state.
         frame, coord, vo, out = self._frame, self._coord, self._vo, self.output
-        frame.advance(dt)
-        # Eq. (8) and the attractor x_Og = c + [gamma S; gamma S_dot + gamma_dot S], S = alpha xi_O
-        # (alpha < 1 only above coordination.max_feedforward_speed), in the world. The frame is an attractor, not a trajectory to copy: its own motion after a
-        # re-plan is not fed forward (that would make the arms copy the re-planning motion at
-        # accelerations of order shift / tau^2); the VO's DS absorbs the smooth frame motion.
-        c = self.config.coordination
-        dist, gd, gdd = kernels.attractor(
-            inp.object_row, frame.values, self._centroid_offset, coord.gamma, c.rate, c.epsilon,
-            self._feedforward_speed, self._target, self._q_target,
-        )
-        arms = inp.arm_rows
-        if self._symmetry_axes is not None:
-            arms = self._without_twist(arms)
-        self._measured_rates[:] = arms[:, 6:12]
-        finite = vo.step(dt, self._target, self._q_target, arms)
-        coord.gamma_dot, coord.gamma_ddot = gd, gdd
-        coord.advance(dist, dt)
+        if dt == vo.dt and not vo.scheduled:
+            # The implicit steps' matrices are those of dt: the whole tick in one compiled call,
+            # the two halves below.
+            fault, settled, gamma, gd, gdd, finite, limited = kernels.planner_tick(
+                dt, inp.object_row, inp.arm_rows, frame.settled, coord.gamma, vo.fresh, *self._tick_args
+            )
+            if fault != kernels.INPUT_OK:
+                self._raise_input_fault(inp, fault)
+            frame.settled = settled
+        else:
+            # One pass checks every field (the magnitude bound makes an overflow inside the tick
+            # impossible); then the frame's lags and Eq. (8)'s attractor
+            # x_Og = c + [gamma S; gamma S_dot + gamma_dot S], S = alpha xi_O (alpha < 1 only
+            # above coordination.max_feedforward_speed), in the world. The frame is an
+            # attractor, not a trajectory to copy: its own motion after a re-plan is not fed
+            # forward (that would make the arms copy the re-planning motion at accelerations of
+            # order shift / tau^2); the VO's DS absorbs the smooth frame motion.
+            fault, settled, dist, gd, gdd = kernels.tick_attractor(
+                dt, inp.object_row, inp.arm_rows, frame.settled, coord.gamma, *self._attractor_args
+            )
+            if fault != kernels.INPUT_OK:
+                self._raise_input_fault(inp, fault)
+            # All checks passed: from here on the tick changes state.
+            frame.settled = settled
+            vo.prepare_step(dt, self._target)
+            # The VO and arm DS step (Eq. 1'-3) on the measured arms (their twist about a grasp's
+            # symmetry axis removed), gamma (Eq. 8), the speed bounds.
+            finite, gamma, limited = kernels.tick_step(
+                dt, inp.arm_rows, dist, coord.gamma, vo.fresh, self._rate, self._epsilon, self._target,
+                self._q_target, *self._step_args
+            )
+        vo.fresh = False
+        coord.gamma, coord.gamma_dot, coord.gamma_ddot = gamma, gd, gdd
         self._time += dt
-
-        status = PlannerStatus.OK
-        if self._limited:
-            status = self._limit(arms, dt)
-            if status is PlannerStatus.LIMITED:
-                vo.remember(vo.commands)
+        status = PlannerStatus.LIMITED if limited else PlannerStatus.OK
         # Bounded finite inputs give finite commands unless the VO step itself failed.
         if not finite:
+            arms = inp.arm_rows if self._symmetry_axes is None else self._arm_rows
             q_arm = arms[:, 12:16]
             status = self._hold(arms, q_arm / np.linalg.norm(q_arm, axis=1, keepdims=True))
         out.status = status
         out.dt = dt
         out.time = self._time
-        out.gamma = coord.gamma
+        out.gamma = gamma
         out.gamma_dot = gd
         return out
-
-    def _without_twist(self, arms: Array) -> Array:
-        """The measured arm rows with each hand's rotation about the grasp-symmetry axis,
-        relative to its virtual reaching point, removed: :func:`coreach.ds.symmetry.remove_twist`,
-        compiled (:func:`coreach.kernels.remove_twist_rows`; a Python tick of numpy calls cost
-        ~7 times the rest of the tick); a copy."""
-        vo = self._vo
-        kernels.remove_twist_rows(arms, vo.virtual_orientations, vo.virtual_states, self._symmetry_axes, self._arm_rows)
-        return self._arm_rows
 
     def _raise_input_fault(self, inp: PlannerInput, fault: int) -> None:
         """Raise the error that names the input fault ``fault`` (:func:`kernels.input_fault`)."""
@@ -419,16 +433,6 @@ class Planner:
         else:
             name, value = f"arm_orientation[{fault}]", inp.arm_orientation[fault]
         raise InvalidInputError(name, np.array(value), "a non-zero quaternion (w, x, y, z)")
-
-    def _limit(self, arms: Array, dt: float) -> PlannerStatus:
-        """Scale commanded speeds down to the configured bounds, keeping poses consistent
-        (:func:`coreach.kernels.limit_speeds`; the Python loop over arms cost half the tick)."""
-        vo = self._vo
-        if kernels.limit_speeds(
-            vo.commands, vo.command_orientations, arms, dt, self._max_linear, self._max_angular
-        ):
-            return PlannerStatus.LIMITED
-        return PlannerStatus.OK
 
     def _hold(self, arms: Array, q_arm: Array) -> PlannerStatus:
         _log.error("planner produced a non-finite command; holding the measured pose")

@@ -128,6 +128,8 @@ class VirtualObject:
         deviation: ``sum_j (x_V_j - x_R_j(commanded))`` (12,): the next step's reference for the
             arms' measured deviation (``w - sum_j e_j``, no run-time sum).
         fresh: No command sent since :meth:`reset` (the first step measures no deviation).
+        scheduled: An LPV VO of several vertices, whose step matrix :meth:`prepare_step`
+            builds at each tick from the attractor (otherwise :meth:`prepare` keeps one per ``dt``).
         step_matrix: ``dt (I - dt A_V)^-1 [c/dt I, A_V, I - dt A_V, -c/dt [I..I]]`` on
             ``z = [w, E_V, x_Og_dot, e_1..e_n]`` (12, 36 + 12 n), for the current ``dt``.
         arm_step: ``(I - dt A_R_j)^-1`` (n, 12, 12), the implicit step of Eq. (3) on the error.
@@ -150,7 +152,8 @@ class VirtualObject:
         self._A_R = embed(A_R, A_R_rot)  # (n, 12, 12)
         self.r = np.ascontiguousarray(r_in_object, dtype=np.float64)
         self.q_in_object = np.ascontiguousarray(q_in_object, dtype=np.float64)
-        self._single = dynamics.n_components == 1
+        #: An LPV VO of several vertices: its step matrix depends on each tick's attractor.
+        self.scheduled = dynamics.n_components > 1
         self.dt = -1.0
         # Implicit-step matrices (arm_step, step_matrix or None) by time step, oldest first.
         self._prepared: dict[float, tuple[Array, Array | None]] = {}
@@ -221,7 +224,7 @@ class VirtualObject:
         kept = self._prepared.pop(dt, None)
         if kept is None:
             arm_step = np.linalg.inv(np.eye(12) - dt * self._A_R)
-            step = self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt) if self._single else None
+            step = None if self.scheduled else self._step_matrix(embed(self.dynamics.A[0], self._A_rot), dt)
             kept = (arm_step, step)
             if len(self._prepared) >= PREPARED_STEPS:
                 del self._prepared[next(iter(self._prepared))]
@@ -230,6 +233,17 @@ class VirtualObject:
         if kept[1] is not None:
             self.step_matrix[:] = kept[1]
         self.dt = dt
+
+    def prepare_step(self, dt: float, target_and_rate: Array) -> None:
+        """Make :attr:`step_matrix` and :attr:`arm_step` those of the step over ``dt`` [s] from the
+        attractor ``target_and_rate`` (24,) (see :meth:`step`): :meth:`prepare`, then for a
+        :attr:`scheduled` VO the matrix of ``A(theta)`` at this tick's ``E_V`` (Eq. 1)."""
+        self.prepare(dt)
+        if self.scheduled:
+            # The scheduling state is the translation part of E_V = x_V - x_Og.
+            e_trans = (self.x - target_and_rate[:12])[_TRANS]
+            A_V = embed(self.dynamics.matrix(e_trans), self._A_rot)
+            self.step_matrix[:] = self._step_matrix(A_V, dt)
 
     def virtual_points(self) -> tuple[Array, Array]:
         """World positions (n, 3) and orientations (n, 4) of the virtual reaching points."""
@@ -249,12 +263,7 @@ class VirtualObject:
         Returns:
             Whether the VO's increment ``dt x_V_dot`` is finite (the caller holds otherwise).
         """
-        self.prepare(dt)
-        if not self._single:
-            # The scheduling state is the translation part of E_V = x_V - x_Og.
-            e_trans = (self.x - target_and_rate[:12])[_TRANS]
-            A_V = embed(self.dynamics.matrix(e_trans), self._A_rot)
-            self.step_matrix[:] = self._step_matrix(A_V, dt)
+        self.prepare_step(dt, target_and_rate)
         finite = kernels.vo_step(
             dt, self.step_matrix, self.arm_step, self.r, self.q_in_object, arms, target_and_rate, q_target,
             self.x, self.q, self.deviation, self.fresh, self.virtual_states, self.virtual_orientations,

@@ -27,6 +27,7 @@ __all__ = [
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
     "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
     "blend_orientations", "commanded_rotation", "remove_twist_rows", "limit_speeds", "command_deviation",
+    "tick_attractor", "tick_step", "planner_tick",
 ]
 
 #: Columns of an arm row (16): 12-state ``[p, r, v, w]`` then the orientation.
@@ -565,6 +566,103 @@ def command_deviation(virtual_states: np.ndarray, commands: np.ndarray, deviatio
         deviation[i] = s
 
 
+# --------------------------------------------------------------------------- the planner's tick
+@numba.njit(cache=True)
+def tick_attractor(
+    dt: float, obj: np.ndarray, arms: np.ndarray, settled: bool, gamma: float,
+    bound: float, chain: np.ndarray, frame_target: np.ndarray, tau: float, frame_values: np.ndarray,
+    centroid: np.ndarray, rate: float, epsilon: float, max_speed: float, target: np.ndarray, q_target: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """The first half of a planner tick (``coreach.Planner.update``): the input check
+    (:func:`input_fault` against ``bound``), then the intercept frame's lags unless it has
+    settled (:func:`frame_advance` on ``chain``, ``frame_target``, ``tau``, ``frame_values``)
+    and the attractor of Eq. (1) with gamma's rates (Eq. 8; :func:`attractor` into ``target``,
+    ``q_target``).
+
+    Returns:
+        ``(fault, settled, distance, gamma_dot, gamma_ddot)``; an input fault other than
+        :data:`INPUT_OK` returns before anything is written.
+    """
+    fault = input_fault(obj, arms, bound)
+    if fault != INPUT_OK:
+        return fault, settled, 0.0, 0.0, 0.0
+    if not settled:
+        settled = frame_advance(chain, frame_target, tau, dt, frame_values)
+    dist, gd, gdd = attractor(obj, frame_values, centroid, gamma, rate, epsilon, max_speed, target, q_target)
+    return fault, settled, dist, gd, gdd
+
+
+@numba.njit(cache=True)
+def tick_step(
+    dt: float, arms: np.ndarray, distance: float, gamma: float, fresh: bool,
+    rate: float, epsilon: float, target: np.ndarray, q_target: np.ndarray,
+    symmetric: bool, axes_in_grasp: np.ndarray, twist_free: np.ndarray, measured_rates: np.ndarray,
+    step_matrix: np.ndarray, arm_matrices: np.ndarray, r: np.ndarray, q_in_object: np.ndarray,
+    x: np.ndarray, q: np.ndarray, deviation: np.ndarray, virtual_states: np.ndarray, virtual_orientations: np.ndarray,
+    commands: np.ndarray, command_orientations: np.ndarray, limited: bool, max_linear: float, max_angular: float,
+):  # type: ignore[no-untyped-def]
+    """The second half of a planner tick, after :func:`tick_attractor`: with a grasp-symmetry
+    axis (``symmetric``) the measured rows without the hands' twist (:func:`remove_twist_rows`
+    into ``twist_free``, which the rest then reads); their rates into ``measured_rates`` (n, 6);
+    the VO and arm DS step (Eq. 1'-3, :func:`vo_step`); gamma over ``dt`` (Eq. 8,
+    :func:`gamma_advance` at ``distance``); with speed bounds (``limited``) the commands scaled
+    to them (:func:`limit_speeds`) and, when one was, the VO's reference deviation from the
+    commands sent (:func:`command_deviation`).
+
+    Returns:
+        ``(finite, gamma, was_limited)``: whether the VO's increment is finite, gamma after the
+        tick, whether a command was scaled.
+    """
+    if symmetric:
+        remove_twist_rows(arms, virtual_orientations, virtual_states, axes_in_grasp, twist_free)
+        arms = twist_free
+    for j in range(arms.shape[0]):
+        for i in range(6):
+            measured_rates[j, i] = arms[j, ARM_V + i]
+    finite = vo_step(
+        dt, step_matrix, arm_matrices, r, q_in_object, arms, target, q_target, x, q, deviation, fresh,
+        virtual_states, virtual_orientations, commands, command_orientations,
+    )
+    gamma_next = gamma_advance(gamma, rate, epsilon, distance, dt)
+    was_limited = False
+    if limited:
+        was_limited = limit_speeds(commands, command_orientations, arms, dt, max_linear, max_angular)
+        if was_limited:
+            command_deviation(virtual_states, commands, deviation)
+    return finite, gamma_next, was_limited
+
+
+@numba.njit(cache=True)
+def planner_tick(
+    dt: float, obj: np.ndarray, arms: np.ndarray, settled: bool, gamma: float, fresh: bool,
+    bound: float, chain: np.ndarray, frame_target: np.ndarray, tau: float, frame_values: np.ndarray,
+    centroid: np.ndarray, rate: float, epsilon: float, max_speed: float, target: np.ndarray, q_target: np.ndarray,
+    symmetric: bool, axes_in_grasp: np.ndarray, twist_free: np.ndarray, measured_rates: np.ndarray,
+    step_matrix: np.ndarray, arm_matrices: np.ndarray, r: np.ndarray, q_in_object: np.ndarray,
+    x: np.ndarray, q: np.ndarray, deviation: np.ndarray, virtual_states: np.ndarray, virtual_orientations: np.ndarray,
+    commands: np.ndarray, command_orientations: np.ndarray, limited: bool, max_linear: float, max_angular: float,
+):  # type: ignore[no-untyped-def]
+    """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step` (their
+    arguments, each once), for a VO whose implicit step matrices are already those of ``dt``.
+
+    Returns:
+        ``(fault, settled, gamma, gamma_dot, gamma_ddot, finite, was_limited)``; an input fault
+        other than :data:`INPUT_OK` returns before anything is written.
+    """
+    fault, settled, dist, gd, gdd = tick_attractor(
+        dt, obj, arms, settled, gamma, bound, chain, frame_target, tau, frame_values, centroid, rate, epsilon,
+        max_speed, target, q_target,
+    )
+    if fault != INPUT_OK:
+        return fault, settled, gamma, gd, gdd, True, False
+    finite, gamma_next, was_limited = tick_step(
+        dt, arms, dist, gamma, fresh, rate, epsilon, target, q_target, symmetric, axes_in_grasp, twist_free,
+        measured_rates, step_matrix, arm_matrices, r, q_in_object, x, q, deviation, virtual_states,
+        virtual_orientations, commands, command_orientations, limited, max_linear, max_angular,
+    )
+    return fault, settled, gamma_next, gd, gdd, finite, was_limited
+
+
 # --------------------------------------------------------------------------- arm-state filter
 @numba.njit(cache=True)
 def blend_orientations(q_from: np.ndarray, q_to: np.ndarray, a: float, out: np.ndarray) -> None:
@@ -607,7 +705,7 @@ def commanded_rotation(
 
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
-    cache): a planner's first tick (with a grasp-symmetry axis: the twist removal too), Eq. (8),
+    cache): a planner's first two ticks (with a grasp-symmetry axis: the twist removal too), Eq. (8),
     the arm-state filter and the speed limits."""
     from coreach.planner import Planner, PlannerConfig  # here: the planner imports the kernels
     from coreach.state import ObjectState
@@ -619,7 +717,8 @@ def warm_up() -> None:
     p, q = np.array([[0.3, 0.4, 0.5], [0.3, -0.4, 0.5]]), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
     planner.reset(obj, p, q)
     planner.set_intercept(np.array([0.6, 0.0, 0.6]), q[0])
-    planner.step(0.002, obj, p, q)
+    planner.step(0.002, obj, p, q)  # a time step it has no matrices for: tick_attractor, tick_step
+    planner.step(0.002, obj, p, q)  # then the whole tick in one call: planner_tick
     gamma_rates(0.0, 1.0, 0.05, 1.0, 0.0)
     gamma_advance(0.0, 1.0, 0.05, 1.0, 0.002)
     unit = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
