@@ -251,13 +251,8 @@ def test_a_padding_joint_moves_nothing_and_rests_at_zero():
 
 
 def test_the_feedforward_torque_is_the_inertia_times_the_acceleration_on_the_arm_joints(cell: Cell) -> None:
-    """qfrc_applied gets M qdd on the arm joints (one slice per arm where the joints are
-    consecutive), the other entries are left alone; a row broadcasts to every arm."""
-    from coreach.robots.cell import _consecutive_rows
-
-    assert _consecutive_rows(cell.dof_adr) is not None  # the per-arm slice path is the one used
-    assert _consecutive_rows(np.array([[0, 1], [5, 6]])) == (slice(0, 2), slice(5, 7))
-    assert _consecutive_rows(np.array([[0, 2], [5, 6]])) is None
+    """qfrc_applied gets M qdd on the arm joints, the other entries are left alone; a row
+    broadcasts to every arm; a command without it clears the arm entries."""
     model = cell.model
     data = mujoco.MjData(model)
     cell.reset(data)
@@ -273,3 +268,5 @@ def test_the_feedforward_torque_is_the_inertia_times_the_acceleration_on_the_arm
         mujoco.mj_mulM(model, data, tau, acc)
         np.testing.assert_array_equal(data.qfrc_applied[arm], tau[arm])
         assert np.all(data.qfrc_applied[~arm] == 7.0)
+    cell.set_joint_targets(data, cell.config.q_home)
+    assert np.all(data.qfrc_applied[arm] == 0.0) and np.all(data.qfrc_applied[~arm] == 7.0)

@@ -84,18 +84,6 @@ class ArmHandles:
     hand_right_actuator: int = -1
 
 
-def _consecutive_rows(adr: NDArray[np.int64]) -> tuple[slice, ...] | None:
-    """The rows of ``adr`` (n_arms, n) as slices ``adr[j, 0] : adr[j, -1] + 1`` if each row is
-    consecutive, else None."""
-    blocks = []
-    for row in adr:
-        start = int(row[0])
-        if not np.array_equal(row, np.arange(start, start + row.size)):
-            return None
-        blocks.append(slice(start, start + row.size))
-    return tuple(blocks)
-
-
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, required: bool = True) -> int:
     idx = mujoco.mj_name2id(model, kind, name)
     if idx < 0 and required:
@@ -190,11 +178,8 @@ class Cell:
         self._vel_act_kernel = (
             self._vel_act_all if self._has_vel else np.zeros((n, 0), dtype=np.int64)
         )
-        self._dof_all = self.dof_adr
-        # Each arm's joint speeds as one slice of qvel when they are consecutive (MuJoCo numbers
-        # a chain's joints in order), else None: slice copies cost a third of fancy indexing
-        # in the loop, for the feed-forward torque at every tick.
-        self._dof_slices = _consecutive_rows(self.dof_adr)
+        # The arm joints' dofs in row order: the feed-forward torque's entries.
+        self._dof_flat = self.dof_adr.reshape(-1).astype(np.int64)
         self._qpos_all = self.qpos_adr
         self._qd_max_all = self.speed_limits
         # The padding joints' servos (kp 1, kv 0.1, coreach.robots.mjcf) hold them at 0.
@@ -396,25 +381,16 @@ class Cell:
             self._vel_act_kernel,
             data.ctrl,
         )
-        dofs = self._dof_all
         if qdd_des is None:
             if self._ff_active:
-                data.qfrc_applied[dofs] = 0.0
+                data.qfrc_applied.put(self._dof_flat, 0.0)
                 self._ff_active = False
             return
-        # Only the arm entries of _acc_full are ever written: the others stay zero.
-        qfrc = data.qfrc_applied
-        if self._dof_slices is None:
-            self._acc_full[dofs] = qdd_des
-            mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
-            qfrc[dofs] = self._tau_full[dofs]
-        else:
-            qdd = self._joint_array(qdd_des)
-            for j, block in enumerate(self._dof_slices):
-                self._acc_full[block] = qdd[j]
-            mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
-            for block in self._dof_slices:
-                qfrc[block] = self._tau_full[block]
+        # Only the arm entries of _acc_full are ever written: the others stay zero. put and
+        # take scatter and gather by index in one call each (this runs every tick).
+        self._acc_full.put(self._dof_flat, self._joint_array(qdd_des))
+        mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
+        data.qfrc_applied.put(self._dof_flat, self._tau_full.take(self._dof_flat))
         self._ff_active = True
 
     def set_hand(self, data: mujoco.MjData, closure: float | ArrayLike) -> None:
