@@ -141,3 +141,46 @@ def test_the_posture_task_s_error_is_mink_s_to_the_bit() -> None:
         ours.set_target(target)
         theirs.set_target(target)
         np.testing.assert_array_equal(ours.compute_error(ik.configuration), theirs.compute_error(ik.configuration))
+
+
+def test_the_compiled_objective_is_tick_qp_s_to_the_bit_and_mink_s() -> None:
+    """ArmTasks.write_objective (one compiled call) gives TickQP.set_objective's H and c to the
+    bit, and mink.build_ik's to round-off, with each frame task's numbers changed through mink's
+    attributes and methods (they live in the shared rows the call reads)."""
+    from coreach.robots.ik.qp import TickQP
+
+    cfg = CellConfig.default()
+    ik = MultiArmIK(cfg)
+    tasks = ik.tasks
+    assert tasks.compiled
+    qp = TickQP(ik.model.nv, ik.config.lm_damping, constant_tasks=[tasks.posture_task])
+    rng = np.random.default_rng(3)
+    H, c = np.empty((ik.model.nv, ik.model.nv)), np.empty(ik.model.nv)
+    for step in range(4):
+        p, quat = ik.fk(rng.uniform(ik.lower, ik.upper))
+        tasks.set_targets(p + 0.05, quat)
+        ik.fk(rng.uniform(ik.lower, ik.upper))
+        if step == 1:
+            tasks.frame_tasks[0].gain = 0.7
+            tasks.frame_tasks[1].lm_damping = 0.2
+            tasks.frame_tasks[1].set_orientation_cost(0.4)
+        if step == 2:
+            tasks.set_symmetry_axes(rng.normal(size=(2, 3)), 0.3)
+            tasks.frame_tasks[0].set_target(mink.SE3.from_translation(p[0]))
+        tasks.write_objective(ik.configuration, H, c)
+        qp.set_objective(ik.configuration, tasks.tasks)
+        np.testing.assert_array_equal(H, qp.H)
+        np.testing.assert_array_equal(c, qp.c)
+        problem = mink.build_ik(ik.configuration, tasks.tasks, 1.0, damping=ik.config.lm_damping)
+        np.testing.assert_allclose(H, problem.P, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(c, problem.q, rtol=1e-12, atol=1e-15)
+    assert tasks.frame_tasks[0].gain == 0.7 and tasks.rows.gains[0] == 0.7
+    np.testing.assert_array_equal(tasks.frame_tasks[1].transform_target_to_world.translation(), p[1] + 0.05)
+
+
+def test_a_damped_posture_task_is_left_to_tick_qp() -> None:
+    cfg = CellConfig.default()
+    tasks = MultiArmIK(cfg).tasks
+    assert tasks.compiled
+    tasks.posture_task.lm_damping = 0.1
+    assert not tasks.compiled

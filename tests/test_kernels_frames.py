@@ -248,3 +248,66 @@ def test_frame_task_residual_is_frame_residual_on_mj_jac_site(
     np.testing.assert_array_equal(W, W_ref)
     np.testing.assert_array_equal(e, e_ref)
     assert mu == mu_ref
+
+
+def _objective_twin(ik, targets, costs, axes, fractions, gains, lm_dampings, hessian0, weight, q_posture):
+    """arm_tasks_objective's twin: each arm's residual by frame_task_residual, then numpy sums
+    taken row by row in the kernel's order (so the twin is exact)."""
+    model, data = ik.model, ik.configuration.data
+    tree, dof_parent = _tree(model)
+    n, nv = targets.shape[0], model.nv
+    W, e = np.empty((n * 6, nv)), np.empty(n * 6)
+    mu = 0.0
+    for k, site in enumerate(ik.kin.ee_site_names):
+        sid = model.site(site).id
+        mu += kernels.frame_task_residual(
+            targets[k], data.site_xpos[sid], data.site_xmat[sid], int(model.site_bodyid[sid]),
+            data.cdof, data.subtree_com, tree, dof_parent, costs[k], axes[k], fractions[k],
+            gains[k], lm_dampings[k], np.empty((6, nv)), W[6 * k : 6 * k + 6], e[6 * k : 6 * k + 6],
+        )
+    H, c = np.zeros((nv, nv)), np.zeros(nv)
+    for r in range(n * 6):
+        H = H + np.outer(W[r], W[r])
+        c = c + e[r] * W[r]
+    diagonal = np.arange(nv)
+    H[diagonal, diagonal] = H[diagonal, diagonal] + mu
+    H = H + hessian0
+    c = -c
+    if weight.size:
+        c = c + weight * (data.qpos - q_posture)
+    return H, c
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    fractions=st.lists(unit, min_size=14, max_size=14),
+    seed=st.integers(0, 2**16),
+    posture=st.booleans(),
+)
+def test_arm_tasks_objective_equals_twin(ik, fractions, seed, posture) -> None:
+    _at(ik, fractions)
+    rng = np.random.default_rng(seed)
+    model, data = ik.model, ik.configuration.data
+    n, nv = 2, model.nv
+    targets = np.concatenate([rng.normal(size=(n, 4)), rng.normal(size=(n, 3))], axis=1)
+    targets[:, :4] /= np.linalg.norm(targets[:, :4], axis=1, keepdims=True)
+    costs = rng.uniform(0.0, 2.0, (n, 6))
+    axes = rng.normal(size=(n, 3)) * rng.integers(0, 2, (n, 1))
+    norms = np.linalg.norm(axes, axis=1, keepdims=True)
+    axes = np.divide(axes, norms, out=np.zeros_like(axes), where=norms > 0)
+    fr, gains, lm = rng.uniform(0, 1, n), rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+    hessian0 = np.diag(rng.uniform(0.0, 1e-3, nv))
+    weight = rng.uniform(0.0, 1e-3, nv) if posture else np.zeros(0)
+    q_posture = rng.normal(size=nv)
+    sites = np.array([model.site(s).id for s in ik.kin.ee_site_names], dtype=np.int64)
+    tree, dof_parent = _tree(model)
+    H, c = np.full((nv, nv), np.nan), np.full(nv, np.nan)
+    kernels.arm_tasks_objective(
+        targets, costs, axes, fr, gains, lm, data.site_xpos, data.site_xmat, sites,
+        model.site_bodyid[sites].astype(np.int64), data.cdof, data.subtree_com, tree, dof_parent,
+        hessian0, weight, data.qpos, q_posture if posture else weight, np.empty((6, nv)),
+        np.empty((n, 6, nv)), np.empty((n, 6)), H, c,
+    )
+    H_ref, c_ref = _objective_twin(ik, targets, costs, axes, fr, gains, lm, hessian0, weight, q_posture)
+    np.testing.assert_array_equal(H, H_ref)
+    np.testing.assert_array_equal(c, c_ref)

@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["frame_jacobian", "frame_residual", "frame_task_residual"]
+__all__ = ["arm_tasks_objective", "frame_jacobian", "frame_residual", "frame_task_residual"]
 
 #: Below this norm of a quaternion's vector part the rotation's log is zero (mink's threshold).
 LOG_EPS = 1e-10
@@ -353,6 +353,77 @@ def frame_task_residual(
     )
 
 
+@numba.njit(cache=True)
+def arm_tasks_objective(
+    targets: np.ndarray,
+    costs: np.ndarray,
+    axes: np.ndarray,
+    fractions: np.ndarray,
+    gains: np.ndarray,
+    lm_dampings: np.ndarray,
+    site_xpos: np.ndarray,
+    site_xmat: np.ndarray,
+    sites: np.ndarray,
+    bodies: np.ndarray,
+    cdof: np.ndarray,
+    subtree_com: np.ndarray,
+    tree: np.ndarray,
+    dof_parentid: np.ndarray,
+    hessian0: np.ndarray,
+    posture_weight: np.ndarray,
+    qpos: np.ndarray,
+    q_posture: np.ndarray,
+    jac: np.ndarray,
+    W: np.ndarray,
+    e: np.ndarray,
+    H: np.ndarray,
+    c: np.ndarray,
+) -> None:
+    """The IK objective of one frame task per arm and a posture task
+    (:meth:`coreach.robots.ik.tasks.ArmTasks.write_objective`): ``H = W^T W + mu I + H_0``
+    (nv, nv) and ``c = -W^T e + M (q - q_posture)`` (nv,), written into ``H`` and ``c``.
+
+    Arm ``k``'s frame task (on site ``sites[k]`` of body ``bodies[k]``, poses ``site_xpos``
+    (nsite, 3) [m] and ``site_xmat`` (nsite, 9)) has the target ``targets[k]`` (7,), the costs
+    ``costs[k]`` (6,), the symmetry axis ``axes[k]`` (3,) and the numbers ``fractions[k]``,
+    ``gains[k]``, ``lm_dampings[k]``; its weighted residual (:func:`frame_task_residual`) is
+    written into ``W[k]`` (6, nv) and ``e[k]`` (6,), ``jac`` (6, nv) its work space, and ``mu``
+    is the sum of the arms' Levenberg-Marquardt terms. ``hessian0`` (nv, nv) is the constant
+    Hessian (the damping and the posture task's Gram block), ``posture_weight`` (nv,) the
+    diagonal of the posture term's ``M`` (empty: no posture task), ``qpos`` and ``q_posture``
+    (nv,) [rad] the joint angles and the posture target (a model of hinges: ``nq = nv``).
+    """
+    n, nv = W.shape[0], W.shape[2]
+    mu = 0.0
+    for k in range(n):
+        s = sites[k]
+        mu += frame_task_residual(
+            targets[k], site_xpos[s], site_xmat[s], bodies[k], cdof, subtree_com, tree,
+            dof_parentid, costs[k], axes[k], fractions[k], gains[k], lm_dampings[k], jac, W[k],
+            e[k],
+        )
+    # H = W^T W + mu I and c = -W^T e over the stacked rows (arm by arm, row by row).
+    for i in range(nv):
+        for j in range(i, nv):
+            s = 0.0
+            for k in range(n):
+                for r in range(6):
+                    s += W[k, r, i] * W[k, r, j]
+            H[i, j] = s
+            H[j, i] = s
+        H[i, i] += mu
+        s = 0.0
+        for k in range(n):
+            for r in range(6):
+                s += e[k, r] * W[k, r, i]
+        c[i] = -s
+    for i in range(nv):
+        for j in range(nv):
+            H[i, j] += hessian0[i, j]
+    for i in range(posture_weight.shape[0]):
+        c[i] += posture_weight[i] * (qpos[i] - q_posture[i])
+
+
 def warm_up() -> None:
     """Compile this module's kernel for the argument types the package passes (written to the
     cache)."""
@@ -368,4 +439,13 @@ def warm_up() -> None:
         target, np.zeros(3), np.eye(3).ravel(), 1, np.zeros((4, 6)), np.zeros((2, 3)), tree,
         np.array([-1, 0, 1, 2], dtype=np.int64), np.ones(6), np.zeros(3), 0.0, 1.0, 0.0, jac,
         np.empty((6, 4)), np.empty(6),
+    )
+    n_sites, nbody = 3, 2
+    arm_tasks_objective(
+        np.tile(target, (2, 1)), np.ones((2, 6)), np.zeros((2, 3)), np.zeros(2), np.ones(2),
+        np.zeros(2), np.zeros((n_sites, 3)), np.tile(np.eye(3).ravel(), (n_sites, 1)),
+        np.array([0, 1], dtype=np.int64), np.array([1, 1], dtype=np.int64), np.zeros((4, 6)),
+        np.zeros((nbody, 3)), tree, np.array([-1, 0, 1, 2], dtype=np.int64), np.eye(4),
+        np.ones(4), np.zeros(4), np.zeros(4), jac, np.empty((2, 6, 4)), np.empty((2, 6)),
+        np.empty((4, 4)), np.empty(4),
     )

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_step", "unit_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "intersect_acceleration_box", "intersect_range_box", "clip_step", "joint_step", "unit_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -227,6 +227,65 @@ def range_box(
 
 
 @numba.njit(cache=True)
+def intersect_acceleration_box(
+    qd: np.ndarray, dt: float, reach: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> None:
+    """Intersect the box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (nv,) [rad] of
+    finite reference speeds ``qd`` [rad/s] into the bounds ``lower, upper`` (nv,)
+    (``coreach.robots.ik.AccelerationLimit``; bounds of ``-/+ inf`` give the box itself)."""
+    for i in range(qd.shape[0]):
+        v = qd[i]
+        lo = (v if v < 0.0 else 0.0) * dt - reach[i]
+        up = (v if v > 0.0 else 0.0) * dt + reach[i]
+        if lo > lower[i]:
+            lower[i] = lo
+        if up < upper[i]:
+            upper[i] = up
+
+
+@numba.njit(cache=True)
+def intersect_range_box(
+    q: np.ndarray,
+    qpos_index: np.ndarray,
+    dof_index: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    gain: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> None:
+    """Intersect the joint range box ``-gain (q - q_lower) <= dq <= gain (q_upper - q)`` [rad] of
+    the limited hinge and slide joints (dof ``dof_index[k]`` at ``q[qpos_index[k]]``) into the
+    bounds ``lower, upper`` (nv,) (``coreach.robots.ik.RangeLimit``: ``mink.ConfigurationLimit``'s
+    rows as a box; bounds of ``-/+ inf`` give the box itself)."""
+    for k in range(dof_index.shape[0]):
+        a, d = qpos_index[k], dof_index[k]
+        up = gain * (q_upper[a] - q[a])
+        lo = -(gain * (q[a] - q_lower[a]))
+        if up < upper[d]:
+            upper[d] = up
+        if lo > lower[d]:
+            lower[d] = lo
+
+
+@numba.njit(cache=True)
+def clip_step(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Clip a QP solution ``x`` (nv,) into its bounds ``lower, upper`` in place (the solver meets
+    them to its tolerance only) and return whether every entry is finite."""
+    finite = True
+    for i in range(x.shape[0]):
+        v = x[i]
+        if v < lower[i]:
+            v = lower[i]
+        if v > upper[i]:
+            v = upper[i]
+        x[i] = v
+        if not math.isfinite(v):
+            finite = False
+    return finite
+
+
+@numba.njit(cache=True)
 def joint_step(
     q: np.ndarray,
     dq: np.ndarray,
@@ -336,6 +395,9 @@ def warm_up() -> None:
     index = np.arange(3, dtype=np.int64)
     joint_step(box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, np.empty((2, 7)), np.zeros(14), adr)
     range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
+    intersect_acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
+    intersect_range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
+    clip_step(np.zeros(4), -np.ones(4), np.ones(4))
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)

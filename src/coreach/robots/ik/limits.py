@@ -71,6 +71,7 @@ class ClearanceLimit(mink.Limit):
         active_pairs: Indices into ``geom_id_pairs`` of the rows of the last
             :meth:`compute_qp_inequalities` call.
         active_distances: Their distances [m].
+        max_rows: The most rows a call can give (one per pair).
     """
 
     def __init__(
@@ -103,6 +104,7 @@ class ClearanceLimit(mink.Limit):
         self.active_pairs: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self.active_distances: Array = np.zeros(0)
         n_pairs = len(self.geom_id_pairs)
+        self.max_rows = n_pairs
         # Per-pair buffers, one slot per pair at most: the witness segments and the translational
         # Jacobians of both witness points.
         self._fromto = np.zeros((n_pairs, 6))
@@ -112,6 +114,8 @@ class ClearanceLimit(mink.Limit):
         self._no_pairs: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self._no_distances: Array = np.zeros(0)
         self._no_rows = mink.Constraint()
+        self._G = np.zeros((n_pairs, model.nv))
+        self._h = np.zeros(n_pairs)
         self._pair_list = [
             (int(g1), int(g2), int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2]))
             for g1, g2 in self.geom_id_pairs
@@ -205,6 +209,16 @@ class ClearanceLimit(mink.Limit):
         ``dt`` [s] is not used: the bound is a displacement per step (the correction of mink's
         ``gain (d - d_min) / dt``).
         """
+        m = self.write_qp_inequalities(configuration, dt, self._G, self._h)
+        if m == 0:
+            return self._no_rows
+        return mink.Constraint(G=self._G[:m].copy(), h=self._h[:m].copy())
+
+    def write_qp_inequalities(
+        self, configuration: mink.Configuration, dt: float, G_out: Array, h_out: Array
+    ) -> int:
+        """:meth:`compute_qp_inequalities` written into the first rows of ``G_out``
+        (:attr:`max_rows` or more, nv) and ``h_out``; returns how many rows there are."""
         del dt  # The point of this limit: the bound does not scale with 1 / dt.
         model, data = self.model, configuration.data
         dmax = self.detection_distance
@@ -217,7 +231,7 @@ class ClearanceLimit(mink.Limit):
         )
         if n_candidates == 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
-            return self._no_rows
+            return 0
         # The pairs in range and their distances, their witness segments in the rows of fromto
         # in order.
         kept: list[int] = []
@@ -233,7 +247,7 @@ class ClearanceLimit(mink.Limit):
         m = len(kept)
         if m == 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
-            return self._no_rows
+            return 0
         self.active_pairs = np.array(kept, dtype=np.int64)
         self.active_distances = np.array(distances)
         bodies = self._pair_bodies.take(self.active_pairs, axis=0)
@@ -242,14 +256,12 @@ class ClearanceLimit(mink.Limit):
         # swap sides). Coincident witness points give no direction: any unit normal will do
         # (MuJoCo's mju_normalize3 takes the x axis). The Jacobians are mj_jac's, from the
         # motion axes and centres of mass mink's Configuration.update computed.
-        G = np.empty((m, model.nv))
-        h = np.empty(m)
         floor = -self.max_push if self.push else 0.0
         kernels.clearance_jacobian_rows(
             self._fromto, self.active_distances, bodies, data.cdof, data.subtree_com, *self._tree,
-            self.gain, self.minimum_distance, floor, self._jac, G, h,
+            self.gain, self.minimum_distance, floor, self._jac, G_out[:m], h_out[:m],
         )
-        return mink.Constraint(G=G, h=h)
+        return m
 
 
 class BoxLimit(mink.Limit):
@@ -276,6 +288,16 @@ class BoxLimit(mink.Limit):
     ) -> tuple[Array, Array] | None:
         """The box ``(lower, upper)`` on every dof (nv,) [rad], ``-/+ inf`` where unbounded, or
         None (no limit this tick)."""
+
+    def intersect_qp_bounds(
+        self, configuration: mink.Configuration, dt: float, lower: Array, upper: Array
+    ) -> None:
+        """Intersect the box into the bounds ``lower, upper`` (nv,) [rad], in place (nothing if
+        there is no limit this tick)."""
+        box = self.compute_qp_bounds(configuration, dt)
+        if box is not None:
+            np.maximum(lower, box[0], out=lower)
+            np.minimum(upper, box[1], out=upper)
 
     def compute_qp_inequalities(
         self, configuration: mink.Configuration, dt: float
@@ -344,18 +366,30 @@ class AccelerationLimit(BoxLimit):
             return None
         return box[0][self.indices], box[1][self.indices]
 
+    def intersect_qp_bounds(
+        self, configuration: mink.Configuration, dt: float, lower: Array, upper: Array
+    ) -> None:
+        del configuration  # A box of the previous speeds only.
+        qd = self.reference
+        if qd is not None:
+            kernels.intersect_acceleration_box(qd, dt, self._reach_at(dt), lower, upper)
+
+    def _reach_at(self, dt: float) -> Array:
+        """``a_max dt^2`` (nv,) [rad], kept for the last ``dt``."""
+        if self._reach[0] != dt:
+            self._reach = (dt, self._a_max * (dt * dt))
+        return self._reach[1]
+
     def _box(self, dt: float) -> tuple[Array, Array] | None:
         qd = self.reference
         if qd is None:
             return None
-        if self._reach[0] != dt:
-            self._reach = (dt, self._a_max * (dt * dt))
         # Kept buffers, as RangeLimit's: every caller reads the box before the next tick.
         lower, upper = self._box_lower, self._box_upper
         if lower.shape[0] != qd.shape[0]:
             lower, upper = np.empty(qd.shape[0]), np.empty(qd.shape[0])
             self._box_lower, self._box_upper = lower, upper
-        kernels.acceleration_box(qd, dt, self._reach[1], lower, upper)
+        kernels.acceleration_box(qd, dt, self._reach_at(dt), lower, upper)
         return lower, upper
 
 
@@ -418,3 +452,12 @@ class RangeLimit(mink.ConfigurationLimit, BoxLimit):
             float(self.gain), lower, upper,
         )
         return lower, upper
+
+    def intersect_qp_bounds(
+        self, configuration: mink.Configuration, dt: float, lower: Array, upper: Array
+    ) -> None:
+        del dt  # A range does not depend on the step.
+        kernels.intersect_range_box(
+            configuration.data.qpos, self._qpos_index, self._dof_index, self.lower, self.upper,
+            float(self.gain), lower, upper,
+        )

@@ -60,6 +60,7 @@ _CONSTANT = "constant"  # bounds and rows computed once per dt
 _BOX = "box"  # a BoxLimit: its box as bounds
 _GENERAL = "general"  # its rows as general rows
 _ROWS = "rows"  # rows of one coefficient as bounds, the others as general rows
+_WRITER = "writer"  # a general limit that writes its rows into the QP's own buffers
 
 # How many time steps' rows a constant limit keeps: the period and a late tick's few periods.
 _CONSTANT_STEPS = 6
@@ -116,6 +117,7 @@ class TickQP:
         self._no_rows = np.zeros((0, nv))
         # daqp's bounds: the nv joint bounds, then one upper bound per general row (whose lower
         # bound stays -INF); lower and upper are views of the joint part.
+        self.lower, self.upper = np.full(nv, -INF), np.full(nv, INF)
         self._reserve(0)
         self._patterns: dict[int, RowPattern] = {}
         self._constant = {id(limit) for limit in constant_limits}
@@ -203,12 +205,14 @@ class TickQP:
         return (list(tasks), writers, constant, W[:rows], e[:rows])
 
     def _reserve(self, rows: int) -> None:
-        """Bound vectors (and daqp's constraint senses) for ``nv`` joints and ``rows`` general
-        rows."""
+        """Room for ``rows`` general rows: their matrix, and the bound vectors (and daqp's
+        constraint senses) for ``nv`` joints and them; the joint bounds are kept."""
         nv = self.nv
-        self._bupper = np.full(nv + rows, INF)
-        self._blower = np.full(nv + rows, -INF)
+        bupper, blower = np.full(nv + rows, INF), np.full(nv + rows, -INF)
+        bupper[:nv], blower[:nv] = self.upper, self.lower
+        self._bupper, self._blower = bupper, blower
         self._sense = np.zeros(nv + rows, dtype=np.intc)
+        self._A = np.zeros((rows, nv))
         self.upper = self._bupper[:nv]
         self.lower = self._blower[:nv]
         self._capacity = rows
@@ -333,7 +337,8 @@ class TickQP:
         elif isinstance(limit, BoxLimit):
             kind = _BOX
         elif id(limit) in self._general:
-            kind = _GENERAL
+            writes = hasattr(limit, "write_qp_inequalities") and hasattr(limit, "max_rows")
+            kind = _WRITER if writes else _GENERAL
         else:
             kind = _ROWS
         self._kinds[id(limit)] = kind
@@ -354,6 +359,7 @@ class TickQP:
         for limit in limits:
             kind = self._kinds.get(id(limit))
             kinds.append((self._kind(limit) if kind is None else kind, limit))
+        self._room(0, sum(limit.max_rows for kind, limit in kinds if kind is _WRITER))
         plans[id(limits)] = (list(limits), kinds)
         return kinds
 
@@ -401,68 +407,75 @@ class TickQP:
         self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float
     ) -> Array | None:
         """The step ``dq`` (nv,) [rad] minimising the objective under ``limits``, or None when
-        daqp finds no solution (infeasible limits).
+        daqp finds no solution (infeasible limits) or a non-finite one.
 
         daqp meets its constraints to its primal tolerance (1e-6): the step is then clipped into
         the bounds, which it meets exactly.
         """
-        lower, upper = self.lower, self.upper
-        # The bounds are the first box as it is, intersected with the others.
-        fresh = True
-        rows: list[tuple[Array, Array]] = []
+        self.lower.fill(-INF)
+        self.upper.fill(INF)
+        # The general rows, in the limits' order, go to the rows of _A and their bounds after
+        # the joints' in _bupper (which may grow: lower and upper are looked up anew).
+        m = 0
         for kind, limit in self._limit_plan(limits):
-            if kind is _CONSTANT:
+            if kind is _BOX:
+                limit.intersect_qp_bounds(configuration, dt, self.lower, self.upper)  # type: ignore[attr-defined]
+            elif kind is _CONSTANT:
                 lo, up, G, h = self._constant_rows(limit, configuration, dt)
-                if h.size:
-                    rows.append((G, h))
-            elif kind is _BOX:
-                box = limit.compute_qp_bounds(configuration, dt)  # type: ignore[attr-defined]
-                if box is None:
-                    continue
-                lo, up = box
+                np.maximum(self.lower, lo, out=self.lower)
+                np.minimum(self.upper, up, out=self.upper)
+                m = self._add_rows(G, h, m)
+            elif kind is _WRITER:
+                self._room(m, limit.max_rows)  # type: ignore[attr-defined]
+                m += limit.write_qp_inequalities(  # type: ignore[attr-defined]
+                    configuration, dt, self._A[m:], self._bupper[self.nv + m :]
+                )
             else:
                 constraint = limit.compute_qp_inequalities(configuration, dt)
                 if constraint.inactive:
                     continue
                 assert constraint.G is not None and constraint.h is not None
                 if kind is _GENERAL:
-                    rows.append((constraint.G, constraint.h))
-                    continue
-                if fresh:
-                    lower.fill(-INF)
-                    upper.fill(INF)
-                    fresh = False
-                self._add(limit, constraint.G, constraint.h, lower, upper, rows)
-                continue
-            if fresh:
-                np.copyto(lower, lo)
-                np.copyto(upper, up)
-                fresh = False
-            else:
-                np.maximum(lower, lo, out=lower)
-                np.minimum(upper, up, out=upper)
-        if fresh:
-            lower.fill(-INF)
-            upper.fill(INF)
+                    m = self._add_rows(constraint.G, constraint.h, m)
+                else:
+                    m = self._add_bounds(limit, constraint.G, constraint.h, m)
+        return self._solve_daqp(m)
+
+    def _add_rows(self, G: Array, h: Array, m: int) -> int:
+        """General rows ``G dq <= h`` after the ``m`` written so far; returns the new count."""
+        k = h.shape[0]
+        if k == 0:
+            return m
+        self._room(m, k)
+        self._A[m : m + k] = G
+        self._bupper[self.nv + m : self.nv + m + k] = h
+        return m + k
+
+    def _room(self, m: int, k: int) -> None:
+        """Room for ``k`` general rows after the first ``m`` (kept)."""
+        if m + k > self._capacity:
+            A, b = self._A[:m].copy(), self._bupper[self.nv : self.nv + m].copy()
+            self._reserve(2 * (m + k))
+            self._A[:m], self._bupper[self.nv : self.nv + m] = A, b
+
+    def _add_bounds(self, limit: mink.Limit, G: Array, h: Array, m: int) -> int:
+        """Intersect the bounds among the rows ``G dq <= h`` of ``limit`` into the joint bounds;
+        the other rows are general rows after the ``m`` written so far (see :meth:`_add`)."""
+        rows: list[tuple[Array, Array]] = []
+        self._add(limit, G, h, self.lower, self.upper, rows)
+        for G_rows, h_rows in rows:
+            m = self._add_rows(G_rows, h_rows, m)
+        return m
+
+    def _solve_daqp(self, m: int) -> Array | None:
+        """daqp on the objective, the joint bounds and the first ``m`` general rows."""
         nv = self.nv
-        if rows:
-            A = rows[0][0] if len(rows) == 1 else np.concatenate([r[0] for r in rows])
-            m = A.shape[0]
-            if m > self._capacity:
-                self._reserve(2 * m)
-                self.lower[:], self.upper[:] = lower, upper
-            bupper = self._bupper[: nv + m]
-            if len(rows) == 1:
-                bupper[nv:] = rows[0][1]
-            else:
-                np.concatenate([r[1] for r in rows], out=bupper[nv:])
-            blower, sense = self._blower[: nv + m], self._sense[: nv + m]
-            lower, upper = self.lower, self.upper
-        else:
-            A, bupper, blower, sense = self._no_rows, upper, lower, self._sense[:nv]
-        x, _, exitflag, _ = daqp.solve(self.H, self.c, A, bupper, blower, sense)
+        x, _, exitflag, _ = daqp.solve(
+            self.H, self.c, self._A[:m], self._bupper[: nv + m], self._blower[: nv + m],
+            self._sense[: nv + m],
+        )
         self.exitflag = int(exitflag)
         if exitflag <= 0:
             return None
-        np.maximum(x, lower, out=x)
-        return np.minimum(x, upper, out=x)
+        # Into the bounds, which daqp meets to its tolerance only.
+        return x if kernels.clip_step(x, self.lower, self.upper) else None

@@ -198,6 +198,7 @@ class MultiArmIK:
         # The QP's set-up that needs no time step (the frame tasks' arrays, the posture task's
         # Hessian block, how each problem's limits are handled: ~0.3 ms) now, not in the
         # first solve.
+        self.tasks.prepare(self.configuration)
         self._qp.prepare(self.configuration, self.tasks.tasks, self._limit_lists)
 
     def prepare(self, dt: float) -> None:
@@ -387,14 +388,19 @@ class MultiArmIK:
             orientation_target=q_t,
         )
 
+    def _set_objective(self) -> None:
+        """The tick's objective at the configuration: the tasks' one compiled call when they
+        can give it (:attr:`.ArmTasks.compiled`), else :class:`.TickQP`'s assembly (the same
+        numbers)."""
+        if self.tasks.compiled:
+            self.tasks.write_objective(self.configuration, self._qp.H, self._qp.c)
+        else:
+            self._qp.set_objective(self.configuration, self.tasks.tasks)
+
     def _solve_qp(self, limits: list[mink.Limit], dt: float) -> Array | None:
         """The joint step (nv,) [rad] of the tick's QP under ``limits`` (the objective set by
         ``self._qp.set_objective``), or None when the QP has no solution."""
-        dq = self._qp.solve(self.configuration, limits, dt)
-        # add.reduce is ndarray.sum without its Python wrapper.
-        if dq is None or not math.isfinite(np.add.reduce(dq)):
-            return None
-        return dq
+        return self._qp.solve(self.configuration, limits, dt)
 
     def _track_step(
         self, q: Array, qd_prev: Array | None, dt: float
@@ -404,7 +410,7 @@ class MultiArmIK:
             self.acceleration_limit.set_reference(
                 None if qd_prev is None else self._full_dof(qd_prev)
             )
-        self._qp.set_objective(self.configuration, self.tasks.tasks)
+        self._set_objective()
         iterations = 0
         ladder = self._ladders[qd_prev is not None, not self._ranges_are_slack(q, dt)]
         for limits, push, status in ladder:
@@ -475,7 +481,7 @@ class MultiArmIK:
         data = self.configuration.data
         for _ in range(cfg.perfect_iterations):
             iterations += 1
-            self._qp.set_objective(self.configuration, self.tasks.tasks)
+            self._set_objective()
             dq = self._solve_qp(self._perfect_limits, 1.0)
             if dq is None:
                 break

@@ -51,6 +51,26 @@ _FRAMES = {
 }
 
 
+class _Stack(NamedTuple):
+    """What :meth:`ArmTasks.write_objective` reads in one ``MjData``, resolved once: the data,
+    its site poses, motion axes and subtree centres of mass; the sites and their bodies (n,);
+    the model's tree; and the stacked residual's buffers (n, 6, nv), (n, 6) and a Jacobian's
+    (6, nv)."""
+
+    data: mujoco.MjData
+    site_xpos: Array
+    site_xmat: Array
+    cdof: Array
+    subtree_com: Array
+    sites: NDArray[np.int64]
+    bodies: NDArray[np.int64]
+    tree: NDArray[np.int64]
+    dof_parentid: NDArray[np.int64]
+    W: Array
+    e: Array
+    jac: Array
+
+
 class _FrameView(NamedTuple):
     """A frame task's frame in one ``MjData``: the body it is fixed to, its position (3,) and
     rotation matrix (9,) rows, the data's motion axes ``cdof`` and subtree centres of mass, the
@@ -68,6 +88,39 @@ class _FrameView(NamedTuple):
     jac: Array
 
 
+def _model_tree(model: mujoco.MjModel) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """The model's tree as :func:`coreach.kernels.frame_jacobian` takes it: ``body_rootid``,
+    ``body_dofadr``, ``body_dofnum`` and ``body_parentid`` (4, nbody), and ``dof_parentid``."""
+    tree = np.stack(
+        [model.body_rootid, model.body_dofadr, model.body_dofnum, model.body_parentid]
+    ).astype(np.int64)
+    return tree, model.dof_parentid.astype(np.int64)
+
+
+class FrameTaskRows:
+    """The numbers of ``n`` frame tasks (:class:`GraspFrameTask`), one row per task, in arrays the
+    tasks share: each task reads and writes its row as mink's attributes
+    (``transform_target_to_world``, ``cost``, ``gain``, ``lm_damping``) and its symmetry axis and
+    fraction, and :meth:`ArmTasks.write_objective` reads every task's row in one compiled call.
+
+    Attributes:
+        targets: Target poses (n, 7), mink's ``SE3`` parameters: quaternion (w, x, y, z), then
+            position [m].
+        costs: Costs (n, 6): position [1/m], then orientation [1/rad].
+        symmetry_axes: Grasp-symmetry axes (n, 3), unit vectors in the frames, or zeros.
+        symmetry_fractions, gains, lm_dampings: (n,) each.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.targets = np.zeros((n, 7))
+        self.targets[:, 0] = 1.0
+        self.costs = np.zeros((n, 6))
+        self.symmetry_axes = np.zeros((n, 3))
+        self.symmetry_fractions = np.full(n, SYMMETRY_COST_FRACTION)
+        self.gains = np.ones(n)
+        self.lm_dampings = np.zeros(n)
+
+
 class GraspFrameTask(mink.FrameTask):
     """mink's ``FrameTask`` whose rotation residual may be weighted less about one axis, with its
     weighted residual computed in one compiled pass, its frame's Jacobian included
@@ -81,6 +134,11 @@ class GraspFrameTask(mink.FrameTask):
     free. Without an axis (the default) the task is mink's ``FrameTask``: the same error, Jacobian
     and weighted residual to round-off (``tests/test_kernels_frames.py``).
 
+    The task's numbers (target, costs, gain, damping, symmetry axis and fraction) are kept in row
+    ``row`` of ``rows`` (:class:`FrameTaskRows`, shared with other tasks; default: a row of its
+    own), so that :class:`ArmTasks` reads every arm's task in one compiled call; mink's methods
+    and attributes read and write them as usual.
+
     Raises:
         ConfigurationError: ``frame_type`` is not ``"site"``, ``"body"`` or ``"geom"``.
     """
@@ -93,15 +151,65 @@ class GraspFrameTask(mink.FrameTask):
         orientation_cost: ArrayLike,
         gain: float = 1.0,
         lm_damping: float = 0.0,
+        rows: FrameTaskRows | None = None,
+        row: int = 0,
     ) -> None:
         if frame_type not in _FRAMES:
             raise ConfigurationError("frame_type", frame_type, "'site', 'body' or 'geom'")
+        self.rows = rows if rows is not None else FrameTaskRows(1)
+        self.row = row
+        # A mink.SE3 over the row of targets, or None while no target is set.
+        self._target: mink.SE3 | None = None
         super().__init__(frame_name, frame_type, position_cost, orientation_cost, gain, lm_damping)
-        #: The grasp-symmetry axis (3,), a unit vector in the frame's coordinates, or zeros.
-        self.symmetry_axis: Array = np.zeros(3)
-        #: The weight of the rotation about it, as a fraction of ``orientation_cost``.
-        self.symmetry_fraction = SYMMETRY_COST_FRACTION
         self._frame: _FrameView | None = None
+
+    # mink's attributes, stored in the shared rows.
+    @property  # type: ignore[override]
+    def transform_target_to_world(self) -> mink.SE3 | None:
+        return self._target
+
+    @transform_target_to_world.setter
+    def transform_target_to_world(self, value: mink.SE3 | None) -> None:
+        if value is None:
+            self._target = None
+            return
+        row = self.rows.targets[self.row]
+        row[:] = value.wxyz_xyz
+        self._target = mink.SE3(wxyz_xyz=row)
+
+    @property  # type: ignore[override]
+    def cost(self) -> Array:
+        return self.rows.costs[self.row]
+
+    @cost.setter
+    def cost(self, value: ArrayLike) -> None:
+        self.rows.costs[self.row] = value
+
+    @property  # type: ignore[override]
+    def gain(self) -> float:
+        return float(self.rows.gains[self.row])
+
+    @gain.setter
+    def gain(self, value: float) -> None:
+        self.rows.gains[self.row] = value
+
+    @property  # type: ignore[override]
+    def lm_damping(self) -> float:
+        return float(self.rows.lm_dampings[self.row])
+
+    @lm_damping.setter
+    def lm_damping(self, value: float) -> None:
+        self.rows.lm_dampings[self.row] = value
+
+    @property
+    def symmetry_axis(self) -> Array:
+        """The grasp-symmetry axis (3,), a unit vector in the frame's coordinates, or zeros."""
+        return self.rows.symmetry_axes[self.row]
+
+    @property
+    def symmetry_fraction(self) -> float:
+        """The weight of the rotation about the axis, as a fraction of ``orientation_cost``."""
+        return float(self.rows.symmetry_fractions[self.row])
 
     def set_symmetry_axis(self, axis: ArrayLike | None, fraction: float = SYMMETRY_COST_FRACTION) -> None:
         """Weight the rotation about ``axis`` (3,) (frame coordinates; None: no axis) by
@@ -112,7 +220,7 @@ class GraspFrameTask(mink.FrameTask):
                 not in [0, 1].
         """
         if axis is None:
-            self.symmetry_axis = np.zeros(3)
+            self.symmetry_axis[:] = 0.0
             return
         a = np.asarray(axis, dtype=np.float64).reshape(-1)
         norm = float(np.linalg.norm(a)) if a.size == 3 else 0.0
@@ -120,8 +228,8 @@ class GraspFrameTask(mink.FrameTask):
             raise ConfigurationError("axis", axis, "a finite non-zero 3-vector")
         if not 0.0 <= fraction <= 1.0:
             raise ConfigurationError("fraction", fraction, "a number in [0, 1]")
-        self.symmetry_axis = a / norm
-        self.symmetry_fraction = float(fraction)
+        self.symmetry_axis[:] = a / norm
+        self.rows.symmetry_fractions[self.row] = fraction
 
     @property
     def weight(self) -> Array:
@@ -156,14 +264,11 @@ class GraspFrameTask(mink.FrameTask):
         if frame_id < 0:
             raise ConfigurationError("frame_name", name, f"a {self.frame_type} of the model")
         body = frame_id if body_field is None else int(getattr(model, body_field)[frame_id])
-        tree = np.stack(
-            [model.body_rootid, model.body_dofadr, model.body_dofnum, model.body_parentid]
-        ).astype(np.int64)
+        tree, dof_parentid = _model_tree(model)
         # MjData's arrays, and their rows, are views that stay valid as long as the data lives.
         view = _FrameView(
             data, body, getattr(data, pos_field)[frame_id], getattr(data, mat_field)[frame_id],
-            data.cdof, data.subtree_com, tree, model.dof_parentid.astype(np.int64),
-            np.zeros((6, model.nv)),
+            data.cdof, data.subtree_com, tree, dof_parentid, np.zeros((6, model.nv)),
         )
         self._frame = view
         return view
@@ -219,7 +324,8 @@ class JointPostureTask(mink.PostureTask):
     ) -> None:
         super().__init__(model, cost=cost, gain=gain, lm_damping=lm_damping)
         linear = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-        self._linear = bool(np.isin(model.jnt_type, linear).all())
+        #: Whether the model has hinge and slide joints only (the error is then ``q - q_target``).
+        self.linear = bool(np.isin(model.jnt_type, linear).all())
 
     def compute_error(self, configuration: mink.Configuration) -> Array:
         """``q - q_target`` (nv,) (mink's ``q (-) q_target``).
@@ -229,7 +335,7 @@ class JointPostureTask(mink.PostureTask):
         """
         if self.target_q is None:
             raise mink.TargetNotSet(type(self).__name__)
-        if not self._linear:
+        if not self.linear:
             return super().compute_error(configuration)
         return configuration.data.qpos - self.target_q
 
@@ -268,6 +374,9 @@ class ArmTasks:
         config: IKConfig,
         q_posture: Array,
     ) -> None:
+        n = len(site_names)
+        #: The frame tasks' numbers, one row per arm (:class:`FrameTaskRows`).
+        self.rows = FrameTaskRows(n)
         self.frame_tasks = [
             GraspFrameTask(
                 frame_name=name,
@@ -275,12 +384,16 @@ class ArmTasks:
                 position_cost=config.position_cost,
                 orientation_cost=config.orientation_cost,
                 gain=1.0,
+                rows=self.rows,
+                row=k,
             )
-            for name in site_names
+            for k, name in enumerate(site_names)
         ]
         for task in self.frame_tasks:
             task.set_target(mink.SE3.identity())
-        self.posture_task: mink.PostureTask | None = None
+        self.site_names = list(site_names)
+        self.damping = float(config.lm_damping)
+        self.posture_task: JointPostureTask | None = None
         if config.posture_cost > 0.0:
             self.posture_task = JointPostureTask(model, cost=config.posture_cost)
             self.posture_task.set_target(q_posture)
@@ -289,16 +402,80 @@ class ArmTasks:
         self.symmetry_axes: Array | None = None
         if self.posture_task is not None:
             self.tasks.append(self.posture_task)
+        self._stack: _Stack | None = None
+        # The constant part of the objective (prepare): the Hessian's, the damping and the
+        # posture task's Gram block, and the posture term's weights.
+        self._hessian0: Array | None = None
+        self._posture_weight = np.zeros(0)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`write_objective` can give the objective: a posture task on a model of
+        hinges and slides without Levenberg-Marquardt damping, or none."""
+        posture = self.posture_task
+        return posture is None or (posture.linear and posture.lm_damping == 0.0)
+
+    def prepare(self, configuration: mink.Configuration) -> None:
+        """Resolve the sites in the configuration's model and data, and compute the objective's
+        constant part, now (not in the first :meth:`write_objective`)."""
+        self._resolve(configuration)
+
+    def _resolve(self, configuration: mink.Configuration) -> _Stack:
+        stack = self._stack
+        data = configuration.data
+        if stack is not None and stack.data is data:
+            return stack
+        model = configuration.model
+        sites = np.array([model.site(name).id for name in self.site_names], dtype=np.int64)
+        tree, dof_parentid = _model_tree(model)
+        n, nv = len(sites), model.nv
+        stack = _Stack(
+            data, data.site_xpos, data.site_xmat, data.cdof, data.subtree_com, sites,
+            model.site_bodyid[sites].astype(np.int64), tree, dof_parentid,
+            np.zeros((n, 6, nv)), np.zeros((n, 6)), np.zeros((6, nv)),
+        )
+        self._stack = stack
+        # TickQP's constant objective (damping I plus the posture task's W^T W, and the posture
+        # term c += M e), computed as it computes them: the same numbers.
+        hessian0 = np.zeros((nv, nv))
+        hessian0.flat[:: nv + 1] = self.damping
+        posture = self.posture_task
+        self._posture_weight = np.zeros(0)
+        if posture is not None:
+            cost = np.asarray(posture.cost, dtype=np.float64)
+            W = cost[:, None] * posture.compute_jacobian(configuration)
+            hessian0 += W.T @ W
+            # On a model of hinges and slides (compiled) mink's posture Jacobian is I: M is
+            # diagonal, c += M e the product by its diagonal. Its cost and gain stay as they are.
+            self._posture_weight = np.diag(W.T * (posture.gain * cost)).copy()
+        self._hessian0 = hessian0
+        return stack
+
+    def write_objective(self, configuration: mink.Configuration, H: Array, c: Array) -> None:
+        """The objective ``mink.build_ik`` builds from these tasks with the damping
+        ``lm_damping`` of the config: ``H = sum_i W_i^T W_i + (damping + sum_i mu_i) I`` (nv, nv)
+        and ``c = -sum_i W_i^T e_i`` (nv,), written into ``H`` and ``c``, in one compiled call
+        (:func:`coreach.kernels.arm_tasks_objective`): the numbers
+        :meth:`~coreach.robots.ik.qp.TickQP.set_objective` gives with the posture task
+        declared constant. Only when :attr:`compiled`."""
+        stack = self._resolve(configuration)
+        posture = self.posture_task
+        rows = self.rows
+        kernels.arm_tasks_objective(
+            rows.targets, rows.costs, rows.symmetry_axes, rows.symmetry_fractions, rows.gains,
+            rows.lm_dampings, stack.site_xpos, stack.site_xmat, stack.sites, stack.bodies,
+            stack.cdof, stack.subtree_com, stack.tree, stack.dof_parentid, self._hessian0,
+            self._posture_weight, stack.data.qpos,
+            posture.target_q if posture is not None else self._posture_weight,
+            stack.jac, stack.W, stack.e, H, c,
+        )
 
     def set_targets(self, p_target: Array, q_target: Array) -> None:
         """Target pose of every arm: positions (n, 3) [m], unit quaternions (n, 4)."""
-        for task, p, quat in zip(self.frame_tasks, p_target, q_target):
-            # set_target keeps a copy of the SE3 it is given: writing that copy's parameters is
-            # set_target(SE3(wxyz_xyz=...)) without building two SE3 per arm and tick.
-            target = task.transform_target_to_world
-            assert target is not None  # Set in __init__.
-            target.wxyz_xyz[:4] = quat
-            target.wxyz_xyz[4:] = p
+        # The frame tasks' targets are the rows of rows.targets.
+        targets = self.rows.targets
+        targets[:, :4] = q_target
+        targets[:, 4:] = p_target
 
     def set_symmetry_axes(self, axes: ArrayLike | None, fraction: float | None = None) -> None:
         """Grasp-symmetry axes (n_arms, 3), each in its end-effector site's frame (the grasp
