@@ -416,3 +416,43 @@ def test_a_lag_set_too_long_keeps_an_arm_turning_in_place_bounded():
             spin = max(spin, float(np.abs(arms.angular_velocity).max()))
         spins.append(spin)
     assert spins[1] == pytest.approx(spins[0], rel=1e-6) and spins[0] < 4.0
+
+
+@pytest.mark.parametrize(
+    "make", [lambda: LagAwareArmState(0.006, 0.05, online=True), lambda: LagAwareArmState(0.0, 0.0), lambda: ArmStateFilter(0.03)]
+)
+def test_estimate_into_is_the_record_then_the_estimate_bit_for_bit(make):
+    """``estimate_into`` (the loop's one call a tick) equals ``commanded`` after the send then the
+    call, bit for bit, through a lagging servo and a push: every estimate, the online lag, and the
+    deviation numpy's largest |p - p_meas|."""
+    ref, est = make(), make()
+    fields = np.full((2, 16), np.nan)  # as the planner input's arm rows
+    outs = (fields[:, 0:3], fields[:, 12:16], fields[:, 6:9], fields[:, 9:12])
+    command = None
+    for k in range(120):
+        t = k * DT
+        p, q, v, w = _servo(t, 0.004)
+        if 40 <= k < 60:
+            p = p + [0.0, 0.002 * (k - 40), 0.0]
+        want = ref(p, q, v, w, DT)
+        deviation = est.estimate_into(p, q, v, w, DT, *outs, command)
+        for a, b in zip(outs, want):
+            assert np.array_equal(a, b)
+        assert deviation == np.abs(want[0] - p).max()
+        command = (*_pose(t + DT), DT)
+        ref.commanded(*command)
+    if isinstance(est, LagAwareArmState):
+        assert est.lag_s == ref.lag_s
+        assert not est.online or 0.0 < est.lag_s < 0.2
+
+
+def test_estimate_into_refuses_an_output_of_another_shape_and_reports_a_nan():
+    est = LagAwareArmState(0.004, 0.05)
+    p, q, v, w = _arms(2)
+    outs = (np.empty((2, 3)), np.empty((2, 4)), np.empty((2, 3)), np.empty((2, 3)))
+    est.estimate_into(p, q, v, w, DT, *outs)
+    with pytest.raises(CoreachError, match="p_meas"):
+        est.estimate_into(*_arms(3), DT, *outs)
+    p_nan = p.copy()
+    p_nan[1, 0] = np.nan
+    assert math.isnan(est.estimate_into(p_nan, q, v, w, DT, *outs, (p, q, DT)))

@@ -305,3 +305,54 @@ def test_record_command_equals_its_twin_across_the_ring_end(keep_s):
         assert times[i] == t and np.array_equal(P[i], p) and np.array_equal(Q[i], q)
         assert np.allclose(V[i], v, atol=1e-12, rtol=0) and np.allclose(W[i], w, atol=1e-9, rtol=1e-12)
     assert np.array_equal(Q[(start + count - 1) % times.shape[0], 0], q_last[0])
+
+
+@pytest.mark.parametrize("record", [False, True])
+def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
+    """The one-call tick equals its parts' twins run in turn (record_command_ref, then
+    lag_aware_tick_ref on the ring it leaves), its outputs (the planner input's columns) the
+    state, and its deviation numpy's largest |p - p_m|; a NaN measurement gives a NaN one."""
+    rng = np.random.default_rng(21)
+    times, P, Q, V, W, start, count, order = _ring(rng)
+    n, dt = P.shape[1], 0.002
+    p_last, q_last = rng.normal(size=(n, 3)), _unit(rng, (n,))
+    p_cmd = p_last + rng.normal(scale=1e-3, size=(n, 3))
+    q_cmd = so3.quat_multiply(so3.quat_exp(rng.normal(scale=1e-3, size=(n, 3))), q_last)
+    t = 0.01 + dt
+    entries = record_command_ref(times, P, Q, V, W, order, 0.012, p_cmd, q_cmd, p_last, q_last, dt, 0.2) if record else None
+    if record:  # the twin's ring: its entries in time order
+        cap = len(entries)
+        r_times = np.array([e[0] for e in entries])
+        r_P, r_Q, r_V, r_W = (np.array([e[k] for e in entries]) for k in range(1, 5))
+        ring = (r_times, r_P, r_Q, r_V, r_W, list(range(cap)))
+    else:
+        ring = (times, P, Q, V, W, order)
+    e = lagged_command_ref(*ring, t - 0.0031)
+    m = [e[0] + rng.normal(scale=1e-4, size=(n, 3)), e[1], rng.normal(size=(n, 3)), rng.normal(size=(n, 3))]
+    fit = np.array([0.0031, 0.004, 0.5, 0.03])
+    want, want_fit = lag_aware_tick_ref(*ring, t, dt, m, 0.02, fit, True, 0.998, 0.2, 1e-4, 1e-6)
+    for nan in (False, True):
+        if nan:
+            m[0] = m[0].copy()
+            m[0][1, 2] = np.nan
+        ring_k = [a.copy() for a in (times, P, Q, V, W)]
+        fit_k = fit.copy()
+        state = [p_last.copy(), q_last.copy(), np.empty((n, 3)), np.empty((n, 3))]
+        rows = np.full((n, 16), -7.0)
+        outs = (rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
+        s, c, deviation = kernels.lag_aware_step(
+            *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.02, fit_k, True, 0.998, 0.2,
+            1e-4, 1e-6, *state, *outs,
+        )
+        assert c == (len(entries) if record else count)
+        for k in range(4):
+            assert np.array_equal(outs[k], state[k], equal_nan=True)  # the copy
+        assert np.all(rows[:, 3:6] == -7.0)  # the chart slot untouched
+        if nan:
+            assert np.isnan(deviation)
+            continue
+        for k in (0, 2, 3):
+            assert np.allclose(state[k], want[k], atol=1e-12, rtol=0)
+        assert _same_rotation(state[1], want[1])
+        assert np.allclose(fit_k, want_fit, atol=1e-15, rtol=1e-12)
+        assert deviation == np.abs(state[0] - m[0]).max()

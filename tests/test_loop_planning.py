@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coreach.arm_state import ArmStateFilter
+from coreach.arm_state import ArmStateEstimator, ArmStateFilter
 from coreach.exceptions import ConfigurationError
 from coreach.loop import PlanningStage
 from coreach.robots.cell_config import CellConfig
@@ -172,20 +172,24 @@ def test_a_steps_time_is_the_period_on_time_and_whole_late_periods_bounded_after
     assert stage.step_time(t + 100 * dt) is None
 
 
-class _Offset:
+class _Offset(ArmStateEstimator):
     """An arm-state estimate that runs away: the wrapped one's positions plus ``offset(k)`` [m]
-    at its k-th call (as a lag-aware state does with a servo it does not model)."""
+    at its k-th call (as a lag-aware state does with a servo it does not model); the stage
+    fills its input through the interface's own ``estimate_into``."""
 
     def __init__(self, inner, offset) -> None:
         self.inner, self.offset, self.k = inner, offset, 0
+
+    def reset(self) -> None:
+        self.inner.reset()
 
     def __call__(self, p, q, v, w, dt):
         self.k += 1
         p_s, q_s, v_s, w_s = self.inner(p, q, v, w, dt)
         return p_s + self.offset(self.k), q_s, v_s, w_s
 
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
+    def commanded(self, p_cmd, q_cmd, dt) -> None:
+        self.inner.commanded(p_cmd, q_cmd, dt)
 
 
 def test_an_arm_state_that_runs_away_from_the_measured_arms_raises_a_divergence_error():

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import check_range
-from coreach.exceptions import ConfigurationError, InvalidInputError
+from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 
 # The quaternion steps are compiled (the numpy forms cost ~100 us a tick, the lag-aware ~300).
 kernels = lazy_module("coreach.kernels")
@@ -80,6 +80,38 @@ class ArmStateEstimator(ABC):
     @abstractmethod
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
         """Record the pose (n_arms, 3), (n_arms, 4) the arms were sent to reach in ``dt`` [s]."""
+
+    def estimate_into(
+        self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float,
+        p_out: Array, q_out: Array, v_out: Array, w_out: Array,
+        command: tuple[Array, Array, float] | None = None,
+    ) -> float:
+        """A control tick's estimate written into arrays the caller keeps (the planner input's
+        arm fields): ``command`` first, when given (:meth:`commanded` of ``(p_cmd, q_cmd,
+        dt_cmd)``), then :meth:`__call__` (the same arguments) into ``p_out, q_out, v_out,
+        w_out``, shaped as the measurements.
+
+        Returns:
+            The largest distance on any axis [m] of the estimated positions from ``p_meas``
+            (NaN if either holds a NaN).
+
+        Raises:
+            ShapeError: A measurement not shaped as its output (named).
+        """
+        _check_shapes(p_meas, q_meas, v_meas, w_meas, p_out, q_out, v_out, w_out)
+        if command is not None:
+            self.commanded(*command)
+        p, q, v, w = self(p_meas, q_meas, v_meas, w_meas, dt)
+        p_out[...], q_out[...], v_out[...], w_out[...] = p, q, v, w
+        return float(np.abs(np.subtract(p, p_meas)).max())
+
+
+def _check_shapes(*arrays: Array) -> None:
+    """The four measurements (p, q, v, w) shaped as the four outputs that follow, else
+    :class:`ShapeError` naming the first that is not."""
+    for name, value, out in zip(("p_meas", "q_meas", "v_meas", "w_meas"), arrays[:4], arrays[4:]):
+        if np.shape(value) != out.shape:
+            raise ShapeError(name, np.asarray(value), f"shape {out.shape} (the estimate's)")
 
 
 class ArmStateFilter(ArmStateEstimator):
@@ -225,6 +257,8 @@ class LagAwareArmState(ArmStateEstimator):
         # The state last fed to the planner (the next command's rates start from it).
         self._x_p: Array | None = None
         self._x_q: Array | None = None
+        # The rates of the state estimate_into writes (kept: no arrays made per tick).
+        self._rates = (np.empty((0, 3)), np.empty((0, 3)))
 
     def _make_room(self, n: int) -> None:
         """Grow the ring (doubling it, oldest entry first) when it is full."""
@@ -293,6 +327,49 @@ class LagAwareArmState(ArmStateEstimator):
             self.gate_m**2, p, q, v, w,
         )
         return p.copy(), q.copy(), v, w
+
+    def estimate_into(
+        self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float,
+        p_out: Array, q_out: Array, v_out: Array, w_out: Array,
+        command: tuple[Array, Array, float] | None = None,
+    ) -> float:
+        """:meth:`ArmStateEstimator.estimate_into`: the record of ``command``, the estimate, its
+        copy into the outputs and its deviation from ``p_meas`` in one compiled call
+        (:func:`coreach.kernels.lag_aware_step`)."""
+        p_m = np.ascontiguousarray(p_meas, dtype=np.float64)
+        q_m = np.ascontiguousarray(q_meas, dtype=np.float64)
+        v_m = np.ascontiguousarray(v_meas, dtype=np.float64)
+        w_m = np.ascontiguousarray(w_meas, dtype=np.float64)
+        x_p, x_q = self._x_p, self._x_q
+        if (
+            self._t is None or x_p is None or x_q is None or p_m.shape != x_p.shape
+            or (p_m.shape, q_m.shape, v_m.shape, w_m.shape) != (p_out.shape, q_out.shape, v_out.shape, w_out.shape)
+        ):
+            # The first tick (the measurement itself), arms of another count or the wrong
+            # outputs: the general form (the check, then the call).
+            return super().estimate_into(p_meas, q_meas, v_meas, w_meas, dt, p_out, q_out, v_out, w_out, command)
+        record = command is not None
+        if record:
+            self._make_room(x_p.shape[0])
+            p_cmd = np.ascontiguousarray(command[0], dtype=np.float64)
+            q_cmd = np.ascontiguousarray(command[1], dtype=np.float64)
+            dt_cmd = command[2]
+            t_target = self._t + dt_cmd
+        else:
+            p_cmd, q_cmd, dt_cmd, t_target = x_p, x_q, dt, self._t
+        self._t += dt
+        a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
+        forget = math.exp(-dt / self.window_s) if self.online else 1.0
+        v, w = self._rates
+        if v.shape != x_p.shape:
+            v, w = self._rates = (np.empty(x_p.shape), np.empty(x_p.shape))
+        self._start, self._count, deviation = kernels.lag_aware_step(
+            self._times, self._P, self._Q, self._V, self._W, self._start, self._count,
+            record, t_target, p_cmd, q_cmd, dt_cmd,
+            self._t, dt, p_m, q_m, v_m, w_m, a, self._fit, self.online, forget, self.max_lag_s, self.min_speed**2, self.gate_m**2,
+            x_p, x_q, v, w, p_out, q_out, v_out, w_out,
+        )
+        return deviation
 
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
         """Record the pose the arms were commanded to reach one ``dt`` [s] from the last call

@@ -2,7 +2,8 @@
 lag ago, interpolated in the recorded commands; the latest command corrected by the deviation of
 the measurement from it; the online lag fit's per-tick terms; and the two calls a tick makes
 (``coreach.LagAwareArmState``): :func:`lag_aware_tick`, the three steps and the fit's update in
-one call, and :func:`record_command`, a sent command into the ring.
+one call, and :func:`record_command`, a sent command into the ring; :func:`lag_aware_step` is
+both and the copy of the state into the planner's input in one call.
 
 Conventions: quaternions (w, x, y, z); per-arm arrays (n_arms, ...). The command history is a
 ring of ``capacity`` slots: ``times`` (capacity,) [s], ``P`` (capacity, n, 3) [m], ``Q``
@@ -20,7 +21,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["lagged_command", "lag_aware_state", "supported_lag", "supported_rotation_lag", "lag_fit_terms", "lag_aware_tick", "record_command", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
+__all__ = ["lagged_command", "lag_aware_state", "supported_lag", "supported_rotation_lag", "lag_fit_terms", "lag_aware_tick", "record_command", "lag_aware_step", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
 
 #: Entries of the online fit's state (4,): the lag in use [s], the decaying sums of the per-tick
 #: lag estimates times their weights ``|v|^2`` [s m^2/s^2] and of the weights [m^2/s^2], and the
@@ -360,6 +361,46 @@ def record_command(
     return start, count
 
 
+@numba.njit(cache=True)
+def lag_aware_step(
+    times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray, start: int, count: int,
+    record: bool, t_target: float, p_cmd: np.ndarray, q_cmd: np.ndarray, dt_cmd: float,
+    t: float, dt: float, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
+    a: float, fit: np.ndarray, online: bool, forget: float, max_lag: float, min_speed2: float, gate2: float,
+    p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray,
+    p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
+):  # type: ignore[no-untyped-def]
+    """A control tick of the lag-aware state in one call (``coreach.LagAwareArmState.estimate_into``):
+    when ``record``, the last command sent (:func:`record_command`: ``p_cmd``, ``q_cmd`` to be
+    reached at ``t_target`` [s], ``dt_cmd`` [s] after the state ``p``, ``q``; kept ``max_lag``
+    [s]; the ring has room); then the state at ``t`` [s] (:func:`lag_aware_tick` into ``p, q,
+    v, w``, ``p`` and ``q`` kept by the caller), copied into ``p_out, q_out, v_out, w_out`` (any
+    layout, e.g. the planner input's columns).
+
+    Returns:
+        ``(start, count, deviation)``: the ring's new bounds and the largest distance on any
+        axis [m] of the state's positions from the measured ones (NaN if any is NaN).
+    """
+    if record:
+        start, count = record_command(times, P, Q, V, W, start, count, t_target, p_cmd, q_cmd, p, q, dt_cmd, max_lag)
+    lag_aware_tick(
+        times, P, Q, V, W, start, count, t, dt, p_m, q_m, v_m, w_m, a, fit, online, forget, max_lag, min_speed2,
+        gate2, p, q, v, w,
+    )
+    deviation = 0.0
+    for j in range(p.shape[0]):
+        for c in range(3):
+            p_out[j, c] = p[j, c]
+            v_out[j, c] = v[j, c]
+            w_out[j, c] = w[j, c]
+            d = abs(p[j, c] - p_m[j, c])
+            if d > deviation or d != d:  # a NaN stays (numpy's max)
+                deviation = d
+        for c in range(4):
+            q_out[j, c] = q[j, c]
+    return start, count, deviation
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types ``coreach.LagAwareArmState`` passes."""
     cap, n = 4, 2
@@ -379,3 +420,9 @@ def warm_up() -> None:
     lag_aware_tick(times, P, Q, V, W, 0, cap, 1.5, 0.002, p, q, v, w, 0.5, fit, True, 0.998, 0.2, 0.0025, 2.5e-5,
                    np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)))
     record_command(times, P, Q, V, W, 0, cap - 1, 4.0, p, q, p, q, 0.002, 0.2)
+    # The outputs as the planner input's columns (coreach.PlannerInput: 16 numbers an arm).
+    rows = np.zeros((n, 16))
+    for record in (False, True):
+        lag_aware_step(times, P, Q, V, W, 0, cap - 1, record, 4.0, p, q, 0.002, 4.0, 0.002, p, q, v, w, 0.5, fit,
+                       True, 0.998, 0.2, 0.0025, 2.5e-5, np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)),
+                       np.empty((n, 3)), rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])

@@ -14,8 +14,8 @@ Per tick (:meth:`PlanningStage.step`):
 4. the feed-forward joint acceleration: the difference of two IK speeds over the tick, low-passed
    with ``feedforward_tau_s``, for a servo that adds the inertial torque ``M(q) qdd``.
 
-The arm-state filter's record of the pose the step commanded (:meth:`PlanningStage.settle`)
-feeds the next step, not this one: the loop makes it after the command's send.
+The arm-state filter's record of the pose a step commanded feeds the next step, not this one:
+the next step makes it, in one compiled call with the filter's estimate (step 1).
 """
 
 from __future__ import annotations
@@ -74,9 +74,9 @@ class Kinematics(Protocol):
 
 @dataclass
 class PlanningTimers:
-    """Time [s] of the planner (with the arm-state filter's estimate), the IK, and the
-    arm-state filter's record of each commanded pose (:meth:`PlanningStage.settle`, after the
-    send)."""
+    """Time [s] of the planner (with the arm-state filter's record of the last commanded pose
+    and its estimate), the IK, and of :meth:`PlanningStage.settle` after the send (0: the
+    record is made with the next estimate)."""
 
     planner: float = 0.0
     ik: float = 0.0
@@ -157,7 +157,6 @@ class PlanningStage:
             None if max_state_deviation_m is None
             else check_range("max_state_deviation_m", max_state_deviation_m, 1e-3, 100.0)
         )
-        self._deviation = np.empty((planner.n_arms, 3))  # the check's, kept: none per tick
         self.timers = PlanningTimers()
         # Set by a ControlLoop with a coreach.loop.profile.StageProfile: the planner and the IK
         # are charged to their own stages.
@@ -169,6 +168,9 @@ class PlanningStage:
         self._last_step_t: float | None = None  # loop time [s] of the last step
         # Sized by the number of arms only: made here, not in the first planning tick.
         self._inp: Any = planner.make_input()
+        # The input's arm fields, which the arm-state filter fills (views: no copy per tick).
+        inp = self._inp
+        self._arm_fields = (inp.arm_position, inp.arm_orientation, inp.arm_velocity, inp.arm_angular_velocity)
         self._chained = False
         self._qd_prev: Array | None = None
         self._qdd: Array | None = None
@@ -216,15 +218,10 @@ class PlanningStage:
         return min(whole_periods(t - last, self.dt), MAX_STEP_PERIODS * self.dt)
 
     def settle(self) -> None:
-        """Record the last step's commanded pose in the arm-state filter (its part that does
-        not feed that step's command: the loop calls it after the send; :meth:`step` does it
-        first if it was not called)."""
-        c = self._commanded
-        if c is not None:
-            t0 = time.perf_counter()
-            self._commanded = None
-            self.arm_filter.commanded(c[0], c[1], c[2])
-            self.timers.settle += time.perf_counter() - t0
+        """After the send: nothing left to do. The arm-state filter records the last step's
+        commanded pose at the start of the next :meth:`step`, in one compiled call with its
+        estimate (:meth:`coreach.ArmStateEstimator.estimate_into`); ``timers.settle`` stays 0
+        and the record is timed with the planner."""
 
     def resync(self) -> None:
         """The next IK solve starts from the measured angles (after a hold or a stop)."""
@@ -249,22 +246,19 @@ class PlanningStage:
                 come later, the plan then keeps pace with the object).
         """
         dt = self.dt if dt is None else dt
-        if self._commanded is not None:
-            self.settle()
         t0 = time.perf_counter()
         inp = self._inp
-        arm_state = self.arm_filter(p_ee, q_ee, v_ee, w_ee, dt)
+        # The arm states of Eq. 1-3 (the filter's record of the last command, then its estimate)
+        # straight into the planner's input.
+        command, self._commanded = self._commanded, None
+        deviation = self.arm_filter.estimate_into(p_ee, q_ee, v_ee, w_ee, dt, *self._arm_fields, command)
         bound = self.max_state_deviation_m
-        if bound is not None:
-            d = self._deviation
-            np.subtract(arm_state[0], p_ee, out=d)
-            deviation = float(np.abs(d, out=d).max())
-            if not deviation <= bound:  # NaN included
-                raise DivergenceError(
-                    "arm state", deviation,
-                    f"within {bound:g} m of the measured end-effector positions (max_state_deviation_m)",
-                )
-        inp.set(state, *arm_state)
+        if bound is not None and not deviation <= bound:  # NaN included
+            raise DivergenceError(
+                "arm state", deviation,
+                f"within {bound:g} m of the measured end-effector positions (max_state_deviation_m)",
+            )
+        inp.set_object(state)
         out = self.planner.update(inp, dt)
         prof = self.profile
         if prof is not None:
