@@ -270,3 +270,32 @@ def test_the_feedforward_torque_is_the_inertia_times_the_acceleration_on_the_arm
         assert np.all(data.qfrc_applied[~arm] == 7.0)
     cell.set_joint_targets(data, cell.config.q_home)
     assert np.all(data.qfrc_applied[arm] == 0.0) and np.all(data.qfrc_applied[~arm] == 7.0)
+
+
+def test_joint_state_reads_the_encoders_as_q_and_qd_do(cell: Cell) -> None:
+    """The joint state equals q and qd, as copies, for each MjData it is given, in a cell of
+    equally spaced arms (kept views) and in one whose rows are not (gathered)."""
+    from coreach.robots.cell import _row_view
+
+    assert _row_view(np.zeros(30), cell.qpos_adr) is not None  # the view path is the one used
+    assert _row_view(np.zeros(30), np.array([[0, 1], [5, 7]])) is None
+    assert _row_view(np.zeros(30), np.array([[0, 1], [3, 4], [8, 9]])) is None
+    assert _row_view(np.zeros(7), np.array([[0, 1], [5, 6]])) is None  # past the end of the field
+    rng = np.random.default_rng(4)
+    mixed = Cell.build(CellConfig.from_dict({"arm": [
+        {"name": "ur", "model": "ur5e", "position": [0.0, 0.5, 0.0]},
+        {"name": "a", "model": "franka_panda", "position": [0.0, -0.5, 0.0]},
+        {"name": "b", "model": "lbr_iiwa_14_r820", "position": [0.8, 0.0, 0.0]},
+    ]}))
+    for c in (cell, mixed):
+        for _ in range(2):  # a second MjData: its own views
+            data = mujoco.MjData(c.model)
+            data.qpos[:] = rng.normal(size=c.model.nq)
+            data.qvel[:] = rng.normal(size=c.model.nv)
+            q, qd = c.joint_state(data)
+            np.testing.assert_array_equal(q, c.q(data))
+            np.testing.assert_array_equal(qd, c.qd(data))
+            data.qpos[:] += 1.0
+            data.qvel[:] += 1.0
+            np.testing.assert_array_equal(q + 1.0, c.joint_state(data)[0])  # copies, then read anew
+            np.testing.assert_array_equal(qd + 1.0, c.joint_state(data)[1])

@@ -84,6 +84,19 @@ class ArmHandles:
     hand_right_actuator: int = -1
 
 
+def _row_view(field: Array, adr: NDArray[np.int64]) -> Array | None:
+    """``field[adr]`` for addresses ``adr`` (n_arms, n) as a view (n_arms, n) of ``field`` if
+    every row is a run of consecutive addresses and the rows start at one spacing, else None."""
+    n_rows, n = adr.shape
+    start = int(adr[0, 0])
+    spacing = int(adr[1, 0]) - start if n_rows > 1 else n
+    expected = start + spacing * np.arange(n_rows)[:, None] + np.arange(n)[None, :]
+    end = start + spacing * n_rows
+    if spacing < n or not np.array_equal(adr, expected) or end > field.shape[0]:
+        return None
+    return field[start:end].reshape(n_rows, spacing)[:, :n]
+
+
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, required: bool = True) -> int:
     idx = mujoco.mj_name2id(model, kind, name)
     if idx < 0 and required:
@@ -191,6 +204,9 @@ class Cell:
         self._ff_active = False
         self._fromto = np.zeros(6)
         self._zero_qd = np.zeros((n, n_joints))
+        # joint_state's views of the last MjData it read (None: gathered instead).
+        self._rows_data: mujoco.MjData | None = None
+        self._rows: tuple[Array, Array] | None = None
         self._site_ids = [int(s) for s in self.ee_site_ids]
         # The bodies of the ee sites and their subtrees' roots (where cvel is given).
         self._ee_site_bodies = model.site_bodyid[self.ee_site_ids].astype(np.int64)
@@ -273,6 +289,23 @@ class Cell:
     def qd(self, data: mujoco.MjData) -> Array:
         """Joint speeds (n_arms, n_joints) [rad/s]."""
         return data.qvel.take(self.dof_adr)
+
+    def joint_state(self, data: mujoco.MjData) -> tuple[Array, Array]:
+        """Joint angles [rad] and speeds [rad/s] (n_arms, n_joints), copies: :meth:`q` and
+        :meth:`qd` in one call (the encoders, every tick).
+
+        Where every arm's joints are a run of consecutive addresses at one spacing (MuJoCo
+        numbers a chain's joints in order), the rows are copied from views of ``data`` kept for
+        the last ``data`` read (an ``MjData`` keeps its buffers): a third of a gather's cost.
+        """
+        if data is not self._rows_data:
+            self._rows_data = data
+            q_rows, qd_rows = _row_view(data.qpos, self.qpos_adr), _row_view(data.qvel, self.dof_adr)
+            self._rows = None if q_rows is None or qd_rows is None else (q_rows, qd_rows)
+        rows = self._rows
+        if rows is None:
+            return data.qpos.take(self.qpos_adr), data.qvel.take(self.dof_adr)
+        return rows[0].copy(), rows[1].copy()
 
     def set_q(self, data: mujoco.MjData, q: ArrayLike, qd: ArrayLike | None = None) -> None:
         """Write joint angles (and speeds, default 0) and run forward kinematics."""

@@ -90,9 +90,10 @@ class SimRobotPort:
         if state is not None and state.sequence == self._sequence and state.time == self.world.t:
             return state
         t0 = time.perf_counter()
-        cell, d = self.cell, self.world.data
-        qd = cell.qd(d) if self._perfect_state is None else self._perfect_state[1].copy()
-        self._state = RobotState(cell.q(d), qd, self.world.t, self._sequence)
+        q, qd = self.cell.joint_state(self.world.data)
+        if self._perfect_state is not None:
+            qd = self._perfect_state[1].copy()
+        self._state = RobotState(q, qd, self.world.t, self._sequence)
         self.state_time_s += time.perf_counter() - t0
         return self._state
 
