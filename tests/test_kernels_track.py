@@ -6,11 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from coreach.kernels import track as tk
 from coreach.kernels import track_query as tq
 from coreach.predict.ballistic import BallisticConfig, closed_form_fit
-from coreach.predict.moments import N_FEATURES
+from coreach.predict.moments import N_FEATURES, WindowMoments, features
 
 from track_streams import G  # tests/track_streams.py, shared by the twin tests
 from track_streams import close as _close
@@ -297,3 +299,91 @@ def test_the_fused_sample_kernel_equals_the_steps_it_replaced(with_fit: bool) ->
     ) == -1
 
 
+def window_quadratic_fit_twin(sums: list[float], s_ref: float) -> tuple[tuple[float, float, float], float] | None:
+    """Twin of quadratic_from_sums (the code it replaced, formerly moments.window_quadratic_fit):
+    free quadratic ``z = c + b tau + a tau^2 / 2`` per axis of the ballistic track of a window.
+
+    The flight test of :mod:`coreach.predict.model_choice` on running sums: equal (up to
+    round-off) to :func:`~coreach.predict.model_choice.fit_acceleration` on the window's
+    positions, except that the acceleration is that of ``z = p - g s^2 / 2``, i.e. the
+    position's acceleration minus ``g``.
+
+    Returns:
+        ``(a (3,), sigma_a)``: the fitted acceleration of ``z`` [m/s^2] and its one-sigma per
+        axis; None if the normal matrix is singular.
+    """
+    r = s_ref
+    n, s1, s2, s3, s4 = sums[0], sums[1], sums[2], sums[17], sums[18]
+    # Moments in tau = s - s_ref (binomial expansion).
+    t1 = s1 - n * r
+    t2 = s2 - 2.0 * r * s1 + n * r * r
+    t3 = s3 - 3.0 * r * s2 + 3.0 * r * r * s1 - n * r ** 3
+    t4 = s4 - 4.0 * r * s3 + 6.0 * r * r * s2 - 4.0 * r ** 3 * s1 + n * r ** 4
+    # Normal matrix of the design [1, tau, tau^2 / 2], inverted by cofactors (symmetric).
+    m00, m01, m02, m11, m12, m22 = n, t1, 0.5 * t2, t2, 0.5 * t3, 0.25 * t4
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    if not det > 0.0:
+        return None
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    inv22 = c22 / det
+    accel = []
+    ssr = sums[9]
+    for axis in range(3):
+        z0 = sums[3 + axis]
+        z1 = sums[6 + axis] - r * z0
+        z2 = 0.5 * (sums[19 + axis] - 2.0 * r * sums[6 + axis] + r * r * z0)
+        k0 = (c00 * z0 + c01 * z1 + c02 * z2) / det
+        k1 = (c01 * z0 + c11 * z1 + c12 * z2) / det
+        k2 = (c02 * z0 + c12 * z1 + c22 * z2) / det
+        accel.append(k2)
+        ssr -= k0 * z0 + k1 * z1 + k2 * z2
+    dof = max(3 * (int(round(n)) - 3), 1)
+    sigma = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
+    return (accel[0], accel[1], accel[2]), sigma
+
+
+@pytest.mark.parametrize("start", [0, 30, 55])
+def test_the_compiled_flight_test_fit_equals_the_sums_fit(start: int) -> None:
+    from coreach.predict.model_choice import fit_acceleration
+
+    t, p, q = _stream(9, 60)
+    origin = float(t[0])
+    _, _, _, _, prefix, twin, _ = _fill(t, p, q, origin)
+    s_ref = float(t[-1]) - origin
+    out = np.empty(4)
+    assert tk.quadratic_from_sums(prefix, start, 60, s_ref, out)
+    ref = window_quadratic_fit_twin(twin.sums(start, 60), s_ref)
+    assert ref is not None
+    _close(out[:3], ref[0], 1e-9)
+    # sigma comes from a cancelling residual sum (5 samples at start=55): round-off relative 1e-8.
+    np.testing.assert_allclose(out[3], ref[1], rtol=1e-7)
+    accel, sigma = fit_acceleration(t[start:], p[start:])
+    np.testing.assert_allclose(out[:3] + G, accel, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(out[3], sigma, rtol=1e-4)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), offset=st.floats(0.0, 4.0), length=st.integers(18, 60))
+def test_the_compiled_flight_test_fit_equals_the_batch_fit_on_any_window(seed: int, offset: float, length: int) -> None:
+    """Windows the flight test uses (>= 75 ms), up to 4 s from the sums' origin (the longest a
+    buffer keeps before it rebases them)."""
+    from coreach.predict.model_choice import fit_acceleration
+
+    rng = np.random.default_rng(seed)
+    t = offset + np.arange(length) / 240.0
+    accel = rng.uniform(-15.0, 15.0, 3)
+    p = rng.uniform(-2.0, 2.0, 3) + np.outer(t - offset, rng.uniform(-4, 4, 3)) + 0.5 * accel * (t - offset)[:, None] ** 2
+    p += rng.normal(0.0, 0.002, p.shape)
+    m = WindowMoments(length)
+    for i in range(length):
+        m.set_row(i, features(float(t[i]), tuple(p[i] - 0.5 * G * float(t[i]) ** 2), (0.0, 0.0, 0.0)))
+    out = np.empty(4)
+    assert tk.quadratic_from_sums(m.prefix, 0, length, float(t[-1]), out)
+    ref_a, ref_sigma = fit_acceleration(t, p)
+    np.testing.assert_allclose(out[:3] + G, ref_a, rtol=1e-5, atol=1e-4)
+    assert out[3] == pytest.approx(ref_sigma, rel=1e-4)

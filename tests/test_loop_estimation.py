@@ -121,3 +121,42 @@ def test_bad_settings_are_refused_naming_the_field():
         _stage(every=0)
     with pytest.raises(ConfigurationError, match="prediction_times"):
         EstimationStage(ObjectTracker(), None, prediction_times=np.array([0.2, 0.1]))
+
+
+class RecordingIntercept(FakeIntercept):
+    """Feasible at once; keeps the paths it was given."""
+
+    def __init__(self) -> None:
+        super().__init__(feasible_from=1)
+        self.paths: list = []
+
+    def replan(self, path, t, p_ee, best_effort):
+        self.paths.append(path)
+        return super().replan(path, t, p_ee, best_effort)
+
+
+def test_the_searched_path_is_the_trackers_prediction_whether_made_with_the_state_or_apart():
+    rec = RecordingIntercept()
+    est = _stage(rec, every=2)
+    twin = ObjectTracker(TrackerConfig(model="ballistic"))
+    p_ee = np.zeros((2, 3))
+    wanted = []
+    for k in range(40):
+        frame = _frame(k)
+        fresh = est.feed([frame])
+        twin.update(frame.time, frame.position, frame.orientation)
+        t = k / 240.0 + 0.004
+        est.estimate(t, fresh)
+        if fresh and est.replan_due():
+            if k % 3 == 0:
+                # A sample between the state and the search: the path is the tracker's of now.
+                late = _frame(k + 0.5)
+                est.feed([late])
+                twin.update(late.time, late.position, late.orientation)
+            est.replan(t, p_ee)
+            wanted.append(twin.predict(t + est.prediction_times))
+    assert len(rec.paths) == len(wanted) > 10
+    assert est.timers.tracker_predict > 0.0  # some paths were made apart (after a late sample)
+    for got, want in zip(rec.paths, wanted):
+        for name in ("times", "positions", "orientations", "velocities", "position_std"):
+            assert np.array_equal(getattr(got, name), getattr(want, name)), name

@@ -139,3 +139,43 @@ def test_a_time_that_is_not_finite_is_refused_and_changes_no_later_answer(model:
     for name in ("times", "positions", "orientations", "velocities", "position_std"):
         assert np.array_equal(getattr(got, name), getattr(want, name)), name
         assert not getattr(got, name).flags.writeable
+
+
+@pytest.mark.parametrize("drag", [{}, {"drag": "known", "drag_coefficient": 0.1}])
+@pytest.mark.parametrize("model", ["ballistic", "carried", "auto"])
+def test_the_state_and_the_path_in_one_call_equal_the_two_queries(model: str, drag: dict) -> None:
+    t, p, q = _throw_stream(duration=0.4)
+    fused, twin = ObjectTracker(_config(model=model, **drag)), ObjectTracker(_config(model=model, **drag))
+    ahead = np.arange(1, 81) * 0.01
+    for k in range(t.shape[0]):
+        fused.update(t[k], p[k], q[k])
+        twin.update(t[k], p[k], q[k])
+        if k % 3:
+            continue  # some samples without a query: the fits refit over several new samples
+        now = t[k] + 0.003
+        state, path = fused.state_and_path(now, now + ahead)
+        want_state, want_path = twin.state(now), twin.predict(now + ahead)
+        assert fused.state(now) is state  # kept, as a state query's
+        for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
+            assert np.array_equal(getattr(state, name), getattr(want_state, name)), (k, name)
+        for name in ("times", "positions", "orientations", "velocities", "position_std"):
+            assert np.array_equal(getattr(path, name), getattr(want_path, name)), (k, name)
+            assert not getattr(path, name).flags.writeable
+    assert fused.model == twin.model
+
+
+def test_the_state_and_path_call_refuses_what_the_two_queries_refuse() -> None:
+    from coreach.exceptions import InvalidInputError, NonFiniteError, ShapeError
+
+    tracker = ObjectTracker(_config())
+    with pytest.raises(InvalidInputError, match="tracker"):
+        tracker.state_and_path(0.0, [0.1])
+    t, p, q = _throw_stream(duration=0.1)
+    for k in range(t.shape[0]):
+        tracker.update(t[k], p[k], q[k])
+    with pytest.raises(InvalidInputError, match="t"):
+        tracker.state_and_path(np.nan, [0.1])
+    with pytest.raises(ShapeError, match="times"):
+        tracker.state_and_path(t[-1], np.zeros((2, 2)))
+    with pytest.raises(NonFiniteError, match="times"):
+        tracker.state_and_path(t[-1], np.array([t[-1], np.nan]))

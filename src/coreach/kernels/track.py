@@ -11,6 +11,7 @@ are :mod:`coreach.kernels.track_query`):
 - :func:`gate_prediction`: the measurement gate's expected position and its one-sigma, from
   the gate's fit (B2), the carried filter (C1) or the last two samples;
 - :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
+- :func:`quadratic_from_sums`: the flight test's free quadratic of a window from its sums;
 - :func:`screen_sample`: the numeric tests of the measurement gate
   (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
   sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python;
@@ -33,7 +34,7 @@ import numpy as np
 __all__ = [
     "append_sample", "gate_prediction", "carried_update", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
-    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE",
+    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE", "quadratic_from_sums",
 ]
 
 N_FEATURES = 22
@@ -179,6 +180,53 @@ def carried_update(
     P[0, 1] = n01 - k0 * n01
     P[1, 0] = n01 - k0 * n01
     P[1, 1] = n11 - k1 * n01
+
+
+@numba.njit(cache=True)
+def quadratic_from_sums(prefix: np.ndarray, start: int, end: int, s_ref: float, out: np.ndarray) -> bool:
+    """The flight test's free quadratic ``z = c + b tau + a tau^2 / 2`` per axis of the ballistic
+    track ``z = p - g s^2 / 2`` of the window ``[start, end)`` from its sums (equal, up to
+    round-off, to :func:`coreach.predict.model_choice.fit_acceleration` on the window's positions
+    minus ``g``): ``out`` = the acceleration of ``z`` (3) [m/s^2] and its one-sigma per axis;
+    False if the normal matrix is singular (``out`` untouched)."""
+    r = s_ref
+    n = prefix[end, 0] - prefix[start, 0]
+    s1 = prefix[end, 1] - prefix[start, 1]
+    s2 = prefix[end, 2] - prefix[start, 2]
+    s3 = prefix[end, 17] - prefix[start, 17]
+    s4 = prefix[end, 18] - prefix[start, 18]
+    # Moments in tau = s - s_ref (binomial expansion).
+    t1 = s1 - n * r
+    t2 = s2 - 2.0 * r * s1 + n * r * r
+    t3 = s3 - 3.0 * r * s2 + 3.0 * r * r * s1 - n * r ** 3
+    t4 = s4 - 4.0 * r * s3 + 6.0 * r * r * s2 - 4.0 * r ** 3 * s1 + n * r ** 4
+    # Normal matrix of the design [1, tau, tau^2 / 2], inverted by cofactors (symmetric).
+    m00, m01, m02, m11, m12, m22 = n, t1, 0.5 * t2, t2, 0.5 * t3, 0.25 * t4
+    c00 = m11 * m22 - m12 * m12
+    c01 = m02 * m12 - m01 * m22
+    c02 = m01 * m12 - m02 * m11
+    det = m00 * c00 + m01 * c01 + m02 * c02
+    if not det > 0.0:
+        return False
+    c11 = m00 * m22 - m02 * m02
+    c12 = m01 * m02 - m00 * m12
+    c22 = m00 * m11 - m01 * m01
+    inv22 = c22 / det
+    ssr = prefix[end, 9] - prefix[start, 9]
+    for axis in range(3):
+        z0 = prefix[end, 3 + axis] - prefix[start, 3 + axis]
+        sz = prefix[end, 6 + axis] - prefix[start, 6 + axis]
+        ssz = prefix[end, 19 + axis] - prefix[start, 19 + axis]
+        z1 = sz - r * z0
+        z2 = 0.5 * (ssz - 2.0 * r * sz + r * r * z0)
+        k0 = (c00 * z0 + c01 * z1 + c02 * z2) / det
+        k1 = (c01 * z0 + c11 * z1 + c12 * z2) / det
+        k2 = (c02 * z0 + c12 * z1 + c22 * z2) / det
+        out[axis] = k2
+        ssr -= k0 * z0 + k1 * z1 + k2 * z2
+    dof = max(3 * (int(round(n)) - 3), 1)
+    out[3] = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
+    return True
 
 
 SCREEN_CONFIG = (
@@ -395,3 +443,4 @@ def warm_up() -> None:
         track_sample(0.04, pos[3].copy(), quats[3].copy(), gate_fit, fit, 0.03, g, x, P, 0.03, par, np.full(len(SCREEN_CONFIG), 1e3),
                      0.03, pos[3].copy(), quats[3].copy(), 0.0, 0, 4, times, pos, quats, rv, prefix, last_q, last_r,
                      np.zeros(6), np.empty(2))
+    quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))

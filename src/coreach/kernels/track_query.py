@@ -4,13 +4,14 @@ window's samples):
 
 - :func:`ballistic_from_sums`: the drag-free fit (B2) of a window from its sums;
 - :func:`spin_from_sums`: the spin fit (S1) of a window from its sums;
-- :func:`quadratic_from_sums`: the flight test's free quadratic of a window from its sums;
 - :func:`state_at`: position, velocity, acceleration, orientation and angular velocity at a
   time from those fits;
 - :func:`track_state`: a state query in one call: the drag-free and spin fits of the windows
   from given times (:func:`index_since`, :func:`ballistic_since`), then :func:`state_at`;
 - :func:`predicted_path`: the predicted path at many times in one call (motion from the
-  drag-free fit or the carried filter, orientation from the spin fit or held).
+  drag-free fit or the carried filter, orientation from the spin fit or held);
+- :func:`track_state_and_path`: a state query and the predicted path of the same fits in one
+  call (the control loop asks for both at a frame it re-plans).
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as the
@@ -34,9 +35,9 @@ import numba
 import numpy as np
 
 __all__ = [
-    "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "ballistic_from_sums", "spin_from_sums", "quadratic_from_sums",
+    "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "ballistic_from_sums", "spin_from_sums",
     "state_at", "index_since", "ballistic_since", "track_state", "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
-    "predicted_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "PATH_FINITE_TIMES",
+    "predicted_path", "track_state_and_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "PATH_FINITE_TIMES",
     "MOTION_CARRIED",
     "MOTION_FIT", "MOTION_GIVEN",
 ]
@@ -166,53 +167,6 @@ def spin_from_sums(
     out[4] = out[5] = out[6] = 0.0
     out[7] = np.inf
     out[8] = 0.0
-
-
-@numba.njit(cache=True)
-def quadratic_from_sums(prefix: np.ndarray, start: int, end: int, s_ref: float, out: np.ndarray) -> bool:
-    """The flight test's free quadratic ``z = c + b tau + a tau^2 / 2`` per axis of the ballistic
-    track ``z = p - g s^2 / 2`` of the window ``[start, end)`` from its sums (equal, up to
-    round-off, to :func:`coreach.predict.model_choice.fit_acceleration` on the window's positions
-    minus ``g``): ``out`` = the acceleration of ``z`` (3) [m/s^2] and its one-sigma per axis;
-    False if the normal matrix is singular (``out`` untouched)."""
-    r = s_ref
-    n = prefix[end, 0] - prefix[start, 0]
-    s1 = prefix[end, 1] - prefix[start, 1]
-    s2 = prefix[end, 2] - prefix[start, 2]
-    s3 = prefix[end, 17] - prefix[start, 17]
-    s4 = prefix[end, 18] - prefix[start, 18]
-    # Moments in tau = s - s_ref (binomial expansion).
-    t1 = s1 - n * r
-    t2 = s2 - 2.0 * r * s1 + n * r * r
-    t3 = s3 - 3.0 * r * s2 + 3.0 * r * r * s1 - n * r ** 3
-    t4 = s4 - 4.0 * r * s3 + 6.0 * r * r * s2 - 4.0 * r ** 3 * s1 + n * r ** 4
-    # Normal matrix of the design [1, tau, tau^2 / 2], inverted by cofactors (symmetric).
-    m00, m01, m02, m11, m12, m22 = n, t1, 0.5 * t2, t2, 0.5 * t3, 0.25 * t4
-    c00 = m11 * m22 - m12 * m12
-    c01 = m02 * m12 - m01 * m22
-    c02 = m01 * m12 - m02 * m11
-    det = m00 * c00 + m01 * c01 + m02 * c02
-    if not det > 0.0:
-        return False
-    c11 = m00 * m22 - m02 * m02
-    c12 = m01 * m02 - m00 * m12
-    c22 = m00 * m11 - m01 * m01
-    inv22 = c22 / det
-    ssr = prefix[end, 9] - prefix[start, 9]
-    for axis in range(3):
-        z0 = prefix[end, 3 + axis] - prefix[start, 3 + axis]
-        sz = prefix[end, 6 + axis] - prefix[start, 6 + axis]
-        ssz = prefix[end, 19 + axis] - prefix[start, 19 + axis]
-        z1 = sz - r * z0
-        z2 = 0.5 * (ssz - 2.0 * r * sz + r * r * z0)
-        k0 = (c00 * z0 + c01 * z1 + c02 * z2) / det
-        k1 = (c01 * z0 + c11 * z1 + c12 * z2) / det
-        k2 = (c02 * z0 + c12 * z1 + c22 * z2) / det
-        out[axis] = k2
-        ssr -= k0 * z0 + k1 * z1 + k2 * z2
-    dof = max(3 * (int(round(n)) - 3), 1)
-    out[3] = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
-    return True
 
 
 @numba.njit(cache=True)
@@ -450,6 +404,42 @@ def predicted_path(
     return flags
 
 
+@numba.njit(cache=True)
+def track_state_and_path(
+    t: float, prefix: np.ndarray, times: np.ndarray, quats: np.ndarray, rvecs: np.ndarray, start: int, end: int,
+    origin: float, g: np.ndarray, noise_prior_dof: float, noise_std: float,
+    fit_from: float, has_fit: bool, fit: np.ndarray, fit_t_ref: float, spin_from: float, spin: np.ndarray,
+    spin_t_ref: float, x: np.ndarray, P: np.ndarray, t_carried: float, s_a: float, roll_spin: bool,
+    q_held: np.ndarray, line: np.ndarray, out: np.ndarray,
+    path_times: np.ndarray, pos: np.ndarray, vel: np.ndarray, std: np.ndarray, ori: np.ndarray,
+) -> tuple[int, int]:
+    """A state query and a predicted path of the same track in one call: :func:`track_state` (its
+    arguments, the refits included), then :func:`predicted_path` at ``path_times`` of the fits
+    the state used: the drag-free ``fit`` (:data:`MOTION_FIT`) if there is one after the refit,
+    else the carried filter; the spin fit from ``spin_t_ref`` (the newest sample's time when
+    refitted here); ``q_held`` (unit) held when not ``roll_spin``.
+
+    Returns:
+        ``(state flags, path flags)``: :func:`track_state`'s and :func:`predicted_path`'s.
+    """
+    flags = track_state(
+        t, prefix, times, quats, rvecs, start, end, origin, g, noise_prior_dof, noise_std, fit_from, has_fit, fit,
+        fit_t_ref, spin_from, spin, x, P, t_carried, roll_spin, line, out,
+    )
+    t_last = times[end - 1]
+    if flags & FIT_COMPUTED:
+        has_fit = True
+        fit_t_ref = t_last
+    if not math.isnan(spin_from):
+        spin_t_ref = t_last
+    motion = MOTION_FIT if has_fit else MOTION_CARRIED
+    path_flags = predicted_path(
+        path_times, motion, fit, fit_t_ref, g, x, P, t_carried, s_a, roll_spin, spin, spin_t_ref, q_held,
+        pos, vel, std, ori,
+    )
+    return flags, path_flags
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
@@ -461,7 +451,6 @@ def warm_up() -> None:
     line, fit, spin = np.empty(10), np.empty(FIT_SIZE), np.empty(SPIN_SIZE)
     ballistic_from_sums(prefix, 0, 4, 0.03, g, 10.0, 1e-3, line, fit)
     spin_from_sums(prefix, 0, 4, 0.03, quats[0], rv[0], line, spin)
-    quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))
     x, P = np.zeros((2, 3)), np.eye(2)
     state_at(0.04, True, fit, 0.03, g, x, P, 0.03, True, spin, 0.03, quats[3], np.empty(STATE_SIZE))
     index_since(times, 0, 4, 0.015)
@@ -475,3 +464,9 @@ def warm_up() -> None:
     for ts in (times[:m], frozen):
         predicted_path(ts, MOTION_FIT, fit, 0.03, g, x, P, 0.03, 0.2, True, spin, 0.03, quats[0],
                        np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
+    for has in (True, False):
+        track_state_and_path(
+            0.05, prefix, times, quats, rv, 0, 4, 0.0, g, 10.0, 1e-3, 0.01 if has else math.nan, has, fit, 0.03,
+            0.0 if has else math.nan, spin, 0.03, x, P, 0.03, 0.2, has, quats[0], line, np.empty(STATE_SIZE),
+            times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)),
+        )

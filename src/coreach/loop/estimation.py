@@ -5,7 +5,8 @@ Per tick (:class:`EstimationStage`):
 1. :meth:`EstimationStage.feed`: every new sample goes to the object tracker
    (``coreach.predict.ObjectTracker.update``);
 2. :meth:`EstimationStage.estimate`: at a tick with a new frame the tracker is queried for the
-   object state now; between frames (about two ticks at 240 Hz and 500 Hz) the last state is
+   object state now (at a frame the search is due at, with the predicted path for it in the
+   same call, ``ObjectTracker.state_and_path``); between frames (about two ticks at 240 Hz and 500 Hz) the last state is
    propagated with its own acceleration and angular velocity, which is what the tracker's model
    would return, for a fraction of the cost of a query
    (``coreach.kernels.propagate_object_state``);
@@ -71,7 +72,10 @@ class PropagatedState:
 
 @dataclass
 class EstimationTimers:
-    """CPU time [s] spent per part of the stage, and event counts."""
+    """CPU time [s] spent per part of the stage, and event counts.
+
+    A path computed with the state (at a frame the search is due at) counts under
+    ``tracker_state``; ``tracker_predict`` is the time of the paths asked for apart."""
 
     total: float = 0.0
     tracker_update: float = 0.0
@@ -117,6 +121,11 @@ class EstimationStage:
         self._state: ObjectState | None = None
         self._last_intercept: Any | None = None
         self._latest_capture = -math.inf
+        # The state and the search's path in one call, if the tracker has it; the path so made
+        # is kept for the search at the same time, until a new sample arrives.
+        self._state_and_path = getattr(tracker, "state_and_path", None)
+        self._path: Any | None = None
+        self._path_time = math.nan
 
     # ------------------------------------------------------------------ read-only state
     @property
@@ -149,6 +158,7 @@ class EstimationStage:
             if s.time > self._latest_capture:
                 self._latest_capture = s.time
         self._have_sample = True
+        self._path = None
         self.timers.frames += len(samples)
         dt = time.perf_counter() - t0
         self.timers.total += dt
@@ -164,9 +174,13 @@ class EstimationStage:
             return None
         t0 = time.perf_counter()
         if fresh or self._state is None:
-            state = self.tracker.state(t)
+            if self._state_and_path is not None and self.intercept is not None and self._search_due_next():
+                state, self._path = self._state_and_path(t, t + self.prediction_times)
+                self._path_time = t
+            else:
+                state = self.tracker.state(t)
             self.timers.tracker_state += time.perf_counter() - t0
-            if state is None or not np.isfinite(state.position).all():
+            if state is None or not all(map(math.isfinite, state.position.tolist())):
                 self.timers.total += time.perf_counter() - t0
                 return None
             self._state = state
@@ -183,6 +197,10 @@ class EstimationStage:
         self.timers.total += time.perf_counter() - t0
         return out
 
+    def _search_due_next(self) -> bool:
+        """Will :meth:`replan_due` at this frame say a search is due?"""
+        return self._last_intercept is None or self._frames_since_replan + 1 >= self.replan_every
+
     def replan_due(self) -> bool:
         """At a new frame: is an intercept search due (``replan_every``)? Counts the frame."""
         self._frames_since_replan += 1
@@ -197,7 +215,9 @@ class EstimationStage:
         if self.intercept is None or not self.tracker.ready:
             return None
         t0 = time.perf_counter()
-        path = self.tracker.predict(t + self.prediction_times)
+        path = self._path if self._path is not None and self._path_time == t else None
+        if path is None:
+            path = self.tracker.predict(t + self.prediction_times)
         t1 = time.perf_counter()
         # Only a feasible result is acted on: no best-effort scoring pass when there is none.
         result = self.intercept.replan(path, t, p_ee, best_effort=False)

@@ -30,7 +30,7 @@ Array = NDArray[np.float64]
 N_FEATURES = 22
 """Per-sample features: ``1, s, s^2``; ``z_b (3), s z_b (3), |z_b|^2`` for the ballistic track;
 ``z_r (3), s z_r (3), |z_r|^2`` for the rotation track; ``s^3, s^4, s^2 z_b (3)`` for the free
-quadratic of the flight test (:func:`coreach.kernels.track_query.quadratic_from_sums`)."""
+quadratic of the flight test (:func:`coreach.kernels.track.quadratic_from_sums`)."""
 
 _BALLISTIC = 3
 _SPIN = 10

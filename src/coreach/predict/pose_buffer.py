@@ -202,6 +202,22 @@ class PoseBuffer:
             x, P, t_carried, roll_spin, self._line, out,
         ))
 
+    def state_path_into(
+        self, t: float, config: BallisticConfig, fit_from: float, has_fit: bool, fit: Array, fit_t_ref: float,
+        spin_from: float, spin: Array, spin_t_ref: float, carried: tuple[Array, Array, float], s_a: float,
+        roll_spin: bool, q_held: Array, out: Array, path_times: Array, path: tuple[Array, Array, Array, Array],
+    ) -> tuple[int, int]:
+        """:meth:`state_into` and the predicted path at ``path_times`` of the same fits in one
+        compiled call (:func:`coreach.kernels.track_query.track_state_and_path`; ``path``: the
+        positions, velocities, std and orientations written); returns both calls' flags."""
+        x, P, t_carried = carried
+        flags, path_flags = kernels.track_query.track_state_and_path(
+            t, self._prefix, self._t, self._q, self._r, self._start, self._end, self._origin, self._g,
+            float(config.noise_prior_dof), float(config.noise_std), fit_from, has_fit, fit, fit_t_ref, spin_from, spin,
+            spin_t_ref, x, P, t_carried, s_a, roll_spin, q_held, self._line, out, path_times, *path,
+        )
+        return int(flags), int(path_flags)
+
     def state_at_into(
         self, t: float, has_fit: bool, fit: Array, fit_t_ref: float, spin: Array, spin_t_ref: float,
         carried: tuple[Array, Array, float], roll_spin: bool, out: Array,
@@ -216,9 +232,9 @@ class PoseBuffer:
 
     def quadratic_fit_into(self, index: int, out: Array) -> bool:
         """The flight test's free quadratic from storage ``index`` to the newest into ``out``
-        (:func:`coreach.kernels.track_query.quadratic_from_sums`); False if singular."""
+        (:func:`coreach.kernels.track.quadratic_from_sums`); False if singular."""
         s_ref = float(self._t[self._end - 1]) - self._origin
-        return bool(kernels.track_query.quadratic_from_sums(self._prefix, index, self._end, s_ref, out))
+        return bool(kernels.track.quadratic_from_sums(self._prefix, index, self._end, s_ref, out))
 
     def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
         """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;

@@ -280,6 +280,38 @@ class TrackFits:
         return self._spin
 
     # --------------------------------------------------------------------- compiled state
+    def _stale_windows(self, use_fit: bool, model: str, n_accepted: int, roll: bool) -> tuple[float, float]:
+        """The window starts [s] of the query and spin fits a state at this sample must refit
+        (NaN: none); a gate fit of this very sample is taken over here instead of refitted."""
+        fit_from = math.nan
+        if use_fit and self._closed_form_stale(n_accepted):
+            if self._gate_has and self._gate_at == n_accepted:
+                self._par[:] = self._gate_par
+                self._t_ref, self._has = self._gate_t_ref, True
+                self._fit = None
+                self._at = n_accepted
+            else:
+                fit_from = self.ballistic_start()
+        spin_from = math.nan
+        if roll and self._spin_at != n_accepted:
+            spin_from = self._spin_start(model)
+        return fit_from, spin_from
+
+    def _refitted(self, flags: int, fit_from: float, spin_from: float, n_accepted: int) -> None:
+        """Record the refits a compiled state query made (``flags``: its ``FIT_*`` flags)."""
+        if fit_from == fit_from:
+            # A refit was asked for (fit_from not NaN).
+            if flags & kernels.track_query.FIT_COMPUTED:
+                self._t_ref, self._has = self._buffer.last_time(), True
+            else:
+                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", self._buffer.last_time())
+            self._fit = None
+            self._at = n_accepted
+        if spin_from == spin_from:
+            self._spin_t_ref = self._buffer.last_time()
+            self._spin = None
+            self._spin_at = n_accepted
+
     def state_into(
         self, t: float, use_fit: bool, model: str, n_accepted: int, roll: bool, carried: ConstantVelocityFilter, out: Array,
     ) -> bool:
@@ -293,18 +325,7 @@ class TrackFits:
             roll: Orientation from the spin fit; else the newest sample's, held.
         """
         assert self.closed_form or not use_fit
-        fit_from = math.nan
-        if use_fit and self._closed_form_stale(n_accepted):
-            if self._gate_has and self._gate_at == n_accepted:
-                self._par[:] = self._gate_par
-                self._t_ref, self._has = self._gate_t_ref, True
-                self._fit = None
-                self._at = n_accepted
-            else:
-                fit_from = self.ballistic_start()
-        spin_from = math.nan
-        if roll and self._spin_at != n_accepted:
-            spin_from = self._spin_start(model)
+        fit_from, spin_from = self._stale_windows(use_fit, model, n_accepted, roll)
         if fit_from != fit_from and spin_from != spin_from:
             # Nothing to refit (carried, or asked again at this sample): the state alone.
             return self._buffer.state_at_into(
@@ -315,16 +336,23 @@ class TrackFits:
             t, self._cfg, fit_from, use_fit and self._has, self._par, self._t_ref, spin_from, self._spin_par,
             carried.kernel_state, roll, out,
         )
-        if fit_from == fit_from:
-            # A refit was asked for (fit_from not NaN).
-            if flags & kernels.track_query.FIT_COMPUTED:
-                self._t_ref, self._has = self._buffer.last_time(), True
-            else:
-                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", self._buffer.last_time())
-            self._fit = None
-            self._at = n_accepted
-        if spin_from == spin_from:
-            self._spin_t_ref = self._buffer.last_time()
-            self._spin = None
-            self._spin_at = n_accepted
+        self._refitted(flags, fit_from, spin_from, n_accepted)
         return bool(flags & kernels.track_query.STATE_FINITE)
+
+    def state_path_into(
+        self, t: float, use_fit: bool, model: str, n_accepted: int, roll: bool, carried: ConstantVelocityFilter,
+        out: Array, times: Array, held: Array, path: tuple[Array, Array, Array, Array],
+    ) -> tuple[bool, int]:
+        """:meth:`state_into` and the predicted path at ``times`` [s] of the same fits (the query
+        fit if ``use_fit``, else the carried filter; the spin fit if ``roll``, else ``held``) in
+        one compiled call (:func:`coreach.kernels.track_query.track_state_and_path`) into
+        ``path`` (positions, velocities, std, orientations); returns ``(state finite, path
+        flags)``."""
+        assert self.closed_form or not use_fit
+        fit_from, spin_from = self._stale_windows(use_fit, model, n_accepted, roll)
+        flags, path_flags = self._buffer.state_path_into(
+            t, self._cfg, fit_from, use_fit and self._has, self._par, self._t_ref, spin_from, self._spin_par,
+            self._spin_t_ref, carried.kernel_state, float(carried.config.acceleration_psd), roll, held, out, times, path,
+        )
+        self._refitted(flags, fit_from, spin_from, n_accepted)
+        return bool(flags & kernels.track_query.STATE_FINITE), path_flags

@@ -7,7 +7,8 @@ than NaN). Orientation: rolled out with the spin fit (S1) for a flying object (o
 with ``carried_spin``), else the newest sample's, held (a person turns a box unpredictably).
 
 A drag-free or carried state is one compiled call (:meth:`TrackFits.state_into`), computed once
-per new sample and time (an :class:`~coreach.state.ObjectState` is immutable).
+per new sample and time (an :class:`~coreach.state.ObjectState` is immutable); with the
+predicted path, one call for both (:meth:`TrackOutput.state_and_path`).
 """
 
 from __future__ import annotations
@@ -88,16 +89,46 @@ class TrackOutput:
         if fit is None:
             out = np.empty(self._state_size)
             finite = fits.state_into(t, model == "ballistic" and fits.closed_form, model, n_accepted, roll, carried, out)
-            pos, q, vel, acc, omega = out[0:3], out[3:7], out[7:10], out[10:13], out[13:16]
-        else:
-            pos, q, vel, acc, omega = self._drag_state(t, fit, model, n_accepted, roll, carried)
-            finite = math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum()))
+            return self._state_of(out, finite, t, n_accepted)
+        pos, q, vel, acc, omega = self._drag_state(t, fit, model, n_accepted, roll, carried)
+        finite = math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum()))
+        return self._keep_state(pos, q, vel, acc, omega, finite, t, n_accepted)
+
+    def _state_of(self, out: Array, finite: bool, t: float, n_accepted: int) -> ObjectState:
+        """The state the compiled query wrote into ``out`` (``STATE_SIZE``)."""
+        return self._keep_state(out[0:3], out[3:7], out[7:10], out[10:13], out[13:16], finite, t, n_accepted)
+
+    def _keep_state(
+        self, pos: Array, q: Array, vel: Array, acc: Array, omega: Array, finite: bool, t: float, n_accepted: int,
+    ) -> ObjectState:
+        """The :class:`ObjectState` of these fields, kept for this sample and time if finite (a
+        state that is not finite raises, from its validation)."""
         if finite:
             # Every field is computed here from validated samples: no second validation.
             state = ObjectState.from_trusted(pos, q, vel, acc, omega, self._zeros, t)
-            self._key, self._value = key, state
+            self._key, self._value = (n_accepted, t), state
             return state
         return ObjectState(position=pos, orientation=q, velocity=vel, acceleration=acc, angular_velocity=omega, time=t)
+
+    def state_and_path(
+        self, t: float, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter,
+    ) -> tuple[ObjectState, PredictedPath]:
+        """:meth:`state` at ``t`` and :meth:`path` at ``times`` (the same results, the state
+        first), in one compiled call (:meth:`TrackFits.state_path_into`) for a drag-free or
+        carried track whose state at ``t`` is not kept yet."""
+        fits = self._fits
+        if self._key == (n_accepted, t) or (model == "ballistic" and not fits.closed_form):
+            return self.state(t, model, n_accepted, carried), self.path(times, model, n_accepted, carried)
+        times = np.array(times, dtype=np.float64)  # the path's own (see path)
+        m = times.shape[0]
+        arrays = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
+        # A flying object's orientation is rolled out; a carried one's held unless told.
+        roll = model == "ballistic" or self._carried_spin
+        held = self._identity if roll else self.held_orientation()
+        out = np.empty(self._state_size)
+        finite, flags = fits.state_path_into(t, model == "ballistic", model, n_accepted, roll, carried, out, times, held, arrays)
+        state = self._state_of(out, finite, t, n_accepted)
+        return state, self._path_of(times, flags, arrays, model, n_accepted)
 
     def _drag_state(
         self, t: float, fit: BallisticFit, model: str, n_accepted: int, roll: bool, carried: ConstantVelocityFilter,
@@ -150,12 +181,21 @@ class TrackOutput:
             times, motion, par, t_ref, self._gravity, x, P, t_carried, float(carried.config.acceleration_psd),
             roll, spin, spin_t_ref, held, pos, vel, std, ori,
         )
+        return self._path_of(times, flags, (pos, vel, std, ori), model, n_accepted)
+
+    def _path_of(
+        self, times: Array, flags: int, arrays: tuple[Array, Array, Array, Array], model: str, n_accepted: int,
+    ) -> PredictedPath:
+        """The :class:`PredictedPath` the compiled path wrote into ``arrays`` (positions,
+        velocities, std, orientations) with ``flags``, taking them over."""
+        tq = kernels.track_query
+        pos, vel, std, ori = arrays
         if not flags & tq.PATH_FINITE_TIMES:
             _check_finite(times)  # raises
         finite = bool(flags & tq.PATH_FINITE_ORIENTATIONS)
         if not flags & tq.PATH_ORIENTED:
             # No spin to speak of (|w| <= 1e-9): the fit's own exponential map.
-            ori[:] = fits.spin(model, n_accepted).orientations(times)
+            ori[:] = self._fits.spin(model, n_accepted).orientations(times)
             finite = bool(np.isfinite(ori).all())
         if flags & tq.PATH_INCREASING and finite:
             return PredictedPath.from_trusted(times, pos, ori, vel, std, copy=False)

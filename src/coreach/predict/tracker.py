@@ -303,6 +303,24 @@ class ObjectTracker:
             raise InvalidInputError("t", t, "a finite time [s]")
         return self._output.state(t_eval, self._model.model, self._n_accepted, self._carried)
 
+    def state_and_path(self, t: float, times: ArrayLike) -> tuple[ObjectState, PredictedPath]:
+        """``(state(t), predict(times))``, the same results and errors, in one compiled call
+        where the model allows (a drag-free or carried track): a control loop asks for both at
+        a frame it re-plans at.
+
+        Raises:
+            InvalidInputError: No sample accepted yet, or ``t`` not finite.
+            ShapeError, NonFiniteError: ``times`` malformed (as :meth:`predict`).
+        """
+        if len(self._buffer) == 0:
+            self._require_ready()  # raises
+        t_eval = float(t)
+        if not math.isfinite(t_eval):
+            raise InvalidInputError("t", t, "a finite time [s]")
+        # Finiteness is checked by the compiled path (no numpy pass over the times here).
+        tt = as_array("times", times, (None,), finite=False)
+        return self._output.state_and_path(t_eval, tt, self._model.model, self._n_accepted, self._carried)
+
     def predict(self, times: ArrayLike) -> PredictedPath:
         """Predicted poses at increasing absolute ``times`` [s] (any, including past ones).
 
