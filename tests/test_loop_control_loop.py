@@ -619,6 +619,8 @@ def test_an_arm_state_running_away_from_the_measured_arms_brakes_them_to_rest():
     """A lag-aware estimate diverging with a servo it does not model: the stage's deviation
     check raises, and the loop brakes (a planning fault) long before the planner's own bounds
     would refuse the state."""
+    from coreach.arm_state import ArmStateEstimator
+
     robot, source = KinematicRobot(), FixtureSource()
     loop = _loop(robot, source)
     inner = loop.planning.arm_filter
@@ -629,6 +631,10 @@ def test_an_arm_state_running_away_from_the_measured_arms_brakes_them_to_rest():
             calls[0] += 1
             p_s, q_s, v_s, w_s = inner(p, q, v, w, dt)
             return p_s + (0.0 if calls[0] < 30 else 0.035 * (calls[0] - 29)), q_s, v_s, w_s
+
+        # The stage fills its input through estimate_into: the generic one (the record, then
+        # __call__), so that the drift reaches the deviation check.
+        estimate_into = ArmStateEstimator.estimate_into
 
         def __getattr__(self, name):
             return getattr(inner, name)
