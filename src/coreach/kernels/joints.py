@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "intersect_acceleration_box", "intersect_range_box", "clip_step", "joint_step", "unit_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "intersect_acceleration_box", "intersect_range_box", "joint_bounds", "clip_step", "joint_step", "joint_step_speed", "unit_targets", "usable_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -269,6 +269,47 @@ def intersect_range_box(
 
 
 @numba.njit(cache=True)
+def joint_bounds(
+    box_lower: np.ndarray,
+    box_upper: np.ndarray,
+    q: np.ndarray,
+    qpos_index: np.ndarray,
+    dof_index: np.ndarray,
+    q_lower: np.ndarray,
+    q_upper: np.ndarray,
+    gain: float,
+    qd: np.ndarray,
+    reach: np.ndarray,
+    dt: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> None:
+    """The joint bounds of one IK problem (nv,) [rad] into ``lower, upper``: the box
+    ``box_lower, box_upper`` intersected with the joint range box of :func:`range_box` (none if
+    ``dof_index`` is empty) and the acceleration box of :func:`acceleration_box` (none if ``qd``
+    is empty) (``coreach.robots.ik.TickQP``)."""
+    for i in range(lower.shape[0]):
+        lower[i] = box_lower[i]
+        upper[i] = box_upper[i]
+    for k in range(dof_index.shape[0]):
+        a, d = qpos_index[k], dof_index[k]
+        up = gain * (q_upper[a] - q[a])
+        lo = -(gain * (q[a] - q_lower[a]))
+        if up < upper[d]:
+            upper[d] = up
+        if lo > lower[d]:
+            lower[d] = lo
+    for i in range(qd.shape[0]):
+        v = qd[i]
+        lo = (v if v < 0.0 else 0.0) * dt - reach[i]
+        up = (v if v > 0.0 else 0.0) * dt + reach[i]
+        if lo > lower[i]:
+            lower[i] = lo
+        if up < upper[i]:
+            upper[i] = up
+
+
+@numba.njit(cache=True)
 def clip_step(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
     """Clip a QP solution ``x`` (nv,) into its bounds ``lower, upper`` in place (the solver meets
     them to its tolerance only) and return whether every entry is finite."""
@@ -329,6 +370,57 @@ def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
         for c in range(4):
             quat[i, c] = quat[i, c] / s
     return True
+
+
+@numba.njit(cache=True)
+def usable_targets(p: np.ndarray, quat: np.ndarray, max_distance: float, targets: np.ndarray) -> bool:
+    """:func:`unit_targets`, and if the targets are usable their poses written into the rows of
+    ``targets`` (n, 7): quaternion (w, x, y, z), then position [m] (mink's ``SE3`` parameters of
+    the IK's frame tasks, :class:`coreach.robots.ik.tasks.FrameTaskRows`)."""
+    for i in range(p.shape[0]):
+        for c in range(3):
+            # NaN fails the comparison: refused with the infinities.
+            if not abs(p[i, c]) < max_distance:
+                return False
+        n2 = quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3]
+        if not (n2 > 1e-18 and n2 < math.inf):
+            return False
+    for i in range(quat.shape[0]):
+        s = math.sqrt(quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3])
+        for c in range(4):
+            quat[i, c] = quat[i, c] / s
+            targets[i, c] = quat[i, c]
+        for c in range(3):
+            targets[i, 4 + c] = p[i, c]
+    return True
+
+
+@numba.njit(cache=True)
+def joint_step_speed(
+    q: np.ndarray,
+    dq: np.ndarray,
+    dof_adr: np.ndarray,
+    scale: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    dt: float,
+    q_next: np.ndarray,
+    qd: np.ndarray,
+    qpos: np.ndarray,
+    qpos_adr: np.ndarray,
+) -> None:
+    """:func:`joint_step`, and the joint speeds ``qd = (q_next - q) / dt`` (n_arms, n_joints)
+    [rad/s] of the step (``coreach.robots.ik.MultiArmIK``)."""
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            x = q[i, j] + scale * dq[dof_adr[i, j]]
+            if x < lower[i, j]:
+                x = lower[i, j]
+            if x > upper[i, j]:
+                x = upper[i, j]
+            q_next[i, j] = x
+            qpos[qpos_adr[i, j]] = x
+            qd[i, j] = (x - q[i, j]) / dt
 
 
 @numba.njit(cache=True)
@@ -397,8 +489,19 @@ def warm_up() -> None:
     range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
     intersect_acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
     intersect_range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
+    none = np.zeros(0, dtype=np.int64)
+    for idx, qd in ((index, np.zeros(4)), (none, np.zeros(0))):
+        joint_bounds(
+            -np.ones(4), np.ones(4), np.zeros(4), idx, idx, -np.ones(4), np.ones(4), 0.95, qd,
+            np.ones(qd.shape[0]), 0.002, np.empty(4), np.empty(4),
+        )
     clip_step(np.zeros(4), -np.ones(4), np.ones(4))
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
+    usable_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150, np.zeros((2, 7)))
+    joint_step_speed(
+        box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, 0.002, np.empty((2, 7)),
+        np.empty((2, 7)), np.zeros(14), adr,
+    )
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)
     broadphase(points, pairs, pairs, np.zeros((2, 3, 3)), points[:2], np.ones(2), pairs.copy())

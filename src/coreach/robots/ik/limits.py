@@ -372,9 +372,9 @@ class AccelerationLimit(BoxLimit):
         del configuration  # A box of the previous speeds only.
         qd = self.reference
         if qd is not None:
-            kernels.intersect_acceleration_box(qd, dt, self._reach_at(dt), lower, upper)
+            kernels.intersect_acceleration_box(qd, dt, self.reach(dt), lower, upper)
 
-    def _reach_at(self, dt: float) -> Array:
+    def reach(self, dt: float) -> Array:
         """``a_max dt^2`` (nv,) [rad], kept for the last ``dt``."""
         if self._reach[0] != dt:
             self._reach = (dt, self._a_max * (dt * dt))
@@ -389,7 +389,7 @@ class AccelerationLimit(BoxLimit):
         if lower.shape[0] != qd.shape[0]:
             lower, upper = np.empty(qd.shape[0]), np.empty(qd.shape[0])
             self._box_lower, self._box_upper = lower, upper
-        kernels.acceleration_box(qd, dt, self._reach_at(dt), lower, upper)
+        kernels.acceleration_box(qd, dt, self.reach(dt), lower, upper)
         return lower, upper
 
 
@@ -435,10 +435,11 @@ class RangeLimit(mink.ConfigurationLimit, BoxLimit):
                 raise ConfigurationError(
                     "model", model.joint(j).name, "limited hinge or slide joints only (a box)"
                 )
-        # Hinges and slides have one qpos and one dof each: mink's indices are their dofs.
+        # Hinges and slides have one qpos and one dof each: mink's indices are their dofs, at
+        # these qpos addresses (int64, as the kernels take them).
         by_dof = {int(model.jnt_dofadr[j]): int(model.jnt_qposadr[j]) for j in limited}
-        self._dof_index = np.asarray(self.indices, dtype=np.int64).copy()
-        self._qpos_index = np.array([by_dof[int(d)] for d in self._dof_index], dtype=np.int64)
+        self.dof_index = np.asarray(self.indices, dtype=np.int64).copy()
+        self.qpos_index = np.array([by_dof[int(d)] for d in self.dof_index], dtype=np.int64)
         self._box_lower = np.empty(model.nv)
         self._box_upper = np.empty(model.nv)
 
@@ -448,7 +449,7 @@ class RangeLimit(mink.ConfigurationLimit, BoxLimit):
         del dt  # A range does not depend on the step.
         lower, upper = self._box_lower, self._box_upper
         kernels.range_box(
-            configuration.data.qpos, self._qpos_index, self._dof_index, self.lower, self.upper,
+            configuration.data.qpos, self.qpos_index, self.dof_index, self.lower, self.upper,
             float(self.gain), lower, upper,
         )
         return lower, upper
@@ -458,6 +459,6 @@ class RangeLimit(mink.ConfigurationLimit, BoxLimit):
     ) -> None:
         del dt  # A range does not depend on the step.
         kernels.intersect_range_box(
-            configuration.data.qpos, self._qpos_index, self._dof_index, self.lower, self.upper,
+            configuration.data.qpos, self.qpos_index, self.dof_index, self.lower, self.upper,
             float(self.gain), lower, upper,
         )

@@ -35,6 +35,7 @@ tolerance (``tests/test_ik_qp.py``, ``tests/test_ik_solve.py``).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import daqp
 import mink
@@ -43,7 +44,7 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 
-from .limits import BoxLimit
+from .limits import AccelerationLimit, BoxLimit, RangeLimit
 from .row_pattern import RowPattern
 
 kernels = lazy_module("coreach.kernels")
@@ -64,6 +65,25 @@ _WRITER = "writer"  # a general limit that writes its rows into the QP's own buf
 
 # How many time steps' rows a constant limit keeps: the period and a late tick's few periods.
 _CONSTANT_STEPS = 6
+
+
+_NO_INDEX = np.zeros(0, dtype=np.int64)
+_NO_VALUES = np.zeros(0)
+
+
+class _Plan(NamedTuple):
+    """How :meth:`TickQP.solve` handles a list of limits (kept per list): the list (a copy, to
+    recognise it), its constant limits, whose box and rows are kept per ``dt`` in ``boxes``; the
+    first RangeLimit's and AccelerationLimit's boxes, intersected with the constant box in one
+    compiled call (``range_args``: its qpos and dof indices, ranges and gain, or empty ones); and
+    every other limit with its kind, in order."""
+
+    limits: list[mink.Limit]
+    constant: list[mink.Limit]
+    boxes: dict[float, tuple[Array, Array, Array, Array]]
+    range_args: tuple
+    acceleration_limit: AccelerationLimit | None
+    others: list[tuple[str, mink.Limit]]
 
 
 class TickQP:
@@ -145,7 +165,7 @@ class TickQP:
         # terms in order, W[:rows], e[:rows]). Ticks with the same tasks reuse it.
         self._plan: tuple | None = None
         # id(limits) -> (a copy of the list, [(kind, limit)]) of the limit lists solve has seen.
-        self._limit_plans: dict[int, tuple[list[mink.Limit], list[tuple[str, mink.Limit]]]] = {}
+        self._limit_plans: dict[int, _Plan] = {}
 
     def prepare(
         self,
@@ -175,9 +195,9 @@ class TickQP:
             if prepare is not None:
                 prepare(configuration)
         for limits in limit_lists:
-            for kind, limit in self._limit_plan(limits):
-                if kind is _CONSTANT and dt is not None:
-                    self._constant_rows(limit, configuration, dt)
+            plan = self._limit_plan(limits)
+            if dt is not None:
+                self._constant_box(plan, configuration, dt)
 
     def _task_plan(self, tasks: Sequence[mink.Task]) -> tuple | None:
         """How :meth:`set_objective` stacks ``tasks`` (see ``_plan``), or None if one of them
@@ -345,23 +365,60 @@ class TickQP:
         self._seen.append(limit)
         return kind
 
-    def _limit_plan(self, limits: Sequence[mink.Limit]) -> list[tuple[str, mink.Limit]]:
-        """``(kind, limit)`` of every limit of ``limits``, kept per list (the ladders of
+    def _limit_plan(self, limits: Sequence[mink.Limit]) -> _Plan:
+        """The :class:`_Plan` of ``limits``, kept per list (the ladders of
         :class:`~coreach.robots.ik.solve.MultiArmIK` are the same lists every tick)."""
         plans = self._limit_plans
         plan = plans.get(id(limits))
         # A list's id may be reused by another list once it is gone: the plan is checked.
-        if plan is not None and plan[0] == limits:
-            return plan[1]
+        if plan is not None and plan.limits == limits:
+            return plan
         if len(plans) >= 32:
             plans.clear()
-        kinds = []
+        constant, others = [], []
+        range_limit: RangeLimit | None = None
+        acceleration_limit: AccelerationLimit | None = None
         for limit in limits:
             kind = self._kinds.get(id(limit))
-            kinds.append((self._kind(limit) if kind is None else kind, limit))
-        self._room(0, sum(limit.max_rows for kind, limit in kinds if kind is _WRITER))
-        plans[id(limits)] = (list(limits), kinds)
-        return kinds
+            kind = self._kind(limit) if kind is None else kind
+            if kind is _CONSTANT:
+                constant.append(limit)
+            elif kind is _BOX and range_limit is None and isinstance(limit, RangeLimit):
+                range_limit = limit
+            elif kind is _BOX and acceleration_limit is None and isinstance(limit, AccelerationLimit):
+                acceleration_limit = limit
+            else:
+                others.append((kind, limit))
+        self._room(0, sum(limit.max_rows for kind, limit in others if kind is _WRITER))
+        range_args: tuple = (_NO_INDEX, _NO_INDEX, _NO_VALUES, _NO_VALUES, 0.0)
+        if range_limit is not None:
+            range_args = (
+                range_limit.qpos_index, range_limit.dof_index,
+                np.asarray(range_limit.lower, dtype=np.float64),
+                np.asarray(range_limit.upper, dtype=np.float64), float(range_limit.gain),
+            )
+        plan = _Plan(list(limits), constant, {}, range_args, acceleration_limit, others)
+        plans[id(limits)] = plan
+        return plan
+
+    def _constant_box(
+        self, plan: _Plan, configuration: mink.Configuration, dt: float
+    ) -> tuple[Array, Array, Array, Array]:
+        """``(lower, upper, G, h)`` of the plan's constant limits at ``dt``: their box and
+        their other rows, kept for the last few ``dt``."""
+        lower, upper = np.full(self.nv, -INF), np.full(self.nv, INF)
+        G_rows, h_rows = [self._no_rows], [np.zeros(0)]
+        for limit in plan.constant:
+            lo, up, G, h = self._constant_rows(limit, configuration, dt)
+            np.maximum(lower, lo, out=lower)
+            np.minimum(upper, up, out=upper)
+            G_rows.append(G)
+            h_rows.append(h)
+        entry = (lower, upper, np.concatenate(G_rows), np.concatenate(h_rows))
+        if len(plan.boxes) >= _CONSTANT_STEPS:
+            plan.boxes.clear()
+        plan.boxes[dt] = entry
+        return entry
 
     def _add(
         self, limit: mink.Limit, G: Array, h: Array, lower: Array, upper: Array, rows: list
@@ -412,24 +469,31 @@ class TickQP:
         daqp meets its constraints to its primal tolerance (1e-6): the step is then clipped into
         the bounds, which it meets exactly.
         """
-        self.lower.fill(-INF)
-        self.upper.fill(INF)
-        # The general rows, in the limits' order, go to the rows of _A and their bounds after
-        # the joints' in _bupper (which may grow: lower and upper are looked up anew).
-        m = 0
-        for kind, limit in self._limit_plan(limits):
-            if kind is _BOX:
-                limit.intersect_qp_bounds(configuration, dt, self.lower, self.upper)  # type: ignore[attr-defined]
-            elif kind is _CONSTANT:
-                lo, up, G, h = self._constant_rows(limit, configuration, dt)
-                np.maximum(self.lower, lo, out=self.lower)
-                np.minimum(self.upper, up, out=self.upper)
-                m = self._add_rows(G, h, m)
-            elif kind is _WRITER:
-                self._room(m, limit.max_rows)  # type: ignore[attr-defined]
+        plan = self._limit_plan(limits)
+        box = plan.boxes.get(dt)
+        if box is None:
+            box = self._constant_box(plan, configuration, dt)
+        box_lower, box_upper, G, h = box
+        accel = plan.acceleration_limit
+        qd = accel.reference if accel is not None else None
+        # The joint bounds: the constant box, the joint range and acceleration boxes.
+        kernels.joint_bounds(
+            box_lower, box_upper, configuration.data.qpos, *plan.range_args,
+            _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else accel.reach(dt),  # type: ignore[union-attr]
+            dt, self.lower, self.upper,
+        )
+        # The general rows go to the rows of _A and their bounds after the joints' in _bupper
+        # (which may grow: lower and upper are looked up anew).
+        m = self._add_rows(G, h, 0) if h.shape[0] else 0
+        for kind, limit in plan.others:
+            if kind is _WRITER:
+                if m:
+                    self._room(m, limit.max_rows)  # type: ignore[attr-defined]
                 m += limit.write_qp_inequalities(  # type: ignore[attr-defined]
                     configuration, dt, self._A[m:], self._bupper[self.nv + m :]
                 )
+            elif kind is _BOX:
+                limit.intersect_qp_bounds(configuration, dt, self.lower, self.upper)  # type: ignore[attr-defined]
             else:
                 constraint = limit.compute_qp_inequalities(configuration, dt)
                 if constraint.inactive:

@@ -41,7 +41,7 @@ from .ladder import RANGE_GAIN, RangeSlack, relaxation_ladder
 from .limits import AccelerationLimit, ClearanceLimit, RangeLimit
 from .qp import TickQP
 from .result import IKResult, IKStatus
-from .tasks import ArmTasks, normalised_targets
+from .tasks import ArmTasks
 
 __all__ = ["MultiArmIK", "SOLVER", "cell_collision_pairs"]
 
@@ -187,6 +187,10 @@ class MultiArmIK:
         self._limit_lists = [
             rung.limits for ladder in self._ladders.values() for rung in ladder
         ] + [self._perfect_limits]
+        # TRACK mode (the config is frozen), and whether it chains the speeds of its commands
+        # (the acceleration limit's reference).
+        self._track = cfg.mode is IKMode.TRACK
+        self._chains_speeds = self._track and self.acceleration_limit is not None
         self._qd_full = np.zeros(model.nv)
         self._qd_is_full = isinstance(self._qvel, slice) and self._qvel == slice(0, model.nv)
         # The q (n_arms, n_joints) array the configuration was last updated at.
@@ -318,7 +322,7 @@ class MultiArmIK:
         self._check_dt(dt)
         q = q_in.reshape(self._shape).clip(self._lower, self._upper)
         qd_prev = None
-        if self.acceleration_limit is not None and self.mode is IKMode.TRACK:
+        if self._chains_speeds:
             if qd_current is not None:
                 qd = np.asarray(qd_current, dtype=np.float64)
                 if qd.size == q.size and np.all(np.isfinite(qd)):
@@ -338,9 +342,7 @@ class MultiArmIK:
         if self._last_q_next is None:
             raise ConfigurationError("q_current", None, "a previous solve() to continue from")
         self._check_dt(dt)
-        qd_prev = self._last_qd if self.acceleration_limit is not None else None
-        if self.mode is not IKMode.TRACK:
-            qd_prev = None
+        qd_prev = self._last_qd if self._chains_speeds else None
         return self._solve_from(self._last_q_next, qd_prev, p_target, q_target, dt, t0)
 
     @staticmethod
@@ -358,21 +360,21 @@ class MultiArmIK:
         t0: float,
     ) -> IKResult:
         """:meth:`solve` from the joint angles ``q`` (inside the ranges)."""
-        self._move_to(q)
-        p_t, q_t, ok = normalised_targets(p_target, q_target, self.n_arms)
+        if q is not self._at:
+            self._move_to(q)
+        p_t, q_t, ok = self.tasks.set_usable_targets(p_target, q_target)
         if not ok:
             logger.warning("IK: non-finite or zero target rejected; holding the arms")
             return self._held(q, t0, p_t, q_t, 0)
-        self.tasks.set_targets(p_t, q_t)
-        if self.mode is IKMode.TRACK:
-            q_next, status, iterations = self._track_step(q, qd_prev, dt)
+        if self._track:
+            q_next, qd, status, iterations = self._track_step(q, qd_prev, dt)
             if q_next is None:
                 logger.warning("IK: no QP could be solved; holding the arms")
                 return self._held(q, t0, p_t, q_t, iterations)
         else:
             q_next, status, iterations = self._perfect(p_t, q_t)
+            qd = (q_next - q) / dt
         p_reached, quat_reached = self.kin.ee_pose(self.configuration.data)
-        qd = (q_next - q) / dt
         self._last_q_next = q_next
         self._last_qd = qd
         return IKResult(
@@ -397,15 +399,11 @@ class MultiArmIK:
         else:
             self._qp.set_objective(self.configuration, self.tasks.tasks)
 
-    def _solve_qp(self, limits: list[mink.Limit], dt: float) -> Array | None:
-        """The joint step (nv,) [rad] of the tick's QP under ``limits`` (the objective set by
-        ``self._qp.set_objective``), or None when the QP has no solution."""
-        return self._qp.solve(self.configuration, limits, dt)
-
     def _track_step(
         self, q: Array, qd_prev: Array | None, dt: float
-    ) -> tuple[Array | None, IKStatus, int]:
-        """One differential-IK step from ``q``: ``(q_next or None, status, QP solves)``."""
+    ) -> tuple[Array | None, Array | None, IKStatus, int]:
+        """One differential-IK step from ``q``: ``(q_next or None, its speeds qd or None,
+        status, QP solves)``."""
         if self.acceleration_limit is not None:
             self.acceleration_limit.set_reference(
                 None if qd_prev is None else self._full_dof(qd_prev)
@@ -417,7 +415,7 @@ class MultiArmIK:
             if self.collision_limit is not None:
                 self.collision_limit.push = push
             iterations += 1
-            dq = self._solve_qp(limits, dt)
+            dq = self._qp.solve(self.configuration, limits, dt)
             if dq is None:
                 continue
             if status is IKStatus.COLLISION_LIMIT_DROPPED:
@@ -426,9 +424,10 @@ class MultiArmIK:
             # The step keeps the speed and acceleration boxes exactly (TickQP clips it into
             # its bounds), and _apply_step the joint ranges.
             checked = self.collision_limit is not None and self.collision_limit in limits
-            return self._apply_step(q, dq, checked), status, iterations
+            q_next, qd = self._apply_step(q, dq, dt, checked)
+            return q_next, qd, status, iterations
         self.n_held += 1
-        return None, IKStatus.HELD, iterations
+        return None, None, IKStatus.HELD, iterations
 
     def _full_dof(self, qd: Array) -> Array:
         """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints)."""
@@ -439,39 +438,37 @@ class MultiArmIK:
         full[self._qvel] = qd.reshape(-1)
         return full
 
-    def _step_to(self, q: Array, dq: Array, scale: float) -> Array:
-        """``q`` plus ``scale`` times the arm joints' part of the step ``dq`` (nv,) (hinge joints:
-        an addition), within the joint ranges; the IK model's forward kinematics there."""
-        q_next = np.empty(self._shape)
-        kernels.joint_step(
-            q, dq, self._dadr, scale, self._lower, self._upper, q_next,
-            self.configuration.data.qpos, self._qadr,
-        )
-        self.configuration.update()
-        self._at = q_next
-        return q_next
-
-    def _apply_step(self, q: Array, dq: Array, checked: bool) -> Array:
-        """Take the step ``dq`` (nv,), halving it while a geom pair that had a collision row
-        ends up closer than both the clearance and its distance before the step.
+    def _apply_step(self, q: Array, dq: Array, dt: float, checked: bool) -> tuple[Array, Array]:
+        """Take the step ``dq`` (nv,) from ``q`` (the arm joints' part of it, within the joint
+        ranges; the IK model's forward kinematics there): ``(q_next, (q_next - q) / dt)``,
+        halving it while a geom pair that had a collision row ends up closer than both the
+        clearance and its distance before the step.
 
         The rows are linearised at one witness point per pair; with nearly parallel capsules a
         rotation can close the gap elsewhere, so the real distances are checked.
         """
         limit = self.collision_limit
-        pairs = limit.active_pairs if (checked and limit is not None) else np.zeros(0, int)
-        if limit is None or pairs.size == 0:
-            return self._step_to(q, dq, 1.0)
-        floor = np.minimum(limit.active_distances, limit.minimum_distance) - 1e-4
+        data = self.configuration.data
+        floor = None
         scale = 1.0
         for _ in range(4):
-            q_next = self._step_to(q, dq, scale)
-            if limit.clear_of(self.configuration.data, pairs, floor):
-                return q_next
+            q_next, qd = np.empty(self._shape), np.empty(self._shape)
+            kernels.joint_step_speed(
+                q, dq, self._dadr, scale, self._lower, self._upper, dt, q_next, qd, data.qpos,
+                self._qadr,
+            )
+            self.configuration.update()
+            self._at = q_next
+            if not checked or limit is None or limit.active_pairs.size == 0:
+                return q_next, qd
+            if floor is None:
+                floor = np.minimum(limit.active_distances, limit.minimum_distance) - 1e-4
+            if limit.clear_of(data, limit.active_pairs, floor):
+                return q_next, qd
             scale *= 0.5
         q_next = q.copy()
         self._set_q(q_next)
-        return q_next
+        return q_next, np.zeros(self._shape)
 
     def _perfect(self, p_t: Array, q_t: Array) -> tuple[Array, IKStatus, int]:
         """Full Gauss-Newton steps (unit dt, joint ranges only) until every arm is within
@@ -482,7 +479,7 @@ class MultiArmIK:
         for _ in range(cfg.perfect_iterations):
             iterations += 1
             self._set_objective()
-            dq = self._solve_qp(self._perfect_limits, 1.0)
+            dq = self._qp.solve(self.configuration, self._perfect_limits, 1.0)
             if dq is None:
                 break
             q_next = np.clip(data.qpos[self._qadr] + dq[self._dadr], self._lower, self._upper)

@@ -458,7 +458,9 @@ class ArmTasks:
         (:func:`coreach.kernels.arm_tasks_objective`): the numbers
         :meth:`~coreach.robots.ik.qp.TickQP.set_objective` gives with the posture task
         declared constant. Only when :attr:`compiled`."""
-        stack = self._resolve(configuration)
+        stack = self._stack
+        if stack is None or stack.data is not configuration.data:
+            stack = self._resolve(configuration)
         posture = self.posture_task
         rows = self.rows
         kernels.arm_tasks_objective(
@@ -469,6 +471,15 @@ class ArmTasks:
             posture.target_q if posture is not None else self._posture_weight,
             stack.jac, stack.W, stack.e, H, c,
         )
+
+    def set_usable_targets(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array, bool]:
+        """:func:`normalised_targets` of ``p_target`` (n, 3) [m] and ``q_target`` (n, 4), set as
+        the targets (:meth:`set_targets`) if they are usable, in one compiled call."""
+        n = len(self.frame_tasks)
+        p = np.array(p_target, dtype=np.float64).reshape(n, 3)
+        quat = np.array(q_target, dtype=np.float64).reshape(n, 4)
+        ok = bool(kernels.usable_targets(p, quat, MAX_TARGET_DISTANCE, self.rows.targets))
+        return p, quat, ok
 
     def set_targets(self, p_target: Array, q_target: Array) -> None:
         """Target pose of every arm: positions (n, 3) [m], unit quaternions (n, 4)."""
