@@ -49,6 +49,24 @@ def test_set_object_copies_every_object_field() -> None:
     assert np.array_equal(inp.object_row, expected)
 
 
+def test_set_object_takes_any_state_like_fields_as_numpy_writes_do() -> None:
+    """Fields the compiled copy does not take (float32, lists, a broadcast scalar) are copied as
+    numpy writes copy them; a field that does not fit raises numpy's error."""
+    from types import SimpleNamespace
+
+    zero3 = np.zeros(3)
+    state = SimpleNamespace(
+        position=np.array([1.0, 2.0, 3.0], dtype=np.float32), orientation=[1.0, 0.0, 0.0, 0.0], velocity=0.5,
+        acceleration=zero3, angular_velocity=zero3, angular_acceleration=zero3,
+    )
+    inp = PlannerInput(1)
+    inp.set_object(state)  # type: ignore[arg-type]
+    assert np.array_equal(inp.object_row[:10], [1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5])
+    state.orientation = np.zeros(3)
+    with pytest.raises(ValueError):
+        inp.set_object(state)  # type: ignore[arg-type]
+
+
 def test_set_fills_the_object_and_the_arm_fields_in_one_call() -> None:
     rng = np.random.default_rng(2)
     state = ObjectState(

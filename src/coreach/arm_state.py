@@ -257,7 +257,7 @@ class LagAwareArmState(ArmStateEstimator):
         # The state last fed to the planner (the next command's rates start from it).
         self._x_p: Array | None = None
         self._x_q: Array | None = None
-        # The rates of the state estimate_into writes (kept: no arrays made per tick).
+        # The rates of the state estimate_into writes (kept with it: no arrays made per tick).
         self._rates = (np.empty((0, 3)), np.empty((0, 3)))
 
     def _make_room(self, n: int) -> None:
@@ -312,11 +312,13 @@ class LagAwareArmState(ArmStateEstimator):
             self._t = 0.0
             self._push(0.0, p_m, q_m, v_m, w_m)
             self._x_p, self._x_q = p_m.copy(), q_m.copy()
+            self._rates = (np.empty(p_m.shape), np.empty(p_m.shape))
             return p_m.copy(), q_m.copy(), v_m.copy(), w_m.copy()
         self._t += dt
         n = p_m.shape[0]
         if self._x_p is None or self._x_q is None or self._x_p.shape[0] != n:
             self._x_p, self._x_q = np.empty((n, 3)), np.empty((n, 4))
+            self._rates = (np.empty((n, 3)), np.empty((n, 3)))
         a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
         forget = math.exp(-dt / self.window_s) if self.online else 1.0
         # p and q are kept (the next command's rates start from them): the caller gets copies.
@@ -342,15 +344,16 @@ class LagAwareArmState(ArmStateEstimator):
         w_m = np.ascontiguousarray(w_meas, dtype=np.float64)
         x_p, x_q = self._x_p, self._x_q
         if (
-            self._t is None or x_p is None or x_q is None or p_m.shape != x_p.shape
-            or (p_m.shape, q_m.shape, v_m.shape, w_m.shape) != (p_out.shape, q_out.shape, v_out.shape, w_out.shape)
+            self._t is None or x_p is None or x_q is None or p_m.shape != x_p.shape or p_m.shape != p_out.shape
+            or q_m.shape != q_out.shape or v_m.shape != v_out.shape or w_m.shape != w_out.shape
         ):
             # The first tick (the measurement itself), arms of another count or the wrong
             # outputs: the general form (the check, then the call).
             return super().estimate_into(p_meas, q_meas, v_meas, w_meas, dt, p_out, q_out, v_out, w_out, command)
         record = command is not None
         if record:
-            self._make_room(x_p.shape[0])
+            if self._count == self._times.shape[0]:
+                self._make_room(x_p.shape[0])
             p_cmd = np.ascontiguousarray(command[0], dtype=np.float64)
             q_cmd = np.ascontiguousarray(command[1], dtype=np.float64)
             dt_cmd = command[2]
@@ -361,8 +364,6 @@ class LagAwareArmState(ArmStateEstimator):
         a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
         forget = math.exp(-dt / self.window_s) if self.online else 1.0
         v, w = self._rates
-        if v.shape != x_p.shape:
-            v, w = self._rates = (np.empty(x_p.shape), np.empty(x_p.shape))
         self._start, self._count, deviation = kernels.lag_aware_step(
             self._times, self._P, self._Q, self._V, self._W, self._start, self._count,
             record, t_target, p_cmd, q_cmd, dt_cmd,

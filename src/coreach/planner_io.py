@@ -13,10 +13,14 @@ import enum
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach._lazy import lazy_module
 from coreach._validate import as_array
 from coreach.ds.virtual_object import ARM_LAYOUT
 from coreach.exceptions import InvalidInputError, ShapeError
 from coreach.state import ObjectState
+
+# numba loads at the first kernel call, not at import (coreach._lazy).
+kernels = lazy_module("coreach.kernels")
 
 __all__ = ["ARM_ROW_SIZE", "MAX_INPUT", "OBJECT_ROW_SIZE", "PlannerInput", "PlannerOutput", "PlannerStatus"]
 
@@ -104,12 +108,21 @@ class PlannerInput:
 
     def set_object(self, state: ObjectState) -> None:
         """Copy an :class:`ObjectState` into the object fields."""
-        self.object_position[:] = state.position
-        self.object_orientation[:] = state.orientation
-        self.object_velocity[:] = state.velocity
-        self.object_acceleration[:] = state.acceleration
-        self.object_angular_velocity[:] = state.angular_velocity
-        self.object_angular_acceleration[:] = state.angular_acceleration
+        p, q, v = state.position, state.orientation, state.velocity
+        a, w, alpha = state.acceleration, state.angular_velocity, state.angular_acceleration
+        try:
+            # One compiled copy of the six float64 vectors (six slice writes cost 2-5 us a tick).
+            if kernels.object_row(p, q, v, a, w, alpha, self.object_row):
+                return
+        except TypeError:  # other dtypes, dimensions or layouts
+            pass
+        # numpy's writes (and errors) for anything else.
+        self.object_position[:] = p
+        self.object_orientation[:] = q
+        self.object_velocity[:] = v
+        self.object_acceleration[:] = a
+        self.object_angular_velocity[:] = w
+        self.object_angular_acceleration[:] = alpha
 
     def set(
         self,

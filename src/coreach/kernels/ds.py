@@ -1,6 +1,7 @@
-"""Compiled kernels of the planner's tick (numba, ``cache=True``): the input check, the VO and
-arm DS step (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the VO attractor (Eq. 1),
-the grasp-symmetry twist removal, and the arm-state filter that feeds them.
+"""Compiled kernels of the planner's tick (numba, ``cache=True``): the input's object row and its
+check, the VO and arm DS step (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the VO
+attractor (Eq. 1), the grasp-symmetry twist removal, the whole tick in one call
+(:func:`planner_tick`), and the arm-state filter that feeds them.
 
 Conventions: quaternions (w, x, y, z); a body's 12-state is ``[p, r, v, w]`` (position [m],
 rotation chart [rad], linear velocity [m/s], angular velocity [rad/s]); an arm row of the
@@ -25,7 +26,7 @@ __all__ = [
     "FR_P", "FR_V", "FR_A", "FR_Q", "FR_W", "FR_AL",
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
-    "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
+    "object_row", "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
     "blend_orientations", "commanded_rotation", "remove_twist_rows", "limit_speeds", "command_deviation",
     "tick_attractor", "tick_step", "planner_tick",
 ]
@@ -100,7 +101,37 @@ def quat_chart(aw, ax, ay, az, bw, bx, by, bz):  # type: ignore[no-untyped-def]
     return s * ex, s * ey, s * ez
 
 
-# --------------------------------------------------------------------------- input check
+# --------------------------------------------------------------------------- input fill and check
+# An object state's fields are read-only (coreach.ObjectState) or partly fresh (a state the loop
+# propagates): one signature of read-only vectors takes both (numba passes a writable array as a
+# read-only one), so no combination of flags compiles a second specialisation at run time.
+_VECTOR = numba.types.Array(numba.float64, 1, "C", readonly=True)
+
+
+@numba.njit((_VECTOR,) * 6 + (numba.types.Array(numba.float64, 1, "C"),), cache=True)
+def object_row(
+    p: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, w: np.ndarray, alpha: np.ndarray, row: np.ndarray
+) -> bool:
+    """An object state's position [m], orientation, velocity [m/s], acceleration [m/s^2],
+    angular velocity [rad/s] and angular acceleration [rad/s^2] (float64 vectors of 3, 4, 3, 3,
+    3, 3) copied into the object row (19,) (``coreach.PlannerInput.set_object``); False, and
+    nothing written, if a length differs."""
+    if q.shape[0] != 4 or row.shape[0] != OBJ_AL + 3:
+        return False
+    for vector in (p, v, a, w, alpha):
+        if vector.shape[0] != 3:
+            return False
+    for i in range(3):
+        row[OBJ_P + i] = p[i]
+        row[OBJ_V + i] = v[i]
+        row[OBJ_A + i] = a[i]
+        row[OBJ_W + i] = w[i]
+        row[OBJ_AL + i] = alpha[i]
+    for i in range(4):
+        row[OBJ_Q + i] = q[i]
+    return True
+
+
 @numba.njit(cache=True)
 def input_fault(obj: np.ndarray, arms: np.ndarray, bound: float) -> int:
     """First fault of one tick's input, or :data:`INPUT_OK`.
