@@ -68,8 +68,8 @@ import logging
 import math
 import numbers
 from collections.abc import Sequence
-from dataclasses import dataclass
 from decimal import Decimal
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -124,8 +124,9 @@ def _resample(
     return t, p, q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-@dataclass(frozen=True, eq=False)
-class _Previous:
+class _Previous(NamedTuple):
+    """The remembered intercept: time [s], object position [m] and orientation, assignment."""
+
     t: float
     p_object: Array
     q_object: Array
@@ -236,6 +237,10 @@ class InterceptPlanner:
         self._window = np.zeros(2, dtype=np.int64)
         # The frames of a resampled search that found none within the horizon.
         self._no_frames = (np.empty(0), np.empty((0, 3)), np.empty((0, 4)))
+        # The search's previous-intercept arguments when there is none.
+        self._no_previous = (False, 0.0, self._no_point, 0)
+        self._arguments_of: InterceptConfig | None = None
+        self._arguments: tuple[tuple, tuple] = ((), ())
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -312,6 +317,8 @@ class InterceptPlanner:
         prev = self._previous
         if prev is not None and prev.t < now:
             prev = None
+        previous = (True, prev.t, prev.p_object, prev.assignment_index) if prev is not None else self._no_previous
+        rules, models = self._search_arguments()
         # The checks, rules 1-3, the fallback when nothing is feasible and the targets, in one
         # compiled call (kernels.replan_intercept).
         p_object, q_object = np.empty(3), np.empty(4)
@@ -319,13 +326,8 @@ class InterceptPlanner:
         scores, slack = np.empty(n), np.empty(n)
         code, rule_code, k, a, t_star, score, first = kernels.replan_intercept(
             now, cfg.horizon, use_window, use_window, best_effort, max(8, cfg.frames_per_pass // 2), times,
-            positions, orientations, *frames, MAX_POSITION, window, prev is not None,
-            prev.t if prev is not None else 0.0, prev.p_object if prev is not None else self._no_point,
-            prev.assignment_index if prev is not None else 0, cfg.hysteresis_distance, cfg.frames_per_pass,
-            cfg.refine, cfg.reaction_time, cfg.assignment_margin, self.p_reach_in_object, self.q_reach_in_object,
-            self._checked, p_ee, self._inv_speed, self.assignments, self._feature_weights, self._n_components,
-            self._thresholds, cfg.min_score, self._ok, self._worst, p_object, q_object, p_targets, q_targets,
-            scores, slack, *self._projections,
+            positions, orientations, *frames, MAX_POSITION, window, *previous, *rules, p_ee, *models,
+            p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
         )
         if code != kernels.PATH_OK:
             return self._rejected(p_ee, now, _PATH_PROBLEMS.get(code, _INPUT_PROBLEM))
@@ -333,11 +335,9 @@ class InterceptPlanner:
         if rule_code not in (kernels.SEARCH_EARLIEST, kernels.SEARCH_NEAREST_PREVIOUS):
             # Nothing feasible: the previous intercept, the best-scoring frame or the sample
             # nearest now (the remembered intercept is not replaced).
-            return InterceptResult(
-                status=InterceptStatus.NO_FEASIBLE_INTERCEPT, t_intercept=float(t_star), p_object_in_world=p_object,
-                q_object_in_world=q_object, p_targets_in_world=p_targets, q_targets_in_world=q_targets,
-                assignment=assignment.copy(), score=score, time_slack=slack,
-                rule="previous" if rule_code == kernels.REPLAN_PREVIOUS else "best_score",
+            return InterceptResult.from_fields(
+                InterceptStatus.NO_FEASIBLE_INTERCEPT, float(t_star), p_object, q_object, p_targets, q_targets,
+                assignment.copy(), score, slack, "previous" if rule_code == kernels.REPLAN_PREVIOUS else "best_score",
             )
         rule = "nearest_previous" if rule_code == kernels.SEARCH_NEAREST_PREVIOUS else "earliest"
         if rule_code == kernels.SEARCH_EARLIEST and cfg.lead_time > 0.0:
@@ -353,15 +353,26 @@ class InterceptPlanner:
                     self._inv_speed, self._feature_weights, self._n_components, self._thresholds,
                     p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
                 )
-        result = InterceptResult(
-            status=InterceptStatus.FEASIBLE, t_intercept=float(t_star), p_object_in_world=p_object,
-            q_object_in_world=q_object, p_targets_in_world=p_targets, q_targets_in_world=q_targets,
-            assignment=assignment.copy(), score=score, time_slack=slack, rule=rule,
+        t_star = float(t_star)
+        self._previous = _Previous(t_star, p_object.copy(), q_object.copy(), a)
+        return InterceptResult.from_fields(
+            InterceptStatus.FEASIBLE, t_star, p_object, q_object, p_targets, q_targets, assignment.copy(), score,
+            slack, rule,
         )
-        self._previous = _Previous(
-            result.t_intercept, result.p_object_in_world.copy(), result.q_object_in_world.copy(), a
-        )
-        return result
+
+    def _search_arguments(self) -> tuple[tuple, tuple]:
+        """The compiled search's arguments that change only with :attr:`config`: the rules'
+        settings with the reaching points, and the arms' models with the search's scratch."""
+        cfg = self.config
+        if self._arguments_of is not cfg:
+            self._arguments = (
+                (cfg.hysteresis_distance, cfg.frames_per_pass, cfg.refine, cfg.reaction_time, cfg.assignment_margin,
+                 self.p_reach_in_object, self.q_reach_in_object, self._checked),
+                (self._inv_speed, self.assignments, self._feature_weights, self._n_components, self._thresholds,
+                 cfg.min_score, self._ok, self._worst),
+            )
+            self._arguments_of = cfg
+        return self._arguments
 
     def _lead_frame(
         self, k: int, a: int, t: Array, p_obj: Array, q_obj: Array, p_ee: Array, now: float

@@ -55,6 +55,31 @@ class InterceptResult:
     time_slack: Array
     rule: str
 
+    @classmethod
+    def from_fields(
+        cls,
+        status: InterceptStatus,
+        t_intercept: float,
+        p_object_in_world: Array,
+        q_object_in_world: Array,
+        p_targets_in_world: Array,
+        q_targets_in_world: Array,
+        assignment: NDArray[np.int64],
+        score: float,
+        time_slack: Array,
+        rule: str,
+    ) -> InterceptResult:
+        """The result of these fields, as the constructor makes it, in one write of the instance
+        dictionary instead of the frozen dataclass's ten (the search's hot path)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(
+            status=status, t_intercept=t_intercept, p_object_in_world=p_object_in_world,
+            q_object_in_world=q_object_in_world, p_targets_in_world=p_targets_in_world,
+            q_targets_in_world=q_targets_in_world, assignment=assignment, score=score, time_slack=time_slack,
+            rule=rule,
+        )
+        return obj
+
     @property
     def feasible(self) -> bool:
         """Whether the status is FEASIBLE."""
