@@ -101,6 +101,7 @@ class MotionCapture:
         self._has_prev = False
         self._prev_t = 0.0
         self._prev_pose = np.zeros(7)
+        self._noise = np.empty(6)
         self._pending: deque[MocapSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
@@ -163,8 +164,8 @@ class MotionCapture:
         # sequence whatever the occlusions: position then orientation, one call (the same
         # numbers as two calls of three). standard_normal and random are normal(0, 1) and
         # uniform(0, 1) to the bit (numpy computes those as loc + scale x and low + range x),
-        # through cheaper calls.
-        noise = self._rng.standard_normal(6)
+        # through cheaper calls; into a kept buffer (the same numbers as a fresh array).
+        noise = self._rng.standard_normal(out=self._noise)
         if tf < self._occluded_until:
             self.frames_dropped += 1
             return
