@@ -306,3 +306,74 @@ def test_clip_step_equals_twin(fault: str) -> None:
     out = x.copy()
     assert kernels.clip_step(out, lower, upper) is finite
     assert np.array_equal(out, ref, equal_nan=True)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+@pytest.mark.parametrize("parts", ["all", "no_range", "no_acceleration"])
+def test_joint_bounds_equal_twin(seed: int, parts: str) -> None:
+    """A problem's joint bounds: the constant box, then the range and acceleration boxes as
+    range_box and acceleration_box write them, intersected by numpy (TickQP before)."""
+    rng = np.random.default_rng(seed)
+    nv = 14
+    box = rng.uniform(1e-4, 3e-4, nv)
+    box[2] = np.inf
+    qd, reach = rng.normal(size=nv) * 0.05, rng.uniform(1e-5, 1e-4, nv)
+    qd[3], reach[5] = 0.0, np.inf
+    q, q_lower, q_upper = rng.normal(size=nv) * 1e-4, -rng.uniform(1, 3, nv) * 1e-4, rng.uniform(1, 3, nv) * 1e-4
+    index = rng.permutation(nv)[:9]
+    lower_ref, upper_ref = -box, box.copy()
+    box_lower, box_upper = np.empty(nv), np.empty(nv)
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    if parts != "no_range":
+        kernels.range_box(q, index, index, q_lower, q_upper, 0.95, box_lower, box_upper)
+        np.maximum(lower_ref, box_lower, out=lower_ref)
+        np.minimum(upper_ref, box_upper, out=upper_ref)
+    if parts != "no_acceleration":
+        kernels.acceleration_box(qd, 0.002, reach, box_lower, box_upper)
+        np.maximum(lower_ref, box_lower, out=lower_ref)
+        np.minimum(upper_ref, box_upper, out=upper_ref)
+    lower, upper = np.full(nv, np.nan), np.full(nv, np.nan)
+    ranges = (index, index, q_lower, q_upper, 0.95) if parts != "no_range" else (none_i, none_i, none_f, none_f, 0.0)
+    speeds = (qd, reach) if parts != "no_acceleration" else (none_f, none_f)
+    kernels.joint_bounds(-box, box, q, *ranges, *speeds, 0.002, lower, upper)
+    assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)
+    if parts == "all":
+        assert not np.array_equal(lower, -box) and not np.array_equal(upper, box)
+
+
+@pytest.mark.parametrize("fault", ["none", "nan_p", "zero_q"])
+def test_usable_targets_equal_twin(fault: str) -> None:
+    """unit_targets, and the poses of usable targets written as mink's SE3 parameters."""
+    rng = np.random.default_rng(6)
+    p, quat = rng.normal(size=(2, 3)), rng.normal(size=(2, 4)) * 3.0
+    if fault == "nan_p":
+        p[1, 2] = np.nan
+    elif fault == "zero_q":
+        quat[1] = 0.0
+    ref_quat = quat.copy()
+    ok = kernels.unit_targets(p, ref_quat, 1e150)
+    targets = np.full((2, 7), 5.0)
+    out = quat.copy()
+    assert kernels.usable_targets(p, out, 1e150, targets) is ok
+    assert np.array_equal(out, ref_quat, equal_nan=True)
+    expected = np.concatenate([ref_quat, p], axis=1) if ok else np.full((2, 7), 5.0)
+    assert np.array_equal(targets, expected)
+
+
+@pytest.mark.parametrize("seed", RNG_SEEDS)
+def test_joint_step_speed_equals_twin(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, nj, nv = 2, 7, 16
+    lower, upper = -rng.uniform(1, 2, (n, nj)), rng.uniform(1, 2, (n, nj))
+    q = rng.uniform(lower, upper)
+    dq = rng.normal(scale=0.5, size=nv)
+    dof_adr = rng.permutation(nv)[: n * nj].reshape(n, nj)
+    qpos_adr = rng.permutation(nv + 3)[: n * nj].reshape(n, nj)
+    for scale in (1.0, 0.5):
+        q_next, qd, qpos = np.empty((n, nj)), np.empty((n, nj)), np.full(nv + 3, 5.0)
+        kernels.joint_step_speed(q, dq, dof_adr, scale, lower, upper, 0.002, q_next, qd, qpos, qpos_adr)
+        # The twin: joint_step, then MultiArmIK's (q_next - q) / dt before the kernel.
+        ref, ref_qpos = np.empty((n, nj)), np.full(nv + 3, 5.0)
+        kernels.joint_step(q, dq, dof_adr, scale, lower, upper, ref, ref_qpos, qpos_adr)
+        assert np.array_equal(q_next, ref) and np.array_equal(qpos, ref_qpos)
+        assert np.array_equal(qd, (ref - q) / 0.002)

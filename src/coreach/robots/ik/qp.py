@@ -73,14 +73,15 @@ _NO_VALUES = np.zeros(0)
 
 class _Plan(NamedTuple):
     """How :meth:`TickQP.solve` handles a list of limits (kept per list): the list (a copy, to
-    recognise it), its constant limits, whose box and rows are kept per ``dt`` in ``boxes``; the
-    first RangeLimit's and AccelerationLimit's boxes, intersected with the constant box in one
-    compiled call (``range_args``: its qpos and dof indices, ranges and gain, or empty ones); and
-    every other limit with its kind, in order."""
+    recognise it), its constant limits, whose box and rows are kept per ``dt`` in ``boxes`` (with
+    the acceleration limit's reach ``a_max dt^2`` at that ``dt``); the first RangeLimit's and
+    AccelerationLimit's boxes, intersected with the constant box in one compiled call
+    (``range_args``: its qpos and dof indices, ranges and gain, or empty ones); and every other
+    limit with its kind, in order."""
 
     limits: list[mink.Limit]
     constant: list[mink.Limit]
-    boxes: dict[float, tuple[Array, Array, Array, Array]]
+    boxes: dict[float, tuple[Array, Array, Array, Array, Array]]
     range_args: tuple
     acceleration_limit: AccelerationLimit | None
     others: list[tuple[str, mink.Limit]]
@@ -236,6 +237,11 @@ class TickQP:
         self.upper = self._bupper[:nv]
         self.lower = self._blower[:nv]
         self._capacity = rows
+        # daqp's arguments with the first m general rows, for each m.
+        self._views = [
+            (self._A[:m], self._bupper[: nv + m], self._blower[: nv + m], self._sense[: nv + m])
+            for m in range(rows + 1)
+        ]
 
     def _grow(self, rows: int) -> tuple[Array, Array]:
         """The stacked residual buffers ``(W (rows, nv), e (rows,))`` or larger, the rows written
@@ -403,9 +409,9 @@ class TickQP:
 
     def _constant_box(
         self, plan: _Plan, configuration: mink.Configuration, dt: float
-    ) -> tuple[Array, Array, Array, Array]:
-        """``(lower, upper, G, h)`` of the plan's constant limits at ``dt``: their box and
-        their other rows, kept for the last few ``dt``."""
+    ) -> tuple[Array, Array, Array, Array, Array]:
+        """``(lower, upper, G, h, reach)`` of the plan's constant limits at ``dt``: their box
+        and their other rows, and the acceleration limit's reach, kept for the last few ``dt``."""
         lower, upper = np.full(self.nv, -INF), np.full(self.nv, INF)
         G_rows, h_rows = [self._no_rows], [np.zeros(0)]
         for limit in plan.constant:
@@ -414,7 +420,9 @@ class TickQP:
             np.minimum(upper, up, out=upper)
             G_rows.append(G)
             h_rows.append(h)
-        entry = (lower, upper, np.concatenate(G_rows), np.concatenate(h_rows))
+        accel = plan.acceleration_limit
+        reach = accel.reach(dt).copy() if accel is not None else _NO_VALUES
+        entry = (lower, upper, np.concatenate(G_rows), np.concatenate(h_rows), reach)
         if len(plan.boxes) >= _CONSTANT_STEPS:
             plan.boxes.clear()
         plan.boxes[dt] = entry
@@ -469,18 +477,21 @@ class TickQP:
         daqp meets its constraints to its primal tolerance (1e-6): the step is then clipped into
         the bounds, which it meets exactly.
         """
-        plan = self._limit_plan(limits)
+        plan = self._limit_plans.get(id(limits))
+        # A list's id may be reused by another list once it is gone: the plan is checked.
+        if plan is None or plan.limits != limits:
+            plan = self._limit_plan(limits)
         box = plan.boxes.get(dt)
         if box is None:
             box = self._constant_box(plan, configuration, dt)
-        box_lower, box_upper, G, h = box
+        box_lower, box_upper, G, h, reach = box
         accel = plan.acceleration_limit
         qd = accel.reference if accel is not None else None
         # The joint bounds: the constant box, the joint range and acceleration boxes.
         kernels.joint_bounds(
             box_lower, box_upper, configuration.data.qpos, *plan.range_args,
-            _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else accel.reach(dt),  # type: ignore[union-attr]
-            dt, self.lower, self.upper,
+            _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else reach, dt,
+            self.lower, self.upper,
         )
         # The general rows go to the rows of _A and their bounds after the joints' in _bupper
         # (which may grow: lower and upper are looked up anew).
@@ -503,7 +514,14 @@ class TickQP:
                     m = self._add_rows(constraint.G, constraint.h, m)
                 else:
                     m = self._add_bounds(limit, constraint.G, constraint.h, m)
-        return self._solve_daqp(m)
+        # daqp on the objective, the joint bounds and the first m general rows.
+        A, bupper, blower, sense = self._views[m]
+        x, _, exitflag, _ = daqp.solve(self.H, self.c, A, bupper, blower, sense)
+        self.exitflag = int(exitflag)
+        if exitflag <= 0:
+            return None
+        # Into the bounds, which daqp meets to its tolerance only.
+        return x if kernels.clip_step(x, self.lower, self.upper) else None
 
     def _add_rows(self, G: Array, h: Array, m: int) -> int:
         """General rows ``G dq <= h`` after the ``m`` written so far; returns the new count."""
@@ -530,16 +548,3 @@ class TickQP:
         for G_rows, h_rows in rows:
             m = self._add_rows(G_rows, h_rows, m)
         return m
-
-    def _solve_daqp(self, m: int) -> Array | None:
-        """daqp on the objective, the joint bounds and the first ``m`` general rows."""
-        nv = self.nv
-        x, _, exitflag, _ = daqp.solve(
-            self.H, self.c, self._A[:m], self._bupper[: nv + m], self._blower[: nv + m],
-            self._sense[: nv + m],
-        )
-        self.exitflag = int(exitflag)
-        if exitflag <= 0:
-            return None
-        # Into the bounds, which daqp meets to its tolerance only.
-        return x if kernels.clip_step(x, self.lower, self.upper) else None
