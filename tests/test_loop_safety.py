@@ -202,3 +202,20 @@ def test_with_an_acceleration_bound_every_command_is_still_safe_and_within_the_b
 def test_a_bad_acceleration_bound_is_refused_naming_it(bad):
     with pytest.raises(ConfigurationError, match="max_acceleration"):
         CommandGuard(LIMITS, DT, max_acceleration=bad)
+
+
+def test_the_step_bound_follows_the_time_each_step_covers():
+    """A late step covering two periods may move twice as far; the next step on time is
+    bounded by one period again (and a third by two again)."""
+    guard = CommandGuard(LIMITS, DT)
+    q0 = 0.5 * (LIMITS.lower + LIMITS.upper)
+    guard.check(q0, None, None, q0)
+    one = LIMITS.speed * DT
+    q = q0.copy()
+    for dt in (2 * DT, None, 2 * DT, 2 * DT, DT):
+        before = guard.counters.step_clipped
+        target = q + 1.5 * one
+        q, _, _ = guard.check(target, None, None, q0, dt=dt)
+        h = DT if dt is None else dt
+        np.testing.assert_allclose(q - (target - 1.5 * one), np.minimum(1.5 * one, LIMITS.speed * h), rtol=1e-12)
+        assert guard.counters.step_clipped - before == (0 if h == 2 * DT else 1)

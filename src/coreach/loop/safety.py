@@ -167,6 +167,9 @@ class CommandGuard:
             if not np.all(np.isfinite(accel)) or not np.all(accel > 0.0):
                 raise ConfigurationError("max_acceleration", max_acceleration, "positive accelerations [rad/s^2]")
             self._accel = accel
+        # _step_bounds' last step time [s] and its bounds.
+        self._bounds_dt = self.dt
+        self._bounds = (self._step, self._step_tol)
         self._q_last: Array | None = None
         self._qd_last: Array | None = None
         # The reference of the step check: the last tracking set-point, None after a hold.
@@ -217,7 +220,7 @@ class CommandGuard:
         c = self.counters
         c.checked += 1
         shape = self._lower.shape
-        step_max, step_tol = (self._step, self._step_tol) if dt is None else (self._speed * dt, self._speed * dt * (1.0 + 1e-9))
+        step_max, step_tol = (self._step, self._step_tol) if dt is None else self._step_bounds(dt)
         q_arr = np.asarray(q, dtype=np.float64)
         qd_arr = np.zeros(shape) if qd is None else np.asarray(qd, dtype=np.float64)
         step_ref = None
@@ -269,6 +272,14 @@ class CommandGuard:
         self._q_last, self._qd_last = q_out, qd_out
         self._track_ref = q_out if track else None
         return q_out, qd_out, qdd
+
+    def _step_bounds(self, dt: float) -> tuple[Array, Array]:
+        """The step bound ``speed * dt`` [rad] for a step of ``dt`` [s] and its tolerance, kept
+        for the last ``dt`` (a late loop's steps cover a few whole periods: they repeat)."""
+        if dt != self._bounds_dt:
+            self._bounds_dt = dt
+            self._bounds = (self._speed * dt, self._speed * dt * (1.0 + 1e-9))
+        return self._bounds
 
     def _bound_acceleration(self, q: Array, qd: Array, step_ref: Array | None, h: float) -> tuple[Array, Array]:
         """``q`` and ``qd`` brought into the speed band ``qd_last +- max_acceleration h`` (the
