@@ -456,3 +456,19 @@ def test_estimate_into_refuses_an_output_of_another_shape_and_reports_a_nan():
     p_nan = p.copy()
     p_nan[1, 0] = np.nan
     assert math.isnan(est.estimate_into(p_nan, q, v, w, DT, *outs, (p, q, DT)))
+
+
+def test_estimate_into_takes_other_array_types_as_the_call_does():
+    """Lists and float32 measurements and commands (which the compiled call refuses) give the
+    estimate of their float64 values."""
+    outs = [tuple(np.empty(s) for s in ((2, 3), (2, 4), (2, 3), (2, 3))) for _ in range(2)]
+    ests = LagAwareArmState(0.004, 0.05, online=True), LagAwareArmState(0.004, 0.05, online=True)
+    command = [None, None]
+    for k in range(20):
+        p, q, v, w = _servo(k * DT, 0.004)
+        q32 = q.astype(np.float32)
+        plain = ests[0].estimate_into(p, q32.astype(np.float64), v, w, DT, *outs[0], command[0])
+        other = ests[1].estimate_into(p.tolist(), q32, v, w.tolist(), DT, *outs[1], command[1])
+        assert plain == other and all(np.array_equal(a, b) for a, b in zip(*outs))
+        p_c, q_c = _pose((k + 1) * DT)
+        command = [(p_c, q_c, DT), (p_c.tolist(), q_c.tolist(), DT)]

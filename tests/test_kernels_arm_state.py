@@ -1,5 +1,7 @@
 """coreach.kernels.arm_state against its pure-numpy twins (equal to round-off)."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -330,7 +332,9 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
     e = lagged_command_ref(*ring, t - 0.0031)
     m = [e[0] + rng.normal(scale=1e-4, size=(n, 3)), e[1], rng.normal(size=(n, 3)), rng.normal(size=(n, 3))]
     fit = np.array([0.0031, 0.004, 0.5, 0.03])
-    want, want_fit = lag_aware_tick_ref(*ring, t, dt, m, 0.02, fit, True, 0.998, 0.2, 1e-4, 1e-6)
+    # The kernel's constants from the estimator's settings: a = dt / time_constant, the
+    # forgetting factor exp(-dt / window), the squares of min_speed and gate.
+    want, want_fit = lag_aware_tick_ref(*ring, t, dt, m, dt / 0.1, fit, True, math.exp(-dt / 1.0), 0.2, 1e-2**2, 1e-3**2)
     for nan in (False, True):
         if nan:
             m[0] = m[0].copy()
@@ -341,8 +345,8 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
         rows = np.full((n, 16), -7.0)
         outs = (rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
         s, c, deviation = kernels.lag_aware_step(
-            *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.02, fit_k, True, 0.998, 0.2,
-            1e-4, 1e-6, *state, *outs,
+            *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit_k, True, 0.2,
+            1e-2, 1e-3, *state, *outs,
         )
         assert c == (len(entries) if record else count)
         for k in range(4):
@@ -356,3 +360,18 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
         assert _same_rotation(state[1], want[1])
         assert np.allclose(fit_k, want_fit, atol=1e-15, rtol=1e-12)
         assert deviation == np.abs(state[0] - m[0]).max()
+    # An output of another shape: nothing recorded or written, count -1.
+    ring_k = [a.copy() for a in (times, P, Q, V, W)]
+    bad = (np.full((n + 1, 3), -7.0), *outs[1:])
+    s, c, _ = kernels.lag_aware_step(
+        *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit.copy(), True, 0.2,
+        1e-2, 1e-3, p_last.copy(), q_last.copy(), np.empty((n, 3)), np.empty((n, 3)), *bad,
+    )
+    assert (s, c) == (start, -1) and np.all(bad[0] == -7.0)
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(ring_k, (times, P, Q, V, W)))
+    with pytest.raises(TypeError):  # other dtypes: refused, not compiled (the caller converts)
+        kernels.lag_aware_step(
+            *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1,
+            1.0, fit.copy(), True, 0.2, 1e-2, 1e-3, p_last.copy(), q_last.copy(), np.empty((n, 3)), np.empty((n, 3)),
+            *outs,
+        )

@@ -337,40 +337,35 @@ class LagAwareArmState(ArmStateEstimator):
     ) -> float:
         """:meth:`ArmStateEstimator.estimate_into`: the record of ``command``, the estimate, its
         copy into the outputs and its deviation from ``p_meas`` in one compiled call
-        (:func:`coreach.kernels.lag_aware_step`)."""
-        p_m = np.ascontiguousarray(p_meas, dtype=np.float64)
-        q_m = np.ascontiguousarray(q_meas, dtype=np.float64)
-        v_m = np.ascontiguousarray(v_meas, dtype=np.float64)
-        w_m = np.ascontiguousarray(w_meas, dtype=np.float64)
+        (:func:`coreach.kernels.lag_aware_step`) for float64 arrays; anything else as the
+        general form (converted, checked)."""
         x_p, x_q = self._x_p, self._x_q
-        if (
-            self._t is None or x_p is None or x_q is None or p_m.shape != x_p.shape or p_m.shape != p_out.shape
-            or q_m.shape != q_out.shape or v_m.shape != v_out.shape or w_m.shape != w_out.shape
-        ):
-            # The first tick (the measurement itself), arms of another count or the wrong
-            # outputs: the general form (the check, then the call).
-            return super().estimate_into(p_meas, q_meas, v_meas, w_meas, dt, p_out, q_out, v_out, w_out, command)
-        record = command is not None
-        if record:
-            if self._count == self._times.shape[0]:
-                self._make_room(x_p.shape[0])
-            p_cmd = np.ascontiguousarray(command[0], dtype=np.float64)
-            q_cmd = np.ascontiguousarray(command[1], dtype=np.float64)
-            dt_cmd = command[2]
-            t_target = self._t + dt_cmd
-        else:
-            p_cmd, q_cmd, dt_cmd, t_target = x_p, x_q, dt, self._t
-        self._t += dt
-        a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
-        forget = math.exp(-dt / self.window_s) if self.online else 1.0
-        v, w = self._rates
-        self._start, self._count, deviation = kernels.lag_aware_step(
-            self._times, self._P, self._Q, self._V, self._W, self._start, self._count,
-            record, t_target, p_cmd, q_cmd, dt_cmd,
-            self._t, dt, p_m, q_m, v_m, w_m, a, self._fit, self.online, forget, self.max_lag_s, self.min_speed**2, self.gate_m**2,
-            x_p, x_q, v, w, p_out, q_out, v_out, w_out,
-        )
-        return deviation
+        if self._t is not None and x_p is not None and x_q is not None:
+            record = command is not None
+            if record:
+                if self._count == self._times.shape[0]:
+                    self._make_room(x_p.shape[0])
+                p_cmd, q_cmd, dt_cmd = command
+                t_target = self._t + dt_cmd
+            else:
+                p_cmd, q_cmd, dt_cmd, t_target = x_p, x_q, dt, self._t
+            t = self._t + dt
+            v, w = self._rates
+            try:
+                start, count, deviation = kernels.lag_aware_step(
+                    self._times, self._P, self._Q, self._V, self._W, self._start, self._count,
+                    record, t_target, p_cmd, q_cmd, dt_cmd, t, dt, p_meas, q_meas, v_meas, w_meas,
+                    self.time_constant, self.window_s, self._fit, self.online, self.max_lag_s, self.min_speed,
+                    self.gate_m, x_p, x_q, v, w, p_out, q_out, v_out, w_out,
+                )
+            except TypeError:  # not float64 arrays: the general form converts them
+                count = -1
+            if count >= 0:
+                self._t, self._start, self._count = t, start, count
+                return deviation
+        # The first tick (the measurement itself), other types, arms of another count or the
+        # wrong outputs: the general form (the check, then the call).
+        return super().estimate_into(p_meas, q_meas, v_meas, w_meas, dt, p_out, q_out, v_out, w_out, command)
 
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
         """Record the pose the arms were commanded to reach one ``dt`` [s] from the last call

@@ -362,11 +362,31 @@ def record_command(
 
 
 @numba.njit(cache=True)
+def _rows(arr: np.ndarray, n: int, size: int) -> bool:
+    """Whether ``arr`` is shaped (n, size)."""
+    return arr.shape[0] == n and arr.shape[1] == size
+
+
+# lag_aware_step's types, fixed: another dtype or layout raises TypeError (the caller converts)
+# instead of compiling at run time; read-only measurements and commands pass as well.
+_F8 = numba.float64
+_RING1, _RING3 = numba.types.Array(_F8, 1, "C"), numba.types.Array(_F8, 3, "C")
+_IN2, _STATE2, _OUT2 = numba.types.Array(_F8, 2, "C", readonly=True), numba.types.Array(_F8, 2, "C"), numba.types.Array(_F8, 2, "A")
+_STEP_SIGNATURE = (
+    (_RING1,) + (_RING3,) * 4 + (numba.int64,) * 2
+    + (numba.boolean, _F8, _IN2, _IN2, _F8)
+    + (_F8, _F8) + (_IN2,) * 4
+    + (_F8, _F8, _RING1, numba.boolean, _F8, _F8, _F8)
+    + (_STATE2,) * 4 + (_OUT2,) * 4
+)
+
+
+@numba.njit(_STEP_SIGNATURE, cache=True)
 def lag_aware_step(
     times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray, start: int, count: int,
     record: bool, t_target: float, p_cmd: np.ndarray, q_cmd: np.ndarray, dt_cmd: float,
     t: float, dt: float, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
-    a: float, fit: np.ndarray, online: bool, forget: float, max_lag: float, min_speed2: float, gate2: float,
+    time_constant: float, window: float, fit: np.ndarray, online: bool, max_lag: float, min_speed: float, gate: float,
     p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray,
     p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
 ):  # type: ignore[no-untyped-def]
@@ -374,21 +394,32 @@ def lag_aware_step(
     when ``record``, the last command sent (:func:`record_command`: ``p_cmd``, ``q_cmd`` to be
     reached at ``t_target`` [s], ``dt_cmd`` [s] after the state ``p``, ``q``; kept ``max_lag``
     [s]; the ring has room); then the state at ``t`` [s] (:func:`lag_aware_tick` into ``p, q,
-    v, w``, ``p`` and ``q`` kept by the caller), copied into ``p_out, q_out, v_out, w_out`` (any
-    layout, e.g. the planner input's columns).
+    v, w``, ``p`` and ``q`` kept by the caller, with the fraction ``a = min(dt / time_constant,
+    1)`` (1 without a time constant), the forgetting factor ``exp(-dt / window)`` when
+    ``online``, and the squares of ``min_speed`` [m/s] and ``gate`` [m]), copied into ``p_out,
+    q_out, v_out, w_out`` (any layout, e.g. the planner input's columns).
 
     Returns:
         ``(start, count, deviation)``: the ring's new bounds and the largest distance on any
-        axis [m] of the state's positions from the measured ones (NaN if any is NaN).
+        axis [m] of the state's positions from the measured ones (NaN if any is NaN); ``count``
+        -1, and nothing written, when an array's shape does not fit the state's.
     """
+    n = p.shape[0]
+    fits = P.shape[1] == n and _rows(q, n, 4) and _rows(v, n, 3) and _rows(w, n, 3)
+    fits = fits and _rows(p_m, n, 3) and _rows(q_m, n, 4) and _rows(v_m, n, 3) and _rows(w_m, n, 3)
+    fits = fits and _rows(p_out, n, 3) and _rows(q_out, n, 4) and _rows(v_out, n, 3) and _rows(w_out, n, 3)
+    if not fits or (record and not (_rows(p_cmd, n, 3) and _rows(q_cmd, n, 4))):
+        return start, -1, 0.0
     if record:
         start, count = record_command(times, P, Q, V, W, start, count, t_target, p_cmd, q_cmd, p, q, dt_cmd, max_lag)
+    a = 1.0 if time_constant == 0.0 else min(dt / time_constant, 1.0)
+    forget = math.exp(-dt / window) if online else 1.0
     lag_aware_tick(
-        times, P, Q, V, W, start, count, t, dt, p_m, q_m, v_m, w_m, a, fit, online, forget, max_lag, min_speed2,
-        gate2, p, q, v, w,
+        times, P, Q, V, W, start, count, t, dt, p_m, q_m, v_m, w_m, a, fit, online, forget, max_lag,
+        min_speed * min_speed, gate * gate, p, q, v, w,
     )
     deviation = 0.0
-    for j in range(p.shape[0]):
+    for j in range(n):
         for c in range(3):
             p_out[j, c] = p[j, c]
             v_out[j, c] = v[j, c]
@@ -420,9 +451,3 @@ def warm_up() -> None:
     lag_aware_tick(times, P, Q, V, W, 0, cap, 1.5, 0.002, p, q, v, w, 0.5, fit, True, 0.998, 0.2, 0.0025, 2.5e-5,
                    np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)))
     record_command(times, P, Q, V, W, 0, cap - 1, 4.0, p, q, p, q, 0.002, 0.2)
-    # The outputs as the planner input's columns (coreach.PlannerInput: 16 numbers an arm).
-    rows = np.zeros((n, 16))
-    for record in (False, True):
-        lag_aware_step(times, P, Q, V, W, 0, cap - 1, record, 4.0, p, q, 0.002, 4.0, 0.002, p, q, v, w, 0.5, fit,
-                       True, 0.998, 0.2, 0.0025, 2.5e-5, np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)),
-                       np.empty((n, 3)), rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
