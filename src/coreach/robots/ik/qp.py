@@ -24,9 +24,19 @@ a 500 Hz loop the handling costs more than the solve (daqp takes about 10 us):
 * a :class:`~coreach.robots.ik.limits.BoxLimit` hands its box over as it is, a limit declared
   constant (the speed box, ``-v_max dt <= dq <= v_max dt``) is computed once per ``dt``, and the
   collision rows, declared general, are passed without looking for bounds among them;
+* the joint bounds of a problem, its constant limits' box (kept per ``dt``) intersected with
+  the box of its :class:`~coreach.robots.ik.limits.RangeLimit` and of its
+  :class:`~coreach.robots.ik.limits.AccelerationLimit` (from their public attributes), are one
+  compiled call (:func:`coreach.kernels.joint_bounds`); a general limit with a
+  ``write_qp_inequalities`` method (:class:`~coreach.robots.ik.limits.ClearanceLimit`) writes
+  its rows straight into the QP's kept buffers;
 * daqp is called directly (``daqp.solve``), without qpsolvers' per-call conversion, on bound
   vectors kept from tick to tick (the joint bounds are written in place, the general rows'
-  bounds after them).
+  bounds after them), and the step is clipped into the bounds and checked in one compiled call.
+
+:class:`~coreach.robots.ik.tasks.ArmTasks` builds the same objective as :meth:`TickQP.set_objective`
+in one compiled call (:meth:`~coreach.robots.ik.tasks.ArmTasks.write_objective`), which
+:class:`~coreach.robots.ik.solve.MultiArmIK` uses when it can.
 
 The problem is the same, so its solution is the one ``mink.solve_ik`` returns, to the solver's
 tolerance (``tests/test_ik_qp.py``, ``tests/test_ik_solve.py``).

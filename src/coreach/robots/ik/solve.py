@@ -13,7 +13,8 @@ objects), so the problem size is the number of arm joints whatever the simulatio
   see :mod:`.limits` for why not mink's ``CollisionAvoidanceLimit``).
 
 The QP is the one ``mink.solve_ik`` would solve with these tasks and limits, assembled by
-:class:`.TickQP` (objective once per tick, single-joint rows as daqp's bounds). When it is
+:class:`.TickQP` (objective once per tick in one compiled call, :meth:`.ArmTasks.write_objective`;
+single-joint rows as daqp's bounds, intersected in one compiled call). When it is
 infeasible the limits are relaxed step by step (:func:`.relaxation_ladder`); the arms are held
 only if none of the relaxed problems can be solved.
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Iterator
 
 import mink
 import numpy as np
@@ -37,7 +39,7 @@ from coreach.robots.kinematics import address_block
 from coreach.robots.mjcf import collision_geom_names
 
 from .config import IKConfig, IKMode
-from .ladder import RANGE_GAIN, RangeSlack, relaxation_ladder
+from .ladder import RANGE_GAIN, RangeSlack, Rung, relaxation_ladder
 from .limits import AccelerationLimit, ClearanceLimit, RangeLimit
 from .qp import TickQP
 from .result import IKResult, IKStatus
@@ -410,8 +412,7 @@ class MultiArmIK:
             )
         self._set_objective()
         iterations = 0
-        ladder = self._ladders[qd_prev is not None, not self._ranges_are_slack(q, dt)]
-        for limits, push, status in ladder:
+        for limits, push, status in self._rungs(q, qd_prev is not None, dt):
             if self.collision_limit is not None:
                 self.collision_limit.push = push
             iterations += 1
@@ -428,6 +429,20 @@ class MultiArmIK:
             return q_next, qd, status, iterations
         self.n_held += 1
         return None, None, IKStatus.HELD, iterations
+
+    def _rungs(self, q: Array, accelerate: bool, dt: float) -> Iterator[Rung]:
+        """The problems of the relaxation ladder, with or without an acceleration reference.
+
+        The first is taken with the joint range limits: they cost nothing in its bounds
+        (TickQP intersects every box in one compiled call), and when they are slack
+        (:class:`.RangeSlack`) they change none of its bounds, so it is the problem without
+        them. Only when it has no solution does the slack test pick the rest of the ladder.
+        """
+        ladder = self._ladders[accelerate, True]
+        yield ladder[0]
+        if self._ranges_are_slack(q, dt):
+            ladder = self._ladders[accelerate, False]
+        yield from ladder[1:]
 
     def _full_dof(self, qd: Array) -> Array:
         """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints)."""
