@@ -188,8 +188,7 @@ class EstimationStage:
         else:
             s0 = self._state
             # Fresh arrays each tick (a caller may keep the state), filled in one compiled pass.
-            buf = np.empty(10)
-            p, q, v = buf[0:3], buf[3:7], buf[7:10]
+            p, q, v = np.empty(3), np.empty(4), np.empty(3)
             kernels.propagate_object_state(
                 s0.position, s0.orientation, s0.velocity, s0.acceleration, s0.angular_velocity, t - s0.time, p, q, v
             )

@@ -291,24 +291,27 @@ class TrackFits:
                 self._fit = None
                 self._at = n_accepted
             else:
-                fit_from = self.ballistic_start()
+                # The drag-free fit takes no let-go (B5): its start is the free flight's.
+                fit_from = self.flight_only_start()
         spin_from = math.nan
         if roll and self._spin_at != n_accepted:
             spin_from = self._spin_start(model)
         return fit_from, spin_from
 
     def _refitted(self, flags: int, fit_from: float, spin_from: float, n_accepted: int) -> None:
-        """Record the refits a compiled state query made (``flags``: its ``FIT_*`` flags)."""
+        """Record the refits a compiled state query made (``flags``: its ``FIT_*`` flags); a
+        refit's reference is the newest sample's time."""
+        t_last = self._buffer.last_time()
         if fit_from == fit_from:
             # A refit was asked for (fit_from not NaN).
             if flags & kernels.track_query.FIT_COMPUTED:
-                self._t_ref, self._has = self._buffer.last_time(), True
+                self._t_ref, self._has = t_last, True
             else:
-                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", self._buffer.last_time())
+                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
             self._fit = None
             self._at = n_accepted
         if spin_from == spin_from:
-            self._spin_t_ref = self._buffer.last_time()
+            self._spin_t_ref = t_last
             self._spin = None
             self._spin_at = n_accepted
 
