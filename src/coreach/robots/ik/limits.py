@@ -182,22 +182,20 @@ class ClearanceLimit(mink.Limit):
     def distances(self, data: mujoco.MjData, pairs: NDArray[np.int64]) -> Array:
         """Distances [m] of the pairs ``pairs`` (indices into ``geom_id_pairs``), capped at the
         detection distance."""
-        model, fromto, dmax = self.model, self._fromto[0], self.detection_distance
+        # No witness segment asked for (None): the same distance, a third cheaper.
+        model, geoms, dmax = self.model, self._pair_geoms, self.detection_distance
         return np.array(
-            [
-                mujoco.mj_geomDistance(model, data, *self._pair_list[k][:2], dmax, fromto)
-                for k in pairs.tolist()
-            ]
+            [mujoco.mj_geomDistance(model, data, *geoms[k], dmax, None) for k in pairs.tolist()]
         )
 
     def clear_of(self, data: mujoco.MjData, pairs: NDArray[np.int64], floor: Array) -> bool:
         """Whether every pair ``pairs[k]`` (indices into ``geom_id_pairs``) is at least
         ``floor[k]`` [m] apart: ``(distances(data, pairs) >= floor).all()``, stopping at the
         first pair that is not."""
-        model, fromto, dmax = self.model, self._fromto[0], self.detection_distance
+        model, geoms, dmax = self.model, self._pair_geoms, self.detection_distance
         for k, limit in zip(pairs.tolist(), floor.tolist()):
-            g1, g2 = self._pair_list[k][:2]
-            if not mujoco.mj_geomDistance(model, data, g1, g2, dmax, fromto) >= limit:
+            g1, g2 = geoms[k]
+            if not mujoco.mj_geomDistance(model, data, g1, g2, dmax, None) >= limit:
                 return False
         return True
 
