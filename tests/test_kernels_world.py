@@ -94,3 +94,18 @@ def test_mocap_frame_equals_the_scalar_frame_bit_for_bit(seed: int) -> None:
             p_ref, q_ref = _frame_twin(pose0, pose1, k / 40, blend, noise, 0.001, s_q)
             np.testing.assert_array_equal(p, p_ref)
             np.testing.assert_array_equal(q, q_ref)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pair_bounds_equal_the_bounding_sphere_bounds_in_numpy(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    xpos = rng.normal(size=(12, 3))
+    g1, g2 = rng.integers(0, 12, size=30), rng.integers(0, 12, size=30)
+    rsum = rng.uniform(0.0, 0.3, size=30)
+    out = np.full(30, np.nan)
+    smallest = kernels.pair_bounds(xpos, g1, g2, rsum, out)
+    diff = xpos[g1] - xpos[g2]
+    ref = np.sqrt(np.einsum("ij,ij->i", diff, diff)) - rsum
+    np.testing.assert_allclose(out, ref, rtol=1e-14, atol=1e-15)
+    assert smallest == out.min()
+    assert kernels.pair_bounds(xpos, g1[:0], g2[:0], rsum[:0], out[:0]) == np.inf

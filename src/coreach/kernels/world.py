@@ -3,7 +3,8 @@
 quadratic air drag; the motion capture's frame (:class:`coreach.sim.mocap.MotionCapture`: the
 pose at the frame time between two physics steps, with the sensor's noise); and the
 simulation's per-tick log row (:class:`coreach.sim.log.RunLog`), gathered from the world's state
-in one pass.
+in one pass; the bounding-sphere bounds of the cell's arm-to-arm distance (the run's monitor,
+:meth:`coreach.robots.Cell.min_arm_distance`).
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). Each kernel has a pure-numpy twin in
@@ -18,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["log_row", "mocap_frame", "rod_drag"]
+__all__ = ["log_row", "mocap_frame", "pair_bounds", "rod_drag"]
 
 
 @numba.njit(cache=True)
@@ -158,6 +159,25 @@ def log_row(
         k += 2 * n_joints
 
 
+@numba.njit(cache=True)
+def pair_bounds(
+    geom_xpos: np.ndarray, geoms1: np.ndarray, geoms2: np.ndarray, radius_sums: np.ndarray, out: np.ndarray
+) -> float:
+    """Lower bounds [m] on the distances of the geom pairs ``(geoms1[k], geoms2[k])``: their
+    centres' distance (``geom_xpos`` (n_geoms, 3) [m]) minus their bounding radii
+    ``radius_sums[k]`` [m], into ``out`` (n_pairs,); returns the smallest (inf without pairs)."""
+    smallest = math.inf
+    for k in range(geoms1.shape[0]):
+        a, b = geoms1[k], geoms2[k]
+        dx = geom_xpos[a, 0] - geom_xpos[b, 0]
+        dy = geom_xpos[a, 1] - geom_xpos[b, 1]
+        dz = geom_xpos[a, 2] - geom_xpos[b, 2]
+        out[k] = math.sqrt(dx * dx + dy * dy + dz * dz) - radius_sums[k]
+        if out[k] < smallest:
+            smallest = out[k]
+    return smallest
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
@@ -172,6 +192,7 @@ def warm_up() -> None:
     pose = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     mocap_frame(pose, pose, 0.5, True, np.zeros(6), 0.001, 0.005, np.empty(3), np.empty(4))
     ids = np.zeros(2, dtype=np.int64)
+    pair_bounds(np.zeros((4, 3)), ids, ids, np.zeros(2), np.empty(2))
     for vo in vos:
         for virtual in virtuals:
             log_row(

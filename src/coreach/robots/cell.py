@@ -213,9 +213,10 @@ class Cell:
         self._ee_site_roots = model.body_rootid[self._ee_site_bodies].astype(np.int64)
         # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
         pairs = np.array(self._arm_pairs, dtype=np.int64).reshape(-1, 2)
-        self._pair_g1 = pairs[:, 0]
-        self._pair_g2 = pairs[:, 1]
+        self._pair_g1 = np.ascontiguousarray(pairs[:, 0])
+        self._pair_g2 = np.ascontiguousarray(pairs[:, 1])
         self._pair_rsum = model.geom_rbound[self._pair_g1] + model.geom_rbound[self._pair_g2]
+        self._pair_bound = np.empty(len(self._pair_g1))
         self._geom_owner = self._arm_body_owner[model.geom_bodyid]
         # Finger servos of every arm that has a hand, with the arm each belongs to.
         servos = [
@@ -466,10 +467,8 @@ class Cell:
         # bound first, and the rest skipped once that bound exceeds the best distance found
         # (with 1 um to spare for the distance routine's tolerance). Same result as measuring
         # every pair.
-        xpos = data.geom_xpos
-        diff = xpos.take(self._pair_g1, axis=0) - xpos.take(self._pair_g2, axis=0)
-        bound = np.sqrt(np.einsum("ij,ij->i", diff, diff)) - self._pair_rsum
-        if bound.min() > best + 1e-6:
+        bound = self._pair_bound
+        if kernels.pair_bounds(data.geom_xpos, self._pair_g1, self._pair_g2, self._pair_rsum, bound) > best + 1e-6:
             return float(best)
         order = np.argsort(bound)
         model, fromto = self.model, self._fromto
