@@ -387,3 +387,20 @@ def test_the_compiled_flight_test_fit_equals_the_batch_fit_on_any_window(seed: i
     ref_a, ref_sigma = fit_acceleration(t, p)
     np.testing.assert_allclose(out[:3] + G, ref_a, rtol=1e-5, atol=1e-4)
     assert out[3] == pytest.approx(ref_sigma, rel=1e-4)
+
+
+@pytest.mark.parametrize("t_from_k", [0, 17, 40, 59])
+def test_the_flight_test_window_equals_the_search_then_the_fit(t_from_k: int) -> None:
+    """flight_test_window: bit for bit numpy's searchsorted of the window's start, then
+    quadratic_from_sums from there about the newest sample (singular: out untouched)."""
+    t, p, q = _stream(9, 60)
+    origin = float(t[0])
+    times, _, _, _, prefix, _, _ = _fill(t, p, q, origin)
+    for t_from in (float(t[t_from_k]), float(t[t_from_k]) - 1e-6):
+        i = int(np.searchsorted(times[:60], t_from, side="left"))
+        ref = np.full(4, 7.0)
+        ok = tk.quadratic_from_sums(prefix, i, 60, float(times[59]) - origin, ref)
+        got = np.full(4, 7.0)
+        assert tk.flight_test_window(prefix, times, 0, 60, origin, t_from, got) == (i, float(times[i]), ok)
+        np.testing.assert_array_equal(got, ref)
+    assert not ok if t_from_k == 59 else ok

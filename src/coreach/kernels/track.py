@@ -12,6 +12,7 @@ are :mod:`coreach.kernels.track_query`):
   the gate's fit (B2), the carried filter (C1) or the last two samples;
 - :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
 - :func:`quadratic_from_sums`: the flight test's free quadratic of a window from its sums;
+  :func:`flight_test_window`: the window of a flight test and its quadratic in one call;
 - :func:`screen_sample`: the numeric tests of the measurement gate
   (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
   sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python;
@@ -35,6 +36,7 @@ __all__ = [
     "append_sample", "gate_prediction", "carried_update", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
     "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE", "quadratic_from_sums",
+    "flight_test_window",
 ]
 
 N_FEATURES = 22
@@ -227,6 +229,30 @@ def quadratic_from_sums(prefix: np.ndarray, start: int, end: int, s_ref: float, 
     dof = max(3 * (int(round(n)) - 3), 1)
     out[3] = math.sqrt(max(ssr, 0.0) / dof * max(inv22, 0.0))
     return True
+
+
+@numba.njit(cache=True)
+def flight_test_window(
+    prefix: np.ndarray, times: np.ndarray, start: int, end: int, origin: float, t_from: float, out: np.ndarray,
+) -> tuple[int, float, bool]:
+    """The flight test's window: the samples from ``t_from`` [s] to the newest (``times[start:end]``
+    increasing, the newest at or after ``t_from``) and :func:`quadratic_from_sums` of them about
+    the newest sample into ``out``.
+
+    Returns:
+        ``(first, t_first, fitted)``: the window's first storage index (``start +
+        searchsorted(times[start:end], t_from, side="left")``), its time [s], and False if the
+        normal matrix is singular (``out`` untouched).
+    """
+    lo, hi = start, end
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if times[mid] < t_from:
+            lo = mid + 1
+        else:
+            hi = mid
+    fitted = quadratic_from_sums(prefix, lo, end, times[end - 1] - origin, out)
+    return lo, times[lo], fitted
 
 
 SCREEN_CONFIG = (
@@ -444,3 +470,4 @@ def warm_up() -> None:
                      0.03, pos[3].copy(), quats[3].copy(), 0.0, 0, 4, times, pos, quats, rv, prefix, last_q, last_r,
                      np.zeros(6), np.empty(2))
     quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))
+    flight_test_window(prefix, times, 0, 4, 0.0, 0.015, np.empty(4))

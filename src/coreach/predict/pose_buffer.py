@@ -166,10 +166,6 @@ class PoseBuffer:
         i = self.index_since(t_start)
         return self._t[i : self._end], self._p[i : self._end], self._q[i : self._end]
 
-    def time_at(self, index: int) -> float:
-        """Time stamp of the sample stored at ``index`` [s]."""
-        return float(self._t[index])
-
     def ballistic_fit_since(self, t_start: float, config: BallisticConfig, out: Array) -> bool:
         """The (B2) fit of the samples from ``t_start`` [s] to the newest into ``out``
         (:func:`coreach.kernels.track_query.ballistic_since`); False if singular (``out`` untouched)."""
@@ -230,11 +226,15 @@ class PoseBuffer:
             self._q[self._end - 1], out,
         ))
 
-    def quadratic_fit_into(self, index: int, out: Array) -> bool:
-        """The flight test's free quadratic from storage ``index`` to the newest into ``out``
-        (:func:`coreach.kernels.track.quadratic_from_sums`); False if singular."""
-        s_ref = float(self._t[self._end - 1]) - self._origin
-        return bool(kernels.track.quadratic_from_sums(self._prefix, index, self._end, s_ref, out))
+    def flight_window_into(self, t_start: float, out: Array) -> tuple[int, float, bool]:
+        """The flight test's window, the samples from ``t_start`` [s] to the newest, and its free
+        quadratic into ``out`` (:func:`coreach.kernels.track.flight_test_window`): ``(samples,
+        first time [s], fitted)``; not fitted if singular (``out`` untouched). The newest sample
+        must be at or after ``t_start``."""
+        first, t_first, fitted = kernels.track.flight_test_window(
+            self._prefix, self._t, self._start, self._end, self._origin, t_start, out,
+        )
+        return self._end - first, t_first, fitted
 
     def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
         """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;

@@ -70,12 +70,13 @@ class TrackModel:
             return None
         before = det.model
         buf = self._buffer
-        i = buf.index_since(t - self._choice.window_s)
         g = self._gravity
         out = self._quadratic
+        # The window and its free quadratic in one call (the test may not need the fit).
+        n_samples, t_first, fitted = buf.flight_window_into(t - self._choice.window_s, out)
 
         def flight_test() -> tuple[Array, float]:
-            if not buf.quadratic_fit_into(i, out):
+            if not fitted:
                 return np.full(3, np.nan), math.inf
             # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g.
             return out[:3] + g, float(out[3])
@@ -97,7 +98,7 @@ class TrackModel:
             return find_release(times, positions, g, choice.release_min_flight_s)
 
         start_before = (det.flight_start, det.flight_start_std)
-        model_now = det.test_window(buf.count_from(i), buf.time_at(i), t, flight_test, release_test)
+        model_now = det.test_window(n_samples, t_first, t, flight_test, release_test)
         self._known = False
         if model_now != before:
             return SWITCHED
