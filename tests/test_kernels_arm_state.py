@@ -341,7 +341,7 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
             m[0][1, 2] = np.nan
         ring_k = [a.copy() for a in (times, P, Q, V, W)]
         fit_k = fit.copy()
-        state = [p_last.copy(), q_last.copy(), np.empty((n, 3)), np.empty((n, 3))]
+        state = [p_last.copy(), q_last.copy()]
         rows = np.full((n, 16), -7.0)
         outs = (rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
         s, c, deviation = kernels.lag_aware_step(
@@ -349,15 +349,15 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
             1e-2, 1e-3, *state, *outs,
         )
         assert c == (len(entries) if record else count)
-        for k in range(4):
+        for k in range(2):
             assert np.array_equal(outs[k], state[k], equal_nan=True)  # the copy
         assert np.all(rows[:, 3:6] == -7.0)  # the chart slot untouched
         if nan:
             assert np.isnan(deviation)
             continue
         for k in (0, 2, 3):
-            assert np.allclose(state[k], want[k], atol=1e-12, rtol=0)
-        assert _same_rotation(state[1], want[1])
+            assert np.allclose(outs[k], want[k], atol=1e-12, rtol=0)
+        assert _same_rotation(outs[1], want[1])
         assert np.allclose(fit_k, want_fit, atol=1e-15, rtol=1e-12)
         assert deviation == np.abs(state[0] - m[0]).max()
     # An output of another shape: nothing recorded or written, count -1.
@@ -365,13 +365,12 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
     bad = (np.full((n + 1, 3), -7.0), *outs[1:])
     s, c, _ = kernels.lag_aware_step(
         *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit.copy(), True, 0.2,
-        1e-2, 1e-3, p_last.copy(), q_last.copy(), np.empty((n, 3)), np.empty((n, 3)), *bad,
+        1e-2, 1e-3, p_last.copy(), q_last.copy(), *bad,
     )
     assert (s, c) == (start, -1) and np.all(bad[0] == -7.0)
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(ring_k, (times, P, Q, V, W)))
     with pytest.raises(TypeError):  # other dtypes: refused, not compiled (the caller converts)
         kernels.lag_aware_step(
             *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1,
-            1.0, fit.copy(), True, 0.2, 1e-2, 1e-3, p_last.copy(), q_last.copy(), np.empty((n, 3)), np.empty((n, 3)),
-            *outs,
+            1.0, fit.copy(), True, 0.2, 1e-2, 1e-3, p_last.copy(), q_last.copy(), *outs,
         )

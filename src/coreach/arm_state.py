@@ -257,8 +257,6 @@ class LagAwareArmState(ArmStateEstimator):
         # The state last fed to the planner (the next command's rates start from it).
         self._x_p: Array | None = None
         self._x_q: Array | None = None
-        # The rates of the state estimate_into writes (kept with it: no arrays made per tick).
-        self._rates = (np.empty((0, 3)), np.empty((0, 3)))
 
     def _make_room(self, n: int) -> None:
         """Grow the ring (doubling it, oldest entry first) when it is full."""
@@ -312,13 +310,11 @@ class LagAwareArmState(ArmStateEstimator):
             self._t = 0.0
             self._push(0.0, p_m, q_m, v_m, w_m)
             self._x_p, self._x_q = p_m.copy(), q_m.copy()
-            self._rates = (np.empty(p_m.shape), np.empty(p_m.shape))
             return p_m.copy(), q_m.copy(), v_m.copy(), w_m.copy()
         self._t += dt
         n = p_m.shape[0]
         if self._x_p is None or self._x_q is None or self._x_p.shape[0] != n:
             self._x_p, self._x_q = np.empty((n, 3)), np.empty((n, 4))
-            self._rates = (np.empty((n, 3)), np.empty((n, 3)))
         a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
         forget = math.exp(-dt / self.window_s) if self.online else 1.0
         # p and q are kept (the next command's rates start from them): the caller gets copies.
@@ -350,13 +346,12 @@ class LagAwareArmState(ArmStateEstimator):
             else:
                 p_cmd, q_cmd, dt_cmd, t_target = x_p, x_q, dt, self._t
             t = self._t + dt
-            v, w = self._rates
             try:
                 start, count, deviation = kernels.lag_aware_step(
                     self._times, self._P, self._Q, self._V, self._W, self._start, self._count,
                     record, t_target, p_cmd, q_cmd, dt_cmd, t, dt, p_meas, q_meas, v_meas, w_meas,
                     self.time_constant, self.window_s, self._fit, self.online, self.max_lag_s, self.min_speed,
-                    self.gate_m, x_p, x_q, v, w, p_out, q_out, v_out, w_out,
+                    self.gate_m, x_p, x_q, p_out, q_out, v_out, w_out,
                 )
             except TypeError:  # not float64 arrays: the general form converts them
                 count = -1

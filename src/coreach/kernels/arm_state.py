@@ -377,7 +377,7 @@ _STEP_SIGNATURE = (
     + (numba.boolean, _F8, _IN2, _IN2, _F8)
     + (_F8, _F8) + (_IN2,) * 4
     + (_F8, _F8, _RING1, numba.boolean, _F8, _F8, _F8)
-    + (_STATE2,) * 4 + (_OUT2,) * 4
+    + (_STATE2,) * 2 + (_OUT2,) * 4
 )
 
 
@@ -387,17 +387,16 @@ def lag_aware_step(
     record: bool, t_target: float, p_cmd: np.ndarray, q_cmd: np.ndarray, dt_cmd: float,
     t: float, dt: float, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
     time_constant: float, window: float, fit: np.ndarray, online: bool, max_lag: float, min_speed: float, gate: float,
-    p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray,
-    p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
+    p: np.ndarray, q: np.ndarray, p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
 ):  # type: ignore[no-untyped-def]
     """A control tick of the lag-aware state in one call (``coreach.LagAwareArmState.estimate_into``):
     when ``record``, the last command sent (:func:`record_command`: ``p_cmd``, ``q_cmd`` to be
     reached at ``t_target`` [s], ``dt_cmd`` [s] after the state ``p``, ``q``; kept ``max_lag``
     [s]; the ring has room); then the state at ``t`` [s] (:func:`lag_aware_tick` into ``p, q,
-    v, w``, ``p`` and ``q`` kept by the caller, with the fraction ``a = min(dt / time_constant,
+    v_out, w_out``, ``p`` and ``q`` kept by the caller, with the fraction ``a = min(dt / time_constant,
     1)`` (1 without a time constant), the forgetting factor ``exp(-dt / window)`` when
-    ``online``, and the squares of ``min_speed`` [m/s] and ``gate`` [m]), copied into ``p_out,
-    q_out, v_out, w_out`` (any layout, e.g. the planner input's columns).
+    ``online``, and the squares of ``min_speed`` [m/s] and ``gate`` [m]), ``p`` and ``q`` copied
+    into ``p_out, q_out``; the outputs of any layout (e.g. the planner input's columns).
 
     Returns:
         ``(start, count, deviation)``: the ring's new bounds and the largest distance on any
@@ -405,7 +404,7 @@ def lag_aware_step(
         -1, and nothing written, when an array's shape does not fit the state's.
     """
     n = p.shape[0]
-    fits = P.shape[1] == n and _rows(q, n, 4) and _rows(v, n, 3) and _rows(w, n, 3)
+    fits = P.shape[1] == n and _rows(q, n, 4)
     fits = fits and _rows(p_m, n, 3) and _rows(q_m, n, 4) and _rows(v_m, n, 3) and _rows(w_m, n, 3)
     fits = fits and _rows(p_out, n, 3) and _rows(q_out, n, 4) and _rows(v_out, n, 3) and _rows(w_out, n, 3)
     if not fits or (record and not (_rows(p_cmd, n, 3) and _rows(q_cmd, n, 4))):
@@ -416,14 +415,12 @@ def lag_aware_step(
     forget = math.exp(-dt / window) if online else 1.0
     lag_aware_tick(
         times, P, Q, V, W, start, count, t, dt, p_m, q_m, v_m, w_m, a, fit, online, forget, max_lag,
-        min_speed * min_speed, gate * gate, p, q, v, w,
+        min_speed * min_speed, gate * gate, p, q, v_out, w_out,
     )
     deviation = 0.0
     for j in range(n):
         for c in range(3):
             p_out[j, c] = p[j, c]
-            v_out[j, c] = v[j, c]
-            w_out[j, c] = w[j, c]
             d = abs(p[j, c] - p_m[j, c])
             if d > deviation or d != d:  # a NaN stays (numpy's max)
                 deviation = d
