@@ -215,3 +215,53 @@ def test_the_state_deviation_bound_is_validated():
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(InvalidInputError, match="max_state_deviation_m"):
             PlanningStage(planner, ik, ArmStateFilter(0.0), DT, max_state_deviation_m=bad)
+
+
+class _Plain(ArmStateEstimator):
+    """A lag-aware state through the interface's general form only: each command recorded
+    when the loop settles it (after the send), the estimate by the call."""
+
+    def __init__(self) -> None:
+        from coreach.arm_state import LagAwareArmState
+
+        self.inner = LagAwareArmState(0.004, 0.05, online=True)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def __call__(self, p, q, v, w, dt):
+        return self.inner(p, q, v, w, dt)
+
+    def commanded(self, p_cmd, q_cmd, dt) -> None:
+        self.inner.commanded(p_cmd, q_cmd, dt)
+
+
+def test_the_record_made_with_the_next_estimate_plans_as_the_record_after_the_send():
+    """A lag-aware state that records each command in the next step's compiled call gives the
+    same set-points, bit for bit, as one recording it through commanded() and estimating through
+    the call; a resync between steps forgets the pending command in both."""
+    from coreach.arm_state import LagAwareArmState
+
+    def stage(arm_filter):  # type: ignore[no-untyped-def]
+        planner = make_planner("perturb", ScenarioConfig(), experiment_object("perturb"), 0.0)
+        return PlanningStage(planner, MultiArmIK(CELL, IKConfig(speed_scale=0.8)), arm_filter, DT)
+
+    fused, plain = stage(LagAwareArmState(0.004, 0.05, online=True)), stage(_Plain())
+    assert type(fused.arm_filter).estimate_into is not ArmStateEstimator.estimate_into
+    q = CELL.q_home.copy()
+    qd = np.zeros_like(q)
+    p, quat, _, _ = KIN.ee_state(q, qd)
+    obj = _object()
+    for s in (fused, plain):
+        s.start(0.0, obj, p, quat, None)
+    for k in range(40):
+        p, quat, v, w = KIN.ee_state(q, qd)
+        p = p + [0.0, 0.001 * max(k - 20, 0), 0.0]  # a push after tick 20
+        a, b = fused.step(obj, q, p, quat, v, w), plain.step(obj, q, p, quat, v, w)
+        for x, y in zip((a.q, a.qd, a.p_reached), (b.q, b.qd, b.p_reached)):
+            assert np.array_equal(x, y)
+        fused.settle(), plain.settle()
+        if k == 30:
+            fused.resync(), plain.resync()
+        q, qd = a.q, a.qd
+    assert fused.arm_filter.lag_s == plain.arm_filter.inner.lag_s
