@@ -46,6 +46,8 @@ __all__ = ["PlannerConfig", "PlannerInput", "PlannerOutput", "PlannerStatus", "P
 
 _log = logging.getLogger(__name__)
 
+_OK, _LIMITED = PlannerStatus.OK, PlannerStatus.LIMITED  # read once: a tick's statuses
+
 Array = NDArray[np.float64]
 
 
@@ -193,6 +195,7 @@ class Planner:
         self._arm_rows = np.zeros((n, ARM_ROW_SIZE))
         self._time = 0.0
         self._ready = False
+        self._min_dt, self._max_dt = config.min_dt, config.max_dt
         # The arrays and constants a tick's kernels read and write (coreach.kernels.planner_tick,
         # its halves tick_attractor and tick_step), in their order; the frame and the VO update
         # these arrays in place, never rebind them.
@@ -363,11 +366,10 @@ class Planner:
         """
         if not self._ready:
             raise InvalidInputError("planner", "not reset", "a call to reset() before update()")
-        cfg = self.config
         if type(dt) is not float:
-            dt = _as_dt(dt, cfg.min_dt, cfg.max_dt)
-        elif not (cfg.min_dt <= dt <= cfg.max_dt):
-            raise InvalidInputError("dt", dt, f"a time step in [{cfg.min_dt:g}, {cfg.max_dt:g}] [s]")
+            dt = _as_dt(dt, self._min_dt, self._max_dt)
+        elif not (self._min_dt <= dt <= self._max_dt):
+            raise InvalidInputError("dt", dt, f"a time step in [{self._min_dt:g}, {self._max_dt:g}] [s]")
         if not isinstance(inp, PlannerInput):
             raise InvalidInputError("inp", inp, "a PlannerInput (from Planner.make_input())")
         if inp.n_arms != self.n_arms:
@@ -407,7 +409,7 @@ class Planner:
         vo.fresh = False
         coord.gamma, coord.gamma_dot, coord.gamma_ddot = gamma, gd, gdd
         self._time += dt
-        status = PlannerStatus.LIMITED if limited else PlannerStatus.OK
+        status = _LIMITED if limited else _OK
         # Bounded finite inputs give finite commands unless the VO step itself failed.
         if not finite:
             arms = inp.arm_rows if self._symmetry_axes is None else self._arm_rows
