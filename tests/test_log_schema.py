@@ -69,3 +69,16 @@ def test_a_tick_from_its_blocks_equals_the_same_tick_by_fields_past_the_growth()
     # The rows written before the table grew are still there, in their columns.
     assert np.array_equal(by_blocks.data[5, 2:9], first[0])
     assert np.array_equal(by_blocks.arm_block("qd")[5], first[1])
+
+
+def test_rows_written_in_place_are_kept_past_the_growth():
+    """next_row hands out the next row, counted: what is written there stays after the table
+    doubles."""
+    log = RunLog(2, capacity=16)
+    width = len(log.columns)
+    for k in range(40):
+        row = log.next_row()
+        assert row.shape == (width,)
+        row[:] = k
+    assert len(log) == 40
+    np.testing.assert_array_equal(log.data, np.repeat(np.arange(40.0)[:, None], width, axis=1))

@@ -89,7 +89,8 @@ class RunLog:
     def append_tick(
         self, t: float, gamma: float, object_pose: Array, p_vo: Array, arm_blocks: tuple[Array, ...]
     ) -> None:
-        """Add one tick from its blocks as they come (the simulation's recorder, every tick).
+        """Add one tick from its blocks as they come (:meth:`next_row` takes a row written at
+        once instead).
 
         Args:
             t: Time [s]. gamma: Eq. 8's gamma.

@@ -1,7 +1,8 @@
 """Motion-capture model: frame rate, noise, latency and occlusion dropouts, seeded.
 
 The world feeds the true object pose at every physics step (:meth:`MotionCapture.observe_pose`
-with the object's free-joint coordinates, or :meth:`MotionCapture.observe`);
+with the object's free-joint coordinates, or :meth:`MotionCapture.observe`; each returns the
+next frame's time, so that a caller may skip the steps the next frame does not need);
 frames are captured at exact multiples of 1 / rate_hz by interpolating between the two physics
 steps around the frame time, corrupted with Gaussian noise, and delivered ``latency_s`` later
 (:meth:`MotionCapture.deliver`) with their capture time stamp, as an optical system does.
@@ -10,7 +11,7 @@ probability ``dropout_probability``; an occlusion lasts a duration drawn uniform
 ``dropout_duration_s``. No sample is delivered during an occlusion.
 
 :class:`SimObjectSource` is the model as the control loop's :class:`coreach.loop.ObjectSource`:
-the simulated cell feeds the model at every physics step (the run passes
+the simulated cell feeds the model at the physics steps around each frame (the run passes
 :meth:`MotionCapture.observe_pose` to the port), the loop polls the source once per tick.
 """
 
