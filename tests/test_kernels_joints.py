@@ -266,32 +266,6 @@ def test_joint_step_equals_twin(seed: int) -> None:
         step = 0.5 * step
 
 
-@pytest.mark.parametrize("seed", RNG_SEEDS)
-def test_intersected_boxes_equal_twin(seed: int) -> None:
-    """The boxes intersected into given bounds: numpy's maximum and minimum of the bounds and
-    the boxes as acceleration_box and range_box write them (TickQP's intersection before)."""
-    rng = np.random.default_rng(seed)
-    nv = 14
-    qd, reach = rng.normal(size=nv), rng.uniform(1e-5, 1e-4, nv)
-    qd[3], reach[5] = 0.0, np.inf
-    q, q_lower, q_upper = rng.normal(size=nv), -rng.uniform(1, 3, nv), rng.uniform(1, 3, nv)
-    index = rng.permutation(nv)[:9]
-    bound = rng.uniform(0.0, 3e-4, nv)
-    bound[2] = np.inf
-    lower, upper = -bound, bound.copy()
-    box_lower, box_upper = np.empty(nv), np.empty(nv)
-    kernels.acceleration_box(qd, 0.002, reach, box_lower, box_upper)
-    lower_ref, upper_ref = np.maximum(lower, box_lower), np.minimum(upper, box_upper)
-    kernels.range_box(q * 1e-4, index, index, q_lower * 1e-4, q_upper * 1e-4, 0.95, box_lower, box_upper)
-    np.maximum(lower_ref, box_lower, out=lower_ref)
-    np.minimum(upper_ref, box_upper, out=upper_ref)
-    kernels.intersect_acceleration_box(qd, 0.002, reach, lower, upper)
-    kernels.intersect_range_box(q * 1e-4, index, index, q_lower * 1e-4, q_upper * 1e-4, 0.95, lower, upper)
-    assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)
-    # Both boxes bind somewhere (the twin would not see a missing one otherwise).
-    assert not np.array_equal(lower, -bound) and not np.array_equal(upper, bound)
-
-
 @pytest.mark.parametrize("fault", ["none", "nan", "inf"])
 def test_clip_step_equals_twin(fault: str) -> None:
     rng = np.random.default_rng(3)

@@ -1,5 +1,7 @@
 """Compiled kernels of the IK's frame tasks (numba, ``cache=True``): the weighted pose residual of
-one end-effector site (:class:`coreach.robots.ik.tasks.GraspFrameTask`), with its Jacobian.
+one end-effector site (:class:`coreach.robots.ik.tasks.GraspFrameTask`), with its Jacobian, and
+the whole objective of one frame task per arm and a posture task
+(:func:`arm_tasks_objective`, :meth:`coreach.robots.ik.tasks.ArmTasks.write_objective`).
 
 The residual is mink's ``FrameTask``'s. With the site pose ``T_b`` and the target ``T_t`` (world
 frame), the error is the body twist ``e = log(T_b^-1 T_t)`` (6,) (translation first), and its

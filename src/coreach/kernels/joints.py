@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "intersect_acceleration_box", "intersect_range_box", "joint_bounds", "clip_step", "joint_step", "joint_step_speed", "unit_targets", "usable_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step", "joint_step_speed", "unit_targets", "usable_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -224,48 +224,6 @@ def range_box(
         a, d = qpos_index[k], dof_index[k]
         upper[d] = gain * (q_upper[a] - q[a])
         lower[d] = -(gain * (q[a] - q_lower[a]))
-
-
-@numba.njit(cache=True)
-def intersect_acceleration_box(
-    qd: np.ndarray, dt: float, reach: np.ndarray, lower: np.ndarray, upper: np.ndarray
-) -> None:
-    """Intersect the box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (nv,) [rad] of
-    finite reference speeds ``qd`` [rad/s] into the bounds ``lower, upper`` (nv,)
-    (``coreach.robots.ik.AccelerationLimit``; bounds of ``-/+ inf`` give the box itself)."""
-    for i in range(qd.shape[0]):
-        v = qd[i]
-        lo = (v if v < 0.0 else 0.0) * dt - reach[i]
-        up = (v if v > 0.0 else 0.0) * dt + reach[i]
-        if lo > lower[i]:
-            lower[i] = lo
-        if up < upper[i]:
-            upper[i] = up
-
-
-@numba.njit(cache=True)
-def intersect_range_box(
-    q: np.ndarray,
-    qpos_index: np.ndarray,
-    dof_index: np.ndarray,
-    q_lower: np.ndarray,
-    q_upper: np.ndarray,
-    gain: float,
-    lower: np.ndarray,
-    upper: np.ndarray,
-) -> None:
-    """Intersect the joint range box ``-gain (q - q_lower) <= dq <= gain (q_upper - q)`` [rad] of
-    the limited hinge and slide joints (dof ``dof_index[k]`` at ``q[qpos_index[k]]``) into the
-    bounds ``lower, upper`` (nv,) (``coreach.robots.ik.RangeLimit``: ``mink.ConfigurationLimit``'s
-    rows as a box; bounds of ``-/+ inf`` give the box itself)."""
-    for k in range(dof_index.shape[0]):
-        a, d = qpos_index[k], dof_index[k]
-        up = gain * (q_upper[a] - q[a])
-        lo = -(gain * (q[a] - q_lower[a]))
-        if up < upper[d]:
-            upper[d] = up
-        if lo > lower[d]:
-            lower[d] = lo
 
 
 @numba.njit(cache=True)
@@ -487,8 +445,6 @@ def warm_up() -> None:
     index = np.arange(3, dtype=np.int64)
     joint_step(box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, np.empty((2, 7)), np.zeros(14), adr)
     range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
-    intersect_acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
-    intersect_range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
     none = np.zeros(0, dtype=np.int64)
     for idx, qd in ((index, np.zeros(4)), (none, np.zeros(0))):
         joint_bounds(

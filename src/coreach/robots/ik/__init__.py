@@ -3,8 +3,10 @@
 Laid out like mink itself, one concept per module:
 
 * :mod:`.config`: :class:`IKConfig` (weights, margins, mode) and :class:`IKMode`;
-* :mod:`.tasks`: the objective, one ``mink.FrameTask`` per arm (its residual compiled,
-  :func:`coreach.kernels.frame_residual`) and a ``mink.PostureTask``;
+* :mod:`.tasks`: the objective, one ``mink.FrameTask`` per arm and a ``mink.PostureTask``,
+  built in one compiled call (:func:`coreach.kernels.arm_tasks_objective`);
+* :mod:`.grasp_task`: the arms' ``mink.FrameTask`` (:class:`GraspFrameTask`: a grasp-symmetry
+  axis, its residual compiled, its numbers in rows shared with the other arms' tasks);
 * :mod:`.limits`: coreach's ``mink.Limit`` subclasses, :class:`ClearanceLimit` (collision
   avoidance with the bound per step, correcting mink 1.3's ``gain (d - d_min) / dt``),
   :class:`BoxLimit`, :class:`AccelerationLimit` and :class:`RangeLimit` (mink's ``ConfigurationLimit`` as

@@ -364,14 +364,6 @@ class AccelerationLimit(BoxLimit):
             return None
         return box[0][self.indices], box[1][self.indices]
 
-    def intersect_qp_bounds(
-        self, configuration: mink.Configuration, dt: float, lower: Array, upper: Array
-    ) -> None:
-        del configuration  # A box of the previous speeds only.
-        qd = self.reference
-        if qd is not None:
-            kernels.intersect_acceleration_box(qd, dt, self.reach(dt), lower, upper)
-
     def reach(self, dt: float) -> Array:
         """``a_max dt^2`` (nv,) [rad], kept for the last ``dt``."""
         if self._reach[0] != dt:
@@ -451,12 +443,3 @@ class RangeLimit(mink.ConfigurationLimit, BoxLimit):
             float(self.gain), lower, upper,
         )
         return lower, upper
-
-    def intersect_qp_bounds(
-        self, configuration: mink.Configuration, dt: float, lower: Array, upper: Array
-    ) -> None:
-        del dt  # A range does not depend on the step.
-        kernels.intersect_range_box(
-            configuration.data.qpos, self.qpos_index, self.dof_index, self.lower, self.upper,
-            float(self.gain), lower, upper,
-        )
