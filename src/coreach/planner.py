@@ -207,7 +207,8 @@ class Planner:
         )
         symmetric = self._symmetry_axes is not None
         self._step_args = (
-            symmetric, self._symmetry_axes if symmetric else np.zeros((n, 3)), self._arm_rows, self._measured_rates,
+            symmetric, np.ascontiguousarray(self._symmetry_axes if symmetric else np.zeros((n, 3)), dtype=np.float64),
+            self._arm_rows, self._measured_rates,
             vo.step_matrix, vo.arm_step, vo.r, vo.q_in_object, vo.x, vo.q, vo.deviation, vo.virtual_states,
             vo.virtual_orientations, vo.commands, vo.command_orientations,
             self._limited, float(self._max_linear), float(self._max_angular),
