@@ -267,6 +267,15 @@ def frame_residual(
         err_out[i] = s
         mu += s * s
     for k in range(nv):
+        if (
+            jac[0, k] == 0.0 and jac[1, k] == 0.0 and jac[2, k] == 0.0
+            and jac[3, k] == 0.0 and jac[4, k] == 0.0 and jac[5, k] == 0.0
+        ):
+            # A dof that does not move the frame: the products below are all zeros, summed from
+            # +0.0, which gives +0.0 (the same numbers, for half the work of a two-arm model).
+            for i in range(6):
+                jac_out[i, k] = 0.0
+            continue
         # The body Jacobian's column: the world-axes rows rotated into the site frame (R^T).
         for i in range(3):
             body[i] = xmat[i] * jac[0, k] + xmat[3 + i] * jac[1, k] + xmat[6 + i] * jac[2, k]
@@ -404,20 +413,32 @@ def arm_tasks_objective(
             dof_parentid, costs[k], axes[k], fractions[k], gains[k], lm_dampings[k], jac, W[k],
             e[k],
         )
-    # H = W^T W + mu I and c = -W^T e over the stacked rows (arm by arm, row by row).
+    # H = W^T W + mu I and c = -W^T e over the stacked rows (arm by arm, row by row). An arm's
+    # rows are zero in the columns of the dofs that do not move its frame (the other arms'):
+    # their products are zeros, which leave a sum started at +0.0 as it is, so they are left
+    # out (the same numbers; the cost grows with the arms, not with their square).
+    moves = np.empty((n, nv), dtype=np.bool_)
+    for k in range(n):
+        for i in range(nv):
+            moves[k, i] = (
+                W[k, 0, i] != 0.0 or W[k, 1, i] != 0.0 or W[k, 2, i] != 0.0
+                or W[k, 3, i] != 0.0 or W[k, 4, i] != 0.0 or W[k, 5, i] != 0.0
+            )
     for i in range(nv):
         for j in range(i, nv):
             s = 0.0
             for k in range(n):
-                for r in range(6):
-                    s += W[k, r, i] * W[k, r, j]
+                if moves[k, i] and moves[k, j]:
+                    for r in range(6):
+                        s += W[k, r, i] * W[k, r, j]
             H[i, j] = s
             H[j, i] = s
         H[i, i] += mu
         s = 0.0
         for k in range(n):
-            for r in range(6):
-                s += e[k, r] * W[k, r, i]
+            if moves[k, i]:
+                for r in range(6):
+                    s += e[k, r] * W[k, r, i]
         c[i] = -s
     for i in range(nv):
         for j in range(nv):
