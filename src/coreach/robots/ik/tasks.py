@@ -220,9 +220,14 @@ class ArmTasks:
         """:func:`normalised_targets` of ``p_target`` (n, 3) [m] and ``q_target`` (n, 4), set as
         the targets (:meth:`set_targets`) if they are usable, in one compiled call."""
         n = len(self.frame_tasks)
-        p = np.array(p_target, dtype=np.float64).reshape(n, 3)
-        quat = np.array(q_target, dtype=np.float64).reshape(n, 4)
-        ok = bool(kernels.usable_targets(p, quat, MAX_TARGET_DISTANCE, self.rows.targets))
+        p = np.array(p_target, dtype=np.float64)
+        quat = np.array(q_target, dtype=np.float64)
+        # Reshaped (or refused by reshape) only when not (n, 3) and (n, 4) already.
+        if p.shape != (n, 3):
+            p = p.reshape(n, 3)
+        if quat.shape != (n, 4):
+            quat = quat.reshape(n, 4)
+        ok = kernels.usable_targets(p, quat, MAX_TARGET_DISTANCE, self.rows.targets)
         return p, quat, ok
 
     def set_targets(self, p_target: Array, q_target: Array) -> None:
