@@ -271,7 +271,7 @@ def _objective_twin(ik, targets, costs, axes, fractions, gains, lm_dampings, hes
         c = c + e[r] * W[r]
     diagonal = np.arange(nv)
     H[diagonal, diagonal] = H[diagonal, diagonal] + mu
-    H = H + hessian0
+    H = H + np.diag(hessian0)
     c = -c
     if weight.size:
         c = c + weight * (data.qpos - q_posture)
@@ -296,7 +296,7 @@ def test_arm_tasks_objective_equals_twin(ik, fractions, seed, posture) -> None:
     norms = np.linalg.norm(axes, axis=1, keepdims=True)
     axes = np.divide(axes, norms, out=np.zeros_like(axes), where=norms > 0)
     fr, gains, lm = rng.uniform(0, 1, n), rng.uniform(0, 1, n), rng.uniform(0, 1, n)
-    hessian0 = np.diag(rng.uniform(0.0, 1e-3, nv))
+    hessian0 = rng.uniform(0.0, 1e-3, nv)
     weight = rng.uniform(0.0, 1e-3, nv) if posture else np.zeros(0)
     q_posture = rng.normal(size=nv)
     sites = np.array([model.site(s).id for s in ik.kin.ee_site_names], dtype=np.int64)

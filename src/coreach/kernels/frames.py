@@ -399,8 +399,9 @@ def arm_tasks_objective(
     ``costs[k]`` (6,), the symmetry axis ``axes[k]`` (3,) and the numbers ``fractions[k]``,
     ``gains[k]``, ``lm_dampings[k]``; its weighted residual (:func:`frame_task_residual`) is
     written into ``W[k]`` (6, nv) and ``e[k]`` (6,), ``jac`` (6, nv) its work space, and ``mu``
-    is the sum of the arms' Levenberg-Marquardt terms. ``hessian0`` (nv, nv) is the constant
-    Hessian (the damping and the posture task's Gram block), ``posture_weight`` (nv,) the
+    is the sum of the arms' Levenberg-Marquardt terms. ``hessian0`` (nv,) is the diagonal of the
+    constant Hessian, a diagonal matrix (the damping and the posture task's Gram block: its zeros
+    would leave the sums as they are), ``posture_weight`` (nv,) the
     diagonal of the posture term's ``M`` (empty: no posture task), ``qpos`` and ``q_posture``
     (nv,) [rad] the joint angles and the posture target (a model of hinges: ``nq = nv``).
     """
@@ -441,8 +442,7 @@ def arm_tasks_objective(
                     s += e[k, r] * W[k, r, i]
         c[i] = -s
     for i in range(nv):
-        for j in range(nv):
-            H[i, j] += hessian0[i, j]
+        H[i, i] += hessian0[i]
     for i in range(posture_weight.shape[0]):
         c[i] += posture_weight[i] * (qpos[i] - q_posture[i])
 
@@ -468,7 +468,7 @@ def warm_up() -> None:
         np.tile(target, (2, 1)), np.ones((2, 6)), np.zeros((2, 3)), np.zeros(2), np.ones(2),
         np.zeros(2), np.zeros((n_sites, 3)), np.tile(np.eye(3).ravel(), (n_sites, 1)),
         np.array([0, 1], dtype=np.int64), np.array([1, 1], dtype=np.int64), np.zeros((4, 6)),
-        np.zeros((nbody, 3)), tree, np.array([-1, 0, 1, 2], dtype=np.int64), np.eye(4),
+        np.zeros((nbody, 3)), tree, np.array([-1, 0, 1, 2], dtype=np.int64), np.ones(4),
         np.ones(4), np.zeros(4), np.zeros(4), jac, np.empty((2, 6, 4)), np.empty((2, 6)),
         np.empty((4, 4)), np.empty(4),
     )

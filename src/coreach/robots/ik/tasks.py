@@ -147,16 +147,20 @@ class ArmTasks:
         if self.posture_task is not None:
             self.tasks.append(self.posture_task)
         self._stack: _Stack | None = None
-        # The constant part of the objective (prepare): the Hessian's, the damping and the
-        # posture task's Gram block, and the posture term's weights.
+        # The constant part of the objective (prepare): the diagonal of the Hessian's (the
+        # damping and the posture task's Gram block; None if it is not diagonal), and the
+        # posture term's weights.
         self._hessian0: Array | None = None
         self._posture_weight = np.zeros(0)
 
     @property
     def compiled(self) -> bool:
-        """Whether :meth:`write_objective` can give the objective: a posture task on a model of
-        hinges and slides without Levenberg-Marquardt damping, or none."""
+        """Whether :meth:`write_objective` can give the objective (after :meth:`prepare`): a
+        posture task on a model of hinges and slides without Levenberg-Marquardt damping, or
+        none, and a diagonal constant Hessian."""
         posture = self.posture_task
+        if self._hessian0 is None:
+            return False
         return posture is None or (posture.linear and posture.lm_damping == 0.0)
 
     def prepare(self, configuration: mink.Configuration) -> None:
@@ -192,7 +196,9 @@ class ArmTasks:
             # On a model of hinges and slides (compiled) mink's posture Jacobian is I: M is
             # diagonal, c += M e the product by its diagonal. Its cost and gain stay as they are.
             self._posture_weight = np.diag(W.T * (posture.gain * cost)).copy()
-        self._hessian0 = hessian0
+        # Diagonal (J = I): its diagonal is all the kernel reads.
+        diagonal = np.diag(hessian0).copy()
+        self._hessian0 = None if np.any(hessian0 - np.diag(diagonal)) else diagonal
         return stack
 
     def write_objective(self, configuration: mink.Configuration, H: Array, c: Array) -> None:
