@@ -1,6 +1,6 @@
 """Cost of one IK tick (``MultiArmIK.solve_chained``), two arms of the default cell.
 
-Usage: python benchmarks/bench_ik.py [--json] [--ticks N] [--rounds R] [--old PATH] [--per-tick | --first]
+Usage: python benchmarks/bench_ik.py [--json] [--ticks N] [--rounds R] [--old PATH] [--per-tick | --first | --calls]
 
 The workload is a fixed, seeded sequence of end-effector targets: a smooth joint-space sweep of
 both arms (reachable targets, moving), then both hands driven towards one shared point between
@@ -26,6 +26,11 @@ called when it has one, as the planning stage does before the clock starts), its
 same solve repeated at once, and the chained solves after it, thread CPU each, alternated
 between the implementations round by round; ``first_over_chained`` is the first solve in units
 of the chained solve of the same process.
+
+``--calls`` counts instead the Python-level calls of one tick (functions, methods and builtins
+that ``cProfile`` sees: not numpy's ufuncs or Cython functions such as ``daqp.solve``), per
+implementation, over the sweep and the approach: the per-call overhead is what a tick of this
+size costs, so the count is the figure the cost follows.
 
 ``--old PATH`` also times another implementation (a file or a package directory defining
 ``IKConfig`` and ``MultiArmIK`` with the same interface, e.g. a copy of an earlier
@@ -198,6 +203,31 @@ def _first(modules: dict[str, ModuleType], cfg: CellConfig, targets, rounds: int
     return out
 
 
+def _calls(modules: dict[str, ModuleType], cfg: CellConfig, targets) -> dict:
+    """Python-level calls per chained tick (cProfile's count), over the sweep and the approach."""
+    import cProfile
+    import pstats
+
+    out: dict = {}
+    half = len(targets) // 2
+    for name, module in modules.items():
+        ik = module.MultiArmIK(cfg, module.IKConfig(**OPTIONS))
+        ik.solve(cfg.q_home, *targets[0], DT)
+        counts = {}
+        for part, chunk in (("sweep", targets[1:half]), ("approach", targets[half:])):
+            profile = cProfile.Profile()
+            profile.enable()
+            for p, quat in chunk:
+                ik.solve_chained(p, quat, DT)
+            profile.disable()
+            stats = pstats.Stats(profile)
+            calls = sum(entry[1] for entry in stats.stats.values())  # type: ignore[attr-defined]
+            # The profiler's own disable() is one call of the count.
+            counts[f"calls_per_tick_{part}"] = (calls - 1) / len(chunk)
+        out[name] = counts
+    return out
+
+
 def _physics_peer(cfg: CellConfig, n: int = 3000) -> float:
     cell = Cell.build(cfg)
     data = mujoco.MjData(cell.model)
@@ -229,6 +259,9 @@ def main() -> int:
     parser.add_argument(
         "--first", action="store_true", help="time a new IK's first solve (see the module)"
     )
+    parser.add_argument(
+        "--calls", action="store_true", help="count the Python-level calls of a tick"
+    )
     args = parser.parse_args()
     import coreach.robots.ik as current
 
@@ -238,6 +271,26 @@ def main() -> int:
         label = "old" if k == 0 else f"old{k + 1}"
         modules[label] = _load(path, f"coreach_ik_under_test_{k}")
     targets = _targets(current, cfg, args.ticks)
+    if args.calls:
+        result = _calls(modules, cfg, targets)
+        result.update(cpu=cpu_model(), ticks=args.ticks)
+        for name in modules:
+            if name != "current":
+                for part in ("sweep", "approach"):
+                    key = f"calls_per_tick_{part}"
+                    result[f"current_over_{name}_{part}_calls"] = (
+                        result["current"][key] / result[name][key]
+                    )
+        if args.json:
+            print(json.dumps(result, indent=2))
+        else:
+            print(f"CPU: {result['cpu']}")
+            for name in modules:
+                r = result[name]
+                print(f"  {name:8s} Python calls per tick: sweep {r['calls_per_tick_sweep']:.1f}, "
+                      f"approach {r['calls_per_tick_approach']:.1f}")
+            _print_ratios(result)
+        return 0
     if args.first:
         result = _first(modules, cfg, targets, max(args.rounds, 20))
         result.update(cpu=cpu_model(), load_average=list(os.getloadavg()))
