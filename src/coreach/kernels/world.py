@@ -186,16 +186,16 @@ def warm_up() -> None:
     # The VO and virtual points as the planners hand them out: the dual-arm planner's are
     # read-only views (the virtual points strided), a baseline's writable arrays, the log's NaN
     # rows before the planner starts read-only. MuJoCo's fields and the port's joints: writable.
-    vos, virtuals = [np.zeros(3), np.zeros(3)], [np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 6))[:, :3]]
-    for arr in (vos[1], virtuals[1], virtuals[2]):
+    ro_vo, ro_virtual, ro_strided = np.zeros(3), np.zeros((2, 3)), np.zeros((2, 6))[:, :3]
+    for arr in (ro_vo, ro_virtual, ro_strided):
         arr.setflags(write=False)
+    outputs = ((ro_vo, ro_strided), (ro_vo, ro_virtual), (np.zeros(3), np.zeros((2, 3))))
     pose = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     mocap_frame(pose, pose, 0.5, True, np.zeros(6), 0.001, 0.005, np.empty(3), np.empty(4))
     ids = np.zeros(2, dtype=np.int64)
     pair_bounds(np.zeros((4, 3)), ids, ids, np.zeros(2), np.empty(2))
-    for vo in vos:
-        for virtual in virtuals:
-            log_row(
-                np.zeros(12 + 2 * 27), 0.0, 0.5, np.zeros(7), vo, np.zeros((4, 3)), np.zeros((4, 4)),
-                ids, ids, ids, virtual, np.zeros((2, 7)), np.zeros((2, 7)),
-            )
+    for vo, virtual in outputs:
+        log_row(
+            np.zeros(12 + 2 * 27), 0.0, 0.5, np.zeros(7), vo, np.zeros((4, 3)), np.zeros((4, 4)),
+            ids, ids, ids, virtual, np.zeros((2, 7)), np.zeros((2, 7)),
+        )
