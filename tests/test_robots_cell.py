@@ -299,3 +299,22 @@ def test_joint_state_reads_the_encoders_as_q_and_qd_do(cell: Cell) -> None:
             data.qvel[:] += 1.0
             np.testing.assert_array_equal(q + 1.0, c.joint_state(data)[0])  # copies, then read anew
             np.testing.assert_array_equal(qd + 1.0, c.joint_state(data)[1])
+
+
+def test_ee_state_follows_each_mjdata_it_is_given(cell: Cell) -> None:
+    """ee_state equals ee_pose and ee_velocity for one MjData, then for another (its own
+    views), then for the first again."""
+    rng = np.random.default_rng(8)
+    datas = [mujoco.MjData(cell.model) for _ in range(2)]
+    for data in datas:
+        data.qpos[:] = rng.normal(scale=0.5, size=cell.model.nq)
+        data.qvel[:] = rng.normal(size=cell.model.nv)
+        mujoco.mj_forward(cell.model, data)
+    for data in (*datas, datas[0]):
+        p, quat, v, w = cell.ee_state(data)
+        p_ref, q_ref = cell.ee_pose(data)
+        v_ref, w_ref = cell.ee_velocity(data)
+        np.testing.assert_array_equal(p, p_ref)
+        np.testing.assert_array_equal(quat, q_ref)
+        np.testing.assert_allclose(v, v_ref, atol=1e-12)
+        np.testing.assert_allclose(w, w_ref, atol=1e-12)

@@ -204,9 +204,11 @@ class Cell:
         self._ff_active = False
         self._fromto = np.zeros(6)
         self._zero_qd = np.zeros((n, n_joints))
-        # joint_state's views of the last MjData it read (None: gathered instead).
-        self._rows_data: mujoco.MjData | None = None
+        # Views of the last MjData read by joint_state or ee_state (_keep_views): the joint rows
+        # (None: gathered instead) and the kinematic fields.
+        self._views_data: mujoco.MjData | None = None
         self._rows: tuple[Array, Array] | None = None
+        self._fields: tuple[Array, ...] = ()
         self._site_ids = [int(s) for s in self.ee_site_ids]
         # The bodies of the ee sites and their subtrees' roots (where cvel is given).
         self._ee_site_bodies = model.site_bodyid[self.ee_site_ids].astype(np.int64)
@@ -299,10 +301,8 @@ class Cell:
         numbers a chain's joints in order), the rows are copied from views of ``data`` kept for
         the last ``data`` read (an ``MjData`` keeps its buffers): a third of a gather's cost.
         """
-        if data is not self._rows_data:
-            self._rows_data = data
-            q_rows, qd_rows = _row_view(data.qpos, self.qpos_adr), _row_view(data.qvel, self.dof_adr)
-            self._rows = None if q_rows is None or qd_rows is None else (q_rows, qd_rows)
+        if data is not self._views_data:
+            self._keep_views(data)
         rows = self._rows
         if rows is None:
             return data.qpos.take(self.qpos_adr), data.qvel.take(self.dof_adr)
@@ -366,10 +366,21 @@ class Cell:
         Returns:
             ``(p (n, 3) [m], quat (n, 4) (w, x, y, z), v (n, 3) [m/s], omega (n, 3) [rad/s])``.
         """
+        if data is not self._views_data:
+            self._keep_views(data)
+        site_xpos, xquat, cvel, subtree_com = self._fields
         return kernels.site_states(
-            data.site_xpos, data.xquat, data.cvel, data.subtree_com,
+            site_xpos, xquat, cvel, subtree_com,
             self.ee_site_ids, self.hand_body_ids, self._ee_site_bodies, self._ee_site_roots,
         )
+
+    def _keep_views(self, data: mujoco.MjData) -> None:
+        """Keep the views of ``data`` that :meth:`joint_state` and :meth:`ee_state` read every
+        tick (an ``MjData`` keeps its buffers; each field access makes a new array object)."""
+        self._views_data = data
+        q_rows, qd_rows = _row_view(data.qpos, self.qpos_adr), _row_view(data.qvel, self.dof_adr)
+        self._rows = None if q_rows is None or qd_rows is None else (q_rows, qd_rows)
+        self._fields = (data.site_xpos, data.xquat, data.cvel, data.subtree_com)
 
     # ------------------------------------------------------------------ commands
     def set_joint_targets(
