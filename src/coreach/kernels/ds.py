@@ -750,6 +750,19 @@ def warm_up() -> None:
     planner.set_intercept(np.array([0.6, 0.0, 0.6]), q[0])
     planner.step(0.002, obj, p, q)  # a time step it has no matrices for: tick_attractor, tick_step
     planner.step(0.002, obj, p, q)  # then the whole tick in one call: planner_tick
+    # The public VirtualObject.step and InterceptFrame.advance, which call their kernels apart.
+    from coreach.ds.intercept_frame import InterceptFrame
+
+    frame = InterceptFrame(0.05, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+    frame.set_target(np.array([0.1, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0]))
+    frame.advance(0.002)
+    arms = np.zeros((2, 16))
+    arms[:, 12] = 1.0
+    vo_step(
+        0.002, np.zeros((12, 60)), np.zeros((2, 12, 12)), np.zeros((2, 3)), q.copy(), arms, np.zeros(24),
+        np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(12), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(12), True,
+        np.zeros((2, 12)), q.copy(), np.zeros((2, 12)), q.copy(),
+    )
     gamma_rates(0.0, 1.0, 0.05, 1.0, 0.0)
     gamma_advance(0.0, 1.0, 0.05, 1.0, 0.002)
     unit = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
