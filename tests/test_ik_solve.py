@@ -454,7 +454,7 @@ def test_prepared_ik_does_no_set_up_in_its_solves_and_gives_the_same_commands(
 
 def test_the_ik_runs_the_kernels_warm_up_compiled(cfg: CellConfig) -> None:
     """No kernel specialisation beyond kernels.warm_up's in a solve (MuJoCo's int32 addresses
-    made joint_step's first call in a process load a second one from numba's cache, ~5 ms CPU):
+    made the step kernel's first call in a process load a second one from numba's cache, ~5 ms CPU):
     a run with no dry run before its clock pays nothing in its first solve."""
     from coreach import kernels
 

@@ -246,26 +246,6 @@ def test_range_box_equals_twin(seed: int) -> None:
     assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)
 
 
-@pytest.mark.parametrize("seed", RNG_SEEDS)
-def test_joint_step_equals_twin(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    n, nj, nv = 2, 7, 16
-    lower, upper = -rng.uniform(1, 2, (n, nj)), rng.uniform(1, 2, (n, nj))
-    q = rng.uniform(lower, upper)
-    dq = rng.normal(scale=0.5, size=nv)
-    dof_adr = rng.permutation(nv)[: n * nj].reshape(n, nj)
-    qpos_adr = rng.permutation(nv + 3)[: n * nj].reshape(n, nj)
-    step = dq[dof_adr]
-    for scale in (1.0, 0.5, 0.25, 0.125):
-        q_next, qpos = np.empty((n, nj)), np.full(nv + 3, 5.0)
-        kernels.joint_step(q, dq, dof_adr, scale, lower, upper, q_next, qpos, qpos_adr)
-        # The twin: MultiArmIK._apply_step before the kernel (the step halved in turn).
-        ref = np.minimum(np.maximum(q + step, lower), upper)
-        assert np.array_equal(q_next, ref) and np.array_equal(qpos[qpos_adr], ref)
-        assert np.count_nonzero(qpos == 5.0) == nv + 3 - n * nj
-        step = 0.5 * step
-
-
 @pytest.mark.parametrize("fault", ["none", "nan", "inf"])
 def test_clip_step_equals_twin(fault: str) -> None:
     rng = np.random.default_rng(3)
@@ -346,8 +326,11 @@ def test_joint_step_speed_equals_twin(seed: int) -> None:
     for scale in (1.0, 0.5):
         q_next, qd, qpos = np.empty((n, nj)), np.empty((n, nj)), np.full(nv + 3, 5.0)
         kernels.joint_step_speed(q, dq, dof_adr, scale, lower, upper, 0.002, q_next, qd, qpos, qpos_adr)
-        # The twin: joint_step, then MultiArmIK's (q_next - q) / dt before the kernel.
-        ref, ref_qpos = np.empty((n, nj)), np.full(nv + 3, 5.0)
-        kernels.joint_step(q, dq, dof_adr, scale, lower, upper, ref, ref_qpos, qpos_adr)
+        # The twin: MultiArmIK's step before the kernels (the step clipped into the range,
+        # written to qpos), then its (q_next - q) / dt.
+        ref = np.minimum(np.maximum(q + scale * dq[dof_adr], lower), upper)
+        ref_qpos = np.full(nv + 3, 5.0)
+        ref_qpos[qpos_adr] = ref
+        assert np.count_nonzero(qpos == 5.0) == nv + 3 - n * nj
         assert np.array_equal(q_next, ref) and np.array_equal(qpos, ref_qpos)
         assert np.array_equal(qd, (ref - q) / 0.002)

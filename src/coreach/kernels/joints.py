@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step", "joint_step_speed", "unit_targets", "usable_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "unit_targets", "usable_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -285,32 +285,6 @@ def clip_step(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def joint_step(
-    q: np.ndarray,
-    dq: np.ndarray,
-    dof_adr: np.ndarray,
-    scale: float,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    q_next: np.ndarray,
-    qpos: np.ndarray,
-    qpos_adr: np.ndarray,
-) -> None:
-    """The IK's step on hinge joints: ``q_next = clip(q + scale dq[dof_adr], lower, upper)``
-    (n_arms, n_joints) [rad], also written to the model's ``qpos[qpos_adr]``
-    (``coreach.robots.ik.MultiArmIK``; ``scale`` halves a step that closes a collision gap)."""
-    for i in range(q.shape[0]):
-        for j in range(q.shape[1]):
-            x = q[i, j] + scale * dq[dof_adr[i, j]]
-            if x < lower[i, j]:
-                x = lower[i, j]
-            if x > upper[i, j]:
-                x = upper[i, j]
-            q_next[i, j] = x
-            qpos[qpos_adr[i, j]] = x
-
-
-@numba.njit(cache=True)
 def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
     """Whether the IK targets are usable: every position (n, 3) [m] finite and within
     ``max_distance`` of the origin, every quaternion (n, 4) finite and of norm^2 > 1e-18; if
@@ -367,8 +341,10 @@ def joint_step_speed(
     qpos: np.ndarray,
     qpos_adr: np.ndarray,
 ) -> None:
-    """:func:`joint_step`, and the joint speeds ``qd = (q_next - q) / dt`` (n_arms, n_joints)
-    [rad/s] of the step (``coreach.robots.ik.MultiArmIK``)."""
+    """The IK's step on hinge joints, ``q_next = clip(q + scale dq[dof_adr], lower, upper)``
+    (n_arms, n_joints) [rad], also written to the model's ``qpos[qpos_adr]``, and its joint
+    speeds ``qd = (q_next - q) / dt`` [rad/s] (``coreach.robots.ik.MultiArmIK``; ``scale``
+    halves a step that closes a collision gap)."""
     for i in range(q.shape[0]):
         for j in range(q.shape[1]):
             x = q[i, j] + scale * dq[dof_adr[i, j]]
@@ -443,7 +419,6 @@ def warm_up() -> None:
     gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
     acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
     index = np.arange(3, dtype=np.int64)
-    joint_step(box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, np.empty((2, 7)), np.zeros(14), adr)
     range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
     none = np.zeros(0, dtype=np.int64)
     for idx, qd in ((index, np.zeros(4)), (none, np.zeros(0))):

@@ -111,7 +111,7 @@ class MultiArmIK:
         self.model = model
         self.n_arms = cell_config.n_arms
         # int64, the index type the kernels are compiled for by coreach.kernels.warm_up (the
-        # cell's addresses are MuJoCo's int32: a second specialisation of kernels.joint_step,
+        # cell's addresses are MuJoCo's int32: a second specialisation of the step kernel,
         # loaded from numba's cache in the first solve of a process, 5-15 ms).
         self._qadr = self.kin.qpos_adr.astype(np.int64)
         self._dadr = self.kin.dof_adr.astype(np.int64)
