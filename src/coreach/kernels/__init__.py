@@ -19,7 +19,8 @@ One submodule per concept:
   and the intercept search's frame scoring;
 - :mod:`~coreach.kernels.joints`: the control loop's command guard and the IK's objective,
   limits and collision rows;
-- :mod:`~coreach.kernels.frames`: the IK's frame-task residual (mink's ``FrameTask``'s);
+- :mod:`~coreach.kernels.frames`: the IK's frame-task residual (mink's ``FrameTask``'s) and the
+  whole objective of all arms in one call (``arm_tasks_objective``);
 - :mod:`~coreach.kernels.clearance`: the IK's clearance rows (witness-point Jacobians and rows
   of all geom pairs in range);
 - :mod:`~coreach.kernels.flight`: the drag flight's roll-out (B1) and fit (B3);
