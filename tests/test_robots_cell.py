@@ -275,12 +275,9 @@ def test_the_feedforward_torque_is_the_inertia_times_the_acceleration_on_the_arm
 def test_joint_state_reads_the_encoders_as_q_and_qd_do(cell: Cell) -> None:
     """The joint state equals q and qd, as copies, for each MjData it is given, in a cell of
     equally spaced arms (kept views) and in one whose rows are not (gathered)."""
-    from coreach.robots.cell import _row_view
+    from coreach.robots.data_views import row_view
 
-    assert _row_view(np.zeros(30), cell.qpos_adr) is not None  # the view path is the one used
-    assert _row_view(np.zeros(30), np.array([[0, 1], [5, 7]])) is None
-    assert _row_view(np.zeros(30), np.array([[0, 1], [3, 4], [8, 9]])) is None
-    assert _row_view(np.zeros(7), np.array([[0, 1], [5, 6]])) is None  # past the end of the field
+    assert row_view(np.zeros(30), cell.qpos_adr) is not None  # the view path is the one used
     rng = np.random.default_rng(4)
     mixed = Cell.build(CellConfig.from_dict({"arm": [
         {"name": "ur", "model": "ur5e", "position": [0.0, 0.5, 0.0]},

@@ -29,6 +29,7 @@ from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import ArmModel
 from coreach.robots.cell_config import CellConfig
+from coreach.robots.data_views import DataViews
 from coreach.robots.mjcf import (
     FINGER_TRAVEL,
     build_cell_spec,
@@ -82,19 +83,6 @@ class ArmHandles:
     geom_ids: NDArray[np.int64]
     body_ids: NDArray[np.int64]
     hand_right_actuator: int = -1
-
-
-def _row_view(field: Array, adr: NDArray[np.int64]) -> Array | None:
-    """``field[adr]`` for addresses ``adr`` (n_arms, n) as a view (n_arms, n) of ``field`` if
-    every row is a run of consecutive addresses and the rows start at one spacing, else None."""
-    n_rows, n = adr.shape
-    start = int(adr[0, 0])
-    spacing = int(adr[1, 0]) - start if n_rows > 1 else n
-    expected = start + spacing * np.arange(n_rows)[:, None] + np.arange(n)[None, :]
-    end = start + spacing * n_rows
-    if spacing < n or not np.array_equal(adr, expected) or end > field.shape[0]:
-        return None
-    return field[start:end].reshape(n_rows, spacing)[:, :n]
 
 
 def _id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, required: bool = True) -> int:
@@ -204,11 +192,9 @@ class Cell:
         self._ff_active = False
         self._fromto = np.zeros(6)
         self._zero_qd = np.zeros((n, n_joints))
-        # Views of the last MjData read by joint_state or ee_state (_keep_views): the joint rows
-        # (None: gathered instead) and the kinematic fields.
+        # Views of the last MjData read by joint_state, ee_state or set_joint_targets.
         self._views_data: mujoco.MjData | None = None
-        self._rows: tuple[Array, Array] | None = None
-        self._fields: tuple[Array, ...] = ()
+        self._views: DataViews | None = None
         self._site_ids = [int(s) for s in self.ee_site_ids]
         # The bodies of the ee sites and their subtrees' roots (where cvel is given).
         self._ee_site_bodies = model.site_bodyid[self.ee_site_ids].astype(np.int64)
@@ -301,12 +287,10 @@ class Cell:
         numbers a chain's joints in order), the rows are copied from views of ``data`` kept for
         the last ``data`` read (an ``MjData`` keeps its buffers): a third of a gather's cost.
         """
-        if data is not self._views_data:
-            self._keep_views(data)
-        rows = self._rows
-        if rows is None:
+        views = self._views if data is self._views_data else self._keep_views(data)
+        if views.q_rows is None or views.qd_rows is None:
             return data.qpos.take(self.qpos_adr), data.qvel.take(self.dof_adr)
-        return rows[0].copy(), rows[1].copy()
+        return views.q_rows.copy(), views.qd_rows.copy()
 
     def set_q(self, data: mujoco.MjData, q: ArrayLike, qd: ArrayLike | None = None) -> None:
         """Write joint angles (and speeds, default 0) and run forward kinematics."""
@@ -366,21 +350,17 @@ class Cell:
         Returns:
             ``(p (n, 3) [m], quat (n, 4) (w, x, y, z), v (n, 3) [m/s], omega (n, 3) [rad/s])``.
         """
-        if data is not self._views_data:
-            self._keep_views(data)
-        site_xpos, xquat, cvel, subtree_com = self._fields
+        views = self._views if data is self._views_data else self._keep_views(data)
         return kernels.site_states(
-            site_xpos, xquat, cvel, subtree_com,
+            views.site_xpos, views.xquat, views.cvel, views.subtree_com,
             self.ee_site_ids, self.hand_body_ids, self._ee_site_bodies, self._ee_site_roots,
         )
 
-    def _keep_views(self, data: mujoco.MjData) -> None:
-        """Keep the views of ``data`` that :meth:`joint_state` and :meth:`ee_state` read every
-        tick (an ``MjData`` keeps its buffers; each field access makes a new array object)."""
-        self._views_data = data
-        q_rows, qd_rows = _row_view(data.qpos, self.qpos_adr), _row_view(data.qvel, self.dof_adr)
-        self._rows = None if q_rows is None or qd_rows is None else (q_rows, qd_rows)
-        self._fields = (data.site_xpos, data.xquat, data.cvel, data.subtree_com)
+    def _keep_views(self, data: mujoco.MjData) -> DataViews:
+        """The views of ``data`` that :meth:`joint_state`, :meth:`ee_state` and
+        :meth:`set_joint_targets` read every tick, kept for it (:mod:`coreach.robots.data_views`)."""
+        self._views_data, self._views = data, DataViews.of(data, self.qpos_adr, self.dof_adr)
+        return self._views
 
     # ------------------------------------------------------------------ commands
     def set_joint_targets(
@@ -413,29 +393,30 @@ class Cell:
         """
         if not self._has_servos:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
+        views = self._views if data is self._views_data else self._keep_views(data)
         # The clip and the writes of every joint in one compiled pass (this runs every tick).
         kernels.servo_setpoints(
             self._joint_array(q_des),
             self._zero_qd if qd_des is None else self._joint_array(qd_des),
-            data.qpos,
+            views.qpos,
             self._qpos_all,
             self._kp_over_kv,
             self._qd_max_all,
             bool(limit_speed) and self._has_vel,
             self._pos_act_all,
             self._vel_act_kernel,
-            data.ctrl,
+            views.ctrl,
         )
         if qdd_des is None:
             if self._ff_active:
-                data.qfrc_applied.put(self._dof_flat, 0.0)
+                views.qfrc_applied.put(self._dof_flat, 0.0)
                 self._ff_active = False
             return
         # Only the arm entries of _acc_full are ever written: the others stay zero. put and
         # take scatter and gather by index in one call each (this runs every tick).
         self._acc_full.put(self._dof_flat, self._joint_array(qdd_des))
         mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
-        data.qfrc_applied.put(self._dof_flat, self._tau_full.take(self._dof_flat))
+        views.qfrc_applied.put(self._dof_flat, self._tau_full.take(self._dof_flat))
         self._ff_active = True
 
     def set_hand(self, data: mujoco.MjData, closure: float | ArrayLike) -> None:
