@@ -37,3 +37,14 @@ def test_held_results_have_infinite_errors_and_are_frozen() -> None:
     assert np.all(np.isinf(res.position_error)) and np.all(np.isinf(res.orientation_error))
     with pytest.raises(dataclasses.FrozenInstanceError):
         res.status = IKStatus.OK  # type: ignore[misc]
+
+
+def test_from_fields_equals_the_constructor() -> None:
+    built = _result()
+    fields = {f.name: getattr(built, f.name) for f in dataclasses.fields(IKResult)}
+    made = IKResult.from_fields(**fields)
+    assert type(made) is IKResult and vars(made) == vars(built)
+    np.testing.assert_array_equal(made.position_error, built.position_error)
+    assert made.speed_ratio == built.speed_ratio
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        made.iterations = 2  # type: ignore[misc]

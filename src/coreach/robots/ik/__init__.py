@@ -13,6 +13,8 @@ Laid out like mink itself, one concept per module:
   a box);
 * :mod:`.qp`: :class:`TickQP`, the QP ``mink.build_ik`` builds, assembled from the tasks' and
   limits' public methods and solved by daqp with single-joint rows as bounds;
+* :mod:`.cell_limits`: the limits of a cell's problem built from its description (ranges,
+  speeds, accelerations, :func:`cell_collision_pairs`);
 * :mod:`.ladder`: which limits a tick's QP takes: the relaxation ladder tried when it is
   infeasible, and :class:`RangeSlack`, when the joint range rows cannot bind;
 * :mod:`.solve`: :class:`MultiArmIK`, one such QP for all arms each control tick;
@@ -37,7 +39,7 @@ _LAZY = {
     "IKResult": ".result",
     "IKStatus": ".result",
     "MultiArmIK": ".solve",
-    "cell_collision_pairs": ".solve",
+    "cell_collision_pairs": ".cell_limits",
 }
 
 __all__ = [

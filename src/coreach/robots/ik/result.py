@@ -57,6 +57,31 @@ class IKResult:
     position_target: Array
     orientation_target: Array
 
+    @classmethod
+    def from_fields(
+        cls,
+        q_next: Array,
+        qd: Array,
+        status: IKStatus,
+        inv_speed_limits: Array,
+        iterations: int,
+        solve_time: float,
+        position_reached: Array,
+        orientation_reached: Array,
+        position_target: Array,
+        orientation_target: Array,
+    ) -> IKResult:
+        """The result of these fields, as the constructor makes it, in one write of the instance
+        dictionary instead of the frozen dataclass's ten (every control tick makes one)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(
+            q_next=q_next, qd=qd, status=status, inv_speed_limits=inv_speed_limits,
+            iterations=iterations, solve_time=solve_time, position_reached=position_reached,
+            orientation_reached=orientation_reached, position_target=position_target,
+            orientation_target=orientation_target,
+        )
+        return obj
+
     @cached_property
     def speed_ratio(self) -> float:
         """Largest ``|qd| / qd_max`` over all joints (<= speed_scale in TRACK mode)."""

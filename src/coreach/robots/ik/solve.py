@@ -36,11 +36,11 @@ from coreach.exceptions import ConfigurationError
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import CellConfig
 from coreach.robots.kinematics import address_block
-from coreach.robots.mjcf import collision_geom_names
 
+from .cell_limits import cell_collision_pairs, cell_limits
 from .config import IKConfig, IKMode
-from .ladder import RANGE_GAIN, RangeSlack, Rung, relaxation_ladder
-from .limits import AccelerationLimit, ClearanceLimit, RangeLimit
+from .ladder import RangeSlack, Rung, relaxation_ladder
+from .limits import AccelerationLimit, ClearanceLimit
 from .qp import TickQP
 from .result import IKResult, IKStatus
 from .tasks import ArmTasks
@@ -55,16 +55,6 @@ Array = NDArray[np.float64]
 
 #: The QP solver (called directly by :class:`.TickQP`; ``mink.solve_ik``'s name for it).
 SOLVER = "daqp"
-
-
-def cell_collision_pairs(cell_config: CellConfig) -> list[tuple[list[str], list[str]]]:
-    """Geom groups of the kinematic model to keep apart: every arm with every other arm, and
-    every arm with the table (if the cell has one)."""
-    geoms = [collision_geom_names(a, kinematic_only=True) for a in cell_config.arms]
-    pairs = [(geoms[i], geoms[j]) for i in range(len(geoms)) for j in range(i + 1, len(geoms))]
-    if cell_config.table.enabled:
-        pairs += [(g, ["table"]) for g in geoms]
-    return pairs
 
 
 class MultiArmIK:
@@ -129,33 +119,15 @@ class MultiArmIK:
         self._inv_speed = 1.0 / self._speed
 
         self.tasks = ArmTasks(model, self.kin.ee_site_names, cfg, self._full(self.q_posture))
-        # mink's ConfigurationLimit, whose rows TickQP takes as the box they are.
-        self.configuration_limit = RangeLimit(
-            model, gain=RANGE_GAIN, min_distance_from_limits=cfg.limit_margin
-        )
-        # The true ranges: the fallback when q starts inside the margin.
-        self.range_limit = RangeLimit(model, gain=RANGE_GAIN)
-        names = self._joint_names()
+        # mink's ConfigurationLimit (as RangeLimit, whose rows TickQP takes as the box they
+        # are) less the margin and without, its VelocityLimit, and coreach's limits.
         v_max = cfg.speed_scale * self._speed
-        self.velocity_limit = mink.VelocityLimit(
-            model, {name: v for name, v in zip(names, v_max.ravel().tolist())}
-        )
-        self.acceleration_limit: AccelerationLimit | None = None
-        if cfg.accel_time > 0.0:
-            self.acceleration_limit = AccelerationLimit(
-                model,
-                {name: v / cfg.accel_time for name, v in zip(names, v_max.ravel().tolist())},
-            )
-        self.collision_limit: ClearanceLimit | None = None
-        pairs = cell_collision_pairs(cell_config)
-        if cfg.avoid_collisions and pairs:
-            self.collision_limit = ClearanceLimit(
-                model,
-                pairs,
-                gain=cfg.collision_gain,
-                minimum_distance=cfg.collision_min_distance,
-                detection_distance=cfg.collision_detection_distance,
-            )
+        limits = cell_limits(model, cell_config, cfg, self._dadr, v_max)
+        self.configuration_limit = limits.configuration_limit
+        self.range_limit = limits.range_limit
+        self.velocity_limit = limits.velocity_limit
+        self.acceleration_limit: AccelerationLimit | None = limits.acceleration_limit
+        self.collision_limit: ClearanceLimit | None = limits.collision_limit
         # A speed box does not depend on the configuration: computed once per dt. Collision
         # rows are never single-joint bounds worth extracting: passed as they are. The posture
         # task's Jacobian is the identity: its Hessian block is built once, with the damping.
@@ -206,6 +178,7 @@ class MultiArmIK:
         # first solve.
         self.tasks.prepare(self.configuration)
         self._qp.prepare(self.configuration, self.tasks.tasks, self._limit_lists)
+        self._compiled = self.tasks.compiled
 
     def prepare(self, dt: float) -> None:
         """Do now the one-time set-up of the solves with the time step ``dt`` [s], the speed
@@ -220,11 +193,6 @@ class MultiArmIK:
         self._qp.prepare(self.configuration, self.tasks.tasks, self._limit_lists, dt)
 
     # ------------------------------------------------------------------ helpers
-    def _joint_names(self) -> list[str]:
-        """Names of the arm joints, in the order of ``q.ravel()``."""
-        by_dof = {int(self.model.jnt_dofadr[j]): j for j in range(self.model.njnt)}
-        return [self.model.joint(by_dof[int(d)]).name for d in self._dadr.ravel()]
-
     def _full(self, q: Array) -> Array:
         """The configuration vector (nq,) with the arm joints at ``q`` (n_arms, n_joints)."""
         full = self._q_full.copy()
@@ -343,7 +311,9 @@ class MultiArmIK:
         t0 = time.perf_counter()
         if self._last_q_next is None:
             raise ConfigurationError("q_current", None, "a previous solve() to continue from")
-        self._check_dt(dt)
+        # A float in (0, inf) passes _check_dt (NaN fails both comparisons): checked here.
+        if not (type(dt) is float and 0.0 < dt < math.inf):
+            self._check_dt(dt)
         qd_prev = self._last_qd if self._chains_speeds else None
         return self._solve_from(self._last_q_next, qd_prev, p_target, q_target, dt, t0)
 
@@ -379,24 +349,16 @@ class MultiArmIK:
         p_reached, quat_reached = self.kin.ee_pose(self.configuration.data)
         self._last_q_next = q_next
         self._last_qd = qd
-        return IKResult(
-            q_next=q_next.copy(),
-            qd=qd.copy(),
-            status=status,
-            inv_speed_limits=self._inv_speed,
-            iterations=iterations,
-            solve_time=time.perf_counter() - t0,
-            position_reached=p_reached,
-            orientation_reached=quat_reached,
-            position_target=p_t,
-            orientation_target=q_t,
+        return IKResult.from_fields(
+            q_next.copy(), qd.copy(), status, self._inv_speed, iterations,
+            time.perf_counter() - t0, p_reached, quat_reached, p_t, q_t,
         )
 
     def _set_objective(self) -> None:
         """The tick's objective at the configuration: the tasks' one compiled call when they
-        can give it (:attr:`.ArmTasks.compiled`), else :class:`.TickQP`'s assembly (the same
-        numbers)."""
-        if self.tasks.compiled:
+        can give it (:attr:`.ArmTasks.compiled`, decided once: the tasks' costs, gains and
+        damping stay as they are), else :class:`.TickQP`'s assembly (the same numbers)."""
+        if self._compiled:
             self.tasks.write_objective(self.configuration, self._qp.H, self._qp.c)
         else:
             self._qp.set_objective(self.configuration, self.tasks.tasks)
@@ -406,11 +368,15 @@ class MultiArmIK:
     ) -> tuple[Array | None, Array | None, IKStatus, int]:
         """One differential-IK step from ``q``: ``(q_next or None, its speeds qd or None,
         status, QP solves)``."""
-        if self.acceleration_limit is not None:
-            self.acceleration_limit.set_reference(
-                None if qd_prev is None else self._full_dof(qd_prev)
-            )
-        self._set_objective()
+        accel = self.acceleration_limit
+        if accel is not None:
+            # set_reference without its copy: qd_prev is a command's own array, which no one
+            # changes (every step makes new ones).
+            accel.reference = None if qd_prev is None else self._full_dof(qd_prev)
+        if self._compiled:
+            self.tasks.write_objective(self.configuration, self._qp.H, self._qp.c)
+        else:
+            self._qp.set_objective(self.configuration, self.tasks.tasks)
         iterations = 0
         for limits, push, status in self._rungs(q, qd_prev is not None, dt):
             if self.collision_limit is not None:
@@ -512,15 +478,7 @@ class MultiArmIK:
         p_reached, quat_reached = self.kin.ee_pose(self.configuration.data)
         self._last_q_next = q.copy()
         self._last_qd = np.zeros(self._shape)
-        return IKResult(
-            q_next=q.copy(),
-            qd=np.zeros(self._shape),
-            status=IKStatus.HELD,
-            inv_speed_limits=self._inv_speed,
-            iterations=iterations,
-            solve_time=time.perf_counter() - t0,
-            position_reached=p_reached,
-            orientation_reached=quat_reached,
-            position_target=p_t,
-            orientation_target=q_t,
+        return IKResult.from_fields(
+            q.copy(), np.zeros(self._shape), IKStatus.HELD, self._inv_speed, iterations,
+            time.perf_counter() - t0, p_reached, quat_reached, p_t, q_t,
         )
