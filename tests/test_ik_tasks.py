@@ -104,6 +104,11 @@ def test_the_compiled_objective_is_tick_qp_s_to_the_bit_and_mink_s() -> None:
         if step == 2:
             tasks.set_symmetry_axes(rng.normal(size=(2, 3)), 0.3)
             tasks.frame_tasks[0].set_target(mink.SE3.from_translation(p[0]))
+            # New output arrays: the call writes into them.
+            H, c = np.empty((ik.model.nv, ik.model.nv)), np.empty(ik.model.nv)
+        if step == 3:
+            # A new posture target (set_target makes a new array): the call reads it.
+            ik.set_posture(rng.uniform(ik.lower, ik.upper))
         tasks.write_objective(ik.configuration, H, c)
         qp.set_objective(ik.configuration, tasks.tasks)
         np.testing.assert_array_equal(H, qp.H)

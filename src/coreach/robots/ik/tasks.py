@@ -152,6 +152,7 @@ class ArmTasks:
         # posture term's weights.
         self._hessian0: Array | None = None
         self._posture_weight = np.zeros(0)
+        self._objective_args: tuple | None = None
 
     @property
     def compiled(self) -> bool:
@@ -208,12 +209,30 @@ class ArmTasks:
         (:func:`coreach.kernels.arm_tasks_objective`): the numbers
         :meth:`~coreach.robots.ik.qp.TickQP.set_objective` gives with the posture task
         declared constant. Only when :attr:`compiled`."""
+        args = self._objective_args
+        posture = self.posture_task
+        # The kernel's arguments are kept arrays (the rows', the data's, the stack's): the
+        # tuple is made again only for another data, H, c or posture target (set_target
+        # replaces it).
+        if (
+            args is None
+            or self._stack is None
+            or self._stack.data is not configuration.data
+            or args[-2] is not H
+            or args[-1] is not c
+            or (posture is not None and args[17] is not posture.target_q)
+        ):
+            args = self._kernel_args(configuration, H, c)
+        kernels.arm_tasks_objective(*args)
+
+    def _kernel_args(self, configuration: mink.Configuration, H: Array, c: Array) -> tuple:
+        """The arguments of :func:`coreach.kernels.arm_tasks_objective` (kept)."""
         stack = self._stack
         if stack is None or stack.data is not configuration.data:
             stack = self._resolve(configuration)
         posture = self.posture_task
         rows = self.rows
-        kernels.arm_tasks_objective(
+        args = (
             rows.targets, rows.costs, rows.symmetry_axes, rows.symmetry_fractions, rows.gains,
             rows.lm_dampings, stack.site_xpos, stack.site_xmat, stack.sites, stack.bodies,
             stack.cdof, stack.subtree_com, stack.tree, stack.dof_parentid, self._hessian0,
@@ -221,6 +240,8 @@ class ArmTasks:
             posture.target_q if posture is not None else self._posture_weight,
             stack.jac, stack.W, stack.e, H, c,
         )
+        self._objective_args = args
+        return args
 
     def set_usable_targets(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array, bool]:
         """:func:`normalised_targets` of ``p_target`` (n, 3) [m] and ``q_target`` (n, 4), set as
