@@ -12,7 +12,9 @@ One submodule per concept:
 
 - :mod:`~coreach.kernels.ds`: the planner's tick: the input check, the VO and arm DS step
   (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the attractor, the grasp-symmetry
-  twist removal, the arm-state filter;
+  twist removal;
+- :mod:`~coreach.kernels.arm_filter`: the arm-state filter (the orientation blend, a command's
+  rotation);
 - :mod:`~coreach.kernels.arm_state`: the lag-aware arm state (the lagged command, its deviation,
   the online lag fit);
 - :mod:`~coreach.kernels.workspace`: the reachability mixture's scoring (the one mixture scorer)
@@ -33,6 +35,8 @@ One submodule per concept:
   test, delayed point).
 - :mod:`~coreach.kernels.object_state`: the control loop's object state carried between
   motion-capture frames.
+- :mod:`~coreach.kernels.sites`: the control loop's grasp-point poses and velocities from
+  MuJoCo's kinematics.
 
 Every submodule is self-contained: no compiled function calls a compiled function of another
 file. numba's ``cache=True`` keys a function's cached machine code on its own source file (path,
@@ -46,7 +50,8 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import arm_state, clearance, ds, flight, frames, interpolator, joints, object_state, release, track, track_query, workspace, world
+from coreach.kernels import arm_filter, arm_state, clearance, ds, flight, frames, interpolator, joints, object_state, release, sites, track, track_query, workspace, world
+from coreach.kernels.arm_filter import *  # noqa: F403
 from coreach.kernels.arm_state import *  # noqa: F403
 from coreach.kernels.clearance import *  # noqa: F403
 from coreach.kernels.ds import *  # noqa: F403
@@ -56,12 +61,13 @@ from coreach.kernels.interpolator import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
 from coreach.kernels.object_state import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
+from coreach.kernels.sites import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
 from coreach.kernels.track_query import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator, object_state)
+MODULES = (ds, arm_filter, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator, object_state, sites)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

@@ -1,7 +1,7 @@
 """Compiled kernels of the planner's tick (numba, ``cache=True``): the input's object row and its
 check, the VO and arm DS step (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the VO
 attractor (Eq. 1), the grasp-symmetry twist removal, the whole tick in one call
-(:func:`planner_tick`), and the arm-state filter that feeds them.
+(:func:`planner_tick`). The arm-state filter's kernels are in :mod:`coreach.kernels.arm_filter`.
 
 Conventions: quaternions (w, x, y, z); a body's 12-state is ``[p, r, v, w]`` (position [m],
 rotation chart [rad], linear velocity [m/s], angular velocity [rad/s]); an arm row of the
@@ -27,7 +27,7 @@ __all__ = [
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
     "object_row", "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
-    "blend_orientations", "commanded_rotation", "remove_twist_rows", "limit_speeds", "command_deviation",
+    "remove_twist_rows", "limit_speeds", "command_deviation",
     "tick_attractor", "tick_step", "planner_tick",
 ]
 
@@ -694,50 +694,10 @@ def planner_tick(
     return fault, settled, gamma_next, gd, gdd, finite, was_limited
 
 
-# --------------------------------------------------------------------------- arm-state filter
-@numba.njit(cache=True)
-def blend_orientations(q_from: np.ndarray, q_to: np.ndarray, a: float, out: np.ndarray) -> None:
-    """Per row (n, 4): ``q_from`` moved the fraction ``a`` towards ``q_to`` (taken with the sign
-    nearest ``q_from``), a normalised linear blend (``coreach.ArmStateFilter``)."""
-    for i in range(q_from.shape[0]):
-        dot = 0.0
-        for c in range(4):
-            dot += q_to[i, c] * q_from[i, c]
-        s = -1.0 if dot < 0.0 else 1.0
-        n2 = 0.0
-        for c in range(4):
-            v = q_from[i, c] + a * (q_to[i, c] * s - q_from[i, c])
-            out[i, c] = v
-            n2 += v * v
-        norm = math.sqrt(n2)
-        for c in range(4):
-            out[i, c] = out[i, c] / norm
-
-
-@numba.njit(cache=True)
-def commanded_rotation(
-    q_cmd: np.ndarray, q_prev: np.ndarray, dt: float, q_out: np.ndarray, w_out: np.ndarray
-) -> None:
-    """Per row: ``q_out`` (n, 4) is the commanded orientation ``q_cmd`` with the sign nearest
-    ``q_prev``, and ``w_out`` (n, 3) [rad/s] the rotation from ``q_prev`` to it over ``dt`` [s],
-    ``log(q_out conj(q_prev)) / dt`` (``coreach.ArmStateFilter.commanded``)."""
-    for i in range(q_cmd.shape[0]):
-        dot = 0.0
-        for c in range(4):
-            dot += q_cmd[i, c] * q_prev[i, c]
-        s = -1.0 if dot < 0.0 else 1.0
-        aw, ax, ay, az = q_cmd[i, 0] * s, q_cmd[i, 1] * s, q_cmd[i, 2] * s, q_cmd[i, 3] * s
-        q_out[i, 0], q_out[i, 1], q_out[i, 2], q_out[i, 3] = aw, ax, ay, az
-        bw, bx, by, bz = q_prev[i, 0], q_prev[i, 1], q_prev[i, 2], q_prev[i, 3]
-        ew, ex, ey, ez = quat_multiply(aw, ax, ay, az, bw, -bx, -by, -bz)
-        rx, ry, rz = quat_log(ew, ex, ey, ez)
-        w_out[i, 0], w_out[i, 1], w_out[i, 2] = rx / dt, ry / dt, rz / dt
-
-
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
-    cache): a planner's first two ticks (with a grasp-symmetry axis: the twist removal too), Eq. (8),
-    the arm-state filter and the speed limits."""
+    cache): a planner's first two ticks (with a grasp-symmetry axis: the twist removal too), Eq. (8)
+    and the speed limits."""
     from coreach.planner import Planner, PlannerConfig  # here: the planner imports the kernels
     from coreach.state import ObjectState
 
@@ -765,8 +725,5 @@ def warm_up() -> None:
     )
     gamma_rates(0.0, 1.0, 0.05, 1.0, 0.0)
     gamma_advance(0.0, 1.0, 0.05, 1.0, 0.002)
-    unit = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
-    blend_orientations(unit, unit, 0.5, np.empty((2, 4)))
-    commanded_rotation(unit, unit, 0.002, np.empty((2, 4)), np.empty((2, 3)))
     limit_speeds(np.zeros((2, 12)), np.empty((2, 4)), np.zeros((2, 16)), 0.002, 1.0, math.inf)
     command_deviation(np.zeros((2, 12)), np.zeros((2, 12)), np.empty(12))
