@@ -311,3 +311,62 @@ def test_arm_tasks_objective_equals_twin(ik, fractions, seed, posture) -> None:
     H_ref, c_ref = _objective_twin(ik, targets, costs, axes, fr, gains, lm, hessian0, weight, q_posture)
     np.testing.assert_array_equal(H, H_ref)
     np.testing.assert_array_equal(c, c_ref)
+
+
+@pytest.mark.parametrize("fault", ["none", "nan_p", "zero_q"])
+def test_usable_targets_equal_twin(fault: str) -> None:
+    """unit_targets, and the poses of usable targets written as mink's SE3 parameters."""
+    rng = np.random.default_rng(6)
+    p, quat = rng.normal(size=(2, 3)), rng.normal(size=(2, 4)) * 3.0
+    if fault == "nan_p":
+        p[1, 2] = np.nan
+    elif fault == "zero_q":
+        quat[1] = 0.0
+    ref_quat = quat.copy()
+    ok = kernels.unit_targets(p, ref_quat, 1e150)
+    targets = np.full((2, 7), 5.0)
+    out = quat.copy()
+    assert kernels.usable_targets(p, out, 1e150, targets) is ok
+    assert np.array_equal(out, ref_quat, equal_nan=True)
+    expected = np.concatenate([ref_quat, p], axis=1) if ok else np.full((2, 7), 5.0)
+    assert np.array_equal(targets, expected)
+
+
+@pytest.mark.parametrize("fault", ["none", "nan_p", "zero_q"])
+def test_targets_objective_is_usable_targets_then_the_objective(ik, fault: str) -> None:
+    """targets_objective's twin: usable_targets, then arm_tasks_objective at the targets it
+    set if they are usable; the targets and the objective left as they were if not."""
+    _at(ik, [0.3] * 14)
+    rng = np.random.default_rng(8)
+    model, data = ik.model, ik.configuration.data
+    n, nv = 2, model.nv
+    p, quat = rng.normal(size=(n, 3)), rng.normal(size=(n, 4)) * 3.0
+    if fault == "nan_p":
+        p[0, 1] = np.nan
+    elif fault == "zero_q":
+        quat[1] = 0.0
+    sites = np.array([model.site(s).id for s in ik.kin.ee_site_names], dtype=np.int64)
+    tree, dof_parent = _tree(model)
+
+    def objective_args(targets, H, c):
+        return (
+            targets, rng_costs, np.zeros((n, 3)), np.full(n, 0.5), np.ones(n), np.full(n, 0.1),
+            data.site_xpos, data.site_xmat, sites, model.site_bodyid[sites].astype(np.int64),
+            data.cdof, data.subtree_com, tree, dof_parent, np.full(nv, 1e-4), np.full(nv, 1e-3),
+            data.qpos, np.zeros(nv), np.empty((6, nv)), np.empty((n, 6, nv)), np.empty((n, 6)),
+            H, c,
+        )
+
+    rng_costs = rng.uniform(0.0, 2.0, (n, 6))
+    targets_ref, quat_ref = np.full((n, 7), 5.0), quat.copy()
+    H_ref, c_ref = np.full((nv, nv), np.nan), np.full(nv, np.nan)
+    ok = kernels.usable_targets(p, quat_ref, 1e150, targets_ref)
+    if ok:
+        kernels.arm_tasks_objective(*objective_args(targets_ref, H_ref, c_ref))
+    targets, out = np.full((n, 7), 5.0), quat.copy()
+    H, c = np.full((nv, nv), np.nan), np.full(nv, np.nan)
+    assert kernels.targets_objective(p, out, 1e150, *objective_args(targets, H, c)) is ok
+    assert np.array_equal(out, quat_ref, equal_nan=True)
+    assert np.array_equal(targets, targets_ref)
+    assert np.array_equal(H, H_ref, equal_nan=True) and np.array_equal(c, c_ref, equal_nan=True)
+    assert ok is (fault == "none") and np.all(np.isnan(H)) is not ok

@@ -295,25 +295,6 @@ def test_joint_bounds_equal_twin(seed: int, parts: str) -> None:
         assert not np.array_equal(lower, -box) and not np.array_equal(upper, box)
 
 
-@pytest.mark.parametrize("fault", ["none", "nan_p", "zero_q"])
-def test_usable_targets_equal_twin(fault: str) -> None:
-    """unit_targets, and the poses of usable targets written as mink's SE3 parameters."""
-    rng = np.random.default_rng(6)
-    p, quat = rng.normal(size=(2, 3)), rng.normal(size=(2, 4)) * 3.0
-    if fault == "nan_p":
-        p[1, 2] = np.nan
-    elif fault == "zero_q":
-        quat[1] = 0.0
-    ref_quat = quat.copy()
-    ok = kernels.unit_targets(p, ref_quat, 1e150)
-    targets = np.full((2, 7), 5.0)
-    out = quat.copy()
-    assert kernels.usable_targets(p, out, 1e150, targets) is ok
-    assert np.array_equal(out, ref_quat, equal_nan=True)
-    expected = np.concatenate([ref_quat, p], axis=1) if ok else np.full((2, 7), 5.0)
-    assert np.array_equal(targets, expected)
-
-
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_joint_step_speed_equals_twin(seed: int) -> None:
     rng = np.random.default_rng(seed)

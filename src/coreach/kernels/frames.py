@@ -1,7 +1,9 @@
 """Compiled kernels of the IK's frame tasks (numba, ``cache=True``): the weighted pose residual of
 one end-effector site (:class:`coreach.robots.ik.tasks.GraspFrameTask`), with its Jacobian, and
 the whole objective of one frame task per arm and a posture task
-(:func:`arm_tasks_objective`, :meth:`coreach.robots.ik.tasks.ArmTasks.write_objective`).
+(:func:`arm_tasks_objective`, :meth:`coreach.robots.ik.tasks.ArmTasks.write_objective`), with a
+tick's targets checked and set first in the same call (:func:`usable_targets`,
+:func:`targets_objective`).
 
 The residual is mink's ``FrameTask``'s. With the site pose ``T_b`` and the target ``T_t`` (world
 frame), the error is the body twist ``e = log(T_b^-1 T_t)`` (6,) (translation first), and its
@@ -25,7 +27,10 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["arm_tasks_objective", "frame_jacobian", "frame_residual", "frame_task_residual"]
+__all__ = [
+    "arm_tasks_objective", "frame_jacobian", "frame_residual", "frame_task_residual",
+    "targets_objective", "usable_targets",
+]
 
 #: Below this norm of a quaternion's vector part the rotation's log is zero (mink's threshold).
 LOG_EPS = 1e-10
@@ -205,16 +210,8 @@ def _inverse_right_jacobian(xi: np.ndarray, out: np.ndarray) -> None:
 
 @numba.njit(cache=True)
 def frame_residual(
-    target: np.ndarray,
-    xpos: np.ndarray,
-    xmat: np.ndarray,
-    jac: np.ndarray,
-    cost: np.ndarray,
-    axis: np.ndarray,
-    fraction: float,
-    gain: float,
-    lm_damping: float,
-    jac_out: np.ndarray,
+    target: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, jac: np.ndarray, cost: np.ndarray,
+    axis: np.ndarray, fraction: float, gain: float, lm_damping: float, jac_out: np.ndarray,
     err_out: np.ndarray,
 ) -> float:
     """The weighted residual of a frame task, ``(W J, W (-gain e), lm_damping |W (-gain e)|^2)``
@@ -338,22 +335,10 @@ def frame_jacobian(
 
 @numba.njit(cache=True)
 def frame_task_residual(
-    target: np.ndarray,
-    xpos: np.ndarray,
-    xmat: np.ndarray,
-    body: int,
-    cdof: np.ndarray,
-    subtree_com: np.ndarray,
-    tree: np.ndarray,
-    dof_parentid: np.ndarray,
-    cost: np.ndarray,
-    axis: np.ndarray,
-    fraction: float,
-    gain: float,
-    lm_damping: float,
-    jac: np.ndarray,
-    jac_out: np.ndarray,
-    err_out: np.ndarray,
+    target: np.ndarray, xpos: np.ndarray, xmat: np.ndarray, body: int, cdof: np.ndarray,
+    subtree_com: np.ndarray, tree: np.ndarray, dof_parentid: np.ndarray, cost: np.ndarray,
+    axis: np.ndarray, fraction: float, gain: float, lm_damping: float, jac: np.ndarray,
+    jac_out: np.ndarray, err_out: np.ndarray,
 ) -> float:
     """:func:`frame_residual` of the frame at ``xpos``, ``xmat`` on body ``body``, its Jacobian
     :func:`frame_jacobian` (into the work space ``jac`` (6, nv)) in the same call: a frame task's
@@ -366,29 +351,12 @@ def frame_task_residual(
 
 @numba.njit(cache=True)
 def arm_tasks_objective(
-    targets: np.ndarray,
-    costs: np.ndarray,
-    axes: np.ndarray,
-    fractions: np.ndarray,
-    gains: np.ndarray,
-    lm_dampings: np.ndarray,
-    site_xpos: np.ndarray,
-    site_xmat: np.ndarray,
-    sites: np.ndarray,
-    bodies: np.ndarray,
-    cdof: np.ndarray,
-    subtree_com: np.ndarray,
-    tree: np.ndarray,
-    dof_parentid: np.ndarray,
-    hessian0: np.ndarray,
-    posture_weight: np.ndarray,
-    qpos: np.ndarray,
-    q_posture: np.ndarray,
-    jac: np.ndarray,
-    W: np.ndarray,
-    e: np.ndarray,
-    H: np.ndarray,
-    c: np.ndarray,
+    targets: np.ndarray, costs: np.ndarray, axes: np.ndarray, fractions: np.ndarray,
+    gains: np.ndarray, lm_dampings: np.ndarray, site_xpos: np.ndarray, site_xmat: np.ndarray,
+    sites: np.ndarray, bodies: np.ndarray, cdof: np.ndarray, subtree_com: np.ndarray,
+    tree: np.ndarray, dof_parentid: np.ndarray, hessian0: np.ndarray, posture_weight: np.ndarray,
+    qpos: np.ndarray, q_posture: np.ndarray, jac: np.ndarray, W: np.ndarray, e: np.ndarray,
+    H: np.ndarray, c: np.ndarray,
 ) -> None:
     """The IK objective of one frame task per arm and a posture task
     (:meth:`coreach.robots.ik.tasks.ArmTasks.write_objective`): ``H = W^T W + mu I + H_0``
@@ -447,6 +415,54 @@ def arm_tasks_objective(
         c[i] += posture_weight[i] * (qpos[i] - q_posture[i])
 
 
+@numba.njit(cache=True)
+def usable_targets(p: np.ndarray, quat: np.ndarray, max_distance: float, targets: np.ndarray) -> bool:
+    """:func:`unit_targets`, and if the targets are usable their poses written into the rows of
+    ``targets`` (n, 7): quaternion (w, x, y, z), then position [m] (mink's ``SE3`` parameters of
+    the IK's frame tasks, :class:`coreach.robots.ik.tasks.FrameTaskRows`)."""
+    for i in range(p.shape[0]):
+        for c in range(3):
+            # NaN fails the comparison: refused with the infinities.
+            if not abs(p[i, c]) < max_distance:
+                return False
+        n2 = quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3]
+        if not (n2 > 1e-18 and n2 < math.inf):
+            return False
+    for i in range(quat.shape[0]):
+        s = math.sqrt(quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3])
+        for c in range(4):
+            quat[i, c] = quat[i, c] / s
+            targets[i, c] = quat[i, c]
+        for c in range(3):
+            targets[i, 4 + c] = p[i, c]
+    return True
+
+
+@numba.njit(cache=True)
+def targets_objective(
+    p: np.ndarray, quat: np.ndarray, max_distance: float, targets: np.ndarray,
+    costs: np.ndarray, axes: np.ndarray, fractions: np.ndarray, gains: np.ndarray,
+    lm_dampings: np.ndarray, site_xpos: np.ndarray, site_xmat: np.ndarray, sites: np.ndarray,
+    bodies: np.ndarray, cdof: np.ndarray, subtree_com: np.ndarray, tree: np.ndarray,
+    dof_parentid: np.ndarray, hessian0: np.ndarray, posture_weight: np.ndarray,
+    qpos: np.ndarray, q_posture: np.ndarray, jac: np.ndarray, W: np.ndarray, e: np.ndarray,
+    H: np.ndarray, c: np.ndarray,
+) -> bool:
+    """A tick's targets and objective in one call: :func:`usable_targets` of ``p`` (n, 3) [m]
+    and ``quat`` (n, 4) into ``targets``, and if they are usable :func:`arm_tasks_objective` at
+    them (its arguments after ``targets``), which is then returned True; else False, with
+    ``targets``, ``H`` and ``c`` as they were (:meth:`coreach.robots.ik.tasks.ArmTasks.
+    set_targets_and_objective`)."""
+    if not usable_targets(p, quat, max_distance, targets):
+        return False
+    arm_tasks_objective(
+        targets, costs, axes, fractions, gains, lm_dampings, site_xpos, site_xmat, sites, bodies,
+        cdof, subtree_com, tree, dof_parentid, hessian0, posture_weight, qpos, q_posture, jac, W,
+        e, H, c,
+    )
+    return True
+
+
 def warm_up() -> None:
     """Compile this module's kernel for the argument types the package passes (written to the
     cache)."""
@@ -464,7 +480,7 @@ def warm_up() -> None:
         np.empty((6, 4)), np.empty(6),
     )
     n_sites, nbody = 3, 2
-    arm_tasks_objective(
+    objective = (
         np.tile(target, (2, 1)), np.ones((2, 6)), np.zeros((2, 3)), np.zeros(2), np.ones(2),
         np.zeros(2), np.zeros((n_sites, 3)), np.tile(np.eye(3).ravel(), (n_sites, 1)),
         np.array([0, 1], dtype=np.int64), np.array([1, 1], dtype=np.int64), np.zeros((4, 6)),
@@ -472,3 +488,7 @@ def warm_up() -> None:
         np.ones(4), np.zeros(4), np.zeros(4), jac, np.empty((2, 6, 4)), np.empty((2, 6)),
         np.empty((4, 4)), np.empty(4),
     )
+    arm_tasks_objective(*objective)
+    quat = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    usable_targets(np.zeros((2, 3)), quat, 1e150, np.zeros((2, 7)))
+    targets_objective(np.zeros((2, 3)), quat, 1e150, *objective)

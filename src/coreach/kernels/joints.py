@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "unit_targets", "usable_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "unit_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -305,29 +305,6 @@ def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
 
 
 @numba.njit(cache=True)
-def usable_targets(p: np.ndarray, quat: np.ndarray, max_distance: float, targets: np.ndarray) -> bool:
-    """:func:`unit_targets`, and if the targets are usable their poses written into the rows of
-    ``targets`` (n, 7): quaternion (w, x, y, z), then position [m] (mink's ``SE3`` parameters of
-    the IK's frame tasks, :class:`coreach.robots.ik.tasks.FrameTaskRows`)."""
-    for i in range(p.shape[0]):
-        for c in range(3):
-            # NaN fails the comparison: refused with the infinities.
-            if not abs(p[i, c]) < max_distance:
-                return False
-        n2 = quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3]
-        if not (n2 > 1e-18 and n2 < math.inf):
-            return False
-    for i in range(quat.shape[0]):
-        s = math.sqrt(quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3])
-        for c in range(4):
-            quat[i, c] = quat[i, c] / s
-            targets[i, c] = quat[i, c]
-        for c in range(3):
-            targets[i, 4 + c] = p[i, c]
-    return True
-
-
-@numba.njit(cache=True)
 def joint_step_speed(
     q: np.ndarray,
     dq: np.ndarray,
@@ -428,7 +405,6 @@ def warm_up() -> None:
         )
     clip_step(np.zeros(4), -np.ones(4), np.ones(4))
     unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
-    usable_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150, np.zeros((2, 7)))
     joint_step_speed(
         box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, 0.002, np.empty((2, 7)),
         np.empty((2, 7)), np.zeros(14), adr,

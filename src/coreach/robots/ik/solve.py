@@ -179,6 +179,8 @@ class MultiArmIK:
         self.tasks.prepare(self.configuration)
         self._qp.prepare(self.configuration, self.tasks.tasks, self._limit_lists)
         self._compiled = self.tasks.compiled
+        # TRACK mode with the compiled objective: set with the targets (_solve_from).
+        self._fused = self._track and self._compiled
 
     def prepare(self, dt: float) -> None:
         """Do now the one-time set-up of the solves with the time step ``dt`` [s], the speed
@@ -334,11 +336,19 @@ class MultiArmIK:
         """:meth:`solve` from the joint angles ``q`` (inside the ranges)."""
         if q is not self._at:
             self._move_to(q)
-        p_t, q_t, ok = self.tasks.set_usable_targets(p_target, q_target)
+        if self._fused:
+            # TRACK mode's one objective, at the targets, in the call that checks and sets them.
+            p_t, q_t, ok = self.tasks.set_targets_and_objective(
+                p_target, q_target, self.configuration, self._qp.H, self._qp.c
+            )
+        else:
+            p_t, q_t, ok = self.tasks.set_usable_targets(p_target, q_target)
         if not ok:
             logger.warning("IK: non-finite or zero target rejected; holding the arms")
             return self._held(q, t0, p_t, q_t, 0)
         if self._track:
+            if not self._fused:
+                self._set_objective()
             q_next, qd, status, iterations = self._track_step(q, qd_prev, dt)
             if q_next is None:
                 logger.warning("IK: no QP could be solved; holding the arms")
@@ -366,17 +376,13 @@ class MultiArmIK:
     def _track_step(
         self, q: Array, qd_prev: Array | None, dt: float
     ) -> tuple[Array | None, Array | None, IKStatus, int]:
-        """One differential-IK step from ``q``: ``(q_next or None, its speeds qd or None,
-        status, QP solves)``."""
+        """One differential-IK step from ``q`` (the tick's objective set): ``(q_next or None,
+        its speeds qd or None, status, QP solves)``."""
         accel = self.acceleration_limit
         if accel is not None:
             # set_reference without its copy: qd_prev is a command's own array, which no one
             # changes (every step makes new ones).
             accel.reference = None if qd_prev is None else self._full_dof(qd_prev)
-        if self._compiled:
-            self.tasks.write_objective(self.configuration, self._qp.H, self._qp.c)
-        else:
-            self._qp.set_objective(self.configuration, self.tasks.tasks)
         iterations = 0
         for limits, push, status in self._rungs(q, qd_prev is not None, dt):
             if self.collision_limit is not None:

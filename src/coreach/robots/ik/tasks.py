@@ -153,6 +153,7 @@ class ArmTasks:
         self._hessian0: Array | None = None
         self._posture_weight = np.zeros(0)
         self._objective_args: tuple | None = None
+        self._args_data: mujoco.MjData | None = None
 
     @property
     def compiled(self) -> bool:
@@ -209,28 +210,25 @@ class ArmTasks:
         (:func:`coreach.kernels.arm_tasks_objective`): the numbers
         :meth:`~coreach.robots.ik.qp.TickQP.set_objective` gives with the posture task
         declared constant. Only when :attr:`compiled`."""
-        args = self._objective_args
-        posture = self.posture_task
-        # The kernel's arguments are kept arrays (the rows', the data's, the stack's): the
-        # tuple is made again only for another data, H, c or posture target (set_target
-        # replaces it).
-        if (
-            args is None
-            or self._stack is None
-            or self._stack.data is not configuration.data
-            or args[-2] is not H
-            or args[-1] is not c
-            or (posture is not None and args[17] is not posture.target_q)
-        ):
-            args = self._kernel_args(configuration, H, c)
-        kernels.arm_tasks_objective(*args)
+        kernels.arm_tasks_objective(*self._kernel_args(configuration, H, c))
 
     def _kernel_args(self, configuration: mink.Configuration, H: Array, c: Array) -> tuple:
-        """The arguments of :func:`coreach.kernels.arm_tasks_objective` (kept)."""
+        """The arguments of :func:`coreach.kernels.arm_tasks_objective`, kept arrays (the
+        rows', the data's, the stack's): the tuple is made again only for another data, H, c or
+        posture target (mink's set_target replaces it)."""
+        args = self._objective_args
+        posture = self.posture_task
+        if (
+            args is not None
+            and self._args_data is configuration.data
+            and args[-2] is H
+            and args[-1] is c
+            and (posture is None or args[17] is posture.target_q)
+        ):
+            return args
         stack = self._stack
         if stack is None or stack.data is not configuration.data:
             stack = self._resolve(configuration)
-        posture = self.posture_task
         rows = self.rows
         args = (
             rows.targets, rows.costs, rows.symmetry_axes, rows.symmetry_fractions, rows.gains,
@@ -241,11 +239,46 @@ class ArmTasks:
             stack.jac, stack.W, stack.e, H, c,
         )
         self._objective_args = args
+        self._args_data = stack.data
         return args
 
     def set_usable_targets(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array, bool]:
         """:func:`normalised_targets` of ``p_target`` (n, 3) [m] and ``q_target`` (n, 4), set as
         the targets (:meth:`set_targets`) if they are usable, in one compiled call."""
+        p, quat = self._target_arrays(p_target, q_target)
+        ok = kernels.usable_targets(p, quat, MAX_TARGET_DISTANCE, self.rows.targets)
+        return p, quat, ok
+
+    def set_targets_and_objective(
+        self, p_target: ArrayLike, q_target: ArrayLike, configuration: mink.Configuration,
+        H: Array, c: Array,
+    ) -> tuple[Array, Array, bool]:
+        """:meth:`set_usable_targets`, then if they are usable :meth:`write_objective` at them,
+        in one compiled call (:func:`coreach.kernels.targets_objective`); ``H`` and ``c`` are
+        left as they were if not. Only when :attr:`compiled`."""
+        # _target_arrays and _kernel_args written out: every control tick comes here.
+        n = len(self.frame_tasks)
+        p = np.array(p_target, dtype=np.float64)
+        quat = np.array(q_target, dtype=np.float64)
+        if p.shape != (n, 3):
+            p = p.reshape(n, 3)
+        if quat.shape != (n, 4):
+            quat = quat.reshape(n, 4)
+        args = self._objective_args
+        posture = self.posture_task
+        if (
+            args is None
+            or self._args_data is not configuration.data
+            or args[-2] is not H
+            or args[-1] is not c
+            or (posture is not None and args[17] is not posture.target_q)
+        ):
+            args = self._kernel_args(configuration, H, c)
+        ok = kernels.targets_objective(p, quat, MAX_TARGET_DISTANCE, *args)
+        return p, quat, ok
+
+    def _target_arrays(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array]:
+        """Copies of ``p_target`` and ``q_target`` as float arrays (n, 3) and (n, 4)."""
         n = len(self.frame_tasks)
         p = np.array(p_target, dtype=np.float64)
         quat = np.array(q_target, dtype=np.float64)
@@ -254,8 +287,7 @@ class ArmTasks:
             p = p.reshape(n, 3)
         if quat.shape != (n, 4):
             quat = quat.reshape(n, 4)
-        ok = kernels.usable_targets(p, quat, MAX_TARGET_DISTANCE, self.rows.targets)
-        return p, quat, ok
+        return p, quat
 
     def set_targets(self, p_target: Array, q_target: Array) -> None:
         """Target pose of every arm: positions (n, 3) [m], unit quaternions (n, 4)."""
