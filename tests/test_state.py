@@ -47,6 +47,20 @@ def test_a_trusted_path_without_copy_takes_the_arrays_over_read_only() -> None:
     assert len(path) == 5 and np.array_equal(path.state_at(2).position, np.zeros(3))
 
 
+def test_a_state_from_a_trusted_vector_equals_the_constructors_and_is_read_only() -> None:
+    values = np.arange(16.0)
+    values[3:7] = [0.5, 0.5, 0.5, 0.5]
+    alpha = np.array([0.1, 0.2, 0.3])
+    s = ObjectState.from_trusted_vector(values, alpha, 2)
+    ref = ObjectState(values[0:3], values[3:7], values[7:10], values[10:13], values[13:16], alpha, 2.0)
+    for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity", "angular_acceleration"):
+        assert np.array_equal(getattr(s, name), getattr(ref, name)), name
+        assert not getattr(s, name).flags.writeable, name
+    assert s.time == 2.0 and type(s.time) is float and s.angular_acceleration is alpha
+    with pytest.raises(ValueError):
+        values[0] = np.nan  # the caller cannot write the fields behind the state's back
+
+
 def test_an_object_state_keeps_copies_and_leaves_the_callers_arrays_writeable() -> None:
     p = np.array([1.0, 2.0, 3.0])
     s = ObjectState(position=p)
@@ -69,6 +83,10 @@ def test_an_empty_trusted_path_is_refused() -> None:
     arrays = _arrays(0)
     with pytest.raises(ShapeError, match="^times: "):
         PredictedPath.from_trusted(**arrays)
+    with pytest.raises(ShapeError, match="^times: "):
+        PredictedPath.from_trusted(**{**_arrays(), "times": np.zeros((5, 1))})
+    with pytest.raises(ShapeError, match="^times: "):
+        PredictedPath.from_trusted(**{**_arrays(0), "times": []})
 
 
 def test_text_booleans_and_complex_are_not_numbers() -> None:

@@ -81,6 +81,25 @@ class ObjectState:
         )
         return obj
 
+    @classmethod
+    def from_trusted_vector(cls, values: Array, angular_acceleration: Array, time: float) -> ObjectState:
+        """:meth:`from_trusted` of the fields packed in one vector (a compiled state query's
+        output): ``values`` (16,) = position (3), orientation (4), velocity (3), acceleration (3),
+        angular velocity (3), taken over (made read-only once; the fields are views of it).
+
+        The caller guarantees what :meth:`from_trusted` asks; ``angular_acceleration`` is taken
+        over too.
+        """
+        # One flag write for five fields: views of a read-only array are read-only.
+        values.setflags(write=False)
+        angular_acceleration.setflags(write=False)
+        obj = object.__new__(cls)
+        obj.__dict__.update(
+            position=values[0:3], orientation=values[3:7], velocity=values[7:10], acceleration=values[10:13],
+            angular_velocity=values[13:16], angular_acceleration=angular_acceleration, time=float(time),
+        )
+        return obj
+
 
 @dataclass(frozen=True)
 class PredictedPath:
@@ -140,7 +159,7 @@ class PredictedPath:
         Raises:
             ShapeError: No sample (an empty path has no pose to report).
         """
-        if np.ndim(times) != 1 or np.shape(times)[0] < 1:
+        if (times.ndim != 1 or times.shape[0] < 1) if type(times) is np.ndarray else (np.ndim(times) != 1 or np.shape(times)[0] < 1):
             raise ShapeError("times", np.asarray(times), "at least one sample, shape (m,)")
         obj = object.__new__(cls)
         fields = {

@@ -95,7 +95,12 @@ class TrackOutput:
         return self._keep_state(pos, q, vel, acc, omega, finite, t, n_accepted)
 
     def _state_of(self, out: Array, finite: bool, t: float, n_accepted: int) -> ObjectState:
-        """The state the compiled query wrote into ``out`` (``STATE_SIZE``)."""
+        """The state the compiled query wrote into ``out`` (``STATE_SIZE``), taken over (kept for
+        this sample and time)."""
+        if finite:
+            state = ObjectState.from_trusted_vector(out, self._zeros, t)
+            self._key, self._value = (n_accepted, t), state
+            return state
         return self._keep_state(out[0:3], out[3:7], out[7:10], out[10:13], out[13:16], finite, t, n_accepted)
 
     def _keep_state(

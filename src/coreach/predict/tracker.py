@@ -83,6 +83,14 @@ kernels = lazy_module("coreach.kernels")
 Array = NDArray[np.float64]
 
 
+def _times_array(times: ArrayLike) -> Array:
+    """``times`` as a float64 (m,) array, refused as :func:`coreach._validate.as_array` refuses
+    it (finiteness is left to the compiled path); a float64 vector, the usual case, as it is."""
+    if type(times) is np.ndarray and times.dtype == np.float64 and times.ndim == 1:
+        return times
+    return as_array("times", times, (None,), finite=False)
+
+
 class ObjectTracker:
     """Estimate and predict a moving object's pose from a stream of pose measurements."""
 
@@ -318,7 +326,7 @@ class ObjectTracker:
         if not math.isfinite(t_eval):
             raise InvalidInputError("t", t, "a finite time [s]")
         # Finiteness is checked by the compiled path (no numpy pass over the times here).
-        tt = as_array("times", times, (None,), finite=False)
+        tt = _times_array(times)
         return self._output.state_and_path(t_eval, tt, self._model.model, self._n_accepted, self._carried)
 
     def predict(self, times: ArrayLike) -> PredictedPath:
@@ -329,7 +337,7 @@ class ObjectTracker:
         """
         self._require_ready()
         # Finiteness is checked by the compiled path (no numpy pass over the times here).
-        t = as_array("times", times, (None,), finite=False)
+        t = _times_array(times)
         return self._output.path(t, self._model.model, self._n_accepted, self._carried)
 
     def predict_points(self, times: ArrayLike, p_points_in_object: ArrayLike) -> Array:
