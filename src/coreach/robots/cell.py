@@ -196,9 +196,12 @@ class Cell:
         self._views_data: mujoco.MjData | None = None
         self._views: DataViews | None = None
         self._site_ids = [int(s) for s in self.ee_site_ids]
-        # The bodies of the ee sites and their subtrees' roots (where cvel is given).
-        self._ee_site_bodies = model.site_bodyid[self.ee_site_ids].astype(np.int64)
-        self._ee_site_roots = model.body_rootid[self._ee_site_bodies].astype(np.int64)
+        # Per ee site (4, n_arms): its id, the hand body whose orientation it carries, its body
+        # and that body's subtree root (where cvel is given): kernels.site_states_into's index.
+        bodies = model.site_bodyid[self.ee_site_ids]
+        self._ee_site_index = np.array(
+            [self.ee_site_ids, self.hand_body_ids, bodies, model.body_rootid[bodies]], dtype=np.int64
+        )
         # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
         pairs = np.array(self._arm_pairs, dtype=np.int64).reshape(-1, 2)
         self._pair_g1 = np.ascontiguousarray(pairs[:, 0])
@@ -351,10 +354,15 @@ class Cell:
             ``(p (n, 3) [m], quat (n, 4) (w, x, y, z), v (n, 3) [m/s], omega (n, 3) [rad/s])``.
         """
         views = self._views if data is self._views_data else self._keep_views(data)
-        return kernels.site_states(
-            views.site_xpos, views.xquat, views.cvel, views.subtree_com,
-            self.ee_site_ids, self.hand_body_ids, self._ee_site_bodies, self._ee_site_roots,
+        n = self._ee_site_index.shape[1]
+        # New arrays for the caller, written by the kernel (cheaper than the kernel's own: no
+        # boxing of returned arrays).
+        p, quat, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+        kernels.site_states_into(
+            views.site_xpos, views.xquat, views.cvel, views.subtree_com, self._ee_site_index,
+            p, quat, v, w,
         )
+        return p, quat, v, w
 
     def _keep_views(self, data: mujoco.MjData) -> DataViews:
         """The views of ``data`` that :meth:`joint_state`, :meth:`ee_state` and
