@@ -196,6 +196,8 @@ class TickQP(TickObjective):
         self._A = np.zeros((rows, nv))
         self.upper = self._bupper[:nv]
         self.lower = self._blower[:nv]
+        # The general rows' matrix and upper bounds, from the first row (a writer's outputs).
+        self._row_upper = self._bupper[nv:]
         self._capacity = rows
         # daqp's arguments with the first m general rows, for each m.
         self._views = [
@@ -347,9 +349,13 @@ class TickQP(TickObjective):
             if kind is _WRITER:
                 if m:
                     self._room(m, limit.max_rows)  # type: ignore[attr-defined]
-                m += limit.write_qp_inequalities(  # type: ignore[attr-defined]
-                    configuration, dt, self._A[m:], self._bupper[self.nv + m :]
-                )
+                    m += limit.write_qp_inequalities(  # type: ignore[attr-defined]
+                        configuration, dt, self._A[m:], self._bupper[self.nv + m :]
+                    )
+                else:
+                    m = limit.write_qp_inequalities(  # type: ignore[attr-defined]
+                        configuration, dt, self._A, self._row_upper
+                    )
             elif kind is _BOX:
                 limit.intersect_qp_bounds(configuration, dt, self.lower, self.upper)  # type: ignore[attr-defined]
             else:

@@ -382,7 +382,13 @@ class MultiArmIK:
         if accel is not None:
             # set_reference without its copy: qd_prev is a command's own array, which no one
             # changes (every step makes new ones).
-            accel.reference = None if qd_prev is None else self._full_dof(qd_prev)
+            # (_full_dof written out for the usual model, whose dofs are the arm joints.)
+            if qd_prev is None:
+                accel.reference = None
+            elif self._qd_is_full:
+                accel.reference = qd_prev.reshape(-1)
+            else:
+                accel.reference = self._full_dof(qd_prev)
         iterations = 0
         for limits, push, status in self._rungs(q, qd_prev is not None, dt):
             if self.collision_limit is not None:
