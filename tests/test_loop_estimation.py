@@ -160,3 +160,21 @@ def test_the_searched_path_is_the_trackers_prediction_whether_made_with_the_stat
     for got, want in zip(rec.paths, wanted):
         for name in ("times", "positions", "orientations", "velocities", "position_std"):
             assert np.array_equal(getattr(got, name), getattr(want, name)), name
+
+
+class _NaNTracker:
+    """A tracker of another kind whose state is not finite (no ObjectState: not validated)."""
+
+    ready = True
+
+    def update(self, t, p, q) -> None:
+        pass
+
+    def state(self, t):
+        return PropagatedState(np.array([np.nan, 0.0, 0.0]), Q, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), t)
+
+
+def test_a_state_that_is_not_finite_is_no_state():
+    est = EstimationStage(_NaNTracker())
+    assert est.feed([_frame(0)])
+    assert est.estimate(0.004, True) is None

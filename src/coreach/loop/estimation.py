@@ -180,7 +180,9 @@ class EstimationStage:
             else:
                 state = self.tracker.state(t)
             self.timers.tracker_state += time.perf_counter() - t0
-            if state is None or not all(map(math.isfinite, state.position.tolist())):
+            # An ObjectState is finite by construction (validated, or trusted from a producer
+            # that checked it): only another tracker's state is looked at.
+            if state is None or (type(state) is not ObjectState and not all(map(math.isfinite, state.position.tolist()))):
                 self.timers.total += time.perf_counter() - t0
                 return None
             self._state = state

@@ -93,7 +93,7 @@ class TrackModel:
             span = float(times[-1] - times[j])
             if span > 0.0:
                 d = positions[-1] - positions[j]
-                if math.sqrt(float(d @ d)) < 0.5 * choice.release_min_speed * span:
+                if math.sqrt(float(d.dot(d))) < 0.5 * choice.release_min_speed * span:
                     return None
             return find_release(times, positions, g, choice.release_min_flight_s)
 

@@ -71,7 +71,8 @@ class TrackOutput:
     def held_orientation(self) -> Array:
         """The newest sample's orientation, normalised."""
         q = self._buffer.last_orientation()
-        return q / math.sqrt(float(q @ q))
+        # ndarray.dot: the same BLAS dot as ``q @ q`` without the matmul ufunc's dispatch.
+        return q / math.sqrt(float(q.dot(q)))
 
     def state(self, t: float, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> ObjectState:
         """The state at ``t`` [s] (finite, checked by the caller) of ``model``.
