@@ -183,3 +183,24 @@ def test_a_second_box_of_one_kind_is_intersected_as_its_own_box(ik: MultiArmIK) 
         np.testing.assert_allclose(dq, expected, atol=1e-9)
         compared += 1
     assert compared >= 5
+
+
+def test_solve_is_solve_unclipped_clipped_into_the_bounds(ik: MultiArmIK) -> None:
+    """solve_unclipped is daqp's answer (bounds met to its tolerance), solve its clip into the
+    bounds; both None when there is no solution."""
+    rng = np.random.default_rng(12)
+    clipped = 0
+    for _ in range(20):
+        limits = _random_problem(ik, rng)
+        ik._qp.set_objective(ik.configuration, ik.tasks.tasks)
+        x = ik._qp.solve_unclipped(ik.configuration, limits, DT)
+        dq = ik._qp.solve(ik.configuration, limits, DT)
+        if x is None:
+            assert dq is None and ik._qp.exitflag <= 0
+            continue
+        assert dq is not None
+        lower, upper = ik._qp.lower, ik._qp.upper
+        assert np.all(x >= lower - 1e-6) and np.all(x <= upper + 1e-6)
+        np.testing.assert_array_equal(dq, np.minimum(np.maximum(x, lower), upper))
+        clipped += not np.array_equal(x, dq)
+    assert clipped >= 1

@@ -295,6 +295,30 @@ def test_joint_bounds_equal_twin(seed: int, parts: str) -> None:
         assert not np.array_equal(lower, -box) and not np.array_equal(upper, box)
 
 
+@pytest.mark.parametrize("fault", ["none", "nan"])
+def test_clipped_joint_step_is_clip_step_then_joint_step_speed(fault: str) -> None:
+    rng = np.random.default_rng(13)
+    n, nj, nv = 2, 7, 14
+    lower, upper = -rng.uniform(1, 2, (n, nj)), rng.uniform(1, 2, (n, nj))
+    q = rng.uniform(lower, upper)
+    x = rng.normal(scale=0.5, size=nv)
+    if fault == "nan":
+        x[3] = np.nan
+    box = np.full(nv, 0.3)
+    dof_adr = np.arange(nv).reshape(n, nj)
+    ref_x, ref_next, ref_qd, ref_qpos = x.copy(), np.full((n, nj), 7.0), np.full((n, nj), 7.0), np.full(nv, 5.0)
+    finite = kernels.clip_step(ref_x, -box, box)
+    if finite:
+        kernels.joint_step_speed(q, ref_x, dof_adr, 1.0, lower, upper, 0.002, ref_next, ref_qd, ref_qpos, dof_adr)
+    out, q_next, qd, qpos = x.copy(), np.full((n, nj), 7.0), np.full((n, nj), 7.0), np.full(nv, 5.0)
+    ok = kernels.clipped_joint_step(out, -box, box, q, dof_adr, lower, upper, 0.002, q_next, qd, qpos, dof_adr)
+    assert ok is finite is (fault == "none")
+    assert np.array_equal(out, ref_x, equal_nan=True)
+    for got, ref in ((q_next, ref_next), (qd, ref_qd), (qpos, ref_qpos)):
+        assert np.array_equal(got, ref)
+    assert np.all(qpos == 5.0) is not ok
+
+
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_joint_step_speed_equals_twin(seed: int) -> None:
     rng = np.random.default_rng(seed)

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "unit_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "unit_targets", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -335,6 +335,22 @@ def joint_step_speed(
 
 
 @numba.njit(cache=True)
+def clipped_joint_step(
+    x: np.ndarray, x_lower: np.ndarray, x_upper: np.ndarray, q: np.ndarray, dof_adr: np.ndarray,
+    lower: np.ndarray, upper: np.ndarray, dt: float, q_next: np.ndarray, qd: np.ndarray,
+    qpos: np.ndarray, qpos_adr: np.ndarray,
+) -> bool:
+    """The IK's QP solution ``x`` (nv,) clipped into its bounds ``x_lower, x_upper`` in place
+    (:func:`clip_step`) and, if it is finite, taken as the step from ``q``
+    (:func:`joint_step_speed` with ``scale`` 1); returns whether it was finite (else nothing
+    else is written)."""
+    if not clip_step(x, x_lower, x_upper):
+        return False
+    joint_step_speed(q, x, dof_adr, 1.0, lower, upper, dt, q_next, qd, qpos, qpos_adr)
+    return True
+
+
+@numba.njit(cache=True)
 def inside_by(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, gap: np.ndarray) -> bool:
     """Whether every entry of ``q`` is more than ``gap`` from both ``lower`` and ``upper``
     (same shapes; infinite bounds are never near)."""
@@ -408,6 +424,10 @@ def warm_up() -> None:
     joint_step_speed(
         box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, 0.002, np.empty((2, 7)),
         np.empty((2, 7)), np.zeros(14), adr,
+    )
+    clipped_joint_step(
+        np.zeros(14), -np.ones(14), np.ones(14), box, adr, box - 1.0, box + 1.0, 0.002,
+        np.empty((2, 7)), np.empty((2, 7)), np.zeros(14), adr,
     )
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)

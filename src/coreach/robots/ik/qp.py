@@ -326,6 +326,17 @@ class TickQP(TickObjective):
         daqp meets its constraints to its primal tolerance (1e-6): the step is then clipped into
         the bounds, which it meets exactly.
         """
+        x = self.solve_unclipped(configuration, limits, dt)
+        # Into the bounds, which daqp meets to its tolerance only.
+        return x if x is not None and kernels.clip_step(x, self.lower, self.upper) else None
+
+    def solve_unclipped(
+        self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float
+    ) -> Array | None:
+        """:meth:`solve` before the clip: daqp's solution (nv,) [rad] as it returns it, within
+        :attr:`lower` and :attr:`upper` to its tolerance (clipped by the caller, e.g. in the
+        IK's step kernel, :func:`coreach.kernels.clipped_joint_step`), or None if daqp finds no
+        solution."""
         plan = self._limit_plans.get(id(limits))
         # A list's id may be reused by another list once it is gone: the plan is checked.
         if plan is None or plan.limits != limits:
@@ -371,10 +382,7 @@ class TickQP(TickObjective):
         A, bupper, blower, sense = self._views[m]
         x, _, exitflag, _ = daqp.solve(self.H, self.c, A, bupper, blower, sense)
         self.exitflag = int(exitflag)
-        if exitflag <= 0:
-            return None
-        # Into the bounds, which daqp meets to its tolerance only.
-        return x if kernels.clip_step(x, self.lower, self.upper) else None
+        return x if exitflag > 0 else None
 
     def _add_rows(self, G: Array, h: Array, m: int) -> int:
         """General rows ``G dq <= h`` after the ``m`` written so far; returns the new count."""

@@ -133,9 +133,7 @@ class MultiArmIK:
         # task's Jacobian is the identity: its Hessian block is built once, with the damping.
         posture = self.tasks.posture_task
         self._qp = TickQP(
-            model.nv,
-            cfg.lm_damping,
-            constant_limits=[self.velocity_limit],
+            model.nv, cfg.lm_damping, constant_limits=[self.velocity_limit],
             general_limits=[self.collision_limit] if self.collision_limit is not None else [],
             constant_tasks=[posture] if posture is not None else [],
         )
@@ -143,12 +141,8 @@ class MultiArmIK:
         # the joint range limits (when they are slack, _ranges_are_slack).
         self._ladders = {
             (accelerate, ranges): relaxation_ladder(
-                self.configuration_limit,
-                self.range_limit,
-                self.velocity_limit,
-                self.acceleration_limit if accelerate else None,
-                self.collision_limit,
-                ranges,
+                self.configuration_limit, self.range_limit, self.velocity_limit,
+                self.acceleration_limit if accelerate else None, self.collision_limit, ranges,
             )
             for accelerate in (True, False)
             for ranges in (True, False)
@@ -380,31 +374,26 @@ class MultiArmIK:
         its speeds qd or None, status, QP solves)``."""
         accel = self.acceleration_limit
         if accel is not None:
-            # set_reference without its copy: qd_prev is a command's own array, which no one
-            # changes (every step makes new ones).
-            # (_full_dof written out for the usual model, whose dofs are the arm joints.)
-            if qd_prev is None:
-                accel.reference = None
-            elif self._qd_is_full:
-                accel.reference = qd_prev.reshape(-1)
-            else:
-                accel.reference = self._full_dof(qd_prev)
+            # set_reference without its copy (qd_prev is a command's own array, which no one
+            # changes) nor, if the dofs are the arm joints, _full_dof's frame.
+            full = qd_prev is None or not self._qd_is_full
+            accel.reference = self._full_dof(qd_prev) if full else qd_prev.reshape(-1)
         iterations = 0
         for limits, push, status in self._rungs(q, qd_prev is not None, dt):
             if self.collision_limit is not None:
                 self.collision_limit.push = push
             iterations += 1
-            dq = self._qp.solve(self.configuration, limits, dt)
-            if dq is None:
+            x = self._qp.solve_unclipped(self.configuration, limits, dt)
+            if x is None:
+                continue
+            checked = self.collision_limit is not None and self.collision_limit in limits
+            step = self._apply_step(q, x, dt, checked)
+            if step is None:
                 continue
             if status is IKStatus.COLLISION_LIMIT_DROPPED:
                 self.n_collision_dropped += 1
                 logger.warning("IK: collision-avoidance QP infeasible; solved without it")
-            # The step keeps the speed and acceleration boxes exactly (TickQP clips it into
-            # its bounds), and _apply_step the joint ranges.
-            checked = self.collision_limit is not None and self.collision_limit in limits
-            q_next, qd = self._apply_step(q, dq, dt, checked)
-            return q_next, qd, status, iterations
+            return step[0], step[1], status, iterations
         self.n_held += 1
         return None, None, IKStatus.HELD, iterations
 
@@ -422,8 +411,10 @@ class MultiArmIK:
             ladder = self._ladders[accelerate, False]
         yield from ladder[1:]
 
-    def _full_dof(self, qd: Array) -> Array:
-        """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints)."""
+    def _full_dof(self, qd: Array | None) -> Array | None:
+        """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints) (None: None)."""
+        if qd is None:
+            return None
         if self._qd_is_full:
             # The arm joints are every dof, in order: qd's rows are the vector (a view).
             return qd.reshape(-1)
@@ -431,11 +422,14 @@ class MultiArmIK:
         full[self._qvel] = qd.reshape(-1)
         return full
 
-    def _apply_step(self, q: Array, dq: Array, dt: float, checked: bool) -> tuple[Array, Array]:
-        """Take the step ``dq`` (nv,) from ``q`` (the arm joints' part of it, within the joint
-        ranges; the IK model's forward kinematics there): ``(q_next, (q_next - q) / dt)``,
-        halving it while a geom pair that had a collision row ends up closer than both the
-        clearance and its distance before the step.
+    def _apply_step(
+        self, q: Array, x: Array, dt: float, checked: bool
+    ) -> tuple[Array, Array] | None:
+        """Take the QP's solution ``x`` (nv,) clipped into its bounds (the speed and acceleration
+        boxes kept exactly) as the step from ``q``, in one compiled call (its arm joints' part,
+        within the joint ranges; the IK model's forward kinematics there): ``(q_next, (q_next -
+        q) / dt)``, or None if not finite; halved while a geom pair that had a collision row ends
+        up closer than both the clearance and its distance before the step.
 
         The rows are linearised at one witness point per pair; with nearly parallel capsules a
         rotation can close the gap elsewhere, so the real distances are checked.
@@ -444,12 +438,20 @@ class MultiArmIK:
         data = self.configuration.data
         floor = None
         scale = 1.0
-        for _ in range(4):
-            q_next, qd = np.empty(self._shape), np.empty(self._shape)
-            kernels.joint_step_speed(
-                q, dq, self._dadr, scale, self._lower, self._upper, dt, q_next, qd, data.qpos,
-                self._qadr,
-            )
+        q_next, qd = np.empty(self._shape), np.empty(self._shape)
+        if not kernels.clipped_joint_step(
+            x, self._qp.lower, self._qp.upper, q, self._dadr, self._lower, self._upper, dt,
+            q_next, qd, data.qpos, self._qadr,
+        ):
+            return None
+        for attempt in range(4):
+            if attempt:
+                scale *= 0.5
+                q_next, qd = np.empty(self._shape), np.empty(self._shape)
+                kernels.joint_step_speed(
+                    q, x, self._dadr, scale, self._lower, self._upper, dt, q_next, qd,
+                    data.qpos, self._qadr,
+                )
             self.configuration.update()
             self._at = q_next
             if not checked or limit is None or limit.active_pairs.size == 0:
@@ -458,7 +460,6 @@ class MultiArmIK:
                 floor = np.minimum(limit.active_distances, limit.minimum_distance) - 1e-4
             if limit.clear_of(data, limit.active_pairs, floor):
                 return q_next, qd
-            scale *= 0.5
         q_next = q.copy()
         self._set_q(q_next)
         return q_next, np.zeros(self._shape)
