@@ -157,6 +157,31 @@ def test_broadphase_keeps_every_pair_within_the_detection_distance() -> None:
     assert skipped > 1000  # and it does skip pairs (arm-table ones included)
 
 
+def test_clearance_rows_follow_the_configuration_s_data() -> None:
+    """One ClearanceLimit over two configurations (two MjData), alternated: each call's rows
+    are those of its own data's kinematics."""
+    cfg = CellConfig.default()
+    ik = MultiArmIK(cfg)
+    limit = ik.collision_limit
+    assert limit is not None
+    apart = mink.Configuration(ik.model)
+    apart.update(ik.configuration.q.copy())  # home: no pair near
+    rng = np.random.default_rng(4)
+    while limit.active_pairs.size == 0:  # a configuration with pairs near (seeded)
+        ik.fk(np.clip(cfg.q_home + rng.uniform(-0.9, 0.9, size=(2, 7)), ik.lower, ik.upper))
+        limit.compute_qp_inequalities(ik.configuration, DT)
+    counts = []
+    limit = ClearanceLimit(ik.model, cell_collision_pairs(cfg), GAIN, D_MIN, 0.15)
+    for conf in (apart, ik.configuration, apart, ik.configuration):
+        fresh = ClearanceLimit(ik.model, cell_collision_pairs(cfg), GAIN, D_MIN, 0.15)
+        got, expected = limit.compute_qp_inequalities(conf, DT), fresh.compute_qp_inequalities(conf, DT)
+        np.testing.assert_array_equal(limit.active_pairs, fresh.active_pairs)
+        if expected.G is not None:
+            np.testing.assert_array_equal(got.G, expected.G)
+        counts.append(limit.active_pairs.size)
+    assert counts[1] == counts[3] > 0 and counts[0] == counts[2] == 0
+
+
 def test_clearance_limit_validates_its_arguments() -> None:
     model = mujoco.MjModel.from_xml_string(_TWO_SPHERES)
     with pytest.raises(ConfigurationError, match="gain"):

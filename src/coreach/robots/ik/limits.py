@@ -133,6 +133,8 @@ class ClearanceLimit(mink.Limit):
             model.dof_parentid,
         )
         self._init_broadphase()
+        self._broadphase_args: tuple | None = None
+        self._broadphase_data: mujoco.MjData | None = None
 
     def _init_broadphase(self) -> None:
         """One bounding-volume test for every pair, as a point against a box: the centre of one
@@ -218,18 +220,23 @@ class ClearanceLimit(mink.Limit):
         """:meth:`compute_qp_inequalities` written into the first rows of ``G_out``
         (:attr:`max_rows` or more, nv) and ``h_out``; returns how many rows there are."""
         del dt  # The point of this limit: the bound does not scale with 1 / dt.
-        model, data = self.model, configuration.data
-        dmax = self.detection_distance
-        # Per pair only what MuJoCo's collision must compute (distance, witness points); the
-        # witness points' Jacobians and the rows are then formed for all pairs in one compiled
-        # pass.
-        out = self._candidates
-        n_candidates = kernels.broadphase(
-            data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2, out
-        )
+        data = configuration.data
+        # The broadphase's arguments, kept per MjData (most steps end with it: no pair near).
+        args = self._broadphase_args
+        if args is None or self._broadphase_data is not data:
+            self._broadphase_data = data
+            args = self._broadphase_args = (
+                data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2,
+                self._candidates,
+            )
+        n_candidates = kernels.broadphase(*args)
         if n_candidates == 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
             return 0
+        model, dmax, out = self.model, self.detection_distance, self._candidates
+        # Per pair only what MuJoCo's collision must compute (distance, witness points); the
+        # witness points' Jacobians and the rows are then formed for all pairs in one compiled
+        # pass.
         # The pairs in range and their distances, their witness segments in the rows of fromto
         # in order.
         kept: list[int] = []
