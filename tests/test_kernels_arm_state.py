@@ -314,6 +314,8 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
     """The one-call tick equals its parts' twins run in turn (record_command_ref, then
     lag_aware_tick_ref on the ring it leaves), its outputs (the planner input's columns) the
     state, and its deviation numpy's largest |p - p_m|; a NaN measurement gives a NaN one."""
+    step = kernels.fixed_lag_aware_step()  # its one signature, as LagAwareArmState calls it
+    assert step is kernels.lag_aware_step
     rng = np.random.default_rng(21)
     times, P, Q, V, W, start, count, order = _ring(rng)
     n, dt = P.shape[1], 0.002
@@ -344,7 +346,7 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
         state = [p_last.copy(), q_last.copy()]
         rows = np.full((n, 16), -7.0)
         outs = (rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
-        s, c, deviation = kernels.lag_aware_step(
+        s, c, deviation = step(
             *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit_k, True, 0.2,
             1e-2, 1e-3, *state, *outs,
         )
@@ -363,14 +365,15 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
     # An output of another shape: nothing recorded or written, count -1.
     ring_k = [a.copy() for a in (times, P, Q, V, W)]
     bad = (np.full((n + 1, 3), -7.0), *outs[1:])
-    s, c, _ = kernels.lag_aware_step(
+    s, c, _ = step(
         *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit.copy(), True, 0.2,
         1e-2, 1e-3, p_last.copy(), q_last.copy(), *bad,
     )
     assert (s, c) == (start, -1) and np.all(bad[0] == -7.0)
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(ring_k, (times, P, Q, V, W)))
-    with pytest.raises(TypeError):  # other dtypes: refused, not compiled (the caller converts)
-        kernels.lag_aware_step(
+    assert len(step.signatures) == 1  # writable and read-only arrays alike, no second specialisation
+    with pytest.raises(TypeError):  # other dtypes: refused, not compiled (the caller chooses)
+        step(
             *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1,
             1.0, fit.copy(), True, 0.2, 1e-2, 1e-3, p_last.copy(), q_last.copy(), *outs,
         )

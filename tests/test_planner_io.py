@@ -127,3 +127,20 @@ def test_commanded_acceleration_is_the_velocity_change_over_the_tick() -> None:
     rates[0, 0:3] = [0.1, 0.0, 0.0]
     assert np.allclose(out.acceleration, [[50.0, 0.0, 0.0]])
     assert np.allclose(out.angular_acceleration, 0.0)
+
+
+def test_set_object_copies_float64_fields_of_any_layout_from_any_state() -> None:
+    """A state that is not an ObjectState with float64 fields, one of them strided, fills the
+    same row as the ObjectState of the same values (the compiled copy's check is by type)."""
+    from types import SimpleNamespace
+
+    values = np.arange(40.0)
+    fields = dict(
+        position=values[0:6:2], orientation=np.array([0.5, 0.5, 0.5, 0.5]), velocity=values[6:9],
+        acceleration=values[9:12], angular_velocity=values[12:15], angular_acceleration=values[15:18],
+    )
+    one, other = PlannerInput(2), PlannerInput(2)
+    one.set_object(ObjectState(**fields))
+    other.set_object(SimpleNamespace(**fields))  # type: ignore[arg-type]
+    assert np.array_equal(one.object_row, other.object_row)
+    assert np.array_equal(other.object_row[0:3], [0.0, 2.0, 4.0])

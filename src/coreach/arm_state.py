@@ -106,6 +106,23 @@ class ArmStateEstimator(ABC):
         return float(np.abs(np.subtract(p, p_meas)).max())
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _float64_rows(p: object, q: object, v: object, w: object, p_cmd: object, q_cmd: object) -> bool:
+    """Whether the measurements and the command are plain float64 ndarrays of two dimensions, as
+    the compiled lag-aware tick takes them (anything else goes the general, converting way;
+    numpy's own float64 dtype: an equal copy of it, an unpickled array's, goes that way too, to
+    the same numbers). One expression: this runs every tick."""
+    nd, f8 = np.ndarray, _FLOAT64
+    return (
+        type(p) is nd and p.dtype is f8 and p.ndim == 2 and type(q) is nd and q.dtype is f8 and q.ndim == 2
+        and type(v) is nd and v.dtype is f8 and v.ndim == 2 and type(w) is nd and w.dtype is f8 and w.ndim == 2
+        and type(p_cmd) is nd and p_cmd.dtype is f8 and p_cmd.ndim == 2
+        and type(q_cmd) is nd and q_cmd.dtype is f8 and q_cmd.ndim == 2
+    )
+
+
 def _check_shapes(*arrays: Array) -> None:
     """The four measurements (p, q, v, w) shaped as the four outputs that follow, else
     :class:`ShapeError` naming the first that is not."""
@@ -239,6 +256,10 @@ class LagAwareArmState(ArmStateEstimator):
         # The lag in use, then the online fit's sums and the time they cover (kernels.FIT_*),
         # updated in place by the tick's kernel.
         self._fit = np.array([lag, 0.0, 0.0, 0.0])
+        # The compiled tick (kernels.fixed_lag_aware_step, at the first such tick) and the
+        # outputs last found to fit it.
+        self._step = None
+        self._outputs: tuple[Array, Array, Array, Array] | None = None
         self.reset()
 
     @property
@@ -333,8 +354,8 @@ class LagAwareArmState(ArmStateEstimator):
     ) -> float:
         """:meth:`ArmStateEstimator.estimate_into`: the record of ``command``, the estimate, its
         copy into the outputs and its deviation from ``p_meas`` in one compiled call
-        (:func:`coreach.kernels.lag_aware_step`) for float64 arrays; anything else as the
-        general form (converted, checked)."""
+        (:func:`coreach.kernels.lag_aware_step`) for float64 arrays (n, .) and float time
+        steps; anything else as the general form (converted, checked)."""
         x_p, x_q = self._x_p, self._x_q
         if self._t is not None and x_p is not None and x_q is not None:
             record = command is not None
@@ -346,21 +367,42 @@ class LagAwareArmState(ArmStateEstimator):
             else:
                 p_cmd, q_cmd, dt_cmd, t_target = x_p, x_q, dt, self._t
             t = self._t + dt
-            try:
-                start, count, deviation = kernels.lag_aware_step(
+            # The compiled call's types, chosen here: its one signature takes exactly these
+            # (kernels.fixed_lag_aware_step), the outputs checked once while the caller keeps them.
+            kept = self._outputs
+            if (
+                isinstance(dt, float) and isinstance(dt_cmd, float)
+                and _float64_rows(p_meas, q_meas, v_meas, w_meas, p_cmd, q_cmd)
+                and (
+                    (kept is not None and p_out is kept[0] and q_out is kept[1] and v_out is kept[2] and w_out is kept[3])
+                    or self._keep_outputs(p_out, q_out, v_out, w_out)
+                )
+            ):
+                step = self._step
+                if step is None:
+                    step = self._step = kernels.fixed_lag_aware_step()
+                start, count, deviation = step(
                     self._times, self._P, self._Q, self._V, self._W, self._start, self._count,
                     record, t_target, p_cmd, q_cmd, dt_cmd, t, dt, p_meas, q_meas, v_meas, w_meas,
                     self.time_constant, self.window_s, self._fit, self.online, self.max_lag_s, self.min_speed,
                     self.gate_m, x_p, x_q, p_out, q_out, v_out, w_out,
                 )
-            except TypeError:  # not float64 arrays: the general form converts them
-                count = -1
-            if count >= 0:
-                self._t, self._start, self._count = t, start, count
-                return deviation
+                if count >= 0:
+                    self._t, self._start, self._count = t, start, count
+                    return deviation
         # The first tick (the measurement itself), other types, arms of another count or the
         # wrong outputs: the general form (the check, then the call).
         return super().estimate_into(p_meas, q_meas, v_meas, w_meas, dt, p_out, q_out, v_out, w_out, command)
+
+    def _keep_outputs(self, p_out: Array, q_out: Array, v_out: Array, w_out: Array) -> bool:
+        """Whether the outputs are writable float64 arrays of two dimensions, as the compiled
+        call takes them; if so they are kept, and the next calls with the same arrays (the
+        planner input's fields) need no check."""
+        outs = (p_out, q_out, v_out, w_out)
+        if not all(type(a) is np.ndarray and a.dtype is _FLOAT64 and a.ndim == 2 and a.flags.writeable for a in outs):
+            return False
+        self._outputs = outs
+        return True
 
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
         """Record the pose the arms were commanded to reach one ``dt`` [s] from the last call

@@ -43,6 +43,22 @@ MAX_INPUT = 1e6
 ARM_ROW_SIZE = sum(n for _, n in _ARM_FIELDS)
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _float64_vectors(p: object, q: object, v: object, a: object, w: object, alpha: object) -> bool:
+    """Whether the six object fields are plain float64 ndarrays of one dimension, as the compiled
+    object copy takes them (anything else is written by numpy; numpy's own float64 dtype: an
+    equal copy of it, an unpickled array's, goes that way too, to the same numbers)."""
+    nd, f8 = np.ndarray, _FLOAT64
+    return (
+        type(p) is nd and p.dtype is f8 and p.ndim == 1 and type(q) is nd and q.dtype is f8 and q.ndim == 1
+        and type(v) is nd and v.dtype is f8 and v.ndim == 1 and type(a) is nd and a.dtype is f8 and a.ndim == 1
+        and type(w) is nd and w.dtype is f8 and w.ndim == 1
+        and type(alpha) is nd and alpha.dtype is f8 and alpha.ndim == 1
+    )
+
+
 class PlannerStatus(enum.Enum):
     """Outcome of one :meth:`Planner.update`."""
 
@@ -83,6 +99,8 @@ class PlannerInput:
             setattr(self, name, arms[:, col : col + size])
             col += size
         self.arm_orientation[:, 0] = 1.0
+        # The compiled object copy (kernels.fixed_object_row), bound at the first set_object.
+        self._copy_object = None
 
     object_position: Array
     object_orientation: Array
@@ -110,12 +128,14 @@ class PlannerInput:
         """Copy an :class:`ObjectState` into the object fields."""
         p, q, v = state.position, state.orientation, state.velocity
         a, w, alpha = state.acceleration, state.angular_velocity, state.angular_acceleration
-        try:
-            # One compiled copy of the six float64 vectors (six slice writes cost 2-5 us a tick).
-            if kernels.object_row(p, q, v, a, w, alpha, self.object_row):
+        # One compiled copy (six slice writes cost 2-5 us a tick) of the float64 vectors it takes:
+        # an ObjectState's by construction, any other state's checked here.
+        if isinstance(state, ObjectState) or _float64_vectors(p, q, v, a, w, alpha):
+            copy = self._copy_object
+            if copy is None:
+                copy = self._copy_object = kernels.fixed_object_row()
+            if copy(p, q, v, a, w, alpha, self.object_row):
                 return
-        except TypeError:  # other dtypes, dimensions or layouts
-            pass
         # numpy's writes (and errors) for anything else.
         self.object_position[:] = p
         self.object_orientation[:] = q

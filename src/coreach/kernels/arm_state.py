@@ -21,7 +21,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["lagged_command", "lag_aware_state", "supported_lag", "supported_rotation_lag", "lag_fit_terms", "lag_aware_tick", "record_command", "lag_aware_step", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
+__all__ = ["lagged_command", "lag_aware_state", "supported_lag", "supported_rotation_lag", "lag_fit_terms", "lag_aware_tick", "record_command", "lag_aware_step", "fixed_lag_aware_step", "FIT_LAG", "FIT_SUM_LAG", "FIT_SUM_WEIGHT", "FIT_SUM_TIME"]
 
 #: Entries of the online fit's state (4,): the lag in use [s], the decaying sums of the per-tick
 #: lag estimates times their weights ``|v|^2`` [s m^2/s^2] and of the weights [m^2/s^2], and the
@@ -367,11 +367,13 @@ def _rows(arr: np.ndarray, n: int, size: int) -> bool:
     return arr.shape[0] == n and arr.shape[1] == size
 
 
-# lag_aware_step's types, fixed: another dtype or layout raises TypeError (the caller converts)
-# instead of compiling at run time; read-only measurements and commands pass as well.
+# lag_aware_step's one signature (fixed_lag_aware_step): float64 throughout; the measurements
+# and the command of any layout and alignment, writable or read-only; the estimator's own ring
+# and state C arrays; the outputs of any layout and alignment (the planner input's columns).
 _F8 = numba.float64
 _RING1, _RING3 = numba.types.Array(_F8, 1, "C"), numba.types.Array(_F8, 3, "C")
-_IN2, _STATE2, _OUT2 = numba.types.Array(_F8, 2, "C", readonly=True), numba.types.Array(_F8, 2, "C"), numba.types.Array(_F8, 2, "A")
+_IN2 = numba.types.Array(_F8, 2, "A", readonly=True, aligned=False)
+_STATE2, _OUT2 = numba.types.Array(_F8, 2, "C"), numba.types.Array(_F8, 2, "A", aligned=False)
 _STEP_SIGNATURE = (
     (_RING1,) + (_RING3,) * 4 + (numba.int64,) * 2
     + (numba.boolean, _F8, _IN2, _IN2, _F8)
@@ -381,7 +383,7 @@ _STEP_SIGNATURE = (
 )
 
 
-@numba.njit(_STEP_SIGNATURE, cache=True)
+@numba.njit(cache=True)
 def lag_aware_step(
     times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray, start: int, count: int,
     record: bool, t_target: float, p_cmd: np.ndarray, q_cmd: np.ndarray, dt_cmd: float,
@@ -429,8 +431,21 @@ def lag_aware_step(
     return start, count, deviation
 
 
+def fixed_lag_aware_step():  # type: ignore[no-untyped-def]
+    """:func:`lag_aware_step` compiled for its one signature (the cached machine code once there)
+    and closed to any other, so that no argument of the types it declares compiles a second
+    specialisation at run time: float64 measurements and commands (n, .) of any layout and
+    alignment, writable or read-only, writable outputs of any layout and alignment. Compiled here, at the first call (an
+    estimator's first compiled tick, or :func:`warm_up`), not at import."""
+    if _STEP_SIGNATURE not in lag_aware_step.signatures:
+        lag_aware_step.compile(_STEP_SIGNATURE)
+    lag_aware_step.disable_compile()
+    return lag_aware_step
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types ``coreach.LagAwareArmState`` passes."""
+    fixed_lag_aware_step()
     cap, n = 4, 2
     times = np.arange(cap, dtype=np.float64)
     P, V, W = np.zeros((cap, n, 3)), np.zeros((cap, n, 3)), np.zeros((cap, n, 3))

@@ -26,7 +26,7 @@ __all__ = [
     "FR_P", "FR_V", "FR_A", "FR_Q", "FR_W", "FR_AL",
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
-    "object_row", "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
+    "object_row", "fixed_object_row", "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
     "remove_twist_rows", "limit_speeds", "command_deviation",
     "tick_attractor", "tick_step", "planner_tick",
 ]
@@ -102,13 +102,13 @@ def quat_chart(aw, ax, ay, az, bw, bx, by, bz):  # type: ignore[no-untyped-def]
 
 
 # --------------------------------------------------------------------------- input fill and check
-# An object state's fields are read-only (coreach.ObjectState) or partly fresh (a state the loop
-# propagates): one signature of read-only vectors takes both (numba passes a writable array as a
-# read-only one), so no combination of flags compiles a second specialisation at run time.
-_VECTOR = numba.types.Array(numba.float64, 1, "C", readonly=True)
+# object_row's one signature (fixed_object_row): float64 vectors of any layout and alignment,
+# read-only (coreach.ObjectState) or fresh (a state the loop propagates) alike; the input's row.
+_VECTOR = numba.types.Array(numba.float64, 1, "A", readonly=True, aligned=False)
+_OBJECT_ROW_SIGNATURE = (_VECTOR,) * 6 + (numba.types.Array(numba.float64, 1, "C"),)
 
 
-@numba.njit((_VECTOR,) * 6 + (numba.types.Array(numba.float64, 1, "C"),), cache=True)
+@numba.njit(cache=True)
 def object_row(
     p: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, w: np.ndarray, alpha: np.ndarray, row: np.ndarray
 ) -> bool:
@@ -694,6 +694,17 @@ def planner_tick(
     return fault, settled, gamma_next, gd, gdd, finite, was_limited
 
 
+def fixed_object_row():  # type: ignore[no-untyped-def]
+    """:func:`object_row` compiled for its one signature (the cached machine code once there) and
+    closed to any other, so that no combination of read-only and fresh float64 vectors compiles a
+    second specialisation at run time. Compiled here, at the first call (a planner input's first
+    compiled copy, or :func:`warm_up`), not at import."""
+    if _OBJECT_ROW_SIGNATURE not in object_row.signatures:
+        object_row.compile(_OBJECT_ROW_SIGNATURE)
+    object_row.disable_compile()
+    return object_row
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache): a planner's first two ticks (with a grasp-symmetry axis: the twist removal too), Eq. (8)
@@ -701,6 +712,7 @@ def warm_up() -> None:
     from coreach.planner import Planner, PlannerConfig  # here: the planner imports the kernels
     from coreach.state import ObjectState
 
+    fixed_object_row()
     planner = Planner(
         PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]]), grasp_symmetry_axis=[0.0, 1.0, 0.0])
     )
