@@ -210,3 +210,16 @@ def test_a_fast_streams_release_window_is_thinned_to_a_bounded_test() -> None:
     thinned = find_release(t[keep], p[keep], g, 0.04)
     assert fit is not None and thinned is not None and fit.time == thinned.time
     assert abs(fit.time - 0.1) < 0.005
+
+
+def test_a_deferred_fit_may_give_the_acceleration_as_numbers_or_an_array():
+    """``update_with``'s fit returns an array (fit_acceleration) or three numbers (a tracker's
+    running sums): the same decisions and reasons."""
+    g = np.array([0.0, 0.0, -9.81])
+    as_array, as_numbers = FlightDetector(gravity=g), FlightDetector(gravity=g)
+    for k in range(40):
+        accel = g + (0.3 if k < 20 else 40.0) * np.array([1.0, 0.0, 0.0])
+        a = as_array.update_with(50, 0.0, 0.2 + 0.01 * k, lambda: (accel.copy(), 0.1))
+        b = as_numbers.update_with(50, 0.0, 0.2 + 0.01 * k, lambda: (tuple(accel.tolist()), 0.1))
+        assert a == b and as_array.reason == as_numbers.reason, k
+    assert as_array.model == "carried" and "flight ended" in as_array.reason

@@ -35,6 +35,25 @@ def test_the_fused_per_sample_path_equals_the_step_by_step_path(model: str, flig
     assert fused.counters.jump > 0 and fused.counters.sign_flips_repaired > 0 and fused.counters.clock_step == 1
 
 
+def test_the_fused_path_reads_the_callers_arrays_without_writing_them_whatever_their_layout() -> None:
+    """Writeable float64 samples go to the compiled call as they are, others through own
+    copies: the same results either way, and the caller's arrays (sign flips included) are
+    left as they were."""
+    t, p, q = _hostile_throw(4)
+    given, views = ObjectTracker(TrackerConfig()), ObjectTracker(TrackerConfig())
+    p_views, q_views = p.copy(), np.asfortranarray(q)  # read-only rows, strided rows below
+    p_views.setflags(write=False)
+    before_p, before_q = p.copy(), q.copy()
+    for k in range(t.shape[0]):
+        assert given.update(float(t[k]), p[k], q[k]) == views.update(float(t[k]), p_views[k], q_views[k]), k
+    np.testing.assert_array_equal(p, before_p)
+    np.testing.assert_array_equal(q, before_q)
+    assert given.counters == views.counters and given.counters.sign_flips_repaired > 0
+    a, b = given.state(), views.state()
+    for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
 def test_a_repeated_time_stamp_after_a_jump_is_no_evidence_of_the_jump():
     """The object jumps; while the gate counts the jump, a sample repeating the time stamp of
     the last gate failure is a duplicate: the tracker answers as a twin that never saw it."""

@@ -47,7 +47,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import check_positive, check_range
@@ -283,12 +283,13 @@ class FlightDetector:
         n_samples: int,
         t_first: float,
         t_last: float,
-        fit: Callable[[], tuple[Array, float]],
+        fit: Callable[[], tuple[ArrayLike, float]],
         release: Callable[[float], ReleaseFit | None] | None = None,
     ) -> str:
         """:meth:`update` for a window given by its size and span [s] and a deferred fit.
 
-        ``fit()`` returns what :func:`fit_acceleration` returns for the window; it is called
+        ``fit()`` returns what :func:`fit_acceleration` returns for the window (the acceleration
+        as an array or three numbers); it is called
         only on the samples where a test is due (a tracker computes it from running sums).
         ``release(t_from)``, if given, returns :func:`find_release` on the samples since
         ``t_from`` (the release test, see the module docstring).
@@ -308,7 +309,7 @@ class FlightDetector:
         n_samples: int,
         t_first: float,
         t_last: float,
-        fit: Callable[[], tuple[Array, float]],
+        fit: Callable[[], tuple[ArrayLike, float]],
         release: Callable[[float], ReleaseFit | None] | None = None,
     ) -> str:
         """The tests of :meth:`update_with` on a sample :meth:`count_sample` found due; returns
@@ -323,8 +324,8 @@ class FlightDetector:
         if n_samples < cfg.min_samples or t_last - t_first < 0.5 * cfg.window_s:
             return self.model
         accel, sigma = fit()
-        # Scalar arithmetic: this runs at every other sample.
-        ax, ay, az = (float(a) for a in accel) if not isinstance(accel, np.ndarray) else accel.tolist()
+        # Scalar arithmetic: this runs at every other sample (a tracker's fit gives floats).
+        ax, ay, az = accel.tolist() if isinstance(accel, np.ndarray) else map(float, accel)
         if not (math.isfinite(ax + ay + az) and sigma < cfg.decisive_sigma):
             return self.model
         gx, gy, gz = self._g
@@ -349,7 +350,7 @@ class FlightDetector:
                 self.release_found = False
                 self.reason = (
                     f"free flight at t={t_last:.4f}: {cfg.confirmations} windows of {cfg.window_s} s with "
-                    f"|a - g| = {deviation:.2f} < {cfg.acceleration_tolerance} m/s^2 (a = {np.array2string(accel, precision=2)})"
+                    f"|a - g| = {deviation:.2f} < {cfg.acceleration_tolerance} m/s^2 (a = {np.array2string(np.asarray(accel, dtype=np.float64), precision=2)})"
                 )
                 if release is not None and self.flight_start is not None:
                     self._refine_release(release(self.flight_start - 0.5 * cfg.release_window_s), t_last)
@@ -361,7 +362,7 @@ class FlightDetector:
                 self.release_found = False
                 self.reason = (
                     f"flight ended at t={t_last:.4f}: |a - g| = {deviation:.2f} > {cfg.exit_tolerance} m/s^2 "
-                    f"(a = {np.array2string(accel, precision=2)}): caught, held or landed"
+                    f"(a = {np.array2string(np.asarray(accel, dtype=np.float64), precision=2)}): caught, held or landed"
                 )
                 logger.info("%s: carried model", self.reason)
         return self.model

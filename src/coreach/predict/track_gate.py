@@ -36,6 +36,18 @@ Array = NDArray[np.float64]
 
 _NO_CONTEXT = contextlib.nullcontext()
 
+_F64 = np.dtype(np.float64)
+
+
+def _kernel_vector(value: Array, own: Array) -> Array:
+    """``value`` as the fused kernel takes it (it only reads it): as it is when a float64,
+    C-contiguous, aligned and writeable array (the one type it is compiled for), else copied
+    into ``own`` (a read-only or strided view, or integers, would compile it anew)."""
+    if value.dtype is _F64 and value.flags.carray:
+        return value
+    own[:] = value
+    return own
+
 
 class TrackGate:
     """The gate's expected positions of one track (see the module)."""
@@ -51,8 +63,8 @@ class TrackGate:
             config.filter.clock_step_s, RAW_GATE_GAP_S, config.carried.acceleration_psd, config.carried.noise_std,
             float(config.carried.max_velocity_std) ** 2, buffer.capacity,
         ], dtype=np.float64)
-        # Own copies of the caller's sample: the kernels see one array type whatever the
-        # caller's layout (a read-only or strided view would compile anew).
+        # Own copies of a caller's sample of another layout: the kernels see one array type
+        # (a read-only or strided view would compile anew).
         self._p_in = np.empty(3)
         self._q_in = np.empty(4)
         self._pm = np.zeros(3)
@@ -138,9 +150,7 @@ class TrackGate:
         dt = t - state[1]
         if not (dt > 0.0 and dt <= self._clock_step_s):
             return False
-        pin, qin = self._p_in, self._q_in
-        pin[:] = p_in
-        qin[:] = q_in
+        pin, qin = _kernel_vector(p_in, self._p_in), _kernel_vector(q_in, self._q_in)
         expected = self._out
         gate_fit, params, t_ref = 0, self._no_fit, 0.0
         closed = self._fits.gate_closed_form(model)

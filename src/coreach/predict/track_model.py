@@ -40,6 +40,7 @@ class TrackModel:
         self._detector = detector
         self._fits = fits
         self._gravity = buffer.gravity
+        self._g = tuple(buffer.gravity.tolist())
         self._known = False
         self._model = "carried"
         self._quadratic = np.empty(4)
@@ -75,11 +76,14 @@ class TrackModel:
         # The window and its free quadratic in one call (the test may not need the fit).
         n_samples, t_first, fitted = buf.flight_window_into(t - self._choice.window_s, out)
 
-        def flight_test() -> tuple[Array, float]:
+        def flight_test() -> tuple[tuple[float, float, float], float]:
             if not fitted:
-                return np.full(3, np.nan), math.inf
-            # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g.
-            return out[:3] + g, float(out[3])
+                return (math.nan, math.nan, math.nan), math.inf
+            # The sums hold z = p - g s^2 / 2: the position's acceleration is z's plus g (as
+            # floats: the same sums as numpy's, without three small arrays).
+            zx, zy, zz, sigma = out.tolist()
+            gx, gy, gz = self._g
+            return (zx + gx, zy + gy, zz + gz), sigma
 
         choice = self._choice
 
