@@ -13,9 +13,10 @@ objects), so the problem size is the number of arm joints whatever the simulatio
   see :mod:`.limits` for why not mink's ``CollisionAvoidanceLimit``).
 
 The QP is the one ``mink.solve_ik`` would solve with these tasks and limits, assembled by
-:class:`.TickQP` (objective once per tick in one compiled call, :meth:`.ArmTasks.write_objective`;
-single-joint rows as daqp's bounds, intersected in one compiled call). When it is
-infeasible the limits are relaxed step by step (:func:`.relaxation_ladder`); the arms are held
+:class:`.TickQP` (objective once per tick in one compiled call, with the targets' check in TRACK
+mode, :meth:`.ArmTasks.set_targets_and_objective`; single-joint rows as daqp's bounds,
+intersected in one compiled call; the solution's clip into them and the step one more). When it
+is infeasible the limits are relaxed step by step (:func:`.relaxation_ladder`); the arms are held
 only if none of the relaxed problems can be solved.
 """
 

@@ -8,8 +8,9 @@ their per-tick arithmetic done in fewer calls: the frame tasks (:class:`.GraspFr
 that :class:`ArmTasks` builds the whole objective, every arm's residual (pose error, its
 Jacobian, the weighting; mink's to round-off, the frame's Jacobian MuJoCo's ``mj_jacSite`` to the
 bit), the Gram matrix, the damping and the posture term, in one compiled call
-(:meth:`ArmTasks.write_objective`: the numbers of :class:`.TickQP`'s assembly); the posture error
-on a model of hinges is one subtraction.
+(:meth:`ArmTasks.write_objective`: the numbers of :class:`.TickQP`'s assembly; with the tick's
+targets checked and set first, :meth:`ArmTasks.set_targets_and_objective`); the posture error on
+a model of hinges is one subtraction.
 """
 
 from __future__ import annotations
