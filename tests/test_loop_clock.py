@@ -50,7 +50,12 @@ def test_sim_clock_ticks_at_exact_multiples_and_advances_the_world_between_ticks
     advanced: list[float] = []
     clock = SimClock(PERIOD, advance=advanced.append)
     assert isinstance(clock, Clock)
-    times = [clock.wait_next_tick() for _ in range(5)]
+    assert clock.now() == 0.0 and clock.tick == -1
+    times = []
+    for _ in range(5):
+        times.append(clock.wait_next_tick())
+        # Simulated time stands still during a tick: now() is the tick's time, however often asked.
+        assert clock.now() == times[-1] == clock.now()
     assert times == [k * PERIOD for k in range(5)]
     # No physics before the first tick; one period between two ticks.
     assert advanced == [PERIOD] * 4

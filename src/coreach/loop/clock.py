@@ -123,6 +123,8 @@ class SimClock:
         self._period = float(period)
         self._advance = advance
         self._tick = -1
+        # The current tick's time, kept: the loop asks for it several times a tick.
+        self._now = 0.0
 
     @property
     def period(self) -> float:
@@ -134,7 +136,8 @@ class SimClock:
         return self._tick
 
     def now(self) -> float:
-        return max(self._tick, 0) * self._period
+        """The current tick's time [s], ``tick * period`` (0 before the first tick)."""
+        return self._now
 
     @property
     def next_tick_time(self) -> float:
@@ -145,7 +148,8 @@ class SimClock:
         if self._tick >= 0 and self._advance is not None:
             self._advance(self._period)
         self._tick += 1
-        return self._tick * self._period
+        self._now = self._tick * self._period
+        return self._now
 
     def stats(self) -> ClockStats:
         n = max(self._tick + 1, 0)
