@@ -30,6 +30,8 @@ def test_the_views_follow_the_data_they_were_made_of():
     mujoco.mj_kinematics(cell.model, data)
     np.testing.assert_array_equal(views.q_rows, cell.q(data))
     np.testing.assert_array_equal(views.qd_rows, cell.qd(data))
+    data.qfrc_applied[:] = np.arange(cell.model.nv) + 0.5
+    np.testing.assert_array_equal(views.qfrc_rows, data.qfrc_applied.take(cell.dof_adr))
     np.testing.assert_array_equal(views.site_xpos, data.site_xpos)
     views.ctrl[:] = 0.25
     assert np.all(data.ctrl == 0.25)

@@ -29,7 +29,7 @@ from coreach._validate import as_array
 from coreach.exceptions import ConfigurationError
 from coreach.robots.arm_model import ArmModel
 from coreach.robots.cell_config import CellConfig
-from coreach.robots.data_views import DataViews
+from coreach.robots.data_views import DataViews, row_view
 from coreach.robots.mjcf import (
     FINGER_TRAVEL,
     build_cell_spec,
@@ -166,8 +166,7 @@ class Cell:
         self.hand_body_ids: NDArray[np.int64] = np.array(
             [_id(model, mujoco.mjtObj.mjOBJ_BODY, f"{a.name}/hand") for a in config.arms], dtype=np.int64
         )
-        # The servo arrays of set_joint_targets, shaped (n_arms, n_joints) like its arguments so that
-        # these need no conversion or reshaping.
+        # The servo arrays of set_joint_targets, shaped (n_arms, n_joints) like its arguments.
         n = len(arms)
         self._pos_act_all = np.concatenate([a.pos_actuators for a in arms])
         self._vel_act_all = np.concatenate([a.vel_actuators for a in arms])
@@ -176,9 +175,7 @@ class Cell:
         if self._has_vel:
             self._vel_act_all = self._vel_act_all.reshape(n, n_joints)
         # What servo_setpoints writes to the velocity actuators: none without them.
-        self._vel_act_kernel = (
-            self._vel_act_all if self._has_vel else np.zeros((n, 0), dtype=np.int64)
-        )
+        self._vel_act_kernel = self._vel_act_all if self._has_vel else np.zeros((n, 0), dtype=np.int64)
         # The arm joints' dofs in row order: the feed-forward torque's entries.
         self._dof_flat = self.dof_adr.reshape(-1).astype(np.int64)
         self._qpos_all = self.qpos_adr
@@ -189,6 +186,9 @@ class Cell:
         )
         self._acc_full = np.zeros(model.nv)
         self._tau_full = np.zeros(model.nv)
+        # Their arm entries as views (n_arms, n_joints), None unless equally spaced runs.
+        acc_rows, tau_rows = (row_view(a, self.dof_adr) for a in (self._acc_full, self._tau_full))
+        self._ff_rows = None if acc_rows is None or tau_rows is None else (acc_rows, tau_rows)
         self._ff_active = False
         self._fromto = np.zeros(6)
         self._zero_qd = np.zeros((n, n_joints))
@@ -354,9 +354,7 @@ class Cell:
             ``(p (n, 3) [m], quat (n, 4) (w, x, y, z), v (n, 3) [m/s], omega (n, 3) [rad/s])``.
         """
         views = self._views if data is self._views_data else self._keep_views(data)
-        n = self._ee_site_index.shape[1]
-        # New arrays for the caller, written by the kernel (cheaper than the kernel's own: no
-        # boxing of returned arrays).
+        n = self._ee_site_index.shape[1]  # new arrays for the caller (cheaper than numba's)
         p, quat, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
         kernels.site_states_into(
             views.site_xpos, views.xquat, views.cvel, views.subtree_com, self._ee_site_index,
@@ -420,11 +418,17 @@ class Cell:
                 views.qfrc_applied.put(self._dof_flat, 0.0)
                 self._ff_active = False
             return
-        # Only the arm entries of _acc_full are ever written: the others stay zero. put and
-        # take scatter and gather by index in one call each (this runs every tick).
-        self._acc_full.put(self._dof_flat, self._joint_array(qdd_des))
-        mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
-        views.qfrc_applied.put(self._dof_flat, self._tau_full.take(self._dof_flat))
+        # Only the arm entries of _acc_full are ever written: the others stay zero. Copied
+        # through the kept row views (this runs every tick), else scattered and gathered.
+        rows, qfrc = self._ff_rows, views.qfrc_rows
+        if rows is None or qfrc is None:
+            self._acc_full.put(self._dof_flat, self._joint_array(qdd_des))
+            mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
+            views.qfrc_applied.put(self._dof_flat, self._tau_full.take(self._dof_flat))
+        else:
+            rows[0][...] = self._joint_array(qdd_des)
+            mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
+            qfrc[...] = rows[1]
         self._ff_active = True
 
     def set_hand(self, data: mujoco.MjData, closure: float | ArrayLike) -> None:

@@ -34,8 +34,8 @@ def row_view(field: Array, adr: NDArray[np.int64]) -> Array | None:
 
 class DataViews(NamedTuple):
     """The fields of one ``MjData`` a cell reads or writes every tick, and the arms' joint rows
-    as views (n_arms, n_joints) of ``qpos`` and ``qvel`` (None where the addresses are not
-    equally spaced runs: :func:`row_view`)."""
+    as views (n_arms, n_joints) of ``qpos``, ``qvel`` and ``qfrc_applied`` (None where the
+    addresses are not equally spaced runs: :func:`row_view`)."""
 
     qpos: Array
     ctrl: Array
@@ -46,6 +46,7 @@ class DataViews(NamedTuple):
     subtree_com: Array
     q_rows: Array | None
     qd_rows: Array | None
+    qfrc_rows: Array | None
 
     @classmethod
     def of(cls, data: mujoco.MjData, qpos_adr: NDArray[np.int64], dof_adr: NDArray[np.int64]) -> DataViews:
@@ -53,5 +54,5 @@ class DataViews(NamedTuple):
         n_joints)."""
         return cls(
             data.qpos, data.ctrl, data.qfrc_applied, data.site_xpos, data.xquat, data.cvel, data.subtree_com,
-            row_view(data.qpos, qpos_adr), row_view(data.qvel, dof_adr),
+            row_view(data.qpos, qpos_adr), row_view(data.qvel, dof_adr), row_view(data.qfrc_applied, dof_adr),
         )
