@@ -204,3 +204,23 @@ def test_solve_is_solve_unclipped_clipped_into_the_bounds(ik: MultiArmIK) -> Non
         np.testing.assert_array_equal(dq, np.minimum(np.maximum(x, lower), upper))
         clipped += not np.array_equal(x, dq)
     assert clipped >= 1
+
+
+def test_a_limit_list_changed_in_place_is_planned_again(ik: MultiArmIK) -> None:
+    """The same list object, first without then with the speed limit (appended in place), and
+    another list of the same limits: each solve is a fresh TickQP's for its limits."""
+    _random_problem(ik, np.random.default_rng(14))
+    qp = TickQP(ik.model.nv, ik.config.lm_damping)
+    qp.set_objective(ik.configuration, ik.tasks.tasks)
+    own = [ik.configuration_limit]
+    steps = []
+    for extra in ([], [ik.velocity_limit]):
+        own += extra
+        fresh = TickQP(ik.model.nv, ik.config.lm_damping)
+        fresh.set_objective(ik.configuration, ik.tasks.tasks)
+        dq = qp.solve(ik.configuration, own, DT)
+        np.testing.assert_array_equal(dq, fresh.solve(ik.configuration, list(own), DT))
+        np.testing.assert_array_equal(qp.upper, fresh.upper)
+        steps.append(dq)
+    assert not np.array_equal(steps[0], steps[1])
+    np.testing.assert_array_equal(qp.solve(ik.configuration, list(own), DT), steps[1])

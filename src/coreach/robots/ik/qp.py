@@ -161,6 +161,7 @@ class TickQP(TickObjective):
         self._constant_cache: dict[int, dict[float, tuple[Array, Array, Array, Array]]] = {}
         # id(limits) -> (a copy of the list, [(kind, limit)]) of the limit lists solve has seen.
         self._limit_plans: dict[int, _Plan] = {}
+        self._last_plan: _Plan | None = None
 
     def prepare(
         self,
@@ -337,10 +338,15 @@ class TickQP(TickObjective):
         :attr:`lower` and :attr:`upper` to its tolerance (clipped by the caller, e.g. in the
         IK's step kernel, :func:`coreach.kernels.clipped_joint_step`), or None if daqp finds no
         solution."""
-        plan = self._limit_plans.get(id(limits))
-        # A list's id may be reused by another list once it is gone: the plan is checked.
+        # The last call's plan if it is of the same limits (the IK's first rung, most ticks),
+        # else the one kept per list (a list's id may be reused by another list once it is gone,
+        # and a list may be changed in place: a plan is checked against its copy of the list).
+        plan = self._last_plan
         if plan is None or plan.limits != limits:
-            plan = self._limit_plan(limits)
+            plan = self._limit_plans.get(id(limits))
+            if plan is None or plan.limits != limits:
+                plan = self._limit_plan(limits)
+            self._last_plan = plan
         box = plan.boxes.get(dt)
         if box is None:
             box = self._constant_box(plan, configuration, dt)

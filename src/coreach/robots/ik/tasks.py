@@ -258,7 +258,7 @@ class ArmTasks:
         in one compiled call (:func:`coreach.kernels.targets_objective`); ``H`` and ``c`` are
         left as they were if not. Only when :attr:`compiled`."""
         # _target_arrays and _kernel_args written out: every control tick comes here.
-        n = len(self.frame_tasks)
+        n = self.rows.targets.shape[0]
         p = np.array(p_target, dtype=np.float64)
         quat = np.array(q_target, dtype=np.float64)
         if p.shape != (n, 3):
