@@ -10,6 +10,8 @@ inputs (the callers validate). Each kernel has a pure-numpy reference twin in
 
 One submodule per concept:
 
+- :mod:`~coreach.kernels.planner_input`: the planner input's object row (an object state's
+  fields in one copy);
 - :mod:`~coreach.kernels.ds`: the planner's tick: the input check, the VO and arm DS step
   (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the attractor, the grasp-symmetry
   twist removal;
@@ -50,7 +52,7 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import arm_filter, arm_state, clearance, ds, flight, frames, interpolator, joints, object_state, release, sites, track, track_query, workspace, world
+from coreach.kernels import arm_filter, arm_state, clearance, ds, flight, frames, interpolator, joints, object_state, planner_input, release, sites, track, track_query, workspace, world
 from coreach.kernels.arm_filter import *  # noqa: F403
 from coreach.kernels.arm_state import *  # noqa: F403
 from coreach.kernels.clearance import *  # noqa: F403
@@ -60,6 +62,7 @@ from coreach.kernels.frames import *  # noqa: F403
 from coreach.kernels.interpolator import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
 from coreach.kernels.object_state import *  # noqa: F403
+from coreach.kernels.planner_input import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.sites import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
@@ -67,7 +70,7 @@ from coreach.kernels.track_query import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (ds, arm_filter, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator, object_state, sites)
+MODULES = (planner_input, ds, arm_filter, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator, object_state, sites)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

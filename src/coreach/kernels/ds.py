@@ -1,7 +1,7 @@
-"""Compiled kernels of the planner's tick (numba, ``cache=True``): the input's object row and its
-check, the VO and arm DS step (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the VO
+"""Compiled kernels of the planner's tick (numba, ``cache=True``): the input check, the VO and arm DS step (Eq. 1'-3), gamma (Eq. 8), the intercept frame's lags and the VO
 attractor (Eq. 1), the grasp-symmetry twist removal, the whole tick in one call
-(:func:`planner_tick`). The arm-state filter's kernels are in :mod:`coreach.kernels.arm_filter`.
+(:func:`planner_tick`). The input's object row is filled by :mod:`coreach.kernels.planner_input`,
+the arm-state filter's kernels are in :mod:`coreach.kernels.arm_filter`.
 
 Conventions: quaternions (w, x, y, z); a body's 12-state is ``[p, r, v, w]`` (position [m],
 rotation chart [rad], linear velocity [m/s], angular velocity [rad/s]); an arm row of the
@@ -26,7 +26,7 @@ __all__ = [
     "FR_P", "FR_V", "FR_A", "FR_Q", "FR_W", "FR_AL",
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
-    "object_row", "fixed_object_row", "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
+    "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
     "remove_twist_rows", "limit_speeds", "command_deviation",
     "tick_attractor", "tick_step", "planner_tick",
 ]
@@ -101,37 +101,7 @@ def quat_chart(aw, ax, ay, az, bw, bx, by, bz):  # type: ignore[no-untyped-def]
     return s * ex, s * ey, s * ez
 
 
-# --------------------------------------------------------------------------- input fill and check
-# object_row's one signature (fixed_object_row): float64 vectors of any layout and alignment,
-# read-only (coreach.ObjectState) or fresh (a state the loop propagates) alike; the input's row.
-_VECTOR = numba.types.Array(numba.float64, 1, "A", readonly=True, aligned=False)
-_OBJECT_ROW_SIGNATURE = (_VECTOR,) * 6 + (numba.types.Array(numba.float64, 1, "C"),)
-
-
-@numba.njit(cache=True)
-def object_row(
-    p: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, w: np.ndarray, alpha: np.ndarray, row: np.ndarray
-) -> bool:
-    """An object state's position [m], orientation, velocity [m/s], acceleration [m/s^2],
-    angular velocity [rad/s] and angular acceleration [rad/s^2] (float64 vectors of 3, 4, 3, 3,
-    3, 3) copied into the object row (19,) (``coreach.PlannerInput.set_object``); False, and
-    nothing written, if a length differs."""
-    if q.shape[0] != 4 or row.shape[0] != OBJ_AL + 3:
-        return False
-    for vector in (p, v, a, w, alpha):
-        if vector.shape[0] != 3:
-            return False
-    for i in range(3):
-        row[OBJ_P + i] = p[i]
-        row[OBJ_V + i] = v[i]
-        row[OBJ_A + i] = a[i]
-        row[OBJ_W + i] = w[i]
-        row[OBJ_AL + i] = alpha[i]
-    for i in range(4):
-        row[OBJ_Q + i] = q[i]
-    return True
-
-
+# --------------------------------------------------------------------------- input check
 @numba.njit(cache=True)
 def input_fault(obj: np.ndarray, arms: np.ndarray, bound: float) -> int:
     """First fault of one tick's input, or :data:`INPUT_OK`.
@@ -694,17 +664,6 @@ def planner_tick(
     return fault, settled, gamma_next, gd, gdd, finite, was_limited
 
 
-def fixed_object_row():  # type: ignore[no-untyped-def]
-    """:func:`object_row` compiled for its one signature (the cached machine code once there) and
-    closed to any other, so that no combination of read-only and fresh float64 vectors compiles a
-    second specialisation at run time. Compiled here, at the first call (a planner input's first
-    compiled copy, or :func:`warm_up`), not at import."""
-    if _OBJECT_ROW_SIGNATURE not in object_row.signatures:
-        object_row.compile(_OBJECT_ROW_SIGNATURE)
-    object_row.disable_compile()
-    return object_row
-
-
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache): a planner's first two ticks (with a grasp-symmetry axis: the twist removal too), Eq. (8)
@@ -712,7 +671,6 @@ def warm_up() -> None:
     from coreach.planner import Planner, PlannerConfig  # here: the planner imports the kernels
     from coreach.state import ObjectState
 
-    fixed_object_row()
     planner = Planner(
         PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]]), grasp_symmetry_axis=[0.0, 1.0, 0.0])
     )
