@@ -85,6 +85,9 @@ class SimWorld:
         # (MjData keeps its buffers): the drag reads them before every physics step.
         self._obj_v = self.data.qvel[self._obj_dof : self._obj_dof + 3]
         self._obj_q = self.data.qpos[self._obj_qpos + 3 : self._obj_qpos + 7]
+        # The fields read at every physics step or tick, kept (each access makes a new array).
+        self._xfrc_applied = self.data.xfrc_applied
+        self._eq_active = self.data.eq_active
         self.push_force = np.zeros((n, 3))
         self.drag_enabled = isinstance(obj, RodSpec) and obj.drag_coefficient > 0.0
         # quadratic_drag_force's constants, once: its area, axis and -rho C_d A / 2 [kg/m].
@@ -159,7 +162,7 @@ class SimWorld:
 
     @property
     def carried(self) -> bool:
-        return bool(self.data.eq_active[self._carry_eq])
+        return bool(self._eq_active[self._carry_eq])
 
     def object_pose(self) -> tuple[Array, Array]:
         """True object position [m] and orientation (w, x, y, z), world frame."""
@@ -218,7 +221,7 @@ class SimWorld:
                 # world frame already.
                 kernels.rod_drag(
                     self._obj_v, self._obj_q, self._drag_axis, self._drag_scale,
-                    d.xfrc_applied, self._obj_body,
+                    self._xfrc_applied, self._obj_body,
                 )
             mujoco.mj_step(m, d)
             self.t += self.dt

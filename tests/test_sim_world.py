@@ -1,0 +1,45 @@
+"""coreach.sim.world: the simulated world's carrier and the rod's drag at each physics step."""
+
+import mujoco
+import numpy as np
+
+from coreach.robots.cell_config import CellConfig
+from coreach.sim.objects import RodSpec, quadratic_drag_force
+from coreach.sim.world import SimWorld
+
+
+ROD = RodSpec(drag_coefficient=1.1)
+
+
+def _world(carried: bool, v: np.ndarray | None = None) -> SimWorld:
+    cell = CellConfig.default()
+    world = SimWorld(cell, ROD)
+    world.reset(cell.q_home, np.array([2.5, 0.0, 1.4]), np.array([1.0, 0.0, 0.0, 0.0]), carried=carried, v_object=v)
+    return world
+
+
+def test_carried_follows_the_carrier_weld() -> None:
+    world = _world(carried=True)
+    assert world.carried
+    world.release()
+    assert not world.carried and world.data.eq_active.sum() == 0
+
+
+def test_a_free_rod_gets_its_quadratic_drag_before_each_step() -> None:
+    v = np.array([-4.0, 0.0, 2.0])  # at right angles to the rod's axis (object y)
+    world = _world(carried=False, v=v)
+    body = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    joint = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_JOINT, "object_free")
+    a, b = world.model.jnt_qposadr[joint], world.model.jnt_dofadr[joint]
+    for _ in range(3):
+        qpos, qvel = world.data.qpos[a : a + 7].copy(), world.data.qvel[b : b + 3].copy()
+        world.step(1)
+        force = world.data.xfrc_applied[body, :3]
+        # The drag of the state before the step, against the velocity.
+        expected = quadratic_drag_force(ROD, qvel, qpos[3:])
+        np.testing.assert_allclose(force, expected, rtol=1e-12, atol=0.0)
+        assert force @ qvel < 0.0
+    # A carried rod gets none (the carrier moves it).
+    world = _world(carried=True)
+    world.step(2)
+    assert not world.data.xfrc_applied[body].any()
