@@ -478,9 +478,8 @@ def test_estimate_into_chooses_its_compiled_call_by_the_types_it_is_given():
     """Strided float64 measurements (columns of one array) take the compiled call and give the
     estimate of their contiguous copies; float32 or read-only outputs go the general way (numpy's
     casts and errors), as they did, and the planner-style outputs kept by the caller still fit."""
-    ests = LagAwareArmState(0.004, 0.05, online=True), LagAwareArmState(0.004, 0.05, online=True)
+    ests, command = (LagAwareArmState(0.004, 0.05, online=True), LagAwareArmState(0.004, 0.05, online=True)), None
     outs = [tuple(np.empty(s) for s in ((2, 3), (2, 4), (2, 3), (2, 3))) for _ in range(2)]
-    command = None
     for k in range(12):
         p, q, v, w = _servo(k * DT, 0.004)
         rows = np.hstack([p, q, v, w])  # (2, 13): each measurement a strided view
@@ -491,10 +490,9 @@ def test_estimate_into_chooses_its_compiled_call_by_the_types_it_is_given():
         command = (*_pose((k + 1) * DT), DT)
     p, q, v, w = _servo(12 * DT, 0.004)
     single = tuple(np.empty(s, dtype=np.float32) for s in ((2, 3), (2, 4), (2, 3), (2, 3)))
-    ests[0].estimate_into(p, q, v, w, DT, *single, command)  # cast by numpy's writes
-    ests[1].estimate_into(p, q, v, w, DT, *outs[1], command)
+    ests[0].estimate_into(p, q, v, w, DT, *single, command), ests[1].estimate_into(p, q, v, w, DT, *outs[1], command)
     assert all(np.array_equal(a, b.astype(np.float32)) for a, b in zip(single, outs[1]))
     frozen = tuple(a.copy() for a in outs[1])
-    frozen[2].setflags(write=False)
+    frozen[2].flags.writeable = False
     with pytest.raises(ValueError, match="read-only"):
         ests[1].estimate_into(p, q, v, w, DT, *frozen)

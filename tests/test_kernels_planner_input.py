@@ -12,7 +12,8 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
 
 
 def test_object_row_columns_are_the_tick_kernels_columns() -> None:
-    columns = (planner_input._P, planner_input._Q, planner_input._V, planner_input._A, planner_input._W, planner_input._AL)
+    k = planner_input
+    columns = (k._P, k._Q, k._V, k._A, k._W, k._AL)
     assert columns == (kernels.OBJ_P, kernels.OBJ_Q, kernels.OBJ_V, kernels.OBJ_A, kernels.OBJ_W, kernels.OBJ_AL)
 
 

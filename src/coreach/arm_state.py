@@ -374,7 +374,10 @@ class LagAwareArmState(ArmStateEstimator):
                 isinstance(dt, float) and isinstance(dt_cmd, float)
                 and _float64_rows(p_meas, q_meas, v_meas, w_meas, p_cmd, q_cmd)
                 and (
-                    (kept is not None and p_out is kept[0] and q_out is kept[1] and v_out is kept[2] and w_out is kept[3])
+                    (
+                        kept is not None and p_out is kept[0] and q_out is kept[1]
+                        and v_out is kept[2] and w_out is kept[3]
+                    )
                     or self._keep_outputs(p_out, q_out, v_out, w_out)
                 )
             ):
