@@ -315,3 +315,22 @@ def test_ee_state_follows_each_mjdata_it_is_given(cell: Cell) -> None:
         np.testing.assert_array_equal(quat, q_ref)
         np.testing.assert_allclose(v, v_ref, atol=1e-12)
         np.testing.assert_allclose(w, w_ref, atol=1e-12)
+
+
+def test_the_per_tick_kernels_run_on_the_types_warm_up_compiles(cell: Cell) -> None:
+    """MuJoCo's addresses are int32: the cell hands the kernels int64 copies, the types
+    kernels.warm_up compiles, so a run compiles no second specialisation (seconds on a fresh
+    cache, in the middle of a run)."""
+    from coreach import kernels
+
+    kernels.warm_up()
+    used = (kernels.servo_setpoints, kernels.site_states_into)
+    before = [set(k.signatures) for k in used]
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    q = cell.config.q_home
+    cell.set_joint_targets(data, q, np.zeros_like(q), np.ones_like(q))
+    cell.set_joint_targets(data, q)
+    mujoco.mj_forward(cell.model, data)
+    cell.ee_state(data)
+    assert [set(k.signatures) for k in used] == before

@@ -178,7 +178,7 @@ class Cell:
         self._vel_act_kernel = self._vel_act_all if self._has_vel else np.zeros((n, 0), dtype=np.int64)
         # The arm joints' dofs in row order: the feed-forward torque's entries.
         self._dof_flat = self.dof_adr.reshape(-1).astype(np.int64)
-        self._qpos_all = self.qpos_adr
+        self._qpos_all = self.qpos_adr.astype(np.int64)  # warm_up's index type (MuJoCo's: int32)
         self._qd_max_all = self.speed_limits
         # The padding joints' servos (kp 1, kv 0.1, coreach.robots.mjcf) hold them at 0.
         self._kp_over_kv = config.padded(
