@@ -1,6 +1,7 @@
 """ArmStateFilter and LagAwareArmState: the arm state fed to the planner."""
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -496,3 +497,12 @@ def test_estimate_into_chooses_its_compiled_call_by_the_types_it_is_given():
     frozen[2].flags.writeable = False
     with pytest.raises(ValueError, match="read-only"):
         ests[1].estimate_into(p, q, v, w, DT, *frozen)
+
+
+def test_an_equal_copy_of_the_float64_dtype_takes_the_compiled_path() -> None:
+    """Arrays numba or pickle return carry an equal copy of numpy's float64 dtype, not numpy's own."""
+    from coreach.arm_state import _float64_rows
+
+    rows = [pickle.loads(pickle.dumps(np.zeros((2, k)))) for k in (3, 4, 3, 3, 3, 4)]
+    assert rows[0].dtype is not np.dtype(np.float64) and _float64_rows(*rows)
+    assert not _float64_rows(*[r.astype(np.float32) for r in rows])

@@ -111,15 +111,16 @@ _FLOAT64 = np.dtype(np.float64)
 
 def _float64_rows(p: object, q: object, v: object, w: object, p_cmd: object, q_cmd: object) -> bool:
     """Whether the measurements and the command are plain float64 ndarrays of two dimensions, as
-    the compiled lag-aware tick takes them (anything else goes the general, converting way;
-    numpy's own float64 dtype: an equal copy of it, an unpickled array's, goes that way too, to
-    the same numbers). One expression: this runs every tick."""
+    the compiled lag-aware tick takes them (anything else goes the general, converting way).
+    The dtype is compared by equality, not identity: an array numba or pickle made carries an
+    equal copy of numpy's float64 dtype and must take the compiled path too. One expression:
+    this runs every tick."""
     nd, f8 = np.ndarray, _FLOAT64
     return (
-        type(p) is nd and p.dtype is f8 and p.ndim == 2 and type(q) is nd and q.dtype is f8 and q.ndim == 2
-        and type(v) is nd and v.dtype is f8 and v.ndim == 2 and type(w) is nd and w.dtype is f8 and w.ndim == 2
-        and type(p_cmd) is nd and p_cmd.dtype is f8 and p_cmd.ndim == 2
-        and type(q_cmd) is nd and q_cmd.dtype is f8 and q_cmd.ndim == 2
+        type(p) is nd and p.dtype == f8 and p.ndim == 2 and type(q) is nd and q.dtype == f8 and q.ndim == 2
+        and type(v) is nd and v.dtype == f8 and v.ndim == 2 and type(w) is nd and w.dtype == f8 and w.ndim == 2
+        and type(p_cmd) is nd and p_cmd.dtype == f8 and p_cmd.ndim == 2
+        and type(q_cmd) is nd and q_cmd.dtype == f8 and q_cmd.ndim == 2
     )
 
 
@@ -402,7 +403,7 @@ class LagAwareArmState(ArmStateEstimator):
         call takes them; if so they are kept, and the next calls with the same arrays (the
         planner input's fields) need no check."""
         outs = (p_out, q_out, v_out, w_out)
-        if not all(type(a) is np.ndarray and a.dtype is _FLOAT64 and a.ndim == 2 and a.flags.writeable for a in outs):
+        if not all(type(a) is np.ndarray and a.dtype == _FLOAT64 and a.ndim == 2 and a.flags.writeable for a in outs):
             return False
         self._outputs = outs
         return True

@@ -48,14 +48,14 @@ _FLOAT64 = np.dtype(np.float64)
 
 def _float64_vectors(p: object, q: object, v: object, a: object, w: object, alpha: object) -> bool:
     """Whether the six object fields are plain float64 ndarrays of one dimension, as the compiled
-    object copy takes them (anything else is written by numpy; numpy's own float64 dtype: an
-    equal copy of it, an unpickled array's, goes that way too, to the same numbers)."""
+    object copy takes them (anything else is written by numpy). The dtype is compared by
+    equality: an array numba or pickle made carries an equal copy of numpy's float64 dtype."""
     nd, f8 = np.ndarray, _FLOAT64
     return (
-        type(p) is nd and p.dtype is f8 and p.ndim == 1 and type(q) is nd and q.dtype is f8 and q.ndim == 1
-        and type(v) is nd and v.dtype is f8 and v.ndim == 1 and type(a) is nd and a.dtype is f8 and a.ndim == 1
-        and type(w) is nd and w.dtype is f8 and w.ndim == 1
-        and type(alpha) is nd and alpha.dtype is f8 and alpha.ndim == 1
+        type(p) is nd and p.dtype == f8 and p.ndim == 1 and type(q) is nd and q.dtype == f8 and q.ndim == 1
+        and type(v) is nd and v.dtype == f8 and v.ndim == 1 and type(a) is nd and a.dtype == f8 and a.ndim == 1
+        and type(w) is nd and w.dtype == f8 and w.ndim == 1
+        and type(alpha) is nd and alpha.dtype == f8 and alpha.ndim == 1
     )
 
 

@@ -43,7 +43,7 @@ def _kernel_vector(value: Array, own: Array) -> Array:
     """``value`` as the fused kernel takes it (it only reads it): as it is when a float64,
     C-contiguous, aligned and writeable array (the one type it is compiled for), else copied
     into ``own`` (a read-only or strided view, or integers, would compile it anew)."""
-    if value.dtype is _F64 and value.flags.carray:
+    if value.dtype == _F64 and value.flags.carray:
         return value
     own[:] = value
     return own

@@ -88,7 +88,7 @@ _F64 = np.dtype(np.float64)
 def _times_array(times: ArrayLike) -> Array:
     """``times`` as a float64 (m,) array, refused as :func:`coreach._validate.as_array` refuses
     it (finiteness is left to the compiled path); a float64 vector, the usual case, as it is."""
-    if type(times) is np.ndarray and times.dtype is _F64 and times.ndim == 1:
+    if type(times) is np.ndarray and times.dtype == _F64 and times.ndim == 1:
         return times
     return as_array("times", times, (None,), finite=False)
 
