@@ -4,6 +4,8 @@ and targets: targets anywhere, and targets at the rotation log's singular angles
 mink switches to its small-angle forms, and near pi, where the rotation vector's axis flips); the
 frame Jacobian against MuJoCo's ``mj_jacSite``, ``mj_jacBody`` and ``mj_jacGeom``, to the bit."""
 
+import math
+
 import mink
 import mujoco
 import numpy as np
@@ -313,23 +315,34 @@ def test_arm_tasks_objective_equals_twin(ik, fractions, seed, posture) -> None:
     np.testing.assert_array_equal(c, c_ref)
 
 
-@pytest.mark.parametrize("fault", ["none", "nan_p", "zero_q"])
+@pytest.mark.parametrize("fault", ["none", "nan_p", "inf_q", "far", "zero_q", "huge_q"])
 def test_usable_targets_equal_twin(fault: str) -> None:
-    """unit_targets, and the poses of usable targets written as mink's SE3 parameters."""
-    rng = np.random.default_rng(6)
-    p, quat = rng.normal(size=(2, 3)), rng.normal(size=(2, 4)) * 3.0
+    """The targets' check and normalisation, and the poses of usable targets written as mink's
+    SE3 parameters; nothing written for unusable ones."""
+    rng = np.random.default_rng(2)
+    p, quat = rng.normal(size=(3, 3)), rng.normal(size=(3, 4)) * 3.0
     if fault == "nan_p":
         p[1, 2] = np.nan
+    elif fault == "inf_q":
+        quat[2, 0] = np.inf
+    elif fault == "far":
+        p[0, 0] = -2e150
     elif fault == "zero_q":
         quat[1] = 0.0
-    ref_quat = quat.copy()
-    ok = kernels.unit_targets(p, ref_quat, 1e150)
-    targets = np.full((2, 7), 5.0)
-    out = quat.copy()
+    elif fault == "huge_q":
+        quat[0] = 1e200
+    # The twin: the numpy code the kernel replaced in coreach.robots.ik.tasks.
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm2 = np.einsum("ij,ij->i", quat, quat)
+        ok = bool(norm2.min() > 1e-18) and math.isfinite(norm2.sum()) and bool(np.abs(p).max() < 1e150)
+    ref = quat / np.sqrt(norm2)[:, None] if ok else quat.copy()
+    targets, out = np.full((3, 7), 5.0), quat.copy()
     assert kernels.usable_targets(p, out, 1e150, targets) is ok
-    assert np.array_equal(out, ref_quat, equal_nan=True)
-    expected = np.concatenate([ref_quat, p], axis=1) if ok else np.full((2, 7), 5.0)
-    assert np.array_equal(targets, expected)
+    if ok:
+        assert np.allclose(out, ref, rtol=0.0, atol=2e-16)
+        assert np.array_equal(targets, np.concatenate([out, p], axis=1))
+    else:
+        assert np.array_equal(out, ref, equal_nan=True) and np.array_equal(targets, np.full((3, 7), 5.0))
 
 
 @pytest.mark.parametrize("fault", ["none", "nan_p", "zero_q"])

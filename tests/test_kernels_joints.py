@@ -12,29 +12,6 @@ RNG_SEEDS = range(8)
 
 
 # --------------------------------------------------------------------------- IK (robots.ik)
-@pytest.mark.parametrize("fault", ["none", "nan_p", "inf_q", "far", "zero_q", "huge_q"])
-def test_unit_targets_equal_twin(fault: str) -> None:
-    rng = np.random.default_rng(2)
-    p, quat = rng.normal(size=(3, 3)), rng.normal(size=(3, 4)) * 3.0
-    if fault == "nan_p":
-        p[1, 2] = np.nan
-    elif fault == "inf_q":
-        quat[2, 0] = np.inf
-    elif fault == "far":
-        p[0, 0] = -2e150
-    elif fault == "zero_q":
-        quat[1] = 0.0
-    elif fault == "huge_q":
-        quat[0] = 1e200
-    # The twin: the numpy code the kernel replaced in coreach.robots.ik.tasks.
-    norm2 = np.einsum("ij,ij->i", quat, quat)
-    ok = bool(norm2.min() > 1e-18) and math.isfinite(norm2.sum()) and bool(np.abs(p).max() < 1e150)
-    ref = quat / np.sqrt(norm2)[:, None] if ok else quat.copy()
-    out = quat.copy()
-    assert kernels.unit_targets(p, out, 1e150) is ok
-    assert np.allclose(out, ref, rtol=0.0, atol=2e-16) if ok else np.array_equal(out, ref, equal_nan=True)
-
-
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_inside_by_equals_twin(seed: int) -> None:
     rng = np.random.default_rng(seed)

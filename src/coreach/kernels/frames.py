@@ -417,9 +417,11 @@ def arm_tasks_objective(
 
 @numba.njit(cache=True)
 def usable_targets(p: np.ndarray, quat: np.ndarray, max_distance: float, targets: np.ndarray) -> bool:
-    """:func:`unit_targets`, and if the targets are usable their poses written into the rows of
-    ``targets`` (n, 7): quaternion (w, x, y, z), then position [m] (mink's ``SE3`` parameters of
-    the IK's frame tasks, :class:`coreach.robots.ik.tasks.FrameTaskRows`)."""
+    """Whether the IK targets are usable: every position (n, 3) [m] finite and within
+    ``max_distance`` of the origin, every quaternion (n, 4) finite and of norm^2 > 1e-18; if so,
+    ``quat`` scaled to unit norm in place and the poses written into the rows of ``targets``
+    (n, 7): quaternion (w, x, y, z), then position [m] (mink's ``SE3`` parameters of the IK's
+    frame tasks, :class:`coreach.robots.ik.tasks.FrameTaskRows`); else nothing written."""
     for i in range(p.shape[0]):
         for c in range(3):
             # NaN fails the comparison: refused with the infinities.

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "unit_targets", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -285,26 +285,6 @@ def clip_step(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def unit_targets(p: np.ndarray, quat: np.ndarray, max_distance: float) -> bool:
-    """Whether the IK targets are usable: every position (n, 3) [m] finite and within
-    ``max_distance`` of the origin, every quaternion (n, 4) finite and of norm^2 > 1e-18; if
-    so, ``quat`` is scaled to unit norm in place (else left as it is)."""
-    for i in range(p.shape[0]):
-        for c in range(3):
-            # NaN fails the comparison: refused with the infinities.
-            if not abs(p[i, c]) < max_distance:
-                return False
-        n2 = quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3]
-        if not (n2 > 1e-18 and n2 < math.inf):
-            return False
-    for i in range(quat.shape[0]):
-        s = math.sqrt(quat[i, 0] * quat[i, 0] + quat[i, 1] * quat[i, 1] + quat[i, 2] * quat[i, 2] + quat[i, 3] * quat[i, 3])
-        for c in range(4):
-            quat[i, c] = quat[i, c] / s
-    return True
-
-
-@numba.njit(cache=True)
 def joint_step_speed(
     q: np.ndarray,
     dq: np.ndarray,
@@ -420,7 +400,6 @@ def warm_up() -> None:
             np.ones(qd.shape[0]), 0.002, np.empty(4), np.empty(4),
         )
     clip_step(np.zeros(4), -np.ones(4), np.ones(4))
-    unit_targets(points[:2], np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), 1e150)
     joint_step_speed(
         box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, 0.002, np.empty((2, 7)),
         np.empty((2, 7)), np.zeros(14), adr,

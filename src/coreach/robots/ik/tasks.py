@@ -94,7 +94,7 @@ def normalised_targets(
     p = np.array(p_target, dtype=np.float64).reshape(n_arms, 3)
     quat = np.array(q_target, dtype=np.float64).reshape(n_arms, 4)
     # One compiled pass (no floating-point warning on overflow: a huge quaternion is refused).
-    ok = bool(kernels.unit_targets(p, quat, MAX_TARGET_DISTANCE))
+    ok = bool(kernels.usable_targets(p, quat, MAX_TARGET_DISTANCE, np.empty((n_arms, 7))))
     return p, quat, ok
 
 
