@@ -187,25 +187,6 @@ def test_servo_setpoints_equal_twin(seed: int, limit: bool) -> None:
         assert np.array_equal(ctrl, ref, equal_nan=True)
 
 
-# --------------------------------------------------------------------------- grasp-point states
-@pytest.mark.parametrize("seed", RNG_SEEDS)
-def test_site_states_equal_twin(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    nsite, nbody, n = 6, 9, 3
-    site_xpos, xquat = rng.normal(size=(nsite, 3)), rng.normal(size=(nbody, 4))
-    cvel, subtree_com = rng.normal(size=(nbody, 6)), rng.normal(size=(nbody, 3))
-    sites, frames = rng.choice(nsite, n, replace=False), rng.integers(0, nbody, n)
-    bodies, roots = rng.integers(0, nbody, n), rng.integers(0, nbody, n)
-    p, quat, v, w = kernels.site_states(site_xpos, xquat, cvel, subtree_com, sites, frames, bodies, roots)
-    # The twin: Cell.ee_pose's gathers and mj_objectVelocity's transform (world frame) of the
-    # com-based velocity [omega; v] to the site, v - (p_site - c) x omega.
-    omega = cvel[bodies, :3]
-    v_ref = cvel[bodies, 3:] - np.cross(site_xpos[sites] - subtree_com[roots], omega)
-    assert np.array_equal(p, site_xpos[sites]) and np.array_equal(quat, xquat[frames])
-    assert np.array_equal(w, omega)
-    assert np.allclose(v, v_ref, rtol=0.0, atol=1e-15)
-
-
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_range_box_equals_twin(seed: int) -> None:
     rng = np.random.default_rng(seed)

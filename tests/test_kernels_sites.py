@@ -1,7 +1,6 @@
 """The loop's forward-kinematics kernel (coreach.kernels.sites) against its pure-numpy twin
-(Cell.ee_pose's gathers and mj_objectVelocity's transform of the com-based velocity) and the
-kernel it replaced in the loop (kernels.site_states, which returns new arrays): equal bit for
-bit."""
+(Cell.ee_pose's gathers and mj_objectVelocity's transform of the com-based velocity): equal bit
+for bit."""
 
 import numpy as np
 import pytest
@@ -32,13 +31,11 @@ def _random_fields(seed: int, n: int):  # type: ignore[no-untyped-def]
 
 @pytest.mark.parametrize("seed", range(8))
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_site_states_into_equals_twin_and_site_states_bit_for_bit(seed: int, n: int) -> None:
+def test_site_states_into_equals_twin_bit_for_bit(seed: int, n: int) -> None:
     fields, index = _random_fields(seed, n)
     out = tuple(np.full(shape, np.nan) for shape in ((n, 3), (n, 4), (n, 3), (n, 3)))
     kernels.site_states_into(*fields, index, *out)
     for got, ref in zip(out, _twin(*fields, index)):
-        assert np.array_equal(got, ref)
-    for got, ref in zip(out, kernels.site_states(*fields, *index)):
         assert np.array_equal(got, ref)
 
 

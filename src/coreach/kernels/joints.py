@@ -1,7 +1,6 @@
 """Compiled kernels of the arms' joint space (numba, ``cache=True``): the control loop's command
 guard (:class:`coreach.loop.CommandGuard`), the joint servos' set-points
-(:meth:`coreach.robots.Cell.set_joint_targets`), the grasp points' velocities
-(:class:`coreach.robots.kinematics.CellKinematics`) and the multi-arm IK's objective, limits and
+(:meth:`coreach.robots.Cell.set_joint_targets`) and the multi-arm IK's objective, limits and
 collision rows (:mod:`coreach.robots.ik`).
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
@@ -16,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "site_states", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -127,50 +126,7 @@ def servo_setpoints(
                 ctrl[vel_act[i, j]] = v
 
 
-# --------------------------------------------------------------------------- grasp-point states
-@numba.njit(cache=True)
-def site_states(
-    site_xpos: np.ndarray,
-    xquat: np.ndarray,
-    cvel: np.ndarray,
-    subtree_com: np.ndarray,
-    sites: np.ndarray,
-    frame_bodies: np.ndarray,
-    site_bodies: np.ndarray,
-    roots: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Positions (n, 3) [m], orientations (n, 4) (w, x, y, z), velocities (n, 3) [m/s] and
-    angular velocities (n, 3) [rad/s] of the sites ``sites``, world frame, from MuJoCo's
-    kinematics (``mj_kinematics``, ``mj_comPos``, ``mj_comVel``).
-
-    Site ``k``'s orientation is body ``frame_bodies[k]``'s quaternion (a site without a rotation
-    of its own). Its velocity is ``mj_objectVelocity``'s (world frame): the spatial velocity
-    ``cvel`` [omega; v] of its body ``site_bodies[k]``, given at the centre of mass of the
-    subtree of ``roots[k]``, moved to the site: ``v - (p_site - c) x omega``.
-    """
-    n = sites.shape[0]
-    p = np.empty((n, 3))
-    quat = np.empty((n, 4))
-    v = np.empty((n, 3))
-    w = np.empty((n, 3))
-    for k in range(n):
-        s, b, r = sites[k], site_bodies[k], roots[k]
-        for c in range(4):
-            quat[k, c] = xquat[frame_bodies[k], c]
-        dx = site_xpos[s, 0] - subtree_com[r, 0]
-        dy = site_xpos[s, 1] - subtree_com[r, 1]
-        dz = site_xpos[s, 2] - subtree_com[r, 2]
-        ox, oy, oz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
-        v[k, 0] = cvel[b, 3] - (dy * oz - dz * oy)
-        v[k, 1] = cvel[b, 4] - (dz * ox - dx * oz)
-        v[k, 2] = cvel[b, 5] - (dx * oy - dy * ox)
-        for c in range(3):
-            p[k, c] = site_xpos[s, c]
-        w[k, 0], w[k, 1], w[k, 2] = ox, oy, oz
-    return p, quat, v, w
-
-
-# --------------------------------------------------------------------------- IK (robots.ik)
+# --------------------------------------------------------------------------- IK objective and limits
 @numba.njit(cache=True)
 def gram(W: np.ndarray, e: np.ndarray, mu: float, H: np.ndarray, c: np.ndarray) -> None:
     """The least-squares objective of stacked weighted residuals ``W`` (m, nv), ``e`` (m,):
@@ -384,8 +340,6 @@ def warm_up() -> None:
     joint_state_finite(frozen, frozen)
     feedforward_acceleration(box, box, 0.002, 1.0, box, False, np.empty((2, 7)))
     adr = np.arange(14, dtype=np.int64).reshape(2, 7)
-    ids = np.zeros(2, dtype=np.int64)
-    site_states(np.zeros((3, 3)), np.zeros((3, 4)), np.zeros((3, 6)), np.zeros((3, 3)), ids, ids, ids, ids)
     servo_setpoints(box, box, np.zeros(14), adr, box, box, True, adr, adr, np.zeros(14))
     servo_setpoints(box, box, np.zeros(14), adr, box, box, False, adr, np.zeros((2, 0), dtype=np.int64), np.zeros(14))
     points = np.zeros((4, 3))

@@ -6,8 +6,7 @@ Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place
 (the callers validate). The caller passes the four output arrays: a compiled function that
 returns arrays it made has each boxed into a Python object on the way out (a Python-level
 call per array), the cost this kernel avoids. The pure-numpy twin (``mj_objectVelocity``'s
-arithmetic) is in ``tests/test_kernels_sites.py``; the kernel equals it bit for bit, and
-``coreach.kernels.joints.site_states`` (which returns new arrays) too.
+arithmetic) is in ``tests/test_kernels_sites.py``; the kernel equals it bit for bit.
 """
 
 from __future__ import annotations
