@@ -154,7 +154,8 @@ class ArmTasks:
         self._hessian0: Array | None = None
         self._posture_weight = np.zeros(0)
         self._objective_args: tuple | None = None
-        self._args_data: mujoco.MjData | None = None
+        # What the kept arguments were made for: (data, H, c, posture target), by identity.
+        self._args_key: tuple | None = None
 
     @property
     def compiled(self) -> bool:
@@ -217,16 +218,12 @@ class ArmTasks:
         """The arguments of :func:`coreach.kernels.arm_tasks_objective`, kept arrays (the
         rows', the data's, the stack's): the tuple is made again only for another data, H, c or
         posture target (mink's set_target replaces it)."""
-        args = self._objective_args
         posture = self.posture_task
-        if (
-            args is not None
-            and self._args_data is configuration.data
-            and args[-2] is H
-            and args[-1] is c
-            and (posture is None or args[17] is posture.target_q)
-        ):
-            return args
+        # mink's set_target replaces the posture target's array: a new one makes new arguments.
+        target_q = posture.target_q if posture is not None else None
+        key = self._args_key
+        if key is not None and key[0] is configuration.data and key[1] is H and key[2] is c and key[3] is target_q:
+            return self._objective_args
         stack = self._stack
         if stack is None or stack.data is not configuration.data:
             stack = self._resolve(configuration)
@@ -240,7 +237,7 @@ class ArmTasks:
             stack.jac, stack.W, stack.e, H, c,
         )
         self._objective_args = args
-        self._args_data = stack.data
+        self._args_key = (stack.data, H, c, target_q)
         return args
 
     def set_usable_targets(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array, bool]:
@@ -257,24 +254,8 @@ class ArmTasks:
         """:meth:`set_usable_targets`, then if they are usable :meth:`write_objective` at them,
         in one compiled call (:func:`coreach.kernels.targets_objective`); ``H`` and ``c`` are
         left as they were if not. Only when :attr:`compiled`."""
-        # _target_arrays and _kernel_args written out: every control tick comes here.
-        n = self.rows.targets.shape[0]
-        p = np.array(p_target, dtype=np.float64)
-        quat = np.array(q_target, dtype=np.float64)
-        if p.shape != (n, 3):
-            p = p.reshape(n, 3)
-        if quat.shape != (n, 4):
-            quat = quat.reshape(n, 4)
-        args = self._objective_args
-        posture = self.posture_task
-        if (
-            args is None
-            or self._args_data is not configuration.data
-            or args[-2] is not H
-            or args[-1] is not c
-            or (posture is not None and args[17] is not posture.target_q)
-        ):
-            args = self._kernel_args(configuration, H, c)
+        p, quat = self._target_arrays(p_target, q_target)
+        args = self._kernel_args(configuration, H, c)
         ok = kernels.targets_objective(p, quat, MAX_TARGET_DISTANCE, *args)
         return p, quat, ok
 
