@@ -32,7 +32,8 @@ One submodule per concept:
 - :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, gate and carried filter;
 - :mod:`~coreach.kernels.track_query`: the tracker's fits from the running sums, its state and
   predicted path;
-- :mod:`~coreach.kernels.world`: the simulated world's per-physics-step drag on the rod.
+- :mod:`~coreach.kernels.world`: the simulation side's per-step numerics: the drag on the rod,
+  a motion-capture frame's pose and noise, the run log's row, the arms' bounding-sphere bounds;
 - :mod:`~coreach.kernels.interpolator`: the virtual cell's set-point interpolator (pass-through
   test, delayed point).
 - :mod:`~coreach.kernels.object_state`: the control loop's object state carried between
