@@ -48,6 +48,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Iterable
 from types import ModuleType
 
 import numpy as np
@@ -238,6 +239,15 @@ def _physics_peer(cfg: CellConfig, n: int = 3000) -> float:
     return (time.perf_counter() - t0) / n
 
 
+def _add_ratios(result: dict, names: Iterable[str], metrics: dict[str, str]) -> None:
+    """Add ``current_over_<name><suffix>``: the current implementation's figure
+    ``result["current"][key]`` over each other implementation's, for every ``suffix: key``."""
+    for name in names:
+        if name != "current":
+            for suffix, key in metrics.items():
+                result[f"current_over_{name}{suffix}"] = result["current"][key] / result[name][key]
+
+
 def _print_ratios(result: dict) -> None:
     """The current implementation's ratios to the others (keys ``current_over_*``)."""
     for key in result:
@@ -274,13 +284,7 @@ def main() -> int:
     if args.calls:
         result = _calls(modules, cfg, targets)
         result.update(cpu=cpu_model(), ticks=args.ticks)
-        for name in modules:
-            if name != "current":
-                for part in ("sweep", "approach"):
-                    key = f"calls_per_tick_{part}"
-                    result[f"current_over_{name}_{part}_calls"] = (
-                        result["current"][key] / result[name][key]
-                    )
+        _add_ratios(result, modules, {f"_{part}_calls": f"calls_per_tick_{part}" for part in ("sweep", "approach")})
         if args.json:
             print(json.dumps(result, indent=2))
         else:
@@ -294,11 +298,7 @@ def main() -> int:
     if args.first:
         result = _first(modules, cfg, targets, max(args.rounds, 20))
         result.update(cpu=cpu_model(), load_average=list(os.getloadavg()))
-        for name in modules:
-            if name != "current":
-                result[f"current_over_{name}_first_cpu"] = (
-                    result["current"]["first_cpu_us"] / result[name]["first_cpu_us"]
-                )
+        _add_ratios(result, modules, {"_first_cpu": "first_cpu_us"})
         if args.json:
             print(json.dumps(result, indent=2))
         else:
@@ -313,13 +313,7 @@ def main() -> int:
     if args.per_tick:
         result = _per_tick(modules, cfg, targets, args.rounds)
         result.update(cpu=cpu_model(), load_average=list(os.getloadavg()), ticks=args.ticks)
-        for name in modules:
-            if name != "current":
-                for part in ("", "_sweep", "_approach"):
-                    key = f"cpu_us_per_tick{part}"
-                    result[f"current_over_{name}{part}_cpu"] = (
-                        result["current"][key] / result[name][key]
-                    )
+        _add_ratios(result, modules, {f"{part}_cpu": f"cpu_us_per_tick{part}" for part in ("", "_sweep", "_approach")})
         if args.json:
             print(json.dumps(result, indent=2))
         else:
@@ -362,13 +356,7 @@ def main() -> int:
             "cpu_us_per_solve_rounds": [1e6 * x for x in cpu[name]],
             "ik_tick_over_physics_step": t / step,
         }
-    for name in modules:
-        if name != "current":
-            ratio = result["current"]["us_per_solve"] / result[name]["us_per_solve"]
-            result[f"current_over_{name}"] = ratio
-            result[f"current_over_{name}_cpu"] = (
-                result["current"]["cpu_us_per_solve"] / result[name]["cpu_us_per_solve"]
-            )
+    _add_ratios(result, modules, {"": "us_per_solve", "_cpu": "cpu_us_per_solve"})
     if args.json:
         print(json.dumps(result, indent=2))
     else:
