@@ -147,15 +147,27 @@ def gram(W: np.ndarray, e: np.ndarray, mu: float, H: np.ndarray, c: np.ndarray) 
 
 
 @numba.njit(cache=True)
+def _acceleration_bounds(v: float, dt: float, reach: float) -> tuple[float, float]:
+    """One joint's step bounds ``min(v, 0) dt - reach, max(v, 0) dt + reach`` [rad] from its
+    reference speed ``v`` [rad/s] (:func:`acceleration_box`, :func:`joint_bounds`)."""
+    return (v if v < 0.0 else 0.0) * dt - reach, (v if v > 0.0 else 0.0) * dt + reach
+
+
+@numba.njit(cache=True)
+def _range_bounds(q: float, q_lower: float, q_upper: float, gain: float) -> tuple[float, float]:
+    """One joint's step bounds ``-gain (q - q_lower), gain (q_upper - q)`` [rad] in its range
+    (:func:`range_box`, :func:`joint_bounds`)."""
+    return -(gain * (q - q_lower)), gain * (q_upper - q)
+
+
+@numba.njit(cache=True)
 def acceleration_box(
     qd: np.ndarray, dt: float, reach: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> None:
     """The box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (nv,) [rad] of finite
     reference speeds ``qd`` [rad/s] (``coreach.robots.ik.AccelerationLimit``)."""
     for i in range(qd.shape[0]):
-        v = qd[i]
-        lower[i] = (v if v < 0.0 else 0.0) * dt - reach[i]
-        upper[i] = (v if v > 0.0 else 0.0) * dt + reach[i]
+        lower[i], upper[i] = _acceleration_bounds(qd[i], dt, reach[i])
 
 
 @numba.njit(cache=True)
@@ -178,8 +190,7 @@ def range_box(
         upper[i] = math.inf
     for k in range(dof_index.shape[0]):
         a, d = qpos_index[k], dof_index[k]
-        upper[d] = gain * (q_upper[a] - q[a])
-        lower[d] = -(gain * (q[a] - q_lower[a]))
+        lower[d], upper[d] = _range_bounds(q[a], q_lower[a], q_upper[a], gain)
 
 
 @numba.njit(cache=True)
@@ -207,16 +218,13 @@ def joint_bounds(
         upper[i] = box_upper[i]
     for k in range(dof_index.shape[0]):
         a, d = qpos_index[k], dof_index[k]
-        up = gain * (q_upper[a] - q[a])
-        lo = -(gain * (q[a] - q_lower[a]))
+        lo, up = _range_bounds(q[a], q_lower[a], q_upper[a], gain)
         if up < upper[d]:
             upper[d] = up
         if lo > lower[d]:
             lower[d] = lo
     for i in range(qd.shape[0]):
-        v = qd[i]
-        lo = (v if v < 0.0 else 0.0) * dt - reach[i]
-        up = (v if v > 0.0 else 0.0) * dt + reach[i]
+        lo, up = _acceleration_bounds(qd[i], dt, reach[i])
         if lo > lower[i]:
             lower[i] = lo
         if up < upper[i]:
