@@ -141,6 +141,18 @@ def lag_aware_state(
 
 
 @numba.njit(cache=True)
+def _nearest_on_segment(ex: float, ey: float, ez: float, dx: float, dy: float, dz: float) -> tuple[float, float]:
+    """The point of the segment ``u d``, ``u`` in [0, 1], nearest ``e`` (both relative to the
+    segment's start): ``(u, |e - u d|^2)``; ``u = 0`` for a segment of zero length."""
+    den = dx * dx + dy * dy + dz * dz
+    u = 0.0
+    if den > 0.0:
+        u = min(max((ex * dx + ey * dy + ez * dz) / den, 0.0), 1.0)
+    rx, ry, rz = ex - u * dx, ey - u * dy, ez - u * dz
+    return u, rx * rx + ry * ry + rz * rz
+
+
+@numba.njit(cache=True)
 def supported_lag(
     times: np.ndarray, P: np.ndarray, start: int, count: int, t: float, lag: float,
     p_m: np.ndarray, p_e: np.ndarray, lags: np.ndarray,
@@ -172,14 +184,7 @@ def supported_lag(
             last = ta <= t_window
             if last:
                 ax, ay, az, ta = p_e[j, 0], p_e[j, 1], p_e[j, 2], t_window
-            dx, dy, dz = bx - ax, by - ay, bz - az
-            den = dx * dx + dy * dy + dz * dz
-            u = 0.0
-            if den > 0.0:
-                u = ((p_m[j, 0] - ax) * dx + (p_m[j, 1] - ay) * dy + (p_m[j, 2] - az) * dz) / den
-                u = min(max(u, 0.0), 1.0)
-            rx, ry, rz = p_m[j, 0] - ax - u * dx, p_m[j, 1] - ay - u * dy, p_m[j, 2] - az - u * dz
-            dist = rx * rx + ry * ry + rz * rz
+            u, dist = _nearest_on_segment(p_m[j, 0] - ax, p_m[j, 1] - ay, p_m[j, 2] - az, bx - ax, by - ay, bz - az)
             if dist < best:
                 best = dist
                 lags[j] = t - (ta + u * (tb - ta))
@@ -220,12 +225,7 @@ def supported_rotation_lag(
                 aw, ax, ay, az, ta = q_e[j, 0], q_e[j, 1], q_e[j, 2], q_e[j, 3], t_window
             dx, dy, dz = _qlog(*_qmul(bw, bx, by, bz, aw, -ax, -ay, -az))
             ex, ey, ez = _qlog(*_qmul(mw, mx, my, mz, aw, -ax, -ay, -az))
-            den = dx * dx + dy * dy + dz * dz
-            u = 0.0
-            if den > 0.0:
-                u = min(max((ex * dx + ey * dy + ez * dz) / den, 0.0), 1.0)
-            rx, ry, rz = ex - u * dx, ey - u * dy, ez - u * dz
-            dist = rx * rx + ry * ry + rz * rz
+            u, dist = _nearest_on_segment(ex, ey, ez, dx, dy, dz)
             if dist < best:
                 best = dist
                 lags[j] = t - (ta + u * (tb - ta))
