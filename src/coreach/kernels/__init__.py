@@ -27,6 +27,8 @@ One submodule per concept:
   whole objective of all arms in one call (``arm_tasks_objective``);
 - :mod:`~coreach.kernels.clearance`: the IK's clearance rows (witness-point Jacobians and rows
   of all geom pairs in range);
+- :mod:`~coreach.kernels.qp`: the IK's QP (box bounds and general rows, a dual active-set
+  method);
 - :mod:`~coreach.kernels.flight`: the drag flight's roll-out (B1) and fit (B3);
 - :mod:`~coreach.kernels.release`: the release test (R1, R2);
 - :mod:`~coreach.kernels.track`: the tracker's per-sample running sums, gate and carried filter;
@@ -53,7 +55,7 @@ Every public kernel is re-exported here (``from coreach import kernels; kernels.
 
 from __future__ import annotations
 
-from coreach.kernels import arm_filter, arm_state, clearance, ds, flight, frames, interpolator, joints, object_state, planner_input, release, sites, track, track_query, workspace, world
+from coreach.kernels import arm_filter, arm_state, clearance, ds, flight, frames, interpolator, joints, object_state, planner_input, qp, release, sites, track, track_query, workspace, world
 from coreach.kernels.arm_filter import *  # noqa: F403
 from coreach.kernels.arm_state import *  # noqa: F403
 from coreach.kernels.clearance import *  # noqa: F403
@@ -64,6 +66,7 @@ from coreach.kernels.interpolator import *  # noqa: F403
 from coreach.kernels.joints import *  # noqa: F403
 from coreach.kernels.object_state import *  # noqa: F403
 from coreach.kernels.planner_input import *  # noqa: F403
+from coreach.kernels.qp import *  # noqa: F403
 from coreach.kernels.release import *  # noqa: F403
 from coreach.kernels.sites import *  # noqa: F403
 from coreach.kernels.track import *  # noqa: F403
@@ -71,7 +74,7 @@ from coreach.kernels.track_query import *  # noqa: F403
 from coreach.kernels.workspace import *  # noqa: F403
 from coreach.kernels.world import *  # noqa: F403
 
-MODULES = (planner_input, ds, arm_filter, arm_state, workspace, joints, frames, clearance, flight, release, track, track_query, world, interpolator, object_state, sites)
+MODULES = (planner_input, ds, arm_filter, arm_state, workspace, joints, frames, clearance, qp, flight, release, track, track_query, world, interpolator, object_state, sites)
 """The kernel submodules, each self-contained."""
 
 __all__ = sorted({name for module in MODULES for name in module.__all__}) + ["MODULES", "warm_up"]

@@ -12,7 +12,8 @@ Laid out like mink itself, one concept per module:
   :class:`BoxLimit`, :class:`AccelerationLimit` and :class:`RangeLimit` (mink's ``ConfigurationLimit`` as
   a box);
 * :mod:`.qp`: :class:`TickQP`, the QP ``mink.build_ik`` builds, assembled from the tasks' and
-  limits' public methods and solved by daqp with single-joint rows as bounds;
+  limits' public methods, single-joint rows as bounds, solved by a compiled dual active-set
+  method (:func:`coreach.kernels.solve_qp`);
 * :mod:`.cell_limits`: the limits of a cell's problem built from its description (ranges,
   speeds, accelerations, :func:`cell_collision_pairs`);
 * :mod:`.ladder`: which limits a tick's QP takes: the relaxation ladder tried when it is

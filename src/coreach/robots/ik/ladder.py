@@ -113,7 +113,7 @@ class RangeSlack:
         margin) within a step of ``dt`` [s] at its speed limit: ``RANGE_GAIN`` times the
         distance to either end of the range exceeds the joint's speed box ``v_max dt``, so the
         range rows bound nothing the speed box does not and leaving them out changes neither
-        the QP nor its solution (the bounds handed to daqp are the same numbers)."""
+        the QP nor its solution (the bounds handed to the solver are the same numbers)."""
         if not self._applies:
             return False
         if self._reach is None or self._reach[0] != dt:

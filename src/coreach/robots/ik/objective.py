@@ -1,6 +1,6 @@
 """The objective of one IK tick, ``H`` and ``c``, assembled from the tasks' public methods
 (:class:`TickObjective`, the objective half of :class:`~coreach.robots.ik.qp.TickQP`; see
-:mod:`coreach.robots.ik.qp` for the problem and how it reaches daqp)."""
+:mod:`coreach.robots.ik.qp` for the problem and how it reaches the solver)."""
 
 from __future__ import annotations
 

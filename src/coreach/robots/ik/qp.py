@@ -1,4 +1,5 @@
-"""The QP of one IK tick, built from mink's public task and limit methods and solved by daqp.
+"""The QP of one IK tick, built from mink's public task and limit methods and solved in one
+compiled call (:func:`coreach.kernels.solve_qp`, a dual active-set method).
 
 It is the problem ``mink.build_ik`` builds,
 
@@ -10,7 +11,7 @@ It is the problem ``mink.build_ik`` builds,
 with ``H = W^T W + (damping + sum_i mu_i) I`` and ``c = -W^T e`` from the tasks' weighted
 residuals ``(W_i, e_i, mu_i)`` (``Task.compute_qp_residual``) and ``(G, h)`` stacked from the
 limits' ``Limit.compute_qp_inequalities``. What differs is how it reaches the solver, because in
-a 500 Hz loop the handling costs more than the solve (daqp takes about 10 us):
+a 500 Hz loop the handling costs more than the solve (a few microseconds):
 
 * the objective is assembled once per tick and shared by every problem of the relaxation ladder
   (which changes the limits, never the tasks). Its constant part is built once: the damping,
@@ -18,7 +19,7 @@ a 500 Hz loop the handling costs more than the solve (daqp takes about 10 us):
   the configuration, ``mink.PostureTask``'s ``J = I``), of which each tick needs the error only;
 * a row with one non-zero coefficient ``a dq_j <= b`` is a bound on one joint, ``dq_j <= b / a``
   or ``dq_j >= b / a``: the joint range, speed and acceleration boxes (six rows per joint) are
-  intersected into daqp's simple bounds, which it handles at almost no cost, and only the other
+  intersected into the solver's bounds, which it handles at almost no cost, and only the other
   rows (collision avoidance) are general constraints. Each limit's row pattern (which rows are
   bounds, on which joint) is kept while its ``G`` stays the same, so a box is analysed once;
 * a :class:`~coreach.robots.ik.limits.BoxLimit` hands its box over as it is, a limit declared
@@ -30,16 +31,17 @@ a 500 Hz loop the handling costs more than the solve (daqp takes about 10 us):
   compiled call (:func:`coreach.kernels.joint_bounds`); a general limit with a
   ``write_qp_inequalities`` method (:class:`~coreach.robots.ik.limits.ClearanceLimit`) writes
   its rows straight into the QP's kept buffers;
-* daqp is called directly (``daqp.solve``), without qpsolvers' per-call conversion, on bound
-  vectors kept from tick to tick (the joint bounds are written in place, the general rows'
-  bounds after them), and the step is clipped into the bounds and checked in one compiled call.
+* the QP is solved by a compiled dual active-set method (Goldfarb-Idnani,
+  :func:`coreach.kernels.solve_qp`: exact once its active set is found, infeasibility proven)
+  on buffers kept from tick to tick (the joint bounds are written in place, the general rows
+  after each other), and the step is clipped into the bounds and checked in one compiled call.
 
 :class:`~coreach.robots.ik.tasks.ArmTasks` builds the same objective as :meth:`TickQP.set_objective`
 in one compiled call (:meth:`~coreach.robots.ik.tasks.ArmTasks.write_objective`), which
 :class:`~coreach.robots.ik.solve.MultiArmIK` uses when it can.
 
-The problem is the same, so its solution is the one ``mink.solve_ik`` returns, to the solver's
-tolerance (``tests/test_ik_qp.py``, ``tests/test_ik_solve.py``).
+The problem is the same, so its solution is the one ``mink.solve_ik`` returns (with daqp), to
+daqp's tolerance (``tests/test_ik_qp.py``, ``tests/test_ik_solve.py``).
 """
 
 from __future__ import annotations
@@ -47,7 +49,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import NamedTuple
 
-import daqp
 import mink
 import numpy as np
 from numpy.typing import NDArray
@@ -64,10 +65,10 @@ __all__ = ["INF", "RowPattern", "TickQP"]
 
 Array = NDArray[np.float64]
 
-#: An absent bound (daqp takes any bound beyond 1e30 as none).
+#: An absent bound.
 INF = np.inf
 
-# How a limit's rows reach daqp (TickQP._kind).
+# How a limit's rows reach the QP (TickQP._kind).
 _CONSTANT = "constant"  # bounds and rows computed once per dt
 _BOX = "box"  # a BoxLimit: its box as bounds
 _GENERAL = "general"  # its rows as general rows
@@ -99,7 +100,7 @@ class _Plan(NamedTuple):
 
 
 class TickQP(TickObjective):
-    """The IK problem of one tick, solved by daqp.
+    """The IK problem of one tick, solved by :func:`coreach.kernels.solve_qp`.
 
     Args:
         nv: Number of degrees of freedom of the model (the size of ``dq``).
@@ -108,7 +109,7 @@ class TickQP(TickObjective):
         constant_limits: Limits whose rows depend on ``dt`` only, not on the configuration
             (``mink.VelocityLimit``: ``-v_max dt <= dq <= v_max dt``); their bounds are computed
             once per ``dt`` and reused (the last few ``dt`` are kept).
-        general_limits: Limits whose rows are passed to daqp as general rows without looking
+        general_limits: Limits whose rows are passed to the QP as general rows without looking
             for bounds among them (collision avoidance: new rows every tick, none a bound
             worth extracting).
         constant_tasks: Tasks whose Jacobian does not depend on the configuration
@@ -130,7 +131,8 @@ class TickQP(TickObjective):
         H, c: The objective of the tick (nv, nv), (nv,).
         lower, upper: The bounds on ``dq`` (nv,) [rad] of the last :meth:`solve`, the
             intersection of the limits' single-joint rows (``-/+ INF`` for a joint without).
-        exitflag: daqp's exit flag of the last :meth:`solve` (> 0: solved).
+        exitflag: The solver's exit flag of the last :meth:`solve` (> 0: solved;
+            :data:`coreach.kernels.qp.SOLVED`, ``INFEASIBLE``, ... in daqp's numbering).
     """
 
     def __init__(
@@ -144,8 +146,7 @@ class TickQP(TickObjective):
         super().__init__(nv, damping, constant_tasks)
         self.exitflag = 0
         self._no_rows = np.zeros((0, nv))
-        # daqp's bounds: the nv joint bounds, then one upper bound per general row (whose lower
-        # bound stays -INF); lower and upper are views of the joint part.
+        # The nv joint bounds, and the general rows' matrix and upper bounds (_reserve).
         self.lower, self.upper = np.full(nv, -INF), np.full(nv, INF)
         self._reserve(0)
         self._patterns: dict[int, RowPattern] = {}
@@ -187,24 +188,12 @@ class TickQP(TickObjective):
                 self._constant_box(plan, configuration, dt)
 
     def _reserve(self, rows: int) -> None:
-        """Room for ``rows`` general rows: their matrix, and the bound vectors (and daqp's
-        constraint senses) for ``nv`` joints and them; the joint bounds are kept."""
-        nv = self.nv
-        bupper, blower = np.full(nv + rows, INF), np.full(nv + rows, -INF)
-        bupper[:nv], blower[:nv] = self.upper, self.lower
-        self._bupper, self._blower = bupper, blower
-        self._sense = np.zeros(nv + rows, dtype=np.intc)
-        self._A = np.zeros((rows, nv))
-        self.upper = self._bupper[:nv]
-        self.lower = self._blower[:nv]
-        # The general rows' matrix and upper bounds, from the first row (a writer's outputs).
-        self._row_upper = self._bupper[nv:]
+        """Room for ``rows`` general rows ``A dq <= b``: their matrix and bounds."""
+        self._A = np.zeros((rows, self.nv))
+        self._row_upper = np.full(rows, INF)
         self._capacity = rows
-        # daqp's arguments with the first m general rows, for each m.
-        self._views = [
-            (self._A[:m], self._bupper[: nv + m], self._blower[: nv + m], self._sense[: nv + m])
-            for m in range(rows + 1)
-        ]
+        # The first m general rows, for each m.
+        self._views = [(self._A[:m], self._row_upper[:m]) for m in range(rows + 1)]
 
     def _kind(self, limit: mink.Limit) -> str:
         """How the limit's rows are handled (decided once per limit)."""
@@ -322,22 +311,22 @@ class TickQP(TickObjective):
         self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float
     ) -> Array | None:
         """The step ``dq`` (nv,) [rad] minimising the objective under ``limits``, or None when
-        daqp finds no solution (infeasible limits) or a non-finite one.
+        the QP has no solution (infeasible limits) or a non-finite one.
 
-        daqp meets its constraints to its primal tolerance (1e-6): the step is then clipped into
-        the bounds, which it meets exactly.
+        The solver meets its constraints to its tolerance (:data:`coreach.kernels.qp.PRIMAL_TOL`):
+        the step is then clipped into the bounds, which it meets exactly.
         """
         x = self.solve_unclipped(configuration, limits, dt)
-        # Into the bounds, which daqp meets to its tolerance only.
+        # Into the bounds, which the solver meets to its tolerance only.
         return x if x is not None and kernels.clip_step(x, self.lower, self.upper) else None
 
     def solve_unclipped(
         self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float
     ) -> Array | None:
-        """:meth:`solve` before the clip: daqp's solution (nv,) [rad] as it returns it, within
-        :attr:`lower` and :attr:`upper` to its tolerance (clipped by the caller, e.g. in the
-        IK's step kernel, :func:`coreach.kernels.clipped_joint_step`), or None if daqp finds no
-        solution."""
+        """:meth:`solve` before the clip: the solver's solution (nv,) [rad] as it returns it,
+        within :attr:`lower` and :attr:`upper` to its tolerance (clipped by the caller, e.g. in
+        the IK's step kernel, :func:`coreach.kernels.clipped_joint_step`), or None if the QP has
+        no solution."""
         # The last call's plan if it is of the same limits (the IK's first rung, most ticks),
         # else the one kept per list (a list's id may be reused by another list once it is gone,
         # and a list may be changed in place: a plan is checked against its copy of the list).
@@ -359,15 +348,15 @@ class TickQP(TickObjective):
             _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else reach, dt,
             self.lower, self.upper,
         )
-        # The general rows go to the rows of _A and their bounds after the joints' in _bupper
-        # (which may grow: lower and upper are looked up anew).
+        # The general rows go to the rows of _A and their bounds to _row_upper (which may grow:
+        # they are looked up anew).
         m = self._add_rows(G, h, 0) if h.shape[0] else 0
         for kind, limit in plan.others:
             if kind is _WRITER:
                 if m:
                     self._room(m, limit.max_rows)  # type: ignore[attr-defined]
                     m += limit.write_qp_inequalities(  # type: ignore[attr-defined]
-                        configuration, dt, self._A[m:], self._bupper[self.nv + m :]
+                        configuration, dt, self._A[m:], self._row_upper[m:]
                     )
                 else:
                     m = limit.write_qp_inequalities(  # type: ignore[attr-defined]
@@ -384,10 +373,10 @@ class TickQP(TickObjective):
                     m = self._add_rows(constraint.G, constraint.h, m)
                 else:
                     m = self._add_bounds(limit, constraint.G, constraint.h, m)
-        # daqp on the objective, the joint bounds and the first m general rows.
-        A, bupper, blower, sense = self._views[m]
-        x, _, exitflag, _ = daqp.solve(self.H, self.c, A, bupper, blower, sense)
-        self.exitflag = int(exitflag)
+        # The objective, the joint bounds and the first m general rows.
+        A, b = self._views[m]
+        x = np.empty(self.nv)
+        self.exitflag = exitflag = kernels.solve_qp(self.H, self.c, A, b, self.lower, self.upper, x)
         return x if exitflag > 0 else None
 
     def _add_rows(self, G: Array, h: Array, m: int) -> int:
@@ -397,15 +386,15 @@ class TickQP(TickObjective):
             return m
         self._room(m, k)
         self._A[m : m + k] = G
-        self._bupper[self.nv + m : self.nv + m + k] = h
+        self._row_upper[m : m + k] = h
         return m + k
 
     def _room(self, m: int, k: int) -> None:
         """Room for ``k`` general rows after the first ``m`` (kept)."""
         if m + k > self._capacity:
-            A, b = self._A[:m].copy(), self._bupper[self.nv : self.nv + m].copy()
+            A, b = self._A[:m].copy(), self._row_upper[:m].copy()
             self._reserve(2 * (m + k))
-            self._A[:m], self._bupper[self.nv : self.nv + m] = A, b
+            self._A[:m], self._row_upper[:m] = A, b
 
     def _add_bounds(self, limit: mink.Limit, G: Array, h: Array, m: int) -> int:
         """Intersect the bounds among the rows ``G dq <= h`` of ``limit`` into the joint bounds;

@@ -1,7 +1,7 @@
 """A limit's rows that bound one joint each, as bounds (:class:`RowPattern`).
 
 A row ``a dq_j <= b`` of a limit's ``G dq <= h`` with a single non-zero coefficient is a bound on
-joint ``j``; daqp takes such bounds at almost no cost, against a general row each. The joint
+joint ``j``; the QP takes such bounds at almost no cost, against a general row each. The joint
 range, speed and acceleration boxes are six such rows per joint (:mod:`coreach.robots.ik.qp`).
 """
 

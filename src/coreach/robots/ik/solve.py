@@ -1,4 +1,4 @@
-"""One IK problem for all arms of the cell per control tick: mink's, solved by daqp (:mod:`.qp`).
+"""One IK problem for all arms of the cell per control tick: mink's, solved by a compiled QP (:mod:`.qp`).
 
 Each tick the planner gives, per arm, the end-effector pose wanted at the next tick.
 :class:`MultiArmIK` turns them into the next joint configuration of all arms at once, on a
@@ -14,8 +14,9 @@ objects), so the problem size is the number of arm joints whatever the simulatio
 
 The QP is the one ``mink.solve_ik`` would solve with these tasks and limits, assembled by
 :class:`.TickQP` (objective once per tick in one compiled call, with the targets' check in TRACK
-mode, :meth:`.ArmTasks.set_targets_and_objective`; single-joint rows as daqp's bounds,
-intersected in one compiled call; the solution's clip into them and the step one more). When it
+mode, :meth:`.ArmTasks.set_targets_and_objective`; single-joint rows as the QP's bounds,
+intersected in one compiled call; the QP by a dual active-set method in one more,
+:func:`coreach.kernels.solve_qp`; the solution's clip into the bounds and the step one more). When it
 is infeasible the limits are relaxed step by step (:func:`.relaxation_ladder`); the arms are held
 only if none of the relaxed problems can be solved.
 """
@@ -54,7 +55,9 @@ logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 
-#: The QP solver (called directly by :class:`.TickQP`; ``mink.solve_ik``'s name for it).
+#: The QP solver ``mink.solve_ik`` is compared with (``mink.solve_ik``'s name for it): the
+#: tests' and benchmarks' peer. :class:`.TickQP` solves the same QP with
+#: :func:`coreach.kernels.solve_qp`, whose solutions equal daqp's to daqp's tolerance.
 SOLVER = "daqp"
 
 

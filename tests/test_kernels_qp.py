@@ -1,0 +1,213 @@
+"""The IK's QP kernel (coreach.kernels.qp.solve_qp, a dual active-set method) against its numpy
+twin (the same method, written with numpy's linear algebra) and against daqp, the solver it
+replaces, on random strictly convex problems of the IK's shape: box bounds (some infinite, some
+a single value), a few general rows (some duplicates, some a bound's normal), feasible and
+infeasible."""
+
+from __future__ import annotations
+
+import daqp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from coreach import kernels
+from coreach.kernels import qp
+
+N = 14  # two arms of seven joints
+
+
+def _twin(H, c, A, b, lower, upper):  # type: ignore[no-untyped-def]
+    """Goldfarb-Idnani in numpy: ``(exit flag, x)``, the kernel's method step for step (its
+    constraint order, selection rule and tolerances), with numpy's factorisations."""
+    n, m = c.shape[0], A.shape[0]
+    if not np.isfinite(c).all():
+        return qp.NOT_CONVEX, None
+    if (lower > upper).any():
+        return qp.INFEASIBLE, None
+    try:
+        L = np.linalg.cholesky(np.triu(H) + np.triu(H, 1).T)
+    except np.linalg.LinAlgError:
+        return qp.NOT_CONVEX, None
+    if not np.isfinite(L).all():
+        return qp.NOT_CONVEX, None
+    J = np.linalg.inv(L).T
+    # The inward normals and right-hand sides of a^T x >= rhs: upper bounds, lower bounds, rows.
+    normals = np.vstack([-np.eye(n), np.eye(n), -A])
+    rhs = np.concatenate([-upper, lower, -b])
+    opposite = np.concatenate([np.arange(n, 2 * n), np.arange(n), 2 * n + np.arange(m)])
+    metric = np.sqrt(np.einsum("ij,ij->i", normals @ J, normals @ J))
+    scale = np.where(metric > 0.0, 1.0 / np.where(metric > 0.0, metric, 1.0), 1.0)
+    x = -J @ (J.T @ c)
+    active: list[int] = []
+    u = np.zeros(0)
+    R = np.zeros((0, 0))
+    for _ in range(2 * (2 * n + m) + 10):
+        with np.errstate(invalid="ignore"):
+            slack = (normals @ x - rhs) * scale
+        taken = np.zeros(2 * n + m, dtype=bool)
+        taken[active] = True
+        slack[taken | taken[opposite]] = np.inf
+        p = int(np.argmin(slack))
+        if not slack[p] < -qp.PRIMAL_TOL:
+            return qp.SOLVED, x
+        u_p = 0.0
+        while True:
+            q = len(active)
+            d = J.T @ normals[p]
+            z = J[:, q:] @ d[q:]
+            r = np.linalg.solve(R, d[:q]) if q else np.zeros(0)
+            ratios = np.where(r > 0.0, u / np.where(r > 0.0, r, 1.0), np.inf)
+            l = int(np.argmin(ratios)) if q else -1
+            t_dual = ratios[l] if q else np.inf
+            t_primal = np.inf
+            if d[q:] @ d[q:] > qp.DEPENDENT_TOL * (d @ d):
+                t_primal = -(normals[p] @ x - rhs[p]) / (normals[p] @ z)
+            t = min(t_dual, t_primal)
+            if t == np.inf:
+                return qp.INFEASIBLE, None
+            u, u_p = u - t * r, u_p + t
+            if t_primal < np.inf:
+                x = x + t * z
+            if t == t_primal:
+                # J's last columns turned so that d has no entries past q (a QR of d[q:]).
+                Q, _ = np.linalg.qr(d[q:, None], mode="complete")
+                Q = Q * np.sign(Q[:, :1].T @ d[q:])[0]
+                J[:, q:] = J[:, q:] @ Q
+                d = J.T @ normals[p]
+                R = np.block([[R, d[:q, None]], [np.zeros((1, q)), d[q : q + 1, None]]])
+                active.append(p)
+                u = np.append(u, u_p)
+                break
+            active.pop(l)
+            u = np.delete(u, l)
+            # R without column l, made triangular again by a QR (J's columns turned alike).
+            Q, R = np.linalg.qr(np.delete(R, l, axis=1), mode="complete")
+            J[:, :q] = J[:, :q] @ Q
+            R = R[: q - 1]
+    return qp.ITERATION_LIMIT, None
+
+
+def _daqp(H, c, A, b, lower, upper):  # type: ignore[no-untyped-def]
+    """daqp's exit flag and solution, with a primal tolerance as tight as the kernel's."""
+    n, m = c.shape[0], A.shape[0]
+    x, _, flag, _ = daqp.solve(
+        H, c, A, np.concatenate([upper, b]), np.concatenate([lower, np.full(m, -np.inf)]),
+        np.zeros(n + m, dtype=np.intc), primal_tol=1e-12,
+    )
+    return int(flag), x
+
+
+def _problem(rng: np.random.Generator, m: int, kind: str):  # type: ignore[no-untyped-def]
+    """A problem of the IK's shape: H of two arms' frame tasks (block diagonal) plus posture
+    and damping, c from a pose error, the speed-like box, ``m`` general rows; ``kind`` adds a
+    degeneracy."""
+    H = np.zeros((N, N))
+    for arm in (slice(0, 7), slice(7, 14)):
+        W = rng.normal(size=(6, 7)) * rng.uniform(0.1, 2.0)
+        H[arm, arm] = W.T @ W
+    H += np.diag(np.full(N, 1e-6) + rng.uniform(0.0, 1e-3, N))
+    c = rng.normal(size=N) * rng.choice([1e-4, 1e-2, 1.0])
+    box = rng.uniform(1e-4, 1e-2, N)
+    lower, upper = -box * rng.uniform(0.0, 1.0, N), box.copy()
+    A = rng.normal(size=(m, N))
+    b = rng.normal(size=m) * 1e-3
+    j = int(rng.integers(N))
+    if kind == "infinite":
+        lower[j], upper[(j + 3) % N] = -np.inf, np.inf
+    elif kind == "fixed":
+        lower[j] = upper[j]
+        lower[(j + 5) % N] = upper[(j + 5) % N] = 0.0
+    elif kind == "duplicate_rows" and m >= 2:
+        A[1], b[1] = A[0], b[0]
+    elif kind == "bound_row" and m >= 1:
+        A[0], b[0] = 0.0, upper[j]
+        A[0, j] = 1.0
+    elif kind == "zero_row" and m >= 1:
+        A[0], b[0] = 0.0, 1e-3
+    return H, c, A, b, lower, upper
+
+
+KINDS = ["plain", "infinite", "fixed", "duplicate_rows", "bound_row", "zero_row"]
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("kind", KINDS)
+def test_solve_qp_equals_twin(seed: int, kind: str) -> None:
+    rng = np.random.default_rng(seed)
+    H, c, A, b, lower, upper = _problem(rng, int(rng.integers(0, 6)), kind)
+    x = np.full(N, np.nan)
+    flag = kernels.solve_qp(H, c, A, b, lower, upper, x)
+    ref_flag, ref = _twin(H, c, A, b, lower, upper)
+    assert flag == ref_flag
+    if flag == qp.SOLVED:
+        assert np.allclose(x, ref, rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), m=st.integers(0, 8), kind=st.sampled_from(KINDS))
+def test_solve_qp_agrees_with_daqp(seed: int, m: int, kind: str) -> None:
+    """Feasible problems: daqp's solution to 1e-9 (relative to the step's size), within every
+    constraint to 1e-9, and an objective as low; infeasible ones: infeasible for both."""
+    H, c, A, b, lower, upper = _problem(np.random.default_rng(seed), m, kind)
+    x = np.empty(N)
+    flag = kernels.solve_qp(H, c, A, b, lower, upper, x)
+    ref_flag, ref = _daqp(H, c, A, b, lower, upper)
+    assert (flag == qp.SOLVED) is (ref_flag > 0)
+    if flag != qp.SOLVED:
+        assert flag == qp.INFEASIBLE and ref_flag == -1
+        return
+    size = max(1e-3, float(np.abs(ref).max()))
+    assert np.abs(x - ref).max() <= 1e-9 * size
+    assert (x >= lower - 1e-9 * size).all() and (x <= upper + 1e-9 * size).all()
+    assert (A @ x <= b + 1e-9 * size * np.linalg.norm(A, axis=1)).all()
+    # As good as daqp's (both meet the constraints to 1e-9).
+    f, f_ref = 0.5 * x @ H @ x + c @ x, 0.5 * ref @ H @ ref + c @ ref
+    assert f <= f_ref + 1e-9 * max(1e-6, abs(f_ref))
+
+
+@pytest.mark.parametrize("case", ["crossed_bounds", "rows_against_each_other", "row_against_box"])
+def test_infeasible_problems_are_reported_infeasible(case: str) -> None:
+    rng = np.random.default_rng(5)
+    H, c, A, b, lower, upper = _problem(rng, 2, "plain")
+    if case == "crossed_bounds":
+        lower[4] = upper[4] + 1e-9
+    elif case == "rows_against_each_other":
+        A[1], b[0], b[1] = -A[0], -1e-3, -1e-3  # a x <= -1e-3 and a x >= 1e-3
+    else:
+        A[0], b[0] = np.ones(N), -1.0  # the box keeps the sum within 0.14 of zero
+    x = np.empty(N)
+    assert kernels.solve_qp(H, c, A, b, lower, upper, x) == qp.INFEASIBLE
+    assert _daqp(H, c, A, b, lower, upper)[0] == -1
+    assert _twin(H, c, A, b, lower, upper)[0] == qp.INFEASIBLE
+
+
+@pytest.mark.parametrize("fault", ["nan_c", "inf_c", "nan_H", "indefinite"])
+def test_a_non_finite_or_non_convex_objective_is_refused(fault: str) -> None:
+    H, c, A, b, lower, upper = _problem(np.random.default_rng(6), 1, "plain")
+    if fault == "nan_c":
+        c[3] = np.nan
+    elif fault == "inf_c":
+        c[0] = -np.inf
+    elif fault == "nan_H":
+        H[2, 2] = np.nan
+    else:
+        H[5, 5] = -1.0
+    x = np.empty(N)
+    assert kernels.solve_qp(H, c, A, b, lower, upper, x) == qp.NOT_CONVEX
+    assert _twin(H, c, A, b, lower, upper)[0] == qp.NOT_CONVEX
+
+
+def test_unconstrained_minimum_and_active_bounds() -> None:
+    """Wide bounds: x = -H^-1 c; one bound cut: the solution sits on it."""
+    H, c, A, b, _, _ = _problem(np.random.default_rng(7), 0, "plain")
+    x = np.empty(N)
+    free = np.linalg.solve(H, -c)
+    wide = np.full(N, 10.0 * np.abs(free).max() + 1.0)
+    assert kernels.solve_qp(H, c, A, b, -wide, wide, x) == qp.SOLVED
+    assert np.allclose(x, free, rtol=1e-10, atol=1e-14)
+    upper = wide.copy()
+    upper[3] = free[3] - 0.5 * abs(free[3]) - 1e-3
+    assert kernels.solve_qp(H, c, A, b, -wide, upper, x) == qp.SOLVED
+    assert abs(x[3] - upper[3]) <= 1e-12 * (1.0 + abs(upper[3]))
