@@ -69,14 +69,10 @@ def _qlog(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-de
 
 # --------------------------------------------------------------------------- kernels
 @numba.njit(cache=True)
-def lagged_command(
-    times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray,
-    start: int, count: int, t: float,
-    p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
-) -> None:
-    """The command that targeted time ``t`` [s]: linear between the two recorded commands
-    around it (slerp on the short arc for the orientation), the oldest before them, the latest
-    after them. ``count`` >= 1."""
+def _bracket(times: np.ndarray, start: int, count: int, t: float) -> tuple[int, int, float]:
+    """The slots ``(lo, hi)`` of the two recorded commands around time ``t`` [s] and the
+    fraction ``f`` of the way from ``lo`` to ``hi``: the oldest (``f = 0``) before them, the
+    latest after them. ``count`` >= 1."""
     cap = times.shape[0]
     lo = start
     hi = start
@@ -97,20 +93,68 @@ def lagged_command(
                     hi = (start + k) % cap
                     f = (t - times[i0]) / (times[hi] - times[i0])
                     break
-    for j in range(P.shape[1]):
+    return lo, hi, f
+
+
+@numba.njit(cache=True)
+def _interpolate_row(
+    P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray, lo: int, hi: int, f: float, j: int,
+    p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray, translation: bool, rotation: bool,
+) -> None:
+    """Arm ``j``'s command the fraction ``f`` of the way from slot ``lo`` to ``hi`` into row ``j``
+    of the outputs: the position and linear velocity (``translation``) linear, the orientation
+    (slerp on the short arc) and angular velocity (``rotation``)."""
+    if translation:
         for c in range(3):
             p_out[j, c] = P[lo, j, c] + f * (P[hi, j, c] - P[lo, j, c])
             v_out[j, c] = V[lo, j, c] + f * (V[hi, j, c] - V[lo, j, c])
-            w_out[j, c] = W[lo, j, c] + f * (W[hi, j, c] - W[lo, j, c])
-        aw, ax, ay, az = Q[lo, j, 0], Q[lo, j, 1], Q[lo, j, 2], Q[lo, j, 3]
-        if f == 0.0:
-            q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = aw, ax, ay, az
-            continue
-        bw, bx, by, bz = Q[hi, j, 0], Q[hi, j, 1], Q[hi, j, 2], Q[hi, j, 3]
-        rw, rx, ry, rz = _qmul(bw, bx, by, bz, aw, -ax, -ay, -az)
-        lx, ly, lz = _qlog(rw, rx, ry, rz)
-        ew, ex, ey, ez = _qexp(f * lx, f * ly, f * lz)
-        q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = _qmul(ew, ex, ey, ez, aw, ax, ay, az)
+    if not rotation:
+        return
+    for c in range(3):
+        w_out[j, c] = W[lo, j, c] + f * (W[hi, j, c] - W[lo, j, c])
+    aw, ax, ay, az = Q[lo, j, 0], Q[lo, j, 1], Q[lo, j, 2], Q[lo, j, 3]
+    if f == 0.0:
+        q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = aw, ax, ay, az
+        return
+    bw, bx, by, bz = Q[hi, j, 0], Q[hi, j, 1], Q[hi, j, 2], Q[hi, j, 3]
+    rw, rx, ry, rz = _qmul(bw, bx, by, bz, aw, -ax, -ay, -az)
+    lx, ly, lz = _qlog(rw, rx, ry, rz)
+    ew, ex, ey, ez = _qexp(f * lx, f * ly, f * lz)
+    q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = _qmul(ew, ex, ey, ez, aw, ax, ay, az)
+
+
+@numba.njit(cache=True)
+def lagged_command(
+    times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray,
+    start: int, count: int, t: float,
+    p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
+) -> None:
+    """The command that targeted time ``t`` [s]: linear between the two recorded commands
+    around it (slerp on the short arc for the orientation), the oldest before them, the latest
+    after them. ``count`` >= 1."""
+    lo, hi, f = _bracket(times, start, count, t)
+    for j in range(P.shape[1]):
+        _interpolate_row(P, Q, V, W, lo, hi, f, j, p_out, q_out, v_out, w_out, True, True)
+
+
+@numba.njit(cache=True)
+def _state_row(
+    j: int, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
+    p_e: np.ndarray, q_e: np.ndarray, v_e: np.ndarray, w_e: np.ndarray,
+    p_c: np.ndarray, q_c: np.ndarray, v_c: np.ndarray, w_c: np.ndarray,
+    a: float, p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray,
+) -> None:
+    """Row ``j`` of :func:`lag_aware_state`'s ``p, q, v, w``."""
+    for c in range(3):
+        p[j, c] = p_c[j, c] + a * (p_m[j, c] - p_e[j, c])
+        v[j, c] = v_c[j, c] + a * (v_m[j, c] - v_e[j, c])
+        w[j, c] = w_c[j, c] + a * (w_m[j, c] - w_e[j, c])
+    dw, dx, dy, dz = _qmul(q_m[j, 0], q_m[j, 1], q_m[j, 2], q_m[j, 3], q_e[j, 0], -q_e[j, 1], -q_e[j, 2], -q_e[j, 3])
+    lx, ly, lz = _qlog(dw, dx, dy, dz)
+    ew, ex, ey, ez = _qexp(a * lx, a * ly, a * lz)
+    qw, qx, qy, qz = _qmul(ew, ex, ey, ez, q_c[j, 0], q_c[j, 1], q_c[j, 2], q_c[j, 3])
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    q[j, 0], q[j, 1], q[j, 2], q[j, 3] = qw / norm, qx / norm, qy / norm, qz / norm
 
 
 @numba.njit(cache=True)
@@ -127,17 +171,8 @@ def lag_aware_state(
     world frame). ``dev_p`` receives ``p_m - p_e``."""
     for j in range(p_m.shape[0]):
         for c in range(3):
-            d = p_m[j, c] - p_e[j, c]
-            dev_p[j, c] = d
-            p[j, c] = p_c[j, c] + a * d
-            v[j, c] = v_c[j, c] + a * (v_m[j, c] - v_e[j, c])
-            w[j, c] = w_c[j, c] + a * (w_m[j, c] - w_e[j, c])
-        dw, dx, dy, dz = _qmul(q_m[j, 0], q_m[j, 1], q_m[j, 2], q_m[j, 3], q_e[j, 0], -q_e[j, 1], -q_e[j, 2], -q_e[j, 3])
-        lx, ly, lz = _qlog(dw, dx, dy, dz)
-        ew, ex, ey, ez = _qexp(a * lx, a * ly, a * lz)
-        qw, qx, qy, qz = _qmul(ew, ex, ey, ez, q_c[j, 0], q_c[j, 1], q_c[j, 2], q_c[j, 3])
-        norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        q[j, 0], q[j, 1], q[j, 2], q[j, 3] = qw / norm, qx / norm, qy / norm, qz / norm
+            dev_p[j, c] = p_m[j, c] - p_e[j, c]
+        _state_row(j, p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, p_c, q_c, v_c, w_c, a, p, q, v, w)
 
 
 @numba.njit(cache=True)
@@ -287,22 +322,18 @@ def lag_aware_tick(
     lags, lags_q = np.empty(n), np.empty(n)
     supported_lag(times, P, start, count, t, lag, p_m, p_e, lags)
     supported_rotation_lag(times, Q, start, count, t, lag, q_m, q_e, lags_q)
+    # Arm j's expected state from the commands of the lags it supports (rows of p1, q1, v1, w1).
+    p1, q1, v1, w1 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
     for j in range(n):
         if lags[j] != lag or lags_q[j] != lag:
-            p1, q1, v1, w1 = p_e.copy(), q_e.copy(), v_e.copy(), w_e.copy()
+            p1[j], q1[j], v1[j], w1[j] = p_e[j], q_e[j], v_e[j], w_e[j]
             if lags[j] != lag:
-                p2, q2, v2, w2 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
-                lagged_command(times, P, Q, V, W, start, count, t - lags[j], p2, q2, v2, w2)
-                p1[j], v1[j] = p2[j], v2[j]
+                lo, hi, f = _bracket(times, start, count, t - lags[j])
+                _interpolate_row(P, Q, V, W, lo, hi, f, j, p1, q1, v1, w1, True, False)
             if lags_q[j] != lag:
-                p2, q2, v2, w2 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
-                lagged_command(times, P, Q, V, W, start, count, t - lags_q[j], p2, q2, v2, w2)
-                q1[j], w1[j] = q2[j], w2[j]
-            lag_aware_state(
-                p_m[j:j + 1], q_m[j:j + 1], v_m[j:j + 1], w_m[j:j + 1], p1[j:j + 1], q1[j:j + 1], v1[j:j + 1],
-                w1[j:j + 1], P[k][j:j + 1], Q[k][j:j + 1], V[k][j:j + 1], W[k][j:j + 1], a, p[j:j + 1], q[j:j + 1],
-                v[j:j + 1], w[j:j + 1], np.empty((1, 3)),
-            )
+                lo, hi, f = _bracket(times, start, count, t - lags_q[j])
+                _interpolate_row(P, Q, V, W, lo, hi, f, j, p1, q1, v1, w1, False, True)
+            _state_row(j, p_m, q_m, v_m, w_m, p1, q1, v1, w1, P[k], Q[k], V[k], W[k], a, p, q, v, w)
     if not online:
         return
     fit[FIT_SUM_LAG] *= forget
