@@ -76,6 +76,38 @@ def test_command_within_equals_twin(case: str) -> None:
     assert kernels.command_within(q, qd, mid, half, speed, reference, step, check) is ref
 
 
+@pytest.mark.parametrize("case", ["inside", "no_feedforward", "nan_feedforward", "inf_feedforward", "range", "step", "nan"])
+def test_guarded_command_equals_twin(case: str) -> None:
+    rng = np.random.default_rng(7)
+    lower, upper = -rng.uniform(1.0, 2.0, (2, 7)), rng.uniform(1.0, 2.0, (2, 7))
+    mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    speed, step = rng.uniform(1.0, 2.0, (2, 7)), np.full((2, 7), 0.004)
+    reference = rng.uniform(lower + 0.1, upper - 0.1)
+    q, qd = reference + rng.uniform(-0.003, 0.003, (2, 7)), rng.uniform(-0.9, 0.9, (2, 7))
+    qdd = None if case == "no_feedforward" else rng.normal(size=(2, 7))
+    if case == "nan_feedforward":
+        qdd[1, 4] = np.nan
+    elif case == "inf_feedforward":
+        qdd[0, 0] = -np.inf
+    elif case == "range":
+        q[1, 2] = lower[1, 2] - 1e-9
+    elif case == "step":
+        q[0, 5] = reference[0, 5] - 0.005
+    elif case == "nan":
+        q[0, 3] = np.nan
+    # The twin: CommandGuard.check's fast path before the kernel (the test, then the feed-forward's
+    # finiteness, then the copies).
+    within = bool(
+        (np.abs(q - mid) <= half).all() and (np.abs(qd) <= speed).all() and (np.abs(q - reference) <= step).all()
+    )
+    ref = 2 if not within else (1 if qdd is not None and not np.isfinite(qdd).all() else 0)
+    assert ref == {"inside": 0, "no_feedforward": 0, "nan_feedforward": 1, "inf_feedforward": 1}.get(case, 2)
+    q_out, qd_out = np.full((2, 7), -7.0), np.full((2, 7), -7.0)
+    assert kernels.guarded_command(q, qd, qdd, mid, half, speed, reference, step, True, q_out, qd_out) == ref
+    if ref != 2:
+        assert np.array_equal(q_out, q) and np.array_equal(qd_out, qd)
+
+
 @pytest.mark.parametrize("fault", ["none", "nan", "inf", "neg_inf"])
 def test_all_finite_equals_twin(fault: str) -> None:
     a = np.random.default_rng(4).normal(size=(2, 7))

@@ -155,3 +155,28 @@ def test_a_queue_adapter_to_the_simulated_cell_completes_a_throw():
     start = int(round(stages.planning.started_at / DT))
     _, success = metrics.interception_index(dist[start:], GRASP_RADIUS)
     assert success
+
+
+def test_from_fields_makes_what_the_constructors_make() -> None:
+    """The per-tick constructors (one write of the instance dictionary) give the dataclasses'
+    instances: equal fields, repr and frozenness."""
+    import dataclasses
+
+    import pytest
+
+    q, qd = np.arange(14.0).reshape(2, 7), np.ones((2, 7))
+    p, o = q[0, :3], q[0, 3:]
+    made = (
+        (JointCommand(q, qd, None, 1.5, 7, CommandMode.HOLD, 1.25), JointCommand.from_fields(q, qd, None, 1.5, 7, CommandMode.HOLD, 1.25)),
+        (JointCommand(q, qd, qd, 1.5, 8), JointCommand.from_fields(q, qd, qd, 1.5, 8)),
+        (RobotState(q, qd, 0.5, 3, RobotStatus.FAULT), RobotState.from_fields(q, qd, 0.5, 3, RobotStatus.FAULT)),
+        (RobotState(q, qd, 0.5, 3), RobotState.from_fields(q, qd, 0.5, 3)),
+        (ObjectSample(0.25, p, o, 0.3, 9), ObjectSample.from_fields(0.25, p, o, 0.3, 9)),
+        (ObjectSample(0.25, p, o, 0.3), ObjectSample.from_fields(0.25, p, o, 0.3)),
+    )
+    for built, fast in made:
+        assert type(fast) is type(built) and repr(fast) == repr(built)
+        for f in dataclasses.fields(built):
+            assert getattr(fast, f.name) is getattr(built, f.name)
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            fast.time = 0.0  # type: ignore[misc]

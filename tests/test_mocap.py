@@ -121,3 +121,17 @@ def test_observing_only_the_steps_around_each_frame_gives_the_same_frames():
     for x, y in zip(a, b):
         assert x.time == y.time
         assert np.array_equal(x.position, y.position) and np.array_equal(x.orientation, y.orientation)
+
+
+def test_a_sample_from_fields_is_the_constructors():
+    """The per-frame constructor gives the dataclass's instance: equal fields, repr, frozen."""
+    import dataclasses
+
+    from coreach.sim.mocap import MocapSample
+
+    p, q = np.array([1.0, 2.0, 3.0]), np.array([1.0, 0.0, 0.0, 0.0])
+    built, fast = MocapSample(0.5, p, q, 0.504), MocapSample.from_fields(0.5, p, q, 0.504)
+    assert type(fast) is MocapSample and repr(fast) == repr(built)
+    assert all(getattr(fast, f.name) is getattr(built, f.name) for f in dataclasses.fields(built))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.time = 0.0

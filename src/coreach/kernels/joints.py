@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "guarded_command", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -42,6 +42,44 @@ def command_within(
             if check_step and not abs(q[i, j] - reference[i, j]) <= step[i, j]:
                 return False
     return True
+
+
+@numba.njit(cache=True)
+def guarded_command(
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray | None,
+    mid: np.ndarray,
+    half: np.ndarray,
+    speed: np.ndarray,
+    reference: np.ndarray,
+    step: np.ndarray,
+    check_step: bool,
+    q_out: np.ndarray,
+    qd_out: np.ndarray,
+) -> int:
+    """:class:`coreach.loop.CommandGuard`'s check of a joint command (n_arms, n_joints) that
+    needs no change, in one pass: 2 if it needs one (:func:`command_within` false: a position
+    outside ``|q - mid| <= half``, a speed outside ``|qd| <= speed``, with ``check_step`` a step
+    outside ``|q - reference| <= step``, or a NaN; ``q_out``, ``qd_out`` then unspecified);
+    else ``q`` and ``qd`` copied into ``q_out`` and ``qd_out`` and 1 if the feed-forward
+    accelerations ``qdd`` (or None) have a non-finite entry (they are dropped), 0 if not."""
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            if not abs(q[i, j] - mid[i, j]) <= half[i, j]:
+                return 2
+            if not abs(qd[i, j]) <= speed[i, j]:
+                return 2
+            if check_step and not abs(q[i, j] - reference[i, j]) <= step[i, j]:
+                return 2
+            q_out[i, j] = q[i, j]
+            qd_out[i, j] = qd[i, j]
+    if qdd is not None:
+        for i in range(qdd.shape[0]):
+            for j in range(qdd.shape[1]):
+                if not math.isfinite(qdd[i, j]):
+                    return 1
+    return 0
 
 
 @numba.njit(cache=True)
@@ -340,6 +378,9 @@ def warm_up() -> None:
     cache)."""
     box = np.ones((2, 7))
     command_within(box, box, box, box, box, box, box, True)
+    # A tracking command with its feed-forward accelerations, and a hold without.
+    for qdd in (box, None):
+        guarded_command(box, box, qdd, box, box, box, box, box, True, np.empty((2, 7)), np.empty((2, 7)))
     all_finite(box)
     joint_state_finite(box, box)
     # A port may hand over read-only states (arrays over a received buffer): compiled too.

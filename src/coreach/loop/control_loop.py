@@ -267,7 +267,7 @@ class ControlLoop:
                 _log.warning("braking at t = %.3f s (%s)", t, self._brake_cause(state, object_stale))
                 self._mode = LoopMode.BRAKING
             mode = CommandMode.STOP if (self._stop_requested or self._exit is not ExitReason.RUNNING) else CommandMode.HOLD
-            command = JointCommand(q_b, qd_b, None, t, self._next_seq(), mode, est.latest_capture_time)
+            command = JointCommand.from_fields(q_b, qd_b, None, t, self._next_seq(), mode, est.latest_capture_time)
             if prof is not None:
                 prof.mark(_stages.GUARD)
             if self._stop_requested and at_rest and self._exit is ExitReason.RUNNING:
@@ -345,12 +345,12 @@ class ControlLoop:
             q, qd = self.guard.hold(self._hold_q, state.q)
             if prof is not None:
                 prof.mark(_stages.GUARD)
-            return JointCommand(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
+            return JointCommand.from_fields(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
         if not (plan.started or est.ready(obj)):
             q, qd = self.guard.hold(state.q, state.q)
             if prof is not None:
                 prof.mark(_stages.GUARD)
-            return JointCommand(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
+            return JointCommand.from_fields(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
         if obj is None:
             return None
         if ee is None:
@@ -362,7 +362,7 @@ class ControlLoop:
         dt = plan.step_time(t)
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
-        command = JointCommand(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
+        command = JointCommand.from_fields(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
         if prof is not None:
             prof.mark(_stages.GUARD)
         return command
@@ -390,7 +390,7 @@ class ControlLoop:
         self._fault_stop(t, exc)
         q_b, qd_b, _ = self.guard.brake(state.q)
         self._mode = LoopMode.BRAKING
-        command = JointCommand(q_b, qd_b, None, t, self._next_seq(), CommandMode.STOP, self.estimation.latest_capture_time)
+        command = JointCommand.from_fields(q_b, qd_b, None, t, self._next_seq(), CommandMode.STOP, self.estimation.latest_capture_time)
         if self.profile is not None:
             self.profile.mark(_stages.GUARD)
         return command

@@ -68,6 +68,15 @@ class ObjectSample:
     received_at: float
     frame: int = -1
 
+    @classmethod
+    def from_fields(cls, time: float, position: Array, orientation: Array, received_at: float, frame: int = -1) -> ObjectSample:
+        """The sample of these fields, as the constructor makes it, in one write of the instance
+        dictionary instead of the frozen dataclass's five (a simulated source makes one per
+        frame)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(time=time, position=position, orientation=orientation, received_at=received_at, frame=frame)
+        return obj
+
 
 @runtime_checkable
 class ObjectSource(Protocol):
@@ -140,6 +149,15 @@ class RobotState:
     sequence: int
     status: RobotStatus = RobotStatus.OK
 
+    @classmethod
+    def from_fields(cls, q: Array, qd: Array, time: float, sequence: int, status: RobotStatus = RobotStatus.OK) -> RobotState:
+        """The state of these fields, as the constructor makes it, in one write of the instance
+        dictionary instead of the frozen dataclass's five (a simulated port makes one per
+        tick)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(q=q, qd=qd, time=time, sequence=sequence, status=status)
+        return obj
+
 
 class CommandMode(enum.IntEnum):
     """What a :class:`JointCommand` asks for (the integer values go on the wire).
@@ -180,6 +198,18 @@ class JointCommand:
     sequence: int
     mode: CommandMode = CommandMode.TRACK
     source_time: float = math.nan
+
+    @classmethod
+    def from_fields(
+        cls, q: Array, qd: Array, qdd: Array | None, time: float, sequence: int,
+        mode: CommandMode = CommandMode.TRACK, source_time: float = math.nan,
+    ) -> JointCommand:
+        """The command of these fields, as the constructor makes it, in one write of the
+        instance dictionary instead of the frozen dataclass's seven (the loop makes one per
+        tick)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(q=q, qd=qd, qdd=qdd, time=time, sequence=sequence, mode=mode, source_time=source_time)
+        return obj
 
 
 @runtime_checkable

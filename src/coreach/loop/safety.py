@@ -227,21 +227,24 @@ class CommandGuard:
         if self.limit_step and track:
             step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
         bound_acceleration = self._accel is not None and track
-        if not bound_acceleration and q_arr.shape == shape and qd_arr.shape == shape and kernels.command_within(
-            # The common case in one compiled pass: NaN fails every comparison, so a command
-            # that passes them is finite and needs no change.
-            q_arr, qd_arr, self._mid, self._half, self._speed,
-            q_arr if step_ref is None else step_ref, step_tol, step_ref is not None,
-        ):
-            if qdd is not None:
-                qdd_arr = np.asarray(qdd, dtype=np.float64)
-                if qdd_arr.shape != shape or not kernels.all_finite(qdd_arr):
+        if not bound_acceleration and q_arr.shape == shape and qd_arr.shape == shape:
+            # The common case in one compiled pass, the feed-forward's finiteness and the copies
+            # included: NaN fails every comparison, so a command that passes them is finite and
+            # needs no change.
+            qdd_arr = None if qdd is None else np.asarray(qdd, dtype=np.float64)
+            qdd_shaped = qdd_arr is None or qdd_arr.shape == shape
+            q_out, qd_out = np.empty(shape), np.empty(shape)
+            verdict = kernels.guarded_command(
+                q_arr, qd_arr, qdd_arr if qdd_shaped else None, self._mid, self._half, self._speed,
+                q_arr if step_ref is None else step_ref, step_tol, step_ref is not None, q_out, qd_out,
+            )
+            if verdict != 2:
+                if verdict == 1 or not qdd_shaped:
                     c.dropped_feedforward += 1
                     qdd = None
-            q_out, qd_out = q_arr.copy(), qd_arr.copy()
-            self._q_last, self._qd_last = q_out, qd_out
-            self._track_ref = q_out if track else None
-            return q_out, qd_out, qdd
+                self._q_last, self._qd_last = q_out, qd_out
+                self._track_ref = q_out if track else None
+                return q_out, qd_out, qdd
         if q_arr.shape != shape or qd_arr.shape != shape or not (np.isfinite(q_arr).all() and np.isfinite(qd_arr).all()):
             c.held_nonfinite += 1
             self._track_ref = None

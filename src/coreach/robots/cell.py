@@ -324,11 +324,13 @@ class Cell:
         Returns:
             ``(p_ee_in_world (n, 3) [m], q_ee_in_world (n, 4) (w, x, y, z))``.
         """
-        # take() gathers rows like fancy indexing (a copy), through a cheaper call.
-        p = data.site_xpos.take(self.ee_site_ids, axis=0)
+        # take() gathers rows like fancy indexing (a copy), through a cheaper call, from the
+        # fields kept for data (the IK reads its model's every tick).
+        views = self._views if data is self._views_data else self._keep_views(data)
+        p = views.site_xpos.take(self.ee_site_ids, axis=0)
         # The ee site carries its hand body's orientation (no site rotation), and MuJoCo keeps
         # body quaternions: no matrix-to-quaternion conversion needed.
-        quat = data.xquat.take(self.hand_body_ids, axis=0)
+        quat = views.xquat.take(self.hand_body_ids, axis=0)
         return p, quat
 
     def ee_velocity(self, data: mujoco.MjData) -> tuple[Array, Array]:

@@ -84,6 +84,14 @@ class MocapSample:
     orientation: Array
     delivered_at: float
 
+    @classmethod
+    def from_fields(cls, time: float, position: Array, orientation: Array, delivered_at: float) -> MocapSample:
+        """The sample of these fields, as the constructor makes it, in one write of the instance
+        dictionary instead of the frozen dataclass's four (one per frame)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(time=time, position=position, orientation=orientation, delivered_at=delivered_at)
+        return obj
+
 
 class MotionCapture:
     """Seeded motion-capture stream of one rigid body.
@@ -178,7 +186,7 @@ class MotionCapture:
         kernels.mocap_frame(
             self._prev_pose, pose, a, blend, noise, cfg.noise_position_m, cfg.noise_orientation_rad, position, orientation,
         )
-        self._pending.append(MocapSample(tf, position, orientation, tf + cfg.latency_s))
+        self._pending.append(MocapSample.from_fields(tf, position, orientation, tf + cfg.latency_s))
 
     @property
     def next_delivery_time(self) -> float:
@@ -214,7 +222,7 @@ class SimObjectSource:
         if self.mocap.next_delivery_time > now + 1e-12:
             # Most ticks: no frame due (deliver's own test).
             return []
-        out = [ObjectSample(s.time, s.position, s.orientation, s.delivered_at) for s in self.mocap.deliver(now)]
+        out = [ObjectSample.from_fields(s.time, s.position, s.orientation, s.delivered_at) for s in self.mocap.deliver(now)]
         self._frames += len(out)
         return out
 

@@ -93,7 +93,7 @@ class SimRobotPort:
         q, qd = self.cell.joint_state(self.world.data)
         if self._perfect_state is not None:
             qd = self._perfect_state[1].copy()
-        self._state = RobotState(q, qd, self.world.t, self._sequence)
+        self._state = RobotState.from_fields(q, qd, self.world.t, self._sequence)
         self.state_time_s += time.perf_counter() - t0
         return self._state
 
