@@ -33,13 +33,16 @@ def _twin(H, c, A, b, lower, upper):  # type: ignore[no-untyped-def]
     if not np.isfinite(L).all():
         return qp.NOT_CONVEX, None
     J = np.linalg.inv(L).T
+    # The unconstrained minimum, the answer if it meets every constraint.
+    x = -np.linalg.solve(L.T, np.linalg.solve(L, c))
+    if ((lower <= x) & (x <= upper)).all() and (A @ x <= b).all():
+        return qp.SOLVED, x
     # The inward normals and right-hand sides of a^T x >= rhs: upper bounds, lower bounds, rows.
     normals = np.vstack([-np.eye(n), np.eye(n), -A])
     rhs = np.concatenate([-upper, lower, -b])
     opposite = np.concatenate([np.arange(n, 2 * n), np.arange(n), 2 * n + np.arange(m)])
     metric = np.sqrt(np.einsum("ij,ij->i", normals @ J, normals @ J))
     scale = np.where(metric > 0.0, 1.0 / np.where(metric > 0.0, metric, 1.0), 1.0)
-    x = -J @ (J.T @ c)
     active: list[int] = []
     u = np.zeros(0)
     R = np.zeros((0, 0))

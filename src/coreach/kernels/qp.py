@@ -39,10 +39,10 @@ DEPENDENT_TOL = 1e-14
 
 
 @numba.njit(cache=True)
-def _inverse_cholesky(H: np.ndarray, U: np.ndarray, JT: np.ndarray) -> bool:
-    """``JT = L^-1`` (n, n), lower triangular, of the Cholesky factor ``H = L L^T`` (``U = L^T``
-    its work space); False if ``H`` is not positive definite or not finite. Reads the upper
-    triangle of ``H``. Row operations throughout (contiguous rows)."""
+def _cholesky(H: np.ndarray, U: np.ndarray) -> bool:
+    """The Cholesky factor ``U`` (n, n), upper triangular, ``H = U^T U``; False if ``H`` is not
+    positive definite or not finite. Reads the upper triangle of ``H``; row operations on
+    contiguous rows, the zeros of ``H``'s blocks (the arms') skipped."""
     n = H.shape[0]
     for i in range(n):
         for j in range(n):
@@ -57,11 +57,38 @@ def _inverse_cholesky(H: np.ndarray, U: np.ndarray, JT: np.ndarray) -> bool:
             U[k, j] /= pivot
         for i in range(k + 1, n):
             f = U[k, i]
-            # The zeros of H's blocks (the arms') stay zeros: their updates are skipped.
             if f != 0.0:
                 for j in range(i, n):
                     U[i, j] -= f * U[k, j]
-    # Row i of L^-1 from L's row i (U's column i) and the rows before it.
+    return True
+
+
+@numba.njit(cache=True)
+def _unconstrained_minimum(U: np.ndarray, c: np.ndarray, x: np.ndarray) -> None:
+    """``x = -H^-1 c`` (n,) with ``H = U^T U``: ``U^T y = c``, then ``U x = -y``."""
+    n = c.shape[0]
+    for i in range(n):
+        x[i] = c[i]
+    for k in range(n):
+        x[k] /= U[k, k]
+        f = x[k]
+        if f != 0.0:
+            for i in range(k + 1, n):
+                x[i] -= U[k, i] * f
+    for i in range(n - 1, -1, -1):
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= U[i, k] * x[k]
+        x[i] = s / U[i, i]
+    for i in range(n):
+        x[i] = -x[i]
+
+
+@numba.njit(cache=True)
+def _inverse_factor(U: np.ndarray, JT: np.ndarray) -> None:
+    """``JT = U^-T`` (n, n), lower triangular: ``J = JT^T`` has ``J J^T = H^-1``. Row ``i``
+    from ``U``'s column ``i`` and the rows before it (contiguous rows, zeros skipped)."""
+    n = U.shape[0]
     for i in range(n):
         for j in range(n):
             JT[i, j] = 0.0
@@ -74,7 +101,21 @@ def _inverse_cholesky(H: np.ndarray, U: np.ndarray, JT: np.ndarray) -> bool:
         inv = 1.0 / U[i, i]
         for j in range(i + 1):
             JT[i, j] *= inv
-    return True
+
+
+@numba.njit(cache=True)
+def _any_violated(x: np.ndarray, A: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+    """Whether ``x`` leaves a bound or a row (by any amount)."""
+    for i in range(x.shape[0]):
+        if not lower[i] <= x[i] <= upper[i]:
+            return True
+    for k in range(A.shape[0]):
+        s = 0.0
+        for i in range(x.shape[0]):
+            s += A[k, i] * x[i]
+        if not s <= b[k]:
+            return True
+    return False
 
 
 @numba.njit(cache=True)
@@ -110,7 +151,8 @@ def solve_qp(
     infeasible.
 
     The active normals ``N`` (q of them) are kept factored as ``J^T N = [R; 0]``, ``J J^T =
-    H^-1`` (``J`` starts as ``L^-T`` of the Cholesky factor, ``R`` upper triangular (q, q)),
+    H^-1`` (``J`` starts as ``U^-1`` of the Cholesky factor ``H = U^T U``, ``R`` upper
+    triangular (q, q)),
     updated by Givens rotations: ``d = J^T a_p``, ``z = J_2 d_2`` (``J``'s columns past ``q``)
     and ``r = R^-1 d_1``. ``J``'s columns are stored as the rows of ``JT``.
     """
@@ -120,9 +162,15 @@ def solve_qp(
             return NOT_CONVEX
         if lower[i] > upper[i]:
             return INFEASIBLE
-    U, JT, R = np.empty((n, n)), np.empty((n, n)), np.empty((n, n))
-    if not _inverse_cholesky(H, U, JT):
+    # The unconstrained minimum; most ticks it meets every constraint (no more work).
+    U = np.empty((n, n))
+    if not _cholesky(H, U):
         return NOT_CONVEX
+    _unconstrained_minimum(U, c, x)
+    if not _any_violated(x, A, b, lower, upper):
+        return SOLVED
+    JT, R = np.empty((n, n)), np.empty((n, n))
+    _inverse_factor(U, JT)
     d, z, r, u = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     active = np.empty(n, dtype=np.int64)
     # Constraint j < n is x_j <= upper_j, n + j is x_j >= lower_j, 2 n + k is A_k x <= b_k.
@@ -150,15 +198,6 @@ def solve_qp(
         bound_scale[j] = 1.0 / math.sqrt(bound_scale[j])
     for i in range(m):
         row_scale[i] = 1.0 / math.sqrt(row_scale[i]) if row_scale[i] > 0.0 else 1.0
-    # The unconstrained minimum x = -J J^T c.
-    for i in range(n):
-        x[i] = 0.0
-    for k in range(n):
-        s = 0.0
-        for i in range(k + 1):
-            s += JT[k, i] * c[i]
-        for i in range(k + 1):
-            x[i] -= s * JT[k, i]
     q = 0
     for _ in range(2 * (2 * n + m) + 10):
         # The most violated constraint p (a bound whose opposite bound is active is met, as
