@@ -211,12 +211,23 @@ def test_servo_setpoints_equal_twin(seed: int, limit: bool) -> None:
     q_des = qpos[qpos_adr] + rng.normal(scale=0.05, size=(n, nj)) * rng.choice([0.1, 10.0], (n, nj))
     qd_ref = rng.normal(size=(n, nj))
     q_des[1, 3] = np.nan
+    dof_adr = rng.permutation(n * nj + 5)[: n * nj].reshape(n, nj)
     for vel in (vel_act, np.zeros((n, 0), dtype=np.int64)):
-        ctrl, ref = np.full(acts.size, 7.0), np.full(acts.size, 7.0)
-        kernels.servo_setpoints(q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ctrl)
-        _servo_twin(q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ref)
-        # The same operations in the same order: equal to the bit, NaN where the twin has one.
-        assert np.array_equal(ctrl, ref, equal_nan=True)
+        for qdd in (rng.normal(size=(n, nj)), None):
+            ctrl, ref = np.full(acts.size, 7.0), np.full(acts.size, 7.0)
+            acc = np.zeros(n * nj + 5)
+            kernels.servo_setpoints(
+                q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ctrl, qdd, acc, dof_adr,
+            )
+            _servo_twin(q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ref)
+            # The same operations in the same order: equal to the bit, NaN where the twin has one.
+            assert np.array_equal(ctrl, ref, equal_nan=True)
+            # The feed-forward accelerations at their dofs (Cell.set_joint_targets' scatter
+            # before the kernel), the other entries untouched.
+            acc_ref = np.zeros(n * nj + 5)
+            if qdd is not None:
+                acc_ref[dof_adr] = qdd
+            assert np.array_equal(acc, acc_ref)
 
 
 @pytest.mark.parametrize("seed", RNG_SEEDS)

@@ -137,14 +137,23 @@ def servo_setpoints(
     pos_act: np.ndarray,
     vel_act: np.ndarray,
     ctrl: np.ndarray,
+    qdd_des: np.ndarray | None,
+    acc: np.ndarray,
+    dof_adr: np.ndarray,
 ) -> None:
     """The joint impedance servos' set-points (n_arms, n_joints) written into ``ctrl``.
 
     The position actuator ``pos_act[i, j]`` gets ``q_des``, or with ``limit_speed`` the angle
     ``q + (kv / kp) (clip(u, -qd_max, qd_max) - qd_ref)`` of the velocity loop's speed
     ``u = qd_ref + (kp / kv) (q_des - q)`` (``q = qpos[qpos_adr[i, j]]`` [rad]); the velocity
-    actuator ``vel_act[i, j]`` (if ``vel_act`` has columns) gets ``qd_ref`` [rad/s].
+    actuator ``vel_act[i, j]`` (if ``vel_act`` has columns) gets ``qd_ref`` [rad/s]. The
+    feed-forward accelerations ``qdd_des`` [rad/s^2] (or None) go to ``acc[dof_adr[i, j]]``
+    (the vector ``M(q) acc`` is the feed-forward torque of).
     """
+    if qdd_des is not None:
+        for i in range(qdd_des.shape[0]):
+            for j in range(qdd_des.shape[1]):
+                acc[dof_adr[i, j]] = qdd_des[i, j]
     has_vel = vel_act.shape[1] > 0
     for i in range(q_des.shape[0]):
         for j in range(q_des.shape[1]):
@@ -389,8 +398,13 @@ def warm_up() -> None:
     joint_state_finite(frozen, frozen)
     feedforward_acceleration(box, box, 0.002, 1.0, box, False, np.empty((2, 7)))
     adr = np.arange(14, dtype=np.int64).reshape(2, 7)
-    servo_setpoints(box, box, np.zeros(14), adr, box, box, True, adr, adr, np.zeros(14))
-    servo_setpoints(box, box, np.zeros(14), adr, box, box, False, adr, np.zeros((2, 0), dtype=np.int64), np.zeros(14))
+    # With and without the feed-forward accelerations, with and without velocity servos.
+    for qdd in (box, None):
+        servo_setpoints(box, box, np.zeros(14), adr, box, box, True, adr, adr, np.zeros(14), qdd, np.zeros(14), adr)
+        servo_setpoints(
+            box, box, np.zeros(14), adr, box, box, False, adr, np.zeros((2, 0), dtype=np.int64), np.zeros(14),
+            qdd, np.zeros(14), adr,
+        )
     points = np.zeros((4, 3))
     gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
     acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))

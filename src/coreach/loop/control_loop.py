@@ -341,12 +341,13 @@ class ControlLoop:
     def _choose(self, t: float, state: RobotState, obj: Any, ee: Any, fresh: bool) -> JointCommand | None:
         est, plan = self.estimation, self.planning
         prof = self.profile
+        started = plan.started
         if self._hold_q is not None:
             q, qd = self.guard.hold(self._hold_q, state.q)
             if prof is not None:
                 prof.mark(_stages.GUARD)
             return JointCommand.from_fields(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
-        if not (plan.started or est.ready(obj)):
+        if not (started or est.ready(obj)):
             q, qd = self.guard.hold(state.q, state.q)
             if prof is not None:
                 prof.mark(_stages.GUARD)
@@ -356,7 +357,7 @@ class ControlLoop:
         if ee is None:
             ee = self._ee(state)
         p_ee, q_ee, v_ee, w_ee = ee
-        if not plan.started:
+        if not started:
             plan.start(t, obj, p_ee, q_ee, est.last_intercept)
         self._mode = LoopMode.TRACKING
         dt = plan.step_time(t)

@@ -179,6 +179,7 @@ class Cell:
         # The arm joints' dofs in row order: the feed-forward torque's entries.
         self._dof_flat = self.dof_adr.reshape(-1).astype(np.int64)
         self._qpos_all = self.qpos_adr.astype(np.int64)  # warm_up's index type (MuJoCo's: int32)
+        self._dof_all = self.dof_adr.astype(np.int64)
         self._qd_max_all = self.speed_limits
         # The padding joints' servos (kp 1, kv 0.1, coreach.robots.mjcf) hold them at 0.
         self._kp_over_kv = config.padded(
@@ -186,9 +187,8 @@ class Cell:
         )
         self._acc_full = np.zeros(model.nv)
         self._tau_full = np.zeros(model.nv)
-        # Their arm entries as views (n_arms, n_joints), None unless equally spaced runs.
-        acc_rows, tau_rows = (row_view(a, self.dof_adr) for a in (self._acc_full, self._tau_full))
-        self._ff_rows = None if acc_rows is None or tau_rows is None else (acc_rows, tau_rows)
+        # The torque's arm entries as a view (n_arms, n_joints), None unless equally spaced runs.
+        self._tau_rows = row_view(self._tau_full, self.dof_adr)
         self._ff_active = False
         self._fromto = np.zeros(6)
         self._zero_qd = np.zeros((n, n_joints))
@@ -402,7 +402,10 @@ class Cell:
         if not self._has_servos:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
         views = self._views if data is self._views_data else self._keep_views(data)
-        # The clip and the writes of every joint in one compiled pass (this runs every tick).
+        qdd = None if qdd_des is None else self._joint_array(qdd_des)
+        # The clip and the writes of every joint in one compiled pass (this runs every tick),
+        # the feed-forward accelerations into the arm entries of _acc_full (only those are ever
+        # written: the others stay zero).
         kernels.servo_setpoints(
             self._joint_array(q_des),
             self._zero_qd if qd_des is None else self._joint_array(qd_des),
@@ -414,23 +417,22 @@ class Cell:
             self._pos_act_all,
             self._vel_act_kernel,
             views.ctrl,
+            qdd,
+            self._acc_full,
+            self._dof_all,
         )
-        if qdd_des is None:
+        if qdd is None:
             if self._ff_active:
                 views.qfrc_applied.put(self._dof_flat, 0.0)
                 self._ff_active = False
             return
-        # Only the arm entries of _acc_full are ever written: the others stay zero. Copied
-        # through the kept row views (this runs every tick), else scattered and gathered.
-        rows, qfrc = self._ff_rows, views.qfrc_rows
-        if rows is None or qfrc is None:
-            self._acc_full.put(self._dof_flat, self._joint_array(qdd_des))
-            mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
+        mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
+        # Copied through the kept row views (this runs every tick), else gathered and scattered.
+        tau, qfrc = self._tau_rows, views.qfrc_rows
+        if tau is None or qfrc is None:
             views.qfrc_applied.put(self._dof_flat, self._tau_full.take(self._dof_flat))
         else:
-            rows[0][...] = self._joint_array(qdd_des)
-            mujoco.mj_mulM(self.model, data, self._tau_full, self._acc_full)
-            qfrc[...] = rows[1]
+            qfrc[...] = tau
         self._ff_active = True
 
     def set_hand(self, data: mujoco.MjData, closure: float | ArrayLike) -> None:

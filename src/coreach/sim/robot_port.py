@@ -101,38 +101,35 @@ class SimRobotPort:
         """Set-points to the joint servos now (tracking commands after the command delay)."""
         t0 = time.perf_counter()
         try:
-            self._send(command)
+            self._commands += 1
+            cell, d = self.cell, self.world.data
+            if command.mode is not CommandMode.TRACK:
+                # A hold goes to the servos at once, also for kinematic arms (they are released).
+                if self._perfect_state is not None:
+                    self._perfect_state = None
+                    self._state = None
+                cell.set_joint_targets(d, command.q, command.qd)
+                return
+            if self.perfect:
+                # Kinematic arms: placed at the IK solution, at rest for the physics (an IK jump
+                # between redundant solutions would otherwise be a joint speed the integrator
+                # cannot take); the state reports the motion over the tick, (q_cmd - q) / period
+                # (the guard may have clipped the command's speed, not this jump).
+                qd = (command.q - cell.q(d)) / self.period
+                cell.set_q(d, command.q)
+                self._perfect_state = (command.q, qd)
+                self._state = None
+            if self._delay_ticks == 0:
+                cell.set_joint_targets(d, command.q, command.qd, command.qdd)
+                return
+            self._delayed.append(command)
+            if len(self._delayed) > self._delay_ticks:
+                c = self._delayed.popleft()
+                cell.set_joint_targets(d, c.q, c.qd, c.qdd)
+            else:
+                cell.set_joint_targets(d, cell.q(d))
         finally:
             self.command_time_s += time.perf_counter() - t0
-
-    def _send(self, command: JointCommand) -> None:
-        self._commands += 1
-        cell, d = self.cell, self.world.data
-        if command.mode is not CommandMode.TRACK:
-            # A hold goes to the servos at once, also for kinematic arms (they are released).
-            if self._perfect_state is not None:
-                self._perfect_state = None
-                self._state = None
-            cell.set_joint_targets(d, command.q, command.qd)
-            return
-        if self.perfect:
-            # Kinematic arms: placed at the IK solution, at rest for the physics (an IK jump
-            # between redundant solutions would otherwise be a joint speed the integrator
-            # cannot take); the state reports the motion over the tick, (q_cmd - q) / period
-            # (the guard may have clipped the command's speed, not this jump).
-            qd = (command.q - cell.q(d)) / self.period
-            cell.set_q(d, command.q)
-            self._perfect_state = (command.q, qd)
-            self._state = None
-        if self._delay_ticks == 0:
-            cell.set_joint_targets(d, command.q, command.qd, command.qdd)
-            return
-        self._delayed.append(command)
-        if len(self._delayed) > self._delay_ticks:
-            c = self._delayed.popleft()
-            cell.set_joint_targets(d, c.q, c.qd, c.qdd)
-        else:
-            cell.set_joint_targets(d, cell.q(d))
 
     def counters(self) -> Mapping[str, int]:
         return {"states": self._sequence, "commands": self._commands}

@@ -151,17 +151,22 @@ class SimulatedRun:
             recorder = VideoRecorder(self.world.model, video)
         n_ticks = int(math.ceil(duration / self.dt - 1e-9))
         last_t = [0.0]
+        # The log's tick index (the loop's tick count less one), counted here.
+        tick = [self.loop.ticks - 1]
+        show = prog if progress else None
 
         def after_tick(t: float) -> bool:
             t0 = time.perf_counter()
-            self._record(t, self.loop.ticks - 1)
+            tick[0] += 1
+            self._record(t, tick[0])
             self.record_time_s += time.perf_counter() - t0
             last_t[0] = t
             if recorder is not None:
                 recorder.maybe_capture(t, self.world.data)
             if events is not None and events(t):
                 return True
-            prog(t)
+            if show is not None:
+                show(t)
             return False
 
         wall0 = time.perf_counter()
