@@ -214,3 +214,59 @@ def test_unconstrained_minimum_and_active_bounds() -> None:
     upper[3] = free[3] - 0.5 * abs(free[3]) - 1e-3
     assert kernels.solve_qp(H, c, A, b, -wide, upper, x) == qp.SOLVED
     assert abs(x[3] - upper[3]) <= 1e-12 * (1.0 + abs(upper[3]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("parts", ["all", "no_range", "no_acceleration"])
+@pytest.mark.parametrize("fault", ["none", "infeasible", "nan"])
+def test_bounded_qp_step_is_joint_bounds_then_solve_qp_then_the_clipped_step(
+    seed: int, parts: str, fault: str
+) -> None:
+    """The IK's one call: the twin is the three kernels it fuses (coreach.kernels.joint_bounds,
+    solve_qp, clipped_joint_step), to the bit; bounded_qp is its first two."""
+    rng = np.random.default_rng(seed)
+    H, c, A, b, _, _ = _problem(rng, int(rng.integers(0, 4)), "plain")
+    box = rng.uniform(1e-3, 3e-3, N)
+    qpos = rng.uniform(-1.0, 1.0, N + 2)
+    q_lower, q_upper = qpos - rng.uniform(1e-4, 1e-2, N + 2), qpos + rng.uniform(1e-4, 1e-2, N + 2)
+    index = rng.permutation(N)[:10].astype(np.int64)
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    ranges = (index + 2, index, q_lower, q_upper, 0.95)
+    if parts == "no_range":
+        ranges = (none_i, none_i, none_f, none_f, 0.0)
+    qd_ref, reach = rng.normal(size=N) * 0.3, rng.uniform(1e-5, 1e-4, N)
+    speeds = (qd_ref, reach) if parts != "no_acceleration" else (none_f, none_f)
+    if fault == "infeasible":
+        A, b = np.vstack([A, np.ones(N)]), np.append(b, -1.0)
+    elif fault == "nan":
+        c[2] = np.nan
+    q = rng.uniform(-1.0, 1.0, (2, 7))
+    dof_adr, qpos_adr = np.arange(N).reshape(2, 7), (np.arange(N) + 2).reshape(2, 7)
+    joint_lower, joint_upper = q - 0.5, q + 0.5
+
+    lower, upper, x = np.empty(N), np.empty(N), np.empty(N)
+    ref_qpos = qpos.copy()
+    kernels.joint_bounds(-box, box, ref_qpos, *ranges, *speeds, 0.002, lower, upper)
+    flag = kernels.solve_qp(H, c, A, b, lower, upper, x)
+    ref_next, ref_qd = np.full((2, 7), 7.0), np.full((2, 7), 7.0)
+    if flag == qp.SOLVED and not kernels.clipped_joint_step(
+        x, lower, upper, q, dof_adr, joint_lower, joint_upper, 0.002, ref_next, ref_qd, ref_qpos,
+        qpos_adr,
+    ):
+        flag = qp.NOT_FINITE
+    assert (flag == qp.SOLVED) is (fault == "none")
+
+    out = [np.full(N, np.nan) for _ in range(3)]
+    unclipped = kernels.bounded_qp(H, c, A, b, -box, box, qpos, *ranges, *speeds, 0.002, *out)
+    assert unclipped == (qp.SOLVED if fault == "none" else flag)
+    assert np.array_equal(out[0], lower) and np.array_equal(out[1], upper)
+    got_qpos, got_next, got_qd = qpos.copy(), np.full((2, 7), 7.0), np.full((2, 7), 7.0)
+    got_lower, got_upper, got_x = np.empty(N), np.empty(N), np.empty(N)
+    assert kernels.bounded_qp_step(
+        H, c, A, b, -box, box, got_qpos, *ranges, *speeds, 0.002, got_lower, got_upper, got_x, q,
+        dof_adr, joint_lower, joint_upper, got_next, got_qd, qpos_adr,
+    ) == flag
+    for got, ref in ((got_qpos, ref_qpos), (got_next, ref_next), (got_qd, ref_qd)):
+        assert np.array_equal(got, ref)
+    if flag == qp.SOLVED:
+        assert np.array_equal(got_x, x)

@@ -22,13 +22,15 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["solve_qp"]
+__all__ = ["bounded_qp", "bounded_qp_step", "solve_qp"]
 
-#: Exit flags of :func:`solve_qp` (daqp's numbering for the same outcomes).
+#: Exit flags of :func:`solve_qp` (daqp's numbering for the same outcomes), and of
+#: :func:`bounded_qp_step` for a solution that is not finite.
 SOLVED = 1
 INFEASIBLE = -1
 ITERATION_LIMIT = -4
 NOT_CONVEX = -5
+NOT_FINITE = -7
 
 #: A constraint is added while violated by more than this [rad] (its distance for a row): the
 #: solution meets every constraint to it.
@@ -104,7 +106,9 @@ def _inverse_factor(U: np.ndarray, JT: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def _any_violated(x: np.ndarray, A: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> bool:
+def _any_violated(
+    x: np.ndarray, A: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> bool:
     """Whether ``x`` leaves a bound or a row (by any amount)."""
     for i in range(x.shape[0]):
         if not lower[i] <= x[i] <= upper[i]:
@@ -119,7 +123,9 @@ def _any_violated(x: np.ndarray, A: np.ndarray, b: np.ndarray, lower: np.ndarray
 
 
 @numba.njit(cache=True)
-def _rotate_rows(M: np.ndarray, i: int, j: int, cos: float, sin: float, start: int, stop: int) -> None:
+def _rotate_rows(
+    M: np.ndarray, i: int, j: int, cos: float, sin: float, start: int, stop: int
+) -> None:
     """Rows ``i, j`` of ``M`` (their columns ``start..stop-1``) turned by the Givens rotation
     ``(cos, sin)``."""
     for col in range(start, stop):
@@ -285,7 +291,7 @@ def solve_qp(
                 # d[:q+1] becomes column q of R.
                 for k in range(n - 1, q, -1):
                     if d[k] != 0.0:
-                        h = math.hypot(d[k - 1], d[k])
+                        h = math.sqrt(d[k - 1] * d[k - 1] + d[k] * d[k])
                         cos, sin = d[k - 1] / h, d[k] / h
                         d[k - 1], d[k] = h, 0.0
                         _rotate_rows(JT, k - 1, k, cos, sin, 0, n)
@@ -305,7 +311,7 @@ def solve_qp(
             q -= 1
             for k in range(l, q):
                 if R[k + 1, k] != 0.0:
-                    h = math.hypot(R[k, k], R[k + 1, k])
+                    h = math.sqrt(R[k, k] * R[k, k] + R[k + 1, k] * R[k + 1, k])
                     cos, sin = R[k, k] / h, R[k + 1, k] / h
                     _rotate_rows(R, k, k + 1, cos, sin, k, q)
                     _rotate_rows(JT, k, k + 1, cos, sin, 0, n)
@@ -313,12 +319,117 @@ def solve_qp(
 
 
 
+# --------------------------------------------------------------------------- the IK's tick
+@numba.njit(cache=True)
+def _joint_bounds(
+    box_lower: np.ndarray, box_upper: np.ndarray, qpos: np.ndarray, qpos_index: np.ndarray,
+    dof_index: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, gain: float,
+    qd: np.ndarray, reach: np.ndarray, dt: float, lower: np.ndarray, upper: np.ndarray,
+) -> None:
+    """One IK problem's joint bounds (nv,) [rad] into ``lower, upper``: the box ``box_lower,
+    box_upper`` intersected with the joint range box ``-gain (q - q_lower) <= dq <= gain
+    (q_upper - q)`` of the dofs ``dof_index`` at ``q = qpos[qpos_index]`` (none if empty) and
+    the acceleration box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (none if
+    ``qd`` is empty): :func:`coreach.kernels.joint_bounds`'s numbers."""
+    for i in range(lower.shape[0]):
+        lower[i] = box_lower[i]
+        upper[i] = box_upper[i]
+    for k in range(dof_index.shape[0]):
+        a, d = qpos_index[k], dof_index[k]
+        lo, up = -(gain * (qpos[a] - q_lower[a])), gain * (q_upper[a] - qpos[a])
+        if up < upper[d]:
+            upper[d] = up
+        if lo > lower[d]:
+            lower[d] = lo
+    for i in range(qd.shape[0]):
+        v = qd[i]
+        lo = (v if v < 0.0 else 0.0) * dt - reach[i]
+        up = (v if v > 0.0 else 0.0) * dt + reach[i]
+        if lo > lower[i]:
+            lower[i] = lo
+        if up < upper[i]:
+            upper[i] = up
+
+
+@numba.njit(cache=True)
+def bounded_qp(
+    H: np.ndarray, c: np.ndarray, A: np.ndarray, b: np.ndarray, box_lower: np.ndarray,
+    box_upper: np.ndarray, qpos: np.ndarray, qpos_index: np.ndarray, dof_index: np.ndarray,
+    q_lower: np.ndarray, q_upper: np.ndarray, gain: float, qd: np.ndarray, reach: np.ndarray,
+    dt: float, lower: np.ndarray, upper: np.ndarray, x: np.ndarray,
+) -> int:
+    """One IK problem (:class:`coreach.robots.ik.qp.TickQP`) in one call: its joint bounds into
+    ``lower, upper`` (the constant box, the range and acceleration boxes; the arguments of
+    :func:`coreach.kernels.joint_bounds`), then :func:`solve_qp` with them into ``x``; returns
+    the exit flag."""
+    _joint_bounds(
+        box_lower, box_upper, qpos, qpos_index, dof_index, q_lower, q_upper, gain, qd, reach, dt,
+        lower, upper,
+    )
+    return solve_qp(H, c, A, b, lower, upper, x)
+
+
+@numba.njit(cache=True)
+def bounded_qp_step(
+    H: np.ndarray, c: np.ndarray, A: np.ndarray, b: np.ndarray, box_lower: np.ndarray,
+    box_upper: np.ndarray, qpos: np.ndarray, qpos_index: np.ndarray, dof_index: np.ndarray,
+    q_lower: np.ndarray, q_upper: np.ndarray, gain: float, qd_ref: np.ndarray, reach: np.ndarray,
+    dt: float, lower: np.ndarray, upper: np.ndarray, x: np.ndarray, q: np.ndarray,
+    dof_adr: np.ndarray, joint_lower: np.ndarray, joint_upper: np.ndarray, q_next: np.ndarray,
+    qd: np.ndarray, qpos_adr: np.ndarray,
+) -> int:
+    """:func:`bounded_qp` and, if solved, the IK's step from it in the same call: ``x`` clipped
+    into ``lower, upper`` and, if finite, ``q_next = clip(q + x[dof_adr], joint_lower,
+    joint_upper)`` (n_arms, n_joints) [rad], also written to ``qpos[qpos_adr]``, and ``qd =
+    (q_next - q) / dt`` [rad/s] (:func:`coreach.kernels.clipped_joint_step`'s numbers; nothing
+    of them written if not). Returns the exit flag, :data:`NOT_FINITE` for a solution that is
+    not finite."""
+    flag = bounded_qp(
+        H, c, A, b, box_lower, box_upper, qpos, qpos_index, dof_index, q_lower, q_upper, gain,
+        qd_ref, reach, dt, lower, upper, x,
+    )
+    if flag != SOLVED:
+        return flag
+    for i in range(x.shape[0]):
+        v = x[i]
+        if v < lower[i]:
+            v = lower[i]
+        if v > upper[i]:
+            v = upper[i]
+        x[i] = v
+        if not math.isfinite(v):
+            return NOT_FINITE
+    for i in range(q.shape[0]):
+        for j in range(q.shape[1]):
+            v = q[i, j] + x[dof_adr[i, j]]
+            if v < joint_lower[i, j]:
+                v = joint_lower[i, j]
+            if v > joint_upper[i, j]:
+                v = joint_upper[i, j]
+            q_next[i, j] = v
+            qpos[qpos_adr[i, j]] = v
+            qd[i, j] = (v - q[i, j]) / dt
+    return SOLVED
+
+
 def warm_up() -> None:
     """Compile this module's kernel for the argument types the package passes (written to the
     cache)."""
     n = 4
+    box = np.ones(n)
+    index, none = np.arange(3, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    adr = np.arange(n, dtype=np.int64).reshape(2, 2)
+    joints = np.ones((2, 2))
     for m in (0, 2):
-        solve_qp(
-            np.eye(n), np.ones(n), np.ones((m, n)), np.zeros(m), -np.ones(n), np.ones(n),
-            np.empty(n),
-        )
+        problem = (np.eye(n), box, np.ones((m, n)), np.zeros(m))
+        solve_qp(*problem, -box, box, np.empty(n))
+        # With and without the range and acceleration boxes.
+        with_boxes = ((index, index, -box, box, 0.95), (box, box))
+        without = ((none, none, box[:0], box[:0], 0.0), (box[:0], box[:0]))
+        for ranges, speeds in (with_boxes, without):
+            bounds = (-box, box, np.zeros(n), *ranges, *speeds, 0.002, np.empty(n), np.empty(n))
+            bounded_qp(*problem, *bounds, np.empty(n))
+            bounded_qp_step(
+                *problem, *bounds, np.empty(n), joints, adr, -joints, joints, np.empty((2, 2)),
+                np.empty((2, 2)), adr,
+            )

@@ -27,14 +27,16 @@ a 500 Hz loop the handling costs more than the solve (a few microseconds):
   collision rows, declared general, are passed without looking for bounds among them;
 * the joint bounds of a problem, its constant limits' box (kept per ``dt``) intersected with
   the box of its :class:`~coreach.robots.ik.limits.RangeLimit` and of its
-  :class:`~coreach.robots.ik.limits.AccelerationLimit` (from their public attributes), are one
-  compiled call (:func:`coreach.kernels.joint_bounds`); a general limit with a
-  ``write_qp_inequalities`` method (:class:`~coreach.robots.ik.limits.ClearanceLimit`) writes
-  its rows straight into the QP's kept buffers;
+  :class:`~coreach.robots.ik.limits.AccelerationLimit` (from their public attributes), are
+  computed in the QP's compiled call; a general limit with a ``write_qp_inequalities`` method
+  (:class:`~coreach.robots.ik.limits.ClearanceLimit`) writes its rows straight into the QP's
+  kept buffers;
 * the QP is solved by a compiled dual active-set method (Goldfarb-Idnani,
   :func:`coreach.kernels.solve_qp`: exact once its active set is found, infeasibility proven)
-  on buffers kept from tick to tick (the joint bounds are written in place, the general rows
-  after each other), and the step is clipped into the bounds and checked in one compiled call.
+  on buffers kept from tick to tick, in the call that computes the joint bounds
+  (:func:`coreach.kernels.bounded_qp`) and, for the IK's step, in the call that also clips the
+  solution into the bounds and takes the step (:func:`coreach.kernels.bounded_qp_step`,
+  :meth:`TickQP.solve_step`).
 
 :class:`~coreach.robots.ik.tasks.ArmTasks` builds the same objective as :meth:`TickQP.set_objective`
 in one compiled call (:meth:`~coreach.robots.ik.tasks.ArmTasks.write_objective`), which
@@ -88,8 +90,8 @@ class _Plan(NamedTuple):
     recognise it), its constant limits, whose box and rows are kept per ``dt`` in ``boxes`` (with
     the acceleration limit's reach ``a_max dt^2`` at that ``dt``); the first RangeLimit's and
     AccelerationLimit's boxes, intersected with the constant box in one compiled call
-    (``range_args``: its qpos and dof indices, ranges and gain, or empty ones); and every other
-    limit with its kind, in order."""
+    (``range_args``: its qpos and dof indices, ranges and gain, or empty ones); every other
+    limit with its kind, in order, and whether one of them has bounds (``bounded``)."""
 
     limits: list[mink.Limit]
     constant: list[mink.Limit]
@@ -97,6 +99,7 @@ class _Plan(NamedTuple):
     range_args: tuple
     acceleration_limit: AccelerationLimit | None
     others: list[tuple[str, mink.Limit]]
+    bounded: bool
 
 
 class TickQP(TickObjective):
@@ -242,7 +245,8 @@ class TickQP(TickObjective):
                 np.asarray(range_limit.lower, dtype=np.float64),
                 np.asarray(range_limit.upper, dtype=np.float64), float(range_limit.gain),
             )
-        plan = _Plan(list(limits), constant, {}, range_args, acceleration_limit, others)
+        bounded = any(kind is _BOX or kind is _ROWS for kind, _ in others)
+        plan = _Plan(list(limits), constant, {}, range_args, acceleration_limit, others, bounded)
         plans[id(limits)] = plan
         return plan
 
@@ -324,9 +328,36 @@ class TickQP(TickObjective):
         self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float
     ) -> Array | None:
         """:meth:`solve` before the clip: the solver's solution (nv,) [rad] as it returns it,
-        within :attr:`lower` and :attr:`upper` to its tolerance (clipped by the caller, e.g. in
-        the IK's step kernel, :func:`coreach.kernels.clipped_joint_step`), or None if the QP has
-        no solution."""
+        within :attr:`lower` and :attr:`upper` to its tolerance (clipped by the caller), or None
+        if the QP has no solution."""
+        x = np.empty(self.nv)
+        self.exitflag = flag = kernels.bounded_qp(*self._problem(configuration, limits, dt), x)
+        return x if flag > 0 else None
+
+    def solve_step(
+        self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float,
+        q: Array, dof_adr: NDArray[np.int64], joint_lower: Array, joint_upper: Array,
+        q_next: Array, qd: Array, qpos_adr: NDArray[np.int64],
+    ) -> Array | None:
+        """:meth:`solve` and the IK's step from it in one compiled call
+        (:func:`coreach.kernels.bounded_qp_step`): the solution clipped into the bounds, or None
+        (no solution, or a non-finite one); with one, ``q_next = clip(q + dq[dof_adr],
+        joint_lower, joint_upper)`` (n_arms, n_joints) [rad], also written to the configuration's
+        ``qpos[qpos_adr]`` (its kinematics not updated), and ``qd = (q_next - q) / dt``."""
+        x = np.empty(self.nv)
+        self.exitflag = flag = kernels.bounded_qp_step(
+            *self._problem(configuration, limits, dt), x, q, dof_adr, joint_lower, joint_upper,
+            q_next, qd, qpos_adr,
+        )
+        return x if flag > 0 else None
+
+    def _problem(
+        self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float
+    ) -> tuple:
+        """The arguments of :func:`coreach.kernels.bounded_qp` for ``limits``: the objective,
+        the general rows (written into the kept buffers), the constant box (with the other
+        limits' bounds, if the list has any), the range and acceleration boxes' numbers, and
+        :attr:`lower` and :attr:`upper` for the joint bounds."""
         # The last call's plan if it is of the same limits (the IK's first rung, most ticks),
         # else the one kept per list (a list's id may be reused by another list once it is gone,
         # and a list may be changed in place: a plan is checked against its copy of the list).
@@ -342,15 +373,12 @@ class TickQP(TickObjective):
         box_lower, box_upper, G, h, reach = box
         accel = plan.acceleration_limit
         qd = accel.reference if accel is not None else None
-        # The joint bounds: the constant box, the joint range and acceleration boxes.
-        kernels.joint_bounds(
-            box_lower, box_upper, configuration.data.qpos, *plan.range_args,
-            _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else reach, dt,
-            self.lower, self.upper,
-        )
         # The general rows go to the rows of _A and their bounds to _row_upper (which may grow:
-        # they are looked up anew).
+        # they are looked up anew); the other limits' bounds into a copy of the constant box
+        # (min and max commute: the bounds of joint_bounds followed by them).
         m = self._add_rows(G, h, 0) if h.shape[0] else 0
+        if plan.bounded:
+            box_lower, box_upper = box_lower.copy(), box_upper.copy()
         for kind, limit in plan.others:
             if kind is _WRITER:
                 if m:
@@ -363,7 +391,8 @@ class TickQP(TickObjective):
                         configuration, dt, self._A, self._row_upper
                     )
             elif kind is _BOX:
-                limit.intersect_qp_bounds(configuration, dt, self.lower, self.upper)  # type: ignore[attr-defined]
+                intersect = limit.intersect_qp_bounds  # type: ignore[attr-defined]
+                intersect(configuration, dt, box_lower, box_upper)
             else:
                 constraint = limit.compute_qp_inequalities(configuration, dt)
                 if constraint.inactive:
@@ -372,12 +401,13 @@ class TickQP(TickObjective):
                 if kind is _GENERAL:
                     m = self._add_rows(constraint.G, constraint.h, m)
                 else:
-                    m = self._add_bounds(limit, constraint.G, constraint.h, m)
-        # The objective, the joint bounds and the first m general rows.
+                    m = self._add_bounds(limit, constraint.G, constraint.h, m, box_lower, box_upper)
         A, b = self._views[m]
-        x = np.empty(self.nv)
-        self.exitflag = exitflag = kernels.solve_qp(self.H, self.c, A, b, self.lower, self.upper, x)
-        return x if exitflag > 0 else None
+        return (
+            self.H, self.c, A, b, box_lower, box_upper, configuration.data.qpos, *plan.range_args,
+            _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else reach, dt,
+            self.lower, self.upper,
+        )
 
     def _add_rows(self, G: Array, h: Array, m: int) -> int:
         """General rows ``G dq <= h`` after the ``m`` written so far; returns the new count."""
@@ -396,11 +426,13 @@ class TickQP(TickObjective):
             self._reserve(2 * (m + k))
             self._A[:m], self._row_upper[:m] = A, b
 
-    def _add_bounds(self, limit: mink.Limit, G: Array, h: Array, m: int) -> int:
-        """Intersect the bounds among the rows ``G dq <= h`` of ``limit`` into the joint bounds;
+    def _add_bounds(
+        self, limit: mink.Limit, G: Array, h: Array, m: int, lower: Array, upper: Array
+    ) -> int:
+        """Intersect the bounds among the rows ``G dq <= h`` of ``limit`` into ``lower, upper``;
         the other rows are general rows after the ``m`` written so far (see :meth:`_add`)."""
         rows: list[tuple[Array, Array]] = []
-        self._add(limit, G, h, self.lower, self.upper, rows)
+        self._add(limit, G, h, lower, upper, rows)
         for G_rows, h_rows in rows:
             m = self._add_rows(G_rows, h_rows, m)
         return m

@@ -1,4 +1,4 @@
-"""One IK problem for all arms of the cell per control tick: mink's, solved by a compiled QP (:mod:`.qp`).
+"""One IK problem for all arms of the cell per control tick: mink's, in a compiled QP (:mod:`.qp`).
 
 Each tick the planner gives, per arm, the end-effector pose wanted at the next tick.
 :class:`MultiArmIK` turns them into the next joint configuration of all arms at once, on a
@@ -15,8 +15,8 @@ objects), so the problem size is the number of arm joints whatever the simulatio
 The QP is the one ``mink.solve_ik`` would solve with these tasks and limits, assembled by
 :class:`.TickQP` (objective once per tick in one compiled call, with the targets' check in TRACK
 mode, :meth:`.ArmTasks.set_targets_and_objective`; single-joint rows as the QP's bounds,
-intersected in one compiled call; the QP by a dual active-set method in one more,
-:func:`coreach.kernels.solve_qp`; the solution's clip into the bounds and the step one more). When it
+intersected, the QP solved by a dual active-set method, the solution clipped into the bounds
+and taken as the step, in one more, :meth:`.TickQP.solve_step`). When it
 is infeasible the limits are relaxed step by step (:func:`.relaxation_ladder`); the arms are held
 only if none of the relaxed problems can be solved.
 """
@@ -387,11 +387,8 @@ class MultiArmIK:
             if self.collision_limit is not None:
                 self.collision_limit.push = push
             iterations += 1
-            x = self._qp.solve_unclipped(self.configuration, limits, dt)
-            if x is None:
-                continue
             checked = self.collision_limit is not None and self.collision_limit in limits
-            step = self._apply_step(q, x, dt, checked)
+            step = self._step(q, limits, dt, checked)
             if step is None:
                 continue
             if status is IKStatus.COLLISION_LIMIT_DROPPED:
@@ -426,13 +423,14 @@ class MultiArmIK:
         full[self._qvel] = qd.reshape(-1)
         return full
 
-    def _apply_step(
-        self, q: Array, x: Array, dt: float, checked: bool
+    def _step(
+        self, q: Array, limits: list[mink.Limit], dt: float, checked: bool
     ) -> tuple[Array, Array] | None:
-        """Take the QP's solution ``x`` (nv,) clipped into its bounds (the speed and acceleration
-        boxes kept exactly) as the step from ``q``, in one compiled call (its arm joints' part,
-        within the joint ranges; the IK model's forward kinematics there): ``(q_next, (q_next -
-        q) / dt)``, or None if not finite; halved while a geom pair that had a collision row ends
+        """The QP of ``limits`` solved and its solution taken as the step from ``q``, clipped
+        into its bounds (the speed and acceleration boxes kept exactly), in one compiled call
+        (:meth:`.TickQP.solve_step`: its arm joints' part, within the joint ranges), then the IK
+        model's forward kinematics there: ``(q_next, (q_next - q) / dt)``, or None if the QP has
+        no solution or a non-finite one; halved while a geom pair that had a collision row ends
         up closer than both the clearance and its distance before the step.
 
         The rows are linearised at one witness point per pair; with nearly parallel capsules a
@@ -443,10 +441,11 @@ class MultiArmIK:
         floor = None
         scale = 1.0
         q_next, qd = np.empty(self._shape), np.empty(self._shape)
-        if not kernels.clipped_joint_step(
-            x, self._qp.lower, self._qp.upper, q, self._dadr, self._lower, self._upper, dt,
-            q_next, qd, data.qpos, self._qadr,
-        ):
+        x = self._qp.solve_step(
+            self.configuration, limits, dt, q, self._dadr, self._lower, self._upper, q_next, qd,
+            self._qadr,
+        )
+        if x is None:
             return None
         for attempt in range(4):
             if attempt:
