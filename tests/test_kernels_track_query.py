@@ -301,3 +301,100 @@ def test_the_state_and_path_kernel_equals_the_state_then_the_path(refit: bool, h
     assert (flags, path_flags) == (ref_flags, ref_path_flags)
     for got, ref in zip((got_fit, got_spin, got_out, *got_path), (ref_fit, ref_spin, ref_out, *ref_path)):
         np.testing.assert_array_equal(got, ref)
+
+
+def query_twin(fields, t, n, use_fit, ballistic, roll, flight_start, times, quats, rv, prefix, cfg, q_held, path):  # type: ignore[no-untyped-def]
+    """TrackFits' state query as it was before query_track (its _stale_windows, the fused
+    track_state or track_state_and_path, _refitted) on a dict of the state's fields; returns
+    the kernels' flags, the new-fit and new-spin events and the state."""
+    end = int(fields["end"])
+    t_last = float(times[end - 1])
+    fit_from = spin_from = math.nan
+    fit_new = spin_new = False
+    if use_fit and (not fields["fit_has"] or fields["fit_at"] != n):
+        fit_new = True
+        if fields["gate_has"] and fields["gate_at"] == n:
+            fields["fit"][:] = fields["gate_fit"]
+            fields["fit_t_ref"], fields["fit_has"], fields["fit_at"] = fields["gate_t_ref"], True, n
+        else:
+            start = t_last - cfg.window_s
+            fit_from = start if flight_start is None else max(start, flight_start)
+    if roll and fields["spin_at"] != n:
+        spin_new = True
+        start = t_last - 0.25
+        spin_from = max(start, flight_start) if ballistic and flight_start is not None else start
+    out = np.empty(tq.STATE_SIZE)
+    args = (t, prefix, times, quats, rv, int(fields["start"]), end, float(fields["origin"]), G, cfg.noise_prior_dof,
+            cfg.noise_std, fit_from, use_fit and bool(fields["fit_has"]), fields["fit"], float(fields["fit_t_ref"]),
+            spin_from, fields["spin"])
+    if path is not None:
+        flags, path_flags = tq.track_state_and_path(*args, float(fields["spin_t_ref"]), fields["x"], fields["P"],
+                                                    float(fields["t_carried"]), 0.2, roll, q_held, np.empty(10), out, *path)
+    else:
+        flags = tq.track_state(*args, fields["x"], fields["P"], float(fields["t_carried"]), roll, np.empty(10), out)
+        path_flags = 0
+    if fit_from == fit_from:
+        if flags & tq.FIT_COMPUTED:
+            fields["fit_t_ref"], fields["fit_has"] = t_last, True
+        fields["fit_at"] = n
+    if spin_from == spin_from:
+        fields["spin_t_ref"], fields["spin_at"] = t_last, n
+    return flags, path_flags, fit_new, spin_new, out
+
+
+@pytest.mark.parametrize("ballistic", [True, False])
+@pytest.mark.parametrize("flight_start", [None, 3.1])
+@pytest.mark.parametrize("with_path", [True, False])
+def test_the_state_query_on_the_shared_state_equals_the_fits_it_replaced(
+    ballistic: bool, flight_start: float | None, with_path: bool,
+) -> None:
+    """query_track: which fits are stale (the query fit taken over from the gate's of this very
+    sample, else refitted from the flight's start; the spin refitted at a new sample), the
+    state (and the path) and what is recorded, bit for bit TrackFits' steps before it, over a
+    sequence of queries at new and repeated sample counts."""
+    from coreach.kernels.track import TRACK_SETTINGS, TRACK_STATE
+
+    t, p, q = _stream(4, 60)
+    origin = float(t[0])
+    times, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)
+    cfg = BallisticConfig()
+    state, settings_ = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state["start"], state["end"], state["origin"] = 0, 40, origin
+    state["x"][0], state["P"][0], state["t_carried"] = [p[39], [0.5, 0.0, 0.1]], [[1e-6, 1e-6], [1e-6, 0.3]], t[39]
+    state["gate_fit"][0] = np.linspace(0.1, 1.2, tq.FIT_SIZE)
+    state["gate_has"], state["gate_t_ref"], state["gate_at"] = True, t[39], 7
+    state["fit_at"] = state["spin_at"] = -1
+    settings_["gravity"][0], settings_["acceleration_psd"] = G, 0.2
+    settings_["fit_window_s"], settings_["noise_prior_dof"], settings_["fit_noise_std"] = cfg.window_s, cfg.noise_prior_dof, cfg.noise_std
+    settings_["spin_window_s"] = 0.25
+    twin = {name: (state[name][0].copy() if state[name][0].shape else state[name][0].item()) for name in state.dtype.names}
+    held = q[39] / np.linalg.norm(q[39])
+    seen: set[tuple[bool, bool]] = set()
+    for n, end, use_fit, roll in ((7, 40, True, True), (7, 40, True, True), (8, 41, True, False), (9, 42, False, True),
+                                  (10, 43, True, True), (10, 43, True, True), (11, 44, True, True)):
+        state["end"] = twin["end"] = end
+        tq_t = float(t[end - 1]) + 0.01
+        path = None
+        if with_path:
+            m = 5
+            pt = tq_t + np.arange(m) * 0.02
+            got_path = (pt, np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
+            path = (pt.copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
+        ref = query_twin(twin, tq_t, n, use_fit, ballistic, roll, flight_start, times, quats, rv, prefix, cfg,
+                         held, path)
+        out = np.empty(tq.STATE_SIZE)
+        flags, path_flags = tq.query_track(
+            tq_t, n, use_fit, ballistic, roll, math.nan if flight_start is None else flight_start, held, state, times,
+            quats, rv, prefix, settings_, out, with_path, *(got_path if with_path else (np.empty(0), np.empty((0, 3)),
+                                                                                          np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 4)))),
+        )
+        assert flags & ~(tq.QUERY_FIT_NEW | tq.QUERY_SPIN_NEW) == ref[0] and path_flags == ref[1]
+        assert (bool(flags & tq.QUERY_FIT_NEW), bool(flags & tq.QUERY_SPIN_NEW)) == (ref[2], ref[3])
+        seen.add((ref[2], ref[3]))
+        np.testing.assert_array_equal(out, ref[4])
+        if with_path:
+            for a, b in zip(got_path[1:], path[1:]):
+                np.testing.assert_array_equal(a, b)
+        for name, value in twin.items():
+            np.testing.assert_array_equal(state[name][0], value, err_msg=name)
+    assert {(True, True), (False, False)} <= seen

@@ -120,13 +120,28 @@ def test_a_throwing_hand_is_expected_from_its_last_two_samples() -> None:
 
 
 def test_a_sample_off_the_time_line_takes_the_steps() -> None:
+    from coreach.kernels import track as kt
+
     tracker, t, p, q = _tracker("ballistic")
-    before = tracker.counters.received
-    assert not tracker._gate.step_on_track(float(t[39]), p[39], q[39], tracker.model, tracker._carried, tracker._filter)
-    assert not tracker._gate.step_on_track(float(t[39]) + 5.0, p[39], q[39], tracker.model, tracker._carried, tracker._filter)
-    assert tracker.counters.received == before
-    assert tracker._gate.step_on_track(float(t[40]), p[40], q[40], tracker.model, tracker._carried, tracker._filter)
-    assert tracker.counters.received == before + 1
+    state = tracker._gate._state
+    before = state.copy()
+    assert tracker._gate.step(float(t[39]), p[39], q[39], tracker.model, 41, True, None) == kt.NOT_ON_TRACK
+    assert tracker._gate.step(float(t[39]) + 5.0, p[39], q[39], tracker.model, 41, True, None) == kt.NOT_ON_TRACK
+    # Nothing changed (the expectation is not computed off the time line).
+    for name in state.dtype.names:
+        np.testing.assert_array_equal(state[name], before[name], err_msg=name)
+    n = len(tracker._buffer)
+    verdict = tracker._gate.step(float(t[40]), p[40], q[40], tracker.model, 41, True, None)
+    assert verdict > 0 and verdict & kt.COMMITTED
+    assert len(tracker._buffer) == n + 1 and tracker._buffer.last_time() == float(t[40])
+
+
+def test_the_tracker_names_the_kernels_committed_flag() -> None:
+    from coreach.kernels import track as kt
+    from coreach.predict import tracker as tracker_module
+
+    assert tracker_module._COMMITTED == kt.COMMITTED and tracker_module._SETTLED == kt.SETTLED
+    assert tracker_module._BALLISTIC_NOW == kt.BALLISTIC_NOW and tracker_module._GATE_REFIT_DUE == kt.GATE_REFIT_DUE
 
 
 def test_a_drag_fit_gates_the_stream() -> None:

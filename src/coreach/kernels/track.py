@@ -16,7 +16,10 @@ are :mod:`coreach.kernels.track_query`):
 - :func:`screen_sample`: the numeric tests of the measurement gate
   (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
   sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python;
-- :func:`track_sample`: one sample on a running track in one call (the above, fused).
+- :func:`track_sample`: one sample on a running track in one call (the above, fused);
+- :func:`track_frame`: :func:`track_sample` on the track's own state (:data:`TRACK_STATE`, a
+  record the tracker's parts share), with the store's window, the filter's time line, the
+  carried filter's time and the flight test's window updated in the same call.
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place,
 inputs trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as
@@ -36,7 +39,8 @@ __all__ = [
     "append_sample", "gate_prediction", "carried_update", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
     "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE", "quadratic_from_sums",
-    "flight_test_window",
+    "flight_test_window", "TRACK_STATE", "TRACK_SETTINGS", "track_frame", "NOT_ON_TRACK", "SETTLED",
+    "BALLISTIC_NOW", "GATE_REFIT_DUE",
 ]
 
 N_FEATURES = 22
@@ -443,6 +447,185 @@ def track_sample(
     return verdict | COMMITTED
 
 
+TRACK_STATE = np.dtype(
+    [
+        # The sample store (coreach.predict.pose_buffer): the window [start, end) of its
+        # storage, the running sums' time origin [s], the newest stored time [s] (NaN: empty),
+        # the newest unit quaternion and rotation-track value (S1).
+        ("start", np.int64), ("end", np.int64), ("origin", np.float64), ("newest", np.float64),
+        ("last_q", np.float64, (4,)), ("last_r", np.float64, (3,)),
+        # The measurement filter (coreach.predict.hygiene): the last accepted sample, a gate
+        # failure since (its time), the screen's output (max |p| or the norm, dt).
+        ("has_last", np.bool_), ("t_last", np.float64), ("p_last", np.float64, (3,)), ("q_last", np.float64, (4,)),
+        ("jump_pending", np.bool_), ("t_jump", np.float64), ("screen_out", np.float64, (2,)),
+        # The carried filter (C1)-(C2) (coreach.predict.carried): [p; v], the shared
+        # covariance, its time [s], whether it has a sample.
+        ("x", np.float64, (2, 3)), ("P", np.float64, (2, 2)), ("t_carried", np.float64), ("carried_ready", np.bool_),
+        # The fits (coreach.predict.track_fits): the gate's drag-free fit (FIT_SIZE), whether it
+        # exists, its reference [s] and the accepted-sample count it was made at; the same of
+        # the query's drag-free fit; the spin fit (SPIN_SIZE), its reference and count.
+        ("gate_has", np.bool_), ("gate_t_ref", np.float64), ("gate_at", np.int64), ("gate_fit", np.float64, (12,)),
+        ("fit_has", np.bool_), ("fit_t_ref", np.float64), ("fit_at", np.int64), ("fit", np.float64, (12,)),
+        ("spin_t_ref", np.float64), ("spin_at", np.int64), ("spin", np.float64, (9,)),
+        # The gate's expected position and its one-sigma [m] of the latest sample.
+        ("expected", np.float64, (6,)),
+        # The flight test's window of the newest sample (flight_test_window): its first storage
+        # index, time [s], whether its quadratic was fitted, the quadratic (4).
+        ("window_first", np.int64), ("window_t_first", np.float64), ("window_fitted", np.bool_),
+        ("window_fit", np.float64, (4,)),
+        # The flight detector (coreach.predict.model_choice): samples counted, decisive passes in
+        # a row and the first one's window start [s] (if any).
+        ("calls", np.int64), ("streak", np.int64), ("has_first_pass", np.bool_), ("first_pass", np.float64),
+    ],
+    align=True,
+)
+"""One track's state as the tracker's parts share it (a record: one array of one element);
+the pose buffer, the measurement filter, the carried filter and the fits keep their fields in
+it (their arrays are views of it), so that :func:`track_frame` reads and writes them all."""
+
+TRACK_SETTINGS = np.dtype(
+    [
+        ("clock_step_s", np.float64), ("raw_gate_gap_s", np.float64), ("acceleration_psd", np.float64),
+        ("noise_std", np.float64), ("velocity_variance_cap", np.float64), ("capacity", np.int64),
+        ("screen", np.float64, (len(SCREEN_CONFIG),)), ("flight_test", np.bool_), ("flight_window_s", np.float64),
+        ("gravity", np.float64, (3,)),
+        ("fit_window_s", np.float64), ("noise_prior_dof", np.float64), ("fit_noise_std", np.float64),
+        ("spin_window_s", np.float64),
+        ("test_every", np.int64), ("test_min_samples", np.int64), ("decisive_sigma", np.float64),
+        ("exit_tolerance", np.float64), ("release_window_s", np.float64), ("flight_min_samples", np.int64),
+        ("gate_refit_samples", np.int64), ("closed_form", np.bool_),
+    ],
+    align=True,
+)
+"""The settings of :func:`track_frame`: :data:`TRACK_CONFIG_SIZE`'s (clock step [s], raw gate
+gap [s], the carried filter's PSD, noise std [m] and velocity-variance cap, the store's capacity),
+the screen's (``SCREEN_CONFIG``), whether the flight test's window is computed (not for a
+track that is always carried) with its length [s], gravity [m/s^2] (3,); and the state query's
+(:func:`coreach.kernels.track_query.query_track`): the flight fit's window [s], prior noise
+degrees of freedom and noise std [m] (``BallisticConfig``), the spin fit's window [s]; and the
+flight test's after a stored sample (``ModelChoiceConfig``'s ``test_every``, ``min_samples``,
+``decisive_sigma``, ``exit_tolerance``, ``release_window_s``; ``BallisticConfig.min_samples``;
+``TrackerConfig.gate_refit_samples``; whether the flight fit is the drag-free closed form)."""
+
+NOT_ON_TRACK = -1
+"""Verdict of :func:`track_frame`: the sample must take the step-by-step path (nothing changed)."""
+
+SETTLED, BALLISTIC_NOW, GATE_REFIT_DUE = 128, 256, 512
+"""Flags of a stored sample's :func:`track_frame` verdict: the flight test after it is done (no
+test due, or a quiet one: nothing for the detector to change) and the model known; the model is
+then ballistic; the gate's drag-free fit is due for a refit."""
+
+
+@numba.njit(cache=True)
+def _quiet_flight_test(s, cfg, t: float, det_ballistic: bool, flight_start: float) -> bool:  # type: ignore[no-untyped-def]
+    """Whether the flight detector's test of the window in ``s`` at the sample ``t`` [s] leaves
+    it as it is (``FlightDetector.test_window`` of a ballistic track past its young flight, the
+    release tests not due): too few samples or too short a span, an indecisive fit, or no wish
+    to leave the flight with no streak running. False: the detector must run the test."""
+    if not det_ballistic:
+        return False  # carried: the release test
+    if flight_start == flight_start and t - flight_start < cfg.release_window_s:
+        return False  # a young flight: the release is refined
+    n_samples = s.end - s.window_first
+    if n_samples < cfg.test_min_samples or t - s.window_t_first < 0.5 * cfg.flight_window_s:
+        return True
+    if not s.window_fitted:
+        return True
+    g = cfg.gravity
+    ax, ay, az = s.window_fit[0] + g[0], s.window_fit[1] + g[1], s.window_fit[2] + g[2]
+    if not (math.isfinite(ax + ay + az) and s.window_fit[3] < cfg.decisive_sigma):
+        return True
+    deviation = math.sqrt((ax - g[0]) ** 2 + (ay - g[1]) ** 2 + (az - g[2]) ** 2)
+    return not deviation > cfg.exit_tolerance and s.streak == 0 and not s.has_first_pass
+
+
+@numba.njit(cache=True)
+def track_frame(
+    t: float, p_in: np.ndarray, q_in: np.ndarray, ballistic: bool, given: bool, n_accepted: int,
+    det_ballistic: bool, flight_start: float, state: np.ndarray, times: np.ndarray, positions: np.ndarray,
+    quats: np.ndarray, rvecs: np.ndarray, prefix: np.ndarray, settings: np.ndarray,
+) -> int:
+    """One motion-capture sample of a running track in one call, on the track's own state
+    ``state`` (:data:`TRACK_STATE`, one element) and store.
+
+    :data:`NOT_ON_TRACK` (nothing changed) unless the sample can take the fused path: a sample
+    accepted before and no gate failure since, a store with room (not to be compacted) and a
+    started carried filter. Then :func:`track_sample` with the gate's drag-free fit when
+    ``ballistic`` and the state holds one (``given``: ``state.expected`` already holds a drag
+    fit's expectation), and on a pass: the store's window moved on (the oldest sample dropped
+    at ``settings.capacity``), the newest time, the filter's last sample and the carried
+    filter's time recorded, and, with ``settings.flight_test``, :func:`flight_test_window` of
+    the ``flight_window_s`` before the sample into the state.
+
+    After a stored sample (``n_accepted`` counting it), what ``ObjectTracker`` does next when it
+    needs no decision of the flight detector (whose model is ballistic if ``det_ballistic``, its
+    flight from ``flight_start`` [s], NaN if unknown): always carried (no ``flight_test``), the
+    gate's fit dropped; with a drag-free flight fit (``closed_form``), the detector's sample
+    counted (``state.calls``), its test where one is due if quiet (:func:`_quiet_flight_test`),
+    the model (ballistic once ``flight_min_samples`` samples lie in the flight's window, the later
+    of ``flight_start`` and ``fit_window_s`` before the sample), and the gate's fit dropped
+    (carried) or its refit flagged (every ``gate_refit_samples``): :data:`SETTLED`,
+    :data:`BALLISTIC_NOW`, :data:`GATE_REFIT_DUE`. Without :data:`SETTLED` the caller runs the
+    test (the sample counted already).
+
+    Returns:
+        :data:`NOT_ON_TRACK`, or :func:`track_sample`'s verdict (``COMMITTED`` when stored)
+        with the flags above.
+    """
+    s = state[0]
+    cfg = settings[0]
+    start, end = s.start, s.end
+    if not s.has_last or s.jump_pending or not s.carried_ready or not start < end < times.shape[0]:
+        return NOT_ON_TRACK
+    gate_fit = 2 if given else (1 if ballistic and s.gate_has else 0)
+    par = np.empty(TRACK_CONFIG_SIZE)
+    par[0], par[1], par[2] = cfg.clock_step_s, cfg.raw_gate_gap_s, cfg.acceleration_psd
+    par[3], par[4], par[5] = cfg.noise_std, cfg.velocity_variance_cap, cfg.capacity
+    t_carried = s.t_carried
+    verdict = track_sample(
+        t, p_in, q_in, gate_fit, s.gate_fit, s.gate_t_ref, cfg.gravity, s.x, s.P, t_carried, par, cfg.screen,
+        s.t_last, s.p_last, s.q_last, s.origin, start, end, times, positions, quats, rvecs, prefix, s.last_q,
+        s.last_r, s.expected, s.screen_out,
+    )
+    if verdict < 0 or not verdict & COMMITTED:
+        return verdict
+    # The bookkeeping of PoseBuffer.append_screened, MeasurementFilter.accepted_by_kernel (its
+    # time line) and ConstantVelocityFilter.stepped_to.
+    if end - start >= cfg.capacity:
+        start += 1
+    end += 1
+    s.start, s.end, s.newest = start, end, t
+    s.t_last = t
+    if t > t_carried:
+        s.t_carried = t
+    if not cfg.flight_test:
+        # Always carried: no flight test, no gate fit.
+        s.gate_has = False
+        return verdict | SETTLED
+    first, t_first, fitted = flight_test_window(prefix, times, start, end, s.origin, t - cfg.flight_window_s, s.window_fit)
+    s.window_first, s.window_t_first, s.window_fitted = first, t_first, fitted
+    # FlightDetector.count_sample, and its test where one is due and quiet.
+    s.calls += 1
+    if not cfg.closed_form or (s.calls % cfg.test_every == 0 and not _quiet_flight_test(s, cfg, t, det_ballistic, flight_start)):
+        return verdict
+    # The model now (TrackModel.model): ballistic once the flight has its least samples.
+    ballistic_now = False
+    if det_ballistic:
+        t_from = t - cfg.fit_window_s
+        if flight_start > t_from:
+            t_from = flight_start
+        i = end - cfg.flight_min_samples
+        ballistic_now = i >= start and not times[i] < t_from
+    verdict |= SETTLED
+    if not ballistic_now:
+        s.gate_has = False  # TrackFits.refresh_gate of a carried track
+        return verdict
+    verdict |= BALLISTIC_NOW
+    if not s.gate_has or n_accepted - s.gate_at >= cfg.gate_refit_samples:
+        verdict |= GATE_REFIT_DUE
+    return verdict
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
@@ -471,3 +654,8 @@ def warm_up() -> None:
                      np.zeros(6), np.empty(2))
     quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))
     flight_test_window(prefix, times, 0, 4, 0.0, 0.015, np.empty(4))
+    state, settings = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state[0]["start"], state[0]["end"] = 0, 4
+    for given in (False, True):
+        track_frame(0.05, pos[3].copy(), quats[3].copy(), True, given, 5, True, math.nan, state, times, pos, quats, rv,
+                    prefix, settings)

@@ -11,7 +11,9 @@ window's samples):
 - :func:`predicted_path`: the predicted path at many times in one call (motion from the
   drag-free fit or the carried filter, orientation from the spin fit or held);
 - :func:`track_state_and_path`: a state query and the predicted path of the same fits in one
-  call (the control loop asks for both at a frame it re-plans).
+  call (the control loop asks for both at a frame it re-plans);
+- :func:`query_track`: either of the two on the track's shared state
+  (:data:`coreach.kernels.track.TRACK_STATE`), which fits are stale decided and recorded there.
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as the
@@ -39,7 +41,7 @@ __all__ = [
     "state_at", "index_since", "ballistic_since", "track_state", "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
     "predicted_path", "track_state_and_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "PATH_FINITE_TIMES",
     "MOTION_CARRIED",
-    "MOTION_FIT", "MOTION_GIVEN",
+    "MOTION_FIT", "MOTION_GIVEN", "query_track", "QUERY_FIT_NEW", "QUERY_SPIN_NEW",
 ]
 
 FIT_SIZE = 12
@@ -440,6 +442,80 @@ def track_state_and_path(
     return flags, path_flags
 
 
+QUERY_FIT_NEW, QUERY_SPIN_NEW = 8, 16
+"""Flags of :func:`query_track` past :func:`track_state`'s: the query's drag-free fit was taken
+over from the gate or refitted (or its refit attempted), the spin fit was refitted."""
+
+
+@numba.njit(cache=True)
+def query_track(
+    t: float, n_accepted: int, use_fit: bool, ballistic: bool, roll_spin: bool, flight_start: float,
+    q_held: np.ndarray, state: np.ndarray, times: np.ndarray, quats: np.ndarray, rvecs: np.ndarray,
+    prefix: np.ndarray, settings: np.ndarray, out: np.ndarray, want_path: bool, path_times: np.ndarray,
+    pos: np.ndarray, vel: np.ndarray, std: np.ndarray, ori: np.ndarray,
+) -> tuple[int, int]:
+    """A state query (and with ``want_path`` the predicted path at ``path_times``) of a drag-free
+    or carried track on its shared state ``state`` (``TRACK_STATE``, one element) in one call:
+    the refits :class:`coreach.predict.track_fits.TrackFits` asks for at ``n_accepted``
+    accepted samples, then :func:`track_state` (or :func:`track_state_and_path`).
+
+    The query's drag-free fit (when ``use_fit``) is stale unless made at ``n_accepted``: the
+    gate's fit of this very sample is taken over, else the fit is refitted from the flight's
+    start (the later of ``flight_start`` [s], NaN if none, and ``settings.fit_window_s`` before
+    the newest sample). The spin fit (when ``roll_spin``) is refitted at a new sample, from
+    ``settings.spin_window_s`` before the newest sample (or ``flight_start`` when later and
+    ``ballistic``). What was refitted is recorded in ``state`` (its reference: the newest
+    sample's time). ``q_held`` (unit): the held orientation of the path when not ``roll_spin``.
+
+    Returns:
+        ``(flags, path flags)``: :func:`track_state`'s flags with :data:`QUERY_FIT_NEW` and
+        :data:`QUERY_SPIN_NEW`; :func:`predicted_path`'s (0 without ``want_path``).
+    """
+    s = state[0]
+    cfg = settings[0]
+    start, end = s.start, s.end
+    t_last = times[end - 1]
+    flags = 0
+    fit_from = math.nan
+    if use_fit and (not s.fit_has or s.fit_at != n_accepted):
+        flags |= QUERY_FIT_NEW
+        if s.gate_has and s.gate_at == n_accepted:
+            s.fit[:] = s.gate_fit
+            s.fit_t_ref, s.fit_has, s.fit_at = s.gate_t_ref, True, n_accepted
+        else:
+            # The drag-free fit takes no let-go (B5): its start is the free flight's.
+            fit_from = t_last - cfg.fit_window_s
+            if flight_start > fit_from:
+                fit_from = flight_start
+    spin_from = math.nan
+    if roll_spin and s.spin_at != n_accepted:
+        flags |= QUERY_SPIN_NEW
+        spin_from = t_last - cfg.spin_window_s
+        if ballistic and flight_start > spin_from:
+            spin_from = flight_start
+    line = np.empty(10)
+    has_fit = use_fit and s.fit_has
+    path_flags = 0
+    if want_path:
+        fit_flags, path_flags = track_state_and_path(
+            t, prefix, times, quats, rvecs, start, end, s.origin, cfg.gravity, cfg.noise_prior_dof, cfg.fit_noise_std,
+            fit_from, has_fit, s.fit, s.fit_t_ref, spin_from, s.spin, s.spin_t_ref, s.x, s.P, s.t_carried,
+            cfg.acceleration_psd, roll_spin, q_held, line, out, path_times, pos, vel, std, ori,
+        )
+    else:
+        fit_flags = track_state(
+            t, prefix, times, quats, rvecs, start, end, s.origin, cfg.gravity, cfg.noise_prior_dof, cfg.fit_noise_std,
+            fit_from, has_fit, s.fit, s.fit_t_ref, spin_from, s.spin, s.x, s.P, s.t_carried, roll_spin, line, out,
+        )
+    if not math.isnan(fit_from):
+        if fit_flags & FIT_COMPUTED:
+            s.fit_t_ref, s.fit_has = t_last, True
+        s.fit_at = n_accepted
+    if not math.isnan(spin_from):
+        s.spin_t_ref, s.spin_at = t_last, n_accepted
+    return flags | fit_flags, path_flags
+
+
 @functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
@@ -464,6 +540,14 @@ def warm_up() -> None:
     for ts in (times[:m], frozen):
         predicted_path(ts, MOTION_FIT, fit, 0.03, g, x, P, 0.03, 0.2, True, spin, 0.03, quats[0],
                        np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
+    # The shared state's record (kernels.track.TRACK_STATE), as the tracker passes it.
+    from coreach.kernels.track import TRACK_SETTINGS, TRACK_STATE
+
+    state, settings = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state["start"], state["end"] = 0, 4
+    query_track(0.05, 1, True, True, True, math.nan, quats[0].copy(), state, times, quats, rv, prefix, settings,
+                np.empty(STATE_SIZE), True, times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)),
+                np.empty((m, 4)))
     for has in (True, False):
         track_state_and_path(
             0.05, prefix, times, quats, rv, 0, 4, 0.0, g, 10.0, 1e-3, 0.01 if has else math.nan, has, fit, 0.03,

@@ -64,16 +64,37 @@ class CarriedConfig:
 class ConstantVelocityFilter:
     """Kalman filter of (C1)-(C2), three axes with a shared covariance."""
 
-    def __init__(self, config: CarriedConfig | None = None) -> None:
+    def __init__(self, config: CarriedConfig | None = None, state: Array | None = None) -> None:
+        """Args:
+            config: The filter's settings.
+            state: The track's shared state (``kernels.track.TRACK_STATE``, one element) that
+                keeps the filter's state, stepped in place by the tracker's fused per-sample
+                kernel too; a new one if not given. The filter starts it over.
+        """
         self.config = config if config is not None else CarriedConfig()
-        self._t: float | None = None
-        self._x = np.zeros((2, 3))
-        self._P = np.eye(2)
+        state = np.zeros(1, dtype=kernels.track.TRACK_STATE) if state is None else state
+        # Views of the shared state's fields: written in place, never replaced (the scalars'
+        # views hold one element, read with .item()).
+        self._x = state["x"][0]
+        self._P = state["P"][0]
+        self._ready_v, self._t_v = state["carried_ready"], state["t_carried"]
+        self._x[:] = 0.0
+        self._P[:] = np.eye(2)
+        self._t = None
+
+    @property
+    def _t(self) -> float | None:
+        return self._t_v.item() if self._ready_v.item() else None
+
+    @_t.setter
+    def _t(self, value: float | None) -> None:
+        self._ready_v[0] = value is not None
+        self._t_v[0] = 0.0 if value is None else value
 
     @property
     def initialized(self) -> bool:
         """True once a sample has been absorbed."""
-        return self._t is not None
+        return self._ready_v.item()
 
     @property
     def time(self) -> float | None:
@@ -95,20 +116,15 @@ class ConstantVelocityFilter:
         """The filter's own state ``x`` (2, 3) ``[p; v]``, covariance ``P`` (2, 2) and time [s],
         not copies: for the compiled predictions of :mod:`coreach.kernels.track`, which
         only read them."""
-        return self._x, self._P, self._t if self._t is not None else 0.0
-
-    def stepped_to(self, t: float) -> None:
-        """Record that a compiled caller stepped :attr:`kernel_state` to ``t`` [s] in place, as
-        :meth:`update` does (:func:`coreach.kernels.track.track_sample`: ``t`` after
-        :attr:`time`)."""
-        self._t = float(t)
+        return self._x, self._P, self._t_v.item() if self._ready_v.item() else 0.0
 
     def reset(self, t: float, p_in_world: Array) -> None:
         """Start a new track at ``p_in_world`` with zero velocity (uncertain, see config)."""
         cfg = self.config
         self._t = float(t)
-        self._x = np.vstack((np.asarray(p_in_world, dtype=np.float64), np.zeros(3)))
-        self._P = np.diag(np.array([cfg.noise_std**2, cfg.initial_velocity_std**2], dtype=np.float64))
+        self._x[0] = np.asarray(p_in_world, dtype=np.float64)
+        self._x[1] = 0.0
+        self._P[:] = np.diag(np.array([cfg.noise_std**2, cfg.initial_velocity_std**2], dtype=np.float64))
 
     def shift_time(self, offset: float) -> None:
         """Re-stamp the state by ``offset`` [s] (a clock step: same state, new timeline)."""

@@ -239,25 +239,55 @@ def _kernel_vector(value: Array | None, size: int) -> Array:
 class MeasurementFilter:
     """Stateful gate for a stream of ``(t, p_in_world, q_in_world)`` samples."""
 
-    def __init__(self, config: MeasurementFilterConfig | None = None) -> None:
+    def __init__(self, config: MeasurementFilterConfig | None = None, state: Array | None = None) -> None:
+        """Args:
+            config: The thresholds.
+            state: The track's shared state (``kernels.track.TRACK_STATE``, one element) that
+                keeps the last accepted sample, written in place by the tracker's fused
+                per-sample kernel too; a new one if not given.
+        """
         self.config = config if config is not None else MeasurementFilterConfig()
         if not isinstance(self.config, MeasurementFilterConfig):
             raise ConfigurationError("filter", config, "a MeasurementFilterConfig")
         self._counters = MeasurementCounters()
-        self._t_last: float | None = None
+        state = np.zeros(1, dtype=kernels.track.TRACK_STATE) if state is None else state
+        # Views of the state's fields (one element each; read with .item(), written in place).
+        self._has_last_v, self._t_last_v = state["has_last"], state["t_last"]
+        self._jump_v, self._t_jump_v = state["jump_pending"], state["t_jump"]
         # The last accepted position and orientation (valid while _t_last is set), written in
-        # place: also by the tracker's fused per-sample kernel (see kernel_state).
-        self._p_last = np.zeros(3)
-        self._q_last = np.array([1.0, 0.0, 0.0, 0.0])
+        # place: also by the tracker's fused per-sample kernel.
+        self._p_last = state["p_last"][0]
+        self._q_last = state["q_last"][0]
+        self._p_last[:] = 0.0
+        self._q_last[:] = (1.0, 0.0, 0.0, 0.0)
+        self._t_last = None
         self._jumps_in_row = 0
         # Time stamp of the last gate failure since the last accepted sample: a sample at or
         # before it repeats a time the stream has already given, and is no new evidence of a jump.
-        self._t_jump: float | None = None
+        self._t_jump = None
         # Off-timeline samples held towards a clock step: (t, p, q, category).
         self._held: list[tuple[float, Array, Array, str]] = []
         c = self.config
         self._screen_cfg = np.array([float(getattr(c, name)) for name in kernels.track.SCREEN_CONFIG])
-        self._screen_out = np.zeros(2)
+        self._screen_out = state["screen_out"][0]
+
+    @property
+    def _t_last(self) -> float | None:
+        return self._t_last_v.item() if self._has_last_v.item() else None
+
+    @_t_last.setter
+    def _t_last(self, value: float | None) -> None:
+        self._has_last_v[0] = value is not None
+        self._t_last_v[0] = 0.0 if value is None else value
+
+    @property
+    def _t_jump(self) -> float | None:
+        return self._t_jump_v.item() if self._jump_v.item() else None
+
+    @_t_jump.setter
+    def _t_jump(self, value: float | None) -> None:
+        self._jump_v[0] = value is not None
+        self._t_jump_v[0] = 0.0 if value is None else value
 
     @property
     def counters(self) -> MeasurementCounters:
@@ -444,19 +474,14 @@ class MeasurementFilter:
         self._t_jump = None
 
     @property
-    def kernel_state(self) -> tuple[Array, float, Array, Array, Array] | None:
-        """What the tracker's fused per-sample kernel (:func:`coreach.kernels.track.track_sample`)
-        reads and writes: the screen settings (``SCREEN_CONFIG``), the last accepted time [s],
-        position and orientation (overwritten in place by a sample it passes) and the screen's
-        output (2,). None when the next sample must take :meth:`check` (no sample accepted yet,
-        or a gate failure pending, whose time decides whether the next one is a duplicate)."""
-        if self._t_last is None or self._t_jump is not None:
-            return None
-        return self._screen_cfg, self._t_last, self._p_last, self._q_last, self._screen_out
+    def screen_config(self) -> Array:
+        """The screen's settings as the compiled screen takes them (``SCREEN_CONFIG``; read only)."""
+        return self._screen_cfg
 
     def accepted_by_kernel(self, t: float, verdict: int) -> None:
-        """The bookkeeping of :meth:`check` for a sample that the fused kernel screened with
-        :attr:`kernel_state` and passed (``verdict``: its screen verdict, 0 or ``FLIPPED``)."""
+        """The bookkeeping of :meth:`check` for a sample that the fused kernel
+        (``kernels.track.track_frame``) screened against the shared state, passed
+        (``verdict``: its screen verdict, 0 or ``FLIPPED``) and recorded as the last accepted."""
         c = self._counters
         c.received += 1
         self._held = []
@@ -468,5 +493,4 @@ class MeasurementFilter:
             c.occlusions += 1
             logger.debug("gap of %.1f ms bridged at t=%.6f", dt * 1e3, t)
         c.accepted += 1
-        self._t_last = t
         self._jumps_in_row = 0

@@ -232,11 +232,50 @@ def find_release(
 class FlightDetector:
     """Stateful automatic choice between the carried and ballistic models."""
 
-    def __init__(self, config: ModelChoiceConfig | None = None, gravity: Array | None = None) -> None:
+    def __init__(
+        self, config: ModelChoiceConfig | None = None, gravity: Array | None = None, state: Array | None = None,
+    ) -> None:
+        """Args:
+            config: The choice's settings.
+            gravity: [m/s^2] (3,), default (0, 0, -9.81).
+            state: A tracker's shared state (``kernels.track.TRACK_STATE``, one element) to keep
+                the counts in; a new one if not given.
+        """
         self.config = config if config is not None else ModelChoiceConfig()
         self.gravity = np.array([0.0, 0.0, -9.81]) if gravity is None else np.asarray(gravity, dtype=np.float64)
         self._g = tuple(float(x) for x in self.gravity)
+        state = np.zeros(1, dtype=kernels.track.TRACK_STATE) if state is None else state
+        # The counts and the streak live in the track's shared state (views of one element,
+        # read with .item()), where the tracker's fused per-sample kernel counts a sample and
+        # runs a quiet test (kernels.track.track_frame).
+        self._calls_v, self._streak_v = state["calls"], state["streak"]
+        self._has_first_v, self._first_v = state["has_first_pass"], state["first_pass"]
         self.reset()
+
+    @property
+    def _calls(self) -> int:
+        return self._calls_v.item()
+
+    @_calls.setter
+    def _calls(self, value: int) -> None:
+        self._calls_v[0] = value
+
+    @property
+    def _streak(self) -> int:
+        return self._streak_v.item()
+
+    @_streak.setter
+    def _streak(self, value: int) -> None:
+        self._streak_v[0] = value
+
+    @property
+    def _first_pass_start(self) -> float | None:
+        return self._first_v.item() if self._has_first_v.item() else None
+
+    @_first_pass_start.setter
+    def _first_pass_start(self, value: float | None) -> None:
+        self._has_first_v[0] = value is not None
+        self._first_v[0] = 0.0 if value is None else value
 
     def reset(self, model: str = "carried", flight_start: float | None = None) -> None:
         """Start over in ``model`` (``"carried"`` or ``"ballistic"``), no pending decision.
@@ -255,7 +294,7 @@ class FlightDetector:
         self.release_found = False
         """True if ``flight_start`` is a release found by the kink test (R1)."""
         self._streak = 0
-        self._first_pass_start: float | None = None
+        self._first_pass_start = None
         self._calls = 0
         self._release_streak = 0
         self._release_prev: float | None = None
@@ -297,6 +336,10 @@ class FlightDetector:
         if not self.count_sample():
             return self.model
         return self.test_window(n_samples, t_first, t_last, fit, release)
+
+    def model_calls(self) -> int:
+        """Samples counted so far (:meth:`count_sample`, or a tracker's fused kernel)."""
+        return self._calls
 
     def count_sample(self) -> bool:
         """Count one sample; True if a test is due on it (every ``test_every``-th sample), when

@@ -8,8 +8,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
-from coreach.predict.ballistic import BallisticConfig
+from coreach.predict.ballistic import BallisticConfig, uses_closed_form
 from coreach.predict.moments import WindowMoments, feature_rows
+from coreach.predict.tracker_config import RAW_GATE_GAP_S, TrackerConfig
 
 __all__ = ["PoseBuffer"]
 
@@ -19,6 +20,45 @@ kernels = lazy_module("coreach.kernels")
 Array = NDArray[np.float64]
 
 
+def track_state() -> Array:
+    """A new track's shared state (``kernels.track.TRACK_STATE``, one element): what the
+    buffer, the measurement filter, the carried filter and the fits of one tracker keep, and the
+    fused per-sample kernel (``kernels.track.track_frame``) reads and writes."""
+    state = np.zeros(1, dtype=kernels.track.TRACK_STATE)
+    state["newest"] = math.nan
+    state["last_q"][0, 0] = 1.0
+    state["q_last"][0, 0] = 1.0
+    return state
+
+
+def track_settings(config: TrackerConfig, screen: Array) -> Array:
+    """The settings of a tracker's fused kernels (``kernels.track.TRACK_SETTINGS``, one
+    element) from its ``config`` and the measurement filter's ``screen`` settings
+    (``kernels.track.SCREEN_CONFIG``)."""
+    assert config.ballistic is not None
+    settings = np.zeros(1, dtype=kernels.track.TRACK_SETTINGS)
+    settings["clock_step_s"], settings["raw_gate_gap_s"] = config.filter.clock_step_s, RAW_GATE_GAP_S
+    settings["acceleration_psd"], settings["noise_std"] = config.carried.acceleration_psd, config.carried.noise_std
+    settings["velocity_variance_cap"] = float(config.carried.max_velocity_std) ** 2
+    settings["capacity"] = config.buffer_capacity
+    settings["screen"][0] = screen
+    settings["flight_test"] = config.model != "carried"
+    settings["flight_window_s"] = config.choice.window_s
+    settings["gravity"][0] = config.ballistic.gravity_vector
+    settings["fit_window_s"] = config.ballistic.window_s
+    settings["noise_prior_dof"] = float(config.ballistic.noise_prior_dof)
+    settings["fit_noise_std"] = float(config.ballistic.noise_std)
+    settings["spin_window_s"] = float(config.spin_window_s)
+    choice = config.choice
+    settings["test_every"], settings["test_min_samples"] = choice.test_every, choice.min_samples
+    settings["decisive_sigma"], settings["exit_tolerance"] = choice.decisive_sigma, choice.exit_tolerance
+    settings["release_window_s"] = choice.release_window_s
+    settings["flight_min_samples"] = config.ballistic.min_samples
+    settings["gate_refit_samples"] = config.gate_refit_samples
+    settings["closed_form"] = uses_closed_form(config.ballistic)
+    return settings
+
+
 class PoseBuffer:
     """Append-only window of accepted samples; old samples fall off the front.
 
@@ -26,13 +66,16 @@ class PoseBuffer:
     :mod:`coreach.predict.moments` (both written by ``kernels.track.append_sample``), so that
     the drag-free ballistic fit, the spin fit and the flight test of any window cost the same
     few microseconds whatever its length. Storage is twice the capacity: the window slides
-    through it and is compacted to the front (the sums rebased) when it reaches the end.
+    through it and is compacted to the front (the sums rebased) when it reaches the end. The
+    window's bounds, the time origin and the newest sample live in the track's shared state
+    (:func:`track_state`), where the fused per-sample kernel moves them.
     """
 
-    def __init__(self, capacity: int, gravity: Array) -> None:
+    def __init__(self, capacity: int, gravity: Array, state: Array | None = None) -> None:
         """Args:
             capacity: Most samples kept (older ones fall off).
             gravity: Gravity vector [m/s^2], (3,): the sums hold ``z = p - g s^2 / 2``.
+            state: The track's shared state (:func:`track_state`); a new one if not given.
         """
         self._cap = capacity
         self._t = np.empty(2 * capacity)
@@ -43,16 +86,37 @@ class PoseBuffer:
         # The prefix table is one array for the buffer's life (rebuilt in place on compaction).
         self._prefix = self._moments.prefix
         self._g = np.array(gravity, dtype=np.float64)
-        self._origin = 0.0
-        self._start = 0
-        self._end = 0
+        self._state = track_state() if state is None else state
+        # Views of the state's fields (one element each; read with .item(), written in place).
+        self._start_v, self._end_v = self._state["start"], self._state["end"]
+        self._origin_v, self._newest_v = self._state["origin"], self._state["newest"]
+        self._window_v = (self._state["window_first"], self._state["window_t_first"], self._state["window_fitted"])
+        self._window_fit = self._state["window_fit"][0]
         # The newest sample's unit quaternion and rotation-track value (S1), kept by the kernel.
-        self._last_q = np.array([1.0, 0.0, 0.0, 0.0])
-        self._last_r = np.zeros(3)
+        self._last_q = self._state["last_q"][0]
+        self._last_r = self._state["last_r"][0]
         self._line = np.empty(10)
-        # The newest stored time as a float, kept next to the store: asked several times a
-        # sample (the fits' windows), where a read of the array is a numpy scalar each time.
-        self._last_t = math.nan
+        self._start_v[0] = self._end_v[0] = 0
+        self._origin_v[0] = 0.0
+        self._newest_v[0] = math.nan
+
+    @property
+    def kernel_arrays(self) -> tuple[Array, Array, Array, Array, Array]:
+        """The store as the fused per-sample kernel takes it (not copies): times, positions,
+        orientations, rotation track, prefix sums."""
+        return self._t, self._p, self._q, self._r, self._prefix
+
+    @property
+    def _start(self) -> int:
+        return self._start_v.item()
+
+    @property
+    def _end(self) -> int:
+        return self._end_v.item()
+
+    @property
+    def _origin(self) -> float:
+        return self._origin_v.item()
 
     @property
     def capacity(self) -> int:
@@ -70,11 +134,11 @@ class PoseBuffer:
         return self._g
 
     def clear(self) -> None:
-        self._start = self._end = 0
-        self._last_t = math.nan
+        self._start_v[0] = self._end_v[0] = 0
+        self._newest_v[0] = math.nan
 
     def __len__(self) -> int:
-        return self._end - self._start
+        return self._end_v.item() - self._start_v.item()
 
     def count_from(self, index: int) -> int:
         """Number of samples from storage ``index`` to the newest."""
@@ -87,52 +151,33 @@ class PoseBuffer:
         self._p[:keep] = self._p[src]
         self._q[:keep] = self._q[src]
         self._r[:keep] = self._r[src]
-        self._start, self._end = 0, keep
+        self._start_v[0], self._end_v[0] = 0, keep
         # New origin at the oldest kept sample: the sums stay small (see moments).
-        self._origin = float(self._t[0]) if keep else 0.0
+        origin = float(self._t[0]) if keep else 0.0
+        self._origin_v[0] = origin
         if keep:
-            s = self._t[:keep] - self._origin
+            s = self._t[:keep] - origin
             z = self._p[:keep] - np.outer(0.5 * s * s, self._g)
             self._moments.rebuild(feature_rows(s, z, self._r[:keep]))
-        self._last_t = float(self._t[keep - 1]) if keep else math.nan
+        self._newest_v[0] = float(self._t[keep - 1]) if keep else math.nan
 
     def append(self, t: float, p: Array, q: Array) -> None:
         """Store one clean sample: time [s], position [m] (3,), orientation (4,) (any scale)."""
         if self._end == self._t.shape[0]:
             self._compact()
         elif len(self) >= self._cap:
-            self._start += 1
-        new_track = self._end == self._start
-        if new_track and self._end == 0:
+            self._start_v[0] += 1
+        end = self._end
+        new_track = end == self._start
+        if new_track and end == 0:
             # A new track: its origin and its rotation track start here.
-            self._origin = float(t)
+            self._origin_v[0] = float(t)
         kernels.track.append_sample(
-            float(t), p, q, self._g, self._origin, new_track, self._last_q, self._last_r, self._end,
+            float(t), p, q, self._g, self._origin, new_track, self._last_q, self._last_r, end,
             self._t, self._p, self._q, self._r, self._prefix,
         )
-        self._end += 1
-        self._last_t = float(self._t[self._end - 1])
-
-    def append_screened(
-        self, t: float, p: Array, q: Array, gate_fit: int, fit: Array, fit_t_ref: float, carried: tuple[Array, Array, float],
-        par: Array, screen: tuple[Array, float, Array, Array, Array], expected: Array,
-    ) -> int:
-        """Gate, screen and (if it passes) append one sample in one compiled call
-        (:func:`coreach.kernels.track.track_sample`, which also steps the carried filter's
-        ``carried`` state); returns its verdict. The buffer must not be full (:meth:`has_room`)."""
-        x, P, t_carried = carried
-        cfg, t_last, p_last, q_last, screen_out = screen
-        verdict = int(kernels.track.track_sample(
-            t, p, q, gate_fit, fit, fit_t_ref, self._g, x, P, t_carried, par, cfg, t_last, p_last, q_last,
-            self._origin, self._start, self._end, self._t, self._p, self._q, self._r, self._prefix,
-            self._last_q, self._last_r, expected, screen_out,
-        ))
-        if verdict >= 0 and verdict & kernels.track.COMMITTED:
-            if self._end - self._start >= self._cap:
-                self._start += 1
-            self._end += 1
-            self._last_t = float(t)
-        return verdict
+        self._end_v[0] = end + 1
+        self._newest_v[0] = float(self._t[end])
 
     def has_room(self) -> bool:
         """Whether a sample can be appended without compacting the storage (and the buffer holds
@@ -142,9 +187,9 @@ class PoseBuffer:
     def shift_time(self, offset: float) -> None:
         """Add ``offset`` [s] to every stored time (the sums, taken about the origin, stay)."""
         self._t[self._start : self._end] += offset
-        self._origin += offset
+        self._origin_v[0] = self._origin + offset
         if self._end > self._start:
-            self._last_t = float(self._t[self._end - 1])
+            self._newest_v[0] = float(self._t[self._end - 1])
 
     def index_since(self, t_start: float) -> int:
         """Storage index of the first sample with time >= ``t_start`` [s]."""
@@ -183,58 +228,20 @@ class PoseBuffer:
             self._prefix, index, self._end, s_ref, self._q[index], self._r[index], self._line, out,
         )
 
-    def state_into(
-        self, t: float, config: BallisticConfig, fit_from: float, has_fit: bool, fit: Array, fit_t_ref: float,
-        spin_from: float, spin: Array, carried: tuple[Array, Array, float], roll_spin: bool, out: Array,
-    ) -> int:
-        """A state query at ``t`` [s] from the store in one compiled call
-        (:func:`coreach.kernels.track_query.track_state`: the refits asked for by a ``fit_from`` /
-        ``spin_from`` [s] that is not NaN, written into ``fit`` / ``spin``; then the state into
-        ``out``); returns its flags."""
-        x, P, t_carried = carried
-        return int(kernels.track_query.track_state(
-            t, self._prefix, self._t, self._q, self._r, self._start, self._end, self._origin, self._g,
-            float(config.noise_prior_dof), float(config.noise_std), fit_from, has_fit, fit, fit_t_ref, spin_from, spin,
-            x, P, t_carried, roll_spin, self._line, out,
-        ))
-
-    def state_path_into(
-        self, t: float, config: BallisticConfig, fit_from: float, has_fit: bool, fit: Array, fit_t_ref: float,
-        spin_from: float, spin: Array, spin_t_ref: float, carried: tuple[Array, Array, float], s_a: float,
-        roll_spin: bool, q_held: Array, out: Array, path_times: Array, path: tuple[Array, Array, Array, Array],
-    ) -> tuple[int, int]:
-        """:meth:`state_into` and the predicted path at ``path_times`` of the same fits in one
-        compiled call (:func:`coreach.kernels.track_query.track_state_and_path`; ``path``: the
-        positions, velocities, std and orientations written); returns both calls' flags."""
-        x, P, t_carried = carried
-        flags, path_flags = kernels.track_query.track_state_and_path(
-            t, self._prefix, self._t, self._q, self._r, self._start, self._end, self._origin, self._g,
-            float(config.noise_prior_dof), float(config.noise_std), fit_from, has_fit, fit, fit_t_ref, spin_from, spin,
-            spin_t_ref, x, P, t_carried, s_a, roll_spin, q_held, self._line, out, path_times, *path,
-        )
-        return int(flags), int(path_flags)
-
-    def state_at_into(
-        self, t: float, has_fit: bool, fit: Array, fit_t_ref: float, spin: Array, spin_t_ref: float,
-        carried: tuple[Array, Array, float], roll_spin: bool, out: Array,
-    ) -> bool:
-        """:func:`coreach.kernels.track_query.state_at` with the newest orientation held: a state query
-        that refits nothing (fewer arguments to pass than :meth:`state_into`); True if finite."""
-        x, P, t_carried = carried
-        return bool(kernels.track_query.state_at(
-            t, has_fit, fit, fit_t_ref, self._g, x, P, t_carried, roll_spin, spin, spin_t_ref,
-            self._q[self._end - 1], out,
-        ))
-
-    def flight_window_into(self, t_start: float, out: Array) -> tuple[int, float, bool]:
+    def flight_window(self, t_start: float | None) -> tuple[int, float, bool, Array]:
         """The flight test's window, the samples from ``t_start`` [s] to the newest, and its free
-        quadratic into ``out`` (:func:`coreach.kernels.track.flight_test_window`): ``(samples,
-        first time [s], fitted)``; not fitted if singular (``out`` untouched). The newest sample
-        must be at or after ``t_start``."""
-        first, t_first, fitted = kernels.track.flight_test_window(
-            self._prefix, self._t, self._start, self._end, self._origin, t_start, out,
-        )
-        return self._end - first, t_first, fitted
+        quadratic (:func:`coreach.kernels.track.flight_test_window`, into the track's state):
+        ``(samples, first time [s], fitted, quadratic (4,), a view)``; not fitted if singular
+        (the quadratic untouched). The newest sample must be at or after ``t_start``. With
+        ``t_start`` None, the window the fused per-sample kernel found for the newest sample."""
+        out = self._window_fit
+        first_v, t_first_v, fitted_v = self._window_v
+        if t_start is not None:
+            first, t_first, fitted = kernels.track.flight_test_window(
+                self._prefix, self._t, self._start, self._end, self._origin, t_start, out,
+            )
+            first_v[0], t_first_v[0], fitted_v[0] = first, t_first, fitted
+        return self._end_v.item() - first_v.item(), t_first_v.item(), fitted_v.item(), out
 
     def last_two(self, t: float, max_gap_s: float) -> tuple[bool, Array, Array, float, float]:
         """The two newest samples ``(ok, p1, p0, t1, t0)`` for a linear extrapolation to ``t``;
@@ -247,7 +254,7 @@ class PoseBuffer:
 
     def last_time(self) -> float:
         """Time of the newest sample [s] (NaN while the buffer is empty)."""
-        return self._last_t
+        return self._newest_v.item()
 
     def last_orientation(self) -> Array:
         """Stored (not normalised) orientation of the newest sample."""

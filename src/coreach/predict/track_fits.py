@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +48,23 @@ kernels = lazy_module("coreach.kernels")
 Array = NDArray[np.float64]
 
 
+_STATE_FIELDS: list[str] = []
+
+
+def _state_field(name: str) -> Any:
+    """A scalar of the track's shared state as an attribute of :class:`TrackFits` (its view of
+    one element, read with ``item()``, written in place)."""
+    _STATE_FIELDS.append(name)
+
+    def get(self: TrackFits) -> Any:
+        return self._views[name].item()
+
+    def put(self: TrackFits, value: Any) -> None:
+        self._views[name][0] = value
+
+    return property(get, put)
+
+
 class TrackFits:
     """The fits of one track (see the module); invalidated by :meth:`drop` and :meth:`reset`.
 
@@ -54,7 +72,18 @@ class TrackFits:
     (the accepted-sample count, which names the store's content).
     """
 
-    def __init__(self, config: TrackerConfig, buffer: PoseBuffer, detector: FlightDetector) -> None:
+    def __init__(
+        self, config: TrackerConfig, buffer: PoseBuffer, detector: FlightDetector, state: Array, settings: Array,
+    ) -> None:
+        """Args:
+            config: The tracker's settings.
+            buffer: The track's samples.
+            detector: The track's flight detector.
+            state: The track's shared state (``kernels.track.TRACK_STATE``, one element): the
+                drag-free fits and the spin fit live there, read and written by the fused
+                kernels.
+            settings: The fused kernels' settings (``kernels.track.TRACK_SETTINGS``).
+        """
         assert config.ballistic is not None
         self._cfg = config.ballistic
         self._spin_window_s = float(config.spin_window_s)
@@ -63,15 +92,18 @@ class TrackFits:
         self._detector = detector
         self.closed_form = uses_closed_form(self._cfg)
         """True if the flight fit is the drag-free closed form (B2) from the running sums."""
-        size = kernels.track_query.FIT_SIZE
+        # The fits' scalars are the shared state's (views of one element each, see _Field).
+        self._views = {name: state[name] for name in _STATE_FIELDS}
         # Query fit: closed form in _par (valid if _has), or a drag fit object.
-        self._par = np.zeros(size)
+        self._par = state["fit"][0]
+        self._par[:] = 0.0
         self._t_ref = 0.0
         self._has = False
         self._at = -1
         self._fit: BallisticFit | None = None
-        # Gate fit, the same two forms.
-        self._gate_par = np.zeros(size)
+        # Gate fit, the same two forms (the drag-free one in the shared state).
+        self._gate_par = state["gate_fit"][0]
+        self._gate_par[:] = 0.0
         self._gate_t_ref = 0.0
         self._gate_has = False
         self._gate_at = -1
@@ -80,11 +112,26 @@ class TrackFits:
         # of a slightly different window starts from it (a warm start bounds its cost).
         self._gate_warm: BallisticFit | None = None
         # The spin fit (S1) as the kernel writes it, and its SpinFit object built on demand.
-        self._spin_par = np.zeros(kernels.track_query.SPIN_SIZE)
+        self._spin_par = state["spin"][0]
+        self._spin_par[:] = 0.0
         self._spin_t_ref = 0.0
         self._spin: SpinFit | None = None
         self._spin_at = -1
         self._line = np.empty(10)
+        self._state = state
+        self._settings = settings
+        times, _, quats, rvecs, prefix = buffer.kernel_arrays
+        self._store = times, quats, rvecs, prefix
+        self._no_path = np.empty(0), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 4))
+
+    _has = _state_field("fit_has")
+    _t_ref = _state_field("fit_t_ref")
+    _at = _state_field("fit_at")
+    _gate_has = _state_field("gate_has")
+    _gate_t_ref = _state_field("gate_t_ref")
+    _gate_at = _state_field("gate_at")
+    _spin_t_ref = _state_field("spin_t_ref")
+    _spin_at = _state_field("spin_at")
 
     # --------------------------------------------------------------------- invalidation
     def drop(self) -> None:
@@ -280,82 +327,34 @@ class TrackFits:
         return self._spin
 
     # --------------------------------------------------------------------- compiled state
-    def _stale_windows(self, use_fit: bool, model: str, n_accepted: int, roll: bool) -> tuple[float, float]:
-        """The window starts [s] of the query and spin fits a state at this sample must refit
-        (NaN: none); a gate fit of this very sample is taken over here instead of refitted."""
-        fit_from = math.nan
-        if use_fit and self._closed_form_stale(n_accepted):
-            if self._gate_has and self._gate_at == n_accepted:
-                self._par[:] = self._gate_par
-                self._t_ref, self._has = self._gate_t_ref, True
-                self._fit = None
-                self._at = n_accepted
-            else:
-                # The drag-free fit takes no let-go (B5): its start is the free flight's.
-                fit_from = self.flight_only_start()
-        spin_from = math.nan
-        if roll and self._spin_at != n_accepted:
-            spin_from = self._spin_start(model)
-        return fit_from, spin_from
-
-    def _refitted(self, flags: int, fit_from: float, spin_from: float, n_accepted: int) -> None:
-        """Record the refits a compiled state query made (``flags``: its ``FIT_*`` flags); a
-        refit's reference is the newest sample's time."""
-        t_last = self._buffer.last_time()
-        if fit_from == fit_from:
-            # A refit was asked for (fit_from not NaN).
-            if flags & kernels.track_query.FIT_COMPUTED:
-                self._t_ref, self._has = t_last, True
-            else:
-                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", t_last)
-            self._fit = None
-            self._at = n_accepted
-        if spin_from == spin_from:
-            self._spin_t_ref = t_last
-            self._spin = None
-            self._spin_at = n_accepted
-
-    def state_into(
-        self, t: float, use_fit: bool, model: str, n_accepted: int, roll: bool, carried: ConstantVelocityFilter, out: Array,
-    ) -> bool:
-        """The state at ``t`` [s] into ``out`` (``kernels.track_query.STATE_SIZE``) in one compiled
-        call (:func:`coreach.kernels.track_query.track_state`), refitting what is stale; True if finite.
+    def query(
+        self, t: float, use_fit: bool, model: str, n_accepted: int, roll: bool, out: Array,
+        held: Array | None = None, path: tuple[Array, Array, Array, Array, Array] | None = None,
+    ) -> tuple[bool, int]:
+        """The state at ``t`` [s] into ``out`` (``kernels.track_query.STATE_SIZE``), and with
+        ``path`` (times, positions, velocities, std, orientations) the predicted path at its
+        times of the same fits, in one compiled call (:func:`coreach.kernels.track_query.query_track`)
+        that refits what is stale at ``n_accepted``; returns ``(state finite, path flags)``.
 
         Args:
             use_fit: Motion from the closed-form query fit (refitted if stale; only with
-                :attr:`closed_form`); else from ``carried``.
+                :attr:`closed_form`); else from the carried filter.
             model: The tracker's model now (it sets the spin window).
-            roll: Orientation from the spin fit; else the newest sample's, held.
+            roll: Orientation from the spin fit; else the newest sample's, held (``held``, unit,
+                for the path).
         """
         assert self.closed_form or not use_fit
-        fit_from, spin_from = self._stale_windows(use_fit, model, n_accepted, roll)
-        if fit_from != fit_from and spin_from != spin_from:
-            # Nothing to refit (carried, or asked again at this sample): the state alone.
-            return self._buffer.state_at_into(
-                t, use_fit and self._has, self._par, self._t_ref, self._spin_par, self._spin_t_ref,
-                carried.kernel_state, roll, out,
-            )
-        flags = self._buffer.state_into(
-            t, self._cfg, fit_from, use_fit and self._has, self._par, self._t_ref, spin_from, self._spin_par,
-            carried.kernel_state, roll, out,
+        tq = kernels.track_query
+        flight_start = self._detector.flight_start
+        flags, path_flags = tq.query_track(
+            t, n_accepted, use_fit, model == "ballistic", roll, math.nan if flight_start is None else flight_start,
+            held if held is not None else self._no_path[0], self._state, *self._store, self._settings, out,
+            path is not None, *(path if path is not None else self._no_path),
         )
-        self._refitted(flags, fit_from, spin_from, n_accepted)
-        return bool(flags & kernels.track_query.STATE_FINITE)
-
-    def state_path_into(
-        self, t: float, use_fit: bool, model: str, n_accepted: int, roll: bool, carried: ConstantVelocityFilter,
-        out: Array, times: Array, held: Array, path: tuple[Array, Array, Array, Array],
-    ) -> tuple[bool, int]:
-        """:meth:`state_into` and the predicted path at ``times`` [s] of the same fits (the query
-        fit if ``use_fit``, else the carried filter; the spin fit if ``roll``, else ``held``) in
-        one compiled call (:func:`coreach.kernels.track_query.track_state_and_path`) into
-        ``path`` (positions, velocities, std, orientations); returns ``(state finite, path
-        flags)``."""
-        assert self.closed_form or not use_fit
-        fit_from, spin_from = self._stale_windows(use_fit, model, n_accepted, roll)
-        flags, path_flags = self._buffer.state_path_into(
-            t, self._cfg, fit_from, use_fit and self._has, self._par, self._t_ref, spin_from, self._spin_par,
-            self._spin_t_ref, carried.kernel_state, float(carried.config.acceleration_psd), roll, held, out, times, path,
-        )
-        self._refitted(flags, fit_from, spin_from, n_accepted)
-        return bool(flags & kernels.track_query.STATE_FINITE), path_flags
+        if flags & tq.QUERY_FIT_NEW:
+            self._fit = None
+            if flags & tq.FIT_SINGULAR:
+                logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", self._buffer.last_time())
+        if flags & tq.QUERY_SPIN_NEW:
+            self._spin = None
+        return bool(flags & tq.STATE_FINITE), path_flags

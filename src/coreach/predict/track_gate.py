@@ -7,9 +7,9 @@ filter, tuned for a walk, lags it by centimetres, so the throw would be rejected
 :class:`~coreach.predict.hygiene.MeasurementFilter` tests the sample against it.
 
 A sample of the stream's usual types on a running track takes one compiled call,
-:func:`coreach.kernels.track.track_sample`: the same expectation, the filter's tests, the
-store's running sums and the carried filter's step, in the order the step-by-step path takes
-them (:meth:`TrackGate.step_on_track`).
+:func:`coreach.kernels.track.track_frame` on the track's shared state: the same expectation, the
+filter's tests, the store's running sums, the carried filter's step and the flight test's
+window, in the order the step-by-step path takes them (:meth:`TrackGate.step`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,6 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach.predict.carried import ConstantVelocityFilter
-from coreach.predict.hygiene import MeasurementFilter
 from coreach.predict.pose_buffer import PoseBuffer
 from coreach.predict.track_fits import TrackFits
 from coreach.predict.tracker_config import RAW_GATE_GAP_S, TrackerConfig
@@ -52,17 +51,23 @@ def _kernel_vector(value: Array, own: Array) -> Array:
 class TrackGate:
     """The gate's expected positions of one track (see the module)."""
 
-    def __init__(self, config: TrackerConfig, buffer: PoseBuffer, fits: TrackFits) -> None:
+    def __init__(self, config: TrackerConfig, buffer: PoseBuffer, fits: TrackFits, state: Array, settings: Array) -> None:
+        """Args:
+            config: The tracker's settings.
+            buffer: The track's samples.
+            fits: The track's fits.
+            state: The track's shared state (``kernels.track.TRACK_STATE``, one element).
+            settings: The fused kernels' settings (``kernels.track.TRACK_SETTINGS``).
+        """
         self._buffer = buffer
         self._fits = fits
         self._gravity = buffer.gravity
-        self._clock_step_s = float(config.filter.clock_step_s)
         self._s_a = float(config.carried.acceleration_psd)
-        # The settings of the fused per-sample kernel (kernels.track.TRACK_CONFIG_SIZE).
-        self._track_par = np.array([
-            config.filter.clock_step_s, RAW_GATE_GAP_S, config.carried.acceleration_psd, config.carried.noise_std,
-            float(config.carried.max_velocity_std) ** 2, buffer.capacity,
-        ], dtype=np.float64)
+        self._state = state
+        self._expected = state["expected"][0]
+        self._arrays = buffer.kernel_arrays
+        self._closed_form = fits.closed_form
+        self._settings = settings
         # Own copies of a caller's sample of another layout: the kernels see one array type
         # (a read-only or strided view would compile anew).
         self._p_in = np.empty(3)
@@ -135,39 +140,32 @@ class TrackGate:
         pos, _, std = carried.predict(times)
         return pos, std
 
-    def step_on_track(
-        self, t: float, p_in: Array, q_in: Array, model: str, carried: ConstantVelocityFilter, screen: MeasurementFilter,
-    ) -> bool:
+    def step(
+        self, t: float, p_in: Array, q_in: Array, model: str, n_accepted: int, det_ballistic: bool,
+        flight_start: float | None,
+    ) -> int:
         """The usual sample (the stream's types, on the time line of a running track, passing the
-        gate) in one compiled call, :func:`coreach.kernels.track.track_sample`: the same
-        expectation, tests and updates as the step-by-step path, in the same order; the
-        filter's and the carried filter's bookkeeping follow. False, with nothing changed,
-        when the sample must take the steps (rejected, off the time line, the first of a
-        track, the store to compact, a gate failure pending)."""
-        state = screen.kernel_state
-        if state is None or not self._buffer.has_room() or not carried.initialized:
-            return False
-        dt = t - state[1]
-        if not (dt > 0.0 and dt <= self._clock_step_s):
-            return False
-        pin, qin = _kernel_vector(p_in, self._p_in), _kernel_vector(q_in, self._q_in)
-        expected = self._out
-        gate_fit, params, t_ref = 0, self._no_fit, 0.0
-        closed = self._fits.gate_closed_form(model)
-        if closed is not None:
-            gate_fit, params, t_ref = 1, closed[0], closed[1]
-        elif model == "ballistic":
+        gate) in one compiled call, :func:`coreach.kernels.track.track_frame`: the same
+        expectation, tests and updates as the step-by-step path, in the same order, on the
+        track's shared state; the filter's counters are the caller's to keep. With the sample
+        stored (the ``n_accepted``-th), the kernel goes on with the flight test where the
+        detector (``det_ballistic``: in flight since ``flight_start`` [s], None if unknown) has
+        nothing to decide (see :func:`coreach.kernels.track.track_frame`). Returns the kernel's
+        verdict: ``NOT_ON_TRACK`` or a verdict without ``COMMITTED``, with nothing changed, when
+        the sample must take the steps (rejected, off the time line, the first of a track, the
+        store to compact, a gate failure pending)."""
+        # The sample as it is when of the one type the kernel is compiled for (it only reads
+        # it), else through the own copies (_kernel_vector), without a call for the usual case.
+        pin = p_in if p_in.dtype == _F64 and p_in.flags.carray else _kernel_vector(p_in, self._p_in)
+        qin = q_in if q_in.dtype == _F64 and q_in.flags.carray else _kernel_vector(q_in, self._q_in)
+        ballistic = model == "ballistic"
+        given = False
+        if ballistic and not self._closed_form:
             drag = self._drag_expectation(t, model)
             if drag is not None:
-                expected[:3], expected[3:] = drag
-                gate_fit = 2
-        kernel_state = carried.kernel_state
-        verdict = self._buffer.append_screened(
-            t, pin, qin, gate_fit, params, t_ref, kernel_state, self._track_par, state, expected,
-        )
-        if verdict < 0 or not verdict & kernels.track.COMMITTED:
-            return False
-        screen.accepted_by_kernel(t, verdict)
-        if t > kernel_state[2]:
-            carried.stepped_to(t)
-        return True
+                self._expected[:3], self._expected[3:] = drag
+                given = True
+        return int(kernels.track.track_frame(
+            t, pin, qin, ballistic, given, n_accepted, det_ballistic, math.nan if flight_start is None else flight_start,
+            self._state, *self._arrays, self._settings,
+        ))

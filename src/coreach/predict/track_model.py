@@ -43,7 +43,6 @@ class TrackModel:
         self._g = tuple(buffer.gravity.tolist())
         self._known = False
         self._model = "carried"
-        self._quadratic = np.empty(4)
 
     def invalidate(self) -> None:
         """The track or the detector changed: :attr:`model` is recomputed when next asked."""
@@ -62,19 +61,31 @@ class TrackModel:
             self._known, self._model = True, "ballistic" if ballistic else "carried"
         return self._model
 
-    def test(self, t: float) -> str | None:
+    def known(self, ballistic: bool) -> None:
+        """The model after the newest sample, found by the fused per-sample kernel (which ran the
+        flight test, if one was due, and found nothing to change): ballistic or carried."""
+        self._known, self._model = True, "ballistic" if ballistic else "carried"
+
+    def test(self, t: float, window_found: bool = False) -> str | None:
         """Count the sample just stored at ``t`` [s] and run the flight test if one is due;
-        returns :data:`SWITCHED`, :data:`REFINED` or None."""
+        returns :data:`SWITCHED`, :data:`REFINED` or None. ``window_found``: the fused
+        per-sample kernel found the test's window for this sample (in the track's state) and
+        counted the sample, leaving the due test to run here."""
         self._known = False
         det = self._detector
-        if self._configured == "carried" or not det.count_sample():
+        if self._configured == "carried":
+            return None
+        if window_found:
+            if det.model_calls() % self._choice.test_every != 0:
+                return None
+        elif not det.count_sample():
             return None
         before = det.model
         buf = self._buffer
         g = self._gravity
-        out = self._quadratic
-        # The window and its free quadratic in one call (the test may not need the fit).
-        n_samples, t_first, fitted = buf.flight_window_into(t - self._choice.window_s, out)
+        # The window and its free quadratic in one call (the test may not need the fit), unless
+        # the fused per-sample kernel found them.
+        n_samples, t_first, fitted, out = buf.flight_window(None if window_found else t - self._choice.window_s)
 
         def flight_test() -> tuple[tuple[float, float, float], float]:
             if not fitted:

@@ -6,7 +6,7 @@ up after ``1 / (k |v|)`` s: a query that far in the past gets the carried model'
 than NaN). Orientation: rolled out with the spin fit (S1) for a flying object (or a carried one
 with ``carried_spin``), else the newest sample's, held (a person turns a box unpredictably).
 
-A drag-free or carried state is one compiled call (:meth:`TrackFits.state_into`), computed once
+A drag-free or carried state is one compiled call (:meth:`TrackFits.query`), computed once
 per new sample and time (an :class:`~coreach.state.ObjectState` is immutable); with the
 predicted path, one call for both (:meth:`TrackOutput.state_and_path`).
 """
@@ -89,7 +89,7 @@ class TrackOutput:
         fit = None if model != "ballistic" or fits.closed_form else fits.fit(model, n_accepted)
         if fit is None:
             out = np.empty(self._state_size)
-            finite = fits.state_into(t, model == "ballistic" and fits.closed_form, model, n_accepted, roll, carried, out)
+            finite, _ = fits.query(t, model == "ballistic" and fits.closed_form, model, n_accepted, roll, out)
             return self._state_of(out, finite, t, n_accepted)
         pos, q, vel, acc, omega = self._drag_state(t, fit, model, n_accepted, roll, carried)
         finite = math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum()))
@@ -120,7 +120,7 @@ class TrackOutput:
         self, t: float, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter,
     ) -> tuple[ObjectState, PredictedPath]:
         """:meth:`state` at ``t`` and :meth:`path` at ``times`` (the same results, the state
-        first), in one compiled call (:meth:`TrackFits.state_path_into`) for a drag-free or
+        first), in one compiled call (:meth:`TrackFits.query`) for a drag-free or
         carried track whose state at ``t`` is not kept yet."""
         fits = self._fits
         if self._key == (n_accepted, t) or (model == "ballistic" and not fits.closed_form):
@@ -132,7 +132,7 @@ class TrackOutput:
         roll = model == "ballistic" or self._carried_spin
         held = self._identity if roll else self.held_orientation()
         out = np.empty(self._state_size)
-        finite, flags = fits.state_path_into(t, model == "ballistic", model, n_accepted, roll, carried, out, times, held, arrays)
+        finite, flags = fits.query(t, model == "ballistic", model, n_accepted, roll, out, held, (times, *arrays))
         state = self._state_of(out, finite, t, n_accepted)
         return state, self._path_of(times, flags, arrays, model, n_accepted)
 

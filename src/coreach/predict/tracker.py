@@ -61,7 +61,7 @@ from coreach.predict.carried import ConstantVelocityFilter
 from coreach.predict.clock_step import clock_offset
 from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter
 from coreach.predict.model_choice import FlightDetector
-from coreach.predict.pose_buffer import PoseBuffer
+from coreach.predict.pose_buffer import PoseBuffer, track_settings, track_state
 from coreach.predict.sample_types import check_sample_types, is_stream_sample
 from coreach.predict.spin import SpinFit
 from coreach.predict.track_diagnostics import TrackerDiagnostics, diagnose, fit_reason, model_reason
@@ -84,6 +84,11 @@ Array = NDArray[np.float64]
 
 _F64 = np.dtype(np.float64)
 
+_COMMITTED, _SETTLED, _BALLISTIC_NOW, _GATE_REFIT_DUE = 64, 128, 256, 512
+"""``kernels.track.COMMITTED``, ``SETTLED``, ``BALLISTIC_NOW``, ``GATE_REFIT_DUE`` (checked
+against them by the tracker's tests): the flags of the fused step's verdict (the kernels load at
+the first tracker, not at import)."""
+
 
 def _times_array(times: ArrayLike) -> Array:
     """``times`` as a float64 (m,) array, refused as :func:`coreach._validate.as_array` refuses
@@ -102,17 +107,24 @@ class ObjectTracker:
             raise ConfigurationError("config", config, "a TrackerConfig")
         cfg = self.config
         assert cfg.ballistic is not None
-        self._filter = MeasurementFilter(cfg.filter)
-        self._carried = ConstantVelocityFilter(cfg.carried)
-        self._detector = FlightDetector(cfg.choice, cfg.ballistic.gravity_vector)
+        # The track's shared state: the buffer's window, the filter's last sample, the carried
+        # filter and the gate's fit, which the fused per-sample kernel steps in one call.
+        self._state = track_state()
+        self._filter = MeasurementFilter(cfg.filter, self._state)
+        self._carried = ConstantVelocityFilter(cfg.carried, self._state)
+        self._detector = FlightDetector(cfg.choice, cfg.ballistic.gravity_vector, self._state)
         if cfg.model == "ballistic":
             self._detector.reset("ballistic")
-        self._buffer = PoseBuffer(cfg.buffer_capacity, cfg.ballistic.gravity_vector)
-        self._fits = TrackFits(cfg, self._buffer, self._detector)
-        self._gate = TrackGate(cfg, self._buffer, self._fits)
+        self._buffer = PoseBuffer(cfg.buffer_capacity, cfg.ballistic.gravity_vector, self._state)
+        settings = track_settings(cfg, self._filter.screen_config)
+        self._fits = TrackFits(cfg, self._buffer, self._detector, self._state, settings)
+        self._gate = TrackGate(cfg, self._buffer, self._fits, self._state, settings)
         self._model = TrackModel(cfg, self._buffer, self._detector, self._fits)
         self._output = TrackOutput(self._buffer, self._fits, cfg.carried_spin)
         self._n_accepted = 0
+        # Whether the store holds a sample (asked at every control tick): set when one is
+        # stored, cleared with the store (it never empties otherwise).
+        self._ready = False
         self._events: collections.deque[str] = collections.deque(maxlen=32)
         # Set-up, not the first sample: the compiled per-sample kernels are loaded (or compiled).
         kernels.track.warm_up()
@@ -141,13 +153,27 @@ class ObjectTracker:
         """
         if is_stream_sample(t, p_in_world, q_in_world):
             tf = float(t)
-            if self._gate.step_on_track(tf, p_in_world, q_in_world, self._model.model, self._carried, self._filter):
-                # The usual sample on a running track: gated, screened and stored in one call.
-                self._after_append(tf)
+            det = self._detector
+            verdict = self._gate.step(
+                tf, p_in_world, q_in_world, self._model.model, self._n_accepted + 1, det.model == "ballistic",
+                det.flight_start,
+            )
+            if verdict > 0 and verdict & _COMMITTED:
+                # The usual sample on a running track: gated, screened, stored, counted and
+                # tested in one call; the detector and the gate's refit only when they are due.
+                self._filter.accepted_by_kernel(tf, verdict)
+                if verdict & _SETTLED:
+                    self._n_accepted += 1
+                    self._ready = True
+                    self._model.known(bool(verdict & _BALLISTIC_NOW))
+                    if verdict & _GATE_REFIT_DUE:
+                        self._fits.refresh_gate("ballistic", self._n_accepted)
+                else:
+                    self._after_append(tf, True)
                 return True
         check_sample_types(t, p_in_world, q_in_world)
         p_exp = std_exp = None
-        if len(self._buffer) > 0 and not isinstance(t, (bool, np.bool_)):
+        if self._ready and not isinstance(t, (bool, np.bool_)):
             try:
                 tf = float(t)
             except (TypeError, ValueError, OverflowError):
@@ -178,13 +204,14 @@ class ObjectTracker:
         self._carried.update(t, p)
         self._after_append(t)
 
-    def _after_append(self, t: float) -> None:
+    def _after_append(self, t: float, window_found: bool = False) -> None:
         """The flight test and the gate's refit after a sample was stored (and the carried
-        filter updated)."""
+        filter updated); ``window_found``: the fused kernel found the flight test's window."""
         self._n_accepted += 1
+        self._ready = True
         self._output.invalidate()
         before = self._detector.model
-        change = self._model.test(t)
+        change = self._model.test(t, window_found)
         if change == REFINED:
             self._fits.drop()
             self._events.append(f"t={t:.4f}: release refined to t={self._detector.flight_start:.4f}")
@@ -232,7 +259,8 @@ class ObjectTracker:
 
     def _restart(self, initial: str = "carried") -> None:
         self._buffer.clear()
-        self._carried = ConstantVelocityFilter(self.config.carried)
+        self._ready = False
+        self._carried = ConstantVelocityFilter(self.config.carried, self._state)
         self._detector.reset(initial)
         self._fits.reset()
         self._model.invalidate()
@@ -242,7 +270,7 @@ class ObjectTracker:
     @property
     def ready(self) -> bool:
         """True once a sample has been accepted (state and predictions are available)."""
-        return len(self._buffer) > 0
+        return self._ready
 
     @property
     def model(self) -> str:
@@ -294,7 +322,7 @@ class ObjectTracker:
 
     # ---------------------------------------------------------------------------- outputs
     def _require_ready(self) -> None:
-        if not self.ready:
+        if not self._ready:
             raise InvalidInputError("tracker", "no accepted sample", "at least one accepted measurement first")
 
     def state(self, t: float | None = None) -> ObjectState:
@@ -306,7 +334,7 @@ class ObjectTracker:
         Raises:
             InvalidInputError: No sample accepted yet, or ``t`` not finite.
         """
-        if len(self._buffer) == 0:
+        if not self._ready:
             self._require_ready()  # raises
         t_eval = self._buffer.last_time() if t is None else float(t)
         if not math.isfinite(t_eval):
@@ -322,7 +350,7 @@ class ObjectTracker:
             InvalidInputError: No sample accepted yet, or ``t`` not finite.
             ShapeError, NonFiniteError: ``times`` malformed (as :meth:`predict`).
         """
-        if len(self._buffer) == 0:
+        if not self._ready:
             self._require_ready()  # raises
         t_eval = float(t)
         if not math.isfinite(t_eval):
