@@ -26,7 +26,6 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Iterator
 
 import mink
 import numpy as np
@@ -41,7 +40,7 @@ from coreach.robots.kinematics import address_block
 
 from .cell_limits import cell_collision_pairs, cell_limits
 from .config import IKConfig, IKMode
-from .ladder import RangeSlack, Rung, relaxation_ladder
+from .ladder import RangeSlack, relaxation_ladder
 from .limits import AccelerationLimit, ClearanceLimit
 from .qp import TickQP
 from .result import IKResult, IKStatus
@@ -375,42 +374,41 @@ class MultiArmIK:
         self, q: Array, qd_prev: Array | None, dt: float
     ) -> tuple[Array | None, Array | None, IKStatus, int]:
         """One differential-IK step from ``q`` (the tick's objective set): ``(q_next or None,
-        its speeds qd or None, status, QP solves)``."""
+        its speeds qd or None, status, QP solves)``.
+
+        The problems of the relaxation ladder are tried in turn, with or without an
+        acceleration reference. The first is taken with the joint range limits: they cost
+        nothing in its bounds (intersected with the other boxes in the QP's compiled call), and
+        when they are slack (:class:`.RangeSlack`) they change none of its bounds, so it is the
+        problem without them. Only when it has no solution does the slack test pick the rest of
+        the ladder.
+        """
         accel = self.acceleration_limit
         if accel is not None:
             # set_reference without its copy (qd_prev is a command's own array, which no one
             # changes) nor, if the dofs are the arm joints, _full_dof's frame.
             full = qd_prev is None or not self._qd_is_full
             accel.reference = self._full_dof(qd_prev) if full else qd_prev.reshape(-1)
-        iterations = 0
-        for limits, push, status in self._rungs(q, qd_prev is not None, dt):
-            if self.collision_limit is not None:
-                self.collision_limit.push = push
-            iterations += 1
-            checked = self.collision_limit is not None and self.collision_limit in limits
-            step = self._step(q, limits, dt, checked)
-            if step is None:
-                continue
-            if status is IKStatus.COLLISION_LIMIT_DROPPED:
-                self.n_collision_dropped += 1
-                logger.warning("IK: collision-avoidance QP infeasible; solved without it")
-            return step[0], step[1], status, iterations
-        self.n_held += 1
-        return None, None, IKStatus.HELD, iterations
-
-    def _rungs(self, q: Array, accelerate: bool, dt: float) -> Iterator[Rung]:
-        """The problems of the relaxation ladder, with or without an acceleration reference.
-
-        The first is taken with the joint range limits: they cost nothing in its bounds
-        (TickQP intersects every box in one compiled call), and when they are slack
-        (:class:`.RangeSlack`) they change none of its bounds, so it is the problem without
-        them. Only when it has no solution does the slack test pick the rest of the ladder.
-        """
+        accelerate = qd_prev is not None
         ladder = self._ladders[accelerate, True]
-        yield ladder[0]
-        if self._ranges_are_slack(q, dt):
-            ladder = self._ladders[accelerate, False]
-        yield from ladder[1:]
+        collision = self.collision_limit
+        k = 0
+        while k < len(ladder):
+            limits, push, status = ladder[k]
+            if collision is not None:
+                collision.push = push
+            k += 1
+            step = self._step(q, limits, dt, collision is not None and collision in limits)
+            if step is not None:
+                if status is IKStatus.COLLISION_LIMIT_DROPPED:
+                    self.n_collision_dropped += 1
+                    logger.warning("IK: collision-avoidance QP infeasible; solved without it")
+                return step[0], step[1], status, k
+            if k == 1 and self._ranges_are_slack(q, dt):
+                # The slack ladder's rungs after its first (the first's problem was this one).
+                ladder = self._ladders[accelerate, False]
+        self.n_held += 1
+        return None, None, IKStatus.HELD, k
 
     def _full_dof(self, qd: Array | None) -> Array | None:
         """A tangent vector (nv,) with the arm joints at ``qd`` (n_arms, n_joints) (None: None)."""
