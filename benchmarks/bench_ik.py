@@ -28,7 +28,7 @@ between the implementations round by round; ``first_over_chained`` is the first 
 of the chained solve of the same process.
 
 ``--calls`` counts instead the Python-level calls of one tick (functions, methods and builtins
-that ``cProfile`` sees: not numpy's ufuncs or Cython functions such as ``daqp.solve``), per
+that ``cProfile`` sees: not numpy's ufuncs or Cython functions such as MuJoCo's), per
 implementation, over the sweep and the approach: the per-call overhead is what a tick of this
 size costs, so the count is the figure the cost follows.
 

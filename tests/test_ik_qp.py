@@ -186,8 +186,8 @@ def test_a_second_box_of_one_kind_is_intersected_as_its_own_box(ik: MultiArmIK) 
 
 
 def test_solve_is_solve_unclipped_clipped_into_the_bounds(ik: MultiArmIK) -> None:
-    """solve_unclipped is daqp's answer (bounds met to its tolerance), solve its clip into the
-    bounds; both None when there is no solution."""
+    """solve_unclipped is the solver's answer (bounds met to its tolerance), solve its clip into
+    the bounds; both None when there is no solution."""
     rng = np.random.default_rng(12)
     clipped = 0
     for _ in range(20):
@@ -204,6 +204,39 @@ def test_solve_is_solve_unclipped_clipped_into_the_bounds(ik: MultiArmIK) -> Non
         np.testing.assert_array_equal(dq, np.minimum(np.maximum(x, lower), upper))
         clipped += not np.array_equal(x, dq)
     assert clipped >= 1
+
+
+def test_solve_step_is_solve_then_the_clipped_joint_step(ik: MultiArmIK) -> None:
+    """solve_step's solution is solve's, and its step is that solution taken from q within the
+    joint ranges (written to the configuration's qpos); nothing is written when there is no
+    solution."""
+    rng = np.random.default_rng(13)
+    stepped = 0
+    qpos = ik.configuration.data.qpos
+    for k in range(20):
+        limits = _random_problem(ik, rng)
+        if k % 4 == 0:
+            limits = limits + [ik.range_limit]  # a second box: the plan's own intersection
+        ik._qp.set_objective(ik.configuration, ik.tasks.tasks)
+        q = qpos[ik._qadr].copy()
+        dq = ik._qp.solve(ik.configuration, limits, DT)
+        before = qpos.copy()
+        q_next, qd = np.full(q.shape, 7.0), np.full(q.shape, 7.0)
+        x = ik._qp.solve_step(
+            ik.configuration, limits, DT, q, ik._dadr, ik.lower, ik.upper, q_next, qd, ik._qadr
+        )
+        if dq is None:
+            assert x is None and np.array_equal(qpos, before) and (q_next == 7.0).all()
+            continue
+        assert x is not None
+        np.testing.assert_array_equal(x, dq)
+        expected = np.clip(q + dq[ik._dadr], ik.lower, ik.upper)
+        np.testing.assert_array_equal(q_next, expected)
+        np.testing.assert_array_equal(qd, (expected - q) / DT)
+        np.testing.assert_array_equal(qpos[ik._qadr], expected)
+        stepped += 1
+        ik._set_q(q)
+    assert stepped >= 10
 
 
 def test_a_limit_list_changed_in_place_is_planned_again(ik: MultiArmIK) -> None:
