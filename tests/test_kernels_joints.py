@@ -264,63 +264,6 @@ def test_clip_step_equals_twin(fault: str) -> None:
 
 
 @pytest.mark.parametrize("seed", RNG_SEEDS)
-@pytest.mark.parametrize("parts", ["all", "no_range", "no_acceleration"])
-def test_joint_bounds_equal_twin(seed: int, parts: str) -> None:
-    """A problem's joint bounds: the constant box, then the range and acceleration boxes as
-    range_box and acceleration_box write them, intersected by numpy (TickQP before)."""
-    rng = np.random.default_rng(seed)
-    nv = 14
-    box = rng.uniform(1e-4, 3e-4, nv)
-    box[2] = np.inf
-    qd, reach = rng.normal(size=nv) * 0.05, rng.uniform(1e-5, 1e-4, nv)
-    qd[3], reach[5] = 0.0, np.inf
-    q, q_lower, q_upper = rng.normal(size=nv) * 1e-4, -rng.uniform(1, 3, nv) * 1e-4, rng.uniform(1, 3, nv) * 1e-4
-    index = rng.permutation(nv)[:9]
-    lower_ref, upper_ref = -box, box.copy()
-    box_lower, box_upper = np.empty(nv), np.empty(nv)
-    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
-    if parts != "no_range":
-        kernels.range_box(q, index, index, q_lower, q_upper, 0.95, box_lower, box_upper)
-        np.maximum(lower_ref, box_lower, out=lower_ref)
-        np.minimum(upper_ref, box_upper, out=upper_ref)
-    if parts != "no_acceleration":
-        kernels.acceleration_box(qd, 0.002, reach, box_lower, box_upper)
-        np.maximum(lower_ref, box_lower, out=lower_ref)
-        np.minimum(upper_ref, box_upper, out=upper_ref)
-    lower, upper = np.full(nv, np.nan), np.full(nv, np.nan)
-    ranges = (index, index, q_lower, q_upper, 0.95) if parts != "no_range" else (none_i, none_i, none_f, none_f, 0.0)
-    speeds = (qd, reach) if parts != "no_acceleration" else (none_f, none_f)
-    kernels.joint_bounds(-box, box, q, *ranges, *speeds, 0.002, lower, upper)
-    assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)
-    if parts == "all":
-        assert not np.array_equal(lower, -box) and not np.array_equal(upper, box)
-
-
-@pytest.mark.parametrize("fault", ["none", "nan"])
-def test_clipped_joint_step_is_clip_step_then_joint_step_speed(fault: str) -> None:
-    rng = np.random.default_rng(13)
-    n, nj, nv = 2, 7, 14
-    lower, upper = -rng.uniform(1, 2, (n, nj)), rng.uniform(1, 2, (n, nj))
-    q = rng.uniform(lower, upper)
-    x = rng.normal(scale=0.5, size=nv)
-    if fault == "nan":
-        x[3] = np.nan
-    box = np.full(nv, 0.3)
-    dof_adr = np.arange(nv).reshape(n, nj)
-    ref_x, ref_next, ref_qd, ref_qpos = x.copy(), np.full((n, nj), 7.0), np.full((n, nj), 7.0), np.full(nv, 5.0)
-    finite = kernels.clip_step(ref_x, -box, box)
-    if finite:
-        kernels.joint_step_speed(q, ref_x, dof_adr, 1.0, lower, upper, 0.002, ref_next, ref_qd, ref_qpos, dof_adr)
-    out, q_next, qd, qpos = x.copy(), np.full((n, nj), 7.0), np.full((n, nj), 7.0), np.full(nv, 5.0)
-    ok = kernels.clipped_joint_step(out, -box, box, q, dof_adr, lower, upper, 0.002, q_next, qd, qpos, dof_adr)
-    assert ok is finite is (fault == "none")
-    assert np.array_equal(out, ref_x, equal_nan=True)
-    for got, ref in ((q_next, ref_next), (qd, ref_qd), (qpos, ref_qpos)):
-        assert np.array_equal(got, ref)
-    assert np.all(qpos == 5.0) is not ok
-
-
-@pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_joint_step_speed_equals_twin(seed: int) -> None:
     rng = np.random.default_rng(seed)
     n, nj, nv = 2, 7, 16

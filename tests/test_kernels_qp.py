@@ -216,14 +216,53 @@ def test_unconstrained_minimum_and_active_bounds() -> None:
     assert abs(x[3] - upper[3]) <= 1e-12 * (1.0 + abs(upper[3]))
 
 
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("parts", ["all", "no_range", "no_acceleration"])
+def test_bounded_qp_bounds_equal_twin(seed: int, parts: str) -> None:
+    """A problem's joint bounds: the constant box, then the range and acceleration boxes as
+    range_box and acceleration_box write them, intersected by numpy (TickQP before)."""
+    rng = np.random.default_rng(seed)
+    box = rng.uniform(1e-4, 3e-4, N)
+    box[2] = np.inf
+    qd, reach = rng.normal(size=N) * 0.05, rng.uniform(1e-5, 1e-4, N)
+    qd[3], reach[5] = 0.0, np.inf
+    q = rng.normal(size=N) * 1e-4
+    q_lower, q_upper = -rng.uniform(1, 3, N) * 1e-4, rng.uniform(1, 3, N) * 1e-4
+    index = rng.permutation(N)[:9]
+    lower_ref, upper_ref = -box, box.copy()
+    box_lower, box_upper = np.empty(N), np.empty(N)
+    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
+    ranges = (index, index, q_lower, q_upper, 0.95)
+    speeds = (qd, reach)
+    if parts == "no_range":
+        ranges = (none_i, none_i, none_f, none_f, 0.0)
+    else:
+        kernels.range_box(q, index, index, q_lower, q_upper, 0.95, box_lower, box_upper)
+        np.maximum(lower_ref, box_lower, out=lower_ref)
+        np.minimum(upper_ref, box_upper, out=upper_ref)
+    if parts == "no_acceleration":
+        speeds = (none_f, none_f)
+    else:
+        kernels.acceleration_box(qd, 0.002, reach, box_lower, box_upper)
+        np.maximum(lower_ref, box_lower, out=lower_ref)
+        np.minimum(upper_ref, box_upper, out=upper_ref)
+    lower, upper = np.full(N, np.nan), np.full(N, np.nan)
+    H, c, A, b, _, _ = _problem(rng, 0, "plain")
+    kernels.bounded_qp(H, c, A, b, -box, box, q, *ranges, *speeds, 0.002, lower, upper, np.empty(N))
+    assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)
+    if parts == "all":
+        assert not np.array_equal(lower, -box) and not np.array_equal(upper, box)
+
+
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("parts", ["all", "no_range", "no_acceleration"])
 @pytest.mark.parametrize("fault", ["none", "infeasible", "nan"])
-def test_bounded_qp_step_is_joint_bounds_then_solve_qp_then_the_clipped_step(
+def test_bounded_qp_step_is_bounded_qp_then_the_clipped_step(
     seed: int, parts: str, fault: str
 ) -> None:
-    """The IK's one call: the twin is the three kernels it fuses (coreach.kernels.joint_bounds,
-    solve_qp, clipped_joint_step), to the bit; bounded_qp is its first two."""
+    """The IK's one call: the twin is the kernels it fuses (bounded_qp, then clip_step and
+    joint_step_speed with scale 1), to the bit; nothing of the step written without a
+    solution."""
     rng = np.random.default_rng(seed)
     H, c, A, b, _, _ = _problem(rng, int(rng.integers(0, 4)), "plain")
     box = rng.uniform(1e-3, 3e-3, N)
@@ -246,26 +285,25 @@ def test_bounded_qp_step_is_joint_bounds_then_solve_qp_then_the_clipped_step(
 
     lower, upper, x = np.empty(N), np.empty(N), np.empty(N)
     ref_qpos = qpos.copy()
-    kernels.joint_bounds(-box, box, ref_qpos, *ranges, *speeds, 0.002, lower, upper)
-    flag = kernels.solve_qp(H, c, A, b, lower, upper, x)
+    flag = kernels.bounded_qp(
+        H, c, A, b, -box, box, ref_qpos, *ranges, *speeds, 0.002, lower, upper, x
+    )
     ref_next, ref_qd = np.full((2, 7), 7.0), np.full((2, 7), 7.0)
-    if flag == qp.SOLVED and not kernels.clipped_joint_step(
-        x, lower, upper, q, dof_adr, joint_lower, joint_upper, 0.002, ref_next, ref_qd, ref_qpos,
-        qpos_adr,
-    ):
-        flag = qp.NOT_FINITE
+    if flag == qp.SOLVED:
+        assert kernels.clip_step(x, lower, upper)
+        kernels.joint_step_speed(
+            q, x, dof_adr, 1.0, joint_lower, joint_upper, 0.002, ref_next, ref_qd, ref_qpos,
+            qpos_adr,
+        )
     assert (flag == qp.SOLVED) is (fault == "none")
 
-    out = [np.full(N, np.nan) for _ in range(3)]
-    unclipped = kernels.bounded_qp(H, c, A, b, -box, box, qpos, *ranges, *speeds, 0.002, *out)
-    assert unclipped == (qp.SOLVED if fault == "none" else flag)
-    assert np.array_equal(out[0], lower) and np.array_equal(out[1], upper)
     got_qpos, got_next, got_qd = qpos.copy(), np.full((2, 7), 7.0), np.full((2, 7), 7.0)
     got_lower, got_upper, got_x = np.empty(N), np.empty(N), np.empty(N)
     assert kernels.bounded_qp_step(
         H, c, A, b, -box, box, got_qpos, *ranges, *speeds, 0.002, got_lower, got_upper, got_x, q,
         dof_adr, joint_lower, joint_upper, got_next, got_qd, qpos_adr,
     ) == flag
+    assert np.array_equal(got_lower, lower) and np.array_equal(got_upper, upper)
     for got, ref in ((got_qpos, ref_qpos), (got_next, ref_next), (got_qd, ref_qd)):
         assert np.array_equal(got, ref)
     if flag == qp.SOLVED:

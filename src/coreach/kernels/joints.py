@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "guarded_command", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "gram", "acceleration_box", "range_box", "joint_bounds", "clip_step", "joint_step_speed", "clipped_joint_step", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "guarded_command", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "gram", "acceleration_box", "range_box", "clip_step", "joint_step_speed", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -196,14 +196,14 @@ def gram(W: np.ndarray, e: np.ndarray, mu: float, H: np.ndarray, c: np.ndarray) 
 @numba.njit(cache=True)
 def _acceleration_bounds(v: float, dt: float, reach: float) -> tuple[float, float]:
     """One joint's step bounds ``min(v, 0) dt - reach, max(v, 0) dt + reach`` [rad] from its
-    reference speed ``v`` [rad/s] (:func:`acceleration_box`, :func:`joint_bounds`)."""
+    reference speed ``v`` [rad/s] (:func:`acceleration_box`)."""
     return (v if v < 0.0 else 0.0) * dt - reach, (v if v > 0.0 else 0.0) * dt + reach
 
 
 @numba.njit(cache=True)
 def _range_bounds(q: float, q_lower: float, q_upper: float, gain: float) -> tuple[float, float]:
     """One joint's step bounds ``-gain (q - q_lower), gain (q_upper - q)`` [rad] in its range
-    (:func:`range_box`, :func:`joint_bounds`)."""
+    (:func:`range_box`)."""
     return -(gain * (q - q_lower)), gain * (q_upper - q)
 
 
@@ -238,44 +238,6 @@ def range_box(
     for k in range(dof_index.shape[0]):
         a, d = qpos_index[k], dof_index[k]
         lower[d], upper[d] = _range_bounds(q[a], q_lower[a], q_upper[a], gain)
-
-
-@numba.njit(cache=True)
-def joint_bounds(
-    box_lower: np.ndarray,
-    box_upper: np.ndarray,
-    q: np.ndarray,
-    qpos_index: np.ndarray,
-    dof_index: np.ndarray,
-    q_lower: np.ndarray,
-    q_upper: np.ndarray,
-    gain: float,
-    qd: np.ndarray,
-    reach: np.ndarray,
-    dt: float,
-    lower: np.ndarray,
-    upper: np.ndarray,
-) -> None:
-    """The joint bounds of one IK problem (nv,) [rad] into ``lower, upper``: the box
-    ``box_lower, box_upper`` intersected with the joint range box of :func:`range_box` (none if
-    ``dof_index`` is empty) and the acceleration box of :func:`acceleration_box` (none if ``qd``
-    is empty) (``coreach.robots.ik.TickQP``)."""
-    for i in range(lower.shape[0]):
-        lower[i] = box_lower[i]
-        upper[i] = box_upper[i]
-    for k in range(dof_index.shape[0]):
-        a, d = qpos_index[k], dof_index[k]
-        lo, up = _range_bounds(q[a], q_lower[a], q_upper[a], gain)
-        if up < upper[d]:
-            upper[d] = up
-        if lo > lower[d]:
-            lower[d] = lo
-    for i in range(qd.shape[0]):
-        lo, up = _acceleration_bounds(qd[i], dt, reach[i])
-        if lo > lower[i]:
-            lower[i] = lo
-        if up < upper[i]:
-            upper[i] = up
 
 
 @numba.njit(cache=True)
@@ -323,22 +285,6 @@ def joint_step_speed(
             q_next[i, j] = x
             qpos[qpos_adr[i, j]] = x
             qd[i, j] = (x - q[i, j]) / dt
-
-
-@numba.njit(cache=True)
-def clipped_joint_step(
-    x: np.ndarray, x_lower: np.ndarray, x_upper: np.ndarray, q: np.ndarray, dof_adr: np.ndarray,
-    lower: np.ndarray, upper: np.ndarray, dt: float, q_next: np.ndarray, qd: np.ndarray,
-    qpos: np.ndarray, qpos_adr: np.ndarray,
-) -> bool:
-    """The IK's QP solution ``x`` (nv,) clipped into its bounds ``x_lower, x_upper`` in place
-    (:func:`clip_step`) and, if it is finite, taken as the step from ``q``
-    (:func:`joint_step_speed` with ``scale`` 1); returns whether it was finite (else nothing
-    else is written)."""
-    if not clip_step(x, x_lower, x_upper):
-        return False
-    joint_step_speed(q, x, dof_adr, 1.0, lower, upper, dt, q_next, qd, qpos, qpos_adr)
-    return True
 
 
 @numba.njit(cache=True)
@@ -410,20 +356,10 @@ def warm_up() -> None:
     acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))
     index = np.arange(3, dtype=np.int64)
     range_box(np.zeros(4), index, index, -np.ones(4), np.ones(4), 0.95, np.empty(4), np.empty(4))
-    none = np.zeros(0, dtype=np.int64)
-    for idx, qd in ((index, np.zeros(4)), (none, np.zeros(0))):
-        joint_bounds(
-            -np.ones(4), np.ones(4), np.zeros(4), idx, idx, -np.ones(4), np.ones(4), 0.95, qd,
-            np.ones(qd.shape[0]), 0.002, np.empty(4), np.empty(4),
-        )
     clip_step(np.zeros(4), -np.ones(4), np.ones(4))
     joint_step_speed(
         box, np.zeros(14), adr, 1.0, box - 1.0, box + 1.0, 0.002, np.empty((2, 7)),
         np.empty((2, 7)), np.zeros(14), adr,
-    )
-    clipped_joint_step(
-        np.zeros(14), -np.ones(14), np.ones(14), box, adr, box - 1.0, box + 1.0, 0.002,
-        np.empty((2, 7)), np.empty((2, 7)), np.zeros(14), adr,
     )
     inside_by(points[:2], points[:2] - 1.0, points[:2] + 1.0, points[:2])
     pairs = np.zeros(2, dtype=np.int64)

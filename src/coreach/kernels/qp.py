@@ -330,7 +330,8 @@ def _joint_bounds(
     box_upper`` intersected with the joint range box ``-gain (q - q_lower) <= dq <= gain
     (q_upper - q)`` of the dofs ``dof_index`` at ``q = qpos[qpos_index]`` (none if empty) and
     the acceleration box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (none if
-    ``qd`` is empty): :func:`coreach.kernels.joint_bounds`'s numbers."""
+    ``qd`` is empty): the boxes of :func:`coreach.kernels.range_box` and
+    :func:`coreach.kernels.acceleration_box`, intersected."""
     for i in range(lower.shape[0]):
         lower[i] = box_lower[i]
         upper[i] = box_upper[i]
@@ -359,9 +360,11 @@ def bounded_qp(
     dt: float, lower: np.ndarray, upper: np.ndarray, x: np.ndarray,
 ) -> int:
     """One IK problem (:class:`coreach.robots.ik.qp.TickQP`) in one call: its joint bounds into
-    ``lower, upper`` (the constant box, the range and acceleration boxes; the arguments of
-    :func:`coreach.kernels.joint_bounds`), then :func:`solve_qp` with them into ``x``; returns
-    the exit flag."""
+    ``lower, upper`` (the constant box ``box_lower, box_upper`` intersected with the joint range
+    box of the dofs ``dof_index`` at ``qpos[qpos_index]``, ``q_lower, q_upper`` and ``gain``,
+    none if empty, and the acceleration box of the reference speeds ``qd`` [rad/s] and the
+    reach ``a_max dt^2`` [rad], none if empty), then :func:`solve_qp` with them into ``x``;
+    returns the exit flag."""
     _joint_bounds(
         box_lower, box_upper, qpos, qpos_index, dof_index, q_lower, q_upper, gain, qd, reach, dt,
         lower, upper,
@@ -381,8 +384,8 @@ def bounded_qp_step(
     """:func:`bounded_qp` and, if solved, the IK's step from it in the same call: ``x`` clipped
     into ``lower, upper`` and, if finite, ``q_next = clip(q + x[dof_adr], joint_lower,
     joint_upper)`` (n_arms, n_joints) [rad], also written to ``qpos[qpos_adr]``, and ``qd =
-    (q_next - q) / dt`` [rad/s] (:func:`coreach.kernels.clipped_joint_step`'s numbers; nothing
-    of them written if not). Returns the exit flag, :data:`NOT_FINITE` for a solution that is
+    (q_next - q) / dt`` [rad/s] (:func:`coreach.kernels.clip_step`, then
+    :func:`coreach.kernels.joint_step_speed` with ``scale`` 1; nothing of them written if not). Returns the exit flag, :data:`NOT_FINITE` for a solution that is
     not finite."""
     flag = bounded_qp(
         H, c, A, b, box_lower, box_upper, qpos, qpos_index, dof_index, q_lower, q_upper, gain,

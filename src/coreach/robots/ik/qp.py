@@ -375,7 +375,7 @@ class TickQP(TickObjective):
         qd = accel.reference if accel is not None else None
         # The general rows go to the rows of _A and their bounds to _row_upper (which may grow:
         # they are looked up anew); the other limits' bounds into a copy of the constant box
-        # (min and max commute: the bounds of joint_bounds followed by them).
+        # (min and max commute: the same bounds as intersected after the joint bounds).
         m = self._add_rows(G, h, 0) if h.shape[0] else 0
         if plan.bounded:
             box_lower, box_upper = box_lower.copy(), box_upper.copy()
