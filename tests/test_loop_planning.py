@@ -265,3 +265,17 @@ def test_the_record_made_with_the_next_estimate_plans_as_the_record_after_the_se
             fused.resync(), plain.resync()
         q, qd = a.q, a.qd
     assert fused.arm_filter.lag_s == plain.arm_filter.inner.lag_s
+
+
+def test_a_plan_step_from_its_fields_is_the_constructors_frozen_step():
+    import dataclasses
+
+    from coreach.loop import PlanStep
+
+    q, qd, p, quat = np.zeros((2, 7)), np.ones((2, 7)), np.zeros((2, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    for qdd in (None, np.full((2, 7), 2.0)):
+        made, built = PlanStep(q, qd, qdd, p, quat), PlanStep.from_fields(q, qd, qdd, p, quat)
+        assert type(built) is PlanStep and vars(built).keys() == vars(made).keys()
+        assert all(getattr(built, f.name) is getattr(made, f.name) for f in dataclasses.fields(PlanStep))
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            built.q = qd  # type: ignore[misc]

@@ -101,6 +101,14 @@ class PlanStep:
     p_reached: Array
     q_reached: Array
 
+    @classmethod
+    def from_fields(cls, q: Array, qd: Array, qdd: Array | None, p_reached: Array, q_reached: Array) -> PlanStep:
+        """The step of these fields, as the constructor makes it, in one write of the instance
+        dictionary instead of the frozen dataclass's five (every control tick makes one)."""
+        step = object.__new__(cls)
+        step.__dict__.update(q=q, qd=qd, qdd=qdd, p_reached=p_reached, q_reached=q_reached)
+        return step
+
 
 class PlanningStage:
     """Planner, arm-state filter and IK of one run.
@@ -283,7 +291,7 @@ class PlanningStage:
         if not kernels.all_finite(qd_cmd):
             # A broken solve (the guard holds it) must not poison the filter's memory.
             self._qd_prev = self._qdd = None
-            return PlanStep(res.q_next, qd_cmd, None, res.position_reached, res.orientation_reached)
+            return PlanStep.from_fields(res.q_next, qd_cmd, None, res.position_reached, res.orientation_reached)
         if self._qd_prev is not None and self.feedforward:
             # Without a time constant the filter passes the raw difference as it is. A fresh
             # array each tick: the command that carries it may be kept (a delayed port).
@@ -295,4 +303,4 @@ class PlanningStage:
             )
             self._qdd = qdd
         self._qd_prev = qd_cmd
-        return PlanStep(res.q_next, qd_cmd, qdd, res.position_reached, res.orientation_reached)
+        return PlanStep.from_fields(res.q_next, qd_cmd, qdd, res.position_reached, res.orientation_reached)
