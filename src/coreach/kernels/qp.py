@@ -175,20 +175,21 @@ def solve_qp(
     _unconstrained_minimum(U, c, x)
     if not _any_violated(x, A, b, lower, upper):
         return SOLVED
-    JT, R = np.empty((n, n)), np.empty((n, n))
+    # The work arrays, views of a few allocations (each costs as much as a short loop).
+    squares, vectors, columns = np.empty((2, n, n)), np.zeros((5, n)), np.zeros((n + 3, m))
+    JT, R = squares[0], squares[1]
+    d, z, r, u, bound_scale = vectors[0], vectors[1], vectors[2], vectors[3], vectors[4]
+    At, ax, row_scale, v = columns[:n], columns[n], columns[n + 1], columns[n + 2]
     _inverse_factor(U, JT)
-    d, z, r, u = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     active = np.empty(n, dtype=np.int64)
     # Constraint j < n is x_j <= upper_j, n + j is x_j >= lower_j, 2 n + k is A_k x <= b_k.
     is_active = np.zeros(2 * n + m, dtype=np.bool_)
     # The rows as columns (At[i] is column i of A), and A x. A constraint's violation is
     # measured in the objective's metric, its slack over |J^T a| = (a^T H^-1 a)^(1/2) (the
     # distance to it in the basis J): the one that adds most to the objective is taken first.
-    At, ax = np.empty((n, m)), np.empty(m)
     for i in range(n):
         for k in range(m):
             At[i, k] = A[k, i]
-    bound_scale, row_scale, v = np.zeros(n), np.zeros(m), np.empty(m)
     for k in range(n):
         for j in range(k + 1):
             bound_scale[j] += JT[k, j] * JT[k, j]
