@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from coreach.kernels import track_query as tq
 from coreach.predict.ballistic import BallisticConfig, closed_form_fit, fit_ballistic, fit_ballistic_from_sums
+from coreach.predict.track_state import TRACK_SETTINGS, TRACK_STATE
 from coreach.predict.spin import fit_spin, fit_spin_from_sums, spin_fit_from_params
 
 from track_streams import G  # tests/track_streams.py, shared by the twin tests
@@ -258,55 +259,10 @@ def test_the_compiled_path_leaves_a_spin_free_orientation_and_flags_unordered_ti
     assert (ori == 7.0).all()
 
 
-@pytest.mark.parametrize("refit", [True, False])
-@pytest.mark.parametrize("has_fit", [True, False])
-@pytest.mark.parametrize("roll", [True, False])
-def test_the_state_and_path_kernel_equals_the_state_then_the_path(refit: bool, has_fit: bool, roll: bool) -> None:
-    """track_state_and_path: bit for bit track_state, then predicted_path of the fits it left
-    (the refitted one from the newest sample's time, else the one given; the carried filter
-    when there is none)."""
-    t, p, q = _stream(9, 50)
-    origin = float(t[0])
-    times, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)
-    cfg = BallisticConfig()
-    x, P, t_c = np.array([p[-1], [0.5, 0.0, 0.1]]), np.array([[1e-6, 1e-6], [1e-6, 0.3]]), float(t[-1])
-    old_fit = np.linspace(0.1, 1.2, tq.FIT_SIZE)
-    old_spin = np.array([1.0, 0.0, 0.0, 0.0, 0.3, 0.1, -0.2, 0.01, 0.001])
-    fit_from = float(t[20]) - 1e-6 if refit else math.nan
-    spin_from = float(t[30]) - 1e-6 if refit else math.nan
-    t_eval = float(t[-1]) + 0.011
-    path_times = t_eval + np.arange(1, 81) * 0.01
-    held = np.array([0.5, 0.5, -0.5, 0.5])
-    # The steps.
-    ref_fit, ref_spin, ref_out = old_fit.copy(), old_spin.copy(), np.empty(tq.STATE_SIZE)
-    ref_flags = tq.track_state(
-        t_eval, prefix, times, quats, rv, 0, 50, origin, G, cfg.noise_prior_dof, cfg.noise_std, fit_from, has_fit,
-        ref_fit, 2.9, spin_from, ref_spin, x, P, t_c, roll, np.empty(10), ref_out,
-    )
-    computed = bool(ref_flags & tq.FIT_COMPUTED)
-    motion = tq.MOTION_FIT if has_fit or computed else tq.MOTION_CARRIED
-    ref_path = np.empty((80, 3)), np.empty((80, 3)), np.empty((80, 3)), np.empty((80, 4))
-    ref_path_flags = tq.predicted_path(
-        path_times, motion, ref_fit, float(t[-1]) if computed else 2.9, G, x, P, t_c, 0.3, roll, ref_spin,
-        float(t[-1]) if refit else 2.95, held, *ref_path,
-    )
-    # The fused call.
-    got_fit, got_spin, got_out = old_fit.copy(), old_spin.copy(), np.empty(tq.STATE_SIZE)
-    got_path = np.empty((80, 3)), np.empty((80, 3)), np.empty((80, 3)), np.empty((80, 4))
-    flags, path_flags = tq.track_state_and_path(
-        t_eval, prefix, times, quats, rv, 0, 50, origin, G, cfg.noise_prior_dof, cfg.noise_std, fit_from, has_fit,
-        got_fit, 2.9, spin_from, got_spin, 2.95, x, P, t_c, 0.3, roll, held, np.empty(10), got_out, path_times,
-        *got_path,
-    )
-    assert (flags, path_flags) == (ref_flags, ref_path_flags)
-    for got, ref in zip((got_fit, got_spin, got_out, *got_path), (ref_fit, ref_spin, ref_out, *ref_path)):
-        np.testing.assert_array_equal(got, ref)
-
-
 def query_twin(fields, t, n, use_fit, ballistic, roll, flight_start, times, quats, rv, prefix, cfg, q_held, path):  # type: ignore[no-untyped-def]
     """TrackFits' state query as it was before query_track (its _stale_windows, the fused
-    track_state or track_state_and_path, _refitted) on a dict of the state's fields; returns
-    the kernels' flags, the new-fit and new-spin events and the state."""
+    track_state, _refitted, then the path of the fits it left) on a dict of the state's fields;
+    returns the kernels' flags, the new-fit and new-spin events and the state."""
     end = int(fields["end"])
     t_last = float(times[end - 1])
     fit_from = spin_from = math.nan
@@ -327,18 +283,21 @@ def query_twin(fields, t, n, use_fit, ballistic, roll, flight_start, times, quat
     args = (t, prefix, times, quats, rv, int(fields["start"]), end, float(fields["origin"]), G, cfg.noise_prior_dof,
             cfg.noise_std, fit_from, use_fit and bool(fields["fit_has"]), fields["fit"], float(fields["fit_t_ref"]),
             spin_from, fields["spin"])
-    if path is not None:
-        flags, path_flags = tq.track_state_and_path(*args, float(fields["spin_t_ref"]), fields["x"], fields["P"],
-                                                    float(fields["t_carried"]), 0.2, roll, q_held, np.empty(10), out, *path)
-    else:
-        flags = tq.track_state(*args, fields["x"], fields["P"], float(fields["t_carried"]), roll, np.empty(10), out)
-        path_flags = 0
+    flags = tq.track_state(*args, fields["x"], fields["P"], float(fields["t_carried"]), roll, np.empty(10), out)
     if fit_from == fit_from:
         if flags & tq.FIT_COMPUTED:
             fields["fit_t_ref"], fields["fit_has"] = t_last, True
         fields["fit_at"] = n
     if spin_from == spin_from:
         fields["spin_t_ref"], fields["spin_at"] = t_last, n
+    path_flags = 0
+    if path is not None:
+        # The path of the fits the state used (the refitted ones from the newest sample).
+        motion = tq.MOTION_FIT if use_fit and fields["fit_has"] else tq.MOTION_CARRIED
+        path_flags = tq.predicted_path(
+            path[0], motion, fields["fit"], float(fields["fit_t_ref"]), G, fields["x"], fields["P"],
+            float(fields["t_carried"]), 0.2, roll, fields["spin"], float(fields["spin_t_ref"]), q_held, *path[1:],
+        )
     return flags, path_flags, fit_new, spin_new, out
 
 
@@ -352,8 +311,6 @@ def test_the_state_query_on_the_shared_state_equals_the_fits_it_replaced(
     sample, else refitted from the flight's start; the spin refitted at a new sample), the
     state (and the path) and what is recorded, bit for bit TrackFits' steps before it, over a
     sequence of queries at new and repeated sample counts."""
-    from coreach.kernels.track import TRACK_SETTINGS, TRACK_STATE
-
     t, p, q = _stream(4, 60)
     origin = float(t[0])
     times, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)

@@ -1,30 +1,22 @@
-"""Compiled per-sample numerics of the object tracker (numba, ``cache=True``).
-
-At 240 Hz the tracker appends a sample, gates the next one against a prediction and updates the
-carried filter at every motion-capture frame. Each of those is a few dozen flops; as Python over
-small numpy arrays each cost microseconds of call overhead per operation, and a frame cost some
-200 us. Here each is one plain-loop kernel (the fits and state queries from the running sums
-are :mod:`coreach.kernels.track_query`):
+"""Compiled per-sample numerics of the object tracker (numba, ``cache=True``; the fits and
+state queries from the running sums are :mod:`coreach.kernels.track_query`):
 
 - :func:`append_sample`: the unwrapped rotation track (S1) and the feature row's prefix sum
   (:mod:`coreach.predict.moments`);
 - :func:`gate_prediction`: the measurement gate's expected position and its one-sigma, from
   the gate's fit (B2), the carried filter (C1) or the last two samples;
 - :func:`carried_update`: one Kalman step of the carried filter (C1)-(C2);
-- :func:`quadratic_from_sums`: the flight test's free quadratic of a window from its sums;
-  :func:`flight_test_window`: the window of a flight test and its quadratic in one call;
-- :func:`screen_sample`: the numeric tests of the measurement gate
-  (:class:`coreach.predict.hygiene.MeasurementFilter`: finiteness, range, quaternion norm and
-  sign, time line, stale frame, jump gate), whose order and bookkeeping stay in Python;
-- :func:`track_sample`: one sample on a running track in one call (the above, fused);
-- :func:`track_frame`: :func:`track_sample` on the track's own state (:data:`TRACK_STATE`, a
-  record the tracker's parts share), with the store's window, the filter's time line, the
-  carried filter's time and the flight test's window updated in the same call.
+- :func:`quadratic_from_sums`, :func:`flight_test_window`: the flight test's window and its
+  free quadratic from the sums;
+- :func:`screen_sample`: the measurement gate's numeric tests
+  (:class:`coreach.predict.hygiene.MeasurementFilter`), whose order and bookkeeping stay there;
+- :func:`track_frame`: one sample on a running track in one call (the above, fused) on the
+  track's shared state (:data:`coreach.predict.track_state.TRACK_STATE`).
 
-Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place,
-inputs trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as
-the code it replaced was, in ``tests/test_kernels_track.py``; it equals it to round-off. A
-drag-free fit ``fit`` has the layout of :data:`coreach.kernels.track_query.FIT_SIZE`.
+Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
+trusted (the callers validate); each kernel equals its numpy twin (the code it replaced) in
+``tests/test_kernels_track.py``. A drag-free fit ``fit`` has the layout of
+:data:`coreach.kernels.track_query.FIT_SIZE`.
 """
 
 from __future__ import annotations
@@ -38,8 +30,8 @@ import numpy as np
 __all__ = [
     "append_sample", "gate_prediction", "carried_update", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
-    "track_sample", "COMMITTED", "TRACK_CONFIG_SIZE", "quadratic_from_sums",
-    "flight_test_window", "TRACK_STATE", "TRACK_SETTINGS", "track_frame", "NOT_ON_TRACK", "SETTLED",
+    "COMMITTED", "quadratic_from_sums",
+    "flight_test_window", "track_frame", "NOT_ON_TRACK", "SETTLED",
     "BALLISTIC_NOW", "GATE_REFIT_DUE",
 ]
 
@@ -365,147 +357,9 @@ def screen_sample(
 
 
 COMMITTED = 64
-"""Flag of :func:`track_sample`: the sample passed the gate and was stored (nothing was written
+"""Flag of :func:`track_frame`: the sample passed the gate and was stored (nothing was written
 otherwise)."""
 
-TRACK_CONFIG_SIZE = 6
-"""Entries of :func:`track_sample`'s ``par``: clock step [s], the raw gate's largest gap [s],
-the carried filter's acceleration PSD, noise std [m] and velocity-variance cap, the buffer
-capacity (a float)."""
-
-
-@numba.njit(cache=True)
-def track_sample(
-    t: float, p_in: np.ndarray, q_in: np.ndarray, gate_fit: int, fit: np.ndarray, fit_t_ref: float,
-    g: np.ndarray, x: np.ndarray, P: np.ndarray, t_carried: float, par: np.ndarray, screen_cfg: np.ndarray,
-    t_last: float, p_last: np.ndarray, q_last: np.ndarray, origin: float, start: int, end: int,
-    times: np.ndarray, positions: np.ndarray, quats: np.ndarray, rvecs: np.ndarray, prefix: np.ndarray,
-    last_q: np.ndarray, last_r: np.ndarray, expected: np.ndarray, screen_out: np.ndarray,
-) -> int:
-    """One sample on a running track, in one call: the gate's expected position, the gate's
-    tests, and, if it passes, the sample stored with its running sums and the carried filter
-    stepped (what :class:`coreach.predict.tracker.ObjectTracker` does per sample, fused).
-
-    The steps are the kernels of this module in the order the tracker calls them:
-    :func:`gate_prediction` (``gate_fit`` 1: from the drag-free ``fit``; 0: carried or the last
-    two samples; 2: ``expected`` already holds a prediction, from a drag fit), :func:`screen_sample`
-    against ``t_last``, ``p_last``, ``q_last`` with the ``screen_cfg`` of ``SCREEN_CONFIG``;
-    then, on a pass (verdict 0 or ``FLIPPED``), :func:`append_sample` at ``end`` (the oldest
-    sample dropped first when the buffer holds ``par[5]`` samples: ``start`` moves on by one)
-    and :func:`carried_update` (when ``t`` is after ``t_carried``), and the sample is copied to
-    ``p_last``, ``q_last``.
-
-    Args:
-        p_in, q_in: The measured sample (3,) [m] and (4,) (any scale, any sign).
-        par: ``TRACK_CONFIG_SIZE`` settings (see :data:`TRACK_CONFIG_SIZE`).
-        expected: (6,) the expected position and its one-sigma [m] (written, unless
-            ``gate_fit`` is 2).
-        screen_out: (2,) as :func:`screen_sample`'s ``out``.
-
-    Returns:
-        -1 if the sample is not on the time line (``t - t_last`` not in ``(0, par[0]]``, or
-        ``t_last`` not the newest stored time: nothing computed); else :func:`screen_sample`'s verdict, plus :data:`COMMITTED` when the
-        sample was stored.
-    """
-    dt = t - t_last
-    if not (dt > 0.0 and dt <= par[0]) or times[end - 1] != t_last:
-        return -1
-    p = np.empty(3)
-    q = np.empty(4)
-    for a in range(3):
-        p[a] = p_in[a]
-    for a in range(4):
-        q[a] = q_in[a]
-    if gate_fit != 2:
-        # The last two samples, for the raw gate over short gaps (PoseBuffer.last_two).
-        i = end - 1
-        use_raw = i - start >= 1
-        t1 = times[i]
-        t0 = times[i - 1] if use_raw else -1.0
-        if use_raw:
-            use_raw = not (t1 - t0 > par[1] or t - t1 > par[1])
-        gate_prediction(
-            t, gate_fit == 1, fit, fit_t_ref, g, x, P, t_carried, par[2],
-            use_raw, positions[i], positions[i - 1] if i - start >= 1 else positions[i], t1, t0, p, expected,
-        )
-    verdict = screen_sample(
-        t, p, q, True, t_last, p_last, q_last, True, expected[:3], True, expected[3:], False, q_last,
-        screen_cfg, screen_out,
-    )
-    if verdict != 0 and verdict != FLIPPED:
-        return verdict
-    if end - start >= int(par[5]):
-        start += 1
-    append_sample(t, p, q, g, origin, end == start, last_q, last_r, end, times, positions, quats, rvecs, prefix)
-    dt_c = t - t_carried
-    if dt_c > 0.0:
-        carried_update(x, P, dt_c, p, par[2], par[3], par[4])
-    for a in range(3):
-        p_last[a] = p[a]
-    for a in range(4):
-        q_last[a] = q[a]
-    return verdict | COMMITTED
-
-
-TRACK_STATE = np.dtype(
-    [
-        # The sample store (coreach.predict.pose_buffer): the window [start, end) of its
-        # storage, the running sums' time origin [s], the newest stored time [s] (NaN: empty),
-        # the newest unit quaternion and rotation-track value (S1).
-        ("start", np.int64), ("end", np.int64), ("origin", np.float64), ("newest", np.float64),
-        ("last_q", np.float64, (4,)), ("last_r", np.float64, (3,)),
-        # The measurement filter (coreach.predict.hygiene): the last accepted sample, a gate
-        # failure since (its time), the screen's output (max |p| or the norm, dt).
-        ("has_last", np.bool_), ("t_last", np.float64), ("p_last", np.float64, (3,)), ("q_last", np.float64, (4,)),
-        ("jump_pending", np.bool_), ("t_jump", np.float64), ("screen_out", np.float64, (2,)),
-        # The carried filter (C1)-(C2) (coreach.predict.carried): [p; v], the shared
-        # covariance, its time [s], whether it has a sample.
-        ("x", np.float64, (2, 3)), ("P", np.float64, (2, 2)), ("t_carried", np.float64), ("carried_ready", np.bool_),
-        # The fits (coreach.predict.track_fits): the gate's drag-free fit (FIT_SIZE), whether it
-        # exists, its reference [s] and the accepted-sample count it was made at; the same of
-        # the query's drag-free fit; the spin fit (SPIN_SIZE), its reference and count.
-        ("gate_has", np.bool_), ("gate_t_ref", np.float64), ("gate_at", np.int64), ("gate_fit", np.float64, (12,)),
-        ("fit_has", np.bool_), ("fit_t_ref", np.float64), ("fit_at", np.int64), ("fit", np.float64, (12,)),
-        ("spin_t_ref", np.float64), ("spin_at", np.int64), ("spin", np.float64, (9,)),
-        # The gate's expected position and its one-sigma [m] of the latest sample.
-        ("expected", np.float64, (6,)),
-        # The flight test's window of the newest sample (flight_test_window): its first storage
-        # index, time [s], whether its quadratic was fitted, the quadratic (4).
-        ("window_first", np.int64), ("window_t_first", np.float64), ("window_fitted", np.bool_),
-        ("window_fit", np.float64, (4,)),
-        # The flight detector (coreach.predict.model_choice): samples counted, decisive passes in
-        # a row and the first one's window start [s] (if any).
-        ("calls", np.int64), ("streak", np.int64), ("has_first_pass", np.bool_), ("first_pass", np.float64),
-    ],
-    align=True,
-)
-"""One track's state as the tracker's parts share it (a record: one array of one element);
-the pose buffer, the measurement filter, the carried filter and the fits keep their fields in
-it (their arrays are views of it), so that :func:`track_frame` reads and writes them all."""
-
-TRACK_SETTINGS = np.dtype(
-    [
-        ("clock_step_s", np.float64), ("raw_gate_gap_s", np.float64), ("acceleration_psd", np.float64),
-        ("noise_std", np.float64), ("velocity_variance_cap", np.float64), ("capacity", np.int64),
-        ("screen", np.float64, (len(SCREEN_CONFIG),)), ("flight_test", np.bool_), ("flight_window_s", np.float64),
-        ("gravity", np.float64, (3,)),
-        ("fit_window_s", np.float64), ("noise_prior_dof", np.float64), ("fit_noise_std", np.float64),
-        ("spin_window_s", np.float64),
-        ("test_every", np.int64), ("test_min_samples", np.int64), ("decisive_sigma", np.float64),
-        ("exit_tolerance", np.float64), ("release_window_s", np.float64), ("flight_min_samples", np.int64),
-        ("gate_refit_samples", np.int64), ("closed_form", np.bool_),
-    ],
-    align=True,
-)
-"""The settings of :func:`track_frame`: :data:`TRACK_CONFIG_SIZE`'s (clock step [s], raw gate
-gap [s], the carried filter's PSD, noise std [m] and velocity-variance cap, the store's capacity),
-the screen's (``SCREEN_CONFIG``), whether the flight test's window is computed (not for a
-track that is always carried) with its length [s], gravity [m/s^2] (3,); and the state query's
-(:func:`coreach.kernels.track_query.query_track`): the flight fit's window [s], prior noise
-degrees of freedom and noise std [m] (``BallisticConfig``), the spin fit's window [s]; and the
-flight test's after a stored sample (``ModelChoiceConfig``'s ``test_every``, ``min_samples``,
-``decisive_sigma``, ``exit_tolerance``, ``release_window_s``; ``BallisticConfig.min_samples``;
-``TrackerConfig.gate_refit_samples``; whether the flight fit is the drag-free closed form)."""
 
 NOT_ON_TRACK = -1
 """Verdict of :func:`track_frame`: the sample must take the step-by-step path (nothing changed)."""
@@ -518,10 +372,9 @@ then ballistic; the gate's drag-free fit is due for a refit."""
 
 @numba.njit(cache=True)
 def _quiet_flight_test(s, cfg, t: float, det_ballistic: bool, flight_start: float) -> bool:  # type: ignore[no-untyped-def]
-    """Whether the flight detector's test of the window in ``s`` at the sample ``t`` [s] leaves
-    it as it is (``FlightDetector.test_window`` of a ballistic track past its young flight, the
-    release tests not due): too few samples or too short a span, an indecisive fit, or no wish
-    to leave the flight with no streak running. False: the detector must run the test."""
+    """Whether ``FlightDetector.test_window`` of the window in ``s`` at ``t`` [s] would leave the
+    detector as it is: a ballistic track past its young flight (no release test) with too few
+    samples, too short a span, an indecisive fit, or no wish to leave and no streak running."""
     if not det_ballistic:
         return False  # carried: the release test
     if flight_start == flight_start and t - flight_start < cfg.release_window_s:
@@ -545,59 +398,77 @@ def track_frame(
     det_ballistic: bool, flight_start: float, state: np.ndarray, times: np.ndarray, positions: np.ndarray,
     quats: np.ndarray, rvecs: np.ndarray, prefix: np.ndarray, settings: np.ndarray,
 ) -> int:
-    """One motion-capture sample of a running track in one call, on the track's own state
-    ``state`` (:data:`TRACK_STATE`, one element) and store.
+    """One motion-capture sample of a running track in one call, on its shared state ``state``
+    (``TRACK_STATE``) and store, or :data:`NOT_ON_TRACK` (nothing changed) when it must take
+    the step-by-step path (no sample accepted yet or a gate failure pending, off the time line
+    ``(0, clock_step_s]``, the store to compact, the carried filter not started).
 
-    :data:`NOT_ON_TRACK` (nothing changed) unless the sample can take the fused path: a sample
-    accepted before and no gate failure since, a store with room (not to be compacted) and a
-    started carried filter. Then :func:`track_sample` with the gate's drag-free fit when
-    ``ballistic`` and the state holds one (``given``: ``state.expected`` already holds a drag
-    fit's expectation), and on a pass: the store's window moved on (the oldest sample dropped
-    at ``settings.capacity``), the newest time, the filter's last sample and the carried
-    filter's time recorded, and, with ``settings.flight_test``, :func:`flight_test_window` of
-    the ``flight_window_s`` before the sample into the state.
-
-    After a stored sample (``n_accepted`` counting it), what ``ObjectTracker`` does next when it
-    needs no decision of the flight detector (whose model is ballistic if ``det_ballistic``, its
-    flight from ``flight_start`` [s], NaN if unknown): always carried (no ``flight_test``), the
-    gate's fit dropped; with a drag-free flight fit (``closed_form``), the detector's sample
-    counted (``state.calls``), its test where one is due if quiet (:func:`_quiet_flight_test`),
-    the model (ballistic once ``flight_min_samples`` samples lie in the flight's window, the later
-    of ``flight_start`` and ``fit_window_s`` before the sample), and the gate's fit dropped
-    (carried) or its refit flagged (every ``gate_refit_samples``): :data:`SETTLED`,
-    :data:`BALLISTIC_NOW`, :data:`GATE_REFIT_DUE`. Without :data:`SETTLED` the caller runs the
-    test (the sample counted already).
+    The steps of ``ObjectTracker.update`` in their order: :func:`gate_prediction` into
+    ``state.expected`` (the gate's drag-free fit if ``ballistic`` and the state holds one;
+    ``given``: a drag fit's expectation is there already), :func:`screen_sample`; on a pass,
+    :func:`append_sample` (the oldest sample dropped at ``capacity``), :func:`carried_update`,
+    the last accepted sample, the store's window and the newest time; with ``flight_test``,
+    :func:`flight_test_window` of the ``flight_window_s`` before the sample and the detector's
+    count (``state.calls``). With a drag-free flight fit (``closed_form``), what follows when
+    the detector (ballistic if ``det_ballistic``, flying since ``flight_start`` [s], NaN if
+    unknown) has nothing to decide (no test due, or :func:`_quiet_flight_test`): the model
+    (ballistic once ``flight_min_samples`` samples lie after the later of ``flight_start`` and
+    ``fit_window_s`` before the sample; the gate's fit dropped if not) and the gate's refit due
+    every ``gate_refit_samples`` (``n_accepted`` counting this sample): :data:`SETTLED`,
+    :data:`BALLISTIC_NOW`, :data:`GATE_REFIT_DUE`; always carried (no ``flight_test``):
+    :data:`SETTLED`, the gate's fit dropped. The caller's sample is only read.
 
     Returns:
-        :data:`NOT_ON_TRACK`, or :func:`track_sample`'s verdict (``COMMITTED`` when stored)
-        with the flags above.
+        :data:`NOT_ON_TRACK`, or :func:`screen_sample`'s verdict, with :data:`COMMITTED` when
+        stored and the flags above.
     """
     s = state[0]
     cfg = settings[0]
     start, end = s.start, s.end
     if not s.has_last or s.jump_pending or not s.carried_ready or not start < end < times.shape[0]:
         return NOT_ON_TRACK
-    gate_fit = 2 if given else (1 if ballistic and s.gate_has else 0)
-    par = np.empty(TRACK_CONFIG_SIZE)
-    par[0], par[1], par[2] = cfg.clock_step_s, cfg.raw_gate_gap_s, cfg.acceleration_psd
-    par[3], par[4], par[5] = cfg.noise_std, cfg.velocity_variance_cap, cfg.capacity
-    t_carried = s.t_carried
-    verdict = track_sample(
-        t, p_in, q_in, gate_fit, s.gate_fit, s.gate_t_ref, cfg.gravity, s.x, s.P, t_carried, par, cfg.screen,
-        s.t_last, s.p_last, s.q_last, s.origin, start, end, times, positions, quats, rvecs, prefix, s.last_q,
-        s.last_r, s.expected, s.screen_out,
+    t_last, t_carried = s.t_last, s.t_carried
+    dt = t - t_last
+    if not (dt > 0.0 and dt <= cfg.clock_step_s) or times[end - 1] != t_last:
+        return NOT_ON_TRACK
+    p = np.empty(3)
+    q = np.empty(4)
+    for a in range(3):
+        p[a] = p_in[a]
+    for a in range(4):
+        q[a] = q_in[a]
+    expected = s.expected
+    if not given:
+        # The last two samples, for the raw gate over short gaps (PoseBuffer.last_two).
+        i = end - 1
+        use_raw = i - start >= 1
+        t1 = times[i]
+        t0 = times[i - 1] if use_raw else -1.0
+        if use_raw:
+            use_raw = not (t1 - t0 > cfg.raw_gate_gap_s or t - t1 > cfg.raw_gate_gap_s)
+        gate_prediction(
+            t, ballistic and s.gate_has, s.gate_fit, s.gate_t_ref, cfg.gravity, s.x, s.P, t_carried, cfg.acceleration_psd,
+            use_raw, positions[i], positions[i - 1] if i - start >= 1 else positions[i], t1, t0, p, expected,
+        )
+    verdict = screen_sample(
+        t, p, q, True, t_last, s.p_last, s.q_last, True, expected[:3], True, expected[3:], False, s.q_last,
+        cfg.screen, s.screen_out,
     )
-    if verdict < 0 or not verdict & COMMITTED:
+    if verdict != 0 and verdict != FLIPPED:
         return verdict
-    # The bookkeeping of PoseBuffer.append_screened, MeasurementFilter.accepted_by_kernel (its
-    # time line) and ConstantVelocityFilter.stepped_to.
+    verdict |= COMMITTED
     if end - start >= cfg.capacity:
         start += 1
-    end += 1
-    s.start, s.end, s.newest = start, end, t
-    s.t_last = t
-    if t > t_carried:
+    append_sample(t, p, q, cfg.gravity, s.origin, end == start, s.last_q, s.last_r, end, times, positions, quats, rvecs, prefix)
+    if t - t_carried > 0.0:
+        carried_update(s.x, s.P, t - t_carried, p, cfg.acceleration_psd, cfg.noise_std, cfg.velocity_variance_cap)
         s.t_carried = t
+    for a in range(3):
+        s.p_last[a] = p[a]
+    for a in range(4):
+        s.q_last[a] = q[a]
+    end += 1
+    s.start, s.end, s.newest, s.t_last = start, end, t, t
     if not cfg.flight_test:
         # Always carried: no flight test, no gate fit.
         s.gate_has = False
@@ -647,13 +518,11 @@ def warm_up() -> None:
     for has in (True, False):
         screen_sample(0.05, pos[3].copy(), quats[3].copy(), has, 0.04, pos[2], quats[2], has, out[:3], has, out[3:],
                       False, quats[2], cfg, np.empty(2))
-    par = np.array([1.0, 0.025, 0.2, 1e-3, 9.0, 8.0])
-    for gate_fit in (0, 1, 2):
-        track_sample(0.04, pos[3].copy(), quats[3].copy(), gate_fit, fit, 0.03, g, x, P, 0.03, par, np.full(len(SCREEN_CONFIG), 1e3),
-                     0.03, pos[3].copy(), quats[3].copy(), 0.0, 0, 4, times, pos, quats, rv, prefix, last_q, last_r,
-                     np.zeros(6), np.empty(2))
     quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))
     flight_test_window(prefix, times, 0, 4, 0.0, 0.015, np.empty(4))
+    # The shared state's records as the tracker passes them (their layout is the tracker's).
+    from coreach.predict.track_state import TRACK_SETTINGS, TRACK_STATE
+
     state, settings = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
     state[0]["start"], state[0]["end"] = 0, 4
     for given in (False, True):

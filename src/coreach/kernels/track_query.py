@@ -1,31 +1,27 @@
-"""Compiled fits and state queries of the object tracker (numba, ``cache=True``), from the
-running sums :func:`coreach.kernels.track.append_sample` keeps (the fits never revisit the
-window's samples):
+"""Compiled fits and state queries of the object tracker (numba, ``cache=True``) from the
+running sums of :func:`coreach.kernels.track.append_sample` (never the window's samples):
 
 - :func:`ballistic_from_sums`: the drag-free fit (B2) of a window from its sums;
 - :func:`spin_from_sums`: the spin fit (S1) of a window from its sums;
-- :func:`state_at`: position, velocity, acceleration, orientation and angular velocity at a
-  time from those fits;
-- :func:`track_state`: a state query in one call: the drag-free and spin fits of the windows
-  from given times (:func:`index_since`, :func:`ballistic_since`), then :func:`state_at`;
+- :func:`state_at`: the state (pose and motion) at a time from those fits;
+- :func:`track_state`: the fits of the windows from given times (:func:`index_since`,
+  :func:`ballistic_since`), then :func:`state_at`, in one call;
 - :func:`predicted_path`: the predicted path at many times in one call (motion from the
   drag-free fit or the carried filter, orientation from the spin fit or held);
-- :func:`track_state_and_path`: a state query and the predicted path of the same fits in one
-  call (the control loop asks for both at a frame it re-plans);
-- :func:`query_track`: either of the two on the track's shared state
-  (:data:`coreach.kernels.track.TRACK_STATE`), which fits are stale decided and recorded there.
+- :func:`query_track`: a state query and the path of the same fits (the control loop asks for
+  both at a frame it re-plans) in one call on the track's shared state
+  (:data:`coreach.predict.track_state.TRACK_STATE`), which fits are stale decided there.
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
-trusted (the callers validate). Each kernel has a pure-numpy reference twin, written as the
-code it replaced was, in ``tests/test_kernels_track_query.py``; it equals it to round-off.
+trusted (the callers validate); each kernel equals its numpy twin (the code it replaced) in
+``tests/test_kernels_track_query.py``.
 
 Layouts of the parameter vectors (float64):
 
 - ballistic fit ``FIT_SIZE``: ``p (3), v (3), a, b, c, sigma2, ssr, n`` with ``a, b, c`` the
   per-axis covariance of (p, p), (p, v), (v, v) (B2: the same on every axis);
 - spin fit ``SPIN_SIZE``: ``q_ref (4), omega (3), omega_std, rms``;
-- state ``STATE_SIZE``: ``position (3), orientation (4), velocity (3), acceleration (3),
-  angular_velocity (3)``.
+- state ``STATE_SIZE``: position (3), orientation (4), velocity, acceleration, angular velocity.
 """
 
 from __future__ import annotations
@@ -39,9 +35,8 @@ import numpy as np
 __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "ballistic_from_sums", "spin_from_sums",
     "state_at", "index_since", "ballistic_since", "track_state", "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
-    "predicted_path", "track_state_and_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "PATH_FINITE_TIMES",
-    "MOTION_CARRIED",
-    "MOTION_FIT", "MOTION_GIVEN", "query_track", "QUERY_FIT_NEW", "QUERY_SPIN_NEW",
+    "predicted_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "PATH_FINITE_TIMES",
+    "MOTION_CARRIED", "MOTION_FIT", "MOTION_GIVEN", "query_track", "QUERY_FIT_NEW", "QUERY_SPIN_NEW",
 ]
 
 FIT_SIZE = 12
@@ -406,42 +401,6 @@ def predicted_path(
     return flags
 
 
-@numba.njit(cache=True)
-def track_state_and_path(
-    t: float, prefix: np.ndarray, times: np.ndarray, quats: np.ndarray, rvecs: np.ndarray, start: int, end: int,
-    origin: float, g: np.ndarray, noise_prior_dof: float, noise_std: float,
-    fit_from: float, has_fit: bool, fit: np.ndarray, fit_t_ref: float, spin_from: float, spin: np.ndarray,
-    spin_t_ref: float, x: np.ndarray, P: np.ndarray, t_carried: float, s_a: float, roll_spin: bool,
-    q_held: np.ndarray, line: np.ndarray, out: np.ndarray,
-    path_times: np.ndarray, pos: np.ndarray, vel: np.ndarray, std: np.ndarray, ori: np.ndarray,
-) -> tuple[int, int]:
-    """A state query and a predicted path of the same track in one call: :func:`track_state` (its
-    arguments, the refits included), then :func:`predicted_path` at ``path_times`` of the fits
-    the state used: the drag-free ``fit`` (:data:`MOTION_FIT`) if there is one after the refit,
-    else the carried filter; the spin fit from ``spin_t_ref`` (the newest sample's time when
-    refitted here); ``q_held`` (unit) held when not ``roll_spin``.
-
-    Returns:
-        ``(state flags, path flags)``: :func:`track_state`'s and :func:`predicted_path`'s.
-    """
-    flags = track_state(
-        t, prefix, times, quats, rvecs, start, end, origin, g, noise_prior_dof, noise_std, fit_from, has_fit, fit,
-        fit_t_ref, spin_from, spin, x, P, t_carried, roll_spin, line, out,
-    )
-    t_last = times[end - 1]
-    if flags & FIT_COMPUTED:
-        has_fit = True
-        fit_t_ref = t_last
-    if not math.isnan(spin_from):
-        spin_t_ref = t_last
-    motion = MOTION_FIT if has_fit else MOTION_CARRIED
-    path_flags = predicted_path(
-        path_times, motion, fit, fit_t_ref, g, x, P, t_carried, s_a, roll_spin, spin, spin_t_ref, q_held,
-        pos, vel, std, ori,
-    )
-    return flags, path_flags
-
-
 QUERY_FIT_NEW, QUERY_SPIN_NEW = 8, 16
 """Flags of :func:`query_track` past :func:`track_state`'s: the query's drag-free fit was taken
 over from the gate or refitted (or its refit attempted), the spin fit was refitted."""
@@ -454,18 +413,14 @@ def query_track(
     prefix: np.ndarray, settings: np.ndarray, out: np.ndarray, want_path: bool, path_times: np.ndarray,
     pos: np.ndarray, vel: np.ndarray, std: np.ndarray, ori: np.ndarray,
 ) -> tuple[int, int]:
-    """A state query (and with ``want_path`` the predicted path at ``path_times``) of a drag-free
-    or carried track on its shared state ``state`` (``TRACK_STATE``, one element) in one call:
-    the refits :class:`coreach.predict.track_fits.TrackFits` asks for at ``n_accepted``
-    accepted samples, then :func:`track_state` (or :func:`track_state_and_path`).
-
-    The query's drag-free fit (when ``use_fit``) is stale unless made at ``n_accepted``: the
-    gate's fit of this very sample is taken over, else the fit is refitted from the flight's
-    start (the later of ``flight_start`` [s], NaN if none, and ``settings.fit_window_s`` before
-    the newest sample). The spin fit (when ``roll_spin``) is refitted at a new sample, from
-    ``settings.spin_window_s`` before the newest sample (or ``flight_start`` when later and
-    ``ballistic``). What was refitted is recorded in ``state`` (its reference: the newest
-    sample's time). ``q_held`` (unit): the held orientation of the path when not ``roll_spin``.
+    """A state query (with ``want_path`` and the predicted path at ``path_times``) of a
+    drag-free or carried track on its shared state (``TRACK_STATE``) in one call: the refits
+    stale at ``n_accepted`` samples (the query fit, if ``use_fit``: the gate's of this very
+    sample taken over, else refitted from the later of ``flight_start`` [s] (NaN: none) and
+    ``fit_window_s`` before the newest sample; the spin fit, if ``roll_spin``: from
+    ``spin_window_s`` before it, or ``flight_start`` when later and ``ballistic``), recorded in
+    the state (reference: the newest sample), then :func:`track_state` and :func:`predicted_path`
+    of the fits it left (``q_held``, unit: the path's held orientation without ``roll_spin``).
 
     Returns:
         ``(flags, path flags)``: :func:`track_state`'s flags with :data:`QUERY_FIT_NEW` and
@@ -493,26 +448,24 @@ def query_track(
         spin_from = t_last - cfg.spin_window_s
         if ballistic and flight_start > spin_from:
             spin_from = flight_start
-    line = np.empty(10)
-    has_fit = use_fit and s.fit_has
-    path_flags = 0
-    if want_path:
-        fit_flags, path_flags = track_state_and_path(
-            t, prefix, times, quats, rvecs, start, end, s.origin, cfg.gravity, cfg.noise_prior_dof, cfg.fit_noise_std,
-            fit_from, has_fit, s.fit, s.fit_t_ref, spin_from, s.spin, s.spin_t_ref, s.x, s.P, s.t_carried,
-            cfg.acceleration_psd, roll_spin, q_held, line, out, path_times, pos, vel, std, ori,
-        )
-    else:
-        fit_flags = track_state(
-            t, prefix, times, quats, rvecs, start, end, s.origin, cfg.gravity, cfg.noise_prior_dof, cfg.fit_noise_std,
-            fit_from, has_fit, s.fit, s.fit_t_ref, spin_from, s.spin, s.x, s.P, s.t_carried, roll_spin, line, out,
-        )
+    fit_flags = track_state(
+        t, prefix, times, quats, rvecs, start, end, s.origin, cfg.gravity, cfg.noise_prior_dof, cfg.fit_noise_std,
+        fit_from, use_fit and s.fit_has, s.fit, s.fit_t_ref, spin_from, s.spin, s.x, s.P, s.t_carried, roll_spin,
+        np.empty(10), out,
+    )
     if not math.isnan(fit_from):
         if fit_flags & FIT_COMPUTED:
             s.fit_t_ref, s.fit_has = t_last, True
         s.fit_at = n_accepted
     if not math.isnan(spin_from):
         s.spin_t_ref, s.spin_at = t_last, n_accepted
+    path_flags = 0
+    if want_path:
+        # The path of the fits the state used (the refitted ones from the newest sample).
+        path_flags = predicted_path(
+            path_times, MOTION_FIT if use_fit and s.fit_has else MOTION_CARRIED, s.fit, s.fit_t_ref, cfg.gravity,
+            s.x, s.P, s.t_carried, cfg.acceleration_psd, roll_spin, s.spin, s.spin_t_ref, q_held, pos, vel, std, ori,
+        )
     return flags | fit_flags, path_flags
 
 
@@ -525,32 +478,23 @@ def warm_up() -> None:
     times, quats, rv = np.linspace(0.0, 0.07, n), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3))
     prefix = np.cumsum(np.vstack((np.zeros(N_FEATURES), np.ones((n, N_FEATURES)))), axis=0)
     line, fit, spin = np.empty(10), np.empty(FIT_SIZE), np.empty(SPIN_SIZE)
+    # The kernels the tracker calls from Python (the others are compiled inside query_track).
     ballistic_from_sums(prefix, 0, 4, 0.03, g, 10.0, 1e-3, line, fit)
     spin_from_sums(prefix, 0, 4, 0.03, quats[0], rv[0], line, spin)
     x, P = np.zeros((2, 3)), np.eye(2)
-    state_at(0.04, True, fit, 0.03, g, x, P, 0.03, True, spin, 0.03, quats[3], np.empty(STATE_SIZE))
     index_since(times, 0, 4, 0.015)
     ballistic_since(prefix, times, 0, 4, 0.0, 0.01, g, 10.0, 1e-3, line, fit)
-    for has in (True, False):
-        track_state(0.05, prefix, times, quats, rv, 0, 4, 0.0, g, 10.0, 1e-3, 0.01 if has else math.nan, has, fit,
-                    0.03, 0.0 if has else math.nan, spin, x, P, 0.03, has, line, np.empty(STATE_SIZE))
     m = 3
     frozen = times[:m].copy()
     frozen.setflags(write=False)  # a caller's read-only times (a path's)
     for ts in (times[:m], frozen):
         predicted_path(ts, MOTION_FIT, fit, 0.03, g, x, P, 0.03, 0.2, True, spin, 0.03, quats[0],
                        np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
-    # The shared state's record (kernels.track.TRACK_STATE), as the tracker passes it.
-    from coreach.kernels.track import TRACK_SETTINGS, TRACK_STATE
+    # The shared state's records as the tracker passes them (their layout is the tracker's).
+    from coreach.predict.track_state import TRACK_SETTINGS, TRACK_STATE
 
     state, settings = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
     state["start"], state["end"] = 0, 4
     query_track(0.05, 1, True, True, True, math.nan, quats[0].copy(), state, times, quats, rv, prefix, settings,
                 np.empty(STATE_SIZE), True, times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)),
                 np.empty((m, 4)))
-    for has in (True, False):
-        track_state_and_path(
-            0.05, prefix, times, quats, rv, 0, 4, 0.0, g, 10.0, 1e-3, 0.01 if has else math.nan, has, fit, 0.03,
-            0.0 if has else math.nan, spin, 0.03, x, P, 0.03, 0.2, has, quats[0], line, np.empty(STATE_SIZE),
-            times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)),
-        )

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import check_positive
+from coreach.predict.track_state import track_state
 
 __all__ = ["CarriedConfig", "ConstantVelocityFilter"]
 
@@ -67,12 +68,12 @@ class ConstantVelocityFilter:
     def __init__(self, config: CarriedConfig | None = None, state: Array | None = None) -> None:
         """Args:
             config: The filter's settings.
-            state: The track's shared state (``kernels.track.TRACK_STATE``, one element) that
+            state: The track's shared state (``coreach.predict.track_state.TRACK_STATE``, one element) that
                 keeps the filter's state, stepped in place by the tracker's fused per-sample
                 kernel too; a new one if not given. The filter starts it over.
         """
         self.config = config if config is not None else CarriedConfig()
-        state = np.zeros(1, dtype=kernels.track.TRACK_STATE) if state is None else state
+        state = track_state() if state is None else state
         # Views of the shared state's fields: written in place, never replaced (the scalars'
         # views hold one element, read with .item()).
         self._x = state["x"][0]

@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 from coreach._lazy import lazy_module
 from coreach._validate import check_positive, check_range
 from coreach.exceptions import ConfigurationError, InvalidInputError
+from coreach.predict.track_state import track_state
 
 __all__ = ["REJECTIONS", "MeasurementFilterConfig", "MeasurementCounters", "CleanSample", "MeasurementFilter"]
 
@@ -242,7 +243,7 @@ class MeasurementFilter:
     def __init__(self, config: MeasurementFilterConfig | None = None, state: Array | None = None) -> None:
         """Args:
             config: The thresholds.
-            state: The track's shared state (``kernels.track.TRACK_STATE``, one element) that
+            state: The track's shared state (``coreach.predict.track_state.TRACK_STATE``, one element) that
                 keeps the last accepted sample, written in place by the tracker's fused
                 per-sample kernel too; a new one if not given.
         """
@@ -250,7 +251,7 @@ class MeasurementFilter:
         if not isinstance(self.config, MeasurementFilterConfig):
             raise ConfigurationError("filter", config, "a MeasurementFilterConfig")
         self._counters = MeasurementCounters()
-        state = np.zeros(1, dtype=kernels.track.TRACK_STATE) if state is None else state
+        state = track_state() if state is None else state
         # Views of the state's fields (one element each; read with .item(), written in place).
         self._has_last_v, self._t_last_v = state["has_last"], state["t_last"]
         self._jump_v, self._t_jump_v = state["jump_pending"], state["t_jump"]

@@ -52,6 +52,7 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._lazy import lazy_module
 from coreach._validate import check_positive, check_range
 from coreach.exceptions import ConfigurationError
+from coreach.predict.track_state import track_state
 
 __all__ = ["MODELS", "ModelChoiceConfig", "FlightDetector", "ReleaseFit", "find_release", "fit_acceleration"]
 
@@ -238,13 +239,13 @@ class FlightDetector:
         """Args:
             config: The choice's settings.
             gravity: [m/s^2] (3,), default (0, 0, -9.81).
-            state: A tracker's shared state (``kernels.track.TRACK_STATE``, one element) to keep
+            state: A tracker's shared state (``coreach.predict.track_state.TRACK_STATE``, one element) to keep
                 the counts in; a new one if not given.
         """
         self.config = config if config is not None else ModelChoiceConfig()
         self.gravity = np.array([0.0, 0.0, -9.81]) if gravity is None else np.asarray(gravity, dtype=np.float64)
         self._g = tuple(float(x) for x in self.gravity)
-        state = np.zeros(1, dtype=kernels.track.TRACK_STATE) if state is None else state
+        state = track_state() if state is None else state
         # The counts and the streak live in the track's shared state (views of one element,
         # read with .item()), where the tracker's fused per-sample kernel counts a sample and
         # runs a quiet test (kernels.track.track_frame).

@@ -8,9 +8,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
-from coreach.predict.ballistic import BallisticConfig, uses_closed_form
+from coreach.predict.ballistic import BallisticConfig
 from coreach.predict.moments import WindowMoments, feature_rows
-from coreach.predict.tracker_config import RAW_GATE_GAP_S, TrackerConfig
+from coreach.predict.track_state import track_state
 
 __all__ = ["PoseBuffer"]
 
@@ -18,45 +18,6 @@ __all__ = ["PoseBuffer"]
 kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
-
-
-def track_state() -> Array:
-    """A new track's shared state (``kernels.track.TRACK_STATE``, one element): what the
-    buffer, the measurement filter, the carried filter and the fits of one tracker keep, and the
-    fused per-sample kernel (``kernels.track.track_frame``) reads and writes."""
-    state = np.zeros(1, dtype=kernels.track.TRACK_STATE)
-    state["newest"] = math.nan
-    state["last_q"][0, 0] = 1.0
-    state["q_last"][0, 0] = 1.0
-    return state
-
-
-def track_settings(config: TrackerConfig, screen: Array) -> Array:
-    """The settings of a tracker's fused kernels (``kernels.track.TRACK_SETTINGS``, one
-    element) from its ``config`` and the measurement filter's ``screen`` settings
-    (``kernels.track.SCREEN_CONFIG``)."""
-    assert config.ballistic is not None
-    settings = np.zeros(1, dtype=kernels.track.TRACK_SETTINGS)
-    settings["clock_step_s"], settings["raw_gate_gap_s"] = config.filter.clock_step_s, RAW_GATE_GAP_S
-    settings["acceleration_psd"], settings["noise_std"] = config.carried.acceleration_psd, config.carried.noise_std
-    settings["velocity_variance_cap"] = float(config.carried.max_velocity_std) ** 2
-    settings["capacity"] = config.buffer_capacity
-    settings["screen"][0] = screen
-    settings["flight_test"] = config.model != "carried"
-    settings["flight_window_s"] = config.choice.window_s
-    settings["gravity"][0] = config.ballistic.gravity_vector
-    settings["fit_window_s"] = config.ballistic.window_s
-    settings["noise_prior_dof"] = float(config.ballistic.noise_prior_dof)
-    settings["fit_noise_std"] = float(config.ballistic.noise_std)
-    settings["spin_window_s"] = float(config.spin_window_s)
-    choice = config.choice
-    settings["test_every"], settings["test_min_samples"] = choice.test_every, choice.min_samples
-    settings["decisive_sigma"], settings["exit_tolerance"] = choice.decisive_sigma, choice.exit_tolerance
-    settings["release_window_s"] = choice.release_window_s
-    settings["flight_min_samples"] = config.ballistic.min_samples
-    settings["gate_refit_samples"] = config.gate_refit_samples
-    settings["closed_form"] = uses_closed_form(config.ballistic)
-    return settings
 
 
 class PoseBuffer:
@@ -68,14 +29,14 @@ class PoseBuffer:
     few microseconds whatever its length. Storage is twice the capacity: the window slides
     through it and is compacted to the front (the sums rebased) when it reaches the end. The
     window's bounds, the time origin and the newest sample live in the track's shared state
-    (:func:`track_state`), where the fused per-sample kernel moves them.
+    (:func:`coreach.predict.track_state.track_state`), where the fused per-sample kernel moves them.
     """
 
     def __init__(self, capacity: int, gravity: Array, state: Array | None = None) -> None:
         """Args:
             capacity: Most samples kept (older ones fall off).
             gravity: Gravity vector [m/s^2], (3,): the sums hold ``z = p - g s^2 / 2``.
-            state: The track's shared state (:func:`track_state`); a new one if not given.
+            state: The track's shared state (:func:`coreach.predict.track_state.track_state`); a new one if not given.
         """
         self._cap = capacity
         self._t = np.empty(2 * capacity)

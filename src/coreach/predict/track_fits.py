@@ -79,10 +79,10 @@ class TrackFits:
             config: The tracker's settings.
             buffer: The track's samples.
             detector: The track's flight detector.
-            state: The track's shared state (``kernels.track.TRACK_STATE``, one element): the
+            state: The track's shared state (``coreach.predict.track_state.TRACK_STATE``, one element): the
                 drag-free fits and the spin fit live there, read and written by the fused
                 kernels.
-            settings: The fused kernels' settings (``kernels.track.TRACK_SETTINGS``).
+            settings: The fused kernels' settings (``coreach.predict.track_state.TRACK_SETTINGS``).
         """
         assert config.ballistic is not None
         self._cfg = config.ballistic

@@ -56,8 +56,8 @@ class TrackGate:
             config: The tracker's settings.
             buffer: The track's samples.
             fits: The track's fits.
-            state: The track's shared state (``kernels.track.TRACK_STATE``, one element).
-            settings: The fused kernels' settings (``kernels.track.TRACK_SETTINGS``).
+            state: The track's shared state (``coreach.predict.track_state.TRACK_STATE``, one element).
+            settings: The fused kernels' settings (``coreach.predict.track_state.TRACK_SETTINGS``).
         """
         self._buffer = buffer
         self._fits = fits

@@ -61,7 +61,7 @@ from coreach.predict.carried import ConstantVelocityFilter
 from coreach.predict.clock_step import clock_offset
 from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter
 from coreach.predict.model_choice import FlightDetector
-from coreach.predict.pose_buffer import PoseBuffer, track_settings, track_state
+from coreach.predict.pose_buffer import PoseBuffer
 from coreach.predict.sample_types import check_sample_types, is_stream_sample
 from coreach.predict.spin import SpinFit
 from coreach.predict.track_diagnostics import TrackerDiagnostics, diagnose, fit_reason, model_reason
@@ -69,6 +69,7 @@ from coreach.predict.track_fits import TrackFits
 from coreach.predict.track_gate import TrackGate
 from coreach.predict.track_model import REFINED, SWITCHED, TrackModel
 from coreach.predict.track_output import TrackOutput
+from coreach.predict.track_state import track_settings, track_state
 from coreach.predict.tracker_config import DEFAULT_FLIGHT, TrackerConfig
 from coreach.so3 import quat_rotate
 from coreach.state import ObjectState, PredictedPath
