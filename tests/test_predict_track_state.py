@@ -1,0 +1,50 @@
+"""The tracker's shared state record and the fused kernels' settings (predict/track_state.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from coreach.predict.ballistic import BallisticConfig
+from coreach.predict.hygiene import MeasurementFilter
+from coreach.predict.track_state import SCREEN_SIZE, TRACK_SETTINGS, TRACK_STATE, track_settings, track_state
+from coreach.predict.tracker import ObjectTracker
+from coreach.predict.tracker_config import RAW_GATE_GAP_S, TrackerConfig
+
+
+def test_a_new_state_is_an_empty_track() -> None:
+    state = track_state()
+    assert state.dtype == TRACK_STATE and state.shape == (1,)
+    assert state["start"][0] == state["end"][0] == 0 and math.isnan(state["newest"][0])
+    np.testing.assert_array_equal(state["last_q"][0], [1.0, 0.0, 0.0, 0.0])
+    assert not state["has_last"][0] and not state["carried_ready"][0] and not state["gate_has"][0]
+
+
+def test_the_settings_are_the_configurations() -> None:
+    cfg = TrackerConfig(model="ballistic", gate_refit_samples=3)
+    screen = MeasurementFilter(cfg.filter).screen_config
+    settings = track_settings(cfg, screen)
+    assert settings.dtype == TRACK_SETTINGS and screen.shape == (SCREEN_SIZE,)
+    s = settings[0]
+    assert s["clock_step_s"] == cfg.filter.clock_step_s and s["raw_gate_gap_s"] == RAW_GATE_GAP_S
+    assert s["capacity"] == cfg.buffer_capacity and s["gate_refit_samples"] == 3 and s["flight_test"]
+    assert s["closed_form"] and s["velocity_variance_cap"] == cfg.carried.max_velocity_std**2
+    np.testing.assert_array_equal(s["screen"], screen)
+    assert not track_settings(TrackerConfig(model="carried"), screen)[0]["flight_test"]
+    drag = TrackerConfig(model="ballistic", ballistic=BallisticConfig(drag="known", drag_coefficient=0.05))
+    assert not track_settings(drag, screen)[0]["closed_form"]
+
+
+def test_the_parts_of_a_tracker_share_one_state() -> None:
+    """The buffer, the filter, the carried filter and the detector write the one record."""
+    tracker = ObjectTracker(TrackerConfig(model="ballistic"))
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    for k in range(30):
+        assert tracker.update(k / 240.0, np.array([0.5 * k / 240.0, 0.0, 1.0]), q)
+    state = tracker._state
+    assert state["end"][0] - state["start"][0] == 30 and state["newest"][0] == 29 / 240.0
+    assert state["t_last"][0] == state["t_carried"][0] == 29 / 240.0
+    assert state["calls"][0] == 30 and tracker.counters.accepted == 30
+    tracker.reset()
+    assert not tracker.ready and state["end"][0] == state["start"][0] and not state["carried_ready"][0]
