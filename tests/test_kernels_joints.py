@@ -216,9 +216,8 @@ def test_servo_setpoints_equal_twin(seed: int, limit: bool) -> None:
         for qdd in (rng.normal(size=(n, nj)), None):
             ctrl, ref = np.full(acts.size, 7.0), np.full(acts.size, 7.0)
             acc = np.zeros(n * nj + 5)
-            kernels.servo_setpoints(
-                q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ctrl, qdd, acc, dof_adr,
-            )
+            index, gains = np.stack([qpos_adr, pos_act, dof_adr]), np.stack([kp_over_kv, qd_max])
+            kernels.servo_setpoints(q_des, qd_ref, qdd, qpos, ctrl, acc, index, gains, vel, limit)
             _servo_twin(q_des, qd_ref, qpos, qpos_adr, kp_over_kv, qd_max, limit, pos_act, vel, ref)
             # The same operations in the same order: equal to the bit, NaN where the twin has one.
             assert np.array_equal(ctrl, ref, equal_nan=True)

@@ -57,7 +57,8 @@ def test_log_row_equals_the_row_from_its_blocks(n_arms: int, n_joints: int) -> N
     q, qd = rng.normal(size=(n_arms, n_joints)), rng.normal(size=(n_arms, n_joints))
     ref, log = RunLog(n_arms, n_joints), RunLog(n_arms, n_joints)
     ref.append_tick(0.25, 0.5, pose, vo, (site_xpos[ee_sites], xquat[hands], site_xpos[reach_sites], virtual, q, qd))
-    kernels.log_row(log.next_row(), 0.25, 0.5, pose, vo, site_xpos, xquat, ee_sites, hands, reach_sites, virtual, q, qd)
+    index = np.array([ee_sites, hands, reach_sites], dtype=np.int64)
+    kernels.log_row(log.next_row(), 0.25, 0.5, pose, vo, site_xpos, xquat, index, virtual, q, qd)
     assert len(log) == 1
     np.testing.assert_array_equal(log.data, ref.data)
 

@@ -129,20 +129,21 @@ def feedforward_acceleration(
 def servo_setpoints(
     q_des: np.ndarray,
     qd_ref: np.ndarray,
-    qpos: np.ndarray,
-    qpos_adr: np.ndarray,
-    kp_over_kv: np.ndarray,
-    qd_max: np.ndarray,
-    limit_speed: bool,
-    pos_act: np.ndarray,
-    vel_act: np.ndarray,
-    ctrl: np.ndarray,
     qdd_des: np.ndarray | None,
+    qpos: np.ndarray,
+    ctrl: np.ndarray,
     acc: np.ndarray,
-    dof_adr: np.ndarray,
+    index: np.ndarray,
+    gains: np.ndarray,
+    vel_act: np.ndarray,
+    limit_speed: bool,
 ) -> None:
     """The joint impedance servos' set-points (n_arms, n_joints) written into ``ctrl``.
 
+    ``index`` (3, n_arms, n_joints) int64 holds per joint its angle's address in ``qpos``
+    (``qpos_adr``), its position actuator (``pos_act``) and its dof (``dof_adr``); ``gains``
+    (2, n_arms, n_joints) its servo's ``kp / kv`` [1/s] and its speed limit ``qd_max``
+    [rad/s] (two arguments, not five: each array a compiled call takes costs its unboxing).
     The position actuator ``pos_act[i, j]`` gets ``q_des``, or with ``limit_speed`` the angle
     ``q + (kv / kp) (clip(u, -qd_max, qd_max) - qd_ref)`` of the velocity loop's speed
     ``u = qd_ref + (kp / kv) (q_des - q)`` (``q = qpos[qpos_adr[i, j]]`` [rad]); the velocity
@@ -150,6 +151,8 @@ def servo_setpoints(
     feed-forward accelerations ``qdd_des`` [rad/s^2] (or None) go to ``acc[dof_adr[i, j]]``
     (the vector ``M(q) acc`` is the feed-forward torque of).
     """
+    qpos_adr, pos_act, dof_adr = index[0], index[1], index[2]
+    kp_over_kv, qd_max = gains[0], gains[1]
     if qdd_des is not None:
         for i in range(qdd_des.shape[0]):
             for j in range(qdd_des.shape[1]):
@@ -345,12 +348,10 @@ def warm_up() -> None:
     feedforward_acceleration(box, box, 0.002, 1.0, box, False, np.empty((2, 7)))
     adr = np.arange(14, dtype=np.int64).reshape(2, 7)
     # With and without the feed-forward accelerations, with and without velocity servos.
+    index = np.stack([adr, adr, adr])
     for qdd in (box, None):
-        servo_setpoints(box, box, np.zeros(14), adr, box, box, True, adr, adr, np.zeros(14), qdd, np.zeros(14), adr)
-        servo_setpoints(
-            box, box, np.zeros(14), adr, box, box, False, adr, np.zeros((2, 0), dtype=np.int64), np.zeros(14),
-            qdd, np.zeros(14), adr,
-        )
+        for vel, limit in ((adr, True), (np.zeros((2, 0), dtype=np.int64), False)):
+            servo_setpoints(box, box, qdd, np.zeros(14), np.zeros(14), np.zeros(14), index, np.stack([box, box]), vel, limit)
     points = np.zeros((4, 3))
     gram(np.zeros((5, 4)), np.zeros(5), 1e-6, np.empty((4, 4)), np.empty(4))
     acceleration_box(np.zeros(4), 0.002, np.ones(4), np.empty(4), np.empty(4))

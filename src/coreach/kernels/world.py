@@ -120,9 +120,7 @@ def log_row(
     p_vo: np.ndarray,
     site_xpos: np.ndarray,
     body_xquat: np.ndarray,
-    ee_sites: np.ndarray,
-    hand_bodies: np.ndarray,
-    reach_sites: np.ndarray,
+    index: np.ndarray,
     p_virtual: np.ndarray,
     q: np.ndarray,
     qd: np.ndarray,
@@ -130,10 +128,12 @@ def log_row(
     """One ``log.csv`` row (``coreach.sim.log.log_columns``) written into ``row``.
 
     ``t`` [s], ``gamma`` (Eq. 8), the object's free-joint coordinates ``object_pose`` (7,),
-    the VO position ``p_vo`` (3,) [m]; then per arm j: the grasp point ``site_xpos[ee_sites[j]]``
-    [m] with its hand's orientation ``body_xquat[hand_bodies[j]]`` (w, x, y, z), its reaching
-    point ``site_xpos[reach_sites[j]]`` [m], its virtual point ``p_virtual[j]`` [m], the joint
-    positions ``q[j]`` [rad] and speeds ``qd[j]`` [rad/s] (n_arms, n_joints).
+    the VO position ``p_vo`` (3,) [m]; then per arm j: the grasp point ``site_xpos[index[0, j]]``
+    [m] with its hand's orientation ``body_xquat[index[1, j]]`` (w, x, y, z), its reaching
+    point ``site_xpos[index[2, j]]`` [m], its virtual point ``p_virtual[j]`` [m], the joint
+    positions ``q[j]`` [rad] and speeds ``qd[j]`` [rad/s] (n_arms, n_joints). ``index`` (3,
+    n_arms) int64: the arms' grasp-point sites, hand bodies and reaching-point sites (one
+    argument, not three: each array a compiled call takes costs its unboxing).
     """
     row[0] = t
     row[1] = gamma
@@ -144,7 +144,7 @@ def log_row(
     n_joints = q.shape[1]
     k = 12
     for j in range(q.shape[0]):
-        s, b, r = ee_sites[j], hand_bodies[j], reach_sites[j]
+        s, b, r = index[0, j], index[1, j], index[2, j]
         for i in range(3):
             row[k + i] = site_xpos[s, i]
         for i in range(4):
@@ -197,5 +197,5 @@ def warm_up() -> None:
     for vo, virtual in outputs:
         log_row(
             np.zeros(12 + 2 * 27), 0.0, 0.5, np.zeros(7), vo, np.zeros((4, 3)), np.zeros((4, 4)),
-            ids, ids, ids, virtual, np.zeros((2, 7)), np.zeros((2, 7)),
+            np.zeros((3, 2), dtype=np.int64), virtual, np.zeros((2, 7)), np.zeros((2, 7)),
         )

@@ -185,6 +185,12 @@ class Cell:
         self._kp_over_kv = config.padded(
             [np.array(a.stiffness) / np.array(a.damping) for a in config.arms], 10.0
         )
+        # servo_setpoints' per-joint constants (kernels.joints): the angle's qpos address, the
+        # position servo and the dof (3, n_arms, n_joints); kp / kv and the speed limit (2, ...).
+        self._servo_index = (
+            np.stack([self._qpos_all, self._pos_act_all, self._dof_all]).astype(np.int64) if self._has_servos else None
+        )
+        self._servo_gains = np.stack([self._kp_over_kv, self._qd_max_all]).astype(np.float64)
         self._acc_full = np.zeros(model.nv)
         self._tau_full = np.zeros(model.nv)
         # The torque's arm entries as a view (n_arms, n_joints), None unless equally spaced runs.
@@ -409,17 +415,14 @@ class Cell:
         kernels.servo_setpoints(
             self._joint_array(q_des),
             self._zero_qd if qd_des is None else self._joint_array(qd_des),
-            views.qpos,
-            self._qpos_all,
-            self._kp_over_kv,
-            self._qd_max_all,
-            bool(limit_speed) and self._has_vel,
-            self._pos_act_all,
-            self._vel_act_kernel,
-            views.ctrl,
             qdd,
+            views.qpos,
+            views.ctrl,
             self._acc_full,
-            self._dof_all,
+            self._servo_index,
+            self._servo_gains,
+            self._vel_act_kernel,
+            bool(limit_speed) and self._has_vel,
         )
         if qdd is None:
             if self._ff_active:

@@ -114,6 +114,10 @@ class SimulatedRun:
         self._object_pose = self.world.object_qpos()
         self._site_xpos = self.world.data.site_xpos
         self._body_xquat = self.world.data.xquat
+        # Per arm (3, n_arms): its grasp-point site, hand body and reaching-point site.
+        self._row_index = np.array(
+            [self.cell.ee_site_ids, self.cell.hand_body_ids, self.world.reach_site_ids], dtype=np.int64
+        )
         # The log's VO and virtual points before the planner starts (read-only: shared by rows).
         self._nan_vo = np.full(3, np.nan)
         self._nan_virtual = np.full((self.n, 3), np.nan)
@@ -189,7 +193,7 @@ class SimulatedRun:
         # world's kinematics at the end of the step, the object's free joint, the encoders.
         kernels.log_row(
             self.log.next_row(), t, gamma, self._object_pose, vo, self._site_xpos, self._body_xquat,
-            cell.ee_site_ids, cell.hand_body_ids, self.world.reach_site_ids, virt, state.q, state.qd,
+            self._row_index, virt, state.q, state.qd,
         )
         self.arm_contacts += cell.arm_arm_contacts(data)
         if tick % 10 == 0:
