@@ -63,6 +63,9 @@ class TrackOutput:
         self._no_fit = np.zeros(int(kernels.track_query.FIT_SIZE))
         self._no_spin = np.zeros(int(kernels.track_query.SPIN_SIZE))
         self._identity = np.array([1.0, 0.0, 0.0, 0.0])
+        tq = kernels.track_query
+        # The flags of a path taken over as it is (see _path_of).
+        self._path_usable = int(tq.PATH_ORIENTED | tq.PATH_FINITE_ORIENTATIONS | tq.PATH_INCREASING | tq.PATH_FINITE_TIMES)
 
     def invalidate(self) -> None:
         """The track changed (a new sample, a re-stamp, a restart): no cached state is valid."""
@@ -90,6 +93,11 @@ class TrackOutput:
         if fit is None:
             out = np.empty(self._state_size)
             finite, _ = fits.query(t, model == "ballistic" and fits.closed_form, model, n_accepted, roll, out)
+            if finite:
+                # The usual case of _state_of, without its call (a query at every frame).
+                state = ObjectState.from_trusted_vector(out, self._zeros, t)
+                self._key, self._value = key, state
+                return state
             return self._state_of(out, finite, t, n_accepted)
         pos, q, vel, acc, omega = self._drag_state(t, fit, model, n_accepted, roll, carried)
         finite = math.isfinite(float(pos.sum()) + float(vel.sum()) + float(q.sum()) + float(omega.sum()))
@@ -134,6 +142,11 @@ class TrackOutput:
         out = np.empty(self._state_size)
         finite, flags = fits.query(t, model == "ballistic", model, n_accepted, roll, out, held, (times, *arrays))
         state = self._state_of(out, finite, t, n_accepted)
+        if flags & self._path_usable == self._path_usable:
+            # The usual case of _path_of (increasing finite times, orientations written and
+            # finite), without its call: the path takes the arrays over.
+            pos, vel, std, ori = arrays
+            return state, PredictedPath.from_trusted(times, pos, ori, vel, std, copy=False)
         return state, self._path_of(times, flags, arrays, model, n_accepted)
 
     def _drag_state(
@@ -152,8 +165,10 @@ class TrackOutput:
 
     def path(self, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> PredictedPath:
         """Predicted poses at ``times`` [s] (m,) (a 1-D array, any times, including past ones; finite,
-        checked here), in one compiled call (:func:`coreach.kernels.track_query.predicted_path`) written to new arrays
-        that the path takes over (:meth:`PredictedPath.from_trusted` without a copy).
+        checked here), in one compiled call (a drag-free or carried track's state query,
+        :meth:`TrackFits.query`; a drag fit's roll-out, then
+        :func:`coreach.kernels.track_query.predicted_path`) written to new arrays that the path
+        takes over (:meth:`PredictedPath.from_trusted` without a copy).
 
         Raises:
             NonFiniteError: A time is NaN or infinite (a drag fit's roll-out is not run then;
@@ -165,6 +180,17 @@ class TrackOutput:
         times = np.array(times, dtype=np.float64)
         m = times.shape[0]
         pos, vel, std, ori = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
+        # A flying object's orientation is rolled out; a carried one's held unless told.
+        roll = model == "ballistic" or self._carried_spin
+        if model != "ballistic" or fits.closed_form:
+            # The state query's call with its path (the same refits; the state at the newest
+            # sample is not kept).
+            held = self._identity if roll else self.held_orientation()
+            _, flags = fits.query(
+                self._buffer.last_time(), model == "ballistic", model, n_accepted, roll, np.empty(self._state_size), held,
+                (times, pos, vel, std, ori),
+            )
+            return self._path_of(times, flags, (pos, vel, std, ori), model, n_accepted)
         motion, par, t_ref = tq.MOTION_CARRIED, self._no_fit, 0.0
         if model == "ballistic":
             if fits.closed_form:
@@ -178,8 +204,6 @@ class TrackOutput:
                     # A drag fit's roll-out (B1) is its own kernel (kernels.flight).
                     pos[:], vel[:], std[:] = self._motion(times, fit, carried)
                     motion = tq.MOTION_GIVEN
-        # A flying object's orientation is rolled out; a carried one's held unless told.
-        roll = model == "ballistic" or self._carried_spin
         spin, spin_t_ref = fits.spin_params(model, n_accepted) if roll else (self._no_spin, 0.0)
         held = self._identity if roll else self.held_orientation()
         x, P, t_carried = carried.kernel_state

@@ -298,7 +298,9 @@ class InterceptPlanner:
             except (TypeError, ValueError, ArithmeticError) as exc:
                 raise InvalidInputError("now", now, "a real number [s]") from exc
         times, positions, orientations = path.times, path.positions, path.orientations
-        problem = _path_shape_problem(path)
+        m = times.shape[0]
+        # The shapes as _path_shape_problem checks them, its message only for a bad path.
+        problem = None if m >= 1 and positions.shape == (m, 3) and orientations.shape == (m, 4) else _path_shape_problem(path)
         if problem is not None:
             if not (math.isfinite(now) and float(np.abs(p_ee).max()) <= MAX_POSITION):
                 return self._rejected(p_ee, now, _INPUT_PROBLEM)
@@ -318,7 +320,7 @@ class InterceptPlanner:
         if prev is not None and prev.t < now:
             prev = None
         previous = (True, prev.t, prev.p_object, prev.assignment_index) if prev is not None else self._no_previous
-        rules, models = self._search_arguments()
+        rules, models = self._arguments if self._arguments_of is cfg else self._search_arguments()
         # The checks, rules 1-3, the fallback when nothing is feasible and the targets, in one
         # compiled call (kernels.replan_intercept).
         p_object, q_object = np.empty(3), np.empty(4)
