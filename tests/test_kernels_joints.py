@@ -103,7 +103,8 @@ def test_guarded_command_equals_twin(case: str) -> None:
     ref = 2 if not within else (1 if qdd is not None and not np.isfinite(qdd).all() else 0)
     assert ref == {"inside": 0, "no_feedforward": 0, "nan_feedforward": 1, "inf_feedforward": 1}.get(case, 2)
     q_out, qd_out = np.full((2, 7), -7.0), np.full((2, 7), -7.0)
-    assert kernels.guarded_command(q, qd, qdd, mid, half, speed, reference, step, True, q_out, qd_out) == ref
+    limits = np.stack([mid, half, speed])
+    assert kernels.guarded_command(q, qd, qdd, limits, reference, step, True, q_out, qd_out) == ref
     if ref != 2:
         assert np.array_equal(q_out, q) and np.array_equal(qd_out, qd)
 

@@ -49,9 +49,7 @@ def guarded_command(
     q: np.ndarray,
     qd: np.ndarray,
     qdd: np.ndarray | None,
-    mid: np.ndarray,
-    half: np.ndarray,
-    speed: np.ndarray,
+    limits: np.ndarray,
     reference: np.ndarray,
     step: np.ndarray,
     check_step: bool,
@@ -63,7 +61,10 @@ def guarded_command(
     outside ``|q - mid| <= half``, a speed outside ``|qd| <= speed``, with ``check_step`` a step
     outside ``|q - reference| <= step``, or a NaN; ``q_out``, ``qd_out`` then unspecified);
     else ``q`` and ``qd`` copied into ``q_out`` and ``qd_out`` and 1 if the feed-forward
-    accelerations ``qdd`` (or None) have a non-finite entry (they are dropped), 0 if not."""
+    accelerations ``qdd`` (or None) have a non-finite entry (they are dropped), 0 if not.
+    ``limits`` (3, n_arms, n_joints) is ``mid``, ``half`` and ``speed`` (one argument, not
+    three: each array a compiled call takes costs its unboxing)."""
+    mid, half, speed = limits[0], limits[1], limits[2]
     for i in range(q.shape[0]):
         for j in range(q.shape[1]):
             if not abs(q[i, j] - mid[i, j]) <= half[i, j]:
@@ -338,7 +339,7 @@ def warm_up() -> None:
     command_within(box, box, box, box, box, box, box, True)
     # A tracking command with its feed-forward accelerations, and a hold without.
     for qdd in (box, None):
-        guarded_command(box, box, qdd, box, box, box, box, box, True, np.empty((2, 7)), np.empty((2, 7)))
+        guarded_command(box, box, qdd, np.stack([box, box, box]), box, box, True, np.empty((2, 7)), np.empty((2, 7)))
     all_finite(box)
     joint_state_finite(box, box)
     # A port may hand over read-only states (arrays over a received buffer): compiled too.

@@ -151,8 +151,10 @@ class CommandGuard:
         self._step_tol = self._step * (1.0 + 1e-9)
         # The range as centre and half-width: one comparison for both bounds (the fast path
         # may reject a value a rounding away from a bound; the detailed path then decides).
-        self._mid = 0.5 * (self._lower + self._upper)
-        self._half = 0.5 * (self._upper - self._lower)
+        # With the speed limits, the compiled check's one argument (kernels.guarded_command).
+        mid = 0.5 * (self._lower + self._upper)
+        half = 0.5 * (self._upper - self._lower)
+        self._limits = np.stack([mid, half, self._speed])
         self.limit_step = bool(limit_step)
         if stop_deceleration is None:
             decel = limits.speed / 0.2
@@ -235,7 +237,7 @@ class CommandGuard:
             qdd_shaped = qdd_arr is None or qdd_arr.shape == shape
             q_out, qd_out = np.empty(shape), np.empty(shape)
             verdict = kernels.guarded_command(
-                q_arr, qd_arr, qdd_arr if qdd_shaped else None, self._mid, self._half, self._speed,
+                q_arr, qd_arr, qdd_arr if qdd_shaped else None, self._limits,
                 q_arr if step_ref is None else step_ref, step_tol, step_ref is not None, q_out, qd_out,
             )
             if verdict != 2:
