@@ -17,7 +17,7 @@ from test_predict_tracker import _hostile_throw, _throw_stream
 ])
 def test_the_fused_per_sample_path_equals_the_step_by_step_path(model: str, flight: BallisticConfig | None) -> None:
     """A sample of the stream's usual types goes through one compiled call
-    (kernels.track.track_sample); the same stream given as lists takes the steps one by one.
+    (kernels.track.track_frame on the shared state); the same stream given as lists takes the steps one by one.
     Acceptance, states, predictions, counters and diagnostics are identical, bit for bit."""
     cfg = TrackerConfig(model=model) if flight is None else TrackerConfig(model=model, ballistic=flight)
     t, p, q = _hostile_throw(4)
