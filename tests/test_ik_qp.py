@@ -221,9 +221,11 @@ def test_solve_step_is_solve_then_the_clipped_joint_step(ik: MultiArmIK) -> None
         q = qpos[ik._qadr].copy()
         dq = ik._qp.solve(ik.configuration, limits, DT)
         before = qpos.copy()
-        q_next, qd = np.full(q.shape, 7.0), np.full(q.shape, 7.0)
+        step = np.full((2, *q.shape), 7.0)
+        q_next, qd = step
         x = ik._qp.solve_step(
-            ik.configuration, limits, DT, q, ik._dadr, ik.lower, ik.upper, q_next, qd, ik._qadr
+            ik.configuration, limits, DT, q, np.array([ik._dadr, ik._qadr]),
+            np.array([ik.lower, ik.upper]), step,
         )
         if dq is None:
             assert x is None and np.array_equal(qpos, before) and (q_next == 7.0).all()

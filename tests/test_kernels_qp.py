@@ -231,11 +231,11 @@ def test_bounded_qp_bounds_equal_twin(seed: int, parts: str) -> None:
     index = rng.permutation(N)[:9]
     lower_ref, upper_ref = -box, box.copy()
     box_lower, box_upper = np.empty(N), np.empty(N)
-    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
-    ranges = (index, index, q_lower, q_upper, 0.95)
+    none_i, none_f = np.zeros((2, 0), dtype=np.int64), np.zeros(0)
+    ranges = (np.array([index, index]), np.array([q_lower, q_upper]), 0.95)
     speeds = (qd, reach)
     if parts == "no_range":
-        ranges = (none_i, none_i, none_f, none_f, 0.0)
+        ranges = (none_i, np.zeros((2, 0)), 0.0)
     else:
         kernels.range_box(q, index, index, q_lower, q_upper, 0.95, box_lower, box_upper)
         np.maximum(lower_ref, box_lower, out=lower_ref)
@@ -246,9 +246,10 @@ def test_bounded_qp_bounds_equal_twin(seed: int, parts: str) -> None:
         kernels.acceleration_box(qd, 0.002, reach, box_lower, box_upper)
         np.maximum(lower_ref, box_lower, out=lower_ref)
         np.minimum(upper_ref, box_upper, out=upper_ref)
-    lower, upper = np.full(N, np.nan), np.full(N, np.nan)
+    bounds = np.full((2, N), np.nan)
     H, c, A, b, _, _ = _problem(rng, 0, "plain")
-    kernels.bounded_qp(H, c, A, b, -box, box, q, *ranges, *speeds, 0.002, lower, upper, np.empty(N))
+    kernels.bounded_qp(H, c, A, b, np.array([-box, box]), q, *ranges, *speeds, 0.002, bounds, np.empty(N))
+    lower, upper = bounds
     assert np.array_equal(lower, lower_ref) and np.array_equal(upper, upper_ref)
     if parts == "all":
         assert not np.array_equal(lower, -box) and not np.array_equal(upper, box)
@@ -269,10 +270,10 @@ def test_bounded_qp_step_is_bounded_qp_then_the_clipped_step(
     qpos = rng.uniform(-1.0, 1.0, N + 2)
     q_lower, q_upper = qpos - rng.uniform(1e-4, 1e-2, N + 2), qpos + rng.uniform(1e-4, 1e-2, N + 2)
     index = rng.permutation(N)[:10].astype(np.int64)
-    none_i, none_f = np.zeros(0, dtype=np.int64), np.zeros(0)
-    ranges = (index + 2, index, q_lower, q_upper, 0.95)
+    none_f = np.zeros(0)
+    ranges = (np.array([index + 2, index]), np.array([q_lower, q_upper]), 0.95)
     if parts == "no_range":
-        ranges = (none_i, none_i, none_f, none_f, 0.0)
+        ranges = (np.zeros((2, 0), dtype=np.int64), np.zeros((2, 0)), 0.0)
     qd_ref, reach = rng.normal(size=N) * 0.3, rng.uniform(1e-5, 1e-4, N)
     speeds = (qd_ref, reach) if parts != "no_acceleration" else (none_f, none_f)
     if fault == "infeasible":
@@ -283,11 +284,10 @@ def test_bounded_qp_step_is_bounded_qp_then_the_clipped_step(
     dof_adr, qpos_adr = np.arange(N).reshape(2, 7), (np.arange(N) + 2).reshape(2, 7)
     joint_lower, joint_upper = q - 0.5, q + 0.5
 
-    lower, upper, x = np.empty(N), np.empty(N), np.empty(N)
+    bounds, x = np.empty((2, N)), np.empty(N)
+    lower, upper = bounds
     ref_qpos = qpos.copy()
-    flag = kernels.bounded_qp(
-        H, c, A, b, -box, box, ref_qpos, *ranges, *speeds, 0.002, lower, upper, x
-    )
+    flag = kernels.bounded_qp(H, c, A, b, np.array([-box, box]), ref_qpos, *ranges, *speeds, 0.002, bounds, x)
     ref_next, ref_qd = np.full((2, 7), 7.0), np.full((2, 7), 7.0)
     if flag == qp.SOLVED:
         assert kernels.clip_step(x, lower, upper)
@@ -297,13 +297,14 @@ def test_bounded_qp_step_is_bounded_qp_then_the_clipped_step(
         )
     assert (flag == qp.SOLVED) is (fault == "none")
 
-    got_qpos, got_next, got_qd = qpos.copy(), np.full((2, 7), 7.0), np.full((2, 7), 7.0)
-    got_lower, got_upper, got_x = np.empty(N), np.empty(N), np.empty(N)
+    got_qpos, got_step = qpos.copy(), np.full((2, 2, 7), 7.0)
+    got_next, got_qd = got_step
+    got_bounds, got_x = np.empty((2, N)), np.empty(N)
     assert kernels.bounded_qp_step(
-        H, c, A, b, -box, box, got_qpos, *ranges, *speeds, 0.002, got_lower, got_upper, got_x, q,
-        dof_adr, joint_lower, joint_upper, got_next, got_qd, qpos_adr,
+        H, c, A, b, np.array([-box, box]), got_qpos, *ranges, *speeds, 0.002, got_bounds, got_x,
+        q, np.array([dof_adr, qpos_adr]), np.array([joint_lower, joint_upper]), got_step,
     ) == flag
-    assert np.array_equal(got_lower, lower) and np.array_equal(got_upper, upper)
+    assert np.array_equal(got_bounds, bounds)
     for got, ref in ((got_qpos, ref_qpos), (got_next, ref_next), (got_qd, ref_qd)):
         assert np.array_equal(got, ref)
     if flag == qp.SOLVED:

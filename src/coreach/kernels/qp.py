@@ -321,98 +321,92 @@ def solve_qp(
 
 
 # --------------------------------------------------------------------------- the IK's tick
+# The arguments come in few arrays (each costs the call ~0.1-0.2 us to unbox): a pair of
+# lower and upper vectors as the two rows of one (2, ...) array, the qpos and dof addresses of
+# the same joints as the two rows of one index.
 @numba.njit(cache=True)
 def _joint_bounds(
-    box_lower: np.ndarray, box_upper: np.ndarray, qpos: np.ndarray, qpos_index: np.ndarray,
-    dof_index: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, gain: float,
-    qd: np.ndarray, reach: np.ndarray, dt: float, lower: np.ndarray, upper: np.ndarray,
+    box: np.ndarray, qpos: np.ndarray, range_index: np.ndarray, q_range: np.ndarray,
+    gain: float, qd: np.ndarray, reach: np.ndarray, dt: float, bounds: np.ndarray,
 ) -> None:
-    """One IK problem's joint bounds (nv,) [rad] into ``lower, upper``: the box ``box_lower,
-    box_upper`` intersected with the joint range box ``-gain (q - q_lower) <= dq <= gain
-    (q_upper - q)`` of the dofs ``dof_index`` at ``q = qpos[qpos_index]`` (none if empty) and
-    the acceleration box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt + reach`` (none if
-    ``qd`` is empty): the boxes of :func:`coreach.kernels.range_box` and
+    """One IK problem's joint bounds (nv,) [rad] into ``bounds`` (2, nv) (lower, upper): the
+    box ``box`` (2, nv) intersected with the joint range box ``-gain (q - q_range[0]) <= dq <=
+    gain (q_range[1] - q)`` of the dofs ``range_index[1]`` at ``q = qpos[range_index[0]]``
+    (none if empty) and the acceleration box ``min(qd, 0) dt - reach <= dq <= max(qd, 0) dt +
+    reach`` (none if ``qd`` is empty): the boxes of :func:`coreach.kernels.range_box` and
     :func:`coreach.kernels.acceleration_box`, intersected."""
-    for i in range(lower.shape[0]):
-        lower[i] = box_lower[i]
-        upper[i] = box_upper[i]
-    for k in range(dof_index.shape[0]):
-        a, d = qpos_index[k], dof_index[k]
-        lo, up = -(gain * (qpos[a] - q_lower[a])), gain * (q_upper[a] - qpos[a])
-        if up < upper[d]:
-            upper[d] = up
-        if lo > lower[d]:
-            lower[d] = lo
+    for i in range(bounds.shape[1]):
+        bounds[0, i] = box[0, i]
+        bounds[1, i] = box[1, i]
+    for k in range(range_index.shape[1]):
+        a, d = range_index[0, k], range_index[1, k]
+        lo, up = -(gain * (qpos[a] - q_range[0, a])), gain * (q_range[1, a] - qpos[a])
+        if up < bounds[1, d]:
+            bounds[1, d] = up
+        if lo > bounds[0, d]:
+            bounds[0, d] = lo
     for i in range(qd.shape[0]):
         v = qd[i]
         lo = (v if v < 0.0 else 0.0) * dt - reach[i]
         up = (v if v > 0.0 else 0.0) * dt + reach[i]
-        if lo > lower[i]:
-            lower[i] = lo
-        if up < upper[i]:
-            upper[i] = up
+        if lo > bounds[0, i]:
+            bounds[0, i] = lo
+        if up < bounds[1, i]:
+            bounds[1, i] = up
 
 
 @numba.njit(cache=True)
 def bounded_qp(
-    H: np.ndarray, c: np.ndarray, A: np.ndarray, b: np.ndarray, box_lower: np.ndarray,
-    box_upper: np.ndarray, qpos: np.ndarray, qpos_index: np.ndarray, dof_index: np.ndarray,
-    q_lower: np.ndarray, q_upper: np.ndarray, gain: float, qd: np.ndarray, reach: np.ndarray,
-    dt: float, lower: np.ndarray, upper: np.ndarray, x: np.ndarray,
+    H: np.ndarray, c: np.ndarray, A: np.ndarray, b: np.ndarray, box: np.ndarray,
+    qpos: np.ndarray, range_index: np.ndarray, q_range: np.ndarray, gain: float,
+    qd: np.ndarray, reach: np.ndarray, dt: float, bounds: np.ndarray, x: np.ndarray,
 ) -> int:
     """One IK problem (:class:`coreach.robots.ik.qp.TickQP`) in one call: its joint bounds into
-    ``lower, upper`` (the constant box ``box_lower, box_upper`` intersected with the joint range
-    box of the dofs ``dof_index`` at ``qpos[qpos_index]``, ``q_lower, q_upper`` and ``gain``,
-    none if empty, and the acceleration box of the reference speeds ``qd`` [rad/s] and the
-    reach ``a_max dt^2`` [rad], none if empty), then :func:`solve_qp` with them into ``x``;
-    returns the exit flag."""
-    _joint_bounds(
-        box_lower, box_upper, qpos, qpos_index, dof_index, q_lower, q_upper, gain, qd, reach, dt,
-        lower, upper,
-    )
-    return solve_qp(H, c, A, b, lower, upper, x)
+    ``bounds`` (2, nv) (the constant box ``box`` (2, nv) intersected with the joint range box
+    of the qpos and dof addresses ``range_index`` (2, k), the ranges ``q_range`` (2, nq) [rad]
+    and ``gain``, none if empty, and the acceleration box of the reference speeds ``qd``
+    [rad/s] and the reach ``a_max dt^2`` [rad], none if empty; :func:`_joint_bounds`), then
+    :func:`solve_qp` with them into ``x``; returns the exit flag."""
+    _joint_bounds(box, qpos, range_index, q_range, gain, qd, reach, dt, bounds)
+    return solve_qp(H, c, A, b, bounds[0], bounds[1], x)
 
 
 @numba.njit(cache=True)
 def bounded_qp_step(
-    H: np.ndarray, c: np.ndarray, A: np.ndarray, b: np.ndarray, box_lower: np.ndarray,
-    box_upper: np.ndarray, qpos: np.ndarray, qpos_index: np.ndarray, dof_index: np.ndarray,
-    q_lower: np.ndarray, q_upper: np.ndarray, gain: float, qd_ref: np.ndarray, reach: np.ndarray,
-    dt: float, lower: np.ndarray, upper: np.ndarray, x: np.ndarray, q: np.ndarray,
-    dof_adr: np.ndarray, joint_lower: np.ndarray, joint_upper: np.ndarray, q_next: np.ndarray,
-    qd: np.ndarray, qpos_adr: np.ndarray,
+    H: np.ndarray, c: np.ndarray, A: np.ndarray, b: np.ndarray, box: np.ndarray,
+    qpos: np.ndarray, range_index: np.ndarray, q_range: np.ndarray, gain: float,
+    qd_ref: np.ndarray, reach: np.ndarray, dt: float, bounds: np.ndarray, x: np.ndarray,
+    q: np.ndarray, joint_index: np.ndarray, joint_range: np.ndarray, step: np.ndarray,
 ) -> int:
     """:func:`bounded_qp` and, if solved, the IK's step from it in the same call: ``x`` clipped
-    into ``lower, upper`` and, if finite, ``q_next = clip(q + x[dof_adr], joint_lower,
-    joint_upper)`` (n_arms, n_joints) [rad], also written to ``qpos[qpos_adr]``, and ``qd =
-    (q_next - q) / dt`` [rad/s] (:func:`coreach.kernels.clip_step`, then
-    :func:`coreach.kernels.joint_step_speed` with ``scale`` 1; nothing of them written if not). Returns the exit flag, :data:`NOT_FINITE` for a solution that is
-    not finite."""
-    flag = bounded_qp(
-        H, c, A, b, box_lower, box_upper, qpos, qpos_index, dof_index, q_lower, q_upper, gain,
-        qd_ref, reach, dt, lower, upper, x,
-    )
+    into ``bounds`` and, if finite, ``q_next = clip(q + x[joint_index[0]], joint_range[0],
+    joint_range[1])`` (n_arms, n_joints) [rad] into ``step[0]``, also written to
+    ``qpos[joint_index[1]]``, and ``qd = (q_next - q) / dt`` [rad/s] into ``step[1]``
+    (:func:`coreach.kernels.clip_step`, then :func:`coreach.kernels.joint_step_speed` with
+    ``scale`` 1, its dof and qpos addresses as ``joint_index``'s rows; nothing of them written
+    if not). Returns the exit flag, :data:`NOT_FINITE` for a solution that is not finite."""
+    flag = bounded_qp(H, c, A, b, box, qpos, range_index, q_range, gain, qd_ref, reach, dt, bounds, x)
     if flag != SOLVED:
         return flag
     for i in range(x.shape[0]):
         v = x[i]
-        if v < lower[i]:
-            v = lower[i]
-        if v > upper[i]:
-            v = upper[i]
+        if v < bounds[0, i]:
+            v = bounds[0, i]
+        if v > bounds[1, i]:
+            v = bounds[1, i]
         x[i] = v
         if not math.isfinite(v):
             return NOT_FINITE
     for i in range(q.shape[0]):
         for j in range(q.shape[1]):
-            v = q[i, j] + x[dof_adr[i, j]]
-            if v < joint_lower[i, j]:
-                v = joint_lower[i, j]
-            if v > joint_upper[i, j]:
-                v = joint_upper[i, j]
-            q_next[i, j] = v
-            qpos[qpos_adr[i, j]] = v
-            qd[i, j] = (v - q[i, j]) / dt
+            v = q[i, j] + x[joint_index[0, i, j]]
+            if v < joint_range[0, i, j]:
+                v = joint_range[0, i, j]
+            if v > joint_range[1, i, j]:
+                v = joint_range[1, i, j]
+            step[0, i, j] = v
+            qpos[joint_index[1, i, j]] = v
+            step[1, i, j] = (v - q[i, j]) / dt
     return SOLVED
 
 
@@ -421,19 +415,19 @@ def warm_up() -> None:
     cache)."""
     n = 4
     box = np.ones(n)
-    index, none = np.arange(3, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    index, none = np.arange(3, dtype=np.int64), np.zeros((2, 0), dtype=np.int64)
     adr = np.arange(n, dtype=np.int64).reshape(2, 2)
     joints = np.ones((2, 2))
     for m in (0, 2):
         problem = (np.eye(n), box, np.ones((m, n)), np.zeros(m))
         solve_qp(*problem, -box, box, np.empty(n))
         # With and without the range and acceleration boxes.
-        with_boxes = ((index, index, -box, box, 0.95), (box, box))
-        without = ((none, none, box[:0], box[:0], 0.0), (box[:0], box[:0]))
+        with_boxes = ((np.array([index, index]), np.array([-box, box]), 0.95), (box, box))
+        without = ((none, np.zeros((2, 0)), 0.0), (box[:0], box[:0]))
         for ranges, speeds in (with_boxes, without):
-            bounds = (-box, box, np.zeros(n), *ranges, *speeds, 0.002, np.empty(n), np.empty(n))
+            bounds = (np.array([-box, box]), np.zeros(n), *ranges, *speeds, 0.002, np.empty((2, n)))
             bounded_qp(*problem, *bounds, np.empty(n))
             bounded_qp_step(
-                *problem, *bounds, np.empty(n), joints, adr, -joints, joints, np.empty((2, 2)),
-                np.empty((2, 2)), adr,
+                *problem, *bounds, np.empty(n), joints, np.array([adr, adr]),
+                np.array([-joints, joints]), np.empty((2, 2, 2)),
             )

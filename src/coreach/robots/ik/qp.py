@@ -81,21 +81,23 @@ _WRITER = "writer"  # a general limit that writes its rows into the QP's own buf
 _CONSTANT_STEPS = 6
 
 
-_NO_INDEX = np.zeros(0, dtype=np.int64)
 _NO_VALUES = np.zeros(0)
+# No joint range box: its (qpos, dof) addresses and (lower, upper) ranges, none of them.
+_NO_RANGE = (np.zeros((2, 0), dtype=np.int64), np.zeros((2, 0)), 0.0)
 
 
 class _Plan(NamedTuple):
     """How :meth:`TickQP.solve` handles a list of limits (kept per list): the list (a copy, to
-    recognise it), its constant limits, whose box and rows are kept per ``dt`` in ``boxes`` (with
-    the acceleration limit's reach ``a_max dt^2`` at that ``dt``); the first RangeLimit's and
-    AccelerationLimit's boxes, intersected with the constant box in one compiled call
-    (``range_args``: its qpos and dof indices, ranges and gain, or empty ones); every other
+    recognise it), its constant limits, whose box (2, nv) (lower, upper) and rows are kept per
+    ``dt`` in ``boxes`` (with the acceleration limit's reach ``a_max dt^2`` at that ``dt``); the
+    first RangeLimit's and AccelerationLimit's boxes, intersected with the constant box in one
+    compiled call (``range_args``: its (qpos, dof) indices (2, k), (lower, upper) ranges (2, nq)
+    and gain, or empty ones); every other
     limit with its kind, in order, and whether one of them has bounds (``bounded``)."""
 
     limits: list[mink.Limit]
     constant: list[mink.Limit]
-    boxes: dict[float, tuple[Array, Array, Array, Array, Array]]
+    boxes: dict[float, tuple[Array, Array, Array, Array]]
     range_args: tuple
     acceleration_limit: AccelerationLimit | None
     others: list[tuple[str, mink.Limit]]
@@ -150,7 +152,9 @@ class TickQP(TickObjective):
         self.exitflag = 0
         self._no_rows = np.zeros((0, nv))
         # The nv joint bounds, and the general rows' matrix and upper bounds (_reserve).
-        self.lower, self.upper = np.full(nv, -INF), np.full(nv, INF)
+        # (Rows of one array: the QP's compiled call takes them as one argument.)
+        self._bounds = np.array([np.full(nv, -INF), np.full(nv, INF)])
+        self.lower, self.upper = self._bounds
         self._reserve(0)
         self._patterns: dict[int, RowPattern] = {}
         self._constant = {id(limit) for limit in constant_limits}
@@ -238,12 +242,12 @@ class TickQP(TickObjective):
             else:
                 others.append((kind, limit))
         self._room(0, sum(limit.max_rows for kind, limit in others if kind is _WRITER))
-        range_args: tuple = (_NO_INDEX, _NO_INDEX, _NO_VALUES, _NO_VALUES, 0.0)
+        range_args: tuple = _NO_RANGE
         if range_limit is not None:
             range_args = (
-                range_limit.qpos_index, range_limit.dof_index,
-                np.asarray(range_limit.lower, dtype=np.float64),
-                np.asarray(range_limit.upper, dtype=np.float64), float(range_limit.gain),
+                np.array([range_limit.qpos_index, range_limit.dof_index], dtype=np.int64),
+                np.array([range_limit.lower, range_limit.upper], dtype=np.float64),
+                float(range_limit.gain),
             )
         bounded = any(kind is _BOX or kind is _ROWS for kind, _ in others)
         plan = _Plan(list(limits), constant, {}, range_args, acceleration_limit, others, bounded)
@@ -252,10 +256,12 @@ class TickQP(TickObjective):
 
     def _constant_box(
         self, plan: _Plan, configuration: mink.Configuration, dt: float
-    ) -> tuple[Array, Array, Array, Array, Array]:
-        """``(lower, upper, G, h, reach)`` of the plan's constant limits at ``dt``: their box
-        and their other rows, and the acceleration limit's reach, kept for the last few ``dt``."""
-        lower, upper = np.full(self.nv, -INF), np.full(self.nv, INF)
+    ) -> tuple[Array, Array, Array, Array]:
+        """``(box, G, h, reach)`` of the plan's constant limits at ``dt``: their box (2, nv)
+        (lower, upper) and their other rows, and the acceleration limit's reach, kept for the
+        last few ``dt``."""
+        box = np.array([np.full(self.nv, -INF), np.full(self.nv, INF)])
+        lower, upper = box
         G_rows, h_rows = [self._no_rows], [np.zeros(0)]
         for limit in plan.constant:
             lo, up, G, h = self._constant_rows(limit, configuration, dt)
@@ -265,7 +271,7 @@ class TickQP(TickObjective):
             h_rows.append(h)
         accel = plan.acceleration_limit
         reach = accel.reach(dt).copy() if accel is not None else _NO_VALUES
-        entry = (lower, upper, np.concatenate(G_rows), np.concatenate(h_rows), reach)
+        entry = (box, np.concatenate(G_rows), np.concatenate(h_rows), reach)
         if len(plan.boxes) >= _CONSTANT_STEPS:
             plan.boxes.clear()
         plan.boxes[dt] = entry
@@ -336,18 +342,19 @@ class TickQP(TickObjective):
 
     def solve_step(
         self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float,
-        q: Array, dof_adr: NDArray[np.int64], joint_lower: Array, joint_upper: Array,
-        q_next: Array, qd: Array, qpos_adr: NDArray[np.int64],
+        q: Array, joint_index: NDArray[np.int64], joint_range: Array, step: Array,
     ) -> Array | None:
         """:meth:`solve` and the IK's step from it in one compiled call
         (:func:`coreach.kernels.bounded_qp_step`): the solution clipped into the bounds, or None
         (no solution, or a non-finite one); with one, ``q_next = clip(q + dq[dof_adr],
-        joint_lower, joint_upper)`` (n_arms, n_joints) [rad], also written to the configuration's
-        ``qpos[qpos_adr]`` (its kinematics not updated), and ``qd = (q_next - q) / dt``."""
+        lower, upper)`` (n_arms, n_joints) [rad] into ``step[0]``, also written to the
+        configuration's ``qpos[qpos_adr]`` (its kinematics not updated), and ``qd = (q_next - q)
+        / dt`` into ``step[1]``; ``joint_index`` (2, n_arms, n_joints) holds the dof and qpos
+        addresses ``dof_adr, qpos_adr`` (int64), ``joint_range`` the joint ranges ``lower,
+        upper`` [rad], ``step`` is (2, n_arms, n_joints)."""
         x = np.empty(self.nv)
         self.exitflag = flag = kernels.bounded_qp_step(
-            *self._problem(configuration, limits, dt), x, q, dof_adr, joint_lower, joint_upper,
-            q_next, qd, qpos_adr,
+            *self._problem(configuration, limits, dt), x, q, joint_index, joint_range, step
         )
         return x if flag > 0 else None
 
@@ -357,7 +364,7 @@ class TickQP(TickObjective):
         """The arguments of :func:`coreach.kernels.bounded_qp` for ``limits``: the objective,
         the general rows (written into the kept buffers), the constant box (with the other
         limits' bounds, if the list has any), the range and acceleration boxes' numbers, and
-        :attr:`lower` and :attr:`upper` for the joint bounds."""
+        the rows :attr:`lower` and :attr:`upper` of one array for the joint bounds."""
         # The last call's plan if it is of the same limits (the IK's first rung, most ticks),
         # else the one kept per list (a list's id may be reused by another list once it is gone,
         # and a list may be changed in place: a plan is checked against its copy of the list).
@@ -370,7 +377,7 @@ class TickQP(TickObjective):
         box = plan.boxes.get(dt)
         if box is None:
             box = self._constant_box(plan, configuration, dt)
-        box_lower, box_upper, G, h, reach = box
+        box, G, h, reach = box
         accel = plan.acceleration_limit
         qd = accel.reference if accel is not None else None
         # The general rows go to the rows of _A and their bounds to _row_upper (which may grow:
@@ -378,7 +385,7 @@ class TickQP(TickObjective):
         # (min and max commute: the same bounds as intersected after the joint bounds).
         m = self._add_rows(G, h, 0) if h.shape[0] else 0
         if plan.bounded:
-            box_lower, box_upper = box_lower.copy(), box_upper.copy()
+            box = box.copy()
         for kind, limit in plan.others:
             if kind is _WRITER:
                 if m:
@@ -392,7 +399,7 @@ class TickQP(TickObjective):
                     )
             elif kind is _BOX:
                 intersect = limit.intersect_qp_bounds  # type: ignore[attr-defined]
-                intersect(configuration, dt, box_lower, box_upper)
+                intersect(configuration, dt, box[0], box[1])
             else:
                 constraint = limit.compute_qp_inequalities(configuration, dt)
                 if constraint.inactive:
@@ -401,12 +408,12 @@ class TickQP(TickObjective):
                 if kind is _GENERAL:
                     m = self._add_rows(constraint.G, constraint.h, m)
                 else:
-                    m = self._add_bounds(limit, constraint.G, constraint.h, m, box_lower, box_upper)
+                    m = self._add_bounds(limit, constraint.G, constraint.h, m, box[0], box[1])
         A, b = self._views[m]
         return (
-            self.H, self.c, A, b, box_lower, box_upper, configuration.data.qpos, *plan.range_args,
+            self.H, self.c, A, b, box, configuration.data.qpos, *plan.range_args,
             _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else reach, dt,
-            self.lower, self.upper,
+            self._bounds,
         )
 
     def _add_rows(self, G: Array, h: Array, m: int) -> int:

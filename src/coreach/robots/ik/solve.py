@@ -105,9 +105,10 @@ class MultiArmIK:
         self.n_arms = cell_config.n_arms
         # int64, the index type the kernels are compiled for by coreach.kernels.warm_up (the
         # cell's addresses are MuJoCo's int32: a second specialisation of the step kernel,
-        # loaded from numba's cache in the first solve of a process, 5-15 ms).
-        self._qadr = self.kin.qpos_adr.astype(np.int64)
-        self._dadr = self.kin.dof_adr.astype(np.int64)
+        # loaded from numba's cache in the first solve of a process, 5-15 ms). The dof and
+        # qpos addresses are the rows of one index, the QP's step kernel's one argument.
+        self._joint_index = np.array([self.kin.dof_adr, self.kin.qpos_adr], dtype=np.int64)
+        self._dadr, self._qadr = self._joint_index
         # The same addresses as slices where consecutive (the kinematic model: arms only).
         self._qpos = address_block(self._qadr)
         self._qvel = address_block(self._dadr)
@@ -116,8 +117,9 @@ class MultiArmIK:
         self._q_full = self.configuration.q
         q_post = cell_config.q_home if q_posture is None else q_posture
         self.q_posture = as_array("q_posture", q_post, self._shape).copy()
-        self._lower = self.kin.lower
-        self._upper = self.kin.upper
+        # The joint ranges, (lower, upper) rows of one array, likewise.
+        self._joint_range = np.array([self.kin.lower, self.kin.upper], dtype=np.float64)
+        self._lower, self._upper = self._joint_range
         self._speed = self.kin.speed_limits
         self._inv_speed = 1.0 / self._speed
 
@@ -438,13 +440,14 @@ class MultiArmIK:
         data = self.configuration.data
         floor = None
         scale = 1.0
-        q_next, qd = np.empty(self._shape), np.empty(self._shape)
+        step = np.empty((2, *self._shape))
         x = self._qp.solve_step(
-            self.configuration, limits, dt, q, self._dadr, self._lower, self._upper, q_next, qd,
-            self._qadr,
+            self.configuration, limits, dt, q, self._joint_index, self._joint_range, step
         )
         if x is None:
             return None
+        # Indexed, not unpacked (an array's iteration costs ~2 us).
+        q_next, qd = step[0], step[1]
         for attempt in range(4):
             if attempt:
                 scale *= 0.5
