@@ -9,7 +9,6 @@ at each command. Its :meth:`SimRobotPort.advance` is the physics of one control 
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -44,9 +43,9 @@ class SimRobotPort:
         on_physics_step: Called after every physics step with the time [s] and the object's
             free-joint coordinates (7,) (the motion capture's view of the world). It may return
             the time [s] of the next pose it needs (a motion-capture frame's,
-            :meth:`coreach.sim.mocap.MotionCapture.observe_pose`): the port then skips it at
+            :meth:`coreach.sim.mocap.MotionCapture.observe_pose`): the world then skips it at
             the steps before the last one before that time (the frame interpolates between the
-            steps around it); None: at every step.
+            steps around it, :meth:`coreach.sim.world.SimWorld.step`); None: at every step.
     """
 
     def __init__(
@@ -68,10 +67,9 @@ class SimRobotPort:
         self._delay_ticks = int(round(command_delay_s / period))
         self._delayed: deque[JointCommand] = deque()
         self._on_step = on_physics_step
-        # The time of the next pose the observer needs (-inf: every step's), and the physics
-        # time step that tells whether the next step reaches it.
-        self._observe_at = -math.inf
-        self._dt = world.dt
+        # The world's after_step, one bound method kept: the world keeps the time of the next
+        # pose it asked for while it is given the same callback.
+        self._observer = None if on_physics_step is None else self._observe
         # The object's free-joint coordinates, a view of the state (MjData keeps its buffers).
         self._object_pose = world.object_qpos()
         self._perfect_state: tuple[Array, Array] | None = None
@@ -148,7 +146,7 @@ class SimRobotPort:
         t0 = time.perf_counter()
         world = self.world
         observed = self.observer_time_s
-        world.step(self.substeps, None if self._on_step is None else self._observe)
+        world.step(self.substeps, self._observer)
         if self._perfect_state is not None:
             # Kinematic arms are exactly where the IK put them.
             self.cell.set_q(world.data, self._perfect_state[0])
@@ -159,13 +157,10 @@ class SimRobotPort:
         self._sequence += 1
         self.physics_time_s += time.perf_counter() - t0 - (self.observer_time_s - observed)
 
-    def _observe(self, t: float) -> None:
-        """``on_physics_step`` after one physics step, its time counted in ``observer_time_s``,
-        unless the observer needs no pose before the next step's (the world's next time,
-        ``t + dt``, and the motion capture's tolerance)."""
-        if self._observe_at > t + self._dt + 1e-12:
-            return
+    def _observe(self, t: float) -> float | None:
+        """``on_physics_step`` after one physics step, its time counted in ``observer_time_s``;
+        returns the time of the next pose it needs (the world skips the steps before it)."""
         t1 = time.perf_counter()
         due = self._on_step(t, self._object_pose)  # type: ignore[misc]
-        self._observe_at = -math.inf if due is None else due
         self.observer_time_s += time.perf_counter() - t1
+        return due

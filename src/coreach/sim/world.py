@@ -21,6 +21,7 @@ and on the arms (a push) are applied through ``xfrc_applied`` at every physics s
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 
 import mujoco
@@ -96,6 +97,9 @@ class SimWorld:
             self._drag_scale = -0.5 * AIR_DENSITY * obj.drag_coefficient * area
         self.motion: PrescribedMotion | None = None
         self.t = 0.0
+        # The last after_step of step() and the time of the next call it asked for [s].
+        self._after_step: Callable[[float], float | None] | None = None
+        self._after_step_due = -math.inf
 
     # ------------------------------------------------------------------ set-up
     def reset(self, q_arms: Array, p_object: Array, q_object: Array, carried: bool, v_object: Array | None = None, w_object: Array | None = None) -> None:
@@ -114,6 +118,7 @@ class SimWorld:
         self.push_force[:] = 0.0
         self.motion = None
         self.t = 0.0
+        self._after_step, self._after_step_due = None, -math.inf
 
     # ------------------------------------------------------------------ object
     def set_carrier(self, p: Array, q: Array) -> None:
@@ -209,12 +214,23 @@ class SimWorld:
         return np.array([bool(self.data.eq_active[e]) for e in self._grasp_eq])
 
     # ------------------------------------------------------------------ stepping
-    def step(self, n_steps: int = 1, after_step: Callable[[float], None] | None = None) -> None:
+    def step(self, n_steps: int = 1, after_step: Callable[[float], float | None] | None = None) -> None:
         """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays),
         calling ``after_step(t)`` with the new time [s] after each (it must not change the
-        world)."""
-        m, d = self.model, self.data
+        world).
+
+        ``after_step`` may return the time [s] of the next call it needs (a motion-capture
+        frame's, :meth:`coreach.sim.mocap.MotionCapture.observe_pose`): the world then skips it
+        at the steps before the last one before that time (the frame interpolates between the
+        steps around it), also over the following calls of :meth:`step` with the same
+        ``after_step``; None: it is called at every step.
+        """
+        m, d, dt = self.model, self.data, self.dt
         drag = self.drag_enabled and not self.carried and self.motion is None
+        # The skip test here, not in the callback: a step without a frame makes no Python call.
+        if after_step is not self._after_step:
+            self._after_step, self._after_step_due = after_step, -math.inf
+        due = self._after_step_due
         for _ in range(n_steps):
             if drag:
                 # quadratic_drag_force compiled; the linear velocity of a free joint is in the
@@ -224,11 +240,13 @@ class SimWorld:
                     self._xfrc_applied, self._obj_body,
                 )
             mujoco.mj_step(m, d)
-            self.t += self.dt
+            self.t += dt
             if self.motion is not None:
                 self._apply_motion()
-            if after_step is not None:
-                after_step(self.t)
+            if after_step is not None and due <= self.t + dt + 1e-12:
+                wanted = after_step(self.t)
+                due = -math.inf if wanted is None else wanted
+        self._after_step_due = due
 
     def refresh_kinematics(self) -> None:
         """Positions of every body, geom and site from the current joint state.
