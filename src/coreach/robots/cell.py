@@ -202,10 +202,12 @@ class Cell:
         self._views_data: mujoco.MjData | None = None
         self._views: DataViews | None = None
         self._site_ids = [int(s) for s in self.ee_site_ids]
-        # Per ee site (4, n_arms): its id, the hand body whose orientation it carries, its body
-        # and that body's subtree root (where cvel is given): kernels.site_states_into's index.
         bodies = model.site_bodyid[self.ee_site_ids]
-        self._ee_site_index = np.array(
+        #: Per grasp-point site (4, n_arms) int64: its id, the hand body whose orientation it
+        #: carries, its body and that body's subtree root (where ``cvel`` is given), the index
+        #: of ``kernels.site_states_into`` (:meth:`ee_state`,
+        #: :meth:`coreach.robots.kinematics.CellKinematics.ee_state`).
+        self.ee_site_index: NDArray[np.int64] = np.array(
             [self.ee_site_ids, self.hand_body_ids, bodies, model.body_rootid[bodies]], dtype=np.int64
         )
         # Arm-arm geom pairs as arrays, for the bounding-sphere pruning of min_arm_distance.
@@ -362,10 +364,10 @@ class Cell:
             ``(p (n, 3) [m], quat (n, 4) (w, x, y, z), v (n, 3) [m/s], omega (n, 3) [rad/s])``.
         """
         views = self._views if data is self._views_data else self._keep_views(data)
-        n = self._ee_site_index.shape[1]  # new arrays for the caller (cheaper than numba's)
+        n = self.ee_site_index.shape[1]  # new arrays for the caller (cheaper than numba's)
         p, quat, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
         kernels.site_states_into(
-            views.site_xpos, views.xquat, views.cvel, views.subtree_com, self._ee_site_index,
+            views.site_xpos, views.xquat, views.cvel, views.subtree_com, self.ee_site_index,
             p, quat, v, w,
         )
         return p, quat, v, w

@@ -19,12 +19,14 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-
+from coreach._lazy import lazy_module
 from coreach.robots.arm_model import ArmModel
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import ArmPlacement, CellConfig, TableConfig
 
 __all__ = ["ArmKinematics", "CellKinematics", "address_block"]
+
+kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
 
@@ -256,6 +258,11 @@ class CellKinematics:
         # in the loop); None if scattered.
         self._q_rows = _rows(self._data.qpos, self._qpos, self.shape)
         self._qd_rows = _rows(self._data.qvel, self._qvel, self.shape)
+        # The fields the grasp-point states are read from, kept (each access makes a new array),
+        # and their index: the kernel called here, not through Cell.ee_state (one layer less).
+        d = self._data
+        self._site_fields = (d.site_xpos, d.xquat, d.cvel, d.subtree_com)
+        self._site_index = self.cell.ee_site_index
         #: Wall time spent in :meth:`ee_state` [s] (a loop's time split).
         self.time_s = 0.0
 
@@ -283,6 +290,10 @@ class CellKinematics:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
-        state = self.cell.ee_state(d)
+        # Cell.ee_state's pass on the kept fields, into new arrays for the caller.
+        site_xpos, xquat, cvel, subtree_com = self._site_fields
+        n = self._site_index.shape[1]
+        p, quat, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+        kernels.site_states_into(site_xpos, xquat, cvel, subtree_com, self._site_index, p, quat, v, w)
         self.time_s += time.perf_counter() - t0
-        return state
+        return p, quat, v, w
