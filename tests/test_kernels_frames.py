@@ -305,8 +305,9 @@ def test_arm_tasks_objective_equals_twin(ik, fractions, seed, posture) -> None:
     tree, dof_parent = _tree(model)
     H, c = np.full((nv, nv), np.nan), np.full(nv, np.nan)
     kernels.arm_tasks_objective(
-        targets, costs, axes, fr, gains, lm, data.site_xpos, data.site_xmat, sites,
-        model.site_bodyid[sites].astype(np.int64), data.cdof, data.subtree_com, tree, dof_parent,
+        targets, costs, axes, np.array([fr, gains, lm]), data.site_xpos, data.site_xmat,
+        np.array([sites, model.site_bodyid[sites]], dtype=np.int64), data.cdof, data.subtree_com,
+        tree, dof_parent,
         hessian0, weight, data.qpos, q_posture if posture else weight, np.empty((6, nv)),
         np.empty((n, 6, nv)), np.empty((n, 6)), H, c,
     )
@@ -363,8 +364,8 @@ def test_targets_objective_is_usable_targets_then_the_objective(ik, fault: str) 
 
     def objective_args(targets, H, c):
         return (
-            targets, rng_costs, np.zeros((n, 3)), np.full(n, 0.5), np.ones(n), np.full(n, 0.1),
-            data.site_xpos, data.site_xmat, sites, model.site_bodyid[sites].astype(np.int64),
+            targets, rng_costs, np.zeros((n, 3)), np.array([np.full(n, 0.5), np.ones(n), np.full(n, 0.1)]),
+            data.site_xpos, data.site_xmat, np.array([sites, model.site_bodyid[sites]], dtype=np.int64),
             data.cdof, data.subtree_com, tree, dof_parent, np.full(nv, 1e-4), np.full(nv, 1e-3),
             data.qpos, np.zeros(nv), np.empty((6, nv)), np.empty((n, 6, nv)), np.empty((n, 6)),
             H, c,

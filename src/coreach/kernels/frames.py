@@ -351,21 +351,21 @@ def frame_task_residual(
 
 @numba.njit(cache=True)
 def arm_tasks_objective(
-    targets: np.ndarray, costs: np.ndarray, axes: np.ndarray, fractions: np.ndarray,
-    gains: np.ndarray, lm_dampings: np.ndarray, site_xpos: np.ndarray, site_xmat: np.ndarray,
-    sites: np.ndarray, bodies: np.ndarray, cdof: np.ndarray, subtree_com: np.ndarray,
-    tree: np.ndarray, dof_parentid: np.ndarray, hessian0: np.ndarray, posture_weight: np.ndarray,
-    qpos: np.ndarray, q_posture: np.ndarray, jac: np.ndarray, W: np.ndarray, e: np.ndarray,
-    H: np.ndarray, c: np.ndarray,
+    targets: np.ndarray, costs: np.ndarray, axes: np.ndarray, numbers: np.ndarray,
+    site_xpos: np.ndarray, site_xmat: np.ndarray, frames: np.ndarray, cdof: np.ndarray,
+    subtree_com: np.ndarray, tree: np.ndarray, dof_parentid: np.ndarray, hessian0: np.ndarray,
+    posture_weight: np.ndarray, qpos: np.ndarray, q_posture: np.ndarray, jac: np.ndarray,
+    W: np.ndarray, e: np.ndarray, H: np.ndarray, c: np.ndarray,
 ) -> None:
     """The IK objective of one frame task per arm and a posture task
     (:meth:`coreach.robots.ik.tasks.ArmTasks.write_objective`): ``H = W^T W + mu I + H_0``
     (nv, nv) and ``c = -W^T e + M (q - q_posture)`` (nv,), written into ``H`` and ``c``.
 
-    Arm ``k``'s frame task (on site ``sites[k]`` of body ``bodies[k]``, poses ``site_xpos``
-    (nsite, 3) [m] and ``site_xmat`` (nsite, 9)) has the target ``targets[k]`` (7,), the costs
-    ``costs[k]`` (6,), the symmetry axis ``axes[k]`` (3,) and the numbers ``fractions[k]``,
-    ``gains[k]``, ``lm_dampings[k]``; its weighted residual (:func:`frame_task_residual`) is
+    Arm ``k``'s frame task (on site ``frames[0, k]`` of body ``frames[1, k]``, poses
+    ``site_xpos`` (nsite, 3) [m] and ``site_xmat`` (nsite, 9)) has the target ``targets[k]``
+    (7,), the costs ``costs[k]`` (6,), the symmetry axis ``axes[k]`` (3,) and the numbers
+    ``numbers[:, k]``: its symmetry fraction, gain and Levenberg-Marquardt damping (the rows of
+    one array, as the sites and bodies: each argument costs the call its unboxing); its weighted residual (:func:`frame_task_residual`) is
     written into ``W[k]`` (6, nv) and ``e[k]`` (6,), ``jac`` (6, nv) its work space, and ``mu``
     is the sum of the arms' Levenberg-Marquardt terms. ``hessian0`` (nv,) is the diagonal of the
     constant Hessian, a diagonal matrix (the damping and the posture task's Gram block: its zeros
@@ -376,11 +376,11 @@ def arm_tasks_objective(
     n, nv = W.shape[0], W.shape[2]
     mu = 0.0
     for k in range(n):
-        s = sites[k]
+        s = frames[0, k]
         mu += frame_task_residual(
-            targets[k], site_xpos[s], site_xmat[s], bodies[k], cdof, subtree_com, tree,
-            dof_parentid, costs[k], axes[k], fractions[k], gains[k], lm_dampings[k], jac, W[k],
-            e[k],
+            targets[k], site_xpos[s], site_xmat[s], frames[1, k], cdof, subtree_com, tree,
+            dof_parentid, costs[k], axes[k], numbers[0, k], numbers[1, k], numbers[2, k], jac,
+            W[k], e[k],
         )
     # H = W^T W + mu I and c = -W^T e over the stacked rows (arm by arm, row by row). An arm's
     # rows are zero in the columns of the dofs that do not move its frame (the other arms'):
@@ -443,12 +443,11 @@ def usable_targets(p: np.ndarray, quat: np.ndarray, max_distance: float, targets
 @numba.njit(cache=True)
 def targets_objective(
     p: np.ndarray, quat: np.ndarray, max_distance: float, targets: np.ndarray,
-    costs: np.ndarray, axes: np.ndarray, fractions: np.ndarray, gains: np.ndarray,
-    lm_dampings: np.ndarray, site_xpos: np.ndarray, site_xmat: np.ndarray, sites: np.ndarray,
-    bodies: np.ndarray, cdof: np.ndarray, subtree_com: np.ndarray, tree: np.ndarray,
-    dof_parentid: np.ndarray, hessian0: np.ndarray, posture_weight: np.ndarray,
-    qpos: np.ndarray, q_posture: np.ndarray, jac: np.ndarray, W: np.ndarray, e: np.ndarray,
-    H: np.ndarray, c: np.ndarray,
+    costs: np.ndarray, axes: np.ndarray, numbers: np.ndarray, site_xpos: np.ndarray,
+    site_xmat: np.ndarray, frames: np.ndarray, cdof: np.ndarray, subtree_com: np.ndarray,
+    tree: np.ndarray, dof_parentid: np.ndarray, hessian0: np.ndarray,
+    posture_weight: np.ndarray, qpos: np.ndarray, q_posture: np.ndarray, jac: np.ndarray,
+    W: np.ndarray, e: np.ndarray, H: np.ndarray, c: np.ndarray,
 ) -> bool:
     """A tick's targets and objective in one call: :func:`usable_targets` of ``p`` (n, 3) [m]
     and ``quat`` (n, 4) into ``targets``, and if they are usable :func:`arm_tasks_objective` at
@@ -458,9 +457,8 @@ def targets_objective(
     if not usable_targets(p, quat, max_distance, targets):
         return False
     arm_tasks_objective(
-        targets, costs, axes, fractions, gains, lm_dampings, site_xpos, site_xmat, sites, bodies,
-        cdof, subtree_com, tree, dof_parentid, hessian0, posture_weight, qpos, q_posture, jac, W,
-        e, H, c,
+        targets, costs, axes, numbers, site_xpos, site_xmat, frames, cdof, subtree_com, tree,
+        dof_parentid, hessian0, posture_weight, qpos, q_posture, jac, W, e, H, c,
     )
     return True
 
@@ -483,9 +481,9 @@ def warm_up() -> None:
     )
     n_sites, nbody = 3, 2
     objective = (
-        np.tile(target, (2, 1)), np.ones((2, 6)), np.zeros((2, 3)), np.zeros(2), np.ones(2),
-        np.zeros(2), np.zeros((n_sites, 3)), np.tile(np.eye(3).ravel(), (n_sites, 1)),
-        np.array([0, 1], dtype=np.int64), np.array([1, 1], dtype=np.int64), np.zeros((4, 6)),
+        np.tile(target, (2, 1)), np.ones((2, 6)), np.zeros((2, 3)), np.zeros((3, 2)),
+        np.zeros((n_sites, 3)), np.tile(np.eye(3).ravel(), (n_sites, 1)),
+        np.array([[0, 1], [1, 1]], dtype=np.int64), np.zeros((4, 6)),
         np.zeros((nbody, 3)), tree, np.array([-1, 0, 1, 2], dtype=np.int64), np.ones(4),
         np.ones(4), np.zeros(4), np.zeros(4), jac, np.empty((2, 6, 4)), np.empty((2, 6)),
         np.empty((4, 4)), np.empty(4),

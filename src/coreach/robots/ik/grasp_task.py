@@ -77,7 +77,8 @@ class FrameTaskRows:
             position [m].
         costs: Costs (n, 6): position [1/m], then orientation [1/rad].
         symmetry_axes: Grasp-symmetry axes (n, 3), unit vectors in the frames, or zeros.
-        symmetry_fractions, gains, lm_dampings: (n,) each.
+        symmetry_fractions, gains, lm_dampings: (n,) each, the rows of ``numbers`` (3, n) (one
+            argument of the compiled call).
     """
 
     def __init__(self, n: int) -> None:
@@ -85,9 +86,10 @@ class FrameTaskRows:
         self.targets[:, 0] = 1.0
         self.costs = np.zeros((n, 6))
         self.symmetry_axes = np.zeros((n, 3))
-        self.symmetry_fractions = np.full(n, SYMMETRY_COST_FRACTION)
-        self.gains = np.ones(n)
-        self.lm_dampings = np.zeros(n)
+        self.numbers = np.array([np.full(n, SYMMETRY_COST_FRACTION), np.ones(n), np.zeros(n)])
+        self.symmetry_fractions = self.numbers[0]
+        self.gains = self.numbers[1]
+        self.lm_dampings = self.numbers[2]
 
 
 class GraspFrameTask(mink.FrameTask):

@@ -41,7 +41,8 @@ MAX_TARGET_DISTANCE = 1e150
 
 class _Stack(NamedTuple):
     """What :meth:`ArmTasks.write_objective` reads in one ``MjData``, resolved once: the data,
-    its site poses, motion axes and subtree centres of mass; the sites and their bodies (n,);
+    its site poses, motion axes and subtree centres of mass; the sites and their bodies, the rows
+    of ``frames`` (2, n);
     the model's tree; and the stacked residual's buffers (n, 6, nv), (n, 6) and a Jacobian's
     (6, nv)."""
 
@@ -50,8 +51,7 @@ class _Stack(NamedTuple):
     site_xmat: Array
     cdof: Array
     subtree_com: Array
-    sites: NDArray[np.int64]
-    bodies: NDArray[np.int64]
+    frames: NDArray[np.int64]
     tree: NDArray[np.int64]
     dof_parentid: NDArray[np.int64]
     W: Array
@@ -120,6 +120,8 @@ class ArmTasks:
         q_posture: Array,
     ) -> None:
         n = len(site_names)
+        # The targets' shapes, positions and quaternions.
+        self._p_shape, self._quat_shape = (n, 3), (n, 4)
         #: The frame tasks' numbers, one row per arm (:class:`FrameTaskRows`).
         self.rows = FrameTaskRows(n)
         self.frame_tasks = [
@@ -182,8 +184,8 @@ class ArmTasks:
         tree, dof_parentid = model_tree(model)
         n, nv = len(sites), model.nv
         stack = _Stack(
-            data, data.site_xpos, data.site_xmat, data.cdof, data.subtree_com, sites,
-            model.site_bodyid[sites].astype(np.int64), tree, dof_parentid,
+            data, data.site_xpos, data.site_xmat, data.cdof, data.subtree_com,
+            np.array([sites, model.site_bodyid[sites]], dtype=np.int64), tree, dof_parentid,
             np.zeros((n, 6, nv)), np.zeros((n, 6)), np.zeros((6, nv)),
         )
         self._stack = stack
@@ -229,10 +231,9 @@ class ArmTasks:
             stack = self._resolve(configuration)
         rows = self.rows
         args = (
-            rows.targets, rows.costs, rows.symmetry_axes, rows.symmetry_fractions, rows.gains,
-            rows.lm_dampings, stack.site_xpos, stack.site_xmat, stack.sites, stack.bodies,
-            stack.cdof, stack.subtree_com, stack.tree, stack.dof_parentid, self._hessian0,
-            self._posture_weight, stack.data.qpos,
+            rows.targets, rows.costs, rows.symmetry_axes, rows.numbers, stack.site_xpos,
+            stack.site_xmat, stack.frames, stack.cdof, stack.subtree_com, stack.tree,
+            stack.dof_parentid, self._hessian0, self._posture_weight, stack.data.qpos,
             posture.target_q if posture is not None else self._posture_weight,
             stack.jac, stack.W, stack.e, H, c,
         )
@@ -254,21 +255,35 @@ class ArmTasks:
         """:meth:`set_usable_targets`, then if they are usable :meth:`write_objective` at them,
         in one compiled call (:func:`coreach.kernels.targets_objective`); ``H`` and ``c`` are
         left as they were if not. Only when :attr:`compiled`."""
-        p, quat = self._target_arrays(p_target, q_target)
-        args = self._kernel_args(configuration, H, c)
+        # _target_arrays and _kernel_args' kept arguments written out: this runs every tick,
+        # and a Python call costs a tick ~0.3-0.5 us.
+        p = np.array(p_target, dtype=np.float64)
+        quat = np.array(q_target, dtype=np.float64)
+        if p.shape != self._p_shape:
+            p = p.reshape(self._p_shape)
+        if quat.shape != self._quat_shape:
+            quat = quat.reshape(self._quat_shape)
+        key = self._args_key
+        posture = self.posture_task
+        if (
+            key is not None and key[0] is configuration.data and key[1] is H and key[2] is c
+            and key[3] is (posture.target_q if posture is not None else None)
+        ):
+            args = self._objective_args
+        else:
+            args = self._kernel_args(configuration, H, c)
         ok = kernels.targets_objective(p, quat, MAX_TARGET_DISTANCE, *args)
         return p, quat, ok
 
     def _target_arrays(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array]:
         """Copies of ``p_target`` and ``q_target`` as float arrays (n, 3) and (n, 4)."""
-        n = len(self.frame_tasks)
         p = np.array(p_target, dtype=np.float64)
         quat = np.array(q_target, dtype=np.float64)
         # Reshaped (or refused by reshape) only when not (n, 3) and (n, 4) already.
-        if p.shape != (n, 3):
-            p = p.reshape(n, 3)
-        if quat.shape != (n, 4):
-            quat = quat.reshape(n, 4)
+        if p.shape != self._p_shape:
+            p = p.reshape(self._p_shape)
+        if quat.shape != self._quat_shape:
+            quat = quat.reshape(self._quat_shape)
         return p, quat
 
     def set_targets(self, p_target: Array, q_target: Array) -> None:
