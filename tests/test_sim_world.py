@@ -43,3 +43,28 @@ def test_a_free_rod_gets_its_quadratic_drag_before_each_step() -> None:
     world = _world(carried=True)
     world.step(2)
     assert not world.data.xfrc_applied[body].any()
+
+
+def test_after_step_is_skipped_until_the_step_before_the_time_it_asks_for() -> None:
+    """An ``after_step`` that names its next time is called at the last step before it and the
+    steps from then on, across calls of ``step``; another callback, or a reset, starts over."""
+    world = _world(carried=True)
+    dt = world.dt
+    seen: list[float] = []
+
+    def every_fifth(t: float) -> float:
+        seen.append(t)
+        return (round(t / dt) // 5 + 1) * 5 * dt  # the next multiple of 5 steps
+
+    for _ in range(6):
+        world.step(2, every_fifth)
+    steps = [round(t / dt) for t in seen]
+    # Called at step 1 (nothing asked yet), then from the step before each multiple of 5 to it.
+    assert steps == [1, 4, 5, 9, 10]
+    other: list[float] = []
+    world.step(2, other.append)  # returns None: called at every step
+    assert len(other) == 2
+    world.reset(world.cell.config.q_home, np.array([2.5, 0.0, 1.4]), np.array([1.0, 0.0, 0.0, 0.0]), carried=True)
+    seen.clear()
+    world.step(1, every_fifth)
+    assert [round(t / dt) for t in seen] == [1]
