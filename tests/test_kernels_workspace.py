@@ -7,6 +7,7 @@ from scipy.special import logsumexp
 
 from coreach import kernels
 from coreach.so3 import quat_multiply, quat_normalize, quat_to_matrix
+from coreach.workspace import search_layout as layout
 from coreach.workspace.reachability import quadratic_features
 
 RNG_SEEDS = range(8)
@@ -441,13 +442,17 @@ def test_replan_intercept_equals_the_steps_it_fused(seed: int) -> None:
         hysteresis, margin = float(rng.choice([0.0, 0.1, 0.5])), float(rng.choice([0.0, np.inf]))
         now = float(rng.choice([-0.5, 0.0, 0.3, 0.9, 2.0, np.nan]))
         horizon, best_effort = float(rng.choice([0.05, 1.0])), bool(trial % 2)
-        ok, worst = np.empty(A, dtype=np.bool_), np.empty(A)
-        out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n), np.empty(n)
+        settings = np.zeros(layout.N_SEARCH_SETTINGS)
+        settings[layout.SEARCH_HORIZON], settings[layout.SEARCH_BOUND] = horizon, 1e6
+        settings[layout.SEARCH_HYSTERESIS], settings[layout.SEARCH_PER_PASS] = hysteresis, 16
+        settings[layout.SEARCH_REFINE], settings[layout.SEARCH_REACTION_TIME] = 1.0, 0.05
+        settings[layout.SEARCH_ASSIGNMENT_MARGIN], settings[layout.SEARCH_MIN_SCORE] = margin, c["min_score"]
+        settings[layout.SEARCH_BEST_EFFORT_PER_PASS], settings[layout.SEARCH_USE_WINDOW] = 8, 1.0
+        arms = layout.arm_table(c["inv_speed"], c["thresholds"])
+        out = np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)), np.empty(n)
         got = kernels.replan_intercept(
-            now, horizon, True, True, best_effort, 8, c["t"], c["p"], c["q"], c["t"], c["p"], c["q"], 1e6,
-            np.zeros(2, dtype=np.int64), has_prev, t_prev, p_prev, a_prev, hysteresis, 16, True, 0.05, margin,
-            c["p_reach"], q_reach, c["checked"], c["p_ee"], c["inv_speed"], c["assignments"], c["W"], c["counts"],
-            c["thresholds"], c["min_score"], ok, worst, *out, np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+            now, best_effort, settings, c["t"], c["p"], c["q"], c["t"], c["p"], c["q"], has_prev, t_prev, p_prev,
+            a_prev, c["p_ee"], c["p_reach"], q_reach, c["checked"], arms, c["assignments"], c["W"], c["counts"], *out,
         )
         code, ref = _replan_twin(c, q_reach, now, horizon, best_effort, has_prev, t_prev, p_prev, a_prev, hysteresis, margin)
         assert got[0] == code
@@ -456,6 +461,10 @@ def test_replan_intercept_equals_the_steps_it_fused(seed: int) -> None:
             continue
         rules.add(got[1])
         assert got[1:6] == ref[:5]
-        for a, b in zip(out, ref[5]):
+        window = np.zeros(2, dtype=np.int64)
+        kernels.replan_fault(now, horizon, c["p_ee"], c["t"], c["p"], c["q"], 1e6, window)
+        assert got[6:] == tuple(window)  # the searched frames' window in the path
+        # The arms' scores are the kernel's scratch now: every output but them.
+        for a, b in zip(out, ref[5][:4] + ref[5][5:]):
             np.testing.assert_array_equal(a, b)
     assert {kernels.REPLAN_PREVIOUS, kernels.REPLAN_NEAREST_NOW, "fault"} <= rules

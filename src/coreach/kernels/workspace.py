@@ -16,6 +16,11 @@ import math
 import numba
 import numpy as np
 
+from coreach.workspace.search_layout import (
+    ARM_INV_SPEED, ARM_THRESHOLD, N_ARM_ROWS, N_SEARCH_SETTINGS, SEARCH_ASSIGNMENT_MARGIN, SEARCH_BEST_EFFORT_PER_PASS,
+    SEARCH_BOUND, SEARCH_HORIZON, SEARCH_HYSTERESIS, SEARCH_MIN_SCORE, SEARCH_PER_PASS, SEARCH_REACTION_TIME, SEARCH_REFINE, SEARCH_USE_WINDOW,
+)
+
 __all__ = [
     "PATH_OK", "PATH_NONFINITE", "PATH_POSITION", "PATH_ORDER", "PATH_ZERO_QUATERNION", "REPLAN_INPUT_FAULT",
     "replan_fault", "mixture_log_likelihood", "mixture_at", "path_fault", "first_feasible_frame", "time_uniform_frames",
@@ -621,45 +626,56 @@ sample nearest ``now``."""
 
 @numba.njit(cache=True)
 def replan_intercept(
-    now: float, horizon: float, check: bool, use_window: bool, best_effort: bool, best_effort_per_pass: int,
-    times: np.ndarray, positions: np.ndarray, orientations: np.ndarray,
-    t_f: np.ndarray, p_f: np.ndarray, q_f: np.ndarray, bound: float, window: np.ndarray,
-    has_previous: bool, t_previous: float, p_previous: np.ndarray, a_previous: int,
-    hysteresis: float, per_pass: int, refine: bool, reaction_time: float, assignment_margin: float,
-    p_reach: np.ndarray, q_reach: np.ndarray, checked: np.ndarray, p_ee: np.ndarray, inv_speed: np.ndarray,
-    assignments: np.ndarray, feature_weights: np.ndarray, n_components: np.ndarray, thresholds: np.ndarray,
-    min_score: float, ok: np.ndarray, worst: np.ndarray, p_object: np.ndarray, q_object: np.ndarray,
-    p_targets: np.ndarray, q_targets: np.ndarray, scores: np.ndarray, slack: np.ndarray,
-    t_c: np.ndarray, p_c: np.ndarray, q_c: np.ndarray,
+    now: float, best_effort: bool, settings: np.ndarray, times: np.ndarray, positions: np.ndarray,
+    orientations: np.ndarray, t_f: np.ndarray, p_f: np.ndarray, q_f: np.ndarray, has_previous: bool,
+    t_previous: float, p_previous: np.ndarray, a_previous: int, p_ee: np.ndarray, p_reach: np.ndarray,
+    q_reach: np.ndarray, checked: np.ndarray, arms: np.ndarray, assignments: np.ndarray,
+    feature_weights: np.ndarray, n_components: np.ndarray, p_object: np.ndarray, q_object: np.ndarray,
+    p_targets: np.ndarray, q_targets: np.ndarray, slack: np.ndarray,
 ):  # type: ignore[no-untyped-def]
     """One re-plan of :class:`coreach.workspace.intercept.InterceptPlanner` in one call.
 
-    1. With ``check``: :func:`replan_fault` of ``now`` [s], ``p_ee`` and the path ``times``,
-       ``positions``, ``orientations``; a fault code is returned at once (nothing written but
-       ``window``).
-    2. The frames: with ``use_window`` the path's samples in ``window`` (:func:`replan_fault`'s,
-       ``[now, now + horizon]``), else ``t_f``, ``p_f``, ``q_f`` (the caller's resampled path).
+    ``settings`` is the search's settings vector and ``arms`` its arms table (layouts in
+    :mod:`coreach.workspace.search_layout`: horizon, position bound, rules' settings; each arm's
+    inverse speed and threshold), made once per configuration: two arguments instead of twelve.
+    The scratch (the found frame's feasibility and smallest score per assignment, the arms'
+    scores, the refined rule 2's segment projections, the horizon's window) is allocated here.
+
+    1. With the settings' ``SEARCH_USE_WINDOW``: :func:`replan_fault` of ``now`` [s], ``p_ee``
+       and the path ``times``, ``positions``, ``orientations``; a fault code is returned at once
+       (nothing written).
+    2. The frames: with ``SEARCH_USE_WINDOW`` the path's samples in ``[now, now + horizon]``,
+       else ``t_f``, ``p_f``, ``q_f`` (the caller's resampled path).
     3. :func:`search_intercept` on them (``has_previous``: the previous intercept at
        ``t_previous`` >= ``now``, at ``p_previous`` with assignment ``a_previous``).
     4. No frame feasible: the previous intercept's position (``t_previous``, orientation of the
        first path sample at or after it, :data:`REPLAN_PREVIOUS`) if there is one; else with
-       ``best_effort`` and frames, :func:`best_scoring_frame` (``best_effort_per_pass`` frames a
-       pass, :data:`REPLAN_BEST_SCORE`); else the path sample nearest ``now`` (the first of
-       equals, assignment 0, :data:`REPLAN_NEAREST_NOW`); its targets by :func:`intercept_pose`
-       (timed).
+       ``best_effort`` and frames, :func:`best_scoring_frame` (``SEARCH_BEST_EFFORT_PER_PASS``
+       frames a pass, :data:`REPLAN_BEST_SCORE`); else the path sample nearest ``now`` (the
+       first of equals, assignment 0, :data:`REPLAN_NEAREST_NOW`); its targets by
+       :func:`intercept_pose` (timed).
 
     Returns:
-        ``(code, rule, frame, assignment, t*, score, first)``: ``code`` :data:`PATH_OK` or the
-        fault; ``rule`` a ``SEARCH_*`` or ``REPLAN_*`` rule; ``frame`` the found frame's index
-        among the frames (-1 for a fallback), ``first`` the index of the first frame in the path
-        (``window[0]``, 0 without ``use_window``).
+        ``(code, rule, frame, assignment, t*, score, first, stop)``: ``code`` :data:`PATH_OK` or
+        the fault; ``rule`` a ``SEARCH_*`` or ``REPLAN_*`` rule; ``frame`` the found frame's
+        index among the frames (-1 for a fallback); ``[first, stop)`` the frames' window in the
+        path (``0, len(t_f)`` without ``SEARCH_USE_WINDOW``).
     """
-    if check:
+    horizon, bound = settings[SEARCH_HORIZON], settings[SEARCH_BOUND]
+    hysteresis, per_pass = settings[SEARCH_HYSTERESIS], int(settings[SEARCH_PER_PASS])
+    refine, reaction_time = settings[SEARCH_REFINE] != 0.0, settings[SEARCH_REACTION_TIME]
+    assignment_margin, min_score = settings[SEARCH_ASSIGNMENT_MARGIN], settings[SEARCH_MIN_SCORE]
+    best_effort_per_pass = int(settings[SEARCH_BEST_EFFORT_PER_PASS])
+    inv_speed, thresholds = arms[ARM_INV_SPEED], arms[ARM_THRESHOLD]
+    n_assignments, n = assignments.shape[0], p_ee.shape[0]
+    ok, worst = np.empty(n_assignments, dtype=np.bool_), np.empty(n_assignments)
+    scores, t_c, p_c, q_c = np.empty(n), np.empty(2), np.empty((2, 3)), np.empty((2, 4))
+    if settings[SEARCH_USE_WINDOW] != 0.0:
+        window = np.empty(2, dtype=np.int64)
         code = replan_fault(now, horizon, p_ee, times, positions, orientations, bound, window)
         if code != PATH_OK:
-            return code, SEARCH_NONE, -1, 0, 0.0, 0.0, 0
-    # Two calls, not one with either frames: a path's arrays are read-only, resampled ones not.
-    if use_window:
+            return code, SEARCH_NONE, -1, 0, 0.0, 0.0, 0, 0
+        # Two calls, not one with either frames: a path's arrays are read-only, resampled ones not.
         lo, hi = window[0], window[1]
         rule, k, a, t_star, score = _replan_on_frames(
             times[lo:hi], positions[lo:hi], orientations[lo:hi], now, best_effort, best_effort_per_pass, times,
@@ -668,14 +684,14 @@ def replan_intercept(
             feature_weights, n_components, thresholds, min_score, ok, worst, p_object, q_object, p_targets,
             q_targets, scores, slack, t_c, p_c, q_c,
         )
-        return PATH_OK, rule, k, a, t_star, score, lo
+        return PATH_OK, rule, k, a, t_star, score, lo, hi
     rule, k, a, t_star, score = _replan_on_frames(
         t_f, p_f, q_f, now, best_effort, best_effort_per_pass, times, positions, orientations, has_previous,
         t_previous, p_previous, a_previous, hysteresis, per_pass, refine, reaction_time, assignment_margin, p_reach,
         q_reach, checked, p_ee, inv_speed, assignments, feature_weights, n_components, thresholds, min_score, ok,
         worst, p_object, q_object, p_targets, q_targets, scores, slack, t_c, p_c, q_c,
     )
-    return PATH_OK, rule, k, a, t_star, score, 0
+    return PATH_OK, rule, k, a, t_star, score, 0, t_f.shape[0]
 
 
 @numba.njit(cache=True)
@@ -766,11 +782,13 @@ def warm_up() -> None:
         # A re-plan's path is a PredictedPath's, read-only: the writable variant is never called.
         for use_window in (True, False) if frozen else ():
             frames = (tt, pp, qq) if use_window else (t, p, q)  # the path's own, or resampled
+            settings = np.zeros(N_SEARCH_SETTINGS)
+            settings[SEARCH_HORIZON], settings[SEARCH_BOUND], settings[SEARCH_PER_PASS] = 1.0, 1e6, 3.0
+            settings[SEARCH_USE_WINDOW] = 1.0 if use_window else 0.0
             replan_intercept(
-                0.0, 1.0, use_window, use_window, True, 3, tt, pp, qq, *frames, 1e6, np.zeros(2, dtype=np.int64),
-                not use_window, 0.5, p[0], 0, 0.1, 3, True, 0.0, 0.0, p_reach, q_reach, checked, p_ee, inv_speed,
-                perms, W, K, th, 0.0, ok, worst, np.empty(3), np.empty(4), np.empty((n, 3)), np.empty((n, 4)),
-                np.empty(n), np.empty(n), np.empty(2), np.empty((2, 3)), np.empty((2, 4)),
+                0.0, True, settings, tt, pp, qq, *frames, not use_window, 0.5, p[0], 0, p_ee, p_reach, q_reach,
+                checked, np.ones((N_ARM_ROWS, n)), perms, W, K, np.empty(3), np.empty(4), np.empty((n, 3)),
+                np.empty((n, 4)), np.empty(n),
             )
         for refine in (True, False):
             intercept_at_frame(

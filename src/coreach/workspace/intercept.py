@@ -82,6 +82,7 @@ from coreach.state import PredictedPath
 from coreach.workspace.intercept_config import InterceptConfig
 from coreach.workspace.intercept_result import InterceptResult, InterceptStatus
 from coreach.workspace.reachability import ReachabilityModel
+from coreach.workspace.search_layout import ARM_INV_SPEED, ARM_THRESHOLD, arm_table, search_settings
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
 kernels = lazy_module("coreach.kernels")
@@ -208,7 +209,6 @@ class InterceptPlanner:
         self.q_reach_in_object = q_reach
         self.max_ee_speed = speed
         self.assignments = perms  # (A, n)
-        self._inv_speed = 1.0 / speed
         self.p_wrist_in_ee: Array | None = None
         # Point scored for arm j at reaching point i, in the object frame (n, r, 3): the reaching
         # point, or with wrist models the wrist centre p_reach_i + R(q_reach_i) p_wrist_j.
@@ -225,11 +225,14 @@ class InterceptPlanner:
         for j, ws in enumerate(models):
             self._feature_weights[j, : counts[j]] = ws.feature_weights
         self._n_components = counts
-        self._thresholds = np.array([ws.threshold for ws in models], dtype=np.float64)
+        # The arms' inverse speeds and thresholds as one table (search_layout); the rows are views.
+        self._arms = arm_table(1.0 / speed, np.array([ws.threshold for ws in models], dtype=np.float64))
+        self._inv_speed = self._arms[ARM_INV_SPEED]
+        self._thresholds = self._arms[ARM_THRESHOLD]
         self._previous: _Previous | None = None
         self.rejected_inputs = 0
-        # Scratch of the compiled search (kernels.replan_intercept): the found frame's feasibility
-        # and smallest score per assignment, the two segment projections of the refined rule 2.
+        # Scratch of rule 1's lead and the refined lead frame: the feasibility and smallest score
+        # per assignment, the two segment projections of the refined rule 2.
         self._ok = np.empty(perms.shape[0], dtype=np.bool_)
         self._worst = np.empty(perms.shape[0])
         self._projections = (np.empty(2), np.empty((2, 3)), np.empty((2, 4)))
@@ -239,8 +242,8 @@ class InterceptPlanner:
         self._no_frames = (np.empty(0), np.empty((0, 3)), np.empty((0, 4)))
         # The search's previous-intercept arguments when there is none.
         self._no_previous = (False, 0.0, self._no_point, 0)
-        self._arguments_of: InterceptConfig | None = None
-        self._arguments: tuple[tuple, tuple] = ((), ())
+        self._settings_of: InterceptConfig | None = None
+        self._settings = np.empty(0)
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -320,16 +323,16 @@ class InterceptPlanner:
         if prev is not None and prev.t < now:
             prev = None
         previous = (True, prev.t, prev.p_object, prev.assignment_index) if prev is not None else self._no_previous
-        rules, models = self._arguments if self._arguments_of is cfg else self._search_arguments()
+        settings = self._settings if self._settings_of is cfg else self._search_settings()
         # The checks, rules 1-3, the fallback when nothing is feasible and the targets, in one
         # compiled call (kernels.replan_intercept).
         p_object, q_object = np.empty(3), np.empty(4)
         p_targets, q_targets = np.empty((n, 3)), np.empty((n, 4))
-        scores, slack = np.empty(n), np.empty(n)
-        code, rule_code, k, a, t_star, score, first = kernels.replan_intercept(
-            now, cfg.horizon, use_window, use_window, best_effort, max(8, cfg.frames_per_pass // 2), times,
-            positions, orientations, *frames, MAX_POSITION, window, *previous, *rules, p_ee, *models,
-            p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
+        slack = np.empty(n)
+        code, rule_code, k, a, t_star, score, first, stop = kernels.replan_intercept(
+            now, best_effort, settings, times, positions, orientations, *frames, *previous, p_ee,
+            self.p_reach_in_object, self.q_reach_in_object, self._checked, self._arms, self.assignments,
+            self._feature_weights, self._n_components, p_object, q_object, p_targets, q_targets, slack,
         )
         if code != kernels.PATH_OK:
             return self._rejected(p_ee, now, _PATH_PROBLEMS.get(code, _INPUT_PROBLEM))
@@ -344,7 +347,7 @@ class InterceptPlanner:
         rule = "nearest_previous" if rule_code == kernels.SEARCH_NEAREST_PREVIOUS else "earliest"
         if rule_code == kernels.SEARCH_EARLIEST and cfg.lead_time > 0.0:
             if use_window:
-                frames = (times[first : window[1]], positions[first : window[1]], orientations[first : window[1]])
+                frames = (times[first:stop], positions[first:stop], orientations[first:stop])
             t, p_obj, q_obj = frames
             k_lead = self._lead_frame(k, a, t, p_obj, q_obj, p_ee, now)
             if k_lead > k:
@@ -353,7 +356,7 @@ class InterceptPlanner:
                     k_lead, t, p_obj, q_obj, False, self._no_point, now, cfg.reaction_time, cfg.min_score,
                     assignment, self.p_reach_in_object, self.q_reach_in_object, self._checked, p_ee,
                     self._inv_speed, self._feature_weights, self._n_components, self._thresholds,
-                    p_object, q_object, p_targets, q_targets, scores, slack, *self._projections,
+                    p_object, q_object, p_targets, q_targets, np.empty(n), slack, *self._projections,
                 )
         t_star = float(t_star)
         self._previous = _Previous(t_star, p_object.copy(), q_object.copy(), a)
@@ -362,19 +365,13 @@ class InterceptPlanner:
             slack, rule,
         )
 
-    def _search_arguments(self) -> tuple[tuple, tuple]:
-        """The compiled search's arguments that change only with :attr:`config`: the rules'
-        settings with the reaching points, and the arms' models with the search's scratch."""
+    def _search_settings(self) -> Array:
+        """The compiled search's settings vector (:mod:`coreach.workspace.search_layout`), made
+        again when :attr:`config` is replaced."""
         cfg = self.config
-        if self._arguments_of is not cfg:
-            self._arguments = (
-                (cfg.hysteresis_distance, cfg.frames_per_pass, cfg.refine, cfg.reaction_time, cfg.assignment_margin,
-                 self.p_reach_in_object, self.q_reach_in_object, self._checked),
-                (self._inv_speed, self.assignments, self._feature_weights, self._n_components, self._thresholds,
-                 cfg.min_score, self._ok, self._worst),
-            )
-            self._arguments_of = cfg
-        return self._arguments
+        self._settings = search_settings(cfg, MAX_POSITION)
+        self._settings_of = cfg
+        return self._settings
 
     def _lead_frame(
         self, k: int, a: int, t: Array, p_obj: Array, q_obj: Array, p_ee: Array, now: float
