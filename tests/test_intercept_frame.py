@@ -33,3 +33,18 @@ def test_frame_settles_and_stops_costing() -> None:
     moved = [f.advance(0.005) for _ in range(400)]
     assert moved[0] and not moved[-1]
     assert np.allclose(f.origin, 0.0) and np.allclose(f.velocity, 0.0)
+
+
+def test_frame_state_is_one_block_of_views() -> None:
+    """chain, target and values are C-contiguous views of the frame's one block (coreach.ds.rows),
+    where the planner's compiled tick reads and writes them."""
+    from coreach.ds import rows
+
+    f = InterceptFrame(0.01, np.array([0.1, 0.2, 0.3]), np.array([1.0, 0, 0, 0]))
+    f.set_target(np.zeros(3), np.array([0.0, 1.0, 0, 0]))
+    f.advance(0.005)
+    assert f.state.shape == (rows.FRAME_SIZE,)
+    for view, start, shape in ((f.chain, rows.FRAME_CHAIN, (3, 6)), (f.target, rows.FRAME_TARGET, (7,)),
+                               (f.values, rows.FRAME_VALUES, (19,))):
+        assert view.base is f.state and view.shape == shape and view.flags.c_contiguous
+        assert np.array_equal(view.ravel(), f.state[start:start + view.size])

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from coreach import kernels
+from coreach.ds import rows
 from coreach.ds.lpv import spring_damper_matrix
 from coreach.ds.symmetry import remove_twist
 from coreach.ds.virtual_object import embed
@@ -487,6 +488,73 @@ def _tick_case(seed: int, n: int, symmetric: bool, limited: bool, settled: bool,
     ]
 
 
+def _to_blocks(flat):  # type: ignore[no-untyped-def]
+    """planner_tick's arguments (its state in the blocks of coreach.ds.rows) from the twin's
+    argument list (one array per quantity): the blocks are new arrays."""
+    (dt, obj, arms, settled, gamma, fresh, bound, chain, frame_target, tau, frame_values, centroid, rate, eps,
+     max_speed, target, q_target, symmetric, axes, twist_free, measured_rates, step_matrix, arm_matrices, r,
+     q_in_object, x, q, deviation, virtual_states, virtual_orientations, commands, command_orientations, limited,
+     max_linear, max_angular) = flat
+    n = arms.shape[0]
+    frame = np.zeros(rows.FRAME_SIZE)
+    frame[rows.FRAME_CHAIN:rows.FRAME_TARGET] = chain.ravel()
+    frame[rows.FRAME_TARGET:rows.FRAME_VALUES] = frame_target
+    frame[rows.FRAME_VALUES:rows.FRAME_SIZE] = frame_values
+    attractor = np.zeros(rows.ATTRACTOR_SIZE)
+    attractor[rows.ATTRACTOR_CENTROID:rows.ATTRACTOR_TARGET] = centroid
+    attractor[rows.ATTRACTOR_TARGET:rows.ATTRACTOR_ORIENTATION] = target
+    attractor[rows.ATTRACTOR_ORIENTATION:rows.ATTRACTOR_SIZE] = q_target
+    vo = np.zeros(rows.VO_SIZE)
+    vo[rows.VO_STATE:rows.VO_ORIENTATION], vo[rows.VO_ORIENTATION:rows.VO_DEVIATION] = x, q
+    vo[rows.VO_DEVIATION:rows.VO_SIZE] = deviation
+    arm_states = np.zeros((rows.ARM_STATES, n, 12))
+    arm_states[rows.VIRTUAL_STATE], arm_states[rows.COMMAND] = virtual_states, commands
+    arm_orientations = np.zeros((rows.ARM_ORIENTATIONS, n, 4))
+    arm_orientations[rows.VIRTUAL_ORIENTATION] = virtual_orientations
+    arm_orientations[rows.COMMAND_ORIENTATION] = command_orientations
+    arm_orientations[rows.REACH_ORIENTATION] = q_in_object
+    return [
+        dt, obj, arms, settled, gamma, fresh, bound, frame, tau, attractor, rate, eps, max_speed, symmetric, axes,
+        twist_free, measured_rates, step_matrix, arm_matrices, r, vo, arm_states, arm_orientations, limited,
+        max_linear, max_angular,
+    ]
+
+
+def _from_blocks(args):  # type: ignore[no-untyped-def]
+    """The twin's argument list from planner_tick's: the blocks' quantities as views."""
+    (dt, obj, arms, settled, gamma, fresh, bound, frame, tau, attractor, rate, eps, max_speed, symmetric, axes,
+     twist_free, measured_rates, step_matrix, arm_matrices, r, vo, arm_states, arm_orientations, limited,
+     max_linear, max_angular) = args
+    return [
+        dt, obj, arms, settled, gamma, fresh, bound, frame[rows.FRAME_CHAIN:rows.FRAME_TARGET].reshape(3, 6),
+        frame[rows.FRAME_TARGET:rows.FRAME_VALUES], tau, frame[rows.FRAME_VALUES:rows.FRAME_SIZE],
+        attractor[rows.ATTRACTOR_CENTROID:rows.ATTRACTOR_TARGET], rate, eps, max_speed,
+        attractor[rows.ATTRACTOR_TARGET:rows.ATTRACTOR_ORIENTATION],
+        attractor[rows.ATTRACTOR_ORIENTATION:rows.ATTRACTOR_SIZE], symmetric, axes, twist_free, measured_rates,
+        step_matrix, arm_matrices, r, arm_orientations[rows.REACH_ORIENTATION], vo[rows.VO_STATE:rows.VO_ORIENTATION],
+        vo[rows.VO_ORIENTATION:rows.VO_DEVIATION], vo[rows.VO_DEVIATION:rows.VO_SIZE],
+        arm_states[rows.VIRTUAL_STATE], arm_orientations[rows.VIRTUAL_ORIENTATION], arm_states[rows.COMMAND],
+        arm_orientations[rows.COMMAND_ORIENTATION], limited, max_linear, max_angular,
+    ]
+
+
+def _planner_tick_blocks_twin(*args):  # type: ignore[no-untyped-def]
+    """The twin on planner_tick's arguments (the blocks written in place through their views)."""
+    return _planner_tick_twin(*_from_blocks(args))
+
+
+def test_tick_blocks_round_trip() -> None:
+    """The blocks hold each quantity once, where the twin's list has it: packing then viewing
+    gives the list back."""
+    flat = _tick_case(4, 3, True, True, False, "plain")
+    for a, b in zip(flat, _from_blocks(_to_blocks(flat)), strict=True):
+        if isinstance(a, np.ndarray):
+            np.testing.assert_array_equal(a, b)
+            assert a.shape == b.shape
+        else:
+            assert a == b
+
+
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 @pytest.mark.parametrize("case", ["plain", "symmetric", "limited", "settled", "nan", "object_q"])
 def test_planner_tick_equals_twin(seed: int, case: str) -> None:
@@ -495,7 +563,9 @@ def test_planner_tick_equals_twin(seed: int, case: str) -> None:
     n = 1 + seed % 3
     args = _tick_case(seed, n, case == "symmetric", case == "limited", case == "settled", case)
     copy = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
-    got = kernels.planner_tick(*args)
+    blocks = _to_blocks(args)
+    got = kernels.planner_tick(*blocks)
+    args = _from_blocks(blocks)
     want = _planner_tick_twin(*copy)
     assert got[0] == want[0] and got[1] == want[1] and got[5:] == want[5:]
     np.testing.assert_allclose(got[2:5], want[2:5], rtol=1e-12, atol=1e-14)
@@ -520,7 +590,9 @@ def test_planner_tick_is_its_two_halves() -> None:
     the one-call tick bit for bit."""
     args = _tick_case(3, 2, True, True, False, "plain")
     halves = [a.copy() if isinstance(a, np.ndarray) else a for a in args]
-    got = kernels.planner_tick(*args)
+    blocks = _to_blocks(args)
+    got = kernels.planner_tick(*blocks)
+    args = _from_blocks(blocks)
     (dt, obj, arms, settled, gamma, fresh, bound, chain, frame_target, tau, frame_values, centroid, rate, eps,
      max_speed, target, q_target, *step) = halves
     fault, settled, dist, gd, gdd = kernels.tick_attractor(
@@ -537,7 +609,7 @@ def test_planner_tick_is_its_two_halves() -> None:
 class _TwinKernels:
     """coreach.kernels with the one-call tick replaced by its numpy twin."""
 
-    planner_tick = staticmethod(_planner_tick_twin)
+    planner_tick = staticmethod(_planner_tick_blocks_twin)
 
     def __getattr__(self, name: str):  # type: ignore[no-untyped-def]
         return getattr(kernels, name)
@@ -594,3 +666,24 @@ def test_command_deviation_equals_numpys_sum(n: int) -> None:
     kernels.command_deviation(virtual, commands, out)
     want = (virtual - commands).sum(axis=0)
     assert np.array_equal(out, want) and np.array_equal(np.signbit(out), np.signbit(want))
+
+
+def test_the_kernel_reads_the_blocks_in_the_layout_of_ds_rows() -> None:
+    """kernels/ds.py's copy of the block layout (a kernel file imports nothing of the package) is
+    coreach.ds.rows's, and each block's quantities tile it."""
+    from coreach.kernels import ds as kernel_ds
+
+    for name in ("FRAME_CHAIN", "FRAME_TARGET", "FRAME_VALUES", "FRAME_SIZE", "VO_STATE", "VO_ORIENTATION",
+                 "VO_DEVIATION", "VO_SIZE", "ATTRACTOR_CENTROID", "ATTRACTOR_TARGET", "ATTRACTOR_ORIENTATION",
+                 "ATTRACTOR_SIZE", "VIRTUAL_STATE", "COMMAND", "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION",
+                 "REACH_ORIENTATION"):
+        assert getattr(kernel_ds, name) == getattr(rows, name), name
+    assert (rows.FRAME_TARGET - rows.FRAME_CHAIN, rows.FRAME_VALUES - rows.FRAME_TARGET) == (18, 7)
+    assert rows.FRAME_SIZE - rows.FRAME_VALUES == 19
+    assert (rows.VO_ORIENTATION - rows.VO_STATE, rows.VO_DEVIATION - rows.VO_ORIENTATION, rows.VO_SIZE - rows.VO_DEVIATION) == (12, 4, 12)
+    assert (rows.ATTRACTOR_TARGET - rows.ATTRACTOR_CENTROID, rows.ATTRACTOR_ORIENTATION - rows.ATTRACTOR_TARGET) == (3, 24)
+    assert rows.ATTRACTOR_SIZE - rows.ATTRACTOR_ORIENTATION == 4
+    assert sorted((rows.VIRTUAL_STATE, rows.COMMAND)) == list(range(rows.ARM_STATES))
+    assert sorted((rows.VIRTUAL_ORIENTATION, rows.COMMAND_ORIENTATION, rows.REACH_ORIENTATION)) == list(
+        range(rows.ARM_ORIENTATIONS)
+    )

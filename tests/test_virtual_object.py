@@ -80,3 +80,31 @@ def test_reset_equals_the_numpy_rigid_body_placement_bit_for_bit() -> None:
             assert not vo.virtual_states[:, 3:6].any()
             assert np.array_equal(vo.virtual_orientations, quat_multiply(q_unit, q_in))
             assert vo.fresh
+
+
+def test_state_lives_in_three_blocks_of_views() -> None:
+    """x, q, deviation, the virtual and commanded states and orientations and the object-frame
+    reaching orientations are C-contiguous views of the VO's blocks (coreach.ds.rows), shaped as
+    before, at the layout's places; the orientations start at the identity."""
+    from coreach.ds import rows
+
+    n = 3
+    A = spring_damper_matrix(100.0, 20.0)
+    r = np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0], [0.0, 0.0, 0.0]])
+    q_in = quat_normalize(np.random.default_rng(5).normal(size=(n, 4)))
+    vo = VirtualObject(LPVSystem(A), A, np.stack([A] * n), np.stack([A] * n), r, q_in, 0.25)
+    assert np.array_equal(vo.q, [1.0, 0, 0, 0]) and not vo.x.any() and not vo.deviation.any()
+    assert np.array_equal(vo.virtual_orientations[:, 0], np.ones(n)) and np.array_equal(vo.q_in_object, q_in)
+    views = (
+        (vo.x, vo.state, rows.VO_STATE, (12,)), (vo.q, vo.state, rows.VO_ORIENTATION, (4,)),
+        (vo.deviation, vo.state, rows.VO_DEVIATION, (12,)),
+        (vo.virtual_states, vo.arm_states, rows.VIRTUAL_STATE, (n, 12)),
+        (vo.commands, vo.arm_states, rows.COMMAND, (n, 12)),
+        (vo.virtual_orientations, vo.arm_orientations, rows.VIRTUAL_ORIENTATION, (n, 4)),
+        (vo.command_orientations, vo.arm_orientations, rows.COMMAND_ORIENTATION, (n, 4)),
+        (vo.q_in_object, vo.arm_orientations, rows.REACH_ORIENTATION, (n, 4)),
+    )
+    for view, block, place, shape in views:
+        assert view.base is block and view.shape == shape and view.flags.c_contiguous
+        where = block[place:place + view.size] if block.ndim == 1 else block[place]
+        assert np.shares_memory(view, where) and np.array_equal(view, where)

@@ -30,6 +30,7 @@ from coreach._validate import as_array, as_quaternion
 from coreach.ds.coordination import Coordination
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
+from coreach.ds.rows import ATTRACTOR_CENTROID, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE, ATTRACTOR_TARGET
 from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
 from coreach.ds.symmetry import axes_in_grasp_frames
 from coreach.ds.virtual_object import VirtualObject
@@ -154,7 +155,15 @@ class Planner:
         self._centroid_in_object = centroid
         self._has_centroid_offset = bool(np.abs(centroid).max() > 1e-12)
         # The kernel moves the object point to the centroid unless this is exactly zero.
-        self._centroid_offset = centroid.copy() if self._has_centroid_offset else np.zeros(3)
+        # The tick's attractor block (coreach.ds.rows): that offset, [x_Og, x_Og_dot] (24,) and
+        # the attractor's orientation, as views.
+        self._attractor = np.zeros(ATTRACTOR_SIZE)
+        self._centroid_offset = self._attractor[ATTRACTOR_CENTROID:ATTRACTOR_TARGET]
+        if self._has_centroid_offset:
+            self._centroid_offset[:] = centroid
+        self._target = self._attractor[ATTRACTOR_TARGET:ATTRACTOR_ORIENTATION]
+        self._q_target = self._attractor[ATTRACTOR_ORIENTATION:ATTRACTOR_SIZE]
+        self._q_target[0] = 1.0
         self._vo = VirtualObject(
             dyn, A_rot, A_R, A_R_rot, config.p_reach_in_object - centroid, config.q_reach_in_object,
             config.deviation_gain,
@@ -165,9 +174,7 @@ class Planner:
         self._feedforward_speed = config.coordination.feedforward_speed_bound
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._input = PlannerInput(n)
-        # The tick's attractor [x_Og, x_Og_dot] (24,), its orientation, the measured arm rates.
-        self._target = np.zeros(24)
-        self._q_target = np.array([1.0, 0.0, 0.0, 0.0])
+        # The measured arm rates.
         self._measured_rates = np.zeros((n, 6))
         vo = self._vo
         self.output = PlannerOutput(
@@ -206,14 +213,18 @@ class Planner:
             self._rate, self._epsilon, float(self._feedforward_speed), self._target, self._q_target,
         )
         symmetric = self._symmetry_axes is not None
+        axes = np.ascontiguousarray(self._symmetry_axes if symmetric else np.zeros((n, 3)), dtype=np.float64)
+        arms_in = (symmetric, axes, self._arm_rows, self._measured_rates, vo.step_matrix, vo.arm_step, vo.r)
+        bounds = (self._limited, float(self._max_linear), float(self._max_angular))
         self._step_args = (
-            symmetric, np.ascontiguousarray(self._symmetry_axes if symmetric else np.zeros((n, 3)), dtype=np.float64),
-            self._arm_rows, self._measured_rates,
-            vo.step_matrix, vo.arm_step, vo.r, vo.q_in_object, vo.x, vo.q, vo.deviation, vo.virtual_states,
-            vo.virtual_orientations, vo.commands, vo.command_orientations,
-            self._limited, float(self._max_linear), float(self._max_angular),
+            *arms_in, vo.q_in_object, vo.x, vo.q, vo.deviation, vo.virtual_states, vo.virtual_orientations,
+            vo.commands, vo.command_orientations, *bounds,
         )
-        self._tick_args = self._attractor_args + self._step_args
+        # planner_tick takes the frame's, the attractor's and the VO's state as their blocks.
+        self._tick_args = (
+            MAX_INPUT, frame.state, frame.tau, self._attractor, self._rate, self._epsilon,
+            float(self._feedforward_speed), *arms_in, vo.state, vo.arm_states, vo.arm_orientations, *bounds,
+        )
 
     # ------------------------------------------------------------------ set-up
     def make_input(self) -> PlannerInput:

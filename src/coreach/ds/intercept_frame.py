@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
+from coreach.ds.rows import FRAME_CHAIN, FRAME_SIZE, FRAME_TARGET, FRAME_VALUES
 from coreach.so3 import quat_exp_one, quat_log_one, quat_multiply_one
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
@@ -43,15 +44,18 @@ class InterceptFrame:
         chain: The three lag stages (3, 6), each ``[origin [m], rotation vector relative to the
             target orientation [rad]]``.
         target: The target origin [m] and orientation (7,).
+        state: ``chain``, ``target`` and ``values`` in one block (:mod:`coreach.ds.rows`), of
+            which they are views (the planner's tick passes the block).
     """
 
-    __slots__ = ("tau", "chain", "target", "settled", "values")
+    __slots__ = ("tau", "state", "chain", "target", "settled", "values")
 
     def __init__(self, tau: float, p_in_world: Array, q_in_world: Array) -> None:
         self.tau = float(tau)
-        self.chain = np.zeros((3, 6))
-        self.target = np.zeros(7)
-        self.values = np.zeros(19)
+        self.state = np.zeros(FRAME_SIZE)
+        self.chain = self.state[FRAME_CHAIN:FRAME_TARGET].reshape(3, 6)
+        self.target = self.state[FRAME_TARGET:FRAME_VALUES]
+        self.values = self.state[FRAME_VALUES:FRAME_SIZE]
         self.settled = True
         self.reset(p_in_world, q_in_world)
 

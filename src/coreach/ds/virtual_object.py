@@ -61,6 +61,10 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach.ds.lpv import LPVSystem
+from coreach.ds.rows import (
+    ARM_ORIENTATIONS, ARM_STATES, COMMAND, COMMAND_ORIENTATION, REACH_ORIENTATION, VIRTUAL_ORIENTATION,
+    VIRTUAL_STATE, VO_DEVIATION, VO_ORIENTATION, VO_SIZE, VO_STATE,
+)
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
 kernels = lazy_module("coreach.kernels")
@@ -133,6 +137,9 @@ class VirtualObject:
         step_matrix: ``dt (I - dt A_V)^-1 [c/dt I, A_V, I - dt A_V, -c/dt [I..I]]`` on
             ``z = [w, E_V, x_Og_dot, e_1..e_n]`` (12, 36 + 12 n), for the current ``dt``.
         arm_step: ``(I - dt A_R_j)^-1`` (n, 12, 12), the implicit step of Eq. (3) on the error.
+        state, arm_states, arm_orientations: The blocks (:mod:`coreach.ds.rows`) of which ``x``,
+            ``q``, ``deviation`` / the virtual states and commands / the virtual, commanded and
+            object-frame reaching orientations (``q_in_object``) are views.
     """
 
     def __init__(
@@ -151,7 +158,13 @@ class VirtualObject:
         self._A_rot = np.asarray(rotation, dtype=np.float64)
         self._A_R = embed(A_R, A_R_rot)  # (n, 12, 12)
         self.r = np.ascontiguousarray(r_in_object, dtype=np.float64)
-        self.q_in_object = np.ascontiguousarray(q_in_object, dtype=np.float64)
+        # The state a tick writes, in three blocks (coreach.ds.rows) of which the attributes are
+        # views: the planner's compiled tick takes the blocks.
+        self.state = np.zeros(VO_SIZE)
+        self.arm_states = np.zeros((ARM_STATES, n, 12))
+        self.arm_orientations = np.zeros((ARM_ORIENTATIONS, n, 4))
+        self.q_in_object = self.arm_orientations[REACH_ORIENTATION]
+        self.q_in_object[:] = np.asarray(q_in_object, dtype=np.float64)
         #: An LPV VO of several vertices: its step matrix depends on each tick's attractor.
         self.scheduled = dynamics.n_components > 1
         self.dt = -1.0
@@ -159,14 +172,17 @@ class VirtualObject:
         self._prepared: dict[float, tuple[Array, Array | None]] = {}
         self.step_matrix = np.zeros((12, 36 + 12 * n))
         self.arm_step = np.zeros((n, 12, 12))
-        self.x = np.zeros(12)
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.deviation = np.zeros(12)
+        self.x = self.state[VO_STATE:VO_ORIENTATION]
+        self.q = self.state[VO_ORIENTATION:VO_DEVIATION]
+        self.q[0] = 1.0
+        self.deviation = self.state[VO_DEVIATION:VO_SIZE]
         self.fresh = True
-        self.virtual_states = np.zeros((n, 12))
-        self.virtual_orientations = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-        self.commands = np.zeros((n, 12))
-        self.command_orientations = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        self.virtual_states = self.arm_states[VIRTUAL_STATE]
+        self.commands = self.arm_states[COMMAND]
+        self.virtual_orientations = self.arm_orientations[VIRTUAL_ORIENTATION]
+        self.command_orientations = self.arm_orientations[COMMAND_ORIENTATION]
+        self.virtual_orientations[:, 0] = 1.0
+        self.command_orientations[:, 0] = 1.0
 
     def vertex_matrices(self) -> Array:
         """Matrices ``A_k`` of the implicit step on the 12-state, one per vertex (K, 12, 12)."""

@@ -40,6 +40,15 @@ OBJ_P, OBJ_Q, OBJ_V, OBJ_A, OBJ_W, OBJ_AL = 0, 3, 7, 10, 13, 16
 #: angular velocity, angular acceleration.
 FR_P, FR_V, FR_A, FR_Q, FR_W, FR_AL = 0, 3, 6, 9, 13, 16
 
+# The state blocks of planner_tick, in the layout of coreach.ds.rows (its docstring gives each
+# entry's meaning and units). A kernel file imports nothing of the package: these are the same
+# numbers, which tests/test_kernels_ds.py checks.
+FRAME_CHAIN, FRAME_TARGET, FRAME_VALUES, FRAME_SIZE = 0, 18, 25, 44
+VO_STATE, VO_ORIENTATION, VO_DEVIATION, VO_SIZE = 0, 12, 16, 28
+ATTRACTOR_CENTROID, ATTRACTOR_TARGET, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE = 0, 3, 27, 31
+VIRTUAL_STATE, COMMAND = 0, 1
+VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION = 0, 1, 2
+
 # Input codes of input_fault.
 INPUT_OK = -2
 INPUT_BAD_VALUE = -1  # a NaN, inf or magnitude above the bound somewhere
@@ -636,20 +645,30 @@ def tick_step(
 @numba.njit(cache=True)
 def planner_tick(
     dt: float, obj: np.ndarray, arms: np.ndarray, settled: bool, gamma: float, fresh: bool,
-    bound: float, chain: np.ndarray, frame_target: np.ndarray, tau: float, frame_values: np.ndarray,
-    centroid: np.ndarray, rate: float, epsilon: float, max_speed: float, target: np.ndarray, q_target: np.ndarray,
-    symmetric: bool, axes_in_grasp: np.ndarray, twist_free: np.ndarray, measured_rates: np.ndarray,
-    step_matrix: np.ndarray, arm_matrices: np.ndarray, r: np.ndarray, q_in_object: np.ndarray,
-    x: np.ndarray, q: np.ndarray, deviation: np.ndarray, virtual_states: np.ndarray, virtual_orientations: np.ndarray,
-    commands: np.ndarray, command_orientations: np.ndarray, limited: bool, max_linear: float, max_angular: float,
+    bound: float, frame: np.ndarray, tau: float, attractor_block: np.ndarray, rate: float, epsilon: float,
+    max_speed: float, symmetric: bool, axes_in_grasp: np.ndarray, twist_free: np.ndarray, measured_rates: np.ndarray,
+    step_matrix: np.ndarray, arm_matrices: np.ndarray, r: np.ndarray, vo: np.ndarray, arm_states: np.ndarray,
+    arm_orientations: np.ndarray, limited: bool, max_linear: float, max_angular: float,
 ):  # type: ignore[no-untyped-def]
-    """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step` (their
-    arguments, each once), for a VO whose implicit step matrices are already those of ``dt``.
+    """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step`, for a VO
+    whose implicit step matrices are already those of ``dt``.
+
+    The state comes in the blocks of :mod:`coreach.ds.rows` (fewer arguments to unbox): the
+    intercept frame's ``frame`` (chain, target, values), the planner's ``attractor_block``
+    (centroid, target, orientation), the VO's ``vo`` (x, q, deviation), ``arm_states`` (virtual
+    states, commands) and ``arm_orientations`` (virtual, commanded, object-frame reaching
+    orientations); the halves get the blocks' views under their own names.
 
     Returns:
         ``(fault, settled, gamma, gamma_dot, gamma_ddot, finite, was_limited)``; an input fault
         other than :data:`INPUT_OK` returns before anything is written.
     """
+    chain = frame[FRAME_CHAIN:FRAME_TARGET].reshape((3, 6))
+    frame_target = frame[FRAME_TARGET:FRAME_VALUES]
+    frame_values = frame[FRAME_VALUES:FRAME_SIZE]
+    centroid = attractor_block[ATTRACTOR_CENTROID:ATTRACTOR_TARGET]
+    target = attractor_block[ATTRACTOR_TARGET:ATTRACTOR_ORIENTATION]
+    q_target = attractor_block[ATTRACTOR_ORIENTATION:ATTRACTOR_SIZE]
     fault, settled, dist, gd, gdd = tick_attractor(
         dt, obj, arms, settled, gamma, bound, chain, frame_target, tau, frame_values, centroid, rate, epsilon,
         max_speed, target, q_target,
@@ -658,8 +677,10 @@ def planner_tick(
         return fault, settled, gamma, gd, gdd, True, False
     finite, gamma_next, was_limited = tick_step(
         dt, arms, dist, gamma, fresh, rate, epsilon, target, q_target, symmetric, axes_in_grasp, twist_free,
-        measured_rates, step_matrix, arm_matrices, r, q_in_object, x, q, deviation, virtual_states,
-        virtual_orientations, commands, command_orientations, limited, max_linear, max_angular,
+        measured_rates, step_matrix, arm_matrices, r, arm_orientations[REACH_ORIENTATION],
+        vo[VO_STATE:VO_ORIENTATION], vo[VO_ORIENTATION:VO_DEVIATION], vo[VO_DEVIATION:VO_SIZE],
+        arm_states[VIRTUAL_STATE], arm_orientations[VIRTUAL_ORIENTATION], arm_states[COMMAND],
+        arm_orientations[COMMAND_ORIENTATION], limited, max_linear, max_angular,
     )
     return fault, settled, gamma_next, gd, gdd, finite, was_limited
 

@@ -1,0 +1,73 @@
+"""The planner tick's state blocks: the arrays the tick's compiled call reads and writes, grouped
+so that it takes a few arguments instead of one per quantity.
+
+A compiled call pays for each array argument it unboxes (~0.1 us warm, several times that with
+the loop's cold caches), so the state a tick touches lives in a few blocks allocated once. The
+objects that own the quantities (:class:`~coreach.ds.intercept_frame.InterceptFrame`,
+:class:`~coreach.ds.virtual_object.VirtualObject`, :class:`~coreach.planner.Planner`) keep their
+public attributes as views of their block, made once at construction, and the kernels
+(``coreach.kernels.planner_tick``) take the same views of the blocks by these names. Every
+view is C-contiguous and has the shape the quantity had as an array of its own.
+
+Each layout is a start index per quantity and the block's size (plain ints: numba compiles them
+as constants). Quaternions (w, x, y, z); a body's 12-state is ``[p, r, v, w]`` (position [m],
+rotation chart [rad], linear velocity [m/s], angular velocity [rad/s]).
+
+Intercept frame, one block (:data:`FRAME_SIZE`,):
+    FRAME_CHAIN: the three lag stages (3, 6), each ``[origin [m], rotation vector relative to the
+        target orientation [rad]]``, row after row.
+    FRAME_TARGET: the target origin [m] and orientation (7,).
+    FRAME_VALUES: the frame's 19 values: origin [m], velocity [m/s], acceleration [m/s^2],
+        orientation, angular velocity [rad/s], angular acceleration [rad/s^2].
+
+Virtual object, one block (:data:`VO_SIZE`,):
+    VO_STATE: the VO's 12-state ``x`` (its origin: the reaching-point centroid) (12,).
+    VO_ORIENTATION: its orientation ``q`` (4,).
+    VO_DEVIATION: the summed deviation of the arms from their commands ``w`` (12,) (Eq. 1').
+
+Attractor, one block (:data:`ATTRACTOR_SIZE`,), the planner's:
+    ATTRACTOR_CENTROID: the reaching points' centroid in the object frame [m] (3,) (zero when it
+        is the object's origin).
+    ATTRACTOR_TARGET: ``x_Og`` ``[p, 0, v, w]`` then its derivative ``[v, w, a, alpha]`` (24,)
+        (Eq. 1, 8).
+    ATTRACTOR_ORIENTATION: the attractor's orientation (4,).
+
+Per-arm 12-states, one block (2, n_arms, 12), first index:
+    VIRTUAL_STATE: the virtual reaching points' 12-states ``x_V_j``.
+    COMMAND: the arm commands' 12-states ``x_R_j`` (Eq. 3).
+
+Per-arm orientations, one block (3, n_arms, 4), first index:
+    VIRTUAL_ORIENTATION: the virtual reaching points' orientations.
+    COMMAND_ORIENTATION: the commanded orientations.
+    REACH_ORIENTATION: the reaching points' orientations in the object frame (constant).
+
+Command ring of the lag-aware arm state (``coreach.LagAwareArmState``), its vectors in one block
+(3, capacity, n_arms, 3), first index (the times and the orientations are arrays of their own):
+    RING_POSITION: the commanded positions ``P`` [m].
+    RING_VELOCITY: their velocities ``V`` [m/s].
+    RING_ANGULAR_VELOCITY: the commanded angular velocities ``W`` [rad/s].
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "FRAME_CHAIN", "FRAME_TARGET", "FRAME_VALUES", "FRAME_SIZE",
+    "VO_STATE", "VO_ORIENTATION", "VO_DEVIATION", "VO_SIZE",
+    "ATTRACTOR_CENTROID", "ATTRACTOR_TARGET", "ATTRACTOR_ORIENTATION", "ATTRACTOR_SIZE",
+    "VIRTUAL_STATE", "COMMAND", "ARM_STATES",
+    "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION", "REACH_ORIENTATION", "ARM_ORIENTATIONS",
+    "RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY", "RING_VECTORS",
+]
+
+#: Intercept frame: lag stages (3 x 6), target (7), values (19).
+FRAME_CHAIN, FRAME_TARGET, FRAME_VALUES, FRAME_SIZE = 0, 18, 25, 44
+#: Virtual object: 12-state, orientation, summed deviation.
+VO_STATE, VO_ORIENTATION, VO_DEVIATION, VO_SIZE = 0, 12, 16, 28
+#: Attractor: object-frame centroid, target and its rate (24), orientation.
+ATTRACTOR_CENTROID, ATTRACTOR_TARGET, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE = 0, 3, 27, 31
+#: Per-arm 12-states: virtual reaching points, commands (how many).
+VIRTUAL_STATE, COMMAND, ARM_STATES = 0, 1, 2
+#: Per-arm orientations: virtual reaching points, commands, reaching points in the object (how many).
+VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION, ARM_ORIENTATIONS = 0, 1, 2, 3
+#: Command ring's vectors: positions, velocities, angular velocities (how many).
+RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY, RING_VECTORS = 0, 1, 2, 3
