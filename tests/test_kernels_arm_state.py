@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from coreach import kernels, so3
+from coreach.ds import rows as rows_layout
 
 
 def _unit(rng, shape):
@@ -342,12 +343,17 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
             m[0] = m[0].copy()
             m[0][1, 2] = np.nan
         ring_k = [a.copy() for a in (times, P, Q, V, W)]
+        vectors = np.zeros((rows_layout.RING_VECTORS, *P.shape))  # the ring's vectors as the estimator keeps them
+        vectors[rows_layout.RING_POSITION], vectors[rows_layout.RING_VELOCITY] = ring_k[1], ring_k[3]
+        vectors[rows_layout.RING_ANGULAR_VELOCITY] = ring_k[4]
+        ring_k[1] = vectors[rows_layout.RING_POSITION]
+        ring_k[3], ring_k[4] = vectors[rows_layout.RING_VELOCITY], vectors[rows_layout.RING_ANGULAR_VELOCITY]
         fit_k = fit.copy()
         state = [p_last.copy(), q_last.copy()]
         rows = np.full((n, 16), -7.0)
         outs = (rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
         s, c, deviation = step(
-            *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit_k, True, 0.2,
+            ring_k[0], vectors, ring_k[2], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit_k, True, 0.2,
             1e-2, 1e-3, *state, *outs,
         )
         assert c == (len(entries) if record else count)
@@ -364,16 +370,29 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
         assert deviation == np.abs(state[0] - m[0]).max()
     # An output of another shape: nothing recorded or written, count -1.
     ring_k = [a.copy() for a in (times, P, Q, V, W)]
+    vectors = np.stack([ring_k[1], ring_k[3], ring_k[4]])  # RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY
     bad = (np.full((n + 1, 3), -7.0), *outs[1:])
     s, c, _ = step(
-        *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit.copy(), True, 0.2,
+        ring_k[0], vectors, ring_k[2], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit.copy(), True, 0.2,
         1e-2, 1e-3, p_last.copy(), q_last.copy(), *bad,
     )
     assert (s, c) == (start, -1) and np.all(bad[0] == -7.0)
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(ring_k, (times, P, Q, V, W)))
+    assert np.array_equal(vectors, np.stack([P, V, W]))
     assert len(step.signatures) == 1  # writable and read-only arrays alike, no second specialisation
     with pytest.raises(TypeError):  # other dtypes: refused, not compiled (the caller chooses)
         step(
-            *ring_k, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1,
+            ring_k[0], vectors, ring_k[2], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1,
             1.0, fit.copy(), True, 0.2, 1e-2, 1e-3, p_last.copy(), q_last.copy(), *outs,
         )
+
+
+def test_the_ring_block_is_in_the_layout_of_ds_rows() -> None:
+    """kernels/arm_state.py's copy of the ring's vectors layout is coreach.ds.rows's."""
+    from coreach.kernels import arm_state as kernel_arm_state
+
+    for name in ("RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY"):
+        assert getattr(kernel_arm_state, name) == getattr(rows_layout, name), name
+    assert sorted((rows_layout.RING_POSITION, rows_layout.RING_VELOCITY, rows_layout.RING_ANGULAR_VELOCITY)) == list(
+        range(rows_layout.RING_VECTORS)
+    )

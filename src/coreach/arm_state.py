@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import check_range
+from coreach.ds.rows import RING_ANGULAR_VELOCITY, RING_POSITION, RING_VECTORS, RING_VELOCITY
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 
 # The quaternion steps are compiled (the numpy forms cost ~100 us a tick, the lag-aware ~300).
@@ -273,8 +274,7 @@ class LagAwareArmState(ArmStateEstimator):
         estimate is the robot's and is kept."""
         self._t: float | None = None
         # The commands, a ring (coreach.kernels.arm_state): target times [s], p, q, v, w.
-        self._times = np.empty(0)
-        self._P = self._Q = self._V = self._W = np.empty((0, 0, 0))
+        self._set_ring(np.empty(0), np.empty((RING_VECTORS, 0, 0, 3)), np.empty((0, 0, 4)))
         self._start = self._count = 0
         # The state last fed to the planner (the next command's rates start from it).
         self._x_p: Array | None = None
@@ -286,12 +286,17 @@ class LagAwareArmState(ArmStateEstimator):
         if self._count == cap:
             order = (self._start + np.arange(self._count)) % cap if cap else np.arange(0)
             new = max(16, 2 * cap)
-            times, P, Q, V, W = np.zeros(new), np.zeros((new, n, 3)), np.zeros((new, n, 4)), np.zeros((new, n, 3)), np.zeros((new, n, 3))
+            times, vectors, Q = np.zeros(new), np.zeros((RING_VECTORS, new, n, 3)), np.zeros((new, n, 4))
             if cap:
-                times[:cap], P[:cap], Q[:cap] = self._times[order], self._P[order], self._Q[order]
-                V[:cap], W[:cap] = self._V[order], self._W[order]
-            self._times, self._P, self._Q, self._V, self._W = times, P, Q, V, W
+                times[:cap], vectors[:, :cap], Q[:cap] = self._times[order], self._vectors[:, order], self._Q[order]
+            self._set_ring(times, vectors, Q)
             self._start = 0
+
+    def _set_ring(self, times: Array, vectors: Array, Q: Array) -> None:
+        """Keep the ring's arrays: its times, its vectors' block (coreach.ds.rows: the compiled
+        tick takes it whole) with ``P``, ``V``, ``W`` as its views, its orientations."""
+        self._times, self._vectors, self._Q = times, vectors, Q
+        self._P, self._V, self._W = vectors[RING_POSITION], vectors[RING_VELOCITY], vectors[RING_ANGULAR_VELOCITY]
 
     def _push(self, t: float, p: Array, q: Array, v: Array, w: Array) -> None:
         self._make_room(p.shape[0])
@@ -386,7 +391,7 @@ class LagAwareArmState(ArmStateEstimator):
                 if step is None:
                     step = self._step = kernels.fixed_lag_aware_step()
                 start, count, deviation = step(
-                    self._times, self._P, self._Q, self._V, self._W, self._start, self._count,
+                    self._times, self._vectors, self._Q, self._start, self._count,
                     record, t_target, p_cmd, q_cmd, dt_cmd, t, dt, p_meas, q_meas, v_meas, w_meas,
                     self.time_constant, self.window_s, self._fit, self.online, self.max_lag_s, self.min_speed,
                     self.gate_m, x_p, x_q, p_out, q_out, v_out, w_out,

@@ -27,6 +27,10 @@ __all__ = ["lagged_command", "lag_aware_state", "supported_lag", "supported_rota
 #: lag estimates times their weights ``|v|^2`` [s m^2/s^2] and of the weights [m^2/s^2], and the
 #: time the sums cover [s].
 FIT_LAG, FIT_SUM_LAG, FIT_SUM_WEIGHT, FIT_SUM_TIME = 0, 1, 2, 3
+#: The ring's vectors block (3, capacity, n, 3) of lag_aware_step, in the layout of
+#: coreach.ds.rows: positions, velocities, angular velocities (a kernel file imports nothing of
+#: the package: the same numbers, which tests/test_kernels_arm_state.py checks).
+RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY = 0, 1, 2
 
 
 # --------------------------------------------------------------------------- SO(3), scalars
@@ -402,11 +406,11 @@ def _rows(arr: np.ndarray, n: int, size: int) -> bool:
 # and the command of any layout and alignment, writable or read-only; the estimator's own ring
 # and state C arrays; the outputs of any layout and alignment (the planner input's columns).
 _F8 = numba.float64
-_RING1, _RING3 = numba.types.Array(_F8, 1, "C"), numba.types.Array(_F8, 3, "C")
+_RING1, _RING3, _RING4 = numba.types.Array(_F8, 1, "C"), numba.types.Array(_F8, 3, "C"), numba.types.Array(_F8, 4, "C")
 _IN2 = numba.types.Array(_F8, 2, "A", readonly=True, aligned=False)
 _STATE2, _OUT2 = numba.types.Array(_F8, 2, "C"), numba.types.Array(_F8, 2, "A", aligned=False)
 _STEP_SIGNATURE = (
-    (_RING1,) + (_RING3,) * 4 + (numba.int64,) * 2
+    (_RING1, _RING4, _RING3) + (numba.int64,) * 2
     + (numba.boolean, _F8, _IN2, _IN2, _F8)
     + (_F8, _F8) + (_IN2,) * 4
     + (_F8, _F8, _RING1, numba.boolean, _F8, _F8, _F8)
@@ -416,7 +420,7 @@ _STEP_SIGNATURE = (
 
 @numba.njit(cache=True)
 def lag_aware_step(
-    times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray, start: int, count: int,
+    times: np.ndarray, vectors: np.ndarray, Q: np.ndarray, start: int, count: int,
     record: bool, t_target: float, p_cmd: np.ndarray, q_cmd: np.ndarray, dt_cmd: float,
     t: float, dt: float, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
     time_constant: float, window: float, fit: np.ndarray, online: bool, max_lag: float, min_speed: float, gate: float,
@@ -431,11 +435,15 @@ def lag_aware_step(
     ``online``, and the squares of ``min_speed`` [m/s] and ``gate`` [m]), ``p`` and ``q`` copied
     into ``p_out, q_out``; the outputs of any layout (e.g. the planner input's columns).
 
+    The ring's ``P``, ``V`` and ``W`` come as one block ``vectors`` (3, capacity, n, 3) in the
+    layout of :mod:`coreach.ds.rows` (one argument to unbox instead of three).
+
     Returns:
         ``(start, count, deviation)``: the ring's new bounds and the largest distance on any
         axis [m] of the state's positions from the measured ones (NaN if any is NaN); ``count``
         -1, and nothing written, when an array's shape does not fit the state's.
     """
+    P, V, W = vectors[RING_POSITION], vectors[RING_VELOCITY], vectors[RING_ANGULAR_VELOCITY]
     n = p.shape[0]
     fits = P.shape[1] == n and _rows(q, n, 4)
     fits = fits and _rows(p_m, n, 3) and _rows(q_m, n, 4) and _rows(v_m, n, 3) and _rows(w_m, n, 3)
