@@ -712,3 +712,22 @@ def test_reset_places_the_vo_as_the_numpy_least_squares_fit_bit_for_bit() -> Non
             assert np.array_equal(planner.vo_position, p_vo)
             q_int = q_int / np.linalg.norm(q_int)  # as the planner validates it
             assert np.array_equal(planner.output.intercept_position, p_int + quat_rotate(q_int, p_reach.mean(axis=0)))
+
+
+def test_the_outputs_the_ik_reads_keep_their_layout() -> None:
+    """The commands the IK reads are the same arrays at every tick (views of the planner's
+    blocks): positions and velocities (n, 3) columns of the (n, 12) commands, orientations a
+    C-contiguous (n, 4) array, all float64."""
+    planner = Planner(PlannerConfig(p_reach_in_object=np.array([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]])))
+    obj = ObjectState(time=0.0, position=np.array([1.5, 0.0, 0.8]))
+    p, q = np.array([[0.3, 0.4, 0.5], [0.3, -0.4, 0.5]]), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    planner.reset(obj, p, q)
+    first = planner.step(0.002, obj, p, q)
+    views = (first.position_next, first.velocity_next, first.angular_velocity_next, first.orientation_next)
+    for _ in range(3):
+        out = planner.step(0.002, obj, p, q)
+    for a, b in zip(views, (out.position_next, out.velocity_next, out.angular_velocity_next, out.orientation_next)):
+        assert a is b and a.dtype == np.float64
+    assert out.position_next.shape == (2, 3) and out.position_next.strides == (12 * 8, 8)
+    assert out.orientation_next.shape == (2, 4) and out.orientation_next.flags.c_contiguous
+    assert np.allclose(np.linalg.norm(out.orientation_next, axis=1), 1.0)
