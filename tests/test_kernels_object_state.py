@@ -38,29 +38,3 @@ def test_a_state_propagated_by_no_time_is_the_state() -> None:
     out = np.empty(10)
     kernels.propagate_object_state(p, q, v, a, np.array([1.0, 2.0, 0.0]), 0.0, out[0:3], out[3:7], out[7:10])
     assert np.array_equal(out[0:3], p) and np.array_equal(out[3:7], q) and np.array_equal(out[7:10], v)
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_propagate_object_vector_is_the_state_and_the_carried_fields(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    for _ in range(30):
-        p, v, a = rng.normal(size=3), rng.normal(size=3) * 4.0, rng.normal(size=3) * 10.0
-        q = rng.normal(size=4)
-        q /= np.linalg.norm(q)
-        w = rng.normal(size=3) * float(rng.choice([0.0, 0.5, 30.0]))
-        h = rng.uniform(0.0, 0.01)
-        for arr in (p, q, v, a, w):
-            arr.setflags(write=False)
-        out = np.full(16, np.nan)
-        assert kernels.propagate_object_vector(p, q, v, a, w, h, out)
-        ref = _twin(p, q, v, a, w, h)
-        expected = np.concatenate([ref[0], ref[1], ref[2], a, w])
-        assert np.array_equal(out, expected)
-
-
-def test_propagate_object_vector_says_when_a_value_is_not_finite() -> None:
-    p, v, a, w = np.array([1e308, 0.0, 0.0]), np.array([1e308, 0.0, 0.0]), np.zeros(3), np.zeros(3)
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    out = np.empty(16)
-    assert not kernels.propagate_object_vector(p, q, v, a, w, 1.0, out)
-    assert kernels.propagate_object_vector(p, q, v, a, w, 0.0, out)

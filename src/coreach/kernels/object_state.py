@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["propagate_object_state", "propagate_object_vector"]
+__all__ = ["propagate_object_state"]
 
 
 @numba.njit(cache=True)
@@ -56,24 +56,6 @@ def propagate_object_state(
     q_out[0], q_out[1], q_out[2], q_out[3] = qw * inv, qx * inv, qy * inv, qz * inv
 
 
-@numba.njit(cache=True)
-def propagate_object_vector(
-    p: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, w: np.ndarray, h: float, out: np.ndarray
-) -> bool:
-    """:func:`propagate_object_state` into one vector (16,) in the layout of
-    ``coreach.state.ObjectState.from_trusted_vector``: the propagated position, orientation and
-    velocity, then ``a`` and ``w`` copied (one array to allocate and unbox instead of three, and
-    the state handed on is an ``ObjectState``). Returns whether all 16 values are finite."""
-    propagate_object_state(p, q, v, a, w, h, out[0:3], out[3:7], out[7:10])
-    for i in range(3):
-        out[10 + i] = a[i]
-        out[13 + i] = w[i]
-    for i in range(16):
-        if not math.isfinite(out[i]):
-            return False
-    return True
-
-
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (the state's
     fields are read-only: an ``ObjectState``'s)."""
@@ -83,4 +65,3 @@ def warm_up() -> None:
     for w in (omega, np.ones(3)):  # a tracker's state (read-only) or a writable spin
         for h in (0.002, 1.0):  # both branches of the half-angle terms
             propagate_object_state(three, four, three, three, w, h, np.empty(3), np.empty(4), np.empty(3))
-            propagate_object_vector(three, four, three, three, w, h, np.empty(16))

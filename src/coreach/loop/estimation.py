@@ -9,8 +9,7 @@ Per tick (:class:`EstimationStage`):
    same call, ``ObjectTracker.state_and_path``); between frames (about two ticks at 240 Hz and 500 Hz) the last state is
    propagated with its own acceleration and angular velocity, which is what the tracker's model
    would return, for a fraction of the cost of a query
-   (``coreach.kernels.propagate_object_vector``: the state so made is an ``ObjectState``, its
-   fields views of one vector; a tracker of another kind gets a :class:`PropagatedState`);
+   (``coreach.kernels.propagate_object_state``);
 3. :meth:`EstimationStage.replan`: at a new frame, every ``replan_every``-th frame (every frame
    until the first feasible one), the intercept search runs on the tracker's predicted path over
    ``prediction_times`` (``coreach.workspace.InterceptPlanner.replan``, Eq. 4-6 of the
@@ -46,8 +45,8 @@ the search interpolates between samples)."""
 
 @dataclass
 class PropagatedState:
-    """The fields of a state advanced from another tracker's state (not an ``ObjectState``; not
-    re-validated: the tick's hot path).
+    """The fields of an :class:`ObjectState` advanced from a validated one (not re-validated:
+    the tick's hot path).
 
     Attributes:
         position: [m], world frame. orientation: (w, x, y, z). velocity: [m/s].
@@ -188,20 +187,9 @@ class EstimationStage:
                 return None
             self._state = state
             out: ObjectState | PropagatedState = state
-        elif type(self._state) is ObjectState:
-            s0 = self._state
-            # A fresh vector each tick (a caller may keep the state), filled in one compiled pass;
-            # the state so made is an ObjectState (what the planner's input takes at once).
-            values = np.empty(16)
-            if not kernels.propagate_object_vector(
-                s0.position, s0.orientation, s0.velocity, s0.acceleration, s0.angular_velocity, t - s0.time, values
-            ):
-                self.timers.total += time.perf_counter() - t0
-                return None
-            out = ObjectState.from_trusted_vector(values, s0.angular_acceleration, t)
         else:
             s0 = self._state
-            # Another tracker's state: its fields are not taken over (PropagatedState).
+            # Fresh arrays each tick (a caller may keep the state), filled in one compiled pass.
             p, q, v = np.empty(3), np.empty(4), np.empty(3)
             kernels.propagate_object_state(
                 s0.position, s0.orientation, s0.velocity, s0.acceleration, s0.angular_velocity, t - s0.time, p, q, v
