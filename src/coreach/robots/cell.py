@@ -203,10 +203,8 @@ class Cell:
         self._views: DataViews | None = None
         self._site_ids = [int(s) for s in self.ee_site_ids]
         bodies = model.site_bodyid[self.ee_site_ids]
-        #: Per grasp-point site (4, n_arms) int64: its id, the hand body whose orientation it
-        #: carries, its body and that body's subtree root (where ``cvel`` is given), the index
-        #: of ``kernels.site_states_into`` (:meth:`ee_state`,
-        #: :meth:`coreach.robots.kinematics.CellKinematics.ee_state`).
+        #: Per grasp-point site (4, n_arms) int64: its id, its hand body (its orientation), its body
+        #: and that body's subtree root (``cvel``'s point): ``kernels.site_states_into``'s index.
         self.ee_site_index: NDArray[np.int64] = np.array(
             [self.ee_site_ids, self.hand_body_ids, bodies, model.body_rootid[bodies]], dtype=np.int64
         )
