@@ -16,11 +16,6 @@ import math
 import numba
 import numpy as np
 
-from coreach.workspace.search_layout import (
-    ARM_INV_SPEED, ARM_THRESHOLD, N_ARM_ROWS, N_SEARCH_SETTINGS, SEARCH_ASSIGNMENT_MARGIN,
-    SEARCH_BEST_EFFORT_PER_PASS, SEARCH_BOUND, SEARCH_HORIZON, SEARCH_HYSTERESIS, SEARCH_MIN_SCORE,
-    SEARCH_PER_PASS, SEARCH_REACTION_TIME, SEARCH_REFINE, SEARCH_USE_WINDOW,
-)
 
 __all__ = [
     "PATH_OK", "PATH_NONFINITE", "PATH_POSITION", "PATH_ORDER", "PATH_ZERO_QUATERNION", "REPLAN_INPUT_FAULT",
@@ -28,8 +23,21 @@ __all__ = [
     "earliest_feasible_frame", "nearest_feasible_frame", "best_scoring_frame", "intercept_pose",
     "segment_projections", "intercept_at_frame", "search_intercept", "SEARCH_NONE", "SEARCH_EARLIEST",
     "SEARCH_NEAREST_PREVIOUS", "replan_intercept", "REPLAN_PREVIOUS",
-    "REPLAN_BEST_SCORE", "REPLAN_NEAREST_NOW",
+    "REPLAN_BEST_SCORE", "REPLAN_NEAREST_NOW", "SEARCH_HORIZON", "SEARCH_BOUND", "SEARCH_HYSTERESIS",
+    "SEARCH_PER_PASS", "SEARCH_REFINE", "SEARCH_REACTION_TIME", "SEARCH_ASSIGNMENT_MARGIN", "SEARCH_MIN_SCORE",
+    "SEARCH_BEST_EFFORT_PER_PASS", "SEARCH_USE_WINDOW", "N_SEARCH_SETTINGS", "ARM_INV_SPEED", "ARM_THRESHOLD",
+    "N_ARM_ROWS",
 ]
+
+# The layout of replan_intercept's settings vector and arms table (made by
+# coreach.workspace.search_layout): the InterceptConfig values (horizon [s], hysteresis [m],
+# frames a pass, refine 1/0, reaction time [s], assignment margin, min score), the position bound
+# [m], the fallback's frames a pass and 1/0 for the path's own samples in the horizon (time_step
+# None); the arms' 1 / max_ee_speed [s/m] and thresholds, one row each.
+SEARCH_HORIZON, SEARCH_BOUND, SEARCH_HYSTERESIS, SEARCH_PER_PASS, SEARCH_REFINE = 0, 1, 2, 3, 4
+SEARCH_REACTION_TIME, SEARCH_ASSIGNMENT_MARGIN, SEARCH_MIN_SCORE = 5, 6, 7
+SEARCH_BEST_EFFORT_PER_PASS, SEARCH_USE_WINDOW, N_SEARCH_SETTINGS = 8, 9, 10
+ARM_INV_SPEED, ARM_THRESHOLD, N_ARM_ROWS = 0, 1, 2
 
 
 @numba.njit(cache=True)

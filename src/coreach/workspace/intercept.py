@@ -82,7 +82,7 @@ from coreach.state import PredictedPath
 from coreach.workspace.intercept_config import InterceptConfig
 from coreach.workspace.intercept_result import InterceptResult, InterceptStatus
 from coreach.workspace.reachability import ReachabilityModel
-from coreach.workspace.search_layout import ARM_INV_SPEED, ARM_THRESHOLD, arm_table, search_settings
+from coreach.workspace.search_layout import arm_table, search_settings
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
 kernels = lazy_module("coreach.kernels")
@@ -225,10 +225,8 @@ class InterceptPlanner:
         for j, ws in enumerate(models):
             self._feature_weights[j, : counts[j]] = ws.feature_weights
         self._n_components = counts
-        # The arms' inverse speeds and thresholds as one table (search_layout); the rows are views.
-        self._arms = arm_table(1.0 / speed, np.array([ws.threshold for ws in models], dtype=np.float64))
-        self._inv_speed = self._arms[ARM_INV_SPEED]
-        self._thresholds = self._arms[ARM_THRESHOLD]
+        self._inv_speed = 1.0 / speed
+        self._thresholds = np.array([ws.threshold for ws in models], dtype=np.float64)
         self._previous: _Previous | None = None
         self.rejected_inputs = 0
         # Scratch of rule 1's lead and the refined lead frame: the feasibility and smallest score
@@ -242,8 +240,11 @@ class InterceptPlanner:
         self._no_frames = (np.empty(0), np.empty((0, 3)), np.empty((0, 4)))
         # The search's previous-intercept arguments when there is none.
         self._no_previous = (False, 0.0, self._no_point, 0)
+        # The compiled search's settings vector and arms table (search_layout), made at the
+        # first re-plan and again when the config is replaced.
         self._settings_of: InterceptConfig | None = None
         self._settings = np.empty(0)
+        self._arms = np.empty((0, n))
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -366,10 +367,11 @@ class InterceptPlanner:
         )
 
     def _search_settings(self) -> Array:
-        """The compiled search's settings vector (:mod:`coreach.workspace.search_layout`), made
-        again when :attr:`config` is replaced."""
+        """The compiled search's settings vector and arms table
+        (:mod:`coreach.workspace.search_layout`), made again when :attr:`config` is replaced."""
         cfg = self.config
         self._settings = search_settings(cfg, MAX_POSITION)
+        self._arms = arm_table(self._inv_speed, self._thresholds)
         self._settings_of = cfg
         return self._settings
 
