@@ -27,10 +27,7 @@ __all__ = ["lagged_command", "lag_aware_state", "supported_lag", "supported_rota
 #: lag estimates times their weights ``|v|^2`` [s m^2/s^2] and of the weights [m^2/s^2], and the
 #: time the sums cover [s].
 FIT_LAG, FIT_SUM_LAG, FIT_SUM_WEIGHT, FIT_SUM_TIME = 0, 1, 2, 3
-#: The ring's vectors block (3, capacity, n, 3) of lag_aware_step, in the layout of
-#: coreach.ds.rows: positions, velocities, angular velocities (a kernel file imports nothing of
-#: the package: the same numbers, which tests/test_kernels_arm_state.py checks).
-RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY = 0, 1, 2
+RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY = 0, 1, 2  # coreach.ds.rows (tested)
 
 
 # --------------------------------------------------------------------------- SO(3), scalars
@@ -435,9 +432,7 @@ def lag_aware_step(
     ``online``, and the squares of ``min_speed`` [m/s] and ``gate`` [m]), ``p`` and ``q`` copied
     into ``p_out, q_out``; the outputs of any layout (e.g. the planner input's columns).
 
-    The ring's ``P``, ``V`` and ``W`` come as one block ``vectors`` (3, capacity, n, 3) in the
-    layout of :mod:`coreach.ds.rows` (one argument to unbox instead of three).
-
+    The ring's ``P``, ``V``, ``W``: one block ``vectors`` (3, capacity, n, 3), coreach.ds.rows.
     Returns:
         ``(start, count, deviation)``: the ring's new bounds and the largest distance on any
         axis [m] of the state's positions from the measured ones (NaN if any is NaN); ``count``
