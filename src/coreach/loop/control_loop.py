@@ -77,14 +77,6 @@ _F64 = np.dtype(np.float64)
 
 _MODE_KEY = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}
 
-# The enum members every tick compares with, as module names: an enum member read from its class
-# costs ~0.1 us in Python 3.11 (EnumType's attribute lookup), a module global a tenth of that.
-_RUNNING = ExitReason.RUNNING
-_FAULT = RobotStatus.FAULT
-_BRAKING = LoopMode.BRAKING
-_TRACKING = LoopMode.TRACKING
-_TRACK = CommandMode.TRACK
-
 
 class ControlLoop:
     """The closed loop of one run, for a simulated or a real cell.
@@ -227,7 +219,7 @@ class ControlLoop:
                 and t - self._stale_since >= cfg.robot_timeout_s
             ):
                 self._exit = ExitReason.ROBOT_TIMEOUT
-        if raw is not None and raw.status == _FAULT:
+        if raw is not None and raw.status == RobotStatus.FAULT:
             self._exit = ExitReason.ROBOT_FAULT
 
         est = self.estimation
@@ -260,7 +252,7 @@ class ControlLoop:
         )
         if object_stale:
             self.stale_object_ticks += 1
-        brake = self._stop_requested or state is None or object_stale or self._exit is not _RUNNING
+        brake = self._stop_requested or state is None or object_stale or self._exit is not ExitReason.RUNNING
         command: JointCommand | None = None
         if brake:
             if self._last_state is None and self.guard.last is None:
@@ -281,7 +273,7 @@ class ControlLoop:
             if self._stop_requested and at_rest and self._exit is ExitReason.RUNNING:
                 self._exit = self._stop_reason
         else:
-            if self._mode is _BRAKING:
+            if self._mode is LoopMode.BRAKING:
                 # Fresh data again: resume from the measured state.
                 self._mode = LoopMode.HOLDING if self._hold_q is not None else LoopMode.WAITING
                 self.planning.resync()
@@ -292,7 +284,7 @@ class ControlLoop:
                 command = self._planning_fault(t, state, exc)
         if command is not None:
             self.robot.send_command(command)
-            if fresh and command.mode is _TRACK:
+            if fresh and command.mode is CommandMode.TRACK:
                 # Read at the send (before the profile's mark): the frame-to-command latency.
                 self._latency.append(self.clock.now() - est.latest_capture_time)
             if prof is not None:
@@ -367,11 +359,11 @@ class ControlLoop:
         p_ee, q_ee, v_ee, w_ee = ee
         if not started:
             plan.start(t, obj, p_ee, q_ee, est.last_intercept)
-        self._mode = _TRACKING
+        self._mode = LoopMode.TRACKING
         dt = plan.step_time(t)
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
-        command = JointCommand.from_fields(q, qd, qdd, t, self._next_seq(), _TRACK, est.latest_capture_time)
+        command = JointCommand.from_fields(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
         if prof is not None:
             prof.mark(_stages.GUARD)
         return command
@@ -451,7 +443,7 @@ class ControlLoop:
                         break
                 elif prof is not None:
                     prof.end()
-                if self._exit is not _RUNNING:
+                if self._exit is not ExitReason.RUNNING:
                     break
                 if max_ticks is not None and self._ticks >= max_ticks:
                     self._exit = ExitReason.COMPLETED

@@ -26,9 +26,6 @@ __all__ = ["SimRobotPort"]
 
 Array = NDArray[np.float64]
 
-# Read every tick: a module name, not the enum's class attribute (~0.1 us in Python 3.11).
-_TRACK = CommandMode.TRACK
-
 
 class SimRobotPort:
     """The simulated cell as a :class:`coreach.loop.RobotPort`.
@@ -104,7 +101,7 @@ class SimRobotPort:
         try:
             self._commands += 1
             cell, d = self.cell, self.world.data
-            if command.mode is not _TRACK:
+            if command.mode is not CommandMode.TRACK:
                 # A hold goes to the servos at once, also for kinematic arms (they are released).
                 if self._perfect_state is not None:
                     self._perfect_state = None
