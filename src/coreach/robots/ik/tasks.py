@@ -255,23 +255,8 @@ class ArmTasks:
         """:meth:`set_usable_targets`, then if they are usable :meth:`write_objective` at them,
         in one compiled call (:func:`coreach.kernels.targets_objective`); ``H`` and ``c`` are
         left as they were if not. Only when :attr:`compiled`."""
-        # _target_arrays and _kernel_args' kept arguments written out: this runs every tick,
-        # and a Python call costs a tick ~0.3-0.5 us.
-        p = np.array(p_target, dtype=np.float64)
-        quat = np.array(q_target, dtype=np.float64)
-        if p.shape != self._p_shape:
-            p = p.reshape(self._p_shape)
-        if quat.shape != self._quat_shape:
-            quat = quat.reshape(self._quat_shape)
-        key = self._args_key
-        posture = self.posture_task
-        if (
-            key is not None and key[0] is configuration.data and key[1] is H and key[2] is c
-            and key[3] is (posture.target_q if posture is not None else None)
-        ):
-            args = self._objective_args
-        else:
-            args = self._kernel_args(configuration, H, c)
+        p, quat = self._target_arrays(p_target, q_target)
+        args = self._kernel_args(configuration, H, c)
         ok = kernels.targets_objective(p, quat, MAX_TARGET_DISTANCE, *args)
         return p, quat, ok
 
