@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -48,3 +49,31 @@ def test_the_parts_of_a_tracker_share_one_state() -> None:
     assert state["calls"][0] == 30 and tracker.counters.accepted == 30
     tracker.reset()
     assert not tracker.ready and state["end"][0] == state["start"][0] and not state["carried_ready"][0]
+
+
+def test_a_deep_copy_of_a_tracker_shares_a_record_of_its_own() -> None:
+    """copy.deepcopy gives a tracker whose parts write one new record, not the original's and not
+    an array each: fed the same samples, it predicts what the original predicts, bit for bit."""
+    tracker = ObjectTracker(TrackerConfig(model="ballistic"))
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+
+    def sample(k: int) -> tuple[float, np.ndarray]:
+        t = k / 240.0
+        return t, np.array([2.0 * t, 0.1 * t, 1.5 + 3.0 * t - 4.905 * t * t])
+
+    for k in range(40):
+        assert tracker.update(*sample(k), q)
+    twin = copy.deepcopy(tracker)
+    assert not np.shares_memory(twin._state, tracker._state)
+    for k in range(40, 80):
+        assert tracker.update(*sample(k), q) and twin.update(*sample(k), q)
+    times = np.array([0.35, 0.5])
+    a, b = tracker.predict(times), twin.predict(times)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.velocities, b.velocities)
+    assert twin._state["end"][0] == tracker._state["end"][0] and twin._state["calls"][0] == 80
+    # The parts' Python side writes the twin's record (a reset clears the store and the carried
+    # filter there), and only the twin's.
+    twin.reset()
+    assert twin._state["end"][0] == twin._state["start"][0] and not twin._state["carried_ready"][0]
+    assert tracker.ready and tracker._state["end"][0] - tracker._state["start"][0] == 80

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from coreach.predict.tracker_config import TrackerConfig
 
-__all__ = ["TRACK_STATE", "TRACK_SETTINGS", "SCREEN_SIZE", "track_state", "track_settings"]
+__all__ = ["TRACK_STATE", "TRACK_SETTINGS", "SCREEN_SIZE", "track_state", "track_settings", "remap_views"]
 
 Array = NDArray[np.float64]
 
@@ -131,3 +131,24 @@ def track_settings(config: TrackerConfig, screen: Array) -> Array:
     settings["gate_refit_samples"] = config.gate_refit_samples
     settings["closed_form"] = uses_closed_form(config.ballistic)
     return settings
+
+
+def remap_views(record: np.ndarray, copy_of_record: np.ndarray, holders: tuple[object, ...], memo: dict) -> None:
+    """Enter in a :func:`copy.deepcopy` ``memo``, for every array of ``holders`` (their attributes,
+    and the arrays in tuple attributes) that is a view of ``record``, the same view of
+    ``copy_of_record``.
+
+    A plain deep copy gives each view an array of its own, so the copied parts would no longer
+    share one record and the fused kernels, which read the record, would not see what the parts
+    wrote.
+    """
+    memo[id(record)] = copy_of_record
+    base = record.__array_interface__["data"][0]
+    for holder in holders:
+        for value in vars(holder).values():
+            for array in value if isinstance(value, tuple) else (value,):
+                if isinstance(array, np.ndarray) and array is not record and np.shares_memory(array, record):
+                    offset = array.__array_interface__["data"][0] - base
+                    memo[id(array)] = np.ndarray(
+                        array.shape, array.dtype, buffer=copy_of_record, offset=offset, strides=array.strides
+                    )

@@ -46,6 +46,7 @@ model (:mod:`~coreach.predict.track_model`), the re-stamping offset of a clock s
 from __future__ import annotations
 
 import collections
+import copy
 import logging
 import math
 from typing import Any
@@ -69,7 +70,7 @@ from coreach.predict.track_fits import TrackFits
 from coreach.predict.track_gate import TrackGate
 from coreach.predict.track_model import REFINED, SWITCHED, TrackModel
 from coreach.predict.track_output import TrackOutput
-from coreach.predict.track_state import track_settings, track_state
+from coreach.predict.track_state import remap_views, track_settings, track_state
 from coreach.predict.tracker_config import DEFAULT_FLIGHT, TrackerConfig
 from coreach.so3 import quat_rotate
 from coreach.state import ObjectState, PredictedPath
@@ -134,6 +135,17 @@ class ObjectTracker:
         if not self._fits.closed_form:
             # Set-up, not the first sample: the compiled roll-out is loaded (or compiled) now.
             kernels.flight.warm_up()
+
+    def __deepcopy__(self, memo: dict) -> ObjectTracker:
+        """An independent tracker in the same state, whose parts share one new record as this
+        tracker's parts share theirs (:func:`coreach.predict.track_state.remap_views`)."""
+        parts = (self._filter, self._carried, self._detector, self._buffer, self._fits, self._gate, self._model, self._output)
+        remap_views(self._state, self._state.copy(), parts, memo)
+        twin = object.__new__(type(self))
+        memo[id(self)] = twin
+        for name, value in vars(self).items():
+            setattr(twin, name, copy.deepcopy(value, memo))
+        return twin
 
     # ----------------------------------------------------------------------------- inputs
     def update(self, t: Any, p_in_world: Any, q_in_world: Any) -> bool:
