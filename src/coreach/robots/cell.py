@@ -182,11 +182,8 @@ class Cell:
         self._dof_all = self.dof_adr.astype(np.int64)
         self._qd_max_all = self.speed_limits
         # The padding joints' servos (kp 1, kv 0.1, coreach.robots.mjcf) hold them at 0.
-        self._kp_over_kv = config.padded(
-            [np.array(a.stiffness) / np.array(a.damping) for a in config.arms], 10.0
-        )
-        # servo_setpoints' per-joint constants (kernels.joints): the angle's qpos address, the
-        # position servo and the dof (3, n_arms, n_joints); kp / kv and the speed limit (2, ...).
+        self._kp_over_kv = config.padded([np.array(a.stiffness) / np.array(a.damping) for a in config.arms], 10.0)
+        # servo_setpoints' constants: qpos address, position servo, dof (3, n, nj); kp/kv, qd_max.
         self._servo_index = (
             np.stack([self._qpos_all, self._pos_act_all, self._dof_all]).astype(np.int64) if self._has_servos else None
         )
@@ -330,12 +327,10 @@ class Cell:
         Returns:
             ``(p_ee_in_world (n, 3) [m], q_ee_in_world (n, 4) (w, x, y, z))``.
         """
-        # take() gathers rows like fancy indexing (a copy), through a cheaper call, from the
-        # fields kept for data (the IK reads its model's every tick).
+        # take(): fancy indexing's copy by a cheaper call, from data's kept fields (every tick).
         views = self._views if data is self._views_data else self._keep_views(data)
         p = views.site_xpos.take(self.ee_site_ids, axis=0)
-        # The ee site carries its hand body's orientation (no site rotation), and MuJoCo keeps
-        # body quaternions: no matrix-to-quaternion conversion needed.
+        # The ee site carries its hand body's orientation; MuJoCo keeps body quaternions.
         quat = views.xquat.take(self.hand_body_ids, axis=0)
         return p, quat
 
@@ -409,9 +404,8 @@ class Cell:
             raise ConfigurationError("model", "kinematic_only", "a model built with actuators")
         views = self._views if data is self._views_data else self._keep_views(data)
         qdd = None if qdd_des is None else self._joint_array(qdd_des)
-        # The clip and the writes of every joint in one compiled pass (this runs every tick),
-        # the feed-forward accelerations into the arm entries of _acc_full (only those are ever
-        # written: the others stay zero).
+        # The clip and the writes of every joint in one compiled pass (every tick); the feed-forward
+        # accelerations go into _acc_full's arm entries (only those are written: the rest stay 0).
         kernels.servo_setpoints(
             self._joint_array(q_des),
             self._zero_qd if qd_des is None else self._joint_array(qd_des),
@@ -474,10 +468,9 @@ class Cell:
         best = min(distmax, known)
         if not self._arm_pairs:
             return float(best)
-        # A pair cannot be closer than its bounding spheres allow: pairs are measured nearest
-        # bound first, and the rest skipped once that bound exceeds the best distance found
-        # (with 1 um to spare for the distance routine's tolerance). Same result as measuring
-        # every pair.
+        # A pair cannot be closer than its bounding spheres allow: nearest bound first, the rest
+        # skipped once that bound exceeds the best distance (1 um spare for the distance routine's
+        # tolerance). Same result as measuring every pair.
         bound = self._pair_bound
         if kernels.pair_bounds(data.geom_xpos, self._pair_g1, self._pair_g2, self._pair_rsum, bound) > best + 1e-6:
             return float(best)

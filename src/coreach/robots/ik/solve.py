@@ -103,10 +103,9 @@ class MultiArmIK:
         model = self.kin.model
         self.model = model
         self.n_arms = cell_config.n_arms
-        # int64, the index type the kernels are compiled for by coreach.kernels.warm_up (the
-        # cell's addresses are MuJoCo's int32: a second specialisation of the step kernel,
-        # loaded from numba's cache in the first solve of a process, 5-15 ms). The dof and
-        # qpos addresses are the rows of one index, the QP's step kernel's one argument.
+        # int64, the kernels' index type in coreach.kernels.warm_up (MuJoCo's int32 would load a
+        # second specialisation in a process's first solve, 5-15 ms). The dof and qpos addresses
+        # are the rows of one index, one argument of the QP's step kernel.
         self._joint_index = np.array([self.kin.dof_adr, self.kin.qpos_adr], dtype=np.int64)
         self._dadr, self._qadr = self._joint_index
         # The same addresses as slices where consecutive (the kinematic model: arms only).
@@ -117,9 +116,8 @@ class MultiArmIK:
         self._q_full = self.configuration.q
         q_post = cell_config.q_home if q_posture is None else q_posture
         self.q_posture = as_array("q_posture", q_post, self._shape).copy()
-        # The joint ranges, (lower, upper) rows of one array, likewise.
         self._joint_range = np.array([self.kin.lower, self.kin.upper], dtype=np.float64)
-        self._lower, self._upper = self._joint_range
+        self._lower, self._upper = self._joint_range  # (lower, upper) rows, likewise
         self._speed = self.kin.speed_limits
         self._inv_speed = 1.0 / self._speed
 
