@@ -64,15 +64,10 @@ def guarded_command(
     accelerations ``qdd`` (or None) have a non-finite entry (they are dropped), 0 if not.
     ``limits`` (3, n_arms, n_joints) is ``mid``, ``half`` and ``speed`` (one argument, not
     three: each array a compiled call takes costs its unboxing)."""
-    mid, half, speed = limits[0], limits[1], limits[2]
+    if not command_within(q, qd, limits[0], limits[1], limits[2], reference, step, check_step):
+        return 2
     for i in range(q.shape[0]):
         for j in range(q.shape[1]):
-            if not abs(q[i, j] - mid[i, j]) <= half[i, j]:
-                return 2
-            if not abs(qd[i, j]) <= speed[i, j]:
-                return 2
-            if check_step and not abs(q[i, j] - reference[i, j]) <= step[i, j]:
-                return 2
             q_out[i, j] = q[i, j]
             qd_out[i, j] = qd[i, j]
     if qdd is not None:
