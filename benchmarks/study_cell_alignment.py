@@ -1,0 +1,353 @@
+"""Does the throw's alignment ceiling (issue 13) depend on the cell's layout?
+
+Usage: python benchmarks/study_cell_alignment.py [--json] [--probe-seeds N] [--seeds N]
+       [--layouts NAME,...] [--run NAME,...] [--write-cells DIR]
+
+The paper's cell (two KUKAs side by side, facing the thrower) caps a hand that moves *with* the
+rod at the catch: the along-path bound (``coreach.sim.velocity_alignment.along_path_bounds``) is
+a median 37 % of the free bound for the weaker arm (docs/core.md, "What the arms can do"). This
+study moves the arms' bases and asks whether that ratio, and the throw's ``alignment``, follow.
+
+Two families of :data:`LAYOUTS`, both two-arm cells of the paper's iiwa 14 and LWR 4+:
+
+- ``yaw_*``: the paper's bases and ``q_home``, each base turned about its vertical axis towards
+  the other arm (``in``) or away from it (``out``). The hands' home poses turn with the bases,
+  and the throw's envelope and rod follow them (``coreach.sim.experiment_setup``): the rod
+  arrives at an angle to the hands' reach.
+- ``around_*``: the hands wait exactly where the paper's do (same home grasp poses, so the same
+  rod and the same throws); the bases stand elsewhere around them: at ``bearing`` [deg] seen
+  from the hand (0 straight behind it, against the rod's flight; positive outwards, away from
+  the other arm; 90 beside the hand, the arms facing each other across the path), at the
+  horizontal ``distance`` [m], ``dz`` [m] higher (negative: lower). Each base faces its hand as
+  the paper's does; ``q_home`` is solved by the IK (``IKMode.PERFECT``) for the paper's home
+  grasp pose from the paper's posture. The table is a box under both bases.
+
+The probe (cheap, no simulation): per layout and throw seed, the rod's ballistic path, the first
+time every grasp point scores >= the intercept's ``min_score`` in its arm's workspace model and
+passes the straight-line timing test from home (``d / max_ee_speed + 50 ms <= t``), then IK
+solutions of the grasp poses (PERFECT mode, from ``q_home``) at that time and ``--offsets``
+later, and at each the smallest over the arms of ``along_path_bound / free_bound``. With the IK
+at 80 % of the joint speeds, ``0.8 x ratio`` is the ceiling of ``alignment`` for a hand moving
+with the rod. Also each home posture's smallest singular value of the speed-scaled Jacobian
+(docs/robots.md, "Ready posture": the paper's iiwa 0.08, LWR 0.12).
+
+The full runs (``--run``): throw seeds 0..N-1 through ``run_scenario("throw", seed,
+ScenarioConfig(cell_file=...))``, every default otherwise; the paper's cell ("paper") in the
+same process as the peer. CPU model and load average printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coreach.robots.cell import Cell
+from coreach.robots.cell_config import CellConfig
+from coreach.robots.ik import IKConfig, IKMode, MultiArmIK
+from coreach.sim.alignment import site_jacobians
+from coreach.sim.config import ScenarioConfig, load_scenario_config
+from coreach.sim.experiment_setup import experiment_object, home_grasps, throw_envelope
+from coreach.sim.pipeline import INTERCEPT_DEFAULTS, learn_workspaces
+from coreach.sim.scenarios import run_scenario
+from coreach.sim.velocity_alignment import alignment_bounds, along_path_bounds
+from coreach.so3 import quat_exp_times, quat_from_matrix, quat_multiply, quat_rotate
+from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+SPEED_SCALE = 0.8  # the throw's IK speed scale (coreach.sim.pipeline.IK_DEFAULTS)
+REACTION_TIME = 0.05  # the intercept search's reaction time [s] (coreach.workspace.intercept)
+ROTATION_ROW_SCALE = 0.2  # [m]: docs/robots.md's ready-posture check
+PROBE_ORIENTATION_COST = float(os.environ.get("PROBE_OC", "1.0"))
+
+LAYOUTS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "yaw_in_20": {"yaw_deg": 20.0},
+    "yaw_in_40": {"yaw_deg": 40.0},
+    "yaw_in_60": {"yaw_deg": 60.0},
+    "yaw_out_20": {"yaw_deg": -20.0},
+    "yaw_out_40": {"yaw_deg": -40.0},
+    "around_b10": {"bearing_deg": 10.0},
+    "around_b-30": {"bearing_deg": -30.0},
+    "around_b30": {"bearing_deg": 30.0},
+    "around_b50": {"bearing_deg": 50.0},
+    "around_b70": {"bearing_deg": 70.0},
+    "around_b90": {"bearing_deg": 90.0},
+    "around_b10_far": {"bearing_deg": 10.0, "distance": 0.75},
+    "around_b10_near": {"bearing_deg": 10.0, "distance": 0.5},
+    "around_b10_low": {"bearing_deg": 10.0, "dz": -0.2},
+    "around_b10_high": {"bearing_deg": 10.0, "dz": 0.2},
+    "around_b50_low": {"bearing_deg": 50.0, "dz": -0.2},
+    "around_b50_high": {"bearing_deg": 50.0, "dz": 0.2},
+    "around_b90_low": {"bearing_deg": 90.0, "dz": -0.2},
+}
+"""Named layouts (see the module docstring); ``paper`` is the paper's cell."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Layouts
+# ---------------------------------------------------------------------------------------------
+def _cell_toml(arms: list[dict[str, Any]], comment: str) -> str:
+    """A cell TOML with a table under the bases (their height, 0.25 m around each)."""
+    xy = np.array([a["position"][:2] for a in arms])
+    top = min(a["position"][2] for a in arms)
+    lo, hi = xy.min(axis=0) - np.array([0.25, 0.3]), xy.max(axis=0) + np.array([0.25, 0.3])
+    lines = [f"# {comment}", "", "[cell]", "timestep = 0.001", "", "[table]",
+             f"center = [{(lo[0] + hi[0]) / 2:.4f}, {(lo[1] + hi[1]) / 2:.4f}]", f"top_z = {top:.4f}",
+             f"size = [{hi[0] - lo[0]:.4f}, {hi[1] - lo[1]:.4f}]", f"floor_z = {min(top - 0.8, -0.8):.4f}"]
+    for a in arms:
+        q = ", ".join(f"{v:.6f}" for v in a["q_home"])
+        lines += ["", "[[arm]]", f'name = "{a["name"]}"', f'model = "{a["model"]}"',
+                  "position = [" + ", ".join(f"{v:.6f}" for v in a["position"]) + "]",
+                  f"yaw_deg = {a['yaw_deg']:.6f}", f"q_home = [{q}]"]
+    return "\n".join(lines) + "\n"
+
+
+def _paper_arms() -> list[dict[str, Any]]:
+    paper = CellConfig.default()
+    return [
+        {"name": a.name, "model": a.model.name, "position": list(a.p_base_in_world),
+         "yaw_deg": math.degrees(a.yaw), "q_home": list(a.q_home)}
+        for a in paper.arms
+    ]
+
+
+def _solve_home(arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.ndarray) -> list[list[float]]:
+    """``q_home`` of ``arms`` (guesses in ``arms``) putting the hands at the world poses
+    ``p_target`` (n, 3) [m], ``R_target`` (n, 3, 3), by the IK in PERFECT mode."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "guess.toml"
+        path.write_text(_cell_toml(arms, "guess"))
+        cell = CellConfig.from_toml(path)
+    ik = MultiArmIK(cell, IKConfig(mode=IKMode.PERFECT, orientation_cost=1.0, perfect_iterations=500))
+    q_t = np.array([quat_from_matrix(R) for R in R_target])
+    q = cell.q_home
+    for _ in range(4):  # PERFECT iterates at most 500 times a call; a few calls converge
+        q = ik.solve(q, p_target, q_t, 0.01).q_next
+    return [list(map(float, row[: cell.arms[j].model.n_joints])) for j, row in enumerate(q)]
+
+
+def layout_toml(name: str) -> str:
+    """The cell TOML of layout ``name`` (:data:`LAYOUTS`)."""
+    spec = LAYOUTS[name]
+    arms = _paper_arms()
+    if not spec:
+        return _cell_toml(arms, "The paper's cell (coreach's default_cell.toml).")
+    if "yaw_deg" in spec:
+        for a in arms:
+            side = 1.0 if a["position"][1] > 0 else -1.0
+            a["yaw_deg"] = -side * spec["yaw_deg"]  # towards the other arm for yaw_deg > 0
+        return _cell_toml(arms, f"study_cell_alignment layout {name}: the paper's bases and q_home, "
+                                f"each base turned {spec['yaw_deg']:+.0f} deg towards the other arm.")
+    p_home, R_home = home_grasps(CellConfig.default())
+    bearing = math.radians(spec["bearing_deg"])
+    distance = float(spec.get("distance", 0.0))
+    dz = float(spec.get("dz", 0.0))
+    for j, a in enumerate(arms):
+        side = 1.0 if a["position"][1] > 0 else -1.0
+        hand = p_home[j]
+        base0 = np.array(a["position"])
+        d0 = float(np.linalg.norm(hand[:2] - base0[:2]))
+        r = distance or d0
+        base = np.array([hand[0] - r * math.cos(bearing), hand[1] + side * r * math.sin(bearing), dz])
+        # Face the hand as the paper's base does: the same angle from the base's front to the
+        # hand (its q1 near the paper's), so the posture is the paper's turned, not re-invented.
+        paper_offset = math.atan2(hand[1] - base0[1], hand[0] - base0[0])
+        facing = math.atan2(hand[1] - base[1], hand[0] - base[0])
+        a["position"] = [float(v) for v in base]
+        a["yaw_deg"] = math.degrees(facing - paper_offset)
+    homes = _solve_home(arms, p_home, R_home)
+    for a, q in zip(arms, homes):
+        a["q_home"] = q
+    return _cell_toml(arms, f"study_cell_alignment layout {name}: the paper's home grasp poses, the bases at "
+                            f"bearing {spec['bearing_deg']:+.0f} deg, distance {distance or 'paper'}, dz {dz:+.2f} m; "
+                            "q_home by the IK (PERFECT mode).")
+
+
+def write_layout(name: str, directory: Path) -> Path:
+    """Write layout ``name``'s cell TOML and a scenario TOML naming it; return the scenario's path."""
+    directory.mkdir(parents=True, exist_ok=True)
+    cell_path = directory / f"layout_{name}_cell.toml"
+    cell_path.write_text(layout_toml(name))
+    scenario = directory / f"layout_{name}.toml"
+    scenario.write_text(f"# study_cell_alignment layout {name} (benchmarks/study_cell_alignment.py)\n"
+                        f'[cell]\nfile = "{cell_path.name}"\n')
+    return scenario
+
+
+# ---------------------------------------------------------------------------------------------
+# Probe
+# ---------------------------------------------------------------------------------------------
+def home_sigma(cell: CellConfig) -> list[float]:
+    """Per arm, the smallest singular value of the speed-scaled Jacobian at home (docs/robots.md)."""
+    out = []
+    for a in cell.arms:
+        J = np.array(a.model.jacobian(np.array(a.q_home)), dtype=np.float64) * a.model.speed_limits[None, :]
+        J[3:] *= ROTATION_ROW_SCALE
+        out.append(float(np.linalg.svd(J, compute_uv=False).min()))
+    return out
+
+
+def _grasps(env: dict[str, Any], rp: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grasp positions (n, 3), orientations (n, 4) and the rod's velocity (3,) at time ``t``."""
+    p = env["p0"] + env["v0"] * t + 0.5 * GRAVITY * t * t
+    q = quat_exp_times(env["w0"] * t, env["q0"])
+    pts = p + quat_rotate(np.broadcast_to(q, (len(rp), 4)), rp[:, :3])
+    quats = quat_multiply(np.broadcast_to(q, (len(rp), 4)), rp[:, 3:])
+    return pts, quats, env["v0"] + GRAVITY * t
+
+
+def probe_cell(cell: CellConfig, seeds: range, offsets: list[float]) -> dict[str, Any]:
+    """The geometric probe of ``cell`` over throw ``seeds`` (module docstring)."""
+    rp = np.asarray(experiment_object("throw", cell=cell).reaching_points, dtype=np.float64)
+    workspaces = learn_workspaces(cell)
+    p_home = home_grasps(cell)[0]
+    ik = MultiArmIK(cell, IKConfig(mode=IKMode.PERFECT, orientation_cost=PROBE_ORIENTATION_COST, perfect_iterations=200))
+    kin = Cell.build(cell, kinematic_only=True)
+    qd_max = cell.joint_speed_limits
+    min_score, v_timing = INTERCEPT_DEFAULTS["min_score"], INTERCEPT_DEFAULTS["max_ee_speed"]
+    rows = []
+    for seed in seeds:
+        env = throw_envelope(seed, cell=cell)
+        t_first = None
+        for t in np.arange(0.05, env["flight"] + 0.3, 0.005):
+            pts, _, _ = _grasps(env, rp, float(t))
+            scores = [float(ws.score(pts[j : j + 1])[0]) for j, ws in enumerate(workspaces)]
+            timing = np.linalg.norm(pts - p_home, axis=1) / v_timing + REACTION_TIME <= t
+            if min(scores) >= min_score and bool(np.all(timing)):
+                t_first = float(t)
+                break
+        row: dict[str, Any] = {"seed": seed, "t_first_s": t_first, "ratio": {}, "ik_error_m": {}}
+        if t_first is not None:
+            for dt in offsets:
+                pts, quats, v = _grasps(env, rp, t_first + dt)
+                q = cell.q_home
+                for _ in range(3):
+                    res = ik.solve(q, pts, quats, 0.01)
+                    q = res.q_next
+                err = float(np.max(np.linalg.norm(res.position_reached - pts, axis=1)))
+                J, _ = site_jacobians(kin, q)
+                free = alignment_bounds(J, v, qd_max)
+                path = along_path_bounds(J, v, qd_max)
+                ratios = path / free
+                row["ratio"][f"{dt:.2f}"] = [float(r) for r in ratios]
+                row["ik_error_m"][f"{dt:.2f}"] = err
+        rows.append(row)
+    summary: dict[str, Any] = {"home_sigma": home_sigma(cell), "rows": rows, "median_min_ratio": {},
+                               "median_ceiling": {}, "unreached": {}}
+    for dt in offsets:
+        key = f"{dt:.2f}"
+        ok = [min(r["ratio"][key]) for r in rows if key in r["ratio"] and r["ik_error_m"][key] < 0.01]
+        summary["median_min_ratio"][key] = float(np.median(ok)) if ok else None
+        summary["median_ceiling"][key] = SPEED_SCALE * float(np.median(ok)) if ok else None
+        summary["unreached"][key] = len(rows) - len(ok)
+    summary["median_t_first_s"] = float(np.median([r["t_first_s"] for r in rows if r["t_first_s"] is not None] or [np.nan]))
+    return summary
+
+
+# ---------------------------------------------------------------------------------------------
+# Full runs
+# ---------------------------------------------------------------------------------------------
+def _median(values: list) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.median(vals)) if vals else None
+
+
+def run_layout(scenario: Path | None, seeds: range, label: str) -> dict[str, Any]:
+    """Throw ``seeds`` in the cell of ``scenario`` (None: the paper's), every default otherwise."""
+    cfg = load_scenario_config(scenario) if scenario is not None else None
+    rows = []
+    for seed in seeds:
+        s = run_scenario("throw", seed=seed, config=cfg)
+        rows.append({
+            "seed": seed, "success": bool(s["success"]), "alignment": s.get("alignment"),
+            "alignment_along_path": s.get("alignment_along_path"), "gamma_at_intercept": s.get("gamma_at_intercept"),
+            "arrival_spread_s": s["arrival_spread_s"], "t_intercept_s": s["t_intercept"],
+            "max_joint_speed_ratio": s["max_joint_speed_ratio"], "arm_arm_contacts": s["arm_arm_contacts"],
+            "joint_limit_violations": s["joint_limit_violations"],
+            "bound_ratio": (min(p / f for p, f in zip(s["alignment_bound_along_path_mps"], s["alignment_bound_mps"]))
+                            if s.get("alignment_bound_mps") else None),
+        })
+        print(f"{label} seed {seed}: success={s['success']} alignment={s.get('alignment')}", file=sys.stderr, flush=True)
+    return {
+        "n": len(rows), "caught": sum(r["success"] for r in rows),
+        "failed_seeds": [r["seed"] for r in rows if not r["success"]],
+        "median_alignment": _median([r["alignment"] for r in rows]),
+        "median_alignment_along_path": _median([r["alignment_along_path"] for r in rows]),
+        "median_bound_ratio": _median([r["bound_ratio"] for r in rows]),
+        "median_gamma_at_intercept": _median([r["gamma_at_intercept"] for r in rows]),
+        "median_arrival_spread_s": _median([r["arrival_spread_s"] for r in rows]),
+        "median_t_intercept_s": _median([r["t_intercept_s"] for r in rows]),
+        "max_joint_speed_ratio": max(r["max_joint_speed_ratio"] for r in rows),
+        "arm_arm_contacts": int(sum(r["arm_arm_contacts"] for r in rows)),
+        "joint_limit_violations": int(sum(r["joint_limit_violations"] for r in rows)),
+        "per_seed": rows,
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--layouts", default=",".join(LAYOUTS), help="layouts to probe (default: all); '' for none")
+    parser.add_argument("--probe-seeds", type=int, default=8, metavar="N", help="throw seeds 0..N-1 of the probe")
+    parser.add_argument("--offsets", default="0,0.05,0.1", help="probe times after the first reachable one [s]")
+    parser.add_argument("--run", default="", help="layouts to run in full (the paper's cell is added as the peer)")
+    parser.add_argument("--seeds", type=int, default=16, metavar="N", help="throw seeds 0..N-1 of the full runs")
+    parser.add_argument("--write-cells", type=Path, default=None, metavar="DIR",
+                        help="write the probed and run layouts' cell and scenario TOMLs there (default: a temp dir)")
+    args = parser.parse_args()
+    probe_names = [n for n in args.layouts.split(",") if n]
+    run_names = [n for n in args.run.split(",") if n]
+    unknown = [n for n in probe_names + run_names if n not in LAYOUTS]
+    if unknown:
+        parser.error(f"unknown layouts {unknown}; known: {list(LAYOUTS)}")
+    offsets = [float(x) for x in args.offsets.split(",") if x]
+    load_start = os.getloadavg()
+    t0 = time.perf_counter()
+    tmp = tempfile.TemporaryDirectory()
+    directory = args.write_cells or Path(tmp.name)
+    scenarios = {n: write_layout(n, directory) for n in dict.fromkeys(probe_names + run_names)}
+    probes = {}
+    for name in probe_names:
+        cell = load_scenario_config(scenarios[name]).cell_file
+        probes[name] = probe_cell(CellConfig.from_toml(cell), range(args.probe_seeds), offsets)
+        print(f"probe {name}: {probes[name]['median_min_ratio']}", file=sys.stderr, flush=True)
+    runs = {}
+    if run_names:
+        runs["paper"] = run_layout(None, range(args.seeds), "paper")
+        for name in run_names:
+            if name != "paper":
+                runs[name] = run_layout(scenarios[name], range(args.seeds), name)
+    result = {
+        "probe_seeds": args.probe_seeds, "offsets_s": offsets, "probe": probes,
+        "seeds": args.seeds, "runs": runs,
+        "wall_time_s": time.perf_counter() - t0, "cpu_model": cpu_model(),
+        "load_average": {"start": list(load_start), "end": list(os.getloadavg())},
+    }
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for name, p in probes.items():
+            ratios = " ".join(f"+{k}s {v:.2f}" if v is not None else f"+{k}s -" for k, v in p["median_min_ratio"].items())
+            print(f"{name:18s} sigma_home {min(p['home_sigma']):.3f} t_first {p['median_t_first_s']:.3f} s  "
+                  f"along/free {ratios}  unreached {p['unreached']}")
+        for name, r in runs.items():
+            print(f"{name:18s} caught {r['caught']}/{r['n']} alignment {r['median_alignment']} "
+                  f"along-path {r['median_alignment_along_path']} bound ratio {r['median_bound_ratio']} "
+                  f"gamma {r['median_gamma_at_intercept']} spread {r['median_arrival_spread_s']} "
+                  f"violations {r['joint_limit_violations']} contacts {r['arm_arm_contacts']}")
+        print(f"cpu {result['cpu_model']}, load {load_start} -> {os.getloadavg()}, {result['wall_time_s']:.0f} s")
+    tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
