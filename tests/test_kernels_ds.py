@@ -687,3 +687,72 @@ def test_the_kernel_reads_the_blocks_in_the_layout_of_ds_rows() -> None:
     assert sorted((rows.VIRTUAL_ORIENTATION, rows.COMMAND_ORIENTATION, rows.REACH_ORIENTATION)) == list(
         range(rows.ARM_ORIENTATIONS)
     )
+
+
+def _retarget_twin(state: np.ndarray, p: np.ndarray, q: np.ndarray) -> None:
+    """Twin of kernels.frame_retarget: the scalar code InterceptFrame.set_target ran before
+    (so3's one-quaternion helpers), which the kernel must equal bit for bit."""
+    from coreach.so3 import quat_exp_one, quat_log_one, quat_multiply_one
+
+    chain, target = state[rows.FRAME_CHAIN:rows.FRAME_TARGET].reshape(3, 6), state[rows.FRAME_TARGET:rows.FRAME_VALUES]
+    old = tuple(target[3:7].tolist())
+    new = tuple(float(c) for c in q)
+    if sum(a * b for a, b in zip(old, new, strict=True)) < 0.0:
+        new = tuple(-c for c in new)
+    new_conj = (new[0], -new[1], -new[2], -new[3])
+    for stage in chain:
+        turned = quat_multiply_one(quat_exp_one(*stage[3:6].tolist()), old)
+        stage[3:6] = quat_log_one(quat_multiply_one(turned, new_conj))
+    target[0:3] = p
+    target[3:7] = new
+
+
+@pytest.mark.parametrize("seed", range(64))
+def test_frame_retarget_equals_twin_exactly(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    state = rng.normal(size=rows.FRAME_SIZE) * [1e-6, 0.05, 1.0, 3.0][seed % 4]
+    state[rows.FRAME_TARGET + 3:rows.FRAME_VALUES] = _unit(rng)
+    p, q = rng.normal(size=3), _unit(rng)
+    ref = state.copy()
+    _retarget_twin(ref, p, q)
+    kernels.frame_retarget(state, p, q)
+    assert np.array_equal(state, ref)
+
+
+@pytest.mark.parametrize("seed", range(32))
+def test_intercept_retarget_equals_the_planners_checked_steps(seed: int) -> None:
+    """The one-call re-plan: as_quaternion's normalisation (numpy's norm), the centroid offset
+    as Planner._frame_origin adds it, then frame_retarget; bit for bit."""
+    from coreach._validate import as_quaternion
+
+    rng = np.random.default_rng(seed)
+    state = rng.normal(size=rows.FRAME_SIZE) * 0.1
+    state[rows.FRAME_TARGET + 3:rows.FRAME_VALUES] = _unit(rng)
+    block = np.zeros(rows.ATTRACTOR_SIZE)
+    if seed % 2:
+        block[rows.ATTRACTOR_CENTROID:rows.ATTRACTOR_TARGET] = rng.normal(size=3) * 0.2
+    p, q = rng.normal(size=3), rng.normal(size=4) * [1e-3, 1.0, 7.0, 1.0][seed % 4]
+    q_unit = as_quaternion("q", q)
+    c = block[rows.ATTRACTOR_CENTROID:rows.ATTRACTOR_TARGET]
+    origin = p + np.array(kernels.quat_rotate(*q_unit.tolist(), *c.tolist())) if seed % 2 else p.copy()
+    ref = state.copy()
+    _retarget_twin(ref, origin, q_unit)
+    assert kernels.intercept_retarget(state, block, p, q, 1e3)
+    assert np.array_equal(state, ref)
+
+
+@pytest.mark.parametrize(
+    "p, q",
+    [
+        ([np.nan, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]), ([np.inf, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]),
+        ([2e3, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]), ([1e3, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]),  # at the bound: undecided
+        ([1e200, 1e200, 0.0], [1.0, 0.0, 0.0, 0.0]), ([0.1, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]),
+        ([0.1, 0.0, 0.0], [np.nan, 0.0, 0.0, 0.0]), ([0.1, 0.0, 0.0], [1e300, 1e300, 0.0, 0.0]),
+        ([0.1, 0.0], [1.0, 0.0, 0.0, 0.0]), ([0.1, 0.0, 0.0], [1.0, 0.0, 0.0]),
+    ],
+)
+def test_intercept_retarget_refuses_without_writing(p: list[float], q: list[float]) -> None:
+    state = np.random.default_rng(0).normal(size=rows.FRAME_SIZE)
+    before = state.copy()
+    assert not kernels.intercept_retarget(state, np.zeros(rows.ATTRACTOR_SIZE), np.array(p), np.array(q), 1e3)
+    assert np.array_equal(state, before)

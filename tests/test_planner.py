@@ -477,6 +477,51 @@ def test_set_intercept_refuses_points_beyond_the_workspace_bound(p: list[float])
         planner.reset(ObjectState([2e3, 0.0, 0.5]), inp.arm_position.copy(), inp.arm_orientation.copy())
 
 
+@pytest.mark.parametrize("p", [[1e30, 0.0, 0.7], [0.0, 0.0, 1.001e3], [np.nan, 0, 0], [1e200, 1e200, 1e200], [0.9, 0.0]])
+def test_set_intercept_refuses_float64_arrays_as_it_refuses_lists(p: list[float]) -> None:
+    """float64 vectors take the one compiled call (kernels.intercept_retarget): it refuses what
+    the checks refuse, and the same named error is raised with the planner unchanged."""
+    planner, inp = _ready_planner()
+    twin, twin_inp = _ready_planner()
+    with pytest.raises(InvalidInputError, match="p_object_in_world"):
+        planner.set_intercept(np.array(p), np.array([1.0, 0, 0, 0]))
+    for q in ([0.0, 0, 0, 0], [np.inf, 0, 0, 0], [1.0, 0, 0]):
+        with pytest.raises(InvalidInputError, match="q_object_in_world"):
+            planner.set_intercept(np.array([0.9, 0.0, 0.7]), np.array(q))
+    for _ in range(3):
+        assert np.array_equal(_outputs(planner.update(inp, DT)), _outputs(twin.update(twin_inp, DT)))
+
+
+@pytest.mark.parametrize("offset", [False, True])
+@pytest.mark.parametrize("p", [[0.9, 0.05, 0.7], [1e3, 0.0, 0.0], [0.0, 0.6e3, -0.8e3]])  # the last two on the bound
+def test_set_intercept_from_float64_arrays_equals_the_checked_path(p: list[float], offset: bool) -> None:
+    """The compiled re-plan gives the ticks of the checked one (lists) bit for bit, with and
+    without a centroid offset, read-only vectors (an ObjectState's) included; points on the
+    workspace bound, which it leaves to math.hypot, are accepted."""
+    p_reach, _ = reaching_points(2)
+    if offset:
+        p_reach = p_reach + [0.03, -0.02, 0.05]
+    planners = []
+    for _ in range(3):
+        planner = Planner(PlannerConfig(p_reach_in_object=p_reach))
+        s = ObjectState([1.0, 0.0, 0.5], quat_from_axis_angle([0.0, 0.0, 1.0], 0.3))
+        planner.reset(s, p_reach + [0.5, 0.0, 0.5], np.tile([1.0, 0, 0, 0], (2, 1)))
+        inp = planner.make_input()
+        inp.set_object(s)
+        inp.arm_position[:] = p_reach + [0.5, 0.0, 0.5]
+        planners.append((planner, inp))
+    q = [0.8, 0.1, -0.3, 0.2]  # not unit: normalised alike
+    q_fixed = np.array(q)
+    q_fixed.flags.writeable = False
+    for k, (planner, _) in enumerate(planners):
+        planner.update(planners[k][1], DT)
+        planner.set_intercept(*((p, q), (np.array(p), np.array(q)), (np.array(p), q_fixed))[k])
+    for _ in range(5):
+        ref = _outputs(planners[0][0].update(planners[0][1], DT))
+        for planner, inp in planners[1:]:
+            assert np.array_equal(_outputs(planner.update(inp, DT)), ref)
+
+
 def test_workspace_bound_and_min_dt_are_configurable_and_validated() -> None:
     p = reaching_points(2)[0]
     planner = Planner(PlannerConfig(p_reach_in_object=p, workspace_bound=5e3))

@@ -51,6 +51,8 @@ _OK, _LIMITED = PlannerStatus.OK, PlannerStatus.LIMITED  # read once: a tick's s
 
 Array = NDArray[np.float64]
 
+_FLOAT64 = np.dtype(np.float64)
+
 
 def _as_dt(dt: object, low: float, high: float) -> float:
     """``dt`` as a float in [low, high] [s], or :class:`InvalidInputError` naming ``dt``.
@@ -203,6 +205,7 @@ class Planner:
         self._time = 0.0
         self._ready = False
         self._min_dt, self._max_dt = config.min_dt, config.max_dt
+        self._workspace_bound = float(config.workspace_bound)
         # The arrays and constants a tick's kernels read and write (coreach.kernels.planner_tick,
         # its halves tick_attractor and tick_step), in their order; the frame and the VO update
         # these arrays in place, never rebind them.
@@ -315,8 +318,20 @@ class Planner:
                 from the world origin, not finite or not shaped (3,); a zero quaternion. The
                 planner is then unchanged.
         """
-        p = self._check_bound("p_object_in_world", as_array("p_object_in_world", p_object_in_world, (3,)))
-        q = as_quaternion("q_object_in_world", q_object_in_world)
+        # float64 vectors (the search's result) go through one compiled call that checks them as
+        # below and re-targets the frame (kernels.intercept_retarget); it writes nothing and
+        # returns False for anything it refuses or cannot decide (a point within round-off of
+        # the bound), and the checks below then raise the named error or accept the point.
+        p_in, q_in = p_object_in_world, q_object_in_world
+        if (
+            type(p_in) is np.ndarray and p_in.dtype == _FLOAT64 and p_in.ndim == 1
+            and type(q_in) is np.ndarray and q_in.dtype == _FLOAT64 and q_in.ndim == 1
+            and kernels.intercept_retarget(self._frame.state, self._attractor, p_in, q_in, self._workspace_bound)
+        ):
+            self._frame.settled = False
+            return
+        p = self._check_bound("p_object_in_world", as_array("p_object_in_world", p_in, (3,)))
+        q = as_quaternion("q_object_in_world", q_in)
         self._frame.set_target(self._frame_origin(p, q), q)
 
     def _check_bound(self, name: str, p: Array) -> Array:

@@ -17,11 +17,11 @@ stable for every ``dt > 0``.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from coreach._lazy import lazy_module
 from coreach.ds.rows import FRAME_CHAIN, FRAME_SIZE, FRAME_TARGET, FRAME_VALUES
-from coreach.so3 import quat_exp_one, quat_log_one, quat_multiply_one
+from coreach.exceptions import ShapeError
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
 kernels = lazy_module("coreach.kernels")
@@ -79,20 +79,16 @@ class InterceptFrame:
         lambda self: self.values[16:19].copy(), doc="Its angular acceleration [rad/s^2]."
     )
 
-    def set_target(self, p_in_world: Array, q_in_world: Array) -> None:
-        """Move the target of the frame; the frame itself moves smoothly towards it."""
-        old = tuple(self.target[3:7].tolist())
-        new = tuple(float(c) for c in q_in_world)
-        if sum(a * b for a, b in zip(old, new, strict=True)) < 0.0:
-            new = tuple(-c for c in new)
-        # Re-express the rotation stages relative to the new target, so the chain is continuous:
-        # r_i <- log(exp(r_i) q_old q_new^-1).
-        new_conj = (new[0], -new[1], -new[2], -new[3])
-        for stage in self.chain:
-            turned = quat_multiply_one(quat_exp_one(*stage[3:6].tolist()), old)
-            stage[3:6] = quat_log_one(quat_multiply_one(turned, new_conj))
-        self.target[0:3] = p_in_world
-        self.target[3:7] = new
+    def set_target(self, p_in_world: ArrayLike, q_in_world: ArrayLike) -> None:
+        """Move the target of the frame to ``p_in_world`` [m], ``q_in_world`` (unit); the frame
+        itself moves smoothly towards it (the lag stages' rotations are re-expressed relative to
+        the new target, :func:`coreach.kernels.frame_retarget`)."""
+        p = np.ascontiguousarray(p_in_world, dtype=np.float64)
+        q = np.ascontiguousarray(q_in_world, dtype=np.float64)
+        for name, value, size in (("p_in_world", p, 3), ("q_in_world", q, 4)):
+            if value.shape != (size,):  # the kernel reads exactly that many numbers
+                raise ShapeError(name, value, f"shape ({size},)")
+        kernels.frame_retarget(self.state, p, q)
         self.settled = False
 
     def advance(self, dt: float) -> bool:

@@ -26,7 +26,7 @@ __all__ = [
     "FR_P", "FR_V", "FR_A", "FR_Q", "FR_W", "FR_AL",
     "INPUT_OK", "INPUT_BAD_VALUE",
     "half_angle_terms", "quat_multiply", "quat_exp", "quat_log", "quat_rotate", "quat_chart",
-    "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "attractor", "vo_step",
+    "input_fault", "gamma_rates", "gamma_advance", "frame_advance", "frame_retarget", "intercept_retarget", "attractor", "vo_step",
     "remove_twist_rows", "limit_speeds", "command_deviation",
     "tick_attractor", "tick_step", "planner_tick",
 ]
@@ -217,6 +217,92 @@ def frame_advance(chain: np.ndarray, target: np.ndarray, tau: float, dt: float, 
         values[FR_P + i] = target[i]
     for i in range(4):
         values[FR_Q + i] = target[3 + i]
+    return True
+
+
+@numba.njit(cache=True)
+def frame_retarget(frame: np.ndarray, p: np.ndarray, q: np.ndarray) -> None:
+    """Move the intercept frame's target to ``p`` [m], ``q`` (unit) (in place; the frame itself
+    then follows through its lags, ``coreach.ds.intercept_frame.InterceptFrame.set_target``).
+
+    ``q`` is taken on the sign nearest the old target orientation, and each lag stage's rotation
+    vector is re-expressed relative to the new target, so that the chain stays continuous:
+    ``r_i <- log(exp(r_i) q_old conj(q_new))``.
+
+    Args:
+        frame: The intercept frame's block (:data:`FRAME_SIZE`,), ``coreach.ds.rows``.
+        p: New target origin (3,) [m].
+        q: New target orientation (4,), unit.
+    """
+    ow, ox, oy, oz = frame[FRAME_TARGET + 3], frame[FRAME_TARGET + 4], frame[FRAME_TARGET + 5], frame[FRAME_TARGET + 6]
+    nw, nx, ny, nz = q[0], q[1], q[2], q[3]
+    dot = 0.0
+    dot += ow * nw
+    dot += ox * nx
+    dot += oy * ny
+    dot += oz * nz
+    if dot < 0.0:
+        nw, nx, ny, nz = -nw, -nx, -ny, -nz
+    for s in range(3):
+        r = FRAME_CHAIN + 6 * s + 3
+        ew, ex, ey, ez = quat_exp(frame[r], frame[r + 1], frame[r + 2])
+        tw, tx, ty, tz = quat_multiply(ew, ex, ey, ez, ow, ox, oy, oz)
+        frame[r], frame[r + 1], frame[r + 2] = quat_log(*quat_multiply(tw, tx, ty, tz, nw, -nx, -ny, -nz))
+    for i in range(3):
+        frame[FRAME_TARGET + i] = p[i]
+    frame[FRAME_TARGET + 3], frame[FRAME_TARGET + 4] = nw, nx
+    frame[FRAME_TARGET + 5], frame[FRAME_TARGET + 6] = ny, nz
+
+
+@numba.njit(cache=True)
+def intercept_retarget(frame: np.ndarray, attractor_block: np.ndarray, p: np.ndarray, q: np.ndarray, bound: float) -> bool:
+    """A re-plan handed to the planner in one call (``coreach.Planner.set_intercept``): the
+    object's pose at the new intercept, ``p`` [m] and ``q`` (any norm), checked, ``q``
+    normalised, the origin moved to the reaching points' centroid (the attractor block's, zero
+    when it is the object's origin) and the frame re-targeted there (:func:`frame_retarget`).
+
+    The checks are the planner's (finite values, shapes (3,) and (4,), a quaternion of norm at
+    least 1e-9, ``|p|`` within ``bound`` [m]); an input that fails one, or whose ``|p|`` is
+    within round-off of ``bound``, returns False with nothing written (the caller's own checks
+    then name the fault, or accept the borderline point). The norm is numpy's
+    (``np.linalg.norm``: the squares summed in order), so the normalised quaternion is the one
+    ``coreach._validate.as_quaternion`` gives.
+
+    Args:
+        frame: The intercept frame's block (:data:`FRAME_SIZE`,).
+        attractor_block: The planner's attractor block (:data:`ATTRACTOR_SIZE`,); its centroid
+            is read.
+        p: Object position at the intercept (3,) [m], world frame.
+        q: Object orientation at the intercept (4,).
+        bound: Largest accepted distance of ``p`` from the world origin [m].
+
+    Returns:
+        Whether the frame was re-targeted.
+    """
+    if p.shape[0] != 3 or q.shape[0] != 4:
+        return False
+    # |p| to a few ulps (the caller's math.hypot decides the points within them of the bound).
+    if not (math.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) <= bound * (1.0 - 1e-12)):
+        return False  # NaN, inf and overflow too
+    s = 0.0
+    for i in range(4):
+        s += q[i] * q[i]
+    norm = math.sqrt(s)
+    if not (1e-9 <= norm < math.inf):
+        return False
+    qw, qx, qy, qz = q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm
+    u = np.empty(4)
+    u[0], u[1], u[2], u[3] = qw, qx, qy, qz
+    origin = np.empty(3)
+    for i in range(3):
+        origin[i] = p[i]
+    c = attractor_block[ATTRACTOR_CENTROID : ATTRACTOR_CENTROID + 3]
+    if c[0] != 0.0 or c[1] != 0.0 or c[2] != 0.0:
+        ox, oy, oz = quat_rotate(qw, qx, qy, qz, c[0], c[1], c[2])
+        origin[0] += ox
+        origin[1] += oy
+        origin[2] += oz
+    frame_retarget(frame, origin, u)
     return True
 
 
@@ -699,6 +785,10 @@ def warm_up() -> None:
     p, q = np.array([[0.3, 0.4, 0.5], [0.3, -0.4, 0.5]]), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
     planner.reset(obj, p, q)
     planner.set_intercept(np.array([0.6, 0.0, 0.6]), q[0])
+    # The same from read-only vectors (an ObjectState's fields), its own specialisation.
+    p_fixed, q_fixed = np.array([0.6, 0.0, 0.6]), q[0].copy()
+    p_fixed.flags.writeable = q_fixed.flags.writeable = False
+    planner.set_intercept(p_fixed, q_fixed)
     planner.step(0.002, obj, p, q)  # a time step it has no matrices for: tick_attractor, tick_step
     planner.step(0.002, obj, p, q)  # then the whole tick in one call: planner_tick
     # The public VirtualObject.step and InterceptFrame.advance, which call their kernels apart.
