@@ -42,6 +42,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -120,24 +121,67 @@ def _paper_arms() -> list[dict[str, Any]]:
     ]
 
 
+HOME_GUESSES = 16
+"""IK starts per arm when solving a home posture: the paper's posture, then seeded perturbations."""
+
+
+def _sigma(model: Any, q: np.ndarray) -> float:
+    """Smallest singular value of the speed-scaled Jacobian at ``q`` (docs/robots.md)."""
+    J = np.array(model.jacobian(q), dtype=np.float64) * model.speed_limits[None, :]
+    J[3:] *= ROTATION_ROW_SCALE
+    return float(np.linalg.svd(J, compute_uv=False).min())
+
+
 def _solve_home(arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.ndarray) -> list[list[float]]:
-    """``q_home`` of ``arms`` (guesses in ``arms``) putting the hands at the world poses
-    ``p_target`` (n, 3) [m], ``R_target`` (n, 3, 3), by the IK in PERFECT mode."""
+    """``q_home`` of ``arms`` putting the hands at the world poses ``p_target`` (n, 3) [m],
+    ``R_target`` (n, 3, 3), by the IK in PERFECT mode from :data:`HOME_GUESSES` starts (the
+    paper's posture, then seeded perturbations of it); per arm, of the solutions within 1 mm and
+    1 deg, the one farthest from singular (largest :func:`_sigma`): what docs/robots.md asks of
+    a ready posture."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "guess.toml"
         path.write_text(_cell_toml(arms, "guess"))
         cell = CellConfig.from_toml(path)
     ik = MultiArmIK(cell, IKConfig(mode=IKMode.PERFECT, orientation_cost=1.0, perfect_iterations=500))
     q_t = np.array([quat_from_matrix(R) for R in R_target])
-    q = cell.q_home
-    for _ in range(4):  # PERFECT iterates at most 500 times a call; a few calls converge
-        q = ik.solve(q, p_target, q_t, 0.01).q_next
-    return [list(map(float, row[: cell.arms[j].model.n_joints])) for j, row in enumerate(q)]
+    rng = np.random.default_rng(0)
+    lo, hi = cell.joint_lower + 0.3, cell.joint_upper - 0.3
+    best: list[tuple[float, np.ndarray] | None] = [None] * cell.n_arms
+    for g in range(HOME_GUESSES):
+        q = cell.q_home if g == 0 else np.clip(cell.q_home + rng.uniform(-1.0, 1.0, cell.q_home.shape), lo, hi)
+        for _ in range(4):  # PERFECT iterates at most 500 times a call; a few calls converge
+            res = ik.solve(q, p_target, q_t, 0.01)
+            q = res.q_next
+        ok = (np.linalg.norm(res.position_reached - p_target, axis=1) < 1e-3) & (res.orientation_error < math.radians(1.0))
+        for j, a in enumerate(cell.arms):
+            inside = bool(np.all((q[j] > cell.joint_lower[j] + 0.1) & (q[j] < cell.joint_upper[j] - 0.1)))
+            if ok[j] and inside:
+                s = _sigma(a.model, q[j, : a.model.n_joints])
+                if best[j] is None or s > best[j][0]:
+                    best[j] = (s, q[j].copy())
+    if any(b is None for b in best):
+        raise RuntimeError("no home posture within 1 mm and 1 deg for some arm")
+    return [list(map(float, b[1][: cell.arms[j].model.n_joints])) for j, b in enumerate(best)]
+
+
+def layout_spec(name: str) -> dict[str, Any]:
+    """The spec of layout ``name``: a :data:`LAYOUTS` key, or ``b<bearing>_r<distance>_z<dz>``
+    (an ``around_*`` layout, e.g. ``b90_r0.6_z-0.3``; ``r0`` keeps the paper's distance).
+
+    Raises:
+        KeyError: Neither.
+    """
+    if name in LAYOUTS:
+        return LAYOUTS[name]
+    m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)", name)
+    if m is None:
+        raise KeyError(name)
+    return {"bearing_deg": float(m[1]), "distance": float(m[2]), "dz": float(m[3])}
 
 
 def layout_toml(name: str) -> str:
-    """The cell TOML of layout ``name`` (:data:`LAYOUTS`)."""
-    spec = LAYOUTS[name]
+    """The cell TOML of layout ``name`` (:func:`layout_spec`)."""
+    spec = layout_spec(name)
     arms = _paper_arms()
     if not spec:
         return _cell_toml(arms, "The paper's cell (coreach's default_cell.toml).")
@@ -188,12 +232,7 @@ def write_layout(name: str, directory: Path) -> Path:
 # ---------------------------------------------------------------------------------------------
 def home_sigma(cell: CellConfig) -> list[float]:
     """Per arm, the smallest singular value of the speed-scaled Jacobian at home (docs/robots.md)."""
-    out = []
-    for a in cell.arms:
-        J = np.array(a.model.jacobian(np.array(a.q_home)), dtype=np.float64) * a.model.speed_limits[None, :]
-        J[3:] *= ROTATION_ROW_SCALE
-        out.append(float(np.linalg.svd(J, compute_uv=False).min()))
-    return out
+    return [_sigma(a.model, np.array(a.q_home)) for a in cell.arms]
 
 
 def _grasps(env: dict[str, Any], rp: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -273,6 +312,7 @@ def run_layout(scenario: Path | None, seeds: range, label: str) -> dict[str, Any
             "arrival_spread_s": s["arrival_spread_s"], "t_intercept_s": s["t_intercept"],
             "max_joint_speed_ratio": s["max_joint_speed_ratio"], "arm_arm_contacts": s["arm_arm_contacts"],
             "joint_limit_violations": s["joint_limit_violations"],
+            "largest_position_error_m": max(a["position_error_m"] for a in s["arms"]),
             "bound_ratio": (min(p / f for p, f in zip(s["alignment_bound_along_path_mps"], s["alignment_bound_mps"]))
                             if s.get("alignment_bound_mps") else None),
         })
@@ -280,6 +320,7 @@ def run_layout(scenario: Path | None, seeds: range, label: str) -> dict[str, Any
     return {
         "n": len(rows), "caught": sum(r["success"] for r in rows),
         "failed_seeds": [r["seed"] for r in rows if not r["success"]],
+        "miss_m": [round(r["largest_position_error_m"], 4) for r in rows if not r["success"]],
         "median_alignment": _median([r["alignment"] for r in rows]),
         "median_alignment_along_path": _median([r["alignment_along_path"] for r in rows]),
         "median_bound_ratio": _median([r["bound_ratio"] for r in rows]),
@@ -306,7 +347,12 @@ def main() -> int:
     args = parser.parse_args()
     probe_names = [n for n in args.layouts.split(",") if n]
     run_names = [n for n in args.run.split(",") if n]
-    unknown = [n for n in probe_names + run_names if n not in LAYOUTS]
+    unknown = []
+    for n in probe_names + run_names:
+        try:
+            layout_spec(n)
+        except KeyError:
+            unknown.append(n)
     if unknown:
         parser.error(f"unknown layouts {unknown}; known: {list(LAYOUTS)}")
     offsets = [float(x) for x in args.offsets.split(",") if x]
@@ -314,7 +360,14 @@ def main() -> int:
     t0 = time.perf_counter()
     tmp = tempfile.TemporaryDirectory()
     directory = args.write_cells or Path(tmp.name)
-    scenarios = {n: write_layout(n, directory) for n in dict.fromkeys(probe_names + run_names)}
+    scenarios, no_home = {}, []
+    for n in dict.fromkeys(probe_names + run_names):
+        try:
+            scenarios[n] = write_layout(n, directory)
+        except RuntimeError:  # no ready posture at the paper's home grasp pose from that base
+            no_home.append(n)
+    probe_names = [n for n in probe_names if n in scenarios]
+    run_names = [n for n in run_names if n in scenarios]
     probes = {}
     for name in probe_names:
         cell = load_scenario_config(scenarios[name]).cell_file
@@ -327,7 +380,7 @@ def main() -> int:
             if name != "paper":
                 runs[name] = run_layout(scenarios[name], range(args.seeds), name)
     result = {
-        "probe_seeds": args.probe_seeds, "offsets_s": offsets, "probe": probes,
+        "no_home_posture": no_home, "probe_seeds": args.probe_seeds, "offsets_s": offsets, "probe": probes,
         "seeds": args.seeds, "runs": runs,
         "wall_time_s": time.perf_counter() - t0, "cpu_model": cpu_model(),
         "load_average": {"start": list(load_start), "end": list(os.getloadavg())},
