@@ -76,7 +76,9 @@ def test_command_within_equals_twin(case: str) -> None:
     assert kernels.command_within(q, qd, mid, half, speed, reference, step, check) is ref
 
 
-@pytest.mark.parametrize("case", ["inside", "no_feedforward", "nan_feedforward", "inf_feedforward", "range", "step", "nan"])
+@pytest.mark.parametrize(
+    "case", ["inside", "no_feedforward", "nan_feedforward", "inf_feedforward", "shaped_feedforward", "range", "step", "nan", "shape"]
+)
 def test_guarded_command_equals_twin(case: str) -> None:
     rng = np.random.default_rng(7)
     lower, upper = -rng.uniform(1.0, 2.0, (2, 7)), rng.uniform(1.0, 2.0, (2, 7))
@@ -95,16 +97,22 @@ def test_guarded_command_equals_twin(case: str) -> None:
         q[0, 5] = reference[0, 5] - 0.005
     elif case == "nan":
         q[0, 3] = np.nan
-    # The twin: CommandGuard.check's fast path before the kernel (the test, then the feed-forward's
-    # finiteness, then the copies).
-    within = bool(
+    elif case == "shaped_feedforward":
+        qdd = np.ascontiguousarray(qdd[:, :6])
+    elif case == "shape":
+        qd = qd[:1]
+    # The twin: CommandGuard.check's fast path before the kernel (the shapes, the test, then the
+    # feed-forward's shape and finiteness, then the copies).
+    within = q.shape == qd.shape == mid.shape and bool(
         (np.abs(q - mid) <= half).all() and (np.abs(qd) <= speed).all() and (np.abs(q - reference) <= step).all()
     )
-    ref = 2 if not within else (1 if qdd is not None and not np.isfinite(qdd).all() else 0)
-    assert ref == {"inside": 0, "no_feedforward": 0, "nan_feedforward": 1, "inf_feedforward": 1}.get(case, 2)
+    dropped = qdd is not None and (qdd.shape != mid.shape or not np.isfinite(qdd).all())
+    ref = 2 if not within else (1 if dropped else 0)
+    expected = {"inside": 0, "no_feedforward": 0, "nan_feedforward": 1, "inf_feedforward": 1, "shaped_feedforward": 1}
+    assert ref == expected.get(case, 2)
     q_out, qd_out = np.full((2, 7), -7.0), np.full((2, 7), -7.0)
-    limits = np.stack([mid, half, speed])
-    assert kernels.guarded_command(q, qd, qdd, limits, reference, step, True, q_out, qd_out) == ref
+    limits = np.stack([mid, half, speed, step])
+    assert kernels.guarded_command(q, qd, qdd, limits, reference, True, q_out, qd_out) == ref
     if ref != 2:
         assert np.array_equal(q_out, q) and np.array_equal(qd_out, qd)
 
@@ -150,8 +158,22 @@ def test_feedforward_acceleration_equals_twin(filtered: bool) -> None:
         ref *= a
         ref += (1.0 - a) * qdd_prev
     out = np.full((2, 7), np.nan)
-    kernels.feedforward_acceleration(qd, qd_prev, dt, a, qdd_prev, filtered, out)
+    assert kernels.feedforward_acceleration(qd, qd_prev, dt, a, qdd_prev if filtered else None, out) is True
     assert np.array_equal(out, ref)
+
+
+@pytest.mark.parametrize("fault", ["nan", "inf", "neg_inf"])
+def test_feedforward_acceleration_refuses_non_finite_speeds(fault: str) -> None:
+    # The twin: the finiteness test PlanningStage.step made before the difference (all_finite).
+    rng = np.random.default_rng(8)
+    qd, qd_prev = rng.normal(size=(2, 2, 7))
+    qd[1, 5] = {"nan": np.nan, "inf": np.inf, "neg_inf": -np.inf}[fault]
+    assert not np.isfinite(qd).all()
+    assert kernels.feedforward_acceleration(qd, qd_prev, 0.002, 1.0, None, np.empty((2, 7))) is False
+    # A finite qd_prev or qdd_prev does not matter; a non-finite one does not refuse finite speeds.
+    qd[1, 5] = 0.0
+    qd_prev[0, 0] = np.nan
+    assert kernels.feedforward_acceleration(qd, qd_prev, 0.002, 0.5, qd_prev, np.empty((2, 7))) is True
 
 
 @pytest.mark.parametrize("seed", RNG_SEEDS)

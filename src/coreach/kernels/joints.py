@@ -51,28 +51,33 @@ def guarded_command(
     qdd: np.ndarray | None,
     limits: np.ndarray,
     reference: np.ndarray,
-    step: np.ndarray,
     check_step: bool,
     q_out: np.ndarray,
     qd_out: np.ndarray,
 ) -> int:
     """:class:`coreach.loop.CommandGuard`'s check of a joint command (n_arms, n_joints) that
-    needs no change, in one pass: 2 if it needs one (:func:`command_within` false: a position
-    outside ``|q - mid| <= half``, a speed outside ``|qd| <= speed``, with ``check_step`` a step
-    outside ``|q - reference| <= step``, or a NaN; ``q_out``, ``qd_out`` then unspecified);
-    else ``q`` and ``qd`` copied into ``q_out`` and ``qd_out`` and 1 if the feed-forward
-    accelerations ``qdd`` (or None) have a non-finite entry (they are dropped), 0 if not.
-    ``limits`` (3, n_arms, n_joints) is ``mid``, ``half`` and ``speed`` (one argument, not
-    three: each array a compiled call takes costs its unboxing)."""
-    if not command_within(q, qd, limits[0], limits[1], limits[2], reference, step, check_step):
+    needs no change, in one pass: 2 if it needs one (``q`` or ``qd`` not shaped like the limits,
+    or :func:`command_within` false: a position outside ``|q - mid| <= half``, a speed outside
+    ``|qd| <= speed``, with ``check_step`` a step outside ``|q - reference| <= step``, or a NaN;
+    ``q_out``, ``qd_out`` then unspecified); else ``q`` and ``qd`` copied into ``q_out`` and
+    ``qd_out`` and 1 if the feed-forward accelerations ``qdd`` (or None) are not shaped like the
+    limits or have a non-finite entry (they are dropped), 0 if not. ``limits`` (4, n_arms,
+    n_joints) is ``mid``, ``half``, ``speed`` [rad/s] and ``step`` [rad] (one argument, not
+    four: each array a compiled call takes costs its unboxing)."""
+    n, m = limits.shape[1], limits.shape[2]
+    if q.shape[0] != n or q.shape[1] != m or qd.shape[0] != n or qd.shape[1] != m:
         return 2
-    for i in range(q.shape[0]):
-        for j in range(q.shape[1]):
+    if not command_within(q, qd, limits[0], limits[1], limits[2], reference, limits[3], check_step):
+        return 2
+    for i in range(n):
+        for j in range(m):
             q_out[i, j] = q[i, j]
             qd_out[i, j] = qd[i, j]
     if qdd is not None:
-        for i in range(qdd.shape[0]):
-            for j in range(qdd.shape[1]):
+        if qdd.shape[0] != n or qdd.shape[1] != m:
+            return 1
+        for i in range(n):
+            for j in range(m):
                 if not math.isfinite(qdd[i, j]):
                     return 1
     return 0
@@ -106,18 +111,24 @@ def joint_state_finite(q: np.ndarray, qd: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def feedforward_acceleration(
-    qd: np.ndarray, qd_prev: np.ndarray, dt: float, a: float, qdd_prev: np.ndarray, filtered: bool, out: np.ndarray
-) -> None:
-    """The feed-forward joint accelerations (n_arms, n_joints) [rad/s^2] into ``out``: the
-    difference of two commanded speeds over ``dt`` [s], with ``filtered`` low-passed as
-    ``a * raw + (1 - a) * qdd_prev`` (``coreach.loop.PlanningStage``, step 4)."""
+    qd: np.ndarray, qd_prev: np.ndarray, dt: float, a: float, qdd_prev: np.ndarray | None, out: np.ndarray
+) -> bool:
+    """Whether every commanded speed ``qd`` (n_arms, n_joints) [rad/s] is finite, and if so the
+    feed-forward joint accelerations [rad/s^2] written into ``out``: the difference of two
+    commanded speeds over ``dt`` [s], low-passed as ``a * raw + (1 - a) * qdd_prev`` unless
+    ``qdd_prev`` is None (``coreach.loop.PlanningStage``, step 4; the test and the difference in
+    one call). After a non-finite speed ``out`` is unspecified."""
     b = 1.0 - a
     for i in range(qd.shape[0]):
         for j in range(qd.shape[1]):
-            raw = (qd[i, j] - qd_prev[i, j]) / dt
-            if filtered:
+            v = qd[i, j]
+            if not math.isfinite(v):
+                return False
+            raw = (v - qd_prev[i, j]) / dt
+            if qdd_prev is not None:
                 raw = raw * a + b * qdd_prev[i, j]
             out[i, j] = raw
+    return True
 
 
 # --------------------------------------------------------------------------- joint servos
@@ -334,14 +345,16 @@ def warm_up() -> None:
     command_within(box, box, box, box, box, box, box, True)
     # A tracking command with its feed-forward accelerations, and a hold without.
     for qdd in (box, None):
-        guarded_command(box, box, qdd, np.stack([box, box, box]), box, box, True, np.empty((2, 7)), np.empty((2, 7)))
+        guarded_command(box, box, qdd, np.stack([box, box, box, box]), box, True, np.empty((2, 7)), np.empty((2, 7)))
     all_finite(box)
     joint_state_finite(box, box)
     # A port may hand over read-only states (arrays over a received buffer): compiled too.
     frozen = np.ones((2, 7))
     frozen.setflags(write=False)
     joint_state_finite(frozen, frozen)
-    feedforward_acceleration(box, box, 0.002, 1.0, box, False, np.empty((2, 7)))
+    # Low-passed, and the raw difference.
+    for qdd_prev in (box, None):
+        feedforward_acceleration(box, box, 0.002, 1.0, qdd_prev, np.empty((2, 7)))
     adr = np.arange(14, dtype=np.int64).reshape(2, 7)
     # With and without the feed-forward accelerations, with and without velocity servos.
     index = np.stack([adr, adr, adr])

@@ -287,20 +287,23 @@ class PlanningStage:
         self.timers.planner += t1 - t0
         self.timers.ik += t2 - t1
         qd_cmd = res.qd
+        qd_prev = self._qd_prev
         qdd = None
-        if not kernels.all_finite(qd_cmd):
+        if qd_prev is None or not self.feedforward:
+            finite = kernels.all_finite(qd_cmd)
+        else:
+            # The speeds' finiteness and their difference in one compiled call. Without a time
+            # constant the filter passes the raw difference as it is. A fresh array each tick:
+            # the command that carries it may be kept (a delayed port).
+            qdd_prev = self._qdd if self._tau > 0.0 else None
+            a = dt / (self._tau + dt) if qdd_prev is not None else 1.0
+            qdd = np.empty(qd_cmd.shape)
+            finite = kernels.feedforward_acceleration(qd_cmd, qd_prev, dt, a, qdd_prev, qdd)
+        if not finite:
             # A broken solve (the guard holds it) must not poison the filter's memory.
             self._qd_prev = self._qdd = None
             return PlanStep.from_fields(res.q_next, qd_cmd, None, res.position_reached, res.orientation_reached)
-        if self._qd_prev is not None and self.feedforward:
-            # Without a time constant the filter passes the raw difference as it is. A fresh
-            # array each tick: the command that carries it may be kept (a delayed port).
-            filtered = self._tau > 0.0 and self._qdd is not None
-            a = dt / (self._tau + dt) if filtered else 1.0
-            qdd = np.empty_like(qd_cmd)
-            kernels.feedforward_acceleration(
-                qd_cmd, self._qd_prev, dt, a, self._qdd if filtered else qd_cmd, filtered, qdd
-            )
+        if qdd is not None:
             self._qdd = qdd
         self._qd_prev = qd_cmd
         return PlanStep.from_fields(res.q_next, qd_cmd, qdd, res.position_reached, res.orientation_reached)

@@ -151,10 +151,11 @@ class CommandGuard:
         self._step_tol = self._step * (1.0 + 1e-9)
         # The range as centre and half-width: one comparison for both bounds (the fast path
         # may reject a value a rounding away from a bound; the detailed path then decides).
-        # With the speed limits, the compiled check's one argument (kernels.guarded_command).
+        # With the speed limits and the step's tolerance, the compiled check's one argument
+        # (kernels.guarded_command), per step time (_step_bounds).
         mid = 0.5 * (self._lower + self._upper)
         half = 0.5 * (self._upper - self._lower)
-        self._limits = np.stack([mid, half, self._speed])
+        self._limits = np.stack([mid, half, self._speed, self._step_tol])
         self.limit_step = bool(limit_step)
         if stop_deceleration is None:
             decel = limits.speed / 0.2
@@ -169,9 +170,9 @@ class CommandGuard:
             if not np.all(np.isfinite(accel)) or not np.all(accel > 0.0):
                 raise ConfigurationError("max_acceleration", max_acceleration, "positive accelerations [rad/s^2]")
             self._accel = accel
-        # _step_bounds' last step time [s] and its bounds.
+        # _step_bounds' last step time [s], its bounds and the compiled check's limits.
         self._bounds_dt = self.dt
-        self._bounds = (self._step, self._step_tol)
+        self._bounds = (self._step, self._step_tol, self._limits)
         self._q_last: Array | None = None
         self._qd_last: Array | None = None
         # The reference of the step check: the last tracking set-point, None after a hold.
@@ -221,32 +222,34 @@ class CommandGuard:
         """
         c = self.counters
         c.checked += 1
-        shape = self._lower.shape
-        step_max, step_tol = (self._step, self._step_tol) if dt is None else self._step_bounds(dt)
-        q_arr = np.asarray(q, dtype=np.float64)
-        qd_arr = np.zeros(shape) if qd is None else np.asarray(qd, dtype=np.float64)
+        q_arr = np.asarray(q, np.float64)
+        qd_arr = np.zeros(self._lower.shape) if qd is None else np.asarray(qd, np.float64)
         step_ref = None
         if self.limit_step and track:
             step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
         bound_acceleration = self._accel is not None and track
-        if not bound_acceleration and q_arr.shape == shape and qd_arr.shape == shape:
-            # The common case in one compiled pass, the feed-forward's finiteness and the copies
-            # included: NaN fails every comparison, so a command that passes them is finite and
-            # needs no change.
-            qdd_arr = None if qdd is None else np.asarray(qdd, dtype=np.float64)
-            qdd_shaped = qdd_arr is None or qdd_arr.shape == shape
+        if not bound_acceleration and q_arr.ndim == 2 and qd_arr.ndim == 2:
+            # The common case in one compiled pass, the shapes, the feed-forward's shape and
+            # finiteness and the copies included: NaN fails every comparison, so a command that
+            # passes them is finite and needs no change.
+            qdd_arr = None if qdd is None else np.asarray(qdd, np.float64)
+            qdd_2d = qdd_arr is None or qdd_arr.ndim == 2
+            limits = self._limits if dt is None else self._step_bounds(dt)[2]
+            shape = self._lower.shape
             q_out, qd_out = np.empty(shape), np.empty(shape)
             verdict = kernels.guarded_command(
-                q_arr, qd_arr, qdd_arr if qdd_shaped else None, self._limits,
-                q_arr if step_ref is None else step_ref, step_tol, step_ref is not None, q_out, qd_out,
+                q_arr, qd_arr, qdd_arr if qdd_2d else None, limits,
+                q_arr if step_ref is None else step_ref, step_ref is not None, q_out, qd_out,
             )
             if verdict != 2:
-                if verdict == 1 or not qdd_shaped:
+                if verdict == 1 or not qdd_2d:
                     c.dropped_feedforward += 1
                     qdd = None
                 self._q_last, self._qd_last = q_out, qd_out
                 self._track_ref = q_out if track else None
                 return q_out, qd_out, qdd
+        shape = self._lower.shape
+        step_max, step_tol = (self._step, self._step_tol) if dt is None else self._step_bounds(dt)[:2]
         if q_arr.shape != shape or qd_arr.shape != shape or not (np.isfinite(q_arr).all() and np.isfinite(qd_arr).all()):
             c.held_nonfinite += 1
             self._track_ref = None
@@ -278,12 +281,14 @@ class CommandGuard:
         self._track_ref = q_out if track else None
         return q_out, qd_out, qdd
 
-    def _step_bounds(self, dt: float) -> tuple[Array, Array]:
-        """The step bound ``speed * dt`` [rad] for a step of ``dt`` [s] and its tolerance, kept
-        for the last ``dt`` (a late loop's steps cover a few whole periods: they repeat)."""
+    def _step_bounds(self, dt: float) -> tuple[Array, Array, Array]:
+        """The step bound ``speed * dt`` [rad] for a step of ``dt`` [s], its tolerance and the
+        compiled check's limits with it, kept for the last ``dt`` (a late loop's steps cover a
+        few whole periods: they repeat)."""
         if dt != self._bounds_dt:
             self._bounds_dt = dt
-            self._bounds = (self._speed * dt, self._speed * dt * (1.0 + 1e-9))
+            step, tol = self._speed * dt, self._speed * dt * (1.0 + 1e-9)
+            self._bounds = (step, tol, np.concatenate([self._limits[:3], tol[None]]))
         return self._bounds
 
     def _bound_acceleration(self, q: Array, qd: Array, step_ref: Array | None, h: float) -> tuple[Array, Array]:
