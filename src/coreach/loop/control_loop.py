@@ -122,7 +122,8 @@ class ControlLoop:
         # Why the loop stops once the arms are at rest: a request, or a fault of its own stages.
         self._stop_reason = ExitReason.STOP_REQUESTED
         self.planning_faults = 0
-        self._exit = ExitReason.RUNNING
+        # Why the run ended; None while it runs (ExitReason.RUNNING to a reader).
+        self._exit: ExitReason | None = None
         self._ticks = 0
         self._sequence = 0
         self._last_state: RobotState | None = None
@@ -159,7 +160,7 @@ class ControlLoop:
 
     @property
     def exit_reason(self) -> ExitReason:
-        return self._exit
+        return ExitReason.RUNNING if self._exit is None else self._exit
 
     @property
     def ticks(self) -> int:
@@ -230,7 +231,9 @@ class ControlLoop:
             prof.mark(_stages.MOCAP)
         if samples:
             self.frames_at_tick += len(samples)
-        fresh = est.feed(samples) or self._fresh_between
+            fresh = est.feed(samples) or self._fresh_between
+        else:
+            fresh = self._fresh_between
         self._fresh_between = False
         obj = est.estimate(t, fresh)
         if prof is not None:
@@ -252,7 +255,7 @@ class ControlLoop:
         )
         if object_stale:
             self.stale_object_ticks += 1
-        brake = self._stop_requested or state is None or object_stale or self._exit is not ExitReason.RUNNING
+        brake = self._stop_requested or state is None or object_stale or self._exit is not None
         command: JointCommand | None = None
         if brake:
             if self._last_state is None and self.guard.last is None:
@@ -266,11 +269,11 @@ class ControlLoop:
             if self._mode is not LoopMode.BRAKING:
                 _log.warning("braking at t = %.3f s (%s)", t, self._brake_cause(state, object_stale))
                 self._mode = LoopMode.BRAKING
-            mode = CommandMode.STOP if (self._stop_requested or self._exit is not ExitReason.RUNNING) else CommandMode.HOLD
+            mode = CommandMode.STOP if (self._stop_requested or self._exit is not None) else CommandMode.HOLD
             command = JointCommand.from_fields(q_b, qd_b, None, t, self._next_seq(), mode, est.latest_capture_time)
             if prof is not None:
                 prof.mark(_stages.GUARD)
-            if self._stop_requested and at_rest and self._exit is ExitReason.RUNNING:
+            if self._stop_requested and at_rest and self._exit is None:
                 self._exit = self._stop_reason
         else:
             if self._mode is LoopMode.BRAKING:
@@ -294,8 +297,8 @@ class ControlLoop:
             self._sent_per_mode[command.mode] += 1
         else:
             self._no_command += 1
-        # What does not feed this tick's command: the arm-state filter's record of it.
-        self.planning.settle()
+        # (PlanningStage.settle has nothing left to do after the send: the arm-state filter
+        # records the command in the next step's compiled call; not called.)
         if prof is not None:
             prof.mark(_stages.AFTER_SEND)
         due = self._search_due_tick
@@ -439,11 +442,11 @@ class ControlLoop:
                         prof.mark(_stages.AFTER_TICK)
                         prof.end()
                     if done:
-                        self._exit = ExitReason.COMPLETED if self._exit is ExitReason.RUNNING else self._exit
+                        self._exit = ExitReason.COMPLETED if self._exit is None else self._exit
                         break
                 elif prof is not None:
                     prof.end()
-                if self._exit is not ExitReason.RUNNING:
+                if self._exit is not None:
                     break
                 if max_ticks is not None and self._ticks >= max_ticks:
                     self._exit = ExitReason.COMPLETED
@@ -477,7 +480,7 @@ class ControlLoop:
         """The statistics so far."""
         lat = percentiles_us(self._latency)
         return RunStats(
-            exit_reason=self._exit.value,
+            exit_reason=self.exit_reason.value,
             ticks=self._ticks,
             clock=self.clock.stats().as_dict(),
             tick_compute_us=percentiles_us(self._compute),

@@ -226,10 +226,11 @@ class PlanningStage:
         return min(whole_periods(t - last, self.dt), MAX_STEP_PERIODS * self.dt)
 
     def settle(self) -> None:
-        """After the send: nothing left to do. The arm-state filter records the last step's
-        commanded pose at the start of the next :meth:`step`, in one compiled call with its
-        estimate (:meth:`coreach.ArmStateEstimator.estimate_into`); ``timers.settle`` stays 0
-        and the record is timed with the planner."""
+        """After the send: nothing left to do (:class:`coreach.loop.ControlLoop` no longer calls
+        it; kept for callers that do). The arm-state filter records the last step's commanded
+        pose at the start of the next :meth:`step`, in one compiled call with its estimate
+        (:meth:`coreach.ArmStateEstimator.estimate_into`); ``timers.settle`` stays 0 and the
+        record is timed with the planner."""
 
     def resync(self) -> None:
         """The next IK solve starts from the measured angles (after a hold or a stop)."""
