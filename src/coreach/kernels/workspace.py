@@ -183,64 +183,90 @@ def _rotation(w: float, x: float, y: float, z: float):  # type: ignore[no-untype
 
 
 @numba.njit(cache=True)
-def _frame_feasibility(
-    k, t, p, q, p_reach, checked, p_ee, inv_speed, t_ready, assignments, feature_weights, n_components,
-    thresholds, min_score, timed, cutoff, state, slack, score, comp, ok, worst,
+def _scan_frames(
+    frames, size, t, p, q, p_reach, checked, p_ee, inv_speed, t_ready, assignments, feature_weights,
+    n_components, thresholds, min_score, timed, max_scored, best, best_k, best_a, state, slack, score, comp,
+    ok, worst,
 ):  # type: ignore[no-untyped-def]
-    """Frame ``k``: ``ok[a]`` and ``worst[a]`` (smallest score over the arms) of every assignment.
+    """The frames ``frames[:size]`` scored in order, in one call: per frame ``k``, ``ok[a]`` and
+    ``worst[a]`` (smallest score over the arms) of every assignment. The frame loop is here, not
+    around a call per frame: a compiled call passing these arrays costs more than a frame that
+    fails its timing test (the reference counts of every array argument).
 
-    With ``timed``, an assignment some arm cannot reach in time is not scored (ok False, worst
-    -inf); without, every assignment is scored and timing is ignored. An assignment's arms are
-    no longer scored once one is below ``cutoff`` (its worst is then that score, not the
-    smallest): ``min_score`` when only feasibility matters, the best so far when only a better
-    one does. Returns (any ok, whether any score was computed). ``state``, ``slack``, ``score``
+    ``timed`` (:func:`first_feasible_frame`): an assignment some arm cannot reach in time is not
+    scored (ok False, worst -inf); an assignment's arms are no longer scored once one is below
+    ``min_score`` (its worst is then that score, not the smallest); the scan stops at the first
+    frame with a feasible assignment, or after ``max_scored`` frames with a score computed (a
+    frame all late does not count). Returns ``(its position in frames or -1, best, best_k,
+    best_a)`` as given; ``ok``, ``worst`` hold the last frame scanned.
+
+    Untimed (:func:`best_scoring_frame`): every assignment is scored, timing ignored, and no
+    longer once below the best so far ``best`` (at frame ``best_k``, assignment ``best_a``;
+    that frame is not scored again while ``best > -inf``); returns ``(-1, best, best_k,
+    best_a)`` updated to the largest worst (NaN never wins). ``state``, ``slack``, ``score``
     (n, r) and ``comp`` are scratch.
     """
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q[k, 0], q[k, 1], q[k, 2], q[k, 3])
-    px, py, pz = p[k, 0], p[k, 1], p[k, 2]
-    state[:, :] = 0  # 1: slack known, 2: score known (and the slack, when timed)
-    any_ok = False
-    scored = False
-    for a in range(assignments.shape[0]):
-        in_time = True
-        if timed:
+    scored = 0
+    for c in range(size):
+        k = frames[c]
+        if not timed and k == best_k and best > -np.inf:
+            continue  # scored in a previous pass
+        # Below the cutoff, any value below it does (the arm fails or cannot be best).
+        cutoff = min_score if timed else best
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rotation(q[k, 0], q[k, 1], q[k, 2], q[k, 3])
+        px, py, pz = p[k, 0], p[k, 1], p[k, 2]
+        state[:, :] = 0  # 1: slack known, 2: score known (and the slack, when timed)
+        any_ok = False
+        any_scored = False
+        for a in range(assignments.shape[0]):
+            in_time = True
+            if timed:
+                for j in range(assignments.shape[1]):
+                    i = assignments[a, j]
+                    if state[j, i] == 0:
+                        u, v, w = p_reach[i, 0], p_reach[i, 1], p_reach[i, 2]
+                        dx = px + r00 * u + r01 * v + r02 * w - p_ee[j, 0]
+                        dy = py + r10 * u + r11 * v + r12 * w - p_ee[j, 1]
+                        dz = pz + r20 * u + r21 * v + r22 * w - p_ee[j, 2]
+                        slack[j, i] = (t[k] - t_ready) - math.sqrt(dx * dx + dy * dy + dz * dz) * inv_speed[j]
+                        state[j, i] = 1
+                    if slack[j, i] < 0.0:
+                        in_time = False
+                        break
+            if not in_time:
+                ok[a] = False
+                worst[a] = -np.inf
+                continue
+            low = np.inf
             for j in range(assignments.shape[1]):
                 i = assignments[a, j]
-                if state[j, i] == 0:
-                    u, v, w = p_reach[i, 0], p_reach[i, 1], p_reach[i, 2]
-                    dx = px + r00 * u + r01 * v + r02 * w - p_ee[j, 0]
-                    dy = py + r10 * u + r11 * v + r12 * w - p_ee[j, 1]
-                    dz = pz + r20 * u + r21 * v + r22 * w - p_ee[j, 2]
-                    slack[j, i] = (t[k] - t_ready) - math.sqrt(dx * dx + dy * dy + dz * dz) * inv_speed[j]
-                    state[j, i] = 1
-                if slack[j, i] < 0.0:
-                    in_time = False
+                if state[j, i] < 2:
+                    u, v, w = checked[j, i, 0], checked[j, i, 1], checked[j, i, 2]
+                    x = px + r00 * u + r01 * v + r02 * w
+                    y = py + r10 * u + r11 * v + r12 * w
+                    z = pz + r20 * u + r21 * v + r22 * w
+                    score[j, i] = mixture_at(
+                        x, y, z, feature_weights[j], n_components[j], comp, cutoff + thresholds[j]
+                    ) - thresholds[j]
+                    state[j, i] = 2
+                    any_scored = True
+                low = min(low, score[j, i])
+                if low < cutoff:
                     break
-        if not in_time:
-            ok[a] = False
-            worst[a] = -np.inf
-            continue
-        low = np.inf
-        for j in range(assignments.shape[1]):
-            i = assignments[a, j]
-            if state[j, i] < 2:
-                u, v, w = checked[j, i, 0], checked[j, i, 1], checked[j, i, 2]
-                x = px + r00 * u + r01 * v + r02 * w
-                y = py + r10 * u + r11 * v + r12 * w
-                z = pz + r20 * u + r21 * v + r22 * w
-                # Below the cutoff, any value below it does (the arm fails or cannot be best).
-                score[j, i] = mixture_at(
-                    x, y, z, feature_weights[j], n_components[j], comp, cutoff + thresholds[j]
-                ) - thresholds[j]
-                state[j, i] = 2
-                scored = True
-            low = min(low, score[j, i])
-            if low < cutoff:
+            ok[a] = low >= min_score  # False for NaN
+            worst[a] = low
+            any_ok = any_ok or ok[a]
+        if timed:
+            if any_ok:
+                return c, best, best_k, best_a
+            scored += any_scored
+            if scored >= max_scored:
                 break
-        ok[a] = low >= min_score  # False for NaN
-        worst[a] = low
-        any_ok = any_ok or ok[a]
-    return any_ok, scored
+        else:
+            for a in range(assignments.shape[0]):
+                if worst[a] > best:
+                    best, best_k, best_a = worst[a], k, a
+    return -1, best, best_k, best_a
 
 
 @numba.njit(cache=True)
@@ -279,20 +305,15 @@ def first_feasible_frame(
             in time); left as they are when none is found.
     """
     state, slack, score, comp, ok_k, worst_k = _scratch(p_reach, checked, feature_weights, assignments.shape[0])
-    scored = 0
-    for c in range(frames.shape[0]):
-        found, any_scored = _frame_feasibility(
-            frames[c], t, p, q, p_reach, checked, p_ee, inv_speed, t_ready, assignments, feature_weights,
-            n_components, thresholds, min_score, True, min_score, state, slack, score, comp, ok_k, worst_k,
-        )
-        if found:
-            ok[:] = ok_k
-            worst[:] = worst_k
-            return c
-        scored += any_scored
-        if scored >= max_scored:
-            break
-    return -1
+    c, _, _, _ = _scan_frames(
+        frames, frames.shape[0], t, p, q, p_reach, checked, p_ee, inv_speed, t_ready, assignments, feature_weights,
+        n_components, thresholds, min_score, True, max_scored, -np.inf, 0, 0, state, slack, score, comp, ok_k,
+        worst_k,
+    )
+    if c >= 0:
+        ok[:] = ok_k
+        worst[:] = worst_k
+    return c
 
 
 @numba.njit(cache=True)
@@ -416,16 +437,10 @@ def best_scoring_frame(
                 frames[i] = lo + i
         else:
             size = time_uniform_frames(t, lo, hi, per_pass, frames)
-        for c in range(size):
-            if frames[c] == best_k and best > -np.inf:
-                continue  # scored in the previous pass
-            _frame_feasibility(
-                frames[c], t, p, q, p_reach, checked, p_ee, inv_speed, 0.0, assignments, feature_weights,
-                n_components, thresholds, 0.0, False, best, state, slack, score, comp, ok, worst,
-            )
-            for a in range(assignments.shape[0]):
-                if worst[a] > best:
-                    best, best_k, best_a = worst[a], frames[c], a
+        _, best, best_k, best_a = _scan_frames(
+            frames, size, t, p, q, p_reach, checked, p_ee, inv_speed, 0.0, assignments, feature_weights,
+            n_components, thresholds, 0.0, False, size, best, best_k, best_a, state, slack, score, comp, ok, worst,
+        )
         if hi - lo <= per_pass or best == -np.inf:
             return best_k, best_a
         # Next pass: between the frames of this pass either side of the best so far.
