@@ -194,7 +194,8 @@ class Cell:
         self._tau_rows = row_view(self._tau_full, self.dof_adr)
         self._ff_active = False
         self._fromto = np.zeros(6)
-        self._zero_qd = np.zeros((n, n_joints))
+        self._joint_shape = (n, n_joints)  # the joint arrays' shape, kept (compared every tick)
+        self._zero_qd = np.zeros(self._joint_shape)
         # Views of the last MjData read by joint_state, ee_state or set_joint_targets.
         self._views_data: mujoco.MjData | None = None
         self._views: DataViews | None = None
@@ -223,11 +224,10 @@ class Cell:
         self._hand_servo_act = np.array([act for _, act in servos], dtype=np.int64)
 
     def _joint_array(self, value: ArrayLike) -> Array:
-        """``value`` as a float array (n_arms, n_joints) (arrays of that shape as they are;
-        lists, and what broadcasts to it, converted)."""
-        arr = np.asarray(value, dtype=np.float64)
-        if arr.shape != self._zero_qd.shape:
-            arr = np.broadcast_to(arr, self._zero_qd.shape)
+        """``value`` as a float array (n_arms, n_joints): such arrays as they are, the rest converted."""
+        arr = np.asarray(value, dtype=float)  # float64; resolved faster than np.float64 (3 calls a tick)
+        if arr.shape != self._joint_shape:
+            arr = np.broadcast_to(arr, self._joint_shape)
         return arr
 
     @staticmethod
