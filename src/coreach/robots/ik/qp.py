@@ -155,6 +155,8 @@ class TickQP(TickObjective):
         # (Rows of one array: the QP's compiled call takes them as one argument.)
         self._bounds = np.array([np.full(nv, -INF), np.full(nv, INF)])
         self.lower, self.upper = self._bounds
+        # solve_step's solution (each allocation costs a tick ~0.5 us).
+        self._step_x = np.empty(nv)
         self._reserve(0)
         self._patterns: dict[int, RowPattern] = {}
         self._constant = {id(limit) for limit in constant_limits}
@@ -351,8 +353,10 @@ class TickQP(TickObjective):
         configuration's ``qpos[qpos_adr]`` (its kinematics not updated), and ``qd = (q_next - q)
         / dt`` into ``step[1]``; ``joint_index`` (2, n_arms, n_joints) holds the dof and qpos
         addresses ``dof_adr, qpos_adr`` (int64), ``joint_range`` the joint ranges ``lower,
-        upper`` [rad], ``step`` is (2, n_arms, n_joints)."""
-        x = np.empty(self.nv)
+        upper`` [rad], ``step`` is (2, n_arms, n_joints). The solution returned is a buffer
+        kept for the next call's (read it before)."""
+        # The solution goes to a kept buffer: the IK reads it within its tick only.
+        x = self._step_x
         self.exitflag = flag = kernels.bounded_qp_step(
             *self._problem(configuration, limits, dt), x, q, joint_index, joint_range, step
         )

@@ -71,15 +71,22 @@ class IKResult:
         position_target: Array,
         orientation_target: Array,
     ) -> IKResult:
-        """The result of these fields, as the constructor makes it, in one write of the instance
-        dictionary instead of the frozen dataclass's ten (every control tick makes one)."""
+        """The result of these fields, as the constructor makes it, written straight into the
+        instance dictionary instead of through the frozen dataclass's ten ``object.__setattr__``
+        calls (every control tick makes one; item by item, without a keyword dictionary to
+        merge, is the cheaper write)."""
         obj = object.__new__(cls)
-        obj.__dict__.update(
-            q_next=q_next, qd=qd, status=status, inv_speed_limits=inv_speed_limits,
-            iterations=iterations, solve_time=solve_time, position_reached=position_reached,
-            orientation_reached=orientation_reached, position_target=position_target,
-            orientation_target=orientation_target,
-        )
+        fields = obj.__dict__
+        fields["q_next"] = q_next
+        fields["qd"] = qd
+        fields["status"] = status
+        fields["inv_speed_limits"] = inv_speed_limits
+        fields["iterations"] = iterations
+        fields["solve_time"] = solve_time
+        fields["position_reached"] = position_reached
+        fields["orientation_reached"] = orientation_reached
+        fields["position_target"] = position_target
+        fields["orientation_target"] = orientation_target
         return obj
 
     @cached_property

@@ -112,6 +112,8 @@ class MultiArmIK:
         self._qpos = address_block(self._qadr)
         self._qvel = address_block(self._dadr)
         self._shape = self._qadr.shape
+        # A step's (q_next, qd) rows, one array (2, n_arms, n_joints) per tick.
+        self._step_shape = (2, *self._shape)
         self.configuration = mink.Configuration(model)
         self._q_full = self.configuration.q
         q_post = cell_config.q_home if q_posture is None else q_posture
@@ -438,7 +440,7 @@ class MultiArmIK:
         data = self.configuration.data
         floor = None
         scale = 1.0
-        step = np.empty((2, *self._shape))
+        step = np.empty(self._step_shape)
         x = self._qp.solve_step(
             self.configuration, limits, dt, q, self._joint_index, self._joint_range, step
         )
