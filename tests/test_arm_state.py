@@ -506,3 +506,28 @@ def test_an_equal_copy_of_the_float64_dtype_takes_the_compiled_path() -> None:
     rows = [pickle.loads(pickle.dumps(np.zeros((2, k)))) for k in (3, 4, 3, 3, 3, 4)]
     assert rows[0].dtype is not np.dtype(np.float64) and _float64_rows(*rows)
     assert not _float64_rows(*[r.astype(np.float32) for r in rows])
+
+
+def test_a_deep_copy_of_the_lag_aware_state_keeps_its_ring_whole() -> None:
+    """copy.deepcopy gives an estimator whose ring's positions, velocities and angular
+    velocities are views of its own vectors' block, as the original's: the copy's estimates
+    and its expected() commands follow the original's. A plain deep copy gave the views arrays
+    of their own, which the compiled tick (it writes the block) no longer updated."""
+    import copy
+
+    est = LagAwareArmState(0.004, 0.05, online=True)
+    p, q, v, w = _arms(2)
+    outs = [np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 3)), np.zeros((2, 3))]
+    est.estimate_into(p, q, v, w, 0.002, *outs, None)
+    for i in range(5):
+        est.estimate_into(p + 1e-3 * i, q, v, w, 0.002, *outs, (p + 1e-3 * (i + 1), q, 0.002))
+    twin = copy.deepcopy(est)
+    twin_outs = [o.copy() for o in outs]
+    for i in range(5, 10):
+        command = (p + 1e-3 * (i + 1), q, 0.002)
+        assert est.estimate_into(p + 1e-3 * i, q, v, w, 0.002, *outs, command) == twin.estimate_into(
+            p + 1e-3 * i, q, v, w, 0.002, *twin_outs, command
+        )
+        assert all(np.array_equal(a, b) for a, b in zip(outs, twin_outs))
+        t = 0.002 * (i + 1)
+        assert all(np.array_equal(a, b) for a, b in zip(est.expected(t), twin.expected(t)))

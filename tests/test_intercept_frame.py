@@ -48,3 +48,18 @@ def test_frame_state_is_one_block_of_views() -> None:
                                (f.values, rows.FRAME_VALUES, (19,))):
         assert view.base is f.state and view.shape == shape and view.flags.c_contiguous
         assert np.array_equal(view.ravel(), f.state[start:start + view.size])
+
+
+def test_a_deep_copy_keeps_its_views_on_its_own_block() -> None:
+    import copy
+
+    f = InterceptFrame(0.01, np.array([0.1, 0.2, 0.3]), np.array([1.0, 0, 0, 0]))
+    f.set_target(np.zeros(3), np.array([0.0, 1.0, 0, 0]))
+    f.advance(0.005)
+    g = copy.deepcopy(f)
+    for view in (g.chain, g.target, g.values):
+        assert view.base is g.state
+    for _ in range(3):
+        f.advance(0.005)
+        g.advance(0.005)
+    assert np.array_equal(g.state, f.state) and np.array_equal(g.origin, f.origin)

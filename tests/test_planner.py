@@ -776,3 +776,36 @@ def test_the_outputs_the_ik_reads_keep_their_layout() -> None:
     assert out.position_next.shape == (2, 3) and out.position_next.strides == (12 * 8, 8)
     assert out.orientation_next.shape == (2, 4) and out.orientation_next.flags.c_contiguous
     assert np.allclose(np.linalg.norm(out.orientation_next, axis=1), 1.0)
+
+
+def test_a_deep_copy_runs_the_same_loop_as_the_original_and_apart_from_it() -> None:
+    """copy.deepcopy of a planner mid-reach (a re-plan under way, speed bounds on, a centroid
+    offset) gives the original's next ticks bit for bit, its output's views follow its own ticks,
+    and ticks of the copy leave the original alone. A plain deep copy gave every view of the
+    planner's blocks an array of its own: the copy's compiled tick wrote its blocks while its
+    output and its frame kept the values of the moment of the copy."""
+    import copy
+
+    p_reach, _ = reaching_points(2)
+    p_reach = p_reach + [0.02, 0.0, 0.01]
+    planner = Planner(PlannerConfig(p_reach_in_object=p_reach, max_linear_speed=0.5))
+    s = ObjectState([1.0, 0.0, 0.5], velocity=[-0.5, 0.0, 0.2])
+    planner.reset(s, p_reach + [0.5, 0.0, 0.5], np.tile([1.0, 0, 0, 0], (2, 1)))
+    inp = planner.make_input()
+    inp.set_object(s)
+    inp.arm_position[:] = p_reach + [0.5, 0.0, 0.5]
+    planner.set_intercept(np.array([0.9, 0.05, 0.7]), np.array([1.0, 0, 0, 0]))
+    for _ in range(3):
+        planner.update(inp, DT)
+    twin, twin_inp = copy.deepcopy((planner, inp))
+    before = _outputs(planner.output)
+    for _ in range(4):
+        twin.update(twin_inp, DT)
+    assert np.array_equal(_outputs(planner.output), before)  # the copy's ticks leave the original alone
+    assert not np.array_equal(_outputs(twin.output), before)  # and its own output follows them
+    twin, twin_inp = copy.deepcopy((planner, inp))
+    for k in range(6):
+        if k == 3:
+            for p in (planner, twin):
+                p.set_intercept(np.array([0.85, 0.0, 0.75]), np.array([0.9, 0.1, 0.0, 0.0]))
+        assert np.array_equal(_outputs(planner.update(inp, DT)), _outputs(twin.update(twin_inp, DT)))

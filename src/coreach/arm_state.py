@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import check_range
-from coreach.ds.rows import RING_ANGULAR_VELOCITY, RING_POSITION, RING_VECTORS, RING_VELOCITY
+from coreach.ds.rows import RING_ANGULAR_VELOCITY, RING_POSITION, RING_VECTORS, RING_VELOCITY, deepcopy_keeping_views
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 
 # The quaternion steps are compiled (the numpy forms cost ~100 us a tick, the lag-aware ~300).
@@ -263,6 +263,11 @@ class LagAwareArmState(ArmStateEstimator):
         self._step = None
         self._outputs: tuple[Array, Array, Array, Array] | None = None
         self.reset()
+
+    def __deepcopy__(self, memo: dict) -> "LagAwareArmState":
+        """A deep copy whose ring's positions, velocities and angular velocities are views of its own blocks' copies, as here
+        (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
+        return deepcopy_keeping_views(self, memo)
 
     @property
     def lag_s(self) -> float:

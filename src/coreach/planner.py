@@ -30,7 +30,7 @@ from coreach._validate import as_array, as_quaternion
 from coreach.ds.coordination import Coordination
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
-from coreach.ds.rows import ATTRACTOR_CENTROID, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE, ATTRACTOR_TARGET
+from coreach.ds.rows import ATTRACTOR_CENTROID, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE, ATTRACTOR_TARGET, deepcopy_keeping_views
 from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
 from coreach.ds.symmetry import axes_in_grasp_frames
 from coreach.ds.virtual_object import VirtualObject
@@ -109,6 +109,11 @@ class Planner:
 
     def __init__(self, config: PlannerConfig) -> None:
         self._build(config, None)
+
+    def __deepcopy__(self, memo: dict) -> "Planner":
+        """A deep copy whose arrays and the kernels' argument tuples are views of its own blocks' copies, as here
+        (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
+        return deepcopy_keeping_views(self, memo)
 
     @classmethod
     def from_certificate(

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import as_array
+from coreach.ds.rows import deepcopy_keeping_views
 from coreach.ds.virtual_object import ARM_LAYOUT
 from coreach.exceptions import InvalidInputError, ShapeError
 from coreach.state import ObjectState
@@ -101,6 +102,11 @@ class PlannerInput:
         self.arm_orientation[:, 0] = 1.0
         # The compiled object copy (kernels.fixed_object_row), bound at the first set_object.
         self._copy_object = None
+
+    def __deepcopy__(self, memo: dict) -> "PlannerInput":
+        """A deep copy whose fields and rows are views of its own blocks' copies, as here
+        (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
+        return deepcopy_keeping_views(self, memo)
 
     object_position: Array
     object_orientation: Array
@@ -260,6 +266,11 @@ class PlannerOutput:
         self.vo_orientation = np.array([1.0, 0.0, 0.0, 0.0])
         self.intercept_position = np.zeros(3)
         self.intercept_orientation = np.array([1.0, 0.0, 0.0, 0.0])
+
+    def __deepcopy__(self, memo: dict) -> "PlannerOutput":
+        """A deep copy whose read-only views are views of its own blocks' copies, as here
+        (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
+        return deepcopy_keeping_views(self, memo)
 
     @property
     def acceleration(self) -> Array:

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from coreach._lazy import lazy_module
-from coreach.ds.rows import FRAME_CHAIN, FRAME_SIZE, FRAME_TARGET, FRAME_VALUES
+from coreach.ds.rows import FRAME_CHAIN, FRAME_SIZE, FRAME_TARGET, FRAME_VALUES, deepcopy_keeping_views
 from coreach.exceptions import ShapeError
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
@@ -58,6 +58,11 @@ class InterceptFrame:
         self.values = self.state[FRAME_VALUES:FRAME_SIZE]
         self.settled = True
         self.reset(p_in_world, q_in_world)
+
+    def __deepcopy__(self, memo: dict) -> "InterceptFrame":
+        """A deep copy whose chain, target and values are views of its own blocks' copies, as here
+        (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
+        return deepcopy_keeping_views(self, memo)
 
     def reset(self, p_in_world: Array, q_in_world: Array) -> None:
         """Place the frame at ``p_in_world`` / ``q_in_world`` at rest (no smoothing)."""

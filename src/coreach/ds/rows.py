@@ -50,7 +50,14 @@ Command ring of the lag-aware arm state (``coreach.LagAwareArmState``), its vect
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Iterable
+from typing import Any, TypeVar
+
+import numpy as np
+
 __all__ = [
+    "deepcopy_keeping_views",
     "FRAME_CHAIN", "FRAME_TARGET", "FRAME_VALUES", "FRAME_SIZE",
     "VO_STATE", "VO_ORIENTATION", "VO_DEVIATION", "VO_SIZE",
     "ATTRACTOR_CENTROID", "ATTRACTOR_TARGET", "ATTRACTOR_ORIENTATION", "ATTRACTOR_SIZE",
@@ -71,3 +78,42 @@ VIRTUAL_STATE, COMMAND, ARM_STATES = 0, 1, 2
 VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION, ARM_ORIENTATIONS = 0, 1, 2, 3
 #: Command ring's vectors: positions, velocities, angular velocities (how many).
 RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY, RING_VECTORS = 0, 1, 2, 3
+
+
+_T = TypeVar("_T")
+
+
+def _attribute_values(obj: object) -> Iterable[tuple[str, Any]]:
+    """The instance attributes of ``obj``: its ``__dict__`` or its ``__slots__`` (those set)."""
+    if hasattr(obj, "__dict__"):
+        return list(vars(obj).items())
+    slots = [name for cls in type(obj).__mro__ for name in getattr(cls, "__slots__", ())]
+    return [(name, getattr(obj, name)) for name in slots if hasattr(obj, name)]
+
+
+def deepcopy_keeping_views(obj: _T, memo: dict[int, Any]) -> _T:
+    """:func:`copy.deepcopy` of ``obj`` (its ``__deepcopy__``) in which every array attribute
+    that is a view of a block, and every array in a tuple attribute, is the same view of the
+    block's copy (one copy per block, shared through ``memo`` by all the objects copied with it).
+
+    A plain deep copy gives each view an array of its own: the copy's compiled tick would then
+    write its blocks while its attributes (and the output's views) kept the values of the moment
+    of the copy, and a loop run from the copy would differ from one run from the original.
+    """
+    cls = type(obj)
+    new = cls.__new__(cls)
+    memo[id(obj)] = new
+    attributes = _attribute_values(obj)
+    for _, value in attributes:
+        for array in value if isinstance(value, tuple) else (value,):
+            base = array.base if isinstance(array, np.ndarray) else None
+            if not isinstance(base, np.ndarray) or id(array) in memo:
+                continue
+            block = copy.deepcopy(base, memo)  # once per block (the memo keeps it)
+            offset = array.__array_interface__["data"][0] - base.__array_interface__["data"][0]
+            view = np.ndarray(array.shape, array.dtype, buffer=block, offset=offset, strides=array.strides)
+            view.flags.writeable = array.flags.writeable
+            memo[id(array)] = view
+    for name, value in attributes:
+        object.__setattr__(new, name, copy.deepcopy(value, memo))
+    return new

@@ -63,7 +63,7 @@ from coreach._lazy import lazy_module
 from coreach.ds.lpv import LPVSystem
 from coreach.ds.rows import (
     ARM_ORIENTATIONS, ARM_STATES, COMMAND, COMMAND_ORIENTATION, REACH_ORIENTATION, VIRTUAL_ORIENTATION,
-    VIRTUAL_STATE, VO_DEVIATION, VO_ORIENTATION, VO_SIZE, VO_STATE,
+    VIRTUAL_STATE, VO_DEVIATION, VO_ORIENTATION, VO_SIZE, VO_STATE, deepcopy_keeping_views,
 )
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
@@ -183,6 +183,11 @@ class VirtualObject:
         self.command_orientations = self.arm_orientations[COMMAND_ORIENTATION]
         self.virtual_orientations[:, 0] = 1.0
         self.command_orientations[:, 0] = 1.0
+
+    def __deepcopy__(self, memo: dict) -> "VirtualObject":
+        """A deep copy whose state attributes are views of its own blocks' copies, as here
+        (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
+        return deepcopy_keeping_views(self, memo)
 
     def vertex_matrices(self) -> Array:
         """Matrices ``A_k`` of the implicit step on the 12-state, one per vertex (K, 12, 12)."""
