@@ -97,6 +97,38 @@ def test_feed_forward_with_a_time_constant_is_the_low_pass_of_the_differences():
     assert not np.allclose(steps[-1][1].qdd, (steps[-1][1].qd - steps[-2][1].qd) / DT)
 
 
+def test_a_non_finite_ik_speed_gives_no_feed_forward_and_restarts_its_difference():
+    import dataclasses
+
+    stage = _stage()
+    solve_chained = stage.ik.solve_chained
+    calls = [0]
+
+    def broken_third(p_target, q_target, dt):
+        # The third chained solve (the fourth step) returns a NaN speed; the others as they are.
+        res = solve_chained(p_target, q_target, dt)
+        calls[0] += 1
+        if calls[0] != 3:
+            return res
+        qd = res.qd.copy()
+        qd[1, 2] = np.nan
+        return dataclasses.replace(res, qd=qd)
+
+    stage.ik.solve_chained = broken_third
+    q, qd, obj = CELL.q_home.copy(), np.zeros_like(CELL.q_home), _object()
+    p, quat, _, _ = KIN.ee_state(q, qd)
+    stage.start(0.0, obj, p, quat, None)
+    steps = []
+    for _ in range(7):
+        p, quat, v, w = KIN.ee_state(q, qd)
+        steps.append(stage.step(obj, q, p, quat, v, w))
+        # A perfect servo, at rest where the command's speed is not finite (the guard's hold).
+        q, qd = steps[-1].q, np.nan_to_num(steps[-1].qd, nan=0.0)
+    assert [s.qdd is None for s in steps] == [True, False, False, True, True, False, False]
+    assert not np.isfinite(steps[3].qd).all()
+    np.testing.assert_allclose(steps[5].qdd, (steps[5].qd - steps[4].qd) / DT)
+
+
 def test_perfect_mode_solves_from_the_measured_angles_every_tick_without_feed_forward():
     stage = _stage(IKMode.PERFECT)
     assert stage.perfect and not stage.feedforward

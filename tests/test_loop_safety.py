@@ -204,6 +204,21 @@ def test_a_bad_acceleration_bound_is_refused_naming_it(bad):
         CommandGuard(LIMITS, DT, max_acceleration=bad)
 
 
+def test_a_mis_shaped_feed_forward_is_dropped_and_a_mis_shaped_command_held():
+    guard = CommandGuard(LIMITS, DT)
+    q0 = CellConfig.default().q_home
+    q = q0 + 0.5 * LIMITS.speed * DT
+    for k, qdd in enumerate((np.ones((SHAPE[0], SHAPE[1] - 1)), np.ones(SHAPE[1]), np.ones((1, *SHAPE))), start=1):
+        q_out, _, qdd_out = guard.check(q, None, qdd, q0)
+        np.testing.assert_array_equal(q_out, q)
+        assert qdd_out is None and guard.counters.dropped_feedforward == k
+    # Positions or speeds of another shape or rank: a hold of the last safe set-point.
+    for k, (qc, qdc) in enumerate(((q.ravel(), None), (q, np.zeros(SHAPE[1])), (q[:, :-1], None)), start=1):
+        q_out, qd_out, _ = guard.check(qc, qdc, None, q0)
+        np.testing.assert_array_equal(q_out, q)
+        assert not qd_out.any() and guard.counters.held_nonfinite == k
+
+
 def test_the_step_bound_follows_the_time_each_step_covers():
     """A late step covering two periods may move twice as far; the next step on time is
     bounded by one period again (and a third by two again)."""
