@@ -67,10 +67,14 @@ GRAVITY = np.array([0.0, 0.0, -9.81])
 SPEED_SCALE = 0.8  # the throw's IK speed scale (coreach.sim.pipeline.IK_DEFAULTS)
 REACTION_TIME = 0.05  # the intercept search's reaction time [s] (coreach.workspace.intercept)
 ROTATION_ROW_SCALE = 0.2  # [m]: docs/robots.md's ready-posture check
-PROBE_ORIENTATION_COST = float(os.environ.get("PROBE_OC", "1.0"))
+# The probe's IK weighs orientation less than the throw's (1.0): the throw's hand may turn about
+# the rod's axis, which a full orientation target forbids; at 1.0 the IK missed more of the
+# workspace model's reachable grasp points by over 1 cm (paper cell: 1 of 8 seeds at the first point).
+PROBE_ORIENTATION_COST = 0.2
 
 LAYOUTS: dict[str, dict[str, Any]] = {
     "paper": {},
+    "paper_fitted_rod": {"fitted_rod": True},
     "yaw_in_20": {"yaw_deg": 20.0},
     "yaw_in_40": {"yaw_deg": 40.0},
     "yaw_in_60": {"yaw_deg": 60.0},
@@ -96,11 +100,13 @@ LAYOUTS: dict[str, dict[str, Any]] = {
 # ---------------------------------------------------------------------------------------------
 # Layouts
 # ---------------------------------------------------------------------------------------------
-def _cell_toml(arms: list[dict[str, Any]], comment: str) -> str:
-    """A cell TOML with a table under the bases (their height, 0.25 m around each)."""
+def _cell_toml(arms: list[dict[str, Any]], comment: str, pad: float = 0.0) -> str:
+    """A cell TOML with a table under the bases (their height, 0.25 m in x and 0.3 m in y around
+    them: the paper's table for the paper's bases), ``pad`` [m] wider on each side."""
     xy = np.array([a["position"][:2] for a in arms])
     top = min(a["position"][2] for a in arms)
-    lo, hi = xy.min(axis=0) - np.array([0.25, 0.3]), xy.max(axis=0) + np.array([0.25, 0.3])
+    margin = np.array([0.25, 0.3]) + pad
+    lo, hi = xy.min(axis=0) - margin, xy.max(axis=0) + margin
     lines = [f"# {comment}", "", "[cell]", "timestep = 0.001", "", "[table]",
              f"center = [{(lo[0] + hi[0]) / 2:.4f}, {(lo[1] + hi[1]) / 2:.4f}]", f"top_z = {top:.4f}",
              f"size = [{hi[0] - lo[0]:.4f}, {hi[1] - lo[1]:.4f}]", f"floor_z = {min(top - 0.8, -0.8):.4f}"]
@@ -132,12 +138,14 @@ def _sigma(model: Any, q: np.ndarray) -> float:
     return float(np.linalg.svd(J, compute_uv=False).min())
 
 
-def _solve_home(arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.ndarray) -> list[list[float]]:
+def _solve_home(
+    arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.ndarray, nearest: bool = False
+) -> list[list[float]]:
     """``q_home`` of ``arms`` putting the hands at the world poses ``p_target`` (n, 3) [m],
     ``R_target`` (n, 3, 3), by the IK in PERFECT mode from :data:`HOME_GUESSES` starts (the
     paper's posture, then seeded perturbations of it); per arm, of the solutions within 1 mm and
     1 deg, the one farthest from singular (largest :func:`_sigma`): what docs/robots.md asks of
-    a ready posture."""
+    a ready posture; with ``nearest``, the one nearest the paper's posture (joint space)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "guess.toml"
         path.write_text(_cell_toml(arms, "guess"))
@@ -157,6 +165,8 @@ def _solve_home(arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.n
             inside = bool(np.all((q[j] > cell.joint_lower[j] + 0.1) & (q[j] < cell.joint_upper[j] - 0.1)))
             if ok[j] and inside:
                 s = _sigma(a.model, q[j, : a.model.n_joints])
+                if nearest:
+                    s = -float(np.linalg.norm(q[j] - cell.q_home[j]))
                 if best[j] is None or s > best[j][0]:
                     best[j] = (s, q[j].copy())
     if any(b is None for b in best):
@@ -166,17 +176,19 @@ def _solve_home(arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.n
 
 def layout_spec(name: str) -> dict[str, Any]:
     """The spec of layout ``name``: a :data:`LAYOUTS` key, or ``b<bearing>_r<distance>_z<dz>``
-    (an ``around_*`` layout, e.g. ``b90_r0.6_z-0.3``; ``r0`` keeps the paper's distance).
+    (an ``around_*`` layout, e.g. ``b90_r0.6_z-0.3``; ``r0`` keeps the paper's distance), with
+    ``_nearest`` appended for the home posture nearest the paper's instead of the one farthest
+    from singular (:func:`_solve_home`).
 
     Raises:
         KeyError: Neither.
     """
     if name in LAYOUTS:
         return LAYOUTS[name]
-    m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)", name)
+    m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)(_nearest)?", name)
     if m is None:
         raise KeyError(name)
-    return {"bearing_deg": float(m[1]), "distance": float(m[2]), "dz": float(m[3])}
+    return {"bearing_deg": float(m[1]), "distance": float(m[2]), "dz": float(m[3]), "nearest": m[4] is not None}
 
 
 def layout_toml(name: str) -> str:
@@ -185,6 +197,11 @@ def layout_toml(name: str) -> str:
     arms = _paper_arms()
     if not spec:
         return _cell_toml(arms, "The paper's cell (coreach's default_cell.toml).")
+    if spec.get("fitted_rod"):
+        # A table 1 cm wider than the paper's makes the cell another than the paper's: the rod's
+        # grasps are then fitted to the hands' homes (+-0.35 m, experiment_setup.cell_rod) as
+        # in every other layout, instead of the paper's rod (+-0.4 m): the control for that.
+        return _cell_toml(arms, "The paper's cell, its table 1 cm wider: the throw's rod fitted to its hands.", pad=0.01)
     if "yaw_deg" in spec:
         for a in arms:
             side = 1.0 if a["position"][1] > 0 else -1.0
@@ -208,7 +225,7 @@ def layout_toml(name: str) -> str:
         facing = math.atan2(hand[1] - base[1], hand[0] - base[0])
         a["position"] = [float(v) for v in base]
         a["yaw_deg"] = math.degrees(facing - paper_offset)
-    homes = _solve_home(arms, p_home, R_home)
+    homes = _solve_home(arms, p_home, R_home, nearest=bool(spec.get("nearest", False)))
     for a, q in zip(arms, homes):
         a["q_home"] = q
     return _cell_toml(arms, f"study_cell_alignment layout {name}: the paper's home grasp poses, the bases at "
@@ -396,7 +413,8 @@ def main() -> int:
             print(f"{name:18s} caught {r['caught']}/{r['n']} alignment {r['median_alignment']} "
                   f"along-path {r['median_alignment_along_path']} bound ratio {r['median_bound_ratio']} "
                   f"gamma {r['median_gamma_at_intercept']} spread {r['median_arrival_spread_s']} "
-                  f"violations {r['joint_limit_violations']} contacts {r['arm_arm_contacts']}")
+                  f"largest joint speed {r['max_joint_speed_ratio']:.3f} of the limit "
+                  f"violations {r['joint_limit_violations']} contacts {r['arm_arm_contacts']} misses {r['miss_m']}")
         print(f"cpu {result['cpu_model']}, load {load_start} -> {os.getloadavg()}, {result['wall_time_s']:.0f} s")
     tmp.cleanup()
     return 0
