@@ -334,3 +334,20 @@ def test_the_per_tick_kernels_run_on_the_types_warm_up_compiles(cell: Cell) -> N
     mujoco.mj_forward(cell.model, data)
     cell.ee_state(data)
     assert [set(k.signatures) for k in used] == before
+
+
+def test_set_joint_targets_converts_lists_ints_and_rows_as_float_arrays(cell: Cell) -> None:
+    """Lists, integer arrays and one row broadcast to every arm set the same servo targets as
+    the float arrays (n_arms, n_joints) they stand for."""
+    data = mujoco.MjData(cell.model)
+    cell.reset(data)
+    n, nj = cell.qpos_adr.shape
+    q = np.zeros((n, nj), dtype=np.int64)
+    qd = np.full(nj, 0.25)
+    cell.set_joint_targets(data, np.zeros((n, nj)), np.tile(qd, (n, 1)))
+    expected = data.ctrl.copy()
+    for q_des, qd_des in ((q, qd), (q.tolist(), qd.tolist()), (0, [0.25] * nj)):
+        for a in cell.arms:  # the joint servos only (the hands keep their set-points)
+            data.ctrl[a.pos_actuators] = data.ctrl[a.vel_actuators] = -1.0
+        cell.set_joint_targets(data, q_des, qd_des)
+        np.testing.assert_array_equal(data.ctrl, expected)
