@@ -310,6 +310,23 @@ def test_record_command_equals_its_twin_across_the_ring_end(keep_s):
     assert np.array_equal(Q[(start + count - 1) % times.shape[0], 0], q_last[0])
 
 
+def _blocks(times, P, Q, V, W, fit, p_last, q_last):
+    """The estimator's two blocks (coreach.ds.rows) holding a ring and a state: ``(ring, estimate)``
+    and their views ``(times, P, Q, V, W)``, ``(fit, p, q)``."""
+    n = P.shape[1]
+    ring = np.zeros(times.shape[0] * (1 + 13 * n))
+    r_times, vectors, r_Q = rows_layout.ring_views(ring, n)
+    r_times[:], r_Q[:] = times, Q
+    vectors[rows_layout.RING_POSITION], vectors[rows_layout.RING_VELOCITY] = P, V
+    vectors[rows_layout.RING_ANGULAR_VELOCITY] = W
+    estimate = np.zeros(rows_layout.ESTIMATE_FIT + 7 * n)
+    e_fit, e_p, e_q = rows_layout.estimate_views(estimate, n)
+    e_fit[:], e_p[:], e_q[:] = fit, p_last, q_last
+    views = (r_times, vectors[rows_layout.RING_POSITION], r_Q, vectors[rows_layout.RING_VELOCITY],
+             vectors[rows_layout.RING_ANGULAR_VELOCITY])
+    return ring, estimate, views, (e_fit, e_p, e_q)
+
+
 @pytest.mark.parametrize("record", [False, True])
 def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
     """The one-call tick equals its parts' twins run in turn (record_command_ref, then
@@ -342,19 +359,12 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
         if nan:
             m[0] = m[0].copy()
             m[0][1, 2] = np.nan
-        ring_k = [a.copy() for a in (times, P, Q, V, W)]
-        vectors = np.zeros((rows_layout.RING_VECTORS, *P.shape))  # the ring's vectors as the estimator keeps them
-        vectors[rows_layout.RING_POSITION], vectors[rows_layout.RING_VELOCITY] = ring_k[1], ring_k[3]
-        vectors[rows_layout.RING_ANGULAR_VELOCITY] = ring_k[4]
-        ring_k[1] = vectors[rows_layout.RING_POSITION]
-        ring_k[3], ring_k[4] = vectors[rows_layout.RING_VELOCITY], vectors[rows_layout.RING_ANGULAR_VELOCITY]
-        fit_k = fit.copy()
-        state = [p_last.copy(), q_last.copy()]
+        ring, estimate, _, (fit_k, *state) = _blocks(times, P, Q, V, W, fit, p_last, q_last)  # as the estimator keeps them
         rows = np.full((n, 16), -7.0)
         outs = (rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
         s, c, deviation = step(
-            ring_k[0], vectors, ring_k[2], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit_k, True, 0.2,
-            1e-2, 1e-3, *state, *outs,
+            ring, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, estimate,
+            *outs,
         )
         assert c == (len(entries) if record else count)
         for k in range(2):
@@ -369,30 +379,47 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
         assert np.allclose(fit_k, want_fit, atol=1e-15, rtol=1e-12)
         assert deviation == np.abs(state[0] - m[0]).max()
     # An output of another shape: nothing recorded or written, count -1.
-    ring_k = [a.copy() for a in (times, P, Q, V, W)]
-    vectors = np.stack([ring_k[1], ring_k[3], ring_k[4]])  # RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY
+    ring, estimate, ring_k, _ = _blocks(times, P, Q, V, W, fit, p_last, q_last)
+    before = (ring.copy(), estimate.copy())
     bad = (np.full((n + 1, 3), -7.0), *outs[1:])
-    s, c, _ = step(
-        ring_k[0], vectors, ring_k[2], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, fit.copy(), True, 0.2,
-        1e-2, 1e-3, p_last.copy(), q_last.copy(), *bad,
-    )
+    s, c, _ = step(ring, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, estimate, *bad)
     assert (s, c) == (start, -1) and np.all(bad[0] == -7.0)
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(ring_k, (times, P, Q, V, W)))
-    assert np.array_equal(vectors, np.stack([P, V, W]))
+    assert np.array_equal(ring, before[0], equal_nan=True) and np.array_equal(estimate, before[1])
+    # A ring or an estimate block of another arm count: the same.
+    for other in ((ring[:-1], estimate), (ring, np.zeros(estimate.shape[0] + 7))):
+        s, c, _ = step(other[0], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, other[1], *outs)
+        assert (s, c) == (start, -1)
     assert len(step.signatures) == 1  # writable and read-only arrays alike, no second specialisation
     with pytest.raises(TypeError):  # other dtypes: refused, not compiled (the caller chooses)
         step(
-            ring_k[0], vectors, ring_k[2], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1,
-            1.0, fit.copy(), True, 0.2, 1e-2, 1e-3, p_last.copy(), q_last.copy(), *outs,
+            ring, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1, 1.0, True,
+            0.2, 1e-2, 1e-3, estimate, *outs,
         )
 
 
 def test_the_ring_block_is_in_the_layout_of_ds_rows() -> None:
-    """kernels/arm_state.py's copy of the ring's vectors layout is coreach.ds.rows's."""
+    """kernels/arm_state.py's copy of the ring's and the estimate's layouts is coreach.ds.rows's:
+    the parts contiguous, in order, filling the blocks."""
     from coreach.kernels import arm_state as kernel_arm_state
 
     for name in ("RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY"):
         assert getattr(kernel_arm_state, name) == getattr(rows_layout, name), name
+    assert kernel_arm_state._ESTIMATE_FIT == rows_layout.ESTIMATE_FIT == kernels.FIT_SUM_TIME + 1
+    assert kernel_arm_state._ESTIMATE_NUMBERS_PER_ARM == 3 + 4
+    assert kernel_arm_state._RING_VECTOR_NUMBERS == 3 * rows_layout.RING_VECTORS
+    assert kernel_arm_state._RING_NUMBERS_PER_ARM == 3 * rows_layout.RING_VECTORS + 4
+    for cap, n in ((16, 2), (32, 3)):
+        ring = np.arange(cap * (1 + 13 * n), dtype=np.float64)
+        parts = rows_layout.ring_views(ring, n)
+        assert [p.shape for p in parts] == [(cap,), (rows_layout.RING_VECTORS, cap, n, 3), (cap, n, 4)]
+        assert all(p.base is ring and p.flags.c_contiguous for p in parts)
+        assert np.array_equal(np.concatenate([p.ravel() for p in parts]), ring)
+        estimate = np.arange(rows_layout.ESTIMATE_FIT + 7 * n, dtype=np.float64)
+        parts = rows_layout.estimate_views(estimate, n)
+        assert [p.shape for p in parts] == [(rows_layout.ESTIMATE_FIT,), (n, 3), (n, 4)]
+        assert all(p.base is estimate and p.flags.c_contiguous for p in parts)
+        assert np.array_equal(np.concatenate([p.ravel() for p in parts]), estimate)
     assert sorted((rows_layout.RING_POSITION, rows_layout.RING_VELOCITY, rows_layout.RING_ANGULAR_VELOCITY)) == list(
         range(rows_layout.RING_VECTORS)
     )

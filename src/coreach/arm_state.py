@@ -39,7 +39,10 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import check_range
-from coreach.ds.rows import RING_ANGULAR_VELOCITY, RING_POSITION, RING_VECTORS, RING_VELOCITY, deepcopy_keeping_views
+from coreach.ds.rows import (
+    ESTIMATE_FIT, RING_ANGULAR_VELOCITY, RING_POSITION, RING_VECTORS, RING_VELOCITY, deepcopy_keeping_views,
+    estimate_views, ring_views,
+)
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 
 # The quaternion steps are compiled (the numpy forms cost ~100 us a tick, the lag-aware ~300).
@@ -255,9 +258,11 @@ class LagAwareArmState(ArmStateEstimator):
         self.window_s = check_range("window_s", window_s, 1e-3, 60.0)
         self.min_speed = check_range("min_speed", min_speed, 1e-6, 10.0)
         self.gate_m = check_range("gate_m", gate_m, 1e-6, 1.0)
-        # The lag in use, then the online fit's sums and the time they cover (kernels.FIT_*),
-        # updated in place by the tick's kernel.
-        self._fit = np.array([lag, 0.0, 0.0, 0.0])
+        # The estimate block (coreach.ds.rows.estimate_views): the lag in use, then the online
+        # fit's sums and the time they cover (kernels.FIT_*), updated in place by the tick's
+        # kernel; the state fed to the planner once there are arms (reset() keeps the fit).
+        self._estimate = np.array([lag, 0.0, 0.0, 0.0])
+        self._fit = self._estimate[0:ESTIMATE_FIT]
         # The compiled tick (kernels.fixed_lag_aware_step, at the first such tick) and the
         # outputs last found to fit it.
         self._step = None
@@ -265,8 +270,8 @@ class LagAwareArmState(ArmStateEstimator):
         self.reset()
 
     def __deepcopy__(self, memo: dict) -> "LagAwareArmState":
-        """A deep copy whose ring's positions, velocities and angular velocities are views of its own blocks' copies, as here
-        (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
+        """A deep copy whose ring's and estimate's parts are views of its own blocks' copies, as
+        here (:func:`coreach.ds.rows.deepcopy_keeping_views`)."""
         return deepcopy_keeping_views(self, memo)
 
     @property
@@ -279,11 +284,22 @@ class LagAwareArmState(ArmStateEstimator):
         estimate is the robot's and is kept."""
         self._t: float | None = None
         # The commands, a ring (coreach.kernels.arm_state): target times [s], p, q, v, w.
-        self._set_ring(np.empty(0), np.empty((RING_VECTORS, 0, 0, 3)), np.empty((0, 0, 4)))
+        self._set_ring(np.empty(0), 0)
         self._start = self._count = 0
-        # The state last fed to the planner (the next command's rates start from it).
+        # The state last fed to the planner (the next command's rates start from it): views of
+        # the estimate block once the first measurement has come (_keep_state).
         self._x_p: Array | None = None
         self._x_q: Array | None = None
+
+    def _keep_state(self, n: int) -> tuple[Array, Array]:
+        """The state's positions (n, 3) and orientations (n, 4), views of the estimate block,
+        which is made anew (the fit kept) for another number of arms."""
+        if self._estimate.shape[0] != ESTIMATE_FIT + 7 * n:
+            estimate = np.zeros(ESTIMATE_FIT + 7 * n)
+            estimate[0:ESTIMATE_FIT] = self._fit
+            self._estimate = estimate
+        self._fit, self._x_p, self._x_q = estimate_views(self._estimate, n)
+        return self._x_p, self._x_q
 
     def _make_room(self, n: int) -> None:
         """Grow the ring (doubling it, oldest entry first) when it is full."""
@@ -291,17 +307,21 @@ class LagAwareArmState(ArmStateEstimator):
         if self._count == cap:
             order = (self._start + np.arange(self._count)) % cap if cap else np.arange(0)
             new = max(16, 2 * cap)
-            times, vectors, Q = np.zeros(new), np.zeros((RING_VECTORS, new, n, 3)), np.zeros((new, n, 4))
+            old_times, old_vectors, old_Q = self._times, self._vectors, self._Q
+            self._set_ring(np.zeros(new * (1 + (3 * RING_VECTORS + 4) * n)), n)
             if cap:
-                times[:cap], vectors[:, :cap], Q[:cap] = self._times[order], self._vectors[:, order], self._Q[order]
-            self._set_ring(times, vectors, Q)
+                self._times[:cap], self._vectors[:, :cap], self._Q[:cap] = old_times[order], old_vectors[:, order], old_Q[order]
             self._start = 0
 
-    def _set_ring(self, times: Array, vectors: Array, Q: Array) -> None:
-        """Keep the ring's arrays: its times, its vectors' block (coreach.ds.rows: the compiled
-        tick takes it whole) with ``P``, ``V``, ``W`` as its views, its orientations."""
-        self._times, self._vectors, self._Q = times, vectors, Q
-        self._P, self._V, self._W = vectors[RING_POSITION], vectors[RING_VELOCITY], vectors[RING_ANGULAR_VELOCITY]
+    def _set_ring(self, ring: Array, n: int) -> None:
+        """Keep the ring's block (coreach.ds.rows.ring_views: the compiled tick takes it whole)
+        for ``n`` arms, with its times, its vectors ``P``, ``V``, ``W`` and its orientations ``Q``
+        as its views."""
+        self._ring = ring
+        self._times, self._vectors, self._Q = ring_views(ring, n)
+        self._P, self._V, self._W = (
+            self._vectors[RING_POSITION], self._vectors[RING_VELOCITY], self._vectors[RING_ANGULAR_VELOCITY]
+        )
 
     def _push(self, t: float, p: Array, q: Array, v: Array, w: Array) -> None:
         self._make_room(p.shape[0])
@@ -341,12 +361,13 @@ class LagAwareArmState(ArmStateEstimator):
             # Until the first command arrives the servos hold: that is the expected state.
             self._t = 0.0
             self._push(0.0, p_m, q_m, v_m, w_m)
-            self._x_p, self._x_q = p_m.copy(), q_m.copy()
+            x_p, x_q = self._keep_state(p_m.shape[0])
+            x_p[...], x_q[...] = p_m, q_m
             return p_m.copy(), q_m.copy(), v_m.copy(), w_m.copy()
         self._t += dt
         n = p_m.shape[0]
         if self._x_p is None or self._x_q is None or self._x_p.shape[0] != n:
-            self._x_p, self._x_q = np.empty((n, 3)), np.empty((n, 4))
+            self._keep_state(n)
         a = 1.0 if self.time_constant == 0.0 else min(dt / self.time_constant, 1.0)
         forget = math.exp(-dt / self.window_s) if self.online else 1.0
         # p and q are kept (the next command's rates start from them): the caller gets copies.
@@ -396,10 +417,10 @@ class LagAwareArmState(ArmStateEstimator):
                 if step is None:
                     step = self._step = kernels.fixed_lag_aware_step()
                 start, count, deviation = step(
-                    self._times, self._vectors, self._Q, self._start, self._count,
+                    self._ring, self._start, self._count,
                     record, t_target, p_cmd, q_cmd, dt_cmd, t, dt, p_meas, q_meas, v_meas, w_meas,
-                    self.time_constant, self.window_s, self._fit, self.online, self.max_lag_s, self.min_speed,
-                    self.gate_m, x_p, x_q, p_out, q_out, v_out, w_out,
+                    self.time_constant, self.window_s, self.online, self.max_lag_s, self.min_speed,
+                    self.gate_m, self._estimate, p_out, q_out, v_out, w_out,
                 )
                 if count >= 0:
                     self._t, self._start, self._count = t, start, count

@@ -41,11 +41,21 @@ Per-arm orientations, one block (3, n_arms, 4), first index:
     COMMAND_ORIENTATION: the commanded orientations.
     REACH_ORIENTATION: the reaching points' orientations in the object frame (constant).
 
-Command ring of the lag-aware arm state (``coreach.LagAwareArmState``), its vectors in one block
-(3, capacity, n_arms, 3), first index (the times and the orientations are arrays of their own):
-    RING_POSITION: the commanded positions ``P`` [m].
-    RING_VELOCITY: their velocities ``V`` [m/s].
-    RING_ANGULAR_VELOCITY: the commanded angular velocities ``W`` [rad/s].
+Command ring of the lag-aware arm state (``coreach.LagAwareArmState``), one block
+(capacity (1 + 13 n_arms),) of three contiguous parts in this order (:func:`ring_views`): the
+commands' target times [s] (capacity,); their vectors (3, capacity, n_arms, 3), first index
+    RING_POSITION: the commanded positions ``P`` [m],
+    RING_VELOCITY: their velocities ``V`` [m/s],
+    RING_ANGULAR_VELOCITY: the commanded angular velocities ``W`` [rad/s];
+and their orientations ``Q`` (capacity, n_arms, 4).
+
+Estimate of the lag-aware arm state, one block (4 + 7 n_arms,) (:func:`estimate_views`): the
+online lag fit (4,) (``coreach.kernels.FIT_*``), then the state last fed to the planner, its
+positions (n_arms, 3) [m] and its orientations (n_arms, 4).
+
+Both are sized by the arm count (and the ring by its capacity), so their parts' starts are
+computed from the sizes, here and in the one kernel that takes the blocks
+(``coreach.kernels.lag_aware_step``), which tests/test_kernels_arm_state.py checks.
 """
 
 from __future__ import annotations
@@ -63,7 +73,8 @@ __all__ = [
     "ATTRACTOR_CENTROID", "ATTRACTOR_TARGET", "ATTRACTOR_ORIENTATION", "ATTRACTOR_SIZE",
     "VIRTUAL_STATE", "COMMAND", "ARM_STATES",
     "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION", "REACH_ORIENTATION", "ARM_ORIENTATIONS",
-    "RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY", "RING_VECTORS",
+    "RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY", "RING_VECTORS", "ring_views",
+    "ESTIMATE_FIT", "estimate_views",
 ]
 
 #: Intercept frame: lag stages (3 x 6), target (7), values (19).
@@ -78,6 +89,24 @@ VIRTUAL_STATE, COMMAND, ARM_STATES = 0, 1, 2
 VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION, ARM_ORIENTATIONS = 0, 1, 2, 3
 #: Command ring's vectors: positions, velocities, angular velocities (how many).
 RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY, RING_VECTORS = 0, 1, 2, 3
+#: Estimate block: the lag fit's entries (how many).
+ESTIMATE_FIT = 4
+
+
+def ring_views(ring: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The command ring block's parts as views: ``(times (capacity,), vectors (RING_VECTORS,
+    capacity, n_arms, 3), Q (capacity, n_arms, 4))``; the capacity is the block's size over
+    ``1 + 13 n_arms``."""
+    cap = ring.shape[0] // (1 + (3 * RING_VECTORS + 4) * n_arms)
+    end_vectors = cap + 3 * RING_VECTORS * cap * n_arms
+    return ring[0:cap], ring[cap:end_vectors].reshape(RING_VECTORS, cap, n_arms, 3), ring[end_vectors:].reshape(cap, n_arms, 4)
+
+
+def estimate_views(estimate: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The estimate block's parts as views: ``(fit (4,), positions (n_arms, 3), orientations
+    (n_arms, 4))``."""
+    end_p = ESTIMATE_FIT + 3 * n_arms
+    return estimate[0:ESTIMATE_FIT], estimate[ESTIMATE_FIT:end_p].reshape(n_arms, 3), estimate[end_p:].reshape(n_arms, 4)
 
 
 _T = TypeVar("_T")

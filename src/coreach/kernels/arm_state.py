@@ -401,50 +401,67 @@ def _rows(arr: np.ndarray, n: int, size: int) -> bool:
 
 # lag_aware_step's one signature (fixed_lag_aware_step): float64 throughout; the measurements
 # and the command of any layout and alignment, writable or read-only; the estimator's own ring
-# and state C arrays; the outputs of any layout and alignment (the planner input's columns).
+# and estimate blocks C arrays; the outputs of any layout and alignment (the planner input's columns).
 _F8 = numba.float64
-_RING1, _RING3, _RING4 = numba.types.Array(_F8, 1, "C"), numba.types.Array(_F8, 3, "C"), numba.types.Array(_F8, 4, "C")
+_BLOCK = numba.types.Array(_F8, 1, "C")
 _IN2 = numba.types.Array(_F8, 2, "A", readonly=True, aligned=False)
-_STATE2, _OUT2 = numba.types.Array(_F8, 2, "C"), numba.types.Array(_F8, 2, "A", aligned=False)
+_OUT2 = numba.types.Array(_F8, 2, "A", aligned=False)
 _STEP_SIGNATURE = (
-    (_RING1, _RING4, _RING3) + (numba.int64,) * 2
+    (_BLOCK, numba.int64, numba.int64)
     + (numba.boolean, _F8, _IN2, _IN2, _F8)
     + (_F8, _F8) + (_IN2,) * 4
-    + (_F8, _F8, _RING1, numba.boolean, _F8, _F8, _F8)
-    + (_STATE2,) * 2 + (_OUT2,) * 4
+    + (_F8, _F8, numba.boolean, _F8, _F8, _F8)
+    + (_BLOCK,) + (_OUT2,) * 4
 )
+# The blocks' layouts (coreach.ds.rows.ring_views, estimate_views; tested): the ring's times,
+# vectors (3 per slot and arm, of 3) and orientations; the estimate's fit, positions, orientations.
+_RING_VECTOR_NUMBERS, _RING_NUMBERS_PER_ARM = 9, 13  # per slot and arm: P, V, W; and Q
+_ESTIMATE_FIT, _ESTIMATE_NUMBERS_PER_ARM = 4, 7
 
 
 @numba.njit(cache=True)
 def lag_aware_step(
-    times: np.ndarray, vectors: np.ndarray, Q: np.ndarray, start: int, count: int,
+    ring: np.ndarray, start: int, count: int,
     record: bool, t_target: float, p_cmd: np.ndarray, q_cmd: np.ndarray, dt_cmd: float,
     t: float, dt: float, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
-    time_constant: float, window: float, fit: np.ndarray, online: bool, max_lag: float, min_speed: float, gate: float,
-    p: np.ndarray, q: np.ndarray, p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
+    time_constant: float, window: float, online: bool, max_lag: float, min_speed: float, gate: float,
+    estimate: np.ndarray, p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
 ):  # type: ignore[no-untyped-def]
     """A control tick of the lag-aware state in one call (``coreach.LagAwareArmState.estimate_into``):
     when ``record``, the last command sent (:func:`record_command`: ``p_cmd``, ``q_cmd`` to be
     reached at ``t_target`` [s], ``dt_cmd`` [s] after the state ``p``, ``q``; kept ``max_lag``
     [s]; the ring has room); then the state at ``t`` [s] (:func:`lag_aware_tick` into ``p, q,
-    v_out, w_out``, ``p`` and ``q`` kept by the caller, with the fraction ``a = min(dt / time_constant,
-    1)`` (1 without a time constant), the forgetting factor ``exp(-dt / window)`` when
-    ``online``, and the squares of ``min_speed`` [m/s] and ``gate`` [m]), ``p`` and ``q`` copied
-    into ``p_out, q_out``; the outputs of any layout (e.g. the planner input's columns).
+    v_out, w_out``, with the fraction ``a = min(dt / time_constant, 1)`` (1 without a time
+    constant), the forgetting factor ``exp(-dt / window)`` when ``online``, and the squares of
+    ``min_speed`` [m/s] and ``gate`` [m]), ``p`` and ``q`` copied into ``p_out, q_out``; the
+    outputs of any layout (e.g. the planner input's columns).
 
-    The ring's ``P``, ``V``, ``W``: one block ``vectors`` (3, capacity, n, 3), coreach.ds.rows.
+    The estimator's state comes in two blocks (``coreach.ds.rows``): ``ring``, the command ring
+    (its times, its vectors ``P``, ``V``, ``W`` and its orientations ``Q``), and ``estimate``, the
+    online fit (``FIT_*``, updated in place) and the state ``p`` (n, 3) [m], ``q`` (n, 4) last fed
+    to the planner (written: the next tick's command rates start from it).
+
     Returns:
         ``(start, count, deviation)``: the ring's new bounds and the largest distance on any
         axis [m] of the state's positions from the measured ones (NaN if any is NaN); ``count``
         -1, and nothing written, when an array's shape does not fit the state's.
     """
-    P, V, W = vectors[RING_POSITION], vectors[RING_VELOCITY], vectors[RING_ANGULAR_VELOCITY]
-    n = p.shape[0]
-    fits = P.shape[1] == n and _rows(q, n, 4)
+    n = (estimate.shape[0] - _ESTIMATE_FIT) // _ESTIMATE_NUMBERS_PER_ARM
+    cap = ring.shape[0] // (1 + _RING_NUMBERS_PER_ARM * n)
+    fits = estimate.shape[0] == _ESTIMATE_FIT + _ESTIMATE_NUMBERS_PER_ARM * n
+    fits = fits and ring.shape[0] == cap * (1 + _RING_NUMBERS_PER_ARM * n)
     fits = fits and _rows(p_m, n, 3) and _rows(q_m, n, 4) and _rows(v_m, n, 3) and _rows(w_m, n, 3)
     fits = fits and _rows(p_out, n, 3) and _rows(q_out, n, 4) and _rows(v_out, n, 3) and _rows(w_out, n, 3)
     if not fits or (record and not (_rows(p_cmd, n, 3) and _rows(q_cmd, n, 4))):
         return start, -1, 0.0
+    end_vectors = cap + _RING_VECTOR_NUMBERS * cap * n
+    times = ring[0:cap]
+    vectors = ring[cap:end_vectors].reshape((3, cap, n, 3))
+    Q = ring[end_vectors:].reshape((cap, n, 4))
+    P, V, W = vectors[RING_POSITION], vectors[RING_VELOCITY], vectors[RING_ANGULAR_VELOCITY]
+    fit = estimate[0:_ESTIMATE_FIT]
+    p = estimate[_ESTIMATE_FIT : _ESTIMATE_FIT + 3 * n].reshape((n, 3))
+    q = estimate[_ESTIMATE_FIT + 3 * n :].reshape((n, 4))
     if record:
         start, count = record_command(times, P, Q, V, W, start, count, t_target, p_cmd, q_cmd, p, q, dt_cmd, max_lag)
     a = 1.0 if time_constant == 0.0 else min(dt / time_constant, 1.0)
