@@ -135,3 +135,26 @@ def test_a_sample_from_fields_is_the_constructors():
     assert all(getattr(fast, f.name) is getattr(built, f.name) for f in dataclasses.fields(built))
     with pytest.raises(dataclasses.FrozenInstanceError):
         fast.time = 0.0
+
+
+def test_deliver_samples_are_the_delivered_frames_as_the_loops_samples() -> None:
+    """deliver_samples gives the frames deliver gives (same times, poses to the bit, delivery
+    time as received_at) as coreach.loop.ObjectSample, without a frame number."""
+    from coreach.loop import ObjectSample
+
+    cfg = MocapConfig(dropout_probability=0.05)
+    a, b = MotionCapture(cfg, seed=5), MotionCapture(cfg, seed=5)
+    got, expected = [], []
+    for k in range(1001):
+        t = k * 1e-3
+        pose = np.array([t, 0.2 * t, 1.0, np.cos(t), np.sin(t), 0.0, 0.0])
+        a.observe_pose(t, pose)
+        b.observe_pose(t, pose)
+        if k % 2 == 0:
+            got += a.deliver_samples(t)
+            expected += b.deliver(t)
+    assert len(got) == len(expected) > 150
+    for s, m in zip(got, expected):
+        assert type(s) is ObjectSample and s.frame == -1
+        assert s.time == m.time and s.received_at == m.delivered_at
+        assert np.array_equal(s.position, m.position) and np.array_equal(s.orientation, m.orientation)

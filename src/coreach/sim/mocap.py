@@ -111,7 +111,9 @@ class MotionCapture:
         self._prev_t = 0.0
         self._prev_pose = np.zeros(7)
         self._noise = np.empty(6)
-        self._pending: deque[MocapSample] = deque()
+        # Captured frames not yet delivered, as the loop's samples (received_at: the delivery
+        # time): the simulated loop polls them as they are, one object per frame.
+        self._pending: deque[ObjectSample] = deque()
         self._occluded_until = -np.inf
         self.frames_captured = 0
         self.frames_dropped = 0
@@ -187,18 +189,25 @@ class MotionCapture:
         kernels.mocap_frame(
             self._prev_pose, pose, a, blend, noise, cfg.noise_position_m, cfg.noise_orientation_rad, position, orientation,
         )
-        self._pending.append(MocapSample.from_fields(tf, position, orientation, tf + cfg.latency_s))
+        self._pending.append(ObjectSample.from_fields(tf, position, orientation, tf + cfg.latency_s))
 
     @property
     def next_delivery_time(self) -> float:
         """Delivery time [s] of the oldest captured frame not yet delivered (``inf`` if none):
         a real-time server sends it then, not at its own next cycle."""
-        return self._pending[0].delivered_at if self._pending else math.inf
+        return self._pending[0].received_at if self._pending else math.inf
 
     def deliver(self, t: float) -> list[MocapSample]:
         """Samples whose delivery time is <= ``t`` [s], oldest first (each is delivered once)."""
-        out: list[MocapSample] = []
-        while self._pending and self._pending[0].delivered_at <= t + 1e-12:
+        return [
+            MocapSample.from_fields(s.time, s.position, s.orientation, s.received_at) for s in self.deliver_samples(t)
+        ]
+
+    def deliver_samples(self, t: float) -> list[ObjectSample]:
+        """The frames of :meth:`deliver` as the loop's :class:`~coreach.loop.ObjectSample`
+        (``received_at``: the delivery time [s]; ``frame`` -1), oldest first (each delivered once)."""
+        out: list[ObjectSample] = []
+        while self._pending and self._pending[0].received_at <= t + 1e-12:
             out.append(self._pending.popleft())
         return out
 
@@ -223,7 +232,7 @@ class SimObjectSource:
         if self.mocap.next_delivery_time > now + 1e-12:
             # Most ticks: no frame due (deliver's own test).
             return []
-        out = [ObjectSample.from_fields(s.time, s.position, s.orientation, s.delivered_at) for s in self.mocap.deliver(now)]
+        out = self.mocap.deliver_samples(now)
         self._frames += len(out)
         return out
 
