@@ -500,7 +500,12 @@ def _to_blocks(flat):  # type: ignore[no-untyped-def]
     frame[rows.FRAME_CHAIN:rows.FRAME_TARGET] = chain.ravel()
     frame[rows.FRAME_TARGET:rows.FRAME_VALUES] = frame_target
     frame[rows.FRAME_VALUES:rows.FRAME_SIZE] = frame_values
-    attractor = np.zeros(rows.ATTRACTOR_SIZE)
+    planner = np.zeros(rows.ATTRACTOR_SIZE + rows.PLANNER_ARM_SIZE * n)
+    attractor, p_axes, p_rows, p_rates = rows.planner_views(planner, n)
+    p_axes[:], p_rows[:], p_rates[:] = axes, twist_free, measured_rates
+    matrices = np.zeros(12 * (36 + 12 * n) + 147 * n)
+    m_step, m_arms, m_r = rows.vo_matrix_views(matrices, n)
+    m_step[:], m_arms[:], m_r[:] = step_matrix, arm_matrices, r
     attractor[rows.ATTRACTOR_CENTROID:rows.ATTRACTOR_TARGET] = centroid
     attractor[rows.ATTRACTOR_TARGET:rows.ATTRACTOR_ORIENTATION] = target
     attractor[rows.ATTRACTOR_ORIENTATION:rows.ATTRACTOR_SIZE] = q_target
@@ -514,17 +519,18 @@ def _to_blocks(flat):  # type: ignore[no-untyped-def]
     arm_orientations[rows.COMMAND_ORIENTATION] = command_orientations
     arm_orientations[rows.REACH_ORIENTATION] = q_in_object
     return [
-        dt, obj, arms, settled, gamma, fresh, bound, frame, tau, attractor, rate, eps, max_speed, symmetric, axes,
-        twist_free, measured_rates, step_matrix, arm_matrices, r, vo, arm_states, arm_orientations, limited,
-        max_linear, max_angular,
+        dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, matrices,
+        vo, arm_states, arm_orientations, limited, max_linear, max_angular,
     ]
 
 
 def _from_blocks(args):  # type: ignore[no-untyped-def]
     """The twin's argument list from planner_tick's: the blocks' quantities as views."""
-    (dt, obj, arms, settled, gamma, fresh, bound, frame, tau, attractor, rate, eps, max_speed, symmetric, axes,
-     twist_free, measured_rates, step_matrix, arm_matrices, r, vo, arm_states, arm_orientations, limited,
-     max_linear, max_angular) = args
+    (dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, matrices,
+     vo, arm_states, arm_orientations, limited, max_linear, max_angular) = args
+    n = arms.shape[0]
+    attractor, axes, twist_free, measured_rates = rows.planner_views(planner, n)
+    step_matrix, arm_matrices, r = rows.vo_matrix_views(matrices, n)
     return [
         dt, obj, arms, settled, gamma, fresh, bound, frame[rows.FRAME_CHAIN:rows.FRAME_TARGET].reshape(3, 6),
         frame[rows.FRAME_TARGET:rows.FRAME_VALUES], tau, frame[rows.FRAME_VALUES:rows.FRAME_SIZE],
@@ -756,3 +762,25 @@ def test_intercept_retarget_refuses_without_writing(p: list[float], q: list[floa
     before = state.copy()
     assert not kernels.intercept_retarget(state, np.zeros(rows.ATTRACTOR_SIZE), np.array(p), np.array(q), 1e3)
     assert np.array_equal(state, before)
+
+
+def test_the_planner_and_vo_matrix_blocks_are_laid_out_as_ds_rows() -> None:
+    """kernels/ds.py's copy of the planner and VO matrices blocks' layouts is coreach.ds.rows's:
+    contiguous parts in order filling the block, the arm row that of the planner's input."""
+    from coreach.kernels import ds as kernel_ds
+    from coreach.planner_io import ARM_ROW_SIZE
+
+    assert (kernel_ds.PLANNER_AXIS, kernel_ds.PLANNER_ROW, kernel_ds.PLANNER_RATES) == (3, ARM_ROW_SIZE, 6)
+    assert rows.PLANNER_ARM_SIZE == kernel_ds.PLANNER_AXIS + kernel_ds.PLANNER_ROW + kernel_ds.PLANNER_RATES
+    assert (kernel_ds.STEP_COLUMNS, kernel_ds.ARM_STEP_SIZE, kernel_ds.REACH_POINT) == (36, 144, 3)
+    for n in (1, 2, 5):
+        for block, parts, shapes in (
+            (np.arange(rows.ATTRACTOR_SIZE + rows.PLANNER_ARM_SIZE * n, dtype=float), rows.planner_views,
+             [(rows.ATTRACTOR_SIZE,), (n, 3), (n, ARM_ROW_SIZE), (n, 6)]),
+            (np.arange(12 * (36 + 12 * n) + 147 * n, dtype=float), rows.vo_matrix_views,
+             [(12, 36 + 12 * n), (n, 12, 12), (n, 3)]),
+        ):
+            views = parts(block, n)
+            assert [v.shape for v in views] == shapes
+            assert all(v.base is block and v.flags.c_contiguous for v in views)
+            assert np.array_equal(np.concatenate([v.ravel() for v in views]), block)

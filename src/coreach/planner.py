@@ -30,13 +30,16 @@ from coreach._validate import as_array, as_quaternion
 from coreach.ds.coordination import Coordination
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
-from coreach.ds.rows import ATTRACTOR_CENTROID, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE, ATTRACTOR_TARGET, deepcopy_keeping_views
+from coreach.ds.rows import (
+    ATTRACTOR_CENTROID, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE, ATTRACTOR_TARGET, PLANNER_ARM_SIZE,
+    deepcopy_keeping_views, planner_views,
+)
 from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
 from coreach.ds.symmetry import axes_in_grasp_frames
 from coreach.ds.virtual_object import VirtualObject
 from coreach.exceptions import ConfigurationError, InvalidInputError, NonFiniteError, ShapeError
 from coreach.planner_config import PlannerConfig
-from coreach.planner_io import ARM_ROW_SIZE, MAX_INPUT, PlannerInput, PlannerOutput, PlannerStatus
+from coreach.planner_io import MAX_INPUT, PlannerInput, PlannerOutput, PlannerStatus
 from coreach.so3 import quat_conjugate, quat_normalize, quat_to_matrix
 from coreach.state import ObjectState
 
@@ -162,9 +165,11 @@ class Planner:
         self._centroid_in_object = centroid
         self._has_centroid_offset = bool(np.abs(centroid).max() > 1e-12)
         # The kernel moves the object point to the centroid unless this is exactly zero.
-        # The tick's attractor block (coreach.ds.rows): that offset, [x_Og, x_Og_dot] (24,) and
-        # the attractor's orientation, as views.
-        self._attractor = np.zeros(ATTRACTOR_SIZE)
+        # The planner's block (coreach.ds.rows.planner_views): the tick's attractor block (that
+        # offset, [x_Og, x_Og_dot] (24,) and the attractor's orientation, as views), then per arm
+        # the grasp-symmetry axis, the arm row the VO sees and the measured rates.
+        self._block = np.zeros(ATTRACTOR_SIZE + PLANNER_ARM_SIZE * n)
+        self._attractor, axes, self._arm_rows, self._measured_rates = planner_views(self._block, n)
         self._centroid_offset = self._attractor[ATTRACTOR_CENTROID:ATTRACTOR_TARGET]
         if self._has_centroid_offset:
             self._centroid_offset[:] = centroid
@@ -181,8 +186,6 @@ class Planner:
         self._feedforward_speed = config.coordination.feedforward_speed_bound
         self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
         self._input = PlannerInput(n)
-        # The measured arm rates.
-        self._measured_rates = np.zeros((n, 6))
         vo = self._vo
         self.output = PlannerOutput(
             n, vo.virtual_states, vo.commands, vo.command_orientations, vo.virtual_orientations,
@@ -202,11 +205,12 @@ class Planner:
         # The kernel takes an absent bound as inf; read once, not every tick.
         self._max_linear = math.inf if config.max_linear_speed is None else config.max_linear_speed
         self._max_angular = math.inf if config.max_angular_speed is None else config.max_angular_speed
-        # Grasp symmetry: the axis in each reaching point's frame, and the arm rows the VO sees.
+        # Grasp symmetry: the axis in each reaching point's frame (the block's axes are zero
+        # without one; then the VO sees the measured rows, else the block's twist-free rows).
         self._symmetry_axes: Array | None = None
         if config.grasp_symmetry_axis is not None:
             self._symmetry_axes = axes_in_grasp_frames(config.grasp_symmetry_axis, config.q_reach_in_object)
-        self._arm_rows = np.zeros((n, ARM_ROW_SIZE))
+            axes[:] = self._symmetry_axes
         self._time = 0.0
         self._ready = False
         self._min_dt, self._max_dt = config.min_dt, config.max_dt
@@ -221,17 +225,16 @@ class Planner:
             self._rate, self._epsilon, float(self._feedforward_speed), self._target, self._q_target,
         )
         symmetric = self._symmetry_axes is not None
-        axes = np.ascontiguousarray(self._symmetry_axes if symmetric else np.zeros((n, 3)), dtype=np.float64)
-        arms_in = (symmetric, axes, self._arm_rows, self._measured_rates, vo.step_matrix, vo.arm_step, vo.r)
         bounds = (self._limited, float(self._max_linear), float(self._max_angular))
         self._step_args = (
-            *arms_in, vo.q_in_object, vo.x, vo.q, vo.deviation, vo.virtual_states, vo.virtual_orientations,
-            vo.commands, vo.command_orientations, *bounds,
+            symmetric, axes, self._arm_rows, self._measured_rates, vo.step_matrix, vo.arm_step, vo.r, vo.q_in_object,
+            vo.x, vo.q, vo.deviation, vo.virtual_states, vo.virtual_orientations, vo.commands, vo.command_orientations,
+            *bounds,
         )
-        # planner_tick takes the frame's, the attractor's and the VO's state as their blocks.
+        # planner_tick takes the frame's, the planner's and the VO's state and matrices as their blocks.
         self._tick_args = (
-            MAX_INPUT, frame.state, frame.tau, self._attractor, self._rate, self._epsilon,
-            float(self._feedforward_speed), *arms_in, vo.state, vo.arm_states, vo.arm_orientations, *bounds,
+            MAX_INPUT, frame.state, frame.tau, self._block, self._rate, self._epsilon, float(self._feedforward_speed),
+            symmetric, vo.matrices, vo.state, vo.arm_states, vo.arm_orientations, *bounds,
         )
 
     # ------------------------------------------------------------------ set-up

@@ -32,6 +32,15 @@ Attractor, one block (:data:`ATTRACTOR_SIZE`,), the planner's:
         (Eq. 1, 8).
     ATTRACTOR_ORIENTATION: the attractor's orientation (4,).
 
+Planner, one block (ATTRACTOR_SIZE + 25 n_arms,) (:func:`planner_views`): the attractor block
+above, then per arm, each part (n_arms, .) row after row: the grasp-symmetry axis in the
+reaching point's frame (3) (zero without one), the measured arm row without the hand's twist
+about it (16, ``coreach.ds.virtual_object.ARM_LAYOUT``), the measured rates ``[v, w]`` (6).
+
+VO matrices, one block (12 (36 + 12 n_arms) + 147 n_arms,) (:func:`vo_matrix_views`): the VO's
+implicit step matrix (12, 36 + 12 n_arms), the arms' implicit steps (n_arms, 12, 12), the
+reaching points relative to the VO origin in the object frame (n_arms, 3) [m].
+
 Per-arm 12-states, one block (2, n_arms, 12), first index:
     VIRTUAL_STATE: the virtual reaching points' 12-states ``x_V_j``.
     COMMAND: the arm commands' 12-states ``x_R_j`` (Eq. 3).
@@ -53,9 +62,10 @@ Estimate of the lag-aware arm state, one block (4 + 7 n_arms,) (:func:`estimate_
 online lag fit (4,) (``coreach.kernels.FIT_*``), then the state last fed to the planner, its
 positions (n_arms, 3) [m] and its orientations (n_arms, 4).
 
-Both are sized by the arm count (and the ring by its capacity), so their parts' starts are
-computed from the sizes, here and in the one kernel that takes the blocks
-(``coreach.kernels.lag_aware_step``), which tests/test_kernels_arm_state.py checks.
+The last four are sized by the arm count (and the ring by its capacity), so their parts'
+starts are computed from the sizes, here and in the one kernel that takes each block whole
+(``coreach.kernels.planner_tick``, ``coreach.kernels.lag_aware_step``), which the kernels'
+tests check.
 """
 
 from __future__ import annotations
@@ -74,7 +84,7 @@ __all__ = [
     "VIRTUAL_STATE", "COMMAND", "ARM_STATES",
     "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION", "REACH_ORIENTATION", "ARM_ORIENTATIONS",
     "RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY", "RING_VECTORS", "ring_views",
-    "ESTIMATE_FIT", "estimate_views",
+    "ESTIMATE_FIT", "estimate_views", "PLANNER_ARM_SIZE", "planner_views", "vo_matrix_views",
 ]
 
 #: Intercept frame: lag stages (3 x 6), target (7), values (19).
@@ -89,6 +99,8 @@ VIRTUAL_STATE, COMMAND, ARM_STATES = 0, 1, 2
 VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION, ARM_ORIENTATIONS = 0, 1, 2, 3
 #: Command ring's vectors: positions, velocities, angular velocities (how many).
 RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY, RING_VECTORS = 0, 1, 2, 3
+#: Planner block: numbers per arm after the attractor (symmetry axis, twist-free row, rates).
+PLANNER_ARM_SIZE = 3 + 16 + 6
 #: Estimate block: the lag fit's entries (how many).
 ESTIMATE_FIT = 4
 
@@ -146,3 +158,23 @@ def deepcopy_keeping_views(obj: _T, memo: dict[int, Any]) -> _T:
     for name, value in attributes:
         object.__setattr__(new, name, copy.deepcopy(value, memo))
     return new
+
+
+def planner_views(block: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The planner block's parts as views: ``(attractor (ATTRACTOR_SIZE,), symmetry axes
+    (n_arms, 3), twist-free arm rows (n_arms, 16), measured rates (n_arms, 6))``."""
+    end_axes = ATTRACTOR_SIZE + 3 * n_arms
+    end_rows = end_axes + 16 * n_arms
+    return (
+        block[0:ATTRACTOR_SIZE], block[ATTRACTOR_SIZE:end_axes].reshape(n_arms, 3),
+        block[end_axes:end_rows].reshape(n_arms, 16), block[end_rows:].reshape(n_arms, 6),
+    )
+
+
+def vo_matrix_views(block: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The VO matrices block's parts as views: ``(step matrix (12, 36 + 12 n_arms), arm steps
+    (n_arms, 12, 12), reaching points (n_arms, 3))``."""
+    width = 36 + 12 * n_arms
+    end_step = 12 * width
+    end_arms = end_step + 144 * n_arms
+    return block[0:end_step].reshape(12, width), block[end_step:end_arms].reshape(n_arms, 12, 12), block[end_arms:].reshape(n_arms, 3)

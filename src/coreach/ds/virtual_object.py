@@ -63,7 +63,7 @@ from coreach._lazy import lazy_module
 from coreach.ds.lpv import LPVSystem
 from coreach.ds.rows import (
     ARM_ORIENTATIONS, ARM_STATES, COMMAND, COMMAND_ORIENTATION, REACH_ORIENTATION, VIRTUAL_ORIENTATION,
-    VIRTUAL_STATE, VO_DEVIATION, VO_ORIENTATION, VO_SIZE, VO_STATE, deepcopy_keeping_views,
+    VIRTUAL_STATE, VO_DEVIATION, VO_ORIENTATION, VO_SIZE, VO_STATE, deepcopy_keeping_views, vo_matrix_views,
 )
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
@@ -137,9 +137,10 @@ class VirtualObject:
         step_matrix: ``dt (I - dt A_V)^-1 [c/dt I, A_V, I - dt A_V, -c/dt [I..I]]`` on
             ``z = [w, E_V, x_Og_dot, e_1..e_n]`` (12, 36 + 12 n), for the current ``dt``.
         arm_step: ``(I - dt A_R_j)^-1`` (n, 12, 12), the implicit step of Eq. (3) on the error.
-        state, arm_states, arm_orientations: The blocks (:mod:`coreach.ds.rows`) of which ``x``,
-            ``q``, ``deviation`` / the virtual states and commands / the virtual, commanded and
-            object-frame reaching orientations (``q_in_object``) are views.
+        state, arm_states, arm_orientations, matrices: The blocks (:mod:`coreach.ds.rows`) of
+            which ``x``, ``q``, ``deviation`` / the virtual states and commands / the virtual,
+            commanded and object-frame reaching orientations (``q_in_object``) /
+            ``step_matrix``, ``arm_step`` and ``r`` are views.
     """
 
     def __init__(
@@ -157,7 +158,11 @@ class VirtualObject:
         self.n_arms = n = int(A_R.shape[0])
         self._A_rot = np.asarray(rotation, dtype=np.float64)
         self._A_R = embed(A_R, A_R_rot)  # (n, 12, 12)
-        self.r = np.ascontiguousarray(r_in_object, dtype=np.float64)
+        # The constant and per-dt matrices a tick reads, one block (coreach.ds.rows) of which
+        # step_matrix, arm_step and r are views.
+        self.matrices = np.zeros(12 * (36 + 12 * n) + 147 * n)
+        self.step_matrix, self.arm_step, self.r = vo_matrix_views(self.matrices, n)
+        self.r[:] = np.asarray(r_in_object, dtype=np.float64)
         # The state a tick writes, in three blocks (coreach.ds.rows) of which the attributes are
         # views: the planner's compiled tick takes the blocks.
         self.state = np.zeros(VO_SIZE)
@@ -170,8 +175,6 @@ class VirtualObject:
         self.dt = -1.0
         # Implicit-step matrices (arm_step, step_matrix or None) by time step, oldest first.
         self._prepared: dict[float, tuple[Array, Array | None]] = {}
-        self.step_matrix = np.zeros((12, 36 + 12 * n))
-        self.arm_step = np.zeros((n, 12, 12))
         self.x = self.state[VO_STATE:VO_ORIENTATION]
         self.q = self.state[VO_ORIENTATION:VO_DEVIATION]
         self.q[0] = 1.0

@@ -48,6 +48,11 @@ VO_STATE, VO_ORIENTATION, VO_DEVIATION, VO_SIZE = 0, 12, 16, 28
 ATTRACTOR_CENTROID, ATTRACTOR_TARGET, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE = 0, 3, 27, 31
 VIRTUAL_STATE, COMMAND = 0, 1
 VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION = 0, 1, 2
+# The planner block after the attractor, per arm: symmetry axis, twist-free row, measured rates
+# (coreach.ds.rows.planner_views); the VO matrices block: the step matrix's fixed columns, the
+# numbers of an arm's implicit step and of its reaching point (vo_matrix_views).
+PLANNER_AXIS, PLANNER_ROW, PLANNER_RATES = 3, 16, 6
+STEP_COLUMNS, ARM_STEP_SIZE, REACH_POINT = 36, 144, 3
 
 # Input codes of input_fault.
 INPUT_OK = -2
@@ -731,30 +736,43 @@ def tick_step(
 @numba.njit(cache=True)
 def planner_tick(
     dt: float, obj: np.ndarray, arms: np.ndarray, settled: bool, gamma: float, fresh: bool,
-    bound: float, frame: np.ndarray, tau: float, attractor_block: np.ndarray, rate: float, epsilon: float,
-    max_speed: float, symmetric: bool, axes_in_grasp: np.ndarray, twist_free: np.ndarray, measured_rates: np.ndarray,
-    step_matrix: np.ndarray, arm_matrices: np.ndarray, r: np.ndarray, vo: np.ndarray, arm_states: np.ndarray,
+    bound: float, frame: np.ndarray, tau: float, planner: np.ndarray, rate: float, epsilon: float,
+    max_speed: float, symmetric: bool, matrices: np.ndarray, vo: np.ndarray, arm_states: np.ndarray,
     arm_orientations: np.ndarray, limited: bool, max_linear: float, max_angular: float,
 ):  # type: ignore[no-untyped-def]
     """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step`, for a VO
     whose implicit step matrices are already those of ``dt``.
 
     The state comes in the blocks of :mod:`coreach.ds.rows` (fewer arguments to unbox): the
-    intercept frame's ``frame`` (chain, target, values), the planner's ``attractor_block``
-    (centroid, target, orientation), the VO's ``vo`` (x, q, deviation), ``arm_states`` (virtual
-    states, commands) and ``arm_orientations`` (virtual, commanded, object-frame reaching
-    orientations); the halves get the blocks' views under their own names.
+    intercept frame's ``frame`` (chain, target, values), the ``planner`` block (the attractor
+    block: centroid, target, orientation; then per arm the symmetry axes, the twist-free rows and
+    the measured rates), the VO's ``matrices`` (step matrix, arm steps, reaching points), ``vo``
+    (x, q, deviation), ``arm_states`` (virtual states, commands) and ``arm_orientations``
+    (virtual, commanded, object-frame reaching orientations); the halves get the blocks' views
+    under their own names. The arm count is that of ``arms`` (n, 16), as the blocks'.
 
     Returns:
         ``(fault, settled, gamma, gamma_dot, gamma_ddot, finite, was_limited)``; an input fault
         other than :data:`INPUT_OK` returns before anything is written.
     """
+    n = arms.shape[0]
     chain = frame[FRAME_CHAIN:FRAME_TARGET].reshape((3, 6))
     frame_target = frame[FRAME_TARGET:FRAME_VALUES]
     frame_values = frame[FRAME_VALUES:FRAME_SIZE]
-    centroid = attractor_block[ATTRACTOR_CENTROID:ATTRACTOR_TARGET]
-    target = attractor_block[ATTRACTOR_TARGET:ATTRACTOR_ORIENTATION]
-    q_target = attractor_block[ATTRACTOR_ORIENTATION:ATTRACTOR_SIZE]
+    centroid = planner[ATTRACTOR_CENTROID:ATTRACTOR_TARGET]
+    target = planner[ATTRACTOR_TARGET:ATTRACTOR_ORIENTATION]
+    q_target = planner[ATTRACTOR_ORIENTATION:ATTRACTOR_SIZE]
+    end_axes = ATTRACTOR_SIZE + PLANNER_AXIS * n
+    end_rows = end_axes + PLANNER_ROW * n
+    axes_in_grasp = planner[ATTRACTOR_SIZE:end_axes].reshape((n, PLANNER_AXIS))
+    twist_free = planner[end_axes:end_rows].reshape((n, PLANNER_ROW))
+    measured_rates = planner[end_rows : end_rows + PLANNER_RATES * n].reshape((n, PLANNER_RATES))
+    width = STEP_COLUMNS + 12 * n
+    end_step = 12 * width
+    end_arms = end_step + ARM_STEP_SIZE * n
+    step_matrix = matrices[0:end_step].reshape((12, width))
+    arm_matrices = matrices[end_step:end_arms].reshape((n, 12, 12))
+    r = matrices[end_arms : end_arms + REACH_POINT * n].reshape((n, REACH_POINT))
     fault, settled, dist, gd, gdd = tick_attractor(
         dt, obj, arms, settled, gamma, bound, chain, frame_target, tau, frame_values, centroid, rate, epsilon,
         max_speed, target, q_target,
