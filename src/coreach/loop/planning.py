@@ -103,10 +103,17 @@ class PlanStep:
 
     @classmethod
     def from_fields(cls, q: Array, qd: Array, qdd: Array | None, p_reached: Array, q_reached: Array) -> PlanStep:
-        """The step of these fields, as the constructor makes it, in one write of the instance
-        dictionary instead of the frozen dataclass's five (every control tick makes one)."""
+        """The step of these fields, as the constructor makes it, written straight into the
+        instance dictionary instead of through the frozen dataclass's five ``object.__setattr__``
+        calls (every control tick makes one; item by item, without a keyword dictionary to
+        merge, is the cheaper write)."""
         step = object.__new__(cls)
-        step.__dict__.update(q=q, qd=qd, qdd=qdd, p_reached=p_reached, q_reached=q_reached)
+        fields = step.__dict__
+        fields["q"] = q
+        fields["qd"] = qd
+        fields["qdd"] = qdd
+        fields["p_reached"] = p_reached
+        fields["q_reached"] = q_reached
         return step
 
 

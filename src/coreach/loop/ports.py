@@ -70,11 +70,17 @@ class ObjectSample:
 
     @classmethod
     def from_fields(cls, time: float, position: Array, orientation: Array, received_at: float, frame: int = -1) -> ObjectSample:
-        """The sample of these fields, as the constructor makes it, in one write of the instance
-        dictionary instead of the frozen dataclass's five (a simulated source makes one per
-        frame)."""
+        """The sample of these fields, as the constructor makes it, written straight into the
+        instance dictionary instead of through the frozen dataclass's five ``object.__setattr__``
+        calls (a simulated source makes one per frame; item by item, without a keyword
+        dictionary to merge, is the cheaper write)."""
         obj = object.__new__(cls)
-        obj.__dict__.update(time=time, position=position, orientation=orientation, received_at=received_at, frame=frame)
+        fields = obj.__dict__
+        fields["time"] = time
+        fields["position"] = position
+        fields["orientation"] = orientation
+        fields["received_at"] = received_at
+        fields["frame"] = frame
         return obj
 
 
@@ -151,11 +157,17 @@ class RobotState:
 
     @classmethod
     def from_fields(cls, q: Array, qd: Array, time: float, sequence: int, status: RobotStatus = RobotStatus.OK) -> RobotState:
-        """The state of these fields, as the constructor makes it, in one write of the instance
-        dictionary instead of the frozen dataclass's five (a simulated port makes one per
-        tick)."""
+        """The state of these fields, as the constructor makes it, written straight into the
+        instance dictionary instead of through the frozen dataclass's five ``object.__setattr__``
+        calls (a simulated port makes one per tick; item by item, without a keyword dictionary
+        to merge, is the cheaper write)."""
         obj = object.__new__(cls)
-        obj.__dict__.update(q=q, qd=qd, time=time, sequence=sequence, status=status)
+        fields = obj.__dict__
+        fields["q"] = q
+        fields["qd"] = qd
+        fields["time"] = time
+        fields["sequence"] = sequence
+        fields["status"] = status
         return obj
 
 
@@ -204,11 +216,19 @@ class JointCommand:
         cls, q: Array, qd: Array, qdd: Array | None, time: float, sequence: int,
         mode: CommandMode = CommandMode.TRACK, source_time: float = math.nan,
     ) -> JointCommand:
-        """The command of these fields, as the constructor makes it, in one write of the
-        instance dictionary instead of the frozen dataclass's seven (the loop makes one per
-        tick)."""
+        """The command of these fields, as the constructor makes it, written straight into the
+        instance dictionary instead of through the frozen dataclass's seven
+        ``object.__setattr__`` calls (the loop makes one per tick; item by item, without a
+        keyword dictionary to merge, is the cheaper write)."""
         obj = object.__new__(cls)
-        obj.__dict__.update(q=q, qd=qd, qdd=qdd, time=time, sequence=sequence, mode=mode, source_time=source_time)
+        fields = obj.__dict__
+        fields["q"] = q
+        fields["qd"] = qd
+        fields["qdd"] = qdd
+        fields["time"] = time
+        fields["sequence"] = sequence
+        fields["mode"] = mode
+        fields["source_time"] = source_time
         return obj
 
 
