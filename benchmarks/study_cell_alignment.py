@@ -1,12 +1,13 @@
 """Does the throw's alignment ceiling (issue 13) depend on the cell's layout?
 
-Usage: python benchmarks/study_cell_alignment.py [--json] [--probe-seeds N] [--seeds N]
-       [--layouts NAME,...] [--run NAME,...] [--write-cells DIR]
+Usage: python benchmarks/study_cell_alignment.py [--json] [--layouts NAME,...] [--probe-seeds N]
+       [--offsets S,...] [--run NAME,...] [--seeds N] [--planner JSON] [--write-cells DIR]
 
 The paper's cell (two KUKAs side by side, facing the thrower) caps a hand that moves *with* the
 rod at the catch: the along-path bound (``coreach.sim.velocity_alignment.along_path_bounds``) is
 a median 37 % of the free bound for the weaker arm (docs/core.md, "What the arms can do"). This
-study moves the arms' bases and asks whether that ratio, and the throw's ``alignment``, follow.
+study moves the arms' bases and asks whether that ratio, and the throw's ``alignment``, follow
+(docs/core.md, "Other cells: the ceiling follows the layout").
 
 Two families of :data:`LAYOUTS`, both two-arm cells of the paper's iiwa 14 and LWR 4+:
 
@@ -14,26 +15,37 @@ Two families of :data:`LAYOUTS`, both two-arm cells of the paper's iiwa 14 and L
   the other arm (``in``) or away from it (``out``). The hands' home poses turn with the bases,
   and the throw's envelope and rod follow them (``coreach.sim.experiment_setup``): the rod
   arrives at an angle to the hands' reach.
-- ``around_*``: the hands wait exactly where the paper's do (same home grasp poses, so the same
-  rod and the same throws); the bases stand elsewhere around them: at ``bearing`` [deg] seen
+- ``around_*`` and ``b<bearing>_r<distance>_z<dz>`` (any numbers, e.g. ``b90_r0.55_z-0.2``):
+  the hands wait exactly where the paper's do (same home grasp poses, so the same throws; the
+  rod's grasps fitted to the hands, +-0.35 m instead of the paper rod's +-0.4 m, as in any cell
+  other than the paper's: ``paper_fitted_rod`` is the paper's cell with that rod, the control);
+  the bases stand elsewhere around them: at ``bearing`` [deg] seen
   from the hand (0 straight behind it, against the rod's flight; positive outwards, away from
   the other arm; 90 beside the hand, the arms facing each other across the path), at the
   horizontal ``distance`` [m], ``dz`` [m] higher (negative: lower). Each base faces its hand as
   the paper's does; ``q_home`` is solved by the IK (``IKMode.PERFECT``) for the paper's home
-  grasp pose from the paper's posture. The table is a box under both bases.
+  grasp pose from 16 starts, the solution farthest from singular kept (``_nearest`` appended to
+  the name: the one nearest the paper's posture). The table is a box under both bases.
 
 The probe (cheap, no simulation): per layout and throw seed, the rod's ballistic path, the first
 time every grasp point scores >= the intercept's ``min_score`` in its arm's workspace model and
 passes the straight-line timing test from home (``d / max_ee_speed + 50 ms <= t``), then IK
 solutions of the grasp poses (PERFECT mode, from ``q_home``) at that time and ``--offsets``
-later, and at each the smallest over the arms of ``along_path_bound / free_bound``. With the IK
+later, and at each the smallest over the arms of ``along_path_bound / free_bound`` (a seed whose IK
+solution is more than 1 cm off counts as ``unreached`` there, not in the median). With the IK
 at 80 % of the joint speeds, ``0.8 x ratio`` is the ceiling of ``alignment`` for a hand moving
 with the rod. Also each home posture's smallest singular value of the speed-scaled Jacobian
 (docs/robots.md, "Ready posture": the paper's iiwa 0.08, LWR 0.12).
 
 The full runs (``--run``): throw seeds 0..N-1 through ``run_scenario("throw", seed,
-ScenarioConfig(cell_file=...))``, every default otherwise; the paper's cell ("paper") in the
-same process as the peer. CPU model and load average printed.
+ScenarioConfig(cell_file=...))``, every default otherwise (``--planner``: ``[planner]``
+overrides for every run, a diagnostic); the paper's cell ("paper") in the same process as the
+peer. Per layout: caught, the medians of ``alignment``, ``alignment_along_path``, the
+along-path over the free bound at the catch, the slower hand's speed along the rod [m/s], gamma
+at the catch, arrival spread and T*, the largest joint speed over its datasheet limit, joint
+limit violations, contacts, and the miss distance of each failed throw. CPU model and load
+average printed. ``--write-cells DIR`` keeps the layouts' cell and scenario TOMLs
+(``benchmarks/cells/layout_*.toml`` were written so).
 """
 
 from __future__ import annotations
@@ -46,6 +58,7 @@ import re
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -175,7 +188,8 @@ def _solve_home(
 
 
 def layout_spec(name: str) -> dict[str, Any]:
-    """The spec of layout ``name``: a :data:`LAYOUTS` key, or ``b<bearing>_r<distance>_z<dz>``
+    """The spec of layout ``name``: a :data:`LAYOUTS` key, ``yaw_in_<deg>`` / ``yaw_out_<deg>``,
+    or ``b<bearing>_r<distance>_z<dz>``
     (an ``around_*`` layout, e.g. ``b90_r0.6_z-0.3``; ``r0`` keeps the paper's distance), with
     ``_nearest`` appended for the home posture nearest the paper's instead of the one farthest
     from singular (:func:`_solve_home`).
@@ -185,6 +199,9 @@ def layout_spec(name: str) -> dict[str, Any]:
     """
     if name in LAYOUTS:
         return LAYOUTS[name]
+    m = re.fullmatch(r"yaw_(in|out)_([0-9.]+)", name)
+    if m is not None:
+        return {"yaw_deg": float(m[2]) if m[1] == "in" else -float(m[2])}
     m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)(_nearest)?", name)
     if m is None:
         raise KeyError(name)
@@ -317,9 +334,14 @@ def _median(values: list) -> float | None:
     return float(np.median(vals)) if vals else None
 
 
-def run_layout(scenario: Path | None, seeds: range, label: str) -> dict[str, Any]:
-    """Throw ``seeds`` in the cell of ``scenario`` (None: the paper's), every default otherwise."""
+def run_layout(
+    scenario: Path | None, seeds: range, label: str, planner: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Throw ``seeds`` in the cell of ``scenario`` (None: the paper's), every default otherwise
+    but the ``[planner]`` overrides ``planner`` (a diagnostic: none by default)."""
     cfg = load_scenario_config(scenario) if scenario is not None else None
+    if planner:
+        cfg = replace(cfg or ScenarioConfig(), planner={**(cfg.planner if cfg else {}), **planner})
     rows = []
     for seed in seeds:
         s = run_scenario("throw", seed=seed, config=cfg)
@@ -330,6 +352,12 @@ def run_layout(scenario: Path | None, seeds: range, label: str) -> dict[str, Any
             "max_joint_speed_ratio": s["max_joint_speed_ratio"], "arm_arm_contacts": s["arm_arm_contacts"],
             "joint_limit_violations": s["joint_limit_violations"],
             "largest_position_error_m": max(a["position_error_m"] for a in s["arms"]),
+            # The hands' speed along the rod's velocity [m/s] (the slower arm's) and the rod's
+            # speed: a measure of moving with the rod that does not depend on the free bound.
+            "hand_speed_along_mps": (min(s["hand_speed_along_object_mps"])
+                                     if s.get("hand_speed_along_object_mps") and None not in s["hand_speed_along_object_mps"]
+                                     else None),
+            "object_speed_mps": s.get("object_speed_at_intercept_mps"),
             "bound_ratio": (min(p / f for p, f in zip(s["alignment_bound_along_path_mps"], s["alignment_bound_mps"]))
                             if s.get("alignment_bound_mps") else None),
         })
@@ -341,6 +369,8 @@ def run_layout(scenario: Path | None, seeds: range, label: str) -> dict[str, Any
         "median_alignment": _median([r["alignment"] for r in rows]),
         "median_alignment_along_path": _median([r["alignment_along_path"] for r in rows]),
         "median_bound_ratio": _median([r["bound_ratio"] for r in rows]),
+        "median_hand_speed_along_mps": _median([r["hand_speed_along_mps"] for r in rows]),
+        "median_object_speed_mps": _median([r["object_speed_mps"] for r in rows]),
         "median_gamma_at_intercept": _median([r["gamma_at_intercept"] for r in rows]),
         "median_arrival_spread_s": _median([r["arrival_spread_s"] for r in rows]),
         "median_t_intercept_s": _median([r["t_intercept_s"] for r in rows]),
@@ -359,6 +389,8 @@ def main() -> int:
     parser.add_argument("--offsets", default="0,0.05,0.1", help="probe times after the first reachable one [s]")
     parser.add_argument("--run", default="", help="layouts to run in full (the paper's cell is added as the peer)")
     parser.add_argument("--seeds", type=int, default=16, metavar="N", help="throw seeds 0..N-1 of the full runs")
+    parser.add_argument("--planner", type=json.loads, default=None, metavar="JSON",
+                        help="[planner] overrides for every full run, e.g. '{\"max_linear_speed\": 2.0}' (a diagnostic)")
     parser.add_argument("--write-cells", type=Path, default=None, metavar="DIR",
                         help="write the probed and run layouts' cell and scenario TOMLs there (default: a temp dir)")
     args = parser.parse_args()
@@ -392,13 +424,13 @@ def main() -> int:
         print(f"probe {name}: {probes[name]['median_min_ratio']}", file=sys.stderr, flush=True)
     runs = {}
     if run_names:
-        runs["paper"] = run_layout(None, range(args.seeds), "paper")
+        runs["paper"] = run_layout(None, range(args.seeds), "paper", args.planner)
         for name in run_names:
             if name != "paper":
-                runs[name] = run_layout(scenarios[name], range(args.seeds), name)
+                runs[name] = run_layout(scenarios[name], range(args.seeds), name, args.planner)
     result = {
         "no_home_posture": no_home, "probe_seeds": args.probe_seeds, "offsets_s": offsets, "probe": probes,
-        "seeds": args.seeds, "runs": runs,
+        "seeds": args.seeds, "planner_overrides": args.planner, "runs": runs,
         "wall_time_s": time.perf_counter() - t0, "cpu_model": cpu_model(),
         "load_average": {"start": list(load_start), "end": list(os.getloadavg())},
     }
@@ -412,6 +444,7 @@ def main() -> int:
         for name, r in runs.items():
             print(f"{name:18s} caught {r['caught']}/{r['n']} alignment {r['median_alignment']} "
                   f"along-path {r['median_alignment_along_path']} bound ratio {r['median_bound_ratio']} "
+                  f"hand along {r['median_hand_speed_along_mps']} m/s "
                   f"gamma {r['median_gamma_at_intercept']} spread {r['median_arrival_spread_s']} "
                   f"largest joint speed {r['max_joint_speed_ratio']:.3f} of the limit "
                   f"violations {r['joint_limit_violations']} contacts {r['arm_arm_contacts']} misses {r['miss_m']}")
