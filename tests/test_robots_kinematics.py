@@ -5,7 +5,6 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from coreach import kernels
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import CellConfig
 from coreach.robots.kinematics import CellKinematics, address_block
@@ -42,30 +41,3 @@ def test_ee_state_is_the_simulated_cell_s_own() -> None:
         np.testing.assert_allclose(quat, quat_ref, atol=1e-12)
         np.testing.assert_allclose(v, v_ref, atol=1e-12)
         np.testing.assert_allclose(w, w_ref, atol=1e-12)
-
-
-def test_ee_state_without_the_geoms_is_the_kinematic_model_s_to_the_bit() -> None:
-    """The states are computed on the kinematic model without its geoms (their inertia copied):
-    the same numbers as on the kinematic model itself, at every state."""
-    cfg = CellConfig.default()
-    kin = CellKinematics(cfg)
-    model = kin.cell.model
-    assert model.ngeom > 0
-    data = mujoco.MjData(model)
-    rng = np.random.default_rng(11)
-    for _ in range(20):
-        q = cfg.q_home + rng.uniform(-1.0, 1.0, cfg.q_home.shape)
-        qd = rng.uniform(-2.0, 2.0, q.shape)
-        data.qpos[kin.cell.qpos_adr] = q
-        data.qvel[kin.cell.dof_adr] = qd
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        mujoco.mj_comVel(model, data)
-        states = kin.ee_state(q, qd)
-        n = cfg.n_arms
-        ref = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
-        kernels.site_states_into(
-            data.site_xpos, data.xquat, data.cvel, data.subtree_com, kin.cell.ee_site_index, *ref
-        )
-        for got, want in zip(states, ref):
-            np.testing.assert_array_equal(got, want)

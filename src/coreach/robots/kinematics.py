@@ -23,7 +23,6 @@ from coreach._lazy import lazy_module
 from coreach.robots.arm_model import ArmModel
 from coreach.robots.cell import Cell
 from coreach.robots.cell_config import ArmPlacement, CellConfig, TableConfig
-from coreach.robots.mjcf import build_cell_spec
 
 __all__ = ["ArmKinematics", "CellKinematics", "address_block"]
 
@@ -238,64 +237,16 @@ def _rows(field: Array, block: slice | NDArray[np.int64], shape: tuple[int, int]
     return field[block].reshape(shape) if isinstance(block, slice) else None
 
 
-#: The body fields MuJoCo's compiler derives from a body's geoms (its inertia, and what follows
-#: from it): a model without the geoms takes them from the model with.
-_INERTIAL_FIELDS = (
-    "body_mass", "body_subtreemass", "body_inertia", "body_ipos", "body_iquat", "body_sameframe",
-    "body_simple", "body_invweight0",
-)
-
-
-def _bare_model(cell_config: CellConfig, model: mujoco.MjModel, samples: int = 8) -> mujoco.MjModel:
-    """``model`` (the cell's kinematic model) without its geoms, for the grasp-point states alone.
-
-    ``mj_kinematics``, ``mj_comPos`` and ``mj_comVel`` place the geoms too, and a geom moves no
-    body: without them the three calls cost ~15 % less. The compiler derives a body's inertia
-    from its geoms, so those fields are copied from ``model``; the bodies, joints and sites are
-    the same. The states of ``samples`` seeded random configurations and speeds are compared
-    with ``model``'s, to the bit: if one differs (or the model does not compile without its
-    geoms: a contact pair names them), ``model`` itself is returned."""
-    spec = build_cell_spec(cell_config, kinematic_only=True)
-    for geom in list(spec.geoms):
-        spec.delete(geom)
-    try:
-        bare = spec.compile()
-    except ValueError:
-        return model
-    if (bare.nbody, bare.nq, bare.nv, bare.nsite) != (model.nbody, model.nq, model.nv, model.nsite):
-        return model
-    for name in _INERTIAL_FIELDS:
-        getattr(bare, name)[...] = getattr(model, name)
-    full_data, bare_data = mujoco.MjData(model), mujoco.MjData(bare)
-    rng = np.random.default_rng(0)
-    fields = ("site_xpos", "xquat", "cvel", "subtree_com")
-    for _ in range(samples):
-        q, qd = rng.uniform(-np.pi, np.pi, model.nq), rng.uniform(-2.0, 2.0, model.nv)
-        for m, d in ((model, full_data), (bare, bare_data)):
-            d.qpos[:], d.qvel[:] = q, qd
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_comVel(m, d)
-        if not all(np.array_equal(getattr(full_data, f), getattr(bare_data, f)) for f in fields):
-            return model
-    return bare
-
-
 class CellKinematics:
     """Forward kinematics and end-effector velocities of a cell's arms.
 
     Args:
         cell_config: The cell description.
-
-    Attributes:
-        cell: The cell's kinematic :class:`Cell` (its indices); the states are computed on its
-            model without the geoms (:func:`_bare_model`), the same numbers.
     """
 
     def __init__(self, cell_config: CellConfig) -> None:
         self.cell = Cell.build(cell_config, kinematic_only=True)
-        self._model = _bare_model(cell_config, self.cell.model)
-        self._data = mujoco.MjData(self._model)
+        self._data = mujoco.MjData(self.cell.model)
         self._qadr = self.cell.qpos_adr
         self._dadr = self.cell.dof_adr
         # The arm joints are all the kinematic model has, in order: a slice writes them.
@@ -329,7 +280,7 @@ class CellKinematics:
             world frame.
         """
         t0 = time.perf_counter()
-        m, d = self._model, self._data
+        m, d = self.cell.model, self._data
         if self._q_rows is not None and self._qd_rows is not None:
             self._q_rows[...] = q
             self._qd_rows[...] = qd
