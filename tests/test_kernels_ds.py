@@ -503,32 +503,31 @@ def _to_blocks(flat):  # type: ignore[no-untyped-def]
     planner = np.zeros(rows.ATTRACTOR_SIZE + rows.PLANNER_ARM_SIZE * n)
     attractor, p_axes, p_rows, p_rates = rows.planner_views(planner, n)
     p_axes[:], p_rows[:], p_rates[:] = axes, twist_free, measured_rates
-    matrices = np.zeros(12 * (36 + 12 * n) + 147 * n)
+    vo_block = np.zeros(rows.vo_block_size(n))
+    vo, arm_states, arm_orientations, matrices = rows.vo_views(vo_block, n)
     m_step, m_arms, m_r = rows.vo_matrix_views(matrices, n)
     m_step[:], m_arms[:], m_r[:] = step_matrix, arm_matrices, r
     attractor[rows.ATTRACTOR_CENTROID:rows.ATTRACTOR_TARGET] = centroid
     attractor[rows.ATTRACTOR_TARGET:rows.ATTRACTOR_ORIENTATION] = target
     attractor[rows.ATTRACTOR_ORIENTATION:rows.ATTRACTOR_SIZE] = q_target
-    vo = np.zeros(rows.VO_SIZE)
     vo[rows.VO_STATE:rows.VO_ORIENTATION], vo[rows.VO_ORIENTATION:rows.VO_DEVIATION] = x, q
     vo[rows.VO_DEVIATION:rows.VO_SIZE] = deviation
-    arm_states = np.zeros((rows.ARM_STATES, n, 12))
     arm_states[rows.VIRTUAL_STATE], arm_states[rows.COMMAND] = virtual_states, commands
-    arm_orientations = np.zeros((rows.ARM_ORIENTATIONS, n, 4))
     arm_orientations[rows.VIRTUAL_ORIENTATION] = virtual_orientations
     arm_orientations[rows.COMMAND_ORIENTATION] = command_orientations
     arm_orientations[rows.REACH_ORIENTATION] = q_in_object
     return [
-        dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, matrices,
-        vo, arm_states, arm_orientations, limited, max_linear, max_angular,
+        dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
+        limited, max_linear, max_angular,
     ]
 
 
 def _from_blocks(args):  # type: ignore[no-untyped-def]
     """The twin's argument list from planner_tick's: the blocks' quantities as views."""
-    (dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, matrices,
-     vo, arm_states, arm_orientations, limited, max_linear, max_angular) = args
+    (dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
+     limited, max_linear, max_angular) = args
     n = arms.shape[0]
+    vo, arm_states, arm_orientations, matrices = rows.vo_views(vo_block, n)
     attractor, axes, twist_free, measured_rates = rows.planner_views(planner, n)
     step_matrix, arm_matrices, r = rows.vo_matrix_views(matrices, n)
     return [
@@ -682,7 +681,7 @@ def test_the_kernel_reads_the_blocks_in_the_layout_of_ds_rows() -> None:
     for name in ("FRAME_CHAIN", "FRAME_TARGET", "FRAME_VALUES", "FRAME_SIZE", "VO_STATE", "VO_ORIENTATION",
                  "VO_DEVIATION", "VO_SIZE", "ATTRACTOR_CENTROID", "ATTRACTOR_TARGET", "ATTRACTOR_ORIENTATION",
                  "ATTRACTOR_SIZE", "VIRTUAL_STATE", "COMMAND", "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION",
-                 "REACH_ORIENTATION"):
+                 "REACH_ORIENTATION", "ARM_STATES", "ARM_ORIENTATIONS"):
         assert getattr(kernel_ds, name) == getattr(rows, name), name
     assert (rows.FRAME_TARGET - rows.FRAME_CHAIN, rows.FRAME_VALUES - rows.FRAME_TARGET) == (18, 7)
     assert rows.FRAME_SIZE - rows.FRAME_VALUES == 19
@@ -779,6 +778,8 @@ def test_the_planner_and_vo_matrix_blocks_are_laid_out_as_ds_rows() -> None:
              [(rows.ATTRACTOR_SIZE,), (n, 3), (n, ARM_ROW_SIZE), (n, 6)]),
             (np.arange(12 * (36 + 12 * n) + 147 * n, dtype=float), rows.vo_matrix_views,
              [(12, 36 + 12 * n), (n, 12, 12), (n, 3)]),
+            (np.arange(rows.vo_block_size(n), dtype=float), rows.vo_views,
+             [(rows.VO_SIZE,), (rows.ARM_STATES, n, 12), (rows.ARM_ORIENTATIONS, n, 4), (12 * (36 + 12 * n) + 147 * n,)]),
         ):
             views = parts(block, n)
             assert [v.shape for v in views] == shapes

@@ -82,10 +82,11 @@ def test_reset_equals_the_numpy_rigid_body_placement_bit_for_bit() -> None:
             assert vo.fresh
 
 
-def test_state_lives_in_three_blocks_of_views() -> None:
+def test_state_lives_in_one_block_of_views() -> None:
     """x, q, deviation, the virtual and commanded states and orientations and the object-frame
     reaching orientations are C-contiguous views of the VO's blocks (coreach.ds.rows), shaped as
-    before, at the layout's places; the orientations start at the identity."""
+    before, at the layout's places, and the blocks and the matrices parts of its one block; the
+    orientations start at the identity."""
     from coreach.ds import rows
 
     n = 3
@@ -105,6 +106,16 @@ def test_state_lives_in_three_blocks_of_views() -> None:
         (vo.q_in_object, vo.arm_orientations, rows.REACH_ORIENTATION, (n, 4)),
     )
     for view, block, place, shape in views:
-        assert view.base is block and view.shape == shape and view.flags.c_contiguous
+        assert view.base is vo.block and view.shape == shape and view.flags.c_contiguous
         where = block[place:place + view.size] if block.ndim == 1 else block[place]
         assert np.shares_memory(view, where) and np.array_equal(view, where)
+    # The three state blocks and the matrices are the parts of the VO's one block, in order.
+    parts = (vo.state, vo.arm_states, vo.arm_orientations, vo.matrices)
+    assert all(p.base is vo.block and p.flags.c_contiguous for p in parts)
+    assert vo.block.shape == (rows.vo_block_size(n),) and all(
+        np.shares_memory(a, b) for a, b in zip(parts, rows.vo_views(vo.block, n))
+    )
+    assert np.array_equal(np.concatenate([p.ravel() for p in parts]), vo.block)
+    for view in (vo.step_matrix, vo.arm_step, vo.r):
+        assert view.base is vo.block and view.flags.c_contiguous
+    assert np.array_equal(vo.r, r)

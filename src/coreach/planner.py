@@ -231,10 +231,10 @@ class Planner:
             vo.x, vo.q, vo.deviation, vo.virtual_states, vo.virtual_orientations, vo.commands, vo.command_orientations,
             *bounds,
         )
-        # planner_tick takes the frame's, the planner's and the VO's state and matrices as their blocks.
+        # planner_tick takes the frame's, the planner's and the VO's blocks.
         self._tick_args = (
             MAX_INPUT, frame.state, frame.tau, self._block, self._rate, self._epsilon, float(self._feedforward_speed),
-            symmetric, vo.matrices, vo.state, vo.arm_states, vo.arm_orientations, *bounds,
+            symmetric, vo.block, *bounds,
         )
 
     # ------------------------------------------------------------------ set-up

@@ -37,9 +37,13 @@ above, then per arm, each part (n_arms, .) row after row: the grasp-symmetry axi
 reaching point's frame (3) (zero without one), the measured arm row without the hand's twist
 about it (16, ``coreach.ds.virtual_object.ARM_LAYOUT``), the measured rates ``[v, w]`` (6).
 
-VO matrices, one block (12 (36 + 12 n_arms) + 147 n_arms,) (:func:`vo_matrix_views`): the VO's
-implicit step matrix (12, 36 + 12 n_arms), the arms' implicit steps (n_arms, 12, 12), the
-reaching points relative to the VO origin in the object frame (n_arms, 3) [m].
+VO matrices (12 (36 + 12 n_arms) + 147 n_arms,) (:func:`vo_matrix_views`): the VO's implicit
+step matrix (12, 36 + 12 n_arms), the arms' implicit steps (n_arms, 12, 12), the reaching
+points relative to the VO origin in the object frame (n_arms, 3) [m].
+
+The virtual object's whole block (:func:`vo_block_size`, :func:`vo_views`): the VO block, the
+per-arm 12-states block, the per-arm orientations block (below) and the VO matrices, in that
+order.
 
 Per-arm 12-states, one block (2, n_arms, 12), first index:
     VIRTUAL_STATE: the virtual reaching points' 12-states ``x_V_j``.
@@ -84,7 +88,8 @@ __all__ = [
     "VIRTUAL_STATE", "COMMAND", "ARM_STATES",
     "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION", "REACH_ORIENTATION", "ARM_ORIENTATIONS",
     "RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY", "RING_VECTORS", "ring_views",
-    "ESTIMATE_FIT", "estimate_views", "PLANNER_ARM_SIZE", "planner_views", "vo_matrix_views",
+    "ESTIMATE_FIT", "estimate_views", "PLANNER_ARM_SIZE", "planner_views", "vo_matrix_views", "vo_block_size",
+    "vo_views",
 ]
 
 #: Intercept frame: lag stages (3 x 6), target (7), values (19).
@@ -178,3 +183,20 @@ def vo_matrix_views(block: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndar
     end_step = 12 * width
     end_arms = end_step + 144 * n_arms
     return block[0:end_step].reshape(12, width), block[end_step:end_arms].reshape(n_arms, 12, 12), block[end_arms:].reshape(n_arms, 3)
+
+
+def vo_block_size(n_arms: int) -> int:
+    """Size of the virtual object's whole block for ``n_arms`` arms."""
+    return VO_SIZE + ARM_STATES * 12 * n_arms + ARM_ORIENTATIONS * 4 * n_arms + 12 * (36 + 12 * n_arms) + 147 * n_arms
+
+
+def vo_views(block: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The virtual object's whole block's parts as views: ``(VO block (VO_SIZE,), per-arm
+    12-states (ARM_STATES, n_arms, 12), per-arm orientations (ARM_ORIENTATIONS, n_arms, 4), VO
+    matrices (:func:`vo_matrix_views`))``."""
+    end_states = VO_SIZE + ARM_STATES * 12 * n_arms
+    end_orientations = end_states + ARM_ORIENTATIONS * 4 * n_arms
+    return (
+        block[0:VO_SIZE], block[VO_SIZE:end_states].reshape(ARM_STATES, n_arms, 12),
+        block[end_states:end_orientations].reshape(ARM_ORIENTATIONS, n_arms, 4), block[end_orientations:],
+    )

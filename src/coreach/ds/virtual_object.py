@@ -62,8 +62,9 @@ from numpy.typing import NDArray
 from coreach._lazy import lazy_module
 from coreach.ds.lpv import LPVSystem
 from coreach.ds.rows import (
-    ARM_ORIENTATIONS, ARM_STATES, COMMAND, COMMAND_ORIENTATION, REACH_ORIENTATION, VIRTUAL_ORIENTATION,
-    VIRTUAL_STATE, VO_DEVIATION, VO_ORIENTATION, VO_SIZE, VO_STATE, deepcopy_keeping_views, vo_matrix_views,
+    COMMAND, COMMAND_ORIENTATION, REACH_ORIENTATION, VIRTUAL_ORIENTATION,
+    VIRTUAL_STATE, VO_DEVIATION, VO_ORIENTATION, VO_SIZE, VO_STATE, deepcopy_keeping_views, vo_block_size,
+    vo_matrix_views, vo_views,
 )
 
 # numba loads at the first kernel call, not at import (coreach._lazy).
@@ -137,10 +138,11 @@ class VirtualObject:
         step_matrix: ``dt (I - dt A_V)^-1 [c/dt I, A_V, I - dt A_V, -c/dt [I..I]]`` on
             ``z = [w, E_V, x_Og_dot, e_1..e_n]`` (12, 36 + 12 n), for the current ``dt``.
         arm_step: ``(I - dt A_R_j)^-1`` (n, 12, 12), the implicit step of Eq. (3) on the error.
-        state, arm_states, arm_orientations, matrices: The blocks (:mod:`coreach.ds.rows`) of
-            which ``x``, ``q``, ``deviation`` / the virtual states and commands / the virtual,
-            commanded and object-frame reaching orientations (``q_in_object``) /
-            ``step_matrix``, ``arm_step`` and ``r`` are views.
+        block: The VO's one block (:mod:`coreach.ds.rows`), of which ``state``,
+            ``arm_states``, ``arm_orientations`` and ``matrices`` are views, and they of ``x``,
+            ``q``, ``deviation`` / the virtual states and commands / the virtual, commanded and
+            object-frame reaching orientations (``q_in_object``) / ``step_matrix``,
+            ``arm_step`` and ``r``.
     """
 
     def __init__(
@@ -158,16 +160,14 @@ class VirtualObject:
         self.n_arms = n = int(A_R.shape[0])
         self._A_rot = np.asarray(rotation, dtype=np.float64)
         self._A_R = embed(A_R, A_R_rot)  # (n, 12, 12)
-        # The constant and per-dt matrices a tick reads, one block (coreach.ds.rows) of which
-        # step_matrix, arm_step and r are views.
-        self.matrices = np.zeros(12 * (36 + 12 * n) + 147 * n)
+        # Everything a tick reads and writes, one block (coreach.ds.rows.vo_views) that the
+        # planner's compiled tick takes whole: the state a tick writes (the VO's, the per-arm
+        # states and orientations) and the constant and per-dt matrices, of which the
+        # attributes are views.
+        self.block = np.zeros(vo_block_size(n))
+        self.state, self.arm_states, self.arm_orientations, self.matrices = vo_views(self.block, n)
         self.step_matrix, self.arm_step, self.r = vo_matrix_views(self.matrices, n)
         self.r[:] = np.asarray(r_in_object, dtype=np.float64)
-        # The state a tick writes, in three blocks (coreach.ds.rows) of which the attributes are
-        # views: the planner's compiled tick takes the blocks.
-        self.state = np.zeros(VO_SIZE)
-        self.arm_states = np.zeros((ARM_STATES, n, 12))
-        self.arm_orientations = np.zeros((ARM_ORIENTATIONS, n, 4))
         self.q_in_object = self.arm_orientations[REACH_ORIENTATION]
         self.q_in_object[:] = np.asarray(q_in_object, dtype=np.float64)
         #: An LPV VO of several vertices: its step matrix depends on each tick's attractor.

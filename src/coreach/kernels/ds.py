@@ -46,8 +46,8 @@ FR_P, FR_V, FR_A, FR_Q, FR_W, FR_AL = 0, 3, 6, 9, 13, 16
 FRAME_CHAIN, FRAME_TARGET, FRAME_VALUES, FRAME_SIZE = 0, 18, 25, 44
 VO_STATE, VO_ORIENTATION, VO_DEVIATION, VO_SIZE = 0, 12, 16, 28
 ATTRACTOR_CENTROID, ATTRACTOR_TARGET, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE = 0, 3, 27, 31
-VIRTUAL_STATE, COMMAND = 0, 1
-VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION = 0, 1, 2
+VIRTUAL_STATE, COMMAND, ARM_STATES = 0, 1, 2
+VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION, ARM_ORIENTATIONS = 0, 1, 2, 3
 # The planner block after the attractor, per arm: symmetry axis, twist-free row, measured rates
 # (coreach.ds.rows.planner_views); the VO matrices block: the step matrix's fixed columns, the
 # numbers of an arm's implicit step and of its reaching point (vo_matrix_views).
@@ -737,8 +737,7 @@ def tick_step(
 def planner_tick(
     dt: float, obj: np.ndarray, arms: np.ndarray, settled: bool, gamma: float, fresh: bool,
     bound: float, frame: np.ndarray, tau: float, planner: np.ndarray, rate: float, epsilon: float,
-    max_speed: float, symmetric: bool, matrices: np.ndarray, vo: np.ndarray, arm_states: np.ndarray,
-    arm_orientations: np.ndarray, limited: bool, max_linear: float, max_angular: float,
+    max_speed: float, symmetric: bool, vo_block: np.ndarray, limited: bool, max_linear: float, max_angular: float,
 ):  # type: ignore[no-untyped-def]
     """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step`, for a VO
     whose implicit step matrices are already those of ``dt``.
@@ -746,10 +745,11 @@ def planner_tick(
     The state comes in the blocks of :mod:`coreach.ds.rows` (fewer arguments to unbox): the
     intercept frame's ``frame`` (chain, target, values), the ``planner`` block (the attractor
     block: centroid, target, orientation; then per arm the symmetry axes, the twist-free rows and
-    the measured rates), the VO's ``matrices`` (step matrix, arm steps, reaching points), ``vo``
-    (x, q, deviation), ``arm_states`` (virtual states, commands) and ``arm_orientations``
-    (virtual, commanded, object-frame reaching orientations); the halves get the blocks' views
-    under their own names. The arm count is that of ``arms`` (n, 16), as the blocks'.
+    the measured rates), the VO's ``vo_block``: its state (x, q, deviation), the per-arm states
+    (virtual states, commands) and orientations (virtual, commanded, object-frame reaching
+    orientations), its matrices (step matrix, arm steps, reaching points); the halves get the
+    blocks' views under their own names. The arm count is that of ``arms`` (n, 16), as the
+    blocks'.
 
     Returns:
         ``(fault, settled, gamma, gamma_dot, gamma_ddot, finite, was_limited)``; an input fault
@@ -767,6 +767,12 @@ def planner_tick(
     axes_in_grasp = planner[ATTRACTOR_SIZE:end_axes].reshape((n, PLANNER_AXIS))
     twist_free = planner[end_axes:end_rows].reshape((n, PLANNER_ROW))
     measured_rates = planner[end_rows : end_rows + PLANNER_RATES * n].reshape((n, PLANNER_RATES))
+    end_states = VO_SIZE + ARM_STATES * 12 * n
+    end_orientations = end_states + ARM_ORIENTATIONS * 4 * n
+    vo = vo_block[0:VO_SIZE]
+    arm_states = vo_block[VO_SIZE:end_states].reshape((ARM_STATES, n, 12))
+    arm_orientations = vo_block[end_states:end_orientations].reshape((ARM_ORIENTATIONS, n, 4))
+    matrices = vo_block[end_orientations:]
     width = STEP_COLUMNS + 12 * n
     end_step = 12 * width
     end_arms = end_step + ARM_STEP_SIZE * n
