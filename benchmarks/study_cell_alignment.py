@@ -192,7 +192,8 @@ def layout_spec(name: str) -> dict[str, Any]:
     or ``b<bearing>_r<distance>_z<dz>``
     (an ``around_*`` layout, e.g. ``b90_r0.6_z-0.3``; ``r0`` keeps the paper's distance), with
     ``_nearest`` appended for the home posture nearest the paper's instead of the one farthest
-    from singular (:func:`_solve_home`).
+    from singular (:func:`_solve_home`), and ``_hx<m>`` / ``_hz<m>`` for hands waiting that far
+    towards the thrower / higher than the paper's.
 
     Raises:
         KeyError: Neither.
@@ -202,10 +203,13 @@ def layout_spec(name: str) -> dict[str, Any]:
     m = re.fullmatch(r"yaw_(in|out)_([0-9.]+)", name)
     if m is not None:
         return {"yaw_deg": float(m[2]) if m[1] == "in" else -float(m[2])}
-    m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)(_nearest)?", name)
+    m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)(_nearest)?(?:_hx(-?[0-9.]+))?(?:_hz(-?[0-9.]+))?", name)
     if m is None:
         raise KeyError(name)
-    return {"bearing_deg": float(m[1]), "distance": float(m[2]), "dz": float(m[3]), "nearest": m[4] is not None}
+    spec = {"bearing_deg": float(m[1]), "distance": float(m[2]), "dz": float(m[3]), "nearest": m[4] is not None}
+    if m[5] is not None or m[6] is not None:
+        spec["hand_shift"] = (float(m[5] or 0.0), float(m[6] or 0.0))
+    return spec
 
 
 def layout_toml(name: str) -> str:
@@ -226,6 +230,10 @@ def layout_toml(name: str) -> str:
         return _cell_toml(arms, f"study_cell_alignment layout {name}: the paper's bases and q_home, "
                                 f"each base turned {spec['yaw_deg']:+.0f} deg towards the other arm.")
     p_home, R_home = home_grasps(CellConfig.default())
+    # The hands may wait elsewhere than the paper's (``_hx``/``_hz``: [m] towards the thrower /
+    # up); the throw's envelope then follows them.
+    hx, hz = spec.get("hand_shift", (0.0, 0.0))
+    p_home = p_home + np.array([hx, 0.0, hz])
     bearing = math.radians(spec["bearing_deg"])
     distance = float(spec.get("distance", 0.0))
     dz = float(spec.get("dz", 0.0))
