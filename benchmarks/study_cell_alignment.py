@@ -25,7 +25,8 @@ Two families of :data:`LAYOUTS`, both two-arm cells of the paper's iiwa 14 and L
   horizontal ``distance`` [m], ``dz`` [m] higher (negative: lower). Each base faces its hand as
   the paper's does; ``q_home`` is solved by the IK (``IKMode.PERFECT``) for the paper's home
   grasp pose from 16 starts, the solution farthest from singular kept (``_nearest`` appended to
-  the name: the one nearest the paper's posture). The table is a box under both bases.
+  the name: the one nearest the paper's posture; ``_catch``: the one with the largest along-path
+  over free bound in the probe). The table is a box under both bases.
 
 The probe (cheap, no simulation): per layout and throw seed, the rod's ballistic path, the first
 time every grasp point scores >= the intercept's ``min_score`` in its arm's workspace model and
@@ -152,13 +153,20 @@ def _sigma(model: Any, q: np.ndarray) -> float:
 
 
 def _solve_home(
-    arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.ndarray, nearest: bool = False
+    arms: list[dict[str, Any]], p_target: np.ndarray, R_target: np.ndarray, choice: str = "sigma"
 ) -> list[list[float]]:
     """``q_home`` of ``arms`` putting the hands at the world poses ``p_target`` (n, 3) [m],
     ``R_target`` (n, 3, 3), by the IK in PERFECT mode from :data:`HOME_GUESSES` starts (the
-    paper's posture, then seeded perturbations of it); per arm, of the solutions within 1 mm and
-    1 deg, the one farthest from singular (largest :func:`_sigma`): what docs/robots.md asks of
-    a ready posture; with ``nearest``, the one nearest the paper's posture (joint space)."""
+    paper's posture, then seeded perturbations of it). Per arm, of the solutions within 1 mm and
+    1 deg and 0.1 rad inside the joint ranges: ``"sigma"``, the one farthest from singular
+    (largest :func:`_sigma`), what docs/robots.md asks of a ready posture; ``"nearest"``, the one
+    nearest the paper's posture (joint space); ``"catch"``, the one whose arm has the largest
+    along-path over free bound at the catch (:func:`probe_cell`, seeds 0-3, 0.05 s after the
+    first reachable point; the other arm at its ``"sigma"`` posture).
+
+    Raises:
+        RuntimeError: An arm with no such solution.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "guess.toml"
         path.write_text(_cell_toml(arms, "guess"))
@@ -167,7 +175,7 @@ def _solve_home(
     q_t = np.array([quat_from_matrix(R) for R in R_target])
     rng = np.random.default_rng(0)
     lo, hi = cell.joint_lower + 0.3, cell.joint_upper - 0.3
-    best: list[tuple[float, np.ndarray] | None] = [None] * cell.n_arms
+    found: list[list[tuple[float, np.ndarray]]] = [[] for _ in cell.arms]
     for g in range(HOME_GUESSES):
         q = cell.q_home if g == 0 else np.clip(cell.q_home + rng.uniform(-1.0, 1.0, cell.q_home.shape), lo, hi)
         for _ in range(4):  # PERFECT iterates at most 500 times a call; a few calls converge
@@ -176,23 +184,54 @@ def _solve_home(
         ok = (np.linalg.norm(res.position_reached - p_target, axis=1) < 1e-3) & (res.orientation_error < math.radians(1.0))
         for j, a in enumerate(cell.arms):
             inside = bool(np.all((q[j] > cell.joint_lower[j] + 0.1) & (q[j] < cell.joint_upper[j] - 0.1)))
-            if ok[j] and inside:
-                s = _sigma(a.model, q[j, : a.model.n_joints])
-                if nearest:
-                    s = -float(np.linalg.norm(q[j] - cell.q_home[j]))
-                if best[j] is None or s > best[j][0]:
-                    best[j] = (s, q[j].copy())
-    if any(b is None for b in best):
+            if not (ok[j] and inside):
+                continue
+            score = _sigma(a.model, q[j, : a.model.n_joints])
+            if choice == "nearest":
+                score = -float(np.linalg.norm(q[j] - cell.q_home[j]))
+            # One candidate per posture (the catch choice probes each): of two within 1e-3 rad,
+            # the better scored.
+            same = [i for i, (_, c) in enumerate(found[j]) if np.allclose(q[j], c, atol=1e-3)]
+            if not same:
+                found[j].append((score, q[j].copy()))
+            elif score > found[j][same[0]][0]:
+                found[j][same[0]] = (score, q[j].copy())
+    if any(not f for f in found):
         raise RuntimeError("no home posture within 1 mm and 1 deg for some arm")
-    return [list(map(float, b[1][: cell.arms[j].model.n_joints])) for j, b in enumerate(best)]
+    best = [max(f, key=lambda c: c[0])[1] for f in found]
+    if choice == "catch":
+        best = [_best_for_catch(arms, found, best, j) for j in range(cell.n_arms)]
+    return [list(map(float, q[: cell.arms[j].model.n_joints])) for j, q in enumerate(best)]
+
+
+def _best_for_catch(
+    arms: list[dict[str, Any]], found: list[list[tuple[float, np.ndarray]]], sigma_best: list[np.ndarray], j: int
+) -> np.ndarray:
+    """Of arm ``j``'s home candidates ``found[j]``, the one with the largest median along-path
+    over free bound of arm ``j`` in :func:`probe_cell` (seeds 0-3, +0.05 s), the other arms at
+    ``sigma_best``; a candidate whose IK misses the grasp by over 1 cm in 2 of the 4 seeds is
+    not chosen."""
+    scored = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, (_, cand) in enumerate(found[j]):
+            trial = [dict(a) for a in arms]
+            for i, a in enumerate(trial):
+                q = cand if i == j else sigma_best[i]
+                a["q_home"] = [float(v) for v in q[: len(arms[i]["q_home"])]]
+            path = Path(tmp) / f"candidate_{k}.toml"
+            path.write_text(_cell_toml(trial, "candidate"))
+            probe = probe_cell(CellConfig.from_toml(path), range(4), [0.05])
+            ratios = [r["ratio"]["0.05"][j] for r in probe["rows"] if "0.05" in r["ratio"] and r["ik_error_m"]["0.05"] < 0.01]
+            scored.append((float(np.median(ratios)) if len(ratios) >= 3 else -math.inf, k))
+    return found[j][max(scored)[1]][1]
 
 
 def layout_spec(name: str) -> dict[str, Any]:
     """The spec of layout ``name``: a :data:`LAYOUTS` key, ``yaw_in_<deg>`` / ``yaw_out_<deg>``,
     or ``b<bearing>_r<distance>_z<dz>``
     (an ``around_*`` layout, e.g. ``b90_r0.6_z-0.3``; ``r0`` keeps the paper's distance), with
-    ``_nearest`` appended for the home posture nearest the paper's instead of the one farthest
-    from singular (:func:`_solve_home`), and ``_hx<m>`` / ``_hz<m>`` for hands waiting that far
+    ``_nearest`` (``_catch``) appended for the home posture nearest the paper's (best for the
+    catch) instead of the one farthest from singular (:func:`_solve_home`), and ``_hx<m>`` / ``_hz<m>`` for hands waiting that far
     towards the thrower / higher than the paper's.
 
     Raises:
@@ -203,10 +242,10 @@ def layout_spec(name: str) -> dict[str, Any]:
     m = re.fullmatch(r"yaw_(in|out)_([0-9.]+)", name)
     if m is not None:
         return {"yaw_deg": float(m[2]) if m[1] == "in" else -float(m[2])}
-    m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)(_nearest)?(?:_hx(-?[0-9.]+))?(?:_hz(-?[0-9.]+))?", name)
+    m = re.fullmatch(r"b(-?[0-9.]+)_r([0-9.]+)_z(-?[0-9.]+)(?:_(nearest|catch))?(?:_hx(-?[0-9.]+))?(?:_hz(-?[0-9.]+))?", name)
     if m is None:
         raise KeyError(name)
-    spec = {"bearing_deg": float(m[1]), "distance": float(m[2]), "dz": float(m[3]), "nearest": m[4] is not None}
+    spec = {"bearing_deg": float(m[1]), "distance": float(m[2]), "dz": float(m[3]), "home": m[4] or "sigma"}
     if m[5] is not None or m[6] is not None:
         spec["hand_shift"] = (float(m[5] or 0.0), float(m[6] or 0.0))
     return spec
@@ -250,7 +289,7 @@ def layout_toml(name: str) -> str:
         facing = math.atan2(hand[1] - base[1], hand[0] - base[0])
         a["position"] = [float(v) for v in base]
         a["yaw_deg"] = math.degrees(facing - paper_offset)
-    homes = _solve_home(arms, p_home, R_home, nearest=bool(spec.get("nearest", False)))
+    homes = _solve_home(arms, p_home, R_home, choice=spec.get("home", "sigma"))
     for a, q in zip(arms, homes):
         a["q_home"] = q
     return _cell_toml(arms, f"study_cell_alignment layout {name}: the paper's home grasp poses, the bases at "

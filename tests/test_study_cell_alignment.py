@@ -33,8 +33,9 @@ def _cell(study, name, tmp_path):
 
 def test_layout_names(study):
     assert study.layout_spec("yaw_in_20") == {"yaw_deg": 20.0}
-    assert study.layout_spec("b90_r0.55_z-0.2") == {"bearing_deg": 90.0, "distance": 0.55, "dz": -0.2, "nearest": False}
-    assert study.layout_spec("b-30_r0_z0.1_nearest")["nearest"] is True
+    assert study.layout_spec("b90_r0.55_z-0.2") == {"bearing_deg": 90.0, "distance": 0.55, "dz": -0.2, "home": "sigma"}
+    assert study.layout_spec("b-30_r0_z0.1_nearest")["home"] == "nearest"
+    assert study.layout_spec("b90_r0.5_z-0.2_catch_hx0.1")["hand_shift"] == (0.1, 0.0)
     with pytest.raises(KeyError):
         study.layout_spec("b90_r0.55")
 
