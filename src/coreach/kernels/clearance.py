@@ -18,6 +18,15 @@ the other dofs are zero. That is the meaning of ``cdof`` MuJoCo documents, and i
 ``mj_jac`` returns for the same data to the last bit (``tests/test_kernels_clearance.py``
 compares them), so the rows equal those built from ``mj_jac`` exactly.
 
+Before any of that, :func:`clearance_broadphase` picks the pairs worth measuring (bounding
+volumes within the detection distance) and, most steps, proves there are none without looking:
+conservative advancement. A geom's centre moves by at most ``sum_i L_gi |q_i - q_i'|`` between two
+configurations ``q'`` and ``q`` (``L_gi`` a bound on ``|d x_g / d q_i|`` over every
+configuration, :mod:`coreach.robots.ik.lever_arms`), and the broadphase's distance of a pair is
+1-Lipschitz in both centres; so while the two geoms of every pair have moved together less than
+how far outside its reach the pair was at the last test (its slack), no pair can be within reach
+and the test would find none.
+
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). The reference twin, in ``tests/test_kernels_clearance.py``, is
 numpy with MuJoCo's ``mj_jac``.
@@ -30,7 +39,11 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["point_jacobian", "clearance_jacobian_rows"]
+__all__ = ["SLACK_MARGIN", "clearance_broadphase", "point_jacobian", "clearance_jacobian_rows"]
+
+#: What the skip keeps in hand [m] against the rounding of the distances, the slacks and the
+#: motion bound (each ~1e-15 m in a cell of metres).
+SLACK_MARGIN = 1e-9
 
 
 @numba.njit(cache=True)
@@ -124,6 +137,73 @@ def clearance_jacobian_rows(
         h[k] = max(gain * (d - minimum_distance), floor) if d >= 0.0 else floor
 
 
+@numba.njit(cache=True)
+def clearance_broadphase(
+    qpos: np.ndarray,
+    xpos: np.ndarray,
+    pairs: np.ndarray,
+    boxes: np.ndarray,
+    levers: np.ndarray,
+    q_tested: np.ndarray,
+    slack: np.ndarray,
+    out: np.ndarray,
+    advance: bool,
+) -> int:
+    """The pairs whose bounding volumes are within reach, or -1 when it is proven that none can
+    be since the last test (see the module).
+
+    Pair ``k`` passes when the centre of geom ``pairs[k, 0]`` (positions ``xpos`` (ngeom, 3)
+    [m], at the configuration ``qpos`` (nq,)) is within ``sqrt(r2)`` of the box of half-sizes
+    ``h`` around geom ``pairs[k, 1]`` in the box frame ``R`` (a zero box: a distance between
+    centres), ``boxes[k]`` = (``R`` (3, 3) row by row, ``h`` (3,), ``r2``) [m, m^2].
+
+    With ``advance``, first the skip: the geoms' motion bounds ``levers @ |qpos - q_tested|``
+    (``levers`` (ngeom, nq) [m per unit of qpos]); if every pair's two bounds sum to less than
+    its ``slack[k]`` less :data:`SLACK_MARGIN`, returns -1 and changes nothing. Else (and
+    always without ``advance``) the test: the passing ``k`` in ascending order into ``out``,
+    their count returned, ``slack[k] = d - sqrt(r2)`` of each pair (``-inf`` for a passing
+    one), and ``q_tested = qpos``.
+    """
+    n_pairs, nq = pairs.shape[0], qpos.shape[0]
+    if advance:
+        ngeom = levers.shape[0]
+        moved = np.empty(ngeom)
+        for g in range(ngeom):
+            s = 0.0
+            for i in range(nq):
+                s += levers[g, i] * abs(qpos[i] - q_tested[i])
+            moved[g] = s
+        clear = True
+        for k in range(n_pairs):
+            # NaN fails the comparison: tested.
+            if not moved[pairs[k, 0]] + moved[pairs[k, 1]] < slack[k] - SLACK_MARGIN:
+                clear = False
+                break
+        if clear:
+            return -1
+    m = 0
+    for k in range(n_pairs):
+        # The arithmetic of coreach.kernels.broadphase, in its order: the same pairs pass.
+        a, b = pairs[k, 0], pairs[k, 1]
+        dx, dy, dz = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
+        d2 = 0.0
+        for j in range(3):
+            local = boxes[k, j] * dx + boxes[k, 3 + j] * dy + boxes[k, 6 + j] * dz
+            e = abs(local) - boxes[k, 9 + j]
+            if e > 0.0:
+                d2 += e * e
+        reach2 = boxes[k, 12]
+        if d2 <= reach2:
+            out[m] = k
+            m += 1
+            slack[k] = -math.inf
+        else:
+            slack[k] = math.sqrt(d2) - math.sqrt(reach2)
+    for i in range(nq):
+        q_tested[i] = qpos[i]
+    return m
+
+
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache)."""
@@ -138,3 +218,10 @@ def warm_up() -> None:
         dofs, dofs + 1, tree, dof_parent, 0.5, 0.04, 0.0, np.empty((2, 3, nv)), np.empty((1, nv)),
         np.empty(1),
     )
+    # Two pairs of three geoms in a two-joint model, with and without the skip.
+    pairs = np.array([[0, 1], [2, 1]], dtype=np.int64)
+    for advance in (True, False):
+        clearance_broadphase(
+            np.zeros(2), np.zeros((3, 3)), pairs, np.zeros((2, 13)), np.zeros((3, 2)),
+            np.zeros(2), np.zeros(2), np.zeros(2, dtype=np.int64), advance,
+        )

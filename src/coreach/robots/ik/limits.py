@@ -29,6 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._lazy import lazy_module
 from coreach.exceptions import ConfigurationError
 
+from .lever_arms import lever_arms
+
 kernels = lazy_module("coreach.kernels")
 
 __all__ = ["AccelerationLimit", "BoxLimit", "ClearanceLimit", "RangeLimit"]
@@ -170,14 +172,31 @@ class ClearanceLimit(mink.Limit):
         reach = reach + np.where(is_box, 0.0, rbound[self._centre])
         unbounded = (rbound[g1] <= 0) | (rbound[g2] <= 0)
         self._reach2 = np.where(unbounded, np.inf, reach**2)
+        # The compiled broadphase's per-pair numbers: the geoms (tested point, box centre) and
+        # (box frame row by row, half-sizes, reach^2).
+        self._pairs = np.stack([self._point, self._centre], axis=1).astype(np.int64).reshape(n, 2)
+        self._boxes = np.concatenate(
+            [self._rot.reshape(n, 9), self._half, self._reach2[:, None]], axis=1
+        ).reshape(n, 13)
+        # Conservative advancement: how far each geom can have moved since the last test, from
+        # the joints' displacement (lever_arms; None: not bounded, tested every step), and each
+        # pair's slack then (-inf: test).
+        levers = lever_arms(model)
+        self._advance = levers is not None
+        self._levers = levers if levers is not None else np.zeros((model.ngeom, model.nq))
+        self._q_tested = np.zeros(model.nq)
+        self._slack = np.full(n, -np.inf)
 
     def candidates(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the pairs whose bounding volumes are within the detection distance (the
         others cannot be; same answer as measuring every pair, for less work), ascending."""
         # One compiled pass over the pairs: a pair far apart costs a few flops, no Python.
+        # One compiled pass over the pairs: a pair far apart costs a few flops, no Python. Always
+        # tested (no skip), on its own slack and configuration buffers: the IK's are kept.
         out = self._candidates
-        m = kernels.broadphase(
-            data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2, out
+        m = kernels.clearance_broadphase(
+            data.qpos, data.geom_xpos, self._pairs, self._boxes, self._levers,
+            np.empty(self.model.nq), np.empty(len(self._pairs)), out, False,
         )
         return out[:m].copy()
 
@@ -222,15 +241,18 @@ class ClearanceLimit(mink.Limit):
         del dt  # The point of this limit: the bound does not scale with 1 / dt.
         data = configuration.data
         # The broadphase's arguments, kept per MjData (most steps end with it: no pair near).
+        # Most steps it does not even test: the geoms cannot have moved into reach since the
+        # last test (-1; kernels.clearance_broadphase). Another data starts over with a test.
         args = self._broadphase_args
         if args is None or self._broadphase_data is not data:
             self._broadphase_data = data
+            self._slack[:] = -np.inf
             args = self._broadphase_args = (
-                data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2,
-                self._candidates,
+                data.qpos, data.geom_xpos, self._pairs, self._boxes, self._levers,
+                self._q_tested, self._slack, self._candidates, self._advance,
             )
-        n_candidates = kernels.broadphase(*args)
-        if n_candidates == 0:
+        n_candidates = kernels.clearance_broadphase(*args)
+        if n_candidates <= 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
             return 0
         model, dmax, out = self.model, self.detection_distance, self._candidates
