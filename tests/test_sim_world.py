@@ -68,3 +68,36 @@ def test_after_step_is_skipped_until_the_step_before_the_time_it_asks_for() -> N
     seen.clear()
     world.step(1, every_fifth)
     assert [round(t / dt) for t in seen] == [1]
+
+
+def test_steps_without_drag_or_motion_go_to_mujoco_in_runs_to_the_next_callback() -> None:
+    """Without drag or a prescribed motion, step() hands MuJoCo the steps up to the next
+    callback in one call: the state, the time and the callback's times equal those of one
+    mj_step at a time, to the bit."""
+    cell = CellConfig.default()
+    world, ref = SimWorld(cell, RodSpec()), SimWorld(cell, RodSpec())  # no drag
+    for w in (world, ref):
+        w.reset(cell.q_home, np.array([2.5, 0.0, 1.4]), np.array([1.0, 0.0, 0.0, 0.0]), carried=False)
+    dt = world.dt
+    seen: list[float] = []
+
+    def every_seventh(t: float) -> float:
+        seen.append(t)
+        return (round(t / dt) // 7 + 1) * 7 * dt
+
+    for n in (2, 3, 2, 5, 1, 4, 2, 6):
+        world.step(n, every_seventh)
+    expected: list[float] = []
+    due, t = -np.inf, 0.0
+    for _ in range(25):
+        mujoco.mj_step(ref.model, ref.data)
+        t += dt
+        if due <= t + dt + 1e-12:
+            expected.append(t)
+            due = (round(t / dt) // 7 + 1) * 7 * dt
+    assert seen == expected and world.t == t
+    assert np.array_equal(world.data.qpos, ref.data.qpos) and np.array_equal(world.data.qvel, ref.data.qvel)
+    world.step(3)  # no callback: one call
+    for _ in range(3):
+        mujoco.mj_step(ref.model, ref.data)
+    assert np.array_equal(world.data.qpos, ref.data.qpos)

@@ -227,11 +227,19 @@ class SimWorld:
         """
         m, d, dt = self.model, self.data, self.dt
         drag = self.drag_enabled and not self.carried and self.motion is None
+        # Drag and a prescribed motion act before or after every step; without them the steps
+        # up to the next callback go to MuJoCo in one call (mj_step's nstep: the same steps).
+        per_step = drag or self.motion is not None
         # The skip test here, not in the callback: a step without a frame makes no Python call.
         if after_step is not self._after_step:
             self._after_step, self._after_step_due = after_step, -math.inf
         due = self._after_step_due
-        for _ in range(n_steps):
+        left = n_steps
+        while left > 0:
+            k, t = 1, self.t + dt  # the time after k steps, summed step by step
+            while not per_step and k < left and (after_step is None or due > t + dt + 1e-12):
+                k += 1
+                t += dt
             if drag:
                 # quadratic_drag_force compiled; the linear velocity of a free joint is in the
                 # world frame already.
@@ -239,12 +247,13 @@ class SimWorld:
                     self._obj_v, self._obj_q, self._drag_axis, self._drag_scale,
                     self._xfrc_applied, self._obj_body,
                 )
-            mujoco.mj_step(m, d)
-            self.t += dt
+            mujoco.mj_step(m, d, k)
+            self.t = t
+            left -= k
             if self.motion is not None:
                 self._apply_motion()
-            if after_step is not None and due <= self.t + dt + 1e-12:
-                wanted = after_step(self.t)
+            if after_step is not None and due <= t + dt + 1e-12:
+                wanted = after_step(t)
                 due = -math.inf if wanted is None else wanted
         self._after_step_due = due
 
