@@ -122,8 +122,7 @@ class ControlLoop:
         # Why the loop stops once the arms are at rest: a request, or a fault of its own stages.
         self._stop_reason = ExitReason.STOP_REQUESTED
         self.planning_faults = 0
-        # Why the run ended; None while it runs (ExitReason.RUNNING to a reader).
-        self._exit: ExitReason | None = None
+        self._exit: ExitReason | None = None  # why the run ended; None (RUNNING) while it runs
         self._ticks = 0
         self._sequence = 0
         self._last_state: RobotState | None = None
@@ -260,7 +259,7 @@ class ControlLoop:
         if brake:
             if self._last_state is None and self.guard.last is None:
                 self._no_command += 1
-                self._finish(t_begin)
+                self._compute.append(self.clock.now() - t_begin)
                 if prof is not None:
                     prof.mark(_stages.AFTER_SEND)
                 return None
@@ -297,8 +296,6 @@ class ControlLoop:
             self._sent_per_mode[command.mode] += 1
         else:
             self._no_command += 1
-        # (PlanningStage.settle has nothing left to do after the send: the arm-state filter
-        # records the command in the next step's compiled call; not called.)
         if prof is not None:
             prof.mark(_stages.AFTER_SEND)
         due = self._search_due_tick
@@ -309,7 +306,7 @@ class ControlLoop:
             elif self._ticks == due:
                 self.searches_deferred += 1
         self._tick_ee = None
-        self._finish(t_begin)
+        self._compute.append(self.clock.now() - t_begin)  # RunStats.tick_compute_us
         return command
 
     def _ee(self, state: RobotState) -> tuple[Array, Array, Array, Array]:
@@ -358,7 +355,10 @@ class ControlLoop:
         if obj is None:
             return None
         if ee is None:
-            ee = self._ee(state)
+            # _ee's body, written out: the tracking tick's one call less (~0.5 us in the loop).
+            ee = self._tick_ee = self.kinematics.ee_state(state.q, state.qd)
+            if prof is not None:
+                prof.mark(_stages.KINEMATICS)
         p_ee, q_ee, v_ee, w_ee = ee
         if not started:
             plan.start(t, obj, p_ee, q_ee, est.last_intercept)
@@ -366,7 +366,8 @@ class ControlLoop:
         dt = plan.step_time(t)
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
-        command = JointCommand.from_fields(q, qd, qdd, t, self._next_seq(), CommandMode.TRACK, est.latest_capture_time)
+        self._sequence += 1  # _next_seq, written out (every tracking tick)
+        command = JointCommand.from_fields(q, qd, qdd, t, self._sequence, CommandMode.TRACK, est.latest_capture_time)
         if prof is not None:
             prof.mark(_stages.GUARD)
         return command
@@ -411,9 +412,6 @@ class ControlLoop:
     def _next_seq(self) -> int:
         self._sequence += 1
         return self._sequence
-
-    def _finish(self, t_begin: float) -> None:
-        self._compute.append(self.clock.now() - t_begin)
 
     # ------------------------------------------------------------------ run
     def run(self, max_ticks: int | None = None, after_tick: Callable[[float], bool] | None = None) -> RunStats:
