@@ -245,6 +245,28 @@ class InterceptPlanner:
         self._settings_of: InterceptConfig | None = None
         self._settings = np.empty(0)
         self._arms = np.empty((0, n))
+        self._load_search()
+
+    def _load_search(self) -> None:
+        """Load (or compile) the compiled search for this planner's argument types at set-up,
+        as the tracker loads its kernels: else the first re-plan pays it inside a control
+        loop's tick (~60 ms from numba's cache on this project's machines, seconds to
+        compile). One search on a two-sample path of the type a re-plan gets (a
+        :class:`PredictedPath`'s read-only arrays), no previous intercept; nothing is kept."""
+        n = self.n_arms
+        path = PredictedPath.from_trusted(
+            np.array([0.0, 1.0]), np.zeros((2, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), np.zeros((2, 3)),
+            np.zeros((2, 3)), copy=False,
+        )
+        times, positions, orientations = path.times, path.positions, path.orientations
+        # The frames as replan passes them: the path's own, or resampled (new, writable) ones.
+        frames = (times, positions, orientations) if self.config.time_step is None else self._no_frames
+        kernels.replan_intercept(
+            0.0, False, self._search_settings(), times, positions, orientations, *frames, *self._no_previous,
+            np.zeros((n, 3)), self.p_reach_in_object, self.q_reach_in_object, self._checked, self._arms,
+            self.assignments, self._feature_weights, self._n_components, np.empty(3), np.empty(4), np.empty((n, 3)),
+            np.empty((n, 4)), np.empty(n),
+        )
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
