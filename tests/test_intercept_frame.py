@@ -63,3 +63,17 @@ def test_a_deep_copy_keeps_its_views_on_its_own_block() -> None:
         f.advance(0.005)
         g.advance(0.005)
     assert np.array_equal(g.state, f.state) and np.array_equal(g.origin, f.origin)
+
+
+def test_set_target_refuses_a_misshaped_pose_unchanged() -> None:
+    import pytest
+
+    from coreach.exceptions import ShapeError
+
+    f = InterceptFrame(0.01, np.array([0.1, 0.2, 0.3]), np.array([1.0, 0, 0, 0]))
+    before = f.state.copy()
+    with pytest.raises(ShapeError, match="p_in_world"):
+        f.set_target(np.zeros(2), np.array([1.0, 0, 0, 0]))
+    with pytest.raises(ShapeError, match="q_in_world"):
+        f.set_target(np.zeros(3), [1.0, 0, 0])
+    assert np.array_equal(f.state, before) and f.settled

@@ -87,7 +87,12 @@ class InterceptFrame:
     def set_target(self, p_in_world: ArrayLike, q_in_world: ArrayLike) -> None:
         """Move the target of the frame to ``p_in_world`` [m], ``q_in_world`` (unit); the frame
         itself moves smoothly towards it (the lag stages' rotations are re-expressed relative to
-        the new target, :func:`coreach.kernels.frame_retarget`)."""
+        the new target, :func:`coreach.kernels.frame_retarget`).
+
+        Raises:
+            ShapeError: ``p_in_world`` not of 3 numbers or ``q_in_world`` not of 4 (named); the
+                frame is then unchanged.
+        """
         p = np.ascontiguousarray(p_in_world, dtype=np.float64)
         q = np.ascontiguousarray(q_in_world, dtype=np.float64)
         for name, value, size in (("p_in_world", p, 3), ("q_in_world", q, 4)):
