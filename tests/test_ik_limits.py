@@ -266,7 +266,8 @@ def test_range_limit_refuses_a_limited_ball_joint() -> None:
 # --------------------------------------------------------------------------- conservative advancement
 def test_lever_arms_bound_how_far_every_geom_moves() -> None:
     """|x_g(q) - x_g(q')| <= L[g] @ |q - q'| for every geom of the kinematic model, small and
-    large moves; and the bound is nearly reached (not vacuous)."""
+    large moves, and the bound is nearly reached (not vacuous); the clearance limit's closing
+    rates are its pairs' largest sums."""
     cfg = CellConfig.default()
     ik = MultiArmIK(cfg)
     model = ik.model
@@ -287,6 +288,12 @@ def test_lever_arms_bound_how_far_every_geom_moves() -> None:
         assert np.all(moved <= bound * (1.0 + 1e-12) + 1e-15)
         tightest = max(tightest, float(np.max(moved[bound > 0] / bound[bound > 0])))
     assert tightest > 0.95
+    limit = ik.collision_limit
+    assert limit is not None
+    pairs = limit.geom_id_pairs
+    np.testing.assert_array_equal(
+        limit.closing_rates, (levers[pairs[:, 0]] + levers[pairs[:, 1]]).max(axis=0)
+    )
 
 
 def test_lever_arms_refuse_what_they_cannot_bound() -> None:
@@ -369,7 +376,7 @@ def test_broadphase_is_skipped_in_a_throw_like_sequence(monkeypatch: pytest.Monk
     ik, every = MultiArmIK(cfg), MultiArmIK(cfg)
     every_limit = every.collision_limit
     assert every_limit is not None
-    every_limit._advance = False  # the reference: tested every step
+    every_limit.closing_rates[:] = np.inf  # the reference: tested every step
     p0, quat0 = ik.fk(cfg.q_home)
     counts = _counting_broadphase(monkeypatch)
     q_a = q_b = cfg.q_home

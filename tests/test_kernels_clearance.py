@@ -113,14 +113,14 @@ def test_rows_of_fewer_pairs_than_buffered_leave_the_rest(model: mujoco.MjModel)
 
 
 # --------------------------------------------------------------------------- broadphase
-def _broadphase_twin(qpos, xpos, pairs, boxes, levers, q_tested, slack, advance):
-    """numpy: the skip's proof (every pair's two motion bounds under its slack, less the
-    margin), else the test (ClearanceLimit.candidates before the kernels) and its slacks.
-    Returns (count or -1, slacks, the tested configuration)."""
-    if advance:
-        moved = levers @ np.abs(qpos - q_tested)
-        if np.all(moved[pairs[:, 0]] + moved[pairs[:, 1]] < slack - kernels.SLACK_MARGIN):
-            return -1, slack, q_tested
+def _broadphase_twin(qpos, xpos, pairs, boxes, motion, q_tested, slack):
+    """numpy: the skip's proof (the most any pair can have closed under the smallest slack,
+    less the margin), else the test (ClearanceLimit.candidates before the kernels) and its
+    smallest slack. Returns (count or -1, the slack, the tested configuration)."""
+    with np.errstate(invalid="ignore"):  # inf times no displacement: NaN, tested
+        closed = motion @ np.abs(qpos - q_tested)
+    if closed < slack - kernels.SLACK_MARGIN:
+        return -1, slack, q_tested
     rot, half, reach2 = boxes[:, :9].reshape(-1, 3, 3), boxes[:, 9:12], boxes[:, 12]
     delta = xpos[pairs[:, 0]] - xpos[pairs[:, 1]]
     # Summed in the kernel's order (x, y, z), so that the slacks are exact.
@@ -128,9 +128,11 @@ def _broadphase_twin(qpos, xpos, pairs, boxes, levers, q_tested, slack, advance)
     outside = np.maximum(np.abs(local) - half, 0.0)
     d2 = (outside[:, 0] ** 2 + outside[:, 1] ** 2) + outside[:, 2] ** 2
     passing = d2 <= reach2
-    with np.errstate(invalid="ignore"):
-        slacks = np.where(passing, -np.inf, np.sqrt(d2) - np.sqrt(reach2))
-    return np.flatnonzero(passing), slacks, qpos.copy()
+    if passing.any():
+        smallest = -np.inf
+    else:
+        smallest = np.min(np.sqrt(d2) - np.sqrt(reach2), initial=np.inf)
+    return np.flatnonzero(passing), smallest, qpos.copy()
 
 
 def _drawn_pairs(rng: np.random.Generator, n_geoms: int, n_pairs: int) -> tuple:
@@ -148,49 +150,53 @@ def _drawn_pairs(rng: np.random.Generator, n_geoms: int, n_pairs: int) -> tuple:
 
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_clearance_broadphase_tests_as_the_broadphase_and_its_twin(seed: int) -> None:
-    """Without the skip: the candidates of kernels.broadphase (the same arithmetic), the
-    twin's slacks, the configuration kept."""
+    """Nothing proven yet (slack -inf): the candidates of kernels.broadphase (the same
+    arithmetic), the twin's slack, the configuration kept."""
     rng = np.random.default_rng(seed)
     n_geoms, n_pairs, nq = 12, 40, 5
     pairs, boxes, rot, half, reach2 = _drawn_pairs(rng, n_geoms, n_pairs)
     xpos, qpos = rng.uniform(-1.0, 1.0, (n_geoms, 3)), rng.normal(size=nq)
-    levers = rng.uniform(0.0, 1.0, (n_geoms, nq))
-    for advance in (False, True):  # with the skip: nothing proven yet (slacks -inf)
-        q_tested, slack = np.zeros(nq), np.full(n_pairs, -np.inf)
-        out = np.full(n_pairs, -1, dtype=np.int64)
-        m = kernels.clearance_broadphase(qpos, xpos, pairs, boxes, levers, q_tested, slack, out, advance)
-        old = np.empty(n_pairs, dtype=np.int64)
-        m_old = kernels.broadphase(xpos, pairs[:, 0].copy(), pairs[:, 1].copy(), rot, half, reach2, old)
-        ref, slack_ref, q_ref = _broadphase_twin(qpos, xpos, pairs, boxes, levers, np.zeros(nq), np.full(n_pairs, -np.inf), False)
-        assert 0 < m < n_pairs and m == m_old
-        assert np.array_equal(out[:m], old[:m]) and np.array_equal(out[:m], ref)
-        assert np.array_equal(slack, slack_ref) and np.array_equal(q_tested, q_ref)
-        apart = np.setdiff1d(np.arange(n_pairs), ref)
-        assert np.all(slack[apart] >= 0.0) and np.all(slack[ref] == -np.inf)
+    motion = rng.uniform(0.0, 1.0, nq)
+    q_tested, slack = np.zeros(nq), np.full(1, -np.inf)
+    out = np.full(n_pairs, -1, dtype=np.int64)
+    m = kernels.clearance_broadphase(qpos, xpos, pairs, boxes, motion, q_tested, slack, out)
+    old = np.empty(n_pairs, dtype=np.int64)
+    m_old = kernels.broadphase(xpos, pairs[:, 0].copy(), pairs[:, 1].copy(), rot, half, reach2, old)
+    ref, slack_ref, q_ref = _broadphase_twin(qpos, xpos, pairs, boxes, motion, np.zeros(nq), -np.inf)
+    assert 0 < m < n_pairs and m == m_old
+    assert np.array_equal(out[:m], old[:m]) and np.array_equal(out[:m], ref)
+    assert slack[0] == slack_ref == -np.inf and np.array_equal(q_tested, q_ref)
 
 
 @pytest.mark.parametrize("seed", RNG_SEEDS)
 def test_clearance_broadphase_skips_as_its_twin(seed: int) -> None:
-    """The skip's proof against the twin's, on motions around the threshold: skipped (-1, the
-    buffers untouched) exactly when the twin skips, tested as the twin tests otherwise."""
+    """Small reaches (most draws: no pair within reach, a positive slack) and motions around
+    the threshold: skipped (-1, the buffers untouched) exactly when the twin skips, tested as
+    the twin tests otherwise; an infinite motion never skips."""
     rng = np.random.default_rng(seed)
-    n_geoms, n_pairs, nq = 10, 30, 4
+    n_geoms, n_pairs, nq = 10, 6, 4
     pairs, boxes, _, _, _ = _drawn_pairs(rng, n_geoms, n_pairs)
-    boxes[:, 12] = 0.05**2  # small reaches: most pairs apart
-    xpos = rng.uniform(-1.0, 1.0, (n_geoms, 3))
-    levers = rng.uniform(0.0, 0.5, (n_geoms, nq))
+    boxes[:, 12] = 0.02**2
     outcomes = set()
-    for _ in range(200):
+    for trial in range(300):
+        xpos = rng.uniform(-1.0, 1.0, (n_geoms, 3))
+        motion = rng.uniform(0.0, 0.5, nq)
+        if trial % 50 == 0:
+            motion[1] = np.inf
         q_tested = rng.normal(size=nq)
-        slack = rng.uniform(0.0, 0.1, n_pairs)
+        slack = np.array([rng.uniform(-0.05, 0.1)])
         qpos = q_tested + rng.normal(size=nq) * 10.0 ** rng.uniform(-4, -1)
+        if trial % 50 == 0:
+            qpos[1] = q_tested[1]  # inf times no displacement: NaN, tested
         out = np.full(n_pairs, -1, dtype=np.int64)
-        ref, slack_ref, q_ref = _broadphase_twin(qpos, xpos, pairs, boxes, levers, q_tested.copy(), slack.copy(), True)
-        m = kernels.clearance_broadphase(qpos, xpos, pairs, boxes, levers, q_tested, slack, out, True)
+        ref, slack_ref, q_ref = _broadphase_twin(qpos, xpos, pairs, boxes, motion, q_tested.copy(), slack[0])
+        m = kernels.clearance_broadphase(qpos, xpos, pairs, boxes, motion, q_tested, slack, out)
         if isinstance(ref, int):
             assert m == -1 and np.all(out == -1)
         else:
             assert np.array_equal(out[:m], ref)
-        assert np.array_equal(slack, slack_ref) and np.array_equal(q_tested, q_ref)
-        outcomes.add(m == -1)
-    assert outcomes == {True, False}
+        assert slack[0] == slack_ref and np.array_equal(q_tested, q_ref)
+        if trial % 50 == 0:
+            assert m >= 0
+        outcomes.add((m == -1, m > 0))
+    assert outcomes == {(True, False), (False, False), (False, True)}

@@ -23,9 +23,9 @@ volumes within the detection distance) and, most steps, proves there are none wi
 conservative advancement. A geom's centre moves by at most ``sum_i L_gi |q_i - q_i'|`` between two
 configurations ``q'`` and ``q`` (``L_gi`` a bound on ``|d x_g / d q_i|`` over every
 configuration, :mod:`coreach.robots.ik.lever_arms`), and the broadphase's distance of a pair is
-1-Lipschitz in both centres; so while the two geoms of every pair have moved together less than
-how far outside its reach the pair was at the last test (its slack), no pair can be within reach
-and the test would find none.
+1-Lipschitz in both centres; so with ``P_i`` the largest ``L_ai + L_bi`` of a pair's two geoms,
+while ``sum_i P_i |q_i - q_i'|`` stays below the smallest slack of the last test (how far the
+closest pair was outside its reach), no pair can be within reach and the test would find none.
 
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). The reference twin, in ``tests/test_kernels_clearance.py``, is
@@ -143,11 +143,10 @@ def clearance_broadphase(
     xpos: np.ndarray,
     pairs: np.ndarray,
     boxes: np.ndarray,
-    levers: np.ndarray,
+    motion: np.ndarray,
     q_tested: np.ndarray,
     slack: np.ndarray,
     out: np.ndarray,
-    advance: bool,
 ) -> int:
     """The pairs whose bounding volumes are within reach, or -1 when it is proven that none can
     be since the last test (see the module).
@@ -157,32 +156,23 @@ def clearance_broadphase(
     ``h`` around geom ``pairs[k, 1]`` in the box frame ``R`` (a zero box: a distance between
     centres), ``boxes[k]`` = (``R`` (3, 3) row by row, ``h`` (3,), ``r2``) [m, m^2].
 
-    With ``advance``, first the skip: the geoms' motion bounds ``levers @ |qpos - q_tested|``
-    (``levers`` (ngeom, nq) [m per unit of qpos]); if every pair's two bounds sum to less than
-    its ``slack[k]`` less :data:`SLACK_MARGIN`, returns -1 and changes nothing. Else (and
-    always without ``advance``) the test: the passing ``k`` in ascending order into ``out``,
-    their count returned, ``slack[k] = d - sqrt(r2)`` of each pair (``-inf`` for a passing
-    one), and ``q_tested = qpos``.
+    First the skip: if ``motion @ |qpos - q_tested|``, the most any pair can have closed since
+    the last test (``motion`` (nq,) [m per unit of qpos], ``P`` of the module), is below
+    ``slack[0]`` less :data:`SLACK_MARGIN`, returns -1 and changes nothing (an infinite
+    ``motion``: never). Else the test: the passing ``k`` in ascending order into ``out``, their
+    count returned, ``slack[0]`` the smallest ``d - sqrt(r2)`` of the pairs (``-inf`` if one
+    passes, ``inf`` without pairs) and ``q_tested = qpos``.
     """
-    n_pairs, nq = pairs.shape[0], qpos.shape[0]
-    if advance:
-        ngeom = levers.shape[0]
-        moved = np.empty(ngeom)
-        for g in range(ngeom):
-            s = 0.0
-            for i in range(nq):
-                s += levers[g, i] * abs(qpos[i] - q_tested[i])
-            moved[g] = s
-        clear = True
-        for k in range(n_pairs):
-            # NaN fails the comparison: tested.
-            if not moved[pairs[k, 0]] + moved[pairs[k, 1]] < slack[k] - SLACK_MARGIN:
-                clear = False
-                break
-        if clear:
-            return -1
+    nq = qpos.shape[0]
+    closed = 0.0
+    for i in range(nq):
+        closed += motion[i] * abs(qpos[i] - q_tested[i])
+    # NaN (an infinite motion times no displacement) fails the comparison: tested.
+    if closed < slack[0] - SLACK_MARGIN:
+        return -1
     m = 0
-    for k in range(n_pairs):
+    smallest = math.inf
+    for k in range(pairs.shape[0]):
         # The arithmetic of coreach.kernels.broadphase, in its order: the same pairs pass.
         a, b = pairs[k, 0], pairs[k, 1]
         dx, dy, dz = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
@@ -196,9 +186,13 @@ def clearance_broadphase(
         if d2 <= reach2:
             out[m] = k
             m += 1
-            slack[k] = -math.inf
-        else:
-            slack[k] = math.sqrt(d2) - math.sqrt(reach2)
+            smallest = -math.inf
+        elif smallest > -math.inf:
+            # A NaN distance leaves no slack either (NaN, never skipped on).
+            gap = math.sqrt(d2) - math.sqrt(reach2)
+            if not gap >= smallest:
+                smallest = gap
+    slack[0] = smallest
     for i in range(nq):
         q_tested[i] = qpos[i]
     return m
@@ -218,10 +212,8 @@ def warm_up() -> None:
         dofs, dofs + 1, tree, dof_parent, 0.5, 0.04, 0.0, np.empty((2, 3, nv)), np.empty((1, nv)),
         np.empty(1),
     )
-    # Two pairs of three geoms in a two-joint model, with and without the skip.
-    pairs = np.array([[0, 1], [2, 1]], dtype=np.int64)
-    for advance in (True, False):
-        clearance_broadphase(
-            np.zeros(2), np.zeros((3, 3)), pairs, np.zeros((2, 13)), np.zeros((3, 2)),
-            np.zeros(2), np.zeros(2), np.zeros(2, dtype=np.int64), advance,
-        )
+    # Two pairs of three geoms in a two-joint model.
+    clearance_broadphase(
+        np.zeros(2), np.zeros((3, 3)), np.array([[0, 1], [2, 1]], dtype=np.int64),
+        np.zeros((2, 13)), np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(2, dtype=np.int64),
+    )

@@ -74,6 +74,14 @@ class ClearanceLimit(mink.Limit):
             :meth:`compute_qp_inequalities` call.
         active_distances: Their distances [m].
         max_rows: The most rows a call can give (one per pair).
+        closing_rates: Per ``qpos`` entry (nq,), the most any pair's two geom centres can
+            close per unit of its displacement [m/rad, or 1 for a slide]
+            (:func:`~coreach.robots.ik.lever_arms.lever_arms`); ``inf`` where the model's
+            joints are not bounded that way. While the displacement since the broadphase's last
+            test, weighted by these, stays below how far the closest pair was outside its
+            reach then, no pair can have come within reach, and a step skips the test
+            (:func:`coreach.kernels.clearance_broadphase`): the same rows as testing every step,
+            for a few flops. Set to ``inf`` in place to test every step.
     """
 
     def __init__(
@@ -178,14 +186,18 @@ class ClearanceLimit(mink.Limit):
         self._boxes = np.concatenate(
             [self._rot.reshape(n, 9), self._half, self._reach2[:, None]], axis=1
         ).reshape(n, 13)
-        # Conservative advancement: how far each geom can have moved since the last test, from
-        # the joints' displacement (lever_arms; None: not bounded, tested every step), and each
-        # pair's slack then (-inf: test).
+        # Conservative advancement (closing_rates; lever_arms), the configuration of the last
+        # test and its smallest slack (-inf: test).
         levers = lever_arms(model)
-        self._advance = levers is not None
-        self._levers = levers if levers is not None else np.zeros((model.ngeom, model.nq))
+        self.closing_rates: Array
+        if levers is None:
+            self.closing_rates = np.full(model.nq, np.inf)
+        elif n:
+            self.closing_rates = (levers[self._pairs[:, 0]] + levers[self._pairs[:, 1]]).max(axis=0)
+        else:
+            self.closing_rates = np.zeros(model.nq)
         self._q_tested = np.zeros(model.nq)
-        self._slack = np.full(n, -np.inf)
+        self._slack = np.full(1, -np.inf)
 
     def candidates(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the pairs whose bounding volumes are within the detection distance (the
@@ -195,8 +207,8 @@ class ClearanceLimit(mink.Limit):
         # tested (no skip), on its own slack and configuration buffers: the IK's are kept.
         out = self._candidates
         m = kernels.clearance_broadphase(
-            data.qpos, data.geom_xpos, self._pairs, self._boxes, self._levers,
-            np.empty(self.model.nq), np.empty(len(self._pairs)), out, False,
+            data.qpos, data.geom_xpos, self._pairs, self._boxes, self.closing_rates,
+            np.empty(self.model.nq), np.full(1, -np.inf), out,
         )
         return out[:m].copy()
 
@@ -248,8 +260,8 @@ class ClearanceLimit(mink.Limit):
             self._broadphase_data = data
             self._slack[:] = -np.inf
             args = self._broadphase_args = (
-                data.qpos, data.geom_xpos, self._pairs, self._boxes, self._levers,
-                self._q_tested, self._slack, self._candidates, self._advance,
+                data.qpos, data.geom_xpos, self._pairs, self._boxes, self.closing_rates,
+                self._q_tested, self._slack, self._candidates,
             )
         n_candidates = kernels.clearance_broadphase(*args)
         if n_candidates <= 0:
