@@ -131,7 +131,7 @@ def _broadphase_twin(qpos, xpos, pairs, boxes, motion, q_tested, slack):
     if passing.any():
         smallest = -np.inf
     else:
-        smallest = np.min(np.sqrt(d2) - np.sqrt(reach2), initial=np.inf)
+        smallest = np.min(np.sqrt(d2) - boxes[:, 13], initial=np.inf)
     return np.flatnonzero(passing), smallest, qpos.copy()
 
 
@@ -144,7 +144,7 @@ def _drawn_pairs(rng: np.random.Generator, n_geoms: int, n_pairs: int) -> tuple:
     half[boxed] = rng.uniform(0.1, 0.5, (int(boxed.sum()), 3))
     reach2 = rng.uniform(0.2, 1.0, n_pairs) ** 2
     reach2[::7] = np.inf
-    boxes = np.concatenate([rot.reshape(n_pairs, 9), half, reach2[:, None]], axis=1)
+    boxes = np.concatenate([rot.reshape(n_pairs, 9), half, reach2[:, None], np.sqrt(reach2)[:, None]], axis=1)
     return pairs.astype(np.int64), boxes, rot, half, reach2
 
 
@@ -176,7 +176,7 @@ def test_clearance_broadphase_skips_as_its_twin(seed: int) -> None:
     rng = np.random.default_rng(seed)
     n_geoms, n_pairs, nq = 10, 6, 4
     pairs, boxes, _, _, _ = _drawn_pairs(rng, n_geoms, n_pairs)
-    boxes[:, 12] = 0.02**2
+    boxes[:, 12], boxes[:, 13] = 0.02**2, 0.02
     outcomes = set()
     for trial in range(300):
         xpos = rng.uniform(-1.0, 1.0, (n_geoms, 3))

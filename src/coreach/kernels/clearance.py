@@ -154,7 +154,7 @@ def clearance_broadphase(
     Pair ``k`` passes when the centre of geom ``pairs[k, 0]`` (positions ``xpos`` (ngeom, 3)
     [m], at the configuration ``qpos`` (nq,)) is within ``sqrt(r2)`` of the box of half-sizes
     ``h`` around geom ``pairs[k, 1]`` in the box frame ``R`` (a zero box: a distance between
-    centres), ``boxes[k]`` = (``R`` (3, 3) row by row, ``h`` (3,), ``r2``) [m, m^2].
+    centres), ``boxes[k]`` = (``R`` (3, 3) row by row, ``h`` (3,), ``r2``, ``r``) [m, m^2, m].
 
     First the skip: if ``motion @ |qpos - q_tested|``, the most any pair can have closed since
     the last test (``motion`` (nq,) [m per unit of qpos], ``P`` of the module), is below
@@ -182,16 +182,19 @@ def clearance_broadphase(
             e = abs(local) - boxes[k, 9 + j]
             if e > 0.0:
                 d2 += e * e
-        reach2 = boxes[k, 12]
-        if d2 <= reach2:
+        if d2 <= boxes[k, 12]:
             out[m] = k
             m += 1
             smallest = -math.inf
         elif smallest > -math.inf:
-            # A NaN distance leaves no slack either (NaN, never skipped on).
-            gap = math.sqrt(d2) - math.sqrt(reach2)
-            if not gap >= smallest:
-                smallest = gap
+            # The root only for a pair that may be the closest yet (most are not). A NaN
+            # distance leaves no slack either (NaN, never skipped on).
+            reach = boxes[k, 13]
+            bound = smallest + reach
+            if not d2 >= bound * bound:
+                gap = math.sqrt(d2) - reach
+                if not gap >= smallest:
+                    smallest = gap
     slack[0] = smallest
     for i in range(nq):
         q_tested[i] = qpos[i]
@@ -215,5 +218,5 @@ def warm_up() -> None:
     # Two pairs of three geoms in a two-joint model.
     clearance_broadphase(
         np.zeros(2), np.zeros((3, 3)), np.array([[0, 1], [2, 1]], dtype=np.int64),
-        np.zeros((2, 13)), np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(2, dtype=np.int64),
+        np.zeros((2, 14)), np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(2, dtype=np.int64),
     )

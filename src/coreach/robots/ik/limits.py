@@ -181,11 +181,12 @@ class ClearanceLimit(mink.Limit):
         unbounded = (rbound[g1] <= 0) | (rbound[g2] <= 0)
         self._reach2 = np.where(unbounded, np.inf, reach**2)
         # The compiled broadphase's per-pair numbers: the geoms (tested point, box centre) and
-        # (box frame row by row, half-sizes, reach^2).
+        # (box frame row by row, half-sizes, reach^2, reach).
         self._pairs = np.stack([self._point, self._centre], axis=1).astype(np.int64).reshape(n, 2)
         self._boxes = np.concatenate(
-            [self._rot.reshape(n, 9), self._half, self._reach2[:, None]], axis=1
-        ).reshape(n, 13)
+            [self._rot.reshape(n, 9), self._half, self._reach2[:, None],
+             np.sqrt(self._reach2)[:, None]], axis=1,
+        ).reshape(n, 14)
         # Conservative advancement (closing_rates; lever_arms), the configuration of the last
         # test and its smallest slack (-inf: test).
         levers = lever_arms(model)
