@@ -93,3 +93,51 @@ def test_a_tick_called_directly_still_closes_its_row():
         loop.tick(clock.wait_next_tick())
     prof.end()
     assert prof.ticks == 5
+
+
+class _SteppedClocks:
+    """``time`` for the profile: each reading of the wall clock 1 ms later, of the thread clock
+    0.5 ms later (exact stage costs to compare with)."""
+
+    def __init__(self) -> None:
+        self.wall = self.cpu = 0
+
+    def perf_counter_ns(self) -> int:
+        self.wall += 1_000_000
+        return self.wall
+
+    def thread_time_ns(self) -> int:
+        self.cpu += 500_000
+        return self.cpu
+
+
+def test_the_record_is_read_back_as_the_stages_cost(monkeypatch):
+    monkeypatch.setattr(stages_mod, "time", _SteppedClocks())
+    prof = StageProfile()
+    prof.mark(stages_mod.STATE)  # outside a row: charged to none
+    prof.begin()
+    prof.mark(stages_mod.STATE)
+    prof.mark(stages_mod.INTERCEPT)
+    prof.skip()  # a wait: charged to no stage
+    prof.mark(stages_mod.GUARD)
+    prof.mark(stages_mod.GUARD)  # a stage marked twice adds up
+    prof.mark(stages_mod.SEND)
+    prof.sent()
+    prof.flag(stages_mod.FRESH)
+    prof.mark(stages_mod.AFTER_SEND)
+    prof.begin()  # closes the first row
+    prof.mark(stages_mod.STATE)
+    prof.end()
+    prof.begin()  # an open row: not reported
+    prof.mark(stages_mod.STATE)
+    assert prof.ticks == 2
+    cols = prof.arrays()
+    np.testing.assert_allclose(cols["wall.state"], [1e-3, 1e-3])
+    np.testing.assert_allclose(cols["cpu.guard"][0], 1e-3)
+    np.testing.assert_allclose(cols["wall.guard"][0], 2e-3)
+    assert np.isnan(cols["wall.guard"][1]) and np.isnan(cols["cpu.mocap"]).all()
+    np.testing.assert_allclose(cols["wall.before_send"][0], 6e-3)
+    assert np.isnan(cols["wall.before_send"][1])
+    np.testing.assert_allclose(cols["wall.total"], [7e-3, 1e-3])
+    np.testing.assert_allclose(cols["cpu.total"], [3.5e-3, 0.5e-3])
+    assert cols["flags"].tolist() == [stages_mod.FRESH | stages_mod.SENT | stages_mod.REPLAN_BEFORE_SEND, 0]

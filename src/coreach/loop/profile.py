@@ -12,8 +12,10 @@ the IK, the command guard, the command's send, the work after the send and the p
   not inflate it, so on a loaded host it is the steady figure.
 
 Each tick also records what it did (a new frame, an intercept search, a fallback of the IK's
-relaxation ladder) so that the ticks of the tail can be told apart. A mark costs about 2 us
-(the thread clock is a system call), ~20 us a tick: 1 % of a 2 ms period.
+relaxation ladder) so that the ticks of the tail can be told apart. A mark is its two clock
+readings and three appends to flat arrays; the stages' times are worked out when the record is
+read. A profiled tick's 12 marks cost ~10 us warm on this project's machines (the thread clock,
+a system call, ~0.35 us of each mark; wall time only: ~6 us), ~0.5 % of a 2 ms period.
 """
 
 from __future__ import annotations
@@ -53,34 +55,28 @@ before the send."""
 
 _NS = 1e-9
 
+# Event codes of the record besides the stages' indices (a mark's code is its stage).
+_BEGIN, _SKIP, _SENT, _END = -1, -2, -3, -4
+
 
 class StageProfile:
     """Wall and thread CPU time of each stage of every tick (see the module docstring).
 
+    A tick is recorded as a sequence of events, each one store per clock: an event's code (a
+    stage's index for a mark) and the two clocks' readings [ns], appended to three flat arrays.
+    What a stage cost is worked out when the record is read (:meth:`arrays`), not in the tick.
+
     Args:
-        cpu: Also read the thread CPU time at each mark (False: wall time only, ~0.2 us a mark).
+        cpu: Also read the thread CPU time at each mark (False: wall time only).
     """
 
     def __init__(self, cpu: bool = True) -> None:
-        n = len(STAGES)
         self.cpu = bool(cpu)
-        self._wall = [array.array("d") for _ in range(n)]
-        self._cpu = [array.array("d") for _ in range(n)]
-        self._before_send_wall = array.array("d")
-        self._before_send_cpu = array.array("d")
-        self._total_wall = array.array("d")
-        self._total_cpu = array.array("d")
+        self._code = array.array("b")
+        self._wall_ns = array.array("q")
+        self._cpu_ns = array.array("q")
         self._flags = array.array("B")
-        # The current tick's row: seconds per stage, NaN for a stage that did not run.
-        self._row_wall = [math.nan] * n
-        self._row_cpu = [math.nan] * n
         self._row_flags = 0
-        self._t = 0.0
-        self._c = 0
-        self._t0 = 0.0
-        self._c0 = 0
-        self._sent_wall = math.nan
-        self._sent_cpu = math.nan
         self._open = False
 
     # ------------------------------------------------------------------ recording
@@ -88,54 +84,44 @@ class StageProfile:
         """Start a tick's row (closing the previous one if :meth:`end` was not called)."""
         if self._open:
             self.end()
-        n = len(STAGES)
-        self._row_wall = [math.nan] * n
-        self._row_cpu = [math.nan] * n
         self._row_flags = 0
-        self._sent_wall = self._sent_cpu = math.nan
         self._open = True
-        self._t = self._t0 = time.perf_counter()
-        self._c = self._c0 = time.thread_time_ns() if self.cpu else 0
+        self._code.append(_BEGIN)
+        self._wall_ns.append(time.perf_counter_ns())
+        self._cpu_ns.append(time.thread_time_ns() if self.cpu else 0)
 
     def mark(self, stage: int) -> None:
         """Charge the time since the previous mark (or :meth:`begin`) to ``stage``."""
-        t = time.perf_counter()
-        c = time.thread_time_ns() if self.cpu else 0
-        w = self._row_wall[stage]
-        self._row_wall[stage] = (t - self._t) if w != w else w + (t - self._t)
-        u = self._row_cpu[stage]
-        self._row_cpu[stage] = ((c - self._c) * _NS) if u != u else u + (c - self._c) * _NS
-        self._t, self._c = t, c
+        self._code.append(stage)
+        self._wall_ns.append(time.perf_counter_ns())
+        self._cpu_ns.append(time.thread_time_ns() if self.cpu else 0)
 
     def skip(self) -> None:
         """Charge the time since the previous mark to no stage (e.g. a wait)."""
-        self._t = time.perf_counter()
-        self._c = time.thread_time_ns() if self.cpu else 0
+        self._code.append(_SKIP)
+        self._wall_ns.append(time.perf_counter_ns())
+        self._cpu_ns.append(time.thread_time_ns() if self.cpu else 0)
 
     def flag(self, bits: int) -> None:
         """Set flag bits (:data:`FRESH`, :data:`REPLAN`, :data:`IK_FALLBACK`) on this tick."""
         self._row_flags |= bits
 
     def sent(self) -> None:
-        """The command has left (call right after the send's :meth:`mark`)."""
+        """The command has left (call right after the send's :meth:`mark`): the tick up to the
+        last mark is the part before the send."""
         self._row_flags |= SENT
-        if self._row_wall[INTERCEPT] == self._row_wall[INTERCEPT]:
-            self._row_flags |= REPLAN_BEFORE_SEND
-        self._sent_wall = self._t - self._t0
-        self._sent_cpu = (self._c - self._c0) * _NS
+        self._code.append(_SENT)
+        self._wall_ns.append(self._wall_ns[-1])
+        self._cpu_ns.append(self._cpu_ns[-1])
 
     def end(self) -> None:
         """Close the tick's row (after the last mark)."""
         if not self._open:
             return
         self._open = False
-        for i in range(len(STAGES)):
-            self._wall[i].append(self._row_wall[i])
-            self._cpu[i].append(self._row_cpu[i])
-        self._before_send_wall.append(self._sent_wall)
-        self._before_send_cpu.append(self._sent_cpu)
-        self._total_wall.append(self._t - self._t0)
-        self._total_cpu.append((self._c - self._c0) * _NS)
+        self._code.append(_END)
+        self._wall_ns.append(self._wall_ns[-1])
+        self._cpu_ns.append(self._cpu_ns[-1])
         self._flags.append(self._row_flags)
 
     # ------------------------------------------------------------------ reading
@@ -148,16 +134,51 @@ class StageProfile:
         """Per-tick columns [s] (NaN where a stage did not run): ``wall.<stage>``,
         ``cpu.<stage>``, ``wall.before_send``, ``cpu.before_send``, ``wall.total``,
         ``cpu.total``, and ``flags`` (uint8 bits)."""
+        n_ticks, n = self.ticks, len(STAGES)
+        code = np.frombuffer(self._code, dtype=np.int8)
+        clocks = {"wall": np.frombuffer(self._wall_ns, dtype=np.int64), "cpu": np.frombuffer(self._cpu_ns, dtype=np.int64)}
+        flags = np.frombuffer(self._flags, dtype=np.uint8).copy()
+        # The closed rows' events: up to the last end (an open row's are not reported).
+        ends = np.flatnonzero(code == _END)
+        last = int(ends[-1]) + 1 if ends.size else 0
+        code = code[:last]
+        is_begin = code == _BEGIN
+        # An event belongs to the row its begin opened until that row's end (events between an
+        # end and the next begin to none); each row's first event is its begin.
+        begins_so_far = np.cumsum(is_begin)
+        ends_before = np.cumsum(code == _END) - (code == _END)
+        inside = begins_so_far > ends_before
+        row = begins_so_far - 1
+        begin_at = np.flatnonzero(is_begin)
+        marks = np.flatnonzero(inside & (code >= 0))
+        sent = np.flatnonzero(inside & (code == _SENT))
+        stage = code[marks].astype(np.intp)
+        ran = np.zeros((n_ticks, n), dtype=bool)
+        ran[row[marks], stage] = True
+        # An intercept search marked before a send in the same row.
+        searched = np.cumsum(code == INTERCEPT)
+        before = sent[searched[sent] > searched[begin_at[row[sent]]]]
+        flags[row[before]] |= REPLAN_BEFORE_SEND
         out: dict[str, np.ndarray] = {}
+        per_clock: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for key, stamps in clocks.items():
+            stamps = stamps[:last]
+            # A mark's stage cost the time since the row's previous event (begin, mark or skip).
+            cost = np.zeros((n_ticks, n), dtype=np.int64)
+            np.add.at(cost, (row[marks], stage), stamps[marks] - stamps[marks - 1])
+            per_stage = np.where(ran, cost * _NS, math.nan)
+            before_send = np.full(n_ticks, math.nan)
+            before_send[row[sent]] = (stamps[sent] - stamps[begin_at[row[sent]]]) * _NS
+            total = (stamps[ends] - stamps[begin_at]) * _NS if n_ticks else np.zeros(0)
+            per_clock[key] = (per_stage, before_send, total)
         for i, name in enumerate(STAGES):
-            out[f"wall.{name}"] = np.frombuffer(self._wall[i], dtype=np.float64).copy()
-            out[f"cpu.{name}"] = np.frombuffer(self._cpu[i], dtype=np.float64).copy()
-        for key, buf in (
-            ("wall.before_send", self._before_send_wall), ("cpu.before_send", self._before_send_cpu),
-            ("wall.total", self._total_wall), ("cpu.total", self._total_cpu),
-        ):
-            out[key] = np.frombuffer(buf, dtype=np.float64).copy()
-        out["flags"] = np.frombuffer(self._flags, dtype=np.uint8).copy()
+            for key in clocks:
+                out[f"{key}.{name}"] = per_clock[key][0][:, i].copy()
+        for key in clocks:
+            out[f"{key}.before_send"] = per_clock[key][1]
+        for key in clocks:
+            out[f"{key}.total"] = per_clock[key][2]
+        out["flags"] = flags
         return out
 
     def summary(self) -> dict[str, Any]:
