@@ -98,30 +98,23 @@ def _bracket(times: np.ndarray, start: int, count: int, t: float) -> tuple[int, 
 
 
 @numba.njit(cache=True)
-def _interpolate_row(
-    P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray, lo: int, hi: int, f: float, j: int,
-    p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray, translation: bool, rotation: bool,
-) -> None:
-    """Arm ``j``'s command the fraction ``f`` of the way from slot ``lo`` to ``hi`` into row ``j``
-    of the outputs: the position and linear velocity (``translation``) linear, the orientation
-    (slerp on the short arc) and angular velocity (``rotation``)."""
-    if translation:
-        for c in range(3):
-            p_out[j, c] = P[lo, j, c] + f * (P[hi, j, c] - P[lo, j, c])
-            v_out[j, c] = V[lo, j, c] + f * (V[hi, j, c] - V[lo, j, c])
-    if not rotation:
-        return
-    for c in range(3):
-        w_out[j, c] = W[lo, j, c] + f * (W[hi, j, c] - W[lo, j, c])
+def _lerp(A: np.ndarray, lo: int, hi: int, f: float, j: int, c: int) -> float:
+    """Entry ``(j, c)`` of the ring's vectors ``A`` the fraction ``f`` of the way from slot ``lo``
+    to ``hi``."""
+    return A[lo, j, c] + f * (A[hi, j, c] - A[lo, j, c])
+
+
+@numba.njit(cache=True)
+def _slerp(Q: np.ndarray, lo: int, hi: int, f: float, j: int):  # type: ignore[no-untyped-def]
+    """Arm ``j``'s orientation the fraction ``f`` of the way from slot ``lo`` to ``hi`` of the
+    ring's ``Q``, on the short arc: ``exp(f log(q_hi conj(q_lo))) q_lo``."""
     aw, ax, ay, az = Q[lo, j, 0], Q[lo, j, 1], Q[lo, j, 2], Q[lo, j, 3]
     if f == 0.0:
-        q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = aw, ax, ay, az
-        return
-    bw, bx, by, bz = Q[hi, j, 0], Q[hi, j, 1], Q[hi, j, 2], Q[hi, j, 3]
-    rw, rx, ry, rz = _qmul(bw, bx, by, bz, aw, -ax, -ay, -az)
+        return aw, ax, ay, az
+    rw, rx, ry, rz = _qmul(Q[hi, j, 0], Q[hi, j, 1], Q[hi, j, 2], Q[hi, j, 3], aw, -ax, -ay, -az)
     lx, ly, lz = _qlog(rw, rx, ry, rz)
     ew, ex, ey, ez = _qexp(f * lx, f * ly, f * lz)
-    q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = _qmul(ew, ex, ey, ez, aw, ax, ay, az)
+    return _qmul(ew, ex, ey, ez, aw, ax, ay, az)
 
 
 @numba.njit(cache=True)
@@ -135,27 +128,21 @@ def lagged_command(
     after them. ``count`` >= 1."""
     lo, hi, f = _bracket(times, start, count, t)
     for j in range(P.shape[1]):
-        _interpolate_row(P, Q, V, W, lo, hi, f, j, p_out, q_out, v_out, w_out, True, True)
+        for c in range(3):
+            p_out[j, c] = _lerp(P, lo, hi, f, j, c)
+            v_out[j, c] = _lerp(V, lo, hi, f, j, c)
+            w_out[j, c] = _lerp(W, lo, hi, f, j, c)
+        q_out[j, 0], q_out[j, 1], q_out[j, 2], q_out[j, 3] = _slerp(Q, lo, hi, f, j)
 
 
 @numba.njit(cache=True)
-def _state_row(
-    j: int, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
-    p_e: np.ndarray, q_e: np.ndarray, v_e: np.ndarray, w_e: np.ndarray,
-    p_c: np.ndarray, q_c: np.ndarray, v_c: np.ndarray, w_c: np.ndarray,
-    a: float, p: np.ndarray, q: np.ndarray, v: np.ndarray, w: np.ndarray,
-) -> None:
-    """Row ``j`` of :func:`lag_aware_state`'s ``p, q, v, w``."""
-    for c in range(3):
-        p[j, c] = p_c[j, c] + a * (p_m[j, c] - p_e[j, c])
-        v[j, c] = v_c[j, c] + a * (v_m[j, c] - v_e[j, c])
-        w[j, c] = w_c[j, c] + a * (w_m[j, c] - w_e[j, c])
-    dw, dx, dy, dz = _qmul(q_m[j, 0], q_m[j, 1], q_m[j, 2], q_m[j, 3], q_e[j, 0], -q_e[j, 1], -q_e[j, 2], -q_e[j, 3])
-    lx, ly, lz = _qlog(dw, dx, dy, dz)
-    ew, ex, ey, ez = _qexp(a * lx, a * ly, a * lz)
-    qw, qx, qy, qz = _qmul(ew, ex, ey, ez, q_c[j, 0], q_c[j, 1], q_c[j, 2], q_c[j, 3])
+def _corrected(a, mw, mx, my, mz, ew, ex, ey, ez, cw, cx, cy, cz):  # type: ignore[no-untyped-def]
+    """The orientation ``c`` turned by the fraction ``a`` of the measured ``m``'s deviation from
+    the expected ``e``: ``exp(a log(m conj(e))) c``, normalised."""
+    lx, ly, lz = _qlog(*_qmul(mw, mx, my, mz, ew, -ex, -ey, -ez))
+    qw, qx, qy, qz = _qmul(*_qexp(a * lx, a * ly, a * lz), cw, cx, cy, cz)
     norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    q[j, 0], q[j, 1], q[j, 2], q[j, 3] = qw / norm, qx / norm, qy / norm, qz / norm
+    return qw / norm, qx / norm, qy / norm, qz / norm
 
 
 @numba.njit(cache=True)
@@ -173,7 +160,13 @@ def lag_aware_state(
     for j in range(p_m.shape[0]):
         for c in range(3):
             dev_p[j, c] = p_m[j, c] - p_e[j, c]
-        _state_row(j, p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, p_c, q_c, v_c, w_c, a, p, q, v, w)
+            p[j, c] = p_c[j, c] + a * (p_m[j, c] - p_e[j, c])
+            v[j, c] = v_c[j, c] + a * (v_m[j, c] - v_e[j, c])
+            w[j, c] = w_c[j, c] + a * (w_m[j, c] - w_e[j, c])
+        q[j, 0], q[j, 1], q[j, 2], q[j, 3] = _corrected(
+            a, q_m[j, 0], q_m[j, 1], q_m[j, 2], q_m[j, 3], q_e[j, 0], q_e[j, 1], q_e[j, 2], q_e[j, 3],
+            q_c[j, 0], q_c[j, 1], q_c[j, 2], q_c[j, 3],
+        )
 
 
 @numba.njit(cache=True)
@@ -310,33 +303,57 @@ def lag_aware_tick(
     adds its terms and ``dt`` [s], and the lag becomes ``sum_lag / sum_weight`` clipped to
     ``[0, max_lag]`` once the sums cover 0.02 s. ``count`` >= 1; the latest command is the
     ring's newest entry."""
+    # Per arm in loops here, not calls passing the rows: a compiled call with a dozen arrays costs
+    # more than an arm's arithmetic (~0.2-0.5 us each, not inlined).
     n = P.shape[1]
-    p_e, q_e, v_e, w_e, dev_p = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-    lag = fit[FIT_LAG]
-    lagged_command(times, P, Q, V, W, start, count, t - lag, p_e, q_e, v_e, w_e)
     k = (start + count - 1) % times.shape[0]
-    lag_aware_state(p_m, q_m, v_m, w_m, p_e, q_e, v_e, w_e, P[k], Q[k], V[k], W[k], a, p, q, v, w, dev_p)
-    # An arm measured nearer a later command than the one of one lag ago is compared with the
-    # command of the lag it supports (supported_lag); the fit below keeps the deviation at the
-    # lag in use, which is what it estimates from.
-    # The position (p, v) and the orientation (q, w) each from the command of their own lag.
+    lag = fit[FIT_LAG]
+    # The command of one lag ago (lagged_command) and the measurement's deviation from it.
+    p_e, q_e, v_e, w_e, dev_p = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+    lo, hi, f = _bracket(times, start, count, t - lag)
+    for j in range(n):
+        for c in range(3):
+            p_e[j, c] = _lerp(P, lo, hi, f, j, c)
+            v_e[j, c] = _lerp(V, lo, hi, f, j, c)
+            w_e[j, c] = _lerp(W, lo, hi, f, j, c)
+            dev_p[j, c] = p_m[j, c] - p_e[j, c]
+        q_e[j, 0], q_e[j, 1], q_e[j, 2], q_e[j, 3] = _slerp(Q, lo, hi, f, j)
+    # The position (p, v) and the orientation (q, w) each from the command of the lag it supports;
+    # the fit keeps the deviation at the lag in use, which is what it estimates from.
     lags, lags_q = np.empty(n), np.empty(n)
     supported_lag(times, P, start, count, t, lag, p_m, p_e, lags)
     supported_rotation_lag(times, Q, start, count, t, lag, q_m, q_e, lags_q)
-    # Arm j's expected state from the commands of the lags it supports (rows of p1, q1, v1, w1).
-    p1, q1, v1, w1 = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+    if online:
+        _fit_update(fit, dev_p, v_e, lag, dt, forget, max_lag, min_speed2, gate2)
+    # The latest command corrected by the fraction a of the deviation (lag_aware_state); an arm's
+    # expected rows are moved to the command of its supported lag first.
     for j in range(n):
-        if lags[j] != lag or lags_q[j] != lag:
-            p1[j], q1[j], v1[j], w1[j] = p_e[j], q_e[j], v_e[j], w_e[j]
-            if lags[j] != lag:
-                lo, hi, f = _bracket(times, start, count, t - lags[j])
-                _interpolate_row(P, Q, V, W, lo, hi, f, j, p1, q1, v1, w1, True, False)
-            if lags_q[j] != lag:
-                lo, hi, f = _bracket(times, start, count, t - lags_q[j])
-                _interpolate_row(P, Q, V, W, lo, hi, f, j, p1, q1, v1, w1, False, True)
-            _state_row(j, p_m, q_m, v_m, w_m, p1, q1, v1, w1, P[k], Q[k], V[k], W[k], a, p, q, v, w)
-    if not online:
-        return
+        if lags[j] != lag:
+            lo, hi, f = _bracket(times, start, count, t - lags[j])
+            for c in range(3):
+                p_e[j, c] = _lerp(P, lo, hi, f, j, c)
+                v_e[j, c] = _lerp(V, lo, hi, f, j, c)
+        if lags_q[j] != lag:
+            lo, hi, f = _bracket(times, start, count, t - lags_q[j])
+            for c in range(3):
+                w_e[j, c] = _lerp(W, lo, hi, f, j, c)
+            q_e[j, 0], q_e[j, 1], q_e[j, 2], q_e[j, 3] = _slerp(Q, lo, hi, f, j)
+        for c in range(3):
+            p[j, c] = P[k, j, c] + a * (p_m[j, c] - p_e[j, c])
+            v[j, c] = V[k, j, c] + a * (v_m[j, c] - v_e[j, c])
+            w[j, c] = W[k, j, c] + a * (w_m[j, c] - w_e[j, c])
+        q[j, 0], q[j, 1], q[j, 2], q[j, 3] = _corrected(
+            a, q_m[j, 0], q_m[j, 1], q_m[j, 2], q_m[j, 3], q_e[j, 0], q_e[j, 1], q_e[j, 2], q_e[j, 3],
+            Q[k, j, 0], Q[k, j, 1], Q[k, j, 2], Q[k, j, 3],
+        )
+
+
+@numba.njit(cache=True)
+def _fit_update(
+    fit: np.ndarray, dev_p: np.ndarray, v_e: np.ndarray, lag: float, dt: float, forget: float,
+    max_lag: float, min_speed2: float, gate2: float,
+) -> None:
+    """The online fit's update of :func:`lag_aware_tick` (its docstring), in place."""
     fit[FIT_SUM_LAG] *= forget
     fit[FIT_SUM_WEIGHT] *= forget
     fit[FIT_SUM_TIME] *= forget
