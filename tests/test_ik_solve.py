@@ -526,3 +526,34 @@ def test_range_rows_are_left_out_only_when_the_speed_box_is_tighter(cfg: CellCon
             RowPattern(c.G).add_bounds(c.h, lower, upper)
             assert np.all(upper[ik.kin.dof_adr] > speed) and np.all(lower[ik.kin.dof_adr] < -speed)
     assert 30 < sum(outcomes) < 270  # both cases occur
+
+
+def test_results_are_their_own_arrays(cfg: CellConfig) -> None:
+    """Why the IK copies its command and targets into each result: a caller writing into a
+    result (as tests/test_loop_control_loop.py's NaNIK does) changes neither the next chained
+    solve nor its acceleration reference, the caller's targets are not normalised in place,
+    and a kept result keeps the targets of its own tick when the caller's arrays change."""
+    written, untouched = MultiArmIK(cfg), MultiArmIK(cfg)
+    p_ref, quat_ref = untouched.fk(cfg.q_home)
+    p = p_ref + np.array([0.05, 0.0, 0.02])
+    quat = quat_ref * 2.0  # not unit: the IK normalises its copy
+    held = None
+    for k in range(5):
+        p_in, quat_in = p.copy(), quat.copy()
+        if k == 0:
+            a, b = written.solve(cfg.q_home, p_in, quat_in, DT), untouched.solve(cfg.q_home, p, quat, DT)
+        else:
+            a, b = written.solve_chained(p_in, quat_in, DT), untouched.solve_chained(p, quat, DT)
+        np.testing.assert_array_equal(a.q_next, b.q_next)
+        np.testing.assert_array_equal(a.qd, b.qd)
+        np.testing.assert_array_equal(p_in, p)
+        np.testing.assert_array_equal(quat_in, quat)
+        if held is None:
+            held = (a.position_target.copy(), a.orientation_target.copy(), a)
+        p_in += 1.0  # the caller's arrays change (a planner's output views)
+        quat_in *= 3.0
+        a.q_next[:] = np.nan  # the caller writes into its result
+        a.qd[:] = np.inf
+        a.position_reached[:] = 0.0
+    np.testing.assert_array_equal(held[2].position_target, held[0])
+    np.testing.assert_array_equal(held[2].orientation_target, held[1])

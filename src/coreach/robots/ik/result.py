@@ -44,6 +44,10 @@ class IKResult:
         orientation_target: The target orientations the IK used, normalised (n_arms, 4).
 
     ``position_error``, ``orientation_error`` and ``speed_ratio`` are computed when first read.
+
+    Every array of a result the IK returns is the result's own, made for it: none is written
+    again by the IK or is one the caller passed in, so a result may be kept (a delayed port
+    holds its command) and written into without changing the IK's next solve.
     """
 
     q_next: Array

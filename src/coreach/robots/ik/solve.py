@@ -358,6 +358,9 @@ class MultiArmIK:
         p_reached, quat_reached = self.kin.ee_pose(self.configuration.data)
         self._last_q_next = q_next
         self._last_qd = qd
+        # The result's own copies: q_next and qd are the IK's record of its command, which the
+        # next chained solve starts from (and its acceleration limit reads), and callers write
+        # into results (tests/test_ik_solve.py).
         return IKResult.from_fields(
             q_next.copy(), qd.copy(), status, self._inv_speed, iterations,
             time.perf_counter() - t0, p_reached, quat_reached, p_t, q_t,

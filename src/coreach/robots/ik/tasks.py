@@ -261,7 +261,11 @@ class ArmTasks:
         return p, quat, ok
 
     def _target_arrays(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array]:
-        """Copies of ``p_target`` and ``q_target`` as float arrays (n, 3) and (n, 4)."""
+        """Copies of ``p_target`` and ``q_target`` as float arrays (n, 3) and (n, 4).
+
+        Copies because the quaternions are normalised in place and both become the result's
+        targets (``IKResult.position_target``, ``orientation_target``), while the caller's
+        arrays are often views it rewrites every tick (the planner's output)."""
         p = np.array(p_target, dtype=np.float64)
         quat = np.array(q_target, dtype=np.float64)
         # Reshaped (or refused by reshape) only when not (n, 3) and (n, 4) already.
