@@ -45,6 +45,19 @@ def test_a_free_rod_gets_its_quadratic_drag_before_each_step() -> None:
     assert not world.data.xfrc_applied[body].any()
 
 
+def test_the_drag_stops_acting_when_the_rod_is_carried_again() -> None:
+    """A rod in flight gets its drag; once welded to the carrier again, the last step's drag
+    force is cleared, not left acting on it (MuJoCo keeps xfrc_applied until overwritten)."""
+    world = _world(carried=False, v=np.array([-4.0, 0.0, 2.0]))
+    body = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    world.step(2)
+    assert world.data.xfrc_applied[body, :3].any()
+    world.stop_driving(hold=True)  # the carrier takes the rod where it is
+    assert world.carried
+    world.step(1)
+    assert not world.data.xfrc_applied[body].any()
+
+
 def test_after_step_is_skipped_until_the_step_before_the_time_it_asks_for() -> None:
     """An ``after_step`` that names its next time is called at the last step before it and the
     steps from then on, across calls of ``step``; another callback, or a reset, starts over."""

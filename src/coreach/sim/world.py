@@ -91,6 +91,9 @@ class SimWorld:
         self._eq_active = self.data.eq_active
         self.push_force = np.zeros((n, 3))
         self.drag_enabled = isinstance(obj, RodSpec) and obj.drag_coefficient > 0.0
+        # Whether the object's row of xfrc_applied holds a drag force (cleared when the drag
+        # stops: MuJoCo keeps an applied force until it is overwritten).
+        self._drag_applied = False
         # quadratic_drag_force's constants, once: its area, axis and -rho C_d A / 2 [kg/m].
         if self.drag_enabled:
             area, self._drag_axis = obj.drag_area_axis()
@@ -116,6 +119,7 @@ class SimWorld:
             d.eq_active[e] = 0
         self.cell.reset(d, q_arms)
         self.push_force[:] = 0.0
+        self._drag_applied = False  # mj_resetData cleared xfrc_applied
         self.motion = None
         self.t = 0.0
         self._after_step, self._after_step_due = None, -math.inf
@@ -230,6 +234,10 @@ class SimWorld:
         # Drag and a prescribed motion act before or after every step; without them the steps
         # up to the next callback go to MuJoCo in one call (mj_step's nstep: the same steps).
         per_step = drag or self.motion is not None
+        if self._drag_applied and not drag:
+            # Caught, carried or driven: the last step's drag must not push the object on.
+            self._xfrc_applied[self._obj_body, :3] = 0.0
+            self._drag_applied = False
         # The skip test here, not in the callback: a step without a frame makes no Python call.
         if after_step is not self._after_step:
             self._after_step, self._after_step_due = after_step, -math.inf
@@ -247,6 +255,7 @@ class SimWorld:
                     self._obj_v, self._obj_q, self._drag_axis, self._drag_scale,
                     self._xfrc_applied, self._obj_body,
                 )
+                self._drag_applied = True
             mujoco.mj_step(m, d, k)
             self.t = t
             left -= k
