@@ -9,7 +9,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from coreach import kernels
 from coreach.exceptions import ConfigurationError
 from coreach.robots.cell_config import CellConfig
 from coreach.robots.ik import (
@@ -19,7 +18,6 @@ from coreach.robots.ik import (
     RangeLimit,
     cell_collision_pairs,
 )
-from coreach.robots.ik.lever_arms import lever_arms
 from coreach.robots.ik.qp import RowPattern
 
 DT = 0.002  # [s]
@@ -261,134 +259,3 @@ def test_range_limit_refuses_a_limited_ball_joint() -> None:
     )
     with pytest.raises(ConfigurationError, match="hinge or slide"):
         RangeLimit(model)
-
-
-# --------------------------------------------------------------------------- conservative advancement
-def test_lever_arms_bound_how_far_every_geom_moves() -> None:
-    """|x_g(q) - x_g(q')| <= L[g] @ |q - q'| for every geom of the kinematic model, small and
-    large moves, and the bound is nearly reached (not vacuous); the clearance limit's closing
-    rates are its pairs' largest sums."""
-    cfg = CellConfig.default()
-    ik = MultiArmIK(cfg)
-    model = ik.model
-    levers = lever_arms(model)
-    assert levers is not None and levers.shape == (model.ngeom, model.nq)
-    rng = np.random.default_rng(2)
-    before, after = mujoco.MjData(model), mujoco.MjData(model)
-    low, high = model.jnt_range[:, 0], model.jnt_range[:, 1]
-    tightest = 0.0
-    for _ in range(3000):
-        q = rng.uniform(low, high)
-        dq = rng.normal(size=model.nq) * rng.choice([1e-3, 0.05, 1.0])
-        before.qpos[:], after.qpos[:] = q, q + dq
-        mujoco.mj_kinematics(model, before)
-        mujoco.mj_kinematics(model, after)
-        moved = np.linalg.norm(after.geom_xpos - before.geom_xpos, axis=1)
-        bound = levers @ np.abs(dq)
-        assert np.all(moved <= bound * (1.0 + 1e-12) + 1e-15)
-        tightest = max(tightest, float(np.max(moved[bound > 0] / bound[bound > 0])))
-    assert tightest > 0.95
-    limit = ik.collision_limit
-    assert limit is not None
-    pairs = limit.geom_id_pairs
-    np.testing.assert_array_equal(
-        limit.closing_rates, (levers[pairs[:, 0]] + levers[pairs[:, 1]]).max(axis=0)
-    )
-
-
-def test_lever_arms_refuse_what_they_cannot_bound() -> None:
-    """A free joint (its qpos no angle) and a mocap body (moved without a joint): None."""
-    free = mujoco.MjModel.from_xml_string(
-        '<mujoco><worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>'
-    )
-    mocap = mujoco.MjModel.from_xml_string(
-        '<mujoco><worldbody><body mocap="true"><geom size="0.1"/></body></worldbody></mujoco>'
-    )
-    assert lever_arms(free) is None and lever_arms(mocap) is None
-    # The two spheres: a slide (1 per metre) and a hinge through the sphere's centre (0).
-    levers = lever_arms(mujoco.MjModel.from_xml_string(_TWO_SPHERES))
-    assert levers is not None
-    np.testing.assert_array_equal(levers, [[1.0, 0.0], [0.0, 0.0]])
-
-
-def _counting_broadphase(monkeypatch: pytest.MonkeyPatch) -> dict[str, int]:
-    """Counts the clearance broadphase's skips and tests (kernels.clearance_broadphase)."""
-    counts = {"skipped": 0, "tested": 0}
-    compiled = kernels.clearance_broadphase
-
-    def counted(*args):  # type: ignore[no-untyped-def]
-        m = compiled(*args)
-        counts["skipped" if m < 0 else "tested"] += 1
-        return m
-
-    monkeypatch.setattr(kernels, "clearance_broadphase", counted)
-    return counts
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_skipped_broadphase_misses_no_pair_of_arms_driven_together(
-    seed: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Arms driven fast towards each other and back (up to ~0.1 rad a joint per step, more than
-    the IK's speed box), with jumps: the limit that skips the broadphase gives the pairs and
-    rows of one that tests every step (a new limit each step), and it both skips and finds
-    pairs."""
-    cfg = CellConfig.default()
-    ik = MultiArmIK(cfg)
-    limit = ik.collision_limit
-    assert limit is not None
-    rng = np.random.default_rng(seed)
-    # A configuration with pairs within reach (seeded search), the hands near each other.
-    while True:
-        close = np.clip(cfg.q_home + rng.uniform(-1.2, 1.2, size=(2, 7)), ik.lower, ik.upper)
-        ik.fk(close)
-        if limit.candidates(ik.configuration.data).size > 3:
-            break
-    counts = _counting_broadphase(monkeypatch)
-    pairs_seen = 0
-    q = cfg.q_home.copy()
-    for step in range(400):
-        goal = close if (step // 100) % 2 == 0 else cfg.q_home
-        q = q + np.clip(goal - q, -0.1, 0.1) * rng.uniform(0.3, 1.0, size=q.shape)
-        if step % 97 == 50:
-            q = q + rng.uniform(-0.3, 0.3, size=q.shape)  # a jump (a re-synchronised start)
-        q = np.clip(q, ik.lower, ik.upper)
-        ik.fk(q)
-        got = limit.compute_qp_inequalities(ik.configuration, DT)
-        every = ClearanceLimit(ik.model, cell_collision_pairs(cfg), GAIN, D_MIN, 0.15)
-        expected = every.compute_qp_inequalities(ik.configuration, DT)
-        np.testing.assert_array_equal(limit.active_pairs, every.active_pairs)
-        np.testing.assert_array_equal(limit.active_distances, every.active_distances)
-        if expected.G is not None:
-            np.testing.assert_array_equal(got.G, expected.G)
-            np.testing.assert_array_equal(got.h, expected.h)
-        pairs_seen += limit.active_pairs.size
-    assert pairs_seen > 0
-    # Each fresh limit tests once; the driven one skipped some of its 400 steps.
-    assert counts["skipped"] > 50
-
-
-def test_broadphase_is_skipped_in_a_throw_like_sequence(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The IK chained on a catch-like approach of both hands, apart (the throw's ticks): the
-    broadphase tests a few ticks in ten at most, and the commands equal those of an IK whose
-    limit cannot skip (no lever arms) to the bit."""
-    cfg = CellConfig.default()
-    ik, every = MultiArmIK(cfg), MultiArmIK(cfg)
-    every_limit = every.collision_limit
-    assert every_limit is not None
-    every_limit.closing_rates[:] = np.inf  # the reference: tested every step
-    p0, quat0 = ik.fk(cfg.q_home)
-    counts = _counting_broadphase(monkeypatch)
-    q_a = q_b = cfg.q_home
-    n_ticks = 300
-    for k in range(n_ticks):
-        s = k / n_ticks
-        # Both hands move 10 cm forward and up over 0.6 s (~0.2 m/s), apart.
-        p = p0 + np.array([0.1 * s, 0.0, 0.1 * s])
-        a = ik.solve(q_a, p, quat0, DT)
-        b = every.solve(q_b, p, quat0, DT)
-        np.testing.assert_array_equal(a.q_next, b.q_next)
-        q_a, q_b = a.q_next, b.q_next
-    # The reference tested every tick; the IK skipped most of its.
-    assert counts["tested"] - n_ticks < n_ticks / 10
-    assert counts["skipped"] > 0.9 * n_ticks

@@ -18,15 +18,6 @@ the other dofs are zero. That is the meaning of ``cdof`` MuJoCo documents, and i
 ``mj_jac`` returns for the same data to the last bit (``tests/test_kernels_clearance.py``
 compares them), so the rows equal those built from ``mj_jac`` exactly.
 
-Before any of that, :func:`clearance_broadphase` picks the pairs worth measuring (bounding
-volumes within the detection distance) and, most steps, proves there are none without looking:
-conservative advancement. A geom's centre moves by at most ``sum_i L_gi |q_i - q_i'|`` between two
-configurations ``q'`` and ``q`` (``L_gi`` a bound on ``|d x_g / d q_i|`` over every
-configuration, :mod:`coreach.robots.ik.lever_arms`), and the broadphase's distance of a pair is
-1-Lipschitz in both centres; so with ``P_i`` the largest ``L_ai + L_bi`` of a pair's two geoms,
-while ``sum_i P_i |q_i - q_i'|`` stays below the smallest slack of the last test (how far the
-closest pair was outside its reach), no pair can be within reach and the test would find none.
-
 Conventions of :mod:`coreach.kernels`: plain arrays in, outputs written in place, inputs
 trusted (the callers validate). The reference twin, in ``tests/test_kernels_clearance.py``, is
 numpy with MuJoCo's ``mj_jac``.
@@ -39,11 +30,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["SLACK_MARGIN", "clearance_broadphase", "point_jacobian", "clearance_jacobian_rows"]
-
-#: What the skip keeps in hand [m] against the rounding of the distances, the slacks and the
-#: motion bound (each ~1e-15 m in a cell of metres).
-SLACK_MARGIN = 1e-9
+__all__ = ["point_jacobian", "clearance_jacobian_rows"]
 
 
 @numba.njit(cache=True)
@@ -137,70 +124,6 @@ def clearance_jacobian_rows(
         h[k] = max(gain * (d - minimum_distance), floor) if d >= 0.0 else floor
 
 
-@numba.njit(cache=True)
-def clearance_broadphase(
-    qpos: np.ndarray,
-    xpos: np.ndarray,
-    pairs: np.ndarray,
-    boxes: np.ndarray,
-    motion: np.ndarray,
-    q_tested: np.ndarray,
-    slack: np.ndarray,
-    out: np.ndarray,
-) -> int:
-    """The pairs whose bounding volumes are within reach, or -1 when it is proven that none can
-    be since the last test (see the module).
-
-    Pair ``k`` passes when the centre of geom ``pairs[k, 0]`` (positions ``xpos`` (ngeom, 3)
-    [m], at the configuration ``qpos`` (nq,)) is within ``sqrt(r2)`` of the box of half-sizes
-    ``h`` around geom ``pairs[k, 1]`` in the box frame ``R`` (a zero box: a distance between
-    centres), ``boxes[k]`` = (``R`` (3, 3) row by row, ``h`` (3,), ``r2``, ``r``) [m, m^2, m].
-
-    First the skip: if ``motion @ |qpos - q_tested|``, the most any pair can have closed since
-    the last test (``motion`` (nq,) [m per unit of qpos], ``P`` of the module), is below
-    ``slack[0]`` less :data:`SLACK_MARGIN`, returns -1 and changes nothing (an infinite
-    ``motion``: never). Else the test: the passing ``k`` in ascending order into ``out``, their
-    count returned, ``slack[0]`` the smallest ``d - sqrt(r2)`` of the pairs (``-inf`` if one
-    passes, ``inf`` without pairs) and ``q_tested = qpos``.
-    """
-    nq = qpos.shape[0]
-    closed = 0.0
-    for i in range(nq):
-        closed += motion[i] * abs(qpos[i] - q_tested[i])
-    # NaN (an infinite motion times no displacement) fails the comparison: tested.
-    if closed < slack[0] - SLACK_MARGIN:
-        return -1
-    m = 0
-    smallest = math.inf
-    for k in range(pairs.shape[0]):
-        # The arithmetic of coreach.kernels.broadphase, in its order: the same pairs pass.
-        a, b = pairs[k, 0], pairs[k, 1]
-        dx, dy, dz = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
-        d2 = 0.0
-        for j in range(3):
-            local = boxes[k, j] * dx + boxes[k, 3 + j] * dy + boxes[k, 6 + j] * dz
-            e = abs(local) - boxes[k, 9 + j]
-            if e > 0.0:
-                d2 += e * e
-        if d2 <= boxes[k, 12]:
-            out[m] = k
-            m += 1
-            smallest = -math.inf
-        elif smallest > -math.inf:
-            # The root only for a pair that may be the closest yet (most are not). A NaN
-            # distance leaves no slack either (NaN, never skipped on).
-            reach = boxes[k, 13]
-            bound = smallest + reach
-            if not d2 >= bound * bound:
-                gap = math.sqrt(d2) - reach
-                if not gap >= smallest:
-                    smallest = gap
-    slack[0] = smallest
-    for i in range(nq):
-        q_tested[i] = qpos[i]
-    return m
-
-
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache)."""
@@ -214,9 +137,4 @@ def warm_up() -> None:
         np.zeros((2, 6)), np.ones(2), bodies, np.zeros((nv, 6)), np.zeros((nbody, 3)), tree * 0 + 1,
         dofs, dofs + 1, tree, dof_parent, 0.5, 0.04, 0.0, np.empty((2, 3, nv)), np.empty((1, nv)),
         np.empty(1),
-    )
-    # Two pairs of three geoms in a two-joint model.
-    clearance_broadphase(
-        np.zeros(2), np.zeros((3, 3)), np.array([[0, 1], [2, 1]], dtype=np.int64),
-        np.zeros((2, 14)), np.zeros(2), np.zeros(2), np.zeros(1), np.zeros(2, dtype=np.int64),
     )

@@ -29,8 +29,6 @@ from numpy.typing import ArrayLike, NDArray
 from coreach._lazy import lazy_module
 from coreach.exceptions import ConfigurationError
 
-from .lever_arms import lever_arms
-
 kernels = lazy_module("coreach.kernels")
 
 __all__ = ["AccelerationLimit", "BoxLimit", "ClearanceLimit", "RangeLimit"]
@@ -74,14 +72,6 @@ class ClearanceLimit(mink.Limit):
             :meth:`compute_qp_inequalities` call.
         active_distances: Their distances [m].
         max_rows: The most rows a call can give (one per pair).
-        closing_rates: Per ``qpos`` entry (nq,), the most any pair's two geom centres can
-            close per unit of its displacement [m/rad, or 1 for a slide]
-            (:func:`~coreach.robots.ik.lever_arms.lever_arms`); ``inf`` where the model's
-            joints are not bounded that way. While the displacement since the broadphase's last
-            test, weighted by these, stays below how far the closest pair was outside its
-            reach then, no pair can have come within reach, and a step skips the test
-            (:func:`coreach.kernels.clearance_broadphase`): the same rows as testing every step,
-            for a few flops. Set to ``inf`` in place to test every step.
     """
 
     def __init__(
@@ -180,36 +170,14 @@ class ClearanceLimit(mink.Limit):
         reach = reach + np.where(is_box, 0.0, rbound[self._centre])
         unbounded = (rbound[g1] <= 0) | (rbound[g2] <= 0)
         self._reach2 = np.where(unbounded, np.inf, reach**2)
-        # The compiled broadphase's per-pair numbers: the geoms (tested point, box centre) and
-        # (box frame row by row, half-sizes, reach^2, reach).
-        self._pairs = np.stack([self._point, self._centre], axis=1).astype(np.int64).reshape(n, 2)
-        self._boxes = np.concatenate(
-            [self._rot.reshape(n, 9), self._half, self._reach2[:, None],
-             np.sqrt(self._reach2)[:, None]], axis=1,
-        ).reshape(n, 14)
-        # Conservative advancement (closing_rates; lever_arms), the configuration of the last
-        # test and its smallest slack (-inf: test).
-        levers = lever_arms(model)
-        self.closing_rates: Array
-        if levers is None:
-            self.closing_rates = np.full(model.nq, np.inf)
-        elif n:
-            self.closing_rates = (levers[self._pairs[:, 0]] + levers[self._pairs[:, 1]]).max(axis=0)
-        else:
-            self.closing_rates = np.zeros(model.nq)
-        self._q_tested = np.zeros(model.nq)
-        self._slack = np.full(1, -np.inf)
 
     def candidates(self, data: mujoco.MjData) -> NDArray[np.int64]:
         """Indices of the pairs whose bounding volumes are within the detection distance (the
         others cannot be; same answer as measuring every pair, for less work), ascending."""
         # One compiled pass over the pairs: a pair far apart costs a few flops, no Python.
-        # One compiled pass over the pairs: a pair far apart costs a few flops, no Python. Always
-        # tested (no skip), on its own slack and configuration buffers: the IK's are kept.
         out = self._candidates
-        m = kernels.clearance_broadphase(
-            data.qpos, data.geom_xpos, self._pairs, self._boxes, self.closing_rates,
-            np.empty(self.model.nq), np.full(1, -np.inf), out,
+        m = kernels.broadphase(
+            data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2, out
         )
         return out[:m].copy()
 
@@ -254,18 +222,15 @@ class ClearanceLimit(mink.Limit):
         del dt  # The point of this limit: the bound does not scale with 1 / dt.
         data = configuration.data
         # The broadphase's arguments, kept per MjData (most steps end with it: no pair near).
-        # Most steps it does not even test: the geoms cannot have moved into reach since the
-        # last test (-1; kernels.clearance_broadphase). Another data starts over with a test.
         args = self._broadphase_args
         if args is None or self._broadphase_data is not data:
             self._broadphase_data = data
-            self._slack[:] = -np.inf
             args = self._broadphase_args = (
-                data.qpos, data.geom_xpos, self._pairs, self._boxes, self.closing_rates,
-                self._q_tested, self._slack, self._candidates,
+                data.geom_xpos, self._point, self._centre, self._rot, self._half, self._reach2,
+                self._candidates,
             )
-        n_candidates = kernels.clearance_broadphase(*args)
-        if n_candidates <= 0:
+        n_candidates = kernels.broadphase(*args)
+        if n_candidates == 0:
             self.active_pairs, self.active_distances = self._no_pairs, self._no_distances
             return 0
         model, dmax, out = self.model, self.detection_distance, self._candidates
