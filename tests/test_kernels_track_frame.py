@@ -29,20 +29,24 @@ def test_the_screen_settings_fit_the_settings_record() -> None:
 
 
 def same_record(a: np.ndarray, b: np.ndarray) -> None:
-    """Every field of two records equal (bit for bit; NaN equal to NaN; padding ignored)."""
+    """Every state field of two records equal (bit for bit; NaN equal to NaN; padding and the
+    settings' fields ignored)."""
     for name in a.dtype.names:
+        if name in TRACK_SETTINGS.names:
+            continue
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
 def _frame_state(t, p, q, n0, size, screen_cfg, capacity):  # type: ignore[no-untyped-def]
     """A running track of ``n0`` samples of the stream: the store of ``size`` rows, the shared
-    state record and the settings record as the tracker holds them."""
+    state record (the settings its own fields, returned as ``settings`` too) as the tracker holds them."""
     origin = float(t[0])
     times, pos, quats, rv, prefix, _, _ = _fill(t[:n0], p[:n0], q[:n0], origin)
     store = [np.zeros(size), np.zeros((size, 3)), np.zeros((size, 4)), np.zeros((size, 3)), np.zeros((size + 1, N_FEATURES))]
     for arr, filled in zip(store, (times, pos, quats, rv, prefix)):
         arr[: filled.shape[0]] = filled
-    state, settings = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state = np.zeros(1, TRACK_STATE)
+    settings = state  # the kernels' settings are the shared record's own fields
     state["start"], state["end"], state["origin"], state["newest"] = 0, n0, origin, t[n0 - 1]
     state["last_q"][0] = quats[n0 - 1] / np.linalg.norm(quats[n0 - 1])
     state["last_r"][0] = rv[n0 - 1]
@@ -126,7 +130,7 @@ def test_the_frame_kernel_equals_the_steps_it_replaced(with_fit: bool) -> None:
             (s_pos[end - 1], s_pos[end - 2], float(s_times[end - 1]), float(s_times[end - 2])), 0.2,
         )
         before = [a.copy() for a in store]
-        got = tk.track_frame(float(t[k]), p[k], q[k], with_fit, False, k, True, math.nan, state, *store, settings_)
+        got = tk.track_frame(float(t[k]), p[k], q[k], with_fit, False, k, True, math.nan, state, *store)
         assert got & ~tk.COMMITTED == ref[0], k
         _close(f["expected"][:3], ref[1])
         _close(f["expected"][3:], ref[2])
@@ -196,14 +200,13 @@ def test_the_frame_kernel_settles_the_flight_test_as_the_detector_would(ballisti
     twin_store = [a.copy() for a in store]
     twin = state.copy()
     # The sample's steps without the detector's part (equal to their twins, above).
-    steps = settings.copy()
-    steps["closed_form"] = False
+    twin["closed_form"] = False
     commits = 0
     flags_seen: set[int] = set()
     for k in range(n0, 90):
         tw = twin[0]
         ref = tk.track_frame(
-            float(t[k]), p[k], q[k], ballistic, False, k, det_ballistic, math.nan, twin, *twin_store, steps,
+            float(t[k]), p[k], q[k], ballistic, False, k, det_ballistic, math.nan, twin, *twin_store,
         ) & ~tk.SETTLED
         if ref > 0 and ref & tk.COMMITTED:
             commits += 1
@@ -213,7 +216,7 @@ def test_the_frame_kernel_settles_the_flight_test_as_the_detector_would(ballisti
             tw["gate_has"] = fields["gate_has"]
         got = tk.track_frame(
             float(t[k]), p[k], q[k], ballistic, False, k, det_ballistic, math.nan if flight_start is None else flight_start,
-            state, *store, settings,
+            state, *store,
         )
         flags_seen.add(got & (tk.SETTLED | tk.BALLISTIC_NOW | tk.GATE_REFIT_DUE))
         assert got == ref, k
@@ -233,11 +236,11 @@ def test_the_frame_kernel_settles_the_flight_test_as_the_detector_would(ballisti
     for field, value in (("has_last", False), ("jump_pending", True), ("carried_ready", False), ("end", size)):
         state[field] = value
         changed = state.copy()
-        assert tk.track_frame(t_next, p[0], q[0], ballistic, False, 90, True, math.nan, state, *store, settings) == tk.NOT_ON_TRACK
+        assert tk.track_frame(t_next, p[0], q[0], ballistic, False, 90, True, math.nan, state, *store) == tk.NOT_ON_TRACK
         same_record(state, changed)
         state[:] = before
     for t_bad in (float(state["t_last"][0]), t_next + 5.0):  # a repeat, a clock step
-        assert tk.track_frame(t_bad, p[0], q[0], ballistic, False, 90, True, math.nan, state, *store, settings) == tk.NOT_ON_TRACK
+        assert tk.track_frame(t_bad, p[0], q[0], ballistic, False, 90, True, math.nan, state, *store) == tk.NOT_ON_TRACK
         same_record(state, before)
 
 
@@ -251,7 +254,7 @@ def test_a_given_expectation_gates_the_frame() -> None:
     store, state, settings = _frame_state(t, p, q, 19, 40, screen_cfg, 1000)
     t_next, p_next = float(t[-1]) + 1.0 / 240.0, p[-1] + np.array([0.0, 0.0, 0.5])
     state["expected"][0] = [*p_next, 1e-3, 1e-3, 1e-3]  # expects the far sample
-    verdict = tk.track_frame(t_next, p_next, q[-1], True, True, 20, True, math.nan, state, *store, settings)
+    verdict = tk.track_frame(t_next, p_next, q[-1], True, True, 20, True, math.nan, state, *store)
     assert verdict & tk.COMMITTED and not verdict & tk.JUMP
     np.testing.assert_array_equal(state["expected"][0, :3], p_next)
 
@@ -273,7 +276,8 @@ def test_a_quiet_flight_test_is_one_the_detector_would_leave_as_it_is(
     choice = ModelChoiceConfig()
     t = 5.0
     flight_start = None if flight_age is None else t - flight_age
-    state, settings_ = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state = np.zeros(1, TRACK_STATE)
+    settings_ = state  # the settings are the record's own fields, as the tracker's
     state["end"], state["window_first"], state["window_t_first"], state["window_fitted"] = 100, 100 - n_samples, t - span, fitted
     state["window_fit"][0] = [accel[0] - G[0], accel[1] - G[1], accel[2] - G[2], sigma]
     state["streak"], state["has_first_pass"], state["first_pass"] = streak, first_pass, 4.8

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from coreach.kernels import track_query as tq
 from coreach.predict.ballistic import BallisticConfig, closed_form_fit, fit_ballistic, fit_ballistic_from_sums
-from coreach.predict.track_state import TRACK_SETTINGS, TRACK_STATE
+from coreach.predict.track_state import TRACK_STATE
 from coreach.predict.spin import fit_spin, fit_spin_from_sums, spin_fit_from_params
 
 from track_streams import G  # tests/track_streams.py, shared by the twin tests
@@ -315,7 +315,8 @@ def test_the_state_query_on_the_shared_state_equals_the_fits_it_replaced(
     origin = float(t[0])
     times, _, quats, rv, prefix, _, _ = _fill(t, p, q, origin)
     cfg = BallisticConfig()
-    state, settings_ = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state = np.zeros(1, TRACK_STATE)
+    settings_ = state  # the settings are the record's own fields, as the tracker's
     state["start"], state["end"], state["origin"] = 0, 40, origin
     state["x"][0], state["P"][0], state["t_carried"] = [p[39], [0.5, 0.0, 0.1]], [[1e-6, 1e-6], [1e-6, 0.3]], t[39]
     state["gate_fit"][0] = np.linspace(0.1, 1.2, tq.FIT_SIZE)
@@ -342,7 +343,7 @@ def test_the_state_query_on_the_shared_state_equals_the_fits_it_replaced(
         out = np.empty(tq.STATE_SIZE)
         flags, path_flags = tq.query_track(
             tq_t, n, use_fit, ballistic, roll, math.nan if flight_start is None else flight_start, held, state, times,
-            quats, rv, prefix, settings_, out, with_path, *(got_path if with_path else (np.empty(0), np.empty((0, 3)),
+            quats, rv, prefix, out, with_path, *(got_path if with_path else (np.empty(0), np.empty((0, 3)),
                                                                                           np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 4)))),
         )
         assert flags & ~(tq.QUERY_FIT_NEW | tq.QUERY_SPIN_NEW) == ref[0] and path_flags == ref[1]

@@ -22,19 +22,39 @@ def test_a_new_state_is_an_empty_track() -> None:
     assert not state["has_last"][0] and not state["carried_ready"][0] and not state["gate_has"][0]
 
 
+def _settings(cfg: TrackerConfig, screen: np.ndarray) -> np.ndarray:
+    """A new track record with ``cfg``'s settings written (as a tracker's)."""
+    state = track_state()
+    track_settings(cfg, screen, state)
+    return state
+
+
 def test_the_settings_are_the_configurations() -> None:
     cfg = TrackerConfig(model="ballistic", gate_refit_samples=3)
     screen = MeasurementFilter(cfg.filter).screen_config
-    settings = track_settings(cfg, screen)
-    assert settings.dtype == TRACK_SETTINGS and screen.shape == (SCREEN_SIZE,)
+    settings = _settings(cfg, screen)
+    assert settings.dtype == TRACK_STATE and screen.shape == (SCREEN_SIZE,)
     s = settings[0]
     assert s["clock_step_s"] == cfg.filter.clock_step_s and s["raw_gate_gap_s"] == RAW_GATE_GAP_S
     assert s["capacity"] == cfg.buffer_capacity and s["gate_refit_samples"] == 3 and s["flight_test"]
     assert s["closed_form"] and s["velocity_variance_cap"] == cfg.carried.max_velocity_std**2
     np.testing.assert_array_equal(s["screen"], screen)
-    assert not track_settings(TrackerConfig(model="carried"), screen)[0]["flight_test"]
+    assert not _settings(TrackerConfig(model="carried"), screen)[0]["flight_test"]
     drag = TrackerConfig(model="ballistic", ballistic=BallisticConfig(drag="known", drag_coefficient=0.05))
-    assert not track_settings(drag, screen)[0]["closed_form"]
+    assert not _settings(drag, screen)[0]["closed_form"]
+    # The state untouched: a new track's, but for the settings' fields.
+    fresh = track_state()
+    for name in TRACK_STATE.names:
+        if name not in TRACK_SETTINGS.names:
+            np.testing.assert_array_equal(settings[name], fresh[name], err_msg=name)
+
+
+def test_the_settings_are_the_last_fields_of_the_track_record() -> None:
+    """One record argument for the kernels: the settings' fields, of the same types, close it."""
+    names = TRACK_STATE.names
+    assert names[-len(TRACK_SETTINGS.names):] == TRACK_SETTINGS.names
+    for name in TRACK_SETTINGS.names:
+        assert TRACK_STATE.fields[name][0] == TRACK_SETTINGS.fields[name][0], name
 
 
 def test_the_parts_of_a_tracker_share_one_state() -> None:
@@ -47,8 +67,11 @@ def test_the_parts_of_a_tracker_share_one_state() -> None:
     assert state["end"][0] - state["start"][0] == 30 and state["newest"][0] == 29 / 240.0
     assert state["t_last"][0] == state["t_carried"][0] == 29 / 240.0
     assert state["calls"][0] == 30 and tracker.counters.accepted == 30
+    settings = {name: state[name].copy() for name in TRACK_SETTINGS.names}
     tracker.reset()
     assert not tracker.ready and state["end"][0] == state["start"][0] and not state["carried_ready"][0]
+    for name, value in settings.items():  # a reset keeps the settings
+        np.testing.assert_array_equal(state[name], value, err_msg=name)
 
 
 def test_a_deep_copy_of_a_tracker_shares_a_record_of_its_own() -> None:

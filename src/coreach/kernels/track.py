@@ -396,7 +396,7 @@ def _quiet_flight_test(s, cfg, t: float, det_ballistic: bool, flight_start: floa
 def track_frame(
     t: float, p_in: np.ndarray, q_in: np.ndarray, ballistic: bool, given: bool, n_accepted: int,
     det_ballistic: bool, flight_start: float, state: np.ndarray, times: np.ndarray, positions: np.ndarray,
-    quats: np.ndarray, rvecs: np.ndarray, prefix: np.ndarray, settings: np.ndarray,
+    quats: np.ndarray, rvecs: np.ndarray, prefix: np.ndarray,
 ) -> int:
     """One motion-capture sample of a running track in one call, on its shared state ``state``
     (``TRACK_STATE``) and store, or :data:`NOT_ON_TRACK` (nothing changed) when it must take
@@ -423,7 +423,7 @@ def track_frame(
         stored and the flags above.
     """
     s = state[0]
-    cfg = settings[0]
+    cfg = s  # the settings are the record's own fields (TRACK_SETTINGS')
     start, end = s.start, s.end
     if not s.has_last or s.jump_pending or not s.carried_ready or not start < end < times.shape[0]:
         return NOT_ON_TRACK
@@ -521,10 +521,10 @@ def warm_up() -> None:
     quadratic_from_sums(prefix, 0, 4, 0.03, np.empty(4))
     flight_test_window(prefix, times, 0, 4, 0.0, 0.015, np.empty(4))
     # The shared state's records as the tracker passes them (their layout is the tracker's).
-    from coreach.predict.track_state import TRACK_SETTINGS, TRACK_STATE
+    from coreach.predict.track_state import TRACK_STATE
 
-    state, settings = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state = np.zeros(1, TRACK_STATE)
     state[0]["start"], state[0]["end"] = 0, 4
     for given in (False, True):
         track_frame(0.05, pos[3].copy(), quats[3].copy(), True, given, 5, True, math.nan, state, times, pos, quats, rv,
-                    prefix, settings)
+                    prefix)

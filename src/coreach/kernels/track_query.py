@@ -410,7 +410,7 @@ over from the gate or refitted (or its refit attempted), the spin fit was refitt
 def query_track(
     t: float, n_accepted: int, use_fit: bool, ballistic: bool, roll_spin: bool, flight_start: float,
     q_held: np.ndarray, state: np.ndarray, times: np.ndarray, quats: np.ndarray, rvecs: np.ndarray,
-    prefix: np.ndarray, settings: np.ndarray, out: np.ndarray, want_path: bool, path_times: np.ndarray,
+    prefix: np.ndarray, out: np.ndarray, want_path: bool, path_times: np.ndarray,
     pos: np.ndarray, vel: np.ndarray, std: np.ndarray, ori: np.ndarray,
 ) -> tuple[int, int]:
     """A state query (with ``want_path`` and the predicted path at ``path_times``) of a
@@ -427,7 +427,7 @@ def query_track(
         :data:`QUERY_SPIN_NEW`; :func:`predicted_path`'s (0 without ``want_path``).
     """
     s = state[0]
-    cfg = settings[0]
+    cfg = s  # the settings are the record's own fields (TRACK_SETTINGS')
     start, end = s.start, s.end
     t_last = times[end - 1]
     flags = 0
@@ -491,10 +491,10 @@ def warm_up() -> None:
         predicted_path(ts, MOTION_FIT, fit, 0.03, g, x, P, 0.03, 0.2, True, spin, 0.03, quats[0],
                        np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4)))
     # The shared state's records as the tracker passes them (their layout is the tracker's).
-    from coreach.predict.track_state import TRACK_SETTINGS, TRACK_STATE
+    from coreach.predict.track_state import TRACK_STATE
 
-    state, settings = np.zeros(1, TRACK_STATE), np.zeros(1, TRACK_SETTINGS)
+    state = np.zeros(1, TRACK_STATE)
     state["start"], state["end"] = 0, 4
-    query_track(0.05, 1, True, True, True, math.nan, quats[0].copy(), state, times, quats, rv, prefix, settings,
+    query_track(0.05, 1, True, True, True, math.nan, quats[0].copy(), state, times, quats, rv, prefix,
                 np.empty(STATE_SIZE), True, times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)),
                 np.empty((m, 4)))

@@ -73,7 +73,7 @@ class TrackFits:
     """
 
     def __init__(
-        self, config: TrackerConfig, buffer: PoseBuffer, detector: FlightDetector, state: Array, settings: Array,
+        self, config: TrackerConfig, buffer: PoseBuffer, detector: FlightDetector, state: Array,
     ) -> None:
         """Args:
             config: The tracker's settings.
@@ -81,8 +81,7 @@ class TrackFits:
             detector: The track's flight detector.
             state: The track's shared state (``coreach.predict.track_state.TRACK_STATE``, one element): the
                 drag-free fits and the spin fit live there, read and written by the fused
-                kernels.
-            settings: The fused kernels' settings (``coreach.predict.track_state.TRACK_SETTINGS``).
+                kernels, with the kernels' settings.
         """
         assert config.ballistic is not None
         self._cfg = config.ballistic
@@ -119,7 +118,6 @@ class TrackFits:
         self._spin_at = -1
         self._line = np.empty(10)
         self._state = state
-        self._settings = settings
         times, _, quats, rvecs, prefix = buffer.kernel_arrays
         self._store = times, quats, rvecs, prefix
         self._no_path = np.empty(0), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 4))
@@ -348,7 +346,7 @@ class TrackFits:
         flight_start = self._detector.flight_start
         flags, path_flags = tq.query_track(
             t, n_accepted, use_fit, model == "ballistic", roll, math.nan if flight_start is None else flight_start,
-            held if held is not None else self._no_path[0], self._state, *self._store, self._settings, out,
+            held if held is not None else self._no_path[0], self._state, *self._store, out,
             path is not None, *(path if path is not None else self._no_path),
         )
         if flags & tq.QUERY_FIT_NEW:

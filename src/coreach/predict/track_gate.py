@@ -51,13 +51,13 @@ def _kernel_vector(value: Array, own: Array) -> Array:
 class TrackGate:
     """The gate's expected positions of one track (see the module)."""
 
-    def __init__(self, config: TrackerConfig, buffer: PoseBuffer, fits: TrackFits, state: Array, settings: Array) -> None:
+    def __init__(self, config: TrackerConfig, buffer: PoseBuffer, fits: TrackFits, state: Array) -> None:
         """Args:
             config: The tracker's settings.
             buffer: The track's samples.
             fits: The track's fits.
-            state: The track's shared state (``coreach.predict.track_state.TRACK_STATE``, one element).
-            settings: The fused kernels' settings (``coreach.predict.track_state.TRACK_SETTINGS``).
+            state: The track's shared state (``coreach.predict.track_state.TRACK_STATE``, one element),
+                with the fused kernels' settings.
         """
         self._buffer = buffer
         self._fits = fits
@@ -67,7 +67,6 @@ class TrackGate:
         self._expected = state["expected"][0]
         self._arrays = buffer.kernel_arrays
         self._closed_form = fits.closed_form
-        self._settings = settings
         # Own copies of a caller's sample of another layout: the kernels see one array type
         # (a read-only or strided view would compile anew).
         self._p_in = np.empty(3)
@@ -167,5 +166,5 @@ class TrackGate:
                 given = True
         return int(kernels.track.track_frame(
             t, pin, qin, ballistic, given, n_accepted, det_ballistic, math.nan if flight_start is None else flight_start,
-            self._state, *self._arrays, self._settings,
+            self._state, *self._arrays,
         ))

@@ -6,8 +6,9 @@ one element, :data:`TRACK_STATE`); each part keeps views of its own fields (a ne
 field is an ordinary array view; a scalar field a view of one element, read with ``item()``).
 The fused kernels (``kernels.track_frame`` at every sample, ``kernels.query_track`` at a state
 query) read and write the whole record in one call, so that a sample or a query on a running
-track takes one compiled call instead of a call per part; their settings are the record
-:data:`TRACK_SETTINGS`, made once per tracker (:func:`track_settings`).
+track takes one compiled call instead of a call per part; their settings (the fields of
+:data:`TRACK_SETTINGS`) are the record's last fields, written once per tracker
+(:func:`track_settings`).
 """
 
 from __future__ import annotations
@@ -28,8 +29,7 @@ Array = NDArray[np.float64]
 SCREEN_SIZE = 11
 """Entries of the measurement filter's screen settings (``kernels.track.SCREEN_CONFIG``)."""
 
-TRACK_STATE = np.dtype(
-    [
+_TRACK_FIELDS = [
         # The sample store (coreach.predict.pose_buffer): the window [start, end) of its
         # storage, the running sums' time origin [s], the newest stored time [s] (NaN: empty),
         # the newest unit quaternion and rotation-track value (S1).
@@ -57,16 +57,9 @@ TRACK_STATE = np.dtype(
         # The flight detector (coreach.predict.model_choice): samples counted, decisive passes in
         # a row and the first one's window start [s] (if any).
         ("calls", np.int64), ("streak", np.int64), ("has_first_pass", np.bool_), ("first_pass", np.float64),
-    ],
-    align=True,
-)
-"""One track's state as the tracker's parts share it (a record: one array of one element);
-the pose buffer, the measurement filter, the carried filter and the fits keep their fields in
-it (their arrays are views of it), so that the fused kernels (``kernels.track_frame``, ``kernels.query_track``) read and
-write them all."""
+]
 
-TRACK_SETTINGS = np.dtype(
-    [
+_SETTINGS_FIELDS = [
         ("clock_step_s", np.float64), ("raw_gate_gap_s", np.float64), ("acceleration_psd", np.float64),
         ("noise_std", np.float64), ("velocity_variance_cap", np.float64), ("capacity", np.int64),
         ("screen", np.float64, (SCREEN_SIZE,)), ("flight_test", np.bool_), ("flight_window_s", np.float64),
@@ -76,9 +69,9 @@ TRACK_SETTINGS = np.dtype(
         ("test_every", np.int64), ("test_min_samples", np.int64), ("decisive_sigma", np.float64),
         ("exit_tolerance", np.float64), ("release_window_s", np.float64), ("flight_min_samples", np.int64),
         ("gate_refit_samples", np.int64), ("closed_form", np.bool_),
-    ],
-    align=True,
-)
+]
+
+TRACK_SETTINGS = np.dtype(_SETTINGS_FIELDS, align=True)
 """The settings of ``kernels.track_frame``: the clock step [s], the raw gate's largest gap [s],
 the carried filter's PSD, noise std [m] and velocity-variance cap, the store's capacity, the
 screen's (``kernels.track.SCREEN_CONFIG``), whether the flight test's window is computed (not for a
@@ -87,7 +80,17 @@ track that is always carried) with its length [s], gravity [m/s^2] (3,); and the
 degrees of freedom and noise std [m] (``BallisticConfig``), the spin fit's window [s]; and the
 flight test's after a stored sample (``ModelChoiceConfig``'s ``test_every``, ``min_samples``,
 ``decisive_sigma``, ``exit_tolerance``, ``release_window_s``; ``BallisticConfig.min_samples``;
-``TrackerConfig.gate_refit_samples``; whether the flight fit is the drag-free closed form)."""
+``TrackerConfig.gate_refit_samples``; whether the flight fit is the drag-free closed form).
+They are the last fields of :data:`TRACK_STATE`, which the kernels take (this record names them)."""
+
+TRACK_STATE = np.dtype(_TRACK_FIELDS + _SETTINGS_FIELDS, align=True)
+"""One track's state as the tracker's parts share it (a record: one array of one element);
+the pose buffer, the measurement filter, the carried filter and the fits keep their fields in
+it (their arrays are views of it), so that the fused kernels (``kernels.track_frame``,
+``kernels.query_track``) read and write them all; and the settings of those kernels
+(:data:`TRACK_SETTINGS`' fields, written once per tracker by :func:`track_settings`): one
+record argument, not two (numba types a record argument field by field at every call, a
+few hundred ns each)."""
 
 
 def track_state() -> Array:
@@ -101,16 +104,17 @@ def track_state() -> Array:
     return state
 
 
-def track_settings(config: TrackerConfig, screen: Array) -> Array:
-    """The settings of a tracker's fused kernels (:data:`TRACK_SETTINGS`, one element) from its
-    ``config`` and the measurement filter's ``screen`` settings (``kernels.track.SCREEN_CONFIG``)."""
+def track_settings(config: TrackerConfig, screen: Array, state: Array) -> None:
+    """Write the settings of a tracker's fused kernels (:data:`TRACK_SETTINGS`' fields) into its
+    shared ``state`` (:data:`TRACK_STATE`, one element), from its ``config`` and the measurement
+    filter's ``screen`` settings (``kernels.track.SCREEN_CONFIG``); once, at construction."""
     # Here, not at import: the filter, the carried filter and the detector, which the
     # configuration imports, make their own states with this module.
     from coreach.predict.ballistic import uses_closed_form
     from coreach.predict.tracker_config import RAW_GATE_GAP_S
 
     assert config.ballistic is not None
-    settings = np.zeros(1, dtype=TRACK_SETTINGS)
+    settings = state
     settings["clock_step_s"], settings["raw_gate_gap_s"] = config.filter.clock_step_s, RAW_GATE_GAP_S
     settings["acceleration_psd"], settings["noise_std"] = config.carried.acceleration_psd, config.carried.noise_std
     settings["velocity_variance_cap"] = float(config.carried.max_velocity_std) ** 2
@@ -130,7 +134,6 @@ def track_settings(config: TrackerConfig, screen: Array) -> Array:
     settings["flight_min_samples"] = config.ballistic.min_samples
     settings["gate_refit_samples"] = config.gate_refit_samples
     settings["closed_form"] = uses_closed_form(config.ballistic)
-    return settings
 
 
 def remap_views(record: np.ndarray, copy_of_record: np.ndarray, holders: tuple[object, ...], memo: dict) -> None:

@@ -118,9 +118,9 @@ class ObjectTracker:
         if cfg.model == "ballistic":
             self._detector.reset("ballistic")
         self._buffer = PoseBuffer(cfg.buffer_capacity, cfg.ballistic.gravity_vector, self._state)
-        settings = track_settings(cfg, self._filter.screen_config)
-        self._fits = TrackFits(cfg, self._buffer, self._detector, self._state, settings)
-        self._gate = TrackGate(cfg, self._buffer, self._fits, self._state, settings)
+        track_settings(cfg, self._filter.screen_config, self._state)
+        self._fits = TrackFits(cfg, self._buffer, self._detector, self._state)
+        self._gate = TrackGate(cfg, self._buffer, self._fits, self._state)
         self._model = TrackModel(cfg, self._buffer, self._detector, self._fits)
         self._output = TrackOutput(self._buffer, self._fits, cfg.carried_spin)
         self._n_accepted = 0
