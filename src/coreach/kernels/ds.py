@@ -668,7 +668,7 @@ def command_deviation(virtual_states: np.ndarray, commands: np.ndarray, deviatio
 
 
 # --------------------------------------------------------------------------- the planner's tick
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def tick_attractor(
     dt: float, obj: np.ndarray, arms: np.ndarray, settled: bool, gamma: float,
     bound: float, chain: np.ndarray, frame_target: np.ndarray, tau: float, frame_values: np.ndarray,
@@ -693,7 +693,7 @@ def tick_attractor(
     return fault, settled, dist, gd, gdd
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def tick_step(
     dt: float, arms: np.ndarray, distance: float, gamma: float, fresh: bool,
     rate: float, epsilon: float, target: np.ndarray, q_target: np.ndarray,
@@ -739,8 +739,9 @@ def planner_tick(
     bound: float, frame: np.ndarray, tau: float, planner: np.ndarray, rate: float, epsilon: float,
     max_speed: float, symmetric: bool, vo_block: np.ndarray, limited: bool, max_linear: float, max_angular: float,
 ):  # type: ignore[no-untyped-def]
-    """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step`, for a VO
-    whose implicit step matrices are already those of ``dt``.
+    """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step` (compiled
+    into it, ``inline="always"``: a call passing their ~8 and ~16 arrays cost ~0.2 us each), for
+    a VO whose implicit step matrices are already those of ``dt``.
 
     The state comes in the blocks of :mod:`coreach.ds.rows` (fewer arguments to unbox): the
     intercept frame's ``frame`` (chain, target, values), the ``planner`` block (the attractor
@@ -748,8 +749,7 @@ def planner_tick(
     the measured rates), the VO's ``vo_block``: its state (x, q, deviation), the per-arm states
     (virtual states, commands) and orientations (virtual, commanded, object-frame reaching
     orientations), its matrices (step matrix, arm steps, reaching points); the halves get the
-    blocks' views under their own names. The arm count is that of ``arms`` (n, 16), as the
-    blocks'.
+    blocks' views under their own names. The arm count is that of ``arms`` (n, 16).
 
     Returns:
         ``(fault, settled, gamma, gamma_dot, gamma_ddot, finite, was_limited)``; an input fault
