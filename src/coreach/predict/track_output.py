@@ -133,7 +133,7 @@ class TrackOutput:
         fits = self._fits
         if self._key == (n_accepted, t) or (model == "ballistic" and not fits.closed_form):
             return self.state(t, model, n_accepted, carried), self.path(times, model, n_accepted, carried)
-        times = np.array(times, dtype=np.float64)  # the path's own (see path)
+        times = times.copy()  # the path's own (see path)
         m = times.shape[0]
         arrays = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
         # A flying object's orientation is rolled out; a carried one's held unless told.
@@ -164,7 +164,7 @@ class TrackOutput:
         return pos, self.held_orientation(), vel, acc, np.zeros(3)
 
     def path(self, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter) -> PredictedPath:
-        """Predicted poses at ``times`` [s] (m,) (a 1-D array, any times, including past ones; finite,
+        """Predicted poses at ``times`` [s] (m,) (a float64 1-D array, any times, including past ones; finite,
         checked here), in one compiled call (a drag-free or carried track's state query,
         :meth:`TrackFits.query`; a drag fit's roll-out, then
         :func:`coreach.kernels.track_query.predicted_path`) written to new arrays that the path
@@ -176,8 +176,10 @@ class TrackOutput:
         """
         tq = kernels.track_query
         fits = self._fits
-        # A copy: the path owns its times (and the compiled call sees one array layout).
-        times = np.array(times, dtype=np.float64)
+        # A copy: the path owns its times (and the compiled call sees one array layout: a
+        # contiguous writeable vector). ``times`` is a float64 vector (the tracker's
+        # _times_array): ndarray.copy, without np.array's keyword parsing (~0.2 us).
+        times = times.copy()
         m = times.shape[0]
         pos, vel, std, ori = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
         # A flying object's orientation is rolled out; a carried one's held unless told.
