@@ -74,7 +74,6 @@ kernels = lazy_module("coreach.kernels")
 
 _F64 = np.dtype(np.float64)
 
-
 _MODE_KEY = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}
 
 
@@ -214,10 +213,7 @@ class ControlLoop:
             self.stale_state_ticks += 1
             if self._stale_since is None:
                 self._stale_since = t
-            if (
-                cfg.robot_timeout_s is not None and self._stale_since is not None
-                and t - self._stale_since >= cfg.robot_timeout_s
-            ):
+            if cfg.robot_timeout_s is not None and t - self._stale_since >= cfg.robot_timeout_s:
                 self._exit = ExitReason.ROBOT_TIMEOUT
         if raw is not None and raw.status == RobotStatus.FAULT:
             self._exit = ExitReason.ROBOT_FAULT
@@ -249,9 +245,7 @@ class ControlLoop:
                 ee = self._ee(state)
                 self._guarded_search(t, ee)
 
-        object_stale = (
-            cfg.max_object_age_s is not None and self.planning.started and est.object_age(t) > cfg.max_object_age_s
-        )
+        object_stale = cfg.max_object_age_s is not None and self.planning.started and est.object_age(t) > cfg.max_object_age_s
         if object_stale:
             self.stale_object_ticks += 1
         brake = self._stop_requested or state is None or object_stale or self._exit is not None
@@ -275,13 +269,15 @@ class ControlLoop:
             if self._stop_requested and at_rest and self._exit is None:
                 self._exit = self._stop_reason
         else:
-            if self._mode is LoopMode.BRAKING:
+            # A tracking tick asks its mode once: the rest follows from it (_choose).
+            tracking = self._mode is LoopMode.TRACKING
+            if not tracking and self._mode is LoopMode.BRAKING:
                 # Fresh data again: resume from the measured state.
                 self._mode = LoopMode.HOLDING if self._hold_q is not None else LoopMode.WAITING
                 self.planning.resync()
                 self.guard.reset(state.q)
             try:
-                command = self._choose(t, state, obj, ee, fresh)
+                command = self._choose(t, state, obj, ee, tracking)
             except CoreachError as exc:
                 command = self._planning_fault(t, state, exc)
         if command is not None:
@@ -338,20 +334,22 @@ class ControlLoop:
             self.profile.mark(_stages.INTERCEPT)
             self.profile.flag(_stages.REPLAN)
 
-    def _choose(self, t: float, state: RobotState, obj: Any, ee: Any, fresh: bool) -> JointCommand | None:
+    def _choose(self, t: float, state: RobotState, obj: Any, ee: Any, tracking: bool) -> JointCommand | None:
+        """The command (or None) of a tick that does not brake. ``tracking`` (the mode TRACKING):
+        the planner started and no hold (hold_at and a brake change the mode): straight to the step."""
         est, plan = self.estimation, self.planning
         prof = self.profile
-        started = plan.started
-        if self._hold_q is not None:
-            q, qd = self.guard.hold(self._hold_q, state.q)
-            if prof is not None:
-                prof.mark(_stages.GUARD)
-            return JointCommand.from_fields(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
-        if not (started or est.ready(obj)):
-            q, qd = self.guard.hold(state.q, state.q)
-            if prof is not None:
-                prof.mark(_stages.GUARD)
-            return JointCommand.from_fields(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
+        if not tracking:
+            if self._hold_q is not None:
+                q, qd = self.guard.hold(self._hold_q, state.q)
+                if prof is not None:
+                    prof.mark(_stages.GUARD)
+                return JointCommand.from_fields(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
+            if not (plan.started or est.ready(obj)):
+                q, qd = self.guard.hold(state.q, state.q)
+                if prof is not None:
+                    prof.mark(_stages.GUARD)
+                return JointCommand.from_fields(q, qd, None, t, self._next_seq(), CommandMode.HOLD, est.latest_capture_time)
         if obj is None:
             return None
         if ee is None:
@@ -360,14 +358,15 @@ class ControlLoop:
             if prof is not None:
                 prof.mark(_stages.KINEMATICS)
         p_ee, q_ee, v_ee, w_ee = ee
-        if not started:
-            plan.start(t, obj, p_ee, q_ee, est.last_intercept)
-        self._mode = LoopMode.TRACKING
+        if not tracking:
+            if not plan.started:
+                plan.start(t, obj, p_ee, q_ee, est.last_intercept)
+            self._mode = LoopMode.TRACKING
         dt = plan.step_time(t)
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
         self._sequence += 1  # _next_seq, written out (every tracking tick)
-        command = JointCommand.from_fields(q, qd, qdd, t, self._sequence, CommandMode.TRACK, est.latest_capture_time)
+        command = JointCommand.from_fields(q, qd, qdd, t, self._sequence, source_time=est.latest_capture_time)  # mode TRACK
         if prof is not None:
             prof.mark(_stages.GUARD)
         return command
