@@ -1,17 +1,15 @@
 """Compiled kernels of the lag-aware arm state (numba, ``cache=True``): the command of one servo
 lag ago, interpolated in the recorded commands; the latest command corrected by the deviation of
 the measurement from it; the online lag fit's per-tick terms; and the two calls a tick makes
-(``coreach.LagAwareArmState``): :func:`lag_aware_tick`, the three steps and the fit's update in
-one call, and :func:`record_command`, a sent command into the ring; :func:`lag_aware_step` is
-both and the copy of the state into the planner's input in one call.
+(``coreach.LagAwareArmState``) in one: :func:`lag_aware_step`, a sent command into the ring
+(:func:`record_command`), the three steps and the fit's update (:func:`lag_aware_tick`).
 
 Conventions: quaternions (w, x, y, z); per-arm arrays (n_arms, ...). The command history is a
 ring of ``capacity`` slots: ``times`` (capacity,) [s], ``P`` (capacity, n, 3) [m], ``Q``
 (capacity, n, 4), ``V`` (capacity, n, 3) [m/s], ``W`` (capacity, n, 3) [rad/s]; the oldest entry
 is at slot ``start``, ``count`` entries follow it in time order. The kernels trust their inputs.
 
-Each kernel has a pure-numpy twin in ``tests/test_kernels_arm_state.py`` that it equals to
-round-off.
+Each kernel has a pure-numpy twin in ``tests/test_kernels_arm_state.py``, equal to round-off.
 """
 
 from __future__ import annotations
@@ -71,43 +69,31 @@ def _qlog(w: float, x: float, y: float, z: float):  # type: ignore[no-untyped-de
 # --------------------------------------------------------------------------- kernels
 @numba.njit(cache=True)
 def _bracket(times: np.ndarray, start: int, count: int, t: float) -> tuple[int, int, float]:
-    """The slots ``(lo, hi)`` of the two recorded commands around time ``t`` [s] and the
-    fraction ``f`` of the way from ``lo`` to ``hi``: the oldest (``f = 0``) before them, the
-    latest after them. ``count`` >= 1."""
+    """The slots ``(lo, hi)`` of the two recorded commands around time ``t`` [s] and the fraction
+    ``f`` from ``lo`` to ``hi``: the oldest (``f = 0``) before them, the latest after. ``count`` >= 1."""
     cap = times.shape[0]
-    lo = start
-    hi = start
-    f = 0.0
+    last = (start + count - 1) % cap
     if t <= times[start]:
-        pass
-    else:
-        last = (start + count - 1) % cap
-        if t >= times[last]:
-            lo = last
-            hi = last
-        else:
-            # The lag is a few ticks: search from the newest end.
-            for k in range(count - 1, 0, -1):
-                i0 = (start + k - 1) % cap
-                if times[i0] <= t:
-                    lo = i0
-                    hi = (start + k) % cap
-                    f = (t - times[i0]) / (times[hi] - times[i0])
-                    break
-    return lo, hi, f
+        return start, start, 0.0
+    if t >= times[last]:
+        return last, last, 0.0
+    for k in range(count - 1, 0, -1):  # the lag is a few ticks: search from the newest end
+        i0 = (start + k - 1) % cap
+        if times[i0] <= t:
+            hi = (start + k) % cap
+            return i0, hi, (t - times[i0]) / (times[hi] - times[i0])
+    return start, start, 0.0
 
 
 @numba.njit(cache=True)
 def _lerp(A: np.ndarray, lo: int, hi: int, f: float, j: int, c: int) -> float:
-    """Entry ``(j, c)`` of the ring's vectors ``A`` the fraction ``f`` of the way from slot ``lo``
-    to ``hi``."""
+    """Entry ``(j, c)`` of the ring's ``A`` the fraction ``f`` of the way from slot ``lo`` to ``hi``."""
     return A[lo, j, c] + f * (A[hi, j, c] - A[lo, j, c])
 
 
 @numba.njit(cache=True)
 def _slerp(Q: np.ndarray, lo: int, hi: int, f: float, j: int):  # type: ignore[no-untyped-def]
-    """Arm ``j``'s orientation the fraction ``f`` of the way from slot ``lo`` to ``hi`` of the
-    ring's ``Q``, on the short arc: ``exp(f log(q_hi conj(q_lo))) q_lo``."""
+    """Arm ``j``'s orientation ``f`` of the way from slot ``lo`` to ``hi``: ``exp(f log(q_hi conj(q_lo))) q_lo``."""
     aw, ax, ay, az = Q[lo, j, 0], Q[lo, j, 1], Q[lo, j, 2], Q[lo, j, 3]
     if f == 0.0:
         return aw, ax, ay, az
@@ -285,7 +271,7 @@ def lag_fit_terms(dev_p: np.ndarray, v_e: np.ndarray, lag: float, min_speed2: fl
     return num, den, used
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def lag_aware_tick(
     times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray,
     start: int, count: int, t: float, dt: float,
@@ -302,9 +288,8 @@ def lag_aware_tick(
     (``exp(-dt / window)``), a tick with used arms (:func:`lag_fit_terms`, at the lag in use)
     adds its terms and ``dt`` [s], and the lag becomes ``sum_lag / sum_weight`` clipped to
     ``[0, max_lag]`` once the sums cover 0.02 s. ``count`` >= 1; the latest command is the
-    ring's newest entry."""
-    # Per arm in loops here, not calls passing the rows: a compiled call with a dozen arrays costs
-    # more than an arm's arithmetic (~0.2-0.5 us each, not inlined).
+    ring's newest entry. Per arm in its own loops: a call passing a row's dozen arrays costs more
+    than the arm's arithmetic."""
     n = P.shape[1]
     k = (start + count - 1) % times.shape[0]
     lag = fit[FIT_LAG]
@@ -324,9 +309,24 @@ def lag_aware_tick(
     supported_lag(times, P, start, count, t, lag, p_m, p_e, lags)
     supported_rotation_lag(times, Q, start, count, t, lag, q_m, q_e, lags_q)
     if online:
-        _fit_update(fit, dev_p, v_e, lag, dt, forget, max_lag, min_speed2, gate2)
-    # The latest command corrected by the fraction a of the deviation (lag_aware_state); an arm's
-    # expected rows are moved to the command of its supported lag first.
+        fit[FIT_SUM_LAG] *= forget
+        fit[FIT_SUM_WEIGHT] *= forget
+        fit[FIT_SUM_TIME] *= forget
+        num, den, used = lag_fit_terms(dev_p, v_e, lag, min_speed2, gate2)
+        if used:
+            fit[FIT_SUM_LAG] += num
+            fit[FIT_SUM_WEIGHT] += den
+            fit[FIT_SUM_TIME] += dt
+            if fit[FIT_SUM_TIME] >= 0.02 and fit[FIT_SUM_WEIGHT] > 0.0:
+                # min(max(r, 0), max_lag) as Python evaluates it (NaN and -0.0 pass through alike).
+                r = fit[FIT_SUM_LAG] / fit[FIT_SUM_WEIGHT]
+                if 0.0 > r:
+                    r = 0.0
+                if max_lag < r:
+                    r = max_lag
+                fit[FIT_LAG] = r
+    # The latest command corrected by the fraction a of the deviation (lag_aware_state) from the
+    # expected rows; an arm's moved first to the command of its supported lag.
     for j in range(n):
         if lags[j] != lag:
             lo, hi, f = _bracket(times, start, count, t - lags[j])
@@ -348,32 +348,7 @@ def lag_aware_tick(
         )
 
 
-@numba.njit(cache=True)
-def _fit_update(
-    fit: np.ndarray, dev_p: np.ndarray, v_e: np.ndarray, lag: float, dt: float, forget: float,
-    max_lag: float, min_speed2: float, gate2: float,
-) -> None:
-    """The online fit's update of :func:`lag_aware_tick` (its docstring), in place."""
-    fit[FIT_SUM_LAG] *= forget
-    fit[FIT_SUM_WEIGHT] *= forget
-    fit[FIT_SUM_TIME] *= forget
-    num, den, used = lag_fit_terms(dev_p, v_e, lag, min_speed2, gate2)
-    if not used:
-        return
-    fit[FIT_SUM_LAG] += num
-    fit[FIT_SUM_WEIGHT] += den
-    fit[FIT_SUM_TIME] += dt
-    if fit[FIT_SUM_TIME] >= 0.02 and fit[FIT_SUM_WEIGHT] > 0.0:
-        # min(max(r, 0), max_lag) as Python evaluates it (NaN and -0.0 pass through alike).
-        r = fit[FIT_SUM_LAG] / fit[FIT_SUM_WEIGHT]
-        if 0.0 > r:
-            r = 0.0
-        if max_lag < r:
-            r = max_lag
-        fit[FIT_LAG] = r
-
-
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def record_command(
     times: np.ndarray, P: np.ndarray, Q: np.ndarray, V: np.ndarray, W: np.ndarray,
     start: int, count: int, t_target: float,
@@ -424,11 +399,8 @@ _BLOCK = numba.types.Array(_F8, 1, "C")
 _IN2 = numba.types.Array(_F8, 2, "A", readonly=True, aligned=False)
 _OUT2 = numba.types.Array(_F8, 2, "A", aligned=False)
 _STEP_SIGNATURE = (
-    (_BLOCK, numba.int64, numba.int64)
-    + (numba.boolean, _F8, _IN2, _IN2, _F8)
-    + (_F8, _F8) + (_IN2,) * 4
-    + (_F8, _F8, numba.boolean, _F8, _F8, _F8)
-    + (_BLOCK,) + (_OUT2,) * 4
+    (_BLOCK, numba.int64, numba.int64) + (numba.boolean, _F8, _IN2, _IN2, _F8) + (_F8, _F8) + (_IN2,) * 4
+    + (_F8, _F8, numba.boolean, _F8, _F8, _F8) + (_BLOCK,) + (_OUT2,) * 4
 )
 # The blocks' layouts (coreach.ds.rows.ring_views, estimate_views; tested): the ring's times,
 # vectors (3 per slot and arm, of 3) and orientations; the estimate's fit, positions, orientations.
@@ -444,8 +416,9 @@ def lag_aware_step(
     time_constant: float, window: float, online: bool, max_lag: float, min_speed: float, gate: float,
     estimate: np.ndarray, p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
 ):  # type: ignore[no-untyped-def]
-    """A control tick of the lag-aware state in one call (``coreach.LagAwareArmState.estimate_into``):
-    when ``record``, the last command sent (:func:`record_command`: ``p_cmd``, ``q_cmd`` to be
+    """A control tick of the lag-aware state in one call (``coreach.LagAwareArmState.estimate_into``;
+    its steps compiled into it, ``inline="always"``, as a call passing a dozen arrays costs ~0.2-0.5
+    us): when ``record``, the last command sent (:func:`record_command`: ``p_cmd``, ``q_cmd`` to be
     reached at ``t_target`` [s], ``dt_cmd`` [s] after the state ``p``, ``q``; kept ``max_lag``
     [s]; the ring has room); then the state at ``t`` [s] (:func:`lag_aware_tick` into ``p, q,
     v_out, w_out``, with the fraction ``a = min(dt / time_constant, 1)`` (1 without a time
@@ -502,8 +475,7 @@ def lag_aware_step(
 def fixed_lag_aware_step():  # type: ignore[no-untyped-def]
     """:func:`lag_aware_step` compiled for its one signature (the cached machine code once there)
     and closed to any other, so that no argument of the types it declares compiles a second
-    specialisation at run time: float64 measurements and commands (n, .) of any layout and
-    alignment, writable or read-only, writable outputs of any layout and alignment. Compiled here, at the first call (an
+    specialisation at run time (see ``_STEP_SIGNATURE``). Compiled at the first call (an
     estimator's first compiled tick, or :func:`warm_up`), not at import."""
     if _STEP_SIGNATURE not in lag_aware_step.signatures:
         lag_aware_step.compile(_STEP_SIGNATURE)
@@ -516,18 +488,13 @@ def warm_up() -> None:
     fixed_lag_aware_step()
     cap, n = 4, 2
     times = np.arange(cap, dtype=np.float64)
-    P, V, W = np.zeros((cap, n, 3)), np.zeros((cap, n, 3)), np.zeros((cap, n, 3))
-    Q = np.zeros((cap, n, 4))
-    Q[:, :, 0] = 1.0
+    P, V, W, Q = np.zeros((cap, n, 3)), np.zeros((cap, n, 3)), np.zeros((cap, n, 3)), np.tile([1.0, 0, 0, 0], (cap, n, 1))
     p, v, w, q = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 4))
     lagged_command(times, P, Q, V, W, 0, cap, 1.5, p, q, v, w)
-    dev = np.empty((n, 3))
-    lag_aware_state(p, q, v, w, p, q, v, w, p, q, v, w, 0.5, np.empty((n, 3)), np.empty((n, 4)),
-                    np.empty((n, 3)), np.empty((n, 3)), dev)
+    out, dev = (np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))), np.empty((n, 3))
+    lag_aware_state(p, q, v, w, p, q, v, w, p, q, v, w, 0.5, *out, dev)
     supported_lag(times, P, 0, cap, 1.5, 0.01, p, p, np.empty(n))
     supported_rotation_lag(times, Q, 0, cap, 1.5, 0.01, q, q, np.empty(n))
     lag_fit_terms(dev, v, 0.01, 0.0025, 2.5e-5)
-    fit = np.zeros(4)
-    lag_aware_tick(times, P, Q, V, W, 0, cap, 1.5, 0.002, p, q, v, w, 0.5, fit, True, 0.998, 0.2, 0.0025, 2.5e-5,
-                   np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3)))
+    lag_aware_tick(times, P, Q, V, W, 0, cap, 1.5, 0.002, p, q, v, w, 0.5, np.zeros(4), True, 0.998, 0.2, 0.0025, 2.5e-5, *out)
     record_command(times, P, Q, V, W, 0, cap - 1, 4.0, p, q, p, q, 0.002, 0.2)
