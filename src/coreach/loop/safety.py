@@ -47,6 +47,10 @@ kernels = lazy_module("coreach.kernels")
 
 Array = NDArray[np.float64]
 
+# The check's conversions take the dtype itself: np.asarray converts a type argument to its
+# dtype at every call (~60 ns of a ~170 ns call on an array that needs no conversion).
+_F64 = np.dtype(np.float64)
+
 
 @dataclass(frozen=True)
 class JointLimits:
@@ -222,8 +226,8 @@ class CommandGuard:
         """
         c = self.counters
         c.checked += 1
-        q_arr = np.asarray(q, np.float64)
-        qd_arr = np.zeros(self._lower.shape) if qd is None else np.asarray(qd, np.float64)
+        q_arr = np.asarray(q, _F64)
+        qd_arr = np.zeros(self._lower.shape) if qd is None else np.asarray(qd, _F64)
         step_ref = None
         if self.limit_step and track:
             step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
@@ -232,7 +236,7 @@ class CommandGuard:
             # The common case in one compiled pass, the shapes, the feed-forward's shape and
             # finiteness and the copies included: NaN fails every comparison, so a command that
             # passes them is finite and needs no change.
-            qdd_arr = None if qdd is None else np.asarray(qdd, np.float64)
+            qdd_arr = None if qdd is None else np.asarray(qdd, _F64)
             qdd_2d = qdd_arr is None or qdd_arr.ndim == 2
             limits = self._limits if dt is None else self._step_bounds(dt)[2]
             shape = self._lower.shape
