@@ -404,7 +404,8 @@ class InterceptPlanner:
         assignment ``a`` (workspace and timing), else ``k``. Latest first, one compiled call:
         the frames between need not be feasible (the arms only go to the one chosen)."""
         cfg = self.config
-        hi = int(np.searchsorted(t, t[k] + cfg.lead_time + 1e-9, side="right"))
+        # ndarray.searchsorted, positional: np.searchsorted's wrapper and keyword cost ~1.3 us.
+        hi = int(t.searchsorted(t[k] + cfg.lead_time + 1e-9, "right"))
         if hi <= k + 1:
             return k
         frames = np.arange(hi - 1, k, -1, dtype=np.int64)
