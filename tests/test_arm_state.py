@@ -9,7 +9,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from coreach import so3
-from coreach.arm_state import ArmStateFilter, LagAwareArmState, make_arm_state
+from coreach.arm_state import ArmStateEstimator, ArmStateFilter, LagAwareArmState, make_arm_state
 from coreach.exceptions import ConfigurationError, CoreachError, InvalidInputError
 from coreach.sim.config import ControlConfig
 from coreach.so3 import quat_angle, quat_from_axis_angle
@@ -500,12 +500,25 @@ def test_estimate_into_chooses_its_compiled_call_by_the_types_it_is_given():
 
 
 def test_an_equal_copy_of_the_float64_dtype_takes_the_compiled_path() -> None:
-    """Arrays numba or pickle return carry an equal copy of numpy's float64 dtype, not numpy's own."""
-    from coreach.arm_state import _float64_rows
-
-    rows = [pickle.loads(pickle.dumps(np.zeros((2, k)))) for k in (3, 4, 3, 3, 3, 4)]
-    assert rows[0].dtype is not np.dtype(np.float64) and _float64_rows(*rows)
-    assert not _float64_rows(*[r.astype(np.float32) for r in rows])
+    """Arrays numba or pickle return carry an equal copy of numpy's float64 dtype, not numpy's
+    own: they take the compiled tick (the general form is not called) and give its numbers."""
+    ests = [LagAwareArmState(0.004, 0.05, online=True) for _ in range(2)]
+    p, q, v, w = _arms(2)
+    outs = [[np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 3)), np.zeros((2, 3))] for _ in range(2)]
+    for est, out in zip(ests, outs):
+        est.estimate_into(p, q, v, w, DT, *out)  # the first tick: the general form
+    pickled = [pickle.loads(pickle.dumps(a)) for a in (p, q, v, w)]
+    assert pickled[0].dtype is not np.dtype(np.float64)
+    calls = []
+    general = ArmStateEstimator.estimate_into
+    try:
+        ArmStateEstimator.estimate_into = lambda *a: calls.append(a) or general(*a)  # type: ignore[method-assign]
+        d0 = ests[0].estimate_into(*pickled, DT, *outs[0])
+        d1 = ests[1].estimate_into(p, q, v, w, DT, *outs[1])
+    finally:
+        ArmStateEstimator.estimate_into = general  # type: ignore[method-assign]
+    assert not calls and d0 == d1
+    assert all(np.array_equal(a, b) for a, b in zip(*outs))
 
 
 def test_a_deep_copy_of_the_lag_aware_state_keeps_its_ring_whole() -> None:

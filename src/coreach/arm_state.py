@@ -110,24 +110,6 @@ class ArmStateEstimator(ABC):
         return float(np.abs(np.subtract(p, p_meas)).max())
 
 
-_FLOAT64 = np.dtype(np.float64)
-
-
-def _float64_rows(p: object, q: object, v: object, w: object, p_cmd: object, q_cmd: object) -> bool:
-    """Whether the measurements and the command are plain float64 ndarrays of two dimensions, as
-    the compiled lag-aware tick takes them (anything else goes the general, converting way).
-    The dtype is compared by equality, not identity: an array numba or pickle made carries an
-    equal copy of numpy's float64 dtype and must take the compiled path too. One expression:
-    this runs every tick."""
-    nd, f8 = np.ndarray, _FLOAT64
-    return (
-        type(p) is nd and p.dtype == f8 and p.ndim == 2 and type(q) is nd and q.dtype == f8 and q.ndim == 2
-        and type(v) is nd and v.dtype == f8 and v.ndim == 2 and type(w) is nd and w.dtype == f8 and w.ndim == 2
-        and type(p_cmd) is nd and p_cmd.dtype == f8 and p_cmd.ndim == 2
-        and type(q_cmd) is nd and q_cmd.dtype == f8 and q_cmd.ndim == 2
-    )
-
-
 def _check_shapes(*arrays: Array) -> None:
     """The four measurements (p, q, v, w) shaped as the four outputs that follow, else
     :class:`ShapeError` naming the first that is not."""
@@ -263,10 +245,8 @@ class LagAwareArmState(ArmStateEstimator):
         # kernel; the state fed to the planner once there are arms (reset() keeps the fit).
         self._estimate = np.array([lag, 0.0, 0.0, 0.0])
         self._fit = self._estimate[0:ESTIMATE_FIT]
-        # The compiled tick (kernels.fixed_lag_aware_step, at the first such tick) and the
-        # outputs last found to fit it.
+        # The compiled tick (kernels.fixed_lag_aware_step, at the first such tick).
         self._step = None
-        self._outputs: tuple[Array, Array, Array, Array] | None = None
         self.reset()
 
     def __deepcopy__(self, memo: dict) -> "LagAwareArmState":
@@ -388,56 +368,38 @@ class LagAwareArmState(ArmStateEstimator):
         copy into the outputs and its deviation from ``p_meas`` in one compiled call
         (:func:`coreach.kernels.lag_aware_step`) for float64 arrays (n, .) and float time
         steps; anything else as the general form (converted, checked)."""
-        x_p, x_q = self._x_p, self._x_q
-        if self._t is not None and x_p is not None and x_q is not None:
-            record = command is not None
-            if record:
+        x_p, x_q, t_last = self._x_p, self._x_q, self._t
+        if t_last is not None and x_p is not None and x_q is not None:
+            if command is None:
+                record, p_cmd, q_cmd, dt_cmd, t_target = False, x_p, x_q, dt, t_last
+            else:
                 if self._count == self._times.shape[0]:
                     self._make_room(x_p.shape[0])
                 p_cmd, q_cmd, dt_cmd = command
-                t_target = self._t + dt_cmd
-            else:
-                p_cmd, q_cmd, dt_cmd, t_target = x_p, x_q, dt, self._t
-            t = self._t + dt
-            # The compiled call's types, chosen here: its one signature takes exactly these
-            # (kernels.fixed_lag_aware_step), the outputs checked once while the caller keeps them.
-            kept = self._outputs
-            if (
-                isinstance(dt, float) and isinstance(dt_cmd, float)
-                and _float64_rows(p_meas, q_meas, v_meas, w_meas, p_cmd, q_cmd)
-                and (
-                    (
-                        kept is not None and p_out is kept[0] and q_out is kept[1]
-                        and v_out is kept[2] and w_out is kept[3]
-                    )
-                    or self._keep_outputs(p_out, q_out, v_out, w_out)
-                )
-            ):
-                step = self._step
-                if step is None:
-                    step = self._step = kernels.fixed_lag_aware_step()
+                record, t_target = True, t_last + dt_cmd
+            t = t_last + dt
+            step = self._step
+            if step is None:
+                step = self._step = kernels.fixed_lag_aware_step()
+            # The compiled call's one signature (kernels.fixed_lag_aware_step) is the type check:
+            # its dispatcher already tests every argument (float64 arrays of two dimensions,
+            # writable outputs, real time steps) and raises TypeError for any other, which
+            # then goes the general way below; checking them here too cost more than the call.
+            try:
                 start, count, deviation = step(
                     self._ring, self._start, self._count,
                     record, t_target, p_cmd, q_cmd, dt_cmd, t, dt, p_meas, q_meas, v_meas, w_meas,
                     self.time_constant, self.window_s, self.online, self.max_lag_s, self.min_speed,
                     self.gate_m, self._estimate, p_out, q_out, v_out, w_out,
                 )
-                if count >= 0:
-                    self._t, self._start, self._count = t, start, count
-                    return deviation
+            except TypeError:
+                count = -1
+            if count >= 0:
+                self._t, self._start, self._count = t, start, count
+                return deviation
         # The first tick (the measurement itself), other types, arms of another count or the
         # wrong outputs: the general form (the check, then the call).
         return super().estimate_into(p_meas, q_meas, v_meas, w_meas, dt, p_out, q_out, v_out, w_out, command)
-
-    def _keep_outputs(self, p_out: Array, q_out: Array, v_out: Array, w_out: Array) -> bool:
-        """Whether the outputs are writable float64 arrays of two dimensions, as the compiled
-        call takes them; if so they are kept, and the next calls with the same arrays (the
-        planner input's fields) need no check."""
-        outs = (p_out, q_out, v_out, w_out)
-        if not all(type(a) is np.ndarray and a.dtype == _FLOAT64 and a.ndim == 2 and a.flags.writeable for a in outs):
-            return False
-        self._outputs = outs
-        return True
 
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
         """Record the pose the arms were commanded to reach one ``dt`` [s] from the last call
