@@ -44,22 +44,6 @@ MAX_INPUT = 1e6
 ARM_ROW_SIZE = sum(n for _, n in _ARM_FIELDS)
 
 
-_FLOAT64 = np.dtype(np.float64)
-
-
-def _float64_vectors(p: object, q: object, v: object, a: object, w: object, alpha: object) -> bool:
-    """Whether the six object fields are plain float64 ndarrays of one dimension, as the compiled
-    object copy takes them (anything else is written by numpy). The dtype is compared by
-    equality: an array numba or pickle made carries an equal copy of numpy's float64 dtype."""
-    nd, f8 = np.ndarray, _FLOAT64
-    return (
-        type(p) is nd and p.dtype == f8 and p.ndim == 1 and type(q) is nd and q.dtype == f8 and q.ndim == 1
-        and type(v) is nd and v.dtype == f8 and v.ndim == 1 and type(a) is nd and a.dtype == f8 and a.ndim == 1
-        and type(w) is nd and w.dtype == f8 and w.ndim == 1
-        and type(alpha) is nd and alpha.dtype == f8 and alpha.ndim == 1
-    )
-
-
 class PlannerStatus(enum.Enum):
     """Outcome of one :meth:`Planner.update`."""
 
@@ -134,14 +118,19 @@ class PlannerInput:
         """Copy an :class:`ObjectState` into the object fields."""
         p, q, v = state.position, state.orientation, state.velocity
         a, w, alpha = state.acceleration, state.angular_velocity, state.angular_acceleration
-        # One compiled copy (six slice writes cost 2-5 us a tick) of the float64 vectors it takes:
-        # an ObjectState's by construction, any other state's checked here.
-        if isinstance(state, ObjectState) or _float64_vectors(p, q, v, a, w, alpha):
-            copy = self._copy_object
-            if copy is None:
-                copy = self._copy_object = kernels.fixed_object_row()
+        # One compiled copy (six slice writes cost 2-5 us a tick) of the float64 vectors it takes.
+        # Its one signature (kernels.fixed_object_row) is the type check: the dispatcher tests
+        # the six fields (an ObjectState's by construction, a propagated state's as they come)
+        # and raises TypeError for any other type, which numpy writes below; testing them here
+        # first cost as much as the copy.
+        copy = self._copy_object
+        if copy is None:
+            copy = self._copy_object = kernels.fixed_object_row()
+        try:
             if copy(p, q, v, a, w, alpha, self.object_row):
                 return
+        except TypeError:
+            pass
         # numpy's writes (and errors) for anything else.
         self.object_position[:] = p
         self.object_orientation[:] = q
