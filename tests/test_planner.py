@@ -28,7 +28,7 @@ from coreach.harness import (
     StaticObject,
     run_closed_loop,
 )
-from coreach.planner import Planner, PlannerConfig, PlannerStatus
+from coreach.planner import Planner, PlannerConfig, PlannerInput, PlannerStatus
 from coreach.so3 import quat_angle, quat_from_axis_angle
 from coreach.state import ObjectState
 
@@ -440,6 +440,21 @@ def test_update_refuses_what_is_not_a_planner_input() -> None:
     for bad in (None, object(), np.zeros(40)):
         with pytest.raises(InvalidInputError, match="^inp: "):
             planner.update(bad, DT)  # type: ignore[arg-type]
+
+
+def test_after_ticks_with_one_input_another_is_checked_again() -> None:
+    """The planner skips the input check for the input it last accepted only: after ticks with
+    a good input, a non-input and an input of another size are refused as before, and the
+    good input is accepted again."""
+    planner, inp = _ready_planner()
+    planner.update(inp, DT)
+    planner.update(inp, DT)
+    for bad in (None, object()):
+        with pytest.raises(InvalidInputError, match="^inp: "):
+            planner.update(bad, DT)  # type: ignore[arg-type]
+    with pytest.raises(ShapeError, match="^inp: "):
+        planner.update(PlannerInput(3), DT)
+    assert planner.update(inp, DT).status is not PlannerStatus.HOLD
 
 
 @pytest.mark.parametrize("field", ["object_position", "object_velocity", "arm_velocity", "arm_angular_velocity"])

@@ -55,6 +55,8 @@ _OK, _LIMITED = PlannerStatus.OK, PlannerStatus.LIMITED  # read once: a tick's s
 Array = NDArray[np.float64]
 
 _FLOAT64 = np.dtype(np.float64)
+# What no caller can pass: the planner's last checked input before its first update.
+_NO_INPUT = object()
 
 
 def _as_dt(dt: object, low: float, high: float) -> float:
@@ -213,6 +215,9 @@ class Planner:
             axes[:] = self._symmetry_axes
         self._time = 0.0
         self._ready = False
+        # The input last found to be a PlannerInput of this size: neither its type nor its size
+        # can change (PlannerInput refuses a new n_arms), so the same input needs no new check.
+        self._checked_input: object = _NO_INPUT
         self._min_dt, self._max_dt = config.min_dt, config.max_dt
         self._workspace_bound = float(config.workspace_bound)
         # The arrays and constants a tick's kernels read and write (coreach.kernels.planner_tick,
@@ -405,10 +410,12 @@ class Planner:
             dt = _as_dt(dt, self._min_dt, self._max_dt)
         elif not (self._min_dt <= dt <= self._max_dt):
             raise InvalidInputError("dt", dt, f"a time step in [{self._min_dt:g}, {self._max_dt:g}] [s]")
-        if not isinstance(inp, PlannerInput):
-            raise InvalidInputError("inp", inp, "a PlannerInput (from Planner.make_input())")
-        if inp.n_arms != self.n_arms:
-            raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
+        if inp is not self._checked_input:
+            if not isinstance(inp, PlannerInput):
+                raise InvalidInputError("inp", inp, "a PlannerInput (from Planner.make_input())")
+            if inp.n_arms != self.n_arms:
+                raise ShapeError("inp", inp.n_arms, f"a PlannerInput for {self.n_arms} arms")
+            self._checked_input = inp
         frame, coord, vo, out = self._frame, self._coord, self._vo, self.output
         if dt == vo.dt and not vo.scheduled:
             # The implicit steps' matrices are those of dt: the whole tick in one compiled call,
