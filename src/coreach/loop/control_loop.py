@@ -353,10 +353,7 @@ class ControlLoop:
         if obj is None:
             return None
         if ee is None:
-            # _ee's body, written out: the tracking tick's one call less (~0.5 us in the loop).
-            ee = self._tick_ee = self.kinematics.ee_state(state.q, state.qd)
-            if prof is not None:
-                prof.mark(_stages.KINEMATICS)
+            ee = self._ee(state)
         p_ee, q_ee, v_ee, w_ee = ee
         if not tracking:
             if not plan.started:
@@ -365,8 +362,7 @@ class ControlLoop:
         dt = plan.step_time(t)
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
-        self._sequence += 1  # _next_seq, written out (every tracking tick)
-        command = JointCommand.from_fields(q, qd, qdd, t, self._sequence, source_time=est.latest_capture_time)  # mode TRACK
+        command = JointCommand.from_fields(q, qd, qdd, t, self._next_seq(), source_time=est.latest_capture_time)  # mode TRACK
         if prof is not None:
             prof.mark(_stages.GUARD)
         return command
