@@ -90,7 +90,7 @@ class LiveOptions:
             argument types the loop passes and every first-call cost is paid there, not in the
             first ticks of the task.
         stage_profile: Record each tick's per-stage wall and thread CPU time
-            (:class:`coreach.loop.StageProfile`, ~20 us a tick): ``tick_stage_us`` in the
+            (:class:`coreach.loop.StageProfile`, ~10 us a tick): ``tick_stage_us`` in the
             summary, the per-tick columns in ``out_dir/tick_stages.npz``.
         intake_margin_s: Motion-capture frames are taken in while the clock waits between
             ticks with at least this long [s] left (``LoopConfig.intake_margin_s``; the frames
