@@ -42,9 +42,22 @@ VARIANTS: dict[str, dict[str, Any]] = {
 """Named overrides (``ScenarioConfig`` keyword arguments)."""
 
 
-def _median(values: list) -> float | None:
+def median_of(values: list) -> float | None:
+    """The median of the values that are not None (None if there are none)."""
     vals = [v for v in values if v is not None]
     return float(np.median(vals)) if vals else None
+
+
+def seed_row(seed: int, s: dict) -> dict:
+    """The per-seed row of a throw's summary ``s``: success, alignment, gamma, spread, timing,
+    limits and contacts (also :mod:`study_cell_alignment`'s)."""
+    return {
+        "seed": seed, "success": bool(s["success"]), "alignment": s.get("alignment"),
+        "alignment_along_path": s.get("alignment_along_path"), "gamma_at_intercept": s.get("gamma_at_intercept"),
+        "arrival_spread_s": s["arrival_spread_s"], "t_intercept_s": s["t_intercept"],
+        "max_joint_speed_ratio": s["max_joint_speed_ratio"], "arm_arm_contacts": s["arm_arm_contacts"],
+        "joint_limit_violations": s["joint_limit_violations"],
+    }
 
 
 def run_variant(name: str, seeds: range) -> tuple[dict, list[dict]]:
@@ -54,24 +67,18 @@ def run_variant(name: str, seeds: range) -> tuple[dict, list[dict]]:
     rows = []
     for seed in seeds:
         s = run_scenario("throw", seed=seed, config=cfg)
-        rows.append({
-            "seed": seed, "success": bool(s["success"]), "alignment": s.get("alignment"),
-            "alignment_along_path": s.get("alignment_along_path"), "gamma_at_intercept": s.get("gamma_at_intercept"),
-            "arrival_spread_s": s["arrival_spread_s"], "t_intercept_s": s["t_intercept"],
-            "max_joint_speed_ratio": s["max_joint_speed_ratio"], "arm_arm_contacts": s["arm_arm_contacts"],
-            "joint_limit_violations": s["joint_limit_violations"],
-        })
+        rows.append(seed_row(seed, s))
         print(f"{name} seed {seed}: success={s['success']} alignment={s.get('alignment')}", file=sys.stderr, flush=True)
     out = {
         "overrides": overrides,
         "n": len(rows),
         "caught": sum(r["success"] for r in rows),
         "failed_seeds": [r["seed"] for r in rows if not r["success"]],
-        "median_alignment": _median([r["alignment"] for r in rows]),
-        "median_alignment_along_path": _median([r["alignment_along_path"] for r in rows]),
-        "median_gamma_at_intercept": _median([r["gamma_at_intercept"] for r in rows]),
-        "median_arrival_spread_s": _median([r["arrival_spread_s"] for r in rows]),
-        "median_t_intercept_s": _median([r["t_intercept_s"] for r in rows]),
+        "median_alignment": median_of([r["alignment"] for r in rows]),
+        "median_alignment_along_path": median_of([r["alignment_along_path"] for r in rows]),
+        "median_gamma_at_intercept": median_of([r["gamma_at_intercept"] for r in rows]),
+        "median_arrival_spread_s": median_of([r["arrival_spread_s"] for r in rows]),
+        "median_t_intercept_s": median_of([r["t_intercept_s"] for r in rows]),
         "max_joint_speed_ratio": max(r["max_joint_speed_ratio"] for r in rows),
         "arm_arm_contacts": int(sum(r["arm_arm_contacts"] for r in rows)),
         "joint_limit_violations": int(sum(r["joint_limit_violations"] for r in rows)),

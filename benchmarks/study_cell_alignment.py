@@ -76,6 +76,7 @@ from coreach.sim.scenarios import run_scenario
 from coreach.sim.velocity_alignment import alignment_bounds, along_path_bounds
 from coreach.so3 import quat_exp_times, quat_from_matrix, quat_multiply, quat_rotate
 from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
+from study_alignment import median_of, seed_row  # noqa: E402 (benchmarks/study_alignment.py)
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 SPEED_SCALE = 0.8  # the throw's IK speed scale (coreach.sim.pipeline.IK_DEFAULTS)
@@ -376,11 +377,6 @@ def probe_cell(cell: CellConfig, seeds: range, offsets: list[float]) -> dict[str
 # ---------------------------------------------------------------------------------------------
 # Full runs
 # ---------------------------------------------------------------------------------------------
-def _median(values: list) -> float | None:
-    vals = [v for v in values if v is not None]
-    return float(np.median(vals)) if vals else None
-
-
 def run_layout(
     scenario: Path | None, seeds: range, label: str, planner: dict[str, Any] | None = None
 ) -> dict[str, Any]:
@@ -393,11 +389,7 @@ def run_layout(
     for seed in seeds:
         s = run_scenario("throw", seed=seed, config=cfg)
         rows.append({
-            "seed": seed, "success": bool(s["success"]), "alignment": s.get("alignment"),
-            "alignment_along_path": s.get("alignment_along_path"), "gamma_at_intercept": s.get("gamma_at_intercept"),
-            "arrival_spread_s": s["arrival_spread_s"], "t_intercept_s": s["t_intercept"],
-            "max_joint_speed_ratio": s["max_joint_speed_ratio"], "arm_arm_contacts": s["arm_arm_contacts"],
-            "joint_limit_violations": s["joint_limit_violations"],
+            **seed_row(seed, s),
             "largest_position_error_m": max(a["position_error_m"] for a in s["arms"]),
             # The hands' speed along the rod's velocity [m/s] (the slower arm's) and the rod's
             # speed: a measure of moving with the rod that does not depend on the free bound.
@@ -413,14 +405,14 @@ def run_layout(
         "n": len(rows), "caught": sum(r["success"] for r in rows),
         "failed_seeds": [r["seed"] for r in rows if not r["success"]],
         "miss_m": [round(r["largest_position_error_m"], 4) for r in rows if not r["success"]],
-        "median_alignment": _median([r["alignment"] for r in rows]),
-        "median_alignment_along_path": _median([r["alignment_along_path"] for r in rows]),
-        "median_bound_ratio": _median([r["bound_ratio"] for r in rows]),
-        "median_hand_speed_along_mps": _median([r["hand_speed_along_mps"] for r in rows]),
-        "median_object_speed_mps": _median([r["object_speed_mps"] for r in rows]),
-        "median_gamma_at_intercept": _median([r["gamma_at_intercept"] for r in rows]),
-        "median_arrival_spread_s": _median([r["arrival_spread_s"] for r in rows]),
-        "median_t_intercept_s": _median([r["t_intercept_s"] for r in rows]),
+        "median_alignment": median_of([r["alignment"] for r in rows]),
+        "median_alignment_along_path": median_of([r["alignment_along_path"] for r in rows]),
+        "median_bound_ratio": median_of([r["bound_ratio"] for r in rows]),
+        "median_hand_speed_along_mps": median_of([r["hand_speed_along_mps"] for r in rows]),
+        "median_object_speed_mps": median_of([r["object_speed_mps"] for r in rows]),
+        "median_gamma_at_intercept": median_of([r["gamma_at_intercept"] for r in rows]),
+        "median_arrival_spread_s": median_of([r["arrival_spread_s"] for r in rows]),
+        "median_t_intercept_s": median_of([r["t_intercept_s"] for r in rows]),
         "max_joint_speed_ratio": max(r["max_joint_speed_ratio"] for r in rows),
         "arm_arm_contacts": int(sum(r["arm_arm_contacts"] for r in rows)),
         "joint_limit_violations": int(sum(r["joint_limit_violations"] for r in rows)),
