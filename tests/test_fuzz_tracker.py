@@ -172,3 +172,13 @@ class TrackerMachine(RuleBasedStateMachine):
 
 TrackerMachine.TestCase.settings = settings(max_examples=12, stateful_step_count=25, deadline=None)
 TestTrackerFuzz = TrackerMachine.TestCase
+
+
+def test_a_deep_copy_tracks_as_the_original_across_clock_steps() -> None:
+    """The case hypothesis 6.177 found: after two 3600 s clock steps and a 0.2 s one, the copy
+    accepted samples the original refused. The fits' views of the record sit in a dict, which the
+    copy's remap missed, so the copy's fits read arrays of their own."""
+    machine = TrackerMachine()
+    machine.setup(model="ballistic", drag="none", motion="throw", seed=0)
+    for step in (3600.0, 3600.0, 0.2):
+        machine.clock_step(step=step)  # asserts that both trackers accept the same samples

@@ -138,8 +138,8 @@ def track_settings(config: TrackerConfig, screen: Array, state: Array) -> None:
 
 def remap_views(record: np.ndarray, copy_of_record: np.ndarray, holders: tuple[object, ...], memo: dict) -> None:
     """Enter in a :func:`copy.deepcopy` ``memo``, for every array of ``holders`` (their attributes,
-    and the arrays in tuple attributes) that is a view of ``record``, the same view of
-    ``copy_of_record``.
+    and the arrays in tuple, list and dict attributes) that is a view of ``record``, the same view
+    of ``copy_of_record``.
 
     A plain deep copy gives each view an array of its own, so the copied parts would no longer
     share one record and the fused kernels, which read the record, would not see what the parts
@@ -149,7 +149,9 @@ def remap_views(record: np.ndarray, copy_of_record: np.ndarray, holders: tuple[o
     base = record.__array_interface__["data"][0]
     for holder in holders:
         for value in vars(holder).values():
-            for array in value if isinstance(value, tuple) else (value,):
+            if isinstance(value, dict):
+                value = tuple(value.values())
+            for array in value if isinstance(value, (tuple, list)) else (value,):
                 if isinstance(array, np.ndarray) and array is not record and np.shares_memory(array, record):
                     offset = array.__array_interface__["data"][0] - base
                     memo[id(array)] = np.ndarray(
