@@ -60,17 +60,9 @@ def seed_row(seed: int, s: dict) -> dict:
     }
 
 
-def run_variant(name: str, seeds: range) -> tuple[dict, list[dict]]:
-    """Seeds ``seeds`` of the throw under variant ``name``: its aggregate and per-seed rows."""
-    overrides = VARIANTS[name]
-    cfg = ScenarioConfig(**overrides) if overrides else None
-    rows = []
-    for seed in seeds:
-        s = run_scenario("throw", seed=seed, config=cfg)
-        rows.append(seed_row(seed, s))
-        print(f"{name} seed {seed}: success={s['success']} alignment={s.get('alignment')}", file=sys.stderr, flush=True)
-    out = {
-        "overrides": overrides,
+def aggregate(rows: list[dict]) -> dict:
+    """Counts, medians and worst cases of :func:`seed_row` rows (also :mod:`study_cell_alignment`'s)."""
+    return {
         "n": len(rows),
         "caught": sum(r["success"] for r in rows),
         "failed_seeds": [r["seed"] for r in rows if not r["success"]],
@@ -83,7 +75,18 @@ def run_variant(name: str, seeds: range) -> tuple[dict, list[dict]]:
         "arm_arm_contacts": int(sum(r["arm_arm_contacts"] for r in rows)),
         "joint_limit_violations": int(sum(r["joint_limit_violations"] for r in rows)),
     }
-    return out, rows
+
+
+def run_variant(name: str, seeds: range) -> tuple[dict, list[dict]]:
+    """Seeds ``seeds`` of the throw under variant ``name``: its aggregate and per-seed rows."""
+    overrides = VARIANTS[name]
+    cfg = ScenarioConfig(**overrides) if overrides else None
+    rows = []
+    for seed in seeds:
+        s = run_scenario("throw", seed=seed, config=cfg)
+        rows.append(seed_row(seed, s))
+        print(f"{name} seed {seed}: success={s['success']} alignment={s.get('alignment')}", file=sys.stderr, flush=True)
+    return {"overrides": overrides, **aggregate(rows)}, rows
 
 
 def main() -> int:

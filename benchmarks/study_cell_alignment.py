@@ -76,7 +76,7 @@ from coreach.sim.scenarios import run_scenario
 from coreach.sim.velocity_alignment import alignment_bounds, along_path_bounds
 from coreach.so3 import quat_exp_times, quat_from_matrix, quat_multiply, quat_rotate
 from machine import cpu_model  # noqa: E402 (benchmarks/machine.py)
-from study_alignment import median_of, seed_row  # noqa: E402 (benchmarks/study_alignment.py)
+from study_alignment import aggregate, median_of, seed_row  # noqa: E402 (benchmarks/study_alignment.py)
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 SPEED_SCALE = 0.8  # the throw's IK speed scale (coreach.sim.pipeline.IK_DEFAULTS)
@@ -402,20 +402,11 @@ def run_layout(
         })
         print(f"{label} seed {seed}: success={s['success']} alignment={s.get('alignment')}", file=sys.stderr, flush=True)
     return {
-        "n": len(rows), "caught": sum(r["success"] for r in rows),
-        "failed_seeds": [r["seed"] for r in rows if not r["success"]],
+        **aggregate(rows),
         "miss_m": [round(r["largest_position_error_m"], 4) for r in rows if not r["success"]],
-        "median_alignment": median_of([r["alignment"] for r in rows]),
-        "median_alignment_along_path": median_of([r["alignment_along_path"] for r in rows]),
         "median_bound_ratio": median_of([r["bound_ratio"] for r in rows]),
         "median_hand_speed_along_mps": median_of([r["hand_speed_along_mps"] for r in rows]),
         "median_object_speed_mps": median_of([r["object_speed_mps"] for r in rows]),
-        "median_gamma_at_intercept": median_of([r["gamma_at_intercept"] for r in rows]),
-        "median_arrival_spread_s": median_of([r["arrival_spread_s"] for r in rows]),
-        "median_t_intercept_s": median_of([r["t_intercept_s"] for r in rows]),
-        "max_joint_speed_ratio": max(r["max_joint_speed_ratio"] for r in rows),
-        "arm_arm_contacts": int(sum(r["arm_arm_contacts"] for r in rows)),
-        "joint_limit_violations": int(sum(r["joint_limit_violations"] for r in rows)),
         "per_seed": rows,
     }
 
