@@ -82,6 +82,8 @@ import numpy as np
 
 __all__ = [
     "deepcopy_keeping_views",
+    "arrays_in",
+    "same_view",
     "FRAME_CHAIN", "FRAME_TARGET", "FRAME_VALUES", "FRAME_SIZE",
     "VO_STATE", "VO_ORIENTATION", "VO_DEVIATION", "VO_SIZE",
     "ATTRACTOR_CENTROID", "ATTRACTOR_TARGET", "ATTRACTOR_ORIENTATION", "ATTRACTOR_SIZE",
@@ -137,10 +139,28 @@ def _attribute_values(obj: object) -> Iterable[tuple[str, Any]]:
     return [(name, getattr(obj, name)) for name in slots if hasattr(obj, name)]
 
 
+def arrays_in(value: Any) -> Iterable[Any]:
+    """What an attribute holds that may be an array: the value itself, or the values of a tuple,
+    list or dict (the containers a class keeps its views in)."""
+    if isinstance(value, dict):
+        return tuple(value.values())
+    return value if isinstance(value, (tuple, list)) else (value,)
+
+
+def same_view(array: np.ndarray, block: np.ndarray, block_copy: np.ndarray) -> np.ndarray:
+    """The view of ``block_copy`` that ``array`` is of ``block``: same offset, shape, strides and
+    writability (``block_copy`` a copy of ``block``)."""
+    offset = array.__array_interface__["data"][0] - block.__array_interface__["data"][0]
+    view = np.ndarray(array.shape, array.dtype, buffer=block_copy, offset=offset, strides=array.strides)
+    view.flags.writeable = array.flags.writeable
+    return view
+
+
 def deepcopy_keeping_views(obj: _T, memo: dict[int, Any]) -> _T:
     """:func:`copy.deepcopy` of ``obj`` (its ``__deepcopy__``) in which every array attribute
-    that is a view of a block, and every array in a tuple attribute, is the same view of the
-    block's copy (one copy per block, shared through ``memo`` by all the objects copied with it).
+    that is a view of a block, and every array in a tuple, list or dict attribute, is the same
+    view of the block's copy (one copy per block, shared through ``memo`` by all the objects
+    copied with it).
 
     A plain deep copy gives each view an array of its own: the copy's compiled tick would then
     write its blocks while its attributes (and the output's views) kept the values of the moment
@@ -151,15 +171,12 @@ def deepcopy_keeping_views(obj: _T, memo: dict[int, Any]) -> _T:
     memo[id(obj)] = new
     attributes = _attribute_values(obj)
     for _, value in attributes:
-        for array in value if isinstance(value, tuple) else (value,):
+        for array in arrays_in(value):
             base = array.base if isinstance(array, np.ndarray) else None
             if not isinstance(base, np.ndarray) or id(array) in memo:
                 continue
-            block = copy.deepcopy(base, memo)  # once per block (the memo keeps it)
-            offset = array.__array_interface__["data"][0] - base.__array_interface__["data"][0]
-            view = np.ndarray(array.shape, array.dtype, buffer=block, offset=offset, strides=array.strides)
-            view.flags.writeable = array.flags.writeable
-            memo[id(array)] = view
+            # One copy per block (the memo keeps it).
+            memo[id(array)] = same_view(array, base, copy.deepcopy(base, memo))
     for name, value in attributes:
         object.__setattr__(new, name, copy.deepcopy(value, memo))
     return new

@@ -19,6 +19,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from coreach.ds.rows import arrays_in, same_view
+
 if TYPE_CHECKING:
     from coreach.predict.tracker_config import TrackerConfig
 
@@ -146,14 +148,8 @@ def remap_views(record: np.ndarray, copy_of_record: np.ndarray, holders: tuple[o
     wrote.
     """
     memo[id(record)] = copy_of_record
-    base = record.__array_interface__["data"][0]
     for holder in holders:
         for value in vars(holder).values():
-            if isinstance(value, dict):
-                value = tuple(value.values())
-            for array in value if isinstance(value, (tuple, list)) else (value,):
+            for array in arrays_in(value):
                 if isinstance(array, np.ndarray) and array is not record and np.shares_memory(array, record):
-                    offset = array.__array_interface__["data"][0] - base
-                    memo[id(array)] = np.ndarray(
-                        array.shape, array.dtype, buffer=copy_of_record, offset=offset, strides=array.strides
-                    )
+                    memo[id(array)] = same_view(array, record, copy_of_record)
