@@ -51,6 +51,7 @@ def test_a_state_from_a_trusted_vector_equals_the_constructors_and_is_read_only(
     values = np.arange(16.0)
     values[3:7] = [0.5, 0.5, 0.5, 0.5]
     alpha = np.array([0.1, 0.2, 0.3])
+    alpha.setflags(write=False)  # read-only already, as the caller guarantees
     s = ObjectState.from_trusted_vector(values, alpha, 2)
     ref = ObjectState(values[0:3], values[3:7], values[7:10], values[10:13], values[13:16], alpha, 2.0)
     for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity", "angular_acceleration"):

@@ -87,12 +87,12 @@ class ObjectState:
         output): ``values`` (16,) = position (3), orientation (4), velocity (3), acceleration (3),
         angular velocity (3), taken over (made read-only once; the fields are views of it).
 
-        The caller guarantees what :meth:`from_trusted` asks; ``angular_acceleration`` is taken
-        over too.
+        The caller guarantees what :meth:`from_trusted` asks, and an ``angular_acceleration``
+        that is read-only already (a tracker's one zero vector, shared by all its states), taken
+        as it is: no flag write for it at every state.
         """
         # One flag write for five fields: views of a read-only array are read-only.
         values.setflags(write=False)
-        angular_acceleration.setflags(write=False)
         obj = object.__new__(cls)
         obj.__dict__.update(
             position=values[0:3], orientation=values[3:7], velocity=values[7:10], acceleration=values[10:13],

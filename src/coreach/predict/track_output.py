@@ -38,6 +38,13 @@ Array = NDArray[np.float64]
 
 _NO_CONTEXT = contextlib.nullcontext()
 
+_NO_ANGULAR_ACCELERATION = np.zeros(3)
+_NO_ANGULAR_ACCELERATION.setflags(write=False)
+"""The angular acceleration [rad/s^2] of every state (the spin fit is a constant rate): one
+read-only zero vector shared by all of them, so that no state pays a flag write for it (a
+module constant, not a tracker's attribute: a deep copy of a tracker would make its own copy
+writable)."""
+
 
 def _check_finite(times: Array) -> None:
     """Refuse NaN or infinite ``times`` as :func:`coreach._validate.as_array` does."""
@@ -54,9 +61,6 @@ class TrackOutput:
         self._carried_spin = carried_spin
         self._key: tuple[int, float] | None = None
         self._value: ObjectState | None = None
-        # angular_acceleration of every state: zero, shared (read-only) by all of them.
-        self._zeros = np.zeros(3)
-        self._zeros.setflags(write=False)
         self._state_size = int(kernels.track_query.STATE_SIZE)
         self._gravity = buffer.gravity
         # The placeholders the compiled path takes for a fit or a spin it does not use.
@@ -95,7 +99,7 @@ class TrackOutput:
             finite, _ = fits.query(t, model == "ballistic" and fits.closed_form, model, n_accepted, roll, out)
             if finite:
                 # The usual case of _state_of, without its call (a query at every frame).
-                state = ObjectState.from_trusted_vector(out, self._zeros, t)
+                state = ObjectState.from_trusted_vector(out, _NO_ANGULAR_ACCELERATION, t)
                 self._key, self._value = key, state
                 return state
             return self._state_of(out, finite, t, n_accepted)
@@ -107,7 +111,7 @@ class TrackOutput:
         """The state the compiled query wrote into ``out`` (``STATE_SIZE``), taken over (kept for
         this sample and time)."""
         if finite:
-            state = ObjectState.from_trusted_vector(out, self._zeros, t)
+            state = ObjectState.from_trusted_vector(out, _NO_ANGULAR_ACCELERATION, t)
             self._key, self._value = (n_accepted, t), state
             return state
         return self._keep_state(out[0:3], out[3:7], out[7:10], out[10:13], out[13:16], finite, t, n_accepted)
@@ -119,7 +123,7 @@ class TrackOutput:
         state that is not finite raises, from its validation)."""
         if finite:
             # Every field is computed here from validated samples: no second validation.
-            state = ObjectState.from_trusted(pos, q, vel, acc, omega, self._zeros, t)
+            state = ObjectState.from_trusted(pos, q, vel, acc, omega, _NO_ANGULAR_ACCELERATION, t)
             self._key, self._value = (n_accepted, t), state
             return state
         return ObjectState(position=pos, orientation=q, velocity=vel, acceleration=acc, angular_velocity=omega, time=t)
