@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -70,3 +72,27 @@ def test_the_gate_refits_every_few_samples() -> None:
     # The gate's fit reference moves on every `every`-th sample only.
     changes = int((np.diff(refs) != 0.0).sum())
     assert len(refs) // every - 1 <= changes <= len(refs) // every + 1
+
+
+def test_the_due_gate_refit_in_one_call_equals_refresh_gate() -> None:
+    """refresh_gate_due (kernels.track_query.refit_gate on the shared state) writes the gate's fit,
+    reference, presence and count bit for bit as refresh_gate's steps, before and after the
+    release is known."""
+    t, p, q = _throw_stream(seed=8, duration=0.3)
+    tracker = ObjectTracker(TrackerConfig(model="ballistic"))
+    compared = 0
+    for k in range(t.shape[0]):
+        tracker.update(float(t[k]), p[k], q[k])
+        if k % 5 != 4 or tracker.model != "ballistic":
+            continue
+        twin = copy.deepcopy(tracker)
+        n = tracker._n_accepted
+        for tr in (tracker, twin):
+            tr._fits.drop()  # a refit due now
+        tracker._fits.refresh_gate("ballistic", n)
+        twin._fits.refresh_gate_due(n)
+        for name in ("gate_fit", "gate_t_ref", "gate_has", "gate_at"):
+            np.testing.assert_array_equal(twin._state[name], tracker._state[name], err_msg=name)
+        assert twin._fits.gate_closed_form("ballistic") is not None
+        compared += 1
+    assert compared >= 5

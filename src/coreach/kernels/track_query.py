@@ -5,7 +5,8 @@ running sums of :func:`coreach.kernels.track.append_sample` (never the window's 
 - :func:`spin_from_sums`: the spin fit (S1) of a window from its sums;
 - :func:`state_at`: the state (pose and motion) at a time from those fits;
 - :func:`track_state`: the fits of the windows from given times (:func:`index_since`,
-  :func:`ballistic_since`), then :func:`state_at`, in one call;
+  :func:`ballistic_since`), then :func:`state_at`, in one call; :func:`refit_gate`: the gate's
+  due refit on the track's shared state in one call;
 - :func:`predicted_path`: the predicted path at many times in one call (motion from the
   drag-free fit or the carried filter, orientation from the spin fit or held);
 - :func:`query_track`: a state query and the path of the same fits (the control loop asks for
@@ -34,7 +35,7 @@ import numpy as np
 
 __all__ = [
     "FIT_SIZE", "SPIN_SIZE", "STATE_SIZE", "ballistic_from_sums", "spin_from_sums",
-    "state_at", "index_since", "ballistic_since", "track_state", "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
+    "state_at", "index_since", "ballistic_since", "refit_gate", "track_state", "FIT_COMPUTED", "FIT_SINGULAR", "STATE_FINITE",
     "predicted_path", "PATH_FIT", "PATH_ORIENTED", "PATH_FINITE_ORIENTATIONS", "PATH_INCREASING", "PATH_FINITE_TIMES",
     "MOTION_CARRIED", "MOTION_FIT", "MOTION_GIVEN", "query_track", "QUERY_FIT_NEW", "QUERY_SPIN_NEW",
 ]
@@ -243,6 +244,28 @@ def ballistic_since(
     untouched)."""
     i = index_since(times, start, end, t_from)
     return ballistic_from_sums(prefix, i, end, times[end - 1] - origin, g, noise_prior_dof, noise_std, line, out)
+
+
+@numba.njit(cache=True)
+def refit_gate(n_accepted: int, flight_start: float, state: np.ndarray, times: np.ndarray, prefix: np.ndarray) -> bool:
+    """The gate's due refit of a drag-free track (``TrackFits.refresh_gate``) on its shared
+    state (``TRACK_STATE``) in one call: :func:`ballistic_since` of the samples from the later of
+    ``flight_start`` [s] (NaN: none) and ``fit_window_s`` before the newest into the state's
+    gate fit (reference: the newest sample), recorded as made at ``n_accepted`` samples; False
+    if singular (the previous fit kept)."""
+    s = state[0]
+    t_last = times[s.end - 1]
+    t_from = t_last - s.fit_window_s
+    if flight_start > t_from:
+        t_from = flight_start
+    found = ballistic_since(
+        prefix, times, s.start, s.end, s.origin, t_from, s.gravity, s.noise_prior_dof, s.fit_noise_std, np.empty(10),
+        s.gate_fit,
+    )
+    if found:
+        s.gate_t_ref, s.gate_has = t_last, True
+    s.gate_at = n_accepted
+    return found
 
 
 FIT_COMPUTED, FIT_SINGULAR, STATE_FINITE = 1, 2, 4
@@ -495,6 +518,7 @@ def warm_up() -> None:
 
     state = np.zeros(1, TRACK_STATE)
     state["start"], state["end"] = 0, 4
+    refit_gate(5, math.nan, state, times, prefix)
     query_track(0.05, 1, True, True, True, math.nan, quats[0].copy(), state, times, quats, rv, prefix,
                 np.empty(STATE_SIZE), True, times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)),
                 np.empty((m, 4)))

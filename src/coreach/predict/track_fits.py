@@ -277,6 +277,18 @@ class TrackFits:
                 self._gate_warm = fit
             self._gate_at = n_accepted
 
+    def refresh_gate_due(self, n_accepted: int) -> None:
+        """:meth:`refresh_gate` of a drag-free ballistic track whose refit is due (the fused
+        per-sample kernel's ``GATE_REFIT_DUE``) in one compiled call on the shared state
+        (:func:`coreach.kernels.track_query.refit_gate`: the same window, fit and record)."""
+        assert self.closed_form
+        flight_start = self._detector.flight_start
+        times, _, _, prefix = self._store
+        if not kernels.track_query.refit_gate(
+            n_accepted, math.nan if flight_start is None else flight_start, self._state, times, prefix,
+        ):
+            logger.warning("ballistic fit singular at t=%.4f: keeping the previous fit", self._buffer.last_time())
+
     def gate_closed_form(self, model: str) -> tuple[Array, float] | None:
         """The gate's drag-free fit as the kernels take it, ``(params, t_ref)`` (params not a
         copy: read only), None if the gate has none (carried, or a drag fit)."""

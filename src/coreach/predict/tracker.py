@@ -180,7 +180,7 @@ class ObjectTracker:
                     self._ready = True
                     self._model.known(bool(verdict & _BALLISTIC_NOW))
                     if verdict & _GATE_REFIT_DUE:
-                        self._fits.refresh_gate("ballistic", self._n_accepted)
+                        self._fits.refresh_gate_due(self._n_accepted)
                 else:
                     self._after_append(tf, True)
                 return True
