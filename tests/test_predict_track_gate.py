@@ -36,9 +36,9 @@ def test_the_fused_per_sample_path_equals_the_step_by_step_path(model: str, flig
 
 
 def test_the_fused_path_reads_the_callers_arrays_without_writing_them_whatever_their_layout() -> None:
-    """Writeable float64 samples go to the compiled call as they are, others through own
-    copies: the same results either way, and the caller's arrays (sign flips included) are
-    left as they were."""
+    """Float64 samples of any layout, writeable or read-only, go to the compiled call as they
+    are (its one signature takes them, kernels.track.fixed_track_frame): the same results
+    either way, and the caller's arrays (sign flips included) are left as they were."""
     t, p, q = _hostile_throw(4)
     given, views = ObjectTracker(TrackerConfig()), ObjectTracker(TrackerConfig())
     p_views, q_views = p.copy(), np.asfortranarray(q)  # read-only rows, strided rows below
@@ -52,6 +52,26 @@ def test_the_fused_path_reads_the_callers_arrays_without_writing_them_whatever_t
     a, b = given.state(), views.state()
     for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_integer_samples_go_through_own_copies_and_malformed_ones_take_the_steps() -> None:
+    """Integer arrays (refused by the compiled call's one signature) are copied to float64 and
+    take the fused path: the results of their float64 twins; vectors of the wrong length are
+    rejected as malformed, as the same values in lists are."""
+    t, p, q = _throw_stream(seed=2, duration=0.3)
+    # Positions in whole metres and the identity orientation, as integers.
+    p_int, q_int = np.round(p).astype(np.int64), np.tile(np.array([1, 0, 0, 0], dtype=np.int64), (t.shape[0], 1))
+    ints, floats = ObjectTracker(TrackerConfig()), ObjectTracker(TrackerConfig())
+    for k in range(t.shape[0]):
+        assert ints.update(float(t[k]), p_int[k], q_int[k]) == floats.update(float(t[k]), p_int[k] * 1.0, q_int[k] * 1.0), k
+    assert ints.counters == floats.counters and ints.counters.accepted > 0
+    np.testing.assert_array_equal(ints.state().position, floats.state().position)
+    short, lists = ObjectTracker(TrackerConfig()), ObjectTracker(TrackerConfig())
+    for k in range(20):
+        p_k = p[k][:2] if k == 12 else p[k]
+        q_k = q[k][:3] if k == 15 else q[k]
+        assert short.update(float(t[k]), p_k, q_k) == lists.update(float(t[k]), p_k.tolist(), q_k.tolist()), k
+    assert short.counters == lists.counters and short.counters.malformed == 2
 
 
 def test_a_repeated_time_stamp_after_a_jump_is_no_evidence_of_the_jump():

@@ -31,7 +31,7 @@ __all__ = [
     "append_sample", "gate_prediction", "carried_update", "screen_sample", "SCREEN_CONFIG",
     "NON_FINITE", "OUT_OF_RANGE", "BAD_NORM", "DUPLICATE", "OFF_TIMELINE", "FLIPPED", "STALE", "JUMP",
     "COMMITTED", "quadratic_from_sums",
-    "flight_test_window", "track_frame", "NOT_ON_TRACK", "SETTLED",
+    "flight_test_window", "track_frame", "fixed_track_frame", "NOT_ON_TRACK", "SETTLED",
     "BALLISTIC_NOW", "GATE_REFIT_DUE",
 ]
 
@@ -425,6 +425,8 @@ def track_frame(
     s = state[0]
     cfg = s  # the settings are the record's own fields (TRACK_SETTINGS')
     start, end = s.start, s.end
+    if p_in.shape[0] != 3 or q_in.shape[0] != 4:
+        return NOT_ON_TRACK  # a malformed sample: the steps reject it
     if not s.has_last or s.jump_pending or not s.carried_ready or not start < end < times.shape[0]:
         return NOT_ON_TRACK
     t_last, t_carried = s.t_last, s.t_carried
@@ -498,6 +500,28 @@ def track_frame(
 
 
 @functools.cache
+def fixed_track_frame():  # type: ignore[no-untyped-def]
+    """:func:`track_frame` compiled for its one signature and closed to any other (as
+    ``kernels.arm_state.fixed_lag_aware_step``), so that its dispatcher's test of every argument
+    is the tracker's type check: a float time, a sample of float64 vectors of any layout,
+    writable or read-only, and the tracker's state and store (C arrays); anything else raises
+    TypeError (the tracker then copies the sample, or takes the steps), and no argument compiles
+    a second specialisation in a control tick. Compiled at the first call (a tracker's
+    construction), not at import; the dispatcher is returned."""
+    from coreach.predict.track_state import TRACK_STATE  # the tracker's layout (not a kernel import)
+
+    f8, i8, b1 = numba.float64, numba.int64, numba.boolean
+    sample = numba.types.Array(f8, 1, "A", readonly=True, aligned=False)
+    row, table = numba.types.Array(f8, 1, "C"), numba.types.Array(f8, 2, "C")
+    record = numba.typeof(np.zeros(1, TRACK_STATE))
+    signature = (f8, sample, sample, b1, b1, i8, b1, f8, record, row, table, table, table, table)
+    if signature not in track_frame.signatures:
+        track_frame.compile(signature)
+    track_frame.disable_compile()
+    return track_frame
+
+
+@functools.cache
 def warm_up() -> None:
     """Compile (or load from the cache) for the argument types the tracker passes; once per
     process (a tracker calls it at construction, so that no sample pays for it)."""
@@ -525,6 +549,7 @@ def warm_up() -> None:
 
     state = np.zeros(1, TRACK_STATE)
     state[0]["start"], state[0]["end"] = 0, 4
+    fixed_track_frame()
     for given in (False, True):
         track_frame(0.05, pos[3].copy(), quats[3].copy(), True, given, 5, True, math.nan, state, times, pos, quats, rv,
                     prefix)

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from coreach._lazy import lazy_module
 from coreach.predict.carried import ConstantVelocityFilter
 from coreach.predict.pose_buffer import PoseBuffer
+from coreach.predict.sample_types import is_stream_sample
 from coreach.predict.track_fits import TrackFits
 from coreach.predict.tracker_config import RAW_GATE_GAP_S, TrackerConfig
 
@@ -35,15 +36,11 @@ Array = NDArray[np.float64]
 
 _NO_CONTEXT = contextlib.nullcontext()
 
-_F64 = np.dtype(np.float64)
 
 
 def _kernel_vector(value: Array, own: Array) -> Array:
-    """``value`` as the fused kernel takes it (it only reads it): as it is when a float64,
-    C-contiguous, aligned and writeable array (the one type it is compiled for), else copied
-    into ``own`` (a read-only or strided view, or integers, would compile it anew)."""
-    if value.dtype == _F64 and value.flags.carray:
-        return value
+    """``value`` (of ``own``'s shape) copied into ``own``, as the fused kernel takes it: a
+    float64 vector (integers or another dtype are refused by its one signature)."""
     own[:] = value
     return own
 
@@ -67,8 +64,8 @@ class TrackGate:
         self._expected = state["expected"][0]
         self._arrays = buffer.kernel_arrays
         self._closed_form = fits.closed_form
-        # Own copies of a caller's sample of another layout: the kernels see one array type
-        # (a read-only or strided view would compile anew).
+        # Own copies of a caller's sample of another dtype (integers): the kernel's one
+        # signature takes float64 vectors (kernels.track.fixed_track_frame).
         self._p_in = np.empty(3)
         self._q_in = np.empty(4)
         self._pm = np.zeros(3)
@@ -152,11 +149,8 @@ class TrackGate:
         nothing to decide (see :func:`coreach.kernels.track.track_frame`). Returns the kernel's
         verdict: ``NOT_ON_TRACK`` or a verdict without ``COMMITTED``, with nothing changed, when
         the sample must take the steps (rejected, off the time line, the first of a track, the
-        store to compact, a gate failure pending)."""
-        # The sample as it is when of the one type the kernel is compiled for (it only reads
-        # it), else through the own copies (_kernel_vector), without a call for the usual case.
-        pin = p_in if p_in.dtype == _F64 and p_in.flags.carray else _kernel_vector(p_in, self._p_in)
-        qin = q_in if q_in.dtype == _F64 and q_in.flags.carray else _kernel_vector(q_in, self._q_in)
+        store to compact, a gate failure pending, a sample not of the stream's shapes and real
+        numbers)."""
         ballistic = model == "ballistic"
         given = False
         if ballistic and not self._closed_form:
@@ -164,7 +158,19 @@ class TrackGate:
             if drag is not None:
                 self._expected[:3], self._expected[3:] = drag
                 given = True
-        return int(kernels.track.track_frame(
-            t, pin, qin, ballistic, given, n_accepted, det_ballistic, math.nan if flight_start is None else flight_start,
-            self._state, *self._arrays,
-        ))
+        fs = math.nan if flight_start is None else flight_start
+        # The compiled call's one signature (kernels.track.fixed_track_frame) is the type check
+        # of the sample (float64 vectors; their lengths checked in the call): checking it here
+        # too cost more than the call's own.
+        try:
+            return kernels.track.track_frame(t, p_in, q_in, ballistic, given, n_accepted, det_ballistic, fs, self._state, *self._arrays)
+        except TypeError:
+            pass
+        # Integers or another dtype (the kernel only reads the sample): through the own copies
+        # when of the stream's shapes and real, else the steps.
+        if not is_stream_sample(t, p_in, q_in):
+            return kernels.track.NOT_ON_TRACK
+        return kernels.track.track_frame(
+            t, _kernel_vector(p_in, self._p_in), _kernel_vector(q_in, self._q_in), ballistic, given, n_accepted,
+            det_ballistic, fs, self._state, *self._arrays,
+        )

@@ -63,7 +63,7 @@ from coreach.predict.clock_step import clock_offset
 from coreach.predict.hygiene import CleanSample, MeasurementCounters, MeasurementFilter
 from coreach.predict.model_choice import FlightDetector
 from coreach.predict.pose_buffer import PoseBuffer
-from coreach.predict.sample_types import check_sample_types, is_stream_sample
+from coreach.predict.sample_types import check_sample_types
 from coreach.predict.spin import SpinFit
 from coreach.predict.track_diagnostics import TrackerDiagnostics, diagnose, fit_reason, model_reason
 from coreach.predict.track_fits import TrackFits
@@ -164,7 +164,9 @@ class ObjectTracker:
             InvalidInputError: ``t`` is a bool, string, complex or other non-real object, or
                 ``p_in_world`` / ``q_in_world`` is a string or holds non-real entries.
         """
-        if is_stream_sample(t, p_in_world, q_in_world):
+        # The stream's usual types (a float time and arrays) first try the fused step, whose
+        # compiled call checks the arrays' dtype and shapes (TrackGate.step).
+        if (type(t) is float or type(t) is np.float64) and type(p_in_world) is np.ndarray and type(q_in_world) is np.ndarray:
             tf = float(t)
             det = self._detector
             verdict = self._gate.step(
