@@ -419,16 +419,23 @@ def test_a_lag_set_too_long_keeps_an_arm_turning_in_place_bounded():
     assert spins[1] == pytest.approx(spins[0], rel=1e-6) and spins[0] < 4.0
 
 
+@pytest.mark.parametrize("rows", [False, True])
 @pytest.mark.parametrize(
     "make", [lambda: LagAwareArmState(0.006, 0.05, online=True), lambda: LagAwareArmState(0.0, 0.0), lambda: ArmStateFilter(0.03)]
 )
-def test_estimate_into_is_the_record_then_the_estimate_bit_for_bit(make):
-    """``estimate_into`` (the loop's one call a tick) equals ``commanded`` after the send then the
-    call, bit for bit, through a lagging servo and a push: every estimate, the online lag, and the
-    deviation numpy's largest |p - p_meas|."""
+def test_estimate_into_is_the_record_then_the_estimate_bit_for_bit(make, rows):
+    """``estimate_into`` and ``estimate_into_rows`` (the loop's one call a tick) equal
+    ``commanded`` after the send then the call, bit for bit, through a lagging servo and a push:
+    every estimate, the online lag, and the deviation numpy's largest |p - p_meas|; the rows'
+    chart slot is not written."""
     ref, est = make(), make()
     fields = np.full((2, 16), np.nan)  # as the planner input's arm rows
     outs = (fields[:, 0:3], fields[:, 12:16], fields[:, 6:9], fields[:, 9:12])
+    def call(p, q, v, w, dt, *outs_and_command):
+        if rows:
+            return est.estimate_into_rows(p, q, v, w, dt, fields, outs_and_command[-1])
+        return est.estimate_into(p, q, v, w, dt, *outs_and_command)
+
     command = None
     for k in range(120):
         t = k * DT
@@ -436,12 +443,13 @@ def test_estimate_into_is_the_record_then_the_estimate_bit_for_bit(make):
         if 40 <= k < 60:
             p = p + [0.0, 0.002 * (k - 40), 0.0]
         want = ref(p, q, v, w, DT)
-        deviation = est.estimate_into(p, q, v, w, DT, *outs, command)
+        deviation = call(p, q, v, w, DT, *outs, command)
         for a, b in zip(outs, want):
             assert np.array_equal(a, b)
         assert deviation == np.abs(want[0] - p).max()
         command = (*_pose(t + DT), DT)
         ref.commanded(*command)
+    assert np.all(np.isnan(fields[:, 3:6]))
     if isinstance(est, LagAwareArmState):
         assert est.lag_s == ref.lag_s
         assert not est.online or 0.0 < est.lag_s < 0.2
@@ -475,28 +483,28 @@ def test_estimate_into_takes_other_array_types_as_the_call_does():
         command = [(p_c, q_c, DT), (p_c.tolist(), q_c.tolist(), DT)]
 
 
-def test_estimate_into_chooses_its_compiled_call_by_the_types_it_is_given():
+def test_estimate_into_rows_chooses_its_compiled_call_by_the_types_it_is_given():
     """Strided float64 measurements (columns of one array) take the compiled call and give the
-    estimate of their contiguous copies; float32 or read-only outputs go the general way (numpy's
-    casts and errors), as they did, and the planner-style outputs kept by the caller still fit."""
+    estimate of their contiguous copies; float32 or read-only rows go the general way (numpy's
+    casts and errors), and the planner-style rows kept by the caller still fit."""
     ests, command = (LagAwareArmState(0.004, 0.05, online=True), LagAwareArmState(0.004, 0.05, online=True)), None
-    outs = [tuple(np.empty(s) for s in ((2, 3), (2, 4), (2, 3), (2, 3))) for _ in range(2)]
+    outs = [np.zeros((2, 16)) for _ in range(2)]
     for k in range(12):
         p, q, v, w = _servo(k * DT, 0.004)
         rows = np.hstack([p, q, v, w])  # (2, 13): each measurement a strided view
         views = rows[:, 0:3], rows[:, 3:7], rows[:, 7:10], rows[:, 10:13]
-        plain = ests[0].estimate_into(p, q, v, w, DT, *outs[0], command)
-        strided = ests[1].estimate_into(*views, DT, *outs[1], command)
-        assert plain == strided and all(np.array_equal(a, b) for a, b in zip(*outs))
+        plain = ests[0].estimate_into_rows(p, q, v, w, DT, outs[0], command)
+        strided = ests[1].estimate_into_rows(*views, DT, outs[1], command)
+        assert plain == strided and np.array_equal(*outs)
         command = (*_pose((k + 1) * DT), DT)
     p, q, v, w = _servo(12 * DT, 0.004)
-    single = tuple(np.empty(s, dtype=np.float32) for s in ((2, 3), (2, 4), (2, 3), (2, 3)))
-    ests[0].estimate_into(p, q, v, w, DT, *single, command), ests[1].estimate_into(p, q, v, w, DT, *outs[1], command)
-    assert all(np.array_equal(a, b.astype(np.float32)) for a, b in zip(single, outs[1]))
-    frozen = tuple(a.copy() for a in outs[1])
-    frozen[2].flags.writeable = False
+    single = np.zeros((2, 16), dtype=np.float32)
+    ests[0].estimate_into_rows(p, q, v, w, DT, single, command), ests[1].estimate_into_rows(p, q, v, w, DT, outs[1], command)
+    assert np.array_equal(single, outs[1].astype(np.float32))
+    frozen = outs[1].copy()
+    frozen.flags.writeable = False
     with pytest.raises(ValueError, match="read-only"):
-        ests[1].estimate_into(p, q, v, w, DT, *frozen)
+        ests[1].estimate_into_rows(p, q, v, w, DT, frozen)
 
 
 def test_an_equal_copy_of_the_float64_dtype_takes_the_compiled_path() -> None:
@@ -504,21 +512,21 @@ def test_an_equal_copy_of_the_float64_dtype_takes_the_compiled_path() -> None:
     own: they take the compiled tick (the general form is not called) and give its numbers."""
     ests = [LagAwareArmState(0.004, 0.05, online=True) for _ in range(2)]
     p, q, v, w = _arms(2)
-    outs = [[np.zeros((2, 3)), np.zeros((2, 4)), np.zeros((2, 3)), np.zeros((2, 3))] for _ in range(2)]
+    outs = [np.zeros((2, 16)) for _ in range(2)]
     for est, out in zip(ests, outs):
-        est.estimate_into(p, q, v, w, DT, *out)  # the first tick: the general form
+        est.estimate_into_rows(p, q, v, w, DT, out)  # the first tick: the general form
     pickled = [pickle.loads(pickle.dumps(a)) for a in (p, q, v, w)]
     assert pickled[0].dtype is not np.dtype(np.float64)
     calls = []
     general = ArmStateEstimator.estimate_into
     try:
         ArmStateEstimator.estimate_into = lambda *a: calls.append(a) or general(*a)  # type: ignore[method-assign]
-        d0 = ests[0].estimate_into(*pickled, DT, *outs[0])
-        d1 = ests[1].estimate_into(p, q, v, w, DT, *outs[1])
+        d0 = ests[0].estimate_into_rows(*pickled, DT, outs[0])
+        d1 = ests[1].estimate_into_rows(p, q, v, w, DT, outs[1])
     finally:
         ArmStateEstimator.estimate_into = general  # type: ignore[method-assign]
     assert not calls and d0 == d1
-    assert all(np.array_equal(a, b) for a, b in zip(*outs))
+    assert np.array_equal(*outs)
 
 
 def test_a_deep_copy_of_the_lag_aware_state_keeps_its_ring_whole() -> None:

@@ -360,11 +360,11 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
             m[0] = m[0].copy()
             m[0][1, 2] = np.nan
         ring, estimate, _, (fit_k, *state) = _blocks(times, P, Q, V, W, fit, p_last, q_last)  # as the estimator keeps them
-        rows = np.full((n, 16), -7.0)
+        rows = np.full((n, 16), -7.0)  # the planner input's arm rows
         outs = (rows[:, 0:3], rows[:, 12:16], rows[:, 6:9], rows[:, 9:12])
         s, c, deviation = step(
             ring, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, estimate,
-            *outs,
+            rows,
         )
         assert c == (len(entries) if record else count)
         for k in range(2):
@@ -378,23 +378,23 @@ def test_lag_aware_step_is_the_record_then_the_tick_copied_out(record):
         assert _same_rotation(outs[1], want[1])
         assert np.allclose(fit_k, want_fit, atol=1e-15, rtol=1e-12)
         assert deviation == np.abs(state[0] - m[0]).max()
-    # An output of another shape: nothing recorded or written, count -1.
+    # Rows of another shape: nothing recorded or written, count -1.
     ring, estimate, ring_k, _ = _blocks(times, P, Q, V, W, fit, p_last, q_last)
     before = (ring.copy(), estimate.copy())
-    bad = (np.full((n + 1, 3), -7.0), *outs[1:])
-    s, c, _ = step(ring, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, estimate, *bad)
-    assert (s, c) == (start, -1) and np.all(bad[0] == -7.0)
+    for bad in (np.full((n + 1, 16), -7.0), np.full((n, 13), -7.0)):
+        s, c, _ = step(ring, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, estimate, bad)
+        assert (s, c) == (start, -1) and np.all(bad == -7.0)
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(ring_k, (times, P, Q, V, W)))
     assert np.array_equal(ring, before[0], equal_nan=True) and np.array_equal(estimate, before[1])
     # A ring or an estimate block of another arm count: the same.
     for other in ((ring[:-1], estimate), (ring, np.zeros(estimate.shape[0] + 7))):
-        s, c, _ = step(other[0], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, other[1], *outs)
+        s, c, _ = step(other[0], start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, *m, 0.1, 1.0, True, 0.2, 1e-2, 1e-3, other[1], rows)
         assert (s, c) == (start, -1)
     assert len(step.signatures) == 1  # writable and read-only arrays alike, no second specialisation
     with pytest.raises(TypeError):  # other dtypes: refused, not compiled (the caller chooses)
         step(
             ring, start, count, record, 0.012, p_cmd, q_cmd, dt, t, dt, m[0].astype(np.float32), *m[1:], 0.1, 1.0, True,
-            0.2, 1e-2, 1e-3, estimate, *outs,
+            0.2, 1e-2, 1e-3, estimate, rows,
         )
 
 
@@ -423,3 +423,24 @@ def test_the_ring_block_is_in_the_layout_of_ds_rows() -> None:
     assert sorted((rows_layout.RING_POSITION, rows_layout.RING_VELOCITY, rows_layout.RING_ANGULAR_VELOCITY)) == list(
         range(rows_layout.RING_VECTORS)
     )
+
+
+def test_lag_aware_step_writes_the_planner_input_arm_row_columns():
+    """The kernel's row columns are those of ARM_LAYOUT (the planner input's arm rows), and
+    arm_state.arm_row_fields gives the same columns."""
+    from coreach.arm_state import arm_row_fields
+    from coreach.ds.virtual_object import ARM_LAYOUT
+    from coreach.kernels import arm_state as k
+
+    start, cols = 0, {}
+    for name, size in ARM_LAYOUT:
+        cols[name] = start
+        start += size
+    assert start == k._ROW_SIZE
+    assert (cols["position"], cols["velocity"], cols["angular_velocity"], cols["orientation"]) == (
+        k._ROW_POSITION, k._ROW_VELOCITY, k._ROW_ANGULAR_VELOCITY, k._ROW_ORIENTATION
+    )
+    rows = np.arange(32.0).reshape(2, 16)
+    p, q, v, w = arm_row_fields(rows)
+    assert np.array_equal(p, rows[:, 0:3]) and np.array_equal(q, rows[:, 12:16])
+    assert np.array_equal(v, rows[:, 6:9]) and np.array_equal(w, rows[:, 9:12])

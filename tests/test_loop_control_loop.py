@@ -632,9 +632,10 @@ def test_an_arm_state_running_away_from_the_measured_arms_brakes_them_to_rest():
             p_s, q_s, v_s, w_s = inner(p, q, v, w, dt)
             return p_s + (0.0 if calls[0] < 30 else 0.035 * (calls[0] - 29)), q_s, v_s, w_s
 
-        # The stage fills its input through estimate_into: the generic one (the record, then
-        # __call__), so that the drift reaches the deviation check.
+        # The stage fills its input through estimate_into_rows: the generic one (estimate_into:
+        # the record, then __call__), so that the drift reaches the deviation check.
         estimate_into = ArmStateEstimator.estimate_into
+        estimate_into_rows = ArmStateEstimator.estimate_into_rows
 
         def __getattr__(self, name):
             return getattr(inner, name)

@@ -279,7 +279,7 @@ def test_the_record_made_with_the_next_estimate_plans_as_the_record_after_the_se
         return PlanningStage(planner, MultiArmIK(CELL, IKConfig(speed_scale=0.8)), arm_filter, DT)
 
     fused, plain = stage(LagAwareArmState(0.004, 0.05, online=True)), stage(_Plain())
-    assert type(fused.arm_filter).estimate_into is not ArmStateEstimator.estimate_into
+    assert type(fused.arm_filter).estimate_into_rows is not ArmStateEstimator.estimate_into_rows
     q = CELL.q_home.copy()
     qd = np.zeros_like(q)
     p, quat, _, _ = KIN.ee_state(q, qd)

@@ -43,14 +43,27 @@ from coreach.ds.rows import (
     ESTIMATE_FIT, RING_ANGULAR_VELOCITY, RING_POSITION, RING_VECTORS, RING_VELOCITY, deepcopy_keeping_views,
     estimate_views, ring_views,
 )
+from coreach.ds.virtual_object import ARM_LAYOUT
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
 
 # The quaternion steps are compiled (the numpy forms cost ~100 us a tick, the lag-aware ~300).
 kernels = lazy_module("coreach.kernels")
 
-__all__ = ["ArmStateEstimator", "ArmStateFilter", "LagAwareArmState", "make_arm_state"]
+__all__ = ["ArmStateEstimator", "ArmStateFilter", "LagAwareArmState", "arm_row_fields", "make_arm_state"]
 
 Array = NDArray[np.float64]
+
+
+def _columns(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
+    """Each field's columns in a row of ``layout`` ((name, size) in order)."""
+    out, col = {}, 0
+    for name, size in layout:
+        out[name] = slice(col, col + size)
+        col += size
+    return out
+
+
+_ROW_COLUMNS = _columns(ARM_LAYOUT)
 
 
 class ArmStateEstimator(ABC):
@@ -108,6 +121,25 @@ class ArmStateEstimator(ABC):
         p, q, v, w = self(p_meas, q_meas, v_meas, w_meas, dt)
         p_out[...], q_out[...], v_out[...], w_out[...] = p, q, v, w
         return float(np.abs(np.subtract(p, p_meas)).max())
+
+    def estimate_into_rows(
+        self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float, rows: Array,
+        command: tuple[Array, Array, float] | None = None,
+    ) -> float:
+        """:meth:`estimate_into` with the outputs the columns of ``rows`` (n_arms, 16), the
+        planner input's arm rows (``PlannerInput.arm_rows``, in
+        :data:`coreach.ds.virtual_object.ARM_LAYOUT` order; the chart slot is not written): the
+        control loop's one call a tick. Returns the deviation, as :meth:`estimate_into`."""
+        return self.estimate_into(p_meas, q_meas, v_meas, w_meas, dt, *arm_row_fields(rows), command)
+
+
+def arm_row_fields(rows: Array) -> tuple[Array, Array, Array, Array]:
+    """The position, orientation, velocity and angular-velocity columns of arm rows (n, 16) in
+    :data:`coreach.ds.virtual_object.ARM_LAYOUT` order, as views."""
+    return (
+        rows[:, _ROW_COLUMNS["position"]], rows[:, _ROW_COLUMNS["orientation"]],
+        rows[:, _ROW_COLUMNS["velocity"]], rows[:, _ROW_COLUMNS["angular_velocity"]],
+    )
 
 
 def _check_shapes(*arrays: Array) -> None:
@@ -359,15 +391,15 @@ class LagAwareArmState(ArmStateEstimator):
         )
         return p.copy(), q.copy(), v, w
 
-    def estimate_into(
-        self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float,
-        p_out: Array, q_out: Array, v_out: Array, w_out: Array,
+    def estimate_into_rows(
+        self, p_meas: Array, q_meas: Array, v_meas: Array, w_meas: Array, dt: float, rows: Array,
         command: tuple[Array, Array, float] | None = None,
     ) -> float:
-        """:meth:`ArmStateEstimator.estimate_into`: the record of ``command``, the estimate, its
-        copy into the outputs and its deviation from ``p_meas`` in one compiled call
+        """:meth:`ArmStateEstimator.estimate_into_rows`: the record of ``command``, the
+        estimate, its copy into the rows and its deviation from ``p_meas`` in one compiled call
         (:func:`coreach.kernels.lag_aware_step`) for float64 arrays (n, .) and float time
-        steps; anything else as the general form (converted, checked)."""
+        steps; anything else as the general form (converted, checked). (:meth:`estimate_into`,
+        with four outputs, is the general form: the loop calls this one.)"""
         x_p, x_q, t_last = self._x_p, self._x_q, self._t
         if t_last is not None and x_p is not None and x_q is not None:
             if command is None:
@@ -390,7 +422,7 @@ class LagAwareArmState(ArmStateEstimator):
                     self._ring, self._start, self._count,
                     record, t_target, p_cmd, q_cmd, dt_cmd, t, dt, p_meas, q_meas, v_meas, w_meas,
                     self.time_constant, self.window_s, self.online, self.max_lag_s, self.min_speed,
-                    self.gate_m, self._estimate, p_out, q_out, v_out, w_out,
+                    self.gate_m, self._estimate, rows,
                 )
             except TypeError:
                 count = -1
@@ -398,8 +430,8 @@ class LagAwareArmState(ArmStateEstimator):
                 self._t, self._start, self._count = t, start, count
                 return deviation
         # The first tick (the measurement itself), other types, arms of another count or the
-        # wrong outputs: the general form (the check, then the call).
-        return super().estimate_into(p_meas, q_meas, v_meas, w_meas, dt, p_out, q_out, v_out, w_out, command)
+        # wrong rows: the general form (the check, then the call).
+        return super().estimate_into_rows(p_meas, q_meas, v_meas, w_meas, dt, rows, command)
 
     def commanded(self, p_cmd: Array, q_cmd: Array, dt: float) -> None:
         """Record the pose the arms were commanded to reach one ``dt`` [s] from the last call

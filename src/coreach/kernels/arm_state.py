@@ -393,19 +393,21 @@ def _rows(arr: np.ndarray, n: int, size: int) -> bool:
 
 # lag_aware_step's one signature (fixed_lag_aware_step): float64 throughout; the measurements
 # and the command of any layout and alignment, writable or read-only; the estimator's own ring
-# and estimate blocks C arrays; the outputs of any layout and alignment (the planner input's columns).
+# and estimate blocks C arrays; the output rows of any layout and alignment (the planner input's).
 _F8 = numba.float64
 _BLOCK = numba.types.Array(_F8, 1, "C")
 _IN2 = numba.types.Array(_F8, 2, "A", readonly=True, aligned=False)
 _OUT2 = numba.types.Array(_F8, 2, "A", aligned=False)
 _STEP_SIGNATURE = (
     (_BLOCK, numba.int64, numba.int64) + (numba.boolean, _F8, _IN2, _IN2, _F8) + (_F8, _F8) + (_IN2,) * 4
-    + (_F8, _F8, numba.boolean, _F8, _F8, _F8) + (_BLOCK,) + (_OUT2,) * 4
+    + (_F8, _F8, numba.boolean, _F8, _F8, _F8) + (_BLOCK, _OUT2)
 )
 # The blocks' layouts (coreach.ds.rows.ring_views, estimate_views; tested): the ring's times,
 # vectors (3 per slot and arm, of 3) and orientations; the estimate's fit, positions, orientations.
 _RING_VECTOR_NUMBERS, _RING_NUMBERS_PER_ARM = 9, 13  # per slot and arm: P, V, W; and Q
 _ESTIMATE_FIT, _ESTIMATE_NUMBERS_PER_ARM = 4, 7
+# The planner input's arm row (coreach.ds.virtual_object.ARM_LAYOUT; tested): where p, v, w, q start.
+_ROW_POSITION, _ROW_VELOCITY, _ROW_ANGULAR_VELOCITY, _ROW_ORIENTATION, _ROW_SIZE = 0, 6, 9, 12, 16
 
 
 @numba.njit(cache=True)
@@ -414,17 +416,18 @@ def lag_aware_step(
     record: bool, t_target: float, p_cmd: np.ndarray, q_cmd: np.ndarray, dt_cmd: float,
     t: float, dt: float, p_m: np.ndarray, q_m: np.ndarray, v_m: np.ndarray, w_m: np.ndarray,
     time_constant: float, window: float, online: bool, max_lag: float, min_speed: float, gate: float,
-    estimate: np.ndarray, p_out: np.ndarray, q_out: np.ndarray, v_out: np.ndarray, w_out: np.ndarray,
+    estimate: np.ndarray, rows: np.ndarray,
 ):  # type: ignore[no-untyped-def]
-    """A control tick of the lag-aware state in one call (``coreach.LagAwareArmState.estimate_into``;
+    """A control tick of the lag-aware state in one call (``LagAwareArmState.estimate_into_rows``;
     its steps compiled into it, ``inline="always"``, as a call passing a dozen arrays costs ~0.2-0.5
     us): when ``record``, the last command sent (:func:`record_command`: ``p_cmd``, ``q_cmd`` to be
     reached at ``t_target`` [s], ``dt_cmd`` [s] after the state ``p``, ``q``; kept ``max_lag``
-    [s]; the ring has room); then the state at ``t`` [s] (:func:`lag_aware_tick` into ``p, q,
-    v_out, w_out``, with the fraction ``a = min(dt / time_constant, 1)`` (1 without a time
-    constant), the forgetting factor ``exp(-dt / window)`` when ``online``, and the squares of
-    ``min_speed`` [m/s] and ``gate`` [m]), ``p`` and ``q`` copied into ``p_out, q_out``; the
-    outputs of any layout (e.g. the planner input's columns).
+    [s]; the ring has room); then the state at ``t`` [s] (:func:`lag_aware_tick` into ``p, q``
+    and the ``v``, ``w`` columns of ``rows``, with the fraction ``a = min(dt / time_constant, 1)``
+    (1 without a time constant), the forgetting factor ``exp(-dt / window)`` when ``online``, and
+    the squares of ``min_speed`` [m/s] and ``gate`` [m]), ``p`` and ``q`` copied into their
+    columns. ``rows`` (n, 16), of any layout: the planner input's arm rows (``_ROW_*``; one
+    output array, not four: the call costs per array); its chart slot is not written.
 
     The estimator's state comes in two blocks (``coreach.ds.rows``): ``ring``, the command ring
     (its times, its vectors ``P``, ``V``, ``W`` and its orientations ``Q``), and ``estimate``, the
@@ -441,7 +444,7 @@ def lag_aware_step(
     fits = estimate.shape[0] == _ESTIMATE_FIT + _ESTIMATE_NUMBERS_PER_ARM * n
     fits = fits and ring.shape[0] == cap * (1 + _RING_NUMBERS_PER_ARM * n)
     fits = fits and _rows(p_m, n, 3) and _rows(q_m, n, 4) and _rows(v_m, n, 3) and _rows(w_m, n, 3)
-    fits = fits and _rows(p_out, n, 3) and _rows(q_out, n, 4) and _rows(v_out, n, 3) and _rows(w_out, n, 3)
+    fits = fits and _rows(rows, n, _ROW_SIZE)
     if not fits or (record and not (_rows(p_cmd, n, 3) and _rows(q_cmd, n, 4))):
         return start, -1, 0.0
     end_vectors = cap + _RING_VECTOR_NUMBERS * cap * n
@@ -458,17 +461,18 @@ def lag_aware_step(
     forget = math.exp(-dt / window) if online else 1.0
     lag_aware_tick(
         times, P, Q, V, W, start, count, t, dt, p_m, q_m, v_m, w_m, a, fit, online, forget, max_lag,
-        min_speed * min_speed, gate * gate, p, q, v_out, w_out,
+        min_speed * min_speed, gate * gate, p, q,
+        rows[:, _ROW_VELOCITY : _ROW_VELOCITY + 3], rows[:, _ROW_ANGULAR_VELOCITY : _ROW_ANGULAR_VELOCITY + 3],
     )
     deviation = 0.0
     for j in range(n):
         for c in range(3):
-            p_out[j, c] = p[j, c]
+            rows[j, _ROW_POSITION + c] = p[j, c]
             d = abs(p[j, c] - p_m[j, c])
             if d > deviation or d != d:  # a NaN stays (numpy's max)
                 deviation = d
         for c in range(4):
-            q_out[j, c] = q[j, c]
+            rows[j, _ROW_ORIENTATION + c] = q[j, c]
     return start, count, deviation
 
 

@@ -181,11 +181,9 @@ class PlanningStage:
         self._commanded: tuple[Array, Array, float] | None = None
         self._started_at: float | None = None
         self._last_step_t: float | None = None  # loop time [s] of the last step
-        # Sized by the number of arms only: made here, not in the first planning tick.
+        # Sized by the number of arms only: made here, not in the first planning tick. The
+        # arm-state filter fills its arm rows (arm_rows) in place.
         self._inp: Any = planner.make_input()
-        # The input's arm fields, which the arm-state filter fills (views: no copy per tick).
-        inp = self._inp
-        self._arm_fields = (inp.arm_position, inp.arm_orientation, inp.arm_velocity, inp.arm_angular_velocity)
         self._chained = False
         self._qd_prev: Array | None = None
         self._qdd: Array | None = None
@@ -236,7 +234,7 @@ class PlanningStage:
         """After the send: nothing left to do (:class:`coreach.loop.ControlLoop` no longer calls
         it; kept for callers that do). The arm-state filter records the last step's commanded
         pose at the start of the next :meth:`step`, in one compiled call with its estimate
-        (:meth:`coreach.ArmStateEstimator.estimate_into`); ``timers.settle`` stays 0 and the
+        (:meth:`coreach.ArmStateEstimator.estimate_into_rows`); ``timers.settle`` stays 0 and the
         record is timed with the planner."""
 
     def resync(self) -> None:
@@ -267,7 +265,7 @@ class PlanningStage:
         # The arm states of Eq. 1-3 (the filter's record of the last command, then its estimate)
         # straight into the planner's input.
         command, self._commanded = self._commanded, None
-        deviation = self.arm_filter.estimate_into(p_ee, q_ee, v_ee, w_ee, dt, *self._arm_fields, command)
+        deviation = self.arm_filter.estimate_into_rows(p_ee, q_ee, v_ee, w_ee, dt, inp.arm_rows, command)
         bound = self.max_state_deviation_m
         if bound is not None and not deviation <= bound:  # NaN included
             raise DivergenceError(
