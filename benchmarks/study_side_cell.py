@@ -1,7 +1,7 @@
 """Can a side cell meet all of issue 13's throw must-shows at once, with public options only?
 
 Usage: python benchmarks/study_side_cell.py [--json] [--cell SCENARIO.toml | --layout NAME]
-       [--variants NAME,...] [--variant NAME=JSON ...] [--seeds N] [--first-seed S]
+       [--variants NAME,...] [--variant NAME=JSON ...] [--seeds N] [--first-seed S] [--real]
 
 The side layouts of :mod:`study_cell_alignment` (bases beside the hands, e.g. ``b90_r0.55_z-0.2``,
 ``benchmarks/cells/layout_b90_*.toml``) reach ``alignment`` >= 0.5 in the median, but miss
@@ -25,7 +25,8 @@ A variant (:data:`VARIANTS`, or ``--variant NAME=JSON``) is a dict of overrides:
 Per variant: caught, the medians of ``alignment``, ``gamma_at_intercept``, arrival spread and
 T*, the largest joint speed over its limit and the runs above 1, where the largest one of
 each run was (time [s], arm, joint; from the run's log), contacts, range violations, the
-misses [m] and ``all_must_shows``. The CPU model and the load average at start and end.
+misses [m] and ``all_must_shows``; with ``--real``, the real ball flights placed as throws
+(:func:`run_real_flights`). The CPU model and the load average at start and end.
 """
 
 from __future__ import annotations
@@ -51,13 +52,26 @@ from study_alignment import aggregate, median_of, seed_row  # noqa: E402 (benchm
 
 DEFAULT_CELL = Path(__file__).resolve().parent / "cells" / "layout_b90_r0.55_z-0.2.toml"
 
+_LEAD = {"intercept": {"lead_time": 0.1}}
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "speed_0.75": {"ik": {"speed_scale": 0.75}},
     "speed_0.7": {"ik": {"speed_scale": 0.7}},
     "accel_0.1": {"ik": {"accel_time": 0.1}},
     "damping_x2": {"servo": {"damping_scale": 2.0}},
-    "lead_0.1": {"intercept": {"lead_time": 0.1}},
+    "damping_x3": {"servo": {"damping_scale": 3.0}},
+    "lead_0.1": _LEAD,
+    "damping_x2_ms2": {"servo": {"damping_scale": 2.0}, "planner": {"max_linear_speed": 2.0}},
+    "damping_x2_ms2_lead_0.1": {"servo": {"damping_scale": 2.0}, "planner": {"max_linear_speed": 2.0}, **_LEAD},
+    # The best of the public options over seeds 0-49 (docs: the lead's report): the servos'
+    # damping tripled takes their overshoot of the IK's first, unlimited command (the largest
+    # joint speed of every run is at t < 0.2 s), which leaves room for 85 % of the joint speeds.
+    "damping_x3_speed_0.85_lead_0.1": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85}, **_LEAD},
+    "damping_x3_speed_0.85_ms2_lead_0.1": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85},
+                                           "planner": {"max_linear_speed": 2.0}, **_LEAD},
+    # With the IK's acceleration limit applied from rest at the planner's first solve (a library
+    # change, not in this tree: run on a tree that has it), the servos as they are.
+    "speed_0.9_lead_0.1": {"ik": {"speed_scale": 0.9}, **_LEAD},
 }
 """Named variants (module docstring); ``default`` is the cell with every throw default."""
 
@@ -158,6 +172,32 @@ def run_variant(cfg: ScenarioConfig, seeds: range, label: str) -> dict[str, Any]
     return agg
 
 
+REAL_FLIGHTS = Path(__file__).resolve().parents[1] / "tests" / "data" / "real_ball"
+
+
+def run_real_flights(cfg: ScenarioConfig, label: str) -> dict[str, Any]:
+    """The real Qualisys ball flights placed as throws (as ``eval_scenarios.py`` does in the
+    paper's cell: the side layouts' hands wait at the paper's home grasps, so the same aim
+    point) under ``cfg``: placed, caught and each flight's miss [m] (None: caught)."""
+    from coreach.exceptions import CoreachError
+    from coreach.sim.placement import place_flight
+
+    meta = json.loads((REAL_FLIGHTS / "flights.json").read_text())
+    rows = []
+    for flight in meta:
+        data = np.loadtxt(REAL_FLIGHTS / flight["file"], delimiter=",", skiprows=1, ndmin=2)
+        try:
+            traj = place_flight(data[:, 0], data[:, 1:4], flight["flight_start_s"])
+        except CoreachError:
+            continue
+        s = run_experiment("throw", 0, cfg, object_trajectory=traj).summary
+        rows.append({"file": flight["file"], "success": bool(s["success"]),
+                     "miss_m": None if s["success"] else round(max(a["position_error_m"] for a in s["arms"]), 4),
+                     "max_joint_speed_ratio": s["max_joint_speed_ratio"]})
+        print(f"{label} real {flight['file']}: success={s['success']}", file=sys.stderr, flush=True)
+    return {"placed": len(rows), "caught": sum(r["success"] for r in rows), "runs": rows}
+
+
 def _parse_variant(text: str) -> tuple[str, dict[str, Any]]:
     name, _, body = text.partition("=")
     if not name or not body:
@@ -175,6 +215,7 @@ def main() -> int:
                         help="an ad-hoc variant, e.g. 'slow={\"ik\": {\"speed_scale\": 0.75}}' (repeatable)")
     parser.add_argument("--seeds", type=int, default=16, metavar="N", help="throw seeds S..S+N-1")
     parser.add_argument("--first-seed", type=int, default=0, metavar="S")
+    parser.add_argument("--real", action="store_true", help="also the real ball flights placed as throws")
     args = parser.parse_args()
     variants = {n: VARIANTS[n] for n in args.variants.split(",") if n}
     variants.update(dict(args.variant))
@@ -191,7 +232,10 @@ def main() -> int:
         else:
             base = load_scenario_config(args.cell)
         for name, variant in variants.items():
-            results[name] = {"overrides": variant, **run_variant(variant_config(base, variant, directory), seeds, name)}
+            cfg = variant_config(base, variant, directory)
+            results[name] = {"overrides": variant, **run_variant(cfg, seeds, name)}
+            if args.real:
+                results[name]["real_flights"] = run_real_flights(cfg, name)
     out = {
         "cell": args.layout or str(args.cell), "seeds": [seeds.start, seeds.stop - 1], "must": MUST,
         "variants": results, "wall_time_s": time.perf_counter() - t0, "cpu_model": cpu_model(),
@@ -206,6 +250,9 @@ def main() -> int:
                   f"speed {r['max_joint_speed_ratio']:.4f} ({r['runs_above_speed_limit']} above 1) "
                   f"contacts {r['arm_arm_contacts']} violations {r['joint_limit_violations']} "
                   f"misses {r['miss_m']} all {r['all_must_shows']}")
+            if "real_flights" in r:
+                f = r["real_flights"]
+                print(f"{'':24s} real flights {f['caught']}/{f['placed']} misses {[x['miss_m'] for x in f['runs'] if x['miss_m']]}")
         print(f"cpu {out['cpu_model']}, load {load_start} -> {os.getloadavg()}, {out['wall_time_s']:.0f} s")
     return 0
 

@@ -76,3 +76,35 @@ def test_an_around_layout_keeps_the_paper_hands_and_throws(study, tmp_path):
         assert math.isclose(float(np.linalg.norm(hand[:2] - base[:2])), 0.55, abs_tol=1e-5)
         assert math.isclose(base[2], -0.2) and math.isclose(abs(base[0] - hand[0]), 0.0, abs_tol=1e-5)  # beside
     assert min(study.home_sigma(cell)) > 0.1  # a ready posture away from singular (docs/robots.md)
+
+
+@pytest.fixture(scope="module")
+def side():
+    sys.path.insert(0, str(BENCH))  # the script imports benchmarks/machine.py and study_alignment
+    try:
+        spec = importlib.util.spec_from_file_location("study_side_cell", BENCH / "study_side_cell.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(BENCH))
+    return module
+
+
+def test_a_side_cell_variant_overrides_only_what_it_names(side, tmp_path):
+    """benchmarks/study_side_cell.py: a variant merges its tables over the cell scenario's and
+    scales the servo gains of the cell's arms from their models' defaults."""
+    from coreach.robots.arm_model import arm_model_by_name
+    from coreach.robots.cell_config import CellConfig
+    from coreach.sim.config import load_scenario_config
+
+    base = load_scenario_config(side.DEFAULT_CELL)
+    cfg = side.variant_config(base, side.VARIANTS["damping_x3_speed_0.85_ms2_lead_0.1"], tmp_path)
+    assert cfg.ik == {**base.ik, "speed_scale": 0.85} and cfg.intercept["lead_time"] == 0.1
+    assert cfg.planner["max_linear_speed"] == 2.0 and cfg.control == base.control
+    cell, ref = CellConfig.from_toml(cfg.cell_file), CellConfig.from_toml(base.cell_file)
+    for arm, r in zip(cell.arms, ref.arms):
+        model = arm_model_by_name(r.model.name)
+        assert np.allclose(arm.damping, 3.0 * np.array(model.damping))  # the placement's gains: the MJCF's servos
+        assert np.allclose(arm.stiffness, model.stiffness)
+        assert arm.p_base_in_world == r.p_base_in_world and arm.q_home == r.q_home
+    assert side.variant_config(base, {}, tmp_path) is base
