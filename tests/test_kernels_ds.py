@@ -516,17 +516,19 @@ def _to_blocks(flat):  # type: ignore[no-untyped-def]
     arm_orientations[rows.VIRTUAL_ORIENTATION] = virtual_orientations
     arm_orientations[rows.COMMAND_ORIENTATION] = command_orientations
     arm_orientations[rows.REACH_ORIENTATION] = q_in_object
+    inp = np.concatenate([obj, arms.ravel()])  # as PlannerInput.block
     return [
-        dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
+        dt, inp, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
         limited, max_linear, max_angular,
     ]
 
 
 def _from_blocks(args):  # type: ignore[no-untyped-def]
     """The twin's argument list from planner_tick's: the blocks' quantities as views."""
-    (dt, obj, arms, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
+    (dt, inp, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
      limited, max_linear, max_angular) = args
-    n = arms.shape[0]
+    n = (inp.shape[0] - 19) // 16
+    obj, arms = inp[:19], inp[19:].reshape(n, 16)
     vo, arm_states, arm_orientations, matrices = rows.vo_views(vo_block, n)
     attractor, axes, twist_free, measured_rates = rows.planner_views(planner, n)
     step_matrix, arm_matrices, r = rows.vo_matrix_views(matrices, n)
@@ -683,6 +685,13 @@ def test_the_kernel_reads_the_blocks_in_the_layout_of_ds_rows() -> None:
                  "ATTRACTOR_SIZE", "VIRTUAL_STATE", "COMMAND", "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION",
                  "REACH_ORIENTATION", "ARM_STATES", "ARM_ORIENTATIONS"):
         assert getattr(kernel_ds, name) == getattr(rows, name), name
+    from coreach.planner_io import ARM_ROW_SIZE, OBJECT_ROW_SIZE, PlannerInput
+
+    assert (kernel_ds.INPUT_OBJECT_ROW, kernel_ds.INPUT_ARM_ROW) == (OBJECT_ROW_SIZE, ARM_ROW_SIZE)
+    inp = PlannerInput(3)  # its rows are views of its block, in this order
+    assert inp.object_row.base is inp.block and inp.arm_rows.base is inp.block
+    assert np.shares_memory(inp.block[:OBJECT_ROW_SIZE], inp.object_row)
+    assert np.shares_memory(inp.block[OBJECT_ROW_SIZE:OBJECT_ROW_SIZE + ARM_ROW_SIZE], inp.arm_rows[0])
     assert (rows.FRAME_TARGET - rows.FRAME_CHAIN, rows.FRAME_VALUES - rows.FRAME_TARGET) == (18, 7)
     assert rows.FRAME_SIZE - rows.FRAME_VALUES == 19
     assert (rows.VO_ORIENTATION - rows.VO_STATE, rows.VO_DEVIATION - rows.VO_ORIENTATION, rows.VO_SIZE - rows.VO_DEVIATION) == (12, 4, 12)

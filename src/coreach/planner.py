@@ -236,7 +236,7 @@ class Planner:
             vo.x, vo.q, vo.deviation, vo.virtual_states, vo.virtual_orientations, vo.commands, vo.command_orientations,
             *bounds,
         )
-        # planner_tick takes the frame's, the planner's and the VO's blocks.
+        # planner_tick takes the input's block, then the frame's, the planner's and the VO's.
         self._tick_args = (
             MAX_INPUT, frame.state, frame.tau, self._block, self._rate, self._epsilon, float(self._feedforward_speed),
             symmetric, vo.block, *bounds,
@@ -421,7 +421,7 @@ class Planner:
             # The implicit steps' matrices are those of dt: the whole tick in one compiled call,
             # the two halves below.
             fault, settled, gamma, gd, gdd, finite, limited = kernels.planner_tick(
-                dt, inp.object_row, inp.arm_rows, frame.settled, coord.gamma, vo.fresh, *self._tick_args
+                dt, inp.block, frame.settled, coord.gamma, vo.fresh, *self._tick_args
             )
             if fault != kernels.INPUT_OK:
                 self._raise_input_fault(inp, fault)

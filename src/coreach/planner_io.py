@@ -65,19 +65,20 @@ class PlannerInput:
     p``) copies ``p`` into it too, with its shape checked (:class:`ShapeError`).
 
     The same numbers as rows, for the compiled tick: ``object_row`` (19,) in the order above and
-    ``arm_rows`` (n_arms, 16) in :data:`~coreach.ds.virtual_object.ARM_LAYOUT` order.
+    ``arm_rows`` (n_arms, 16) in :data:`~coreach.ds.virtual_object.ARM_LAYOUT` order, both views
+    of ``block`` (19 + 16 n_arms,), the object row then the arm rows (the tick's one argument).
     """
 
     def __init__(self, n_arms: int) -> None:
         self.n_arms = n_arms
-        self._buf = np.zeros(OBJECT_ROW_SIZE + n_arms * ARM_ROW_SIZE)
-        self._buf[3] = 1.0
+        self.block = np.zeros(OBJECT_ROW_SIZE + n_arms * ARM_ROW_SIZE)
+        self.block[3] = 1.0
         off = 0
         for name, size in _OBJ_FIELDS:
-            setattr(self, name, self._buf[off : off + size])
+            setattr(self, name, self.block[off : off + size])
             off += size
-        self.object_row = self._buf[:OBJECT_ROW_SIZE]
-        arms = self._buf[OBJECT_ROW_SIZE:].reshape(n_arms, ARM_ROW_SIZE)
+        self.object_row = self.block[:OBJECT_ROW_SIZE]
+        arms = self.block[OBJECT_ROW_SIZE:].reshape(n_arms, ARM_ROW_SIZE)
         self.arm_rows = arms
         col = 0
         for name, size in _ARM_FIELDS:
@@ -196,7 +197,7 @@ class PlannerInput:
             if value is not None and np.abs(value).max() > bound:
                 return name, np.array(value)
         # Only the internal chart slot is left: a caller wrote into the buffer directly.
-        return "inp", np.array(self._buf)
+        return "inp", np.array(self.block)
 
 
 class PlannerOutput:

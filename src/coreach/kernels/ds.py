@@ -52,6 +52,9 @@ VIRTUAL_ORIENTATION, COMMAND_ORIENTATION, REACH_ORIENTATION, ARM_ORIENTATIONS = 
 # (coreach.ds.rows.planner_views); the VO matrices block: the step matrix's fixed columns, the
 # numbers of an arm's implicit step and of its reaching point (vo_matrix_views).
 PLANNER_AXIS, PLANNER_ROW, PLANNER_RATES = 3, 16, 6
+# The planner input's block (coreach.planner_io.PlannerInput.block): the object row, then the
+# arm rows (OBJECT_ROW_SIZE, ARM_ROW_SIZE there).
+INPUT_OBJECT_ROW, INPUT_ARM_ROW = 19, 16
 STEP_COLUMNS, ARM_STEP_SIZE, REACH_POINT = 36, 144, 3
 
 # Input codes of input_fault.
@@ -735,7 +738,7 @@ def tick_step(
 
 @numba.njit(cache=True)
 def planner_tick(
-    dt: float, obj: np.ndarray, arms: np.ndarray, settled: bool, gamma: float, fresh: bool,
+    dt: float, inp: np.ndarray, settled: bool, gamma: float, fresh: bool,
     bound: float, frame: np.ndarray, tau: float, planner: np.ndarray, rate: float, epsilon: float,
     max_speed: float, symmetric: bool, vo_block: np.ndarray, limited: bool, max_linear: float, max_angular: float,
 ):  # type: ignore[no-untyped-def]
@@ -743,19 +746,22 @@ def planner_tick(
     into it, ``inline="always"``: a call passing their ~8 and ~16 arrays cost ~0.2 us each), for
     a VO whose implicit step matrices are already those of ``dt``.
 
-    The state comes in the blocks of :mod:`coreach.ds.rows` (fewer arguments to unbox): the
+    The input and the state come in blocks (fewer arguments to unbox): the planner input's
+    ``inp`` (the object row (19,), then the arm rows (n, 16)); those of :mod:`coreach.ds.rows`: the
     intercept frame's ``frame`` (chain, target, values), the ``planner`` block (the attractor
     block: centroid, target, orientation; then per arm the symmetry axes, the twist-free rows and
     the measured rates), the VO's ``vo_block``: its state (x, q, deviation), the per-arm states
     (virtual states, commands) and orientations (virtual, commanded, object-frame reaching
     orientations), its matrices (step matrix, arm steps, reaching points); the halves get the
-    blocks' views under their own names. The arm count is that of ``arms`` (n, 16).
+    blocks' views under their own names. The arm count is that of the arm rows.
 
     Returns:
         ``(fault, settled, gamma, gamma_dot, gamma_ddot, finite, was_limited)``; an input fault
         other than :data:`INPUT_OK` returns before anything is written.
     """
-    n = arms.shape[0]
+    n = (inp.shape[0] - INPUT_OBJECT_ROW) // INPUT_ARM_ROW
+    obj = inp[0:INPUT_OBJECT_ROW]
+    arms = inp[INPUT_OBJECT_ROW:].reshape((n, INPUT_ARM_ROW))
     chain = frame[FRAME_CHAIN:FRAME_TARGET].reshape((3, 6))
     frame_target = frame[FRAME_TARGET:FRAME_VALUES]
     frame_values = frame[FRAME_VALUES:FRAME_SIZE]
