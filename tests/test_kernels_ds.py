@@ -517,18 +517,21 @@ def _to_blocks(flat):  # type: ignore[no-untyped-def]
     arm_orientations[rows.COMMAND_ORIENTATION] = command_orientations
     arm_orientations[rows.REACH_ORIENTATION] = q_in_object
     inp = np.concatenate([obj, arms.ravel()])  # as PlannerInput.block
+    state = np.concatenate([frame, planner, vo_block])  # as the planner's (rows.planner_state_views)
+    assert state.shape == (rows.planner_state_size(n),)
     return [
-        dt, inp, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
-        limited, max_linear, max_angular,
+        dt, inp, settled, gamma, fresh, bound, tau, state, rate, eps, max_speed, symmetric, limited, max_linear,
+        max_angular,
     ]
 
 
 def _from_blocks(args):  # type: ignore[no-untyped-def]
     """The twin's argument list from planner_tick's: the blocks' quantities as views."""
-    (dt, inp, settled, gamma, fresh, bound, frame, tau, planner, rate, eps, max_speed, symmetric, vo_block,
-     limited, max_linear, max_angular) = args
+    (dt, inp, settled, gamma, fresh, bound, tau, state, rate, eps, max_speed, symmetric, limited, max_linear,
+     max_angular) = args
     n = (inp.shape[0] - 19) // 16
     obj, arms = inp[:19], inp[19:].reshape(n, 16)
+    frame, planner, vo_block = rows.planner_state_views(state, n)
     vo, arm_states, arm_orientations, matrices = rows.vo_views(vo_block, n)
     attractor, axes, twist_free, measured_rates = rows.planner_views(planner, n)
     step_matrix, arm_matrices, r = rows.vo_matrix_views(matrices, n)
@@ -688,6 +691,10 @@ def test_the_kernel_reads_the_blocks_in_the_layout_of_ds_rows() -> None:
     from coreach.planner_io import ARM_ROW_SIZE, OBJECT_ROW_SIZE, PlannerInput
 
     assert (kernel_ds.INPUT_OBJECT_ROW, kernel_ds.INPUT_ARM_ROW) == (OBJECT_ROW_SIZE, ARM_ROW_SIZE)
+    assert kernel_ds.PLANNER_AXIS + kernel_ds.PLANNER_ROW + kernel_ds.PLANNER_RATES == rows.PLANNER_ARM_SIZE
+    for n in (1, 2, 4):  # the planner's whole state: the frame's, the planner's and the VO's blocks in turn
+        frame, planner, vo = rows.planner_state_views(np.zeros(rows.planner_state_size(n)), n)
+        assert (frame.size, planner.size, vo.size) == (rows.FRAME_SIZE, rows.ATTRACTOR_SIZE + rows.PLANNER_ARM_SIZE * n, rows.vo_block_size(n))
     inp = PlannerInput(3)  # its rows are views of its block, in this order
     assert inp.object_row.base is inp.block and inp.arm_rows.base is inp.block
     assert np.shares_memory(inp.block[:OBJECT_ROW_SIZE], inp.object_row)

@@ -31,8 +31,8 @@ from coreach.ds.coordination import Coordination
 from coreach.ds.intercept_frame import InterceptFrame
 from coreach.ds.lpv import LPVSystem, spring_damper_matrix
 from coreach.ds.rows import (
-    ATTRACTOR_CENTROID, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE, ATTRACTOR_TARGET, PLANNER_ARM_SIZE,
-    deepcopy_keeping_views, planner_views,
+    ATTRACTOR_CENTROID, ATTRACTOR_ORIENTATION, ATTRACTOR_SIZE, ATTRACTOR_TARGET,
+    deepcopy_keeping_views, planner_state_size, planner_state_views, planner_views,
 )
 from coreach.ds.stability import StabilityCertificate, certify_cached, recheck
 from coreach.ds.symmetry import axes_in_grasp_frames
@@ -169,8 +169,11 @@ class Planner:
         # The kernel moves the object point to the centroid unless this is exactly zero.
         # The planner's block (coreach.ds.rows.planner_views): the tick's attractor block (that
         # offset, [x_Og, x_Og_dot] (24,) and the attractor's orientation, as views), then per arm
-        # the grasp-symmetry axis, the arm row the VO sees and the measured rates.
-        self._block = np.zeros(ATTRACTOR_SIZE + PLANNER_ARM_SIZE * n)
+        # the grasp-symmetry axis, the arm row the VO sees and the measured rates. With the
+        # intercept frame's and the VO's blocks, views of one state block (planner_state_views),
+        # which the compiled tick takes as one argument.
+        self._state = np.zeros(planner_state_size(n))
+        frame_block, self._block, vo_block = planner_state_views(self._state, n)
         self._attractor, axes, self._arm_rows, self._measured_rates = planner_views(self._block, n)
         self._centroid_offset = self._attractor[ATTRACTOR_CENTROID:ATTRACTOR_TARGET]
         if self._has_centroid_offset:
@@ -180,13 +183,13 @@ class Planner:
         self._q_target[0] = 1.0
         self._vo = VirtualObject(
             dyn, A_rot, A_R, A_R_rot, config.p_reach_in_object - centroid, config.q_reach_in_object,
-            config.deviation_gain,
+            config.deviation_gain, vo_block,
         )
         # The reaching-point orientations' inverses, which place the VO at each reset.
         self._q_reach_inverse = quat_conjugate(config.q_reach_in_object).tolist()
         self._coord = Coordination(config.coordination)
         self._feedforward_speed = config.coordination.feedforward_speed_bound
-        self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]))
+        self._frame = InterceptFrame(config.frame_time_constant, np.zeros(3), np.array([1.0, 0, 0, 0]), frame_block)
         self._input = PlannerInput(n)
         vo = self._vo
         self.output = PlannerOutput(
@@ -236,10 +239,10 @@ class Planner:
             vo.x, vo.q, vo.deviation, vo.virtual_states, vo.virtual_orientations, vo.commands, vo.command_orientations,
             *bounds,
         )
-        # planner_tick takes the input's block, then the frame's, the planner's and the VO's.
+        # planner_tick takes the input's block and the planner's whole state block.
         self._tick_args = (
-            MAX_INPUT, frame.state, frame.tau, self._block, self._rate, self._epsilon, float(self._feedforward_speed),
-            symmetric, vo.block, *bounds,
+            MAX_INPUT, frame.tau, self._state, self._rate, self._epsilon, float(self._feedforward_speed), symmetric,
+            *bounds,
         )
 
     # ------------------------------------------------------------------ set-up

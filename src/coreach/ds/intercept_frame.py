@@ -45,14 +45,16 @@ class InterceptFrame:
             target orientation [rad]]``.
         target: The target origin [m] and orientation (7,).
         state: ``chain``, ``target`` and ``values`` in one block (:mod:`coreach.ds.rows`), of
-            which they are views (the planner's tick passes the block).
+            which they are views (the planner's tick passes the block); the ``state`` argument,
+            a float64 (FRAME_SIZE,) array, when given.
     """
 
     __slots__ = ("tau", "state", "chain", "target", "settled", "values")
 
-    def __init__(self, tau: float, p_in_world: Array, q_in_world: Array) -> None:
+    def __init__(self, tau: float, p_in_world: Array, q_in_world: Array, state: Array | None = None) -> None:
         self.tau = float(tau)
-        self.state = np.zeros(FRAME_SIZE)
+        # The block given (a view of the planner's whole state: its tick takes one array), or one of its own.
+        self.state = np.zeros(FRAME_SIZE) if state is None else state
         self.chain = self.state[FRAME_CHAIN:FRAME_TARGET].reshape(3, 6)
         self.target = self.state[FRAME_TARGET:FRAME_VALUES]
         self.values = self.state[FRAME_VALUES:FRAME_SIZE]

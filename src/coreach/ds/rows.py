@@ -66,6 +66,10 @@ Estimate of the lag-aware arm state, one block (4 + 7 n_arms,) (:func:`estimate_
 online lag fit (4,) (``coreach.kernels.FIT_*``), then the state last fed to the planner, its
 positions (n_arms, 3) [m] and its orientations (n_arms, 4).
 
+The planner's whole state (:func:`planner_state_size`, :func:`planner_state_views`): the
+intercept frame's block, the planner block and the virtual object's whole block, in that order,
+one array that the planner's compiled tick takes as one argument.
+
 The last four are sized by the arm count (and the ring by its capacity), so their parts'
 starts are computed from the sizes, here and in the one kernel that takes each block whole
 (``coreach.kernels.planner_tick``, ``coreach.kernels.lag_aware_step``), which the kernels'
@@ -91,6 +95,7 @@ __all__ = [
     "VIRTUAL_ORIENTATION", "COMMAND_ORIENTATION", "REACH_ORIENTATION", "ARM_ORIENTATIONS",
     "RING_POSITION", "RING_VELOCITY", "RING_ANGULAR_VELOCITY", "RING_VECTORS", "ring_views",
     "ESTIMATE_FIT", "estimate_views", "PLANNER_ARM_SIZE", "planner_views", "vo_matrix_views", "vo_block_size",
+    "planner_state_size", "planner_state_views",
     "vo_views",
 ]
 
@@ -217,3 +222,16 @@ def vo_views(block: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np
         block[0:VO_SIZE], block[VO_SIZE:end_states].reshape(ARM_STATES, n_arms, 12),
         block[end_states:end_orientations].reshape(ARM_ORIENTATIONS, n_arms, 4), block[end_orientations:],
     )
+
+
+def planner_state_size(n_arms: int) -> int:
+    """Size of the planner's whole state block for ``n_arms`` arms: the intercept frame's, the
+    planner's and the virtual object's blocks."""
+    return FRAME_SIZE + ATTRACTOR_SIZE + PLANNER_ARM_SIZE * n_arms + vo_block_size(n_arms)
+
+
+def planner_state_views(block: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The planner's whole state block's parts as views: ``(intercept frame (FRAME_SIZE,),
+    planner (ATTRACTOR_SIZE + 25 n_arms,), virtual object (vo_block_size(n_arms),))``."""
+    end_planner = FRAME_SIZE + ATTRACTOR_SIZE + PLANNER_ARM_SIZE * n_arms
+    return block[0:FRAME_SIZE], block[FRAME_SIZE:end_planner], block[end_planner:]

@@ -142,7 +142,7 @@ class VirtualObject:
             ``arm_states``, ``arm_orientations`` and ``matrices`` are views, and they of ``x``,
             ``q``, ``deviation`` / the virtual states and commands / the virtual, commanded and
             object-frame reaching orientations (``q_in_object``) / ``step_matrix``,
-            ``arm_step`` and ``r``.
+            ``arm_step`` and ``r``; the ``block`` argument (zeros, float64) when given.
     """
 
     def __init__(
@@ -154,6 +154,7 @@ class VirtualObject:
         r_in_object: Array,
         q_in_object: Array,
         deviation_gain: float,
+        block: Array | None = None,
     ) -> None:
         self.dynamics = dynamics
         self.deviation_gain = float(deviation_gain)
@@ -163,8 +164,9 @@ class VirtualObject:
         # Everything a tick reads and writes, one block (coreach.ds.rows.vo_views) that the
         # planner's compiled tick takes whole: the state a tick writes (the VO's, the per-arm
         # states and orientations) and the constant and per-dt matrices, of which the
-        # attributes are views.
-        self.block = np.zeros(vo_block_size(n))
+        # attributes are views. The block given (zeros of vo_block_size(n), a view of the
+        # planner's whole state: its tick takes one array), or one of its own.
+        self.block = np.zeros(vo_block_size(n)) if block is None else block
         self.state, self.arm_states, self.arm_orientations, self.matrices = vo_views(self.block, n)
         self.step_matrix, self.arm_step, self.r = vo_matrix_views(self.matrices, n)
         self.r[:] = np.asarray(r_in_object, dtype=np.float64)

@@ -738,16 +738,17 @@ def tick_step(
 
 @numba.njit(cache=True)
 def planner_tick(
-    dt: float, inp: np.ndarray, settled: bool, gamma: float, fresh: bool,
-    bound: float, frame: np.ndarray, tau: float, planner: np.ndarray, rate: float, epsilon: float,
-    max_speed: float, symmetric: bool, vo_block: np.ndarray, limited: bool, max_linear: float, max_angular: float,
+    dt: float, inp: np.ndarray, settled: bool, gamma: float, fresh: bool, bound: float, tau: float,
+    state: np.ndarray, rate: float, epsilon: float, max_speed: float, symmetric: bool, limited: bool,
+    max_linear: float, max_angular: float,
 ):  # type: ignore[no-untyped-def]
     """A whole planner tick in one call: :func:`tick_attractor` then :func:`tick_step` (compiled
     into it, ``inline="always"``: a call passing their ~8 and ~16 arrays cost ~0.2 us each), for
     a VO whose implicit step matrices are already those of ``dt``.
 
-    The input and the state come in blocks (fewer arguments to unbox): the planner input's
-    ``inp`` (the object row (19,), then the arm rows (n, 16)); those of :mod:`coreach.ds.rows`: the
+    The input and the state come in two blocks (fewer arguments to unbox): the planner input's
+    ``inp`` (the object row (19,), then the arm rows (n, 16)), and the planner's whole ``state``
+    (``coreach.ds.rows.planner_state_views``), of three blocks: the
     intercept frame's ``frame`` (chain, target, values), the ``planner`` block (the attractor
     block: centroid, target, orientation; then per arm the symmetry axes, the twist-free rows and
     the measured rates), the VO's ``vo_block``: its state (x, q, deviation), the per-arm states
@@ -762,6 +763,10 @@ def planner_tick(
     n = (inp.shape[0] - INPUT_OBJECT_ROW) // INPUT_ARM_ROW
     obj = inp[0:INPUT_OBJECT_ROW]
     arms = inp[INPUT_OBJECT_ROW:].reshape((n, INPUT_ARM_ROW))
+    end_planner = FRAME_SIZE + ATTRACTOR_SIZE + (PLANNER_AXIS + PLANNER_ROW + PLANNER_RATES) * n
+    frame = state[0:FRAME_SIZE]
+    planner = state[FRAME_SIZE:end_planner]
+    vo_block = state[end_planner:]
     chain = frame[FRAME_CHAIN:FRAME_TARGET].reshape((3, 6))
     frame_target = frame[FRAME_TARGET:FRAME_VALUES]
     frame_values = frame[FRAME_VALUES:FRAME_SIZE]
