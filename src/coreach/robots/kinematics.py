@@ -263,6 +263,8 @@ class CellKinematics:
         d = self._data
         self._site_fields = (d.site_xpos, d.xquat, d.cvel, d.subtree_com)
         self._site_index = self.cell.ee_site_index
+        n = self._site_index.shape[1]
+        self._vectors_shape, self._quat_shape = (3, n, 3), (n, 4)
         #: Wall time spent in :meth:`ee_state` [s] (a loop's time split).
         self.time_s = 0.0
 
@@ -290,10 +292,11 @@ class CellKinematics:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
-        # Cell.ee_state's pass on the kept fields, into new arrays for the caller.
+        # Cell.ee_state's pass on the kept fields, into new arrays for the caller: the three
+        # (n, 3) ones the rows of one block (each C-contiguous; one allocation, not three).
         site_xpos, xquat, cvel, subtree_com = self._site_fields
-        n = self._site_index.shape[1]
-        p, quat, v, w = np.empty((n, 3)), np.empty((n, 4)), np.empty((n, 3)), np.empty((n, 3))
+        vectors, quat = np.empty(self._vectors_shape), np.empty(self._quat_shape)
+        p, v, w = vectors[0], vectors[1], vectors[2]
         kernels.site_states_into(site_xpos, xquat, cvel, subtree_com, self._site_index, p, quat, v, w)
         self.time_s += time.perf_counter() - t0
         return p, quat, v, w
