@@ -46,6 +46,8 @@ logger = logging.getLogger(__name__)
 
 Array = NDArray[np.float64]
 
+_F64 = np.dtype(np.float64)
+
 
 @dataclass(frozen=True)
 class ArmHandles:
@@ -225,7 +227,12 @@ class Cell:
 
     def _joint_array(self, value: ArrayLike) -> Array:
         """``value`` as a float array (n_arms, n_joints): such arrays as they are, the rest converted."""
-        arr = np.asarray(value, dtype=float)  # float64; resolved faster than np.float64 (3 calls a tick)
+        # A command's arrays (every tick) are float64 arrays of the joint shape already: passed
+        # on after two tests, without asarray's dtype resolution. ``is`` on the dtype: an
+        # equal dtype that is another object (byte order, metadata) takes the conversion.
+        if type(value) is np.ndarray and value.dtype is _F64 and value.shape == self._joint_shape:
+            return value
+        arr = np.asarray(value, dtype=_F64)
         if arr.shape != self._joint_shape:
             arr = np.broadcast_to(arr, self._joint_shape)
         return arr

@@ -62,6 +62,10 @@ class SimRobotPort:
         self.perfect = bool(perfect)
         self.period = float(period)
         self._delay_ticks = int(round(command_delay_s / period))
+        # Tracking commands go to the servos as they come: dynamic arms, no command delay.
+        self._track_at_once = not self.perfect and self._delay_ticks == 0
+        # The world's MjData (the same object for the world's life).
+        self._data = world.data
         self._delayed: deque[JointCommand] = deque()
         self._on_step = on_physics_step
         # The world's after_step, one bound method kept: the world keeps the time of the next
@@ -98,36 +102,43 @@ class SimRobotPort:
     def send_command(self, command: JointCommand) -> None:
         """Set-points to the joint servos now (tracking commands after the command delay)."""
         t0 = time.perf_counter()
-        try:
-            self._commands += 1
-            cell, d = self.cell, self.world.data
-            if command.mode is not CommandMode.TRACK:
-                # A hold goes to the servos at once, also for kinematic arms (they are released).
-                if self._perfect_state is not None:
-                    self._perfect_state = None
-                    self._state = None
-                cell.set_joint_targets(d, command.q, command.qd)
-                return
-            if self.perfect:
-                # Kinematic arms: placed at the IK solution, at rest for the physics (an IK jump
-                # between redundant solutions would otherwise be a joint speed the integrator
-                # cannot take); the state reports the motion over the tick, (q_cmd - q) / period
-                # (the guard may have clipped the command's speed, not this jump).
-                qd = (command.q - cell.q(d)) / self.period
-                cell.set_q(d, command.q)
-                self._perfect_state = (command.q, qd)
+        self._commands += 1
+        if self._track_at_once and command.mode is CommandMode.TRACK:
+            # Dynamic arms without a command delay (every tick of a run): straight to the servos.
+            self.cell.set_joint_targets(self._data, command.q, command.qd, command.qdd)
+        else:
+            self._send(command)
+        self.command_time_s += time.perf_counter() - t0
+
+    def _send(self, command: JointCommand) -> None:
+        """:meth:`send_command` of a hold, or of a tracking command to kinematic arms or through
+        the command delay."""
+        cell, d = self.cell, self._data
+        if command.mode is not CommandMode.TRACK:
+            # A hold goes to the servos at once, also for kinematic arms (they are released).
+            if self._perfect_state is not None:
+                self._perfect_state = None
                 self._state = None
-            if self._delay_ticks == 0:
-                cell.set_joint_targets(d, command.q, command.qd, command.qdd)
-                return
-            self._delayed.append(command)
-            if len(self._delayed) > self._delay_ticks:
-                c = self._delayed.popleft()
-                cell.set_joint_targets(d, c.q, c.qd, c.qdd)
-            else:
-                cell.set_joint_targets(d, cell.q(d))
-        finally:
-            self.command_time_s += time.perf_counter() - t0
+            cell.set_joint_targets(d, command.q, command.qd)
+            return
+        if self.perfect:
+            # Kinematic arms: placed at the IK solution, at rest for the physics (an IK jump
+            # between redundant solutions would otherwise be a joint speed the integrator
+            # cannot take); the state reports the motion over the tick, (q_cmd - q) / period
+            # (the guard may have clipped the command's speed, not this jump).
+            qd = (command.q - cell.q(d)) / self.period
+            cell.set_q(d, command.q)
+            self._perfect_state = (command.q, qd)
+            self._state = None
+        if self._delay_ticks == 0:
+            cell.set_joint_targets(d, command.q, command.qd, command.qdd)
+            return
+        self._delayed.append(command)
+        if len(self._delayed) > self._delay_ticks:
+            c = self._delayed.popleft()
+            cell.set_joint_targets(d, c.q, c.qd, c.qdd)
+        else:
+            cell.set_joint_targets(d, cell.q(d))
 
     def counters(self) -> Mapping[str, int]:
         return {"states": self._sequence, "commands": self._commands}
