@@ -221,15 +221,17 @@ def test_solve_step_is_solve_then_the_clipped_joint_step(ik: MultiArmIK) -> None
         q = qpos[ik._qadr].copy()
         dq = ik._qp.solve(ik.configuration, limits, DT)
         before = qpos.copy()
-        step = np.full((2, *q.shape), 7.0)
+        step, record = np.full((2, *q.shape), 7.0), np.full((2, *q.shape), 7.0)
         q_next, qd = step
         x = ik._qp.solve_step(
             ik.configuration, limits, DT, q, np.array([ik._dadr, ik._qadr]),
-            np.array([ik.lower, ik.upper]), step,
+            np.array([ik.lower, ik.upper]), step, record,
         )
         if dq is None:
-            assert x is None and np.array_equal(qpos, before) and (q_next == 7.0).all()
+            assert x is None and np.array_equal(qpos, before) and (step == 7.0).all()
+            assert (record == 7.0).all()
             continue
+        np.testing.assert_array_equal(record, step)
         assert x is not None
         np.testing.assert_array_equal(x, dq)
         expected = np.clip(q + dq[ik._dadr], ik.lower, ik.upper)

@@ -297,15 +297,18 @@ def test_bounded_qp_step_is_bounded_qp_then_the_clipped_step(
         )
     assert (flag == qp.SOLVED) is (fault == "none")
 
-    got_qpos, got_step = qpos.copy(), np.full((2, 2, 7), 7.0)
-    got_next, got_qd = got_step
+    got_qpos = qpos.copy()
+    got_step, got_record = np.full((2, 2, 7), 7.0), np.full((2, 2, 7), 7.0)
     got_bounds, got_x = np.empty((2, N)), np.empty(N)
     assert kernels.bounded_qp_step(
         H, c, A, b, np.array([-box, box]), got_qpos, *ranges, *speeds, 0.002, got_bounds, got_x,
         q, np.array([dof_adr, qpos_adr]), np.array([joint_lower, joint_upper]), got_step,
+        got_record,
     ) == flag
     assert np.array_equal(got_bounds, bounds)
-    for got, ref in ((got_qpos, ref_qpos), (got_next, ref_next), (got_qd, ref_qd)):
-        assert np.array_equal(got, ref)
+    assert np.array_equal(got_qpos, ref_qpos)
+    # The step's two copies, the result's and the record's.
+    for got_next, got_qd in (got_step, got_record):
+        assert np.array_equal(got_next, ref_next) and np.array_equal(got_qd, ref_qd)
     if flag == qp.SOLVED:
         assert np.array_equal(got_x, x)

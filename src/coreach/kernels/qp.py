@@ -377,14 +377,18 @@ def bounded_qp_step(
     qpos: np.ndarray, range_index: np.ndarray, q_range: np.ndarray, gain: float,
     qd_ref: np.ndarray, reach: np.ndarray, dt: float, bounds: np.ndarray, x: np.ndarray,
     q: np.ndarray, joint_index: np.ndarray, joint_range: np.ndarray, step: np.ndarray,
+    record: np.ndarray,
 ) -> int:
     """:func:`bounded_qp` and, if solved, the IK's step from it in the same call: ``x`` clipped
     into ``bounds`` and, if finite, ``q_next = clip(q + x[joint_index[0]], joint_range[0],
-    joint_range[1])`` (n_arms, n_joints) [rad] into ``step[0]``, also written to
-    ``qpos[joint_index[1]]``, and ``qd = (q_next - q) / dt`` [rad/s] into ``step[1]``
-    (:func:`coreach.kernels.clip_step`, then :func:`coreach.kernels.joint_step_speed` with
-    ``scale`` 1, its dof and qpos addresses as ``joint_index``'s rows; nothing of them written
-    if not). Returns the exit flag, :data:`NOT_FINITE` for a solution that is not finite."""
+    joint_range[1])`` (n_arms, n_joints) [rad] into ``step[0]`` and ``record[0]``, also written
+    to ``qpos[joint_index[1]]``, and ``qd = (q_next - q) / dt`` [rad/s] into ``step[1]`` and
+    ``record[1]`` (:func:`coreach.kernels.clip_step`, then
+    :func:`coreach.kernels.joint_step_speed` with ``scale`` 1, its dof and qpos addresses as
+    ``joint_index``'s rows; nothing of them written if not). ``step`` and ``record`` (2, n_arms,
+    n_joints) are two copies of the step: the caller's result and the IK's record of its
+    command, which the next chained step starts from (neither may share ``q``'s or ``qd_ref``'s
+    memory). Returns the exit flag, :data:`NOT_FINITE` for a solution that is not finite."""
     flag = bounded_qp(H, c, A, b, box, qpos, range_index, q_range, gain, qd_ref, reach, dt, bounds, x)
     if flag != SOLVED:
         return flag
@@ -405,8 +409,11 @@ def bounded_qp_step(
             if v > joint_range[1, i, j]:
                 v = joint_range[1, i, j]
             step[0, i, j] = v
+            record[0, i, j] = v
             qpos[joint_index[1, i, j]] = v
-            step[1, i, j] = (v - q[i, j]) / dt
+            speed = (v - q[i, j]) / dt
+            step[1, i, j] = speed
+            record[1, i, j] = speed
     return SOLVED
 
 
@@ -429,5 +436,5 @@ def warm_up() -> None:
             bounded_qp(*problem, *bounds, np.empty(n))
             bounded_qp_step(
                 *problem, *bounds, np.empty(n), joints, np.array([adr, adr]),
-                np.array([-joints, joints]), np.empty((2, 2, 2)),
+                np.array([-joints, joints]), np.empty((2, 2, 2)), np.empty((2, 2, 2)),
             )

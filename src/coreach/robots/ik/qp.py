@@ -344,7 +344,7 @@ class TickQP(TickObjective):
 
     def solve_step(
         self, configuration: mink.Configuration, limits: Sequence[mink.Limit], dt: float,
-        q: Array, joint_index: NDArray[np.int64], joint_range: Array, step: Array,
+        q: Array, joint_index: NDArray[np.int64], joint_range: Array, step: Array, record: Array,
     ) -> Array | None:
         """:meth:`solve` and the IK's step from it in one compiled call
         (:func:`coreach.kernels.bounded_qp_step`): the solution clipped into the bounds, or None
@@ -353,12 +353,14 @@ class TickQP(TickObjective):
         configuration's ``qpos[qpos_adr]`` (its kinematics not updated), and ``qd = (q_next - q)
         / dt`` into ``step[1]``; ``joint_index`` (2, n_arms, n_joints) holds the dof and qpos
         addresses ``dof_adr, qpos_adr`` (int64), ``joint_range`` the joint ranges ``lower,
-        upper`` [rad], ``step`` is (2, n_arms, n_joints). The solution returned is a buffer
-        kept for the next call's (read it before)."""
+        upper`` [rad], ``step`` is (2, n_arms, n_joints); ``record`` (the same shape, sharing no
+        memory with ``q``) gets a second copy of ``q_next`` and ``qd`` (the IK's record of its
+        command beside the result's). The solution returned is a buffer kept for the next call's
+        (read it before)."""
         # The solution goes to a kept buffer: the IK reads it within its tick only.
         x = self._step_x
         self.exitflag = flag = kernels.bounded_qp_step(
-            *self._problem(configuration, limits, dt), x, q, joint_index, joint_range, step
+            *self._problem(configuration, limits, dt), x, q, joint_index, joint_range, step, record
         )
         return x if flag > 0 else None
 

@@ -149,17 +149,16 @@ class MultiArmIK:
                 self.configuration_limit, self.range_limit, self.velocity_limit,
                 self.acceleration_limit if accelerate else None, self.collision_limit, ranges,
             )
-            for accelerate in (True, False)
-            for ranges in (True, False)
+            for accelerate in (True, False) for ranges in (True, False)
         }
         self._ranges_are_slack = RangeSlack(
             model, self._qadr, self._dadr.size, cfg.limit_margin, v_max
         )
         # PERFECT mode's one problem: the joint ranges less the margin.
         self._perfect_limits: list[mink.Limit] = [self.configuration_limit]
-        self._limit_lists = [
-            rung.limits for ladder in self._ladders.values() for rung in ladder
-        ] + [self._perfect_limits]
+        ladders = self._ladders.values()
+        self._limit_lists = [rung.limits for ladder in ladders for rung in ladder]
+        self._limit_lists.append(self._perfect_limits)
         # TRACK mode (the config is frozen), and whether it chains the speeds of its commands
         # (the acceleration limit's reference).
         self._track = cfg.mode is IKMode.TRACK
@@ -170,6 +169,12 @@ class MultiArmIK:
         self._at: Array | None = None
         self._last_q_next: Array | None = None
         self._last_qd: Array | None = None
+        # TRACK's record of its command (q_next, qd) in two arrays written in turn (a step starts
+        # from one, writes the other beside the result's copy: callers write into results), with
+        # their rows as kept views (a chained solve finds the configuration at one by identity).
+        records = (np.zeros(self._step_shape), np.zeros(self._step_shape))
+        self._records = [(record, record[0], record[1]) for record in records]
+        self._turn = 0
         self.n_held = 0
         self.n_collision_dropped = 0
         # The QP's set-up that needs no time step (the frame tasks' arrays, the posture task's
@@ -354,15 +359,12 @@ class MultiArmIK:
                 return self._held(q, t0, p_t, q_t, iterations)
         else:
             q_next, status, iterations = self._perfect(p_t, q_t)
-            qd = (q_next - q) / dt
+            self._last_q_next, self._last_qd = q_next, (q_next - q) / dt
+            # The result's own copies of the IK's record (callers write into results).
+            q_next, qd = q_next.copy(), self._last_qd.copy()
         p_reached, quat_reached = self.kin.ee_pose(self.configuration.data)
-        self._last_q_next = q_next
-        self._last_qd = qd
-        # The result's own copies: q_next and qd are the IK's record of its command, which the
-        # next chained solve starts from (and its acceleration limit reads), and callers write
-        # into results (tests/test_ik_solve.py).
         return IKResult.from_fields(
-            q_next.copy(), qd.copy(), status, self._inv_speed, iterations,
+            q_next, qd, status, self._inv_speed, iterations,
             time.perf_counter() - t0, p_reached, quat_reached, p_t, q_t,
         )
 
@@ -379,7 +381,8 @@ class MultiArmIK:
         self, q: Array, qd_prev: Array | None, dt: float
     ) -> tuple[Array | None, Array | None, IKStatus, int]:
         """One differential-IK step from ``q`` (the tick's objective set): ``(q_next or None,
-        its speeds qd or None, status, QP solves)``.
+        its speeds qd or None, status, QP solves)``; the IK's record of a step (``_last_q_next``,
+        ``_last_qd``) is the entry of ``_records`` that ``q`` is not.
 
         The problems of the relaxation ladder are tried in turn, with or without an
         acceleration reference. The first is taken with the joint range limits: they cost
@@ -397,17 +400,20 @@ class MultiArmIK:
         accelerate = qd_prev is not None
         ladder = self._ladders[accelerate, True]
         collision = self.collision_limit
+        record = self._records[self._turn]
         k = 0
         while k < len(ladder):
             limits, push, status = ladder[k]
             if collision is not None:
                 collision.push = push
             k += 1
-            step = self._step(q, limits, dt, collision is not None and collision in limits)
+            step = self._step(q, limits, dt, collision is not None and collision in limits, record)
             if step is not None:
                 if status is IKStatus.COLLISION_LIMIT_DROPPED:
                     self.n_collision_dropped += 1
                     logger.warning("IK: collision-avoidance QP infeasible; solved without it")
+                self._last_q_next, self._last_qd = record[1], record[2]
+                self._turn ^= 1
                 return step[0], step[1], status, k
             if k == 1 and self._ranges_are_slack(q, dt):
                 # The slack ladder's rungs after its first (the first's problem was this one).
@@ -427,14 +433,15 @@ class MultiArmIK:
         return full
 
     def _step(
-        self, q: Array, limits: list[mink.Limit], dt: float, checked: bool
+        self, q: Array, limits: list[mink.Limit], dt: float, checked: bool, record: tuple
     ) -> tuple[Array, Array] | None:
         """The QP of ``limits`` solved and its solution taken as the step from ``q``, clipped
         into its bounds (the speed and acceleration boxes kept exactly), in one compiled call
         (:meth:`.TickQP.solve_step`: its arm joints' part, within the joint ranges), then the IK
         model's forward kinematics there: ``(q_next, (q_next - q) / dt)``, or None if the QP has
         no solution or a non-finite one; halved while a geom pair that had a collision row ends
-        up closer than both the clearance and its distance before the step.
+        up closer than both the clearance and its distance before the step; the same numbers
+        also in ``record`` (an entry of ``_records``, not ``q``'s), where the configuration is.
 
         The rows are linearised at one witness point per pair; with nearly parallel capsules a
         rotation can close the gap elsewhere, so the real distances are checked.
@@ -444,8 +451,10 @@ class MultiArmIK:
         floor = None
         scale = 1.0
         step = np.empty(self._step_shape)
+        record_array, record_q, record_qd = record
         x = self._qp.solve_step(
-            self.configuration, limits, dt, q, self._joint_index, self._joint_range, step
+            self.configuration, limits, dt, q, self._joint_index, self._joint_range, step,
+            record_array,
         )
         if x is None:
             return None
@@ -459,17 +468,20 @@ class MultiArmIK:
                     q, x, self._dadr, scale, self._lower, self._upper, dt, q_next, qd,
                     data.qpos, self._qadr,
                 )
+                record_q[...] = q_next
+                record_qd[...] = qd
             self.configuration.update()
-            self._at = q_next
+            self._at = record_q
             if not checked or limit is None or limit.active_pairs.size == 0:
                 return q_next, qd
             if floor is None:
                 floor = np.minimum(limit.active_distances, limit.minimum_distance) - 1e-4
             if limit.clear_of(data, limit.active_pairs, floor):
                 return q_next, qd
-        q_next = q.copy()
-        self._set_q(q_next)
-        return q_next, np.zeros(self._shape)
+        record_q[...] = q
+        record_qd[...] = 0.0
+        self._set_q(record_q)
+        return q.copy(), np.zeros(self._shape)
 
     def _perfect(self, p_t: Array, q_t: Array) -> tuple[Array, IKStatus, int]:
         """Full Gauss-Newton steps (unit dt, joint ranges only) until every arm is within
