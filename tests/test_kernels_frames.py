@@ -377,10 +377,20 @@ def test_targets_objective_is_usable_targets_then_the_objective(ik, fault: str) 
     ok = kernels.usable_targets(p, quat_ref, 1e150, targets_ref)
     if ok:
         kernels.arm_tasks_objective(*objective_args(targets_ref, H_ref, c_ref))
-    targets, out = np.full((n, 7), 5.0), quat.copy()
+    targets, p_out, out = np.full((n, 7), 5.0), np.full((n, 3), 7.0), np.full((n, 4), 7.0)
     H, c = np.full((nv, nv), np.nan), np.full(nv, np.nan)
-    assert kernels.targets_objective(p, out, 1e150, *objective_args(targets, H, c)) is ok
+    # The targets read only (a strided view, as a planner's output), their copies written.
+    p_in, quat_in = np.hstack([p, np.ones((n, 1))])[:, :3], quat.copy()
+    quat_in.flags.writeable = False
+    objective = kernels.fixed_targets_objective()
+    args = objective_args(targets, H, c)
+    assert objective(p_in, quat_in, 1e150, p_out, out, *args) == int(ok)
+    assert np.array_equal(p_out, p, equal_nan=True) and np.array_equal(quat_in, quat)
     assert np.array_equal(out, quat_ref, equal_nan=True)
     assert np.array_equal(targets, targets_ref)
     assert np.array_equal(H, H_ref, equal_nan=True) and np.array_equal(c, c_ref, equal_nan=True)
     assert ok is (fault == "none") and np.all(np.isnan(H)) is not ok
+    # Targets of another shape: nothing written; of another type: refused by the dispatcher.
+    assert objective(p_in[:1], quat_in, 1e150, p_out, np.full((n, 4), 7.0), *args) == -1
+    with pytest.raises(TypeError):
+        objective(p_in.astype(np.float32), quat_in, 1e150, p_out, out, *args)

@@ -29,7 +29,7 @@ import numpy as np
 
 __all__ = [
     "arm_tasks_objective", "frame_jacobian", "frame_residual", "frame_task_residual",
-    "targets_objective", "usable_targets",
+    "fixed_targets_objective", "targets_objective", "usable_targets",
 ]
 
 #: Below this norm of a quaternion's vector part the rotation's log is zero (mink's threshold).
@@ -442,25 +442,57 @@ def usable_targets(p: np.ndarray, quat: np.ndarray, max_distance: float, targets
 
 @numba.njit(cache=True)
 def targets_objective(
-    p: np.ndarray, quat: np.ndarray, max_distance: float, targets: np.ndarray,
-    costs: np.ndarray, axes: np.ndarray, numbers: np.ndarray, site_xpos: np.ndarray,
-    site_xmat: np.ndarray, frames: np.ndarray, cdof: np.ndarray, subtree_com: np.ndarray,
-    tree: np.ndarray, dof_parentid: np.ndarray, hessian0: np.ndarray,
-    posture_weight: np.ndarray, qpos: np.ndarray, q_posture: np.ndarray, jac: np.ndarray,
-    W: np.ndarray, e: np.ndarray, H: np.ndarray, c: np.ndarray,
-) -> bool:
-    """A tick's targets and objective in one call: :func:`usable_targets` of ``p`` (n, 3) [m]
-    and ``quat`` (n, 4) into ``targets``, and if they are usable :func:`arm_tasks_objective` at
-    them (its arguments after ``targets``), which is then returned True; else False, with
-    ``targets``, ``H`` and ``c`` as they were (:meth:`coreach.robots.ik.tasks.ArmTasks.
-    set_targets_and_objective`)."""
-    if not usable_targets(p, quat, max_distance, targets):
-        return False
+    p: np.ndarray, quat: np.ndarray, max_distance: float, p_out: np.ndarray,
+    quat_out: np.ndarray, targets: np.ndarray, costs: np.ndarray, axes: np.ndarray,
+    numbers: np.ndarray, site_xpos: np.ndarray, site_xmat: np.ndarray, frames: np.ndarray,
+    cdof: np.ndarray, subtree_com: np.ndarray, tree: np.ndarray, dof_parentid: np.ndarray,
+    hessian0: np.ndarray, posture_weight: np.ndarray, qpos: np.ndarray, q_posture: np.ndarray,
+    jac: np.ndarray, W: np.ndarray, e: np.ndarray, H: np.ndarray, c: np.ndarray,
+) -> int:
+    """A tick's targets and objective in one call: ``p`` (n, 3) [m] and ``quat`` (n, 4) (read
+    only) copied into ``p_out`` and ``quat_out``, :func:`usable_targets` of the copies into
+    ``targets``, and if they are usable :func:`arm_tasks_objective` at them (its arguments after
+    ``targets``), which then returns 1; else 0, with ``targets``, ``H`` and ``c`` as they were,
+    or -1 (nothing written) if ``p`` or ``quat`` is not of ``p_out``'s or ``quat_out``'s shape
+    (:meth:`coreach.robots.ik.tasks.ArmTasks.set_targets_and_objective`)."""
+    if p.shape != p_out.shape or quat.shape != quat_out.shape:
+        return -1
+    for i in range(p.shape[0]):
+        for k in range(3):
+            p_out[i, k] = p[i, k]
+        for k in range(4):
+            quat_out[i, k] = quat[i, k]
+    if not usable_targets(p_out, quat_out, max_distance, targets):
+        return 0
     arm_tasks_objective(
         targets, costs, axes, numbers, site_xpos, site_xmat, frames, cdof, subtree_com, tree,
         dof_parentid, hessian0, posture_weight, qpos, q_posture, jac, W, e, H, c,
     )
-    return True
+    return 1
+
+
+_F8 = numba.float64
+_IN2 = numba.types.Array(_F8, 2, "A", readonly=True)
+_I1, _I2 = numba.types.Array(numba.int64, 1, "C"), numba.types.Array(numba.int64, 2, "C")
+_C1, _C2, _C3 = (numba.types.Array(_F8, d, "C") for d in (1, 2, 3))
+# targets_objective's one signature: the targets any 2-d float64 arrays (a planner's outputs are
+# often strided views), everything else the C-contiguous arrays ArmTasks keeps (its rows, MjData's
+# fields, the model's tree as int64, the stack's buffers, TickQP's H and c).
+_TARGETS_SIGNATURE = (_IN2, _IN2, _F8) + (_C2,) * 8 + (_I2, _C2, _C2, _I2, _I1) + (_C1,) * 4 + (
+    _C2, _C3, _C2, _C2, _C1
+)
+
+
+def fixed_targets_objective():  # type: ignore[no-untyped-def]
+    """:func:`targets_objective` compiled for its one signature (the cached machine code once
+    there) and closed to any other: its dispatcher then raises TypeError for targets of another
+    type (a list, float32, 1-d), which the caller converts, instead of compiling a second
+    specialisation at run time (``_TARGETS_SIGNATURE``). Compiled at the first call (an IK's
+    set-up, or :func:`warm_up`), not at import."""
+    if _TARGETS_SIGNATURE not in targets_objective.signatures:
+        targets_objective.compile(_TARGETS_SIGNATURE)
+    targets_objective.disable_compile()
+    return targets_objective
 
 
 def warm_up() -> None:
@@ -491,4 +523,5 @@ def warm_up() -> None:
     arm_tasks_objective(*objective)
     quat = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
     usable_targets(np.zeros((2, 3)), quat, 1e150, np.zeros((2, 7)))
-    targets_objective(np.zeros((2, 3)), quat, 1e150, *objective)
+    targets = (np.zeros((2, 3)), quat, 1e150, np.empty((2, 3)), np.empty((2, 4)))
+    fixed_targets_objective()(*targets, *objective)

@@ -156,6 +156,8 @@ class ArmTasks:
         self._hessian0: Array | None = None
         self._posture_weight = np.zeros(0)
         self._objective_args: tuple | None = None
+        # kernels.fixed_targets_objective (prepare; compiled there, not at a first tick).
+        self._targets_objective = None
         # What the kept arguments were made for: (data, H, c, posture target), by identity.
         self._args_key: tuple | None = None
 
@@ -171,8 +173,11 @@ class ArmTasks:
 
     def prepare(self, configuration: mink.Configuration) -> None:
         """Resolve the sites in the configuration's model and data, and compute the objective's
-        constant part, now (not in the first :meth:`write_objective`)."""
+        constant part, now (not in the first :meth:`write_objective`); the compiled objective's
+        dispatcher too (from numba's cache)."""
         self._resolve(configuration)
+        if self._targets_objective is None:
+            self._targets_objective = kernels.fixed_targets_objective()
 
     def _resolve(self, configuration: mink.Configuration) -> _Stack:
         stack = self._stack
@@ -253,12 +258,25 @@ class ArmTasks:
         H: Array, c: Array,
     ) -> tuple[Array, Array, bool]:
         """:meth:`set_usable_targets`, then if they are usable :meth:`write_objective` at them,
-        in one compiled call (:func:`coreach.kernels.targets_objective`); ``H`` and ``c`` are
-        left as they were if not. Only when :attr:`compiled`."""
-        p, quat = self._target_arrays(p_target, q_target)
+        in one compiled call (:func:`coreach.kernels.targets_objective`, which makes the copies
+        :meth:`_target_arrays` would into new arrays); ``H`` and ``c`` are left as they were if
+        not. Only when :attr:`compiled`."""
+        p, quat = np.empty(self._p_shape), np.empty(self._quat_shape)
         args = self._kernel_args(configuration, H, c)
-        ok = kernels.targets_objective(p, quat, MAX_TARGET_DISTANCE, *args)
-        return p, quat, ok
+        objective = self._targets_objective
+        if objective is None:
+            objective = self._targets_objective = kernels.fixed_targets_objective()
+        # The compiled call's one signature is the type check of the targets (2-d float64
+        # arrays; its dispatcher raises TypeError for any other) and the call checks their
+        # shapes (-1): other targets go through _target_arrays' conversion first.
+        try:
+            status = objective(p_target, q_target, MAX_TARGET_DISTANCE, p, quat, *args)
+        except TypeError:
+            status = -1
+        if status < 0:
+            p_in, quat_in = self._target_arrays(p_target, q_target)
+            status = objective(p_in, quat_in, MAX_TARGET_DISTANCE, p, quat, *args)
+        return p, quat, status > 0
 
     def _target_arrays(self, p_target: ArrayLike, q_target: ArrayLike) -> tuple[Array, Array]:
         """Copies of ``p_target`` and ``q_target`` as float arrays (n, 3) and (n, 4).
