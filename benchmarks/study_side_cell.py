@@ -69,9 +69,14 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "damping_x3_speed_0.85_lead_0.1": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85}, **_LEAD},
     "damping_x3_speed_0.85_ms2_lead_0.1": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85},
                                            "planner": {"max_linear_speed": 2.0}, **_LEAD},
+    # gamma(0) = 0: the VO starts at the hands, not halfway to the rod (50 of 50, seeds 0-49
+    # and 50-99; one real flight of 6 missed).
+    "damping_x3_speed_0.85_lead_0.1_gamma0_0": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85},
+                                                "planner": {"gamma0": 0.0}, **_LEAD},
     # With the IK's acceleration limit applied from rest at the planner's first solve (a library
     # change, not in this tree: run on a tree that has it), the servos as they are.
     "speed_0.9_lead_0.1": {"ik": {"speed_scale": 0.9}, **_LEAD},
+    "speed_0.9_lead_0.1_gamma0_0": {"ik": {"speed_scale": 0.9}, "planner": {"gamma0": 0.0}, **_LEAD},
 }
 """Named variants (module docstring); ``default`` is the cell with every throw default."""
 
