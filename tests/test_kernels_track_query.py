@@ -343,7 +343,7 @@ def test_the_state_query_on_the_shared_state_equals_the_fits_it_replaced(
         out = np.empty(tq.STATE_SIZE)
         flags, path_flags = tq.query_track(
             tq_t, n, use_fit, ballistic, roll, math.nan if flight_start is None else flight_start, held, state, times,
-            quats, rv, prefix, out, with_path, *(got_path if with_path else (np.empty(0), np.empty((0, 3)),
+            quats, rv, prefix, out, with_path, math.nan, *(got_path if with_path else (np.empty(0), np.empty((0, 3)),
                                                                                           np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 4)))),
         )
         assert flags & ~(tq.QUERY_FIT_NEW | tq.QUERY_SPIN_NEW) == ref[0] and path_flags == ref[1]

@@ -135,9 +135,24 @@ class RecordingIntercept(FakeIntercept):
         return super().replan(path, t, p_ee, best_effort)
 
 
-def test_the_searched_path_is_the_trackers_prediction_whether_made_with_the_state_or_apart():
+class _AbsoluteTimesTracker:
+    """A tracker with the state and path in one call for absolute times only (no
+    state_and_path_ahead): the stage adds the look-ahead times itself."""
+
+    def __init__(self) -> None:
+        self._tracker = ObjectTracker(TrackerConfig(model="ballistic"))
+        self.update, self.state, self.predict = self._tracker.update, self._tracker.state, self._tracker.predict
+        self.state_and_path = self._tracker.state_and_path
+
+    @property
+    def ready(self) -> bool:
+        return self._tracker.ready
+
+
+@pytest.mark.parametrize("absolute", [False, True])
+def test_the_searched_path_is_the_trackers_prediction_whether_made_with_the_state_or_apart(absolute: bool):
     rec = RecordingIntercept()
-    est = _stage(rec, every=2)
+    est = EstimationStage(_AbsoluteTimesTracker(), rec, replan_every=2) if absolute else _stage(rec, every=2)
     twin = ObjectTracker(TrackerConfig(model="ballistic"))
     p_ee = np.zeros((2, 3))
     wanted = []

@@ -144,24 +144,29 @@ def test_a_time_that_is_not_finite_is_refused_and_changes_no_later_answer(model:
 @pytest.mark.parametrize("drag", [{}, {"drag": "known", "drag_coefficient": 0.1}])
 @pytest.mark.parametrize("model", ["ballistic", "carried", "auto"])
 def test_the_state_and_the_path_in_one_call_equal_the_two_queries(model: str, drag: dict) -> None:
+    """state_and_path(t, times) and state_and_path_ahead(t, ahead) (the path at t + ahead, the
+    sums made in the compiled call) equal state(t) and predict(times), bit for bit."""
     t, p, q = _throw_stream(duration=0.4)
-    fused, twin = ObjectTracker(_config(model=model, **drag)), ObjectTracker(_config(model=model, **drag))
+    fused, ahead_fused, twin = (ObjectTracker(_config(model=model, **drag)) for _ in range(3))
     ahead = np.arange(1, 81) * 0.01
     for k in range(t.shape[0]):
-        fused.update(t[k], p[k], q[k])
-        twin.update(t[k], p[k], q[k])
+        for tracker in (fused, ahead_fused, twin):
+            tracker.update(t[k], p[k], q[k])
         if k % 3:
             continue  # some samples without a query: the fits refit over several new samples
         now = t[k] + 0.003
-        state, path = fused.state_and_path(now, now + ahead)
         want_state, want_path = twin.state(now), twin.predict(now + ahead)
-        assert fused.state(now) is state  # kept, as a state query's
-        for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
-            assert np.array_equal(getattr(state, name), getattr(want_state, name)), (k, name)
-        for name in ("times", "positions", "orientations", "velocities", "position_std"):
-            assert np.array_equal(getattr(path, name), getattr(want_path, name)), (k, name)
-            assert not getattr(path, name).flags.writeable
-    assert fused.model == twin.model
+        for tracker, (state, path) in (
+            (fused, fused.state_and_path(now, now + ahead)), (ahead_fused, ahead_fused.state_and_path_ahead(now, ahead)),
+        ):
+            assert tracker.state(now) is state  # kept, as a state query's
+            for name in ("position", "orientation", "velocity", "acceleration", "angular_velocity"):
+                assert np.array_equal(getattr(state, name), getattr(want_state, name)), (k, name)
+            for name in ("times", "positions", "orientations", "velocities", "position_std"):
+                assert np.array_equal(getattr(path, name), getattr(want_path, name)), (k, name)
+                assert not getattr(path, name).flags.writeable
+    assert np.array_equal(ahead, np.arange(1, 81) * 0.01)  # the caller's look-ahead times untouched
+    assert fused.model == twin.model == ahead_fused.model
 
 
 def test_the_state_and_path_call_refuses_what_the_two_queries_refuse() -> None:
@@ -179,3 +184,9 @@ def test_the_state_and_path_call_refuses_what_the_two_queries_refuse() -> None:
         tracker.state_and_path(t[-1], np.zeros((2, 2)))
     with pytest.raises(NonFiniteError, match="times"):
         tracker.state_and_path(t[-1], np.array([t[-1], np.nan]))
+    with pytest.raises(InvalidInputError, match="t"):
+        tracker.state_and_path_ahead(np.nan, [0.1])
+    with pytest.raises(ShapeError, match="times"):
+        tracker.state_and_path_ahead(t[-1], np.zeros((2, 2)))
+    with pytest.raises(NonFiniteError, match="times"):
+        tracker.state_and_path_ahead(t[-1], np.array([0.1, np.nan]))

@@ -433,7 +433,7 @@ over from the gate or refitted (or its refit attempted), the spin fit was refitt
 def query_track(
     t: float, n_accepted: int, use_fit: bool, ballistic: bool, roll_spin: bool, flight_start: float,
     q_held: np.ndarray, state: np.ndarray, times: np.ndarray, quats: np.ndarray, rvecs: np.ndarray,
-    prefix: np.ndarray, out: np.ndarray, want_path: bool, path_times: np.ndarray,
+    prefix: np.ndarray, out: np.ndarray, want_path: bool, path_t0: float, path_times: np.ndarray,
     pos: np.ndarray, vel: np.ndarray, std: np.ndarray, ori: np.ndarray,
 ) -> tuple[int, int]:
     """A state query (with ``want_path`` and the predicted path at ``path_times``) of a
@@ -444,6 +444,8 @@ def query_track(
     ``spin_window_s`` before it, or ``flight_start`` when later and ``ballistic``), recorded in
     the state (reference: the newest sample), then :func:`track_state` and :func:`predicted_path`
     of the fits it left (``q_held``, unit: the path's held orientation without ``roll_spin``).
+    A ``path_t0`` [s] that is not NaN makes ``path_times`` look-ahead times from it: they are
+    replaced by ``path_t0 + path_times`` first (as numpy adds them), the path's own times.
 
     Returns:
         ``(flags, path flags)``: :func:`track_state`'s flags with :data:`QUERY_FIT_NEW` and
@@ -484,6 +486,9 @@ def query_track(
         s.spin_t_ref, s.spin_at = t_last, n_accepted
     path_flags = 0
     if want_path:
+        if path_t0 == path_t0:
+            for k in range(path_times.shape[0]):
+                path_times[k] = path_t0 + path_times[k]
         # The path of the fits the state used (the refitted ones from the newest sample).
         path_flags = predicted_path(
             path_times, MOTION_FIT if use_fit and s.fit_has else MOTION_CARRIED, s.fit, s.fit_t_ref, cfg.gravity,
@@ -520,5 +525,5 @@ def warm_up() -> None:
     state["start"], state["end"] = 0, 4
     refit_gate(5, math.nan, state, times, prefix)
     query_track(0.05, 1, True, True, True, math.nan, quats[0].copy(), state, times, quats, rv, prefix,
-                np.empty(STATE_SIZE), True, times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)),
+                np.empty(STATE_SIZE), True, math.nan, times[:m].copy(), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)),
                 np.empty((m, 4)))

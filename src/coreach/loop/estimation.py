@@ -6,7 +6,7 @@ Per tick (:class:`EstimationStage`):
    (``coreach.predict.ObjectTracker.update``);
 2. :meth:`EstimationStage.estimate`: at a tick with a new frame the tracker is queried for the
    object state now (at a frame the search is due at, with the predicted path for it in the
-   same call, ``ObjectTracker.state_and_path``); between frames (about two ticks at 240 Hz and 500 Hz) the last state is
+   same call, ``ObjectTracker.state_and_path_ahead``); between frames (about two ticks at 240 Hz and 500 Hz) the last state is
    propagated with its own acceleration and angular velocity, which is what the tracker's model
    would return, for a fraction of the cost of a query
    (``coreach.kernels.propagate_object_state``);
@@ -121,9 +121,13 @@ class EstimationStage:
         self._state: ObjectState | None = None
         self._last_intercept: Any | None = None
         self._latest_capture = -math.inf
-        # The state and the search's path in one call, if the tracker has it; the path so made
-        # is kept for the search at the same time, until a new sample arrives.
-        self._state_and_path = getattr(tracker, "state_and_path", None)
+        # The state and the search's path in one call, if the tracker has it (the path's times
+        # t + prediction_times made in that call, else here); the path so made is kept for the
+        # search at the same time, until a new sample arrives.
+        self._state_and_path = getattr(tracker, "state_and_path_ahead", None)
+        both = getattr(tracker, "state_and_path", None)
+        if self._state_and_path is None and both is not None:
+            self._state_and_path = lambda t, ahead: both(t, t + ahead)
         self._path: Any | None = None
         self._path_time = math.nan
 
@@ -175,7 +179,7 @@ class EstimationStage:
         t0 = time.perf_counter()
         if fresh or self._state is None:
             if self._state_and_path is not None and self.intercept is not None and self._search_due_next():
-                state, self._path = self._state_and_path(t, t + self.prediction_times)
+                state, self._path = self._state_and_path(t, self.prediction_times)
                 self._path_time = t
             else:
                 state = self.tracker.state(t)

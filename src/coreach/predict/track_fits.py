@@ -340,6 +340,7 @@ class TrackFits:
     def query(
         self, t: float, use_fit: bool, model: str, n_accepted: int, roll: bool, out: Array,
         held: Array | None = None, path: tuple[Array, Array, Array, Array, Array] | None = None,
+        path_t0: float = math.nan,
     ) -> tuple[bool, int]:
         """The state at ``t`` [s] into ``out`` (``kernels.track_query.STATE_SIZE``), and with
         ``path`` (times, positions, velocities, std, orientations) the predicted path at its
@@ -352,6 +353,8 @@ class TrackFits:
             model: The tracker's model now (it sets the spin window).
             roll: Orientation from the spin fit; else the newest sample's, held (``held``, unit,
                 for the path).
+            path_t0: Not NaN: the path's times are look-ahead times from ``path_t0`` [s], made
+                absolute in place by the call.
         """
         assert self.closed_form or not use_fit
         tq = kernels.track_query
@@ -359,7 +362,7 @@ class TrackFits:
         flags, path_flags = tq.query_track(
             t, n_accepted, use_fit, model == "ballistic", roll, math.nan if flight_start is None else flight_start,
             held if held is not None else self._no_path[0], self._state, *self._store, out,
-            path is not None, *(path if path is not None else self._no_path),
+            path is not None, path_t0, *(path if path is not None else self._no_path),
         )
         if flags & tq.QUERY_FIT_NEW:
             self._fit = None

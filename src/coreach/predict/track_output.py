@@ -129,14 +129,15 @@ class TrackOutput:
         return ObjectState(position=pos, orientation=q, velocity=vel, acceleration=acc, angular_velocity=omega, time=t)
 
     def state_and_path(
-        self, t: float, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter,
+        self, t: float, times: Array, model: str, n_accepted: int, carried: ConstantVelocityFilter, ahead: bool = False,
     ) -> tuple[ObjectState, PredictedPath]:
         """:meth:`state` at ``t`` and :meth:`path` at ``times`` (the same results, the state
         first), in one compiled call (:meth:`TrackFits.query`) for a drag-free or
-        carried track whose state at ``t`` is not kept yet."""
+        carried track whose state at ``t`` is not kept yet; with ``ahead``, at ``t + times``
+        (look-ahead times, added in that call: no array for the sums)."""
         fits = self._fits
         if self._key == (n_accepted, t) or (model == "ballistic" and not fits.closed_form):
-            return self.state(t, model, n_accepted, carried), self.path(times, model, n_accepted, carried)
+            return self.state(t, model, n_accepted, carried), self.path(t + times if ahead else times, model, n_accepted, carried)
         times = times.copy()  # the path's own (see path)
         m = times.shape[0]
         arrays = np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 3)), np.empty((m, 4))
@@ -144,7 +145,7 @@ class TrackOutput:
         roll = model == "ballistic" or self._carried_spin
         held = self._identity if roll else self.held_orientation()
         out = np.empty(self._state_size)
-        finite, flags = fits.query(t, model == "ballistic", model, n_accepted, roll, out, held, (times, *arrays))
+        finite, flags = fits.query(t, model == "ballistic", model, n_accepted, roll, out, held, (times, *arrays), t if ahead else math.nan)
         state = self._state_of(out, finite, t, n_accepted)
         if flags & self._path_usable == self._path_usable:
             # The usual case of _path_of (increasing finite times, orientations written and

@@ -374,6 +374,23 @@ class ObjectTracker:
         tt = _times_array(times)
         return self._output.state_and_path(t_eval, tt, self._model.model, self._n_accepted, self._carried)
 
+    def state_and_path_ahead(self, t: float, ahead: ArrayLike) -> tuple[ObjectState, PredictedPath]:
+        """``state_and_path(t, t + ahead)``, the same results and errors, for look-ahead times
+        ``ahead`` [s] (m,) (a control loop's fixed horizon): the path's times are the sums
+        ``t + ahead`` as numpy adds them, made in the compiled call (no array for them here).
+
+        Raises:
+            InvalidInputError: No sample accepted yet, or ``t`` not finite.
+            ShapeError, NonFiniteError: ``ahead`` malformed (as :meth:`predict`).
+        """
+        if not self._ready:
+            self._require_ready()  # raises
+        t_eval = float(t)
+        if not math.isfinite(t_eval):
+            raise InvalidInputError("t", t, "a finite time [s]")
+        # Finiteness is checked by the compiled path (no numpy pass over the times here).
+        return self._output.state_and_path(t_eval, _times_array(ahead), self._model.model, self._n_accepted, self._carried, True)
+
     def predict(self, times: ArrayLike) -> PredictedPath:
         """Predicted poses at increasing absolute ``times`` [s] (any, including past ones).
 
