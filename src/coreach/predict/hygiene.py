@@ -485,11 +485,13 @@ class MeasurementFilter:
         (``verdict``: its screen verdict, 0 or ``FLIPPED``) and recorded as the last accepted."""
         c = self._counters
         c.received += 1
-        self._held = []
+        if self._held:
+            self._held = []
         if verdict & kernels.track.FLIPPED:
             c.sign_flips_repaired += 1
             logger.debug("quaternion sign flip repaired at t=%.6f", t)
-        dt = float(self._screen_out[1])
+        # ndarray.item: the float itself, without a numpy scalar to convert.
+        dt = self._screen_out.item(1)
         if dt > self.config.gap_s:
             c.occlusions += 1
             logger.debug("gap of %.1f ms bridged at t=%.6f", dt * 1e3, t)
