@@ -30,7 +30,7 @@ def _cmd(q: np.ndarray, k: int, mode: CommandMode = CommandMode.TRACK) -> JointC
 def test_the_port_reads_the_encoders_and_steps_the_physics_between_ticks():
     world = _world()
     steps = []
-    port = SimRobotPort(world, DT, on_physics_step=lambda t, pose: steps.append((t, pose.copy())))
+    port = SimRobotPort(world, DT, on_physics_step=lambda t0, pose0, t, pose: steps.append((t0, t, pose.copy())))
     assert isinstance(port, RobotPort)
     s0 = port.read_state()
     np.testing.assert_allclose(s0.q, CELL.q_home)
@@ -44,6 +44,8 @@ def test_the_port_reads_the_encoders_and_steps_the_physics_between_ticks():
     # The servos took the arms to the commanded angles.
     np.testing.assert_allclose(s1.q, q_target, atol=2e-3)
     assert len(steps) == 400  # two physics steps per control period, the mocap sees each
+    # Each call has the step's start and end: the end of the step before, the time after it.
+    assert steps[0][0] == 0.0 and all(a[1] == b[0] for a, b in zip(steps, steps[1:]))
     assert port.counters() == {"states": 200, "commands": 200}
     assert port.physics_time_s > 0.0 and port.observer_time_s > 0.0  # the mocap counted apart
 
@@ -124,10 +126,16 @@ def test_an_observer_that_names_its_next_frame_sees_the_same_frames_in_fewer_cal
         mocap = MotionCapture(cfg, seed=4)
         calls[skip] = 0
 
-        def observe(t: float, pose: np.ndarray, mocap: MotionCapture = mocap, skip: bool = skip) -> float | None:
+        def observe(
+            t0: float, pose0: np.ndarray, t: float, pose: np.ndarray, mocap: MotionCapture = mocap, skip: bool = skip,
+        ) -> float | None:
+            # Every step through observe_pose (the last pose kept), or only the frames' steps
+            # through observe_step (the pose before the step from the world).
             calls[skip] += 1
-            due = mocap.observe_pose(t, pose)
-            return due if skip else None
+            if skip:
+                return mocap.observe_step(t0, pose0, t, pose)
+            mocap.observe_pose(t, pose)
+            return None
 
         port = SimRobotPort(world, DT, on_physics_step=observe)
         mocap.observe_pose(0.0, world.object_qpos())
@@ -135,7 +143,8 @@ def test_an_observer_that_names_its_next_frame_sees_the_same_frames_in_fewer_cal
             port.send_command(_cmd(CELL.q_home, k))
             port.advance(DT)
         frames[skip] = mocap.deliver(1.0)
-    assert calls[False] == 300 and calls[True] < 0.6 * calls[False]
+    # One call a frame (240 Hz against 1 kHz steps), not two.
+    assert calls[False] == 300 and calls[True] < 0.35 * calls[False]
     assert len(frames[True]) == len(frames[False]) > 50
     for a, b in zip(frames[False], frames[True]):
         assert a.time == b.time

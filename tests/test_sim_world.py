@@ -58,24 +58,30 @@ def test_the_drag_stops_acting_when_the_rod_is_carried_again() -> None:
     assert not world.data.xfrc_applied[body].any()
 
 
-def test_after_step_is_skipped_until_the_step_before_the_time_it_asks_for() -> None:
-    """An ``after_step`` that names its next time is called at the last step before it and the
-    steps from then on, across calls of ``step``; another callback, or a reset, starts over."""
+def test_after_step_is_skipped_until_the_step_that_reaches_the_time_it_asks_for() -> None:
+    """An ``after_step`` that names its next time is called after the step that reaches it,
+    with the time and the object's pose before that step, across calls of ``step``; another
+    callback, or a reset, starts over."""
     world = _world(carried=True)
     dt = world.dt
     seen: list[float] = []
+    before: list[tuple[float, np.ndarray]] = []
+    poses: dict[int, np.ndarray] = {0: world.object_qpos().copy()}
 
-    def every_fifth(t: float) -> float:
+    def every_fifth(t0: float, pose0: np.ndarray, t: float) -> float:
         seen.append(t)
+        before.append((t0, pose0.copy()))
         return (round(t / dt) // 5 + 1) * 5 * dt  # the next multiple of 5 steps
 
     for _ in range(6):
         world.step(2, every_fifth)
     steps = [round(t / dt) for t in seen]
-    # Called at step 1 (nothing asked yet), then from the step before each multiple of 5 to it.
-    assert steps == [1, 4, 5, 9, 10]
+    # Called at step 1 (nothing asked yet), then at each multiple of 5.
+    assert steps == [1, 5, 10]
+    assert [round(t0 / dt) for t0, _ in before] == [0, 4, 9]
+    np.testing.assert_array_equal(before[0][1], poses[0])
     other: list[float] = []
-    world.step(2, other.append)  # returns None: called at every step
+    world.step(2, lambda t0, pose0, t: other.append(t))  # returns None: called at every step
     assert len(other) == 2
     world.reset(world.cell.config.q_home, np.array([2.5, 0.0, 1.4]), np.array([1.0, 0.0, 0.0, 0.0]), carried=True)
     seen.clear()
@@ -94,21 +100,24 @@ def test_steps_without_drag_or_motion_go_to_mujoco_in_runs_to_the_next_callback(
     dt = world.dt
     seen: list[float] = []
 
-    def every_seventh(t: float) -> float:
-        seen.append(t)
+    def every_seventh(t0: float, pose0: np.ndarray, t: float) -> float:
+        seen.append((t0, pose0.copy(), t))
         return (round(t / dt) // 7 + 1) * 7 * dt
 
     for n in (2, 3, 2, 5, 1, 4, 2, 6):
         world.step(n, every_seventh)
-    expected: list[float] = []
+    expected: list[tuple[float, np.ndarray, float]] = []
     due, t = -np.inf, 0.0
     for _ in range(25):
+        t0, pose0 = t, ref.object_qpos().copy()
         mujoco.mj_step(ref.model, ref.data)
         t += dt
-        if due <= t + dt + 1e-12:
-            expected.append(t)
+        if due <= t + 1e-12:
+            expected.append((t0, pose0, t))
             due = (round(t / dt) // 7 + 1) * 7 * dt
-    assert seen == expected and world.t == t
+    assert [(a, c) for a, _, c in seen] == [(a, c) for a, _, c in expected] and world.t == t
+    for (_, pose, _), (_, pose_ref, _) in zip(seen, expected):
+        assert np.array_equal(pose, pose_ref)
     assert np.array_equal(world.data.qpos, ref.data.qpos) and np.array_equal(world.data.qvel, ref.data.qvel)
     world.step(3)  # no callback: one call
     for _ in range(3):

@@ -1,8 +1,9 @@
 """Motion-capture model: frame rate, noise, latency and occlusion dropouts, seeded.
 
 The world feeds the true object pose at every physics step (:meth:`MotionCapture.observe_pose`
-with the object's free-joint coordinates, or :meth:`MotionCapture.observe`; each returns the
-next frame's time, so that a caller may skip the steps the next frame does not need);
+with the object's free-joint coordinates, or :meth:`MotionCapture.observe`), or the poses before
+and after the steps the frames need (:meth:`MotionCapture.observe_step`); each returns the next
+frame's time, so that a caller may skip the steps the next frame does not need;
 frames are captured at exact multiples of 1 / rate_hz by interpolating between the two physics
 steps around the frame time, corrupted with Gaussian noise, and delivered ``latency_s`` later
 (:meth:`MotionCapture.deliver`) with their capture time stamp, as an optical system does.
@@ -11,8 +12,9 @@ probability ``dropout_probability``; an occlusion lasts a duration drawn uniform
 ``dropout_duration_s``. No sample is delivered during an occlusion.
 
 :class:`SimObjectSource` is the model as the control loop's :class:`coreach.loop.ObjectSource`:
-the simulated cell feeds the model at the physics steps around each frame (the run passes
-:meth:`MotionCapture.observe_pose` to the port), the loop polls the source once per tick.
+the simulated cell feeds the model the physics step that reaches each frame, with the pose before
+it (the run passes :meth:`MotionCapture.observe_step` to the port), the loop polls the source
+once per tick.
 """
 
 from __future__ import annotations
@@ -141,34 +143,50 @@ class MotionCapture:
         frame time in (t_prev, t].
 
         Returns :attr:`next_frame_time` [s]: a caller that steps the physics may skip the poses
-        of the steps before the last one before it (``coreach.sim.robot_port.SimRobotPort``);
-        the frames are the same.
+        of the steps before the last one before it; the frames are the same
+        (:meth:`observe_step` takes the pose before a step with the pose after it instead).
         """
+        if self._has_prev:
+            return self.observe_step(self._prev_t, self._prev_pose, t, pose)
         period = self._period
-        has_prev = self._has_prev
-        if not has_prev or self._next_frame * period <= t + 1e-12:
-            if not has_prev:
-                while self._next_frame * period < t - 1e-12:
-                    self._next_frame += 1
-                if abs(self._next_frame * period - t) <= 1e-12:
-                    self._capture(t, pose, 0.0, False)
-                    self._next_frame += 1
-            else:
-                t0 = self._prev_t
-                while True:
-                    tf = self._next_frame * period
-                    if tf > t + 1e-12:
-                        break
-                    self._capture(tf, pose, 0.0 if t <= t0 else (tf - t0) / (t - t0), True)
-                    self._next_frame += 1
+        while self._next_frame * period < t - 1e-12:
+            self._next_frame += 1
+        if abs(self._next_frame * period - t) <= 1e-12:
+            self._capture(t, pose, pose, 0.0, False)
+            self._next_frame += 1
+        self._prev_t = t
+        self._prev_pose[...] = pose
+        self._has_prev = True
+        return self._next_frame * period
+
+    def observe_step(self, t0: float, pose0: Array, t: float, pose: Array) -> float:
+        """Record one physics step: the true pose ``pose0`` at time ``t0`` [s] before it and
+        ``pose`` at ``t`` [s] after it, float arrays (7,) as in :meth:`observe_pose`; captures
+        every frame time in (t0, t] between the two, as :meth:`observe_pose` does from the last
+        pose observed.
+
+        Returns :attr:`next_frame_time` [s]: a caller that steps the physics may skip every step
+        before the one that reaches it (``coreach.sim.robot_port.SimRobotPort``, one call a
+        frame); the frames are those of every step observed.
+        """
+        if not self._has_prev:
+            # Nothing seen before this step: the frames start at t0, as from observe_pose.
+            self.observe_pose(t0, pose0)
+        period = self._period
+        while True:
+            tf = self._next_frame * period
+            if tf > t + 1e-12:
+                break
+            self._capture(tf, pose0, pose, 0.0 if t <= t0 else (tf - t0) / (t - t0), True)
+            self._next_frame += 1
         self._prev_t = t
         # [...] copies the same numbers as [:] in half the time (no slice object; every call).
         self._prev_pose[...] = pose
         self._has_prev = True
         return self._next_frame * period
 
-    def _capture(self, tf: float, pose: Array, a: float, blend: bool) -> None:
-        """The frame at ``tf`` [s]: at fraction ``a`` from the last pose to ``pose`` (``blend``),
+    def _capture(self, tf: float, pose0: Array, pose: Array, a: float, blend: bool) -> None:
+        """The frame at ``tf`` [s]: at fraction ``a`` from ``pose0`` to ``pose`` (``blend``),
         else ``pose`` itself; noisy, unless an occlusion drops it."""
         cfg = self.config
         self.frames_captured += 1
@@ -187,7 +205,7 @@ class MotionCapture:
             return
         position, orientation = np.empty(3), np.empty(4)
         kernels.mocap_frame(
-            self._prev_pose, pose, a, blend, noise, cfg.noise_position_m, cfg.noise_orientation_rad, position, orientation,
+            pose0, pose, a, blend, noise, cfg.noise_position_m, cfg.noise_orientation_rad, position, orientation,
         )
         self._pending.append(ObjectSample.from_fields(tf, position, orientation, tf + cfg.latency_s))
 

@@ -38,11 +38,13 @@ class SimRobotPort:
         perfect: Kinematic arms: a tracking command places the arms at its ``q`` (at rest for
             the physics; the state reports the motion over the tick) until the next hold.
         on_physics_step: Called after every physics step with the time [s] and the object's
-            free-joint coordinates (7,) (the motion capture's view of the world). It may return
-            the time [s] of the next pose it needs (a motion-capture frame's,
-            :meth:`coreach.sim.mocap.MotionCapture.observe_pose`): the world then skips it at
-            the steps before the last one before that time (the frame interpolates between the
-            steps around it, :meth:`coreach.sim.world.SimWorld.step`); None: at every step.
+            free-joint coordinates (7,) before the step, and the time [s] and the coordinates
+            after it (the motion capture's view of the world). It may return the time [s] of the
+            next step it needs (a motion-capture frame's,
+            :meth:`coreach.sim.mocap.MotionCapture.observe_step`): the world then skips it at
+            the steps before the one that reaches that time (the frame interpolates between the
+            poses before and after that step, :meth:`coreach.sim.world.SimWorld.step`); None:
+            at every step.
     """
 
     def __init__(
@@ -52,7 +54,7 @@ class SimRobotPort:
         *,
         command_delay_s: float = 0.0,
         perfect: bool = False,
-        on_physics_step: Callable[[float, Array], float | None] | None = None,
+        on_physics_step: Callable[[float, Array, float, Array], float | None] | None = None,
     ) -> None:
         self.world = world
         self.cell: Cell = world.cell
@@ -165,10 +167,11 @@ class SimRobotPort:
         self._sequence += 1
         self.physics_time_s += time.perf_counter() - t0 - (self.observer_time_s - observed)
 
-    def _observe(self, t: float) -> float | None:
-        """``on_physics_step`` after one physics step, its time counted in ``observer_time_s``;
-        returns the time of the next pose it needs (the world skips the steps before it)."""
+    def _observe(self, t0: float, pose0: Array, t: float) -> float | None:
+        """``on_physics_step`` after one physics step (from ``t0`` with the object at ``pose0``
+        to ``t`` [s]), its time counted in ``observer_time_s``; returns the time of the next
+        step it needs (the world skips the steps before it)."""
         t1 = time.perf_counter()
-        due = self._on_step(t, self._object_pose)  # type: ignore[misc]
+        due = self._on_step(t0, pose0, t, self._object_pose)  # type: ignore[misc]
         self.observer_time_s += time.perf_counter() - t1
         return due

@@ -100,7 +100,7 @@ class SimulatedRun:
             command_delay_s=cfg.control.command_delay_s,
             perfect=cfg.control.ik == "perfect",
             # The model itself, not through the source (two physics steps a tick).
-            on_physics_step=self.mocap.observe_pose,
+            on_physics_step=self.mocap.observe_step,
         )
         self.clock = SimClock(self.dt, advance=self.robot.advance)
         self.stages = pipeline.build_stages(name, cfg, cell_cfg, obj, motion_kind, gamma0)

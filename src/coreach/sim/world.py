@@ -86,6 +86,10 @@ class SimWorld:
         # (MjData keeps its buffers): the drag reads them before every physics step.
         self._obj_v = self.data.qvel[self._obj_dof : self._obj_dof + 3]
         self._obj_q = self.data.qpos[self._obj_qpos + 3 : self._obj_qpos + 7]
+        # The object's free-joint coordinates (a view), and a copy of them before a step whose
+        # after_step is called (step()).
+        self._obj_pose = self.data.qpos[self._obj_qpos : self._obj_qpos + 7]
+        self._pose_before = np.zeros(7)
         # The fields read at every physics step or tick, kept (each access makes a new array).
         self._xfrc_applied = self.data.xfrc_applied
         self._eq_active = self.data.eq_active
@@ -101,7 +105,7 @@ class SimWorld:
         self.motion: PrescribedMotion | None = None
         self.t = 0.0
         # The last after_step of step() and the time of the next call it asked for [s].
-        self._after_step: Callable[[float], float | None] | None = None
+        self._after_step: Callable[[float, Array, float], float | None] | None = None
         self._after_step_due = -math.inf
 
     # ------------------------------------------------------------------ set-up
@@ -218,16 +222,17 @@ class SimWorld:
         return np.array([bool(self.data.eq_active[e]) for e in self._grasp_eq])
 
     # ------------------------------------------------------------------ stepping
-    def step(self, n_steps: int = 1, after_step: Callable[[float], float | None] | None = None) -> None:
+    def step(self, n_steps: int = 1, after_step: Callable[[float, Array, float], float | None] | None = None) -> None:
         """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays),
-        calling ``after_step(t)`` with the new time [s] after each (it must not change the
-        world).
+        calling ``after_step(t0, pose0, t)`` after each (it must not change the world): the time
+        [s] before the step, the object's free-joint coordinates then (7,) (a buffer of the
+        world's, valid during the call), and the new time [s].
 
         ``after_step`` may return the time [s] of the next call it needs (a motion-capture
-        frame's, :meth:`coreach.sim.mocap.MotionCapture.observe_pose`): the world then skips it
-        at the steps before the last one before that time (the frame interpolates between the
-        steps around it), also over the following calls of :meth:`step` with the same
-        ``after_step``; None: it is called at every step.
+        frame's, :meth:`coreach.sim.mocap.MotionCapture.observe_step`): the world then skips it
+        at the steps before the one that reaches that time (the frame interpolates between the
+        poses before and after that step), also over the following calls of :meth:`step` with
+        the same ``after_step``; None: it is called at every step.
         """
         m, d, dt = self.model, self.data, self.dt
         drag = self.drag_enabled and not self.carried and self.motion is None
@@ -244,10 +249,17 @@ class SimWorld:
         due = self._after_step_due
         left = n_steps
         while left > 0:
-            k, t = 1, self.t + dt  # the time after k steps, summed step by step
-            while not per_step and k < left and (after_step is None or due > t + dt + 1e-12):
-                k += 1
-                t += dt
+            t0 = self.t
+            k, t = 1, t0 + dt  # the time after k steps, summed step by step
+            # This step reaches the time the callback asked for: it gets the pose before the step
+            # too (one call a frame, not one at the step before it and one at the frame's).
+            called = after_step is not None and due <= t + 1e-12
+            if called:
+                self._pose_before[...] = self._obj_pose
+            else:
+                while not per_step and k < left and (after_step is None or due > t + dt + 1e-12):
+                    k += 1
+                    t += dt
             if drag:
                 # quadratic_drag_force compiled; the linear velocity of a free joint is in the
                 # world frame already.
@@ -261,8 +273,8 @@ class SimWorld:
             left -= k
             if self.motion is not None:
                 self._apply_motion()
-            if after_step is not None and due <= t + dt + 1e-12:
-                wanted = after_step(t)
+            if called:
+                wanted = after_step(t0, self._pose_before, t)  # type: ignore[misc]
                 due = -math.inf if wanted is None else wanted
         self._after_step_due = due
 
