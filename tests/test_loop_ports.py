@@ -90,7 +90,8 @@ def _driver(world: SimWorld, inbox: queue.Queue, states: queue.Queue, samples: q
             stepped: queue.Queue, distances: list[np.ndarray]) -> None:
     """The "vendor driver": the simulated cell, served from its own thread."""
     mocap = SimObjectSource(MotionCapture(ScenarioConfig().mocap, seed=0))
-    port = SimRobotPort(world, DT, on_physics_step=lambda t, pose: mocap.observe(t, pose[:3], pose[3:]))
+    # The pose after each step (the callback's time and pose before it unused; None: every step).
+    port = SimRobotPort(world, DT, on_physics_step=lambda t0, pose0, t, pose: mocap.observe(t, pose[:3], pose[3:]))
     p, q = world.object_pose()
     mocap.observe(0.0, p, q)
 
