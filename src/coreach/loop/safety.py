@@ -149,6 +149,8 @@ class CommandGuard:
         self.dt = check_range("dt", dt, 1e-6, 1.0)
         scale = check_range("speed_scale", speed_scale, 1e-3, 1.0)
         self._lower = limits.lower
+        # (n_arms, n_joints), kept: an array's shape is a new tuple at every read.
+        self._shape: tuple[int, int] = limits.shape
         self._upper = limits.upper
         self._speed = limits.speed * scale
         self._step = self._speed * self.dt
@@ -227,7 +229,7 @@ class CommandGuard:
         c = self.counters
         c.checked += 1
         q_arr = np.asarray(q, _F64)
-        qd_arr = np.zeros(self._lower.shape) if qd is None else np.asarray(qd, _F64)
+        qd_arr = np.zeros(self._shape) if qd is None else np.asarray(qd, _F64)
         step_ref = None
         if self.limit_step and track:
             step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
@@ -239,7 +241,7 @@ class CommandGuard:
             qdd_arr = None if qdd is None else np.asarray(qdd, _F64)
             qdd_2d = qdd_arr is None or qdd_arr.ndim == 2
             limits = self._limits if dt is None else self._step_bounds(dt)[2]
-            shape = self._lower.shape
+            shape = self._shape
             q_out, qd_out = np.empty(shape), np.empty(shape)
             verdict = kernels.guarded_command(
                 q_arr, qd_arr, qdd_arr if qdd_2d else None, limits,
@@ -252,7 +254,7 @@ class CommandGuard:
                 self._q_last, self._qd_last = q_out, qd_out
                 self._track_ref = q_out if track else None
                 return q_out, qd_out, qdd
-        shape = self._lower.shape
+        shape = self._shape
         step_max, step_tol = (self._step, self._step_tol) if dt is None else self._step_bounds(dt)[:2]
         if q_arr.shape != shape or qd_arr.shape != shape or not (np.isfinite(q_arr).all() and np.isfinite(qd_arr).all()):
             c.held_nonfinite += 1
@@ -344,7 +346,7 @@ class CommandGuard:
 
     def _reference(self, q_measured: Array) -> Array | None:
         qm = np.asarray(q_measured, dtype=np.float64)
-        if qm.shape != self._lower.shape or not np.isfinite(qm).all():
+        if qm.shape != self._shape or not np.isfinite(qm).all():
             return None
         return np.clip(qm, self._lower, self._upper)
 
