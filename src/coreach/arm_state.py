@@ -331,6 +331,8 @@ class LagAwareArmState(ArmStateEstimator):
         as its views."""
         self._ring = ring
         self._times, self._vectors, self._Q = ring_views(ring, n)
+        # Its slots, kept: the tick asks whether the ring is full (an array's shape is a new tuple).
+        self._capacity: int = self._times.shape[0]
         self._P, self._V, self._W = (
             self._vectors[RING_POSITION], self._vectors[RING_VELOCITY], self._vectors[RING_ANGULAR_VELOCITY]
         )
@@ -405,7 +407,7 @@ class LagAwareArmState(ArmStateEstimator):
             if command is None:
                 record, p_cmd, q_cmd, dt_cmd, t_target = False, x_p, x_q, dt, t_last
             else:
-                if self._count == self._times.shape[0]:
+                if self._count == self._capacity:
                     self._make_room(x_p.shape[0])
                 p_cmd, q_cmd, dt_cmd = command
                 record, t_target = True, t_last + dt_cmd
