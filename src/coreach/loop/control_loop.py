@@ -115,15 +115,15 @@ class ControlLoop:
         self.profile = profile
         planning.profile = profile
         self._shape = guard.limits.shape
-        self._mode = LoopMode.WAITING
+        # The mode and whether it is TRACKING, set together (_set_mode): a tick asks the flag.
+        self._mode, self._tracking = LoopMode.WAITING, False
         self._hold_q: Array | None = None
         self._stop_requested = False
         # Why the loop stops once the arms are at rest: a request, or a fault of its own stages.
         self._stop_reason = ExitReason.STOP_REQUESTED
         self.planning_faults = 0
         self._exit: ExitReason | None = None  # why the run ended; None (RUNNING) while it runs
-        self._ticks = 0
-        self._sequence = 0
+        self._ticks = self._sequence = 0
         self._last_state: RobotState | None = None
         self._last_seq: int | None = None
         self._last_seq_time = -math.inf
@@ -167,7 +167,7 @@ class ControlLoop:
     def hold_at(self, q: Array) -> None:
         """From now on hold the joint angles ``q`` (n_arms, n_joints) [rad] (the reach is over)."""
         self._hold_q = np.array(q, dtype=np.float64).reshape(self._shape)
-        self._mode = LoopMode.HOLDING
+        self._set_mode(LoopMode.HOLDING)
 
     def request_stop(self) -> None:
         """Brake the arms to rest within their limits, then end :meth:`run` (e.g. on SIGINT);
@@ -261,7 +261,7 @@ class ControlLoop:
             q_b, qd_b, at_rest = self.guard.brake(q_ref)
             if self._mode is not LoopMode.BRAKING:
                 _log.warning("braking at t = %.3f s (%s)", t, self._brake_cause(state, object_stale))
-                self._mode = LoopMode.BRAKING
+                self._set_mode(LoopMode.BRAKING)
             mode = CommandMode.STOP if (self._stop_requested or self._exit is not None) else CommandMode.HOLD
             command = JointCommand.from_fields(q_b, qd_b, None, t, self._next_seq(), mode, est.latest_capture_time)
             if prof is not None:
@@ -270,10 +270,10 @@ class ControlLoop:
                 self._exit = self._stop_reason
         else:
             # A tracking tick asks its mode once: the rest follows from it (_choose).
-            tracking = self._mode is LoopMode.TRACKING
+            tracking = self._tracking
             if not tracking and self._mode is LoopMode.BRAKING:
                 # Fresh data again: resume from the measured state.
-                self._mode = LoopMode.HOLDING if self._hold_q is not None else LoopMode.WAITING
+                self._set_mode(LoopMode.HOLDING if self._hold_q is not None else LoopMode.WAITING)
                 self.planning.resync()
                 self.guard.reset(state.q)
             try:
@@ -358,7 +358,7 @@ class ControlLoop:
         if not tracking:
             if not plan.started:
                 plan.start(t, obj, p_ee, q_ee, est.last_intercept)
-            self._mode = LoopMode.TRACKING
+            self._set_mode(LoopMode.TRACKING)
         dt = plan.step_time(t)
         step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
@@ -389,7 +389,7 @@ class ControlLoop:
         safe set-point (or the measured angles)."""
         self._fault_stop(t, exc)
         q_b, qd_b, _ = self.guard.brake(state.q)
-        self._mode = LoopMode.BRAKING
+        self._set_mode(LoopMode.BRAKING)
         command = JointCommand.from_fields(q_b, qd_b, None, t, self._next_seq(), CommandMode.STOP, self.estimation.latest_capture_time)
         if self.profile is not None:
             self.profile.mark(_stages.GUARD)
@@ -403,6 +403,11 @@ class ControlLoop:
         if state is None:
             return "robot state stale or invalid"
         return "object data stale" if object_stale else "exit"
+
+    def _set_mode(self, mode: LoopMode) -> None:
+        """The mode, with the flag a tick asks (the member's lookup through its enum class, once
+        a tick, cost ~0.4 us in the loop; the mode changes a few times a run)."""
+        self._mode, self._tracking = mode, mode is LoopMode.TRACKING
 
     def _next_seq(self) -> int:
         self._sequence += 1
