@@ -37,6 +37,8 @@ class Rung(NamedTuple):
     limits: list[mink.Limit]
     push: bool
     status: IKStatus
+    #: Whether ``limits`` hold the clearance limit (its steps' distances are checked).
+    clearance: bool = False
 
 
 def relaxation_ladder(
@@ -67,10 +69,11 @@ def relaxation_ladder(
     first = margin + speeds
     if acceleration_limit is not None:
         first.append(acceleration_limit)
-    ladder = [Rung(first + clear, True, IKStatus.OK)]
-    ladder.append(Rung(margin + speeds + clear, False, IKStatus.OK))
+    checked = bool(clear)
+    ladder = [Rung(first + clear, True, IKStatus.OK, checked)]
+    ladder.append(Rung(margin + speeds + clear, False, IKStatus.OK, checked))
     if ranges:
-        ladder.append(Rung(true + speeds + clear, False, IKStatus.OK))
+        ladder.append(Rung(true + speeds + clear, False, IKStatus.OK, checked))
     if clear:
         ladder.append(Rung(true + speeds, False, IKStatus.COLLISION_LIMIT_DROPPED))
     return ladder

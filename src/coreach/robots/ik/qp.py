@@ -52,6 +52,7 @@ from collections.abc import Sequence
 from typing import NamedTuple
 
 import mink
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -172,6 +173,10 @@ class TickQP(TickObjective):
         # id(limits) -> (a copy of the list, [(kind, limit)]) of the limit lists solve has seen.
         self._limit_plans: dict[int, _Plan] = {}
         self._last_plan: _Plan | None = None
+        # The MjData whose qpos the problems pass, and that array (an MjData makes a new array
+        # object at each field access; its memory stays as long as the data lives).
+        self._data: mujoco.MjData | None = None
+        self._qpos = np.zeros(0)
 
     def prepare(
         self,
@@ -416,8 +421,12 @@ class TickQP(TickObjective):
                 else:
                     m = self._add_bounds(limit, constraint.G, constraint.h, m, box[0], box[1])
         A, b = self._views[m]
+        data = configuration.data
+        if data is not self._data:
+            self._data, self._qpos = data, data.qpos
+        range_index, q_range, gain = plan.range_args
         return (
-            self.H, self.c, A, b, box, configuration.data.qpos, *plan.range_args,
+            self.H, self.c, A, b, box, self._qpos, range_index, q_range, gain,
             _NO_VALUES if qd is None else qd, _NO_VALUES if qd is None else reach, dt,
             self._bounds,
         )

@@ -173,7 +173,9 @@ class MultiArmIK:
         # from one, writes the other beside the result's copy: callers write into results), with
         # their rows as kept views (a chained solve finds the configuration at one by identity).
         records = (np.zeros(self._step_shape), np.zeros(self._step_shape))
-        self._records = [(record, record[0], record[1]) for record in records]
+        # Per array also its qd row as a tangent vector (nv,) (the acceleration limit's reference
+        # when the arm joints are every dof, in order).
+        self._records = [(r, r[0], r[1], r[1].reshape(-1)) for r in records]
         self._turn = 0
         self.n_held = 0
         self.n_collision_dropped = 0
@@ -394,20 +396,24 @@ class MultiArmIK:
         accel = self.acceleration_limit
         if accel is not None:
             # set_reference without its copy (qd_prev is a command's own array, which no one
-            # changes) nor, if the dofs are the arm joints, _full_dof's frame.
-            full = qd_prev is None or not self._qd_is_full
-            accel.reference = self._full_dof(qd_prev) if full else qd_prev.reshape(-1)
+            # changes) nor, if the dofs are the arm joints, _full_dof's frame: the last record's
+            # kept tangent view when qd_prev is its speeds.
+            if qd_prev is None or not self._qd_is_full:
+                accel.reference = self._full_dof(qd_prev)
+            else:
+                previous = self._records[self._turn ^ 1]
+                accel.reference = previous[3] if qd_prev is previous[2] else qd_prev.reshape(-1)
         accelerate = qd_prev is not None
         ladder = self._ladders[accelerate, True]
         collision = self.collision_limit
         record = self._records[self._turn]
         k = 0
         while k < len(ladder):
-            limits, push, status = ladder[k]
+            limits, push, status, checked = ladder[k]
             if collision is not None:
                 collision.push = push
             k += 1
-            step = self._step(q, limits, dt, collision is not None and collision in limits, record)
+            step = self._step(q, limits, dt, checked, record)
             if step is not None:
                 if status is IKStatus.COLLISION_LIMIT_DROPPED:
                     self.n_collision_dropped += 1
@@ -451,7 +457,7 @@ class MultiArmIK:
         floor = None
         scale = 1.0
         step = np.empty(self._step_shape)
-        record_array, record_q, record_qd = record
+        record_array, record_q, record_qd, _ = record
         x = self._qp.solve_step(
             self.configuration, limits, dt, q, self._joint_index, self._joint_range, step,
             record_array,
