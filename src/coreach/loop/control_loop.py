@@ -282,7 +282,7 @@ class ControlLoop:
                 command = self._planning_fault(t, state, exc)
         if command is not None:
             self.robot.send_command(command)
-            if fresh and command.mode is CommandMode.TRACK:
+            if fresh and self._tracking:  # TRACKING after the choice: the command is the planner's (TRACK)
                 # Read at the send (before the profile's mark): the frame-to-command latency.
                 self._latency.append(self.clock.now() - est.latest_capture_time)
             if prof is not None:
