@@ -71,7 +71,7 @@ class ObjectState:
         finite; they are taken over (made read-only), not copied.
         """
         for value in (position, orientation, velocity, acceleration, angular_velocity, angular_acceleration):
-            value.setflags(write=False)
+            value.setflags(False)  # write=False, positional (see from_trusted_vector)
         obj = object.__new__(cls)
         # The fields in one write (frozen blocks ``obj.x = ...``, not the instance dictionary):
         # seven ``object.__setattr__`` calls cost half of a tracker's state query.
@@ -91,8 +91,9 @@ class ObjectState:
         that is read-only already (a tracker's one zero vector, shared by all its states), taken
         as it is: no flag write for it at every state.
         """
-        # One flag write for five fields: views of a read-only array are read-only.
-        values.setflags(write=False)
+        # One flag write for five fields: views of a read-only array are read-only. The flag
+        # positional (setflags' first parameter, ``write``): no keyword parsing at every state.
+        values.setflags(False)
         obj = object.__new__(cls)
         obj.__dict__.update(
             position=values[0:3], orientation=values[3:7], velocity=values[7:10], acceleration=values[10:13],
@@ -170,7 +171,7 @@ class PredictedPath:
             _keep(obj, fields)
         else:
             for value in fields.values():
-                value.setflags(write=False)
+                value.setflags(False)  # write=False, positional (see ObjectState.from_trusted_vector)
             # Frozen: one write to the instance dictionary, as ObjectState.from_trusted.
             obj.__dict__.update(fields)
         return obj
