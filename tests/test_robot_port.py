@@ -50,6 +50,18 @@ def test_the_port_reads_the_encoders_and_steps_the_physics_between_ticks():
     assert port.physics_time_s > 0.0 and port.observer_time_s > 0.0  # the mocap counted apart
 
 
+def test_a_physics_callback_of_two_arguments_gets_the_time_and_pose_after_each_step():
+    """The form before the pose before the step was passed: (t, pose), at every step."""
+    world = _world()
+    seen = []
+    port = SimRobotPort(world, DT, on_physics_step=lambda t, pose: seen.append((t, pose.copy())))
+    for k in range(3):
+        port.send_command(_cmd(CELL.q_home, k))
+        port.advance(DT)
+    assert [round(t / world.dt) for t, _ in seen] == [1, 2, 3, 4, 5, 6]
+    np.testing.assert_array_equal(seen[-1][1], world.object_qpos())
+
+
 def test_the_command_delay_holds_the_servos_then_applies_commands_late():
     world = _world()
     port = SimRobotPort(world, DT, command_delay_s=0.01)  # five ticks

@@ -68,9 +68,9 @@ def test_after_step_is_skipped_until_the_step_that_reaches_the_time_it_asks_for(
     before: list[tuple[float, np.ndarray]] = []
     poses: dict[int, np.ndarray] = {0: world.object_qpos().copy()}
 
-    def every_fifth(t0: float, pose0: np.ndarray, t: float) -> float:
+    def every_fifth(t: float) -> float:
         seen.append(t)
-        before.append((t0, pose0.copy()))
+        before.append((world.step_start_time, world.step_start_pose.copy()))
         return (round(t / dt) // 5 + 1) * 5 * dt  # the next multiple of 5 steps
 
     for _ in range(6):
@@ -81,7 +81,7 @@ def test_after_step_is_skipped_until_the_step_that_reaches_the_time_it_asks_for(
     assert [round(t0 / dt) for t0, _ in before] == [0, 4, 9]
     np.testing.assert_array_equal(before[0][1], poses[0])
     other: list[float] = []
-    world.step(2, lambda t0, pose0, t: other.append(t))  # returns None: called at every step
+    world.step(2, other.append)  # returns None: called at every step
     assert len(other) == 2
     world.reset(world.cell.config.q_home, np.array([2.5, 0.0, 1.4]), np.array([1.0, 0.0, 0.0, 0.0]), carried=True)
     seen.clear()
@@ -100,8 +100,8 @@ def test_steps_without_drag_or_motion_go_to_mujoco_in_runs_to_the_next_callback(
     dt = world.dt
     seen: list[float] = []
 
-    def every_seventh(t0: float, pose0: np.ndarray, t: float) -> float:
-        seen.append((t0, pose0.copy(), t))
+    def every_seventh(t: float) -> float:
+        seen.append((world.step_start_time, world.step_start_pose.copy(), t))
         return (round(t / dt) // 7 + 1) * 7 * dt
 
     for n in (2, 3, 2, 5, 1, 4, 2, 6):

@@ -9,6 +9,7 @@ at each command. Its :meth:`SimRobotPort.advance` is the physics of one control 
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections import deque
 from collections.abc import Callable, Mapping
@@ -39,8 +40,9 @@ class SimRobotPort:
             the physics; the state reports the motion over the tick) until the next hold.
         on_physics_step: Called after every physics step with the time [s] and the object's
             free-joint coordinates (7,) before the step, and the time [s] and the coordinates
-            after it (the motion capture's view of the world). It may return the time [s] of the
-            next step it needs (a motion-capture frame's,
+            after it (four arguments; the motion capture's view of the world), or with the time
+            and the coordinates after it only (a callable of two required arguments). It may
+            return the time [s] of the next step it needs (a motion-capture frame's,
             :meth:`coreach.sim.mocap.MotionCapture.observe_step`): the world then skips it at
             the steps before the one that reaches that time (the frame interpolates between the
             poses before and after that step, :meth:`coreach.sim.world.SimWorld.step`); None:
@@ -54,7 +56,7 @@ class SimRobotPort:
         *,
         command_delay_s: float = 0.0,
         perfect: bool = False,
-        on_physics_step: Callable[[float, Array, float, Array], float | None] | None = None,
+        on_physics_step: Callable[..., float | None] | None = None,
     ) -> None:
         self.world = world
         self.cell: Cell = world.cell
@@ -73,6 +75,9 @@ class SimRobotPort:
         # The world's after_step, one bound method kept: the world keeps the time of the next
         # pose it asked for while it is given the same callback.
         self._observer = None if on_physics_step is None else self._observe
+        # A callback of two required arguments (t, pose), the form before the pose before the
+        # step was passed, gets those.
+        self._pose_after_only = on_physics_step is not None and _required_arguments(on_physics_step) == 2
         # The object's free-joint coordinates, a view of the state (MjData keeps its buffers).
         self._object_pose = world.object_qpos()
         self._perfect_state: tuple[Array, Array] | None = None
@@ -167,11 +172,30 @@ class SimRobotPort:
         self._sequence += 1
         self.physics_time_s += time.perf_counter() - t0 - (self.observer_time_s - observed)
 
-    def _observe(self, t0: float, pose0: Array, t: float) -> float | None:
-        """``on_physics_step`` after one physics step (from ``t0`` with the object at ``pose0``
-        to ``t`` [s]), its time counted in ``observer_time_s``; returns the time of the next
-        step it needs (the world skips the steps before it)."""
+    def _observe(self, t: float) -> float | None:
+        """``on_physics_step`` after one physics step (to ``t`` [s]; the world keeps the time
+        and pose before it), its time counted in ``observer_time_s``; returns the time of the
+        next step it needs (the world skips the steps before it)."""
         t1 = time.perf_counter()
-        due = self._on_step(t0, pose0, t, self._object_pose)  # type: ignore[misc]
+        world = self.world
+        if self._pose_after_only:
+            due = self._on_step(t, self._object_pose)  # type: ignore[misc]
+        else:
+            due = self._on_step(world.step_start_time, world.step_start_pose, t, self._object_pose)  # type: ignore[misc]
         self.observer_time_s += time.perf_counter() - t1
         return due
+
+
+def _required_arguments(fn: Callable[..., object]) -> int:
+    """The number of positional parameters of ``fn`` without a default (-1 if it has ``*args``
+    or its signature cannot be read)."""
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return -1
+    if any(p.kind is inspect.Parameter.VAR_POSITIONAL for p in params):
+        return -1
+    return sum(
+        1 for p in params
+        if p.kind in (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD) and p.default is p.empty
+    )

@@ -86,10 +86,12 @@ class SimWorld:
         # (MjData keeps its buffers): the drag reads them before every physics step.
         self._obj_v = self.data.qvel[self._obj_dof : self._obj_dof + 3]
         self._obj_q = self.data.qpos[self._obj_qpos + 3 : self._obj_qpos + 7]
-        # The object's free-joint coordinates (a view), and a copy of them before a step whose
-        # after_step is called (step()).
+        # The object's free-joint coordinates (a view).
         self._obj_pose = self.data.qpos[self._obj_qpos : self._obj_qpos + 7]
-        self._pose_before = np.zeros(7)
+        #: The time [s] and a copy of the object's free-joint coordinates (7,) before the last
+        #: step whose ``after_step`` was called (:meth:`step`), for the callback to read.
+        self.step_start_time = 0.0
+        self.step_start_pose = np.zeros(7)
         # The fields read at every physics step or tick, kept (each access makes a new array).
         self._xfrc_applied = self.data.xfrc_applied
         self._eq_active = self.data.eq_active
@@ -105,7 +107,7 @@ class SimWorld:
         self.motion: PrescribedMotion | None = None
         self.t = 0.0
         # The last after_step of step() and the time of the next call it asked for [s].
-        self._after_step: Callable[[float, Array, float], float | None] | None = None
+        self._after_step: Callable[[float], float | None] | None = None
         self._after_step_due = -math.inf
 
     # ------------------------------------------------------------------ set-up
@@ -222,11 +224,11 @@ class SimWorld:
         return np.array([bool(self.data.eq_active[e]) for e in self._grasp_eq])
 
     # ------------------------------------------------------------------ stepping
-    def step(self, n_steps: int = 1, after_step: Callable[[float, Array, float], float | None] | None = None) -> None:
+    def step(self, n_steps: int = 1, after_step: Callable[[float], float | None] | None = None) -> None:
         """Advance physics by ``n_steps`` time steps (drag on the rod at each; the push stays),
-        calling ``after_step(t0, pose0, t)`` after each (it must not change the world): the time
-        [s] before the step, the object's free-joint coordinates then (7,) (a buffer of the
-        world's, valid during the call), and the new time [s].
+        calling ``after_step(t)`` with the new time [s] after each (it must not change the
+        world); :attr:`step_start_time` and :attr:`step_start_pose` hold the time and the
+        object's free-joint coordinates before that step.
 
         ``after_step`` may return the time [s] of the next call it needs (a motion-capture
         frame's, :meth:`coreach.sim.mocap.MotionCapture.observe_step`): the world then skips it
@@ -249,13 +251,13 @@ class SimWorld:
         due = self._after_step_due
         left = n_steps
         while left > 0:
-            t0 = self.t
-            k, t = 1, t0 + dt  # the time after k steps, summed step by step
-            # This step reaches the time the callback asked for: it gets the pose before the step
-            # too (one call a frame, not one at the step before it and one at the frame's).
+            k, t = 1, self.t + dt  # the time after k steps, summed step by step
+            # This step reaches the time the callback asked for: the pose before it is kept for
+            # the callback (one call a frame, not one at the step before it and one at the frame's).
             called = after_step is not None and due <= t + 1e-12
             if called:
-                self._pose_before[...] = self._obj_pose
+                self.step_start_time = self.t
+                self.step_start_pose[...] = self._obj_pose
             else:
                 while not per_step and k < left and (after_step is None or due > t + dt + 1e-12):
                     k += 1
@@ -274,7 +276,7 @@ class SimWorld:
             if self.motion is not None:
                 self._apply_motion()
             if called:
-                wanted = after_step(t0, self._pose_before, t)  # type: ignore[misc]
+                wanted = after_step(t)  # type: ignore[misc]
                 due = -math.inf if wanted is None else wanted
         self._after_step_due = due
 
