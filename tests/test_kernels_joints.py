@@ -143,7 +143,31 @@ def test_joint_state_finite_equals_twin(fault: str) -> None:
     with np.errstate(over="ignore"):
         ref = math.isfinite(q.sum() + qd.sum())
     assert ref is (fault == "none")
-    assert kernels.joint_state_finite(q, qd) is ref
+    assert kernels.joint_state_finite(q, qd, 2, 7) is ref
+    # The shapes are part of the check: another shape is not usable.
+    assert kernels.joint_state_finite(q, qd, 2, 6) is False
+    assert kernels.joint_state_finite(q, qd[:1], 2, 7) is False
+
+
+def test_fixed_signatures_refuse_other_types() -> None:
+    """The closed dispatchers take float64 arrays of two dimensions of any layout, writable or
+    read-only (and None for the feed-forward), and raise TypeError for anything else."""
+    box = np.ones((2, 7))
+    frozen = np.ones((2, 14))[:, ::2]
+    frozen.setflags(write=False)
+    state_finite = kernels.fixed_joint_state_finite()
+    assert state_finite(box, frozen, 2, 7) is True
+    for q in (box.astype(np.float32), box[0], box.tolist(), box.astype(">f8")):
+        with pytest.raises(TypeError):
+            state_finite(q, box, 2, 7)
+    guarded = kernels.fixed_guarded_command()
+    limits = np.stack([box * 0.0, box * 2.0, box * 2.0, box * 2.0])
+    out = (np.empty((2, 7)), np.empty((2, 7)))
+    for qdd in (None, frozen):
+        assert guarded(box, frozen, qdd, limits, box, True, *out) == 0
+    for qdd in (box[0], box.astype(np.int64)):
+        with pytest.raises(TypeError):
+            guarded(box, box, qdd, limits, box, True, *out)
 
 
 @pytest.mark.parametrize("filtered", [False, True])

@@ -234,3 +234,49 @@ def test_the_step_bound_follows_the_time_each_step_covers():
         h = DT if dt is None else dt
         np.testing.assert_allclose(q - (target - 1.5 * one), np.minimum(1.5 * one, LIMITS.speed * h), rtol=1e-12)
         assert guard.counters.step_clipped - before == (0 if h == 2 * DT else 1)
+
+
+def test_commands_of_other_types_are_converted_as_float64_arrays():
+    """Lists, float32 and integer arrays, read-only and strided arrays: the same set-points and
+    counts as the float64 arrays they convert to (the compiled call's fixed signature refuses
+    them; the general way converts)."""
+    q0 = CellConfig.default().q_home
+    q = q0 + 0.25 * LIMITS.speed * DT
+    qd = 0.5 * LIMITS.speed
+    qdd = np.ones(SHAPE)
+    reference = CommandGuard(LIMITS, DT)
+    expected = reference.check(q, qd, qdd, q0)
+    frozen = np.repeat(q, 2, axis=1)[:, ::2]
+    frozen.setflags(write=False)
+    for qc, qdc, qddc in (
+        (q.tolist(), qd.tolist(), qdd.tolist()), (frozen, np.asfortranarray(qd), qdd.astype(np.int64)),
+        (q, qd, np.ones(SHAPE, dtype=np.float32)),
+    ):
+        guard = CommandGuard(LIMITS, DT)
+        q_out, qd_out, qdd_out = guard.check(qc, qdc, qddc, q0)
+        np.testing.assert_array_equal(q_out, expected[0])
+        np.testing.assert_array_equal(qd_out, expected[1])
+        assert qdd_out is qddc and guard.counters == reference.counters
+    # A non-finite feed-forward of another dtype is dropped, as a float64 one.
+    guard = CommandGuard(LIMITS, DT)
+    bad = np.ones(SHAPE, dtype=np.float32)
+    bad[1, 2] = np.nan
+    assert guard.check(q, qd, bad, q0)[2] is None and guard.counters.dropped_feedforward == 1
+
+
+def test_a_state_is_usable_if_finite_and_of_the_limits_shape():
+    guard = CommandGuard(LIMITS, DT)
+    q, qd = np.zeros(SHAPE), np.ones(SHAPE)
+    frozen = np.repeat(q, 2, axis=1)[:, ::2]
+    frozen.setflags(write=False)
+    assert guard.state_usable(q, qd) and guard.state_usable(frozen, qd)
+    assert guard.state_usable(q.astype(np.float32), qd.astype(np.int64))
+    bad = qd.copy()
+    bad[1, 3] = np.nan
+    huge = np.full(SHAPE, 1e308)
+    with np.errstate(over="ignore"):
+        for qc, qdc in (
+            (q, bad), (bad.astype(np.float32), qd), (q[:, :-1], qd[:, :-1]), (q.ravel(), qd.ravel()),
+            (q.tolist(), qd.tolist()), (None, qd), (huge, huge), (huge.astype(">f8"), qd), (q, np.full(SHAPE, np.inf, dtype=np.float32)),
+        ):
+            assert not guard.state_usable(qc, qdc)

@@ -15,7 +15,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["all_finite", "command_within", "guarded_command", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "gram", "acceleration_box", "range_box", "clip_step", "joint_step_speed", "inside_by", "broadphase"]
+__all__ = ["all_finite", "command_within", "guarded_command", "fixed_guarded_command", "fixed_joint_state_finite", "feedforward_acceleration", "joint_state_finite", "servo_setpoints", "gram", "acceleration_box", "range_box", "clip_step", "joint_step_speed", "inside_by", "broadphase"]
 
 
 # --------------------------------------------------------------------------- command guard
@@ -95,18 +95,60 @@ def all_finite(a: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def joint_state_finite(q: np.ndarray, qd: np.ndarray) -> bool:
-    """Whether a measured joint state (n_arms, n_joints) is usable: the positions and speeds
-    finite, and their sum too (an overflow, which no encoder reports, counts as invalid, as in
-    the check ``math.isfinite(q.sum() + qd.sum())`` this replaces; the sum here runs in order,
-    numpy's pairwise, which can differ only for magnitudes near the float64 range)."""
+def joint_state_finite(q: np.ndarray, qd: np.ndarray, n_arms: int, n_joints: int) -> bool:
+    """Whether a measured joint state is usable: the positions and speeds shaped (``n_arms``,
+    ``n_joints``) and finite, and their sum too (an overflow, which no encoder reports, counts as
+    invalid, as in the check ``math.isfinite(q.sum() + qd.sum())`` this replaces; the sum here
+    runs in order, numpy's pairwise, which can differ only for magnitudes near the float64
+    range)."""
+    if q.shape[0] != n_arms or q.shape[1] != n_joints or qd.shape[0] != n_arms or qd.shape[1] != n_joints:
+        return False
     total = 0.0
-    for i in range(q.shape[0]):
-        for j in range(q.shape[1]):
+    for i in range(n_arms):
+        for j in range(n_joints):
             if not (math.isfinite(q[i, j]) and math.isfinite(qd[i, j])):
                 return False
             total += q[i, j] + qd[i, j]
     return math.isfinite(total)
+
+
+# The fixed signatures (fixed_guarded_command, fixed_joint_state_finite): float64 throughout;
+# the commands, states and limits of any layout and alignment, writable or read-only (a port
+# may hand over arrays over a received buffer); the outputs the guard's own C arrays; the
+# feed-forward accelerations an array or None (two signatures). Any other argument type raises
+# TypeError in the dispatcher, before the kernel runs: the callers' conversions and checks run
+# only then.
+_F8 = numba.float64
+_IN2 = numba.types.Array(_F8, 2, "A", readonly=True, aligned=False)
+_IN3 = numba.types.Array(_F8, 3, "A", readonly=True, aligned=False)
+_OUT2 = numba.types.Array(_F8, 2, "C")
+_GUARD_SIGNATURES = tuple(
+    (_IN2, _IN2, qdd, _IN3, _IN2, numba.boolean, _OUT2, _OUT2) for qdd in (_IN2, numba.types.none)
+)
+_STATE_SIGNATURE = (_IN2, _IN2, numba.int64, numba.int64)
+
+
+def _fixed(kernel, signatures):  # type: ignore[no-untyped-def]
+    """``kernel`` compiled for ``signatures`` (the cached machine code once there) and closed to
+    any other argument types (they raise TypeError instead of compiling at run time)."""
+    for signature in signatures:
+        if signature not in kernel.signatures:
+            kernel.compile(signature)
+    kernel.disable_compile()
+    return kernel
+
+
+def fixed_guarded_command():  # type: ignore[no-untyped-def]
+    """:func:`guarded_command` compiled for its two signatures (``_GUARD_SIGNATURES``) and closed
+    to any other: the call is the type check of ``coreach.loop.CommandGuard.check``'s usual
+    tick. Compiled at the first call (a guard's first check, or :func:`warm_up`), not at import."""
+    return _fixed(guarded_command, _GUARD_SIGNATURES)
+
+
+def fixed_joint_state_finite():  # type: ignore[no-untyped-def]
+    """:func:`joint_state_finite` compiled for its one signature (``_STATE_SIGNATURE``) and closed
+    to any other (see :func:`fixed_guarded_command`)."""
+    return _fixed(joint_state_finite, (_STATE_SIGNATURE,))
 
 
 @numba.njit(cache=True)
@@ -341,17 +383,12 @@ def broadphase(
 def warm_up() -> None:
     """Compile this module's kernels for the argument types the package passes (written to the
     cache)."""
+    # The command guard's and the state check's fixed signatures (their callers' every type).
+    fixed_guarded_command()
+    fixed_joint_state_finite()
     box = np.ones((2, 7))
     command_within(box, box, box, box, box, box, box, True)
-    # A tracking command with its feed-forward accelerations, and a hold without.
-    for qdd in (box, None):
-        guarded_command(box, box, qdd, np.stack([box, box, box, box]), box, True, np.empty((2, 7)), np.empty((2, 7)))
     all_finite(box)
-    joint_state_finite(box, box)
-    # A port may hand over read-only states (arrays over a received buffer): compiled too.
-    frozen = np.ones((2, 7))
-    frozen.setflags(write=False)
-    joint_state_finite(frozen, frozen)
     # Low-passed, and the raw difference.
     for qdd_prev in (box, None):
         feedforward_acceleration(box, box, 0.002, 1.0, qdd_prev, np.empty((2, 7)))

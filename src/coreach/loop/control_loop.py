@@ -179,13 +179,8 @@ class ControlLoop:
         """The state if usable now, else None (invalid or stale, counted)."""
         if state is None:
             return None
-        q, qd = state.q, state.qd
-        if getattr(q, "shape", None) != self._shape or getattr(qd, "shape", None) != self._shape or not (
-            # float64 states (every port's) in one compiled pass; other dtypes by a reduction per
-            # array: a NaN or an infinity makes the sum non-finite (so does an overflow).
-            kernels.joint_state_finite(q, qd) if q.dtype == _F64 and qd.dtype == _F64
-            else math.isfinite(q.sum() + qd.sum())
-        ):
+        # The guard's shape, finiteness and overflow test (one compiled call for float64 states).
+        if not self.guard.state_usable(state.q, state.qd):
             self.invalid_states += 1
             return None
         max_age = self.config.max_state_age_s

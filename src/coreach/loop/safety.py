@@ -31,6 +31,8 @@ at ``stop_deceleration`` [rad/s^2] while its position keeps inside the range, th
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -183,6 +185,10 @@ class CommandGuard:
         self._qd_last: Array | None = None
         # The reference of the step check: the last tracking set-point, None after a hold.
         self._track_ref: Array | None = None
+        # The compiled check and state check (kernels.fixed_guarded_command,
+        # fixed_joint_state_finite), at the first call.
+        self._guarded: Callable[..., int] | None = None
+        self._state_finite: Callable[..., bool] | None = None
         self.counters = GuardCounters()
         if self._accel is not None:
             # Only a guard with the bound reports its count: without it the counters are as before.
@@ -228,25 +234,30 @@ class CommandGuard:
         """
         c = self.counters
         c.checked += 1
-        q_arr = np.asarray(q, _F64)
-        qd_arr = np.zeros(self._shape) if qd is None else np.asarray(qd, _F64)
+        if qd is None:
+            qd = np.zeros(self._shape)
         step_ref = None
         if self.limit_step and track:
             step_ref = self._track_ref if self._track_ref is not None else self._reference(q_measured)
         bound_acceleration = self._accel is not None and track
-        if not bound_acceleration and q_arr.ndim == 2 and qd_arr.ndim == 2:
+        if not bound_acceleration:
             # The common case in one compiled pass, the shapes, the feed-forward's shape and
             # finiteness and the copies included: NaN fails every comparison, so a command that
             # passes them is finite and needs no change.
-            qdd_arr = None if qdd is None else np.asarray(qdd, _F64)
-            qdd_2d = qdd_arr is None or qdd_arr.ndim == 2
             limits = self._limits if dt is None else self._step_bounds(dt)[2]
             shape = self._shape
             q_out, qd_out = np.empty(shape), np.empty(shape)
-            verdict = kernels.guarded_command(
-                q_arr, qd_arr, qdd_arr if qdd_2d else None, limits,
-                q_arr if step_ref is None else step_ref, step_ref is not None, q_out, qd_out,
-            )
+            guarded = self._guarded
+            if guarded is None:
+                guarded = self._guarded = kernels.fixed_guarded_command()
+            # The call's fixed signatures (kernels.fixed_guarded_command) are the type check: the
+            # dispatcher raises TypeError for anything but float64 arrays of two dimensions (or
+            # None for qdd), which are then converted and checked here (the general way).
+            try:
+                verdict = guarded(q, qd, qdd, limits, q if step_ref is None else step_ref, step_ref is not None, q_out, qd_out)
+                qdd_2d = True
+            except TypeError:
+                verdict, qdd_2d = self._guarded_converted(guarded, q, qd, qdd, limits, step_ref, q_out, qd_out)
             if verdict != 2:
                 if verdict == 1 or not qdd_2d:
                     c.dropped_feedforward += 1
@@ -254,6 +265,8 @@ class CommandGuard:
                 self._q_last, self._qd_last = q_out, qd_out
                 self._track_ref = q_out if track else None
                 return q_out, qd_out, qdd
+        q_arr = np.asarray(q, _F64)
+        qd_arr = np.asarray(qd, _F64)
         shape = self._shape
         step_max, step_tol = (self._step, self._step_tol) if dt is None else self._step_bounds(dt)[:2]
         if q_arr.shape != shape or qd_arr.shape != shape or not (np.isfinite(q_arr).all() and np.isfinite(qd_arr).all()):
@@ -286,6 +299,47 @@ class CommandGuard:
         self._q_last, self._qd_last = q_out, qd_out
         self._track_ref = q_out if track else None
         return q_out, qd_out, qdd
+
+    @staticmethod
+    def _guarded_converted(
+        guarded: Callable[..., int], q: Array, qd: Array, qdd: Array | None, limits: Array,
+        step_ref: Array | None, q_out: Array, qd_out: Array,
+    ) -> tuple[int, bool]:
+        """The compiled check of a command that is not float64 arrays: ``(verdict, qdd_2d)``
+        (kernels.guarded_command's verdict, 2 when ``q`` or ``qd`` is not two-dimensional, for the
+        detailed path; whether ``qdd`` is None or two-dimensional: if not, it is dropped)."""
+        q_arr, qd_arr = np.asarray(q, _F64), np.asarray(qd, _F64)
+        if q_arr.ndim != 2 or qd_arr.ndim != 2:
+            return 2, True
+        qdd_arr = None if qdd is None else np.asarray(qdd, _F64)
+        qdd_2d = qdd_arr is None or qdd_arr.ndim == 2
+        verdict = guarded(
+            q_arr, qd_arr, qdd_arr if qdd_2d else None, limits,
+            q_arr if step_ref is None else step_ref, step_ref is not None, q_out, qd_out,
+        )
+        return verdict, qdd_2d
+
+    def state_usable(self, q: Array, qd: Array) -> bool:
+        """Whether a measured joint state (positions [rad], speeds [rad/s]) is usable: arrays of
+        the limits' shape, every entry finite and their sum too (an overflow counts as invalid;
+        ``coreach.loop.ControlLoop``'s state check)."""
+        usable = self._state_finite
+        if usable is None:
+            usable = self._state_finite = kernels.fixed_joint_state_finite()
+        n_arms, n_joints = self._shape
+        # The call's fixed signature (kernels.fixed_joint_state_finite) is the type check: float64
+        # states (every port's) in one compiled pass; anything else raises TypeError and is
+        # checked here, other dtypes by a reduction per array (a NaN or an infinity makes the sum
+        # non-finite, as does an overflow).
+        try:
+            return usable(q, qd, n_arms, n_joints)
+        except TypeError:
+            pass
+        if getattr(q, "shape", None) != self._shape or getattr(qd, "shape", None) != self._shape:
+            return False
+        if q.dtype == _F64 and qd.dtype == _F64:
+            return bool(usable(np.asarray(q), np.asarray(qd), n_arms, n_joints))
+        return math.isfinite(q.sum() + qd.sum())
 
     def _step_bounds(self, dt: float) -> tuple[Array, Array, Array]:
         """The step bound ``speed * dt`` [rad] for a step of ``dt`` [s], its tolerance and the
