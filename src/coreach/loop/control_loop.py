@@ -43,7 +43,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from coreach._lazy import lazy_module
 from coreach.exceptions import ConfigurationError, CoreachError
 from coreach.loop.clock import Clock, FixedRateClock, percentiles_us
 from coreach.loop.estimation import EstimationStage
@@ -69,10 +68,6 @@ SEARCH_MARGIN_PERIODS = 0.25
 of the period before the next tick's start (a search's tail is ~1.5 times its typical cost)."""
 
 Array = NDArray[np.float64]
-
-kernels = lazy_module("coreach.kernels")
-
-_F64 = np.dtype(np.float64)
 
 _MODE_KEY = {CommandMode.TRACK: "track", CommandMode.HOLD: "hold", CommandMode.STOP: "stop"}
 
