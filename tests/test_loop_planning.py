@@ -63,17 +63,39 @@ def test_the_ik_starts_from_the_measured_angles_and_then_chains_its_own_commands
     p, quat, v, w = KIN.ee_state(q_meas, np.zeros_like(q_meas))
     stage.start(0.0, obj, p, quat, None)
     plain = MultiArmIK(CELL, IKConfig(speed_scale=0.8))
-    q_ref = q_meas
+    q_ref, qd_ref = q_meas, np.zeros_like(q_meas)
     for _ in range(30):
         # The measured arm stays at home (a blocked servo): the chain does not restart from it.
+        # The first solve starts from rest (no qd_meas); the next ones chain the IK's own speeds.
         step = stage.step(obj, q_meas, p, quat, v, w)
         out = stage.output
-        res = plain.solve(q_ref, out.position_next, out.orientation_next, DT)
+        res = plain.solve(q_ref, out.position_next, out.orientation_next, DT, qd_current=qd_ref)
+        qd_ref = res.qd
         np.testing.assert_array_equal(step.q, res.q_next)
         np.testing.assert_array_equal(step.qd, res.qd)
         np.testing.assert_array_equal(step.p_reached, res.position_reached)
         q_ref = res.q_next
     assert np.abs(step.q - q_meas).max() > 1e-3
+
+
+def test_the_first_solve_speeds_up_from_the_measured_joint_speeds_within_the_acceleration_limit():
+    # Without a reference the IK's first command could jump from rest to the speed cap in one
+    # tick (the servos then overshoot the datasheet limit); from the measured speeds it may
+    # speed each joint up by at most speed_scale qd_max dt / accel_time (slowing down is free).
+    q = CELL.q_home.copy()
+    p, quat, v, w = KIN.ee_state(q, np.zeros_like(q))
+    obj = _object()
+    far = ObjectState(obj.position + np.array([-0.3, 0.0, 0.2]), obj.orientation, *(np.zeros(3),) * 4, 0.0)
+    for qd_meas in (None, np.full(q.shape, 0.1)):
+        stage = _stage()
+        stage.start(0.0, far, p, quat, None)
+        step = stage.step(far, q, p, quat, v, w, qd_meas=qd_meas)
+        cfg = stage.ik.config
+        a_step = cfg.speed_scale * stage.ik.speed_limits / cfg.accel_time * DT
+        ref = np.zeros_like(q) if qd_meas is None else qd_meas
+        assert np.all(np.abs(step.qd) <= np.abs(ref) + a_step + 1e-9)
+        # Moving joints keep (part of) their measured speed: the reference is the measurement.
+        assert np.abs(step.qd).max() > (a_step.max() if qd_meas is not None else 0.0)
 
 
 def test_feed_forward_is_the_difference_of_two_ik_speeds_over_the_tick():

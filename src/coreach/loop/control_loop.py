@@ -350,7 +350,7 @@ class ControlLoop:
                 plan.start(t, obj, p_ee, q_ee, est.last_intercept)
             self._set_mode(LoopMode.TRACKING)
         dt = plan.step_time(t)
-        step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt)
+        step = plan.step(obj, state.q, p_ee, q_ee, v_ee, w_ee, dt, qd_meas=state.qd)
         q, qd, qdd = self.guard.check(step.q, step.qd, step.qdd, state.q, dt=dt)
         command = JointCommand.from_fields(q, qd, qdd, t, self._next_seq(), source_time=est.latest_capture_time)  # mode TRACK
         if prof is not None:

@@ -248,7 +248,7 @@ class PlanningStage:
 
     def step(
         self, state: Any, q_meas: Array, p_ee: Array, q_ee: Array, v_ee: Array, w_ee: Array,
-        dt: float | None = None,
+        dt: float | None = None, qd_meas: Array | None = None,
     ) -> PlanStep:
         """One tick: object state, measured joints and end-effector states -> set-points.
 
@@ -258,6 +258,9 @@ class PlanningStage:
             p_ee, q_ee, v_ee, w_ee: Measured end-effector states (n_arms, ...), world frame.
             dt: The time this step covers [s] (default: the period; a live loop's ticks may
                 come later, the plan then keeps pace with the object).
+            qd_meas: Measured joint speeds (n_arms, n_joints) [rad/s]: the acceleration limit's
+                reference when the IK starts from the measured angles (the first tick, after a
+                resync); default: at rest.
         """
         dt = self.dt if dt is None else dt
         t0 = time.perf_counter()
@@ -281,7 +284,11 @@ class PlanningStage:
         if self._chained and not self.perfect:
             res = self.ik.solve_chained(out.position_next, out.orientation_next, dt)
         else:
-            res = self.ik.solve(q_meas, out.position_next, out.orientation_next, dt)
+            # From the measured state, speeds included: without them the IK has no acceleration
+            # reference and the first command jumps from rest to the speed limit in one tick
+            # (the servos then overshoot it).
+            qd_now = np.zeros(q_meas.shape) if qd_meas is None else qd_meas
+            res = self.ik.solve(q_meas, out.position_next, out.orientation_next, dt, qd_current=qd_now)
             self._chained = True
         self._commanded = (res.position_reached, res.orientation_reached, dt)
         t2 = time.perf_counter()
