@@ -63,9 +63,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "lead_0.1": _LEAD,
     "damping_x2_ms2": {"servo": {"damping_scale": 2.0}, "planner": {"max_linear_speed": 2.0}},
     "damping_x2_ms2_lead_0.1": {"servo": {"damping_scale": 2.0}, "planner": {"max_linear_speed": 2.0}, **_LEAD},
-    # The best of the public options over seeds 0-49 (docs: the lead's report): the servos'
-    # damping tripled takes their overshoot of the IK's first, unlimited command (the largest
-    # joint speed of every run is at t < 0.2 s), which leaves room for 85 % of the joint speeds.
+    # Before e647c21 (the IK's first command without an acceleration limit, its servo overshoot
+    # the largest joint speed of every run, at t < 0.2 s) the best of the public options over
+    # seeds 0-49: the servos' damping tripled took that overshoot, leaving room for 85 % of the
+    # joint speeds.
     "damping_x3_speed_0.85_lead_0.1": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85}, **_LEAD},
     "damping_x3_speed_0.85_ms2_lead_0.1": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85},
                                            "planner": {"max_linear_speed": 2.0}, **_LEAD},
@@ -73,8 +74,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # and 50-99; one real flight of 6 missed).
     "damping_x3_speed_0.85_lead_0.1_gamma0_0": {"servo": {"damping_scale": 3.0}, "ik": {"speed_scale": 0.85},
                                                 "planner": {"gamma0": 0.0}, **_LEAD},
-    # With the IK's acceleration limit applied from rest at the planner's first solve (a library
-    # change, not in this tree: run on a tree that has it), the servos as they are.
+    # Since e647c21 (the IK's acceleration limit from the first solve), the servos as they are:
+    # benchmarks/cells/layout_b90_r0.55_z-0.2_must_shows.toml.
     "speed_0.9_lead_0.1": {"ik": {"speed_scale": 0.9}, **_LEAD},
     "speed_0.9_lead_0.1_gamma0_0": {"ik": {"speed_scale": 0.9}, "planner": {"gamma0": 0.0}, **_LEAD},
 }
