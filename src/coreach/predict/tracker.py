@@ -340,6 +340,16 @@ class ObjectTracker:
         if not self._ready:
             raise InvalidInputError("tracker", "no accepted sample", "at least one accepted measurement first")
 
+    def _query_time(self, t: float | None) -> float:
+        """The time [s] an output is asked at (None: the newest sample's), once the tracker has
+        a sample and the time is finite; else InvalidInputError."""
+        if not self._ready:
+            self._require_ready()  # raises
+        t_eval = self._buffer.last_time() if t is None else float(t)
+        if not math.isfinite(t_eval):
+            raise InvalidInputError("t", t, "a finite time [s]")
+        return t_eval
+
     def state(self, t: float | None = None) -> ObjectState:
         """Estimated state at ``t`` [s] (default: the newest sample's time).
 
@@ -349,11 +359,7 @@ class ObjectTracker:
         Raises:
             InvalidInputError: No sample accepted yet, or ``t`` not finite.
         """
-        if not self._ready:
-            self._require_ready()  # raises
-        t_eval = self._buffer.last_time() if t is None else float(t)
-        if not math.isfinite(t_eval):
-            raise InvalidInputError("t", t, "a finite time [s]")
+        t_eval = self._query_time(t)
         return self._output.state(t_eval, self._model.model, self._n_accepted, self._carried)
 
     def state_and_path(self, t: float, times: ArrayLike) -> tuple[ObjectState, PredictedPath]:
@@ -365,11 +371,7 @@ class ObjectTracker:
             InvalidInputError: No sample accepted yet, or ``t`` not finite.
             ShapeError, NonFiniteError: ``times`` malformed (as :meth:`predict`).
         """
-        if not self._ready:
-            self._require_ready()  # raises
-        t_eval = float(t)
-        if not math.isfinite(t_eval):
-            raise InvalidInputError("t", t, "a finite time [s]")
+        t_eval = self._query_time(t)
         # Finiteness is checked by the compiled path (no numpy pass over the times here).
         tt = _times_array(times)
         return self._output.state_and_path(t_eval, tt, self._model.model, self._n_accepted, self._carried)
@@ -383,11 +385,7 @@ class ObjectTracker:
             InvalidInputError: No sample accepted yet, or ``t`` not finite.
             ShapeError, NonFiniteError: ``ahead`` malformed (as :meth:`predict`).
         """
-        if not self._ready:
-            self._require_ready()  # raises
-        t_eval = float(t)
-        if not math.isfinite(t_eval):
-            raise InvalidInputError("t", t, "a finite time [s]")
+        t_eval = self._query_time(t)
         # Finiteness is checked by the compiled path (no numpy pass over the times here).
         return self._output.state_and_path(t_eval, _times_array(ahead), self._model.model, self._n_accepted, self._carried, True)
 
