@@ -41,7 +41,7 @@ from coreach._lazy import lazy_module
 from coreach._validate import check_range
 from coreach.ds.rows import (
     ESTIMATE_FIT, RING_ANGULAR_VELOCITY, RING_POSITION, RING_VECTORS, RING_VELOCITY, deepcopy_keeping_views,
-    estimate_views, ring_views,
+    estimate_views, layout_columns, ring_views,
 )
 from coreach.ds.virtual_object import ARM_LAYOUT
 from coreach.exceptions import ConfigurationError, InvalidInputError, ShapeError
@@ -54,16 +54,7 @@ __all__ = ["ArmStateEstimator", "ArmStateFilter", "LagAwareArmState", "arm_row_f
 Array = NDArray[np.float64]
 
 
-def _columns(layout: tuple[tuple[str, int], ...]) -> dict[str, slice]:
-    """Each field's columns in a row of ``layout`` ((name, size) in order)."""
-    out, col = {}, 0
-    for name, size in layout:
-        out[name] = slice(col, col + size)
-        col += size
-    return out
-
-
-_ROW_COLUMNS = _columns(ARM_LAYOUT)
+_ROW_COLUMNS = layout_columns(ARM_LAYOUT)
 
 
 class ArmStateEstimator(ABC):

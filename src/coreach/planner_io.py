@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from coreach._lazy import lazy_module
 from coreach._validate import as_array
-from coreach.ds.rows import deepcopy_keeping_views
+from coreach.ds.rows import deepcopy_keeping_views, layout_columns
 from coreach.ds.virtual_object import ARM_LAYOUT
 from coreach.exceptions import InvalidInputError, ShapeError
 from coreach.state import ObjectState
@@ -73,17 +73,13 @@ class PlannerInput:
         self.n_arms = n_arms
         self.block = np.zeros(OBJECT_ROW_SIZE + n_arms * ARM_ROW_SIZE)
         self.block[3] = 1.0
-        off = 0
-        for name, size in _OBJ_FIELDS:
-            setattr(self, name, self.block[off : off + size])
-            off += size
+        for name, columns in layout_columns(_OBJ_FIELDS).items():
+            setattr(self, name, self.block[columns])
         self.object_row = self.block[:OBJECT_ROW_SIZE]
         arms = self.block[OBJECT_ROW_SIZE:].reshape(n_arms, ARM_ROW_SIZE)
         self.arm_rows = arms
-        col = 0
-        for name, size in _ARM_FIELDS:
-            setattr(self, name, arms[:, col : col + size])
-            col += size
+        for name, columns in layout_columns(_ARM_FIELDS).items():
+            setattr(self, name, arms[:, columns])
         self.arm_orientation[:, 0] = 1.0
         # The compiled object copy (kernels.fixed_object_row), bound at the first set_object.
         self._copy_object = None

@@ -97,6 +97,7 @@ __all__ = [
     "ESTIMATE_FIT", "estimate_views", "PLANNER_ARM_SIZE", "planner_views", "vo_matrix_views", "vo_block_size",
     "planner_state_size", "planner_state_views",
     "vo_views",
+    "layout_columns",
 ]
 
 #: Intercept frame: lag stages (3 x 6), target (7), values (19).
@@ -115,6 +116,16 @@ RING_POSITION, RING_VELOCITY, RING_ANGULAR_VELOCITY, RING_VECTORS = 0, 1, 2, 3
 PLANNER_ARM_SIZE = 3 + 16 + 6
 #: Estimate block: the lag fit's entries (how many).
 ESTIMATE_FIT = 4
+
+
+def layout_columns(layout: Iterable[tuple[str, int]]) -> dict[str, slice]:
+    """Each field's columns in a row of ``layout`` ((name, size) pairs in row order), e.g. the
+    arm rows' :data:`coreach.ds.virtual_object.ARM_LAYOUT`."""
+    columns, col = {}, 0
+    for name, size in layout:
+        columns[name] = slice(col, col + size)
+        col += size
+    return columns
 
 
 def ring_views(ring: np.ndarray, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
