@@ -166,7 +166,16 @@ def run_variant(cfg: ScenarioConfig, seeds: range, label: str) -> dict[str, Any]
         "above_limit_at": [{"seed": r["seed"], **r["largest_speed_at"]} for r in above],
         "miss_m": [round(r["largest_position_error_m"], 4) for r in rows if not r["success"]],
     })
-    agg["all_must_shows"] = bool(
+    agg["all_must_shows"] = all_must_shows(agg)
+    agg["per_seed"] = rows
+    return agg
+
+
+def all_must_shows(agg: dict[str, Any]) -> bool:
+    """Does an aggregate of throws meet every issue-13 throw must-show (:data:`MUST`): gamma and
+    alignment medians, success rate, median spread [s], no joint over its speed limit, no
+    contact and no joint-range violation? A missing median fails."""
+    return bool(
         (agg["median_gamma_at_intercept"] or 0.0) >= MUST["gamma"]
         and (agg["median_alignment"] or 0.0) >= MUST["alignment"]
         and agg["success_rate"] >= MUST["success_rate"]
@@ -174,8 +183,6 @@ def run_variant(cfg: ScenarioConfig, seeds: range, label: str) -> dict[str, Any]
         and agg["max_joint_speed_ratio"] <= MUST["speed_ratio"]
         and agg["arm_arm_contacts"] == 0 and agg["joint_limit_violations"] == 0
     )
-    agg["per_seed"] = rows
-    return agg
 
 
 REAL_FLIGHTS = Path(__file__).resolve().parents[1] / "tests" / "data" / "real_ball"

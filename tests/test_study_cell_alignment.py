@@ -108,3 +108,20 @@ def test_a_side_cell_variant_overrides_only_what_it_names(side, tmp_path):
         assert np.allclose(arm.stiffness, model.stiffness)
         assert arm.p_base_in_world == r.p_base_in_world and arm.q_home == r.q_home
     assert side.variant_config(base, {}, tmp_path) is base
+
+
+def test_the_side_cell_verdict_fails_when_any_must_show_fails(side):
+    """benchmarks/study_side_cell.py: the verdict holds for the measured side cell's figures and
+    fails when one of them breaks its must-show (a joint 1 % over its limit, a contact, ...)."""
+    good = {
+        "median_gamma_at_intercept": 0.998, "median_alignment": 0.59, "success_rate": 0.96,
+        "median_arrival_spread_s": 0.0, "max_joint_speed_ratio": 0.967,
+        "arm_arm_contacts": 0, "joint_limit_violations": 0,
+    }
+    assert side.all_must_shows(good)
+    for key, bad in [
+        ("median_gamma_at_intercept", 0.85), ("median_alignment", 0.49), ("median_alignment", None),
+        ("success_rate", 0.88), ("median_arrival_spread_s", 0.021), ("median_arrival_spread_s", None),
+        ("max_joint_speed_ratio", 1.01), ("arm_arm_contacts", 1), ("joint_limit_violations", 2),
+    ]:
+        assert not side.all_must_shows({**good, key: bad}), key
