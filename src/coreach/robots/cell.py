@@ -228,9 +228,9 @@ class Cell:
     def _joint_array(self, value: ArrayLike) -> Array:
         """``value`` as a float array (n_arms, n_joints): such arrays as they are, the rest converted."""
         # A command's arrays (every tick) are float64 arrays of the joint shape already: passed
-        # on after two tests, without asarray's dtype resolution. ``is`` on the dtype: an
-        # equal dtype that is another object (byte order, metadata) takes the conversion.
-        if type(value) is np.ndarray and value.dtype is _F64 and value.shape == self._joint_shape:
+        # on after three tests, without asarray's dtype resolution (another byte order is not
+        # equal to the native float64 and takes the conversion).
+        if type(value) is np.ndarray and value.dtype == _F64 and value.shape == self._joint_shape:
             return value
         arr = np.asarray(value, dtype=_F64)
         if arr.shape != self._joint_shape:
